@@ -18,8 +18,9 @@ import pytest
 
 from kinesync.errors import InputError
 from kinesync.io.bvh import read_bvh
+from kinesync.style import PERFORMER_COLOURS as PALETTE
 from kinesync.viewer import add_view_command, export_html, load_scene_data, start_server
-from kinesync.viewer.scene_data import PALETTE, mesh_payload, to_view_axes
+from kinesync.viewer.scene_data import mesh_payload, to_view_axes
 
 CUBE_RGB = (0.1, 0.8, 0.2)  # the vertex colour of conftest.make_mesh_result's cubes
 

@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..metrics import CONTACT_HEIGHT, accelerations, contact_steps  # noqa: E402
+from ..style import performer_colour
 from ..units import ground_axes
 
 if TYPE_CHECKING:
@@ -26,7 +27,6 @@ MAX_POINTS = 1500
 DPI = 90
 _AXN = "xyz"
 C_BEFORE, C_AFTER = "#999999", "#1f77b4"
-C_PERF = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
 
 
 def _thin(n: int) -> slice:
@@ -149,7 +149,7 @@ def scene_figure(result: Result) -> bytes:
     fig, ax = plt.subplots(figsize=(9, 8), constrained_layout=True)
     for i, p in enumerate(result.performers):
         t = p.take
-        c = C_PERF[i % len(C_PERF)]
+        c = performer_colour(i)
         th = _thin(t.n_frames)
         rb = t.root + p.before.displacement
         ra = p.edited_root

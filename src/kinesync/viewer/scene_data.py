@@ -24,11 +24,11 @@ from typing import Any
 import numpy as np
 
 from kinesync.errors import InputError
+from kinesync.style import performer_colour
 
 __all__ = [
     "CHUNK_FLOATS",
     "INLINE_FLOATS",
-    "PALETTE",
     "SceneArrays",
     "load_scene",
     "load_scene_data",
@@ -39,7 +39,6 @@ __all__ = [
 INLINE_FLOATS = 2_000_000
 CHUNK_FLOATS = 250_000
 #: performer colours, in order (legend, bones, paths); saturated so they read on grey.
-PALETTE = ["#e6194b", "#1f77e4", "#2ca02c", "#ff9f1c", "#9b30d9", "#00b5b8", "#8c564b"]
 
 _NOT_RESULT_HINT = "pass the folder written by 'kinesync edit --out DIR' (or 'kinesync demo')"
 _MOVED_HINT = (
@@ -278,7 +277,7 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
         files = p.get("files", {}) or {}
         kind = p.get("kind", "bvh")
         entry: dict[str, Any] = {
-            "name": name, "kind": kind, "color": PALETTE[i % len(PALETTE)],
+            "name": name, "kind": kind, "color": performer_colour(i),
             "source_fps": float(p.get("source_fps", fps)),
             "source_frames": int(p.get("frames", 0)),
             "skeleton": None, "mesh": None,
