@@ -1,7 +1,7 @@
 """Benchmark on every together-captured pair in ../shared/data (protocol: data/README.md).
 
 For each pair and difficulty (easy, hard) a separate capture of B is simulated with a fixed,
-printed seed (kinesync.benchmark.simulate_separate, scene files in a temporary folder), then
+printed seed (kinesync.tools.benchmark.simulate_separate, scene files in a temporary folder), then
 composed with ``--preset paper`` and with the default preset. One table: relative error
 (eq. 15-17, mean over segments, cm) before and after, and the mean horizontal speed of
 contact feet (cm/s, kinesync.metrics.foot_skate, mean over both performers' contact steps)
@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 
 import kinesync
-from kinesync.benchmark import simulate_separate
 from kinesync.scene import DEFAULT_HOLD
-from kinesync.suggest import suggestion_error
+from kinesync.tools.benchmark import simulate_separate
+from kinesync.tools.suggest import suggestion_error
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data" / "cmu"

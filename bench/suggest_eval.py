@@ -2,8 +2,8 @@
 
 For each together-captured pair of ../shared/data (CMU 18_01/19_01 without the T-pose frame
 0, the 7 salsa takes 60/61) a separate capture of B is simulated with
-:func:`kinesync.benchmark.simulate_separate` (same seed as bench/real_pairs.py, easy), then
-:func:`kinesync.suggest.suggest` runs on the generated scene, which sees A.bvh and the warped
+:func:`kinesync.tools.benchmark.simulate_separate` (same seed as bench/real_pairs.py, easy), then
+:func:`kinesync.tools.suggest.suggest` runs on the generated scene, which sees A.bvh and the warped
 B.bvh only. The true keyframes are the ones simulate_separate wrote (interaction moments of
 the together capture, benchmark.json; B's mapped through the known warp). For each true
 keyframe (frame 0 left out) the nearest suggested frame of the same performer is found; the
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kinesync.benchmark import simulate_separate
-from kinesync.suggest import suggestion_error
+from kinesync.tools.benchmark import simulate_separate
+from kinesync.tools.suggest import suggestion_error
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))

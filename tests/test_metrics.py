@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import kinesync
-from kinesync.demo import make_demo
 from kinesync.metrics import (
     ACCEL_MIN,
     acceleration_change,
@@ -16,6 +15,7 @@ from kinesync.metrics import (
     keyframe_residual,
     speed_change,
 )
+from kinesync.tools.demo import make_demo
 
 
 class _Take:

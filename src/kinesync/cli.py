@@ -126,7 +126,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_synth(args: argparse.Namespace) -> int:
     """Turn a BVH take into a synthetic 3D video (per-frame meshes)."""
-    from .demo import synth_video
+    from .tools.demo import synth_video
     from .units import metres_per_unit
 
     try:
@@ -140,7 +140,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import make_demo
+    from .tools.demo import make_demo
 
     out = Path(args.out)
     scene = make_demo(out / "input", seed=args.seed)
@@ -148,6 +148,65 @@ def cmd_demo(args: argparse.Namespace) -> int:
     ns = argparse.Namespace(scene=scene, out=out / "result", preset=args.preset, force=True,
                             no_report=False, jobs=None, materialize=False)
     return cmd_edit(ns)
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Serve a result folder in the browser, or write it as one self-contained HTML file."""
+    from .viewer import export_html, serve
+
+    if args.export is not None:
+        out = export_html(args.result, args.export)
+        print(f"wrote {out} (self-contained; open it in a browser, no server needed)")
+        return 0
+    serve(args.result, host=args.host, port=args.port, open_browser=args.open)
+    return 0
+
+
+def cmd_make_benchmark(args: argparse.Namespace) -> int:
+    """Simulate a separate capture from a together-captured pair (a benchmark scene)."""
+    import json
+
+    from .tools.benchmark import simulate_separate
+
+    a_frames = slice(args.trim_first, None) if args.trim_first else None
+    scene = simulate_separate(args.a, args.b, seed=args.seed, difficulty=args.difficulty,
+                              units=args.units, out_dir=args.out, a_frames=a_frames,
+                              up=args.up)
+    rec = json.loads((scene.parent / "benchmark.json").read_text())
+    print(f"benchmark scene written to {scene} (seed {args.seed}, {args.difficulty}); "
+          f"B turned {rec['place']['yaw_deg']:.1f}°, shifted "
+          f"{rec['place']['shift_length_m']:.2f} m, tempo "
+          f"{rec['warp']['tempo_min']:.2f}–{rec['warp']['tempo_max']:.2f}, "
+          f"{len(rec['keyframes']['A'])} keyframes; choices in benchmark.json")
+    return 0
+
+
+def cmd_suggest(args: argparse.Namespace) -> int:
+    """Candidate keyframe pairs from the motion itself, as a table and a TOML snippet."""
+    from .scene import load_scene
+    from .tools.suggest import snippet, suggest, table
+
+    if args.max < 1:
+        raise InputError(f"--max must be at least 1, got {args.max}", where="--max")
+    scene = load_scene(args.scene)
+    sug = suggest(scene, n_max=args.max)
+    text = snippet(sug, scene)
+    if args.out is None:
+        print(table(sug))
+        print()
+        print(text)
+        return 0
+    out = Path(args.out)
+    if out.is_dir():
+        raise InputError("--out names a folder; give a file name, e.g. snippet.toml",
+                         file=out)
+    try:
+        out.write_text(text + "\n", encoding="utf-8")
+    except OSError as e:
+        raise InputError(f"cannot write the snippet: {e}", file=out) from None
+    print(table(sug))
+    print(f"\nscene snippet written to {out}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -209,13 +268,67 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
     y.set_defaults(func=cmd_synth)
 
-    from .benchmark import add_make_benchmark_command
-    from .suggest import add_suggest_command
-    from .viewer import add_view_command
+    w = sub.add_parser(
+        "view", help="watch a result in the browser (before / after)",
+        description="Show a result folder in the browser: both performers in one 3D scene "
+                    "with a timeline (play, scrub, step, speed, loop, keyframe markers), the "
+                    "before/after toggle and a translucent ghost of the unedited scene, root "
+                    "paths on the floor and the desired relations at keyframes as arrows. "
+                    "Serves on loopback until Ctrl-C, or writes one self-contained HTML file "
+                    "with --export.",
+        epilog="Keys in the page: Space play/pause, Left/Right step one frame, B before/after, "
+               "G ghost. Mesh performers stream their frames from the server; an exported "
+               "file holds them inline (every k-th frame when they are large).")
+    w.add_argument("result", type=Path, help="result folder written by 'kinesync edit --out'")
+    w.add_argument("--export", "-e", type=Path, default=None, metavar="FILE",
+                   help="write a self-contained HTML file instead of serving")
+    w.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1; anything else exposes the "
+                        "scene on the network)")
+    w.add_argument("--port", "-p", type=int, default=0,
+                   help="port to listen on (default 0: a free port, printed)")
+    w.add_argument("--open", action="store_true", help="open the page in the default browser")
+    w.set_defaults(func=cmd_view)
 
-    add_view_command(sub)
-    add_make_benchmark_command(sub)
-    add_suggest_command(sub)
+    b = sub.add_parser(
+        "make-benchmark",
+        help="simulate a separate capture from a together-captured pair (benchmark scene)",
+        description="From a together-captured pair A, B (same clock) write OUT/A.bvh, "
+                    "OUT/B.bvh (B with a seeded time warp of up to ±20 %% tempo, a turn of "
+                    "up to ±20° and a shift of up to 1 m; with --difficulty hard also a slow "
+                    "drift), the references A_together.bvh and B_together.bvh, scene.toml "
+                    "with keyframes at interaction moments and the true relations, and "
+                    "benchmark.json with every random choice.")
+    b.add_argument("a", type=Path, help="performer A of the together capture (.bvh/.bvh.gz)")
+    b.add_argument("b", type=Path, help="performer B of the together capture")
+    b.add_argument("--seed", type=int, required=True, help="seed of every random choice")
+    b.add_argument("--out", "-o", type=Path, required=True, help="folder to write")
+    b.add_argument("--difficulty", choices=["easy", "hard"], default="easy",
+                   help="'hard' adds a slow drift of B's path (default: easy)")
+    b.add_argument("--units", type=float, default=0.0254 / 0.45,
+                   help="metres per file unit (default: CMU units, 0.0254/0.45; salsa ≈ 1.3)")
+    b.add_argument("--up", choices=["y", "z"], default="y", help="up axis (default y)")
+    b.add_argument("--trim-first", type=int, default=0,
+                   help="drop this many frames at the start of both takes (CMU 18_01/19_01: "
+                        "1, the converter's T-pose frame)")
+    b.set_defaults(func=cmd_make_benchmark)
+
+    g = sub.add_parser(
+        "suggest", help="propose candidate keyframe pairs from the motion itself",
+        description="Find moments of interaction in each performer's take alone (a hand "
+                    "that stops after a fast reach, a hand furthest out, takeoff and "
+                    "landing, the root stopping, starting or slowing), match them in order "
+                    "between the two performers by normalised time and kind, and print "
+                    "frame, time and reason of each pair, then a TOML snippet (keyframes "
+                    "per performer and [[relations]] placeholders with the current B - A "
+                    "root vector) to paste into the scene.")
+    g.add_argument("scene", type=Path, help="scene file (TOML) with two performers")
+    g.add_argument("--out", "-o", type=Path, default=None,
+                   help="write the snippet to this file (default: print it)")
+    g.add_argument("--max", type=int, default=12,
+                   help="most keyframes to suggest besides frame 0 (default 12, as in the "
+                        "paper's experiment)")
+    g.set_defaults(func=cmd_suggest)
     return p
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .joints import find_feet
 from .method.contacts import lowest_point
 from .scene import PerformerSpec, Placement
 from .units import yaw_matrix
@@ -121,7 +122,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
 
     if spec.bvh is not None:
         skeleton = bvh_io.read_bvh(spec.bvh, metres_per_unit=spec.metres_per_unit)
-        foot_names = bvh_io.find_feet(skeleton, spec.feet)
+        foot_names = find_feet(skeleton, spec.feet)
         idx = [skeleton.node_names.index(n) for n in foot_names]
         feet = skeleton.positions[:, idx, :]
         root = skeleton.root

@@ -14,7 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from kinesync.errors import InputError
-from kinesync.io.bvh import BvhTake, find_feet, read_bvh, world_positions, write_bvh
+from kinesync.io.bvh import BvhTake, read_bvh, world_positions, write_bvh
+from kinesync.joints import find_feet
 from kinesync.units import UNITS, yaw_matrix
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"

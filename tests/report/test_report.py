@@ -6,9 +6,9 @@ import os
 import re
 
 import kinesync
-from kinesync.demo import make_demo
 from kinesync.metrics import all_metrics
 from kinesync.report import write_report
+from kinesync.tools.demo import make_demo
 
 
 def test_report_for_demo(tmp_path, monkeypatch):

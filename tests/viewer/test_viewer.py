@@ -19,7 +19,7 @@ import pytest
 from kinesync.errors import InputError
 from kinesync.io.bvh import read_bvh
 from kinesync.style import PERFORMER_COLOURS as PALETTE
-from kinesync.viewer import add_view_command, export_html, load_scene_data, start_server
+from kinesync.viewer import export_html, load_scene_data, start_server
 from kinesync.viewer.scene_data import mesh_payload, to_view_axes
 
 CUBE_RGB = (0.1, 0.8, 0.2)  # the vertex colour of conftest.make_mesh_result's cubes
@@ -96,15 +96,14 @@ def test_deleted_file_is_named(demo_result, victim):
 
 
 def test_view_command_exit_2_on_bad_folder(tmp_path, capsys):
-    from kinesync.viewer import cmd_view
+    from kinesync.cli import build_parser, cmd_view
 
-    ap = argparse.ArgumentParser()
-    sub = ap.add_subparsers()
-    add_view_command(sub)
+    ap = build_parser()
     args = ap.parse_args(["view", str(tmp_path), "--export", str(tmp_path / "x.html")])
     assert args.func is cmd_view and args.host == "127.0.0.1" and args.port == 0
     with pytest.raises(InputError):
         args.func(args)
+    sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
     assert "--export" in sub.choices["view"].format_help()
 
 

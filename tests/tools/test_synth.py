@@ -12,7 +12,7 @@ import pytest
 from kinesync.io.meshseq import FrameJob, read_track, resolve_sequence, run_jobs
 from kinesync.io.obj import read_obj_vertices
 from kinesync.io.ply import read_ply_header, read_ply_vertices
-from kinesync.synth import PALETTE, synthesize_frames, write_sequence
+from kinesync.tools.synth import PALETTE, synthesize_frames, write_sequence
 
 # a small stick figure (metres, +Y up): pelvis, chest, head, hands, knees, feet
 BASE = np.array(

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import kinesync
-from kinesync.benchmark import MAX_TEMPO, interaction_keyframes, make_warp, simulate_separate
 from kinesync.metrics import keyframe_residual
+from kinesync.tools.benchmark import MAX_TEMPO, interaction_keyframes, make_warp, simulate_separate
 
 
 @pytest.mark.parametrize("seed", range(20))

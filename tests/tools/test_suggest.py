@@ -11,9 +11,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from kinesync.cli import build_parser
 from kinesync.errors import InputError
 from kinesync.scene import load_scene, parse_scene
-from kinesync.suggest import Event, add_suggest_command, events, match, snippet, suggest
+from kinesync.tools.suggest import Event, events, match, snippet, suggest
 
 FPS = 60.0
 
@@ -127,7 +128,7 @@ def test_match_empty():
 
 @pytest.fixture(scope="module")
 def demo_scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from kinesync.demo import make_demo
+    from kinesync.tools.demo import make_demo
 
     return make_demo(tmp_path_factory.mktemp("demo"))
 
@@ -156,9 +157,7 @@ def test_suggest_and_snippet_on_the_demo(demo_scene: Path):
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="kinesync")
-    add_suggest_command(p.add_subparsers(dest="command"))
-    return p
+    return build_parser()
 
 
 def test_cli_on_the_demo(demo_scene: Path, tmp_path: Path, capsys: pytest.CaptureFixture):

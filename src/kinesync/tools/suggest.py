@@ -35,7 +35,6 @@ take is read *alone* (a separate capture has no partner to measure against):
 
 from __future__ import annotations
 
-import argparse
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,8 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InputError
-from .units import ground_axes
+from ..errors import InputError
+from ..units import ground_axes
 
 #: Smoothing of joint tracks before differentiating (Gaussian sigma, seconds).
 SMOOTH_S = 0.04
@@ -201,7 +200,7 @@ def _root_events(root: np.ndarray, up: int, fps: float) -> list[Event]:
 
 def _flight_events(bottom: np.ndarray, floor: float, height: float,
                    fps: float) -> list[Event]:
-    from .method.contacts import airborne_frames
+    from ..method.contacts import airborne_frames
 
     starts, ends = _runs(airborne_frames(bottom, floor, height))
     out: list[Event] = []
@@ -221,11 +220,11 @@ def events(take: Any, *, airborne_height: float = 0.10) -> list[Event]:
 
     ``take`` is a :class:`kinesync.take.Take` (or anything with ``root`` (N, 3), ``bottom``
     (N,), ``fps``, ``up``, optional ``skeleton`` with ``positions`` and ``node_names``, and
-    ``floor``). Hands are found by name (:func:`kinesync.benchmark.hand_nodes`); a take
+    ``floor``). Hands are found by name (:func:`kinesync.joints.hand_nodes`); a take
     without a skeleton or without hand joints gives root and flight events only. Speeds and
     distances are rigid-motion invariant, so the skeleton's file axes need no placement."""
-    from .benchmark import hand_nodes
-    from .method.contacts import estimate_floor
+    from ..joints import hand_nodes
+    from ..method.contacts import estimate_floor
 
     fps = float(take.fps)
     up = int(take.up)
@@ -344,7 +343,7 @@ def suggest(scene: Any, takes: list[Any] | None = None, n_max: int = 12) -> Sugg
             file=scene.path, where="performers",
             hint="make a scene with the two performers to match, then copy the keyframes")
     if takes is None:
-        from .take import load_take
+        from ..take import load_take
 
         takes = [load_take(p, scene.up, scene.base_dir) for p in scene.performers]
     ta, tb = takes[0], takes[1]
@@ -410,58 +409,6 @@ def _q(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-# ------------------------------------------------------------------------------------------
-# command line (the lead wires it into kinesync.cli)
-
-
-def cmd_suggest(args: argparse.Namespace) -> int:
-    """``kinesync suggest SCENE [--out FILE] [--max N]``."""
-    from .scene import load_scene
-
-    if args.max < 1:
-        raise InputError(f"--max must be at least 1, got {args.max}", where="--max")
-    scene = load_scene(args.scene)
-    sug = suggest(scene, n_max=args.max)
-    text = snippet(sug, scene)
-    if args.out is None:
-        print(table(sug))
-        print()
-        print(text)
-        return 0
-    out = Path(args.out)
-    if out.is_dir():
-        raise InputError("--out names a folder; give a file name, e.g. snippet.toml",
-                         file=out)
-    try:
-        out.write_text(text + "\n", encoding="utf-8")
-    except OSError as e:
-        raise InputError(f"cannot write the snippet: {e}", file=out) from None
-    print(table(sug))
-    print(f"\nscene snippet written to {out}")
-    return 0
-
-
-def add_suggest_command(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``suggest`` on an argparse subparsers object."""
-    p = subparsers.add_parser(
-        "suggest", help="propose candidate keyframe pairs from the motion itself",
-        description="Find moments of interaction in each performer's take alone (a hand "
-                    "that stops after a fast reach, a hand furthest out, takeoff and "
-                    "landing, the root stopping, starting or slowing), match them in order "
-                    "between the two performers by normalised time and kind, and print "
-                    "frame, time and reason of each pair, then a TOML snippet (keyframes "
-                    "per performer and [[relations]] placeholders with the current B - A "
-                    "root vector) to paste into the scene.")
-    p.add_argument("scene", type=Path, help="scene file (TOML) with two performers")
-    p.add_argument("--out", "-o", type=Path, default=None,
-                   help="write the snippet to this file (default: print it)")
-    p.add_argument("--max", type=int, default=12,
-                   help="most keyframes to suggest besides frame 0 (default 12, as in the "
-                        "paper's experiment)")
-    p.set_defaults(func=cmd_suggest)
-    return p
-
-
 # --- keyframe suggestions against the protocol's true interaction moments ---------------
 
 def _nearest_error(true: np.ndarray, got: np.ndarray) -> np.ndarray:
@@ -473,14 +420,14 @@ def _nearest_error(true: np.ndarray, got: np.ndarray) -> np.ndarray:
 
 def suggestion_error(scene_path: str | Path, n_max: int = 12) -> dict:
     """Median absolute frame error of the suggestions for a benchmark scene written by
-    :func:`kinesync.benchmark.simulate_separate` (``benchmark.json`` beside it).
+    :func:`kinesync.tools.benchmark.simulate_separate` (``benchmark.json`` beside it).
 
     Returns ``{"A": {"frames", "ms"}, "B": {...}, "even": {"A": ..., "B": ...}, "n_true",
     "n_suggested", "fps"}``: for every true keyframe but frame 0, the nearest suggested frame
     of that performer (frame 0 excluded from the suggestions too); "even" is the baseline
     of as many evenly spaced frames."""
     scene_path = Path(scene_path)
-    from .scene import load_scene
+    from ..scene import load_scene
 
     rec = json.loads((scene_path.parent / "benchmark.json").read_text())
     sc = load_scene(scene_path)

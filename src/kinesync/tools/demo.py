@@ -204,7 +204,7 @@ def synth_video(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, fmt: s
                 seed: int = 0, voxel: float = 0.025) -> list[Path]:
     """Turn a BVH take into a per-frame mesh sequence like a real 3D video capture (capsule
     body, marching cubes re-meshed every frame, per-vertex colour), in the BVH's units."""
-    from .io.bvh import read_bvh
+    from ..io.bvh import read_bvh
     from .synth import synthesize_frames, write_sequence
 
     take = read_bvh(bvh_path, metres_per_unit=metres_per_unit)
