@@ -159,8 +159,8 @@ def test_mesh_frame_missing_named(demo, tmp_path, capsys):
 def test_mesh_result_lossless_translation(demo):
     import math
 
+    from kinesync.geometry import yaw_matrix
     from kinesync.io.meshseq import read_vertices
-    from kinesync.units import yaw_matrix
 
     doc = json.loads((demo / "result" / "B" / "timeline.json").read_text())
     mpu = doc["metres_per_unit"]
@@ -178,9 +178,9 @@ def test_turned_mesh_performer_moves_with_its_skeleton(demo, tmp_path):
     import math
     import shutil
 
+    from kinesync.geometry import yaw_matrix
     from kinesync.io.bvh import read_bvh
     from kinesync.io.meshseq import read_vertices
-    from kinesync.units import yaw_matrix
 
     inp = tmp_path / "input"
     shutil.copytree(demo / "input", inp)

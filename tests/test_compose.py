@@ -150,7 +150,7 @@ def test_slower_performer_is_sped_up_in_paper_policy():
 
 
 def test_rate_ramp_keeps_keyframes_and_smooths_rate():
-    from kinesync.method.ramp import max_rate_jump
+    from kinesync.method.timing import max_rate_jump
     from kinesync.scene import TimingParams
 
     a, b, rel = pair()

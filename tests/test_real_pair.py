@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from kinesync import compose, load_scene
+from kinesync.geometry import yaw_matrix
 from kinesync.io.bvh import read_bvh, write_bvh
-from kinesync.units import UNITS, yaw_matrix
+from kinesync.units import UNITS
 
 pytestmark = pytest.mark.realdata
 CMU = UNITS["cmu"]

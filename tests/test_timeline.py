@@ -6,14 +6,6 @@ import pytest
 from kinesync import timeline
 
 
-def test_source_frame_times_by_hand():
-    k = np.array([0, 4, 6])
-    rates = np.array([2.0, 1.0, 4.0])  # inner, inner, tail
-    kt = np.array([0.0, 2.0, 4.0])
-    t = timeline.source_frame_times(k, rates, kt, 9)
-    assert t == pytest.approx([0, 0.5, 1, 1.5, 2, 3, 4, 4.25, 4.5])
-
-
 def test_sample_and_end():
     ft = np.array([0.0, 0.5, 1.0])
     s = timeline.source_frames_at(ft, np.array([0.0, 0.25, 1.0, 1.5]))

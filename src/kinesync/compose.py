@@ -2,7 +2,7 @@
 
 1. takes are loaded and placed (``take``), optionally turned to fit the relations
 (``method.orientation``, beyond the paper), 2. keyframes come from the scene, 3. timing
-(``method.timing``, Table 1; ``method.ramp``), 4. placement (``method.placement``, eq. 4-7,
+and retiming (``method.timing``, Table 1), 4. placement (``method.placement``, eq. 4-7,
 any number of performers), 5. path per segment (``method.path``, eq. 8-14, with the
 contact hold), 6. the edit per source frame (``timeline.Edit``) that the writers apply to
 skeletons and meshes; plus evaluation (``evaluate``, ``metrics``).
@@ -15,20 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from .method import contacts, orientation, path, placement, ramp, timing
+from .geometry import ground_axes, horizontal
+from .method import contacts, orientation, path, placement, timing
 from .result import PerformerResult, Result
 from .scene import Scene
 from .take import Take, load_take, turned, turned_varying
-from .timeline import Edit, original_frame_times, source_frame_times
-from .units import ground_axes
-
-
-def horizontal(v: np.ndarray, up: int) -> np.ndarray:
-    """``v`` with its vertical component set to zero (edits act on the ground plane)."""
-    out = np.array(v, dtype=float, copy=True)
-    out[..., up] = 0.0
-    return out
-
+from .timeline import Edit
 
 #: The performer that eq. 4 keeps in place (the paper translates A and keeps B).
 ANCHOR = 1
@@ -149,16 +141,6 @@ def place_all(takes: Sequence[Take], layout: np.ndarray, up: int
     return shifts, placed
 
 
-def retime(take: Take, tm: timing.Timing, i: int, ramp_s: float) -> np.ndarray:
-    """Output time of every source frame of performer i under the composed timing, with
-    the rate ramp at keyframes when ``ramp_s`` > 0 (beyond the paper)."""
-    if ramp_s > 0:
-        return ramp.ramped_frame_times(take.keyframes, tm.rates[i], tm.keyframe_times[i],
-                                       take.n_frames, ramp_s)
-    return source_frame_times(take.keyframes, tm.rates[i], tm.keyframe_times[i],
-                              take.n_frames)
-
-
 def compose(scene: Scene, takes: Sequence[Take] | None = None,
             progress: Callable[[str], None] | None = None) -> Result:
     """Run the method on a scene (spec pipeline). ``takes`` may be given pre-loaded."""
@@ -193,9 +175,10 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     results = []
     for i, t in enumerate(takes):
         planted = contacts.planted_steps(t.feet, t.fps, floors[i], up)
-        after = Edit(retime(t, tm, i, scene.timing.ramp_s),
+        after = Edit(timing.frame_times(t.keyframes, tm.rates[i], tm.keyframe_times[i],
+                                        t.n_frames, scene.timing.ramp_s),
                      edit_paths(t, shifts[i], placed[i], scene.path_params, up, planted))
-        before = Edit(original_frame_times(t.n_frames, t.fps),
+        before = Edit(timing.original_frame_times(t.n_frames, t.fps),
                       horizontal(loaded[i].root - t.root + before_shifts[i], up))
         baseline = None
         if t is not loaded[i]:   # naturalness is measured against the turned take

@@ -19,8 +19,8 @@ import numpy as np
 if TYPE_CHECKING:
     from .result import PerformerResult, Result
 
+from .geometry import ground_axes
 from .method.contacts import CONTACT_HEIGHT, CONTACT_SPEED, contact_steps
-from .units import ground_axes
 
 #: A contact foot moving faster than this (m/s) in output time skates.
 SKATE_SPEED = 0.05

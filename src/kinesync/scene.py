@@ -13,9 +13,10 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
+from .geometry import up_index
 from .method.path import PathParams
 from .method.timing import POLICIES
-from .units import metres_per_unit, up_index
+from .units import metres_per_unit
 
 PRESETS = ("default", "paper")
 #: Contact-hold weight of the default preset (bench/real_pairs.py chose it).

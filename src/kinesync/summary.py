@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
+from .geometry import UP_AXES
 from .result import Result
-from .units import UP_AXES
 
 
 def _vec(v: np.ndarray) -> list[float]:

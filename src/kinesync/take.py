@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .geometry import yaw_matrix
 from .joints import find_feet
 from .method.contacts import lowest_point
 from .scene import PerformerSpec, Placement
-from .units import yaw_matrix
 
 
 @dataclass(frozen=True)

@@ -27,21 +27,6 @@ class Edit:
         return float(self.frame_times[-1])
 
 
-def source_frame_times(keyframes: np.ndarray, rates: np.ndarray, key_times: np.ndarray,
-                       n_frames: int) -> np.ndarray:
-    """Output time of every source frame: frame i of segment k plays at
-    T_k + (i - K_k) / x̂[k]; the tail (from the last keyframe) at its own rate."""
-    k = np.asarray(keyframes)
-    i = np.arange(n_frames)
-    seg = np.clip(np.searchsorted(k, i, side="right") - 1, 0, len(k) - 1)
-    return key_times[seg] + (i - k[seg]) / rates[seg]
-
-
-def original_frame_times(n_frames: int, fps: float) -> np.ndarray:
-    """Unedited timing: frame i plays at i / fps."""
-    return np.arange(n_frames) / fps
-
-
 def output_times(duration: float, fps: float) -> np.ndarray:
     """Output instants 0, 1/fps, ... up to ``duration`` (included when it falls on one)."""
     n = int(np.floor(duration * fps + 1e-9)) + 1

@@ -14,9 +14,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from kinesync.errors import InputError
+from kinesync.geometry import yaw_matrix
 from kinesync.io.bvh import BvhTake, read_bvh, world_positions, write_bvh
 from kinesync.joints import find_feet
-from kinesync.units import UNITS, yaw_matrix
+from kinesync.units import UNITS
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 F18 = DATA / "cmu" / "interaction_18_19" / "18_01.bvh"

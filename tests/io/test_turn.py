@@ -15,10 +15,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from kinesync.errors import InputError
+from kinesync.geometry import yaw_matrix
 from kinesync.io.meshseq import FrameJob, run_jobs, translate_frame
 from kinesync.io.obj import read_obj_vertices, translate_obj
 from kinesync.io.ply import read_ply_vertices, translate_ply
-from kinesync.units import yaw_matrix
 
 YAW90 = math.pi / 2
 NUM_LINE = re.compile(rb"^(\s*vn?[ \t]+)(\S+)([ \t]+)(\S+)([ \t]+)(\S+)(.*)$", re.S)

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
+from kinesync.geometry import yaw_matrix
 from kinesync.method.orientation import fit_yaw_shift, yaw_plane
-from kinesync.units import yaw_matrix
 
 
 @settings(max_examples=50, deadline=None)

@@ -112,3 +112,11 @@ def test_speed_bound_infeasible_and_locked():
     air = np.array([[True], [False]])   # A locked at 2.4 s; B (1.5 s) would play at 0.63x
     with pytest.raises(InputError, match="airborne performer keeps"):
         timing.compose_timing(k, np.array([60.0, 60.0]), air, max_speed_change=0.3)
+
+
+def test_source_frame_times_by_hand():
+    k = np.array([0, 4, 6])
+    rates = np.array([2.0, 1.0, 4.0])  # inner, inner, tail
+    kt = np.array([0.0, 2.0, 4.0])
+    t = timing.source_frame_times(k, rates, kt, 9)
+    assert t == pytest.approx([0, 0.5, 1, 1.5, 2, 3, 4, 4.25, 4.5])

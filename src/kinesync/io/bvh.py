@@ -27,8 +27,15 @@ from pybvh.bvhnode import BvhEndSite, BvhJoint, BvhNode, BvhRoot
 from scipy.spatial.transform import Rotation
 
 from kinesync.errors import InputError
+from kinesync.geometry import (
+    euler_from_quat,
+    quat_from_euler,
+    quat_mul,
+    slerp,
+    yaw_matrices,
+    yaw_matrix,
+)
 from kinesync.io.files import atomic_write
-from kinesync.units import yaw_matrix
 
 __all__ = ["BvhTake", "read_bvh", "world_positions", "write_bvh"]
 
@@ -659,84 +666,6 @@ def _hierarchy_text(bvh: pybvh.Bvh, layout: _Layout) -> str:
     return "\n".join(out) + "\n"
 
 
-def _tait_bryan_twin(e: np.ndarray) -> np.ndarray:
-    """The other Euler triple of the same rotation: (a + 180, 180 - b, c + 180)."""
-    return np.stack([e[:, 0] + 180.0, 180.0 - e[:, 1], e[:, 2] + 180.0], axis=1)
-
-
-def _nearest_equivalent(e: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """Of the Euler triples equal to ``e`` (two branches, each angle + k*360), the one
-    nearest ``ref`` (degrees, (M, 3)), so angles stay continuous with the source."""
-    best = None
-    best_d = None
-    for cand in (e, _tait_bryan_twin(e)):
-        cand = cand + 360.0 * np.round((ref - cand) / 360.0)
-        d = np.abs(cand - ref).sum(axis=1)
-        if best is None:
-            best, best_d = cand, d
-        else:
-            pick = d < best_d
-            best = np.where(pick[:, None], cand, best)
-            best_d = np.minimum(d, best_d)
-    assert best is not None
-    return best
-
-
-def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product of (M, 4) quaternions, scalar last (scipy's layout)."""
-    pv, pw, qv, qw = p[:, :3], p[:, 3:], q[:, :3], q[:, 3:]
-    return np.concatenate(
-        [pw * qv + qw * pv + np.cross(pv, qv), pw * qw - (pv * qv).sum(axis=1, keepdims=True)],
-        axis=1,
-    )
-
-
-def _quat_from_euler(order: str, deg: np.ndarray) -> np.ndarray:
-    """Quaternions of intrinsic Euler angles: order "ZYX" means R = Rz @ Ry @ Rx."""
-    half = np.deg2rad(deg) / 2.0
-    q = None
-    for k, axis in enumerate(order):
-        e = np.zeros((len(deg), 4))
-        e[:, _AXES.index(axis)] = np.sin(half[:, k])
-        e[:, 3] = np.cos(half[:, k])
-        q = e if q is None else _quat_mul(q, e)
-    assert q is not None
-    return q
-
-
-def _slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Shortest-arc spherical interpolation of unit quaternions, fraction t (M,)."""
-    d = (q0 * q1).sum(axis=1)
-    q1 = np.where((d < 0)[:, None], -q1, q1)
-    d = np.clip(np.abs(d), 0.0, 1.0)
-    theta = np.arccos(d)
-    s = np.sin(theta)
-    small = s < 1e-9
-    s = np.where(small, 1.0, s)
-    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / s)
-    w1 = np.where(small, t, np.sin(t * theta) / s)
-    q = w0[:, None] * q0 + w1[:, None] * q1
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
-def _euler_from_quat(q: np.ndarray, order: str, ref: np.ndarray) -> np.ndarray:
-    """Euler angles (degrees, intrinsic ``order``) of ``q``, nearest to ``ref``."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # gimbal lock: the matrix is still exact
-        e = Rotation.from_quat(q).as_euler(order, degrees=True)
-    return _nearest_equivalent(np.atleast_2d(e), ref)
-
-
-def _yaw_matrices(angle_rad: np.ndarray, up: int) -> np.ndarray:
-    """(M, 3, 3) :func:`kinesync.units.yaw_matrix` of each angle, built the same way."""
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    r = np.broadcast_to(np.eye(3), (len(angle_rad), 3, 3)).copy()
-    a, b = (up + 1) % 3, (up + 2) % 3
-    r[:, a, a], r[:, a, b] = c, -s
-    r[:, b, a], r[:, b, b] = s, c
-    return r
-
-
 def write_bvh(
     path: str | Path,
     take: BvhTake,
@@ -797,7 +726,7 @@ def write_bvh(
     interp = frac > 0
     if per_frame:
         yaw = yaw_arr != 0.0  # (M,): frames whose root is turned
-        yaw_q = Rotation.from_matrix(_yaw_matrices(yaw_arr, up)).as_quat()  # (M, 4)
+        yaw_q = Rotation.from_matrix(yaw_matrices(yaw_arr, up)).as_quat()  # (M, 4)
     else:
         yaw = yaw_s != 0.0
         yaw_q = Rotation.from_matrix(yaw_matrix(yaw_s, up)).as_quat()[None, :]
@@ -807,15 +736,15 @@ def write_bvh(
         if not need.any():
             continue
         c = list(cols)
-        q0 = _quat_from_euler(order, a0[need][:, c])
-        q1 = _quat_from_euler(order, a1[need][:, c])
-        q = _slerp(q0, q1, frac[need])
+        q0 = quat_from_euler(order, a0[need][:, c])
+        q1 = quat_from_euler(order, a1[need][:, c])
+        q = slerp(q0, q1, frac[need])
         if j == 0 and per_frame:
             turn = yaw[need]  # frames with yaw exactly 0 keep the slerped (or copied) value
-            q[turn] = _quat_mul(yaw_q[need][turn], q[turn])
+            q[turn] = quat_mul(yaw_q[need][turn], q[turn])
         elif j == 0 and yaw:
-            q = _quat_mul(np.broadcast_to(yaw_q, q.shape), q)
-        out[np.ix_(need, c)] = _euler_from_quat(q, order, aref[need][:, c])
+            q = quat_mul(np.broadcast_to(yaw_q, q.shape), q)
+        out[np.ix_(need, c)] = euler_from_quat(q, order, aref[need][:, c])
     out[:, list(layout.root_pos_cols)] = root / take.metres_per_unit
 
     row = " ".join(["%.6f"] * out.shape[1]) + "\n"

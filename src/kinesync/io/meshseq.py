@@ -303,7 +303,7 @@ class FrameJob:
     """Write ``src`` moved by ``offset`` (FILE units, added to every vertex position) to
     ``dst``: a pure, picklable unit of work (step 6, "Apply to the 3D video"). ``yaw``
     (radians) != 0 first turns the frame about axis ``up`` (0, 1, 2) through the file's
-    origin: p' = units.yaw_matrix(yaw, up) @ p + offset (see :func:`translate_frame`)."""
+    origin: p' = geometry.yaw_matrix(yaw, up) @ p + offset (see :func:`translate_frame`)."""
 
     src: Path
     dst: Path
@@ -320,7 +320,7 @@ def translate_frame(
     have the same format as ``src``.
 
     ``yaw`` (radians) != 0: turn the frame about axis ``up`` first, p' = R p + offset with
-    R = ``units.yaw_matrix(yaw, up)``, normals (OBJ ``vn``, PLY nx/ny/nz) turned by R; the
+    R = ``geometry.yaw_matrix(yaw, up)``, normals (OBJ ``vn``, PLY nx/ny/nz) turned by R; the
     turned numbers are rounded once (text: shortest float64 repr; binary PLY: own dtype),
     everything else is kept byte for byte. ``yaw == 0``: the exact translate above."""
     fmt = mesh_format(src)

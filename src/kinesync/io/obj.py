@@ -17,7 +17,7 @@ float64 sum. Everything is done with numpy over the whole file; Python loops run
 rare irregular lines (indented ``v`` lines, lines longer than the scan window).
 
 A **turn** (``yaw`` != 0, radians, about axis ``up``: p' = R p + offset with R =
-:func:`kinesync.units.yaw_matrix`) also turns ``vn`` normals (n' = R n). R leaves the ``up``
+:func:`kinesync.geometry.yaw_matrix`) also turns ``vn`` normals (n' = R n). R leaves the ``up``
 component unchanged exactly, so that number keeps its text (or, with an offset on that axis,
 gets the exact decimal sum as above); the two turned numbers of each ``v``/``vn`` line cannot
 be exact decimals and are written as the shortest repr of their float64 value (see
@@ -36,11 +36,11 @@ from pathlib import Path
 import numpy as np
 
 from kinesync.errors import InputError
+from kinesync.geometry import yaw_matrix
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
-from kinesync.units import yaw_matrix
 
 __all__ = ["read_obj_vertices", "translate_obj", "obj_has_vertices"]
 

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from kinesync.errors import InputError
+from kinesync.geometry import yaw_matrix
 from kinesync.io.files import FileRange as _FileRange
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
@@ -57,7 +58,6 @@ from kinesync.io.obj import (
     _turn_pair,
     _turned_text_groups,
 )
-from kinesync.units import yaw_matrix
 
 __all__ = [
     "PlyElement",

@@ -38,7 +38,7 @@ def fit_yaw_shift(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray]:
 
 def yaw_plane(up: int) -> tuple[int, int]:
     """The axis pair (a, b) in which a positive yaw about ``up`` is the standard 2-D
-    rotation (a right-handed turn about the up axis, as ``units.yaw_matrix``)."""
+    rotation (a right-handed turn about the up axis, as ``geometry.yaw_matrix``)."""
     return (up + 1) % 3, (up + 2) % 3
 
 

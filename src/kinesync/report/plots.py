@@ -16,9 +16,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..geometry import ground_axes
 from ..metrics import CONTACT_HEIGHT, accelerations, contact_steps  # noqa: E402
 from ..style import performer_colour
-from ..units import ground_axes
 
 if TYPE_CHECKING:
     from ..result import PerformerResult, Result

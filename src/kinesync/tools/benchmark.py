@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from ..geometry import ground_axes, yaw_matrix
 from ..joints import hand_nodes
-from ..units import ground_axes, yaw_matrix
 
 DIFFICULTIES = ("easy", "hard")
 #: Largest tempo change of the warp (fraction): tempo in [1 - MAX_TEMPO, 1 + MAX_TEMPO].
@@ -193,8 +193,8 @@ def simulate_separate(ref_a: Path, ref_b: Path, *, seed: int, difficulty: str = 
     ``units`` metres per file unit (CMU 18/19: 0.0254/0.45; salsa ≈ 1.3; hop metres: 1).
     ``a_frames`` trims the together capture (both performers, one clock), e.g.
     ``slice(1, None)`` drops the T-pose frame 0 of CMU 18_01/19_01. ``up`` the up axis."""
+    from ..geometry import up_index
     from ..io.bvh import read_bvh, write_bvh
-    from ..units import up_index
 
     if difficulty not in DIFFICULTIES:
         raise ValueError(f"difficulty must be one of {DIFFICULTIES}, got {difficulty!r}")

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..units import ground_axes
+from ..geometry import ground_axes
 
 #: Smoothing of joint tracks before differentiating (Gaussian sigma, seconds).
 SMOOTH_S = 0.04

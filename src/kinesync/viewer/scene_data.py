@@ -456,7 +456,7 @@ def mesh_payload(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str
         raise InputError(f"unreadable {fmt.upper()} mesh frame: {e}", file=path) from e
     v = v * metres_per_unit
     if yaw_deg:  # the source frame as placed in the unedited scene (a turned take)
-        from ..units import up_index, yaw_matrix
+        from ..geometry import up_index, yaw_matrix
 
         v = v @ yaw_matrix(np.radians(yaw_deg), up_index(up)).T
     v = to_view_axes(v + np.asarray(offset_m, dtype=np.float64), up)

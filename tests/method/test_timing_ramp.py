@@ -1,12 +1,11 @@
-"""Smooth rate ramps across keyframes (kinesync.method.ramp)."""
+"""Smooth rate ramps across keyframes (kinesync.method.timing)."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kinesync.method.ramp import max_rate_jump, ramped_frame_times
-from kinesync.timeline import source_frame_times
+from kinesync.method.timing import max_rate_jump, ramped_frame_times, source_frame_times
 
 
 def _case(steps, rates, tail):
