@@ -37,7 +37,7 @@ def relation_layouts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     layout = np.zeros((n, len(names), 3))
     residual = np.zeros(n)
     for k in range(2, n + 1):
-        edges = [(idx[r.between[0]], idx[r.between[1]], horizontal(r.offset, scene.up))
+        edges = [(idx[r.between[0]], idx[r.between[1]], horizontal(np.asarray(r.offset), scene.up))
                  for r in scene.relations if r.keyframe == k]
         layout[k - 1], residual[k - 1] = placement.relative_layout(edges, len(names), ANCHOR)
     return layout, residual
@@ -153,7 +153,8 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     loaded = list(takes)
     up = scene.up
     layout, layout_residual = relation_layouts(scene)
-    takes, orientation = loaded, {}
+    takes = loaded
+    orientation: dict[str, dict[str, float | bool]] = {}
     if scene.orient:
         say("orientation")
         takes, orientation = orient_takes(loaded, layout, up, scene.vary, scene.max_turn_rate)

@@ -79,7 +79,7 @@ def load_reference(result: Result) -> np.ndarray:
                          "frames; a together capture has one clock", file=rb.path,
                          where="evaluation.reference")
     ta = result.performers[0].take
-    if ra.node_names != ta.skeleton.node_names:  # type: ignore[union-attr]
+    if ta.skeleton is None or ra.node_names != ta.skeleton.node_names:
         raise InputError(f"the reference skeleton of {a_spec.name} differs from the "
                          "performer's", file=ra.path, where="evaluation.reference",
                          hint="the reference of A must be A's own take")

@@ -55,19 +55,12 @@ def _tait_bryan_twin(e: np.ndarray) -> np.ndarray:
 def nearest_euler(e: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """Of the Euler triples equal to ``e`` (two branches, each angle + k*360), the one
     nearest ``ref`` (degrees, (M, 3)), so angles stay continuous with the source."""
-    best = None
-    best_d = None
-    for cand in (e, _tait_bryan_twin(e)):
-        cand = cand + 360.0 * np.round((ref - cand) / 360.0)
-        d = np.abs(cand - ref).sum(axis=1)
-        if best is None:
-            best, best_d = cand, d
-        else:
-            pick = d < best_d
-            best = np.where(pick[:, None], cand, best)
-            best_d = np.minimum(d, best_d)
-    assert best is not None
-    return best
+    best = e + 360.0 * np.round((ref - e) / 360.0)
+    best_d = np.abs(best - ref).sum(axis=1)
+    twin = _tait_bryan_twin(e)
+    twin = twin + 360.0 * np.round((ref - twin) / 360.0)
+    pick = np.abs(twin - ref).sum(axis=1) < best_d
+    return np.where(pick[:, None], twin, best)
 
 
 def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:

@@ -58,7 +58,8 @@ def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
     # axis through the file's origin, exactly as its root was turned (take.place/turned)
     yaw = math.radians(t.placement.yaw_deg)
     job_list = [meshseq.FrameJob(src=paths[f], dst=dst / paths[f].name,
-                                 offset=tuple(float(x) for x in off), yaw=yaw, up=t.up)
+                                 offset=(float(off[0]), float(off[1]), float(off[2])),
+                                 yaw=yaw, up=t.up)
                 for f, off in zip(frames, offsets, strict=True)]
     total = len(job_list)
 

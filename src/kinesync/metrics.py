@@ -56,6 +56,7 @@ def _performer_skate(p: PerformerResult) -> dict[str, Any]:
     t = p.take
     up = t.up
     feet = t.feet
+    assert feet is not None, "foot skate needs feet"
     contact = contact_steps(feet, t.fps, p.floor, up)
     before = _foot_speeds(feet, p.unedited, up)
     after = _foot_speeds(feet, p.after, up)

@@ -42,7 +42,7 @@ def check_output(out: Path, result: Result, force: bool) -> None:
     for p in result.performers:
         t = p.take
         if t.skeleton is not None:
-            inputs.append(Path(t.skeleton.path).resolve())  # type: ignore[attr-defined]
+            inputs.append(Path(t.skeleton.path).resolve())
         inputs.extend(Path(m).resolve() for m in t.mesh_paths)
     for src in inputs:
         if src == out or out in src.parents:

@@ -11,6 +11,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +20,9 @@ from .geometry import yaw_matrix
 from .joints import find_feet
 from .method.contacts import lowest_point
 from .scene import PerformerSpec, Placement
+
+if TYPE_CHECKING:
+    from .io.bvh import BvhTake
 
 
 @dataclass(frozen=True)
@@ -36,7 +40,7 @@ class Take:
     up: int
     feet: np.ndarray | None = None
     foot_names: tuple[str, ...] = ()
-    skeleton: object | None = None        # io.bvh.BvhTake when the performer has a BVH
+    skeleton: BvhTake | None = None       # when the performer has a BVH
     mesh_paths: tuple[Path, ...] = ()     # per-frame mesh files when it has a mesh
     metres_per_unit: float = 1.0
     floor: float | None = None
@@ -51,6 +55,11 @@ class Take:
         return "bvh" if self.skeleton is not None else "mesh"
 
 
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    """A 3-vector as the plain float triple the frozen dataclasses hold."""
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 def turned(take: Take, yaw_rad: float, shift: np.ndarray) -> Take:
     """The whole take turned rigidly by ``yaw_rad`` about the up axis through the origin,
     then shifted (metres; vertical component ignored): roots, feet and the placement that
@@ -62,7 +71,7 @@ def turned(take: Take, yaw_rad: float, shift: np.ndarray) -> Take:
     sh[take.up] = 0.0
     t0 = np.asarray(take.placement.translate, dtype=float)
     placement = Placement(yaw_deg=take.placement.yaw_deg + math.degrees(yaw_rad),
-                          translate=tuple(float(x) for x in r @ t0 + sh))
+                          translate=_vec3(r @ t0 + sh))
     return dataclasses.replace(
         take, root=take.root @ r.T + sh,
         feet=None if take.feet is None else take.feet @ r.T + sh, placement=placement)
@@ -97,7 +106,7 @@ def place(points: np.ndarray, placement: Placement, up: int) -> np.ndarray:
     return points @ r.T + np.asarray(placement.translate)
 
 
-def _check_finite(a: np.ndarray, what: str, file: Path | str) -> None:
+def _check_finite(a: np.ndarray, what: str, file: Path | str | None) -> None:
     bad = ~np.isfinite(a)
     if bad.any():
         frame = int(np.argwhere(bad)[0][0])

@@ -73,7 +73,7 @@ def atomic_write(
                     fh.flush()
                     copy_range(part, fh.fileno())
                 else:
-                    fh.write(part)
+                    fh.write(memoryview(part))  # type: ignore[arg-type]
         os.replace(tmp, dst)
     except OSError as exc:
         tmp.unlink(missing_ok=True)

@@ -59,4 +59,4 @@ def planted_steps(feet: np.ndarray | None, fps: float, floor: float, up: int) ->
     """(N-1,) bool: some foot is in contact over step i -> i+1 (None without feet)."""
     if feet is None:
         return None
-    return contact_steps(feet, fps, floor, up).any(axis=1)
+    return np.asarray(contact_steps(feet, fps, floor, up).any(axis=1))
