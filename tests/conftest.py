@@ -1,7 +1,9 @@
-"""Shared fixtures: the real data folder (../shared/data beside the repository)."""
+"""Shared fixtures: the real data folder (../shared/data beside the repository) and the
+built-in demo, generated and composed once per test session."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -15,3 +17,36 @@ def data_dir() -> Path:
     if not DATA.is_dir():
         pytest.skip(f"real data folder {DATA} not present")
     return DATA
+
+
+@pytest.fixture(scope="session")
+def demo_session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``kinesync demo --out DIR`` run once: DIR/input (scene.toml, BVHs, B_mesh/) and
+    DIR/result. Shared by every test: read it, never write into it (use ``demo``)."""
+    from kinesync.cli import main
+
+    out = tmp_path_factory.mktemp("demo-session")
+    assert main(["demo", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def demo(demo_session: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A private copy of the demo folder (input/ and result/) that a test module may change."""
+    dst = tmp_path_factory.mktemp("demo") / "demo"
+    shutil.copytree(demo_session, dst)
+    return dst
+
+
+@pytest.fixture(scope="session")
+def demo_scene(demo_session: Path) -> Path:
+    """The demo's scene file (read only)."""
+    return demo_session / "input" / "scene.toml"
+
+
+@pytest.fixture(scope="session")
+def demo_composed(demo_scene: Path):
+    """The demo scene composed in memory (a kinesync Result; read only)."""
+    import kinesync
+
+    return kinesync.compose(kinesync.load_scene(demo_scene))

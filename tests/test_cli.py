@@ -23,13 +23,6 @@ def test_help_on_every_command(capsys):
         assert "usage" in capsys.readouterr().out
 
 
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo")
-    assert main(["demo", "--out", str(out)]) == 0
-    return out
-
-
 def test_demo_result(demo):
     res = demo / "result"
     for f in ("report.json", "timeline.csv", "A.bvh", "B.bvh", "A_root.csv", "B_root.csv"):

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import kinesync
 from kinesync.metrics import (
     ACCEL_MIN,
     acceleration_change,
@@ -15,7 +14,6 @@ from kinesync.metrics import (
     keyframe_residual,
     speed_change,
 )
-from kinesync.tools.demo import make_demo
 
 
 class _Take:
@@ -132,9 +130,8 @@ def test_sign_flips_hand_made():
 
 
 @pytest.fixture(scope="module")
-def demo_result(tmp_path_factory):
-    scene = make_demo(tmp_path_factory.mktemp("demo"))
-    return kinesync.compose(kinesync.load_scene(scene))
+def demo_result(demo_composed):
+    return demo_composed
 
 
 def test_keyframe_residual_zero_for_demo(demo_result):

@@ -5,16 +5,13 @@ from __future__ import annotations
 import os
 import re
 
-import kinesync
 from kinesync.metrics import all_metrics
 from kinesync.report import write_report
-from kinesync.tools.demo import make_demo
 
 
-def test_report_for_demo(tmp_path, monkeypatch):
+def test_report_for_demo(tmp_path, monkeypatch, demo_composed):
     monkeypatch.delenv("DISPLAY", raising=False)  # runs with no display
-    scene = make_demo(tmp_path / "in")
-    result = kinesync.compose(kinesync.load_scene(scene))
+    result = demo_composed
     result.metrics.update(all_metrics(result))
     out = tmp_path / "out"
     path = write_report(result, out)
@@ -34,8 +31,6 @@ def test_report_for_demo(tmp_path, monkeypatch):
     assert "DISPLAY" not in os.environ
 
 
-def test_write_result_calls_report(tmp_path):
-    scene = make_demo(tmp_path / "in")
-    result = kinesync.compose(kinesync.load_scene(scene))
-    out = kinesync.write_result(result, tmp_path / "res")
+def test_write_result_calls_report(demo_session):
+    out = demo_session / "result"  # written by kinesync.write_result through `kinesync demo`
     assert (out / "report.html").is_file() and (out / "scene.png").is_file()

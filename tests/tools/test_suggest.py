@@ -126,13 +126,6 @@ def test_match_empty():
     assert match([], [Event(5, 0.1, "reach", "r", 1.0)], 60.0, 60.0, 12) == []
 
 
-@pytest.fixture(scope="module")
-def demo_scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from kinesync.tools.demo import make_demo
-
-    return make_demo(tmp_path_factory.mktemp("demo"))
-
-
 def test_suggest_and_snippet_on_the_demo(demo_scene: Path):
     scene = load_scene(demo_scene)
     sug = suggest(scene, n_max=12)

@@ -13,12 +13,9 @@ CUBE_RGB = (0.1, 0.8, 0.2)
 
 
 @pytest.fixture(scope="session")
-def demo_root(tmp_path_factory) -> Path:
-    from kinesync.cli import main
-
-    out = tmp_path_factory.mktemp("viewer") / "demo"
-    assert main(["demo", "--out", str(out)]) == 0
-    return out / "result"
+def demo_root(demo_session) -> Path:
+    """The session's demo result folder (read only; ``demo_result`` is a private copy)."""
+    return demo_session / "result"
 
 
 @pytest.fixture
