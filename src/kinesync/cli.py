@@ -193,7 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "OUT/input and its composition into OUT/result.")
     d.add_argument("--out", "-o", type=Path, default=Path("demo"), help="demo folder")
     d.add_argument("--seed", type=int, default=7, help="seed of the demo's random shift")
-    d.add_argument("--preset", choices=["default", "paper"], default=None)
+    d.add_argument("--preset", choices=["default", "paper"], default=None,
+                   help="compose the demo with this preset (default: 'default')")
     d.set_defaults(func=cmd_demo)
 
     y = sub.add_parser("synth", help="make a synthetic 3D video (mesh per frame) from a BVH",
@@ -204,7 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("bvh", type=Path, help="input BVH")
     y.add_argument("--out", "-o", type=Path, required=True, help="folder for frame_NNNNN.*")
     y.add_argument("--units", default="m", help="length unit of the BVH (default m)")
-    y.add_argument("--format", choices=["ply", "obj"], default="ply")
+    y.add_argument("--format", choices=["ply", "obj"], default="ply",
+                   help="mesh file format of the frames (default ply)")
     y.add_argument("--voxel", type=float, default=0.025, help="voxel size, metres")
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
     y.set_defaults(func=cmd_synth)

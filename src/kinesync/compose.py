@@ -149,6 +149,18 @@ def place_all(takes: Sequence[Take], layout: np.ndarray, up: int
     return shifts, placed
 
 
+def before_translations(loaded: Sequence[Take], layout: np.ndarray, up: int,
+                        l: np.ndarray) -> np.ndarray:
+    """The one "before" of every output (BVHs, viewer, report, relative error): each take
+    at its original timing and as the scene places it (no fitted turn), aligned as the
+    paper does (eq. 4 on those takes: keyframe 2's relations hold). A common translation
+    of the whole scene changes no relation, so it is chosen to move the first performer by
+    ``l``, eq. 4's translation as printed and applied after the edit: the reference
+    performer does not jump between before and after. Returns the translations (P, 3)."""
+    t, _ = place_all(loaded, layout, up)
+    return t - t[0] + horizontal(l, up)
+
+
 def retime(take: Take, tm: timing.Timing, i: int, ramp_s: float) -> np.ndarray:
     """Output time of every source frame of performer i under the composed timing, with
     the rate ramp at keyframes when ``ramp_s`` > 0 (beyond the paper)."""
@@ -186,8 +198,7 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
 
     say("placement")
     shifts, placed = place_all(takes, layout, up)
-    # the unedited composition: the takes as loaded (not oriented), shifted by eq. 4
-    before_shifts, _ = place_all(loaded, layout, up)
+    before_shifts = before_translations(loaded, layout, up, shifts[0])
 
     say("path optimisation")
     results = []

@@ -136,11 +136,16 @@ class _Reader:
         return float(v)
 
     def vec3(self, v: Any, full: str) -> tuple[float, float, float]:
-        if (not isinstance(v, list) or len(v) not in (2, 3)
+        if (not isinstance(v, list)
                 or not all(isinstance(x, int | float) and not isinstance(x, bool)
                            and math.isfinite(x) for x in v)):
             raise self.fail(full, f"must be a list of 3 finite numbers, got {v!r}")
-        return (float(v[0]), float(v[1]), float(v[2]) if len(v) == 3 else 0.0)
+        if len(v) != 3:
+            # two numbers would silently fill the wrong axes (the second one into the
+            # vertical of a Y-up scene): every vector is written in full, world axes
+            raise self.fail(full, f"must be exactly 3 numbers [x, y, z], got {len(v)}: {v!r}",
+                            "write all three world components; the vertical one is ignored")
+        return (float(v[0]), float(v[1]), float(v[2]))
 
 
 def _similar(a: str, b: str) -> bool:
