@@ -11,6 +11,7 @@ The Python API (the CLI uses exactly this)::
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -37,5 +38,24 @@ def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str |
     return result
 
 
+def evaluate_result(scene_path: str | Path, out: str | Path, *, preset: str | None = None,
+                    report: bool = True,
+                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Recompute the metrics and the report of the result folder ``out``, which must have
+    been made from ``scene_path``: the scene's settings, its input files (SHA-256) and the
+    preset (by default the one report.json records) must be those report.json records,
+    else InputError (exit 2) and the folder is left untouched. Returns the new report."""
+    from .output import read_report, write_report_files
+    from .provenance import check_same
+
+    recorded = read_report(out).get("provenance")
+    if preset is None and isinstance(recorded, dict):
+        preset = recorded.get("preset")
+    scene = load_scene(scene_path, preset=preset)
+    prov = check_same(recorded, scene, Path(out) / "report.json")
+    result = compose(scene, progress=progress)
+    return write_report_files(result, out, report=report, provenance=prov)
+
+
 __all__ = ["InputError", "KinesyncError", "OutputError", "PerformerResult", "Result", "Scene",
-           "compose", "edit", "load_scene", "write_result", "__version__"]
+           "compose", "edit", "evaluate_result", "load_scene", "write_result", "__version__"]

@@ -110,14 +110,12 @@ def cmd_edit(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Recompute the metrics and the report of an existing result folder."""
-    from .compose import compose
-    from .output import write_report_files
-    from .scene import load_scene
+    from . import evaluate_result
 
-    scene = load_scene(args.scene, preset=args.preset)
     with console.status("evaluating") as status:
-        result = compose(scene, progress=lambda msg: status.update(msg))
-    rep = write_report_files(result, args.out, report=not args.no_report)
+        rep = evaluate_result(args.scene, args.out, preset=args.preset,
+                              report=not args.no_report,
+                              progress=lambda msg: status.update(msg))
     print_summary(rep)
     out_console.print(f"updated report.json{'' if args.no_report else ' and report.html'} "
                       f"in {args.out}/")
@@ -240,10 +238,17 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("evaluate", help="recompute metrics and report of an existing result",
                        description="Recompute report.json's metrics and report.html/PNGs for "
                                    "an existing result folder (the edited files are left as "
-                                   "they are).")
+                                   "they are). SCENE must be the scene the result was made "
+                                   "from: when its settings, its input files (SHA-256) or "
+                                   "the preset differ from what report.json records, nothing "
+                                   "is written and the exit status is 2. Comments, the scene "
+                                   "file's location and its [evaluation] table may differ.")
     v.add_argument("scene", type=Path, help="the scene file the result was made from")
     v.add_argument("--out", "-o", type=Path, required=True, help="existing result folder")
-    v.add_argument("--preset", choices=["default", "paper"], default=None)
+    v.add_argument("--preset", choices=["default", "paper"], default=None,
+                   help="the preset the result was made with (default: the one report.json "
+                        "records); a different one is refused, since the files in --out "
+                        "were made with the recorded one")
     v.add_argument("--no-report", action="store_true", help="only report.json")
     v.set_defaults(func=cmd_evaluate)
 
@@ -296,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
         "make-benchmark",
         help="simulate a separate capture from a together-captured pair (benchmark scene)",
         description="From a together-captured pair A, B (same clock) write OUT/A.bvh, "
-                    "OUT/B.bvh (B with a seeded time warp of up to ±20 %% tempo, a turn of "
+                    "OUT/B.bvh (B with a seeded time warp of up to ±20 % tempo, a turn of "
                     "up to ±20° and a shift of up to 1 m; with --difficulty hard also a slow "
                     "drift), the references A_together.bvh and B_together.bvh, scene.toml "
                     "with keyframes at interaction moments and the true relations, and "

@@ -117,8 +117,12 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
             write_mesh_performer(out / p.name, result, i, after, before, jobs=jobs,
                                  materialize=materialize, progress=progress)
     tick("done", steps, steps)
-    _atomic_text(out / "report.json", json.dumps(report_dict(result), indent=2,
-                                                 allow_nan=False, default=_json_default))
+    from .provenance import fingerprint
+
+    rep = report_dict(result)
+    rep["provenance"] = fingerprint(result.scene)   # what `kinesync evaluate` checks
+    _atomic_text(out / "report.json", json.dumps(rep, indent=2, allow_nan=False,
+                                                 default=_json_default))
     if report:
         from .report import write_report
 
@@ -129,13 +133,31 @@ def _atomic_text(path: Path, text: str) -> None:
     atomic_write(path, text.encode("utf-8"))
 
 
-def write_report_files(result: Result, out: str | Path, report: bool = True) -> dict[str, Any]:
-    """Rewrite only ``report.json`` (and the HTML report) of an existing result folder."""
-    out = Path(out)
-    if not (out / "report.json").is_file():
+def read_report(out: str | Path) -> dict[str, Any]:
+    """``report.json`` of a result folder (OutputError when it is not one)."""
+    path = Path(out) / "report.json"
+    if not path.is_file():
         raise OutputError(f"{out} is not a kinesync result folder (no report.json); "
                           "run `kinesync edit` first")
+    try:
+        rep = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise OutputError(f"{path} cannot be read as JSON ({e}); run `kinesync edit` "
+                          "again") from None
+    if not isinstance(rep, dict):
+        raise OutputError(f"{path} is not a kinesync report; run `kinesync edit` again")
+    return rep
+
+
+def write_report_files(result: Result, out: str | Path, report: bool = True,
+                       provenance: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Rewrite only ``report.json`` (and the HTML report) of an existing result folder;
+    ``provenance`` (what the result was made from) is kept in report.json."""
+    out = Path(out)
+    read_report(out)
     rep = report_dict(result)
+    if provenance is not None:
+        rep["provenance"] = provenance
     _atomic_text(out / "report.json", json.dumps(rep, indent=2, allow_nan=False,
                                                  default=_json_default))
     if report:

@@ -1,0 +1,111 @@
+"""What a result was made from: recorded in ``report.json`` → ``provenance`` at edit time
+and checked by ``kinesync evaluate`` before it touches a result folder.
+
+A result is the scene's *settings* (everything that changes the composition: performers,
+keyframes, relations, timing, path and placement keys, the preset's defaults) applied to
+its *inputs* (the BVH and mesh files). :func:`fingerprint` hashes both (SHA-256): the
+settings as the validated :class:`~kinesync.scene.Scene` without its file paths (so
+comments, formatting and the scene file's location do not count) and without the
+``[evaluation]`` reference (which only the metrics read), and every input file's bytes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+from .scene import Scene
+
+_CHUNK = 1 << 20
+
+
+def file_sha256(path: Path, h: Any | None = None) -> str:
+    """SHA-256 of a file's bytes (streamed); with ``h`` the bytes go into that hash."""
+    own = h is None
+    h = hashlib.sha256() if h is None else h
+    with open(path, "rb") as fh:
+        while chunk := fh.read(_CHUNK):
+            h.update(chunk)
+    return h.hexdigest() if own else ""
+
+
+def settings_sha256(scene: Scene) -> str:
+    """Hash of every setting that shapes the composition (file paths and the evaluation
+    reference left out; the inputs are hashed by content instead)."""
+    d = dataclasses.asdict(scene)
+    for k in ("path", "reference"):
+        d.pop(k, None)
+    for p in d.get("performers", []):
+        p.pop("bvh", None)
+        p.pop("mesh", None)
+    text = json.dumps(d, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def inputs(scene: Scene) -> dict[str, dict[str, Any]]:
+    """Per performer: its BVH (name, SHA-256) and mesh sequence (frame count, one SHA-256
+    over every frame's name and bytes in frame order)."""
+    from .io import meshseq
+
+    out: dict[str, dict[str, Any]] = {}
+    for spec in scene.performers:
+        entry: dict[str, Any] = {}
+        if spec.bvh is not None:
+            entry["bvh"] = {"file": spec.bvh.name, "sha256": file_sha256(spec.bvh)}
+        if spec.mesh is not None:
+            paths = meshseq.resolve_sequence(spec.mesh, scene.base_dir)
+            h = hashlib.sha256()
+            for p in paths:
+                h.update(p.name.encode("utf-8") + b"\0")
+                file_sha256(p, h)
+            entry["mesh"] = {"pattern": spec.mesh, "files": len(paths),
+                             "sha256": h.hexdigest()}
+        out[spec.name] = entry
+    return out
+
+
+def fingerprint(scene: Scene) -> dict[str, Any]:
+    """``report.json`` → ``provenance``: preset, settings hash and input hashes."""
+    return {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
+            "inputs": inputs(scene)}
+
+
+def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> dict[str, Any]:
+    """Refuse (InputError, exit 2) unless ``scene`` is what the result in ``report`` was
+    made from: the same preset, settings and input files. Returns the fingerprint."""
+    redo = "run `kinesync edit` to compose it again"
+    if not recorded:
+        raise InputError("the result records no provenance (made by an older kinesync), so "
+                         "its files cannot be matched to a scene", file=report, hint=redo)
+    if recorded.get("preset") != scene.preset:
+        raise InputError(
+            f"the result was made with preset {recorded.get('preset')!r}, not "
+            f"{scene.preset!r}; evaluate measures the result as it was made",
+            file=report, where="provenance.preset",
+            hint=f"leave --preset out, or {redo} with --preset {scene.preset}")
+    now = fingerprint(scene)
+    old_inputs = recorded.get("inputs") or {}
+    if set(old_inputs) != set(now["inputs"]):
+        raise InputError(
+            f"the result's performers are {', '.join(sorted(old_inputs))}, the scene's "
+            f"{', '.join(sorted(now['inputs']))}", file=scene.path,
+            hint=f"give the scene this result was made from, or {redo}")
+    for name, entry in now["inputs"].items():
+        for kind, v in entry.items():
+            old = old_inputs[name].get(kind)
+            if old is None or old.get("sha256") != v["sha256"]:
+                what = v.get("file") or v.get("pattern")
+                raise InputError(
+                    f"the {kind} input of performer {name!r} ({what}) changed since the "
+                    "result was made", file=scene.path, where=f"performer {name!r}",
+                    hint=redo)
+    if recorded.get("settings_sha256") != now["settings_sha256"]:
+        raise InputError(
+            "the scene's settings differ from those the result was made from (keyframes, "
+            "relations, timing, path or placement keys)", file=scene.path,
+            hint=f"give the scene this result was made from, or {redo}")
+    return now

@@ -1,0 +1,103 @@
+"""`kinesync evaluate` measures the result it is given (issue 9, point 2): it recomputes
+the metrics and the report only when the scene's settings, its inputs (SHA-256) and the
+preset are those that report.json records; otherwise exit 2 and the folder is untouched."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from kinesync.cli import main
+
+
+def _snapshot(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    root = tmp_path_factory.mktemp("evaldemo")
+    assert main(["demo", "--out", str(root)]) == 0
+    return root
+
+
+@pytest.fixture
+def result(demo, tmp_path):
+    """A private copy of the demo's inputs and of its result."""
+    inp = tmp_path / "input"
+    shutil.copytree(demo / "input", inp)
+    res = tmp_path / "result"
+    assert main(["edit", str(inp / "scene.toml"), "--out", str(res), "--no-report"]) == 0
+    return inp, res
+
+
+def test_report_records_provenance(result):
+    inp, res = result
+    prov = json.loads((res / "report.json").read_text())["provenance"]
+    assert prov["preset"] == "default"
+    assert len(prov["settings_sha256"]) == 64
+    a = prov["inputs"]["A"]["bvh"]
+    assert a["sha256"] == hashlib.sha256((inp / "A.bvh").read_bytes()).hexdigest()
+    assert prov["inputs"]["B"]["mesh"]["files"] > 0
+
+
+def test_evaluate_the_same_scene_rewrites_the_report(result, capsys):
+    inp, res = result
+    before = json.loads((res / "report.json").read_text())
+    # comments and the location of the scene file do not matter
+    moved = inp / "copy.toml"
+    moved.write_text("# a comment\n" + (inp / "scene.toml").read_text())
+    assert main(["evaluate", str(moved), "--out", str(res), "--no-report"]) == 0
+    after = json.loads((res / "report.json").read_text())
+    assert after["provenance"] == before["provenance"]
+    assert after["metrics"] == before["metrics"]       # the composition is deterministic
+
+
+def test_evaluate_refuses_another_scene(result, capsys):
+    inp, res = result
+    text = (inp / "scene.toml").read_text()
+    other = inp / "other.toml"
+    other.write_text(text.replace("output_fps = 60", "output_fps = 50"))
+    assert other.read_text() != text
+    snap = _snapshot(res)
+    assert main(["evaluate", str(other), "--out", str(res)]) == 2
+    err = capsys.readouterr().err
+    assert "settings" in err and "kinesync edit" in err
+    assert _snapshot(res) == snap
+
+
+def test_evaluate_refuses_another_preset(result, capsys):
+    inp, res = result
+    snap = _snapshot(res)
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res),
+                 "--preset", "paper"]) == 2
+    err = capsys.readouterr().err
+    assert "preset" in err and "'default'" in err
+    assert _snapshot(res) == snap
+
+
+def test_evaluate_refuses_changed_inputs(result, capsys):
+    inp, res = result
+    bvh = inp / "A.bvh"
+    bvh.write_text(bvh.read_text().replace("MOTION", "MOTION", 1) + "\n")
+    snap = _snapshot(res)
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res)]) == 2
+    err = capsys.readouterr().err
+    assert "A.bvh" in err and "changed" in err
+    assert _snapshot(res) == snap
+
+
+def test_evaluate_refuses_a_result_without_provenance(result, capsys):
+    inp, res = result
+    rep = json.loads((res / "report.json").read_text())
+    del rep["provenance"]
+    (res / "report.json").write_text(json.dumps(rep))
+    snap = _snapshot(res)
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res)]) == 2
+    assert "kinesync edit" in capsys.readouterr().err
+    assert _snapshot(res) == snap
