@@ -110,14 +110,12 @@ def cmd_edit(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Recompute the metrics and the report of an existing result folder."""
-    from .compose import compose
-    from .output import write_report_files
-    from .scene import load_scene
+    from . import evaluate_result
 
-    scene = load_scene(args.scene, preset=args.preset)
     with console.status("evaluating") as status:
-        result = compose(scene, progress=lambda msg: status.update(msg))
-    rep = write_report_files(result, args.out, report=not args.no_report)
+        rep = evaluate_result(args.scene, args.out, preset=args.preset,
+                              report=not args.no_report,
+                              progress=lambda msg: status.update(msg))
     print_summary(rep)
     out_console.print(f"updated report.json{'' if args.no_report else ' and report.html'} "
                       f"in {args.out}/")
@@ -240,10 +238,17 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("evaluate", help="recompute metrics and report of an existing result",
                        description="Recompute report.json's metrics and report.html/PNGs for "
                                    "an existing result folder (the edited files are left as "
-                                   "they are).")
+                                   "they are). SCENE must be the scene the result was made "
+                                   "from: when its settings, its input files (SHA-256) or "
+                                   "the preset differ from what report.json records, nothing "
+                                   "is written and the exit status is 2. Comments, the scene "
+                                   "file's location and its [evaluation] table may differ.")
     v.add_argument("scene", type=Path, help="the scene file the result was made from")
     v.add_argument("--out", "-o", type=Path, required=True, help="existing result folder")
-    v.add_argument("--preset", choices=["default", "paper"], default=None)
+    v.add_argument("--preset", choices=["default", "paper"], default=None,
+                   help="the preset the result was made with (default: the one report.json "
+                        "records); a different one is refused, since the files in --out "
+                        "were made with the recorded one")
     v.add_argument("--no-report", action="store_true", help="only report.json")
     v.set_defaults(func=cmd_evaluate)
 
@@ -252,7 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "OUT/input and its composition into OUT/result.")
     d.add_argument("--out", "-o", type=Path, default=Path("demo"), help="demo folder")
     d.add_argument("--seed", type=int, default=7, help="seed of the demo's random shift")
-    d.add_argument("--preset", choices=["default", "paper"], default=None)
+    d.add_argument("--preset", choices=["default", "paper"], default=None,
+                   help="compose the demo with this preset (default: 'default')")
     d.set_defaults(func=cmd_demo)
 
     y = sub.add_parser("synth", help="make a synthetic 3D video (mesh per frame) from a BVH",
@@ -263,7 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("bvh", type=Path, help="input BVH")
     y.add_argument("--out", "-o", type=Path, required=True, help="folder for frame_NNNNN.*")
     y.add_argument("--units", default="m", help="length unit of the BVH (default m)")
-    y.add_argument("--format", choices=["ply", "obj"], default="ply")
+    y.add_argument("--format", choices=["ply", "obj"], default="ply",
+                   help="mesh file format of the frames (default ply)")
     y.add_argument("--voxel", type=float, default=0.025, help="voxel size, metres")
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
     y.set_defaults(func=cmd_synth)
@@ -294,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
         "make-benchmark",
         help="simulate a separate capture from a together-captured pair (benchmark scene)",
         description="From a together-captured pair A, B (same clock) write OUT/A.bvh, "
-                    "OUT/B.bvh (B with a seeded time warp of up to ±20 %% tempo, a turn of "
+                    "OUT/B.bvh (B with a seeded time warp of up to ±20 % tempo, a turn of "
                     "up to ±20° and a shift of up to 1 m; with --difficulty hard also a slow "
                     "drift), the references A_together.bvh and B_together.bvh, scene.toml "
                     "with keyframes at interaction moments and the true relations, and "
