@@ -18,6 +18,7 @@ from rich.table import Table
 
 from ._version import __version__
 from .errors import InputError, KinesyncError
+from .options import DIFFICULTIES, MESH_FORMATS, PRESETS, UP_AXES_NAMES
 
 console = Console(stderr=True, highlight=False)
 out_console = Console(highlight=False)
@@ -222,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "report and edited mesh frames into --out.")
     e.add_argument("scene", type=Path, help="scene file (TOML)")
     e.add_argument("--out", "-o", type=Path, required=True, help="result folder to write")
-    e.add_argument("--preset", choices=["default", "paper"], default=None,
+    e.add_argument("--preset", choices=PRESETS, default=None,
                    help="'paper' reproduces the paper exactly (integer fps rates as its "
                         "Table 2; no orientation fit, contact hold or rate ramp); 'default' "
                         "adds them (see the README); default: the scene's [scene] preset, "
@@ -245,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "file's location and its [evaluation] table may differ.")
     v.add_argument("scene", type=Path, help="the scene file the result was made from")
     v.add_argument("--out", "-o", type=Path, required=True, help="existing result folder")
-    v.add_argument("--preset", choices=["default", "paper"], default=None,
+    v.add_argument("--preset", choices=PRESETS, default=None,
                    help="the preset the result was made with (default: the one report.json "
                         "records); a different one is refused, since the files in --out "
                         "were made with the recorded one")
@@ -257,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "OUT/input and its composition into OUT/result.")
     d.add_argument("--out", "-o", type=Path, default=Path("demo"), help="demo folder")
     d.add_argument("--seed", type=int, default=7, help="seed of the demo's random shift")
-    d.add_argument("--preset", choices=["default", "paper"], default=None,
+    d.add_argument("--preset", choices=PRESETS, default=None,
                    help="compose the demo with this preset (default: 'default')")
     d.set_defaults(func=cmd_demo)
 
@@ -269,7 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("bvh", type=Path, help="input BVH")
     y.add_argument("--out", "-o", type=Path, required=True, help="folder for frame_NNNNN.*")
     y.add_argument("--units", default="m", help="length unit of the BVH (default m)")
-    y.add_argument("--format", choices=["ply", "obj"], default="ply",
+    y.add_argument("--format", choices=MESH_FORMATS, default="ply",
                    help="mesh file format of the frames (default ply)")
     y.add_argument("--voxel", type=float, default=0.025, help="voxel size, metres")
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
@@ -310,11 +311,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("b", type=Path, help="performer B of the together capture")
     b.add_argument("--seed", type=int, required=True, help="seed of every random choice")
     b.add_argument("--out", "-o", type=Path, required=True, help="folder to write")
-    b.add_argument("--difficulty", choices=["easy", "hard"], default="easy",
+    b.add_argument("--difficulty", choices=DIFFICULTIES, default="easy",
                    help="'hard' adds a slow drift of B's path (default: easy)")
     b.add_argument("--units", type=float, default=0.0254 / 0.45,
                    help="metres per file unit (default: CMU units, 0.0254/0.45; salsa ≈ 1.3)")
-    b.add_argument("--up", choices=["y", "z"], default="y", help="up axis (default y)")
+    b.add_argument("--up", choices=UP_AXES_NAMES, default="y", help="up axis (default y)")
     b.add_argument("--trim-first", type=int, default=0,
                    help="drop this many frames at the start of both takes (CMU 18_01/19_01: "
                         "1, the converter's T-pose frame)")

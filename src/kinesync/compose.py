@@ -44,7 +44,7 @@ def relation_layouts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 
 
 def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = False,
-                 max_turn_rate_deg: float = 10.0,
+                 max_turn_rate_deg: float = orientation.MAX_TURN_RATE_DEG_S,
                  ) -> tuple[list[Take], dict[str, dict[str, Any]]]:
     """Beyond the paper: turn and shift every performer after the first so its keyframe
     roots 2..n best land on the first performer's roots plus the relations (least squares,

@@ -10,15 +10,15 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 from .errors import InputError
 from .geometry import up_index
+from .method.orientation import MAX_TURN_RATE_DEG_S
 from .method.path import PathParams
-from .method.timing import POLICIES
+from .options import POLICIES, PRESETS, ROOT_MODES, Policy, Preset, RootMode, check_choice
 from .units import metres_per_unit
 
-PRESETS = ("default", "paper")
 #: Contact-hold weight of the default preset (bench/real_pairs.py chose it).
 DEFAULT_HOLD = 3.0
 #: Rate ramp half-width (s) of the default preset: the rate changes smoothly over this
@@ -58,7 +58,7 @@ class PerformerSpec:
     fps: float | None = None
     place: Placement = field(default_factory=Placement)
     feet: tuple[str, ...] | None = None
-    root: str = "skeleton"
+    root: RootMode = "skeleton"
     floor: float | None = None
 
 
@@ -73,7 +73,7 @@ class Relation:
 
 @dataclass(frozen=True)
 class TimingParams:
-    policy: str = "paper"
+    policy: Policy = "paper"
     airborne_height: float = 0.10
     round_rates: bool = False
     ramp_s: float = 0.0
@@ -89,12 +89,12 @@ class Scene:
     relations: tuple[Relation, ...]
     timing: TimingParams = field(default_factory=TimingParams)
     path_params: PathParams = field(default_factory=PathParams)
-    preset: str = "default"
+    preset: Preset = "default"
     floor: float | None = None
     reference: dict[str, Path] | None = None
     orient: bool = False
     vary: bool = False
-    max_turn_rate: float = 10.0     # deg/s, bound on the varying turn's added angular speed
+    max_turn_rate: float = MAX_TURN_RATE_DEG_S  # deg/s, the varying turn's added angular speed
 
     @property
     def base_dir(self) -> Path:
@@ -122,9 +122,19 @@ class _Reader:
                     f"known keys: {', '.join(sorted(_KEYS[kind]))}")
                 raise self.fail(f"{key}.{k}" if key else k, "unknown key", hint)
 
+    @overload
+    def number(self, table: dict, key: str, full: str, default: float, positive: bool = ...,
+               lo: float | None = ..., hi: float | None = ...) -> float: ...
+
+    @overload
+    def number(self, table: dict, key: str, full: str, default: None = ...,
+               positive: bool = ..., lo: float | None = ..., hi: float | None = ...,
+               ) -> float | None: ...
+
     def number(self, table: dict, key: str, full: str, default: float | None = None,
                positive: bool = False, lo: float | None = None, hi: float | None = None,
                ) -> float | None:
+        """The number at ``table[key]`` (named ``full`` in errors), checked, else ``default``."""
         if key not in table:
             return default
         v = table[key]
@@ -188,23 +198,24 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
         raise r.fail("scene.up", str(e)) from None
     output_fps = r.number(sc, "output_fps", "scene.output_fps", 60.0, positive=True)
     floor = r.number(sc, "floor", "scene.floor")
-    preset_name = preset or sc.get("preset", "default")
-    if preset_name not in PRESETS:
-        raise r.fail("scene.preset", f"unknown preset {preset_name!r}",
+    preset_name = check_choice(preset or sc.get("preset", "default"), PRESETS)
+    if preset_name is None:
+        raise r.fail("scene.preset", f"unknown preset {(preset or sc.get('preset'))!r}",
                      f"use one of {', '.join(PRESETS)}")
 
     tm = data.get("timing", {})
     r.check_keys(tm, "timing", "timing")
-    policy = tm.get("policy", "paper")
-    if policy not in POLICIES:
-        raise r.fail("timing.policy", f"unknown policy {policy!r}",
+    policy = check_choice(tm.get("policy", TimingParams.policy), POLICIES)
+    if policy is None:
+        raise r.fail("timing.policy", f"unknown policy {tm.get('policy')!r}",
                      f"use one of {', '.join(POLICIES)}")
     round_rates = tm.get("round_rates", preset_name == "paper")
     if not isinstance(round_rates, bool):
         raise r.fail("timing.round_rates", "must be true or false")
     timing = TimingParams(
         policy=policy,
-        airborne_height=r.number(tm, "airborne_height", "timing.airborne_height", 0.10,
+        airborne_height=r.number(tm, "airborne_height", "timing.airborne_height",
+                                 TimingParams.airborne_height,
                                  positive=True),
         round_rates=round_rates,
         ramp_s=r.number(tm, "ramp_s", "timing.ramp_s",
@@ -225,15 +236,16 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
     if vary and not orient:
         raise r.fail("placement.vary", "a varying turn refines the rigid one",
                      "set orient = true as well")
-    max_turn_rate = r.number(pl, "max_turn_rate", "placement.max_turn_rate", 10.0, lo=0.0,
+    max_turn_rate = r.number(pl, "max_turn_rate", "placement.max_turn_rate",
+                             MAX_TURN_RATE_DEG_S, lo=0.0,
                              hi=360.0)
 
     pt = data.get("path", {})
     r.check_keys(pt, "path", "path")
     params = PathParams(
-        gamma=r.number(pt, "gamma", "path.gamma", 0.5, lo=1e-9, hi=1.0),
-        alpha=r.number(pt, "alpha", "path.alpha", 5.0, lo=0.0),
-        v_k=r.number(pt, "v_k", "path.v_k", 0.6, lo=0.0),
+        gamma=r.number(pt, "gamma", "path.gamma", PathParams.gamma, lo=1e-9, hi=1.0),
+        alpha=r.number(pt, "alpha", "path.alpha", PathParams.alpha, lo=0.0),
+        v_k=r.number(pt, "v_k", "path.v_k", PathParams.v_k, lo=0.0),
         # beyond the paper, on in the default preset: hold the displacement while a foot
         # is planted (see method/path.hold_weights)
         hold=r.number(pt, "hold", "path.hold", DEFAULT_HOLD if preset_name == "default"
@@ -344,10 +356,10 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
                              or not all(isinstance(x, str) for x in feet)):
         raise r.fail(f"{key}.feet", "must be a list of joint names, e.g. [\"LeftToe\", "
                      "\"RightToe\"]")
-    root = p.get("root", "skeleton" if bvh else "centroid")
-    if root not in ("skeleton", "centroid", "bbox_center"):
-        raise r.fail(f"{key}.root", f"unknown root {root!r}",
-                     "use \"skeleton\", \"centroid\" or \"bbox_center\"")
+    root = check_choice(p.get("root", "skeleton" if bvh else "centroid"), ROOT_MODES)
+    if root is None:
+        raise r.fail(f"{key}.root", f"unknown root {p.get('root')!r}",
+                     "use " + ", ".join(f'"{m}"' for m in ROOT_MODES))
     if root == "skeleton" and bvh is None:
         raise r.fail(f"{key}.root", "root = \"skeleton\" needs a bvh")
     return PerformerSpec(

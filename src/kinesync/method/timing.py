@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-
-POLICIES = ("paper", "geometric")
+from ..options import POLICIES, Policy
 
 
 @dataclass(frozen=True)
@@ -67,7 +66,7 @@ def geometric_duration(t: np.ndarray) -> float:
 def common_durations(
     t: np.ndarray,
     airborne: np.ndarray,
-    policy: str = "paper",
+    policy: Policy = "paper",
     names: tuple[str, ...] | None = None,
     rtol: float = 1e-9,
 ) -> np.ndarray:
@@ -152,7 +151,7 @@ def compose_timing(
     keyframes: np.ndarray,
     fps: np.ndarray,
     airborne: np.ndarray,
-    policy: str = "paper",
+    policy: Policy = "paper",
     round_rates: bool = False,
     names: tuple[str, ...] | None = None,
     max_speed_change: float | None = None,

@@ -27,8 +27,8 @@ import numpy as np
 
 from ..geometry import ground_axes, yaw_matrix
 from ..joints import hand_nodes
+from ..options import DIFFICULTIES
 
-DIFFICULTIES = ("easy", "hard")
 #: Largest tempo change of the warp (fraction): tempo in [1 - MAX_TEMPO, 1 + MAX_TEMPO].
 MAX_TEMPO = 0.20
 #: Smallest spacing of two keyframes (and of keyframe 2 from frame 0), seconds.

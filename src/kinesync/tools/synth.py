@@ -12,10 +12,11 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from skimage.measure import marching_cubes
+
+from ..options import MeshFormat
 
 __all__ = ["PALETTE", "synthesize_frames", "write_sequence"]
 
@@ -161,7 +162,7 @@ def write_sequence(
     frames: Iterable[Frame],
     out_dir: Path,
     *,
-    fmt: Literal["obj", "ply"],
+    fmt: MeshFormat,
     name: str = "frame",
     binary: bool = True,
 ) -> list[Path]:
