@@ -7,6 +7,7 @@ The Python API (the CLI uses exactly this)::
     result = kinesync.compose(scene)                   # the method, spec §2.2-2.5
     result.timing.rates, result.performers[0].edited_root, result.metrics
     kinesync.write_result(result, "result/")           # report.json, BVH, CSV, ...
+    kinesync.export_usd("result/", "scene.usdc")       # the composed scene as one USD stage
 """
 
 from __future__ import annotations
@@ -28,14 +29,30 @@ def write_result(result: Result, out: str | Path, **kw: Any) -> Path:
     return _write(result, out, **kw)
 
 
+def export_usd(result_dir: str | Path, out: str | Path, **kw: Any) -> Path:
+    """Write a result folder as one USD stage (see :func:`kinesync.io.usd.export_usd`)."""
+    from .io.usd import export_usd as _export
+
+    return _export(result_dir, out, **kw)
+
+
 def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str | None = None,
-         force: bool = False, **kw: Any) -> Result:
-    """Load a scene, compose it and (when ``out`` is given) write the result folder."""
+         force: bool = False, usd: str | Path | None = None, **kw: Any) -> Result:
+    """Load a scene, compose it and (when ``out`` is given) write the result folder; with
+    ``usd`` also its USD stage."""
+    if usd is not None:
+        from .io.usd import check_target
+
+        if out is None:
+            raise ValueError("usd needs out: the stage is written from the result folder")
+        check_target(usd, force)
     result = compose(load_scene(scene_path, preset=preset))
     if out is not None:
         write_result(result, out, force=force, **kw)
+    if usd is not None:
+        export_usd(out, usd, force=force)  # type: ignore[arg-type]
     return result
 
 
 __all__ = ["InputError", "KinesyncError", "OutputError", "PerformerResult", "Result", "Scene",
-           "compose", "edit", "load_scene", "write_result", "__version__"]
+           "compose", "edit", "export_usd", "load_scene", "write_result", "__version__"]

@@ -87,6 +87,11 @@ def cmd_edit(args: argparse.Namespace) -> int:
     from .summary import report_dict
 
     t0 = time.perf_counter()
+    usd = getattr(args, "usd", None)
+    if usd is not None:
+        from .io.usd import check_target
+
+        check_target(usd, args.force)
     scene = load_scene(args.scene, preset=args.preset)
     with console.status("composing") as status:
         result = compose(scene, progress=lambda msg: status.update(msg))
@@ -100,11 +105,34 @@ def cmd_edit(args: argparse.Namespace) -> int:
         write_result(result, args.out, force=args.force, progress=tick,
                      report=not args.no_report, jobs=args.jobs,
                      materialize=args.materialize)
+    if usd is not None:
+        _export_usd(args.out, usd, args.force, getattr(args, "chunk_frames", None))
     rep = report_dict(result)
     print_summary(rep)
     out_console.print(f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
                       f"preset = {scene.preset}   wrote {args.out}/ in "
                       f"{time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _export_usd(result: Path, usd: Path, force: bool, chunk: int | None) -> None:
+    from .io.usd import CHUNK_FRAMES, export_usd
+
+    with _progress() as bar:
+        task = bar.add_task("USD", total=1)
+
+        def tick(what: str, i: int, n: int) -> None:
+            bar.update(task, description=what, completed=i, total=n)
+
+        export_usd(result, usd, force=force, progress=tick,
+                   chunk_frames=CHUNK_FRAMES if chunk is None else chunk)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write an existing result folder as one USD stage."""
+    t0 = time.perf_counter()
+    _export_usd(args.result, args.usd, args.force, args.chunk_frames)
+    console.print(f"wrote {args.usd} in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
@@ -146,7 +174,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scene = make_demo(out / "input", seed=args.seed)
     console.print(f"demo inputs written to {scene.parent}/ (scene: {scene})")
     ns = argparse.Namespace(scene=scene, out=out / "result", preset=args.preset, force=True,
-                            no_report=False, jobs=None, materialize=False)
+                            no_report=False, jobs=None, materialize=False, usd=None)
     return cmd_edit(ns)
 
 
@@ -176,7 +204,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes for mesh rewriting (default: all cores)")
     e.add_argument("--materialize", action="store_true",
                    help="also write a constant-rate mesh sequence at the output fps")
+    e.add_argument("--usd", type=Path, default=None, metavar="OUT.usdc",
+                   help="also write the composed scene as one USD stage (.usdc binary, "
+                        ".usda text, .usd either); --force replaces it")
     e.set_defaults(func=cmd_edit)
+
+    x = sub.add_parser("export", help="write a result folder as one USD stage",
+                       description="Write the composed scene of RESULT (the --out folder of "
+                                   "`kinesync edit`) as one USD stage: skeletons as UsdSkel, "
+                                   "3D video as time-sampled meshes, keyframes as time "
+                                   "markers, relations as guide lines. Opens in Blender, "
+                                   "usdview, Houdini (see the README).")
+    x.add_argument("result", type=Path, help="result folder written by `kinesync edit`")
+    x.add_argument("--usd", type=Path, required=True, metavar="OUT.usdc",
+                   help="stage to write: .usdc (binary), .usda (text) or .usd")
+    x.add_argument("--force", action="store_true", help="replace an existing stage")
+    x.add_argument("--chunk-frames", type=int, default=None, metavar="N",
+                   help="output frames per value-clip layer of a long mesh sequence "
+                        "(default 120; 0 writes everything into one layer)")
+    x.set_defaults(func=cmd_export)
 
     v = sub.add_parser("evaluate", help="recompute metrics and report of an existing result",
                        description="Recompute report.json's metrics and report.html/PNGs for "

@@ -1,0 +1,775 @@
+"""USD export of a result folder: one stage for the whole composed scene (issue 13).
+
+Built with Pixar's ``usd-core`` (module ``pxr``); the design is in docs/decisions/usd.md.
+The stage is read from the result folder only (report.json, timeline.csv, the edited BVHs,
+``<name>/timeline.json`` and the rewritten frames), so ``kinesync export`` needs no scene
+file and shows exactly what ``kinesync edit`` wrote. Lengths are metres
+(``metersPerUnit = 1``), the up axis is the scene's, time code t is output frame t
+(``timeCodesPerSecond`` = the output fps).
+
+Layout::
+
+    /World                      Xform, defaultPrim
+      /<performer>              Xform, named after the performer
+        /Skel                   SkelRoot (a performer with a BVH)
+          /Skeleton             Skeleton: the BVH's joints, rest pose = zero channels
+          /Anim                 SkelAnimation: joint rotations, root translation per time
+        /Mesh                   Mesh (a 3D video): points per time, topology once or per time
+        /Looks/Material         UsdPreviewSurface (+ UsdUVTexture where frames are textured)
+      /Guides                   purpose = guide: one line per relation (off in renders)
+
+customLayerData["kinesync"] holds the keyframes as named time markers.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import tempfile
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._version import __version__
+from ..errors import InputError, OutputError
+from .files import read_bytes
+from .meshseq import read_vertices
+
+USD_SUFFIXES = (".usd", ".usda", ".usdc")
+CHUNK_FRAMES = 120  # output frames per value-clip layer (docs/decisions/usd.md)
+ROOT = "/World"
+Progress = Callable[[str, int, int], None]
+
+
+# ------------------------------------------------------------------------------------------
+# one frame's mesh, whole arrays (until the io stack's read_mesh lands on main)
+
+
+@dataclass(frozen=True)
+class FrameMesh:
+    """One frame: ``points`` (V, 3) file units; polygons as ``counts`` (F,) and ``indices``
+    (sum counts,); ``colours`` (V, 3) in [0, 1] or None; ``uv`` (K, 2) with ``uv_indices``
+    (per corner, faceVarying) or None (per vertex); ``texture`` the diffuse map or None."""
+
+    points: np.ndarray
+    counts: np.ndarray
+    indices: np.ndarray
+    colours: np.ndarray | None = None
+    uv: np.ndarray | None = None
+    uv_indices: np.ndarray | None = None
+    texture: Path | None = None
+
+
+def _obj_index(tok: np.ndarray, n: int) -> np.ndarray:
+    """1-based (negative = relative to the end) OBJ indices -> 0-based."""
+    return np.where(tok > 0, tok - 1, n + tok)
+
+
+def _mtl_diffuse(mtl: Path, material: str | None) -> Path | None:
+    """The ``map_Kd`` file of ``material`` (the first material with one if None)."""
+    try:
+        text = mtl.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return None
+    current = None
+    for line in text.splitlines():
+        parts = line.strip().split()
+        if not parts:
+            continue
+        if parts[0] == "newmtl":
+            current = " ".join(parts[1:])
+        elif parts[0].lower() == "map_kd" and len(parts) > 1 and (
+                material is None or current == material):
+            return mtl.parent / parts[-1]  # options (-s 1 1 1 ...) come before the name
+    return None
+
+
+def _read_obj(path: Path) -> FrameMesh:
+    data = read_bytes(path)
+    lines = data.splitlines()
+    vlines = [ln[2:] for ln in lines if ln.startswith((b"v ", b"v\t"))]
+    tlines = [ln[3:] for ln in lines if ln.startswith((b"vt ", b"vt\t"))]
+    flines = [ln[2:] for ln in lines if ln.startswith((b"f ", b"f\t"))]
+    points = read_vertices(path)
+    n = len(points)
+    colours = None
+    if vlines:
+        first = len(vlines[0].split())
+        if first >= 6:
+            vals = np.fromstring(b" ".join(vlines), sep=" ")  # noqa: NPY201 - text mode
+            if vals.size == first * len(vlines):
+                colours = vals.reshape(len(vlines), first)[:, 3:6]
+                if colours.max(initial=0.0) > 1.0:
+                    colours = colours / 255.0
+    counts = np.fromiter((len(ln.split()) for ln in flines), dtype=np.int32, count=len(flines))
+    joined = b" ".join(flines)
+    uv = uv_idx = None
+    ntok = int(counts.sum())
+    slashes = joined.count(b"/")
+    if slashes == 0:
+        cols = np.fromstring(joined, sep=" ", dtype=np.int64).reshape(-1, 1)  # noqa: NPY201
+    else:
+        per = slashes // max(ntok, 1)
+        if per * ntok != slashes or per > 2:
+            raise InputError("faces mix v, v/vt and v/vt/vn forms", file=path,
+                             hint="re-export the frame with one face form")
+        flat = joined.replace(b"//", b"/0/").replace(b"/", b" ")
+        cols = np.fromstring(flat, sep=" ", dtype=np.int64).reshape(-1, per + 1)  # noqa: NPY201
+    if cols.shape[0] != ntok:
+        raise InputError("cannot read the face lines", file=path)
+    indices = _obj_index(cols[:, 0], n).astype(np.int32)
+    if cols.shape[1] > 1 and tlines and np.all(cols[:, 1] != 0):
+        uvals = np.fromstring(b" ".join(tlines), sep=" ")  # noqa: NPY201
+        k = len(tlines)
+        if uvals.size % k == 0 and uvals.size // k >= 2:
+            uv = uvals.reshape(k, -1)[:, :2]
+            uv_idx = _obj_index(cols[:, 1], k).astype(np.int32)
+    if indices.size and (indices.min() < 0 or indices.max() >= n):
+        raise InputError("a face refers to a vertex that does not exist", file=path)
+    texture = None
+    mtllib = next((ln.split(None, 1)[1].strip() for ln in lines
+                   if ln.startswith(b"mtllib") and len(ln.split()) > 1), None)
+    if mtllib is not None and uv is not None:
+        use = next((ln.split(None, 1)[1].strip().decode("utf-8", "replace") for ln in lines
+                    if ln.startswith(b"usemtl") and len(ln.split()) > 1), None)
+        texture = _mtl_diffuse(path.parent / mtllib.decode("utf-8", "replace"), use)
+    return FrameMesh(points, counts, indices, colours, uv, uv_idx, texture)
+
+
+_TRIANGLES = {"face": {"vertex_indices": 3, "vertex_index": 3, "texcoord": 6}}
+
+
+def _read_ply(path: Path) -> FrameMesh:
+    import plyfile
+
+    try:
+        try:  # triangles: plyfile maps the face lists as one array (fast)
+            ply = plyfile.PlyData.read(str(path), known_list_len=_TRIANGLES)
+        except plyfile.PlyElementParseError:
+            ply = plyfile.PlyData.read(str(path))  # other polygons: row by row
+    except FileNotFoundError as exc:
+        raise InputError("frame file not found", file=path) from exc
+    except (OSError, plyfile.PlyParseError, ValueError) as exc:
+        raise InputError(f"cannot read the PLY frame ({exc})", file=path) from exc
+    v = ply["vertex"].data
+    names = v.dtype.names or ()
+    points = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
+    colours = None
+    for r, g, b in (("red", "green", "blue"), ("r", "g", "b"),
+                    ("diffuse_red", "diffuse_green", "diffuse_blue")):
+        if r in names and g in names and b in names:
+            c = np.column_stack([v[r], v[g], v[b]]).astype(np.float64)
+            colours = c / 255.0 if v[r].dtype.kind in "ui" else c
+            break
+    uv = uv_idx = None
+    for a, b in (("u", "v"), ("s", "t"), ("texture_u", "texture_v")):
+        if a in names and b in names:
+            uv = np.column_stack([v[a], v[b]]).astype(np.float64)
+            break
+    counts = np.zeros(0, np.int32)
+    indices = np.zeros(0, np.int32)
+    if "face" in ply:
+        f = ply["face"].data
+        fnames = f.dtype.names or ()
+        key = next((k for k in ("vertex_indices", "vertex_index") if k in fnames), None)
+        if key is not None and len(f):
+            lists = f[key]
+            if lists.dtype != object:  # (F, 3) from the fast path
+                counts = np.full(len(lists), lists.shape[1], dtype=np.int32)
+                indices = lists.astype(np.int32).ravel()
+            else:
+                counts = np.fromiter(map(len, lists), dtype=np.int32, count=len(lists))
+                indices = np.concatenate(lists).astype(np.int32)
+            if "texcoord" in fnames and uv is None:  # per corner (u, v) pairs
+                tcl = f["texcoord"]
+                tc = (tcl.astype(np.float64).ravel() if tcl.dtype != object
+                      else np.concatenate(tcl).astype(np.float64))
+                if tc.size == 2 * indices.size:
+                    uv = tc.reshape(-1, 2)
+                    uv_idx = np.arange(len(uv), dtype=np.int32)
+    if indices.size and (indices.min() < 0 or indices.max() >= len(points)):
+        raise InputError("a face refers to a vertex that does not exist", file=path)
+    texture = None
+    for c in ply.comments:
+        if c.lower().startswith("texturefile") and uv is not None:
+            texture = path.parent / c.split(None, 1)[1].strip()
+            break
+    return FrameMesh(points, counts, indices, colours, uv, uv_idx, texture)
+
+
+def read_frame(path: Path) -> FrameMesh:
+    """One OBJ or PLY frame as whole arrays (InputError naming the file when unreadable)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("frame file not found", file=path,
+                         hint="the result folder is incomplete; run `kinesync edit` again")
+    return _read_obj(path) if path.suffix.lower() == ".obj" else _read_ply(path)
+
+
+# ------------------------------------------------------------------------------------------
+# reading the result folder
+
+
+@dataclass(frozen=True)
+class _Performer:
+    name: str
+    prim: str                      # a valid, unique prim name
+    metres_per_unit: float
+    source_frames: np.ndarray      # (M,) per output frame, NaN where the take has ended
+    bvh: Path | None
+    mesh_dir: Path | None
+
+
+def _not_result(folder: Path, why: str) -> InputError:
+    return InputError(f"not a kinesync result folder ({why})", file=folder,
+                      hint="pass the --out folder of `kinesync edit`")
+
+
+def _prim_names(names: list[str]) -> list[str]:
+    from pxr import Tf
+
+    out: list[str] = []
+    for n in names:
+        base = Tf.MakeValidIdentifier(n) if n else "performer"
+        name, k = base, 1
+        while name in out or name in ("Guides",):
+            k += 1
+            name = f"{base}_{k}"
+        out.append(name)
+    return out
+
+
+def _read_result(folder: Path) -> tuple[dict[str, Any], list[_Performer], int]:
+    if not folder.is_dir():
+        raise _not_result(folder, "no such folder")
+    rep_path = folder / "report.json"
+    try:
+        rep = json.loads(rep_path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise _not_result(folder, "no report.json") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read report.json ({exc})", file=rep_path) from None
+    if not isinstance(rep, dict) or "kinesync" not in rep:
+        raise _not_result(folder, "report.json was not written by kinesync")
+    for key in ("output_fps", "up", "performers"):
+        if key not in rep:
+            raise InputError(f"report.json has no '{key}'", file=rep_path,
+                             hint="rewrite the result with this kinesync version")
+    tl_path = folder / "timeline.csv"
+    try:
+        with open(tl_path, newline="") as fh:
+            rows = list(csv.reader(fh))
+    except FileNotFoundError:
+        raise _not_result(folder, "no timeline.csv") from None
+    header, body = rows[0] if rows else [], rows[1:]
+    table = np.array([[float(x) if x else math.nan for x in r] for r in body], dtype=float)
+    table = table.reshape(len(body), len(header))
+    perf: list[_Performer] = []
+    specs = rep["performers"]
+    prims = _prim_names([str(p.get("name", "")) for p in specs])
+    for p, prim in zip(specs, prims, strict=True):
+        name = str(p["name"])
+        col = f"{name}_source_frame"
+        if col not in header:
+            raise InputError(f"no column '{col}'", file=tl_path,
+                             hint="the result folder is incomplete; run `kinesync edit` again")
+        files = p.get("files", {})
+        bvh = folder / files["bvh"] if files.get("bvh") else None
+        mesh = folder / files["mesh_dir"] if files.get("mesh_dir") else None
+        for f in (bvh, mesh and mesh / "timeline.json"):
+            if f is not None and not f.exists():
+                raise InputError("file of the result not found", file=f,
+                                 hint="the result folder is incomplete; run `kinesync edit` "
+                                      "again")
+        perf.append(_Performer(name, prim, float(p["metres_per_unit"]),
+                               table[:, header.index(col)], bvh, mesh))
+    return rep, perf, len(body)
+
+
+# ------------------------------------------------------------------------------------------
+# the stage
+
+
+def _f3(a: np.ndarray):  # noqa: ANN202 - pxr types
+    from pxr import Vt
+
+    return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(a, dtype=np.float32))
+
+
+def _extent(p: np.ndarray):  # noqa: ANN202
+    return _f3(np.stack([p.min(axis=0), p.max(axis=0)]) if len(p) else np.zeros((2, 3)))
+
+
+def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:  # noqa: ANN001
+    """SkelRoot + Skeleton (joints, rest pose) + SkelAnimation of the edited BVH; BVH frame
+    j is shown at output frame ``frames[j]``."""
+    from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
+    from scipy.spatial.transform import Rotation
+
+    from .bvh import read_bvh
+
+    assert perf.bvh is not None
+    take = read_bvh(perf.bvh, metres_per_unit=perf.metres_per_unit)
+    layout = take._layout
+    assert layout is not None
+    mpu = perf.metres_per_unit
+    nodes = [nd for nd in take.bvh.nodes if not nd.is_end_site()]
+    if take.n_frames != len(frames):
+        raise InputError(f"the edited BVH has {take.n_frames} frames, timeline.csv shows "
+                         f"{perf.name} in {len(frames)}", file=perf.bvh,
+                         hint="the result folder is inconsistent; run `kinesync edit` again")
+    tokens: list[str] = []
+    from pxr import Tf
+
+    index = {id(nd): i for i, nd in enumerate(nodes)}
+    used: set[str] = set()
+    for nd in nodes:
+        base = Tf.MakeValidIdentifier(nd.name)
+        name, k = base, 1
+        parent = "" if nd.parent is None else tokens[index[id(nd.parent)]] + "/"
+        while parent + name in used:
+            k += 1
+            name = f"{base}_{k}"
+        tokens.append(parent + name)
+        used.add(parent + name)
+    offsets = np.array([nd.offset for nd in nodes], dtype=np.float64) * mpu
+    parents = [-1 if nd.parent is None else index[id(nd.parent)] for nd in nodes]
+    world_rest = offsets.copy()
+    for j, pj in enumerate(parents):
+        if pj >= 0:
+            world_rest[j] += world_rest[pj]
+
+    def mat(t: np.ndarray) -> Any:
+        m = Gf.Matrix4d(1.0)
+        m.SetTranslateOnly(Gf.Vec3d(*map(float, t)))
+        return m
+
+    root = UsdSkel.Root.Define(stage, path)
+    skel = UsdSkel.Skeleton.Define(stage, f"{path}/Skeleton")
+    anim = UsdSkel.Animation.Define(stage, f"{path}/Anim")
+    jt = Vt.TokenArray(tokens)
+    skel.CreateJointsAttr(jt)
+    skel.CreateJointNamesAttr(Vt.TokenArray([nd.name for nd in nodes]))
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray([mat(o) for o in offsets]))
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray([mat(o) for o in world_rest]))
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+        [anim.GetPath()])
+    UsdSkel.BindingAPI.Apply(root.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
+    anim.CreateJointsAttr(jt)
+    anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(np.ones((len(nodes), 3), np.float16)))
+    # local rotations of every joint and frame, quaternions (x, y, z, w) -> USD (i, j, k, r)
+    raw = layout.raw
+    quats = np.empty((take.n_frames, len(nodes), 4))
+    for j, (order, cols) in enumerate(zip(layout.orders, layout.rot_cols, strict=True)):
+        quats[:, j] = Rotation.from_euler(order.upper(), raw[:, list(cols)],
+                                          degrees=True).as_quat()
+    trans = np.broadcast_to(offsets, (take.n_frames, len(nodes), 3)).copy()
+    # the root is where its position channels put it (pybvh's and our writer's reading: a
+    # root OFFSET is not added), which is what <name>_root.csv holds
+    trans[:, 0] = raw[:, list(layout.root_pos_cols)] * mpu
+    t_attr = anim.CreateTranslationsAttr().GetPath()
+    r_attr = anim.CreateRotationsAttr().GetPath()
+    layer = stage.GetRootLayer()
+    q32 = quats.astype(np.float32)
+    with Sdf.ChangeBlock():
+        for j, tc in enumerate(frames.tolist()):
+            layer.SetTimeSample(t_attr, tc, _f3(trans[j]))
+            layer.SetTimeSample(r_attr, tc, Vt.QuatfArray.FromNumpy(q32[j]))
+    # the world extent covers the whole motion (points of the joints' rest offsets + path)
+    lo = take.positions.min(axis=(0, 1))
+    hi = take.positions.max(axis=(0, 1))
+    UsdGeom.Boundable(root.GetPrim()).CreateExtentAttr(_f3(np.stack([lo, hi])))
+
+
+def _material(stage, path: str, textured: bool, coloured: bool):  # noqa: ANN001, ANN202
+    from pxr import Sdf, UsdShade
+
+    mat = UsdShade.Material.Define(stage, path)
+    surf = UsdShade.Shader.Define(stage, f"{path}/PreviewSurface")
+    surf.CreateIdAttr("UsdPreviewSurface")
+    surf.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.8)
+    mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
+    tex = None
+    if textured:
+        st = UsdShade.Shader.Define(stage, f"{path}/stReader")
+        st.CreateIdAttr("UsdPrimvarReader_float2")
+        st.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+        st.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+        tex = UsdShade.Shader.Define(stage, f"{path}/Texture")
+        tex.CreateIdAttr("UsdUVTexture")
+        tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
+            st.ConnectableAPI(), "result")
+        tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
+        tex.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set("repeat")
+        tex.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set("repeat")
+        tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+        surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+            tex.ConnectableAPI(), "rgb")
+    elif coloured:
+        rd = UsdShade.Shader.Define(stage, f"{path}/ColourReader")
+        rd.CreateIdAttr("UsdPrimvarReader_float3")
+        rd.CreateInput("varname", Sdf.ValueTypeNames.String).Set("displayColor")
+        rd.CreateOutput("result", Sdf.ValueTypeNames.Float3)
+        surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+            rd.ConnectableAPI(), "result")
+    return mat, tex
+
+
+def _runs(shown: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and last output frame of each run of equal shown frames (shown >= 0)."""
+    j = np.flatnonzero(shown >= 0)
+    if j.size == 0:
+        return j, j
+    brk = np.flatnonzero((np.diff(j) != 1) | (np.diff(shown[j]) != 0))
+    return j[np.r_[0, brk + 1]], j[np.r_[brk, j.size - 1]]
+
+
+def _asset(target: Path, file: Path) -> str:
+    """Asset path of ``file`` as the stage at ``target`` refers to it (relative if it can)."""
+    try:
+        rel = os.path.relpath(file.resolve(), target.resolve().parent)
+    except ValueError:
+        return file.resolve().as_posix()
+    return "./" + Path(rel).as_posix()
+
+
+def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_dir: Path,
+          clips_name: str, chunk: int, progress: Progress,
+          clips: dict[str, Any]) -> list[Path]:  # noqa: ANN001
+    """The 3D video as one Mesh; returns the clip layers written (empty without clips) and
+    puts their metadata into ``clips``."""
+    from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
+
+    assert perf.mesh_dir is not None
+    tl_path = perf.mesh_dir / "timeline.json"
+    try:
+        doc = json.loads(tl_path.read_text(encoding="utf-8"))
+        files = {int(f["source_frame"]): perf.mesh_dir / f["file"] for f in doc["frames"]}
+        shown = np.full(n_out, -1, dtype=np.int64)
+        for o in doc["output"]:
+            shown[int(o["output_frame"])] = int(o["source_frame"])
+        mpu = float(doc["metres_per_unit"])
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+        raise InputError(f"cannot read it ({exc})", file=tl_path,
+                         hint="the result folder is incomplete; run `kinesync edit` again"
+                         ) from None
+    missing = sorted(set(shown[shown >= 0].tolist()) - set(files))
+    if missing:
+        raise InputError(f"output shows source frame {missing[0]} but it lists no file for it",
+                         file=tl_path)
+    firsts, lasts = _runs(shown)
+    needed = sorted(set(shown[firsts].tolist()))
+    for f in needed:  # fail before writing anything
+        if not files[f].is_file():
+            raise InputError("frame file not found", file=files[f],
+                             hint="the result folder is incomplete; run `kinesync edit` again")
+    cache: dict[int, FrameMesh] = {}
+
+    def frame(f: int) -> FrameMesh:
+        if f not in cache:
+            cache.clear()  # frames are visited in output order: keep one
+            cache[f] = read_frame(files[f])
+        return cache[f]
+
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    pv = UsdGeom.PrimvarsAPI(mesh)
+    # a first pass over the distinct frames: what they carry, whether topology repeats
+    first = frame(needed[0])
+    same_topology = True
+    coloured = first.colours is not None
+    has_uv = first.uv is not None
+    textures: set[Path] = set()
+    fv_uv = first.uv_indices is not None
+    for k, f in enumerate(needed):
+        progress(f"checking meshes of {perf.name}", k, len(needed))
+        m = frame(f)
+        if m is not first:
+            same_topology &= (np.array_equal(m.counts, first.counts)
+                              and np.array_equal(m.indices, first.indices))
+            coloured &= m.colours is not None
+            has_uv &= m.uv is not None and ((m.uv_indices is not None) == fv_uv)
+        if m.texture is not None:
+            textures.add(m.texture)
+    points_attr = mesh.CreatePointsAttr()
+    extent_attr = mesh.CreateExtentAttr()
+    counts_attr = mesh.CreateFaceVertexCountsAttr()
+    idx_attr = mesh.CreateFaceVertexIndicesAttr()
+    col = pv.CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
+                           UsdGeom.Tokens.vertex) if coloured else None
+    st = pv.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                          UsdGeom.Tokens.faceVarying if fv_uv else UsdGeom.Tokens.vertex
+                          ) if has_uv else None
+    if same_topology:
+        counts_attr.Set(Vt.IntArray.FromNumpy(first.counts))
+        idx_attr.Set(Vt.IntArray.FromNumpy(first.indices))
+    textured = has_uv and bool(textures)
+    if coloured or textured:
+        mat, tex = _material(stage, path.rsplit("/", 1)[0] + "/Looks/Material", textured,
+                             coloured)
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    else:
+        tex = None
+    tex_attr = tex.GetInput("file").GetAttr() if tex is not None else None
+    if tex is not None:
+        tex_attr = tex.CreateInput("file", Sdf.ValueTypeNames.Asset).GetAttr()
+    # time samples: each run of one shown frame gets its first and last output frame (so
+    # linear interpolation never blends two frames inside a run); topology where it changes
+    times = np.stack([firsts, lasts], axis=1)
+    use_clips = chunk > 0 and n_out > chunk
+    starts = list(range(0, n_out, chunk)) if use_clips else [0]
+    layers: list[Path] = []
+    root_layer = stage.GetRootLayer()
+    attr_paths = {"points": points_attr.GetPath(), "extent": extent_attr.GetPath(),
+                  "counts": counts_attr.GetPath(), "indices": idx_attr.GetPath()}
+    if col is not None:
+        attr_paths["colours"] = col.GetAttr().GetPath()
+    if st is not None:
+        attr_paths["st"] = st.GetAttr().GetPath()
+        if fv_uv:
+            attr_paths["st_idx"] = st.CreateIndicesAttr().GetPath()
+            if same_topology:
+                st.SetIndices(Vt.IntArray.FromNumpy(first.uv_indices))
+    if tex_attr is not None:
+        attr_paths["texture"] = tex_attr.GetPath()
+    constant = {"texture"} | ({"counts", "indices", "st_idx"} if same_topology else set())
+    clip_paths = {k: v for k, v in attr_paths.items() if k not in constant}
+    for ci, c0 in enumerate(starts):
+        c1 = c0 + chunk if use_clips else n_out
+        if use_clips:
+            layer = Sdf.Layer.CreateAnonymous(".usdc")
+            for prim_path in {p.GetPrimPath() for p in clip_paths.values()}:
+                Sdf.CreatePrimInLayer(layer, prim_path).specifier = Sdf.SpecifierOver
+            for ap in clip_paths.values():
+                src = root_layer.GetAttributeAtPath(ap)
+                tn = (src.typeName if src is not None else
+                      Sdf.ValueTypeNames.IntArray)
+                Sdf.AttributeSpec(layer.GetPrimAtPath(ap.GetPrimPath()), ap.name, tn)
+        else:
+            layer = root_layer
+        prev_topology: int | None = None
+        with Sdf.ChangeBlock():
+            for row, (a, b) in enumerate(times.tolist()):
+                lo, hi = max(a, c0), min(b, c1 - 1)
+                if lo > hi:
+                    continue
+                f = int(shown[a])
+                progress(f"meshes of {perf.name}", row, len(times))
+                m = frame(f)
+                pts = _f3(m.points * mpu)
+                ext = _extent(m.points * mpu)
+                for tc in sorted({lo, hi}):
+                    layer.SetTimeSample(attr_paths["points"], tc, pts)
+                    layer.SetTimeSample(attr_paths["extent"], tc, ext)
+                    if col is not None:
+                        layer.SetTimeSample(attr_paths["colours"], tc,
+                                            _f3(m.colours))  # type: ignore[arg-type]
+                    if st is not None:
+                        layer.SetTimeSample(attr_paths["st"], tc, Vt.Vec2fArray.FromNumpy(
+                            np.ascontiguousarray(m.uv, dtype=np.float32)))
+                if not same_topology and prev_topology != f:
+                    layer.SetTimeSample(attr_paths["counts"], lo, Vt.IntArray.FromNumpy(m.counts))
+                    layer.SetTimeSample(attr_paths["indices"], lo,
+                                        Vt.IntArray.FromNumpy(m.indices))
+                    if "st_idx" in attr_paths:
+                        layer.SetTimeSample(attr_paths["st_idx"], lo,
+                                            Vt.IntArray.FromNumpy(m.uv_indices))
+                    prev_topology = f
+                if "texture" in attr_paths and m.texture is not None:
+                    root_layer.SetTimeSample(attr_paths["texture"], lo,
+                                             Sdf.AssetPath(_asset(target, m.texture)))
+        if use_clips:
+            clip_file = clips_dir / f"{perf.prim}_{ci:04d}.usdc"
+            layer.Export(str(clip_file))
+            layers.append(clip_file)
+    if use_clips:
+        # the clip layers hold only time samples; the manifest declares what they hold
+        opened = [Sdf.Layer.FindOrOpen(str(p)) for p in layers]
+        manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers(opened, mesh.GetPath())
+        man_file = clips_dir / f"{perf.prim}_manifest.usda"
+        manifest.Export(str(man_file))
+        rel = f"./{clips_name}/"
+        clips[str(mesh.GetPath())] = {"default": {
+            "assetPaths": Sdf.AssetPathArray([rel + p.name for p in layers]),
+            "primPath": str(mesh.GetPath()),
+            "active": Vt.Vec2dArray([(float(s), float(i)) for i, s in enumerate(starts)]),
+            "times": Vt.Vec2dArray([(0.0, 0.0), (float(n_out - 1), float(n_out - 1))]),
+            "manifestAssetPath": Sdf.AssetPath(rel + man_file.name),
+        }}
+        layers.append(man_file)
+    return layers
+
+
+def _set_clips(layer_path: Path, clips: dict[str, dict[str, Any]]) -> None:
+    """Author the value-clip metadata on the saved root layer (with no stage open, so
+    nothing tries to open the clips before they are renamed into place)."""
+    from pxr import Sdf
+
+    layer = Sdf.Layer.FindOrOpen(str(layer_path))
+    for prim_path, info in clips.items():
+        layer.GetPrimAtPath(prim_path).SetInfo("clips", info)
+    layer.Save()
+
+
+def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> None:  # noqa: ANN001
+    """One line per relation at its keyframe: from the first performer's root to where the
+    relation asks the second to be (purpose = guide: hidden in renders)."""
+    from pxr import UsdGeom, Vt
+
+    kfs = [k for k in rep.get("keyframes", []) if k.get("relations")]
+    if not kfs:
+        return
+    scope = UsdGeom.Scope.Define(stage, f"{ROOT}/Guides")
+    scope.CreatePurposeAttr(UsdGeom.Tokens.guide)
+    up = "xyz".index(str(rep["up"]).lower())
+    for k in kfs:
+        for i, r in enumerate(k["relations"]):
+            a, b = (str(x) for x in r["between"])
+            roots = k["performers"]
+            if a not in roots or b not in prims:
+                continue
+            p0 = np.asarray(roots[a]["root"], dtype=float)
+            off = np.asarray(r["offset"], dtype=float)
+            off[up] = 0.0  # the vertical component of a relation is ignored
+            name = f"keyframe_{int(k['index'])}_{prims[a]}_{prims[b]}" + (f"_{i}" if i else "")
+            curve = UsdGeom.BasisCurves.Define(stage, f"{ROOT}/Guides/{name}")
+            curve.CreateTypeAttr(UsdGeom.Tokens.linear)
+            curve.CreateCurveVertexCountsAttr(Vt.IntArray([2]))
+            pts = np.stack([p0, p0 + off])
+            curve.CreatePointsAttr(_f3(pts))
+            curve.CreateExtentAttr(_extent(pts))
+            curve.CreatePurposeAttr(UsdGeom.Tokens.guide)
+            prim = curve.GetPrim()
+            prim.SetCustomDataByKey("kinesync:keyframe", int(k["index"]))
+            prim.SetCustomDataByKey("kinesync:timeCode", float(k["time_s"]) * fps)
+            prim.SetCustomDataByKey("kinesync:between", Vt.StringArray([a, b]))
+            prim.SetCustomDataByKey("kinesync:offset_m", Vt.DoubleArray(
+                [float(x) for x in r["offset"]]))
+
+
+def _check_target(out: Path, force: bool) -> None:
+    if out.suffix.lower() not in USD_SUFFIXES:
+        raise InputError(f"'{out.name}' is not a USD file name", where="--usd",
+                         hint="end it in .usdc (binary), .usda (text) or .usd")
+    if out.is_dir():
+        raise OutputError(f"{out} is a folder; --usd takes a file name such as scene.usdc")
+    if out.exists() and not force:
+        raise OutputError(f"{out} already exists; pass --force to replace it")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"{out}: cannot write (the folder {parent} does not exist)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{out}: cannot write (the folder {parent} is not writable)")
+
+
+def check_target(out: str | Path, force: bool = False) -> None:
+    """Refuse a USD target that cannot be written, before any work is done."""
+    _check_target(Path(out), force)
+
+
+def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
+               chunk_frames: int = CHUNK_FRAMES, progress: Progress | None = None) -> Path:
+    """Write the stage of the result folder ``result_dir`` to ``out`` (.usdc, .usda, .usd).
+
+    Mesh performers longer than ``chunk_frames`` output frames are written as one value-clip
+    layer per chunk in ``<out stem>_clips/`` beside ``out`` (0: never). Everything is written
+    to temporary names beside the target and renamed at the end: no partial file is left.
+    """
+    from pxr import Tf, Usd, UsdGeom
+
+    folder, out = Path(result_dir), Path(out)
+    _check_target(out, force)
+    tick = progress or (lambda _w, _i, _n: None)
+    rep, perf, n_out = _read_result(folder)
+    fps = float(rep["output_fps"])
+    up = str(rep["up"]).lower()
+    if up not in ("y", "z"):
+        raise InputError(f"up axis '{up}' cannot be written to USD (Y or Z)",
+                         file=folder / "report.json", where="up")
+    tag = uuid.uuid4().hex[:8]
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.{tag}.tmp{out.suffix}")
+    clips_final = out.with_name(f"{out.stem}_clips")
+    clips_tmp = out.with_name(f".{out.stem}_clips.{os.getpid()}.{tag}.tmp")
+    # clip layers are referred to as ./<stem>_clips/...; write them under the final name's
+    # temporary twin and rename both at the end
+    try:
+        stage = Usd.Stage.CreateNew(str(tmp))
+        UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.LinearUnits.meters)
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up == "y" else UsdGeom.Tokens.z)
+        stage.SetTimeCodesPerSecond(fps)
+        stage.SetFramesPerSecond(fps)
+        stage.SetStartTimeCode(0.0)
+        stage.SetEndTimeCode(float(max(n_out - 1, 0)))
+        world = UsdGeom.Xform.Define(stage, ROOT)
+        stage.SetDefaultPrim(world.GetPrim())
+        clips_tmp.mkdir()
+        written: list[Path] = []
+        clips: dict[str, Any] = {}
+        prims = {p.name: p.prim for p in perf}
+        for p in perf:
+            base = f"{ROOT}/{p.prim}"
+            xf = UsdGeom.Xform.Define(stage, base)
+            xf.GetPrim().SetCustomDataByKey("kinesync:name", p.name)
+            ok = np.flatnonzero(np.isfinite(p.source_frames))
+            if p.bvh is not None:
+                _skeleton(stage, f"{base}/Skel", p, ok.astype(float))
+            if p.mesh_dir is not None:
+                written += _mesh(stage, f"{base}/Mesh", p, n_out, out, clips_tmp,
+                                 clips_final.name, chunk_frames, tick, clips)
+            if ok.size and (ok[0] > 0 or ok[-1] < n_out - 1):  # shown only while it plays
+                vis = xf.CreateVisibilityAttr()
+                if ok[0] > 0:
+                    vis.Set(UsdGeom.Tokens.invisible, 0.0)
+                vis.Set(UsdGeom.Tokens.inherited, float(ok[0]))
+                if ok[-1] < n_out - 1:
+                    vis.Set(UsdGeom.Tokens.invisible, float(ok[-1] + 1))
+        _guides(stage, rep, prims, fps)
+        markers = {f"keyframe_{int(k['index'])}": float(k["time_s"]) * fps
+                   for k in rep.get("keyframes", [])}
+        stage.GetRootLayer().customLayerData = {"kinesync": {
+            "version": __version__,
+            "result": str(folder.resolve()),
+            "timeMarkers": markers,
+            "keyframes": {f"keyframe_{int(k['index'])}": {
+                "timeCode": float(k["time_s"]) * fps, "time_s": float(k["time_s"]),
+                "sourceFrames": {prims.get(n, n): int(v["frame"])
+                                 for n, v in k.get("performers", {}).items()}}
+                for k in rep.get("keyframes", [])},
+            "performers": {p.prim: p.name for p in perf},
+        }}
+        stage.GetRootLayer().comment = "composed by kinesync (kinesync export)"
+        stage.GetRootLayer().Save()
+        del stage
+        if clips:
+            _set_clips(tmp, clips)
+        if written:
+            if clips_final.exists():
+                if not force:
+                    raise OutputError(f"{clips_final} already exists; pass --force to "
+                                      "replace it")
+                trash = Path(tempfile.mkdtemp(prefix=f".{clips_final.name}.old-",
+                                              dir=out.parent))
+                os.replace(clips_final, trash / "old")
+                shutil.rmtree(trash, ignore_errors=True)
+            os.replace(clips_tmp, clips_final)
+        else:
+            clips_tmp.rmdir()
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot write ({exc.strerror or exc})") from exc
+    except Tf.ErrorException as exc:
+        raise OutputError(f"{out}: USD could not write the stage ({exc})") from exc
+    finally:
+        for junk in (tmp,):
+            if junk.exists():
+                junk.unlink()
+        if clips_tmp.exists():
+            shutil.rmtree(clips_tmp, ignore_errors=True)
+    return out

@@ -1,0 +1,417 @@
+"""USD export (issue 13): the stage read back with pxr equals the result folder.
+
+The root joint's world position (a UsdSkel query) equals ``<name>_root.csv`` at output
+frame t, the mesh points equal the rewritten frame ``timeline.json`` shows at t; USD's own
+validators find no error; bad input gives exit 2 and leaves no file behind."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+pxr = pytest.importorskip("pxr")
+from pxr import Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
+
+from kinesync.cli import main  # noqa: E402
+from kinesync.io.bvh import read_bvh  # noqa: E402
+from kinesync.io.meshseq import read_vertices  # noqa: E402
+from kinesync.io.usd import read_frame  # noqa: E402
+from kinesync.units import UNITS  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("usd-demo")
+    assert main(["demo", "--out", str(out)]) == 0
+    res = out / "result"
+    stage = out / "scene.usdc"
+    assert main(["export", str(res), "--usd", str(stage)]) == 0
+    return res, stage
+
+
+def _csv(path):
+    return np.genfromtxt(path, delimiter=",", skip_header=1).reshape(-1, 5)
+
+
+def _root_error(stage: Usd.Stage, prim: str, csv: np.ndarray, step: int = 1) -> float:
+    """Largest distance (m) between the Skeleton's root joint in world space and the CSV,
+    over the output frames (every ``step``-th) where the performer plays."""
+    cache = UsdSkel.Cache()
+    root = UsdSkel.Root(stage.GetPrimAtPath(f"/World/{prim}/Skel"))
+    assert root, f"no SkelRoot for {prim}"
+    cache.Populate(root, Usd.PrimDefaultPredicate)
+    query = cache.GetSkelQuery(UsdSkel.Skeleton(stage.GetPrimAtPath(
+        f"/World/{prim}/Skel/Skeleton")))
+    frames = np.flatnonzero(np.isfinite(csv[:, 2]))[::step]
+    assert frames.size > 10
+    err = 0.0
+    for t in frames.tolist():
+        xf = query.ComputeJointWorldTransforms(UsdGeom.XformCache(Usd.TimeCode(t)))
+        p = np.array(xf[0].ExtractTranslation())
+        err = max(err, float(np.abs(p - csv[t, 2:]).max()))
+    return err
+
+
+def _mesh_error(stage: Usd.Stage, mesh_path: str, mesh_dir, step: int = 1) -> float:
+    doc = json.loads((mesh_dir / "timeline.json").read_text())
+    files = {f["source_frame"]: mesh_dir / f["file"] for f in doc["frames"]}
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(mesh_path))
+    err = 0.0
+    for o in doc["output"][::step]:
+        t = o["output_frame"]
+        frame = read_frame(files[o["source_frame"]])
+        # the expected points come from the project's own vertex reader (not read_frame)
+        want = read_vertices(files[o["source_frame"]])
+        pts = np.array(mesh.GetPointsAttr().Get(t), dtype=float)
+        assert pts.shape == want.shape, f"time code {t}"
+        assert np.array_equal(np.array(mesh.GetFaceVertexIndicesAttr().Get(t)), frame.indices)
+        assert np.array_equal(np.array(mesh.GetFaceVertexCountsAttr().Get(t)), frame.counts)
+        err = max(err, float(np.abs(pts - want * doc["metres_per_unit"]).max()))
+    return err
+
+
+def _validation_errors(stage: Usd.Stage) -> list[str]:
+    ctx = UsdValidation.ValidationContext(
+        UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    return [f"{e.GetName()}: {e.GetMessage()}" for e in ctx.Validate(stage)
+            if e.GetType() == UsdValidation.ValidationErrorType.Error]
+
+
+def test_demo_stage_metadata(demo):
+    res, path = demo
+    stage = Usd.Stage.Open(str(path))
+    rep = json.loads((res / "report.json").read_text())
+    n_out = len(_csv(res / "A_root.csv"))
+    assert stage.GetTimeCodesPerSecond() == rep["output_fps"] == 60
+    assert stage.GetStartTimeCode() == 0 and stage.GetEndTimeCode() == n_out - 1
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    assert stage.GetDefaultPrim().GetPath() == "/World"
+    # one prim per performer, named after it; B (skeleton + 3D video) has both
+    assert [c.GetName() for c in stage.GetPrimAtPath("/World").GetChildren()
+            if c.GetName() != "Guides"] == ["A", "B"]
+    assert stage.GetPrimAtPath("/World/A/Skel").IsA(UsdSkel.Root)
+    assert not stage.GetPrimAtPath("/World/A/Mesh")
+    assert stage.GetPrimAtPath("/World/B/Skel").IsA(UsdSkel.Root)
+    assert stage.GetPrimAtPath("/World/B/Mesh").IsA(UsdGeom.Mesh)
+
+
+def test_demo_root_joint_follows_the_csv(demo):
+    res, path = demo
+    stage = Usd.Stage.Open(str(path))
+    for name in ("A", "B"):
+        assert _root_error(stage, name, _csv(res / f"{name}_root.csv")) < 1e-3
+
+
+def test_demo_skeleton_has_the_bvh_joints_and_rest_pose(demo):
+    res, path = demo
+    stage = Usd.Stage.Open(str(path))
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/World/A/Skel/Skeleton"))
+    take = read_bvh(res / "A.bvh", metres_per_unit=0.01)
+    joints = [nd for nd in take.bvh.nodes if not nd.is_end_site()]
+    tokens = list(skel.GetJointsAttr().Get())
+    assert [t.split("/")[-1] for t in tokens] == [nd.name for nd in joints]
+    assert tokens[1] == "Hips/LeftUpLeg"
+    rest = skel.GetRestTransformsAttr().Get()
+    for nd, m in zip(joints, rest, strict=True):
+        assert np.array(m.ExtractTranslation()) == pytest.approx(nd.offset * 0.01, abs=1e-9)
+    # joint world positions of a pose equal the BVH's own forward kinematics
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root(stage.GetPrimAtPath("/World/A/Skel")),
+                   Usd.PrimDefaultPredicate)
+    q = cache.GetSkelQuery(skel)
+    names = list(take.node_names)
+    for t in (0, 100, 200):
+        xf = q.ComputeJointWorldTransforms(UsdGeom.XformCache(Usd.TimeCode(t)))
+        for j, nd in enumerate(joints):
+            want = take.positions[t, names.index(nd.name)]
+            assert np.array(xf[j].ExtractTranslation()) == pytest.approx(want, abs=1e-5)
+
+
+def test_root_offset_is_not_added(demo, tmp_path):
+    """A root OFFSET does not move the root (pybvh's reading, as the CSV was made)."""
+    res, _ = demo
+    copy = tmp_path / "result"
+    shutil.copytree(res, copy)
+    text = (copy / "A.bvh").read_text()
+    head = "ROOT Hips\n{\n\tOFFSET 0.000000 0.000000 0.000000"
+    assert head in text
+    (copy / "A.bvh").write_text(text.replace(head, head.replace("0.000000 0.000000 0.000000",
+                                                                "5.000000 2.000000 -3.000000")))
+    usd = tmp_path / "s.usdc"
+    assert main(["export", str(copy), "--usd", str(usd)]) == 0
+    assert _root_error(Usd.Stage.Open(str(usd)), "A", _csv(copy / "A_root.csv")) < 1e-3
+
+
+def test_demo_mesh_points_are_the_rewritten_frames(demo):
+    res, path = demo
+    stage = Usd.Stage.Open(str(path))
+    assert _mesh_error(stage, "/World/B/Mesh", res / "B") < 1e-4
+
+
+def test_demo_mesh_topology_colours_and_clips(demo):
+    res, path = demo
+    stage = Usd.Stage.Open(str(path))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
+    # the demo re-meshes every frame: topology is time-sampled
+    assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() > 1
+    colours = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("displayColor")
+    assert colours.GetInterpolation() == UsdGeom.Tokens.vertex
+    doc = json.loads((res / "B" / "timeline.json").read_text())
+    o = doc["output"][150]
+    import plyfile
+
+    ply = plyfile.PlyData.read(str(res / "B" / f"frame_{o['source_frame']:05d}.ply"))
+    rgb = np.column_stack([ply["vertex"][c] for c in ("red", "green", "blue")]) / 255.0
+    assert np.array(colours.Get(o["output_frame"])) == pytest.approx(rgb, abs=1e-6)
+    tris = np.stack(ply["face"]["vertex_indices"]).ravel()
+    assert np.array(mesh.GetFaceVertexIndicesAttr().Get(o["output_frame"])).tolist() == \
+        tris.tolist()
+    # 282 output frames > 120: one value-clip layer per chunk, beside the stage
+    clips = Usd.ClipsAPI(mesh.GetPrim()).GetClipAssetPaths()
+    assert len(clips) == 3
+    assert all((path.parent / c.path).is_file() for c in clips)
+    from pxr import UsdShade
+
+    mat, _ = UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()
+    assert mat.GetPath() == "/World/B/Looks/Material"
+    # the mesh is hidden after B's take has ended
+    b = UsdGeom.Imageable(stage.GetPrimAtPath("/World/B"))
+    last = doc["output"][-1]["output_frame"]
+    assert b.ComputeVisibility(last) == UsdGeom.Tokens.inherited
+    if last + 1 <= stage.GetEndTimeCode():
+        assert b.ComputeVisibility(last + 1) == UsdGeom.Tokens.invisible
+
+
+def test_demo_one_layer_equals_clips(demo, tmp_path):
+    res, clipped = demo
+    single = tmp_path / "single.usda"
+    assert main(["export", str(res), "--usd", str(single), "--chunk-frames", "0"]) == 0
+    assert not (tmp_path / "single_clips").exists()
+    a, b = Usd.Stage.Open(str(clipped)), Usd.Stage.Open(str(single))
+    ma = UsdGeom.Mesh(a.GetPrimAtPath("/World/B/Mesh"))
+    mb = UsdGeom.Mesh(b.GetPrimAtPath("/World/B/Mesh"))
+    assert not Usd.ClipsAPI(mb.GetPrim()).GetClipAssetPaths()
+    for t in range(0, int(a.GetEndTimeCode()), 13):
+        assert np.array(ma.GetPointsAttr().Get(t)) == pytest.approx(
+            np.array(mb.GetPointsAttr().Get(t)), abs=1e-6)  # .usda prints 9 digits
+        assert np.array_equal(np.array(ma.GetFaceVertexIndicesAttr().Get(t)),
+                              np.array(mb.GetFaceVertexIndicesAttr().Get(t)))
+    assert _mesh_error(b, "/World/B/Mesh", res / "B", step=5) < 1e-4
+
+
+def test_demo_keyframes_and_relations(demo):
+    res, path = demo
+    stage = Usd.Stage.Open(str(path))
+    rep = json.loads((res / "report.json").read_text())
+    data = stage.GetRootLayer().customLayerData["kinesync"]
+    markers = data["timeMarkers"]
+    assert len(markers) == len(rep["keyframes"])
+    for k in rep["keyframes"]:
+        assert markers[f"keyframe_{k['index']}"] == pytest.approx(k["time_s"] * 60)
+    guides = stage.GetPrimAtPath("/World/Guides")
+    assert UsdGeom.Imageable(guides).ComputePurpose() == UsdGeom.Tokens.guide
+    lines = guides.GetChildren()
+    assert len(lines) == len(rep["keyframes"]) - 1
+    k2 = rep["keyframes"][1]
+    line = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/Guides/keyframe_2_A_B"))
+    p0, p1 = np.array(line.GetPointsAttr().Get())
+    assert p0 == pytest.approx(k2["performers"]["A"]["root"], abs=1e-6)
+    want = np.array(k2["relation"]["offset"])
+    assert (p1 - p0)[[0, 2]] == pytest.approx(want[[0, 2]], abs=1e-6)
+    # the composed B meets the relation there: the guide ends at B's root
+    assert (p1 - p0)[[0, 2]] == pytest.approx(
+        (np.array(k2["performers"]["B"]["root"]) - p0)[[0, 2]], abs=0.02)
+
+
+def test_demo_passes_usd_validation(demo):
+    _, path = demo
+    assert _validation_errors(Usd.Stage.Open(str(path))) == []
+
+
+def test_edit_writes_usd_in_the_same_run(demo, tmp_path):
+    res, _ = demo
+    scene = res.parent / "input" / "scene.toml"
+    out, usd = tmp_path / "r", tmp_path / "s.usda"
+    assert main(["edit", str(scene), "--out", str(out), "--usd", str(usd), "--no-report"]) == 0
+    stage = Usd.Stage.Open(str(usd))
+    assert _root_error(stage, "A", _csv(out / "A_root.csv"), step=9) < 1e-3
+    assert usd.read_text().startswith("#usda")
+
+
+# ------------------------------------------------------------------------------------------
+# bad input: exit 2, one message, nothing written
+
+
+def _leftovers(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_not_a_result_folder(tmp_path, capsys):
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "report.json").write_text('{"hello": 1}')
+    assert main(["export", str(tmp_path / "x"), "--usd", str(tmp_path / "s.usdc")]) == 2
+    err = capsys.readouterr().err
+    assert "not a kinesync result folder" in err and "Traceback" not in err
+    assert main(["export", str(tmp_path / "nope"), "--usd", str(tmp_path / "s.usdc")]) == 2
+    assert _leftovers(tmp_path) == ["x"]
+
+
+def test_missing_frame_file(demo, tmp_path, capsys):
+    res, _ = demo
+    broken = tmp_path / "result"
+    shutil.copytree(res, broken)
+    (broken / "B" / "frame_00040.ply").unlink()
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["export", str(broken), "--usd", str(out / "s.usdc")]) == 2
+    err = capsys.readouterr().err
+    assert "frame_00040.ply" in err and "not found" in err
+    assert _leftovers(out) == []
+
+
+def test_unwritable_target(demo, tmp_path, capsys):
+    res, _ = demo
+    (tmp_path / "file").write_text("")
+    for target in (tmp_path / "file" / "s.usdc", tmp_path / "no" / "s.usdc", tmp_path,
+                   tmp_path / "s.abc"):
+        assert main(["export", str(res), "--usd", str(target)]) == 2
+        err = capsys.readouterr().err
+        assert "error:" in err and "Traceback" not in err
+    assert _leftovers(tmp_path) == ["file"]
+    # edit --usd refuses it before composing: no result folder either
+    scene = res.parent / "input" / "scene.toml"
+    assert main(["edit", str(scene), "--out", str(tmp_path / "r"),
+                 "--usd", str(tmp_path / "no" / "s.usdc")]) == 2
+    assert _leftovers(tmp_path) == ["file"]
+
+
+def test_existing_target_needs_force(demo, tmp_path, capsys):
+    res, _ = demo
+    target = tmp_path / "s.usdc"
+    target.write_text("keep")
+    assert main(["export", str(res), "--usd", str(target)]) == 2
+    assert target.read_text() == "keep"
+    assert main(["export", str(res), "--usd", str(target), "--force"]) == 0
+    assert Usd.Stage.Open(str(target)).GetPrimAtPath("/World/A")
+
+
+# ------------------------------------------------------------------------------------------
+# a textured OBJ sequence (faceVarying UVs, a texture per material, fixed topology)
+
+
+def _cube(n_frames: int, folder, dx: float):
+    """A unit box sliding along x, textured OBJ frames sharing one .mtl and PNG."""
+    import matplotlib.image
+
+    folder.mkdir()
+    img = np.zeros((4, 4, 3))
+    img[..., 0] = 1.0
+    matplotlib.image.imsave(folder / "skin.png", img)
+    (folder / "box.mtl").write_text("newmtl skin\nKd 1 1 1\nmap_Kd skin.png\n")
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4),
+             (1, 5, 7, 3)]
+    for i in range(n_frames):
+        v = corners * [0.4, 1.6, 0.3] + [dx + 0.02 * i, 0.0, 0.0]
+        lines = ["# box", "mtllib box.mtl"] + [f"v {a:.6f} {b:.6f} {c:.6f}" for a, b, c in v]
+        lines += ["vt 0 0", "vt 1 0", "vt 1 1", "vt 0 1", "usemtl skin"]
+        lines += ["f " + " ".join(f"{q + 1}/{k + 1}" for k, q in enumerate(face))
+                  for face in quads]
+        (folder / f"f_{i:03d}.obj").write_text("\n".join(lines) + "\n")
+
+
+def test_textured_obj_sequence(tmp_path):
+    _cube(40, tmp_path / "a", -1.0)
+    _cube(40, tmp_path / "b", 1.0)
+    scene = tmp_path / "scene.toml"
+    scene.write_text("""
+[scene]
+up = "y"
+output_fps = 30
+[[performers]]
+name = "left-box.1"
+mesh = "a/f_%03d.obj"
+fps = 25
+units = "m"
+keyframes = [0, 39]
+[[performers]]
+name = "B"
+mesh = "b/f_%03d.obj"
+fps = 25
+units = "m"
+keyframes = [0, 39]
+[[relations]]
+keyframe = 2
+offset = [1.5, 0.0, 0.0]
+""")
+    out, usd = tmp_path / "r", tmp_path / "box.usda"
+    assert main(["edit", str(scene), "--out", str(out), "--usd", str(usd), "--no-report"]) == 0
+    stage = Usd.Stage.Open(str(usd))
+    assert stage.GetPrimAtPath("/World/left_box_1").GetCustomDataByKey("kinesync:name") == \
+        "left-box.1"
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
+    assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() == 0  # once: it repeats
+    assert list(mesh.GetFaceVertexCountsAttr().Get()) == [4] * 6
+    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+    assert st.GetInterpolation() == UsdGeom.Tokens.faceVarying
+    assert np.array(st.ComputeFlattened(0))[:4].tolist() == [[0, 0], [1, 0], [1, 1], [0, 1]]
+    assert _mesh_error(stage, "/World/B/Mesh", out / "B") < 1e-4
+    assert _mesh_error(stage, "/World/left_box_1/Mesh", out / "left-box.1") < 1e-4
+    from pxr import UsdShade
+
+    mat, _ = UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()
+    tex = UsdShade.Shader(stage.GetPrimAtPath(mat.GetPath().AppendChild("Texture")))
+    assert tex.GetIdAttr().Get() == "UsdUVTexture"
+    asset = tex.GetInput("file").Get(0)
+    assert (usd.parent / asset.path).resolve() == (out / "B" / "skin.png").resolve()
+    assert _validation_errors(stage) == []
+
+
+# ------------------------------------------------------------------------------------------
+# the real CMU pair
+
+
+@pytest.mark.realdata
+def test_cmu_pair(data_dir, tmp_path):
+    cmu = UNITS["cmu"]
+    folder = data_dir / "cmu" / "interaction_18_19"
+    a, b = read_bvh(folder / "18_01.bvh", metres_per_unit=cmu), read_bvh(
+        folder / "19_01.bvh", metres_per_unit=cmu)
+    keys = [0, 80, 160, 230, 303]
+    rel = b.root[keys] - a.root[keys]
+    rels = "".join(f"[[relations]]\nkeyframe = {k + 1}\n"
+                   f"offset = [{float(v[0])!r}, 0.0, {float(v[2])!r}]\n"
+                   for k, v in enumerate(rel) if k)
+    scene = tmp_path / "scene.toml"
+    scene.write_text(f"""
+[scene]
+up = "y"
+output_fps = 50
+[[performers]]
+name = "A"
+bvh = "{folder / '18_01.bvh'}"
+units = "cmu"
+keyframes = {keys}
+[[performers]]
+name = "B"
+bvh = "{folder / '19_01.bvh'}"
+units = "cmu"
+keyframes = {keys}
+place = {{ yaw_deg = 25.0, translate = [0.5, 0.0, -0.3] }}
+{rels}""")
+    out, usd = tmp_path / "r", tmp_path / "cmu.usdc"
+    assert main(["edit", str(scene), "--out", str(out), "--usd", str(usd), "--no-report"]) == 0
+    stage = Usd.Stage.Open(str(usd))
+    assert stage.GetTimeCodesPerSecond() == 50
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    for name in ("A", "B"):
+        csv = _csv(out / f"{name}_root.csv")
+        assert _root_error(stage, name, csv, step=3) < 1e-3
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/World/B/Skel/Skeleton"))
+    assert len(skel.GetJointsAttr().Get()) == 31
+    assert _validation_errors(stage) == []
