@@ -23,11 +23,10 @@ from kinesync.units import UNITS  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("usd-demo")
-    assert main(["demo", "--out", str(out)]) == 0
-    res = out / "result"
-    stage = out / "scene.usdc"
+def demo(demo_session, tmp_path_factory):
+    """(the session's demo result folder, read only; its stage exported once)."""
+    res = demo_session / "result"
+    stage = tmp_path_factory.mktemp("usd-demo") / "scene.usdc"
     assert main(["export", str(res), "--usd", str(stage)]) == 0
     return res, stage
 
