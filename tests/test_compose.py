@@ -98,7 +98,7 @@ def test_aligned_scene_is_left_unchanged():
     for p in res.performers:
         assert np.abs(p.after.displacement).max() < 1e-9
         assert res.timing.speed[res.names.index(p.name)] == pytest.approx(1.0)
-    assert res.l == pytest.approx(0.0, abs=1e-12)
+    assert res.translations[0] == pytest.approx(0.0, abs=1e-12)
 
 
 @settings(max_examples=20, deadline=None)

@@ -10,11 +10,13 @@ skeletons and meshes; plus evaluation (``evaluate``, ``metrics``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from .evaluate import measure
 from .geometry import ground_axes, horizontal
 from .method import contacts, orientation, path, placement, timing
 from .result import PerformerResult, Result
@@ -199,22 +201,9 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
         results.append(PerformerResult(take=t, after=after, before=before, floor=floors[i],
                                        flight=flights[i], baseline=baseline,
                                        planted=planted, before_shift=before_shifts[i]))
-    result = Result(scene=scene, timing=tm, l=shifts[0], placed=placed,
+    result = Result(scene=scene, timing=tm, translations=shifts, placed=placed,
                     performers=tuple(results), orientation=orientation,
-                    translations=shifts, relation_residual=layout_residual)
+                    relation_residual=layout_residual)
     say("evaluation")
-    result.metrics.update(evaluate(result))
-    return result
+    return dataclasses.replace(result, metrics=measure(result))
 
-
-def evaluate(result: Result) -> dict[str, Any]:
-    """All metrics of a result: naturalness (``metrics``) and, with an [evaluation]
-    reference, the relative error of §2.5 (``evaluate``)."""
-    from .metrics import all_metrics
-
-    out = dict(all_metrics(result))
-    if result.scene.reference is not None:
-        from .evaluate import evaluate_reference
-
-        out["relative_error_cm"] = evaluate_reference(result)
-    return out

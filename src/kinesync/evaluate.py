@@ -1,4 +1,6 @@
-"""Evaluation against a together-captured reference (spec §2.5, eq. 15-17).
+"""The evaluation step (spec §2.5): :func:`measure` gives every metric of a composition, the
+naturalness metrics (:mod:`kinesync.metrics`) and, with an ``[evaluation]`` reference, the
+relative error against a together-captured reference (eq. 15-17):
 
 At each output instant τ, with a(τ), b(τ) the source frames of A and B shown,
 ``e(τ) = |(C̄_B(b) - C̄_A(a)) - (M_B(a) - M_A(a))|`` on the ground plane, and f(k) is the
@@ -107,4 +109,16 @@ def evaluate_reference(result: Result) -> dict[str, Any]:
         out[f"{which}_sum"] = float(np.nansum(cm))
     out["ratio"] = out["after_sum"] / out["before_sum"] if out["before_sum"] > 0 else None
     out["mean"] = {"before": out["before_mean"], "after": out["after_mean"]}
+    return out
+
+
+def measure(result: Result) -> dict[str, Any]:
+    """Every metric of a result (what ``report.json`` → ``metrics`` holds): naturalness
+    (foot skate, acceleration and speed change, keyframe residual) and, with an
+    ``[evaluation]`` reference, ``relative_error_cm`` (eq. 15-17)."""
+    from .metrics import all_metrics
+
+    out = dict(all_metrics(result))
+    if result.scene.reference is not None:
+        out["relative_error_cm"] = evaluate_reference(result)
     return out

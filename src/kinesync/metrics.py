@@ -2,7 +2,7 @@
 
 Every function reads only the :class:`~kinesync.result.Result` (source roots and feet, the
 ``before`` and ``after`` edits, the timing) and returns plain JSON-ready dicts (floats,
-lists, ``None`` for "not defined"), so ``result.metrics.update(all_metrics(result))`` puts
+lists, ``None`` for "not defined"), so :func:`kinesync.evaluate.measure` puts
 them into ``report.json``. Everything is vectorised numpy. Notation: source frame i of a
 performer plays at output time ``t(i)`` (``Edit.frame_times``) with ground-plane
 displacement ``D(i)`` (``Edit.displacement``); ``|v|_h`` is the length of v on the ground

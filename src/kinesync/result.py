@@ -49,18 +49,18 @@ class PerformerResult:
 
 @dataclass(frozen=True)
 class Result:
-    """Everything the method computed for a scene. ``l`` is eq. 4's translation of the
-    first performer (``translations`` of all); ``placed`` (P, n, 3) the placed keyframe
-    roots."""
+    """Everything the method computed for a scene: ``translations`` (P, 3) eq. 4's
+    translation of every performer (the paper's ``l`` is row 0); ``placed`` (P, n, 3) the
+    placed keyframe roots; ``metrics`` what the evaluation step measured (set once, by
+    :func:`kinesync.compose.compose`)."""
 
     scene: Scene
     timing: timing.Timing
-    l: np.ndarray
+    translations: np.ndarray
     placed: np.ndarray
     performers: tuple[PerformerResult, ...]
     metrics: dict[str, Any] = field(default_factory=dict)
     orientation: dict[str, dict[str, Any]] = field(default_factory=dict)
-    translations: np.ndarray | None = None       # eq. 4 for every performer (P, 3)
     relation_residual: np.ndarray | None = None  # per keyframe, inconsistent relations
 
     @property

@@ -115,10 +115,9 @@ def report_dict(result: Result) -> dict[str, Any]:
         },
         "performers": performers,
         "names": list(names),
-        "l": _vec(result.l),
-        "translations": ({p.name: _vec(v) for p, v in zip(result.performers,
-                                                          result.translations, strict=True)}
-                         if result.translations is not None else None),
+        "l": _vec(result.translations[0]),
+        "translations": {p.name: _vec(v) for p, v in zip(result.performers,
+                                                         result.translations, strict=True)},
         "orientation": result.orientation,
         "segments": segments,
         "keyframes": keyframes,

@@ -5,14 +5,12 @@ from __future__ import annotations
 import os
 import re
 
-from kinesync.metrics import all_metrics
 from kinesync.report import write_report
 
 
 def test_report_for_demo(tmp_path, monkeypatch, demo_composed):
     monkeypatch.delenv("DISPLAY", raising=False)  # runs with no display
     result = demo_composed
-    result.metrics.update(all_metrics(result))
     out = tmp_path / "out"
     path = write_report(result, out)
     assert path == out / "report.html"
