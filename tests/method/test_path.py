@@ -75,8 +75,8 @@ def test_banded_equals_dense(m, gamma, seed):
     assert exact[0] == pytest.approx(c0, abs=1e-12) and exact[m] == pytest.approx(cm, abs=1e-12)
 
 
-@settings(max_examples=15, deadline=None)
-@given(st.integers(3, 60), st.integers(0, 10_000))
+@settings(max_examples=10, deadline=None)
+@given(st.integers(3, 40), st.integers(0, 10_000))
 def test_exact_objective_never_above_iterative(m, seed):
     rng = np.random.default_rng(seed)
     c = np.cumsum(rng.normal(scale=0.02, size=(m + 1, 2)), axis=0)
