@@ -37,5 +37,13 @@ def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str |
     return result
 
 
+def open_studio(scene_path: str | Path, *, port: int = 0, open_browser: bool = True) -> None:
+    """Author ``scene_path`` in the browser until Ctrl-C (``kinesync studio``, see the
+    README); :func:`kinesync.studio.start_server` runs it in the background instead."""
+    from .studio import serve
+
+    serve(scene_path, port=port, open_browser=open_browser)
+
+
 __all__ = ["InputError", "KinesyncError", "OutputError", "PerformerResult", "Result", "Scene",
-           "compose", "edit", "load_scene", "write_result", "__version__"]
+           "compose", "edit", "load_scene", "open_studio", "write_result", "__version__"]

@@ -150,6 +150,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return cmd_edit(ns)
 
 
+def cmd_studio(args: argparse.Namespace) -> int:
+    """Author a scene in the browser (``kinesync studio``)."""
+    from . import open_studio
+
+    open_studio(args.scene, port=args.port, open_browser=not args.no_browser)
+    return 0
+
+
+def add_studio_command(sub) -> argparse.ArgumentParser:
+    s = sub.add_parser("studio", help="author a scene in the browser and recompose it live",
+                       description="Open SCENE in a local web app (127.0.0.1 only): each "
+                                   "performer's take on its own timeline with suggested "
+                                   "keyframes, keyframes and relations to edit (drag a "
+                                   "performer on the floor or type the offset), Compose "
+                                   "(the same code as 'kinesync edit', before/after and "
+                                   "metrics), undo/redo and Save (comments and layout kept). "
+                                   "Prints the URL with its session token.")
+    s.add_argument("scene", type=Path, help="scene file (TOML) to author; Save rewrites it")
+    s.add_argument("--port", "-p", type=int, default=0,
+                   help="port on 127.0.0.1 (default 0: a free port, printed)")
+    s.add_argument("--no-browser", action="store_true",
+                   help="only print the URL, do not open a browser")
+    s.set_defaults(func=cmd_studio)
+    return s
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="kinesync",
@@ -216,6 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_view_command(sub)
     add_make_benchmark_command(sub)
     add_suggest_command(sub)
+    add_studio_command(sub)
     return p
 
 

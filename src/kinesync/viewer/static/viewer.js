@@ -13,7 +13,7 @@ window.kinesync = hook;
 
 // ---------------------------------------------------------------- banner
 const shown = new Set();
-function banner(msg, warn = false) {
+export function banner(msg, warn = false) {
   if (shown.has(msg)) return;
   shown.add(msg);
   (warn ? hook.warnings : hook.errors).push(msg);
@@ -25,13 +25,13 @@ function banner(msg, warn = false) {
 window.addEventListener('error', (e) => banner(`page error: ${e.message}`));
 window.addEventListener('unhandledrejection', (e) => banner(`page error: ${e.reason && e.reason.message ? e.reason.message : e.reason}`));
 
-function bytesOf(b64) {
+export function bytesOf(b64) {
   const bin = atob(b64);
   const u = new Uint8Array(bin.length);
   for (let i = 0; i < bin.length; i++) u[i] = bin.charCodeAt(i);
   return u.buffer;
 }
-const f32 = (b64) => new Float32Array(bytesOf(b64));
+export const f32 = (b64) => new Float32Array(bytesOf(b64));
 
 async function loadData() {
   const el = document.getElementById('kinesync-data');
@@ -56,7 +56,7 @@ async function fetchBinary(url) {
 }
 
 // ---------------------------------------------------------------- poses
-class PoseSource {
+export class PoseSource {
   constructor(entry, name, mode, onLoad) {
     Object.assign(this, { name, mode, onLoad, n: entry.n, J: entry.joints, stride: entry.stride || 1 });
     this.data = entry.data ? f32(entry.data) : null;
@@ -97,7 +97,7 @@ class PoseSource {
 }
 
 // ---------------------------------------------------------------- meshes
-function decodeMesh(buf) {
+export function decodeMesh(buf) {
   const h = new Uint32Array(buf, 0, 4);
   const [nv, nt, hasCol] = h;
   let off = 16;
@@ -117,7 +117,7 @@ function decodeMesh(buf) {
   return g;
 }
 
-class MeshSource {
+export class MeshSource {
   constructor(perf, exported) {
     this.p = perf; this.exported = exported;
     this.cache = new Map(); // key -> geometry
@@ -175,7 +175,7 @@ class MeshSource {
 const UP = new THREE.Vector3(0, 1, 0);
 const tmp = { a: new THREE.Vector3(), b: new THREE.Vector3(), d: new THREE.Vector3(), m: new THREE.Matrix4(), q: new THREE.Quaternion(), s: new THREE.Vector3() };
 
-class Rig {
+export class Rig {
   // One performer in one mode (after / before): skeleton and/or mesh.
   constructor(scene, perf, mode, poses, meshes, requestRender) {
     Object.assign(this, { perf, mode, poses, meshes, requestRender });
@@ -279,6 +279,57 @@ class Rig {
   }
 }
 
+// Root paths on the floor (after solid, before dashed) of the performers of the scene data;
+// grows `box` by every root. Returns the group (added to `scene`).
+export function addPaths(scene, performers, floorY, box) {
+  const pathGroup = new THREE.Group(); scene.add(pathGroup);
+  for (const p of performers) {
+    for (const mode of ['after', 'before']) {
+      if (!p.paths[mode]) continue;
+      const a = f32(p.paths[mode]);
+      if (a.length < 6) continue;
+      const flat = new Float32Array(a.length);
+      for (let i = 0; i < a.length; i += 3) {
+        flat[i] = a[i]; flat[i + 1] = floorY + (mode === 'after' ? 0.004 : 0.003); flat[i + 2] = a[i + 2];
+        box.expandByPoint(tmp.a.set(a[i], a[i + 1], a[i + 2]));
+      }
+      const g = new THREE.BufferGeometry(); g.setAttribute('position', new THREE.BufferAttribute(flat, 3));
+      const mat = mode === 'after'
+        ? new THREE.LineBasicMaterial({ color: p.color })
+        : new THREE.LineDashedMaterial({ color: p.color, dashSize: 0.08, gapSize: 0.06, transparent: true, opacity: 0.75 });
+      const line = new THREE.Line(g, mat);
+      if (mode === 'before') line.computeLineDistances();
+      line.name = `path-${p.name}-${mode}`;
+      pathGroup.add(line);
+    }
+  }
+  return pathGroup;
+}
+
+// Keyframe root markers and the desired relations at keyframes (arrows) of the scene data.
+export function addRelations(scene, keyframes, performers, floorY) {
+  const arrowGroup = new THREE.Group(); scene.add(arrowGroup);
+  const colorOf = Object.fromEntries(performers.map((p) => [p.name, p.color]));
+  for (const k of keyframes) {
+    for (const [name, r] of Object.entries(k.roots)) {
+      const dot = new THREE.Mesh(new THREE.CircleGeometry(0.05, 16), new THREE.MeshBasicMaterial({ color: colorOf[name] || '#444', side: THREE.DoubleSide }));
+      dot.rotation.x = -Math.PI / 2; dot.position.set(r[0], floorY + 0.008, r[2]);
+      arrowGroup.add(dot);
+    }
+    const rels = k.relations || (k.relation ? [k.relation] : []);
+    rels.forEach((rel, j) => {
+      const from = new THREE.Vector3(rel.from[0], floorY + 0.012, rel.from[2]);
+      const to = new THREE.Vector3(rel.to[0], floorY + 0.012, rel.to[2]);
+      const dir = to.clone().sub(from); const len = dir.length();
+      if (len < 1e-6) return;
+      const arrow = new THREE.ArrowHelper(dir.normalize(), from, len, 0x222222, Math.min(0.18, len * 0.3), Math.min(0.1, len * 0.2));
+      arrow.name = j === 0 ? `relation-${k.index}` : `relation-${k.index}-${j + 1}`;
+      arrowGroup.add(arrow);
+    });
+  }
+  return arrowGroup;
+}
+
 // ---------------------------------------------------------------- main
 async function main() {
   let data;
@@ -314,27 +365,7 @@ async function main() {
 
   // root paths, bounds
   const box = new THREE.Box3();
-  const pathGroup = new THREE.Group(); scene.add(pathGroup);
-  for (const p of data.performers) {
-    for (const mode of ['after', 'before']) {
-      if (!p.paths[mode]) continue;
-      const a = f32(p.paths[mode]);
-      if (a.length < 6) continue;
-      const flat = new Float32Array(a.length);
-      for (let i = 0; i < a.length; i += 3) {
-        flat[i] = a[i]; flat[i + 1] = floorY + (mode === 'after' ? 0.004 : 0.003); flat[i + 2] = a[i + 2];
-        box.expandByPoint(tmp.a.set(a[i], a[i + 1], a[i + 2]));
-      }
-      const g = new THREE.BufferGeometry(); g.setAttribute('position', new THREE.BufferAttribute(flat, 3));
-      const mat = mode === 'after'
-        ? new THREE.LineBasicMaterial({ color: p.color })
-        : new THREE.LineDashedMaterial({ color: p.color, dashSize: 0.08, gapSize: 0.06, transparent: true, opacity: 0.75 });
-      const line = new THREE.Line(g, mat);
-      if (mode === 'before') line.computeLineDistances();
-      line.name = `path-${p.name}-${mode}`;
-      pathGroup.add(line);
-    }
-  }
+  const pathGroup = addPaths(scene, data.performers, floorY, box);
   if (box.isEmpty()) box.set(new THREE.Vector3(-1, 0, -1), new THREE.Vector3(1, 2, 1));
   const center = box.getCenter(new THREE.Vector3());
   const size = box.getSize(new THREE.Vector3());
@@ -345,25 +376,7 @@ async function main() {
   scene.add(grid);
 
   // relations at keyframes (arrows) and keyframe root markers
-  const arrowGroup = new THREE.Group(); scene.add(arrowGroup);
-  const colorOf = Object.fromEntries(data.performers.map((p) => [p.name, p.color]));
-  for (const k of data.keyframes) {
-    for (const [name, r] of Object.entries(k.roots)) {
-      const dot = new THREE.Mesh(new THREE.CircleGeometry(0.05, 16), new THREE.MeshBasicMaterial({ color: colorOf[name] || '#444', side: THREE.DoubleSide }));
-      dot.rotation.x = -Math.PI / 2; dot.position.set(r[0], floorY + 0.008, r[2]);
-      arrowGroup.add(dot);
-    }
-    const rels = k.relations || (k.relation ? [k.relation] : []);
-    rels.forEach((rel, j) => {
-      const from = new THREE.Vector3(rel.from[0], floorY + 0.012, rel.from[2]);
-      const to = new THREE.Vector3(rel.to[0], floorY + 0.012, rel.to[2]);
-      const dir = to.clone().sub(from); const len = dir.length();
-      if (len < 1e-6) return;
-      const arrow = new THREE.ArrowHelper(dir.normalize(), from, len, 0x222222, Math.min(0.18, len * 0.3), Math.min(0.1, len * 0.2));
-      arrow.name = j === 0 ? `relation-${k.index}` : `relation-${k.index}-${j + 1}`;
-      arrowGroup.add(arrow);
-    });
-  }
+  const arrowGroup = addRelations(scene, data.keyframes, data.performers, floorY);
 
   // performers
   const exported = !!data.exported;
@@ -554,4 +567,5 @@ async function main() {
   hook.ready = true;
 }
 
-main().catch((e) => banner(e.message || String(e)));
+// The studio (kinesync studio) imports the pieces above and runs its own page.
+if (!window.KINESYNC_STUDIO) main().catch((e) => banner(e.message || String(e)));

@@ -1,0 +1,334 @@
+"""The studio's state: the scene file being authored, the scene held in memory, and what
+the page asks of it (validate, compose, save).
+
+The scene is held as the TOML's tables and keys (plain JSON types). Validation is the CLI's
+own: :func:`kinesync.scene.parse_scene` and :func:`kinesync.take.load_take` (takes are read
+once and cached by everything that is not a keyframe), so a scene the studio accepts is one
+``kinesync edit`` accepts, with the same message when it does not. Compose is
+:func:`kinesync.compose` on the held scene; Save writes the held scene into the file's own
+``tomlkit`` document, so comments and layout stay, atomically.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import shutil
+import tempfile
+import threading
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomlkit
+from tomlkit.items import AoT, InlineTable, Table
+
+from ..compose import compose
+from ..errors import InputError
+from ..io.files import atomic_write
+from ..result import Result
+from ..scene import Scene, load_scene, parse_scene
+from ..summary import report_dict
+from ..take import Take, load_take, place
+
+__all__ = ["Session", "merge_into", "warnings_of"]
+
+#: Source-take positions sent to the page per performer, at most (floats); above it every
+#: k-th frame is sent and the page shows the nearest kept one.
+TAKE_FLOATS = 2_000_000
+
+
+def _plain(v: Any) -> Any:
+    """A tomlkit item (or plain value) as plain Python (dict, list, str, int, float, bool)."""
+    return v.unwrap() if hasattr(v, "unwrap") else v
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal as scene values: numbers by value (1 == 1.0, JSON has no int/float tag), but a
+    bool is not a number."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if isinstance(a, int | float) and isinstance(b, int | float):
+        return a == b
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and a == b
+
+
+def _like(new: Any, old: Any) -> Any:
+    """``new`` with the number types of ``old`` where they agree in value (a float stays a
+    float when the page sends 2 for 2.0)."""
+    if isinstance(new, int) and not isinstance(new, bool) and isinstance(old, float):
+        return float(new)
+    if isinstance(new, list) and isinstance(old, list) and len(new) == len(old):
+        return [_like(x, y) for x, y in zip(new, old, strict=True)]
+    return new
+
+
+def merge_into(container: Any, new: dict[str, Any]) -> None:
+    """Make the tomlkit table/document ``container`` hold ``new`` while touching only what
+    changed: unchanged keys keep their comments, order and formatting; a changed value is
+    replaced in place (its trailing comment stays); arrays of tables merge table by table."""
+    for k in list(container.keys()):
+        if k not in new:
+            del container[k]
+    for k, v in new.items():
+        if k not in container:
+            if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+                container[k] = tomlkit.aot()
+                for x in v:
+                    container[k].append(x)
+            else:
+                container[k] = v
+            continue
+        old = container[k]
+        if isinstance(v, dict) and isinstance(old, Table | InlineTable):
+            merge_into(old, v)
+        elif isinstance(v, list) and isinstance(old, AoT) and all(isinstance(x, dict) for x in v):
+            for i, x in enumerate(v):
+                if i < len(old):
+                    merge_into(old[i], x)
+                else:
+                    old.append(x)
+            while len(old) > len(v):
+                del old[len(old) - 1]
+        elif not _same(_plain(old), v):
+            container[k] = _like(v, _plain(old))
+
+
+def warnings_of(report: dict[str, Any]) -> list[str]:
+    """What the terminal warns about after ``kinesync edit`` (loosely determined turns), plus
+    any ``warnings`` the report carries."""
+    out = [str(w) for w in report.get("warnings", []) or []]
+    for name, o in (report.get("orientation") or {}).items():
+        if not o.get("well_determined", True):
+            out.append(f"orientation of {name}: turned {o['yaw_deg']:+.1f}° to fit the "
+                       f"relations, loosely determined: its keyframes lie within "
+                       f"{o['spread_m']:.2f} m; set [placement] orient = false if the take "
+                       f"was not turned")
+    return out
+
+
+def _json_safe(o: Any) -> Any:
+    """report_dict's values as JSON (numpy arrays and scalars; NaN/inf as null)."""
+    if isinstance(o, dict):
+        return {str(k): _json_safe(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_json_safe(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _json_safe(o.tolist())
+    if isinstance(o, np.generic):
+        return _json_safe(o.item())
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
+class Session:
+    """One scene file being authored. Thread-safe (one lock around every operation)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path).resolve()
+        # the same read and TOML errors as the CLI (not found, not UTF-8, not TOML)
+        load_scene_text = self._read(self.path)
+        self.doc = tomlkit.parse(load_scene_text)
+        self.data: dict[str, Any] = tomllib.loads(load_scene_text)
+        self.lock = threading.RLock()
+        self._takes: dict[Any, Take] = {}
+        self._result_dir: Path | None = None
+        self._suggest: dict[str, Any] | None = None
+        self.error: str | None = None
+        self.scene: Scene | None = None
+        try:
+            self.scene, self.data = self.validate(self.data)
+        except InputError as e:
+            self.error = str(e)
+
+    @staticmethod
+    def _read(path: Path) -> str:
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise InputError("scene file not found", file=path) from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise InputError(f"cannot read the scene file: {e}", file=path) from None
+        try:
+            tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise InputError(f"not valid TOML: {e}", file=path,
+                             hint="see the scene format in the README") from None
+        return text
+
+    # ----------------------------------------------------------------- validation
+    def _take(self, spec: Any, up: int, base: Path) -> Take:
+        """``load_take`` with a cache keyed by everything but the keyframes."""
+        key = (dataclasses.replace(spec, keyframes=(0,)), up, base)
+        t = self._takes.get(key)
+        if t is None:
+            t = load_take(dataclasses.replace(spec, keyframes=(0, 1)), up, base)
+            self._takes[key] = t
+        if spec.keyframes[-1] > t.n_frames - 1:
+            load_take(spec, up, base)   # raises the CLI's message for this keyframe
+        return dataclasses.replace(t, keyframes=np.asarray(spec.keyframes, dtype=np.int64))
+
+    def takes(self, scene: Scene) -> list[Take]:
+        return [self._take(s, scene.up, scene.base_dir) for s in scene.performers]
+
+    def validate(self, data: dict[str, Any]) -> tuple[Scene, dict[str, Any]]:
+        """The scene ``data`` (TOML tables and keys) as the CLI would load it from this file,
+        and ``data`` as a saved file reads back; raises InputError with the CLI's message."""
+        if not isinstance(data, dict):
+            raise InputError("the scene must be a table of tables and keys", file=self.path)
+        # a TOML round trip, so that what is held is what a saved file would give
+        try:
+            text = tomlkit.dumps(data)
+            plain = tomllib.loads(text)
+        except (TypeError, ValueError, tomllib.TOMLDecodeError) as e:
+            raise InputError(f"not representable as TOML: {e}", file=self.path) from None
+        scene = parse_scene(plain, self.path)
+        with self.lock:
+            self.takes(scene)
+        return scene, plain
+
+    def put(self, data: dict[str, Any]) -> Scene:
+        """Validate and hold ``data`` (raises InputError and keeps the held scene)."""
+        with self.lock:
+            scene, plain = self.validate(data)
+            self.data = plain
+            self.scene = scene
+            self.error = None
+            return scene
+
+    # ----------------------------------------------------------------- compose
+    def compose(self) -> tuple[Result, dict[str, Any]]:
+        """Compose the held scene: the Result and the JSON the page gets (``report`` with
+        the content of report.json, ``view`` the viewer's scene data, ``warnings``)."""
+        from ..output import write_result
+        from ..viewer.scene_data import load_scene as load_view
+
+        with self.lock:
+            if self.scene is None:
+                raise InputError(self.error or "no valid scene is held", file=self.path)
+            t0 = time.perf_counter()
+            result = compose(self.scene, takes=self.takes(self.scene))
+            t1 = time.perf_counter()
+            report = _json_safe(report_dict(result))
+            # the viewer's own data, from a private result folder (kept for mesh frames
+            # until the next compose or the end of the session)
+            tmp = Path(tempfile.mkdtemp(prefix="kinesync-studio-"))
+            try:
+                write_result(result, tmp / "result", report=False, jobs=1)
+                view, arrays = load_view(tmp / "result")
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
+            self.close()
+            self._result_dir = tmp
+            self.arrays = arrays
+            body = {"report": report, "view": view, "warnings": warnings_of(report),
+                    "seconds": {"compose": t1 - t0, "total": time.perf_counter() - t0}}
+            return result, body
+
+    # ----------------------------------------------------------------- save
+    def save(self) -> Path:
+        """Write the held scene into the file's own document (comments and layout kept),
+        atomically. Raises InputError when no valid scene is held."""
+        with self.lock:
+            if self.scene is None:
+                raise InputError(self.error or "no valid scene is held", file=self.path)
+            merge_into(self.doc, self.data)
+            text = tomlkit.dumps(self.doc)
+            if not _same(tomllib.loads(text), tomllib.loads(tomlkit.dumps(self.data))):
+                raise RuntimeError("the saved text does not read back as the held scene")
+            atomic_write(self.path, text.encode("utf-8"))
+            return self.path
+
+    # ----------------------------------------------------------------- page data
+    def scene_json(self) -> dict[str, Any]:
+        with self.lock:
+            return {"file": self.path.name, "folder": str(self.path.parent),
+                    "scene": copy.deepcopy(self.data), "error": self.error}
+
+    def takes_json(self) -> dict[str, Any]:
+        """Each performer's own take for its timeline (placed as the scene places it, metres,
+        the viewer's Y-up axes) and the suggested keyframes (``kinesync suggest``)."""
+        from ..viewer.scene_data import _bones, to_view_axes
+        from ..style import performer_colour
+
+        with self.lock:
+            if self.scene is None:
+                raise InputError(self.error or "no valid scene is held", file=self.path)
+            scene = self.scene
+            takes = self.takes(scene)
+            up = "z" if scene.up == 2 else "y"
+            out = []
+            for i, (spec, t) in enumerate(zip(scene.performers, takes, strict=True)):
+                if t.skeleton is not None:
+                    pos = place(t.skeleton.positions, spec.place, scene.up)  # type: ignore[attr-defined]
+                    bones = _bones(t.skeleton)
+                else:
+                    pos = t.root[:, None, :]
+                    bones = []
+                pos = to_view_axes(pos, up)
+                n, j = pos.shape[:2]
+                stride = max(1, math.ceil(n * j * 3 / TAKE_FLOATS))
+                out.append({
+                    "name": spec.name, "kind": t.kind, "color": performer_colour(i),
+                    "fps": t.fps, "n_frames": n, "joints": j, "bones": bones,
+                    "floor_m": float(_floor(scene, spec, t)),
+                    "positions": {"n": n, "joints": j, "stride": stride, "chunked": False,
+                                  "chunk_frames": None,
+                                  "data": _b64(pos[::stride])},
+                    "roots": _b64(to_view_axes(t.root, up)),
+                })
+            return {"up": up, "performers": out, "suggestions": self._suggestions(scene, takes)}
+
+    def _suggestions(self, scene: Scene, takes: list[Take]) -> dict[str, Any]:
+        """``kinesync suggest``'s pairs (they depend on the takes only, not the keyframes)."""
+        if self._suggest is not None:
+            return self._suggest
+        if len(takes) != 2:
+            self._suggest = {"pairs": [], "note": "suggestions need exactly two performers"}
+            return self._suggest
+        from .. import suggest as sg
+
+        sug = sg.suggest(scene, takes=takes)
+        a, b = sug.names
+        pairs = []
+        for (ea, eb), off, sim in zip(sug.pairs, sug.offsets, sug.similarity, strict=True):
+            pairs.append({"frames": {a: ea.frame, b: eb.frame},
+                          "reasons": {a: ea.reason, b: eb.reason},
+                          "offset": [float(x) for x in off], "score": sim,
+                          "between": [a, b]})
+        self._suggest = {"pairs": pairs, "note": None}
+        return self._suggest
+
+    def close(self) -> None:
+        """Remove the private result folder of the last compose."""
+        if self._result_dir is not None:
+            shutil.rmtree(self._result_dir, ignore_errors=True)
+            self._result_dir = None
+
+
+def _floor(scene: Scene, spec: Any, take: Take) -> float:
+    """The performer's floor as compose uses it (given, or estimated from the take)."""
+    from ..method.contacts import estimate_floor
+
+    fl = spec.floor if spec.floor is not None else scene.floor
+    return float(estimate_floor(take.bottom) if fl is None else fl)
+
+
+def _b64(a: np.ndarray) -> str:
+    import base64
+
+    return base64.b64encode(np.ascontiguousarray(a, dtype="<f4").tobytes()).decode("ascii")
+
+
+def dumps(obj: Any) -> bytes:
+    return json.dumps(obj, allow_nan=False).encode("utf-8")
