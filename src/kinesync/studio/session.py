@@ -31,7 +31,7 @@ from ..compose import compose
 from ..errors import InputError
 from ..io.files import atomic_write
 from ..result import Result
-from ..scene import Scene, load_scene, parse_scene
+from ..scene import Scene, parse_scene
 from ..summary import report_dict
 from ..take import Take, load_take, place
 
@@ -258,8 +258,8 @@ class Session:
     def takes_json(self) -> dict[str, Any]:
         """Each performer's own take for its timeline (placed as the scene places it, metres,
         the viewer's Y-up axes) and the suggested keyframes (``kinesync suggest``)."""
-        from ..viewer.scene_data import _bones, to_view_axes
         from ..style import performer_colour
+        from ..viewer.scene_data import _bones, to_view_axes
 
         with self.lock:
             if self.scene is None:
@@ -296,7 +296,7 @@ class Session:
         if len(takes) != 2:
             self._suggest = {"pairs": [], "note": "suggestions need exactly two performers"}
             return self._suggest
-        from .. import suggest as sg
+        from ..tools import suggest as sg
 
         sug = sg.suggest(scene, takes=takes)
         a, b = sug.names
