@@ -1,0 +1,291 @@
+"""Studio API: compose is `kinesync edit`, save round trip keeps comments, bad scenes get the
+CLI's message, the token and Host checks, no file outside the static folders."""
+
+from __future__ import annotations
+
+import http.client
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+import kinesync
+from kinesync.errors import InputError
+from kinesync.studio import Session, start_server
+from kinesync.studio.session import merge_into
+
+pytestmark = pytest.mark.realdata
+VIEWER_JS = Path(kinesync.__file__).parent / "viewer" / "static" / "viewer.js"
+
+
+class Client:
+    def __init__(self, url: str) -> None:
+        rest = url.split("//", 1)[1]
+        self.hostport, q = rest.split("/", 1)
+        self.token = q.split("token=", 1)[1]
+        self.port = int(self.hostport.split(":")[1])
+
+    def call(self, method: str, path: str, body=None, token: bool = True,
+             headers: dict | None = None) -> tuple[int, dict | bytes]:
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
+        h = {"Host": self.hostport, **(headers or {})}
+        if token:
+            h["X-Kinesync-Token"] = self.token
+        data = None if body is None else json.dumps(body).encode()
+        if data is not None:
+            h["Content-Type"] = "application/json"
+        conn.request(method, path, body=data, headers=h)
+        r = conn.getresponse()
+        raw = r.read()
+        conn.close()
+        if r.getheader("Content-Type", "").startswith("application/json"):
+            return r.status, json.loads(raw)
+        return r.status, raw
+
+
+@pytest.fixture
+def studio(handshake):
+    url, stop, session = start_server(handshake)
+    try:
+        yield Client(url), session, handshake
+    finally:
+        stop()
+
+
+def _edit_report(scene: Path, out: Path) -> dict:
+    from kinesync.cli import main
+
+    assert main(["edit", str(scene), "--out", str(out), "--no-report"]) == 0
+    return json.loads((out / "report.json").read_text())
+
+
+def test_compose_is_kinesync_edit(studio, tmp_path):
+    c, _, scene = studio
+    code, body = c.call("POST", "/api/compose")
+    assert code == 200, body
+    # the same content as report.json of `kinesync edit` on the same file
+    assert body["report"] == _edit_report(scene, tmp_path / "r")
+    # and the viewer's own page data of that result
+    assert body["view"]["format"].startswith("kinesync-viewer/")
+    assert [p["name"] for p in body["view"]["performers"]] == ["A", "B"]
+    assert body["seconds"]["total"] > 0
+
+
+def test_put_holds_and_save_round_trip_keeps_comments(studio, tmp_path):
+    c, _, scene = studio
+    original = scene.read_text()
+    code, got = c.call("GET", "/api/scene")
+    assert code == 200 and got["error"] is None and got["file"] == "scene.toml"
+    data = got["scene"]
+    assert data == tomllib.loads(original)
+    # one keyframe more (one event for every performer) and a moved relation
+    data["performers"][0]["keyframes"] = [0, 68, 302]
+    data["performers"][1]["keyframes"] = [0, 64, 290]
+    data["relations"][0]["keyframe"] = 3
+    data["relations"].insert(0, {"keyframe": 2, "offset": [0.25, 0, -0.75]})
+    code, held = c.call("PUT", "/api/scene", {"scene": data})
+    assert code == 200, held
+    assert scene.read_text() == original            # held, not written
+    code, composed = c.call("POST", "/api/compose")
+    assert code == 200
+    code, saved = c.call("POST", "/api/save")
+    assert code == 200 and saved["file"] == "scene.toml"
+    text = scene.read_text()
+    # every comment and every untouched line is still there, in order
+    for line in original.splitlines():
+        if "keyframes" in line or line.startswith(("offset", "keyframe =")):
+            continue
+        assert line in text.splitlines(), line
+    assert "keyframes = [0, 302]   # first and last frame" not in text
+    assert "keyframes = [0, 68, 302]   # first and last frame" in text
+    assert text.count("[[relations]]") == 2
+    back = tomllib.loads(text)
+    assert back["performers"][0]["keyframes"] == [0, 68, 302]
+    assert [r["keyframe"] for r in back["relations"]] == [2, 3]
+    assert back["relations"][0]["offset"] == [0.25, 0.0, -0.75]
+    # `kinesync edit` on the saved file gives exactly what the studio showed
+    assert _edit_report(scene, tmp_path / "r")["keyframes"] == composed["report"]["keyframes"]
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda d: d["performers"][0].update(keyframez=[0]), "performers[1].keyframez"),
+    (lambda d: d["performers"][1].update(keyframes=[0, 400]), "performer 'B' keyframes"),
+    (lambda d: d["relations"][0].update(keyframe=5), "relations[1].keyframe"),
+    (lambda d: d["performers"][0].update(keyframes=[0, 50]) or
+        d["performers"][1].update(keyframes=[0, 40, 80]), "performers.keyframes"),
+    (lambda d: d["scene"].update(up="x"), "scene.up"),
+])
+def test_bad_scene_is_400_with_the_cli_message(studio, edit, key):
+    c, session, scene = studio
+    _, got = c.call("GET", "/api/scene")
+    data = got["scene"]
+    edit(data)
+    code, body = c.call("PUT", "/api/scene", {"scene": data})
+    assert code == 400
+    assert key in body["error"]
+    # the very message the CLI prints for that file
+    original = scene.read_text()
+    import tomlkit
+
+    scene.write_text(tomlkit.dumps(data))
+    try:
+        with pytest.raises(InputError) as e:
+            kinesync.compose(kinesync.load_scene(scene))
+        assert body["error"] == str(e.value)
+    finally:
+        scene.write_text(original)
+    # the held scene is the previous one
+    _, after = c.call("GET", "/api/scene")
+    assert after["scene"] == tomllib.loads(original)
+
+
+def test_not_json_and_wrong_shape_are_400(studio):
+    c, _, _ = studio
+    conn = http.client.HTTPConnection("127.0.0.1", c.port, timeout=10)
+    conn.request("PUT", "/api/scene", body=b"{not json",
+                 headers={"Host": c.hostport, "X-Kinesync-Token": c.token})
+    r = conn.getresponse()
+    assert r.status == 400 and "not JSON" in json.loads(r.read())["error"]
+    code, body = c.call("PUT", "/api/scene", {"scene": [1, 2]})
+    assert code == 400 and "table" in body["error"]
+
+
+def test_token_is_required(studio):
+    c, _, scene = studio
+    before = scene.read_text()
+    for method, path in (("PUT", "/api/scene"), ("POST", "/api/compose"),
+                         ("POST", "/api/save"), ("GET", "/api/scene"), ("GET", "/api/takes")):
+        code, body = c.call(method, path, {} if method != "GET" else None, token=False)
+        assert code == 403, (method, path)
+        assert "token" in body["error"]
+        code, _ = c.call(method, path, None, token=False,
+                         headers={"X-Kinesync-Token": c.token[:-1] + "x"})
+        assert code == 403
+    # the cookie the page gets is enough to read, never to write (another site's form)
+    cookie = {"Cookie": f"kinesync_studio={c.token}"}
+    assert c.call("GET", "/api/scene", token=False, headers=cookie)[0] == 200
+    assert c.call("POST", "/api/save", token=False, headers=cookie)[0] == 403
+    # token= in the query works as the header does
+    assert c.call("POST", f"/api/save?token={c.token}", token=False)[0] == 200
+    assert scene.read_text() == before   # nothing changed, so the save wrote the same text
+
+
+def test_page_sets_the_cookie_only_with_the_token(studio):
+    c, _, _ = studio
+    conn = http.client.HTTPConnection("127.0.0.1", c.port, timeout=10)
+    conn.request("GET", f"/?token={c.token}", headers={"Host": c.hostport})
+    r = conn.getresponse()
+    r.read()
+    assert r.status == 200 and c.token in (r.getheader("Set-Cookie") or "")
+    assert "SameSite=Strict" in r.getheader("Set-Cookie")
+    conn.request("GET", "/", headers={"Host": c.hostport})
+    r = conn.getresponse()
+    r.read()
+    assert r.status == 200 and r.getheader("Set-Cookie") is None
+
+
+@pytest.mark.parametrize("host", ["evil.example", "evil.example:{port}", "127.0.0.1",
+                                  "127.0.0.1:1", "localhost.evil.example:{port}", ""])
+def test_foreign_host_is_403(studio, host):
+    c, _, _ = studio
+    h = host.format(port=c.port)
+    for method, path in (("GET", "/"), ("GET", "/api/scene"), ("POST", "/api/compose"),
+                         ("GET", "/static/studio.js")):
+        code, body = c.call(method, path, {} if method == "POST" else None,
+                            headers={"Host": h})
+        assert code == 403, (h, path)
+        assert "loopback" in body["error"]
+
+
+def test_loopback_hosts_are_accepted(studio):
+    c, _, _ = studio
+    for h in (f"127.0.0.1:{c.port}", f"localhost:{c.port}"):
+        assert c.call("GET", "/api/scene", headers={"Host": h})[0] == 200
+
+
+def test_static_files_and_nothing_else(studio):
+    c, _, _ = studio
+    code, js = c.call("GET", "/static/viewer.js")
+    assert code == 200 and js == VIEWER_JS.read_bytes()   # the viewer's own file
+    assert c.call("GET", "/static/studio.js")[0] == 200
+    assert c.call("GET", "/static/vendor/three/three.module.min.js")[0] == 200
+    for bad in ("/static/../session.py", "/static/%2e%2e/server.py", "/static/..%2fserver.py",
+                "/static/../../scene.py", "/static//etc/passwd", "/static/../../../../etc/passwd",
+                "/A.bvh", "/scene.toml", "/api/../scene.toml"):
+        code, _ = c.call("GET", bad)
+        assert code in (403, 404), bad
+
+
+def test_scene_with_an_error_opens_and_shows_it(handshake):
+    handshake.write_text(handshake.read_text().replace("output_fps", "output_fsp"))
+    url, stop, _ = start_server(handshake)
+    try:
+        c = Client(url)
+        code, got = c.call("GET", "/api/scene")
+        assert code == 200 and "scene.output_fsp" in got["error"]
+        assert "did you mean 'output_fps'" in got["error"]
+        assert c.call("POST", "/api/compose")[0] == 400
+        assert c.call("POST", "/api/save")[0] == 400
+    finally:
+        stop()
+
+
+def test_cli_studio(handshake, monkeypatch, capsys):
+    from kinesync.cli import main
+    from kinesync.studio import server
+
+    opened = []
+    monkeypatch.setattr(server, "_block", lambda: None)
+    monkeypatch.setattr(server.webbrowser, "open", opened.append)
+    assert main(["studio", str(handshake), "--no-browser"]) == 0
+    out = capsys.readouterr().out
+    assert "http://127.0.0.1:" in out and "token=" in out and not opened
+    assert main(["studio", str(handshake)]) == 0
+    assert len(opened) == 1 and opened[0].startswith("http://127.0.0.1:")
+    bad = handshake.with_name("bad.toml")
+    bad.write_text("[scene\n")
+    assert main(["studio", str(bad), "--no-browser"]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+    assert main(["studio", str(handshake.with_name("missing.toml")), "--no-browser"]) == 2
+
+
+# ----------------------------------------------------------------------------- session
+def test_merge_into_keeps_comments_and_types():
+    import tomlkit
+
+    text = ("# head\n[scene]\nup = \"y\"  # axis\nfps = 60.0\n\n[[relations]]  # first\n"
+            "keyframe = 2\noffset = [1.0, 0.0, 2.0]  # metres\n\n[[relations]]\nkeyframe = 3\n"
+            "offset = [0.5, 0.0, 0.5]\n")
+    doc = tomlkit.parse(text)
+    new = tomllib.loads(text)
+    merge_into(doc, new)
+    assert tomlkit.dumps(doc) == text            # nothing changed: byte for byte
+    new["scene"]["fps"] = 50                     # JSON has no float tag: stays a float
+    new["relations"][0]["offset"] = [1, 0, 2.5]
+    del new["relations"][1]
+    new["timing"] = {"policy": "geometric"}
+    merge_into(doc, new)
+    out = tomlkit.dumps(doc)
+    assert "# head" in out and "up = \"y\"  # axis" in out and "[[relations]]  # first" in out
+    assert "fps = 50.0" in out and "offset = [1.0, 0.0, 2.5]  # metres" in out
+    assert out.count("[[relations]]") == 1
+    assert tomllib.loads(out) == {**new, "scene": {"up": "y", "fps": 50.0}}
+
+
+def test_session_caches_takes_but_checks_keyframes(handshake):
+    s = Session(handshake)
+    data = tomllib.loads(handshake.read_text())
+    s.put(data)
+    n_loaded = len(s._takes)
+    data["performers"][0]["keyframes"] = [0, 100, 302]
+    data["performers"][1]["keyframes"] = [0, 100, 290]
+    data["relations"].append({"keyframe": 3, "offset": [0.0, 0.0, -1.0]})
+    s.put(data)
+    assert len(s._takes) == n_loaded             # the BVHs were not read again
+    data["performers"][1]["keyframes"] = [0, 100, 291]
+    with pytest.raises(InputError, match="keyframe 3 is frame 291 but the take has only 291"):
+        s.put(data)
+    r, body = s.compose()                        # still the last good scene
+    assert [k["performers"]["B"]["frame"] for k in body["report"]["keyframes"]] == [0, 100, 290]
+    s.close()
