@@ -4,6 +4,7 @@ on the saved file gives the keyframe roots the page showed."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import tomllib
 
@@ -157,17 +158,75 @@ def test_author_compose_save_in_the_page(browser, handshake, tmp_path):
         assert tomllib.loads(text)["relations"][0]["offset"] == pytest.approx(list(new))
         res = kinesync.edit(handshake, tmp_path / "edited")
         assert len(res.placed[0]) == 3
-        for k, kr in enumerate(rep["keyframes"]):
+        for kr in rep["keyframes"]:
             for i, name in enumerate(("A", "B")):
                 f = kr["performers"][name]["frame"]
                 np.testing.assert_allclose(res.performers[i].edited_root[f],
                                            kr["performers"][name]["root"], atol=1e-12)
-        import json
-
         saved_rep = json.loads((tmp_path / "edited" / "report.json").read_text())
         assert saved_rep["keyframes"] == rep["keyframes"]
         # the one 400 is the bad edit above (the browser logs every failed request)
         assert [x for x in logs if "400 (Bad Request)" not in x] == []
         assert sum("400 (Bad Request)" in x for x in logs) == 1
+    finally:
+        stop()
+
+
+def test_a_scene_error_is_shown_in_the_page(browser, handshake, tmp_path):
+    """A scene the CLI refuses opens with the CLI's message in the page, not a blank one;
+    deleting a keyframe in the page that would leave too few is refused inline too."""
+    handshake.write_text(handshake.read_text().replace("units = \"cmu\"\nkeyframes = [0, 290]",
+                                                       "units = \"cmu\"\nkeyframes = [0, 390]"))
+    url, stop, _ = start_server(handshake)
+    try:
+        page, _ = _open(browser, url)
+        err = page.inner_text("#scene-error")
+        assert "keyframe 2 is frame 390 but the take has only 291 frames" in err
+        assert "B.bvh" in err
+        assert page.locator("#compose").is_disabled() and page.locator("#save").is_disabled()
+        assert page.locator("#keytable tbody tr").count() == 2      # the scene is still listed
+        page.screenshot(path=str(tmp_path / "error.png"))
+    finally:
+        stop()
+
+
+def test_delete_and_move_keyframes(browser, handshake):
+    url, stop, _ = start_server(handshake)
+    try:
+        page, _ = _open(browser, url)
+        page.locator(".accept[data-suggestion='1']").click()
+        _settle(page)
+        page.locator(".accept[data-suggestion='0']").click()
+        _settle(page)
+        sc = page.evaluate("window.studio.scene()")
+        assert len(sc["performers"][0]["keyframes"]) == 4
+        assert [r["keyframe"] for r in sc["relations"]] == [2, 3, 4]
+        last = sc["relations"][2]["offset"]
+        # delete keyframe 2: later keyframes and relations move down by one
+        page.locator("#keytable tbody tr[data-key='2'] .del-key").click()
+        _settle(page)
+        sc2 = page.evaluate("window.studio.scene()")
+        assert sc2["performers"][0]["keyframes"] == [sc["performers"][0]["keyframes"][i]
+                                                     for i in (0, 2, 3)]
+        assert [r["keyframe"] for r in sc2["relations"]] == [2, 3]
+        assert sc2["relations"][1]["offset"] == last
+        # move A's keyframe 2 by dragging its mark on A's timeline
+        mark = page.locator("#lane-A .kmark[data-key='2']").bounding_box()
+        lane = page.locator("#lane-A .marks").bounding_box()
+        x0 = mark["x"] + mark["width"] / 2
+        y0 = mark["y"] + mark["height"] / 2
+        page.mouse.move(x0, y0)
+        page.mouse.down()
+        page.mouse.move(x0 + 0.05 * lane["width"], y0, steps=4)
+        page.mouse.up()
+        _settle(page)
+        moved = page.evaluate("window.studio.scene().performers[0].keyframes[1]")
+        assert moved > sc2["performers"][0]["keyframes"][1] + 5
+        assert page.evaluate("window.studio.frames().A") == moved
+        assert page.evaluate("window.studio.valid()")
+        # and undo brings it back
+        page.keyboard.press("Control+z")
+        _settle(page)
+        assert page.evaluate("window.studio.scene()") == sc2
     finally:
         stop()

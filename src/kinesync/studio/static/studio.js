@@ -91,6 +91,7 @@ function put(s) {
     try {
       await api('PUT', '/api/scene', { scene: s });
       valid = true; showError(null);
+      if (!takes) location.reload();   // opened with an error: now the takes can be drawn
     } catch (e) {
       valid = false; showError(e.message);
     }
@@ -149,8 +150,9 @@ function addKeyframe(fr, offsets = {}) {
   }
   s.relations.push(...rels);
   s.relations.sort((x, y) => x.keyframe - y.keyframe);
-  selKey = k;
-  return commit(s);
+  const done = commit(s);
+  selectKey(k);          // show the new keyframe arranged, ready to drag
+  return done;
 }
 function deleteKeyframe(k) {
   const s = clone(scene);
@@ -416,10 +418,10 @@ function buildLanes() {
   for (const t of takes) {
     const L = laneFor(t.name, t.fps, t.n_frames);
     L.nm.style.color = t.color;
-    L.range.addEventListener('input', () => { playing[t.name] = false; setFrame(t.name, Number(L.range.value)); });
+    L.range.addEventListener('input', () => { playing[t.name] = false; L.play.textContent = '▶'; setFrame(t.name, Number(L.range.value)); });
     L.back.onclick = () => { playing[t.name] = false; setFrame(t.name, frames[t.name] - 1); };
     L.fwd.onclick = () => { playing[t.name] = false; setFrame(t.name, frames[t.name] + 1); };
-    L.play.onclick = () => { playing[t.name] = !playing[t.name]; L.play.textContent = playing[t.name] ? '❚❚' : '▶'; if (show !== 'author') setShow('author'); };
+    L.play.onclick = () => { playing[t.name] = !playing[t.name]; t.pos = frames[t.name]; L.play.textContent = playing[t.name] ? '❚❚' : '▶'; if (show !== 'author') setShow('author'); };
     lanes[t.name] = L;
     box.append(L.lane);
   }
@@ -428,7 +430,7 @@ function buildLanes() {
   out.range.addEventListener('input', () => setOutFrame(Number(out.range.value)));
   out.back.onclick = () => setOutFrame(composed.frame - 1);
   out.fwd.onclick = () => setOutFrame(composed.frame + 1);
-  out.play.onclick = () => { playing.out = !playing.out; out.play.textContent = playing.out ? '❚❚' : '▶'; if (show === 'author') setShow('after'); };
+  out.play.onclick = () => { playing.out = !playing.out; if (composed) composed.pos = composed.frame; out.play.textContent = playing.out ? '❚❚' : '▶'; if (show === 'author') setShow('after'); };
   box.append(out.lane);
 }
 function setFrame(name, f, keepSel = false) {
@@ -696,19 +698,19 @@ async function main() {
   });
   if (sj.error) { valid = false; showError(sj.error); }
   setStatus();
-  if (!names.length) { refreshKeys(); return; }
+  if (!names.length) { hook.ready = true; return; }
   try {
     const tj = await api('GET', '/api/takes');
     up = tj.up;
     takes = tj.performers.map((t) => ({ ...t, rootArr: f32(t.roots) }));
     names = takes.map((t) => t.name);
     suggestions = tj.suggestions.pairs;
-    floorY = takes.reduce((a, t) => a + t.floor_m, 0) / takes.length;
-    if (up === 'z') floorY = takes.reduce((a, t) => a + t.floor_m, 0) / takes.length;
+    floorY = takes.reduce((a, t) => a + t.floor_m, 0) / takes.length;   // view y = world up
     refreshSuggestions(tj.suggestions.note);
   } catch (e) {
-    refreshKeys();
-    $('loading').textContent = 'the scene cannot be shown until its error is fixed';
+    refreshKeys(); setStatus();
+    $('loading').textContent = 'the scene cannot be drawn until its error is fixed (see the panel)';
+    hook.ready = true;
     return;
   }
   for (const n of names) frames[n] = 0;
