@@ -32,7 +32,6 @@ from ..errors import InputError
 from ..io.files import atomic_write
 from ..result import Result
 from ..scene import Scene, parse_scene
-from ..summary import report_dict
 from ..take import Take, load_take, place
 
 __all__ = ["Session", "merge_into", "warnings_of"]
@@ -113,21 +112,6 @@ def warnings_of(report: dict[str, Any]) -> list[str]:
                        f"{o['spread_m']:.2f} m; set [placement] orient = false if the take "
                        f"was not turned")
     return out
-
-
-def _json_safe(o: Any) -> Any:
-    """report_dict's values as JSON (numpy arrays and scalars; NaN/inf as null)."""
-    if isinstance(o, dict):
-        return {str(k): _json_safe(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [_json_safe(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _json_safe(o.tolist())
-    if isinstance(o, np.generic):
-        return _json_safe(o.item())
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return o
 
 
 class Session:
@@ -218,12 +202,12 @@ class Session:
             t0 = time.perf_counter()
             result = compose(self.scene, takes=self.takes(self.scene))
             t1 = time.perf_counter()
-            report = _json_safe(report_dict(result))
-            # the viewer's own data, from a private result folder (kept for mesh frames
-            # until the next compose or the end of the session)
+            # a private result folder (kept for the viewer's mesh frames until the next
+            # compose or the end of the session): its report.json and the viewer's own data
             tmp = Path(tempfile.mkdtemp(prefix="kinesync-studio-"))
             try:
                 write_result(result, tmp / "result", report=False, jobs=1)
+                report = json.loads((tmp / "result" / "report.json").read_text("utf-8"))
                 view, arrays = load_view(tmp / "result")
             except BaseException:
                 shutil.rmtree(tmp, ignore_errors=True)
