@@ -18,6 +18,7 @@ from rich.table import Table
 
 from ._version import __version__
 from .errors import InputError, KinesyncError
+from .options import DIFFICULTIES, MESH_FORMATS, PRESETS, UP_AXES_NAMES
 
 console = Console(stderr=True, highlight=False)
 out_console = Console(highlight=False)
@@ -87,6 +88,11 @@ def cmd_edit(args: argparse.Namespace) -> int:
     from .summary import report_dict
 
     t0 = time.perf_counter()
+    usd = getattr(args, "usd", None)
+    if usd is not None:
+        from .io.usd import check_target
+
+        check_target(usd, args.force)
     scene = load_scene(args.scene, preset=args.preset)
     with console.status("composing") as status:
         result = compose(scene, progress=lambda msg: status.update(msg))
@@ -100,11 +106,34 @@ def cmd_edit(args: argparse.Namespace) -> int:
         write_result(result, args.out, force=args.force, progress=tick,
                      report=not args.no_report, jobs=args.jobs,
                      materialize=args.materialize)
+    if usd is not None:
+        _export_usd(args.out, usd, args.force, getattr(args, "chunk_frames", None))
     rep = report_dict(result)
     print_summary(rep)
     out_console.print(f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
                       f"preset = {scene.preset}   wrote {args.out}/ in "
                       f"{time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _export_usd(result: Path, usd: Path, force: bool, chunk: int | None) -> None:
+    from .io.usd import CHUNK_FRAMES, export_usd
+
+    with _progress() as bar:
+        task = bar.add_task("USD", total=1)
+
+        def tick(what: str, i: int, n: int) -> None:
+            bar.update(task, description=what, completed=i, total=n)
+
+        export_usd(result, usd, force=force, progress=tick,
+                   chunk_frames=CHUNK_FRAMES if chunk is None else chunk)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write an existing result folder as one USD stage."""
+    t0 = time.perf_counter()
+    _export_usd(args.result, args.usd, args.force, args.chunk_frames)
+    console.print(f"wrote {args.usd} in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
@@ -144,7 +173,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scene = make_demo(out / "input", seed=args.seed)
     console.print(f"demo inputs written to {scene.parent}/ (scene: {scene})")
     ns = argparse.Namespace(scene=scene, out=out / "result", preset=args.preset, force=True,
-                            no_report=False, jobs=None, materialize=False)
+                            no_report=False, jobs=None, materialize=False, usd=None)
     return cmd_edit(ns)
 
 
@@ -230,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "report and edited mesh frames into --out.")
     e.add_argument("scene", type=Path, help="scene file (TOML)")
     e.add_argument("--out", "-o", type=Path, required=True, help="result folder to write")
-    e.add_argument("--preset", choices=["default", "paper"], default=None,
+    e.add_argument("--preset", choices=PRESETS, default=None,
                    help="'paper' reproduces the paper exactly (integer fps rates as its "
                         "Table 2; no orientation fit, contact hold or rate ramp); 'default' "
                         "adds them (see the README); default: the scene's [scene] preset, "
@@ -241,7 +270,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes for mesh rewriting (default: all cores)")
     e.add_argument("--materialize", action="store_true",
                    help="also write a constant-rate mesh sequence at the output fps")
+    e.add_argument("--usd", type=Path, default=None, metavar="OUT.usdc",
+                   help="also write the composed scene as one USD stage (.usdc binary, "
+                        ".usda text, .usd either); --force replaces it")
     e.set_defaults(func=cmd_edit)
+
+    x = sub.add_parser("export", help="write a result folder as one USD stage",
+                       description="Write the composed scene of RESULT (the --out folder of "
+                                   "`kinesync edit`) as one USD stage: skeletons as UsdSkel, "
+                                   "3D video as time-sampled meshes, keyframes as time "
+                                   "markers, relations as guide lines. Opens in Blender, "
+                                   "usdview, Houdini (see the README).")
+    x.add_argument("result", type=Path, help="result folder written by `kinesync edit`")
+    x.add_argument("--usd", type=Path, required=True, metavar="OUT.usdc",
+                   help="stage to write: .usdc (binary), .usda (text) or .usd")
+    x.add_argument("--force", action="store_true", help="replace an existing stage")
+    x.add_argument("--chunk-frames", type=int, default=None, metavar="N",
+                   help="output frames per value-clip layer of a long mesh sequence "
+                        "(default 120; 0 writes everything into one layer)")
+    x.set_defaults(func=cmd_export)
 
     v = sub.add_parser("evaluate", help="recompute metrics and report of an existing result",
                        description="Recompute report.json's metrics and report.html/PNGs for "
@@ -253,7 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "file's location and its [evaluation] table may differ.")
     v.add_argument("scene", type=Path, help="the scene file the result was made from")
     v.add_argument("--out", "-o", type=Path, required=True, help="existing result folder")
-    v.add_argument("--preset", choices=["default", "paper"], default=None,
+    v.add_argument("--preset", choices=PRESETS, default=None,
                    help="the preset the result was made with (default: the one report.json "
                         "records); a different one is refused, since the files in --out "
                         "were made with the recorded one")
@@ -265,7 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "OUT/input and its composition into OUT/result.")
     d.add_argument("--out", "-o", type=Path, default=Path("demo"), help="demo folder")
     d.add_argument("--seed", type=int, default=7, help="seed of the demo's random shift")
-    d.add_argument("--preset", choices=["default", "paper"], default=None,
+    d.add_argument("--preset", choices=PRESETS, default=None,
                    help="compose the demo with this preset (default: 'default')")
     d.set_defaults(func=cmd_demo)
 
@@ -277,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("bvh", type=Path, help="input BVH")
     y.add_argument("--out", "-o", type=Path, required=True, help="folder for frame_NNNNN.*")
     y.add_argument("--units", default="m", help="length unit of the BVH (default m)")
-    y.add_argument("--format", choices=["ply", "obj"], default="ply",
+    y.add_argument("--format", choices=MESH_FORMATS, default="ply",
                    help="mesh file format of the frames (default ply)")
     y.add_argument("--voxel", type=float, default=0.025, help="voxel size, metres")
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
@@ -318,11 +365,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("b", type=Path, help="performer B of the together capture")
     b.add_argument("--seed", type=int, required=True, help="seed of every random choice")
     b.add_argument("--out", "-o", type=Path, required=True, help="folder to write")
-    b.add_argument("--difficulty", choices=["easy", "hard"], default="easy",
+    b.add_argument("--difficulty", choices=DIFFICULTIES, default="easy",
                    help="'hard' adds a slow drift of B's path (default: easy)")
     b.add_argument("--units", type=float, default=0.0254 / 0.45,
                    help="metres per file unit (default: CMU units, 0.0254/0.45; salsa ≈ 1.3)")
-    b.add_argument("--up", choices=["y", "z"], default="y", help="up axis (default y)")
+    b.add_argument("--up", choices=UP_AXES_NAMES, default="y", help="up axis (default y)")
     b.add_argument("--trim-first", type=int, default=0,
                    help="drop this many frames at the start of both takes (CMU 18_01/19_01: "
                         "1, the converter's T-pose frame)")
