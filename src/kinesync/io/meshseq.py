@@ -30,8 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from kinesync.errors import InputError, KinesyncError, OutputError
-from kinesync.io.obj import obj_has_vertices, read_obj_vertices, translate_obj
-from kinesync.io.ply import check_ply, read_ply_header, read_ply_vertices, translate_ply
+from kinesync.io.mesh import MESH_SUFFIXES, mesh_format, read_vertices, translate_frame
+from kinesync.io.obj import obj_has_vertices
+from kinesync.io.ply import check_ply, read_ply_header
 
 __all__ = [
     "FrameJob",
@@ -46,25 +47,12 @@ __all__ = [
     "translate_frame",
 ]
 
-MESH_SUFFIXES = {".obj": "obj", ".ply": "ply"}
 _PRINTF = re.compile(r"%(0?)(\d*)d")
 _GLOB_CHARS = set("*?[")
 Progress = Callable[[int], None]
 
 
 # ---------------------------------------------------------------- sequences
-
-
-def mesh_format(path: Path) -> str:
-    """``"obj"`` or ``"ply"`` from the file extension (any case); InputError otherwise."""
-    fmt = MESH_SUFFIXES.get(Path(path).suffix.lower())
-    if fmt is None:
-        raise InputError(
-            f"unknown mesh file type {Path(path).suffix or '(no extension)'!r}",
-            file=path,
-            hint="mesh frames must be .obj or .ply files",
-        )
-    return fmt
 
 
 def _natural_key(text: str) -> tuple:
@@ -232,11 +220,6 @@ class MeshTrack:
         return 0.5 * (self.bbox_min + self.bbox_max)
 
 
-def read_vertices(path: Path) -> np.ndarray:
-    """Vertex positions (V, 3) float64 of one frame, by extension."""
-    return read_obj_vertices(path) if mesh_format(path) == "obj" else read_ply_vertices(path)
-
-
 def _frame_stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     v = read_vertices(path)
     if v.shape[0] == 0:
@@ -263,8 +246,9 @@ def read_track(
     progress: Progress | None = None,
 ) -> MeshTrack:
     """Read every frame's vertex positions (never faces) and return its centroid, bounding
-    box and vertex count. Parallel over frames with ``jobs`` processes (default: all cores;
-    1: in this process). ``progress(k)`` is called with the number of frames read so far.
+    box and vertex count. Parallel over frames with ``jobs`` threads (default: all cores;
+    1: no pool): the parse runs in numba kernels that release the GIL, so threads scale
+    like processes without each worker paying for numba's start-up. ``progress(k)`` is called with the number of frames read so far.
     InputError naming the frame for a missing/unreadable file, a non-mesh, an empty mesh or
     a NaN/infinite vertex."""
     paths = tuple(Path(p) for p in paths)
@@ -279,9 +263,8 @@ def read_track(
             if progress:
                 progress(k)
     else:
-        chunk = max(1, min(16, n // (workers * 4)))
-        with cf.ProcessPoolExecutor(max_workers=workers) as ex:
-            for k, r in enumerate(ex.map(_frame_stats, paths, chunksize=chunk), 1):
+        with cf.ThreadPoolExecutor(max_workers=workers) as ex:
+            for k, r in enumerate(ex.map(_frame_stats, paths), 1):
                 results.append(r)
                 if progress:
                     progress(k)
@@ -312,26 +295,6 @@ class FrameJob:
     up: int = 1
 
 
-def translate_frame(
-    src: Path, dst: Path, offset: Sequence[float], yaw: float = 0.0, up: int = 1
-) -> None:
-    """Translate one frame losslessly by ``offset`` (by extension: OBJ or PLY), writing
-    ``dst`` atomically (temporary file in dst's folder, then ``os.replace``). ``dst`` must
-    have the same format as ``src``.
-
-    ``yaw`` (radians) != 0: turn the frame about axis ``up`` first, p' = R p + offset with
-    R = ``units.yaw_matrix(yaw, up)``, normals (OBJ ``vn``, PLY nx/ny/nz) turned by R; the
-    turned numbers are rounded once (text: shortest float64 repr; binary PLY: own dtype),
-    everything else is kept byte for byte. ``yaw == 0``: the exact translate above."""
-    fmt = mesh_format(src)
-    if MESH_SUFFIXES.get(Path(dst).suffix.lower()) != fmt:
-        raise OutputError(f"{dst}: the output frame must keep the .{fmt} extension of {src}")
-    if fmt == "obj":
-        translate_obj(src, dst, offset, yaw, up)
-    else:
-        translate_ply(src, dst, offset, yaw, up)
-
-
 def _run_job(job: FrameJob) -> None:
     try:
         translate_frame(job.src, job.dst, job.offset, job.yaw, job.up)
@@ -358,8 +321,10 @@ def run_jobs(
 ) -> None:
     """Run :func:`translate_frame` for every job (step 6, "Apply to the 3D video").
 
-    - default: a ``ProcessPoolExecutor`` with ``n_jobs`` workers (None: ``os.cpu_count()``);
-      ``n_jobs=1``: in this process, no pool;
+    - default: a ``ThreadPoolExecutor`` with ``n_jobs`` workers (None: ``os.cpu_count()``;
+      the rewrite runs in numba kernels and file I/O that release the GIL, so threads use
+      every core without each worker process paying numba's start-up); ``n_jobs=1``: in
+      this process, no pool;
     - ``executor``: any ``concurrent.futures.Executor`` (not shut down here). For Dask, pass
       ``distributed.Client(...).get_executor()`` (a concurrent.futures executor); a bare
       ``Client`` also works (same ``submit`` interface; its futures are then collected in
@@ -394,7 +359,7 @@ def run_jobs(
     own = executor is None
     workers = _workers(n_jobs)
     if own:
-        executor = cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)))
+        executor = cf.ThreadPoolExecutor(max_workers=min(workers, len(jobs)))
     else:
         workers = int(getattr(executor, "_max_workers", 0) or workers)
     window = max(2, 2 * workers)

@@ -11,621 +11,239 @@ of the source text and ``repr(offset)`` (the shortest decimal that is that float
 as the shortest positional decimal. So no rounding happens at all; a reader gets the
 correctly rounded value of the true sum (at most 0.5 ulp from ``float(old) + offset``, never
 worse than float64 addition), and translating back by ``-offset`` gives the source values
-exactly. Tokens outside the vectorised decimal range (more than 18 integer or fractional
-digits, ``nan``/``inf``) fall back to ``repr(float(old) + offset)``, also exact for the
-float64 sum. Everything is done with numpy over the whole file; Python loops run only over
-rare irregular lines (indented ``v`` lines, lines longer than the scan window).
+exactly. Tokens outside the exact range (sums of more than
+:data:`kinesync.io.decimal_text.MAX_DIGITS` digits, ``nan``/``inf``) fall back to
+``repr(float(old) + offset)``, also exact for the float64 sum. Whole-buffer work: the line
+scan, the parse, the digit arithmetic and the splice are numba kernels over the file's
+bytes (:mod:`kinesync.io.decimal_text`); no Python runs per vertex.
 
 A **turn** (``yaw`` != 0, radians, about axis ``up``: p' = R p + offset with R =
 :func:`kinesync.units.yaw_matrix`) also turns ``vn`` normals (n' = R n). R leaves the ``up``
 component unchanged exactly, so that number keeps its text (or, with an offset on that axis,
 gets the exact decimal sum as above); the two turned numbers of each ``v``/``vn`` line cannot
 be exact decimals and are written as the shortest repr of their float64 value (see
-:func:`_float_texts`). ``yaw == 0`` runs the plain translate, byte for byte.
+:func:`kinesync.io.decimal_text.float_texts`). ``yaw == 0`` runs the plain translate, byte
+for byte.
 
-The helpers prefixed ``_`` are shared with :mod:`kinesync.io.ply` (ASCII PLY).
+:func:`read_obj_mesh` reads a whole frame (positions, triangulated faces, colours, UVs) for
+the viewer and the exporters.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
-from decimal import Decimal, InvalidOperation, localcontext
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from kinesync.errors import InputError
+from kinesync.io import decimal_text as dtext
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
+from kinesync.io.rigid import (
+    Offset,
+    check_offset,
+    check_turn,
+    splice_groups,
+    turned_texts,
+)
 from kinesync.units import yaw_matrix
 
-__all__ = ["read_obj_vertices", "translate_obj", "obj_has_vertices"]
+__all__ = ["obj_has_vertices", "read_obj_mesh", "read_obj_vertices", "translate_obj"]
 
-_WS_TABLE = np.zeros(256, dtype=bool)
-_WS_TABLE[:33] = True  # token separators: space and the control bytes (tab, CR, LF, ...)
-_MAX_WINDOW = 256  # longest token parsed vectorised; longer ones go through float()
-_P10 = np.array([10**k for k in range(19)], dtype=np.int64)
-_F10 = np.array([10.0**k for k in range(23)])
-_E18 = 10**18
-_BIG = np.int64(_E18)
-_CH_0, _CH_DOT, _CH_MINUS, _CH_PLUS = ord("0"), ord("."), ord("-"), ord("+")
-_TOKEN_RE = re.compile(rb"[^\x00-\x20]+")
-
-Offset = Sequence[float]
+_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 
 
-# ---------------------------------------------------------------- generic byte helpers
-
-_PAD = _MAX_WINDOW + 8  # spaces appended to every buffer so that column scans never clip
+# ---------------------------------------------------------------- line scan
 
 
-def _padded(data: bytes) -> np.ndarray:
-    """The file bytes as uint8 followed by ``_PAD`` spaces (the real size is len(data))."""
-    buf = np.full(len(data) + _PAD, 32, dtype=np.uint8)
-    buf[: len(data)] = np.frombuffer(data, dtype=np.uint8)
-    return buf
+@_jit
+def _keyword_lines(buf, size, kw):
+    """(start after the keyword, end) of every line whose first token is ``kw`` (a line may
+    be indented by spaces/tabs); ``end`` is the index of its newline or ``size``."""
+    cap = 1024
+    out_s = np.empty(cap, np.int64)
+    out_e = np.empty(cap, np.int64)
+    n = 0
+    k = kw.size
+    p = 0
+    while p < size:
+        q = p
+        if buf[q] == 32 or buf[q] == 9:
+            while q < size and buf[q] <= 32 and buf[q] != 10:
+                q += 1
+        match = q + k <= size
+        if match:
+            for j in range(k):
+                if buf[q + j] != kw[j]:
+                    match = False
+                    break
+        if match and q + k < size and buf[q + k] > 32:
+            match = False
+        e = q
+        while e < size and buf[e] != 10:
+            e += 1
+        if match:
+            if n == cap:
+                cap *= 2
+                s2 = np.empty(cap, np.int64)
+                e2 = np.empty(cap, np.int64)
+                s2[:n] = out_s[:n]
+                e2[:n] = out_e[:n]
+                out_s, out_e = s2, e2
+            out_s[n] = q + k
+            out_e[n] = e
+            n += 1
+        p = e + 1
+    return out_s[:n], out_e[:n]
 
 
-def _line_bounds(arr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Start and end (index of the ``\\n`` or the file length) of every line of ``arr``."""
-    nl = np.flatnonzero(arr == 10)
-    starts = np.concatenate(([0], nl + 1))
-    ends = np.concatenate((nl, [arr.size]))
-    if starts[-1] == arr.size:  # file ends with a newline: no final empty line
-        starts, ends = starts[:-1], ends[:-1]
-    return starts.astype(np.int64), ends.astype(np.int64)
+@_jit
+def _fast_vertices(buf, p10):
+    """One pass over the file: x y z of every ``v`` line, parsed (fast path only). Returns
+    (values (n, 3), ok); ok False when a line or token needs the general path (too few
+    numbers, a token outside the fast parse), which then decides or names the problem."""
+    size = buf.size
+    cap = size // 24 + 16
+    out = np.empty((cap, 3))
+    n = 0
+    p = 0
+    while p < size:
+        q = p
+        if buf[q] == 32 or buf[q] == 9:
+            while q < size and buf[q] <= 32 and buf[q] != 10:
+                q += 1
+        e = q
+        if q < size and buf[q] == 118 and (q + 1 == size or buf[q + 1] <= 32):
+            if n == cap:
+                cap *= 2
+                o2 = np.empty((cap, 3))
+                o2[:n] = out[:n]
+                out = o2
+            r = q + 1
+            for k in range(3):
+                while r < size and buf[r] <= 32 and buf[r] != 10:
+                    r += 1
+                if r >= size or buf[r] == 10:
+                    return out[:0], False
+                t = r
+                while r < size and buf[r] > 32:
+                    r += 1
+                v, ok = dtext.parse_token(buf, t, r, p10)
+                if not ok:
+                    return out[:0], False
+                out[n, k] = v
+            n += 1
+            e = r
+        while e < size and buf[e] != 10:
+            e += 1
+        p = e + 1
+    return out[:n], True
 
 
-def _line_tokens(
-    buf: np.ndarray, starts: np.ndarray, ends: np.ndarray, cols: Sequence[int]
-) -> tuple[np.ndarray, np.ndarray]:
-    """Byte spans of the whitespace-separated tokens number ``cols`` (0-based) of each byte
-    range ``[starts, ends)`` (lines, sorted, disjoint, not crossing a newline).
-
-    ``buf`` is padded (see :func:`_padded`). Returns ``(tok_start, tok_len)``, each
-    ``(n, len(cols))``; ``tok_len`` is 0 where a line has too few tokens. Vectorised: one
-    whitespace mask over the region the lines span, token starts/ends with ``flatnonzero``,
-    each line's first token with ``searchsorted``.
-    """
-    n = starts.size
-    k = len(cols)
-    if n == 0:
-        return np.zeros((0, k), np.int64), np.zeros((0, k), np.int64)
-    lo = int(starts[0])
-    hi = int(ends[-1]) + 1  # include the byte after the last line (newline or padding)
-    ws = np.empty(hi - lo + 1, dtype=bool)
-    ws[0] = True  # the region is bracketed by whitespace so starts and ends pair up
-    np.less_equal(buf[lo:hi], 32, out=ws[1:])  # space and control bytes separate tokens
-    ws[-1] = True
-    edge = ws[1:] != ws[:-1]
-    flips = np.flatnonzero(edge)  # alternating: token start, token end, ...
-    tok_s = flips[0::2] + lo
-    tok_e = flips[1::2] + lo
-    if tok_s.size == 0:
-        return np.zeros((n, k), np.int64), np.zeros((n, k), np.int64)
-    first = np.searchsorted(tok_s, starts)
-    cols_a = np.asarray(cols, dtype=np.int64)
-    idx = first[:, None] + cols_a[None, :]
-    inside = idx < tok_s.size
-    idx = np.minimum(idx, tok_s.size - 1)
-    ts = tok_s[idx]
-    ok = inside & (ts < ends[:, None])
-    tl = np.where(ok, tok_e[idx] - ts, 0)
-    return np.where(ok, ts, 0), tl
-
-
-class _Numbers:
-    """Vectorised parse of decimal tokens (``[+-]digits[.digits][(e|E)[+-]digits]``).
-
-    ``value``: float64, equal to ``float(token)`` (Clinger's fast path: an integer mantissa
-    below 2**53 times or over an exact power of ten is correctly rounded; other tokens are
-    parsed with ``float``). ``fixed`` (only with ``want_fixed``): tokens that are exact as a
-    floor-normalised pair ``ipart + frac * 1e-18`` (int64 each; |value| < 1e18, at most 18
-    fractional digits). ``bad``: tokens that are not numbers at all.
-    """
-
-    def __init__(
-        self, buf: np.ndarray, tstart: np.ndarray, tlen: np.ndarray, want_fixed: bool = True
-    ) -> None:
-        tstart = np.asarray(tstart, dtype=np.int64).ravel()
-        tlen = np.asarray(tlen, dtype=np.int64).ravel()
-        n = tstart.size
-        self.value = np.zeros(n)
-        self.fixed = np.zeros(n, dtype=bool)
-        self.ipart = np.zeros(n, dtype=np.int64)
-        self.frac = np.zeros(n, dtype=np.int64)
-        self.bad = np.zeros(n, dtype=bool)
-        if n == 0:
-            return
-        width = min(max(int(tlen.max()), 1), _MAX_WINDOW)
-        mant = np.zeros(n, dtype=np.int64)
-        nd = np.zeros(n, dtype=np.int16)
-        nfrac = np.zeros(n, dtype=np.int16)
-        dot = np.zeros(n, dtype=bool)
-        inexp = np.zeros(n, dtype=bool)
-        any_exp = False
-        just_e = np.zeros(n, dtype=bool)
-        expo = np.zeros(n, dtype=np.int32)
-        ned = np.zeros(n, dtype=np.int16)
-        eneg = np.zeros(n, dtype=bool)
-        bad = (tlen == 0) | (tlen > width)
-        neg = np.zeros(n, dtype=bool)
-        for c in range(width):
-            ch = buf[tstart + c]
-            act = tlen > c
-            d = ch - np.uint8(_CH_0)
-            isd = d < 10
-            if c == 0:
-                neg = act & (ch == _CH_MINUS)
-                act = act & ~(neg | (ch == _CH_PLUS))
-            m_d = act & isd
-            if any_exp:
-                m_d &= ~inexp
-            mant *= m_d.view(np.uint8) * np.uint8(9) + np.uint8(1)
-            mant += d * m_d
-            nd += m_d
-            nfrac += m_d & dot
-            isdot = act & (ch == _CH_DOT)
-            ise = act & ((ch | 32) == ord("e"))
-            if any_exp:
-                isdot &= ~inexp
-                ise &= ~inexp
-                esign = act & just_e & ((ch == _CH_PLUS) | (ch == _CH_MINUS))
-                eneg |= esign & (ch == _CH_MINUS)
-                e_d = act & isd & inexp
-                expo *= e_d.view(np.uint8) * np.uint8(9) + np.uint8(1)
-                expo += d * e_d
-                ned += e_d
-                bad |= act & ~(m_d | isdot | ise | esign | e_d)
-            else:
-                bad |= act & ~(m_d | isdot | ise)
-            bad |= isdot & dot
-            dot |= isdot
-            if ise.any():
-                bad |= ise & (nd == 0)
-                any_exp = True
-                inexp |= ise
-            just_e = ise
-        bad |= nd == 0
-        scale = nfrac.astype(np.int64)
-        if any_exp:
-            bad |= inexp & ((ned == 0) | (ned > 4))
-            scale -= np.where(eneg, -expo, expo)
-        mant_ok = ~bad & (nd <= 18)
-        # float value: Clinger's fast path where exact, Python float elsewhere
-        fast = mant_ok & (mant < 2**53) & (np.abs(scale) <= 22)
-        mf = mant.astype(np.float64)
-        if any_exp:
-            sc = np.clip(scale, -22, 22)
-            val = np.where(sc >= 0, mf / _F10[np.maximum(sc, 0)], mf * _F10[np.maximum(-sc, 0)])
-        else:
-            val = mf / _F10[np.minimum(scale, 22)]
-        self.value = np.where(neg, -val, val)
-        slow = np.flatnonzero(~fast)
-        if slow.size:
-            data = buf.tobytes()
-            for i in slow.tolist():
-                tok = data[tstart[i] : tstart[i] + tlen[i]]
-                try:
-                    self.value[i] = float(tok)
-                    bad[i] = False
-                except ValueError:
-                    bad[i] = True
-                    self.value[i] = np.nan
-        self.bad = bad
-        if not want_fixed:
-            return
-        # fixed-point pair for exact decimal addition
-        up = np.clip(-scale, 0, 18)
-        pos = np.clip(scale, 0, 18)
-        fx = mant_ok & (scale >= -18) & (scale <= 18)
-        if any_exp:
-            fx &= mant < _BIG // _P10[up]
-            mant = mant * _P10[up]
-        ip_mag = mant // _P10[pos]
-        fr_mag = (mant - ip_mag * _P10[pos]) * _P10[18 - pos]
-        # floor-normalise negatives: -(a + f) = (-a - 1) + (1 - f)
-        borrow = neg & (fr_mag > 0)
-        self.ipart = np.where(neg, -ip_mag - borrow, ip_mag)
-        self.frac = np.where(borrow, _BIG - fr_mag, fr_mag)
-        self.fixed = fx & ~bad
+@_jit
+def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
+    """One pass: ``buf`` copied into ``out`` with the numbers ``moved[k]`` of every ``v``
+    line replaced by their exact sums (:func:`decimal_text.write_sum`). Returns (bytes
+    written, ok); ok False (nothing to trust in ``out``) when a line or token needs the
+    general path or ``out`` is too small."""
+    size = buf.size
+    cap = out.size
+    maxd = o_dig.shape[1]
+    a = np.zeros(maxd, np.uint8)
+    rr = np.zeros(maxd + 2, np.uint8)
+    last = 0  # first byte of buf not yet copied
+    w = 0
+    p = 0
+    while p < size:
+        q = p
+        if buf[q] == 32 or buf[q] == 9:
+            while q < size and buf[q] <= 32 and buf[q] != 10:
+                q += 1
+        e = q
+        if q < size and buf[q] == 118 and (q + 1 == size or buf[q + 1] <= 32):
+            r = q + 1
+            for k in range(3):
+                while r < size and buf[r] <= 32 and buf[r] != 10:
+                    r += 1
+                if r >= size or buf[r] == 10:
+                    return 0, False
+                t = r
+                while r < size and buf[r] > 32:
+                    r += 1
+                if moved[k]:
+                    g = t - last
+                    if w + g + maxd + 3 > cap:
+                        return 0, False
+                    if g < 64:
+                        for j in range(g):
+                            out[w + j] = buf[last + j]
+                    else:
+                        out[w : w + g] = buf[last:t]
+                    w += g
+                    w, st = dtext.write_sum(buf, t, r, oidx[k], o_neg, o_dig, o_n, o_f, o_int,
+                                            a, rr, out, w)
+                    if st != 0:
+                        return 0, False
+                    last = r
+            e = r
+        while e < size and buf[e] != 10:
+            e += 1
+        p = e + 1
+    g = size - last
+    if w + g > cap:
+        return 0, False
+    out[w : w + g] = buf[last:size]
+    return w + g, True
 
 
-def _offset_limbs(o: float) -> tuple[int, int, int] | None:
-    """``repr(o)`` as an exact fixed-point triple ``(I, F, G)``: o = I + F e-18 + G e-36,
-    0 <= F, G < 1e18; None when it needs more than 36 fractional digits or is too large."""
-    with localcontext() as ctx:
-        ctx.prec = 120
-        try:
-            d = Decimal(repr(float(o)))
-        except (InvalidOperation, ValueError):
-            return None
-        if not d.is_finite():
-            return None
-        i = int(d.to_integral_value(rounding="ROUND_FLOOR"))
-        x = (d - i).scaleb(36)
-        if x != x.to_integral_value() or abs(i) >= _E18 // 4:
-            return None
-    f, g = divmod(int(x), _E18)
-    return i, f, g
-
-
-def _limb_digits(x: np.ndarray, ndig: int) -> list[np.ndarray]:
-    """Decimal digits (most significant first, uint8) of integers 0 <= x < 10**ndig <= 1e15
-    given as float64 (exact): floor division by 10 is exact there."""
-    out: list[np.ndarray] = [np.empty(0, np.uint8)] * ndig
-    for k in range(ndig - 1, -1, -1):
-        q = np.floor(x / 10.0)
-        out[k] = (x - 10.0 * q).astype(np.uint8)
-        x = q
-    return out
-
-
-def _split9(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """0 <= v < 1e18 (int64) as two float64 limbs of nine digits (hi, lo)."""
-    hi = v // 1_000_000_000
-    lo = v - hi * 1_000_000_000
-    return hi.astype(np.float64), lo.astype(np.float64)
-
-
-def _format_fixed(
-    ipart: np.ndarray, frac: np.ndarray, g: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Shortest positional decimals of ``ipart + frac e-18 + g e-36`` (floor-normalised:
-    0 <= frac, g < 1e18). Returns the concatenated text (uint8) and each number's length."""
-    n = ipart.size
-    negv = ipart < 0
-    has_g = bool(g.any())
-    tail = (frac > 0) | (g > 0)
-    borrow = negv & tail
-    # |v| = im + fm e-18 + gm e-36; for v < 0 with a fraction: (-I-1) + (1e36 - X) e-36
-    im = np.where(negv, -ipart - borrow, ipart)
-    if has_g:
-        gpos = g > 0
-        gm = np.where(borrow & gpos, _BIG - g, g)
-        fm = np.where(borrow, _BIG - frac - gpos, frac)
-    else:
-        gm = g
-        fm = np.where(borrow, _BIG - frac, frac)
-    # fraction digits, most significant first
-    fhi, flo = _split9(fm)
-    fdig = _limb_digits(fhi, 9)
-    if has_g or flo.any():  # digits 10-18 (skipped when all zero: short offsets)
-        fdig += _limb_digits(flo, 9)
-    if has_g:
-        ghi, glo = _split9(gm)
-        fdig += [*_limb_digits(ghi, 9), *_limb_digits(glo, 9)]
-    nfrac = np.zeros(n, dtype=np.uint8)
-    for k, dk in enumerate(fdig):  # position of the last non-zero digit
-        np.copyto(nfrac, np.uint8(k + 1), where=dk != 0)
-    max_frac = int(nfrac.max()) if n else 0
-    # integer digits
-    imax = int(im.max()) if n else 0
-    max_int = max(len(str(imax)), 1)
-    if imax < 10**15:
-        idig = _limb_digits(im.astype(np.float64), max_int)
-    else:
-        hi, lo = _split9(im)
-        idig = [*_limb_digits(hi, max_int - 9), *_limb_digits(lo, 9)]
-    nint = np.ones(n, dtype=np.int64)
-    for k in range(1, max_int):
-        nint += im >= _P10[k]
-    width = 1 + max_int + 1 + max_frac
-    tm = np.empty((width, n), dtype=np.uint8)  # transposed: one row per character position
-    for k, dk in enumerate(idig):
-        np.add(dk, _CH_0, out=tm[1 + k])
-    tm[max_int + 1] = _CH_DOT
-    for k in range(max_frac):
-        np.add(fdig[k], _CH_0, out=tm[max_int + 2 + k])
-    negv &= (im > 0) | tail  # no "-0"
-    first = max_int + 1 - nint - negv  # first character of each number
-    tm[max_int - nint[negv], np.flatnonzero(negv)] = _CH_MINUS
-    last = max_int + 1 + np.where(nfrac > 0, nfrac.astype(np.int64) + 1, 0)
-    lens = last - first
-    rows = np.ascontiguousarray(tm.T).ravel()
-    out_start = np.concatenate(([0], np.cumsum(lens)[:-1]))
-    total = int(lens.sum())
-    itype = np.int32 if rows.size < 2**31 - 1 else np.int64
-    idx = np.repeat((np.arange(n, dtype=np.int64) * width + first - out_start).astype(itype), lens)
-    idx += np.arange(total, dtype=itype)
-    return np.take(rows, idx), lens
-
-
-def _gather_texts(
-    lens: np.ndarray, sources: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
-) -> np.ndarray:
-    """Concatenate texts from several groups into one order.
-
-    ``sources``: (positions in the final order, group text, group lengths)."""
-    total = int(lens.sum())
-    out = np.empty(total, dtype=np.uint8)
-    out_start = np.concatenate(([0], np.cumsum(lens)[:-1]))
-    for where, text, glen in sources:
-        if where.size == 0:
-            continue
-        gstart = np.concatenate(([0], np.cumsum(glen)[:-1]))
-        dst = np.repeat(out_start[where] - gstart, glen) + np.arange(int(glen.sum()))
-        out[dst] = text
-    return out
-
-
-def _moved_tokens(
-    buf: np.ndarray, tstart: np.ndarray, tlen: np.ndarray, offs: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, _Numbers]:
-    """New text of tokens (1-D, file order) each moved by its own ``offs`` value (the few
-    distinct offsets of the axes). Returns (concatenated text, lengths, parsed numbers)."""
-    nums = _Numbers(buf, tstart, tlen)
-    n = tstart.size
-    oi = np.zeros(n, dtype=np.int64)
-    of = np.zeros(n, dtype=np.int64)
-    og = np.zeros(n, dtype=np.int64)
-    use = nums.fixed.copy()
-    for o in np.unique(offs).tolist():
-        m = offs == o
-        limbs = _offset_limbs(o)
-        if limbs is None:
-            use &= ~m
-        else:
-            oi[m], of[m], og[m] = limbs
-    lens = np.zeros(n, dtype=np.int64)
-    groups = []
-    if use.all():
-        f = nums.frac + of
-        carry = f >= _BIG
-        f -= carry * _BIG
-        text, lens = _format_fixed(nums.ipart + oi + carry, f, og)
-        return text, lens, nums
-    sel = np.flatnonzero(use)
-    if sel.size:
-        f = nums.frac[sel] + of[sel]
-        carry = f >= _BIG
-        f -= carry * _BIG
-        text, glen = _format_fixed(nums.ipart[sel] + oi[sel] + carry, f, og[sel])
-        lens[sel] = glen
-        groups.append((sel, text, glen))
-    rest = np.flatnonzero(~use)
-    texts = [
-        repr(v + o).encode()
-        for v, o in zip(nums.value[rest].tolist(), offs[rest].tolist(), strict=True)
-    ]
-    glen = np.fromiter(map(len, texts), dtype=np.int64, count=len(texts))
-    lens[rest] = glen
-    groups.append((rest, np.frombuffer(b"".join(texts), dtype=np.uint8), glen))
-    return _gather_texts(lens, groups), lens, nums
-
-
-def _splice(
-    buf: np.ndarray,
-    size: int,
-    old_start: np.ndarray,
-    old_len: np.ndarray,
-    new_text: np.ndarray,
-    new_len: np.ndarray,
-) -> tuple[memoryview, np.ndarray, memoryview]:
-    """``buf[:size]`` with its sorted, disjoint byte spans replaced by the new texts, as
-    three parts: the untouched bytes before the first span, the rewritten middle, and the
-    untouched bytes after the last span (only the middle is rebuilt)."""
-    if old_start.size == 0:
-        whole = memoryview(buf[:size])
-        return whole, np.zeros(0, np.uint8), whole[size:]
-    lo = int(old_start[0])
-    hi = int(old_start[-1] + old_len[-1])
-    s = old_start.size
-    pattern = np.zeros(2 * s - 1, dtype=bool)
-    pattern[1::2] = True  # runs: token, gap, token, ..., token (True = original bytes)
-    src_runs = np.empty(2 * s - 1, dtype=np.int64)
-    src_runs[0::2] = old_len
-    src_runs[1::2] = old_start[1:] - (old_start[:-1] + old_len[:-1])
-    out_runs = src_runs.copy()
-    out_runs[0::2] = new_len
-    keep = np.repeat(pattern, src_runs)
-    is_old = np.repeat(pattern, out_runs)
-    mid = np.empty(int(out_runs.sum()), dtype=np.uint8)
-    mid[is_old] = buf[lo:hi][keep]
-    mid[~is_old] = new_text
-    view = memoryview(buf)
-    return view[:lo], mid, view[hi:size]
-
-
-def _check_offset(offset: Offset) -> tuple[float, float, float]:
-    try:
-        o = tuple(float(c) for c in offset)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"offset must be three numbers, got {offset!r}") from exc
-    if len(o) != 3 or not all(np.isfinite(o)):
-        raise ValueError(f"offset must be three finite numbers, got {offset!r}")
-    return o  # type: ignore[return-value]
+def _view(data: bytes) -> np.ndarray:
+    return np.frombuffer(data, dtype=np.uint8)
 
 
 def _line_number(buf: np.ndarray, pos: int) -> int:
     return int(np.count_nonzero(buf[:pos] == 10)) + 1
 
 
-def _check_turn(yaw: float, up: int) -> tuple[float, int]:
-    try:
-        y = float(yaw)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"yaw must be a number (radians), got {yaw!r}") from exc
-    if not np.isfinite(y):
-        raise ValueError(f"yaw must be finite, got {yaw!r}")
-    if isinstance(up, bool) or not isinstance(up, int | np.integer) or not 0 <= int(up) <= 2:
-        raise ValueError(f"up must be the axis index 0, 1 or 2, got {up!r}")
-    return y, int(up)
+def _check_text(buf: np.ndarray, path: Path) -> None:
+    if np.any(buf[:65536] == 0):
+        raise InputError("not an OBJ file (binary data)", file=path)
 
 
-def _turn_axes(up: int) -> tuple[int, int]:
-    """The two axes a turn about ``up`` mixes (the cyclic pair after it, as yaw_matrix)."""
-    return (up + 1) % 3, (up + 2) % 3
-
-
-def _turn_pair(
-    r: np.ndarray, up: int, pa: np.ndarray, pb: np.ndarray, oa: float = 0.0, ob: float = 0.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Components ``a, b`` (see :func:`_turn_axes`) of ``R p + o`` in float64, from the
-    float64 components ``pa, pb`` (R's row and column ``up`` are exactly the unit vector, so
-    the ``up`` component takes no part). Elementwise, no BLAS: the result does not depend
-    on the machine."""
-    a, b = _turn_axes(up)
-    na = r[a, a] * pa + r[a, b] * pb
-    nb = r[b, a] * pa + r[b, b] * pb
-    if oa != 0.0:
-        na += oa
-    if ob != 0.0:
-        nb += ob
-    return na, nb
-
-
-_FLOAT_TEXT = 32  # the longest float64 repr is 24 characters ("-2.2250738585072014e-308")
-
-
-def _float_texts(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Text of float64 values as the shortest repr (concatenated uint8, lengths).
-
-    Choice: the shortest string that reads back as exactly this float64 (Python's ``repr``;
-    numpy's float-to-bytes cast runs the same Dragon4 "unique" algorithm in C, identical
-    output, no Python loop). Unlike a fixed ``%.9g`` it loses nothing of the float64 result
-    (a reader gets the very value computed, so turning back by -yaw is accurate to float64
-    rounding, not to 9 digits), and it is never longer than 17 significant digits."""
-    s = np.ascontiguousarray(values, dtype=np.float64).ravel().astype(f"S{_FLOAT_TEXT}")
-    u = s.view(np.uint8).reshape(-1, _FLOAT_TEXT)
-    keep = u != 0
-    return u[keep], keep.sum(axis=1, dtype=np.int64)
-
-
-Group = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # old start/len, text, new len
-
-
-def _splice_groups(
-    buf: np.ndarray, size: int, groups: list[Group]
-) -> tuple[memoryview, np.ndarray, memoryview]:
-    """:func:`_splice` of several groups of disjoint rewritten tokens (any order)."""
-    groups = [g for g in groups if g[0].size]
-    if not groups:
-        return _splice(buf, size, np.zeros(0, np.int64), np.zeros(0, np.int64), buf[:0], buf[:0])
-    starts = np.concatenate([g[0] for g in groups])
-    olen = np.concatenate([g[1] for g in groups])
-    nlen = np.concatenate([g[3] for g in groups])
-    order = np.argsort(starts, kind="stable")
-    pos = np.empty_like(order)
-    pos[order] = np.arange(order.size)
-    sources, k = [], 0
-    for s0, _, text, glen in groups:
-        sources.append((pos[k : k + s0.size], text, glen))
-        k += s0.size
-    lens = nlen[order]
-    text = _gather_texts(lens, sources)
-    return _splice(buf, size, starts[order], olen[order], text, lens)
-
-
-def _turned_text_groups(
-    buf: np.ndarray,
-    ts: np.ndarray,
-    tl: np.ndarray,
-    r: np.ndarray,
-    up: int,
-    o: tuple[float, float, float],
-    on_bad,
-) -> list[Group]:
-    """Rewritten tokens of the (n, 3) number spans ``ts``/``tl`` turned by ``r`` about
-    ``up`` and moved by ``o``: components a, b as the shortest repr of the float64 result,
-    component ``up`` by the exact decimal sum (kept as it is when ``o[up]`` is 0).
-    ``on_bad(nums, starts, lens)`` raises for tokens that are not numbers."""
-    a, b = _turn_axes(up)
-    groups: list[Group] = []
-    if ts.shape[0] == 0:
-        return groups
-    ps = np.ascontiguousarray(ts[:, [a, b]]).ravel()
-    pl = np.ascontiguousarray(tl[:, [a, b]]).ravel()
-    nums = _Numbers(buf, ps, pl, want_fixed=False)
-    on_bad(nums, ps, pl)
-    val = nums.value.reshape(-1, 2)
-    na, nb = _turn_pair(r, up, val[:, 0], val[:, 1], o[a], o[b])
-    text, lens = _float_texts(np.stack((na, nb), axis=1))
-    groups.append((ps, pl, text, lens))
-    if o[up] != 0.0:
-        us = np.ascontiguousarray(ts[:, up])
-        ul = np.ascontiguousarray(tl[:, up])
-        text, lens, nums = _moved_tokens(buf, us, ul, np.full(us.size, o[up]))
-        on_bad(nums, us, ul)
-        groups.append((us, ul, text, lens))
-    return groups
-
-
-# ---------------------------------------------------------------- OBJ
-
-
-def _is_text(head: bytes) -> bool:
-    return b"\x00" not in head
+def _lines(buf: np.ndarray, keyword: bytes) -> tuple[np.ndarray, np.ndarray]:
+    return _keyword_lines(buf, buf.size, np.frombuffer(keyword, np.uint8))
 
 
 def _keyword_spans(
     buf: np.ndarray,
-    starts: np.ndarray,
-    ends: np.ndarray,
     path: Path,
     keyword: bytes = b"v",
     what: str = "vertex line with fewer than three coordinates",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Spans ``(start, len)``, each (n, 3), of the first three numbers of every line whose
-    first token is ``keyword``, in file order (``starts``/``ends``: all line bounds)."""
-    if starts.size == 0:
-        return np.zeros((0, 3), np.int64), np.zeros((0, 3), np.int64)
-    k = len(keyword)
-    first = buf[starts]
-    is_kw = first == keyword[0]
-    for i in range(1, k):
-        is_kw &= buf[starts + i] == keyword[i]
-    is_kw &= _WS_TABLE[buf[starts + k]]  # keyword alone: short line, below
-    vstart = starts[is_kw] + k
-    vend = ends[is_kw]
-    # indented lines (rare): find their first token by hand
-    ind = np.flatnonzero((first == 32) | (first == 9))
-    if ind.size:
-        data = buf[: int(ends[-1])].tobytes()
-        extra_s, extra_e = [], []
-        for i in ind.tolist():
-            m = _TOKEN_RE.search(data, int(starts[i]), int(ends[i]))
-            if m and m.group() == keyword:
-                extra_s.append(m.end())
-                extra_e.append(int(ends[i]))
-        if extra_s:
-            vstart = np.concatenate((vstart, np.array(extra_s, np.int64)))
-            vend = np.concatenate((vend, np.array(extra_e, np.int64)))
-            order = np.argsort(vstart, kind="stable")
-            vstart, vend = vstart[order], vend[order]
-    tstart, tlen = _line_tokens(buf, vstart, vend, (0, 1, 2))
-    short = np.flatnonzero((tlen == 0).any(axis=1))
+    first token is ``keyword``, in file order."""
+    vs, ve = _lines(buf, keyword)
+    ts, tl = dtext.line_tokens(buf, vs, ve, (0, 1, 2))
+    short = np.flatnonzero((tl == 0).any(axis=1))
     if short.size:
-        line = _line_number(buf, int(vstart[short[0]]))
+        line = _line_number(buf, int(vs[short[0]]))
         raise InputError(what, file=path, where=f"line {line}")
-    return tstart, tlen
-
-
-def _obj_lines(buf: np.ndarray, size: int, path: Path) -> tuple[np.ndarray, np.ndarray]:
-    if not _is_text(buf[: min(size, 65536)].tobytes()):
-        raise InputError("not an OBJ file (binary data)", file=path)
-    return _line_bounds(buf[:size])
-
-
-def _vertex_spans(buf: np.ndarray, size: int, path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Spans ``(start, len)``, each (V, 3), of x y z of every ``v`` line, in file order."""
-    starts, ends = _obj_lines(buf, size, path)
-    return _keyword_spans(buf, starts, ends, path)
+    return ts, tl
 
 
 def _raise_bad(
     buf: np.ndarray,
-    nums: _Numbers,
+    bad: np.ndarray,
     tstart: np.ndarray,
     tlen: np.ndarray,
     path: Path,
     what: str = "vertex coordinate",
 ) -> None:
-    if nums.bad.any():
-        k = int(np.flatnonzero(nums.bad)[0])
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
         pos = int(tstart.ravel()[k])
         tok = buf[pos : pos + int(tlen.ravel()[k])].tobytes().decode("latin-1")
         raise InputError(
@@ -635,6 +253,9 @@ def _raise_bad(
         )
 
 
+# ---------------------------------------------------------------- reading
+
+
 def read_obj_vertices(path: Path) -> np.ndarray:
     """Vertex positions (V, 3) float64 of an OBJ file: the first three numbers of every
     ``v`` line, in file order (values equal ``float(text)``). Faces are not parsed.
@@ -642,12 +263,167 @@ def read_obj_vertices(path: Path) -> np.ndarray:
     Raises InputError (naming the file) for a missing/unreadable file, binary data or a
     malformed vertex line. An OBJ without vertices gives a (0, 3) array."""
     path = Path(path)
-    data = _read_bytes(path)
-    buf = _padded(data)
-    tstart, tlen = _vertex_spans(buf, len(data), path)
-    nums = _Numbers(buf, tstart, tlen, want_fixed=False)
-    _raise_bad(buf, nums, tstart, tlen, path)
-    return nums.value.reshape(-1, 3)
+    buf = _view(_read_bytes(path))
+    _check_text(buf, path)
+    fast, ok = _fast_vertices(buf, dtext.P10)
+    if ok:
+        return fast
+    ts, tl = _keyword_spans(buf, path)
+    value, bad = dtext.parse_floats(buf, ts, tl)
+    _raise_bad(buf, bad, ts, tl, path)
+    return value.reshape(-1, 3)
+
+
+@_jit
+def _parse_int(buf, p, e):
+    """Signed integer at buf[p:e] up to a '/' or the end: (value, next position, ok)."""
+    neg = False
+    if p < e and (buf[p] == 45 or buf[p] == 43):
+        neg = buf[p] == 45
+        p += 1
+    v = 0
+    nd = 0
+    while p < e and 48 <= buf[p] <= 57:
+        if nd < 18:
+            v = v * 10 + (buf[p] - 48)
+        nd += 1
+        p += 1
+    return (-v if neg else v), p, nd > 0 and nd < 18
+
+
+@_jit
+def _faces_kernel(buf, fs, fe, nv_before, nt_before, n_v, n_t):
+    """Fan triangles of the ``f`` lines [fs, fe): vertex indices (0-based, negatives
+    resolved against the vertices read so far) and the matching ``vt`` indices (-1: none).
+    Returns (tri, tri_uv, bad line index or -1, kind: 1 syntax, 2 out of range, 3 short)."""
+    cap = 2 * fs.size + 16
+    tri = np.empty((cap, 3), np.int32)
+    tuv = np.empty((cap, 3), np.int32)
+    m = 0
+    cv = np.empty(64, np.int64)
+    ct = np.empty(64, np.int64)
+    for i in range(fs.size):
+        p = fs[i]
+        e = fe[i]
+        c = 0
+        while True:
+            while p < e and buf[p] <= 32:
+                p += 1
+            if p >= e:
+                break
+            q = p
+            while q < e and buf[q] > 32:
+                q += 1
+            v, r, ok = _parse_int(buf, p, q)
+            if not ok or v == 0:
+                return tri[:0], tuv[:0], i, 1
+            t = 0
+            if r < q and buf[r] == 47:  # '/'
+                r += 1
+                if r < q and buf[r] != 47:
+                    t, r, ok = _parse_int(buf, r, q)
+                    if not ok or t == 0:
+                        return tri[:0], tuv[:0], i, 1
+                if r < q and buf[r] == 47:  # '/normal': skipped
+                    r = q
+            if r != q:
+                return tri[:0], tuv[:0], i, 1
+            vi = nv_before[i] + v if v < 0 else v - 1
+            ti = -1
+            if t != 0:
+                ti = nt_before[i] + t if t < 0 else t - 1
+                if ti < 0 or ti >= n_t:
+                    return tri[:0], tuv[:0], i, 2
+            if vi < 0 or vi >= n_v:
+                return tri[:0], tuv[:0], i, 2
+            if c == cv.size:
+                cv2 = np.empty(2 * c, np.int64)
+                ct2 = np.empty(2 * c, np.int64)
+                cv2[:c] = cv[:c]
+                ct2[:c] = ct[:c]
+                cv, ct = cv2, ct2
+            cv[c] = vi
+            ct[c] = ti
+            c += 1
+            p = q
+        if c < 3:
+            return tri[:0], tuv[:0], i, 3
+        if m + c - 2 > cap:
+            cap = 2 * (m + c)
+            t2 = np.empty((cap, 3), np.int32)
+            u2 = np.empty((cap, 3), np.int32)
+            t2[:m] = tri[:m]
+            u2[:m] = tuv[:m]
+            tri, tuv = t2, u2
+        for k in range(1, c - 1):
+            tri[m, 0] = cv[0]
+            tri[m, 1] = cv[k]
+            tri[m, 2] = cv[k + 1]
+            tuv[m, 0] = ct[0]
+            tuv[m, 1] = ct[k]
+            tuv[m, 2] = ct[k + 1]
+            m += 1
+    return tri[:m], tuv[:m], -1, 0
+
+
+def read_obj_mesh(
+    path: Path,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """A whole OBJ frame: positions (V, 3) float64, fan-triangulated faces (F, 3) int32
+    (0-based; negative indices resolved), per-vertex colours (V, 3) float64 in [0, 1] or
+    None, per-vertex UVs (V, 2) float64 or None.
+
+    Colours are the 4th-6th numbers of ``v`` lines when every ``v`` line has them (values
+    above 1 are taken as 0-255). UVs come from the faces' ``v/vt`` corners (a vertex used
+    with several ``vt``, a seam, keeps the last). InputError naming the file and line for a
+    malformed vertex or face line or a face index out of range."""
+    path = Path(path)
+    buf = _view(_read_bytes(path))
+    _check_text(buf, path)
+    vs, ve = _lines(buf, b"v")
+    ts, tl = dtext.line_tokens(buf, vs, ve, (0, 1, 2, 3, 4, 5))
+    short = np.flatnonzero((tl[:, :3] == 0).any(axis=1))
+    if short.size:
+        raise InputError("vertex line with fewer than three coordinates", file=path,
+                         where=f"line {_line_number(buf, int(vs[short[0]]))}")
+    value, bad = dtext.parse_floats(buf, ts[:, :3], tl[:, :3])
+    _raise_bad(buf, bad, ts[:, :3], tl[:, :3], path)
+    pos = value.reshape(-1, 3)
+    colours = None
+    if vs.size and bool((tl[:, 3:] > 0).all()):
+        cval, cbad = dtext.parse_floats(buf, ts[:, 3:], tl[:, 3:])
+        if not cbad.any():
+            colours = cval.reshape(-1, 3)
+            if colours.max(initial=0.0) > 1.0:
+                colours = colours / 255.0
+    uvs = None
+    ts_, te_ = _lines(buf, b"vt")
+    uv_all = np.zeros((0, 2))
+    if ts_.size:
+        us, ul = dtext.line_tokens(buf, ts_, te_, (0, 1))
+        ul = np.where(ul == 0, 0, ul)
+        uval, ubad = dtext.parse_floats(buf, us, ul)
+        uval[ul.ravel() == 0] = 0.0
+        if ubad.any() and not (ul.ravel()[ubad] == 0).all():
+            k = int(np.flatnonzero(ubad & (ul.ravel() > 0))[0])
+            raise InputError("texture coordinate is not a number", file=path,
+                             where=f"line {_line_number(buf, int(us.ravel()[k]))}")
+        uv_all = uval.reshape(-1, 2)
+    fs, fe = _lines(buf, b"f")
+    nv_before = np.searchsorted(vs, fs).astype(np.int64)
+    nt_before = np.searchsorted(ts_, fs).astype(np.int64)
+    tri, tuv, bad_line, kind = _faces_kernel(buf, fs, fe, nv_before, nt_before, pos.shape[0],
+                                             uv_all.shape[0])
+    if bad_line >= 0:
+        what = {1: "face corner is not a vertex index (v, v/vt, v//vn or v/vt/vn)",
+                2: "face refers to a vertex or texture coordinate that does not exist",
+                3: "face with fewer than three corners"}[kind]
+        raise InputError(what, file=path, where=f"line {_line_number(buf, int(fs[bad_line]))}")
+    if uv_all.shape[0] and tri.size and (tuv >= 0).any():
+        uvs = np.zeros((pos.shape[0], 2))
+        has = tuv.ravel() >= 0
+        uvs[tri.ravel()[has]] = uv_all[tuv.ravel()[has]]
+    return pos, tri, colours, uvs
 
 
 def obj_has_vertices(path: Path, chunk_bytes: int = 1 << 16) -> bool:
@@ -661,7 +437,7 @@ def obj_has_vertices(path: Path, chunk_bytes: int = 1 << 16) -> bool:
         first = True
         while True:
             chunk = fh.read(chunk_bytes)
-            if first and not _is_text(chunk[:65536]):
+            if first and b"\x00" in chunk[:65536]:
                 raise InputError("not an OBJ file (binary data)", file=path)
             first = False
             if not chunk:
@@ -671,6 +447,43 @@ def obj_has_vertices(path: Path, chunk_bytes: int = 1 << 16) -> bool:
                 return True
             cut = buf.rfind(b"\n")
             tail = buf[cut:] if cut >= 0 else buf[-4096:]
+
+
+# ---------------------------------------------------------------- translate
+
+
+def translate_obj_bytes(
+    data: bytes, src: Path, offset: Offset, yaw: float = 0.0, up: int = 1
+) -> np.ndarray | bytes:
+    """The bytes of OBJ ``data`` (read from ``src``, named in errors) moved by ``offset``
+    and turned by ``yaw`` about ``up`` (see :func:`translate_obj`)."""
+    yaw, up = check_turn(yaw, up)
+    o = check_offset(offset)
+    buf = _view(data)
+    _check_text(buf, src)
+    if yaw != 0.0:
+        return _turned(buf, src, o, yaw, up)
+    if o == (0.0, 0.0, 0.0):
+        return data
+    uniq, oidx = np.unique(np.array(o), return_inverse=True)
+    table = dtext.offset_table(uniq)
+    if not table[-1].any():
+        moved = np.array([c != 0.0 for c in o])
+        for extra in (buf.size // 4, 4 * buf.size):
+            out = np.empty(buf.size + extra + 4096, np.uint8)
+            n, ok = _fast_translate(buf, moved, oidx.astype(np.int64), *table[:-1], out)
+            if ok:
+                return out[:n]
+    ts, tl = _keyword_spans(buf, src)
+    if ts.shape[0] == 0:
+        return data
+    axes = [a for a in range(3) if o[a] != 0.0]
+    t_s = np.ascontiguousarray(ts[:, axes]).ravel()  # file order: line-major, axis-minor
+    t_l = np.ascontiguousarray(tl[:, axes]).ravel()
+    offs = np.tile(np.array([o[a] for a in axes]), ts.shape[0])
+    texts, bad = dtext.moved_texts(buf, t_s, t_l, offs)
+    _raise_bad(buf, bad, t_s, t_l, src)
+    return dtext.splice(buf, buf.size, t_s, t_l, texts)
 
 
 def translate_obj(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: int = 1) -> None:
@@ -685,48 +498,29 @@ def translate_obj(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
     ``yaw`` (radians) != 0: first turn about axis ``up`` through the file's origin, p' =
     yaw_matrix(yaw, up) @ p + offset, and turn the ``vn`` normals by the same matrix (module
     docstring); ``yaw == 0`` is the plain translate above, byte for byte."""
-    yaw, up = _check_turn(yaw, up)
-    if yaw != 0.0:
-        _turn_obj(Path(src), Path(dst), _check_offset(offset), yaw, up)
-        return
+    y, u = check_turn(yaw, up)
     src, dst = Path(src), Path(dst)
-    o = _check_offset(offset)
-    if o == (0.0, 0.0, 0.0):
+    if y == 0.0 and check_offset(offset) == (0.0, 0.0, 0.0):
         if not src.is_file():
             _read_bytes(src)  # raises the right InputError
         _atomic_copy(src, dst)
         return
     data = _read_bytes(src)
-    buf = _padded(data)
-    tstart, tlen = _vertex_spans(buf, len(data), src)
-    axes = [a for a in range(3) if o[a] != 0.0]
-    if tstart.shape[0] == 0:
-        _atomic_write(dst, data)
-        return
-    ts = tstart[:, axes].ravel()  # file order: line-major, axis-minor
-    tl = tlen[:, axes].ravel()
-    offs = np.tile(np.array([o[a] for a in axes]), tstart.shape[0])
-    text, lens, nums = _moved_tokens(buf, ts, tl, offs)
-    _raise_bad(buf, nums, ts, tl, src)
-    _atomic_write(dst, *_splice(buf, len(data), ts, tl, text, lens))
+    _atomic_write(dst, translate_obj_bytes(data, src, offset, y, u))
 
 
-def _turn_obj(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, up: int) -> None:
-    data = _read_bytes(src)
-    buf = _padded(data)
-    starts, ends = _obj_lines(buf, len(data), src)
+def _turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], yaw: float,
+            up: int) -> np.ndarray:
     r = yaw_matrix(yaw, up)
-    vs, vl = _keyword_spans(buf, starts, ends, src)
-    ns, nl = _keyword_spans(
-        buf, starts, ends, src, b"vn", "normal line with fewer than three components"
-    )
+    vs, vl = _keyword_spans(buf, src)
+    ns, nl = _keyword_spans(buf, src, b"vn", "normal line with fewer than three components")
 
-    def bad_v(nums: _Numbers, ts: np.ndarray, tl: np.ndarray) -> None:
-        _raise_bad(buf, nums, ts, tl, src)
+    def bad_v(bad: np.ndarray, ts: np.ndarray, tl: np.ndarray) -> None:
+        _raise_bad(buf, bad, ts, tl, src)
 
-    def bad_n(nums: _Numbers, ts: np.ndarray, tl: np.ndarray) -> None:
-        _raise_bad(buf, nums, ts, tl, src, "normal component")
+    def bad_n(bad: np.ndarray, ts: np.ndarray, tl: np.ndarray) -> None:
+        _raise_bad(buf, bad, ts, tl, src, "normal component")
 
-    groups = _turned_text_groups(buf, vs, vl, r, up, o, bad_v)
-    groups += _turned_text_groups(buf, ns, nl, r, up, (0.0, 0.0, 0.0), bad_n)
-    _atomic_write(dst, *_splice_groups(buf, len(data), groups))
+    groups = turned_texts(buf, vs, vl, r, up, o, bad_v)
+    groups += turned_texts(buf, ns, nl, r, up, (0.0, 0.0, 0.0), bad_n)
+    return splice_groups(buf, buf.size, groups)

@@ -20,7 +20,7 @@ A **turn** (``yaw`` != 0 radians about axis ``up``): p' = yaw_matrix(yaw, up) @ 
 and the normals ``nx``/``ny``/``nz`` (when the vertex element has them) n' = R n. The two
 turned components are computed in float64 and written in their own dtype (binary: rounded
 once to float/double; ASCII: the shortest repr of the float64 value, see
-:func:`kinesync.io.obj._float_texts`); the ``up`` component is handled exactly as by the
+:func:`kinesync.io.decimal_text.float_texts`); the ``up`` component is handled exactly as by the
 plain translate. Every other byte is kept. Turned properties must be float typed
 (InputError otherwise). ``yaw == 0`` is the plain translate, byte for byte.
 """
@@ -28,35 +28,27 @@ plain translate. Every other byte is kept. Turned properties must be float typed
 from __future__ import annotations
 
 import os
+import re
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from kinesync.errors import InputError
+from kinesync.io import decimal_text as dtext
 from kinesync.io.files import FileRange as _FileRange
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
-from kinesync.io.obj import (
-    _TOKEN_RE,
-    Offset,
-    _check_offset,
-    _check_turn,
-    _line_bounds,
-    _line_tokens,
-    _moved_tokens,
-    _Numbers,
-    _padded,
-    _splice,
-    _splice_groups,
-    _turn_axes,
-    _turn_pair,
-    _turned_text_groups,
-)
+from kinesync.io.rigid import Offset, splice_groups, turned_texts
+from kinesync.io.rigid import check_offset as _check_offset
+from kinesync.io.rigid import check_turn as _check_turn
+from kinesync.io.rigid import turn_axes as _turn_axes
+from kinesync.io.rigid import turn_pair as _turn_pair
 from kinesync.units import yaw_matrix
 
 __all__ = [
@@ -65,6 +57,7 @@ __all__ = [
     "PlyProperty",
     "check_ply",
     "read_ply_header",
+    "read_ply_mesh",
     "read_ply_vertices",
     "translate_ply",
 ]
@@ -89,6 +82,7 @@ _TYPES = {
 }
 _FORMATS = {"ascii": "", "binary_little_endian": "<", "binary_big_endian": ">"}
 _MAX_HEADER = 1 << 20
+_TOKEN_RE = re.compile(rb"[^\x00-\x20]+")
 
 
 @dataclass(frozen=True)
@@ -418,7 +412,7 @@ def _ascii_vertex_lines(
     buf: np.ndarray, size: int, h: PlyHeader, v: PlyElement, path: Path
 ) -> tuple[np.ndarray, np.ndarray]:
     """Start/end of the vertex lines of an ASCII PLY body (one row per line)."""
-    starts, ends = _line_bounds(buf[:size])
+    starts, ends = dtext.line_bounds(buf[:size])
     first = int(np.searchsorted(starts, h.size))
     skip = sum(e.count for e in h.elements[: h.vertex_index])
     lo, hi = first + skip, first + skip + v.count
@@ -463,7 +457,7 @@ def _ascii_xyz_spans(
             for k, axis in enumerate(want):
                 ts[i, k], tl[i, k] = spans[axis]
         return ts, tl
-    ts, tl = _line_tokens(buf, vs, ve, cols)
+    ts, tl = dtext.line_tokens(buf, vs, ve, cols)
     short = np.flatnonzero((tl == 0).any(axis=1))
     if short.size:
         raise InputError(
@@ -509,13 +503,13 @@ def read_ply_vertices(path: Path) -> np.ndarray:
             out[:, k] = arr[idx].copy().view(dt).ravel()
         return out
     data = _read_bytes(path)
-    buf = _padded(data)
+    buf = np.frombuffer(data, np.uint8)
     ts, tl = _ascii_xyz_spans(buf, len(data), h, v, path)
-    nums = _Numbers(buf, ts, tl, want_fixed=False)
-    if nums.bad.any():
-        k = int(np.flatnonzero(nums.bad)[0])
+    value, bad = dtext.parse_floats(buf, ts, tl)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
         raise InputError("vertex coordinate is not a number", file=path, where=f"vertex {k // 3}")
-    return nums.value.reshape(-1, 3)
+    return value.reshape(-1, 3)
 
 
 def check_ply(path: Path) -> PlyHeader:
@@ -660,7 +654,7 @@ def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, u
                 arr[idx] = col.astype(dt).view(np.uint8).reshape(-1, dt.itemsize)
         _atomic_write(dst, data)
         return
-    buf = _padded(raw)
+    buf = np.frombuffer(raw, np.uint8)
     ts, tl = _ascii_xyz_spans(buf, len(raw), h, v, src, turn.names)
     u = "xyz"[up]
     if v.properties[names.index(u)].dtype[0] != "f" and not float(o[up]).is_integer():
@@ -669,21 +663,21 @@ def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, u
             file=src,
         )
 
-    def bad(nums: _Numbers, starts: np.ndarray, lens: np.ndarray) -> None:
-        if nums.bad.any():
-            i = int(np.flatnonzero(nums.bad)[0])
+    def bad(isbad: np.ndarray, starts: np.ndarray, lens: np.ndarray) -> None:
+        if isbad.any():
+            i = int(np.flatnonzero(isbad)[0])
             line = int(np.searchsorted(row_starts, starts[i], side="right")) - 1
             raise InputError("vertex value is not a number", file=src, where=f"vertex {line}")
 
     row_starts = ts.min(axis=1) if ts.size else ts[:, 0]
-    groups = _turned_text_groups(buf, ts[:, :3], tl[:, :3], turn.r, up, o, bad)
+    groups = turned_texts(buf, ts[:, :3], tl[:, :3], turn.r, up, o, bad)
     if turn.normals:
         a, b = _turn_axes(up)
         ns = np.zeros((ts.shape[0], 3), np.int64)
         nl = np.zeros((ts.shape[0], 3), np.int64)
         ns[:, [a, b]], nl[:, [a, b]] = ts[:, 3:5], tl[:, 3:5]
-        groups += _turned_text_groups(buf, ns, nl, turn.r, up, (0.0, 0.0, 0.0), bad)
-    _atomic_write(dst, *_splice_groups(buf, len(raw), groups))
+        groups += turned_texts(buf, ns, nl, turn.r, up, (0.0, 0.0, 0.0), bad)
+    _atomic_write(dst, splice_groups(buf, len(raw), groups))
 
 
 def _truncated(path: Path) -> InputError:
@@ -816,7 +810,7 @@ def translate_ply(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
                 arr[idx] = _moved_column(col, o[k], src, a).view(np.uint8).reshape(-1, dt.itemsize)
         _atomic_write(dst, data)
         return
-    buf = _padded(raw)
+    buf = np.frombuffer(raw, np.uint8)
     ts, tl = _ascii_xyz_spans(buf, len(raw), h, v, src)
     if v.count == 0 or not axes:
         _atomic_write(dst, raw)
@@ -833,10 +827,266 @@ def translate_ply(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
     t_s = ts[:, cols].ravel()
     t_l = tl[:, cols].ravel()
     offs_tok = np.tile(np.array([o[k] for k in cols]), v.count)
-    text, lens, nums = _moved_tokens(buf, t_s, t_l, offs_tok)
-    if nums.bad.any():
-        i = int(np.flatnonzero(nums.bad)[0])
+    texts, isbad = dtext.moved_texts(buf, t_s, t_l, offs_tok)
+    if isbad.any():
+        i = int(np.flatnonzero(isbad)[0])
         raise InputError(
             "vertex coordinate is not a number", file=src, where=f"vertex {i // len(cols)}"
         )
-    _atomic_write(dst, *_splice(buf, len(raw), t_s, t_l, text, lens))
+    _atomic_write(dst, dtext.splice(buf, len(raw), t_s, t_l, texts))
+
+
+# ---------------------------------------------------------------- whole meshes
+
+_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+
+
+@_jit
+def _read_int(buf, p, size, signed, big):
+    v = 0
+    if big:
+        for k in range(size):
+            v = v * 256 + buf[p + k]
+    else:
+        for k in range(size - 1, -1, -1):
+            v = v * 256 + buf[p + k]
+    if signed and v >= 1 << (8 * size - 1):
+        v -= 1 << (8 * size)
+    return v
+
+
+@_jit
+def _binary_faces_kernel(buf, pos, nrows, is_list, csize, csigned, isize, isigned, target,
+                         big):
+    """Fan triangles of list property ``target`` of a binary element of ``nrows`` rows at
+    ``pos`` (properties described per column). Returns (triangles, end, status): status 0
+    ok, 1 truncated, 2 negative count."""
+    cap = 2 * nrows + 16
+    tri = np.empty((cap, 3), np.int64)
+    m = 0
+    size = buf.size
+    for _ in range(nrows):
+        for j in range(is_list.size):
+            if not is_list[j]:
+                pos += isize[j]
+                continue
+            if pos + csize[j] > size:
+                return tri[:0], pos, 1
+            c = _read_int(buf, pos, csize[j], csigned[j], big)
+            pos += csize[j]
+            if c < 0:
+                return tri[:0], pos, 2
+            if pos + c * isize[j] > size:
+                return tri[:0], pos, 1
+            if j == target and c >= 3:
+                if m + c - 2 > cap:
+                    cap = 2 * (m + c)
+                    t2 = np.empty((cap, 3), np.int64)
+                    t2[:m] = tri[:m]
+                    tri = t2
+                first = _read_int(buf, pos, isize[j], isigned[j], big)
+                prev = _read_int(buf, pos + isize[j], isize[j], isigned[j], big)
+                for k in range(2, c):
+                    cur = _read_int(buf, pos + k * isize[j], isize[j], isigned[j], big)
+                    tri[m, 0] = first
+                    tri[m, 1] = prev
+                    tri[m, 2] = cur
+                    prev = cur
+                    m += 1
+            pos += c * isize[j]
+        if pos > size:
+            return tri[:0], pos, 1
+    return tri[:m], pos, 0
+
+
+@_jit
+def _ascii_faces_kernel(buf, starts, ends, is_list, target):
+    """Fan triangles of list property ``target`` of ASCII element lines. Returns
+    (triangles, bad line or -1)."""
+    cap = 2 * starts.size + 16
+    tri = np.empty((cap, 3), np.int64)
+    m = 0
+    for i in range(starts.size):
+        p = starts[i]
+        e = ends[i]
+        for j in range(is_list.size):
+            while p < e and buf[p] <= 32:
+                p += 1
+            q = p
+            while q < e and buf[q] > 32:
+                q += 1
+            if p >= e:
+                return tri[:0], i
+            if not is_list[j]:
+                p = q
+                continue
+            c = 0
+            for r in range(p, q):
+                d = buf[r] - 48
+                if d < 0 or d > 9:
+                    return tri[:0], i
+                c = c * 10 + d
+            p = q
+            first = 0
+            prev = 0
+            if j == target and m + c > cap:
+                cap = 2 * (m + c)
+                t2 = np.empty((cap, 3), np.int64)
+                t2[:m] = tri[:m]
+                tri = t2
+            for k in range(c):
+                while p < e and buf[p] <= 32:
+                    p += 1
+                q = p
+                while q < e and buf[q] > 32:
+                    q += 1
+                if p >= e:
+                    return tri[:0], i
+                if j == target:
+                    v = 0
+                    neg = buf[p] == 45
+                    r0 = p + 1 if neg else p
+                    if r0 >= q:
+                        return tri[:0], i
+                    for r in range(r0, q):
+                        d = buf[r] - 48
+                        if d < 0 or d > 9:
+                            return tri[:0], i
+                        v = v * 10 + d
+                    if neg:
+                        v = -v
+                    if k == 0:
+                        first = v
+                    elif k >= 2:
+                        tri[m, 0] = first
+                        tri[m, 1] = prev
+                        tri[m, 2] = v
+                        m += 1
+                    prev = v
+                p = q
+    return tri[:m], -1
+
+
+_COLOURS = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green",
+                                                         "diffuse_blue"))
+_UVS = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"), ("texture_s", "texture_t"))
+
+
+def _face_target(el: PlyElement) -> int | None:
+    for name in ("vertex_indices", "vertex_index"):
+        for j, p in enumerate(el.properties):
+            if p.name == name and p.is_list:
+                return j
+    return None
+
+
+def _columns(el: PlyElement, get) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Positions, colours (0-1) and UVs of a vertex element from ``get(name)``."""
+    names = {p.name: p for p in el.properties if not p.is_list}
+    pos = np.stack([np.asarray(get(a), np.float64) for a in "xyz"], axis=1)
+    colours = None
+    for rgb in _COLOURS:
+        if all(n in names for n in rgb):
+            c = np.stack([np.asarray(get(n), np.float64) for n in rgb], axis=1)
+            kind = np.dtype(names[rgb[0]].dtype)
+            if kind.kind in "iu":
+                c = c / (65535.0 if kind.itemsize == 2 else 255.0)
+            elif c.max(initial=0.0) > 1.0:
+                c = c / 255.0
+            colours = c
+            break
+    uvs = None
+    for st in _UVS:
+        if all(n in names for n in st):
+            uvs = np.stack([np.asarray(get(n), np.float64) for n in st], axis=1)
+            break
+    return pos, colours, uvs
+
+
+def read_ply_mesh(
+    path: Path,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """A whole PLY frame (ASCII or binary, either endianness): positions (V, 3) float64,
+    fan-triangulated faces (F, 3) int32 from the ``face`` element's ``vertex_indices`` (or
+    ``vertex_index``) list, per-vertex colours (V, 3) float64 in [0, 1] (``red green blue``
+    or ``r g b``; integer types scaled by 255) or None, per-vertex UVs (V, 2) (``s t``,
+    ``u v``, ``texture_u texture_v``) or None. InputError naming the file otherwise."""
+    path = Path(path)
+    data = _read_bytes(path)
+    h = _parse_header(data[: min(len(data), _MAX_HEADER)], path)
+    v = _vertex_element(h, path)
+    want = tuple(p.name for p in v.properties if not p.is_list)
+    buf = np.frombuffer(data, np.uint8)
+    fe = h.element("face")
+    tri = np.zeros((0, 3), np.int64)
+    if h.binary:
+        start, v, offs = _binary_vertex_layout(data, h, path, False, want)
+        if offs is None:
+            rows = np.frombuffer(data, dtype=v.row_dtype(h.endian), count=v.count, offset=start)
+            pos, colours, uvs = _columns(v, lambda a: rows[a])
+        else:
+            names = [p.name for p in v.properties]
+
+            def get(a: str) -> np.ndarray:
+                dt = np.dtype(h.endian + v.properties[names.index(a)].dtype)
+                idx = offs[a][:, None] + np.arange(dt.itemsize)
+                return buf[idx].copy().view(dt).ravel()
+
+            pos, colours, uvs = _columns(v, get)
+        if fe is not None and _face_target(fe) is not None:
+            p0 = h.size
+            try:
+                for el in h.elements:
+                    if el is fe:
+                        break
+                    p0, _ = _walk_element(data, p0, el, h.endian)
+            except _Truncated as exc:
+                raise _truncated(path) from exc
+            props = fe.properties
+            tri, _, status = _binary_faces_kernel(
+                buf, p0, fe.count,
+                np.array([p.is_list for p in props], np.bool_),
+                np.array([np.dtype(p.count_dtype or "u1").itemsize for p in props], np.int64),
+                np.array([(p.count_dtype or "u1")[0] == "i" for p in props], np.bool_),
+                np.array([np.dtype(p.dtype).itemsize for p in props], np.int64),
+                np.array([p.dtype[0] == "i" for p in props], np.bool_),
+                _face_target(fe), h.endian == ">")
+            if status:
+                raise _truncated(path)
+    else:
+        vs, ve = _ascii_vertex_lines(buf, len(data), h, v, path)
+        if v.has_lists:
+            cols_all = _ascii_xyz_spans(buf, len(data), h, v, path, want)
+            ts, tl = cols_all
+        else:
+            ts, tl = dtext.line_tokens(buf, vs, ve, range(len(v.properties)))
+        if (tl == 0).any():
+            raise InputError("vertex line with too few values", file=path,
+                             where=f"vertex {int(np.flatnonzero((tl == 0).any(axis=1))[0])}")
+        value, bad = dtext.parse_floats(buf, ts, tl)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0]) // ts.shape[1]
+            raise InputError("vertex value is not a number", file=path, where=f"vertex {k}")
+        value = value.reshape(ts.shape)
+        col = {n: value[:, k] for k, n in enumerate(want)}
+        pos, colours, uvs = _columns(v, lambda a: col[a])
+        if fe is not None and _face_target(fe) is not None:
+            starts, ends = dtext.line_bounds(buf)
+            first = int(np.searchsorted(starts, h.size))
+            skip = 0
+            for el in h.elements:
+                if el is fe:
+                    break
+                skip += el.count
+            lo = first + skip
+            if lo + fe.count > starts.size:
+                raise InputError(f"truncated ASCII PLY: {fe.count} face lines expected",
+                                 file=path)
+            tri, bad_line = _ascii_faces_kernel(
+                buf, starts[lo : lo + fe.count], ends[lo : lo + fe.count],
+                np.array([p.is_list for p in fe.properties], np.bool_), _face_target(fe))
+            if bad_line >= 0:
+                raise InputError("malformed face line", file=path, where=f"face {bad_line}")
+    if tri.size and (tri.min() < 0 or tri.max() >= pos.shape[0]):
+        raise InputError("a face refers to a vertex that does not exist", file=path)
+    return pos, tri.astype(np.int32), colours, uvs

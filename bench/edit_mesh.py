@@ -1,0 +1,148 @@
+"""Benchmark: ``kinesync edit`` of a two-performer 3D-video scene against ``cp -r``.
+
+Generates (under ``--tmp``, default /tmp) two OBJ sequences of ``--frames`` frames of about
+``--vertices`` vertices (the perturbed sphere of ``bench/mesh_rewrite.py``, ~9 MB a frame,
+walking along a line), a scene with two mesh-only performers, and then measures in the
+same run, ``--repeat`` times each, alternating:
+
+- ``cp -r`` of the two sequence folders (the I/O floor: the same bytes read and written);
+- ``kinesync edit scene.toml --out ... --no-report`` (a fresh process: imports, root tracks
+  of both sequences, the solve, every frame rewritten losslessly);
+- the root-track read alone (``read_track`` of one sequence, in this process, all cores)
+  and per core (one thread);
+
+and prints the medians and the ratios edit / copy. Everything is deleted at the end.
+
+    python bench/edit_mesh.py                 # 2 x 48 frames x 100k vertices (~650 MB of OBJ)
+    python bench/edit_mesh.py --frames 8 --vertices 20000 --repeat 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from mesh_rewrite import sphere  # noqa: E402
+
+from kinesync.io.meshseq import read_track  # noqa: E402
+
+SCENE = """[scene]
+up = "y"
+output_fps = 25
+
+[[performers]]
+name = "A"
+mesh = "A/frame_%05d.obj"
+fps = 25
+units = "m"
+keyframes = {ka}
+
+[[performers]]
+name = "B"
+mesh = "B/frame_%05d.obj"
+fps = 25
+units = "m"
+keyframes = {kb}
+
+[[relations]]
+keyframe = 2
+offset = [1.5, 0.0, 0.0]
+
+[[relations]]
+keyframe = 3
+offset = [1.2, 0.0, 0.3]
+"""
+
+
+def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float) -> list[Path]:
+    """A sphere walking along x, one OBJ per frame (8 distinct vertex blocks reused)."""
+    base, faces = sphere(n_vertices)
+    rng = np.random.default_rng(len(name))
+    col = rng.integers(0, 256, size=(len(base), 3)) / 255.0
+    face_text = (("f %d %d %d\n" * len(faces)) % tuple((faces + 1).ravel().tolist())).encode()
+    d = folder / name
+    d.mkdir(parents=True)
+    blocks = []
+    for k in range(min(frames, 8)):
+        wobble = 1.0 + 0.05 * np.sin(5 * base[:, 1] + 0.7 * k)
+        blocks.append(base * wobble[:, None])
+    out = []
+    for i in range(frames):
+        b = blocks[i % len(blocks)] + [x0 + 0.03 * i, 0.0, 0.0]
+        rows = np.concatenate([b, col], axis=1).ravel().tolist()
+        vtext = (("v %.6f %.6f %.6f %.4f %.4f %.4f\n" * len(b)) % tuple(rows)).encode()
+        p = d / f"frame_{i:05d}.obj"
+        p.write_bytes(b"# bench\no sphere\n" + vtext + b"usemtl skin\n" + face_text)
+        out.append(p)
+    return out
+
+
+def timed(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=48)
+    ap.add_argument("--vertices", type=int, default=100_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--tmp", default="/tmp")
+    args = ap.parse_args(argv)
+    root = Path(tempfile.mkdtemp(prefix="kinesync_edit_bench_", dir=args.tmp))
+    exe = shutil.which("kinesync") or str(Path(sys.executable).with_name("kinesync"))
+    try:
+        pa = generate(root / "in", "A", args.frames, args.vertices, -2.0)
+        pb = generate(root / "in", "B", args.frames, args.vertices, 1.0)
+        last = args.frames - 1
+        ka = [0, last // 2, last]
+        (root / "in" / "scene.toml").write_text(SCENE.format(ka=ka, kb=ka))
+        mb = sum(p.stat().st_size for p in pa + pb) / 1e6
+        print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}")
+        subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
+        shutil.rmtree(root / "warm")
+        t_cp, t_edit, t_track, t_track1 = [], [], [], []
+        for _ in range(args.repeat):
+            dst = root / "copy"
+            dst.mkdir()
+            t_cp.append(timed(lambda dst=dst: subprocess.run(
+                ["cp", "-r", str(root / "in" / "A"), str(root / "in" / "B"), str(dst)],
+                check=True)))
+            shutil.rmtree(dst)
+            out = root / "out"
+            t_edit.append(timed(lambda out=out: subprocess.run(
+                [exe, "edit", str(root / "in" / "scene.toml"), "--out", str(out), "--force",
+                 "--no-report"], check=True, stdout=subprocess.DEVNULL)))
+            shutil.rmtree(out)
+            t_track.append(timed(lambda: read_track(pa)))
+            t_track1.append(timed(lambda: read_track(pa, jobs=1)))
+        med = statistics.median
+        mb_a = sum(p.stat().st_size for p in pa) / 1e6
+        print(f"cp -r                 {med(t_cp):6.2f} s   {mb / med(t_cp):6.0f} MB/s")
+        print(f"kinesync edit         {med(t_edit):6.2f} s   {mb / med(t_edit):6.0f} MB/s   "
+              f"= {med(t_edit) / med(t_cp):.1f} x cp -r   (runs: "
+              + ", ".join(f"{e / c:.1f}x" for e, c in zip(t_edit, t_cp, strict=True)) + ")")
+        print(f"read_track, all cores {med(t_track):6.2f} s   {mb_a / med(t_track):6.0f} MB/s")
+        print(f"read_track, 1 thread  {med(t_track1):6.2f} s   {mb_a / med(t_track1):6.0f} MB/s "
+              "per core")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
