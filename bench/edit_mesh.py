@@ -35,9 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from mesh_rewrite import sphere  # noqa: E402
-
 from kinesync.io.meshseq import read_track  # noqa: E402
+from mesh_rewrite import sphere  # noqa: E402
 
 SCENE = """[scene]
 up = "y"

@@ -4,7 +4,7 @@
 :class:`pybvh.Bvh` and runs pybvh's forward kinematics once: :class:`BvhTake` holds the
 world position of every node in metres, in the file's own axes. :func:`write_bvh` writes an
 edited take (new root path, yaw about the up axis, new timing) with the input's hierarchy
-and channel order. :func:`find_feet` picks the foot/toe nodes used for contacts.
+and channel order. (Which joints are feet and hands: :mod:`kinesync.joints`.)
 
 Conventions (those of pybvh, checked against an independent FK in the tests): a joint
 whose CHANNELS list ``Zrotation Yrotation Xrotation`` has the local rotation
@@ -17,9 +17,7 @@ from __future__ import annotations
 import gzip
 import io
 import math
-import re
 import warnings
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,10 +27,17 @@ from pybvh.bvhnode import BvhEndSite, BvhJoint, BvhNode, BvhRoot
 from scipy.spatial.transform import Rotation
 
 from kinesync.errors import InputError
+from kinesync.geometry import (
+    euler_from_quat,
+    quat_from_euler,
+    quat_mul,
+    slerp,
+    yaw_matrices,
+    yaw_matrix,
+)
 from kinesync.io.files import atomic_write
-from kinesync.units import yaw_matrix
 
-__all__ = ["BvhTake", "find_feet", "read_bvh", "world_positions", "write_bvh"]
+__all__ = ["BvhTake", "read_bvh", "world_positions", "write_bvh"]
 
 _AXES = "XYZ"
 _CONVERT_HINT = (
@@ -609,102 +614,6 @@ def world_positions(take: BvhTake, source_frames: np.ndarray | None = None) -> n
 
 
 # ------------------------------------------------------------------------------------------
-# feet
-
-_TOE = re.compile(r"toe", re.IGNORECASE)
-_FOOT = re.compile(r"foot|ankle", re.IGNORECASE)
-
-
-def _side(name: str) -> str | None:
-    """ "L", "R" or None from a joint name (LeftFoot, lFoot, L_foot, foot.L, foot_l, ...)."""
-    base = re.split(r"[:|]", name)[-1]
-    if base.startswith("EndSite"):
-        base = base[len("EndSite") :]
-    low = base.lower()
-    for side, word in (("L", "left"), ("R", "right")):
-        c = word[0]
-        if low.startswith(word) or low.endswith(word):
-            return side
-        if len(base) >= 2 and low[0] == c and (base[1].isupper() or base[1] in "_.- "):
-            return side
-        if len(low) >= 2 and low[-1] == c and low[-2] in "_.- ":
-            return side
-    if "left" in low:
-        return "L"
-    if "right" in low:
-        return "R"
-    return None
-
-
-def find_feet(take: BvhTake, names: Sequence[str] | None = None) -> tuple[str, ...]:
-    """The foot/toe nodes used for foot height and contacts: (left, right).
-
-    With ``names``, those exact nodes (checked). Otherwise the most distal toe/foot node of
-    each leg: an end site under a toe joint, a toe joint, an end site under a foot/ankle
-    joint, then a foot/ankle joint.
-    """
-    available = ", ".join(take.node_names)
-    if names is not None:
-        names = list(names)
-        if not names:
-            raise InputError(
-                "the list of feet is empty",
-                file=take.path,
-                where="feet",
-                hint=f'name them, e.g. feet = ["...", "..."]; nodes: {available}',
-            )
-        for nm in names:
-            if nm not in take.node_names:
-                raise InputError(
-                    f"no node named {nm!r} for the feet",
-                    file=take.path,
-                    where="feet",
-                    hint=f"available nodes: {available}",
-                )
-        return tuple(names)
-    nodes = take.bvh.nodes
-    depth: list[int] = []
-    index = {id(nd): i for i, nd in enumerate(nodes)}
-    for nd in nodes:
-        depth.append(0 if nd.parent is None else depth[index[id(nd.parent)]] + 1)
-
-    def tier(i: int) -> int | None:
-        nd = nodes[i]
-        if nd.is_end_site():
-            parent = nd.parent.name  # type: ignore[union-attr]
-            if _TOE.search(parent):
-                return 0
-            if _FOOT.search(parent):
-                return 2
-            return None
-        if _TOE.search(nd.name):
-            return 1
-        if _FOOT.search(nd.name):
-            return 3
-        return None
-
-    best: dict[str, tuple[int, int, int]] = {}  # side -> (tier, -depth, index)
-    for i, nd in enumerate(nodes):
-        t = tier(i)
-        if t is None:
-            continue
-        side = _side(nd.parent.name if nd.is_end_site() else nd.name)  # type: ignore[union-attr]
-        if side is None:
-            continue
-        key = (t, -depth[i], i)
-        if side not in best or key < best[side]:
-            best[side] = key
-    if "L" not in best or "R" not in best:
-        found = ", ".join(take.node_names[k[2]] for k in best.values()) or "none"
-        raise InputError(
-            "the BVH has no toe or foot joint for both feet (found: " + found + ")",
-            file=take.path,
-            hint='name them with feet = ["<left>", "<right>"] in the scene; nodes: ' + available,
-        )
-    return (take.node_names[best["L"][2]], take.node_names[best["R"][2]])
-
-
-# ------------------------------------------------------------------------------------------
 # writing
 
 
@@ -755,84 +664,6 @@ def _hierarchy_text(bvh: pybvh.Bvh, layout: _Layout) -> str:
 
     emit(bvh.root, 0)
     return "\n".join(out) + "\n"
-
-
-def _tait_bryan_twin(e: np.ndarray) -> np.ndarray:
-    """The other Euler triple of the same rotation: (a + 180, 180 - b, c + 180)."""
-    return np.stack([e[:, 0] + 180.0, 180.0 - e[:, 1], e[:, 2] + 180.0], axis=1)
-
-
-def _nearest_equivalent(e: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """Of the Euler triples equal to ``e`` (two branches, each angle + k*360), the one
-    nearest ``ref`` (degrees, (M, 3)), so angles stay continuous with the source."""
-    best = None
-    best_d = None
-    for cand in (e, _tait_bryan_twin(e)):
-        cand = cand + 360.0 * np.round((ref - cand) / 360.0)
-        d = np.abs(cand - ref).sum(axis=1)
-        if best is None:
-            best, best_d = cand, d
-        else:
-            pick = d < best_d
-            best = np.where(pick[:, None], cand, best)
-            best_d = np.minimum(d, best_d)
-    assert best is not None
-    return best
-
-
-def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product of (M, 4) quaternions, scalar last (scipy's layout)."""
-    pv, pw, qv, qw = p[:, :3], p[:, 3:], q[:, :3], q[:, 3:]
-    return np.concatenate(
-        [pw * qv + qw * pv + np.cross(pv, qv), pw * qw - (pv * qv).sum(axis=1, keepdims=True)],
-        axis=1,
-    )
-
-
-def _quat_from_euler(order: str, deg: np.ndarray) -> np.ndarray:
-    """Quaternions of intrinsic Euler angles: order "ZYX" means R = Rz @ Ry @ Rx."""
-    half = np.deg2rad(deg) / 2.0
-    q = None
-    for k, axis in enumerate(order):
-        e = np.zeros((len(deg), 4))
-        e[:, _AXES.index(axis)] = np.sin(half[:, k])
-        e[:, 3] = np.cos(half[:, k])
-        q = e if q is None else _quat_mul(q, e)
-    assert q is not None
-    return q
-
-
-def _slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Shortest-arc spherical interpolation of unit quaternions, fraction t (M,)."""
-    d = (q0 * q1).sum(axis=1)
-    q1 = np.where((d < 0)[:, None], -q1, q1)
-    d = np.clip(np.abs(d), 0.0, 1.0)
-    theta = np.arccos(d)
-    s = np.sin(theta)
-    small = s < 1e-9
-    s = np.where(small, 1.0, s)
-    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / s)
-    w1 = np.where(small, t, np.sin(t * theta) / s)
-    q = w0[:, None] * q0 + w1[:, None] * q1
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
-def _euler_from_quat(q: np.ndarray, order: str, ref: np.ndarray) -> np.ndarray:
-    """Euler angles (degrees, intrinsic ``order``) of ``q``, nearest to ``ref``."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # gimbal lock: the matrix is still exact
-        e = Rotation.from_quat(q).as_euler(order, degrees=True)
-    return _nearest_equivalent(np.atleast_2d(e), ref)
-
-
-def _yaw_matrices(angle_rad: np.ndarray, up: int) -> np.ndarray:
-    """(M, 3, 3) :func:`kinesync.units.yaw_matrix` of each angle, built the same way."""
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    r = np.broadcast_to(np.eye(3), (len(angle_rad), 3, 3)).copy()
-    a, b = (up + 1) % 3, (up + 2) % 3
-    r[:, a, a], r[:, a, b] = c, -s
-    r[:, b, a], r[:, b, b] = s, c
-    return r
 
 
 def write_bvh(
@@ -895,7 +726,7 @@ def write_bvh(
     interp = frac > 0
     if per_frame:
         yaw = yaw_arr != 0.0  # (M,): frames whose root is turned
-        yaw_q = Rotation.from_matrix(_yaw_matrices(yaw_arr, up)).as_quat()  # (M, 4)
+        yaw_q = Rotation.from_matrix(yaw_matrices(yaw_arr, up)).as_quat()  # (M, 4)
     else:
         yaw = yaw_s != 0.0
         yaw_q = Rotation.from_matrix(yaw_matrix(yaw_s, up)).as_quat()[None, :]
@@ -905,15 +736,15 @@ def write_bvh(
         if not need.any():
             continue
         c = list(cols)
-        q0 = _quat_from_euler(order, a0[need][:, c])
-        q1 = _quat_from_euler(order, a1[need][:, c])
-        q = _slerp(q0, q1, frac[need])
+        q0 = quat_from_euler(order, a0[need][:, c])
+        q1 = quat_from_euler(order, a1[need][:, c])
+        q = slerp(q0, q1, frac[need])
         if j == 0 and per_frame:
             turn = yaw[need]  # frames with yaw exactly 0 keep the slerped (or copied) value
-            q[turn] = _quat_mul(yaw_q[need][turn], q[turn])
+            q[turn] = quat_mul(yaw_q[need][turn], q[turn])
         elif j == 0 and yaw:
-            q = _quat_mul(np.broadcast_to(yaw_q, q.shape), q)
-        out[np.ix_(need, c)] = _euler_from_quat(q, order, aref[need][:, c])
+            q = quat_mul(np.broadcast_to(yaw_q, q.shape), q)
+        out[np.ix_(need, c)] = euler_from_quat(q, order, aref[need][:, c])
     out[:, list(layout.root_pos_cols)] = root / take.metres_per_unit
 
     row = " ".join(["%.6f"] * out.shape[1]) + "\n"

@@ -103,7 +103,7 @@ def translate_frame(
     have the same format as ``src``.
 
     ``yaw`` (radians) != 0: turn the frame about axis ``up`` first, p' = R p + offset with
-    R = ``units.yaw_matrix(yaw, up)``, normals (OBJ ``vn``, PLY nx/ny/nz) turned by R; the
+    R = ``geometry.yaw_matrix(yaw, up)``, normals (OBJ ``vn``, PLY nx/ny/nz) turned by R; the
     turned numbers are rounded once (text: shortest float64 repr; binary PLY: own dtype),
     everything else is kept byte for byte. ``yaw == 0``: the exact translate above."""
     fmt = mesh_format(src)

@@ -248,7 +248,8 @@ def read_track(
     """Read every frame's vertex positions (never faces) and return its centroid, bounding
     box and vertex count. Parallel over frames with ``jobs`` threads (default: all cores;
     1: no pool): the parse runs in numba kernels that release the GIL, so threads scale
-    like processes without each worker paying for numba's start-up. ``progress(k)`` is called with the number of frames read so far.
+    like processes without each worker paying for numba's start-up. ``progress(k)`` is
+    called with the number of frames read so far.
     InputError naming the frame for a missing/unreadable file, a non-mesh, an empty mesh or
     a NaN/infinite vertex."""
     paths = tuple(Path(p) for p in paths)
@@ -286,7 +287,7 @@ class FrameJob:
     """Write ``src`` moved by ``offset`` (FILE units, added to every vertex position) to
     ``dst``: a pure, picklable unit of work (step 6, "Apply to the 3D video"). ``yaw``
     (radians) != 0 first turns the frame about axis ``up`` (0, 1, 2) through the file's
-    origin: p' = units.yaw_matrix(yaw, up) @ p + offset (see :func:`translate_frame`)."""
+    origin: p' = geometry.yaw_matrix(yaw, up) @ p + offset (see :func:`translate_frame`)."""
 
     src: Path
     dst: Path

@@ -18,7 +18,7 @@ scan, the parse, the digit arithmetic and the splice are numba kernels over the 
 bytes (:mod:`kinesync.io.decimal_text`); no Python runs per vertex.
 
 A **turn** (``yaw`` != 0, radians, about axis ``up``: p' = R p + offset with R =
-:func:`kinesync.units.yaw_matrix`) also turns ``vn`` normals (n' = R n). R leaves the ``up``
+:func:`kinesync.geometry.yaw_matrix`) also turns ``vn`` normals (n' = R n). R leaves the ``up``
 component unchanged exactly, so that number keeps its text (or, with an offset on that axis,
 gets the exact decimal sum as above); the two turned numbers of each ``v``/``vn`` line cannot
 be exact decimals and are written as the shortest repr of their float64 value (see
@@ -38,6 +38,7 @@ import numba
 import numpy as np
 
 from kinesync.errors import InputError
+from kinesync.geometry import yaw_matrix
 from kinesync.io import decimal_text as dtext
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
@@ -50,7 +51,6 @@ from kinesync.io.rigid import (
     splice_groups,
     turned_texts,
 )
-from kinesync.units import yaw_matrix
 
 __all__ = ["obj_has_vertices", "read_obj_mesh", "read_obj_vertices", "translate_obj"]
 

@@ -38,6 +38,7 @@ import numba
 import numpy as np
 
 from kinesync.errors import InputError
+from kinesync.geometry import yaw_matrix
 from kinesync.io import decimal_text as dtext
 from kinesync.io.files import FileRange as _FileRange
 from kinesync.io.files import atomic_copy as _atomic_copy
@@ -49,7 +50,6 @@ from kinesync.io.rigid import check_offset as _check_offset
 from kinesync.io.rigid import check_turn as _check_turn
 from kinesync.io.rigid import turn_axes as _turn_axes
 from kinesync.io.rigid import turn_pair as _turn_pair
-from kinesync.units import yaw_matrix
 
 __all__ = [
     "PlyElement",

@@ -1,5 +1,5 @@
 """The rigid move of one mesh frame, shared by the OBJ and PLY rewriters: argument checks
-and the turn p' = R p + offset (R = :func:`kinesync.units.yaw_matrix`, about axis ``up``).
+and the turn p' = R p + offset (R = :func:`kinesync.geometry.yaw_matrix`, about axis ``up``).
 
 R's row and column ``up`` are exactly the unit vector, so the ``up`` component of a point
 takes no part in the turn: it keeps its text (or, with an offset on that axis, gets the
