@@ -12,7 +12,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from kinesync.errors import InputError
-from kinesync.io.ply import check_ply, read_ply_header, read_ply_vertices, translate_ply
+from kinesync.io.ply import (
+    check_ply,
+    read_ply_header,
+    read_ply_mesh,
+    read_ply_vertices,
+    translate_ply,
+)
 
 TYPES = {
     "float": "f4",
@@ -460,3 +466,54 @@ def test_translate_and_back(tmp_path: Path, fmt, coord, n, seed, mixed, offset) 
     if offset == (0.0, 0.0, 0.0):
         assert out == p.data
     assert os.path.getsize(tmp_path / "c.ply") == len(p.data) or fmt == "ascii"
+
+
+# ---------------------------------------------------------------- whole meshes
+
+
+def fan(faces: list[np.ndarray]) -> np.ndarray:
+    return np.array(
+        [(f[0], f[k], f[k + 1]) for f in faces for k in range(1, len(f) - 1)], dtype=np.int64
+    ).reshape(-1, 3)
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+@pytest.mark.parametrize("mixed", [False, True])
+def test_read_ply_mesh(tmp_path: Path, fmt: str, mixed: bool) -> None:
+    """Positions, fan triangles, uchar colours scaled to 0-1 and s/t UVs of every encoding,
+    with elements before and after the vertex block and an extra face property."""
+    p = Ply(fmt, "double", n=40, seed=3, mixed_faces=mixed)
+    src = p.write(tmp_path / "m.ply")
+    pos, tri, col, uv = read_ply_mesh(src)
+    np.testing.assert_array_equal(pos, p.xyz)
+    np.testing.assert_array_equal(tri, fan(p.faces))
+    assert tri.dtype == np.int32
+    rgb = np.stack([p.vertices[c].astype(np.float64) for c in ("red", "green", "blue")], 1)
+    np.testing.assert_array_equal(col, rgb / 255.0)
+    st_ = np.stack([p.vertices[c].astype(np.float64) for c in ("s", "t")], 1)
+    np.testing.assert_array_equal(uv, st_)
+
+
+def test_read_ply_mesh_matches_plyfile_and_errors(tmp_path: Path) -> None:
+    p = Ply("binary_big_endian", "float", n=30, seed=5, mixed_faces=True)
+    src = p.write(tmp_path / "m.ply")
+    ref = plyfile.PlyData.read(str(src))
+    pos, tri, _, _ = read_ply_mesh(src)
+    np.testing.assert_array_equal(
+        pos, np.stack([np.asarray(ref["vertex"][a], np.float64) for a in "xyz"], 1)
+    )
+    np.testing.assert_array_equal(tri, fan(list(ref["face"]["vertex_indices"])))
+    bad = tmp_path / "bad.ply"
+    bad.write_bytes(p.data[: len(p.header) + len(p.before) + len(p.vert) + 5])
+    with pytest.raises(InputError, match="truncated") as info:
+        read_ply_mesh(bad)
+    assert info.value.file == str(bad)
+    head = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+    head += b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+    head += b"end_header\n0 0 0\n1 0 0\n0 1 0\n"
+    bad.write_bytes(head + b"3 0 1 5\n")
+    with pytest.raises(InputError, match="does not exist"):
+        read_ply_mesh(bad)
+    bad.write_bytes(head + b"3 0 x 2\n")
+    with pytest.raises(InputError, match="face 0"):
+        read_ply_mesh(bad)

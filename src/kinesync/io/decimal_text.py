@@ -13,8 +13,9 @@ kernels compiled once and cached on disk (``cache=True``), so no Python runs per
   ``-0``). Integer-mantissa arithmetic: both numbers become decimal digit strings aligned at
   the decimal point and are added (or subtracted) digit by digit, so no rounding happens;
   translating back by ``-offset`` restores the source value exactly. Tokens whose exact sum
-  needs more than :data:`MAX_DIGITS` digits, or that are not plain decimals (``nan``,
-  ``inf``), fall back to ``repr(float(token) + offset)``, exact for the float64 sum.
+  needs more than :data:`MAX_DIGITS` digit positions (integer digits + 1 + fractional
+  digits), or that are not plain decimals (``nan``, ``inf``), fall back to
+  ``repr(float(token) + offset)``, exact for the float64 sum.
 - :func:`float_texts`: shortest repr of float64 values (turned coordinates).
 - :func:`splice`: the file with its number spans replaced by new texts.
 """
@@ -450,7 +451,7 @@ def offset_table(offsets: np.ndarray) -> tuple[np.ndarray, ...]:
     unusable = np.zeros(k, dtype=bool)
     for j, o in enumerate(np.asarray(offsets, np.float64).tolist()):
         od = _offset_digits(o)
-        if od is None or len(od[1]) > MAX_DIGITS // 2 or od[2] > MAX_DIGITS // 2:
+        if od is None or len(od[1]) > MAX_DIGITS or od[2] > MAX_DIGITS:
             unusable[j] = True
             continue
         o_neg[j], ds, o_f[j] = od[0], od[1], od[2]
@@ -631,6 +632,8 @@ def join_rows(texts: Texts, n: int, k: int, prefix: bytes = b"", seps: bytes = b
     """Text rows ``prefix tok sep tok ... eol`` of ``n`` rows of ``k`` tokens (row-major
     ``texts``); ``seps`` gives the k-1 separators (default: spaces)."""
     seps = seps or b" " * max(k - 1, 0)
+    if len(seps) != max(k - 1, 0):
+        raise ValueError(f"{k} tokens a row need {k - 1} separators, got {seps!r}")
     text, t_s, t_l = texts
     out = np.empty(int(t_l.sum()) + n * (len(prefix) + len(seps) + len(eol)), np.uint8)
     if n:

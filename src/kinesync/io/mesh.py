@@ -139,7 +139,7 @@ def _obj_bytes(mesh: MeshData) -> np.ndarray:
     if m.uvs is not None:
         parts.append(dtext.join_rows(dtext.float_texts(m.uvs), n, 2, b"vt "))
         idx = np.repeat(m.faces + 1, 2, axis=1)
-        parts.append(dtext.join_rows(dtext.int_texts(idx), len(idx), 6, b"f ", b"/ / / "))
+        parts.append(dtext.join_rows(dtext.int_texts(idx), len(idx), 6, b"f ", b"/ / /"))
     else:
         parts.append(dtext.join_rows(dtext.int_texts(m.faces + 1), len(m.faces), 3, b"f "))
     return np.concatenate(parts)
