@@ -7,10 +7,12 @@ The Python API (the CLI uses exactly this)::
     result = kinesync.compose(scene)                   # the method, spec §2.2-2.5
     result.timing.rates, result.performers[0].edited_root, result.metrics
     kinesync.write_result(result, "result/")           # report.json, BVH, CSV, ...
+    kinesync.export_usd("result/", "scene.usdc")       # the composed scene as one USD stage
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +30,50 @@ def write_result(result: Result, out: str | Path, **kw: Any) -> Path:
     return _write(result, out, **kw)
 
 
+def export_usd(result_dir: str | Path, out: str | Path, **kw: Any) -> Path:
+    """Write a result folder as one USD stage (see :func:`kinesync.io.usd.export_usd`)."""
+    from .io.usd import export_usd as _export
+
+    return _export(result_dir, out, **kw)
+
+
 def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str | None = None,
-         force: bool = False, **kw: Any) -> Result:
-    """Load a scene, compose it and (when ``out`` is given) write the result folder."""
+         force: bool = False, usd: str | Path | None = None, **kw: Any) -> Result:
+    """Load a scene, compose it and (when ``out`` is given) write the result folder; with
+    ``usd`` also its USD stage."""
+    if usd is not None:
+        from .io.usd import check_target
+
+        if out is None:
+            raise ValueError("usd needs out: the stage is written from the result folder")
+        check_target(usd, force)
     result = compose(load_scene(scene_path, preset=preset))
     if out is not None:
         write_result(result, out, force=force, **kw)
+    if usd is not None:
+        export_usd(out, usd, force=force)  # type: ignore[arg-type]
     return result
 
 
+def evaluate_result(scene_path: str | Path, out: str | Path, *, preset: str | None = None,
+                    report: bool = True,
+                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Recompute the metrics and the report of the result folder ``out``, which must have
+    been made from ``scene_path``: the scene's settings, its input files (SHA-256) and the
+    preset (by default the one report.json records) must be those report.json records,
+    else InputError (exit 2) and the folder is left untouched. Returns the new report."""
+    from .output import read_report, write_report_files
+    from .provenance import check_same
+
+    recorded = read_report(out).get("provenance")
+    if preset is None and isinstance(recorded, dict):
+        preset = recorded.get("preset")
+    scene = load_scene(scene_path, preset=preset)
+    prov = check_same(recorded, scene, Path(out) / "report.json")
+    result = compose(scene, progress=progress)
+    return write_report_files(result, out, report=report, provenance=prov)
+
+
 __all__ = ["InputError", "KinesyncError", "OutputError", "PerformerResult", "Result", "Scene",
-           "compose", "edit", "load_scene", "write_result", "__version__"]
+           "compose", "edit", "evaluate_result", "export_usd", "load_scene", "write_result",
+           "__version__"]

@@ -87,6 +87,11 @@ def cmd_edit(args: argparse.Namespace) -> int:
     from .summary import report_dict
 
     t0 = time.perf_counter()
+    usd = getattr(args, "usd", None)
+    if usd is not None:
+        from .io.usd import check_target
+
+        check_target(usd, args.force)
     scene = load_scene(args.scene, preset=args.preset)
     with console.status("composing") as status:
         result = compose(scene, progress=lambda msg: status.update(msg))
@@ -100,6 +105,8 @@ def cmd_edit(args: argparse.Namespace) -> int:
         write_result(result, args.out, force=args.force, progress=tick,
                      report=not args.no_report, jobs=args.jobs,
                      materialize=args.materialize)
+    if usd is not None:
+        _export_usd(args.out, usd, args.force, getattr(args, "chunk_frames", None))
     rep = report_dict(result)
     print_summary(rep)
     out_console.print(f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
@@ -108,16 +115,35 @@ def cmd_edit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_usd(result: Path, usd: Path, force: bool, chunk: int | None) -> None:
+    from .io.usd import CHUNK_FRAMES, export_usd
+
+    with _progress() as bar:
+        task = bar.add_task("USD", total=1)
+
+        def tick(what: str, i: int, n: int) -> None:
+            bar.update(task, description=what, completed=i, total=n)
+
+        export_usd(result, usd, force=force, progress=tick,
+                   chunk_frames=CHUNK_FRAMES if chunk is None else chunk)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write an existing result folder as one USD stage."""
+    t0 = time.perf_counter()
+    _export_usd(args.result, args.usd, args.force, args.chunk_frames)
+    console.print(f"wrote {args.usd} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Recompute the metrics and the report of an existing result folder."""
-    from .compose import compose
-    from .output import write_report_files
-    from .scene import load_scene
+    from . import evaluate_result
 
-    scene = load_scene(args.scene, preset=args.preset)
     with console.status("evaluating") as status:
-        result = compose(scene, progress=lambda msg: status.update(msg))
-    rep = write_report_files(result, args.out, report=not args.no_report)
+        rep = evaluate_result(args.scene, args.out, preset=args.preset,
+                              report=not args.no_report,
+                              progress=lambda msg: status.update(msg))
     print_summary(rep)
     out_console.print(f"updated report.json{'' if args.no_report else ' and report.html'} "
                       f"in {args.out}/")
@@ -146,7 +172,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scene = make_demo(out / "input", seed=args.seed)
     console.print(f"demo inputs written to {scene.parent}/ (scene: {scene})")
     ns = argparse.Namespace(scene=scene, out=out / "result", preset=args.preset, force=True,
-                            no_report=False, jobs=None, materialize=False)
+                            no_report=False, jobs=None, materialize=False, usd=None)
     return cmd_edit(ns)
 
 
@@ -235,15 +261,40 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes for mesh rewriting (default: all cores)")
     e.add_argument("--materialize", action="store_true",
                    help="also write a constant-rate mesh sequence at the output fps")
+    e.add_argument("--usd", type=Path, default=None, metavar="OUT.usdc",
+                   help="also write the composed scene as one USD stage (.usdc binary, "
+                        ".usda text, .usd either); --force replaces it")
     e.set_defaults(func=cmd_edit)
+
+    x = sub.add_parser("export", help="write a result folder as one USD stage",
+                       description="Write the composed scene of RESULT (the --out folder of "
+                                   "`kinesync edit`) as one USD stage: skeletons as UsdSkel, "
+                                   "3D video as time-sampled meshes, keyframes as time "
+                                   "markers, relations as guide lines. Opens in Blender, "
+                                   "usdview, Houdini (see the README).")
+    x.add_argument("result", type=Path, help="result folder written by `kinesync edit`")
+    x.add_argument("--usd", type=Path, required=True, metavar="OUT.usdc",
+                   help="stage to write: .usdc (binary), .usda (text) or .usd")
+    x.add_argument("--force", action="store_true", help="replace an existing stage")
+    x.add_argument("--chunk-frames", type=int, default=None, metavar="N",
+                   help="output frames per value-clip layer of a long mesh sequence "
+                        "(default 120; 0 writes everything into one layer)")
+    x.set_defaults(func=cmd_export)
 
     v = sub.add_parser("evaluate", help="recompute metrics and report of an existing result",
                        description="Recompute report.json's metrics and report.html/PNGs for "
                                    "an existing result folder (the edited files are left as "
-                                   "they are).")
+                                   "they are). SCENE must be the scene the result was made "
+                                   "from: when its settings, its input files (SHA-256) or "
+                                   "the preset differ from what report.json records, nothing "
+                                   "is written and the exit status is 2. Comments, the scene "
+                                   "file's location and its [evaluation] table may differ.")
     v.add_argument("scene", type=Path, help="the scene file the result was made from")
     v.add_argument("--out", "-o", type=Path, required=True, help="existing result folder")
-    v.add_argument("--preset", choices=["default", "paper"], default=None)
+    v.add_argument("--preset", choices=["default", "paper"], default=None,
+                   help="the preset the result was made with (default: the one report.json "
+                        "records); a different one is refused, since the files in --out "
+                        "were made with the recorded one")
     v.add_argument("--no-report", action="store_true", help="only report.json")
     v.set_defaults(func=cmd_evaluate)
 
@@ -252,7 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "OUT/input and its composition into OUT/result.")
     d.add_argument("--out", "-o", type=Path, default=Path("demo"), help="demo folder")
     d.add_argument("--seed", type=int, default=7, help="seed of the demo's random shift")
-    d.add_argument("--preset", choices=["default", "paper"], default=None)
+    d.add_argument("--preset", choices=["default", "paper"], default=None,
+                   help="compose the demo with this preset (default: 'default')")
     d.set_defaults(func=cmd_demo)
 
     y = sub.add_parser("synth", help="make a synthetic 3D video (mesh per frame) from a BVH",
@@ -263,7 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("bvh", type=Path, help="input BVH")
     y.add_argument("--out", "-o", type=Path, required=True, help="folder for frame_NNNNN.*")
     y.add_argument("--units", default="m", help="length unit of the BVH (default m)")
-    y.add_argument("--format", choices=["ply", "obj"], default="ply")
+    y.add_argument("--format", choices=["ply", "obj"], default="ply",
+                   help="mesh file format of the frames (default ply)")
     y.add_argument("--voxel", type=float, default=0.025, help="voxel size, metres")
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
     y.set_defaults(func=cmd_synth)
@@ -294,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
         "make-benchmark",
         help="simulate a separate capture from a together-captured pair (benchmark scene)",
         description="From a together-captured pair A, B (same clock) write OUT/A.bvh, "
-                    "OUT/B.bvh (B with a seeded time warp of up to ±20 %% tempo, a turn of "
+                    "OUT/B.bvh (B with a seeded time warp of up to ±20 % tempo, a turn of "
                     "up to ±20° and a shift of up to 1 m; with --difficulty hard also a slow "
                     "drift), the references A_together.bvh and B_together.bvh, scene.toml "
                     "with keyframes at interaction moments and the true relations, and "
