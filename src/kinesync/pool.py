@@ -1,0 +1,149 @@
+"""Local worker processes that die with their parent, sized by the machine's memory.
+
+- :func:`process_pool`: a ``ProcessPoolExecutor`` whose workers end when the process that
+  made them ends, even by SIGKILL (Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; everywhere:
+  a watchdog thread that exits when ``os.getppid()`` changes), so a killed ``kinesync``
+  never leaves workers holding the caller's pipes open. Workers ignore SIGINT: the parent
+  handles Ctrl-C (cancels, removes its staging folder).
+- :func:`pool_size`: how many workers fit, from the largest frame and the memory available
+  (a pure function); :func:`available_memory` reads that memory.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import ctypes
+import multiprocessing as mp
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+__all__ = ["MEM_PER_FRAME_BYTE", "WORKER_BASE_BYTES", "available_memory", "frame_pool_size",
+           "pool_size", "process_pool"]
+
+# Peak resident memory of one worker per byte of the frame it rewrites or reads, measured
+# (docs/decisions/worker-memory.md); rounded up. The worker's own interpreter and libraries
+# are WORKER_BASE_BYTES on top.
+MEM_PER_FRAME_BYTE = {"obj": 24.0, "ply_ascii": 24.0, "ply": 3.0}
+WORKER_BASE_BYTES = 120 * 2**20
+MEMORY_SHARE = 0.8  # leave a fifth of the available memory to everything else
+_PR_SET_PDEATHSIG = 1
+_WATCH_S = 0.5
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: end this process when ``parent_pid`` is no longer its parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watchdog stays
+            pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watchdog, args=(parent_pid,), daemon=True,
+                     name="kinesync-parent-watchdog").start()
+
+
+def _watchdog(parent_pid: int) -> None:
+    while True:
+        time.sleep(_WATCH_S)
+        if os.getppid() != parent_pid:
+            os._exit(1)
+
+
+def process_pool(workers: int) -> cf.ProcessPoolExecutor:
+    """A process pool of ``workers`` whose workers die with this process (see the module).
+
+    Workers are started with ``spawn`` so that their parent is this process (the death
+    signal and the watchdog both watch it). Use it within one thread: Linux delivers the
+    death signal when the thread that started a worker ends."""
+    return cf.ProcessPoolExecutor(max_workers=max(1, int(workers)),
+                                  mp_context=mp.get_context("spawn"),
+                                  initializer=_die_with_parent, initargs=(os.getpid(),))
+
+
+def _meminfo_available(text: str) -> int | None:
+    for line in text.splitlines():
+        if line.startswith("MemAvailable:"):
+            return int(line.split()[1]) * 1024
+    return None
+
+
+def _cgroup_free() -> int | None:
+    """Room left under this process's cgroup v2 memory limit (None: no limit known)."""
+    try:
+        rel = Path("/proc/self/cgroup").read_text().strip().split("::", 1)[1]
+        base = Path("/sys/fs/cgroup") / rel.lstrip("/")
+        limit = (base / "memory.max").read_text().strip()
+        if limit == "max":
+            return None
+        return max(0, int(limit) - int((base / "memory.current").read_text()))
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def available_memory() -> int | None:
+    """Bytes this process may still use: ``MemAvailable`` of /proc/meminfo (else
+    ``os.sysconf`` free pages), capped by a cgroup v2 limit; None when unknown."""
+    avail: int | None = None
+    try:
+        avail = _meminfo_available(Path("/proc/meminfo").read_text())
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            avail = None
+    cg = _cgroup_free()
+    if cg is not None:
+        avail = cg if avail is None else min(avail, cg)
+    return avail
+
+
+def pool_size(frame_bytes: int, per_byte: float, *, tasks: int, cpus: int,
+              requested: int | None = None, mem_available: int | None = None,
+              base_bytes: int = WORKER_BASE_BYTES, share: float = MEMORY_SHARE) -> int:
+    """Number of parallel workers for ``tasks`` frames whose largest file is
+    ``frame_bytes``: the requested number (None: ``cpus``), at most one per task, and at
+    most as many as fit ``share`` of ``mem_available`` when each needs
+    ``base_bytes + per_byte * frame_bytes``; never below 1 (one worker at a time is the
+    least a run can do). ``mem_available`` None: no memory bound."""
+    n = min(int(requested) if requested else max(1, cpus), max(1, tasks))
+    if mem_available is not None:
+        need = base_bytes + per_byte * max(0, frame_bytes)
+        n = min(n, int(share * mem_available // need))
+    return max(1, n)
+
+
+def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None) -> int:
+    """:func:`pool_size` for these frames on this machine (largest file by ``os.stat``,
+    format by extension, ``os.cpu_count()``, :func:`available_memory`)."""
+    paths = list(paths)
+    if not paths:
+        return 1
+    biggest, where = -1, None
+    for p in paths:
+        try:
+            size = os.stat(p).st_size
+        except OSError:
+            continue
+        if size > biggest:
+            biggest, where = size, Path(p)
+    kind = where.suffix.lower().lstrip(".") if where is not None else "obj"
+    if kind == "ply":
+        from .io.ply import read_ply_header
+
+        try:
+            kind = "ply" if read_ply_header(where).binary else "ply_ascii"
+        except Exception:  # noqa: BLE001 - a bad header is reported by the reader itself
+            kind = "ply_ascii"
+    per = MEM_PER_FRAME_BYTE.get(kind, max(MEM_PER_FRAME_BYTE.values()))
+    return pool_size(max(biggest, 0), per, tasks=len(paths), cpus=os.cpu_count() or 1,
+                     requested=requested, mem_available=available_memory())
