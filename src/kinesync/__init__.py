@@ -11,6 +11,7 @@ The Python API (the CLI uses exactly this)::
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,13 +30,33 @@ def write_result(result: Result, out: str | Path, **kw: Any) -> Path:
 
 
 def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str | None = None,
-         force: bool = False, **kw: Any) -> Result:
-    """Load a scene, compose it and (when ``out`` is given) write the result folder."""
-    result = compose(load_scene(scene_path, preset=preset))
+         force: bool = False, executor: Any = None, client: Any = None, **kw: Any) -> Result:
+    """Load a scene, compose it and (when ``out`` is given) write the result folder.
+
+    ``executor`` (a ``concurrent.futures.Executor``) or ``client`` (a Dask
+    ``distributed.Client``, e.g. ``kinesync.cluster.connect("tcp://HOST:8786")``) runs the
+    mesh root-track reading and the mesh rewrite; with a client the workers must see the
+    inputs and ``out`` at the same paths (checked first, :func:`kinesync.cluster.check_scene`).
+    """
+    scene = load_scene(scene_path, preset=preset)
+    ex = client if client is not None else executor
+    if client is not None:
+        from .cluster import check_scene
+
+        check_scene(client, scene, out)
+    result = compose(scene, executor=ex)
     if out is not None:
-        write_result(result, out, force=force, **kw)
+        write_result(result, out, force=force, executor=ex, **kw)
     return result
 
 
+def batch(scenes: Sequence[str | Path], out: str | Path, **kw: Any) -> list:
+    """Compose many scenes, each into its own sub-folder of ``out``; ``out/batch.json``
+    lists them (see :func:`kinesync.tools.batch.run_batch` for ``jobs``, ``client``, ...)."""
+    from .tools.batch import run_batch
+
+    return run_batch(scenes, out, **kw)
+
+
 __all__ = ["InputError", "KinesyncError", "OutputError", "PerformerResult", "Result", "Scene",
-           "compose", "edit", "load_scene", "write_result", "__version__"]
+           "batch", "compose", "edit", "load_scene", "write_result", "__version__"]

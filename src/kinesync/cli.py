@@ -6,10 +6,13 @@ Exit status: 0 success, 2 bad input or refused output (one clear message), 1 a b
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.markup import escape
@@ -88,24 +91,95 @@ def cmd_edit(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     scene = load_scene(args.scene, preset=args.preset)
-    with console.status("composing") as status:
-        result = compose(scene, progress=lambda msg: status.update(msg))
-    check_output(Path(args.out), result, args.force)
-    with _progress() as bar:
-        task = bar.add_task("writing", total=1)
+    client = None
+    if getattr(args, "cluster", None):
+        from .cluster import check_scene, connect
 
-        def tick(what: str, i: int, n: int) -> None:
-            bar.update(task, description=what, completed=i, total=n)
+        with console.status(f"connecting to {args.cluster}"):
+            client = connect(args.cluster)
+    try:
+        if client is not None:
+            with console.status("checking the cluster's view of the files"):
+                check_scene(client, scene, args.out)
+        with console.status("composing") as status:
+            result = compose(scene, progress=lambda msg: status.update(msg), executor=client)
+        check_output(Path(args.out), result, args.force)
+        with _progress() as bar:
+            task = bar.add_task("writing", total=1)
 
-        write_result(result, args.out, force=args.force, progress=tick,
-                     report=not args.no_report, jobs=args.jobs,
-                     materialize=args.materialize)
+            def tick(what: str, i: int, n: int) -> None:
+                bar.update(task, description=what, completed=i, total=n)
+
+            write_result(result, args.out, force=args.force, progress=tick,
+                         report=not args.no_report, jobs=args.jobs,
+                         materialize=args.materialize, executor=client)
+    finally:
+        if client is not None:
+            client.close()
     rep = report_dict(result)
     print_summary(rep)
     out_console.print(f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
                       f"preset = {scene.preset}   wrote {args.out}/ in "
                       f"{time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def batch_table(runs: Sequence) -> Table:
+    """One row per scene of a batch: folder, duration, error before/after, time, status."""
+    t = Table(title="Batch", title_justify="left")
+    for c, j in (("scene", "left"), ("folder", "left"), ("duration s", "right"),
+                 ("error before cm", "right"), ("error after cm", "right"),
+                 ("time s", "right"), ("status", "left")):
+        t.add_column(c, justify=j)  # type: ignore[arg-type]
+
+    def num(x: float | None, fmt: str) -> str:
+        return "–" if x is None else format(x, fmt)
+
+    for r in runs:
+        t.add_row(escape(r.scene), escape(r.folder), num(r.duration_s, ".2f"),
+                  num(r.error_before_cm, ".1f"), num(r.error_after_cm, ".1f"),
+                  f"{r.seconds:.1f}", r.status if r.status == "ok" else
+                  f"[red]{r.status}[/]")
+    return t
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    """Compose many scenes, each into its own sub-folder of --out (exit 2 if any failed)."""
+    from .tools.batch import BATCH_FILE, run_batch
+
+    client = None
+    if args.cluster:
+        from .cluster import connect
+
+        with console.status(f"connecting to {args.cluster}"):
+            client = connect(args.cluster)
+    try:
+        with _progress() as bar:
+            task = bar.add_task("batch", total=len(args.scenes))
+            failed = 0
+
+            def tick(run, done: int, total: int) -> None:  # noqa: ANN001
+                nonlocal failed
+                failed += run.status != "ok"
+                bar.update(task, completed=done, total=total,
+                           description=f"batch ({failed} failed)" if failed else "batch")
+                if run.status != "ok":
+                    console.print(f"[bold red]{run.status}:[/] {escape(run.scene)}: "
+                                  f"{escape(run.message or '')}", soft_wrap=True)
+
+            runs = run_batch(args.scenes, args.out, jobs=args.jobs, client=client,
+                             preset=args.preset, force=args.force,
+                             report=not args.no_report, progress=tick)
+    finally:
+        if client is not None:
+            client.close()
+    out_console.print(batch_table(runs))
+    bad = [r for r in runs if r.status != "ok"]
+    out_console.print(f"{len(runs) - len(bad)} of {len(runs)} scenes composed into "
+                      f"{escape(str(args.out))}/ (see {BATCH_FILE})")
+    if any(r.status == "error" for r in runs):
+        return 1
+    return 2 if bad else 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -146,7 +220,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scene = make_demo(out / "input", seed=args.seed)
     console.print(f"demo inputs written to {scene.parent}/ (scene: {scene})")
     ns = argparse.Namespace(scene=scene, out=out / "result", preset=args.preset, force=True,
-                            no_report=False, jobs=None, materialize=False)
+                            no_report=False, jobs=None, materialize=False, cluster=None)
     return cmd_edit(ns)
 
 
@@ -235,7 +309,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes for mesh rewriting (default: all cores)")
     e.add_argument("--materialize", action="store_true",
                    help="also write a constant-rate mesh sequence at the output fps")
+    e.add_argument("--cluster", metavar="ADDRESS", default=None,
+                   help="Dask scheduler (tcp://HOST:8786) whose workers read and rewrite the "
+                        "mesh frames; they must see the inputs and --out at the same paths")
     e.set_defaults(func=cmd_edit)
+
+    b = sub.add_parser("batch", help="compose many scenes, each into a sub-folder of --out",
+                       description="Compose every SCENE into its own sub-folder of --out "
+                                   "(named after the scene file, or its folder for "
+                                   "scene.toml), locally in parallel or on a Dask cluster. "
+                                   "A bad scene does not stop the others; --out/batch.json "
+                                   "lists every scene's status. Exit 2 if any scene failed.")
+    b.add_argument("scenes", type=Path, nargs="+", metavar="SCENE", help="scene files (TOML)")
+    b.add_argument("--out", "-o", type=Path, required=True, help="folder of the results")
+    b.add_argument("--jobs", "-j", type=int, default=None,
+                   help="scenes composed at once (default: one per core; 1: one after "
+                        "another, each with a pool for its mesh frames)")
+    b.add_argument("--cluster", metavar="ADDRESS", default=None,
+                   help="Dask scheduler (tcp://HOST:8786): each scene is one task on its "
+                        "workers (shared filesystem, as for edit --cluster)")
+    b.add_argument("--preset", choices=["default", "paper"], default=None)
+    b.add_argument("--force", action="store_true",
+                   help="replace existing result sub-folders")
+    b.add_argument("--no-report", action="store_true", help="skip report.html and plots")
+    b.set_defaults(func=cmd_batch)
 
     v = sub.add_parser("evaluate", help="recompute metrics and report of an existing result",
                        description="Recompute report.json's metrics and report.html/PNGs for "
@@ -338,14 +435,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    old = _catch_sigterm()
     try:
         return int(args.func(args))
     except KinesyncError as e:
         console.print(f"[bold red]error:[/] {escape(str(e))}", markup=True, soft_wrap=True)
         return 2
+    except Terminated:
+        console.print("terminated")
+        return 143
     except KeyboardInterrupt:
         console.print("interrupted")
         return 130
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled exactly as Ctrl-C (staging folder removed, workers stopped); the
+    CLI then exits with 143 (128 + SIGTERM)."""
+
+
+def _on_sigterm(_signum: int, _frame: object) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the cleanup
+    raise Terminated()
+
+
+def _catch_sigterm() -> Any:
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 if __name__ == "__main__":

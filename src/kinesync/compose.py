@@ -160,14 +160,18 @@ def retime(take: Take, tm: timing.Timing, i: int, ramp_s: float) -> np.ndarray:
 
 
 def compose(scene: Scene, takes: Sequence[Take] | None = None,
-            progress: Callable[[str], None] | None = None) -> Result:
-    """Run the method on a scene (spec pipeline). ``takes`` may be given pre-loaded."""
+            progress: Callable[[str], None] | None = None, *,
+            executor: object | None = None) -> Result:
+    """Run the method on a scene (spec pipeline). ``takes`` may be given pre-loaded.
+    ``executor`` (a concurrent.futures Executor or a ``distributed.Client``) reads the mesh
+    root tracks (:func:`kinesync.io.meshseq.read_track`)."""
     say = progress or (lambda _msg: None)
     if takes is None:
         takes = []
         for spec in scene.performers:
             say(f"loading {spec.name}")
-            takes.append(load_take(spec, scene.up, scene.base_dir, progress=say))
+            takes.append(load_take(spec, scene.up, scene.base_dir, progress=say,
+                                   executor=executor))
     loaded = list(takes)
     up = scene.up
     layout, layout_residual = relation_layouts(scene)

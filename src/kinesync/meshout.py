@@ -35,6 +35,7 @@ def nearest_frames(source_frames: np.ndarray) -> np.ndarray:
 
 def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
                          before: Timeline, *, jobs: int | None = None,
+                         executor: object | None = None,
                          materialize: bool = False,
                          progress: Callable[[str, int, int], None] | None = None) -> None:
     """Write ``dst/``: every source frame the composed timeline shows, translated by its
@@ -66,7 +67,7 @@ def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
         if progress:
             progress(f"meshes of {t.name}", done, total)
 
-    meshseq.run_jobs(job_list, n_jobs=jobs, progress=tick)
+    meshseq.run_jobs(job_list, n_jobs=jobs, progress=tick, executor=executor)  # type: ignore[arg-type]
     meshseq.copy_sidecars([paths[f] for f in frames], dst)
 
     fmt = meshseq.mesh_format(paths[0])

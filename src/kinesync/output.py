@@ -8,10 +8,13 @@ a half-written mix. An existing ``out`` is replaced only with ``force``.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
+import re
 import shutil
+import socket
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -56,19 +59,24 @@ def check_output(out: Path, result: Result, force: bool) -> None:
 
 def write_result(result: Result, out: str | Path, *, force: bool = False,
                  progress: Progress | None = None, report: bool = True,
-                 jobs: int | None = None, materialize: bool = False) -> Path:
-    """Write the result folder atomically; returns its path."""
+                 jobs: int | None = None, materialize: bool = False,
+                 executor: object | None = None) -> Path:
+    """Write the result folder atomically; returns its path. ``jobs``: local worker
+    processes for the mesh frames; ``executor``: a concurrent.futures Executor or a
+    ``distributed.Client`` for them instead (see :func:`kinesync.io.meshseq.run_jobs`).
+    Staging folders that an earlier, killed run left beside ``out`` are removed first."""
     out = Path(out)
     check_output(out, result, force)
     out.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    remove_stale_staging(out)
+    stage = Path(tempfile.mkdtemp(prefix=_stage_prefix(out, "partial"), dir=out.parent))
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(stage, 0o777 & ~umask)  # mkdtemp makes it private; a result folder is not
     try:
-        _write_into(stage, result, progress, report, jobs, materialize)
+        _write_into(stage, result, progress, report, jobs, materialize, executor)
         if out.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+            trash = Path(tempfile.mkdtemp(prefix=_stage_prefix(out, "old"), dir=out.parent))
             os.replace(out, trash / "old")
             os.replace(stage, out)
             shutil.rmtree(trash, ignore_errors=True)
@@ -80,8 +88,49 @@ def write_result(result: Result, out: str | Path, *, force: bool = False,
     return out
 
 
+def _host_tag() -> str:
+    return hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
+
+
+def _stage_prefix(out: Path, kind: str) -> str:
+    """``.<name>.<kind>-<pid>.<host>.``: the owner of a staging folder, in its name."""
+    return f".{out.name}.{kind}-{os.getpid()}.{_host_tag()}."
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_staging(out: Path) -> list[Path]:
+    """Remove the staging folders (``.<name>.partial-*``, ``.<name>.old-*``) beside ``out``
+    whose owning process, on this host, has ended (a run killed by SIGKILL or a power cut);
+    returns them. Folders of live processes, of other hosts (a shared filesystem) or not
+    named by this module are left alone."""
+    out = Path(out)
+    rx = re.compile(re.escape(f".{out.name}.") + r"(?:partial|old)-(\d+)\.([0-9a-f]{8})\.")
+    here = _host_tag()
+    removed = []
+    try:
+        entries = list(os.scandir(out.parent))
+    except OSError:
+        return removed
+    for e in entries:
+        m = rx.match(e.name)
+        if m and m.group(2) == here and e.is_dir(follow_symlinks=False) \
+                and not _alive(int(m.group(1))):
+            shutil.rmtree(e.path, ignore_errors=True)
+            removed.append(Path(e.path))
+    return removed
+
+
 def _write_into(out: Path, result: Result, progress: Progress | None, report: bool,
-                jobs: int | None, materialize: bool) -> None:
+                jobs: int | None, materialize: bool, executor: object | None = None) -> None:
     from .io import bvh as bvh_io
 
     tick = progress or (lambda _what, _i, _n: None)
@@ -115,7 +164,8 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
             from .meshout import write_mesh_performer
 
             write_mesh_performer(out / p.name, result, i, after, before, jobs=jobs,
-                                 materialize=materialize, progress=progress)
+                                 materialize=materialize, progress=progress,
+                                 executor=executor)
     tick("done", steps, steps)
     _atomic_text(out / "report.json", json.dumps(report_dict(result), indent=2,
                                                  allow_nan=False, default=_json_default))

@@ -106,7 +106,8 @@ def _check_finite(a: np.ndarray, what: str, file: Path | str) -> None:
 
 
 def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
-              progress: Callable[[str], None] | None = None) -> Take:
+              progress: Callable[[str], None] | None = None, *,
+              executor: object | None = None) -> Take:
     """Load one performer of a scene: skeleton (root and feet from the BVH) and/or mesh
     sequence (root = vertex centroid or bounding-box centre, paper §3.1). ``progress``
     receives a line of text while a long mesh sequence is read."""
@@ -149,7 +150,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
             n = len(mesh_paths)
             tick = None if progress is None else (
                 lambda k: progress(f"reading {spec.name}: mesh frame {k}/{n}"))
-            track = meshseq.read_track(mesh_paths, progress=tick)
+            track = meshseq.read_track(mesh_paths, progress=tick, executor=executor)
             m = spec.metres_per_unit
             if spec.root == "bbox_center":
                 mesh_root = 0.5 * (track.bbox_min + track.bbox_max) * m

@@ -252,39 +252,49 @@ def _frame_stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     return vt.mean(axis=1), vt.min(axis=1), vt.max(axis=1), int(v.shape[0])
 
 
-def _workers(n: int | None) -> int:
-    return max(1, int(n) if n else (os.cpu_count() or 1))
-
-
 def read_track(
     paths: Sequence[Path],
     *,
     jobs: int | None = None,
     progress: Progress | None = None,
+    executor: object | None = None,
 ) -> MeshTrack:
     """Read every frame's vertex positions (never faces) and return its centroid, bounding
-    box and vertex count. Parallel over frames with ``jobs`` processes (default: all cores;
-    1: in this process). ``progress(k)`` is called with the number of frames read so far.
+    box and vertex count. Parallel over frames with ``jobs`` processes (default: all cores,
+    fewer when the frames are too big for the memory, see :func:`kinesync.pool.pool_size`;
+    1: in this process), or on ``executor`` (a ``concurrent.futures.Executor``, or a Dask
+    ``distributed.Client``: batches of frames as cluster tasks, :mod:`kinesync.cluster`).
+    ``progress(k)`` is called with the number of frames read so far.
     InputError naming the frame for a missing/unreadable file, a non-mesh, an empty mesh or
     a NaN/infinite vertex."""
+    from kinesync import cluster, pool
+
     paths = tuple(Path(p) for p in paths)
     if not paths:
         raise InputError("the mesh sequence is empty")
     n = len(paths)
-    workers = min(_workers(jobs), n)
-    results = []
-    if workers == 1:
-        for k, p in enumerate(paths, 1):
-            results.append(_frame_stats(p))
-            if progress:
-                progress(k)
+    results: list = []
+    if executor is not None and cluster.is_client(executor):
+        results = cluster.map_frames(executor, _frame_stats, paths, progress=progress)
     else:
-        chunk = max(1, min(16, n // (workers * 4)))
-        with cf.ProcessPoolExecutor(max_workers=workers) as ex:
-            for k, r in enumerate(ex.map(_frame_stats, paths, chunksize=chunk), 1):
-                results.append(r)
+        workers = 1 if jobs == 1 else min(pool.frame_pool_size(paths, requested=jobs), n)
+        if executor is None and workers == 1:
+            for k, p in enumerate(paths, 1):
+                results.append(_frame_stats(p))
                 if progress:
                     progress(k)
+        else:
+            own = executor is None
+            ex = pool.process_pool(workers) if own else executor
+            chunk = max(1, min(16, n // (workers * 4)))
+            try:
+                for k, r in enumerate(ex.map(_frame_stats, paths, chunksize=chunk), 1):
+                    results.append(r)
+                    if progress:
+                        progress(k)
+            finally:
+                if own:
+                    ex.shutdown(wait=True, cancel_futures=True)
     c, lo, hi, nv = zip(*results, strict=True)
     return MeshTrack(
         paths=paths,
@@ -358,13 +368,13 @@ def run_jobs(
 ) -> None:
     """Run :func:`translate_frame` for every job (step 6, "Apply to the 3D video").
 
-    - default: a ``ProcessPoolExecutor`` with ``n_jobs`` workers (None: ``os.cpu_count()``);
-      ``n_jobs=1``: in this process, no pool;
-    - ``executor``: any ``concurrent.futures.Executor`` (not shut down here). For Dask, pass
-      ``distributed.Client(...).get_executor()`` (a concurrent.futures executor); a bare
-      ``Client`` also works (same ``submit`` interface; its futures are then collected in
-      submission order). Jobs are small and picklable; the source frames must be readable
-      and the output folder writable from the workers;
+    - default: a pool (:func:`kinesync.pool.process_pool`, workers die with this process)
+      of ``n_jobs`` workers (None: ``os.cpu_count()``), fewer when the frames are too big
+      for the memory (:func:`kinesync.pool.pool_size`); ``n_jobs=1``: in this process;
+    - ``executor``: any ``concurrent.futures.Executor`` (not shut down here), or a Dask
+      ``distributed.Client``: the jobs then run in batches as cluster tasks
+      (:func:`kinesync.cluster.run_frame_jobs`). Jobs are small and picklable; the source
+      frames must be readable and the output folder writable from the workers;
     - streaming: at most ``2 x workers`` jobs are in flight, so memory stays a few frames;
     - every ``dst`` is written atomically; ``progress(k)`` gets the number of frames done;
     - the first failure cancels the jobs not yet started and is raised: InputError naming the
@@ -385,16 +395,22 @@ def run_jobs(
     clash = next((d for d in dsts if d in srcs), None)
     if clash:
         raise OutputError(f"{clash}: a frame job would overwrite an input frame")
-    if executor is None and (_workers(n_jobs) == 1 or len(jobs) == 1):
+    from kinesync import cluster, pool
+
+    if executor is not None and cluster.is_client(executor):
+        cluster.run_frame_jobs(executor, jobs, progress=progress)
+        return
+    workers = 1 if n_jobs == 1 else pool.frame_pool_size([j.src for j in jobs],
+                                                         requested=n_jobs)
+    if executor is None and (workers == 1 or len(jobs) == 1):
         for k, job in enumerate(jobs, 1):
             _run_job(job)
             if progress:
                 progress(k)
         return
     own = executor is None
-    workers = _workers(n_jobs)
     if own:
-        executor = cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)))
+        executor = pool.process_pool(min(workers, len(jobs)))
     else:
         workers = int(getattr(executor, "_max_workers", 0) or workers)
     window = max(2, 2 * workers)

@@ -1,0 +1,276 @@
+"""Mesh frames as tasks on a Dask ``distributed`` cluster (``kinesync edit --cluster``).
+
+Root-track reading (:func:`kinesync.io.meshseq.read_track`) and the mesh rewrite
+(:func:`kinesync.io.meshseq.run_jobs`) hand their frames here when given a
+``distributed.Client``: the frames go out in batches (:func:`batch_size`, so each task is
+worth its overhead), each batch one task running exactly the code of a local run, and the
+results come back in frame order, so the result is byte-identical to a local run.
+
+Assumption: the client and every worker see the inputs and the output folder at the same
+paths (a shared filesystem). :func:`check_shared` tests it before any work, naming the
+worker and the path that fail. A lost worker's tasks are rerun by Dask on the others
+(``distributed.scheduler.allowed-failures`` times); past that the run fails with
+:class:`ClusterError` and, as every failure, leaves nothing in ``--out``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import socket
+import uuid
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from .errors import KinesyncError
+
+__all__ = ["ClusterError", "batch_size", "check_shared", "connect", "is_client", "map_frames",
+           "run_frame_jobs"]
+
+SHARED_FS_HINT = ("kinesync --cluster needs the inputs and --out on a filesystem that the "
+                  "client and every worker mount at the same path; see the README, 'Cluster'")
+
+
+class ClusterError(KinesyncError):
+    """The cluster cannot do the work: unreachable, no workers, a worker that cannot see a
+    path, workers dying again and again."""
+
+
+def is_client(obj: object) -> bool:
+    """True for a ``distributed.Client`` (checked without importing distributed)."""
+    return type(obj).__module__.split(".")[0] == "distributed" and hasattr(obj, "nthreads")
+
+
+def _distributed() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise ClusterError("--cluster needs Dask distributed: pip install 'kinesync[cluster]'"
+                           ) from None
+    return distributed
+
+
+def connect(address: str, *, timeout: float = 10.0) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address`` (``tcp://HOST:8786``) with at
+    least one worker; ClusterError naming the address when it is not reachable in
+    ``timeout`` seconds or has no worker."""
+    distributed = _distributed()
+    try:
+        client = distributed.Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise ClusterError(f"cannot reach the Dask scheduler at {address} ({exc}); start one "
+                           "with `dask scheduler` and workers with `dask worker ADDRESS`"
+                           ) from None
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        client.close()
+        raise ClusterError(f"the Dask scheduler at {address} has no worker ({exc}); start "
+                           f"some with `dask worker {address}`") from None
+    return client
+
+
+def batch_size(n_items: int, n_threads: int, *, per_thread: int = 4, most: int = 64) -> int:
+    """Frames per task: about ``per_thread`` tasks for every worker thread (so a slow or
+    lost worker delays little), at most ``most`` frames, at least 1."""
+    if n_items <= 0:
+        return 1
+    return max(1, min(most, math.ceil(n_items / max(1, per_thread * n_threads))))
+
+
+def _threads(client: Any) -> int:
+    n = sum(client.nthreads().values())
+    if n == 0:
+        raise ClusterError("the Dask cluster has no worker; start some with `dask worker`")
+    return n
+
+
+def _apply(fn: Callable[[Any], Any], items: list) -> list:
+    return [fn(x) for x in items]
+
+
+def map_frames(client: Any, fn: Callable[[Any], Any], items: Iterable[Any], *,
+               progress: Callable[[int], None] | None = None,
+               batch: int | None = None) -> list:
+    """``[fn(x) for x in items]`` as cluster tasks of ``batch`` items (default
+    :func:`batch_size`); results in item order; ``progress(k)`` with the items done.
+    ``fn``'s own errors (InputError naming the frame, ...) are raised as they are; the
+    first failure cancels the tasks not yet run."""
+    distributed = _distributed()
+    from distributed.scheduler import KilledWorker
+
+    items = list(items)
+    if not items:
+        return []
+    b = batch or batch_size(len(items), _threads(client))
+    chunks = [items[i:i + b] for i in range(0, len(items), b)]
+    token = uuid.uuid4().hex[:12]
+    name = getattr(fn, "__name__", "frames").strip("_")
+    futs = [client.submit(_apply, fn, c, pure=False, key=f"kinesync-{name}-{token}-{i}")
+            for i, c in enumerate(chunks)]
+    where = {f.key: i for i, f in enumerate(futs)}
+    out: list = [None] * len(chunks)
+    done = 0
+    try:
+        for fut in distributed.as_completed(futs):
+            i = where[fut.key]
+            try:
+                out[i] = fut.result()
+            except KilledWorker as exc:
+                first, last = chunks[i][0], chunks[i][-1]
+                raise ClusterError(
+                    f"the workers running frames {_label(first)} .. {_label(last)} died "
+                    "again and again (Dask's allowed failures); see the workers' logs "
+                    "(memory limit? a crash?)") from exc
+            done += len(chunks[i])
+            if progress:
+                progress(done)
+    except BaseException:
+        client.cancel(futs)
+        raise
+    return [r for chunk in out for r in chunk]
+
+
+def _label(item: Any) -> str:
+    return str(getattr(item, "src", item))
+
+
+_TMP = re.compile(r"\.(?P<name>.+)\.\d+\.[0-9a-f]{8}\.tmp\Z")  # io.files._tmp_name
+
+
+def run_frame_jobs(client: Any, jobs: Sequence[Any], *,
+                   progress: Callable[[int], None] | None = None) -> None:
+    """Run :class:`~kinesync.io.meshseq.FrameJob` items on the cluster (see
+    :func:`map_frames`), then remove the temporary files that a worker killed mid-write
+    left beside the outputs (its batch was rerun elsewhere and wrote the frame whole)."""
+    from .io.meshseq import _run_job
+
+    map_frames(client, _run_job, jobs, progress=progress)
+    by_dir: dict[Path, set[str]] = {}
+    for j in jobs:
+        by_dir.setdefault(Path(j.dst).parent, set()).add(Path(j.dst).name)
+    for folder, names in by_dir.items():
+        for entry in os.scandir(folder):
+            m = _TMP.match(entry.name)
+            if m and m.group("name") in names:
+                Path(entry.path).unlink(missing_ok=True)
+
+
+# ---------------------------------------------------------------- shared filesystem
+
+
+def _probe(read: list[tuple[str, int]], write_dir: str | None, token: str) -> dict:
+    """On a worker: which of ``read`` it cannot see as the client does, whether it can
+    write into ``write_dir`` (leaves a probe file there for the client to find)."""
+    import kinesync
+
+    problems: list[tuple[str, str]] = []
+    for path, size in read:
+        try:
+            st = os.stat(path)
+            with open(path, "rb") as fh:
+                fh.read(1)
+        except OSError as exc:
+            problems.append((path, f"cannot read it ({exc.strerror or exc})"))
+            continue
+        if st.st_size != size:
+            problems.append((path, f"sees a different file there ({st.st_size} bytes where "
+                                   f"the client sees {size})"))
+    probe = None
+    if write_dir is not None:
+        p = Path(write_dir) / f".kinesync-probe-{token}-{uuid.uuid4().hex[:8]}"
+        try:
+            p.write_text(token)
+            probe = str(p)
+        except OSError as exc:
+            problems.append((write_dir, f"cannot write there ({exc.strerror or exc})"))
+    return {"host": socket.gethostname(), "version": kinesync.__version__,
+            "problems": problems, "probe": probe}
+
+
+def check_shared(client: Any, read: Iterable[str | Path], write_dir: str | Path | None, *,
+                 timeout: float = 30.0) -> None:
+    """Check on every worker, before any work, that it reads each path of ``read`` as the
+    client does (same size) and writes into ``write_dir`` where the client sees the file;
+    that it runs this kinesync version. ClusterError naming the worker and the path
+    otherwise, or the workers that did not answer within ``timeout`` seconds (a hung
+    mount), never a hang."""
+    distributed = _distributed()
+    import kinesync
+
+    read_list = []
+    for p in read:
+        p = Path(p).resolve()
+        read_list.append((str(p), p.stat().st_size))
+    wdir = None
+    if write_dir is not None:
+        wd = Path(write_dir).resolve()
+        wd.mkdir(parents=True, exist_ok=True)
+        wdir = str(wd)
+    workers = sorted(client.scheduler_info(n_workers=-1)["workers"])
+    if not workers:
+        raise ClusterError("the Dask cluster has no worker; start some with `dask worker`")
+    token = uuid.uuid4().hex[:12]
+    futs = {w: client.submit(_probe, read_list, wdir, token, workers=[w],
+                             allow_other_workers=False, pure=False,
+                             key=f"kinesync-probe-{token}-{k}")
+            for k, w in enumerate(workers)}
+    _wait(distributed, list(futs.values()), timeout)
+    probes: list[Path] = []
+    try:
+        late = [w for w, f in futs.items() if not f.done()]
+        if late:
+            client.cancel([futs[w] for w in late])
+            raise ClusterError(f"cluster worker(s) {', '.join(late)} did not answer the "
+                               f"filesystem check within {timeout:.0f} s (a hung mount?); "
+                               + SHARED_FS_HINT)
+        for w, f in futs.items():
+            try:
+                r = f.result()
+            except Exception as exc:  # noqa: BLE001 - the worker could not run the check
+                raise ClusterError(f"cluster worker {w} could not run the filesystem check "
+                                   f"({type(exc).__name__}: {exc})") from None
+            if r["probe"]:
+                probes.append(Path(r["probe"]))
+            who = f"cluster worker {w} (host {r['host']})"
+            if r["version"] != kinesync.__version__:
+                raise ClusterError(f"{who} runs kinesync {r['version']}, the client "
+                                   f"{kinesync.__version__}; install the same version "
+                                   "on every worker")
+            if r["problems"]:
+                path, what = r["problems"][0]
+                raise ClusterError(f"{who} {what}: {path}; " + SHARED_FS_HINT)
+            if r["probe"] and not Path(r["probe"]).is_file():
+                raise ClusterError(f"{who} writes {wdir} on another filesystem than the "
+                                   "client's (the client cannot see its file); "
+                                   + SHARED_FS_HINT)
+    finally:
+        for p in probes:
+            p.unlink(missing_ok=True)
+
+
+def _wait(distributed: Any, futs: list, timeout: float) -> None:
+    try:
+        distributed.wait(futs, timeout=timeout)
+    except TimeoutError:
+        pass
+
+
+def check_scene(client: Any, scene: Any, out: str | Path | None, *,
+                timeout: float = 30.0) -> None:
+    """:func:`check_shared` for a scene's mesh work: every worker must read the first and
+    the last frame of each mesh sequence and write beside ``out`` (where the staging
+    folder goes). Nothing to check for a scene without meshes (the client does it all)."""
+    from .io.meshseq import resolve_sequence
+
+    read: list[Path] = []
+    for spec in scene.performers:
+        if spec.mesh is not None:
+            paths = resolve_sequence(spec.mesh, scene.base_dir or Path("."))
+            read += [paths[0], paths[-1]] if len(paths) > 1 else paths
+    if not read:
+        return
+    parent = Path(out).resolve().parent if out is not None else None
+    check_shared(client, read, parent, timeout=timeout)

@@ -1,0 +1,185 @@
+"""Many scenes at once (``kinesync batch``): each scene into its own sub-folder of ``out``,
+locally in parallel or on a Dask cluster; a bad scene is isolated (the others finish) and
+``out/batch.json`` records every scene's status, folder and, for a failure, the message
+``kinesync edit`` would print."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import re
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from ..errors import KinesyncError, OutputError
+
+__all__ = ["SceneRun", "folder_names", "run_batch", "run_scene"]
+
+BATCH_FILE = "batch.json"
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.-]+")
+
+
+@dataclass(frozen=True)
+class SceneRun:
+    """The outcome of one scene of a batch. ``status``: "ok", "failed" (the scene or its
+    output was refused, ``message`` as ``kinesync edit`` prints it) or "error" (a bug, or
+    the process running the scene died)."""
+
+    scene: str
+    folder: str
+    status: str
+    message: str | None = None
+    seconds: float = 0.0
+    duration_s: float | None = None
+    error_before_cm: float | None = None
+    error_after_cm: float | None = None
+
+
+def folder_names(scenes: Sequence[str | Path]) -> list[str]:
+    """A unique sub-folder name per scene, in order: the file's stem, or its folder's name
+    when the file is called ``scene.*`` (``takes/t1/scene.toml`` -> ``t1``); characters
+    other than letters, digits, ``_ . -`` become ``_``; a name already taken (ignoring
+    case, and ``batch.json``'s stem) gets ``-2``, ``-3``, ..."""
+    taken: set[str] = {Path(BATCH_FILE).stem.lower()}
+    out: list[str] = []
+    for s in scenes:
+        p = Path(s)
+        base = p.stem
+        if base.lower() == "scene" and p.resolve().parent.name:
+            base = p.resolve().parent.name
+        base = _UNSAFE.sub("_", base).lstrip(".") or "scene"
+        name, k = base, 1
+        while name.lower() in taken:
+            k += 1
+            name = f"{base}-{k}"
+        taken.add(name.lower())
+        out.append(name)
+    return out
+
+
+def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
+              force: bool = False, report: bool = True, jobs: int | None = None) -> SceneRun:
+    """``kinesync.edit(scene, dst)`` as one batch item: never raises for a bad scene."""
+    import kinesync
+
+    from ..summary import report_dict
+
+    t0 = time.perf_counter()
+    folder = Path(dst).name
+    try:
+        result = kinesync.edit(scene, dst, preset=preset, force=force, report=report,
+                               jobs=jobs)
+        rep = report_dict(result)
+    except KinesyncError as exc:
+        return SceneRun(str(scene), folder, "failed", str(exc), time.perf_counter() - t0)
+    except Exception as exc:  # noqa: BLE001 - isolate a bug to its scene, record it
+        return SceneRun(str(scene), folder, "error", f"{type(exc).__name__}: {exc}",
+                        time.perf_counter() - t0)
+    err = (rep.get("metrics") or {}).get("relative_error_cm") or {}
+    duration = max((p["duration_s"]["after"] for p in rep["performers"]), default=None)
+    return SceneRun(str(scene), folder, "ok", None, time.perf_counter() - t0,
+                    duration, err.get("before_mean"), err.get("after_mean"))
+
+
+Progress = Callable[[SceneRun, int, int], None]
+
+
+def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None = None,
+              client: Any = None, preset: str | None = None, force: bool = False,
+              report: bool = True, progress: Progress | None = None) -> list[SceneRun]:
+    """Compose every scene into ``out/<name>`` (:func:`folder_names`) and write
+    ``out/batch.json``; returns the runs in scene order. ``jobs`` scenes at a time in
+    worker processes (None: one per core; 1: one after another in this process, the mesh
+    frames then in a pool), or each scene as one task on the Dask ``client`` (after
+    :func:`kinesync.cluster.check_shared` of the scene files and ``out``).
+    ``progress(run, done, total)`` after each scene."""
+    import os
+
+    from ..io.files import atomic_write
+
+    scenes = [Path(s) for s in scenes]
+    if not scenes:
+        raise OutputError("no scene given; name one or more scene files")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    names = folder_names(scenes)
+    dsts = [out / n for n in names]
+    runs: list[SceneRun | None] = [None] * len(scenes)
+    kw = {"preset": preset, "force": force, "report": report}
+
+    def record(i: int, run: SceneRun) -> None:
+        runs[i] = replace(run, scene=str(scenes[i]))
+        if progress:
+            progress(run, sum(r is not None for r in runs), len(runs))
+
+    if client is not None:
+        _on_cluster(client, scenes, dsts, out, kw, record)
+    else:
+        n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(scenes))
+        if n <= 1:
+            for i, (s, d) in enumerate(zip(scenes, dsts, strict=True)):
+                record(i, run_scene(s, d, jobs=None, **kw))
+        else:
+            _in_pool(n, scenes, dsts, kw, record)
+    done = [r for r in runs if r is not None]
+    doc = {"out": str(out.resolve()), "scenes": [asdict(r) for r in done],
+           "ok": sum(r.status == "ok" for r in done),
+           "failed": sum(r.status != "ok" for r in done)}
+    atomic_write(out / BATCH_FILE, json.dumps(doc, indent=2).encode())
+    return done
+
+
+def _in_pool(n: int, scenes: list[Path], dsts: list[Path], kw: dict,
+             record: Callable[[int, SceneRun], None]) -> None:
+    from ..pool import process_pool
+
+    ex = process_pool(n)
+    try:
+        futs = {ex.submit(run_scene, s, d, jobs=1, **kw): i
+                for i, (s, d) in enumerate(zip(scenes, dsts, strict=True))}
+        for fut in cf.as_completed(futs):
+            i = futs[fut]
+            try:
+                run = fut.result()
+            except Exception as exc:  # noqa: BLE001 - the worker died (memory?)
+                run = SceneRun(str(scenes[i]), dsts[i].name, "error",
+                               f"the worker process running this scene died "
+                               f"({type(exc).__name__}: {exc})")
+            record(i, run)
+    except BaseException:
+        for p in list(getattr(ex, "_processes", {}).values()):
+            p.kill()  # their staging folders are removed by the next run (stale)
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+
+
+def _on_cluster(client: Any, scenes: list[Path], dsts: list[Path], out: Path, kw: dict,
+                record: Callable[[int, SceneRun], None]) -> None:
+    import distributed
+
+    from ..cluster import check_shared
+
+    check_shared(client, [s for s in scenes if s.is_file()], out)
+    futs = [client.submit(run_scene, str(s.resolve()), str(d.resolve()), jobs=1, pure=False,
+                          **kw)
+            for s, d in zip(scenes, dsts, strict=True)]
+    where = {f.key: i for i, f in enumerate(futs)}
+    try:
+        for fut in distributed.as_completed(futs):
+            i = where[fut.key]
+            try:
+                run = fut.result()
+            except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
+                run = SceneRun(str(scenes[i]), dsts[i].name, "error",
+                               f"the cluster could not run this scene "
+                               f"({type(exc).__name__}: {exc})")
+            record(i, run)
+    except BaseException:
+        client.cancel(futs)
+        raise
