@@ -24,3 +24,14 @@ def demo_scene(tmp_path_factory) -> Path:
     from kinesync.tools.demo import make_demo
 
     return make_demo(tmp_path_factory.mktemp("demo") / "input")
+
+
+@pytest.fixture(scope="session")
+def local_cluster():
+    """A real Dask cluster on loopback for the whole session: 2 worker processes of one
+    thread each (free ports, 127.0.0.1 only)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", scheduler_port=0,
+                                  dashboard_address="127.0.0.1:0", silence_logs=40) as lc:
+        yield lc

@@ -127,10 +127,11 @@ def cmd_edit(args: argparse.Namespace) -> int:
 def batch_table(runs: Sequence) -> Table:
     """One row per scene of a batch: folder, duration, error before/after, time, status."""
     t = Table(title="Batch", title_justify="left")
-    for c, j in (("scene", "left"), ("folder", "left"), ("duration s", "right"),
-                 ("error before cm", "right"), ("error after cm", "right"),
-                 ("time s", "right"), ("status", "left")):
-        t.add_column(c, justify=j)  # type: ignore[arg-type]
+    t.add_column("scene", overflow="fold")
+    t.add_column("folder", no_wrap=True)
+    for c in ("duration s", "error before cm", "error after cm", "time s"):
+        t.add_column(c, justify="right")
+    t.add_column("status", no_wrap=True)
 
     def num(x: float | None, fmt: str) -> str:
         return "–" if x is None else format(x, fmt)

@@ -114,7 +114,7 @@ def map_frames(client: Any, fn: Callable[[Any], Any], items: Iterable[Any], *,
     out: list = [None] * len(chunks)
     done = 0
     try:
-        for fut in distributed.as_completed(futs):
+        for fut in distributed.as_completed(futs, loop=client.loop):
             i = where[fut.key]
             try:
                 out[i] = fut.result()
@@ -197,7 +197,7 @@ def check_shared(client: Any, read: Iterable[str | Path], write_dir: str | Path 
     that it runs this kinesync version. ClusterError naming the worker and the path
     otherwise, or the workers that did not answer within ``timeout`` seconds (a hung
     mount), never a hang."""
-    distributed = _distributed()
+    _distributed()
     import kinesync
 
     read_list = []
@@ -217,7 +217,7 @@ def check_shared(client: Any, read: Iterable[str | Path], write_dir: str | Path 
                              allow_other_workers=False, pure=False,
                              key=f"kinesync-probe-{token}-{k}")
             for k, w in enumerate(workers)}
-    _wait(distributed, list(futs.values()), timeout)
+    _wait(list(futs.values()), timeout)
     probes: list[Path] = []
     try:
         late = [w for w, f in futs.items() if not f.done()]
@@ -251,11 +251,16 @@ def check_shared(client: Any, read: Iterable[str | Path], write_dir: str | Path 
             p.unlink(missing_ok=True)
 
 
-def _wait(distributed: Any, futs: list, timeout: float) -> None:
-    try:
-        distributed.wait(futs, timeout=timeout)
-    except TimeoutError:
-        pass
+def _wait(futs: list, timeout: float) -> None:
+    """Wait up to ``timeout`` seconds in all for the futures (errors are read later)."""
+    import time
+
+    end = time.monotonic() + timeout
+    for f in futs:
+        try:
+            f.result(timeout=max(0.01, end - time.monotonic()))
+        except Exception:  # noqa: BLE001,S110 - a timeout or the task's error: seen later
+            pass
 
 
 def check_scene(client: Any, scene: Any, out: str | Path | None, *,

@@ -171,7 +171,7 @@ def _on_cluster(client: Any, scenes: list[Path], dsts: list[Path], out: Path, kw
             for s, d in zip(scenes, dsts, strict=True)]
     where = {f.key: i for i, f in enumerate(futs)}
     try:
-        for fut in distributed.as_completed(futs):
+        for fut in distributed.as_completed(futs, loop=client.loop):
             i = where[fut.key]
             try:
                 run = fut.result()

@@ -1,0 +1,146 @@
+"""kinesync on a real Dask cluster (issue 14): ``distributed.LocalCluster`` with worker
+processes on loopback. A cluster run is byte-identical to a local run; a worker killed
+mid-run changes nothing; a worker that cannot see the files is named, not waited for."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import kinesync
+from kinesync import cluster
+
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def client(local_cluster):
+    with distributed.Client(local_cluster, set_as_default=False) as c:
+        c.wait_for_workers(2, timeout=60)
+        yield c
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _same(a: Path, b: Path) -> None:
+    fa, fb = _files(a), _files(b)
+    assert sorted(fa) == sorted(fb)
+    differ = [k for k in fa if fa[k] != fb[k]]
+    assert not differ, f"files differ between the local and the cluster run: {differ}"
+
+
+@pytest.fixture(scope="module")
+def mesh_only(demo_scene: Path) -> Path:
+    """The demo with B as a 3D video only: its root is the vertex centroid (read_track)."""
+    text = demo_scene.read_text()
+    scene = demo_scene.parent / "scene_mesh_only.toml"
+    scene.write_text(text.replace('bvh = "B.bvh"\nmesh', 'fps = 25\nmesh'))
+    assert scene.read_text() != text
+    return scene
+
+
+@pytest.mark.parametrize("which", ["demo", "mesh_only"])
+def test_cluster_run_is_byte_identical(client, demo_scene, mesh_only, tmp_path, which):
+    scene = demo_scene if which == "demo" else mesh_only
+    kinesync.edit(scene, tmp_path / "local", jobs=1, report=False)
+    with distributed.get_task_stream(client=client) as ts:
+        kinesync.edit(scene, tmp_path / "cluster", client=client, report=False)
+    keys = {t["key"].split("-")[1] for t in ts.data if isinstance(t["key"], str)
+            and t["key"].startswith("kinesync-")}
+    assert "run_job" in keys and "probe" in keys
+    if which == "mesh_only":
+        assert "frame_stats" in keys  # the root track was read on the cluster too
+    _same(tmp_path / "local", tmp_path / "cluster")
+    names = _files(tmp_path / "cluster")
+    assert any(n.endswith(".bvh") for n in names) and any(n.endswith(".csv") for n in names)
+    assert sum(n.startswith("B/frame_") for n in names) > 50
+
+
+def test_worker_killed_mid_run(client, demo_scene, tmp_path):
+    result = kinesync.compose(kinesync.load_scene(demo_scene))
+    kinesync.write_result(result, tmp_path / "local", jobs=1, report=False)
+    pids = client.run(os.getpid)
+    victim = sorted(pids)[0]
+    killed = []
+
+    def tick(what: str, done: int, total: int) -> None:
+        if what.startswith("meshes") and 0 < done < total and not killed:
+            os.kill(pids[victim], signal.SIGKILL)
+            killed.append(done)
+
+    kinesync.write_result(result, tmp_path / "cluster", executor=client, report=False,
+                          progress=tick)
+    assert killed, "the worker was not killed during the mesh rewrite"
+    _same(tmp_path / "local", tmp_path / "cluster")  # nothing half-written, no temp file
+    client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests
+
+
+def test_batch_frames_per_task() -> None:
+    assert cluster.batch_size(123, 2) == 16  # ceil(123 / 8)
+    assert cluster.batch_size(10, 8) == 1
+    assert cluster.batch_size(100_000, 2) == 64
+    assert cluster.batch_size(0, 2) == 1
+
+
+def test_unreachable_scheduler_is_a_clear_error() -> None:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(cluster.ClusterError, match=f"tcp://127.0.0.1:{port}"):
+        cluster.connect(f"tcp://127.0.0.1:{port}", timeout=1)
+
+
+def _can_unshare() -> bool:
+    try:
+        return subprocess.run(["unshare", "--mount", "true"], capture_output=True,
+                              timeout=10).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+@pytest.mark.skipif(not _can_unshare(), reason="needs unshare --mount (root)")
+def test_worker_that_cannot_see_the_files_is_named(demo_scene, tmp_path):
+    """A worker in its own mount namespace, with an empty tmpfs over the inputs' folder:
+    it sees other files (none) at the same path, as a node without the shared mount."""
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    for p in demo_scene.parent.iterdir():
+        if p.is_dir():
+            (inputs / p.name).mkdir()
+            for f in p.iterdir():
+                os.link(f, inputs / p.name / f.name)
+        else:
+            os.link(p, inputs / p.name)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", scheduler_port=0,
+                                  dashboard_address="127.0.0.1:0", silence_logs=40) as lc:
+        cmd = (f"mount -t tmpfs none {inputs} && exec {sys.executable} -m "
+               f"distributed.cli.dask_worker {lc.scheduler_address} --nthreads 1 "
+               "--host 127.0.0.1 --dashboard-address 127.0.0.1:0 --name blind")
+        blind = subprocess.Popen(["unshare", "--mount", "--propagation", "private",
+                                  "sh", "-c", cmd], stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)
+        try:
+            with distributed.Client(lc, set_as_default=False) as c:
+                c.wait_for_workers(2, timeout=60)
+                addr = next(a for a, w in c.scheduler_info(n_workers=-1)["workers"].items()
+                            if w.get("name") == "blind")
+                with pytest.raises(cluster.ClusterError) as err:
+                    kinesync.edit(inputs / "scene.toml", tmp_path / "out", client=c)
+                msg = str(err.value)
+                assert addr in msg and str(inputs / "B_mesh") in msg
+                assert "cannot read" in msg and "same path" in msg
+                assert not (tmp_path / "out").exists()
+        finally:
+            blind.terminate()
+            blind.wait(30)

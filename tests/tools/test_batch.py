@@ -1,0 +1,81 @@
+"""kinesync batch (issue 14): real CMU scenes plus a bad one, locally in parallel and on a
+Dask cluster; a bad scene is isolated, batch.json lists every scene, exit 2."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from kinesync.cli import main
+from kinesync.tools.batch import folder_names
+from kinesync.tools.benchmark import simulate_separate
+from kinesync.units import UNITS
+
+
+def test_folder_names_unique() -> None:
+    scenes = ["a/t1/scene.toml", "b/t1/scene.toml", "c/walk.toml", "d/walk.toml",
+              "e/Walk.toml", "f/batch.toml", "g/.hidden.toml", "h/x y.toml"]
+    assert folder_names(scenes) == ["t1", "t1-2", "walk", "walk-2", "Walk-3", "batch-2",
+                                    "hidden", "x_y"]
+
+
+@pytest.fixture(scope="module")
+def cmu_scenes(data_dir: Path, tmp_path_factory) -> list[Path]:
+    """Two benchmark scenes from CMU 18_01/19_01 (every file is called scene.toml) and a
+    scene whose BVH is missing."""
+    d = data_dir / "cmu" / "interaction_18_19"
+    root = tmp_path_factory.mktemp("cmu_batch")
+    good = [simulate_separate(d / "18_01.bvh", d / "19_01.bvh", seed=s, units=UNITS["cmu"],
+                              out_dir=root / f"pair_seed{s}", a_frames=slice(1, None))
+            for s in (1, 2)]
+    bad = root / "broken" / "scene.toml"
+    bad.parent.mkdir()
+    bad.write_text(good[0].read_text().replace("A.bvh", "missing.bvh"))
+    assert bad.read_text() != good[0].read_text()
+    return [good[0], bad, good[1]]
+
+
+def _edit_message(scene: Path, out: Path, capsys) -> str:
+    capsys.readouterr()
+    assert main(["edit", str(scene), "--out", str(out), "--no-report"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ")
+    return err.removeprefix("error: ")
+
+
+def _check(out: Path, scenes: list[Path], message: str) -> None:
+    doc = json.loads((out / "batch.json").read_text())
+    rows = doc["scenes"]
+    assert [r["scene"] for r in rows] == [str(s) for s in scenes]
+    assert [r["folder"] for r in rows] == ["pair_seed1", "broken", "pair_seed2"]
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
+    assert doc["ok"] == 2 and doc["failed"] == 1
+    assert rows[1]["message"] == message and "missing.bvh" in message
+    for r in (rows[0], rows[2]):
+        rep = json.loads((out / r["folder"] / "report.json").read_text())
+        err = rep["metrics"]["relative_error_cm"]
+        assert r["error_before_cm"] == err["before_mean"]
+        assert r["error_after_cm"] == err["after_mean"] < err["before_mean"]
+        assert r["duration_s"] > 1.0 and r["message"] is None
+    assert not (out / "broken").exists()
+    assert not list(out.glob(".*partial*"))
+
+
+def test_batch_local(cmu_scenes, tmp_path, capsys) -> None:
+    message = _edit_message(cmu_scenes[1], tmp_path / "one", capsys)
+    out = tmp_path / "batch"
+    assert main(["batch", *map(str, cmu_scenes), "--out", str(out), "--jobs", "2",
+                 "--no-report"]) == 2
+    printed = capsys.readouterr().out
+    assert "pair_seed1" in printed and "failed" in printed  # the summary table
+    _check(out, cmu_scenes, message)
+
+
+def test_batch_on_cluster(cmu_scenes, local_cluster, tmp_path, capsys) -> None:
+    message = _edit_message(cmu_scenes[1], tmp_path / "one", capsys)
+    out = tmp_path / "batch"
+    assert main(["batch", *map(str, cmu_scenes), "--out", str(out), "--no-report",
+                 "--cluster", local_cluster.scheduler_address]) == 2
+    _check(out, cmu_scenes, message)
