@@ -38,10 +38,13 @@ def _same(a: Path, b: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def mesh_only(demo_scene: Path) -> Path:
+def mesh_only(demo_scene: Path, tmp_path_factory) -> Path:
     """The demo with B as a 3D video only: its root is the vertex centroid (read_track)."""
+    folder = tmp_path_factory.mktemp("mesh_only")
+    for p in demo_scene.parent.iterdir():
+        (folder / p.name).symlink_to(p)
     text = demo_scene.read_text()
-    scene = demo_scene.parent / "scene_mesh_only.toml"
+    scene = folder / "scene_mesh_only.toml"
     scene.write_text(text.replace('bvh = "B.bvh"\nmesh', 'fps = 25\nmesh'))
     assert scene.read_text() != text
     return scene

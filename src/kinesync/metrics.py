@@ -19,8 +19,8 @@ import numpy as np
 if TYPE_CHECKING:
     from .result import PerformerResult, Result
 
+from .geometry import ground_axes
 from .method.contacts import CONTACT_HEIGHT, CONTACT_SPEED, contact_steps
-from .units import ground_axes
 
 #: A contact foot moving faster than this (m/s) in output time skates.
 SKATE_SPEED = 0.05
@@ -56,6 +56,7 @@ def _performer_skate(p: PerformerResult) -> dict[str, Any]:
     t = p.take
     up = t.up
     feet = t.feet
+    assert feet is not None, "foot skate needs feet"
     contact = contact_steps(feet, t.fps, p.floor, up)
     before = _foot_speeds(feet, p.unedited, up)
     after = _foot_speeds(feet, p.after, up)

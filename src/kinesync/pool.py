@@ -137,7 +137,7 @@ def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None) -> i
         if size > biggest:
             biggest, where = size, Path(p)
     kind = where.suffix.lower().lstrip(".") if where is not None else "obj"
-    if kind == "ply":
+    if kind == "ply" and where is not None:
         from .io.ply import read_ply_header
 
         try:

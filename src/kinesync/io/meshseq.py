@@ -26,6 +26,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -285,7 +286,7 @@ def read_track(
                     progress(k)
         else:
             own = executor is None
-            ex = pool.process_pool(workers) if own else executor
+            ex: Any = pool.process_pool(workers) if own else executor
             chunk = max(1, min(16, n // (workers * 4)))
             try:
                 for k, r in enumerate(ex.map(_frame_stats, paths, chunksize=chunk), 1):
@@ -313,7 +314,7 @@ class FrameJob:
     """Write ``src`` moved by ``offset`` (FILE units, added to every vertex position) to
     ``dst``: a pure, picklable unit of work (step 6, "Apply to the 3D video"). ``yaw``
     (radians) != 0 first turns the frame about axis ``up`` (0, 1, 2) through the file's
-    origin: p' = units.yaw_matrix(yaw, up) @ p + offset (see :func:`translate_frame`)."""
+    origin: p' = geometry.yaw_matrix(yaw, up) @ p + offset (see :func:`translate_frame`)."""
 
     src: Path
     dst: Path
@@ -330,7 +331,7 @@ def translate_frame(
     have the same format as ``src``.
 
     ``yaw`` (radians) != 0: turn the frame about axis ``up`` first, p' = R p + offset with
-    R = ``units.yaw_matrix(yaw, up)``, normals (OBJ ``vn``, PLY nx/ny/nz) turned by R; the
+    R = ``geometry.yaw_matrix(yaw, up)``, normals (OBJ ``vn``, PLY nx/ny/nz) turned by R; the
     turned numbers are rounded once (text: shortest float64 repr; binary PLY: own dtype),
     everything else is kept byte for byte. ``yaw == 0``: the exact translate above."""
     fmt = mesh_format(src)

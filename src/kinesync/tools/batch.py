@@ -100,32 +100,32 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
 
     from ..io.files import atomic_write
 
-    scenes = [Path(s) for s in scenes]
-    if not scenes:
+    paths = [Path(s) for s in scenes]
+    if not paths:
         raise OutputError("no scene given; name one or more scene files")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    names = folder_names(scenes)
+    names = folder_names(paths)
     dsts = [out / n for n in names]
-    runs: list[SceneRun | None] = [None] * len(scenes)
-    kw = {"preset": preset, "force": force, "report": report}
+    runs: list[SceneRun | None] = [None] * len(paths)
+    kw: dict[str, Any] = {"preset": preset, "force": force, "report": report}
 
     def record(i: int, run: SceneRun) -> None:
-        runs[i] = replace(run, scene=str(scenes[i]))
+        runs[i] = replace(run, scene=str(paths[i]))
         if progress:
-            progress(run, sum(r is not None for r in runs), len(runs))
+            progress(runs[i], sum(r is not None for r in runs), len(runs))
 
     if client is not None:
-        _on_cluster(client, scenes, dsts, out, kw, record)
+        _on_cluster(client, paths, dsts, out, kw, record)
     else:
-        n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(scenes))
+        n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(paths))
         if n <= 1:
-            for i, (s, d) in enumerate(zip(scenes, dsts, strict=True)):
+            for i, (s, d) in enumerate(zip(paths, dsts, strict=True)):
                 record(i, run_scene(s, d, jobs=None, **kw))
         else:
-            _in_pool(n, scenes, dsts, kw, record)
+            _in_pool(n, paths, dsts, kw, record)
     done = [r for r in runs if r is not None]
     doc = {"out": str(out.resolve()), "scenes": [asdict(r) for r in done],
            "ok": sum(r.status == "ok" for r in done),
