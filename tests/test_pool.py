@@ -107,6 +107,18 @@ def test_workers_die_with_a_killed_parent() -> None:
         proc.kill()
 
 
+def test_process_alive_counts_a_zombie_as_ended() -> None:
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    end = time.monotonic() + 30
+    while psutil.Process(child.pid).status() != psutil.STATUS_ZOMBIE:  # ended, not reaped
+        assert time.monotonic() < end
+        time.sleep(0.02)
+    assert not pool.process_alive(child.pid)
+    child.wait()
+    assert not pool.process_alive(child.pid)
+    assert pool.process_alive(os.getpid())
+
+
 def test_stale_staging_removed(tmp_path: Path) -> None:
     out = tmp_path / "result"
     dead = subprocess.Popen([sys.executable, "-c", "pass"])

@@ -24,6 +24,7 @@ import numpy as np
 
 from .errors import OutputError
 from .io.files import atomic_write
+from .pool import process_alive
 from .result import Result
 from .summary import report_dict
 
@@ -97,16 +98,6 @@ def _stage_prefix(out: Path, kind: str) -> str:
     return f".{out.name}.{kind}-{os.getpid()}.{_host_tag()}."
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def remove_stale_staging(out: Path) -> list[Path]:
     """Remove the staging folders (``.<name>.partial-*``, ``.<name>.old-*``) beside ``out``
     whose owning process, on this host, has ended (a run killed by SIGKILL or a power cut);
@@ -123,7 +114,7 @@ def remove_stale_staging(out: Path) -> list[Path]:
     for e in entries:
         m = rx.match(e.name)
         if m and m.group(2) == here and e.is_dir(follow_symlinks=False) \
-                and not _alive(int(m.group(1))):
+                and not process_alive(int(m.group(1))):
             shutil.rmtree(e.path, ignore_errors=True)
             removed.append(Path(e.path))
     return removed

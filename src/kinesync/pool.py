@@ -1,9 +1,10 @@
 """Local worker processes that die with their parent, sized by the machine's memory.
 
 - :func:`process_pool`: a ``ProcessPoolExecutor`` whose workers end when the process that
-  made them ends, even by SIGKILL (Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; everywhere:
-  a watchdog thread that exits when ``os.getppid()`` changes), so a killed ``kinesync``
-  never leaves workers holding the caller's pipes open. Workers ignore SIGINT: the parent
+  made them ends, even by SIGKILL (a watchdog thread in each worker that exits when that
+  process is gone or ``os.getppid()`` changes; on Linux also
+  ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` for the parent), so a killed ``kinesync`` never
+  leaves workers holding the caller's pipes open. Workers ignore SIGINT: the parent
   handles Ctrl-C (cancels, removes its staging folder).
 - :func:`pool_size`: how many workers fit, from the largest frame and the memory available
   (a pure function); :func:`available_memory` reads that memory.
@@ -23,7 +24,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 __all__ = ["MEM_PER_FRAME_BYTE", "WORKER_BASE_BYTES", "available_memory", "frame_pool_size",
-           "pool_size", "process_pool"]
+           "pool_size", "process_alive", "process_pool"]
 
 # Peak resident memory of one worker per byte of the frame it rewrites or reads, measured
 # (docs/decisions/worker-memory.md); rounded up. The worker's own interpreter and libraries
@@ -35,8 +36,9 @@ _PR_SET_PDEATHSIG = 1
 _WATCH_S = 0.5
 
 
-def _die_with_parent(parent_pid: int) -> None:
-    """Worker initializer: end this process when ``parent_pid`` is no longer its parent."""
+def _die_with_parent(owner: int) -> None:
+    """Worker initializer: end this process when its parent or ``owner`` (the process that
+    made the pool) ends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         try:
@@ -44,27 +46,53 @@ def _die_with_parent(parent_pid: int) -> None:
             libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
         except (OSError, AttributeError):  # pragma: no cover - no prctl: the watchdog stays
             pass
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(1)
-    threading.Thread(target=_watchdog, args=(parent_pid,), daemon=True,
+    ppid = os.getppid()
+    if ppid == 1 or not process_alive(owner):
+        os._exit(1)  # the parent died before prctl took effect
+    threading.Thread(target=_watchdog, args=(ppid, owner), daemon=True,
                      name="kinesync-parent-watchdog").start()
 
 
-def _watchdog(parent_pid: int) -> None:
+def process_alive(pid: int) -> bool:
+    """Whether ``pid`` runs; a zombie (ended, not yet reaped by its parent, which may be
+    waiting for our end of its pipes) counts as ended."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat[stat.rindex(")") + 2] not in "ZX"
+    except FileNotFoundError:
+        return False
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _watchdog(parent: int, owner: int) -> None:
     while True:
         time.sleep(_WATCH_S)
-        if os.getppid() != parent_pid:
+        if os.getppid() != parent or not process_alive(owner):
             os._exit(1)
 
 
 def process_pool(workers: int) -> cf.ProcessPoolExecutor:
     """A process pool of ``workers`` whose workers die with this process (see the module).
 
-    Workers are started with ``spawn`` so that their parent is this process (the death
-    signal and the watchdog both watch it). Use it within one thread: Linux delivers the
-    death signal when the thread that started a worker ends."""
-    return cf.ProcessPoolExecutor(max_workers=max(1, int(workers)),
-                                  mp_context=mp.get_context("spawn"),
+    On Linux the workers fork from multiprocessing's forkserver (started once, with numpy
+    and kinesync's mesh I/O imported, so a worker starts in milliseconds, and without
+    copying this possibly threaded process). Each worker's watchdog exits when this
+    process is gone; the forkserver, which lives while a worker does, then ends too.
+    Elsewhere the workers are spawned by this process."""
+    if sys.platform.startswith("linux"):
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["kinesync.io.meshseq"])
+    else:  # pragma: no cover - macOS, Windows
+        ctx = mp.get_context("spawn")
+    return cf.ProcessPoolExecutor(max_workers=max(1, int(workers)), mp_context=ctx,
                                   initializer=_die_with_parent, initargs=(os.getpid(),))
 
 

@@ -113,9 +113,10 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
     kw: dict[str, Any] = {"preset": preset, "force": force, "report": report}
 
     def record(i: int, run: SceneRun) -> None:
-        runs[i] = replace(run, scene=str(paths[i]))
+        run = replace(run, scene=str(paths[i]))
+        runs[i] = run
         if progress:
-            progress(runs[i], sum(r is not None for r in runs), len(runs))
+            progress(run, sum(r is not None for r in runs), len(runs))
 
     if client is not None:
         _on_cluster(client, paths, dsts, out, kw, record)
