@@ -147,3 +147,17 @@ def test_worker_that_cannot_see_the_files_is_named(demo_scene, tmp_path):
         finally:
             blind.terminate()
             blind.wait(30)
+
+
+def test_workers_dying_again_and_again_fail_clearly() -> None:
+    """With Dask's allowed failures used up, the run stops with a ClusterError naming the
+    frames, not a hang or a traceback from inside distributed."""
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                     host="127.0.0.1", scheduler_port=0,
+                                     dashboard_address="127.0.0.1:0", silence_logs=50) as lc, \
+            distributed.Client(lc, set_as_default=False) as c:
+        with pytest.raises(cluster.ClusterError, match=r"frames 3 \.\. 3 died again"):
+            cluster.map_frames(c, os._exit, [3], batch=1)  # the task kills its worker

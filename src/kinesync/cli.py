@@ -360,7 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--cluster", metavar="ADDRESS", default=None,
                    help="Dask scheduler (tcp://HOST:8786): each scene is one task on its "
                         "workers (shared filesystem, as for edit --cluster)")
-    b.add_argument("--preset", choices=["default", "paper"], default=None)
+    b.add_argument("--preset", choices=PRESETS, default=None,
+                   help="preset for every scene (default: each scene's [scene] preset)")
     b.add_argument("--force", action="store_true",
                    help="replace existing result sub-folders")
     b.add_argument("--no-report", action="store_true", help="skip report.html and plots")
