@@ -1,5 +1,6 @@
-"""A real ``kinesync edit`` killed mid-write (issue 10): SIGKILL leaves no worker behind
-(none reparented to PID 1 holding the caller's pipes) and the next run removes the staging
+"""A real ``kinesync edit`` / ``kinesync batch`` killed mid-write (issue 10): SIGKILL leaves
+no process behind (no worker reparented to PID 1 holding the caller's pipes: batch's scene
+workers are processes, edit's frame workers threads) and the next run removes the staging
 folder it left; SIGTERM cleans up as Ctrl-C does and exits 143."""
 
 from __future__ import annotations
@@ -20,13 +21,13 @@ KINESYNC = shutil.which("kinesync", path=str(Path(sys.executable).parent)) or "k
 
 @pytest.fixture(scope="module")
 def slow_scene(demo_scene: Path, tmp_path_factory) -> tuple[Path, Path]:
-    """The demo with B's 3D video as 123 OBJ frames of 1 MB (hard links to one file, so
+    """The demo with B's 3D video as 123 OBJ frames of 3 MB (hard links to one file, so
     the rewrite takes a while) and the same scene without meshes (a quick later run)."""
     folder = tmp_path_factory.mktemp("slow")
     for name in ("A.bvh", "B.bvh", "B_together.bvh"):
         (folder / name).symlink_to(demo_scene.parent / name)
     rng = np.random.default_rng(0)
-    v = rng.uniform(-20.0, 20.0, (30_000, 3))
+    v = rng.uniform(-20.0, 20.0, (100_000, 3))
     one = folder / "one.obj"
     with open(one, "w") as fh:
         np.savetxt(fh, v, fmt="v %.6f %.6f %.6f")
@@ -36,30 +37,36 @@ def slow_scene(demo_scene: Path, tmp_path_factory) -> tuple[Path, Path]:
         (frames / f"frame_{k:05d}.obj").hardlink_to(one)
     text = demo_scene.read_text()
     assert 'mesh = "B_mesh/frame_%05d.ply"' in text
-    meshes = folder / "scene.toml"
+    meshes = folder / "s1.toml"
     meshes.write_text(text.replace("B_mesh/frame_%05d.ply", "B_obj/frame_%05d.obj"))
-    bvh_only = folder / "scene_bvh.toml"
+    (folder / "s2.toml").write_text(meshes.read_text())
+    quick = tmp_path_factory.mktemp("quick")
+    for name in ("A.bvh", "B.bvh", "B_together.bvh"):
+        (quick / name).symlink_to(demo_scene.parent / name)
+    bvh_only = quick / "s1.toml"
     bvh_only.write_text(text.replace('mesh = "B_mesh/frame_%05d.ply"\n', ""))
+    (quick / "s2.toml").write_text(bvh_only.read_text())
     return meshes, bvh_only
 
 
-def _start(scene: Path, out: Path) -> subprocess.Popen:
-    return subprocess.Popen([KINESYNC, "edit", str(scene), "--out", str(out), "--no-report",
-                             "--jobs", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+def _start(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([KINESYNC, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
-def _mid_write(proc: subprocess.Popen, out: Path, timeout: float = 120.0) -> list[int]:
-    """Wait until the run has written a mesh frame into its staging folder while its pool
-    workers run; return the process ids of all its descendants."""
+def _mid_write(proc: subprocess.Popen, pattern: str, *, workers: int = 0,
+               timeout: float = 120.0) -> list[int]:
+    """Wait until the run has written a mesh frame matching ``pattern`` (a glob from the
+    staging folders' parent) while at least ``workers`` worker processes run; return the
+    process ids of all its descendants."""
     main = psutil.Process(proc.pid)
+    root, glob = pattern.split("|")
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         assert proc.poll() is None, "the run ended before it could be killed mid-write"
-        staged = list(out.parent.glob(f".{out.name}.partial-*/B/frame_*.obj"))
-        if staged:
+        if list(Path(root).glob(glob)):
             kids = main.children(recursive=True)
-            workers = [k for k in kids if "multiprocessing" in " ".join(k.cmdline())]
-            if workers:
+            busy = [k for k in kids if "multiprocessing" in " ".join(k.cmdline())]
+            if len(busy) >= workers:
                 return [k.pid for k in kids]
         time.sleep(0.002)
     raise AssertionError("the run never reached the mesh rewrite")
@@ -85,17 +92,16 @@ def _staging(out: Path) -> list[Path]:
     return list(out.parent.glob(f".{out.name}.*"))
 
 
-def test_sigkill_leaves_no_worker_and_next_run_cleans(slow_scene, tmp_path: Path) -> None:
+def test_sigkill_edit_leaves_nothing_running_and_next_run_cleans(slow_scene, tmp_path):
     meshes, bvh_only = slow_scene
     out = tmp_path / "result"
-    proc = _start(meshes, out)
+    proc = _start("edit", str(meshes), "--out", str(out), "--no-report", "--jobs", "2")
     try:
-        kids = _mid_write(proc, out)
+        kids = _mid_write(proc, f"{tmp_path}|.result.partial-*/B/frame_*.obj")
         proc.send_signal(signal.SIGKILL)
-        # the caller's pipes reach end-of-file: no worker holds them open
-        proc.communicate(timeout=20)
+        proc.communicate(timeout=30)  # the caller's pipes reach end-of-file
         assert proc.returncode == -signal.SIGKILL
-        assert _all_gone(kids), "workers outlived the killed kinesync"
+        assert _all_gone(kids), "processes outlived the killed kinesync"
     finally:
         proc.kill()
     assert not out.exists()
@@ -107,12 +113,12 @@ def test_sigkill_leaves_no_worker_and_next_run_cleans(slow_scene, tmp_path: Path
     assert _staging(out) == [], "the later run left the stale staging folder"
 
 
-def test_sigterm_cleans_up_like_ctrl_c(slow_scene, tmp_path: Path) -> None:
+def test_sigterm_edit_cleans_up_like_ctrl_c(slow_scene, tmp_path):
     meshes, _ = slow_scene
     out = tmp_path / "result"
-    proc = _start(meshes, out)
+    proc = _start("edit", str(meshes), "--out", str(out), "--no-report", "--jobs", "2")
     try:
-        kids = _mid_write(proc, out)
+        kids = _mid_write(proc, f"{tmp_path}|.result.partial-*/B/frame_*.obj")
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 143, err.decode()
@@ -122,3 +128,25 @@ def test_sigterm_cleans_up_like_ctrl_c(slow_scene, tmp_path: Path) -> None:
         proc.kill()
     assert not out.exists()
     assert _staging(out) == []
+
+
+def test_sigkill_batch_workers_die_and_next_batch_cleans(slow_scene, tmp_path):
+    """batch --jobs 2 runs each scene in a worker process: killing kinesync kills them."""
+    meshes, bvh_only = slow_scene
+    out = tmp_path / "batch"
+    scenes = [str(meshes), str(meshes.with_name("s2.toml"))]
+    proc = _start("batch", *scenes, "--out", str(out), "--no-report", "--jobs", "2")
+    try:
+        kids = _mid_write(proc, f"{out}|.s?.partial-*/B/frame_*.obj", workers=2)
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=30)
+        assert _all_gone(kids), "batch workers outlived the killed kinesync"
+    finally:
+        proc.kill()
+    assert list(out.glob(".s?.partial-*"))
+    quick = [str(bvh_only), str(bvh_only.with_name("s2.toml"))]
+    done = subprocess.run([KINESYNC, "batch", *quick, "--out", str(out), "--no-report",
+                           "--jobs", "2"], capture_output=True, timeout=180)
+    assert done.returncode == 0, done.stderr.decode()
+    assert (out / "s1" / "report.json").is_file() and (out / "s2" / "report.json").is_file()
+    assert list(out.glob(".*partial*")) == [], "the later batch left stale staging folders"

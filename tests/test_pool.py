@@ -37,7 +37,8 @@ MiB = 2**20
         ({"frame_bytes": 10**9, "per_byte": 24.0, "cpus": 8, "mem_available": 10_000}, 1),
         # memory unknown: cores only
         ({"frame_bytes": 10**9, "per_byte": 24.0, "cpus": 3, "mem_available": None}, 3),
-        # the issue's case, 316 MB OBJ frames at today's 24 bytes per byte, 16 cores, 24 GiB:
+        # the issue's case, 316 MB OBJ frames at 24 bytes per byte (before numba), 16 cores,
+        # 24 GiB:
         # need = 120 MiB + 24 * 316e6 = 7 709 829 120; 0.8 * 24 GiB = 20 615 843 020 -> 2
         ({"frame_bytes": 316_000_000, "per_byte": 24.0, "cpus": 16,
           "mem_available": 24 * 2**30, "base_bytes": 120 * MiB}, 2),
@@ -64,12 +65,15 @@ def test_frame_pool_size_uses_largest_frame_and_memory(tmp_path: Path, monkeypat
     small.write_bytes(b"v 0 0 0\n")
     big.write_bytes(b"v 0 0 0\n" * 125_000)  # 1 000 000 bytes
     monkeypatch.setattr(pool.os, "cpu_count", lambda: 64)
-    need = pool.WORKER_BASE_BYTES + pool.MEM_PER_FRAME_BYTE["obj"] * 1_000_000
+    need = pool.MEM_PER_FRAME_BYTE["obj"] * 1_000_000  # threads: no base
     monkeypatch.setattr(pool, "available_memory", lambda: int(3.5 * need / pool.MEMORY_SHARE))
     assert pool.frame_pool_size([small, big] * 10) == 3
     monkeypatch.setattr(pool, "available_memory", lambda: None)
     assert pool.frame_pool_size([small, big] * 10) == 20  # one per task at most
     assert pool.frame_pool_size([small, big] * 10, requested=2) == 2
+    turned = pool.MEM_PER_FRAME_BYTE["obj_turned"] * 1_000_000
+    monkeypatch.setattr(pool, "available_memory", lambda: int(2.5 * turned / pool.MEMORY_SHARE))
+    assert pool.frame_pool_size([small, big] * 10, turned=True) == 2
 
 
 _ORPHAN = """

@@ -1,4 +1,5 @@
-"""Local worker processes that die with their parent, sized by the machine's memory.
+"""Local workers: processes that die with their parent, and how many workers (threads or
+processes) the machine's memory allows.
 
 - :func:`process_pool`: a ``ProcessPoolExecutor`` whose workers end when the process that
   made them ends, even by SIGKILL (a watchdog thread in each worker that exits when that
@@ -7,7 +8,8 @@
   leaves workers holding the caller's pipes open. Workers ignore SIGINT: the parent
   handles Ctrl-C (cancels, removes its staging folder).
 - :func:`pool_size`: how many workers fit, from the largest frame and the memory available
-  (a pure function); :func:`available_memory` reads that memory.
+  (a pure function); :func:`frame_pool_size` applies it to frame files (the mesh threads
+  of :mod:`kinesync.io.meshseq`); :func:`available_memory` reads that memory.
 """
 
 from __future__ import annotations
@@ -26,10 +28,11 @@ from pathlib import Path
 __all__ = ["MEM_PER_FRAME_BYTE", "WORKER_BASE_BYTES", "available_memory", "frame_pool_size",
            "pool_size", "process_alive", "process_pool"]
 
-# Peak resident memory of one worker per byte of the frame it rewrites or reads, measured
-# (docs/decisions/worker-memory.md); rounded up. The worker's own interpreter and libraries
-# are WORKER_BASE_BYTES on top.
-MEM_PER_FRAME_BYTE = {"obj": 24.0, "ply_ascii": 24.0, "ply": 3.0}
+# Peak memory of one frame job (read or rewrite) per byte of its frame, measured with the
+# numba mesh I/O (docs/decisions/worker-memory.md), rounded up; "obj_turned": an OBJ turned
+# about the up axis (yaw != 0). A worker process adds WORKER_BASE_BYTES (its interpreter
+# and libraries); a thread adds nothing.
+MEM_PER_FRAME_BYTE = {"obj": 3.0, "obj_turned": 12.0, "ply_ascii": 12.0, "ply": 3.0}
 WORKER_BASE_BYTES = 120 * 2**20
 MEMORY_SHARE = 0.8  # leave a fifth of the available memory to everything else
 _PR_SET_PDEATHSIG = 1
@@ -150,9 +153,11 @@ def pool_size(frame_bytes: int, per_byte: float, *, tasks: int, cpus: int,
     return max(1, n)
 
 
-def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None) -> int:
+def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None,
+                    turned: bool = False, base_bytes: int = 0) -> int:
     """:func:`pool_size` for these frames on this machine (largest file by ``os.stat``,
-    format by extension, ``os.cpu_count()``, :func:`available_memory`)."""
+    format by extension and PLY header, ``turned``: some frames are turned (yaw != 0),
+    ``os.cpu_count()``, :func:`available_memory`); ``base_bytes`` 0 for threads."""
     paths = list(paths)
     if not paths:
         return 1
@@ -172,6 +177,9 @@ def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None) -> i
             kind = "ply" if read_ply_header(where).binary else "ply_ascii"
         except Exception:  # noqa: BLE001 - a bad header is reported by the reader itself
             kind = "ply_ascii"
+    if kind == "obj" and turned:
+        kind = "obj_turned"
     per = MEM_PER_FRAME_BYTE.get(kind, max(MEM_PER_FRAME_BYTE.values()))
     return pool_size(max(biggest, 0), per, tasks=len(paths), cpus=os.cpu_count() or 1,
-                     requested=requested, mem_available=available_memory())
+                     requested=requested, mem_available=available_memory(),
+                     base_bytes=base_bytes)

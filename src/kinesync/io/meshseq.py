@@ -367,8 +367,8 @@ def run_jobs(
     if executor is not None and cluster.is_client(executor):
         cluster.run_frame_jobs(executor, jobs, progress=progress)
         return
-    workers = 1 if n_jobs == 1 else pool.frame_pool_size([j.src for j in jobs],
-                                                         requested=n_jobs)
+    workers = 1 if n_jobs == 1 else pool.frame_pool_size(
+        [j.src for j in jobs], requested=n_jobs, turned=any(j.yaw != 0.0 for j in jobs))
     if executor is None and (workers == 1 or len(jobs) == 1):
         for k, job in enumerate(jobs, 1):
             _run_job(job)
