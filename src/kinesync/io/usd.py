@@ -24,9 +24,11 @@ customLayerData["kinesync"] holds the keyframes as named time markers.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 import uuid
@@ -91,55 +93,78 @@ def _mtl_diffuse(mtl: Path, material: str | None) -> Path | None:
     return None
 
 
+_OBJ_LINE = {k: re.compile(rb"(?m)^" + k + rb"[ \t]+([^\r\n]*)")
+             for k in (b"v", b"vt", b"f", b"mtllib", b"usemtl")}
+
+
+def _tokens_per_line(joined: bytes) -> np.ndarray:
+    """Whitespace-separated tokens on each line of ``joined`` (whole-array)."""
+    buf = np.frombuffer(joined, dtype=np.uint8)
+    nl = buf == 10
+    space = nl | (buf == 32) | (buf == 9)
+    start = np.flatnonzero(~space & np.r_[True, space[:-1]])
+    line = np.searchsorted(np.flatnonzero(nl), start)
+    return np.bincount(line, minlength=int(nl.sum()) + 1).astype(np.int32)
+
+
+def _numbers(text: bytes, dtype: type, count: int, path: Path) -> np.ndarray:
+    arr = np.fromstring(text, sep=" ", dtype=dtype)  # noqa: NPY201 - text mode is supported
+    if arr.size != count:
+        raise InputError("cannot read the numbers of the face lines", file=path)
+    return arr
+
+
 def _read_obj(path: Path) -> FrameMesh:
     data = read_bytes(path)
-    lines = data.splitlines()
-    vlines = [ln[2:] for ln in lines if ln.startswith((b"v ", b"v\t"))]
-    tlines = [ln[3:] for ln in lines if ln.startswith((b"vt ", b"vt\t"))]
-    flines = [ln[2:] for ln in lines if ln.startswith((b"f ", b"f\t"))]
     points = read_vertices(path)
     n = len(points)
     colours = None
-    if vlines:
-        first = len(vlines[0].split())
-        if first >= 6:
-            vals = np.fromstring(b" ".join(vlines), sep=" ")  # noqa: NPY201 - text mode
-            if vals.size == first * len(vlines):
-                colours = vals.reshape(len(vlines), first)[:, 3:6]
-                if colours.max(initial=0.0) > 1.0:
-                    colours = colours / 255.0
-    counts = np.fromiter((len(ln.split()) for ln in flines), dtype=np.int32, count=len(flines))
-    joined = b" ".join(flines)
-    uv = uv_idx = None
+    first_v = _OBJ_LINE[b"v"].search(data)
+    if first_v is not None and len(first_v.group(1).split()) >= 6:  # v x y z r g b
+        vlines = _OBJ_LINE[b"v"].findall(data)
+        per = len(vlines[0].split())
+        vals = np.fromstring(b" ".join(vlines), sep=" ")  # noqa: NPY201
+        if vals.size == per * len(vlines):
+            colours = vals.reshape(len(vlines), per)[:, 3:6]
+            if colours.max(initial=0.0) > 1.0:
+                colours = colours / 255.0
+    flines = _OBJ_LINE[b"f"].findall(data)
+    joined = b"\n".join(flines)
+    counts = _tokens_per_line(joined) if flines else np.zeros(0, np.int32)
     ntok = int(counts.sum())
     slashes = joined.count(b"/")
+    text = joined.replace(b"\n", b" ")
     if slashes == 0:
-        cols = np.fromstring(joined, sep=" ", dtype=np.int64).reshape(-1, 1)  # noqa: NPY201
+        cols = _numbers(text, np.int64, ntok, path).reshape(-1, 1)
     else:
         per = slashes // max(ntok, 1)
         if per * ntok != slashes or per > 2:
             raise InputError("faces mix v, v/vt and v/vt/vn forms", file=path,
                              hint="re-export the frame with one face form")
-        flat = joined.replace(b"//", b"/0/").replace(b"/", b" ")
-        cols = np.fromstring(flat, sep=" ", dtype=np.int64).reshape(-1, per + 1)  # noqa: NPY201
+        flat = text.replace(b"//", b"/0/").replace(b"/", b" ")
+        cols = _numbers(flat, np.int64, ntok * (per + 1), path).reshape(-1, per + 1)
     if cols.shape[0] != ntok:
         raise InputError("cannot read the face lines", file=path)
     indices = _obj_index(cols[:, 0], n).astype(np.int32)
-    if cols.shape[1] > 1 and tlines and np.all(cols[:, 1] != 0):
-        uvals = np.fromstring(b" ".join(tlines), sep=" ")  # noqa: NPY201
-        k = len(tlines)
-        if uvals.size % k == 0 and uvals.size // k >= 2:
-            uv = uvals.reshape(k, -1)[:, :2]
-            uv_idx = _obj_index(cols[:, 1], k).astype(np.int32)
     if indices.size and (indices.min() < 0 or indices.max() >= n):
         raise InputError("a face refers to a vertex that does not exist", file=path)
+    uv = uv_idx = None
+    if cols.shape[1] > 1 and np.all(cols[:, 1] != 0):
+        tlines = _OBJ_LINE[b"vt"].findall(data)
+        k = len(tlines)
+        uvals = np.fromstring(b" ".join(tlines), sep=" ") if k else np.zeros(0)  # noqa: NPY201
+        if k and uvals.size % k == 0 and uvals.size // k >= 2:
+            uv = uvals.reshape(k, -1)[:, :2]
+            uv_idx = _obj_index(cols[:, 1], k).astype(np.int32)
+            if uv_idx.min() < 0 or uv_idx.max() >= k:
+                raise InputError("a face refers to a texture coordinate that does not exist",
+                                 file=path)
     texture = None
-    mtllib = next((ln.split(None, 1)[1].strip() for ln in lines
-                   if ln.startswith(b"mtllib") and len(ln.split()) > 1), None)
-    if mtllib is not None and uv is not None:
-        use = next((ln.split(None, 1)[1].strip().decode("utf-8", "replace") for ln in lines
-                    if ln.startswith(b"usemtl") and len(ln.split()) > 1), None)
-        texture = _mtl_diffuse(path.parent / mtllib.decode("utf-8", "replace"), use)
+    mtllib = _OBJ_LINE[b"mtllib"].search(data) if uv is not None else None
+    if mtllib is not None:
+        use = _OBJ_LINE[b"usemtl"].search(data)
+        texture = _mtl_diffuse(path.parent / mtllib.group(1).strip().decode("utf-8", "replace"),
+                               use.group(1).strip().decode("utf-8", "replace") if use else None)
     return FrameMesh(points, counts, indices, colours, uv, uv_idx, texture)
 
 
@@ -475,29 +500,30 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
     def frame(f: int) -> FrameMesh:
         if f not in cache:
             cache.clear()  # frames are visited in output order: keep one
-            cache[f] = read_frame(files[f])
+            m = read_frame(files[f])
+            if cache_first and ((m.colours is None) != (first.colours is None)
+                                or (m.uv is None) != (first.uv is None)
+                                or (m.uv_indices is None) != (first.uv_indices is None)):
+                raise InputError(
+                    f"its vertex colours / texture coordinates differ from those of "
+                    f"{files[needed[0]].name} (one has them, the other not)", file=files[f],
+                    hint="every frame of a sequence must carry the same attributes")
+            cache[f] = m
         return cache[f]
 
+    # one pass: the first frame decides what the stage carries (later frames must match);
+    # topology is time-sampled where it changes and made a single value at the end when it
+    # never did
+    cache_first = False
+    first = frame(needed[0])
+    cache_first = True
     mesh = UsdGeom.Mesh.Define(stage, path)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     pv = UsdGeom.PrimvarsAPI(mesh)
-    # a first pass over the distinct frames: what they carry, whether topology repeats
-    first = frame(needed[0])
-    same_topology = True
     coloured = first.colours is not None
     has_uv = first.uv is not None
-    textures: set[Path] = set()
     fv_uv = first.uv_indices is not None
-    for k, f in enumerate(needed):
-        progress(f"checking meshes of {perf.name}", k, len(needed))
-        m = frame(f)
-        if m is not first:
-            same_topology &= (np.array_equal(m.counts, first.counts)
-                              and np.array_equal(m.indices, first.indices))
-            coloured &= m.colours is not None
-            has_uv &= m.uv is not None and ((m.uv_indices is not None) == fv_uv)
-        if m.texture is not None:
-            textures.add(m.texture)
+    textured = has_uv and first.texture is not None
     points_attr = mesh.CreatePointsAttr()
     extent_attr = mesh.CreateExtentAttr()
     counts_attr = mesh.CreateFaceVertexCountsAttr()
@@ -507,19 +533,11 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
     st = pv.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
                           UsdGeom.Tokens.faceVarying if fv_uv else UsdGeom.Tokens.vertex
                           ) if has_uv else None
-    if same_topology:
-        counts_attr.Set(Vt.IntArray.FromNumpy(first.counts))
-        idx_attr.Set(Vt.IntArray.FromNumpy(first.indices))
-    textured = has_uv and bool(textures)
+    tex = None
     if coloured or textured:
         mat, tex = _material(stage, path.rsplit("/", 1)[0] + "/Looks/Material", textured,
                              coloured)
         UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
-    else:
-        tex = None
-    tex_attr = tex.GetInput("file").GetAttr() if tex is not None else None
-    if tex is not None:
-        tex_attr = tex.CreateInput("file", Sdf.ValueTypeNames.Asset).GetAttr()
     # time samples: each run of one shown frame gets its first and last output frame (so
     # linear interpolation never blends two frames inside a run); topology where it changes
     times = np.stack([firsts, lasts], axis=1)
@@ -535,26 +553,24 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
         attr_paths["st"] = st.GetAttr().GetPath()
         if fv_uv:
             attr_paths["st_idx"] = st.CreateIndicesAttr().GetPath()
-            if same_topology:
-                st.SetIndices(Vt.IntArray.FromNumpy(first.uv_indices))
-    if tex_attr is not None:
-        attr_paths["texture"] = tex_attr.GetPath()
-    constant = {"texture"} | ({"counts", "indices", "st_idx"} if same_topology else set())
-    clip_paths = {k: v for k, v in attr_paths.items() if k not in constant}
+    topo_names = [k for k in ("counts", "indices", "st_idx") if k in attr_paths]
+    tex_path = (tex.CreateInput("file", Sdf.ValueTypeNames.Asset).GetAttr().GetPath()
+                if tex is not None else None)
+    topologies: set[bytes] = set()
+    prev_texture: Path | None = None
     for ci, c0 in enumerate(starts):
         c1 = c0 + chunk if use_clips else n_out
         if use_clips:
             layer = Sdf.Layer.CreateAnonymous(".usdc")
-            for prim_path in {p.GetPrimPath() for p in clip_paths.values()}:
-                Sdf.CreatePrimInLayer(layer, prim_path).specifier = Sdf.SpecifierOver
-            for ap in clip_paths.values():
-                src = root_layer.GetAttributeAtPath(ap)
-                tn = (src.typeName if src is not None else
-                      Sdf.ValueTypeNames.IntArray)
-                Sdf.AttributeSpec(layer.GetPrimAtPath(ap.GetPrimPath()), ap.name, tn)
+            for ap in attr_paths.values():
+                prim_spec = (layer.GetPrimAtPath(ap.GetPrimPath())
+                             or Sdf.CreatePrimInLayer(layer, ap.GetPrimPath()))
+                prim_spec.specifier = Sdf.SpecifierOver
+                Sdf.AttributeSpec(prim_spec, ap.name,
+                                  root_layer.GetAttributeAtPath(ap).typeName)
         else:
             layer = root_layer
-        prev_topology: int | None = None
+        prev_topology: bytes | None = None
         with Sdf.ChangeBlock():
             for row, (a, b) in enumerate(times.tolist()):
                 lo, hi = max(a, c0), min(b, c1 - 1)
@@ -565,30 +581,50 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
                 m = frame(f)
                 pts = _f3(m.points * mpu)
                 ext = _extent(m.points * mpu)
+                colours = _f3(m.colours) if col is not None else None
+                uv = (Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(m.uv, dtype=np.float32))
+                      if st is not None else None)
                 for tc in sorted({lo, hi}):
                     layer.SetTimeSample(attr_paths["points"], tc, pts)
                     layer.SetTimeSample(attr_paths["extent"], tc, ext)
-                    if col is not None:
-                        layer.SetTimeSample(attr_paths["colours"], tc,
-                                            _f3(m.colours))  # type: ignore[arg-type]
-                    if st is not None:
-                        layer.SetTimeSample(attr_paths["st"], tc, Vt.Vec2fArray.FromNumpy(
-                            np.ascontiguousarray(m.uv, dtype=np.float32)))
-                if not same_topology and prev_topology != f:
+                    if colours is not None:
+                        layer.SetTimeSample(attr_paths["colours"], tc, colours)
+                    if uv is not None:
+                        layer.SetTimeSample(attr_paths["st"], tc, uv)
+                key = hashlib.blake2b(m.counts.tobytes() + m.indices.tobytes() + (
+                    m.uv_indices.tobytes() if m.uv_indices is not None else b"")).digest()
+                topologies.add(key)
+                if key != prev_topology:  # each layer starts with its topology
                     layer.SetTimeSample(attr_paths["counts"], lo, Vt.IntArray.FromNumpy(m.counts))
                     layer.SetTimeSample(attr_paths["indices"], lo,
                                         Vt.IntArray.FromNumpy(m.indices))
                     if "st_idx" in attr_paths:
                         layer.SetTimeSample(attr_paths["st_idx"], lo,
                                             Vt.IntArray.FromNumpy(m.uv_indices))
-                    prev_topology = f
-                if "texture" in attr_paths and m.texture is not None:
-                    root_layer.SetTimeSample(attr_paths["texture"], lo,
+                    prev_topology = key
+                if tex_path is not None and m.texture is not None and m.texture != prev_texture:
+                    root_layer.SetTimeSample(tex_path, lo,
                                              Sdf.AssetPath(_asset(target, m.texture)))
+                    prev_texture = m.texture
         if use_clips:
             clip_file = clips_dir / f"{perf.prim}_{ci:04d}.usdc"
             layer.Export(str(clip_file))
             layers.append(clip_file)
+    if len(topologies) == 1:  # it repeats: one value instead of time samples
+        for lay in ([Sdf.Layer.FindOrOpen(str(p)) for p in layers] if use_clips
+                    else [root_layer]):
+            for k in topo_names:
+                spec = lay.GetAttributeAtPath(attr_paths[k])
+                if use_clips:
+                    spec.owner.RemoveProperty(spec)
+                else:
+                    spec.ClearInfo("timeSamples")
+            if use_clips:
+                lay.Save()
+        counts_attr.Set(Vt.IntArray.FromNumpy(first.counts))
+        idx_attr.Set(Vt.IntArray.FromNumpy(first.indices))
+        if "st_idx" in attr_paths:
+            st.SetIndices(Vt.IntArray.FromNumpy(first.uv_indices))  # type: ignore[union-attr]
     if use_clips:
         # the clip layers hold only time samples; the manifest declares what they hold
         opened = [Sdf.Layer.FindOrOpen(str(p)) for p in layers]
@@ -662,11 +698,20 @@ def _check_target(out: Path, force: bool) -> None:
         raise OutputError(f"{out} is a folder; --usd takes a file name such as scene.usdc")
     if out.exists() and not force:
         raise OutputError(f"{out} already exists; pass --force to replace it")
+    clips = clips_folder(out)
+    if clips.exists() and not force:
+        raise OutputError(f"{clips} (the value clips of a stage named {out.stem}) already "
+                          "exists; pass --force to replace it")
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"{out}: cannot write (the folder {parent} does not exist)")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"{out}: cannot write (the folder {parent} is not writable)")
+
+
+def clips_folder(out: Path) -> Path:
+    """Where the value-clip layers of the stage ``out`` go: ``<stem>_clips/`` beside it."""
+    return out.with_name(f"{out.stem}_clips")
 
 
 def check_target(out: str | Path, force: bool = False) -> None:
@@ -695,7 +740,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
                          file=folder / "report.json", where="up")
     tag = uuid.uuid4().hex[:8]
     tmp = out.with_name(f".{out.name}.{os.getpid()}.{tag}.tmp{out.suffix}")
-    clips_final = out.with_name(f"{out.stem}_clips")
+    clips_final = clips_folder(out)
     clips_tmp = out.with_name(f".{out.stem}_clips.{os.getpid()}.{tag}.tmp")
     # clip layers are referred to as ./<stem>_clips/...; write them under the final name's
     # temporary twin and rename both at the end
@@ -749,15 +794,11 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
         del stage
         if clips:
             _set_clips(tmp, clips)
+        if clips_final.exists():  # the previous stage's clips (allowed by --force)
+            trash = Path(tempfile.mkdtemp(prefix=f".{clips_final.name}.old-", dir=out.parent))
+            os.replace(clips_final, trash / "old")
+            shutil.rmtree(trash, ignore_errors=True)
         if written:
-            if clips_final.exists():
-                if not force:
-                    raise OutputError(f"{clips_final} already exists; pass --force to "
-                                      "replace it")
-                trash = Path(tempfile.mkdtemp(prefix=f".{clips_final.name}.old-",
-                                              dir=out.parent))
-                os.replace(clips_final, trash / "old")
-                shutil.rmtree(trash, ignore_errors=True)
             os.replace(clips_tmp, clips_final)
         else:
             clips_tmp.rmdir()
