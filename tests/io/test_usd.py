@@ -354,10 +354,12 @@ offset = [1.5, 0.0, 0.0]
         "left-box.1"
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
     assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() == 0  # once: it repeats
-    assert list(mesh.GetFaceVertexCountsAttr().Get()) == [4] * 6
+    assert list(mesh.GetFaceVertexCountsAttr().Get()) == [3] * 12  # read_mesh triangulates
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
-    assert st.GetInterpolation() == UsdGeom.Tokens.faceVarying
-    assert np.array(st.ComputeFlattened(0))[:4].tolist() == [[0, 0], [1, 0], [1, 1], [0, 1]]
+    assert st.GetInterpolation() == UsdGeom.Tokens.vertex
+    frame = read_frame(out / "B" / "f_007.obj")
+    assert np.array(st.Get(7)) == pytest.approx(frame.uv)
+    assert set(np.array(st.Get(7)).ravel().tolist()) == {0.0, 1.0}
     assert _mesh_error(stage, "/World/B/Mesh", out / "B") < 1e-4
     assert _mesh_error(stage, "/World/left_box_1/Mesh", out / "left-box.1") < 1e-4
     from pxr import UsdShade

@@ -18,7 +18,8 @@ Layout::
         /Looks/Material         UsdPreviewSurface (+ UsdUVTexture where frames are textured)
       /Guides                   purpose = guide: one line per relation (off in renders)
 
-customLayerData["kinesync"] holds the keyframes as named time markers.
+customLayerData["kinesync"] holds the keyframes as named time markers. Frames are read with
+the io stack's :func:`kinesync.io.mesh.read_mesh` (triangles, per-vertex colours and UVs).
 """
 
 from __future__ import annotations
@@ -42,7 +43,6 @@ import numpy as np
 from .._version import __version__
 from ..errors import InputError, OutputError
 from .files import read_bytes
-from .meshseq import read_vertices
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
 CHUNK_FRAMES = 120  # output frames per value-clip layer (docs/decisions/usd.md)
@@ -51,27 +51,25 @@ Progress = Callable[[str, int, int], None]
 
 
 # ------------------------------------------------------------------------------------------
-# one frame's mesh, whole arrays (until the io stack's read_mesh lands on main)
+# one frame's mesh: the io stack's read_mesh, plus the diffuse texture it refers to
 
 
 @dataclass(frozen=True)
 class FrameMesh:
-    """One frame: ``points`` (V, 3) file units; polygons as ``counts`` (F,) and ``indices``
-    (sum counts,); ``colours`` (V, 3) in [0, 1] or None; ``uv`` (K, 2) with ``uv_indices``
-    (per corner, faceVarying) or None (per vertex); ``texture`` the diffuse map or None."""
+    """One frame: ``points`` (V, 3) file units; faces as ``counts`` (F,) and ``indices``
+    (sum counts,) (triangles from :func:`kinesync.io.mesh.read_mesh`); ``colours`` (V, 3) in
+    [0, 1], ``uv`` (V, 2) per vertex, ``texture`` the diffuse map, each None if absent."""
 
     points: np.ndarray
     counts: np.ndarray
     indices: np.ndarray
     colours: np.ndarray | None = None
     uv: np.ndarray | None = None
-    uv_indices: np.ndarray | None = None
     texture: Path | None = None
 
 
-def _obj_index(tok: np.ndarray, n: int) -> np.ndarray:
-    """1-based (negative = relative to the end) OBJ indices -> 0-based."""
-    return np.where(tok > 0, tok - 1, n + tok)
+_MTLLIB = re.compile(rb"(?m)^mtllib[ \t]+([^\r\n]*)")
+_USEMTL = re.compile(rb"(?m)^usemtl[ \t]+([^\r\n]*)")
 
 
 def _mtl_diffuse(mtl: Path, material: str | None) -> Path | None:
@@ -93,149 +91,35 @@ def _mtl_diffuse(mtl: Path, material: str | None) -> Path | None:
     return None
 
 
-_OBJ_LINE = {k: re.compile(rb"(?m)^" + k + rb"[ \t]+([^\r\n]*)")
-             for k in (b"v", b"vt", b"f", b"mtllib", b"usemtl")}
+def _texture(path: Path) -> Path | None:
+    """The diffuse texture a frame refers to: OBJ ``mtllib``/``usemtl`` -> ``map_Kd``
+    (the first material used), PLY ``comment TextureFile``."""
+    if path.suffix.lower() == ".ply":
+        from .ply import read_ply_header
 
-
-def _tokens_per_line(joined: bytes) -> np.ndarray:
-    """Whitespace-separated tokens on each line of ``joined`` (whole-array)."""
-    buf = np.frombuffer(joined, dtype=np.uint8)
-    nl = buf == 10
-    space = nl | (buf == 32) | (buf == 9)
-    start = np.flatnonzero(~space & np.r_[True, space[:-1]])
-    line = np.searchsorted(np.flatnonzero(nl), start)
-    return np.bincount(line, minlength=int(nl.sum()) + 1).astype(np.int32)
-
-
-def _numbers(text: bytes, dtype: type, count: int, path: Path) -> np.ndarray:
-    arr = np.fromstring(text, sep=" ", dtype=dtype)  # noqa: NPY201 - text mode is supported
-    if arr.size != count:
-        raise InputError("cannot read the numbers of the face lines", file=path)
-    return arr
-
-
-def _read_obj(path: Path) -> FrameMesh:
+        names = read_ply_header(path).texture_files
+        return path.parent / names[0] if names else None
     data = read_bytes(path)
-    points = read_vertices(path)
-    n = len(points)
-    colours = None
-    first_v = _OBJ_LINE[b"v"].search(data)
-    if first_v is not None and len(first_v.group(1).split()) >= 6:  # v x y z r g b
-        vlines = _OBJ_LINE[b"v"].findall(data)
-        per = len(vlines[0].split())
-        vals = np.fromstring(b" ".join(vlines), sep=" ")  # noqa: NPY201
-        if vals.size == per * len(vlines):
-            colours = vals.reshape(len(vlines), per)[:, 3:6]
-            if colours.max(initial=0.0) > 1.0:
-                colours = colours / 255.0
-    flines = _OBJ_LINE[b"f"].findall(data)
-    joined = b"\n".join(flines)
-    counts = _tokens_per_line(joined) if flines else np.zeros(0, np.int32)
-    ntok = int(counts.sum())
-    slashes = joined.count(b"/")
-    text = joined.replace(b"\n", b" ")
-    if slashes == 0:
-        cols = _numbers(text, np.int64, ntok, path).reshape(-1, 1)
-    else:
-        per = slashes // max(ntok, 1)
-        if per * ntok != slashes or per > 2:
-            raise InputError("faces mix v, v/vt and v/vt/vn forms", file=path,
-                             hint="re-export the frame with one face form")
-        flat = text.replace(b"//", b"/0/").replace(b"/", b" ")
-        cols = _numbers(flat, np.int64, ntok * (per + 1), path).reshape(-1, per + 1)
-    if cols.shape[0] != ntok:
-        raise InputError("cannot read the face lines", file=path)
-    indices = _obj_index(cols[:, 0], n).astype(np.int32)
-    if indices.size and (indices.min() < 0 or indices.max() >= n):
-        raise InputError("a face refers to a vertex that does not exist", file=path)
-    uv = uv_idx = None
-    if cols.shape[1] > 1 and np.all(cols[:, 1] != 0):
-        tlines = _OBJ_LINE[b"vt"].findall(data)
-        k = len(tlines)
-        uvals = np.fromstring(b" ".join(tlines), sep=" ") if k else np.zeros(0)  # noqa: NPY201
-        if k and uvals.size % k == 0 and uvals.size // k >= 2:
-            uv = uvals.reshape(k, -1)[:, :2]
-            uv_idx = _obj_index(cols[:, 1], k).astype(np.int32)
-            if uv_idx.min() < 0 or uv_idx.max() >= k:
-                raise InputError("a face refers to a texture coordinate that does not exist",
-                                 file=path)
-    texture = None
-    mtllib = _OBJ_LINE[b"mtllib"].search(data) if uv is not None else None
-    if mtllib is not None:
-        use = _OBJ_LINE[b"usemtl"].search(data)
-        texture = _mtl_diffuse(path.parent / mtllib.group(1).strip().decode("utf-8", "replace"),
-                               use.group(1).strip().decode("utf-8", "replace") if use else None)
-    return FrameMesh(points, counts, indices, colours, uv, uv_idx, texture)
-
-
-_TRIANGLES = {"face": {"vertex_indices": 3, "vertex_index": 3, "texcoord": 6}}
-
-
-def _read_ply(path: Path) -> FrameMesh:
-    import plyfile
-
-    try:
-        try:  # triangles: plyfile maps the face lists as one array (fast)
-            ply = plyfile.PlyData.read(str(path), known_list_len=_TRIANGLES)
-        except plyfile.PlyElementParseError:
-            ply = plyfile.PlyData.read(str(path))  # other polygons: row by row
-    except FileNotFoundError as exc:
-        raise InputError("frame file not found", file=path) from exc
-    except (OSError, plyfile.PlyParseError, ValueError) as exc:
-        raise InputError(f"cannot read the PLY frame ({exc})", file=path) from exc
-    v = ply["vertex"].data
-    names = v.dtype.names or ()
-    points = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
-    colours = None
-    for r, g, b in (("red", "green", "blue"), ("r", "g", "b"),
-                    ("diffuse_red", "diffuse_green", "diffuse_blue")):
-        if r in names and g in names and b in names:
-            c = np.column_stack([v[r], v[g], v[b]]).astype(np.float64)
-            colours = c / 255.0 if v[r].dtype.kind in "ui" else c
-            break
-    uv = uv_idx = None
-    for a, b in (("u", "v"), ("s", "t"), ("texture_u", "texture_v")):
-        if a in names and b in names:
-            uv = np.column_stack([v[a], v[b]]).astype(np.float64)
-            break
-    counts = np.zeros(0, np.int32)
-    indices = np.zeros(0, np.int32)
-    if "face" in ply:
-        f = ply["face"].data
-        fnames = f.dtype.names or ()
-        key = next((k for k in ("vertex_indices", "vertex_index") if k in fnames), None)
-        if key is not None and len(f):
-            lists = f[key]
-            if lists.dtype != object:  # (F, 3) from the fast path
-                counts = np.full(len(lists), lists.shape[1], dtype=np.int32)
-                indices = lists.astype(np.int32).ravel()
-            else:
-                counts = np.fromiter(map(len, lists), dtype=np.int32, count=len(lists))
-                indices = np.concatenate(lists).astype(np.int32)
-            if "texcoord" in fnames and uv is None:  # per corner (u, v) pairs
-                tcl = f["texcoord"]
-                tc = (tcl.astype(np.float64).ravel() if tcl.dtype != object
-                      else np.concatenate(tcl).astype(np.float64))
-                if tc.size == 2 * indices.size:
-                    uv = tc.reshape(-1, 2)
-                    uv_idx = np.arange(len(uv), dtype=np.int32)
-    if indices.size and (indices.min() < 0 or indices.max() >= len(points)):
-        raise InputError("a face refers to a vertex that does not exist", file=path)
-    texture = None
-    for c in ply.comments:
-        if c.lower().startswith("texturefile") and uv is not None:
-            texture = path.parent / c.split(None, 1)[1].strip()
-            break
-    return FrameMesh(points, counts, indices, colours, uv, uv_idx, texture)
+    lib = _MTLLIB.search(data)
+    if lib is None:
+        return None
+    use = _USEMTL.search(data)
+    return _mtl_diffuse(path.parent / lib.group(1).strip().decode("utf-8", "replace"),
+                        use.group(1).strip().decode("utf-8", "replace") if use else None)
 
 
 def read_frame(path: Path) -> FrameMesh:
     """One OBJ or PLY frame as whole arrays (InputError naming the file when unreadable)."""
+    from .mesh import read_mesh
+
     path = Path(path)
     if not path.is_file():
         raise InputError("frame file not found", file=path,
                          hint="the result folder is incomplete; run `kinesync edit` again")
-    return _read_obj(path) if path.suffix.lower() == ".obj" else _read_ply(path)
+    m = read_mesh(path)
+    faces = np.ascontiguousarray(m.faces, dtype=np.int32)
+    return FrameMesh(m.positions, np.full(len(faces), 3, dtype=np.int32), faces.ravel(),
+                     m.colours, m.uvs, _texture(path) if m.uvs is not None else None)
 
 
 # ------------------------------------------------------------------------------------------
@@ -502,8 +386,7 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
             cache.clear()  # frames are visited in output order: keep one
             m = read_frame(files[f])
             if cache_first and ((m.colours is None) != (first.colours is None)
-                                or (m.uv is None) != (first.uv is None)
-                                or (m.uv_indices is None) != (first.uv_indices is None)):
+                                or (m.uv is None) != (first.uv is None)):
                 raise InputError(
                     f"its vertex colours / texture coordinates differ from those of "
                     f"{files[needed[0]].name} (one has them, the other not)", file=files[f],
@@ -522,7 +405,6 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
     pv = UsdGeom.PrimvarsAPI(mesh)
     coloured = first.colours is not None
     has_uv = first.uv is not None
-    fv_uv = first.uv_indices is not None
     textured = has_uv and first.texture is not None
     points_attr = mesh.CreatePointsAttr()
     extent_attr = mesh.CreateExtentAttr()
@@ -531,8 +413,7 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
     col = pv.CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
                            UsdGeom.Tokens.vertex) if coloured else None
     st = pv.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
-                          UsdGeom.Tokens.faceVarying if fv_uv else UsdGeom.Tokens.vertex
-                          ) if has_uv else None
+                          UsdGeom.Tokens.vertex) if has_uv else None
     tex = None
     if coloured or textured:
         mat, tex = _material(stage, path.rsplit("/", 1)[0] + "/Looks/Material", textured,
@@ -551,9 +432,7 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
         attr_paths["colours"] = col.GetAttr().GetPath()
     if st is not None:
         attr_paths["st"] = st.GetAttr().GetPath()
-        if fv_uv:
-            attr_paths["st_idx"] = st.CreateIndicesAttr().GetPath()
-    topo_names = [k for k in ("counts", "indices", "st_idx") if k in attr_paths]
+    topo_names = ["counts", "indices"]
     tex_path = (tex.CreateInput("file", Sdf.ValueTypeNames.Asset).GetAttr().GetPath()
                 if tex is not None else None)
     topologies: set[bytes] = set()
@@ -591,16 +470,12 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
                         layer.SetTimeSample(attr_paths["colours"], tc, colours)
                     if uv is not None:
                         layer.SetTimeSample(attr_paths["st"], tc, uv)
-                key = hashlib.blake2b(m.counts.tobytes() + m.indices.tobytes() + (
-                    m.uv_indices.tobytes() if m.uv_indices is not None else b"")).digest()
+                key = hashlib.blake2b(m.counts.tobytes() + m.indices.tobytes()).digest()
                 topologies.add(key)
                 if key != prev_topology:  # each layer starts with its topology
                     layer.SetTimeSample(attr_paths["counts"], lo, Vt.IntArray.FromNumpy(m.counts))
                     layer.SetTimeSample(attr_paths["indices"], lo,
                                         Vt.IntArray.FromNumpy(m.indices))
-                    if "st_idx" in attr_paths:
-                        layer.SetTimeSample(attr_paths["st_idx"], lo,
-                                            Vt.IntArray.FromNumpy(m.uv_indices))
                     prev_topology = key
                 if tex_path is not None and m.texture is not None and m.texture != prev_texture:
                     root_layer.SetTimeSample(tex_path, lo,
@@ -623,8 +498,6 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
                 lay.Save()
         counts_attr.Set(Vt.IntArray.FromNumpy(first.counts))
         idx_attr.Set(Vt.IntArray.FromNumpy(first.indices))
-        if "st_idx" in attr_paths:
-            st.SetIndices(Vt.IntArray.FromNumpy(first.uv_indices))  # type: ignore[union-attr]
     if use_clips:
         # the clip layers hold only time samples; the manifest declares what they hold
         opened = [Sdf.Layer.FindOrOpen(str(p)) for p in layers]
