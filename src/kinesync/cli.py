@@ -236,6 +236,14 @@ def cmd_suggest(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_studio(args: argparse.Namespace) -> int:
+    """Author a scene in the browser (``kinesync studio``)."""
+    from . import open_studio
+
+    open_studio(args.scene, port=args.port, open_browser=not args.no_browser)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="kinesync",
@@ -383,6 +391,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="most keyframes to suggest besides frame 0 (default 12, as in the "
                         "paper's experiment)")
     g.set_defaults(func=cmd_suggest)
+
+    s = sub.add_parser("studio", help="author a scene in the browser and recompose it live",
+                       description="Open SCENE in a local web app (127.0.0.1 only): each "
+                                   "performer's take on its own timeline with suggested "
+                                   "keyframes, keyframes and relations to edit (drag a "
+                                   "performer on the floor or type the offset), Compose "
+                                   "(the same code as 'kinesync edit', before/after and "
+                                   "metrics), undo/redo and Save (comments and layout kept). "
+                                   "Prints the URL with its session token.")
+    s.add_argument("scene", type=Path, help="scene file (TOML) to author; Save rewrites it")
+    s.add_argument("--port", "-p", type=int, default=0,
+                   help="port on 127.0.0.1 (default 0: a free port, printed)")
+    s.add_argument("--no-browser", action="store_true",
+                   help="only print the URL, do not open a browser")
+    s.set_defaults(func=cmd_studio)
     return p
 
 
