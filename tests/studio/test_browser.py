@@ -230,3 +230,39 @@ def test_delete_and_move_keyframes(browser, handshake):
         assert page.evaluate("window.studio.scene()") == sc2
     finally:
         stop()
+
+
+def test_type_an_offset_and_pick_who_stays_put(browser, handshake):
+    url, stop, _ = start_server(handshake)
+    try:
+        page, _ = _open(browser, url)
+        page.locator("#keytable tbody tr[data-key='2']").click()
+        assert page.evaluate("window.studio.arranged()")
+        # typed offset: B - A in metres, world axes
+        page.fill("#rel-rows .off-z", "-0.8")
+        page.keyboard.press("Tab")
+        _settle(page)
+        assert page.evaluate("window.studio.scene().relations[0].offset") == [0.05, 0.0, -0.8]
+        a = np.array(page.evaluate("window.studio.shownRoot('A')"))
+        b = np.array(page.evaluate("window.studio.shownRoot('B')"))
+        np.testing.assert_allclose((b - a)[[0, 2]], [0.05, -0.8], atol=1e-5)  # shown so
+        # dragging A moves A, and B - A by minus the drag
+        # B stays put: B is shown where its own take is, A placed by the relation
+        page.select_option("#stays", "B")
+        b = np.array(page.evaluate("window.studio.shownRoot('B')"))
+        a = np.array(page.evaluate("window.studio.shownRoot('A')"))
+        np.testing.assert_allclose((b - a)[[0, 2]], [0.05, -0.8], atol=1e-5)
+        p = page.evaluate("window.studio.screenOf('A')")
+        w0 = np.array(page.evaluate(f"window.studio.worldOfScreen({p['x']}, {p['y']})"))
+        page.mouse.move(p["x"], p["y"])
+        page.mouse.down()
+        page.mouse.move(p["x"] - 40, p["y"] + 25, steps=5)
+        page.mouse.up()
+        _settle(page)
+        w1 = np.array(page.evaluate(f"window.studio.worldOfScreen({p['x'] - 40}, {p['y'] + 25})"))
+        off = np.array(page.evaluate("window.studio.scene().relations[0].offset"))
+        np.testing.assert_allclose(off[[0, 2]], np.array([0.05, -0.8]) - (w1 - w0), atol=2e-3)
+        np.testing.assert_allclose(page.evaluate("window.studio.shownRoot('B')"), b, atol=1e-9)
+        assert page.evaluate("window.studio.valid()")
+    finally:
+        stop()

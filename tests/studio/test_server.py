@@ -289,3 +289,12 @@ def test_session_caches_takes_but_checks_keyframes(handshake):
     r, body = s.compose()                        # still the last good scene
     assert [k["performers"]["B"]["frame"] for k in body["report"]["keyframes"]] == [0, 100, 290]
     s.close()
+
+
+def test_save_refuses_a_file_changed_on_disk(studio):
+    c, _, scene = studio
+    assert c.call("POST", "/api/save")[0] == 200
+    scene.write_text(scene.read_text() + "# edited elsewhere\n")
+    code, body = c.call("POST", "/api/save")
+    assert code == 400 and "changed by another program" in body["error"]
+    assert scene.read_text().endswith("# edited elsewhere\n")      # left as the user made it

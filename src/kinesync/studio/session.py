@@ -121,6 +121,7 @@ class Session:
         self.path = Path(path).resolve()
         # the same read and TOML errors as the CLI (not found, not UTF-8, not TOML)
         load_scene_text = self._read(self.path)
+        self.disk_text = load_scene_text      # what the file held when last read or saved
         self.doc = tomlkit.parse(load_scene_text)
         self.data: dict[str, Any] = tomllib.loads(load_scene_text)
         self.lock = threading.RLock()
@@ -226,11 +227,21 @@ class Session:
         with self.lock:
             if self.scene is None:
                 raise InputError(self.error or "no valid scene is held", file=self.path)
+            try:
+                now = self.path.read_text(encoding="utf-8")
+            except (OSError, UnicodeDecodeError):
+                now = None
+            if now is not None and now != self.disk_text:
+                raise InputError("the file was changed by another program since the studio "
+                                 "read it; not overwritten", file=self.path,
+                                 hint="restart 'kinesync studio' on it to take up that "
+                                      "version, or move it away and Save again")
             merge_into(self.doc, self.data)
             text = tomlkit.dumps(self.doc)
             if not _same(tomllib.loads(text), tomllib.loads(tomlkit.dumps(self.data))):
                 raise RuntimeError("the saved text does not read back as the held scene")
             atomic_write(self.path, text.encode("utf-8"))
+            self.disk_text = text
             return self.path
 
     # ----------------------------------------------------------------- page data
