@@ -74,10 +74,10 @@ def print_summary(report: dict) -> None:
         out_console.print(et)
     for name, o in (report.get("orientation") or {}).items():
         line = f"orientation of {name}: turned {o['yaw_deg']:+.1f}° to fit the relations"
-        if not o.get("well_determined", True):
-            line += (f" (loosely determined: its keyframes lie within {o['spread_m']:.2f} m; "
-                     "set [placement] orient = false if the take was not turned)")
         out_console.print(escape(line))
+    for w in report.get("warnings") or []:
+        out_console.print(f"[bold yellow]warning:[/] {escape(w['message'])}.\n"
+                          f"  what to do: {escape(w['hint'])}.")
 
 
 def cmd_edit(args: argparse.Namespace) -> int:

@@ -45,10 +45,12 @@ def relation_layouts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 
 def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = False,
                  max_turn_rate_deg: float = 10.0,
+                 max_turn_deg: float = orientation.MAX_TURN_DEG,
                  ) -> tuple[list[Take], dict[str, dict[str, Any]]]:
     """Beyond the paper: turn and shift every performer after the first so its keyframe
     roots 2..n best land on the first performer's roots plus the relations (least squares,
-    closed form, ``method.orientation``); a mesh performer's frames turn with it (vertices
+    closed form, ``method.orientation.fit_turn``: a prior toward the placed orientation,
+    the turn bounded by ``max_turn_deg``); a mesh performer's frames turn with it (vertices
     and normals, ``io.meshseq``). ``layout`` as from :func:`relation_layouts`."""
     a = takes[0]
     ax = list(orientation.yaw_plane(up))
@@ -57,16 +59,26 @@ def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = Fa
         rel = layout[:, p] - layout[:, 0]
         src = t.root[t.keyframes[1:]][:, ax]
         dst = (a.root[a.keyframes[1:]] + rel[1:])[:, ax]
-        theta, s2 = orientation.fit_yaw_shift(src, dst)
+        fit = orientation.fit_turn(src, dst, prior=orientation.PRIOR_M2,
+                                   max_turn=np.radians(max_turn_deg))
+        theta = fit.theta
         shift = np.zeros(3)
-        shift[ax] = s2
+        shift[ax] = fit.shift
         t2 = turned(t, theta, shift)
-        # how well the turn is determined: the RMS distance of the keyframe roots from
-        # their centroid (a turn of θ moves them by about spread·θ)
-        spread = float(np.sqrt(((src - src.mean(axis=0)) ** 2).sum(axis=1).mean()))
+        # how well the turn is determined: an error of σ in the turn moves a frame at
+        # distance r from the keyframes' centroid (the fit's pivot) by σ·r; the largest r
+        # over the take is the scene size that matters
+        centre = src.mean(axis=0)
+        spread = float(np.sqrt(((src - centre) ** 2).sum(axis=1).mean()))
+        size = float(np.linalg.norm(t.root[:, ax] - centre, axis=1).max())
+        visible = fit.sigma * size
         fitted[t.name] = {"yaw_deg": float(np.degrees(theta)), "shift_m": shift.tolist(),
-                          "spread_m": spread,
-                          "well_determined": bool(spread >= orientation.MIN_SPREAD_M)}
+                          "fitted_yaw_deg": float(np.degrees(fit.theta_free)),
+                          "max_turn_deg": float(max_turn_deg), "bound_hit": fit.bound_hit,
+                          "uncertainty_deg": float(np.degrees(fit.sigma)),
+                          "scene_size_m": size, "uncertainty_m": visible,
+                          "residual_m": fit.residual_m, "spread_m": spread,
+                          "well_determined": bool(visible < orientation.VISIBLE_M)}
         if vary and t2.skeleton is not None and not t2.mesh_paths:
             # slowly varying turn on top of the rigid one, then the rigid fit again so the
             # whole take still sits where the relations ask
@@ -169,7 +181,8 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     orientation: dict[str, dict[str, float | bool]] = {}
     if scene.orient:
         say("orientation")
-        takes, orientation = orient_takes(loaded, layout, up, scene.vary, scene.max_turn_rate)
+        takes, orientation = orient_takes(loaded, layout, up, scene.vary, scene.max_turn_rate,
+                                          scene.max_turn_deg)
 
     floors, flights, airborne = airborne_test(scene, takes)
 

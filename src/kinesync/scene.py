@@ -27,7 +27,7 @@ DEFAULT_RAMP_S = 0.1
 
 _KEYS: dict[str, set[str]] = {
     "": {"scene", "timing", "path", "placement", "performers", "relations", "evaluation"},
-    "placement": {"orient", "vary", "max_turn_rate"},
+    "placement": {"orient", "vary", "max_turn_rate", "max_turn_deg"},
     "scene": {"up", "output_fps", "preset", "floor"},
     "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change"},
     "path": {"gamma", "alpha", "v_k", "hold"},
@@ -95,6 +95,7 @@ class Scene:
     orient: bool = False
     vary: bool = False
     max_turn_rate: float = 10.0     # deg/s, bound on the varying turn's added angular speed
+    max_turn_deg: float = 45.0      # bound on the fitted rigid turn (method/orientation.py)
 
     @property
     def base_dir(self) -> Path:
@@ -227,6 +228,8 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
                      "set orient = true as well")
     max_turn_rate = r.number(pl, "max_turn_rate", "placement.max_turn_rate", 10.0, lo=0.0,
                              hi=360.0)
+    max_turn_deg = r.number(pl, "max_turn_deg", "placement.max_turn_deg", 45.0, lo=0.0,
+                            hi=180.0)
 
     pt = data.get("path", {})
     r.check_keys(pt, "path", "path")
@@ -277,7 +280,7 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
     scene = Scene(path=path, up=up, output_fps=float(output_fps), performers=performers,
                   relations=relations, timing=timing, path_params=params,
                   preset=preset_name, floor=floor, reference=reference, orient=orient, vary=vary,
-                  max_turn_rate=float(max_turn_rate))
+                  max_turn_rate=float(max_turn_rate), max_turn_deg=float(max_turn_deg))
     return scene
 
 

@@ -16,6 +16,68 @@ def _vec(v: np.ndarray) -> list[float]:
     return [float(x) for x in v]
 
 
+#: A speed factor (new rate / source rate) outside 1 ± this is flagged: a performer played
+#: 1.5× faster or at half speed no longer moves like a person (the benchmark's simulated
+#: tempo changes stay within ±20 %). ``[timing] max_speed_change`` bounds it.
+WARN_SPEED_CHANGE = 0.5
+
+
+def warnings(result: Result) -> list[dict[str, Any]]:
+    """What the user must know about this result, each as ``{"code", "performer",
+    "message", "hint", ...}``: ``turn_bound`` (the fitted turn held at
+    ``[placement] max_turn_deg``), ``turn_loose`` (the turn's uncertainty moves the
+    performer visibly, ``orientation.VISIBLE_M``), ``speed`` (a speed factor outside
+    1 ± :data:`WARN_SPEED_CHANGE`). Nothing else: a warning that is always there is read
+    by nobody."""
+    from .method.orientation import VISIBLE_M
+
+    out: list[dict[str, Any]] = []
+    specs = {s.name: s for s in result.scene.performers}
+    for name, o in result.orientation.items():
+        yaw, free = o["yaw_deg"], o.get("fitted_yaw_deg", o["yaw_deg"])
+        if o.get("bound_hit"):
+            place = specs[name].place.yaw_deg
+            out.append({
+                "code": "turn_bound", "performer": name,
+                "fitted_yaw_deg": free, "yaw_deg": yaw, "max_turn_deg": o["max_turn_deg"],
+                "message": f"the relations ask for a turn of {name} by {free:+.1f}°, beyond "
+                           f"[placement] max_turn_deg = {o['max_turn_deg']:g}; it was turned "
+                           f"{yaw:+.1f}° (the bound)",
+                "hint": f"if {name} faces another way in its capture, set its place.yaw_deg "
+                        f"to about {place + free:.0f} so only a small turn is left to fit; if "
+                        "not, the keyframes or relations disagree (check them), or keep the "
+                        "placed orientation with [placement] orient = false"})
+        elif not o.get("well_determined", True):
+            out.append({
+                "code": "turn_loose", "performer": name,
+                "uncertainty_deg": o["uncertainty_deg"], "uncertainty_m": o["uncertainty_m"],
+                "message": f"the turn of {name} ({yaw:+.1f}° ± {o['uncertainty_deg']:.1f}°) "
+                           "is loosely determined by the keyframes: its uncertainty moves "
+                           f"{name} by up to {o['uncertainty_m'] * 100:.0f} cm (warned from "
+                           f"{VISIBLE_M * 100:.0f} cm)",
+                "hint": "add keyframes farther apart in space, or, if the take was not "
+                        f"turned, set [placement] orient = false (and {name}'s place.yaw_deg)"})
+    tm = result.timing
+    b = WARN_SPEED_CHANGE
+    for i, p in enumerate(result.performers):
+        speed = tm.rates[i, :-1] / p.take.fps
+        bad = np.flatnonzero(np.abs(speed - 1.0) > b)
+        if bad.size:
+            segs = ", ".join(str(int(k) + 1) for k in bad)
+            xs = ", ".join(f"{speed[k]:.2f}×" for k in bad)
+            out.append({
+                "code": "speed", "performer": p.name,
+                "segments": [int(k) + 1 for k in bad],
+                "speeds": [float(speed[k]) for k in bad], "threshold": b,
+                "message": f"{p.name} plays at {xs} its captured speed in segment"
+                           f"{'s' if bad.size > 1 else ''} {segs} (outside 1 ± {b:g}): "
+                           "viewers notice",
+                "hint": f"bound it with [timing] max_speed_change = {b:g} (the other "
+                        "performers then change speed too), or move keyframes so the "
+                        "segments last about as long"})
+    return out
+
+
 def report_dict(result: Result) -> dict[str, Any]:
     """The machine-readable result (``report.json``)."""
     sc = result.scene
@@ -120,6 +182,7 @@ def report_dict(result: Result) -> dict[str, Any]:
                                                           result.translations, strict=True)}
                          if result.translations is not None else None),
         "orientation": result.orientation,
+        "warnings": warnings(result),
         "segments": segments,
         "keyframes": keyframes,
         "metrics": result.metrics,

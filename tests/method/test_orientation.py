@@ -78,3 +78,80 @@ def test_varying_turn_recovers_a_slow_turn():
         np.linalg.norm(np.diff(root, axis=0), axis=1))
     assert out[0] == pytest.approx(root[0]) and out[:, 1] == pytest.approx(root[:, 1])
     assert yaw[20] == pytest.approx(math.radians(20.0))
+
+
+# --- issue 9, points 4 and 5: a bounded turn with a prior, and its uncertainty -----------
+
+def _objective(src, dst, theta, prior):
+    """sum_k |R src_k + s* - dst_k|² + 2 μ (1 - cos θ), the optimal shift s* for θ."""
+    p, q = src - src.mean(axis=0), dst - dst.mean(axis=0)
+    c, s = math.cos(theta), math.sin(theta)
+    return float(((p @ np.array([[c, -s], [s, c]]).T - q) ** 2).sum()) \
+        + 2.0 * prior * (1.0 - math.cos(theta))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.0, 0.5), st.floats(1.0, 180.0))
+def test_bounded_fit_is_the_constrained_optimum(seed, prior, bound_deg):
+    from kinesync.method.orientation import fit_turn
+
+    rng = np.random.default_rng(seed)
+    src = rng.normal(size=(4, 2))
+    dst = rng.normal(size=(4, 2))
+    fit = fit_turn(src, dst, prior=prior, max_turn=math.radians(bound_deg))
+    b = math.radians(bound_deg)
+    assert abs(fit.theta) <= b + 1e-12
+    grid = np.linspace(-b, b, 4001)
+    best = min(_objective(src, dst, g, prior) for g in grid)
+    assert _objective(src, dst, fit.theta, prior) <= best + 1e-9
+    assert fit.bound_hit == (abs(fit.theta_free) > b)
+    # the shift is the best one for the chosen turn
+    c, s = math.cos(fit.theta), math.sin(fit.theta)
+    r = np.array([[c, -s], [s, c]])
+    assert fit.shift == pytest.approx(dst.mean(axis=0) - r @ src.mean(axis=0), abs=1e-12)
+
+
+def test_no_prior_no_bound_is_procrustes():
+    from kinesync.method.orientation import fit_turn
+
+    rng = np.random.default_rng(2)
+    src, dst = rng.normal(size=(5, 2)), rng.normal(size=(5, 2))
+    th, sh = fit_yaw_shift(src, dst)
+    fit = fit_turn(src, dst)
+    assert fit.theta == pytest.approx(th, abs=1e-12) and not fit.bound_hit
+    assert fit.shift == pytest.approx(sh, abs=1e-12)
+
+
+def test_prior_yields_to_the_spread():
+    """The same 30° turn is kept when the keyframes lie metres apart and shrunk toward the
+    placed orientation when they lie centimetres apart (loosely determined)."""
+    from kinesync.method.orientation import PRIOR_M2, fit_turn
+
+    theta = math.radians(30.0)
+    c, s = math.cos(theta), math.sin(theta)
+    base = np.array([[0.0, 0.0], [1.0, 0.2], [2.0, -0.1], [2.5, 1.0]])
+    for scale, lo, hi in ((1.0, 29.9, 30.0), (0.02, 0.0, 20.0)):
+        src = base * scale
+        dst = src @ np.array([[c, -s], [s, c]]).T
+        got = math.degrees(fit_turn(src, dst, prior=PRIOR_M2).theta)
+        assert lo <= got <= hi, (scale, got)
+
+
+def test_uncertainty_zero_for_consistent_keyframes_and_grows_with_noise():
+    from kinesync.method.orientation import fit_turn
+
+    rng = np.random.default_rng(5)
+    src = rng.normal(size=(6, 2))
+    theta = 0.3
+    c, s = math.cos(theta), math.sin(theta)
+    dst = src @ np.array([[c, -s], [s, c]]).T + [1.0, 2.0]
+    assert fit_turn(src, dst).sigma == pytest.approx(0.0, abs=1e-9)
+    noisy = [fit_turn(src, dst + rng.normal(scale=e, size=dst.shape)).sigma
+             for e in (0.01, 0.1)]
+    assert 0 < noisy[0] < noisy[1]
+    # a tighter cluster of keyframes determines the turn less well
+    assert fit_turn(src * 0.1, dst * 0.1 + rng.normal(scale=0.01, size=dst.shape)).sigma > \
+        noisy[0]
+    # one keyframe: no turn can be fitted
+    one = fit_turn(src[:1], dst[:1])
+    assert one.theta == 0.0 and one.sigma == 0.0

@@ -12,12 +12,13 @@ is an ``atan2`` of the cross-covariance (Kabsch/Umeyama without scale).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-#: Below this RMS spread (m) of the keyframe roots the fitted turn is reported as loosely
-#: determined: a 5° turn then moves them by less than about 4 cm, the size of a path drift.
-MIN_SPREAD_M = 0.5
+#: The fitted turn is reported as loosely determined when its uncertainty moves the take's
+#: farthest frame (from the keyframes' centroid) by this much (m) or more: visibly.
+VISIBLE_M = 0.10
 
 
 def fit_yaw_shift(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray]:
@@ -34,6 +35,64 @@ def fit_yaw_shift(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray]:
     c, s = math.cos(theta), math.sin(theta)
     r = np.array([[c, -s], [s, c]])
     return theta, md - r @ ms
+
+
+#: Strength of the prior toward the placed orientation (m²): the fit minimises
+#: Σ_k |R(θ) src_k + s − dst_k|² + 2 μ (1 − cos θ), a Gaussian prior of σ_p = 30° on the
+#: turn for keyframe roots known to σ_n = 2.5 cm: μ = (σ_n / σ_p)² ≈ 0.0023 m². The
+#: keyframes' own term is about K·spread², so the prior matters only when they lie within
+#: a few cm of each other (bench/real_pairs.py: 0.5 % of the default's gain; σ_n = 5 cm
+#: would cost 3 %).
+PRIOR_M2 = (0.025 / math.radians(30.0)) ** 2
+#: Default bound on the fitted rigid turn (degrees, ``[placement] max_turn_deg``): the
+#: benchmark's simulated turns are within ±20° and its fitted ones within ±40°.
+MAX_TURN_DEG = 45.0
+
+
+@dataclass(frozen=True)
+class TurnFit:
+    """A fitted rigid turn: ``theta`` (radians, within the bound) and ``shift`` (2,);
+    ``theta_free`` the optimum without the bound (with the prior); ``bound_hit`` when the
+    bound moved it; ``sigma`` (radians) the turn's standard uncertainty from the fit's
+    residual (0 when the keyframes agree with a rigid motion exactly, or with fewer than
+    two keyframes, when no turn is fitted)."""
+
+    theta: float
+    shift: np.ndarray
+    theta_free: float
+    bound_hit: bool
+    sigma: float
+    residual_m: float
+
+
+def fit_turn(src: np.ndarray, dst: np.ndarray, prior: float = 0.0,
+             max_turn: float | None = None) -> TurnFit:
+    """Bounded Procrustes with a prior toward no turn: θ minimises
+    ``Σ_k |R(θ) src_k + s − dst_k|² + 2·prior·(1 − cos θ)`` over |θ| ≤ ``max_turn``
+    (radians) for ground-plane points (K, 2), s optimal for θ. The objective is
+    ``const − 2 (num sin θ + (den + prior) cos θ)`` with the cross-covariance terms num, den
+    of :func:`fit_yaw_shift`: one sinusoid, so the free optimum is
+    ``atan2(num, den + prior)`` and the bounded one its clip to the bound. The uncertainty:
+    σ_θ = σ_n / sqrt(hypot(num, den + prior)) (the objective's curvature at the optimum),
+    σ_n² = residual / (2K − 3) (2K equations, 3 unknowns)."""
+    src = np.asarray(src, dtype=float)
+    dst = np.asarray(dst, dtype=float)
+    ms, md = src.mean(axis=0), dst.mean(axis=0)
+    p, q = src - ms, dst - md
+    num = float(np.sum(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]))
+    den = float(np.sum(p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1])) + float(prior)
+    mag = math.hypot(num, den)
+    free = 0.0 if len(src) < 2 or mag < 1e-12 else math.atan2(num, den)
+    theta = free if max_turn is None else min(max(free, -max_turn), max_turn)
+    c, s = math.cos(theta), math.sin(theta)
+    r = np.array([[c, -s], [s, c]])
+    shift = md - r @ ms
+    res = float(((p @ r.T - q) ** 2).sum())
+    k = len(src)
+    sigma = math.sqrt(res / (2 * k - 3)) / math.sqrt(mag) if k >= 2 and mag >= 1e-12 else 0.0
+    return TurnFit(theta=theta, shift=shift, theta_free=free,
+                   bound_hit=bool(max_turn is not None and abs(free) > max_turn),
+                   sigma=sigma, residual_m=math.sqrt(res / max(k, 1)))
 
 
 def yaw_plane(up: int) -> tuple[int, int]:

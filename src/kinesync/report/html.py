@@ -17,6 +17,7 @@ tr.total td { font-weight: bold; background: #fafafa; }
 img { max-width: 100%; border: 1px solid #ddd; }
 code { background: #f3f3f3; padding: 0 0.2em; }
 .note { color: #555; font-size: 0.85em; }
+.warn { background: #fff6dd; border: 1px solid #e6c200; padding: 0 1em; margin: 1em 0; }
 """
 
 
@@ -124,6 +125,11 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
              f"<b>{escape(rep['parameters']['timing']['policy'])}</b>, output "
              f"{fmt(rep['output_fps'], 2)} fps, up axis {escape(rep['up'])}, "
              f"l (eq. 4) = [{', '.join(fmt(x, 3) for x in rep['l'])}] m.</p>"]
+    if rep.get("warnings"):
+        items = "".join(f"<li><b>{escape(w['performer'])}</b>: {escape(w['message'])}. "
+                        f"<span class='note'>{escape(w['hint'])}.</span></li>"
+                        for w in rep["warnings"])
+        parts.append(f"<div class='warn'><h2>Warnings</h2><ul>{items}</ul></div>")
     parts.append("<h2>Keyframe timing (paper Table 2)</h2>" + timing_table(rep))
     if m.get("relative_error_cm"):
         parts.append("<h2>Relative position error (paper Table 3)</h2>"
