@@ -125,19 +125,24 @@ def edit_paths(take: Take, shift: np.ndarray, placed: np.ndarray,
 
 
 def airborne_test(scene: Scene, takes: Sequence[Take]
-                  ) -> tuple[list[float], list[np.ndarray], np.ndarray]:
+                  ) -> tuple[list[float], list[np.ndarray], np.ndarray, list[np.ndarray]]:
     """§2.3.2: floor per performer (given, or estimated), flight frames (N,) per performer
-    and the airborne flag per performer and inner segment (P, n-1)."""
-    floors, flights = [], []
+    (runs shorter than ``[timing] min_flight_s`` dropped: marker blips), the airborne flag
+    per performer and inner segment (P, n-1), and the lifted frames (N,) before the
+    minimum duration (what the report shows as ignored)."""
+    floors, flights, lifted = [], [], []
     for t, spec in zip(takes, scene.performers, strict=True):
         fl = spec.floor if spec.floor is not None else scene.floor
         if fl is None:
             fl = contacts.estimate_floor(t.bottom)
         floors.append(float(fl))
-        flights.append(contacts.airborne_frames(t.bottom, fl, scene.timing.airborne_height))
+        raw = contacts.airborne_frames(t.bottom, fl, scene.timing.airborne_height)
+        lifted.append(raw)
+        flights.append(contacts.drop_short_flights(
+            raw, contacts.min_flight_frames(scene.timing.min_flight_s, t.fps)))
     airborne = np.stack([contacts.airborne_segments(f, t.keyframes)
                          for f, t in zip(flights, takes, strict=True)])
-    return floors, flights, airborne
+    return floors, flights, airborne, lifted
 
 
 def place_all(takes: Sequence[Take], layout: np.ndarray, up: int
@@ -184,7 +189,7 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
         takes, orientation = orient_takes(loaded, layout, up, scene.vary, scene.max_turn_rate,
                                           scene.max_turn_deg)
 
-    floors, flights, airborne = airborne_test(scene, takes)
+    floors, flights, airborne, lifted = airborne_test(scene, takes)
 
     say("timing")
     tm = timing.compose_timing(np.stack([t.keyframes for t in takes]),
@@ -211,6 +216,7 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
                             np.broadcast_to(shifts[i], t.root.shape).copy())
         results.append(PerformerResult(take=t, after=after, before=before, floor=floors[i],
                                        flight=flights[i], baseline=baseline,
+                                       lifted=lifted[i],
                                        planted=planted, before_shift=before_shifts[i]))
     result = Result(scene=scene, timing=tm, l=shifts[0], placed=placed,
                     performers=tuple(results), orientation=orientation,

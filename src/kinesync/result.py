@@ -30,6 +30,7 @@ class PerformerResult:
     baseline: Edit | None = None
     planted: np.ndarray | None = None
     before_shift: np.ndarray = field(default_factory=lambda: np.zeros(3))  # eq. 4, unedited
+    lifted: np.ndarray | None = None   # (N,) both feet up, before the minimum flight duration
 
     @property
     def unedited(self) -> Edit:

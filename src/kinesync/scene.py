@@ -14,6 +14,7 @@ from typing import Any
 
 from .errors import InputError
 from .geometry import up_index
+from .method.contacts import MIN_FLIGHT_S
 from .method.path import PathParams
 from .method.timing import POLICIES
 from .units import metres_per_unit
@@ -29,7 +30,8 @@ _KEYS: dict[str, set[str]] = {
     "": {"scene", "timing", "path", "placement", "performers", "relations", "evaluation"},
     "placement": {"orient", "vary", "max_turn_rate", "max_turn_deg"},
     "scene": {"up", "output_fps", "preset", "floor"},
-    "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change"},
+    "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change",
+               "min_flight_s"},
     "path": {"gamma", "alpha", "v_k", "hold"},
     "performer": {"name", "bvh", "mesh", "fps", "units", "keyframes", "place", "feet", "root",
                   "floor"},
@@ -78,6 +80,7 @@ class TimingParams:
     round_rates: bool = False
     ramp_s: float = 0.0
     max_speed_change: float | None = None
+    min_flight_s: float = MIN_FLIGHT_S   # shortest flight (s); shorter lifts are blips
 
 
 @dataclass(frozen=True)
@@ -212,6 +215,8 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
                         DEFAULT_RAMP_S if preset_name == "default" else 0.0, lo=0.0, hi=10.0),
         max_speed_change=r.number(tm, "max_speed_change", "timing.max_speed_change", None,
                                   lo=1e-6, hi=10.0),
+        min_flight_s=r.number(tm, "min_flight_s", "timing.min_flight_s", MIN_FLIGHT_S,
+                              lo=0.0, hi=10.0),
     )
 
     pl = data.get("placement", {})

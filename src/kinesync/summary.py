@@ -12,6 +12,15 @@ from .geometry import UP_AXES
 from .result import Result
 
 
+def _runs(flags: np.ndarray, first: int, last: int) -> list[list[int]]:
+    """[[start, end], ...] (inclusive source frames) of the runs of ``flags`` that lie in
+    frames first..last, clipped to them."""
+    from .method.contacts import flight_runs
+
+    seg = flags[first: last + 1]
+    return [[int(a) + first, int(b) + first] for a, b in flight_runs(seg)]
+
+
 def _vec(v: np.ndarray) -> list[float]:
     return [float(x) for x in v]
 
@@ -99,6 +108,8 @@ def report_dict(result: Result) -> dict[str, Any]:
                 "airborne": bool(p.flight[kf[k]: end + 1].any()) if is_tail
                 else bool(tm.airborne[i, k]),
                 "frames": [int(kf[k]), end],
+                # which frames made it airborne (runs of flight frames inside the segment)
+                "flight_frames": _runs(p.flight, int(kf[k]), end),
                 "source_duration_s": (end - int(kf[k])) / p.take.fps,
             }
             if p.planted is not None and not is_tail:
@@ -154,6 +165,10 @@ def report_dict(result: Result) -> dict[str, Any]:
                           "translate": list(t.placement.translate)},
             "floor_m": p.floor, "feet": list(t.foot_names),
             "airborne_frames": int(p.flight.sum()),
+            "flights": _runs(p.flight, 0, t.n_frames - 1),
+            # both feet above the airborne height, but for less than min_flight_s
+            "ignored_lifts": ([] if p.lifted is None
+                              else _runs(p.lifted & ~p.flight, 0, t.n_frames - 1)),
             "duration_s": {"before": p.before.duration, "after": p.after.duration},
             "files": files,
         })
@@ -168,7 +183,8 @@ def report_dict(result: Result) -> dict[str, Any]:
                        "airborne_height": sc.timing.airborne_height,
                        "round_rates": sc.timing.round_rates,
                        "ramp_s": sc.timing.ramp_s,
-                       "max_speed_change": sc.timing.max_speed_change},
+                       "max_speed_change": sc.timing.max_speed_change,
+                       "min_flight_s": sc.timing.min_flight_s},
             "path": {"gamma": sc.path_params.gamma, "alpha": sc.path_params.alpha,
                      "v_k": sc.path_params.v_k, "hold": sc.path_params.hold},
             "floor": sc.floor,

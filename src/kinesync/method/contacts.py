@@ -30,6 +30,34 @@ def airborne_frames(bottom: np.ndarray, floor: float, height: float) -> np.ndarr
     return bottom > floor + height
 
 
+#: Default shortest flight (s, ``[timing] min_flight_s``): both feet above the airborne
+#: height for less than this is a marker blip, not a flight. Real salsa blips and glitches
+#: last 1-3 frames at 120 fps (8-25 ms); the hop of CMU 131_03 keeps both feet above 10 cm
+#: for 17 frames (0.14 s); 0.08 s is 10 frames at 120 fps and 2 at 25 fps.
+MIN_FLIGHT_S = 0.08
+
+
+def flight_runs(flight: np.ndarray) -> np.ndarray:
+    """(R, 2) first and last frame (inclusive) of every run of True in ``flight`` (N,)."""
+    d = np.diff(np.concatenate([[0], np.asarray(flight, dtype=np.int8), [0]]))
+    return np.column_stack([np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1])
+
+
+def drop_short_flights(flight: np.ndarray, min_frames: int) -> np.ndarray:
+    """``flight`` (N,) without its runs shorter than ``min_frames`` frames."""
+    runs = flight_runs(flight)
+    keep = runs[runs[:, 1] - runs[:, 0] + 1 >= min_frames]
+    d = np.zeros(len(flight) + 1, dtype=np.int64)
+    np.add.at(d, keep[:, 0], 1)
+    np.add.at(d, keep[:, 1] + 1, -1)
+    return np.cumsum(d[:-1]) > 0
+
+
+def min_flight_frames(min_flight_s: float, fps: float) -> int:
+    """Frames a run needs to last ``min_flight_s`` (a run of n frames lasts n / fps)."""
+    return int(np.ceil(min_flight_s * fps - 1e-9))
+
+
 def airborne_segments(flight: np.ndarray, keyframes: np.ndarray) -> np.ndarray:
     """(n-1,) bool per inner segment: some frame in [K_k, K_{k+1}] (both ends included)
     is airborne. Vectorised with a cumulative count."""

@@ -56,7 +56,10 @@ def timing_table(rep: dict) -> str:
                fmt(s["duration_s"], 3)]
         for n in names:
             p = per[n]
-            flags = ["✈ yes"] if p["airborne"] else []
+            flags = []
+            if p["airborne"]:
+                runs = ", ".join(f"{a}–{b}" for a, b in p.get("flight_frames", []))
+                flags.append(f"✈ airborne (frames {runs})" if runs else "✈ airborne")
             if p.get("unavoidable_slide_cm"):
                 flags.append(f"feet planted throughout: slide {fmt(p['unavoidable_slide_cm'], 1)}"
                              " cm spread evenly")
@@ -131,6 +134,18 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
                         for w in rep["warnings"])
         parts.append(f"<div class='warn'><h2>Warnings</h2><ul>{items}</ul></div>")
     parts.append("<h2>Keyframe timing (paper Table 2)</h2>" + timing_table(rep))
+    tm = rep["parameters"]["timing"]
+    air = (f"A segment is airborne (✈, its speed kept, eq. 3) when both feet of the performer "
+           f"stay more than {fmt(tm['airborne_height'], 2)} m above its floor for at least "
+           f"{fmt(tm.get('min_flight_s', 0.0), 3)} s ([timing] airborne_height, min_flight_s); "
+           "the source frames that did it are listed.")
+    ignored = [f"{escape(p['name'])}: frames "
+               + ", ".join(f"{a}–{b}" for a, b in p["ignored_lifts"])
+               for p in rep["performers"] if p.get("ignored_lifts")]
+    if ignored:
+        air += (" Shorter lifts, taken for marker blips and not as flights: "
+                + "; ".join(ignored) + ".")
+    parts.append(f"<p class='note'>{air}</p>")
     if m.get("relative_error_cm"):
         parts.append("<h2>Relative position error (paper Table 3)</h2>"
                      "<p class='note'>Mean over each segment of the distance between the "
