@@ -81,6 +81,8 @@ def test_extreme_speed_is_flagged(samba_result):
     assert max(w[0]["speeds"]) == pytest.approx(3.03, abs=0.01)
     flat = " ".join(text.split())
     assert "3.03×" in flat and "max_speed_change" in flat
+    # COLUMNS=80 through a pipe: the table keeps every number (issue 9, point 9)
+    assert "…" not in text and "30→90.91" in text and "3.030" in text
     assert "max_speed_change" in (out / "report.html").read_text()
 
 

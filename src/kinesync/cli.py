@@ -29,16 +29,21 @@ def _progress() -> Progress:
                     console=console, transient=True, disable=not console.is_terminal)
 
 
-def timing_table(report: dict) -> Table:
-    """The paper's Table 2: per segment, each performer's original and new rate."""
-    names = report["names"]
-    t = Table(title="Keyframe timing (paper Table 2)", title_justify="left")
-    t.add_column("segment", justify="right")
-    t.add_column("duration s", justify="right")
+def timing_table(report: dict, names: Sequence[str] | None = None) -> Table:
+    """The paper's Table 2: per segment, each performer's original and new rate (all
+    performers, or those in ``names``)."""
+    names = list(report["names"] if names is None else names)
+    title = "Keyframe timing (paper Table 2)"
+    if len(names) < len(report["names"]):
+        title += ": " + ", ".join(names)
+    t = Table(title=title, title_justify="left")
+    t.add_column("segment", justify="right", no_wrap=True)
+    t.add_column("duration s", justify="right", no_wrap=True)
     for n in names:
-        t.add_column(f"{n} fps", justify="right")
-        t.add_column(f"{n} ×", justify="right")
-        t.add_column(f"{n} ✈", justify="center")
+        label = f"{n} " if len(names) > 1 else ""   # one performer: named in the title
+        t.add_column(f"{label}fps", justify="right", no_wrap=True)
+        t.add_column(f"{label}×", justify="right", no_wrap=True)
+        t.add_column(f"{label}✈", justify="center", no_wrap=True)
     for s in report["segments"]:
         row = [str(s["index"]) + (" tail" if s["kind"] == "tail" else ""),
                f"{s['duration_s']:.3f}"]
@@ -50,6 +55,20 @@ def timing_table(report: dict) -> Table:
     return t
 
 
+def _fits(con: Console, table: Table) -> bool:
+    wide = con.options.update(max_width=10_000)
+    return con.measure(table, options=wide).maximum <= con.width
+
+
+def timing_tables(report: dict, con: Console) -> list[Table]:
+    """Table 2 as one table when it fits the console's width (a pipe or CI has 80 columns),
+    else one table per performer, so every number shows."""
+    whole = timing_table(report)
+    if _fits(con, whole):
+        return [whole]
+    return [timing_table(report, [n]) for n in report["names"]]
+
+
 def error_table(report: dict) -> Table | None:
     """The paper's Table 3: relative-position error per segment, before and after (cm)."""
     m = report.get("metrics", {}).get("relative_error_cm")
@@ -57,7 +76,7 @@ def error_table(report: dict) -> Table | None:
         return None
     t = Table(title="Relative position error, cm (paper Table 3)", title_justify="left")
     for c in ("segment", "before", "after"):
-        t.add_column(c, justify="right")
+        t.add_column(c, justify="right", no_wrap=True)
     for k, (b, a) in enumerate(zip(m["before"], m["after"], strict=True)):
         t.add_row(str(k + 1), "–" if b is None else f"{b:.1f}", "–" if a is None else f"{a:.1f}")
     t.add_row("sum", f"{m['before_sum']:.1f}", f"{m['after_sum']:.1f}", style="bold")
@@ -65,19 +84,21 @@ def error_table(report: dict) -> Table | None:
     return t
 
 
-def print_summary(report: dict) -> None:
-    """The paper's Table 2 and, with an evaluation, Table 3, on standard output; the fitted
-    orientation, with a warning where the keyframes determine it only loosely."""
-    out_console.print(timing_table(report))
+def print_summary(report: dict, console: Console | None = None) -> None:
+    """The paper's Table 2 and, with an evaluation, Table 3, on standard output (stacked
+    per performer when too wide for the console); the fitted orientation; the warnings."""
+    con = console or out_console
+    for t in timing_tables(report, con):
+        con.print(t)
     et = error_table(report)
     if et is not None:
-        out_console.print(et)
+        con.print(et)
     for name, o in (report.get("orientation") or {}).items():
         line = f"orientation of {name}: turned {o['yaw_deg']:+.1f}° to fit the relations"
-        out_console.print(escape(line))
+        con.print(escape(line))
     for w in report.get("warnings") or []:
-        out_console.print(f"[bold yellow]warning:[/] {escape(w['message'])}.\n"
-                          f"  what to do: {escape(w['hint'])}.")
+        con.print(f"[bold yellow]warning:[/] {escape(w['message'])}.\n"
+                  f"  what to do: {escape(w['hint'])}.")
 
 
 def cmd_edit(args: argparse.Namespace) -> int:

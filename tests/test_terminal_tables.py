@@ -1,0 +1,49 @@
+"""Terminal tables at 80 columns without a TTY show every number (issue 9, point 9)."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+from rich.console import Console
+
+from kinesync.cli import print_summary
+
+
+def _report(names, n_seg=4):
+    segs = []
+    for k in range(n_seg):
+        per = {}
+        for i, n in enumerate(names):
+            src = 120.0 if i % 2 == 0 else 29.97
+            fps = src * (1.0 + 0.0137 * (k + 1) * (i + 1))
+            per[n] = {"source_fps": src, "fps": fps, "speed": fps / src, "airborne": k == 1,
+                      "frames": [10 * k, 10 * k + 10]}
+        segs.append({"index": k + 1, "kind": "tail" if k == n_seg - 1 else "inner",
+                     "duration_s": 0.5 + k, "performers": per})
+    m = {"before": [12.345, 23.456, None, 4.5], "after": [1.234, 2.345, None, 0.5],
+         "before_sum": 40.3, "after_sum": 4.08, "before_mean": 13.4, "after_mean": 1.36}
+    return {"names": list(names), "segments": segs, "metrics": {"relative_error_cm": m},
+            "orientation": {}, "warnings": []}
+
+
+@pytest.mark.parametrize("names", [("A", "B"), ("Lead", "Follow", "Third"),
+                                   ("dancer_one", "dancer_two", "C", "D")])
+@pytest.mark.parametrize("width", [80, 60])
+def test_every_number_shows(names, width):
+    buf = io.StringIO()
+    con = Console(file=buf, width=width, force_terminal=False, color_system=None)
+    rep = _report(names)
+    print_summary(rep, console=con)
+    text = buf.getvalue()
+    assert "…" not in text
+    assert max(len(line) for line in text.splitlines()) <= width
+    for s in rep["segments"]:
+        for n in names:
+            p = s["performers"][n]
+            assert f"{p['source_fps']:.4g}→{p['fps']:.4g}" in text, (n, s["index"])
+            assert f"{p['speed']:.3f}" in text
+    for x in ("12.3", "23.5", "1.2", "2.3", "40.3", "4.1"):
+        assert x in text
+    for n in names:
+        assert n in text
