@@ -61,15 +61,78 @@ def samba_result(samba_scene, tmp_path_factory):
     return out, proc.stdout + proc.stderr, json.loads((out / "report.json").read_text())
 
 
-def test_turn_is_bounded_and_the_bound_named(samba_result):
+def test_samba_is_not_turned_around(samba_result):
+    """The issue's case: the free fit turned the dancer -158° and moved her to the other
+    side. Her keyframes do not follow a rigid motion of A's, so the prior keeps the placed
+    orientation and the terminal says the turn is loosely determined."""
     out, text, rep = samba_result
     o = rep["orientation"]["B"]
-    assert abs(o["fitted_yaw_deg"]) > 90          # what the relations alone would ask
-    assert abs(o["yaw_deg"]) <= 45.0 + 1e-9 and o["bound_hit"]
+    assert abs(o["yaw_deg"]) < 20.0 and not o["bound_hit"]
+    assert [w["code"] for w in rep["warnings"] if w["performer"] == "B"][0] == "turn_loose"
+    flat = " ".join(text.split())
+    assert "loosely determined" in flat and "orient = false" in flat
+
+
+@pytest.fixture(scope="module")
+def turned_pair(tmp_path_factory, data_dir):
+    """19_01 turned 100° about the vertical and shifted, with the true relations: a turn the
+    keyframes determine well but the bound does not allow."""
+    import math
+
+    import numpy as np
+
+    from kinesync.geometry import yaw_matrix
+    from kinesync.io.bvh import read_bvh, write_bvh
+
+    d = data_dir / "cmu" / "interaction_18_19"
+    m = 0.0254 / 0.45
+    ta, tb = read_bvh(d / "18_01.bvh", metres_per_unit=m), read_bvh(d / "19_01.bvh",
+                                                                     metres_per_unit=m)
+    tmp = tmp_path_factory.mktemp("turned")
+    yaw = math.radians(100.0)
+    root = tb.root @ yaw_matrix(yaw, 1).T + np.array([0.8, 0.0, -0.5])
+    write_bvh(tmp / "B.bvh", tb, source_frames=np.arange(tb.n_frames, dtype=float),
+              root_m=root, yaw_rad=yaw, up=1, fps=tb.fps)
+    keys = [0, 80, 160, 230, 303]
+    rel = "".join(f"[[relations]]\nkeyframe = {k + 1}\noffset = [{float(v[0])!r}, 0.0, "
+                  f"{float(v[2])!r}]\n" for k, v in enumerate(tb.root[keys] - ta.root[keys])
+                  if k >= 1)
+    scene = tmp / "scene.toml"
+    scene.write_text(f"""
+[scene]
+up = "y"
+output_fps = 120
+[[performers]]
+name = "A"
+bvh = "{d / '18_01.bvh'}"
+units = "cmu"
+keyframes = {keys}
+[[performers]]
+name = "B"
+bvh = "B.bvh"
+units = "cmu"
+keyframes = {keys}
+{rel}""")
+    return scene
+
+
+def test_turn_is_bounded_and_the_bound_named(turned_pair, tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "r"
+    proc = subprocess.run([sys.executable, "-m", "kinesync.cli", "edit", str(turned_pair),
+                           "--out", str(out)], capture_output=True, text=True,
+                          env={"COLUMNS": "80", "PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads((out / "report.json").read_text())
+    o = rep["orientation"]["B"]
+    assert o["fitted_yaw_deg"] == pytest.approx(-100.0, abs=0.01)  # what the keyframes ask
+    assert o["yaw_deg"] == pytest.approx(-45.0) and o["bound_hit"]
     w = [x for x in rep["warnings"] if x["code"] == "turn_bound"]
     assert len(w) == 1 and w[0]["performer"] == "B"
-    flat = " ".join(text.split())
-    assert "max_turn_deg" in flat and "place.yaw_deg" in flat
+    flat = " ".join(proc.stdout.split())
+    assert "max_turn_deg = 45" in flat and "place.yaw_deg to about -100" in flat
     html = (out / "report.html").read_text()
     assert "place.yaw_deg" in html and "max_turn_deg" in html
 
@@ -86,15 +149,16 @@ def test_extreme_speed_is_flagged(samba_result):
     assert "max_speed_change" in (out / "report.html").read_text()
 
 
-def test_max_turn_deg_key(samba_scene, tmp_path):
-    text = samba_scene.read_text().replace("[[performers]]",
+def test_max_turn_deg_key(turned_pair, tmp_path):
+    text = turned_pair.read_text().replace("[[performers]]",
                                            "[placement]\nmax_turn_deg = 180\n[[performers]]", 1)
-    scene = samba_scene.parent / "wide.toml"
+    scene = turned_pair.parent / "wide.toml"
     scene.write_text(text)
     assert main(["edit", str(scene), "--out", str(tmp_path / "r"), "--no-report"]) == 0
-    o = json.loads((tmp_path / "r" / "report.json").read_text())["orientation"]["B"]
-    assert not o["bound_hit"] and o["yaw_deg"] == pytest.approx(o["fitted_yaw_deg"])
-    assert abs(o["yaw_deg"]) > 90
+    rep = json.loads((tmp_path / "r" / "report.json").read_text())
+    o = rep["orientation"]["B"]
+    assert not o["bound_hit"] and o["yaw_deg"] == pytest.approx(-100.0, abs=0.01)
+    assert rep["warnings"] == []
 
 
 def _pair_scene(tmp, data_dir, b_name, keyframes_b, relations):

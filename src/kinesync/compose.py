@@ -59,8 +59,8 @@ def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = Fa
         rel = layout[:, p] - layout[:, 0]
         src = t.root[t.keyframes[1:]][:, ax]
         dst = (a.root[a.keyframes[1:]] + rel[1:])[:, ax]
-        fit = orientation.fit_turn(src, dst, prior=orientation.PRIOR_M2,
-                                   max_turn=np.radians(max_turn_deg))
+        fit = orientation.fit_turn(src, dst, max_turn=np.radians(max_turn_deg),
+                                   prior_turn=orientation.PRIOR_TURN_RAD)
         theta = fit.theta
         shift = np.zeros(3)
         shift[ax] = fit.shift

@@ -122,19 +122,25 @@ def test_no_prior_no_bound_is_procrustes():
     assert fit.shift == pytest.approx(sh, abs=1e-12)
 
 
-def test_prior_yields_to_the_spread():
-    """The same 30° turn is kept when the keyframes lie metres apart and shrunk toward the
-    placed orientation when they lie centimetres apart (loosely determined)."""
-    from kinesync.method.orientation import PRIOR_M2, fit_turn
+def test_prior_yields_to_consistent_or_spread_keyframes():
+    """A 30° turn is kept exactly when the keyframes agree with a rigid motion (however
+    close together), kept when they scatter by 5 cm but lie metres apart, and pulled toward
+    the placed orientation when they scatter by 5 cm within a few centimetres."""
+    from kinesync.method.orientation import PRIOR_TURN_RAD, fit_turn
 
     theta = math.radians(30.0)
     c, s = math.cos(theta), math.sin(theta)
     base = np.array([[0.0, 0.0], [1.0, 0.2], [2.0, -0.1], [2.5, 1.0]])
-    for scale, lo, hi in ((1.0, 29.9, 30.0), (0.02, 0.0, 20.0)):
+    noise = np.array([[0.05, -0.03], [-0.04, 0.05], [0.02, 0.04], [-0.03, -0.06]])
+    for scale, eps, lo, hi in ((0.02, 0.0, 29.999, 30.001), (1.0, 1.0, 28.0, 32.0),
+                               (0.02, 1.0, 0.0, 15.0)):
         src = base * scale
-        dst = src @ np.array([[c, -s], [s, c]]).T
-        got = math.degrees(fit_turn(src, dst, prior=PRIOR_M2).theta)
-        assert lo <= got <= hi, (scale, got)
+        dst = src @ np.array([[c, -s], [s, c]]).T + eps * noise
+        got = math.degrees(fit_turn(src, dst, prior_turn=PRIOR_TURN_RAD).theta)
+        assert lo <= got <= hi, (scale, eps, got)
+    # without the prior the scattered close keyframes would ask for 129°
+    assert math.degrees(fit_turn(base * 0.02, base * 0.02 @ np.array([[c, -s], [s, c]]).T
+                                 + noise).theta) > 120
 
 
 def test_uncertainty_zero_for_consistent_keyframes_and_grows_with_noise():

@@ -37,13 +37,12 @@ def fit_yaw_shift(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray]:
     return theta, md - r @ ms
 
 
-#: Strength of the prior toward the placed orientation (m²): the fit minimises
-#: Σ_k |R(θ) src_k + s − dst_k|² + 2 μ (1 − cos θ), a Gaussian prior of σ_p = 30° on the
-#: turn for keyframe roots known to σ_n = 2.5 cm: μ = (σ_n / σ_p)² ≈ 0.0023 m². The
-#: keyframes' own term is about K·spread², so the prior matters only when they lie within
-#: a few cm of each other (bench/real_pairs.py: 0.5 % of the default's gain; σ_n = 5 cm
-#: would cost 3 %).
-PRIOR_M2 = (0.025 / math.radians(30.0)) ** 2
+#: Prior toward the placed orientation: a Gaussian of σ_p = 30° on the turn. Its weight in
+#: the least squares is μ = σ_n² / σ_p² (m²), σ_n² the keyframes' scatter about the best
+#: rigid motion (empirical Bayes, from the free fit's residual): keyframes that agree with a
+#: rigid motion give μ = 0 and the exact turn; scattered ones pull the turn toward the
+#: placed orientation, unless they lie far apart (their own weight is about K·spread²).
+PRIOR_TURN_RAD = math.radians(30.0)
 #: Default bound on the fitted rigid turn (degrees, ``[placement] max_turn_deg``): the
 #: benchmark's simulated turns are within ±20° and its fitted ones within ±40°.
 MAX_TURN_DEG = 45.0
@@ -66,7 +65,7 @@ class TurnFit:
 
 
 def fit_turn(src: np.ndarray, dst: np.ndarray, prior: float = 0.0,
-             max_turn: float | None = None) -> TurnFit:
+             max_turn: float | None = None, prior_turn: float | None = None) -> TurnFit:
     """Bounded Procrustes with a prior toward no turn: θ minimises
     ``Σ_k |R(θ) src_k + s − dst_k|² + 2·prior·(1 − cos θ)`` over |θ| ≤ ``max_turn``
     (radians) for ground-plane points (K, 2), s optimal for θ. The objective is
@@ -74,13 +73,21 @@ def fit_turn(src: np.ndarray, dst: np.ndarray, prior: float = 0.0,
     of :func:`fit_yaw_shift`: one sinusoid, so the free optimum is
     ``atan2(num, den + prior)`` and the bounded one its clip to the bound. The uncertainty:
     σ_θ = σ_n / sqrt(hypot(num, den + prior)) (the objective's curvature at the optimum),
-    σ_n² = residual / (2K − 3) (2K equations, 3 unknowns)."""
+    σ_n² = residual / (2K − 3) (2K equations, 3 unknowns). With ``prior_turn`` (radians,
+    :data:`PRIOR_TURN_RAD`) the prior's weight is set from the data: μ = σ_n² / σ_p² with
+    σ_n² from the free fit (no prior, no bound), added to ``prior``."""
     src = np.asarray(src, dtype=float)
     dst = np.asarray(dst, dtype=float)
     ms, md = src.mean(axis=0), dst.mean(axis=0)
     p, q = src - ms, dst - md
+    k = len(src)
     num = float(np.sum(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]))
-    den = float(np.sum(p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1])) + float(prior)
+    den0 = float(np.sum(p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1]))
+    if prior_turn is not None and k >= 2:
+        # the free optimum's residual: Σ|p|² + Σ|q|² − 2·hypot(num, den)
+        res0 = max(float((p ** 2).sum() + (q ** 2).sum()) - 2.0 * math.hypot(num, den0), 0.0)
+        prior = prior + res0 / (2 * k - 3) / prior_turn ** 2
+    den = den0 + float(prior)
     mag = math.hypot(num, den)
     free = 0.0 if len(src) < 2 or mag < 1e-12 else math.atan2(num, den)
     theta = free if max_turn is None else min(max(free, -max_turn), max_turn)
@@ -88,7 +95,6 @@ def fit_turn(src: np.ndarray, dst: np.ndarray, prior: float = 0.0,
     r = np.array([[c, -s], [s, c]])
     shift = md - r @ ms
     res = float(((p @ r.T - q) ** 2).sum())
-    k = len(src)
     sigma = math.sqrt(res / (2 * k - 3)) / math.sqrt(mag) if k >= 2 and mag >= 1e-12 else 0.0
     return TurnFit(theta=theta, shift=shift, theta_free=free,
                    bound_hit=bool(max_turn is not None and abs(free) > max_turn),
