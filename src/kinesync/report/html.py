@@ -17,6 +17,7 @@ tr.total td { font-weight: bold; background: #fafafa; }
 img { max-width: 100%; border: 1px solid #ddd; }
 code { background: #f3f3f3; padding: 0 0.2em; }
 .note { color: #555; font-size: 0.85em; }
+.warn { background: #fff6dd; border: 1px solid #e6c200; padding: 0 1em; margin: 1em 0; }
 """
 
 
@@ -55,7 +56,10 @@ def timing_table(rep: dict) -> str:
                fmt(s["duration_s"], 3)]
         for n in names:
             p = per[n]
-            flags = ["✈ yes"] if p["airborne"] else []
+            flags = []
+            if p["airborne"]:
+                runs = ", ".join(f"{a}–{b}" for a, b in p.get("flight_frames", []))
+                flags.append(f"✈ airborne (frames {runs})" if runs else "✈ airborne")
             if p.get("unavoidable_slide_cm"):
                 flags.append(f"feet planted throughout: slide {fmt(p['unavoidable_slide_cm'], 1)}"
                              " cm spread evenly")
@@ -124,7 +128,24 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
              f"<b>{escape(rep['parameters']['timing']['policy'])}</b>, output "
              f"{fmt(rep['output_fps'], 2)} fps, up axis {escape(rep['up'])}, "
              f"l (eq. 4) = [{', '.join(fmt(x, 3) for x in rep['l'])}] m.</p>"]
+    if rep.get("warnings"):
+        items = "".join(f"<li><b>{escape(w['performer'])}</b>: {escape(w['message'])}. "
+                        f"<span class='note'>{escape(w['hint'])}.</span></li>"
+                        for w in rep["warnings"])
+        parts.append(f"<div class='warn'><h2>Warnings</h2><ul>{items}</ul></div>")
     parts.append("<h2>Keyframe timing (paper Table 2)</h2>" + timing_table(rep))
+    tm = rep["parameters"]["timing"]
+    air = (f"A segment is airborne (✈, its speed kept, eq. 3) when both feet of the performer "
+           f"stay more than {fmt(tm['airborne_height'], 2)} m above its floor for at least "
+           f"{fmt(tm.get('min_flight_s', 0.0), 3)} s ([timing] airborne_height, min_flight_s); "
+           "the source frames that did it are listed.")
+    ignored = [f"{escape(p['name'])}: frames "
+               + ", ".join(f"{a}–{b}" for a, b in p["ignored_lifts"])
+               for p in rep["performers"] if p.get("ignored_lifts")]
+    if ignored:
+        air += (" Shorter lifts, taken for marker blips and not as flights: "
+                + "; ".join(ignored) + ".")
+    parts.append(f"<p class='note'>{air}</p>")
     if m.get("relative_error_cm"):
         parts.append("<h2>Relative position error (paper Table 3)</h2>"
                      "<p class='note'>Mean over each segment of the distance between the "
