@@ -298,3 +298,11 @@ def test_save_refuses_a_file_changed_on_disk(studio):
     code, body = c.call("POST", "/api/save")
     assert code == 400 and "changed by another program" in body["error"]
     assert scene.read_text().endswith("# edited elsewhere\n")      # left as the user made it
+
+
+def test_warnings_are_the_reports(studio):
+    c, _, _ = studio
+    code, body = c.call("POST", "/api/compose")
+    assert code == 200
+    ws = body["report"].get("warnings") or []
+    assert body["warnings"] == [f"{w['message']}. What to do: {w['hint']}." for w in ws]

@@ -102,15 +102,17 @@ def merge_into(container: Any, new: dict[str, Any]) -> None:
 
 
 def warnings_of(report: dict[str, Any]) -> list[str]:
-    """What the terminal warns about after ``kinesync edit`` (loosely determined turns), plus
-    any ``warnings`` the report carries."""
-    out = [str(w) for w in report.get("warnings", []) or []]
-    for name, o in (report.get("orientation") or {}).items():
-        if not o.get("well_determined", True):
-            out.append(f"orientation of {name}: turned {o['yaw_deg']:+.1f}° to fit the "
-                       f"relations, loosely determined: its keyframes lie within "
-                       f"{o['spread_m']:.2f} m; set [placement] orient = false if the take "
-                       f"was not turned")
+    """The warnings of ``report`` (report.json's ``warnings``) in the words the terminal
+    prints after ``kinesync edit``."""
+    out = []
+    for w in report.get("warnings") or []:
+        if isinstance(w, dict):
+            text = str(w.get("message", ""))
+            if w.get("hint"):
+                text += f". What to do: {w['hint']}."
+            out.append(text)
+        else:
+            out.append(str(w))
     return out
 
 
