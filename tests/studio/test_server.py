@@ -302,7 +302,12 @@ def test_save_refuses_a_file_changed_on_disk(studio):
 
 def test_warnings_are_the_reports(studio):
     c, _, _ = studio
+    _, got = c.call("GET", "/api/scene")
+    data = got["scene"]
+    data["performers"][1]["keyframes"] = [0, 100]   # A must play 3x as fast: warned
+    assert c.call("PUT", "/api/scene", {"scene": data})[0] == 200
     code, body = c.call("POST", "/api/compose")
     assert code == 200
-    ws = body["report"].get("warnings") or []
+    ws = body["report"]["warnings"]
+    assert any(w["code"] == "speed" and w["performer"] == "A" for w in ws)
     assert body["warnings"] == [f"{w['message']}. What to do: {w['hint']}." for w in ws]
