@@ -77,6 +77,13 @@ def test_author_compose_save_in_the_page(browser, handshake, tmp_path):
         page.locator("#lane-A button[title='next frame']").click()
         assert page.evaluate("window.studio.frames().A") == f + 1
         assert page.inner_text("#lane-A .readout").startswith(f"{f + 1} / 302")
+        # play A's take alone, then pause it
+        page.locator("#lane-A button[title='play / pause']").click()
+        page.wait_for_function(f"window.studio.frames().A > {f + 3}", timeout=10_000)
+        page.locator("#lane-A button[title='play / pause']").click()
+        g = page.evaluate("window.studio.frames().A")
+        page.wait_for_timeout(300)
+        assert page.evaluate("window.studio.frames()") == {"A": g, "B": 0}
         page.screenshot(path=str(tmp_path / "1-scrub.png"))
         assert _changed_pixels(first, mpimg.imread(tmp_path / "1-scrub.png")) > 500
 
