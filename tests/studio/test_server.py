@@ -289,3 +289,25 @@ def test_session_caches_takes_but_checks_keyframes(handshake):
     r, body = s.compose()                        # still the last good scene
     assert [k["performers"]["B"]["frame"] for k in body["report"]["keyframes"]] == [0, 100, 290]
     s.close()
+
+
+def test_save_refuses_a_file_changed_on_disk(studio):
+    c, _, scene = studio
+    assert c.call("POST", "/api/save")[0] == 200
+    scene.write_text(scene.read_text() + "# edited elsewhere\n")
+    code, body = c.call("POST", "/api/save")
+    assert code == 400 and "changed by another program" in body["error"]
+    assert scene.read_text().endswith("# edited elsewhere\n")      # left as the user made it
+
+
+def test_warnings_are_the_reports(studio):
+    c, _, _ = studio
+    _, got = c.call("GET", "/api/scene")
+    data = got["scene"]
+    data["performers"][1]["keyframes"] = [0, 100]   # A must play 3x as fast: warned
+    assert c.call("PUT", "/api/scene", {"scene": data})[0] == 200
+    code, body = c.call("POST", "/api/compose")
+    assert code == 200
+    ws = body["report"]["warnings"]
+    assert any(w["code"] == "speed" and w["performer"] == "A" for w in ws)
+    assert body["warnings"] == [f"{w['message']}. What to do: {w['hint']}." for w in ws]
