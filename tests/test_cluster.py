@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -112,11 +113,15 @@ def _can_unshare() -> bool:
 
 
 @pytest.mark.skipif(not _can_unshare(), reason="needs unshare --mount (root)")
-def test_worker_that_cannot_see_the_files_is_named(demo_scene, tmp_path):
-    """A worker in its own mount namespace, with an empty tmpfs over the inputs' folder:
-    it sees other files (none) at the same path, as a node without the shared mount."""
+def test_worker_that_cannot_see_the_files_is_named(demo_scene, local_cluster, client,
+                                                   tmp_path):
+    """A worker in its own mount namespace, with an empty tmpfs over the inputs' folder and
+    another over a results folder: it sees other files (none) at the same paths and writes
+    where the client cannot see, as a node without the shared mount."""
     inputs = tmp_path / "inputs"
     inputs.mkdir()
+    results = tmp_path / "results"
+    results.mkdir()
     for p in demo_scene.parent.iterdir():
         if p.is_dir():
             (inputs / p.name).mkdir()
@@ -124,29 +129,37 @@ def test_worker_that_cannot_see_the_files_is_named(demo_scene, tmp_path):
                 os.link(f, inputs / p.name / f.name)
         else:
             os.link(p, inputs / p.name)
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", scheduler_port=0,
-                                  dashboard_address="127.0.0.1:0", silence_logs=40) as lc:
-        cmd = (f"mount -t tmpfs none {inputs} && exec {sys.executable} -m "
-               f"distributed.cli.dask_worker {lc.scheduler_address} --nthreads 1 "
-               "--host 127.0.0.1 --dashboard-address 127.0.0.1:0 --name blind")
-        blind = subprocess.Popen(["unshare", "--mount", "--propagation", "private",
-                                  "sh", "-c", cmd], stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL)
-        try:
-            with distributed.Client(lc, set_as_default=False) as c:
-                c.wait_for_workers(2, timeout=60)
-                addr = next(a for a, w in c.scheduler_info(n_workers=-1)["workers"].items()
-                            if w.get("name") == "blind")
-                with pytest.raises(cluster.ClusterError) as err:
-                    kinesync.edit(inputs / "scene.toml", tmp_path / "out", client=c)
-                msg = str(err.value)
-                assert addr in msg and str(inputs / "B_mesh") in msg
-                assert "cannot read" in msg and "same path" in msg
-                assert not (tmp_path / "out").exists()
-        finally:
-            blind.terminate()
-            blind.wait(30)
+    cmd = (f"mount -t tmpfs none {inputs} && mount -t tmpfs none {results} && "
+           f"exec {sys.executable} -m distributed.cli.dask_worker "
+           f"{local_cluster.scheduler_address} --nthreads 1 --no-nanny --host 127.0.0.1 "
+           "--dashboard-address 127.0.0.1:0 --name blind")
+    blind = subprocess.Popen(["unshare", "--mount", "--propagation", "private", "sh", "-c",
+                              cmd], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def workers() -> dict:
+        return client.scheduler_info(n_workers=-1)["workers"]
+
+    try:
+        client.wait_for_workers(3, timeout=120)
+        addr = next(a for a, w in workers().items() if w.get("name") == "blind")
+        with pytest.raises(cluster.ClusterError) as err:
+            kinesync.edit(inputs / "scene.toml", tmp_path / "out", client=client)
+        msg = str(err.value)
+        assert addr in msg and str(inputs / "B_mesh") in msg
+        assert "cannot read" in msg and "same path" in msg
+        assert not (tmp_path / "out").exists()
+        with pytest.raises(cluster.ClusterError) as err:
+            cluster.check_shared(client, [], results)
+        msg = str(err.value)
+        assert addr in msg and str(results) in msg and "another filesystem" in msg
+        assert list(results.iterdir()) == []  # no probe file left on our side
+    finally:
+        blind.terminate()
+        blind.wait(30)
+        end = time.monotonic() + 60  # the session cluster must be whole again
+        while any(w.get("name") == "blind" for w in workers().values()):
+            assert time.monotonic() < end
+            time.sleep(0.1)
 
 
 def test_workers_dying_again_and_again_fail_clearly() -> None:

@@ -226,14 +226,18 @@ def check_shared(client: Any, read: Iterable[str | Path], write_dir: str | Path 
             raise ClusterError(f"cluster worker(s) {', '.join(late)} did not answer the "
                                f"filesystem check within {timeout:.0f} s (a hung mount?); "
                                + SHARED_FS_HINT)
+        answers: dict[str, dict] = {}
         for w, f in futs.items():
             try:
-                r = f.result()
+                answers[w] = f.result()
             except Exception as exc:  # noqa: BLE001 - the worker could not run the check
+                answers[w] = {"error": f"{type(exc).__name__}: {exc}"}
+            if answers[w].get("probe"):
+                probes.append(Path(answers[w]["probe"]))
+        for w, r in answers.items():
+            if "error" in r:
                 raise ClusterError(f"cluster worker {w} could not run the filesystem check "
-                                   f"({type(exc).__name__}: {exc})") from None
-            if r["probe"]:
-                probes.append(Path(r["probe"]))
+                                   f"({r['error']})")
             who = f"cluster worker {w} (host {r['host']})"
             if r["version"] != kinesync.__version__:
                 raise ClusterError(f"{who} runs kinesync {r['version']}, the client "
