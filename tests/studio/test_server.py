@@ -311,3 +311,30 @@ def test_warnings_are_the_reports(studio):
     ws = body["report"]["warnings"]
     assert any(w["code"] == "speed" and w["performer"] == "A" for w in ws)
     assert body["warnings"] == [f"{w['message']}. What to do: {w['hint']}." for w in ws]
+
+
+def test_merge_keeps_each_relation_with_its_comment():
+    import tomlkit
+
+    text = ("[[relations]]  # start\nkeyframe = 2\noffset = [1.0, 0.0, 0.0]\n\n"
+            "[[relations]]  # the handshake\nkeyframe = 3\noffset = [0.8, 0.0, 0.1]\n\n"
+            "[[relations]]  # goodbye\nkeyframe = 4\noffset = [2.0, 0.0, 0.0]\n")
+    doc = tomlkit.parse(text)
+    new = tomllib.loads(text)
+    # keyframe 2 deleted in the studio: the later relations are renumbered
+    new["relations"] = [{"keyframe": 2, "offset": [0.8, 0, 0.1]},
+                        {"keyframe": 3, "offset": [2, 0, 0]}]
+    merge_into(doc, new)
+    out = tomlkit.dumps(doc)
+    assert "# start" not in out
+    assert "[[relations]]  # the handshake\nkeyframe = 2\noffset = [0.8, 0.0, 0.1]" in out
+    assert "[[relations]]  # goodbye\nkeyframe = 3\noffset = [2.0, 0.0, 0.0]" in out
+    # a relation inserted before them keeps both where they are
+    new["relations"].insert(0, {"keyframe": 2, "offset": [0.5, 0.0, 0.5]})
+    new["relations"][1]["keyframe"], new["relations"][2]["keyframe"] = 3, 4
+    merge_into(doc, new)
+    out = tomlkit.dumps(doc)
+    assert tomllib.loads(out) == {"relations": [{"keyframe": 2, "offset": [0.5, 0.0, 0.5]},
+                                                {"keyframe": 3, "offset": [0.8, 0.0, 0.1]},
+                                                {"keyframe": 4, "offset": [2.0, 0.0, 0.0]}]}
+    assert "# the handshake\nkeyframe = 3" in out and "# goodbye\nkeyframe = 4" in out

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
 import json
 import math
 import shutil
@@ -90,15 +91,44 @@ def merge_into(container: Any, new: dict[str, Any]) -> None:
         if isinstance(v, dict) and isinstance(old, Table | InlineTable):
             merge_into(old, v)
         elif isinstance(v, list) and isinstance(old, AoT) and all(isinstance(x, dict) for x in v):
-            for i, x in enumerate(v):
-                if i < len(old):
-                    merge_into(old[i], x)
-                else:
-                    old.append(x)
-            while len(old) > len(v):
-                del old[len(old) - 1]
+            _merge_tables(old, v)
         elif not _same(_plain(old), v):
             container[k] = _like(v, _plain(old))
+
+
+def _norm(v: Any) -> Any:
+    """A value for comparing tables: numbers as floats (JSON has no int/float tag)."""
+    if isinstance(v, bool) or not isinstance(v, int | float | dict | list):
+        return v
+    if isinstance(v, dict):
+        return {k: _norm(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_norm(x) for x in v]
+    return float(v)
+
+
+def _signature(t: Any) -> str:
+    """What identifies a table of an array of tables across an edit: its content without the
+    keyframe numbers (deleting keyframe 2 renumbers every later relation)."""
+    plain = _plain(t)
+    return json.dumps({k: _norm(x) for k, x in plain.items() if k not in ("keyframe", "keyframes")},
+                      sort_keys=True, default=str)
+
+
+def _merge_tables(old: AoT, new: list[dict[str, Any]]) -> None:
+    """Merge an array of tables so that each table keeps its comments when others are
+    inserted or deleted: old and new tables are aligned by content (difflib), matched ones
+    merged in place, the others deleted or inserted where they belong."""
+    ops = difflib.SequenceMatcher(None, [_signature(t) for t in old],
+                                  [_signature(t) for t in new], autojunk=False).get_opcodes()
+    for _tag, i1, i2, j1, j2 in reversed(ops):   # from the end: earlier indices stay valid
+        n = min(i2 - i1, j2 - j1)
+        for k in range(n):
+            merge_into(old[i1 + k], new[j1 + k])
+        for i in range(i2 - 1, i1 + n - 1, -1):
+            del old[i]
+        for k, j in enumerate(range(j1 + n, j2)):
+            old.insert(i1 + n + k, new[j])
 
 
 def warnings_of(report: dict[str, Any]) -> list[str]:
