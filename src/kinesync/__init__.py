@@ -12,7 +12,7 @@ The Python API (the CLI uses exactly this)::
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -38,21 +38,42 @@ def export_usd(result_dir: str | Path, out: str | Path, **kw: Any) -> Path:
 
 
 def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str | None = None,
-         force: bool = False, usd: str | Path | None = None, **kw: Any) -> Result:
+         force: bool = False, usd: str | Path | None = None, executor: Any = None,
+         client: Any = None, **kw: Any) -> Result:
     """Load a scene, compose it and (when ``out`` is given) write the result folder; with
-    ``usd`` also its USD stage."""
+    ``usd`` also its USD stage.
+
+    ``executor`` (a ``concurrent.futures.Executor``) or ``client`` (a Dask
+    ``distributed.Client``, e.g. ``kinesync.cluster.connect("tcp://HOST:8786")``) runs the
+    mesh root-track reading and the mesh rewrite; with a client the workers must see the
+    inputs and ``out`` at the same paths (checked first, :func:`kinesync.cluster.check_scene`).
+    """
     if usd is not None:
         from .io.usd import check_target
 
         if out is None:
             raise ValueError("usd needs out: the stage is written from the result folder")
         check_target(usd, force)
-    result = compose(load_scene(scene_path, preset=preset))
+    scene = load_scene(scene_path, preset=preset)
+    ex = client if client is not None else executor
+    if client is not None:
+        from .cluster import check_scene
+
+        check_scene(client, scene, out)
+    result = compose(scene, executor=ex)
     if out is not None:
-        write_result(result, out, force=force, **kw)
+        write_result(result, out, force=force, executor=ex, **kw)
     if usd is not None:
         export_usd(out, usd, force=force)  # type: ignore[arg-type]
     return result
+
+
+def batch(scenes: Sequence[str | Path], out: str | Path, **kw: Any) -> list:
+    """Compose many scenes, each into its own sub-folder of ``out``; ``out/batch.json``
+    lists them (see :func:`kinesync.tools.batch.run_batch` for ``jobs``, ``client``, ...)."""
+    from .tools.batch import run_batch
+
+    return run_batch(scenes, out, **kw)
 
 
 def evaluate_result(scene_path: str | Path, out: str | Path, *, preset: str | None = None,
@@ -83,5 +104,5 @@ def open_studio(scene_path: str | Path, *, port: int = 0, open_browser: bool = T
 
 
 __all__ = ["InputError", "KinesyncError", "OutputError", "PerformerResult", "Result", "Scene",
-           "compose", "edit", "evaluate_result", "export_usd", "load_scene", "open_studio",
-           "write_result", "__version__"]
+           "batch", "compose", "edit", "evaluate_result", "export_usd", "load_scene",
+           "open_studio", "write_result", "__version__"]
