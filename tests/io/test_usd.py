@@ -272,6 +272,44 @@ def test_missing_frame_file(demo, tmp_path, capsys):
     assert _leftovers(out) == []
 
 
+def test_bad_frame_leaves_nothing(demo, tmp_path, capsys):
+    """A frame that fails while the stage is being written (after the first layers): exit 2
+    naming it, and neither the stage, its clips nor a temporary file is left."""
+    from kinesync.io.mesh import MeshData, read_mesh, write_mesh
+
+    res, _ = demo
+    broken = tmp_path / "result"
+    shutil.copytree(res, broken)
+    out = tmp_path / "out"
+    out.mkdir()
+    late = broken / "B" / "frame_00110.ply"
+    late.write_bytes(late.read_bytes()[:300])  # truncated
+    assert main(["export", str(broken), "--usd", str(out / "s.usdc")]) == 2
+    err = capsys.readouterr().err
+    assert "frame_00110.ply" in err and "Traceback" not in err
+    assert _leftovers(out) == []
+    # a frame without the colours the others have: named, nothing left
+    shutil.copyfile(res / "B" / "frame_00110.ply", late)
+    m = read_mesh(broken / "B" / "frame_00100.ply")
+    write_mesh(broken / "B" / "frame_00100.ply", MeshData(m.positions, m.faces))
+    assert main(["export", str(broken), "--usd", str(out / "s.usdc")]) == 2
+    err = capsys.readouterr().err
+    assert "frame_00100.ply" in err and "colours" in err
+    assert _leftovers(out) == []
+
+
+def test_python_api(demo, tmp_path):
+    import kinesync
+
+    res, _ = demo
+    path = kinesync.export_usd(res, tmp_path / "api.usda", chunk_frames=0)
+    assert path == tmp_path / "api.usda" and _leftovers(tmp_path) == ["api.usda"]
+    with pytest.raises(kinesync.OutputError):
+        kinesync.export_usd(res, tmp_path / "api.usda")
+    with pytest.raises(kinesync.InputError):
+        kinesync.export_usd(tmp_path, tmp_path / "x.usdc")
+
+
 def test_unwritable_target(demo, tmp_path, capsys):
     res, _ = demo
     (tmp_path / "file").write_text("")
