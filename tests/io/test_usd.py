@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 pxr = pytest.importorskip("pxr")
-from pxr import Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
 
 from kinesync.cli import main  # noqa: E402
 from kinesync.io.bvh import read_bvh  # noqa: E402
@@ -308,6 +308,9 @@ def test_python_api(demo, tmp_path):
         kinesync.export_usd(res, tmp_path / "api.usda")
     with pytest.raises(kinesync.InputError):
         kinesync.export_usd(tmp_path, tmp_path / "x.usdc")
+    with pytest.raises(kinesync.InputError, match="chunk-frames"):
+        kinesync.export_usd(res, tmp_path / "x.usdc", chunk_frames=-1)
+    assert _leftovers(tmp_path) == ["api.usda"]
 
 
 def test_unwritable_target(demo, tmp_path, capsys):
@@ -407,6 +410,20 @@ offset = [1.5, 0.0, 0.0]
     assert tex.GetIdAttr().Get() == "UsdUVTexture"
     asset = tex.GetInput("file").Get(0)
     assert (usd.parent / asset.path).resolve() == (out / "B" / "skin.png").resolve()
+    assert _validation_errors(stage) == []
+    # in value clips the repeated topology is also written once, in the root layer only
+    clipped = tmp_path / "clipped.usdc"
+    assert main(["export", str(out), "--usd", str(clipped), "--chunk-frames", "10"]) == 0
+    stage = Usd.Stage.Open(str(clipped))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
+    clips = Usd.ClipsAPI(mesh.GetPrim()).GetClipAssetPaths()
+    assert len(clips) == -(-int(stage.GetEndTimeCode() + 1) // 10) > 2
+    assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() == 0
+    for c in clips:
+        layer = Sdf.Layer.FindOrOpen(str(tmp_path / c.path))
+        assert layer.GetAttributeAtPath("/World/B/Mesh.points")
+        assert not layer.GetAttributeAtPath("/World/B/Mesh.faceVertexIndices")
+    assert _mesh_error(stage, "/World/B/Mesh", out / "B") < 1e-4
     assert _validation_errors(stage) == []
 
 

@@ -603,6 +603,9 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     from pxr import Tf, Usd, UsdGeom
 
     folder, out = Path(result_dir), Path(out)
+    if not (isinstance(chunk_frames, int) and chunk_frames >= 0):
+        raise InputError(f"must be a whole number >= 0, got {chunk_frames!r}",
+                         where="--chunk-frames", hint="0 writes one layer")
     _check_target(out, force)
     tick = progress or (lambda _w, _i, _n: None)
     rep, perf, n_out = _read_result(folder)
