@@ -8,6 +8,7 @@ a half-written mix. An existing ``out`` is replaced only with ``force``.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -28,11 +29,20 @@ Progress = Callable[[str, int, int], None]
 
 
 def _write_csv(path: Path, header: list[str], rows: np.ndarray) -> None:
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for row in rows:
-            w.writerow(["" if not math.isfinite(x) else f"{x:.9g}" for x in row])
+    """CSV of a whole array: the header by the csv module, every value as ``%.9g`` (empty
+    when not finite), formatted by a compiled kernel from the whole array (the bytes
+    csv.writer gave, without Python per row)."""
+    from .io.decimal_text import join_rows
+    from .io.float_text import general_texts
+
+    buf = io.StringIO()
+    csv.writer(buf).writerow(header)
+    rows = np.asarray(rows, dtype=np.float64).reshape(-1, len(header))
+    text, starts, lens = general_texts(rows, 9)
+    lens = np.where(np.isfinite(rows).ravel(), lens, 0)
+    n, k = rows.shape
+    body = join_rows((text, starts, lens), n, k, seps=b"," * (k - 1), eol=b"\r\n")
+    atomic_write(path, buf.getvalue().encode("utf-8") + body.tobytes())
 
 
 def check_output(out: Path, result: Result, force: bool) -> None:

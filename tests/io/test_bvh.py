@@ -866,3 +866,32 @@ def test_bad_files(tmp_path: Path) -> None:
         read_bvh(tmp_path)
     with pytest.raises(InputError, match="positive"):
         read_bvh(write_text(tmp_path, "good.bvh", GOOD), metres_per_unit=0.0)
+
+
+def test_deep_hierarchy_reads_and_writes(tmp_path: Path) -> None:
+    """A chain of 1200 nested joints (deeper than Python's recursion limit) reads, its FK
+    matches the independent FK, and it writes back (iteratively) to the same file."""
+    depth = 1200
+    lines = ["HIERARCHY", "ROOT j0", "{", "\tOFFSET 0 0 0",
+             "\tCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"]
+    for k in range(1, depth):
+        tab = "\t" * k
+        lines += [f"{tab}JOINT j{k}", f"{tab}{{", f"{tab}\tOFFSET 0 1 0",
+                  f"{tab}\tCHANNELS 3 Zrotation Xrotation Yrotation"]
+    tab = "\t" * depth
+    lines += [f"{tab}End Site", f"{tab}{{", f"{tab}\tOFFSET 0 1 0", f"{tab}}}"]
+    lines += ["\t" * k + "}" for k in range(depth - 1, -1, -1)]
+    rng = np.random.default_rng(4)
+    motion = rng.uniform(-0.5, 0.5, size=(3, 3 + 3 * depth))
+    text = "\n".join(lines) + "\nMOTION\nFrames: 3\nFrame Time: 0.04\n" + "\n".join(
+        " ".join(f"{x:.6f}" for x in row) for row in motion) + "\n"
+    src = write_text(tmp_path, "deep.bvh", text)
+    take = read_bvh(src)
+    assert len(take.node_names) == depth + 1
+    ref, _ = ref_fk(text)
+    np.testing.assert_allclose(take.positions, ref, rtol=0, atol=1e-9)
+    back = rewrite(take, tmp_path / "back.bvh")
+    out = (tmp_path / "back.bvh").read_text()
+    assert out.split("MOTION\n")[1] == text.split("MOTION\n")[1]  # rows copied exactly
+    assert channel_lines(out) == channel_lines(text)
+    np.testing.assert_array_equal(back.positions, take.positions)

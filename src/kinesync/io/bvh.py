@@ -21,6 +21,7 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 import pybvh
 from pybvh.bvhnode import BvhEndSite, BvhJoint, BvhNode, BvhRoot
@@ -35,7 +36,9 @@ from kinesync.geometry import (
     yaw_matrices,
     yaw_matrix,
 )
+from kinesync.io import decimal_text as dtext
 from kinesync.io.files import atomic_write
+from kinesync.io.float_text import fixed_texts
 
 __all__ = ["BvhTake", "read_bvh", "world_positions", "write_bvh"]
 
@@ -469,6 +472,56 @@ def _snap_frame_time(frame_time: float) -> float:
     return frame_time
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _motion_kernel(buf, n_rows, n_cols, p10):
+    """The MOTION rows as an (n_rows, n_cols) array in one pass (blank lines skipped);
+    ok False when the shape differs or a token is not a plain decimal (then the general
+    path decides and names the problem)."""
+    out = np.empty((n_rows, n_cols))
+    r = 0
+    c = 0
+    p = 0
+    size = buf.size
+    while p < size:
+        ch = buf[p]
+        if ch == 10:
+            if c != 0:
+                if c != n_cols:
+                    return out, False
+                r += 1
+                c = 0
+            p += 1
+            continue
+        if ch <= 32:
+            p += 1
+            continue
+        q = p
+        while q < size and buf[q] > 32:
+            q += 1
+        if r >= n_rows or c >= n_cols:
+            return out, False
+        v, ok = dtext.parse_token(buf, p, q, p10)
+        if not ok:
+            return out, False
+        out[r, c] = v
+        c += 1
+        p = q
+    if c != 0:
+        if c != n_cols:
+            return out, False
+        r += 1
+    return out, r == n_rows
+
+
+def _loadtxt(motion: str) -> np.ndarray | None:
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data"
+            return np.loadtxt(io.StringIO(motion), dtype=np.float64, comments=None, ndmin=2)
+    except ValueError:
+        return None
+
+
 def _parse_motion(text: str, header: _Header, n_cols: int, path: Path) -> tuple[np.ndarray, float]:
     frames_line, ft_line, first_line = header.frames_line, header.frame_time_line, header.first_line
     try:
@@ -503,12 +556,14 @@ def _parse_motion(text: str, header: _Header, n_cols: int, path: Path) -> tuple[
         )
     motion = text[header.start :]
     raw: np.ndarray | None = None
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # "input contained no data"
-            raw = np.loadtxt(io.StringIO(motion), dtype=np.float64, comments=None, ndmin=2)
-    except ValueError:
-        raw = None
+    data = np.frombuffer(motion.encode("utf-8"), np.uint8)
+    ok = False
+    if n_frames * n_cols <= data.size // 2 + 1:  # each value takes 2 bytes at least
+        fast, ok = _motion_kernel(data, n_frames, n_cols, dtext.P10)
+    if ok:
+        raw = fast
+    else:
+        raw = _loadtxt(motion)
     if raw is None or raw.shape != (n_frames, n_cols):
         raise _motion_problem(motion, first_line, n_frames, n_cols, path, frames_line)
     finite = np.isfinite(raw).all(axis=1)
@@ -559,6 +614,73 @@ def _build(nodes: list[_Node]) -> tuple[list[BvhNode], _Layout]:
     return objs, layout
 
 
+# ------------------------------------------------------------------------------------------
+# forward kinematics
+
+_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+
+
+@_jit
+def _fk_kernel(cos, sin, axes, parent, joint, offsets, root_pos, out):
+    """World positions ``out`` (N, nodes, 3) from per-joint cos/sin of the declared angles
+    (N, J, 3), each joint's rotation axes (J, 3: 0 X, 1 Y, 2 Z; R = R_a0 @ R_a1 @ R_a2,
+    intrinsic), each node's parent (-1: root) and joint number (-1: end site), offsets
+    (nodes, 3) and the root positions (N, 3). The root sits at its position channels
+    (pybvh's convention); a child at p_parent + R_parent @ offset."""
+    n = cos.shape[0]
+    nodes = parent.size
+    rot = np.empty((nodes, 3, 3))
+    for f in range(n):
+        for i in range(nodes):
+            p = parent[i]
+            if p < 0:
+                for a in range(3):
+                    out[f, i, a] = root_pos[f, a]
+                    for b in range(3):
+                        rot[i, a, b] = 1.0 if a == b else 0.0
+            else:
+                for a in range(3):
+                    out[f, i, a] = out[f, p, a] + (rot[p, a, 0] * offsets[i, 0]
+                                                   + rot[p, a, 1] * offsets[i, 1]
+                                                   + rot[p, a, 2] * offsets[i, 2])
+                    for b in range(3):
+                        rot[i, a, b] = rot[p, a, b]
+            j = joint[i]
+            if j < 0:
+                continue
+            for k in range(3):  # right-multiply by the elementary rotation about axes[j, k]
+                ax = axes[j, k]
+                u = (ax + 1) % 3
+                v = (ax + 2) % 3
+                c = cos[f, j, k]
+                s = sin[f, j, k]
+                for a in range(3):
+                    mu = rot[i, a, u]
+                    mv = rot[i, a, v]
+                    rot[i, a, u] = c * mu + s * mv
+                    rot[i, a, v] = c * mv - s * mu
+
+
+def _fk_positions(nodes: list[_Node], layout: _Layout, raw: np.ndarray) -> np.ndarray:
+    """(N, nodes, 3) world positions in file units of every node (end sites included, file
+    order = pybvh's node order): vectorised trigonometry, then one compiled pass."""
+    rad = np.deg2rad(raw[:, np.asarray(layout.rot_cols, dtype=np.intp)])  # (N, J, 3)
+    axes = np.array([[_AXES.index(a) for a in o] for o in layout.orders], np.int64)
+    parent = np.array([nd.parent for nd in nodes], np.int64)
+    joint = np.full(len(nodes), -1, np.int64)
+    k = 0
+    for i, nd in enumerate(nodes):
+        if nd.kind != "end":
+            joint[i] = k
+            k += 1
+    offsets = np.array([nd.offset for nd in nodes], np.float64).reshape(-1, 3)
+    root_pos = np.ascontiguousarray(raw[:, list(layout.root_pos_cols)])
+    out = np.empty((raw.shape[0], len(nodes), 3))
+    _fk_kernel(np.cos(rad), np.sin(rad), axes.reshape(-1, 3), parent, joint, offsets,
+               root_pos, out)
+    return out
+
+
 def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
     """Read a ``.bvh`` or ``.bvh.gz`` file and compute world positions (metres).
 
@@ -586,9 +708,12 @@ def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
             source_path=str(p),
             warn_on_disagreement=False,
         )
-        positions = bvh.node_positions() * metres_per_unit
     except ValueError as e:  # pybvh's own checks; should not fire after ours
         raise InputError(f"pybvh cannot use this skeleton: {e}", file=p) from e
+    try:
+        positions = _fk_positions(nodes, layout, raw) * metres_per_unit
+    except ValueError as e:
+        raise InputError(f"cannot compute this skeleton's positions: {e}", file=p) from e
     positions.setflags(write=False)
     return BvhTake(
         path=p,
@@ -640,15 +765,21 @@ def _fmt_offset(x: float) -> str:
 
 
 def _hierarchy_text(bvh: pybvh.Bvh, layout: _Layout) -> str:
+    """The HIERARCHY block of ``bvh`` with the channels of ``layout``: an explicit stack,
+    no recursion, so skeletons of any depth write."""
     joint_no = {id(nd): k for k, nd in enumerate(n for n in bvh.nodes if not n.is_end_site())}
     out: list[str] = ["HIERARCHY"]
-
-    def emit(nd: BvhNode, depth: int) -> None:
+    stack: list[tuple[BvhNode, int, bool]] = [(bvh.root, 0, False)]
+    while stack:
+        nd, depth, closing = stack.pop()
         tab = "\t" * depth
+        if closing:
+            out.append(f"{tab}}}")
+            continue
         off = " ".join(_fmt_offset(v) for v in nd.offset)
         if nd.is_end_site():
             out.extend([f"{tab}End Site", f"{tab}{{", f"{tab}\tOFFSET {off}", f"{tab}}}"])
-            return
+            continue
         chans = layout.channels[joint_no[id(nd)]]
         out.extend(
             [
@@ -658,12 +789,105 @@ def _hierarchy_text(bvh: pybvh.Bvh, layout: _Layout) -> str:
                 f"{tab}\tCHANNELS {len(chans)} {' '.join(chans)}",
             ]
         )
-        for child in nd.children:  # type: ignore[attr-defined]
-            emit(child, depth + 1)
-        out.append(f"{tab}}}")
-
-    emit(bvh.root, 0)
+        stack.append((nd, depth, True))
+        for child in reversed(nd.children):  # type: ignore[attr-defined]
+            stack.append((child, depth + 1, False))
     return "\n".join(out) + "\n"
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _joint_rows_kernel(raw, i0, i1, iref, frac, rows, cols, axes, yaw_q, turn, out, gimbal):
+    """One joint's new Euler angles for output ``rows``: the source rotations at frames i0
+    and i1 (degrees, intrinsic ``axes``) slerped by ``frac``, turned by ``yaw_q`` where
+    ``turn``, back to Euler angles nearest the source at ``iref`` (the same arithmetic as
+    geometry.quat_from_euler / slerp / quat_mul / nearest_euler). Rows in gimbal lock are
+    flagged in ``gimbal`` for the general path."""
+    qa = np.empty(4)
+    qb = np.empty(4)
+    rm = np.empty((3, 3))
+    i, j, k = axes[0], axes[1], axes[2]
+    par = 1.0 if (j - i) % 3 == 1 else -1.0  # cyclic order (XYZ, YZX, ZXY): +1
+    for m in range(rows.size):
+        r = rows[m]
+        for w in range(2):
+            src = i0[r] if w == 0 else i1[r]
+            q = qa if w == 0 else qb
+            q[0] = 0.0
+            q[1] = 0.0
+            q[2] = 0.0
+            q[3] = 1.0
+            for a in range(3):
+                h = np.deg2rad(raw[src, cols[a]]) / 2.0
+                sh = np.sin(h)
+                e0 = sh if axes[a] == 0 else 0.0
+                e1 = sh if axes[a] == 1 else 0.0
+                e2 = sh if axes[a] == 2 else 0.0
+                e3 = np.cos(h)
+                # q = q * e (Hamilton, scalar last)
+                x = q[3] * e0 + e3 * q[0] + (q[1] * e2 - q[2] * e1)
+                y = q[3] * e1 + e3 * q[1] + (q[2] * e0 - q[0] * e2)
+                z = q[3] * e2 + e3 * q[2] + (q[0] * e1 - q[1] * e0)
+                ww = q[3] * e3 - (q[0] * e0 + q[1] * e1 + q[2] * e2)
+                q[0], q[1], q[2], q[3] = x, y, z, ww
+        t = frac[r]
+        d = qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3]
+        sg = -1.0 if d < 0 else 1.0
+        d = min(max(abs(d), 0.0), 1.0)
+        theta = np.arccos(d)
+        sn = np.sin(theta)
+        if sn < 1e-9:
+            w0 = 1.0 - t
+            w1 = t
+        else:
+            w0 = np.sin((1.0 - t) * theta) / sn
+            w1 = np.sin(t * theta) / sn
+        x = w0 * qa[0] + w1 * sg * qb[0]
+        y = w0 * qa[1] + w1 * sg * qb[1]
+        z = w0 * qa[2] + w1 * sg * qb[2]
+        ww = w0 * qa[3] + w1 * sg * qb[3]
+        nrm = np.sqrt(x * x + y * y + z * z + ww * ww)
+        x, y, z, ww = x / nrm, y / nrm, z / nrm, ww / nrm
+        if turn[r]:
+            p = yaw_q[r] if yaw_q.shape[0] > 1 else yaw_q[0]
+            nx = p[3] * x + ww * p[0] + (p[1] * z - p[2] * y)
+            ny = p[3] * y + ww * p[1] + (p[2] * x - p[0] * z)
+            nz = p[3] * z + ww * p[2] + (p[0] * y - p[1] * x)
+            nw = p[3] * ww - (p[0] * x + p[1] * y + p[2] * z)
+            x, y, z, ww = nx, ny, nz, nw
+        # rotation matrix of the unit quaternion
+        rm[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+        rm[0, 1] = 2.0 * (x * y - z * ww)
+        rm[0, 2] = 2.0 * (x * z + y * ww)
+        rm[1, 0] = 2.0 * (x * y + z * ww)
+        rm[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+        rm[1, 2] = 2.0 * (y * z - x * ww)
+        rm[2, 0] = 2.0 * (x * z - y * ww)
+        rm[2, 1] = 2.0 * (y * z + x * ww)
+        rm[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+        cb = np.sqrt(rm[i, i] * rm[i, i] + rm[i, j] * rm[i, j])
+        if cb < 1e-6:
+            gimbal[m] = True
+            continue
+        e0 = np.rad2deg(np.arctan2(-par * rm[j, k], rm[k, k]))
+        e1 = np.rad2deg(np.arctan2(par * rm[i, k], cb))
+        e2 = np.rad2deg(np.arctan2(-par * rm[i, j], rm[i, i]))
+        ref0 = raw[iref[r], cols[0]]
+        ref1 = raw[iref[r], cols[1]]
+        ref2 = raw[iref[r], cols[2]]
+        b0 = e0 + 360.0 * np.rint((ref0 - e0) / 360.0)
+        b1 = e1 + 360.0 * np.rint((ref1 - e1) / 360.0)
+        b2 = e2 + 360.0 * np.rint((ref2 - e2) / 360.0)
+        t0, t1, t2 = e0 + 180.0, 180.0 - e1, e2 + 180.0
+        t0 = t0 + 360.0 * np.rint((ref0 - t0) / 360.0)
+        t1 = t1 + 360.0 * np.rint((ref1 - t1) / 360.0)
+        t2 = t2 + 360.0 * np.rint((ref2 - t2) / 360.0)
+        db = abs(b0 - ref0) + abs(b1 - ref1) + abs(b2 - ref2)
+        dt = abs(t0 - ref0) + abs(t1 - ref1) + abs(t2 - ref2)
+        if dt < db:
+            b0, b1, b2 = t0, t1, t2
+        out[r, cols[0]] = b0
+        out[r, cols[1]] = b1
+        out[r, cols[2]] = b2
 
 
 def write_bvh(
@@ -721,8 +945,7 @@ def write_bvh(
     frac = sf - i0
     i1 = np.minimum(i0 + 1, n - 1)
     iref = np.where(frac < 0.5, i0, i1)
-    a0, a1, aref = raw[i0], raw[i1], raw[iref]
-    out = a0.copy()
+    out = raw[i0]
     interp = frac > 0
     if per_frame:
         yaw = yaw_arr != 0.0  # (M,): frames whose root is turned
@@ -730,37 +953,45 @@ def write_bvh(
     else:
         yaw = yaw_s != 0.0
         yaw_q = Rotation.from_matrix(yaw_matrix(yaw_s, up)).as_quat()[None, :]
-    # numpy quaternions: scipy 1.17's Rotation.from_euler and * cost ms per joint here
+    # one compiled pass per joint (scipy's Rotation costs ms per joint, numpy temporaries
+    # seconds on long takes); rows in gimbal lock go through geometry's numpy path
+    yq = np.ascontiguousarray(yaw_q, dtype=np.float64)
     for j, (order, cols) in enumerate(zip(layout.orders, layout.rot_cols, strict=True)):
         need = interp | yaw if j == 0 else interp
         if not need.any():
             continue
         c = list(cols)
-        q0 = quat_from_euler(order, a0[need][:, c])
-        q1 = quat_from_euler(order, a1[need][:, c])
-        q = slerp(q0, q1, frac[need])
-        if j == 0 and per_frame:
-            turn = yaw[need]  # frames with yaw exactly 0 keep the slerped (or copied) value
-            q[turn] = quat_mul(yaw_q[need][turn], q[turn])
-        elif j == 0 and yaw:
-            q = quat_mul(np.broadcast_to(yaw_q, q.shape), q)
-        out[np.ix_(need, c)] = euler_from_quat(q, order, aref[need][:, c])
+        rows = np.flatnonzero(need)
+        turn = (yaw if per_frame else np.full(m, bool(yaw))) if j == 0 else np.zeros(m, bool)
+        gimbal = np.zeros(rows.size, dtype=np.bool_)
+        _joint_rows_kernel(raw, i0, i1, iref, frac, rows, np.array(c, np.int64),
+                           np.array([_AXES.index(a) for a in order], np.int64), yq,
+                           np.ascontiguousarray(turn, dtype=np.bool_), out, gimbal)
+        if gimbal.any():
+            g = rows[gimbal]
+            q0 = quat_from_euler(order, raw[np.ix_(i0[g], c)])
+            q1 = quat_from_euler(order, raw[np.ix_(i1[g], c)])
+            q = slerp(q0, q1, frac[g])
+            tg = turn[g]
+            if tg.any():
+                yg = yq[g[tg]] if yq.shape[0] > 1 else np.broadcast_to(yq, (int(tg.sum()), 4))
+                q[tg] = quat_mul(yg, q[tg])
+            out[np.ix_(g, c)] = euler_from_quat(q, order, raw[np.ix_(iref[g], c)])
     out[:, list(layout.root_pos_cols)] = root / take.metres_per_unit
 
-    row = " ".join(["%.6f"] * out.shape[1]) + "\n"
     # Written by hand rather than with pybvh.write_bvh_file: pybvh reorders the root's
-    # channels to position-first XYZ, and we must keep the input's channel order.
-    text = (
-        _hierarchy_text(take.bvh, layout)
-        + f"MOTION\nFrames: {m}\nFrame Time: {1.0 / fps!r}\n"
-        + (row * m) % tuple(out.ravel().tolist())
-    )
-    _atomic_write(p, text)
+    # channels to position-first XYZ, and we must keep the input's channel order. The
+    # rows are "%.6f" of every value, formatted by a compiled kernel from the whole array
+    # (byte for byte what Python's % gives).
+    head = (
+        _hierarchy_text(take.bvh, layout) + f"MOTION\nFrames: {m}\nFrame Time: {1.0 / fps!r}\n"
+    ).encode("utf-8")
+    rows = dtext.join_rows(fixed_texts(out, 6), m, out.shape[1])
+    _atomic_write(p, head + rows.tobytes())
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    """Write the BVH text atomically (gzip-compressed for a ``.gz`` name)."""
-    data = text.encode("utf-8")
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Write the BVH bytes atomically (gzip-compressed for a ``.gz`` name)."""
     if path.name.endswith(".gz"):
         data = gzip.compress(data)
     atomic_write(path, data)

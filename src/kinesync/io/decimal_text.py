@@ -516,23 +516,17 @@ def moved_texts(
 
 # ---------------------------------------------------------------- float texts
 
-_FLOAT_TEXT = 32  # the longest float64 repr is 24 characters ("-2.2250738585072014e-308")
-
-
 def float_texts(values: np.ndarray) -> Texts:
     """Text of float64 values as the shortest repr: ``(text, start, length)``.
 
-    Choice: the shortest string that reads back as exactly this float64 (Python's ``repr``;
-    numpy's float-to-bytes cast runs the same Dragon4 "unique" algorithm in C, identical
-    output, no Python loop). Unlike a fixed ``%.9g`` it loses nothing of the float64 result
-    (a reader gets the very value computed, so turning back by -yaw is accurate to float64
-    rounding, not to 9 digits), and it is never longer than 17 significant digits."""
-    s = np.ascontiguousarray(values, dtype=np.float64).ravel().astype(f"S{_FLOAT_TEXT}")
-    u = s.view(np.uint8).reshape(-1, _FLOAT_TEXT)
-    keep = u != 0
-    lens = keep.sum(axis=1, dtype=np.int64)
-    starts = np.concatenate(([0], np.cumsum(lens)[:-1])).astype(np.int64)
-    return u[keep], starts, lens
+    Choice: the shortest string that reads back as exactly this float64 (Python's ``repr``,
+    byte for byte, by the compiled :func:`kinesync.io.float_text.shortest_texts`). Unlike a
+    fixed ``%.9g`` it loses nothing of the float64 result (a reader gets the very value
+    computed, so turning back by -yaw is accurate to float64 rounding, not to 9 digits),
+    and it is never longer than 17 significant digits."""
+    from kinesync.io.float_text import shortest_texts
+
+    return shortest_texts(values)
 
 
 # ---------------------------------------------------------------- splice

@@ -1,0 +1,112 @@
+"""Benchmark: two-performer ``kinesync edit`` of long skeleton takes (BVH I/O speed).
+
+Tiles the CMU pair 18_01/19_01 (``../shared/data``) to ``--frames`` frames each (120 000 by
+default, ~60 MB of BVH in all), writes a scene with keyframes spread over the take, and runs
+``kinesync edit scene.toml --out ... --no-report`` ``--repeat`` times in a fresh process,
+printing the median wall time, the CPU time of the process, and the split of one run
+in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go under
+``--tmp`` (default /tmp) and are deleted.
+
+    python bench/edit_long_bvh.py                      # 2 x 120 000 frames
+    python bench/edit_long_bvh.py --frames 20000 --repeat 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "cmu" / "interaction_18_19"
+
+SCENE = """[scene]
+up = "y"
+output_fps = 120
+
+[[performers]]
+name = "A"
+bvh = "A.bvh"
+units = "inch"
+keyframes = {ka}
+
+[[performers]]
+name = "B"
+bvh = "B.bvh"
+units = "inch"
+keyframes = {kb}
+
+{relations}
+"""
+
+
+def tile(src: Path, dst: Path, frames: int) -> None:
+    """``src`` with its motion rows (T-pose frame 0 dropped) repeated to ``frames`` rows."""
+    text = src.read_text().replace("\r\n", "\n")
+    head, motion = text.split("MOTION\n", 1)
+    rows = [r for r in motion.split("\n")[2:] if r.strip()][1:]
+    reps = -(-frames // len(rows))
+    body = "\n".join((rows * reps)[:frames])
+    ft = motion.split("\n")[1]
+    dst.write_text(f"{head}MOTION\nFrames: {frames}\n{ft}\n{body}\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=120_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--tmp", default="/tmp")
+    args = ap.parse_args(argv)
+    if not DATA.is_dir():
+        print(f"no CMU data at {DATA}")
+        return 1
+    root = Path(tempfile.mkdtemp(prefix="kinesync_bvh_bench_", dir=args.tmp))
+    exe = shutil.which("kinesync") or str(Path(sys.executable).with_name("kinesync"))
+    try:
+        tile(DATA / "18_01.bvh", root / "A.bvh", args.frames)
+        tile(DATA / "19_01.bvh", root / "B.bvh", args.frames)
+        n = args.frames
+        keys = [0, n // 4, n // 2, 3 * n // 4, n - 1]
+        rel = "".join(f"[[relations]]\nkeyframe = {k}\noffset = [0.8, 0.0, 0.0]\n\n"
+                      for k in range(2, len(keys) + 1))
+        (root / "scene.toml").write_text(SCENE.format(ka=keys, kb=keys, relations=rel))
+        mb = sum((root / f).stat().st_size for f in ("A.bvh", "B.bvh")) / 1e6
+        print(f"2 x {n} frames, {mb:.0f} MB of BVH")
+        walls, cpus = [], []
+        for _ in range(args.repeat):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t = time.perf_counter()
+            subprocess.run([exe, "edit", str(root / "scene.toml"), "--out", str(root / "out"),
+                            "--force", "--no-report"], check=True, stdout=subprocess.DEVNULL)
+            walls.append(time.perf_counter() - t)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+        print(f"kinesync edit: median {statistics.median(walls):.2f} s wall "
+              f"(runs {', '.join(f'{w:.2f}' for w in walls)}), "
+              f"{statistics.median(cpus):.2f} s CPU")
+        prof = root / "edit.prof"
+        subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "kinesync.cli",
+                        "edit", str(root / "scene.toml"), "--out", str(root / "out"), "--force",
+                        "--no-report"], check=True, stdout=subprocess.DEVNULL)
+        import pstats
+
+        st = pstats.Stats(str(prof))
+        wanted = {"read_bvh": "read + FK", "_fk_positions": "  FK", "write_bvh": "BVH writes",
+                  "_write_csv": "CSV writes", "compose": "compose (solve)",
+                  "write_result": "write result"}
+        for (_file, _line, name), row in sorted(st.stats.items(), key=lambda kv: -kv[1][3]):
+            if name in wanted:
+                print(f"  {wanted.pop(name):16s} {row[3]:6.2f} s ({row[1]} calls)")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

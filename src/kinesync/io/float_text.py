@@ -1,0 +1,386 @@
+"""float64 arrays to text, byte for byte as Python formats them, without Python per value.
+
+- :func:`shortest_texts`: ``repr(x)`` (the shortest decimal that reads back as x);
+- :func:`fixed_texts`: ``"%.{d}f" % x`` (the BVH writer's ``%.6f``);
+- :func:`general_texts`: ``"%.{p}g" % x`` (the CSV writer's ``%.9g``).
+
+numba kernels, exact: the decimal digits come from ``round_half_even(|x| * 10**k)``, computed
+without error by an error-free product (Dekker's two-product: ``x * 10**k = hi + lo``
+exactly, for 0 <= k <= 22 where 10**k is an exact float64), and a shortest candidate is
+accepted only when it provably reads back as x (its distance to x, exact, against half the
+spacing of float64 around x). Values outside the kernels' range (very large or tiny
+magnitudes, nan, inf) are formatted by Python, so the output always equals Python's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["fixed_texts", "general_texts", "shortest_texts"]
+
+_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+_P10 = np.array([10.0**k for k in range(23)])
+_I10 = np.array([10**k for k in range(19)], dtype=np.int64)
+_SPLIT = 134217729.0  # 2**27 + 1
+_TWO52 = 4503599627370496.0
+_TWO62 = 4.611686018427388e18
+Texts = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@_jit
+def _two_prod(a, b):
+    """a * b = hi + lo exactly (Dekker; no overflow or underflow here)."""
+    hi = a * b
+    c = _SPLIT * a
+    ah = c - (c - a)
+    al = a - ah
+    c = _SPLIT * b
+    bh = c - (c - b)
+    bl = b - bh
+    lo = ((ah * bh - hi) + ah * bl + al * bh) + al * bl
+    return hi, lo
+
+
+@_jit
+def _round_scaled(ax, k, p10):
+    """round_half_even(ax * 10**k) for ax >= 0, 0 <= k <= 22, as int64 (-1 if too large),
+    and the exact remainder N - ax * 10**k as an unevaluated sum (r_hi, r_lo)."""
+    hi, lo = _two_prod(ax, p10[k])
+    if hi >= _TWO62:
+        return -1, 0.0, 0.0
+    if hi < _TWO52:
+        f = np.floor(hi)
+        d = hi - f  # exact: ax * 10**k = f + d + lo
+        n = np.int64(f)
+        up = False
+        if d > 0.5:
+            up = True
+        elif d == 0.5:
+            if lo > 0.0:
+                up = True
+            elif lo == 0.0:
+                up = (n & 1) == 1
+        if up:
+            return n + 1, 1.0 - d, -lo  # 1 - d exact (d >= 0.5)
+        return n, -d, -lo
+    # hi is an integer: N = hi + round(lo)
+    n = np.int64(hi)
+    fl = np.floor(lo)
+    fr = lo - fl  # exact
+    m = n + np.int64(fl)
+    if fr > 0.5 or (fr == 0.5 and (m & 1) == 1):
+        return m + 1, 1.0 - fr, 0.0
+    return m, -fr, 0.0
+
+
+@_jit
+def _put_digits(n, out, q):
+    """Decimal digits of n >= 0 at out[q:]; returns the new q."""
+    if n == 0:
+        out[q] = 48
+        return q + 1
+    nd = 0
+    t = n
+    while t > 0:
+        t //= 10
+        nd += 1
+    for j in range(nd - 1, -1, -1):
+        out[q + j] = 48 + n % 10
+        n //= 10
+    return q + nd
+
+
+@_jit
+def _fixed_kernel(values, dec, p10, i10, text, starts, lens, status):
+    q = 0
+    scale = i10[dec]
+    for i in range(values.size):
+        x = values[i]
+        starts[i] = q
+        if not np.isfinite(x):
+            status[i] = 1
+            lens[i] = 0
+            continue
+        neg = np.signbit(x)
+        ax = -x if neg else x
+        n, _, _ = _round_scaled(ax, dec, p10)
+        if n < 0:
+            status[i] = 1
+            lens[i] = 0
+            continue
+        if neg:
+            text[q] = 45
+            q += 1
+        q = _put_digits(n // scale, text, q)
+        if dec > 0:
+            text[q] = 46
+            q += 1
+            fr = n % scale
+            for j in range(dec - 1, -1, -1):
+                text[q + j] = 48 + fr % 10
+                fr //= 10
+            q += dec
+        lens[i] = q - starts[i]
+        status[i] = 0
+    return q
+
+
+@_jit
+def _exponent(text, q, e):
+    text[q] = 101  # e
+    q += 1
+    if e < 0:
+        text[q] = 45
+        e = -e
+    else:
+        text[q] = 43
+    q += 1
+    if e < 10:
+        text[q] = 48
+        q += 1
+    return _put_digits(e, text, q)
+
+
+@_jit
+def _digits_out(n, nd, e10, text, q, repr_style, sci_low, sci_high):
+    """Write the nd-digit integer n (no trailing zeros) as the number n * 10**(e10-nd+1):
+    positional when sci_low <= e10 < sci_high, else d.ddd e+XX; ``repr_style`` adds '.0'
+    to integers in positional form (Python's repr), ``%g`` does not."""
+    dig = np.empty(20, np.uint8)
+    for j in range(nd - 1, -1, -1):
+        dig[j] = 48 + n % 10
+        n //= 10
+    if sci_low <= e10 < sci_high:
+        if e10 < 0:
+            text[q] = 48
+            text[q + 1] = 46
+            q += 2
+            for _ in range(-e10 - 1):
+                text[q] = 48
+                q += 1
+            for j in range(nd):
+                text[q] = dig[j]
+                q += 1
+        else:
+            for j in range(e10 + 1):
+                text[q] = dig[j] if j < nd else 48
+                q += 1
+            if nd > e10 + 1:
+                text[q] = 46
+                q += 1
+                for j in range(e10 + 1, nd):
+                    text[q] = dig[j]
+                    q += 1
+            elif repr_style:
+                text[q] = 46
+                text[q + 1] = 48
+                q += 2
+    else:
+        text[q] = dig[0]
+        q += 1
+        if nd > 1:
+            text[q] = 46
+            q += 1
+            for j in range(1, nd):
+                text[q] = dig[j]
+                q += 1
+        q = _exponent(text, q, e10)
+    return q
+
+
+@_jit
+def _strip(n, nd):
+    while nd > 1 and n % 10 == 0:
+        n //= 10
+        nd -= 1
+    return n, nd
+
+
+@_jit
+def _general_kernel(values, prec, p10, i10, text, starts, lens, status):
+    q = 0
+    for i in range(values.size):
+        x = values[i]
+        starts[i] = q
+        status[i] = 1
+        lens[i] = 0
+        if not np.isfinite(x):
+            continue
+        neg = np.signbit(x)
+        ax = -x if neg else x
+        if ax == 0.0:
+            if neg:
+                text[q] = 45
+                q += 1
+            text[q] = 48
+            q += 1
+            lens[i] = q - starts[i]
+            status[i] = 0
+            continue
+        e10 = int(np.floor(np.log10(ax)))
+        ok = False
+        n = 0
+        for _ in range(3):  # fix an off-by-one of log10
+            k = prec - 1 - e10
+            if k < 0 or k > 22:
+                break
+            n, _, _ = _round_scaled(ax, k, p10)
+            if n < 0:
+                break
+            if n >= i10[prec]:
+                e10 += 1
+                continue
+            if n < i10[prec - 1]:
+                e10 -= 1
+                continue
+            ok = True
+            break
+        if not ok:
+            q = starts[i]
+            continue
+        n, nd = _strip(n, prec)
+        if neg:
+            text[q] = 45
+            q += 1
+        q = _digits_out(n, nd, e10, text, q, False, -4, prec)
+        lens[i] = q - starts[i]
+        status[i] = 0
+    return q
+
+
+@_jit
+def _reads_back(r_hi, r_lo, k, m, ex, p10):
+    """Does the decimal N * 10**-k (N = ax * 10**k + r_hi + r_lo exactly, ax = m * 2**ex)
+    read back as ax? True when its distance to ax is below half the float64 spacing at ax
+    (an exact tie: when ax's last bit is even)."""
+    if r_hi == 0.0 and r_lo == 0.0:
+        return True
+    below = r_hi < 0.0 or (r_hi == 0.0 and r_lo < 0.0)
+    a_hi = -r_hi if below else r_hi
+    a_lo = -r_lo if below else r_lo
+    hh, hl = _two_prod(math.ldexp(1.0, ex - 54), p10[k])  # half spacing * 10**k, exactly
+    t = a_hi - hh
+    u = a_lo - hl
+    sgn = t + u
+    if sgn < 0.0:
+        return True
+    if sgn > 0.0:
+        return False
+    mant = np.int64(math.ldexp(m, 53))
+    return (mant & 1) == 0
+
+
+@_jit
+def _shortest_kernel(values, p10, i10, text, starts, lens, status):
+    q = 0
+    for i in range(values.size):
+        x = values[i]
+        starts[i] = q
+        status[i] = 1
+        lens[i] = 0
+        if not np.isfinite(x):
+            continue
+        neg = np.signbit(x)
+        ax = -x if neg else x
+        if ax == 0.0:
+            if neg:
+                text[q] = 45
+                q += 1
+            text[q] = 48
+            text[q + 1] = 46
+            text[q + 2] = 48
+            q += 3
+            lens[i] = q - starts[i]
+            status[i] = 0
+            continue
+        m, ex = math.frexp(ax)
+        if m == 0.5:  # a power of two: uneven spacing, let Python do it
+            continue
+        e10 = int(np.floor(np.log10(ax)))
+        if e10 > 15 or e10 < -6:
+            continue
+        ok = False
+        for _ in range(3):  # fix an off-by-one of log10 with the 17-digit rounding
+            n, r_hi, r_lo = _round_scaled(ax, 16 - e10, p10)
+            if n >= i10[17]:
+                e10 += 1
+            elif n < i10[16]:
+                e10 -= 1
+            else:
+                ok = n >= 0
+                break
+            if e10 > 15 or e10 < -6:
+                break
+        if not ok:
+            continue
+        best_n = n  # 17 digits always read back; find the fewest that do
+        best_p = 17
+        for prec in range(16, 0, -1):
+            k = prec - 1 - e10
+            if k < 0:
+                break
+            n, r_hi, r_lo = _round_scaled(ax, k, p10)
+            if not _reads_back(r_hi, r_lo, k, m, ex, p10):
+                break
+            best_n = n
+            best_p = prec
+        e = e10
+        nd = best_p
+        if best_n == i10[best_p]:  # rounded up to 10**prec: one digit, one decade up
+            e = e10 + 1
+            nd = best_p + 1
+        n, nd = _strip(best_n, nd)
+        if neg:
+            text[q] = 45
+            q += 1
+        q = _digits_out(n, nd, e, text, q, True, -4, 16)
+        lens[i] = q - starts[i]
+        status[i] = 0
+    return q
+
+
+def _run(kernel, values: np.ndarray, arg, fallback) -> Texts:
+    v = np.ascontiguousarray(values, dtype=np.float64).ravel()
+    n = v.size
+    text = np.empty(n * 32, np.uint8)
+    starts = np.zeros(n, np.int64)
+    lens = np.zeros(n, np.int64)
+    status = np.zeros(n, np.uint8)
+    if arg is None:
+        end = kernel(v, _P10, _I10, text, starts, lens, status) if n else 0
+    else:
+        end = kernel(v, arg, _P10, _I10, text, starts, lens, status) if n else 0
+    slow = np.flatnonzero(status != 0)
+    if slow.size:
+        extra = [fallback(x).encode() for x in v[slow].tolist()]
+        blob = np.frombuffer(b"".join(extra), np.uint8)
+        glen = np.fromiter(map(len, extra), np.int64, len(extra))
+        starts[slow] = end + np.concatenate(([0], np.cumsum(glen)[:-1]))
+        lens[slow] = glen
+        text = np.concatenate((text[:end], blob))
+        end += blob.size
+    return text[:end], starts, lens
+
+
+def shortest_texts(values: np.ndarray) -> Texts:
+    """``repr(float(x))`` of every value: ``(text bytes, start, length)``."""
+    return _run(_shortest_kernel, values, None, repr)
+
+
+def fixed_texts(values: np.ndarray, decimals: int) -> Texts:
+    """``"%.{decimals}f" % x`` of every value (0 <= decimals <= 15)."""
+    if not 0 <= decimals <= 15:
+        raise ValueError("decimals must be 0..15")
+    fmt = f"%.{decimals}f"
+    return _run(_fixed_kernel, values, decimals, lambda x: fmt % x)
+
+
+def general_texts(values: np.ndarray, precision: int) -> Texts:
+    """``"%.{precision}g" % x`` of every value (1 <= precision <= 17)."""
+    if not 1 <= precision <= 17:
+        raise ValueError("precision must be 1..17")
+    fmt = f"%.{precision}g"
+    return _run(_general_kernel, values, precision, lambda x: fmt % x)

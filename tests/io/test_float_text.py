@@ -1,0 +1,68 @@
+"""float64 -> text kernels (io/float_text.py) equal Python's repr, %.6f and %.9g byte for
+byte: hand-picked edge cases and hypothesis floats of every magnitude."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from kinesync.io import float_text as ft
+
+EDGES = [0.0, -0.0, 1.0, -1.0, 0.5, 0.1, 0.2, 0.3, 0.30000000000000004, 1 / 3, 2 / 3, 12300.0,
+         1e15, 1e16, 9.999999999999999e15, 9.9999999999999998e-5, 1e-4, 1e-5, 1e-7, 123.456,
+         -2.5, 0.0000005, 0.0000015, 0.0000025, 2.675, 1.0000005, 999999.9999995, 5e-324,
+         1e300, 1.7976931348623157e308, float("nan"), float("inf"), float("-inf"), 2.0**52,
+         2.0**53 + 2, 4.5e12, 1e9, 999999999.5, 0.000123456789, 1e-14, 123456789012.0]
+
+FORMATS = {
+    "repr": (ft.shortest_texts, repr),
+    "%.6f": (lambda v: ft.fixed_texts(v, 6), lambda x: f"{x:.6f}"),
+    "%.9g": (lambda v: ft.general_texts(v, 9), lambda x: f"{x:.9g}"),
+    "%.3f": (lambda v: ft.fixed_texts(v, 3), lambda x: f"{x:.3f}"),
+    "%.4g": (lambda v: ft.general_texts(v, 4), lambda x: f"{x:.4g}"),
+}
+
+
+def texts(values: list[float], fmt: str) -> list[str]:
+    text, s, ln = FORMATS[fmt][0](np.array(values, dtype=np.float64))
+    return [text[a : a + b].tobytes().decode() for a, b in zip(s, ln, strict=True)]
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
+def test_edges(fmt: str) -> None:
+    ref = FORMATS[fmt][1]
+    assert texts(EDGES, fmt) == [ref(x) for x in EDGES]
+
+
+scaled = st.builds(lambda m, e: m * 10.0**e, st.floats(-10, 10), st.integers(-9, 17))
+
+
+@settings(max_examples=300, deadline=None)
+@given(values=st.lists(st.one_of(st.floats(), scaled), min_size=1, max_size=50),
+       fmt=st.sampled_from(list(FORMATS)))
+def test_equals_python(values: list[float], fmt: str) -> None:
+    ref = FORMATS[fmt][1]
+    assert texts(values, fmt) == [ref(x) for x in values]
+
+
+def test_csv_writer_is_csv_module_bytes(tmp_path) -> None:
+    """output._write_csv writes exactly what csv.writer with f"{x:.9g}" (empty when not
+    finite) wrote, from the whole array."""
+    import csv
+    import io
+
+    from kinesync.output import _write_csv
+
+    rng = np.random.default_rng(2)
+    rows = rng.normal(size=(500, 5)) * 10.0 ** rng.integers(-12, 12, size=(500, 5))
+    rows[3, 1], rows[7, 4], rows[9, 0] = np.nan, np.inf, -0.0
+    header = ["time_s", "source_frame", "x", "y, odd", "z"]
+    _write_csv(tmp_path / "a.csv", header, rows)
+    ref = io.StringIO(newline="")
+    w = csv.writer(ref)
+    w.writerow(header)
+    for row in rows.tolist():
+        w.writerow(["" if not np.isfinite(x) else f"{x:.9g}" for x in row])
+    assert (tmp_path / "a.csv").read_bytes() == ref.getvalue().encode()
