@@ -629,36 +629,45 @@ def _fk_kernel(cos, sin, axes, parent, joint, offsets, root_pos, out):
     (pybvh's convention); a child at p_parent + R_parent @ offset."""
     n = cos.shape[0]
     nodes = parent.size
-    rot = np.empty((nodes, 3, 3))
+    rot = np.empty((nodes, 9))  # world rotation of each node, row-major
     for f in range(n):
         for i in range(nodes):
             p = parent[i]
             if p < 0:
-                for a in range(3):
-                    out[f, i, a] = root_pos[f, a]
-                    for b in range(3):
-                        rot[i, a, b] = 1.0 if a == b else 0.0
+                out[f, i, 0] = root_pos[f, 0]
+                out[f, i, 1] = root_pos[f, 1]
+                out[f, i, 2] = root_pos[f, 2]
+                r0, r1, r2, r3, r4, r5, r6, r7, r8 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
             else:
-                for a in range(3):
-                    out[f, i, a] = out[f, p, a] + (rot[p, a, 0] * offsets[i, 0]
-                                                   + rot[p, a, 1] * offsets[i, 1]
-                                                   + rot[p, a, 2] * offsets[i, 2])
-                    for b in range(3):
-                        rot[i, a, b] = rot[p, a, b]
+                r0, r1, r2 = rot[p, 0], rot[p, 1], rot[p, 2]
+                r3, r4, r5 = rot[p, 3], rot[p, 4], rot[p, 5]
+                r6, r7, r8 = rot[p, 6], rot[p, 7], rot[p, 8]
+                ox, oy, oz = offsets[i, 0], offsets[i, 1], offsets[i, 2]
+                out[f, i, 0] = out[f, p, 0] + (r0 * ox + r1 * oy + r2 * oz)
+                out[f, i, 1] = out[f, p, 1] + (r3 * ox + r4 * oy + r5 * oz)
+                out[f, i, 2] = out[f, p, 2] + (r6 * ox + r7 * oy + r8 * oz)
             j = joint[i]
             if j < 0:
                 continue
             for k in range(3):  # right-multiply by the elementary rotation about axes[j, k]
-                ax = axes[j, k]
-                u = (ax + 1) % 3
-                v = (ax + 2) % 3
                 c = cos[f, j, k]
                 s = sin[f, j, k]
-                for a in range(3):
-                    mu = rot[i, a, u]
-                    mv = rot[i, a, v]
-                    rot[i, a, u] = c * mu + s * mv
-                    rot[i, a, v] = c * mv - s * mu
+                ax = axes[j, k]
+                if ax == 0:  # columns 1, 2
+                    r1, r2 = c * r1 + s * r2, c * r2 - s * r1
+                    r4, r5 = c * r4 + s * r5, c * r5 - s * r4
+                    r7, r8 = c * r7 + s * r8, c * r8 - s * r7
+                elif ax == 1:  # columns 2, 0
+                    r2, r0 = c * r2 + s * r0, c * r0 - s * r2
+                    r5, r3 = c * r5 + s * r3, c * r3 - s * r5
+                    r8, r6 = c * r8 + s * r6, c * r6 - s * r8
+                else:  # columns 0, 1
+                    r0, r1 = c * r0 + s * r1, c * r1 - s * r0
+                    r3, r4 = c * r3 + s * r4, c * r4 - s * r3
+                    r6, r7 = c * r6 + s * r7, c * r7 - s * r6
+            rot[i, 0], rot[i, 1], rot[i, 2] = r0, r1, r2
+            rot[i, 3], rot[i, 4], rot[i, 5] = r3, r4, r5
+            rot[i, 6], rot[i, 7], rot[i, 8] = r6, r7, r8
 
 
 def _fk_positions(nodes: list[_Node], layout: _Layout, raw: np.ndarray) -> np.ndarray:
