@@ -1,7 +1,7 @@
 """Benchmark: ``kinesync edit`` of a two-performer 3D-video scene against ``cp -r``.
 
 Generates (under ``--tmp``, default /tmp) two OBJ sequences of ``--frames`` frames of about
-``--vertices`` vertices (the perturbed sphere of ``bench/mesh_rewrite.py``, ~9 MB a frame,
+``--vertices`` vertices (the perturbed sphere of ``bench/mesh_rewrite.py``, ~7 MB a frame,
 walking along a line), a scene with two mesh-only performers, and then measures in the
 same run, ``--repeat`` times each, alternating:
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -69,8 +70,6 @@ offset = [1.2, 0.0, 0.3]
 def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float) -> list[Path]:
     """A sphere walking along x, one OBJ per frame (8 distinct vertex blocks reused)."""
     base, faces = sphere(n_vertices)
-    rng = np.random.default_rng(len(name))
-    col = rng.integers(0, 256, size=(len(base), 3)) / 255.0
     face_text = (("f %d %d %d\n" * len(faces)) % tuple((faces + 1).ravel().tolist())).encode()
     d = folder / name
     d.mkdir(parents=True)
@@ -81,18 +80,24 @@ def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float) -
     out = []
     for i in range(frames):
         b = blocks[i % len(blocks)] + [x0 + 0.03 * i, 0.0, 0.0]
-        rows = np.concatenate([b, col], axis=1).ravel().tolist()
-        vtext = (("v %.6f %.6f %.6f %.4f %.4f %.4f\n" * len(b)) % tuple(rows)).encode()
+        vtext = (("v %.6f %.6f %.6f\n" * len(b)) % tuple(b.ravel().tolist())).encode()
         p = d / f"frame_{i:05d}.obj"
         p.write_bytes(b"# bench\no sphere\n" + vtext + b"usemtl skin\n" + face_text)
         out.append(p)
     return out
 
 
+CPU: list[float] = []  # CPU seconds (user + system) of the last timed call's children
+
+
 def timed(fn) -> float:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     fn()
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return wall
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,17 +120,20 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
         shutil.rmtree(root / "warm")
         t_cp, t_edit, t_track, t_track1 = [], [], [], []
+        c_cp, c_edit = [], []
         for _ in range(args.repeat):
             dst = root / "copy"
             dst.mkdir()
             t_cp.append(timed(lambda dst=dst: subprocess.run(
                 ["cp", "-r", str(root / "in" / "A"), str(root / "in" / "B"), str(dst)],
                 check=True)))
+            c_cp.append(CPU[-1])
             shutil.rmtree(dst)
             out = root / "out"
             t_edit.append(timed(lambda out=out: subprocess.run(
                 [exe, "edit", str(root / "in" / "scene.toml"), "--out", str(out), "--force",
                  "--no-report"], check=True, stdout=subprocess.DEVNULL)))
+            c_edit.append(CPU[-1])
             shutil.rmtree(out)
             t_track.append(timed(lambda: read_track(pa)))
             t_track1.append(timed(lambda: read_track(pa, jobs=1)))
@@ -135,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kinesync edit         {med(t_edit):6.2f} s   {mb / med(t_edit):6.0f} MB/s   "
               f"= {med(t_edit) / med(t_cp):.1f} x cp -r   (runs: "
               + ", ".join(f"{e / c:.1f}x" for e, c in zip(t_edit, t_cp, strict=True)) + ")")
+        print(f"CPU time: cp -r {med(c_cp):.2f} s, edit {med(c_edit):.2f} s "
+              f"(= {med(c_edit) / med(c_cp):.1f} x; wall time on a busy machine inflates)")
         print(f"read_track, all cores {med(t_track):6.2f} s   {mb_a / med(t_track):6.0f} MB/s")
         print(f"read_track, 1 thread  {med(t_track1):6.2f} s   {mb_a / med(t_track1):6.0f} MB/s "
               "per core")

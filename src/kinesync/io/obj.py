@@ -145,6 +145,74 @@ def _fast_vertices(buf, p10):
 
 
 @_jit
+def _fast_spans(buf):
+    """One pass: spans (start, len), each (n, 3), of the first three tokens of every ``v``
+    line and of every ``vn`` line. ok False when a line has fewer than three tokens (the
+    general path then names it)."""
+    size = buf.size
+    cap_v = size // 24 + 16
+    cap_n = 1024
+    vs = np.empty((cap_v, 3), np.int64)
+    vl = np.empty((cap_v, 3), np.int64)
+    ns = np.empty((cap_n, 3), np.int64)
+    nl = np.empty((cap_n, 3), np.int64)
+    nv = 0
+    nn = 0
+    p = 0
+    while p < size:
+        q = p
+        if buf[q] == 32 or buf[q] == 9:
+            while q < size and buf[q] <= 32 and buf[q] != 10:
+                q += 1
+        e = q
+        kind = 0
+        if q < size and buf[q] == 118:
+            if q + 1 == size or buf[q + 1] <= 32:
+                kind = 1
+            elif buf[q + 1] == 110 and (q + 2 == size or buf[q + 2] <= 32):
+                kind = 2
+        if kind:
+            if kind == 1 and nv == cap_v:
+                cap_v *= 2
+                s2 = np.empty((cap_v, 3), np.int64)
+                l2 = np.empty((cap_v, 3), np.int64)
+                s2[:nv] = vs[:nv]
+                l2[:nv] = vl[:nv]
+                vs, vl = s2, l2
+            if kind == 2 and nn == cap_n:
+                cap_n *= 2
+                s2 = np.empty((cap_n, 3), np.int64)
+                l2 = np.empty((cap_n, 3), np.int64)
+                s2[:nn] = ns[:nn]
+                l2[:nn] = nl[:nn]
+                ns, nl = s2, l2
+            r = q + kind
+            for k in range(3):
+                while r < size and buf[r] <= 32 and buf[r] != 10:
+                    r += 1
+                if r >= size or buf[r] == 10:
+                    return vs[:0], vl[:0], ns[:0], nl[:0], False
+                t = r
+                while r < size and buf[r] > 32:
+                    r += 1
+                if kind == 1:
+                    vs[nv, k] = t
+                    vl[nv, k] = r - t
+                else:
+                    ns[nn, k] = t
+                    nl[nn, k] = r - t
+            if kind == 1:
+                nv += 1
+            else:
+                nn += 1
+            e = r
+        while e < size and buf[e] != 10:
+            e += 1
+        p = e + 1
+    return vs[:nv], vl[:nv], ns[:nn], nl[:nn], True
+
+
+@_jit
 def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
     """One pass: ``buf`` copied into ``out`` with the numbers ``moved[k]`` of every ``v``
     line replaced by their exact sums (:func:`decimal_text.write_sum`). Returns (bytes
@@ -512,8 +580,10 @@ def translate_obj(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
 def _turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], yaw: float,
             up: int) -> np.ndarray:
     r = yaw_matrix(yaw, up)
-    vs, vl = _keyword_spans(buf, src)
-    ns, nl = _keyword_spans(buf, src, b"vn", "normal line with fewer than three components")
+    vs, vl, ns, nl, ok = _fast_spans(buf)
+    if not ok:  # a short line: the general scan names it
+        vs, vl = _keyword_spans(buf, src)
+        ns, nl = _keyword_spans(buf, src, b"vn", "normal line with fewer than three components")
 
     def bad_v(bad: np.ndarray, ts: np.ndarray, tl: np.ndarray) -> None:
         _raise_bad(buf, bad, ts, tl, src)
