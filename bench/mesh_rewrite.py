@@ -7,12 +7,12 @@ PLY and as OBJ, then measures in the same run, for each format:
 - ``copy``: ``shutil.copy`` of every frame, one after another (the I/O floor);
 - ``copy xN``: the same copies from N threads (what parallel I/O alone reaches);
 - ``run_jobs``: the lossless translate of every frame with all cores (kinesync's default
-  ``ProcessPoolExecutor``);
+  thread pool);
 - ``read_track``: vertex-only reading of the sequence (centroid/bbox per frame), all cores;
 
 and prints throughput in MB/s (source bytes per second) and the ratio to copy. For OBJ it
-also times one frame's stages in-process (read, find vertex tokens, parse, format, splice,
-write) and says which one limits it. The page cache is warmed first, so copy speed is a
+also times one frame's stages in-process in CPU time (read, compiled translate, write) and
+the vertex-only read per core. The page cache is warmed first, so copy speed is a
 memory-bandwidth figure, not a disk one.
 
     python bench/mesh_rewrite.py                      # 300 frames x 100k vertices
@@ -136,32 +136,20 @@ def timed(fn, after=None) -> float:
 
 
 def obj_stages(path: Path, o: np.ndarray) -> dict[str, float]:
-    """Seconds per stage of one OBJ translate by ``o`` (ground plane: x, z), in-process."""
+    """CPU seconds per stage of one OBJ translate by ``o`` (ground plane: x, z), in-process
+    (``time.process_time``: meaningful on a busy machine): read, the one-pass compiled
+    translate (scan + exact sums + splice), write; and the vertex-only read of the track."""
     s: dict[str, float] = {}
-    t = time.perf_counter()
+    clock = time.process_time
+    t = clock()
     data = path.read_bytes()
-    buf = obj_mod._padded(data)
-    s["read"] = time.perf_counter() - t
-    t = time.perf_counter()
-    ts, tl = obj_mod._vertex_spans(buf, len(data), path)
-    s["find vertex tokens"] = time.perf_counter() - t
-    axes = [0, 2]
-    t_s, t_l = ts[:, axes].ravel(), tl[:, axes].ravel()
-    offs = np.tile(o[axes], ts.shape[0])
-    t = time.perf_counter()
-    nums = obj_mod._Numbers(buf, t_s, t_l)
-    s["parse numbers"] = time.perf_counter() - t
-    t = time.perf_counter()
-    text, lens, _ = obj_mod._moved_tokens(buf, t_s, t_l, offs)
-    s["parse+add+format numbers"] = time.perf_counter() - t
-    s["format numbers"] = s.pop("parse+add+format numbers") - s["parse numbers"]
-    del nums
-    t = time.perf_counter()
-    out = obj_mod._splice(buf, len(data), t_s, t_l, text, lens)
-    s["splice bytes"] = time.perf_counter() - t
-    t = time.perf_counter()
-    obj_mod._atomic_write(path.with_name("stage_test.obj"), *out)
-    s["write"] = time.perf_counter() - t
+    s["read"] = clock() - t
+    t = clock()
+    out = obj_mod.translate_obj_bytes(data, path, tuple(o.tolist()))
+    s["translate (kernel)"] = clock() - t
+    t = clock()
+    obj_mod._atomic_write(path.with_name("stage_test.obj"), out)
+    s["write"] = clock() - t
     path.with_name("stage_test.obj").unlink()
     return s
 
@@ -233,26 +221,23 @@ def main(argv: list[str] | None = None) -> int:
             )
             summary.append((fmt, mb / t_jobs, t_copy / t_jobs))
             if fmt == "obj":
-                stages = [
-                    ("offset as in run_jobs (17-digit floats)", obj_stages(paths[0], offs[0])),
-                    ("offset rounded to 1e-6", obj_stages(paths[0], np.round(offs[0], 6))),
-                ]
-                for label, st in stages:
+                obj_mod.translate_obj_bytes(paths[0].read_bytes(), paths[0], (0.5, 0.0, 0.5))
+                for label, o in (("offset as in run_jobs (17-digit floats)", offs[0]),
+                                 ("offset rounded to 1e-6", np.round(offs[0], 6))):
+                    st = min((obj_stages(paths[0], o) for _ in range(3)),
+                             key=lambda d: sum(d.values()))
                     tot = sum(st.values())
-                    print(
-                        f"  one frame in-process, {label}: {tot * 1e3:.0f} ms "
-                        f"({per_frame / tot:.0f} MB/s per core)"
-                    )
+                    print(f"  one frame in-process, {label}: {tot * 1e3:.0f} ms CPU "
+                          f"({per_frame / tot:.0f} MB/s per core)")
                     for k, v in sorted(st.items(), key=lambda kv: -kv[1]):
                         print(f"    {k:26s} {v * 1e3:7.1f} ms  {100 * v / tot:5.1f} %")
-                st = stages[0][1]
-                tot = sum(st.values())
-                top = max(st, key=st.get)  # type: ignore[arg-type]
-                cpu = sum(v for k, v in st.items() if k not in ("read", "write"))
-                print(
-                    f"  OBJ limited by: {top} (CPU work is {100 * cpu / tot:.0f} % of a frame;"
-                    " decimal parsing/formatting, not I/O)"
-                )
+                clock = time.process_time
+                t = clock()
+                for _ in range(3):
+                    obj_mod.read_obj_vertices(paths[0])
+                t_read = (clock() - t) / 3
+                print(f"  root-track read of one frame: {t_read * 1e3:.0f} ms CPU "
+                      f"({per_frame / t_read:.0f} MB/s per core)")
             if fmt == "ply":
                 bound = "I/O (copy)" if t_jobs < 2.0 * t_copy else "CPU"
                 print(f"  PLY limited by: {bound}")
