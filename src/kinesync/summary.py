@@ -157,7 +157,8 @@ def report_dict(result: Result) -> dict[str, Any]:
             files["mesh_dir"] = t.name
         spec = next(s for s in sc.performers if s.name == t.name)
         performers.append({
-            "name": t.name, "kind": t.kind, "source_fps": t.fps, "frames": t.n_frames,
+            "name": t.name, "kind": t.kind, "label": t.label, "source_fps": t.fps,
+            "frames": t.n_frames,
             "source": {"bvh": str(spec.bvh.resolve()) if spec.bvh else None,
                        "mesh": spec.mesh},
             "metres_per_unit": t.metres_per_unit,

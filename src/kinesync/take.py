@@ -52,7 +52,17 @@ class Take:
 
     @property
     def kind(self) -> str:
-        return "bvh" if self.skeleton is not None else "mesh"
+        """"bvh" (a skeleton), "mesh" (a 3D video) or "mesh+bvh" (a 3D video with a fitted
+        skeleton: the meshes are what is shown)."""
+        if self.mesh_paths:
+            return "mesh+bvh" if self.skeleton is not None else "mesh"
+        return "bvh"
+
+    @property
+    def label(self) -> str:
+        """What a person calls the performer's kind (report, viewer)."""
+        return {"bvh": "skeleton", "mesh": "3D video",
+                "mesh+bvh": "3D video with skeleton"}[self.kind]
 
 
 def _vec3(v: np.ndarray) -> tuple[float, float, float]:

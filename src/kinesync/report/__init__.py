@@ -22,7 +22,8 @@ def write_report(result: Result, out_dir: Path) -> Path:
     rep = report_dict(result)
     figures = [("Composed scene from above", "scene.png", plots.scene_figure(result))]
     for i, p in enumerate(result.performers):
-        figures.append((f"Performer {p.name} (paper Fig. 6)", f"performer_{p.name}.png",
+        figures.append((f"Performer {p.name}, {p.take.label} (paper Fig. 6)",
+                        f"performer_{p.name}.png",
                         plots.performer_figure(result, i)))
     for _, fname, png in figures:
         (out / fname).write_bytes(png)

@@ -105,15 +105,25 @@ def speed_table(sc: dict) -> str:
     return table(["performer", "|new/source − 1| per segment", "max", "mean"], rows)
 
 
-def residual_table(kr: dict) -> str:
+def residual_table(kr: dict, names: list[str] | None = None) -> str:
+    """One row per given relation; with three or more performers a column names its pair
+    (several relations share a keyframe)."""
     b, a = kr["before"], kr["after"]
-    rows = [[str(k), fmt(b["time_ms"][j], 1), fmt(a["time_ms"][j], 3),
-             fmt(b["position_cm"][j], 2), fmt(a["position_cm"][j], 4)]
-            for j, k in enumerate(kr["keyframes"])]
-    rows.append(["max", fmt(b["max_time_ms"], 1), fmt(a["max_time_ms"], 3),
-                 fmt(b["max_position_cm"], 2), fmt(a["max_position_cm"], 4)])
-    return table(["keyframe", "time mismatch ms before", "after", "position mismatch cm before",
-                  "after"], rows, total=1)
+    pair = names is not None and len(names) >= 3
+    rows = []
+    for j, k in enumerate(kr["keyframes"]):
+        head = [str(k)]
+        if pair:
+            p, q = kr["between"][j]
+            head.append(f"{escape(p)}–{escape(q)}")
+        rows.append(head + [fmt(b["time_ms"][j], 1), fmt(a["time_ms"][j], 3),
+                            fmt(b["position_cm"][j], 2), fmt(a["position_cm"][j], 4)])
+    rows.append(["max"] + ([""] if pair else []) + [
+        fmt(b["max_time_ms"], 1), fmt(a["max_time_ms"], 3),
+        fmt(b["max_position_cm"], 2), fmt(a["max_position_cm"], 4)])
+    return table(["keyframe"] + (["pair"] if pair else []) + [
+        "time mismatch ms before", "after", "position mismatch cm before", "after"],
+        rows, total=1)
 
 
 def data_uri(png: bytes) -> str:
@@ -133,6 +143,10 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
                         f"<span class='note'>{escape(w['hint'])}.</span></li>"
                         for w in rep["warnings"])
         parts.append(f"<div class='warn'><h2>Warnings</h2><ul>{items}</ul></div>")
+    kinds = ", ".join(f"{escape(p['name'])}: {escape(p.get('label', p.get('kind', '')))}, "
+                      f"{fmt(p['source_fps'], 2)} fps, {fmt(p['frames'])} frames"
+                      for p in rep.get("performers", []))
+    parts.append(f"<p>Performers — {kinds}.</p>")
     parts.append("<h2>Keyframe timing (paper Table 2)</h2>" + timing_table(rep))
     tm = rep["parameters"]["timing"]
     air = (f"A segment is airborne (✈, its speed kept, eq. 3) when both feet of the performer "
@@ -152,7 +166,8 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
                      "composed relative root position and the together-captured one "
                      "(eq. 15–17), cm.</p>" + error_table(m["relative_error_cm"]))
     if m.get("keyframe_residual"):
-        parts.append("<h2>Keyframe residual</h2>" + residual_table(m["keyframe_residual"]))
+        parts.append("<h2>Keyframe residual</h2>"
+                     + residual_table(m["keyframe_residual"], rep.get("names")))
     if m.get("foot_skate"):
         parts.append("<h2>Foot skate</h2><p class='note'>Contact: foot below the contact "
                      "height and slower than the contact speed before the edit; speeds of the "
@@ -163,8 +178,18 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
                      + accel_table(m["acceleration_change"]))
     if m.get("speed_change"):
         parts.append("<h2>Playback speed change</h2>" + speed_table(m["speed_change"]))
+    from .plots import LOWPASS_TEXT
+
     for title, fname, png in figures:
-        parts.append(f"<h2>{escape(title)}</h2><p class='note'>also saved as "
+        note = ""
+        if fname.startswith("performer_"):
+            note = ("Before (grey) is this performer at its original timing, turned as fitted "
+                    "when the orientation fit turned it (the frame of the foot-skate and "
+                    f"acceleration metrics); accelerations are {LOWPASS_TEXT}. ")
+        elif fname == "scene.png":
+            note = ("Before (dashed) is the unedited composition: original timing and "
+                    "placement, aligned by eq. 4, as in the viewer and the Table 3 error. ")
+        parts.append(f"<h2>{escape(title)}</h2><p class='note'>{escape(note)}Also saved as "
                      f"<code>{escape(fname)}</code></p>"
                      f"<img alt='{escape(title)}' src='{data_uri(png)}'>")
     body = "\n".join(parts)

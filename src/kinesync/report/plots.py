@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 MAX_POINTS = 1500
 DPI = 90
 _AXN = "xyz"
-C_BEFORE, C_AFTER = "#999999", "#1f77b4"
+C_BEFORE = "#999999"
 
 
 def _thin(n: int) -> slice:
@@ -41,10 +41,53 @@ def _png(fig: plt.Figure) -> bytes:
 
 
 
+#: The report's acceleration plots: both tracks resampled every 1/RESAMPLE_HZ s of output
+#: time, then low-pass filtered (raw second differences of 120 fps mocap are ±100-200 m/s²
+#: of marker noise, in which before and after cannot be told apart).
+LOWPASS_HZ = 4.0
+RESAMPLE_HZ = 120.0
+LOWPASS_TEXT = (f"low-pass filtered: 4th-order Butterworth at {LOWPASS_HZ:g} Hz, run forward "
+                f"and backward (zero phase), on the root resampled at {RESAMPLE_HZ:g} Hz; "
+                "the metrics use the raw values")
+
+
+def lowpass_acceleration(root: np.ndarray, times: np.ndarray, cutoff_hz: float = LOWPASS_HZ,
+                         rate: float = RESAMPLE_HZ) -> tuple[np.ndarray, np.ndarray]:
+    """Acceleration of a root track (N, 3) sampled at increasing ``times`` (output time,
+    any spacing): resampled on a uniform grid at ``rate``, low-pass filtered (Butterworth,
+    order 4, zero phase, scipy.signal) and differenced twice. Returns the grid (M,) and the
+    acceleration (M, 3), NaN at both ends."""
+    from scipy.signal import butter, filtfilt
+
+    tu = np.arange(times[0], times[-1] + 0.5 / rate, 1.0 / rate)
+    x = np.column_stack([np.interp(tu, times, root[:, j]) for j in range(root.shape[1])])
+    b, a = butter(4, min(cutoff_hz / (0.5 * rate), 0.99))
+    if len(tu) > 3 * max(len(a), len(b)):
+        x = filtfilt(b, a, x, axis=0)
+    return tu, accelerations(x, tu)
+
+
+def performer_tracks(result: Result, i: int) -> dict:
+    """What the per-performer figure draws: the root per source frame ``before`` and
+    ``after`` with their output times. "Before" is the take at its original timing in the
+    frame the naturalness metrics use: turned as fitted when the orientation fit turned it
+    (a rigid turn changes no speed; without it the before of a turned performer lies
+    elsewhere and looks mirrored)."""
+    p = result.performers[i]
+    t = p.take
+    label = "before (original timing)"
+    if p.baseline is not None:
+        yaw = result.orientation.get(t.name, {}).get("yaw_deg", 0.0)
+        label = f"before (original timing, turned {yaw:+.1f}° as fitted)"
+    return {"before": t.root + p.unedited.displacement, "after": t.root + p.after.displacement,
+            "before_times": p.unedited.frame_times, "after_times": p.after.frame_times,
+            "before_label": label}
+
+
 def performer_figure(result: Result, i: int) -> bytes:
-    """Fig. 6 for performer i: path on the ground plane, coordinates over output time,
-    acceleration, foot height (with the airborne and contact thresholds) and contact-foot
-    speed, each before and after the edit. Returns PNG bytes."""
+    """Fig. 6 for performer i: path on the ground plane, what the edit moved the root by,
+    low-pass filtered acceleration, foot height (with the airborne and contact thresholds)
+    and contact-foot speed, each before and after the edit. Returns PNG bytes."""
     p: PerformerResult = result.performers[i]
     t = p.take
     up = t.up
@@ -52,17 +95,19 @@ def performer_figure(result: Result, i: int) -> bytes:
     n = t.n_frames
     th = _thin(n)
     kf = t.keyframes
-    root_b = t.root + p.before.displacement
-    root_a = t.root + p.after.displacement
-    tb, ta = p.before.frame_times, p.after.frame_times
+    tracks = performer_tracks(result, i)
+    root_b, root_a = tracks["before"], tracks["after"]
+    tb, ta = tracks["before_times"], tracks["after_times"]
+    c_after = performer_colour(i)
     fig, axes = plt.subplots(3, 2, figsize=(12, 11), constrained_layout=True)
-    fig.suptitle(f"performer {t.name}: before (grey, original timing) and after (blue)")
+    fig.suptitle(f"performer {t.name} ({t.label}): {tracks['before_label']} in grey, "
+                 "after the edit in colour")
 
     ax = axes[0, 0]
     ax.plot(root_b[th, g[0]], root_b[th, g[1]], color=C_BEFORE, lw=1.2, label="before")
-    ax.plot(root_a[th, g[0]], root_a[th, g[1]], color=C_AFTER, lw=1.2, label="after")
+    ax.plot(root_a[th, g[0]], root_a[th, g[1]], color=c_after, lw=1.2, label="after")
     ax.scatter(root_b[kf, g[0]], root_b[kf, g[1]], color=C_BEFORE, marker="o", s=18, zorder=3)
-    ax.scatter(root_a[kf, g[0]], root_a[kf, g[1]], color=C_AFTER, marker="o", s=22, zorder=3,
+    ax.scatter(root_a[kf, g[0]], root_a[kf, g[1]], color=c_after, marker="o", s=22, zorder=3,
                label="keyframes")
     for k, f in enumerate(kf):
         ax.annotate(str(k + 1), (root_a[f, g[0]], root_a[f, g[1]]), fontsize=8,
@@ -74,28 +119,30 @@ def performer_figure(result: Result, i: int) -> bytes:
     ax.legend(fontsize=8)
 
     ax = axes[0, 1]
+    moved = root_a - root_b                  # per source frame: what the path edit added
     for j, style in zip(g, ("-", "--"), strict=True):
-        ax.plot(tb[th], root_b[th, j], color=C_BEFORE, ls=style, lw=1, label=f"{_AXN[j]} before")
-        ax.plot(ta[th], root_a[th, j], color=C_AFTER, ls=style, lw=1.2, label=f"{_AXN[j]} after")
+        ax.plot(ta[th], moved[th, j] * 100.0, color=c_after, ls=style, lw=1.2,
+                label=f"{_AXN[j]}")
+    ax.axhline(0, color="k", lw=0.5)
     for x in ta[kf]:
-        ax.axvline(x, color=C_AFTER, lw=0.5, alpha=0.5)
+        ax.axvline(x, color=c_after, lw=0.5, alpha=0.5)
     ax.set_xlabel("output time (s)")
-    ax.set_ylabel("m")
-    ax.set_title("horizontal root coordinates (keyframes: vertical lines)")
+    ax.set_ylabel("cm")
+    ax.set_title("what the edit moved the root by (after − before)")
     ax.legend(fontsize=8, ncol=2)
 
-    acc_b = accelerations(root_b, tb)
-    acc_a = accelerations(root_a, ta)
+    tub, acc_b = lowpass_acceleration(root_b, tb)
+    tua, acc_a = lowpass_acceleration(root_a, ta)
     for col, j in enumerate(g):
         ax = axes[1, col]
-        ax.plot(tb[th], acc_b[th, j], color=C_BEFORE, lw=0.8, label="before")
-        ax.plot(ta[th], acc_a[th, j], color=C_AFTER, lw=0.8, label="after")
+        ax.plot(tub, acc_b[:, j], color=C_BEFORE, lw=1.0, label="before")
+        ax.plot(tua, acc_a[:, j], color=c_after, lw=1.0, label="after")
         ax.axhline(0, color="k", lw=0.5)
         for x in ta[kf]:
-            ax.axvline(x, color=C_AFTER, lw=0.5, alpha=0.5)
+            ax.axvline(x, color=c_after, lw=0.5, alpha=0.5)
         ax.set_xlabel("output time (s)")
         ax.set_ylabel("m/s²")
-        ax.set_title(f"root acceleration, {_AXN[j]}")
+        ax.set_title(f"root acceleration, {_AXN[j]} (low-pass {LOWPASS_HZ:g} Hz)")
         ax.legend(fontsize=8)
 
     ax_h, ax_v = axes[2, 0], axes[2, 1]
@@ -113,7 +160,7 @@ def performer_figure(result: Result, i: int) -> bytes:
         mid_b = 0.5 * (tb[1:] + tb[:-1])
         mid_a = 0.5 * (ta[1:] + ta[:-1])
         for edit, mid, color, label in ((p.unedited, mid_b, C_BEFORE, "before"),
-                                        (p.after, mid_a, C_AFTER, "after")):
+                                        (p.after, mid_a, c_after, "after")):
             moved = t.feet + edit.displacement[:, None, :]
             v = np.linalg.norm(np.diff(moved, axis=0)[:, :, g], axis=-1)
             v = v / np.diff(edit.frame_times)[:, None] * 100.0

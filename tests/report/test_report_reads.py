@@ -1,0 +1,133 @@
+"""Report figures and tables a director can read (issue 9, point 10)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from kinesync.report import html, plots
+
+
+def test_lowpass_acceleration_recovers_the_motion_under_mocap_noise():
+    """Raw second differences of 120 fps positions with 0.5 mm noise are ±100 m/s²; the
+    stated low-pass gives back the acceleration of the motion itself."""
+    fps = 120.0
+    t = np.arange(int(6 * fps)) / fps
+    rng = np.random.default_rng(0)
+    true = np.zeros((len(t), 3))
+    true[:, 0] = 0.4 * np.sin(2 * math.pi * 0.5 * t)
+    true[:, 2] = 0.1 * t
+    noisy = true + rng.normal(scale=0.0005, size=true.shape)
+    from kinesync.metrics import accelerations
+
+    raw = accelerations(noisy, t)
+    assert np.nanstd(raw[:, 0]) > 10.0                 # noise, not motion
+    tu, acc = plots.lowpass_acceleration(noisy, t)
+    want = -0.4 * (2 * math.pi * 0.5) ** 2 * np.sin(2 * math.pi * 0.5 * tu)
+    inner = (tu > 1.0) & (tu < 5.0)
+    assert np.abs(acc[inner, 0] - want[inner]).max() < 0.15     # m/s², of a 3.9 m/s² swing
+    assert np.abs(acc[inner, 2]).max() < 0.15
+    assert "Butterworth" in plots.LOWPASS_TEXT and f"{plots.LOWPASS_HZ:g} Hz" in plots.LOWPASS_TEXT
+
+
+def test_lowpass_handles_retimed_tracks():
+    """After the edit the frame times are not uniform: resampled before filtering."""
+    fps = 120.0
+    src_t = np.arange(600) / fps
+    times = src_t ** 1.1                              # monotone, non-uniform
+    x = np.zeros((600, 3))
+    x[:, 0] = times ** 2                              # a = 2 in output time
+    tu, acc = plots.lowpass_acceleration(x, times)
+    assert np.all(np.diff(tu) > 0)
+    inner = (tu > 1.0) & (tu < tu[-1] - 1.0)           # away from the filter's ends
+    assert acc[inner, 0] == pytest.approx(2.0, abs=0.05)
+
+
+def test_residual_table_names_the_pair_with_three_performers():
+    kr = {"keyframes": [2, 2, 3], "between": [["A", "B"], ["A", "C"], ["B", "C"]],
+          "before": {"time_ms": [1.0, 2.0, 3.0], "position_cm": [4.0, 5.0, 6.0],
+                     "max_time_ms": 3.0, "max_position_cm": 6.0},
+          "after": {"time_ms": [0.0, 0.0, 0.0], "position_cm": [0.0, 0.0, 0.0],
+                    "max_time_ms": 0.0, "max_position_cm": 0.0}}
+    three = html.residual_table(kr, ["A", "B", "C"])
+    assert "pair" in three and "A–C" in three and "B–C" in three
+    two = html.residual_table({**kr, "keyframes": [2], "between": [["A", "B"]],
+                               "before": {**kr["before"], "time_ms": [1.0],
+                                          "position_cm": [4.0]},
+                               "after": {**kr["after"], "time_ms": [0.0],
+                                         "position_cm": [0.0]}}, ["A", "B"])
+    assert "pair" not in two
+
+
+@pytest.fixture(scope="module")
+def turned_result(tmp_path_factory, data_dir):
+    """19_01 turned 100° (and shifted) with the true relations, the bound opened to 180°."""
+    from kinesync.compose import compose
+    from kinesync.geometry import yaw_matrix
+    from kinesync.io.bvh import read_bvh, write_bvh
+    from kinesync.scene import load_scene
+
+    d = data_dir / "cmu" / "interaction_18_19"
+    m = 0.0254 / 0.45
+    ta, tb = read_bvh(d / "18_01.bvh", metres_per_unit=m), read_bvh(d / "19_01.bvh",
+                                                                     metres_per_unit=m)
+    tmp = tmp_path_factory.mktemp("turned_report")
+    yaw = math.radians(100.0)
+    root = tb.root @ yaw_matrix(yaw, 1).T + np.array([0.8, 0.0, -0.5])
+    write_bvh(tmp / "B.bvh", tb, source_frames=np.arange(tb.n_frames, dtype=float),
+              root_m=root, yaw_rad=yaw, up=1, fps=tb.fps)
+    keys = [0, 80, 160, 230, 303]
+    rel = "".join(f"[[relations]]\nkeyframe = {k + 1}\noffset = [{float(v[0])!r}, 0.0, "
+                  f"{float(v[2])!r}]\n" for k, v in enumerate(tb.root[keys] - ta.root[keys])
+                  if k >= 1)
+    scene = tmp / "scene.toml"
+    scene.write_text(f"""
+[scene]
+up = "y"
+output_fps = 120
+[placement]
+max_turn_deg = 180
+[[performers]]
+name = "A"
+bvh = "{d / '18_01.bvh'}"
+units = "cmu"
+keyframes = {keys}
+[[performers]]
+name = "B"
+bvh = "B.bvh"
+units = "cmu"
+keyframes = {keys}
+{rel}""")
+    return compose(load_scene(scene))
+
+
+def test_turned_performer_drawn_in_the_metrics_frame(turned_result):
+    """The per-performer figure draws "before" turned as fitted (the naturalness metrics'
+    frame), not the unturned take, which lies metres away and looks mirrored."""
+    r = turned_result
+    p = r.performers[1]
+    assert abs(r.orientation["B"]["yaw_deg"] + 100.0) < 0.1
+    tr = plots.performer_tracks(r, 1)
+    g = [0, 2]
+    drawn = np.linalg.norm((tr["before"] - tr["after"])[:, g], axis=1)
+    unturned = np.linalg.norm(((p.take.root + p.before.displacement)
+                               - tr["after"])[:, g], axis=1)
+    assert drawn.max() < 0.05          # the true relations: the path edit is tiny
+    assert unturned.max() > 0.5
+    assert tr["before_times"] == pytest.approx(p.unedited.frame_times)
+    assert "turned" in tr["before_label"] and "-100" in tr["before_label"]
+
+
+def test_mesh_and_skeleton_performer_is_a_3d_video(demo_composed):
+    """The demo's B is a mesh sequence with a fitted skeleton: a 3D video, not "bvh"."""
+    from kinesync.summary import report_dict
+
+    rep = report_dict(demo_composed)
+    b = next(p for p in rep["performers"] if p["name"] == "B")
+    a = next(p for p in rep["performers"] if p["name"] == "A")
+    assert b["kind"] == "mesh+bvh" and b["label"] == "3D video with skeleton"
+    assert a["kind"] == "bvh" and a["label"] == "skeleton"
+    page = html.render(rep, [])
+    assert "3D video with skeleton" in page
