@@ -59,7 +59,7 @@ def relative_error(
 def load_reference(result: Result) -> np.ndarray:
     """M_B - M_A (N_A, 3) from the scene's [evaluation] reference, placed as performer A is
     (the relation is a world vector, so A's initial yaw turns it too)."""
-    from .io.bvh import read_bvh
+    from .io.bvh import read_bvh, trimmed
 
     scene = result.scene
     assert scene.reference is not None
@@ -67,7 +67,11 @@ def load_reference(result: Result) -> np.ndarray:
     refs = {}
     for spec in (a_spec, b_spec):
         path = scene.reference[spec.name]
-        refs[spec.name] = read_bvh(path, metres_per_unit=spec.metres_per_unit)
+        ref = read_bvh(path, metres_per_unit=spec.metres_per_unit)
+        # one clock: both references lose the frames A's trim_first drops
+        if a_spec.trim_first and ref.n_frames > a_spec.trim_first + 1:
+            ref = trimmed(ref, a_spec.trim_first)
+        refs[spec.name] = ref
     ra, rb = refs[a_spec.name], refs[b_spec.name]
     n_a = result.performers[0].take.n_frames
     if ra.n_frames != n_a:

@@ -34,7 +34,7 @@ _KEYS: dict[str, set[str]] = {
                "min_flight_s"},
     "path": {"gamma", "alpha", "v_k", "hold"},
     "performer": {"name", "bvh", "mesh", "fps", "units", "keyframes", "place", "feet", "root",
-                  "floor"},
+                  "floor", "trim_first"},
     "place": {"yaw_deg", "translate"},
     "relation": {"keyframe", "offset", "between"},
     "evaluation": {"reference"},
@@ -62,6 +62,7 @@ class PerformerSpec:
     feet: tuple[str, ...] | None = None
     root: RootMode = "skeleton"
     floor: float | None = None
+    trim_first: int = 0      # leading source frames dropped (keyframes count after them)
 
 
 @dataclass(frozen=True)
@@ -375,7 +376,17 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
         bvh=(base / bvh) if bvh else None, mesh=mesh, fps=fps, place=place,
         feet=tuple(feet) if feet else None, root=root,
         floor=r.number(p, "floor", f"{key}.floor"),
+        trim_first=_trim_first(r, p, key),
     )
+
+
+def _trim_first(r: _Reader, p: dict, key: str) -> int:
+    """``trim_first``: leading source frames to drop (a whole number, 0 by default)."""
+    v = p.get("trim_first", 0)
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise r.fail(f"{key}.trim_first", f"must be a whole number of frames >= 0, got {v!r}",
+                     "e.g. trim_first = 1 drops the T-pose frame 0 of CMU 18_01")
+    return v
 
 
 def _components(names: list[str], edges: list[tuple[str, str]]) -> list[list[str]]:

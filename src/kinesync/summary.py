@@ -158,7 +158,7 @@ def report_dict(result: Result) -> dict[str, Any]:
         spec = next(s for s in sc.performers if s.name == t.name)
         performers.append({
             "name": t.name, "kind": t.kind, "label": t.label, "source_fps": t.fps,
-            "frames": t.n_frames,
+            "frames": t.n_frames, "trim_first": spec.trim_first,
             "source": {"bvh": str(spec.bvh.resolve()) if spec.bvh else None,
                        "mesh": spec.mesh},
             "metres_per_unit": t.metres_per_unit,

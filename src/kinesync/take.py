@@ -124,6 +124,14 @@ def _check_finite(a: np.ndarray, what: str, file: Path | str | None) -> None:
                          hint="repair or trim the take")
 
 
+def _check_trim(trim: int, n: int, src: Path | str | None, name: str) -> None:
+    if trim > n - 2:
+        raise InputError(f"trim_first = {trim} leaves {max(n - trim, 0)} of the take's {n} "
+                         "frames; at least two are needed", file=src,
+                         where=f"performer {name!r} trim_first",
+                         hint="drop fewer leading frames")
+
+
 def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
               progress: Callable[[str], None] | None = None) -> Take:
     """Load one performer of a scene: skeleton (root and feet from the BVH) and/or mesh
@@ -139,8 +147,13 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     root = None
     bottom = None
 
+    trim = spec.trim_first
+    full_frames = 0
     if spec.bvh is not None:
         skeleton = bvh_io.read_bvh(spec.bvh, metres_per_unit=spec.metres_per_unit)
+        full_frames = skeleton.n_frames
+        _check_trim(trim, full_frames, spec.bvh, spec.name)
+        skeleton = bvh_io.trimmed(skeleton, trim)
         foot_names = find_feet(skeleton, spec.feet)
         idx = [skeleton.node_names.index(n) for n in foot_names]
         feet = skeleton.positions[:, idx, :]
@@ -159,11 +172,13 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
         base = base_dir if base_dir is not None else Path(".")
         mesh_paths = tuple(meshseq.resolve_sequence(spec.mesh, base))
         meshseq.check_sequence(mesh_paths)   # every frame, before any output is written
-        if skeleton is not None and len(mesh_paths) != skeleton.n_frames:
+        if skeleton is not None and len(mesh_paths) != full_frames:
             raise InputError(
                 f"the mesh sequence has {len(mesh_paths)} frames but the BVH has "
-                f"{skeleton.n_frames}", file=spec.mesh,
+                f"{full_frames}", file=spec.mesh,
                 hint="frame i of the mesh goes with frame i of the skeleton")
+        _check_trim(trim, len(mesh_paths), spec.mesh, spec.name)
+        mesh_paths = mesh_paths[trim:]
         if skeleton is None or spec.root in ("centroid", "bbox_center"):
             n = len(mesh_paths)
             tick = None if progress is None else (
@@ -189,8 +204,10 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     if last > n - 1:
         raise InputError(
             f"keyframe {len(spec.keyframes)} is frame {last} but the take has only {n} frames "
-            f"(0..{n - 1})", file=src, where=f"performer {spec.name!r} keyframes",
-            hint="keyframes are 0-based source frame indices")
+            f"(0..{n - 1})" + (f" after trim_first = {trim}" if trim else ""), file=src,
+            where=f"performer {spec.name!r} keyframes",
+            hint="keyframes are 0-based source frame indices"
+            + (", counted from the first frame kept" if trim else ""))
 
     root = place(root, spec.place, up)
     if feet is not None:

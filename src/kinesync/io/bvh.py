@@ -764,3 +764,17 @@ def _atomic_write(path: Path, text: str) -> None:
     if path.name.endswith(".gz"):
         data = gzip.compress(data)
     atomic_write(path, data)
+
+
+def trimmed(take: BvhTake, first: int) -> BvhTake:
+    """``take`` without its first ``first`` frames (frame ``first`` becomes frame 0): world
+    positions and the MOTION rows that :func:`write_bvh` copies; the hierarchy is kept."""
+    if first == 0:
+        return take
+    import dataclasses
+
+    positions = take.positions[first:]
+    layout = take._layout if take._layout is not None else _layout_from_bvh(take.bvh)
+    return dataclasses.replace(take, positions=positions,
+                               _layout=dataclasses.replace(layout, raw=layout.raw[first:]))
+

@@ -1,0 +1,140 @@
+"""`trim_first` drops a take's leading frames in `kinesync edit` (issue 9, point 11), as
+make-benchmark --trim-first does: CMU 18_01/19_01 start with a converter's T-pose frame."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from kinesync.cli import main
+from kinesync.io.bvh import read_bvh, write_bvh
+
+CMU = 0.0254 / 0.45
+
+
+def _scene(a, b, ref_a, ref_b, trim=""):
+    return f"""
+[scene]
+up = "y"
+output_fps = 120
+[[performers]]
+name = "A"
+bvh = "{a}"
+units = "cmu"
+keyframes = [0, 80, 160, 230]
+{trim}
+[[performers]]
+name = "B"
+bvh = "{b}"
+units = "cmu"
+keyframes = [0, 70, 150, 240]
+[[relations]]
+keyframe = 2
+offset = [0.2, 0.0, -1.0]
+[[relations]]
+keyframe = 3
+offset = [0.1, 0.0, -0.8]
+[[relations]]
+keyframe = 4
+offset = [0.1, 0.0, -0.9]
+[evaluation]
+reference = {{ A = "{ref_a}", B = "{ref_b}" }}
+"""
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory, data_dir):
+    d = data_dir / "cmu" / "interaction_18_19"
+    tmp = tmp_path_factory.mktemp("trim")
+    for name in ("18_01", "19_01"):       # the same takes without frame 0, copied exactly
+        t = read_bvh(d / f"{name}.bvh", metres_per_unit=CMU)
+        keep = np.arange(1, t.n_frames, dtype=float)
+        write_bvh(tmp / f"{name}_t.bvh", t, source_frames=keep, root_m=t.root[1:], fps=t.fps)
+    return d, tmp
+
+
+def test_trim_first_equals_a_trimmed_file(pair, tmp_path):
+    d, tmp = pair
+    pre = tmp_path / "pre.toml"
+    pre.write_text(_scene(tmp / "18_01_t.bvh", tmp / "19_01_t.bvh", tmp / "18_01_t.bvh",
+                          tmp / "19_01_t.bvh"))
+    key = tmp_path / "key.toml"
+    key.write_text(_scene(d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
+                          d / "19_01.bvh", trim="trim_first = 1"))
+    for s in (pre, key):
+        assert main(["edit", str(s), "--out", str(tmp_path / s.stem), "--no-report"]) == 0
+    r_pre = json.loads((tmp_path / "pre" / "report.json").read_text())
+    r_key = json.loads((tmp_path / "key" / "report.json").read_text())
+    assert r_key["segments"] == r_pre["segments"]
+    assert r_key["l"] == pytest.approx(r_pre["l"], abs=1e-12)
+    # the reference is trimmed with A (A's frames are the reference's frames)
+    ek, ep = (r["metrics"]["relative_error_cm"] for r in (r_key, r_pre))
+    assert ek["before"] == pytest.approx(ep["before"]) and ek["after"] == pytest.approx(
+        ep["after"])
+    a = next(p for p in r_key["performers"] if p["name"] == "A")
+    assert a["trim_first"] == 1 and a["frames"] == 303
+    for f in ("A.bvh", "A_before.bvh", "timeline.csv"):
+        assert (tmp_path / "key" / f).read_bytes() == (tmp_path / "pre" / f).read_bytes(), f
+
+
+@pytest.mark.parametrize("value,match", [("-1", "trim_first"), ("1.5", "trim_first"),
+                                         ("true", "trim_first"), ("302", "trim_first")])
+def test_bad_trim_first_named(pair, tmp_path, capsys, value, match):
+    d, tmp = pair
+    s = tmp_path / "bad.toml"
+    s.write_text(_scene(d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
+                        d / "19_01.bvh", trim=f"trim_first = {value}"))
+    assert main(["edit", str(s), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key" not in err
+    assert "performers[1].trim_first" in err or ("trim_first" in err and "18_01" in err)
+    assert not (tmp_path / "r").exists()
+
+
+def test_keyframes_count_from_the_first_kept_frame(pair, tmp_path, capsys):
+    d, tmp = pair
+    s = tmp_path / "late.toml"
+    s.write_text(_scene(d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
+                        d / "19_01.bvh", trim="trim_first = 100"))
+    assert main(["edit", str(s), "--out", str(tmp_path / "r")]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "trim_first = 100" in err and "204 frames" in err
+
+
+def test_trim_first_of_a_mesh_sequence(data_dir, tmp_path):
+    """A 3D video drops its first files: source frame 0 is then the fourth file."""
+    frames = tmp_path / "mesh"
+    frames.mkdir()
+    for i in range(30):
+        x = 0.02 * i
+        (frames / f"f_{i:03d}.obj").write_text(
+            f"v {x} 0 0\nv {x + 0.3} 0 0\nv {x} 1.7 0\nf 1 2 3\n")
+    bvh = data_dir / "cmu" / "interaction_18_19" / "18_01.bvh"
+    rel = "".join(f"[[relations]]\nkeyframe = {k}\noffset = [1.0, 0.0, 0.0]\n" for k in (2, 3))
+    scene = tmp_path / "scene.toml"
+    scene.write_text(f"""
+[scene]
+up = "y"
+output_fps = 30
+[[performers]]
+name = "A"
+bvh = "{bvh}"
+units = "cmu"
+keyframes = [0, 100, 200]
+[[performers]]
+name = "B"
+mesh = "mesh/f_*.obj"
+fps = 30
+units = "m"
+trim_first = 3
+keyframes = [0, 10, 20]
+{rel}""")
+    assert main(["edit", str(scene), "--out", str(tmp_path / "r"), "--no-report"]) == 0
+    doc = json.loads((tmp_path / "r" / "B" / "timeline.json").read_text())
+    first = {f["source_frame"]: f["file"] for f in doc["frames"]}
+    assert first[0] == "f_003.obj" and first[20] == "f_023.obj"
+    assert doc["before"]["sources"][0].endswith("f_003.obj")
+    rep = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert next(p for p in rep["performers"] if p["name"] == "B")["frames"] == 27
