@@ -221,3 +221,15 @@ def test_loose_turn_warns_when_visible(data_dir, tmp_path, capsys):
     assert not o["well_determined"] and o["uncertainty_m"] >= 0.10
     assert [w["code"] for w in rep["warnings"]] == ["turn_loose"]
     assert "loosely determined" in out and "orient = false" in out
+
+
+def test_bound_holds_with_the_varying_turn(turned_pair, tmp_path):
+    """[placement] vary = true refits the rigid turn after the varying one: the whole
+    rigid turn still stays within max_turn_deg."""
+    text = turned_pair.read_text().replace("[[performers]]",
+                                           "[placement]\nvary = true\n[[performers]]", 1)
+    scene = turned_pair.parent / "vary.toml"
+    scene.write_text(text)
+    assert main(["edit", str(scene), "--out", str(tmp_path / "r"), "--no-report"]) == 0
+    o = json.loads((tmp_path / "r" / "report.json").read_text())["orientation"]["B"]
+    assert abs(o["yaw_deg"]) <= 45.0 + 1e-9 and o["bound_hit"]

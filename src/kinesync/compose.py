@@ -89,7 +89,14 @@ def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = Fa
                 t2.root[k][:, ax], np.vstack([dst[:1], dst]), k / t2.fps,
                 max_rate=np.radians(max_turn_rate_deg))
             t3 = turned_varying(t2, phi)
-            th2, s3 = orientation.fit_yaw_shift(t3.root[k[1:]][:, ax], dst)
+            src3 = t3.root[k[1:]][:, ax]
+            th2, s3 = orientation.fit_yaw_shift(src3, dst)
+            b = float(np.radians(max_turn_deg))   # the whole rigid turn stays in the bound
+            if abs(theta + th2) > b:
+                th2 = float(np.clip(theta + th2, -b, b)) - theta
+                c2, s2 = np.cos(th2), np.sin(th2)
+                s3 = dst.mean(axis=0) - np.array([[c2, -s2], [s2, c2]]) @ src3.mean(axis=0)
+                fitted[t.name]["bound_hit"] = True
             shift3 = np.zeros(3)
             shift3[ax] = s3
             t2 = turned(t3, th2, shift3)
