@@ -331,6 +331,43 @@ def _material(stage, path: str, textured: bool, coloured: bool):  # noqa: ANN001
     return mat, tex
 
 
+class _Prefetch:
+    """Frames read ahead on threads (the io stack's numba kernels release the GIL), handed
+    out in ``order``; the last one is kept (a run can span two clip layers)."""
+
+    def __init__(self, paths: list[Path], order: list[int]) -> None:
+        import concurrent.futures as cf
+
+        self._workers = max(1, min(4, os.cpu_count() or 1))
+        self._pool = cf.ThreadPoolExecutor(self._workers, thread_name_prefix="usd-read")
+        self._todo = list(zip(order, paths, strict=True))
+        self._next = 0
+        self._pending: dict[int, Any] = {}
+        self._last: tuple[int, FrameMesh] | None = None
+
+    def _fill(self) -> None:
+        while self._next < len(self._todo) and len(self._pending) < 2 * self._workers:
+            f, p = self._todo[self._next]
+            self._next += 1
+            self._pending[f] = self._pool.submit(read_frame, p)
+
+    def get(self, f: int) -> FrameMesh:
+        if self._last is not None and self._last[0] == f:
+            return self._last[1]
+        self._fill()
+        fut = self._pending.pop(f, None)
+        if fut is None:  # not in order: read it here
+            m = read_frame(self._todo[[g for g, _ in self._todo].index(f)][1])
+        else:
+            m = fut.result()
+        self._last = (f, m)
+        self._fill()
+        return m
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
 def _runs(shown: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """First and last output frame of each run of equal shown frames (shown >= 0)."""
     j = np.flatnonzero(shown >= 0)
@@ -354,8 +391,6 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
           clips: dict[str, Any]) -> list[Path]:  # noqa: ANN001
     """The 3D video as one Mesh; returns the clip layers written (empty without clips) and
     puts their metadata into ``clips``."""
-    from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
-
     assert perf.mesh_dir is not None
     tl_path = perf.mesh_dir / "timeline.json"
     try:
@@ -379,27 +414,37 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
         if not files[f].is_file():
             raise InputError("frame file not found", file=files[f],
                              hint="the result folder is incomplete; run `kinesync edit` again")
-    cache: dict[int, FrameMesh] = {}
+    order = [int(shown[a]) for a in firsts]  # output order; each source frame once
+    reader = _Prefetch([files[f] for f in order], order)
 
     def frame(f: int) -> FrameMesh:
-        if f not in cache:
-            cache.clear()  # frames are visited in output order: keep one
-            m = read_frame(files[f])
-            if cache_first and ((m.colours is None) != (first.colours is None)
-                                or (m.uv is None) != (first.uv is None)):
-                raise InputError(
-                    f"its vertex colours / texture coordinates differ from those of "
-                    f"{files[needed[0]].name} (one has them, the other not)", file=files[f],
-                    hint="every frame of a sequence must carry the same attributes")
-            cache[f] = m
-        return cache[f]
+        m = reader.get(f)
+        if (m.colours is None) != (first.colours is None) or (m.uv is None) != (
+                first.uv is None):
+            raise InputError(
+                f"its vertex colours / texture coordinates differ from those of "
+                f"{files[order[0]].name} (one has them, the other not)", file=files[f],
+                hint="every frame of a sequence must carry the same attributes")
+        return m
 
     # one pass: the first frame decides what the stage carries (later frames must match);
     # topology is time-sampled where it changes and made a single value at the end when it
     # never did
-    cache_first = False
-    first = frame(needed[0])
-    cache_first = True
+    try:
+        first = reader.get(order[0])
+        return _mesh_write(stage, path, perf, n_out, target, clips_dir, clips_name, chunk,
+                           progress, clips, shown, firsts, lasts, mpu, first, frame)
+    finally:
+        reader.close()
+
+
+def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,  # noqa: ANN001
+                clips_dir: Path, clips_name: str, chunk: int, progress: Progress,
+                clips: dict[str, Any], shown: np.ndarray, firsts: np.ndarray,
+                lasts: np.ndarray, mpu: float, first: FrameMesh,
+                frame: Callable[[int], FrameMesh]) -> list[Path]:
+    from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
+
     mesh = UsdGeom.Mesh.Define(stage, path)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     pv = UsdGeom.PrimvarsAPI(mesh)
