@@ -123,7 +123,7 @@ def test_real_pair_orientation_recovers_the_turn(pair_scene, tmp_path):
     oriented.write_text(scene_path.read_text() + "\n[placement]\norient = true\n")
     paper = compose(load_scene(scene_path, preset="paper"))
     res = compose(load_scene(oriented))
-    assert res.orientation["B"]["yaw_deg"] == pytest.approx(-12.0, abs=0.05)
+    assert res.orientation["B"].yaw_deg == pytest.approx(-12.0, abs=0.05)
     e_or, e_paper = res.metrics["relative_error_cm"], paper.metrics["relative_error_cm"]
     assert e_or["before_sum"] == pytest.approx(e_paper["before_sum"])
     assert e_or["after_sum"] < 0.2 * e_paper["after_sum"]
@@ -184,7 +184,7 @@ def test_varying_turn_written_per_frame(pair_scene, tmp_path):
                     "max_turn_rate = 5.0\n")
     res = compose(load_scene(vary))
     o = res.orientation["B"]
-    phi = np.radians(o["keyframe_yaw_deg"])
+    phi = np.radians(o.keyframe_yaw_deg)
     dt = np.diff(np.array(key_b)) / 120.0
     assert np.all(np.abs(np.diff(phi)) <= np.radians(5.0) * dt + 1e-9)
     pa, pb = res.performers

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import numpy as np
 
@@ -48,7 +47,7 @@ def relation_layouts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = False,
                  max_turn_rate_deg: float = orientation.MAX_TURN_RATE_DEG_S,
                  max_turn_deg: float = orientation.MAX_TURN_DEG,
-                 ) -> tuple[list[Take], dict[str, dict[str, Any]]]:
+                 ) -> tuple[list[Take], dict[str, orientation.Orientation]]:
     """Beyond the paper: turn and shift every performer after the first so its keyframe
     roots 2..n best land on the first performer's roots plus the relations (least squares,
     closed form, ``method.orientation.fit_turn``: a prior toward the placed orientation,
@@ -56,7 +55,8 @@ def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = Fa
     and normals, ``io.meshseq``). ``layout`` as from :func:`relation_layouts`."""
     a = takes[0]
     ax = list(orientation.yaw_plane(up))
-    out, fitted = [a], {}
+    out: list[Take] = [a]
+    fitted: dict[str, orientation.Orientation] = {}
     for p, t in enumerate(takes[1:], start=1):
         rel = layout[:, p] - layout[:, 0]
         src = t.root[t.keyframes[1:]][:, ax]
@@ -74,13 +74,12 @@ def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = Fa
         spread = float(np.sqrt(((src - centre) ** 2).sum(axis=1).mean()))
         size = float(np.linalg.norm(t.root[:, ax] - centre, axis=1).max())
         visible = fit.sigma * size
-        fitted[t.name] = {"yaw_deg": float(np.degrees(theta)), "shift_m": shift.tolist(),
-                          "fitted_yaw_deg": float(np.degrees(fit.theta_free)),
-                          "max_turn_deg": float(max_turn_deg), "bound_hit": fit.bound_hit,
-                          "uncertainty_deg": float(np.degrees(fit.sigma)),
-                          "scene_size_m": size, "uncertainty_m": visible,
-                          "residual_m": fit.residual_m, "spread_m": spread,
-                          "well_determined": bool(visible < orientation.VISIBLE_M)}
+        fitted[t.name] = orientation.Orientation(
+            yaw_deg=float(np.degrees(theta)), shift_m=(shift[0], shift[1], shift[2]),
+            fitted_yaw_deg=float(np.degrees(fit.theta_free)), max_turn_deg=float(max_turn_deg),
+            bound_hit=bool(fit.bound_hit), uncertainty_deg=float(np.degrees(fit.sigma)),
+            scene_size_m=size, uncertainty_m=float(visible), residual_m=float(fit.residual_m),
+            spread_m=spread, well_determined=bool(visible < orientation.VISIBLE_M))
         if vary and t2.skeleton is not None and not t2.mesh_paths:
             # slowly varying turn on top of the rigid one, then the rigid fit again so the
             # whole take still sits where the relations ask
@@ -96,14 +95,14 @@ def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = Fa
                 th2 = float(np.clip(theta + th2, -b, b)) - theta
                 c2, s2 = np.cos(th2), np.sin(th2)
                 s3 = dst.mean(axis=0) - np.array([[c2, -s2], [s2, c2]]) @ src3.mean(axis=0)
-                fitted[t.name]["bound_hit"] = True
+                fitted[t.name] = dataclasses.replace(fitted[t.name], bound_hit=True)
             shift3 = np.zeros(3)
             shift3[ax] = s3
             t2 = turned(t3, th2, shift3)
-            fitted[t.name].update(
-                yaw_deg=float(np.degrees(theta + th2)),
-                keyframe_yaw_deg=[float(x) for x in np.degrees(phi)],
-                max_turn_rate_deg_s=max_turn_rate_deg)
+            fitted[t.name] = dataclasses.replace(
+                fitted[t.name], yaw_deg=float(np.degrees(theta + th2)),
+                keyframe_yaw_deg=tuple(float(x) for x in np.degrees(phi)),
+                max_turn_rate_deg_s=float(max_turn_rate_deg))
         out.append(t2)
     return out, fitted
 
@@ -196,10 +195,10 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     up = scene.up
     layout, layout_residual = relation_layouts(scene)
     takes = loaded
-    orientation: dict[str, dict[str, float | bool]] = {}
+    fits: dict[str, orientation.Orientation] = {}
     if scene.orient:
         say("orientation")
-        takes, orientation = orient_takes(loaded, layout, up, scene.vary, scene.max_turn_rate,
+        takes, fits = orient_takes(loaded, layout, up, scene.vary, scene.max_turn_rate,
                                           scene.max_turn_deg)
 
     floors, flights, airborne, lifted = airborne_test(scene, takes)
@@ -232,7 +231,7 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
                                        lifted=lifted[i],
                                        planted=planted, before_shift=before_shifts[i]))
     result = Result(scene=scene, timing=tm, translations=shifts, placed=placed,
-                    performers=tuple(results), orientation=orientation,
+                    performers=tuple(results), orientation=fits,
                     relation_residual=layout_residual)
     say("evaluation")
     return dataclasses.replace(result, metrics=measure(result))

@@ -155,7 +155,8 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
                 src = tl.source_frames[i][ok]
                 yaw: float | np.ndarray = math.radians(t.placement.yaw_deg)
                 if which == "before":  # the unedited take: without the fitted orientation
-                    yaw -= math.radians(result.orientation.get(p.name, {}).get("yaw_deg", 0.0))
+                    fit = result.orientation.get(p.name)
+                    yaw -= math.radians(fit.yaw_deg if fit is not None else 0.0)
                 elif t.yaw_track is not None:  # slowly varying turn, per output frame
                     yaw = yaw + np.interp(src, np.arange(t.n_frames), t.yaw_track)
                 bvh_io.write_bvh(out / fname, t.skeleton, source_frames=src,

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from .method import timing
+from .method.orientation import Orientation
 from .scene import Scene
 from .take import Take
 from .timeline import Edit, Timeline, sample_timeline
@@ -61,7 +62,7 @@ class Result:
     placed: np.ndarray
     performers: tuple[PerformerResult, ...]
     metrics: dict[str, Any] = field(default_factory=dict)
-    orientation: dict[str, dict[str, Any]] = field(default_factory=dict)
+    orientation: dict[str, Orientation] = field(default_factory=dict)  # fitted turns
     relation_residual: np.ndarray | None = None  # per keyframe, inconsistent relations
 
     @property

@@ -43,26 +43,26 @@ def warnings(result: Result) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
     specs = {s.name: s for s in result.scene.performers}
     for name, o in result.orientation.items():
-        yaw, free = o["yaw_deg"], o.get("fitted_yaw_deg", o["yaw_deg"])
-        if o.get("bound_hit"):
+        yaw, free = o.yaw_deg, o.fitted_yaw_deg
+        if o.bound_hit:
             place = specs[name].place.yaw_deg
             out.append({
                 "code": "turn_bound", "performer": name,
-                "fitted_yaw_deg": free, "yaw_deg": yaw, "max_turn_deg": o["max_turn_deg"],
+                "fitted_yaw_deg": free, "yaw_deg": yaw, "max_turn_deg": o.max_turn_deg,
                 "message": f"the relations ask for a turn of {name} by {free:+.1f}°, beyond "
-                           f"[placement] max_turn_deg = {o['max_turn_deg']:g}; it was turned "
+                           f"[placement] max_turn_deg = {o.max_turn_deg:g}; it was turned "
                            f"{yaw:+.1f}° (the bound)",
                 "hint": f"if {name} faces another way in its capture, set its place.yaw_deg "
                         f"to about {place + free:.0f} so only a small turn is left to fit; if "
                         "not, the keyframes or relations disagree (check them), or keep the "
                         "placed orientation with [placement] orient = false"})
-        elif not o.get("well_determined", True):
+        elif not o.well_determined:
             out.append({
                 "code": "turn_loose", "performer": name,
-                "uncertainty_deg": o["uncertainty_deg"], "uncertainty_m": o["uncertainty_m"],
-                "message": f"the turn of {name} ({yaw:+.1f}° ± {o['uncertainty_deg']:.1f}°) "
+                "uncertainty_deg": o.uncertainty_deg, "uncertainty_m": o.uncertainty_m,
+                "message": f"the turn of {name} ({yaw:+.1f}° ± {o.uncertainty_deg:.1f}°) "
                            "is loosely determined by the keyframes: its uncertainty moves "
-                           f"{name} by up to {o['uncertainty_m'] * 100:.0f} cm (warned from "
+                           f"{name} by up to {o.uncertainty_m * 100:.0f} cm (warned from "
                            f"{VISIBLE_M * 100:.0f} cm)",
                 "hint": "add keyframes farther apart in space, or, if the take was not "
                         f"turned, set [placement] orient = false (and {name}'s place.yaw_deg)"})
@@ -197,7 +197,7 @@ def report_dict(result: Result) -> dict[str, Any]:
         "l": _vec(result.translations[0]),
         "translations": {p.name: _vec(v) for p, v in zip(result.performers,
                                                          result.translations, strict=True)},
-        "orientation": result.orientation,
+        "orientation": {n: o.as_dict() for n, o in result.orientation.items()},
         "warnings": warnings(result),
         "segments": segments,
         "keyframes": keyframes,

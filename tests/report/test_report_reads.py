@@ -108,7 +108,7 @@ def test_turned_performer_drawn_in_the_metrics_frame(turned_result):
     frame), not the unturned take, which lies metres away and looks mirrored."""
     r = turned_result
     p = r.performers[1]
-    assert abs(r.orientation["B"]["yaw_deg"] + 100.0) < 0.1
+    assert abs(r.orientation["B"].yaw_deg + 100.0) < 0.1
     tr = plots.performer_tracks(r, 1)
     g = [0, 2]
     drawn = np.linalg.norm((tr["before"] - tr["after"])[:, g], axis=1)

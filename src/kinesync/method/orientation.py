@@ -11,8 +11,10 @@ is an ``atan2`` of the cross-covariance (Kabsch/Umeyama without scale).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -46,6 +48,41 @@ PRIOR_TURN_RAD = math.radians(30.0)
 #: Default bound on the fitted rigid turn (degrees, ``[placement] max_turn_deg``): the
 #: benchmark's simulated turns are within ±20° and its fitted ones within ±40°.
 MAX_TURN_DEG = 45.0
+
+
+@dataclass(frozen=True)
+class Orientation:
+    """The fitted orientation of one performer (beyond the paper), as report.json shows it:
+    the turn ``yaw_deg`` applied (within ``max_turn_deg``; ``fitted_yaw_deg`` the free fit,
+    ``bound_hit`` when the bound cut it), the ground-plane ``shift_m``, how well the keyframes
+    determine the turn (``uncertainty_deg``, times ``scene_size_m`` = ``uncertainty_m``;
+    ``well_determined`` when that is below :data:`VISIBLE_M`), the fit's ``residual_m`` and
+    the keyframes' ``spread_m``; with the slowly varying turn also ``keyframe_yaw_deg`` and
+    ``max_turn_rate_deg_s``."""
+
+    yaw_deg: float
+    shift_m: tuple[float, float, float]
+    fitted_yaw_deg: float
+    max_turn_deg: float
+    bound_hit: bool
+    uncertainty_deg: float
+    scene_size_m: float
+    uncertainty_m: float
+    residual_m: float
+    spread_m: float
+    well_determined: bool
+    keyframe_yaw_deg: tuple[float, ...] | None = None
+    max_turn_rate_deg_s: float | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON form (report.json → orientation.NAME); absent fields left out."""
+        d = dataclasses.asdict(self)
+        d["shift_m"] = list(self.shift_m)
+        if self.keyframe_yaw_deg is None:
+            del d["keyframe_yaw_deg"], d["max_turn_rate_deg_s"]
+        else:
+            d["keyframe_yaw_deg"] = list(self.keyframe_yaw_deg)
+        return d
 
 
 @dataclass(frozen=True)

@@ -77,7 +77,8 @@ def performer_tracks(result: Result, i: int) -> dict:
     t = p.take
     label = "before (original timing)"
     if p.baseline is not None:
-        yaw = result.orientation.get(t.name, {}).get("yaw_deg", 0.0)
+        fit = result.orientation.get(t.name)
+        yaw = fit.yaw_deg if fit is not None else 0.0
         label = f"before (original timing, turned {yaw:+.1f}° as fitted)"
     return {"before": t.root + p.unedited.displacement, "after": t.root + p.after.displacement,
             "before_times": p.unedited.frame_times, "after_times": p.after.frame_times,
