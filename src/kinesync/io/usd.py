@@ -206,17 +206,17 @@ def _read_result(folder: Path) -> tuple[dict[str, Any], list[_Performer], int]:
 # the stage
 
 
-def _f3(a: np.ndarray):  # noqa: ANN202 - pxr types
+def _f3(a: np.ndarray):  # returns a pxr Vt array
     from pxr import Vt
 
     return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(a, dtype=np.float32))
 
 
-def _extent(p: np.ndarray):  # noqa: ANN202
+def _extent(p: np.ndarray):
     return _f3(np.stack([p.min(axis=0), p.max(axis=0)]) if len(p) else np.zeros((2, 3)))
 
 
-def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:  # noqa: ANN001
+def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
     """SkelRoot + Skeleton (joints, rest pose) + SkelAnimation of the edited BVH; BVH frame
     j is shown at output frame ``frames[j]``."""
     from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
@@ -297,7 +297,7 @@ def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:  
     UsdGeom.Boundable(root.GetPrim()).CreateExtentAttr(_f3(np.stack([lo, hi])))
 
 
-def _material(stage, path: str, textured: bool, coloured: bool):  # noqa: ANN001, ANN202
+def _material(stage, path: str, textured: bool, coloured: bool):
     from pxr import Sdf, UsdShade
 
     mat = UsdShade.Material.Define(stage, path)
@@ -388,7 +388,7 @@ def _asset(target: Path, file: Path) -> str:
 
 def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_dir: Path,
           clips_name: str, chunk: int, progress: Progress,
-          clips: dict[str, Any]) -> list[Path]:  # noqa: ANN001
+          clips: dict[str, Any]) -> list[Path]:
     """The 3D video as one Mesh; returns the clip layers written (empty without clips) and
     puts their metadata into ``clips``."""
     assert perf.mesh_dir is not None
@@ -438,7 +438,7 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
         reader.close()
 
 
-def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,  # noqa: ANN001
+def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
                 clips_dir: Path, clips_name: str, chunk: int, progress: Progress,
                 clips: dict[str, Any], shown: np.ndarray, firsts: np.ndarray,
                 lasts: np.ndarray, mpu: float, first: FrameMesh,
@@ -505,7 +505,7 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,  #
                 m = frame(f)
                 pts = _f3(m.points * mpu)
                 ext = _extent(m.points * mpu)
-                colours = _f3(m.colours) if col is not None else None
+                colours = _f3(m.colours) if m.colours is not None and col is not None else None
                 uv = (Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(m.uv, dtype=np.float32))
                       if st is not None else None)
                 for tc in sorted({lo, hi}):
@@ -572,7 +572,7 @@ def _set_clips(layer_path: Path, clips: dict[str, dict[str, Any]]) -> None:
     layer.Save()
 
 
-def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> None:  # noqa: ANN001
+def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> None:
     """One line per relation at its keyframe: from the first performer's root to where the
     relation asks the second to be (purpose = guide: hidden in renders)."""
     from pxr import UsdGeom, Vt
