@@ -21,8 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solveh_banded
-from scipy.special import expit
 
 
 @dataclass(frozen=True)
@@ -50,6 +48,8 @@ def speeds(c: np.ndarray, fps: float) -> np.ndarray:
 
 def velocity_weights(c: np.ndarray, fps: float, params: PathParams) -> np.ndarray:
     """eq. 11: w_i = 1 / (1 + exp(α (v_i - v_k))), computed without overflow."""
+    from scipy.special import expit  # scipy loads where it is used (CLI start-up)
+
     return expit(-params.alpha * (speeds(c, fps) - params.v_k))
 
 
@@ -129,6 +129,8 @@ def solve_segment(c: np.ndarray, c0bar: np.ndarray, cmbar: np.ndarray, w: np.nda
     rhs[m - 2] -= band[1, m] * dm
     if m - 1 >= 2:
         rhs[m - 3] -= band[0, m] * dm
+    from scipy.linalg import solveh_banded  # heavy import: only where the path is solved
+
     d = solveh_banded(ab, rhs, check_finite=False)
     return c + np.vstack([d0, d, dm])
 
