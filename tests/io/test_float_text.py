@@ -66,3 +66,13 @@ def test_csv_writer_is_csv_module_bytes(tmp_path) -> None:
     for row in rows.tolist():
         w.writerow(["" if not np.isfinite(x) else f"{x:.9g}" for x in row])
     assert (tmp_path / "a.csv").read_bytes() == ref.getvalue().encode()
+
+
+@settings(max_examples=100, deadline=None)
+@given(rows=st.lists(st.lists(st.one_of(st.floats(allow_nan=False, allow_infinity=False),
+                                        scaled), min_size=3, max_size=3), min_size=1,
+                     max_size=20))
+def test_fixed_rows_equals_percent_format(rows: list[list[float]]) -> None:
+    a = np.array(rows)
+    want = ((" ".join(["%.6f"] * 3) + "\n") * len(rows)) % tuple(a.ravel().tolist())
+    assert ft.fixed_rows(a, 6).tobytes().decode() == want

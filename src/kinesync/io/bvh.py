@@ -38,7 +38,7 @@ from kinesync.geometry import (
 )
 from kinesync.io import decimal_text as dtext
 from kinesync.io.files import atomic_write
-from kinesync.io.float_text import fixed_texts
+from kinesync.io.float_text import fixed_rows
 
 __all__ = ["BvhTake", "read_bvh", "world_positions", "write_bvh"]
 
@@ -805,98 +805,101 @@ def _hierarchy_text(bvh: pybvh.Bvh, layout: _Layout) -> str:
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
-def _joint_rows_kernel(raw, i0, i1, iref, frac, rows, cols, axes, yaw_q, turn, out, gimbal):
-    """One joint's new Euler angles for output ``rows``: the source rotations at frames i0
-    and i1 (degrees, intrinsic ``axes``) slerped by ``frac``, turned by ``yaw_q`` where
-    ``turn``, back to Euler angles nearest the source at ``iref`` (the same arithmetic as
-    geometry.quat_from_euler / slerp / quat_mul / nearest_euler). Rows in gimbal lock are
-    flagged in ``gimbal`` for the general path."""
-    qa = np.empty(4)
-    qb = np.empty(4)
+def _rows_kernel(raw, i0, i1, iref, frac, interp, cols, axes, yaw_q, turn, out, gimbal):
+    """New Euler angles of every joint of every output row, row by row (cache friendly):
+    the source rotations at frames i0 and i1 (degrees, intrinsic ``axes[j]``) slerped by
+    ``frac``, the root's turned by ``yaw_q`` where ``turn``, back to Euler angles nearest
+    the source at ``iref`` (the arithmetic of geometry.quat_from_euler / slerp / quat_mul /
+    nearest_euler). Only rows with ``interp`` (or, for the root, ``turn``) change; rows in
+    gimbal lock are flagged in ``gimbal`` (M, J) for the general path."""
     rm = np.empty((3, 3))
-    i, j, k = axes[0], axes[1], axes[2]
-    par = 1.0 if (j - i) % 3 == 1 else -1.0  # cyclic order (XYZ, YZX, ZXY): +1
-    for m in range(rows.size):
-        r = rows[m]
-        for w in range(2):
-            src = i0[r] if w == 0 else i1[r]
-            q = qa if w == 0 else qb
-            q[0] = 0.0
-            q[1] = 0.0
-            q[2] = 0.0
-            q[3] = 1.0
-            for a in range(3):
-                h = np.deg2rad(raw[src, cols[a]]) / 2.0
-                sh = np.sin(h)
-                e0 = sh if axes[a] == 0 else 0.0
-                e1 = sh if axes[a] == 1 else 0.0
-                e2 = sh if axes[a] == 2 else 0.0
-                e3 = np.cos(h)
-                # q = q * e (Hamilton, scalar last)
-                x = q[3] * e0 + e3 * q[0] + (q[1] * e2 - q[2] * e1)
-                y = q[3] * e1 + e3 * q[1] + (q[2] * e0 - q[0] * e2)
-                z = q[3] * e2 + e3 * q[2] + (q[0] * e1 - q[1] * e0)
-                ww = q[3] * e3 - (q[0] * e0 + q[1] * e1 + q[2] * e2)
-                q[0], q[1], q[2], q[3] = x, y, z, ww
-        t = frac[r]
-        d = qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3]
-        sg = -1.0 if d < 0 else 1.0
-        d = min(max(abs(d), 0.0), 1.0)
-        theta = np.arccos(d)
-        sn = np.sin(theta)
-        if sn < 1e-9:
-            w0 = 1.0 - t
-            w1 = t
-        else:
-            w0 = np.sin((1.0 - t) * theta) / sn
-            w1 = np.sin(t * theta) / sn
-        x = w0 * qa[0] + w1 * sg * qb[0]
-        y = w0 * qa[1] + w1 * sg * qb[1]
-        z = w0 * qa[2] + w1 * sg * qb[2]
-        ww = w0 * qa[3] + w1 * sg * qb[3]
-        nrm = np.sqrt(x * x + y * y + z * z + ww * ww)
-        x, y, z, ww = x / nrm, y / nrm, z / nrm, ww / nrm
-        if turn[r]:
-            p = yaw_q[r] if yaw_q.shape[0] > 1 else yaw_q[0]
-            nx = p[3] * x + ww * p[0] + (p[1] * z - p[2] * y)
-            ny = p[3] * y + ww * p[1] + (p[2] * x - p[0] * z)
-            nz = p[3] * z + ww * p[2] + (p[0] * y - p[1] * x)
-            nw = p[3] * ww - (p[0] * x + p[1] * y + p[2] * z)
-            x, y, z, ww = nx, ny, nz, nw
-        # rotation matrix of the unit quaternion
-        rm[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-        rm[0, 1] = 2.0 * (x * y - z * ww)
-        rm[0, 2] = 2.0 * (x * z + y * ww)
-        rm[1, 0] = 2.0 * (x * y + z * ww)
-        rm[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-        rm[1, 2] = 2.0 * (y * z - x * ww)
-        rm[2, 0] = 2.0 * (x * z - y * ww)
-        rm[2, 1] = 2.0 * (y * z + x * ww)
-        rm[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-        cb = np.sqrt(rm[i, i] * rm[i, i] + rm[i, j] * rm[i, j])
-        if cb < 1e-6:
-            gimbal[m] = True
-            continue
-        e0 = np.rad2deg(np.arctan2(-par * rm[j, k], rm[k, k]))
-        e1 = np.rad2deg(np.arctan2(par * rm[i, k], cb))
-        e2 = np.rad2deg(np.arctan2(-par * rm[i, j], rm[i, i]))
-        ref0 = raw[iref[r], cols[0]]
-        ref1 = raw[iref[r], cols[1]]
-        ref2 = raw[iref[r], cols[2]]
-        b0 = e0 + 360.0 * np.rint((ref0 - e0) / 360.0)
-        b1 = e1 + 360.0 * np.rint((ref1 - e1) / 360.0)
-        b2 = e2 + 360.0 * np.rint((ref2 - e2) / 360.0)
-        t0, t1, t2 = e0 + 180.0, 180.0 - e1, e2 + 180.0
-        t0 = t0 + 360.0 * np.rint((ref0 - t0) / 360.0)
-        t1 = t1 + 360.0 * np.rint((ref1 - t1) / 360.0)
-        t2 = t2 + 360.0 * np.rint((ref2 - t2) / 360.0)
-        db = abs(b0 - ref0) + abs(b1 - ref1) + abs(b2 - ref2)
-        dt = abs(t0 - ref0) + abs(t1 - ref1) + abs(t2 - ref2)
-        if dt < db:
-            b0, b1, b2 = t0, t1, t2
-        out[r, cols[0]] = b0
-        out[r, cols[1]] = b1
-        out[r, cols[2]] = b2
+    qq = np.empty((2, 4))
+    for r in range(frac.size):
+        for jt in range(cols.shape[0]):
+            rot = jt == 0 and turn[r]
+            if not (interp[r] or rot):
+                continue
+            i, j, k = axes[jt, 0], axes[jt, 1], axes[jt, 2]
+            par = 1.0 if (j - i) % 3 == 1 else -1.0  # cyclic order (XYZ, YZX, ZXY): +1
+            for w in range(2):
+                src = i0[r] if w == 0 else i1[r]
+                q0, q1, q2, q3 = 0.0, 0.0, 0.0, 1.0
+                for a in range(3):
+                    h = np.deg2rad(raw[src, cols[jt, a]]) / 2.0
+                    sh = np.sin(h)
+                    ax = axes[jt, a]
+                    e0 = sh if ax == 0 else 0.0
+                    e1 = sh if ax == 1 else 0.0
+                    e2 = sh if ax == 2 else 0.0
+                    e3 = np.cos(h)
+                    # q = q * e (Hamilton, scalar last)
+                    x = q3 * e0 + e3 * q0 + (q1 * e2 - q2 * e1)
+                    y = q3 * e1 + e3 * q1 + (q2 * e0 - q0 * e2)
+                    z = q3 * e2 + e3 * q2 + (q0 * e1 - q1 * e0)
+                    ww = q3 * e3 - (q0 * e0 + q1 * e1 + q2 * e2)
+                    q0, q1, q2, q3 = x, y, z, ww
+                qq[w, 0], qq[w, 1], qq[w, 2], qq[w, 3] = q0, q1, q2, q3
+            t = frac[r]
+            d = (qq[0, 0] * qq[1, 0] + qq[0, 1] * qq[1, 1] + qq[0, 2] * qq[1, 2]
+                 + qq[0, 3] * qq[1, 3])
+            sg = -1.0 if d < 0 else 1.0
+            d = min(max(abs(d), 0.0), 1.0)
+            theta = np.arccos(d)
+            sn = np.sin(theta)
+            if sn < 1e-9:
+                w0 = 1.0 - t
+                w1 = t
+            else:
+                w0 = np.sin((1.0 - t) * theta) / sn
+                w1 = np.sin(t * theta) / sn
+            w1 *= sg
+            x = w0 * qq[0, 0] + w1 * qq[1, 0]
+            y = w0 * qq[0, 1] + w1 * qq[1, 1]
+            z = w0 * qq[0, 2] + w1 * qq[1, 2]
+            ww = w0 * qq[0, 3] + w1 * qq[1, 3]
+            nrm = np.sqrt(x * x + y * y + z * z + ww * ww)
+            x, y, z, ww = x / nrm, y / nrm, z / nrm, ww / nrm
+            if rot:
+                p = yaw_q[r] if yaw_q.shape[0] > 1 else yaw_q[0]
+                nx = p[3] * x + ww * p[0] + (p[1] * z - p[2] * y)
+                ny = p[3] * y + ww * p[1] + (p[2] * x - p[0] * z)
+                nz = p[3] * z + ww * p[2] + (p[0] * y - p[1] * x)
+                nw = p[3] * ww - (p[0] * x + p[1] * y + p[2] * z)
+                x, y, z, ww = nx, ny, nz, nw
+            # rotation matrix of the unit quaternion
+            rm[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+            rm[0, 1] = 2.0 * (x * y - z * ww)
+            rm[0, 2] = 2.0 * (x * z + y * ww)
+            rm[1, 0] = 2.0 * (x * y + z * ww)
+            rm[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+            rm[1, 2] = 2.0 * (y * z - x * ww)
+            rm[2, 0] = 2.0 * (x * z - y * ww)
+            rm[2, 1] = 2.0 * (y * z + x * ww)
+            rm[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+            cb = np.sqrt(rm[i, i] * rm[i, i] + rm[i, j] * rm[i, j])
+            if cb < 1e-6:
+                gimbal[r, jt] = True
+                continue
+            e0 = np.rad2deg(np.arctan2(-par * rm[j, k], rm[k, k]))
+            e1 = np.rad2deg(np.arctan2(par * rm[i, k], cb))
+            e2 = np.rad2deg(np.arctan2(-par * rm[i, j], rm[i, i]))
+            ref0 = raw[iref[r], cols[jt, 0]]
+            ref1 = raw[iref[r], cols[jt, 1]]
+            ref2 = raw[iref[r], cols[jt, 2]]
+            b0 = e0 + 360.0 * np.rint((ref0 - e0) / 360.0)
+            b1 = e1 + 360.0 * np.rint((ref1 - e1) / 360.0)
+            b2 = e2 + 360.0 * np.rint((ref2 - e2) / 360.0)
+            t0, t1, t2 = e0 + 180.0, 180.0 - e1, e2 + 180.0
+            t0 = t0 + 360.0 * np.rint((ref0 - t0) / 360.0)
+            t1 = t1 + 360.0 * np.rint((ref1 - t1) / 360.0)
+            t2 = t2 + 360.0 * np.rint((ref2 - t2) / 360.0)
+            db = abs(b0 - ref0) + abs(b1 - ref1) + abs(b2 - ref2)
+            dt = abs(t0 - ref0) + abs(t1 - ref1) + abs(t2 - ref2)
+            if dt < db:
+                b0, b1, b2 = t0, t1, t2
+            out[r, cols[jt, 0]] = b0
+            out[r, cols[jt, 1]] = b1
+            out[r, cols[jt, 2]] = b2
 
 
 def write_bvh(
@@ -965,27 +968,25 @@ def write_bvh(
     # one compiled pass per joint (scipy's Rotation costs ms per joint, numpy temporaries
     # seconds on long takes); rows in gimbal lock go through geometry's numpy path
     yq = np.ascontiguousarray(yaw_q, dtype=np.float64)
-    for j, (order, cols) in enumerate(zip(layout.orders, layout.rot_cols, strict=True)):
-        need = interp | yaw if j == 0 else interp
-        if not need.any():
-            continue
-        c = list(cols)
-        rows = np.flatnonzero(need)
-        turn = (yaw if per_frame else np.full(m, bool(yaw))) if j == 0 else np.zeros(m, bool)
-        gimbal = np.zeros(rows.size, dtype=np.bool_)
-        _joint_rows_kernel(raw, i0, i1, iref, frac, rows, np.array(c, np.int64),
-                           np.array([_AXES.index(a) for a in order], np.int64), yq,
-                           np.ascontiguousarray(turn, dtype=np.bool_), out, gimbal)
-        if gimbal.any():
-            g = rows[gimbal]
-            q0 = quat_from_euler(order, raw[np.ix_(i0[g], c)])
-            q1 = quat_from_euler(order, raw[np.ix_(i1[g], c)])
-            q = slerp(q0, q1, frac[g])
-            tg = turn[g]
-            if tg.any():
-                yg = yq[g[tg]] if yq.shape[0] > 1 else np.broadcast_to(yq, (int(tg.sum()), 4))
-                q[tg] = quat_mul(yg, q[tg])
-            out[np.ix_(g, c)] = euler_from_quat(q, order, raw[np.ix_(iref[g], c)])
+    turn = yaw if per_frame else np.full(m, bool(yaw))
+    turn = np.ascontiguousarray(turn, dtype=np.bool_)
+    cols_all = np.array(layout.rot_cols, np.int64).reshape(-1, 3)
+    axes_all = np.array([[_AXES.index(a) for a in o] for o in layout.orders], np.int64)
+    gimbal = np.zeros((m, cols_all.shape[0]), dtype=np.bool_)
+    if interp.any() or turn.any():
+        _rows_kernel(raw, i0, i1, iref, frac, np.ascontiguousarray(interp), cols_all,
+                     axes_all.reshape(-1, 3), yq, turn, out, gimbal)
+    for j in np.flatnonzero(gimbal.any(axis=0)).tolist():
+        order, c = layout.orders[j], list(layout.rot_cols[j])
+        g = np.flatnonzero(gimbal[:, j])
+        q0 = quat_from_euler(order, raw[np.ix_(i0[g], c)])
+        q1 = quat_from_euler(order, raw[np.ix_(i1[g], c)])
+        q = slerp(q0, q1, frac[g])
+        tg = turn[g] if j == 0 else np.zeros(g.size, bool)
+        if tg.any():
+            yg = yq[g[tg]] if yq.shape[0] > 1 else np.broadcast_to(yq, (int(tg.sum()), 4))
+            q[tg] = quat_mul(yg, q[tg])
+        out[np.ix_(g, c)] = euler_from_quat(q, order, raw[np.ix_(iref[g], c)])
     out[:, list(layout.root_pos_cols)] = root / take.metres_per_unit
 
     # Written by hand rather than with pybvh.write_bvh_file: pybvh reorders the root's
@@ -995,7 +996,7 @@ def write_bvh(
     head = (
         _hierarchy_text(take.bvh, layout) + f"MOTION\nFrames: {m}\nFrame Time: {1.0 / fps!r}\n"
     ).encode("utf-8")
-    rows = dtext.join_rows(fixed_texts(out, 6), m, out.shape[1])
+    rows = fixed_rows(out, 6)
     _atomic_write(p, head + rows.tobytes())
 
 

@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["fixed_texts", "general_texts", "shortest_texts"]
+__all__ = ["fixed_rows", "fixed_texts", "general_texts", "shortest_texts"]
 
 _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 _P10 = np.array([10.0**k for k in range(23)])
@@ -126,6 +126,69 @@ def _fixed_kernel(values, dec, p10, i10, text, starts, lens, status):
         lens[i] = q - starts[i]
         status[i] = 0
     return q
+
+
+@_jit
+def _fixed_rows_kernel(values, dec, p10, out):
+    """Rows of ``"%.{dec}f"`` values joined by spaces, one line per row, straight into
+    ``out``; returns the bytes written, or -1 when a value is outside the kernel's range
+    (then the caller formats the general way)."""
+    n, k = values.shape
+    dig = np.empty(40, np.uint8)
+    q = 0
+    for r in range(n):
+        for c in range(k):
+            x = values[r, c]
+            if not np.isfinite(x):
+                return -1
+            neg = np.signbit(x)
+            ax = -x if neg else x
+            v, _, _ = _round_scaled(ax, dec, p10)
+            if v < 0:
+                return -1
+            if c:
+                out[q] = 32
+                q += 1
+            if neg:
+                out[q] = 45
+                q += 1
+            m = 0
+            for _ in range(dec):
+                dig[m] = 48 + v % 10
+                v //= 10
+                m += 1
+            if dec:
+                dig[m] = 46
+                m += 1
+            while True:
+                dig[m] = 48 + v % 10
+                v //= 10
+                m += 1
+                if v == 0:
+                    break
+            for j in range(m - 1, -1, -1):
+                out[q] = dig[j]
+                q += 1
+        out[q] = 10
+        q += 1
+    return q
+
+
+def fixed_rows(values: np.ndarray, decimals: int) -> np.ndarray:
+    """Text rows of a 2-D array, ``"%.{decimals}f"`` of each value joined by single
+    spaces, each row ended by a newline: byte for byte ``(" ".join(["%.6f"] * k) + "\\n")
+    * n % tuple(values.ravel())``, in one compiled pass."""
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    if v.ndim != 2:
+        raise ValueError("fixed_rows takes a 2-D array")
+    n, k = v.shape
+    out = np.empty(n * k * 32 + n, np.uint8)
+    end = _fixed_rows_kernel(v, decimals, _P10, out) if v.size else 0
+    if end >= 0:
+        return out[:end]
+    from kinesync.io.decimal_text import join_rows
+
+    return join_rows(fixed_texts(v, decimals), n, k)
 
 
 @_jit
