@@ -56,7 +56,7 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y") -> Path:
     sources, frames = [], []
     for i in range(n_source):
         c_src = (20.0 * i, 50.0, 0.0) if up == "y" else (20.0 * i, 0.0, 50.0)
-        s = src / f"cube_{i:03d}.obj"
+        s = src / f"frame_{i:05d}.obj"  # meshout keeps source names
         s.write_text(_cube_obj(c_src, 60.0, CUBE_RGB))
         sources.append(str(s))
         d = disp[i] if up == "y" else [disp[i][0], disp[i][2], 0.0]

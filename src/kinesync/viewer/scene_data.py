@@ -111,6 +111,34 @@ def _need(path: Path, what: str) -> Path:
     return path
 
 
+_TAMPERED_HINT = ("a kinesync result names only files inside its own folder; the file was "
+                  "edited by hand or damaged: re-run 'kinesync edit'")
+
+
+def inside(root: Path, name: object, *, file: Path, where: str) -> Path:
+    """``root / name`` resolved, refused (InputError) unless it stays inside ``root``.
+
+    A result folder names its files relative to itself; an absolute name, a ``..`` that
+    climbs out, a symlink that points out, a NUL byte or an over-long name is a tampered
+    or damaged result, never followed.
+    """
+    if not isinstance(name, str) or not name or "\0" in name or len(name) > 1024:
+        raise InputError(f"bad file name {str(name)[:80]!r}", file=file, where=where,
+                         hint=_TAMPERED_HINT)
+    if Path(name).is_absolute():
+        raise InputError(f"absolute file name {name[:200]!r} (outside the result folder)",
+                         file=file, where=where, hint=_TAMPERED_HINT)
+    try:
+        path = (root / name).resolve()
+    except (OSError, RuntimeError, ValueError) as e:
+        raise InputError(f"bad file name {name[:200]!r}: {e}", file=file, where=where,
+                         hint=_TAMPERED_HINT) from e
+    if not path.is_relative_to(root.resolve()):
+        raise InputError(f"file name {name[:200]!r} points outside the result folder",
+                         file=file, where=where, hint=_TAMPERED_HINT)
+    return path
+
+
 def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, list]]:
     path = _need(root / "timeline.csv", "the timeline (timeline.csv)")
     with path.open(newline="", encoding="utf-8") as f:
@@ -195,8 +223,10 @@ def _skeleton(root: Path, p: dict, up: str, arrays: SceneArrays, export: bool):
     out: dict[str, Any] = {}
     roots: dict[str, np.ndarray] = {}
     for mode, key in (("after", "bvh"), ("before", "bvh_before")):
-        path = _need(root / files[key], f"the {'edited' if mode == 'after' else 'unedited'} "
-                                        f"skeleton of performer '{p['name']}'")
+        f = inside(root, files[key], file=root / "report.json",
+                   where=f"performer '{p['name']}' files.{key}")
+        path = _need(f, f"the {'edited' if mode == 'after' else 'unedited'} "
+                        f"skeleton of performer '{p['name']}'")
         take = read_bvh(path, metres_per_unit=mpu)
         pos = to_view_axes(take.positions, up)
         if mode == "after":
@@ -208,9 +238,16 @@ def _skeleton(root: Path, p: dict, up: str, arrays: SceneArrays, export: bool):
 
 
 def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[str]]:
-    """Mesh performer: timeline.json of result/<name>/ (see module docs of the writer)."""
+    """Mesh performer: timeline.json of result/<name>/ (written by ``meshout``).
+
+    The edited frame shown at output frame j is the file that ``output[j].source_frame``
+    names in ``frames`` (a sped-up take skips source frames, a slowed one repeats them):
+    ``info["file_of"]`` maps source frame -> resolved file inside the result folder.
+    """
     name = p["name"]
-    mdir = root / p.get("files", {}).get("mesh_dir", name)
+    report = root / "report.json"
+    mdir = inside(root, p.get("files", {}).get("mesh_dir", name), file=report,
+                  where=f"performer '{name}' files.mesh_dir")
     tpath = _need(mdir / "timeline.json", f"the mesh timeline of performer '{name}'")
     try:
         tl = json.loads(tpath.read_text(encoding="utf-8"))
@@ -223,22 +260,41 @@ def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[st
         sources = [str(s) for s in before.get("sources", [])]
         offset = [float(v) for v in before.get("offset_m", [0.0, 0.0, 0.0])]
         before_yaw = float(before.get("yaw_deg", 0.0))
-        files = [str(fr["file"]) for fr in frames]
-        disp = np.asarray([fr.get("displacement_m", [0.0, 0.0, 0.0]) for fr in frames],
-                          dtype=np.float64).reshape(-1, 3)
-    except (ValueError, KeyError, TypeError) as e:
+        names = {int(fr["source_frame"]): fr["file"] for fr in frames}
+        disp_of = {int(fr["source_frame"]): [float(v) for v in
+                                             fr.get("displacement_m", [0.0, 0.0, 0.0])]
+                   for fr in frames}
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise InputError(f"malformed mesh timeline: {e!r}", file=tpath,
                          hint="it should list 'frames', 'output' and 'before'") from e
     if fmt not in ("obj", "ply"):
         raise InputError(f"mesh format must be 'obj' or 'ply', not {fmt!r}", file=tpath,
                          where="format")
-    missing = [f for f in dict.fromkeys(files[s] for s in after_src.values()
-                                        if 0 <= s < len(files))
-               if not (mdir / f).is_file()]
+    file_of = {s: inside(mdir, f, file=tpath, where=f"frames[source_frame={s}].file")
+               for s, f in names.items()}
+    for s, f in file_of.items():
+        if f.suffix.lower() != f".{fmt}":
+            raise InputError(f"frame file {f.name!r} is not a .{fmt} file", file=tpath,
+                             where=f"frames[source_frame={s}].file", hint=_TAMPERED_HINT)
+    unnamed = sorted({s for s in after_src.values() if s not in file_of})
+    if unnamed:
+        raise InputError(f"output shows source frame {unnamed[0]}, which 'frames' does not "
+                         f"name", file=tpath, where="output", hint=_TAMPERED_HINT)
+    # the unedited scene reads the input frames; they must be mesh files of this format, the
+    # edited frames carry their names (meshout writes each under its source file name)
+    for s, src in enumerate(sources):
+        sp = Path(src)
+        if "\0" in src or len(src) > 4096 or sp.suffix.lower() != f".{fmt}" or (
+                s in names and sp.name != Path(names[s]).name):
+            raise InputError(f"before.sources[{s}] {src[:200]!r} is not the source frame of "
+                             f"{names.get(s, f'a .{fmt} frame')!r}", file=tpath,
+                             where=f"before.sources[{s}]", hint=_TAMPERED_HINT)
+    missing = [f for f in dict.fromkeys(file_of[s] for s in after_src.values())
+               if not f.is_file()]
     if missing:
         more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
         raise InputError(f"edited mesh frame of performer '{name}' is missing{more}",
-                         file=mdir / missing[0], hint=_MOVED_HINT)
+                         file=missing[0], hint=_MOVED_HINT)
     warnings = []
     gone = [s for s in sources if not Path(s).is_file()]
     if gone:
@@ -246,14 +302,23 @@ def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[st
                         f"unedited (before) scene are missing, e.g. {gone[0]}; the before "
                         f"view shows no mesh for them")
     mpu = float(tl.get("metres_per_unit", p.get("metres_per_unit", 1.0)))
-    info = {"dir": mdir, "format": fmt, "files": files, "sources": sources,
+    n_src = max([len(sources), *(s + 1 for s in file_of)], default=0)
+    disp = np.zeros((n_src, 3))
+    known = np.zeros(n_src, dtype=bool)
+    for s, d in disp_of.items():
+        disp[s], known[s] = d[:3], True
+    if known.any() and not known.all():  # displacement between shown frames: interpolate
+        k = np.flatnonzero(known)
+        disp = np.stack([np.interp(np.arange(n_src), k, disp[k, c]) for c in range(3)], -1)
+    info = {"dir": mdir, "format": fmt, "file_of": file_of, "sources": sources,
             "offset_m": offset, "yaw_deg": before_yaw, "metres_per_unit": mpu, "disp": disp}
     page = {
         "format": fmt,
-        "n_sources": len(files),
+        "n_sources": n_src,
         "after": [after_src.get(i) for i in range(n_out)],
         "after_n": (max(after_src) + 1) if after_src else 0,
         "before": [before_src.get(i) for i in range(max(before_src, default=-1) + 1)],
+        "files": {str(s): f.name for s, f in sorted(file_of.items())},
         "inline": None,
     }
     return page, info, warnings
@@ -287,7 +352,9 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
             entry["skeleton"], roots = _skeleton(root, p, up, arrays, export)
             n_frames = max(n_frames, entry["skeleton"]["after"]["n"],
                            entry["skeleton"]["before"]["n"])
-        root_csv = _read_root_csv(root / files.get("root_csv", f"{name}_root.csv"))
+        root_csv = _read_root_csv(inside(root, files.get("root_csv", f"{name}_root.csv"),
+                                         file=root / "report.json",
+                                         where=f"performer '{name}' files.root_csv"))
         if root_csv is not None:
             roots["after"] = to_view_axes(root_csv, up)
         if kind == "mesh" or "mesh_dir" in files:

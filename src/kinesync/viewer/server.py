@@ -59,16 +59,30 @@ class _MeshCache:
 
 def _mesh_path(arrays: SceneArrays, name: str, mode: str, frame: int
                ) -> tuple[Path, list, float]:
+    """The file shown for ``frame`` (a source frame number) and its placement in the scene.
+
+    After: the result's file that timeline.json names for that source frame (resolved and
+    checked inside the result folder at load); before: the input frame, placed as loaded.
+    Raises KeyError for a frame the mode does not show.
+    """
     info = arrays.mesh[name]
     if mode == "after":
-        return info["dir"] / info["files"][frame], [0.0, 0.0, 0.0], 0.0
+        return info["file_of"][frame], [0.0, 0.0, 0.0], 0.0
+    if not 0 <= frame < len(info["sources"]):
+        raise KeyError(frame)
     return Path(info["sources"][frame]), info["offset_m"], info.get("yaw_deg", 0.0)
+
+
+def encode_frame(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str,
+                 yaw_deg: float = 0.0) -> bytes:
+    """The bytes the page gets for one mesh file (see :func:`mesh_payload`)."""
+    return mesh_payload(path, fmt, metres_per_unit, offset_m, up, yaw_deg)
 
 
 def _mesh_bytes(arrays: SceneArrays, name: str, mode: str, frame: int) -> bytes:
     info = arrays.mesh[name]
     path, off, yaw = _mesh_path(arrays, name, mode, frame)
-    return mesh_payload(path, info["format"], info["metres_per_unit"], off, arrays.up, yaw)
+    return encode_frame(path, info["format"], info["metres_per_unit"], off, arrays.up, yaw)
 
 
 def _make_handler(data: dict[str, Any], arrays: SceneArrays):
@@ -81,9 +95,12 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays):
         def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - quiet
             pass
 
-        def _send(self, code: int, body: bytes, ctype: str) -> None:
+        def _send(self, code: int, body: bytes, ctype: str,
+                  headers: dict[str, str] | None = None) -> None:
             self.send_response(code)
             self.send_header("Content-Type", ctype)
+            for k, v in (headers or {}).items():
+                self.send_header(k, v)
             self.send_header("Content-Length", str(len(body)))
             self.send_header("Cache-Control", "no-store")
             self.end_headers()
@@ -144,13 +161,10 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays):
                 self._error(404, f"no mesh performer / mode at {'/'.join(parts)}")
                 return
             name, mode = parts[0], parts[1]
-            info = arrays.mesh[name]
             try:
                 frame = int(parts[2].removesuffix(".bin"))
-                n = len(info["files"] if mode == "after" else info["sources"])
-                if not 0 <= frame < n:
-                    raise ValueError
-            except ValueError:
+                _mesh_path(arrays, name, mode, frame)
+            except (ValueError, KeyError):
                 self._error(404, f"performer '{name}' has no {mode} mesh frame {parts[2]!r}")
                 return
             try:
@@ -165,7 +179,8 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays):
             except InputError as e:
                 self._error(422, str(e))
                 return
-            self._send(200, body, "application/octet-stream")
+            self._send(200, body, "application/octet-stream",
+                       {"X-Kinesync-File": _mesh_path(arrays, name, mode, frame)[0].name})
 
     return Handler
 

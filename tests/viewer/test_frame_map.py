@@ -1,0 +1,132 @@
+"""Issue 9.1: every output frame shows exactly the mesh file that timeline.json names for it,
+for sped-up (frame-skipping) and slowed-down (frame-repeating) mesh performers, in the live
+server and in the export.
+
+The scene is the issue's: CMU 18_01 as A with keyframes [0, 64, 130, 208], a mesh-only B at
+30 fps with keyframes [0, 40, 90, 130], output at 30 fps (B plays 2.0-3.0x and skips source
+frames). B is a small generated OBJ sequence whose every frame has its own shape, so a
+wrong file can never pass for the right one.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from kinesync.viewer import export_html, start_server
+from kinesync.viewer.scene_data import load_scene
+from kinesync.viewer.server import encode_frame
+
+pytestmark = pytest.mark.realdata
+
+N_MESH = 150
+
+
+def _tetra(i: int) -> str:
+    """A tetrahedron walking along x; its apex height encodes the frame number."""
+    x = 0.01 * i
+    pts = [(x, 0.0, 0.0), (x + 0.3, 0.0, 0.0), (x, 0.0, 0.3), (x + 0.1, 1.0 + 0.001 * i, 0.1)]
+    lines = [f"v {a:.6f} {b:.6f} {c:.6f}" for a, b, c in pts]
+    lines += ["f 1 2 3", "f 1 2 4", "f 2 3 4", "f 1 3 4"]
+    return "\n".join(lines) + "\n"
+
+
+def _scene(folder: Path, data_dir: Path, b_keys: list[int], policy: str) -> Path:
+    mesh = folder / "B_mesh"
+    mesh.mkdir(parents=True)
+    for i in range(N_MESH):
+        (mesh / f"m_{i:04d}.obj").write_text(_tetra(i))
+    a = data_dir / "cmu" / "interaction_18_19" / "18_01.bvh"
+    rel = "\n".join(f"[[relations]]\nkeyframe = {k}\noffset = [1.0, 0.0, 0.0]" for k in (2, 3, 4))
+    scene = folder / "scene.toml"
+    scene.write_text(f"""
+[scene]
+up = "y"
+output_fps = 30
+[timing]
+policy = "{policy}"
+[[performers]]
+name = "A"
+bvh = "{a}"
+units = "cmu"
+keyframes = [0, 64, 130, 208]
+[[performers]]
+name = "B"
+mesh = "B_mesh/m_%04d.obj"
+fps = 30
+units = "m"
+keyframes = {b_keys}
+{rel}
+""")
+    return scene
+
+
+@pytest.fixture(scope="module", params=["faster", "slower"])
+def retimed(request, tmp_path_factory, data_dir) -> Path:
+    from kinesync.cli import main
+
+    folder = tmp_path_factory.mktemp(request.param)
+    if request.param == "faster":  # the issue's scene: B 2.0-3.0x, skipping source frames
+        scene = _scene(folder, data_dir, [0, 40, 90, 130], "paper")
+    else:  # B slower than captured (geometric mean duration), repeating source frames
+        scene = _scene(folder, data_dir, [0, 8, 16, 24], "geometric")
+    assert main(["edit", str(scene), "--out", str(folder / "result")]) == 0
+    return folder / "result"
+
+
+def _named(result: Path) -> dict[int, str]:
+    """output frame -> the file timeline.json names for it."""
+    tl = json.loads((result / "B" / "timeline.json").read_text())
+    by_source = {f["source_frame"]: f["file"] for f in tl["frames"]}
+    return {o["output_frame"]: by_source[o["source_frame"]] for o in tl["output"]}
+
+
+def _expected(result: Path, file: str) -> bytes:
+    _, arrays = load_scene(result)
+    info = arrays.mesh["B"]
+    return encode_frame(result / "B" / file, info["format"], info["metres_per_unit"],
+                        [0.0, 0.0, 0.0], "y")
+
+
+def test_the_scene_skips_or_repeats(retimed):
+    named = _named(retimed)
+    shown = list(named.values())
+    assert len(set(shown)) != len(shown) or len(set(shown)) < N_MESH  # not 1:1 with sources
+    assert len(named) > 40
+
+
+def test_server_serves_the_named_file_for_every_output_frame(retimed):
+    data, _ = load_scene(retimed)
+    b = next(p for p in data["performers"] if p["name"] == "B")
+    named = _named(retimed)
+    want = {f: _expected(retimed, f) for f in set(named.values())}
+    url, stop = start_server(retimed)
+    try:
+        for j, file in named.items():
+            s = b["mesh"]["after"][j]
+            assert b["mesh"]["files"][str(s)] == file, (j, s)
+            with urllib.request.urlopen(f"{url}api/mesh/B/after/{s}", timeout=10) as r:
+                assert r.status == 200
+                assert r.headers["X-Kinesync-File"] == file
+                assert r.read() == want[file], (j, file)
+    finally:
+        stop()
+
+
+def test_export_holds_the_named_file_for_every_output_frame(retimed, tmp_path):
+    out = export_html(retimed, tmp_path / "s.html")
+    m = re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
+                  out.read_text(), re.S)
+    data = json.loads(m.group(1))
+    b = next(p for p in data["performers"] if p["name"] == "B")
+    named = _named(retimed)
+    assert b["mesh"]["inline_stride"] == 1  # small: nothing left out
+    inline = b["mesh"]["inline"]["after"]
+    for j, file in named.items():
+        s = b["mesh"]["after"][j]
+        assert base64.b64decode(inline[str(s)]) == _expected(retimed, file), (j, file)
