@@ -2,7 +2,7 @@
 
 1. takes are loaded and placed (``take``), optionally turned to fit the relations
 (``method.orientation``, beyond the paper), 2. keyframes come from the scene, 3. timing
-(``method.timing``, Table 1; ``method.ramp``), 4. placement (``method.placement``, eq. 4-7,
+and retiming (``method.timing``, Table 1), 4. placement (``method.placement``, eq. 4-7,
 any number of performers), 5. path per segment (``method.path``, eq. 8-14, with the
 contact hold), 6. the edit per source frame (``timeline.Edit``) that the writers apply to
 skeletons and meshes; plus evaluation (``evaluate``, ``metrics``).
@@ -15,20 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from .method import contacts, orientation, path, placement, ramp, timing
+from .geometry import ground_axes, horizontal
+from .method import contacts, orientation, path, placement, timing
 from .result import PerformerResult, Result
 from .scene import Scene
 from .take import Take, load_take, turned, turned_varying
-from .timeline import Edit, original_frame_times, source_frame_times
-from .units import ground_axes
-
-
-def horizontal(v: np.ndarray, up: int) -> np.ndarray:
-    """``v`` with its vertical component set to zero (edits act on the ground plane)."""
-    out = np.array(v, dtype=float, copy=True)
-    out[..., up] = 0.0
-    return out
-
+from .timeline import Edit
 
 #: The performer that eq. 4 keeps in place (the paper translates A and keeps B).
 ANCHOR = 1
@@ -45,7 +37,7 @@ def relation_layouts(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     layout = np.zeros((n, len(names), 3))
     residual = np.zeros(n)
     for k in range(2, n + 1):
-        edges = [(idx[r.between[0]], idx[r.between[1]], horizontal(r.offset, scene.up))
+        edges = [(idx[r.between[0]], idx[r.between[1]], horizontal(np.asarray(r.offset), scene.up))
                  for r in scene.relations if r.keyframe == k]
         layout[k - 1], residual[k - 1] = placement.relative_layout(edges, len(names), ANCHOR)
     return layout, residual
@@ -149,14 +141,16 @@ def place_all(takes: Sequence[Take], layout: np.ndarray, up: int
     return shifts, placed
 
 
-def retime(take: Take, tm: timing.Timing, i: int, ramp_s: float) -> np.ndarray:
-    """Output time of every source frame of performer i under the composed timing, with
-    the rate ramp at keyframes when ``ramp_s`` > 0 (beyond the paper)."""
-    if ramp_s > 0:
-        return ramp.ramped_frame_times(take.keyframes, tm.rates[i], tm.keyframe_times[i],
-                                       take.n_frames, ramp_s)
-    return source_frame_times(take.keyframes, tm.rates[i], tm.keyframe_times[i],
-                              take.n_frames)
+def before_translations(loaded: Sequence[Take], layout: np.ndarray, up: int,
+                        l: np.ndarray) -> np.ndarray:
+    """The one "before" of every output (BVHs, viewer, report, relative error): each take
+    at its original timing and as the scene places it (no fitted turn), aligned as the
+    paper does (eq. 4 on those takes: keyframe 2's relations hold). A common translation
+    of the whole scene changes no relation, so it is chosen to move the first performer by
+    ``l``, eq. 4's translation as printed and applied after the edit: the reference
+    performer does not jump between before and after. Returns the translations (P, 3)."""
+    t, _ = place_all(loaded, layout, up)
+    return t - t[0] + horizontal(l, up)
 
 
 def compose(scene: Scene, takes: Sequence[Take] | None = None,
@@ -171,7 +165,8 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     loaded = list(takes)
     up = scene.up
     layout, layout_residual = relation_layouts(scene)
-    takes, orientation = loaded, {}
+    takes = loaded
+    orientation: dict[str, dict[str, float | bool]] = {}
     if scene.orient:
         say("orientation")
         takes, orientation = orient_takes(loaded, layout, up, scene.vary, scene.max_turn_rate)
@@ -186,16 +181,16 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
 
     say("placement")
     shifts, placed = place_all(takes, layout, up)
-    # the unedited composition: the takes as loaded (not oriented), shifted by eq. 4
-    before_shifts, _ = place_all(loaded, layout, up)
+    before_shifts = before_translations(loaded, layout, up, shifts[0])
 
     say("path optimisation")
     results = []
     for i, t in enumerate(takes):
         planted = contacts.planted_steps(t.feet, t.fps, floors[i], up)
-        after = Edit(retime(t, tm, i, scene.timing.ramp_s),
+        after = Edit(timing.frame_times(t.keyframes, tm.rates[i], tm.keyframe_times[i],
+                                        t.n_frames, scene.timing.ramp_s),
                      edit_paths(t, shifts[i], placed[i], scene.path_params, up, planted))
-        before = Edit(original_frame_times(t.n_frames, t.fps),
+        before = Edit(timing.original_frame_times(t.n_frames, t.fps),
                       horizontal(loaded[i].root - t.root + before_shifts[i], up))
         baseline = None
         if t is not loaded[i]:   # naturalness is measured against the turned take
