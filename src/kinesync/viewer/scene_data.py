@@ -451,61 +451,6 @@ def load_scene_data(result_dir: Path) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- meshes
-def _fan(poly: list[int]) -> list[tuple[int, int, int]]:
-    return [(poly[0], poly[i], poly[i + 1]) for i in range(1, len(poly) - 1)]
-
-
-def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    verts: list[list[float]] = []
-    cols: list[list[float]] = []
-    tris: list[tuple[int, int, int]] = []
-    with path.open("rb") as f:
-        for line in f:
-            if line.startswith(b"v "):
-                parts = line.split()
-                vals = [float(x) for x in parts[1:7]]
-                verts.append(vals[:3])
-                if len(vals) >= 6:
-                    cols.append(vals[3:6])
-            elif line.startswith(b"f "):
-                nv = len(verts)
-                poly = []
-                for tok in line.split()[1:]:
-                    i = int(tok.split(b"/")[0])
-                    poly.append(nv + i if i < 0 else i - 1)
-                tris += _fan(poly)
-    v = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
-    c = None
-    if cols and len(cols) == len(verts):
-        c = np.asarray(cols, dtype=np.float64)
-        if c.max(initial=0.0) <= 1.0:
-            c = c * 255.0
-    return v, c, np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-
-
-def _read_ply(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    from plyfile import PlyData
-
-    ply = PlyData.read(str(path))
-    vx = ply["vertex"]
-    v = np.stack([np.asarray(vx[a], dtype=np.float64) for a in "xyz"], axis=-1)
-    names = vx.data.dtype.names or ()
-    c = None
-    for rgb in (("red", "green", "blue"), ("r", "g", "b")):
-        if all(n in names for n in rgb):
-            c = np.stack([np.asarray(vx[n], dtype=np.float64) for n in rgb], axis=-1)
-            if c.max(initial=0.0) <= 1.0 and vx[rgb[0]].dtype.kind == "f":
-                c = c * 255.0
-            break
-    tris: list[tuple[int, int, int]] = []
-    if "face" in [e.name for e in ply.elements]:
-        fe = ply["face"]
-        prop = "vertex_indices" if "vertex_indices" in fe.data.dtype.names else "vertex_index"
-        for poly in fe[prop]:
-            tris += _fan([int(i) for i in poly])
-    return v, c, np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-
-
 def mesh_payload(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str,
                  yaw_deg: float = 0.0) -> bytes:
     """One mesh frame as the page's binary layout (little endian).
@@ -514,25 +459,20 @@ def mesh_payload(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str
     Y-up), then uint8 RGB colours (n_v x 3, padded to 4 bytes) when present, then uint32
     triangle indices (n_t x 3). Raises FileNotFoundError / InputError.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(str(path))
-    try:
-        v, c, t = _read_obj(path) if fmt == "obj" else _read_ply(path)
-    except (ValueError, IndexError, KeyError) as e:
-        raise InputError(f"unreadable {fmt.upper()} mesh frame: {e}", file=path) from e
+    from kinesync.io.meshdata import read_mesh
+
+    m = read_mesh(path)
+    v, c, t = m.positions, m.colours, m.faces
     v = v * metres_per_unit
     if yaw_deg:  # the source frame as placed in the unedited scene (a turned take)
         from ..geometry import up_index, yaw_matrix
 
         v = v @ yaw_matrix(np.radians(yaw_deg), up_index(up)).T
     v = to_view_axes(v + np.asarray(offset_m, dtype=np.float64), up)
-    if len(t) and (t.min() < 0 or t.max() >= len(v)):
-        raise InputError("a face refers to a vertex that does not exist", file=path)
     head = np.asarray([len(v), len(t), 1 if c is not None else 0, 0], dtype="<u4").tobytes()
     body = [head, v.astype("<f4").tobytes()]
     if c is not None:
-        cb = np.clip(np.rint(c), 0, 255).astype(np.uint8).tobytes()
+        cb = c.astype(np.uint8).tobytes()
         body.append(cb + b"\0" * (-len(cb) % 4))
     body.append(t.astype("<u4").tobytes())
     return b"".join(body)
