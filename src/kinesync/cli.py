@@ -153,7 +153,13 @@ def cmd_view(args: argparse.Namespace) -> int:
     from .viewer import export_html, serve
 
     if args.export is not None:
-        out = export_html(args.result, args.export)
+        with _progress() as bar:
+            task = bar.add_task("reading the scene", total=1)
+
+            def tick(what: str, i: int, n: int) -> None:
+                bar.update(task, description=what, completed=i, total=n)
+
+            out = export_html(args.result, args.export, progress=tick)
         print(f"wrote {out} (self-contained; open it in a browser, no server needed)")
         return 0
     serve(args.result, host=args.host, port=args.port, open_browser=args.open)

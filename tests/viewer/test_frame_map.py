@@ -86,11 +86,12 @@ def _named(result: Path) -> dict[int, str]:
     return {o["output_frame"]: by_source[o["source_frame"]] for o in tl["output"]}
 
 
-def _expected(result: Path, file: str) -> bytes:
+def _expected(result: Path, files: set[str]) -> dict[str, bytes]:
+    """What the page must get for each named file: its own encoding."""
     _, arrays = load_scene(result)
     info = arrays.mesh["B"]
-    return encode_frame(result / "B" / file, info["format"], info["metres_per_unit"],
-                        [0.0, 0.0, 0.0], "y")
+    return {f: encode_frame(result / "B" / f, info["format"], info["metres_per_unit"],
+                            [0.0, 0.0, 0.0], "y") for f in files}
 
 
 def test_the_scene_skips_or_repeats(retimed):
@@ -104,7 +105,7 @@ def test_server_serves_the_named_file_for_every_output_frame(retimed):
     data, _ = load_scene(retimed)
     b = next(p for p in data["performers"] if p["name"] == "B")
     named = _named(retimed)
-    want = {f: _expected(retimed, f) for f in set(named.values())}
+    want = _expected(retimed, set(named.values()))
     url, stop = start_server(retimed)
     try:
         for j, file in named.items():
@@ -127,6 +128,7 @@ def test_export_holds_the_named_file_for_every_output_frame(retimed, tmp_path):
     named = _named(retimed)
     assert b["mesh"]["inline_stride"] == 1  # small: nothing left out
     inline = b["mesh"]["inline"]["after"]
+    want = _expected(retimed, set(named.values()))
     for j, file in named.items():
         s = b["mesh"]["after"][j]
-        assert base64.b64decode(inline[str(s)]) == _expected(retimed, file), (j, file)
+        assert base64.b64decode(inline[str(s)]) == want[file], (j, file)

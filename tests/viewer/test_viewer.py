@@ -253,6 +253,18 @@ def _src(page, name) -> float | None:
     return None if t in ("–", "") else float(t)
 
 
+def _assert_whole_in_view(page) -> None:
+    """Issue 9.10: the default camera frames every performer whole (feet to head, over the
+    take): every corner of the box of all joints / mesh extents projects into the view."""
+    bounds = page.evaluate("window.kinesync.data.bounds")
+    assert bounds and bounds["max"][1] - bounds["min"][1] > 0.5  # feet to head (or cube)
+    for preset in ("free", "side", "top"):
+        page.evaluate(f"window.kinesync.preset('{preset}')")
+        for x, y, z in page.evaluate("window.kinesync.boxInView()"):
+            assert -1 < x < 1 and -1 < y < 1 and -1 < z < 1, (preset, x, y, z)
+    page.evaluate("window.kinesync.preset('free')")
+
+
 @pytest.mark.browser
 def test_page_end_to_end(browser, demo_root, tmp_path):
     import matplotlib.image as mpimg
@@ -266,6 +278,7 @@ def test_page_end_to_end(browser, demo_root, tmp_path):
         st = page.evaluate("window.kinesync.state()")
         assert [p["name"] for p in st["performers"]] == ["A", "B"] and st["mode"] == "after"
         assert page.evaluate("window.kinesync.errors") == []
+        _assert_whole_in_view(page)
 
         k3 = rep["keyframes"][-2]      # the demo's "hands meet" keyframe
         f = round(k3["time_s"] * fps)
@@ -352,6 +365,7 @@ def test_mesh_page_and_missing_frame_banner(browser, mesh_result, tmp_path):
     try:
         page, logs = _open(browser, url)
         assert page.evaluate("window.kinesync.errors") == []
+        _assert_whole_in_view(page)
         page.evaluate("window.kinesync.setFrame(2)")
         page.wait_for_timeout(300)
         page.screenshot(path=str(tmp_path / "mesh.png"))
@@ -451,3 +465,39 @@ def test_ply_mesh_payload(tmp_path):
     assert list(np.frombuffer(body[64:76], np.uint8)[:3]) == [255, 0, 0]
     with pytest.raises(FileNotFoundError):
         mesh_payload(tmp_path / "gone.ply", "ply", 1.0, [0, 0, 0], "y")
+
+
+def test_export_reports_progress(mesh_result, tmp_path):
+    """Issue 9.11: the export of a mesh scene says how far it is (the CLI shows a bar)."""
+    calls: list[tuple[str, int, int]] = []
+    export_html(mesh_result, tmp_path / "m.html", progress=lambda *a: calls.append(a))
+    assert calls and all(0 <= i <= n for _, i, n in calls)
+    assert calls[-1][1] == calls[-1][2] > 0 and "M" in calls[-1][0]
+    assert [i for _, i, _ in calls] == sorted(i for _, i, _ in calls)
+
+
+def test_view_export_cli_passes_progress(mesh_result, tmp_path, monkeypatch):
+    from kinesync import viewer
+    from kinesync.cli import main
+
+    seen = {}
+
+    def fake(result, out, progress=None):
+        seen["progress"] = progress
+        progress("mesh frames of M", 1, 1)
+        return out
+
+    monkeypatch.setattr(viewer, "export_html", fake)
+    assert main(["view", str(mesh_result), "--export", str(tmp_path / "x.html")]) == 0
+    assert callable(seen["progress"])
+
+
+def test_scene_bounds_hold_every_joint(demo_root):
+    d = load_scene_data(demo_root)
+    lo, hi = np.asarray(d["bounds"]["min"]), np.asarray(d["bounds"]["max"])
+    for p in d["performers"]:
+        for mode in ("after", "before"):
+            e = p["skeleton"][mode]
+            pos = _f32(e["data"]).reshape(-1, 3)
+            assert (pos >= lo - 1e-6).all() and (pos <= hi + 1e-6).all()
+    assert lo[1] <= d["floor_y"] + 1e-9

@@ -234,6 +234,11 @@ def _skeleton(root: Path, p: dict, up: str, arrays: SceneArrays, export: bool):
             out["node_names"] = list(take.node_names)
         out[mode] = _positions_entry(pos, (p["name"], mode), arrays, export)
         roots[mode] = pos[:, 0, :]
+        out.setdefault("_extent", []).append(np.stack([pos.min(axis=(0, 1)),
+                                                       pos.max(axis=(0, 1))]))
+    ext = out.pop("_extent")
+    out["extent"] = [np.min([e[0] for e in ext], axis=0).tolist(),
+                     np.max([e[1] for e in ext], axis=0).tolist()]
     return out, roots
 
 
@@ -324,6 +329,42 @@ def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[st
     return page, info, warnings
 
 
+def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: dict | None,
+                 up: str) -> np.ndarray | None:
+    """(2, 3) view-axes box of one performer over the take: its joints, or its root path
+    grown by the size of its first shown mesh frame (whole mesh performers, feet to head)."""
+    boxes = []
+    if entry.get("skeleton"):
+        boxes.append(np.asarray(entry["skeleton"]["extent"], dtype=np.float64))
+    if mesh is not None and mesh["file_of"]:
+        from kinesync.io.meshdata import read_mesh
+
+        path = next(iter(mesh["file_of"].values()))
+        try:
+            v = to_view_axes(read_mesh(path).positions * mesh["metres_per_unit"], up)
+        except (OSError, InputError):
+            v = None
+        if v is not None and len(v):
+            centre = v.mean(axis=0)
+            lo, hi = v.min(axis=0) - centre, v.max(axis=0) - centre
+            for r in roots.values():
+                r = r[~np.isnan(r).any(axis=1)]
+                if len(r):
+                    boxes.append(np.stack([r.min(axis=0) + lo, r.max(axis=0) + hi]))
+    if not boxes:
+        return None
+    return np.stack([np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)])
+
+
+def _bounds(extents: list[np.ndarray], floor: float, up: str) -> dict[str, list[float]] | None:
+    if not extents:
+        return None
+    lo = np.min([e[0] for e in extents], axis=0)
+    hi = np.max([e[1] for e in extents], axis=0)
+    lo[1] = min(lo[1], floor)
+    return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
+
+
 def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
     """The page data and the server-side arrays (see :func:`load_scene_data`)."""
     root = Path(result_dir).expanduser().resolve()
@@ -336,6 +377,7 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
     warnings: list[str] = []
 
     performers = []
+    extents: list[np.ndarray] = []
     n_frames = len(times)
     for i, p in enumerate(rep["performers"]):
         name = p["name"]
@@ -380,6 +422,9 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
                              f"in this result", file=root / "report.json",
                              where=f"performers[{i}].files")
         entry["paths"] = {m: _b64(r[~np.isnan(r).any(axis=1)]) for m, r in roots.items()}
+        lo_hi = _body_extent(entry, roots, arrays.mesh.get(name), up)
+        if lo_hi is not None:
+            extents.append(lo_hi)
         entry["after_n_source"] = sum(1 for s in src_after[name] if s is not None)
         performers.append(entry)
 
@@ -428,6 +473,8 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
         "n_frames": int(n_frames),
         "names": names,
         "floor_y": float(np.mean(floors)) if floors else 0.0,
+        # box holding every performer whole over the take (both modes): the default camera
+        "bounds": _bounds(extents, float(np.mean(floors)) if floors else 0.0, up),
         "timeline": {"n": len(times), "time_s": times.tolist(), "source_frame": src_after},
         "segments": segs,
         "keyframes": keys,

@@ -13,12 +13,14 @@ from __future__ import annotations
 import base64
 import ipaddress
 import json
+import socket
 import sys
 import threading
 import webbrowser
 from collections import OrderedDict
 from collections.abc import Callable
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from concurrent.futures import ThreadPoolExecutor
+from http.server import BaseHTTPRequestHandler, HTTPServer
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote, urlsplit
@@ -85,12 +87,103 @@ def _mesh_bytes(arrays: SceneArrays, name: str, mode: str, frame: int) -> bytes:
     return encode_frame(path, info["format"], info["metres_per_unit"], off, arrays.up, yaw)
 
 
-def _make_handler(data: dict[str, Any], arrays: SceneArrays):
+#: longest request path served (a longer one is answered 414 without being looked at)
+MAX_PATH = 2048
+#: worker threads answering requests, connections waiting for one, seconds a connection may
+#: stay silent: 300 idle connections hold no more than MAX_THREADS threads, and the rest are
+#: answered 503 at once
+MAX_THREADS = 8
+MAX_WAITING = 64
+SOCKET_TIMEOUT = 10.0
+
+
+def host_checker(host: str, port: int) -> Callable[[str | None], bool]:
+    """Which ``Host`` headers the server answers (DNS rebinding: a page of another site that
+    resolves its own name to this machine sends that name, and gets 403).
+
+    Allowed: ``127.0.0.1``, ``[::1]``, ``localhost`` and the ``--host`` given, each with the
+    server's port; when listening on every address (``0.0.0.0`` / ``::``), also any IP
+    literal with that port (an address typed by the user cannot be rebound).
+    """
+    names = {"127.0.0.1", "localhost", "::1", host.lower().strip("[]")}
+    wildcard = host in ("", "0.0.0.0", "::")
+
+    def ok(value: str | None) -> bool:
+        if not value or len(value) > 300:
+            return False
+        v = value.strip().lower()
+        if v.startswith("["):
+            h, _, rest = v[1:].partition("]")
+            p = rest[1:] if rest.startswith(":") else ""
+        else:
+            h, _, p = v.rpartition(":") if ":" in v else (v, "", "")
+        if p != str(port):
+            return False
+        if h in names:
+            return True
+        if wildcard:
+            try:
+                ipaddress.ip_address(h)
+                return True
+            except ValueError:
+                return False
+        return False
+
+    return ok
+
+
+class _BoundedServer(HTTPServer):
+    """An HTTP server answering on a fixed pool of threads (``ThreadingHTTPServer`` starts
+    one thread per connection, so idle connections pile up threads)."""
+
+    allow_reuse_address = True
+    request_queue_size = 128  # listen backlog
+
+    def __init__(self, addr, handler, threads: int = MAX_THREADS,
+                 waiting: int = MAX_WAITING) -> None:
+        if ":" in addr[0]:
+            self.address_family = socket.AF_INET6
+        super().__init__(addr, handler)
+        self.pool = ThreadPoolExecutor(threads, thread_name_prefix="kinesync-viewer")
+        self.slots = threading.BoundedSemaphore(threads + waiting)
+
+    def process_request(self, request, client_address) -> None:
+        if not self.slots.acquire(blocking=False):
+            try:
+                request.sendall(b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: text/plain"
+                                b"\r\nContent-Length: 5\r\nConnection: close\r\n\r\nbusy\n")
+            except OSError:
+                pass
+            self.shutdown_request(request)
+            return
+        try:
+            self.pool.submit(self._work, request, client_address)
+        except RuntimeError:  # pool shut down: the server is stopping
+            self.slots.release()
+            self.shutdown_request(request)
+
+    def _work(self, request, client_address) -> None:
+        try:
+            self.finish_request(request, client_address)
+        except Exception:  # noqa: BLE001 - one connection's failure never stops the server
+            pass
+        finally:
+            self.shutdown_request(request)
+            self.slots.release()
+
+    def server_close(self) -> None:
+        super().server_close()
+        self.pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _make_handler(data: dict[str, Any], arrays: SceneArrays,
+                  host_ok: Callable[[str | None], bool] = lambda h: True):
     scene_json = json.dumps(data).encode("utf-8")
     cache = _MeshCache()
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "kinesync-viewer"
+        timeout = SOCKET_TIMEOUT  # seconds a client may stay silent (socket timeout)
 
         def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - quiet
             pass
@@ -114,43 +207,60 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays):
             self.do_GET()
 
         def do_GET(self) -> None:  # noqa: N802
-            path = unquote(urlsplit(self.path).path)
             try:
-                if path in ("/", "/index.html"):
-                    page = (STATIC / "index.html").read_text(encoding="utf-8")
-                    self._send(200, page.encode(), _TYPES[".html"])
-                elif path == "/favicon.ico":
-                    self._send(204, b"", "image/x-icon")
-                elif path.startswith("/static/"):
-                    self._static(path[len("/static/"):])
-                elif path == "/api/scene":
-                    self._send(200, scene_json, "application/json")
-                elif path.startswith("/api/pos/"):
-                    self._pos(path.split("/")[3:])
-                elif path.startswith("/api/mesh/"):
-                    self._mesh(path.split("/")[3:])
-                else:
-                    self._error(404, f"no such page: {path}")
-            except (BrokenPipeError, ConnectionResetError):
+                self._route()
+            except (BrokenPipeError, ConnectionResetError, TimeoutError):
                 pass
+            except Exception as e:  # noqa: BLE001 - every request gets a status
+                try:
+                    self._error(500, f"internal error ({type(e).__name__})")
+                except OSError:
+                    pass
+
+        def _route(self) -> None:
+            if not host_ok(self.headers.get("Host")):
+                self._error(403, "this viewer answers only on its own address (Host header "
+                                 "refused: DNS rebinding protection)")
+                return
+            if len(self.path) > MAX_PATH:
+                self._error(414, "request path too long")
+                return
+            path = unquote(urlsplit(self.path).path)
+            if "\0" in path or "\\" in path:
+                self._error(400, "bad request path")
+                return
+            if path in ("/", "/index.html"):
+                page = (STATIC / "index.html").read_text(encoding="utf-8")
+                self._send(200, page.encode(), _TYPES[".html"])
+            elif path == "/favicon.ico":
+                self._send(204, b"", "image/x-icon")
+            elif path.startswith("/static/"):
+                self._static(path[len("/static/"):])
+            elif path == "/api/scene":
+                self._send(200, scene_json, "application/json")
+            elif path.startswith("/api/pos/"):
+                self._pos(path.split("/")[3:])
+            elif path.startswith("/api/mesh/"):
+                self._mesh(path.split("/")[3:])
+            else:
+                self._error(404, f"no such page: {path[:200]}")
 
         def _static(self, rel: str) -> None:
             f = (STATIC / rel).resolve()
             if not f.is_relative_to(STATIC) or not f.is_file():
-                self._error(404, f"no such file: static/{rel}")
+                self._error(404, f"no such file: static/{rel[:200]}")
                 return
             self._send(200, f.read_bytes(), _TYPES.get(f.suffix, "application/octet-stream"))
 
         def _pos(self, parts: list[str]) -> None:
             if len(parts) != 3 or (parts[0], parts[1]) not in arrays.positions:
-                self._error(404, f"no streamed positions at {'/'.join(parts)}")
+                self._error(404, f"no streamed positions at {'/'.join(parts)[:200]}")
                 return
             key = (parts[0], parts[1])
             cf = arrays.chunk_frames[key]
-            try:
-                c = int(parts[2].removesuffix(".bin"))
-            except ValueError:
-                self._error(400, f"bad chunk index {parts[2]!r}")
+            c = _index(parts[2])
+            if c is None or c * cf >= len(arrays.positions[key]):
+                self._error(404, f"no chunk {parts[2][:40]!r}")
                 return
             block = arrays.positions[key][c * cf:(c + 1) * cf]
             self._send(200, block.tobytes(), "application/octet-stream")
@@ -158,14 +268,17 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays):
         def _mesh(self, parts: list[str]) -> None:
             if len(parts) != 3 or parts[0] not in arrays.mesh or parts[1] not in (
                     "after", "before"):
-                self._error(404, f"no mesh performer / mode at {'/'.join(parts)}")
+                self._error(404, f"no mesh performer / mode at {'/'.join(parts)[:200]}")
                 return
             name, mode = parts[0], parts[1]
+            frame = _index(parts[2])
             try:
-                frame = int(parts[2].removesuffix(".bin"))
+                if frame is None:
+                    raise KeyError(parts[2])
                 _mesh_path(arrays, name, mode, frame)
-            except (ValueError, KeyError):
-                self._error(404, f"performer '{name}' has no {mode} mesh frame {parts[2]!r}")
+            except KeyError:
+                self._error(404, f"performer '{name}' has no {mode} mesh frame "
+                                 f"{parts[2][:40]!r}")
                 return
             try:
                 body = cache.get((name, mode, frame),
@@ -176,13 +289,19 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays):
                                  f"{mode}, source frame {frame}); the result or its input "
                                  f"was moved or deleted")
                 return
-            except InputError as e:
-                self._error(422, str(e))
+            except InputError as e:  # names the file and what is wrong, never its content
+                self._error(500, str(e)[:600])
                 return
             self._send(200, body, "application/octet-stream",
                        {"X-Kinesync-File": _mesh_path(arrays, name, mode, frame)[0].name})
 
     return Handler
+
+
+def _index(text: str) -> int | None:
+    """A frame / chunk index of a URL (decimal digits, at most 9), else None."""
+    t = text.removesuffix(".bin")
+    return int(t) if t.isascii() and t.isdigit() and len(t) <= 9 else None
 
 
 def _is_loopback(host: str) -> bool:
@@ -206,12 +325,14 @@ def start_server(result_dir: Path, host: str = "127.0.0.1",
     Raises InputError (bad result folder) before binding, OutputError when the port is taken.
     """
     data, arrays = load_scene(Path(result_dir))
-    handler = _make_handler(data, arrays)
+    allowed: dict[str, Callable[[str | None], bool]] = {}
+    handler = _make_handler(data, arrays, lambda h: allowed["ok"](h))
     try:
-        httpd = ThreadingHTTPServer((host, port), handler)
-    except OSError as e:
-        raise OutputError(f"cannot listen on {host}:{port}: {e.strerror or e}") from e
-    httpd.daemon_threads = True
+        httpd = _BoundedServer((host, port), handler)
+    except (OSError, OverflowError) as e:
+        msg = getattr(e, "strerror", None) or e
+        raise OutputError(f"cannot listen on {host}:{port}: {msg}") from e
+    allowed["ok"] = host_checker(host, httpd.server_address[1])
     thread = threading.Thread(target=httpd.serve_forever, name="kinesync-viewer", daemon=True)
     thread.start()
     url = _url(host, httpd.server_address[1])
@@ -251,7 +372,8 @@ def _data_url(text: str) -> str:
     return "data:text/javascript;base64," + base64.b64encode(text.encode()).decode("ascii")
 
 
-def _inline_meshes(data: dict[str, Any], arrays: SceneArrays) -> None:
+def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
+                   progress: Callable[[str, int, int], None] | None = None) -> None:
     """Put mesh frames into the data (base64), every k-th source frame if over budget."""
     for p in data["performers"]:
         if not p.get("mesh"):
@@ -274,13 +396,20 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays) -> None:
         stride = max(1, -(-size // budget)) if size else 1
         inline: dict[str, dict[str, str]] = {"after": {}, "before": {}}
         missing = []
+        todo = sum(len(fr[::stride]) for fr in frames.values())
+        done = 0
         for mode, fr in frames.items():
             for s in fr[::stride]:
+                if progress:
+                    progress(f"mesh frames of {name}", done, todo)
+                done += 1
                 try:
                     inline[mode][str(s)] = base64.b64encode(
                         _mesh_bytes(arrays, name, mode, s)).decode("ascii")
                 except FileNotFoundError:
                     missing.append(str(_mesh_path(arrays, name, mode, s)[0]))
+        if progress:
+            progress(f"mesh frames of {name}", done, todo)
         m["inline"] = inline
         m["inline_stride"] = stride
         if missing:
@@ -288,10 +417,12 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays) -> None:
                                     f"missing from the export, e.g. {missing[0]}")
 
 
-def export_html(result_dir: Path, out_file: Path) -> Path:
-    """Write one self-contained HTML file (three.js, page code and data inlined)."""
+def export_html(result_dir: Path, out_file: Path,
+                progress: Callable[[str, int, int], None] | None = None) -> Path:
+    """Write one self-contained HTML file (three.js, page code and data inlined);
+    ``progress(what, done, total)`` is called as mesh frames are encoded."""
     data, arrays = load_scene(Path(result_dir), export=True)
-    _inline_meshes(data, arrays)
+    _inline_meshes(data, arrays, progress)
     data["exported"] = True
     page = (STATIC / "index.html").read_text(encoding="utf-8")
     three = (STATIC / "vendor" / "three" / "three.module.min.js").read_text(encoding="utf-8")

@@ -191,7 +191,7 @@ class Rig {
       const boneGeom = new THREE.CylinderGeometry(0.022, 0.022, 1, 8);
       const jointGeom = new THREE.SphereGeometry(0.034, 10, 8);
       this.boneMesh = new THREE.InstancedMesh(boneGeom, mk(new THREE.MeshBasicMaterial({ color })), Math.max(1, sk.bones.length));
-      this.jointMesh = new THREE.InstancedMesh(jointGeom, mk(new THREE.MeshLambertMaterial({ color: color.clone().multiplyScalar(0.75) })), Math.max(1, poses.J));
+      this.jointMesh = new THREE.InstancedMesh(jointGeom, mk(new THREE.MeshBasicMaterial({ color })), Math.max(1, poses.J));
       for (const m of [this.boneMesh, this.jointMesh]) { m.frustumCulled = false; this.group.add(m); }
     }
     if (meshes) {
@@ -335,7 +335,13 @@ async function main() {
       pathGroup.add(line);
     }
   }
+  // every performer whole over the take (joints / mesh extents from the data, both modes)
+  if (data.bounds) {
+    box.expandByPoint(new THREE.Vector3(...data.bounds.min));
+    box.expandByPoint(new THREE.Vector3(...data.bounds.max));
+  }
   if (box.isEmpty()) box.set(new THREE.Vector3(-1, 0, -1), new THREE.Vector3(1, 2, 1));
+  const bodyBox = box.clone();
   const center = box.getCenter(new THREE.Vector3());
   const size = box.getSize(new THREE.Vector3());
   const extent = Math.max(2, size.x, size.z);
@@ -464,26 +470,42 @@ async function main() {
     return i;
   }
 
-  // camera
+  // camera: each preset looks at the centre of every performer's box from its direction, at
+  // the distance where the box's bounding sphere fits the narrower field of view (a margin)
   let following = false;
-  const dist = extent * 0.75 + 1.5;
+  const sphere = bodyBox.getBoundingSphere(new THREE.Sphere());
+  function fitDistance(radius) {
+    const v = THREE.MathUtils.degToRad(camera.fov) / 2;
+    const h = Math.atan(Math.tan(v) * camera.aspect);
+    return (radius * 1.08) / Math.sin(Math.min(v, h));
+  }
+  const DIRS = { top: [0, 1, 0.001], side: [0, 0.12, 1], follow: [0.4, 0.45, 0.8], free: [0.35, 0.45, 0.95] };
   function preset(kind) {
     following = kind === 'follow';
     $('cam-follow').classList.toggle('active', following);
-    const c = center.clone(); c.y = floorY + 0.9;
-    if (kind === 'top') { camera.position.set(c.x, c.y + dist * 1.4, c.z + 0.001); }
-    else if (kind === 'side') { camera.position.set(c.x, c.y + 0.4, c.z + dist * 1.2); }
-    else if (kind === 'follow') { camera.position.set(c.x + dist * 0.4, c.y + dist * 0.45, c.z + dist * 0.8); }
-    else { camera.position.set(c.x + dist * 0.35, c.y + dist * 0.55, c.z + dist * 0.95); }
+    const c = sphere.center.clone();
+    const r = kind === 'follow' ? Math.min(sphere.radius, 2.2) : sphere.radius;
+    const dir = new THREE.Vector3(...(DIRS[kind] || DIRS.free)).normalize();
+    camera.position.copy(c).addScaledVector(dir, fitDistance(r));
+    camera.near = Math.max(0.01, fitDistance(r) / 500); camera.far = fitDistance(r) * 20 + 50;
+    camera.updateProjectionMatrix();
     controls.target.copy(c);
     if (following) follow();
     controls.update(); requestRender();
+  }
+  // test hook: the corners of every performer's box in normalised device coordinates
+  function boxInView() {
+    camera.updateMatrixWorld(); const out = [];
+    for (const x of [bodyBox.min.x, bodyBox.max.x]) for (const y of [bodyBox.min.y, bodyBox.max.y]) for (const z of [bodyBox.min.z, bodyBox.max.z]) {
+      const q = new THREE.Vector3(x, y, z).project(camera); out.push([q.x, q.y, q.z]);
+    }
+    return out;
   }
   function follow() {
     const pts = rigs.filter((r) => r.mode === mode && r.root).map((r) => r.root);
     if (!pts.length) return;
     const mid = new THREE.Vector3();
-    for (const p of pts) mid.add(tmp.a.set(p[0], floorY + 0.9, p[2]));
+    for (const p of pts) mid.add(tmp.a.set(p[0], sphere.center.y, p[2]));
     mid.divideScalar(pts.length);
     const delta = mid.sub(controls.target);
     camera.position.add(delta); controls.target.add(delta);
@@ -544,7 +566,10 @@ async function main() {
   hook.setFrame = setFrame;
   hook.toggleBefore = toggleBefore;
   hook.state = () => state(hook.frame);
-  hook.data = { names: data.names, n_frames: N, output_fps: fps };
+  hook.boxInView = boxInView;
+  hook.preset = preset;
+  hook.meshFrame = (name, m, i) => { const r = rigs.find((q) => q.perf.name === name && q.meshes); return r ? r.meshes.sourceFrame(m, i) : null; };
+  hook.data = { names: data.names, n_frames: N, output_fps: fps, bounds: data.bounds };
   preset('free');
   roles();
   setFrame(0);
