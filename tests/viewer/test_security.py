@@ -104,7 +104,7 @@ def test_host_header_is_checked(mesh_result):
     try:
         for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"LOCALHOST:{port}"):
             assert _request(url, "/api/scene", host)[0] == 200, host
-        for host in ("evil.example:%d" % port, "evil.example", f"127.0.0.1:{port + 1}", "",
+        for host in (f"evil.example:{port}", "evil.example", f"127.0.0.1:{port + 1}", "",
                      f"localhost.evil.example:{port}", f"127.0.0.1.nip.io:{port}"):
             code, body = _request(url, "/api/scene", host)
             assert code == 403 and b"Host" in body, host
