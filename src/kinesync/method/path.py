@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solveh_banded
-from scipy.optimize import minimize
 from scipy.special import expit
 
 
@@ -173,6 +172,8 @@ def solve_segment_iterative(c: np.ndarray, c0bar: np.ndarray, cmbar: np.ndarray,
         g[2:] += gv
         g[:-2] -= gv
         return float(f), g[1:m].ravel()
+
+    from scipy.optimize import minimize  # the slow reference solver only: heavy import
 
     res = minimize(fun, x0[1:m].ravel(), jac=True, method="L-BFGS-B",
                    options={"maxiter": maxiter, "maxfun": maxiter * 2, "ftol": 1e-15,
