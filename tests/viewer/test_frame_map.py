@@ -14,11 +14,14 @@ import base64
 import json
 import re
 import urllib.request
+import zlib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from kinesync.viewer import export_html, start_server
+from kinesync.viewer.meshframe import decode
 from kinesync.viewer.scene_data import load_scene
 from kinesync.viewer.server import encode_frame
 
@@ -128,7 +131,11 @@ def test_export_holds_the_named_file_for_every_output_frame(retimed, tmp_path):
     named = _named(retimed)
     assert b["mesh"]["inline_stride"] == 1  # small: nothing left out
     inline = b["mesh"]["inline"]["after"]
-    want = _expected(retimed, set(named.values()))
+    topo = {int(k): zlib.decompress(base64.b64decode(v))
+            for k, v in b["mesh"]["topologies"].items()}
+    want = {f: decode(w) for f, w in _expected(retimed, set(named.values())).items()}
     for j, file in named.items():
         s = b["mesh"]["after"][j]
-        assert base64.b64decode(inline[str(s)]) == want[file], (j, file)
+        got = decode(zlib.decompress(base64.b64decode(inline[str(s)])), topo)
+        np.testing.assert_array_equal(got[0], want[file][0], err_msg=f"{j} {file}")
+        np.testing.assert_array_equal(got[2], want[file][2])

@@ -177,7 +177,17 @@ def test_ctrl_c_during_start_up_is_quiet(demo_root, delay):
     assert p.stderr.readline() == b"go\n"
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=60)
+    # a library may swallow one Ctrl-C (numba while it loads its cache), as a user would,
+    # press it again when nothing happens
+    for _ in range(12):
+        try:
+            out, err = p.communicate(timeout=5)
+            break
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGINT)
+    else:
+        p.kill()
+        pytest.fail("kinesync view did not stop on Ctrl-C")
     assert "Traceback" not in err.decode(), err.decode()[-2000:]
     assert p.returncode in (0, 130)
     if p.returncode == 130:

@@ -18,8 +18,10 @@ import pytest
 
 from kinesync.errors import InputError
 from kinesync.io.bvh import read_bvh
+from kinesync.io.mesh import read_mesh
 from kinesync.style import PERFORMER_COLOURS as PALETTE
 from kinesync.viewer import export_html, load_scene_data, start_server
+from kinesync.viewer.meshframe import decode
 from kinesync.viewer.scene_data import mesh_payload, to_view_axes
 
 CUBE_RGB = (0.1, 0.8, 0.2)  # the vertex colour of conftest.make_mesh_result's cubes
@@ -115,15 +117,17 @@ def test_mesh_result_data_and_payload(mesh_result):
     assert set(p["paths"]) == {"after", "before"}
     tl = json.loads((mesh_result / "M" / "timeline.json").read_text())
     body = mesh_payload(mesh_result / "M" / tl["frames"][2]["file"], "obj", 0.01, [0, 0, 0], "y")
-    nv, nt, has_col, _ = np.frombuffer(body[:16], dtype="<u4")
-    assert (nv, nt, has_col) == (8, 12, 1)
-    v = np.frombuffer(body[16 : 16 + nv * 12], dtype="<f4").reshape(-1, 3)
+    v, col, faces = decode(body)
+    assert (len(v), len(faces), col is not None) == (8, 12, True)
+    step = (v.max(axis=0) - v.min(axis=0)) / 65535  # quantisation step per axis
     np.testing.assert_allclose(v.mean(axis=0), [0.4 + 0.7, 0.5, 0.2], atol=1e-5)
-    col = np.frombuffer(body[16 + nv * 12 : 16 + nv * 15], dtype=np.uint8).reshape(-1, 3)
+    src = read_mesh(mesh_result / "M" / tl["frames"][2]["file"])
+    np.testing.assert_allclose(v, src.positions * 0.01, atol=float(step.max()) / 2 + 1e-7)
+    np.testing.assert_array_equal(faces, src.faces)
     assert tuple(col[0]) == tuple(round(c * 255) for c in CUBE_RGB)
     # z-up mesh: (x, y, z) -> (x, z, -y)
     bz = mesh_payload(mesh_result / "M" / tl["frames"][2]["file"], "obj", 0.01, [0, 0, 0], "z")
-    vz = np.frombuffer(bz[16 : 16 + 8 * 12], dtype="<f4").reshape(-1, 3)
+    vz = decode(bz)[0]
     np.testing.assert_allclose(vz, to_view_axes(v, "z"), atol=1e-5)
 
 
@@ -155,7 +159,7 @@ def test_server_routes(mesh_result):
         assert code == 200 and len(body) > 100_000
         assert _get(url + "static/../server.py")[0] == 404
         code, body = _get(url + "api/mesh/M/after/1")
-        assert code == 200 and np.frombuffer(body[:4], "<u4")[0] == 8
+        assert code == 200 and len(decode(body)[0]) == 8
         assert _get(url + "api/mesh/M/before/1")[0] == 200
         (mesh_result / "M" / "frame_00004.obj").unlink()
         code, body = _get(url + "api/mesh/M/after/4")
@@ -200,8 +204,25 @@ def test_export_mesh_result_inlines_frames(mesh_result, tmp_path):
             r'id="kinesync-data" type="application/json">(.*?)</script>', out.read_text(), re.S
         ).group(1)
     )
-    inline = data["performers"][0]["mesh"]["inline"]
+    mesh = data["performers"][0]["mesh"]
+    inline = mesh["inline"]
     assert len(inline["after"]) == 6 and len(inline["before"]) == 6
+    assert len(mesh["topologies"]) == 1  # the cubes' one face list, sent once
+    assert not data["warnings"]
+
+
+def test_export_over_budget_keeps_every_kth_frame_and_says_so(mesh_result, tmp_path,
+                                                              monkeypatch):
+    from kinesync.viewer import server
+
+    monkeypatch.setattr(server, "EXPORT_MESH_BYTES", 600)
+    out = export_html(mesh_result, tmp_path / "m.html")
+    data = json.loads(re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
+                                out.read_text(), re.S).group(1))
+    mesh = data["performers"][0]["mesh"]
+    k = mesh["inline_stride"]
+    assert k > 1 and len(mesh["inline"]["after"]) == len(range(0, 6, k))
+    assert any(f"every {k}th mesh frame" in w for w in data["warnings"])
 
 
 # ----------------------------------------------------------------------------- browser
@@ -458,11 +479,10 @@ def test_ply_mesh_payload(tmp_path):
         str(path)
     )
     body = mesh_payload(path, "ply", 0.01, [1.0, 0.0, 0.0], "y")
-    nv, nt, has_col, _ = np.frombuffer(body[:16], "<u4")
-    assert (nv, nt, has_col) == (4, 2, 1)  # quad fanned into two triangles
-    pos = np.frombuffer(body[16 : 16 + 48], "<f4").reshape(4, 3)
-    np.testing.assert_allclose(pos[1], [2.0, 0.0, 0.0])
-    assert list(np.frombuffer(body[64:76], np.uint8)[:3]) == [255, 0, 0]
+    pos, col, faces = decode(body)
+    assert (len(pos), len(faces), col is not None) == (4, 2, True)  # quad fanned: 2 triangles
+    np.testing.assert_allclose(pos[1], [2.0, 0.0, 0.0], atol=1e-4)
+    assert list(col[0]) == [255, 0, 0]
     with pytest.raises(FileNotFoundError):
         mesh_payload(tmp_path / "gone.ply", "ply", 1.0, [0, 0, 0], "y")
 

@@ -337,7 +337,7 @@ def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: dict | None,
     if entry.get("skeleton"):
         boxes.append(np.asarray(entry["skeleton"]["extent"], dtype=np.float64))
     if mesh is not None and mesh["file_of"]:
-        from kinesync.io.meshdata import read_mesh
+        from kinesync.io.mesh import read_mesh
 
         path = next(iter(mesh["file_of"].values()))
         try:
@@ -499,27 +499,11 @@ def load_scene_data(result_dir: Path) -> dict[str, Any]:
 
 # ----------------------------------------------------------------------------- meshes
 def mesh_payload(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str,
-                 yaw_deg: float = 0.0) -> bytes:
-    """One mesh frame as the page's binary layout (little endian).
+                 yaw_deg: float = 0.0, topology: int | None = None) -> bytes:
+    """One mesh file as the page's binary frame (:mod:`kinesync.viewer.meshframe`, KMF1):
+    quantised positions in metres, viewer axes; faces inline unless ``topology`` is given.
+    Raises FileNotFoundError / InputError."""
+    from .meshframe import encode, frame_arrays
 
-    ``uint32 n_vertices, n_triangles, has_colour, 0`` then float32 positions (n_v x 3, metres,
-    Y-up), then uint8 RGB colours (n_v x 3, padded to 4 bytes) when present, then uint32
-    triangle indices (n_t x 3). Raises FileNotFoundError / InputError.
-    """
-    from kinesync.io.meshdata import read_mesh
-
-    m = read_mesh(path)
-    v, c, t = m.positions, m.colours, m.faces
-    v = v * metres_per_unit
-    if yaw_deg:  # the source frame as placed in the unedited scene (a turned take)
-        from ..geometry import up_index, yaw_matrix
-
-        v = v @ yaw_matrix(np.radians(yaw_deg), up_index(up)).T
-    v = to_view_axes(v + np.asarray(offset_m, dtype=np.float64), up)
-    head = np.asarray([len(v), len(t), 1 if c is not None else 0, 0], dtype="<u4").tobytes()
-    body = [head, v.astype("<f4").tobytes()]
-    if c is not None:
-        cb = c.astype(np.uint8).tobytes()
-        body.append(cb + b"\0" * (-len(cb) % 4))
-    body.append(t.astype("<u4").tobytes())
-    return b"".join(body)
+    v, c, t = frame_arrays(path, metres_per_unit, offset_m, up, yaw_deg)
+    return encode(v, c, t, topology)

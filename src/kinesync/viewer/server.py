@@ -17,6 +17,7 @@ import socket
 import sys
 import threading
 import webbrowser
+import zlib
 from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -31,8 +32,8 @@ from kinesync.viewer.scene_data import SceneArrays, load_scene, mesh_payload
 __all__ = ["export_html", "serve", "start_server"]
 
 STATIC = Path(__file__).resolve().parent / "static"
-#: the export inlines mesh frames up to this many bytes in all (base64 adds a third).
-EXPORT_MESH_BYTES = 48_000_000
+#: the export inlines mesh frames up to this many deflated bytes in all (base64 adds a third).
+EXPORT_MESH_BYTES = 24_000_000
 _TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
           ".css": "text/css; charset=utf-8", ".json": "application/json",
           ".md": "text/plain; charset=utf-8", "": "text/plain; charset=utf-8"}
@@ -374,28 +375,45 @@ def _data_url(text: str) -> str:
 
 def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                    progress: Callable[[str, int, int], None] | None = None) -> None:
-    """Put mesh frames into the data (base64), every k-th source frame if over budget."""
-    for p in data["performers"]:
-        if not p.get("mesh"):
-            continue
+    """Put mesh frames into the data: KMF1 frames, deflated, base64; each distinct face list
+    once (``topologies``). Over :data:`EXPORT_MESH_BYTES` (all mesh performers together)
+    every k-th shown source frame is kept, and the page says so."""
+    from .meshframe import encode, face_bytes, frame_arrays, topology_key
+
+    perfs = [p for p in data["performers"] if p.get("mesh")]
+    budget = EXPORT_MESH_BYTES // max(1, len(perfs))
+    for p in perfs:
         name = p["name"]
         m = p["mesh"]
+        info = arrays.mesh[name]
         frames = {"after": sorted({s for s in m["after"] if s is not None}),
                   "before": sorted({s for s in m["before"] if s is not None})}
-        sample = {}
+        topo_ids: dict[str, int] = {}
+        topologies: dict[str, str] = {}
+
+        def one(mode: str, s: int) -> tuple[bytes, int]:
+            path, off, yaw = _mesh_path(arrays, name, mode, s)  # noqa: B023
+            v, c, t = frame_arrays(path, info["metres_per_unit"], off, arrays.up, yaw)  # noqa: B023
+            key = topology_key(t, len(v))
+            if key not in topo_ids:  # noqa: B023
+                topo_ids[key] = len(topo_ids)  # noqa: B023
+                topologies[str(topo_ids[key])] = base64.b64encode(  # noqa: B023
+                    zlib.compress(face_bytes(t, len(v)), 6)).decode("ascii")
+            blob = zlib.compress(encode(v, c, t, topo_ids[key]), 6)  # noqa: B023
+            return blob, len(topologies[str(topo_ids[key])]) * 3 // 4  # noqa: B023
+
+        # size of a frame (and its faces, in case every frame has its own) from the first ones
+        est = 0
         for mode, fr in frames.items():
-            sample[mode] = fr[0] if fr else None
-        size = 0
-        for mode, s in sample.items():
-            if s is not None:
+            if fr:
                 try:
-                    size += len(_mesh_bytes(arrays, name, mode, s)) * len(frames[mode])
-                except (FileNotFoundError, InputError):
+                    blob, faces = one(mode, fr[0])
+                    est += (len(blob) + faces) * len(fr)
+                except (FileNotFoundError, InputError, OSError):
                     pass
-        budget = EXPORT_MESH_BYTES // max(1, sum(1 for q in data["performers"] if q.get("mesh")))
-        stride = max(1, -(-size // budget)) if size else 1
+        stride = max(1, -(-est // budget)) if est else 1
         inline: dict[str, dict[str, str]] = {"after": {}, "before": {}}
-        missing = []
+        missing: list[str] = []
         todo = sum(len(fr[::stride]) for fr in frames.values())
         done = 0
         for mode, fr in frames.items():
@@ -404,14 +422,22 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                     progress(f"mesh frames of {name}", done, todo)
                 done += 1
                 try:
-                    inline[mode][str(s)] = base64.b64encode(
-                        _mesh_bytes(arrays, name, mode, s)).decode("ascii")
+                    inline[mode][str(s)] = base64.b64encode(one(mode, s)[0]).decode("ascii")
                 except FileNotFoundError:
                     missing.append(str(_mesh_path(arrays, name, mode, s)[0]))
         if progress:
             progress(f"mesh frames of {name}", done, todo)
         m["inline"] = inline
         m["inline_stride"] = stride
+        m["topologies"] = topologies
+        m["compressed"] = "deflate"
+        if stride > 1:
+            kept = sum(len(v) for v in inline.values())
+            total = sum(len(fr) for fr in frames.values())
+            data["warnings"].append(
+                f"performer '{name}': this file holds every {stride}th mesh frame ({kept} of "
+                f"{total}) to stay under {EXPORT_MESH_BYTES // 1_000_000} MB; the page shows "
+                f"the nearest one kept. 'kinesync view' (the live viewer) shows every frame")
         if missing:
             data["warnings"].append(f"performer '{name}': {len(missing)} mesh frame file(s) "
                                     f"missing from the export, e.g. {missing[0]}")

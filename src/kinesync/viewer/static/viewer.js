@@ -31,7 +31,7 @@ function bytesOf(b64) {
   for (let i = 0; i < bin.length; i++) u[i] = bin.charCodeAt(i);
   return u.buffer;
 }
-const f32 = (b64) => new Float32Array(bytesOf(b64));
+const f32 = (b64) => { const u = b64bytes(b64); return new Float32Array(u.buffer, u.byteOffset, u.byteLength / 4); };
 
 async function loadData() {
   const el = document.getElementById('kinesync-data');
@@ -97,24 +97,52 @@ class PoseSource {
 }
 
 // ---------------------------------------------------------------- meshes
-function decodeMesh(buf) {
-  const h = new Uint32Array(buf, 0, 4);
-  const [nv, nt, hasCol] = h;
-  let off = 16;
-  const pos = new Float32Array(buf, off, nv * 3); off += nv * 12;
+// One KMF1 frame (see viewer/meshframe.py): quantised positions, colours, faces inline or a
+// shared topology (faces sent once per distinct face list).
+function decodeMesh(buf, topologies) {
+  const h = new Uint32Array(buf, 0, 6);
+  if (h[0] !== 0x31464d4b) throw new Error('not a kinesync mesh frame (KMF1)');
+  const [, flags, nv, nt, topo] = h;
+  const box = new Float32Array(buf, 24, 6);
+  let off = 48;
+  const q = new Uint16Array(buf, off, nv * 3); off += Math.ceil(nv * 6 / 4) * 4;
+  const pos = new Float32Array(nv * 3);
+  const s = [0, 1, 2].map((k) => (box[3 + k] - box[k]) / 65535);
+  for (let i = 0; i < nv * 3; i += 3) {
+    pos[i] = box[0] + q[i] * s[0]; pos[i + 1] = box[1] + q[i + 1] * s[1]; pos[i + 2] = box[2] + q[i + 2] * s[2];
+  }
   const g = new THREE.BufferGeometry();
   g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
-  if (hasCol) {
+  if (flags & 1) {
     const col = new Uint8Array(buf, off, nv * 3); off += Math.ceil(nv * 3 / 4) * 4;
     g.setAttribute('color', new THREE.BufferAttribute(col, 3, true));
   }
   if (nt) {
-    g.setIndex(new THREE.BufferAttribute(new Uint32Array(buf, off, nt * 3), 1));
+    const Idx = flags & 4 ? Uint32Array : Uint16Array;
+    let idx;
+    if (flags & 2) idx = new Idx(buf, off, nt * 3);
+    else {
+      const t = topologies && topologies.get(topo);
+      if (!t) throw new Error(`mesh topology ${topo} is missing`);
+      idx = new Idx(t, 0, nt * 3);
+    }
+    g.setIndex(new THREE.BufferAttribute(idx, 1));
     g.computeVertexNormals();
   }
   g.computeBoundingSphere();
-  g.userData = { points: nt === 0, colours: !!hasCol };
+  g.userData = { points: nt === 0, colours: !!(flags & 1) };
   return g;
+}
+
+// base64 -> bytes (native where the browser has it); deflated blobs inflate natively
+function b64bytes(b64) {
+  if (Uint8Array.fromBase64) return Uint8Array.fromBase64(b64);
+  return new Uint8Array(bytesOf(b64));
+}
+async function inflate(bytes) {
+  const ds = new DecompressionStream('deflate');
+  const out = new Blob([bytes]).stream().pipeThrough(ds);
+  return new Response(out).arrayBuffer();
 }
 
 class MeshSource {
@@ -128,6 +156,15 @@ class MeshSource {
         this.inlineKeys[mode] = Object.keys(perf.mesh.inline[mode] || {}).map(Number).sort((a, b) => a - b);
       }
     }
+  }
+  // the export's shared face lists (inflated once)
+  topos() {
+    if (!this.toposReady) {
+      this.topologies = new Map();
+      const t = this.p.mesh.topologies || {};
+      this.toposReady = Promise.all(Object.entries(t).map(([id, b64]) => inflate(b64bytes(b64)).then((b) => this.topologies.set(Number(id), b))));
+    }
+    return this.toposReady;
   }
   sourceFrame(mode, i) {
     const list = mode === 'after' ? this.p.mesh.after.slice(0, this.p.mesh.after_n || this.p.mesh.after.length) : this.p.mesh.before;
@@ -152,13 +189,13 @@ class MeshSource {
     let buf;
     if (this.p.mesh.inline) {
       const b64 = (this.p.mesh.inline[mode] || {})[String(s)];
-      buf = b64 ? Promise.resolve(bytesOf(b64))
+      buf = b64 ? this.topos().then(() => inflate(b64bytes(b64)))
         : Promise.reject(new Error(`mesh frame ${s} (${mode}) of '${this.p.name}' is not in this export`));
     } else {
       buf = fetchBinary(`./api/mesh/${encodeURIComponent(this.p.name)}/${mode}/${s}`);
     }
     const pr = buf.then((b) => {
-      const g = decodeMesh(b);
+      const g = decodeMesh(b, this.topologies);
       this.cache.set(key, g);
       if (this.cache.size > 48) {
         const [k0, g0] = this.cache.entries().next().value;
@@ -389,7 +426,8 @@ async function main() {
     d.innerHTML = `<span class="swatch"></span><b></b> <span class="kind"></span>`;
     d.querySelector('.swatch').style.background = p.color;
     d.querySelector('b').textContent = p.name;
-    d.querySelector('.kind').textContent = `(${p.kind}, ${p.source_fps} fps)`;
+    const kind = p.mesh ? (p.skeleton ? '3D video + skeleton' : '3D video') : 'skeleton';
+    d.querySelector('.kind').textContent = `(${kind}, ${p.source_fps} fps)`;
     $('legend').appendChild(d);
     const tr = document.createElement('tr');
     tr.innerHTML = '<th></th><td></td><td></td>';

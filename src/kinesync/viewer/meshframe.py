@@ -1,0 +1,125 @@
+"""The viewer's compact binary form of one mesh frame ("KMF1", little endian).
+
+======  ======================================================================================
+bytes   content
+======  ======================================================================================
+0-47    ``uint32`` magic ``KMF1``, flags (1 colours, 2 faces inline, 4 uint32 indices),
+        n_vertices, n_triangles, ``int32`` topology id (-1: none), ``uint32`` 0;
+        ``float32`` lo[3], hi[3]: the frame's box (metres, viewer axes, Y-up)
+...     positions: ``uint16`` x 3 per vertex, ``lo + q / 65535 * (hi - lo)`` (a step of at
+        most 1/65535 of the box: 0.03 mm on a 2 m person); padded to 4 bytes
+...     colours (flag 1): ``uint8`` RGB per vertex, padded to 4 bytes
+...     faces (flag 2): triangle indices, ``uint16`` (fewer than 65 536 vertices) or
+        ``uint32`` (flag 4), padded to 4 bytes
+======  ======================================================================================
+
+When the faces are not inline the frame's ``topology`` names a face list sent once (a
+tracked template mesh repeats its faces in every frame); the export also deflates each
+frame (the browser inflates it with its own ``DecompressionStream``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["HEADER", "MAGIC", "decode", "encode", "face_bytes", "frame_arrays", "topology_key"]
+
+MAGIC = 0x31464D4B  # b"KMF1" little endian
+HEADER = 48
+_COLOURS, _FACES, _U32 = 1, 2, 4
+
+
+def _pad(b: bytes) -> bytes:
+    return b + b"\0" * (-len(b) % 4)
+
+
+def frame_arrays(path: Path, metres_per_unit: float, offset_m, up: str, yaw_deg: float = 0.0
+                 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """One mesh file as the scene shows it: positions (V, 3) metres in viewer axes (turned by
+    ``yaw_deg`` about the up axis, then moved by ``offset_m``), colours (V, 3) uint8 or None,
+    faces (T, 3) int32. Raises FileNotFoundError / InputError (naming the file)."""
+    from kinesync.io.mesh import read_mesh
+
+    from .scene_data import to_view_axes
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(str(path))
+    m = read_mesh(path)
+    if not len(m.positions):
+        from kinesync.errors import InputError
+
+        raise InputError("not a mesh: no vertices", file=path)
+    v = m.positions * metres_per_unit
+    if yaw_deg:  # the source frame as placed in the unedited scene (a turned take)
+        from kinesync.units import up_index, yaw_matrix
+
+        v = v @ yaw_matrix(np.radians(yaw_deg), up_index(up)).T
+    v = to_view_axes(v + np.asarray(offset_m, dtype=np.float64), up)
+    c = None
+    if m.colours is not None:
+        c = np.clip(np.rint(np.asarray(m.colours, dtype=np.float64) * 255.0), 0, 255
+                    ).astype(np.uint8)
+    return v, c, np.asarray(m.faces, dtype=np.int32).reshape(-1, 3)
+
+
+def face_bytes(faces: np.ndarray, n_vertices: int) -> bytes:
+    """Triangle indices as the frame stores them (uint16 when they fit, else uint32)."""
+    dt = "<u2" if n_vertices < 65536 else "<u4"
+    return _pad(np.ascontiguousarray(faces, dtype=dt).tobytes())
+
+
+def topology_key(faces: np.ndarray, n_vertices: int) -> str:
+    """Content hash of a face list (frames with the same key share one topology)."""
+    return hashlib.blake2b(face_bytes(faces, n_vertices), digest_size=16).hexdigest()
+
+
+def encode(positions: np.ndarray, colours: np.ndarray | None, faces: np.ndarray,
+           topology: int | None = None) -> bytes:
+    """One frame in KMF1; faces inline unless ``topology`` (an id the page has) is given."""
+    v = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    nv, nt = len(v), len(faces)
+    lo = v.min(axis=0) if nv else np.zeros(3)
+    hi = v.max(axis=0) if nv else np.zeros(3)
+    lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
+    span = hi32.astype(np.float64) - lo32.astype(np.float64)
+    scale = np.where(span > 0, 65535.0 / np.where(span > 0, span, 1.0), 0.0)
+    q = np.clip(np.rint((v - lo32.astype(np.float64)) * scale), 0, 65535).astype("<u2")
+    flags = (_COLOURS if colours is not None else 0) | (_FACES if topology is None else 0) | (
+        _U32 if nv >= 65536 else 0)
+    topo_field = 0xFFFFFFFF if topology is None else int(topology)
+    parts = [np.array([MAGIC, flags, nv, nt, topo_field, 0], dtype="<u4").tobytes(),
+             np.concatenate([lo32, hi32]).astype("<f4").tobytes(), _pad(q.tobytes())]
+    if colours is not None:
+        parts.append(_pad(np.ascontiguousarray(colours, dtype=np.uint8).tobytes()))
+    if topology is None:
+        parts.append(face_bytes(faces, nv))
+    return b"".join(parts)
+
+
+def decode(buf: bytes, topologies: dict[int, bytes] | None = None
+           ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """KMF1 -> (positions (V, 3) float64, colours or None, faces (T, 3) int64): what the page
+    draws (the tests' reference decoder; the page's is ``decodeMesh`` in viewer.js)."""
+    h = np.frombuffer(buf, dtype="<u4", count=6)
+    if h[0] != MAGIC:
+        raise ValueError("not a KMF1 mesh frame")
+    flags, nv, nt, topo = int(h[1]), int(h[2]), int(h[3]), int(h[4])
+    box = np.frombuffer(buf, dtype="<f4", count=6, offset=24).astype(np.float64)
+    off = HEADER
+    q = np.frombuffer(buf, dtype="<u2", count=nv * 3, offset=off).reshape(nv, 3)
+    off += (nv * 6 + 3) // 4 * 4
+    v = box[:3] + q / 65535.0 * (box[3:] - box[:3])
+    c = None
+    if flags & _COLOURS:
+        c = np.frombuffer(buf, dtype=np.uint8, count=nv * 3, offset=off).reshape(nv, 3)
+        off += (nv * 3 + 3) // 4 * 4
+    dt = "<u4" if flags & _U32 else "<u2"
+    if flags & _FACES:
+        f = np.frombuffer(buf, dtype=dt, count=nt * 3, offset=off)
+    else:
+        f = np.frombuffer((topologies or {})[topo], dtype=dt, count=nt * 3)
+    return v, c, f.reshape(nt, 3).astype(np.int64)
