@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from kinesync.viewer import export_html, start_server
-from kinesync.viewer.meshframe import decode
+from kinesync.viewer.meshframe import decode, undelta_faces
 from kinesync.viewer.scene_data import load_scene
 from kinesync.viewer.server import encode_frame
 
@@ -131,11 +131,37 @@ def test_export_holds_the_named_file_for_every_output_frame(retimed, tmp_path):
     named = _named(retimed)
     assert b["mesh"]["inline_stride"] == 1  # small: nothing left out
     inline = b["mesh"]["inline"]["after"]
-    topo = {int(k): zlib.decompress(base64.b64decode(v))
+    topo = {int(k): undelta_faces(zlib.decompress(base64.b64decode(v)), 100)
             for k, v in b["mesh"]["topologies"].items()}
+    assert set(b["mesh"]["topology_bits"].values()) == {16}
     want = {f: decode(w) for f, w in _expected(retimed, set(named.values())).items()}
     for j, file in named.items():
         s = b["mesh"]["after"][j]
         got = decode(zlib.decompress(base64.b64decode(inline[str(s)])), topo)
         np.testing.assert_array_equal(got[0], want[file][0], err_msg=f"{j} {file}")
         np.testing.assert_array_equal(got[2], want[file][2])
+
+
+def test_export_before_frames_moved_from_edited_ones_match_the_sources(retimed, tmp_path):
+    """The export sends a source frame shown by both modes once; the unedited view moves the
+    edited frame by before_from_after. That must land where the unedited scene places the
+    source file (turn and shift), within the quantisation of the two frames."""
+    out = export_html(retimed, tmp_path / "s.html")
+    m = re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
+                  out.read_text(), re.S)
+    b = next(p for p in json.loads(m.group(1))["performers"] if p["name"] == "B")["mesh"]
+    moved = b["before_from_after"]
+    assert moved and not set(moved) & set(b["inline"]["before"])
+    topo = {int(k): undelta_faces(zlib.decompress(base64.b64decode(v)), 100)
+            for k, v in b["topologies"].items()}
+    _, arrays = load_scene(retimed)
+    info = arrays.mesh["B"]
+    for s, mat in list(moved.items())[:: max(1, len(moved) // 12)]:
+        v, _, f = decode(zlib.decompress(base64.b64decode(b["inline"]["after"][s])), topo)
+        mm = np.asarray(mat).reshape(3, 4)
+        got = v @ mm[:, :3].T + mm[:, 3]
+        want, _, wf = decode(encode_frame(Path(info["sources"][int(s)]), info["format"],
+                                          info["metres_per_unit"], info["offset_m"], "y",
+                                          info["yaw_deg"]))
+        np.testing.assert_allclose(got, want, atol=1e-4)
+        np.testing.assert_array_equal(f, wf)

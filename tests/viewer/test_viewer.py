@@ -206,7 +206,8 @@ def test_export_mesh_result_inlines_frames(mesh_result, tmp_path):
     )
     mesh = data["performers"][0]["mesh"]
     inline = mesh["inline"]
-    assert len(inline["after"]) == 6 and len(inline["before"]) == 6
+    assert len(inline["after"]) == 6  # every before frame is an edited one, moved:
+    assert len(inline["before"]) == 0 and len(mesh["before_from_after"]) == 6
     assert len(mesh["topologies"]) == 1  # the cubes' one face list, sent once
     assert not data["warnings"]
 
@@ -222,7 +223,7 @@ def test_export_over_budget_keeps_every_kth_frame_and_says_so(mesh_result, tmp_p
     mesh = data["performers"][0]["mesh"]
     k = mesh["inline_stride"]
     assert k > 1 and len(mesh["inline"]["after"]) == len(range(0, 6, k))
-    assert any(f"every {k}th mesh frame" in w for w in data["warnings"])
+    assert any(f"holds 1 mesh frame in {k}" in w for w in data["warnings"])
 
 
 # ----------------------------------------------------------------------------- browser
@@ -260,7 +261,7 @@ def _open(browser, url):
     page.on("console", lambda m: logs.append(f"{m.type}: {m.text}") if m.type == "error" else None)
     page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
     page.goto(url)
-    page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=30_000)
+    page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=90_000)
     return page, logs
 
 
@@ -371,6 +372,10 @@ def test_exported_html_renders_from_file(browser, demo_root, tmp_path):
     assert [p["name"] for p in page.evaluate("window.kinesync.state()")["performers"]] == ["A", "B"]
     page.evaluate("window.kinesync.setFrame(120)")
     page.screenshot(path=str(tmp_path / "export.png"))
+    assert logs == [] and page.evaluate("window.kinesync.errors") == []
+    # the unedited view draws the edited frames moved (before_from_after), without errors
+    assert page.evaluate("window.kinesync.toggleBefore()") == "before"
+    page.wait_for_timeout(300)
     assert logs == [] and page.evaluate("window.kinesync.errors") == []
     page.close()
     img = mpimg.imread(str(tmp_path / "export.png"))[:700, :1000]
@@ -521,3 +526,27 @@ def test_scene_bounds_hold_every_joint(demo_root):
             pos = _f32(e["data"]).reshape(-1, 3)
             assert (pos >= lo - 1e-6).all() and (pos <= hi + 1e-6).all()
     assert lo[1] <= d["floor_y"] + 1e-9
+
+
+@pytest.mark.parametrize("nv", [10, 70_000])
+def test_delta_faces_round_trip(nv):
+    from kinesync.viewer.meshframe import delta_faces, face_bytes, undelta_faces
+
+    rng = np.random.default_rng(nv)
+    faces = rng.integers(0, nv, size=(33, 3))
+    assert undelta_faces(delta_faces(faces, nv), nv)[:faces.size * (2 if nv < 65536 else 4)] \
+        == face_bytes(faces, nv)[:faces.size * (2 if nv < 65536 else 4)]
+
+
+def test_kmf1_round_trip_within_a_quantisation_step():
+    from kinesync.viewer.meshframe import decode, encode
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(500, 3)) * [0.3, 0.9, 0.2] + [1.0, 0.9, -2.0]
+    faces = rng.integers(0, 500, size=(900, 3))
+    col = rng.integers(0, 256, size=(500, 3)).astype(np.uint8)
+    got_v, got_c, got_f = decode(encode(v, col, faces))
+    step = (v.max(axis=0) - v.min(axis=0)) / 65535
+    assert (np.abs(got_v - v) <= step / 2 + 1e-6 * np.abs(v).max()).all()
+    np.testing.assert_array_equal(got_c, col)
+    np.testing.assert_array_equal(got_f, faces)

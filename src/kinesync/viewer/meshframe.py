@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["HEADER", "MAGIC", "decode", "encode", "face_bytes", "frame_arrays", "topology_key"]
+__all__ = ["HEADER", "MAGIC", "decode", "delta_faces", "encode", "face_bytes", "frame_arrays",
+           "topology_key", "undelta_faces"]
 
 MAGIC = 0x31464D4B  # b"KMF1" little endian
 HEADER = 48
@@ -55,7 +56,7 @@ def frame_arrays(path: Path, metres_per_unit: float, offset_m, up: str, yaw_deg:
         raise InputError("not a mesh: no vertices", file=path)
     v = m.positions * metres_per_unit
     if yaw_deg:  # the source frame as placed in the unedited scene (a turned take)
-        from kinesync.units import up_index, yaw_matrix
+        from kinesync.geometry import up_index, yaw_matrix
 
         v = v @ yaw_matrix(np.radians(yaw_deg), up_index(up)).T
     v = to_view_axes(v + np.asarray(offset_m, dtype=np.float64), up)
@@ -70,6 +71,24 @@ def face_bytes(faces: np.ndarray, n_vertices: int) -> bytes:
     """Triangle indices as the frame stores them (uint16 when they fit, else uint32)."""
     dt = "<u2" if n_vertices < 65536 else "<u4"
     return _pad(np.ascontiguousarray(faces, dtype=dt).tobytes())
+
+
+def delta_faces(faces: np.ndarray, n_vertices: int) -> bytes:
+    """The face list as the export stores it: each index minus the one before it, modulo
+    the index width (re-meshed frames number neighbouring vertices close together, so the
+    differences are small and deflate to about 2/3); :func:`undelta_faces` inverts it."""
+    dt = "<u2" if n_vertices < 65536 else "<u4"
+    flat = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1)
+    mod = 1 << (16 if dt == "<u2" else 32)
+    return _pad((np.diff(flat, prepend=0) % mod).astype(dt).tobytes())
+
+
+def undelta_faces(buf: bytes, n_vertices: int) -> bytes:
+    """Inverse of :func:`delta_faces` (the page does the same running sum)."""
+    dt = "<u2" if n_vertices < 65536 else "<u4"
+    d = np.frombuffer(buf, dtype=dt)
+    mod = 1 << (16 if dt == "<u2" else 32)
+    return (np.cumsum(d.astype(np.int64)) % mod).astype(dt).tobytes()
 
 
 def topology_key(faces: np.ndarray, n_vertices: int) -> str:
@@ -123,3 +142,22 @@ def decode(buf: bytes, topologies: dict[int, bytes] | None = None
     else:
         f = np.frombuffer((topologies or {})[topo], dtype=dt, count=nt * 3)
     return v, c, f.reshape(nt, 3).astype(np.int64)
+
+
+def after_to_before(yaw_after_deg: float, offset_after_m, yaw_before_deg: float,
+                    offset_before_m, up: str) -> np.ndarray:
+    """(3, 4) rigid map, viewer axes, from an edited frame to the same source frame as the
+    unedited scene places it: the edited file is ``R_a p + O_a`` and the unedited frame
+    ``R_b p + O_b`` of the same source points p (turns about the up axis through the file's
+    origin), so ``before = R_b R_a^T (after - O_a) + O_b``. The export sends such a frame
+    once and the page moves it (half the size when both modes show the same frames)."""
+    from kinesync.geometry import up_index, yaw_matrix
+
+    from .scene_data import to_view_axes
+
+    u = up_index(up)
+    r = yaw_matrix(np.radians(yaw_before_deg), u) @ yaw_matrix(np.radians(yaw_after_deg), u).T
+    t = np.asarray(offset_before_m, dtype=np.float64) - r @ np.asarray(offset_after_m,
+                                                                      dtype=np.float64)
+    p = to_view_axes(np.eye(3), up).T  # columns: the file axes in viewer axes
+    return np.concatenate([p @ r @ p.T, (p @ t)[:, None]], axis=1)

@@ -316,7 +316,8 @@ def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[st
         k = np.flatnonzero(known)
         disp = np.stack([np.interp(np.arange(n_src), k, disp[k, c]) for c in range(3)], -1)
     info = {"dir": mdir, "format": fmt, "file_of": file_of, "sources": sources,
-            "offset_m": offset, "yaw_deg": before_yaw, "metres_per_unit": mpu, "disp": disp}
+            "offset_m": offset, "yaw_deg": before_yaw, "metres_per_unit": mpu, "disp": disp,
+            "after_yaw_deg": float(tl.get("yaw_deg", 0.0)), "after_offset_m": disp_of}
     page = {
         "format": fmt,
         "n_sources": n_src,

@@ -378,7 +378,7 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
     """Put mesh frames into the data: KMF1 frames, deflated, base64; each distinct face list
     once (``topologies``). Over :data:`EXPORT_MESH_BYTES` (all mesh performers together)
     every k-th shown source frame is kept, and the page says so."""
-    from .meshframe import encode, face_bytes, frame_arrays, topology_key
+    from .meshframe import after_to_before, delta_faces, encode, frame_arrays, topology_key
 
     perfs = [p for p in data["performers"] if p.get("mesh")]
     budget = EXPORT_MESH_BYTES // max(1, len(perfs))
@@ -390,6 +390,7 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                   "before": sorted({s for s in m["before"] if s is not None})}
         topo_ids: dict[str, int] = {}
         topologies: dict[str, str] = {}
+        topo_bits: dict[str, int] = {}
 
         def one(mode: str, s: int) -> tuple[bytes, int]:
             path, off, yaw = _mesh_path(arrays, name, mode, s)  # noqa: B023
@@ -398,26 +399,41 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
             if key not in topo_ids:  # noqa: B023
                 topo_ids[key] = len(topo_ids)  # noqa: B023
                 topologies[str(topo_ids[key])] = base64.b64encode(  # noqa: B023
-                    zlib.compress(face_bytes(t, len(v)), 6)).decode("ascii")
+                    zlib.compress(delta_faces(t, len(v)), 6)).decode("ascii")
+                topo_bits[str(topo_ids[key])] = 16 if len(v) < 65536 else 32  # noqa: B023
             blob = zlib.compress(encode(v, c, t, topo_ids[key]), 6)  # noqa: B023
             return blob, len(topologies[str(topo_ids[key])]) * 3 // 4  # noqa: B023
 
         # size of a frame (and its faces, in case every frame has its own) from the first ones
         est = 0
+        shown = set(frames["after"])
         for mode, fr in frames.items():
-            if fr:
+            n = len(fr) if mode == "after" else sum(1 for s in fr if s not in shown)
+            if fr and n:
                 try:
                     blob, faces = one(mode, fr[0])
-                    est += (len(blob) + faces) * len(fr)
+                    n_topo = len(topo_ids)
+                    if len(fr) > 1:
+                        one(mode, fr[len(fr) // 2])
+                    # faces once when the sequence repeats them, else with every frame
+                    est += len(blob) * n + faces * (n if len(topo_ids) > n_topo else 1)
                 except (FileNotFoundError, InputError, OSError):
                     pass
         stride = max(1, -(-est // budget)) if est else 1
         inline: dict[str, dict[str, str]] = {"after": {}, "before": {}}
         missing: list[str] = []
-        todo = sum(len(fr[::stride]) for fr in frames.values())
+        # a before frame whose source frame the edit also shows: the edited frame, moved
+        kept_after = set(frames["after"][::stride])
+        moved = {str(s): after_to_before(info["after_yaw_deg"], info["after_offset_m"][s],
+                                         info["yaw_deg"], info["offset_m"], arrays.up
+                                         ).round(9).reshape(-1).tolist()
+                 for s in frames["before"][::stride] if s in kept_after}
+        todo = sum(len(fr[::stride]) for fr in frames.values()) - len(moved)
         done = 0
         for mode, fr in frames.items():
             for s in fr[::stride]:
+                if mode == "before" and str(s) in moved:
+                    continue
                 if progress:
                     progress(f"mesh frames of {name}", done, todo)
                 done += 1
@@ -425,17 +441,21 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                     inline[mode][str(s)] = base64.b64encode(one(mode, s)[0]).decode("ascii")
                 except FileNotFoundError:
                     missing.append(str(_mesh_path(arrays, name, mode, s)[0]))
+                    if mode == "after":
+                        kept_after.discard(s)
+        m["before_from_after"] = {k: v for k, v in moved.items() if k in inline["after"]}
         if progress:
             progress(f"mesh frames of {name}", done, todo)
         m["inline"] = inline
         m["inline_stride"] = stride
-        m["topologies"] = topologies
+        m["topologies"] = topologies  # id -> deflated, delta-coded face list
+        m["topology_bits"] = topo_bits
         m["compressed"] = "deflate"
         if stride > 1:
-            kept = sum(len(v) for v in inline.values())
+            kept = sum(len(v) for v in inline.values()) + len(m["before_from_after"])
             total = sum(len(fr) for fr in frames.values())
             data["warnings"].append(
-                f"performer '{name}': this file holds every {stride}th mesh frame ({kept} of "
+                f"performer '{name}': this file holds 1 mesh frame in {stride} ({kept} of "
                 f"{total}) to stay under {EXPORT_MESH_BYTES // 1_000_000} MB; the page shows "
                 f"the nearest one kept. 'kinesync view' (the live viewer) shows every frame")
         if missing:

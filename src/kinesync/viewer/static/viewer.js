@@ -162,9 +162,23 @@ export class MeshSource {
     if (!this.toposReady) {
       this.topologies = new Map();
       const t = this.p.mesh.topologies || {};
-      this.toposReady = Promise.all(Object.entries(t).map(([id, b64]) => inflate(b64bytes(b64)).then((b) => this.topologies.set(Number(id), b))));
+      const bits = this.p.mesh.topology_bits || {};
+      // deflated, delta-coded: a running sum (typed arrays wrap as the Python side did)
+      const undelta = (b, id) => {
+        const a = bits[id] === 32 ? new Uint32Array(b) : new Uint16Array(b);
+        for (let i = 1; i < a.length; i++) a[i] += a[i - 1];
+        return b;
+      };
+      this.toposReady = Promise.all(Object.entries(t).map(([id, b64]) => inflate(b64bytes(b64)).then((b) => this.topologies.set(Number(id), undelta(b, id)))));
     }
     return this.toposReady;
+  }
+  beforeKeys() {
+    if (!this._beforeKeys) {
+      const moved = Object.keys(this.p.mesh.before_from_after || {}).map(Number);
+      this._beforeKeys = [...new Set([...this.inlineKeys.before, ...moved])].sort((a, b) => a - b);
+    }
+    return this._beforeKeys;
   }
   sourceFrame(mode, i) {
     const list = mode === 'after' ? this.p.mesh.after.slice(0, this.p.mesh.after_n || this.p.mesh.after.length) : this.p.mesh.before;
@@ -173,7 +187,7 @@ export class MeshSource {
     if (s == null) { for (let k = Math.min(i, list.length - 1); k >= 0; k--) if (list[k] != null) { s = list[k]; break; } }
     if (s == null) return null;
     if (this.p.mesh.inline) {
-      const keys = this.inlineKeys[mode];
+      const keys = mode === 'before' ? this.beforeKeys() : this.inlineKeys[mode];
       if (!keys.length) return null;
       let best = keys[0];
       for (const k of keys) if (Math.abs(k - s) < Math.abs(best - s)) best = k;
@@ -181,8 +195,16 @@ export class MeshSource {
     }
     return s;
   }
+  // The unedited scene's frame s in an export: the edited frame s moved by a rigid map
+  // (3x4, row-major) when the export holds it that way, else null.
+  movedFrom(mode, s) {
+    const m = mode === 'before' && this.p.mesh.before_from_after ? this.p.mesh.before_from_after[String(s)] : null;
+    if (!m) return null;
+    return new THREE.Matrix4().set(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11], 0, 0, 0, 1);
+  }
   // Promise of a geometry (cached, at most 48 per performer).
   get(mode, s) {
+    if (this.movedFrom(mode, s)) mode = 'after';
     const key = `${mode}:${s}`;
     if (this.cache.has(key)) return Promise.resolve(this.cache.get(key));
     if (this.pending.has(key)) return this.pending.get(key);
@@ -296,11 +318,17 @@ export class Rig {
           const pts = g.userData.points;
           const obj = pts ? this.pointObj : this.meshObj;
           obj.geometry = g;
+          const mv = this.meshes.movedFrom(this.mode, sf);
+          for (const o of [this.meshObj, this.pointObj]) {
+            o.matrixAutoUpdate = false;
+            if (mv) o.matrix.copy(mv); else o.matrix.identity();
+            o.matrixWorldNeedsUpdate = true;
+          }
           this.meshObj.visible = !pts; this.pointObj.visible = pts;
           const mat = pts ? this.pointMat : this.meshMat;
           const vc = g.userData.colours;
           if (mat.vertexColors !== vc) { mat.vertexColors = vc; mat.color.set(vc ? 0xffffff : this.perf.color); mat.needsUpdate = true; }
-          if (!this.poses) { const c = g.boundingSphere.center; this.root = [c.x, c.y, c.z]; }
+          if (!this.poses) { const c = g.boundingSphere.center.clone(); if (mv) c.applyMatrix4(mv); this.root = [c.x, c.y, c.z]; }
           this.place(floorY);
           this.requestRender();
         }).catch((e) => { banner(e.message); this.meshObj.visible = false; this.pointObj.visible = false; this.requestRender(); }));
