@@ -289,3 +289,52 @@ def test_session_caches_takes_but_checks_keyframes(handshake):
     r, body = s.compose()                        # still the last good scene
     assert [k["performers"]["B"]["frame"] for k in body["report"]["keyframes"]] == [0, 100, 290]
     s.close()
+
+
+def test_save_refuses_a_file_changed_on_disk(studio):
+    c, _, scene = studio
+    assert c.call("POST", "/api/save")[0] == 200
+    scene.write_text(scene.read_text() + "# edited elsewhere\n")
+    code, body = c.call("POST", "/api/save")
+    assert code == 400 and "changed by another program" in body["error"]
+    assert scene.read_text().endswith("# edited elsewhere\n")      # left as the user made it
+
+
+def test_warnings_are_the_reports(studio):
+    c, _, _ = studio
+    _, got = c.call("GET", "/api/scene")
+    data = got["scene"]
+    data["performers"][1]["keyframes"] = [0, 100]   # A must play 3x as fast: warned
+    assert c.call("PUT", "/api/scene", {"scene": data})[0] == 200
+    code, body = c.call("POST", "/api/compose")
+    assert code == 200
+    ws = body["report"]["warnings"]
+    assert any(w["code"] == "speed" and w["performer"] == "A" for w in ws)
+    assert body["warnings"] == [f"{w['message']}. What to do: {w['hint']}." for w in ws]
+
+
+def test_merge_keeps_each_relation_with_its_comment():
+    import tomlkit
+
+    text = ("[[relations]]  # start\nkeyframe = 2\noffset = [1.0, 0.0, 0.0]\n\n"
+            "[[relations]]  # the handshake\nkeyframe = 3\noffset = [0.8, 0.0, 0.1]\n\n"
+            "[[relations]]  # goodbye\nkeyframe = 4\noffset = [2.0, 0.0, 0.0]\n")
+    doc = tomlkit.parse(text)
+    new = tomllib.loads(text)
+    # keyframe 2 deleted in the studio: the later relations are renumbered
+    new["relations"] = [{"keyframe": 2, "offset": [0.8, 0, 0.1]},
+                        {"keyframe": 3, "offset": [2, 0, 0]}]
+    merge_into(doc, new)
+    out = tomlkit.dumps(doc)
+    assert "# start" not in out
+    assert "[[relations]]  # the handshake\nkeyframe = 2\noffset = [0.8, 0.0, 0.1]" in out
+    assert "[[relations]]  # goodbye\nkeyframe = 3\noffset = [2.0, 0.0, 0.0]" in out
+    # a relation inserted before them keeps both where they are
+    new["relations"].insert(0, {"keyframe": 2, "offset": [0.5, 0.0, 0.5]})
+    new["relations"][1]["keyframe"], new["relations"][2]["keyframe"] = 3, 4
+    merge_into(doc, new)
+    out = tomlkit.dumps(doc)
+    assert tomllib.loads(out) == {"relations": [{"keyframe": 2, "offset": [0.5, 0.0, 0.5]},
+                                                {"keyframe": 3, "offset": [0.8, 0.0, 0.1]},
+                                                {"keyframe": 4, "offset": [2.0, 0.0, 0.0]}]}
+    assert "# the handshake\nkeyframe = 3" in out and "# goodbye\nkeyframe = 4" in out
