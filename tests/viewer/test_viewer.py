@@ -216,7 +216,7 @@ def test_export_over_budget_keeps_every_kth_frame_and_says_so(mesh_result, tmp_p
                                                               monkeypatch):
     from kinesync.viewer import server
 
-    monkeypatch.setattr(server, "EXPORT_MESH_BYTES", 600)
+    monkeypatch.setattr(server, "EXPORT_MESH_BYTES", 200)
     out = export_html(mesh_result, tmp_path / "m.html")
     data = json.loads(re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
                                 out.read_text(), re.S).group(1))
