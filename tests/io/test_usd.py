@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 pxr = pytest.importorskip("pxr")
-from pxr import Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
 
 from kinesync.cli import main  # noqa: E402
 from kinesync.io.bvh import read_bvh  # noqa: E402
@@ -272,6 +272,47 @@ def test_missing_frame_file(demo, tmp_path, capsys):
     assert _leftovers(out) == []
 
 
+def test_bad_frame_leaves_nothing(demo, tmp_path, capsys):
+    """A frame that fails while the stage is being written (after the first layers): exit 2
+    naming it, and neither the stage, its clips nor a temporary file is left."""
+    from kinesync.io.mesh import MeshData, read_mesh, write_mesh
+
+    res, _ = demo
+    broken = tmp_path / "result"
+    shutil.copytree(res, broken)
+    out = tmp_path / "out"
+    out.mkdir()
+    late = broken / "B" / "frame_00110.ply"
+    late.write_bytes(late.read_bytes()[:300])  # truncated
+    assert main(["export", str(broken), "--usd", str(out / "s.usdc")]) == 2
+    err = capsys.readouterr().err
+    assert "frame_00110.ply" in err and "Traceback" not in err
+    assert _leftovers(out) == []
+    # a frame without the colours the others have: named, nothing left
+    shutil.copyfile(res / "B" / "frame_00110.ply", late)
+    m = read_mesh(broken / "B" / "frame_00100.ply")
+    write_mesh(broken / "B" / "frame_00100.ply", MeshData(m.positions, m.faces))
+    assert main(["export", str(broken), "--usd", str(out / "s.usdc")]) == 2
+    err = capsys.readouterr().err
+    assert "frame_00100.ply" in err and "colours" in err
+    assert _leftovers(out) == []
+
+
+def test_python_api(demo, tmp_path):
+    import kinesync
+
+    res, _ = demo
+    path = kinesync.export_usd(res, tmp_path / "api.usda", chunk_frames=0)
+    assert path == tmp_path / "api.usda" and _leftovers(tmp_path) == ["api.usda"]
+    with pytest.raises(kinesync.OutputError):
+        kinesync.export_usd(res, tmp_path / "api.usda")
+    with pytest.raises(kinesync.InputError):
+        kinesync.export_usd(tmp_path, tmp_path / "x.usdc")
+    with pytest.raises(kinesync.InputError, match="chunk-frames"):
+        kinesync.export_usd(res, tmp_path / "x.usdc", chunk_frames=-1)
+    assert _leftovers(tmp_path) == ["api.usda"]
+
+
 def test_unwritable_target(demo, tmp_path, capsys):
     res, _ = demo
     (tmp_path / "file").write_text("")
@@ -369,6 +410,20 @@ offset = [1.5, 0.0, 0.0]
     assert tex.GetIdAttr().Get() == "UsdUVTexture"
     asset = tex.GetInput("file").Get(0)
     assert (usd.parent / asset.path).resolve() == (out / "B" / "skin.png").resolve()
+    assert _validation_errors(stage) == []
+    # in value clips the repeated topology is also written once, in the root layer only
+    clipped = tmp_path / "clipped.usdc"
+    assert main(["export", str(out), "--usd", str(clipped), "--chunk-frames", "10"]) == 0
+    stage = Usd.Stage.Open(str(clipped))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
+    clips = Usd.ClipsAPI(mesh.GetPrim()).GetClipAssetPaths()
+    assert len(clips) == -(-int(stage.GetEndTimeCode() + 1) // 10) > 2
+    assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() == 0
+    for c in clips:
+        layer = Sdf.Layer.FindOrOpen(str(tmp_path / c.path))
+        assert layer.GetAttributeAtPath("/World/B/Mesh.points")
+        assert not layer.GetAttributeAtPath("/World/B/Mesh.faceVertexIndices")
+    assert _mesh_error(stage, "/World/B/Mesh", out / "B") < 1e-4
     assert _validation_errors(stage) == []
 
 
