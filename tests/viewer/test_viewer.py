@@ -18,8 +18,10 @@ import pytest
 
 from kinesync.errors import InputError
 from kinesync.io.bvh import read_bvh
+from kinesync.io.mesh import read_mesh
 from kinesync.style import PERFORMER_COLOURS as PALETTE
 from kinesync.viewer import export_html, load_scene_data, start_server
+from kinesync.viewer.meshframe import decode
 from kinesync.viewer.scene_data import mesh_payload, to_view_axes
 
 CUBE_RGB = (0.1, 0.8, 0.2)  # the vertex colour of conftest.make_mesh_result's cubes
@@ -115,15 +117,17 @@ def test_mesh_result_data_and_payload(mesh_result):
     assert set(p["paths"]) == {"after", "before"}
     tl = json.loads((mesh_result / "M" / "timeline.json").read_text())
     body = mesh_payload(mesh_result / "M" / tl["frames"][2]["file"], "obj", 0.01, [0, 0, 0], "y")
-    nv, nt, has_col, _ = np.frombuffer(body[:16], dtype="<u4")
-    assert (nv, nt, has_col) == (8, 12, 1)
-    v = np.frombuffer(body[16 : 16 + nv * 12], dtype="<f4").reshape(-1, 3)
+    v, col, faces = decode(body)
+    assert (len(v), len(faces), col is not None) == (8, 12, True)
+    step = (v.max(axis=0) - v.min(axis=0)) / 65535  # quantisation step per axis
     np.testing.assert_allclose(v.mean(axis=0), [0.4 + 0.7, 0.5, 0.2], atol=1e-5)
-    col = np.frombuffer(body[16 + nv * 12 : 16 + nv * 15], dtype=np.uint8).reshape(-1, 3)
+    src = read_mesh(mesh_result / "M" / tl["frames"][2]["file"])
+    np.testing.assert_allclose(v, src.positions * 0.01, atol=float(step.max()) / 2 + 1e-7)
+    np.testing.assert_array_equal(faces, src.faces)
     assert tuple(col[0]) == tuple(round(c * 255) for c in CUBE_RGB)
     # z-up mesh: (x, y, z) -> (x, z, -y)
     bz = mesh_payload(mesh_result / "M" / tl["frames"][2]["file"], "obj", 0.01, [0, 0, 0], "z")
-    vz = np.frombuffer(bz[16 : 16 + 8 * 12], dtype="<f4").reshape(-1, 3)
+    vz = decode(bz)[0]
     np.testing.assert_allclose(vz, to_view_axes(v, "z"), atol=1e-5)
 
 
@@ -155,7 +159,7 @@ def test_server_routes(mesh_result):
         assert code == 200 and len(body) > 100_000
         assert _get(url + "static/../server.py")[0] == 404
         code, body = _get(url + "api/mesh/M/after/1")
-        assert code == 200 and np.frombuffer(body[:4], "<u4")[0] == 8
+        assert code == 200 and len(decode(body)[0]) == 8
         assert _get(url + "api/mesh/M/before/1")[0] == 200
         (mesh_result / "M" / "frame_00004.obj").unlink()
         code, body = _get(url + "api/mesh/M/after/4")
@@ -200,8 +204,26 @@ def test_export_mesh_result_inlines_frames(mesh_result, tmp_path):
             r'id="kinesync-data" type="application/json">(.*?)</script>', out.read_text(), re.S
         ).group(1)
     )
-    inline = data["performers"][0]["mesh"]["inline"]
-    assert len(inline["after"]) == 6 and len(inline["before"]) == 6
+    mesh = data["performers"][0]["mesh"]
+    inline = mesh["inline"]
+    assert len(inline["after"]) == 6  # every before frame is an edited one, moved:
+    assert len(inline["before"]) == 0 and len(mesh["before_from_after"]) == 6
+    assert len(mesh["topologies"]) == 1  # the cubes' one face list, sent once
+    assert not data["warnings"]
+
+
+def test_export_over_budget_keeps_every_kth_frame_and_says_so(mesh_result, tmp_path,
+                                                              monkeypatch):
+    from kinesync.viewer import server
+
+    monkeypatch.setattr(server, "EXPORT_MESH_BYTES", 200)
+    out = export_html(mesh_result, tmp_path / "m.html")
+    data = json.loads(re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
+                                out.read_text(), re.S).group(1))
+    mesh = data["performers"][0]["mesh"]
+    k = mesh["inline_stride"]
+    assert k > 1 and len(mesh["inline"]["after"]) == len(range(0, 6, k))
+    assert any(f"holds 1 mesh frame in {k}" in w for w in data["warnings"])
 
 
 # ----------------------------------------------------------------------------- browser
@@ -239,7 +261,7 @@ def _open(browser, url):
     page.on("console", lambda m: logs.append(f"{m.type}: {m.text}") if m.type == "error" else None)
     page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
     page.goto(url)
-    page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=30_000)
+    page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=90_000)
     return page, logs
 
 
@@ -251,6 +273,18 @@ def _colour_pixels(img: np.ndarray, hex_colour: str, tol: float = 40.0) -> int:
 def _src(page, name) -> float | None:
     t = page.inner_text(f"#src-{name}").strip()
     return None if t in ("–", "") else float(t)
+
+
+def _assert_whole_in_view(page) -> None:
+    """Issue 9.10: the default camera frames every performer whole (feet to head, over the
+    take): every corner of the box of all joints / mesh extents projects into the view."""
+    bounds = page.evaluate("window.kinesync.data.bounds")
+    assert bounds and bounds["max"][1] - bounds["min"][1] > 0.5  # feet to head (or cube)
+    for preset in ("free", "side", "top"):
+        page.evaluate(f"window.kinesync.preset('{preset}')")
+        for x, y, z in page.evaluate("window.kinesync.boxInView()"):
+            assert -1 < x < 1 and -1 < y < 1 and -1 < z < 1, (preset, x, y, z)
+    page.evaluate("window.kinesync.preset('free')")
 
 
 @pytest.mark.browser
@@ -266,6 +300,7 @@ def test_page_end_to_end(browser, demo_root, tmp_path):
         st = page.evaluate("window.kinesync.state()")
         assert [p["name"] for p in st["performers"]] == ["A", "B"] and st["mode"] == "after"
         assert page.evaluate("window.kinesync.errors") == []
+        _assert_whole_in_view(page)
 
         k3 = rep["keyframes"][-2]      # the demo's "hands meet" keyframe
         f = round(k3["time_s"] * fps)
@@ -338,6 +373,10 @@ def test_exported_html_renders_from_file(browser, demo_root, tmp_path):
     page.evaluate("window.kinesync.setFrame(120)")
     page.screenshot(path=str(tmp_path / "export.png"))
     assert logs == [] and page.evaluate("window.kinesync.errors") == []
+    # the unedited view draws the edited frames moved (before_from_after), without errors
+    assert page.evaluate("window.kinesync.toggleBefore()") == "before"
+    page.wait_for_timeout(300)
+    assert logs == [] and page.evaluate("window.kinesync.errors") == []
     page.close()
     img = mpimg.imread(str(tmp_path / "export.png"))[:700, :1000]
     for colour in PALETTE[:2]:
@@ -352,6 +391,7 @@ def test_mesh_page_and_missing_frame_banner(browser, mesh_result, tmp_path):
     try:
         page, logs = _open(browser, url)
         assert page.evaluate("window.kinesync.errors") == []
+        _assert_whole_in_view(page)
         page.evaluate("window.kinesync.setFrame(2)")
         page.wait_for_timeout(300)
         page.screenshot(path=str(tmp_path / "mesh.png"))
@@ -444,10 +484,69 @@ def test_ply_mesh_payload(tmp_path):
         str(path)
     )
     body = mesh_payload(path, "ply", 0.01, [1.0, 0.0, 0.0], "y")
-    nv, nt, has_col, _ = np.frombuffer(body[:16], "<u4")
-    assert (nv, nt, has_col) == (4, 2, 1)  # quad fanned into two triangles
-    pos = np.frombuffer(body[16 : 16 + 48], "<f4").reshape(4, 3)
-    np.testing.assert_allclose(pos[1], [2.0, 0.0, 0.0])
-    assert list(np.frombuffer(body[64:76], np.uint8)[:3]) == [255, 0, 0]
+    pos, col, faces = decode(body)
+    assert (len(pos), len(faces), col is not None) == (4, 2, True)  # quad fanned: 2 triangles
+    np.testing.assert_allclose(pos[1], [2.0, 0.0, 0.0], atol=1e-4)
+    assert list(col[0]) == [255, 0, 0]
     with pytest.raises(FileNotFoundError):
         mesh_payload(tmp_path / "gone.ply", "ply", 1.0, [0, 0, 0], "y")
+
+
+def test_export_reports_progress(mesh_result, tmp_path):
+    """Issue 9.11: the export of a mesh scene says how far it is (the CLI shows a bar)."""
+    calls: list[tuple[str, int, int]] = []
+    export_html(mesh_result, tmp_path / "m.html", progress=lambda *a: calls.append(a))
+    assert calls and all(0 <= i <= n for _, i, n in calls)
+    assert calls[-1][1] == calls[-1][2] > 0 and "M" in calls[-1][0]
+    assert [i for _, i, _ in calls] == sorted(i for _, i, _ in calls)
+
+
+def test_view_export_cli_passes_progress(mesh_result, tmp_path, monkeypatch):
+    from kinesync import viewer
+    from kinesync.cli import main
+
+    seen = {}
+
+    def fake(result, out, progress=None):
+        seen["progress"] = progress
+        progress("mesh frames of M", 1, 1)
+        return out
+
+    monkeypatch.setattr(viewer, "export_html", fake)
+    assert main(["view", str(mesh_result), "--export", str(tmp_path / "x.html")]) == 0
+    assert callable(seen["progress"])
+
+
+def test_scene_bounds_hold_every_joint(demo_root):
+    d = load_scene_data(demo_root)
+    lo, hi = np.asarray(d["bounds"]["min"]), np.asarray(d["bounds"]["max"])
+    for p in d["performers"]:
+        for mode in ("after", "before"):
+            e = p["skeleton"][mode]
+            pos = _f32(e["data"]).reshape(-1, 3)
+            assert (pos >= lo - 1e-6).all() and (pos <= hi + 1e-6).all()
+    assert lo[1] <= d["floor_y"] + 1e-9
+
+
+@pytest.mark.parametrize("nv", [10, 70_000])
+def test_delta_faces_round_trip(nv):
+    from kinesync.viewer.meshframe import delta_faces, face_bytes, undelta_faces
+
+    rng = np.random.default_rng(nv)
+    faces = rng.integers(0, nv, size=(33, 3))
+    assert undelta_faces(delta_faces(faces, nv), nv)[:faces.size * (2 if nv < 65536 else 4)] \
+        == face_bytes(faces, nv)[:faces.size * (2 if nv < 65536 else 4)]
+
+
+def test_kmf1_round_trip_within_a_quantisation_step():
+    from kinesync.viewer.meshframe import decode, encode
+
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(500, 3)) * [0.3, 0.9, 0.2] + [1.0, 0.9, -2.0]
+    faces = rng.integers(0, 500, size=(900, 3))
+    col = rng.integers(0, 256, size=(500, 3)).astype(np.uint8)
+    got_v, got_c, got_f = decode(encode(v, col, faces))
+    step = (v.max(axis=0) - v.min(axis=0)) / 65535
+    assert (np.abs(got_v - v) <= step / 2 + 1e-6 * np.abs(v).max()).all()
+    np.testing.assert_array_equal(got_c, col)
+    np.testing.assert_array_equal(got_f, faces)

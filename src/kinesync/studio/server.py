@@ -182,7 +182,7 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
 
         def _frames(self, path: str) -> None:
             """The viewer's streamed frames of the last compose (long takes, meshes)."""
-            from ..viewer.server import _mesh_bytes
+            from ..viewer.server import _mesh_bytes, _mesh_path
 
             arrays = getattr(session, "arrays", None)
             parts = path.split("/")[3:]
@@ -204,9 +204,11 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
                 self._send(200, arrays.positions[key][i * cf:(i + 1) * cf].tobytes(),
                            "application/octet-stream")
                 return
-            info = arrays.mesh.get(name)
-            n = 0 if info is None else len(info["files"] if mode == "after" else info["sources"])
-            if mode not in ("after", "before") or not 0 <= i < n:
+            try:  # the frame must be one the mode shows (viewer.server._mesh_path)
+                if mode not in ("after", "before"):
+                    raise KeyError(mode)
+                _mesh_path(arrays, name, mode, i)
+            except KeyError:
                 self._error(404, f"no mesh frame at {path}")
                 return
             try:

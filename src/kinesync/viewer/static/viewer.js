@@ -31,7 +31,7 @@ export function bytesOf(b64) {
   for (let i = 0; i < bin.length; i++) u[i] = bin.charCodeAt(i);
   return u.buffer;
 }
-export const f32 = (b64) => new Float32Array(bytesOf(b64));
+export const f32 = (b64) => { const u = b64bytes(b64); return new Float32Array(u.buffer, u.byteOffset, u.byteLength / 4); };
 
 async function loadData() {
   const el = document.getElementById('kinesync-data');
@@ -97,24 +97,52 @@ export class PoseSource {
 }
 
 // ---------------------------------------------------------------- meshes
-export function decodeMesh(buf) {
-  const h = new Uint32Array(buf, 0, 4);
-  const [nv, nt, hasCol] = h;
-  let off = 16;
-  const pos = new Float32Array(buf, off, nv * 3); off += nv * 12;
+// One KMF1 frame (see viewer/meshframe.py): quantised positions, colours, faces inline or a
+// shared topology (faces sent once per distinct face list).
+export function decodeMesh(buf, topologies) {
+  const h = new Uint32Array(buf, 0, 6);
+  if (h[0] !== 0x31464d4b) throw new Error('not a kinesync mesh frame (KMF1)');
+  const [, flags, nv, nt, topo] = h;
+  const box = new Float32Array(buf, 24, 6);
+  let off = 48;
+  const q = new Uint16Array(buf, off, nv * 3); off += Math.ceil(nv * 6 / 4) * 4;
+  const pos = new Float32Array(nv * 3);
+  const s = [0, 1, 2].map((k) => (box[3 + k] - box[k]) / 65535);
+  for (let i = 0; i < nv * 3; i += 3) {
+    pos[i] = box[0] + q[i] * s[0]; pos[i + 1] = box[1] + q[i + 1] * s[1]; pos[i + 2] = box[2] + q[i + 2] * s[2];
+  }
   const g = new THREE.BufferGeometry();
   g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
-  if (hasCol) {
+  if (flags & 1) {
     const col = new Uint8Array(buf, off, nv * 3); off += Math.ceil(nv * 3 / 4) * 4;
     g.setAttribute('color', new THREE.BufferAttribute(col, 3, true));
   }
   if (nt) {
-    g.setIndex(new THREE.BufferAttribute(new Uint32Array(buf, off, nt * 3), 1));
+    const Idx = flags & 4 ? Uint32Array : Uint16Array;
+    let idx;
+    if (flags & 2) idx = new Idx(buf, off, nt * 3);
+    else {
+      const t = topologies && topologies.get(topo);
+      if (!t) throw new Error(`mesh topology ${topo} is missing`);
+      idx = new Idx(t, 0, nt * 3);
+    }
+    g.setIndex(new THREE.BufferAttribute(idx, 1));
     g.computeVertexNormals();
   }
   g.computeBoundingSphere();
-  g.userData = { points: nt === 0, colours: !!hasCol };
+  g.userData = { points: nt === 0, colours: !!(flags & 1) };
   return g;
+}
+
+// base64 -> bytes (native where the browser has it); deflated blobs inflate natively
+function b64bytes(b64) {
+  if (Uint8Array.fromBase64) return Uint8Array.fromBase64(b64);
+  return new Uint8Array(bytesOf(b64));
+}
+async function inflate(bytes) {
+  const ds = new DecompressionStream('deflate');
+  const out = new Blob([bytes]).stream().pipeThrough(ds);
+  return new Response(out).arrayBuffer();
 }
 
 export class MeshSource {
@@ -129,6 +157,29 @@ export class MeshSource {
       }
     }
   }
+  // the export's shared face lists (inflated once)
+  topos() {
+    if (!this.toposReady) {
+      this.topologies = new Map();
+      const t = this.p.mesh.topologies || {};
+      const bits = this.p.mesh.topology_bits || {};
+      // deflated, delta-coded: a running sum (typed arrays wrap as the Python side did)
+      const undelta = (b, id) => {
+        const a = bits[id] === 32 ? new Uint32Array(b) : new Uint16Array(b);
+        for (let i = 1; i < a.length; i++) a[i] += a[i - 1];
+        return b;
+      };
+      this.toposReady = Promise.all(Object.entries(t).map(([id, b64]) => inflate(b64bytes(b64)).then((b) => this.topologies.set(Number(id), undelta(b, id)))));
+    }
+    return this.toposReady;
+  }
+  beforeKeys() {
+    if (!this._beforeKeys) {
+      const moved = Object.keys(this.p.mesh.before_from_after || {}).map(Number);
+      this._beforeKeys = [...new Set([...this.inlineKeys.before, ...moved])].sort((a, b) => a - b);
+    }
+    return this._beforeKeys;
+  }
   sourceFrame(mode, i) {
     const list = mode === 'after' ? this.p.mesh.after.slice(0, this.p.mesh.after_n || this.p.mesh.after.length) : this.p.mesh.before;
     if (!list.length) return null;
@@ -136,7 +187,7 @@ export class MeshSource {
     if (s == null) { for (let k = Math.min(i, list.length - 1); k >= 0; k--) if (list[k] != null) { s = list[k]; break; } }
     if (s == null) return null;
     if (this.p.mesh.inline) {
-      const keys = this.inlineKeys[mode];
+      const keys = mode === 'before' ? this.beforeKeys() : this.inlineKeys[mode];
       if (!keys.length) return null;
       let best = keys[0];
       for (const k of keys) if (Math.abs(k - s) < Math.abs(best - s)) best = k;
@@ -144,21 +195,29 @@ export class MeshSource {
     }
     return s;
   }
+  // The unedited scene's frame s in an export: the edited frame s moved by a rigid map
+  // (3x4, row-major) when the export holds it that way, else null.
+  movedFrom(mode, s) {
+    const m = mode === 'before' && this.p.mesh.before_from_after ? this.p.mesh.before_from_after[String(s)] : null;
+    if (!m) return null;
+    return new THREE.Matrix4().set(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11], 0, 0, 0, 1);
+  }
   // Promise of a geometry (cached, at most 48 per performer).
   get(mode, s) {
+    if (this.movedFrom(mode, s)) mode = 'after';
     const key = `${mode}:${s}`;
     if (this.cache.has(key)) return Promise.resolve(this.cache.get(key));
     if (this.pending.has(key)) return this.pending.get(key);
     let buf;
     if (this.p.mesh.inline) {
       const b64 = (this.p.mesh.inline[mode] || {})[String(s)];
-      buf = b64 ? Promise.resolve(bytesOf(b64))
+      buf = b64 ? this.topos().then(() => inflate(b64bytes(b64)))
         : Promise.reject(new Error(`mesh frame ${s} (${mode}) of '${this.p.name}' is not in this export`));
     } else {
       buf = fetchBinary(`./api/mesh/${encodeURIComponent(this.p.name)}/${mode}/${s}`);
     }
     const pr = buf.then((b) => {
-      const g = decodeMesh(b);
+      const g = decodeMesh(b, this.topologies);
       this.cache.set(key, g);
       if (this.cache.size > 48) {
         const [k0, g0] = this.cache.entries().next().value;
@@ -191,7 +250,7 @@ export class Rig {
       const boneGeom = new THREE.CylinderGeometry(0.022, 0.022, 1, 8);
       const jointGeom = new THREE.SphereGeometry(0.034, 10, 8);
       this.boneMesh = new THREE.InstancedMesh(boneGeom, mk(new THREE.MeshBasicMaterial({ color })), Math.max(1, sk.bones.length));
-      this.jointMesh = new THREE.InstancedMesh(jointGeom, mk(new THREE.MeshLambertMaterial({ color: color.clone().multiplyScalar(0.75) })), Math.max(1, poses.J));
+      this.jointMesh = new THREE.InstancedMesh(jointGeom, mk(new THREE.MeshBasicMaterial({ color })), Math.max(1, poses.J));
       for (const m of [this.boneMesh, this.jointMesh]) { m.frustumCulled = false; this.group.add(m); }
     }
     if (meshes) {
@@ -259,11 +318,17 @@ export class Rig {
           const pts = g.userData.points;
           const obj = pts ? this.pointObj : this.meshObj;
           obj.geometry = g;
+          const mv = this.meshes.movedFrom(this.mode, sf);
+          for (const o of [this.meshObj, this.pointObj]) {
+            o.matrixAutoUpdate = false;
+            if (mv) o.matrix.copy(mv); else o.matrix.identity();
+            o.matrixWorldNeedsUpdate = true;
+          }
           this.meshObj.visible = !pts; this.pointObj.visible = pts;
           const mat = pts ? this.pointMat : this.meshMat;
           const vc = g.userData.colours;
           if (mat.vertexColors !== vc) { mat.vertexColors = vc; mat.color.set(vc ? 0xffffff : this.perf.color); mat.needsUpdate = true; }
-          if (!this.poses) { const c = g.boundingSphere.center; this.root = [c.x, c.y, c.z]; }
+          if (!this.poses) { const c = g.boundingSphere.center.clone(); if (mv) c.applyMatrix4(mv); this.root = [c.x, c.y, c.z]; }
           this.place(floorY);
           this.requestRender();
         }).catch((e) => { banner(e.message); this.meshObj.visible = false; this.pointObj.visible = false; this.requestRender(); }));
@@ -366,7 +431,13 @@ async function main() {
   // root paths, bounds
   const box = new THREE.Box3();
   const pathGroup = addPaths(scene, data.performers, floorY, box);
+  // every performer whole over the take (joints / mesh extents from the data, both modes)
+  if (data.bounds) {
+    box.expandByPoint(new THREE.Vector3(...data.bounds.min));
+    box.expandByPoint(new THREE.Vector3(...data.bounds.max));
+  }
   if (box.isEmpty()) box.set(new THREE.Vector3(-1, 0, -1), new THREE.Vector3(1, 2, 1));
+  const bodyBox = box.clone();
   const center = box.getCenter(new THREE.Vector3());
   const size = box.getSize(new THREE.Vector3());
   const extent = Math.max(2, size.x, size.z);
@@ -396,7 +467,8 @@ async function main() {
     d.innerHTML = `<span class="swatch"></span><b></b> <span class="kind"></span>`;
     d.querySelector('.swatch').style.background = p.color;
     d.querySelector('b').textContent = p.name;
-    d.querySelector('.kind').textContent = `(${p.kind}, ${p.source_fps} fps)`;
+    const kind = p.mesh ? (p.skeleton ? '3D video + skeleton' : '3D video') : 'skeleton';
+    d.querySelector('.kind').textContent = `(${kind}, ${p.source_fps} fps)`;
     $('legend').appendChild(d);
     const tr = document.createElement('tr');
     tr.innerHTML = '<th></th><td></td><td></td>';
@@ -477,26 +549,42 @@ async function main() {
     return i;
   }
 
-  // camera
+  // camera: each preset looks at the centre of every performer's box from its direction, at
+  // the distance where the box's bounding sphere fits the narrower field of view (a margin)
   let following = false;
-  const dist = extent * 0.75 + 1.5;
+  const sphere = bodyBox.getBoundingSphere(new THREE.Sphere());
+  function fitDistance(radius) {
+    const v = THREE.MathUtils.degToRad(camera.fov) / 2;
+    const h = Math.atan(Math.tan(v) * camera.aspect);
+    return (radius * 1.08) / Math.sin(Math.min(v, h));
+  }
+  const DIRS = { top: [0, 1, 0.001], side: [0, 0.12, 1], follow: [0.4, 0.45, 0.8], free: [0.35, 0.45, 0.95] };
   function preset(kind) {
     following = kind === 'follow';
     $('cam-follow').classList.toggle('active', following);
-    const c = center.clone(); c.y = floorY + 0.9;
-    if (kind === 'top') { camera.position.set(c.x, c.y + dist * 1.4, c.z + 0.001); }
-    else if (kind === 'side') { camera.position.set(c.x, c.y + 0.4, c.z + dist * 1.2); }
-    else if (kind === 'follow') { camera.position.set(c.x + dist * 0.4, c.y + dist * 0.45, c.z + dist * 0.8); }
-    else { camera.position.set(c.x + dist * 0.35, c.y + dist * 0.55, c.z + dist * 0.95); }
+    const c = sphere.center.clone();
+    const r = kind === 'follow' ? Math.min(sphere.radius, 2.2) : sphere.radius;
+    const dir = new THREE.Vector3(...(DIRS[kind] || DIRS.free)).normalize();
+    camera.position.copy(c).addScaledVector(dir, fitDistance(r));
+    camera.near = Math.max(0.01, fitDistance(r) / 500); camera.far = fitDistance(r) * 20 + 50;
+    camera.updateProjectionMatrix();
     controls.target.copy(c);
     if (following) follow();
     controls.update(); requestRender();
+  }
+  // test hook: the corners of every performer's box in normalised device coordinates
+  function boxInView() {
+    camera.updateMatrixWorld(); const out = [];
+    for (const x of [bodyBox.min.x, bodyBox.max.x]) for (const y of [bodyBox.min.y, bodyBox.max.y]) for (const z of [bodyBox.min.z, bodyBox.max.z]) {
+      const q = new THREE.Vector3(x, y, z).project(camera); out.push([q.x, q.y, q.z]);
+    }
+    return out;
   }
   function follow() {
     const pts = rigs.filter((r) => r.mode === mode && r.root).map((r) => r.root);
     if (!pts.length) return;
     const mid = new THREE.Vector3();
-    for (const p of pts) mid.add(tmp.a.set(p[0], floorY + 0.9, p[2]));
+    for (const p of pts) mid.add(tmp.a.set(p[0], sphere.center.y, p[2]));
     mid.divideScalar(pts.length);
     const delta = mid.sub(controls.target);
     camera.position.add(delta); controls.target.add(delta);
@@ -557,7 +645,10 @@ async function main() {
   hook.setFrame = setFrame;
   hook.toggleBefore = toggleBefore;
   hook.state = () => state(hook.frame);
-  hook.data = { names: data.names, n_frames: N, output_fps: fps };
+  hook.boxInView = boxInView;
+  hook.preset = preset;
+  hook.meshFrame = (name, m, i) => { const r = rigs.find((q) => q.perf.name === name && q.meshes); return r ? r.meshes.sourceFrame(m, i) : null; };
+  hook.data = { names: data.names, n_frames: N, output_fps: fps, bounds: data.bounds };
   preset('free');
   roles();
   setFrame(0);
