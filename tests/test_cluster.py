@@ -174,3 +174,13 @@ def test_workers_dying_again_and_again_fail_clearly() -> None:
             distributed.Client(lc, set_as_default=False) as c:
         with pytest.raises(cluster.ClusterError, match=r"frames 3 \.\. 3 died again"):
             cluster.map_frames(c, os._exit, [3], batch=1)  # the task kills its worker
+
+
+def test_cli_edit_on_the_cluster(client, local_cluster, demo_scene, tmp_path, capsys):
+    from kinesync.cli import main
+
+    assert main(["edit", str(demo_scene), "--out", str(tmp_path / "local"), "--no-report",
+                 "--jobs", "1"]) == 0
+    assert main(["edit", str(demo_scene), "--out", str(tmp_path / "cluster"), "--no-report",
+                 "--cluster", local_cluster.scheduler_address]) == 0
+    _same(tmp_path / "local", tmp_path / "cluster")
