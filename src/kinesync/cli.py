@@ -279,7 +279,13 @@ def cmd_view(args: argparse.Namespace) -> int:
     from .viewer import export_html, serve
 
     if args.export is not None:
-        out = export_html(args.result, args.export)
+        with _progress() as bar:
+            task = bar.add_task("reading the scene", total=1)
+
+            def tick(what: str, i: int, n: int) -> None:
+                bar.update(task, description=what, completed=i, total=n)
+
+            out = export_html(args.result, args.export, progress=tick)
         print(f"wrote {out} (self-contained; open it in a browser, no server needed)")
         return 0
     serve(args.result, host=args.host, port=args.port, open_browser=args.open)
@@ -531,13 +537,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
     old = _catch_sigterm()
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
         return int(args.func(args))
     except KinesyncError as e:
         console.print(f"[bold red]error:[/] {escape(str(e))}", markup=True, soft_wrap=True)
