@@ -606,7 +606,7 @@ def _build(nodes: list[_Node]) -> tuple[list[BvhNode], _Layout]:
             orders.append(order)
             col += len(nd.channels)
         if parent is not None:
-            parent.children = parent.children + [obj]  # type: ignore[attr-defined]
+            parent.children = parent.children + [obj]
         objs.append(obj)
     layout = _Layout(
         tuple(channels), np.empty((0, col)), root_pos_cols, tuple(rot_cols), tuple(orders)
@@ -757,7 +757,7 @@ def _layout_from_bvh(bvh: pybvh.Bvh) -> _Layout:
     channels, rot_cols, orders = [], [], []
     col = 3
     for k, nd in enumerate(joints):
-        order = "".join(nd.rot_channels)  # type: ignore[attr-defined]
+        order = "".join(nd.rot_channels)
         toks = tuple(a + "rotation" for a in order)
         channels.append((("Xposition", "Yposition", "Zposition") if k == 0 else ()) + toks)
         rot_cols.append((col, col + 1, col + 2))
@@ -799,7 +799,7 @@ def _hierarchy_text(bvh: pybvh.Bvh, layout: _Layout) -> str:
             ]
         )
         stack.append((nd, depth, True))
-        for child in reversed(nd.children):  # type: ignore[attr-defined]
+        for child in reversed(nd.children):
             stack.append((child, depth + 1, False))
     return "\n".join(out) + "\n"
 
@@ -946,7 +946,7 @@ def write_bvh(
         if not np.isfinite(yaw_arr).all():
             raise ValueError("yaw_rad must be finite")
     else:
-        yaw_s = float(yaw_rad)  # type: ignore[arg-type]
+        yaw_s = float(yaw_rad)
     if up not in (0, 1, 2) or not (per_frame or math.isfinite(yaw_s)):
         raise ValueError("up must be 0, 1 or 2 and yaw_rad finite")
 
@@ -979,14 +979,15 @@ def write_bvh(
     for j in np.flatnonzero(gimbal.any(axis=0)).tolist():
         order, c = layout.orders[j], list(layout.rot_cols[j])
         g = np.flatnonzero(gimbal[:, j])
-        q0 = quat_from_euler(order, raw[np.ix_(i0[g], c)])
+        q0 = quat_from_euler(order, raw[np.ix_(i0[g], np.asarray(c))])
         q1 = quat_from_euler(order, raw[np.ix_(i1[g], c)])
         q = slerp(q0, q1, frac[g])
         tg = turn[g] if j == 0 else np.zeros(g.size, bool)
         if tg.any():
             yg = yq[g[tg]] if yq.shape[0] > 1 else np.broadcast_to(yq, (int(tg.sum()), 4))
             q[tg] = quat_mul(yg, q[tg])
-        out[np.ix_(g, c)] = euler_from_quat(q, order, raw[np.ix_(iref[g], c)])
+        out[np.ix_(g, np.asarray(c))] = euler_from_quat(q, order,
+                                                         raw[np.ix_(iref[g], np.asarray(c))])
     out[:, list(layout.root_pos_cols)] = root / take.metres_per_unit
 
     # Written by hand rather than with pybvh.write_bvh_file: pybvh reorders the root's

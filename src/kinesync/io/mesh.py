@@ -64,7 +64,7 @@ class MeshFormat:
     read_mesh: Callable[[Path], tuple]
     read_vertices: Callable[[Path], np.ndarray]
     translate: Callable[..., None]
-    write: Callable[[Path, MeshData], bytes | np.ndarray]
+    write: Callable[..., bytes | np.ndarray]  # MeshData (, PLY encoding) -> file bytes
 
 
 MESH_SUFFIXES = {".obj": "obj", ".ply": "ply"}
@@ -187,11 +187,11 @@ def _ply_bytes(mesh: MeshData, fmt: str = "binary_little_endian") -> np.ndarray:
     if m.uvs is not None:
         fields += [("s", e + "f8"), ("t", e + "f8")]
     vd = np.empty(n, dtype=fields)
-    for k, a in enumerate("xyz"):
-        vd[a] = m.positions[:, k]
+    for k, axis in enumerate("xyz"):
+        vd[axis] = m.positions[:, k]
     if rgb is not None:
-        for k, a in enumerate(("red", "green", "blue")):
-            vd[a] = rgb[:, k]
+        for k, channel in enumerate(("red", "green", "blue")):
+            vd[channel] = rgb[:, k]
     if m.uvs is not None:
         vd["s"], vd["t"] = m.uvs[:, 0], m.uvs[:, 1]
     fd = np.empty(len(m.faces), dtype=[("n", "u1"), ("i", e + "i4", (3,))])

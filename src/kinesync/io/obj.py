@@ -539,7 +539,8 @@ def translate_obj_bytes(
         moved = np.array([c != 0.0 for c in o])
         for extra in (buf.size // 4, 4 * buf.size):
             out = np.empty(buf.size + extra + 4096, np.uint8)
-            n, ok = _fast_translate(buf, moved, oidx.astype(np.int64), *table[:-1], out)
+            n, ok = _fast_translate(buf, moved, oidx.astype(np.int64),  # type: ignore[call-arg]
+                                    *table[:-1], out)
             if ok:
                 return out[:n]
     ts, tl = _keyword_spans(buf, src)

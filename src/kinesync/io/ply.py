@@ -300,6 +300,7 @@ def _walk_element(
         end = pos + n * dt.itemsize
         if end > size:
             raise _Truncated
+        assert dt.fields is not None  # a structured row dtype
         offs = {w: pos + np.arange(n, dtype=np.int64) * dt.itemsize + dt.fields[w][1] for w in want}
         return end, offs
     if n == 0:
@@ -311,7 +312,8 @@ def _walk_element(
         row, counts = _list_row_layout(data, pos, el, endian)
     except ValueError as exc:
         raise _Truncated from exc
-    fields, off, k = {}, 0, 0
+    fields: dict[tuple[str, int] | str, tuple[np.dtype, int]] = {}
+    off, k = 0, 0
     for p in el.properties:
         if p.is_list:
             cdt = np.dtype(endian + p.count_dtype)  # type: ignore[operator]
@@ -335,21 +337,22 @@ def _walk_element(
             return end, {w: base + fields[w][1] for w in want}
     # row-by-row walk (rows of varying length): plain Python over struct/bytes indexing
     offs = {w: np.empty(n, dtype=np.int64) for w in want}
-    steps = []
+    steps: list[tuple[bool, struct.Struct | None, int, int, str]] = []
     for p in el.properties:
         if p.is_list:
             cdt = np.dtype(endian + p.count_dtype)  # type: ignore[operator]
-            fmt = struct.Struct(("<" if endian != ">" else ">") + cdt.char)
-            steps.append((True, fmt, cdt.itemsize, np.dtype(p.dtype).itemsize, p.name))
+            row_fmt = struct.Struct(("<" if endian != ">" else ">") + cdt.char)
+            steps.append((True, row_fmt, cdt.itemsize, np.dtype(p.dtype).itemsize, p.name))
         else:
             steps.append((False, None, np.dtype(p.dtype).itemsize, 0, p.name))
-    one_byte = [st[0] and st[2] == 1 and st[1].format[-1] == "B" for st in steps]
+    one_byte = [st[0] and st[2] == 1 and st[1] is not None and st[1].format[-1] == "B"
+                for st in steps]
     p0 = pos
     try:
         for i in range(n):
             for (is_list, fmt, csize, item, name), u1 in zip(steps, one_byte, strict=True):
                 if is_list:
-                    c = data[p0] if u1 else fmt.unpack_from(data, p0)[0]
+                    c = data[p0] if u1 or fmt is None else fmt.unpack_from(data, p0)[0]
                     if c < 0:
                         raise _Truncated
                     p0 += csize + c * item

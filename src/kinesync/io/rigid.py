@@ -29,7 +29,7 @@ def check_offset(offset: Offset) -> tuple[float, float, float]:
         raise ValueError(f"offset must be three numbers, got {offset!r}") from exc
     if len(o) != 3 or not all(np.isfinite(o)):
         raise ValueError(f"offset must be three finite numbers, got {offset!r}")
-    return o  # type: ignore[return-value]
+    return o
 
 
 def check_turn(yaw: float, up: int) -> tuple[float, int]:

@@ -197,7 +197,7 @@ class Session:
     def takes(self, scene: Scene) -> list[Take]:
         return [self._take(s, scene.up, scene.base_dir) for s in scene.performers]
 
-    def validate(self, data: dict[str, Any]) -> tuple[Scene, dict[str, Any]]:
+    def validate(self, data: Any) -> tuple[Scene, dict[str, Any]]:
         """The scene ``data`` (TOML tables and keys) as the CLI would load it from this file,
         and ``data`` as a saved file reads back; raises InputError with the CLI's message."""
         if not isinstance(data, dict):
@@ -213,7 +213,7 @@ class Session:
             self.takes(scene)
         return scene, plain
 
-    def put(self, data: dict[str, Any]) -> Scene:
+    def put(self, data: Any) -> Scene:
         """Validate and hold ``data`` (raises InputError and keeps the held scene)."""
         with self.lock:
             scene, plain = self.validate(data)
@@ -297,7 +297,7 @@ class Session:
             out = []
             for i, (spec, t) in enumerate(zip(scene.performers, takes, strict=True)):
                 if t.skeleton is not None:
-                    pos = place(t.skeleton.positions, spec.place, scene.up)  # type: ignore[attr-defined]
+                    pos = place(t.skeleton.positions, spec.place, scene.up)
                     bones = _bones(t.skeleton)
                 else:
                     pos = t.root[:, None, :]

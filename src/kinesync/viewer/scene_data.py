@@ -147,20 +147,21 @@ def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, 
         raise InputError("timeline.csv does not start with 'output_frame,time_s'", file=path,
                          where="line 1")
     head = rows[0]
-    cols = {}
+    cols: dict[str, int] = {}
     for n in names:
         c = f"{n}_source_frame"
         if c not in head:
             raise InputError(f"timeline.csv has no column '{c}'", file=path, where="line 1")
         cols[n] = head.index(c)
-    times, src = [], {n: [] for n in names}
+    times: list[float] = []
+    src: dict[str, list[float | None]] = {n: [] for n in names}
     for ln, r in enumerate(rows[1:], start=2):
         if not r:
             continue
         try:
             times.append(float(r[1]))
-            for n, c in cols.items():
-                v = r[c].strip() if c < len(r) else ""
+            for n, col in cols.items():
+                v = r[col].strip() if col < len(r) else ""
                 src[n].append(float(v) if v else None)
         except (ValueError, IndexError) as e:
             raise InputError(f"unreadable row: {e}", file=path, where=f"line {ln}") from e
