@@ -22,7 +22,7 @@ import pytest
 
 from kinesync.viewer import export_html, start_server
 from kinesync.viewer.meshframe import decode, undelta_faces
-from kinesync.viewer.scene_data import load_scene
+from kinesync.viewer.scene_data import load_view
 from kinesync.viewer.server import encode_frame
 
 pytestmark = pytest.mark.realdata
@@ -91,7 +91,7 @@ def _named(result: Path) -> dict[int, str]:
 
 def _expected(result: Path, files: set[str]) -> dict[str, bytes]:
     """What the page must get for each named file: its own encoding."""
-    _, arrays = load_scene(result)
+    _, arrays = load_view(result)
     info = arrays.mesh["B"]
     return {f: encode_frame(result / "B" / f, info["format"], info["metres_per_unit"],
                             [0.0, 0.0, 0.0], "y") for f in files}
@@ -105,7 +105,7 @@ def test_the_scene_skips_or_repeats(retimed):
 
 
 def test_server_serves_the_named_file_for_every_output_frame(retimed):
-    data, _ = load_scene(retimed)
+    data, _ = load_view(retimed)
     b = next(p for p in data["performers"] if p["name"] == "B")
     named = _named(retimed)
     want = _expected(retimed, set(named.values()))
@@ -154,7 +154,7 @@ def test_export_before_frames_moved_from_edited_ones_match_the_sources(retimed, 
     assert moved and not set(moved) & set(b["inline"]["before"])
     topo = {int(k): undelta_faces(zlib.decompress(base64.b64decode(v)), 100)
             for k, v in b["topologies"].items()}
-    _, arrays = load_scene(retimed)
+    _, arrays = load_view(retimed)
     info = arrays.mesh["B"]
     for s, mat in list(moved.items())[:: max(1, len(moved) // 12)]:
         v, _, f = decode(zlib.decompress(base64.b64decode(b["inline"]["after"][s])), topo)

@@ -227,7 +227,7 @@ class Session:
         """Compose the held scene: the Result and the JSON the page gets (``report`` with
         the content of report.json, ``view`` the viewer's scene data, ``warnings``)."""
         from ..output import write_result
-        from ..viewer.scene_data import load_scene as load_view
+        from ..viewer.scene_data import load_view
 
         with self.lock:
             if self.scene is None:

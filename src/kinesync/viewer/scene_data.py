@@ -30,7 +30,7 @@ __all__ = [
     "CHUNK_FLOATS",
     "INLINE_FLOATS",
     "SceneArrays",
-    "load_scene",
+    "load_view",
     "load_scene_data",
     "mesh_payload",
     "to_view_axes",
@@ -367,7 +367,7 @@ def _bounds(extents: list[np.ndarray], floor: float, up: str) -> dict[str, list[
     return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
 
 
-def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
+def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
     """The page data and the server-side arrays (see :func:`load_scene_data`)."""
     root = Path(result_dir).expanduser().resolve()
     rep = _read_report(root)
@@ -496,7 +496,7 @@ def load_scene_data(result_dir: Path) -> dict[str, Any]:
     Raises :class:`~kinesync.errors.InputError` naming the file for a folder that is not a
     kinesync result (no or wrong report.json) or whose BVH / mesh files were moved or deleted.
     """
-    return load_scene(result_dir)[0]
+    return load_view(result_dir)[0]
 
 
 # ----------------------------------------------------------------------------- meshes

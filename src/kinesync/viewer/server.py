@@ -27,7 +27,7 @@ from typing import Any
 from urllib.parse import unquote, urlsplit
 
 from kinesync.errors import InputError, OutputError
-from kinesync.viewer.scene_data import SceneArrays, load_scene, mesh_payload
+from kinesync.viewer.scene_data import SceneArrays, load_view, mesh_payload
 
 __all__ = ["export_html", "serve", "start_server"]
 
@@ -325,7 +325,7 @@ def start_server(result_dir: Path, host: str = "127.0.0.1",
 
     Raises InputError (bad result folder) before binding, OutputError when the port is taken.
     """
-    data, arrays = load_scene(Path(result_dir))
+    data, arrays = load_view(Path(result_dir))
     allowed: dict[str, Callable[[str | None], bool]] = {}
     handler = _make_handler(data, arrays, lambda h: allowed["ok"](h))
     try:
@@ -467,7 +467,7 @@ def export_html(result_dir: Path, out_file: Path,
                 progress: Callable[[str, int, int], None] | None = None) -> Path:
     """Write one self-contained HTML file (three.js, page code and data inlined);
     ``progress(what, done, total)`` is called as mesh frames are encoded."""
-    data, arrays = load_scene(Path(result_dir), export=True)
+    data, arrays = load_view(Path(result_dir), export=True)
     _inline_meshes(data, arrays, progress)
     data["exported"] = True
     page = (STATIC / "index.html").read_text(encoding="utf-8")
