@@ -61,9 +61,19 @@ def test_existing_output_needs_force(demo, capsys):
     assert main(["edit", str(scene), "--out", str(out), "--force", "--no-report"]) == 0
 
 
-def test_output_cannot_hold_inputs(demo, capsys):
+def test_output_cannot_hold_inputs(demo, tmp_path, capsys):
+    import shutil
+
     scene = demo / "input" / "scene.toml"
+    # the demo folder is no result: --force refuses it before any work
     assert main(["edit", str(scene), "--out", str(demo), "--force"]) == 2
+    assert "not a kinesync result folder" in capsys.readouterr().err
+    # an earlier result that now holds the inputs is refused too
+    res = tmp_path / "res"
+    shutil.copytree(demo / "result", res)
+    shutil.copytree(demo / "input", res / "input")
+    assert main(["edit", str(res / "input" / "scene.toml"), "--out", str(res), "--force",
+                 "--no-report"]) == 2
     assert "contains an input" in capsys.readouterr().err
 
 

@@ -82,11 +82,12 @@ def print_summary(report: dict) -> None:
 
 def cmd_edit(args: argparse.Namespace) -> int:
     from .compose import compose
-    from .output import check_output, write_result
+    from .output import check_out_path, check_output, write_result
     from .scene import load_scene
     from .summary import report_dict
 
     t0 = time.perf_counter()
+    check_out_path(args.out, args.force)  # before any work: it can fail only at the end
     scene = load_scene(args.scene, preset=args.preset)
     with console.status("composing") as status:
         result = compose(scene, progress=lambda msg: status.update(msg))
@@ -233,6 +234,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         console.print("interrupted")
         return 130
+    except OSError as e:  # the system refused (disk full, permissions, ...): not a bug
+        where = f"{e.filename}: " if e.filename else ""
+        console.print(f"[bold red]error:[/] {escape(where + (e.strerror or str(e)))}",
+                      markup=True, soft_wrap=True)
+        return 2
 
 
 if __name__ == "__main__":

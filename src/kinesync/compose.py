@@ -10,11 +10,14 @@ skeletons and meshes; plus evaluation (``evaluate``, ``metrics``).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from . import limits
+from .errors import InputError
 from .method import contacts, orientation, path, placement, ramp, timing
 from .result import PerformerResult, Result
 from .scene import Scene
@@ -159,6 +162,23 @@ def retime(take: Take, tm: timing.Timing, i: int, ramp_s: float) -> np.ndarray:
                               take.n_frames)
 
 
+def check_output_frames(scene: Scene, results: Sequence[PerformerResult]) -> None:
+    """InputError when the composed (or the unedited) scene lasts more output frames than
+    ``limits.MAX_OUTPUT_FRAMES`` at the output rate: checked before any timeline is
+    sampled."""
+    fps = scene.output_fps
+    for which in ("after", "before"):
+        duration = max(float(getattr(r, which).frame_times[-1]) for r in results)
+        n = duration * fps + 1
+        if not math.isfinite(n) or n > limits.MAX_OUTPUT_FRAMES:
+            raise InputError(
+                f"the {'composed' if which == 'after' else 'unedited'} scene lasts "
+                f"{duration:.6g} s: {n:.3g} output frames at output_fps = {fps:g}, more "
+                f"than the {limits.MAX_OUTPUT_FRAMES} kinesync writes",
+                file=scene.path, where="key 'scene.output_fps'",
+                hint="lower output_fps, or check the frame rates and keyframes")
+
+
 def compose(scene: Scene, takes: Sequence[Take] | None = None,
             progress: Callable[[str], None] | None = None) -> Result:
     """Run the method on a scene (spec pipeline). ``takes`` may be given pre-loaded."""
@@ -193,8 +213,13 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     results = []
     for i, t in enumerate(takes):
         planted = contacts.planted_steps(t.feet, t.fps, floors[i], up)
-        after = Edit(retime(t, tm, i, scene.timing.ramp_s),
-                     edit_paths(t, shifts[i], placed[i], scene.path_params, up, planted))
+        try:
+            after = Edit(retime(t, tm, i, scene.timing.ramp_s),
+                         edit_paths(t, shifts[i], placed[i], scene.path_params, up, planted))
+        except np.linalg.LinAlgError as e:
+            raise InputError(f"the path problem of {t.name!r} cannot be solved ({e})",
+                             file=scene.path, where="[path]",
+                             hint="lower path.hold or raise path.gamma") from None
         before = Edit(original_frame_times(t.n_frames, t.fps),
                       horizontal(loaded[i].root - t.root + before_shifts[i], up))
         baseline = None
@@ -204,6 +229,7 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
         results.append(PerformerResult(take=t, after=after, before=before, floor=floors[i],
                                        flight=flights[i], baseline=baseline,
                                        planted=planted, before_shift=before_shifts[i]))
+    check_output_frames(scene, results)
     result = Result(scene=scene, timing=tm, l=shifts[0], placed=placed,
                     performers=tuple(results), orientation=orientation,
                     translations=shifts, relation_residual=layout_residual)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ._version import __version__
 from .errors import OutputError
 from .io.files import atomic_write
 from .result import Result
@@ -35,9 +36,109 @@ def _write_csv(path: Path, header: list[str], rows: np.ndarray) -> None:
             w.writerow(["" if not math.isfinite(x) else f"{x:.9g}" for x in row])
 
 
+#: Written into every result folder: ``--force`` replaces only a folder that has it (or a
+#: report.json written by kinesync).
+MARKER = ".kinesync-result"
+#: Characters that kinesync adds to the name of --out for its staging folder.
+_STAGE_EXTRA = len(".") + len(".partial-") + 8
+
+
+def is_result_folder(path: Path) -> bool:
+    """Whether ``path`` is a folder written by kinesync: it holds the marker file, or a
+    report.json whose top-level ``kinesync`` key (its version) says so."""
+    path = Path(path)
+    if (path / MARKER).is_file():
+        return True
+    rep = path / "report.json"
+    try:
+        if not rep.is_file() or rep.stat().st_size > 64 << 20:
+            return False
+        doc = json.loads(rep.read_bytes())
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and isinstance(doc.get("kinesync"), str)
+
+
+def check_out_path(out: str | Path, force: bool) -> None:
+    """Check ``--out`` before any work (OutputError saying what is wrong): its name fits
+    the file system, the nearest existing folder above it is a folder in which kinesync can
+    create folders (not under a file, not in /proc or /sys), it is not a symbolic link, and
+    an existing ``out`` is replaced only with ``force`` and only when it is a kinesync
+    result (or empty)."""
+    raw = os.fspath(out)
+    if not raw or "\0" in raw:
+        raise OutputError(f"--out {raw!r} is not a usable path")
+    out = Path(os.path.abspath(raw))
+    if os.path.islink(out):
+        target = os.readlink(out)
+        raise OutputError(f"{out} is a symbolic link (to {target}"
+                          + ("" if out.exists() else ", which does not exist")
+                          + "); give the folder itself as --out")
+    base = out.parent
+    while not os.path.lexists(base) and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        what = "a broken symbolic link" if os.path.islink(base) else "a file"
+        raise OutputError(f"cannot write {out}: {base} is {what}, not a folder")
+    try:
+        name_max = os.pathconf(base, "PC_NAME_MAX")
+        path_max = os.pathconf(base, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    for part in out.relative_to(base).parts:
+        limit = name_max - _STAGE_EXTRA if part == out.name else name_max
+        if len(os.fsencode(part)) > limit:
+            raise OutputError(f"--out: the name {part[:40]!r}... is {len(os.fsencode(part))} "
+                              f"bytes long; at most {limit} fit here", )
+    if len(os.fsencode(str(out))) > path_max - 1024:
+        raise OutputError(f"--out is {len(str(out))} characters long; give a shorter path "
+                          f"(at most {path_max - 1024})")
+    if out.exists():
+        if not out.is_dir():
+            raise OutputError(f"{out} exists and is not a folder")
+        if not force:
+            raise OutputError(f"{out} already exists; pass --force to replace it")
+        if not is_result_folder(out) and any(out.iterdir()):
+            raise OutputError(
+                f"{out} is not a kinesync result folder (no {MARKER} file, no report.json "
+                "written by kinesync): --force replaces only an earlier result; remove it "
+                "yourself or choose another --out")
+    try:  # can kinesync create its staging folder there? (read-only, /proc, /sys, ...)
+        os.rmdir(tempfile.mkdtemp(prefix=".kinesync-probe-", dir=base))
+    except OSError as e:
+        raise OutputError(f"cannot write {out}: cannot create a folder in {base} "
+                          f"({e.strerror or e})") from None
+
+
+def _make_parents(folder: Path) -> list[Path]:
+    """mkdir -p ``folder``; returns the folders it created (deepest last)."""
+    made: list[Path] = []
+    missing = [q for q in [folder, *folder.parents] if not q.exists()]
+    for q in reversed(missing):
+        try:
+            q.mkdir()
+        except FileExistsError:
+            continue
+        except OSError as e:
+            _remove_made(made)
+            raise OutputError(f"cannot create {q} ({e.strerror or e})") from None
+        made.append(q)
+    return made
+
+
+def _remove_made(made: list[Path]) -> None:
+    for q in reversed(made):
+        try:
+            q.rmdir()
+        except OSError:
+            break
+
+
 def check_output(out: Path, result: Result, force: bool) -> None:
-    """Refuse an output folder that exists (without ``force``) or that holds an input."""
-    out = out.resolve()
+    """Refuse an output folder that exists (without ``force``), that is not an earlier
+    result (with ``force``), that cannot be written, or that holds an input."""
+    out = Path(out)
+    resolved = out.resolve()
     inputs = [result.scene.path.resolve()]
     for p in result.performers:
         t = p.take
@@ -45,13 +146,10 @@ def check_output(out: Path, result: Result, force: bool) -> None:
             inputs.append(Path(t.skeleton.path).resolve())  # type: ignore[attr-defined]
         inputs.extend(Path(m).resolve() for m in t.mesh_paths)
     for src in inputs:
-        if src == out or out in src.parents:
-            raise OutputError(f"the output folder {out} contains an input ({src}); "
+        if src == resolved or resolved in src.parents:
+            raise OutputError(f"the output folder {resolved} contains an input ({src}); "
                               "choose another --out")
-    if out.exists() and not force:
-        raise OutputError(f"{out} already exists; pass --force to replace it")
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out} exists and is not a folder")
+    check_out_path(out, force)
 
 
 def write_result(result: Result, out: str | Path, *, force: bool = False,
@@ -60,8 +158,12 @@ def write_result(result: Result, out: str | Path, *, force: bool = False,
     """Write the result folder atomically; returns its path."""
     out = Path(out)
     check_output(out, result, force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    made = _make_parents(out.parent)  # removed again if the write fails
+    try:
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    except OSError as e:
+        _remove_made(made)
+        raise OutputError(f"cannot write {out} ({e.strerror or e})") from None
     umask = os.umask(0)
     os.umask(umask)
     os.chmod(stage, 0o777 & ~umask)  # mkdtemp makes it private; a result folder is not
@@ -76,6 +178,7 @@ def write_result(result: Result, out: str | Path, *, force: bool = False,
             os.replace(stage, out)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
+        _remove_made(made)
         raise
     return out
 
@@ -85,6 +188,7 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     from .io import bvh as bvh_io
 
     tick = progress or (lambda _what, _i, _n: None)
+    _atomic_text(out / MARKER, f"a result folder written by kinesync {__version__}\n")
     after = result.timeline("after")
     before = result.timeline("before")
     names = result.names

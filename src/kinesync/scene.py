@@ -7,11 +7,13 @@ do. Paths in the scene are relative to the scene file. See the README for the fo
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import limits
 from .errors import InputError
 from .method.path import PathParams
 from .method.timing import POLICIES
@@ -60,6 +62,29 @@ class PerformerSpec:
     root: str = "skeleton"
     floor: float | None = None
 
+    def __post_init__(self) -> None:
+        # the scene file is checked key by key in load_scene; this keeps a spec made or
+        # changed in Python (dataclasses.replace) just as valid
+        where = f"performer {self.name!r}"
+        problem = name_problem(self.name) if isinstance(self.name, str) else "not a string"
+        if problem:
+            raise InputError(f"name: {problem}", where=where)
+        _check_range(self.metres_per_unit, limits.MIN_METRES_PER_UNIT,
+                     limits.MAX_METRES_PER_UNIT, f"{where}: metres_per_unit")
+        if self.fps is not None:
+            _check_range(self.fps, limits.MIN_FPS, limits.MAX_FPS, f"{where}: fps")
+        kf = self.keyframes
+        if len(kf) < 2 or kf[0] != 0 or any(b <= a for a, b in zip(kf[:-1], kf[1:], strict=True)):
+            raise InputError(f"keyframes {kf!r} must start at 0 and increase (at least 2)",
+                             where=where)
+
+
+def _check_range(v: object, lo: float, hi: float, where: str) -> None:
+    """InputError unless ``v`` is a real number in [lo, hi]."""
+    if (isinstance(v, bool) or not isinstance(v, int | float)
+            or not (math.isfinite(v) and lo <= v <= hi)):
+        raise InputError(f"must be a number in [{lo:g}, {hi:g}], got {v!r}", where=where)
+
 
 @dataclass(frozen=True)
 class Relation:
@@ -95,6 +120,38 @@ class Scene:
     vary: bool = False
     max_turn_rate: float = 10.0     # deg/s, bound on the varying turn's added angular speed
 
+    def __post_init__(self) -> None:
+        # invalid scenes are unconstructible: dataclasses.replace(scene, output_fps=-5)
+        # fails here as load_scene would
+        _check_range(self.output_fps, limits.MIN_OUTPUT_FPS, limits.MAX_OUTPUT_FPS,
+                     "Scene.output_fps")
+        if self.up not in (1, 2):
+            raise InputError(f"must be 1 (y) or 2 (z), got {self.up!r}", where="Scene.up")
+        if len(self.performers) < 2:
+            raise InputError("a scene needs at least two performers", where="Scene.performers")
+        names = [p.name for p in self.performers]
+        if len(set(names)) != len(names):
+            raise InputError(f"two performers share a name: {names}", where="Scene.performers")
+        clash = output_name_clash(names)
+        if clash:
+            raise InputError(f"performers {names[clash[0]]!r} and {names[clash[1]]!r} would "
+                             f"both write {clash[2]!r}", where="Scene.performers")
+        n_key = {len(p.keyframes) for p in self.performers}
+        if len(n_key) != 1:
+            raise InputError("performers have different keyframe counts",
+                             where="Scene.performers")
+        _check_range(self.max_turn_rate, 0.0, 360.0, "Scene.max_turn_rate")
+        if self.timing.policy not in POLICIES:
+            raise InputError(f"unknown policy {self.timing.policy!r}", where="Scene.timing")
+        _check_range(self.timing.airborne_height, 1e-9, limits.MAX_COORD_M,
+                     "Scene.timing.airborne_height")
+        _check_range(self.timing.ramp_s, 0.0, 10.0, "Scene.timing.ramp_s")
+        pp = self.path_params
+        _check_range(pp.gamma, 1e-9, 1.0, "Scene.path_params.gamma")
+        _check_range(pp.alpha, 0.0, 1e3, "Scene.path_params.alpha")
+        _check_range(pp.v_k, 0.0, 100.0, "Scene.path_params.v_k")
+        _check_range(pp.hold, 0.0, 1e6, "Scene.path_params.hold")
+
     @property
     def base_dir(self) -> Path:
         return self.path.parent
@@ -102,6 +159,45 @@ class Scene:
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.performers)
+
+
+_NAME = re.compile(r"[A-Za-z0-9_-]+")
+#: Files of a result folder that no performer may write (``output.write_result``).
+RESULT_FILES = ("timeline.csv", "report.json", "report.html", "scene.png", ".kinesync-result")
+
+
+def name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a performer (its output files), or None: letters, digits,
+    '_' and '-' only, at most ``limits.MAX_NAME_CHARS`` characters."""
+    if not _NAME.fullmatch(name):
+        return (f"{_short(name)} must use only letters, digits, '_' and '-' "
+                "(no spaces, dots or slashes)")
+    if len(name) > limits.MAX_NAME_CHARS:
+        return f"{_short(name)} is longer than {limits.MAX_NAME_CHARS} characters"
+    return None
+
+
+def performer_outputs(name: str) -> tuple[str, ...]:
+    """The names a performer's outputs take in the result folder."""
+    return (f"{name}.bvh", f"{name}_before.bvh", f"{name}_root.csv", name,
+            f"performer_{name}.png")
+
+
+def output_name_clash(names: list[str] | tuple[str, ...]) -> tuple[int, int, str] | None:
+    """(i, j, file) when performers i < j would write the same file of the result folder
+    (compared ignoring case, as on case-insensitive file systems), else None; j == i when
+    a performer's output is a reserved file of the result."""
+    owner: dict[str, int] = {}
+    for j, n in enumerate(names):
+        for f in performer_outputs(n):
+            key = f.casefold()
+            if key in {r.casefold() for r in RESULT_FILES}:
+                return j, j, f
+            i = owner.get(key)
+            if i is not None and i != j:
+                return i, j, f
+            owner[key] = j
+    return None
 
 
 class _Reader:
@@ -132,15 +228,46 @@ class _Reader:
         if positive and v <= 0:
             raise self.fail(full, f"must be positive, got {v!r}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise self.fail(full, f"must be in [{lo}, {hi}], got {v!r}")
+            if hi is None:
+                raise self.fail(full, f"must be at least {lo:g}, got {v!r}")
+            if lo is None:
+                raise self.fail(full, f"must be at most {hi:g}, got {v!r}")
+            raise self.fail(full, f"must be in [{lo:g}, {hi:g}], got {v!r}")
         return float(v)
 
     def vec3(self, v: Any, full: str) -> tuple[float, float, float]:
         if (not isinstance(v, list) or len(v) not in (2, 3)
                 or not all(isinstance(x, int | float) and not isinstance(x, bool)
                            and math.isfinite(x) for x in v)):
-            raise self.fail(full, f"must be a list of 3 finite numbers, got {v!r}")
+            raise self.fail(full, f"must be a list of 3 finite numbers, got {_short(v)}")
+        if any(abs(x) > limits.MAX_COORD_M for x in v):
+            raise self.fail(full, f"{_short(v)}: a coordinate beyond "
+                            f"{limits.MAX_COORD_M:g} m is not plausible", "metres")
         return (float(v[0]), float(v[1]), float(v[2]) if len(v) == 3 else 0.0)
+
+    def table(self, data: dict, key: str, kind: str, full: str) -> dict:
+        """``data[key]`` as a table (empty when absent), its keys checked."""
+        t = data.get(key, {})
+        if not isinstance(t, dict):
+            raise self.fail(full, f"must be a table [{full}], got {_short(t)}")
+        self.check_keys(t, kind, full)
+        return t
+
+    def path_string(self, v: Any, full: str) -> str:
+        """A non-empty path string of plausible length without NUL bytes."""
+        if not isinstance(v, str) or not v.strip():
+            raise self.fail(full, f"must be a non-empty path string, got {_short(v)}")
+        if len(v) > limits.MAX_PATH_CHARS or "\0" in v:
+            raise self.fail(full, f"is not a usable path ({len(v)} characters"
+                            + (", a NUL byte" if "\0" in v else "") + ")",
+                            f"at most {limits.MAX_PATH_CHARS} characters")
+        return v
+
+
+def _short(v: Any) -> str:
+    """repr of a value, cut to 60 characters for a message."""
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _similar(a: str, b: str) -> bool:
@@ -155,13 +282,18 @@ def _similar(a: str, b: str) -> bool:
 
 def load_scene(path: str | Path, preset: str | None = None) -> Scene:
     """Read and validate a scene file. ``preset`` overrides ``scene.preset``."""
+    from .io.files import read_bytes
+
     path = Path(path)
+    data = read_bytes(path, "scene", "scene")  # a regular file of bounded size
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("scene file not found", file=path) from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read the scene file: {e}", file=path) from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
+        raise InputError(f"not UTF-8 text: byte {data[e.start]:#04x} at column {col} "
+                         "cannot be decoded", file=path, where=f"line {line}",
+                         hint="save the scene file as UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -174,21 +306,21 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
     """Validate a parsed scene dictionary (as from TOML) read from ``path``."""
     r = _Reader(path)
     r.check_keys(data, "", "")
-    sc = data.get("scene", {})
-    r.check_keys(sc, "scene", "scene")
+    sc = r.table(data, "scene", "scene", "scene")
     try:
         up = up_index(sc.get("up", "y"))
     except ValueError as e:
         raise r.fail("scene.up", str(e)) from None
-    output_fps = r.number(sc, "output_fps", "scene.output_fps", 60.0, positive=True)
-    floor = r.number(sc, "floor", "scene.floor")
+    output_fps = r.number(sc, "output_fps", "scene.output_fps", 60.0, positive=True,
+                          lo=limits.MIN_OUTPUT_FPS, hi=limits.MAX_OUTPUT_FPS)
+    floor = r.number(sc, "floor", "scene.floor", lo=-limits.MAX_COORD_M,
+                     hi=limits.MAX_COORD_M)
     preset_name = preset or sc.get("preset", "default")
     if preset_name not in PRESETS:
         raise r.fail("scene.preset", f"unknown preset {preset_name!r}",
                      f"use one of {', '.join(PRESETS)}")
 
-    tm = data.get("timing", {})
-    r.check_keys(tm, "timing", "timing")
+    tm = r.table(data, "timing", "timing", "timing")
     policy = tm.get("policy", "paper")
     if policy not in POLICIES:
         raise r.fail("timing.policy", f"unknown policy {policy!r}",
@@ -207,8 +339,7 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
                                   lo=1e-6, hi=10.0),
     )
 
-    pl = data.get("placement", {})
-    r.check_keys(pl, "placement", "placement")
+    pl = r.table(data, "placement", "placement", "placement")
     # beyond the paper, on in the default preset (bench/real_pairs.py), off in "paper"
     orient = pl.get("orient", preset_name == "default")
     if not isinstance(orient, bool):
@@ -222,16 +353,15 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
     max_turn_rate = r.number(pl, "max_turn_rate", "placement.max_turn_rate", 10.0, lo=0.0,
                              hi=360.0)
 
-    pt = data.get("path", {})
-    r.check_keys(pt, "path", "path")
+    pt = r.table(data, "path", "path", "path")
     params = PathParams(
         gamma=r.number(pt, "gamma", "path.gamma", 0.5, lo=1e-9, hi=1.0),
-        alpha=r.number(pt, "alpha", "path.alpha", 5.0, lo=0.0),
-        v_k=r.number(pt, "v_k", "path.v_k", 0.6, lo=0.0),
+        alpha=r.number(pt, "alpha", "path.alpha", 5.0, lo=0.0, hi=1e3),
+        v_k=r.number(pt, "v_k", "path.v_k", 0.6, lo=0.0, hi=100.0),
         # beyond the paper, on in the default preset: hold the displacement while a foot
         # is planted (see method/path.hold_weights)
         hold=r.number(pt, "hold", "path.hold", DEFAULT_HOLD if preset_name == "default"
-                      else 0.0, lo=0.0),
+                      else 0.0, lo=0.0, hi=1e6),
     )
 
     perf_list = data.get("performers")
@@ -243,6 +373,12 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
         if n in names[:i]:
             raise r.fail(f"performers[{i + 1}].name", f"two performers are named {n!r}",
                          "give every performer its own name")
+    clash = output_name_clash(names)
+    if clash:
+        i, j, fname = clash
+        raise r.fail(f"performers[{j + 1}].name",
+                     f"performers {names[i]!r} and {names[j]!r} would both write "
+                     f"{fname!r} in the result folder", "rename one of them")
     counts = {p.name: len(p.keyframes) for p in performers}
     if len(set(counts.values())) != 1:
         raise r.fail("performers.keyframes",
@@ -253,10 +389,9 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
     n_key = len(performers[0].keyframes)
     relations = _relations(r, data.get("relations", []), names, n_key)
 
-    ev = data.get("evaluation")
     reference = None
-    if ev is not None:
-        r.check_keys(ev, "evaluation", "evaluation")
+    if "evaluation" in data:
+        ev = r.table(data, "evaluation", "evaluation", "evaluation")
         ref = ev.get("reference")
         if not isinstance(ref, dict) or len(ref) != 2:
             raise r.fail("evaluation.reference",
@@ -266,7 +401,8 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
             if k not in names[:2]:
                 raise r.fail(f"evaluation.reference.{k}",
                              f"{k!r} is not one of the first two performers {names[:2]}")
-        reference = {k: path.parent / str(v) for k, v in ref.items()}
+        reference = {k: path.parent / r.path_string(v, f"evaluation.reference.{k}")
+                     for k, v in ref.items()}
 
     scene = Scene(path=path, up=up, output_fps=float(output_fps), performers=performers,
                   relations=relations, timing=timing, path_params=params,
@@ -283,16 +419,16 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
     name = p.get("name")
     if not isinstance(name, str) or not name.strip():
         raise r.fail(f"{key}.name", "every performer needs a name")
-    if not all(c.isalnum() or c in "-_." for c in name):
-        raise r.fail(f"{key}.name", f"{name!r} must use letters, digits, '-', '_' or '.'",
-                     "it names the output files")
+    problem = name_problem(name)
+    if problem:
+        raise r.fail(f"{key}.name", problem, "the name names the output files")
     bvh = p.get("bvh")
     mesh = p.get("mesh")
     if bvh is None and mesh is None:
         raise r.fail(f"{key}", f"performer {name!r} needs a 'bvh' or a 'mesh'")
     for k, v in (("bvh", bvh), ("mesh", mesh)):
-        if v is not None and not isinstance(v, str):
-            raise r.fail(f"{key}.{k}", "must be a path string")
+        if v is not None:
+            r.path_string(v, f"{key}.{k}")
     if "units" not in p:
         raise r.fail(f"{key}.units", "missing: the length unit of the input",
                      "\"m\", \"cm\", \"mm\", \"inch\" or a number of metres per unit "
@@ -301,7 +437,12 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
         mpu = metres_per_unit(p["units"])
     except ValueError as e:
         raise r.fail(f"{key}.units", str(e)) from None
-    fps = r.number(p, "fps", f"{key}.fps", None, positive=True)
+    if not limits.MIN_METRES_PER_UNIT <= mpu <= limits.MAX_METRES_PER_UNIT:
+        raise r.fail(f"{key}.units", f"{mpu:g} metres per unit is not plausible",
+                     f"give {limits.MIN_METRES_PER_UNIT:g} to "
+                     f"{limits.MAX_METRES_PER_UNIT:g} metres per unit, or a unit name")
+    fps = r.number(p, "fps", f"{key}.fps", None, positive=True, lo=limits.MIN_FPS,
+                   hi=limits.MAX_FPS)
     if bvh is None and fps is None:
         raise r.fail(f"{key}.fps", f"mesh-only performer {name!r} needs its frame rate")
     kf = p.get("keyframes")
@@ -330,7 +471,8 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
             raise r.fail(f"{key}.place", "must be a table { yaw_deg = .., translate = [..] }")
         r.check_keys(pl, "place", f"{key}.place")
         place = Placement(
-            yaw_deg=r.number(pl, "yaw_deg", f"{key}.place.yaw_deg", 0.0),
+            yaw_deg=r.number(pl, "yaw_deg", f"{key}.place.yaw_deg", 0.0, lo=-3600.0,
+                             hi=3600.0),
             translate=r.vec3(pl.get("translate", [0, 0, 0]), f"{key}.place.translate"),
         )
     feet = p.get("feet")
@@ -348,7 +490,8 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
         name=name, keyframes=tuple(kf), metres_per_unit=mpu,
         bvh=(base / bvh) if bvh else None, mesh=mesh, fps=fps, place=place,
         feet=tuple(feet) if feet else None, root=root,
-        floor=r.number(p, "floor", f"{key}.floor"),
+        floor=r.number(p, "floor", f"{key}.floor", lo=-limits.MAX_COORD_M,
+                       hi=limits.MAX_COORD_M),
     )
 
 

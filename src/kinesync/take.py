@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .limits import MAX_COORD_M
 from .method.contacts import lowest_point
 from .scene import PerformerSpec, Placement
 from .units import yaw_matrix
@@ -102,6 +103,11 @@ def _check_finite(a: np.ndarray, what: str, file: Path | str) -> None:
         frame = int(np.argwhere(bad)[0][0])
         raise InputError(f"{what} is not finite (NaN or infinite) at frame {frame}", file=file,
                          hint="repair or trim the take")
+    far = np.abs(a) > MAX_COORD_M
+    if far.any():
+        frame = int(np.argwhere(far)[0][0])
+        raise InputError(f"{what} is more than {MAX_COORD_M:g} m from the origin at frame "
+                         f"{frame}", file=file, hint="check the units of the take")
 
 
 def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
@@ -180,6 +186,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     if feet is None:
         bottom = bottom + spec.place.translate[up]
     _check_finite(root, "the root", src)
+    _check_finite(bottom, "the lowest point", src)
     return Take(
         name=spec.name, fps=float(fps), root=root, bottom=bottom,
         keyframes=np.asarray(spec.keyframes, dtype=np.int64), placement=spec.place, up=up,

@@ -19,6 +19,7 @@ import io
 import math
 import re
 import warnings
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +30,8 @@ from pybvh.bvhnode import BvhEndSite, BvhJoint, BvhNode, BvhRoot
 from scipy.spatial.transform import Rotation
 
 from kinesync.errors import InputError
-from kinesync.io.files import atomic_write
+from kinesync.io.files import MAX_BYTES, atomic_write, open_input
+from kinesync.limits import MAX_COORD_M, MAX_FPS, MAX_SOURCE_FRAMES, MIN_FPS
 from kinesync.units import yaw_matrix
 
 __all__ = ["BvhTake", "find_feet", "read_bvh", "world_positions", "write_bvh"]
@@ -101,19 +103,24 @@ class _Node:
 
 def _read_text(path: Path) -> str:
     """The file's text, gzip-decompressed if it is gzip, newlines normalised to ``\\n``."""
-    if not path.exists():
-        raise InputError("file not found", file=path, hint="check the path")
-    if path.is_dir():
-        raise InputError("is a folder, not a BVH file", file=path)
-    try:
-        with open(path, "rb") as f:
-            data = f.read()
-        if data[:2] == b"\x1f\x8b":
-            data = gzip.decompress(data)
-    except (OSError, EOFError) as e:  # gzip.BadGzipFile is an OSError
-        raise InputError(
-            f"cannot read the file: {e}", file=path, hint="is it a complete BVH or .bvh.gz file?"
-        ) from e
+    limit = MAX_BYTES["bvh"]
+    with open_input(path, "BVH", "bvh") as f:  # a regular file within the size limit
+        try:
+            data = f.read(limit + 1)
+        except OSError as e:
+            raise InputError(f"cannot read the file: {e.strerror or e}", file=path) from e
+    if data[:2] == b"\x1f\x8b":
+        try:  # bounded: a small .gz can inflate to gigabytes
+            with gzip.GzipFile(fileobj=io.BytesIO(data)) as gz:
+                data = gz.read(limit + 1)
+        except (OSError, EOFError, zlib.error) as e:  # gzip.BadGzipFile is an OSError
+            raise InputError(
+                f"cannot read the file: {e}", file=path,
+                hint="is it a complete BVH or .bvh.gz file?"
+            ) from e
+    if len(data) > limit:
+        raise InputError(f"the BVH is larger than {limit >> 20} MiB (uncompressed)", file=path,
+                         hint="split the take")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -496,6 +503,23 @@ def _parse_motion(text: str, header: _Header, n_cols: int, path: Path) -> tuple[
             where=f"line {ft_line}",
             hint="e.g. 0.0083333 for 120 fps",
         )
+    if not 1.0 / MAX_FPS <= frame_time <= 1.0 / MIN_FPS:
+        raise InputError(
+            f"'Frame Time: {header.frame_time}' is not a plausible frame time: kinesync "
+            f"reads {MIN_FPS:g} to {MAX_FPS:g} frames per second "
+            f"({1.0 / MAX_FPS:g} to {1.0 / MIN_FPS:g} s per frame)",
+            file=path,
+            where=f"line {ft_line}",
+            hint="e.g. 0.0083333 for 120 fps",
+        )
+    if n_frames > MAX_SOURCE_FRAMES:
+        raise InputError(
+            f"'Frames: {n_frames}' is more than the {MAX_SOURCE_FRAMES} frames kinesync "
+            "reads in one take",
+            file=path,
+            where=f"line {frames_line}",
+            hint="split the take",
+        )
     motion = text[header.start :]
     raw: np.ndarray | None = None
     try:
@@ -584,6 +608,11 @@ def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
         positions = bvh.node_positions() * metres_per_unit
     except ValueError as e:  # pybvh's own checks; should not fire after ours
         raise InputError(f"pybvh cannot use this skeleton: {e}", file=p) from e
+    far = ~(np.abs(positions) <= MAX_COORD_M)  # also NaN (an overflow in the FK)
+    if far.any():
+        frame = int(np.argwhere(far)[0][0])
+        raise InputError(f"a joint is more than {MAX_COORD_M:g} m from the origin (or not "
+                         f"finite) in frame {frame}", file=p, hint="check the units")
     positions.setflags(write=False)
     return BvhTake(
         path=p,

@@ -8,8 +8,10 @@ Python (the PLY rewrite copies its face block that way).
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
+import stat
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -102,23 +104,93 @@ def atomic_copy(src: Path, dst: Path) -> None:
         raise OutputError(f"{dst}: cannot write ({exc.strerror or exc})") from exc
 
 
-def open_input(path: Path) -> BinaryIO:
-    """Open an input frame for reading, with an InputError naming it when that fails."""
+#: Largest input file read, per kind (bytes): checked from the file's size before reading.
+MAX_BYTES = {
+    "scene": 16 << 20,       # a scene file (TOML)
+    "bvh": 512 << 20,        # a BVH file (after gzip decompression too)
+    "frame": 8 << 30,        # one mesh frame (OBJ or PLY)
+    "sidecar": 64 << 20,     # an OBJ's .mtl file
+}
+
+_KIND = {stat.S_IFDIR: "a folder", stat.S_IFIFO: "a FIFO (named pipe)",
+         stat.S_IFCHR: "a character device", stat.S_IFBLK: "a block device",
+         stat.S_IFSOCK: "a socket"}
+
+
+def _os_message(exc: OSError) -> str:
+    if exc.errno == errno.ELOOP:
+        return "symbolic link loop (too many levels of symbolic links)"
+    if exc.errno == errno.ENAMETOOLONG:
+        return "the path or a file name in it is too long"
+    return exc.strerror or str(exc)
+
+
+def not_regular(mode: int) -> str | None:
+    """What a file of ``st_mode`` is when it is not a regular file ("a FIFO ..."), else None."""
+    if stat.S_ISREG(mode):
+        return None
+    return _KIND.get(stat.S_IFMT(mode), "not a regular file")
+
+
+def check_input(path: Path, what: str = "frame", kind: str = "frame") -> int:
+    """Size in bytes of the input ``path`` when it is a readable regular file within
+    ``MAX_BYTES[kind]``; InputError naming it (missing, a folder/FIFO/device, too big,
+    symlink loop, unreadable) otherwise. Never opens the file."""
     try:
-        return open(path, "rb")  # noqa: SIM115 - the caller closes it
-    except FileNotFoundError as exc:
-        raise InputError("frame file not found", file=path) from exc
-    except IsADirectoryError as exc:
-        raise InputError("is a folder, not a mesh file", file=path) from exc
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise InputError(f"{what} file not found", file=path) from None
     except OSError as exc:
-        raise InputError(f"cannot read the frame ({exc.strerror or exc})", file=path) from exc
+        raise InputError(f"cannot read the {what} ({_os_message(exc)})", file=path) from None
+    bad = not_regular(st.st_mode)
+    if bad:
+        raise InputError(f"is {bad}, not a {what} file", file=path,
+                         hint="give a regular file")
+    _check_size(path, st.st_size, what, kind)
+    return st.st_size
 
 
-def read_bytes(path: Path) -> bytes:
-    """The whole input frame, with an InputError naming it when it cannot be read."""
-    with open_input(path) as fh:
+def _check_size(path: Path, size: int, what: str, kind: str) -> None:
+    limit = MAX_BYTES[kind]
+    if size > limit:
+        raise InputError(f"the {what} file is {size / 2**20:.0f} MiB, more than the "
+                         f"{limit / 2**20:.0f} MiB kinesync reads", file=path,
+                         hint="is it the right file?")
+
+
+def open_input(path: Path, what: str = "frame", kind: str = "frame") -> BinaryIO:
+    """Open an input file for reading: only a regular file (a FIFO, a device or a folder is
+    refused without blocking: opened non-blocking, checked with ``fstat``) no bigger than
+    ``MAX_BYTES[kind]``; InputError naming it when that fails."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError as exc:
+        raise InputError(f"{what} file not found", file=path) from exc
+    except IsADirectoryError as exc:
+        raise InputError(f"is a folder, not a {what} file", file=path) from exc
+    except OSError as exc:
+        raise InputError(f"cannot read the {what} ({_os_message(exc)})", file=path) from exc
+    try:
+        st = os.fstat(fd)
+        bad = not_regular(st.st_mode)
+        if bad:
+            raise InputError(f"is {bad}, not a {what} file", file=path,
+                             hint="give a regular file")
+        _check_size(path, st.st_size, what, kind)
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_bytes(path: Path, what: str = "frame", kind: str = "frame") -> bytes:
+    """The whole input file (see :func:`open_input`), with an InputError naming it when it
+    cannot be read."""
+    with open_input(path, what, kind) as fh:
         try:
-            return fh.read()
+            return fh.read(MAX_BYTES[kind] + 1)
         except OSError as exc:
-            raise InputError(f"cannot read the frame ({exc.strerror or exc})",
+            raise InputError(f"cannot read the {what} ({_os_message(exc)})",
                              file=path) from exc

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from kinesync.errors import InputError, KinesyncError, OutputError
+from kinesync.io.files import check_input
 from kinesync.io.obj import obj_has_vertices, read_obj_vertices, translate_obj
 from kinesync.io.ply import check_ply, read_ply_header, read_ply_vertices, translate_ply
 
@@ -93,7 +94,9 @@ def resolve_sequence(pattern: str, base_dir: Path) -> list[Path]:
         paths = _resolve_printf(pat, base_dir)
     elif _GLOB_CHARS & set(pat):
         hits = glob.glob(pat, root_dir=str(base_dir), recursive=True)
-        files = [base_dir / h for h in hits if (base_dir / h).is_file()]
+        # a non-file with a mesh name is kept, so check_sequence names it (not "missing")
+        files = [base_dir / h for h in hits if (base_dir / h).is_file()
+                 or (Path(h).suffix.lower() in MESH_SUFFIXES and not (base_dir / h).is_dir())]
         if not files:
             folder = (base_dir / pat).parent
             raise InputError(
@@ -106,7 +109,7 @@ def resolve_sequence(pattern: str, base_dir: Path) -> list[Path]:
         p = base_dir / pat
         if p.is_dir():
             paths = sorted(
-                (e for e in p.iterdir() if e.is_file() and e.suffix.lower() in MESH_SUFFIXES),
+                (e for e in p.iterdir() if e.suffix.lower() in MESH_SUFFIXES),
                 key=lambda e: _natural_key(e.name),
             )
             if not paths:
@@ -151,7 +154,7 @@ def _resolve_printf(pat: str, base_dir: Path) -> list[Path]:
     frames: dict[int, Path] = {}
     for entry in os.scandir(folder):
         mm = rx.match(entry.name)
-        if mm and entry.is_file():
+        if mm:  # a folder, FIFO or broken link too: check_sequence says what it is
             num = int(mm.group(1))
             if name % num == entry.name:  # exactly what the pattern prints
                 frames[num] = folder / entry.name
@@ -185,16 +188,27 @@ def check_sequence(paths: Sequence[Path]) -> None:
     for p in paths:
         p = Path(p)
         fmt = mesh_format(p)
-        if not p.exists():
-            raise InputError("frame file not found", file=p)
-        if not p.is_file():
-            raise InputError("is not a file", file=p)
+        check_input(p, "mesh frame", "frame")  # a regular file within the size limit
         if not os.access(p, os.R_OK):
             raise InputError("frame file is not readable", file=p)
         if fmt == "ply":
             check_ply(p)
         elif not obj_has_vertices(p):
+            if _cr_only(p):
+                raise InputError("the OBJ's lines end in CR only (classic Mac line endings), "
+                                 "which kinesync does not read as line breaks", file=p,
+                                 hint="convert it to LF or CRLF line endings")
             raise InputError("empty mesh: the OBJ has no vertex ('v') lines", file=p)
+
+
+def _cr_only(path: Path) -> bool:
+    """Whether a text file's first 64 KiB have CR line breaks but no LF."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return False
+    return b"\r" in head and b"\n" not in head
 
 
 def check_output_dir(dst_dir: Path, src_paths: Iterable[Path]) -> None:
@@ -238,6 +252,11 @@ def read_vertices(path: Path) -> np.ndarray:
 
 
 def _frame_stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    with np.errstate(all="ignore"):  # a NaN is reported as an InputError, not a warning
+        return _stats(path)
+
+
+def _stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     v = read_vertices(path)
     if v.shape[0] == 0:
         raise InputError("empty mesh: the frame has no vertices", file=path)
@@ -334,7 +353,8 @@ def translate_frame(
 
 def _run_job(job: FrameJob) -> None:
     try:
-        translate_frame(job.src, job.dst, job.offset, job.yaw, job.up)
+        with np.errstate(all="ignore"):  # bad values are InputErrors, not numpy warnings
+            translate_frame(job.src, job.dst, job.offset, job.yaw, job.up)
     except KinesyncError:
         raise
     except Exception as exc:  # noqa: BLE001 - any other failure names the frame
@@ -571,9 +591,10 @@ def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path) -> list[Path]:
         ref_path = Path(ref.replace("\\", "/"))
         s = src / ref_path
         d = dst_base / ref_path
-        if (s.resolve(), d) in seen:
+        real = Path(os.path.realpath(s))  # never raises on a symlink loop
+        if (real, d) in seen:
             return d
-        seen.add((s.resolve(), d))
+        seen.add((real, d))
         if not s.is_file():
             warnings.warn(f"{owner}: referenced file {ref!r} not found; not copied", stacklevel=3)
             return None

@@ -660,7 +660,11 @@ def obj_has_vertices(path: Path, chunk_bytes: int = 1 << 16) -> bool:
         tail = b""
         first = True
         while True:
-            chunk = fh.read(chunk_bytes)
+            try:
+                chunk = fh.read(chunk_bytes)
+            except OSError as exc:
+                raise InputError(f"cannot read the frame ({exc.strerror or exc})",
+                                 file=path) from exc
             if first and not _is_text(chunk[:65536]):
                 raise InputError("not an OBJ file (binary data)", file=path)
             first = False
