@@ -23,13 +23,6 @@ def test_help_on_every_command(capsys):
         assert "usage" in capsys.readouterr().out
 
 
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo")
-    assert main(["demo", "--out", str(out)]) == 0
-    return out
-
-
 def test_demo_result(demo):
     res = demo / "result"
     for f in ("report.json", "timeline.csv", "A.bvh", "B.bvh", "A_root.csv", "B_root.csv"):
@@ -169,8 +162,8 @@ def test_mesh_frame_missing_named(demo, tmp_path, capsys):
 def test_mesh_result_lossless_translation(demo):
     import math
 
+    from kinesync.geometry import yaw_matrix
     from kinesync.io.meshseq import read_vertices
-    from kinesync.units import yaw_matrix
 
     doc = json.loads((demo / "result" / "B" / "timeline.json").read_text())
     mpu = doc["metres_per_unit"]
@@ -188,9 +181,9 @@ def test_turned_mesh_performer_moves_with_its_skeleton(demo, tmp_path):
     import math
     import shutil
 
+    from kinesync.geometry import yaw_matrix
     from kinesync.io.bvh import read_bvh
     from kinesync.io.meshseq import read_vertices
-    from kinesync.units import yaw_matrix
 
     inp = tmp_path / "input"
     shutil.copytree(demo / "input", inp)

@@ -15,9 +15,10 @@ from typing import Any
 
 from . import limits
 from .errors import InputError
+from .geometry import up_index
 from .method.path import PathParams
 from .method.timing import POLICIES
-from .units import metres_per_unit, up_index
+from .units import metres_per_unit
 
 PRESETS = ("default", "paper")
 #: Contact-hold weight of the default preset (bench/real_pairs.py chose it).
@@ -236,14 +237,20 @@ class _Reader:
         return float(v)
 
     def vec3(self, v: Any, full: str) -> tuple[float, float, float]:
-        if (not isinstance(v, list) or len(v) not in (2, 3)
+        if (not isinstance(v, list)
                 or not all(isinstance(x, int | float) and not isinstance(x, bool)
                            and math.isfinite(x) for x in v)):
             raise self.fail(full, f"must be a list of 3 finite numbers, got {_short(v)}")
+        if len(v) != 3:
+            # two numbers would silently fill the wrong axes (the second one into the
+            # vertical of a Y-up scene): every vector is written in full, world axes
+            raise self.fail(full, f"must be exactly 3 numbers [x, y, z], got {len(v)}: "
+                            f"{_short(v)}",
+                            "write all three world components; the vertical one is ignored")
         if any(abs(x) > limits.MAX_COORD_M for x in v):
             raise self.fail(full, f"{_short(v)}: a coordinate beyond "
                             f"{limits.MAX_COORD_M:g} m is not plausible", "metres")
-        return (float(v[0]), float(v[1]), float(v[2]) if len(v) == 3 else 0.0)
+        return (float(v[0]), float(v[1]), float(v[2]))
 
     def table(self, data: dict, key: str, kind: str, full: str) -> dict:
         """``data[key]`` as a table (empty when absent), its keys checked."""
