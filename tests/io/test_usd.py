@@ -332,7 +332,7 @@ def test_textured_obj_sequence(tmp_path):
 up = "y"
 output_fps = 30
 [[performers]]
-name = "left-box.1"
+name = "left-box-1"
 mesh = "a/f_%03d.obj"
 fps = 25
 units = "m"
@@ -351,7 +351,7 @@ offset = [1.5, 0.0, 0.0]
     assert main(["edit", str(scene), "--out", str(out), "--usd", str(usd), "--no-report"]) == 0
     stage = Usd.Stage.Open(str(usd))
     assert stage.GetPrimAtPath("/World/left_box_1").GetCustomDataByKey("kinesync:name") == \
-        "left-box.1"
+        "left-box-1"
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
     assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() == 0  # once: it repeats
     assert list(mesh.GetFaceVertexCountsAttr().Get()) == [4] * 6
@@ -359,7 +359,7 @@ offset = [1.5, 0.0, 0.0]
     assert st.GetInterpolation() == UsdGeom.Tokens.faceVarying
     assert np.array(st.ComputeFlattened(0))[:4].tolist() == [[0, 0], [1, 0], [1, 1], [0, 1]]
     assert _mesh_error(stage, "/World/B/Mesh", out / "B") < 1e-4
-    assert _mesh_error(stage, "/World/left_box_1/Mesh", out / "left-box.1") < 1e-4
+    assert _mesh_error(stage, "/World/left_box_1/Mesh", out / "left-box-1") < 1e-4
     from pxr import UsdShade
 
     mat, _ = UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()
