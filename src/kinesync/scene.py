@@ -16,7 +16,8 @@ from typing import Any, overload
 from . import limits
 from .errors import InputError
 from .geometry import up_index
-from .method.orientation import MAX_TURN_RATE_DEG_S
+from .method.contacts import MIN_FLIGHT_S
+from .method.orientation import MAX_TURN_DEG, MAX_TURN_RATE_DEG_S
 from .method.path import PathParams
 from .options import POLICIES, PRESETS, ROOT_MODES, Policy, Preset, RootMode, check_choice
 from .units import metres_per_unit
@@ -29,9 +30,10 @@ DEFAULT_RAMP_S = 0.1
 
 _KEYS: dict[str, set[str]] = {
     "": {"scene", "timing", "path", "placement", "performers", "relations", "evaluation"},
-    "placement": {"orient", "vary", "max_turn_rate"},
+    "placement": {"orient", "vary", "max_turn_rate", "max_turn_deg"},
     "scene": {"up", "output_fps", "preset", "floor"},
-    "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change"},
+    "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change",
+               "min_flight_s"},
     "path": {"gamma", "alpha", "v_k", "hold"},
     "performer": {"name", "bvh", "mesh", "fps", "units", "keyframes", "place", "feet", "root",
                   "floor"},
@@ -103,6 +105,7 @@ class TimingParams:
     round_rates: bool = False
     ramp_s: float = 0.0
     max_speed_change: float | None = None
+    min_flight_s: float = MIN_FLIGHT_S   # shortest flight (s); shorter lifts are blips
 
 
 @dataclass(frozen=True)
@@ -120,6 +123,7 @@ class Scene:
     orient: bool = False
     vary: bool = False
     max_turn_rate: float = MAX_TURN_RATE_DEG_S  # deg/s, the varying turn's added angular speed
+    max_turn_deg: float = MAX_TURN_DEG  # bound on the fitted rigid turn (method/orientation.py)
 
     def __post_init__(self) -> None:
         # invalid scenes are unconstructible: dataclasses.replace(scene, output_fps=-5)
@@ -355,6 +359,8 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
                         DEFAULT_RAMP_S if preset_name == "default" else 0.0, lo=0.0, hi=10.0),
         max_speed_change=r.number(tm, "max_speed_change", "timing.max_speed_change", None,
                                   lo=1e-6, hi=10.0),
+        min_flight_s=r.number(tm, "min_flight_s", "timing.min_flight_s", MIN_FLIGHT_S,
+                              lo=0.0, hi=10.0),
     )
 
     pl = r.table(data, "placement", "placement", "placement")
@@ -371,6 +377,8 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
     max_turn_rate = r.number(pl, "max_turn_rate", "placement.max_turn_rate",
                              MAX_TURN_RATE_DEG_S, lo=0.0,
                              hi=360.0)
+    max_turn_deg = r.number(pl, "max_turn_deg", "placement.max_turn_deg", MAX_TURN_DEG,
+                            lo=0.0, hi=180.0)
 
     pt = r.table(data, "path", "path", "path")
     params = PathParams(
@@ -426,7 +434,7 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
     scene = Scene(path=path, up=up, output_fps=float(output_fps), performers=performers,
                   relations=relations, timing=timing, path_params=params,
                   preset=preset_name, floor=floor, reference=reference, orient=orient, vary=vary,
-                  max_turn_rate=float(max_turn_rate))
+                  max_turn_rate=float(max_turn_rate), max_turn_deg=float(max_turn_deg))
     return scene
 
 

@@ -18,15 +18,18 @@ Layout::
         /Looks/Material         UsdPreviewSurface (+ UsdUVTexture where frames are textured)
       /Guides                   purpose = guide: one line per relation (off in renders)
 
-customLayerData["kinesync"] holds the keyframes as named time markers.
+customLayerData["kinesync"] holds the keyframes as named time markers. Frames are read with
+the io stack's :func:`kinesync.io.mesh.read_mesh` (triangles, per-vertex colours and UVs).
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 import uuid
@@ -40,7 +43,6 @@ import numpy as np
 from .._version import __version__
 from ..errors import InputError, OutputError
 from .files import read_bytes
-from .meshseq import read_vertices
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
 CHUNK_FRAMES = 120  # output frames per value-clip layer (docs/decisions/usd.md)
@@ -49,27 +51,25 @@ Progress = Callable[[str, int, int], None]
 
 
 # ------------------------------------------------------------------------------------------
-# one frame's mesh, whole arrays (until the io stack's read_mesh lands on main)
+# one frame's mesh: the io stack's read_mesh, plus the diffuse texture it refers to
 
 
 @dataclass(frozen=True)
 class FrameMesh:
-    """One frame: ``points`` (V, 3) file units; polygons as ``counts`` (F,) and ``indices``
-    (sum counts,); ``colours`` (V, 3) in [0, 1] or None; ``uv`` (K, 2) with ``uv_indices``
-    (per corner, faceVarying) or None (per vertex); ``texture`` the diffuse map or None."""
+    """One frame: ``points`` (V, 3) file units; faces as ``counts`` (F,) and ``indices``
+    (sum counts,) (triangles from :func:`kinesync.io.mesh.read_mesh`); ``colours`` (V, 3) in
+    [0, 1], ``uv`` (V, 2) per vertex, ``texture`` the diffuse map, each None if absent."""
 
     points: np.ndarray
     counts: np.ndarray
     indices: np.ndarray
     colours: np.ndarray | None = None
     uv: np.ndarray | None = None
-    uv_indices: np.ndarray | None = None
     texture: Path | None = None
 
 
-def _obj_index(tok: np.ndarray, n: int) -> np.ndarray:
-    """1-based (negative = relative to the end) OBJ indices -> 0-based."""
-    return np.where(tok > 0, tok - 1, n + tok)
+_MTLLIB = re.compile(rb"(?m)^mtllib[ \t]+([^\r\n]*)")
+_USEMTL = re.compile(rb"(?m)^usemtl[ \t]+([^\r\n]*)")
 
 
 def _mtl_diffuse(mtl: Path, material: str | None) -> Path | None:
@@ -91,126 +91,35 @@ def _mtl_diffuse(mtl: Path, material: str | None) -> Path | None:
     return None
 
 
-def _read_obj(path: Path) -> FrameMesh:
+def _texture(path: Path) -> Path | None:
+    """The diffuse texture a frame refers to: OBJ ``mtllib``/``usemtl`` -> ``map_Kd``
+    (the first material used), PLY ``comment TextureFile``."""
+    if path.suffix.lower() == ".ply":
+        from .ply import read_ply_header
+
+        names = read_ply_header(path).texture_files
+        return path.parent / names[0] if names else None
     data = read_bytes(path)
-    lines = data.splitlines()
-    vlines = [ln[2:] for ln in lines if ln.startswith((b"v ", b"v\t"))]
-    tlines = [ln[3:] for ln in lines if ln.startswith((b"vt ", b"vt\t"))]
-    flines = [ln[2:] for ln in lines if ln.startswith((b"f ", b"f\t"))]
-    points = read_vertices(path)
-    n = len(points)
-    colours = None
-    if vlines:
-        first = len(vlines[0].split())
-        if first >= 6:
-            vals = np.fromstring(b" ".join(vlines), sep=" ")  # noqa: NPY201 - text mode
-            if vals.size == first * len(vlines):
-                colours = vals.reshape(len(vlines), first)[:, 3:6]
-                if colours.max(initial=0.0) > 1.0:
-                    colours = colours / 255.0
-    counts = np.fromiter((len(ln.split()) for ln in flines), dtype=np.int32, count=len(flines))
-    joined = b" ".join(flines)
-    uv = uv_idx = None
-    ntok = int(counts.sum())
-    slashes = joined.count(b"/")
-    if slashes == 0:
-        cols = np.fromstring(joined, sep=" ", dtype=np.int64).reshape(-1, 1)  # noqa: NPY201
-    else:
-        per = slashes // max(ntok, 1)
-        if per * ntok != slashes or per > 2:
-            raise InputError("faces mix v, v/vt and v/vt/vn forms", file=path,
-                             hint="re-export the frame with one face form")
-        flat = joined.replace(b"//", b"/0/").replace(b"/", b" ")
-        cols = np.fromstring(flat, sep=" ", dtype=np.int64).reshape(-1, per + 1)  # noqa: NPY201
-    if cols.shape[0] != ntok:
-        raise InputError("cannot read the face lines", file=path)
-    indices = _obj_index(cols[:, 0], n).astype(np.int32)
-    if cols.shape[1] > 1 and tlines and np.all(cols[:, 1] != 0):
-        uvals = np.fromstring(b" ".join(tlines), sep=" ")  # noqa: NPY201
-        k = len(tlines)
-        if uvals.size % k == 0 and uvals.size // k >= 2:
-            uv = uvals.reshape(k, -1)[:, :2]
-            uv_idx = _obj_index(cols[:, 1], k).astype(np.int32)
-    if indices.size and (indices.min() < 0 or indices.max() >= n):
-        raise InputError("a face refers to a vertex that does not exist", file=path)
-    texture = None
-    mtllib = next((ln.split(None, 1)[1].strip() for ln in lines
-                   if ln.startswith(b"mtllib") and len(ln.split()) > 1), None)
-    if mtllib is not None and uv is not None:
-        use = next((ln.split(None, 1)[1].strip().decode("utf-8", "replace") for ln in lines
-                    if ln.startswith(b"usemtl") and len(ln.split()) > 1), None)
-        texture = _mtl_diffuse(path.parent / mtllib.decode("utf-8", "replace"), use)
-    return FrameMesh(points, counts, indices, colours, uv, uv_idx, texture)
-
-
-_TRIANGLES = {"face": {"vertex_indices": 3, "vertex_index": 3, "texcoord": 6}}
-
-
-def _read_ply(path: Path) -> FrameMesh:
-    import plyfile
-
-    try:
-        try:  # triangles: plyfile maps the face lists as one array (fast)
-            ply = plyfile.PlyData.read(str(path), known_list_len=_TRIANGLES)
-        except plyfile.PlyElementParseError:
-            ply = plyfile.PlyData.read(str(path))  # other polygons: row by row
-    except FileNotFoundError as exc:
-        raise InputError("frame file not found", file=path) from exc
-    except (OSError, plyfile.PlyParseError, ValueError) as exc:
-        raise InputError(f"cannot read the PLY frame ({exc})", file=path) from exc
-    v = ply["vertex"].data
-    names = v.dtype.names or ()
-    points = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
-    colours = None
-    for r, g, b in (("red", "green", "blue"), ("r", "g", "b"),
-                    ("diffuse_red", "diffuse_green", "diffuse_blue")):
-        if r in names and g in names and b in names:
-            c = np.column_stack([v[r], v[g], v[b]]).astype(np.float64)
-            colours = c / 255.0 if v[r].dtype.kind in "ui" else c
-            break
-    uv = uv_idx = None
-    for a, b in (("u", "v"), ("s", "t"), ("texture_u", "texture_v")):
-        if a in names and b in names:
-            uv = np.column_stack([v[a], v[b]]).astype(np.float64)
-            break
-    counts = np.zeros(0, np.int32)
-    indices = np.zeros(0, np.int32)
-    if "face" in ply:
-        f = ply["face"].data
-        fnames = f.dtype.names or ()
-        key = next((k for k in ("vertex_indices", "vertex_index") if k in fnames), None)
-        if key is not None and len(f):
-            lists = f[key]
-            if lists.dtype != object:  # (F, 3) from the fast path
-                counts = np.full(len(lists), lists.shape[1], dtype=np.int32)
-                indices = lists.astype(np.int32).ravel()
-            else:
-                counts = np.fromiter(map(len, lists), dtype=np.int32, count=len(lists))
-                indices = np.concatenate(lists).astype(np.int32)
-            if "texcoord" in fnames and uv is None:  # per corner (u, v) pairs
-                tcl = f["texcoord"]
-                tc = (tcl.astype(np.float64).ravel() if tcl.dtype != object
-                      else np.concatenate(tcl).astype(np.float64))
-                if tc.size == 2 * indices.size:
-                    uv = tc.reshape(-1, 2)
-                    uv_idx = np.arange(len(uv), dtype=np.int32)
-    if indices.size and (indices.min() < 0 or indices.max() >= len(points)):
-        raise InputError("a face refers to a vertex that does not exist", file=path)
-    texture = None
-    for c in ply.comments:
-        if c.lower().startswith("texturefile") and uv is not None:
-            texture = path.parent / c.split(None, 1)[1].strip()
-            break
-    return FrameMesh(points, counts, indices, colours, uv, uv_idx, texture)
+    lib = _MTLLIB.search(data)
+    if lib is None:
+        return None
+    use = _USEMTL.search(data)
+    return _mtl_diffuse(path.parent / lib.group(1).strip().decode("utf-8", "replace"),
+                        use.group(1).strip().decode("utf-8", "replace") if use else None)
 
 
 def read_frame(path: Path) -> FrameMesh:
     """One OBJ or PLY frame as whole arrays (InputError naming the file when unreadable)."""
+    from .mesh import read_mesh
+
     path = Path(path)
     if not path.is_file():
         raise InputError("frame file not found", file=path,
                          hint="the result folder is incomplete; run `kinesync edit` again")
-    return _read_obj(path) if path.suffix.lower() == ".obj" else _read_ply(path)
+    m = read_mesh(path)
+    faces = np.ascontiguousarray(m.faces, dtype=np.int32)
+    return FrameMesh(m.positions, np.full(len(faces), 3, dtype=np.int32), faces.ravel(),
+                     m.colours, m.uvs, _texture(path) if m.uvs is not None else None)
 
 
 # ------------------------------------------------------------------------------------------
@@ -475,29 +384,28 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
     def frame(f: int) -> FrameMesh:
         if f not in cache:
             cache.clear()  # frames are visited in output order: keep one
-            cache[f] = read_frame(files[f])
+            m = read_frame(files[f])
+            if cache_first and ((m.colours is None) != (first.colours is None)
+                                or (m.uv is None) != (first.uv is None)):
+                raise InputError(
+                    f"its vertex colours / texture coordinates differ from those of "
+                    f"{files[needed[0]].name} (one has them, the other not)", file=files[f],
+                    hint="every frame of a sequence must carry the same attributes")
+            cache[f] = m
         return cache[f]
 
+    # one pass: the first frame decides what the stage carries (later frames must match);
+    # topology is time-sampled where it changes and made a single value at the end when it
+    # never did
+    cache_first = False
+    first = frame(needed[0])
+    cache_first = True
     mesh = UsdGeom.Mesh.Define(stage, path)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     pv = UsdGeom.PrimvarsAPI(mesh)
-    # a first pass over the distinct frames: what they carry, whether topology repeats
-    first = frame(needed[0])
-    same_topology = True
     coloured = first.colours is not None
     has_uv = first.uv is not None
-    textures: set[Path] = set()
-    fv_uv = first.uv_indices is not None
-    for k, f in enumerate(needed):
-        progress(f"checking meshes of {perf.name}", k, len(needed))
-        m = frame(f)
-        if m is not first:
-            same_topology &= (np.array_equal(m.counts, first.counts)
-                              and np.array_equal(m.indices, first.indices))
-            coloured &= m.colours is not None
-            has_uv &= m.uv is not None and ((m.uv_indices is not None) == fv_uv)
-        if m.texture is not None:
-            textures.add(m.texture)
+    textured = has_uv and first.texture is not None
     points_attr = mesh.CreatePointsAttr()
     extent_attr = mesh.CreateExtentAttr()
     counts_attr = mesh.CreateFaceVertexCountsAttr()
@@ -505,21 +413,12 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
     col = pv.CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray,
                            UsdGeom.Tokens.vertex) if coloured else None
     st = pv.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
-                          UsdGeom.Tokens.faceVarying if fv_uv else UsdGeom.Tokens.vertex
-                          ) if has_uv else None
-    if same_topology:
-        counts_attr.Set(Vt.IntArray.FromNumpy(first.counts))
-        idx_attr.Set(Vt.IntArray.FromNumpy(first.indices))
-    textured = has_uv and bool(textures)
+                          UsdGeom.Tokens.vertex) if has_uv else None
+    tex = None
     if coloured or textured:
         mat, tex = _material(stage, path.rsplit("/", 1)[0] + "/Looks/Material", textured,
                              coloured)
         UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
-    else:
-        tex = None
-    tex_attr = tex.GetInput("file").GetAttr() if tex is not None else None
-    if tex is not None:
-        tex_attr = tex.CreateInput("file", Sdf.ValueTypeNames.Asset).GetAttr()
     # time samples: each run of one shown frame gets its first and last output frame (so
     # linear interpolation never blends two frames inside a run); topology where it changes
     times = np.stack([firsts, lasts], axis=1)
@@ -533,28 +432,24 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
         attr_paths["colours"] = col.GetAttr().GetPath()
     if st is not None:
         attr_paths["st"] = st.GetAttr().GetPath()
-        if fv_uv:
-            attr_paths["st_idx"] = st.CreateIndicesAttr().GetPath()
-            if same_topology:
-                st.SetIndices(Vt.IntArray.FromNumpy(first.uv_indices))
-    if tex_attr is not None:
-        attr_paths["texture"] = tex_attr.GetPath()
-    constant = {"texture"} | ({"counts", "indices", "st_idx"} if same_topology else set())
-    clip_paths = {k: v for k, v in attr_paths.items() if k not in constant}
+    topo_names = ["counts", "indices"]
+    tex_path = (tex.CreateInput("file", Sdf.ValueTypeNames.Asset).GetAttr().GetPath()
+                if tex is not None else None)
+    topologies: set[bytes] = set()
+    prev_texture: Path | None = None
     for ci, c0 in enumerate(starts):
         c1 = c0 + chunk if use_clips else n_out
         if use_clips:
             layer = Sdf.Layer.CreateAnonymous(".usdc")
-            for prim_path in {p.GetPrimPath() for p in clip_paths.values()}:
-                Sdf.CreatePrimInLayer(layer, prim_path).specifier = Sdf.SpecifierOver
-            for ap in clip_paths.values():
-                src = root_layer.GetAttributeAtPath(ap)
-                tn = (src.typeName if src is not None else
-                      Sdf.ValueTypeNames.IntArray)
-                Sdf.AttributeSpec(layer.GetPrimAtPath(ap.GetPrimPath()), ap.name, tn)
+            for ap in attr_paths.values():
+                prim_spec = (layer.GetPrimAtPath(ap.GetPrimPath())
+                             or Sdf.CreatePrimInLayer(layer, ap.GetPrimPath()))
+                prim_spec.specifier = Sdf.SpecifierOver
+                Sdf.AttributeSpec(prim_spec, ap.name,
+                                  root_layer.GetAttributeAtPath(ap).typeName)
         else:
             layer = root_layer
-        prev_topology: int | None = None
+        prev_topology: bytes | None = None
         with Sdf.ChangeBlock():
             for row, (a, b) in enumerate(times.tolist()):
                 lo, hi = max(a, c0), min(b, c1 - 1)
@@ -565,30 +460,44 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
                 m = frame(f)
                 pts = _f3(m.points * mpu)
                 ext = _extent(m.points * mpu)
+                colours = _f3(m.colours) if col is not None else None
+                uv = (Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(m.uv, dtype=np.float32))
+                      if st is not None else None)
                 for tc in sorted({lo, hi}):
                     layer.SetTimeSample(attr_paths["points"], tc, pts)
                     layer.SetTimeSample(attr_paths["extent"], tc, ext)
-                    if col is not None:
-                        layer.SetTimeSample(attr_paths["colours"], tc,
-                                            _f3(m.colours))  # type: ignore[arg-type]
-                    if st is not None:
-                        layer.SetTimeSample(attr_paths["st"], tc, Vt.Vec2fArray.FromNumpy(
-                            np.ascontiguousarray(m.uv, dtype=np.float32)))
-                if not same_topology and prev_topology != f:
+                    if colours is not None:
+                        layer.SetTimeSample(attr_paths["colours"], tc, colours)
+                    if uv is not None:
+                        layer.SetTimeSample(attr_paths["st"], tc, uv)
+                key = hashlib.blake2b(m.counts.tobytes() + m.indices.tobytes()).digest()
+                topologies.add(key)
+                if key != prev_topology:  # each layer starts with its topology
                     layer.SetTimeSample(attr_paths["counts"], lo, Vt.IntArray.FromNumpy(m.counts))
                     layer.SetTimeSample(attr_paths["indices"], lo,
                                         Vt.IntArray.FromNumpy(m.indices))
-                    if "st_idx" in attr_paths:
-                        layer.SetTimeSample(attr_paths["st_idx"], lo,
-                                            Vt.IntArray.FromNumpy(m.uv_indices))
-                    prev_topology = f
-                if "texture" in attr_paths and m.texture is not None:
-                    root_layer.SetTimeSample(attr_paths["texture"], lo,
+                    prev_topology = key
+                if tex_path is not None and m.texture is not None and m.texture != prev_texture:
+                    root_layer.SetTimeSample(tex_path, lo,
                                              Sdf.AssetPath(_asset(target, m.texture)))
+                    prev_texture = m.texture
         if use_clips:
             clip_file = clips_dir / f"{perf.prim}_{ci:04d}.usdc"
             layer.Export(str(clip_file))
             layers.append(clip_file)
+    if len(topologies) == 1:  # it repeats: one value instead of time samples
+        for lay in ([Sdf.Layer.FindOrOpen(str(p)) for p in layers] if use_clips
+                    else [root_layer]):
+            for k in topo_names:
+                spec = lay.GetAttributeAtPath(attr_paths[k])
+                if use_clips:
+                    spec.owner.RemoveProperty(spec)
+                else:
+                    spec.ClearInfo("timeSamples")
+            if use_clips:
+                lay.Save()
+        counts_attr.Set(Vt.IntArray.FromNumpy(first.counts))
+        idx_attr.Set(Vt.IntArray.FromNumpy(first.indices))
     if use_clips:
         # the clip layers hold only time samples; the manifest declares what they hold
         opened = [Sdf.Layer.FindOrOpen(str(p)) for p in layers]
@@ -662,11 +571,20 @@ def _check_target(out: Path, force: bool) -> None:
         raise OutputError(f"{out} is a folder; --usd takes a file name such as scene.usdc")
     if out.exists() and not force:
         raise OutputError(f"{out} already exists; pass --force to replace it")
+    clips = clips_folder(out)
+    if clips.exists() and not force:
+        raise OutputError(f"{clips} (the value clips of a stage named {out.stem}) already "
+                          "exists; pass --force to replace it")
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"{out}: cannot write (the folder {parent} does not exist)")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"{out}: cannot write (the folder {parent} is not writable)")
+
+
+def clips_folder(out: Path) -> Path:
+    """Where the value-clip layers of the stage ``out`` go: ``<stem>_clips/`` beside it."""
+    return out.with_name(f"{out.stem}_clips")
 
 
 def check_target(out: str | Path, force: bool = False) -> None:
@@ -695,7 +613,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
                          file=folder / "report.json", where="up")
     tag = uuid.uuid4().hex[:8]
     tmp = out.with_name(f".{out.name}.{os.getpid()}.{tag}.tmp{out.suffix}")
-    clips_final = out.with_name(f"{out.stem}_clips")
+    clips_final = clips_folder(out)
     clips_tmp = out.with_name(f".{out.stem}_clips.{os.getpid()}.{tag}.tmp")
     # clip layers are referred to as ./<stem>_clips/...; write them under the final name's
     # temporary twin and rename both at the end
@@ -749,15 +667,11 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
         del stage
         if clips:
             _set_clips(tmp, clips)
+        if clips_final.exists():  # the previous stage's clips (allowed by --force)
+            trash = Path(tempfile.mkdtemp(prefix=f".{clips_final.name}.old-", dir=out.parent))
+            os.replace(clips_final, trash / "old")
+            shutil.rmtree(trash, ignore_errors=True)
         if written:
-            if clips_final.exists():
-                if not force:
-                    raise OutputError(f"{clips_final} already exists; pass --force to "
-                                      "replace it")
-                trash = Path(tempfile.mkdtemp(prefix=f".{clips_final.name}.old-",
-                                              dir=out.parent))
-                os.replace(clips_final, trash / "old")
-                shutil.rmtree(trash, ignore_errors=True)
             os.replace(clips_tmp, clips_final)
         else:
             clips_tmp.rmdir()
