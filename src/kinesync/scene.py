@@ -76,10 +76,6 @@ class PerformerSpec:
                      limits.MAX_METRES_PER_UNIT, f"{where}: metres_per_unit")
         if self.fps is not None:
             _check_range(self.fps, limits.MIN_FPS, limits.MAX_FPS, f"{where}: fps")
-        kf = self.keyframes
-        if len(kf) < 2 or kf[0] != 0 or any(b <= a for a, b in zip(kf[:-1], kf[1:], strict=True)):
-            raise InputError(f"keyframes {kf!r} must start at 0 and increase (at least 2)",
-                             where=where)
 
 
 def _check_range(v: object, lo: float, hi: float, where: str) -> None:
