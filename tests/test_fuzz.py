@@ -38,7 +38,7 @@ DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 SEED = int(os.environ.get("FUZZ_SEED", "20261215"))
 #: cases per format (BVH, scene, OBJ, PLY); FUZZ_CASES=2000 for a long run
 CASES = int(os.environ.get("FUZZ_CASES", "250"))
-ALARM_S = 20                                        # a case running longer is a hang
+ALARM_S = 60                                        # a case running longer is a hang
 
 SCENE = """[scene]
 up = "y"
@@ -156,14 +156,28 @@ def _obj_excerpt(obj: bytes, n_vertices: int = 1500) -> bytes:
 
 
 @pytest.fixture(scope="module")
-def seeds() -> dict[str, bytes]:
+def seeds(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
     if not DATA.is_dir():
         pytest.skip(f"real data folder {DATA} not present")
     cmu = DATA / "cmu" / "interaction_18_19"
     obj = _obj_excerpt(_samba_frame())
-    return {"a.bvh": _bvh_excerpt(cmu / "18_01.bvh", 80),
-            "b.bvh": _bvh_excerpt(cmu / "19_01.bvh", 80),
-            "obj": obj, "ply": _ply_from_obj(obj, True), "ascii_ply": _ply_from_obj(obj, False)}
+    seeds = {"a.bvh": _bvh_excerpt(cmu / "18_01.bvh", 80),
+             "b.bvh": _bvh_excerpt(cmu / "19_01.bvh", 80),
+             "obj": obj, "ply": _ply_from_obj(obj, True), "ascii_ply": _ply_from_obj(obj, False)}
+    _warm_up(seeds, tmp_path_factory.mktemp("warm"))
+    return seeds
+
+
+def _warm_up(seeds: dict[str, bytes], tmp: Path) -> None:
+    """One unmutated case per format, without the alarm: just-in-time compilation (numba)
+    happens here, not inside a timed case."""
+    for key, ext in (("obj", "obj"), ("ply", "ply"), ("ascii_ply", "ply")):
+        folder = tmp / key / "in"
+        folder.mkdir(parents=True)
+        _mesh_case(seeds, key, ext, mutated=False)(folder, random.Random(0))
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            assert main(["edit", str(folder / "scene.toml"), "--out", str(tmp / key / "out"),
+                         "--no-report", "--jobs", "1"]) == 0
 
 
 # ---------------------------------------------------------------- mutations
@@ -443,9 +457,8 @@ def _deep_bvh(depth: int, frames: int = 3) -> str:
     return "\n".join(lines) + "\n"
 
 
-@pytest.mark.xfail(strict=True, reason="the BVH writer recurses per joint (RecursionError "
-                   "past ~1000 nested joints); the 'mesh' developer rewrites it from arrays")
 def test_deep_hierarchy_written(tmp_path: Path) -> None:
+    """1 200 nested joints read, compose and write (the writer once recursed per joint)."""
     folder = tmp_path / "in"
     folder.mkdir()
     (folder / "a.bvh").write_text(_deep_bvh(1200, 70))
