@@ -111,6 +111,34 @@ def _need(path: Path, what: str) -> Path:
     return path
 
 
+_TAMPERED_HINT = ("a kinesync result names only files inside its own folder; the file was "
+                  "edited by hand or damaged: re-run 'kinesync edit'")
+
+
+def inside(root: Path, name: object, *, file: Path, where: str) -> Path:
+    """``root / name`` resolved, refused (InputError) unless it stays inside ``root``.
+
+    A result folder names its files relative to itself; an absolute name, a ``..`` that
+    climbs out, a symlink that points out, a NUL byte or an over-long name is a tampered
+    or damaged result, never followed.
+    """
+    if not isinstance(name, str) or not name or "\0" in name or len(name) > 1024:
+        raise InputError(f"bad file name {str(name)[:80]!r}", file=file, where=where,
+                         hint=_TAMPERED_HINT)
+    if Path(name).is_absolute():
+        raise InputError(f"absolute file name {name[:200]!r} (outside the result folder)",
+                         file=file, where=where, hint=_TAMPERED_HINT)
+    try:
+        path = (root / name).resolve()
+    except (OSError, RuntimeError, ValueError) as e:
+        raise InputError(f"bad file name {name[:200]!r}: {e}", file=file, where=where,
+                         hint=_TAMPERED_HINT) from e
+    if not path.is_relative_to(root.resolve()):
+        raise InputError(f"file name {name[:200]!r} points outside the result folder",
+                         file=file, where=where, hint=_TAMPERED_HINT)
+    return path
+
+
 def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, list]]:
     path = _need(root / "timeline.csv", "the timeline (timeline.csv)")
     with path.open(newline="", encoding="utf-8") as f:
@@ -195,8 +223,10 @@ def _skeleton(root: Path, p: dict, up: str, arrays: SceneArrays, export: bool):
     out: dict[str, Any] = {}
     roots: dict[str, np.ndarray] = {}
     for mode, key in (("after", "bvh"), ("before", "bvh_before")):
-        path = _need(root / files[key], f"the {'edited' if mode == 'after' else 'unedited'} "
-                                        f"skeleton of performer '{p['name']}'")
+        f = inside(root, files[key], file=root / "report.json",
+                   where=f"performer '{p['name']}' files.{key}")
+        path = _need(f, f"the {'edited' if mode == 'after' else 'unedited'} "
+                        f"skeleton of performer '{p['name']}'")
         take = read_bvh(path, metres_per_unit=mpu)
         pos = to_view_axes(take.positions, up)
         if mode == "after":
@@ -204,13 +234,25 @@ def _skeleton(root: Path, p: dict, up: str, arrays: SceneArrays, export: bool):
             out["node_names"] = list(take.node_names)
         out[mode] = _positions_entry(pos, (p["name"], mode), arrays, export)
         roots[mode] = pos[:, 0, :]
+        out.setdefault("_extent", []).append(np.stack([pos.min(axis=(0, 1)),
+                                                       pos.max(axis=(0, 1))]))
+    ext = out.pop("_extent")
+    out["extent"] = [np.min([e[0] for e in ext], axis=0).tolist(),
+                     np.max([e[1] for e in ext], axis=0).tolist()]
     return out, roots
 
 
 def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[str]]:
-    """Mesh performer: timeline.json of result/<name>/ (see module docs of the writer)."""
+    """Mesh performer: timeline.json of result/<name>/ (written by ``meshout``).
+
+    The edited frame shown at output frame j is the file that ``output[j].source_frame``
+    names in ``frames`` (a sped-up take skips source frames, a slowed one repeats them):
+    ``info["file_of"]`` maps source frame -> resolved file inside the result folder.
+    """
     name = p["name"]
-    mdir = root / p.get("files", {}).get("mesh_dir", name)
+    report = root / "report.json"
+    mdir = inside(root, p.get("files", {}).get("mesh_dir", name), file=report,
+                  where=f"performer '{name}' files.mesh_dir")
     tpath = _need(mdir / "timeline.json", f"the mesh timeline of performer '{name}'")
     try:
         tl = json.loads(tpath.read_text(encoding="utf-8"))
@@ -223,22 +265,41 @@ def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[st
         sources = [str(s) for s in before.get("sources", [])]
         offset = [float(v) for v in before.get("offset_m", [0.0, 0.0, 0.0])]
         before_yaw = float(before.get("yaw_deg", 0.0))
-        files = [str(fr["file"]) for fr in frames]
-        disp = np.asarray([fr.get("displacement_m", [0.0, 0.0, 0.0]) for fr in frames],
-                          dtype=np.float64).reshape(-1, 3)
-    except (ValueError, KeyError, TypeError) as e:
+        names = {int(fr["source_frame"]): fr["file"] for fr in frames}
+        disp_of = {int(fr["source_frame"]): [float(v) for v in
+                                             fr.get("displacement_m", [0.0, 0.0, 0.0])]
+                   for fr in frames}
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise InputError(f"malformed mesh timeline: {e!r}", file=tpath,
                          hint="it should list 'frames', 'output' and 'before'") from e
     if fmt not in ("obj", "ply"):
         raise InputError(f"mesh format must be 'obj' or 'ply', not {fmt!r}", file=tpath,
                          where="format")
-    missing = [f for f in dict.fromkeys(files[s] for s in after_src.values()
-                                        if 0 <= s < len(files))
-               if not (mdir / f).is_file()]
+    file_of = {s: inside(mdir, f, file=tpath, where=f"frames[source_frame={s}].file")
+               for s, f in names.items()}
+    for s, f in file_of.items():
+        if f.suffix.lower() != f".{fmt}":
+            raise InputError(f"frame file {f.name!r} is not a .{fmt} file", file=tpath,
+                             where=f"frames[source_frame={s}].file", hint=_TAMPERED_HINT)
+    unnamed = sorted({s for s in after_src.values() if s not in file_of})
+    if unnamed:
+        raise InputError(f"output shows source frame {unnamed[0]}, which 'frames' does not "
+                         f"name", file=tpath, where="output", hint=_TAMPERED_HINT)
+    # the unedited scene reads the input frames; they must be mesh files of this format, the
+    # edited frames carry their names (meshout writes each under its source file name)
+    for s, src in enumerate(sources):
+        sp = Path(src)
+        if "\0" in src or len(src) > 4096 or sp.suffix.lower() != f".{fmt}" or (
+                s in names and sp.name != Path(names[s]).name):
+            raise InputError(f"before.sources[{s}] {src[:200]!r} is not the source frame of "
+                             f"{names.get(s, f'a .{fmt} frame')!r}", file=tpath,
+                             where=f"before.sources[{s}]", hint=_TAMPERED_HINT)
+    missing = [f for f in dict.fromkeys(file_of[s] for s in after_src.values())
+               if not f.is_file()]
     if missing:
         more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
         raise InputError(f"edited mesh frame of performer '{name}' is missing{more}",
-                         file=mdir / missing[0], hint=_MOVED_HINT)
+                         file=missing[0], hint=_MOVED_HINT)
     warnings = []
     gone = [s for s in sources if not Path(s).is_file()]
     if gone:
@@ -246,17 +307,63 @@ def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[st
                         f"unedited (before) scene are missing, e.g. {gone[0]}; the before "
                         f"view shows no mesh for them")
     mpu = float(tl.get("metres_per_unit", p.get("metres_per_unit", 1.0)))
-    info = {"dir": mdir, "format": fmt, "files": files, "sources": sources,
-            "offset_m": offset, "yaw_deg": before_yaw, "metres_per_unit": mpu, "disp": disp}
+    n_src = max([len(sources), *(s + 1 for s in file_of)], default=0)
+    disp = np.zeros((n_src, 3))
+    known = np.zeros(n_src, dtype=bool)
+    for s, d in disp_of.items():
+        disp[s], known[s] = d[:3], True
+    if known.any() and not known.all():  # displacement between shown frames: interpolate
+        k = np.flatnonzero(known)
+        disp = np.stack([np.interp(np.arange(n_src), k, disp[k, c]) for c in range(3)], -1)
+    info = {"dir": mdir, "format": fmt, "file_of": file_of, "sources": sources,
+            "offset_m": offset, "yaw_deg": before_yaw, "metres_per_unit": mpu, "disp": disp,
+            "after_yaw_deg": float(tl.get("yaw_deg", 0.0)), "after_offset_m": disp_of}
     page = {
         "format": fmt,
-        "n_sources": len(files),
+        "n_sources": n_src,
         "after": [after_src.get(i) for i in range(n_out)],
         "after_n": (max(after_src) + 1) if after_src else 0,
         "before": [before_src.get(i) for i in range(max(before_src, default=-1) + 1)],
+        "files": {str(s): f.name for s, f in sorted(file_of.items())},
         "inline": None,
     }
     return page, info, warnings
+
+
+def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: dict | None,
+                 up: str) -> np.ndarray | None:
+    """(2, 3) view-axes box of one performer over the take: its joints, or its root path
+    grown by the size of its first shown mesh frame (whole mesh performers, feet to head)."""
+    boxes = []
+    if entry.get("skeleton"):
+        boxes.append(np.asarray(entry["skeleton"]["extent"], dtype=np.float64))
+    if mesh is not None and mesh["file_of"]:
+        from kinesync.io.mesh import read_mesh
+
+        path = next(iter(mesh["file_of"].values()))
+        try:
+            v = to_view_axes(read_mesh(path).positions * mesh["metres_per_unit"], up)
+        except (OSError, InputError):
+            v = None
+        if v is not None and len(v):
+            centre = v.mean(axis=0)
+            lo, hi = v.min(axis=0) - centre, v.max(axis=0) - centre
+            for r in roots.values():
+                r = r[~np.isnan(r).any(axis=1)]
+                if len(r):
+                    boxes.append(np.stack([r.min(axis=0) + lo, r.max(axis=0) + hi]))
+    if not boxes:
+        return None
+    return np.stack([np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)])
+
+
+def _bounds(extents: list[np.ndarray], floor: float, up: str) -> dict[str, list[float]] | None:
+    if not extents:
+        return None
+    lo = np.min([e[0] for e in extents], axis=0)
+    hi = np.max([e[1] for e in extents], axis=0)
+    lo[1] = min(lo[1], floor)
+    return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
 
 
 def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
@@ -271,6 +378,7 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
     warnings: list[str] = []
 
     performers = []
+    extents: list[np.ndarray] = []
     n_frames = len(times)
     for i, p in enumerate(rep["performers"]):
         name = p["name"]
@@ -287,7 +395,9 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
             entry["skeleton"], roots = _skeleton(root, p, up, arrays, export)
             n_frames = max(n_frames, entry["skeleton"]["after"]["n"],
                            entry["skeleton"]["before"]["n"])
-        root_csv = _read_root_csv(root / files.get("root_csv", f"{name}_root.csv"))
+        root_csv = _read_root_csv(inside(root, files.get("root_csv", f"{name}_root.csv"),
+                                         file=root / "report.json",
+                                         where=f"performer '{name}' files.root_csv"))
         if root_csv is not None:
             roots["after"] = to_view_axes(root_csv, up)
         if kind == "mesh" or "mesh_dir" in files:
@@ -313,6 +423,9 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
                              f"in this result", file=root / "report.json",
                              where=f"performers[{i}].files")
         entry["paths"] = {m: _b64(r[~np.isnan(r).any(axis=1)]) for m, r in roots.items()}
+        lo_hi = _body_extent(entry, roots, arrays.mesh.get(name), up)
+        if lo_hi is not None:
+            extents.append(lo_hi)
         entry["after_n_source"] = sum(1 for s in src_after[name] if s is not None)
         performers.append(entry)
 
@@ -361,6 +474,8 @@ def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any
         "n_frames": int(n_frames),
         "names": names,
         "floor_y": float(np.mean(floors)) if floors else 0.0,
+        # box holding every performer whole over the take (both modes): the default camera
+        "bounds": _bounds(extents, float(np.mean(floors)) if floors else 0.0, up),
         "timeline": {"n": len(times), "time_s": times.tolist(), "source_frame": src_after},
         "segments": segs,
         "keyframes": keys,
@@ -384,88 +499,12 @@ def load_scene_data(result_dir: Path) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- meshes
-def _fan(poly: list[int]) -> list[tuple[int, int, int]]:
-    return [(poly[0], poly[i], poly[i + 1]) for i in range(1, len(poly) - 1)]
-
-
-def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    verts: list[list[float]] = []
-    cols: list[list[float]] = []
-    tris: list[tuple[int, int, int]] = []
-    with path.open("rb") as f:
-        for line in f:
-            if line.startswith(b"v "):
-                parts = line.split()
-                vals = [float(x) for x in parts[1:7]]
-                verts.append(vals[:3])
-                if len(vals) >= 6:
-                    cols.append(vals[3:6])
-            elif line.startswith(b"f "):
-                nv = len(verts)
-                poly = []
-                for tok in line.split()[1:]:
-                    i = int(tok.split(b"/")[0])
-                    poly.append(nv + i if i < 0 else i - 1)
-                tris += _fan(poly)
-    v = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
-    c = None
-    if cols and len(cols) == len(verts):
-        c = np.asarray(cols, dtype=np.float64)
-        if c.max(initial=0.0) <= 1.0:
-            c = c * 255.0
-    return v, c, np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-
-
-def _read_ply(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    from plyfile import PlyData
-
-    ply = PlyData.read(str(path))
-    vx = ply["vertex"]
-    v = np.stack([np.asarray(vx[a], dtype=np.float64) for a in "xyz"], axis=-1)
-    names = vx.data.dtype.names or ()
-    c = None
-    for rgb in (("red", "green", "blue"), ("r", "g", "b")):
-        if all(n in names for n in rgb):
-            c = np.stack([np.asarray(vx[n], dtype=np.float64) for n in rgb], axis=-1)
-            if c.max(initial=0.0) <= 1.0 and vx[rgb[0]].dtype.kind == "f":
-                c = c * 255.0
-            break
-    tris: list[tuple[int, int, int]] = []
-    if "face" in [e.name for e in ply.elements]:
-        fe = ply["face"]
-        prop = "vertex_indices" if "vertex_indices" in fe.data.dtype.names else "vertex_index"
-        for poly in fe[prop]:
-            tris += _fan([int(i) for i in poly])
-    return v, c, np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-
-
 def mesh_payload(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str,
-                 yaw_deg: float = 0.0) -> bytes:
-    """One mesh frame as the page's binary layout (little endian).
+                 yaw_deg: float = 0.0, topology: int | None = None) -> bytes:
+    """One mesh file as the page's binary frame (:mod:`kinesync.viewer.meshframe`, KMF1):
+    quantised positions in metres, viewer axes; faces inline unless ``topology`` is given.
+    Raises FileNotFoundError / InputError."""
+    from .meshframe import encode, frame_arrays
 
-    ``uint32 n_vertices, n_triangles, has_colour, 0`` then float32 positions (n_v x 3, metres,
-    Y-up), then uint8 RGB colours (n_v x 3, padded to 4 bytes) when present, then uint32
-    triangle indices (n_t x 3). Raises FileNotFoundError / InputError.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(str(path))
-    try:
-        v, c, t = _read_obj(path) if fmt == "obj" else _read_ply(path)
-    except (ValueError, IndexError, KeyError) as e:
-        raise InputError(f"unreadable {fmt.upper()} mesh frame: {e}", file=path) from e
-    v = v * metres_per_unit
-    if yaw_deg:  # the source frame as placed in the unedited scene (a turned take)
-        from ..geometry import up_index, yaw_matrix
-
-        v = v @ yaw_matrix(np.radians(yaw_deg), up_index(up)).T
-    v = to_view_axes(v + np.asarray(offset_m, dtype=np.float64), up)
-    if len(t) and (t.min() < 0 or t.max() >= len(v)):
-        raise InputError("a face refers to a vertex that does not exist", file=path)
-    head = np.asarray([len(v), len(t), 1 if c is not None else 0, 0], dtype="<u4").tobytes()
-    body = [head, v.astype("<f4").tobytes()]
-    if c is not None:
-        cb = np.clip(np.rint(c), 0, 255).astype(np.uint8).tobytes()
-        body.append(cb + b"\0" * (-len(cb) % 4))
-    body.append(t.astype("<u4").tobytes())
-    return b"".join(body)
+    v, c, t = frame_arrays(path, metres_per_unit, offset_m, up, yaw_deg)
+    return encode(v, c, t, topology)
