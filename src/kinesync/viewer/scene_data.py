@@ -30,7 +30,7 @@ __all__ = [
     "CHUNK_FLOATS",
     "INLINE_FLOATS",
     "SceneArrays",
-    "load_scene",
+    "load_view",
     "load_scene_data",
     "mesh_payload",
     "to_view_axes",
@@ -147,20 +147,21 @@ def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, 
         raise InputError("timeline.csv does not start with 'output_frame,time_s'", file=path,
                          where="line 1")
     head = rows[0]
-    cols = {}
+    cols: dict[str, int] = {}
     for n in names:
         c = f"{n}_source_frame"
         if c not in head:
             raise InputError(f"timeline.csv has no column '{c}'", file=path, where="line 1")
         cols[n] = head.index(c)
-    times, src = [], {n: [] for n in names}
+    times: list[float] = []
+    src: dict[str, list[float | None]] = {n: [] for n in names}
     for ln, r in enumerate(rows[1:], start=2):
         if not r:
             continue
         try:
             times.append(float(r[1]))
-            for n, c in cols.items():
-                v = r[c].strip() if c < len(r) else ""
+            for n, col in cols.items():
+                v = r[col].strip() if col < len(r) else ""
                 src[n].append(float(v) if v else None)
         except (ValueError, IndexError) as e:
             raise InputError(f"unreadable row: {e}", file=path, where=f"line {ln}") from e
@@ -366,7 +367,7 @@ def _bounds(extents: list[np.ndarray], floor: float, up: str) -> dict[str, list[
     return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
 
 
-def load_scene(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
+def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
     """The page data and the server-side arrays (see :func:`load_scene_data`)."""
     root = Path(result_dir).expanduser().resolve()
     rep = _read_report(root)
@@ -495,7 +496,7 @@ def load_scene_data(result_dir: Path) -> dict[str, Any]:
     Raises :class:`~kinesync.errors.InputError` naming the file for a folder that is not a
     kinesync result (no or wrong report.json) or whose BVH / mesh files were moved or deleted.
     """
-    return load_scene(result_dir)[0]
+    return load_view(result_dir)[0]
 
 
 # ----------------------------------------------------------------------------- meshes
