@@ -107,11 +107,12 @@ def print_summary(report: dict, console: Console | None = None) -> None:
 
 def cmd_edit(args: argparse.Namespace) -> int:
     from .compose import compose
-    from .output import check_output, write_result
+    from .output import check_out_path, check_output, write_result
     from .scene import load_scene
     from .summary import report_dict
 
     t0 = time.perf_counter()
+    check_out_path(args.out, args.force)  # before any work: it can fail only at the end
     usd = getattr(args, "usd", None)
     if usd is not None:
         from .io.usd import check_target
@@ -554,6 +555,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         console.print("interrupted")
         return 130
+    except OSError as e:  # the system refused (disk full, permissions, ...): not a bug
+        where = f"{e.filename}: " if e.filename else ""
+        console.print(f"[bold red]error:[/] {escape(where + (e.strerror or str(e)))}",
+                      markup=True, soft_wrap=True)
+        return 2
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)
