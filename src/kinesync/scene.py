@@ -313,11 +313,11 @@ def load_scene(path: str | Path, preset: str | None = None) -> Scene:
                          "cannot be decoded", file=path, where=f"line {line}",
                          hint="save the scene file as UTF-8") from None
     try:
-        data = tomllib.loads(text)
+        tables = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"not valid TOML: {e}", file=path,
                          hint="see the scene format in the README") from None
-    return parse_scene(data, path, preset)
+    return parse_scene(tables, path, preset)
 
 
 def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> Scene:
