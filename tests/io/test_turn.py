@@ -403,3 +403,43 @@ def test_real_frames_turn(dancer_frames: list[Path], tmp_path: Path) -> None:
     a, b = src.read_bytes().split(b"\n"), dst.read_bytes().split(b"\n")
     assert len(a) == len(b)
     assert all(x == y for x, y in zip(a, b, strict=True) if x.split()[:1] not in ([b"v"], [b"vn"]))
+
+
+def _rich_obj(n: int, rng: np.random.Generator) -> bytes:
+    """An OBJ with vertices, normals, texture coordinates, comments, CRLF and faces."""
+    lines = ["# turned block by block", "mtllib m.mtl", "o body"]
+    p = rng.normal(scale=0.5, size=(n, 3))
+    for i, (x, y, z) in enumerate(p):
+        lines.append(f"v {x:.6f} {y:.5f} {z:.4f}" + (" 0.1 0.2 0.3" if i % 3 == 0 else ""))
+        lines.append(f"vn {x:.3f} {y:.3f} {z:.3f}")
+        lines.append(f"vt {abs(x) % 1:.4f} {abs(y) % 1:.4f}")
+    lines += [f"f {i} {i + 1} {i + 2}" for i in range(1, n - 1)]
+    return ("\r\n".join(lines) + "\r\n").encode()
+
+
+def test_turned_obj_in_blocks_equals_the_whole_frame(tmp_path: Path, monkeypatch) -> None:
+    """A large turned frame is rewritten block by block (bounded memory): byte for byte what
+    the whole-frame rewrite gives, for any block size, and a bad line in a late block is
+    reported with the frame's own line number."""
+    import kinesync.io.obj as obj
+
+    rng = np.random.default_rng(5)
+    src = tmp_path / "f.obj"
+    src.write_bytes(_rich_obj(3000, rng))
+    whole = tmp_path / "whole.obj"
+    translate_obj(src, whole, (0.25, 0.0, -1.5), yaw=0.7, up=1)  # one block (small frame)
+    for block in (1, 97, 4096, 50_000):
+        monkeypatch.setattr(obj, "TURN_BLOCK_BYTES", block)
+        out = tmp_path / f"b{block}.obj"
+        translate_obj(src, out, (0.25, 0.0, -1.5), yaw=0.7, up=1)
+        assert out.read_bytes() == whole.read_bytes(), block
+    text = src.read_bytes().split(b"\r\n")
+    bad_line = len(text) - 20
+    text[bad_line - 1] = b"v nope 1.0 2.0"  # x takes part in the turn
+    src.write_bytes(b"\r\n".join(text))
+    monkeypatch.setattr(obj, "TURN_BLOCK_BYTES", 4096)
+    with pytest.raises(InputError) as e:
+        translate_obj(src, tmp_path / "bad.obj", (0.25, 0.0, -1.5), yaw=0.7, up=1)
+    assert f"line {bad_line}" in str(e.value)
+    assert not (tmp_path / "bad.obj").exists()
+    assert not list(tmp_path.glob(".bad.obj*")) and not list(tmp_path.glob("*.tmp"))

@@ -13,6 +13,7 @@ import os
 import shutil
 import stat
 import uuid
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -66,6 +67,14 @@ def atomic_write(
 ) -> None:
     """Write the parts (buffers, or ranges of a source file) to ``dst`` through a temporary
     file in the same folder and ``os.replace``: readers never see a partial frame."""
+    atomic_write_parts(dst, parts)
+
+
+def atomic_write_parts(
+    dst: Path, parts: Iterable[bytes | bytearray | memoryview | np.ndarray | FileRange]
+) -> None:
+    """:func:`atomic_write` of parts made one at a time (a generator: only the part being
+    written is in memory); an exception while making a part leaves no file behind."""
     dst = Path(dst)
     tmp = _tmp_name(dst)
     try:

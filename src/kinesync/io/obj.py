@@ -42,6 +42,7 @@ from kinesync.geometry import yaw_matrix
 from kinesync.io import decimal_text as dtext
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
+from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
 from kinesync.io.rigid import (
@@ -579,7 +580,41 @@ def translate_obj(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
         _atomic_copy(src, dst)
         return
     data = _read_bytes(src)
+    if y != 0.0 and len(data) > 2 * TURN_BLOCK_BYTES:
+        _atomic_write_parts(dst, _turned_blocks(data, src, offset, y, u))
+        return
     _atomic_write(dst, translate_obj_bytes(data, src, offset, y, u))
+
+
+#: Text per block of a turned rewrite. Turning writes every vertex anew, and its temporaries
+#: (token spans, float64 values, their texts) are several times the text they come from;
+#: taken block by block (a turn is line-local) and streamed to the file, a frame's rewrite
+#: needs the frame plus a few blocks of memory, whatever the frame's size.
+TURN_BLOCK_BYTES = 1 << 22
+
+
+def _line_blocks(data: bytes, block: int) -> list[tuple[int, int]]:
+    """(start, end) of consecutive pieces of ``data`` of about ``block`` bytes, each ending
+    after a newline (the last at the end of the data)."""
+    out, start, n = [], 0, len(data)
+    while start < n:
+        cut = data.find(b"\n", min(start + block, n - 1))
+        end = n if cut < 0 else cut + 1
+        out.append((start, end))
+        start = end
+    return out
+
+
+def _turned_blocks(data: bytes, src: Path, offset: Offset, yaw: float, up: int):
+    """The turned rewrite of ``data`` block by block (see :data:`TURN_BLOCK_BYTES`); a bad
+    line is reported from the whole frame, so its message names the frame's line number."""
+    whole = memoryview(data)
+    for a, b in _line_blocks(data, TURN_BLOCK_BYTES):
+        try:
+            yield translate_obj_bytes(whole[a:b], src, offset, yaw, up)  # type: ignore[arg-type]
+        except InputError:
+            translate_obj_bytes(data, src, offset, yaw, up)  # raises with the frame's line
+            raise
 
 
 def _turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], yaw: float,
