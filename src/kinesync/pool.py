@@ -32,7 +32,7 @@ __all__ = ["MEM_PER_FRAME_BYTE", "WORKER_BASE_BYTES", "available_memory", "frame
 # numba mesh I/O (docs/decisions/worker-memory.md), rounded up; "obj_turned": an OBJ turned
 # about the up axis (yaw != 0). A worker process adds WORKER_BASE_BYTES (its interpreter
 # and libraries); a thread adds nothing.
-MEM_PER_FRAME_BYTE = {"obj": 3.0, "obj_turned": 3.0, "ply_ascii": 12.0, "ply": 3.0}
+MEM_PER_FRAME_BYTE = {"obj": 3.0, "obj_turned": 3.0, "ply_ascii": 4.0, "ply": 3.0}
 WORKER_BASE_BYTES = 120 * 2**20
 MEMORY_SHARE = 0.8  # leave a fifth of the available memory to everything else
 _PR_SET_PDEATHSIG = 1

@@ -443,3 +443,32 @@ def test_turned_obj_in_blocks_equals_the_whole_frame(tmp_path: Path, monkeypatch
     assert f"line {bad_line}" in str(e.value)
     assert not (tmp_path / "bad.obj").exists()
     assert not list(tmp_path.glob(".bad.obj*")) and not list(tmp_path.glob("*.tmp"))
+
+
+def test_turned_ascii_ply_in_blocks_equals_one_block(tmp_path: Path, monkeypatch) -> None:
+    """A turned ASCII PLY is rewritten block by block of vertex rows (bounded memory): byte
+    for byte what one block gives, for any block size, normals turned too."""
+    import kinesync.io.ply as ply
+
+    rng = np.random.default_rng(8)
+    n = 500
+    p = rng.normal(size=(n, 3))
+    nrm = rng.normal(size=(n, 3))
+    head = (f"ply\nformat ascii 1.0\ncomment kept\nelement vertex {n}\nproperty float x\n"
+            "property float y\nproperty float z\nproperty float nx\nproperty float ny\n"
+            "property float nz\nproperty uchar red\nelement face 2\n"
+            "property list uchar int vertex_indices\nend_header\n")
+    rows = "".join(f"{a:.5f} {b:.4f} {c:.6f} {d:.3f} {e:.3f} {f:.3f} {i % 256}\n"
+                   for i, (a, b, c, d, e, f) in enumerate(np.hstack([p, nrm])))
+    src = tmp_path / "f.ply"
+    src.write_text(head + rows + "3 0 1 2\n3 2 3 4\n")
+    monkeypatch.setattr(ply, "TURN_BLOCK_ROWS", 1 << 20)
+    translate_ply(src, tmp_path / "one.ply", (0.5, 0.0, -0.25), yaw=1.1, up=1)
+    for rows_per_block in (1, 7, 128, 499, 500):
+        monkeypatch.setattr(ply, "TURN_BLOCK_ROWS", rows_per_block)
+        out = tmp_path / f"b{rows_per_block}.ply"
+        translate_ply(src, out, (0.5, 0.0, -0.25), yaw=1.1, up=1)
+        assert out.read_bytes() == (tmp_path / "one.ply").read_bytes(), rows_per_block
+    got = read_ply_vertices(tmp_path / "b7.ply")
+    want = p.round(6) @ yaw_matrix(1.1, 1).T + np.array([0.5, 0.0, -0.25])
+    assert np.allclose(got, want, atol=1e-4)

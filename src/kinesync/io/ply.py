@@ -43,6 +43,7 @@ from kinesync.io import decimal_text as dtext
 from kinesync.io.files import FileRange as _FileRange
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
+from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
 from kinesync.io.rigid import Offset, splice_groups, turned_texts
@@ -623,6 +624,10 @@ def _plan_turn(
     return _Turn(yaw_matrix(yaw, up), up, o, normals)
 
 
+#: Vertex rows per block of a turned ASCII rewrite (about 1 MiB of text).
+TURN_BLOCK_ROWS = 1 << 15
+
+
 def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, up: int) -> None:
     h = read_ply_header(src)
     v = _vertex_element(h, src)
@@ -673,14 +678,25 @@ def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, u
             raise InputError("vertex value is not a number", file=src, where=f"vertex {line}")
 
     row_starts = ts.min(axis=1) if ts.size else ts[:, 0]
-    groups = turned_texts(buf, ts[:, :3], tl[:, :3], turn.r, up, o, bad)
-    if turn.normals:
-        a, b = _turn_axes(up)
-        ns = np.zeros((ts.shape[0], 3), np.int64)
-        nl = np.zeros((ts.shape[0], 3), np.int64)
-        ns[:, [a, b]], nl[:, [a, b]] = ts[:, 3:5], tl[:, 3:5]
-        groups += turned_texts(buf, ns, nl, turn.r, up, (0.0, 0.0, 0.0), bad)
-    _atomic_write(dst, splice_groups(buf, len(raw), groups))
+
+    def block(r0: int, r1: int) -> np.ndarray:
+        """Rows r0..r1-1 turned, as the bytes from row r0's first token to row r1's."""
+        t, length = ts[r0:r1], tl[r0:r1]
+        groups = turned_texts(buf, t[:, :3], length[:, :3], turn.r, up, o, bad)
+        if turn.normals:
+            a, b = _turn_axes(up)
+            ns = np.zeros((t.shape[0], 3), np.int64)
+            nl = np.zeros((t.shape[0], 3), np.int64)
+            ns[:, [a, b]], nl[:, [a, b]] = t[:, 3:5], length[:, 3:5]
+            groups += turned_texts(buf, ns, nl, turn.r, up, (0.0, 0.0, 0.0), bad)
+        s0 = 0 if r0 == 0 else int(row_starts[r0])
+        s1 = len(raw) if r1 >= ts.shape[0] else int(row_starts[r1])
+        return splice_groups(buf, s1, groups, s0)
+
+    # block by block, streamed to the file: the turn's temporaries scale with a block of
+    # rows, not with the frame (as obj.TURN_BLOCK_BYTES)
+    n_rows, per = int(ts.shape[0]), TURN_BLOCK_ROWS
+    _atomic_write_parts(dst, (block(r0, r0 + per) for r0 in range(0, max(n_rows, 1), per)))
 
 
 def _truncated(path: Path) -> InputError:

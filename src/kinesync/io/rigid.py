@@ -98,11 +98,13 @@ def turned_texts(
     return groups
 
 
-def splice_groups(buf: np.ndarray, size: int, groups: list[Spans]) -> np.ndarray:
-    """The file with the spans of every group replaced by that group's new texts."""
+def splice_groups(buf: np.ndarray, size: int, groups: list[Spans], start: int = 0,
+                  ) -> np.ndarray:
+    """``buf[start:size]`` with the spans of every group (absolute positions, all inside
+    that range) replaced by that group's new texts."""
     if not groups:
-        return np.asarray(buf[:size])
-    starts = np.concatenate([g[0] for g in groups])
+        return np.asarray(buf[start:size])
+    starts = np.concatenate([g[0] for g in groups]) - start
     lens = np.concatenate([g[1] for g in groups])
     texts = dtext.concat_texts([g[2] for g in groups])
-    return dtext.splice(buf, size, starts, lens, texts)
+    return dtext.splice(buf[start:], size - start, starts, lens, texts)
