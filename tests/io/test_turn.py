@@ -446,8 +446,8 @@ def test_turned_obj_in_blocks_equals_the_whole_frame(tmp_path: Path, monkeypatch
 
 
 def test_turned_ascii_ply_in_blocks_equals_one_block(tmp_path: Path, monkeypatch) -> None:
-    """A turned ASCII PLY is rewritten block by block of vertex rows (bounded memory): byte
-    for byte what one block gives, for any block size, normals turned too."""
+    """An ASCII PLY is rewritten block by block of vertex rows (bounded memory), turned or
+    only moved: byte for byte what one block gives, for any block size, normals turned."""
     import kinesync.io.ply as ply
 
     rng = np.random.default_rng(8)
@@ -462,13 +462,16 @@ def test_turned_ascii_ply_in_blocks_equals_one_block(tmp_path: Path, monkeypatch
                    for i, (a, b, c, d, e, f) in enumerate(np.hstack([p, nrm])))
     src = tmp_path / "f.ply"
     src.write_text(head + rows + "3 0 1 2\n3 2 3 4\n")
-    monkeypatch.setattr(ply, "TURN_BLOCK_ROWS", 1 << 20)
-    translate_ply(src, tmp_path / "one.ply", (0.5, 0.0, -0.25), yaw=1.1, up=1)
-    for rows_per_block in (1, 7, 128, 499, 500):
-        monkeypatch.setattr(ply, "TURN_BLOCK_ROWS", rows_per_block)
-        out = tmp_path / f"b{rows_per_block}.ply"
-        translate_ply(src, out, (0.5, 0.0, -0.25), yaw=1.1, up=1)
-        assert out.read_bytes() == (tmp_path / "one.ply").read_bytes(), rows_per_block
+    for yaw in (1.1, 0.0):  # turned, and the plain exact-decimal translate
+        monkeypatch.setattr(ply, "TURN_BLOCK_ROWS", 1 << 20)
+        translate_ply(src, tmp_path / "one.ply", (0.5, 0.0, -0.25), yaw=yaw, up=1)
+        for rows_per_block in (1, 7, 128, 499, 500):
+            monkeypatch.setattr(ply, "TURN_BLOCK_ROWS", rows_per_block)
+            out = tmp_path / f"b{rows_per_block}.ply"
+            translate_ply(src, out, (0.5, 0.0, -0.25), yaw=yaw, up=1)
+            assert out.read_bytes() == (tmp_path / "one.ply").read_bytes(), (yaw, rows_per_block)
+    monkeypatch.setattr(ply, "TURN_BLOCK_ROWS", 7)
+    translate_ply(src, tmp_path / "b7.ply", (0.5, 0.0, -0.25), yaw=1.1, up=1)
     got = read_ply_vertices(tmp_path / "b7.ply")
     want = p.round(6) @ yaw_matrix(1.1, 1).T + np.array([0.5, 0.0, -0.25])
     assert np.allclose(got, want, atol=1e-4)

@@ -624,7 +624,7 @@ def _plan_turn(
     return _Turn(yaw_matrix(yaw, up), up, o, normals)
 
 
-#: Vertex rows per block of a turned ASCII rewrite (about 1 MiB of text).
+#: Vertex rows per block of an ASCII rewrite (moved or turned; about 1 MiB of text).
 TURN_BLOCK_ROWS = 1 << 15
 
 
@@ -843,16 +843,25 @@ def translate_ply(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
                 file=src,
             )
     cols = [k for k, _ in axes]
-    t_s = ts[:, cols].ravel()
-    t_l = tl[:, cols].ravel()
-    offs_tok = np.tile(np.array([o[k] for k in cols]), v.count)
-    texts, isbad = dtext.moved_texts(buf, t_s, t_l, offs_tok)
-    if isbad.any():
-        i = int(np.flatnonzero(isbad)[0])
-        raise InputError(
-            "vertex coordinate is not a number", file=src, where=f"vertex {i // len(cols)}"
-        )
-    _atomic_write(dst, dtext.splice(buf, len(raw), t_s, t_l, texts))
+    row_starts = ts.min(axis=1)
+    moved = np.array([o[k] for k in cols])
+
+    def block(r0: int, r1: int) -> np.ndarray:
+        """Rows r0..r1-1 moved, as the bytes from row r0's first token to row r1's."""
+        t_s = ts[r0:r1, cols].ravel()
+        t_l = tl[r0:r1, cols].ravel()
+        texts, isbad = dtext.moved_texts(buf, t_s, t_l, np.tile(moved, t_s.size // len(cols)))
+        if isbad.any():
+            i = int(np.flatnonzero(isbad)[0])
+            raise InputError("vertex coordinate is not a number", file=src,
+                             where=f"vertex {r0 + i // len(cols)}")
+        s0 = 0 if r0 == 0 else int(row_starts[r0])
+        s1 = len(raw) if r1 >= v.count else int(row_starts[r1])
+        return dtext.splice(buf[s0:], s1 - s0, t_s - s0, t_l, texts)
+
+    # block by block, streamed to the file: memory scales with a block, not the frame
+    per = TURN_BLOCK_ROWS
+    _atomic_write_parts(dst, (block(r0, r0 + per) for r0 in range(0, v.count, per)))
 
 
 # ---------------------------------------------------------------- whole meshes
