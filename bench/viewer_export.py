@@ -1,23 +1,30 @@
 """Viewer export: `kinesync view --export` time and the exported page's opening time.
 
-Usage: ``python bench/viewer_export.py [--demo DIR] [--result DIR ...]``
+Usage: ``python bench/viewer_export.py [--demo DIR] [--no-samba] [--result DIR ...]``
 
 - ``--demo DIR``: a folder made by ``kinesync demo --out DIR`` (made here in a temporary
   folder when absent); its ``result/`` is exported.
-- ``--result DIR``: more result folders to export (e.g. the samba scene of issue 9).
+- the samba scene (issue 12's): A = CMU 18_01 (BVH), B = Vlasic et al.'s samba (175 OBJ
+  frames, 9 971 vertices, fixed topology) at 30 fps, composed here with ``kinesync edit``
+  from ``../shared/data`` (``--no-samba`` leaves it out);
+- ``--result DIR``: more result folders to export.
 
 For each result: the export's wall and CPU time (``export_html`` in this process, after a
 warm-up export of a tiny scene, so imports and numba's cache loading are not counted;
 the whole CLI in a fresh process is timed too), the file size, and the time until the page
 in headless Chromium is ready (``window.kinesync.ready``: scene parsed, first frame drawn),
 each against a baseline measured in the same run: a page of a tiny one-cube scene (so a busy
-machine shows up in both). Issue 12 targets: demo export <= 3 s, samba page <= 2 s.
+machine shows up in both). Page times are the median of ``--runs`` (3) fresh pages; the page's
+own marks (``window.kinesync.timings``, ms since navigation start) say where the time went:
+scene JSON parsed, page set up, first frame's meshes fetched/inflated and decoded, first frame
+drawn (``gl.finish``). Issue 12 targets: demo export <= 3 s, samba page <= 2 s (goal 1 s).
 """
 
 from __future__ import annotations
 
 import argparse
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -25,6 +32,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data"
 sys.path.insert(0, str(ROOT / "tests" / "viewer"))
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
@@ -33,25 +41,72 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
                  "--disable-sync"]
 
 
-def _page_seconds(browser, html: Path, repeat: int = 2) -> float:
-    best = float("inf")
-    for _ in range(repeat):
+def _page_seconds(browser, html: Path, runs: int = 3) -> tuple[float, dict]:
+    """Median seconds from navigation to ``window.kinesync.ready`` over ``runs`` fresh pages,
+    and the page's own timing marks of the median run."""
+    got = []
+    for _ in range(runs):
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         t = time.perf_counter()
         page.goto(html.as_uri())
         page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=120_000)
-        best = min(best, time.perf_counter() - t)
+        dt = time.perf_counter() - t
+        marks = page.evaluate("window.kinesync.timings")
         errors = page.evaluate("window.kinesync.errors")
         page.close()
         if errors:
             raise SystemExit(f"{html}: page errors {errors}")
-    return best
+        got.append((dt, marks))
+    got.sort(key=lambda x: x[0])
+    return statistics.median(d for d, _ in got), got[len(got) // 2][1]
+
+
+def samba_result(tmp: Path) -> Path:
+    """The samba scene (issue 12), composed with ``kinesync edit``; its result folder."""
+    import tarfile
+
+    import kinesync
+
+    with tarfile.open(DATA / "mesh4d" / "vlasic_samba" / "samba_mesh_0000-0174.obj.tar.xz",
+                      "r:xz") as tar:
+        tar.extractall(tmp, filter="data")
+    a = DATA / "cmu" / "interaction_18_19" / "18_01.bvh"
+    scene = tmp / "samba.toml"
+    scene.write_text(f"""
+[scene]
+up = "y"
+output_fps = 60
+[[performers]]
+name = "A"
+bvh = "{a}"
+units = "cmu"
+keyframes = [0, 150, 303]
+[[performers]]
+name = "B"
+mesh = "samba/mesh_%04d.obj"
+fps = 30
+units = "m"
+root = "centroid"
+keyframes = [0, 40, 80]
+[[relations]]
+keyframe = 2
+offset = [1.2, 0.0, 0.2]
+[[relations]]
+keyframe = 3
+offset = [1.0, 0.0, 0.0]
+""")
+    out = tmp / "samba-result"
+    kinesync.edit(scene, out, report=False)
+    return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--demo", type=Path, default=None)
     ap.add_argument("--result", type=Path, action="append", default=[])
+    ap.add_argument("--no-samba", action="store_true")
+    ap.add_argument("--no-cli", action="store_true", help="skip the whole-CLI export timing")
+    ap.add_argument("--runs", type=int, default=3, help="pages opened per scene (median)")
     args = ap.parse_args()
 
     from conftest import make_mesh_result  # the viewer tests' one-cube scene
@@ -65,17 +120,23 @@ def main() -> int:
                        check=True, capture_output=True)
     tiny = make_mesh_result(tmp / "tiny")
     export_html(tiny, tmp / "tiny.html")  # warm-up: imports, numba cache
-    results = [("demo", demo / "result")] + [(r.name, r) for r in args.result]
+    results = [("demo", demo / "result")]
+    if not args.no_samba:
+        results.append(("samba", samba_result(tmp)))
+    results += [(r.name, r) for r in args.result]
 
     rows = []
     for name, res in results:
         t, c = time.perf_counter(), time.process_time()
         out = export_html(res, tmp / f"{name}.html")
         wall, cpu = time.perf_counter() - t, time.process_time() - c
-        t = time.perf_counter()
-        subprocess.run([str(ROOT / ".venv" / "bin" / "kinesync"), "view", str(res), "--export",
-                        str(tmp / f"{name}-cli.html")], check=True, capture_output=True)
-        cli = time.perf_counter() - t
+        cli = float("nan")
+        if not args.no_cli:
+            t = time.perf_counter()
+            subprocess.run([str(ROOT / ".venv" / "bin" / "kinesync"), "view", str(res),
+                            "--export", str(tmp / f"{name}-cli.html")], check=True,
+                           capture_output=True)
+            cli = time.perf_counter() - t
         rows.append([name, out, wall, cpu, cli, out.stat().st_size / 1e6])
 
     from playwright.sync_api import sync_playwright
@@ -83,18 +144,26 @@ def main() -> int:
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=shutil.which("chromium"),
                                     args=CHROMIUM_ARGS)
-        base = _page_seconds(browser, tmp / "tiny.html")
+        base, base_marks = _page_seconds(browser, tmp / "tiny.html", args.runs)
         for r in rows:
-            r.append(_page_seconds(browser, r[1]))
-        base2 = _page_seconds(browser, tmp / "tiny.html")
+            r.extend(_page_seconds(browser, r[1], args.runs))
+        base2, _ = _page_seconds(browser, tmp / "tiny.html", args.runs)
         browser.close()
     base = min(base, base2)
-    print(f"baseline page (one-cube scene): {base:.2f} s")
+    print(f"baseline page (one-cube scene): {base:.2f} s (median of {args.runs}, lower of "
+          f"before/after)")
     print(f"{'scene':<12}{'export s':>10}{'cpu s':>8}{'CLI s':>8}{'MB':>8}{'page s':>9}"
           f"{'page/base':>11}")
-    for name, _, wall, cpu, cli, mb, page in rows:
+    for name, _, wall, cpu, cli, mb, page, _marks in rows:
         print(f"{name:<12}{wall:>10.2f}{cpu:>8.2f}{cli:>8.2f}{mb:>8.1f}{page:>9.2f}"
               f"{page / base:>11.2f}")
+    print("page marks, ms since navigation (median run): script data setup meshes drawn "
+          "| fetch+inflate decode")
+    keys = ("script", "data", "setup", "meshes", "drawn")
+    for name, marks in [("baseline", base_marks)] + [(r[0], r[7]) for r in rows]:
+        line = " ".join(f"{marks.get(k, float('nan')):7.0f}" for k in keys)
+        print(f"  {name:<10}{line} | {marks.get('fetch_ms', 0):7.0f} "
+              f"{marks.get('decode_ms', 0):7.0f}")
     shutil.rmtree(tmp, ignore_errors=True)
     return 0
 

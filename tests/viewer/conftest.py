@@ -6,6 +6,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 # vertex colour of the generated cubes (0..1 in the OBJ files)
@@ -40,8 +41,31 @@ def _cube_obj(centre, size: float, rgb, faces: bool = True) -> str:
     return "\n".join(lines) + "\n"
 
 
-def make_mesh_result(root: Path, n_source: int = 6, up: str = "y") -> Path:
-    """A minimal result folder with one mesh performer 'M' (cubes, file units = cm)."""
+def _shape_obj(kind: int, centre, size: float, rgb) -> str:
+    """Frame of topology ``kind``: 0 the cube, 1 the cube with each quad split along the
+    other diagonal (same vertices, other faces), k >= 2 a cone over a ring of k + 2 points."""
+    if kind == 0:
+        return _cube_obj(centre, size, rgb)
+    if kind == 1:
+        text = _cube_obj(centre, size, rgb)
+        rows = text.splitlines()
+        return "\n".join(r if not r.startswith("f ") else
+                         "f " + " ".join(r.split()[2:] + r.split()[1:2]) for r in rows) + "\n"
+    cx, cy, cz = centre
+    n = kind + 2
+    lines = [f"# cone {n}", f"v {cx:.6f} {cy + size / 2:.6f} {cz:.6f} {rgb[0]} {rgb[1]} {rgb[2]}"]
+    for j in range(n):
+        a = 2 * np.pi * j / n
+        lines.append(f"v {cx + size / 2 * np.cos(a):.6f} {cy - size / 2:.6f} "
+                     f"{cz + size / 2 * np.sin(a):.6f} {rgb[0]} {rgb[1]} {rgb[2]}")
+    lines += [f"f 1 {2 + j} {2 + (j + 1) % n}" for j in range(n)]
+    return "\n".join(lines) + "\n"
+
+
+def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 1) -> Path:
+    """A minimal result folder with one mesh performer 'M' (file units = cm): cubes, or with
+    ``kinds`` > 1 frame i of topology ``i % kinds`` (:func:`_shape_obj`; ``kinds=n_source``:
+    the topology changes every frame)."""
     src = root / "input" / "M"
     res = root / "result"
     mdir = res / "M"
@@ -54,12 +78,12 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y") -> Path:
     for i in range(n_source):
         c_src = (20.0 * i, 50.0, 0.0) if up == "y" else (20.0 * i, 0.0, 50.0)
         s = src / f"frame_{i:05d}.obj"  # meshout keeps source names
-        s.write_text(_cube_obj(c_src, 60.0, CUBE_RGB))
+        s.write_text(_shape_obj(i % kinds, c_src, 60.0, CUBE_RGB))
         sources.append(str(s))
         d = disp[i] if up == "y" else [disp[i][0], disp[i][2], 0.0]
         c_out = tuple(c + dd / mpu for c, dd in zip(c_src, d, strict=True))
         f = f"frame_{i:05d}.obj"
-        (mdir / f).write_text(_cube_obj(c_out, 60.0, CUBE_RGB))
+        (mdir / f).write_text(_shape_obj(i % kinds, c_out, 60.0, CUBE_RGB))
         frames.append({"source_frame": i, "file": f, "displacement_m": d})
     # output: 2 output frames per source frame (half speed)
     n_out = 2 * n_source - 1
@@ -142,3 +166,58 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y") -> Path:
 @pytest.fixture
 def mesh_result(tmp_path) -> Path:
     return make_mesh_result(tmp_path)
+
+
+@pytest.fixture
+def make_mesh(tmp_path):
+    """``make_mesh(name, **kw)``: :func:`make_mesh_result` in ``tmp_path / name``."""
+    return lambda name, **kw: make_mesh_result(tmp_path / name, **kw)
+
+
+# ----------------------------------------------------------------------------- browser
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless Chromium (Playwright) per test module (a sync Playwright may not be
+    open while another module starts its own); skipped when absent."""
+    exe = shutil.which("chromium")
+    if exe is None:
+        pytest.skip("chromium not on PATH (apt-get install chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("playwright not installed (pip install playwright==1.65.2)")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def open_page(browser):
+    """``open_page(url, on_response=None)`` -> (page, console errors): a fresh page, once
+    the viewer is ready (``on_response`` sees every response from the start)."""
+    def _open(url: str, on_response=None):
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        if on_response is not None:
+            page.on("response", on_response)
+        logs: list[str] = []
+        page.on("console", lambda m: logs.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
+        page.goto(url)
+        page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=90_000)
+        return page, logs
+
+    return _open

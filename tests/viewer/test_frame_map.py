@@ -117,7 +117,9 @@ def test_server_serves_the_named_file_for_every_output_frame(retimed):
             with urllib.request.urlopen(f"{url}api/mesh/B/after/{s}", timeout=10) as r:
                 assert r.status == 200
                 assert r.headers["X-Kinesync-File"] == file
-                assert r.read() == want[file], (j, file)
+                got = decode(r.read())  # faces inline: the request says it holds none
+                for a, b_ in zip(got, decode(want[file]), strict=True):
+                    np.testing.assert_array_equal(a, b_, err_msg=f"{j} {file}")
     finally:
         stop()
 

@@ -4,7 +4,9 @@ Routes (all GET): ``/`` the page; ``/static/...`` its files (three.js vendored i
 ``static/vendor/three``); ``/api/scene`` the scene JSON (:func:`load_scene_data`);
 ``/api/pos/<name>/<after|before>/<chunk>`` float32 joint positions of one chunk of frames
 (takes above the inline frame budget); ``/api/mesh/<name>/<after|before>/<source_frame>`` one
-mesh frame (binary, see :func:`~kinesync.viewer.scene_data.mesh_payload`). Errors are JSON
+mesh frame (binary KMF1, :mod:`~kinesync.viewer.meshframe`): with ``?session=S&have=3,7``
+(``S`` the scene's ``topology_session``) its faces are left out when its topology id is one
+the page says it holds, so a fixed-topology sequence sends its faces once. Errors are JSON
 ``{"error": "..."}`` naming the file, shown by the page as a banner.
 """
 
@@ -13,6 +15,7 @@ from __future__ import annotations
 import base64
 import ipaddress
 import json
+import secrets
 import socket
 import sys
 import threading
@@ -24,9 +27,10 @@ from concurrent.futures import ThreadPoolExecutor
 from http.server import BaseHTTPRequestHandler, HTTPServer
 from pathlib import Path
 from typing import Any
-from urllib.parse import unquote, urlsplit
+from urllib.parse import parse_qs, unquote, urlsplit
 
 from kinesync.errors import InputError, OutputError
+from kinesync.viewer.meshframe import with_faces
 from kinesync.viewer.scene_data import SceneArrays, load_view, mesh_payload
 
 __all__ = ["export_html", "serve", "start_server"]
@@ -44,10 +48,10 @@ _IMPORTMAP_DEV = ('{"imports": {"three": "./static/vendor/three/three.module.min
 class _MeshCache:
     def __init__(self, size: int = 96) -> None:
         self.size = size
-        self.items: OrderedDict[tuple, bytes] = OrderedDict()
+        self.items: OrderedDict[tuple, Any] = OrderedDict()
         self.lock = threading.Lock()
 
-    def get(self, key: tuple, make: Callable[[], bytes]) -> bytes:
+    def get(self, key: tuple, make: Callable[[], Any]) -> Any:
         with self.lock:
             if key in self.items:
                 self.items.move_to_end(key)
@@ -83,9 +87,50 @@ def encode_frame(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str
 
 
 def _mesh_bytes(arrays: SceneArrays, name: str, mode: str, frame: int) -> bytes:
+    """One frame with its faces inline and no topology id (the studio's mesh route)."""
     info = arrays.mesh[name]
     path, off, yaw = _mesh_path(arrays, name, mode, frame)
     return encode_frame(path, info["format"], info["metres_per_unit"], off, arrays.up, yaw)
+
+
+class _Topologies:
+    """Ids of the distinct topologies (content hash of faces and UVs) one server has sent,
+    numbered in the order first seen; a page holds faces under these ids."""
+
+    def __init__(self) -> None:
+        self.ids: dict[str, int] = {}
+        self.lock = threading.Lock()
+
+    def id_of(self, key: str) -> int:
+        with self.lock:
+            return self.ids.setdefault(key, len(self.ids))
+
+
+def _mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
+                topologies: _Topologies) -> tuple[bytes, bytes, int]:
+    """(the frame without its faces, its faces, its topology id) for the live server."""
+    from .meshframe import encode, face_bytes, frame_parts
+
+    info = arrays.mesh[name]
+    path, off, yaw = _mesh_path(arrays, name, mode, frame)
+    f = frame_parts(path, info["metres_per_unit"], off, arrays.up, yaw)
+    tid = topologies.id_of(f.topology)
+    bare = encode(f.positions, f.colours, f.faces, tid, faces_inline=False)
+    return bare, face_bytes(f.faces, len(f.positions)), tid
+
+
+#: topology ids a request may say the page holds (``?have=``)
+MAX_HAVE = 64
+
+
+def _held(query: str, session: str) -> set[int]:
+    """The topology ids a mesh request says the page holds: ``have`` of a request whose
+    ``session`` is this server's (a page of an earlier server run numbers them otherwise)."""
+    q = parse_qs(query, max_num_fields=4)
+    if q.get("session", [""])[0] != session:
+        return set()
+    ids = q.get("have", [""])[0].split(",")[:MAX_HAVE]
+    return {int(t) for t in ids if t.isascii() and t.isdigit() and len(t) <= 9}
 
 
 #: longest request path served (a longer one is answered 414 without being looked at)
@@ -179,8 +224,10 @@ class _BoundedServer(HTTPServer):
 
 def _make_handler(data: dict[str, Any], arrays: SceneArrays,
                   host_ok: Callable[[str | None], bool] = lambda h: True):
-    scene_json = json.dumps(data).encode("utf-8")
+    session = secrets.token_hex(8)
+    scene_json = json.dumps({**data, "topology_session": session}).encode("utf-8")
     cache = _MeshCache()
+    topologies = _Topologies()
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "kinesync-viewer"
@@ -242,7 +289,7 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
             elif path.startswith("/api/pos/"):
                 self._pos(path.split("/")[3:])
             elif path.startswith("/api/mesh/"):
-                self._mesh(path.split("/")[3:])
+                self._mesh(path.split("/")[3:], urlsplit(self.path).query)
             else:
                 self._error(404, f"no such page: {path[:200]}")
 
@@ -266,7 +313,7 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
             block = arrays.positions[key][c * cf:(c + 1) * cf]
             self._send(200, block.tobytes(), "application/octet-stream")
 
-        def _mesh(self, parts: list[str]) -> None:
+        def _mesh(self, parts: list[str], query: str = "") -> None:
             if len(parts) != 3 or parts[0] not in arrays.mesh or parts[1] not in (
                     "after", "before"):
                 self._error(404, f"no mesh performer / mode at {'/'.join(parts)[:200]}")
@@ -282,8 +329,10 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
                                  f"{parts[2][:40]!r}")
                 return
             try:
-                body = cache.get((name, mode, frame),
-                                 lambda: _mesh_bytes(arrays, name, mode, frame))
+                bare, faces, tid = cache.get(
+                    (name, mode, frame),
+                    lambda: _mesh_parts(arrays, name, mode, frame, topologies))
+                body = bare if tid in _held(query, session) else with_faces(bare, faces)
             except FileNotFoundError:
                 p = _mesh_path(arrays, name, mode, frame)[0]
                 self._error(404, f"mesh frame file is missing: {p} (performer '{name}', "
@@ -378,7 +427,7 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
     """Put mesh frames into the data: KMF1 frames, deflated, base64; each distinct face list
     once (``topologies``). Over :data:`EXPORT_MESH_BYTES` (all mesh performers together)
     every k-th shown source frame is kept, and the page says so."""
-    from .meshframe import after_to_before, delta_faces, encode, frame_arrays, topology_key
+    from .meshframe import after_to_before, delta_faces, encode, frame_parts
 
     perfs = [p for p in data["performers"] if p.get("mesh")]
     budget = EXPORT_MESH_BYTES // max(1, len(perfs))
@@ -394,8 +443,8 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
 
         def one(mode: str, s: int) -> tuple[bytes, int]:
             path, off, yaw = _mesh_path(arrays, name, mode, s)  # noqa: B023
-            v, c, t = frame_arrays(path, info["metres_per_unit"], off, arrays.up, yaw)  # noqa: B023
-            key = topology_key(t, len(v))
+            f = frame_parts(path, info["metres_per_unit"], off, arrays.up, yaw)  # noqa: B023
+            v, c, t, key = f.positions, f.colours, f.faces, f.topology
             if key not in topo_ids:  # noqa: B023
                 topo_ids[key] = len(topo_ids)  # noqa: B023
                 topologies[str(topo_ids[key])] = base64.b64encode(  # noqa: B023

@@ -7,6 +7,8 @@ import { OrbitControls } from 'three/addons/OrbitControls.js';
 const $ = (id) => document.getElementById(id);
 const hook = {
   ready: false, frame: 0, errors: [], warnings: [],
+  // ms since navigation start at each step of opening (bench/viewer_export.py reads them)
+  timings: { script: performance.now() },
   setFrame: () => {}, toggleBefore: () => {}, state: () => null,
 };
 window.kinesync = hook;
@@ -98,11 +100,16 @@ export class PoseSource {
 
 // ---------------------------------------------------------------- meshes
 // One KMF1 frame (see viewer/meshframe.py): quantised positions, colours, faces inline or a
-// shared topology (faces sent once per distinct face list).
-export function decodeMesh(buf, topologies) {
+// topology id. Faces that come inline with an id are kept in `topologies` (id -> index
+// array) for later frames that name the id only.
+const NO_TOPOLOGY = 0xffffffff;
+export function meshHeader(buf) {
   const h = new Uint32Array(buf, 0, 6);
   if (h[0] !== 0x31464d4b) throw new Error('not a kinesync mesh frame (KMF1)');
-  const [, flags, nv, nt, topo] = h;
+  return { flags: h[1], nv: h[2], nt: h[3], topo: h[4], inline: !!(h[1] & 2) };
+}
+export function decodeMesh(buf, topologies) {
+  const { flags, nv, nt, topo } = meshHeader(buf);
   const box = new Float32Array(buf, 24, 6);
   let off = 48;
   const q = new Uint16Array(buf, off, nv * 3); off += Math.ceil(nv * 6 / 4) * 4;
@@ -117,20 +124,22 @@ export function decodeMesh(buf, topologies) {
     const col = new Uint8Array(buf, off, nv * 3); off += Math.ceil(nv * 3 / 4) * 4;
     g.setAttribute('color', new THREE.BufferAttribute(col, 3, true));
   }
+  const Idx = flags & 4 ? Uint32Array : Uint16Array;
+  let idx;
+  if (flags & 2) {
+    idx = new Idx(buf, off, nt * 3);
+    if (topologies && topo !== NO_TOPOLOGY && !topologies.has(topo)) topologies.set(topo, idx.slice());
+  } else {
+    idx = topologies && topologies.get(topo);
+    if (!idx) throw new Error(`mesh topology ${topo} is missing`);
+    if (topologies.delete(topo)) topologies.set(topo, idx); // most recently used last
+  }
   if (nt) {
-    const Idx = flags & 4 ? Uint32Array : Uint16Array;
-    let idx;
-    if (flags & 2) idx = new Idx(buf, off, nt * 3);
-    else {
-      const t = topologies && topologies.get(topo);
-      if (!t) throw new Error(`mesh topology ${topo} is missing`);
-      idx = new Idx(t, 0, nt * 3);
-    }
-    g.setIndex(new THREE.BufferAttribute(idx, 1));
+    g.setIndex(new THREE.BufferAttribute(idx.length === nt * 3 ? idx : idx.subarray(0, nt * 3), 1));
     g.computeVertexNormals();
   }
   g.computeBoundingSphere();
-  g.userData = { points: nt === 0, colours: !!(flags & 1) };
+  g.userData = { points: nt === 0, colours: !!(flags & 1), topology: topo === NO_TOPOLOGY ? null : topo, triangles: nt };
   return g;
 }
 
@@ -140,16 +149,25 @@ function b64bytes(b64) {
   return new Uint8Array(bytesOf(b64));
 }
 async function inflate(bytes) {
+  // written straight into the stream (a Blob's stream goes through the browser process)
   const ds = new DecompressionStream('deflate');
-  const out = new Blob([bytes]).stream().pipeThrough(ds);
-  return new Response(out).arrayBuffer();
+  const w = ds.writable.getWriter();
+  w.write(bytes); w.close();
+  return new Response(ds.readable).arrayBuffer();
 }
 
+//: face lists a page keeps per performer (the live server is told which: `?have=`)
+const MAX_TOPOLOGIES = 32;
+
 export class MeshSource {
-  constructor(perf, exported) {
-    this.p = perf; this.exported = exported;
+  // `session`: the live server's topology_session (its topology ids); none for the export
+  // (whose face lists are in the data) and the studio (whose frames carry their faces)
+  constructor(perf, exported, session = null) {
+    this.p = perf; this.exported = exported; this.session = session;
     this.cache = new Map(); // key -> geometry
     this.pending = new Map();
+    this.topologies = new Map(); // topology id -> index array
+    this.topoPending = new Map();
     this.inlineKeys = {};
     if (perf.mesh.inline) {
       for (const mode of ['after', 'before']) {
@@ -157,21 +175,21 @@ export class MeshSource {
       }
     }
   }
-  // the export's shared face lists (inflated once)
-  topos() {
-    if (!this.toposReady) {
-      this.topologies = new Map();
-      const t = this.p.mesh.topologies || {};
-      const bits = this.p.mesh.topology_bits || {};
-      // deflated, delta-coded: a running sum (typed arrays wrap as the Python side did)
-      const undelta = (b, id) => {
-        const a = bits[id] === 32 ? new Uint32Array(b) : new Uint16Array(b);
+  // the export's face list `id` (deflated, delta-coded), inflated the first time a frame needs it
+  exportTopology(id) {
+    if (this.topologies.has(id)) return Promise.resolve();
+    if (!this.topoPending.has(id)) {
+      const b64 = (this.p.mesh.topologies || {})[String(id)];
+      if (b64 == null) return Promise.reject(new Error(`mesh topology ${id} is missing from this export`));
+      const bits = (this.p.mesh.topology_bits || {})[String(id)];
+      this.topoPending.set(id, inflate(b64bytes(b64)).then((b) => {
+        // a running sum (typed arrays wrap as the Python side did)
+        const a = bits === 32 ? new Uint32Array(b) : new Uint16Array(b);
         for (let i = 1; i < a.length; i++) a[i] += a[i - 1];
-        return b;
-      };
-      this.toposReady = Promise.all(Object.entries(t).map(([id, b64]) => inflate(b64bytes(b64)).then((b) => this.topologies.set(Number(id), undelta(b, id)))));
+        this.topologies.set(id, a); // the export's are few and small: all kept
+      }).finally(() => this.topoPending.delete(id)));
     }
-    return this.toposReady;
+    return this.topoPending.get(id);
   }
   beforeKeys() {
     if (!this._beforeKeys) {
@@ -202,22 +220,58 @@ export class MeshSource {
     if (!m) return null;
     return new THREE.Matrix4().set(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11], 0, 0, 0, 1);
   }
+  // a decoded frame (timed for the bench: fetch / inflate, then decode)
+  decode(buf, t0) {
+    const t1 = performance.now();
+    const g = decodeMesh(buf, this.topologies);
+    const tm = hook.timings;
+    tm.fetch_ms = (tm.fetch_ms || 0) + (t1 - t0); tm.decode_ms = (tm.decode_ms || 0) + (performance.now() - t1);
+    return g;
+  }
+  // the live server's frame: its faces are left out when its topology id is one this page
+  // says it holds (checked and decoded in one step, so no other frame drops it meanwhile)
+  async live(mode, s, have = true) {
+    const t0 = performance.now();
+    // holding no face list yet (the first frames, after and before at once): wait for the
+    // first answer, whose faces the others most likely share
+    if (this.session && !this.topologies.size) {
+      if (this.first) await this.first.catch(() => {});
+      else {
+        this.first = fetchBinary(this.url(mode, s, false)).then((b) => this.liveDecode(mode, s, b, t0));
+        return this.first;
+      }
+    }
+    return this.liveDecode(mode, s, await fetchBinary(this.url(mode, s, have)), t0);
+  }
+  url(mode, s, have) {
+    let url = `./api/mesh/${encodeURIComponent(this.p.name)}/${mode}/${s}`;
+    if (this.session) url += `?session=${encodeURIComponent(this.session)}&have=${have ? [...this.topologies.keys()].join(',') : ''}`;
+    return url;
+  }
+  async liveDecode(mode, s, buf, t0) {
+    const h = meshHeader(buf);
+    if (!h.inline && !this.topologies.has(h.topo)) return this.liveDecode(mode, s, await fetchBinary(this.url(mode, s, false)), t0);
+    const g = this.decode(buf, t0);
+    while (this.topologies.size > MAX_TOPOLOGIES) this.topologies.delete(this.topologies.keys().next().value);
+    return g;
+  }
+  // the export's frame: inflated, then its face list (inflated the first time it is needed)
+  async inlined(mode, s) {
+    const t0 = performance.now();
+    const b64 = (this.p.mesh.inline[mode] || {})[String(s)];
+    if (!b64) throw new Error(`mesh frame ${s} (${mode}) of '${this.p.name}' is not in this export`);
+    const buf = await inflate(b64bytes(b64));
+    const h = meshHeader(buf);
+    if (!h.inline && h.topo !== NO_TOPOLOGY) await this.exportTopology(h.topo);
+    return this.decode(buf, t0);
+  }
   // Promise of a geometry (cached, at most 48 per performer).
   get(mode, s) {
     if (this.movedFrom(mode, s)) mode = 'after';
     const key = `${mode}:${s}`;
     if (this.cache.has(key)) return Promise.resolve(this.cache.get(key));
     if (this.pending.has(key)) return this.pending.get(key);
-    let buf;
-    if (this.p.mesh.inline) {
-      const b64 = (this.p.mesh.inline[mode] || {})[String(s)];
-      buf = b64 ? this.topos().then(() => inflate(b64bytes(b64)))
-        : Promise.reject(new Error(`mesh frame ${s} (${mode}) of '${this.p.name}' is not in this export`));
-    } else {
-      buf = fetchBinary(`./api/mesh/${encodeURIComponent(this.p.name)}/${mode}/${s}`);
-    }
-    const pr = buf.then((b) => {
-      const g = decodeMesh(b, this.topologies);
+    const pr = (this.p.mesh.inline ? this.inlined(mode, s) : this.live(mode, s)).then((g) => {
       this.cache.set(key, g);
       if (this.cache.size > 48) {
         const [k0, g0] = this.cache.entries().next().value;
@@ -399,6 +453,7 @@ export function addRelations(scene, keyframes, performers, floorY) {
 async function main() {
   let data;
   try { data = await loadData(); } catch (e) { $('loading').textContent = 'no scene'; banner(e.message); return; }
+  hook.timings.data = performance.now();
   for (const w of data.warnings || []) banner(w, true);
   const fps = data.output_fps;
   const N = Math.max(1, data.n_frames);
@@ -453,7 +508,7 @@ async function main() {
   const exported = !!data.exported;
   const rigs = [];
   for (const p of data.performers) {
-    const meshes = p.mesh ? new MeshSource(p, exported) : null;
+    const meshes = p.mesh ? new MeshSource(p, exported, data.topology_session || null) : null;
     for (const mode of ['after', 'before']) {
       const poses = p.skeleton ? new PoseSource(p.skeleton[mode], p.name, mode, () => applyFrame(hook.frame)) : null;
       rigs.push(new Rig(scene, p, mode, poses, meshes, requestRender));
@@ -649,11 +704,27 @@ async function main() {
   hook.preset = preset;
   hook.meshFrame = (name, m, i) => { const r = rigs.find((q) => q.perf.name === name && q.meshes); return r ? r.meshes.sourceFrame(m, i) : null; };
   hook.data = { names: data.names, n_frames: N, output_fps: fps, bounds: data.bounds };
+  // test hooks: settled once the frame set last is drawn; the mesh a performer shows now
+  hook.settled = () => pending.then(() => true, () => true);
+  hook.meshShown = (name) => {
+    const r = rigs.find((q) => q.perf.name === name && q.mode === mode && q.meshes);
+    const g = r && (r.meshObj.visible ? r.meshObj : r.pointObj.visible ? r.pointObj : null);
+    if (!g) return null;
+    const geo = g.geometry;
+    return { key: r.shownKey, vertices: geo.attributes.position.count, triangles: geo.userData.triangles,
+      topology: geo.userData.topology, index: geo.index ? Array.from(geo.index.array) : [] };
+  };
   preset('free');
   roles();
-  setFrame(0);
+  hook.timings.setup = performance.now();
+  // the first frame is drawn once, when its meshes are here (no draw of an empty scene first)
+  hook.frame = 0; scrub.value = '0';
+  applyFrame(0);
   await pending.catch(() => {});
+  hook.timings.meshes = performance.now();
   render();
+  renderer.getContext().finish();
+  hook.timings.drawn = performance.now();
   requestAnimationFrame(tick);
   hook.ready = true;
 }
