@@ -101,3 +101,51 @@ def test_evaluate_refuses_a_result_without_provenance(result, capsys):
     assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res)]) == 2
     assert "kinesync edit" in capsys.readouterr().err
     assert _snapshot(res) == snap
+
+
+def _frames(inp: Path) -> list[Path]:
+    from kinesync.io.meshseq import resolve_sequence
+    from kinesync.scene import load_scene
+
+    scene = load_scene(inp / "scene.toml")
+    spec = next(s for s in scene.performers if s.mesh is not None)
+    return resolve_sequence(spec.mesh, scene.base_dir)
+
+
+def test_mesh_hash_is_over_frame_digests(result):
+    """The mesh sequence's hash: SHA-256 over `name NUL sha256(frame) LF` in frame order
+    (frames hash in parallel), recorded with the scheme's name."""
+    inp, res = result
+    mesh = json.loads((res / "report.json").read_text())["provenance"]["inputs"]["B"]["mesh"]
+    h = hashlib.sha256()
+    for p in _frames(inp):
+        h.update(p.name.encode() + b"\0" + hashlib.sha256(p.read_bytes()).hexdigest().encode()
+                 + b"\n")
+    assert mesh["sha256"] == h.hexdigest()
+    assert mesh["sha256_of"] == "frame digests"
+
+
+def test_evaluate_accepts_the_older_mesh_hash(result):
+    """A result recorded with the hash over every frame's name and bytes (no `sha256_of`)
+    is still recognised as made from these inputs."""
+    inp, res = result
+    rep = json.loads((res / "report.json").read_text())
+    old = hashlib.sha256()
+    for p in _frames(inp):
+        old.update(p.name.encode() + b"\0" + p.read_bytes())
+    mesh = rep["provenance"]["inputs"]["B"]["mesh"]
+    del mesh["sha256_of"]
+    mesh["sha256"] = old.hexdigest()
+    (res / "report.json").write_text(json.dumps(rep))
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res), "--no-report"]) == 0
+
+
+def test_evaluate_refuses_a_changed_mesh_frame(result, capsys):
+    inp, res = result
+    frame = _frames(inp)[-1]
+    frame.write_bytes(frame.read_bytes() + b"\n")
+    snap = _snapshot(res)
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res)]) == 2
+    err = capsys.readouterr().err
+    assert "mesh input of performer 'B'" in err and "changed" in err
+    assert _snapshot(res) == snap

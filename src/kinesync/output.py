@@ -236,8 +236,6 @@ def remove_stale_staging(out: Path) -> list[Path]:
 
 def _write_into(out: Path, result: Result, progress: Progress | None, report: bool,
                 jobs: int | None, materialize: bool, executor: object | None = None) -> None:
-    from .io import bvh as bvh_io
-
     tick = progress or (lambda _what, _i, _n: None)
     _atomic_text(out / MARKER, f"a result folder written by kinesync {__version__}\n")
     after = result.timeline("after")
@@ -264,6 +262,8 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
                     yaw -= math.radians(fit.yaw_deg if fit is not None else 0.0)
                 elif t.yaw_track is not None:  # slowly varying turn, per output frame
                     yaw = yaw + np.interp(src, np.arange(t.n_frames), t.yaw_track)
+                from .io import bvh as bvh_io  # heavy: only for a skeleton
+
                 bvh_io.write_bvh(out / fname, t.skeleton, source_frames=src,
                                  root_m=tl.roots[i][ok], yaw_rad=yaw, up=t.up,
                                  fps=result.scene.output_fps)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -46,9 +47,45 @@ def settings_sha256(scene: Scene) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def inputs(scene: Scene) -> dict[str, dict[str, Any]]:
+#: How a mesh sequence's ``sha256`` is made (``report.json`` → provenance → inputs →
+#: ``mesh.sha256_of``): one hash over ``name NUL hex-digest LF`` of every frame in frame order,
+#: each frame's SHA-256 computed on its own, so the frames hash in parallel. Results made
+#: before this record no ``sha256_of``; their hash runs over every frame's name and bytes.
+MESH_SCHEME = "frame digests"
+
+
+def frame_digests(paths: list[Path], *, jobs: int | None = None) -> list[str]:
+    """SHA-256 of each file, in parallel threads (hashlib releases the GIL on big reads)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    workers = min(len(paths), jobs or os.cpu_count() or 1)
+    if workers <= 1:
+        return [file_sha256(p) for p in paths]
+    with ThreadPoolExecutor(max_workers=workers) as ex:
+        return list(ex.map(file_sha256, paths))
+
+
+def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME) -> str:
+    """The sequence's hash under ``scheme`` (:data:`MESH_SCHEME`, or None: the older
+    hash over every frame's name and bytes, read in order)."""
+    h = hashlib.sha256()
+    if scheme is None:
+        for p in paths:
+            h.update(p.name.encode("utf-8") + b"\0")
+            file_sha256(p, h)
+        return h.hexdigest()
+    if scheme != MESH_SCHEME:
+        raise ValueError(f"unknown mesh hash scheme {scheme!r}")
+    for p, d in zip(paths, frame_digests(paths), strict=True):
+        h.update(p.name.encode("utf-8") + b"\0" + d.encode("ascii") + b"\n")
+    return h.hexdigest()
+
+
+def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
+           ) -> dict[str, dict[str, Any]]:
     """Per performer: its BVH (name, SHA-256) and mesh sequence (frame count, one SHA-256
-    over every frame's name and bytes in frame order)."""
+    over the frames, :func:`mesh_sha256`; ``schemes`` per performer name: the scheme a
+    recorded result used, default :data:`MESH_SCHEME`)."""
     from .io import meshseq
 
     out: dict[str, dict[str, Any]] = {}
@@ -58,20 +95,20 @@ def inputs(scene: Scene) -> dict[str, dict[str, Any]]:
             entry["bvh"] = {"file": spec.bvh.name, "sha256": file_sha256(spec.bvh)}
         if spec.mesh is not None:
             paths = meshseq.resolve_sequence(spec.mesh, scene.base_dir)
-            h = hashlib.sha256()
-            for p in paths:
-                h.update(p.name.encode("utf-8") + b"\0")
-                file_sha256(p, h)
+            scheme = (schemes or {}).get(spec.name, MESH_SCHEME)
             entry["mesh"] = {"pattern": spec.mesh, "files": len(paths),
-                             "sha256": h.hexdigest()}
+                             "sha256": mesh_sha256(paths, scheme)}
+            if scheme is not None:
+                entry["mesh"]["sha256_of"] = scheme
         out[spec.name] = entry
     return out
 
 
-def fingerprint(scene: Scene) -> dict[str, Any]:
+def fingerprint(scene: Scene, schemes: dict[str, str | None] | None = None,
+                ) -> dict[str, Any]:
     """``report.json`` → ``provenance``: preset, settings hash and input hashes."""
     return {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
-            "inputs": inputs(scene)}
+            "inputs": inputs(scene, schemes)}
 
 
 def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> dict[str, Any]:
@@ -87,8 +124,14 @@ def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> d
             f"{scene.preset!r}; evaluate measures the result as it was made",
             file=report, where="provenance.preset",
             hint=f"leave --preset out, or {redo} with --preset {scene.preset}")
-    now = fingerprint(scene)
     old_inputs = recorded.get("inputs") or {}
+    schemes: dict[str, str | None] = {}
+    for name, entry in old_inputs.items():
+        mesh = entry.get("mesh") if isinstance(entry, dict) else None
+        if isinstance(mesh, dict):
+            scheme = mesh.get("sha256_of")
+            schemes[name] = scheme if scheme == MESH_SCHEME else None
+    now = fingerprint(scene, schemes)
     if set(old_inputs) != set(now["inputs"]):
         raise InputError(
             f"the result's performers are {', '.join(sorted(old_inputs))}, the scene's "

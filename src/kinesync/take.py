@@ -144,8 +144,6 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     """Load one performer of a scene: skeleton (root and feet from the BVH) and/or mesh
     sequence (root = vertex centroid or bounding-box centre, paper §3.1). ``progress``
     receives a line of text while a long mesh sequence is read."""
-    from .io import bvh as bvh_io
-
     skeleton = None
     feet = None
     foot_names: tuple[str, ...] = ()
@@ -157,6 +155,8 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     trim = spec.trim_first
     full_frames = 0
     if spec.bvh is not None:
+        from .io import bvh as bvh_io  # heavy (pybvh, scipy): only for a skeleton
+
         skeleton = bvh_io.read_bvh(spec.bvh, metres_per_unit=spec.metres_per_unit)
         full_frames = skeleton.n_frames
         _check_trim(trim, full_frames, spec.bvh, spec.name)

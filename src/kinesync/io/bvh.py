@@ -129,12 +129,14 @@ def _read_text(path: Path) -> str:
     if len(data) > limit:
         raise InputError(f"the BVH is larger than {limit >> 20} MiB (uncompressed)", file=path,
                          hint="split the take")
+    # universal newlines, as open(..., "rt") would do (18_01.bvh mixes CRLF and LF); on the
+    # bytes (a CR is never part of a UTF-8 sequence), and only when there is a CR at all
+    if b"\r" in data:
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     try:
-        text = data.decode("utf-8")
+        return data.decode("utf-8")
     except UnicodeDecodeError:
-        text = data.decode("latin-1")
-    # universal newlines, as open(..., "rt") would do (18_01.bvh mixes CRLF and LF)
-    return text.replace("\r\n", "\n").replace("\r", "\n")
+        return data.decode("latin-1")
 
 
 def _parse_channels(parts: list[str], path: Path, lineno: int) -> list[str]:
@@ -645,13 +647,13 @@ _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy"
 
 
 @_jit
-def _fk_kernel(cos, sin, axes, parent, joint, offsets, root_pos, out):
-    """World positions ``out`` (N, nodes, 3) from per-joint cos/sin of the declared angles
-    (N, J, 3), each joint's rotation axes (J, 3: 0 X, 1 Y, 2 Z; R = R_a0 @ R_a1 @ R_a2,
+def _fk_kernel(rad, axes, parent, joint, offsets, root_pos, scale, out):
+    """World positions ``out`` (N, nodes, 3), times ``scale``, from the declared angles
+    ``rad`` (N, J, 3, radians; cos and sin taken here, no temporaries), each joint's rotation axes (J, 3: 0 X, 1 Y, 2 Z; R = R_a0 @ R_a1 @ R_a2,
     intrinsic), each node's parent (-1: root) and joint number (-1: end site), offsets
     (nodes, 3) and the root positions (N, 3). The root sits at its position channels
     (pybvh's convention); a child at p_parent + R_parent @ offset."""
-    n = cos.shape[0]
+    n = rad.shape[0]
     nodes = parent.size
     rot = np.empty((nodes, 9))  # world rotation of each node, row-major
     for f in range(n):
@@ -674,8 +676,8 @@ def _fk_kernel(cos, sin, axes, parent, joint, offsets, root_pos, out):
             if j < 0:
                 continue
             for k in range(3):  # right-multiply by the elementary rotation about axes[j, k]
-                c = cos[f, j, k]
-                s = sin[f, j, k]
+                c = math.cos(rad[f, j, k])
+                s = math.sin(rad[f, j, k])
                 ax = axes[j, k]
                 if ax == 0:  # columns 1, 2
                     r1, r2 = c * r1 + s * r2, c * r2 - s * r1
@@ -692,12 +694,20 @@ def _fk_kernel(cos, sin, axes, parent, joint, offsets, root_pos, out):
             rot[i, 0], rot[i, 1], rot[i, 2] = r0, r1, r2
             rot[i, 3], rot[i, 4], rot[i, 5] = r3, r4, r5
             rot[i, 6], rot[i, 7], rot[i, 8] = r6, r7, r8
+        if scale != 1.0:
+            for i in range(nodes):
+                out[f, i, 0] *= scale
+                out[f, i, 1] *= scale
+                out[f, i, 2] *= scale
 
 
-def _fk_positions(nodes: list[_Node], layout: _Layout, raw: np.ndarray) -> np.ndarray:
-    """(N, nodes, 3) world positions in file units of every node (end sites included, file
-    order = pybvh's node order): vectorised trigonometry, then one compiled pass."""
-    rad = np.deg2rad(raw[:, np.asarray(layout.rot_cols, dtype=np.intp)])  # (N, J, 3)
+def _fk_positions(nodes: list[_Node], layout: _Layout, raw: np.ndarray,
+                  rad: np.ndarray | None = None, scale: float = 1.0) -> np.ndarray:
+    """(N, nodes, 3) world positions of every node (end sites included, file order =
+    pybvh's node order) in file units times ``scale``: one compiled pass over the frames.
+    ``rad``: the declared angles (N, J, 3) in radians when already at hand."""
+    if rad is None:
+        rad = np.deg2rad(raw[:, np.asarray(layout.rot_cols, dtype=np.intp)])  # (N, J, 3)
     axes = np.array([[_AXES.index(a) for a in o] for o in layout.orders], np.int64)
     parent = np.array([nd.parent for nd in nodes], np.int64)
     joint = np.full(len(nodes), -1, np.int64)
@@ -709,8 +719,8 @@ def _fk_positions(nodes: list[_Node], layout: _Layout, raw: np.ndarray) -> np.nd
     offsets = np.array([nd.offset for nd in nodes], np.float64).reshape(-1, 3)
     root_pos = np.ascontiguousarray(raw[:, list(layout.root_pos_cols)])
     out = np.empty((raw.shape[0], len(nodes), 3))
-    _fk_kernel(np.cos(rad), np.sin(rad), axes.reshape(-1, 3), parent, joint, offsets,
-               root_pos, out)
+    _fk_kernel(np.ascontiguousarray(rad), axes.reshape(-1, 3), parent, joint, offsets,
+               root_pos, float(scale), out)
     return out
 
 
@@ -744,7 +754,7 @@ def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
     except ValueError as e:  # pybvh's own checks; should not fire after ours
         raise InputError(f"pybvh cannot use this skeleton: {e}", file=p) from e
     try:
-        positions = _fk_positions(nodes, layout, raw) * metres_per_unit
+        positions = _fk_positions(nodes, layout, raw, joint_angles, metres_per_unit)
     except ValueError as e:
         raise InputError(f"cannot compute this skeleton's positions: {e}", file=p) from e
     far = ~(np.abs(positions) <= MAX_COORD_M)  # also NaN (an overflow in the FK)

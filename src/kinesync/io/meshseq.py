@@ -513,23 +513,21 @@ def _mtl_textures(mtl: Path) -> list[str]:
 
 
 def _obj_mtllibs(path: Path) -> list[str]:
-    data = path.read_bytes()
+    """The .mtl files an OBJ frame names on its ``mtllib`` lines."""
+    from kinesync.io.obj import keyword_lines
+
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return []
     out: list[str] = []
-    pos = data.find(b"mtllib")
-    while pos >= 0:
-        line_start = data.rfind(b"\n", 0, pos) + 1
-        if not data[line_start:pos].strip() and data[pos + 6 : pos + 7] in (b" ", b"\t"):
-            end = data.find(b"\n", pos)
-            rest = data[pos + 6 : end if end >= 0 else len(data)].decode(
-                "utf-8", errors="surrogateescape"
-            )
-            rest = rest.strip()
-            if rest:
-                if (path.parent / rest).is_file():
-                    out.append(rest)
-                else:
-                    out.extend(rest.split())
-        pos = data.find(b"mtllib", pos + 6)
+    for a, b in keyword_lines(data, b"mtllib"):
+        rest = data[a:b].decode("utf-8", errors="surrogateescape").strip()
+        if rest:
+            if (path.parent / rest).is_file():
+                out.append(rest)
+            else:
+                out.extend(rest.split())
     return out
 
 
@@ -585,11 +583,14 @@ def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path) -> list[Path]:
             placed.append(d)
         return d
 
-    for p in src_paths:
-        p = Path(p)
-        fmt = mesh_format(p)
-        if fmt == "obj":
-            for ref in _obj_mtllibs(p):
+    paths = [Path(p) for p in src_paths]
+    objs = [p for p in paths if mesh_format(p) == "obj"]
+    # every OBJ frame is scanned for mtllib lines, in parallel (the scan releases the GIL)
+    with cf.ThreadPoolExecutor(max_workers=max(1, min(len(objs), os.cpu_count() or 1))) as ex:
+        libs = dict(zip(objs, ex.map(_obj_mtllibs, objs), strict=True))
+    for p in paths:
+        if p in libs:
+            for ref in libs[p]:
                 d = take(p.parent, ref, dst_dir, p)
                 if d is None:
                     continue

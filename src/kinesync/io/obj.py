@@ -634,3 +634,11 @@ def _turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], yaw: floa
     groups = turned_texts(buf, vs, vl, r, up, o, bad_v)
     groups += turned_texts(buf, ns, nl, r, up, (0.0, 0.0, 0.0), bad_n)
     return splice_groups(buf, buf.size, groups)
+
+
+def keyword_lines(data: bytes, keyword: bytes) -> list[tuple[int, int]]:
+    """(start after the keyword, end of line) of every line of ``data`` whose first token
+    is ``keyword`` (e.g. ``b"mtllib"``): one numba pass that releases the GIL, so frames
+    can be scanned in parallel threads."""
+    s, e = _lines(_view(data), keyword)
+    return list(zip(s.tolist(), e.tolist(), strict=True))
