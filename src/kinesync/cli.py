@@ -200,7 +200,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
             runs = run_batch(args.scenes, args.out, jobs=args.jobs, client=client,
                              preset=args.preset, force=args.force,
-                             report=not args.no_report, progress=tick)
+                             report=not args.no_report, progress=tick, usd=args.usd)
     finally:
         if client is not None:
             client.close()
@@ -401,6 +401,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true",
                    help="replace existing result sub-folders")
     b.add_argument("--no-report", action="store_true", help="skip report.html and plots")
+    b.add_argument("--usd", action="store_true",
+                   help="also write each result as one USD stage, <sub-folder>/scene.usdc")
     b.set_defaults(func=cmd_batch)
 
     x = sub.add_parser("export", help="write a result folder as one USD stage",

@@ -79,3 +79,20 @@ def test_batch_on_cluster(cmu_scenes, local_cluster, tmp_path, capsys) -> None:
     assert main(["batch", *map(str, cmu_scenes), "--out", str(out), "--no-report",
                  "--cluster", local_cluster.scheduler_address]) == 2
     _check(out, cmu_scenes, message)
+
+
+def test_batch_usd_writes_a_stage_per_scene(demo_scene: Path, tmp_path: Path) -> None:
+    """`batch --usd`: every composed scene also as one USD stage in its folder, named in
+    batch.json; the stage holds both performers."""
+    from pxr import Usd
+
+    out = tmp_path / "batch"
+    assert main(["batch", str(demo_scene), "--out", str(out), "--usd", "--jobs", "1",
+                 "--no-report"]) == 0
+    doc = json.loads((out / "batch.json").read_text())
+    (run,) = doc["scenes"]
+    stage_path = Path(run["usd"])
+    assert stage_path.resolve() == (out / run["folder"] / "scene.usdc").resolve()
+    stage = Usd.Stage.Open(str(stage_path))
+    names = {p.GetName() for p in stage.Traverse()}
+    assert {"A", "B"} <= names

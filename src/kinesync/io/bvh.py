@@ -649,10 +649,11 @@ _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy"
 @_jit
 def _fk_kernel(rad, axes, parent, joint, offsets, root_pos, scale, out):
     """World positions ``out`` (N, nodes, 3), times ``scale``, from the declared angles
-    ``rad`` (N, J, 3, radians; cos and sin taken here, no temporaries), each joint's rotation axes (J, 3: 0 X, 1 Y, 2 Z; R = R_a0 @ R_a1 @ R_a2,
-    intrinsic), each node's parent (-1: root) and joint number (-1: end site), offsets
-    (nodes, 3) and the root positions (N, 3). The root sits at its position channels
-    (pybvh's convention); a child at p_parent + R_parent @ offset."""
+    ``rad`` (N, J, 3, radians; cos and sin taken here, no temporaries), each joint's
+    rotation axes (J, 3: 0 X, 1 Y, 2 Z; R = R_a0 @ R_a1 @ R_a2, intrinsic), each node's
+    parent (-1: root) and joint number (-1: end site), offsets (nodes, 3) and the root
+    positions (N, 3). The root sits at its position channels (pybvh's convention); a child
+    at p_parent + R_parent @ offset."""
     n = rad.shape[0]
     nodes = parent.size
     rot = np.empty((nodes, 9))  # world rotation of each node, row-major

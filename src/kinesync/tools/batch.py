@@ -36,6 +36,7 @@ class SceneRun:
     duration_s: float | None = None
     error_before_cm: float | None = None
     error_after_cm: float | None = None
+    usd: str | None = None  # the stage written into the folder (``batch --usd``)
 
 
 def folder_names(scenes: Sequence[str | Path]) -> list[str]:
@@ -60,9 +61,15 @@ def folder_names(scenes: Sequence[str | Path]) -> list[str]:
     return out
 
 
+#: The stage ``batch --usd`` writes into each result folder.
+USD_FILE = "scene.usdc"
+
+
 def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
-              force: bool = False, report: bool = True, jobs: int | None = None) -> SceneRun:
-    """``kinesync.edit(scene, dst)`` as one batch item: never raises for a bad scene."""
+              force: bool = False, report: bool = True, jobs: int | None = None,
+              usd: bool = False) -> SceneRun:
+    """``kinesync.edit(scene, dst)`` as one batch item (with ``usd`` also the result as
+    one USD stage, ``dst/scene.usdc``): never raises for a bad scene."""
     import kinesync
 
     from ..summary import report_dict
@@ -73,6 +80,11 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
         result = kinesync.edit(scene, dst, preset=preset, force=force, report=report,
                                jobs=jobs)
         rep = report_dict(result)
+        stage = None
+        if usd:
+            from ..io.usd import export_usd
+
+            stage = str(export_usd(dst, Path(dst) / USD_FILE, force=True))
     except KinesyncError as exc:
         return SceneRun(str(scene), folder, "failed", str(exc), time.perf_counter() - t0)
     except Exception as exc:  # noqa: BLE001 - isolate a bug to its scene, record it
@@ -81,7 +93,7 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
     err = (rep.get("metrics") or {}).get("relative_error_cm") or {}
     duration = max((p["duration_s"]["after"] for p in rep["performers"]), default=None)
     return SceneRun(str(scene), folder, "ok", None, time.perf_counter() - t0,
-                    duration, err.get("before_mean"), err.get("after_mean"))
+                    duration, err.get("before_mean"), err.get("after_mean"), stage)
 
 
 Progress = Callable[[SceneRun, int, int], None]
@@ -89,12 +101,14 @@ Progress = Callable[[SceneRun, int, int], None]
 
 def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None = None,
               client: Any = None, preset: str | None = None, force: bool = False,
-              report: bool = True, progress: Progress | None = None) -> list[SceneRun]:
+              report: bool = True, progress: Progress | None = None,
+              usd: bool = False) -> list[SceneRun]:
     """Compose every scene into ``out/<name>`` (:func:`folder_names`) and write
     ``out/batch.json``; returns the runs in scene order. ``jobs`` scenes at a time in
     worker processes (None: one per core; 1: one after another in this process, the mesh
     frames then in a pool), or each scene as one task on the Dask ``client`` (after
     :func:`kinesync.cluster.check_shared` of the scene files and ``out``).
+    ``usd``: also write each result as one USD stage (``<folder>/scene.usdc``).
     ``progress(run, done, total)`` after each scene."""
     import os
 
@@ -110,7 +124,7 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
     names = folder_names(paths)
     dsts = [out / n for n in names]
     runs: list[SceneRun | None] = [None] * len(paths)
-    kw: dict[str, Any] = {"preset": preset, "force": force, "report": report}
+    kw: dict[str, Any] = {"preset": preset, "force": force, "report": report, "usd": usd}
 
     def record(i: int, run: SceneRun) -> None:
         run = replace(run, scene=str(paths[i]))
