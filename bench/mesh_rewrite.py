@@ -17,6 +17,14 @@ memory-bandwidth figure, not a disk one.
 
     python bench/mesh_rewrite.py                      # 300 frames x 100k vertices
     python bench/mesh_rewrite.py --frames 40 --vertices 20000 --formats ply
+    python bench/mesh_rewrite.py --micro              # the OBJ number kernels, one frame
+    python bench/mesh_rewrite.py --micro --src /work/main/src   # the same, another checkout
+
+``--micro`` times the OBJ number kernels on one frame of ``--vertices`` vertices written as
+``v %.6f %.6f %.6f`` plus ~2V ``f a b c`` lines (the frames of ``bench/edit_mesh.py``), one
+thread, best of ``--repeat``: a memory copy and a numba newline scan of the buffer
+(baselines of the same run), the vertex read, the fused track statistics, the plain and
+the turned translate; milliseconds, MB/s and the ratio to the newline scan.
 """
 
 from __future__ import annotations
@@ -32,7 +40,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+_SRC = Path(__file__).resolve().parents[1] / "src"
+if "--src" in sys.argv:  # time another checkout's kernels (before/after in one session)
+    _SRC = Path(sys.argv[sys.argv.index("--src") + 1]).resolve()
+sys.path.insert(0, str(_SRC))
 
 from kinesync.io import obj as obj_mod  # noqa: E402
 from kinesync.io.meshseq import FrameJob, read_track, run_jobs  # noqa: E402
@@ -154,6 +165,68 @@ def obj_stages(path: Path, o: np.ndarray) -> dict[str, float]:
     return s
 
 
+def obj_frame(n_vertices: int) -> bytes:
+    """One frame as ``bench/edit_mesh.py`` writes it: ``v %.6f %.6f %.6f`` and ``f a b c``."""
+    base, faces = sphere(n_vertices)
+    wobble = 1.0 + 0.05 * np.sin(5 * base[:, 1])
+    b = base * wobble[:, None] + [-2.0, 0.0, 0.0]
+    face_text = (("f %d %d %d\n" * len(faces)) % tuple((faces + 1).ravel().tolist())).encode()
+    vtext = (("v %.6f %.6f %.6f\n" * len(b)) % tuple(b.ravel().tolist())).encode()
+    return b"# bench\no sphere\n" + vtext + b"usemtl skin\n" + face_text
+
+
+def micro(n_vertices: int, repeat: int, tmp: str | None) -> None:
+    """Times of the OBJ number kernels on one frame, one thread (see the module docstring)."""
+    import numba
+
+    @numba.njit(cache=False, nogil=True)
+    def newlines(buf):
+        n = 0
+        for i in range(buf.size):
+            if buf[i] == 10:
+                n += 1
+        return n
+
+    data = obj_frame(n_vertices)
+    mb = len(data) / 1e6
+    folder = Path(tempfile.mkdtemp(prefix="kinesync_micro_", dir=tmp))
+    path = folder / "frame.obj"
+    path.write_bytes(data)
+    buf = np.frombuffer(data, np.uint8)
+    cases = [
+        ("memory copy", lambda: buf.copy()),
+        ("newline scan (numba)", lambda: newlines(buf)),
+        ("read file", lambda: path.read_bytes()),
+        ("read_obj_vertices", lambda: obj_mod.read_obj_vertices(path)),
+    ]
+    if hasattr(obj_mod, "obj_track_stats"):
+        cases.append(("obj_track_stats", lambda: obj_mod.obj_track_stats(path)))
+    cases += [
+        ("translate (0.1, 0, 0.25)",
+         lambda: obj_mod.translate_obj_bytes(data, path, (0.1, 0.0, 0.25))),
+        ("translate 17-digit offset",
+         lambda: obj_mod.translate_obj_bytes(data, path, (0.123456789012345, 0.0, -0.3))),
+        ("turned 0.3 + (0.1, 0, 0.25)",
+         lambda: obj_mod.translate_obj_bytes(data, path, (0.1, 0.0, 0.25), 0.3, 1)),
+    ]
+    print(f"micro: one OBJ frame, {n_vertices} vertices, {mb:.1f} MB, src {_SRC}")
+    try:
+        for _, fn in cases:
+            fn()  # compile / load the cache
+        best = {}
+        for _ in range(repeat):  # interleaved, so a busy moment hits every case alike
+            for label, fn in cases:
+                t = time.perf_counter()
+                fn()
+                best[label] = min(best.get(label, float("inf")), time.perf_counter() - t)
+        scan = best["newline scan (numba)"]
+        for label, _ in cases:
+            t = best[label]
+            print(f"  {label:30s} {t * 1e3:7.1f} ms  {mb / t:7.0f} MB/s  {t / scan:6.2f} x scan")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=300)
@@ -162,7 +235,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--formats", default="ply,obj")
     ap.add_argument("--tmp", default=None, help="folder for the temporary files")
     ap.add_argument("--repeat", type=int, default=2, help="runs per measurement (best is kept)")
+    ap.add_argument("--micro", action="store_true", help="time the OBJ kernels on one frame")
+    ap.add_argument("--src", default=None, help="the src/ folder of kinesync to time")
     args = ap.parse_args(argv)
+    if args.micro:
+        micro(args.vertices, max(args.repeat, 5), args.tmp)
+        return 0
     global REPEAT
     REPEAT = max(1, args.repeat)
     formats = [f.strip() for f in args.formats.split(",") if f.strip()]

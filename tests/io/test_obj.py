@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import tempfile
 from decimal import Decimal, localcontext
 from pathlib import Path
 
@@ -315,3 +316,51 @@ def test_translate_and_back_restores_positions(tmp_path: Path, data: bytes, offs
     np.testing.assert_allclose(restored, original, rtol=1e-15, atol=1e-12)
     if offset == (0.0, 0.0, 0.0):
         assert mid.read_bytes() == data
+
+
+def _general_translate(data: bytes, offset) -> bytes:
+    """The general (span table + digit path) translate, the reference of the one-pass
+    kernel."""
+    from kinesync.io import decimal_text as dtext
+    from kinesync.io import obj
+
+    buf = np.frombuffer(data, np.uint8)
+    ts, tl = obj._keyword_spans(buf, Path("x.obj"))
+    axes = [a for a in range(3) if offset[a] != 0.0]
+    if not axes or ts.shape[0] == 0:
+        return data
+    t_s = np.ascontiguousarray(ts[:, axes]).ravel()
+    t_l = np.ascontiguousarray(tl[:, axes]).ravel()
+    offs = np.tile(np.array([offset[a] for a in axes]), ts.shape[0])
+    texts, bad = dtext.moved_texts(buf, t_s, t_l, offs)
+    assert not bad.any()
+    return dtext.splice(buf, buf.size, t_s, t_l, texts).tobytes()
+
+
+_token = st.one_of(
+    _coord.map(repr), _coord.map(lambda c: f"{c:.6f}"), _coord.map(lambda c: f"{c:g}"),
+    st.sampled_from(["-0", "+0", "-0.000", "1.", ".5", "-.5", "+7", "007.25", "1e-3",
+                     "123456789012345678", "1234567890123456789", "0.1234567890123456789"]))
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(rows=st.lists(st.tuples(_token, _token, _token), min_size=1, max_size=12),
+       offset=st.tuples(_offset, _offset, _offset), crlf=st.booleans())
+def test_one_pass_translate_equals_the_general_path(rows, offset, crlf: bool) -> None:
+    """The one-pass kernel (int64 sums where they fit) writes byte for byte what the span
+    table and digit-array path write, and its vertex read equals float() of the text."""
+    from kinesync.io.obj import translate_obj_bytes
+
+    eol = "\r\n" if crlf else "\n"
+    data = (eol.join("v " + " ".join(r) + (" 0.5" if i % 2 else "") for i, r in
+                     enumerate(rows)) + eol + "f 1 1 1" + eol).encode()
+    got = translate_obj_bytes(data, Path("x.obj"), offset)
+    assert bytes(got) == _general_translate(data, offset)
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "a.obj"
+        p.write_bytes(data)
+        v = read_obj_vertices(p)
+    np.testing.assert_array_equal(v, reference_vertices(data))
+    assert np.array_equal(np.signbit(v), np.signbit(reference_vertices(data)))

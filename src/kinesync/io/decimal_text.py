@@ -29,6 +29,7 @@ import numba
 import numpy as np
 
 __all__ = [
+    "MANT_MAX",
     "MAX_DIGITS",
     "Texts",
     "concat_texts",
@@ -113,10 +114,67 @@ def line_tokens(
 # ---------------------------------------------------------------- parsing
 
 
+#: The largest integer mantissa the one-pass parse converts (2**53: every integer up to it
+#: is a float64, so mantissa / 10**k is one correctly rounded division, Clinger's fast path).
+MANT_MAX = 9007199254740992
+
+
+@_jit
+def scan_decimal(buf, p, size):
+    """One pass over a plain decimal ``[+-]digits[.digits]`` starting at ``buf[p]``: its
+    integer mantissa in int64 (every digit, leading zeros included, decimal point ignored)
+    without a scratch array. Returns (negative, mantissa, digits, fractional digits, end,
+    plain):
+    ``end`` is where the scan stopped; ``plain`` is True when the token ends there (a byte
+    <= 32 or ``size``), has 1 to 18 digits and no exponent: then the value is exactly
+    +-mantissa * 10**-fractional digits. Otherwise the caller takes the general path."""
+    neg = False
+    q = p
+    if q < size and (buf[q] == 45 or buf[q] == 43):  # - +
+        neg = buf[q] == 45
+        q += 1
+    mant = 0
+    d0 = q
+    while q < size:
+        c = np.int64(buf[q]) - 48
+        if c < 0 or c > 9:
+            break
+        mant = mant * 10 + c
+        q += 1
+    nd = q - d0
+    nfrac = 0
+    if q < size and buf[q] == 46:  # .
+        q += 1
+        f0 = q
+        while q < size:
+            c = np.int64(buf[q]) - 48
+            if c < 0 or c > 9:
+                break
+            mant = mant * 10 + c
+            q += 1
+        nfrac = q - f0
+        nd += nfrac
+    plain = 0 < nd <= 18 and (q == size or buf[q] <= 32)
+    return neg, mant, nd, nfrac, q, plain
+
+
 @_jit
 def parse_token(buf, p, e, p10):
     """float(buf[p:e]) by Clinger's fast path: (value, ok); ok False when the token is not
-    a plain decimal or is outside the fast path (then Python's float decides)."""
+    a plain decimal or is outside the fast path (then Python's float decides). Plain
+    tokens of at most 18 digits without exponent take one pass (:func:`scan_decimal`)."""
+    if p < e:
+        neg, mant, _, nfrac, q, plain = scan_decimal(buf, p, e)
+        if q == e and plain and mant <= MANT_MAX:
+            v = mant / p10[nfrac]
+            return (-v if neg else v), True
+    return parse_general(buf, p, e, p10)
+
+
+@_jit
+def parse_general(buf, p, e, p10):
+    """float(buf[p:e]) by Clinger's fast path, any plain decimal with exponent: (value,
+    ok) as :func:`parse_token`."""
     if p >= e:
         return 0.0, False
     neg = False
@@ -286,7 +344,93 @@ def write_sum(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, pos):
     """Write at ``text[pos:]`` the shortest positional decimal of the exact sum of the token
     ``buf[p:e]`` and offset ``k`` of the table (``o_neg``, digits ``o_dig``, ``o_n`` digits,
     ``o_f`` fractional, ``o_int`` the digits as an integer or -1). ``a``, ``r``: scratch.
-    Returns (new pos, status)."""
+    Returns (new pos, status). Tokens of :func:`scan_decimal`'s fast path with an offset of
+    at most 17 digits whose aligned sum fits 18 digits take :func:`write_int_sum`."""
+    if o_int[k] >= 0:
+        neg, mant, nd, nf, q, plain = scan_decimal(buf, p, e)
+        if plain and q == e:
+            w = write_int_sum(neg, mant, nd, nf, o_neg[k], o_int[k], o_n[k], o_f[k], text, pos)
+            if w >= 0:
+                return w, _OK
+    return write_sum_digits(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, pos)
+
+
+@_jit
+def write_int_sum(neg, mant, nd, nf, bneg, bint, bn, bf, text, pos):
+    """Write at ``text[pos:]`` the shortest positional decimal (no exponent, no trailing
+    zeros, no ``-0``) of the exact sum of +-``mant`` * 10**-``nf`` (``nd`` digits) and the
+    offset +-``bint`` * 10**-``bf`` (``bn`` digits), both aligned at the decimal point in
+    int64. Returns the new position, or -1 (nothing written) when an aligned operand would
+    need more than 18 digits (then the digit-array path decides)."""
+    ff = nf if nf > bf else bf
+    if nd + ff - nf > 18 or bn + ff - bf > 18:
+        return -1
+    av = mant
+    for _ in range(ff - nf):
+        av *= 10
+    bv = bint
+    for _ in range(ff - bf):
+        bv *= 10
+    sv = (-av if neg else av) + (-bv if bneg else bv)
+    rneg = sv < 0
+    u = np.uint64(-sv if rneg else sv)
+    ten = np.uint64(10)
+    while ff > 0 and u % ten == 0:
+        u //= ten
+        ff -= 1
+    if u == 0:
+        text[pos] = 48
+        return pos + 1
+    nds = 1
+    while nds < 20 and u >= U10[nds]:
+        nds += 1
+    if rneg:
+        text[pos] = 45
+        pos += 1
+    if nds <= ff:  # |sum| < 1: "0." and the fraction's leading zeros
+        text[pos] = 48
+        text[pos + 1] = 46
+        pos += 2
+        for _ in range(ff - nds):
+            text[pos] = 48
+            pos += 1
+        return put_digits(u, nds, text, pos)
+    if ff == 0:
+        return put_digits(u, nds, text, pos)
+    ip = u // U10[ff]
+    pos = put_digits(ip, nds - ff, text, pos)
+    text[pos] = 46
+    return put_digits(u - ip * U10[ff], ff, text, pos + 1)
+
+
+#: Powers of ten as uint64 and the text of 00..99, for the digit writers.
+U10 = np.array([10**k for k in range(20)], dtype=np.uint64)
+DIG2 = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), np.uint8).copy()
+
+
+@_jit
+def put_digits(u, nd, text, pos):
+    """Write the ``nd`` lowest decimal digits of ``u`` (uint64, leading zeros included) at
+    ``text[pos:]``, two at a time; returns the position after them."""
+    end = pos + nd
+    q = end
+    hundred = np.uint64(100)
+    while q - pos >= 2:
+        t = u // hundred
+        d = np.int64(u - t * hundred) * 2
+        text[q - 1] = DIG2[d + 1]
+        text[q - 2] = DIG2[d]
+        u = t
+        q -= 2
+    if q > pos:
+        text[pos] = 48 + np.int64(u % np.uint64(10))
+    return end
+
+
+@_jit
+def write_sum_digits(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, pos):
+    """:func:`write_sum` by digit arrays (any token of up to :data:`MAX_DIGITS` digit
+    positions): the general path, and the reference the int64 path is tested against."""
     st, neg, n, f = _digits_of(buf, p, e, a)
     if st != _OK:
         return pos, st

@@ -104,13 +104,13 @@ def _keyword_lines(buf, size, kw):
 
 @_jit
 def _fast_vertices(buf, p10):
-    """One pass over the file: x y z of every ``v`` line, parsed (fast path only). Returns
+    """One pass over the file: x y z of every ``v`` line, parsed in the same pass as the
+    scan (:func:`decimal_text.scan_decimal`; other tokens by the general parse). Returns
     (values (n, 3), ok); ok False when a line or token needs the general path (too few
-    numbers, a token outside the fast parse), which then decides or names the problem."""
+    numbers, a token the kernel cannot parse), which then decides or names the problem."""
     size = buf.size
-    cap = size // 24 + 16
-    out = np.empty((cap, 3))
-    n = 0
+    out = np.empty((size // 8 + 1, 3))  # a v line takes 7 bytes and a newline; pages that
+    n = 0  # are not written cost no memory
     p = 0
     while p < size:
         q = p
@@ -119,11 +119,6 @@ def _fast_vertices(buf, p10):
                 q += 1
         e = q
         if q < size and buf[q] == 118 and (q + 1 == size or buf[q + 1] <= 32):
-            if n == cap:
-                cap *= 2
-                o2 = np.empty((cap, 3))
-                o2[:n] = out[:n]
-                out = o2
             r = q + 1
             for k in range(3):
                 while r < size and buf[r] <= 32 and buf[r] != 10:
@@ -131,18 +126,31 @@ def _fast_vertices(buf, p10):
                 if r >= size or buf[r] == 10:
                     return out[:0], False
                 t = r
-                while r < size and buf[r] > 32:
-                    r += 1
-                v, ok = dtext.parse_token(buf, t, r, p10)
-                if not ok:
-                    return out[:0], False
-                out[n, k] = v
+                neg, mant, _, nf, r, plain = dtext.scan_decimal(buf, r, size)
+                if plain and mant <= dtext.MANT_MAX:
+                    v = mant / p10[nf]
+                    out[n, k] = -v if neg else v
+                else:
+                    while r < size and buf[r] > 32:
+                        r += 1
+                    v, ok = dtext.parse_general(buf, t, r, p10)
+                    if not ok:
+                        return out[:0], False
+                    out[n, k] = v
             n += 1
             e = r
         while e < size and buf[e] != 10:
             e += 1
         p = e + 1
     return out[:n], True
+
+
+@_jit
+def _line_end(buf, e, size):
+    """Index of the first newline at or after ``e`` (or ``size``)."""
+    while e < size and buf[e] != 10:
+        e += 1
+    return e
 
 
 @_jit
@@ -216,9 +224,10 @@ def _fast_spans(buf):
 @_jit
 def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
     """One pass: ``buf`` copied into ``out`` with the numbers ``moved[k]`` of every ``v``
-    line replaced by their exact sums (:func:`decimal_text.write_sum`). Returns (bytes
-    written, ok); ok False (nothing to trust in ``out``) when a line or token needs the
-    general path or ``out`` is too small."""
+    line replaced by their exact sums: tokens of the one-pass parse by int64 arithmetic
+    (:func:`decimal_text.write_int_sum`), others by :func:`decimal_text.write_sum`. Returns
+    (bytes written, ok); ok False (nothing to trust in ``out``) when a line or token needs
+    the general path or ``out`` is too small."""
     size = buf.size
     cap = out.size
     maxd = o_dig.shape[1]
@@ -241,26 +250,36 @@ def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
                 if r >= size or buf[r] == 10:
                     return 0, False
                 t = r
-                while r < size and buf[r] > 32:
-                    r += 1
-                if moved[k]:
-                    g = t - last
-                    if w + g + maxd + 3 > cap:
-                        return 0, False
-                    if g < 64:
-                        for j in range(g):
-                            out[w + j] = buf[last + j]
-                    else:
-                        out[w : w + g] = buf[last:t]
-                    w += g
-                    w, st = dtext.write_sum(buf, t, r, oidx[k], o_neg, o_dig, o_n, o_f, o_int,
-                                            a, rr, out, w)
+                if not moved[k]:
+                    while r < size and buf[r] > 32:
+                        r += 1
+                    continue
+                g = t - last
+                if w + g + maxd + 3 > cap:
+                    return 0, False
+                if g < 64:
+                    for j in range(g):
+                        out[w + j] = buf[last + j]
+                else:
+                    out[w : w + g] = buf[last:t]
+                w += g
+                j = oidx[k]
+                neg, mant, nd, nf, r, plain = dtext.scan_decimal(buf, t, size)
+                w2 = -1
+                if plain and o_int[j] >= 0:
+                    w2 = dtext.write_int_sum(neg, mant, nd, nf, o_neg[j], o_int[j], o_n[j],
+                                             o_f[j], out, w)
+                if w2 < 0:
+                    while r < size and buf[r] > 32:
+                        r += 1
+                    w2, st = dtext.write_sum_digits(buf, t, r, j, o_neg, o_dig, o_n, o_f,
+                                                    o_int, a, rr, out, w)
                     if st != 0:
                         return 0, False
-                    last = r
+                w = w2
+                last = r
             e = r
-        while e < size and buf[e] != 10:
-            e += 1
+        e = _line_end(buf, e, size)
         p = e + 1
     g = size - last
     if w + g > cap:
