@@ -136,7 +136,7 @@ def scan_decimal(buf, p, size):
     mant = 0
     d0 = q
     while q < size:
-        c = np.int64(buf[q]) - 48
+        c = int(buf[q]) - 48
         if c < 0 or c > 9:
             break
         mant = mant * 10 + c
@@ -147,7 +147,7 @@ def scan_decimal(buf, p, size):
         q += 1
         f0 = q
         while q < size:
-            c = np.int64(buf[q]) - 48
+            c = int(buf[q]) - 48
             if c < 0 or c > 9:
                 break
             mant = mant * 10 + c
