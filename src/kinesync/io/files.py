@@ -199,7 +199,15 @@ def read_bytes(path: Path, what: str = "frame", kind: str = "frame") -> bytes:
     cannot be read."""
     with open_input(path, what, kind) as fh:
         try:
-            return fh.read(MAX_BYTES[kind] + 1)
+            # read the size fstat gives (+1 to see growth), not the limit: a read(limit)
+            # makes Python allocate, and the kernel fault in, a buffer of the limit's size
+            limit = MAX_BYTES[kind] + 1
+            data = fh.read(min(limit, os.fstat(fh.fileno()).st_size + 1))
+            if len(data) < limit:
+                more = fh.read(limit - len(data))  # the file grew since the fstat
+                if more:
+                    data += more
+            return data
         except OSError as exc:
             raise InputError(f"cannot read the {what} ({_os_message(exc)})",
                              file=path) from exc
