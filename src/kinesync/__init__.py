@@ -58,8 +58,9 @@ def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str |
     ex = client if client is not None else executor
     if client is not None:
         from .cluster import check_scene
+        from .take import mesh_sequences
 
-        check_scene(client, scene, out)
+        check_scene(client, mesh_sequences(scene), out)
     result = compose(scene, executor=ex)
     if out is not None:
         write_result(result, out, force=force, executor=ex, **kw)

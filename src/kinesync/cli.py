@@ -122,13 +122,14 @@ def cmd_edit(args: argparse.Namespace) -> int:
     client = None
     if getattr(args, "cluster", None):
         from .cluster import check_scene, connect
+        from .take import mesh_sequences
 
         with console.status(f"connecting to {args.cluster}"):
             client = connect(args.cluster)
     try:
         if client is not None:
             with console.status("checking the cluster's view of the files"):
-                check_scene(client, scene, args.out)
+                check_scene(client, mesh_sequences(scene), args.out)
         with console.status("composing") as status:
             result = compose(scene, progress=lambda msg: status.update(msg), executor=client)
         check_output(Path(args.out), result, args.force)

@@ -140,14 +140,13 @@ def _label(item: Any) -> str:
 _TMP = re.compile(r"\.(?P<name>.+)\.\d+\.[0-9a-f]{8}\.tmp\Z")  # io.files._tmp_name
 
 
-def run_frame_jobs(client: Any, jobs: Sequence[Any], *,
+def run_frame_jobs(client: Any, run_one: Callable[[Any], Any], jobs: Sequence[Any], *,
                    progress: Callable[[int], None] | None = None) -> None:
-    """Run :class:`~kinesync.io.meshseq.FrameJob` items on the cluster (see
-    :func:`map_frames`), then remove the temporary files that a worker killed mid-write
-    left beside the outputs (its batch was rerun elsewhere and wrote the frame whole)."""
-    from .io.meshseq import _run_job
-
-    map_frames(client, _run_job, jobs, progress=progress)
+    """Run ``run_one(job)`` for :class:`~kinesync.io.meshseq.FrameJob` items on the cluster
+    (see :func:`map_frames`), then remove the temporary files that a worker killed
+    mid-write left beside the outputs ``job.dst`` (its batch was rerun elsewhere and wrote
+    the frame whole)."""
+    map_frames(client, run_one, jobs, progress=progress)
     by_dir: dict[Path, set[str]] = {}
     for j in jobs:
         by_dir.setdefault(Path(j.dst).parent, set()).add(Path(j.dst).name)
@@ -267,18 +266,17 @@ def _wait(futs: list, timeout: float) -> None:
             pass
 
 
-def check_scene(client: Any, scene: Any, out: str | Path | None, *,
+def check_scene(client: Any, sequences: Iterable[Sequence[Path]], out: str | Path | None, *,
                 timeout: float = 30.0) -> None:
     """:func:`check_shared` for a scene's mesh work: every worker must read the first and
-    the last frame of each mesh sequence and write beside ``out`` (where the staging
-    folder goes). Nothing to check for a scene without meshes (the client does it all)."""
-    from .io.meshseq import resolve_sequence
-
+    the last frame of each mesh sequence (``sequences``: the frame files of each mesh
+    performer, :func:`kinesync.take.mesh_sequences`) and write beside ``out`` (where the
+    staging folder goes). Nothing to check for a scene without meshes (the client does it
+    all)."""
     read: list[Path] = []
-    for spec in scene.performers:
-        if spec.mesh is not None:
-            paths = resolve_sequence(spec.mesh, scene.base_dir or Path("."))
-            read += [paths[0], paths[-1]] if len(paths) > 1 else paths
+    for paths in sequences:
+        paths = [Path(p) for p in paths]
+        read += [paths[0], paths[-1]] if len(paths) > 1 else paths
     if not read:
         return
     parent = Path(out).resolve().parent if out is not None else None

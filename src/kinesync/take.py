@@ -20,7 +20,7 @@ from .geometry import yaw_matrix
 from .joints import find_feet
 from .limits import MAX_COORD_M
 from .method.contacts import lowest_point
-from .scene import PerformerSpec, Placement
+from .scene import PerformerSpec, Placement, Scene
 
 if TYPE_CHECKING:
     from .io.bvh import BvhTake
@@ -136,6 +136,15 @@ def _check_trim(trim: int, n: int, src: Path | str | None, name: str) -> None:
                          "frames; at least two are needed", file=src,
                          where=f"performer {name!r} trim_first",
                          hint="drop fewer leading frames")
+
+
+def mesh_sequences(scene: Scene) -> list[list[Path]]:
+    """The frame files of each mesh performer of ``scene``, in performer order."""
+    from .io import meshseq
+
+    base = scene.base_dir or Path(".")
+    return [meshseq.resolve_sequence(s.mesh, base) for s in scene.performers
+            if s.mesh is not None]
 
 
 def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,

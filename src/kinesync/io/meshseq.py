@@ -385,7 +385,7 @@ def run_jobs(
     from kinesync import cluster, pool
 
     if executor is not None and cluster.is_client(executor):
-        cluster.run_frame_jobs(executor, jobs, progress=progress)
+        cluster.run_frame_jobs(executor, _run_job, jobs, progress=progress)
         return
     workers = 1 if n_jobs == 1 else pool.frame_pool_size(
         [j.src for j in jobs], requested=n_jobs, turned=any(j.yaw != 0.0 for j in jobs))
