@@ -24,6 +24,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ._version import __version__
 from .errors import KinesyncError
 
 __all__ = ["ClusterError", "batch_size", "check_shared", "connect", "is_client", "map_frames",
@@ -163,8 +164,6 @@ def run_frame_jobs(client: Any, run_one: Callable[[Any], Any], jobs: Sequence[An
 def _probe(read: list[tuple[str, int]], write_dir: str | None, token: str) -> dict:
     """On a worker: which of ``read`` it cannot see as the client does, whether it can
     write into ``write_dir`` (leaves a probe file there for the client to find)."""
-    import kinesync
-
     problems: list[tuple[str, str]] = []
     for path, size in read:
         try:
@@ -185,7 +184,7 @@ def _probe(read: list[tuple[str, int]], write_dir: str | None, token: str) -> di
             probe = str(p)
         except OSError as exc:
             problems.append((write_dir, f"cannot write there ({exc.strerror or exc})"))
-    return {"host": socket.gethostname(), "version": kinesync.__version__,
+    return {"host": socket.gethostname(), "version": __version__,
             "problems": problems, "probe": probe}
 
 
@@ -197,8 +196,6 @@ def check_shared(client: Any, read: Iterable[str | Path], write_dir: str | Path 
     otherwise, or the workers that did not answer within ``timeout`` seconds (a hung
     mount), never a hang."""
     _distributed()
-    import kinesync
-
     read_list = []
     for p in read:
         p = Path(p).resolve()
@@ -238,9 +235,9 @@ def check_shared(client: Any, read: Iterable[str | Path], write_dir: str | Path 
                 raise ClusterError(f"cluster worker {w} could not run the filesystem check "
                                    f"({r['error']})")
             who = f"cluster worker {w} (host {r['host']})"
-            if r["version"] != kinesync.__version__:
+            if r["version"] != __version__:
                 raise ClusterError(f"{who} runs kinesync {r['version']}, the client "
-                                   f"{kinesync.__version__}; install the same version "
+                                   f"{__version__}; install the same version "
                                    "on every worker")
             if r["problems"]:
                 path, what = r["problems"][0]

@@ -22,7 +22,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 __all__ = ["MEM_PER_FRAME_BYTE", "WORKER_BASE_BYTES", "available_memory", "frame_pool_size",
@@ -154,9 +154,11 @@ def pool_size(frame_bytes: int, per_byte: float, *, tasks: int, cpus: int,
 
 
 def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None,
-                    turned: bool = False, base_bytes: int = 0) -> int:
-    """:func:`pool_size` for these frames on this machine (largest file by ``os.stat``,
-    format by extension and PLY header, ``turned``: some frames are turned (yaw != 0),
+                    turned: bool = False, base_bytes: int = 0,
+                    frame_kind: Callable[[Path], str] | None = None) -> int:
+    """:func:`pool_size` for these frames on this machine (largest file by ``os.stat``;
+    its kind of :data:`MEM_PER_FRAME_BYTE` from ``frame_kind(path)``, default by extension
+    with a PLY taken as ASCII, the costlier; ``turned``: some frames are turned (yaw != 0),
     ``os.cpu_count()``, :func:`available_memory`); ``base_bytes`` 0 for threads."""
     paths = list(paths)
     if not paths:
@@ -170,13 +172,9 @@ def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None,
         if size > biggest:
             biggest, where = size, Path(p)
     kind = where.suffix.lower().lstrip(".") if where is not None else "obj"
-    if kind == "ply" and where is not None:
-        from .io.ply import read_ply_header
-
-        try:
-            kind = "ply" if read_ply_header(where).binary else "ply_ascii"
-        except Exception:  # noqa: BLE001 - a bad header is reported by the reader itself
-            kind = "ply_ascii"
+    if kind == "ply":
+        kind = frame_kind(where) if frame_kind is not None and where is not None \
+            else "ply_ascii"
     if kind == "obj" and turned:
         kind = "obj_turned"
     per = MEM_PER_FRAME_BYTE.get(kind, max(MEM_PER_FRAME_BYTE.values()))

@@ -235,6 +235,17 @@ class MeshTrack:
         return 0.5 * (self.bbox_min + self.bbox_max)
 
 
+def _frame_kind(path: Path) -> str:
+    """The frame's kind of :data:`kinesync.pool.MEM_PER_FRAME_BYTE` ("obj", "ply" binary,
+    "ply_ascii")."""
+    if mesh_format(path) != "ply":
+        return "obj"
+    try:
+        return "ply" if read_ply_header(path).binary else "ply_ascii"
+    except Exception:  # noqa: BLE001 - a bad header is reported by the reader itself
+        return "ply_ascii"
+
+
 def _frame_stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     with np.errstate(all="ignore"):  # a NaN is reported as an InputError, not a warning
         return _stats(path)
@@ -282,7 +293,8 @@ def read_track(
     if executor is not None and cluster.is_client(executor):
         results = cluster.map_frames(executor, _frame_stats, paths, progress=progress)
     else:
-        workers = 1 if jobs == 1 else min(pool.frame_pool_size(paths, requested=jobs), n)
+        workers = 1 if jobs == 1 else min(
+            pool.frame_pool_size(paths, requested=jobs, frame_kind=_frame_kind), n)
         if executor is None and workers == 1:
             for k, p in enumerate(paths, 1):
                 results.append(_frame_stats(p))
@@ -388,7 +400,8 @@ def run_jobs(
         cluster.run_frame_jobs(executor, _run_job, jobs, progress=progress)
         return
     workers = 1 if n_jobs == 1 else pool.frame_pool_size(
-        [j.src for j in jobs], requested=n_jobs, turned=any(j.yaw != 0.0 for j in jobs))
+        [j.src for j in jobs], requested=n_jobs, turned=any(j.yaw != 0.0 for j in jobs),
+        frame_kind=_frame_kind)
     if executor is None and (workers == 1 or len(jobs) == 1):
         for k, job in enumerate(jobs, 1):
             _run_job(job)

@@ -70,15 +70,16 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
               usd: bool = False) -> SceneRun:
     """``kinesync.edit(scene, dst)`` as one batch item (with ``usd`` also the result as
     one USD stage, ``dst/scene.usdc``): never raises for a bad scene."""
-    import kinesync
-
+    from ..compose import compose
+    from ..output import write_result
+    from ..scene import load_scene
     from ..summary import report_dict
 
     t0 = time.perf_counter()
     folder = Path(dst).name
     try:
-        result = kinesync.edit(scene, dst, preset=preset, force=force, report=report,
-                               jobs=jobs)
+        result = compose(load_scene(scene, preset=preset))
+        write_result(result, dst, force=force, report=report, jobs=jobs)
         rep = report_dict(result)
         stage = None
         if usd:
