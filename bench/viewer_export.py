@@ -16,8 +16,9 @@ in headless Chromium is ready (``window.kinesync.ready``: scene parsed, first fr
 each against a baseline measured in the same run: a page of a tiny one-cube scene (so a busy
 machine shows up in both). Page times are the median of ``--runs`` (3) fresh pages; the page's
 own marks (``window.kinesync.timings``, ms since navigation start) say where the time went:
-scene JSON parsed, page set up, first frame's meshes fetched/inflated and decoded, first frame
-drawn (``gl.finish``). Issue 12 targets: demo export <= 3 s, samba page <= 2 s (goal 1 s).
+script started, scene JSON parsed, page set up, first frame's meshes fetched/inflated and
+decoded, first frame drawn (``gl.finish``), and when the whole file was parsed (``dom``) and
+loaded. Issue 12 targets: demo export <= 3 s, samba page <= 2 s (goal 1 s).
 """
 
 from __future__ import annotations
@@ -47,11 +48,19 @@ def _page_seconds(browser, html: Path, runs: int = 3) -> tuple[float, dict]:
     got = []
     for _ in range(runs):
         page = browser.new_page(viewport={"width": 1280, "height": 800})
-        t = time.perf_counter()
-        page.goto(html.as_uri())
-        page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=120_000)
+        t, t_epoch = time.perf_counter(), time.time()
+        page.goto(html.as_uri(), wait_until="commit")  # not "load": the page may draw before
+        page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=120_000,
+                               polling=10)
         dt = time.perf_counter() - t
-        marks = page.evaluate("window.kinesync.timings")
+        seen_epoch = t_epoch + dt
+        page.wait_for_load_state("load")
+        marks = page.evaluate("""() => { const n = performance.getEntriesByType('navigation')[0];
+            return { ...window.kinesync.timings, dom: n.domContentLoadedEventStart,
+                     load: n.loadEventStart, origin: performance.timeOrigin }; }""")
+        # the harness's share: goto -> navigation start, first frame drawn -> ready seen
+        marks["nav_ms"] = marks["origin"] - t_epoch * 1000
+        marks["seen_ms"] = seen_epoch * 1000 - marks["origin"] - marks.get("drawn", 0)
         errors = page.evaluate("window.kinesync.errors")
         page.close()
         if errors:
@@ -157,13 +166,16 @@ def main() -> int:
     for name, _, wall, cpu, cli, mb, page, _marks in rows:
         print(f"{name:<12}{wall:>10.2f}{cpu:>8.2f}{cli:>8.2f}{mb:>8.1f}{page:>9.2f}"
               f"{page / base:>11.2f}")
-    print("page marks, ms since navigation (median run): script data setup meshes drawn "
-          "| fetch+inflate decode")
-    keys = ("script", "data", "setup", "meshes", "drawn")
+    keys = ("script", "data", "setup", "meshes", "drawn", "dom", "load")
+    print("page marks, ms since navigation start (median run; dom: the whole file parsed;"
+          " nav: goto -> navigation start, seen: drawn -> ready seen by the harness)")
+    print(f"  {'':<10}" + "".join(f"{k:>8}" for k in keys) + " |   fetch  decode |     nav"
+          "    seen")
     for name, marks in [("baseline", base_marks)] + [(r[0], r[7]) for r in rows]:
-        line = " ".join(f"{marks.get(k, float('nan')):7.0f}" for k in keys)
+        line = "".join(f"{marks.get(k, float('nan')):8.0f}" for k in keys)
         print(f"  {name:<10}{line} | {marks.get('fetch_ms', 0):7.0f} "
-              f"{marks.get('decode_ms', 0):7.0f}")
+              f"{marks.get('decode_ms', 0):7.0f} | {marks['nav_ms']:7.0f} "
+              f"{marks['seen_ms']:7.0f}")
     shutil.rmtree(tmp, ignore_errors=True)
     return 0
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import base64
 import json
-import re
 import urllib.request
 import zlib
 from pathlib import Path
@@ -23,7 +22,7 @@ import pytest
 from kinesync.viewer import export_html, start_server
 from kinesync.viewer.meshframe import decode, undelta_faces
 from kinesync.viewer.scene_data import load_view
-from kinesync.viewer.server import encode_frame
+from kinesync.viewer.server import encode_frame, read_export
 
 pytestmark = pytest.mark.realdata
 
@@ -126,9 +125,7 @@ def test_server_serves_the_named_file_for_every_output_frame(retimed):
 
 def test_export_holds_the_named_file_for_every_output_frame(retimed, tmp_path):
     out = export_html(retimed, tmp_path / "s.html")
-    m = re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
-                  out.read_text(), re.S)
-    data = json.loads(m.group(1))
+    data = read_export(out)
     b = next(p for p in data["performers"] if p["name"] == "B")
     named = _named(retimed)
     assert b["mesh"]["inline_stride"] == 1  # small: nothing left out
@@ -149,9 +146,7 @@ def test_export_before_frames_moved_from_edited_ones_match_the_sources(retimed, 
     edited frame by before_from_after. That must land where the unedited scene places the
     source file (turn and shift), within the quantisation of the two frames."""
     out = export_html(retimed, tmp_path / "s.html")
-    m = re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
-                  out.read_text(), re.S)
-    b = next(p for p in json.loads(m.group(1))["performers"] if p["name"] == "B")["mesh"]
+    b = next(p for p in read_export(out)["performers"] if p["name"] == "B")["mesh"]
     moved = b["before_from_after"]
     assert moved and not set(moved) & set(b["inline"]["before"])
     topo = {int(k): undelta_faces(zlib.decompress(base64.b64decode(v)), 100)

@@ -25,6 +25,7 @@ from kinesync.viewer.meshframe import (
     undelta_faces,
     with_faces,
 )
+from kinesync.viewer.server import read_export
 
 N = 6
 
@@ -185,8 +186,7 @@ def test_page_gets_fixed_faces_once_and_changing_faces_per_frame(open_page, make
 
 # ----------------------------------------------------------------------------- export
 def _export_data(html: Path) -> dict:
-    return json.loads(re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
-                                html.read_text(), re.S).group(1))
+    return read_export(html)
 
 
 @pytest.mark.parametrize("kinds", [1, 3, N])
@@ -225,5 +225,49 @@ def test_exported_page_shows_each_frames_own_topology(open_page, make_mesh, tmp_
         m = _source(res, s)
         assert (got["vertices"], got["triangles"]) == (len(m.positions), len(m.faces)), j
         assert got["index"] == m.faces.reshape(-1).tolist(), j
+    assert page.evaluate("window.kinesync.errors") == [] and logs == []
+    page.close()
+
+
+def test_export_scene_data_holds_only_the_first_frames(make_mesh, tmp_path):
+    """The frames drawn at output frame 0 are in the scene data; the others come after the
+    page's (async) script, so the page draws while the browser reads them."""
+    res = make_mesh("r", n_source=N, kinds=N)
+    out = export_html(res, tmp_path / "m.html")
+    text = out.read_text()
+    raw = json.loads(re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
+                               text, re.S).group(1))
+    mesh = raw["performers"][0]["mesh"]
+    assert mesh["inline"] == {"after": {"0": mesh["inline"]["after"]["0"]}, "before": {}}
+    assert mesh["inline_keys"]["after"] == list(range(N))
+    script = text.index('<script type="module" async')
+    tags = [m.start() for m in re.finditer(r'<script type="application/octet-stream" id="kmf-',
+                                           text)]
+    assert len(tags) == N - 1 and min(tags) > script
+    whole = read_export(out)["performers"][0]["mesh"]["inline"]["after"]
+    assert sorted(map(int, whole)) == list(range(N))
+
+
+@pytest.mark.browser
+def test_page_says_when_frames_are_left_out(open_page, mesh_result, tmp_path, monkeypatch):
+    """Over the export's budget every k-th frame is kept and the page says so (a note on the
+    banner); each output frame shows the nearest kept frame."""
+    from kinesync.viewer import server
+
+    monkeypatch.setattr(server, "EXPORT_MESH_BYTES", 200)
+    out = export_html(mesh_result, tmp_path / "m.html")
+    k = read_export(out)["performers"][0]["mesh"]["inline_stride"]
+    assert k > 1
+    page, logs = open_page(out.as_uri())
+    notes = page.evaluate("window.kinesync.warnings")
+    assert any(f"holds 1 mesh frame in {k}" in w for w in notes), notes
+    assert page.is_visible("#banner") and f"1 mesh frame in {k}" in page.inner_text("#banner")
+    kept = list(range(0, N, k))
+    for j in range(2 * N - 1):
+        page.evaluate(f"window.kinesync.setFrame({j})")
+        page.evaluate("window.kinesync.settled()")
+        s = page.evaluate(f"window.kinesync.meshFrame('M', 'after', {j})")
+        assert s == min(kept, key=lambda q: abs(q - j // 2)), j
+        assert page.evaluate("window.kinesync.meshShown('M')")["key"] == f"after:{s}"
     assert page.evaluate("window.kinesync.errors") == [] and logs == []
     page.close()

@@ -23,6 +23,7 @@ from kinesync.style import PERFORMER_COLOURS as PALETTE
 from kinesync.viewer import export_html, load_scene_data, start_server
 from kinesync.viewer.meshframe import decode
 from kinesync.viewer.scene_data import mesh_payload, to_view_axes
+from kinesync.viewer.server import read_export
 
 CUBE_RGB = (0.1, 0.8, 0.2)  # the vertex colour of conftest.make_mesh_result's cubes
 
@@ -191,19 +192,14 @@ def test_export_html_is_self_contained(demo_result, tmp_path):
     assert out.is_file() and out.stat().st_size > 500_000
     assert not re.search(r"https?://", text), re.findall(r".{40}https?://.{40}", text)[:3]
     assert 'src="./static' not in text and 'href="./static' not in text
-    m = re.search(r'<script id="kinesync-data" type="application/json">(.*?)</script>', text, re.S)
-    data = json.loads(m.group(1))
+    data = read_export(out)
     assert data["names"] == ["A", "B"] and data["exported"] is True
     assert data["performers"][0]["skeleton"]["after"]["data"]
 
 
 def test_export_mesh_result_inlines_frames(mesh_result, tmp_path):
     out = export_html(mesh_result, tmp_path / "m.html")
-    data = json.loads(
-        re.search(
-            r'id="kinesync-data" type="application/json">(.*?)</script>', out.read_text(), re.S
-        ).group(1)
-    )
+    data = read_export(out)
     mesh = data["performers"][0]["mesh"]
     inline = mesh["inline"]
     assert len(inline["after"]) == 6  # every before frame is an edited one, moved:
@@ -218,8 +214,7 @@ def test_export_over_budget_keeps_every_kth_frame_and_says_so(mesh_result, tmp_p
 
     monkeypatch.setattr(server, "EXPORT_MESH_BYTES", 200)
     out = export_html(mesh_result, tmp_path / "m.html")
-    data = json.loads(re.search(r'id="kinesync-data" type="application/json">(.*?)</script>',
-                                out.read_text(), re.S).group(1))
+    data = read_export(out)
     mesh = data["performers"][0]["mesh"]
     k = mesh["inline_stride"]
     assert k > 1 and len(mesh["inline"]["after"]) == len(range(0, 6, k))
@@ -409,10 +404,7 @@ def test_over_budget_is_streamed_by_the_server(demo_root, tiny_budget):
 
 
 def test_over_budget_export_is_decimated(demo_root, tiny_budget, tmp_path):
-    text = export_html(demo_root, tmp_path / "s.html").read_text()
-    data = json.loads(
-        re.search(r'id="kinesync-data" type="application/json">(.*?)</script>', text, re.S).group(1)
-    )
+    data = read_export(export_html(demo_root, tmp_path / "s.html"))
     a = data["performers"][0]["skeleton"]["after"]
     assert a["stride"] > 1 and not a["chunked"]
     assert len(_f32(a["data"])) <= 3000

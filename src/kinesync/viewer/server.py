@@ -15,6 +15,7 @@ from __future__ import annotations
 import base64
 import ipaddress
 import json
+import re
 import secrets
 import socket
 import sys
@@ -33,7 +34,7 @@ from kinesync.errors import InputError, OutputError
 from kinesync.viewer.meshframe import with_faces
 from kinesync.viewer.scene_data import SceneArrays, load_view, mesh_payload
 
-__all__ = ["export_html", "serve", "start_server"]
+__all__ = ["export_html", "read_export", "serve", "start_server"]
 
 STATIC = Path(__file__).resolve().parent / "static"
 #: the export inlines mesh frames up to this many deflated bytes in all (base64 adds a third).
@@ -512,6 +513,61 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                                     f"missing from the export, e.g. {missing[0]}")
 
 
+def _first_frames(mesh: dict[str, Any]) -> set[tuple[str, int]]:
+    """(mode, source frame) of the inline frames the page draws at output frame 0, after and
+    before (as ``MeshSource.sourceFrame`` picks them: the kept frame nearest to the one
+    shown, the first of ties; a before frame held as a moved edited frame is that one)."""
+    inline, moved = mesh["inline"], mesh.get("before_from_after") or {}
+    keys = {"after": sorted(int(k) for k in inline["after"]),
+            "before": sorted({*map(int, inline["before"]), *map(int, moved)})}
+    lists = {"after": mesh["after"][:mesh.get("after_n") or len(mesh["after"])],
+             "before": mesh["before"]}
+    out: set[tuple[str, int]] = set()
+    for mode in ("after", "before"):
+        shown = lists[mode]
+        if not shown or shown[0] is None or not keys[mode]:
+            continue
+        s = min(keys[mode], key=lambda k: abs(k - shown[0]))  # noqa: B023
+        out.add(("after", s) if mode == "before" and str(s) in moved else (mode, s))
+    return out
+
+
+def _frames_apart(data: dict[str, Any]) -> list[str]:
+    """Take the inline mesh frames out of the scene data but for those drawn first: the
+    rest become ``<script type="application/octet-stream" id="kmf-P-MODE-S">`` elements
+    (base64 of the deflated frame) placed after the page's script, so the page draws its
+    first frame while the browser is still reading the rest of a big file."""
+    tags: list[str] = []
+    for i, p in enumerate(data["performers"]):
+        m = p.get("mesh")
+        if not m or not m.get("inline"):
+            continue
+        first = _first_frames(m)
+        m["export_id"] = i
+        m["inline_keys"] = {mode: sorted(int(k) for k in fr) for mode, fr in m["inline"].items()}
+        for mode, fr in m["inline"].items():
+            for k in [k for k in fr if (mode, int(k)) not in first]:
+                tags.append(f'<script type="application/octet-stream" id="kmf-{i}-{mode}-{k}">'
+                            f'{fr.pop(k)}</script>')
+    return tags
+
+
+def read_export(html_file: Path) -> dict[str, Any]:
+    """The scene data of a page written by :func:`export_html`, its mesh frames merged back
+    into each performer's ``mesh.inline`` (what the page reads, for tests and tools)."""
+    text = Path(html_file).read_text(encoding="utf-8")
+    m = re.search(r'<script id="kinesync-data" type="application/json">(.*?)</script>', text,
+                  re.S)
+    if m is None:
+        raise InputError("not a page written by 'kinesync view --export'", file=html_file)
+    data = json.loads(m.group(1))
+    for i, mode, k, b64 in re.findall(
+            r'<script type="application/octet-stream" id="kmf-(\d+)-(after|before)-(\d+)">'
+            r'([^<]*)</script>', text):
+        data["performers"][int(i)]["mesh"]["inline"][mode][k] = b64
+    return data
+
+
 def export_html(result_dir: Path, out_file: Path,
                 progress: Callable[[str, int, int], None] | None = None) -> Path:
     """Write one self-contained HTML file (three.js, page code and data inlined);
@@ -519,6 +575,7 @@ def export_html(result_dir: Path, out_file: Path,
     data, arrays = load_view(Path(result_dir), export=True)
     _inline_meshes(data, arrays, progress)
     data["exported"] = True
+    rest = _frames_apart(data)
     page = (STATIC / "index.html").read_text(encoding="utf-8")
     three = (STATIC / "vendor" / "three" / "three.module.min.js").read_text(encoding="utf-8")
     orbit = (STATIC / "vendor" / "three" / "OrbitControls.js").read_text(encoding="utf-8")
@@ -532,7 +589,8 @@ def export_html(result_dir: Path, out_file: Path,
         '<link rel="stylesheet" href="./static/viewer.css">': f"<style>\n{css}\n</style>",
         '<script type="module" src="./static/viewer.js"></script>':
             f'<script id="kinesync-data" type="application/json">{blob}</script>\n'
-            f'<script type="module" src="{_data_url(viewer)}"></script>',
+            f'<script type="module" async src="{_data_url(viewer)}"></script>\n'
+            + "\n".join(rest),
     }
     for old, new in repl.items():
         if old not in page:

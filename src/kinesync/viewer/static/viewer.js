@@ -156,6 +156,18 @@ async function inflate(bytes) {
   return new Response(ds.readable).arrayBuffer();
 }
 
+// An export holds the frames drawn first in its scene data and the others in elements after
+// the page's script (which runs while the browser still reads them): read once it has.
+let parsed = null;
+function documentParsed() {
+  if (!parsed) {
+    parsed = document.readyState !== 'loading' ? Promise.resolve()
+      : new Promise((resolve) => document.addEventListener('DOMContentLoaded', resolve, { once: true }));
+    parsed.then(() => { hook.timings.parsed = performance.now(); });
+  }
+  return parsed;
+}
+
 //: face lists a page keeps per performer (the live server is told which: `?have=`)
 const MAX_TOPOLOGIES = 32;
 
@@ -171,7 +183,8 @@ export class MeshSource {
     this.inlineKeys = {};
     if (perf.mesh.inline) {
       for (const mode of ['after', 'before']) {
-        this.inlineKeys[mode] = Object.keys(perf.mesh.inline[mode] || {}).map(Number).sort((a, b) => a - b);
+        this.inlineKeys[mode] = perf.mesh.inline_keys ? perf.mesh.inline_keys[mode]
+          : Object.keys(perf.mesh.inline[mode] || {}).map(Number).sort((a, b) => a - b);
       }
     }
   }
@@ -258,7 +271,12 @@ export class MeshSource {
   // the export's frame: inflated, then its face list (inflated the first time it is needed)
   async inlined(mode, s) {
     const t0 = performance.now();
-    const b64 = (this.p.mesh.inline[mode] || {})[String(s)];
+    let b64 = (this.p.mesh.inline[mode] || {})[String(s)];
+    if (b64 == null && this.p.mesh.export_id != null) { // one of the frames after the page's script
+      await documentParsed();
+      const el = document.getElementById(`kmf-${this.p.mesh.export_id}-${mode}-${s}`);
+      if (el) b64 = el.textContent;
+    }
     if (!b64) throw new Error(`mesh frame ${s} (${mode}) of '${this.p.name}' is not in this export`);
     const buf = await inflate(b64bytes(b64));
     const h = meshHeader(buf);
@@ -725,6 +743,7 @@ async function main() {
   render();
   renderer.getContext().finish();
   hook.timings.drawn = performance.now();
+  requestAnimationFrame(() => { hook.timings.frame = performance.now(); }); // on screen from the next frame
   requestAnimationFrame(tick);
   hook.ready = true;
 }
