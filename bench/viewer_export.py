@@ -17,7 +17,8 @@ each against a baseline measured in the same run: a page of a tiny one-cube scen
 machine shows up in both). Page times are the median of ``--runs`` (3) fresh pages; the page's
 own marks (``window.kinesync.timings``, ms since navigation start) say where the time went:
 script started, scene JSON parsed, page set up, first frame's meshes fetched/inflated and
-decoded, first frame drawn (``gl.finish``), and when the whole file was parsed (``dom``) and
+decoded, first frame drawn (``gl.finish``) and on screen (``shown``: a task posted from the
+next animation frame, i.e. after its commit), and when the whole file was parsed (``dom``) and
 loaded. Issue 12 targets: demo export <= 3 s, samba page <= 2 s (goal 1 s).
 """
 
@@ -166,9 +167,10 @@ def main() -> int:
     for name, _, wall, cpu, cli, mb, page, _marks in rows:
         print(f"{name:<12}{wall:>10.2f}{cpu:>8.2f}{cli:>8.2f}{mb:>8.1f}{page:>9.2f}"
               f"{page / base:>11.2f}")
-    keys = ("script", "data", "setup", "meshes", "drawn", "dom", "load")
-    print("page marks, ms since navigation start (median run; dom: the whole file parsed;"
-          " nav: goto -> navigation start, seen: drawn -> ready seen by the harness)")
+    keys = ("script", "data", "setup", "meshes", "drawn", "shown", "dom", "load")
+    print("page marks, ms since navigation start (median run; shown: the first frame's commit"
+          " done; dom: the whole file parsed;\n  nav: goto -> navigation start, seen: drawn -> "
+          "ready seen by the harness)")
     print(f"  {'':<10}" + "".join(f"{k:>8}" for k in keys) + " |   fetch  decode |     nav"
           "    seen")
     for name, marks in [("baseline", base_marks)] + [(r[0], r[7]) for r in rows]:

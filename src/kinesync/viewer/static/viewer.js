@@ -743,7 +743,8 @@ async function main() {
   render();
   renderer.getContext().finish();
   hook.timings.drawn = performance.now();
-  requestAnimationFrame(() => { hook.timings.frame = performance.now(); }); // on screen from the next frame
+  // on screen: the next frame's commit, after which a task posted from its callback runs
+  requestAnimationFrame(() => { setTimeout(() => { hook.timings.shown = performance.now(); }, 0); });
   requestAnimationFrame(tick);
   hook.ready = true;
 }
