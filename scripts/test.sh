@@ -19,4 +19,5 @@ echo "== ruff"
 echo "== mypy"
 .venv/bin/mypy
 echo "== pytest"
-.venv/bin/python -m pytest -q "$@"
+# two workers (this machine's cores); tests/conftest.py says which tests share one worker
+.venv/bin/python -m pytest -q -n "${KINESYNC_TEST_WORKERS:-2}" --dist loadfile "$@"

@@ -1,5 +1,6 @@
 """Shared fixtures: the real data folder (../shared/data beside the repository) and the
-built-in demo, generated and composed once per test session."""
+built-in demo, generated and composed once per test session; how the suite is split over
+pytest-xdist workers (``scripts/test.sh`` runs ``-n 2 --dist loadfile``)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,67 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
+
+#: Test files that wait on other processes, servers or a browser (kill, worker death, Dask,
+#: idle sockets, Chromium): with ``scripts/test.sh`` (``-n 2 --dist loadfile``) one xdist
+#: worker runs them one after another, first, so that no two of them (two Chromiums, two
+#: clusters, two 3 MB-frame rewrites) compete for the two cores at once; every other file is
+#: one unit of work, as ``loadfile`` has it, so its module-scoped fixtures are built once.
+SERIAL_FILES = (
+    "test_kill.py",
+    "test_pool.py",
+    "test_cluster.py",
+    "tools/test_batch.py",
+    "studio/test_browser.py",
+    "viewer/test_viewer.py",
+    "viewer/test_security.py",
+)
+#: the other files that take longest (measured, docs/decisions/test-speed.md): handed out
+#: first, so that the last unit of work left to a worker is a short one
+HEAVY_FILES = (
+    "test_warnings.py",
+    "io/test_usd.py",
+    "test_fuzz.py",
+    "test_real_pair.py",
+    "test_evaluate_cli.py",
+    "viewer/test_frame_map.py",
+    "studio/test_server.py",
+    "method/test_orientation.py",
+)
+
+
+def _unit(nodeid: str) -> str:
+    """The xdist unit of work of a test id: "serial" or its file (relative to tests/)."""
+    rel = nodeid.split("::", 1)[0].removeprefix("tests/")
+    return "serial" if rel in SERIAL_FILES else rel
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The serial files first, then the heavy ones, then the rest as collected (a stable
+    sort: tests of one file stay together and in order)."""
+    def rank(item: pytest.Item) -> int:
+        unit = _unit(item.nodeid)
+        if unit == "serial":
+            return 0
+        return 1 + HEAVY_FILES.index(unit) if unit in HEAVY_FILES else 1 + len(HEAVY_FILES)
+
+    items.sort(key=rank)
+
+
+@pytest.hookimpl(optionalhook=True, tryfirst=True)  # before xdist's own choice
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    """``--dist loadfile`` with the serial files as one unit (xdist's own ``loadgroup``
+    cannot see groups under pytest 9, whose node ids are read only)."""
+    if config.getvalue("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class SerialGroupScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            return _unit(nodeid)
+
+    config.option.loadscopereorder = False  # keep the order above, not "most tests first"
+    return SerialGroupScheduling(config, log)
 
 
 @pytest.fixture(scope="session")

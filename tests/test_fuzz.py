@@ -7,11 +7,14 @@ wrong type). Each runs ``kinesync.cli.main`` in this process (a subprocess costs
 case) under an alarm, and must end with exit 0 or 2, never an exception (exit 1), never a
 hang; on exit 2 ``--out`` is absent, and the inputs are unchanged either way. Special files
 (FIFO, devices) run in subprocesses with a timeout. Seeded: a failure names its case, and
-``FUZZ_SEED`` / ``FUZZ_CASES`` environment variables rerun or widen the corpus.
+``FUZZ_SEED`` / ``FUZZ_CASES`` environment variables rerun or widen the corpus. The test
+command runs 300 cases (every mutation kind several times per format, both outcomes);
+``FUZZ_CASES=250`` is the former 750-case corpus, ``FUZZ_CASES=2000`` a long run.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import hashlib
 import io
@@ -36,8 +39,9 @@ pytestmark = pytest.mark.realdata
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 SEED = int(os.environ.get("FUZZ_SEED", "20261215"))
-#: cases per format (BVH, scene, OBJ, PLY); FUZZ_CASES=2000 for a long run
-CASES = int(os.environ.get("FUZZ_CASES", "250"))
+#: cases per format (BVH and scene; OBJ 2/5 and each PLY 3/10 of it); FUZZ_CASES=2000 for a
+#: long run (about 6 s of the test command's time per 100)
+CASES = int(os.environ.get("FUZZ_CASES", "100"))
 ALARM_S = 60                                        # a case running longer is a hang
 
 SCENE = """[scene]
@@ -190,6 +194,11 @@ TOML_VALUES = ["[]", "{}", "5", "1.5", '""', '"x"', "true", "1e300", "-1", "0", 
 NUMBER = re.compile(rb"-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
 
 
+#: how often each mutation kind was applied in the current ``_fuzz`` run
+OPS: collections.Counter[str] = collections.Counter()
+BYTE_OPS, TEXT_OPS = 5, 9   # mutate()'s kinds for binary and for text data
+
+
 def _lines(b: bytes) -> list[bytes]:
     return b.splitlines(keepends=True)
 
@@ -198,7 +207,8 @@ def mutate(data: bytes, rng: random.Random, text: bool = True) -> bytes:
     """One to three random mutations of ``data``."""
     b = data
     for _ in range(rng.randint(1, 3)):
-        op = rng.randrange(9 if text else 5)
+        op = rng.randrange(TEXT_OPS if text else BYTE_OPS)
+        OPS[f"op{op}"] += 1
         n = len(b)
         k = rng.randrange(max(n, 1))
         if op == 0:    # a random byte
@@ -248,6 +258,7 @@ def mutate_toml(text: str, rng: random.Random) -> bytes:
             i = rng.choice(idx)
             key = ls[i].split(" = ", 1)[0]
             ls[i] = f"{key} = {rng.choice(TOML_VALUES)}\n"
+            OPS["toml_value"] += 1
         return "".join(ls).encode()
     return mutate(text.encode(), rng)
 
@@ -310,6 +321,7 @@ def run_case(folder: Path, label: str, extra: tuple[str, ...] = ()) -> int:
 def _fuzz(tmp_path: Path, make: Callable[[Path, random.Random], None], fmt: str,
           cases: int = CASES) -> dict[int, int]:
     rng = random.Random(f"{SEED}-{fmt}")
+    OPS.clear()
     counts = {0: 0, 2: 0}
     for case in range(cases):
         folder = tmp_path / f"c{case}" / "in"
@@ -320,9 +332,12 @@ def _fuzz(tmp_path: Path, make: Callable[[Path, random.Random], None], fmt: str,
     return counts
 
 
-def _check_mix(counts: dict[int, int], fmt: str) -> None:
+def _check_mix(counts: dict[int, int], fmt: str, kinds: int = TEXT_OPS) -> None:
     # both outcomes occur: the mutations are neither all harmless nor all fatal
     assert counts[0] > 0 and counts[2] > 0, f"{fmt}: {counts}"
+    # and every kind of mutation was tried (the corpus is small enough to check)
+    missing = {f"op{k}" for k in range(kinds)} - set(OPS)
+    assert not missing, f"{fmt}: no case used {sorted(missing)} (FUZZ_SEED={SEED})"
 
 
 def test_fuzz_bvh(tmp_path: Path, seeds: dict[str, bytes]) -> None:
@@ -342,7 +357,9 @@ def test_fuzz_scene(tmp_path: Path, seeds: dict[str, bytes]) -> None:
         (folder / "b.bvh").write_bytes(seeds["b.bvh"])
         (folder / "scene.toml").write_bytes(mutate_toml(BVH_SCENE, rng))
 
-    _check_mix(_fuzz(tmp_path, make, "scene"), "scene")
+    counts = _fuzz(tmp_path, make, "scene")
+    assert OPS["toml_value"] > 0, OPS
+    _check_mix(counts, "scene")
 
 
 def _mesh_case(seeds: dict[str, bytes], key: str, ext: str, mutated: bool = True,
@@ -366,7 +383,7 @@ def test_fuzz_obj(tmp_path: Path, seeds: dict[str, bytes]) -> None:
 
 def test_fuzz_ply(tmp_path: Path, seeds: dict[str, bytes]) -> None:
     counts = _fuzz(tmp_path / "bin", _mesh_case(seeds, "ply", "ply"), "ply", CASES * 3 // 10)
-    _check_mix(counts, "ply")
+    _check_mix(counts, "ply", BYTE_OPS)
     counts = _fuzz(tmp_path / "ascii", _mesh_case(seeds, "ascii_ply", "ply"), "ascii_ply",
                    CASES * 3 // 10)
     _check_mix(counts, "ascii ply")

@@ -159,8 +159,8 @@ def test_token_is_required(studio):
         code, body = c.call(method, path, {} if method != "GET" else None, token=False)
         assert code == 403, (method, path)
         assert "token" in body["error"]
-        code, _ = c.call(method, path, None, token=False,
-                         headers={"X-Kinesync-Token": c.token[:-1] + "x"})
+        wrong = c.token[:-1] + ("y" if c.token.endswith("x") else "x")  # never the token
+        code, _ = c.call(method, path, None, token=False, headers={"X-Kinesync-Token": wrong})
         assert code == 403
     # the cookie the page gets is enough to read, never to write (another site's form)
     cookie = {"Cookie": f"kinesync_studio={c.token}"}

@@ -169,7 +169,9 @@ def test_idle_connections_do_not_make_threads(mesh_result, monkeypatch):
 def test_ctrl_c_during_start_up_is_quiet(demo_root, delay):
     # what the console script does, once Python itself has started (a Ctrl-C inside
     # Python's own start-up, before any line of kinesync runs, is Python's to report)
-    code = ("import sys; sys.stderr.write('go\\n'); sys.stderr.flush(); import kinesync_cli; "
+    # ("go" once kinesync_cli is imported: its main() is the first line of kinesync that runs,
+    # so the delay counts from there however slowly a loaded machine finds the module)
+    code = ("import sys; import kinesync_cli; sys.stderr.write('go\\n'); sys.stderr.flush(); "
             "sys.argv[0] = 'kinesync'; sys.exit(kinesync_cli.main())")
     p = subprocess.Popen([sys.executable, "-c", code, "view", str(demo_root)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -178,10 +180,11 @@ def test_ctrl_c_during_start_up_is_quiet(demo_root, delay):
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     # a library may swallow one Ctrl-C (numba while it loads its cache), as a user would,
-    # press it again when nothing happens
-    for _ in range(12):
+    # press it again when nothing happens (for a long while: a second Ctrl-C while a busy
+    # machine is still exiting from the first would be the test's, not kinesync's, fault)
+    for _ in range(6):
         try:
-            out, err = p.communicate(timeout=5)
+            out, err = p.communicate(timeout=15)
             break
         except subprocess.TimeoutExpired:
             p.send_signal(signal.SIGINT)
