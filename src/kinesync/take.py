@@ -20,7 +20,7 @@ from .geometry import yaw_matrix
 from .joints import find_feet
 from .limits import MAX_COORD_M
 from .method.contacts import lowest_point
-from .scene import PerformerSpec, Placement
+from .scene import PerformerSpec, Placement, Scene
 
 if TYPE_CHECKING:
     from .io.bvh import BvhTake
@@ -138,14 +138,21 @@ def _check_trim(trim: int, n: int, src: Path | str | None, name: str) -> None:
                          hint="drop fewer leading frames")
 
 
+def mesh_sequences(scene: Scene) -> list[list[Path]]:
+    """The frame files of each mesh performer of ``scene``, in performer order."""
+    from .io import meshseq
+
+    base = scene.base_dir or Path(".")
+    return [meshseq.resolve_sequence(s.mesh, base) for s in scene.performers
+            if s.mesh is not None]
+
+
 def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
               progress: Callable[[str], None] | None = None, *,
               executor: object | None = None) -> Take:
     """Load one performer of a scene: skeleton (root and feet from the BVH) and/or mesh
     sequence (root = vertex centroid or bounding-box centre, paper §3.1). ``progress``
     receives a line of text while a long mesh sequence is read."""
-    from .io import bvh as bvh_io
-
     skeleton = None
     feet = None
     foot_names: tuple[str, ...] = ()
@@ -157,6 +164,8 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     trim = spec.trim_first
     full_frames = 0
     if spec.bvh is not None:
+        from .io import bvh as bvh_io  # heavy (pybvh, scipy): only for a skeleton
+
         skeleton = bvh_io.read_bvh(spec.bvh, metres_per_unit=spec.metres_per_unit)
         full_frames = skeleton.n_frames
         _check_trim(trim, full_frames, spec.bvh, spec.name)

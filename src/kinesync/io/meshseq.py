@@ -235,6 +235,17 @@ class MeshTrack:
         return 0.5 * (self.bbox_min + self.bbox_max)
 
 
+def _frame_kind(path: Path) -> str:
+    """The frame's kind of :data:`kinesync.pool.MEM_PER_FRAME_BYTE` ("obj", "ply" binary,
+    "ply_ascii")."""
+    if mesh_format(path) != "ply":
+        return "obj"
+    try:
+        return "ply" if read_ply_header(path).binary else "ply_ascii"
+    except Exception:  # noqa: BLE001 - a bad header is reported by the reader itself
+        return "ply_ascii"
+
+
 def _frame_stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     with np.errstate(all="ignore"):  # a NaN is reported as an InputError, not a warning
         return _stats(path)
@@ -282,7 +293,8 @@ def read_track(
     if executor is not None and cluster.is_client(executor):
         results = cluster.map_frames(executor, _frame_stats, paths, progress=progress)
     else:
-        workers = 1 if jobs == 1 else min(pool.frame_pool_size(paths, requested=jobs), n)
+        workers = 1 if jobs == 1 else min(
+            pool.frame_pool_size(paths, requested=jobs, frame_kind=_frame_kind), n)
         if executor is None and workers == 1:
             for k, p in enumerate(paths, 1):
                 results.append(_frame_stats(p))
@@ -385,10 +397,11 @@ def run_jobs(
     from kinesync import cluster, pool
 
     if executor is not None and cluster.is_client(executor):
-        cluster.run_frame_jobs(executor, jobs, progress=progress)
+        cluster.run_frame_jobs(executor, _run_job, jobs, progress=progress)
         return
     workers = 1 if n_jobs == 1 else pool.frame_pool_size(
-        [j.src for j in jobs], requested=n_jobs, turned=any(j.yaw != 0.0 for j in jobs))
+        [j.src for j in jobs], requested=n_jobs, turned=any(j.yaw != 0.0 for j in jobs),
+        frame_kind=_frame_kind)
     if executor is None and (workers == 1 or len(jobs) == 1):
         for k, job in enumerate(jobs, 1):
             _run_job(job)
@@ -513,23 +526,21 @@ def _mtl_textures(mtl: Path) -> list[str]:
 
 
 def _obj_mtllibs(path: Path) -> list[str]:
-    data = path.read_bytes()
+    """The .mtl files an OBJ frame names on its ``mtllib`` lines."""
+    from kinesync.io.obj import keyword_lines
+
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return []
     out: list[str] = []
-    pos = data.find(b"mtllib")
-    while pos >= 0:
-        line_start = data.rfind(b"\n", 0, pos) + 1
-        if not data[line_start:pos].strip() and data[pos + 6 : pos + 7] in (b" ", b"\t"):
-            end = data.find(b"\n", pos)
-            rest = data[pos + 6 : end if end >= 0 else len(data)].decode(
-                "utf-8", errors="surrogateescape"
-            )
-            rest = rest.strip()
-            if rest:
-                if (path.parent / rest).is_file():
-                    out.append(rest)
-                else:
-                    out.extend(rest.split())
-        pos = data.find(b"mtllib", pos + 6)
+    for a, b in keyword_lines(data, b"mtllib"):
+        rest = data[a:b].decode("utf-8", errors="surrogateescape").strip()
+        if rest:
+            if (path.parent / rest).is_file():
+                out.append(rest)
+            else:
+                out.extend(rest.split())
     return out
 
 
@@ -585,11 +596,14 @@ def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path) -> list[Path]:
             placed.append(d)
         return d
 
-    for p in src_paths:
-        p = Path(p)
-        fmt = mesh_format(p)
-        if fmt == "obj":
-            for ref in _obj_mtllibs(p):
+    paths = [Path(p) for p in src_paths]
+    objs = [p for p in paths if mesh_format(p) == "obj"]
+    # every OBJ frame is scanned for mtllib lines, in parallel (the scan releases the GIL)
+    with cf.ThreadPoolExecutor(max_workers=max(1, min(len(objs), os.cpu_count() or 1))) as ex:
+        libs = dict(zip(objs, ex.map(_obj_mtllibs, objs), strict=True))
+    for p in paths:
+        if p in libs:
+            for ref in libs[p]:
                 d = take(p.parent, ref, dst_dir, p)
                 if d is None:
                     continue
