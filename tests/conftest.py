@@ -4,6 +4,7 @@ pytest-xdist workers (``scripts/test.sh`` runs ``-n 2 --dist loadfile``)."""
 
 from __future__ import annotations
 
+import functools
 import shutil
 from pathlib import Path
 
@@ -12,18 +13,17 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
 
-#: Test files that wait on other processes, servers or a browser (kill, worker death, Dask,
-#: idle sockets, Chromium): with ``scripts/test.sh`` (``-n 2 --dist loadfile``) one xdist
-#: worker runs them one after another, first, so that no two of them (two Chromiums, two
-#: clusters, two 3 MB-frame rewrites) compete for the two cores at once; every other file is
-#: one unit of work, as ``loadfile`` has it, so its module-scoped fixtures are built once.
+#: Test files that wait on other processes or servers (kill, worker death, Dask, idle
+#: sockets), and every file with a ``browser`` test (found in its text, so new ones join):
+#: with ``scripts/test.sh`` (``-n 2 --dist loadfile``) one xdist worker runs them one after
+#: another, first, so that no two of them (two Chromiums, two clusters, two 3 MB-frame
+#: rewrites) compete for the two cores at once; every other file is one unit of work, as
+#: ``loadfile`` has it, so its module-scoped fixtures are built once.
 SERIAL_FILES = (
     "test_kill.py",
     "test_pool.py",
     "test_cluster.py",
     "tools/test_batch.py",
-    "studio/test_browser.py",
-    "viewer/test_viewer.py",
     "viewer/test_security.py",
 )
 #: the other files that take longest (measured, docs/decisions/test-speed.md): handed out
@@ -40,10 +40,19 @@ HEAVY_FILES = (
 )
 
 
+@functools.cache
+def _unit_of_file(rel: str) -> str:
+    if rel in SERIAL_FILES:
+        return "serial"
+    path = REPO / "tests" / rel
+    if path.is_file() and "pytest.mark.browser" in path.read_text(encoding="utf-8"):
+        return "serial"
+    return rel
+
+
 def _unit(nodeid: str) -> str:
     """The xdist unit of work of a test id: "serial" or its file (relative to tests/)."""
-    rel = nodeid.split("::", 1)[0].removeprefix("tests/")
-    return "serial" if rel in SERIAL_FILES else rel
+    return _unit_of_file(nodeid.split("::", 1)[0].removeprefix("tests/"))
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
