@@ -58,9 +58,10 @@ def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
     # a turned take (initial placement, fitted orientation) turns its meshes about the up
     # axis through the file's origin, exactly as its root was turned (take.place/turned)
     yaw = math.radians(t.placement.yaw_deg)
+    tails = t.mesh_tails if len(t.mesh_tails) == len(paths) else (None,) * len(paths)
     job_list = [meshseq.FrameJob(src=paths[f], dst=dst / paths[f].name,
                                  offset=(float(off[0]), float(off[1]), float(off[2])),
-                                 yaw=yaw, up=t.up)
+                                 yaw=yaw, up=t.up, tail=tails[f])
                 for f, off in zip(frames, offsets, strict=True)]
     total = len(job_list)
 

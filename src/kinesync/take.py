@@ -24,6 +24,7 @@ from .scene import PerformerSpec, Placement, Scene
 
 if TYPE_CHECKING:
     from .io.bvh import BvhTake
+    from .io.files import Tail
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,7 @@ class Take:
     foot_names: tuple[str, ...] = ()
     skeleton: BvhTake | None = None       # when the performer has a BVH
     mesh_paths: tuple[Path, ...] = ()     # per-frame mesh files when it has a mesh
+    mesh_tails: tuple[Tail | None, ...] = ()  # per frame, bytes the rewrite may copy unread
     metres_per_unit: float = 1.0
     floor: float | None = None
     yaw_track: np.ndarray | None = None   # (N,) added yaw per frame, radians (varying turn)
@@ -157,6 +159,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     feet = None
     foot_names: tuple[str, ...] = ()
     mesh_paths: tuple[Path, ...] = ()
+    mesh_tails: tuple[Tail | None, ...] = ()
     fps = spec.fps
     root = None
     bottom = None
@@ -200,6 +203,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
             tick = None if progress is None else (
                 lambda k: progress(f"reading {spec.name}: mesh frame {k}/{n}"))
             track = meshseq.read_track(mesh_paths, progress=tick, executor=executor)
+            mesh_tails = track.tails
             m = spec.metres_per_unit
             if spec.root == "bbox_center":
                 mesh_root = 0.5 * (track.bbox_min + track.bbox_max) * m
@@ -238,5 +242,6 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
         name=spec.name, fps=float(fps), root=root, bottom=bottom,
         keyframes=np.asarray(spec.keyframes, dtype=np.int64), placement=spec.place, up=up,
         feet=feet, foot_names=foot_names, skeleton=skeleton, mesh_paths=mesh_paths,
+        mesh_tails=mesh_tails,
         metres_per_unit=spec.metres_per_unit, floor=spec.floor,
     )

@@ -33,6 +33,34 @@ class FileRange:
     length: int
 
 
+@dataclass(frozen=True)
+class Tail:
+    """What an earlier read of a frame found: its bytes from ``start`` on hold no vertex
+    position (an OBJ's faces after its last ``v``/``vn`` line), so a rewrite may copy them
+    by the kernel (:class:`FileRange`) instead of reading them. Valid only while the file
+    keeps ``size`` and ``mtime_ns`` (:func:`read_head` checks)."""
+
+    start: int
+    size: int
+    mtime_ns: int
+
+
+def read_head(path: Path, tail: Tail, what: str = "frame") -> bytes | None:
+    """The bytes before ``tail.start`` of the input file, or None when the file is not the
+    one ``tail`` was found in (another size or modification time: read it whole then)."""
+    with open_input(path, what, "frame") as fh:
+        st = os.fstat(fh.fileno())
+        if st.st_size != tail.size or st.st_mtime_ns != tail.mtime_ns \
+                or not 0 <= tail.start <= st.st_size:
+            return None
+        try:
+            data = fh.read(tail.start)
+        except OSError as exc:
+            raise InputError(f"cannot read the {what} ({_os_message(exc)})",
+                             file=path) from exc
+    return data if len(data) == tail.start else None
+
+
 def copy_range(part: FileRange, out_fd: int) -> None:
     with open(part.src, "rb") as fin:
         in_fd = fin.fileno()

@@ -28,7 +28,7 @@ from kinesync.errors import InputError, OutputError
 from kinesync.io import decimal_text as dtext
 from kinesync.io import obj as _obj
 from kinesync.io import ply as _ply
-from kinesync.io.files import atomic_write
+from kinesync.io.files import Tail, atomic_write
 
 __all__ = [
     "FORMATS",
@@ -96,7 +96,8 @@ def read_vertices(path: str | Path) -> np.ndarray:
 
 
 def translate_frame(
-    src: Path, dst: Path, offset: Sequence[float], yaw: float = 0.0, up: int = 1
+    src: Path, dst: Path, offset: Sequence[float], yaw: float = 0.0, up: int = 1, *,
+    tail: Tail | None = None,
 ) -> None:
     """Translate one frame losslessly by ``offset`` (by extension: OBJ or PLY), writing
     ``dst`` atomically (temporary file in dst's folder, then ``os.replace``). ``dst`` must
@@ -105,10 +106,15 @@ def translate_frame(
     ``yaw`` (radians) != 0: turn the frame about axis ``up`` first, p' = R p + offset with
     R = ``geometry.yaw_matrix(yaw, up)``, normals (OBJ ``vn``, PLY nx/ny/nz) turned by R; the
     turned numbers are rounded once (text: shortest float64 repr; binary PLY: own dtype),
-    everything else is kept byte for byte. ``yaw == 0``: the exact translate above."""
+    everything else is kept byte for byte. ``yaw == 0``: the exact translate above.
+    ``tail`` (OBJ): the bytes a root-track read found free of vertex positions, copied by
+    the kernel unread (:func:`kinesync.io.obj.translate_obj`); other formats ignore it."""
     fmt = mesh_format(src)
     if MESH_SUFFIXES.get(Path(dst).suffix.lower()) != fmt:
         raise OutputError(f"{dst}: the output frame must keep the .{fmt} extension of {src}")
+    if tail is not None and fmt == "obj":
+        FORMATS[fmt].translate(src, dst, offset, yaw, up, tail=tail)
+        return
     FORMATS[fmt].translate(src, dst, offset, yaw, up)
 
 

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from kinesync.errors import InputError, KinesyncError, OutputError
-from kinesync.io.files import check_input
+from kinesync.io.files import Tail, check_input
 from kinesync.io.mesh import MESH_SUFFIXES, mesh_format, read_vertices, translate_frame
 from kinesync.io.obj import obj_has_vertices
 from kinesync.io.ply import check_ply, read_ply_header
@@ -225,6 +225,9 @@ class MeshTrack:
     bbox_min: np.ndarray  # (N, 3)
     bbox_max: np.ndarray  # (N, 3)
     n_vertices: np.ndarray  # (N,)
+    #: per frame, where its bytes stop holding vertex positions (None: not known), for
+    #: the rewrite to copy the rest by the kernel (:class:`kinesync.io.files.Tail`)
+    tails: tuple[Tail | None, ...] = ()
 
     def __len__(self) -> int:
         return len(self.paths)
@@ -246,13 +249,17 @@ def _frame_kind(path: Path) -> str:
         return "ply_ascii"
 
 
-def _frame_stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+Stats = tuple[np.ndarray, np.ndarray, np.ndarray, int, "Tail | None"]
+
+
+def _frame_stats(path: Path) -> Stats:
     with np.errstate(all="ignore"):  # a NaN is reported as an InputError, not a warning
         return _stats(path)
 
 
-def _stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def _stats(path: Path) -> Stats:
     v = read_vertices(path)
+    tail = None
     if v.shape[0] == 0:
         raise InputError("empty mesh: the frame has no vertices", file=path)
     vt = np.ascontiguousarray(v.T)  # (3, V): reductions along contiguous rows are fast
@@ -263,7 +270,7 @@ def _stats(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
             file=path,
             hint="repair or drop this frame",
         )
-    return vt.mean(axis=1), vt.min(axis=1), vt.max(axis=1), int(v.shape[0])
+    return vt.mean(axis=1), vt.min(axis=1), vt.max(axis=1), int(v.shape[0]), tail
 
 
 def read_track(
@@ -311,13 +318,14 @@ def read_track(
             finally:
                 if own:
                     ex.shutdown(wait=True, cancel_futures=True)
-    c, lo, hi, nv = zip(*results, strict=True)
+    c, lo, hi, nv, tails = zip(*results, strict=True)
     return MeshTrack(
         paths=paths,
         centroid=np.array(c, dtype=np.float64),
         bbox_min=np.array(lo, dtype=np.float64),
         bbox_max=np.array(hi, dtype=np.float64),
         n_vertices=np.array(nv, dtype=np.int64),
+        tails=tuple(tails),
     )
 
 
@@ -336,12 +344,13 @@ class FrameJob:
     offset: tuple[float, float, float]
     yaw: float = 0.0
     up: int = 1
+    tail: Tail | None = None  # from the root-track read: the bytes it may copy unread
 
 
 def _run_job(job: FrameJob) -> None:
     try:
         with np.errstate(all="ignore"):  # bad values are InputErrors, not numpy warnings
-            translate_frame(job.src, job.dst, job.offset, job.yaw, job.up)
+            translate_frame(job.src, job.dst, job.offset, job.yaw, job.up, tail=job.tail)
     except KinesyncError:
         raise
     except Exception as exc:  # noqa: BLE001 - any other failure names the frame

@@ -31,6 +31,7 @@ the viewer and the exporters.
 
 from __future__ import annotations
 
+import itertools
 import re
 from pathlib import Path
 
@@ -40,11 +41,14 @@ import numpy as np
 from kinesync.errors import InputError
 from kinesync.geometry import yaw_matrix
 from kinesync.io import decimal_text as dtext
+from kinesync.io.files import FileRange as _FileRange
+from kinesync.io.files import Tail
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
+from kinesync.io.files import read_head as _read_head
 from kinesync.io.rigid import (
     Offset,
     check_offset,
@@ -579,7 +583,8 @@ def translate_obj_bytes(
     return dtext.splice(buf, buf.size, t_s, t_l, texts)
 
 
-def translate_obj(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: int = 1) -> None:
+def translate_obj(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: int = 1, *,
+                  tail: Tail | None = None) -> None:
     """Write ``src`` moved by ``offset`` (file units) to ``dst``, atomically (spec, step 6
     "Apply to the 3D video").
 
@@ -590,7 +595,12 @@ def translate_obj(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
 
     ``yaw`` (radians) != 0: first turn about axis ``up`` through the file's origin, p' =
     yaw_matrix(yaw, up) @ p + offset, and turn the ``vn`` normals by the same matrix (module
-    docstring); ``yaw == 0`` is the plain translate above, byte for byte."""
+    docstring); ``yaw == 0`` is the plain translate above, byte for byte.
+
+    ``tail``: where the root-track read found the last ``v``/``vn`` line's end
+    (:class:`kinesync.io.files.Tail`); only the bytes before it are read and rewritten, the
+    rest (the faces) is copied by the kernel. The output is the same byte for byte; a file
+    changed since (size, modification time) is read whole."""
     y, u = check_turn(yaw, up)
     src, dst = Path(src), Path(dst)
     if y == 0.0 and check_offset(offset) == (0.0, 0.0, 0.0):
@@ -598,11 +608,16 @@ def translate_obj(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
             _read_bytes(src)  # raises the right InputError
         _atomic_copy(src, dst)
         return
-    data = _read_bytes(src)
+    head = _read_head(src, tail) if tail is not None else None
+    if head is not None and tail is not None:
+        data = head
+        rest: list = [_FileRange(src, tail.start, tail.size - tail.start)]
+    else:
+        data, rest = _read_bytes(src), []
     if y != 0.0 and len(data) > 2 * TURN_BLOCK_BYTES:
-        _atomic_write_parts(dst, _turned_blocks(data, src, offset, y, u))
+        _atomic_write_parts(dst, itertools.chain(_turned_blocks(data, src, offset, y, u), rest))
         return
-    _atomic_write(dst, translate_obj_bytes(data, src, offset, y, u))
+    _atomic_write(dst, translate_obj_bytes(data, src, offset, y, u), *rest)
 
 
 #: Text per block of a turned rewrite. Turning writes every vertex anew, and its temporaries
