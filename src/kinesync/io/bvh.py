@@ -111,6 +111,11 @@ class _Node:
 
 def _read_text(path: Path) -> str:
     """The file's text, gzip-decompressed if it is gzip, newlines normalised to ``\\n``."""
+    return _read_data(path)[1]
+
+
+def _read_data(path: Path) -> tuple[bytes, str]:
+    """:func:`_read_text` and the bytes it decodes (newlines normalised too)."""
     limit = MAX_BYTES["bvh"]
     with open_input(path, "BVH", "bvh") as f:  # a regular file within the size limit
         try:
@@ -134,9 +139,9 @@ def _read_text(path: Path) -> str:
     if b"\r" in data:
         data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     try:
-        return data.decode("utf-8")
+        return data, data.decode("utf-8")
     except UnicodeDecodeError:
-        return data.decode("latin-1")
+        return data, data.decode("latin-1")
 
 
 def _parse_channels(parts: list[str], path: Path, lineno: int) -> list[str]:
@@ -504,15 +509,21 @@ def _motion_kernel(buf, n_rows, n_cols, p10):
         if ch <= 32:
             p += 1
             continue
-        q = p
-        while q < size and buf[q] > 32:
-            q += 1
         if r >= n_rows or c >= n_cols:
             return out, False
-        v, ok = dtext.parse_token(buf, p, q, p10)
-        if not ok:
-            return out, False
-        out[r, c] = v
+        # one pass over a plain decimal (the common case), else the general parse
+        neg, mant, _, nfrac, q, plain = dtext.scan_decimal(buf, p, size)
+        if plain and mant <= dtext.MANT_MAX:
+            v = mant / p10[nfrac]
+            out[r, c] = -v if neg else v
+        else:
+            q = p
+            while q < size and buf[q] > 32:
+                q += 1
+            v, ok = dtext.parse_token(buf, p, q, p10)
+            if not ok:
+                return out, False
+            out[r, c] = v
         c += 1
         p = q
     if c != 0:
@@ -531,7 +542,8 @@ def _loadtxt(motion: str) -> np.ndarray | None:
         return None
 
 
-def _parse_motion(text: str, header: _Header, n_cols: int, path: Path) -> tuple[np.ndarray, float]:
+def _parse_motion(text: str, header: _Header, n_cols: int, path: Path,
+                  raw_bytes: bytes | None = None) -> tuple[np.ndarray, float]:
     frames_line, ft_line, first_line = header.frames_line, header.frame_time_line, header.first_line
     try:
         n_frames = int(header.frames)
@@ -580,20 +592,25 @@ def _parse_motion(text: str, header: _Header, n_cols: int, path: Path) -> tuple[
             where=f"line {frames_line}",
             hint="split the take",
         )
-    motion = text[header.start :]
     raw: np.ndarray | None = None
-    data = np.frombuffer(motion.encode("utf-8"), np.uint8)
+    if raw_bytes is not None and text.isascii() and len(raw_bytes) == len(text):
+        # ASCII: a character offset is a byte offset, the kernel reads the file's bytes
+        data = np.frombuffer(raw_bytes, np.uint8, offset=header.start)
+    else:
+        data = np.frombuffer(text[header.start :].encode("utf-8"), np.uint8)
     ok = False
     if n_frames * n_cols <= data.size // 2 + 1:  # each value takes 2 bytes at least
         fast, ok = _motion_kernel(data, n_frames, n_cols, dtext.P10)
     if ok:
         raw = fast
     else:
-        raw = _loadtxt(motion)
+        raw = _loadtxt(text[header.start :])
     if raw is None or raw.shape != (n_frames, n_cols):
-        raise _motion_problem(motion, first_line, n_frames, n_cols, path, frames_line)
+        raise _motion_problem(text[header.start :], first_line, n_frames, n_cols, path,
+                              frames_line)
     finite = np.isfinite(raw).all(axis=1)
     if not finite.all():
+        motion = text[header.start :]
         bad = int(np.flatnonzero(~finite)[0])
         raise InputError(
             "NaN or infinite value in the motion",
@@ -735,10 +752,11 @@ def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
         raise InputError(
             f"metres per unit must be a positive number, got {metres_per_unit!r}", file=p
         )
-    text = _read_text(p)
+    data, text = _read_data(p)
     nodes, header = _parse_hierarchy(text, p)
     objs, layout = _build(nodes)
-    raw, frame_time = _parse_motion(text, header, layout.raw.shape[1], p)
+    raw, frame_time = _parse_motion(text, header, layout.raw.shape[1], p, data)
+    del data
     layout = _Layout(layout.channels, raw, layout.root_pos_cols, layout.rot_cols, layout.orders)
     root_pos = raw[:, list(layout.root_pos_cols)]
     joint_angles = np.deg2rad(raw[:, np.asarray(layout.rot_cols, dtype=np.intp)])
