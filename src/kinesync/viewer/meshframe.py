@@ -42,6 +42,14 @@ NO_TOPOLOGY = 0xFFFFFFFF
 _COLOURS, _FACES, _U32 = 1, 2, 4
 
 
+def to_view_axes(a: np.ndarray, up: str) -> np.ndarray:
+    """Points (..., 3) in the result's axes -> the viewer's Y-up axes (float64 copy)."""
+    a = np.asarray(a, dtype=np.float64)
+    if up == "z":
+        return np.stack([a[..., 0], a[..., 2], -a[..., 1]], axis=-1)
+    return a.copy()
+
+
 def _pad(b: bytes) -> bytes:
     return b + b"\0" * (-len(b) % 4)
 
@@ -68,8 +76,6 @@ def frame_parts(path: Path, metres_per_unit: float, offset_m, up: str, yaw_deg: 
     by ``offset_m``, then in viewer axes). Raises FileNotFoundError / InputError (naming
     the file)."""
     from kinesync.io.mesh import read_mesh
-
-    from .scene_data import to_view_axes
 
     path = Path(path)
     if not path.exists():
@@ -208,8 +214,6 @@ def after_to_before(yaw_after_deg: float, offset_after_m, yaw_before_deg: float,
     origin), so ``before = R_b R_a^T (after - O_a) + O_b``. The export sends such a frame
     once and the page moves it (half the size when both modes show the same frames)."""
     from kinesync.geometry import up_index, yaw_matrix
-
-    from .scene_data import to_view_axes
 
     u = up_index(up)
     r = yaw_matrix(np.radians(yaw_before_deg), u) @ yaw_matrix(np.radians(yaw_after_deg), u).T

@@ -25,6 +25,7 @@ import numpy as np
 
 from kinesync.errors import InputError
 from kinesync.style import performer_colour
+from kinesync.viewer.meshframe import to_view_axes
 
 __all__ = [
     "CHUNK_FLOATS",
@@ -45,14 +46,6 @@ _MOVED_HINT = (
     "the result folder was moved or some of its files were deleted; re-run 'kinesync edit' "
     "to write it again"
 )
-
-
-def to_view_axes(a: np.ndarray, up: str) -> np.ndarray:
-    """Points (..., 3) in the result's axes -> the viewer's Y-up axes (float64 copy)."""
-    a = np.asarray(a, dtype=np.float64)
-    if up == "z":
-        return np.stack([a[..., 0], a[..., 2], -a[..., 1]], axis=-1)
-    return a.copy()
 
 
 def _b64(a: np.ndarray) -> str:
