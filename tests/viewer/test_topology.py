@@ -106,6 +106,11 @@ def test_live_server_sends_a_fixed_topology_once(mesh_result):
         # a page that says nothing, or names another server's session, gets them inline
         assert _header(_get(f"{url}api/mesh/M/after/3")[0])["inline"]
         assert _header(_get(f"{url}api/mesh/M/after/3?session=other&have=0")[0])["inline"]
+        # a malformed or over-long query is a page that holds nothing
+        for q in ("have=0&" * 9 + f"session={session}", f"session={session}&have=x,-1,0x0",
+                  f"session={session}&have=" + "9" * 40):
+            body, _ = _get(f"{url}api/mesh/M/after/3?{q}")
+            assert _header(body)["inline"], q
         # an id it holds, but not this frame's: inline
         assert _header(_get(f"{url}api/mesh/M/after/3?session={session}&have=5")[0])["inline"]
         # the before view's frames are the same cubes: the same topology id, no faces

@@ -127,7 +127,10 @@ MAX_HAVE = 64
 def _held(query: str, session: str) -> set[int]:
     """The topology ids a mesh request says the page holds: ``have`` of a request whose
     ``session`` is this server's (a page of an earlier server run numbers them otherwise)."""
-    q = parse_qs(query, max_num_fields=4)
+    try:
+        q = parse_qs(query, max_num_fields=4)
+    except ValueError:  # more fields than a page sends: as if it held none
+        return set()
     if q.get("session", [""])[0] != session:
         return set()
     ids = q.get("have", [""])[0].split(",")[:MAX_HAVE]
