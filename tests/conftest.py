@@ -4,8 +4,11 @@ pytest-xdist workers (``scripts/test.sh`` runs ``-n 2 --dist loadfile``)."""
 
 from __future__ import annotations
 
+import fcntl
 import functools
+import os
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -91,14 +94,41 @@ def data_dir() -> Path:
 
 
 @pytest.fixture(scope="session")
-def demo_session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def built_once(tmp_path_factory: pytest.TempPathFactory):
+    """``built_once(name, build)``: the folder ``build(folder)`` filled, built once per test
+    run, also across xdist workers (a lock file in their common temporary folder); read
+    only for the tests."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+
+    def get(name: str, build: Callable[[Path], None]) -> Path:
+        if worker is None:
+            out = tmp_path_factory.mktemp(name)
+            build(out)
+            return out
+        root = tmp_path_factory.getbasetemp().parent  # shared by this run's workers
+        out, done = root / f"shared-{name}", root / f"shared-{name}.done"
+        with open(root / f"shared-{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not done.exists():
+                shutil.rmtree(out, ignore_errors=True)  # a worker that failed half-way
+                out.mkdir()
+                build(out)
+                done.touch()
+        return out
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def demo_session(built_once) -> Path:
     """``kinesync demo --out DIR`` run once: DIR/input (scene.toml, BVHs, B_mesh/) and
     DIR/result. Shared by every test: read it, never write into it (use ``demo``)."""
     from kinesync.cli import main
 
-    out = tmp_path_factory.mktemp("demo-session")
-    assert main(["demo", "--out", str(out)]) == 0
-    return out
+    def build(out: Path) -> None:
+        assert main(["demo", "--out", str(out)]) == 0
+
+    return built_once("demo-session", build)
 
 
 @pytest.fixture(scope="module")

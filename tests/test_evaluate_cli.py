@@ -20,19 +20,21 @@ def _snapshot(folder: Path) -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    root = tmp_path_factory.mktemp("evaldemo")
-    assert main(["demo", "--out", str(root)]) == 0
-    return root
+def edited(demo):
+    """The session demo's inputs (``demo``: this module's copy) edited once, --no-report."""
+    res = demo / "edited"
+    assert main(["edit", str(demo / "input" / "scene.toml"), "--out", str(res),
+                 "--no-report"]) == 0
+    return demo / "input", res
 
 
 @pytest.fixture
-def result(demo, tmp_path):
-    """A private copy of the demo's inputs and of its result."""
-    inp = tmp_path / "input"
-    shutil.copytree(demo / "input", inp)
-    res = tmp_path / "result"
-    assert main(["edit", str(inp / "scene.toml"), "--out", str(res), "--no-report"]) == 0
+def result(edited, tmp_path):
+    """A private copy of the demo's inputs and of their edited result (evaluate does not
+    depend on where the folders are: test_evaluate_the_same_scene_rewrites_the_report)."""
+    inp, res = tmp_path / "input", tmp_path / "result"
+    shutil.copytree(edited[0], inp)
+    shutil.copytree(edited[1], res)
     return inp, res
 
 

@@ -35,14 +35,15 @@ offset = [0.05, 0.0, -1.0]   # metres
 
 
 @pytest.fixture(scope="session")
-def handshake_inputs(tmp_path_factory, data_dir) -> Path:
+def handshake_inputs(built_once, data_dir) -> Path:
     from kinesync.cli import main
 
-    d = data_dir / "cmu" / "interaction_18_19"
-    out = tmp_path_factory.mktemp("handshake") / "bm"
-    assert main(["make-benchmark", str(d / "18_01.bvh"), str(d / "19_01.bvh"), "--seed", "1",
-                 "--out", str(out), "--trim-first", "1"]) == 0
-    return out
+    def build(folder: Path) -> None:
+        d = data_dir / "cmu" / "interaction_18_19"
+        assert main(["make-benchmark", str(d / "18_01.bvh"), str(d / "19_01.bvh"), "--seed",
+                     "1", "--out", str(folder / "bm"), "--trim-first", "1"]) == 0
+
+    return built_once("handshake", build) / "bm"
 
 
 @pytest.fixture

@@ -165,15 +165,19 @@ def test_idle_connections_do_not_make_threads(mesh_result, monkeypatch):
         stop()
 
 
-@pytest.mark.parametrize("delay", [0.02, 0.4, 1.2])
-def test_ctrl_c_during_start_up_is_quiet(demo_root, delay):
-    # what the console script does, once Python itself has started (a Ctrl-C inside
-    # Python's own start-up, before any line of kinesync runs, is Python's to report)
+# the harness's own line, before kinesync_cli.main() runs: a Ctrl-C there is not kinesync's
+_HARNESS_ONLY = 'Traceback (most recent call last):\n  File "<string>", line 1, in <module>\n' \
+    "KeyboardInterrupt\n"
+
+
+def _ctrl_c_after(root, delay: float) -> tuple[int, str]:
+    """Start the console script's code on ``view root``, Ctrl-C it ``delay`` s after
+    kinesync_cli is imported; (exit status, stderr)."""
     # ("go" once kinesync_cli is imported: its main() is the first line of kinesync that runs,
     # so the delay counts from there however slowly a loaded machine finds the module)
     code = ("import sys; import kinesync_cli; sys.stderr.write('go\\n'); sys.stderr.flush(); "
             "sys.argv[0] = 'kinesync'; sys.exit(kinesync_cli.main())")
-    p = subprocess.Popen([sys.executable, "-c", code, "view", str(demo_root)],
+    p = subprocess.Popen([sys.executable, "-c", code, "view", str(root)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert p.stderr.readline() == b"go\n"
@@ -184,14 +188,25 @@ def test_ctrl_c_during_start_up_is_quiet(demo_root, delay):
     # machine is still exiting from the first would be the test's, not kinesync's, fault)
     for _ in range(6):
         try:
-            out, err = p.communicate(timeout=15)
-            break
+            _, err = p.communicate(timeout=15)
+            return p.returncode, err.decode()
         except subprocess.TimeoutExpired:
             p.send_signal(signal.SIGINT)
-    else:
-        p.kill()
-        pytest.fail("kinesync view did not stop on Ctrl-C")
-    assert "Traceback" not in err.decode(), err.decode()[-2000:]
-    assert p.returncode in (0, 130)
-    if p.returncode == 130:
-        assert err.decode().strip().endswith("interrupted")
+    p.kill()
+    pytest.fail("kinesync view did not stop on Ctrl-C")
+
+
+@pytest.mark.parametrize("delay", [0.02, 0.4, 1.2])
+def test_ctrl_c_during_start_up_is_quiet(demo_root, delay):
+    # what the console script does, once Python itself has started (a Ctrl-C inside
+    # Python's own start-up, before any line of kinesync runs, is Python's to report)
+    for _ in range(5):
+        code, err = _ctrl_c_after(demo_root, delay)
+        # a busy machine can hold the child back between its "go" and main(): then the
+        # Ctrl-C hit the harness's line, not kinesync; try again
+        if err != _HARNESS_ONLY:
+            break
+    assert "Traceback" not in err, err[-2000:]
+    assert code in (0, 130)
+    if code == 130:
+        assert err.strip().endswith("interrupted")
