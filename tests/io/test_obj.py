@@ -364,3 +364,70 @@ def test_one_pass_translate_equals_the_general_path(rows, offset, crlf: bool) ->
         v = read_obj_vertices(p)
     np.testing.assert_array_equal(v, reference_vertices(data))
     assert np.array_equal(np.signbit(v), np.signbit(reference_vertices(data)))
+
+
+# ---------------------------------------------------------------- track statistics
+
+
+def _exact_mean(v: np.ndarray) -> np.ndarray:
+    import math
+
+    return np.array([math.fsum(v[:, k]) / len(v) for k in range(3)])
+
+
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(rows=st.lists(st.tuples(_token, _token, _token), min_size=1, max_size=30),
+       tail=st.sampled_from([b"", b"\n", b"vn 0 0 1\n", b"vn 0 0 1", b"f 1 1 1\n# end\n"]))
+def test_track_stats_equal_the_vertex_array(tmp_path: Path, rows, tail: bytes) -> None:
+    """One pass without the (V, 3) array: count, min, max exactly those of
+    read_obj_vertices, the mean the exact mean (compensated sum), ``vertex_end`` after the
+    last v/vn line."""
+    from kinesync.io.obj import obj_track_stats
+
+    head = b"# t\nvt 0.5 0.5\n"
+    body = "\n".join("v " + " ".join(r) for r in rows).encode() + b"\n"
+    data = head + body + tail
+    p = tmp_path / "t.obj"
+    p.write_bytes(data)
+    s = obj_track_stats(p)
+    v = read_obj_vertices(p)
+    assert s.count == len(v) and s.finite
+    np.testing.assert_array_equal(s.min, v.min(axis=0))
+    np.testing.assert_array_equal(s.max, v.max(axis=0))
+    scale = max(1.0, float(np.abs(v).max()))
+    np.testing.assert_allclose(s.mean, _exact_mean(v), rtol=1e-15, atol=1e-15 * scale)
+    np.testing.assert_allclose(s.mean, v.mean(axis=0), rtol=1e-12, atol=1e-12 * scale)
+    end = len(head + body) + (len(tail) if tail.startswith(b"vn") else 0)
+    assert s.vertex_end == end
+    again = obj_track_stats(tmp_path / "not-read.obj", data)  # the bytes given: not read
+    assert again.count == s.count and np.array_equal(again.mean, s.mean)
+
+
+def test_track_stats_fallback_and_errors(tmp_path: Path) -> None:
+    """Tokens outside the kernel (nan, inf, long mantissas) go through the general reader:
+    the same statistics, ``finite`` False for nan/inf; bad lines name file and line."""
+    from kinesync.io.obj import obj_track_stats
+
+    p = tmp_path / "a.obj"
+    head = b"v 1 2 3\nv 1.2345678901234567890123 -4 5\nf 1 2 1\nvn 0 1 0\n"
+    p.write_bytes(head + b"f 2 1 1\n")
+    s = obj_track_stats(p)
+    v = read_obj_vertices(p)
+    assert s.count == 2 and s.finite and s.vertex_end == len(head)
+    np.testing.assert_allclose(s.mean, v.mean(axis=0), rtol=1e-15)
+    np.testing.assert_array_equal(s.min, v.min(axis=0))
+    p.write_bytes(b"v 1 2 3\nv nan 0 inf\n")
+    s = obj_track_stats(p)
+    assert s.count == 2 and not s.finite and s.vertex_end == p.stat().st_size
+    p.write_bytes(b"o empty\nf 1 2 3\n")
+    s = obj_track_stats(p)
+    assert s.count == 0 and s.vertex_end == 0 and np.isnan(s.mean).all()
+    for content, line in ((b"v 1 2 3\nv 1 2\n", "line 2"), (b"v 1 2 3\n\nv 1 x 3\n", "line 3")):
+        p.write_bytes(content)
+        with pytest.raises(InputError) as e:
+            obj_track_stats(p)
+        assert "a.obj" in str(e.value) and line in str(e.value)
+    with pytest.raises(InputError):
+        obj_track_stats(tmp_path / "missing.obj")

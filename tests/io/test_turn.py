@@ -475,3 +475,50 @@ def test_turned_ascii_ply_in_blocks_equals_one_block(tmp_path: Path, monkeypatch
     got = read_ply_vertices(tmp_path / "b7.ply")
     want = p.round(6) @ yaw_matrix(1.1, 1).T + np.array([0.5, 0.0, -0.25])
     assert np.allclose(got, want, atol=1e-4)
+
+
+# ---------------------------------------------------------------- the one-pass turn kernel
+
+_num = st.one_of(
+    st.floats(-50, 50).map(lambda c: f"{c:.6f}"), st.floats(-50, 50).map(repr),
+    st.floats(-50, 50).map(lambda c: f"{c:g}"),
+    st.sampled_from(["0", "-0", "+0.5", "1.", ".25", "1e-7", "-2.5E+01", "3.35236e-005", "nan",
+                     "-inf", "1234567890123456789", "0.5", "2", "1e-30", "1e20", "0.000001"]))
+
+
+@settings(max_examples=150, deadline=None)
+@given(rows=st.lists(st.tuples(st.sampled_from(["v", "vn", "vt", "f"]), _num, _num, _num),
+                     min_size=1, max_size=15),
+       yaw=st.sampled_from([0.3, -1.2, math.pi / 2, math.pi, 1e-9]),
+       up=st.sampled_from([0, 1, 2]),
+       offset=st.tuples(*[st.sampled_from([0.0, 0.25, -1.5, 1e-7, 0.1 + 0.2])] * 3),
+       crlf=st.booleans())
+def test_one_pass_turn_equals_the_span_table_turn(rows, yaw: float, up: int, offset,
+                                                  crlf: bool) -> None:
+    """The fused kernel (parse, turn, shortest repr, exact up sum in one pass; the lines it
+    leaves out filled in by the general path) writes byte for byte what the span-table turn
+    writes: normals turned, everything else kept."""
+    from kinesync.io import obj
+
+    eol = "\r\n" if crlf else "\n"
+    lines = [f"{k} {x} {y} {z}" + (" 0.5 0.25 1" if i % 3 == 0 else "")
+             for i, (k, x, y, z) in enumerate(rows)]
+    data = (eol.join(["# t", *lines]) + eol).encode()
+    buf = np.frombuffer(data, np.uint8)
+    o = tuple(float(c) for c in offset)
+    want = obj._turned_general(buf, Path("x.obj"), o, yaw_matrix(yaw, up), up).tobytes()
+    got = obj._fast_turned(buf, Path("x.obj"), o, yaw_matrix(yaw, up), up)
+    assert got is not None
+    assert got.tobytes() == want
+    assert bytes(obj.translate_obj_bytes(data, Path("x.obj"), o, yaw, up)) == want
+
+
+def test_one_pass_turn_errors_name_the_line(tmp_path: Path) -> None:
+    from kinesync.io import obj
+
+    for content, what, line in ((b"v 1 2 3\nvn x 0 1\n", "normal component 'x'", "line 2"),
+                                (b"v 1 2 3\nv 1 2 3 4\nv 0 1 oops\n", "'oops'", "line 3"),
+                                (b"v 1 2 3\nvn 0 1\n", "normal line", "line 2")):
+        with pytest.raises(InputError) as e:
+            obj.translate_obj_bytes(content, tmp_path / "a.obj", (0.0, 0.0, 0.0), 0.5, 1)
+        assert what in str(e.value) and line in str(e.value) and "a.obj" in str(e.value)

@@ -19,11 +19,12 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["fixed_rows", "fixed_texts", "general_texts", "shortest_texts"]
+__all__ = ["fixed_rows", "fixed_texts", "general_texts", "shortest_texts", "write_shortest"]
 
 _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 _P10 = np.array([10.0**k for k in range(23)])
 _I10 = np.array([10**k for k in range(19)], dtype=np.int64)
+_DIG2 = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), np.uint8).copy()
 _SPLIT = 134217729.0  # 2**27 + 1
 _TWO52 = 4503599627370496.0
 _TWO62 = 4.611686018427388e18
@@ -337,71 +338,142 @@ def _reads_back(r_hi, r_lo, k, m, ex, p10):
 
 
 @_jit
-def _shortest_kernel(values, p10, i10, text, starts, lens, status):
-    q = 0
-    for i in range(values.size):
-        x = values[i]
-        starts[i] = q
-        status[i] = 1
-        lens[i] = 0
-        if not np.isfinite(x):
-            continue
-        neg = np.signbit(x)
-        ax = -x if neg else x
-        if ax == 0.0:
-            if neg:
-                text[q] = 45
-                q += 1
+def put_low(n, nd, text, end):
+    """Write the ``nd`` lowest decimal digits of ``n >= 0`` (leading zeros included) so that
+    they end just before ``text[end]``, two at a time; returns ``n // 10**nd``."""
+    q = end
+    while nd >= 2:
+        t = n // 100
+        d = (n - t * 100) * 2
+        text[q - 1] = _DIG2[d + 1]
+        text[q - 2] = _DIG2[d]
+        n = t
+        q -= 2
+        nd -= 2
+    if nd > 0:
+        t = n // 10
+        text[q - 1] = 48 + (n - t * 10)
+        n = t
+    return n
+
+
+@_jit
+def _repr_out(n, nd, e10, text, q):
+    """Write the nd-digit integer n (no trailing zeros) as the number n * 10**(e10-nd+1) the
+    way ``repr`` does: positional for -4 <= e10 < 16 (integers end in '.0'), else
+    d.ddde+XX. Returns the new q."""
+    if -4 <= e10 < 16:
+        if e10 < 0:
             text[q] = 48
             text[q + 1] = 46
-            text[q + 2] = 48
-            q += 3
-            lens[i] = q - starts[i]
-            status[i] = 0
-            continue
-        m, ex = math.frexp(ax)
-        if m == 0.5:  # a power of two: uneven spacing, let Python do it
-            continue
-        e10 = int(np.floor(np.log10(ax)))
-        if e10 > 15 or e10 < -6:
-            continue
-        ok = False
-        for _ in range(3):  # fix an off-by-one of log10 with the 17-digit rounding
-            n, r_hi, r_lo = _round_scaled(ax, 16 - e10, p10)
-            if n >= i10[17]:
-                e10 += 1
-            elif n < i10[16]:
-                e10 -= 1
-            else:
-                ok = n >= 0
-                break
-            if e10 > 15 or e10 < -6:
-                break
-        if not ok:
-            continue
-        best_n = n  # 17 digits always read back; find the fewest that do
-        best_p = 17
-        for prec in range(16, 0, -1):
-            k = prec - 1 - e10
-            if k < 0:
-                break
-            n, r_hi, r_lo = _round_scaled(ax, k, p10)
-            if not _reads_back(r_hi, r_lo, k, m, ex, p10):
-                break
-            best_n = n
-            best_p = prec
-        e = e10
-        nd = best_p
-        if best_n == i10[best_p]:  # rounded up to 10**prec: one digit, one decade up
-            e = e10 + 1
-            nd = best_p + 1
-        n, nd = _strip(best_n, nd)
+            q += 2
+            for _ in range(-e10 - 1):
+                text[q] = 48
+                q += 1
+            put_low(n, nd, text, q + nd)
+            return q + nd
+        if nd > e10 + 1:
+            end = q + nd + 1
+            nf = nd - e10 - 1
+            n = put_low(n, nf, text, end)
+            text[end - nf - 1] = 46
+            put_low(n, e10 + 1, text, end - nf - 1)
+            return end
+        put_low(n, nd, text, q + nd)
+        q += nd
+        for _ in range(e10 + 1 - nd):
+            text[q] = 48
+            q += 1
+        text[q] = 46
+        text[q + 1] = 48
+        return q + 2
+    if nd > 1:
+        end = q + nd + 1
+        n = put_low(n, nd - 1, text, end)
+        text[q] = 48 + n
+        text[q + 1] = 46
+        q = end
+    else:
+        text[q] = 48 + n
+        q += 1
+    return _exponent(text, q, e10)
+
+
+@_jit
+def write_shortest(x, text, q, p10, i10):
+    """Write ``repr(x)`` at ``text[q:]`` (at most 24 bytes); returns the new q, or -1 (nothing
+    written) for a value outside the kernel's range (not finite, a power of two, magnitude
+    below 1e-6 or from 1e16 up): then Python formats it.
+
+    The shortest decimal that reads back as x: the 17-digit rounding always does; fewer
+    digits are tried from 16 down while the correctly rounded candidate reads back exactly
+    (:func:`_reads_back`). Rounding to p digits gives the closest p-digit decimal, and the
+    rounding interval of x is symmetric (not a power of two), so the first p that fails
+    ends the search and the last success is repr's choice."""
+    if not np.isfinite(x):
+        return -1
+    neg = np.signbit(x)
+    ax = -x if neg else x
+    if ax == 0.0:
         if neg:
             text[q] = 45
             q += 1
-        q = _digits_out(n, nd, e, text, q, True, -4, 16)
-        lens[i] = q - starts[i]
-        status[i] = 0
+        text[q] = 48
+        text[q + 1] = 46
+        text[q + 2] = 48
+        return q + 3
+    m, ex = math.frexp(ax)
+    if m == 0.5:  # a power of two: uneven spacing, let Python do it
+        return -1
+    e10 = ((ex - 1) * 78913) >> 18  # floor((ex - 1) * log10(2)): e10 or e10 - 1
+    if e10 > 15 or e10 < -7:
+        return -1
+    if e10 == -7:
+        e10 = -6
+    n, r_hi, r_lo = _round_scaled(ax, 16 - e10, p10)
+    if n >= i10[17]:
+        if e10 == 15:
+            return -1
+        e10 += 1
+        n, r_hi, r_lo = _round_scaled(ax, 16 - e10, p10)
+    if n < i10[16] or n >= i10[17]:
+        return -1  # below 1e-6 (or an unexpected estimate): Python decides
+    best_n = n  # 17 digits always read back; find the fewest that do
+    best_p = 17
+    for prec in range(16, 0, -1):
+        k = prec - 1 - e10
+        if k < 0:
+            break
+        n, r_hi, r_lo = _round_scaled(ax, k, p10)
+        if not _reads_back(r_hi, r_lo, k, m, ex, p10):
+            break
+        best_n = n
+        best_p = prec
+    e = e10
+    nd = best_p
+    if best_n == i10[best_p]:  # rounded up to 10**prec: one digit, one decade up
+        e = e10 + 1
+        nd = best_p + 1
+    n, nd = _strip(best_n, nd)
+    if neg:
+        text[q] = 45
+        q += 1
+    return _repr_out(n, nd, e, text, q)
+
+
+@_jit
+def _shortest_kernel(values, p10, i10, text, starts, lens, status):
+    q = 0
+    for i in range(values.size):
+        starts[i] = q
+        w = write_shortest(values[i], text, q, p10, i10)
+        if w < 0:
+            status[i] = 1
+            lens[i] = 0
+        else:
+            status[i] = 0
+            lens[i] = w - q
+            q = w
     return q
 
 

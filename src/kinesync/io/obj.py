@@ -32,6 +32,7 @@ the viewer and the exporters.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numba
@@ -40,6 +41,7 @@ import numpy as np
 from kinesync.errors import InputError
 from kinesync.geometry import yaw_matrix
 from kinesync.io import decimal_text as dtext
+from kinesync.io import float_text as fltx
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import atomic_write_parts as _atomic_write_parts
@@ -53,7 +55,14 @@ from kinesync.io.rigid import (
     turned_texts,
 )
 
-__all__ = ["obj_has_vertices", "read_obj_mesh", "read_obj_vertices", "translate_obj"]
+__all__ = [
+    "ObjTrackStats",
+    "obj_has_vertices",
+    "obj_track_stats",
+    "read_obj_mesh",
+    "read_obj_vertices",
+    "translate_obj",
+]
 
 _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 
@@ -288,6 +297,141 @@ def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
     return w + g, True
 
 
+@_jit
+def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int, p10, i10,
+               out, pl_ts, pl_tl, pl_pos, pl_kind):
+    """One pass of the turn (:func:`_turned`): ``buf`` copied into ``out`` with the numbers
+    of every ``v`` and ``vn`` line rewritten, parse, turn and text in the same pass. The
+    two turned components (axes a, b of :func:`rigid.turn_axes`) are ``rm @ p`` (+ ``oa``,
+    ``ob`` on ``v`` lines, added only when not 0, as :func:`rigid.turn_pair`) written as
+    their shortest repr (:func:`float_text.write_shortest`); the ``up`` component keeps its
+    text, or on ``v`` lines with ``up_moved`` gets the exact sum with offset ``oj`` of the
+    table. A token this pass does not take (not a plain decimal, a value outside the repr
+    kernel, an up sum outside the digit path) is left out of ``out``: its line is recorded
+    in ``pl_*`` (token starts, lengths, the positions in ``out`` where the tokens left out
+    go, -1 for those written, the line kind 1 v / 2 vn) for the general path.
+
+    Returns (bytes written, status, lines recorded): status 0 done, 1 the general path
+    must decide (a short line, too many recorded lines), 2 ``out`` too small."""
+    size = buf.size
+    cap = out.size
+    a = (up + 1) % 3
+    b = (up + 2) % 3
+    maxd = o_dig.shape[1]
+    sa = np.zeros(maxd, np.uint8)
+    sr = np.zeros(maxd + 2, np.uint8)
+    ts = np.zeros(3, np.int64)
+    te = np.zeros(3, np.int64)
+    val = np.zeros(3)
+    plain = np.zeros(3, np.bool_)
+    mcap = pl_kind.size
+    m = 0
+    last = 0
+    w = 0
+    p = 0
+    while p < size:
+        q = p
+        if buf[q] == 32 or buf[q] == 9:
+            while q < size and buf[q] <= 32 and buf[q] != 10:
+                q += 1
+        e = q
+        kind = 0
+        if q < size and buf[q] == 118:
+            if q + 1 == size or buf[q + 1] <= 32:
+                kind = 1
+            elif buf[q + 1] == 110 and (q + 2 == size or buf[q + 2] <= 32):
+                kind = 2
+        if kind:
+            r = q + kind
+            for k in range(3):
+                while r < size and buf[r] <= 32 and buf[r] != 10:
+                    r += 1
+                if r >= size or buf[r] == 10:
+                    return w, 1, m
+                ts[k] = r
+                if k == up and not (kind == 1 and up_moved):
+                    while r < size and buf[r] > 32:
+                        r += 1
+                    plain[k] = True
+                else:
+                    neg, mant, nd, nf, r, ok = dtext.scan_decimal(buf, r, size)
+                    if k == up:  # the int64 sum may take it (below)
+                        ok = ok and o_int[oj] >= 0
+                    else:
+                        ok = ok and mant <= dtext.MANT_MAX
+                        if ok:
+                            v = mant / p10[nf]
+                            val[k] = -v if neg else v
+                    plain[k] = ok
+                    while r < size and buf[r] > 32:
+                        r += 1
+                te[k] = r
+            if w + (te[2] - last) + 3 * 32 > cap:
+                return w, 2, m
+            na = 0.0
+            nb = 0.0
+            if plain[a] and plain[b]:
+                na = rm[a, a] * val[a] + rm[a, b] * val[b]
+                nb = rm[b, a] * val[a] + rm[b, b] * val[b]
+                if kind == 1:
+                    if oa != 0.0:
+                        na += oa
+                    if ob != 0.0:
+                        nb += ob
+            rec = -1
+            for k in range(3):
+                g = ts[k] - last
+                if g < 64:
+                    for j in range(g):
+                        out[w + j] = buf[last + j]
+                else:
+                    out[w : w + g] = buf[last : ts[k]]
+                w += g
+                w2 = -1
+                if k == up:
+                    if not (kind == 1 and up_moved):
+                        ln = te[k] - ts[k]
+                        for j in range(ln):
+                            out[w + j] = buf[ts[k] + j]
+                        w2 = w + ln
+                    else:
+                        if plain[k]:
+                            neg, mant, nd, nf, _, _ = dtext.scan_decimal(buf, ts[k], size)
+                            w2 = dtext.write_int_sum(neg, mant, nd, nf, o_neg[oj], o_int[oj],
+                                                     o_n[oj], o_f[oj], out, w)
+                        if w2 < 0:
+                            w2, st = dtext.write_sum_digits(buf, ts[k], te[k], oj, o_neg,
+                                                            o_dig, o_n, o_f, o_int, sa, sr,
+                                                            out, w)
+                            if st != 0:
+                                w2 = -1
+                elif plain[a] and plain[b]:
+                    w2 = fltx.write_shortest(na if k == a else nb, out, w, p10, i10)
+                if w2 < 0:  # left for the general path
+                    if rec < 0:
+                        if m == mcap:
+                            return w, 1, m
+                        rec = m
+                        m += 1
+                        for j in range(3):
+                            pl_ts[rec, j] = ts[j]
+                            pl_tl[rec, j] = te[j] - ts[j]
+                            pl_pos[rec, j] = -1
+                        pl_kind[rec] = kind
+                    pl_pos[rec, k] = w
+                else:
+                    w = w2
+                last = te[k]
+            e = te[2]
+        e = _line_end(buf, e, size)
+        p = e + 1
+    g = size - last
+    if w + g > cap:
+        return w, 2, m
+    out[w : w + g] = buf[last:size]
+    return w + g, 0, m
+
+
 def _view(data: bytes) -> np.ndarray:
     return np.frombuffer(data, dtype=np.uint8)
 
@@ -353,6 +497,10 @@ def read_obj_vertices(path: Path) -> np.ndarray:
     path = Path(path)
     buf = _view(_read_bytes(path))
     _check_text(buf, path)
+    return _read_vertices_buf(buf, path)
+
+
+def _read_vertices_buf(buf: np.ndarray, path: Path) -> np.ndarray:
     fast, ok = _fast_vertices(buf, dtext.P10)
     if ok:
         return fast
@@ -360,6 +508,151 @@ def read_obj_vertices(path: Path) -> np.ndarray:
     value, bad = dtext.parse_floats(buf, ts, tl)
     _raise_bad(buf, bad, ts, tl, path)
     return value.reshape(-1, 3)
+
+
+@_jit
+def _track_kernel(buf, p10, acc):
+    """One pass: count, compensated sum (Neumaier), min and max of x y z of every ``v``
+    line, without storing the vertices, and the end of the last ``v``/``vn`` line. ``acc``
+    (4, 3) receives sum, compensation, min, max. Returns (count, vertex end, ok); ok False
+    when a line or token needs the general path."""
+    size = buf.size
+    s0 = s1 = s2 = 0.0
+    c0 = c1 = c2 = 0.0
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
+    val = np.zeros(3)
+    n = 0
+    vend = 0
+    p = 0
+    while p < size:
+        q = p
+        if buf[q] == 32 or buf[q] == 9:
+            while q < size and buf[q] <= 32 and buf[q] != 10:
+                q += 1
+        e = q
+        kind = 0
+        if q < size and buf[q] == 118:
+            if q + 1 == size or buf[q + 1] <= 32:
+                kind = 1
+            elif buf[q + 1] == 110 and (q + 2 == size or buf[q + 2] <= 32):
+                kind = 2
+        if kind == 1:
+            r = q + 1
+            for k in range(3):
+                while r < size and buf[r] <= 32 and buf[r] != 10:
+                    r += 1
+                if r >= size or buf[r] == 10:
+                    return n, vend, False
+                t = r
+                neg, mant, _, nf, r, plain = dtext.scan_decimal(buf, r, size)
+                if plain and mant <= dtext.MANT_MAX:
+                    v = mant / p10[nf]
+                    val[k] = -v if neg else v
+                else:
+                    while r < size and buf[r] > 32:
+                        r += 1
+                    v, ok = dtext.parse_general(buf, t, r, p10)
+                    if not ok:
+                        return n, vend, False
+                    val[k] = v
+            x = val[0]
+            t = s0 + x
+            c0 += ((s0 - t) + x) if abs(s0) >= abs(x) else ((x - t) + s0)
+            s0 = t
+            lo0 = min(lo0, x)
+            hi0 = max(hi0, x)
+            x = val[1]
+            t = s1 + x
+            c1 += ((s1 - t) + x) if abs(s1) >= abs(x) else ((x - t) + s1)
+            s1 = t
+            lo1 = min(lo1, x)
+            hi1 = max(hi1, x)
+            x = val[2]
+            t = s2 + x
+            c2 += ((s2 - t) + x) if abs(s2) >= abs(x) else ((x - t) + s2)
+            s2 = t
+            lo2 = min(lo2, x)
+            hi2 = max(hi2, x)
+            n += 1
+            e = r
+        e = _line_end(buf, e, size)
+        if kind:
+            vend = e + 1 if e < size else size
+        p = e + 1
+    acc[0, 0], acc[0, 1], acc[0, 2] = s0, s1, s2
+    acc[1, 0], acc[1, 1], acc[1, 2] = c0, c1, c2
+    acc[2, 0], acc[2, 1], acc[2, 2] = lo0, lo1, lo2
+    acc[3, 0], acc[3, 1], acc[3, 2] = hi0, hi1, hi2
+    return n, vend, True
+
+
+@_jit
+def _vertex_end(buf):
+    """The end of the last ``v``/``vn`` line (after its newline), 0 if none."""
+    size = buf.size
+    vend = 0
+    p = 0
+    while p < size:
+        q = p
+        if buf[q] == 32 or buf[q] == 9:
+            while q < size and buf[q] <= 32 and buf[q] != 10:
+                q += 1
+        kind = q < size and buf[q] == 118 and (
+            q + 1 == size or buf[q + 1] <= 32
+            or (buf[q + 1] == 110 and (q + 2 == size or buf[q + 2] <= 32)))
+        e = _line_end(buf, q, size)
+        if kind:
+            vend = e + 1 if e < size else size
+        p = e + 1
+    return vend
+
+
+@dataclass(frozen=True, eq=False)
+class ObjTrackStats:
+    """Vertex statistics of one OBJ frame (the root track's inputs, spec "Terms: Root")."""
+
+    count: int  # number of ``v`` lines
+    sum: np.ndarray  # (3,) sum of x y z
+    mean: np.ndarray  # (3,) sum / count (NaN without vertices)
+    min: np.ndarray  # (3,) (NaN without vertices)
+    max: np.ndarray  # (3,)
+    finite: bool  # every coordinate finite
+    vertex_end: int  # byte offset just after the last ``v``/``vn`` line (0: none)
+
+
+def obj_track_stats(path: Path, data: bytes | None = None) -> ObjTrackStats:
+    """Count, sum, mean, min and max of the vertex positions of an OBJ frame in one pass
+    over its text, without building the (V, 3) array (``data``: the file's bytes when
+    already read), and ``vertex_end``, where the text after the last ``v``/``vn`` line
+    starts (a rewrite can copy it unchanged).
+
+    Values are those of :func:`read_obj_vertices` (``float(text)``); min and max equal its
+    ``min(axis=0)``/``max(axis=0)``. The sum is compensated (Neumaier, in file order): the
+    mean is the exact one to about an ulp, so it equals ``read_obj_vertices(path).mean(
+    axis=0)`` only to numpy's own summation error (another order; ~1e-13 relative at 1e5
+    vertices), not bit for bit. A token outside the kernel (nan,
+    inf, too many digits) sends the frame through :func:`read_obj_vertices` and numpy
+    (``finite`` False when a coordinate is not finite); errors name the file and line."""
+    path = Path(path)
+    buf = _view(_read_bytes(path) if data is None else data)
+    _check_text(buf, path)
+    acc = np.zeros((4, 3))
+    n, vend, ok = _track_kernel(buf, dtext.P10, acc)
+    if ok:
+        with np.errstate(all="ignore"):
+            total = acc[0] + acc[1]
+            mean = total / n if n else np.full(3, np.nan)
+        lo, hi = (acc[2], acc[3]) if n else (np.full(3, np.nan), np.full(3, np.nan))
+        return ObjTrackStats(int(n), total, mean, lo.copy(), hi.copy(), True, int(vend))
+    v = _read_vertices_buf(buf, path)
+    with np.errstate(all="ignore"):
+        if v.shape[0]:
+            stats = (v.sum(axis=0), v.mean(axis=0), v.min(axis=0), v.max(axis=0))
+        else:
+            stats = (np.zeros(3),) + (np.full(3, np.nan),) * 3
+    return ObjTrackStats(int(v.shape[0]), *stats, bool(np.isfinite(v).all()),
+                         int(_vertex_end(buf)))
 
 
 @_jit
@@ -639,6 +932,64 @@ def _turned_blocks(data: bytes, src: Path, offset: Offset, yaw: float, up: int):
 def _turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], yaw: float,
             up: int) -> np.ndarray:
     r = yaw_matrix(yaw, up)
+    out = _fast_turned(buf, src, o, r, up)
+    if out is not None:
+        return out
+    return _turned_general(buf, src, o, r, up)
+
+
+def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: np.ndarray,
+                 up: int) -> np.ndarray | None:
+    """The turn by the one-pass kernel :func:`_fast_turn`; the lines it left out get their
+    tokens from the general path (:func:`rigid.turned_texts`, which also names a bad
+    token). None when the general path must take the whole buffer."""
+    a, b = (up + 1) % 3, (up + 2) % 3
+    table = dtext.offset_table(np.array([o[up]]))
+    if table[-1][0]:
+        return None
+    size = buf.size
+    mcap = min(size // 8 + 1, 1 << 16)
+    pl_ts = np.empty((mcap, 3), np.int64)
+    pl_tl = np.empty((mcap, 3), np.int64)
+    pl_pos = np.empty((mcap, 3), np.int64)
+    pl_kind = np.empty(mcap, np.int8)
+    # a turned token takes at most 24 bytes, a v line at least 8 (its 3 tokens 3 of them)
+    for cap in (2 * size + 4096, 10 * size + 4096):
+        out = np.empty(cap, np.uint8)
+        w, status, m = _fast_turn(buf, r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1],
+                                  dtext.P10, fltx._I10, out, pl_ts, pl_tl, pl_pos, pl_kind)
+        if status != 2:
+            break
+    if status != 0:
+        return None
+    out = out[:w]
+    if m == 0:
+        return out
+    pos: list[np.ndarray] = []
+    texts: list[dtext.Texts] = []
+    for kind, oo, what in ((1, o, "vertex coordinate"), (2, (0.0, 0.0, 0.0), "normal component")):
+        sel = np.flatnonzero(pl_kind[:m] == kind)
+        if sel.size == 0:
+            continue
+
+        def bad(bad: np.ndarray, ts: np.ndarray, tl: np.ndarray, what: str = what) -> None:
+            _raise_bad(buf, bad, ts, tl, src, what)
+
+        p = pl_pos[sel]
+        groups = turned_texts(buf, pl_ts[sel], pl_tl[sel], r, up, oo, bad)
+        for g, where in zip(groups, (p[:, [a, b]].ravel(), p[:, up]), strict=False):
+            keep = where >= 0
+            text, t_s, t_l = g[2]
+            pos.append(where[keep])
+            texts.append((text, t_s[keep], t_l[keep]))
+    at = np.concatenate(pos)
+    return dtext.splice(out, w, at, np.zeros(at.size, np.int64), dtext.concat_texts(texts))
+
+
+def _turned_general(buf: np.ndarray, src: Path, o: tuple[float, float, float],
+                    r: np.ndarray, up: int) -> np.ndarray:
+    """The turn by span tables (the reference of :func:`_fast_turned`; it names the line of
+    a short or bad vertex/normal line)."""
     vs, vl, ns, nl, ok = _fast_spans(buf)
     if not ok:  # a short line: the general scan names it
         vs, vl = _keyword_spans(buf, src)
@@ -653,11 +1004,3 @@ def _turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], yaw: floa
     groups = turned_texts(buf, vs, vl, r, up, o, bad_v)
     groups += turned_texts(buf, ns, nl, r, up, (0.0, 0.0, 0.0), bad_n)
     return splice_groups(buf, buf.size, groups)
-
-
-def keyword_lines(data: bytes, keyword: bytes) -> list[tuple[int, int]]:
-    """(start after the keyword, end of line) of every line of ``data`` whose first token
-    is ``keyword`` (e.g. ``b"mtllib"``): one numba pass that releases the GIL, so frames
-    can be scanned in parallel threads."""
-    s, e = _lines(_view(data), keyword)
-    return list(zip(s.tolist(), e.tolist(), strict=True))
