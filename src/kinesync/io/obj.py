@@ -956,8 +956,9 @@ def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: n
     # a turned token takes at most 24 bytes, a v line at least 8 (its 3 tokens 3 of them)
     for cap in (2 * size + 4096, 10 * size + 4096):
         out = np.empty(cap, np.uint8)
-        w, status, m = _fast_turn(buf, r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1],
-                                  dtext.P10, fltx._I10, out, pl_ts, pl_tl, pl_pos, pl_kind)
+        w, status, m = _fast_turn(  # type: ignore[call-arg]
+            buf, r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1], dtext.P10, fltx._I10, out,
+            pl_ts, pl_tl, pl_pos, pl_kind)
         if status != 2:
             break
     if status != 0:
@@ -1004,3 +1005,11 @@ def _turned_general(buf: np.ndarray, src: Path, o: tuple[float, float, float],
     groups = turned_texts(buf, vs, vl, r, up, o, bad_v)
     groups += turned_texts(buf, ns, nl, r, up, (0.0, 0.0, 0.0), bad_n)
     return splice_groups(buf, buf.size, groups)
+
+
+def keyword_lines(data: bytes, keyword: bytes) -> list[tuple[int, int]]:
+    """(start after the keyword, end of line) of every line of ``data`` whose first token
+    is ``keyword`` (e.g. ``b"mtllib"``): one numba pass that releases the GIL, so frames
+    can be scanned in parallel threads."""
+    s, e = _lines(_view(data), keyword)
+    return list(zip(s.tolist(), e.tolist(), strict=True))
