@@ -22,9 +22,10 @@ memory-bandwidth figure, not a disk one.
 
 ``--micro`` times the OBJ number kernels on one frame of ``--vertices`` vertices written as
 ``v %.6f %.6f %.6f`` plus ~2V ``f a b c`` lines (the frames of ``bench/edit_mesh.py``), one
-thread, best of ``--repeat``: a memory copy and a numba newline scan of the buffer
-(baselines of the same run), the vertex read, the fused track statistics, the plain and
-the turned translate; milliseconds, MB/s and the ratio to the newline scan.
+thread, best CPU time of ``--repeat`` (at least 5) interleaved runs: a memory copy and a
+numba newline scan of the buffer (baselines of the same run), the vertex read, the fused
+track statistics, the plain and the turned translate; milliseconds, MB/s and the ratio to
+the newline scan.
 """
 
 from __future__ import annotations
@@ -214,11 +215,12 @@ def micro(n_vertices: int, repeat: int, tmp: str | None) -> None:
         for _, fn in cases:
             fn()  # compile / load the cache
         best = {}
+        clock = time.process_time  # CPU time: steadier than wall time on a shared machine
         for _ in range(repeat):  # interleaved, so a busy moment hits every case alike
             for label, fn in cases:
-                t = time.perf_counter()
+                t = clock()
                 fn()
-                best[label] = min(best.get(label, float("inf")), time.perf_counter() - t)
+                best[label] = min(best.get(label, float("inf")), clock() - t)
         scan = best["newline scan (numba)"]
         for label, _ in cases:
             t = best[label]

@@ -28,6 +28,8 @@ from decimal import Decimal, InvalidOperation
 import numba
 import numpy as np
 
+from kinesync.io.float_text import put_low
+
 __all__ = [
     "MANT_MAX",
     "MAX_DIGITS",
@@ -50,6 +52,10 @@ P10 = np.array([10.0**k for k in range(23)])  # exact powers of ten (float64)
 Texts = tuple[np.ndarray, np.ndarray, np.ndarray]  # (text bytes, start in text, length)
 
 _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+# small helpers called per token with arrays: inlined in numba's IR (no reference counting
+# of the arrays per call, which costs more than the work itself)
+_inline = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy",
+                     inline="always")
 
 
 # ---------------------------------------------------------------- tokens
@@ -119,7 +125,7 @@ def line_tokens(
 MANT_MAX = 9007199254740992
 
 
-@_jit
+@_inline
 def scan_decimal(buf, p, size):
     """One pass over a plain decimal ``[+-]digits[.digits]`` starting at ``buf[p]``: its
     integer mantissa in int64 (every digit, leading zeros included, decimal point ignored)
@@ -355,7 +361,7 @@ def write_sum(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, pos):
     return write_sum_digits(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, pos)
 
 
-@_jit
+@_inline
 def write_int_sum(neg, mant, nd, nf, bneg, bint, bn, bf, text, pos):
     """Write at ``text[pos:]`` the shortest positional decimal (no exponent, no trailing
     zeros, no ``-0``) of the exact sum of +-``mant`` * 10**-``nf`` (``nd`` digits) and the
@@ -394,37 +400,20 @@ def write_int_sum(neg, mant, nd, nf, bneg, bint, bn, bf, text, pos):
         for _ in range(ff - nds):
             text[pos] = 48
             pos += 1
-        return put_digits(u, nds, text, pos)
+        put_low(u, nds, text, pos + nds)
+        return pos + nds
     if ff == 0:
-        return put_digits(u, nds, text, pos)
-    ip = u // U10[ff]
-    pos = put_digits(ip, nds - ff, text, pos)
-    text[pos] = 46
-    return put_digits(u - ip * U10[ff], ff, text, pos + 1)
-
-
-#: Powers of ten as uint64 and the text of 00..99, for the digit writers.
-U10 = np.array([10**k for k in range(20)], dtype=np.uint64)
-DIG2 = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), np.uint8).copy()
-
-
-@_jit
-def put_digits(u, nd, text, pos):
-    """Write the ``nd`` lowest decimal digits of ``u`` (uint64, leading zeros included) at
-    ``text[pos:]``, two at a time; returns the position after them."""
-    end = pos + nd
-    q = end
-    hundred = np.uint64(100)
-    while q - pos >= 2:
-        t = u // hundred
-        d = np.int64(u - t * hundred) * 2
-        text[q - 1] = DIG2[d + 1]
-        text[q - 2] = DIG2[d]
-        u = t
-        q -= 2
-    if q > pos:
-        text[pos] = 48 + np.int64(u % np.uint64(10))
+        put_low(u, nds, text, pos + nds)
+        return pos + nds
+    end = pos + nds + 1  # the fraction first, backwards: no division by a variable
+    u = put_low(u, ff, text, end)
+    text[end - ff - 1] = 46
+    put_low(u, nds - ff, text, end - ff - 1)
     return end
+
+
+#: Powers of ten as uint64 (the digit count of a sum).
+U10 = np.array([10**k for k in range(20)], dtype=np.uint64)
 
 
 @_jit

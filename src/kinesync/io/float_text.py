@@ -22,8 +22,13 @@ import numpy as np
 __all__ = ["fixed_rows", "fixed_texts", "general_texts", "shortest_texts", "write_shortest"]
 
 _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+# helpers called per value with arrays: inlined in numba's IR, so no reference counting of
+# the arrays per call (atomic increments that cost more than the digits themselves)
+_inline = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy",
+                     inline="always")
 _P10 = np.array([10.0**k for k in range(23)])
 _I10 = np.array([10**k for k in range(19)], dtype=np.int64)
+_HALF_ULP = np.array([math.ldexp(1.0, e - 54) for e in range(-1000, 1000)])  # 2**(ex-54)
 _DIG2 = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), np.uint8).copy()
 _SPLIT = 134217729.0  # 2**27 + 1
 _TWO52 = 4503599627370496.0
@@ -45,7 +50,7 @@ def _two_prod(a, b):
     return hi, lo
 
 
-@_jit
+@_inline
 def _round_scaled(ax, k, p10):
     """round_half_even(ax * 10**k) for ax >= 0, 0 <= k <= 22, as int64 (-1 if too large),
     and the exact remainder N - ax * 10**k as an unevaluated sum (r_hi, r_lo)."""
@@ -192,7 +197,7 @@ def fixed_rows(values: np.ndarray, decimals: int) -> np.ndarray:
     return join_rows(fixed_texts(v, decimals), n, k)
 
 
-@_jit
+@_inline
 def _exponent(text, q, e):
     text[q] = 101  # e
     q += 1
@@ -315,7 +320,7 @@ def _general_kernel(values, prec, p10, i10, text, starts, lens, status):
     return q
 
 
-@_jit
+@_inline
 def _reads_back(r_hi, r_lo, k, m, ex, p10):
     """Does the decimal N * 10**-k (N = ax * 10**k + r_hi + r_lo exactly, ax = m * 2**ex)
     read back as ax? True when its distance to ax is below half the float64 spacing at ax
@@ -325,10 +330,9 @@ def _reads_back(r_hi, r_lo, k, m, ex, p10):
     below = r_hi < 0.0 or (r_hi == 0.0 and r_lo < 0.0)
     a_hi = -r_hi if below else r_hi
     a_lo = -r_lo if below else r_lo
-    hh, hl = _two_prod(math.ldexp(1.0, ex - 54), p10[k])  # half spacing * 10**k, exactly
-    t = a_hi - hh
-    u = a_lo - hl
-    sgn = t + u
+    # half the spacing times 10**k: a power of two times 10**k (< 2**53, k <= 22), exact
+    hh = _HALF_ULP[ex + 1000] * p10[k]
+    sgn = (a_hi - hh) + a_lo
     if sgn < 0.0:
         return True
     if sgn > 0.0:
@@ -337,27 +341,64 @@ def _reads_back(r_hi, r_lo, k, m, ex, p10):
     return (mant & 1) == 0
 
 
-@_jit
+@_inline
+def _put8(u, text, q):
+    """The 8 decimal digits of ``u < 10**8`` (uint64, leading zeros included) at
+    ``text[q:q+8]``: split in halves and pairs first, so the divisions do not chain."""
+    c4 = np.uint64(10000)
+    c2 = np.uint64(100)
+    hi = u // c4
+    lo = u - hi * c4
+    h1 = hi // c2
+    h2 = hi - h1 * c2
+    l1 = lo // c2
+    l2 = lo - l1 * c2
+    d = np.int64(h1) * 2
+    text[q] = _DIG2[d]
+    text[q + 1] = _DIG2[d + 1]
+    d = np.int64(h2) * 2
+    text[q + 2] = _DIG2[d]
+    text[q + 3] = _DIG2[d + 1]
+    d = np.int64(l1) * 2
+    text[q + 4] = _DIG2[d]
+    text[q + 5] = _DIG2[d + 1]
+    d = np.int64(l2) * 2
+    text[q + 6] = _DIG2[d]
+    text[q + 7] = _DIG2[d + 1]
+
+
+@_inline
 def put_low(n, nd, text, end):
     """Write the ``nd`` lowest decimal digits of ``n >= 0`` (leading zeros included) so that
-    they end just before ``text[end]``, two at a time; returns ``n // 10**nd``."""
+    they end just before ``text[end]``; returns ``n // 10**nd``. Eight digits at a time
+    (:func:`_put8`), then pairs from a 00..99 table: a short chain of divisions by
+    constants (unsigned, no floor corrections)."""
+    u = np.uint64(n)
     q = end
+    c8 = np.uint64(100000000)
+    while nd >= 8:
+        t = u // c8
+        _put8(u - t * c8, text, q - 8)
+        u = t
+        q -= 8
+        nd -= 8
+    c2 = np.uint64(100)
     while nd >= 2:
-        t = n // 100
-        d = (n - t * 100) * 2
+        t = u // c2
+        d = np.int64(u - t * c2) * 2
         text[q - 1] = _DIG2[d + 1]
         text[q - 2] = _DIG2[d]
-        n = t
+        u = t
         q -= 2
         nd -= 2
     if nd > 0:
-        t = n // 10
-        text[q - 1] = 48 + (n - t * 10)
-        n = t
-    return n
+        t = u // np.uint64(10)
+        text[q - 1] = 48 + np.int64(u - t * np.uint64(10))
+        u = t
+    return np.int64(u)
 
 
-@_jit
+@_inline
 def _repr_out(n, nd, e10, text, q):
     """Write the nd-digit integer n (no trailing zeros) as the number n * 10**(e10-nd+1) the
     way ``repr`` does: positional for -4 <= e10 < 16 (integers end in '.0'), else
@@ -399,7 +440,7 @@ def _repr_out(n, nd, e10, text, q):
     return _exponent(text, q, e10)
 
 
-@_jit
+@_inline
 def write_shortest(x, text, q, p10, i10):
     """Write ``repr(x)`` at ``text[q:]`` (at most 24 bytes); returns the new q, or -1 (nothing
     written) for a value outside the kernel's range (not finite, a power of two, magnitude

@@ -32,11 +32,13 @@ the viewer and the exporters.
 from __future__ import annotations
 
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numba
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from kinesync.errors import InputError
 from kinesync.geometry import yaw_matrix
@@ -65,6 +67,8 @@ __all__ = [
 ]
 
 _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+_inline = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy",
+                     inline="always")
 
 
 # ---------------------------------------------------------------- line scan
@@ -112,7 +116,7 @@ def _keyword_lines(buf, size, kw):
 
 
 @_jit
-def _fast_vertices(buf, p10):
+def _fast_vertices(buf, words, woff, p10):
     """One pass over the file: x y z of every ``v`` line, parsed in the same pass as the
     scan (:func:`decimal_text.scan_decimal`; other tokens by the general parse). Returns
     (values (n, 3), ok); ok False when a line or token needs the general path (too few
@@ -154,12 +158,52 @@ def _fast_vertices(buf, p10):
     return out[:n], True
 
 
-@_jit
+@_inline
 def _line_end(buf, e, size):
     """Index of the first newline at or after ``e`` (or ``size``)."""
     while e < size and buf[e] != 10:
         e += 1
     return e
+
+
+_NL8 = np.uint64(0x0A0A0A0A0A0A0A0A)
+_LOW7 = np.uint64(0x7F7F7F7F7F7F7F7F)
+
+
+@_inline
+def _line_end_w(buf, words, woff, e, size):
+    """:func:`_line_end` eight bytes at a time: ``words`` is the buffer's bytes from
+    ``woff`` on as aligned uint64 (:func:`_words`). A byte is a newline where its 7 low bits
+    plus 0x7F do not carry into the high bit and the high bit is clear (exact per byte, no
+    borrow between bytes); the first such byte is found by counting trailing zeros."""
+    if e < woff:
+        return _line_end(buf, e, size)
+    wi = (e - woff) >> 3
+    nw = words.size
+    if wi < nw:
+        x = words[wi] ^ _NL8
+        y = ~(((x & _LOW7) + _LOW7) | x | _LOW7)
+        y &= ~np.uint64(0) << np.uint64(8 * ((e - woff) & 7))  # bytes from e on
+        while y == 0:
+            wi += 1
+            if wi == nw:
+                break
+            x = words[wi] ^ _NL8
+            y = ~(((x & _LOW7) + _LOW7) | x | _LOW7)
+        if wi < nw:
+            return woff + 8 * wi + (trailing_zeros(y) >> 3)
+        e = woff + 8 * nw
+    return _line_end(buf, e, size)
+
+
+def _words(buf: np.ndarray) -> tuple[np.ndarray, int]:
+    """The bytes of ``buf`` from its first 8-byte aligned address on as uint64 words, and
+    that offset (for :func:`_line_end_w`)."""
+    off = (-buf.ctypes.data) % 8 if buf.size else 0
+    n = max(buf.size - off, 0) // 8
+    if n == 0 or sys.byteorder != "little":  # the bit trick reads bytes little-endian
+        return np.zeros(0, np.uint64), 0
+    return np.frombuffer(buf, np.uint64, n, off), off
 
 
 @_jit
@@ -231,7 +275,7 @@ def _fast_spans(buf):
 
 
 @_jit
-def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
+def _fast_translate(buf, words, woff, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
     """One pass: ``buf`` copied into ``out`` with the numbers ``moved[k]`` of every ``v``
     line replaced by their exact sums: tokens of the one-pass parse by int64 arithmetic
     (:func:`decimal_text.write_int_sum`), others by :func:`decimal_text.write_sum`. Returns
@@ -288,7 +332,7 @@ def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
                 w = w2
                 last = r
             e = r
-        e = _line_end(buf, e, size)
+        e = _line_end_w(buf, words, woff, e, size)
         p = e + 1
     g = size - last
     if w + g > cap:
@@ -298,8 +342,8 @@ def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
 
 
 @_jit
-def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int, p10, i10,
-               out, pl_ts, pl_tl, pl_pos, pl_kind):
+def _fast_turn(buf, words, woff, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
+               p10, i10, out, pl_ts, pl_tl, pl_pos, pl_kind):
     """One pass of the turn (:func:`_turned`): ``buf`` copied into ``out`` with the numbers
     of every ``v`` and ``vn`` line rewritten, parse, turn and text in the same pass. The
     two turned components (axes a, b of :func:`rigid.turn_axes`) are ``rm @ p`` (+ ``oa``,
@@ -423,7 +467,7 @@ def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
                     w = w2
                 last = te[k]
             e = te[2]
-        e = _line_end(buf, e, size)
+        e = _line_end_w(buf, words, woff, e, size)
         p = e + 1
     g = size - last
     if w + g > cap:
@@ -501,7 +545,7 @@ def read_obj_vertices(path: Path) -> np.ndarray:
 
 
 def _read_vertices_buf(buf: np.ndarray, path: Path) -> np.ndarray:
-    fast, ok = _fast_vertices(buf, dtext.P10)
+    fast, ok = _fast_vertices(buf, *_words(buf), dtext.P10)
     if ok:
         return fast
     ts, tl = _keyword_spans(buf, path)
@@ -511,7 +555,7 @@ def _read_vertices_buf(buf: np.ndarray, path: Path) -> np.ndarray:
 
 
 @_jit
-def _track_kernel(buf, p10, acc):
+def _track_kernel(buf, words, woff, p10, acc):
     """One pass: count, compensated sum (Neumaier), min and max of x y z of every ``v``
     line, without storing the vertices, and the end of the last ``v``/``vn`` line. ``acc``
     (4, 3) receives sum, compensation, min, max. Returns (count, vertex end, ok); ok False
@@ -576,7 +620,7 @@ def _track_kernel(buf, p10, acc):
             hi2 = max(hi2, x)
             n += 1
             e = r
-        e = _line_end(buf, e, size)
+        e = _line_end_w(buf, words, woff, e, size)
         if kind:
             vend = e + 1 if e < size else size
         p = e + 1
@@ -588,7 +632,7 @@ def _track_kernel(buf, p10, acc):
 
 
 @_jit
-def _vertex_end(buf):
+def _vertex_end(buf, words, woff):
     """The end of the last ``v``/``vn`` line (after its newline), 0 if none."""
     size = buf.size
     vend = 0
@@ -601,7 +645,7 @@ def _vertex_end(buf):
         kind = q < size and buf[q] == 118 and (
             q + 1 == size or buf[q + 1] <= 32
             or (buf[q + 1] == 110 and (q + 2 == size or buf[q + 2] <= 32)))
-        e = _line_end(buf, q, size)
+        e = _line_end_w(buf, words, woff, q, size)
         if kind:
             vend = e + 1 if e < size else size
         p = e + 1
@@ -638,7 +682,7 @@ def obj_track_stats(path: Path, data: bytes | None = None) -> ObjTrackStats:
     buf = _view(_read_bytes(path) if data is None else data)
     _check_text(buf, path)
     acc = np.zeros((4, 3))
-    n, vend, ok = _track_kernel(buf, dtext.P10, acc)
+    n, vend, ok = _track_kernel(buf, *_words(buf), dtext.P10, acc)
     if ok:
         with np.errstate(all="ignore"):
             total = acc[0] + acc[1]
@@ -652,7 +696,7 @@ def obj_track_stats(path: Path, data: bytes | None = None) -> ObjTrackStats:
         else:
             stats = (np.zeros(3),) + (np.full(3, np.nan),) * 3
     return ObjTrackStats(int(v.shape[0]), *stats, bool(np.isfinite(v).all()),
-                         int(_vertex_end(buf)))
+                         int(_vertex_end(buf, *_words(buf))))
 
 
 @_jit
@@ -856,7 +900,7 @@ def translate_obj_bytes(
         moved = np.array([c != 0.0 for c in o])
         for extra in (buf.size // 4, 4 * buf.size):
             out = np.empty(buf.size + extra + 4096, np.uint8)
-            n, ok = _fast_translate(buf, moved, oidx.astype(np.int64),  # type: ignore[call-arg]
+            n, ok = _fast_translate(buf, *_words(buf), moved, oidx.astype(np.int64),  # type: ignore[call-arg]
                                     *table[:-1], out)
             if ok:
                 return out[:n]
@@ -957,8 +1001,8 @@ def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: n
     for cap in (2 * size + 4096, 10 * size + 4096):
         out = np.empty(cap, np.uint8)
         w, status, m = _fast_turn(  # type: ignore[call-arg]
-            buf, r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1], dtext.P10, fltx._I10, out,
-            pl_ts, pl_tl, pl_pos, pl_kind)
+            buf, *_words(buf), r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1], dtext.P10,
+            fltx._I10, out, pl_ts, pl_tl, pl_pos, pl_kind)
         if status != 2:
             break
     if status != 0:
