@@ -7,14 +7,12 @@ import tempfile
 from decimal import Decimal, localcontext
 from pathlib import Path
 
-import numba
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from kinesync.errors import InputError, OutputError
-from kinesync.io import obj as obj_mod
 from kinesync.io.obj import obj_has_vertices, read_obj_vertices, translate_obj
 
 V_LINE = re.compile(rb"^([ \t]*v[ \t]+)(\S+)([ \t]+)(\S+)([ \t]+)(\S+)(.*)$", re.S)
@@ -433,24 +431,3 @@ def test_track_stats_fallback_and_errors(tmp_path: Path) -> None:
         assert "a.obj" in str(e.value) and line in str(e.value)
     with pytest.raises(InputError):
         obj_track_stats(tmp_path / "missing.obj")
-
-
-@numba.njit(cache=False)
-def _all_line_ends(buf, words, woff, fast):
-    out = np.empty(buf.size + 1, np.int64)
-    for e in range(buf.size + 1):
-        out[e] = obj_mod._line_end_w(buf, words, woff, e, buf.size) if fast else \
-            obj_mod._line_end(buf, e, buf.size)
-    return out
-
-
-@settings(max_examples=60, deadline=None)
-@given(data=st.binary(max_size=80).map(lambda b: b.replace(b"\x00", b"\n")),
-       cut=st.integers(0, 7))
-def test_word_newline_search_equals_the_byte_loop(data: bytes, cut: int) -> None:
-    """The eight-bytes-at-a-time newline search finds what the byte loop finds, from every
-    start, at any alignment of the buffer (bytes 0x0a, 0x0b, 0x8a and neighbours)."""
-    raw = np.frombuffer(b"\x0b\x8a\n\x0a\x09" * 2 + data, np.uint8)[cut:]
-    words, woff = obj_mod._words(raw)
-    np.testing.assert_array_equal(_all_line_ends(raw, words, woff, True),
-                                  _all_line_ends(raw, words, woff, False))

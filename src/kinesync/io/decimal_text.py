@@ -371,18 +371,17 @@ def write_int_sum(neg, mant, nd, nf, bneg, bint, bn, bf, text, pos):
     ff = nf if nf > bf else bf
     if nd + ff - nf > 18 or bn + ff - bf > 18:
         return -1
-    av = mant
-    for _ in range(ff - nf):
-        av *= 10
-    bv = bint
-    for _ in range(ff - bf):
-        bv *= 10
+    av = mant * I10[ff - nf]
+    bv = bint * I10[ff - bf]
     sv = (-av if neg else av) + (-bv if bneg else bv)
     rneg = sv < 0
     u = np.uint64(-sv if rneg else sv)
     ten = np.uint64(10)
-    while ff > 0 and u % ten == 0:
-        u //= ten
+    while ff > 0:  # trailing zeros of the fraction
+        t = u // ten
+        if t * ten != u:
+            break
+        u = t
         ff -= 1
     if u == 0:
         text[pos] = 48
@@ -412,8 +411,9 @@ def write_int_sum(neg, mant, nd, nf, bneg, bint, bn, bf, text, pos):
     return end
 
 
-#: Powers of ten as uint64 (the digit count of a sum).
+#: Powers of ten as uint64 (the digit count of a sum) and int64 (aligning a mantissa).
 U10 = np.array([10**k for k in range(20)], dtype=np.uint64)
+I10 = np.array([10**k for k in range(19)], dtype=np.int64)
 
 
 @_jit

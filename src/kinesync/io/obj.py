@@ -32,13 +32,11 @@ the viewer and the exporters.
 from __future__ import annotations
 
 import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numba
 import numpy as np
-from numba.cpython.unsafe.numbers import trailing_zeros
 
 from kinesync.errors import InputError
 from kinesync.geometry import yaw_matrix
@@ -116,7 +114,7 @@ def _keyword_lines(buf, size, kw):
 
 
 @_jit
-def _fast_vertices(buf, words, woff, p10):
+def _fast_vertices(buf, p10):
     """One pass over the file: x y z of every ``v`` line, parsed in the same pass as the
     scan (:func:`decimal_text.scan_decimal`; other tokens by the general parse). Returns
     (values (n, 3), ok); ok False when a line or token needs the general path (too few
@@ -164,46 +162,6 @@ def _line_end(buf, e, size):
     while e < size and buf[e] != 10:
         e += 1
     return e
-
-
-_NL8 = np.uint64(0x0A0A0A0A0A0A0A0A)
-_LOW7 = np.uint64(0x7F7F7F7F7F7F7F7F)
-
-
-@_inline
-def _line_end_w(buf, words, woff, e, size):
-    """:func:`_line_end` eight bytes at a time: ``words`` is the buffer's bytes from
-    ``woff`` on as aligned uint64 (:func:`_words`). A byte is a newline where its 7 low bits
-    plus 0x7F do not carry into the high bit and the high bit is clear (exact per byte, no
-    borrow between bytes); the first such byte is found by counting trailing zeros."""
-    if e < woff:
-        return _line_end(buf, e, size)
-    wi = (e - woff) >> 3
-    nw = words.size
-    if wi < nw:
-        x = words[wi] ^ _NL8
-        y = ~(((x & _LOW7) + _LOW7) | x | _LOW7)
-        y &= ~np.uint64(0) << np.uint64(8 * ((e - woff) & 7))  # bytes from e on
-        while y == 0:
-            wi += 1
-            if wi == nw:
-                break
-            x = words[wi] ^ _NL8
-            y = ~(((x & _LOW7) + _LOW7) | x | _LOW7)
-        if wi < nw:
-            return woff + 8 * wi + (trailing_zeros(y) >> 3)
-        e = woff + 8 * nw
-    return _line_end(buf, e, size)
-
-
-def _words(buf: np.ndarray) -> tuple[np.ndarray, int]:
-    """The bytes of ``buf`` from its first 8-byte aligned address on as uint64 words, and
-    that offset (for :func:`_line_end_w`)."""
-    off = (-buf.ctypes.data) % 8 if buf.size else 0
-    n = max(buf.size - off, 0) // 8
-    if n == 0 or sys.byteorder != "little":  # the bit trick reads bytes little-endian
-        return np.zeros(0, np.uint64), 0
-    return np.frombuffer(buf, np.uint64, n, off), off
 
 
 @_jit
@@ -275,7 +233,7 @@ def _fast_spans(buf):
 
 
 @_jit
-def _fast_translate(buf, words, woff, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
+def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
     """One pass: ``buf`` copied into ``out`` with the numbers ``moved[k]`` of every ``v``
     line replaced by their exact sums: tokens of the one-pass parse by int64 arithmetic
     (:func:`decimal_text.write_int_sum`), others by :func:`decimal_text.write_sum`. Returns
@@ -332,7 +290,7 @@ def _fast_translate(buf, words, woff, moved, oidx, o_neg, o_dig, o_n, o_f, o_int
                 w = w2
                 last = r
             e = r
-        e = _line_end_w(buf, words, woff, e, size)
+        e = _line_end(buf, e, size)
         p = e + 1
     g = size - last
     if w + g > cap:
@@ -342,7 +300,7 @@ def _fast_translate(buf, words, woff, moved, oidx, o_neg, o_dig, o_n, o_f, o_int
 
 
 @_jit
-def _fast_turn(buf, words, woff, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
+def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
                p10, i10, out, pl_ts, pl_tl, pl_pos, pl_kind):
     """One pass of the turn (:func:`_turned`): ``buf`` copied into ``out`` with the numbers
     of every ``v`` and ``vn`` line rewritten, parse, turn and text in the same pass. The
@@ -467,7 +425,7 @@ def _fast_turn(buf, words, woff, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n
                     w = w2
                 last = te[k]
             e = te[2]
-        e = _line_end_w(buf, words, woff, e, size)
+        e = _line_end(buf, e, size)
         p = e + 1
     g = size - last
     if w + g > cap:
@@ -545,7 +503,7 @@ def read_obj_vertices(path: Path) -> np.ndarray:
 
 
 def _read_vertices_buf(buf: np.ndarray, path: Path) -> np.ndarray:
-    fast, ok = _fast_vertices(buf, *_words(buf), dtext.P10)
+    fast, ok = _fast_vertices(buf, dtext.P10)
     if ok:
         return fast
     ts, tl = _keyword_spans(buf, path)
@@ -555,17 +513,15 @@ def _read_vertices_buf(buf: np.ndarray, path: Path) -> np.ndarray:
 
 
 @_jit
-def _track_kernel(buf, words, woff, p10, acc):
+def _track_kernel(buf, p10, acc):
     """One pass: count, compensated sum (Neumaier), min and max of x y z of every ``v``
-    line, without storing the vertices, and the end of the last ``v``/``vn`` line. ``acc``
-    (4, 3) receives sum, compensation, min, max. Returns (count, vertex end, ok); ok False
-    when a line or token needs the general path."""
+    line, without storing the vertices (a 1024-row ring, the loop shape of
+    :func:`_fast_vertices`, which measured faster than scalar accumulators), and the end of
+    the last ``v``/``vn`` line. ``acc`` (4, 3) holds sum, compensation, min (+inf) and max
+    (-inf) and is updated in place. Returns (count, vertex end, ok); ok False when a line or
+    token needs the general path."""
     size = buf.size
-    s0 = s1 = s2 = 0.0
-    c0 = c1 = c2 = 0.0
-    lo0 = lo1 = lo2 = np.inf
-    hi0 = hi1 = hi2 = -np.inf
-    val = np.zeros(3)
+    out = np.empty((1024, 3))
     n = 0
     vend = 0
     p = 0
@@ -575,13 +531,8 @@ def _track_kernel(buf, words, woff, p10, acc):
             while q < size and buf[q] <= 32 and buf[q] != 10:
                 q += 1
         e = q
-        kind = 0
-        if q < size and buf[q] == 118:
-            if q + 1 == size or buf[q + 1] <= 32:
-                kind = 1
-            elif buf[q + 1] == 110 and (q + 2 == size or buf[q + 2] <= 32):
-                kind = 2
-        if kind == 1:
+        vline = False
+        if q < size and buf[q] == 118 and (q + 1 == size or buf[q + 1] <= 32):
             r = q + 1
             for k in range(3):
                 while r < size and buf[r] <= 32 and buf[r] != 10:
@@ -592,47 +543,39 @@ def _track_kernel(buf, words, woff, p10, acc):
                 neg, mant, _, nf, r, plain = dtext.scan_decimal(buf, r, size)
                 if plain and mant <= dtext.MANT_MAX:
                     v = mant / p10[nf]
-                    val[k] = -v if neg else v
+                    out[n & 1023, k] = -v if neg else v
                 else:
                     while r < size and buf[r] > 32:
                         r += 1
                     v, ok = dtext.parse_general(buf, t, r, p10)
                     if not ok:
                         return n, vend, False
-                    val[k] = v
-            x = val[0]
-            t = s0 + x
-            c0 += ((s0 - t) + x) if abs(s0) >= abs(x) else ((x - t) + s0)
-            s0 = t
-            lo0 = min(lo0, x)
-            hi0 = max(hi0, x)
-            x = val[1]
-            t = s1 + x
-            c1 += ((s1 - t) + x) if abs(s1) >= abs(x) else ((x - t) + s1)
-            s1 = t
-            lo1 = min(lo1, x)
-            hi1 = max(hi1, x)
-            x = val[2]
-            t = s2 + x
-            c2 += ((s2 - t) + x) if abs(s2) >= abs(x) else ((x - t) + s2)
-            s2 = t
-            lo2 = min(lo2, x)
-            hi2 = max(hi2, x)
+                    out[n & 1023, k] = v
+            for k in range(3):
+                x = out[n & 1023, k]
+                s = acc[0, k]
+                y = s + x
+                acc[1, k] += ((s - y) + x) if abs(s) >= abs(x) else ((x - y) + s)
+                acc[0, k] = y
+                if x < acc[2, k]:
+                    acc[2, k] = x
+                if x > acc[3, k]:
+                    acc[3, k] = x
             n += 1
             e = r
-        e = _line_end_w(buf, words, woff, e, size)
-        if kind:
+            vline = True
+        elif (q + 1 < size and buf[q] == 118 and buf[q + 1] == 110
+              and (q + 2 == size or buf[q + 2] <= 32)):
+            vline = True
+        e = _line_end(buf, e, size)
+        if vline:
             vend = e + 1 if e < size else size
         p = e + 1
-    acc[0, 0], acc[0, 1], acc[0, 2] = s0, s1, s2
-    acc[1, 0], acc[1, 1], acc[1, 2] = c0, c1, c2
-    acc[2, 0], acc[2, 1], acc[2, 2] = lo0, lo1, lo2
-    acc[3, 0], acc[3, 1], acc[3, 2] = hi0, hi1, hi2
     return n, vend, True
 
 
 @_jit
-def _vertex_end(buf, words, woff):
+def _vertex_end(buf):
     """The end of the last ``v``/``vn`` line (after its newline), 0 if none."""
     size = buf.size
     vend = 0
@@ -645,7 +588,7 @@ def _vertex_end(buf, words, woff):
         kind = q < size and buf[q] == 118 and (
             q + 1 == size or buf[q + 1] <= 32
             or (buf[q + 1] == 110 and (q + 2 == size or buf[q + 2] <= 32)))
-        e = _line_end_w(buf, words, woff, q, size)
+        e = _line_end(buf, q, size)
         if kind:
             vend = e + 1 if e < size else size
         p = e + 1
@@ -682,7 +625,8 @@ def obj_track_stats(path: Path, data: bytes | None = None) -> ObjTrackStats:
     buf = _view(_read_bytes(path) if data is None else data)
     _check_text(buf, path)
     acc = np.zeros((4, 3))
-    n, vend, ok = _track_kernel(buf, *_words(buf), dtext.P10, acc)
+    acc[2], acc[3] = np.inf, -np.inf
+    n, vend, ok = _track_kernel(buf, dtext.P10, acc)
     if ok:
         with np.errstate(all="ignore"):
             total = acc[0] + acc[1]
@@ -696,7 +640,7 @@ def obj_track_stats(path: Path, data: bytes | None = None) -> ObjTrackStats:
         else:
             stats = (np.zeros(3),) + (np.full(3, np.nan),) * 3
     return ObjTrackStats(int(v.shape[0]), *stats, bool(np.isfinite(v).all()),
-                         int(_vertex_end(buf, *_words(buf))))
+                         int(_vertex_end(buf)))
 
 
 @_jit
@@ -900,7 +844,7 @@ def translate_obj_bytes(
         moved = np.array([c != 0.0 for c in o])
         for extra in (buf.size // 4, 4 * buf.size):
             out = np.empty(buf.size + extra + 4096, np.uint8)
-            n, ok = _fast_translate(buf, *_words(buf), moved, oidx.astype(np.int64),  # type: ignore[call-arg]
+            n, ok = _fast_translate(buf, moved, oidx.astype(np.int64),  # type: ignore[call-arg]
                                     *table[:-1], out)
             if ok:
                 return out[:n]
@@ -1001,7 +945,7 @@ def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: n
     for cap in (2 * size + 4096, 10 * size + 4096):
         out = np.empty(cap, np.uint8)
         w, status, m = _fast_turn(  # type: ignore[call-arg]
-            buf, *_words(buf), r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1], dtext.P10,
+            buf, r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1], dtext.P10,
             fltx._I10, out, pl_ts, pl_tl, pl_pos, pl_kind)
         if status != 2:
             break
