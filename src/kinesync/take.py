@@ -20,10 +20,11 @@ from .geometry import yaw_matrix
 from .joints import find_feet
 from .limits import MAX_COORD_M
 from .method.contacts import lowest_point
-from .scene import PerformerSpec, Placement
+from .scene import PerformerSpec, Placement, Scene
 
 if TYPE_CHECKING:
     from .io.bvh import BvhTake
+    from .io.files import Tail
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,7 @@ class Take:
     foot_names: tuple[str, ...] = ()
     skeleton: BvhTake | None = None       # when the performer has a BVH
     mesh_paths: tuple[Path, ...] = ()     # per-frame mesh files when it has a mesh
+    mesh_tails: tuple[Tail | None, ...] = ()  # per frame, bytes the rewrite may copy unread
     metres_per_unit: float = 1.0
     floor: float | None = None
     yaw_track: np.ndarray | None = None   # (N,) added yaw per frame, radians (varying turn)
@@ -138,6 +140,15 @@ def _check_trim(trim: int, n: int, src: Path | str | None, name: str) -> None:
                          hint="drop fewer leading frames")
 
 
+def mesh_sequences(scene: Scene) -> list[list[Path]]:
+    """The frame files of each mesh performer of ``scene``, in performer order."""
+    from .io import meshseq
+
+    base = scene.base_dir or Path(".")
+    return [meshseq.resolve_sequence(s.mesh, base) for s in scene.performers
+            if s.mesh is not None]
+
+
 def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
               progress: Callable[[str], None] | None = None, *,
               executor: object | None = None) -> Take:
@@ -148,6 +159,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     feet = None
     foot_names: tuple[str, ...] = ()
     mesh_paths: tuple[Path, ...] = ()
+    mesh_tails: tuple[Tail | None, ...] = ()
     fps = spec.fps
     root = None
     bottom = None
@@ -191,6 +203,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
             tick = None if progress is None else (
                 lambda k: progress(f"reading {spec.name}: mesh frame {k}/{n}"))
             track = meshseq.read_track(mesh_paths, progress=tick, executor=executor)
+            mesh_tails = track.tails
             m = spec.metres_per_unit
             if spec.root == "bbox_center":
                 mesh_root = 0.5 * (track.bbox_min + track.bbox_max) * m
@@ -229,5 +242,6 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
         name=spec.name, fps=float(fps), root=root, bottom=bottom,
         keyframes=np.asarray(spec.keyframes, dtype=np.int64), placement=spec.place, up=up,
         feet=feet, foot_names=foot_names, skeleton=skeleton, mesh_paths=mesh_paths,
+        mesh_tails=mesh_tails,
         metres_per_unit=spec.metres_per_unit, floor=spec.floor,
     )
