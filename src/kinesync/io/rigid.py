@@ -56,12 +56,13 @@ def turn_pair(
     """Components ``a, b`` (see :func:`turn_axes`) of ``R p + o`` in float64 from the
     float64 components ``pa, pb``."""
     a, b = turn_axes(up)
-    na = r[a, a] * pa + r[a, b] * pb
-    nb = r[b, a] * pa + r[b, b] * pb
-    if oa != 0.0:
-        na += oa
-    if ob != 0.0:
-        nb += ob
+    with np.errstate(invalid="ignore", over="ignore"):  # inf/nan coordinates stay so
+        na = r[a, a] * pa + r[a, b] * pb
+        nb = r[b, a] * pa + r[b, b] * pb
+        if oa != 0.0:
+            na += oa
+        if ob != 0.0:
+            nb += ob
     return na, nb
 
 
