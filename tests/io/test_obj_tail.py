@@ -105,3 +105,40 @@ def test_tail_property(tmp_path: Path, lines, crlf, final_newline, yaw) -> None:
     obj.translate_obj(src, whole, (0.125, -3.0, 0.0), yaw, 1)
     obj.translate_obj(src, part, (0.125, -3.0, 0.0), yaw, 1, tail=tail_of(src))
     assert part.read_bytes() == whole.read_bytes()
+
+
+def test_read_track_finds_each_frames_tail_and_the_rewrite_uses_it(tmp_path: Path) -> None:
+    """read_track records where each OBJ frame's vertex lines end (and the file's size and
+    time); frame jobs carrying those tails write what jobs without them write."""
+    import numpy as np
+
+    from kinesync.io import meshseq
+    from kinesync.io.obj import read_obj_vertices
+
+    frames = []
+    for i in range(4):
+        p = tmp_path / f"f{i}.obj"
+        body = "".join(f"v {k * 0.5 + i} {-k * 0.25:.3f} {k}\n" for k in range(30))
+        body += "vn 0 1 0\n" * (i % 2) + "".join(f"f {k + 1} {k + 2} {k + 3}\n"
+                                                 for k in range(20))
+        p.write_text("# frame\n" + body)
+        frames.append(p)
+    track = meshseq.read_track(frames, jobs=1)
+    for p, t in zip(frames, track.tails, strict=True):
+        assert t is not None and t.start == vertex_end(p.read_bytes())
+        assert t.size == p.stat().st_size
+    np.testing.assert_allclose(track.centroid,
+                               [read_obj_vertices(p).mean(axis=0) for p in frames],
+                               rtol=1e-13)
+    for yaw in (0.0, 0.4):
+        a, b = tmp_path / f"a{yaw}", tmp_path / f"b{yaw}"
+        a.mkdir()
+        b.mkdir()
+        jobs = [meshseq.FrameJob(src=p, dst=a / p.name, offset=(0.25, 0.0, -1.0), yaw=yaw)
+                for p in frames]
+        meshseq.run_jobs(jobs, n_jobs=1)
+        meshseq.run_jobs([meshseq.FrameJob(src=j.src, dst=b / j.src.name, offset=j.offset,
+                                           yaw=yaw, tail=t)
+                          for j, t in zip(jobs, track.tails, strict=True)], n_jobs=2)
+        for p in frames:
+            assert (b / p.name).read_bytes() == (a / p.name).read_bytes()

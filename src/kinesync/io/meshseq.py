@@ -258,8 +258,12 @@ def _frame_stats(path: Path) -> Stats:
 
 
 def _stats(path: Path) -> Stats:
-    v = read_vertices(path)
-    tail = None
+    if mesh_format(path) == "obj":
+        return _obj_stats(path)
+    return _vertex_stats(read_vertices(path), path) + (None,)
+
+
+def _vertex_stats(v: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     if v.shape[0] == 0:
         raise InputError("empty mesh: the frame has no vertices", file=path)
     vt = np.ascontiguousarray(v.T)  # (3, V): reductions along contiguous rows are fast
@@ -270,7 +274,38 @@ def _stats(path: Path) -> Stats:
             file=path,
             hint="repair or drop this frame",
         )
-    return vt.mean(axis=1), vt.min(axis=1), vt.max(axis=1), int(v.shape[0]), tail
+    return vt.mean(axis=1), vt.min(axis=1), vt.max(axis=1), int(v.shape[0])
+
+
+def _obj_stats(path: Path) -> Stats:
+    """An OBJ frame's statistics in one pass over its text (:func:`obj_track_stats`, no
+    (V, 3) array) and its :class:`~kinesync.io.files.Tail`: where its bytes stop holding
+    vertex positions, for the rewrite to copy the rest unread (valid while the file keeps
+    the size and modification time it had here, read from the same open file)."""
+    from kinesync.io.files import open_input
+    from kinesync.io.obj import obj_track_stats
+
+    with open_input(path) as fh:
+        st = os.fstat(fh.fileno())
+        try:
+            data = fh.read(st.st_size + 1)
+        except OSError as exc:
+            raise InputError(f"cannot read the frame ({exc.strerror or exc})", file=path) from exc
+        changed = os.fstat(fh.fileno())
+    s = obj_track_stats(path, data)
+    if s.count == 0:
+        raise InputError("empty mesh: the frame has no vertices", file=path)
+    if not s.finite:  # the slow path finds and names the vertex
+        from kinesync.io.obj import read_obj_vertices
+
+        _vertex_stats(read_obj_vertices(path), path)
+    tail = None
+    same = len(data) == st.st_size and (changed.st_size, changed.st_mtime_ns) == (
+        st.st_size, st.st_mtime_ns)
+    if same and 0 < s.vertex_end <= st.st_size:
+        tail = Tail(int(s.vertex_end), int(st.st_size), int(st.st_mtime_ns))
+    return np.asarray(s.mean, np.float64), np.asarray(s.min, np.float64), \
+        np.asarray(s.max, np.float64), int(s.count), tail
 
 
 def read_track(
