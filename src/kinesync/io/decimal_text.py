@@ -28,7 +28,7 @@ from decimal import Decimal, InvalidOperation
 import numba
 import numpy as np
 
-from kinesync.io.float_text import put_low
+from kinesync.io.float_text import join_rows, put_low
 
 __all__ = [
     "MANT_MAX",
@@ -731,43 +731,6 @@ def line_bounds(arr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if starts[-1] == arr.size:  # ends with a newline: no final empty line
         starts, ends = starts[:-1], ends[:-1]
     return starts.astype(np.int64), ends.astype(np.int64)
-
-
-@_jit
-def _join_kernel(text, t_s, t_l, n, k, prefix, seps, eol, out):
-    q = 0
-    for i in range(n):
-        for b in range(prefix.size):
-            out[q] = prefix[b]
-            q += 1
-        for j in range(k):
-            if j:
-                out[q] = seps[j - 1]
-                q += 1
-            m = i * k + j
-            ln = t_l[m]
-            out[q : q + ln] = text[t_s[m] : t_s[m] + ln]
-            q += ln
-        for b in range(eol.size):
-            out[q] = eol[b]
-            q += 1
-    return q
-
-
-def join_rows(texts: Texts, n: int, k: int, prefix: bytes = b"", seps: bytes = b"",
-              eol: bytes = b"\n") -> np.ndarray:
-    """Text rows ``prefix tok sep tok ... eol`` of ``n`` rows of ``k`` tokens (row-major
-    ``texts``); ``seps`` gives the k-1 separators (default: spaces)."""
-    seps = seps or b" " * max(k - 1, 0)
-    if len(seps) != max(k - 1, 0):
-        raise ValueError(f"{k} tokens a row need {k - 1} separators, got {seps!r}")
-    text, t_s, t_l = texts
-    out = np.empty(int(t_l.sum()) + n * (len(prefix) + len(seps) + len(eol)), np.uint8)
-    if n:
-        _join_kernel(text, _flat(t_s), _flat(t_l), n, k, np.frombuffer(prefix or b" ", np.uint8)[
-            : len(prefix)], np.frombuffer(seps or b" ", np.uint8), np.frombuffer(eol, np.uint8),
-            out)
-    return out
 
 
 def int_texts(values: np.ndarray) -> Texts:

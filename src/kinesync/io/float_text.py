@@ -19,7 +19,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["fixed_rows", "fixed_texts", "general_texts", "shortest_texts", "write_shortest"]
+__all__ = ["fixed_rows", "fixed_texts", "general_texts", "join_rows", "shortest_texts",
+           "write_shortest"]
 
 _jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 # helpers called per value with arrays: inlined in numba's IR, so no reference counting of
@@ -192,8 +193,6 @@ def fixed_rows(values: np.ndarray, decimals: int) -> np.ndarray:
     end = _fixed_rows_kernel(v, decimals, _P10, out) if v.size else 0
     if end >= 0:
         return out[:end]
-    from kinesync.io.decimal_text import join_rows
-
     return join_rows(fixed_texts(v, decimals), n, k)
 
 
@@ -560,3 +559,44 @@ def general_texts(values: np.ndarray, precision: int) -> Texts:
         raise ValueError("precision must be 1..17")
     fmt = f"%.{precision}g"
     return _run(_general_kernel, values, precision, lambda x: fmt % x)
+
+
+# ---------------------------------------------------------------- rows of tokens
+
+
+@_jit
+def _join_kernel(text, t_s, t_l, n, k, prefix, seps, eol, out):
+    q = 0
+    for i in range(n):
+        for b in range(prefix.size):
+            out[q] = prefix[b]
+            q += 1
+        for j in range(k):
+            if j:
+                out[q] = seps[j - 1]
+                q += 1
+            m = i * k + j
+            ln = t_l[m]
+            out[q : q + ln] = text[t_s[m] : t_s[m] + ln]
+            q += ln
+        for b in range(eol.size):
+            out[q] = eol[b]
+            q += 1
+    return q
+
+
+def join_rows(texts: Texts, n: int, k: int, prefix: bytes = b"", seps: bytes = b"",
+              eol: bytes = b"\n") -> np.ndarray:
+    """Text rows ``prefix tok sep tok ... eol`` of ``n`` rows of ``k`` tokens (row-major
+    ``texts``); ``seps`` gives the k-1 separators (default: spaces)."""
+    seps = seps or b" " * max(k - 1, 0)
+    if len(seps) != max(k - 1, 0):
+        raise ValueError(f"{k} tokens a row need {k - 1} separators, got {seps!r}")
+    text, t_s, t_l = texts
+    out = np.empty(int(t_l.sum()) + n * (len(prefix) + len(seps) + len(eol)), np.uint8)
+    if n:
+        pre = np.frombuffer(prefix or b" ", np.uint8)[: len(prefix)]
+        _join_kernel(text, np.ascontiguousarray(t_s, np.int64).ravel(),
+                     np.ascontiguousarray(t_l, np.int64).ravel(), n, k, pre,
+                     np.frombuffer(seps or b" ", np.uint8), np.frombuffer(eol, np.uint8), out)
+    return out
