@@ -70,7 +70,7 @@ def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
             progress(f"meshes of {t.name}", done, total)
 
     meshseq.run_jobs(job_list, n_jobs=jobs, progress=tick, executor=executor)  # type: ignore[arg-type]
-    meshseq.copy_sidecars([paths[f] for f in frames], dst)
+    meshseq.copy_sidecars([paths[f] for f in frames], dst, [tails[f] for f in frames])
 
     fmt = meshseq.mesh_format(paths[0])
     # the unedited scene shows the source frame as loaded (the scene's `place` only, no

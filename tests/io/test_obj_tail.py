@@ -142,3 +142,33 @@ def test_read_track_finds_each_frames_tail_and_the_rewrite_uses_it(tmp_path: Pat
                           for j, t in zip(jobs, track.tails, strict=True)], n_jobs=2)
         for p in frames:
             assert (b / p.name).read_bytes() == (a / p.name).read_bytes()
+
+
+def test_track_read_gathers_mtllib_lines_for_the_sidecars(tmp_path: Path) -> None:
+    """The one-pass track read also collects the frame's mtllib lines; copy_sidecars given
+    those (fresh) places what a scan of the frame places, and a frame changed since is
+    scanned again."""
+    from kinesync.io import meshseq
+    from kinesync.io.obj import obj_track_stats
+
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "a.mtl").write_text("newmtl a\nmap_Kd tex a.png\n")
+    (src / "tex a.png").write_bytes(b"png")
+    (src / "b.mtl").write_text("newmtl b\n")
+    frame = src / "f.obj"
+    frame.write_bytes(b"# x\n  mtllib a.mtl\nv 0 0 0\nv 1 0 0\nmtllib\tb.mtl\r\nf 1 2 1\n"
+                      b"mtllibx c.mtl\n")
+    stats = obj_track_stats(frame)
+    assert stats.mtllibs == ("a.mtl", "b.mtl")
+    (t,) = meshseq.read_track([frame], jobs=1).tails
+    assert t is not None and t.mtllibs == ("a.mtl", "b.mtl")
+    scanned, given = tmp_path / "scanned", tmp_path / "given"
+    placed = meshseq.copy_sidecars([frame], scanned)
+    assert sorted(p.name for p in placed) == ["a.mtl", "b.mtl", "tex a.png"]
+    assert [p.relative_to(given) for p in meshseq.copy_sidecars([frame], given, [t])] == \
+        [p.relative_to(scanned) for p in placed]
+    frame.write_bytes(frame.read_bytes() + b"mtllib c.mtl\n")  # changed: scanned again
+    (src / "c.mtl").write_text("newmtl c\n")
+    again = meshseq.copy_sidecars([frame], tmp_path / "again", [t])
+    assert "c.mtl" in {p.name for p in again}

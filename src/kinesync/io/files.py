@@ -38,11 +38,13 @@ class Tail:
     """What an earlier read of a frame found: its bytes from ``start`` on hold no vertex
     position (an OBJ's faces after its last ``v``/``vn`` line), so a rewrite may copy them
     by the kernel (:class:`FileRange`) instead of reading them. Valid only while the file
-    keeps ``size`` and ``mtime_ns`` (:func:`read_head` checks)."""
+    keeps ``size`` and ``mtime_ns`` (:func:`read_head` checks). ``mtllibs``: the texts of
+    its OBJ ``mtllib`` lines found in the same read (None: not known, scan the file)."""
 
     start: int
     size: int
     mtime_ns: int
+    mtllibs: tuple[str, ...] | None = None
 
 
 def read_head(path: Path, tail: Tail, what: str = "frame") -> bytes | None:

@@ -303,7 +303,7 @@ def _obj_stats(path: Path) -> Stats:
     same = len(data) == st.st_size and (changed.st_size, changed.st_mtime_ns) == (
         st.st_size, st.st_mtime_ns)
     if same and 0 < s.vertex_end <= st.st_size:
-        tail = Tail(int(s.vertex_end), int(st.st_size), int(st.st_mtime_ns))
+        tail = Tail(int(s.vertex_end), int(st.st_size), int(st.st_mtime_ns), s.mtllibs)
     return np.asarray(s.mean, np.float64), np.asarray(s.min, np.float64), \
         np.asarray(s.max, np.float64), int(s.count), tail
 
@@ -569,17 +569,32 @@ def _mtl_textures(mtl: Path) -> list[str]:
     return out
 
 
-def _obj_mtllibs(path: Path) -> list[str]:
-    """The .mtl files an OBJ frame names on its ``mtllib`` lines."""
+def _obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
+    """The .mtl files an OBJ frame names on its ``mtllib`` lines (from ``tail`` when the
+    root-track read gathered them and the file is unchanged since, else by a scan)."""
+    if tail is not None and tail.mtllibs is not None:
+        try:
+            st = os.stat(path)
+        except OSError:
+            st = None
+        if st is not None and (st.st_size, st.st_mtime_ns) == (tail.size, tail.mtime_ns):
+            return _mtllib_refs(path, tail.mtllibs)
     from kinesync.io.obj import keyword_lines
 
     try:
         data = path.read_bytes()
     except OSError:
         return []
+    if b"mtllib" not in data:
+        return []
+    texts = [data[a:b].decode("utf-8", errors="surrogateescape").strip()
+             for a, b in keyword_lines(data, b"mtllib")]
+    return _mtllib_refs(path, texts)
+
+
+def _mtllib_refs(path: Path, texts: Iterable[str]) -> list[str]:
     out: list[str] = []
-    for a, b in keyword_lines(data, b"mtllib"):
-        rest = data[a:b].decode("utf-8", errors="surrogateescape").strip()
+    for rest in texts:
         if rest:
             if (path.parent / rest).is_file():
                 out.append(rest)
@@ -607,14 +622,16 @@ def _place(src: Path, dst: Path) -> bool:
     return True
 
 
-def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path) -> list[Path]:
+def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path,
+                  tails: Sequence[Tail | None] | None = None) -> list[Path]:
     """Copy (hard-link where possible) the files the frames refer to beside the output:
     OBJ ``mtllib`` .mtl files and the textures those reference (``map_Kd`` etc., options
     skipped); PLY textures named in ``comment TextureFile x.png``. Relative paths are kept
     (the translated frames are assumed to be written directly into ``dst_dir``, as their
     sources sit in their folder). Absolute references are left alone (they still resolve);
-    references with ``..`` or to missing files are skipped with a warning. Returns the files
-    placed in ``dst_dir``."""
+    references with ``..`` or to missing files are skipped with a warning. ``tails``: per
+    frame, what the root-track read found (its ``mtllib`` lines; the frame is not scanned
+    again while unchanged). Returns the files placed in ``dst_dir``."""
     dst_dir = Path(dst_dir)
     placed: list[Path] = []
     seen: set[tuple[Path, Path]] = set()
@@ -641,10 +658,12 @@ def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path) -> list[Path]:
         return d
 
     paths = [Path(p) for p in src_paths]
+    known = dict(zip(paths, tails, strict=True)) if tails is not None else {}
     objs = [p for p in paths if mesh_format(p) == "obj"]
-    # every OBJ frame is scanned for mtllib lines, in parallel (the scan releases the GIL)
+    # mtllib lines: as the root-track read found them, else a scan of the frame (threads)
     with cf.ThreadPoolExecutor(max_workers=max(1, min(len(objs), os.cpu_count() or 1))) as ex:
-        libs = dict(zip(objs, ex.map(_obj_mtllibs, objs), strict=True))
+        libs = dict(zip(objs, ex.map(lambda p: _obj_mtllibs(p, known.get(p)), objs),
+                        strict=True))
     for p in paths:
         if p in libs:
             for ref in libs[p]:

@@ -517,17 +517,19 @@ def _read_vertices_buf(buf: np.ndarray, path: Path) -> np.ndarray:
 
 
 @_jit
-def _track_kernel(buf, p10, acc):
+def _track_kernel(buf, p10, acc, libs):
     """One pass: count, compensated sum (Neumaier), min and max of x y z of every ``v``
     line, without storing the vertices (a 1024-row ring, the loop shape of
     :func:`_fast_vertices`, which measured faster than scalar accumulators), and the end of
     the last ``v``/``vn`` line. ``acc`` (4, 3) holds sum, compensation, min (+inf) and max
-    (-inf) and is updated in place. Returns (count, vertex end, ok); ok False when a line or
-    token needs the general path."""
+    (-inf) and is updated in place. ``libs`` gets the (start after the keyword, end) of
+    the first ``mtllib`` lines (as many as it has rows). Returns (count, vertex end, number
+    of mtllib lines, ok); ok False when a line or token needs the general path."""
     size = buf.size
     out = np.empty((1024, 3))
     n = 0
     vend = 0
+    nlib = 0
     p = 0
     while p < size:
         q = p
@@ -542,7 +544,7 @@ def _track_kernel(buf, p10, acc):
                 while r < size and buf[r] <= 32 and buf[r] != 10:
                     r += 1
                 if r >= size or buf[r] == 10:
-                    return n, vend, False
+                    return n, vend, nlib, False
                 t = r
                 neg, mant, _, nf, r, plain = dtext.scan_decimal(buf, r, size)
                 if plain and mant <= dtext.MANT_MAX:
@@ -553,7 +555,7 @@ def _track_kernel(buf, p10, acc):
                         r += 1
                     v, ok = dtext.parse_general(buf, t, r, p10)
                     if not ok:
-                        return n, vend, False
+                        return n, vend, nlib, False
                     out[n & 1023, k] = v
             for k in range(3):
                 x = out[n & 1023, k]
@@ -571,11 +573,19 @@ def _track_kernel(buf, p10, acc):
         elif (q + 1 < size and buf[q] == 118 and buf[q + 1] == 110
               and (q + 2 == size or buf[q + 2] <= 32)):
             vline = True
+        elif (q + 5 < size and buf[q] == 109 and buf[q + 1] == 116 and buf[q + 2] == 108
+              and buf[q + 3] == 108 and buf[q + 4] == 105 and buf[q + 5] == 98
+              and (q + 6 == size or buf[q + 6] <= 32)):  # an mtllib line
+            e = _line_end(buf, q, size)
+            if nlib < libs.shape[0]:
+                libs[nlib, 0] = q + 6
+                libs[nlib, 1] = e
+            nlib += 1
         e = _line_end(buf, e, size)
         if vline:
             vend = e + 1 if e < size else size
         p = e + 1
-    return n, vend, True
+    return n, vend, nlib, True
 
 
 @_jit
@@ -610,13 +620,16 @@ class ObjTrackStats:
     max: np.ndarray  # (3,)
     finite: bool  # every coordinate finite
     vertex_end: int  # byte offset just after the last ``v``/``vn`` line (0: none)
+    #: the text after ``mtllib`` of each such line, stripped (None: not gathered)
+    mtllibs: tuple[str, ...] | None = None
 
 
 def obj_track_stats(path: Path, data: bytes | None = None) -> ObjTrackStats:
     """Count, sum, mean, min and max of the vertex positions of an OBJ frame in one pass
     over its text, without building the (V, 3) array (``data``: the file's bytes when
-    already read), and ``vertex_end``, where the text after the last ``v``/``vn`` line
-    starts (a rewrite can copy it unchanged).
+    already read), ``vertex_end``, where the text after the last ``v``/``vn`` line starts
+    (a rewrite can copy it unchanged), and the texts of its ``mtllib`` lines (same pass;
+    None when the frame takes the general path or has more than 8 of them).
 
     Values are those of :func:`read_obj_vertices` (``float(text)``); min and max equal its
     ``min(axis=0)``/``max(axis=0)``. The sum is compensated (Neumaier, in file order): the
@@ -630,13 +643,19 @@ def obj_track_stats(path: Path, data: bytes | None = None) -> ObjTrackStats:
     _check_text(buf, path)
     acc = np.zeros((4, 3))
     acc[2], acc[3] = np.inf, -np.inf
-    n, vend, ok = _track_kernel(buf, dtext.P10, acc)
+    libs = np.zeros((8, 2), np.int64)
+    n, vend, nlib, ok = _track_kernel(buf, dtext.P10, acc, libs)
     if ok:
         with np.errstate(all="ignore"):
             total = acc[0] + acc[1]
             mean = total / n if n else np.full(3, np.nan)
         lo, hi = (acc[2], acc[3]) if n else (np.full(3, np.nan), np.full(3, np.nan))
-        return ObjTrackStats(int(n), total, mean, lo.copy(), hi.copy(), True, int(vend))
+        names = None
+        if nlib <= libs.shape[0]:
+            names = tuple(buf[a:b].tobytes().decode("utf-8", errors="surrogateescape").strip()
+                          for a, b in libs[:nlib].tolist())
+        return ObjTrackStats(int(n), total, mean, lo.copy(), hi.copy(), True, int(vend),
+                             names)
     v = _read_vertices_buf(buf, path)
     with np.errstate(all="ignore"):
         if v.shape[0]:
