@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import json
 import os
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +66,8 @@ def frame_digests(paths: list[Path], *, jobs: int | None = None) -> list[str]:
         return list(ex.map(file_sha256, paths))
 
 
-def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME) -> str:
+def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME, *,
+                jobs: int | None = None) -> str:
     """The sequence's hash under ``scheme`` (:data:`MESH_SCHEME`, or None: the older
     hash over every frame's name and bytes, read in order)."""
     h = hashlib.sha256()
@@ -76,13 +78,13 @@ def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME) -> str:
         return h.hexdigest()
     if scheme != MESH_SCHEME:
         raise ValueError(f"unknown mesh hash scheme {scheme!r}")
-    for p, d in zip(paths, frame_digests(paths), strict=True):
+    for p, d in zip(paths, frame_digests(paths, jobs=jobs), strict=True):
         h.update(p.name.encode("utf-8") + b"\0" + d.encode("ascii") + b"\n")
     return h.hexdigest()
 
 
-def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
-           ) -> dict[str, dict[str, Any]]:
+def inputs(scene: Scene, schemes: dict[str, str | None] | None = None, *,
+           jobs: int | None = None) -> dict[str, dict[str, Any]]:
     """Per performer: its BVH (name, SHA-256) and mesh sequence (frame count, one SHA-256
     over the frames, :func:`mesh_sha256`; ``schemes`` per performer name: the scheme a
     recorded result used, default :data:`MESH_SCHEME`)."""
@@ -97,18 +99,46 @@ def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
             paths = meshseq.resolve_sequence(spec.mesh, scene.base_dir)
             scheme = (schemes or {}).get(spec.name, MESH_SCHEME)
             entry["mesh"] = {"pattern": spec.mesh, "files": len(paths),
-                             "sha256": mesh_sha256(paths, scheme)}
+                             "sha256": mesh_sha256(paths, scheme, jobs=jobs)}
             if scheme is not None:
                 entry["mesh"]["sha256_of"] = scheme
         out[spec.name] = entry
     return out
 
 
+_PENDING: dict[int, tuple[Scene, Future]] = {}
+
+
+def prefetch(scene: Scene) -> None:
+    """Start hashing ``scene``'s inputs in one background thread, so that the hashing (a
+    core for a while on a long 3D video) overlaps the imports, the reading and the solve,
+    which leave a core idle; :func:`fingerprint` of this scene object then takes the
+    result (or hashes again, and raises, when the background run failed)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="kinesync-hash")
+    fut = ex.submit(inputs, scene, None, jobs=1)
+    ex.shutdown(wait=False)
+    while len(_PENDING) >= 16:  # scenes prefetched but never written (a failed compose)
+        _PENDING.pop(next(iter(_PENDING)))
+    _PENDING[id(scene)] = (scene, fut)
+
+
 def fingerprint(scene: Scene, schemes: dict[str, str | None] | None = None,
                 ) -> dict[str, Any]:
-    """``report.json`` → ``provenance``: preset, settings hash and input hashes."""
+    """``report.json`` → ``provenance``: preset, settings hash and input hashes (those
+    :func:`prefetch` started for this scene when it did)."""
+    pending = _PENDING.pop(id(scene), None)
+    ins = None
+    if schemes is None and pending is not None and pending[0] is scene:
+        try:
+            ins = pending[1].result()
+        except Exception:  # noqa: BLE001 - hashed again below, which raises the error
+            ins = None
+    if ins is None:
+        ins = inputs(scene, schemes)
     return {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
-            "inputs": inputs(scene, schemes)}
+            "inputs": ins}
 
 
 def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> dict[str, Any]:
