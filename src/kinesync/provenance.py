@@ -25,11 +25,16 @@ from .scene import Scene
 _CHUNK = 1 << 20
 
 
-def file_sha256(path: Path, h: Any | None = None) -> str:
-    """SHA-256 of a file's bytes (streamed); with ``h`` the bytes go into that hash."""
+def file_sha256(path: Path, h: Any | None = None, what: str = "frame",
+                kind: str = "frame") -> str:
+    """SHA-256 of a file's bytes (streamed); with ``h`` the bytes go into that hash. Only a
+    regular file within the size limit of ``kind`` is opened (``files.open_input``: a FIFO
+    or a device is refused at once, never waited on)."""
+    from .io.files import open_input
+
     own = h is None
     h = hashlib.sha256() if h is None else h
-    with open(path, "rb") as fh:
+    with open_input(path, what, kind) as fh:
         while chunk := fh.read(_CHUNK):
             h.update(chunk)
     return h.hexdigest() if own else ""
@@ -94,7 +99,8 @@ def inputs(scene: Scene, schemes: dict[str, str | None] | None = None, *,
     for spec in scene.performers:
         entry: dict[str, Any] = {}
         if spec.bvh is not None:
-            entry["bvh"] = {"file": spec.bvh.name, "sha256": file_sha256(spec.bvh)}
+            entry["bvh"] = {"file": spec.bvh.name,
+                            "sha256": file_sha256(spec.bvh, what="BVH", kind="bvh")}
         if spec.mesh is not None:
             paths = meshseq.resolve_sequence(spec.mesh, scene.base_dir)
             scheme = (schemes or {}).get(spec.name, MESH_SCHEME)
@@ -114,11 +120,20 @@ def prefetch(scene: Scene) -> None:
     core for a while on a long 3D video) overlaps the imports, the reading and the solve,
     which leave a core idle; :func:`fingerprint` of this scene object then takes the
     result (or hashes again, and raises, when the background run failed)."""
-    from concurrent.futures import ThreadPoolExecutor
+    import threading
 
-    ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="kinesync-hash")
-    fut = ex.submit(inputs, scene, None, jobs=1)
-    ex.shutdown(wait=False)
+    fut: Future = Future()
+
+    def run() -> None:
+        if not fut.set_running_or_notify_cancel():
+            return
+        try:
+            fut.set_result(inputs(scene, None, jobs=1))
+        except BaseException as exc:  # noqa: BLE001 - kept for fingerprint to decide
+            fut.set_exception(exc)
+
+    # a daemon thread: an input that cannot be hashed never keeps the process alive
+    threading.Thread(target=run, name="kinesync-hash", daemon=True).start()
     while len(_PENDING) >= 16:  # scenes prefetched but never written (a failed compose)
         _PENDING.pop(next(iter(_PENDING)))
     _PENDING[id(scene)] = (scene, fut)
