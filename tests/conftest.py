@@ -23,7 +23,7 @@ DATA = REPO.parent / "shared" / "data"
 #: rewrites) compete for the two cores at once; every other file is one unit of work, as
 #: ``loadfile`` has it, so its module-scoped fixtures are built once.
 SERIAL_FILES = (
-    "test_kill.py",
+    "end_to_end/test_kill.py",
     "test_pool.py",
     "test_cluster.py",
     "tools/test_batch.py",
@@ -32,11 +32,11 @@ SERIAL_FILES = (
 #: the other files that take longest (measured, docs/decisions/test-speed.md): handed out
 #: first, so that the last unit of work left to a worker is a short one
 HEAVY_FILES = (
-    "test_warnings.py",
+    "test_summary_warnings.py",
     "io/test_usd.py",
-    "test_fuzz.py",
-    "test_real_pair.py",
-    "test_evaluate_cli.py",
+    "end_to_end/test_fuzz.py",
+    "end_to_end/test_real_pair.py",
+    "test_provenance.py",
     "viewer/test_frame_map.py",
     "studio/test_server.py",
     "method/test_orientation.py",

@@ -37,7 +37,7 @@ from kinesync.cli import main
 
 pytestmark = pytest.mark.realdata
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 SEED = int(os.environ.get("FUZZ_SEED", "20261215"))
 #: cases per format (BVH and scene; OBJ 2/5 and each PLY 3/10 of it); FUZZ_CASES=2000 for a
 #: long run (about 6 s of the test command's time per 100)

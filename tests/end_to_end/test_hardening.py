@@ -1,7 +1,7 @@
 """Issue 10: no traceback, no hang, nothing outside --out, nothing left behind.
 
 Each case the issue lists, on small generated inputs (the fuzz test over the real data is
-tests/test_fuzz.py).
+tests/end_to_end/test_fuzz.py).
 """
 
 from __future__ import annotations
