@@ -6,9 +6,14 @@ PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
+# done already for this pyproject.toml (the install is editable: src/ changes need no rerun)
+stamp=".venv/.setup-${1:-run}-$(sha256sum pyproject.toml | cut -c1-16)"
+[ -f "$stamp" ] && exit 0
 .venv/bin/python -m pip install --quiet --upgrade pip >/dev/null
 if [ "${1:-}" = "test" ]; then
   .venv/bin/python -m pip install --quiet -e ".[test,cluster]"
 else
   .venv/bin/python -m pip install --quiet -e .
 fi
+rm -f .venv/.setup-"${1:-run}"-*
+touch "$stamp"
