@@ -1,13 +1,161 @@
-"""provenance: the inputs' hashes recorded for `kinesync evaluate`, computed in the
-background while the scene is composed (prefetch) or on the spot; the same either way."""
+"""`kinesync evaluate` measures the result it is given (issue 9, point 2): it recomputes
+the metrics and the report only when the scene's settings, its inputs (SHA-256) and the
+preset are those that report.json records; otherwise exit 2 and the folder is untouched."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import shutil
 from pathlib import Path
 
+import pytest
+
 from kinesync import provenance
+from kinesync.cli import main
 from kinesync.scene import load_scene
+
+
+def _snapshot(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def edited(demo):
+    """The session demo's inputs (``demo``: this module's copy) edited once, --no-report."""
+    res = demo / "edited"
+    assert main(["edit", str(demo / "input" / "scene.toml"), "--out", str(res),
+                 "--no-report"]) == 0
+    return demo / "input", res
+
+
+@pytest.fixture
+def result(edited, tmp_path):
+    """A private copy of the demo's inputs and of their edited result (evaluate does not
+    depend on where the folders are: test_evaluate_the_same_scene_rewrites_the_report)."""
+    inp, res = tmp_path / "input", tmp_path / "result"
+    shutil.copytree(edited[0], inp)
+    shutil.copytree(edited[1], res)
+    return inp, res
+
+
+def test_report_records_provenance(result):
+    inp, res = result
+    prov = json.loads((res / "report.json").read_text())["provenance"]
+    assert prov["preset"] == "default"
+    assert len(prov["settings_sha256"]) == 64
+    a = prov["inputs"]["A"]["bvh"]
+    assert a["sha256"] == hashlib.sha256((inp / "A.bvh").read_bytes()).hexdigest()
+    assert prov["inputs"]["B"]["mesh"]["files"] > 0
+
+
+def test_evaluate_the_same_scene_rewrites_the_report(result, capsys):
+    inp, res = result
+    before = json.loads((res / "report.json").read_text())
+    # comments and the location of the scene file do not matter
+    moved = inp / "copy.toml"
+    moved.write_text("# a comment\n" + (inp / "scene.toml").read_text())
+    assert main(["evaluate", str(moved), "--out", str(res), "--no-report"]) == 0
+    after = json.loads((res / "report.json").read_text())
+    assert after["provenance"] == before["provenance"]
+    assert after["metrics"] == before["metrics"]       # the composition is deterministic
+
+
+def test_evaluate_refuses_another_scene(result, capsys):
+    inp, res = result
+    text = (inp / "scene.toml").read_text()
+    other = inp / "other.toml"
+    other.write_text(text.replace("output_fps = 60", "output_fps = 50"))
+    assert other.read_text() != text
+    snap = _snapshot(res)
+    assert main(["evaluate", str(other), "--out", str(res)]) == 2
+    err = capsys.readouterr().err
+    assert "settings" in err and "kinesync edit" in err
+    assert _snapshot(res) == snap
+
+
+def test_evaluate_refuses_another_preset(result, capsys):
+    inp, res = result
+    snap = _snapshot(res)
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res),
+                 "--preset", "paper"]) == 2
+    err = capsys.readouterr().err
+    assert "preset" in err and "'default'" in err
+    assert _snapshot(res) == snap
+
+
+def test_evaluate_refuses_changed_inputs(result, capsys):
+    inp, res = result
+    bvh = inp / "A.bvh"
+    bvh.write_text(bvh.read_text().replace("MOTION", "MOTION", 1) + "\n")
+    snap = _snapshot(res)
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res)]) == 2
+    err = capsys.readouterr().err
+    assert "A.bvh" in err and "changed" in err
+    assert _snapshot(res) == snap
+
+
+def test_evaluate_refuses_a_result_without_provenance(result, capsys):
+    inp, res = result
+    rep = json.loads((res / "report.json").read_text())
+    del rep["provenance"]
+    (res / "report.json").write_text(json.dumps(rep))
+    snap = _snapshot(res)
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res)]) == 2
+    assert "kinesync edit" in capsys.readouterr().err
+    assert _snapshot(res) == snap
+
+
+def _frames(inp: Path) -> list[Path]:
+    from kinesync.io.meshseq import resolve_sequence
+    from kinesync.scene import load_scene
+
+    scene = load_scene(inp / "scene.toml")
+    spec = next(s for s in scene.performers if s.mesh is not None)
+    return resolve_sequence(spec.mesh, scene.base_dir)
+
+
+def test_mesh_hash_is_over_frame_digests(result):
+    """The mesh sequence's hash: SHA-256 over `name NUL sha256(frame) LF` in frame order
+    (frames hash in parallel), recorded with the scheme's name."""
+    inp, res = result
+    mesh = json.loads((res / "report.json").read_text())["provenance"]["inputs"]["B"]["mesh"]
+    h = hashlib.sha256()
+    for p in _frames(inp):
+        h.update(p.name.encode() + b"\0" + hashlib.sha256(p.read_bytes()).hexdigest().encode()
+                 + b"\n")
+    assert mesh["sha256"] == h.hexdigest()
+    assert mesh["sha256_of"] == "frame digests"
+
+
+def test_evaluate_accepts_the_older_mesh_hash(result):
+    """A result recorded with the hash over every frame's name and bytes (no `sha256_of`)
+    is still recognised as made from these inputs."""
+    inp, res = result
+    rep = json.loads((res / "report.json").read_text())
+    old = hashlib.sha256()
+    for p in _frames(inp):
+        old.update(p.name.encode() + b"\0" + p.read_bytes())
+    mesh = rep["provenance"]["inputs"]["B"]["mesh"]
+    del mesh["sha256_of"]
+    mesh["sha256"] = old.hexdigest()
+    (res / "report.json").write_text(json.dumps(rep))
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res), "--no-report"]) == 0
+
+
+def test_evaluate_refuses_a_changed_mesh_frame(result, capsys):
+    inp, res = result
+    frame = _frames(inp)[-1]
+    frame.write_bytes(frame.read_bytes() + b"\n")
+    snap = _snapshot(res)
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res)]) == 2
+    err = capsys.readouterr().err
+    assert "mesh input of performer 'B'" in err and "changed" in err
+    assert _snapshot(res) == snap
+
+
+# ---------------------------------------------------------------- hashing in the background
 
 
 def test_prefetched_fingerprint_equals_the_direct_one(demo_session: Path, tmp_path: Path):
