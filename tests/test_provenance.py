@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from kinesync import provenance
 from kinesync.cli import main
+from kinesync.provenance import inputs
 from kinesync.scene import load_scene
 
 
@@ -155,42 +155,34 @@ def test_evaluate_refuses_a_changed_mesh_frame(result, capsys):
     assert _snapshot(res) == snap
 
 
-# ---------------------------------------------------------------- hashing in the background
-
-
-def test_prefetched_fingerprint_equals_the_direct_one(demo_session: Path, tmp_path: Path):
-    inp = tmp_path / "input"
-    shutil.copytree(demo_session / "input", inp)
-    scene = load_scene(inp / "scene.toml")
-    direct = provenance.fingerprint(scene)
-    provenance.prefetch(scene)
-    assert provenance.fingerprint(scene) == direct
-    assert id(scene) not in provenance._PENDING  # taken, not kept
-
-
-def test_a_failed_prefetch_is_hashed_again(demo_session: Path, tmp_path: Path):
-    """The background hash met a missing file; by the time the result is written the file
-    is back, and the fingerprint is that of the files as they are then."""
-    inp = tmp_path / "input"
-    shutil.copytree(demo_session / "input", inp)
-    scene = load_scene(inp / "scene.toml")
-    direct = provenance.fingerprint(scene)
-    bvh = inp / "A.bvh"
-    kept = bvh.read_bytes()
-    bvh.unlink()
-    provenance.prefetch(scene)
-    provenance._PENDING[id(scene)][1].exception()  # wait for it: it failed
-    bvh.write_bytes(kept)
-    assert provenance.fingerprint(scene) == direct
+# ---------------------------------------------------------------- the inputs
 
 
 def test_a_changed_input_changes_the_mesh_hash(demo_session: Path, tmp_path: Path):
     inp = tmp_path / "input"
     shutil.copytree(demo_session / "input", inp)
     scene = load_scene(inp / "scene.toml")
-    before = provenance.inputs(scene)
+    before = inputs(scene)
     frame = sorted((inp / "B_mesh").iterdir())[3]
     frame.write_bytes(frame.read_bytes() + b"\n")
-    after = provenance.inputs(scene)
+    after = inputs(scene)
     assert after["B"]["mesh"]["sha256"] != before["B"]["mesh"]["sha256"]
     assert after["A"] == before["A"]
+
+
+def test_a_fifo_input_is_refused_not_waited_on(demo_session: Path, tmp_path: Path):
+    """Hashing opens only regular files: a FIFO in place of an input is an InputError at
+    once (a plain open would wait for a writer forever)."""
+    import os
+
+    import pytest
+
+    from kinesync.errors import InputError
+
+    inp = tmp_path / "input"
+    shutil.copytree(demo_session / "input", inp)
+    scene = load_scene(inp / "scene.toml")
+    (inp / "A.bvh").unlink()
+    os.mkfifo(inp / "A.bvh")
+    with pytest.raises(InputError, match="FIFO"):
+        inputs(scene)

@@ -55,10 +55,6 @@ def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str |
             raise ValueError("usd needs out: the stage is written from the result folder")
         check_target(usd, force)
     scene = load_scene(scene_path, preset=preset)
-    if out is not None:
-        from .provenance import prefetch
-
-        prefetch(scene)  # the inputs hash on an idle core meanwhile
     ex = client if client is not None else executor
     if client is not None:
         from .cluster import check_scene

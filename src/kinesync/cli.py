@@ -119,9 +119,6 @@ def cmd_edit(args: argparse.Namespace) -> int:
 
         check_target(usd, args.force)
     scene = load_scene(args.scene, preset=args.preset)
-    from .provenance import prefetch
-
-    prefetch(scene)  # the inputs hash on an idle core meanwhile
     client = None
     if getattr(args, "cluster", None):
         from .cluster import check_scene, connect

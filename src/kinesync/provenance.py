@@ -15,7 +15,6 @@ import dataclasses
 import hashlib
 import json
 import os
-from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -112,48 +111,11 @@ def inputs(scene: Scene, schemes: dict[str, str | None] | None = None, *,
     return out
 
 
-_PENDING: dict[int, tuple[Scene, Future]] = {}
-
-
-def prefetch(scene: Scene) -> None:
-    """Start hashing ``scene``'s inputs in one background thread, so that the hashing (a
-    core for a while on a long 3D video) overlaps the imports, the reading and the solve,
-    which leave a core idle; :func:`fingerprint` of this scene object then takes the
-    result (or hashes again, and raises, when the background run failed)."""
-    import threading
-
-    fut: Future = Future()
-
-    def run() -> None:
-        if not fut.set_running_or_notify_cancel():
-            return
-        try:
-            fut.set_result(inputs(scene, None, jobs=1))
-        except BaseException as exc:  # noqa: BLE001 - kept for fingerprint to decide
-            fut.set_exception(exc)
-
-    # a daemon thread: an input that cannot be hashed never keeps the process alive
-    threading.Thread(target=run, name="kinesync-hash", daemon=True).start()
-    while len(_PENDING) >= 16:  # scenes prefetched but never written (a failed compose)
-        _PENDING.pop(next(iter(_PENDING)))
-    _PENDING[id(scene)] = (scene, fut)
-
-
 def fingerprint(scene: Scene, schemes: dict[str, str | None] | None = None,
                 ) -> dict[str, Any]:
-    """``report.json`` → ``provenance``: preset, settings hash and input hashes (those
-    :func:`prefetch` started for this scene when it did)."""
-    pending = _PENDING.pop(id(scene), None)
-    ins = None
-    if schemes is None and pending is not None and pending[0] is scene:
-        try:
-            ins = pending[1].result()
-        except Exception:  # noqa: BLE001 - hashed again below, which raises the error
-            ins = None
-    if ins is None:
-        ins = inputs(scene, schemes)
+    """``report.json`` → ``provenance``: preset, settings hash and input hashes."""
     return {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
-            "inputs": ins}
+            "inputs": inputs(scene, schemes)}
 
 
 def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> dict[str, Any]:

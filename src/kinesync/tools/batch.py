@@ -78,11 +78,7 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
     t0 = time.perf_counter()
     folder = Path(dst).name
     try:
-        from ..provenance import prefetch
-
-        spec = load_scene(scene, preset=preset)
-        prefetch(spec)  # the inputs hash on an idle core meanwhile
-        result = compose(spec)
+        result = compose(load_scene(scene, preset=preset))
         write_result(result, dst, force=force, report=report, jobs=jobs)
         rep = report_dict(result)
         stage = None
