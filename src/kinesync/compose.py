@@ -22,7 +22,7 @@ from .evaluate import measure
 from .geometry import ground_axes, horizontal
 from .method import contacts, orientation, path, placement, timing
 from .result import PerformerResult, Result
-from .scene import Scene
+from .scene import PerformerSpec, Scene
 from .take import Take, load_take, turned, turned_varying
 from .timeline import Edit
 
@@ -198,6 +198,27 @@ def check_output_frames(scene: Scene, results: Sequence[PerformerResult]) -> Non
                 hint="lower output_fps, or check the frame rates and keyframes")
 
 
+def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | None,
+                ) -> list[Take]:
+    """Every performer's take, read two at a time (the BVH parse, the forward kinematics
+    and the mesh track run in numba kernels and file reads that release the GIL); the
+    first performer's error, in scene order, is the one raised."""
+    import concurrent.futures as cf
+    import os
+
+    def one(spec: PerformerSpec) -> Take:
+        say(f"loading {spec.name}")
+        return load_take(spec, scene.up, scene.base_dir, progress=say, executor=executor)
+
+    specs = list(scene.performers)
+    workers = max(1, min(2, len(specs), os.cpu_count() or 1))
+    if workers == 1:
+        return [one(s) for s in specs]
+    with cf.ThreadPoolExecutor(max_workers=workers) as ex:
+        futs = [ex.submit(one, s) for s in specs]
+        return [f.result() for f in futs]
+
+
 def compose(scene: Scene, takes: Sequence[Take] | None = None,
             progress: Callable[[str], None] | None = None, *,
             executor: object | None = None) -> Result:
@@ -206,11 +227,7 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     root tracks (:func:`kinesync.io.meshseq.read_track`)."""
     say = progress or (lambda _msg: None)
     if takes is None:
-        takes = []
-        for spec in scene.performers:
-            say(f"loading {spec.name}")
-            takes.append(load_take(spec, scene.up, scene.base_dir, progress=say,
-                                   executor=executor))
+        takes = _load_takes(scene, say, executor)
     loaded = list(takes)
     up = scene.up
     layout, layout_residual = relation_layouts(scene)

@@ -7,7 +7,9 @@ a half-written mix. An existing ``out`` is replaced only with ``force``.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import csv
+import functools
 import hashlib
 import io
 import json
@@ -246,6 +248,7 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     _write_csv(out / "timeline.csv",
                ["output_frame", "time_s"] + [f"{n}_source_frame" for n in names], rows)
     steps = len(result.performers) * 2
+    bvh_writes: list[tuple[str, Callable[[], None]]] = []
     for i, p in enumerate(result.performers):
         rows = np.column_stack([after.times, after.source_frames[i], after.roots[i]])
         _write_csv(out / f"{p.name}_root.csv", ["time_s", "source_frame", "x", "y", "z"], rows)
@@ -254,7 +257,6 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
             for which, tl, fname in (("after", after, f"{p.name}.bvh"),
                                      ("before", before, f"{p.name}_before.bvh")):
                 ok = np.isfinite(tl.source_frames[i])
-                tick(f"writing {fname}", 2 * i + (which == "before"), steps)
                 src = tl.source_frames[i][ok]
                 yaw: float | np.ndarray = math.radians(t.placement.yaw_deg)
                 if which == "before":  # the unedited take: without the fitted orientation
@@ -262,17 +264,23 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
                     yaw -= math.radians(fit.yaw_deg if fit is not None else 0.0)
                 elif t.yaw_track is not None:  # slowly varying turn, per output frame
                     yaw = yaw + np.interp(src, np.arange(t.n_frames), t.yaw_track)
-                from .io import bvh as bvh_io  # heavy: only for a skeleton
-
-                bvh_io.write_bvh(out / fname, t.skeleton, source_frames=src,
-                                 root_m=tl.roots[i][ok], yaw_rad=yaw, up=t.up,
-                                 fps=result.scene.output_fps)
+                bvh_writes.append((fname, functools.partial(
+                    _write_bvh, out / fname, t.skeleton, source_frames=src,
+                    root_m=tl.roots[i][ok], yaw_rad=yaw, up=t.up,
+                    fps=result.scene.output_fps)))
         if t.mesh_paths:
             from .meshout import write_mesh_performer
 
             write_mesh_performer(out / p.name, result, i, after, before, jobs=jobs,
                                  materialize=materialize, progress=progress,
                                  executor=executor)
+    # the BVH writes two at a time: their kernels and file writes release the GIL
+    with cf.ThreadPoolExecutor(max_workers=max(1, min(2, len(bvh_writes),
+                                                      os.cpu_count() or 1))) as ex:
+        futs = [ex.submit(fn) for _name, fn in bvh_writes]
+        for k, ((fname, _fn), fut) in enumerate(zip(bvh_writes, futs, strict=True)):
+            tick(f"writing {fname}", k, steps)
+            fut.result()
     tick("done", steps, steps)
     from .provenance import fingerprint
 
@@ -284,6 +292,12 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
         from .report import write_report
 
         write_report(result, out)
+
+
+def _write_bvh(path: Path, skeleton: Any, **kw: Any) -> None:
+    from .io import bvh as bvh_io  # heavy (pybvh, scipy): only for a skeleton
+
+    bvh_io.write_bvh(path, skeleton, **kw)
 
 
 def _atomic_text(path: Path, text: str) -> None:
