@@ -15,6 +15,7 @@ and prints the medians and the ratios edit / copy. Everything is deleted at the 
 
     python bench/edit_mesh.py                 # 2 x 48 frames x 100k vertices (~650 MB of OBJ)
     python bench/edit_mesh.py --frames 8 --vertices 20000 --repeat 1
+    python bench/edit_mesh.py --no-turn       # B only translated (orient = false)
 """
 
 from __future__ import annotations
@@ -106,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vertices", type=int, default=100_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--tmp", default="/tmp")
+    ap.add_argument("--no-turn", action="store_true",
+                    help="[placement] orient = false: B is only translated (no turn path)")
     args = ap.parse_args(argv)
     root = Path(tempfile.mkdtemp(prefix="kinesync_edit_bench_", dir=args.tmp))
     exe = shutil.which("kinesync") or str(Path(sys.executable).with_name("kinesync"))
@@ -114,7 +117,10 @@ def main(argv: list[str] | None = None) -> int:
         pb = generate(root / "in", "B", args.frames, args.vertices, 1.0)
         last = args.frames - 1
         ka = [0, last // 2, last]
-        (root / "in" / "scene.toml").write_text(SCENE.format(ka=ka, kb=ka))
+        text = SCENE.format(ka=ka, kb=ka)
+        if args.no_turn:
+            text += "\n[placement]\norient = false\n"
+        (root / "in" / "scene.toml").write_text(text)
         mb = sum(p.stat().st_size for p in pa + pb) / 1e6
         print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}")
         subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
