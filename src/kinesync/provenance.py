@@ -59,19 +59,18 @@ def settings_sha256(scene: Scene) -> str:
 MESH_SCHEME = "frame digests"
 
 
-def frame_digests(paths: list[Path], *, jobs: int | None = None) -> list[str]:
+def frame_digests(paths: list[Path]) -> list[str]:
     """SHA-256 of each file, in parallel threads (hashlib releases the GIL on big reads)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    workers = min(len(paths), jobs or os.cpu_count() or 1)
+    workers = min(len(paths), os.cpu_count() or 1)
     if workers <= 1:
         return [file_sha256(p) for p in paths]
     with ThreadPoolExecutor(max_workers=workers) as ex:
         return list(ex.map(file_sha256, paths))
 
 
-def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME, *,
-                jobs: int | None = None) -> str:
+def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME) -> str:
     """The sequence's hash under ``scheme`` (:data:`MESH_SCHEME`, or None: the older
     hash over every frame's name and bytes, read in order)."""
     h = hashlib.sha256()
@@ -82,13 +81,13 @@ def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME, *,
         return h.hexdigest()
     if scheme != MESH_SCHEME:
         raise ValueError(f"unknown mesh hash scheme {scheme!r}")
-    for p, d in zip(paths, frame_digests(paths, jobs=jobs), strict=True):
+    for p, d in zip(paths, frame_digests(paths), strict=True):
         h.update(p.name.encode("utf-8") + b"\0" + d.encode("ascii") + b"\n")
     return h.hexdigest()
 
 
-def inputs(scene: Scene, schemes: dict[str, str | None] | None = None, *,
-           jobs: int | None = None) -> dict[str, dict[str, Any]]:
+def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
+           ) -> dict[str, dict[str, Any]]:
     """Per performer: its BVH (name, SHA-256) and mesh sequence (frame count, one SHA-256
     over the frames, :func:`mesh_sha256`; ``schemes`` per performer name: the scheme a
     recorded result used, default :data:`MESH_SCHEME`)."""
@@ -104,7 +103,7 @@ def inputs(scene: Scene, schemes: dict[str, str | None] | None = None, *,
             paths = meshseq.resolve_sequence(spec.mesh, scene.base_dir)
             scheme = (schemes or {}).get(spec.name, MESH_SCHEME)
             entry["mesh"] = {"pattern": spec.mesh, "files": len(paths),
-                             "sha256": mesh_sha256(paths, scheme, jobs=jobs)}
+                             "sha256": mesh_sha256(paths, scheme)}
             if scheme is not None:
                 entry["mesh"]["sha256_of"] = scheme
         out[spec.name] = entry

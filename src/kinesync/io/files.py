@@ -46,14 +46,17 @@ class Tail:
     mtime_ns: int
     mtllibs: tuple[str, ...] | None = None
 
+    def holds_for(self, st: os.stat_result) -> bool:
+        """Whether a file with this ``os.stat`` is the one the tail was found in."""
+        return (st.st_size, st.st_mtime_ns) == (self.size, self.mtime_ns) \
+            and 0 <= self.start <= st.st_size
+
 
 def read_head(path: Path, tail: Tail, what: str = "frame") -> bytes | None:
     """The bytes before ``tail.start`` of the input file, or None when the file is not the
     one ``tail`` was found in (another size or modification time: read it whole then)."""
     with open_input(path, what, "frame") as fh:
-        st = os.fstat(fh.fileno())
-        if st.st_size != tail.size or st.st_mtime_ns != tail.mtime_ns \
-                or not 0 <= tail.start <= st.st_size:
+        if not tail.holds_for(os.fstat(fh.fileno())):
             return None
         try:
             data = fh.read(tail.start)
@@ -227,17 +230,28 @@ def open_input(path: Path, what: str = "frame", kind: str = "frame") -> BinaryIO
 def read_bytes(path: Path, what: str = "frame", kind: str = "frame") -> bytes:
     """The whole input file (see :func:`open_input`), with an InputError naming it when it
     cannot be read."""
+    return read_bytes_stat(path, what, kind)[0]
+
+
+def read_bytes_stat(path: Path, what: str = "frame", kind: str = "frame",
+                    ) -> tuple[bytes, os.stat_result | None]:
+    """:func:`read_bytes` and the file's ``os.stat`` from the same open file, or None for
+    the stat when the file changed while it was read (its size or modification time)."""
     with open_input(path, what, kind) as fh:
         try:
             # read the size fstat gives (+1 to see growth), not the limit: a read(limit)
             # makes Python allocate, and the kernel fault in, a buffer of the limit's size
             limit = MAX_BYTES[kind] + 1
-            data = fh.read(min(limit, os.fstat(fh.fileno()).st_size + 1))
+            st = os.fstat(fh.fileno())
+            data = fh.read(min(limit, st.st_size + 1))
             if len(data) < limit:
                 more = fh.read(limit - len(data))  # the file grew since the fstat
                 if more:
                     data += more
-            return data
+            after = os.fstat(fh.fileno())
         except OSError as exc:
             raise InputError(f"cannot read the {what} ({_os_message(exc)})",
                              file=path) from exc
+    same = len(data) == st.st_size and (after.st_size, after.st_mtime_ns) == (
+        st.st_size, st.st_mtime_ns)
+    return data, st if same else None

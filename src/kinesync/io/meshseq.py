@@ -282,16 +282,10 @@ def _obj_stats(path: Path) -> Stats:
     (V, 3) array) and its :class:`~kinesync.io.files.Tail`: where its bytes stop holding
     vertex positions, for the rewrite to copy the rest unread (valid while the file keeps
     the size and modification time it had here, read from the same open file)."""
-    from kinesync.io.files import open_input
+    from kinesync.io.files import read_bytes_stat
     from kinesync.io.obj import obj_track_stats
 
-    with open_input(path) as fh:
-        st = os.fstat(fh.fileno())
-        try:
-            data = fh.read(st.st_size + 1)
-        except OSError as exc:
-            raise InputError(f"cannot read the frame ({exc.strerror or exc})", file=path) from exc
-        changed = os.fstat(fh.fileno())
+    data, st = read_bytes_stat(path)
     s = obj_track_stats(path, data)
     if s.count == 0:
         raise InputError("empty mesh: the frame has no vertices", file=path)
@@ -300,9 +294,7 @@ def _obj_stats(path: Path) -> Stats:
 
         _vertex_stats(read_obj_vertices(path), path)
     tail = None
-    same = len(data) == st.st_size and (changed.st_size, changed.st_mtime_ns) == (
-        st.st_size, st.st_mtime_ns)
-    if same and 0 < s.vertex_end <= st.st_size:
+    if st is not None and 0 < s.vertex_end <= st.st_size:
         tail = Tail(int(s.vertex_end), int(st.st_size), int(st.st_mtime_ns), s.mtllibs)
     return np.asarray(s.mean, np.float64), np.asarray(s.min, np.float64), \
         np.asarray(s.max, np.float64), int(s.count), tail
@@ -574,10 +566,10 @@ def _obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
     root-track read gathered them and the file is unchanged since, else by a scan)."""
     if tail is not None and tail.mtllibs is not None:
         try:
-            st = os.stat(path)
+            fresh = tail.holds_for(os.stat(path))
         except OSError:
-            st = None
-        if st is not None and (st.st_size, st.st_mtime_ns) == (tail.size, tail.mtime_ns):
+            fresh = False
+        if fresh:
             return _mtllib_refs(path, tail.mtllibs)
     from kinesync.io.obj import keyword_lines
 
