@@ -172,3 +172,21 @@ def test_track_read_gathers_mtllib_lines_for_the_sidecars(tmp_path: Path) -> Non
     (src / "c.mtl").write_text("newmtl c\n")
     again = meshseq.copy_sidecars([frame], tmp_path / "again", [t])
     assert "c.mtl" in {p.name for p in again}
+
+
+def test_a_fresh_tail_reads_only_the_head(tmp_path: Path, monkeypatch) -> None:
+    """With a fresh tail the whole-file read is not used at all (the faces are not read);
+    with a stale one it is."""
+    src = tmp_path / "f.obj"
+    src.write_bytes(RICH)
+    t = tail_of(src)
+
+    def no_whole_read(*_a, **_k):
+        raise AssertionError("the whole frame was read")
+
+    monkeypatch.setattr(obj, "_read_bytes", no_whole_read)
+    for yaw in (0.0, 0.7):
+        obj.translate_obj(src, tmp_path / "out.obj", (0.5, 0.0, 0.25), yaw, 1, tail=t)
+    stale = Tail(t.start, t.size, t.mtime_ns + 1)
+    with pytest.raises(AssertionError, match="whole frame"):
+        obj.translate_obj(src, tmp_path / "out.obj", (0.5, 0.0, 0.25), tail=stale)
