@@ -190,3 +190,22 @@ def test_a_fresh_tail_reads_only_the_head(tmp_path: Path, monkeypatch) -> None:
     stale = Tail(t.start, t.size, t.mtime_ns + 1)
     with pytest.raises(AssertionError, match="whole frame"):
         obj.translate_obj(src, tmp_path / "out.obj", (0.5, 0.0, 0.25), tail=stale)
+
+
+def test_fresh_tails_spare_the_mtllib_scan(tmp_path: Path, monkeypatch) -> None:
+    """copy_sidecars given fresh tails does not scan the frames for mtllib lines."""
+    from kinesync.io import meshseq
+
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "a.mtl").write_text("newmtl a\n")
+    frame = src / "f.obj"
+    frame.write_bytes(b"mtllib a.mtl\nv 0 0 0\nf 1 1 1\n")
+    (t,) = meshseq.read_track([frame], jobs=1).tails
+
+    def no_scan(*_a, **_k):
+        raise AssertionError("the frame was scanned")
+
+    monkeypatch.setattr(obj, "keyword_lines", no_scan)
+    placed = meshseq.copy_sidecars([frame], tmp_path / "out", [t])
+    assert [p.name for p in placed] == ["a.mtl"]
