@@ -18,7 +18,7 @@ memory-bandwidth figure, not a disk one.
     python bench/mesh_rewrite.py                      # 300 frames x 100k vertices
     python bench/mesh_rewrite.py --frames 40 --vertices 20000 --formats ply
     python bench/mesh_rewrite.py --micro              # the OBJ number kernels, one frame
-    python bench/mesh_rewrite.py --micro --src /work/main/src   # the same, another checkout
+    python bench/mesh_rewrite.py --micro --src ../other-checkout/src   # the same, another checkout
 
 ``--micro`` times the OBJ number kernels on one frame of ``--vertices`` vertices written as
 ``v %.6f %.6f %.6f`` plus ~2V ``f a b c`` lines (the frames of ``bench/edit_mesh.py``), one
