@@ -91,6 +91,19 @@ def copy_range(part: FileRange, out_fd: int) -> None:
             left -= n
 
 
+#: Bytes per write(2) of an output. One syscall of several MiB was 15-20x slower than the
+#: same bytes in 1 MiB pieces on the Linux 6.18 VMs of this project (ext4 buffered writes
+#: of large folios: 140 MB/s against 2.7 GB/s, bench/mesh_rewrite.py --write); pieces of
+#: 1 MiB cost nothing measurable elsewhere (cp and Python's own copies use smaller ones).
+WRITE_CHUNK = 1 << 20
+
+
+def _write_chunked(fh: BinaryIO, part: bytes | bytearray | memoryview | np.ndarray) -> None:
+    view = memoryview(part).cast("B")  # type: ignore[arg-type]
+    for start in range(0, len(view), WRITE_CHUNK):
+        fh.write(view[start:start + WRITE_CHUNK])
+
+
 def _tmp_name(dst: Path) -> Path:
     return dst.with_name(f".{dst.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
 
@@ -117,7 +130,7 @@ def atomic_write_parts(
                     fh.flush()
                     copy_range(part, fh.fileno())
                 else:
-                    fh.write(memoryview(part))  # type: ignore[arg-type]
+                    _write_chunked(fh, part)
         os.replace(tmp, dst)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
