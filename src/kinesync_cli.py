@@ -7,6 +7,8 @@ an extension module's own import can reach Python as an ``ImportError`` instead 
 'PyCapsule_Import could not import module "datetime"'), so the handler notes that it ran.
 """
 
+import gc
+import os
 import signal
 import sys
 
@@ -19,7 +21,24 @@ def _on_sigint(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _tune_process() -> None:
+    """Settings for a short command-line process, made before numpy loads (measured on
+    the 2-core machines of this project, bench/edit_mesh.py; docs/decisions/start-up.md):
+
+    - OpenBLAS threads off unless the user set them: kinesync's matrices are tiny (3 x 3,
+      banded solves) and its parallelism is over frames, while idle OpenBLAS threads spin
+      on the cores the frame threads need (0.2-0.4 s of CPU per edit);
+    - a later first garbage collection (gen 0 at 10 000 objects instead of 700): the
+      imports of numpy, scipy and numba create some 10^6 long-lived objects, and the
+      default thresholds walked them again and again (0.3-0.6 s of CPU, some of it
+      holding the GIL that the frame threads wait for).
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    gc.set_threshold(10_000, 10, 10)
+
+
 def main() -> int:
+    _tune_process()
     old = signal.signal(signal.SIGINT, _on_sigint)
     try:
         from kinesync.cli import main as cli_main

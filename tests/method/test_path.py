@@ -94,6 +94,23 @@ def test_exact_objective_never_above_iterative(m, seed):
     assert path.objective(c, bump, w, params.gamma) > fe
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6), min_size=3, max_size=12),
+       st.floats(0.0, 1e4), st.floats(0.0, 10.0))
+def test_velocity_weights_is_the_logistic_everywhere(xs, alpha, v_k):
+    """eq. 11 against scipy's expit (the reference), speeds from standing still to absurd,
+    steep α: no overflow warning, values in [0, 1], equal to 1e-15."""
+    from scipy.special import expit
+
+    c = np.stack([np.asarray(xs), np.zeros(len(xs))], axis=1)
+    p = path.PathParams(alpha=alpha, v_k=v_k)
+    with np.errstate(over="raise", invalid="raise", divide="raise"):  # underflow is 0
+        w = path.velocity_weights(c, 60.0, p)
+    ref = expit(-alpha * (path.speeds(c, 60.0) - v_k))
+    assert np.all((w >= 0.0) & (w <= 1.0))
+    assert w == pytest.approx(ref, rel=1e-15, abs=1e-300)
+
+
 def test_aligned_segment_unchanged_and_translation_moves_all():
     rng = np.random.default_rng(3)
     c = np.cumsum(rng.normal(scale=0.02, size=(31, 2)), axis=0)

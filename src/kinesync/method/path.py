@@ -47,10 +47,12 @@ def speeds(c: np.ndarray, fps: float) -> np.ndarray:
 
 
 def velocity_weights(c: np.ndarray, fps: float, params: PathParams) -> np.ndarray:
-    """eq. 11: w_i = 1 / (1 + exp(α (v_i - v_k))), computed without overflow."""
-    from scipy.special import expit  # scipy loads where it is used (CLI start-up)
-
-    return expit(-params.alpha * (speeds(c, fps) - params.v_k))
+    """eq. 11: w_i = 1 / (1 + exp(α (v_i - v_k))), computed without overflow (the
+    logistic of z = -α (v_i - v_k) as 1 / (1 + e^-|z|) or e^-|z| / (1 + e^-|z|); numpy
+    alone, as scipy.special costs 50 ms to import)."""
+    z = -params.alpha * (speeds(c, fps) - params.v_k)
+    e = np.exp(-np.abs(z))
+    return np.where(z >= 0.0, 1.0 / (1.0 + e), e / (1.0 + e))
 
 
 def objective(c: np.ndarray, cbar: np.ndarray, w: np.ndarray, gamma: float,
