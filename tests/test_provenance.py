@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 from pathlib import Path
 
 import pytest
 
 from kinesync.cli import main
-from kinesync.provenance import inputs
+from kinesync.provenance import frame_digests, inputs
 from kinesync.scene import load_scene
 
 
@@ -153,6 +154,51 @@ def test_evaluate_refuses_a_changed_mesh_frame(result, capsys):
     err = capsys.readouterr().err
     assert "mesh input of performer 'B'" in err and "changed" in err
     assert _snapshot(res) == snap
+
+
+def test_known_digests_are_used_and_the_rest_hashed(tmp_path: Path):
+    """`frame_digests` takes a frame's SHA-256 from `known` (what the root-track read
+    hashed) and reads only the frames it lacks."""
+    files = [tmp_path / f"f{k}.obj" for k in range(4)]
+    for k, f in enumerate(files):
+        f.write_bytes(b"v %d 0 0\n" % k)
+    known = {os.path.abspath(files[1]): "a" * 64, os.path.abspath(files[3]): "b" * 64}
+    got = frame_digests(files, known)
+    assert got == [hashlib.sha256(files[0].read_bytes()).hexdigest(), "a" * 64,
+                   hashlib.sha256(files[2].read_bytes()).hexdigest(), "b" * 64]
+    assert frame_digests(files) == [hashlib.sha256(f.read_bytes()).hexdigest() for f in files]
+
+
+def test_an_obj_edit_hashes_each_frame_once(tmp_path: Path, monkeypatch):
+    """Editing a 3D-video scene records the same provenance as hashing the files afresh,
+    without reading the OBJ frames a second time (the root-track read hashed them)."""
+    from kinesync import provenance
+    from kinesync.compose import compose
+    from kinesync.output import write_result
+
+    for name, x0 in (("A", 0.0), ("B", 3.0)):
+        d = tmp_path / name
+        d.mkdir()
+        for i in range(6):
+            (d / f"f_{i:02d}.obj").write_text(
+                f"v {x0 + 0.1 * i} 0 0\nv {x0 + 0.1 * i} 1 0\nv {x0 + 0.1 * i + 0.2} 0 1\n"
+                "f 1 2 3\n")
+    (tmp_path / "scene.toml").write_text(
+        '[scene]\nup = "y"\noutput_fps = 25\n'
+        + "".join(f'[[performers]]\nname = "{n}"\nmesh = "{n}/f_%02d.obj"\nfps = 25\n'
+                  'units = "m"\nkeyframes = [0, 5]\n' for n in "AB")
+        + "[[relations]]\nkeyframe = 2\noffset = [1.0, 0.0, 0.0]\n")
+    scene = load_scene(tmp_path / "scene.toml")
+    result = compose(scene)
+    hashed: list[Path] = []
+    real = provenance.file_sha256
+    monkeypatch.setattr(provenance, "file_sha256",
+                        lambda p, *a, **k: hashed.append(Path(p)) or real(p, *a, **k))
+    write_result(result, tmp_path / "out", report=False)
+    assert not [p for p in hashed if p.suffix == ".obj"]
+    monkeypatch.setattr(provenance, "file_sha256", real)
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert rep["provenance"]["inputs"] == inputs(scene)
 
 
 # ---------------------------------------------------------------- the inputs

@@ -282,10 +282,12 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
             tick(f"writing {fname}", k, steps)
             fut.result()
     tick("done", steps, steps)
-    from .provenance import fingerprint
+    from .provenance import fingerprint, known_digests
 
     rep = report_dict(result)
-    rep["provenance"] = fingerprint(result.scene)   # what `kinesync evaluate` checks
+    # what `kinesync evaluate` checks; the frames read for the root tracks were hashed then
+    rep["provenance"] = fingerprint(result.scene,
+                                    known=known_digests(p.take for p in result.performers))
     _atomic_text(out / "report.json", json.dumps(rep, indent=2, allow_nan=False,
                                                  default=_json_default))
     if report:

@@ -15,11 +15,15 @@ import dataclasses
 import hashlib
 import json
 import os
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import InputError
 from .scene import Scene
+
+if TYPE_CHECKING:
+    from .take import Take
 
 _CHUNK = 1 << 20
 
@@ -59,20 +63,44 @@ def settings_sha256(scene: Scene) -> str:
 MESH_SCHEME = "frame digests"
 
 
-def frame_digests(paths: list[Path]) -> list[str]:
-    """SHA-256 of each file, in parallel threads (hashlib releases the GIL on big reads)."""
+#: SHA-256 (hex) of files already hashed in this run, by absolute path: the root-track
+#: read hashes each OBJ frame while its bytes are in memory (``Take.mesh_digests``).
+Known = dict[str, str]
+
+
+def frame_digests(paths: list[Path], known: Known | None = None) -> list[str]:
+    """SHA-256 of each file (from ``known`` where it has the file), the others in parallel
+    threads (hashlib releases the GIL on big reads)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    workers = min(len(paths), os.cpu_count() or 1)
+    known = known or {}
+    out = [known.get(os.path.abspath(p)) for p in paths]
+    todo = [p for p, d in zip(paths, out, strict=True) if d is None]
+    workers = min(len(todo), os.cpu_count() or 1)
     if workers <= 1:
-        return [file_sha256(p) for p in paths]
-    with ThreadPoolExecutor(max_workers=workers) as ex:
-        return list(ex.map(file_sha256, paths))
+        fresh = [file_sha256(p) for p in todo]
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as ex:
+            fresh = list(ex.map(file_sha256, todo))
+    it = iter(fresh)
+    return [d if d is not None else next(it) for d in out]
 
 
-def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME) -> str:
+def known_digests(takes: Iterable[Take]) -> Known:
+    """:data:`Known` from loaded takes (``Take.mesh_paths`` with ``Take.mesh_digests``)."""
+    known: Known = {}
+    for t in takes:
+        for p, d in zip(t.mesh_paths, t.mesh_digests, strict=False):
+            if d is not None:
+                known[os.path.abspath(p)] = d
+    return known
+
+
+def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME,
+                known: Known | None = None) -> str:
     """The sequence's hash under ``scheme`` (:data:`MESH_SCHEME`, or None: the older
-    hash over every frame's name and bytes, read in order)."""
+    hash over every frame's name and bytes, read in order); ``known``: digests of frames
+    already hashed (:data:`MESH_SCHEME` only)."""
     h = hashlib.sha256()
     if scheme is None:
         for p in paths:
@@ -81,16 +109,16 @@ def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME) -> str:
         return h.hexdigest()
     if scheme != MESH_SCHEME:
         raise ValueError(f"unknown mesh hash scheme {scheme!r}")
-    for p, d in zip(paths, frame_digests(paths), strict=True):
+    for p, d in zip(paths, frame_digests(paths, known), strict=True):
         h.update(p.name.encode("utf-8") + b"\0" + d.encode("ascii") + b"\n")
     return h.hexdigest()
 
 
 def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
-           ) -> dict[str, dict[str, Any]]:
+           known: Known | None = None) -> dict[str, dict[str, Any]]:
     """Per performer: its BVH (name, SHA-256) and mesh sequence (frame count, one SHA-256
     over the frames, :func:`mesh_sha256`; ``schemes`` per performer name: the scheme a
-    recorded result used, default :data:`MESH_SCHEME`)."""
+    recorded result used, default :data:`MESH_SCHEME`; ``known``: frames hashed already)."""
     from .io import meshseq
 
     out: dict[str, dict[str, Any]] = {}
@@ -103,7 +131,7 @@ def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
             paths = meshseq.resolve_sequence(spec.mesh, scene.base_dir)
             scheme = (schemes or {}).get(spec.name, MESH_SCHEME)
             entry["mesh"] = {"pattern": spec.mesh, "files": len(paths),
-                             "sha256": mesh_sha256(paths, scheme)}
+                             "sha256": mesh_sha256(paths, scheme, known)}
             if scheme is not None:
                 entry["mesh"]["sha256_of"] = scheme
         out[spec.name] = entry
@@ -111,10 +139,11 @@ def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
 
 
 def fingerprint(scene: Scene, schemes: dict[str, str | None] | None = None,
-                ) -> dict[str, Any]:
-    """``report.json`` → ``provenance``: preset, settings hash and input hashes."""
+                known: Known | None = None) -> dict[str, Any]:
+    """``report.json`` → ``provenance``: preset, settings hash and input hashes
+    (``known``: SHA-256 of frames the run hashed as it read them, :func:`known_digests`)."""
     return {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
-            "inputs": inputs(scene, schemes)}
+            "inputs": inputs(scene, schemes, known)}
 
 
 def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> dict[str, Any]:

@@ -45,6 +45,7 @@ class Take:
     skeleton: BvhTake | None = None       # when the performer has a BVH
     mesh_paths: tuple[Path, ...] = ()     # per-frame mesh files when it has a mesh
     mesh_tails: tuple[Tail | None, ...] = ()  # per frame, bytes the rewrite may copy unread
+    mesh_digests: tuple[str | None, ...] = ()  # per frame, SHA-256 of the bytes read
     metres_per_unit: float = 1.0
     floor: float | None = None
     yaw_track: np.ndarray | None = None   # (N,) added yaw per frame, radians (varying turn)
@@ -160,6 +161,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     foot_names: tuple[str, ...] = ()
     mesh_paths: tuple[Path, ...] = ()
     mesh_tails: tuple[Tail | None, ...] = ()
+    mesh_digests: tuple[str | None, ...] = ()
     fps = spec.fps
     root = None
     bottom = None
@@ -204,6 +206,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
                 lambda k: progress(f"reading {spec.name}: mesh frame {k}/{n}"))
             track = meshseq.read_track(mesh_paths, progress=tick, executor=executor)
             mesh_tails = track.tails
+            mesh_digests = track.digests
             m = spec.metres_per_unit
             if spec.root == "bbox_center":
                 mesh_root = 0.5 * (track.bbox_min + track.bbox_max) * m
@@ -242,6 +245,6 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
         name=spec.name, fps=float(fps), root=root, bottom=bottom,
         keyframes=np.asarray(spec.keyframes, dtype=np.int64), placement=spec.place, up=up,
         feet=feet, foot_names=foot_names, skeleton=skeleton, mesh_paths=mesh_paths,
-        mesh_tails=mesh_tails,
+        mesh_tails=mesh_tails, mesh_digests=mesh_digests,
         metres_per_unit=spec.metres_per_unit, floor=spec.floor,
     )

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import hashlib
 import os
 import pickle
 import re
@@ -143,6 +144,15 @@ def test_read_track(seq, jobs: int) -> None:
     np.testing.assert_array_equal(track.n_vertices, [len(v) for v in verts])
     np.testing.assert_allclose(track.bbox_center, 0.5 * (track.bbox_min + track.bbox_max))
     assert seen == [1, 2, 3, 4, 5]
+    assert track.digests == tuple(hashlib.sha256(p.read_bytes()).hexdigest() for p in paths)
+
+
+def test_read_track_hashes_obj_frames_only(tmp_path: Path) -> None:
+    """The track read hashes what it parsed (OBJ, read whole); a PLY frame is read by its
+    header and vertex block only, so its digest is left to the provenance record."""
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    (tmp_path / "f.ply").write_bytes(ply_bytes(v))
+    assert read_track([tmp_path / "f.ply"], jobs=1).digests == (None,)
 
 
 @pytest.mark.parametrize("jobs", [1, 2])

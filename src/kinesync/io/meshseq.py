@@ -228,6 +228,9 @@ class MeshTrack:
     #: per frame, where its bytes stop holding vertex positions (None: not known), for
     #: the rewrite to copy the rest by the kernel (:class:`kinesync.io.files.Tail`)
     tails: tuple[Tail | None, ...] = ()
+    #: per frame, the SHA-256 (hex) of the bytes this read parsed (None: not hashed here),
+    #: for the provenance record (:func:`kinesync.provenance.mesh_sha256`) to reuse
+    digests: tuple[str | None, ...] = ()
 
     def __len__(self) -> int:
         return len(self.paths)
@@ -249,7 +252,7 @@ def _frame_kind(path: Path) -> str:
         return "ply_ascii"
 
 
-Stats = tuple[np.ndarray, np.ndarray, np.ndarray, int, "Tail | None"]
+Stats = tuple[np.ndarray, np.ndarray, np.ndarray, int, "Tail | None", "str | None"]
 
 
 def _frame_stats(path: Path) -> Stats:
@@ -260,7 +263,7 @@ def _frame_stats(path: Path) -> Stats:
 def _stats(path: Path) -> Stats:
     if mesh_format(path) == "obj":
         return _obj_stats(path)
-    return _vertex_stats(read_vertices(path), path) + (None,)
+    return _vertex_stats(read_vertices(path), path) + (None, None)
 
 
 def _vertex_stats(v: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -279,9 +282,13 @@ def _vertex_stats(v: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray, np
 
 def _obj_stats(path: Path) -> Stats:
     """An OBJ frame's statistics in one pass over its text (:func:`obj_track_stats`, no
-    (V, 3) array) and its :class:`~kinesync.io.files.Tail`: where its bytes stop holding
+    (V, 3) array), its :class:`~kinesync.io.files.Tail`: where its bytes stop holding
     vertex positions, for the rewrite to copy the rest unread (valid while the file keeps
-    the size and modification time it had here, read from the same open file)."""
+    the size and modification time it had here, read from the same open file), and the
+    SHA-256 of those bytes (hashed here, while they are in memory: the provenance record
+    then reads no frame a second time; hashlib releases the GIL)."""
+    import hashlib
+
     from kinesync.io.files import read_bytes_stat
     from kinesync.io.obj import obj_track_stats
 
@@ -297,7 +304,7 @@ def _obj_stats(path: Path) -> Stats:
     if st is not None and 0 < s.vertex_end <= st.st_size:
         tail = Tail(int(s.vertex_end), int(st.st_size), int(st.st_mtime_ns), s.mtllibs)
     return np.asarray(s.mean, np.float64), np.asarray(s.min, np.float64), \
-        np.asarray(s.max, np.float64), int(s.count), tail
+        np.asarray(s.max, np.float64), int(s.count), tail, hashlib.sha256(data).hexdigest()
 
 
 def read_track(
@@ -308,7 +315,8 @@ def read_track(
     executor: object | None = None,
 ) -> MeshTrack:
     """Read every frame's vertex positions (never faces) and return its centroid, bounding
-    box and vertex count. Parallel over frames with ``jobs`` threads (default: all cores,
+    box and vertex count (and, for OBJ frames, where the vertex text ends and the SHA-256
+    of the frame's bytes). Parallel over frames with ``jobs`` threads (default: all cores,
     fewer when the frames are too big for the memory, :func:`kinesync.pool.pool_size`;
     1: no pool): the parse runs in numba kernels that release the GIL, so threads scale
     like processes without each worker paying for numba's start-up. Or on ``executor`` (a
@@ -345,7 +353,7 @@ def read_track(
             finally:
                 if own:
                     ex.shutdown(wait=True, cancel_futures=True)
-    c, lo, hi, nv, tails = zip(*results, strict=True)
+    c, lo, hi, nv, tails, digests = zip(*results, strict=True)
     return MeshTrack(
         paths=paths,
         centroid=np.array(c, dtype=np.float64),
@@ -353,6 +361,7 @@ def read_track(
         bbox_max=np.array(hi, dtype=np.float64),
         n_vertices=np.array(nv, dtype=np.int64),
         tails=tuple(tails),
+        digests=tuple(digests),
     )
 
 
