@@ -117,17 +117,42 @@ def _frames(inp: Path) -> list[Path]:
     return resolve_sequence(spec.mesh, scene.base_dir)
 
 
+def _over_digests(frames, digest) -> str:
+    h = hashlib.sha256()
+    for p in frames:
+        h.update(p.name.encode() + b"\0" + digest(p.read_bytes()).encode() + b"\n")
+    return h.hexdigest()
+
+
+def _blake3(data: bytes) -> str:
+    import blake3
+
+    return blake3.blake3(data).hexdigest()
+
+
 def test_mesh_hash_is_over_frame_digests(result):
-    """The mesh sequence's hash: SHA-256 over `name NUL sha256(frame) LF` in frame order
+    """The mesh sequence's hash: SHA-256 over `name NUL blake3(frame) LF` in frame order
     (frames hash in parallel), recorded with the scheme's name."""
     inp, res = result
     mesh = json.loads((res / "report.json").read_text())["provenance"]["inputs"]["B"]["mesh"]
-    h = hashlib.sha256()
-    for p in _frames(inp):
-        h.update(p.name.encode() + b"\0" + hashlib.sha256(p.read_bytes()).hexdigest().encode()
-                 + b"\n")
-    assert mesh["sha256"] == h.hexdigest()
-    assert mesh["sha256_of"] == "frame digests"
+    assert mesh["sha256"] == _over_digests(_frames(inp), _blake3)
+    assert mesh["sha256_of"] == "frame blake3 digests"
+
+
+def test_evaluate_accepts_the_sha256_frame_digests(result, capsys):
+    """A result recorded with each frame's SHA-256 (`sha256_of = "frame digests"`, the
+    scheme before BLAKE3) is recognised, and a changed frame is still caught under it."""
+    inp, res = result
+    rep = json.loads((res / "report.json").read_text())
+    mesh = rep["provenance"]["inputs"]["B"]["mesh"]
+    mesh["sha256_of"] = "frame digests"
+    mesh["sha256"] = _over_digests(_frames(inp), lambda b: hashlib.sha256(b).hexdigest())
+    (res / "report.json").write_text(json.dumps(rep))
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res), "--no-report"]) == 0
+    mesh["sha256"] = _over_digests(_frames(inp), _blake3)  # not what that scheme makes
+    (res / "report.json").write_text(json.dumps(rep))
+    assert main(["evaluate", str(inp / "scene.toml"), "--out", str(res), "--no-report"]) == 2
+    assert "mesh input of performer 'B'" in capsys.readouterr().err
 
 
 def test_evaluate_accepts_the_older_mesh_hash(result):
@@ -164,9 +189,12 @@ def test_known_digests_are_used_and_the_rest_hashed(tmp_path: Path):
         f.write_bytes(b"v %d 0 0\n" % k)
     known = {os.path.abspath(files[1]): "a" * 64, os.path.abspath(files[3]): "b" * 64}
     got = frame_digests(files, known)
-    assert got == [hashlib.sha256(files[0].read_bytes()).hexdigest(), "a" * 64,
-                   hashlib.sha256(files[2].read_bytes()).hexdigest(), "b" * 64]
-    assert frame_digests(files) == [hashlib.sha256(f.read_bytes()).hexdigest() for f in files]
+    assert got == [_blake3(files[0].read_bytes()), "a" * 64,
+                   _blake3(files[2].read_bytes()), "b" * 64]
+    assert frame_digests(files) == [_blake3(f.read_bytes()) for f in files]
+    # known digests are BLAKE3: the SHA-256 scheme hashes every file itself
+    assert frame_digests(files, known, "frame digests") == [
+        hashlib.sha256(f.read_bytes()).hexdigest() for f in files]
 
 
 def test_an_obj_edit_hashes_each_frame_once(tmp_path: Path, monkeypatch):
@@ -191,12 +219,15 @@ def test_an_obj_edit_hashes_each_frame_once(tmp_path: Path, monkeypatch):
     scene = load_scene(tmp_path / "scene.toml")
     result = compose(scene)
     hashed: list[Path] = []
-    real = provenance.file_sha256
+    real = provenance.file_sha256, provenance.file_blake3
     monkeypatch.setattr(provenance, "file_sha256",
-                        lambda p, *a, **k: hashed.append(Path(p)) or real(p, *a, **k))
+                        lambda p, *a, **k: hashed.append(Path(p)) or real[0](p, *a, **k))
+    monkeypatch.setattr(provenance, "file_blake3",
+                        lambda p: hashed.append(Path(p)) or real[1](p))
     write_result(result, tmp_path / "out", report=False)
     assert not [p for p in hashed if p.suffix == ".obj"]
-    monkeypatch.setattr(provenance, "file_sha256", real)
+    monkeypatch.setattr(provenance, "file_sha256", real[0])
+    monkeypatch.setattr(provenance, "file_blake3", real[1])
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
     assert rep["provenance"]["inputs"] == inputs(scene)
 

@@ -3,10 +3,11 @@ and checked by ``kinesync evaluate`` before it touches a result folder.
 
 A result is the scene's *settings* (everything that changes the composition: performers,
 keyframes, relations, timing, path and placement keys, the preset's defaults) applied to
-its *inputs* (the BVH and mesh files). :func:`fingerprint` hashes both (SHA-256): the
-settings as the validated :class:`~kinesync.scene.Scene` without its file paths (so
-comments, formatting and the scene file's location do not count) and without the
-``[evaluation]`` reference (which only the metrics read), and every input file's bytes.
+its *inputs* (the BVH and mesh files). :func:`fingerprint` hashes both: the settings as
+the validated :class:`~kinesync.scene.Scene` without its file paths (so comments,
+formatting and the scene file's location do not count) and without the ``[evaluation]``
+reference (which only the metrics read), by SHA-256; every BVH's bytes by SHA-256; a mesh
+sequence by one SHA-256 over its frames' BLAKE3 digests (:data:`MESH_SCHEME`).
 """
 
 from __future__ import annotations
@@ -57,31 +58,52 @@ def settings_sha256(scene: Scene) -> str:
 
 
 #: How a mesh sequence's ``sha256`` is made (``report.json`` → provenance → inputs →
-#: ``mesh.sha256_of``): one hash over ``name NUL hex-digest LF`` of every frame in frame order,
-#: each frame's SHA-256 computed on its own, so the frames hash in parallel. Results made
-#: before this record no ``sha256_of``; their hash runs over every frame's name and bytes.
-MESH_SCHEME = "frame digests"
+#: ``mesh.sha256_of``): one SHA-256 over ``name NUL hex-digest LF`` of every frame in frame
+#: order, each frame's digest its BLAKE3 (:func:`kinesync.io.files.frame_digest`, computed by
+#: the root-track read while the frame is in memory). Older results name
+#: :data:`SHA256_FRAMES` (each frame's digest its SHA-256) or nothing (one SHA-256 over every
+#: frame's name and bytes); ``evaluate`` recomputes whichever a result records.
+MESH_SCHEME = "frame blake3 digests"
+SHA256_FRAMES = "frame digests"
+MESH_SCHEMES = (MESH_SCHEME, SHA256_FRAMES)
 
-
-#: SHA-256 (hex) of files already hashed in this run, by absolute path: the root-track
-#: read hashes each OBJ frame while its bytes are in memory (``Take.mesh_digests``).
+#: Digests (hex) of files already hashed in this run by :data:`MESH_SCHEME`'s frame hash, by
+#: absolute path: the root-track read hashes each OBJ frame while its bytes are in memory
+#: (``Take.mesh_digests``).
 Known = dict[str, str]
 
 
-def frame_digests(paths: list[Path], known: Known | None = None) -> list[str]:
-    """SHA-256 of each file (from ``known`` where it has the file), the others in parallel
-    threads (hashlib releases the GIL on big reads)."""
+def file_blake3(path: Path) -> str:
+    """BLAKE3 (hex) of a file's bytes, streamed; only a regular file within the frame size
+    limit is opened (as :func:`file_sha256`)."""
+    import blake3
+
+    from .io.files import open_input
+
+    h = blake3.blake3()
+    with open_input(path, "frame", "frame") as fh:
+        while chunk := fh.read(_CHUNK):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def frame_digests(paths: list[Path], known: Known | None = None,
+                  scheme: str = MESH_SCHEME) -> list[str]:
+    """Each file's digest under ``scheme`` (:data:`MESH_SCHEMES`): taken from ``known``
+    (:data:`MESH_SCHEME` only) where it has the file, the others hashed in parallel threads
+    (both hashes release the GIL on big reads)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    known = known or {}
+    digest = file_blake3 if scheme == MESH_SCHEME else file_sha256
+    known = (known or {}) if scheme == MESH_SCHEME else {}
     out = [known.get(os.path.abspath(p)) for p in paths]
     todo = [p for p, d in zip(paths, out, strict=True) if d is None]
     workers = min(len(todo), os.cpu_count() or 1)
     if workers <= 1:
-        fresh = [file_sha256(p) for p in todo]
+        fresh = [digest(p) for p in todo]
     else:
         with ThreadPoolExecutor(max_workers=workers) as ex:
-            fresh = list(ex.map(file_sha256, todo))
+            fresh = list(ex.map(digest, todo))
     it = iter(fresh)
     return [d if d is not None else next(it) for d in out]
 
@@ -98,18 +120,18 @@ def known_digests(takes: Iterable[Take]) -> Known:
 
 def mesh_sha256(paths: list[Path], scheme: str | None = MESH_SCHEME,
                 known: Known | None = None) -> str:
-    """The sequence's hash under ``scheme`` (:data:`MESH_SCHEME`, or None: the older
-    hash over every frame's name and bytes, read in order); ``known``: digests of frames
-    already hashed (:data:`MESH_SCHEME` only)."""
+    """The sequence's hash under ``scheme`` (:data:`MESH_SCHEMES`, or None: the oldest hash
+    over every frame's name and bytes, read in order); ``known``: digests of frames already
+    hashed (:data:`MESH_SCHEME` only)."""
     h = hashlib.sha256()
     if scheme is None:
         for p in paths:
             h.update(p.name.encode("utf-8") + b"\0")
             file_sha256(p, h)
         return h.hexdigest()
-    if scheme != MESH_SCHEME:
+    if scheme not in MESH_SCHEMES:
         raise ValueError(f"unknown mesh hash scheme {scheme!r}")
-    for p, d in zip(paths, frame_digests(paths, known), strict=True):
+    for p, d in zip(paths, frame_digests(paths, known, scheme), strict=True):
         h.update(p.name.encode("utf-8") + b"\0" + d.encode("ascii") + b"\n")
     return h.hexdigest()
 
@@ -165,7 +187,7 @@ def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> d
         mesh = entry.get("mesh") if isinstance(entry, dict) else None
         if isinstance(mesh, dict):
             scheme = mesh.get("sha256_of")
-            schemes[name] = scheme if scheme == MESH_SCHEME else None
+            schemes[name] = scheme if scheme in MESH_SCHEMES else None
     now = fingerprint(scene, schemes)
     if set(old_inputs) != set(now["inputs"]):
         raise InputError(

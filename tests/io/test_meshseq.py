@@ -4,13 +4,13 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
-import hashlib
 import os
 import pickle
 import re
 import threading
 from pathlib import Path
 
+import blake3
 import numpy as np
 import pytest
 
@@ -144,7 +144,7 @@ def test_read_track(seq, jobs: int) -> None:
     np.testing.assert_array_equal(track.n_vertices, [len(v) for v in verts])
     np.testing.assert_allclose(track.bbox_center, 0.5 * (track.bbox_min + track.bbox_max))
     assert seen == [1, 2, 3, 4, 5]
-    assert track.digests == tuple(hashlib.sha256(p.read_bytes()).hexdigest() for p in paths)
+    assert track.digests == tuple(blake3.blake3(p.read_bytes()).hexdigest() for p in paths)
 
 
 def test_read_track_hashes_obj_frames_only(tmp_path: Path) -> None:

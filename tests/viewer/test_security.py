@@ -127,7 +127,7 @@ def test_host_checker_rules():
 def test_idle_connections_do_not_make_threads(mesh_result, monkeypatch):
     from kinesync.viewer import server
 
-    monkeypatch.setattr(server, "SOCKET_TIMEOUT", 1.0)
+    monkeypatch.setattr(server, "SOCKET_TIMEOUT", 0.25)  # the idle ones drop out soon
     before = threading.active_count()
     url, stop = start_server(mesh_result)
     host, port = url.split("//")[1].rstrip("/").rsplit(":", 1)

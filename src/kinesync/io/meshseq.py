@@ -287,9 +287,7 @@ def _obj_stats(path: Path) -> Stats:
     the size and modification time it had here, read from the same open file), and the
     SHA-256 of those bytes (hashed here, while they are in memory: the provenance record
     then reads no frame a second time; hashlib releases the GIL)."""
-    import hashlib
-
-    from kinesync.io.files import read_bytes_stat
+    from kinesync.io.files import frame_digest, read_bytes_stat
     from kinesync.io.obj import obj_track_stats
 
     data, st = read_bytes_stat(path)
@@ -304,7 +302,7 @@ def _obj_stats(path: Path) -> Stats:
     if st is not None and 0 < s.vertex_end <= st.st_size:
         tail = Tail(int(s.vertex_end), int(st.st_size), int(st.st_mtime_ns), s.mtllibs)
     return np.asarray(s.mean, np.float64), np.asarray(s.min, np.float64), \
-        np.asarray(s.max, np.float64), int(s.count), tail, hashlib.sha256(data).hexdigest()
+        np.asarray(s.max, np.float64), int(s.count), tail, frame_digest(data)
 
 
 def read_track(
