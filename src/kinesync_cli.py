@@ -23,7 +23,8 @@ def _on_sigint(signum: int, frame: object) -> None:
 
 def _tune_process() -> None:
     """Settings for a short command-line process, made before numpy loads (measured on
-    the 2-core machines of this project, bench/edit_mesh.py; docs/decisions/start-up.md):
+    the 2-core machines of this project, bench/edit_mesh.py;
+    docs/decisions/mesh-edit-pipeline.md):
 
     - OpenBLAS threads off unless the user set them: kinesync's matrices are tiny (3 x 3,
       banded solves) and its parallelism is over frames, while idle OpenBLAS threads spin
