@@ -304,6 +304,29 @@ def test_page_end_to_end(browser, demo_root, tmp_path):
         page.evaluate("window.kinesync.toggleBefore()")
         assert page.evaluate("window.kinesync.state().mode") == "after"
 
+        # past the edit's end (the unedited takes run longer): the edited view shows nothing
+        # and says so; the unedited view still shows its takes there
+        nm = page.evaluate("window.kinesync.data.n_frames_mode")
+        n = page.evaluate("window.kinesync.data.n_frames")
+        assert nm["after"] == len(rows) < n and nm["before"] == n
+        assert page.locator(".marker.end").count() == 1
+        page.evaluate(f"window.kinesync.setFrame({nm['after'] - 1})")
+        page.evaluate("window.kinesync.settled()")
+        st = page.evaluate("window.kinesync.state()")
+        assert not st["past_end"] and page.evaluate("window.kinesync.drawn('A')")
+        page.evaluate(f"window.kinesync.setFrame({n - 1})")
+        page.evaluate("window.kinesync.settled()")
+        st = page.evaluate("window.kinesync.state()")
+        assert st["past_end"] and all(p["source_frame"] is None for p in st["performers"])
+        assert "past the end of the edit" in page.inner_text("#segment")
+        assert not any(page.evaluate(f"window.kinesync.drawn('{q}')") for q in ("A", "B"))
+        page.evaluate("window.kinesync.toggleBefore()")
+        page.evaluate("window.kinesync.settled()")
+        assert not page.evaluate("window.kinesync.state().past_end")
+        assert page.evaluate("window.kinesync.drawn('A')")
+        page.evaluate("window.kinesync.toggleBefore()")
+        page.evaluate(f"window.kinesync.setFrame({f})")
+
         # play / pause at 2x, camera presets
         page.select_option("#speed", "2")
         page.click("#play")

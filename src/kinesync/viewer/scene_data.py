@@ -374,6 +374,7 @@ def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any]
     performers = []
     extents: list[np.ndarray] = []
     n_frames = len(times)
+    n_mode = {"after": len(times), "before": 0}  # output frames each view was computed for
     for i, p in enumerate(rep["performers"]):
         name = p["name"]
         files = p.get("files", {}) or {}
@@ -389,6 +390,8 @@ def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any]
             entry["skeleton"], roots = _skeleton(root, p, up, arrays, export)
             n_frames = max(n_frames, entry["skeleton"]["after"]["n"],
                            entry["skeleton"]["before"]["n"])
+            n_mode["after"] = max(n_mode["after"], entry["skeleton"]["after"]["n"])
+            n_mode["before"] = max(n_mode["before"], entry["skeleton"]["before"]["n"])
         root_csv = _read_root_csv(inside(root, files.get("root_csv", f"{name}_root.csv"),
                                          file=root / "report.json",
                                          where=f"performer '{name}' files.root_csv"))
@@ -400,6 +403,7 @@ def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any]
             arrays.mesh[name] = info
             warnings += w
             n_frames = max(n_frames, len(page["before"]))
+            n_mode["before"] = max(n_mode["before"], len(page["before"]))
             if "before" not in roots and root_csv is not None:
                 # before root = after root - displacement(source frame) + constant offset
                 sf = np.asarray([np.nan if s is None else s for s in src_after[name]])
@@ -466,6 +470,9 @@ def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any]
         "up": up,
         "output_fps": fps,
         "n_frames": int(n_frames),
+        # per view: the frames it holds (the edited timeline; the unedited takes at the
+        # output rate); the slider runs over both, and a view past its end shows nothing
+        "n_frames_mode": {k: int(v or n_frames) for k, v in n_mode.items()},
         "names": names,
         "floor_y": float(np.mean(floors)) if floors else 0.0,
         # box holding every performer whole over the take (both modes): the default camera

@@ -308,8 +308,9 @@ const tmp = { a: new THREE.Vector3(), b: new THREE.Vector3(), d: new THREE.Vecto
 
 export class Rig {
   // One performer in one mode (after / before): skeleton and/or mesh.
-  constructor(scene, perf, mode, poses, meshes, requestRender) {
-    Object.assign(this, { perf, mode, poses, meshes, requestRender });
+  // `last`: the last output frame this mode was computed for; past it the rig shows nothing
+  constructor(scene, perf, mode, poses, meshes, requestRender, last = Infinity) {
+    Object.assign(this, { perf, mode, poses, meshes, requestRender, last });
     const color = new THREE.Color(perf.color);
     this.group = new THREE.Group();
     this.group.name = `${perf.name}-${mode}`;
@@ -350,6 +351,13 @@ export class Rig {
     this.group.traverse((o) => { o.renderOrder = ghost ? 10 : 0; });
   }
   apply(frame, floorY) {
+    if (frame > this.last) { // past the end of this view's timeline: nothing was computed there
+      if (this.boneMesh) this.boneMesh.visible = this.jointMesh.visible = false;
+      if (this.meshObj) { this.meshObj.visible = false; this.pointObj.visible = false; this.wantFrame = frame; }
+      this.root = null;
+      this.place(floorY);
+      return Promise.resolve();
+    }
     const waits = [];
     if (this.poses) {
       const p = this.poses.get(frame);
@@ -475,6 +483,7 @@ async function main() {
   for (const w of data.warnings || []) banner(w, true);
   const fps = data.output_fps;
   const N = Math.max(1, data.n_frames);
+  const NM = data.n_frames_mode || { after: N, before: N }; // frames each view holds
   const floorY = data.floor_y || 0;
 
   let renderer;
@@ -529,7 +538,7 @@ async function main() {
     const meshes = p.mesh ? new MeshSource(p, exported, data.topology_session || null) : null;
     for (const mode of ['after', 'before']) {
       const poses = p.skeleton ? new PoseSource(p.skeleton[mode], p.name, mode, () => applyFrame(hook.frame)) : null;
-      rigs.push(new Rig(scene, p, mode, poses, meshes, requestRender));
+      rigs.push(new Rig(scene, p, mode, poses, meshes, requestRender, NM[mode] - 1));
     }
   }
 
@@ -557,6 +566,14 @@ async function main() {
     m.style.left = `${(100 * Math.min(k.frame, N - 1)) / Math.max(1, N - 1)}%`;
     m.dataset.frame = k.frame;
     m.addEventListener('click', () => { pause(); setFrame(k.frame); });
+    $('markers').appendChild(m);
+  }
+  if (NM.after < N) { // the unedited takes run on past the edit: say where the edit ends
+    const m = document.createElement('span');
+    m.className = 'marker end'; m.textContent = 'end';
+    m.title = `the edit ends at frame ${NM.after - 1} (${((NM.after - 1) / fps).toFixed(2)} s); the unedited takes run on to frame ${N - 1}`;
+    m.style.left = `${(100 * (NM.after - 1)) / Math.max(1, N - 1)}%`;
+    m.addEventListener('click', () => { pause(); setFrame(NM.after - 1); });
     $('markers').appendChild(m);
   }
 
@@ -595,7 +612,7 @@ async function main() {
       }
       return { name: p.name, source_frame: sf, speed };
     });
-    return { frame: i, time: t, segment: seg ? seg.index : null, performers, mode };
+    return { frame: i, time: t, segment: seg ? seg.index : null, performers, mode, past_end: i > NM[mode] - 1 };
   }
 
   let pending = Promise.resolve();
@@ -603,7 +620,9 @@ async function main() {
     const st = state(i);
     $('frame').textContent = `${i} / ${N - 1}`;
     $('time').textContent = `${st.time.toFixed(3)} s`;
-    $('segment').textContent = mode === 'before' ? '– (original timing)' : (st.segment == null ? '–' : `${st.segment} of ${data.segments.length}`);
+    $('segment').textContent = st.past_end
+      ? `– (past the end of the ${mode === 'after' ? 'edit' : 'unedited takes'}, frame ${NM[mode] - 1})`
+      : mode === 'before' ? '– (original timing)' : (st.segment == null ? '–' : `${st.segment} of ${data.segments.length}`);
     for (const p of st.performers) {
       $(`src-${p.name}`).textContent = p.source_frame == null ? '–' : p.source_frame.toFixed(2);
       $(`speed-${p.name}`).textContent = p.speed == null ? '–' : `${p.speed.toFixed(3)}×`;
@@ -721,7 +740,10 @@ async function main() {
   hook.boxInView = boxInView;
   hook.preset = preset;
   hook.meshFrame = (name, m, i) => { const r = rigs.find((q) => q.perf.name === name && q.meshes); return r ? r.meshes.sourceFrame(m, i) : null; };
-  hook.data = { names: data.names, n_frames: N, output_fps: fps, bounds: data.bounds };
+  hook.data = { names: data.names, n_frames: N, n_frames_mode: NM, output_fps: fps, bounds: data.bounds };
+  // test hook: whether a performer of the view shown draws anything now (bones or a mesh)
+  hook.drawn = (name) => rigs.some((r) => r.perf.name === name && r.mode === mode && r.group.visible
+    && ((r.boneMesh && r.boneMesh.visible) || (r.meshObj && (r.meshObj.visible || r.pointObj.visible))));
   // test hooks: settled once the frame set last is drawn; the mesh a performer shows now
   hook.settled = () => pending.then(() => true, () => true);
   hook.meshShown = (name) => {
