@@ -76,3 +76,36 @@ def test_fixed_rows_equals_percent_format(rows: list[list[float]]) -> None:
     a = np.array(rows)
     want = ((" ".join(["%.6f"] * 3) + "\n") * len(rows)) % tuple(a.ravel().tolist())
     assert ft.fixed_rows(a, 6).tobytes().decode() == want
+
+
+def test_shortest_equals_repr_in_bulk() -> None:
+    """Schubfach (ft.write_shortest) against repr on 330 000 values of the kernel's range:
+    log-uniform magnitudes, turned mesh coordinates, short decimals and their float64
+    neighbours (the values whose rounding interval holds a much shorter decimal)."""
+    rng = np.random.default_rng(12)
+    n = 60_000
+    mags = np.exp(rng.uniform(np.log(1e-7), np.log(1e16), n)) * rng.choice([-1.0, 1.0], n)
+    x6, z6 = np.round(rng.uniform(-2, 2, (2, n)), 6)
+    turned = np.cos(0.3) * x6 - np.sin(0.3) * z6 + 0.1
+    scale = 10.0 ** rng.integers(0, 9, n)
+    short = np.round(rng.uniform(-1000, 1000, n) * scale) / scale
+    v = np.concatenate([mags, turned, short, np.nextafter(short, np.inf),
+                        np.nextafter(short, -np.inf), rng.integers(-10**6, 10**6, 30_000) / 8.0])
+    text, s, ln = ft.shortest_texts(v)
+    got = text.tobytes().decode()
+    bad = [(x, got[a:a + b]) for x, a, b in zip(v.tolist(), s.tolist(), ln.tolist(), strict=True)
+           if got[a:a + b] != repr(x)]
+    assert not bad, bad[:5]
+
+
+def test_schubfach_power_table_bounds_every_power_of_ten() -> None:
+    """g(k) = floor(10**-k 2**-r) + 1 with 2**125 <= g < 2**126: (g - 1) 2**r <= 10**-k <
+    g 2**r, exactly, for every k of float64's range."""
+    from fractions import Fraction
+
+    for k in range(ft._K_MIN, ft._K_MAX + 1):
+        g = (int(ft._G1[k - ft._K_MIN]) << 63) + int(ft._G0[k - ft._K_MIN])
+        r = ft._flog2pow10(-k) - 125
+        assert 2**125 <= g < 2**126
+        p = Fraction(10) ** -k / Fraction(2) ** r
+        assert g - 1 <= p < g, k

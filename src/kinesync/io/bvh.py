@@ -22,7 +22,6 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numba
 import numpy as np
 import pybvh
 from pybvh.bvhnode import BvhEndSite, BvhJoint, BvhNode, BvhRoot
@@ -40,6 +39,7 @@ from kinesync.geometry import (
 from kinesync.io import decimal_text as dtext
 from kinesync.io.files import MAX_BYTES, atomic_write, open_input
 from kinesync.io.float_text import fixed_rows
+from kinesync.io.kernel import kernel
 from kinesync.limits import MAX_COORD_M, MAX_FPS, MAX_SOURCE_FRAMES, MIN_FPS
 
 __all__ = ["BvhTake", "read_bvh", "world_positions", "write_bvh"]
@@ -486,7 +486,7 @@ def _snap_frame_time(frame_time: float) -> float:
     return frame_time
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+@kernel
 def _motion_kernel(buf, n_rows, n_cols, p10):
     """The MOTION rows as an (n_rows, n_cols) array in one pass (blank lines skipped);
     ok False when the shape differs or a token is not a plain decimal (then the general
@@ -660,7 +660,7 @@ def _build(nodes: list[_Node]) -> tuple[list[BvhNode], _Layout]:
 # ------------------------------------------------------------------------------------------
 # forward kinematics
 
-_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+_jit = kernel  # numba, cached; recompiled when any kernel module changes (io/kernel.py)
 
 
 @_jit
@@ -862,7 +862,7 @@ def _hierarchy_text(bvh: pybvh.Bvh, layout: _Layout) -> str:
     return "\n".join(out) + "\n"
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+@kernel
 def _rows_kernel(raw, i0, i1, iref, frac, interp, cols, axes, yaw_q, turn, out, gimbal):
     """New Euler angles of every joint of every output row, row by row (cache friendly):
     the source rotations at frames i0 and i1 (degrees, intrinsic ``axes[j]``) slerped by

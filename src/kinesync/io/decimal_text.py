@@ -25,10 +25,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from decimal import Decimal, InvalidOperation
 
-import numba
 import numpy as np
 
 from kinesync.io.float_text import join_rows, put_low
+from kinesync.io.kernel import inline_kernel, kernel
 
 __all__ = [
     "MANT_MAX",
@@ -51,11 +51,10 @@ P10 = np.array([10.0**k for k in range(23)])  # exact powers of ten (float64)
 
 Texts = tuple[np.ndarray, np.ndarray, np.ndarray]  # (text bytes, start in text, length)
 
-_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+_jit = kernel  # numba, cached; recompiled when any kernel module changes (io/kernel.py)
 # small helpers called per token with arrays: inlined in numba's IR (no reference counting
 # of the arrays per call, which costs more than the work itself)
-_inline = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy",
-                     inline="always")
+_inline = inline_kernel
 
 
 # ---------------------------------------------------------------- tokens

@@ -4,32 +4,35 @@
 - :func:`fixed_texts`: ``"%.{d}f" % x`` (the BVH writer's ``%.6f``);
 - :func:`general_texts`: ``"%.{p}g" % x`` (the CSV writer's ``%.9g``).
 
-numba kernels, exact: the decimal digits come from ``round_half_even(|x| * 10**k)``, computed
-without error by an error-free product (Dekker's two-product: ``x * 10**k = hi + lo``
-exactly, for 0 <= k <= 22 where 10**k is an exact float64), and a shortest candidate is
-accepted only when it provably reads back as x (its distance to x, exact, against half the
-spacing of float64 around x). Values outside the kernels' range (very large or tiny
-magnitudes, nan, inf) are formatted by Python, so the output always equals Python's.
+numba kernels, exact. ``%f`` and ``%g``: the decimal digits come from
+``round_half_even(|x| * 10**k)``, computed without error by an error-free product (Dekker's
+two-product: ``x * 10**k = hi + lo`` exactly, for 0 <= k <= 22 where 10**k is an exact
+float64). ``repr``: Giulietti's Schubfach algorithm (R. Giulietti, "The Schubfach way to
+render doubles", 2020; the algorithm of Java's ``Double.toString`` since JDK 19): integer
+arithmetic on the binary significand against a 126-bit table of powers of ten gives the
+shortest decimal of the rounding interval, the closest to x (ties to even), in one pass
+without a search. Values outside the kernels' range (very large or tiny magnitudes, powers
+of two, nan, inf) are formatted by Python, so the output always equals Python's.
 """
 
 from __future__ import annotations
 
-import math
-
-import numba
+import llvmlite.ir as llir
 import numpy as np
+from numba.core import types as nbtypes
+from numba.core.extending import intrinsic
+
+from kinesync.io.kernel import inline_kernel, kernel
 
 __all__ = ["fixed_rows", "fixed_texts", "general_texts", "join_rows", "shortest_texts",
            "write_shortest"]
 
-_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+_jit = kernel  # numba, cached; recompiled when any kernel module changes (io/kernel.py)
 # helpers called per value with arrays: inlined in numba's IR, so no reference counting of
 # the arrays per call (atomic increments that cost more than the digits themselves)
-_inline = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy",
-                     inline="always")
+_inline = inline_kernel
 _P10 = np.array([10.0**k for k in range(23)])
 _I10 = np.array([10**k for k in range(19)], dtype=np.int64)
-_HALF_ULP = np.array([math.ldexp(1.0, e - 54) for e in range(-1000, 1000)])  # 2**(ex-54)
 _DIG2 = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), np.uint8).copy()
 _SPLIT = 134217729.0  # 2**27 + 1
 _TWO52 = 4503599627370496.0
@@ -320,27 +323,6 @@ def _general_kernel(values, prec, p10, i10, text, starts, lens, status):
 
 
 @_inline
-def _reads_back(r_hi, r_lo, k, m, ex, p10):
-    """Does the decimal N * 10**-k (N = ax * 10**k + r_hi + r_lo exactly, ax = m * 2**ex)
-    read back as ax? True when its distance to ax is below half the float64 spacing at ax
-    (an exact tie: when ax's last bit is even)."""
-    if r_hi == 0.0 and r_lo == 0.0:
-        return True
-    below = r_hi < 0.0 or (r_hi == 0.0 and r_lo < 0.0)
-    a_hi = -r_hi if below else r_hi
-    a_lo = -r_lo if below else r_lo
-    # half the spacing times 10**k: a power of two times 10**k (< 2**53, k <= 22), exact
-    hh = _HALF_ULP[ex + 1000] * p10[k]
-    sgn = (a_hi - hh) + a_lo
-    if sgn < 0.0:
-        return True
-    if sgn > 0.0:
-        return False
-    mant = np.int64(math.ldexp(m, 53))
-    return (mant & 1) == 0
-
-
-@_inline
 def _put8(u, text, q):
     """The 8 decimal digits of ``u < 10**8`` (uint64, leading zeros included) at
     ``text[q:q+8]``: split in halves and pairs first, so the divisions do not chain."""
@@ -439,22 +421,135 @@ def _repr_out(n, nd, e10, text, q):
     return _exponent(text, q, e10)
 
 
+# ---------------------------------------------------------------- shortest repr: Schubfach
+# Hand-written: no maintained Python package renders float64 arrays as repr's shortest
+# digits without a Python object per value; the algorithm is Giulietti's (module docstring),
+# its integer steps written here without any signed overflow (numba's integer adds may
+# assume there is none).
+
+_K_MIN, _K_MAX = -324, 292  # floor(q log10 2) over the binary exponents q of float64
+
+
+def _flog2pow10(e: int) -> int:
+    """floor(e * log2(10)) for |e| <= 1233 (exact by the fixed-point constant)."""
+    return (e * 913_124_641_741) >> 38
+
+
+def _power_table() -> tuple[np.ndarray, np.ndarray]:
+    """For k in [_K_MIN, _K_MAX]: g = floor(10**-k * 2**-r) + 1 with r chosen so that
+    2**125 <= g < 2**126 (an upper bound of 10**-k with 126 significant bits), split as
+    g = g1 * 2**63 + g0; exact integer arithmetic."""
+    g1 = np.zeros(_K_MAX - _K_MIN + 1, np.int64)
+    g0 = np.zeros(_K_MAX - _K_MIN + 1, np.int64)
+    for k in range(_K_MIN, _K_MAX + 1):
+        r = _flog2pow10(-k) - 125
+        if k <= 0:
+            g = (10 ** -k >> r if r >= 0 else 10 ** -k << -r) + 1
+        else:
+            g = (1 << -r) // 10 ** k + 1
+        g1[k - _K_MIN] = g >> 63
+        g0[k - _K_MIN] = g & ((1 << 63) - 1)
+    return g1, g0
+
+
+_G1, _G0 = _power_table()
+_MASK63 = np.int64((1 << 63) - 1)
+
+
+@intrinsic
+def _mulhi(typingctx, a, b):
+    """The high 64 bits of the 128-bit product of two int64 in [0, 2**63)."""
+    sig = nbtypes.int64(nbtypes.int64, nbtypes.int64)
+
+    def codegen(context, builder, signature, args):
+        i128 = llir.IntType(128)
+        prod = builder.mul(builder.zext(args[0], i128), builder.zext(args[1], i128))
+        return builder.trunc(builder.lshr(prod, llir.Constant(i128, 64)), llir.IntType(64))
+
+    return sig, codegen
+
+
+@intrinsic
+def _mullo(typingctx, a, b):
+    """The low 64 bits of a * b, wrapping."""
+    sig = nbtypes.int64(nbtypes.int64, nbtypes.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.mul(args[0], args[1])
+
+    return sig, codegen
+
+
+@intrinsic
+def _bits(typingctx, x):
+    """The IEEE 754 bits of a float64, as int64."""
+    sig = nbtypes.int64(nbtypes.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llir.IntType(64))
+
+    return sig, codegen
+
+
+@_inline
+def _rop(g1, g0, cp):
+    """Round to odd of cp * g / 2**127 (g = g1 2**63 + g0, 0 <= cp < 2**63): the floor,
+    with its lowest bit set when the product was not an integer."""
+    x1 = _mulhi(g0, cp)  # type: ignore[call-arg,var-annotated]
+    y0h = (_mullo(g1, cp) >> 1) & _MASK63
+    y1 = _mulhi(g1, cp)
+    room = _MASK63 - y0h
+    if x1 > room:  # y0h + x1 carries into bit 63
+        return (y1 + 1) | (1 if x1 - room - 1 != 0 else 0)
+    return y1 | (1 if y0h + x1 != 0 else 0)
+
+
+@_inline
+def _to_decimal(b, g1t, g0t):
+    """(d, k): the float64 of bits ``b`` (normal, positive, not a power of two) as d * 10**k,
+    the shortest decimal that reads back as it, the closest of those, ties to even; d has
+    16 to 18 digits (trailing zeros where shorter). Schubfach with the interval's bounds at
+    c 2**q -+ 2**(q-1), included when c is even (round half to even when read back)."""
+    c = (b & ((1 << 52) - 1)) | (1 << 52)
+    q = ((b >> 52) & 0x7FF) - 1075
+    out = c & 1
+    cb = c << 2
+    k = (q * 661_971_961_083) >> 41  # floor(q log10 2)
+    h = q + ((-k * 913_124_641_741) >> 38) + 2
+    g1 = g1t[k - _K_MIN]
+    g0 = g0t[k - _K_MIN]
+    vb = _rop(g1, g0, cb << h)  # 4 x 10**-k, rounded to odd
+    vbl = _rop(g1, g0, (cb - 2) << h)  # the interval's bounds, likewise
+    vbr = _rop(g1, g0, (cb + 2) << h)
+    s = vb >> 2
+    if s >= 100:  # one digit fewer: 10 floor(s / 10) or the next multiple of 10
+        sp10 = 10 * (s // 10)
+        tp10 = sp10 + 10
+        upin = vbl + out <= (sp10 << 2)
+        wpin = (tp10 << 2) + out <= vbr
+        if upin != wpin:
+            return (sp10 if upin else tp10), k
+    t = s + 1
+    uin = vbl + out <= (s << 2)
+    win = (t << 2) + out <= vbr
+    if uin != win:
+        return (s if uin else t), k
+    cmp = vb - ((s + t) << 1)  # both read back: the closer, ties to even
+    return (s if (cmp < 0 or (cmp == 0 and (s & 1) == 0)) else t), k
+
+
 @_inline
 def write_shortest(x, text, q, p10, i10):
     """Write ``repr(x)`` at ``text[q:]`` (at most 24 bytes); returns the new q, or -1 (nothing
     written) for a value outside the kernel's range (not finite, a power of two, magnitude
-    below 1e-6 or from 1e16 up): then Python formats it.
-
-    The shortest decimal that reads back as x: the 17-digit rounding always does; fewer
-    digits are tried from 16 down while the correctly rounded candidate reads back exactly
-    (:func:`_reads_back`). Rounding to p digits gives the closest p-digit decimal, and the
-    rounding interval of x is symmetric (not a power of two), so the first p that fails
-    ends the search and the last success is repr's choice."""
-    if not np.isfinite(x):
+    below about 1e-7 or from 1e16 up): then Python formats it. The digits are
+    :func:`_to_decimal`'s (Schubfach), written as repr writes them (:func:`_repr_out`)."""
+    b = _bits(x)  # type: ignore[call-arg,var-annotated]
+    bq = (b >> 52) & 0x7FF
+    if bq == 0x7FF:  # nan, inf
         return -1
-    neg = np.signbit(x)
-    ax = -x if neg else x
-    if ax == 0.0:
+    neg = b < 0
+    if bq == 0 and (b & ((1 << 52) - 1)) == 0:  # +-0.0
         if neg:
             text[q] = 45
             q += 1
@@ -462,43 +557,21 @@ def write_shortest(x, text, q, p10, i10):
         text[q + 1] = 46
         text[q + 2] = 48
         return q + 3
-    m, ex = math.frexp(ax)
-    if m == 0.5:  # a power of two: uneven spacing, let Python do it
+    if (b & ((1 << 52) - 1)) == 0:  # a power of two: uneven spacing, let Python do it
         return -1
-    e10 = ((ex - 1) * 78913) >> 18  # floor((ex - 1) * log10(2)): e10 or e10 - 1
-    if e10 > 15 or e10 < -7:
+    e10 = ((bq - 1023) * 78913) >> 18  # floor(log10 |x|) or one less
+    if e10 > 15 or e10 < -7:  # also every subnormal
         return -1
-    if e10 == -7:
-        e10 = -6
-    n, r_hi, r_lo = _round_scaled(ax, 16 - e10, p10)
-    if n >= i10[17]:
-        if e10 == 15:
-            return -1
-        e10 += 1
-        n, r_hi, r_lo = _round_scaled(ax, 16 - e10, p10)
-    if n < i10[16] or n >= i10[17]:
-        return -1  # below 1e-6 (or an unexpected estimate): Python decides
-    best_n = n  # 17 digits always read back; find the fewest that do
-    best_p = 17
-    for prec in range(16, 0, -1):
-        k = prec - 1 - e10
-        if k < 0:
-            break
-        n, r_hi, r_lo = _round_scaled(ax, k, p10)
-        if not _reads_back(r_hi, r_lo, k, m, ex, p10):
-            break
-        best_n = n
-        best_p = prec
-    e = e10
-    nd = best_p
-    if best_n == i10[best_p]:  # rounded up to 10**prec: one digit, one decade up
-        e = e10 + 1
-        nd = best_p + 1
-    n, nd = _strip(best_n, nd)
+    d, k = _to_decimal(b & ((1 << 63) - 1), _G1, _G0)
+    nd = 16
+    while d >= i10[nd]:
+        nd += 1
+    e10 = k + nd - 1  # the decimal exponent of the first digit
+    n, nd = _strip(d, nd)
     if neg:
         text[q] = 45
         q += 1
-    return _repr_out(n, nd, e, text, q)
+    return _repr_out(n, nd, e10, text, q)
 
 
 @_jit

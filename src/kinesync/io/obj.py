@@ -36,7 +36,6 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from kinesync.errors import InputError
@@ -51,6 +50,7 @@ from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
 from kinesync.io.files import read_head as _read_head
+from kinesync.io.kernel import inline_kernel, kernel
 from kinesync.io.rigid import (
     Offset,
     check_offset,
@@ -68,9 +68,8 @@ __all__ = [
     "translate_obj",
 ]
 
-_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
-_inline = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy",
-                     inline="always")
+_jit = kernel  # numba, cached; recompiled when any kernel module changes (io/kernel.py)
+_inline = inline_kernel
 
 
 # ---------------------------------------------------------------- line scan
@@ -867,7 +866,7 @@ def translate_obj_bytes(
         moved = np.array([c != 0.0 for c in o])
         for extra in (buf.size // 4, 4 * buf.size):
             out = np.empty(buf.size + extra + 4096, np.uint8)
-            n, ok = _fast_translate(buf, moved, oidx.astype(np.int64),  # type: ignore[call-arg]
+            n, ok = _fast_translate(buf, moved, oidx.astype(np.int64),
                                     *table[:-1], out)
             if ok:
                 return out[:n]
@@ -978,7 +977,7 @@ def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: n
     # a turned token takes at most 24 bytes, a v line at least 8 (its 3 tokens 3 of them)
     for cap in (2 * size + 4096, 10 * size + 4096):
         out = np.empty(cap, np.uint8)
-        w, status, m = _fast_turn(  # type: ignore[call-arg]
+        w, status, m = _fast_turn(
             buf, r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1], dtext.P10,
             fltx._I10, out, pl_ts, pl_tl, pl_pos, pl_kind)
         if status != 2:

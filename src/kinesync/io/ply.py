@@ -34,7 +34,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from kinesync.errors import InputError
@@ -46,6 +45,7 @@ from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
+from kinesync.io.kernel import kernel
 from kinesync.io.rigid import Offset, splice_groups, turned_texts
 from kinesync.io.rigid import check_offset as _check_offset
 from kinesync.io.rigid import check_turn as _check_turn
@@ -866,7 +866,7 @@ def translate_ply(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
 
 # ---------------------------------------------------------------- whole meshes
 
-_jit = numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+_jit = kernel  # numba, cached; recompiled when any kernel module changes (io/kernel.py)
 
 
 @_jit
