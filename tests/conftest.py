@@ -162,3 +162,52 @@ def local_cluster():
                                   host="127.0.0.1", scheduler_port=0,
                                   dashboard_address="127.0.0.1:0", silence_logs=40) as lc:
         yield lc
+
+
+@pytest.fixture(scope="session")
+def turned_pair_scene(tmp_path_factory, data_dir):
+    """``make(extra="") -> scene path``: CMU 18_01 as A and 19_01 as B turned 100° about the
+    vertical and shifted (written once), with the true relations at five keyframes, at 120
+    fps; ``extra`` is TOML added to the scene (e.g. a ``[placement]`` table)."""
+    import math
+
+    import numpy as np
+
+    from kinesync.geometry import yaw_matrix
+    from kinesync.io.bvh import read_bvh, write_bvh
+
+    d = data_dir / "cmu" / "interaction_18_19"
+    m = 0.0254 / 0.45
+    ta, tb = read_bvh(d / "18_01.bvh", metres_per_unit=m), read_bvh(d / "19_01.bvh",
+                                                                     metres_per_unit=m)
+    tmp = tmp_path_factory.mktemp("turned_pair")
+    yaw = math.radians(100.0)
+    root = tb.root @ yaw_matrix(yaw, 1).T + np.array([0.8, 0.0, -0.5])
+    write_bvh(tmp / "B.bvh", tb, source_frames=np.arange(tb.n_frames, dtype=float),
+              root_m=root, yaw_rad=yaw, up=1, fps=tb.fps)
+    keys = [0, 80, 160, 230, 303]
+    rel = "".join(f"[[relations]]\nkeyframe = {k + 1}\noffset = [{float(v[0])!r}, 0.0, "
+                  f"{float(v[2])!r}]\n" for k, v in enumerate(tb.root[keys] - ta.root[keys])
+                  if k >= 1)
+
+    def make(extra: str = "") -> Path:
+        scene = tmp_path_factory.mktemp("turned_scene") / "scene.toml"
+        scene.write_text(f"""
+[scene]
+up = "y"
+output_fps = 120
+{extra}
+[[performers]]
+name = "A"
+bvh = "{d / '18_01.bvh'}"
+units = "cmu"
+keyframes = {keys}
+[[performers]]
+name = "B"
+bvh = "{tmp / 'B.bvh'}"
+units = "cmu"
+keyframes = {keys}
+{rel}""")
+        return scene
+
+    return make

@@ -74,46 +74,10 @@ def test_samba_is_not_turned_around(samba_result):
 
 
 @pytest.fixture(scope="module")
-def turned_pair(tmp_path_factory, data_dir):
+def turned_pair(turned_pair_scene):
     """19_01 turned 100° about the vertical and shifted, with the true relations: a turn the
     keyframes determine well but the bound does not allow."""
-    import math
-
-    import numpy as np
-
-    from kinesync.geometry import yaw_matrix
-    from kinesync.io.bvh import read_bvh, write_bvh
-
-    d = data_dir / "cmu" / "interaction_18_19"
-    m = 0.0254 / 0.45
-    ta, tb = read_bvh(d / "18_01.bvh", metres_per_unit=m), read_bvh(d / "19_01.bvh",
-                                                                     metres_per_unit=m)
-    tmp = tmp_path_factory.mktemp("turned")
-    yaw = math.radians(100.0)
-    root = tb.root @ yaw_matrix(yaw, 1).T + np.array([0.8, 0.0, -0.5])
-    write_bvh(tmp / "B.bvh", tb, source_frames=np.arange(tb.n_frames, dtype=float),
-              root_m=root, yaw_rad=yaw, up=1, fps=tb.fps)
-    keys = [0, 80, 160, 230, 303]
-    rel = "".join(f"[[relations]]\nkeyframe = {k + 1}\noffset = [{float(v[0])!r}, 0.0, "
-                  f"{float(v[2])!r}]\n" for k, v in enumerate(tb.root[keys] - ta.root[keys])
-                  if k >= 1)
-    scene = tmp / "scene.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 120
-[[performers]]
-name = "A"
-bvh = "{d / '18_01.bvh'}"
-units = "cmu"
-keyframes = {keys}
-[[performers]]
-name = "B"
-bvh = "B.bvh"
-units = "cmu"
-keyframes = {keys}
-{rel}""")
-    return scene
+    return turned_pair_scene()
 
 
 def test_turn_is_bounded_and_the_bound_named(turned_pair, tmp_path):
