@@ -80,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"2 x {n} frames, {mb:.0f} MB of BVH")
         walls, cpus = [], []
         for _ in range(args.repeat):
+            # into a fresh folder each run, as bench/edit_mesh.py (removing the last run's
+            # result is not part of an edit)
+            shutil.rmtree(root / "out", ignore_errors=True)
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t = time.perf_counter()
             subprocess.run([exe, "edit", str(root / "scene.toml"), "--out", str(root / "out"),

@@ -29,12 +29,19 @@ def _tune_process() -> None:
     - OpenBLAS threads off unless the user set them: kinesync's matrices are tiny (3 x 3,
       banded solves) and its parallelism is over frames, while idle OpenBLAS threads spin
       on the cores the frame threads need (0.2-0.4 s of CPU per edit);
+    - no huge pages for numpy's large arrays unless the user asks (``NUMPY_MADVISE_HUGEPAGE``):
+      numpy advises the kernel to back every array of 4 MiB or more with 2 MiB pages, and
+      where the kernel then compacts memory on each first touch (transparent huge pages in
+      "madvise" mode, as on these machines) a long take's temporaries cost seconds of system
+      time: a two-performer edit of 120 000-frame BVH takes went from 6.9 s (7.8 s of system
+      time) to 4.1 s (1.8 s) without them (bench/edit_long_bvh.py);
     - a later first garbage collection (gen 0 at 10 000 objects instead of 700): the
-      imports of numpy, scipy and numba create some 10^6 long-lived objects, and the
+      imports of numpy, scipy and numba create some 10^5 long-lived objects, and the
       default thresholds walked them again and again (0.3-0.6 s of CPU, some of it
       holding the GIL that the frame threads wait for).
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     gc.set_threshold(10_000, 10, 10)
 
 
