@@ -30,8 +30,9 @@ OBJ = (
 
 
 def _obj(tmp: Path) -> None:
+    from kinesync.errors import InputError
     from kinesync.io import meshseq
-    from kinesync.io.mesh import read_mesh, translate_frame
+    from kinesync.io.mesh import read_mesh, read_vertices, translate_frame
 
     frames = []
     for i, text in enumerate((OBJ, OBJ.replace("\n", "\r\n"),
@@ -40,8 +41,15 @@ def _obj(tmp: Path) -> None:
         p.write_bytes(text.encode())
         frames.append(p)
     track = meshseq.read_track(frames, jobs=1)
+    bad = tmp / "nan.obj"  # the track's general path, which names the bad vertex
+    bad.write_bytes(b"v 0 0 0\nv nan 1 2\nf 1 2 2\n")
+    try:
+        meshseq.read_track([bad], jobs=1)
+    except InputError:
+        pass
     for i, p in enumerate(frames):
         read_mesh(p)
+        read_vertices(p)
         for yaw in (0.0, 0.3):
             for off in ((0.1, 0.0, 0.25), (0.1, -0.02, 0.25)):
                 translate_frame(p, tmp / f"out_{i}_{yaw}_{off[1]}.obj", off, yaw, 1,
