@@ -182,7 +182,7 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
 
         def _frames(self, path: str) -> None:
             """The viewer's streamed frames of the last compose (long takes, meshes)."""
-            from ..viewer.server import _mesh_bytes, _mesh_path
+            from ..viewer.server import mesh_file, mesh_frame_bytes
 
             arrays = getattr(session, "arrays", None)
             parts = path.split("/")[3:]
@@ -204,15 +204,15 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
                 self._send(200, arrays.positions[key][i * cf:(i + 1) * cf].tobytes(),
                            "application/octet-stream")
                 return
-            try:  # the frame must be one the mode shows (viewer.server._mesh_path)
+            try:  # the frame must be one the mode shows (viewer.server.mesh_file)
                 if mode not in ("after", "before"):
                     raise KeyError(mode)
-                _mesh_path(arrays, name, mode, i)
+                mesh_file(arrays, name, mode, i)
             except KeyError:
                 self._error(404, f"no mesh frame at {path}")
                 return
             try:
-                body = _mesh_bytes(arrays, name, mode, i)
+                body = mesh_frame_bytes(arrays, name, mode, i)
             except FileNotFoundError as e:
                 self._error(404, f"mesh frame file is missing: {e}")
                 return

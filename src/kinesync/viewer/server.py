@@ -34,7 +34,7 @@ from kinesync.errors import InputError, OutputError
 from kinesync.viewer.meshframe import with_faces
 from kinesync.viewer.scene_data import SceneArrays, load_view, mesh_payload
 
-__all__ = ["export_html", "read_export", "serve", "start_server"]
+__all__ = ["export_html", "mesh_file", "mesh_frame_bytes", "read_export", "serve", "start_server"]
 
 STATIC = Path(__file__).resolve().parent / "static"
 #: the export inlines mesh frames up to this many deflated bytes in all (base64 adds a third).
@@ -65,7 +65,7 @@ class _MeshCache:
         return val
 
 
-def _mesh_path(arrays: SceneArrays, name: str, mode: str, frame: int
+def mesh_file(arrays: SceneArrays, name: str, mode: str, frame: int
                ) -> tuple[Path, list, float]:
     """The file shown for ``frame`` (a source frame number) and its placement in the scene.
 
@@ -87,10 +87,10 @@ def encode_frame(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str
     return mesh_payload(path, fmt, metres_per_unit, offset_m, up, yaw_deg)
 
 
-def _mesh_bytes(arrays: SceneArrays, name: str, mode: str, frame: int) -> bytes:
+def mesh_frame_bytes(arrays: SceneArrays, name: str, mode: str, frame: int) -> bytes:
     """One frame with its faces inline and no topology id (the studio's mesh route)."""
     info = arrays.mesh[name]
-    path, off, yaw = _mesh_path(arrays, name, mode, frame)
+    path, off, yaw = mesh_file(arrays, name, mode, frame)
     return encode_frame(path, info["format"], info["metres_per_unit"], off, arrays.up, yaw)
 
 
@@ -113,7 +113,7 @@ def _mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
     from .meshframe import encode, face_bytes, frame_parts
 
     info = arrays.mesh[name]
-    path, off, yaw = _mesh_path(arrays, name, mode, frame)
+    path, off, yaw = mesh_file(arrays, name, mode, frame)
     f = frame_parts(path, info["metres_per_unit"], off, arrays.up, yaw)
     tid = topologies.id_of(f.topology)
     bare = encode(f.positions, f.colours, f.faces, tid, faces_inline=False)
@@ -327,7 +327,7 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
             try:
                 if frame is None:
                     raise KeyError(parts[2])
-                _mesh_path(arrays, name, mode, frame)
+                mesh_file(arrays, name, mode, frame)
             except KeyError:
                 self._error(404, f"performer '{name}' has no {mode} mesh frame "
                                  f"{parts[2][:40]!r}")
@@ -338,7 +338,7 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
                     lambda: _mesh_parts(arrays, name, mode, frame, topologies))
                 body = bare if tid in _held(query, session) else with_faces(bare, faces)
             except FileNotFoundError:
-                p = _mesh_path(arrays, name, mode, frame)[0]
+                p = mesh_file(arrays, name, mode, frame)[0]
                 self._error(404, f"mesh frame file is missing: {p} (performer '{name}', "
                                  f"{mode}, source frame {frame}); the result or its input "
                                  f"was moved or deleted")
@@ -347,7 +347,7 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
                 self._error(500, str(e)[:600])
                 return
             self._send(200, body, "application/octet-stream",
-                       {"X-Kinesync-File": _mesh_path(arrays, name, mode, frame)[0].name})
+                       {"X-Kinesync-File": mesh_file(arrays, name, mode, frame)[0].name})
 
     return Handler
 
@@ -446,7 +446,7 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
         topo_bits: dict[str, int] = {}
 
         def one(mode: str, s: int) -> tuple[bytes, int]:
-            path, off, yaw = _mesh_path(arrays, name, mode, s)  # noqa: B023
+            path, off, yaw = mesh_file(arrays, name, mode, s)  # noqa: B023
             f = frame_parts(path, info["metres_per_unit"], off, arrays.up, yaw)  # noqa: B023
             v, c, t, key = f.positions, f.colours, f.faces, f.topology
             if key not in topo_ids:  # noqa: B023
@@ -493,7 +493,7 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                 try:
                     inline[mode][str(s)] = base64.b64encode(one(mode, s)[0]).decode("ascii")
                 except FileNotFoundError:
-                    missing.append(str(_mesh_path(arrays, name, mode, s)[0]))
+                    missing.append(str(mesh_file(arrays, name, mode, s)[0]))
                     if mode == "after":
                         kept_after.discard(s)
         m["before_from_after"] = {k: v for k, v in moved.items() if k in inline["after"]}
