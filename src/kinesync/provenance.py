@@ -34,14 +34,19 @@ def file_sha256(path: Path, h: Any | None = None, what: str = "frame",
     """SHA-256 of a file's bytes (streamed); with ``h`` the bytes go into that hash. Only a
     regular file within the size limit of ``kind`` is opened (``files.open_input``: a FIFO
     or a device is refused at once, never waited on)."""
-    from .io.files import open_input
-
     own = h is None
     h = hashlib.sha256() if h is None else h
+    _stream(path, h, what, kind)
+    return h.hexdigest() if own else ""
+
+
+def _stream(path: Path, h: Any, what: str, kind: str) -> None:
+    """Feed a file's bytes into hash ``h``, 1 MiB at a time (``files.open_input``)."""
+    from .io.files import open_input
+
     with open_input(path, what, kind) as fh:
         while chunk := fh.read(_CHUNK):
             h.update(chunk)
-    return h.hexdigest() if own else ""
 
 
 def settings_sha256(scene: Scene) -> str:
@@ -78,12 +83,8 @@ def file_blake3(path: Path) -> str:
     limit is opened (as :func:`file_sha256`)."""
     import blake3
 
-    from .io.files import open_input
-
     h = blake3.blake3()
-    with open_input(path, "frame", "frame") as fh:
-        while chunk := fh.read(_CHUNK):
-            h.update(chunk)
+    _stream(path, h, "frame", "frame")
     return h.hexdigest()
 
 
@@ -163,7 +164,7 @@ def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
 def fingerprint(scene: Scene, schemes: dict[str, str | None] | None = None,
                 known: Known | None = None) -> dict[str, Any]:
     """``report.json`` → ``provenance``: preset, settings hash and input hashes
-    (``known``: SHA-256 of frames the run hashed as it read them, :func:`known_digests`)."""
+    (``known``: BLAKE3 of frames the run hashed as it read them, :func:`known_digests`)."""
     return {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
             "inputs": inputs(scene, schemes, known)}
 

@@ -45,7 +45,7 @@ class Take:
     skeleton: BvhTake | None = None       # when the performer has a BVH
     mesh_paths: tuple[Path, ...] = ()     # per-frame mesh files when it has a mesh
     mesh_tails: tuple[Tail | None, ...] = ()  # per frame, bytes the rewrite may copy unread
-    mesh_digests: tuple[str | None, ...] = ()  # per frame, SHA-256 of the bytes read
+    mesh_digests: tuple[str | None, ...] = ()  # per frame, BLAKE3 of the bytes read
     metres_per_unit: float = 1.0
     floor: float | None = None
     yaw_track: np.ndarray | None = None   # (N,) added yaw per frame, radians (varying turn)

@@ -228,8 +228,8 @@ class MeshTrack:
     #: per frame, where its bytes stop holding vertex positions (None: not known), for
     #: the rewrite to copy the rest by the kernel (:class:`kinesync.io.files.Tail`)
     tails: tuple[Tail | None, ...] = ()
-    #: per frame, the SHA-256 (hex) of the bytes this read parsed (None: not hashed here),
-    #: for the provenance record (:func:`kinesync.provenance.mesh_sha256`) to reuse
+    #: per frame, the BLAKE3 (hex, :func:`kinesync.io.files.frame_digest`) of the bytes
+    #: parsed (None: not hashed here), for the provenance record to reuse
     digests: tuple[str | None, ...] = ()
 
     def __len__(self) -> int:
@@ -285,8 +285,8 @@ def _obj_stats(path: Path) -> Stats:
     (V, 3) array), its :class:`~kinesync.io.files.Tail`: where its bytes stop holding
     vertex positions, for the rewrite to copy the rest unread (valid while the file keeps
     the size and modification time it had here, read from the same open file), and the
-    SHA-256 of those bytes (hashed here, while they are in memory: the provenance record
-    then reads no frame a second time; hashlib releases the GIL)."""
+    BLAKE3 of those bytes (hashed here, while they are in memory: the provenance record
+    then reads no frame a second time; the hash releases the GIL)."""
     from kinesync.io.files import frame_digest, read_bytes_stat
     from kinesync.io.obj import obj_track_stats
 
@@ -313,7 +313,7 @@ def read_track(
     executor: object | None = None,
 ) -> MeshTrack:
     """Read every frame's vertex positions (never faces) and return its centroid, bounding
-    box and vertex count (and, for OBJ frames, where the vertex text ends and the SHA-256
+    box and vertex count (and, for OBJ frames, where the vertex text ends and the BLAKE3
     of the frame's bytes). Parallel over frames with ``jobs`` threads (default: all cores,
     fewer when the frames are too big for the memory, :func:`kinesync.pool.pool_size`;
     1: no pool): the parse runs in numba kernels that release the GIL, so threads scale

@@ -373,7 +373,6 @@ def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any]
 
     performers = []
     extents: list[np.ndarray] = []
-    n_frames = len(times)
     n_mode = {"after": len(times), "before": 0}  # output frames each view was computed for
     for i, p in enumerate(rep["performers"]):
         name = p["name"]
@@ -388,8 +387,6 @@ def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any]
         roots: dict[str, np.ndarray] = {}
         if "bvh" in files and "bvh_before" in files:
             entry["skeleton"], roots = _skeleton(root, p, up, arrays, export)
-            n_frames = max(n_frames, entry["skeleton"]["after"]["n"],
-                           entry["skeleton"]["before"]["n"])
             n_mode["after"] = max(n_mode["after"], entry["skeleton"]["after"]["n"])
             n_mode["before"] = max(n_mode["before"], entry["skeleton"]["before"]["n"])
         root_csv = _read_root_csv(inside(root, files.get("root_csv", f"{name}_root.csv"),
@@ -402,7 +399,6 @@ def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any]
             entry["mesh"] = page
             arrays.mesh[name] = info
             warnings += w
-            n_frames = max(n_frames, len(page["before"]))
             n_mode["before"] = max(n_mode["before"], len(page["before"]))
             if "before" not in roots and root_csv is not None:
                 # before root = after root - displacement(source frame) + constant offset
@@ -462,6 +458,7 @@ def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any]
         entry["relation"] = arrows[0] if arrows else None
         keys.append(entry)
 
+    n_frames = max(n_mode.values())  # the slider: the longer of the two views
     floors = [float(p["floor_m"]) for p in rep["performers"]
               if isinstance(p.get("floor_m"), (int, float))]
     data = {
