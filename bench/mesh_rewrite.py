@@ -23,15 +23,16 @@ memory-bandwidth figure, not a disk one.
 ``--micro`` times the OBJ number kernels on one frame of ``--vertices`` vertices written as
 ``v %.6f %.6f %.6f`` plus ~2V ``f a b c`` lines (the frames of ``bench/edit_mesh.py``), one
 thread, best CPU time of ``--repeat`` (at least 5) interleaved runs: a memory copy and a
-numba newline scan of the buffer (baselines of the same run), the vertex read, the fused
-track statistics, the plain and the turned translate; milliseconds, MB/s and the ratio to
-the newline scan.
+numba newline scan of the buffer (baselines of the same run), SHA-256 and BLAKE3 of the
+frame (the provenance hash), the vertex read, the fused track statistics, the plain and the
+turned translate; milliseconds, MB/s and the ratio to the newline scan.
 """
 
 from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import hashlib
 import os
 import shutil
 import sys
@@ -198,6 +199,15 @@ def micro(n_vertices: int, repeat: int, tmp: str | None) -> None:
         ("memory copy", lambda: buf.copy()),
         ("newline scan (numba)", lambda: newlines(buf)),
         ("read file", lambda: path.read_bytes()),
+        ("sha256 (hashlib)", lambda: hashlib.sha256(data).digest()),
+    ]
+    try:  # the frame hash of the provenance record since the fourth stop
+        import blake3
+
+        cases.append(("blake3", lambda: blake3.blake3(data).digest()))
+    except ImportError:
+        pass
+    cases += [
         ("read_obj_vertices", lambda: obj_mod.read_obj_vertices(path)),
     ]
     if hasattr(obj_mod, "obj_track_stats"):

@@ -92,9 +92,9 @@ def copy_range(part: FileRange, out_fd: int) -> None:
 
 
 #: Bytes per write(2) of an output. One syscall of several MiB was 15-20x slower than the
-#: same bytes in 1 MiB pieces on the Linux 6.18 VMs of this project (ext4 buffered writes
-#: of large folios: 140 MB/s against 2.7 GB/s, bench/mesh_rewrite.py --write); pieces of
-#: 1 MiB cost nothing measurable elsewhere (cp and Python's own copies use smaller ones).
+#: same bytes in 1 MiB pieces on the Linux 6.18 VMs of this project (ext4 buffered writes:
+#: about 140 MB/s against 2.3 GB/s; docs/decisions/mesh-edit-pipeline.md, "Fourth stop");
+#: 1 MiB pieces cost nothing measurable elsewhere (cp and Python's own copies are smaller).
 WRITE_CHUNK = 1 << 20
 
 
@@ -106,9 +106,10 @@ def _write_chunked(fh: BinaryIO, part: bytes | bytearray | memoryview | np.ndarr
 
 def frame_digest(data: bytes | memoryview) -> str:
     """BLAKE3 (hex, 256 bits) of a frame's bytes, as the provenance record keeps it
-    (:data:`kinesync.provenance.MESH_SCHEME`). BLAKE3, a cryptographic hash, runs at 3.9
-    GB/s a core here against SHA-256's 1.5 (with the CPU's SHA extensions): 3D video is
-    gigabytes, and every edit hashes all of it. It releases the GIL."""
+    (:data:`kinesync.provenance.MESH_SCHEME`). BLAKE3, a cryptographic hash, runs at 4-6
+    GB/s a core here against SHA-256's 1.4-1.5 (with the CPU's SHA extensions;
+    bench/mesh_rewrite.py --micro): 3D video is gigabytes, and every edit hashes all of it.
+    It releases the GIL."""
     import blake3
 
     return blake3.blake3(data).hexdigest()
