@@ -39,7 +39,7 @@ from kinesync.geometry import (
 from kinesync.io import decimal_text as dtext
 from kinesync.io.files import MAX_BYTES, atomic_write, open_input
 from kinesync.io.float_text import fixed_rows
-from kinesync.io.kernel import kernel
+from kinesync.io.kernel import borrow, kernel
 from kinesync.limits import MAX_COORD_M, MAX_FPS, MAX_SOURCE_FRAMES, MIN_FPS
 
 __all__ = ["BvhTake", "read_bvh", "world_positions", "write_bvh"]
@@ -491,6 +491,7 @@ def _motion_kernel(buf, n_rows, n_cols, p10):
     """The MOTION rows as an (n_rows, n_cols) array in one pass (blank lines skipped);
     ok False when the shape differs or a token is not a plain decimal (then the general
     path decides and names the problem)."""
+    buf, p10 = borrow(buf), borrow(p10)
     out = np.empty((n_rows, n_cols))
     r = 0
     c = 0
@@ -671,6 +672,8 @@ def _fk_kernel(rad, axes, parent, joint, offsets, root_pos, scale, out):
     parent (-1: root) and joint number (-1: end site), offsets (nodes, 3) and the root
     positions (N, 3). The root sits at its position channels (pybvh's convention); a child
     at p_parent + R_parent @ offset."""
+    rad, axes, parent, joint = borrow(rad), borrow(axes), borrow(parent), borrow(joint)
+    offsets, root_pos, out = borrow(offsets), borrow(root_pos), borrow(out)
     n = rad.shape[0]
     nodes = parent.size
     rot = np.empty((nodes, 9))  # world rotation of each node, row-major
@@ -870,6 +873,9 @@ def _rows_kernel(raw, i0, i1, iref, frac, interp, cols, axes, yaw_q, turn, out, 
     the source at ``iref`` (the arithmetic of geometry.quat_from_euler / slerp / quat_mul /
     nearest_euler). Only rows with ``interp`` (or, for the root, ``turn``) change; rows in
     gimbal lock are flagged in ``gimbal`` (M, J) for the general path."""
+    raw, i0, i1, iref, frac = borrow(raw), borrow(i0), borrow(i1), borrow(iref), borrow(frac)
+    interp, cols, axes, yaw_q = borrow(interp), borrow(cols), borrow(axes), borrow(yaw_q)
+    turn, out, gimbal = borrow(turn), borrow(out), borrow(gimbal)
     rm = np.empty((3, 3))
     qq = np.empty((2, 4))
     for r in range(frac.size):

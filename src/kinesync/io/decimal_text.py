@@ -28,7 +28,7 @@ from decimal import Decimal, InvalidOperation
 import numpy as np
 
 from kinesync.io.float_text import join_rows, put_low
-from kinesync.io.kernel import inline_kernel, kernel
+from kinesync.io.kernel import borrow, inline_kernel, kernel
 
 __all__ = [
     "MANT_MAX",
@@ -63,6 +63,8 @@ _inline = inline_kernel
 @_jit
 def _line_tokens_kernel(buf, starts, ends, cols, ts, tl):
     """Spans of the whitespace-separated tokens number ``cols`` (sorted) of each line."""
+    buf, starts, ends, cols = borrow(buf), borrow(starts), borrow(ends), borrow(cols)
+    ts, tl = borrow(ts), borrow(tl)
     k = cols.size
     last = cols[k - 1]
     for i in range(starts.size):
@@ -240,6 +242,8 @@ def parse_general(buf, p, e, p10):
 
 @_jit
 def _parse_kernel(buf, ts, tl, p10, out, status):
+    buf, ts, tl, p10, out = borrow(buf), borrow(ts), borrow(tl), borrow(p10), borrow(out)
+    status = borrow(status)
     for i in range(ts.size):
         v, ok = parse_token(buf, ts[i], ts[i] + tl[i], p10)
         out[i] = v
@@ -419,6 +423,8 @@ I10 = np.array([10**k for k in range(19)], dtype=np.int64)
 def write_sum_digits(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, pos):
     """:func:`write_sum` by digit arrays (any token of up to :data:`MAX_DIGITS` digit
     positions): the general path, and the reference the int64 path is tested against."""
+    buf, o_neg, o_dig, o_n = borrow(buf), borrow(o_neg), borrow(o_dig), borrow(o_n)
+    o_f, o_int, a, r, text = borrow(o_f), borrow(o_int), borrow(a), borrow(r), borrow(text)
     st, neg, n, f = _digits_of(buf, p, e, a)
     if st != _OK:
         return pos, st
@@ -485,7 +491,7 @@ def write_sum_digits(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, po
                 if da != db:
                     cmp = 1 if da > db else -1
                     break
-            borrow = 0
+            owe = 0
             for j in range(length):
                 da = 0
                 ja = j - sa
@@ -497,9 +503,9 @@ def write_sum_digits(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, po
                     db = o_dig[k, bn - 1 - jb]
                 if cmp < 0:
                     da, db = db, da
-                sd = da - db - borrow
-                borrow = 1 if sd < 0 else 0
-                r[j] = sd + 10 * borrow
+                sd = da - db - owe
+                owe = 1 if sd < 0 else 0
+                r[j] = sd + 10 * owe
             rneg = neg if cmp >= 0 else bneg
     # shortest positional text of +-r * 10**-ff
     tz = 0
@@ -531,6 +537,9 @@ def write_sum_digits(buf, p, e, k, o_neg, o_dig, o_n, o_f, o_int, a, r, text, po
 @_jit
 def _moved_kernel(buf, ts, tl, oidx, o_neg, o_dig, o_n, o_f, o_int, text, tstart, tlen,
                   status):
+    buf, ts, tl, oidx, o_neg = borrow(buf), borrow(ts), borrow(tl), borrow(oidx), borrow(o_neg)
+    o_dig, o_n, o_f, o_int = borrow(o_dig), borrow(o_n), borrow(o_f), borrow(o_int)
+    text, tstart, tlen, status = borrow(text), borrow(tstart), borrow(tlen), borrow(status)
     maxd = o_dig.shape[1]
     a = np.zeros(maxd, np.uint8)
     r = np.zeros(maxd + 2, np.uint8)
@@ -666,6 +675,8 @@ def float_texts(values: np.ndarray) -> Texts:
 
 @_jit
 def _splice_kernel(buf, size, order, old_s, old_l, text, t_s, t_l, out):
+    buf, order, old_s, old_l = borrow(buf), borrow(order), borrow(old_s), borrow(old_l)
+    text, t_s, t_l, out = borrow(text), borrow(t_s), borrow(t_l), borrow(out)
     p = 0  # read position in buf
     q = 0  # write position in out
     for m in range(order.size):

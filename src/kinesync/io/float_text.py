@@ -22,7 +22,7 @@ import numpy as np
 from numba.core import types as nbtypes
 from numba.core.extending import intrinsic
 
-from kinesync.io.kernel import inline_kernel, kernel
+from kinesync.io.kernel import borrow, inline_kernel, kernel
 
 __all__ = ["fixed_rows", "fixed_texts", "general_texts", "join_rows", "shortest_texts",
            "write_shortest"]
@@ -105,6 +105,8 @@ def _put_digits(n, out, q):
 
 @_jit
 def _fixed_kernel(values, dec, p10, i10, text, starts, lens, status):
+    values, p10, i10, text = borrow(values), borrow(p10), borrow(i10), borrow(text)
+    starts, lens, status = borrow(starts), borrow(lens), borrow(status)
     q = 0
     scale = i10[dec]
     for i in range(values.size):
@@ -143,6 +145,7 @@ def _fixed_rows_kernel(values, dec, p10, out):
     """Rows of ``"%.{dec}f"`` values joined by spaces, one line per row, straight into
     ``out``; returns the bytes written, or -1 when a value is outside the kernel's range
     (then the caller formats the general way)."""
+    values, p10, out = borrow(values), borrow(p10), borrow(out)
     n, k = values.shape
     dig = np.empty(40, np.uint8)
     q = 0
@@ -272,6 +275,8 @@ def _strip(n, nd):
 
 @_jit
 def _general_kernel(values, prec, p10, i10, text, starts, lens, status):
+    values, p10, i10, text = borrow(values), borrow(p10), borrow(i10), borrow(text)
+    starts, lens, status = borrow(starts), borrow(lens), borrow(status)
     q = 0
     for i in range(values.size):
         x = values[i]
@@ -576,6 +581,8 @@ def write_shortest(x, text, q, p10, i10):
 
 @_jit
 def _shortest_kernel(values, p10, i10, text, starts, lens, status):
+    values, p10, i10, text = borrow(values), borrow(p10), borrow(i10), borrow(text)
+    starts, lens, status = borrow(starts), borrow(lens), borrow(status)
     q = 0
     for i in range(values.size):
         starts[i] = q
@@ -639,6 +646,8 @@ def general_texts(values: np.ndarray, precision: int) -> Texts:
 
 @_jit
 def _join_kernel(text, t_s, t_l, n, k, prefix, seps, eol, out):
+    text, t_s, t_l, prefix = borrow(text), borrow(t_s), borrow(t_l), borrow(prefix)
+    seps, eol, out = borrow(seps), borrow(eol), borrow(out)
     q = 0
     for i in range(n):
         for b in range(prefix.size):

@@ -15,13 +15,22 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numba
+from llvmlite import ir as llir
+from numba.core import cgutils
+from numba.core import types as nbtypes
+from numba.core.extending import intrinsic
 
-__all__ = ["KERNEL_MODULES", "inline_kernel", "kernel", "source_stamp"]
+__all__ = ["KERNEL_MODULES", "LITTLE_ENDIAN", "borrow", "inline_kernel", "kernel", "load8",
+           "low_zero_bits", "source_stamp"]
+
+#: the byte order :func:`load8` assumes for word-at-a-time scans (x86-64, ARM64)
+LITTLE_ENDIAN = sys.byteorder == "little"
 
 #: the modules of ``kinesync/io`` whose kernels call one another's helpers
 KERNEL_MODULES = ("bvh.py", "decimal_text.py", "float_text.py", "kernel.py", "obj.py", "ply.py")
@@ -60,3 +69,66 @@ def kernel(fn: Callable | None = None, *, inline: bool = False) -> Any:
 
 #: ``@inline_kernel``: :func:`kernel` with ``inline=True``
 inline_kernel = functools.partial(kernel, inline=True)
+
+
+@intrinsic
+def _borrow(typingctx, arr):
+    """``borrow(a)``: the array ``a`` without its owner (a null meminfo), for the hot loops
+    of a kernel whose caller keeps ``a`` alive for the whole call (an argument, never an
+    array the kernel allocates).
+
+    numba counts references to arrays with atomic increments: every helper inlined into a
+    loop with an array argument, and every array variable that a loop rebinds, costs a
+    ``lock inc`` and a ``lock dec`` per iteration that its reference-count pruning does not
+    remove across branches. Those were 40 % of the OBJ translate kernel's time (``perf``:
+    ``NRT_incref``/``NRT_decref``). numba skips the count of a null meminfo with one test,
+    so a borrowed view costs nothing per iteration."""
+    if not isinstance(arr, nbtypes.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(signature.args[0])(context, builder, value=args[0])
+        dst = context.make_array(signature.return_type)(context, builder)
+        for name in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(dst, name, getattr(src, name))
+        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
+        dst.parent = cgutils.get_null_value(dst.parent.type)
+        return dst._getvalue()
+
+    return arr(arr), codegen
+
+
+@intrinsic
+def _load8(typingctx, arr, i):
+    """``load8(buf, i)``: the eight bytes ``buf[i:i + 8]`` of a contiguous uint8 array as one
+    uint64 (in the machine's byte order, one unaligned load); the caller keeps ``i + 8 <=
+    buf.size``. For word-at-a-time scans (eight bytes per step instead of one)."""
+    if not (isinstance(arr, nbtypes.Array) and arr.dtype == nbtypes.uint8 and arr.ndim == 1
+            and arr.layout == "C"):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, value=args[0])
+        idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
+        ptr = builder.bitcast(builder.gep(ary.data, [idx]), llir.IntType(64).as_pointer())
+        return builder.load(ptr, align=1)
+
+    return nbtypes.uint64(arr, i), codegen
+
+
+@intrinsic
+def _low_zero_bits(typingctx, x):
+    """The number of trailing zero bits of a uint64 != 0, as int64 (one ``tzcnt``)."""
+    if x != nbtypes.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], llir.Constant(llir.IntType(1), 1))
+
+    return nbtypes.int64(x), codegen
+
+
+# the intrinsics as kernels call them (mypy sees numba's typing signature otherwise)
+borrow: Any = _borrow
+load8: Any = _load8
+low_zero_bits: Any = _low_zero_bits

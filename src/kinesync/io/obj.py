@@ -50,7 +50,7 @@ from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
 from kinesync.io.files import read_head as _read_head
-from kinesync.io.kernel import inline_kernel, kernel
+from kinesync.io.kernel import LITTLE_ENDIAN, borrow, inline_kernel, kernel, load8, low_zero_bits
 from kinesync.io.rigid import (
     Offset,
     check_offset,
@@ -79,6 +79,7 @@ _inline = inline_kernel
 def _keyword_lines(buf, size, kw):
     """(start after the keyword, end) of every line whose first token is ``kw`` (a line may
     be indented by spaces/tabs); ``end`` is the index of its newline or ``size``."""
+    buf, kw = borrow(buf), borrow(kw)
     cap = 1024
     out_s = np.empty(cap, np.int64)
     out_e = np.empty(cap, np.int64)
@@ -122,6 +123,7 @@ def _fast_vertices(buf, p10):
     scan (:func:`decimal_text.scan_decimal`; other tokens by the general parse). Returns
     (values (n, 3), ok); ok False when a line or token needs the general path (too few
     numbers, a token the kernel cannot parse), which then decides or names the problem."""
+    buf, p10 = borrow(buf), borrow(p10)
     size = buf.size
     out = np.empty((size // 8 + 1, 3))  # a v line takes 7 bytes and a newline; pages that
     n = 0  # are not written cost no memory
@@ -159,9 +161,27 @@ def _fast_vertices(buf, p10):
     return out[:n], True
 
 
+_ONES = np.uint64(0x0101010101010101)
+_HIGHS = np.uint64(0x8080808080808080)
+_NEWLINES = np.uint64(0x0A0A0A0A0A0A0A0A)
+
+
 @_inline
 def _line_end(buf, e, size):
-    """Index of the first newline at or after ``e`` (or ``size``)."""
+    """Index of the first newline at or after ``e`` (or ``size``). Eight bytes a step
+    (:func:`kernel.load8`; a byte of ``w ^ 0x0a..0a`` is zero where ``w`` has a newline,
+    and ``(x - 0x01..01) & ~x & 0x80..80`` marks the lowest such byte exactly): a face line
+    of 20 bytes takes three steps instead of twenty, and the face section is most of an OBJ
+    frame that the root-track read scans."""
+    if e < size and buf[e] == 10:  # after a v line's numbers: the newline itself
+        return e
+    if LITTLE_ENDIAN:
+        while e + 8 <= size:
+            x = load8(buf, e) ^ _NEWLINES
+            hit = (x - _ONES) & ~x & _HIGHS
+            if hit != 0:
+                return e + (low_zero_bits(hit) >> 3)
+            e += 8
     while e < size and buf[e] != 10:
         e += 1
     return e
@@ -172,6 +192,7 @@ def _fast_spans(buf):
     """One pass: spans (start, len), each (n, 3), of the first three tokens of every ``v``
     line and of every ``vn`` line. ok False when a line has fewer than three tokens (the
     general path then names it)."""
+    buf = borrow(buf)
     size = buf.size
     cap_v = size // 24 + 16
     cap_n = 1024
@@ -242,6 +263,9 @@ def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
     (:func:`decimal_text.write_int_sum`), others by :func:`decimal_text.write_sum`. Returns
     (bytes written, ok); ok False (nothing to trust in ``out``) when a line or token needs
     the general path or ``out`` is too small."""
+    buf, moved, oidx, out = borrow(buf), borrow(moved), borrow(oidx), borrow(out)
+    o_neg, o_dig, o_n = borrow(o_neg), borrow(o_dig), borrow(o_n)
+    o_f, o_int = borrow(o_f), borrow(o_int)
     size = buf.size
     cap = out.size
     maxd = o_dig.shape[1]
@@ -318,6 +342,10 @@ def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
 
     Returns (bytes written, status, lines recorded): status 0 done, 1 the general path
     must decide (a short line, too many recorded lines), 2 ``out`` too small."""
+    buf, rm, out, p10, i10 = borrow(buf), borrow(rm), borrow(out), borrow(p10), borrow(i10)
+    o_neg, o_dig, o_n = borrow(o_neg), borrow(o_dig), borrow(o_n)
+    o_f, o_int = borrow(o_f), borrow(o_int)
+    pl_ts, pl_tl, pl_pos, pl_kind = borrow(pl_ts), borrow(pl_tl), borrow(pl_pos), borrow(pl_kind)
     size = buf.size
     cap = out.size
     a = (up + 1) % 3
@@ -524,6 +552,7 @@ def _track_kernel(buf, p10, acc, libs):
     (-inf) and is updated in place. ``libs`` gets the (start after the keyword, end) of
     the first ``mtllib`` lines (as many as it has rows). Returns (count, vertex end, number
     of mtllib lines, ok); ok False when a line or token needs the general path."""
+    buf, p10, acc, libs = borrow(buf), borrow(p10), borrow(acc), borrow(libs)
     size = buf.size
     out = np.empty((1024, 3))
     n = 0
@@ -590,6 +619,7 @@ def _track_kernel(buf, p10, acc, libs):
 @_jit
 def _vertex_end(buf):
     """The end of the last ``v``/``vn`` line (after its newline), 0 if none."""
+    buf = borrow(buf)
     size = buf.size
     vend = 0
     p = 0
@@ -687,6 +717,8 @@ def _faces_kernel(buf, fs, fe, nv_before, nt_before, n_v, n_t):
     """Fan triangles of the ``f`` lines [fs, fe): vertex indices (0-based, negatives
     resolved against the vertices read so far) and the matching ``vt`` indices (-1: none).
     Returns (tri, tri_uv, bad line index or -1, kind: 1 syntax, 2 out of range, 3 short)."""
+    buf, fs, fe, nv_before = borrow(buf), borrow(fs), borrow(fe), borrow(nv_before)
+    nt_before = borrow(nt_before)
     cap = 2 * fs.size + 16
     tri = np.empty((cap, 3), np.int32)
     tuv = np.empty((cap, 3), np.int32)

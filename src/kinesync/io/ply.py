@@ -45,7 +45,7 @@ from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
-from kinesync.io.kernel import kernel
+from kinesync.io.kernel import borrow, kernel
 from kinesync.io.rigid import Offset, splice_groups, turned_texts
 from kinesync.io.rigid import check_offset as _check_offset
 from kinesync.io.rigid import check_turn as _check_turn
@@ -889,6 +889,8 @@ def _binary_faces_kernel(buf, pos, nrows, is_list, csize, csigned, isize, isigne
     """Fan triangles of list property ``target`` of a binary element of ``nrows`` rows at
     ``pos`` (properties described per column). Returns (triangles, end, status): status 0
     ok, 1 truncated, 2 negative count."""
+    buf, is_list, csize, csigned = borrow(buf), borrow(is_list), borrow(csize), borrow(csigned)
+    isize, isigned = borrow(isize), borrow(isigned)
     cap = 2 * nrows + 16
     tri = np.empty((cap, 3), np.int64)
     m = 0
@@ -931,6 +933,7 @@ def _binary_faces_kernel(buf, pos, nrows, is_list, csize, csigned, isize, isigne
 def _ascii_faces_kernel(buf, starts, ends, is_list, target):
     """Fan triangles of list property ``target`` of ASCII element lines. Returns
     (triangles, bad line or -1)."""
+    buf, starts, ends, is_list = borrow(buf), borrow(starts), borrow(ends), borrow(is_list)
     cap = 2 * starts.size + 16
     tri = np.empty((cap, 3), np.int64)
     m = 0
