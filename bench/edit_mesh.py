@@ -11,7 +11,10 @@ same run, ``--repeat`` times each, alternating:
 - the root-track read alone (``read_track`` of one sequence, in this process, all cores)
   and per core (one thread);
 
-and prints the medians and the ratios edit / copy. Everything is deleted at the end.
+and prints the medians and the ratios edit / copy. Before each timed command the page
+cache's dirty pages are written back (``sync``, not timed; ``--no-sync`` leaves them): else
+the writeback of the last run's 650 MB lands in the next run, whichever command that is.
+Everything is deleted at the end.
 
     python bench/edit_mesh.py                 # 2 x 48 frames x 100k vertices (~650 MB of OBJ)
     python bench/edit_mesh.py --frames 8 --vertices 20000 --repeat 1
@@ -91,7 +94,12 @@ def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float) -
 CPU: list[float] = []  # CPU seconds (user + system) of the last timed call's children
 
 
+SYNC = True  # write back dirty pages before each timed command (not timed)
+
+
 def timed(fn) -> float:
+    if SYNC:
+        os.sync()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     fn()
@@ -107,9 +115,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vertices", type=int, default=100_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--tmp", default="/tmp")
+    ap.add_argument("--no-sync", action="store_true",
+                    help="do not write back dirty pages before each timed command")
     ap.add_argument("--no-turn", action="store_true",
                     help="[placement] orient = false: B is only translated (no turn path)")
     args = ap.parse_args(argv)
+    global SYNC
+    SYNC = not args.no_sync
     root = Path(tempfile.mkdtemp(prefix="kinesync_edit_bench_", dir=args.tmp))
     exe = shutil.which("kinesync") or str(Path(sys.executable).with_name("kinesync"))
     try:
@@ -122,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
             text += "\n[placement]\norient = false\n"
         (root / "in" / "scene.toml").write_text(text)
         mb = sum(p.stat().st_size for p in pa + pb) / 1e6
-        print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}")
+        print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}, "
+              + ("no sync" if args.no_sync else "sync before each timed command"))
         subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
         shutil.rmtree(root / "warm")
         t_cp, t_edit, t_track, t_track1 = [], [], [], []

@@ -22,7 +22,7 @@ import numpy as np
 from numba.core import types as nbtypes
 from numba.core.extending import intrinsic
 
-from kinesync.io.kernel import borrow, inline_kernel, kernel
+from kinesync.io.kernel import LITTLE_ENDIAN, borrow, inline_kernel, kernel, store8
 
 __all__ = ["fixed_rows", "fixed_texts", "general_texts", "join_rows", "shortest_texts",
            "write_shortest"]
@@ -265,12 +265,19 @@ def _digits_out(n, nd, e10, text, q, repr_style, sci_low, sci_high):
     return q
 
 
-@_jit
+@_inline
 def _strip(n, nd):
-    while nd > 1 and n % 10 == 0:
-        n //= 10
+    """(n, nd) without the trailing zeros of the nd-digit n >= 0 (at least one digit kept);
+    unsigned, so each step is one multiply-shift by the constant."""
+    u = np.uint64(n)
+    ten = np.uint64(10)
+    while nd > 1:
+        t = u // ten
+        if t * ten != u:
+            break
+        u = t
         nd -= 1
-    return n, nd
+    return np.int64(u), nd
 
 
 @_jit
@@ -327,14 +334,30 @@ def _general_kernel(values, prec, p10, i10, text, starts, lens, status):
     return q
 
 
+_ASCII0 = np.uint64(0x3030303030303030)
+_LANE7F = np.uint64(0x0000007F0000007F)
+_LANE0F = np.uint64(0x000F000F000F000F)
+
+
 @_inline
 def _put8(u, text, q):
     """The 8 decimal digits of ``u < 10**8`` (uint64, leading zeros included) at
-    ``text[q:q+8]``: split in halves and pairs first, so the divisions do not chain."""
+    ``text[q:q+8]``. Little-endian machines: all eight digits in one word and one store
+    (halves in 32-bit lanes, pairs in 16-bit lanes, digits in bytes: each split a
+    multiply-shift that is exact in its range, y // 100 = y * 10486 >> 20 for y < 10**4,
+    z // 10 = z * 103 >> 10 for z < 100). Else split in halves and pairs, from a table."""
     c4 = np.uint64(10000)
-    c2 = np.uint64(100)
     hi = u // c4
     lo = u - hi * c4
+    if LITTLE_ENDIAN:
+        halves = hi | (lo << np.uint64(32))
+        h = ((halves * np.uint64(10486)) >> np.uint64(20)) & _LANE7F
+        pairs = h | ((halves - h * np.uint64(100)) << np.uint64(16))
+        t = ((pairs * np.uint64(103)) >> np.uint64(10)) & _LANE0F
+        digits = t | ((pairs - t * np.uint64(10)) << np.uint64(8))
+        store8(text, q, digits | _ASCII0)
+        return
+    c2 = np.uint64(100)
     h1 = hi // c2
     h2 = hi - h1 * c2
     l1 = lo // c2

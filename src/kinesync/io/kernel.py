@@ -27,7 +27,7 @@ from numba.core import types as nbtypes
 from numba.core.extending import intrinsic
 
 __all__ = ["KERNEL_MODULES", "LITTLE_ENDIAN", "borrow", "inline_kernel", "kernel", "load8",
-           "low_zero_bits", "source_stamp"]
+           "low_zero_bits", "source_stamp", "store8"]
 
 #: the byte order :func:`load8` assumes for word-at-a-time scans (x86-64, ARM64)
 LITTLE_ENDIAN = sys.byteorder == "little"
@@ -117,6 +117,25 @@ def _load8(typingctx, arr, i):
 
 
 @intrinsic
+def _store8(typingctx, arr, i, v):
+    """``store8(buf, i, v)``: the uint64 ``v`` written as the eight bytes ``buf[i:i + 8]`` of
+    a contiguous uint8 array (machine byte order, one unaligned store); the caller keeps
+    ``i + 8 <= buf.size``."""
+    if not (isinstance(arr, nbtypes.Array) and arr.dtype == nbtypes.uint8 and arr.ndim == 1
+            and arr.layout == "C" and arr.mutable and v == nbtypes.uint64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, value=args[0])
+        idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
+        ptr = builder.bitcast(builder.gep(ary.data, [idx]), llir.IntType(64).as_pointer())
+        builder.store(args[2], ptr, align=1)
+        return context.get_dummy_value()
+
+    return nbtypes.none(arr, i, v), codegen
+
+
+@intrinsic
 def _low_zero_bits(typingctx, x):
     """The number of trailing zero bits of a uint64 != 0, as int64 (one ``tzcnt``)."""
     if x != nbtypes.uint64:
@@ -131,4 +150,5 @@ def _low_zero_bits(typingctx, x):
 # the intrinsics as kernels call them (mypy sees numba's typing signature otherwise)
 borrow: Any = _borrow
 load8: Any = _load8
+store8: Any = _store8
 low_zero_bits: Any = _low_zero_bits
