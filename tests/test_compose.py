@@ -181,3 +181,35 @@ def test_z_up_scene_equals_y_up_with_axes_swapped():
         assert pz.edited_root == pytest.approx(py.edited_root[:, sw], abs=1e-9)
         assert pz.after.frame_times == pytest.approx(py.after.frame_times)
     assert res_z.metrics["keyframe_residual"]["after"]["max_position_cm"] < 1e-6
+
+
+def test_first_performers_error_stops_the_other_loads(monkeypatch):
+    """A's error is raised as soon as A fails: B's load stops at its next progress step
+    instead of reading its whole take first (and B's own error would not win)."""
+    import importlib
+    import threading
+
+    from kinesync.errors import InputError
+
+    comp = importlib.import_module("kinesync.compose")  # the module, not the function
+
+    a, b, rel = pair()
+    scene = make_scene([a, b], rel)
+    b_ticks = []
+    a_failed = threading.Event()
+
+    def fake_load(spec, up, base_dir, progress=None, executor=None):
+        if spec.name == "A":
+            a_failed.set()
+            raise InputError("frame 3 is broken", file=Path("A/frame_00003.obj"))
+        a_failed.wait(5)
+        for k in range(2000):  # a long take, one progress step per frame
+            progress(f"reading B: mesh frame {k}")
+            b_ticks.append(k)
+            threading.Event().wait(0.001)
+        raise InputError("B's own error")
+
+    monkeypatch.setattr(comp, "load_take", fake_load)
+    with pytest.raises(InputError, match="frame 3 is broken"):
+        comp.compose(scene)
+    assert len(b_ticks) < 200  # stopped within a few frames, not after 2000

@@ -198,17 +198,31 @@ def check_output_frames(scene: Scene, results: Sequence[PerformerResult]) -> Non
                 hint="lower output_fps, or check the frame rates and keyframes")
 
 
+class _Stopped(Exception):
+    """Raised in a take's progress callback when another performer's load failed."""
+
+
 def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | None,
                 ) -> list[Take]:
     """Every performer's take, read two at a time (the BVH parse, the forward kinematics
     and the mesh track run in numba kernels and file reads that release the GIL); the
-    first performer's error, in scene order, is the one raised."""
+    first performer's error, in scene order, is the one raised, as soon as that performer
+    fails: the other loads stop at their next progress step (a mesh frame) instead of
+    reading their whole take first."""
     import concurrent.futures as cf
     import os
+    import threading
+
+    stop = threading.Event()
 
     def one(spec: PerformerSpec) -> Take:
-        say(f"loading {spec.name}")
-        return load_take(spec, scene.up, scene.base_dir, progress=say, executor=executor)
+        def tick(msg: str) -> None:
+            if stop.is_set():
+                raise _Stopped
+            say(msg)
+
+        tick(f"loading {spec.name}")
+        return load_take(spec, scene.up, scene.base_dir, progress=tick, executor=executor)
 
     specs = list(scene.performers)
     workers = max(1, min(2, len(specs), os.cpu_count() or 1))
@@ -216,7 +230,13 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
         return [one(s) for s in specs]
     with cf.ThreadPoolExecutor(max_workers=workers) as ex:
         futs = [ex.submit(one, s) for s in specs]
-        return [f.result() for f in futs]
+        try:
+            return [f.result() for f in futs]
+        except BaseException:
+            stop.set()  # the loads still running end at their next step
+            for f in futs:
+                f.cancel()
+            raise
 
 
 def compose(scene: Scene, takes: Sequence[Take] | None = None,
