@@ -20,13 +20,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tarfile
 import tempfile
 import time
 from pathlib import Path
 
 import kinesync
 from kinesync.cli import main as cli
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scenes import samba_scene  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
@@ -37,38 +39,6 @@ def size(path: Path) -> int:
     if path.is_file():
         return path.stat().st_size
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
-
-
-def samba_scene(tmp: Path) -> Path:
-    with tarfile.open(DATA / "mesh4d" / "vlasic_samba" / "samba_mesh_0000-0174.obj.tar.xz",
-                      "r:xz") as tar:
-        tar.extractall(tmp, filter="data")
-    a = DATA / "cmu" / "interaction_18_19" / "18_01.bvh"
-    scene = tmp / "scene.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 60
-[[performers]]
-name = "A"
-bvh = "{a}"
-units = "cmu"
-keyframes = [0, 150, 303]
-[[performers]]
-name = "B"
-mesh = "samba/mesh_%04d.obj"
-fps = 30
-units = "m"
-root = "centroid"
-keyframes = [0, 40, 80]
-[[relations]]
-keyframe = 2
-offset = [1.2, 0.0, 0.2]
-[[relations]]
-keyframe = 3
-offset = [1.0, 0.0, 0.0]
-""")
-    return scene
 
 
 def demo_scene(tmp: Path) -> Path:

@@ -36,6 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 sys.path.insert(0, str(ROOT / "tests" / "viewer"))
+sys.path.insert(0, str(ROOT / "bench"))
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
                  "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
@@ -73,38 +74,10 @@ def _page_seconds(browser, html: Path, runs: int = 3) -> tuple[float, dict]:
 
 def samba_result(tmp: Path) -> Path:
     """The samba scene (issue 12), composed with ``kinesync edit``; its result folder."""
-    import tarfile
-
     import kinesync
+    from scenes import samba_scene
 
-    with tarfile.open(DATA / "mesh4d" / "vlasic_samba" / "samba_mesh_0000-0174.obj.tar.xz",
-                      "r:xz") as tar:
-        tar.extractall(tmp, filter="data")
-    a = DATA / "cmu" / "interaction_18_19" / "18_01.bvh"
-    scene = tmp / "samba.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 60
-[[performers]]
-name = "A"
-bvh = "{a}"
-units = "cmu"
-keyframes = [0, 150, 303]
-[[performers]]
-name = "B"
-mesh = "samba/mesh_%04d.obj"
-fps = 30
-units = "m"
-root = "centroid"
-keyframes = [0, 40, 80]
-[[relations]]
-keyframe = 2
-offset = [1.2, 0.0, 0.2]
-[[relations]]
-keyframe = 3
-offset = [1.0, 0.0, 0.0]
-""")
+    scene = samba_scene(tmp, "samba.toml")
     out = tmp / "samba-result"
     kinesync.edit(scene, out, report=False)
     return out

@@ -6,6 +6,11 @@ PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
+# the package's bytecode, written now: the install is editable, so Python would otherwise
+# compile src/ again on every run where it may not write __pycache__ (PYTHONDONTWRITEBYTECODE,
+# a read-only checkout): 30-40 ms of every command's start-up here. Cheap when up to date.
+compile_src() { .venv/bin/python -m compileall -q src >/dev/null || true; }
+trap compile_src EXIT
 # done already for this pyproject.toml (the install is editable: src/ changes need no rerun)
 stamp=".venv/.setup-${1:-run}-$(sha256sum pyproject.toml | cut -c1-16)"
 [ -f "$stamp" ] && exit 0
