@@ -245,13 +245,16 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     names = result.names
     # timeline.csv: output frame -> source frame of each performer
     rows = np.column_stack([np.arange(len(after.times)), after.times, after.source_frames.T])
-    _write_csv(out / "timeline.csv",
-               ["output_frame", "time_s"] + [f"{n}_source_frame" for n in names], rows)
+    csv_writes: list[Callable[[], None]] = [functools.partial(
+        _write_csv, out / "timeline.csv",
+        ["output_frame", "time_s"] + [f"{n}_source_frame" for n in names], rows)]
     steps = len(result.performers) * 2
     bvh_writes: list[tuple[str, Callable[[], None]]] = []
     for i, p in enumerate(result.performers):
         rows = np.column_stack([after.times, after.source_frames[i], after.roots[i]])
-        _write_csv(out / f"{p.name}_root.csv", ["time_s", "source_frame", "x", "y", "z"], rows)
+        csv_writes.append(functools.partial(
+            _write_csv, out / f"{p.name}_root.csv", ["time_s", "source_frame", "x", "y", "z"],
+            rows))
         t = p.take
         if t.skeleton is not None:
             for which, tl, fname in (("after", after, f"{p.name}.bvh"),
@@ -274,12 +277,17 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
             write_mesh_performer(out / p.name, result, i, after, before, jobs=jobs,
                                  materialize=materialize, progress=progress,
                                  executor=executor)
-    # the BVH writes two at a time: their kernels and file writes release the GIL
-    with cf.ThreadPoolExecutor(max_workers=max(1, min(2, len(bvh_writes),
+    # the BVH writes, then the CSVs, two at a time: their kernels and file writes release
+    # the GIL (the CSVs of two 120 000-frame takes are 0.3 s: beside the BVH writes, not
+    # before them)
+    with cf.ThreadPoolExecutor(max_workers=max(1, min(2, len(bvh_writes) + len(csv_writes),
                                                       os.cpu_count() or 1))) as ex:
         futs = [ex.submit(fn) for _name, fn in bvh_writes]
+        csv_futs = [ex.submit(fn) for fn in csv_writes]
         for k, ((fname, _fn), fut) in enumerate(zip(bvh_writes, futs, strict=True)):
             tick(f"writing {fname}", k, steps)
+            fut.result()
+        for fut in csv_futs:
             fut.result()
     tick("done", steps, steps)
     from .provenance import fingerprint, known_digests
