@@ -49,7 +49,7 @@ def _write_csv(path: Path, header: list[str], rows: np.ndarray) -> None:
     lens = np.where(np.isfinite(rows).ravel(), lens, 0)
     n, k = rows.shape
     body = join_rows((text, starts, lens), n, k, seps=b"," * (k - 1), eol=b"\r\n")
-    atomic_write(path, buf.getvalue().encode("utf-8") + body.tobytes())
+    atomic_write(path, buf.getvalue().encode("utf-8"), body)  # the body as it is: no copy
 
 
 #: Written into every result folder: ``--force`` replaces only a folder that has it (or a
