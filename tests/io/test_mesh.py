@@ -134,3 +134,39 @@ def test_real_frames_read_the_same_as_obj_and_ply(dancer_frames: list[Path],
         back = read_mesh(tmp_path / name)
         np.testing.assert_array_equal(back.positions, m.positions)
         np.testing.assert_array_equal(back.faces, m.faces)
+
+
+@pytest.mark.parametrize("kind", ["obj", "ply_ascii", "ply_le", "ply_be"])
+def test_big_polygons_grow_the_triangle_buffers(tmp_path: Path, kind: str) -> None:
+    """A 150-corner polygon between two triangles: more corners than the OBJ kernel's
+    scratch (64) and more triangles than the room first made (2 per face + 16): both grow,
+    and the kernels go on from the face they stopped at."""
+    n = 200
+    v = np.column_stack([np.cos(np.arange(n)), np.sin(np.arange(n)), np.zeros(n)])
+    polys = [[0, 1, 2], list(range(3, 153)), [153, 154, 155]]
+    want = [[0, 1, 2]] + [[3, 3 + k, 4 + k] for k in range(1, 149)] + [[153, 154, 155]]
+    if kind == "obj":
+        path = tmp_path / "p.obj"
+        text = "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in v.tolist())
+        text += "".join("f " + " ".join(str(i + 1) for i in f) + "\n" for f in polys)
+        path.write_text(text)
+    else:
+        path = tmp_path / "p.ply"
+        fmt = {"ply_ascii": "ascii", "ply_le": "binary_little_endian",
+               "ply_be": "binary_big_endian"}[kind]
+        head = (f"ply\nformat {fmt} 1.0\nelement vertex {n}\nproperty double x\n"
+                "property double y\nproperty double z\nelement face 3\n"
+                "property list uchar int vertex_indices\nend_header\n").encode()
+        if kind == "ply_ascii":
+            body = "".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in v.tolist())
+            body += "".join(f"{len(f)} " + " ".join(map(str, f)) + "\n" for f in polys)
+            path.write_bytes(head + body.encode())
+        else:
+            e = "<" if kind == "ply_le" else ">"
+            body = v.astype(e + "f8").tobytes() + b"".join(
+                np.array([len(f)], "u1").tobytes() + np.array(f, e + "i4").tobytes()
+                for f in polys)
+            path.write_bytes(head + body)
+    m = read_mesh(path)
+    np.testing.assert_array_equal(m.positions, v)
+    np.testing.assert_array_equal(m.faces, want)

@@ -76,16 +76,14 @@ _inline = inline_kernel
 
 
 @_jit
-def _keyword_lines(buf, size, kw):
-    """(start after the keyword, end) of every line whose first token is ``kw`` (a line may
-    be indented by spaces/tabs); ``end`` is the index of its newline or ``size``."""
-    buf, kw = borrow(buf), borrow(kw)
-    cap = 1024
-    out_s = np.empty(cap, np.int64)
-    out_e = np.empty(cap, np.int64)
-    n = 0
+def _keyword_run(buf, size, kw, p, out_s, out_e, n):
+    """:func:`_keyword_lines` from line start ``p`` with ``n`` lines found, until the end or
+    ``out_s`` is full: (where it stopped, lines found). No array is rebound in the loop:
+    numba counts a reference per iteration for an array variable a loop may rebind (the
+    growth used to sit inside this loop and cost 60 % of the scan)."""
+    buf, kw, out_s, out_e = borrow(buf), borrow(kw), borrow(out_s), borrow(out_e)
+    cap = out_s.size
     k = kw.size
-    p = 0
     while p < size:
         q = p
         if buf[q] == 32 or buf[q] == 9:
@@ -99,21 +97,33 @@ def _keyword_lines(buf, size, kw):
                     break
         if match and q + k < size and buf[q + k] > 32:
             match = False
-        e = q
-        while e < size and buf[e] != 10:
-            e += 1
+        e = _line_end(buf, q, size)
         if match:
             if n == cap:
-                cap *= 2
-                s2 = np.empty(cap, np.int64)
-                e2 = np.empty(cap, np.int64)
-                s2[:n] = out_s[:n]
-                e2[:n] = out_e[:n]
-                out_s, out_e = s2, e2
+                return p, n
             out_s[n] = q + k
             out_e[n] = e
             n += 1
         p = e + 1
+    return p, n
+
+
+@_jit
+def _keyword_lines(buf, size, kw):
+    """(start after the keyword, end) of every line whose first token is ``kw`` (a line may
+    be indented by spaces/tabs); ``end`` is the index of its newline or ``size``."""
+    cap = 1024
+    out_s = np.empty(cap, np.int64)
+    out_e = np.empty(cap, np.int64)
+    p, n = _keyword_run(buf, size, kw, 0, out_s, out_e, 0)
+    while p < size:  # full: twice the room, and on from the line it stopped at
+        cap *= 2
+        s2 = np.empty(cap, np.int64)
+        e2 = np.empty(cap, np.int64)
+        s2[:n] = out_s[:n]
+        e2[:n] = out_e[:n]
+        out_s, out_e = s2, e2
+        p, n = _keyword_run(buf, size, kw, p, out_s, out_e, n)
     return out_s[:n], out_e[:n]
 
 
@@ -695,7 +705,7 @@ def obj_track_stats(path: Path, data: bytes | None = None) -> ObjTrackStats:
                          int(_vertex_end(buf)))
 
 
-@_jit
+@_inline
 def _parse_int(buf, p, e):
     """Signed integer at buf[p:e] up to a '/' or the end: (value, next position, ok)."""
     neg = False
@@ -713,19 +723,16 @@ def _parse_int(buf, p, e):
 
 
 @_jit
-def _faces_kernel(buf, fs, fe, nv_before, nt_before, n_v, n_t):
-    """Fan triangles of the ``f`` lines [fs, fe): vertex indices (0-based, negatives
-    resolved against the vertices read so far) and the matching ``vt`` indices (-1: none).
-    Returns (tri, tri_uv, bad line index or -1, kind: 1 syntax, 2 out of range, 3 short)."""
+def _faces_run(buf, fs, fe, nv_before, nt_before, n_v, n_t, i, m, tri, tuv, cv, ct):
+    """:func:`_faces_kernel` from face line ``i`` with ``m`` triangles written: (line, m,
+    status, kind); status 0 done, 1 line ``i`` is bad (``kind`` as the kernel's), 2 the
+    triangles or 3 the corner scratch are full at line ``i`` (grown by the caller, which
+    runs on from that line). No array is rebound in the loop (see :func:`_keyword_run`)."""
     buf, fs, fe, nv_before = borrow(buf), borrow(fs), borrow(fe), borrow(nv_before)
-    nt_before = borrow(nt_before)
-    cap = 2 * fs.size + 16
-    tri = np.empty((cap, 3), np.int32)
-    tuv = np.empty((cap, 3), np.int32)
-    m = 0
-    cv = np.empty(64, np.int64)
-    ct = np.empty(64, np.int64)
-    for i in range(fs.size):
+    nt_before, tri, tuv = borrow(nt_before), borrow(tri), borrow(tuv)
+    cv, ct = borrow(cv), borrow(ct)
+    cap = tri.shape[0]
+    while i < fs.size:
         p = fs[i]
         e = fe[i]
         c = 0
@@ -739,45 +746,36 @@ def _faces_kernel(buf, fs, fe, nv_before, nt_before, n_v, n_t):
                 q += 1
             v, r, ok = _parse_int(buf, p, q)
             if not ok or v == 0:
-                return tri[:0], tuv[:0], i, 1
+                return i, m, 1, 1
             t = 0
             if r < q and buf[r] == 47:  # '/'
                 r += 1
                 if r < q and buf[r] != 47:
                     t, r, ok = _parse_int(buf, r, q)
                     if not ok or t == 0:
-                        return tri[:0], tuv[:0], i, 1
+                        return i, m, 1, 1
                 if r < q and buf[r] == 47:  # '/normal': skipped
                     r = q
             if r != q:
-                return tri[:0], tuv[:0], i, 1
+                return i, m, 1, 1
             vi = nv_before[i] + v if v < 0 else v - 1
             ti = -1
             if t != 0:
                 ti = nt_before[i] + t if t < 0 else t - 1
                 if ti < 0 or ti >= n_t:
-                    return tri[:0], tuv[:0], i, 2
+                    return i, m, 1, 2
             if vi < 0 or vi >= n_v:
-                return tri[:0], tuv[:0], i, 2
+                return i, m, 1, 2
             if c == cv.size:
-                cv2 = np.empty(2 * c, np.int64)
-                ct2 = np.empty(2 * c, np.int64)
-                cv2[:c] = cv[:c]
-                ct2[:c] = ct[:c]
-                cv, ct = cv2, ct2
+                return i, m, 3, 0
             cv[c] = vi
             ct[c] = ti
             c += 1
             p = q
         if c < 3:
-            return tri[:0], tuv[:0], i, 3
+            return i, m, 1, 3
         if m + c - 2 > cap:
-            cap = 2 * (m + c)
-            t2 = np.empty((cap, 3), np.int32)
-            u2 = np.empty((cap, 3), np.int32)
-            t2[:m] = tri[:m]
-            u2[:m] = tuv[:m]
-            tri, tuv = t2, u2
+            return i, m, 2, 0
         for k in range(1, c - 1):
             tri[m, 0] = cv[0]
             tri[m, 1] = cv[k]
@@ -786,7 +784,39 @@ def _faces_kernel(buf, fs, fe, nv_before, nt_before, n_v, n_t):
             tuv[m, 1] = ct[k]
             tuv[m, 2] = ct[k + 1]
             m += 1
-    return tri[:m], tuv[:m], -1, 0
+        i += 1
+    return i, m, 0, 0
+
+
+@_jit
+def _faces_kernel(buf, fs, fe, nv_before, nt_before, n_v, n_t):
+    """Fan triangles of the ``f`` lines [fs, fe): vertex indices (0-based, negatives
+    resolved against the vertices read so far) and the matching ``vt`` indices (-1: none).
+    Returns (tri, tri_uv, bad line index or -1, kind: 1 syntax, 2 out of range, 3 short)."""
+    cap = 2 * fs.size + 16
+    tri = np.empty((cap, 3), np.int32)
+    tuv = np.empty((cap, 3), np.int32)
+    cv = np.empty(64, np.int64)
+    ct = np.empty(64, np.int64)
+    i = 0
+    m = 0
+    while True:
+        i, m, status, kind = _faces_run(buf, fs, fe, nv_before, nt_before, n_v, n_t, i, m,
+                                        tri, tuv, cv, ct)
+        if status == 0:
+            return tri[:m], tuv[:m], -1, 0
+        if status == 1:
+            return tri[:0], tuv[:0], i, kind
+        if status == 2:  # more triangles than room: twice the room
+            cap = 2 * cap
+            t2 = np.empty((cap, 3), np.int32)
+            u2 = np.empty((cap, 3), np.int32)
+            t2[:m] = tri[:m]
+            u2[:m] = tuv[:m]
+            tri, tuv = t2, u2
+        else:  # a polygon with more corners than the scratch holds
+            cv = np.empty(2 * cv.size, np.int64)
+            ct = np.empty(2 * ct.size, np.int64)
 
 
 def read_obj_mesh(

@@ -884,36 +884,34 @@ def _read_int(buf, p, size, signed, big):
 
 
 @_jit
-def _binary_faces_kernel(buf, pos, nrows, is_list, csize, csigned, isize, isigned, target,
-                         big):
-    """Fan triangles of list property ``target`` of a binary element of ``nrows`` rows at
-    ``pos`` (properties described per column). Returns (triangles, end, status): status 0
-    ok, 1 truncated, 2 negative count."""
+def _binary_faces_run(buf, pos, row, nrows, is_list, csize, csigned, isize, isigned, target,
+                      big, tri, m):
+    """:func:`_binary_faces_kernel` from row ``row`` at byte ``pos`` with ``m`` triangles
+    written: (row, pos, m, status); status 0 done, 1 truncated, 2 negative count, 3 the
+    triangles are full at that row (``pos`` its start: the caller grows and runs on). No
+    array is rebound in the loop: numba counts a reference per iteration for an array
+    variable a loop may rebind (:func:`kinesync.io.obj._keyword_run`)."""
     buf, is_list, csize, csigned = borrow(buf), borrow(is_list), borrow(csize), borrow(csigned)
-    isize, isigned = borrow(isize), borrow(isigned)
-    cap = 2 * nrows + 16
-    tri = np.empty((cap, 3), np.int64)
-    m = 0
+    isize, isigned, tri = borrow(isize), borrow(isigned), borrow(tri)
+    cap = tri.shape[0]
     size = buf.size
-    for _ in range(nrows):
+    while row < nrows:
+        start = pos
         for j in range(is_list.size):
             if not is_list[j]:
                 pos += isize[j]
                 continue
             if pos + csize[j] > size:
-                return tri[:0], pos, 1
+                return row, pos, m, 1
             c = _read_int(buf, pos, csize[j], csigned[j], big)
             pos += csize[j]
             if c < 0:
-                return tri[:0], pos, 2
+                return row, pos, m, 2
             if pos + c * isize[j] > size:
-                return tri[:0], pos, 1
+                return row, pos, m, 1
             if j == target and c >= 3:
                 if m + c - 2 > cap:
-                    cap = 2 * (m + c)
-                    t2 = np.empty((cap, 3), np.int64)
-                    t2[:m] = tri[:m]
-                    tri = t2
+                    return row, start, m, 3
                 first = _read_int(buf, pos, isize[j], isigned[j], big)
                 prev = _read_int(buf, pos + isize[j], isize[j], isigned[j], big)
                 for k in range(2, c):
@@ -925,19 +923,41 @@ def _binary_faces_kernel(buf, pos, nrows, is_list, csize, csigned, isize, isigne
                     m += 1
             pos += c * isize[j]
         if pos > size:
-            return tri[:0], pos, 1
-    return tri[:m], pos, 0
+            return row, pos, m, 1
+        row += 1
+    return row, pos, m, 0
 
 
 @_jit
-def _ascii_faces_kernel(buf, starts, ends, is_list, target):
-    """Fan triangles of list property ``target`` of ASCII element lines. Returns
-    (triangles, bad line or -1)."""
-    buf, starts, ends, is_list = borrow(buf), borrow(starts), borrow(ends), borrow(is_list)
-    cap = 2 * starts.size + 16
+def _binary_faces_kernel(buf, pos, nrows, is_list, csize, csigned, isize, isigned, target,
+                         big):
+    """Fan triangles of list property ``target`` of a binary element of ``nrows`` rows at
+    ``pos`` (properties described per column). Returns (triangles, end, status): status 0
+    ok, 1 truncated, 2 negative count."""
+    cap = 2 * nrows + 16
     tri = np.empty((cap, 3), np.int64)
+    row = 0
     m = 0
-    for i in range(starts.size):
+    while True:
+        row, pos, m, status = _binary_faces_run(buf, pos, row, nrows, is_list, csize, csigned,
+                                                isize, isigned, target, big, tri, m)
+        if status != 3:
+            return (tri[:m] if status == 0 else tri[:0]), pos, status
+        cap = 2 * cap  # more triangles than room: twice the room, on from that row
+        t2 = np.empty((cap, 3), np.int64)
+        t2[:m] = tri[:m]
+        tri = t2
+
+
+@_jit
+def _ascii_faces_run(buf, starts, ends, is_list, target, i, tri, m):
+    """:func:`_ascii_faces_kernel` from line ``i`` with ``m`` triangles written: (line, m,
+    status, room needed); status 0 done, 1 line ``i`` is bad, 2 the triangles are full at
+    line ``i`` (the caller grows to the room needed and runs on from that line)."""
+    buf, starts, ends, is_list = borrow(buf), borrow(starts), borrow(ends), borrow(is_list)
+    tri = borrow(tri)
+    cap = tri.shape[0]
+    while i < starts.size:
         p = starts[i]
         e = ends[i]
         for j in range(is_list.size):
@@ -947,7 +967,7 @@ def _ascii_faces_kernel(buf, starts, ends, is_list, target):
             while q < e and buf[q] > 32:
                 q += 1
             if p >= e:
-                return tri[:0], i
+                return i, m, 1, 0
             if not is_list[j]:
                 p = q
                 continue
@@ -955,16 +975,13 @@ def _ascii_faces_kernel(buf, starts, ends, is_list, target):
             for r in range(p, q):
                 d = buf[r] - 48
                 if d < 0 or d > 9:
-                    return tri[:0], i
+                    return i, m, 1, 0
                 c = c * 10 + d
             p = q
             first = 0
             prev = 0
             if j == target and m + c > cap:
-                cap = 2 * (m + c)
-                t2 = np.empty((cap, 3), np.int64)
-                t2[:m] = tri[:m]
-                tri = t2
+                return i, m, 2, m + c
             for k in range(c):
                 while p < e and buf[p] <= 32:
                     p += 1
@@ -972,17 +989,17 @@ def _ascii_faces_kernel(buf, starts, ends, is_list, target):
                 while q < e and buf[q] > 32:
                     q += 1
                 if p >= e:
-                    return tri[:0], i
+                    return i, m, 1, 0
                 if j == target:
                     v = 0
                     neg = buf[p] == 45
                     r0 = p + 1 if neg else p
                     if r0 >= q:
-                        return tri[:0], i
+                        return i, m, 1, 0
                     for r in range(r0, q):
                         d = buf[r] - 48
                         if d < 0 or d > 9:
-                            return tri[:0], i
+                            return i, m, 1, 0
                         v = v * 10 + d
                     if neg:
                         v = -v
@@ -995,7 +1012,28 @@ def _ascii_faces_kernel(buf, starts, ends, is_list, target):
                         m += 1
                     prev = v
                 p = q
-    return tri[:m], -1
+        i += 1
+    return i, m, 0, 0
+
+
+@_jit
+def _ascii_faces_kernel(buf, starts, ends, is_list, target):
+    """Fan triangles of list property ``target`` of ASCII element lines. Returns
+    (triangles, bad line or -1)."""
+    cap = 2 * starts.size + 16
+    tri = np.empty((cap, 3), np.int64)
+    i = 0
+    m = 0
+    while True:
+        i, m, status, need = _ascii_faces_run(buf, starts, ends, is_list, target, i, tri, m)
+        if status == 0:
+            return tri[:m], -1
+        if status == 1:
+            return tri[:0], i
+        cap = 2 * need  # more triangles than room, on from that line
+        t2 = np.empty((cap, 3), np.int64)
+        t2[:m] = tri[:m]
+        tri = t2
 
 
 _COLOURS = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green",
