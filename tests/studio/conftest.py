@@ -4,6 +4,8 @@ with comments that only has its first and last keyframe (what a user starts from
 
 from __future__ import annotations
 
+import http.client
+import json
 import shutil
 from pathlib import Path
 
@@ -55,3 +57,34 @@ def handshake(handshake_inputs, tmp_path) -> Path:
         shutil.copy(handshake_inputs / f, dst / f)
     (dst / "scene.toml").write_text(SCENE, encoding="utf-8")
     return dst / "scene.toml"
+
+
+class Client:
+    def __init__(self, url: str) -> None:
+        rest = url.split("//", 1)[1]
+        self.hostport, q = rest.split("/", 1)
+        self.token = q.split("token=", 1)[1]
+        self.port = int(self.hostport.split(":")[1])
+
+    def call(self, method: str, path: str, body=None, token: bool = True,
+             headers: dict | None = None) -> tuple[int, dict | bytes]:
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
+        h = {"Host": self.hostport, **(headers or {})}
+        if token:
+            h["X-Kinesync-Token"] = self.token
+        data = None if body is None else json.dumps(body).encode()
+        if data is not None:
+            h["Content-Type"] = "application/json"
+        conn.request(method, path, body=data, headers=h)
+        r = conn.getresponse()
+        raw = r.read()
+        conn.close()
+        if r.getheader("Content-Type", "").startswith("application/json"):
+            return r.status, json.loads(raw)
+        return r.status, raw
+
+
+@pytest.fixture
+def studio_client():
+    """The test client of a studio URL (``studio_client(url).call(method, path, body)``)."""
+    return Client

@@ -19,36 +19,11 @@ pytestmark = pytest.mark.realdata
 VIEWER_JS = Path(kinesync.__file__).parent / "viewer" / "static" / "viewer.js"
 
 
-class Client:
-    def __init__(self, url: str) -> None:
-        rest = url.split("//", 1)[1]
-        self.hostport, q = rest.split("/", 1)
-        self.token = q.split("token=", 1)[1]
-        self.port = int(self.hostport.split(":")[1])
-
-    def call(self, method: str, path: str, body=None, token: bool = True,
-             headers: dict | None = None) -> tuple[int, dict | bytes]:
-        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
-        h = {"Host": self.hostport, **(headers or {})}
-        if token:
-            h["X-Kinesync-Token"] = self.token
-        data = None if body is None else json.dumps(body).encode()
-        if data is not None:
-            h["Content-Type"] = "application/json"
-        conn.request(method, path, body=data, headers=h)
-        r = conn.getresponse()
-        raw = r.read()
-        conn.close()
-        if r.getheader("Content-Type", "").startswith("application/json"):
-            return r.status, json.loads(raw)
-        return r.status, raw
-
-
 @pytest.fixture
-def studio(handshake):
+def studio(handshake, studio_client):
     url, stop, session = start_server(handshake)
     try:
-        yield Client(url), session, handshake
+        yield studio_client(url), session, handshake
     finally:
         stop()
 
@@ -217,11 +192,11 @@ def test_static_files_and_nothing_else(studio):
         assert code in (403, 404), bad
 
 
-def test_scene_with_an_error_opens_and_shows_it(handshake):
+def test_scene_with_an_error_opens_and_shows_it(handshake, studio_client):
     handshake.write_text(handshake.read_text().replace("output_fps", "output_fsp"))
     url, stop, _ = start_server(handshake)
     try:
-        c = Client(url)
+        c = studio_client(url)
         code, got = c.call("GET", "/api/scene")
         assert code == 200 and "scene.output_fsp" in got["error"]
         assert "did you mean 'output_fps'" in got["error"]
@@ -338,3 +313,4 @@ def test_merge_keeps_each_relation_with_its_comment():
                                                 {"keyframe": 3, "offset": [0.8, 0.0, 0.1]},
                                                 {"keyframe": 4, "offset": [2.0, 0.0, 0.0]}]}
     assert "# the handshake\nkeyframe = 3" in out and "# goodbye\nkeyframe = 4" in out
+

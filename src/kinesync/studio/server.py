@@ -4,8 +4,10 @@ Routes (see the README, "The studio"): ``GET /`` the page; ``GET /static/...`` i
 (the studio's own, then the viewer's: ``viewer.js`` and three.js are the viewer's, not
 copies); ``GET /api/scene``; ``PUT /api/scene``; ``GET /api/takes``; ``POST /api/compose``;
 ``POST /api/save``; ``GET /api/pos/...`` and ``GET /api/mesh/...`` (the viewer's streamed
-frames of the last compose). Every answer of the API is JSON; an error is
-``{"error": "..."}`` with the CLI's message.
+frames of the last compose; a mesh frame leaves its faces out when the request's
+``?session=S&have=...`` says the page holds its topology, as the viewer's server does, ``S``
+the ``topology_session`` of the composed view). Every answer of the API is JSON, except the
+frames; an error is ``{"error": "..."}`` with the CLI's message.
 
 Security: the server binds 127.0.0.1. A request whose Host header is not this loopback
 address and port gets 403 (DNS rebinding). Every ``/api`` call needs the session token, as
@@ -56,6 +58,11 @@ def _static_file(rel: str) -> Path | None:
 
 def make_handler(session: Session, token: str, port_ref: list[int]):
     """The request handler of one studio session (``port_ref[0]``: the bound port)."""
+    from ..viewer.server import Topologies
+
+    # mesh topologies sent by this server (ids stable for its life, as the viewer's server)
+    topologies = Topologies()
+    topology_session = secrets.token_hex(8)
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "kinesync-studio"
@@ -136,7 +143,7 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
                         self._error(403, "missing or wrong session token: open the URL "
                                          "'kinesync studio' printed (it carries token=...)")
                         return
-                    self._api(method, path)
+                    self._api(method, path, url.query)
                 else:
                     self._error(404 if method == "GET" else 405, f"no such page: {path}")
             except InputError as e:
@@ -157,7 +164,7 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
             self._send(200, page, _TYPES[".html"], headers)
 
         # -------------------------------------------------------------- API
-        def _api(self, method: str, path: str) -> None:
+        def _api(self, method: str, path: str, raw_query: str = "") -> None:
             if (method, path) == ("GET", "/api/scene"):
                 self._json(200, session.scene_json())
             elif (method, path) == ("PUT", "/api/scene"):
@@ -170,19 +177,22 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
             elif (method, path) == ("POST", "/api/compose"):
                 self._body()
                 _, out = session.compose()
+                out["view"]["topology_session"] = topology_session
                 self._json(200, out)
             elif (method, path) == ("POST", "/api/save"):
                 self._body()
                 p = session.save()
                 self._json(200, {"saved": str(p), "file": p.name})
             elif method == "GET" and path.startswith(("/api/pos/", "/api/mesh/")):
-                self._frames(path)
+                self._frames(path, raw_query)
             else:
                 self._error(404 if method == "GET" else 405, f"no such call: {method} {path}")
 
-        def _frames(self, path: str) -> None:
-            """The viewer's streamed frames of the last compose (long takes, meshes)."""
-            from ..viewer.server import mesh_file, mesh_frame_bytes
+        def _frames(self, path: str, raw_query: str) -> None:
+            """The viewer's streamed frames of the last compose (long takes, meshes; a
+            mesh frame without its faces when the page holds its topology)."""
+            from ..viewer.meshframe import with_faces
+            from ..viewer.server import held_topologies, mesh_file, mesh_parts
 
             arrays = getattr(session, "arrays", None)
             parts = path.split("/")[3:]
@@ -212,7 +222,9 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
                 self._error(404, f"no mesh frame at {path}")
                 return
             try:
-                body = mesh_frame_bytes(arrays, name, mode, i)
+                bare, faces, tid = mesh_parts(arrays, name, mode, i, topologies)
+                held = held_topologies(raw_query, topology_session)
+                body = bare if tid in held else with_faces(bare, faces)
             except FileNotFoundError as e:
                 self._error(404, f"mesh frame file is missing: {e}")
                 return

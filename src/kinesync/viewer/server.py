@@ -34,7 +34,8 @@ from kinesync.errors import InputError, OutputError
 from kinesync.viewer.meshframe import with_faces
 from kinesync.viewer.scene_data import SceneArrays, load_view, mesh_payload
 
-__all__ = ["export_html", "mesh_file", "mesh_frame_bytes", "read_export", "serve", "start_server"]
+__all__ = ["Topologies", "export_html", "held_topologies", "mesh_file", "mesh_parts", "read_export",
+           "serve", "start_server"]
 
 STATIC = Path(__file__).resolve().parent / "static"
 #: the export inlines mesh frames up to this many deflated bytes in all (base64 adds a third).
@@ -87,14 +88,7 @@ def encode_frame(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str
     return mesh_payload(path, fmt, metres_per_unit, offset_m, up, yaw_deg)
 
 
-def mesh_frame_bytes(arrays: SceneArrays, name: str, mode: str, frame: int) -> bytes:
-    """One frame with its faces inline and no topology id (the studio's mesh route)."""
-    info = arrays.mesh[name]
-    path, off, yaw = mesh_file(arrays, name, mode, frame)
-    return encode_frame(path, info["format"], info["metres_per_unit"], off, arrays.up, yaw)
-
-
-class _Topologies:
+class Topologies:
     """Ids of the distinct topologies (content hash of faces and UVs) one server has sent,
     numbered in the order first seen; a page holds faces under these ids."""
 
@@ -107,9 +101,10 @@ class _Topologies:
             return self.ids.setdefault(key, len(self.ids))
 
 
-def _mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
-                topologies: _Topologies) -> tuple[bytes, bytes, int]:
-    """(the frame without its faces, its faces, its topology id) for the live server."""
+def mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
+               topologies: Topologies) -> tuple[bytes, bytes, int]:
+    """(the frame without its faces, its faces, its topology id) for a live server (this
+    one and the studio's): :func:`~kinesync.viewer.meshframe.with_faces` joins them."""
     from .meshframe import encode, face_bytes, frame_parts
 
     info = arrays.mesh[name]
@@ -124,7 +119,7 @@ def _mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
 MAX_HAVE = 64
 
 
-def _held(query: str, session: str) -> set[int]:
+def held_topologies(query: str, session: str) -> set[int]:
     """The topology ids a mesh request says the page holds: ``have`` of a request whose
     ``session`` is this server's (a page of an earlier server run numbers them otherwise)."""
     try:
@@ -231,7 +226,7 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
     session = secrets.token_hex(8)
     scene_json = json.dumps({**data, "topology_session": session}).encode("utf-8")
     cache = _MeshCache()
-    topologies = _Topologies()
+    topologies = Topologies()
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "kinesync-viewer"
@@ -335,8 +330,8 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
             try:
                 bare, faces, tid = cache.get(
                     (name, mode, frame),
-                    lambda: _mesh_parts(arrays, name, mode, frame, topologies))
-                body = bare if tid in _held(query, session) else with_faces(bare, faces)
+                    lambda: mesh_parts(arrays, name, mode, frame, topologies))
+                body = bare if tid in held_topologies(query, session) else with_faces(bare, faces)
             except FileNotFoundError:
                 p = mesh_file(arrays, name, mode, frame)[0]
                 self._error(404, f"mesh frame file is missing: {p} (performer '{name}', "

@@ -292,7 +292,8 @@ function buildComposed(body) {
   const arrows = addRelations(group, view.keyframes, view.performers, view.floor_y || floorY);
   const rigs = [];
   for (const p of view.performers) {
-    const meshes = p.mesh ? new MeshSource(p, false) : null;
+    // the server's topology session: a fixed-topology 3D video sends its faces once
+    const meshes = p.mesh ? new MeshSource(p, false, view.topology_session || null) : null;
     for (const mode of ['after', 'before']) {
       const poses = p.skeleton ? new PoseSource(p.skeleton[mode], p.name, mode, () => drawComposed()) : null;
       rigs.push(new Rig(group, p, mode, poses, meshes, requestRender));
