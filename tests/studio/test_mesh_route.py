@@ -29,25 +29,10 @@ def test_mesh_frames_send_a_fixed_topology_once(tmp_path, studio_client):
     for n, x0 in (("A", -1.5), ("B", 1.0)):
         _cube_video(tmp_path, n, x0)
     scene = tmp_path / "scene.toml"
-    scene.write_text("""[scene]
-up = "y"
-output_fps = 25
-[[performers]]
-name = "A"
-mesh = "A/f_%03d.obj"
-fps = 25
-units = "m"
-keyframes = [0, 5]
-[[performers]]
-name = "B"
-mesh = "B/f_%03d.obj"
-fps = 25
-units = "m"
-keyframes = [0, 5]
-[[relations]]
-keyframe = 2
-offset = [1.5, 0.0, 0.0]
-""")
+    performers = "".join(f'[[performers]]\nname = "{n}"\nmesh = "{n}/f_%03d.obj"\nfps = 25\n'
+                         'units = "m"\nkeyframes = [0, 5]\n' for n in "AB")
+    scene.write_text('[scene]\nup = "y"\noutput_fps = 25\n' + performers
+                     + "[[relations]]\nkeyframe = 2\noffset = [1.5, 0.0, 0.0]\n")
     url, stop, _ = start_server(scene)
     try:
         c = studio_client(url)
