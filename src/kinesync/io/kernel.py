@@ -9,6 +9,11 @@ kept the old shortest repr after ``float_text`` changed, and its tests passed ag
 :func:`kernel` gives every kernel one cache stamp over all of :data:`KERNEL_MODULES`.
 (The stamp is set on numba's cache object, ``Dispatcher._cache._cache_file``: numba 0.68
 has no public hook for it; without that attribute numba's own stamp stays.)
+
+It also holds the kernels' primitives, numba intrinsics each a few LLVM instructions:
+:data:`borrow` (an argument array without its owner, so no atomic reference count per
+iteration), :data:`load8` / :data:`store8` (eight bytes in one unaligned load or store) and
+:data:`low_zero_bits` (``tzcnt``). Hand-written: numba has no public form of any of them.
 """
 
 from __future__ import annotations
