@@ -9,11 +9,13 @@ in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go un
 
     python bench/edit_long_bvh.py                      # 2 x 120 000 frames
     python bench/edit_long_bvh.py --frames 20000 --repeat 1
+    python bench/edit_long_bvh.py --against ../old/src   # another checkout too, alternating
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import shutil
 import statistics
@@ -62,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=120_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--tmp", default="/tmp")
+    ap.add_argument("--against", default=None, metavar="SRC",
+                    help="also time the edit of another checkout's src/, alternating")
     args = ap.parse_args(argv)
     if not DATA.is_dir():
         print(f"no CMU data at {DATA}")
@@ -78,21 +82,32 @@ def main(argv: list[str] | None = None) -> int:
         (root / "scene.toml").write_text(SCENE.format(ka=keys, kb=keys, relations=rel))
         mb = sum((root / f).stat().st_size for f in ("A.bvh", "B.bvh")) / 1e6
         print(f"2 x {n} frames, {mb:.0f} MB of BVH")
-        walls, cpus = [], []
+        walls, cpus, olds = [], [], []
+        old_env = dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve()))
+        edit = [exe, "edit", str(root / "scene.toml"), "--out", str(root / "out"), "--force",
+                "--no-report"]
         for _ in range(args.repeat):
             # into a fresh folder each run, as bench/edit_mesh.py (removing the last run's
             # result is not part of an edit)
             shutil.rmtree(root / "out", ignore_errors=True)
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t = time.perf_counter()
-            subprocess.run([exe, "edit", str(root / "scene.toml"), "--out", str(root / "out"),
-                            "--force", "--no-report"], check=True, stdout=subprocess.DEVNULL)
+            subprocess.run(edit, check=True, stdout=subprocess.DEVNULL)
             walls.append(time.perf_counter() - t)
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+            if args.against:  # the other checkout, in the same minutes
+                shutil.rmtree(root / "out", ignore_errors=True)
+                t = time.perf_counter()
+                subprocess.run(edit, check=True, stdout=subprocess.DEVNULL, env=old_env)
+                olds.append(time.perf_counter() - t)
         print(f"kinesync edit: median {statistics.median(walls):.2f} s wall "
               f"(runs {', '.join(f'{w:.2f}' for w in walls)}), "
               f"{statistics.median(cpus):.2f} s CPU")
+        if olds:
+            print(f"--against:     median {statistics.median(olds):.2f} s wall "
+                  f"(runs {', '.join(f'{w:.2f}' for w in olds)}); this one / that one = "
+                  f"{statistics.median(walls) / statistics.median(olds):.2f}")
         prof = root / "edit.prof"
         subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "kinesync.cli",
                         "edit", str(root / "scene.toml"), "--out", str(root / "out"), "--force",

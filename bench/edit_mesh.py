@@ -19,6 +19,11 @@ Everything is deleted at the end.
     python bench/edit_mesh.py                 # 2 x 48 frames x 100k vertices (~650 MB of OBJ)
     python bench/edit_mesh.py --frames 8 --vertices 20000 --repeat 1
     python bench/edit_mesh.py --no-turn       # B only translated (orient = false)
+    python bench/edit_mesh.py --against ../old/src   # also another checkout's edit, alternating
+
+``--against SRC`` runs the same edit with ``PYTHONPATH=SRC`` (another checkout's ``src/``)
+after each edit of this one, and prints its median and the ratio new / old: the machine's
+speed drifts, so code is compared within the same minutes.
 """
 
 from __future__ import annotations
@@ -117,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tmp", default="/tmp")
     ap.add_argument("--no-sync", action="store_true",
                     help="do not write back dirty pages before each timed command")
+    ap.add_argument("--against", default=None, metavar="SRC",
+                    help="also time the edit of another checkout's src/, alternating")
     ap.add_argument("--no-turn", action="store_true",
                     help="[placement] orient = false: B is only translated (no turn path)")
     args = ap.parse_args(argv)
@@ -138,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
               + ("no sync" if args.no_sync else "sync before each timed command"))
         subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
         shutil.rmtree(root / "warm")
-        t_cp, t_edit, t_track, t_track1 = [], [], [], []
+        t_cp, t_edit, t_track, t_track1, t_old = [], [], [], [], []
+        old_env = dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve()))
         c_cp, c_edit = [], []
         for _ in range(args.repeat):
             dst = root / "copy"
@@ -154,6 +162,11 @@ def main(argv: list[str] | None = None) -> int:
                  "--no-report"], check=True, stdout=subprocess.DEVNULL)))
             c_edit.append(CPU[-1])
             shutil.rmtree(out)
+            if args.against:
+                t_old.append(timed(lambda out=out: subprocess.run(
+                    [exe, "edit", str(root / "in" / "scene.toml"), "--out", str(out),
+                     "--no-report"], check=True, stdout=subprocess.DEVNULL, env=old_env)))
+                shutil.rmtree(out)
             t_track.append(timed(lambda: read_track(pa)))
             t_track1.append(timed(lambda: read_track(pa, jobs=1)))
         med = statistics.median
@@ -162,6 +175,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kinesync edit         {med(t_edit):6.2f} s   {mb / med(t_edit):6.0f} MB/s   "
               f"= {med(t_edit) / med(t_cp):.1f} x cp -r   (runs: "
               + ", ".join(f"{e / c:.1f}x" for e, c in zip(t_edit, t_cp, strict=True)) + ")")
+        if t_old:
+            print(f"--against edit        {med(t_old):6.2f} s   = {med(t_old) / med(t_cp):.1f} x "
+                  f"cp -r; this one / that one = {med(t_edit) / med(t_old):.2f}   (runs: "
+                  + ", ".join(f"{o:.2f}" for o in t_old) + " s)")
         print(f"CPU time: cp -r {med(c_cp):.2f} s, edit {med(c_edit):.2f} s "
               f"(= {med(c_edit) / med(c_cp):.1f} x; wall time on a busy machine inflates)")
         print(f"read_track, all cores {med(t_track):6.2f} s   {mb_a / med(t_track):6.0f} MB/s")

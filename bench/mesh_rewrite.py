@@ -25,7 +25,10 @@ memory-bandwidth figure, not a disk one.
 thread, best CPU time of ``--repeat`` (at least 5) interleaved runs: a memory copy and a
 numba newline scan of the buffer (baselines of the same run), SHA-256 and BLAKE3 of the
 frame (the provenance hash), the vertex read, the fused track statistics, the plain and the
-turned translate; milliseconds, MB/s and the ratio to the newline scan.
+turned translate, each also on the vertex lines alone (what an edit parses and rewrites:
+the rest of a frame is scanned once by the track read and copied by the kernel), and the
+viewer's whole-mesh read; milliseconds, MB/s and the ratio to the newline scan. Then the
+shortest repr (``float_text.shortest_texts``) of 300 000 values, in ns a value.
 """
 
 from __future__ import annotations
@@ -210,31 +213,48 @@ def micro(n_vertices: int, repeat: int, tmp: str | None) -> None:
     cases += [
         ("read_obj_vertices", lambda: obj_mod.read_obj_vertices(path)),
     ]
+    head = data  # the vertex lines: what an edit parses and rewrites
     if hasattr(obj_mod, "obj_track_stats"):
         cases.append(("obj_track_stats", lambda: obj_mod.obj_track_stats(path)))
+        head = data[:obj_mod.obj_track_stats(path).vertex_end]
+        cases.append(("  its vertex lines", lambda: obj_mod.obj_track_stats(path, head)))
     cases += [
         ("translate (0.1, 0, 0.25)",
          lambda: obj_mod.translate_obj_bytes(data, path, (0.1, 0.0, 0.25))),
+        ("  its vertex lines", lambda: obj_mod.translate_obj_bytes(head, path, (0.1, 0.0, 0.25))),
         ("translate 17-digit offset",
          lambda: obj_mod.translate_obj_bytes(data, path, (0.123456789012345, 0.0, -0.3))),
         ("turned 0.3 + (0.1, 0, 0.25)",
          lambda: obj_mod.translate_obj_bytes(data, path, (0.1, 0.0, 0.25), 0.3, 1)),
+        ("  its vertex lines",
+         lambda: obj_mod.translate_obj_bytes(head, path, (0.1, 0.0, 0.25), 0.3, 1)),
+        ("read_obj_mesh (the viewer's)", lambda: obj_mod.read_obj_mesh(path)),
     ]
     print(f"micro: one OBJ frame, {n_vertices} vertices, {mb:.1f} MB, src {_SRC}")
     try:
         for _, fn in cases:
             fn()  # compile / load the cache
-        best = {}
+        best: list[float] = [float("inf")] * len(cases)
         clock = time.process_time  # CPU time: steadier than wall time on a shared machine
         for _ in range(repeat):  # interleaved, so a busy moment hits every case alike
-            for label, fn in cases:
+            for k, (_, fn) in enumerate(cases):
                 t = clock()
                 fn()
-                best[label] = min(best.get(label, float("inf")), clock() - t)
-        scan = best["newline scan (numba)"]
-        for label, _ in cases:
-            t = best[label]
-            print(f"  {label:30s} {t * 1e3:7.1f} ms  {mb / t:7.0f} MB/s  {t / scan:6.2f} x scan")
+                best[k] = min(best[k], clock() - t)
+        scan = best[1]  # the newline scan
+        for (label, _), t in zip(cases, best, strict=True):
+            size = len(head) / 1e6 if label == "  its vertex lines" else mb
+            print(f"  {label:30s} {t * 1e3:7.1f} ms  {size / t:7.0f} MB/s  {t / scan:6.2f} x scan")
+        from kinesync.io.float_text import shortest_texts
+
+        values = np.random.default_rng(1).standard_normal(300_000) * 2.0
+        shortest_texts(values[:10])
+        t_best = float("inf")
+        for _ in range(repeat):
+            t = clock()
+            shortest_texts(values)
+            t_best = min(t_best, clock() - t)
+        print(f"  shortest repr of 300 000 float64: {t_best / values.size * 1e9:.1f} ns a value")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

@@ -75,6 +75,32 @@ _inline = inline_kernel
 # ---------------------------------------------------------------- line scan
 
 
+_ONES = np.uint64(0x0101010101010101)
+_HIGHS = np.uint64(0x8080808080808080)
+_NEWLINES = np.uint64(0x0A0A0A0A0A0A0A0A)
+
+
+@_inline
+def _line_end(buf, e, size):
+    """Index of the first newline at or after ``e`` (or ``size``). Eight bytes a step
+    (:func:`kernel.load8`; a byte of ``w ^ 0x0a..0a`` is zero where ``w`` has a newline,
+    and ``(x - 0x01..01) & ~x & 0x80..80`` marks the lowest such byte exactly): a face line
+    of 20 bytes takes three steps instead of twenty, and the face section is most of an OBJ
+    frame that the root-track read scans."""
+    if e < size and buf[e] == 10:  # after a v line's numbers: the newline itself
+        return e
+    if LITTLE_ENDIAN:
+        while e + 8 <= size:
+            x = load8(buf, e) ^ _NEWLINES
+            hit = (x - _ONES) & ~x & _HIGHS
+            if hit != 0:
+                return e + (low_zero_bits(hit) >> 3)
+            e += 8
+    while e < size and buf[e] != 10:
+        e += 1
+    return e
+
+
 @_jit
 def _keyword_run(buf, size, kw, p, out_s, out_e, n):
     """:func:`_keyword_lines` from line start ``p`` with ``n`` lines found, until the end or
@@ -169,32 +195,6 @@ def _fast_vertices(buf, p10):
             e += 1
         p = e + 1
     return out[:n], True
-
-
-_ONES = np.uint64(0x0101010101010101)
-_HIGHS = np.uint64(0x8080808080808080)
-_NEWLINES = np.uint64(0x0A0A0A0A0A0A0A0A)
-
-
-@_inline
-def _line_end(buf, e, size):
-    """Index of the first newline at or after ``e`` (or ``size``). Eight bytes a step
-    (:func:`kernel.load8`; a byte of ``w ^ 0x0a..0a`` is zero where ``w`` has a newline,
-    and ``(x - 0x01..01) & ~x & 0x80..80`` marks the lowest such byte exactly): a face line
-    of 20 bytes takes three steps instead of twenty, and the face section is most of an OBJ
-    frame that the root-track read scans."""
-    if e < size and buf[e] == 10:  # after a v line's numbers: the newline itself
-        return e
-    if LITTLE_ENDIAN:
-        while e + 8 <= size:
-            x = load8(buf, e) ^ _NEWLINES
-            hit = (x - _ONES) & ~x & _HIGHS
-            if hit != 0:
-                return e + (low_zero_bits(hit) >> 3)
-            e += 8
-    while e < size and buf[e] != 10:
-        e += 1
-    return e
 
 
 @_jit

@@ -191,8 +191,7 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
         def _frames(self, path: str, raw_query: str) -> None:
             """The viewer's streamed frames of the last compose (long takes, meshes; a
             mesh frame without its faces when the page holds its topology)."""
-            from ..viewer.meshframe import with_faces
-            from ..viewer.server import held_topologies, mesh_file, mesh_parts
+            from ..viewer.server import frame_body, mesh_file, mesh_parts
 
             arrays = getattr(session, "arrays", None)
             parts = path.split("/")[3:]
@@ -222,9 +221,8 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
                 self._error(404, f"no mesh frame at {path}")
                 return
             try:
-                bare, faces, tid = mesh_parts(arrays, name, mode, i, topologies)
-                held = held_topologies(raw_query, topology_session)
-                body = bare if tid in held else with_faces(bare, faces)
+                body = frame_body(mesh_parts(arrays, name, mode, i, topologies), raw_query,
+                                  topology_session)
             except FileNotFoundError as e:
                 self._error(404, f"mesh frame file is missing: {e}")
                 return

@@ -34,7 +34,7 @@ from kinesync.errors import InputError, OutputError
 from kinesync.viewer.meshframe import with_faces
 from kinesync.viewer.scene_data import SceneArrays, load_view, mesh_payload
 
-__all__ = ["Topologies", "export_html", "held_topologies", "mesh_file", "mesh_parts", "read_export",
+__all__ = ["Topologies", "export_html", "frame_body", "mesh_file", "mesh_parts", "read_export",
            "serve", "start_server"]
 
 STATIC = Path(__file__).resolve().parent / "static"
@@ -67,7 +67,7 @@ class _MeshCache:
 
 
 def mesh_file(arrays: SceneArrays, name: str, mode: str, frame: int
-               ) -> tuple[Path, list, float]:
+              ) -> tuple[Path, list, float]:
     """The file shown for ``frame`` (a source frame number) and its placement in the scene.
 
     After: the result's file that timeline.json names for that source frame (resolved and
@@ -104,7 +104,7 @@ class Topologies:
 def mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
                topologies: Topologies) -> tuple[bytes, bytes, int]:
     """(the frame without its faces, its faces, its topology id) for a live server (this
-    one and the studio's): :func:`~kinesync.viewer.meshframe.with_faces` joins them."""
+    one and the studio's): :func:`frame_body` gives a request its bytes."""
     from .meshframe import encode, face_bytes, frame_parts
 
     info = arrays.mesh[name]
@@ -119,7 +119,7 @@ def mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
 MAX_HAVE = 64
 
 
-def held_topologies(query: str, session: str) -> set[int]:
+def _held(query: str, session: str) -> set[int]:
     """The topology ids a mesh request says the page holds: ``have`` of a request whose
     ``session`` is this server's (a page of an earlier server run numbers them otherwise)."""
     try:
@@ -130,6 +130,13 @@ def held_topologies(query: str, session: str) -> set[int]:
         return set()
     ids = q.get("have", [""])[0].split(",")[:MAX_HAVE]
     return {int(t) for t in ids if t.isascii() and t.isdigit() and len(t) <= 9}
+
+
+def frame_body(parts: tuple[bytes, bytes, int], query: str, session: str) -> bytes:
+    """A frame of :func:`mesh_parts` as a request gets it: without its faces when the
+    request says the page holds its topology (``?session=S&have=...``, :func:`_held`)."""
+    bare, faces, tid = parts
+    return bare if tid in _held(query, session) else with_faces(bare, faces)
 
 
 #: longest request path served (a longer one is answered 414 without being looked at)
@@ -328,10 +335,9 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
                                  f"{parts[2][:40]!r}")
                 return
             try:
-                bare, faces, tid = cache.get(
+                body = frame_body(cache.get(
                     (name, mode, frame),
-                    lambda: mesh_parts(arrays, name, mode, frame, topologies))
-                body = bare if tid in held_topologies(query, session) else with_faces(bare, faces)
+                    lambda: mesh_parts(arrays, name, mode, frame, topologies)), query, session)
             except FileNotFoundError:
                 p = mesh_file(arrays, name, mode, frame)[0]
                 self._error(404, f"mesh frame file is missing: {p} (performer '{name}', "
