@@ -103,3 +103,47 @@ def test_line_end_finds_the_first_newline_word_by_word(parts: list[bytes], data)
     want = buf.find(b"\n", start)
     got = _line_end(np.frombuffer(buf, np.uint8), start, len(buf))
     assert got == (len(buf) if want < 0 else want)
+
+
+@numba.njit(cache=False)
+def _copy_runs(out, buf, runs):
+    w = 0
+    for i in range(runs.shape[0]):
+        w = kernel.copy_short(out, w, buf, runs[i, 0], runs[i, 1])
+    return w
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=1, max_size=60), st.data())
+def test_copy_short_copies_runs_back_to_back_near_both_ends(data: bytes, draw) -> None:
+    runs = draw.draw(st.lists(st.tuples(st.integers(0, len(data)), st.integers(0, 20)),
+                              max_size=8))
+    runs = [(s, min(g, len(data) - s)) for s, g in runs]
+    want = b"".join(data[s:s + g] for s, g in runs)
+    # the output exactly as long as the runs (no room past the end) or with slack
+    for room in (len(want), len(want) + draw.draw(st.integers(1, 9))):
+        out = np.full(room, 0xEE, np.uint8)
+        w = _copy_runs(out, np.frombuffer(data, np.uint8),
+                       np.array(runs, np.int64).reshape(-1, 2))
+        assert w == len(want) and out[:w].tobytes() == want
+
+
+def test_cached_kernels_load_without_numba_registries(tmp_path) -> None:
+    """A kernel loaded from numba's cache does not refresh numba's registries (that import
+    took 0.17-0.27 s of every command's start): a fresh process that reads an OBJ frame
+    has not imported numba's array implementations nor scipy.linalg, and gets the right
+    numbers. Run twice: the first run may compile (a cache miss refreshes, as it must)."""
+    import subprocess
+
+    frame = tmp_path / "f.obj"
+    frame.write_text("v 1.5 2 3\nv -0.5 0 1\nf 1 2 1\n")
+    code = ("import sys\n"
+            "from kinesync.io.obj import obj_track_stats\n"
+            f"s = obj_track_stats({str(frame)!r})\n"
+            "print(s.count, s.mean.tolist(), 'numba.np.arraymath' in sys.modules,"
+            " 'scipy.linalg' in sys.modules)\n")
+    for _ in range(2):
+        run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True)
+    assert run.stdout.split(maxsplit=1)[1].strip() == "[0.5, 1.0, 2.0] False False"
+    assert run.stdout.startswith("2 ")

@@ -10,10 +10,15 @@ kept the old shortest repr after ``float_text`` changed, and its tests passed ag
 (The stamp is set on numba's cache object, ``Dispatcher._cache._cache_file``: numba 0.68
 has no public hook for it; without that attribute numba's own stamp stays.)
 
+A kernel's cached machine code is loaded without numba's registry refresh
+(:func:`_lean_cache_load`): that refresh imports numba's every implementation module and
+scipy.linalg and took 0.17-0.27 s of every command's serial start.
+
 It also holds the kernels' primitives, numba intrinsics each a few LLVM instructions:
 :data:`borrow` (an argument array without its owner, so no atomic reference count per
 iteration), :data:`load8` / :data:`store8` (eight bytes in one unaligned load or store) and
 :data:`low_zero_bits` (``tzcnt``). Hand-written: numba has no public form of any of them.
+:func:`copy_short` copies the short runs between rewritten numbers with them.
 """
 
 from __future__ import annotations
@@ -31,8 +36,8 @@ from numba.core import cgutils
 from numba.core import types as nbtypes
 from numba.core.extending import intrinsic
 
-__all__ = ["KERNEL_MODULES", "LITTLE_ENDIAN", "borrow", "inline_kernel", "kernel", "load8",
-           "low_zero_bits", "source_stamp", "store8"]
+__all__ = ["KERNEL_MODULES", "LITTLE_ENDIAN", "borrow", "copy_short", "inline_kernel", "kernel",
+           "load8", "low_zero_bits", "source_stamp", "store8"]
 
 #: the byte order :func:`load8` assumes for word-at-a-time scans (x86-64, ARM64)
 LITTLE_ENDIAN = sys.byteorder == "little"
@@ -64,12 +69,45 @@ def kernel(fn: Callable | None = None, *, inline: bool = False) -> Any:
     def make(f: Callable) -> Any:
         opts = dict(_OPTIONS, inline="always") if inline else _OPTIONS
         dispatcher = numba.njit(**opts)(f)
-        cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+        cache = getattr(dispatcher, "_cache", None)
+        cache_file = getattr(cache, "_cache_file", None)
         if cache_file is not None and hasattr(cache_file, "_source_stamp"):
             cache_file._source_stamp = _STAMP
+        _lean_cache_load(cache)
         return dispatcher
 
     return make(fn) if fn is not None else make
+
+
+def _lean_cache_load(cache: Any) -> None:
+    """Make ``cache`` (one kernel's numba cache) load its machine code without numba's
+    registry refresh.
+
+    Before loading a cached overload numba calls ``target_context.refresh()``
+    (``numba.core.caching.Cache.load_overload``), which imports every implementation
+    module of numba (and, through its linear algebra, scipy.linalg) and installs their
+    typing and lowering registries: 0.17-0.27 s on the first kernel call of every process,
+    holding the GIL, before any frame is read (``docs/decisions/mesh-edit-pipeline.md``,
+    "Sixth stop"). Loading machine code needs none of it: the code is compiled and linked
+    already, and needs only numba's runtime (the reference counts and allocator its arrays
+    use, ``rtsys.initialize``; skipping that as well crashed the process). A cache miss
+    still compiles through numba's pipeline, which refreshes the registries itself
+    (``numba.core.compiler.compile_extra``). Only kinesync's kernels take this path: the
+    override is set on each kernel's own cache object, never on numba's class, so other
+    numba code in the process keeps numba's behaviour. Without the private methods this
+    needs (another numba), numba's own load stays."""
+    load = getattr(cache, "_load_overload", None)
+    guard = getattr(cache, "_guard_against_spurious_io_errors", None)
+    if load is None or guard is None:
+        return
+    from numba.core.runtime import nrt
+
+    def load_overload(sig: Any, target_context: Any) -> Any:
+        nrt.rtsys.initialize(target_context)
+        with guard():
+            return load(sig, target_context)
+
+    cache.load_overload = load_overload
 
 
 #: ``@inline_kernel``: :func:`kernel` with ``inline=True``
@@ -157,3 +195,22 @@ borrow: Any = _borrow
 load8: Any = _load8
 store8: Any = _store8
 low_zero_bits: Any = _low_zero_bits
+
+
+@inline_kernel
+def copy_short(out, w, buf, s, g):
+    """``out[w:w + g] = buf[s:s + g]`` for the short runs a rewrite copies between the
+    numbers it changes (a line's keyword, the separators, a kept coordinate): eight bytes a
+    step (:data:`load8` / :data:`store8`) while both arrays have eight bytes of room, then
+    byte by byte. The last step may write up to seven bytes past ``w + g``: the caller
+    writes on from ``w + g``, so they are overwritten or lie past what it returns. Returns
+    ``w + g``. (numba's slice assignment costs a call and a loop set-up per run: the runs
+    are 2-10 bytes, three or four a vertex line.)"""
+    j = 0
+    while j < g and s + j + 8 <= buf.size and w + j + 8 <= out.size:
+        store8(out, w + j, load8(buf, s + j))
+        j += 8
+    while j < g:
+        out[w + j] = buf[s + j]
+        j += 1
+    return w + g

@@ -50,7 +50,15 @@ from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
 from kinesync.io.files import read_head as _read_head
-from kinesync.io.kernel import LITTLE_ENDIAN, borrow, inline_kernel, kernel, load8, low_zero_bits
+from kinesync.io.kernel import (
+    LITTLE_ENDIAN,
+    borrow,
+    copy_short,
+    inline_kernel,
+    kernel,
+    load8,
+    low_zero_bits,
+)
 from kinesync.io.rigid import (
     Offset,
     check_offset,
@@ -306,11 +314,10 @@ def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
                 if w + g + maxd + 3 > cap:
                     return 0, False
                 if g < 64:
-                    for j in range(g):
-                        out[w + j] = buf[last + j]
+                    w = copy_short(out, w, buf, last, g)
                 else:
                     out[w : w + g] = buf[last:t]
-                w += g
+                    w += g
                 j = oidx[k]
                 neg, mant, nd, nf, r, plain = dtext.scan_decimal(buf, t, size)
                 w2 = -1
@@ -425,18 +432,14 @@ def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
             for k in range(3):
                 g = ts[k] - last
                 if g < 64:
-                    for j in range(g):
-                        out[w + j] = buf[last + j]
+                    w = copy_short(out, w, buf, last, g)
                 else:
                     out[w : w + g] = buf[last : ts[k]]
-                w += g
+                    w += g
                 w2 = -1
                 if k == up:
                     if not (kind == 1 and up_moved):
-                        ln = te[k] - ts[k]
-                        for j in range(ln):
-                            out[w + j] = buf[ts[k] + j]
-                        w2 = w + ln
+                        w2 = copy_short(out, w, buf, ts[k], te[k] - ts[k])
                     else:
                         if plain[k]:
                             neg, mant, nd, nf, _, _ = dtext.scan_decimal(buf, ts[k], size)
