@@ -35,14 +35,18 @@ def _tune_process() -> None:
       "madvise" mode, as on these machines) a long take's temporaries cost seconds of system
       time: a two-performer edit of 120 000-frame BVH takes went from 6.9 s (7.8 s of system
       time) to 4.1 s (1.8 s) without them (bench/edit_long_bvh.py);
-    - a later first garbage collection (gen 0 at 10 000 objects instead of 700): the
-      imports of numpy, scipy and numba create some 10^5 long-lived objects, and the
-      default thresholds walked them again and again (0.3-0.6 s of CPU, some of it
-      holding the GIL that the frame threads wait for).
+    - no garbage collection during the start-up: the imports of numpy, scipy and numba
+      and numba's first kernel loads create some 10^5 long-lived objects and no garbage
+      worth a walk; the default thresholds walked them again and again (0.3-0.6 s of CPU,
+      some of it holding the GIL that the frame threads wait for), and even gen 0 at
+      10 000 objects took 40 ms of the serial start (one gen-1 pass 20 ms). The command
+      turns it on again (``kinesync.cli.collect_garbage``: ``edit`` once its loads are
+      done, every other command before it starts), with gen 0 at 10 000 objects.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
     gc.set_threshold(10_000, 10, 10)
+    gc.disable()
 
 
 def main() -> int:

@@ -105,6 +105,18 @@ def print_summary(report: dict, console: Console | None = None) -> None:
                   f"  what to do: {escape(w['hint'])}.")
 
 
+def collect_garbage() -> None:
+    """Turn the garbage collector back on where the console script turned it off for the
+    start-up (``kinesync_cli``), first moving every object made so far out of its reach
+    (``gc.freeze``: the imported modules and what the loads built live to the end). A
+    caller with the collector on (the Python API, the tests) is left as it is."""
+    import gc
+
+    if not gc.isenabled():
+        gc.freeze()
+        gc.enable()
+
+
 def cmd_edit(args: argparse.Namespace) -> int:
     from .compose import compose
     from .output import check_out_path, check_output, write_result
@@ -132,6 +144,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
                 check_scene(client, mesh_sequences(scene), args.out)
         with console.status("composing") as status:
             result = compose(scene, progress=lambda msg: status.update(msg), executor=client)
+        collect_garbage()  # the loads' imports and first kernels are behind us
         check_output(Path(args.out), result, args.force)
         with _progress() as bar:
             task = bar.add_task("writing", total=1)
@@ -548,6 +561,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
+        if args.func is not cmd_edit:
+            collect_garbage()
         return int(args.func(args))
     except KinesyncError as e:
         console.print(f"[bold red]error:[/] {escape(str(e))}", markup=True, soft_wrap=True)
