@@ -1,7 +1,7 @@
 """Benchmark: two-performer ``kinesync edit`` of long skeleton takes (BVH I/O speed).
 
 Tiles the CMU pair 18_01/19_01 (``../shared/data``) to ``--frames`` frames each (120 000 by
-default, ~60 MB of BVH in all), writes a scene with keyframes spread over the take, and runs
+default, ~180 MB of BVH in all: three times the bytes the issue quoted for such takes), writes a scene with keyframes spread over the take, and runs
 ``kinesync edit scene.toml --out ... --no-report`` ``--repeat`` times in a fresh process,
 printing the median wall time, the CPU time of the process, and the split of one run
 in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go under
@@ -10,6 +10,9 @@ in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go un
     python bench/edit_long_bvh.py                      # 2 x 120 000 frames
     python bench/edit_long_bvh.py --frames 20000 --repeat 1
     python bench/edit_long_bvh.py --against ../old/src   # another checkout too, alternating
+
+Both trees are compiled to bytecode first with ``--against`` (else the one without it
+compiles every module on every run).
 """
 
 from __future__ import annotations
@@ -84,6 +87,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"2 x {n} frames, {mb:.0f} MB of BVH")
         walls, cpus, olds = [], [], []
         old_env = dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve()))
+        # both trees as bytecode: with PYTHONDONTWRITEBYTECODE set (as here) a tree without
+        # it compiles every module again on every run (30-40 ms a command, and more for a
+        # checkout never set up); scripts/setup.sh does the same for this one
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "src")]
+                       + ([args.against] if args.against else []), check=True,
+                       stdout=subprocess.DEVNULL)
         edit = [exe, "edit", str(root / "scene.toml"), "--out", str(root / "out"), "--force",
                 "--no-report"]
         for _ in range(args.repeat):

@@ -23,7 +23,8 @@ Everything is deleted at the end.
 
 ``--against SRC`` runs the same edit with ``PYTHONPATH=SRC`` (another checkout's ``src/``)
 after each edit of this one, and prints its median and the ratio new / old: the machine's
-speed drifts, so code is compared within the same minutes.
+speed drifts, so code is compared within the same minutes. Both trees are compiled to
+bytecode first (else the one without it compiles every module on every run).
 """
 
 from __future__ import annotations
@@ -147,6 +148,12 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(root / "warm")
         t_cp, t_edit, t_track, t_track1, t_old = [], [], [], [], []
         old_env = dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve()))
+        # both trees as bytecode: with PYTHONDONTWRITEBYTECODE set (as here) a tree without
+        # it compiles every module again on every run (30-40 ms a command, and more for a
+        # checkout never set up); scripts/setup.sh does the same for this one
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "src")]
+                       + ([args.against] if args.against else []), check=True,
+                       stdout=subprocess.DEVNULL)
         c_cp, c_edit = [], []
         for _ in range(args.repeat):
             dst = root / "copy"
