@@ -1,7 +1,8 @@
 """Benchmark: two-performer ``kinesync edit`` of long skeleton takes (BVH I/O speed).
 
 Tiles the CMU pair 18_01/19_01 (``../shared/data``) to ``--frames`` frames each (120 000 by
-default, ~180 MB of BVH in all: three times the bytes the issue quoted for such takes), writes a scene with keyframes spread over the take, and runs
+default, ~180 MB of BVH in all: three times the bytes the issue quoted for such takes),
+writes a scene with keyframes spread over the take, and runs
 ``kinesync edit scene.toml --out ... --no-report`` ``--repeat`` times in a fresh process,
 printing the median wall time, the CPU time of the process, and the split of one run
 in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go under
