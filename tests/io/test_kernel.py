@@ -147,3 +147,57 @@ def test_cached_kernels_load_without_numba_registries(tmp_path) -> None:
                              check=True)
     assert run.stdout.split(maxsplit=1)[1].strip() == "[0.5, 1.0, 2.0] False False"
     assert run.stdout.startswith("2 ")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from([b"f 1 2 3\n", b"f 10 20 30 40\n", b"ff\n", b"f", b"\n",
+                                 b"f\x01\n", b"\x0bf\n", b"v 1 2 3\n", b" v 4 5 6\n",
+                                 b"\tv 7 8 9\n", b"vn 0 0 1\n", b"mtllib m.mtl\n",
+                                 b"g x\n", b"fv 1\n", b"f 1 2 3\r\n"]), max_size=40),
+       st.data())
+def test_past_face_lines_stops_at_the_first_line_not_starting_with_f(parts, data) -> None:
+    """Against the plain rule: from line start p, every line that begins with "f" is
+    stepped over, the first other line start (or the end) returned."""
+    from kinesync.io.obj import _past_face_lines
+
+    buf = b"".join(parts)
+    starts = [0] + [i + 1 for i, c in enumerate(buf) if c == 10]
+    p = data.draw(st.sampled_from(starts))
+    want = p
+    while want < len(buf) and buf[want] == ord("f"):
+        nl = buf.find(b"\n", want)
+        want = len(buf) if nl < 0 else nl + 1
+    assert _past_face_lines(np.frombuffer(buf, np.uint8), p, len(buf)) == want
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.sampled_from([b"f 1 2 3\n", b"f 1/1 2/2 3/3 4/4\n", b"v 1 2 3\n",
+                                 b"  v -4.5 5 6\n", b"vn 0 0 1\n", b"mtllib m.mtl\n",
+                                 b" mtllib n.mtl\n", b"usemtl a\n", b"vt 0.5 0.5\n",
+                                 b"\n", b"# f\n"]), min_size=1, max_size=60),
+       st.sampled_from([b"", b"v 9 9 9", b"f 1 1 1", b"vn 1 0 0"]))
+def test_track_scan_over_face_lines_finds_every_later_vertex(parts, last) -> None:
+    """Vertex, mtllib and indented lines between and after runs of face lines (the lines
+    the scan steps over eight bytes a step): the track statistics equal those of the lines
+    read one by one in Python."""
+    from kinesync.io.obj import obj_track_stats
+
+    buf = b"".join(parts) + last
+    vs, end, libs = [], 0, []
+    pos = 0
+    for line in buf.split(b"\n"):
+        words = line.split()
+        stop = pos + len(line) + (1 if pos + len(line) < len(buf) else 0)
+        if words[:1] == [b"v"]:
+            vs.append([float(w) for w in words[1:4]])
+        if words[:1] in ([b"v"], [b"vn"]):
+            end = stop
+        if words[:1] == [b"mtllib"]:
+            libs.append(words[1].decode())
+        pos = stop
+    s = obj_track_stats(Path("t.obj"), buf)
+    assert s.count == len(vs) and s.vertex_end == end
+    assert s.mtllibs == (tuple(libs) if len(libs) <= 8 else None)  # more: not gathered
+    if vs:
+        np.testing.assert_array_equal(s.min, np.min(vs, axis=0))
+        np.testing.assert_array_equal(s.max, np.max(vs, axis=0))

@@ -109,6 +109,39 @@ def _line_end(buf, e, size):
     return e
 
 
+_LOW7 = np.uint64(0x7F7F7F7F7F7F7F7F)
+_FS = np.uint64(0x6666666666666666)  # "f" in every byte
+
+
+@_inline
+def _past_face_lines(buf, p, size):
+    """The first line start at or after line start ``p`` whose line does not begin with
+    ``f`` (``size`` if none): the face lines a root-track scan steps over hold no vertex and
+    no ``mtllib``. Eight bytes a step (:func:`kernel.load8`), without a branch per line: a
+    newline in ``w`` whose next byte (in ``load8(buf, i + 1)``) is not ``f``, each marked by
+    the exact zero-byte test ``~(((x & 0x7f..7f) + 0x7f..7f) | x | 0x7f..7f)`` (it marks
+    no other byte, so the lowest mark is the answer without a check). A line starting with
+    a space is not skipped: the caller looks at it."""
+    if p >= size or buf[p] != 102:
+        return p
+    i = p
+    if LITTLE_ENDIAN:
+        while i + 9 <= size:
+            x = load8(buf, i) ^ _NEWLINES
+            y = load8(buf, i + 1) ^ _FS
+            nl = ~(((x & _LOW7) + _LOW7) | x | _LOW7)
+            f = ~(((y & _LOW7) + _LOW7) | y | _LOW7)
+            hit = nl & ~f
+            if hit != 0:
+                return i + (low_zero_bits(hit) >> 3) + 1
+            i += 8
+    while i < size:
+        if buf[i] == 10 and (i + 1 == size or buf[i + 1] != 102):
+            return i + 1
+        i += 1
+    return size
+
+
 @_jit
 def _keyword_run(buf, size, kw, p, out_s, out_e, n):
     """:func:`_keyword_lines` from line start ``p`` with ``n`` lines found, until the end or
@@ -625,7 +658,7 @@ def _track_kernel(buf, p10, acc, libs):
         e = _line_end(buf, e, size)
         if vline:
             vend = e + 1 if e < size else size
-        p = e + 1
+        p = _past_face_lines(buf, e + 1, size)
     return n, vend, nlib, True
 
 
