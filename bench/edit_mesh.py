@@ -14,6 +14,14 @@ same run, ``--repeat`` times each, alternating:
 and prints the medians and the ratios edit / copy. Before each timed command the page
 cache's dirty pages are written back (``sync``, not timed; ``--no-sync`` leaves them): else
 the writeback of the last run's 650 MB lands in the next run, whichever command that is.
+Then the machine is left alone for ``--settle`` seconds (3 by default, not timed): on this
+project's virtual machines the aftermath of deleting the last command's 650 MB (most likely
+the kernel reporting the freed memory to the hypervisor, which virtio_balloon does about two
+seconds after a free) landed in the next command in some hours, and then only in the edit,
+the command that follows a deletion at once: its system
+time went from 0.5-0.6 s to 2.5-3 s, spent in the kernel copying its output into the page
+cache, while ``cp -r`` stayed at 0.19-0.20 s (the edit at 12-15x, and 8.9x with the pause,
+in the same quarter of an hour). ``--settle 0`` measures without the pause.
 Everything is deleted at the end.
 
     python bench/edit_mesh.py                 # 2 x 48 frames x 100k vertices (~650 MB of OBJ)
@@ -103,9 +111,13 @@ CPU: list[float] = []  # CPU seconds (user + system) of the last timed call's ch
 SYNC = True  # write back dirty pages before each timed command (not timed)
 
 
+SETTLE = 3.0  # seconds of quiet before each timed command (not timed)
+
+
 def timed(fn) -> float:
     if SYNC:
         os.sync()
+    time.sleep(SETTLE)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     fn()
@@ -127,9 +139,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="also time the edit of another checkout's src/, alternating")
     ap.add_argument("--no-turn", action="store_true",
                     help="[placement] orient = false: B is only translated (no turn path)")
+    ap.add_argument("--settle", type=float, default=3.0, metavar="SECONDS",
+                    help="quiet time before each timed command (default 3; 0: none)")
     args = ap.parse_args(argv)
-    global SYNC
+    global SYNC, SETTLE
     SYNC = not args.no_sync
+    SETTLE = max(0.0, args.settle)
     root = Path(tempfile.mkdtemp(prefix="kinesync_edit_bench_", dir=args.tmp))
     exe = shutil.which("kinesync") or str(Path(sys.executable).with_name("kinesync"))
     try:
@@ -143,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         (root / "in" / "scene.toml").write_text(text)
         mb = sum(p.stat().st_size for p in pa + pb) / 1e6
         print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}, "
-              + ("no sync" if args.no_sync else "sync before each timed command"))
+              + ("no sync" if args.no_sync else "sync before each timed command")
+              + f", {SETTLE:g} s settle")
         subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
         shutil.rmtree(root / "warm")
         t_cp, t_edit, t_track, t_track1, t_old = [], [], [], [], []
