@@ -21,7 +21,10 @@ seconds after a free) landed in the next command in some hours, and then only in
 the command that follows a deletion at once: its system
 time went from 0.5-0.6 s to 2.5-3 s, spent in the kernel copying its output into the page
 cache, while ``cp -r`` stayed at 0.19-0.20 s (the edit at 12-15x, and 8.9x with the pause,
-in the same quarter of an hour). ``--settle 0`` measures without the pause.
+in the same quarter of an hour). ``--settle 0`` measures without the pause. In other hours
+every command that writes into freshly freed memory is slowed, ``cp -r`` as well (0.19 s one
+run, 1.8-4 s the next, all of it system time): the medians then mean little, and the line of
+the fastest runs (noise only adds time) says more.
 Everything is deleted at the end.
 
     python bench/edit_mesh.py                 # 2 x 48 frames x 100k vertices (~650 MB of OBJ)
@@ -202,6 +205,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"--against edit        {med(t_old):6.2f} s   = {med(t_old) / med(t_cp):.1f} x "
                   f"cp -r; this one / that one = {med(t_edit) / med(t_old):.2f}   (runs: "
                   + ", ".join(f"{o:.2f}" for o in t_old) + " s)")
+        # noise on these machines only adds time (see --settle): the fastest runs of each
+        # are the other robust figure
+        print(f"fastest runs: cp -r {min(t_cp):.2f} s, edit {min(t_edit):.2f} s "
+              f"= {min(t_edit) / min(t_cp):.1f} x cp -r")
         print(f"CPU time: cp -r {med(c_cp):.2f} s, edit {med(c_edit):.2f} s "
               f"(= {med(c_edit) / med(c_cp):.1f} x; wall time on a busy machine inflates)")
         print(f"read_track, all cores {med(t_track):6.2f} s   {mb_a / med(t_track):6.0f} MB/s")
