@@ -24,7 +24,8 @@ cache, while ``cp -r`` stayed at 0.19-0.20 s (the edit at 12-15x, and 8.9x with 
 in the same quarter of an hour). ``--settle 0`` measures without the pause. In other hours
 every command that writes into freshly freed memory is slowed, ``cp -r`` as well (0.19 s one
 run, 1.8-4 s the next, all of it system time): the medians then mean little, and the line of
-the fastest runs (noise only adds time) says more.
+the fastest runs (noise only adds time) says more, and a warning says when cp -r varied by
+half or the edit's system time passed 1 s.
 Everything is deleted at the end.
 
     python bench/edit_mesh.py                 # 2 x 48 frames x 100k vertices (~650 MB of OBJ)
@@ -109,6 +110,7 @@ def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float) -
 
 
 CPU: list[float] = []  # CPU seconds (user + system) of the last timed call's children
+SYS: list[float] = []  # of which system time (the kernel's copies: where the noise lands)
 
 
 SYNC = True  # write back dirty pages before each timed command (not timed)
@@ -127,6 +129,7 @@ def timed(fn) -> float:
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     CPU.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    SYS.append(after.ru_stime - before.ru_stime)
     return wall
 
 
@@ -173,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "src")]
                        + ([args.against] if args.against else []), check=True,
                        stdout=subprocess.DEVNULL)
-        c_cp, c_edit = [], []
+        c_cp, c_edit, s_cp, s_edit = [], [], [], []
         for _ in range(args.repeat):
             dst = root / "copy"
             dst.mkdir()
@@ -181,12 +184,14 @@ def main(argv: list[str] | None = None) -> int:
                 ["cp", "-r", str(root / "in" / "A"), str(root / "in" / "B"), str(dst)],
                 check=True)))
             c_cp.append(CPU[-1])
+            s_cp.append(SYS[-1])
             shutil.rmtree(dst)
             out = root / "out"
             t_edit.append(timed(lambda out=out: subprocess.run(
                 [exe, "edit", str(root / "in" / "scene.toml"), "--out", str(out), "--force",
                  "--no-report"], check=True, stdout=subprocess.DEVNULL)))
             c_edit.append(CPU[-1])
+            s_edit.append(SYS[-1])
             shutil.rmtree(out)
             if args.against:
                 t_old.append(timed(lambda out=out: subprocess.run(
@@ -209,8 +214,14 @@ def main(argv: list[str] | None = None) -> int:
         # are the other robust figure
         print(f"fastest runs: cp -r {min(t_cp):.2f} s, edit {min(t_edit):.2f} s "
               f"= {min(t_edit) / min(t_cp):.1f} x cp -r")
-        print(f"CPU time: cp -r {med(c_cp):.2f} s, edit {med(c_edit):.2f} s "
+        print(f"CPU time: cp -r {med(c_cp):.2f} s (system {med(s_cp):.2f}), edit "
+              f"{med(c_edit):.2f} s (system {med(s_edit):.2f}) "
               f"(= {med(c_edit) / med(c_cp):.1f} x; wall time on a busy machine inflates)")
+        if max(t_cp) > 1.5 * min(t_cp) or med(s_edit) > 1.0:
+            print("warning: the machine's memory was disturbed in this run (cp -r took "
+                  f"{min(t_cp):.2f}-{max(t_cp):.2f} s; the edit's system time, 0.5-0.6 s when "
+                  f"quiet, {min(s_edit):.2f}-{max(s_edit):.2f} s): the ratios say little, "
+                  "run again later")
         print(f"read_track, all cores {med(t_track):6.2f} s   {mb_a / med(t_track):6.0f} MB/s")
         print(f"read_track, 1 thread  {med(t_track1):6.2f} s   {mb_a / med(t_track1):6.0f} MB/s "
               "per core")
