@@ -41,7 +41,8 @@ def _tune_process() -> None:
       some of it holding the GIL that the frame threads wait for), and even gen 0 at
       10 000 objects took 40 ms of the serial start (one gen-1 pass 20 ms). The command
       turns it on again (``kinesync.cli.collect_garbage``: ``edit`` once its loads are
-      done, every other command before it starts), with gen 0 at 10 000 objects.
+      done, or once connected to a cluster, every other command before it starts), with
+      gen 0 at 10 000 objects.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")

@@ -184,3 +184,32 @@ def test_cli_edit_on_the_cluster(client, local_cluster, demo_scene, tmp_path, ca
     assert main(["edit", str(demo_scene), "--out", str(tmp_path / "cluster"), "--no-report",
                  "--cluster", local_cluster.scheduler_address]) == 0
     _same(tmp_path / "local", tmp_path / "cluster")
+
+
+def test_cli_edit_on_the_cluster_loads_with_the_collector_on(client, local_cluster, demo_scene,
+                                                             tmp_path, monkeypatch) -> None:
+    """The console script runs a local edit's loads without the garbage collector
+    (kinesync_cli); with a cluster client, whose event loop makes cyclic garbage all along,
+    the collector is on again before the loads start."""
+    import gc
+    import importlib
+
+    from kinesync.cli import main
+
+    mod = importlib.import_module("kinesync.compose")
+    seen: list[bool] = []
+    real = mod.compose
+
+    def spy(*a, **k):
+        seen.append(gc.isenabled())
+        return real(*a, **k)
+
+    monkeypatch.setattr(mod, "compose", spy)
+    gc.disable()  # as the console script leaves it
+    try:
+        assert main(["edit", str(demo_scene), "--out", str(tmp_path / "o"), "--no-report",
+                     "--cluster", local_cluster.scheduler_address]) == 0
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    assert seen == [True]

@@ -138,6 +138,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
 
         with console.status(f"connecting to {args.cluster}"):
             client = connect(args.cluster)
+        collect_garbage()  # a cluster client's event loop makes cyclic garbage all along
     try:
         if client is not None:
             with console.status("checking the cluster's view of the files"):
