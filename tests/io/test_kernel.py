@@ -201,3 +201,43 @@ def test_track_scan_over_face_lines_finds_every_later_vertex(parts, last) -> Non
     if vs:
         np.testing.assert_array_equal(s.min, np.min(vs, axis=0))
         np.testing.assert_array_equal(s.max, np.max(vs, axis=0))
+
+
+def test_a_kernel_compiled_after_a_lean_cache_load_works(tmp_path) -> None:
+    """A cache miss after kernels were loaded without numba's registries (a new kernel, or
+    a new signature) compiles through numba's own pipeline, which loads the registries
+    then: a fresh process loads a cached kernel, then compiles one that allocates arrays,
+    uses numpy functions and raises; both give the right answers, and so does the new
+    kernel when a second process loads it from the cache in turn. (The track kernel is in
+    the cache here: the suite's set-up compiles every kernel first.)"""
+    import subprocess
+
+    (tmp_path / "later.py").write_text(
+        "import numpy as np\n"
+        "from kinesync.io.kernel import kernel\n"
+        "@kernel\n"
+        "def later(n):\n"
+        "    a = np.arange(n).astype(np.float64)\n"
+        "    if n < 0:\n"
+        "        raise ValueError('negative')\n"
+        "    return np.sqrt(a).sum(), np.argmax(a)\n")
+    frame = tmp_path / "f.obj"
+    frame.write_text("v 1 2 3\nv 3 2 1\n")
+    code = ("import sys\n"
+            f"sys.path.insert(0, {str(tmp_path)!r})\n"
+            "from kinesync.io.obj import obj_track_stats\n"
+            f"s = obj_track_stats({str(frame)!r})\n"
+            "lean = 'numba.np.arraymath' not in sys.modules\n"
+            "from later import later\n"
+            "total, at = later(5)\n"
+            "try:\n"
+            "    later(-1)\n"
+            "except ValueError as e:\n"
+            "    err = str(e)\n"
+            "print(s.mean.tolist(), lean, round(total, 6), at, err)\n")
+    want = ["[2.0,", "2.0,", "2.0]", "True", "6.146264", "4", "negative"]
+    # first run: ``later`` compiles after the lean load; second run: it loads lean itself
+    for _ in range(2):
+        run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True, cwd=tmp_path)
+        assert run.stdout.split() == want
