@@ -32,6 +32,7 @@ Everything is deleted at the end.
     python bench/edit_mesh.py --frames 8 --vertices 20000 --repeat 1
     python bench/edit_mesh.py --no-turn       # B only translated (orient = false)
     python bench/edit_mesh.py --against ../old/src   # also another checkout's edit, alternating
+    python bench/edit_mesh.py --timeline      # then one edit's phases (bench/edit_timeline.py)
 
 ``--against SRC`` runs the same edit with ``PYTHONPATH=SRC`` (another checkout's ``src/``)
 after each edit of this one, and prints its median and the ratio new / old: the machine's
@@ -145,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="also time the edit of another checkout's src/, alternating")
     ap.add_argument("--no-turn", action="store_true",
                     help="[placement] orient = false: B is only translated (no turn path)")
+    ap.add_argument("--timeline", action="store_true",
+                    help="after the runs, one edit's phases (bench/edit_timeline.py)")
     ap.add_argument("--settle", type=float, default=3.0, metavar="SECONDS",
                     help="quiet time before each timed command (default 3; 0: none)")
     args = ap.parse_args(argv)
@@ -225,6 +228,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"read_track, all cores {med(t_track):6.2f} s   {mb_a / med(t_track):6.0f} MB/s")
         print(f"read_track, 1 thread  {med(t_track1):6.2f} s   {mb_a / med(t_track1):6.0f} MB/s "
               "per core")
+        if args.timeline:
+            time.sleep(SETTLE)
+            subprocess.run([sys.executable, str(ROOT / "bench" / "edit_timeline.py"),
+                            str(root / "in" / "scene.toml"), "--out", str(root / "out")],
+                           check=True)
     finally:
         shutil.rmtree(root, ignore_errors=True)
     return 0

@@ -39,10 +39,11 @@ def _tune_process() -> None:
       and numba's first kernel loads create some 10^5 long-lived objects and no garbage
       worth a walk; the default thresholds walked them again and again (0.3-0.6 s of CPU,
       some of it holding the GIL that the frame threads wait for), and even gen 0 at
-      10 000 objects took 40 ms of the serial start (one gen-1 pass 20 ms). The command
-      turns it on again (``kinesync.cli.collect_garbage``: ``edit`` once its loads are
-      done, or once connected to a cluster, every other command before it starts), with
-      gen 0 at 10 000 objects.
+      10 000 objects took 39 ms of the serial start in 18 collections
+      (bench/edit_timeline.py). The command turns it on again
+      (``kinesync.cli.collect_garbage``: ``edit`` once its loads are done, or once
+      connected to a cluster, every other command before it starts), with gen 0 at
+      10 000 objects.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
