@@ -13,12 +13,26 @@ compile_src() { .venv/bin/python -m compileall -q src >/dev/null || true; }
 trap compile_src EXIT
 # done already for this pyproject.toml (the install is editable: src/ changes need no rerun)
 stamp=".venv/.setup-${1:-run}-$(sha256sum pyproject.toml | cut -c1-16)"
-[ -f "$stamp" ] && exit 0
-.venv/bin/python -m pip install --quiet --upgrade pip >/dev/null
-if [ "${1:-}" = "test" ]; then
-  .venv/bin/python -m pip install --quiet -e ".[test,cluster]"
-else
-  .venv/bin/python -m pip install --quiet -e .
+if [ ! -f "$stamp" ]; then
+  .venv/bin/python -m pip install --quiet --upgrade pip >/dev/null
+  if [ "${1:-}" = "test" ]; then
+    .venv/bin/python -m pip install --quiet -e ".[test,cluster]"
+  else
+    .venv/bin/python -m pip install --quiet -e .
+  fi
+  rm -f .venv/.setup-"${1:-run}"-*
+  touch "$stamp"
 fi
-rm -f .venv/.setup-"${1:-run}"-*
-touch "$stamp"
+# the file kernels compiled ahead of time for this machine (src/kinesync/io/kernel.py), once
+# per change of their sources: commands then start without numba. Where it cannot be built
+# (no C compiler) every kernel runs under numba's JIT, as fast after its first call.
+if ! .venv/bin/python scripts/build_kernels.py --check; then
+  echo "building kinesync's kernels ahead of time (about a minute and a half, once)"
+  if .venv/bin/python scripts/build_kernels.py > .venv/build_kernels.log 2>&1; then
+    tail -n 1 .venv/build_kernels.log
+  else
+    tail -n 20 .venv/build_kernels.log >&2
+    echo "warning: the ahead-of-time kernel build failed (.venv/build_kernels.log);" \
+      "kinesync runs its kernels under numba's JIT" >&2
+  fi
+fi

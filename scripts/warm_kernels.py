@@ -6,7 +6,9 @@ met on its own: the same ~55 s of compilation twice, inside the suite. ``scripts
 runs ``--part obj`` and ``--part rest`` in the background while ruff and mypy run, and waits
 for both before pytest. Each part pushes a few tiny inputs through the public mesh, BVH and
 text APIs (the calls the pipeline makes, so the compiled signatures are the ones it uses).
-With a warm cache a part takes about a second.
+With a warm cache a part takes about a second. Both parts run under numba's JIT
+(``KINESYNC_KERNELS=jit``), whatever is built ahead of time: the suite calls kernels both
+ways. ``scripts/build_kernels.py`` runs the same workload to record the signatures it builds.
 
     python scripts/warm_kernels.py --part obj     # OBJ: track, translate, turn, read
     python scripts/warm_kernels.py --part rest    # PLY, BVH, number formatting, the demo
@@ -15,9 +17,13 @@ With a warm cache a part takes about a second.
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
+
+# this script fills numba's cache: every call under the JIT, whatever is built ahead of time
+os.environ.setdefault("KINESYNC_KERNELS", "jit")
 
 import numpy as np
 

@@ -31,8 +31,10 @@ def test_every_kernel_carries_the_stamp_of_all_modules() -> None:
     for name in kernel.KERNEL_MODULES:
         mod = importlib.import_module(f"kinesync.io.{name.removesuffix('.py')}")
         for obj in vars(mod).values():
-            if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == mod.__name__:
-                assert obj._cache._cache_file._source_stamp == stamp, obj.py_func.__qualname__
+            if isinstance(obj, kernel.Kernel) and obj.py_func.__module__ == mod.__name__:
+                jit = obj.jit
+                assert isinstance(jit, CPUDispatcher)
+                assert jit._cache._cache_file._source_stamp == stamp, obj.name
                 seen += 1
     assert seen >= 20  # the OBJ, PLY, BVH and number kernels
 

@@ -17,12 +17,9 @@ of two, nan, inf) are formatted by Python, so the output always equals Python's.
 
 from __future__ import annotations
 
-import llvmlite.ir as llir
 import numpy as np
-from numba.core import types as nbtypes
-from numba.core.extending import intrinsic
 
-from kinesync.io.kernel import LITTLE_ENDIAN, borrow, inline_kernel, kernel, store8
+from kinesync.io.kernel import LITTLE_ENDIAN, borrow, inline_kernel, intrinsic, kernel, store8
 
 __all__ = ["fixed_rows", "fixed_texts", "general_texts", "join_rows", "shortest_texts",
            "write_shortest"]
@@ -487,6 +484,9 @@ _MASK63 = np.int64((1 << 63) - 1)
 @intrinsic
 def _mulhi(typingctx, a, b):
     """The high 64 bits of the 128-bit product of two int64 in [0, 2**63)."""
+    from llvmlite import ir as llir
+    from numba.core import types as nbtypes
+
     sig = nbtypes.int64(nbtypes.int64, nbtypes.int64)
 
     def codegen(context, builder, signature, args):
@@ -500,6 +500,8 @@ def _mulhi(typingctx, a, b):
 @intrinsic
 def _mullo(typingctx, a, b):
     """The low 64 bits of a * b, wrapping."""
+    from numba.core import types as nbtypes
+
     sig = nbtypes.int64(nbtypes.int64, nbtypes.int64)
 
     def codegen(context, builder, signature, args):
@@ -511,6 +513,9 @@ def _mullo(typingctx, a, b):
 @intrinsic
 def _bits(typingctx, x):
     """The IEEE 754 bits of a float64, as int64."""
+    from llvmlite import ir as llir
+    from numba.core import types as nbtypes
+
     sig = nbtypes.int64(nbtypes.float64)
 
     def codegen(context, builder, signature, args):
@@ -523,7 +528,7 @@ def _bits(typingctx, x):
 def _rop(g1, g0, cp):
     """Round to odd of cp * g / 2**127 (g = g1 2**63 + g0, 0 <= cp < 2**63): the floor,
     with its lowest bit set when the product was not an integer."""
-    x1 = _mulhi(g0, cp)  # type: ignore[call-arg,var-annotated]
+    x1 = _mulhi(g0, cp)
     y0h = (_mullo(g1, cp) >> 1) & _MASK63
     y1 = _mulhi(g1, cp)
     room = _MASK63 - y0h
@@ -572,7 +577,7 @@ def write_shortest(x, text, q, p10, i10):
     written) for a value outside the kernel's range (not finite, a power of two, magnitude
     below about 1e-7 or from 1e16 up): then Python formats it. The digits are
     :func:`_to_decimal`'s (Schubfach), written as repr writes them (:func:`_repr_out`)."""
-    b = _bits(x)  # type: ignore[call-arg,var-annotated]
+    b = _bits(x)
     bq = (b >> 52) & 0x7FF
     if bq == 0x7FF:  # nan, inf
         return -1
