@@ -14,7 +14,8 @@ machine code in a millisecond instead of importing numba (``kinesync/io/kernel.p
    atomically, the manifest last. A process checks the digest before loading the build and
    falls back to the JIT where it differs, so an edited kernel never runs stale code.
 
-Run by ``scripts/setup.sh`` when the digest changed (about a minute, both cores); without
+Run by ``scripts/setup.sh`` when the digest changed (25-60 s on two cores: the workload
+compiles under the JIT first where numba's cache is cold); without
 a C compiler it fails and kinesync runs every kernel under the JIT, as before.
 
     python scripts/build_kernels.py            # build unless the build is current
@@ -113,10 +114,24 @@ def _patch_flags() -> None:
     pycc_compiler.Flags = KernelFlags  # type: ignore[misc]
 
 
-def _compile_one(job: tuple[str, str, object, str]) -> str:
+#: the name the shared C runtime objects are compiled under (:func:`_runtime_objects`)
+RUNTIME = "kinesync_kernel_runtime"
+
+
+def _runtime_objects(folder: Path) -> list[str]:
+    """numba's C runtime for pycc extensions (``modulemixin.c`` with the helper library and
+    NRT), compiled once for every module of the build: pycc compiles it again for each
+    module (2-3 s of gcc each), under a name of the module's own that only its init
+    function carries. Each module links its own copy, so nothing is shared at run time."""
+    from numba.pycc import CC
+
+    return list(CC(RUNTIME)._compile_mixins(str(folder)))
+
+
+def _compile_one(job: tuple[str, str, object, str, list[str]]) -> str:
     """Compile one kernel in one signature into the extension ``module`` (its function:
     ``run``) in ``folder``; runs in a forked worker, which has the parent's kernels."""
-    name, module, sig, folder = job
+    name, module, sig, folder, runtime = job
     from numba.pycc import CC
 
     from kinesync.io import kernel
@@ -125,6 +140,9 @@ def _compile_one(job: tuple[str, str, object, str]) -> str:
     cc = CC(module)
     cc.target_cpu = "host"  # the CPU the JIT compiles for: the build stays on this machine
     cc.output_dir = folder
+    # the runtime compiled once (_runtime_objects): its init function, not this module's
+    cc._init_function = f"pycc_init_{RUNTIME}"
+    cc._compile_mixins = lambda build_dir: list(runtime)  # type: ignore[method-assign]
     cc.export("run", sig)(kernel.kernels()[name].py_func)
     cc.compile()
     return module
@@ -144,6 +162,8 @@ def build(jobs: int) -> int:
     skipped = []
     staging = Path(tempfile.mkdtemp(prefix="aot.new-", dir=kernel.AOT_DIR.parent))
     try:
+        (staging / "runtime").mkdir()
+        runtime = _runtime_objects(staging / "runtime")
         for name in sorted(recorded):
             for i, argtypes in enumerate(sorted(recorded[name], key=str)):
                 specs = [_spec(t) for t in argtypes]
@@ -154,7 +174,7 @@ def build(jobs: int) -> int:
                 # cannot import this build's modules (it falls back to the JIT)
                 module = f"{name.replace('.', '__')}__{i}_{digest[:12]}"
                 work.append((name, module, kernels[name].jit.overloads[argtypes].signature,
-                             str(staging)))
+                             str(staging), runtime))
                 exports.setdefault(name, []).append([module, specs])
         # one extension per kernel and signature, as the JIT links each kernel on its own:
         # in one shared module LLVM stops inlining the helpers that several kernels call
@@ -168,6 +188,7 @@ def build(jobs: int) -> int:
             print("error: the kernel sources changed during the build; run it again",
                   file=sys.stderr)
             return 1
+        shutil.rmtree(staging / "runtime")
         (staging / "manifest.json").write_text(json.dumps({
             "digest": digest, "numba": _numba_version(),
             "built": time.strftime("%Y-%m-%d %H:%M:%S"), "exports": exports}, indent=1)
