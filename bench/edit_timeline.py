@@ -2,13 +2,14 @@
 
 Runs the console script's ``main`` in this process (its process settings first, as
 ``kinesync`` does) on ``SCENE`` into a fresh ``--out`` folder, and prints, in seconds since
-this script started: the import of ``kinesync.cli``; the import of numba with the kernel
-modules; the loads (``compose._load_takes``) with the first and the median root-track frame
-(the first one waits for the first kernel call: numba loading its cache); the step from the
-loads to the first mesh write (the solve, and the ``scipy.linalg`` import it brings); each
-performer's mesh write with its first and median frame and the CPU it used; the end; and
-the garbage collections made (count and seconds). Mesh performers only are timed frame by
-frame (``io.meshseq``'s frame workers).
+this script started: the import of ``kinesync.cli``; the import of the kernel modules (with
+numba where the kernels are not built ahead of time: ``kinesync --version`` says which);
+the loads (``compose._load_takes``) with the first and the median root-track frame (the
+first one waits for the first kernel call: the build's module, or numba loading its cache);
+the step from the loads to the first mesh write (the solve, and the ``scipy.linalg`` import
+it brings); each performer's mesh write with its first and median frame and the CPU it
+used; the end; and the garbage collections made (count and seconds). Mesh performers only
+are timed frame by frame (``io.meshseq``'s frame workers).
 
     python bench/edit_timeline.py scene.toml [--out DIR] [--gc] [--src ../old/src]
     python bench/edit_mesh.py --timeline      # on the benchmark's own scene, after its runs
@@ -76,8 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     import kinesync.cli as cli
     rows.append(("import kinesync.cli", t, _now(), ""))
     t = _now()
-    import kinesync.io.obj  # noqa: F401  (numba and the kernel modules)
-    rows.append(("import numba + kernel modules", t, _now(), ""))
+    import kinesync.io.obj  # noqa: F401  (the kernel modules, and numba under the JIT)
+    rows.append(("import kernel modules", t, _now(), ""))
 
     compose = importlib.import_module("kinesync.compose")
     meshout = importlib.import_module("kinesync.meshout")

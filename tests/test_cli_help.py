@@ -29,3 +29,15 @@ def test_every_option_has_help(name):
     for action in _subcommands()[name]._actions:
         if action.option_strings and action.help is None:
             pytest.fail(f"kinesync {name} {action.option_strings[0]} has no help")
+
+
+def test_version_says_how_the_kernels_run(capsys):
+    from kinesync.io.kernel import backend
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    out = capsys.readouterr()
+    lines = (out.out + out.err).splitlines()
+    assert lines[0].startswith("kinesync ") and lines[1] == f"kernels: {backend()}"
+    assert lines[1].startswith(("kernels: aot (", "kernels: jit ("))

@@ -363,13 +363,28 @@ def cmd_studio(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Version(argparse.Action):
+    """``--version``: kinesync's version, and which way its file kernels run
+    (``kinesync.io.kernel.backend``: built ahead of time, or numba's JIT and why)."""
+
+    def __init__(self, option_strings: list[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="show the version and how the file kernels run, and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        from .io.kernel import backend
+
+        parser.exit(message=f"kinesync {__version__}\nkernels: {backend()}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="kinesync",
         description="Compose separately captured performers (BVH skeletons, 3D video mesh "
                     "sequences) into one scene: only root trajectories and playback speed "
                     "are edited, so the captured meshes are never deformed.")
-    p.add_argument("--version", action="version", version=f"kinesync {__version__}")
+    p.add_argument("--version", action=_Version)
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     e = sub.add_parser("edit", help="compose a scene file into a result folder",
