@@ -85,7 +85,10 @@ def main(argv: list[str] | None = None) -> int:
                       for k in range(2, len(keys) + 1))
         (root / "scene.toml").write_text(SCENE.format(ka=keys, kb=keys, relations=rel))
         mb = sum((root / f).stat().st_size for f in ("A.bvh", "B.bvh")) / 1e6
-        print(f"2 x {n} frames, {mb:.0f} MB of BVH")
+        kernels = subprocess.run([exe, "--version"], capture_output=True, text=True)
+        how = next((ln for ln in (kernels.stdout + kernels.stderr).splitlines()
+                    if ln.startswith("kernels:")), "kernels: ?")
+        print(f"2 x {n} frames, {mb:.0f} MB of BVH; {how}")
         walls, cpus, olds = [], [], []
         old_env = dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve()))
         # both trees as bytecode: with PYTHONDONTWRITEBYTECODE set (as here) a tree without

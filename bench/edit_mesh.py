@@ -59,6 +59,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "bench"))
 
+from kinesync.io.kernel import backend  # noqa: E402
 from kinesync.io.meshseq import read_track  # noqa: E402
 from mesh_rewrite import sphere  # noqa: E402
 
@@ -168,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         mb = sum(p.stat().st_size for p in pa + pb) / 1e6
         print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}, "
               + ("no sync" if args.no_sync else "sync before each timed command")
-              + f", {SETTLE:g} s settle")
+              + f", {SETTLE:g} s settle; kernels: {backend()}")
         subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
         shutil.rmtree(root / "warm")
         t_cp, t_edit, t_track, t_track1, t_old = [], [], [], [], []
