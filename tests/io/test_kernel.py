@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numba.core.registry import CPUDispatcher
@@ -39,13 +40,16 @@ def test_every_kernel_carries_the_stamp_of_all_modules() -> None:
     assert seen >= 20  # the OBJ, PLY, BVH and number kernels
 
 
-def test_the_stamp_moves_with_any_module(tmp_path, monkeypatch) -> None:
+@pytest.mark.parametrize("stamp", ["source_stamp", "source_digest"])
+def test_the_stamp_moves_with_any_module(tmp_path, monkeypatch, stamp) -> None:
+    """The JIT cache's stamp and the ahead-of-time build's digest both move with a change
+    to any kernel module."""
     for name in kernel.KERNEL_MODULES:
         (tmp_path / name).write_text("# a module\n")
     monkeypatch.setattr(kernel, "_HERE", tmp_path)
-    before = kernel.source_stamp()
+    before = getattr(kernel, stamp)()
     (tmp_path / "float_text.py").write_text("# a module, changed\n")
-    assert kernel.source_stamp() != before
+    assert getattr(kernel, stamp)() != before
 
 
 # ---------------------------------------------------------------- the kernel primitives

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tomlkit
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -116,17 +117,12 @@ def test_the_mode_variable(tmp_path, monkeypatch) -> None:
         kernel._load_build()
 
 
-def test_the_digest_moves_with_the_sources_and_the_cpu(tmp_path, monkeypatch) -> None:
+def test_the_digest_moves_with_the_cpu(monkeypatch) -> None:
+    """A checkout shared with another machine (a cluster worker) must not run code built for
+    this CPU's instructions; the sources' part: tests/io/test_kernel.py."""
     before = kernel.source_digest()
     monkeypatch.setattr(kernel, "_cpu", lambda: b"model name: another\nflags: sse2")
     assert kernel.source_digest() != before
-    monkeypatch.undo()
-    for name in kernel.KERNEL_MODULES:
-        (tmp_path / name).write_text("# a module\n")
-    monkeypatch.setattr(kernel, "_HERE", tmp_path)
-    one = kernel.source_digest()
-    (tmp_path / "obj.py").write_text("# a module, changed\n")
-    assert kernel.source_digest() != one
 
 
 def _add(a, b):
@@ -253,32 +249,14 @@ def test_the_workload_writes_the_same_bytes_built_or_jit(tmp_path, monkeypatch) 
     assert not differ
 
 
-_OBJ_SCENE = """[scene]
-up = "y"
-output_fps = 25
-
-[[performers]]
-name = "A"
-mesh = "A/f_%03d.obj"
-fps = 25
-units = "m"
-keyframes = [0, 3, 6]
-
-[[performers]]
-name = "B"
-mesh = "B/f_%03d.obj"
-fps = 25
-units = "m"
-keyframes = [0, 3, 6]
-
-[[relations]]
-keyframe = 2
-offset = [1.5, 0.0, 0.0]
-
-[[relations]]
-keyframe = 3
-offset = [1.2, 0.0, 0.3]
-"""
+#: two mesh-only performers; the relations turn B to fit (as bench/edit_mesh.py's scene)
+_OBJ_SCENE = {
+    "scene": {"up": "y", "output_fps": 25},
+    "performers": [{"name": n, "mesh": f"{n}/f_%03d.obj", "fps": 25, "units": "m",
+                    "keyframes": [0, 3, 6]} for n in "AB"],
+    "relations": [{"keyframe": 2, "offset": [1.5, 0.0, 0.0]},
+                  {"keyframe": 3, "offset": [1.2, 0.0, 0.3]}],
+}
 
 
 @needs_build
@@ -295,7 +273,7 @@ def test_an_edit_with_the_build_never_imports_numba(tmp_path) -> None:
             text = "".join(f"v {x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in v)
             (d / f"f_{i:03d}.obj").write_text(
                 "# kinesync\no body\n" + text + "vn 0 1 0\n" + "f 1 2 3\n" * 5)
-    (tmp_path / "obj" / "scene.toml").write_text(_OBJ_SCENE)
+    (tmp_path / "obj" / "scene.toml").write_text(tomlkit.dumps(_OBJ_SCENE))
     code = f"""
 import sys
 from pathlib import Path
