@@ -26,9 +26,9 @@ fi
 # the file kernels compiled ahead of time for this machine (src/kinesync/io/kernel.py), once
 # per change of their sources: commands then start without numba. Where it cannot be built
 # (no C compiler) every kernel runs under numba's JIT, as fast after its first call.
-if ! .venv/bin/python scripts/build_kernels.py --check; then
+if ! .venv/bin/kinesync kernels --check > /dev/null; then
   echo "building kinesync's kernels ahead of time (about a minute, once per change of them)"
-  if .venv/bin/python scripts/build_kernels.py > .venv/build_kernels.log 2>&1; then
+  if .venv/bin/kinesync kernels --build > .venv/build_kernels.log 2>&1; then
     tail -n 1 .venv/build_kernels.log
   else
     tail -n 20 .venv/build_kernels.log >&2

@@ -355,6 +355,32 @@ def cmd_suggest(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_kernels(args: argparse.Namespace) -> int:
+    """Say how the file kernels run; ``--build`` builds them ahead of time."""
+    from .tools import kernels as aot
+
+    if args.build or args.force:
+        if aot.current() and not args.force:
+            console.print("kernels: the ahead-of-time build is current")
+            return 0
+        console.print("building kinesync's kernels ahead of time (about a minute)")
+        aot.build(args.jobs, say=lambda line: console.print(line, soft_wrap=True,
+                                                            highlight=False))
+        return 0
+    st = aot.status()
+    console.print(f"kernels: {st['backend']}", highlight=False, soft_wrap=True)
+    if "built" in st:
+        console.print(f"build: {st['folder']}, {st['modules']} modules of {st['kernels']} "
+                      f"kernels, {st['bytes'] / 1e6:.0f} MB, built {st['built']} with numba "
+                      f"{st['numba']}" + ("" if st["current"] else
+                                         " (not current: kinesync kernels --build)"),
+                      highlight=False, soft_wrap=True)
+    else:
+        console.print(f"build: none in {st['folder']} (kinesync kernels --build)",
+                      highlight=False, soft_wrap=True)
+    return 0 if st["current"] or not args.check else 1
+
+
 def cmd_studio(args: argparse.Namespace) -> int:
     """Author a scene in the browser (``kinesync studio``)."""
     from . import open_studio
@@ -551,6 +577,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="most keyframes to suggest besides frame 0 (default 12, as in the "
                         "paper's experiment)")
     g.set_defaults(func=cmd_suggest)
+
+    k = sub.add_parser("kernels", help="how the file kernels run; build them ahead of time",
+                       description="Say how kinesync's file kernels (the OBJ, PLY, BVH and "
+                                   "number parsers and writers) run in this installation: "
+                                   "built ahead of time for this machine, or under numba's "
+                                   "JIT and why. --build compiles them (numba.pycc, a C "
+                                   "compiler needed), so that commands start without numba; "
+                                   "scripts/setup.sh does this once per change of them.")
+    k.add_argument("--build", action="store_true",
+                   help="build the kernels unless the build is current")
+    k.add_argument("--force", action="store_true", help="build even when current")
+    k.add_argument("--check", action="store_true",
+                   help="exit 1 unless the build is current")
+    k.add_argument("--jobs", "-j", type=int, default=None,
+                   help="compile processes (default: every core)")
+    k.set_defaults(func=cmd_kernels)
 
     s = sub.add_parser("studio", help="author a scene in the browser and recompose it live",
                        description="Open SCENE in a local web app (127.0.0.1 only): each "

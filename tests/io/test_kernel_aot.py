@@ -1,5 +1,5 @@
 """kinesync.io.kernel, its two ways to run a kernel: the ahead-of-time build
-(``scripts/build_kernels.py``) where its digest and the argument types match, numba's JIT
+(``kinesync kernels --build``) where its digest and the argument types match, numba's JIT
 otherwise, with the same results either way.
 
 The comparisons need the build; they are skipped where it is not current, except under CI,
@@ -140,6 +140,53 @@ def test_an_export_that_does_not_load_falls_back_to_the_jit() -> None:
         k.aot(2, 3)
 
 
+def test_the_builds_types_are_what_the_checks_accept() -> None:
+    """What the build writes for numba's type of a value (tools.kernels._spec) is what the
+    loader's check accepts for that value, and not for a value numba types otherwise."""
+    from numba import typeof
+
+    from kinesync.tools.kernels import _spec
+
+    ro = np.frombuffer(b"0123456789abcdef", np.uint8)
+    values = [np.zeros((3, 4)), np.zeros((3, 4))[:, ::2], np.asfortranarray(np.zeros((3, 2))),
+              ro, ro.copy(), np.zeros(5, np.int64), np.zeros(2, bool),
+              np.zeros(3, ">f8").astype("<f8"), 7, -2**63, 2.5, True, np.int32(4),
+              np.uint64(9), np.float32(1.5), (1, 2.0), (np.zeros(2), 3)]
+    specs = [_spec(typeof(v)) for v in values]
+    assert all(sp is not None for sp in specs)
+    for i, sp in enumerate(specs):
+        check = kernel._checker(sp)  # type: ignore[arg-type]
+        assert check is not None and check(values[i]), (values[i], sp)
+        for other in values:
+            if typeof(other) != typeof(values[i]) and check(other):
+                # only a more general export takes another array: any layout ("A"), or
+                # read-only (a writable array is read as well); dtype and dimensions equal
+                o = _spec(typeof(other))
+                assert sp[0] == o[0] == "array" and sp[1:3] == o[1:3], (other, sp)
+                assert sp[3] in ("A", o[3]) and (not sp[4] or o[4]), (other, sp)
+                assert sp[3] == "A" or not sp[4], (other, sp)
+    assert _spec(typeof("text")) is None
+
+
+def test_no_compiler_is_a_clear_error(monkeypatch) -> None:
+    from kinesync.tools import kernels
+
+    monkeypatch.setattr(kernels.shutil, "which", lambda name: None)
+    with pytest.raises(kernels.BuildError, match="no C compiler"):
+        kernels.build()
+
+
+def test_the_kernels_command_says_how_they_run(capsys) -> None:
+    from kinesync.cli import main
+
+    assert main(["kernels"]) == 0
+    got = capsys.readouterr()
+    out = " ".join((got.out + got.err).split())
+    assert f"kernels: {kernel.backend()}" in out
+    assert "build: " in out
+    assert main(["kernels", "--check"]) == (0 if BUILT else 1)
+
+
 def test_an_intrinsic_is_not_callable_from_python() -> None:
     with pytest.raises(TypeError, match="numba intrinsic"):
         kernel.borrow(np.zeros(3))
@@ -215,16 +262,12 @@ def _files(folder: Path) -> dict[str, bytes]:
 
 
 @needs_build
-def test_the_workload_writes_the_same_bytes_built_or_jit(tmp_path, monkeypatch) -> None:
-    """The workload the build records its signatures from (scripts/warm_kernels.py: OBJ,
-    PLY of each encoding, BVH, number formatting, the demo's edit) writes the same bytes
-    both ways, and the built run called every built kernel ahead of time."""
-    monkeypatch.setenv(kernel.MODE_ENV, "auto")  # the script sets "jit" where unset
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        import warm_kernels
-    finally:
-        sys.path.remove(str(ROOT / "scripts"))
+def test_the_workload_writes_the_same_bytes_built_or_jit(tmp_path) -> None:
+    """The workload the build records its signatures from (OBJ, PLY of each encoding, BVH,
+    number formatting, the demo's edit) writes the same bytes both ways, and the built run
+    called every built kernel ahead of time."""
+    from kinesync.tools.kernels import workload
+
     out = {}
     for jit in (False, True):
         d = tmp_path / ("jit" if jit else "aot")
@@ -233,11 +276,11 @@ def test_the_workload_writes_the_same_bytes_built_or_jit(tmp_path, monkeypatch) 
         before = kernel.jit_calls()
         if jit:
             with kernel.jit_only():
-                warm_kernels._obj(d / "obj")
-                warm_kernels._rest(d / "rest")
+                workload(d / "obj", "obj")
+                workload(d / "rest", "rest")
         else:
-            warm_kernels._obj(d / "obj")
-            warm_kernels._rest(d / "rest")
+            workload(d / "obj", "obj")
+            workload(d / "rest", "rest")
             after = kernel.jit_calls()
             built = {name for name, n in after.items() if n != before.get(name, 0)}
             # the general paths the workload provokes on purpose (a NaN vertex) may take

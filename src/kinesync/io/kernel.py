@@ -3,7 +3,8 @@
 A kernel (``@kernel``) is a :class:`Kernel`: a plain Python function written for numba, and
 two ways to run it.
 
-- **Ahead of time.** ``scripts/build_kernels.py`` (run by ``scripts/setup.sh``) compiles
+- **Ahead of time.** ``kinesync kernels --build`` (:mod:`kinesync.tools.kernels`, run by
+  ``scripts/setup.sh``) compiles
   every kernel, in each signature that kinesync calls it with, into a CPython extension of
   its own (``numba.pycc``) in :data:`AOT_DIR`, with ``manifest.json``: the modules, their
   argument types, and the digest of the sources and the machine they were built for
@@ -67,7 +68,7 @@ KERNEL_MODULES = ("bvh.py", "decimal_text.py", "float_text.py", "kernel.py", "ob
 #: build) or ``aot`` (the build required: an error at import if it is missing or stale)
 MODE_ENV = "KINESYNC_KERNELS"
 _HERE = Path(__file__).resolve().parent
-#: where ``scripts/build_kernels.py`` puts the ahead-of-time build: one extension module
+#: where ``kinesync kernels --build`` puts the ahead-of-time build: one extension module
 #: per kernel and signature (a namespace package, ``kinesync.io.aot``) and manifest.json
 AOT_DIR = _HERE / "aot"
 _OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "boundscheck": False,
@@ -125,12 +126,12 @@ def _load_build() -> tuple[dict[str, list], str]:
     try:
         meta = json.loads(manifest.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        why = "not built (scripts/build_kernels.py)"
+        why = "not built (kinesync kernels --build)"
     except (OSError, ValueError) as exc:
         why = f"unreadable ({manifest}: {exc})"
     else:
         if meta.get("digest") != source_digest():
-            why = "built from other sources (run scripts/build_kernels.py)"
+            why = "built from other sources (kinesync kernels --build)"
         else:
             exports = meta["exports"]
             return exports, f"aot ({len(exports)} kernels built ahead of time)"
@@ -145,7 +146,7 @@ _AOT_ON = True  # False inside jit_only()
 #: calls that ran under the JIT, by kernel name (:func:`jit_calls`)
 _JIT_CALLS: collections.Counter[str] = collections.Counter()
 #: while not None: every argument type a kernel is called with from Python, by kernel name
-#: (``scripts/build_kernels.py`` records the signatures to build)
+#: (``kinesync.tools.kernels`` records the signatures to build)
 _RECORD: dict[str, set] | None = None
 
 
