@@ -21,11 +21,8 @@ def _cube_video(folder: Path, name: str, x0: float, frames: int = 6) -> None:
         (d / f"f_{i:03d}.obj").write_text(v + faces)
 
 
-def test_mesh_frames_send_a_fixed_topology_once(tmp_path, studio_client):
-    """The studio's mesh route is the viewer server's: with the composed view's topology
-    session and the ids the page holds, a frame comes without its faces."""
-    from kinesync.viewer.meshframe import decode
-
+def _cube_scene(tmp_path: Path) -> Path:
+    """Two cube videos and a scene that composes them."""
     for n, x0 in (("A", -1.5), ("B", 1.0)):
         _cube_video(tmp_path, n, x0)
     scene = tmp_path / "scene.toml"
@@ -33,6 +30,15 @@ def test_mesh_frames_send_a_fixed_topology_once(tmp_path, studio_client):
                          'units = "m"\nkeyframes = [0, 5]\n' for n in "AB")
     scene.write_text('[scene]\nup = "y"\noutput_fps = 25\n' + performers
                      + "[[relations]]\nkeyframe = 2\noffset = [1.5, 0.0, 0.0]\n")
+    return scene
+
+
+def test_mesh_frames_send_a_fixed_topology_once(tmp_path, studio_client):
+    """The studio's mesh route is the viewer server's: with the composed view's topology
+    session and the ids the page holds, a frame comes without its faces."""
+    from kinesync.viewer.meshframe import decode
+
+    scene = _cube_scene(tmp_path)
     url, stop, _ = start_server(scene)
     try:
         c = studio_client(url)
@@ -54,3 +60,39 @@ def test_mesh_frames_send_a_fixed_topology_once(tmp_path, studio_client):
         assert len(other) > len(bare) and np.array_equal(decode(other)[2], f0)
     finally:
         stop()
+
+
+def test_mesh_frames_are_cached_per_compose(tmp_path, studio_client, monkeypatch):
+    """A frame asked for again is served from the route's cache; after a new compose it is
+    made again, from the new result (never the last compose's frame)."""
+    from kinesync.viewer import server as viewer_server
+
+    scene = _cube_scene(tmp_path)
+    made = []
+    real = viewer_server.mesh_parts
+    monkeypatch.setattr(viewer_server, "mesh_parts",
+                        lambda *a: made.append(a[1:4]) or real(*a))
+    url, stop, _ = start_server(scene)
+    try:
+        c = studio_client(url)
+        assert c.call("POST", "/api/compose")[0] == 200
+        first = [c.call("GET", "/api/mesh/B/after/1")[1] for _ in range(3)]
+        assert made == [("B", "after", 1)] and first[0] == first[1] == first[2]
+        c.call("GET", "/api/mesh/B/before/1")
+        assert len(made) == 2
+        assert c.call("POST", "/api/compose")[0] == 200
+        again = c.call("GET", "/api/mesh/B/after/1")[1]
+        assert len(made) == 3 and again == first[0]  # made anew; the same scene, same bytes
+    finally:
+        stop()
+
+
+def test_a_cache_owner_change_empties_it():
+    from kinesync.viewer.server import MeshCache
+
+    cache, one, two = MeshCache(size=4), object(), object()
+    assert cache.for_owner(one, ("f", 1), lambda: "a") == "a"
+    assert cache.for_owner(one, ("f", 1), lambda: "b") == "a"
+    assert cache.for_owner(two, ("f", 1), lambda: "c") == "c"
+    assert cache.for_owner(one, ("f", 1), lambda: "d") == "d"
+    assert len(cache.items) == 1

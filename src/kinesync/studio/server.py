@@ -58,11 +58,15 @@ def _static_file(rel: str) -> Path | None:
 
 def make_handler(session: Session, token: str, port_ref: list[int]):
     """The request handler of one studio session (``port_ref[0]``: the bound port)."""
-    from ..viewer.server import Topologies
+    from ..viewer.server import MeshCache, Topologies
 
     # mesh topologies sent by this server (ids stable for its life, as the viewer's server)
     topologies = Topologies()
     topology_session = secrets.token_hex(8)
+    # encoded mesh frames of the last compose, as the viewer's server keeps them (a page
+    # scrubbing back and forth asks for the same frames again); keyed by the composed
+    # arrays, so a new compose never serves the last one's frames
+    frames = MeshCache()
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "kinesync-studio"
@@ -221,8 +225,9 @@ def make_handler(session: Session, token: str, port_ref: list[int]):
                 self._error(404, f"no mesh frame at {path}")
                 return
             try:
-                body = frame_body(mesh_parts(arrays, name, mode, i, topologies), raw_query,
-                                  topology_session)
+                made = frames.for_owner(arrays, (name, mode, i), lambda: mesh_parts(
+                    arrays, name, mode, i, topologies))
+                body = frame_body(made, raw_query, topology_session)
             except FileNotFoundError as e:
                 self._error(404, f"mesh frame file is missing: {e}")
                 return

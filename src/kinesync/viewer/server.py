@@ -47,11 +47,16 @@ _IMPORTMAP_DEV = ('{"imports": {"three": "./static/vendor/three/three.module.min
                   '"three/addons/OrbitControls.js": "./static/vendor/three/OrbitControls.js"}}')
 
 
-class _MeshCache:
+class MeshCache:
+    """The last ``size`` encoded mesh frames a live server sent, by key (least recently
+    used out first); thread-safe. The studio's is cleared by each compose
+    (:meth:`for_owner`)."""
+
     def __init__(self, size: int = 96) -> None:
         self.size = size
         self.items: OrderedDict[tuple, Any] = OrderedDict()
         self.lock = threading.Lock()
+        self._owner: object = None
 
     def get(self, key: tuple, make: Callable[[], Any]) -> Any:
         with self.lock:
@@ -64,6 +69,16 @@ class _MeshCache:
             while len(self.items) > self.size:
                 self.items.popitem(last=False)
         return val
+
+    def for_owner(self, owner: object, key: tuple, make: Callable[[], Any]) -> Any:
+        """:meth:`get` of the frames of ``owner`` (e.g. one compose's arrays): the cache is
+        emptied when the owner changes, and ``id(owner)`` is part of the key, so a frame
+        made for the last owner while the owner changed is never served for the new one."""
+        with self.lock:
+            if self._owner is not owner:
+                self.items.clear()
+                self._owner = owner
+        return self.get((id(owner), *key), make)
 
 
 def mesh_file(arrays: SceneArrays, name: str, mode: str, frame: int
@@ -232,7 +247,7 @@ def _make_handler(data: dict[str, Any], arrays: SceneArrays,
                   host_ok: Callable[[str | None], bool] = lambda h: True):
     session = secrets.token_hex(8)
     scene_json = json.dumps({**data, "topology_session": session}).encode("utf-8")
-    cache = _MeshCache()
+    cache = MeshCache()
     topologies = Topologies()
 
     class Handler(BaseHTTPRequestHandler):
