@@ -258,7 +258,7 @@ def start_server(scene_path: str | Path, port: int = 0, token: str | None = None
     as TOML (a scene with other errors opens, with the error shown in the page), OutputError
     when the port is taken."""
     session = Session(scene_path)
-    from ..io import meshseq  # noqa: F401  (loads numba now, not in the first Compose)
+    from ..io import meshseq  # noqa: F401  (the kernel modules now, not in the first Compose)
 
     token = token or secrets.token_urlsafe(24)
     port_ref = [0]
