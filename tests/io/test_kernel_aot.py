@@ -257,6 +257,35 @@ def test_obj_rewrite_and_track_are_the_same_built_or_jit(tmp_path, data, offset,
             np.testing.assert_array_equal(getattr(sa, f), getattr(sj, f))
 
 
+_value = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-1e6, max_value=1e6).map(lambda x: round(x, 6)),
+    st.sampled_from([0.0, -0.0, 5e-324, 2.0**-1022, 1e22, 1e23, 0.1, 123456.789]))
+
+
+@needs_build
+@settings(max_examples=150, deadline=None)
+@given(values=st.lists(_value, min_size=1, max_size=12), digits=st.integers(1, 15))
+def test_number_texts_are_the_same_built_or_jit(values, digits) -> None:
+    """The number writers (shortest repr, %f, %g and the rows of %f: BVH, CSV, the turned
+    OBJ) and the decimal parser, on any float64, built and under the JIT."""
+    from kinesync.io import decimal_text, float_text
+
+    x = np.array(values)
+    for fn, args in ((float_text.shortest_texts, (x,)), (float_text.fixed_texts, (x, digits)),
+                     (float_text.general_texts, (x, digits)),
+                     (float_text.fixed_rows, (np.stack([x, -x]), digits))):
+        (ka, a), (kj, j) = _both(fn, *args)
+        assert ka == kj == "ok", (a, j)
+        for u, v in zip(a if isinstance(a, tuple) else (a,), j if isinstance(j, tuple)
+                        else (j,), strict=True):
+            assert np.array_equal(u, v)
+    text, start, length = float_text.shortest_texts(x)
+    (_, a), (_, j) = _both(decimal_text.parse_floats, text, start, length)
+    assert np.array_equal(a[0], j[0], equal_nan=True) and np.array_equal(a[1], j[1])
+    assert np.array_equal(a[0], x, equal_nan=True)
+
+
 def _files(folder: Path) -> dict[str, bytes]:
     """Every output file of the workload that is the same on each run (the mesh frames,
     skeletons and tables; not the run's provenance, times or report)."""
