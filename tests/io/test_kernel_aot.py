@@ -139,7 +139,8 @@ def test_an_export_that_does_not_load_falls_back_to_the_jit() -> None:
     k._aot = [["missing_module_for_a_test", (kernel._checker(["int64"]),) * 2, None]]
     calls = kernel.jit_calls().get(k.name, 0)
     assert k(2, 3) == 5
-    assert k._aot == [] and kernel.jit_calls()[k.name] == calls + 1
+    assert k._aot[0][2] is False and kernel.jit_calls()[k.name] == calls + 1
+    assert k(4, 5) == 9  # and it is not tried again
     with pytest.raises(LookupError):
         k.aot(2, 3)
 

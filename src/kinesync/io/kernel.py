@@ -231,7 +231,8 @@ class Kernel:
             checks = [_checker(s) for s in specs]
             if all(c is not None for c in checks):
                 built.append([module, tuple(checks), None])
-        #: [module name, argument checks, its function once imported] per export
+        #: [module name, argument checks, its function once imported (False: it did not
+        #: load)] per export
         self._aot: list = built
         _KERNELS[self.name] = self
 
@@ -241,13 +242,15 @@ class Kernel:
         n = len(args)
         for entry in self._aot:
             module, checks, fn = entry
-            if len(checks) == n and all(c(a) for c, a in zip(checks, args, strict=True)):
+            if fn is False or len(checks) != n:
+                continue
+            if all(c(a) for c, a in zip(checks, args, strict=True)):
                 if fn is None:
                     try:
                         fn = entry[2] = importlib.import_module(
                             f"{__package__}.aot.{module}").run
                     except (ImportError, AttributeError):  # a build replaced meanwhile
-                        self._aot.remove(entry)
+                        entry[2] = False  # never again; threads may race here, harmlessly
                         return None
                 return fn
         return None
