@@ -176,12 +176,31 @@ def test_past_face_lines_stops_at_the_first_line_not_starting_with_f(parts, data
     assert _past_face_lines(np.frombuffer(buf, np.uint8), p, len(buf)) == want
 
 
+_LINES = st.lists(st.sampled_from([b"f 1 2 3\n", b"f 1/1 2/2 3/3 4/4\n", b"v 1 2 3\n",
+                                   b"  v -4.5 5 6\n", b"vn 0 0 1\n", b"mtllib m.mtl\n",
+                                   b" mtllib n.mtl\n", b"usemtl a\n", b"vt 0.5 0.5\n",
+                                   b"\n", b"# f\n"]), min_size=1, max_size=60)
+_LAST = st.sampled_from([b"", b"v 9 9 9", b"f 1 1 1", b"vn 1 0 0"])
+
+
 @settings(max_examples=150, deadline=None)
-@given(st.lists(st.sampled_from([b"f 1 2 3\n", b"f 1/1 2/2 3/3 4/4\n", b"v 1 2 3\n",
-                                 b"  v -4.5 5 6\n", b"vn 0 0 1\n", b"mtllib m.mtl\n",
-                                 b" mtllib n.mtl\n", b"usemtl a\n", b"vt 0.5 0.5\n",
-                                 b"\n", b"# f\n"]), min_size=1, max_size=60),
-       st.sampled_from([b"", b"v 9 9 9", b"f 1 1 1", b"vn 1 0 0"]))
+@given(_LINES, _LAST)
+def test_vertex_end_steps_over_face_lines(parts, last) -> None:
+    """The general path's end of the last v/vn line (it steps over runs of face lines)
+    equals the line-by-line reading."""
+    from kinesync.io.obj import _vertex_end
+
+    buf = b"".join(parts) + last
+    end, pos = 0, 0
+    for line in buf.splitlines(keepends=True):
+        if line.split()[:1] in ([b"v"], [b"vn"]):
+            end = pos + len(line)
+        pos += len(line)
+    assert _vertex_end(np.frombuffer(buf, np.uint8)) == end
+
+
+@settings(max_examples=150, deadline=None)
+@given(_LINES, _LAST)
 def test_track_scan_over_face_lines_finds_every_later_vertex(parts, last) -> None:
     """Vertex, mtllib and indented lines between and after runs of face lines (the lines
     the scan steps over eight bytes a step): the track statistics equal those of the lines

@@ -664,7 +664,8 @@ def _track_kernel(buf, p10, acc, libs):
 
 @_jit
 def _vertex_end(buf):
-    """The end of the last ``v``/``vn`` line (after its newline), 0 if none."""
+    """The end of the last ``v``/``vn`` line (after its newline), 0 if none (the general
+    path's; the fast track finds it in its own pass)."""
     buf = borrow(buf)
     size = buf.size
     vend = 0
@@ -680,7 +681,7 @@ def _vertex_end(buf):
         e = _line_end(buf, q, size)
         if kind:
             vend = e + 1 if e < size else size
-        p = e + 1
+        p = _past_face_lines(buf, e + 1, size)  # face lines end no vertex
     return vend
 
 
