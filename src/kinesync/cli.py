@@ -6,6 +6,7 @@ Exit status: 0 success, 2 bad input or refused output (one clear message), 1 a b
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 import threading
@@ -368,6 +369,9 @@ def cmd_kernels(args: argparse.Namespace) -> int:
                                                             highlight=False))
         return 0
     st = aot.status()
+    if args.json:
+        print(json.dumps(st, indent=1))
+        return 0 if st["current"] or not args.check else 1
     console.print(f"kernels: {st['backend']}", highlight=False, soft_wrap=True)
     if "built" in st:
         console.print(f"build: {st['folder']}, {st['modules']} modules of {st['kernels']} "
@@ -592,6 +596,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exit 1 unless the build is current")
     k.add_argument("--jobs", "-j", type=int, default=None,
                    help="compile processes (default: every core)")
+    k.add_argument("--json", action="store_true",
+                   help="print the status as JSON (backend, current, folder, and the "
+                        "build's date, numba version, kernels, modules and bytes)")
     k.set_defaults(func=cmd_kernels)
 
     s = sub.add_parser("studio", help="author a scene in the browser and recompose it live",

@@ -190,6 +190,13 @@ def test_the_kernels_command_says_how_they_run(capsys) -> None:
     assert f"kernels: {kernel.backend()}" in out
     assert "build: " in out
     assert main(["kernels", "--check"]) == (0 if BUILT else 1)
+    capsys.readouterr()
+    assert main(["kernels", "--json"]) == 0
+    st = json.loads(capsys.readouterr().out)
+    assert st["backend"] == kernel.backend() and st["current"] == BUILT
+    assert st["folder"] == str(kernel.AOT_DIR)
+    if BUILT:
+        assert st["kernels"] >= 20 and st["modules"] >= st["kernels"] and st["bytes"] > 0
 
 
 def test_an_intrinsic_is_not_callable_from_python() -> None:
