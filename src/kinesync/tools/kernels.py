@@ -314,7 +314,8 @@ def build(jobs: int | None = None, say: Callable[[str], None] = print) -> dict:
     _verify()
     n = sum(len(v) for v in exports.values())
     say(f"kinesync kernels built ahead of time: {len(exports)} kernels, {n} signatures, "
-        f"in {time.perf_counter() - t0:.0f} s (workload {t1 - t0:.0f} s, {jobs} jobs)")
+        f"in {time.perf_counter() - t0:.0f} s (workload {t1 - t0:.0f} s, {jobs} "
+        f"process{'es' if jobs > 1 else ''})")
     return manifest
 
 
