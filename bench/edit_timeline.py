@@ -119,7 +119,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is None:
         shutil.rmtree(out.parent, ignore_errors=True)
     rows.sort(key=lambda r: r[1])
-    print(f"kinesync edit {args.scene}: exit {rc}, {end:.3f} s in all")
+    import kinesync.io.kernel as kernel_mod  # an older tree (--src) may not have backend()
+
+    how = getattr(kernel_mod, "backend", lambda: "jit (a tree before the build)")()
+    print(f"kinesync edit {args.scene}: exit {rc}, {end:.3f} s in all; kernels: {how}")
     print(f"  {'phase':34s} {'start':>6s} {'end':>6s} {'wall':>6s}")
     last = 0.0
     for label, a, b, note in rows:
