@@ -4,27 +4,26 @@ A kernel (``@kernel``) is a :class:`Kernel`: a plain Python function written for
 two ways to run it.
 
 - **Ahead of time.** ``kinesync kernels --build`` (:mod:`kinesync.tools.kernels`, run by
-  ``scripts/setup.sh``) compiles
-  every kernel, in each signature that kinesync calls it with, into a CPython extension of
-  its own (``numba.pycc``) in :data:`AOT_DIR`, with ``manifest.json``: the modules, their
-  argument types, and the digest of the sources and the machine they were built for
-  (:func:`source_digest`). A kernel's module is imported on its first call, in about a
-  millisecond and without numba: numba's import and first dispatch were 0.2-0.3 s of
-  every command's serial start (``docs/decisions/mesh-edit-pipeline.md``, "Seventh
-  stop"). A call whose arguments match an export's types exactly (dtype, dimensions,
-  layout, writable where the kernel writes; :func:`_checker`) runs it; the exports
-  release the GIL as the JIT kernels do.
+  ``scripts/setup.sh``) compiles every kernel, in each signature that kinesync calls it
+  with, into a CPython extension of its own (``numba.pycc``) in :data:`AOT_DIR`, with
+  ``manifest.json``: the modules, their argument types, and the digest of the sources and
+  the machine they were built for (:func:`source_digest`). A kernel's module is imported
+  on its first call, in about a millisecond and without numba: numba's import and first
+  dispatch were 0.2-0.3 s of every command's serial start
+  (``docs/decisions/mesh-edit-pipeline.md``, "Seventh stop"). A call whose arguments match
+  an export's types exactly (dtype, dimensions, layout, writable where the kernel writes;
+  :func:`_checker`) runs it; the exports release the GIL as the JIT kernels do.
 - **Just in time**, for every other call: no build (no C compiler), a build older than the
   sources or made on another CPU (the digest differs), ``KINESYNC_KERNELS=jit``, arguments
-  of another type, or inside :func:`jit_only`.
-  numba is imported then, on first use. The machine code is cached beside the sources
-  (``__pycache__``) and recompiled when any kernel module changes: numba's cache checks
-  only the file that defines a kernel (its modification time and size), while our kernels
-  inline helpers of other modules (``float_text.write_shortest`` into ``obj._fast_turn``),
-  so a changed helper used to leave its callers' cached code stale. Every kernel gets one
-  cache stamp over all of :data:`KERNEL_MODULES` (set on numba's cache object,
-  ``Dispatcher._cache._cache_file``: numba 0.68 has no public hook for it). Cached machine
-  code is loaded without numba's registry refresh (:func:`_lean_cache_load`).
+  of another type, or inside :func:`jit_only`. numba is imported then, on first use. The
+  machine code is cached beside the sources (``__pycache__``) and recompiled when any kernel
+  module changes: numba's cache checks only the file that defines a kernel (its modification
+  time and size), while our kernels inline helpers of other modules
+  (``float_text.write_shortest`` into ``obj._fast_turn``), so a changed helper used to leave
+  its callers' cached code stale. Every kernel gets one cache stamp over all of
+  :data:`KERNEL_MODULES` (set on numba's cache object, ``Dispatcher._cache._cache_file``:
+  numba 0.68 has no public hook for it). Cached machine code is loaded without numba's
+  registry refresh (:func:`_lean_cache_load`).
 
 Kernels call one another through the same objects: numba types a :class:`Kernel` as its
 dispatcher (``_numba_type_``) and inlines it where ``inline=True`` (``targetoptions``,
