@@ -181,6 +181,18 @@ def test_no_compiler_is_a_clear_error(monkeypatch) -> None:
         kernels.build()
 
 
+def test_a_killed_builds_folders_are_removed(tmp_path) -> None:
+    from kinesync.tools.kernels import _remove_leftovers
+
+    for name in ("aot.old-123", "aot.new-abc", "aot.new-now", "aot"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "m.so").write_bytes(b"x")
+    old = os.stat(tmp_path / "aot.new-abc").st_mtime - 7200
+    os.utime(tmp_path / "aot.new-abc", (old, old))
+    _remove_leftovers(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["aot", "aot.new-now"]
+
+
 def test_the_kernels_command_says_how_they_run(capsys) -> None:
     from kinesync.cli import main
 

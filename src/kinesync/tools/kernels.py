@@ -266,6 +266,7 @@ def build(jobs: int | None = None, say: Callable[[str], None] = print) -> dict:
     work = []
     skipped = []
     parent = kernel.AOT_DIR.parent
+    _remove_leftovers(parent)
     staging = Path(tempfile.mkdtemp(prefix="aot.new-", dir=parent))
     try:
         (staging / "runtime").mkdir()
@@ -317,6 +318,21 @@ def build(jobs: int | None = None, say: Callable[[str], None] = print) -> dict:
         f"in {time.perf_counter() - t0:.0f} s (workload {t1 - t0:.0f} s, {jobs} "
         f"process{'es' if jobs > 1 else ''})")
     return manifest
+
+
+def _remove_leftovers(parent: Path, age_s: float = 3600.0) -> None:
+    """Folders a killed build left beside the build: the old build it was replacing
+    (``aot.old-*``), and staging folders (``aot.new-*``) not touched for ``age_s`` (a build
+    running now keeps writing into its own)."""
+    now = time.time()
+    for d in parent.glob("aot.old-*"):
+        shutil.rmtree(d, ignore_errors=True)
+    for d in parent.glob("aot.new-*"):
+        try:
+            if now - d.stat().st_mtime > age_s:
+                shutil.rmtree(d, ignore_errors=True)
+        except OSError:
+            pass
 
 
 def _verify() -> None:
