@@ -32,8 +32,11 @@ Everything is deleted at the end.
     python bench/edit_mesh.py --frames 8 --vertices 20000 --repeat 1
     python bench/edit_mesh.py --no-turn       # B only translated (orient = false)
     python bench/edit_mesh.py --against ../old/src   # also another checkout's edit, alternating
+    python bench/edit_mesh.py --against jit          # also this tree under numba's JIT
     python bench/edit_mesh.py --timeline      # then one edit's phases (bench/edit_timeline.py)
 
+``--against jit`` runs this tree's edit with ``KINESYNC_KERNELS=jit`` instead: the kernels
+under numba's JIT against their build ahead of time (``kinesync kernels``), in the same run.
 ``--against SRC`` runs the same edit with ``PYTHONPATH=SRC`` (another checkout's ``src/``)
 after each edit of this one, and prints its median and the ratio new / old: the machine's
 speed drifts, so code is compared within the same minutes. Both trees are compiled to
@@ -144,7 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-sync", action="store_true",
                     help="do not write back dirty pages before each timed command")
     ap.add_argument("--against", default=None, metavar="SRC",
-                    help="also time the edit of another checkout's src/, alternating")
+                    help="also time the edit of another checkout's src/, alternating; "
+                         "'jit': this tree with its kernels under numba's JIT")
     ap.add_argument("--no-turn", action="store_true",
                     help="[placement] orient = false: B is only translated (no turn path)")
     ap.add_argument("--timeline", action="store_true",
@@ -173,12 +177,15 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
         shutil.rmtree(root / "warm")
         t_cp, t_edit, t_track, t_track1, t_old = [], [], [], [], []
-        old_env = dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve()))
+        jit = args.against == "jit"
+        other = [] if jit or not args.against else [args.against]
+        old_env = (dict(os.environ, KINESYNC_KERNELS="jit") if jit else
+                   dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve())))
         # both trees as bytecode: with PYTHONDONTWRITEBYTECODE set (as here) a tree without
         # it compiles every module again on every run (30-40 ms a command, and more for a
         # checkout never set up); scripts/setup.sh does the same for this one
         subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "src")]
-                       + ([args.against] if args.against else []), check=True,
+                       + other, check=True,
                        stdout=subprocess.DEVNULL)
         c_cp, c_edit, s_cp, s_edit = [], [], [], []
         for _ in range(args.repeat):
