@@ -357,31 +357,29 @@ def cmd_suggest(args: argparse.Namespace) -> int:
 
 
 def cmd_kernels(args: argparse.Namespace) -> int:
-    """Say how the file kernels run; ``--build`` builds them ahead of time."""
+    """Say how the file kernels run (stdout); ``--build`` builds them ahead of time (its
+    progress on stderr)."""
     from .tools import kernels as aot
 
     if args.build or args.force:
         if aot.current() and not args.force:
-            console.print("kernels: the ahead-of-time build is current")
+            out_console.print("kernels: the ahead-of-time build is current")
             return 0
         console.print("building kinesync's kernels ahead of time (about a minute)")
-        aot.build(args.jobs, say=lambda line: console.print(line, soft_wrap=True,
-                                                            highlight=False))
+        aot.build(args.jobs, say=lambda line: console.print(line, soft_wrap=True))
         return 0
     st = aot.status()
     if args.json:
         print(json.dumps(st, indent=1))
-        return 0 if st["current"] or not args.check else 1
-    console.print(f"kernels: {st['backend']}", highlight=False, soft_wrap=True)
-    if "built" in st:
-        console.print(f"build: {st['folder']}, {st['modules']} modules of {st['kernels']} "
-                      f"kernels, {st['bytes'] / 1e6:.0f} MB, built {st['built']} with numba "
-                      f"{st['numba']}" + ("" if st["current"] else
-                                         " (not current: kinesync kernels --build)"),
-                      highlight=False, soft_wrap=True)
     else:
-        console.print(f"build: none in {st['folder']} (kinesync kernels --build)",
-                      highlight=False, soft_wrap=True)
+        if "built" in st:
+            build = (f"{st['folder']}, {st['modules']} modules of {st['kernels']} kernels, "
+                     f"{st['bytes'] / 1e6:.0f} MB, built {st['built']} with numba "
+                     f"{st['numba']}"
+                     + ("" if st["current"] else " (not current: kinesync kernels --build)"))
+        else:
+            build = f"none in {st['folder']} (kinesync kernels --build)"
+        out_console.print(f"kernels: {st['backend']}\nbuild: {build}", soft_wrap=True)
     return 0 if st["current"] or not args.check else 1
 
 
