@@ -403,7 +403,8 @@ class _Version(argparse.Action):
                  values: Any, option_string: str | None = None) -> None:
         from .io.kernel import backend
 
-        parser.exit(message=f"kinesync {__version__}\nkernels: {backend()}\n")
+        print(f"kinesync {__version__}\nkernels: {backend()}")  # stdout, as argparse's
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:

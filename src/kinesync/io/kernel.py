@@ -53,10 +53,12 @@ from typing import Any
 
 import numpy as np
 
+from kinesync.errors import KinesyncError
+
 __all__ = ["AOT_DIR", "KERNEL_MODULES", "LITTLE_ENDIAN", "MODE_ENV", "Intrinsic", "Kernel",
-           "backend", "borrow", "copy_short", "inline_kernel", "intrinsic", "jit_calls",
-           "jit_only", "kernel", "kernels", "load8", "low_zero_bits", "source_digest",
-           "source_stamp", "store8"]
+           "KernelsError", "backend", "borrow", "copy_short", "inline_kernel", "intrinsic",
+           "jit_calls", "jit_only", "kernel", "kernels", "load8", "low_zero_bits",
+           "source_digest", "source_stamp", "store8"]
 
 #: the byte order :func:`load8` assumes for word-at-a-time scans (x86-64, ARM64)
 LITTLE_ENDIAN = sys.byteorder == "little"
@@ -112,12 +114,17 @@ def source_digest() -> str:
 _STAMP = source_stamp()
 
 
+class KernelsError(KinesyncError, RuntimeError):
+    """The kernels cannot run the way asked (:data:`MODE_ENV`) or cannot be built here: a
+    message for the user, not a bug."""
+
+
 def _load_build() -> tuple[dict[str, list], str]:
     """The ahead-of-time exports by kernel name (``[(module, argument specs)]``), and a line
     saying which way kernels run."""
     mode = os.environ.get(MODE_ENV, "auto").strip().lower() or "auto"
     if mode not in ("auto", "jit", "aot"):
-        raise RuntimeError(f"{MODE_ENV}={mode!r}: use auto, jit or aot")
+        raise KernelsError(f"{MODE_ENV}={mode!r}: use auto, jit or aot")
     if mode == "jit":
         return {}, f"jit ({MODE_ENV}=jit)"
     manifest = AOT_DIR / "manifest.json"
@@ -135,7 +142,7 @@ def _load_build() -> tuple[dict[str, list], str]:
             exports = meta["exports"]
             return exports, f"aot ({len(exports)} kernels built ahead of time)"
     if mode == "aot":
-        raise RuntimeError(f"{MODE_ENV}=aot but the ahead-of-time kernels are {why}")
+        raise KernelsError(f"{MODE_ENV}=aot but the ahead-of-time kernels are {why}")
     return {}, f"jit (ahead-of-time kernels {why})"
 
 

@@ -43,7 +43,6 @@ from typing import Any
 
 import numpy as np
 
-from kinesync.errors import KinesyncError
 from kinesync.io import kernel
 
 __all__ = ["BuildError", "build", "current", "status", "workload"]
@@ -58,7 +57,7 @@ _OBJ = (
 PARTS = ("obj", "rest")
 
 
-class BuildError(KinesyncError, RuntimeError):
+class BuildError(kernel.KernelsError):
     """The build cannot be made here (no C compiler, no setuptools) or did not load."""
 
 
@@ -150,11 +149,11 @@ def _spec(t: Any) -> list | None:
 
 
 def _quiet_part(part: str) -> None:
-    """One part of the workload under the JIT, its output dropped (a worker process: fills
-    numba's cache)."""
-    with tempfile.TemporaryDirectory(prefix="kinesync_aot_") as d:
-        with kernel.jit_only(), contextlib.redirect_stdout(io.StringIO()):
-            workload(Path(d), part)
+    """One part of the workload under the JIT in a temporary folder, its output dropped (in
+    a worker process it fills numba's cache; in the build's own, it records)."""
+    with (tempfile.TemporaryDirectory(prefix="kinesync_aot_") as d, kernel.jit_only(),
+          contextlib.redirect_stdout(io.StringIO())):
+        workload(Path(d), part)
 
 
 def _record(jobs: int) -> dict:
@@ -169,11 +168,8 @@ def _record(jobs: int) -> dict:
             _close(pool)
     kernel._RECORD = {}
     try:
-        with tempfile.TemporaryDirectory(prefix="kinesync_aot_") as d:
-            for part in PARTS:
-                (Path(d) / part).mkdir()
-                with kernel.jit_only(), contextlib.redirect_stdout(io.StringIO()):
-                    workload(Path(d) / part, part)
+        for part in PARTS:
+            _quiet_part(part)
         return kernel._RECORD
     finally:
         kernel._RECORD = None
@@ -336,8 +332,13 @@ def _remove_leftovers(parent: Path, age_s: float = 3600.0) -> None:
 
 
 def _verify() -> None:
-    """Load the build in a fresh process as kinesync would (``KINESYNC_KERNELS=aot``)."""
-    code = ("import sys; from kinesync.io import kernel, obj, ply, bvh; "
+    """Load the build in a fresh process as kinesync would (``KINESYNC_KERNELS=aot``): the
+    manifest must match the sources, every module it names must import, and numba must
+    stay unloaded."""
+    code = ("import importlib, sys; from kinesync.io import kernel, obj, ply, bvh\n"
+            "for k in kernel.kernels().values():\n"
+            "    for module, _, _ in k._aot:\n"
+            "        importlib.import_module('kinesync.io.aot.' + module).run\n"
             "print(kernel.backend()); sys.exit('numba' in sys.modules)")
     env = dict(os.environ, **{kernel.MODE_ENV: "aot"})
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
