@@ -4,6 +4,7 @@ kernel modules, so a changed helper recompiles the kernels that inline it."""
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from pathlib import Path
 
@@ -138,7 +139,8 @@ def test_cached_kernels_load_without_numba_registries(tmp_path) -> None:
     """A kernel loaded from numba's cache does not refresh numba's registries (that import
     took 0.17-0.27 s of every command's start): a fresh process that reads an OBJ frame
     has not imported numba's array implementations nor scipy.linalg, and gets the right
-    numbers. Run twice: the first run may compile (a cache miss refreshes, as it must)."""
+    numbers. Run twice: the first run may compile (a cache miss refreshes, as it must).
+    Under the JIT: the build ahead of time loads no numba at all."""
     import subprocess
 
     frame = tmp_path / "f.obj"
@@ -148,9 +150,10 @@ def test_cached_kernels_load_without_numba_registries(tmp_path) -> None:
             f"s = obj_track_stats({str(frame)!r})\n"
             "print(s.count, s.mean.tolist(), 'numba.np.arraymath' in sys.modules,"
             " 'scipy.linalg' in sys.modules)\n")
+    env = dict(os.environ, **{kernel.MODE_ENV: "jit"})  # numba's cache, not the build
     for _ in range(2):
         run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True)
+                             check=True, env=env)
     assert run.stdout.split(maxsplit=1)[1].strip() == "[0.5, 1.0, 2.0] False False"
     assert run.stdout.startswith("2 ")
 
@@ -262,7 +265,8 @@ def test_a_kernel_compiled_after_a_lean_cache_load_works(tmp_path) -> None:
             "print(s.mean.tolist(), lean, round(total, 6), at, err)\n")
     want = ["[2.0,", "2.0,", "2.0]", "True", "6.146264", "4", "negative"]
     # first run: ``later`` compiles after the lean load; second run: it loads lean itself
+    env = dict(os.environ, **{kernel.MODE_ENV: "jit"})  # numba's cache, not the build
     for _ in range(2):
         run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True, cwd=tmp_path)
+                             check=True, cwd=tmp_path, env=env)
         assert run.stdout.split() == want
