@@ -11,6 +11,7 @@ in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go un
     python bench/edit_long_bvh.py                      # 2 x 120 000 frames
     python bench/edit_long_bvh.py --frames 20000 --repeat 1
     python bench/edit_long_bvh.py --against ../old/src   # another checkout too, alternating
+    python bench/edit_long_bvh.py --against jit          # this tree under numba's JIT too
 
 Both trees are compiled to bytecode first with ``--against`` (else the one without it
 compiles every module on every run).
@@ -19,7 +20,6 @@ compiles every module on every run).
 from __future__ import annotations
 
 import argparse
-import os
 import resource
 import shutil
 import statistics
@@ -30,6 +30,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+import against  # noqa: E402
+
 DATA = ROOT.parent / "shared" / "data" / "cmu" / "interaction_18_19"
 
 SCENE = """[scene]
@@ -68,8 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=120_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--tmp", default="/tmp")
-    ap.add_argument("--against", default=None, metavar="SRC",
-                    help="also time the edit of another checkout's src/, alternating")
+    ap.add_argument("--against", default=None, metavar="SRC", help=against.HELP)
     args = ap.parse_args(argv)
     if not DATA.is_dir():
         print(f"no CMU data at {DATA}")
@@ -85,18 +88,9 @@ def main(argv: list[str] | None = None) -> int:
                       for k in range(2, len(keys) + 1))
         (root / "scene.toml").write_text(SCENE.format(ka=keys, kb=keys, relations=rel))
         mb = sum((root / f).stat().st_size for f in ("A.bvh", "B.bvh")) / 1e6
-        kernels = subprocess.run([exe, "--version"], capture_output=True, text=True)
-        how = next((ln for ln in (kernels.stdout + kernels.stderr).splitlines()
-                    if ln.startswith("kernels:")), "kernels: ?")
-        print(f"2 x {n} frames, {mb:.0f} MB of BVH; {how}")
+        print(f"2 x {n} frames, {mb:.0f} MB of BVH; {against.kernels_line(exe)}")
         walls, cpus, olds = [], [], []
-        old_env = dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve()))
-        # both trees as bytecode: with PYTHONDONTWRITEBYTECODE set (as here) a tree without
-        # it compiles every module again on every run (30-40 ms a command, and more for a
-        # checkout never set up); scripts/setup.sh does the same for this one
-        subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "src")]
-                       + ([args.against] if args.against else []), check=True,
-                       stdout=subprocess.DEVNULL)
+        old_env = against.prepare(args.against)
         edit = [exe, "edit", str(root / "scene.toml"), "--out", str(root / "out"), "--force",
                 "--no-report"]
         for _ in range(args.repeat):

@@ -62,7 +62,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from kinesync.io.kernel import backend  # noqa: E402
+import against  # noqa: E402
 from kinesync.io.meshseq import read_track  # noqa: E402
 from mesh_rewrite import sphere  # noqa: E402
 
@@ -146,9 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tmp", default="/tmp")
     ap.add_argument("--no-sync", action="store_true",
                     help="do not write back dirty pages before each timed command")
-    ap.add_argument("--against", default=None, metavar="SRC",
-                    help="also time the edit of another checkout's src/, alternating; "
-                         "'jit': this tree with its kernels under numba's JIT")
+    ap.add_argument("--against", default=None, metavar="SRC", help=against.HELP)
     ap.add_argument("--no-turn", action="store_true",
                     help="[placement] orient = false: B is only translated (no turn path)")
     ap.add_argument("--timeline", action="store_true",
@@ -173,20 +171,11 @@ def main(argv: list[str] | None = None) -> int:
         mb = sum(p.stat().st_size for p in pa + pb) / 1e6
         print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}, "
               + ("no sync" if args.no_sync else "sync before each timed command")
-              + f", {SETTLE:g} s settle; kernels: {backend()}")
+              + f", {SETTLE:g} s settle; {against.kernels_line(exe)}")
         subprocess.run(["cp", "-r", str(root / "in"), str(root / "warm")], check=True)
         shutil.rmtree(root / "warm")
         t_cp, t_edit, t_track, t_track1, t_old = [], [], [], [], []
-        jit = args.against == "jit"
-        other = [] if jit or not args.against else [args.against]
-        old_env = (dict(os.environ, KINESYNC_KERNELS="jit") if jit else
-                   dict(os.environ, PYTHONPATH=str(Path(args.against or ".").resolve())))
-        # both trees as bytecode: with PYTHONDONTWRITEBYTECODE set (as here) a tree without
-        # it compiles every module again on every run (30-40 ms a command, and more for a
-        # checkout never set up); scripts/setup.sh does the same for this one
-        subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "src")]
-                       + other, check=True,
-                       stdout=subprocess.DEVNULL)
+        old_env = against.prepare(args.against)
         c_cp, c_edit, s_cp, s_edit = [], [], [], []
         for _ in range(args.repeat):
             dst = root / "copy"
