@@ -18,7 +18,7 @@ The build:
 
 A process compares the digest before it uses the build, and falls back to the JIT where it
 differs, so an edited kernel never runs stale code. ``scripts/setup.sh`` runs the build when
-it is not current: 20-30 s on two cores with numba's cache warm, 50-75 s on a fresh clone,
+it is not current: 20-30 s on two cores with numba's cache warm, 45-60 s on a fresh clone,
 where the workload compiles under the JIT first (which fills numba's cache for the tests).
 Without a C compiler or setuptools the build fails with a message and the JIT remains.
 """
