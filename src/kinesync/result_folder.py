@@ -261,12 +261,10 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
                                      ("before", before, f"{p.name}_before.bvh")):
                 ok = np.isfinite(tl.source_frames[i])
                 src = tl.source_frames[i][ok]
-                yaw: float | np.ndarray = math.radians(t.placement.yaw_deg)
-                if which == "before":  # the unedited take: without the fitted orientation
-                    fit = result.orientation.get(p.name)
-                    yaw -= math.radians(fit.yaw_deg if fit is not None else 0.0)
-                elif t.yaw_track is not None:  # slowly varying turn, per output frame
-                    yaw = yaw + np.interp(src, np.arange(t.n_frames), t.yaw_track)
+                edit = getattr(p, which)
+                yaw: float | np.ndarray = edit.constant_yaw
+                if yaw is None:  # a slowly varying turn: one yaw per output frame
+                    yaw = edit.yaw_at(src)
                 bvh_writes.append((fname, functools.partial(
                     _write_bvh, out / fname, t.skeleton, source_frames=src,
                     root_m=tl.roots[i][ok], yaw_rad=yaw, up=t.up,
