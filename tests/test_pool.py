@@ -1,5 +1,5 @@
 """kinesync.pool: the worker count from frame size and memory (hand-worked cases), workers
-that die with their parent, and kinesync.output's removal of stale staging folders."""
+that die with their parent, and kinesync.result_folder's removal of stale staging folders."""
 
 from __future__ import annotations
 

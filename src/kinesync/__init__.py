@@ -24,8 +24,8 @@ from .scene import Scene, load_scene
 
 
 def write_result(result: Result, out: str | Path, **kw: Any) -> Path:
-    """Write a result folder (see :func:`kinesync.output.write_result` for the options)."""
-    from .output import write_result as _write
+    """Write a result folder (see :func:`kinesync.result_folder.write_result` for the options)."""
+    from .result_folder import write_result as _write
 
     return _write(result, out, **kw)
 
@@ -84,7 +84,7 @@ def evaluate_result(scene_path: str | Path, out: str | Path, *, preset: str | No
     been made from ``scene_path``: the scene's settings, its input files (SHA-256) and the
     preset (by default the one report.json records) must be those report.json records,
     else InputError (exit 2) and the folder is left untouched. Returns the new report."""
-    from .output import read_report, write_report_files
+    from .result_folder import read_report, write_report_files
     from .provenance import check_same
 
     recorded = read_report(out).get("provenance")

@@ -120,7 +120,7 @@ def collect_garbage() -> None:
 
 def cmd_edit(args: argparse.Namespace) -> int:
     from .compose import compose
-    from .output import check_out_path, check_output, write_result
+    from .result_folder import check_out_path, check_output, write_result
     from .scene import load_scene
     from .summary import report_dict
 

@@ -19,10 +19,10 @@ import numpy as np
 from . import limits
 from .errors import InputError
 from .evaluate import measure
-from .geometry import ground_axes, horizontal
+from .geometry import ground_axes, horizontal, yaw_matrices
 from .method import contacts, orientation, path, placement, timing
 from .result import PerformerResult, Result
-from .scene import PerformerSpec, Scene
+from .scene import Placement, PerformerSpec, Scene
 from .take import Take, load_take, turned, turned_varying
 from .timeline import Edit
 
@@ -198,6 +198,34 @@ def check_output_frames(scene: Scene, results: Sequence[PerformerResult]) -> Non
                 hint="lower output_fps, or check the frame rates and keyframes")
 
 
+def frame_transforms(take: Take, displacement: np.ndarray, loaded: Take,
+                     source_place: Placement) -> tuple[np.ndarray, np.ndarray]:
+    """Step 6's rigid transform of every source frame (:class:`kinesync.timeline.Edit`):
+    yaw (N,) and shift (N, 3) such that a point ``x`` of source frame i (input axes,
+    metres) lands at ``R(yaw_i) x + shift_i`` when the take's root moves by
+    ``displacement``. A rigidly turned take has one yaw, its placement's, and shift
+    ``placement.translate + displacement``; a slowly varying turn (``take.yaw_track``)
+    turns each frame about its root, so its shift is what puts the frame's source root
+    (``loaded``, placed by ``source_place``) on its edited root."""
+    n = take.n_frames
+    yaw0 = math.radians(take.placement.yaw_deg)
+    if take.yaw_track is None:
+        return np.full(n, yaw0), np.asarray(take.placement.translate, dtype=float) + displacement
+    yaw = yaw0 + take.yaw_track
+    r0 = yaw_matrices(np.array([math.radians(source_place.yaw_deg)]), take.up)[0]
+    source_root = (loaded.root - np.asarray(source_place.translate, dtype=float)) @ r0
+    turned_root = np.einsum("nij,nj->ni", yaw_matrices(yaw, take.up), source_root)
+    return yaw, take.root + displacement - turned_root
+
+
+def edit_of(take: Take, frame_times: np.ndarray, displacement: np.ndarray, loaded: Take,
+            source_place: Placement) -> Edit:
+    """An :class:`Edit` of ``take``: its timing, its root displacement and the rigid
+    transform of each frame that follows from them (:func:`frame_transforms`)."""
+    yaw, shift = frame_transforms(take, displacement, loaded, source_place)
+    return Edit(frame_times, displacement, yaw, shift)
+
+
 class _Stopped(Exception):
     """Raised in a take's progress callback when another performer's load failed."""
 
@@ -274,24 +302,32 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     results = []
     for i, t in enumerate(takes):
         planted = contacts.planted_steps(t.feet, t.fps, floors[i], up)
+        spec_place = scene.performers[i].place
         try:
-            after = Edit(timing.frame_times(t.keyframes, tm.rates[i], tm.keyframe_times[i],
-                                            t.n_frames, scene.timing.ramp_s),
-                         edit_paths(t, shifts[i], placed[i], scene.path_params, up, planted))
+            after = edit_of(t, timing.frame_times(t.keyframes, tm.rates[i],
+                                                  tm.keyframe_times[i], t.n_frames,
+                                                  scene.timing.ramp_s),
+                            edit_paths(t, shifts[i], placed[i], scene.path_params, up,
+                                       planted), loaded[i], spec_place)
         except np.linalg.LinAlgError as e:
             raise InputError(f"the path problem of {t.name!r} cannot be solved ({e})",
                              file=scene.path, where="[path]",
                              hint="lower path.hold or raise path.gamma") from None
-        before = Edit(timing.original_frame_times(t.n_frames, t.fps),
-                      horizontal(loaded[i].root - t.root + before_shifts[i], up))
+        # the unedited scene: the take as loaded (the scene's `place`, no fitted turn) at
+        # its original timing, moved by eq. 4's shift
+        original = timing.original_frame_times(t.n_frames, t.fps)
+        before_disp = horizontal(loaded[i].root - t.root + before_shifts[i], up)
+        before = Edit(original, before_disp,
+                      np.full(t.n_frames, math.radians(spec_place.yaw_deg)),
+                      np.broadcast_to(np.asarray(spec_place.translate, dtype=float)
+                                      + before_shifts[i], t.root.shape).copy())
         baseline = None
         if t is not loaded[i]:   # naturalness is measured against the turned take
-            baseline = Edit(before.frame_times,
-                            np.broadcast_to(shifts[i], t.root.shape).copy())
+            baseline = edit_of(t, original, np.broadcast_to(shifts[i], t.root.shape).copy(),
+                               loaded[i], spec_place)
         results.append(PerformerResult(take=t, after=after, before=before, floor=floors[i],
                                        flight=flights[i], baseline=baseline,
-                                       lifted=lifted[i],
-                                       planted=planted, before_shift=before_shifts[i]))
+                                       lifted=lifted[i], planted=planted))
     check_output_frames(scene, results)
     result = Result(scene=scene, timing=tm, translations=shifts, placed=placed,
                     performers=tuple(results), orientation=fits,

@@ -49,20 +49,20 @@ def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
     dst.mkdir(parents=True, exist_ok=True)
     shown = nearest_frames(after.source_frames[index])
     frames = np.unique(shown[shown >= 0])
-    place = np.asarray(t.placement.translate, dtype=float)
-    # Offsets are rounded to 1e-6 file units (as the BVH writer's %.6f): the text rewrite
-    # then adds short exact decimals (OBJ writes twice as fast, files do not grow), and the
-    # recorded displacement is exactly what every vertex moved by.
-    offsets = np.round((place + p.after.displacement[frames]) / mpu, 6)
+    # Each frame moves by its edit's rigid transform (timeline.Edit: a turn about the up
+    # axis through the file's origin, then a shift). Shifts are rounded to 1e-6 file units
+    # (as the BVH writer's %.6f): the text rewrite then adds short exact decimals (OBJ
+    # writes twice as fast, files do not grow), and the recorded displacement is exactly
+    # what every vertex moved by.
+    offsets = np.round(p.after.shift[frames] / mpu, 6)
     offsets_m = offsets * mpu
-    # a turned take (initial placement, fitted orientation) turns its meshes about the up
-    # axis through the file's origin, exactly as its root was turned (take.place/turned)
-    yaw = math.radians(t.placement.yaw_deg)
+    yaws = p.after.yaw[frames]
+    yaw = float(yaws[0]) if len(yaws) else 0.0
     tails = t.mesh_tails if len(t.mesh_tails) == len(paths) else (None,) * len(paths)
     job_list = [meshseq.FrameJob(src=paths[f], dst=dst / paths[f].name,
                                  offset=(float(off[0]), float(off[1]), float(off[2])),
-                                 yaw=yaw, up=t.up, tail=tails[f])
-                for f, off in zip(frames, offsets, strict=True)]
+                                 yaw=float(y), up=t.up, tail=tails[f])
+                for f, off, y in zip(frames, offsets, yaws, strict=True)]
     total = len(job_list)
 
     def tick(done: int) -> None:
@@ -74,10 +74,9 @@ def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
 
     fmt = meshseq.mesh_format(paths[0])
     # the unedited scene shows the source frame as loaded (the scene's `place` only, no
-    # fitted orientation), moved by eq. 4's shift
-    spec = next(s for s in result.scene.performers if s.name == t.name)
-    before_yaw = spec.place.yaw_deg
-    before_offset = np.asarray(spec.place.translate, dtype=float) + p.before_shift
+    # fitted orientation), moved by eq. 4's shift: one rigid transform for the whole take
+    before_yaw = math.degrees(p.before.constant_yaw or 0.0)
+    before_offset = p.before.shift[0]
     shown_before = nearest_frames(before.source_frames[index])
     doc = {
         "name": t.name,
@@ -85,7 +84,7 @@ def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
         "metres_per_unit": mpu,
         "source_fps": t.fps,
         "output_fps": after.fps,
-        "yaw_deg": t.placement.yaw_deg,
+        "yaw_deg": math.degrees(yaw),
         "frames": [{"source_frame": int(f), "file": paths[f].name,
                     "displacement_m": [float(x) for x in off]}
                    for f, off in zip(frames, offsets_m, strict=True)],

@@ -20,8 +20,11 @@ from .timeline import Edit, Timeline, sample_timeline
 
 @dataclass(frozen=True)
 class PerformerResult:
-    """One performer's edit: ``after`` (the composition), ``before`` (unedited: original
-    timing, eq. 4 translation only); ``floor`` and ``flight`` (N,) from the airborne test."""
+    """One performer's edit: ``after`` (the composition), ``before`` (unedited: the take as
+    the scene places it, original timing, eq. 4 translation only) and ``baseline`` (the
+    turned take at its original timing, when the orientation fit turned it), each an
+    :class:`~kinesync.timeline.Edit` with the rigid transform of every source frame;
+    ``floor`` and ``flight`` (N,) from the airborne test."""
 
     take: Take
     after: Edit
@@ -30,7 +33,6 @@ class PerformerResult:
     flight: np.ndarray
     baseline: Edit | None = None
     planted: np.ndarray | None = None
-    before_shift: np.ndarray = field(default_factory=lambda: np.zeros(3))  # eq. 4, unedited
     lifted: np.ndarray | None = None   # (N,) both feet up, before the minimum flight duration
 
     @property

@@ -16,15 +16,34 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Edit:
-    """``frame_times`` (N,) output time of each source frame (increasing);
-    ``displacement`` (N, 3) added to the placed root (vertical component 0)."""
+    """One performer's composition, per source frame i: when it plays and where it stands.
+
+    ``frame_times`` (N,) output time of each source frame (increasing); ``displacement``
+    (N, 3) added to the take's root (vertical component 0: the method's ground-plane edit);
+    ``yaw`` (N,) radians and ``shift`` (N, 3) metres, the rigid transform that puts source
+    frame i in the world: a point ``x`` of the frame, in the input's axes and in metres,
+    lands at ``R_up(yaw[i]) @ x + shift[i]`` (a turn about the up axis through the input's
+    origin, then a shift). Every writer (BVH, mesh frames, USD, viewer, CSV) applies this
+    transform; none works a turn out again."""
 
     frame_times: np.ndarray
     displacement: np.ndarray
+    yaw: np.ndarray
+    shift: np.ndarray
 
     @property
     def duration(self) -> float:
         return float(self.frame_times[-1])
+
+    @property
+    def constant_yaw(self) -> float | None:
+        """The yaw of every frame when the take turns rigidly (radians), else None."""
+        y = self.yaw
+        return float(y[0]) if len(y) and bool(np.all(y == y[0])) else None
+
+    def yaw_at(self, source_frames: np.ndarray) -> np.ndarray:
+        """The yaw at fractional source frames (linear between frames; NaN stays NaN)."""
+        return interp_frames(self.yaw, np.asarray(source_frames, dtype=float))
 
 
 def output_times(duration: float, fps: float) -> np.ndarray:

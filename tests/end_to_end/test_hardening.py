@@ -24,7 +24,7 @@ from kinesync.cli import main
 from kinesync.errors import InputError, OutputError
 from kinesync.io import files
 from kinesync.io.bvh import read_bvh
-from kinesync.output import MARKER, check_out_path
+from kinesync.result_folder import MARKER, check_out_path
 from kinesync.scene import load_scene
 
 compose_mod = importlib.import_module("kinesync.compose")
@@ -370,7 +370,7 @@ def test_read_only_parent_refused(tmp_path: Path, inputs: Path, no_compose) -> N
 
 
 def test_new_parents_removed_on_failure(tmp_path: Path, inputs: Path, monkeypatch) -> None:
-    import kinesync.output as output
+    import kinesync.result_folder as output
 
     def boom(*a, **k):
         raise OutputError("disk full")

@@ -226,7 +226,7 @@ class Session:
     def compose(self) -> tuple[Result, dict[str, Any]]:
         """Compose the held scene: the Result and the JSON the page gets (``report`` with
         the content of report.json, ``view`` the viewer's scene data, ``warnings``)."""
-        from ..output import write_result
+        from ..result_folder import write_result
         from ..viewer.scene_data import load_view
 
         with self.lock:

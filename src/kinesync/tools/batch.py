@@ -71,7 +71,7 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
     """``kinesync.edit(scene, dst)`` as one batch item (with ``usd`` also the result as
     one USD stage, ``dst/scene.usdc``): never raises for a bad scene."""
     from ..compose import compose
-    from ..output import write_result
+    from ..result_folder import write_result
     from ..scene import load_scene
     from ..summary import report_dict
 
