@@ -31,8 +31,8 @@ def write_result(result: Result, out: str | Path, **kw: Any) -> Path:
 
 
 def export_usd(result_dir: str | Path, out: str | Path, **kw: Any) -> Path:
-    """Write a result folder as one USD stage (see :func:`kinesync.io.usd.export_usd`)."""
-    from .io.usd import export_usd as _export
+    """Write a result folder as one USD stage (see :func:`kinesync.export.usd.export_usd`)."""
+    from .export.usd import export_usd as _export
 
     return _export(result_dir, out, **kw)
 
@@ -49,7 +49,7 @@ def edit(scene_path: str | Path, out: str | Path | None = None, *, preset: str |
     inputs and ``out`` at the same paths (checked first, :func:`kinesync.cluster.check_scene`).
     """
     if usd is not None:
-        from .io.usd import check_target
+        from .export.usd import check_target
 
         if out is None:
             raise ValueError("usd needs out: the stage is written from the result folder")

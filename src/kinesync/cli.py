@@ -128,7 +128,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
     check_out_path(args.out, args.force)  # before any work: it can fail only at the end
     usd = getattr(args, "usd", None)
     if usd is not None:
-        from .io.usd import check_target
+        from .export.usd import check_target
 
         check_target(usd, args.force)
     scene = load_scene(args.scene, preset=args.preset)
@@ -230,7 +230,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def _export_usd(result: Path, usd: Path, force: bool, chunk: int | None) -> None:
-    from .io.usd import CHUNK_FRAMES, export_usd
+    from .export.usd import CHUNK_FRAMES, export_usd
 
     with _progress() as bar:
         task = bar.add_task("USD", total=1)

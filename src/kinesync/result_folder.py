@@ -1,4 +1,5 @@
-"""Result -> result folder (the layout is in ARCHITECTURE.md).
+"""The result folder: its layout, its one writer (:func:`write_result`) and its one reader
+(:func:`read_result`); the layout is in ARCHITECTURE.md.
 
 Everything is written into a staging folder beside ``out`` and moved into place at the
 end, so ``out`` holds either the previous complete result or the new complete one, never
@@ -20,13 +21,15 @@ import shutil
 import socket
 import tempfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import limits
 from ._version import __version__
-from .errors import OutputError
+from .errors import InputError, OutputError
 from .io.files import atomic_write
 from .pool import process_alive
 from .result import Result
@@ -294,8 +297,8 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     # what `kinesync evaluate` checks; the frames read for the root tracks were hashed then
     rep["provenance"] = fingerprint(result.scene,
                                     known=known_digests(p.take for p in result.performers))
-    _atomic_text(out / "report.json", json.dumps(rep, indent=2, allow_nan=False,
-                                                 default=_json_default))
+    rep["schema"] = SCHEMA
+    _atomic_text(out / "report.json", _report_doc(rep))
     if report:
         from .report import write_report
 
@@ -312,22 +315,6 @@ def _atomic_text(path: Path, text: str) -> None:
     atomic_write(path, text.encode("utf-8"))
 
 
-def read_report(out: str | Path) -> dict[str, Any]:
-    """``report.json`` of a result folder (OutputError when it is not one)."""
-    path = Path(out) / "report.json"
-    if not path.is_file():
-        raise OutputError(f"{out} is not a kinesync result folder (no report.json); "
-                          "run `kinesync edit` first")
-    try:
-        rep = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise OutputError(f"{path} cannot be read as JSON ({e}); run `kinesync edit` "
-                          "again") from None
-    if not isinstance(rep, dict):
-        raise OutputError(f"{path} is not a kinesync report; run `kinesync edit` again")
-    return rep
-
-
 def write_report_files(result: Result, out: str | Path, report: bool = True,
                        provenance: dict[str, Any] | None = None) -> dict[str, Any]:
     """Rewrite only ``report.json`` (and the HTML report) of an existing result folder;
@@ -337,8 +324,8 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
     rep = report_dict(result)
     if provenance is not None:
         rep["provenance"] = provenance
-    _atomic_text(out / "report.json", json.dumps(rep, indent=2, allow_nan=False,
-                                                 default=_json_default))
+    rep["schema"] = SCHEMA
+    _atomic_text(out / "report.json", _report_doc(rep))
     if report:
         from .report import write_report
 
@@ -352,3 +339,375 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, np.generic):
         return o.item()
     raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+# ------------------------------------------------------------------------------------------
+# reading: the one reader of a result folder (`view`, `export --usd`, `evaluate`)
+
+#: The layout version written into report.json (``schema``); a folder of another version is
+#: refused with a clear message instead of being half understood.
+SCHEMA = 1
+
+_NOT_RESULT_HINT = "pass the folder written by 'kinesync edit --out DIR' (or 'kinesync demo')"
+_MOVED_HINT = ("the result folder was moved or some of its files were deleted; re-run "
+               "'kinesync edit' to write it again")
+_TAMPERED_HINT = ("a kinesync result names only files inside its own folder; the file was "
+                  "edited by hand or damaged: re-run 'kinesync edit'")
+_DAMAGED_HINT = "the file is damaged or from another version; re-run 'kinesync edit'"
+
+
+def _report_doc(rep: dict[str, Any]) -> str:
+    return json.dumps(rep, indent=2, allow_nan=False, default=_json_default)
+
+
+def read_report(out: str | Path) -> dict[str, Any]:
+    """``report.json`` of a result folder, checked: a folder written by kinesync in this
+    layout version (:data:`SCHEMA`), with the keys every reader relies on; InputError
+    naming the folder, the file and the key otherwise."""
+    root = Path(out)
+    if not root.exists():
+        raise InputError("no such folder", file=root, hint=_NOT_RESULT_HINT)
+    if not root.is_dir():
+        raise InputError("not a folder: a kinesync result is a folder", file=root,
+                         hint=_NOT_RESULT_HINT)
+    path = root / "report.json"
+    if not path.is_file():
+        raise InputError("not a kinesync result folder: it has no report.json", file=root,
+                         hint=_NOT_RESULT_HINT)
+    try:
+        rep = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise InputError("report.json is not UTF-8 text", file=path, hint=_NOT_RESULT_HINT) from e
+    except json.JSONDecodeError as e:
+        raise InputError(f"report.json is not valid JSON: {e.msg}", file=path,
+                         where=f"line {e.lineno}", hint=_NOT_RESULT_HINT) from e
+    except (OSError, RecursionError, ValueError) as e:
+        raise InputError(f"report.json cannot be read ({type(e).__name__})", file=path,
+                         hint=_NOT_RESULT_HINT) from None
+    if not isinstance(rep, dict) or "kinesync" not in rep:
+        raise InputError("this report.json was not written by kinesync (no 'kinesync' key)",
+                         file=path, hint=_NOT_RESULT_HINT)
+    schema = rep.get("schema")
+    if schema != SCHEMA:
+        made = rep.get("kinesync")
+        raise InputError(f"this result folder has layout version {schema!r} (kinesync "
+                         f"{str(made)[:40]}); this kinesync reads version {SCHEMA}",
+                         file=path, where="schema",
+                         hint="compose it again with this kinesync ('kinesync edit')")
+    for key, typ in (("performers", list), ("names", list), ("output_fps", (int, float)),
+                     ("segments", list), ("keyframes", list)):
+        if not isinstance(rep.get(key), typ) or isinstance(rep.get(key), bool):
+            raise InputError(f"missing or malformed key '{key}'", file=path, where=key,
+                             hint=_DAMAGED_HINT)
+    fps = float(rep["output_fps"])
+    if not (math.isfinite(fps) and 0 < fps <= 100_000):
+        raise InputError(f"output_fps must be a positive frame rate, not {fps!r}", file=path,
+                         where="output_fps", hint=_DAMAGED_HINT)
+    if rep.get("up", "y") not in ("y", "z"):
+        raise InputError(f"'up' must be \"y\" or \"z\", not {str(rep.get('up'))[:40]!r}",
+                         file=path, where="up")
+    for i, p in enumerate(rep["performers"]):
+        if not isinstance(p, dict) or not isinstance(p.get("name"), str):
+            raise InputError("a performer has no name", file=path, where=f"performers[{i}]")
+        mpu = p.get("metres_per_unit", 1.0)
+        if not isinstance(mpu, (int, float)) or isinstance(mpu, bool) or not (
+                math.isfinite(mpu) and mpu > 0):
+            raise InputError(f"metres_per_unit must be a positive number, not {mpu!r}",
+                             file=path, where=f"performers[{i}].metres_per_unit",
+                             hint=_DAMAGED_HINT)
+        if not isinstance(p.get("files", {}), dict):
+            raise InputError("files must be a table of file names", file=path,
+                             where=f"performers[{i}].files", hint=_DAMAGED_HINT)
+    return rep
+
+
+def inside(root: Path, name: object, *, file: Path, where: str) -> Path:
+    """``root / name`` resolved, refused (InputError) unless it stays inside ``root``.
+
+    A result folder names its files relative to itself; an absolute name, a ``..`` that
+    climbs out, a symlink that points out, a NUL byte or an over-long name is a tampered
+    or damaged result, never followed.
+    """
+    if not isinstance(name, str) or not name or "\0" in name or len(name) > 1024:
+        raise InputError(f"bad file name {str(name)[:80]!r}", file=file, where=where,
+                         hint=_TAMPERED_HINT)
+    if Path(name).is_absolute():
+        raise InputError(f"absolute file name {name[:200]!r} (outside the result folder)",
+                         file=file, where=where, hint=_TAMPERED_HINT)
+    try:
+        path = (root / name).resolve()
+    except (OSError, RuntimeError, ValueError) as e:
+        raise InputError(f"bad file name {name[:200]!r}: {e}", file=file, where=where,
+                         hint=_TAMPERED_HINT) from e
+    if not path.is_relative_to(root.resolve()):
+        raise InputError(f"file name {name[:200]!r} points outside the result folder",
+                         file=file, where=where, hint=_TAMPERED_HINT)
+    return path
+
+
+def need_file(path: Path, what: str) -> Path:
+    """``path`` when it is a file of the result, else InputError (moved or deleted)."""
+    if not path.is_file():
+        raise InputError(f"{what} is missing", file=path, hint=_MOVED_HINT)
+    return path
+
+
+def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """timeline.csv: output times (M,) and each performer's source frame (M,), NaN where
+    its take has ended."""
+    path = need_file(root / "timeline.csv", "the timeline (timeline.csv)")
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    if not rows or rows[0][:2] != ["output_frame", "time_s"]:
+        raise InputError("timeline.csv does not start with 'output_frame,time_s'", file=path,
+                         where="line 1")
+    head = rows[0]
+    cols: dict[str, int] = {}
+    for n in names:
+        c = f"{n}_source_frame"
+        if c not in head:
+            raise InputError(f"timeline.csv has no column '{c}'", file=path, where="line 1")
+        cols[n] = head.index(c)
+    times: list[float] = []
+    src: dict[str, list[float]] = {n: [] for n in names}
+    for ln, r in enumerate(rows[1:], start=2):
+        if not r:
+            continue
+        try:
+            times.append(float(r[1]))
+            for n, col in cols.items():
+                v = r[col].strip() if col < len(r) else ""
+                src[n].append(float(v) if v else math.nan)
+        except (ValueError, IndexError) as e:
+            raise InputError(f"unreadable row: {e}", file=path, where=f"line {ln}") from e
+    t = np.asarray(times, dtype=np.float64)
+    if not np.isfinite(t).all():
+        raise InputError("a time is not finite", file=path, hint=_DAMAGED_HINT)
+    return t, {n: np.asarray(v, dtype=np.float64) for n, v in src.items()}
+
+
+def read_root_csv(path: Path) -> np.ndarray | None:
+    """``<name>_root.csv``: the edited root (N, 3) per output frame, NaN rows after the
+    take ended; None when the file is absent."""
+    if not path.is_file():
+        return None
+    out = []
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    for ln, r in enumerate(rows[1:], start=2):
+        if not r:
+            continue
+        try:
+            out.append([float(v) if v.strip() else np.nan for v in r[2:5]])
+        except ValueError as e:
+            raise InputError(f"unreadable root CSV row: {e}", file=path, where=f"line {ln}") from e
+    a = np.asarray(out, dtype=np.float64).reshape(-1, 3)
+    return a if len(a) else None
+
+
+@dataclass(frozen=True)
+class MeshTimeline:
+    """``<name>/timeline.json`` of a mesh performer, checked: ``after`` (M,) the source
+    frame each output frame shows (-1: none), ``file_of`` the rewritten file of each shown
+    source frame (inside the folder), ``displacement_of`` its recorded shift (metres);
+    the unedited scene: ``before`` (output frame -> source frame, -1: none), the input
+    frames ``sources`` and their one rigid transform (``before_yaw_deg``,
+    ``before_offset_m``)."""
+
+    dir: Path
+    path: Path
+    format: str
+    metres_per_unit: float
+    yaw_deg: float
+    after: np.ndarray
+    file_of: dict[int, Path]
+    displacement_of: dict[int, list[float]]
+    before: np.ndarray
+    sources: list[str]
+    before_yaw_deg: float
+    before_offset_m: list[float]
+
+
+def _index(v: object, bound: int, tl: Path, where: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < bound:
+        raise InputError(f"{str(v)[:40]!r} is not a frame in 0..{bound - 1}", file=tl,
+                         where=where, hint=_TAMPERED_HINT)
+    return v
+
+
+def _finite(v: object, tl: Path, where: str, n: int | None = None) -> Any:
+    vals = v if n is not None else [v]
+    if (n is not None and (not isinstance(v, list) or len(v) != n)) or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+            for x in vals):  # type: ignore[union-attr]
+        raise InputError(f"{str(v)[:60]!r} is not {'a number' if n is None else f'{n} numbers'}",
+                         file=tl, where=where, hint=_TAMPERED_HINT)
+    return [float(x) for x in v] if n is not None else float(v)  # type: ignore[union-attr,arg-type]
+
+
+def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int) -> MeshTimeline:
+    """The checked mesh timeline of performer ``perf`` (a report.json entry): every index
+    bounded by the timeline it belongs to, every file inside the folder, finite numbers."""
+    name = perf["name"]
+    mdir = inside(root, perf.get("files", {}).get("mesh_dir", name),
+                  file=root / "report.json", where=f"performer '{name}' files.mesh_dir")
+    tpath = need_file(mdir / "timeline.json", f"the mesh timeline of performer '{name}'")
+    try:
+        tl = json.loads(tpath.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as e:
+        raise InputError(f"malformed mesh timeline ({type(e).__name__})", file=tpath,
+                         hint=_DAMAGED_HINT) from None
+    if not isinstance(tl, dict) or not isinstance(tl.get("frames"), list) or not isinstance(
+            tl.get("output"), list):
+        raise InputError("malformed mesh timeline: it should list 'frames', 'output' and "
+                         "'before'", file=tpath, hint=_DAMAGED_HINT)
+    fmt = str(tl.get("format", "obj")).lower()
+    if fmt not in ("obj", "ply"):
+        raise InputError(f"mesh format must be 'obj' or 'ply', not {fmt[:20]!r}", file=tpath,
+                         where="format")
+    n_src = perf.get("frames")
+    n_src = n_src if isinstance(n_src, int) and not isinstance(n_src, bool) and n_src > 0 \
+        else limits.MAX_OUTPUT_FRAMES
+    file_of: dict[int, Path] = {}
+    disp_of: dict[int, list[float]] = {}
+    for k, fr in enumerate(tl["frames"]):
+        w = f"frames[{k}]"
+        if not isinstance(fr, dict):
+            raise InputError("not a table", file=tpath, where=w, hint=_TAMPERED_HINT)
+        s = _index(fr.get("source_frame"), n_src, tpath, f"{w}.source_frame")
+        f = inside(mdir, fr.get("file"), file=tpath, where=f"frames[source_frame={s}].file")
+        if f.suffix.lower() != f".{fmt}":
+            raise InputError(f"frame file {f.name!r} is not a .{fmt} file", file=tpath,
+                             where=f"frames[source_frame={s}].file", hint=_TAMPERED_HINT)
+        file_of[s] = f
+        disp_of[s] = _finite(fr.get("displacement_m", [0.0, 0.0, 0.0]), tpath,
+                             f"{w}.displacement_m", 3)
+    after = np.full(n_out, -1, dtype=np.int64)
+    for k, o in enumerate(tl["output"]):
+        if not isinstance(o, dict):
+            raise InputError("not a table", file=tpath, where=f"output[{k}]",
+                             hint=_TAMPERED_HINT)
+        j = _index(o.get("output_frame"), n_out, tpath, f"output[{k}].output_frame")
+        after[j] = _index(o.get("source_frame"), n_src, tpath, f"output[{k}].source_frame")
+    unnamed = sorted(set(after[after >= 0].tolist()) - set(file_of))
+    if unnamed:
+        raise InputError(f"output shows source frame {unnamed[0]}, which 'frames' does not "
+                         f"name", file=tpath, where="output", hint=_TAMPERED_HINT)
+    bdoc = tl.get("before") or {}
+    if not isinstance(bdoc, dict):
+        raise InputError("not a table", file=tpath, where="before", hint=_TAMPERED_HINT)
+    bout = bdoc.get("output", [])
+    srcs = bdoc.get("sources", [])
+    if not isinstance(bout, list) or not isinstance(srcs, list):
+        raise InputError("before.output and before.sources must be lists", file=tpath,
+                         where="before", hint=_TAMPERED_HINT)
+    pairs = []
+    for k, o in enumerate(bout):
+        if not isinstance(o, dict):
+            raise InputError("not a table", file=tpath, where=f"before.output[{k}]",
+                             hint=_TAMPERED_HINT)
+        pairs.append((_index(o.get("output_frame"), limits.MAX_OUTPUT_FRAMES, tpath,
+                             f"before.output[{k}].output_frame"),
+                      _index(o.get("source_frame"), n_src, tpath,
+                             f"before.output[{k}].source_frame")))
+    before = np.full(max((j for j, _ in pairs), default=-1) + 1, -1, dtype=np.int64)
+    for j, s in pairs:
+        before[j] = s
+    # the unedited scene reads the input frames; they must be mesh files of this format,
+    # each the source of the edited frame of its index (meshout keeps the source file name)
+    sources: list[str] = []
+    for s, src in enumerate(srcs):
+        if not isinstance(src, str) or "\0" in src or len(src) > 4096 or \
+                Path(src).suffix.lower() != f".{fmt}" or (
+                s in file_of and Path(src).name != file_of[s].name):
+            raise InputError(f"before.sources[{s}] {str(src)[:200]!r} is not the source frame "
+                             f"of {file_of[s].name if s in file_of else f'a .{fmt} frame'!r}",
+                             file=tpath, where=f"before.sources[{s}]", hint=_TAMPERED_HINT)
+        sources.append(src)
+    mpu = _finite(tl.get("metres_per_unit", perf.get("metres_per_unit", 1.0)), tpath,
+                  "metres_per_unit")
+    if mpu <= 0:
+        raise InputError("metres_per_unit must be positive", file=tpath,
+                         where="metres_per_unit", hint=_TAMPERED_HINT)
+    return MeshTimeline(
+        dir=mdir, path=tpath, format=fmt, metres_per_unit=mpu,
+        yaw_deg=_finite(tl.get("yaw_deg", 0.0), tpath, "yaw_deg"), after=after,
+        file_of=file_of, displacement_of=disp_of, before=before, sources=sources,
+        before_yaw_deg=_finite(bdoc.get("yaw_deg", 0.0), tpath, "before.yaw_deg"),
+        before_offset_m=_finite(bdoc.get("offset_m", [0.0, 0.0, 0.0]), tpath,
+                                "before.offset_m", 3))
+
+
+@dataclass(frozen=True)
+class PerformerFiles:
+    """One performer of a result folder: its report.json entry and its files, each
+    resolved inside the folder (None where the performer has none)."""
+
+    name: str
+    entry: dict[str, Any]
+    bvh: Path | None
+    bvh_before: Path | None
+    root_csv: Path | None
+    mesh: MeshTimeline | None
+
+    @property
+    def kind(self) -> str:
+        return str(self.entry.get("kind", "bvh"))
+
+    @property
+    def metres_per_unit(self) -> float:
+        return float(self.entry.get("metres_per_unit", 1.0))
+
+
+@dataclass(frozen=True)
+class ResultFolder:
+    """A result folder as read once and checked (:func:`read_result`): report.json, the
+    composed timeline (``times`` (M,), ``source_frames`` per performer (M,), NaN after its
+    take ended) and every performer's files."""
+
+    path: Path
+    report: dict[str, Any]
+    times: np.ndarray
+    source_frames: dict[str, np.ndarray]
+    performers: tuple[PerformerFiles, ...]
+
+    @property
+    def up(self) -> str:
+        return str(self.report.get("up", "y"))
+
+    @property
+    def output_fps(self) -> float:
+        return float(self.report["output_fps"])
+
+    @property
+    def names(self) -> list[str]:
+        return [p.name for p in self.performers]
+
+
+def read_result(folder: str | Path) -> ResultFolder:
+    """Read and check a result folder written by :func:`write_result` (InputError naming
+    the file and the field for anything missing, malformed or pointing outside)."""
+    root = Path(folder).expanduser().resolve()
+    rep = read_report(root)
+    report = root / "report.json"
+    names = [p["name"] for p in rep["performers"]]
+    times, src = _read_timeline(root, names)
+    perfs = []
+    for p in rep["performers"]:
+        name, files = p["name"], p.get("files") or {}
+
+        def file_of(key: str, default: str | None = None) -> Path | None:
+            v = files.get(key, default)  # noqa: B023 - used at once
+            return None if v is None else inside(root, v, file=report,  # noqa: B023
+                                                 where=f"performer '{name}' files.{key}")  # noqa: B023
+
+        skeleton = "bvh" in files and "bvh_before" in files
+        mesh = None
+        if p.get("kind") == "mesh" or "mesh_dir" in files:
+            mesh = read_mesh_timeline(root, p, len(times))
+        perfs.append(PerformerFiles(
+            name=name, entry=p, bvh=file_of("bvh") if skeleton else None,
+            bvh_before=file_of("bvh_before") if skeleton else None,
+            root_csv=file_of("root_csv", f"{name}_root.csv"), mesh=mesh))
+    return ResultFolder(path=root, report=rep, times=times, source_frames=src,
+                        performers=tuple(perfs))

@@ -119,6 +119,7 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
     (res / "M_root.csv").write_text("\n".join(roots) + "\n")
     report = {
         "kinesync": "0.1.0",
+        "schema": 1,
         "up": up,
         "output_fps": fps,
         "names": ["M"],

@@ -83,7 +83,7 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
         rep = report_dict(result)
         stage = None
         if usd:
-            from ..io.usd import export_usd
+            from ..export.usd import export_usd
 
             stage = str(export_usd(dst, Path(dst) / USD_FILE, force=True))
     except KinesyncError as exc:

@@ -14,8 +14,6 @@ the take fits the budget (the page shows the nearest kept frame).
 from __future__ import annotations
 
 import base64
-import csv
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +22,14 @@ from typing import Any
 import numpy as np
 
 from kinesync.errors import InputError
+from kinesync.result_folder import (
+    MeshTimeline,
+    PerformerFiles,
+    ResultFolder,
+    need_file,
+    read_result,
+    read_root_csv,
+)
 from kinesync.style import performer_colour
 from kinesync.viewer.meshframe import to_view_axes
 
@@ -41,13 +47,6 @@ INLINE_FLOATS = 2_000_000
 CHUNK_FLOATS = 250_000
 #: performer colours, in order (legend, bones, paths); saturated so they read on grey.
 
-_NOT_RESULT_HINT = "pass the folder written by 'kinesync edit --out DIR' (or 'kinesync demo')"
-_MOVED_HINT = (
-    "the result folder was moved or some of its files were deleted; re-run 'kinesync edit' "
-    "to write it again"
-)
-
-
 def _b64(a: np.ndarray) -> str:
     return base64.b64encode(np.ascontiguousarray(a, dtype="<f4").tobytes()).decode("ascii")
 
@@ -61,122 +60,6 @@ class SceneArrays:
     positions: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)  # (name, mode)
     chunk_frames: dict[tuple[str, str], int] = field(default_factory=dict)
     mesh: dict[str, dict[str, Any]] = field(default_factory=dict)  # name -> mesh info
-
-
-def _read_report(root: Path) -> dict[str, Any]:
-    if not root.exists():
-        raise InputError("no such folder", file=root, hint=_NOT_RESULT_HINT)
-    if not root.is_dir():
-        raise InputError("not a folder: a kinesync result is a folder", file=root,
-                         hint=_NOT_RESULT_HINT)
-    path = root / "report.json"
-    if not path.is_file():
-        raise InputError("not a kinesync result folder: it has no report.json", file=root,
-                         hint=_NOT_RESULT_HINT)
-    try:
-        rep = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as e:
-        raise InputError("report.json is not UTF-8 text", file=path, hint=_NOT_RESULT_HINT) from e
-    except json.JSONDecodeError as e:
-        raise InputError(f"report.json is not valid JSON: {e.msg}", file=path,
-                         where=f"line {e.lineno}", hint=_NOT_RESULT_HINT) from e
-    if not isinstance(rep, dict) or "kinesync" not in rep:
-        raise InputError("this report.json was not written by kinesync (no 'kinesync' key)",
-                         file=path, hint=_NOT_RESULT_HINT)
-    for key, typ in (("performers", list), ("names", list), ("output_fps", (int, float)),
-                     ("segments", list), ("keyframes", list)):
-        if not isinstance(rep.get(key), typ):
-            raise InputError(f"missing or malformed key '{key}'", file=path, where=key,
-                             hint="the file is damaged or from another version; re-run "
-                                  "'kinesync edit'")
-    if rep.get("up", "y") not in ("y", "z"):
-        raise InputError(f"'up' must be \"y\" or \"z\", not {rep.get('up')!r}", file=path,
-                         where="up")
-    for i, p in enumerate(rep["performers"]):
-        if not isinstance(p, dict) or not isinstance(p.get("name"), str):
-            raise InputError("a performer has no name", file=path, where=f"performers[{i}]")
-    return rep
-
-
-def _need(path: Path, what: str) -> Path:
-    if not path.is_file():
-        raise InputError(f"{what} is missing", file=path, hint=_MOVED_HINT)
-    return path
-
-
-_TAMPERED_HINT = ("a kinesync result names only files inside its own folder; the file was "
-                  "edited by hand or damaged: re-run 'kinesync edit'")
-
-
-def inside(root: Path, name: object, *, file: Path, where: str) -> Path:
-    """``root / name`` resolved, refused (InputError) unless it stays inside ``root``.
-
-    A result folder names its files relative to itself; an absolute name, a ``..`` that
-    climbs out, a symlink that points out, a NUL byte or an over-long name is a tampered
-    or damaged result, never followed.
-    """
-    if not isinstance(name, str) or not name or "\0" in name or len(name) > 1024:
-        raise InputError(f"bad file name {str(name)[:80]!r}", file=file, where=where,
-                         hint=_TAMPERED_HINT)
-    if Path(name).is_absolute():
-        raise InputError(f"absolute file name {name[:200]!r} (outside the result folder)",
-                         file=file, where=where, hint=_TAMPERED_HINT)
-    try:
-        path = (root / name).resolve()
-    except (OSError, RuntimeError, ValueError) as e:
-        raise InputError(f"bad file name {name[:200]!r}: {e}", file=file, where=where,
-                         hint=_TAMPERED_HINT) from e
-    if not path.is_relative_to(root.resolve()):
-        raise InputError(f"file name {name[:200]!r} points outside the result folder",
-                         file=file, where=where, hint=_TAMPERED_HINT)
-    return path
-
-
-def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, list]]:
-    path = _need(root / "timeline.csv", "the timeline (timeline.csv)")
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    if not rows or rows[0][:2] != ["output_frame", "time_s"]:
-        raise InputError("timeline.csv does not start with 'output_frame,time_s'", file=path,
-                         where="line 1")
-    head = rows[0]
-    cols: dict[str, int] = {}
-    for n in names:
-        c = f"{n}_source_frame"
-        if c not in head:
-            raise InputError(f"timeline.csv has no column '{c}'", file=path, where="line 1")
-        cols[n] = head.index(c)
-    times: list[float] = []
-    src: dict[str, list[float | None]] = {n: [] for n in names}
-    for ln, r in enumerate(rows[1:], start=2):
-        if not r:
-            continue
-        try:
-            times.append(float(r[1]))
-            for n, col in cols.items():
-                v = r[col].strip() if col < len(r) else ""
-                src[n].append(float(v) if v else None)
-        except (ValueError, IndexError) as e:
-            raise InputError(f"unreadable row: {e}", file=path, where=f"line {ln}") from e
-    return np.asarray(times), src
-
-
-def _read_root_csv(path: Path) -> np.ndarray | None:
-    """(N, 3) edited root per output frame, NaN rows after the take ended; None if absent."""
-    if not path.is_file():
-        return None
-    out = []
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    for ln, r in enumerate(rows[1:], start=2):
-        if not r:
-            continue
-        try:
-            out.append([float(v) if v.strip() else np.nan for v in r[2:5]])
-        except ValueError as e:
-            raise InputError(f"unreadable root CSV row: {e}", file=path, where=f"line {ln}") from e
-    a = np.asarray(out, dtype=np.float64).reshape(-1, 3)
-    return a if len(a) else None
 
 
 def _positions_entry(arr: np.ndarray, key: tuple[str, str], arrays: SceneArrays,
@@ -209,24 +92,22 @@ def _bones(take) -> list[list[int]]:
     return bones
 
 
-def _skeleton(root: Path, p: dict, up: str, arrays: SceneArrays, export: bool):
+def _skeleton(p: PerformerFiles, up: str, arrays: SceneArrays, export: bool):
     from kinesync.io.bvh import read_bvh
 
-    files = p.get("files", {})
-    mpu = float(p.get("metres_per_unit", 1.0))
+    mpu = p.metres_per_unit
     out: dict[str, Any] = {}
     roots: dict[str, np.ndarray] = {}
-    for mode, key in (("after", "bvh"), ("before", "bvh_before")):
-        f = inside(root, files[key], file=root / "report.json",
-                   where=f"performer '{p['name']}' files.{key}")
-        path = _need(f, f"the {'edited' if mode == 'after' else 'unedited'} "
-                        f"skeleton of performer '{p['name']}'")
+    for mode, f in (("after", p.bvh), ("before", p.bvh_before)):
+        assert f is not None
+        path = need_file(f, f"the {'edited' if mode == 'after' else 'unedited'} "
+                            f"skeleton of performer '{p.name}'")
         take = read_bvh(path, metres_per_unit=mpu)
         pos = to_view_axes(take.positions, up)
         if mode == "after":
             out["bones"] = _bones(take)
             out["node_names"] = list(take.node_names)
-        out[mode] = _positions_entry(pos, (p["name"], mode), arrays, export)
+        out[mode] = _positions_entry(pos, (p.name, mode), arrays, export)
         roots[mode] = pos[:, 0, :]
         out.setdefault("_extent", []).append(np.stack([pos.min(axis=(0, 1)),
                                                        pos.max(axis=(0, 1))]))
@@ -236,88 +117,49 @@ def _skeleton(root: Path, p: dict, up: str, arrays: SceneArrays, export: bool):
     return out, roots
 
 
-def _mesh(root: Path, p: dict, up: str, n_out: int) -> tuple[dict, dict, list[str]]:
-    """Mesh performer: timeline.json of result/<name>/ (written by ``meshout``).
+def _mesh(name: str, tl: MeshTimeline, n_out: int) -> tuple[dict, dict, list[str]]:
+    """Mesh performer: the page's frame map and the server's file map from its checked
+    timeline (:class:`kinesync.result_folder.MeshTimeline`).
 
-    The edited frame shown at output frame j is the file that ``output[j].source_frame``
-    names in ``frames`` (a sped-up take skips source frames, a slowed one repeats them):
-    ``info["file_of"]`` maps source frame -> resolved file inside the result folder.
+    The edited frame shown at output frame j is the file of source frame ``tl.after[j]``
+    (a sped-up take skips source frames, a slowed one repeats them): ``info["file_of"]``
+    maps source frame -> resolved file inside the result folder.
     """
-    name = p["name"]
-    report = root / "report.json"
-    mdir = inside(root, p.get("files", {}).get("mesh_dir", name), file=report,
-                  where=f"performer '{name}' files.mesh_dir")
-    tpath = _need(mdir / "timeline.json", f"the mesh timeline of performer '{name}'")
-    try:
-        tl = json.loads(tpath.read_text(encoding="utf-8"))
-        frames = tl["frames"]
-        fmt = str(tl.get("format", "obj")).lower()
-        after_src = {int(o["output_frame"]): int(o["source_frame"]) for o in tl["output"]}
-        before = tl.get("before") or {}
-        before_src = {int(o["output_frame"]): int(o["source_frame"])
-                      for o in before.get("output", [])}
-        sources = [str(s) for s in before.get("sources", [])]
-        offset = [float(v) for v in before.get("offset_m", [0.0, 0.0, 0.0])]
-        before_yaw = float(before.get("yaw_deg", 0.0))
-        names = {int(fr["source_frame"]): fr["file"] for fr in frames}
-        disp_of = {int(fr["source_frame"]): [float(v) for v in
-                                             fr.get("displacement_m", [0.0, 0.0, 0.0])]
-                   for fr in frames}
-    except (ValueError, KeyError, TypeError, AttributeError) as e:
-        raise InputError(f"malformed mesh timeline: {e!r}", file=tpath,
-                         hint="it should list 'frames', 'output' and 'before'") from e
-    if fmt not in ("obj", "ply"):
-        raise InputError(f"mesh format must be 'obj' or 'ply', not {fmt!r}", file=tpath,
-                         where="format")
-    file_of = {s: inside(mdir, f, file=tpath, where=f"frames[source_frame={s}].file")
-               for s, f in names.items()}
-    for s, f in file_of.items():
-        if f.suffix.lower() != f".{fmt}":
-            raise InputError(f"frame file {f.name!r} is not a .{fmt} file", file=tpath,
-                             where=f"frames[source_frame={s}].file", hint=_TAMPERED_HINT)
-    unnamed = sorted({s for s in after_src.values() if s not in file_of})
-    if unnamed:
-        raise InputError(f"output shows source frame {unnamed[0]}, which 'frames' does not "
-                         f"name", file=tpath, where="output", hint=_TAMPERED_HINT)
-    # the unedited scene reads the input frames; they must be mesh files of this format, the
-    # edited frames carry their names (meshout writes each under its source file name)
-    for s, src in enumerate(sources):
-        sp = Path(src)
-        if "\0" in src or len(src) > 4096 or sp.suffix.lower() != f".{fmt}" or (
-                s in names and sp.name != Path(names[s]).name):
-            raise InputError(f"before.sources[{s}] {src[:200]!r} is not the source frame of "
-                             f"{names.get(s, f'a .{fmt} frame')!r}", file=tpath,
-                             where=f"before.sources[{s}]", hint=_TAMPERED_HINT)
-    missing = [f for f in dict.fromkeys(file_of[s] for s in after_src.values())
-               if not f.is_file()]
+    file_of = tl.file_of
+    shown = tl.after[tl.after >= 0]
+    missing = [f for f in dict.fromkeys(file_of[int(s)] for s in shown) if not f.is_file()]
     if missing:
         more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
         raise InputError(f"edited mesh frame of performer '{name}' is missing{more}",
-                         file=missing[0], hint=_MOVED_HINT)
+                         file=missing[0], hint="the result folder was moved or some of its "
+                         "files were deleted; re-run 'kinesync edit' to write it again")
     warnings = []
-    gone = [s for s in sources if not Path(s).is_file()]
+    gone = [s for s in tl.sources if not Path(s).is_file()]
     if gone:
         warnings.append(f"performer '{name}': {len(gone)} source mesh frame(s) of the "
                         f"unedited (before) scene are missing, e.g. {gone[0]}; the before "
                         f"view shows no mesh for them")
-    mpu = float(tl.get("metres_per_unit", p.get("metres_per_unit", 1.0)))
-    n_src = max([len(sources), *(s + 1 for s in file_of)], default=0)
+    n_src = max([len(tl.sources), *(s + 1 for s in file_of)], default=0)
     disp = np.zeros((n_src, 3))
     known = np.zeros(n_src, dtype=bool)
-    for s, d in disp_of.items():
+    for s, d in tl.displacement_of.items():
         disp[s], known[s] = d[:3], True
     if known.any() and not known.all():  # displacement between shown frames: interpolate
         k = np.flatnonzero(known)
         disp = np.stack([np.interp(np.arange(n_src), k, disp[k, c]) for c in range(3)], -1)
-    info = {"dir": mdir, "format": fmt, "file_of": file_of, "sources": sources,
-            "offset_m": offset, "yaw_deg": before_yaw, "metres_per_unit": mpu, "disp": disp,
-            "after_yaw_deg": float(tl.get("yaw_deg", 0.0)), "after_offset_m": disp_of}
+    info = {"dir": tl.dir, "format": tl.format, "file_of": file_of, "sources": tl.sources,
+            "offset_m": tl.before_offset_m, "yaw_deg": tl.before_yaw_deg,
+            "metres_per_unit": tl.metres_per_unit, "disp": disp,
+            "after_yaw_deg": tl.yaw_deg, "after_offset_m": tl.displacement_of}
+    after = [None if s < 0 else int(s) for s in tl.after[:n_out]]
+    after += [None] * (n_out - len(after))
+    shown_at = np.flatnonzero(tl.after >= 0)
     page = {
-        "format": fmt,
+        "format": tl.format,
         "n_sources": n_src,
-        "after": [after_src.get(i) for i in range(n_out)],
-        "after_n": (max(after_src) + 1) if after_src else 0,
-        "before": [before_src.get(i) for i in range(max(before_src, default=-1) + 1)],
+        "after": after,
+        "after_n": int(shown_at[-1]) + 1 if len(shown_at) else 0,
+        "before": [None if s < 0 else int(s) for s in tl.before],
         "files": {str(s): f.name for s, f in sorted(file_of.items())},
         "inline": None,
     }
@@ -362,40 +204,46 @@ def _bounds(extents: list[np.ndarray], floor: float, up: str) -> dict[str, list[
 
 def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
     """The page data and the server-side arrays (see :func:`load_scene_data`)."""
-    root = Path(result_dir).expanduser().resolve()
-    rep = _read_report(root)
-    up = rep.get("up", "y")
-    fps = float(rep["output_fps"])
-    names = [p["name"] for p in rep["performers"]]
-    times, src_after = _read_timeline(root, names)
+    return view_of_folder(read_result(result_dir), export=export)
+
+
+def view_of_folder(folder: ResultFolder, *, export: bool = False
+                   ) -> tuple[dict[str, Any], SceneArrays]:
+    """The page data and the server-side arrays of a result folder read by
+    :func:`kinesync.result_folder.read_result`."""
+    root = folder.path
+    rep = folder.report
+    up = folder.up
+    fps = folder.output_fps
+    names = folder.names
+    times = folder.times
+    src_after = {n: [None if math.isnan(v) else float(v) for v in a]
+                 for n, a in folder.source_frames.items()}
     arrays = SceneArrays(root=root, up=up)
     warnings: list[str] = []
 
     performers = []
     extents: list[np.ndarray] = []
     n_mode = {"after": len(times), "before": 0}  # output frames each view was computed for
-    for i, p in enumerate(rep["performers"]):
-        name = p["name"]
-        files = p.get("files", {}) or {}
-        kind = p.get("kind", "bvh")
+    for i, p in enumerate(folder.performers):
+        name = p.name
+        kind = p.kind
         entry: dict[str, Any] = {
             "name": name, "kind": kind, "color": performer_colour(i),
-            "source_fps": float(p.get("source_fps", fps)),
-            "source_frames": int(p.get("frames", 0)),
+            "source_fps": float(p.entry.get("source_fps", fps)),
+            "source_frames": int(p.entry.get("frames", 0)),
             "skeleton": None, "mesh": None,
         }
         roots: dict[str, np.ndarray] = {}
-        if "bvh" in files and "bvh_before" in files:
-            entry["skeleton"], roots = _skeleton(root, p, up, arrays, export)
+        if p.bvh is not None:
+            entry["skeleton"], roots = _skeleton(p, up, arrays, export)
             n_mode["after"] = max(n_mode["after"], entry["skeleton"]["after"]["n"])
             n_mode["before"] = max(n_mode["before"], entry["skeleton"]["before"]["n"])
-        root_csv = _read_root_csv(inside(root, files.get("root_csv", f"{name}_root.csv"),
-                                         file=root / "report.json",
-                                         where=f"performer '{name}' files.root_csv"))
+        root_csv = None if p.root_csv is None else read_root_csv(p.root_csv)
         if root_csv is not None:
             roots["after"] = to_view_axes(root_csv, up)
-        if kind == "mesh" or "mesh_dir" in files:
-            page, info, w = _mesh(root, p, up, len(times))
+        if p.mesh is not None:
+            page, info, w = _mesh(name, p.mesh, len(times))
             entry["mesh"] = page
             arrays.mesh[name] = info
             warnings += w

@@ -18,7 +18,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
 from kinesync.cli import main  # noqa: E402
 from kinesync.io.bvh import read_bvh  # noqa: E402
 from kinesync.io.meshseq import read_vertices  # noqa: E402
-from kinesync.io.usd import read_frame  # noqa: E402
+from kinesync.export.usd import read_frame  # noqa: E402
 from kinesync.units import UNITS  # noqa: E402
 
 

@@ -24,10 +24,7 @@ the io stack's :func:`kinesync.io.mesh.read_mesh` (triangles, per-vertex colours
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import json
-import math
 import os
 import re
 import shutil
@@ -42,7 +39,8 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import InputError, OutputError
-from .files import read_bytes
+from ..io.files import read_bytes
+from ..result_folder import MeshTimeline, read_result
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
 CHUNK_FRAMES = 120  # output frames per value-clip layer (docs/decisions/usd.md)
@@ -133,12 +131,7 @@ class _Performer:
     metres_per_unit: float
     source_frames: np.ndarray      # (M,) per output frame, NaN where the take has ended
     bvh: Path | None
-    mesh_dir: Path | None
-
-
-def _not_result(folder: Path, why: str) -> InputError:
-    return InputError(f"not a kinesync result folder ({why})", file=folder,
-                      hint="pass the --out folder of `kinesync edit`")
+    mesh: MeshTimeline | None
 
 
 def _prim_names(names: list[str]) -> list[str]:
@@ -156,50 +149,20 @@ def _prim_names(names: list[str]) -> list[str]:
 
 
 def _read_result(folder: Path) -> tuple[dict[str, Any], list[_Performer], int]:
-    if not folder.is_dir():
-        raise _not_result(folder, "no such folder")
-    rep_path = folder / "report.json"
-    try:
-        rep = json.loads(rep_path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise _not_result(folder, "no report.json") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"cannot read report.json ({exc})", file=rep_path) from None
-    if not isinstance(rep, dict) or "kinesync" not in rep:
-        raise _not_result(folder, "report.json was not written by kinesync")
-    for key in ("output_fps", "up", "performers"):
-        if key not in rep:
-            raise InputError(f"report.json has no '{key}'", file=rep_path,
-                             hint="rewrite the result with this kinesync version")
-    tl_path = folder / "timeline.csv"
-    try:
-        with open(tl_path, newline="") as fh:
-            rows = list(csv.reader(fh))
-    except FileNotFoundError:
-        raise _not_result(folder, "no timeline.csv") from None
-    header, body = rows[0] if rows else [], rows[1:]
-    table = np.array([[float(x) if x else math.nan for x in r] for r in body], dtype=float)
-    table = table.reshape(len(body), len(header))
-    perf: list[_Performer] = []
-    specs = rep["performers"]
-    prims = _prim_names([str(p.get("name", "")) for p in specs])
-    for p, prim in zip(specs, prims, strict=True):
-        name = str(p["name"])
-        col = f"{name}_source_frame"
-        if col not in header:
-            raise InputError(f"no column '{col}'", file=tl_path,
-                             hint="the result folder is incomplete; run `kinesync edit` again")
-        files = p.get("files", {})
-        bvh = folder / files["bvh"] if files.get("bvh") else None
-        mesh = folder / files["mesh_dir"] if files.get("mesh_dir") else None
-        for f in (bvh, mesh and mesh / "timeline.json"):
+    """The result folder through its one reader (:func:`kinesync.result_folder.read_result`:
+    every field and path checked there), as the stage needs it."""
+    res = read_result(folder)
+    prims = _prim_names(res.names)
+    perf = []
+    for p, prim in zip(res.performers, prims, strict=True):
+        for f in (p.bvh, p.mesh and p.mesh.path):
             if f is not None and not f.exists():
                 raise InputError("file of the result not found", file=f,
                                  hint="the result folder is incomplete; run `kinesync edit` "
                                       "again")
-        perf.append(_Performer(name, prim, float(p["metres_per_unit"]),
-                               table[:, header.index(col)], bvh, mesh))
-    return rep, perf, len(body)
+        perf.append(_Performer(p.name, prim, p.metres_per_unit, res.source_frames[p.name],
+                               p.bvh, p.mesh))
+    return res.report, perf, len(res.times)
 
 
 # ------------------------------------------------------------------------------------------
@@ -391,19 +354,11 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
           clips: dict[str, Any]) -> list[Path]:
     """The 3D video as one Mesh; returns the clip layers written (empty without clips) and
     puts their metadata into ``clips``."""
-    assert perf.mesh_dir is not None
-    tl_path = perf.mesh_dir / "timeline.json"
-    try:
-        doc = json.loads(tl_path.read_text(encoding="utf-8"))
-        files = {int(f["source_frame"]): perf.mesh_dir / f["file"] for f in doc["frames"]}
-        shown = np.full(n_out, -1, dtype=np.int64)
-        for o in doc["output"]:
-            shown[int(o["output_frame"])] = int(o["source_frame"])
-        mpu = float(doc["metres_per_unit"])
-    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
-        raise InputError(f"cannot read it ({exc})", file=tl_path,
-                         hint="the result folder is incomplete; run `kinesync edit` again"
-                         ) from None
+    assert perf.mesh is not None
+    tl_path = perf.mesh.path
+    files = perf.mesh.file_of
+    shown = perf.mesh.after
+    mpu = perf.mesh.metres_per_unit
     missing = sorted(set(shown[shown >= 0].tolist()) - set(files))
     if missing:
         raise InputError(f"output shows source frame {missing[0]} but it lists no file for it",
@@ -686,7 +641,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
             ok = np.flatnonzero(np.isfinite(p.source_frames))
             if p.bvh is not None:
                 _skeleton(stage, f"{base}/Skel", p, ok.astype(float))
-            if p.mesh_dir is not None:
+            if p.mesh is not None:
                 written += _mesh(stage, f"{base}/Mesh", p, n_out, out, clips_tmp,
                                  clips_final.name, chunk_frames, tick, clips)
             if ok.size and (ok[0] > 0 or ok[-1] < n_out - 1):  # shown only while it plays
