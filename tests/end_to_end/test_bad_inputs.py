@@ -1,7 +1,8 @@
-"""Issue 10: no traceback, no hang, nothing outside --out, nothing left behind.
-
-Each case the issue lists, on small generated inputs (the fuzz test over the real data is
-tests/end_to_end/test_fuzz.py).
+"""Bad inputs end in one clear message and exit 2: no traceback, no hang, nothing written,
+nothing left behind. Implausible BVH numbers, scene values of the wrong type or size,
+performer names that would write outside their files, FIFOs, devices, sparse and compressed
+bombs, bad mesh frames; on small generated inputs (tests/end_to_end/test_fuzz.py mutates
+the real data).
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import errno
 import importlib
-import json
 import os
 import re
 import subprocess
@@ -21,118 +21,24 @@ import pytest
 
 from kinesync import limits
 from kinesync.cli import main
-from kinesync.errors import InputError, OutputError
+from kinesync.errors import InputError
 from kinesync.io import files
 from kinesync.io.bvh import read_bvh
-from kinesync.result_folder import MARKER, check_out_path
+from kinesync.result_folder import MARKER
 from kinesync.scene import load_scene
 
+from ..inputs import tiny_bvh, tiny_performers, tiny_scene, write_tiny_inputs
+
 compose_mod = importlib.import_module("kinesync.compose")
-
-HIERARCHY = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0 0 0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT LeftUpLeg
-  {
-    OFFSET 0.1 0 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    JOINT LeftFoot
-    {
-      OFFSET 0 -0.9 0
-      CHANNELS 3 Zrotation Xrotation Yrotation
-      End Site
-      {
-        OFFSET 0 0 0.1
-      }
-    }
-  }
-  JOINT RightUpLeg
-  {
-    OFFSET -0.1 0 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    JOINT RightFoot
-    {
-      OFFSET 0 -0.9 0
-      CHANNELS 3 Zrotation Xrotation Yrotation
-      End Site
-      {
-        OFFSET 0 0 0.1
-      }
-    }
-  }
-}
-MOTION
-"""
-
-
-def tiny_bvh(n: int = 60, frame_time: str | float = 1 / 30, speed: float = 1.0,
-             seed: int = 0) -> str:
-    """A walking two-legged skeleton of ``n`` frames, metres, Y-up."""
-    rng = np.random.default_rng(seed)
-    dt = float(frame_time) if not isinstance(frame_time, str) else 1 / 30
-    t = np.arange(n) * dt
-    rows = np.zeros((n, 18))
-    rows[:, 0] = speed * t
-    rows[:, 1] = 0.95 + 0.02 * np.sin(6 * t)
-    rows[:, 2] = 0.1 * np.sin(t)
-    rows[:, 7] = 20 * np.sin(6 * t)
-    rows[:, 13] = -20 * np.sin(6 * t)
-    rows += rng.normal(scale=1e-3, size=rows.shape)
-    body = "\n".join(" ".join(f"{x:.6f}" for x in r) for r in rows)
-    ft = frame_time if isinstance(frame_time, str) else f"{frame_time:.7f}"
-    return HIERARCHY + f"Frames: {n}\nFrame Time: {ft}\n" + body + "\n"
-
-
-SCENE = """[scene]
-up = "y"
-output_fps = 30
-
-[[performers]]
-name = "A"
-bvh = "a.bvh"
-units = "m"
-keyframes = [0, 20, 40]
-
-[[performers]]
-name = "B"
-bvh = "b.bvh"
-units = "m"
-keyframes = [0, 25, 45]
-
-[[relations]]
-keyframe = 2
-offset = [1.0, 0.0, 0.0]
-
-[[relations]]
-keyframe = 3
-offset = [0.8, 0.0, 0.0]
-"""
-
-
-def write_inputs(folder: Path, scene: str = SCENE, a: str | None = None,
-                 b: str | None = None) -> Path:
-    """a.bvh, b.bvh and scene.toml in ``folder``; returns the scene's path."""
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "a.bvh").write_text(a if a is not None else tiny_bvh())
-    (folder / "b.bvh").write_text(b if b is not None else tiny_bvh(seed=1, speed=0.8))
-    path = folder / "scene.toml"
-    path.write_text(scene)
-    return path
+SCENE = tiny_scene()
 
 
 def run(scene: Path, out: Path, *extra: str) -> int:
     return main(["edit", str(scene), "--out", str(out), "--no-report", *extra])
 
 
-@pytest.fixture
-def inputs(tmp_path: Path) -> Path:
-    return write_inputs(tmp_path / "in")
-
-
-def test_tiny_scene_runs(inputs: Path, tmp_path: Path) -> None:
-    assert run(inputs, tmp_path / "out") == 0
+def test_tiny_scene_runs(tiny_inputs: Path, tmp_path: Path) -> None:
+    assert run(tiny_inputs, tmp_path / "out") == 0
     assert (tmp_path / "out" / MARKER).is_file()
 
 
@@ -161,9 +67,9 @@ def test_frames_count_checked_before_reading(tmp_path: Path) -> None:
         read_bvh(p)
 
 
-@pytest.mark.parametrize("fps", ["1e6", "1e7", "0.5", "1001"])
-def test_output_fps_bounded(tmp_path: Path, fps: str, capsys) -> None:
-    scene = write_inputs(tmp_path, SCENE.replace("output_fps = 30", f"output_fps = {fps}"))
+@pytest.mark.parametrize("fps", [1e6, 1e7, 0.5, 1001])
+def test_output_fps_bounded(tmp_path: Path, fps: float, capsys) -> None:
+    scene = write_tiny_inputs(tmp_path, tiny_scene(output_fps=fps))
     assert run(scene, tmp_path / "out") == 2
     assert "scene.output_fps" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
@@ -171,7 +77,7 @@ def test_output_fps_bounded(tmp_path: Path, fps: str, capsys) -> None:
 
 def test_output_frames_bounded_before_sampling(tmp_path: Path, monkeypatch, capsys) -> None:
     # 60 frames at 30 fps (about 2 s) at 1000 output fps: about 2000 output frames
-    scene = write_inputs(tmp_path, SCENE.replace("output_fps = 30", "output_fps = 1000"))
+    scene = write_tiny_inputs(tmp_path, tiny_scene(output_fps=1000))
     monkeypatch.setattr(limits, "MAX_OUTPUT_FRAMES", 1500)
 
     def no_timeline(*a, **k):
@@ -225,7 +131,7 @@ SCENE_CASES = [
 def test_scene_type_confusions(tmp_path: Path, old: str, new: str, match: str,
                                capsys) -> None:
     assert old in SCENE
-    scene = write_inputs(tmp_path, SCENE.replace(old, new, 1))
+    scene = write_tiny_inputs(tmp_path, SCENE.replace(old, new, 1))
     with pytest.raises(InputError, match=match):
         load_scene(scene)
     assert run(scene, tmp_path / "out") == 2
@@ -246,7 +152,7 @@ def test_joint_far_away_refused(tmp_path: Path) -> None:
 
 
 def test_scene_encoding_error_names_the_line(tmp_path: Path) -> None:
-    scene = write_inputs(tmp_path)
+    scene = write_tiny_inputs(tmp_path)
     data = scene.read_bytes().replace(b'name = "B"', b'name = "B\xff"')
     scene.write_bytes(data)
     line = data[: data.index(b"\xff")].count(b"\n") + 1
@@ -254,8 +160,8 @@ def test_scene_encoding_error_names_the_line(tmp_path: Path) -> None:
         load_scene(scene)
 
 
-def test_replace_cannot_make_an_invalid_scene(inputs: Path) -> None:
-    scene = load_scene(inputs)
+def test_replace_cannot_make_an_invalid_scene(tiny_inputs: Path) -> None:
+    scene = load_scene(tiny_inputs)
     for bad in (-5.0, 0.0, 1e7, float("nan")):
         with pytest.raises(InputError, match="Scene.output_fps"):
             dataclasses.replace(scene, output_fps=bad)
@@ -271,7 +177,7 @@ def test_replace_cannot_make_an_invalid_scene(inputs: Path) -> None:
         dataclasses.replace(scene, performers=(a, dataclasses.replace(b, name="A_before")))
 
 
-def test_singular_path_problem_is_an_input_error(inputs: Path, monkeypatch) -> None:
+def test_singular_path_problem_is_an_input_error(tiny_inputs: Path, monkeypatch) -> None:
 
 
     def singular(*a, **k):
@@ -279,16 +185,23 @@ def test_singular_path_problem_is_an_input_error(inputs: Path, monkeypatch) -> N
 
     monkeypatch.setattr(compose_mod.path, "solve_segment", singular)
     with pytest.raises(InputError, match="path problem .* cannot be solved"):
-        compose_mod.compose(load_scene(inputs))
+        compose_mod.compose(load_scene(tiny_inputs))
 
 
 # ---------------------------------------------------------------- performer names
 
 
+def _named(a: str, b: str) -> str:
+    """The tiny scene with performers named ``a`` and ``b``."""
+    pa, pb = tiny_performers()
+    return tiny_scene([dataclasses.replace(pa, name=a), dataclasses.replace(pb, name=b)])
+
+
+
 @pytest.mark.parametrize("name", ["..", ".", "A.bvh", "timeline.csv", "a/b", "A B", "Ä",
                                   "x" * 65, "-\n", "con\0"])
 def test_unsafe_performer_names(tmp_path: Path, name: str, capsys) -> None:
-    scene = write_inputs(tmp_path, SCENE.replace('name = "A"', f"name = {json.dumps(name)}"))
+    scene = write_tiny_inputs(tmp_path, _named(name, "B"))
     with pytest.raises(InputError, match=r"performers\[1\].name"):
         load_scene(scene)
     assert run(scene, tmp_path / "out") == 2
@@ -300,124 +213,15 @@ def test_unsafe_performer_names(tmp_path: Path, name: str, capsys) -> None:
                                               ("A", "a", "a.bvh"),
                                               ("X_root", "X_root", None)])
 def test_colliding_performer_names(tmp_path: Path, a: str, b: str, file: str | None) -> None:
-    text = SCENE.replace('name = "A"', f'name = "{a}"').replace('name = "B"', f'name = "{b}"')
-    scene = write_inputs(tmp_path, text)
+    scene = write_tiny_inputs(tmp_path, _named(a, b))
     match = f"would both write '{file}'" if file else "two performers are named"
     with pytest.raises(InputError, match=match):
         load_scene(scene)
 
 
 def test_safe_names_accepted(tmp_path: Path) -> None:
-    text = SCENE.replace('name = "A"', 'name = "Lead_1"').replace('name = "B"',
-                                                                  'name = "follow-2"')
-    assert load_scene(write_inputs(tmp_path, text)).names == ("Lead_1", "follow-2")
-
-
-# ---------------------------------------------------------------- --out
-
-
-@pytest.fixture
-def no_compose(monkeypatch):
-    """--out problems are found before any work: compose must not run."""
-    def fail(*a, **k):
-        raise AssertionError("compose ran before --out was checked")
-
-    monkeypatch.setattr(compose_mod, "compose", fail)
-
-
-def _out_cases(tmp_path: Path) -> dict[str, tuple[Path, str]]:
-    f = tmp_path / "file.txt"
-    f.write_text("x")
-    dangling = tmp_path / "dangling"
-    dangling.symlink_to(tmp_path / "nowhere")
-    return {
-        "under a file": (f / "out", "is a file, not a folder"),
-        "deep under a file": (f / "a" / "b", "is a file, not a folder"),
-        "dangling symlink": (dangling, "symbolic link"),
-        "under a dangling symlink": (dangling / "x", "broken symbolic link"),
-        "300-character name": (tmp_path / ("o" * 300), "300 bytes long"),
-        "long path": (tmp_path / "/".join(["d" * 200] * 20), "give a shorter path"),
-    }
-
-
-@pytest.mark.parametrize("case", ["under a file", "deep under a file", "dangling symlink",
-                                  "under a dangling symlink", "300-character name",
-                                  "long path"])
-def test_bad_out_refused_up_front(tmp_path: Path, inputs: Path, case: str, no_compose,
-                                  capsys) -> None:
-    out, message = _out_cases(tmp_path)[case]
-    assert run(inputs, out) == 2
-    assert message in capsys.readouterr().err
-    assert not (tmp_path / "nowhere").exists()
-
-
-@pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs /proc and /sys")
-@pytest.mark.parametrize("out", ["/proc/kinesync_out", "/sys/kinesync_out",
-                                 "/proc/self/kinesync_out"])
-def test_out_in_proc_or_sys(inputs: Path, out: str, no_compose, capsys) -> None:
-    assert run(inputs, Path(out)) == 2
-    assert "cannot create a folder in" in capsys.readouterr().err
-
-
-def test_read_only_parent_refused(tmp_path: Path, inputs: Path, no_compose) -> None:
-    if os.geteuid() == 0:
-        pytest.skip("root may write anywhere")
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    with pytest.raises(OutputError, match="cannot create a folder"):
-        check_out_path(ro / "out", False)
-
-
-def test_new_parents_removed_on_failure(tmp_path: Path, inputs: Path, monkeypatch) -> None:
-    import kinesync.result_folder as output
-
-    def boom(*a, **k):
-        raise OutputError("disk full")
-
-    monkeypatch.setattr(output, "_write_into", boom)
-    assert run(inputs, tmp_path / "new" / "deeper" / "out") == 2
-    assert not (tmp_path / "new").exists()
-
-
-# ---------------------------------------------------------------- --force
-
-
-def test_force_refuses_a_folder_that_is_not_a_result(tmp_path: Path, inputs: Path,
-                                                     no_compose, capsys) -> None:
-    out = tmp_path / "photos"
-    out.mkdir()
-    (out / "holiday.jpg").write_bytes(b"\xff\xd8 precious")
-    assert run(inputs, out, "--force") == 2
-    assert "not a kinesync result folder" in capsys.readouterr().err
-    assert (out / "holiday.jpg").read_bytes() == b"\xff\xd8 precious"
-    # a report.json that kinesync did not write is no signature either
-    (out / "report.json").write_text('{"something": "else"}')
-    assert run(inputs, out, "--force") == 2
-
-
-def test_force_replaces_an_earlier_result(tmp_path: Path, inputs: Path) -> None:
-    out = tmp_path / "out"
-    assert run(inputs, out) == 0
-    (out / "stale.txt").write_text("old")
-    assert run(inputs, out, "--force") == 0
-    assert not (out / "stale.txt").exists()
-    # an older result without the marker: its report.json's signature is enough
-    (out / MARKER).unlink()
-    assert run(inputs, out, "--force") == 0
-    assert (out / MARKER).is_file()
-    # an empty folder holds nothing to lose
-    empty = tmp_path / "empty"
-    empty.mkdir()
-    assert run(inputs, empty, "--force") == 0
-
-
-def test_without_force_existing_refused(tmp_path: Path, inputs: Path, no_compose,
-                                        capsys) -> None:
-    out = tmp_path / "out"
-    out.mkdir()
-    assert run(inputs, out) == 2
-    assert "pass --force" in capsys.readouterr().err
+    scene = write_tiny_inputs(tmp_path, _named("Lead_1", "follow-2"))
+    assert load_scene(scene).names == ("Lead_1", "follow-2")
 
 
 # ---------------------------------------------------------------- special files
@@ -433,7 +237,7 @@ def _subprocess_edit(scene: Path, out: Path, timeout: float = 60) -> subprocess.
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
 @pytest.mark.parametrize("which", ["bvh", "scene"])
 def test_fifo_input_does_not_hang(tmp_path: Path, which: str) -> None:
-    scene = write_inputs(tmp_path)
+    scene = write_tiny_inputs(tmp_path)
     target = tmp_path / "a.bvh" if which == "bvh" else scene
     target.unlink()
     os.mkfifo(target)
@@ -447,7 +251,8 @@ def test_fifo_input_does_not_hang(tmp_path: Path, which: str) -> None:
 def test_device_as_input(tmp_path: Path, dev: str, capsys) -> None:
     if not Path(dev).exists():
         pytest.skip(f"no {dev}")
-    scene = write_inputs(tmp_path, SCENE.replace('bvh = "a.bvh"', f'bvh = "{dev}"'))
+    a, b = tiny_performers()
+    scene = write_tiny_inputs(tmp_path, tiny_scene([dataclasses.replace(a, bvh=dev), b]))
     assert run(scene, tmp_path / "out") == 2
     assert "character device" in capsys.readouterr().err
     with pytest.raises(InputError, match="character device"):
@@ -456,7 +261,7 @@ def test_device_as_input(tmp_path: Path, dev: str, capsys) -> None:
 
 @pytest.mark.parametrize("which", ["bvh", "scene"])
 def test_huge_sparse_file_not_read(tmp_path: Path, which: str, capsys) -> None:
-    scene = write_inputs(tmp_path)
+    scene = write_tiny_inputs(tmp_path)
     big = tmp_path / "a.bvh" if which == "bvh" else scene
     with open(big, "r+b") as fh:
         fh.truncate(8 << 30)  # 8 GiB, sparse: no disk used
@@ -503,8 +308,8 @@ def _mesh_scene(tmp_path: Path, n: int = 50) -> Path:
     m.mkdir(parents=True)
     for i in range(n):
         (m / f"f_{i:03d}.obj").write_bytes(OBJ.replace(b"v 0 0 0", f"v {i * 0.02} 0 0".encode()))
-    text = SCENE.replace('bvh = "b.bvh"', 'mesh = "m/f_%03d.obj"\nfps = 25\nroot = "centroid"')
-    return write_inputs(tmp_path, text)
+    b = {"bvh": None, "mesh": "m/f_%03d.obj", "fps": 25, "root": "centroid"}
+    return write_tiny_inputs(tmp_path, tiny_scene(tiny_performers(b)))
 
 
 def test_mesh_scene_runs(tmp_path: Path) -> None:

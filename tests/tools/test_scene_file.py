@@ -75,6 +75,7 @@ def test_the_builder_knows_every_key_of_a_scene_file():
 def test_written_as_a_person_writes_it(tmp_path):
     text = _every_key(tmp_path).read_text()
     assert text.startswith("# every key\n\n# of a scene file\n\n[scene]\nup = \"y\"\n")
+    assert text.endswith('B = "b_together.bvh" }\n')
     for line in ('name = "B"  # a 3D video', "keyframes = [0, 100, 240]", "output_fps = 50",
                  "place = { yaw_deg = 180.0, translate = [2.0, 0.0, 0.0] }",
                  'reference = { A = "a_together.bvh", B = "b_together.bvh" }',

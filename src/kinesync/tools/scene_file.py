@@ -116,8 +116,14 @@ def write_document(file: str | os.PathLike[str], doc: TOMLDocument) -> Path:
     from ..io.files import atomic_write
 
     file = Path(file)
-    atomic_write(file, tomlkit.dumps(doc).encode("utf-8"))
+    atomic_write(file, scene_text(doc).encode("utf-8"))
     return file
+
+
+def scene_text(doc: TOMLDocument) -> str:
+    """The text of ``doc`` as written to a file (ending in a newline)."""
+    text = tomlkit.dumps(doc)
+    return text if text.endswith("\n") else text + "\n"
 
 
 def write_scene(file: str | os.PathLike[str], /, performers: Iterable[PerformerLike],
