@@ -6,36 +6,24 @@ import pytest
 
 from kinesync.errors import InputError
 from kinesync.scene import load_scene
+from kinesync.tools.scene_file import (
+    Performer,
+    relations_at,
+    scene_document,
+    scene_text,
+    write_scene,
+)
 
-GOOD = """
-[scene]
-up = "y"
-output_fps = 60
-[timing]
-policy = "paper"
-airborne_height = 0.10
-[path]
-gamma = 0.5
-alpha = 5.0
-v_k = 0.6
-[[performers]]
-name = "A"
-bvh = "a.bvh"
-units = "cm"
-keyframes = [0, 130, 260]
-[[performers]]
-name = "B"
-bvh = "b.bvh"
-units = 0.05644
-keyframes = [0, 100, 240]
-place = { yaw_deg = 180.0, translate = [2.0, 0.0, 0.0] }
-[[relations]]
-keyframe = 2
-offset = [0.9, 0.0, 0.1]
-[[relations]]
-keyframe = 3
-offset = [0.8, 0.0, 0.0]
-"""
+PERFORMERS = [
+    Performer(name="A", bvh="a.bvh", units="cm", keyframes=[0, 130, 260]),
+    Performer(name="B", bvh="b.bvh", units=0.05644, keyframes=[0, 100, 240],
+              place={"yaw_deg": 180.0, "translate": [2.0, 0.0, 0.0]}),
+]
+RELATIONS = relations_at([[0.9, 0.0, 0.1], [0.8, 0.0, 0.0]])
+OPTIONS = {"timing": {"policy": "paper", "airborne_height": 0.10},
+           "path": {"gamma": 0.5, "alpha": 5.0, "v_k": 0.6}}
+#: a good scene's text, which the cases below change line by line
+GOOD = scene_text(scene_document(PERFORMERS, RELATIONS, **OPTIONS))
 
 
 def write(tmp_path, text):
@@ -83,9 +71,24 @@ def test_bad_scene(tmp_path, old, new, match):
 
 
 def test_missing_relation_named(tmp_path):
-    text = GOOD.replace("[[relations]]\nkeyframe = 3\noffset = [0.8, 0.0, 0.0]\n", "")
+    scene = write_scene(tmp_path / "scene.toml", PERFORMERS, RELATIONS[:1], **OPTIONS)
     with pytest.raises(InputError, match="no relation for keyframe 3"):
-        load_scene(write(tmp_path, text))
+        load_scene(scene)
+
+
+@pytest.mark.parametrize("old,new,key", [
+    ("offset = [0.8, 0.0, 0.0]", "offset = [0.17, -0.718]", r"relations\[2\]\.offset"),
+    ("offset = [0.8, 0.0, 0.0]", "offset = [0.17, 0.0, -0.7, 1.0]", r"relations\[2\]\.offset"),
+    ("translate = [2.0, 0.0, 0.0]", "translate = [2.0, 0.0]",
+     r"performers\[2\]\.place\.translate"),
+])
+def test_vectors_are_exactly_three_numbers(tmp_path, old, new, key):
+    """A two-number offset in a Y-up scene would put its second number into the ignored
+    vertical: refuse it, naming the key."""
+    assert old in GOOD
+    with pytest.raises(InputError, match=key) as e:
+        load_scene(write(tmp_path, GOOD.replace(old, new, 1)))
+    assert "exactly 3 numbers" in str(e.value)
 
 
 def test_not_toml_and_missing(tmp_path):
@@ -96,23 +99,11 @@ def test_not_toml_and_missing(tmp_path):
 
 
 def test_three_performers_need_connected_relations(tmp_path):
-    text = GOOD + """
-[[performers]]
-name = "C"
-bvh = "c.bvh"
-units = "m"
-keyframes = [0, 10, 20]
-[[relations]]
-keyframe = 2
-between = ["B", "C"]
-offset = [1.0, 0.0, 0.0]
-"""
+    three = [*PERFORMERS, Performer(name="C", bvh="c.bvh", units="m", keyframes=[0, 10, 20])]
+    b_c = {"keyframe": 2, "between": ["B", "C"], "offset": [1.0, 0.0, 0.0]}
+    c_a = {"keyframe": 3, "between": ["C", "A"], "offset": [1.0, 0.0, 0.0]}
+    scene = write_scene(tmp_path / "scene.toml", three, [*RELATIONS, b_c], **OPTIONS)
     with pytest.raises(InputError, match="keyframe 3 do not connect every performer: A, B | C"):
-        load_scene(write(tmp_path, text))
-    ok = text + """
-[[relations]]
-keyframe = 3
-between = ["C", "A"]
-offset = [1.0, 0.0, 0.0]
-"""
-    assert load_scene(write(tmp_path, ok)).names == ("A", "B", "C")
+        load_scene(scene)
+    scene = write_scene(tmp_path / "scene.toml", three, [*RELATIONS, b_c, c_a], **OPTIONS)
+    assert load_scene(scene).names == ("A", "B", "C")
