@@ -65,12 +65,12 @@ def test_mesh_frames_send_a_fixed_topology_once(tmp_path, studio_client):
 def test_mesh_frames_are_cached_per_compose(tmp_path, studio_client, monkeypatch):
     """A frame asked for again is served from the route's cache; after a new compose it is
     made again, from the new result (never the last compose's frame)."""
-    from kinesync.viewer import server as viewer_server
+    from kinesync.viewer import frames
 
     scene = _cube_scene(tmp_path)
     made = []
-    real = viewer_server.mesh_parts
-    monkeypatch.setattr(viewer_server, "mesh_parts",
+    real = frames.mesh_parts
+    monkeypatch.setattr(frames, "mesh_parts",
                         lambda *a: made.append(a[1:4]) or real(*a))
     url, stop, _ = start_server(scene)
     try:
@@ -88,7 +88,7 @@ def test_mesh_frames_are_cached_per_compose(tmp_path, studio_client, monkeypatch
 
 
 def test_a_cache_owner_change_empties_it():
-    from kinesync.viewer.server import MeshCache
+    from kinesync.viewer.frames import MeshCache
 
     cache, one, two = MeshCache(size=4), object(), object()
     assert cache.for_owner(one, ("f", 1), lambda: "a") == "a"

@@ -1,5 +1,5 @@
-"""Issue 10, the viewer: nothing outside the result folder, a status for every request, the
-Host header checked, bounded threads; Ctrl-C during start-up is quiet (issue 9.11)."""
+"""The viewer: nothing outside the result folder, a status for every request, the Host
+header checked, bounded threads; Ctrl-C during start-up is quiet."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import pytest
 
 from kinesync.errors import InputError
 from kinesync.viewer import load_scene_data, start_server
-from kinesync.viewer.server import host_checker
+from kinesync.web import host_checker
 
 
 def _tamper(result: Path, edit) -> None:
@@ -81,7 +81,7 @@ def test_every_bad_request_gets_a_status(mesh_result):
             "/static/x%00y": (400,),
             "/" + "a" * 5000: (414,),
             "/api/mesh/" + "b" * 5000: (414,),
-            "/api/mesh/M/after/3": (500,),      # a frame that is not a mesh
+            "/api/mesh/M/after/3": (400,),      # a frame that is not a mesh (no bug: 400)
             "/api/mesh/M/after/-1": (404,),
             "/api/mesh/M/after/99999999999999999999": (404,),
             "/api/mesh/M/before/%2e%2e": (404,),
@@ -125,9 +125,9 @@ def test_host_checker_rules():
 
 
 def test_idle_connections_do_not_make_threads(mesh_result, monkeypatch):
-    from kinesync.viewer import server
+    from kinesync import web
 
-    monkeypatch.setattr(server, "SOCKET_TIMEOUT", 0.25)  # the idle ones drop out soon
+    monkeypatch.setattr(web, "SOCKET_TIMEOUT", 0.25)  # the idle ones drop out soon
     before = threading.active_count()
     url, stop = start_server(mesh_result)
     host, port = url.split("//")[1].rstrip("/").rsplit(":", 1)
@@ -137,7 +137,7 @@ def test_idle_connections_do_not_make_threads(mesh_result, monkeypatch):
             s = socket.create_connection((host, int(port)), timeout=5)
             socks.append(s)
         time.sleep(0.3)
-        assert threading.active_count() - before <= server.MAX_THREADS + 2
+        assert threading.active_count() - before <= web.MAX_THREADS + 2
         # each one is answered 503 (past the pool and its queue) or closed when it timed out
         answered = 0
         for s in socks[-50:]:
@@ -160,7 +160,7 @@ def test_idle_connections_do_not_make_threads(mesh_result, monkeypatch):
                 pass
             assert time.monotonic() < deadline, "server did not recover"
             time.sleep(0.2)
-        assert threading.active_count() - before <= server.MAX_THREADS + 2
+        assert threading.active_count() - before <= web.MAX_THREADS + 2
     finally:
         stop()
 
