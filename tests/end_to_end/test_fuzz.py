@@ -1,4 +1,4 @@
-"""Fuzz (issue 10): seeded mutations of the real BVH, OBJ, PLY and scene files through the CLI.
+"""Fuzz: seeded mutations of the real BVH, OBJ, PLY and scene files through the CLI.
 
 The corpus is generated here from ``../shared/data`` (CMU 18_01/19_01, the Vlasic samba
 meshes): every case is one real input with one to three mutations (bytes flipped, cut,
@@ -9,13 +9,14 @@ hang; on exit 2 ``--out`` is absent, and the inputs are unchanged either way. Sp
 (FIFO, devices) run in subprocesses with a timeout. Seeded: a failure names its case, and
 ``FUZZ_SEED`` / ``FUZZ_CASES`` environment variables rerun or widen the corpus. The test
 command runs 300 cases (every mutation kind several times per format, both outcomes);
-``FUZZ_CASES=250`` is the former 750-case corpus, ``FUZZ_CASES=2000`` a long run.
+``FUZZ_CASES=250`` runs 750, ``FUZZ_CASES=2000`` is a long run.
 """
 
 from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import hashlib
 import io
 import os
@@ -34,6 +35,7 @@ import numpy as np
 import pytest
 
 from kinesync.cli import main
+from kinesync.tools.scene_file import Performer, relations_at, scene_document, scene_text
 
 pytestmark = pytest.mark.realdata
 
@@ -44,47 +46,28 @@ SEED = int(os.environ.get("FUZZ_SEED", "20261215"))
 CASES = int(os.environ.get("FUZZ_CASES", "100"))
 ALARM_S = 60                                        # a case running longer is a hang
 
-SCENE = """[scene]
-up = "y"
-output_fps = 60
-
-[timing]
-policy = "paper"
-airborne_height = 0.10
-
-[path]
-gamma = 0.5
-alpha = 5.0
-v_k = 0.6
-
-[[performers]]
-name = "A"
-bvh = "a.bvh"
-units = "cmu"
-keyframes = [0, 30, 60]
-
-[[performers]]
-name = "B"
-BSOURCE
-units = "cmu"
-keyframes = BKEYS
-place = { yaw_deg = 10.0, translate = [0.5, 0.0, 0.0] }
-
-[[relations]]
-keyframe = 2
-offset = [1.0, 0.0, 0.2]
-
-[[relations]]
-keyframe = 3
-offset = [0.8, 0.0, 0.0]
-"""
-BVH_SCENE = SCENE.replace("BSOURCE", 'bvh = "b.bvh"').replace("BKEYS", "[0, 35, 65]") + (
-    '\n[evaluation]\nreference = { A = "a.bvh", B = "b.bvh" }\n')
+A = Performer(name="A", bvh="a.bvh", units="cmu", keyframes=[0, 30, 60])
+B_BVH = {"bvh": "b.bvh", "units": "cmu", "keyframes": [0, 35, 65]}
 
 
-def mesh_scene(ext: str) -> str:
-    return (SCENE.replace("BSOURCE", f'mesh = "m/frame_%02d.{ext}"\nfps = 30\nroot = "centroid"')
-            .replace('units = "cmu"\nkeyframes = BKEYS', 'units = "m"\nkeyframes = [0, 1, 2]'))
+def scene(b: dict, evaluation: dict | None = None, a_units: str = "cmu") -> str:
+    """The text of a scene of A (a.bvh) and B (``b``: its source, units and keyframes)
+    placed apart."""
+    performers = [dataclasses.replace(A, units=a_units),
+                  Performer(name="B", place={"yaw_deg": 10.0, "translate": [0.5, 0.0, 0.0]},
+                            **b)]
+    return scene_text(scene_document(
+        performers, relations_at([[1.0, 0.0, 0.2], [0.8, 0.0, 0.0]]),
+        timing={"policy": "paper", "airborne_height": 0.10},
+        path={"gamma": 0.5, "alpha": 5.0, "v_k": 0.6}, evaluation=evaluation))
+
+
+BVH_SCENE = scene(B_BVH, {"reference": {"A": "a.bvh", "B": "b.bvh"}})
+
+
+def mesh_scene(ext: str, evaluation: dict | None = None) -> str:
+    return scene({"mesh": f"m/frame_%02d.{ext}", "fps": 30, "root": "centroid", "units": "m",
+                  "keyframes": [0, 1, 2]}, evaluation)
 
 
 # ---------------------------------------------------------------- the seeds (real files)
@@ -427,7 +410,7 @@ def _special_case(folder: Path, seeds: dict[str, bytes], special: str) -> None:
     else:
         os.mkfifo(folder / "ref.bvh")
         (folder / "scene.toml").write_text(
-            mesh_scene("obj") + '\n[evaluation]\nreference = { A = "ref.bvh", B = "a.bvh" }\n')
+            mesh_scene("obj", {"reference": {"A": "ref.bvh", "B": "a.bvh"}}))
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo") or not Path("/dev/zero").exists(),
@@ -475,12 +458,11 @@ def _deep_bvh(depth: int, frames: int = 3) -> str:
 
 
 def test_deep_hierarchy_written(tmp_path: Path) -> None:
-    """1 200 nested joints read, compose and write (the writer once recursed per joint)."""
+    """1 200 nested joints read, compose and write (the writer does not recurse per
+    joint)."""
     folder = tmp_path / "in"
     folder.mkdir()
     (folder / "a.bvh").write_text(_deep_bvh(1200, 70))
     (folder / "b.bvh").write_text(_deep_bvh(5, 70))
-    (folder / "scene.toml").write_text(
-        SCENE.replace("BSOURCE", 'bvh = "b.bvh"').replace("BKEYS", "[0, 35, 65]")
-        .replace('units = "cmu"', 'units = "m"'))
+    (folder / "scene.toml").write_text(scene({**B_BVH, "units": "m"}, a_units="m"))
     assert run_case(folder, "1200 nested joints") == 0
