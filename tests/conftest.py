@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from .inputs import CMU_PAIR, DATA, true_relations
+
 REPO = Path(__file__).resolve().parents[1]
-DATA = REPO.parent / "shared" / "data"
 
 #: Test files that wait on other processes or servers (kill, worker death, Dask, idle
 #: sockets), and every file with a ``browser`` test (found in its text, so new ones join):
@@ -165,49 +166,42 @@ def local_cluster():
 
 
 @pytest.fixture(scope="session")
-def turned_pair_scene(tmp_path_factory, data_dir):
-    """``make(extra="") -> scene path``: CMU 18_01 as A and 19_01 as B turned 100° about the
+def cmu_pair(data_dir):
+    """CMU 18_01 (A) and 19_01 (B), a handshake captured together, read once (metres);
+    read only."""
+    from kinesync.io.bvh import read_bvh
+    from kinesync.units import UNITS
+
+    return tuple(read_bvh(CMU_PAIR / f"{n}.bvh", metres_per_unit=UNITS["cmu"])
+                 for n in ("18_01", "19_01"))
+
+
+@pytest.fixture(scope="session")
+def turned_pair_scene(tmp_path_factory, cmu_pair):
+    """``make(**options) -> scene path``: CMU 18_01 as A and 19_01 as B turned 100° about the
     vertical and shifted (written once), with the true relations at five keyframes, at 120
-    fps; ``extra`` is TOML added to the scene (e.g. a ``[placement]`` table)."""
+    fps; ``options`` go to the scene builder (e.g. ``placement={"vary": True}``)."""
     import math
 
     import numpy as np
 
     from kinesync.geometry import yaw_matrix
-    from kinesync.io.bvh import read_bvh, write_bvh
+    from kinesync.io.bvh import write_bvh
+    from kinesync.tools.scene_file import Performer, write_scene
 
-    d = data_dir / "cmu" / "interaction_18_19"
-    m = 0.0254 / 0.45
-    ta, tb = read_bvh(d / "18_01.bvh", metres_per_unit=m), read_bvh(d / "19_01.bvh",
-                                                                     metres_per_unit=m)
+    ta, tb = cmu_pair
     tmp = tmp_path_factory.mktemp("turned_pair")
     yaw = math.radians(100.0)
     root = tb.root @ yaw_matrix(yaw, 1).T + np.array([0.8, 0.0, -0.5])
     write_bvh(tmp / "B.bvh", tb, source_frames=np.arange(tb.n_frames, dtype=float),
               root_m=root, yaw_rad=yaw, up=1, fps=tb.fps)
     keys = [0, 80, 160, 230, 303]
-    rel = "".join(f"[[relations]]\nkeyframe = {k + 1}\noffset = [{float(v[0])!r}, 0.0, "
-                  f"{float(v[2])!r}]\n" for k, v in enumerate(tb.root[keys] - ta.root[keys])
-                  if k >= 1)
+    performers = [Performer(name="A", bvh=CMU_PAIR / "18_01.bvh", units="cmu", keyframes=keys),
+                  Performer(name="B", bvh=tmp / "B.bvh", units="cmu", keyframes=keys)]
 
-    def make(extra: str = "") -> Path:
+    def make(**options) -> Path:
         scene = tmp_path_factory.mktemp("turned_scene") / "scene.toml"
-        scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 120
-{extra}
-[[performers]]
-name = "A"
-bvh = "{d / '18_01.bvh'}"
-units = "cmu"
-keyframes = {keys}
-[[performers]]
-name = "B"
-bvh = "{tmp / 'B.bvh'}"
-units = "cmu"
-keyframes = {keys}
-{rel}""")
-        return scene
+        return write_scene(scene, performers, true_relations(ta.root, tb.root, keys),
+                           output_fps=120, **options)
 
     return make

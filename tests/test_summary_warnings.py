@@ -1,6 +1,6 @@
-"""Warnings that matter, and only those (issue 9, points 4-6): a fitted turn held at its
-bound, a turn whose uncertainty is visible, a performer played at an extreme speed. Each
-reaches the terminal, report.json → warnings and report.html."""
+"""Warnings that matter, and only those: a fitted turn held at its bound, a turn whose
+uncertainty is visible, a performer played at an extreme speed. Each reaches the terminal,
+report.json → warnings and report.html; a together-captured pair warns nothing."""
 
 from __future__ import annotations
 
@@ -11,6 +11,9 @@ from pathlib import Path
 import pytest
 
 from kinesync.cli import main
+from kinesync.tools.scene_file import Performer, relations_at, write_scene
+
+from .inputs import CMU_PAIR, true_relations
 
 SAMBA = "mesh4d/vlasic_samba/samba_mesh_0000-0174.obj.tar.xz"
 
@@ -18,7 +21,7 @@ SAMBA = "mesh4d/vlasic_samba/samba_mesh_0000-0174.obj.tar.xz"
 @pytest.fixture(scope="module")
 def samba_scene(tmp_path_factory, data_dir):
     """18_01 as A, the samba 3D video as B at 30 fps placed 1.2 m to one side at every
-    keyframe (B plays about 2.5-3x): the issue's case."""
+    keyframe (B plays about 2.5-3x)."""
     tmp = tmp_path_factory.mktemp("samba")
     frames = tmp / "samba"
     frames.mkdir()
@@ -26,45 +29,38 @@ def samba_scene(tmp_path_factory, data_dir):
         for m in tar:
             if m.isfile() and m.name.endswith(".obj") and int(m.name[-8:-4]) <= 130:
                 (frames / Path(m.name).name).write_bytes(tar.extractfile(m).read())
-    bvh = data_dir / "cmu" / "interaction_18_19" / "18_01.bvh"
-    rel = "".join(f"[[relations]]\nkeyframe = {k}\noffset = [1.2, 0.0, 0.0]\n" for k in (2, 3, 4))
-    scene = tmp / "scene.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 30
-[[performers]]
-name = "A"
-bvh = "{bvh}"
-units = "cmu"
-keyframes = [0, 64, 130, 208]
-[[performers]]
-name = "B"
-mesh = "samba/mesh_*.obj"
-fps = 30
-units = "m"
-keyframes = [0, 40, 90, 130]
-{rel}""")
-    return scene
+    return write_scene(
+        tmp / "scene.toml",
+        [Performer(name="A", bvh=CMU_PAIR / "18_01.bvh", units="cmu",
+                   keyframes=[0, 64, 130, 208]),
+         Performer(name="B", mesh="samba/mesh_*.obj", fps=30, units="m",
+                   keyframes=[0, 40, 90, 130])],
+        relations_at([[1.2, 0.0, 0.0]] * 3), output_fps=30)
+
+
+def _edit_at_80_columns(scene: Path, out: Path) -> tuple[str, dict]:
+    """``kinesync edit`` in a subprocess whose output is a pipe at 80 columns: its output
+    and report.json."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "kinesync.cli", "edit", str(scene),
+                           "--out", str(out)], capture_output=True, text=True,
+                          env={"COLUMNS": "80", "PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout + proc.stderr, json.loads((out / "report.json").read_text())
 
 
 @pytest.fixture(scope="module")
 def samba_result(samba_scene, tmp_path_factory):
-    import subprocess
-    import sys
-
     out = tmp_path_factory.mktemp("samba_out") / "r"
-    proc = subprocess.run([sys.executable, "-m", "kinesync.cli", "edit", str(samba_scene),
-                           "--out", str(out)], capture_output=True, text=True,
-                          env={"COLUMNS": "80", "PATH": "/usr/bin:/bin"})
-    assert proc.returncode == 0, proc.stderr
-    return out, proc.stdout + proc.stderr, json.loads((out / "report.json").read_text())
+    return out, *_edit_at_80_columns(samba_scene, out)
 
 
 def test_samba_is_not_turned_around(samba_result):
-    """The issue's case: the free fit turned the dancer -158° and moved her to the other
-    side. Her keyframes do not follow a rigid motion of A's, so the prior keeps the placed
-    orientation and the terminal says the turn is loosely determined."""
+    """A free fit would turn the dancer -158° and move her to the other side. Her keyframes
+    do not follow a rigid motion of A's, so the prior keeps the placed orientation and the
+    terminal says the turn is loosely determined."""
     out, text, rep = samba_result
     o = rep["orientation"]["B"]
     assert abs(o["yaw_deg"]) < 20.0 and not o["bound_hit"]
@@ -81,21 +77,14 @@ def turned_pair(turned_pair_scene):
 
 
 def test_turn_is_bounded_and_the_bound_named(turned_pair, tmp_path):
-    import subprocess
-    import sys
-
     out = tmp_path / "r"
-    proc = subprocess.run([sys.executable, "-m", "kinesync.cli", "edit", str(turned_pair),
-                           "--out", str(out)], capture_output=True, text=True,
-                          env={"COLUMNS": "80", "PATH": "/usr/bin:/bin"})
-    assert proc.returncode == 0, proc.stderr
-    rep = json.loads((out / "report.json").read_text())
+    text, rep = _edit_at_80_columns(turned_pair, out)
     o = rep["orientation"]["B"]
     assert o["fitted_yaw_deg"] == pytest.approx(-100.0, abs=0.01)  # what the keyframes ask
     assert o["yaw_deg"] == pytest.approx(-45.0) and o["bound_hit"]
     w = [x for x in rep["warnings"] if x["code"] == "turn_bound"]
     assert len(w) == 1 and w[0]["performer"] == "B"
-    flat = " ".join(proc.stdout.split())
+    flat = " ".join(text.split())
     assert "max_turn_deg = 45" in flat and "place.yaw_deg to about -100" in flat
     html = (out / "report.html").read_text()
     assert "place.yaw_deg" in html and "max_turn_deg" in html
@@ -108,16 +97,13 @@ def test_extreme_speed_is_flagged(samba_result):
     assert max(w[0]["speeds"]) == pytest.approx(3.03, abs=0.01)
     flat = " ".join(text.split())
     assert "3.03×" in flat and "max_speed_change" in flat
-    # COLUMNS=80 through a pipe: the table keeps every number (issue 9, point 9)
+    # COLUMNS=80 through a pipe: the table keeps every number
     assert "…" not in text and "30→90.91" in text and "3.030" in text
     assert "max_speed_change" in (out / "report.html").read_text()
 
 
-def test_max_turn_deg_key(turned_pair, tmp_path):
-    text = turned_pair.read_text().replace("[[performers]]",
-                                           "[placement]\nmax_turn_deg = 180\n[[performers]]", 1)
-    scene = turned_pair.parent / "wide.toml"
-    scene.write_text(text)
+def test_max_turn_deg_key(turned_pair_scene, tmp_path):
+    scene = turned_pair_scene(placement={"max_turn_deg": 180})
     assert main(["edit", str(scene), "--out", str(tmp_path / "r"), "--no-report"]) == 0
     rep = json.loads((tmp_path / "r" / "report.json").read_text())
     o = rep["orientation"]["B"]
@@ -125,42 +111,16 @@ def test_max_turn_deg_key(turned_pair, tmp_path):
     assert rep["warnings"] == []
 
 
-def _pair_scene(tmp, data_dir, b_name, keyframes_b, relations):
-    d = data_dir / "cmu" / "interaction_18_19"
-    rel = "".join(f"[[relations]]\nkeyframe = {k}\noffset = [{x!r}, 0.0, {z!r}]\n"
-                  for k, (x, z) in relations.items())
-    scene = tmp / "scene.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 120
-[[performers]]
-name = "A"
-bvh = "{d / '18_01.bvh'}"
-units = "cmu"
-keyframes = [0, 100, 180, 260]
-[[performers]]
-name = "B"
-bvh = "{d / b_name}"
-units = "cmu"
-keyframes = {keyframes_b}
-{rel}""")
-    return scene
-
-
-def test_together_pair_with_true_relations_warns_nothing(data_dir, tmp_path, capsys):
-    """Issue 9, point 5: the together-captured 18_01/19_01 with their true relations (the
-    fit turns -0.0°) must not say "loosely determined"."""
-    from kinesync.io.bvh import read_bvh
-
-    d = data_dir / "cmu" / "interaction_18_19"
-    m = 0.0254 / 0.45
-    a = read_bvh(d / "18_01.bvh", metres_per_unit=m).root
-    b = read_bvh(d / "19_01.bvh", metres_per_unit=m).root
-    rel = {k + 1: (float(b[f, 0] - a[f, 0]), float(b[f, 2] - a[f, 2]))
-           for k, f in enumerate([100, 180, 260]) if k >= 0}
-    rel = {k + 1: v for k, v in rel.items()}
-    scene = _pair_scene(tmp_path, data_dir, "19_01.bvh", [0, 100, 180, 260], rel)
+def test_together_pair_with_true_relations_warns_nothing(cmu_pair, tmp_path, capsys):
+    """The together-captured 18_01/19_01 with their true relations (the fit turns -0.0°)
+    must not say "loosely determined"."""
+    ta, tb = cmu_pair
+    keys = [0, 100, 180, 260]
+    scene = write_scene(
+        tmp_path / "scene.toml",
+        [Performer(name=n, bvh=CMU_PAIR / f, units="cmu", keyframes=keys)
+         for n, f in (("A", "18_01.bvh"), ("B", "19_01.bvh"))],
+        true_relations(ta.root, tb.root, keys), output_fps=120)
     assert main(["edit", str(scene), "--out", str(tmp_path / "r"), "--no-report"]) == 0
     out = capsys.readouterr().out
     rep = json.loads((tmp_path / "r" / "report.json").read_text())
@@ -187,13 +147,10 @@ def test_loose_turn_warns_when_visible(data_dir, tmp_path, capsys):
     assert "loosely determined" in out and "orient = false" in out
 
 
-def test_bound_holds_with_the_varying_turn(turned_pair, tmp_path):
+def test_bound_holds_with_the_varying_turn(turned_pair_scene, tmp_path):
     """[placement] vary = true refits the rigid turn after the varying one: the whole
     rigid turn still stays within max_turn_deg."""
-    text = turned_pair.read_text().replace("[[performers]]",
-                                           "[placement]\nvary = true\n[[performers]]", 1)
-    scene = turned_pair.parent / "vary.toml"
-    scene.write_text(text)
+    scene = turned_pair_scene(placement={"vary": True})
     assert main(["edit", str(scene), "--out", str(tmp_path / "r"), "--no-report"]) == 0
     o = json.loads((tmp_path / "r" / "report.json").read_text())["orientation"]["B"]
     assert abs(o["yaw_deg"]) <= 45.0 + 1e-9 and o["bound_hit"]

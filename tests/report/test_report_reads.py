@@ -1,4 +1,4 @@
-"""Report figures and tables a director can read (issue 9, point 10)."""
+"""Report figures and tables a director can read."""
 
 from __future__ import annotations
 
@@ -67,7 +67,7 @@ def turned_result(turned_pair_scene):
     from kinesync.compose import compose
     from kinesync.scene import load_scene
 
-    return compose(load_scene(turned_pair_scene("[placement]\nmax_turn_deg = 180")))
+    return compose(load_scene(turned_pair_scene(placement={"max_turn_deg": 180})))
 
 
 def test_turned_performer_drawn_in_the_metrics_frame(turned_result):
