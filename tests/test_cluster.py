@@ -94,6 +94,22 @@ def test_batch_frames_per_task() -> None:
     assert cluster.batch_size(0, 2) == 1
 
 
+def test_the_one_map_on_the_cluster(client) -> None:
+    """parallel.map_jobs given a client: batched tasks, results in item order, each item's
+    failure its result through on_error, or the first one raised as it is."""
+    from kinesync.parallel import map_jobs
+
+    done: list[int] = []
+    items = [str(k) for k in range(40)]
+    assert map_jobs(int, items, executor=client, on_done=lambda i, r: done.append(i),
+                    what="numbers") == list(range(40))
+    assert sorted(done) == list(range(40))
+    assert map_jobs(int, ["1", "x", "3"], executor=client, batch=1,
+                    on_error=lambda item, exc: type(exc).__name__) == [1, "ValueError", 3]
+    with pytest.raises(ValueError, match="invalid literal"):
+        map_jobs(int, ["1", "x", "3"], executor=client)
+
+
 def test_unreachable_scheduler_is_a_clear_error() -> None:
     import socket
 

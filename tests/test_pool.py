@@ -12,7 +12,8 @@ from pathlib import Path
 import psutil
 import pytest
 
-from kinesync import output, pool
+from kinesync import pool
+from kinesync import result_folder as output
 from kinesync.pool import pool_size
 
 MiB = 2**20

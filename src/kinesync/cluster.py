@@ -1,10 +1,10 @@
 """Mesh frames as tasks on a Dask ``distributed`` cluster (``kinesync edit --cluster``).
 
-Root-track reading (:func:`kinesync.io.meshseq.read_track`) and the mesh rewrite
-(:func:`kinesync.io.meshseq.run_jobs`) hand their frames here when given a
-``distributed.Client``: the frames go out in batches (:func:`batch_size`, so each task is
-worth its overhead), each batch one task running exactly the code of a local run, and the
-results come back in frame order, so the result is byte-identical to a local run.
+The one parallel map (:func:`kinesync.parallel.map_jobs`: root tracks, the mesh rewrite, the
+scenes of a batch) hands its items here when given a ``distributed.Client``: they go out in
+batches (:func:`batch_size`, so each task is worth its overhead), each batch one task
+running exactly the code of a local run, and the results come back in item order, so the
+result is byte-identical to a local run.
 
 Assumption: the client and every worker see the inputs and the output folder at the same
 paths (a shared filesystem). :func:`check_shared` tests it before any work, naming the
@@ -28,7 +28,7 @@ from ._version import __version__
 from .errors import KinesyncError
 
 __all__ = ["ClusterError", "batch_size", "check_shared", "connect", "is_client", "map_frames",
-           "run_frame_jobs"]
+           "remove_partial_writes", "run_frame_jobs"]
 
 SHARED_FS_HINT = ("kinesync --cluster needs the inputs and --out on a filesystem that the "
                   "client and every worker mount at the same path; see the README, 'Cluster'")
@@ -94,11 +94,17 @@ def _apply(fn: Callable[[Any], Any], items: list) -> list:
 
 def map_frames(client: Any, fn: Callable[[Any], Any], items: Iterable[Any], *,
                progress: Callable[[int], None] | None = None,
-               batch: int | None = None) -> list:
+               batch: int | None = None,
+               on_done: Callable[[int, Any], None] | None = None,
+               on_error: Callable[[Any, Exception], Any] | None = None,
+               what: str = "frames") -> list:
     """``[fn(x) for x in items]`` as cluster tasks of ``batch`` items (default
-    :func:`batch_size`); results in item order; ``progress(k)`` with the items done.
-    ``fn``'s own errors (InputError naming the frame, ...) are raised as they are; the
-    first failure cancels the tasks not yet run."""
+    :func:`batch_size`); results in item order; ``progress(k)`` with the items done,
+    ``on_done(i, result)`` with each result as its task ends. ``fn``'s own errors
+    (InputError naming the frame, ...) are raised as they are, workers dying again and again
+    as ClusterError naming the ``what`` of the task; the first failure cancels the tasks not
+    yet run. ``on_error(item, exc)``: the result of each item of a failed task instead (or
+    raise)."""
     distributed = _distributed()
     from distributed.scheduler import KilledWorker
 
@@ -118,13 +124,21 @@ def map_frames(client: Any, fn: Callable[[Any], Any], items: Iterable[Any], *,
         for fut in distributed.as_completed(futs, loop=client.loop):
             i = where[fut.key]
             try:
-                out[i] = fut.result()
-            except KilledWorker as exc:
-                first, last = chunks[i][0], chunks[i][-1]
-                raise ClusterError(
-                    f"the workers running frames {_label(first)} .. {_label(last)} died "
-                    "again and again (Dask's allowed failures); see the workers' logs "
-                    "(memory limit? a crash?)") from exc
+                try:
+                    out[i] = fut.result()
+                except KilledWorker as exc:
+                    first, last = chunks[i][0], chunks[i][-1]
+                    raise ClusterError(
+                        f"the workers running {what} {_label(first)} .. {_label(last)} died "
+                        "again and again (Dask's allowed failures); see the workers' logs "
+                        "(memory limit? a crash?)") from exc
+            except Exception as exc:
+                if on_error is None:
+                    raise
+                out[i] = [on_error(x, exc) for x in chunks[i]]
+            if on_done:
+                for k, r in enumerate(out[i]):
+                    on_done(i * b + k, r)
             done += len(chunks[i])
             if progress:
                 progress(done)
@@ -135,6 +149,8 @@ def map_frames(client: Any, fn: Callable[[Any], Any], items: Iterable[Any], *,
 
 
 def _label(item: Any) -> str:
+    if isinstance(item, tuple) and item:
+        item = item[0]
     return str(getattr(item, "src", item))
 
 
@@ -144,13 +160,18 @@ _TMP = re.compile(r"\.(?P<name>.+)\.\d+\.[0-9a-f]{8}\.tmp\Z")  # io.files._tmp_n
 def run_frame_jobs(client: Any, run_one: Callable[[Any], Any], jobs: Sequence[Any], *,
                    progress: Callable[[int], None] | None = None) -> None:
     """Run ``run_one(job)`` for :class:`~kinesync.io.meshseq.FrameJob` items on the cluster
-    (see :func:`map_frames`), then remove the temporary files that a worker killed
-    mid-write left beside the outputs ``job.dst`` (its batch was rerun elsewhere and wrote
-    the frame whole)."""
+    (see :func:`map_frames`), then :func:`remove_partial_writes` of their outputs."""
     map_frames(client, run_one, jobs, progress=progress)
+    remove_partial_writes([j.dst for j in jobs])
+
+
+def remove_partial_writes(outputs: Iterable[str | Path]) -> None:
+    """Remove the temporary files (``io.files``' atomic writes) that a worker killed
+    mid-write left beside these output files (its batch was rerun elsewhere and wrote the
+    file whole)."""
     by_dir: dict[Path, set[str]] = {}
-    for j in jobs:
-        by_dir.setdefault(Path(j.dst).parent, set()).add(Path(j.dst).name)
+    for d in outputs:
+        by_dir.setdefault(Path(d).parent, set()).add(Path(d).name)
     for folder, names in by_dir.items():
         for entry in os.scandir(folder):
             m = _TMP.match(entry.name)

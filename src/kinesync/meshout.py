@@ -58,19 +58,15 @@ def write_mesh_performer(dst: Path, result: Result, index: int, after: Timeline,
     offsets_m = offsets * mpu
     yaws = p.after.yaw[frames]
     yaw = float(yaws[0]) if len(yaws) else 0.0
-    tails = t.mesh_tails if len(t.mesh_tails) == len(paths) else (None,) * len(paths)
-    job_list = [meshseq.FrameJob(src=paths[f], dst=dst / paths[f].name,
-                                 offset=(float(off[0]), float(off[1]), float(off[2])),
-                                 yaw=float(y), up=t.up, tail=tails[f])
-                for f, off, y in zip(frames, offsets, yaws, strict=True)]
-    total = len(job_list)
+    total = len(frames)
 
     def tick(done: int) -> None:
         if progress:
             progress(f"meshes of {t.name}", done, total)
 
-    meshseq.run_jobs(job_list, n_jobs=jobs, progress=tick, executor=executor)  # type: ignore[arg-type]
-    meshseq.copy_sidecars([paths[f] for f in frames], dst, [tails[f] for f in frames])
+    assert t.mesh is not None
+    meshseq.write_frames(t.mesh, frames, dst, offsets, yaws, up=t.up, jobs=jobs,
+                         executor=executor, progress=tick)
 
     fmt = meshseq.mesh_format(paths[0])
     # the unedited scene shows the source frame as loaded (the scene's `place` only, no

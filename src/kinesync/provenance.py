@@ -74,7 +74,7 @@ MESH_SCHEMES = (MESH_SCHEME, SHA256_FRAMES)
 
 #: Digests (hex) of files already hashed in this run by :data:`MESH_SCHEME`'s frame hash, by
 #: absolute path: the root-track read hashes each OBJ frame while its bytes are in memory
-#: (``Take.mesh_digests``).
+#: (``Take.mesh``, :meth:`kinesync.io.meshseq.MeshSequence.known_digests`).
 Known = dict[str, str]
 
 
@@ -93,29 +93,23 @@ def frame_digests(paths: list[Path], known: Known | None = None,
     """Each file's digest under ``scheme`` (:data:`MESH_SCHEMES`): taken from ``known``
     (:data:`MESH_SCHEME` only) where it has the file, the others hashed in parallel threads
     (both hashes release the GIL on big reads)."""
-    from concurrent.futures import ThreadPoolExecutor
+    from .parallel import map_jobs
 
     digest = file_blake3 if scheme == MESH_SCHEME else file_sha256
     known = (known or {}) if scheme == MESH_SCHEME else {}
     out = [known.get(os.path.abspath(p)) for p in paths]
     todo = [p for p, d in zip(paths, out, strict=True) if d is None]
-    workers = min(len(todo), os.cpu_count() or 1)
-    if workers <= 1:
-        fresh = [digest(p) for p in todo]
-    else:
-        with ThreadPoolExecutor(max_workers=workers) as ex:
-            fresh = list(ex.map(digest, todo))
+    fresh = map_jobs(digest, todo, what="digests")
     it = iter(fresh)
     return [d if d is not None else next(it) for d in out]
 
 
 def known_digests(takes: Iterable[Take]) -> Known:
-    """:data:`Known` from loaded takes (``Take.mesh_paths`` with ``Take.mesh_digests``)."""
+    """:data:`Known` from loaded takes (the digests their mesh sequences hold)."""
     known: Known = {}
     for t in takes:
-        for p, d in zip(t.mesh_paths, t.mesh_digests, strict=False):
-            if d is not None:
-                known[os.path.abspath(p)] = d
+        if t.mesh is not None:
+            known.update(t.mesh.known_digests())
     return known
 
 

@@ -24,7 +24,7 @@ from .scene import PerformerSpec, Placement, Scene
 
 if TYPE_CHECKING:
     from .io.bvh import BvhTake
-    from .io.files import Tail
+    from .io.meshseq import MeshSequence
 
 
 @dataclass(frozen=True)
@@ -43,9 +43,7 @@ class Take:
     feet: np.ndarray | None = None
     foot_names: tuple[str, ...] = ()
     skeleton: BvhTake | None = None       # when the performer has a BVH
-    mesh_paths: tuple[Path, ...] = ()     # per-frame mesh files when it has a mesh
-    mesh_tails: tuple[Tail | None, ...] = ()  # per frame, bytes the rewrite may copy unread
-    mesh_digests: tuple[str | None, ...] = ()  # per frame, BLAKE3 of the bytes read
+    mesh: MeshSequence | None = None      # the frame files (and what their read learnt)
     metres_per_unit: float = 1.0
     floor: float | None = None
     yaw_track: np.ndarray | None = None   # (N,) added yaw per frame, radians (varying turn)
@@ -53,6 +51,11 @@ class Take:
     @property
     def n_frames(self) -> int:
         return int(self.root.shape[0])
+
+    @property
+    def mesh_paths(self) -> tuple[Path, ...]:
+        """The per-frame mesh files (none without a mesh)."""
+        return () if self.mesh is None else self.mesh.paths
 
     @property
     def kind(self) -> str:
@@ -159,9 +162,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     skeleton = None
     feet = None
     foot_names: tuple[str, ...] = ()
-    mesh_paths: tuple[Path, ...] = ()
-    mesh_tails: tuple[Tail | None, ...] = ()
-    mesh_digests: tuple[str | None, ...] = ()
+    mesh: MeshSequence | None = None
     fps = spec.fps
     root = None
     bottom = None
@@ -191,7 +192,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
 
 
         base = base_dir if base_dir is not None else Path(".")
-        mesh_paths = tuple(meshseq.resolve_sequence(spec.mesh, base))
+        mesh_paths: tuple[Path, ...] = tuple(meshseq.resolve_sequence(spec.mesh, base))
         meshseq.check_sequence(mesh_paths)   # every frame, before any output is written
         if skeleton is not None and len(mesh_paths) != full_frames:
             raise InputError(
@@ -200,13 +201,13 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
                 hint="frame i of the mesh goes with frame i of the skeleton")
         _check_trim(trim, len(mesh_paths), spec.mesh, spec.name)
         mesh_paths = mesh_paths[trim:]
+        mesh = meshseq.MeshSequence(mesh_paths)
         if skeleton is None or spec.root in ("centroid", "bbox_center"):
             n = len(mesh_paths)
             tick = None if progress is None else (
                 lambda k: progress(f"reading {spec.name}: mesh frame {k}/{n}"))
             track = meshseq.read_track(mesh_paths, progress=tick, executor=executor)
-            mesh_tails = track.tails
-            mesh_digests = track.digests
+            mesh = track.sequence
             m = spec.metres_per_unit
             if spec.root == "bbox_center":
                 mesh_root = 0.5 * (track.bbox_min + track.bbox_max) * m
@@ -244,7 +245,6 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     return Take(
         name=spec.name, fps=float(fps), root=root, bottom=bottom,
         keyframes=np.asarray(spec.keyframes, dtype=np.int64), placement=spec.place, up=up,
-        feet=feet, foot_names=foot_names, skeleton=skeleton, mesh_paths=mesh_paths,
-        mesh_tails=mesh_tails, mesh_digests=mesh_digests,
+        feet=feet, foot_names=foot_names, skeleton=skeleton, mesh=mesh,
         metres_per_unit=spec.metres_per_unit, floor=spec.floor,
     )

@@ -17,6 +17,7 @@ import pytest
 from kinesync.errors import InputError, OutputError
 from kinesync.io.meshseq import (
     FrameJob,
+    MeshSequence,
     MeshTrack,
     check_output_dir,
     check_sequence,
@@ -26,7 +27,9 @@ from kinesync.io.meshseq import (
     resolve_sequence,
     run_jobs,
     translate_frame,
+    write_frames,
 )
+from kinesync.io.mtl import mtllib_refs, texture_refs
 from kinesync.io.obj import read_obj_vertices
 from kinesync.io.ply import read_ply_vertices
 
@@ -145,6 +148,23 @@ def test_read_track(seq, jobs: int) -> None:
     np.testing.assert_allclose(track.bbox_center, 0.5 * (track.bbox_min + track.bbox_max))
     assert seen == [1, 2, 3, 4, 5]
     assert track.digests == tuple(blake3.blake3(p.read_bytes()).hexdigest() for p in paths)
+    seq_ = track.sequence
+    assert seq_.paths == tuple(paths) and all(t is not None for t in seq_.tails)
+    assert seq_.known_digests() == {os.path.abspath(p): d
+                                    for p, d in zip(paths, track.digests, strict=True)}
+
+
+def test_a_sequence_holds_one_record_per_frame(tmp_path: Path) -> None:
+    """A MeshSequence without records (its track not read) knows nothing of its frames; a
+    sub-sequence keeps each frame's records; records of another length are refused."""
+    paths = [tmp_path / f"f_{k}.obj" for k in range(3)]
+    bare = MeshSequence(tuple(paths))
+    assert len(bare) == 3 and bare.tails == (None,) * 3 and bare.known_digests() == {}
+    full = MeshSequence(tuple(paths), digests=("a", None, "c"))
+    sub = full.frames([2, 0])
+    assert sub.paths == (paths[2], paths[0]) and sub.digests == ("c", "a")
+    with pytest.raises(ValueError, match="2 digests for 3 frames"):
+        MeshSequence(tuple(paths), digests=("a", "b"))
 
 
 def test_read_track_hashes_obj_frames_only(tmp_path: Path) -> None:
@@ -439,7 +459,45 @@ def test_copy_sidecars(tmp_path: Path) -> None:
         copy_sidecars(frames, out)
 
 
+def test_mtl_texture_and_library_names(tmp_path: Path) -> None:
+    assert texture_refs("newmtl a\nmap_Kd -s 1 1 1 -o 0.5 tex/skin.png\n"
+                        "  bump -bm 0.2 bump map.png\nKd 1 1 1\nmap_Ks\n") == \
+        ["tex/skin.png", "bump map.png"]
+    (tmp_path / "with space.mtl").write_text("")
+    assert mtllib_refs(tmp_path, ["with space.mtl", "a.mtl b.mtl", ""]) == \
+        ["with space.mtl", "a.mtl", "b.mtl"]
+
+
 # ---------------------------------------------------------------- end to end
+
+
+def test_write_frames_moves_the_chosen_frames(tmp_path: Path, seq) -> None:
+    """write_frames of a sequence as read: the chosen frames turned and moved each by its
+    own transform, under their source names, with their sidecars; the same bytes as the
+    frame jobs written without the read's records."""
+    paths, _ = seq
+    (paths[0].parent / "m.mtl").write_text("newmtl m\n")
+    for p in paths:
+        p.write_text("mtllib m.mtl\n" + p.read_text())
+    sequence = read_track(paths, jobs=1).sequence
+    frames = [4, 1, 2]
+    offs = np.array([[0.5, 0.0, 1.0], [0.0, 0.25, 0.0], [-1.0, 0.0, 0.125]])
+    yaws = [0.0, 0.3, -0.2]
+    seen: list[int] = []
+    out = tmp_path / "out"
+    out.mkdir()
+    written = write_frames(sequence, frames, out, offs, yaws, up=1, jobs=2,
+                           progress=seen.append)
+    assert written == [out / paths[f].name for f in frames] and seen == [1, 2, 3]
+    assert (out / "m.mtl").is_file()
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    run_jobs([FrameJob(paths[f], plain / paths[f].name, tuple(o), yaw=y)
+              for f, o, y in zip(frames, offs.tolist(), yaws, strict=True)], n_jobs=1)
+    for f in frames:
+        assert (out / paths[f].name).read_bytes() == (plain / paths[f].name).read_bytes()
+    np.testing.assert_allclose(read_obj_vertices(out / paths[4].name),
+                               read_obj_vertices(paths[4]) + offs[0], atol=1e-12)
 
 
 def test_sequence_end_to_end(tmp_path: Path, seq) -> None:

@@ -161,16 +161,17 @@ def test_track_read_gathers_mtllib_lines_for_the_sidecars(tmp_path: Path) -> Non
                       b"mtllibx c.mtl\n")
     stats = obj_track_stats(frame)
     assert stats.mtllibs == ("a.mtl", "b.mtl")
-    (t,) = meshseq.read_track([frame], jobs=1).tails
+    seq = meshseq.read_track([frame], jobs=1).sequence
+    (t,) = seq.tails
     assert t is not None and t.mtllibs == ("a.mtl", "b.mtl")
     scanned, given = tmp_path / "scanned", tmp_path / "given"
     placed = meshseq.copy_sidecars([frame], scanned)
     assert sorted(p.name for p in placed) == ["a.mtl", "b.mtl", "tex a.png"]
-    assert [p.relative_to(given) for p in meshseq.copy_sidecars([frame], given, [t])] == \
+    assert [p.relative_to(given) for p in meshseq.copy_sidecars(seq, given)] == \
         [p.relative_to(scanned) for p in placed]
     frame.write_bytes(frame.read_bytes() + b"mtllib c.mtl\n")  # changed: scanned again
     (src / "c.mtl").write_text("newmtl c\n")
-    again = meshseq.copy_sidecars([frame], tmp_path / "again", [t])
+    again = meshseq.copy_sidecars(seq, tmp_path / "again")
     assert "c.mtl" in {p.name for p in again}
 
 
@@ -193,7 +194,8 @@ def test_a_fresh_tail_reads_only_the_head(tmp_path: Path, monkeypatch) -> None:
 
 
 def test_fresh_tails_spare_the_mtllib_scan(tmp_path: Path, monkeypatch) -> None:
-    """copy_sidecars given fresh tails does not scan the frames for mtllib lines."""
+    """copy_sidecars given the sequence as read (fresh tails) does not scan the frames for
+    mtllib lines."""
     from kinesync.io import meshseq
 
     src = tmp_path / "src"
@@ -201,11 +203,11 @@ def test_fresh_tails_spare_the_mtllib_scan(tmp_path: Path, monkeypatch) -> None:
     (src / "a.mtl").write_text("newmtl a\n")
     frame = src / "f.obj"
     frame.write_bytes(b"mtllib a.mtl\nv 0 0 0\nf 1 1 1\n")
-    (t,) = meshseq.read_track([frame], jobs=1).tails
+    seq = meshseq.read_track([frame], jobs=1).sequence
 
     def no_scan(*_a, **_k):
         raise AssertionError("the frame was scanned")
 
     monkeypatch.setattr(obj, "keyword_lines", no_scan)
-    placed = meshseq.copy_sidecars([frame], tmp_path / "out", [t])
+    placed = meshseq.copy_sidecars(seq, tmp_path / "out")
     assert [p.name for p in placed] == ["a.mtl"]

@@ -4,40 +4,43 @@
   (``capture/B/*.ply``) into the ordered frame files.
 - :func:`read_track` reads only vertex positions, in parallel, and keeps per frame the
   vertex centroid, bounding box and vertex count: the mesh performer's root track (spec,
-  "Terms: Root": the centroid of all vertices, or the bounding-box centre).
-- :func:`run_jobs` applies step 6 ("Apply to the 3D video"): frame i is translated rigidly
-  by its displacement ``D_i`` (:class:`FrameJob`), losslessly (only vertex positions change,
-  see :mod:`kinesync.io.obj` and :mod:`kinesync.io.ply`), in parallel, streaming, each output
-  written atomically.
+  "Terms: Root": the centroid of all vertices, or the bounding-box centre); its
+  :class:`MeshSequence` holds the frame files with what the read learnt of each (where an
+  OBJ's vertex text ends, its ``mtllib`` lines, size and mtime, the BLAKE3 of its bytes).
+- :func:`write_frames` applies step 6 ("Apply to the 3D video") to a :class:`MeshSequence`:
+  frame i is moved rigidly by its transform (:class:`FrameJob`), losslessly (only vertex
+  positions change, see :mod:`kinesync.io.obj` and :mod:`kinesync.io.ply`), in parallel,
+  streaming, each output written atomically (:func:`run_jobs`), and the files the frames
+  refer to are placed beside them (:func:`copy_sidecars`).
 
-Everything here is in FILE units; converting to metres is the caller's business.
+The fan-out is :func:`kinesync.parallel.map_jobs` (threads, an executor or a Dask cluster);
+everything here is in FILE units; converting to metres is the caller's business.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import filecmp
 import glob
 import os
 import re
 import shutil
 import warnings
-from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from kinesync.errors import InputError, KinesyncError, OutputError
 from kinesync.io.files import Tail, check_input
 from kinesync.io.mesh import MESH_SUFFIXES, mesh_format, read_vertices, translate_frame
+from kinesync.io.mtl import mtl_textures, mtllib_refs
 from kinesync.io.obj import obj_has_vertices
 from kinesync.io.ply import check_ply, read_ply_header
 
 __all__ = [
     "FrameJob",
+    "MeshSequence",
     "MeshTrack",
     "check_output_dir",
     "check_sequence",
@@ -47,6 +50,7 @@ __all__ = [
     "resolve_sequence",
     "run_jobs",
     "translate_frame",
+    "write_frames",
 ]
 
 _PRINTF = re.compile(r"%(0?)(\d*)d")
@@ -217,23 +221,73 @@ def check_output_dir(dst_dir: Path, src_paths: Iterable[Path]) -> None:
 
 
 @dataclass(frozen=True, eq=False)
-class MeshTrack:
-    """Per-frame vertex statistics of a sequence, FILE units (spec, "Terms: Root")."""
+class MeshSequence:
+    """A mesh performer's frame files and, per frame, what reading its root track learnt
+    (None where nothing: a PLY frame, or the track not read), for the rewrite and the
+    provenance record to reuse instead of reading the frame again:
+
+    - ``tails[i]``: where frame i's bytes stop holding vertex positions, with the file's
+      size and mtime (valid while they hold) and its ``mtllib`` lines
+      (:class:`~kinesync.io.files.Tail`);
+    - ``digests[i]``: the BLAKE3 (hex, :func:`kinesync.io.files.frame_digest`) of its bytes.
+    """
 
     paths: tuple[Path, ...]
+    tails: tuple[Tail | None, ...] = ()
+    digests: tuple[str | None, ...] = ()
+
+    def __post_init__(self) -> None:
+        n = len(self.paths)
+        object.__setattr__(self, "paths", tuple(Path(p) for p in self.paths))
+        for name in ("tails", "digests"):
+            got = tuple(getattr(self, name))
+            if not got:
+                got = (None,) * n
+            elif len(got) != n:
+                raise ValueError(f"MeshSequence: {len(got)} {name} for {n} frames")
+            object.__setattr__(self, name, got)
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def frames(self, which: Iterable[int]) -> MeshSequence:
+        """The sub-sequence of frames ``which`` (indices), with their records."""
+        idx = [int(i) for i in which]
+        return MeshSequence(tuple(self.paths[i] for i in idx),
+                            tuple(self.tails[i] for i in idx),
+                            tuple(self.digests[i] for i in idx))
+
+    def known_digests(self) -> dict[str, str]:
+        """The digests known, by absolute path (:data:`kinesync.provenance.Known`)."""
+        return {os.path.abspath(p): d for p, d in zip(self.paths, self.digests, strict=True)
+                if d is not None}
+
+
+@dataclass(frozen=True, eq=False)
+class MeshTrack:
+    """Per-frame vertex statistics of a sequence, FILE units (spec, "Terms: Root"), and the
+    sequence with what the read learnt of each frame."""
+
+    sequence: MeshSequence
     centroid: np.ndarray  # (N, 3) mean of all vertices
     bbox_min: np.ndarray  # (N, 3)
     bbox_max: np.ndarray  # (N, 3)
     n_vertices: np.ndarray  # (N,)
-    #: per frame, where its bytes stop holding vertex positions (None: not known), for
-    #: the rewrite to copy the rest by the kernel (:class:`kinesync.io.files.Tail`)
-    tails: tuple[Tail | None, ...] = ()
-    #: per frame, the BLAKE3 (hex, :func:`kinesync.io.files.frame_digest`) of the bytes
-    #: parsed (None: not hashed here), for the provenance record to reuse
-    digests: tuple[str | None, ...] = ()
 
     def __len__(self) -> int:
-        return len(self.paths)
+        return len(self.sequence)
+
+    @property
+    def paths(self) -> tuple[Path, ...]:
+        return self.sequence.paths
+
+    @property
+    def tails(self) -> tuple[Tail | None, ...]:
+        return self.sequence.tails
+
+    @property
+    def digests(self) -> tuple[str | None, ...]:
+        return self.sequence.digests
 
     @property
     def bbox_center(self) -> np.ndarray:
@@ -313,53 +367,34 @@ def read_track(
     executor: object | None = None,
 ) -> MeshTrack:
     """Read every frame's vertex positions (never faces) and return its centroid, bounding
-    box and vertex count (and, for OBJ frames, where the vertex text ends and the BLAKE3
-    of the frame's bytes). Parallel over frames with ``jobs`` threads (default: all cores,
-    fewer when the frames are too big for the memory, :func:`kinesync.pool.pool_size`;
-    1: no pool): the parse runs in numba kernels that release the GIL, so threads scale
-    like processes without each worker paying for numba's start-up. Or on ``executor`` (a
+    box and vertex count, and the :class:`MeshSequence` (for OBJ frames: where the vertex
+    text ends, the ``mtllib`` lines, the BLAKE3 of the frame's bytes). Parallel over frames
+    (:func:`kinesync.parallel.map_jobs`) with ``jobs`` threads (default: all cores, fewer
+    when the frames are too big for the memory, :func:`kinesync.pool.frame_pool_size`; 1: no
+    pool): the parse runs in numba kernels that release the GIL, so threads scale like
+    processes without each worker paying for numba's start-up. Or on ``executor`` (a
     ``concurrent.futures.Executor``, or a Dask ``distributed.Client``: batches of frames as
-    cluster tasks, :mod:`kinesync.cluster`). ``progress(k)`` is called with the number of
-    frames read so far.
+    cluster tasks). ``progress(k)`` is called with the number of frames read so far.
     InputError naming the frame for a missing/unreadable file, a non-mesh, an empty mesh or
     a NaN/infinite vertex."""
-    from kinesync import cluster, pool
+    from kinesync import parallel, pool
 
     paths = tuple(Path(p) for p in paths)
     if not paths:
         raise InputError("the mesh sequence is empty")
-    n = len(paths)
-    results: list = []
-    if executor is not None and cluster.is_client(executor):
-        results = cluster.map_frames(executor, _frame_stats, paths, progress=progress)
-    else:
-        workers = 1 if jobs == 1 else min(
-            pool.frame_pool_size(paths, requested=jobs, frame_kind=_frame_kind), n)
-        if executor is None and workers == 1:
-            for k, p in enumerate(paths, 1):
-                results.append(_frame_stats(p))
-                if progress:
-                    progress(k)
-        else:
-            own = executor is None
-            ex: Any = cf.ThreadPoolExecutor(max_workers=workers) if own else executor
-            try:
-                for k, r in enumerate(ex.map(_frame_stats, paths), 1):
-                    results.append(r)
-                    if progress:
-                        progress(k)
-            finally:
-                if own:
-                    ex.shutdown(wait=True, cancel_futures=True)
+
+    def size(n: int | None) -> int:
+        return pool.frame_pool_size(paths, requested=n, frame_kind=_frame_kind)
+
+    results = parallel.map_jobs(_frame_stats, paths, jobs=jobs, executor=executor,
+                                size=size, progress=progress, what="frames")
     c, lo, hi, nv, tails, digests = zip(*results, strict=True)
     return MeshTrack(
-        paths=paths,
+        sequence=MeshSequence(paths, tuple(tails), tuple(digests)),
         centroid=np.array(c, dtype=np.float64),
         bbox_min=np.array(lo, dtype=np.float64),
         bbox_max=np.array(hi, dtype=np.float64),
         n_vertices=np.array(nv, dtype=np.int64),
-        tails=tuple(tails),
-        digests=tuple(digests),
     )
 
 
@@ -393,30 +428,37 @@ def _run_job(job: FrameJob) -> None:
         ) from exc
 
 
-def _job_error(job: FrameJob, exc: BaseException) -> BaseException:
-    if isinstance(exc, InputError | OutputError):
-        return exc
-    return InputError(f"translating the frame failed ({type(exc).__name__}: {exc})", file=job.src)
+def _job_failed(job: FrameJob, exc: Exception) -> None:
+    """A job that failed outside :func:`_run_job` (its worker, the executor): the error
+    names the source frame."""
+    if isinstance(exc, KinesyncError):
+        raise exc
+    raise InputError(f"translating the frame failed ({type(exc).__name__}: {exc})",
+                     file=job.src) from exc
+
+
+def _job_dst(job: FrameJob) -> Path:
+    return Path(job.dst)
 
 
 def run_jobs(
     jobs: Sequence[FrameJob],
     *,
     n_jobs: int | None = None,
-    executor: cf.Executor | None = None,
+    executor: object | None = None,
     progress: Progress | None = None,
 ) -> None:
-    """Run :func:`translate_frame` for every job (step 6, "Apply to the 3D video").
+    """Run :func:`translate_frame` for every job (step 6, "Apply to the 3D video") through
+    :func:`kinesync.parallel.map_jobs`.
 
-    - default: a ``ThreadPoolExecutor`` with ``n_jobs`` workers (None: ``os.cpu_count()``,
-      fewer when the frames are too big for the memory, :func:`kinesync.pool.pool_size`;
-      the rewrite runs in numba kernels and file I/O that release the GIL, so threads use
-      every core without each worker process paying numba's start-up); ``n_jobs=1``: in
-      this process, no pool;
+    - default: ``n_jobs`` threads (None: ``os.cpu_count()``, fewer when the frames are too
+      big for the memory, :func:`kinesync.pool.frame_pool_size`; the rewrite runs in numba
+      kernels and file I/O that release the GIL, so threads use every core without each
+      worker process paying numba's start-up); ``n_jobs=1``: in this process, no pool;
     - ``executor``: any ``concurrent.futures.Executor`` (not shut down here), or a Dask
-      ``distributed.Client``: the jobs then run in batches as cluster tasks
-      (:func:`kinesync.cluster.run_frame_jobs`). Jobs are small and picklable; the source
-      frames must be readable and the output folder writable from the workers;
+      ``distributed.Client``: the jobs then run in batches as cluster tasks. Jobs are small
+      and picklable; the source frames must be readable and the output folder writable from
+      the workers;
     - streaming: at most ``2 x workers`` jobs are in flight, so memory stays a few frames;
     - every ``dst`` is written atomically; ``progress(k)`` gets the number of frames done;
     - the first failure cancels the jobs not yet started and is raised: InputError naming the
@@ -437,136 +479,51 @@ def run_jobs(
     clash = next((d for d in dsts if d in srcs), None)
     if clash:
         raise OutputError(f"{clash}: a frame job would overwrite an input frame")
-    from kinesync import cluster, pool
+    from kinesync import parallel, pool
 
-    if executor is not None and cluster.is_client(executor):
-        cluster.run_frame_jobs(executor, _run_job, jobs, progress=progress)
-        return
-    workers = 1 if n_jobs == 1 else pool.frame_pool_size(
-        [j.src for j in jobs], requested=n_jobs, turned=any(j.yaw != 0.0 for j in jobs),
-        frame_kind=_frame_kind)
-    if executor is None and (workers == 1 or len(jobs) == 1):
-        for k, job in enumerate(jobs, 1):
-            _run_job(job)
-            if progress:
-                progress(k)
-        return
-    own = executor is None
-    if own:
-        executor = cf.ThreadPoolExecutor(max_workers=min(workers, len(jobs)))
-    else:
-        workers = int(getattr(executor, "_max_workers", 0) or workers)
-    window = max(2, 2 * workers)
-    assert executor is not None
-    todo = iter(jobs)
-    pending: dict = {}
-    order: deque = deque()
-    done = 0
+    turned = any(j.yaw != 0.0 for j in jobs)
 
-    def fill() -> None:
-        while len(pending) < window:
-            job = next(todo, None)
-            if job is None:
-                return
-            fut = executor.submit(_run_job, job)
-            pending[fut] = job
-            order.append(fut)
+    def size(n: int | None) -> int:
+        return pool.frame_pool_size([j.src for j in jobs], requested=n, turned=turned,
+                                    frame_kind=_frame_kind)
 
-    try:
-        fill()
-        while pending:
-            if all(isinstance(f, cf.Future) for f in pending):
-                finished, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
-            else:  # e.g. Dask futures: collect in submission order
-                finished = {order[0]}
-            for fut in finished:
-                job = pending.pop(fut)
-                try:
-                    order.remove(fut)
-                except ValueError:
-                    pass
-                try:
-                    fut.result()
-                except BaseException as exc:  # noqa: BLE001
-                    err = _job_error(job, exc)
-                    if err is exc:
-                        raise
-                    raise err from exc
-                done += 1
-                if progress:
-                    progress(done)
-            fill()
-    except BaseException:
-        for fut in pending:
-            fut.cancel()
-        raise
-    finally:
-        if own:
-            executor.shutdown(wait=True, cancel_futures=True)
+    parallel.map_jobs(_run_job, jobs, jobs=n_jobs, executor=executor, size=size,
+                      progress=progress, on_error=_job_failed, what="frames", writes=_job_dst)
+
+
+def write_frames(
+    sequence: MeshSequence,
+    frames: Sequence[int] | np.ndarray,
+    dst_dir: Path,
+    offsets: Sequence[Sequence[float]] | np.ndarray,
+    yaws: Sequence[float] | np.ndarray | float = 0.0,
+    *,
+    up: int = 1,
+    jobs: int | None = None,
+    executor: object | None = None,
+    progress: Progress | None = None,
+) -> list[Path]:
+    """Step 6 ("Apply to the 3D video") for ``frames`` (indices) of ``sequence``: frame
+    ``frames[k]`` turned by ``yaws[k]`` (radians, about axis ``up`` through the file's
+    origin; one number: every frame) and moved by ``offsets[k]`` (FILE units), written into
+    ``dst_dir`` under its source file name (:func:`run_jobs`: ``jobs``, ``executor``,
+    ``progress``); what the root-track read learnt of each frame spares reading it again.
+    Then the files the frames refer to are placed beside them (:func:`copy_sidecars`).
+    Returns the frame files written, in ``frames`` order."""
+    dst_dir = Path(dst_dir)
+    idx = [int(f) for f in frames]
+    offs = np.asarray(offsets, dtype=np.float64).reshape(len(idx), 3)
+    turn = np.broadcast_to(np.asarray(yaws, dtype=np.float64), (len(idx),))
+    job_list = [FrameJob(src=sequence.paths[f], dst=dst_dir / sequence.paths[f].name,
+                         offset=(float(o[0]), float(o[1]), float(o[2])), yaw=float(y), up=up,
+                         tail=sequence.tails[f])
+                for f, o, y in zip(idx, offs, turn, strict=True)]
+    run_jobs(job_list, n_jobs=jobs, executor=executor, progress=progress)
+    copy_sidecars(sequence.frames(idx), dst_dir)
+    return [j.dst for j in job_list]
 
 
 # ---------------------------------------------------------------- sidecar files
-
-_TEX_KEYS = {"bump", "disp", "decal", "refl", "norm"}
-_TEX_OPTS = {
-    "-blendu": 1,
-    "-blendv": 1,
-    "-boost": 1,
-    "-mm": 2,
-    "-o": 3,
-    "-s": 3,
-    "-t": 3,
-    "-texres": 1,
-    "-clamp": 1,
-    "-bm": 1,
-    "-imfchan": 1,
-    "-type": 1,
-    "-cc": 1,
-}
-
-
-def _is_number(tok: str) -> bool:
-    try:
-        float(tok)
-    except ValueError:
-        return False
-    return True
-
-
-def _texture_name(rest: str) -> str | None:
-    """File name of an .mtl texture statement after its keyword, options skipped."""
-    toks = rest.split()
-    i = 0
-    while i < len(toks) and toks[i].startswith("-") and toks[i].lower() in _TEX_OPTS:
-        n = _TEX_OPTS[toks[i].lower()]
-        i += 1
-        if n == 3:  # -o/-s/-t take 1 to 3 numbers
-            k = 0
-            while k < 3 and i < len(toks) - 1 and _is_number(toks[i]):
-                i += 1
-                k += 1
-        else:
-            i += n
-    name = " ".join(toks[i:]).strip()
-    return name or None
-
-
-def _mtl_textures(mtl: Path) -> list[str]:
-    try:
-        text = mtl.read_bytes().decode("utf-8", errors="surrogateescape")
-    except OSError:
-        return []
-    out = []
-    for line in text.splitlines():
-        parts = line.strip().split(None, 1)
-        if len(parts) == 2:
-            key = parts[0].lower()
-            if key.startswith("map_") or key in _TEX_KEYS:
-                name = _texture_name(parts[1])
-                if name:
-                    out.append(name)
-    return out
-
 
 def _obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
     """The .mtl files an OBJ frame names on its ``mtllib`` lines (from ``tail`` when the
@@ -577,7 +534,7 @@ def _obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
         except OSError:
             fresh = False
         if fresh:
-            return _mtllib_refs(path, tail.mtllibs)
+            return mtllib_refs(path.parent, tail.mtllibs)
     from kinesync.io.obj import keyword_lines
 
     try:
@@ -588,18 +545,11 @@ def _obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
         return []
     texts = [data[a:b].decode("utf-8", errors="surrogateescape").strip()
              for a, b in keyword_lines(data, b"mtllib")]
-    return _mtllib_refs(path, texts)
+    return mtllib_refs(path.parent, texts)
 
 
-def _mtllib_refs(path: Path, texts: Iterable[str]) -> list[str]:
-    out: list[str] = []
-    for rest in texts:
-        if rest:
-            if (path.parent / rest).is_file():
-                out.append(rest)
-            else:
-                out.extend(rest.split())
-    return out
+def _obj_mtllibs_of(frame: tuple[Path, Tail | None]) -> list[str]:
+    return _obj_mtllibs(*frame)
 
 
 def _safe_rel(ref: str) -> bool:
@@ -621,16 +571,16 @@ def _place(src: Path, dst: Path) -> bool:
     return True
 
 
-def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path,
-                  tails: Sequence[Tail | None] | None = None) -> list[Path]:
+def copy_sidecars(frames: MeshSequence | Iterable[Path], dst_dir: Path) -> list[Path]:
     """Copy (hard-link where possible) the files the frames refer to beside the output:
     OBJ ``mtllib`` .mtl files and the textures those reference (``map_Kd`` etc., options
-    skipped); PLY textures named in ``comment TextureFile x.png``. Relative paths are kept
-    (the translated frames are assumed to be written directly into ``dst_dir``, as their
-    sources sit in their folder). Absolute references are left alone (they still resolve);
-    references with ``..`` or to missing files are skipped with a warning. ``tails``: per
-    frame, what the root-track read found (its ``mtllib`` lines; the frame is not scanned
-    again while unchanged). Returns the files placed in ``dst_dir``."""
+    skipped, :mod:`kinesync.io.mtl`); PLY textures named in ``comment TextureFile x.png``.
+    Relative paths are kept (the translated frames are assumed to be written directly into
+    ``dst_dir``, as their sources sit in their folder). Absolute references are left alone
+    (they still resolve); references with ``..`` or to missing files are skipped with a
+    warning. ``frames``: the source frame files, or a :class:`MeshSequence` (an OBJ frame's
+    ``mtllib`` lines as the root-track read found them: it is not scanned again while
+    unchanged). Returns the files placed in ``dst_dir``."""
     dst_dir = Path(dst_dir)
     placed: list[Path] = []
     seen: set[tuple[Path, Path]] = set()
@@ -656,13 +606,14 @@ def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path,
             placed.append(d)
         return d
 
-    paths = [Path(p) for p in src_paths]
-    known = dict(zip(paths, tails, strict=True)) if tails is not None else {}
-    objs = [p for p in paths if mesh_format(p) == "obj"]
+    from kinesync import parallel
+
+    seq = frames if isinstance(frames, MeshSequence) else MeshSequence(tuple(frames))
+    paths = list(seq.paths)
+    objs = [(p, t) for p, t in zip(paths, seq.tails, strict=True) if mesh_format(p) == "obj"]
     # mtllib lines: as the root-track read found them, else a scan of the frame (threads)
-    with cf.ThreadPoolExecutor(max_workers=max(1, min(len(objs), os.cpu_count() or 1))) as ex:
-        libs = dict(zip(objs, ex.map(lambda p: _obj_mtllibs(p, known.get(p)), objs),
-                        strict=True))
+    libs = dict(zip((p for p, _t in objs), parallel.map_jobs(_obj_mtllibs_of, objs,
+                                                            what="sidecars"), strict=True))
     for p in paths:
         if p in libs:
             for ref in libs[p]:
@@ -670,7 +621,7 @@ def copy_sidecars(src_paths: Iterable[Path], dst_dir: Path,
                 if d is None:
                     continue
                 mtl_src = p.parent / Path(ref.replace("\\", "/"))
-                for tex in _mtl_textures(mtl_src):
+                for tex in mtl_textures(mtl_src):
                     take(mtl_src.parent, tex, d.parent, mtl_src)
         else:
             for ref in read_ply_header(p).texture_files:

@@ -5,7 +5,7 @@ locally in parallel or on a Dask cluster; a bad scene is isolated (the others fi
 
 from __future__ import annotations
 
-import concurrent.futures as cf
+import functools
 import json
 import re
 import time
@@ -70,22 +70,17 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
               usd: bool = False) -> SceneRun:
     """``kinesync.edit(scene, dst)`` as one batch item (with ``usd`` also the result as
     one USD stage, ``dst/scene.usdc``): never raises for a bad scene."""
-    from ..compose import compose
-    from ..result_folder import write_result
-    from ..scene import load_scene
+    from ..pipeline import edit
     from ..summary import report_dict
 
     t0 = time.perf_counter()
     folder = Path(dst).name
     try:
-        result = compose(load_scene(scene, preset=preset))
-        write_result(result, dst, force=force, report=report, jobs=jobs)
+        stage_path = Path(dst) / USD_FILE if usd else None
+        result = edit(scene, dst, preset=preset, force=force, report=report, jobs=jobs,
+                      usd=stage_path)
         rep = report_dict(result)
-        stage = None
-        if usd:
-            from ..export.usd import export_usd
-
-            stage = str(export_usd(dst, Path(dst) / USD_FILE, force=True))
+        stage = None if stage_path is None else str(stage_path)
     except KinesyncError as exc:
         return SceneRun(str(scene), folder, "failed", str(exc), time.perf_counter() - t0)
     except Exception as exc:  # noqa: BLE001 - isolate a bug to its scene, record it
@@ -133,15 +128,21 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
         if progress:
             progress(run, sum(r is not None for r in runs), len(runs))
 
+    from ..parallel import map_jobs
+
+    items: list[tuple[Path | str, Path | str]] = list(zip(paths, dsts, strict=True))
     if client is not None:
-        _on_cluster(client, paths, dsts, out, kw, record)
-    else:
-        n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(paths))
-        if n <= 1:
-            for i, (s, d) in enumerate(zip(paths, dsts, strict=True)):
-                record(i, run_scene(s, d, jobs=None, **kw))
-        else:
-            _in_pool(n, paths, dsts, kw, record)
+        from ..cluster import check_shared
+
+        check_shared(client, [s for s in paths if s.is_file()], out)
+        items = [(str(s.resolve()), str(d.resolve())) for s, d in zip(paths, dsts, strict=True)]
+    n = min(int(jobs) if jobs else (os.cpu_count() or 1), len(paths))
+    # a scene in a worker (process or cluster task) rewrites its mesh frames itself; the
+    # scenes one after another here: each one's frames in a pool
+    alone = client is None and n <= 1
+    one = functools.partial(_run_item, jobs=None if alone else 1, **kw)
+    map_jobs(one, items, jobs=n, executor=client, processes=True, batch=1, what="scenes",
+             on_done=record, on_error=functools.partial(_item_failed, client is not None))
     done = [r for r in runs if r is not None]
     doc = {"out": str(out.resolve()), "scenes": [asdict(r) for r in done],
            "ok": sum(r.status == "ok" for r in done),
@@ -150,52 +151,15 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
     return done
 
 
-def _in_pool(n: int, scenes: list[Path], dsts: list[Path], kw: dict,
-             record: Callable[[int, SceneRun], None]) -> None:
-    from ..pool import process_pool
-
-    ex = process_pool(n)
-    try:
-        futs = {ex.submit(run_scene, s, d, jobs=1, **kw): i
-                for i, (s, d) in enumerate(zip(scenes, dsts, strict=True))}
-        for fut in cf.as_completed(futs):
-            i = futs[fut]
-            try:
-                run = fut.result()
-            except Exception as exc:  # noqa: BLE001 - the worker died (memory?)
-                run = SceneRun(str(scenes[i]), dsts[i].name, "error",
-                               f"the worker process running this scene died "
-                               f"({type(exc).__name__}: {exc})")
-            record(i, run)
-    except BaseException:
-        for p in list(getattr(ex, "_processes", {}).values()):
-            p.kill()  # their staging folders are removed by the next run (stale)
-        ex.shutdown(wait=False, cancel_futures=True)
-        raise
-    ex.shutdown(wait=True)
+def _run_item(item: tuple[Path | str, Path | str], **kw: Any) -> SceneRun:
+    return run_scene(item[0], item[1], **kw)
 
 
-def _on_cluster(client: Any, scenes: list[Path], dsts: list[Path], out: Path, kw: dict,
-                record: Callable[[int, SceneRun], None]) -> None:
-    import distributed
-
-    from ..cluster import check_shared
-
-    check_shared(client, [s for s in scenes if s.is_file()], out)
-    futs = [client.submit(run_scene, str(s.resolve()), str(d.resolve()), jobs=1, pure=False,
-                          **kw)
-            for s, d in zip(scenes, dsts, strict=True)]
-    where = {f.key: i for i, f in enumerate(futs)}
-    try:
-        for fut in distributed.as_completed(futs, loop=client.loop):
-            i = where[fut.key]
-            try:
-                run = fut.result()
-            except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
-                run = SceneRun(str(scenes[i]), dsts[i].name, "error",
-                               f"the cluster could not run this scene "
-                               f"({type(exc).__name__}: {exc})")
-            record(i, run)
-    except BaseException:
-        client.cancel(futs)
-        raise
+def _item_failed(on_cluster: bool, item: tuple[Path | str, Path | str],
+                 exc: Exception) -> SceneRun:
+    """The run of a scene whose worker died (memory?), or that the cluster could not run
+    (KilledWorker and the like)."""
+    what = ("the cluster could not run this scene" if on_cluster
+            else "the worker process running this scene died")
+    return SceneRun(str(item[0]), Path(item[1]).name, "error",
+                    f"{what} ({type(exc).__name__}: {exc})")
