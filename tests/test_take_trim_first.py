@@ -1,5 +1,5 @@
-"""`trim_first` drops a take's leading frames in `kinesync edit` (issue 9, point 11), as
-make-benchmark --trim-first does: CMU 18_01/19_01 start with a converter's T-pose frame."""
+"""`trim_first` drops a take's leading frames in `kinesync edit`, as make-benchmark
+--trim-first does: CMU 18_01/19_01 start with a converter's T-pose frame."""
 
 from __future__ import annotations
 
@@ -10,38 +10,20 @@ import pytest
 
 from kinesync.cli import main
 from kinesync.io.bvh import read_bvh, write_bvh
+from kinesync.tools.scene_file import Performer, relations_at, write_scene
 
 CMU = 0.0254 / 0.45
 
 
-def _scene(a, b, ref_a, ref_b, trim=""):
-    return f"""
-[scene]
-up = "y"
-output_fps = 120
-[[performers]]
-name = "A"
-bvh = "{a}"
-units = "cmu"
-keyframes = [0, 80, 160, 230]
-{trim}
-[[performers]]
-name = "B"
-bvh = "{b}"
-units = "cmu"
-keyframes = [0, 70, 150, 240]
-[[relations]]
-keyframe = 2
-offset = [0.2, 0.0, -1.0]
-[[relations]]
-keyframe = 3
-offset = [0.1, 0.0, -0.8]
-[[relations]]
-keyframe = 4
-offset = [0.1, 0.0, -0.9]
-[evaluation]
-reference = {{ A = "{ref_a}", B = "{ref_b}" }}
-"""
+def _scene(path, a, b, ref_a, ref_b, trim=None):
+    """A (``a``, ``trim_first = trim``) and B (``b``) with the references ``ref_a``/``ref_b``:
+    the scene file ``path``."""
+    return write_scene(
+        path,
+        [Performer(name="A", bvh=a, units="cmu", keyframes=[0, 80, 160, 230], trim_first=trim),
+         Performer(name="B", bvh=b, units="cmu", keyframes=[0, 70, 150, 240])],
+        relations_at([[0.2, 0.0, -1.0], [0.1, 0.0, -0.8], [0.1, 0.0, -0.9]]), output_fps=120,
+        evaluation={"reference": {"A": ref_a, "B": ref_b}})
 
 
 @pytest.fixture(scope="module")
@@ -57,12 +39,10 @@ def pair(tmp_path_factory, data_dir):
 
 def test_trim_first_equals_a_trimmed_file(pair, tmp_path):
     d, tmp = pair
-    pre = tmp_path / "pre.toml"
-    pre.write_text(_scene(tmp / "18_01_t.bvh", tmp / "19_01_t.bvh", tmp / "18_01_t.bvh",
-                          tmp / "19_01_t.bvh"))
-    key = tmp_path / "key.toml"
-    key.write_text(_scene(d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
-                          d / "19_01.bvh", trim="trim_first = 1"))
+    pre = _scene(tmp_path / "pre.toml", tmp / "18_01_t.bvh", tmp / "19_01_t.bvh",
+                 tmp / "18_01_t.bvh", tmp / "19_01_t.bvh")
+    key = _scene(tmp_path / "key.toml", d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
+                 d / "19_01.bvh", trim=1)
     for s in (pre, key):
         assert main(["edit", str(s), "--out", str(tmp_path / s.stem), "--no-report"]) == 0
     r_pre = json.loads((tmp_path / "pre" / "report.json").read_text())
@@ -79,13 +59,11 @@ def test_trim_first_equals_a_trimmed_file(pair, tmp_path):
         assert (tmp_path / "key" / f).read_bytes() == (tmp_path / "pre" / f).read_bytes(), f
 
 
-@pytest.mark.parametrize("value,match", [("-1", "trim_first"), ("1.5", "trim_first"),
-                                         ("true", "trim_first"), ("302", "trim_first")])
-def test_bad_trim_first_named(pair, tmp_path, capsys, value, match):
+@pytest.mark.parametrize("value", [-1, 1.5, True, 302])
+def test_bad_trim_first_named(pair, tmp_path, capsys, value):
     d, tmp = pair
-    s = tmp_path / "bad.toml"
-    s.write_text(_scene(d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
-                        d / "19_01.bvh", trim=f"trim_first = {value}"))
+    s = _scene(tmp_path / "bad.toml", d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
+               d / "19_01.bvh", trim=value)
     assert main(["edit", str(s), "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
     assert "unknown key" not in err
@@ -95,9 +73,8 @@ def test_bad_trim_first_named(pair, tmp_path, capsys, value, match):
 
 def test_keyframes_count_from_the_first_kept_frame(pair, tmp_path, capsys):
     d, tmp = pair
-    s = tmp_path / "late.toml"
-    s.write_text(_scene(d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
-                        d / "19_01.bvh", trim="trim_first = 100"))
+    s = _scene(tmp_path / "late.toml", d / "18_01.bvh", tmp / "19_01_t.bvh", d / "18_01.bvh",
+               d / "19_01.bvh", trim=100)
     assert main(["edit", str(s), "--out", str(tmp_path / "r")]) == 2
     err = " ".join(capsys.readouterr().err.split())
     assert "trim_first = 100" in err and "204 frames" in err
@@ -111,26 +88,13 @@ def test_trim_first_of_a_mesh_sequence(data_dir, tmp_path):
         x = 0.02 * i
         (frames / f"f_{i:03d}.obj").write_text(
             f"v {x} 0 0\nv {x + 0.3} 0 0\nv {x} 1.7 0\nf 1 2 3\n")
-    bvh = data_dir / "cmu" / "interaction_18_19" / "18_01.bvh"
-    rel = "".join(f"[[relations]]\nkeyframe = {k}\noffset = [1.0, 0.0, 0.0]\n" for k in (2, 3))
-    scene = tmp_path / "scene.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 30
-[[performers]]
-name = "A"
-bvh = "{bvh}"
-units = "cmu"
-keyframes = [0, 100, 200]
-[[performers]]
-name = "B"
-mesh = "mesh/f_*.obj"
-fps = 30
-units = "m"
-trim_first = 3
-keyframes = [0, 10, 20]
-{rel}""")
+    scene = write_scene(
+        tmp_path / "scene.toml",
+        [Performer(name="A", bvh=data_dir / "cmu" / "interaction_18_19" / "18_01.bvh",
+                   units="cmu", keyframes=[0, 100, 200]),
+         Performer(name="B", mesh="mesh/f_*.obj", fps=30, units="m", trim_first=3,
+                   keyframes=[0, 10, 20])],
+        relations_at([[1.0, 0.0, 0.0]] * 2), output_fps=30)
     assert main(["edit", str(scene), "--out", str(tmp_path / "r"), "--no-report"]) == 0
     doc = json.loads((tmp_path / "r" / "B" / "timeline.json").read_text())
     first = {f["source_frame"]: f["file"] for f in doc["frames"]}
