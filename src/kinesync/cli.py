@@ -118,54 +118,76 @@ def collect_garbage() -> None:
         gc.enable()
 
 
+class _EditDisplay:
+    """What the terminal shows while :func:`kinesync.pipeline.edit` runs: a status line
+    while the scene is composed, then a progress bar while files are written."""
+
+    def __init__(self) -> None:
+        self._status: Any = None
+        self._bar: Progress | None = None
+        self._task: Any = None
+
+    def __enter__(self) -> _EditDisplay:
+        self._status = console.status("composing")
+        self._status.__enter__()
+        return self
+
+    def status(self, msg: str) -> None:
+        if self._status is not None:
+            self._status.update(msg)
+
+    def composed(self, _result: object) -> None:
+        collect_garbage()  # the loads' imports and first kernels are behind us
+        if self._status is not None:
+            self._status.__exit__(None, None, None)
+            self._status = None
+        self._bar = _progress()
+        self._bar.__enter__()
+        self._task = self._bar.add_task("writing", total=1)
+
+    def tick(self, what: str, i: int, n: int) -> None:
+        if self._bar is not None:
+            self._bar.update(self._task, description=what, completed=i, total=n)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._status is not None:
+            self._status.__exit__(*exc)
+        if self._bar is not None:
+            self._bar.__exit__(*exc)
+
+
 def cmd_edit(args: argparse.Namespace) -> int:
-    from .compose import compose
-    from .result_folder import check_out_path, check_output, write_result
-    from .scene import load_scene
+    """Compose a scene into a result folder (and a USD stage)."""
+    return run_edit(args.scene, args.out, preset=args.preset, force=args.force,
+                    usd=args.usd, report=not args.no_report, jobs=args.jobs,
+                    materialize=args.materialize, cluster=args.cluster)
+
+
+def run_edit(scene: Path, out: Path, *, cluster: str | None = None, **kw: Any) -> int:
+    """:func:`kinesync.edit` with the terminal's status line, progress bar and summary
+    (the paper's tables, the warnings); ``cluster`` a Dask scheduler's address."""
+    from .pipeline import edit
     from .summary import report_dict
 
     t0 = time.perf_counter()
-    check_out_path(args.out, args.force)  # before any work: it can fail only at the end
-    usd = getattr(args, "usd", None)
-    if usd is not None:
-        from .export.usd import check_target
-
-        check_target(usd, args.force)
-    scene = load_scene(args.scene, preset=args.preset)
     client = None
-    if getattr(args, "cluster", None):
-        from .cluster import check_scene, connect
-        from .take import mesh_sequences
+    if cluster:
+        from .cluster import connect
 
-        with console.status(f"connecting to {args.cluster}"):
-            client = connect(args.cluster)
+        with console.status(f"connecting to {cluster}"):
+            client = connect(cluster)
         collect_garbage()  # a cluster client's event loop makes cyclic garbage all along
     try:
-        if client is not None:
-            with console.status("checking the cluster's view of the files"):
-                check_scene(client, mesh_sequences(scene), args.out)
-        with console.status("composing") as status:
-            result = compose(scene, progress=lambda msg: status.update(msg), executor=client)
-        collect_garbage()  # the loads' imports and first kernels are behind us
-        check_output(Path(args.out), result, args.force)
-        with _progress() as bar:
-            task = bar.add_task("writing", total=1)
-
-            def tick(what: str, i: int, n: int) -> None:
-                bar.update(task, description=what, completed=i, total=n)
-
-            write_result(result, args.out, force=args.force, progress=tick,
-                         report=not args.no_report, jobs=args.jobs,
-                         materialize=args.materialize, executor=client)
+        with _EditDisplay() as show:
+            result = edit(scene, out, client=client, progress=show.status,
+                          write_progress=show.tick, on_composed=show.composed, **kw)
     finally:
         if client is not None:
             client.close()
-    if usd is not None:
-        _export_usd(args.out, usd, args.force, getattr(args, "chunk_frames", None))
     rep = report_dict(result)
     print_summary(rep)
     out_console.print(f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
-                      f"preset = {scene.preset}   wrote {args.out}/ in "
+                      f"preset = {result.scene.preset}   wrote {out}/ in "
                       f"{time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -285,10 +307,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     scene = make_demo(out / "input", seed=args.seed)
     console.print(f"demo inputs written to {scene.parent}/ (scene: {scene})")
-    ns = argparse.Namespace(scene=scene, out=out / "result", preset=args.preset, force=True,
-                            no_report=False, jobs=None, materialize=False, cluster=None,
-                            usd=None)
-    return cmd_edit(ns)
+    return run_edit(scene, out / "result", preset=args.preset, force=True)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -357,30 +376,32 @@ def cmd_suggest(args: argparse.Namespace) -> int:
 
 
 def cmd_kernels(args: argparse.Namespace) -> int:
-    """Say how the file kernels run (stdout); ``--build`` builds them ahead of time (its
-    progress on stderr)."""
-    from .tools import kernels as aot
+    """Say where numba caches the file kernels and whether they are compiled there
+    (stdout); ``--build`` compiles them into the cache (its progress on stderr)."""
+    from .tools import kernels as cache
 
     if args.build or args.force:
-        if aot.current() and not args.force:
-            out_console.print("kernels: the ahead-of-time build is current")
+        if cache.warm() and not args.force:
+            out_console.print("kernels: compiled in numba's cache already")
             return 0
-        console.print("building kinesync's kernels ahead of time (about a minute)")
-        aot.build(args.jobs, say=lambda line: console.print(line, soft_wrap=True))
+        console.print("compiling kinesync's kernels into numba's cache (about a minute "
+                      "when none is cached)")
+        cache.build(say=lambda line: console.print(line, soft_wrap=True))
         return 0
-    st = aot.status()
+    st = cache.status()
     if args.json:
         print(json.dumps(st, indent=1))
     else:
-        if "built" in st:
-            build = (f"{st['folder']}, {st['modules']} modules of {st['kernels']} kernels, "
-                     f"{st['bytes'] / 1e6:.0f} MB, built {st['built']} with numba "
-                     f"{st['numba']}"
-                     + ("" if st["current"] else " (not current: kinesync kernels --build)"))
+        if st["warm"]:
+            n = sum(len(v) for v in st["kernels"].values())
+            line = (f"{len(st['kernels'])} kernels, {n} signatures, {st['bytes'] / 1e6:.0f} "
+                    f"MB, compiled {st['built']} in {st['compile_s']:.0f} s")
         else:
-            build = f"none in {st['folder']} (kinesync kernels --build)"
-        out_console.print(f"kernels: {st['backend']}\nbuild: {build}", soft_wrap=True)
-    return 0 if st["current"] or not args.check else 1
+            line = ("not every kernel is compiled (kinesync kernels --build; else each "
+                    "compiles on its first call)")
+        stale = f"\nstale: {len(st['stale'])} folders of other sources" if st["stale"] else ""
+        out_console.print(f"kernels: {st['backend']}\ncache: {line}{stale}", soft_wrap=True)
+    return 0 if st["warm"] or not args.check else 1
 
 
 def cmd_studio(args: argparse.Namespace) -> int:
@@ -392,8 +413,8 @@ def cmd_studio(args: argparse.Namespace) -> int:
 
 
 class _Version(argparse.Action):
-    """``--version``: kinesync's version, and which way its file kernels run
-    (``kinesync.io.kernel.backend``: built ahead of time, or numba's JIT and why)."""
+    """``--version``: kinesync's version, and how its file kernels run
+    (``kinesync.io.kernel.backend``: numba's JIT, its cache, and whether it is warm)."""
 
     def __init__(self, option_strings: list[str], dest: str, **kwargs: Any) -> None:
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
@@ -581,23 +602,24 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper's experiment)")
     g.set_defaults(func=cmd_suggest)
 
-    k = sub.add_parser("kernels", help="how the file kernels run; build them ahead of time",
-                       description="Say how kinesync's file kernels (the OBJ, PLY, BVH and "
-                                   "number parsers and writers) run in this installation: "
-                                   "built ahead of time for this machine, or under numba's "
-                                   "JIT and why. --build compiles them (numba.pycc, a C "
-                                   "compiler needed), so that commands start without numba; "
-                                   "scripts/setup.sh does this once per change of them.")
+    k = sub.add_parser("kernels", help="the file kernels' cache; compile them into it",
+                       description="Say where numba caches kinesync's file kernels (the OBJ, "
+                                   "PLY, BVH and number parsers and writers) and whether "
+                                   "every kernel the commands call is compiled there. They "
+                                   "compile on first use (about a minute for all of them, "
+                                   "once per change of their sources or of numba); --build "
+                                   "does it ahead of the first command, as scripts/setup.sh "
+                                   "does.")
     k.add_argument("--build", action="store_true",
-                   help="build the kernels unless the build is current")
-    k.add_argument("--force", action="store_true", help="build even when current")
+                   help="compile every kernel into the cache unless it is warm")
+    k.add_argument("--force", action="store_true",
+                   help="run --build even when the cache is warm (it checks it again)")
     k.add_argument("--check", action="store_true",
-                   help="exit 1 unless the build is current")
-    k.add_argument("--jobs", "-j", type=int, default=None,
-                   help="compile processes (default: every core)")
+                   help="exit 1 unless the cache is warm")
     k.add_argument("--json", action="store_true",
-                   help="print the status as JSON (backend, current, folder, and the "
-                        "build's date, numba version, kernels, modules and bytes)")
+                   help="print the status as JSON (backend, folder, warm, bytes, stale "
+                        "folders, and the build's date, numba version, compile seconds, "
+                        "kernels and their signatures)")
     k.set_defaults(func=cmd_kernels)
 
     s = sub.add_parser("studio", help="author a scene in the browser and recompose it live",

@@ -22,7 +22,7 @@ from .evaluate import measure
 from .geometry import ground_axes, horizontal, yaw_matrices
 from .method import contacts, orientation, path, placement, timing
 from .result import PerformerResult, Result
-from .scene import Placement, PerformerSpec, Scene
+from .scene import PerformerSpec, Placement, Scene
 from .take import Take, load_take, turned, turned_varying
 from .timeline import Edit
 

@@ -385,7 +385,8 @@ def read_report(out: str | Path) -> dict[str, Any]:
         raise InputError(f"report.json cannot be read ({type(e).__name__})", file=path,
                          hint=_NOT_RESULT_HINT) from None
     if not isinstance(rep, dict) or "kinesync" not in rep:
-        raise InputError("this report.json was not written by kinesync (no 'kinesync' key)",
+        raise InputError("not a kinesync result folder: this report.json was not written by "
+                         "kinesync (no 'kinesync' key)",
                          file=path, hint=_NOT_RESULT_HINT)
     schema = rep.get("schema")
     if schema != SCHEMA:

@@ -93,7 +93,7 @@ def _texture(path: Path) -> Path | None:
     """The diffuse texture a frame refers to: OBJ ``mtllib``/``usemtl`` -> ``map_Kd``
     (the first material used), PLY ``comment TextureFile``."""
     if path.suffix.lower() == ".ply":
-        from .ply import read_ply_header
+        from ..io.ply import read_ply_header
 
         names = read_ply_header(path).texture_files
         return path.parent / names[0] if names else None
@@ -108,7 +108,7 @@ def _texture(path: Path) -> Path | None:
 
 def read_frame(path: Path) -> FrameMesh:
     """One OBJ or PLY frame as whole arrays (InputError naming the file when unreadable)."""
-    from .mesh import read_mesh
+    from ..io.mesh import read_mesh
 
     path = Path(path)
     if not path.is_file():
@@ -185,7 +185,7 @@ def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
     from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
     from scipy.spatial.transform import Rotation
 
-    from .bvh import read_bvh
+    from ..io.bvh import read_bvh
 
     assert perf.bvh is not None
     take = read_bvh(perf.bvh, metres_per_unit=perf.metres_per_unit)
@@ -563,10 +563,12 @@ def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> No
                 [float(x) for x in r["offset"]]))
 
 
-def _check_target(out: Path, force: bool) -> None:
+def _check_target(out: Path, force: bool, in_new_folder: bool = False) -> None:
     if out.suffix.lower() not in USD_SUFFIXES:
         raise InputError(f"'{out.name}' is not a USD file name", where="--usd",
                          hint="end it in .usdc (binary), .usda (text) or .usd")
+    if in_new_folder:  # inside the result folder about to be written
+        return
     if out.is_dir():
         raise OutputError(f"{out} is a folder; --usd takes a file name such as scene.usdc")
     if out.exists() and not force:
@@ -587,9 +589,12 @@ def clips_folder(out: Path) -> Path:
     return out.with_name(f"{out.stem}_clips")
 
 
-def check_target(out: str | Path, force: bool = False) -> None:
-    """Refuse a USD target that cannot be written, before any work is done."""
-    _check_target(Path(out), force)
+def check_target(out: str | Path, force: bool = False, *, in_new_folder: bool = False
+                 ) -> None:
+    """Refuse a USD target that cannot be written, before any work is done;
+    ``in_new_folder``: the stage goes into the result folder about to be written (only
+    its name is checked now)."""
+    _check_target(Path(out), force, in_new_folder)
 
 
 def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,

@@ -1,0 +1,84 @@
+"""The one pipeline: scene file -> composed :class:`~kinesync.result.Result` -> result folder
+(and USD stage). ``kinesync edit``, ``kinesync demo``, ``kinesync batch`` and the Python API
+all run :func:`edit`; the studio runs its first half (:func:`kinesync.compose.compose`)
+and keeps the result in memory.
+
+1. check the outputs before any work (``--out``, ``--usd``), load and validate the scene
+   (:func:`kinesync.scene.load_scene`);
+2. compose it (:func:`kinesync.compose.compose`: every step of the method, in memory);
+3. write the result folder (:func:`kinesync.result_folder.write_result`), then the stage
+   (:func:`kinesync.export.usd.export_usd`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from .compose import compose
+from .result import Result
+from .scene import Scene, load_scene
+
+#: a line of text while the scene is loaded and composed
+Status = Callable[[str], None]
+#: (what, done, total) while files are written
+Ticks = Callable[[str, int, int], None]
+
+
+def edit(scene: str | Path | Scene, out: str | Path | None = None, *,
+         preset: str | None = None, force: bool = False, usd: str | Path | None = None,
+         report: bool = True, jobs: int | None = None, materialize: bool = False,
+         executor: Any = None, client: Any = None, chunk_frames: int | None = None,
+         progress: Status | None = None, write_progress: Ticks | None = None,
+         on_composed: Callable[[Result], None] | None = None) -> Result:
+    """Load ``scene`` (a scene file, or a :class:`~kinesync.scene.Scene` already loaded),
+    compose it and, when ``out`` is given, write the result folder; with ``usd`` also the
+    composed scene as one USD stage. Returns the in-memory result.
+
+    ``jobs``: local worker processes for the mesh frames; ``executor`` (a
+    ``concurrent.futures.Executor``) or ``client`` (a Dask ``distributed.Client``, e.g.
+    ``kinesync.cluster.connect("tcp://HOST:8786")``) runs the mesh root-track reading and
+    the mesh rewrite instead; with a client the workers must see the inputs and ``out`` at
+    the same paths (checked first, :func:`kinesync.cluster.check_scene`). ``report``:
+    also report.html and its plots; ``materialize``: also a constant-rate mesh sequence;
+    ``chunk_frames``: output frames per USD value-clip layer. ``progress`` receives a line
+    of text per step, ``write_progress`` (what, done, total) while files are written,
+    ``on_composed`` the result before anything is written.
+    """
+    if out is not None:
+        from .result_folder import check_out_path
+
+        check_out_path(out, force)  # before any work: it could fail only at the end
+    if usd is not None:
+        from .export.usd import check_target
+
+        if out is None:
+            raise ValueError("usd needs out: the stage is written from the result folder")
+        parent = Path(usd).resolve().parent
+        new = Path(out).resolve()
+        check_target(usd, force, in_new_folder=parent == new or new in parent.parents)
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene, preset=preset)
+    ex = client if client is not None else executor
+    if client is not None:
+        from .cluster import check_scene
+        from .take import mesh_sequences
+
+        if progress:
+            progress("checking the cluster's view of the files")
+        check_scene(client, mesh_sequences(scene), out)
+    result = compose(scene, progress=progress, executor=ex)
+    if on_composed is not None:
+        on_composed(result)
+    if out is not None:
+        from .result_folder import write_result
+
+        write_result(result, out, force=force, progress=write_progress, report=report,
+                     jobs=jobs, materialize=materialize, executor=ex)
+    if usd is not None:
+        from .export.usd import CHUNK_FRAMES, export_usd
+
+        export_usd(Path(out), usd, force=force, progress=write_progress,  # type: ignore[arg-type]
+                   chunk_frames=CHUNK_FRAMES if chunk_frames is None else chunk_frames)
+    return result
