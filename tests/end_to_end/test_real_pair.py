@@ -1,11 +1,14 @@
 """End to end on the real two-person capture CMU 18_01 / 19_01 (captured together, so it
 is its own ground truth): B turned, shifted and its segments time-scaled by known
-amounts, as a simple stand-in for a separate capture (issue 2)."""
+amounts, as a simple stand-in for a separate capture."""
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -13,7 +16,10 @@ import pytest
 from kinesync import compose, load_scene
 from kinesync.geometry import yaw_matrix
 from kinesync.io.bvh import read_bvh, write_bvh
+from kinesync.tools.scene_file import Performer, relations_at, write_scene
 from kinesync.units import UNITS
+
+from ..inputs import CMU_PAIR, true_relations
 
 pytestmark = pytest.mark.realdata
 CMU = UNITS["cmu"]
@@ -21,13 +27,17 @@ KEY_A = [0, 80, 160, 230, 303]
 SCALE = [1.2, 0.85, 1.1, 1.0]  # B's tempo per segment (source frames per frame)
 
 
+class Pair(NamedTuple):
+    scene: Path           # the scene file
+    rel: np.ndarray       # root(B) - root(A) of the together capture at A's keyframes
+    key_b: list[int]      # B's keyframes in its separate take
+    write: Callable[..., Path]   # write(name, more=(), rels=None, **options)
+
+
 @pytest.fixture(scope="module")
-def pair_scene(tmp_path_factory, data_dir):
-    folder = data_dir / "cmu" / "interaction_18_19"
-    a_path, b_path = folder / "18_01.bvh", folder / "19_01.bvh"
+def pair_scene(tmp_path_factory, cmu_pair):
+    ta, tb = cmu_pair
     out = tmp_path_factory.mktemp("pair")
-    ta = read_bvh(a_path, metres_per_unit=CMU)
-    tb = read_bvh(b_path, metres_per_unit=CMU)
     # B's separate take: segment k of the original plays with |KEY_A| intervals / SCALE
     key_b = [0]
     for k in range(len(SCALE)):
@@ -49,36 +59,24 @@ def pair_scene(tmp_path_factory, data_dir):
         up=1,
         fps=tb.fps,
     )
-    rel = tb.root[KEY_A] - ta.root[KEY_A]
-    rels = "".join(
-        f"[[relations]]\nkeyframe = {k + 1}\noffset = [{float(v[0])!r}, 0.0, {float(v[2])!r}]\n"
-        for k, v in enumerate(rel)
-        if k >= 1
-    )
-    scene = out / "scene.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 120
-[[performers]]
-name = "A"
-bvh = "{a_path}"
-units = {CMU!r}
-keyframes = {KEY_A}
-[[performers]]
-name = "B"
-bvh = "B_sep.bvh"
-units = {CMU!r}
-keyframes = {key_b}
-{rels}
-[evaluation]
-reference = {{ A = "{a_path}", B = "{b_path}" }}
-""")
-    return scene, rel, key_b
+    a_path, b_path = CMU_PAIR / "18_01.bvh", CMU_PAIR / "19_01.bvh"
+    performers = [Performer(name="A", bvh=a_path, units=CMU, keyframes=KEY_A),
+                  Performer(name="B", bvh="B_sep.bvh", units=CMU, keyframes=key_b)]
+    relations = true_relations(ta.root, tb.root, KEY_A)
+
+    def write(name: str, more: Sequence[Performer] = (), rels: list | None = None,
+              **options) -> Path:
+        """The pair's scene file ``name`` beside B_sep.bvh, with ``more`` performers, the
+        relations ``rels`` (else the true ones) and the builder's ``options``."""
+        return write_scene(out / name, [*performers, *more],
+                           relations if rels is None else rels, output_fps=120,
+                           evaluation={"reference": {"A": a_path, "B": b_path}}, **options)
+
+    return Pair(write("scene.toml"), tb.root[KEY_A] - ta.root[KEY_A], key_b, write)
 
 
 def test_real_pair_restores_relations_and_lowers_error(pair_scene):
-    scene_path, rel, key_b = pair_scene
+    scene_path, rel, key_b, _ = pair_scene
     res = compose(load_scene(scene_path))
     pa, pb = res.performers
     for k in range(1, len(KEY_A)):
@@ -96,7 +94,7 @@ def test_real_pair_restores_relations_and_lowers_error(pair_scene):
 def test_real_pair_cli_writes_result(pair_scene, tmp_path):
     from kinesync.cli import main
 
-    scene_path, _, _ = pair_scene
+    scene_path = pair_scene.scene
     out = tmp_path / "result"
     assert main(["edit", str(scene_path), "--out", str(out), "--no-report"]) == 0
     rep = json.loads((out / "report.json").read_text())
@@ -118,9 +116,8 @@ def test_real_pair_cli_writes_result(pair_scene, tmp_path):
 def test_real_pair_orientation_recovers_the_turn(pair_scene, tmp_path):
     """Beyond the paper: with [placement] orient = true the 12° turn of B is fitted from
     the keyframe relations and the relative error drops well below the paper's."""
-    scene_path, _, _ = pair_scene
-    oriented = scene_path.parent / "scene_orient.toml"
-    oriented.write_text(scene_path.read_text() + "\n[placement]\norient = true\n")
+    scene_path = pair_scene.scene
+    oriented = pair_scene.write("scene_orient.toml", placement={"orient": True})
     paper = compose(load_scene(scene_path, preset="paper"))
     res = compose(load_scene(oriented))
     assert res.orientation["B"].yaw_deg == pytest.approx(-12.0, abs=0.05)
@@ -134,24 +131,12 @@ def test_three_performers_from_real_data(pair_scene, tmp_path, data_dir):
     handshake pair: relations given as a chain A-B and A-C at every keyframe."""
     from kinesync.cli import main
 
-    scene_path, rel, key_b = pair_scene
+    _, rel, key_b, write = pair_scene
     salsa = data_dir / "cmu" / "salsa_60_61" / "60_01_scaled.bvh.gz"
-    text = scene_path.read_text().replace("[[relations]]\nkeyframe",
-                                          "[[relations]]\nbetween = [\"A\", \"B\"]\nkeyframe")
-    text = text.replace("[evaluation]", f"""
-[[performers]]
-name = "C"
-bvh = "{salsa}"
-units = 1.3
-keyframes = [0, 90, 200, 260, 400]
-""" + "".join(f"""
-[[relations]]
-keyframe = {k}
-between = ["A", "C"]
-offset = [0.0, 0.0, {1.2 + 0.1 * k}]
-""" for k in range(2, 6)) + "\n[evaluation]")
-    three = scene_path.parent / "scene_three.toml"
-    three.write_text(text)
+    c = Performer(name="C", bvh=salsa, units=1.3, keyframes=[0, 90, 200, 260, 400])
+    a_b = relations_at([[v[0], 0.0, v[2]] for v in rel[1:]], between=["A", "B"])
+    a_c = relations_at([[0.0, 0.0, 1.2 + 0.1 * k] for k in range(2, 6)], between=["A", "C"])
+    three = write("scene_three.toml", [c], a_b + a_c)
     res = compose(load_scene(three))
     assert res.names == ("A", "B", "C")
     kt = res.timing.keyframe_times
@@ -178,10 +163,9 @@ def test_varying_turn_written_per_frame(pair_scene, tmp_path):
     into the edited BVH frame by frame; relations still hold exactly."""
     from kinesync.cli import main
 
-    scene_path, rel, key_b = pair_scene
-    vary = scene_path.parent / "scene_vary.toml"
-    vary.write_text(scene_path.read_text() + "\n[placement]\norient = true\nvary = true\n"
-                    "max_turn_rate = 5.0\n")
+    _, rel, key_b, write = pair_scene
+    vary = write("scene_vary.toml",
+                 placement={"orient": True, "vary": True, "max_turn_rate": 5.0})
     res = compose(load_scene(vary))
     o = res.orientation["B"]
     phi = np.radians(o.keyframe_yaw_deg)
