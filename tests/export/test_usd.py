@@ -1,4 +1,4 @@
-"""USD export (issue 13): the stage read back with pxr equals the result folder.
+"""USD export: the stage read back with pxr equals the result folder.
 
 The root joint's world position (a UsdSkel query) equals ``<name>_root.csv`` at output
 frame t, the mesh points equal the rewritten frame ``timeline.json`` shows at t; USD's own
@@ -16,10 +16,12 @@ pxr = pytest.importorskip("pxr")
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation  # noqa: E402
 
 from kinesync.cli import main  # noqa: E402
+from kinesync.export.usd import read_frame  # noqa: E402
 from kinesync.io.bvh import read_bvh  # noqa: E402
 from kinesync.io.meshseq import read_vertices  # noqa: E402
-from kinesync.export.usd import read_frame  # noqa: E402
-from kinesync.units import UNITS  # noqa: E402
+from kinesync.tools.scene_file import Performer, relations_at, write_scene  # noqa: E402
+
+from ..inputs import CMU_PAIR, true_relations  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -367,27 +369,11 @@ def _cube(n_frames: int, folder, dx: float):
 def test_textured_obj_sequence(tmp_path):
     _cube(40, tmp_path / "a", -1.0)
     _cube(40, tmp_path / "b", 1.0)
-    scene = tmp_path / "scene.toml"
-    scene.write_text("""
-[scene]
-up = "y"
-output_fps = 30
-[[performers]]
-name = "left-box-1"
-mesh = "a/f_%03d.obj"
-fps = 25
-units = "m"
-keyframes = [0, 39]
-[[performers]]
-name = "B"
-mesh = "b/f_%03d.obj"
-fps = 25
-units = "m"
-keyframes = [0, 39]
-[[relations]]
-keyframe = 2
-offset = [1.5, 0.0, 0.0]
-""")
+    scene = write_scene(tmp_path / "scene.toml",
+                        [Performer(name=n, mesh=f"{d}/f_%03d.obj", fps=25, units="m",
+                                   keyframes=[0, 39]) for n, d in (("left-box-1", "a"),
+                                                                   ("B", "b"))],
+                        relations_at([[1.5, 0.0, 0.0]]), output_fps=30)
     out, usd = tmp_path / "r", tmp_path / "box.usda"
     assert main(["edit", str(scene), "--out", str(out), "--usd", str(usd), "--no-report"]) == 0
     stage = Usd.Stage.Open(str(usd))
@@ -432,33 +418,15 @@ offset = [1.5, 0.0, 0.0]
 
 
 @pytest.mark.realdata
-def test_cmu_pair(data_dir, tmp_path):
-    cmu = UNITS["cmu"]
-    folder = data_dir / "cmu" / "interaction_18_19"
-    a, b = read_bvh(folder / "18_01.bvh", metres_per_unit=cmu), read_bvh(
-        folder / "19_01.bvh", metres_per_unit=cmu)
+def test_cmu_pair(cmu_pair, tmp_path):
+    a, b = cmu_pair
     keys = [0, 80, 160, 230, 303]
-    rel = b.root[keys] - a.root[keys]
-    rels = "".join(f"[[relations]]\nkeyframe = {k + 1}\n"
-                   f"offset = [{float(v[0])!r}, 0.0, {float(v[2])!r}]\n"
-                   for k, v in enumerate(rel) if k)
-    scene = tmp_path / "scene.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 50
-[[performers]]
-name = "A"
-bvh = "{folder / '18_01.bvh'}"
-units = "cmu"
-keyframes = {keys}
-[[performers]]
-name = "B"
-bvh = "{folder / '19_01.bvh'}"
-units = "cmu"
-keyframes = {keys}
-place = {{ yaw_deg = 25.0, translate = [0.5, 0.0, -0.3] }}
-{rels}""")
+    scene = write_scene(
+        tmp_path / "scene.toml",
+        [Performer(name="A", bvh=CMU_PAIR / "18_01.bvh", units="cmu", keyframes=keys),
+         Performer(name="B", bvh=CMU_PAIR / "19_01.bvh", units="cmu", keyframes=keys,
+                   place={"yaw_deg": 25.0, "translate": [0.5, 0.0, -0.3]})],
+        true_relations(a.root, b.root, keys), output_fps=50)
     out, usd = tmp_path / "r", tmp_path / "cmu.usdc"
     assert main(["edit", str(scene), "--out", str(out), "--usd", str(usd), "--no-report"]) == 0
     stage = Usd.Stage.Open(str(usd))
