@@ -1,11 +1,11 @@
-"""Issue 9.1: every output frame shows exactly the mesh file that timeline.json names for it,
-for sped-up (frame-skipping) and slowed-down (frame-repeating) mesh performers, in the live
+"""Every output frame shows exactly the mesh file that timeline.json names for it, for
+sped-up (frame-skipping) and slowed-down (frame-repeating) mesh performers, in the live
 server and in the export.
 
-The scene is the issue's: CMU 18_01 as A with keyframes [0, 64, 130, 208], a mesh-only B at
-30 fps with keyframes [0, 40, 90, 130], output at 30 fps (B plays 2.0-3.0x and skips source
-frames). B is a small generated OBJ sequence whose every frame has its own shape, so a
-wrong file can never pass for the right one.
+The scene: CMU 18_01 as A with keyframes [0, 64, 130, 208], a mesh-only B at 30 fps with
+keyframes [0, 40, 90, 130], output at 30 fps (B plays 2.0-3.0x and skips source frames).
+B is a small generated OBJ sequence whose every frame has its own shape, so a wrong file
+can never pass for the right one.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kinesync.tools.scene_file import Performer, relations_at, write_scene
 from kinesync.viewer import export_html, start_server
 from kinesync.viewer.meshframe import decode, undelta_faces
 from kinesync.viewer.scene_data import load_view
@@ -43,29 +44,12 @@ def _scene(folder: Path, data_dir: Path, b_keys: list[int], policy: str) -> Path
     mesh.mkdir(parents=True)
     for i in range(N_MESH):
         (mesh / f"m_{i:04d}.obj").write_text(_tetra(i))
-    a = data_dir / "cmu" / "interaction_18_19" / "18_01.bvh"
-    rel = "\n".join(f"[[relations]]\nkeyframe = {k}\noffset = [1.0, 0.0, 0.0]" for k in (2, 3, 4))
-    scene = folder / "scene.toml"
-    scene.write_text(f"""
-[scene]
-up = "y"
-output_fps = 30
-[timing]
-policy = "{policy}"
-[[performers]]
-name = "A"
-bvh = "{a}"
-units = "cmu"
-keyframes = [0, 64, 130, 208]
-[[performers]]
-name = "B"
-mesh = "B_mesh/m_%04d.obj"
-fps = 30
-units = "m"
-keyframes = {b_keys}
-{rel}
-""")
-    return scene
+    return write_scene(
+        folder / "scene.toml",
+        [Performer(name="A", bvh=data_dir / "cmu" / "interaction_18_19" / "18_01.bvh",
+                   units="cmu", keyframes=[0, 64, 130, 208]),
+         Performer(name="B", mesh="B_mesh/m_%04d.obj", fps=30, units="m", keyframes=b_keys)],
+        relations_at([[1.0, 0.0, 0.0]] * 3), output_fps=30, timing={"policy": policy})
 
 
 @pytest.fixture(scope="module", params=["faster", "slower"])
@@ -73,7 +57,7 @@ def retimed(request, tmp_path_factory, data_dir) -> Path:
     from kinesync.cli import main
 
     folder = tmp_path_factory.mktemp(request.param)
-    if request.param == "faster":  # the issue's scene: B 2.0-3.0x, skipping source frames
+    if request.param == "faster":  # B 2.0-3.0x, skipping source frames
         scene = _scene(folder, data_dir, [0, 40, 90, 130], "paper")
     else:  # B slower than captured (geometric mean duration), repeating source frames
         scene = _scene(folder, data_dir, [0, 8, 16, 24], "geometric")
