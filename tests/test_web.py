@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from kinesync.errors import InputError
+from kinesync.errors import InputError, OutputError
 from kinesync.web import (
     MAX_BODY,
     Request,
@@ -36,6 +36,9 @@ def _site(static: Path) -> Site:
     def bad_input(req: Request) -> Response:
         raise InputError("that scene is wrong", file="scene.toml")
 
+    def cannot_write(req: Request) -> Response:
+        raise OutputError("cannot write scene.toml: read-only file system")
+
     def bug(req: Request) -> Response:
         raise ValueError("secret file content")
 
@@ -47,6 +50,7 @@ def _site(static: Path) -> Site:
         Route("POST", "/api/write", echo),
         Route("GET", "/bad", bad_input),
         Route("GET", "/bug", bug),
+        Route("GET", "/write", cannot_write),
     ], token=TOKEN, cookie="test_cookie", protected=("/api/",),
         host_refused="Host refused", token_refused="token refused")
 
@@ -245,6 +249,9 @@ def test_routing_statuses(server):
 def test_input_errors_are_400_and_bugs_500_without_detail(server, capsys):
     code, _, body = _get(server, "/bad")
     assert code == 400 and "that scene is wrong" in _error(body)
+    code, _, body = _get(server, "/write")
+    assert code == 500 and "read-only file system" in _error(body)
+    assert capsys.readouterr().err == ""  # not a bug: no traceback
     code, _, body = _get(server, "/bug")
     assert code == 500 and "ValueError" in _error(body)
     assert b"secret file content" not in body

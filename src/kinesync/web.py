@@ -22,9 +22,10 @@ checked :class:`Request` and returns a :class:`Response`:
 - request bodies: ``Content-Length`` required (411 for a chunked body), at most
   :data:`MAX_BODY` bytes (413), refused with 400 when fewer bytes arrive than it announced;
 - errors: a handler raises :class:`HTTPError` for a status of its own; an
-  :class:`~kinesync.errors.InputError` is 400 with its message; anything else is a bug:
-  500, naming only the exception's type (no file content reaches the client), with its
-  traceback on stderr. Every error body is JSON ``{"error": "..."}``.
+  :class:`~kinesync.errors.InputError` is 400 with its message, an
+  :class:`~kinesync.errors.OutputError` (the server could not write) 500 with its message;
+  anything else is a bug: 500, naming only the exception's type (no file content reaches
+  the client), with its traceback on stderr. Every error body is JSON ``{"error": "..."}``.
 
 :func:`static_route` serves the files of one or more folders (nothing outside them, however
 the path is spelt).
@@ -387,6 +388,8 @@ class _Handler(BaseHTTPRequestHandler):
             r = error_response(e.status, e.message, e.headers)
         except InputError as e:
             r = error_response(400, str(e))
+        except OutputError as e:  # the server could not write (a full disk, a read-only file)
+            r = error_response(500, str(e))
         except (BrokenPipeError, ConnectionResetError):
             self.close_connection = True
             return

@@ -126,6 +126,38 @@ def test_not_json_and_wrong_shape_are_400(studio):
     assert code == 400 and "table" in body["error"]
 
 
+def _raw(c, data: bytes) -> tuple[int, dict]:
+    import socket
+
+    with socket.create_connection(("127.0.0.1", c.port), timeout=10) as s:
+        s.sendall(data)
+        s.shutdown(socket.SHUT_WR)
+        buf = b""
+        while chunk := s.recv(65536):
+            buf += chunk
+    head, _, body = buf.partition(b"\r\n\r\n")
+    return int(head.split()[1]), json.loads(body)
+
+
+def test_bodies_are_bounded_and_whole(studio):
+    c, session, scene = studio
+    held = session.scene_json()
+    head = (f"PUT /api/scene HTTP/1.1\r\nHost: {c.hostport}\r\nX-Kinesync-Token: {c.token}\r\n"
+            "Content-Type: application/json\r\n")
+    code, body = _raw(c, (head + "Content-Length: 999999999\r\n\r\n").encode())
+    assert code == 413 and "refused" in body["error"]
+    code, body = _raw(c, (head + "Content-Length: 500\r\n\r\n").encode() + b'{"scene": {')
+    assert code == 400 and "truncated" in body["error"]
+    assert session.scene_json() == held and scene.read_text().startswith("# The CMU")
+
+
+def test_two_host_headers_are_400(studio):
+    c, _, _ = studio
+    code, body = _raw(c, (f"GET /api/scene HTTP/1.1\r\nHost: {c.hostport}\r\nHost: evil.example"
+                          f"\r\nX-Kinesync-Token: {c.token}\r\n\r\n").encode())
+    assert code == 400 and "Host" in body["error"]
+
+
 def test_token_is_required(studio):
     c, _, scene = studio
     before = scene.read_text()
