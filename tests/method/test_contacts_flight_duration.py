@@ -1,4 +1,4 @@
-"""A flight needs a minimum duration (issue 9, point 8): marker blips are not flights."""
+"""A flight needs a minimum duration: marker blips are not flights."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kinesync.method import contacts
+from kinesync.tools.scene_file import Performer, relations_at, write_scene
 
 
 def test_short_runs_dropped_by_hand():
@@ -35,35 +36,16 @@ def test_kept_runs_are_long_and_dropped_runs_short(bits, m):
         assert e - s + 1 < m
 
 
-def _edit(tmp_path, scene_text, name="scene.toml"):
+def _edit(tmp_path, a, b, name="scene.toml", **options):
+    """``kinesync edit`` of performers ``a`` and ``b`` 1 m apart at every keyframe (120 fps
+    output): its report.json."""
     from kinesync.cli import main
 
-    scene = tmp_path / name
-    scene.write_text(scene_text)
+    rel = relations_at([[1.0, 0.0, 0.0]] * (len(a.keyframes) - 1))
+    scene = write_scene(tmp_path / name, [a, b], rel, output_fps=120, **options)
     out = tmp_path / (name + ".out")
     assert main(["edit", str(scene), "--out", str(out), "--no-report"]) == 0
     return json.loads((out / "report.json").read_text())
-
-
-def _scene(a_bvh, a_units, a_keys, b_bvh, b_units, b_keys, extra=""):
-    rel = "".join(f"[[relations]]\nkeyframe = {k}\noffset = [1.0, 0.0, 0.0]\n"
-                  for k in range(2, len(a_keys) + 1))
-    return f"""
-[scene]
-up = "y"
-output_fps = 120
-{extra}
-[[performers]]
-name = "A"
-bvh = "{a_bvh}"
-units = {a_units}
-keyframes = {a_keys}
-[[performers]]
-name = "B"
-bvh = "{b_bvh}"
-units = {b_units}
-keyframes = {b_keys}
-{rel}"""
 
 
 def test_marker_glitch_is_not_a_flight(data_dir, tmp_path):
@@ -71,16 +53,17 @@ def test_marker_glitch_is_not_a_flight(data_dir, tmp_path):
     marker glitch): with the default min_flight_s the segment keeps being retimed; with
     min_flight_s = 0 (the literal rule) it would be locked."""
     s = data_dir / "cmu" / "salsa_60_61"
-    text = _scene(s / "60_04_scaled.bvh.gz", 1.3, [0, 300, 400, 600],
-                  s / "61_04_scaled.bvh.gz", 1.3, [0, 280, 420, 610])
-    rep = _edit(tmp_path, text)
+    lead = Performer(name="A", bvh=s / "60_04_scaled.bvh.gz", units=1.3,
+                     keyframes=[0, 300, 400, 600])
+    follow = Performer(name="B", bvh=s / "61_04_scaled.bvh.gz", units=1.3,
+                       keyframes=[0, 280, 420, 610])
+    rep = _edit(tmp_path, lead, follow)
     seg = rep["segments"][1]["performers"]["A"]
     assert not seg["airborne"] and seg["flight_frames"] == []
     a = next(p for p in rep["performers"] if p["name"] == "A")
     assert a["ignored_lifts"] == [[345, 346]]
     assert rep["parameters"]["timing"]["min_flight_s"] == pytest.approx(0.08)
-    literal = _edit(tmp_path, text.replace("[[performers]]", "[timing]\nmin_flight_s = 0\n"
-                                           "[[performers]]", 1), "literal.toml")
+    literal = _edit(tmp_path, lead, follow, "literal.toml", timing={"min_flight_s": 0})
     assert literal["segments"][1]["performers"]["A"]["airborne"]
     assert literal["segments"][1]["performers"]["A"]["flight_frames"] == [[345, 346]]
 
@@ -90,8 +73,8 @@ def test_real_hop_is_still_a_flight(data_dir, tmp_path):
     report.json says which frames made the segment airborne."""
     hop = data_dir / "cmu" / "hop_131" / "scaled_131_03.bvh"
     d = data_dir / "cmu" / "interaction_18_19"
-    text = _scene(hop, 1.0, [0, 700, 900], d / "19_01.bvh", '"cmu"', [0, 150, 250])
-    rep = _edit(tmp_path, text)
+    rep = _edit(tmp_path, Performer(name="A", bvh=hop, units=1.0, keyframes=[0, 700, 900]),
+                Performer(name="B", bvh=d / "19_01.bvh", units="cmu", keyframes=[0, 150, 250]))
     seg = rep["segments"][1]["performers"]["A"]
     assert seg["airborne"] and seg["speed"] == pytest.approx(1.0)
     (s, e), = seg["flight_frames"]
