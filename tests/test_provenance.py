@@ -1,6 +1,6 @@
-"""`kinesync evaluate` measures the result it is given (issue 9, point 2): it recomputes
-the metrics and the report only when the scene's settings, its inputs (SHA-256) and the
-preset are those that report.json records; otherwise exit 2 and the folder is untouched."""
+"""`kinesync evaluate` measures the result it is given: it recomputes the metrics and the
+report only when the scene's settings, its inputs (SHA-256) and the preset are those that
+report.json records; otherwise exit 2 and the folder is untouched."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import pytest
 from kinesync.cli import main
 from kinesync.provenance import frame_digests, inputs
 from kinesync.scene import load_scene
+from kinesync.tools.scene_file import Performer, relations_at, write_scene
 
 
 def _snapshot(folder: Path) -> dict[str, str]:
@@ -211,12 +212,10 @@ def test_an_obj_edit_hashes_each_frame_once(tmp_path: Path, monkeypatch):
             (d / f"f_{i:02d}.obj").write_text(
                 f"v {x0 + 0.1 * i} 0 0\nv {x0 + 0.1 * i} 1 0\nv {x0 + 0.1 * i + 0.2} 0 1\n"
                 "f 1 2 3\n")
-    (tmp_path / "scene.toml").write_text(
-        '[scene]\nup = "y"\noutput_fps = 25\n'
-        + "".join(f'[[performers]]\nname = "{n}"\nmesh = "{n}/f_%02d.obj"\nfps = 25\n'
-                  'units = "m"\nkeyframes = [0, 5]\n' for n in "AB")
-        + "[[relations]]\nkeyframe = 2\noffset = [1.0, 0.0, 0.0]\n")
-    scene = load_scene(tmp_path / "scene.toml")
+    scene = load_scene(write_scene(
+        tmp_path / "scene.toml",
+        [Performer(name=n, mesh=f"{n}/f_%02d.obj", fps=25, units="m", keyframes=[0, 5])
+         for n in "AB"], relations_at([[1.0, 0.0, 0.0]]), output_fps=25))
     result = compose(scene)
     hashed: list[Path] = []
     real = provenance.file_sha256, provenance.file_blake3
