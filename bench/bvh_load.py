@@ -11,12 +11,12 @@ from __future__ import annotations
 import gzip
 import io
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pybvh
+
+from clock import best
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
@@ -32,15 +32,6 @@ def _text(p: Path) -> str:
 def _frames(text: str) -> int:
     i = text.find("Frames:")
     return int(text[i:].split(None, 2)[1]) if i >= 0 else 0
-
-
-def _best(fn: Callable[[], object], repeat: int = 5) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def main() -> int:
@@ -62,10 +53,10 @@ def main() -> int:
 
     take = read_bvh(path)
     n, j = take.n_frames, len(take.node_names)
-    t_read = _best(lambda: read_bvh(path))
-    t_loadtxt = _best(lambda: np.loadtxt(io.StringIO(motion), ndmin=2))
-    t_fromstring = _best(lambda: np.fromstring(motion, sep=" "))
-    t_fk = _best(lambda: pybvh.frames_to_node_positions(take.bvh))
+    t_read = best(lambda: read_bvh(path))
+    t_loadtxt = best(lambda: np.loadtxt(io.StringIO(motion), ndmin=2))
+    t_fromstring = best(lambda: np.fromstring(motion, sep=" "))
+    t_fk = best(lambda: pybvh.frames_to_node_positions(take.bvh))
     t_numpy = min(t_loadtxt, t_fromstring)
 
     print(f"file: {path.relative_to(DATA)}  ({n} frames, {j} nodes, {len(text) / 1e6:.2f} MB text)")

@@ -1,9 +1,8 @@
 """Benchmark: two-performer ``kinesync edit`` of long skeleton takes (BVH I/O speed).
 
 Tiles the CMU pair 18_01/19_01 (``../shared/data``) to ``--frames`` frames each (120 000 by
-default, ~180 MB of BVH in all: three times the bytes the issue quoted for such takes),
-writes a scene with keyframes spread over the take, and runs
-``kinesync edit scene.toml --out ... --no-report`` ``--repeat`` times in a fresh process,
+default, ~180 MB of BVH in all), writes a scene with keyframes spread over the take, and
+runs ``kinesync edit scene.toml --out ... --no-report`` ``--repeat`` times in a fresh process,
 printing the median wall time, the CPU time of the process, and the split of one run
 in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go under
 ``--tmp`` (default /tmp) and are deleted.
@@ -33,27 +32,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
 import against  # noqa: E402
+from kinesync.tools.scene_file import Performer, relations_at, write_scene  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "cmu" / "interaction_18_19"
-
-SCENE = """[scene]
-up = "y"
-output_fps = 120
-
-[[performers]]
-name = "A"
-bvh = "A.bvh"
-units = "inch"
-keyframes = {ka}
-
-[[performers]]
-name = "B"
-bvh = "B.bvh"
-units = "inch"
-keyframes = {kb}
-
-{relations}
-"""
 
 
 def tile(src: Path, dst: Path, frames: int) -> None:
@@ -84,9 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         tile(DATA / "19_01.bvh", root / "B.bvh", args.frames)
         n = args.frames
         keys = [0, n // 4, n // 2, 3 * n // 4, n - 1]
-        rel = "".join(f"[[relations]]\nkeyframe = {k}\noffset = [0.8, 0.0, 0.0]\n\n"
-                      for k in range(2, len(keys) + 1))
-        (root / "scene.toml").write_text(SCENE.format(ka=keys, kb=keys, relations=rel))
+        write_scene(root / "scene.toml",
+                    [Performer(name=n, bvh=f"{n}.bvh", units="inch", keyframes=keys)
+                     for n in "AB"],
+                    relations_at([[0.8, 0.0, 0.0]] * (len(keys) - 1)), output_fps=120)
         mb = sum((root / f).stat().st_size for f in ("A.bvh", "B.bvh")) / 1e6
         print(f"2 x {n} frames, {mb:.0f} MB of BVH; {against.kernels_line(exe)}")
         walls, cpus, olds = [], [], []

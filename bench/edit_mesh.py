@@ -64,34 +64,18 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import against  # noqa: E402
 from kinesync.io.meshseq import read_track  # noqa: E402
+from kinesync.tools.scene_file import Performer, relations_at, write_scene  # noqa: E402
 from mesh_rewrite import sphere  # noqa: E402
 
-SCENE = """[scene]
-up = "y"
-output_fps = 25
 
-[[performers]]
-name = "A"
-mesh = "A/frame_%05d.obj"
-fps = 25
-units = "m"
-keyframes = {ka}
-
-[[performers]]
-name = "B"
-mesh = "B/frame_%05d.obj"
-fps = 25
-units = "m"
-keyframes = {kb}
-
-[[relations]]
-keyframe = 2
-offset = [1.5, 0.0, 0.0]
-
-[[relations]]
-keyframe = 3
-offset = [1.2, 0.0, 0.3]
-"""
+def write_scene_file(path: Path, keyframes: list[int], turn: bool) -> Path:
+    """Two mesh-only performers A and B (25 fps, metres) 1.5 m then 1.2 m apart; with
+    ``turn`` false B is only translated (orient = false)."""
+    return write_scene(
+        path, [Performer(name=n, mesh=f"{n}/frame_%05d.obj", fps=25, units="m",
+                         keyframes=keyframes) for n in "AB"],
+        relations_at([[1.5, 0.0, 0.0], [1.2, 0.0, 0.3]]), output_fps=25,
+        placement=None if turn else {"orient": False})
 
 
 def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float) -> list[Path]:
@@ -164,10 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         pb = generate(root / "in", "B", args.frames, args.vertices, 1.0)
         last = args.frames - 1
         ka = [0, last // 2, last]
-        text = SCENE.format(ka=ka, kb=ka)
-        if args.no_turn:
-            text += "\n[placement]\norient = false\n"
-        (root / "in" / "scene.toml").write_text(text)
+        write_scene_file(root / "in" / "scene.toml", ka, turn=not args.no_turn)
         mb = sum(p.stat().st_size for p in pa + pb) / 1e6
         print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}, "
               + ("no sync" if args.no_sync else "sync before each timed command")

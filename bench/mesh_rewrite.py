@@ -204,7 +204,7 @@ def micro(n_vertices: int, repeat: int, tmp: str | None) -> None:
         ("read file", lambda: path.read_bytes()),
         ("sha256 (hashlib)", lambda: hashlib.sha256(data).digest()),
     ]
-    try:  # the frame hash of the provenance record since the fourth stop
+    try:  # the frame hash of the provenance record
         import blake3
 
         cases.append(("blake3", lambda: blake3.blake3(data).digest()))

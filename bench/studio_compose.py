@@ -1,4 +1,4 @@
-"""Benchmark: the studio's Compose on the CMU handshake (issue 15: under a second).
+"""Benchmark: the studio's Compose on the CMU handshake (target: under a second).
 
 Times, in this run, ``POST /api/compose`` over HTTP (compose + the viewer's page data + JSON)
 against ``kinesync edit`` of the same scene into a result folder without the HTML report
@@ -13,23 +13,14 @@ import argparse
 import http.client
 import shutil
 import tempfile
-import time
 from pathlib import Path
 
 import kinesync
+from clock import best
 from kinesync.cli import main as cli
 from kinesync.studio import start_server
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu" / "interaction_18_19"
-
-
-def best(fn, repeat: int) -> float:
-    t = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        t = min(t, time.perf_counter() - t0)
-    return t
 
 
 def main() -> None:

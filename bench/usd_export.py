@@ -1,4 +1,4 @@
-"""Benchmark of the USD export (issue 13): time and size of the stage against the result.
+"""Benchmark of the USD export: time and size of the stage against the result.
 
 Two scenes, each composed here with ``kinesync edit`` (timed as the baseline of the run):
 

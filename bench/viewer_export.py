@@ -4,7 +4,7 @@ Usage: ``python bench/viewer_export.py [--demo DIR] [--no-samba] [--result DIR .
 
 - ``--demo DIR``: a folder made by ``kinesync demo --out DIR`` (made here in a temporary
   folder when absent); its ``result/`` is exported.
-- the samba scene (issue 12's): A = CMU 18_01 (BVH), B = Vlasic et al.'s samba (175 OBJ
+- the samba scene: A = CMU 18_01 (BVH), B = Vlasic et al.'s samba (175 OBJ
   frames, 9 971 vertices, fixed topology) at 30 fps, composed here with ``kinesync edit``
   from ``../shared/data`` (``--no-samba`` leaves it out);
 - ``--result DIR``: more result folders to export.
@@ -19,7 +19,7 @@ own marks (``window.kinesync.timings``, ms since navigation start) say where the
 script started, scene JSON parsed, page set up, first frame's meshes fetched/inflated and
 decoded, first frame drawn (``gl.finish``) and on screen (``shown``: a task posted from the
 next animation frame, i.e. after its commit), and when the whole file was parsed (``dom``) and
-loaded. Issue 12 targets: demo export <= 3 s, samba page <= 2 s (goal 1 s).
+loaded. Targets: demo export <= 3 s, samba page <= 2 s (goal 1 s).
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def _page_seconds(browser, html: Path, runs: int = 3) -> tuple[float, dict]:
 
 
 def samba_result(tmp: Path) -> Path:
-    """The samba scene (issue 12), composed with ``kinesync edit``; its result folder."""
+    """The samba scene, composed with ``kinesync edit``; its result folder."""
     import kinesync
     from scenes import samba_scene
 
