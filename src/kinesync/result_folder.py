@@ -298,7 +298,7 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     rep["provenance"] = fingerprint(result.scene,
                                     known=known_digests(p.take for p in result.performers))
     rep["schema"] = SCHEMA
-    _atomic_text(out / "report.json", _report_doc(rep))
+    _atomic_text(out / "report.json", report_text(rep))
     if report:
         from .report import write_report
 
@@ -325,7 +325,7 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
     if provenance is not None:
         rep["provenance"] = provenance
     rep["schema"] = SCHEMA
-    _atomic_text(out / "report.json", _report_doc(rep))
+    _atomic_text(out / "report.json", report_text(rep))
     if report:
         from .report import write_report
 
@@ -356,7 +356,8 @@ _TAMPERED_HINT = ("a kinesync result names only files inside its own folder; the
 _DAMAGED_HINT = "the file is damaged or from another version; re-run 'kinesync edit'"
 
 
-def _report_doc(rep: dict[str, Any]) -> str:
+def report_text(rep: dict[str, Any]) -> str:
+    """report.json's text of a report dict (numpy values as plain JSON; NaN refused)."""
     return json.dumps(rep, indent=2, allow_nan=False, default=_json_default)
 
 

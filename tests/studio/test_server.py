@@ -39,8 +39,12 @@ def test_compose_is_kinesync_edit(studio, tmp_path):
     c, _, scene = studio
     code, body = c.call("POST", "/api/compose")
     assert code == 200, body
-    # the same content as report.json of `kinesync edit` on the same file
-    assert body["report"] == _edit_report(scene, tmp_path / "r")
+    # the same content as report.json of `kinesync edit` on the same file, but for what
+    # only a written folder records about itself (its inputs' digests, its layout version)
+    written = _edit_report(scene, tmp_path / "r")
+    for key in ("provenance", "schema"):
+        written.pop(key)
+    assert body["report"] == written
     # and the viewer's own page data of that result
     assert body["view"]["format"].startswith("kinesync-viewer/")
     assert [p["name"] for p in body["view"]["performers"]] == ["A", "B"]

@@ -16,8 +16,6 @@ import dataclasses
 import difflib
 import json
 import math
-import shutil
-import tempfile
 import threading
 import time
 import tomllib
@@ -158,7 +156,7 @@ class Session:
         self.data: dict[str, Any] = tomllib.loads(load_scene_text)
         self.lock = threading.RLock()
         self._takes: dict[Any, Take] = {}
-        self._result_dir: Path | None = None
+        self.arrays: Any = None
         self._suggest: dict[str, Any] | None = None
         self.error: str | None = None
         self.scene: Scene | None = None
@@ -224,10 +222,12 @@ class Session:
 
     # ----------------------------------------------------------------- compose
     def compose(self) -> tuple[Result, dict[str, Any]]:
-        """Compose the held scene: the Result and the JSON the page gets (``report`` with
-        the content of report.json, ``view`` the viewer's scene data, ``warnings``)."""
-        from ..result_folder import write_result
-        from ..viewer.scene_data import load_view
+        """Compose the held scene in memory: the Result and the JSON the page gets
+        (``report`` with what report.json would hold, ``view`` the viewer's scene data,
+        ``warnings``). Nothing is written: the view is built from the result
+        (:func:`kinesync.viewer.scene_data.view_of_result`), and a 3D-video performer's
+        frames are its source frames under each frame's rigid transform."""
+        from ..viewer.scene_data import view_of_result
 
         with self.lock:
             if self.scene is None:
@@ -235,18 +235,8 @@ class Session:
             t0 = time.perf_counter()
             result = compose(self.scene, takes=self.takes(self.scene))
             t1 = time.perf_counter()
-            # a private result folder (kept for the viewer's mesh frames until the next
-            # compose or the end of the session): its report.json and the viewer's own data
-            tmp = Path(tempfile.mkdtemp(prefix="kinesync-studio-"))
-            try:
-                write_result(result, tmp / "result", report=False, jobs=1)
-                report = json.loads((tmp / "result" / "report.json").read_text("utf-8"))
-                view, arrays = load_view(tmp / "result")
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                raise
-            self.close()
-            self._result_dir = tmp
+            view, arrays = view_of_result(result)
+            report = _report_of(result)
             self.arrays = arrays
             body = {"report": report, "view": view, "warnings": warnings_of(report),
                     "seconds": {"compose": t1 - t0, "total": time.perf_counter() - t0}}
@@ -337,10 +327,16 @@ class Session:
         return self._suggest
 
     def close(self) -> None:
-        """Remove the private result folder of the last compose."""
-        if self._result_dir is not None:
-            shutil.rmtree(self._result_dir, ignore_errors=True)
-            self._result_dir = None
+        """Forget the last composition (nothing of it is on disk)."""
+        self.arrays = None
+
+
+def _report_of(result: Result) -> dict[str, Any]:
+    """What report.json would hold for ``result`` (plain JSON values)."""
+    from ..result_folder import report_text
+    from ..summary import report_dict
+
+    return json.loads(report_text(report_dict(result)))
 
 
 def _floor(scene: Scene, spec: Any, take: Take) -> float:

@@ -83,11 +83,17 @@ def mesh_file(arrays: SceneArrays, name: str, mode: str, frame: int
     """The file shown for ``frame`` (a source frame number) and its placement in the scene.
 
     After: the result's file that timeline.json names for that source frame (resolved and
-    checked inside the result folder at load); before: the input frame, placed as loaded.
+    checked inside the result folder at load), or, for a composition held in memory (the
+    studio), the source frame under its edit's rigid transform; before: the input frame,
+    placed as loaded.
     Raises KeyError for a frame the mode does not show.
     """
     info = arrays.mesh[name]
     if mode == "after":
+        moved = info.get("after_transform")  # a composition in memory: source frames
+        if moved is not None:
+            off, yaw = moved[frame]
+            return info["file_of"][frame], off, yaw
         return info["file_of"][frame], [0.0, 0.0, 0.0], 0.0
     if not 0 <= frame < len(info["sources"]):
         raise KeyError(frame)

@@ -271,6 +271,116 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
         entry["after_n_source"] = sum(1 for s in src_after[name] if s is not None)
         performers.append(entry)
 
+    data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
+                 warnings, str(root))
+    return data, arrays
+
+
+def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
+    """The page data and the server-side arrays of a composition held in memory
+    (:class:`kinesync.result.Result`, the studio's compose): the page that the result
+    folder :func:`kinesync.result_folder.write_result` would write gives, built without
+    writing it. Skeletons are the source poses under each frame's rigid transform
+    (:class:`kinesync.timeline.Edit`); a 3D-video performer shows its *source* frames,
+    which the frame route places by the same transform."""
+    import json
+
+    from kinesync.geometry import yaw_matrices
+    from kinesync.meshout import nearest_frames
+    from kinesync.result_folder import report_text
+    from kinesync.summary import report_dict
+
+    scene = result.scene
+    rep = json.loads(report_text(report_dict(result)))
+    up = "z" if scene.up == 2 else "y"
+    fps = float(scene.output_fps)
+    names = list(result.names)
+    tl = {"after": result.timeline("after"), "before": result.timeline("before")}
+    times = tl["after"].times
+    src_after = {n: [None if math.isnan(v) else float(v) for v in tl["after"].source_frames[i]]
+                 for i, n in enumerate(names)}
+    arrays = SceneArrays(root=Path(scene.path).resolve().parent, up=up)
+    warnings: list[str] = []
+    performers: list[dict[str, Any]] = []
+    extents: list[np.ndarray] = []
+    n_mode = {"after": len(times), "before": 0}
+    for i, p in enumerate(result.performers):
+        t = p.take
+        entry: dict[str, Any] = {
+            "name": t.name, "kind": t.kind, "color": performer_colour(i),
+            "source_fps": float(t.fps), "source_frames": int(t.n_frames),
+            "skeleton": None, "mesh": None,
+        }
+        roots: dict[str, np.ndarray] = {}
+        for mode in ("after", "before"):
+            r = tl[mode].roots[i]
+            roots[mode] = to_view_axes(r[np.isfinite(tl[mode].source_frames[i])], up)
+        n_mode["before"] = max(n_mode["before"],
+                               int(np.isfinite(tl["before"].source_frames[i]).sum()))
+        if t.skeleton is not None:
+            sk: dict[str, Any] = {"bones": _bones(t.skeleton),
+                                  "node_names": list(t.skeleton.node_names)}
+            lo, hi = [], []
+            for mode in ("after", "before"):
+                edit = getattr(p, mode)
+                sf = tl[mode].source_frames[i]
+                sf = sf[np.isfinite(sf)]
+                n = t.n_frames
+                i0 = np.clip(np.floor(sf).astype(np.int64), 0, n - 1)
+                i1 = np.minimum(i0 + 1, n - 1)
+                f = (sf - i0)[:, None, None]
+                w = []
+                for idx in (i0, i1):
+                    rm = yaw_matrices(edit.yaw[idx], t.up)
+                    w.append(np.einsum("mij,mkj->mki", rm, t.skeleton.positions[idx])
+                             + edit.shift[idx][:, None, :])
+                pos = to_view_axes((1.0 - f) * w[0] + f * w[1], up)
+                sk[mode] = _positions_entry(pos, (t.name, mode), arrays, export)
+                lo.append(pos.min(axis=(0, 1)))
+                hi.append(pos.max(axis=(0, 1)))
+                n_mode[mode] = max(n_mode[mode], len(pos))
+            sk["extent"] = [np.min(lo, axis=0).tolist(), np.max(hi, axis=0).tolist()]
+            entry["skeleton"] = sk
+        if t.mesh_paths:
+            paths = t.mesh_paths
+            shown = nearest_frames(tl["after"].source_frames[i])
+            shown_before = nearest_frames(tl["before"].source_frames[i])
+            frames = np.unique(shown[shown >= 0])
+            last = np.flatnonzero(shown_before >= 0)
+            shift = {int(s): [float(x) for x in p.after.shift[s]] for s in frames}
+            yaw_of = {int(s): math.degrees(float(p.after.yaw[s])) for s in frames}
+            mt = MeshTimeline(
+                dir=paths[0].parent, path=Path(scene.path), format=paths[0].suffix[1:].lower(),
+                metres_per_unit=float(t.metres_per_unit),
+                yaw_deg=math.degrees(float(p.after.yaw[0])), after=shown,
+                file_of={int(s): paths[s] for s in frames}, displacement_of=shift,
+                before=shown_before[: int(last[-1]) + 1 if len(last) else 0],
+                sources=[str(q) for q in paths],
+                before_yaw_deg=math.degrees(p.before.constant_yaw or 0.0),
+                before_offset_m=[float(x) for x in p.before.shift[0]])
+            page, info, w = _mesh(t.name, mt, len(times))
+            info["after_transform"] = {s: (shift[s], yaw_of[s]) for s in shift}
+            entry["mesh"] = page
+            arrays.mesh[t.name] = info
+            warnings += w
+            n_mode["before"] = max(n_mode["before"], len(page["before"]))
+        entry["paths"] = {m: _b64(r) for m, r in roots.items()}
+        lo_hi = _body_extent(entry, roots, arrays.mesh.get(t.name), up)
+        if lo_hi is not None:
+            extents.append(lo_hi)
+        entry["after_n_source"] = sum(1 for v in src_after[t.name] if v is not None)
+        performers.append(entry)
+    data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
+                 warnings, str(Path(scene.path).resolve()))
+    return data, arrays
+
+
+def _page(rep: dict[str, Any], up: str, fps: float, names: list[str], times: np.ndarray,
+          src_after: dict[str, list], performers: list[dict[str, Any]],
+          extents: list[np.ndarray], n_mode: dict[str, int], warnings: list[str],
+          result_dir: str) -> dict[str, Any]:
+    """The page's JSON: the performers' entries and the report's segments, keyframes,
+    relations and metrics on the output clock."""
     # segments on the output clock: inner segments follow each other; the tail ends last
     segs, t0 = [], 0.0
     for s in rep["segments"]:
@@ -311,7 +421,7 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
               if isinstance(p.get("floor_m"), (int, float))]
     data = {
         "format": "kinesync-viewer/1",
-        "result_dir": str(root),
+        "result_dir": result_dir,
         "up": up,
         "output_fps": fps,
         "n_frames": int(n_frames),
@@ -332,7 +442,7 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
         "frame_budget": {"inline_floats_per_take": INLINE_FLOATS,
                          "chunk_floats": CHUNK_FLOATS},
     }
-    return data, arrays
+    return data
 
 
 def load_scene_data(result_dir: Path) -> dict[str, Any]:

@@ -1,0 +1,79 @@
+"""The view of a composition held in memory (the studio's compose) is the view of the result
+folder that composition writes: the same timeline, paths and skeleton poses, and every
+mesh frame the page asks for is the same points, although one comes from the rewritten
+file and the other from the source file under the frame's rigid transform."""
+
+from __future__ import annotations
+
+import base64
+
+import numpy as np
+import pytest
+
+from kinesync.viewer.frames import Topologies, mesh_parts
+from kinesync.viewer.meshframe import decode, with_faces
+from kinesync.viewer.scene_data import load_view, view_of_result
+
+
+def _floats(text: str) -> np.ndarray:
+    return np.frombuffer(base64.b64decode(text), dtype="<f4")
+
+
+@pytest.fixture(scope="module")
+def both(demo_session, demo_composed):
+    return view_of_result(demo_composed), load_view(demo_session / "result")
+
+
+def test_page_data_matches_the_written_folder(both):
+    (mem, _), (disk, _) = both
+    for key in ("up", "output_fps", "n_frames", "n_frames_mode", "names"):
+        assert mem[key] == disk[key], key
+    # timeline.csv holds 9 significant digits; memory holds the numbers themselves
+    tm, td = mem["timeline"], disk["timeline"]
+    assert tm["n"] == td["n"]
+    assert tm["time_s"] == pytest.approx(td["time_s"], rel=1e-8, abs=1e-9)
+    for name, frames in td["source_frame"].items():
+        got = tm["source_frame"][name]
+        assert [v is None for v in got] == [v is None for v in frames]
+        assert [v for v in got if v is not None] == pytest.approx(
+            [v for v in frames if v is not None], rel=1e-8, abs=1e-9)
+    assert [s["index"] for s in mem["segments"]] == [s["index"] for s in disk["segments"]]
+    assert [s["end_s"] for s in mem["segments"]] == pytest.approx(
+        [s["end_s"] for s in disk["segments"]])
+    assert [k["index"] for k in mem["keyframes"]] == [k["index"] for k in disk["keyframes"]]
+    for pm, pd in zip(mem["performers"], disk["performers"], strict=True):
+        assert pm["name"] == pd["name"] and pm["kind"] == pd["kind"]
+        for mode in pd["paths"]:
+            a, b = _floats(pm["paths"][mode]), _floats(pd["paths"][mode])
+            assert a.shape == b.shape
+            assert np.abs(a - b).max() < 1e-5, (pm["name"], mode)
+        if pd["skeleton"] is not None:
+            for mode in ("after", "before"):
+                a = _floats(pm["skeleton"][mode]["data"])
+                b = _floats(pd["skeleton"][mode]["data"])
+                assert a.shape == b.shape
+                # between source frames the BVH slerps each joint's rotation and memory
+                # blends positions: apart by millimetres on a fast limb (a wrong turn or
+                # shift would be decimetres); on whole frames they agree to the file's 1e-6
+                assert np.abs(a - b).max() < 1e-2, (pm["name"], mode)
+                assert np.median(np.abs(a - b)) < 1e-5, (pm["name"], mode)
+        if pd["mesh"] is not None:
+            for key in ("after", "before", "after_n", "n_sources", "format"):
+                assert pm["mesh"][key] == pd["mesh"][key], key
+
+
+def test_mesh_frames_from_sources_equal_the_rewritten_frames(both):
+    (mem, am), (disk, ad) = both
+    mesh = [p for p in disk["performers"] if p["mesh"] is not None]
+    assert mesh, "the demo has a 3D-video performer"
+    name = mesh[0]["name"]
+    shown = sorted({s for s in mesh[0]["mesh"]["after"] if s is not None})
+    for s in (shown[0], shown[len(shown) // 2], shown[-1]):
+        got = []
+        for arrays in (am, ad):
+            bare, faces, tid = mesh_parts(arrays, name, "after", s, Topologies())
+            got.append(decode(with_faces(bare, faces)))
+        (va, ca, fa), (vb, cb, fb) = got
+        assert np.array_equal(fa, fb)
+        assert np.abs(va - vb).max() < 2e-3  # the page's quantised positions
+        assert (ca is None) == (cb is None)
