@@ -149,7 +149,7 @@ class _EditDisplay:
         if self._bar is not None:
             self._bar.update(self._task, description=what, completed=i, total=n)
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, *exc: Any) -> None:
         if self._status is not None:
             self._status.__exit__(*exc)
         if self._bar is not None:

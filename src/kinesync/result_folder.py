@@ -537,14 +537,17 @@ def _index(v: object, bound: int, tl: Path, where: str) -> int:
     return v
 
 
-def _finite(v: object, tl: Path, where: str, n: int | None = None) -> Any:
-    vals = v if n is not None else [v]
-    if (n is not None and (not isinstance(v, list) or len(v) != n)) or not all(
+def _finite(v: Any, tl: Path, where: str, n: int | None = None) -> Any:
+    """``v`` as a float (``n`` None) or a list of ``n`` floats, each finite; InputError
+    naming the field otherwise."""
+    vals = [v] if n is None else v
+    if not isinstance(vals, list) or (n is not None and len(vals) != n) or not all(
             isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-            for x in vals):  # type: ignore[union-attr]
+            for x in vals):
         raise InputError(f"{str(v)[:60]!r} is not {'a number' if n is None else f'{n} numbers'}",
                          file=tl, where=where, hint=_TAMPERED_HINT)
-    return [float(x) for x in v] if n is not None else float(v)  # type: ignore[union-attr,arg-type]
+    out = [float(x) for x in vals]
+    return out if n is not None else out[0]
 
 
 def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int) -> MeshTimeline:

@@ -155,7 +155,7 @@ def _read_result(folder: Path) -> tuple[dict[str, Any], list[_Performer], int]:
     prims = _prim_names(res.names)
     perf = []
     for p, prim in zip(res.performers, prims, strict=True):
-        for f in (p.bvh, p.mesh and p.mesh.path):
+        for f in (p.bvh, None if p.mesh is None else p.mesh.path):
             if f is not None and not f.exists():
                 raise InputError("file of the result not found", file=f,
                                  hint="the result folder is incomplete; run `kinesync edit` "
