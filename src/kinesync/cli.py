@@ -438,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     e = sub.add_parser("edit", help="compose a scene file into a result folder",
-                       description="Run the method on SCENE (TOML, see the README) and write "
+                       description="Run the method on SCENE (TOML, see docs/usage.md) and write "
                                    "report.json, edited BVH, root and timeline CSVs, the "
                                    "report and edited mesh frames into --out.")
     e.add_argument("scene", type=Path, help="scene file (TOML)")
@@ -446,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--preset", choices=PRESETS, default=None,
                    help="'paper' reproduces the paper exactly (integer fps rates as its "
                         "Table 2; no orientation fit, contact hold or rate ramp); 'default' "
-                        "adds them (see the README); default: the scene's [scene] preset, "
+                        "adds them (see docs/usage.md); default: the scene's [scene] preset, "
                         "else 'default'")
     e.add_argument("--force", action="store_true", help="replace an existing --out folder")
     e.add_argument("--no-report", action="store_true", help="skip report.html and plots")
@@ -490,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "`kinesync edit`) as one USD stage: skeletons as UsdSkel, "
                                    "3D video as time-sampled meshes, keyframes as time "
                                    "markers, relations as guide lines. Opens in Blender, "
-                                   "usdview, Houdini (see the README).")
+                                   "usdview, Houdini (see docs/usd-export.md).")
     x.add_argument("result", type=Path, help="result folder written by `kinesync edit`")
     x.add_argument("--usd", type=Path, required=True, metavar="OUT.usdc",
                    help="stage to write: .usdc (binary), .usda (text) or .usd")

@@ -31,7 +31,7 @@ __all__ = ["ClusterError", "batch_size", "check_shared", "connect", "is_client",
            "remove_partial_writes", "run_frame_jobs"]
 
 SHARED_FS_HINT = ("kinesync --cluster needs the inputs and --out on a filesystem that the "
-                  "client and every worker mount at the same path; see the README, 'Cluster'")
+                  "client and every worker mount at the same path; see docs/batch-and-cluster.md")
 
 
 class ClusterError(KinesyncError):

@@ -1,4 +1,4 @@
-"""Bounds on what kinesync accepts as plausible input (README, "The scene file": limits).
+"""Bounds on what kinesync accepts as plausible input (docs/usage.md, the scene file's limits).
 
 Values outside these bounds are refused with an InputError before any large array is
 allocated: a typo such as ``Frame Time: 100`` or ``output_fps = 1e7`` would otherwise run

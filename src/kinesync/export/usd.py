@@ -1,4 +1,4 @@
-"""USD export of a result folder: one stage for the whole composed scene (issue 13).
+"""USD export of a result folder: one stage for the whole composed scene.
 
 Built with Pixar's ``usd-core`` (module ``pxr``); the design is in docs/decisions/usd.md.
 The stage is read from the result folder only (report.json, timeline.csv, the edited BVHs,

@@ -93,7 +93,7 @@ def copy_range(part: FileRange, out_fd: int) -> None:
 
 #: Bytes per write(2) of an output. One syscall of several MiB was 15-20x slower than the
 #: same bytes in 1 MiB pieces on the Linux 6.18 VMs of this project (ext4 buffered writes:
-#: about 140 MB/s against 2.3 GB/s; docs/decisions/mesh-edit-pipeline.md, "Fourth stop");
+#: about 140 MB/s against 2.3 GB/s; docs/decisions/mesh-edit-pipeline.md);
 #: 1 MiB pieces cost nothing measurable elsewhere (cp and Python's own copies are smaller).
 WRITE_CHUNK = 1 << 20
 

@@ -1,6 +1,6 @@
 """``kinesync studio``: the scene authoring page and its JSON API, on loopback only.
 
-Routes (see the README, "The studio"): ``GET /`` the page; ``GET /static/...`` its files
+Routes (docs/viewer-and-studio.md): ``GET /`` the page; ``GET /static/...`` its files
 (the studio's own, then the viewer's: ``viewer.js`` and three.js are the viewer's, not
 copies); ``GET /api/scene``; ``PUT /api/scene``; ``GET /api/takes``; ``POST /api/compose``;
 ``POST /api/save``; ``GET /api/pos/...`` and ``GET /api/mesh/...`` (the viewer's streamed
