@@ -1,6 +1,7 @@
-"""Shared fixtures: the real data folder (../shared/data beside the repository) and the
-built-in demo, generated and composed once per test session; how the suite is split over
-pytest-xdist workers (``scripts/test.sh`` runs ``-n 2 --dist loadfile``)."""
+"""Shared fixtures: the real data folder (../shared/data beside the repository), the
+built-in demo and the CMU pair, made once per test session, and a headless Chromium; how
+the suite is split over pytest-xdist workers (``scripts/test.sh`` runs ``-n 2 --dist
+loadfile``). Inputs made by plain functions are in tests/inputs.py."""
 
 from __future__ import annotations
 
@@ -152,6 +153,30 @@ def demo_composed(demo_scene: Path):
     import kinesync
 
     return kinesync.compose(kinesync.load_scene(demo_scene))
+
+
+#: Chromium's flags for the browser tests: software WebGL, nothing reached over the network
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+                 "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync"]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless Chromium (Playwright) per test module (a sync Playwright may not be
+    open while another module starts its own); skipped when absent."""
+    exe = shutil.which("chromium")
+    if exe is None:
+        pytest.skip("chromium not on PATH (apt-get install chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("playwright not installed (pip install playwright==1.65.2)")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
 
 
 @pytest.fixture(scope="session")

@@ -5,7 +5,6 @@ on the saved file gives the keyframe roots the page showed."""
 from __future__ import annotations
 
 import json
-import shutil
 import tomllib
 
 import numpy as np
@@ -15,26 +14,6 @@ import kinesync
 from kinesync.studio import start_server
 
 pytestmark = [pytest.mark.browser, pytest.mark.realdata]
-
-CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                 "--disable-quic", "--no-first-run", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync"]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    exe = shutil.which("chromium")
-    if exe is None:
-        pytest.skip("chromium not on PATH (apt-get install chromium)")
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        pytest.skip("playwright not installed (pip install playwright==1.65.2)")
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
-
 
 def _open(browser, url):
     # the page's Content-Security-Policy forbids eval; Playwright's own probes need it
@@ -52,6 +31,15 @@ def _open(browser, url):
 
 def _settle(page):
     page.evaluate("window.studio.settle()")
+
+
+def _drag(page, x, y, dx, dy, steps):
+    """Drag with the mouse from (x, y) by (dx, dy) pixels, then let the page settle."""
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x + dx, y + dy, steps=steps)
+    page.mouse.up()
+    _settle(page)
 
 
 def _changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
@@ -220,13 +208,8 @@ def test_delete_and_move_keyframes(browser, handshake):
         # move A's keyframe 2 by dragging its mark on A's timeline
         mark = page.locator("#lane-A .kmark[data-key='2']").bounding_box()
         lane = page.locator("#lane-A .marks").bounding_box()
-        x0 = mark["x"] + mark["width"] / 2
-        y0 = mark["y"] + mark["height"] / 2
-        page.mouse.move(x0, y0)
-        page.mouse.down()
-        page.mouse.move(x0 + 0.05 * lane["width"], y0, steps=4)
-        page.mouse.up()
-        _settle(page)
+        _drag(page, mark["x"] + mark["width"] / 2, mark["y"] + mark["height"] / 2,
+              0.05 * lane["width"], 0, steps=4)
         moved = page.evaluate("window.studio.scene().performers[0].keyframes[1]")
         assert moved > sc2["performers"][0]["keyframes"][1] + 5
         assert page.evaluate("window.studio.frames().A") == moved
@@ -261,11 +244,7 @@ def test_type_an_offset_and_pick_who_stays_put(browser, handshake):
         np.testing.assert_allclose((b - a)[[0, 2]], [0.05, -0.8], atol=1e-5)
         p = page.evaluate("window.studio.screenOf('A')")
         w0 = np.array(page.evaluate(f"window.studio.worldOfScreen({p['x']}, {p['y']})"))
-        page.mouse.move(p["x"], p["y"])
-        page.mouse.down()
-        page.mouse.move(p["x"] - 40, p["y"] + 25, steps=5)
-        page.mouse.up()
-        _settle(page)
+        _drag(page, p["x"], p["y"], -40, 25, steps=5)
         w1 = np.array(page.evaluate(f"window.studio.worldOfScreen({p['x'] - 40}, {p['y'] + 25})"))
         off = np.array(page.evaluate("window.studio.scene().relations[0].offset"))
         np.testing.assert_allclose(off[[0, 2]], np.array([0.05, -0.8]) - (w1 - w0), atol=2e-3)

@@ -176,36 +176,6 @@ def make_mesh(tmp_path):
 
 
 # ----------------------------------------------------------------------------- browser
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    """One headless Chromium (Playwright) per test module (a sync Playwright may not be
-    open while another module starts its own); skipped when absent."""
-    exe = shutil.which("chromium")
-    if exe is None:
-        pytest.skip("chromium not on PATH (apt-get install chromium)")
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        pytest.skip("playwright not installed (pip install playwright==1.65.2)")
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
-
-
 @pytest.fixture
 def open_page(browser):
     """``open_page(url, on_response=None)`` -> (page, console errors): a fresh page, once

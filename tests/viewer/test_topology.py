@@ -1,5 +1,5 @@
-"""Issue 12.3: topology shared when it repeats (live server and export), frames whose
-topology changes carry their own; the page decodes each frame to the file's own mesh."""
+"""Mesh topology is shared when it repeats (live server and export), frames whose topology
+changes carry their own; the page decodes each frame to the file's own mesh."""
 
 from __future__ import annotations
 
@@ -51,6 +51,15 @@ def _header(buf: bytes) -> dict:
 
 def _source(result: Path, s: int):
     return read_mesh(result / "M" / f"frame_{s:05d}.obj")
+
+
+def _shown_at(page, result: Path, j: int):
+    """Show output frame ``j`` in the page: what the page shows of M, and the source frame
+    (the mesh read from its file) it must be."""
+    page.evaluate(f"window.kinesync.setFrame({j})")
+    page.evaluate("window.kinesync.settled()")
+    s = page.evaluate(f"window.kinesync.meshFrame('M', 'after', {j})")
+    return s, page.evaluate("window.kinesync.meshShown('M')"), _source(result, s)
 
 
 # ----------------------------------------------------------------------------- the format
@@ -161,11 +170,7 @@ def test_page_gets_fixed_faces_once_and_changing_faces_per_frame(open_page, make
 
             page, logs = open_page(url, seen)
             for j in range(2 * N - 1):
-                page.evaluate(f"window.kinesync.setFrame({j})")
-                page.evaluate("window.kinesync.settled()")
-                s = page.evaluate(f"window.kinesync.meshFrame('M', 'after', {j})")
-                got = page.evaluate("window.kinesync.meshShown('M')")
-                m = _source(res, s)
+                s, got, m = _shown_at(page, res, j)
                 assert got["key"] == f"after:{s}"
                 assert (got["vertices"], got["triangles"]) == (len(m.positions),
                                                              len(m.faces)), (kinds, j)
@@ -223,11 +228,7 @@ def test_exported_page_shows_each_frames_own_topology(open_page, make_mesh, tmp_
     out = export_html(res, tmp_path / "m.html")
     page, logs = open_page(out.as_uri())
     for j in range(2 * N - 1):
-        page.evaluate(f"window.kinesync.setFrame({j})")
-        page.evaluate("window.kinesync.settled()")
-        s = page.evaluate(f"window.kinesync.meshFrame('M', 'after', {j})")
-        got = page.evaluate("window.kinesync.meshShown('M')")
-        m = _source(res, s)
+        _, got, m = _shown_at(page, res, j)
         assert (got["vertices"], got["triangles"]) == (len(m.positions), len(m.faces)), j
         assert got["index"] == m.faces.reshape(-1).tolist(), j
     assert page.evaluate("window.kinesync.errors") == [] and logs == []
