@@ -1,4 +1,4 @@
-"""Terminal tables at 80 columns without a TTY show every number (issue 9, point 9)."""
+"""Terminal tables at 80 columns without a TTY show every number."""
 
 from __future__ import annotations
 

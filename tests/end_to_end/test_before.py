@@ -1,5 +1,5 @@
-"""One "before" (issue 9, point 3): the unedited composition that the BVHs, the viewer
-data, the report and the relative-error metric all use, translated by the printed l."""
+"""One "before": the unedited composition that the BVHs, the viewer data, the report and
+the relative-error metric all use, translated by the printed l."""
 
 from __future__ import annotations
 

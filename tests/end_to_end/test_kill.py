@@ -1,4 +1,4 @@
-"""A real ``kinesync edit`` / ``kinesync batch`` killed mid-write (issue 10): SIGKILL leaves
+"""A real ``kinesync edit`` / ``kinesync batch`` killed mid-write: SIGKILL leaves
 no process behind (no worker reparented to PID 1 holding the caller's pipes: batch's scene
 workers are processes, edit's frame workers threads) and the next run removes the staging
 folder it left; SIGTERM cleans up as Ctrl-C does and exits 143."""

@@ -1,5 +1,5 @@
-"""The OBJ rewrite with a known tail (issue 12: read each frame's text once where the track
-and the rewrite can share it): the bytes after the last ``v``/``vn`` line are copied by the
+"""The OBJ rewrite with a known tail (each frame's text read once where the track and the
+rewrite can share it): the bytes after the last ``v``/``vn`` line are copied by the
 kernel unread, and the output is byte for byte the output of the whole-file rewrite."""
 
 from __future__ import annotations

@@ -80,7 +80,7 @@ def test_varying_turn_recovers_a_slow_turn():
     assert yaw[20] == pytest.approx(math.radians(20.0))
 
 
-# --- issue 9, points 4 and 5: a bounded turn with a prior, and its uncertainty -----------
+# --- a bounded turn with a prior, and its uncertainty ----------------------------------
 
 def _objective(src, dst, theta, prior):
     """sum_k |R src_k + s* - dst_k|² + 2 μ (1 - cos θ), the optimal shift s* for θ."""

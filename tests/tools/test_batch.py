@@ -1,4 +1,4 @@
-"""kinesync batch (issue 14): real CMU scenes plus a bad one, locally in parallel and on a
+"""kinesync batch: real CMU scenes plus a bad one, locally in parallel and on a
 Dask cluster; a bad scene is isolated, batch.json lists every scene, exit 2."""
 
 from __future__ import annotations

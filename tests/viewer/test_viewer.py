@@ -243,7 +243,7 @@ def _src(page, name) -> float | None:
 
 
 def _assert_whole_in_view(page) -> None:
-    """Issue 9.10: the default camera frames every performer whole (feet to head, over the
+    """The default camera frames every performer whole (feet to head, over the
     take): every corner of the box of all joints / mesh extents projects into the view."""
     bounds = page.evaluate("window.kinesync.data.bounds")
     assert bounds and bounds["max"][1] - bounds["min"][1] > 0.5  # feet to head (or cube)
@@ -480,7 +480,7 @@ def test_ply_mesh_payload(tmp_path):
 
 
 def test_export_reports_progress(mesh_result, tmp_path):
-    """Issue 9.11: the export of a mesh scene says how far it is (the CLI shows a bar)."""
+    """The export of a mesh scene says how far it is (the CLI shows a bar)."""
     calls: list[tuple[str, int, int]] = []
     export_html(mesh_result, tmp_path / "m.html", progress=lambda *a: calls.append(a))
     assert calls and all(0 <= i <= n for _, i, n in calls)
