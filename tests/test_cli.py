@@ -98,37 +98,15 @@ def test_inputs_never_modified(demo, tmp_path):
 
     inputs = sorted((demo / "input").iterdir())
     digest = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in inputs if p.is_file()}
-    assert (
-        main(
-            [
-                "edit",
-                str(demo / "input" / "scene.toml"),
-                "--out",
-                str(tmp_path / "r"),
-                "--no-report",
-            ]
-        )
-        == 0
-    )
+    assert main(["edit", str(demo / "input" / "scene.toml"), "--out", str(tmp_path / "r"),
+                 "--no-report"]) == 0
     after = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in inputs if p.is_file()}
     assert after == digest
 
 
 def test_paper_preset_rounds_rates(demo, tmp_path):
-    assert (
-        main(
-            [
-                "edit",
-                str(demo / "input" / "scene.toml"),
-                "--out",
-                str(tmp_path / "p"),
-                "--preset",
-                "paper",
-                "--no-report",
-            ]
-        )
-        == 0
-    )
+    assert main(["edit", str(demo / "input" / "scene.toml"), "--out", str(tmp_path / "p"),
+                 "--preset", "paper", "--no-report"]) == 0
     rep = json.loads((tmp_path / "p" / "report.json").read_text())
     assert rep["preset"] == "paper" and rep["parameters"]["timing"]["round_rates"] is True
     for seg in rep["segments"]:

@@ -294,11 +294,14 @@ def test_vertex_element_with_list_property(tmp_path: Path, e: str) -> None:
     assert diff.size > 0 and diff.min() > data.index(b"end_header")
 
 
+def _ascii_head(kind: str, n: int = 2) -> bytes:
+    """The header of an ASCII PLY of ``n`` vertices with x, y, z of type ``kind``."""
+    props = b"".join(b"property %s %s\n" % (kind.encode(), a) for a in (b"x", b"y", b"z"))
+    return b"ply\nformat ascii 1.0\nelement vertex %d\n%send_header\n" % (n, props)
+
+
 def test_integer_coordinates(tmp_path: Path) -> None:
-    head = (
-        b"ply\nformat ascii 1.0\nelement vertex 2\nproperty int x\nproperty int y\n"
-        b"property int z\nend_header\n"
-    )
+    head = _ascii_head("int")
     src = tmp_path / "i.ply"
     src.write_bytes(head + b"1 2 3\n-4 5 6\n")
     with pytest.raises(InputError, match="integer"):
@@ -394,10 +397,7 @@ def test_missing_file(tmp_path: Path) -> None:
 
 
 def test_ascii_non_number(tmp_path: Path) -> None:
-    head = (
-        b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
-        b"property float z\nend_header\n"
-    )
+    head = _ascii_head("float")
     src = tmp_path / "a.ply"
     src.write_bytes(head + b"1 2 3\n1 two 3\n")
     with pytest.raises(InputError, match="not a number"):
