@@ -273,11 +273,9 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
                     root_m=tl.roots[i][ok], yaw_rad=yaw, up=t.up,
                     fps=result.scene.output_fps)))
         if t.mesh_paths:
-            from .meshout import write_mesh_performer
-
-            write_mesh_performer(out / p.name, result, i, after, before, jobs=jobs,
-                                 materialize=materialize, progress=progress,
-                                 executor=executor)
+            _write_mesh_performer(out / p.name, p, after, before, i, jobs=jobs,
+                                  materialize=materialize, progress=progress,
+                                  executor=executor)
     # the BVH writes, then the CSVs, two at a time: their kernels and file writes release
     # the GIL (the CSVs of two 120 000-frame takes are 0.3 s: beside the BVH writes, not
     # before them)
@@ -303,6 +301,63 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
         from .report import write_report
 
         write_report(result, out)
+
+
+def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int, *,
+                          jobs: int | None, materialize: bool, progress: Progress | None,
+                          executor: object | None) -> None:
+    """``<name>/``: the rewritten frames (:func:`kinesync.meshout.write_mesh_frames`), the
+    mesh timeline ``timeline.json`` (which file each output frame shows, each frame's
+    shift, the unedited scene's source frames and their one transform: what
+    :func:`read_mesh_timeline` reads) and, with ``materialize``, ``frames/``: a
+    constant-rate sequence at the output fps (hard links where the platform allows, else
+    copies)."""
+    from .io.meshseq import mesh_format
+    from .meshout import nearest_frames, write_mesh_frames
+
+    t = p.take
+    paths = t.mesh_paths
+    shown = nearest_frames(after.source_frames[index])
+    frames, shifts = write_mesh_frames(dst, p, shown, jobs=jobs, executor=executor,
+                                       progress=progress)
+    yaws = p.after.yaw[frames]
+    shown_before = nearest_frames(before.source_frames[index])
+    doc = {
+        "name": t.name,
+        "format": mesh_format(paths[0]),
+        "metres_per_unit": t.metres_per_unit,
+        "source_fps": t.fps,
+        "output_fps": after.fps,
+        "yaw_deg": math.degrees(float(yaws[0]) if len(yaws) else 0.0),
+        "frames": [{"source_frame": int(f), "file": paths[f].name,
+                    "displacement_m": [float(x) for x in off]}
+                   for f, off in zip(frames, shifts, strict=True)],
+        "output": [{"output_frame": j, "time_s": float(after.times[j]),
+                    "source_frame": int(s)} for j, s in enumerate(shown) if s >= 0],
+        "before": {
+            "output": [{"output_frame": j, "source_frame": int(s)}
+                       for j, s in enumerate(shown_before) if s >= 0],
+            "sources": [str(q.resolve()) for q in paths],
+            # the unedited scene: the source frame as loaded (the scene's `place`, no
+            # fitted turn), moved by eq. 4's shift: one rigid transform for the whole take
+            "yaw_deg": math.degrees(p.before.constant_yaw or 0.0),
+            "offset_m": [float(x) for x in p.before.shift[0]],
+        },
+    }
+    _atomic_text(dst / "timeline.json", json.dumps(doc, indent=1))
+    if materialize:
+        mat = dst / "frames"
+        mat.mkdir()
+        ext = paths[0].suffix
+        for j, s in enumerate(shown):
+            if s < 0:
+                continue
+            src = dst / paths[s].name
+            link = mat / f"frame_{j:05d}{ext}"
+            try:
+                os.link(src, link)
+            except OSError:
+                shutil.copyfile(src, link)
 
 
 def _write_bvh(path: Path, skeleton: Any, **kw: Any) -> None:
