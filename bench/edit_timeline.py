@@ -3,9 +3,8 @@
 Runs the console script's ``main`` in this process (its process settings first, as
 ``kinesync`` does) on ``SCENE`` into a fresh ``--out`` folder, and prints, in seconds since
 this script started: the import of ``kinesync.cli``; the import of the kernel modules (with
-numba where the kernels are not built ahead of time: ``kinesync --version`` says which);
-the loads (``compose._load_takes``) with the first and the median root-track frame (the
-first one waits for the first kernel call: the build's module, or numba loading its cache);
+numba); the loads (``compose._load_takes``) with the first and the median root-track frame
+(the first one waits for the first kernel call: numba loading it from its cache);
 the step from the loads to the first mesh write (the solve, and the ``scipy.linalg`` import
 it brings); each performer's mesh write with its first and median frame and the CPU it
 used; the end; and the garbage collections made (count and seconds). Mesh performers only
@@ -111,17 +110,16 @@ def main(argv: list[str] | None = None) -> int:
         setattr(mod, name, run)
 
     phase(compose, "_load_takes", lambda a: "loads (root tracks)")
-    phase(meshout, "write_mesh_performer",
-          lambda a: f"mesh write of {a[1].performers[a[2]].name}")
+    phase(meshout, "write_mesh_frames", lambda a: f"mesh write of {a[1].take.name}")
     rc = cli.main(["edit", args.scene, "--out", str(out), "--no-report"])
     end = _now()
     gc.callbacks.remove(on_gc)
     if args.out is None:
         shutil.rmtree(out.parent, ignore_errors=True)
     rows.sort(key=lambda r: r[1])
-    import kinesync.io.kernel as kernel_mod  # an older tree (--src) may not have backend()
+    import kinesync.io.kernel as kernel_mod
 
-    how = getattr(kernel_mod, "backend", lambda: "jit (a tree before the build)")()
+    how = kernel_mod.backend()
     print(f"kinesync edit {args.scene}: exit {rc}, {end:.3f} s in all; kernels: {how}")
     print(f"  {'phase':34s} {'start':>6s} {'end':>6s} {'wall':>6s}")
     last = 0.0
