@@ -72,6 +72,17 @@ def _mid_write(proc: subprocess.Popen, pattern: str, *, workers: int = 0,
     raise AssertionError("the run never reached the mesh rewrite")
 
 
+def _edit_mid_write(scene: Path, out: Path) -> tuple[subprocess.Popen, list[int]]:
+    """``kinesync edit scene --out out`` with two frame workers, caught while it writes a
+    mesh frame: the process and the ids of its descendants (killed if never caught)."""
+    proc = _start("edit", str(scene), "--out", str(out), "--no-report", "--jobs", "2")
+    try:
+        return proc, _mid_write(proc, f"{out.parent}|.{out.name}.partial-*/B/frame_*.obj")
+    except BaseException:
+        proc.kill()
+        raise
+
+
 def _all_gone(pids: list[int], timeout: float = 10.0) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -95,9 +106,8 @@ def _staging(out: Path) -> list[Path]:
 def test_sigkill_edit_leaves_nothing_running_and_next_run_cleans(slow_scene, tmp_path):
     meshes, bvh_only = slow_scene
     out = tmp_path / "result"
-    proc = _start("edit", str(meshes), "--out", str(out), "--no-report", "--jobs", "2")
+    proc, kids = _edit_mid_write(meshes, out)
     try:
-        kids = _mid_write(proc, f"{tmp_path}|.result.partial-*/B/frame_*.obj")
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=30)  # the caller's pipes reach end-of-file
         assert proc.returncode == -signal.SIGKILL
@@ -116,9 +126,8 @@ def test_sigkill_edit_leaves_nothing_running_and_next_run_cleans(slow_scene, tmp
 def test_sigterm_edit_cleans_up_like_ctrl_c(slow_scene, tmp_path):
     meshes, _ = slow_scene
     out = tmp_path / "result"
-    proc = _start("edit", str(meshes), "--out", str(out), "--no-report", "--jobs", "2")
+    proc, kids = _edit_mid_write(meshes, out)
     try:
-        kids = _mid_write(proc, f"{tmp_path}|.result.partial-*/B/frame_*.obj")
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 143, err.decode()
