@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="result folder (default: a temporary one)")
     ap.add_argument("--gc", action="store_true",
                     help="keep the garbage collector on during the start-up and the loads "
-                         "(as before the sixth stop), to count what it cost there")
+                         "(the CLI turns it off there), to count what it would cost")
     ap.add_argument("--src", default=str(ROOT / "src"),
                     help="the kinesync sources to time (another checkout's src/: compile it "
                          "to bytecode first, python -m compileall)")
