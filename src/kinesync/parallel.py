@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import os
+import queue
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -121,12 +122,14 @@ def _stream(ex: Any, fn: Callable[[T], R], items: Sequence[T], window: int,
             progress: Callable[[int], None] | None, on_done: Callable[[int, R], None] | None,
             on_error: Callable[[T, Exception], R] | None) -> list[R]:
     """Submit ``items`` to ``ex`` with at most ``window`` in flight; results in item order.
-    Futures other than ``concurrent.futures.Future`` (a Dask-like executor's) are collected
-    in submission order."""
+    ``concurrent.futures`` futures are collected as they end (each one's done callback puts
+    it on a queue: one lock operation an item), others (a Dask-like executor's) in
+    submission order."""
     out: list[Any] = [None] * len(items)
     todo = iter(enumerate(items))
     pending: dict[Any, int] = {}
     order: deque = deque()
+    ended: queue.SimpleQueue = queue.SimpleQueue()
     done = 0
 
     def fill() -> None:
@@ -136,33 +139,28 @@ def _stream(ex: Any, fn: Callable[[T], R], items: Sequence[T], window: int,
                 return
             fut = ex.submit(fn, nxt[1])
             pending[fut] = nxt[0]
-            order.append(fut)
+            if isinstance(fut, cf.Future):
+                fut.add_done_callback(ended.put)
+            else:
+                order.append(fut)
 
     try:
         fill()
         while pending:
-            if all(isinstance(f, cf.Future) for f in pending):
-                finished, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
-            else:
-                finished = {order[0]}
-            for fut in finished:
-                i = pending.pop(fut)
-                try:
-                    order.remove(fut)
-                except ValueError:
-                    pass
-                try:
-                    r = fut.result()
-                except Exception as exc:
-                    if on_error is None:
-                        raise
-                    r = on_error(items[i], exc)
-                out[i] = r
-                done += 1
-                if on_done:
-                    on_done(i, r)
-                if progress:
-                    progress(done)
+            fut = order.popleft() if order else ended.get()
+            i = pending.pop(fut)
+            try:
+                r = fut.result()
+            except Exception as exc:
+                if on_error is None:
+                    raise
+                r = on_error(items[i], exc)
+            out[i] = r
+            done += 1
+            if on_done:
+                on_done(i, r)
+            if progress:
+                progress(done)
             fill()
     except BaseException:
         for fut in pending:
