@@ -180,3 +180,26 @@ def test_cpu_count_bounds_the_default(monkeypatch) -> None:
     names: set[str] = set()
     map_jobs(lambda x: names.add(threading.current_thread().name), range(4))
     assert names == {threading.current_thread().name}  # one core: in this thread
+
+
+def test_a_failure_sets_stop_before_the_running_items_are_waited_for() -> None:
+    """``stop`` is set as the map ends early, so a long item that polls it ends at its next
+    step instead of running to its end."""
+    stop = threading.Event()
+    steps: list[int] = []
+
+    def item(x: int) -> int:
+        if x == 1:
+            time.sleep(0.05)
+            raise ValueError("item 1")
+        for k in range(400):  # 20 s unless stopped
+            if stop.is_set():
+                break
+            steps.append(k)
+            time.sleep(0.05)
+        return x
+
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="item 1"):
+        map_jobs(item, [0, 1], jobs=2, stop=stop)
+    assert stop.is_set() and time.monotonic() - t0 < 5 and len(steps) < 100

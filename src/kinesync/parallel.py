@@ -22,6 +22,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import os
 import queue
+import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -48,7 +49,8 @@ def map_jobs(fn: Callable[[T], R], items: Iterable[T], *, jobs: int | None = Non
              on_done: Callable[[int, R], None] | None = None,
              on_error: Callable[[T, Exception], R] | None = None,
              what: str = "items", batch: int | None = None,
-             writes: Callable[[T], Path] | None = None) -> list[R]:
+             writes: Callable[[T], Path] | None = None,
+             stop: threading.Event | None = None) -> list[R]:
     """``[fn(x) for x in items]`` in parallel (see the module for where it runs).
 
     ``jobs``: local workers requested (None: one per core; 1: in this process);
@@ -59,7 +61,9 @@ def map_jobs(fn: Callable[[T], R], items: Iterable[T], *, jobs: int | None = Non
     the default raises ``exc``); ``what``: what the items are, in messages and task names;
     ``batch``: items per cluster task (default :func:`kinesync.cluster.batch_size`);
     ``writes(item)``: the file an item writes atomically, for a cluster run to remove the
-    temporary files that a worker killed mid-write left (its batch was rerun elsewhere).
+    temporary files that a worker killed mid-write left (its batch was rerun elsewhere);
+    ``stop``: set when the map ends early (a failure, Ctrl-C), before it waits for the
+    threads to finish their items (a long item may poll it and end at its next step).
     Items and ``fn`` must pickle for processes and a cluster."""
     items = list(items)
     if not items:
@@ -74,7 +78,7 @@ def map_jobs(fn: Callable[[T], R], items: Iterable[T], *, jobs: int | None = Non
         return out
     if executor is not None:
         width = int(getattr(executor, "_max_workers", 0) or jobs or os.cpu_count() or 1)
-        return _stream(executor, fn, items, 2 * width, progress, on_done, on_error)
+        return _stream(executor, fn, items, 2 * width, progress, on_done, on_error, stop)
     n = 1 if jobs == 1 else min(size(jobs) if size is not None else
                                 (int(jobs) if jobs else os.cpu_count() or 1), len(items))
     if n <= 1:
@@ -86,7 +90,7 @@ def map_jobs(fn: Callable[[T], R], items: Iterable[T], *, jobs: int | None = Non
     else:
         pool = cf.ThreadPoolExecutor(max_workers=n, thread_name_prefix=f"kinesync-{what}")
     try:
-        out = _stream(pool, fn, items, max(2, 2 * n), progress, on_done, on_error)
+        out = _stream(pool, fn, items, max(2, 2 * n), progress, on_done, on_error, stop)
     except BaseException:
         if processes:  # a worker mid-item is not waited for: its output is staged
             for proc in list((getattr(pool, "_processes", None) or {}).values()):
@@ -120,7 +124,8 @@ def _serial(fn: Callable[[T], R], items: Sequence[T], progress: Callable[[int], 
 
 def _stream(ex: Any, fn: Callable[[T], R], items: Sequence[T], window: int,
             progress: Callable[[int], None] | None, on_done: Callable[[int, R], None] | None,
-            on_error: Callable[[T, Exception], R] | None) -> list[R]:
+            on_error: Callable[[T, Exception], R] | None,
+            stop: threading.Event | None = None) -> list[R]:
     """Submit ``items`` to ``ex`` with at most ``window`` in flight; results in item order.
     ``concurrent.futures`` futures are collected as they end (each one's done callback puts
     it on a queue: one lock operation an item), others (a Dask-like executor's) in
@@ -163,6 +168,8 @@ def _stream(ex: Any, fn: Callable[[T], R], items: Sequence[T], window: int,
                 progress(done)
             fill()
     except BaseException:
+        if stop is not None:
+            stop.set()
         for fut in pending:
             fut.cancel()
         raise

@@ -1,5 +1,6 @@
-"""Local workers: processes that die with their parent, and how many workers (threads or
-processes) the machine's memory allows.
+"""Local workers of the one parallel map (:func:`kinesync.parallel.map_jobs`): processes
+that die with their parent, and how many workers (threads or processes) the machine's memory
+allows.
 
 - :func:`process_pool`: a ``ProcessPoolExecutor`` whose workers end when the process that
   made them ends, even by SIGKILL (a watchdog thread in each worker that exits when that
@@ -8,8 +9,8 @@ processes) the machine's memory allows.
   leaves workers holding the caller's pipes open. Workers ignore SIGINT: the parent
   handles Ctrl-C (cancels, removes its staging folder).
 - :func:`pool_size`: how many workers fit, from the largest frame and the memory available
-  (a pure function); :func:`frame_pool_size` applies it to frame files (the mesh threads
-  of :mod:`kinesync.io.meshseq`); :func:`available_memory` reads that memory.
+  (a pure function); :func:`frame_pool_size` applies it to frame files (the ``size`` of
+  the mesh maps of :mod:`kinesync.io.meshseq`); :func:`available_memory` reads that memory.
 """
 
 from __future__ import annotations
