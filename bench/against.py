@@ -1,8 +1,9 @@
 """The ``--against`` of the edit benchmarks: the same edit run by another tree in the same
 minutes (the machine's speed drifts within the hour, so code is compared alternating).
 
-``SRC`` is another checkout's ``src/`` (``PYTHONPATH=SRC``); ``jit`` is this tree with its
-kernels under numba's JIT (``KINESYNC_KERNELS=jit``) against its build ahead of time.
+``SRC`` is another checkout's ``src/`` (``PYTHONPATH=SRC``). Its kernels compile into its
+own numba cache on its first edit: warm it first (``kinesync kernels --build`` in that tree),
+or the first of its runs includes the compilation.
 """
 
 from __future__ import annotations
@@ -13,8 +14,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-HELP = ("also time the edit of another checkout's src/, alternating; 'jit': this tree with "
-        "its kernels under numba's JIT")
+HELP = "also time the edit of another checkout's src/, alternating"
 
 
 def prepare(against: str | None) -> dict[str, str]:
@@ -22,11 +22,9 @@ def prepare(against: str | None) -> dict[str, str]:
     first: with PYTHONDONTWRITEBYTECODE set (as here) a tree without it compiles every
     module again on every run (30-40 ms a command, and more for a checkout never set up);
     scripts/setup.sh does the same for this one."""
-    other = [] if against in (None, "jit") else [against]
+    other = [] if against is None else [against]
     subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "src"), *other],
                    check=True, stdout=subprocess.DEVNULL)
-    if against == "jit":
-        return dict(os.environ, KINESYNC_KERNELS="jit")
     return dict(os.environ, PYTHONPATH=str(Path(against or ".").resolve()))
 
 

@@ -10,7 +10,6 @@ in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go un
     python bench/edit_long_bvh.py                      # 2 x 120 000 frames
     python bench/edit_long_bvh.py --frames 20000 --repeat 1
     python bench/edit_long_bvh.py --against ../old/src   # another checkout too, alternating
-    python bench/edit_long_bvh.py --against jit          # this tree under numba's JIT too
 
 Both trees are compiled to bytecode first with ``--against`` (else the one without it
 compiles every module on every run).

@@ -32,11 +32,8 @@ Everything is deleted at the end.
     python bench/edit_mesh.py --frames 8 --vertices 20000 --repeat 1
     python bench/edit_mesh.py --no-turn       # B only translated (orient = false)
     python bench/edit_mesh.py --against ../old/src   # also another checkout's edit, alternating
-    python bench/edit_mesh.py --against jit          # also this tree under numba's JIT
     python bench/edit_mesh.py --timeline      # then one edit's phases (bench/edit_timeline.py)
 
-``--against jit`` runs this tree's edit with ``KINESYNC_KERNELS=jit`` instead: the kernels
-under numba's JIT against their build ahead of time (``kinesync kernels``), in the same run.
 ``--against SRC`` runs the same edit with ``PYTHONPATH=SRC`` (another checkout's ``src/``)
 after each edit of this one, and prints its median and the ratio new / old: the machine's
 speed drifts, so code is compared within the same minutes. Both trees are compiled to

@@ -23,16 +23,17 @@ if [ ! -f "$stamp" ]; then
   rm -f .venv/.setup-"${1:-run}"-*
   touch "$stamp"
 fi
-# the file kernels compiled ahead of time for this machine (src/kinesync/io/kernel.py), once
-# per change of their sources: commands then start without numba. Where it cannot be built
-# (no C compiler) every kernel runs under numba's JIT, as fast after its first call.
-if ! .venv/bin/kinesync kernels --check > /dev/null; then
-  echo "building kinesync's kernels ahead of time (about a minute, once per change of them)"
+# kinesync's file kernels compiled into numba's cache (src/kinesync/io/kernel.py), once per
+# change of their sources or of numba: about a minute that the first command would spend
+# otherwise. SETUP_KERNELS=0 leaves it to the caller (scripts/test.sh runs it alongside
+# the linters). Where it fails, each kernel compiles on its first call instead.
+if [ "${SETUP_KERNELS:-1}" != "0" ] && ! .venv/bin/kinesync kernels --check > /dev/null; then
+  echo "compiling kinesync's kernels into numba's cache (about a minute, once per change of them)"
   if .venv/bin/kinesync kernels --build > .venv/build_kernels.log 2>&1; then
     tail -n 1 .venv/build_kernels.log
   else
     tail -n 20 .venv/build_kernels.log >&2
-    echo "warning: the ahead-of-time kernel build failed (.venv/build_kernels.log);" \
-      "kinesync runs its kernels under numba's JIT" >&2
+    echo "warning: compiling kinesync's kernels failed (.venv/build_kernels.log);" \
+      "each compiles on its first call instead" >&2
   fi
 fi

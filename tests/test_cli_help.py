@@ -40,4 +40,4 @@ def test_version_says_how_the_kernels_run(capsys):
     out = capsys.readouterr()
     lines = (out.out + out.err).splitlines()
     assert lines[0].startswith("kinesync ") and lines[1] == f"kernels: {backend()}"
-    assert lines[1].startswith(("kernels: aot (", "kernels: jit ("))
+    assert lines[1].startswith("kernels: numba ")

@@ -1,10 +1,14 @@
-"""kinesync.io.kernel: every numba kernel of kinesync is cached under one stamp over all the
-kernel modules, so a changed helper recompiles the kernels that inline it."""
+"""kinesync.io.kernel: numba kernels cached in one folder per version of all the kernel
+modules (a changed helper recompiles the kernels that inline it), the primitives, and
+``kinesync kernels``."""
 
 from __future__ import annotations
 
-import importlib
+import ast
+import json
 import os
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -13,44 +17,112 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from numba.core.registry import CPUDispatcher
 
 from kinesync.io import kernel
 
 IO = Path(kernel.__file__).parent
+PACKAGE = IO.parent
 
 
-def test_every_module_with_kernels_is_in_the_stamp() -> None:
+# ---------------------------------------------------------------- the cache folder
+
+def test_every_module_with_kernels_is_in_the_digest() -> None:
     using = {p.name for p in IO.glob("*.py")
              if "from kinesync.io.kernel import" in p.read_text(encoding="utf-8")}
     assert using and using | {"kernel.py"} == set(kernel.KERNEL_MODULES)
 
 
-def test_every_kernel_carries_the_stamp_of_all_modules() -> None:
-    stamp = kernel.source_stamp()
-    assert [s[0] for s in stamp] == list(kernel.KERNEL_MODULES)
-    seen = 0
-    for name in kernel.KERNEL_MODULES:
-        mod = importlib.import_module(f"kinesync.io.{name.removesuffix('.py')}")
-        for obj in vars(mod).values():
-            if isinstance(obj, kernel.Kernel) and obj.py_func.__module__ == mod.__name__:
-                jit = obj.jit
-                assert isinstance(jit, CPUDispatcher)
-                assert jit._cache._cache_file._source_stamp == stamp, obj.name
-                seen += 1
-    assert seen >= 20  # the OBJ, PLY, BVH and number kernels
-
-
-@pytest.mark.parametrize("stamp", ["source_stamp", "source_digest"])
-def test_the_stamp_moves_with_any_module(tmp_path, monkeypatch, stamp) -> None:
-    """The JIT cache's stamp and the ahead-of-time build's digest both move with a change
-    to any kernel module."""
+def test_the_digest_moves_with_any_module(tmp_path) -> None:
     for name in kernel.KERNEL_MODULES:
         (tmp_path / name).write_text("# a module\n")
-    monkeypatch.setattr(kernel, "_HERE", tmp_path)
-    before = getattr(kernel, stamp)()
+    before = kernel.source_digest(tmp_path)
     (tmp_path / "float_text.py").write_text("# a module, changed\n")
-    assert getattr(kernel, stamp)() != before
+    assert kernel.source_digest(tmp_path) != before
+    assert kernel.cache_dir(before) != kernel.cache_dir(kernel.source_digest(tmp_path))
+
+
+def test_numba_caches_every_kernel_in_the_folder_of_these_sources() -> None:
+    from kinesync.io import bvh, decimal_text, float_text, obj, ply  # noqa: F401
+
+    assert kernel.CACHE_DIR == kernel.cache_dir()
+    assert os.environ["NUMBA_CACHE_DIR"] == str(kernel.CACHE_DIR)
+    assert numba.config.CACHE_DIR == str(kernel.CACHE_DIR)
+    found = kernel.kernels()
+    assert len(found) >= 20  # the OBJ, PLY, BVH and number kernels
+    for name, disp in found.items():
+        assert disp.py_func.__name__ == name.split(".")[1], name
+        assert disp.targetoptions["nogil"], name
+        assert str(disp.stats.cache_path).startswith(str(kernel.CACHE_DIR)), name
+    float_text.shortest_texts(np.array([0.1, 2.5]))  # loads or compiles it, in the folder
+    disp = found["float_text._shortest_kernel"]
+    assert disp.signatures and sum(disp.stats.cache_hits.values()) + sum(
+        disp.stats.cache_misses.values()) >= 1
+
+
+_HELPER = "\n\n@_inline\ndef _probe_helper():\n    return 1111\n"
+_CALLER = ("\n\nfrom kinesync.io.float_text import _probe_helper  # noqa: E402\n\n\n"
+           "@_jit\ndef _probe():\n    return _probe_helper()\n")
+_PROBE = ("{first}"
+          "from kinesync.io import kernel, ply\n"
+          "import numba\n"
+          "value = ply._probe()\n"
+          "hit = sum(ply._probe.stats.cache_hits.values())\n"
+          "print(value, 'loaded' if hit else 'compiled', kernel.CACHE_DIR,\n"
+          "      numba.config.CACHE_DIR == str(kernel.CACHE_DIR),\n"
+          "      str(ply._probe.stats.cache_path).startswith(str(kernel.CACHE_DIR)))\n")
+
+
+def _copy_package(tmp_path: Path) -> Path:
+    """The kinesync package copied without its caches, a helper appended to float_text
+    and a kernel that inlines it to ply (a module that does not change below)."""
+    src = tmp_path / "src"
+    shutil.copytree(PACKAGE, src / "kinesync",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    ft = src / "kinesync" / "io" / "float_text.py"
+    ft.write_text(ft.read_text(encoding="utf-8") + _HELPER, encoding="utf-8")
+    ply = src / "kinesync" / "io" / "ply.py"
+    ply.write_text(ply.read_text(encoding="utf-8") + _CALLER, encoding="utf-8")
+    return src
+
+
+def _probe(src: Path, numba_first: bool = False) -> list[str]:
+    """Run ``ply._probe`` in a fresh process of the copy ``src``: its value, whether it
+    loaded from the cache or compiled, the cache folder, and whether numba's
+    configuration and the kernel's cache are that folder."""
+    env = dict(os.environ, PYTHONPATH=str(src))
+    env.pop("NUMBA_CACHE_DIR", None)
+    code = _PROBE.format(first="import numba\n" if numba_first else "")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return run.stdout.split()
+
+
+def test_a_changed_helper_recompiles_the_kernels_that_inline_it(tmp_path) -> None:
+    """numba checks only the file that defines a kernel: here ``ply._probe`` inlines a
+    helper of float_text, which changes to a text of the same size while ply.py stays as
+    it was. A fresh process must run the new helper, compiled into a new folder, and the
+    next one load it from there."""
+    src = _copy_package(tmp_path)
+    first = _probe(src)
+    assert first[:2] == ["1111", "compiled"] and first[3:] == ["True", "True"]
+    assert _probe(src)[:3] == ["1111", "loaded", first[2]]
+    ft = src / "kinesync" / "io" / "float_text.py"
+    ft.write_text(ft.read_text(encoding="utf-8").replace("return 1111", "return 2222"),
+                  encoding="utf-8")
+    changed = _probe(src)
+    assert changed[:2] == ["2222", "compiled"] and changed[2] != first[2]
+    assert _probe(src)[:3] == ["2222", "loaded", changed[2]]
+
+
+def test_the_folder_holds_where_numba_was_imported_first(tmp_path) -> None:
+    """A program that imported numba before kinesync: numba read its configuration then,
+    and kinesync's kernels still go to their own folder (numba.config.CACHE_DIR)."""
+    src = _copy_package(tmp_path)
+    first = _probe(src, numba_first=True)
+    assert first[:2] == ["1111", "compiled"] and first[3:] == ["True", "True"]
+    again = _probe(src)  # kinesync first: the same folder, loaded
+    assert again[:3] == ["1111", "loaded", first[2]]
 
 
 # ---------------------------------------------------------------- the kernel primitives
@@ -64,13 +136,16 @@ def _fill_borrowed(a):
     return b.sum()
 
 
-def test_borrow_is_a_view_of_the_same_memory_strides_included() -> None:
+@pytest.mark.parametrize("contiguous", [True, False])
+def test_borrow_is_a_view_of_the_same_memory(contiguous: bool) -> None:
     whole = np.zeros((6, 8))
-    view = whole[::2, 1::3]  # not contiguous: the strides must carry over
+    view = whole[:3, :3].copy() if contiguous else whole[::2, 1::3]
     total = _fill_borrowed(view)
     expect = np.add.outer(10 * np.arange(3), np.arange(3)).astype(float)
     assert np.array_equal(view, expect) and total == expect.sum()
-    assert whole.sum() == expect.sum()  # nothing written outside the view
+    if not contiguous:  # another layout: the array itself, strides kept
+        assert whole.sum() == expect.sum()
+    assert kernel.borrow(view) is view  # in Python
 
 
 @numba.njit(cache=False)
@@ -84,9 +159,27 @@ def _words(buf):
 @settings(max_examples=60, deadline=None)
 @given(st.binary(min_size=8, max_size=40))
 def test_load8_reads_eight_bytes_at_any_offset(data: bytes) -> None:
-    got = _words(np.frombuffer(data, np.uint8))
+    buf = np.frombuffer(data, np.uint8)
     want = [int.from_bytes(data[i:i + 8], sys.byteorder) for i in range(len(data) - 7)]
-    assert got.tolist() == want
+    assert _words(buf).tolist() == want
+    assert [kernel.load8(buf, i) for i in range(len(data) - 7)] == want
+
+
+@numba.njit(cache=False)
+def _put(buf, i, v):
+    kernel.store8(buf, i, v)
+
+
+@settings(deadline=None)
+@given(st.integers(0, 2**64 - 1), st.integers(0, 8))
+def test_store8_writes_eight_bytes_at_any_offset(v: int, i: int) -> None:
+    want = np.zeros(16, np.uint8)
+    want[i:i + 8] = np.frombuffer(v.to_bytes(8, sys.byteorder), np.uint8)
+    got = np.zeros(16, np.uint8)
+    _put(got, i, np.uint64(v))
+    py = np.zeros(16, np.uint8)
+    kernel.store8(py, i, v)
+    assert got.tobytes() == want.tobytes() == py.tobytes()
 
 
 @numba.njit(cache=False)
@@ -94,9 +187,10 @@ def _ctz(x):
     return kernel.low_zero_bits(x)
 
 
+@settings(deadline=None)
 @given(st.integers(1, 2**64 - 1))
 def test_low_zero_bits_counts_trailing_zeros(x: int) -> None:
-    assert _ctz(np.uint64(x)) == (x & -x).bit_length() - 1
+    assert _ctz(np.uint64(x)) == kernel.low_zero_bits(x) == (x & -x).bit_length() - 1
 
 
 @settings(max_examples=200, deadline=None)
@@ -133,29 +227,6 @@ def test_copy_short_copies_runs_back_to_back_near_both_ends(data: bytes, draw) -
         w = _copy_runs(out, np.frombuffer(data, np.uint8),
                        np.array(runs, np.int64).reshape(-1, 2))
         assert w == len(want) and out[:w].tobytes() == want
-
-
-def test_cached_kernels_load_without_numba_registries(tmp_path) -> None:
-    """A kernel loaded from numba's cache does not refresh numba's registries (that import
-    took 0.17-0.27 s of every command's start): a fresh process that reads an OBJ frame
-    has not imported numba's array implementations nor scipy.linalg, and gets the right
-    numbers. Run twice: the first run may compile (a cache miss refreshes, as it must).
-    Under the JIT: the build ahead of time loads no numba at all."""
-    import subprocess
-
-    frame = tmp_path / "f.obj"
-    frame.write_text("v 1.5 2 3\nv -0.5 0 1\nf 1 2 1\n")
-    code = ("import sys\n"
-            "from kinesync.io.obj import obj_track_stats\n"
-            f"s = obj_track_stats({str(frame)!r})\n"
-            "print(s.count, s.mean.tolist(), 'numba.np.arraymath' in sys.modules,"
-            " 'scipy.linalg' in sys.modules)\n")
-    env = dict(os.environ, **{kernel.MODE_ENV: "jit"})  # numba's cache, not the build
-    for _ in range(2):
-        run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True, env=env)
-    assert run.stdout.split(maxsplit=1)[1].strip() == "[0.5, 1.0, 2.0] False False"
-    assert run.stdout.startswith("2 ")
 
 
 @settings(max_examples=300, deadline=None)
@@ -231,42 +302,63 @@ def test_track_scan_over_face_lines_finds_every_later_vertex(parts, last) -> Non
         np.testing.assert_array_equal(s.max, np.max(vs, axis=0))
 
 
-def test_a_kernel_compiled_after_a_lean_cache_load_works(tmp_path) -> None:
-    """A cache miss after kernels were loaded without numba's registries (a new kernel, or
-    a new signature) compiles through numba's own pipeline, which loads the registries
-    then: a fresh process loads a cached kernel, then compiles one that allocates arrays,
-    uses numpy functions and raises; both give the right answers, and so does the new
-    kernel when a second process loads it from the cache in turn. (The track kernel is in
-    the cache here: the suite's set-up compiles every kernel first.)"""
-    import subprocess
+# ---------------------------------------------------------------- kinesync kernels
 
-    (tmp_path / "later.py").write_text(
-        "import numpy as np\n"
-        "from kinesync.io.kernel import kernel\n"
-        "@kernel\n"
-        "def later(n):\n"
-        "    a = np.arange(n).astype(np.float64)\n"
-        "    if n < 0:\n"
-        "        raise ValueError('negative')\n"
-        "    return np.sqrt(a).sum(), np.argmax(a)\n")
-    frame = tmp_path / "f.obj"
-    frame.write_text("v 1 2 3\nv 3 2 1\n")
-    code = ("import sys\n"
-            f"sys.path.insert(0, {str(tmp_path)!r})\n"
-            "from kinesync.io.obj import obj_track_stats\n"
-            f"s = obj_track_stats({str(frame)!r})\n"
-            "lean = 'numba.np.arraymath' not in sys.modules\n"
-            "from later import later\n"
-            "total, at = later(5)\n"
-            "try:\n"
-            "    later(-1)\n"
-            "except ValueError as e:\n"
-            "    err = str(e)\n"
-            "print(s.mean.tolist(), lean, round(total, 6), at, err)\n")
-    want = ["[2.0,", "2.0,", "2.0]", "True", "6.146264", "4", "negative"]
-    # first run: ``later`` compiles after the lean load; second run: it loads lean itself
-    env = dict(os.environ, **{kernel.MODE_ENV: "jit"})  # numba's cache, not the build
-    for _ in range(2):
+def test_the_workload_imports_only_the_codecs() -> None:
+    """``kinesync kernels --build`` runs the codecs, never the pipeline above them."""
+    tree = ast.parse((PACKAGE / "tools" / "kernels.py").read_text(encoding="utf-8"))
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    ours = {n for n in names if n.split(".")[0] == "kinesync"}
+    assert ours and all(n.startswith("kinesync.io") or n == "kinesync.errors" for n in ours)
+
+
+def test_the_kernels_command_reports_the_cache(capsys) -> None:
+    from kinesync.cli import main
+    from kinesync.tools import kernels as cache
+
+    assert main(["kernels"]) == 0
+    got = capsys.readouterr()
+    out = " ".join((got.out + got.err).split())
+    assert f"kernels: {' '.join(kernel.backend().split())}" in out and "cache: " in out
+    assert main(["kernels", "--check"]) == (0 if cache.warm() else 1)
+    capsys.readouterr()
+    assert main(["kernels", "--json"]) == 0
+    st = json.loads(capsys.readouterr().out)
+    assert st["backend"] == kernel.backend() and st["warm"] == cache.warm()
+    assert st["folder"] == str(kernel.CACHE_DIR)
+    if st["warm"]:
+        assert len(st["kernels"]) >= 15 and all(st["kernels"].values())
+        assert set(st["kernels"]) <= set(kernel.kernels())
+
+
+def test_the_workload_calls_every_kernel_in_the_types_an_edit_does(tmp_path) -> None:
+    """The signatures the demo's edit calls the kernels with (BVH, PLY 3D video, CSV) are
+    among those the build compiles: with a built cache a command compiles nothing."""
+    report = ("import json, sys\n"
+              "from kinesync.io import kernel\n"
+              "def sigs():\n"
+              "    return {n: sorted(str(s) for s in d.signatures)\n"
+              "            for n, d in kernel.kernels().items() if d.signatures}\n")
+    demo = report + (
+        "from kinesync.cli import main\n"
+        f"assert main(['demo', '--out', {str(tmp_path / 'demo')!r}]) == 0\n"
+        "print(json.dumps(sigs()))\n")
+    work = report + (
+        "from kinesync.tools.kernels import PARTS, workload\n"
+        "for part in PARTS:\n"
+        f"    workload({str(tmp_path)!r}, part)\n"
+        "print(json.dumps(sigs()))\n")
+    got = {}
+    for name, code in (("demo", demo), ("workload", work)):
         run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True, cwd=tmp_path, env=env)
-        assert run.stdout.split() == want
+                             cwd=tmp_path)
+        assert run.returncode == 0, run.stderr[-3000:]
+        got[name] = json.loads(run.stdout.strip().splitlines()[-1])
+    assert got["demo"]
+    for name, sigs in got["demo"].items():
+        assert set(sigs) <= set(got["workload"].get(name, ())), name

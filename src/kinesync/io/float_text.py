@@ -485,7 +485,7 @@ _MASK63 = np.int64((1 << 63) - 1)
 def _mulhi(typingctx, a, b):
     """The high 64 bits of the 128-bit product of two int64 in [0, 2**63)."""
     from llvmlite import ir as llir
-    from numba.core import types as nbtypes
+    from numba import types as nbtypes
 
     sig = nbtypes.int64(nbtypes.int64, nbtypes.int64)
 
@@ -500,7 +500,7 @@ def _mulhi(typingctx, a, b):
 @intrinsic
 def _mullo(typingctx, a, b):
     """The low 64 bits of a * b, wrapping."""
-    from numba.core import types as nbtypes
+    from numba import types as nbtypes
 
     sig = nbtypes.int64(nbtypes.int64, nbtypes.int64)
 
@@ -514,7 +514,7 @@ def _mullo(typingctx, a, b):
 def _bits(typingctx, x):
     """The IEEE 754 bits of a float64, as int64."""
     from llvmlite import ir as llir
-    from numba.core import types as nbtypes
+    from numba import types as nbtypes
 
     sig = nbtypes.int64(nbtypes.float64)
 

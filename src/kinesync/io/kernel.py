@@ -1,504 +1,301 @@
-"""kinesync's file kernels: built ahead of time where a build matches, else numba's JIT.
+"""kinesync's file kernels: numba's JIT through its public API, cached per version of the
+kernel sources.
 
-A kernel (``@kernel``) is a :class:`Kernel`: a plain Python function written for numba, and
-two ways to run it.
+A kernel is a function written for numba, compiled on its first call by
+``numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")``
+(:func:`kernel`). :func:`inline_kernel` also inlines it into its callers in numba's IR:
+small helpers called per token with array arguments. The kernels release the GIL, so
+threads run them in parallel.
 
-- **Ahead of time.** ``kinesync kernels --build`` (:mod:`kinesync.tools.kernels`, run by
-  ``scripts/setup.sh``) compiles every kernel, in each signature that kinesync calls it
-  with, into a CPython extension of its own (``numba.pycc``) in :data:`AOT_DIR`, with
-  ``manifest.json``: the modules, their argument types, and the digest of the sources and
-  the machine they were built for (:func:`source_digest`). A kernel's module is imported
-  on its first call, in about a millisecond and without numba: numba's import and first
-  dispatch were 0.2-0.3 s of every command's serial start
-  (``docs/decisions/mesh-edit-pipeline.md``, "Seventh stop"). A call whose arguments match
-  an export's types exactly (dtype, dimensions, layout, writable where the kernel writes;
-  :func:`_checker`) runs it; the exports release the GIL as the JIT kernels do.
-- **Just in time**, for every other call: no build (no C compiler), a build older than the
-  sources or made on another CPU (the digest differs), ``KINESYNC_KERNELS=jit``, arguments
-  of another type, or inside :func:`jit_only`. numba is imported then, on first use. The
-  machine code is cached beside the sources (``__pycache__``) and recompiled when any kernel
-  module changes: numba's cache checks only the file that defines a kernel (its modification
-  time and size), while our kernels inline helpers of other modules
-  (``float_text.write_shortest`` into ``obj._fast_turn``), so a changed helper used to leave
-  its callers' cached code stale. Every kernel gets one cache stamp over all of
-  :data:`KERNEL_MODULES` (set on numba's cache object, ``Dispatcher._cache._cache_file``:
-  numba 0.68 has no public hook for it). Cached machine code is loaded without numba's
-  registry refresh (:func:`_lean_cache_load`).
+**The cache.** numba caches a kernel's machine code on disk and, before loading it, checks
+only the file that defines the kernel (its modification time and size). Our kernels inline
+helpers of other modules (``float_text.write_shortest`` into the OBJ turn, :func:`copy_short`
+into every rewrite), so a changed helper would leave its callers' cached code stale. So all
+of kinesync's kernels are cached in one folder per version of all the kernel sources,
+:data:`CACHE_DIR`: ``kinesync/io/__pycache__/kernels-<digest>`` beside the sources (as
+numba's own cache), or ``$XDG_CACHE_HOME/kinesync/kernels-<digest>`` where that is not
+writable, the digest being :func:`source_digest` (every module of :data:`KERNEL_MODULES`
+and the Python, numpy, numba and llvmlite versions). A change to any kernel module, or an
+upgrade, starts an empty folder, and every kernel compiles afresh on first use (about a
+minute on two cores; ``kinesync kernels --build`` does it ahead of the first command).
 
-Kernels call one another through the same objects: numba types a :class:`Kernel` as its
-dispatcher (``_numba_type_``) and inlines it where ``inline=True`` (``targetoptions``,
-``py_func``). :func:`backend` says which way this process runs them.
+The folder reaches numba as its documented ``NUMBA_CACHE_DIR``, set before this module
+imports numba (numba reads its configuration when imported). Where numba was imported
+before kinesync (a program that uses numba itself), it is also set as
+``numba.config.CACHE_DIR``, the value numba's cache reads when a ``cache=True`` function
+is decorated, which happens after this point for every kernel. Either way the variable
+stays set for the rest of the process and its child processes: other numba functions with
+``cache=True`` decorated after kinesync's import are cached in the same folder.
 
-It also holds the kernels' primitives, numba intrinsics each a few LLVM instructions:
-:data:`borrow` (an argument array without its owner, so no atomic reference count per
-iteration), :data:`load8` / :data:`store8` (eight bytes in one unaligned load or store) and
-:data:`low_zero_bits` (``tzcnt``). Hand-written: numba has no public form of any of them.
-They are :class:`Intrinsic` objects, made numba intrinsics when numba first types them.
-:func:`copy_short` copies the short runs between rewritten numbers with them.
+**The primitives**, each a few instructions, with numba's public extension API
+(``numba.extending.overload`` / ``intrinsic``, ``numba.carray``) and llvmlite:
+:func:`borrow` (an argument array as a view without an owner: no atomic reference count
+per loop iteration), :func:`load8` / :func:`store8` (eight bytes in one unaligned load or
+store) and :func:`low_zero_bits` (``tzcnt``). Each is also a plain Python function with
+the same result, for tests. :func:`copy_short` copies the short runs between rewritten
+numbers with them.
 """
 
 from __future__ import annotations
 
-import collections
-import contextlib
-import functools
 import hashlib
-import importlib
 import json
 import os
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from kinesync.errors import KinesyncError
-
-__all__ = ["AOT_DIR", "KERNEL_MODULES", "LITTLE_ENDIAN", "MODE_ENV", "Intrinsic", "Kernel",
-           "KernelsError", "backend", "borrow", "copy_short", "inline_kernel", "intrinsic",
-           "jit_calls", "jit_only", "kernel", "kernels", "load8", "low_zero_bits",
-           "source_digest", "source_stamp", "store8"]
+__all__ = ["CACHE_DIR", "KERNEL_MODULES", "LITTLE_ENDIAN", "OPTIONS", "WARM_RECORD",
+           "backend", "borrow", "cache_dir", "copy_short", "inline_kernel", "intrinsic",
+           "kernel", "kernels", "load8", "low_zero_bits", "source_digest", "store8",
+           "warm_record"]
 
 #: the byte order :func:`load8` assumes for word-at-a-time scans (x86-64, ARM64)
 LITTLE_ENDIAN = sys.byteorder == "little"
 
 #: the modules of ``kinesync/io`` whose kernels call one another's helpers
 KERNEL_MODULES = ("bvh.py", "decimal_text.py", "float_text.py", "kernel.py", "obj.py", "ply.py")
-#: ``auto`` (the ahead-of-time build where it matches, else the JIT), ``jit`` (never the
-#: build) or ``aot`` (the build required: an error at import if it is missing or stale)
-MODE_ENV = "KINESYNC_KERNELS"
 _HERE = Path(__file__).resolve().parent
-#: where ``kinesync kernels --build`` puts the ahead-of-time build: one extension module
-#: per kernel and signature (a namespace package, ``kinesync.io.aot``) and manifest.json
-AOT_DIR = _HERE / "aot"
-_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "boundscheck": False,
-                            "error_model": "numpy"}
+#: numba's options for every kernel
+OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "boundscheck": False,
+                           "error_model": "numpy"}
+_VERSIONED = ("numpy", "numba", "llvmlite")
 
 
-def source_stamp() -> tuple[tuple[str, float, int], ...]:
-    """(name, modification time, size) of every kernel module: the JIT cache's stamp."""
-    out = []
+def source_digest(folder: Path | None = None) -> str:
+    """SHA-256 of the text of every kernel module (in ``folder``, default this package's),
+    with the Python, numpy, numba and llvmlite versions: what names the cache folder."""
+    here = _HERE if folder is None else folder
+    h = hashlib.sha256(f"python {sys.version_info[:3]} {sys.implementation.cache_tag}\n"
+                       .encode())
+    for dist in _VERSIONED:
+        try:
+            h.update(f"{dist} {metadata.version(dist)}\n".encode())
+        except metadata.PackageNotFoundError:
+            h.update(f"{dist} ?\n".encode())
     for name in KERNEL_MODULES:
-        st = os.stat(_HERE / name)
-        out.append((name, st.st_mtime, st.st_size))
-    return tuple(out)
-
-
-def _cpu() -> bytes:
-    """The CPU's model and instruction-set flags (the first processor of /proc/cpuinfo,
-    Linux; else the platform's name): the build is compiled for this CPU's instructions,
-    and a process on another CPU (a cluster worker sharing the checkout) must not run it."""
-    try:
-        with open("/proc/cpuinfo", "rb") as f:
-            head = f.read(16384).split(b"\n\n", 1)[0]
-    except OSError:
-        import platform
-
-        return f"{platform.machine()} {platform.processor()}".encode()
-    keep = (b"model name", b"flags", b"Features", b"CPU implementer", b"CPU part")
-    return b"\n".join(line for line in head.splitlines() if line.startswith(keep))
-
-
-def source_digest() -> str:
-    """SHA-256 of every kernel module's text, with the Python, numpy and CPU it is built
-    for (:func:`_cpu`): what an ahead-of-time build must match to be used (a checkout, an
-    edit, an upgrade or another machine changes it; modification times do not)."""
-    h = hashlib.sha256(f"{sys.version_info[:2]} {np.__version__} {sys.platform} "
-                       f"{os.uname().machine}\n".encode() + _cpu() + b"\n")
-    for name in KERNEL_MODULES:
-        h.update(name.encode() + b"\0" + (_HERE / name).read_bytes() + b"\0")
+        h.update(name.encode() + b"\0" + (here / name).read_bytes() + b"\0")
     return h.hexdigest()
 
 
-_STAMP = source_stamp()
-
-
-class KernelsError(KinesyncError, RuntimeError):
-    """The kernels cannot run the way asked (:data:`MODE_ENV`) or cannot be built here: a
-    message for the user, not a bug."""
-
-
-def _load_build() -> tuple[dict[str, list], str]:
-    """The ahead-of-time exports by kernel name (``[(module, argument specs)]``), and a line
-    saying which way kernels run."""
-    mode = os.environ.get(MODE_ENV, "auto").strip().lower() or "auto"
-    if mode not in ("auto", "jit", "aot"):
-        raise KernelsError(f"{MODE_ENV}={mode!r}: use auto, jit or aot")
-    if mode == "jit":
-        return {}, f"jit ({MODE_ENV}=jit)"
-    manifest = AOT_DIR / "manifest.json"
-    why = ""
+def _writable(folder: Path) -> bool:
     try:
-        meta = json.loads(manifest.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        why = "not built (kinesync kernels --build)"
-    except (OSError, ValueError) as exc:
-        why = f"unreadable ({manifest}: {exc})"
-    else:
-        if meta.get("digest") != source_digest():
-            why = "built from other sources (kinesync kernels --build)"
-        else:
-            exports = meta["exports"]
-            return exports, f"aot ({len(exports)} kernels built ahead of time)"
-    if mode == "aot":
-        raise KernelsError(f"{MODE_ENV}=aot but the ahead-of-time kernels are {why}")
-    return {}, f"jit (ahead-of-time kernels {why})"
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(folder, os.W_OK | os.X_OK)
 
 
-_EXPORTS, _BACKEND = _load_build()
-_KERNELS: dict[str, Kernel] = {}
-_AOT_ON = True  # False inside jit_only()
-#: calls that ran under the JIT, by kernel name (:func:`jit_calls`)
-_JIT_CALLS: collections.Counter[str] = collections.Counter()
-#: while not None: every argument type a kernel is called with from Python, by kernel name
-#: (``kinesync.tools.kernels`` records the signatures to build)
-_RECORD: dict[str, set] | None = None
+def cache_dir(digest: str | None = None) -> Path:
+    """The cache folder of the kernels of ``digest`` (default: these sources):
+    ``kernels-<first 16 hex digits>`` in this package's ``__pycache__``, else in the user's
+    cache folder (``$XDG_CACHE_HOME/kinesync``, default ``~/.cache/kinesync``)."""
+    name = f"kernels-{(digest or source_digest())[:16]}"
+    beside = _HERE / "__pycache__"
+    if _writable(beside):
+        return beside / name
+    user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "kinesync"
+    return user / name
 
 
-def backend() -> str:
-    """Which way this process runs kinesync's kernels, and why: ``aot (...)`` or
-    ``jit (...)``."""
-    return _BACKEND
+#: where numba caches kinesync's kernels in this process
+CACHE_DIR = cache_dir()
+os.environ["NUMBA_CACHE_DIR"] = str(CACHE_DIR)
+#: the record ``kinesync kernels --build`` writes into :data:`CACHE_DIR` once every kernel
+#: the commands call has loaded from the cache in a fresh process
+WARM_RECORD = CACHE_DIR / "kinesync-kernels.json"
+
+import numba  # noqa: E402  (after NUMBA_CACHE_DIR is set: numba reads it when imported)
+from llvmlite import ir  # noqa: E402
+from numba import types  # noqa: E402
+from numba.extending import intrinsic as _intrinsic  # noqa: E402
+from numba.extending import overload  # noqa: E402
+
+_config: Any = numba.config
+if _config.CACHE_DIR != str(CACHE_DIR):  # numba was imported before kinesync
+    _config.CACHE_DIR = str(CACHE_DIR)
+
+#: ``numba.extending.intrinsic``, typed ``Any`` for mypy: an intrinsic is called from
+#: kernels with its arguments only, not with the typing context of its definition
+intrinsic: Any = _intrinsic
+
+_KERNELS: dict[str, Any] = {}
 
 
-@contextlib.contextmanager
-def jit_only() -> Iterator[None]:
-    """Run every kernel under numba's JIT while inside (tests compare the two ways; not
-    thread-safe: it switches the whole process)."""
-    global _AOT_ON
-    before, _AOT_ON = _AOT_ON, False
-    try:
-        yield
-    finally:
-        _AOT_ON = before
-
-
-def jit_calls() -> dict[str, int]:
-    """How many calls of each kernel ran under numba's JIT in this process so far (calls
-    from Python; with a current build, those whose argument types it was not built for)."""
-    return dict(_JIT_CALLS)
-
-
-def kernels() -> dict[str, Kernel]:
-    """Every kernel defined so far, by name (``module.function``)."""
-    return dict(_KERNELS)
-
-
-def _checker(spec: list) -> Callable[[Any], bool] | None:
-    """A test of one argument against the type an export was built for (the manifest's
-    form of a numba type), or None for a type it cannot test.
-
-    The exports' wrappers unbox an array by its data pointer and shape and do not check its
-    dtype, so the test must be exact: the same dtype and dimensions, contiguous where the
-    build assumed it, writable where the kernel writes."""
-    kind = spec[0]
-    if kind == "array":
-        _, dt, ndim, layout, mutable = spec
-        def check(x: Any) -> bool:
-            if type(x) is not np.ndarray or x.ndim != ndim or x.dtype.str != dt:
-                return False
-            f = x.flags
-            return (f.aligned and (not mutable or f.writeable)
-                    and (layout == "A" or (f.c_contiguous if layout == "C" else f.f_contiguous)))
-        return check
-    if kind == "int64":
-        return lambda x: ((type(x) is int and -2**63 <= x < 2**63)
-                          or type(x) is np.int64)
-    if kind == "float64":
-        return lambda x: type(x) is float or type(x) is np.float64
-    if kind == "bool":
-        return lambda x: type(x) is bool or type(x) is np.bool_
-    if kind == "scalar":  # another numpy scalar type, by its dtype
-        t = np.dtype(spec[1]).type
-        return lambda x: type(x) is t
-    if kind == "tuple":
-        items = [_checker(s) for s in spec[1]]
-        if any(c is None for c in items):
-            return None
-        n = len(items)
-        return lambda x: (type(x) is tuple and len(x) == n
-                          and all(c(v) for c, v in zip(items, x, strict=True)))  # type: ignore[misc]
-    return None
-
-
-class Kernel:
-    """One kernel: :meth:`__call__` runs the ahead-of-time export whose argument types
-    match, else numba's dispatcher (:attr:`jit`, made on first use)."""
-
-    def __init__(self, fn: Callable, inline: bool) -> None:
-        functools.update_wrapper(self, fn)
-        self.py_func = fn
-        self.name = f"{fn.__module__.rsplit('.', 1)[-1]}.{fn.__qualname__}"
-        self.inline = inline
-        self._jit: Any = None
-        built = []
-        for module, specs in _EXPORTS.get(self.name, ()):
-            checks = [_checker(s) for s in specs]
-            if all(c is not None for c in checks):
-                built.append([module, tuple(checks), None])
-        #: [module name, argument checks, its function once imported (False: it did not
-        #: load)] per export
-        self._aot: list = built
-        _KERNELS[self.name] = self
-
-    def _export(self, args: tuple) -> Any:
-        """The ahead-of-time export built for the types of ``args`` (imported on its first
-        call), or None."""
-        n = len(args)
-        for entry in self._aot:
-            module, checks, fn = entry
-            if fn is False or len(checks) != n:
-                continue
-            if all(c(a) for c, a in zip(checks, args, strict=True)):
-                if fn is None:
-                    try:
-                        fn = entry[2] = importlib.import_module(
-                            f"{__package__}.aot.{module}").run
-                    except (ImportError, AttributeError):  # a build replaced meanwhile
-                        entry[2] = False  # never again; threads may race here, harmlessly
-                        return None
-                return fn
-        return None
-
-    def __call__(self, *args: Any) -> Any:
-        export = self._export(args) if _AOT_ON else None
-        if export is not None:
-            return export(*args)
-        _JIT_CALLS[self.name] += 1
-        if _RECORD is not None:
-            from numba import typeof
-            _RECORD.setdefault(self.name, set()).add(tuple(typeof(a) for a in args))
-        return self.jit(*args)
-
-    def aot(self, *args: Any) -> Any:
-        """Run the ahead-of-time export that matches ``args``; LookupError if none does."""
-        export = self._export(args)
-        if export is not None:
-            return export(*args)
-        raise LookupError(f"{self.name}: no ahead-of-time build for these arguments "
-                          f"({backend()})")
-
-    @property
-    def jit(self) -> Any:
-        """numba's dispatcher of this kernel (numba is imported on first use)."""
-        if self._jit is None:
-            self._jit = _dispatcher(self.py_func, self.inline)
-        return self._jit
-
-    # numba's side: a Kernel in a kernel's globals is typed, called and inlined as its
-    # dispatcher (numba.core.typing.typeof reads _numba_type_; its inlining pass reads
-    # targetoptions and py_func)
-    @property
-    def _numba_type_(self) -> Any:
-        return self.jit._numba_type_
-
-    @property
-    def targetoptions(self) -> dict:
-        return self.jit.targetoptions
-
-    def __repr__(self) -> str:
-        return f"<kinesync kernel {self.name}>"
-
-
-def _dispatcher(fn: Callable, inline: bool) -> Any:
-    """``numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")`` of
-    ``fn`` (``inline="always"`` with ``inline``), with the cache stamp of
-    :func:`source_stamp` and the lean cache load."""
-    import numba
-
-    opts = dict(_OPTIONS, inline="always") if inline else _OPTIONS
-    dispatcher = numba.njit(**opts)(fn)
-    cache = getattr(dispatcher, "_cache", None)
-    cache_file = getattr(cache, "_cache_file", None)
-    if cache_file is not None and hasattr(cache_file, "_source_stamp"):
-        cache_file._source_stamp = _STAMP
-    _lean_cache_load(cache)
+def kernel(fn: Callable) -> Any:
+    """``@kernel``: ``fn`` compiled by numba with :data:`OPTIONS` on first use (a numba
+    dispatcher, listed by :func:`kernels`)."""
+    dispatcher = numba.njit(**OPTIONS)(fn)
+    _KERNELS[f"{fn.__module__.rsplit('.', 1)[-1]}.{fn.__qualname__}"] = dispatcher
     return dispatcher
 
 
-def kernel(fn: Callable | None = None, *, inline: bool = False) -> Any:
-    """``@kernel``: ``fn`` as a :class:`Kernel`; ``inline=True`` also inlines it into its
-    callers in numba's IR (small helpers called per token with array arguments: no
-    reference counting of the arrays per call)."""
-    def make(f: Callable) -> Kernel:
-        return Kernel(f, inline)
-
-    return make(fn) if fn is not None else make
+def inline_kernel(fn: Callable) -> Any:
+    """``@inline_kernel``: :func:`kernel` that numba also inlines into its callers in its IR
+    (``inline="always"``: no reference counting of array arguments per call)."""
+    return numba.njit(**OPTIONS, inline="always")(fn)
 
 
-def _lean_cache_load(cache: Any) -> None:
-    """Make ``cache`` (one kernel's numba cache) load its machine code without numba's
-    registry refresh.
-
-    Before loading a cached overload numba calls ``target_context.refresh()``
-    (``numba.core.caching.Cache.load_overload``), which imports every implementation
-    module of numba (and, through its linear algebra, scipy.linalg) and installs their
-    typing and lowering registries: 0.17-0.27 s on the first kernel call of every process,
-    holding the GIL, before any frame is read (``docs/decisions/mesh-edit-pipeline.md``,
-    "Sixth stop"). Loading machine code needs none of it: the code is compiled and linked
-    already, and needs only numba's runtime (the reference counts and allocator its arrays
-    use, ``rtsys.initialize``; skipping that as well crashed the process). A cache miss
-    still compiles through numba's pipeline, which refreshes the registries itself
-    (``numba.core.compiler.compile_extra``). Only kinesync's kernels take this path: the
-    override is set on each kernel's own cache object, never on numba's class, so other
-    numba code in the process keeps numba's behaviour. Without the private methods this
-    needs (another numba), numba's own load stays."""
-    load = getattr(cache, "_load_overload", None)
-    guard = getattr(cache, "_guard_against_spurious_io_errors", None)
-    if load is None or guard is None:
-        return
-    from numba.core.runtime import nrt
-
-    def load_overload(sig: Any, target_context: Any) -> Any:
-        nrt.rtsys.initialize(target_context)
-        with guard():
-            return load(sig, target_context)
-
-    cache.load_overload = load_overload
+def kernels() -> dict[str, Any]:
+    """Every :func:`kernel` defined so far, by name (``module.function``): numba
+    dispatchers (``signatures``, ``stats`` and the rest of numba's public interface)."""
+    return dict(_KERNELS)
 
 
-#: ``@inline_kernel``: :func:`kernel` with ``inline=True``
-inline_kernel = functools.partial(kernel, inline=True)
+def warm_record() -> dict | None:
+    """The record of the last ``kinesync kernels --build`` in :data:`CACHE_DIR` (the kernels
+    it loaded from the cache and their signatures), or None: the cache is cold or partly
+    filled by commands."""
+    try:
+        record = json.loads(WARM_RECORD.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
 
 
-class Intrinsic:
-    """A numba intrinsic made on first use (``numba.extending.intrinsic`` of the typing
-    function), so that defining one imports no numba. numba types it through
-    ``_numba_type_``; :attr:`jit` is the intrinsic itself."""
-
-    def __init__(self, typer: Callable) -> None:
-        functools.update_wrapper(self, typer)
-        self._typer = typer
-        self._jit: Any = None
-
-    @property
-    def jit(self) -> Any:
-        if self._jit is None:
-            from numba.core.extending import intrinsic as make
-
-            self._jit = make(self._typer)
-        return self._jit
-
-    @property
-    def _numba_type_(self) -> Any:
-        from numba.core.registry import cpu_target
-
-        made = self.jit
-        ctx = cpu_target.typing_context
-        ctx.refresh()  # the intrinsic's template is installed on the next refresh
-        return ctx.resolve_value_type(made)
-
-    def __call__(self, *args: Any) -> Any:
-        raise TypeError(f"{self._typer.__name__} is a numba intrinsic: call it from a kernel")
+def backend() -> str:
+    """How this process runs kinesync's kernels: numba's JIT, its version and the cache."""
+    state = "warm" if warm_record() is not None else "cold: kinesync kernels --build"
+    return f"numba {numba.__version__} JIT, cached in {CACHE_DIR} ({state})"
 
 
-def intrinsic(typer: Callable) -> Intrinsic:
-    """``@intrinsic``: a numba intrinsic (its typing function: ``(typingctx, *args) ->
-    (signature, codegen)``), made when numba first types it (:class:`Intrinsic`)."""
-    return Intrinsic(typer)
-
+# ---------------------------------------------------------------- the primitives
 
 @intrinsic
-def _borrow(typingctx, arr):
-    """``borrow(a)``: the array ``a`` without its owner (a null meminfo), for the hot loops
-    of a kernel whose caller keeps ``a`` alive for the whole call (an argument, never an
-    array the kernel allocates).
+def _pointer(typingctx, address, like):
+    """A pointer to the dtype of the array ``like`` at the integer ``address`` (numba's
+    documented ``inttoptr`` intrinsic), for :func:`numba.carray`."""
+    if not (isinstance(address, types.Integer) and isinstance(like, types.Array)):
+        return None
+    sig = types.CPointer(like.dtype)(types.uintp, like)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return sig, codegen
+
+
+def borrow(a: np.ndarray) -> np.ndarray:
+    """``borrow(a)`` in a kernel: the C-contiguous array ``a`` as a view without an owner
+    (``numba.carray`` over its data), for the hot loops of a kernel whose caller keeps
+    ``a`` alive for the whole call (an argument, never an array the kernel allocates);
+    another layout is returned as it is. In Python: ``a``.
 
     numba counts references to arrays with atomic increments: every helper inlined into a
     loop with an array argument, and every array variable that a loop rebinds, costs a
     ``lock inc`` and a ``lock dec`` per iteration that its reference-count pruning does not
     remove across branches. Those were 40 % of the OBJ translate kernel's time (``perf``:
-    ``NRT_incref``/``NRT_decref``). numba skips the count of a null meminfo with one test,
-    so a borrowed view costs nothing per iteration."""
-    from numba.core import cgutils
-    from numba.core import types as nbtypes
+    ``NRT_incref``/``NRT_decref``). An array without an owner is not counted."""
+    return a
 
-    if not isinstance(arr, nbtypes.Array):
-        return None
 
-    def codegen(context, builder, signature, args):
-        src = context.make_array(signature.args[0])(context, builder, value=args[0])
-        dst = context.make_array(signature.return_type)(context, builder)
-        for name in ("nitems", "itemsize", "data", "shape", "strides"):
-            setattr(dst, name, getattr(src, name))
-        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
-        dst.parent = cgutils.get_null_value(dst.parent.type)
-        return dst._getvalue()
-
-    return arr(arr), codegen
+@overload(borrow)
+def _borrow(a):
+    if isinstance(a, types.Array) and a.layout == "C":
+        def view(a):
+            return numba.carray(_pointer(a.ctypes.data, a), a.shape)
+        return view
+    if isinstance(a, types.Array):
+        return lambda a: a
+    return None
 
 
 @intrinsic
-def _load8(typingctx, arr, i):
+def _load_u64(typingctx, address):
+    """The eight bytes at ``address`` as one uint64 (machine byte order, unaligned)."""
+    if not isinstance(address, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ptr = builder.inttoptr(args[0], ir.IntType(64).as_pointer())
+        return builder.load(ptr, align=1)
+
+    return types.uint64(types.uintp), codegen
+
+
+@intrinsic
+def _store_u64(typingctx, address, value):
+    """Write the uint64 ``value`` as the eight bytes at ``address`` (unaligned)."""
+    if not (isinstance(address, types.Integer) and value == types.uint64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ptr = builder.inttoptr(args[0], ir.IntType(64).as_pointer())
+        builder.store(args[1], ptr, align=1)
+        return context.get_dummy_value()
+
+    return types.none(types.uintp, types.uint64), codegen
+
+
+def _bytes_array(buf: Any, mutable: bool = False) -> bool:
+    return (isinstance(buf, types.Array) and buf.dtype == types.uint8 and buf.ndim == 1
+            and buf.layout == "C" and (buf.mutable or not mutable))
+
+
+def load8(buf: np.ndarray, i: Any) -> int:
     """``load8(buf, i)``: the eight bytes ``buf[i:i + 8]`` of a contiguous uint8 array as one
     uint64 (in the machine's byte order, one unaligned load); the caller keeps ``i + 8 <=
     buf.size``. For word-at-a-time scans (eight bytes per step instead of one)."""
-    from llvmlite import ir as llir
-    from numba.core import types as nbtypes
-
-    if not (isinstance(arr, nbtypes.Array) and arr.dtype == nbtypes.uint8 and arr.ndim == 1
-            and arr.layout == "C"):
-        return None
-
-    def codegen(context, builder, signature, args):
-        ary = context.make_array(signature.args[0])(context, builder, value=args[0])
-        idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
-        ptr = builder.bitcast(builder.gep(ary.data, [idx]), llir.IntType(64).as_pointer())
-        return builder.load(ptr, align=1)
-
-    return nbtypes.uint64(arr, i), codegen
+    return int.from_bytes(bytes(buf[i:i + 8]), sys.byteorder)
 
 
-@intrinsic
-def _store8(typingctx, arr, i, v):
+@overload(load8)
+def _load8(buf, i):
+    if _bytes_array(buf) and isinstance(i, types.Integer):
+        return lambda buf, i: _load_u64(buf.ctypes.data + np.uintp(i))
+    return None
+
+
+def store8(buf: np.ndarray, i: Any, v: Any) -> None:
     """``store8(buf, i, v)``: the uint64 ``v`` written as the eight bytes ``buf[i:i + 8]`` of
     a contiguous uint8 array (machine byte order, one unaligned store); the caller keeps
     ``i + 8 <= buf.size``."""
-    from llvmlite import ir as llir
-    from numba.core import types as nbtypes
+    buf[i:i + 8] = np.frombuffer(int(v).to_bytes(8, sys.byteorder), np.uint8)
 
-    if not (isinstance(arr, nbtypes.Array) and arr.dtype == nbtypes.uint8 and arr.ndim == 1
-            and arr.layout == "C" and arr.mutable and v == nbtypes.uint64):
-        return None
 
-    def codegen(context, builder, signature, args):
-        ary = context.make_array(signature.args[0])(context, builder, value=args[0])
-        idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
-        ptr = builder.bitcast(builder.gep(ary.data, [idx]), llir.IntType(64).as_pointer())
-        builder.store(args[2], ptr, align=1)
-        return context.get_dummy_value()
-
-    return nbtypes.none(arr, i, v), codegen
+@overload(store8)
+def _store8(buf, i, v):
+    if _bytes_array(buf, mutable=True) and isinstance(i, types.Integer) and v == types.uint64:
+        def impl(buf, i, v):
+            _store_u64(buf.ctypes.data + np.uintp(i), v)
+        return impl
+    return None
 
 
 @intrinsic
-def _low_zero_bits(typingctx, x):
-    """The number of trailing zero bits of a uint64 != 0, as int64 (one ``tzcnt``)."""
-    from llvmlite import ir as llir
-    from numba.core import types as nbtypes
-
-    if x != nbtypes.uint64:
+def _cttz(typingctx, x):
+    """The number of trailing zero bits of a uint64 != 0, as int64 (``tzcnt``)."""
+    if x != types.uint64:
         return None
 
     def codegen(context, builder, signature, args):
-        return builder.cttz(args[0], llir.Constant(llir.IntType(1), 1))
+        return builder.cttz(args[0], ir.Constant(ir.IntType(1), 1))
 
-    return nbtypes.int64(x), codegen
+    return types.int64(x), codegen
 
 
-# the intrinsics as kernels call them (mypy sees numba's typing signature otherwise)
-borrow: Any = _borrow
-load8: Any = _load8
-store8: Any = _store8
-low_zero_bits: Any = _low_zero_bits
+def low_zero_bits(x: Any) -> int:
+    """The number of trailing zero bits of a uint64 != 0, as int64 (one ``tzcnt``)."""
+    x = int(x)
+    return (x & -x).bit_length() - 1
+
+
+@overload(low_zero_bits)
+def _low_zero_bits(x):
+    if x == types.uint64:
+        return lambda x: _cttz(x)
+    return None
 
 
 @inline_kernel
 def copy_short(out, w, buf, s, g):
     """``out[w:w + g] = buf[s:s + g]`` for the short runs a rewrite copies between the
     numbers it changes (a line's keyword, the separators, a kept coordinate): eight bytes a
-    step (:data:`load8` / :data:`store8`) while both arrays have eight bytes of room, then
+    step (:func:`load8` / :func:`store8`) while both arrays have eight bytes of room, then
     byte by byte. The last step may write up to seven bytes past ``w + g``: the caller
     writes on from ``w + g``, so they are overwritten or lie past what it returns. Returns
     ``w + g``. (numba's slice assignment costs a call and a loop set-up per run: the runs
