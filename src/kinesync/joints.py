@@ -76,7 +76,7 @@ def find_feet(take: BvhTake, names: Sequence[str] | None = None) -> tuple[str, .
     def tier(i: int) -> int | None:
         nd = nodes[i]
         if nd.is_end_site():
-            parent = nd.parent.name
+            parent = nd.parent.name if nd.parent is not None else ""
             if _TOE.search(parent):
                 return 0
             if _FOOT.search(parent):
@@ -93,7 +93,7 @@ def find_feet(take: BvhTake, names: Sequence[str] | None = None) -> tuple[str, .
         t = tier(i)
         if t is None:
             continue
-        side = _side(nd.parent.name if nd.is_end_site() else nd.name)
+        side = _side(nd.parent.name if nd.is_end_site() and nd.parent is not None else nd.name)
         if side is None:
             continue
         key = (t, -depth[i], i)

@@ -1,15 +1,16 @@
 """BVH skeletons in and out.
 
-:func:`read_bvh` parses a ``.bvh`` (or ``.bvh.gz``) file, checks it, builds a
-:class:`pybvh.Bvh` and runs pybvh's forward kinematics once: :class:`BvhTake` holds the
-world position of every node in metres, in the file's own axes. :func:`write_bvh` writes an
-edited take (new root path, yaw about the up axis, new timing) with the input's hierarchy
-and channel order. (Which joints are feet and hands: :mod:`kinesync.joints`.)
+:func:`read_bvh` parses a ``.bvh`` (or ``.bvh.gz``) file, checks it, holds its hierarchy
+and motion in a :class:`Skeleton` and runs forward kinematics once (a compiled kernel):
+:class:`BvhTake` holds the world position of every node in metres, in the file's own axes.
+:func:`write_bvh` writes an edited take (new root path, yaw about the up axis, new timing)
+with the input's hierarchy and channel order. (Which joints are feet and hands:
+:mod:`kinesync.joints`.)
 
-Conventions (those of pybvh, checked against an independent FK in the tests): a joint
-whose CHANNELS list ``Zrotation Yrotation Xrotation`` has the local rotation
-``R = Rz @ Ry @ Rx`` (intrinsic), angles in degrees in the file; the root joint's world
-position is its position channels (pybvh does not add the root's OFFSET).
+Conventions (the common reading of BVH, as pybvh's and Blender's; checked against an
+independent FK in the tests): a joint whose CHANNELS list ``Zrotation Yrotation Xrotation``
+has the local rotation ``R = Rz @ Ry @ Rx`` (intrinsic), angles in degrees in the file; the
+root joint's world position is its position channels (the root's OFFSET is not added).
 """
 
 from __future__ import annotations
@@ -24,8 +25,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pybvh
-from pybvh.bvhnode import BvhEndSite, BvhJoint, BvhNode, BvhRoot
 from scipy.spatial.transform import Rotation
 
 from kinesync.errors import InputError
@@ -43,7 +42,7 @@ from kinesync.io.float_text import fixed_rows
 from kinesync.io.kernel import borrow, kernel
 from kinesync.limits import MAX_COORD_M, MAX_FPS, MAX_SOURCE_FRAMES, MIN_FPS
 
-__all__ = ["BvhTake", "read_bvh", "world_positions", "write_bvh"]
+__all__ = ["BvhNode", "BvhTake", "Skeleton", "read_bvh", "world_positions", "write_bvh"]
 
 _AXES = "XYZ"
 _CONVERT_HINT = (
@@ -57,7 +56,7 @@ class _Layout:
     """How the file stores its motion: what :func:`write_bvh` needs to write it back.
 
     ``raw`` is the MOTION block as read (file units, degrees, file column order). Joints
-    are in pybvh joint order (file order, end sites excluded).
+    are in file order, end sites excluded.
     """
 
     channels: tuple[tuple[str, ...], ...]  # per joint, declared tokens ("Xposition", ...)
@@ -67,17 +66,65 @@ class _Layout:
     orders: tuple[str, ...]  # per joint, e.g. "ZYX" (R = Rz @ Ry @ Rx)
 
 
+@dataclass(eq=False)
+class BvhNode:
+    """One node of a skeleton: a joint (the root has no ``parent``) or an end site (no
+    rotation channels, no children). ``offset``: (3,) file units; ``rot_channels``: the
+    joint's rotation axes in declared order (``["Z", "Y", "X"]``: R = Rz @ Ry @ Rx)."""
+
+    name: str
+    offset: np.ndarray
+    parent: BvhNode | None = field(default=None, repr=False)
+    rot_channels: list[str] = field(default_factory=list)
+    children: list[BvhNode] = field(default_factory=list, repr=False)
+    end_site: bool = False
+
+    def __post_init__(self) -> None:
+        self.offset = np.asarray(self.offset, dtype=np.float64).reshape(3)
+
+    def is_end_site(self) -> bool:
+        return self.end_site
+
+    def is_root(self) -> bool:
+        return self.parent is None and not self.end_site
+
+
+@dataclass(eq=False)
+class Skeleton:
+    """A BVH's hierarchy and motion: ``nodes`` in file order (depth first, each end site
+    after its joint), ``root_pos`` (N, 3) in file units, ``joint_angles`` (N, joints, 3)
+    in radians in each joint's declared order, ``frame_time`` in seconds."""
+
+    nodes: list[BvhNode]
+    root_pos: np.ndarray
+    joint_angles: np.ndarray
+    frame_time: float
+
+    @property
+    def root(self) -> BvhNode:
+        return self.nodes[0]
+
+    @property
+    def frame_count(self) -> int:
+        return int(self.root_pos.shape[0])
+
+    @property
+    def euler_orders(self) -> list[str]:
+        """Each joint's rotation order, e.g. ``"ZYX"``."""
+        return ["".join(nd.rot_channels) for nd in self.nodes if not nd.is_end_site()]
+
+
 @dataclass(frozen=True, eq=False)
 class BvhTake:
-    """One BVH file as read: the pybvh object and the world positions of every node.
+    """One BVH file as read: its :class:`Skeleton` and the world positions of every node.
 
     ``positions`` is (N, J, 3), metres, the file's axes, read-only; ``node_names`` lists
-    every node including end sites (pybvh names these ``"EndSite" + parent``). ``fps`` is
-    1 / frame time, snapped as pybvh does (``0.0083333`` -> exactly 120).
+    every node including end sites (named ``"EndSite" + parent``). ``fps`` is
+    1 / frame time, snapped to an exact 1/n when within 0.01 % (``0.0083333`` -> 120).
     """
 
     path: Path
-    bvh: pybvh.Bvh
+    bvh: Skeleton
     metres_per_unit: float
     fps: float
     node_names: tuple[str, ...]
@@ -192,7 +239,8 @@ def _parse_offset(parts: list[str], path: Path, lineno: int) -> list[float]:
 
 
 def _check_block(node: _Node, path: Path) -> None:
-    """A closed block has its OFFSET and a channel layout pybvh can hold."""
+    """A closed block has its OFFSET and a channel layout kinesync can hold (3 rotation
+    channels on every joint, position channels on the root only)."""
     label = {"root": "ROOT", "joint": "JOINT", "end": "End Site"}[node.kind]
     label = f"{label} {node.name}" if node.kind != "end" else label
     where = f"line {node.line}"
@@ -302,7 +350,7 @@ def _parse_hierarchy(text: str, path: Path) -> tuple[list[_Node], _Header]:
                     parent = stack[-1]
                     if nodes[parent].kind == "end":
                         raise err("End Site inside an End Site", lineno)
-                    name = "EndSite" + nodes[parent].name  # pybvh's naming
+                    name = "EndSite" + nodes[parent].name  # as pybvh names them
                     nodes.append(_Node(name, "end", parent, lineno))
                 else:
                     if len(parts) < 2:
@@ -480,7 +528,7 @@ def _row_line(motion: str, first_line: int, row: int) -> int:
 
 
 def _snap_frame_time(frame_time: float) -> float:
-    """pybvh's rule: snap to an exact 1/n when within 0.01 % (0.008333 -> 1/120)."""
+    """Snap to an exact 1/n when within 0.01 % (0.008333 -> 1/120), as pybvh does."""
     rate = round(1.0 / frame_time)
     if rate >= 1 and abs(1.0 / rate - frame_time) / frame_time < 1e-4:
         return 1.0 / rate
@@ -625,7 +673,8 @@ def _parse_motion(text: str, header: _Header, n_cols: int, path: Path,
 
 
 def _build(nodes: list[_Node]) -> tuple[list[BvhNode], _Layout]:
-    """pybvh nodes and the column layout; the root's positions may be in any order."""
+    """The skeleton's nodes and the column layout; the root's positions may be in any
+    order."""
     objs: list[BvhNode] = []
     channels: list[tuple[str, ...]] = []
     rot_cols: list[tuple[int, int, int]] = []
@@ -635,7 +684,7 @@ def _build(nodes: list[_Node]) -> tuple[list[BvhNode], _Layout]:
     for nd in nodes:
         parent = objs[nd.parent] if nd.parent >= 0 else None
         if nd.kind == "end":
-            obj: BvhNode = BvhEndSite(nd.name, nd.offset, parent)
+            obj = BvhNode(nd.name, np.asarray(nd.offset), parent, end_site=True)
         else:
             assert nd.channels is not None
             rot = [c for c in nd.channels if c.endswith("rotation")]
@@ -643,15 +692,13 @@ def _build(nodes: list[_Node]) -> tuple[list[BvhNode], _Layout]:
             cols = {c: col + i for i, c in enumerate(nd.channels)}
             if nd.kind == "root":
                 root_pos_cols = tuple(cols[a + "position"] for a in _AXES)  # type: ignore[assignment]
-                obj = BvhRoot(nd.name, nd.offset, list(_AXES), list(order), [], None)
-            else:
-                obj = BvhJoint(nd.name, nd.offset, list(order), [], parent)
+            obj = BvhNode(nd.name, np.asarray(nd.offset), parent, list(order))
             channels.append(tuple(nd.channels))
             rot_cols.append(tuple(cols[c] for c in rot))  # type: ignore[arg-type]
             orders.append(order)
             col += len(nd.channels)
         if parent is not None:
-            parent.children = parent.children + [obj]
+            parent.children.append(obj)
         objs.append(obj)
     layout = _Layout(
         tuple(channels), np.empty((0, col)), root_pos_cols, tuple(rot_cols), tuple(orders)
@@ -671,7 +718,7 @@ def _fk_kernel(rad, axes, parent, joint, offsets, root_pos, scale, out):
     ``rad`` (N, J, 3, radians; cos and sin taken here, no temporaries), each joint's
     rotation axes (J, 3: 0 X, 1 Y, 2 Z; R = R_a0 @ R_a1 @ R_a2, intrinsic), each node's
     parent (-1: root) and joint number (-1: end site), offsets (nodes, 3) and the root
-    positions (N, 3). The root sits at its position channels (pybvh's convention); a child
+    positions (N, 3). The root sits at its position channels (its OFFSET not added); a child
     at p_parent + R_parent @ offset."""
     rad, axes, parent, joint = borrow(rad), borrow(axes), borrow(parent), borrow(joint)
     offsets, root_pos, out = borrow(offsets), borrow(root_pos), borrow(out)
@@ -735,8 +782,8 @@ def _radians(raw: np.ndarray, rot_cols: Sequence[Sequence[int]]) -> np.ndarray:
 
 def _fk_positions(nodes: list[_Node], layout: _Layout, raw: np.ndarray,
                   rad: np.ndarray | None = None, scale: float = 1.0) -> np.ndarray:
-    """(N, nodes, 3) world positions of every node (end sites included, file order =
-    pybvh's node order) in file units times ``scale``: one compiled pass over the frames.
+    """(N, nodes, 3) world positions of every node (end sites included, file order) in
+    file units times ``scale``: one compiled pass over the frames.
     ``rad``: the declared angles (N, J, 3) in radians when already at hand."""
     if rad is None:
         rad = _radians(raw, layout.rot_cols)
@@ -774,18 +821,8 @@ def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
     layout = _Layout(layout.channels, raw, layout.root_pos_cols, layout.rot_cols, layout.orders)
     root_pos = raw[:, list(layout.root_pos_cols)]
     joint_angles = _radians(raw, layout.rot_cols)
-    try:
-        bvh = pybvh.Bvh(
-            nodes=objs,
-            root_pos=root_pos,
-            joint_angles=joint_angles,
-            frame_time=_snap_frame_time(frame_time),
-            world_up="auto",
-            source_path=str(p),
-            warn_on_disagreement=False,
-        )
-    except ValueError as e:  # pybvh's own checks; should not fire after ours
-        raise InputError(f"pybvh cannot use this skeleton: {e}", file=p) from e
+    bvh = Skeleton(nodes=objs, root_pos=root_pos, joint_angles=joint_angles,
+                   frame_time=_snap_frame_time(frame_time))
     try:
         positions = _fk_positions(nodes, layout, raw, joint_angles, metres_per_unit)
     except ValueError as e:
@@ -825,8 +862,9 @@ def world_positions(take: BvhTake, source_frames: np.ndarray | None = None) -> n
 # writing
 
 
-def _layout_from_bvh(bvh: pybvh.Bvh) -> _Layout:
-    """pybvh's canonical layout (root XYZ position first) for a take built without one."""
+def _layout_from_bvh(bvh: Skeleton) -> _Layout:
+    """The canonical layout (root XYZ position first, as pybvh writes) for a take built
+    without one."""
     joints = [nd for nd in bvh.nodes if not nd.is_end_site()]
     channels, rot_cols, orders = [], [], []
     col = 3
@@ -847,7 +885,7 @@ def _fmt_offset(x: float) -> str:
     return s if float(s) == x else repr(float(x))
 
 
-def _hierarchy_text(bvh: pybvh.Bvh, layout: _Layout) -> str:
+def _hierarchy_text(bvh: Skeleton, layout: _Layout) -> str:
     """The HIERARCHY block of ``bvh`` with the channels of ``layout``: an explicit stack,
     no recursion, so skeletons of any depth write."""
     joint_no = {id(nd): k for k, nd in enumerate(n for n in bvh.nodes if not n.is_end_site())}
@@ -1067,10 +1105,9 @@ def write_bvh(
                                                          raw[np.ix_(iref[g], np.asarray(c))])
     out[:, list(layout.root_pos_cols)] = root / take.metres_per_unit
 
-    # Written by hand rather than with pybvh.write_bvh_file: pybvh reorders the root's
-    # channels to position-first XYZ, and we must keep the input's channel order. The
-    # rows are "%.6f" of every value, formatted by a compiled kernel from the whole array
-    # (byte for byte what Python's % gives).
+    # The input's channel order is kept (a root's rotations may come before its
+    # positions). The rows are "%.6f" of every value, formatted by a compiled kernel from
+    # the whole array (byte for byte what Python's % gives).
     head = (
         _hierarchy_text(take.bvh, layout) + f"MOTION\nFrames: {m}\nFrame Time: {1.0 / fps!r}\n"
     ).encode("utf-8")

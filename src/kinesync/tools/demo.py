@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybvh
-from pybvh.bvhnode import BvhEndSite, BvhJoint, BvhRoot
+
+from ..io.bvh import BvhNode, Skeleton
 
 #: (name, parent, offset in metres) of the demo skeleton, Y-up, facing +Z at rest.
 _SKELETON: list[tuple[str, str | None, tuple[float, float, float]]] = [
@@ -116,28 +116,28 @@ def _pose(actor: Actor, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _skeleton_bvh(root_m: np.ndarray, angles_deg: np.ndarray, fps: float,
-                  metres_per_unit: float) -> pybvh.Bvh:
-    nodes: dict[str, BvhJoint] = {}
+                  metres_per_unit: float) -> Skeleton:
+    nodes: dict[str, BvhNode] = {}
     order: list = []
     for name, parent, off in _SKELETON:
         offset = [v / metres_per_unit for v in off]
         if parent is None:
-            node = BvhRoot(name, offset, pos_channels=["X", "Y", "Z"],
-                           rot_channels=["Z", "Y", "X"])
+            node = BvhNode(name, np.asarray(offset), rot_channels=["Z", "Y", "X"])
         else:
-            node = BvhJoint(name, offset, rot_channels=["Z", "Y", "X"], parent=nodes[parent])
-            nodes[parent].children = nodes[parent].children + [node]
+            node = BvhNode(name, np.asarray(offset), nodes[parent], ["Z", "Y", "X"])
+            nodes[parent].children.append(node)
         nodes[name] = node
         order.append(node)
-    # pybvh wants the node list in depth-first order with end sites after their parent
+    # the node list in depth-first order with end sites after their parent (file order)
     flat: list = []
 
-    def walk(node: BvhJoint) -> None:
+    def walk(node: BvhNode) -> None:
         flat.append(node)
         if node.name in _END_SITES:
-            es = BvhEndSite("EndSite" + node.name,
-                            [v / metres_per_unit for v in _END_SITES[node.name]], node)
-            node.children = node.children + [es]
+            es = BvhNode("EndSite" + node.name,
+                         np.array([v / metres_per_unit for v in _END_SITES[node.name]]),
+                         node, end_site=True)
+            node.children.append(es)
             flat.append(es)
         for c in list(node.children):
             if not c.is_end_site():
@@ -147,9 +147,37 @@ def _skeleton_bvh(root_m: np.ndarray, angles_deg: np.ndarray, fps: float,
     joints = [n for n in flat if not n.is_end_site()]
     idx = {name: i for i, (name, _, _) in enumerate(_SKELETON)}
     perm = [idx[n.name] for n in joints]
-    return pybvh.Bvh(nodes=flat, root_pos=root_m / metres_per_unit,
-                     joint_angles=np.deg2rad(angles_deg[:, perm, :]), frame_time=1.0 / fps,
-                     world_up="+y", warn_on_disagreement=False)
+    return Skeleton(nodes=flat, root_pos=root_m / metres_per_unit,
+                    joint_angles=np.deg2rad(angles_deg[:, perm, :]), frame_time=1.0 / fps)
+
+
+def _write_bvh(skel: Skeleton, path: Path) -> None:
+    """Write the demo skeleton ``skel`` as BVH: the root's position channels first,
+    offsets and motion values as ``%.6f``, the frame time as ``%.10g``."""
+    lines = ["HIERARCHY"]
+
+    def node(nd: BvhNode, depth: int) -> None:
+        tab = "\t" * depth
+        off = "OFFSET" + "".join(f" {v:.6f}" for v in nd.offset)
+        if nd.is_end_site():
+            lines.extend([f"{tab}End Site", f"{tab}{{", f"{tab}\t{off}", f"{tab}}}"])
+            return
+        root = nd.parent is None
+        chans = ([f"{a}position" for a in "XYZ"] if root else []) + [
+            f"{a}rotation" for a in nd.rot_channels]
+        lines.extend([f"{tab}{'ROOT' if root else 'JOINT'} {nd.name}", f"{tab}{{",
+                      f"{tab}\t{off}", f"{tab}\tCHANNELS {len(chans)} {' '.join(chans)}"])
+        for child in nd.children:
+            node(child, depth + 1)
+        lines.append(f"{tab}}}")
+
+    node(skel.root, 0)
+    n = skel.frame_count
+    lines += ["MOTION", f"Frames: {n}", f"Frame Time: {skel.frame_time:.10g}"]
+    motion = np.column_stack([skel.root_pos, np.rad2deg(skel.joint_angles).reshape(n, -1)])
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")
+        np.savetxt(f, motion, fmt="%.6f", delimiter=" ")
 
 
 def _warp(tau: np.ndarray, amount: float = 0.15, period: float = 4.0) -> np.ndarray:
@@ -233,9 +261,9 @@ def make_demo(out_dir: str | Path, seed: int = 7) -> Path:
     drift = np.array([0.0, 0.0, 0.25]) * _smoothstep(tau / sep_end)[:, None]
     root_bs = root_bs + shift + drift
 
-    _skeleton_bvh(root_a, ang_a, fps_a, 0.01).write(out / "A.bvh")
-    _skeleton_bvh(root_bs, ang_bs, fps_b, 0.0254).write(out / "B.bvh")
-    _skeleton_bvh(root_bt, ang_bt, fps_a, 0.0254).write(out / "B_together.bvh")
+    _write_bvh(_skeleton_bvh(root_a, ang_a, fps_a, 0.01), out / "A.bvh")
+    _write_bvh(_skeleton_bvh(root_bs, ang_bs, fps_b, 0.0254), out / "B.bvh")
+    _write_bvh(_skeleton_bvh(root_bt, ang_bt, fps_a, 0.0254), out / "B_together.bvh")
     synth_video(out / "B.bvh", 0.0254, out / "B_mesh", seed=seed)
 
     key_t = np.array([0.0, 0.8, 1.7, 3.1, 3.8])  # walking (twice), hands meet, hands part
