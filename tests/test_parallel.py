@@ -189,9 +189,9 @@ def test_a_failure_sets_stop_before_the_running_items_are_waited_for() -> None:
     steps: list[int] = []
 
     def item(x: int) -> int:
-        if x == 1:
+        if x == 0:
             time.sleep(0.05)
-            raise ValueError("item 1")
+            raise ValueError("item 0")
         for k in range(400):  # 20 s unless stopped
             if stop.is_set():
                 break
@@ -200,6 +200,25 @@ def test_a_failure_sets_stop_before_the_running_items_are_waited_for() -> None:
         return x
 
     t0 = time.monotonic()
-    with pytest.raises(ValueError, match="item 1"):
+    with pytest.raises(ValueError, match="item 0"):
         map_jobs(item, [0, 1], jobs=2, stop=stop)
     assert stop.is_set() and time.monotonic() - t0 < 5 and len(steps) < 100
+
+
+@pytest.mark.parametrize("jobs", [1, 3])
+def test_the_first_failure_in_item_order_is_the_one_raised(jobs: int) -> None:
+    """Item 2 fails at once, item 1 later: item 1's error is raised, as a run in one
+    process raises it; no item after the failure starts."""
+    started: list[int] = []
+
+    def item(x: int) -> int:
+        started.append(x)
+        if x == 1:
+            time.sleep(0.2)
+        if x in (1, 2):
+            raise ValueError(f"item {x}")
+        return x
+
+    with pytest.raises(ValueError, match="item 1"):
+        map_jobs(item, range(50), jobs=jobs)
+    assert max(started) < 10

@@ -12,9 +12,11 @@ sidecar scan, frame digests, the scenes of a batch).
 - this process, one item after another (``jobs=1``, or a single item or worker).
 
 At most ``2 x workers`` items are in flight, so a stream of frames holds a few in memory.
-The first failure cancels the items not yet started and is raised (``on_error`` may turn it
-into that item's result instead); so does Ctrl-C, or SIGTERM raised as KeyboardInterrupt by
-the CLI: the threads finish the item they run, the worker processes are killed.
+A failure starts no further item and is raised once the items before it have ended: the
+first failure in item order, as one process going through the items would raise it
+(``on_error`` may turn a failure into that item's result instead; on a cluster the first
+task to fail). Ctrl-C, or SIGTERM raised as KeyboardInterrupt by the CLI, ends the map at
+once: the threads finish the item they run, the worker processes are killed.
 """
 
 from __future__ import annotations
@@ -135,10 +137,13 @@ def _stream(ex: Any, fn: Callable[[T], R], items: Sequence[T], window: int,
     pending: dict[Any, int] = {}
     order: deque = deque()
     ended: queue.SimpleQueue = queue.SimpleQueue()
+    finished = [False] * len(items)
+    failed: dict[int, Exception] = {}
+    low = 0  # every item before it has ended
     done = 0
 
     def fill() -> None:
-        while len(pending) < window:
+        while len(pending) < window and not failed:
             nxt = next(todo, None)
             if nxt is None:
                 return
@@ -154,18 +159,27 @@ def _stream(ex: Any, fn: Callable[[T], R], items: Sequence[T], window: int,
         while pending:
             fut = order.popleft() if order else ended.get()
             i = pending.pop(fut)
+            finished[i] = True
             try:
-                r = fut.result()
+                try:
+                    r = fut.result()
+                except Exception as exc:
+                    if on_error is None:
+                        raise
+                    r = on_error(items[i], exc)
             except Exception as exc:
-                if on_error is None:
-                    raise
-                r = on_error(items[i], exc)
-            out[i] = r
-            done += 1
-            if on_done:
-                on_done(i, r)
-            if progress:
-                progress(done)
+                failed[i] = exc
+            else:
+                out[i] = r
+                done += 1
+                if on_done:
+                    on_done(i, r)
+                if progress:
+                    progress(done)
+            while low < len(items) and finished[low]:
+                if low in failed:
+                    raise failed[low]
+                low += 1
             fill()
     except BaseException:
         if stop is not None:
