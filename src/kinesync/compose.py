@@ -237,11 +237,12 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
     first performer's error, in scene order, is the one raised, as soon as that performer
     fails: the other loads stop at their next progress step (a mesh frame) instead of
     reading their whole take first."""
-    import concurrent.futures as cf
     import os
     import threading
 
-    stop = threading.Event()
+    from .parallel import map_jobs
+
+    stop = threading.Event()  # set by the map when a load fails
 
     def one(spec: PerformerSpec) -> Take:
         def tick(msg: str) -> None:
@@ -253,18 +254,8 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
         return load_take(spec, scene.up, scene.base_dir, progress=tick, executor=executor)
 
     specs = list(scene.performers)
-    workers = max(1, min(2, len(specs), os.cpu_count() or 1))
-    if workers == 1:
-        return [one(s) for s in specs]
-    with cf.ThreadPoolExecutor(max_workers=workers) as ex:
-        futs = [ex.submit(one, s) for s in specs]
-        try:
-            return [f.result() for f in futs]
-        except BaseException:
-            stop.set()  # the loads still running end at their next step
-            for f in futs:
-                f.cancel()
-            raise
+    return map_jobs(one, specs, jobs=max(1, min(2, os.cpu_count() or 1)), stop=stop,
+                    what="takes")
 
 
 def compose(scene: Scene, takes: Sequence[Take] | None = None,
