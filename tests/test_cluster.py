@@ -212,7 +212,7 @@ def test_cli_edit_on_the_cluster_loads_with_the_collector_on(client, local_clust
 
     from kinesync.cli import main
 
-    mod = importlib.import_module("kinesync.compose")
+    mod = importlib.import_module("kinesync.pipeline")  # the compose that edit() calls
     seen: list[bool] = []
     real = mod.compose
 
