@@ -123,8 +123,9 @@ def _workload_obj(tmp: Path) -> None:
 
 
 def _workload_rest(tmp: Path) -> None:
-    """PLY of each encoding, number formatting (the CSV and mesh writers' calls), and BVH
-    read, forward kinematics and write (resampled, turned by one yaw or one per frame)."""
+    """PLY of each encoding, the OBJ writer, number formatting (the CSV and mesh writers'
+    calls), and BVH read, forward kinematics and write (resampled, turned by one yaw or one
+    per frame)."""
     from kinesync.io import decimal_text as dtext
     from kinesync.io import float_text
     from kinesync.io.bvh import read_bvh, write_bvh
@@ -132,13 +133,14 @@ def _workload_rest(tmp: Path) -> None:
 
     v = np.array([[0.125, 1.5, -2.25], [1.0, 2.0, 3.0], [-0.5, 0.25, 0.001]])
     mesh = MeshData(v, np.array([[0, 1, 2]], np.int32), np.full((3, 3), 0.5), None)
-    for enc in ("obj", "ply_ascii", "ply_binary_little_endian", "ply_binary_big_endian"):
-        p = tmp / f"m_{enc}.{enc[:3]}"
-        write_mesh(p, mesh, None if enc == "obj" else enc)
+    write_mesh(tmp / "m.obj", mesh)  # read and rewritten in the obj part
+    for enc in ("ply_ascii", "ply_binary_little_endian", "ply_binary_big_endian"):
+        p = tmp / f"m_{enc}.ply"
+        write_mesh(p, mesh, enc)
         read_vertices(p)
         read_mesh(p)
         for yaw in (0.0, 0.3):
-            translate_frame(p, tmp / f"o_{enc}_{yaw}.{enc[:3]}", (0.1, -0.02, 0.25), yaw, 1)
+            translate_frame(p, tmp / f"o_{enc}_{yaw}.ply", (0.1, -0.02, 0.25), yaw, 1)
     x = np.array([0.1, -2.5, 1e-7, 3.0e20, 123456.789])
     rows = np.stack([x, x])
     float_text.shortest_texts(x)
