@@ -16,9 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from . import scene as scene_file
 from .compose import compose
 from .result import Result
-from .scene import Scene, load_scene
 
 #: a line of text while the scene is loaded and composed
 Status = Callable[[str], None]
@@ -26,7 +26,7 @@ Status = Callable[[str], None]
 Ticks = Callable[[str, int, int], None]
 
 
-def edit(scene: str | Path | Scene, out: str | Path | None = None, *,
+def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
          preset: str | None = None, force: bool = False, usd: str | Path | None = None,
          report: bool = True, jobs: int | None = None, materialize: bool = False,
          executor: Any = None, client: Any = None, chunk_frames: int | None = None,
@@ -36,7 +36,7 @@ def edit(scene: str | Path | Scene, out: str | Path | None = None, *,
     compose it and, when ``out`` is given, write the result folder; with ``usd`` also the
     composed scene as one USD stage. Returns the in-memory result.
 
-    ``jobs``: local worker processes for the mesh frames; ``executor`` (a
+    ``jobs``: workers for the mesh frames (:func:`kinesync.parallel.map_jobs`); ``executor`` (a
     ``concurrent.futures.Executor``) or ``client`` (a Dask ``distributed.Client``, e.g.
     ``kinesync.cluster.connect("tcp://HOST:8786")``) runs the mesh root-track reading and
     the mesh rewrite instead; with a client the workers must see the inputs and ``out`` at
@@ -58,8 +58,8 @@ def edit(scene: str | Path | Scene, out: str | Path | None = None, *,
         parent = Path(usd).resolve().parent
         new = Path(out).resolve()
         check_target(usd, force, in_new_folder=parent == new or new in parent.parents)
-    if not isinstance(scene, Scene):
-        scene = load_scene(scene, preset=preset)
+    if not isinstance(scene, scene_file.Scene):
+        scene = scene_file.load_scene(scene, preset=preset)
     ex = client if client is not None else executor
     if client is not None:
         from .cluster import check_scene
