@@ -9,13 +9,16 @@ def test_airborne_segments_by_hand():
     bottom = np.array([0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.3])
     flight = contacts.airborne_frames(bottom, 0.0, 0.1)
     assert flight.tolist() == [False, False, True, False, False, False, False, True]
-    # segments [0,2], [2,4], [4,6], [6,7]: keyframes belong to both sides
+    # segments [0,2], [2,4], [4,6], [6,7]: a flight frame on a keyframe only touches
+    # the segments on either side (no time in flight inside them)
     assert contacts.airborne_segments(flight, np.array([0, 2, 4, 6, 7])).tolist() == [
-        True,
-        True,
-        False,
-        True,
-    ]
+        False, False, False, False]
+    # a frame inside a segment, or a step between two flight frames, is flight in it
+    assert contacts.airborne_segments(flight, np.array([0, 3, 7])).tolist() == [True, False]
+    two = np.array([False, False, True, True, False, False])
+    assert contacts.airborne_segments(two, np.array([0, 2, 3, 5])).tolist() == [
+        False, True, False]
+    assert contacts.airborne_segments(two, np.array([0, 3, 5])).tolist() == [True, False]
 
 
 def test_both_feet_needed():

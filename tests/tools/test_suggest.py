@@ -81,8 +81,31 @@ def test_flight_gives_takeoff_and_landing():
     up = _kinds(evs, "takeoff")
     down = _kinds(evs, "landing")
     flight = t[bottom > 0.10]
-    assert len(up) == 1 and up[0] == pytest.approx(flight[0])
-    assert len(down) == 1 and down[0] == pytest.approx(flight[-1])
+    # the last ground frame before the flight and the first after it
+    assert len(up) == 1 and up[0] == pytest.approx(flight[0] - 1 / FPS)
+    assert len(down) == 1 and down[0] == pytest.approx(flight[-1] + 1 / FPS)
+
+
+def test_hop_takeoff_keyframe_does_not_lock_the_segment_before(data_dir):
+    """CMU 131_03: the flight is frames 802-818. A keyframe on 802 (the first flight frame)
+    only touches the flight at its end: the segment before it is not airborne; suggest
+    proposes the ground frames around the flight (801, 819), so the flight lies in one
+    segment."""
+    from kinesync.method import contacts
+    from kinesync.scene import PerformerSpec
+    from kinesync.take import load_take
+
+    spec = PerformerSpec(name="hop", keyframes=(0, 400, 802, 900), metres_per_unit=1.0,
+                         bvh=data_dir / "cmu/hop_131/scaled_131_03.bvh")
+    take = load_take(spec, up=1)
+    flight = contacts.airborne_frames(take.bottom, contacts.estimate_floor(take.bottom), 0.10)
+    assert contacts.flight_runs(flight).tolist() == [[802, 818]]
+    assert contacts.airborne_segments(flight, take.keyframes).tolist() == [False, False, True]
+    evs = events(take)
+    assert [e.frame for e in evs if e.kind == "takeoff"] == [801]
+    assert [e.frame for e in evs if e.kind == "landing"] == [819]
+    assert contacts.airborne_segments(flight, np.array([0, 801, 819, 900])).tolist() == [
+        False, True, False]
 
 
 def _ev(times: np.ndarray, kinds: list[str], fps: float, rng: np.random.Generator,

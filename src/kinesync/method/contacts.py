@@ -1,7 +1,8 @@
 """Floor, foot heights and the airborne test (spec §2.3.2, "airborne segment").
 
-A segment is airborne for a performer if some frame in it has *both* feet above
-``height`` over the floor (skeleton: the foot/toe nodes; mesh only: the bottom of the
+A segment is airborne for a performer if it has *both* feet above ``height`` over the
+floor during it (a frame inside, or a step between two such frames; a flight that only
+touches its end frame does not count) (skeleton: the foot/toe nodes; mesh only: the bottom of the
 frame's bounding box, paper §3.1). Gravity is what a viewer reads in flight, so timing
 keeps an airborne segment's original speed.
 """
@@ -59,11 +60,19 @@ def min_flight_frames(min_flight_s: float, fps: float) -> int:
 
 
 def airborne_segments(flight: np.ndarray, keyframes: np.ndarray) -> np.ndarray:
-    """(n-1,) bool per inner segment: some frame in [K_k, K_{k+1}] (both ends included)
-    is airborne. Vectorised with a cumulative count."""
-    counts = np.concatenate([[0], np.cumsum(flight.astype(np.int64))])
-    k = np.asarray(keyframes)
-    return (counts[k[1:] + 1] - counts[k[:-1]]) > 0
+    """(n-1,) bool per inner segment [K_k, K_{k+1}]: the performer is in flight *during*
+    it (spec §2.3.2, Table 1): some frame strictly inside is airborne, or some step
+    i -> i+1 of it has both frames airborne. A flight that only touches the segment at an
+    end frame (a takeoff keyframe on the first flight frame, a landing keyframe on the
+    last) belongs to the neighbouring segment, not to this one. Vectorised with
+    cumulative counts."""
+    f = np.asarray(flight, dtype=bool)
+    k = np.asarray(keyframes, dtype=np.int64)
+    frames = np.concatenate([[0], np.cumsum(f.astype(np.int64))])
+    steps = np.concatenate([[0], np.cumsum((f[:-1] & f[1:]).astype(np.int64))])
+    inside = frames[k[1:]] - frames[k[:-1] + 1]          # frames K_k+1 .. K_{k+1}-1
+    both = steps[k[1:]] - steps[k[:-1]]                  # steps K_k .. K_{k+1}-1
+    return (inside > 0) | (both > 0)
 
 
 #: Foot contact ("low and slow"): height above the floor and horizontal speed thresholds.

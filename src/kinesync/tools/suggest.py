@@ -12,8 +12,9 @@ take is read *alone* (a separate capture has no partner to measure against):
      least ``MIN_HOLD_S`` before the next move (letting go);
    - ``reach``: a hand is furthest out from the body (horizontal hand-root distance has a
      local maximum); score = its prominence over 0.2 m;
-   - ``takeoff`` / ``landing``: the first and last frame of a flight (the airborne test of
-     spec §2.3.2, both feet above ``airborne_height`` over the estimated floor);
+   - ``takeoff`` / ``landing``: the last ground frame before a flight and the first after
+     it (the airborne test of spec §2.3.2, both feet above ``airborne_height`` over the
+     estimated floor), so the flight lies inside the segment between them;
    - ``root_stop`` / ``root_start``: the root's horizontal speed falls below / rises above
      ``STOP_SPEED`` around a move of at least ``MIN_MOVE_S``;
    - ``root_slow``: a local minimum of the root's horizontal speed (a hesitation in a dance).
@@ -206,11 +207,14 @@ def _flight_events(bottom: np.ndarray, floor: float, height: float,
     out: list[Event] = []
     for s, e in zip(starts, ends, strict=True):
         dur = (e - s) / fps
-        out.append(Event(int(s), s / fps, "takeoff", f"takeoff (flight of {dur:.2f} s)",
-                         KIND_WEIGHT["takeoff"]))
-        if e < len(bottom):
-            out.append(Event(int(e - 1), (e - 1) / fps, "landing",
-                             f"landing (flight of {dur:.2f} s)", KIND_WEIGHT["landing"]))
+        if s > 0:       # the last ground frame: the flight lies in the segment after it
+            out.append(Event(int(s - 1), (s - 1) / fps, "takeoff",
+                             f"takeoff (last ground frame before a flight of {dur:.2f} s)",
+                             KIND_WEIGHT["takeoff"]))
+        if e < len(bottom):   # the first ground frame: the flight lies in the segment before
+            out.append(Event(int(e), e / fps, "landing",
+                             f"landing (first ground frame after a flight of {dur:.2f} s)",
+                             KIND_WEIGHT["landing"]))
     return out
 
 
