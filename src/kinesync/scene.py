@@ -16,6 +16,7 @@ from typing import Any, overload
 from . import limits
 from .errors import InputError
 from .geometry import up_index
+from .method.clearance import RADII, WARN_DEPTH, ClearanceParams
 from .method.contacts import MIN_FLIGHT_S
 from .method.orientation import MAX_TURN_DEG, MAX_TURN_RATE_DEG_S
 from .method.path import PathParams
@@ -29,14 +30,17 @@ DEFAULT_HOLD = 3.0
 DEFAULT_RAMP_S = 0.1
 
 _KEYS: dict[str, set[str]] = {
-    "": {"scene", "timing", "path", "placement", "performers", "relations", "evaluation"},
+    "": {"scene", "timing", "path", "placement", "performers", "relations", "evaluation",
+         "clearance"},
     "placement": {"orient", "vary", "max_turn_rate", "max_turn_deg"},
     "scene": {"up", "output_fps", "preset", "floor"},
     "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change",
                "min_flight_s"},
-    "path": {"gamma", "alpha", "v_k", "hold"},
+    "path": {"gamma", "alpha", "v_k", "hold", "clearance"},
+    "clearance": {"radii", "warn_depth"},
+    "radii": set(RADII),
     "performer": {"name", "bvh", "mesh", "fps", "units", "keyframes", "place", "feet", "root",
-                  "floor", "trim_first"},
+                  "floor", "trim_first", "splat"},
     "place": {"yaw_deg", "translate"},
     "relation": {"keyframe", "offset", "between"},
     "evaluation": {"reference"},
@@ -65,6 +69,7 @@ class PerformerSpec:
     root: RootMode = "skeleton"
     floor: float | None = None
     trim_first: int = 0      # leading source frames dropped (keyframes count after them)
+    splat: bool | None = None  # mesh frames are 3D Gaussian splats (None: by their properties)
 
     def __post_init__(self) -> None:
         # the scene file is checked key by key in load_scene; this keeps a spec made or
@@ -121,6 +126,7 @@ class Scene:
     vary: bool = False
     max_turn_rate: float = MAX_TURN_RATE_DEG_S  # deg/s, the varying turn's added angular speed
     max_turn_deg: float = MAX_TURN_DEG  # bound on the fitted rigid turn (method/orientation.py)
+    clearance: ClearanceParams = field(default_factory=ClearanceParams)  # capsules, warning
 
     def __post_init__(self) -> None:
         # invalid scenes are unconstructible: dataclasses.replace(scene, output_fps=-5)
@@ -153,6 +159,11 @@ class Scene:
         _check_range(pp.alpha, 0.0, 1e3, "Scene.path_params.alpha")
         _check_range(pp.v_k, 0.0, 100.0, "Scene.path_params.v_k")
         _check_range(pp.hold, 0.0, 1e6, "Scene.path_params.hold")
+        _check_range(self.clearance.warn_depth, 0.0, 1.0, "Scene.clearance.warn_depth")
+        for part, rad in self.clearance.radii.items():
+            if part not in RADII:
+                raise InputError(f"unknown body part {part!r}", where="Scene.clearance.radii")
+            _check_range(rad, 0.0, 1.0, f"Scene.clearance.radii.{part}")
 
     @property
     def base_dir(self) -> Path:
@@ -386,7 +397,19 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
         # is planted (see method/path.hold_weights)
         hold=r.number(pt, "hold", "path.hold", DEFAULT_HOLD if preset_name == "default"
                       else 0.0, lo=0.0, hi=1e6),
+        # beyond the paper, on in the default preset: keep torsos apart between keyframes
+        # (method/clearance.keep_apart)
+        clearance=_flag(r, pt, "clearance", "path.clearance", preset_name == "default"),
     )
+    ct = r.table(data, "clearance", "clearance", "clearance")
+    radii = dict(RADII)
+    if "radii" in ct:
+        rt = r.table(ct, "radii", "radii", "clearance.radii")
+        for part in rt:
+            radii[part] = r.number(rt, part, f"clearance.radii.{part}", RADII[part], lo=0.0,
+                                   hi=1.0)
+    clear = ClearanceParams(radii=radii, warn_depth=r.number(
+        ct, "warn_depth", "clearance.warn_depth", WARN_DEPTH, lo=0.0, hi=1.0))
 
     perf_list = data.get("performers")
     if not isinstance(perf_list, list) or len(perf_list) < 2:
@@ -431,8 +454,17 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
     scene = Scene(path=path, up=up, output_fps=float(output_fps), performers=performers,
                   relations=relations, timing=timing, path_params=params,
                   preset=preset_name, floor=floor, reference=reference, orient=orient, vary=vary,
-                  max_turn_rate=float(max_turn_rate), max_turn_deg=float(max_turn_deg))
+                  max_turn_rate=float(max_turn_rate), max_turn_deg=float(max_turn_deg),
+                  clearance=clear)
     return scene
+
+
+def _flag(r: _Reader, table: dict, key: str, full: str, default: bool) -> bool:
+    """The true/false at ``table[key]`` (named ``full`` in errors), else ``default``."""
+    v = table.get(key, default)
+    if not isinstance(v, bool):
+        raise r.fail(full, f"must be true or false, got {_short(v)}")
+    return v
 
 
 def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
@@ -517,7 +549,22 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
         floor=r.number(p, "floor", f"{key}.floor", lo=-limits.MAX_COORD_M,
                        hi=limits.MAX_COORD_M),
         trim_first=_trim_first(r, p, key),
+        splat=_splat(r, p, key, mesh),
     )
+
+
+def _splat(r: _Reader, p: dict, key: str, mesh: str | None) -> bool | None:
+    """``splat``: the mesh frames are 3D Gaussian splats (true) or plain point clouds and
+    meshes (false); absent: recognised from each frame's PLY properties."""
+    v = p.get("splat")
+    if v is None:
+        return None
+    if not isinstance(v, bool):
+        raise r.fail(f"{key}.splat", f"must be true or false, got {v!r}",
+                     "leave it out to recognise splat frames from their PLY properties")
+    if mesh is None:
+        raise r.fail(f"{key}.splat", "splat needs a mesh sequence (the splat PLY frames)")
+    return v
 
 
 def _trim_first(r: _Reader, p: dict, key: str) -> int:

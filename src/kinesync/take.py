@@ -201,12 +201,13 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
                 hint="frame i of the mesh goes with frame i of the skeleton")
         _check_trim(trim, len(mesh_paths), spec.mesh, spec.name)
         mesh_paths = mesh_paths[trim:]
-        mesh = meshseq.MeshSequence(mesh_paths)
+        mesh = meshseq.MeshSequence(mesh_paths, splat=spec.splat)
         if skeleton is None or spec.root in ("centroid", "bbox_center"):
             n = len(mesh_paths)
             tick = None if progress is None else (
                 lambda k: progress(f"reading {spec.name}: mesh frame {k}/{n}"))
-            track = meshseq.read_track(mesh_paths, progress=tick, executor=executor)
+            track = meshseq.read_track(mesh_paths, splat=spec.splat, progress=tick,
+                                       executor=executor)
             mesh = track.sequence
             m = spec.metres_per_unit
             if spec.root == "bbox_center":

@@ -97,7 +97,7 @@ def read_vertices(path: str | Path) -> np.ndarray:
 
 def translate_frame(
     src: Path, dst: Path, offset: Sequence[float], yaw: float = 0.0, up: int = 1, *,
-    tail: Tail | None = None,
+    tail: Tail | None = None, splat: bool | None = None,
 ) -> None:
     """Translate one frame losslessly by ``offset`` (by extension: OBJ or PLY), writing
     ``dst`` atomically (temporary file in dst's folder, then ``os.replace``). ``dst`` must
@@ -108,12 +108,17 @@ def translate_frame(
     turned numbers are rounded once (text: shortest float64 repr; binary PLY: own dtype),
     everything else is kept byte for byte. ``yaw == 0``: the exact translate above.
     ``tail`` (OBJ): the bytes a root-track read found free of vertex positions, copied by
-    the kernel unread (:func:`kinesync.io.obj.translate_obj`); other formats ignore it."""
+    the kernel unread (:func:`kinesync.io.obj.translate_obj`); other formats ignore it.
+    ``splat`` (PLY): a 3D Gaussian splat frame's Gaussians turn too (None: recognised from
+    the frame, :func:`kinesync.io.ply.translate_ply`)."""
     fmt = mesh_format(src)
     if MESH_SUFFIXES.get(Path(dst).suffix.lower()) != fmt:
         raise OutputError(f"{dst}: the output frame must keep the .{fmt} extension of {src}")
     if tail is not None and fmt == "obj":
         FORMATS[fmt].translate(src, dst, offset, yaw, up, tail=tail)
+        return
+    if fmt == "ply":
+        FORMATS[fmt].translate(src, dst, offset, yaw, up, splat=splat)
         return
     FORMATS[fmt].translate(src, dst, offset, yaw, up)
 

@@ -229,12 +229,15 @@ class MeshSequence:
     - ``tails[i]``: where frame i's bytes stop holding vertex positions, with the file's
       size and mtime (valid while they hold) and its ``mtllib`` lines
       (:class:`~kinesync.io.files.Tail`);
-    - ``digests[i]``: the BLAKE3 (hex, :func:`kinesync.io.files.frame_digest`) of its bytes.
+    - ``digests[i]``: the BLAKE3 (hex, :func:`kinesync.io.files.frame_digest`) of its bytes;
+    - ``splat``: the frames are 3D Gaussian splats (the scene's ``splat`` key; None:
+      recognised per frame from its PLY properties, :func:`kinesync.io.splat.is_splat`).
     """
 
     paths: tuple[Path, ...]
     tails: tuple[Tail | None, ...] = ()
     digests: tuple[str | None, ...] = ()
+    splat: bool | None = None
 
     def __post_init__(self) -> None:
         n = len(self.paths)
@@ -255,7 +258,7 @@ class MeshSequence:
         idx = [int(i) for i in which]
         return MeshSequence(tuple(self.paths[i] for i in idx),
                             tuple(self.tails[i] for i in idx),
-                            tuple(self.digests[i] for i in idx))
+                            tuple(self.digests[i] for i in idx), self.splat)
 
     def known_digests(self) -> dict[str, str]:
         """The digests known, by absolute path (:data:`kinesync.provenance.Known`)."""
@@ -309,14 +312,44 @@ def _frame_kind(path: Path) -> str:
 Stats = tuple[np.ndarray, np.ndarray, np.ndarray, int, "Tail | None", "str | None"]
 
 
-def _frame_stats(path: Path) -> Stats:
+def _frame_stats(path: Path, splat: bool | None = None) -> Stats:
     with np.errstate(all="ignore"):  # a NaN is reported as an InputError, not a warning
-        return _stats(path)
+        return _stats(path, splat)
 
 
-def _stats(path: Path) -> Stats:
+def _splat_frame(path: Path, splat: bool | None) -> bool:
+    """Is this PLY frame a 3D Gaussian splat (``splat``: the scene's word; None: by its
+    properties)? InputError when the scene says so and the frame is not."""
+    if splat is False:
+        return False
+    from kinesync.io.splat import is_splat
+
+    v = read_ply_header(path).element("vertex")
+    found = v is not None and is_splat([p.name for p in v.properties])
+    if splat and not found:
+        raise InputError(
+            "the scene says this performer is a 3D Gaussian splat (splat = true), but the "
+            "frame lacks the 3DGS vertex properties (x y z f_dc_0..2 opacity scale_0..2 "
+            "rot_0..3, f_rest_* of degree 0-3)", file=path,
+            hint="set splat = false, or check the frames")
+    return found
+
+
+def _stats(path: Path, splat: bool | None = None) -> Stats:
     if mesh_format(path) == "obj":
+        if splat:
+            raise InputError("the scene says this performer is a 3D Gaussian splat "
+                             "(splat = true), but its frames are OBJ meshes", file=path,
+                             hint="splat frames are binary PLYs in the 3DGS layout")
         return _obj_stats(path)
+    if _splat_frame(path, splat):
+        from kinesync.io.ply import read_ply_columns
+        from kinesync.io.splat import splat_stats
+
+        cols = read_ply_columns(path, ("x", "y", "z", "opacity"))
+        _vertex_stats(cols, path)  # empty or not finite: named here
+        c, lo, hi = splat_stats(cols[:, :3], cols[:, 3])
+        return c, lo, hi, int(cols.shape[0]), None, None
     return _vertex_stats(read_vertices(path), path) + (None, None)
 
 
@@ -362,6 +395,7 @@ def _obj_stats(path: Path) -> Stats:
 def read_track(
     paths: Sequence[Path],
     *,
+    splat: bool | None = None,
     jobs: int | None = None,
     progress: Progress | None = None,
     executor: object | None = None,
@@ -376,7 +410,14 @@ def read_track(
     ``concurrent.futures.Executor``, or a Dask ``distributed.Client``: batches of frames as
     cluster tasks). ``progress(k)`` is called with the number of frames read so far.
     InputError naming the frame for a missing/unreadable file, a non-mesh, an empty mesh or
-    a NaN/infinite vertex."""
+    a NaN/infinite vertex.
+
+    A 3D Gaussian splat frame (``splat``: the scene's word, None: recognised by its
+    properties) has the opacity-weighted centroid and the bounding box of its opaque
+    splats (:func:`kinesync.io.splat.splat_stats`): nearly transparent floaters decide
+    neither its lowest point nor the airborne test."""
+    import functools
+
     from kinesync import parallel, pool
 
     paths = tuple(Path(p) for p in paths)
@@ -386,11 +427,12 @@ def read_track(
     def size(n: int | None) -> int:
         return pool.frame_pool_size(paths, requested=n, frame_kind=_frame_kind)
 
-    results = parallel.map_jobs(_frame_stats, paths, jobs=jobs, executor=executor,
+    stats = _frame_stats if splat is None else functools.partial(_frame_stats, splat=splat)
+    results = parallel.map_jobs(stats, paths, jobs=jobs, executor=executor,
                                 size=size, progress=progress, what="frames")
     c, lo, hi, nv, tails, digests = zip(*results, strict=True)
     return MeshTrack(
-        sequence=MeshSequence(paths, tuple(tails), tuple(digests)),
+        sequence=MeshSequence(paths, tuple(tails), tuple(digests), splat),
         centroid=np.array(c, dtype=np.float64),
         bbox_min=np.array(lo, dtype=np.float64),
         bbox_max=np.array(hi, dtype=np.float64),
@@ -414,12 +456,14 @@ class FrameJob:
     yaw: float = 0.0
     up: int = 1
     tail: Tail | None = None  # from the root-track read: the bytes it may copy unread
+    splat: bool | None = None  # a 3D Gaussian splat frame (None: by its properties)
 
 
 def _run_job(job: FrameJob) -> None:
     try:
         with np.errstate(all="ignore"):  # bad values are InputErrors, not numpy warnings
-            translate_frame(job.src, job.dst, job.offset, job.yaw, job.up, tail=job.tail)
+            translate_frame(job.src, job.dst, job.offset, job.yaw, job.up, tail=job.tail,
+                            splat=job.splat)
     except KinesyncError:
         raise
     except Exception as exc:  # noqa: BLE001 - any other failure names the frame
@@ -516,7 +560,7 @@ def write_frames(
     turn = np.broadcast_to(np.asarray(yaws, dtype=np.float64), (len(idx),))
     job_list = [FrameJob(src=sequence.paths[f], dst=dst_dir / sequence.paths[f].name,
                          offset=(float(o[0]), float(o[1]), float(o[2])), yaw=float(y), up=up,
-                         tail=sequence.tails[f])
+                         tail=sequence.tails[f], splat=sequence.splat)
                 for f, o, y in zip(idx, offs, turn, strict=True)]
     run_jobs(job_list, n_jobs=jobs, executor=executor, progress=progress)
     copy_sidecars(sequence.frames(idx), dst_dir)

@@ -23,6 +23,10 @@ once to float/double; ASCII: the shortest repr of the float64 value, see
 :func:`kinesync.io.decimal_text.float_texts`); the ``up`` component is handled exactly as by the
 plain translate. Every other byte is kept. Turned properties must be float typed
 (InputError otherwise). ``yaw == 0`` is the plain translate, byte for byte.
+
+A turned 3D Gaussian splat frame (binary; recognised from its property names) also turns
+each Gaussian's ``rot_0..3`` and SH ``f_rest_*`` (:mod:`kinesync.io.splat`), each rounded
+once to its own dtype; ``f_dc``, ``opacity`` and ``scale`` keep their bytes.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import numpy as np
 from kinesync.errors import InputError
 from kinesync.geometry import yaw_matrix
 from kinesync.io import decimal_text as dtext
+from kinesync.io import splat as _splat
 from kinesync.io.files import FileRange as _FileRange
 from kinesync.io.files import atomic_copy as _atomic_copy
 from kinesync.io.files import atomic_write as _atomic_write
@@ -57,6 +62,7 @@ __all__ = [
     "PlyHeader",
     "PlyProperty",
     "check_ply",
+    "read_ply_columns",
     "read_ply_header",
     "read_ply_mesh",
     "read_ply_vertices",
@@ -474,9 +480,21 @@ def read_ply_vertices(path: Path) -> np.ndarray:
     """Vertex positions (V, 3) float64 of a PLY file. Binary: only the header and the bytes
     up to the end of the vertex block are read (faces never parsed); ASCII: the vertex lines.
     InputError naming the file for a missing/unreadable/non-PLY/truncated file."""
+    return read_ply_columns(path, ("x", "y", "z"))
+
+
+def read_ply_columns(path: Path, want: tuple[str, ...]) -> np.ndarray:
+    """The scalar vertex properties ``want`` (V, len(want)) float64 of a PLY file, read as
+    :func:`read_ply_vertices` reads positions. InputError naming the file and the property
+    when the vertex element lacks one."""
     path = Path(path)
     h = read_ply_header(path)
     v = _vertex_element(h, path)
+    props = {p.name: p for p in v.properties}
+    for a in want:
+        if a not in props or props[a].is_list:
+            raise InputError(f"PLY vertex element has no scalar property '{a}'", file=path)
+    n = len(want)
     if h.binary:
         pre_lists = any(e.has_lists for e in h.elements[: h.vertex_index]) or v.has_lists
         if pre_lists:
@@ -490,17 +508,17 @@ def read_ply_vertices(path: Path) -> np.ndarray:
                     data = fh.read(need)
             except OSError as exc:
                 raise InputError(f"cannot read the frame ({exc})", file=path) from exc
-        start, v, offs = _binary_vertex_layout(data, h, path, validate_rest=False)
+        start, v, offs = _binary_vertex_layout(data, h, path, False, want)
         if offs is None:
-            dt = v.row_dtype(h.endian, ("x", "y", "z"))
+            dt = v.row_dtype(h.endian, want)
             rows = np.frombuffer(data, dtype=dt, count=v.count, offset=start)
-            out = np.empty((v.count, 3))
-            for k, a in enumerate(("x", "y", "z")):
+            out = np.empty((v.count, n))
+            for k, a in enumerate(want):
                 out[:, k] = rows[a]
             return out
-        out = np.empty((v.count, 3))
+        out = np.empty((v.count, n))
         names = [p.name for p in v.properties]
-        for k, a in enumerate(("x", "y", "z")):
+        for k, a in enumerate(want):
             dt = np.dtype(h.endian + v.properties[names.index(a)].dtype)
             arr = np.frombuffer(data, dtype=np.uint8)
             idx = offs[a][:, None] + np.arange(dt.itemsize)
@@ -508,12 +526,13 @@ def read_ply_vertices(path: Path) -> np.ndarray:
         return out
     data = _read_bytes(path)
     buf = np.frombuffer(data, np.uint8)
-    ts, tl = _ascii_xyz_spans(buf, len(data), h, v, path)
+    ts, tl = _ascii_xyz_spans(buf, len(data), h, v, path, want)
     value, bad = dtext.parse_floats(buf, ts, tl)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise InputError("vertex coordinate is not a number", file=path, where=f"vertex {k // 3}")
-    return value.reshape(-1, 3)
+        what = "coordinate" if want == ("x", "y", "z") else "value"
+        raise InputError(f"vertex {what} is not a number", file=path, where=f"vertex {k // n}")
+    return value.reshape(-1, n)
 
 
 def check_ply(path: Path) -> PlyHeader:
@@ -569,12 +588,15 @@ class _Turn:
     up: int
     o: tuple[float, float, float]
     normals: bool
+    splat: tuple[str, ...] = ()  # a splat frame: its vertex property names (io/splat.py)
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The properties read (x, y, z, and the two turned normal components)."""
+        """The properties read (x, y, z, the two turned normal components, and a splat's
+        rot_0..3 and f_rest_*)."""
         a, b = _turn_axes(self.up)
-        return ("x", "y", "z") + ((_NORMALS[a], _NORMALS[b]) if self.normals else ())
+        return (("x", "y", "z") + ((_NORMALS[a], _NORMALS[b]) if self.normals else ())
+                + (_splat.splat_names(self.splat) if self.splat else ()))
 
     def columns(self, get, path: Path) -> dict[str, np.ndarray]:
         """New columns (own dtypes) from ``get(name)`` (the old column, own dtype)."""
@@ -592,15 +614,32 @@ class _Turn:
         u = "xyz"[self.up]
         if self.o[self.up] != 0.0:
             out[u] = _moved_column(get(u), self.o[self.up], path, u)
+        if self.splat:
+            out.update(_splat.turn_splat_columns(get, self.splat, self.r))
         return out
 
 
 def _plan_turn(
-    v: PlyElement, o: tuple[float, float, float], yaw: float, up: int, path: Path
+    v: PlyElement, o: tuple[float, float, float], yaw: float, up: int, path: Path,
+    splat: bool | None = None, binary: bool = True,
 ) -> _Turn:
     """Check the vertex element can be turned about ``up``: the turned coordinates and
-    normal components float typed; normals turned when both turned components exist."""
+    normal components float typed; normals turned when both turned components exist; a 3D
+    Gaussian splat frame (``splat`` None: recognised from its property names,
+    :func:`kinesync.io.splat.is_splat`) also has float rot_0..3 and f_rest_* to turn."""
     props = {p.name: p for p in v.properties}
+    names = tuple(props)
+    is_splat = _splat.is_splat(names)
+    if splat and not is_splat:
+        raise InputError(
+            "the scene says this performer is a 3D Gaussian splat (splat = true), but the "
+            "frame's vertex element lacks the 3DGS properties (x y z f_dc_0..2 opacity "
+            "scale_0..2 rot_0..3, f_rest_* of degree 0-3)",
+            file=path, hint="set splat = false, or check the frames")
+    splat_props = names if (is_splat and splat is not False) else ()
+    if splat_props and not binary:
+        raise InputError("an ASCII 3D Gaussian splat frame cannot be turned", file=path,
+                         hint="convert the sequence to binary PLY (as the 3DGS code writes)")
     a, b = _turn_axes(up)
     pair = (_NORMALS[a], _NORMALS[b])
     have = [n in props for n in pair]
@@ -612,7 +651,8 @@ def _plan_turn(
             file=path,
         )
     normals = all(have)
-    for name in ("xyz"[a], "xyz"[b]) + (pair if normals else ()):
+    turned = (pair if normals else ()) + (_splat.splat_names(splat_props) if splat_props else ())
+    for name in ("xyz"[a], "xyz"[b]) + turned:
         p = props[name]
         if p.is_list or p.dtype[0] != "f":
             kind = "a list" if p.is_list else f"stored as {np.dtype(p.dtype).name}"
@@ -621,17 +661,18 @@ def _plan_turn(
                 file=path,
                 hint="convert the sequence to float coordinates",
             )
-    return _Turn(yaw_matrix(yaw, up), up, o, normals)
+    return _Turn(yaw_matrix(yaw, up), up, o, normals, splat_props)
 
 
 #: Vertex rows per block of an ASCII rewrite (moved or turned; about 1 MiB of text).
 TURN_BLOCK_ROWS = 1 << 15
 
 
-def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, up: int) -> None:
+def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, up: int,
+              splat: bool | None = None) -> None:
     h = read_ply_header(src)
     v = _vertex_element(h, src)
-    turn = _plan_turn(v, o, yaw, up, src)
+    turn = _plan_turn(v, o, yaw, up, src, splat, h.binary)
     if h.binary and not any(e.has_lists for e in h.elements[: h.vertex_index + 1]):
         _translate_binary_fixed(src, dst, o, [], h, v, turn)
         return
@@ -784,7 +825,8 @@ def _translate_binary_fixed(
     _atomic_write(dst, data, _FileRange(src, vend, size - vend))
 
 
-def translate_ply(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: int = 1) -> None:
+def translate_ply(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: int = 1, *,
+                  splat: bool | None = None) -> None:
     """Write ``src`` moved by ``offset`` (file units) to ``dst``, atomically (spec, step 6
     "Apply to the 3D video"): only vertex x, y, z change (see the module docstring). A zero
     offset copies the file unchanged. InputError naming ``src`` for bad input, OutputError
@@ -792,10 +834,13 @@ def translate_ply(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
 
     ``yaw`` (radians) != 0: first turn about axis ``up`` through the file's origin, p' =
     yaw_matrix(yaw, up) @ p + offset, normals nx/ny/nz turned too (module docstring);
-    ``yaw == 0`` is the plain translate, byte for byte."""
+    ``yaw == 0`` is the plain translate, byte for byte. A turned 3D Gaussian splat frame
+    (``splat``: None recognises it from its property names, True requires it, False turns
+    it as a plain point cloud) also turns each Gaussian's rot_0..3 and SH f_rest_*
+    (:mod:`kinesync.io.splat`)."""
     yaw, up = _check_turn(yaw, up)
     if yaw != 0.0:
-        _turn_ply(Path(src), Path(dst), _check_offset(offset), yaw, up)
+        _turn_ply(Path(src), Path(dst), _check_offset(offset), yaw, up, splat)
         return
     src, dst = Path(src), Path(dst)
     o = _check_offset(offset)

@@ -31,7 +31,7 @@ from tomlkit.toml_document import TOMLDocument
 
 #: The order of a performer's keys in the file (the README's).
 PERFORMER_KEYS = ("name", "bvh", "mesh", "fps", "units", "root", "keyframes", "trim_first",
-                  "place", "feet", "floor")
+                  "place", "feet", "floor", "splat")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,6 +50,7 @@ class Performer:
     place: Mapping[str, Any] | None = None
     feet: Sequence[str] | None = None
     floor: float | None = None
+    splat: bool | None = None
     comment: str | None = None
 
     def table(self) -> dict[str, Any]:

@@ -1,0 +1,218 @@
+"""3D Gaussian splat frames: a turn turns each Gaussian's orientation and SH colour."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.special import sph_harm_y
+
+from kinesync.errors import InputError
+from kinesync.geometry import yaw_matrix
+from kinesync.io import splat
+from kinesync.io.meshseq import read_track
+from kinesync.io.ply import read_ply_header, translate_ply
+from kinesync.tools.splat import splat_dtype, splats_of_mesh, write_splat_ply
+
+# a unit cube's surface (12 triangles), coloured per vertex
+_V = np.array([[x, y, z] for x in (0.0, 1.0) for y in (0.0, 1.0) for z in (0.0, 1.0)])
+_F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+               [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+_C = (np.arange(24).reshape(8, 3) * 10).astype(np.uint8)
+
+
+def _real_sh(l: int, d: np.ndarray) -> np.ndarray:
+    """The real SH of degree ``l`` of the 3DGS code, built here from scipy's complex SH
+    (Condon-Shortley phase included): sqrt2 Im Y_l^|m| (m < 0), Y_l^0, sqrt2 Re Y_l^m (m > 0),
+    m = -l..l. (N, 2l+1)."""
+    theta = np.arccos(np.clip(d[:, 2], -1, 1))
+    phi = np.arctan2(d[:, 1], d[:, 0])
+    out = []
+    for m in range(-l, l + 1):
+        y = sph_harm_y(l, abs(m), theta, phi)
+        out.append(np.sqrt(2) * y.imag if m < 0 else (y.real if m == 0 else np.sqrt(2) * y.real))
+    return np.stack(out, axis=1)
+
+
+def _colour(rows: np.ndarray, d: np.ndarray, degree: int, upto: int | None = None,
+            only: int | None = None) -> np.ndarray:
+    """The SH colour (N, 3) of each splat seen along its own direction d (N, 3), from the
+    test's own basis; ``only``: degree ``only``'s part alone."""
+    per = (degree + 1) ** 2 - 1
+    out = np.zeros((len(rows), 3))
+    for l in range(0, degree + 1 if upto is None else upto + 1):
+        if only is not None and l != only:
+            continue
+        y = _real_sh(l, d)
+        for c in range(3):
+            if l == 0:
+                coef = rows[f"f_dc_{c}"].astype(np.float64)[:, None]
+            else:
+                coef = np.stack([rows[f"f_rest_{c * per + k}"].astype(np.float64)
+                                 for k in range(l * l - 1, (l + 1) ** 2 - 1)], axis=1)
+            out[:, c] += (y * coef).sum(axis=1)
+    return out
+
+
+def _unit(n: int, rng: np.random.Generator) -> np.ndarray:
+    d = rng.normal(size=(n, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _frame(tmp_path: Path, degree: int = 3, n: int = 500, name: str = "f.ply") -> Path:
+    rows = splats_of_mesh(_V, _F, _C, n, seed=3, degree=degree)
+    rows["nx"], rows["ny"], rows["nz"] = 0.3, -0.4, 0.5
+    return write_splat_ply(tmp_path / name, rows)
+
+
+def _rows(path: Path) -> np.ndarray:
+    h = read_ply_header(path)
+    v = h.element("vertex")
+    assert v is not None
+    return np.fromfile(path, dtype=v.row_dtype("<"), offset=h.size, count=v.count)
+
+
+def test_basis_is_the_3dgs_real_sh() -> None:
+    d = _unit(200, np.random.default_rng(0))
+    for l in range(4):
+        np.testing.assert_allclose(splat.sh_basis(d, 3)[:, l * l:(l + 1) ** 2], _real_sh(l, d),
+                                   atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_sh_rotation_is_the_wigner_d(seed: int) -> None:
+    """f'(R d) = f(d) for random rotations, coefficients and directions, degrees 0-3, with
+    D_l orthogonal."""
+    rng = np.random.default_rng(seed)
+    r = Rotation.random(random_state=seed).as_matrix()
+    d = _unit(50, rng)
+    for l in range(4):
+        dl = splat.sh_rotation(r, l)
+        np.testing.assert_allclose(dl @ dl.T, np.eye(2 * l + 1), atol=1e-12)
+        c = rng.normal(size=2 * l + 1)
+        np.testing.assert_allclose(_real_sh(l, d @ r.T) @ (dl @ c), _real_sh(l, d) @ c,
+                                   atol=1e-12)
+
+
+def test_quaternion_of_a_matrix_and_product() -> None:
+    for seed in range(5):
+        rot = Rotation.random(random_state=seed)
+        q = splat.quat_of_matrix(rot.as_matrix())
+        ref = np.roll(rot.as_quat(), 1)  # scipy is scalar-last
+        assert np.allclose(q, ref if ref[0] >= 0 else -ref)
+        other = Rotation.random(random_state=seed + 10)
+        prod = splat.quat_multiply(q, np.roll(other.as_quat(), 1))
+        np.testing.assert_allclose(Rotation.from_quat(np.roll(prod, -1)).as_matrix(),
+                                   (rot * other).as_matrix(), atol=1e-12)
+
+
+@pytest.mark.parametrize(("degree", "up"), [(3, 1), (2, 2), (1, 1), (0, 2)])
+def test_turned_splat_frame_is_the_reference_transform(tmp_path: Path, degree: int,
+                                                       up: int) -> None:
+    src = _frame(tmp_path, degree)
+    dst = tmp_path / "out.ply"
+    yaw, o = 0.6, (0.25, -0.5, 1.5)
+    translate_ply(src, dst, o, yaw=yaw, up=up)
+    a, b = _rows(src), _rows(dst)
+    r = yaw_matrix(yaw, up)
+    rot = Rotation.from_matrix(r)
+    f32 = dict(rtol=2e-6, atol=2e-6)
+    p = np.stack([a[k].astype(np.float64) for k in "xyz"], axis=1) @ r.T + o
+    np.testing.assert_allclose(np.stack([b[k] for k in "xyz"], axis=1), p, **f32)
+    n = np.stack([a[k].astype(np.float64) for k in ("nx", "ny", "nz")], axis=1) @ r.T
+    np.testing.assert_allclose(np.stack([b[k] for k in ("nx", "ny", "nz")], axis=1), n, **f32)
+    # quaternion: rotation matrix R R_q, norm as stored
+    q0 = np.stack([a[f"rot_{i}"].astype(np.float64) for i in range(4)], axis=1)
+    q1 = np.stack([b[f"rot_{i}"].astype(np.float64) for i in range(4)], axis=1)
+    np.testing.assert_allclose(np.linalg.norm(q1, axis=1), np.linalg.norm(q0, axis=1), **f32)
+    want = (rot * Rotation.from_quat(np.roll(q0, -1, axis=1))).as_matrix()
+    got = Rotation.from_quat(np.roll(q1, -1, axis=1)).as_matrix()
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    # each SH degree: the colour seen along R d after is the colour seen along d before
+    d = _unit(len(a), np.random.default_rng(1))
+    for l in range(degree + 1):
+        np.testing.assert_allclose(_colour(b, d @ r.T, degree, only=l),
+                                   _colour(a, d, degree, only=l), atol=1e-5)
+    # scale, opacity and f_dc keep their bytes
+    for k in ("opacity", "scale_0", "scale_1", "scale_2", "f_dc_0", "f_dc_1", "f_dc_2"):
+        assert a[k].tobytes() == b[k].tobytes()
+    assert src.read_bytes()[:read_ply_header(src).size] == \
+        dst.read_bytes()[:read_ply_header(dst).size]
+
+
+def test_rendering_identity_random_splats(tmp_path: Path) -> None:
+    """The whole SH colour (degrees 0-3) of a turned splat seen from R d equals the original
+    seen from d, random splats and directions, several turns."""
+    src = _frame(tmp_path, 3, n=300)
+    a = _rows(src)
+    rng = np.random.default_rng(7)
+    for yaw in (0.26, -1.9, 3.0):
+        dst = tmp_path / f"t{yaw}.ply"
+        translate_ply(src, dst, (0.0, 0.0, 0.0), yaw=yaw, up=1)
+        b = _rows(dst)
+        r = yaw_matrix(yaw, 1)
+        d = _unit(len(a), rng)
+        np.testing.assert_allclose(_colour(b, d @ r.T, 3), _colour(a, d, 3), atol=1e-5)
+        # and it was not so before the turn (the turn matters)
+        assert np.abs(_colour(a, d @ r.T, 3) - _colour(a, d, 3)).max() > 1e-2
+
+
+def test_moved_splat_frame_changes_only_positions(tmp_path: Path) -> None:
+    src = _frame(tmp_path)
+    dst = tmp_path / "out.ply"
+    translate_ply(src, dst, (0.5, 0.0, -0.25))
+    a, b = _rows(src), _rows(dst)
+    assert len(src.read_bytes()) == len(dst.read_bytes())
+    for k in a.dtype.names or ():
+        if k in ("x", "z"):
+            np.testing.assert_allclose(b[k], a[k] + (0.5 if k == "x" else -0.25), atol=1e-6)
+        else:
+            assert a[k].tobytes() == b[k].tobytes(), k
+
+
+def test_splat_false_turns_only_positions_and_normals(tmp_path: Path) -> None:
+    src = _frame(tmp_path)
+    dst = tmp_path / "out.ply"
+    translate_ply(src, dst, (0.0, 0.0, 0.0), yaw=0.5, up=1, splat=False)
+    a, b = _rows(src), _rows(dst)
+    for k in ("rot_0", "rot_1", "f_rest_0", "f_rest_44"):
+        assert a[k].tobytes() == b[k].tobytes()
+    assert a["x"].tobytes() != b["x"].tobytes()
+
+
+def test_splat_true_on_a_plain_ply_is_an_input_error(tmp_path: Path) -> None:
+    p = tmp_path / "plain.ply"
+    rows = np.zeros(3, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4")])
+    write_splat_ply(p, rows)
+    with pytest.raises(InputError, match="splat = true"):
+        translate_ply(p, tmp_path / "o.ply", (0.0, 0.0, 0.0), yaw=0.5, splat=True)
+    with pytest.raises(InputError, match="splat = true"):
+        read_track([p], splat=True, jobs=1)
+
+
+def test_recognised_from_property_names() -> None:
+    names = splat_dtype(3).names or ()
+    assert splat.is_splat(names) and splat.sh_degree(names) == 3
+    assert splat.is_splat(splat_dtype(0).names or ())
+    assert not splat.is_splat([n for n in names if n != "rot_3"])
+    assert not splat.is_splat([n for n in names if n != "f_rest_7"])  # a gap in f_rest
+    assert not splat.is_splat(["x", "y", "z", "nx", "ny", "nz"])
+
+
+def test_root_is_opacity_weighted_and_floor_ignores_floaters(tmp_path: Path) -> None:
+    rows = np.zeros(3, dtype=splat_dtype(0))
+    rows["x"] = [0.0, 1.0, 5.0]
+    rows["y"] = [1.0, 2.0, -3.0]          # the third is a floater, far below
+    rows["opacity"] = [0.0, np.log(3.0), -6.0]   # sigmoid: 0.5, 0.75, 0.0025
+    rows["rot_0"] = 1.0
+    p = write_splat_ply(tmp_path / "s.ply", rows)
+    track = read_track([p], jobs=1)
+    w = np.array([0.5, 0.75, 1 / (1 + np.exp(6.0))])
+    np.testing.assert_allclose(track.centroid[0, 0], (w @ [0.0, 1.0, 5.0]) / w.sum())
+    assert track.bbox_min[0, 1] == pytest.approx(1.0)   # the floater decides no floor
+    assert track.bbox_max[0, 0] == pytest.approx(1.0)
+    plain = read_track([p], splat=False, jobs=1)
+    assert plain.bbox_min[0, 1] == pytest.approx(-3.0)
+    np.testing.assert_allclose(plain.centroid[0], [2.0, 0.0, 0.0])
