@@ -74,7 +74,20 @@ def test_evaluate_refuses_another_scene(result, capsys):
     assert main(["evaluate", str(other), "--out", str(res)]) == 2
     err = capsys.readouterr().err
     assert "settings" in err and "kinesync edit" in err
+    # the key that differs and both values
+    assert "output_fps: 60.0 in the result, 50.0 in the scene" in " ".join(err.split())
     assert _snapshot(res) == snap
+
+
+def test_settings_difference_names_nested_keys():
+    from kinesync.provenance import settings_difference
+
+    old = {"timing": {"policy": "paper"}, "performers": [{"keyframes": [0, 10]},
+                                                         {"keyframes": [0, 12]}]}
+    new = {"timing": {"policy": "paper"}, "performers": [{"keyframes": [0, 10]},
+                                                         {"keyframes": [0, 14]}]}
+    assert settings_difference(old, new) == [
+        "performers[2].keyframes: [0, 12] in the result, [0, 14] in the scene"]
 
 
 def test_evaluate_refuses_another_preset(result, capsys):

@@ -49,17 +49,53 @@ def _stream(path: Path, h: Any, what: str, kind: str) -> None:
             h.update(chunk)
 
 
-def settings_sha256(scene: Scene) -> str:
-    """Hash of every setting that shapes the composition (file paths and the evaluation
-    reference left out; the inputs are hashed by content instead)."""
+def _settings_text(scene: Scene) -> str:
     d = dataclasses.asdict(scene)
     for k in ("path", "reference"):
         d.pop(k, None)
     for p in d.get("performers", []):
         p.pop("bvh", None)
         p.pop("mesh", None)
-    text = json.dumps(d, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+    return json.dumps(d, sort_keys=True, default=str)
+
+
+def settings_sha256(scene: Scene) -> str:
+    """Hash of every setting that shapes the composition (file paths and the evaluation
+    reference left out; the inputs are hashed by content instead)."""
+    return hashlib.sha256(_settings_text(scene).encode("utf-8")).hexdigest()
+
+
+def settings(scene: Scene) -> dict[str, Any]:
+    """The settings :func:`settings_sha256` hashes, as plain JSON values (recorded in
+    ``provenance.settings`` so that ``evaluate`` can name a setting that differs)."""
+    out: dict[str, Any] = json.loads(_settings_text(scene))
+    return out
+
+
+def flat_settings(d: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"timing.policy": ..., "performers[2].keyframes": [...]}``: every leaf of a
+    settings dictionary by its dotted key (lists of tables indexed from 1, as the scene's
+    error messages name them; a list of plain values is one leaf)."""
+    if isinstance(d, dict):
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out.update(flat_settings(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    if isinstance(d, list) and d and all(isinstance(x, dict) for x in d):
+        out = {}
+        for i, v in enumerate(d, 1):
+            out.update(flat_settings(v, f"{prefix}[{i}]"))
+        return out
+    return {prefix: d}
+
+
+def settings_difference(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """``key: old -> new`` for every setting that differs (sorted by key; a key only one
+    side has shows ``(none)`` on the other)."""
+    a, b = flat_settings(old), flat_settings(new)
+    miss = "(none)"
+    return [f"{k}: {json.dumps(a.get(k, miss))} in the result, {json.dumps(b.get(k, miss))} "
+            "in the scene" for k in sorted(set(a) | set(b)) if a.get(k, miss) != b.get(k, miss)]
 
 
 #: How a mesh sequence's ``sha256`` is made (``report.json`` → provenance → inputs →
@@ -160,7 +196,7 @@ def fingerprint(scene: Scene, schemes: dict[str, str | None] | None = None,
     """``report.json`` → ``provenance``: preset, settings hash and input hashes
     (``known``: BLAKE3 of frames the run hashed as it read them, :func:`known_digests`)."""
     return {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
-            "inputs": inputs(scene, schemes, known)}
+            "settings": settings(scene), "inputs": inputs(scene, schemes, known)}
 
 
 def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> dict[str, Any]:
@@ -199,6 +235,16 @@ def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> d
                     "result was made", file=scene.path, where=f"performer {name!r}",
                     hint=redo)
     if recorded.get("settings_sha256") != now["settings_sha256"]:
+        old_settings = recorded.get("settings")
+        diff = (settings_difference(old_settings, now["settings"])
+                if isinstance(old_settings, dict) else [])
+        if diff:
+            more = f" (and {len(diff) - 3} more)" if len(diff) > 3 else ""
+            raise InputError(
+                "the scene's settings differ from those the result was made from: "
+                + "; ".join(diff[:3]) + more, file=scene.path,
+                where=diff[0].split(":", 1)[0],
+                hint=f"give the scene this result was made from, or {redo}")
         raise InputError(
             "the scene's settings differ from those the result was made from (keyframes, "
             "relations, timing, path or placement keys)", file=scene.path,
