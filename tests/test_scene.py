@@ -107,3 +107,26 @@ def test_three_performers_need_connected_relations(tmp_path):
         load_scene(scene)
     scene = write_scene(tmp_path / "scene.toml", three, [*RELATIONS, b_c, c_a], **OPTIONS)
     assert load_scene(scene).names == ("A", "B", "C")
+
+
+def test_missing_file_names_the_key_the_path_and_the_base(tmp_path, capsys):
+    """A performer's missing BVH names its scene key, the path it resolved to and that
+    paths start at the scene file's folder; the CLI exits 2 with it."""
+    from kinesync.cli import main
+    from kinesync.scene import check_files
+
+    (tmp_path / "a.bvh").write_text("")
+    scene = load_scene(write(tmp_path, GOOD))
+    with pytest.raises(InputError) as e:
+        check_files(scene)
+    err = e.value
+    assert err.where == "performers[2].bvh"
+    assert str((tmp_path / "b.bvh").resolve()) in err.message
+    assert "relative to the folder of the scene file" in (err.hint or "")
+    assert main(["edit", str(tmp_path / "scene.toml"), "--out", str(tmp_path / "r")]) == 2
+    out = " ".join(capsys.readouterr().err.split())
+    assert "performers[2].bvh" in out and "relative to the folder of the scene file" in out
+    # a mesh folder that is not there names its key too
+    text = GOOD.replace('bvh = "b.bvh"', 'mesh = "frames/%04d.obj"\nfps = 30', 1)
+    with pytest.raises(InputError, match=r"performers\[2\]\.mesh"):
+        check_files(load_scene(write(tmp_path, text)))

@@ -20,7 +20,7 @@ from . import limits
 from .errors import InputError
 from .evaluate import measure
 from .geometry import ground_axes, horizontal, yaw_matrices
-from .method import contacts, orientation, path, placement, timing
+from .method import clearance, contacts, orientation, path, placement, timing
 from .result import PerformerResult, Result
 from .scene import PerformerSpec, Placement, Scene
 from .take import Take, load_take, turned, turned_varying
@@ -112,23 +112,28 @@ def orient_takes(takes: list[Take], layout: np.ndarray, up: int, vary: bool = Fa
 
 def edit_paths(take: Take, shift: np.ndarray, placed: np.ndarray,
                params: path.PathParams, up: int, planted: np.ndarray | None = None,
-               ) -> np.ndarray:
+               pull: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Step 5: the displacement (N, 3) of every source frame: ``shift`` (eq. 4) plus the
     optimal path of each inner segment between its placed keyframes (eq. 8-13), and a
     constant displacement on the tail. ``planted`` (N-1,) marks the steps where a foot is
-    planted, for the contact-hold term (``params.hold``, beyond the paper)."""
+    planted, for the contact-hold term (``params.hold``, beyond the paper). ``pull`` =
+    (weight (N,), target displacement (N, 3)): the clearance pull of
+    ``method.clearance.keep_apart`` (docs/method.md eq. 19)."""
     ground = ground_axes(up)
     c = (take.root + shift)[:, ground]
     target = placed[:, ground]
     k = take.keyframes
     cbar = np.empty_like(c)
+    if pull is not None:    # targets for the solve's D (the path's part, without eq. 4's shift)
+        pull = (pull[0], (pull[1] - horizontal(shift, up))[:, ground])
     for j in range(len(k) - 1):                      # one banded solve per segment
         seg = c[k[j]: k[j + 1] + 1]
         w = path.velocity_weights(seg, take.fps, params)
         hold = path.hold_weights(None if planted is None else planted[k[j]: k[j + 1]],
                                  params.hold)
-        cbar[k[j]: k[j + 1] + 1] = path.solve_segment(seg, target[j], target[j + 1], w,
-                                                      params.gamma, hold)
+        sl = slice(k[j], k[j + 1] + 1)
+        cbar[sl] = path.solve_segment(seg, target[j], target[j + 1], w, params.gamma, hold,
+                                      None if pull is None else (pull[0][sl], pull[1][sl]))
     cbar[k[-1]:] = path.tail_path(c[k[-1]:], target[-1])
     d = np.zeros_like(take.root)
     d[:, ground] = cbar - c
@@ -226,6 +231,39 @@ def edit_of(take: Take, frame_times: np.ndarray, displacement: np.ndarray, loade
     return Edit(frame_times, displacement, yaw, shift)
 
 
+def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.ndarray,
+            scene: Scene) -> clearance.Bodies:
+    """The performer's capsules (method/clearance.py) with its frames at ``R(yaw) x +
+    shift`` and its root displaced by ``displacement``: on the skeleton's bones where it
+    has one, else one upright capsule on the root."""
+    params = scene.clearance
+    if take.skeleton is None:
+        return clearance.column_bodies(take.root + displacement, take.bottom, take.up, params)
+    sk = take.skeleton
+    index = {id(nd): j for j, nd in enumerate(sk.bvh.nodes)}
+    parents = [-1 if nd.parent is None else index[id(nd.parent)] for nd in sk.bvh.nodes]
+    return clearance.skeleton_bodies(sk.positions, sk.node_names, parents, yaw, shift,
+                                     take.up, params)
+
+
+def measure_clearance(scene: Scene, results: Sequence[PerformerResult], tm: timing.Timing,
+                      apart: clearance.Apart | None) -> dict[str, object]:
+    """The clearance report (``method.clearance.measure``) of the composition and of the
+    unedited scene, with what the path's clearance term did (``apart``)."""
+    out: dict[str, object] = {}
+    for which in ("after", "before"):
+        edits = [getattr(r, which) for r in results]
+        keys = (tm.keyframe_times[0] if which == "after"
+                else edits[0].frame_times[results[0].take.keyframes])
+        bodies = [_bodies(r.take, e.yaw, e.shift, e.displacement, scene)
+                  for r, e in zip(results, edits, strict=True)]
+        out[which] = clearance.measure(scene.names, bodies, [e.frame_times for e in edits],
+                                       keys, scene.output_fps, scene.clearance)
+    out["apart"] = None if apart is None else {
+        "iterations": apart.iterations, "pulled_frames": apart.pulled, "left_m": apart.left_m}
+    return out
+
+
 class _Stopped(Exception):
     """Raised in a take's progress callback when another performer's load failed."""
 
@@ -242,6 +280,9 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
 
     from .parallel import map_jobs
 
+    from .scene import check_files
+
+    check_files(scene)        # a missing file names its scene key
     stop = threading.Event()  # set by the map when a load fails
 
     def one(spec: PerformerSpec) -> Take:
@@ -291,19 +332,32 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
 
     say("path optimisation")
     results = []
-    for i, t in enumerate(takes):
-        planted = contacts.planted_steps(t.feet, t.fps, floors[i], up)
-        spec_place = scene.performers[i].place
+    plants = [contacts.planted_steps(t.feet, t.fps, floors[i], up) for i, t in enumerate(takes)]
+    times = [timing.frame_times(t.keyframes, tm.rates[i], tm.keyframe_times[i], t.n_frames,
+                                scene.timing.ramp_s) for i, t in enumerate(takes)]
+
+    def solve(i: int, pull: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         try:
-            after = edit_of(t, timing.frame_times(t.keyframes, tm.rates[i],
-                                                  tm.keyframe_times[i], t.n_frames,
-                                                  scene.timing.ramp_s),
-                            edit_paths(t, shifts[i], placed[i], scene.path_params, up,
-                                       planted), loaded[i], spec_place)
+            return edit_paths(takes[i], shifts[i], placed[i], scene.path_params, up,
+                              plants[i], pull)
         except np.linalg.LinAlgError as e:
-            raise InputError(f"the path problem of {t.name!r} cannot be solved ({e})",
+            raise InputError(f"the path problem of {takes[i].name!r} cannot be solved ({e})",
                              file=scene.path, where="[path]",
                              hint="lower path.hold or raise path.gamma") from None
+
+    disps = [solve(i) for i in range(len(takes))]
+    apart = None
+    if scene.path_params.clearance:   # beyond the paper: torsos kept apart (eq. 18-19)
+        zero = [np.zeros_like(t.root) for t in takes]
+        bodies = [_bodies(t, *frame_transforms(t, z, loaded[i], scene.performers[i].place),
+                          z, scene) for i, (t, z) in enumerate(zip(takes, zero, strict=True))]
+        disps, apart = clearance.keep_apart(
+            scene.names, bodies, times, [t.keyframes for t in takes], disps,
+            lambda i, w, target: solve(i, (w, target)), up)
+    for i, t in enumerate(takes):
+        planted = plants[i]
+        spec_place = scene.performers[i].place
+        after = edit_of(t, times[i], disps[i], loaded[i], spec_place)
         # the unedited scene: the take as loaded (the scene's `place`, no fitted turn) at
         # its original timing, moved by eq. 4's shift
         original = timing.original_frame_times(t.n_frames, t.fps)
@@ -322,7 +376,8 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     check_output_frames(scene, results)
     result = Result(scene=scene, timing=tm, translations=shifts, placed=placed,
                     performers=tuple(results), orientation=fits,
-                    relation_residual=layout_residual)
+                    relation_residual=layout_residual,
+                    clearance=measure_clearance(scene, results, tm, apart))
     say("evaluation")
     return dataclasses.replace(result, metrics=measure(result))
 

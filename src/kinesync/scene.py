@@ -7,6 +7,7 @@ do. Paths in the scene are relative to the scene file. See the README for the fo
 from __future__ import annotations
 
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -307,6 +308,27 @@ def _similar(a: str, b: str) -> bool:
     import difflib
 
     return difflib.SequenceMatcher(None, a, b).ratio() >= 0.75
+
+
+def check_files(scene: Scene) -> None:
+    """Refuse (InputError) a performer whose ``bvh`` file, or ``mesh`` file or folder, does
+    not exist, naming the scene key (``performers[2].bvh``), the path it resolved to and
+    that paths are relative to the scene file's folder. A mesh pattern (``*``, ``%``) is
+    checked by its folder; :func:`kinesync.io.meshseq.resolve_sequence` checks its frames."""
+    base = scene.base_dir
+    where = (f"paths in a scene are relative to the folder of the scene file "
+             f"({base.resolve()}); give the path from there, or an absolute path")
+    for i, spec in enumerate(scene.performers, 1):
+        if spec.bvh is not None and not os.path.lexists(spec.bvh):
+            raise InputError(f"the BVH file {str(spec.bvh.resolve())!r} does not exist",
+                             file=scene.path, where=f"performers[{i}].bvh", hint=where)
+        if spec.mesh is not None:
+            target = base / spec.mesh
+            if any(c in spec.mesh for c in "*?[%"):
+                target = target.parent
+            if not os.path.lexists(target):
+                raise InputError(f"the mesh path {str(target.resolve())!r} does not exist",
+                                 file=scene.path, where=f"performers[{i}].mesh", hint=where)
 
 
 def load_scene(path: str | Path, preset: str | None = None) -> Scene:
