@@ -3,8 +3,12 @@
 Routes (docs/viewer-and-studio.md): ``GET /`` the page; ``GET /static/...`` its files
 (the studio's own, then the viewer's: ``viewer.js`` and three.js are the viewer's, not
 copies); ``GET /api/scene``; ``PUT /api/scene``; ``GET /api/takes``; ``POST /api/compose``;
-``POST /api/save``; ``GET /api/pos/...`` and ``GET /api/mesh/...`` (the viewer's streamed
-frames of the last compose; a mesh frame leaves its faces out when the request's
+``POST /api/save``; ``POST /api/relation`` (the relations a keyframe at given source frames
+has in the composed scene: what accepting a suggestion fills in); ``GET /api/history``,
+``POST /api/undo``, ``POST /api/redo`` (the edit history, held by the server so that it
+survives a reload); ``GET /api/pos/...`` and ``GET /api/mesh/...`` (the viewer's streamed
+frames of the last compose, and ``/api/mesh/<name>/source/<frame>`` a source frame as read;
+a mesh frame leaves its faces out when the request's
 ``?session=S&have=...`` says the page holds its topology, as the viewer's server does, ``S``
 the ``topology_session`` of the composed view). Every answer of the API is JSON, except the
 frames; an error is ``{"error": "..."}`` with the CLI's message.
@@ -31,7 +35,17 @@ from typing import Any
 
 from ..viewer.frames import FrameStream
 from ..viewer.server import STATIC as VIEWER_STATIC
-from ..web import PAGE_CSP, TYPES, Request, Response, Route, Site, WebServer, static_route
+from ..web import (
+    PAGE_CSP,
+    TYPES,
+    HTTPError,
+    Request,
+    Response,
+    Route,
+    Site,
+    WebServer,
+    static_route,
+)
 from .session import Session, dumps
 
 __all__ = ["routes", "serve", "start_server"]
@@ -48,8 +62,10 @@ def routes(session: Session, token: str) -> list[Route]:
     """The studio's route table for ``session`` (the page's cookie carries ``token``)."""
     # streamed frames of the last compose (topology ids stable for the server's life; the
     # frame cache is emptied by each compose, as its arrays change)
+    # (source frames, the held scene's own, stream before any compose and stay cached)
     stream = FrameStream(lambda: getattr(session, "arrays", None),
-                         nothing="nothing composed; press Compose first")
+                         nothing="nothing composed; press Compose first",
+                         sources_of=session.source_arrays)
 
     def page(req: Request) -> Response:
         headers = {"Content-Security-Policy": PAGE_CSP}
@@ -67,13 +83,31 @@ def routes(session: Session, token: str) -> list[Route]:
         return _json(session.scene_json())
 
     def takes(req: Request) -> Response:
-        return _json(session.takes_json())
+        out = session.takes_json()
+        out["topology_session"] = stream.session
+        return _json(out)
 
     def compose(req: Request) -> Response:
         req.body()  # bounded, and refused when truncated, though not used
         _, out = session.compose()
         out["view"]["topology_session"] = stream.session
         return _json(out)
+
+    def relation(req: Request) -> Response:
+        body = req.json()
+        frames = body.get("frames") if isinstance(body, dict) else None
+        if not isinstance(frames, dict):
+            raise HTTPError(400, 'POST /api/relation wants {"frames": {performer: frame}}')
+        return _json(session.relation(frames))
+
+    def history(req: Request) -> Response:
+        return _json(session.history_json())
+
+    def travel(step: int) -> Callable[[Request], Response]:
+        def go(req: Request) -> Response:
+            req.body()
+            return _json(session.travel(step))
+        return go
 
     def save(req: Request) -> Response:
         req.body()
@@ -91,6 +125,10 @@ def routes(session: Session, token: str) -> list[Route]:
         Route("GET", "/api/takes", takes),
         Route("POST", "/api/compose", compose),
         Route("POST", "/api/save", save),
+        Route("POST", "/api/relation", relation),
+        Route("GET", "/api/history", history),
+        Route("POST", "/api/undo", travel(-1)),
+        Route("POST", "/api/redo", travel(1)),
         *stream.routes(),
     ]
 

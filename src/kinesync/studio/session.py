@@ -158,6 +158,12 @@ class Session:
         self._takes: dict[Any, Take] = {}
         self.arrays: Any = None
         self._suggest: dict[str, Any] | None = None
+        self.result: Result | None = None     # the last compose (what the page shows)
+        self._sources: tuple[Scene, Any] | None = None
+        # the edit history (every scene the page sent, valid or not; pos: the one shown):
+        # held here so that it survives a reload of the page
+        self.history: list[dict[str, Any]] = [copy.deepcopy(self.data)]
+        self.hpos = 0
         self.error: str | None = None
         self.scene: Scene | None = None
         try:
@@ -211,14 +217,43 @@ class Session:
             self.takes(scene)
         return scene, plain
 
-    def put(self, data: Any) -> Scene:
-        """Validate and hold ``data`` (raises InputError and keeps the held scene)."""
+    def put(self, data: Any, record: bool = True) -> Scene:
+        """Validate and hold ``data`` (raises InputError and keeps the held scene). With
+        ``record`` the scene becomes the newest step of the history (the redo steps after
+        the one shown are dropped), valid or not, as the page's undo steps over both."""
         with self.lock:
+            if record and isinstance(data, dict):
+                del self.history[self.hpos + 1:]
+                self.history.append(copy.deepcopy(data))
+                self.hpos = len(self.history) - 1
             scene, plain = self.validate(data)
             self.data = plain
             self.scene = scene
             self.error = None
             return scene
+
+    def history_json(self) -> dict[str, Any]:
+        """Where the history stands: ``pos`` (0-based step shown) of ``length``."""
+        with self.lock:
+            return {"pos": self.hpos, "length": len(self.history)}
+
+    def travel(self, step: int) -> dict[str, Any]:
+        """Undo (``step`` -1) or redo (+1): the scene of that history step is held when it
+        is valid; returns ``scene`` (that step, as the page edits it), ``error`` (its
+        InputError message, None when valid) and ``history``. At either end nothing moves."""
+        with self.lock:
+            i = self.hpos + int(step)
+            error = None
+            if 0 <= i < len(self.history):
+                self.hpos = i
+                try:
+                    self.put(copy.deepcopy(self.history[i]), record=False)
+                except InputError as e:
+                    error = str(e)
+            elif not 0 <= self.hpos < len(self.history):
+                raise InputError("the studio holds no edit history", file=self.path)
+            return {"scene": copy.deepcopy(self.history[self.hpos]), "error": error,
+                    "history": self.history_json()}
 
     # ----------------------------------------------------------------- compose
     def compose(self) -> tuple[Result, dict[str, Any]]:
@@ -238,6 +273,7 @@ class Session:
             view, arrays = view_of_result(result)
             report = _report_of(result)
             self.arrays = arrays
+            self.result = result
             body = {"report": report, "view": view, "warnings": warnings_of(report),
                     "seconds": {"compose": t1 - t0, "total": time.perf_counter() - t0}}
             return result, body
@@ -270,7 +306,8 @@ class Session:
     def scene_json(self) -> dict[str, Any]:
         with self.lock:
             return {"file": self.path.name, "folder": str(self.path.parent),
-                    "scene": copy.deepcopy(self.data), "error": self.error}
+                    "scene": copy.deepcopy(self.data), "error": self.error,
+                    "history": self.history_json()}
 
     def takes_json(self) -> dict[str, Any]:
         """Each performer's own take for its timeline (placed as the scene places it, metres,
@@ -303,6 +340,12 @@ class Session:
                                   "chunk_frames": None,
                                   "data": _b64(pos[::stride])},
                     "roots": _b64(to_view_axes(t.root, up)),
+                    # a 3D video: its source frames (GET /api/mesh/<name>/source/<frame>)
+                    # drawn under the scene's place transform (input axes, degrees, metres)
+                    "mesh": None if not t.mesh_paths else {
+                        "n_sources": len(t.mesh_paths), "format": t.mesh_paths[0].suffix[1:],
+                        "place": {"up": up, "yaw_deg": float(spec.place.yaw_deg),
+                                  "shift_m": [float(x) for x in spec.place.translate]}},
                 })
             return {"up": up, "performers": out, "suggestions": self._suggestions(scene, takes)}
 
@@ -326,9 +369,69 @@ class Session:
         self._suggest = {"pairs": pairs, "note": None}
         return self._suggest
 
+    def relation(self, frames: dict[str, Any]) -> dict[str, Any]:
+        """The relations a keyframe at source ``frames`` ({performer: frame}) gets when
+        accepted as the scene stands: for each pair the page fills in (each performer after
+        the first with the one before it), ``after-root(B) - after-root(A)`` at those source
+        frames in the last compose (placement, fitted turn and eq. 4's shift included;
+        vertical 0), or in a compose of the held scene when none was made yet. Returns
+        ``offsets`` [{between, offset}] and ``source`` ("last compose" | "compose of the
+        current scene")."""
+        with self.lock:
+            source = "last compose"
+            if self.result is None:
+                self.compose()
+                source = "compose of the current scene"
+            result = self.result
+            assert result is not None
+            by_name = {p.take.name: p for p in result.performers}
+            names = [p.take.name for p in result.performers]
+            roots = {}
+            for n in names:
+                if n not in frames:
+                    raise InputError(f"no frame given for performer '{n}'", file=self.path,
+                                     where="POST /api/relation frames")
+                f = frames[n]
+                if isinstance(f, bool) or not isinstance(f, int | float) or not math.isfinite(f):
+                    raise InputError(f"the frame of performer '{n}' must be a number",
+                                     file=self.path, where="POST /api/relation frames")
+                p = by_name[n]
+                i = int(np.clip(round(f), 0, p.take.n_frames - 1))
+                roots[n] = p.take.root[i] + p.after.displacement[i]
+            up = result.scene.up
+            out = []
+            for j in range(1, len(names)):
+                a, b = names[j - 1], names[j]
+                off = np.asarray(roots[b] - roots[a], dtype=np.float64)
+                off[up] = 0.0
+                out.append({"between": [a, b],
+                            "offset": [round(float(x), 6) for x in off]})
+            return {"offsets": out, "source": source}
+
+    def source_arrays(self) -> Any:
+        """The held scene's mesh frames as the frame stream's ``source`` route reads them
+        (:class:`kinesync.viewer.scene_data.SceneArrays` of its takes' files; None without a
+        valid scene), so a 3D-video performer is drawn on its own timeline before any
+        compose."""
+        from ..viewer.scene_data import SceneArrays
+
+        with self.lock:
+            scene = self.scene
+            if scene is None:
+                return None
+            if self._sources is None or self._sources[0] is not scene:
+                arrays = SceneArrays(root=self.path.parent, up="z" if scene.up == 2 else "y")
+                for t in self.takes(scene):
+                    if t.mesh_paths:
+                        arrays.mesh[t.name] = {"sources": [str(q) for q in t.mesh_paths],
+                                               "metres_per_unit": float(t.metres_per_unit)}
+                self._sources = (scene, arrays)
+            return self._sources[1]
+
     def close(self) -> None:
         """Forget the last composition (nothing of it is on disk)."""
         self.arrays = None
+        self.result = None
 
 
 def _report_of(result: Result) -> dict[str, Any]:

@@ -7,6 +7,11 @@ frame>``: one mesh frame (binary KMF1, :mod:`~kinesync.viewer.meshframe`); with
 data carries as ``topology_session``) its faces are left out when its topology id is one the
 page says it holds, so a fixed-topology sequence sends its faces once. Both servers route
 these through one :class:`FrameStream`.
+
+``GET /api/mesh/<name>/source/<frame>``: source frame ``frame`` as read (metres, viewer
+axes, not moved): a composition held in memory (the studio) sends its page each shown
+frame's rigid transform and the page places the frame on the GPU, so these bytes are the
+same for every compose and stay cached across composes.
 """
 
 from __future__ import annotations
@@ -85,10 +90,14 @@ def mesh_file(arrays: SceneArrays, name: str, mode: str, frame: int
     After: the result's file that timeline.json names for that source frame (resolved and
     checked inside the result folder at load), or, for a composition held in memory (the
     studio), the source frame under its edit's rigid transform; before: the input frame,
-    placed as loaded.
+    placed as loaded; source: the input frame, not moved (the page places it).
     Raises KeyError for a frame the mode does not show.
     """
     info = arrays.mesh[name]
+    if mode == "source":
+        if not 0 <= frame < len(info["sources"]):
+            raise KeyError(frame)
+        return Path(info["sources"][frame]), [0.0, 0.0, 0.0], 0.0
     if mode == "after":
         moved = info.get("after_transform")  # a composition in memory: source frames
         if moved is not None:
@@ -152,19 +161,25 @@ class FrameStream:
     the server; the cache is emptied when the arrays change."""
 
     def __init__(self, arrays_of: Callable[[], SceneArrays | None],
-                 nothing: str = "nothing to stream") -> None:
+                 nothing: str = "nothing to stream",
+                 sources_of: Callable[[], SceneArrays | None] | None = None) -> None:
         self.arrays_of = arrays_of
         self.nothing = nothing
+        #: the arrays whose ``sources`` the ``source`` frames come from (default: arrays_of;
+        #: the studio's: the held scene's takes, so they stream before any compose)
+        self.sources_of = sources_of or arrays_of
         self.session = secrets.token_hex(8)
         self.topologies = Topologies()
         self.cache = MeshCache()
+        # source frames do not change with a compose: cached by file, across composes
+        self.source_cache = MeshCache()
 
     def routes(self) -> list[Route]:
         return [Route("GET", "/api/pos/", self.positions, prefix=True),
                 Route("GET", "/api/mesh/", self.mesh, prefix=True)]
 
-    def _arrays(self, req: Request) -> SceneArrays:
-        arrays = self.arrays_of()
+    def _arrays(self, req: Request, source: bool = False) -> SceneArrays:
+        arrays = self.sources_of() if source else self.arrays_of()
         if arrays is None:
             raise HTTPError(404, f"{self.nothing} at {req.path[:200]}")
         return arrays
@@ -184,10 +199,10 @@ class FrameStream:
 
     def mesh(self, req: Request) -> Response:
         """One mesh frame (KMF1; its faces left out when the page holds them)."""
-        arrays = self._arrays(req)
         parts = req.tail.split("/")
+        arrays = self._arrays(req, source=len(parts) == 3 and parts[1] == "source")
         if len(parts) != 3 or parts[0] not in arrays.mesh or parts[1] not in (
-                "after", "before"):
+                "after", "before", "source"):
             raise HTTPError(404, f"no mesh performer / mode at {req.tail[:200]}")
         name, mode = parts[0], parts[1]
         frame = frame_index(parts[2])
@@ -198,9 +213,21 @@ class FrameStream:
         except KeyError:
             raise HTTPError(404, f"performer '{name}' has no {mode} mesh frame "
                                  f"{parts[2][:40]!r}") from None
+
+        def make() -> tuple[bytes, bytes, int]:
+            return mesh_parts(arrays, name, mode, frame, self.topologies)
+
         try:
-            made = self.cache.for_owner(arrays, (name, mode, frame), lambda: mesh_parts(
-                arrays, name, mode, frame, self.topologies))
+            if mode == "source":
+                info = arrays.mesh[name]
+                try:  # a file rewritten in place is read again
+                    stamp = path.stat().st_mtime_ns
+                except OSError:
+                    stamp = None
+                made = self.source_cache.get(
+                    (str(path), stamp, float(info["metres_per_unit"]), arrays.up), make)
+            else:
+                made = self.cache.for_owner(arrays, (name, mode, frame), make)
         except FileNotFoundError:
             raise HTTPError(404, f"mesh frame file is missing: {path} (performer '{name}', "
                                  f"{mode}, source frame {frame}); the result or its input "

@@ -39,6 +39,7 @@ __all__ = [
     "SceneArrays",
     "load_view",
     "load_scene_data",
+    "mesh_box",
     "mesh_payload",
     "to_view_axes",
 ]
@@ -117,24 +118,27 @@ def _skeleton(p: PerformerFiles, up: str, arrays: SceneArrays, export: bool):
     return out, roots
 
 
-def _mesh(name: str, tl: MeshTimeline, n_out: int) -> tuple[dict, dict, list[str]]:
+def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
+          ) -> tuple[dict, dict, list[str]]:
     """Mesh performer: the page's frame map and the server's file map from its checked
     timeline (:class:`kinesync.result_folder.MeshTimeline`).
 
     The edited frame shown at output frame j is the file of source frame ``tl.after[j]``
     (a sped-up take skips source frames, a slowed one repeats them): ``info["file_of"]``
-    maps source frame -> resolved file inside the result folder.
+    maps source frame -> resolved file inside the result folder. ``check`` false: the
+    files are not looked at (a composition in memory, whose takes were just checked).
     """
     file_of = tl.file_of
     shown = tl.after[tl.after >= 0]
-    missing = [f for f in dict.fromkeys(file_of[int(s)] for s in shown) if not f.is_file()]
+    missing = [] if not check else [
+        f for f in dict.fromkeys(file_of[int(s)] for s in shown) if not f.is_file()]
     if missing:
         more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
         raise InputError(f"edited mesh frame of performer '{name}' is missing{more}",
                          file=missing[0], hint="the result folder was moved or some of its "
                          "files were deleted; re-run 'kinesync edit' to write it again")
     warnings = []
-    gone = [s for s in tl.sources if not Path(s).is_file()]
+    gone = [s for s in tl.sources if not Path(s).is_file()] if check else []
     if gone:
         warnings.append(f"performer '{name}': {len(gone)} source mesh frame(s) of the "
                         f"unedited (before) scene are missing, e.g. {gone[0]}; the before "
@@ -142,8 +146,10 @@ def _mesh(name: str, tl: MeshTimeline, n_out: int) -> tuple[dict, dict, list[str
     n_src = max([len(tl.sources), *(s + 1 for s in file_of)], default=0)
     disp = np.zeros((n_src, 3))
     known = np.zeros(n_src, dtype=bool)
-    for s, d in tl.displacement_of.items():
-        disp[s], known[s] = d[:3], True
+    if tl.displacement_of:
+        ks = np.fromiter(tl.displacement_of, dtype=np.int64, count=len(tl.displacement_of))
+        disp[ks] = np.asarray(list(tl.displacement_of.values()), dtype=np.float64)[:, :3]
+        known[ks] = True
     if known.any() and not known.all():  # displacement between shown frames: interpolate
         k = np.flatnonzero(known)
         disp = np.stack([np.interp(np.arange(n_src), k, disp[k, c]) for c in range(3)], -1)
@@ -174,16 +180,10 @@ def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: dict | None,
     if entry.get("skeleton"):
         boxes.append(np.asarray(entry["skeleton"]["extent"], dtype=np.float64))
     if mesh is not None and mesh["file_of"]:
-        from kinesync.io.mesh import read_mesh
-
         path = next(iter(mesh["file_of"].values()))
-        try:
-            v = to_view_axes(read_mesh(path).positions * mesh["metres_per_unit"], up)
-        except (OSError, InputError):
-            v = None
-        if v is not None and len(v):
-            centre = v.mean(axis=0)
-            lo, hi = v.min(axis=0) - centre, v.max(axis=0) - centre
+        box = mesh_box(path, mesh["metres_per_unit"], up)
+        if box is not None:
+            lo, hi = box
             for r in roots.values():
                 r = r[~np.isnan(r).any(axis=1)]
                 if len(r):
@@ -191,6 +191,37 @@ def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: dict | None,
     if not boxes:
         return None
     return np.stack([np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)])
+
+
+#: mesh files' boxes about their centroid, by (path, size, mtime, scale, axes)
+_BOXES: dict[tuple, tuple[np.ndarray, np.ndarray] | None] = {}
+
+
+def mesh_box(path: Path, metres_per_unit: float, up: str
+             ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lo, hi) of one mesh file about its centroid (metres, view axes), None when it cannot
+    be read. Remembered while the file's size and mtime stay, so a compose that shows the
+    same take again reads no frame (the page's default camera needs only a body's size)."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return None
+    key = (str(path), st.st_size, st.st_mtime_ns, float(metres_per_unit), up)
+    if key not in _BOXES:
+        from kinesync.io.mesh import read_mesh
+
+        try:
+            v = to_view_axes(read_mesh(path).positions * metres_per_unit, up)
+        except (OSError, InputError):
+            v = None
+        box = None
+        if v is not None and len(v):
+            centre = v.mean(axis=0)
+            box = (v.min(axis=0) - centre, v.max(axis=0) - centre)
+        if len(_BOXES) >= 256:
+            _BOXES.clear()
+        _BOXES[key] = box
+    return _BOXES[key]
 
 
 def _bounds(extents: list[np.ndarray], floor: float, up: str) -> dict[str, list[float]] | None:
@@ -347,8 +378,9 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
             shown_before = nearest_frames(tl["before"].source_frames[i])
             frames = np.unique(shown[shown >= 0])
             last = np.flatnonzero(shown_before >= 0)
-            shift = {int(s): [float(x) for x in p.after.shift[s]] for s in frames}
-            yaw_of = {int(s): math.degrees(float(p.after.yaw[s])) for s in frames}
+            shift = dict(zip(frames.tolist(), p.after.shift[frames].tolist(), strict=True))
+            yaw_of = dict(zip(frames.tolist(), np.degrees(p.after.yaw[frames]).tolist(),
+                              strict=True))
             mt = MeshTimeline(
                 dir=paths[0].parent, path=Path(scene.path), format=paths[0].suffix[1:].lower(),
                 metres_per_unit=float(t.metres_per_unit),
@@ -358,8 +390,16 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
                 sources=[str(q) for q in paths],
                 before_yaw_deg=math.degrees(p.before.constant_yaw or 0.0),
                 before_offset_m=[float(x) for x in p.before.shift[0]])
-            page, info, w = _mesh(t.name, mt, len(times))
+            page, info, w = _mesh(t.name, mt, len(times), check=False)
             info["after_transform"] = {s: (shift[s], yaw_of[s]) for s in shift}
+            # the page draws the untransformed source frames (GET .../source/<frame>, the
+            # same bytes for every compose) under these rigid maps (input axes; the page
+            # turns them into the viewer's): after, per source frame shown; before, one
+            page["transform"] = {
+                "up": up, "frames": frames.tolist(),
+                "yaw_deg": np.degrees(p.after.yaw[frames]).tolist(),
+                "shift_m": p.after.shift[frames].tolist(),
+                "before": {"yaw_deg": mt.before_yaw_deg, "shift_m": mt.before_offset_m}}
             entry["mesh"] = page
             arrays.mesh[t.name] = info
             warnings += w

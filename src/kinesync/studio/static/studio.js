@@ -40,7 +40,7 @@ let names = [];
 let up = 'y';
 let takes = null;          // per performer: the source take as /api/takes sends it
 let suggestions = [];
-const history = []; let hpos = -1;
+let hist = { pos: 0, length: 1 };   // the edit history, held by the server (survives a reload)
 let valid = true;
 let dirty = false;         // changed since the file was read or saved
 let frames = {};           // performer -> its source frame on its own timeline
@@ -50,6 +50,7 @@ let show = 'author';       // 'author' | 'after' | 'before'
 let composed = null;       // last compose: {body, group, rigs, frame, n}
 let stale = false;
 let queue = Promise.resolve();   // PUTs in order
+let topoSession = null;    // the server's topology ids (a 3D video's faces are sent once)
 
 const clone = (o) => JSON.parse(JSON.stringify(o));
 const nKeys = (s) => s.performers[0].keyframes.length;
@@ -73,8 +74,8 @@ function setStatus() {
   s.textContent = !valid ? 'scene has an error: fix it or undo'
     : (dirty ? 'unsaved changes' : 'as saved');
   s.classList.toggle('dirty', dirty || !valid);
-  $('undo').disabled = hpos <= 0;
-  $('redo').disabled = hpos >= history.length - 1;
+  $('undo').disabled = hist.pos <= 0;
+  $('redo').disabled = hist.pos >= hist.length - 1;
   $('compose').disabled = !valid;
   $('save').disabled = !valid;
   $('stale').hidden = !stale;
@@ -89,11 +90,13 @@ function put(s) {
   hook.puts++;
   const p = queue.then(async () => {
     try {
-      await api('PUT', '/api/scene', { scene: s });
+      const r = await api('PUT', '/api/scene', { scene: s });
+      hist = r.history;
       valid = true; showError(null);
       if (!takes) location.reload();   // opened with an error: now the takes can be drawn
     } catch (e) {
       valid = false; showError(e.message);
+      try { hist = await api('GET', '/api/history'); } catch (_) { /* shown above */ }
     }
     setStatus();
   });
@@ -101,20 +104,24 @@ function put(s) {
   return p;
 }
 function commit(s) {
-  history.splice(hpos + 1);
-  history.push(JSON.stringify(s));
-  hpos = history.length - 1;
+  hist = { pos: hist.pos + 1, length: hist.pos + 2 };   // as the server records the PUT
   scene = s; dirty = true; if (composed) stale = true;
   refresh();
   return put(s);
 }
+// undo (d = -1) / redo (+1): the server steps its history and holds that scene
 function travel(d) {
-  const i = hpos + d;
-  if (i < 0 || i >= history.length) return queue;
-  hpos = i; scene = JSON.parse(history[i]); dirty = true; if (composed) stale = true;
-  if (selKey != null && selKey > nKeys(scene)) selKey = null;
-  refresh();
-  return put(scene);
+  const p = queue.then(async () => {
+    const i = hist.pos + d;
+    if (i < 0 || i >= hist.length) return;
+    const r = await api('POST', d < 0 ? '/api/undo' : '/api/redo');
+    hist = r.history; scene = r.scene; valid = !r.error; showError(r.error);
+    dirty = true; if (composed) stale = true;
+    if (selKey != null && selKey > nKeys(scene)) selKey = null;
+    refresh();
+  }).catch((e) => { showError(e.message); setStatus(); });
+  queue = p;
+  return p;
 }
 
 // ---------------------------------------------------------------- scene edits
@@ -173,10 +180,28 @@ function setOffset(k, rel, offset) {
   s.relations[i].offset = offset;
   return commit(s);
 }
+// accepted as the scene stands: the relation the performers have at those source frames
+// in the composed scene (the server's last compose, or one of the current scene)
 function acceptSuggestion(j) {
   const sg = suggestions[j];
-  const [a, b] = sg.between;
-  return addKeyframe(sg.frames, { [`${a}|${b}`]: sg.offset });
+  // in the queue of PUTs: after the edits before it, before the ones after it
+  const p = queue.then(() => api('POST', '/api/relation', { frames: sg.frames }))
+    .then((r) => { filled(sg, r); }, (e) => { showError(e.message); });
+  queue = p;
+  return p;
+}
+function filled(sg, r) {
+  const offsets = {};
+  const said = r.offsets.map((o) => {
+    offsets[`${o.between[0]}|${o.between[1]}`] = o.offset;
+    const v = up === 'z' ? [o.offset[0], o.offset[1]] : [o.offset[0], o.offset[2]];
+    return `${o.between[1]} − ${o.between[0]} = (${fmt(v[0])}, ${fmt(v[1])}) m`;
+  }).join('; ');
+  const at = names.map((n) => `${n} ${sg.frames[n]}`).join(', ');
+  const note = `accepted ${at}: filled in ${said} (${groundNames().join(', ')}), as the ${r.source === 'last compose' ? 'composed scene' : 'scene composed now'} has them`;
+  $('accept-note').textContent = note; $('accept-note').hidden = false;
+  hook.acceptNote = note; hook.accepted = r;
+  addKeyframe(sg.frames, offsets);   // queued after this step (settle() waits for it)
 }
 
 // ---------------------------------------------------------------- 3D
@@ -227,11 +252,26 @@ function frameCamera() {
   controls.target.copy(c); controls.update();
 }
 
-function buildAuthorRigs() {
+// one frame source per 3D-video performer, shared by the authoring view and every compose:
+// both draw the untransformed source frames (placed on the GPU), so a frame fetched once
+// is drawn again without a request
+const meshSources = {};
+function meshSourceFor(name, perf, session) {
+  const place = takes && takes[names.indexOf(name)] && takes[names.indexOf(name)].mesh ? takes[names.indexOf(name)].mesh.place : null;
+  const p = { ...perf, mesh: { ...perf.mesh, place } };
+  let ms = meshSources[name];
+  if (!ms || ms.p.mesh.n_sources !== p.mesh.n_sources || ms.session !== session) ms = meshSources[name] = new MeshSource(p, false, session);
+  ms.p = p; ms._afterAt = null;
+  return ms;
+}
+// each performer on its own timeline as itself: a skeleton, a 3D video's mesh at its
+// current source frame (with its skeleton where it has one), under the scene's place
+function buildAuthorRigs(session) {
   for (const t of takes) {
-    const poses = new PoseSource(t.positions, t.name, 'source', requestRender);
+    const meshes = t.mesh ? meshSourceFor(t.name, { name: t.name, color: t.color, mesh: t.mesh }, session) : null;
+    const poses = !meshes || t.bones.length ? new PoseSource(t.positions, t.name, 'source', requestRender) : null;
     const perf = { name: t.name, color: t.color, skeleton: { bones: t.bones } };
-    authorRigs[t.name] = new Rig(authorGroup, perf, 'source', poses, null, requestRender);
+    authorRigs[t.name] = new Rig(authorGroup, perf, 'source', poses, meshes, requestRender);
   }
 }
 
@@ -283,7 +323,8 @@ function drawAuthor() {
 
 // ---------------------------------------------------------------- composed view
 function buildComposed(body) {
-  if (composed) { scene3.remove(composed.group); composed.group.traverse((o) => { if (o.geometry) o.geometry.dispose(); }); }
+  // (mesh frames stay: they are the shared frame sources' cache)
+  if (composed) { scene3.remove(composed.group); composed.group.traverse((o) => { if (o.geometry && o.geometry.userData.points === undefined) o.geometry.dispose(); }); }
   const view = body.view;
   const group = new THREE.Group();
   scene3.add(group);
@@ -293,7 +334,7 @@ function buildComposed(body) {
   const rigs = [];
   for (const p of view.performers) {
     // the server's topology session: a fixed-topology 3D video sends its faces once
-    const meshes = p.mesh ? new MeshSource(p, false, view.topology_session || null) : null;
+    const meshes = p.mesh ? meshSourceFor(p.name, p, view.topology_session || null) : null;
     for (const mode of ['after', 'before']) {
       const poses = p.skeleton ? new PoseSource(p.skeleton[mode], p.name, mode, () => drawComposed()) : null;
       rigs.push(new Rig(group, p, mode, poses, meshes, requestRender));
@@ -683,7 +724,7 @@ async function main() {
   document.title = `kinesync studio: ${sj.file}`;
   names = (scene.performers || []).map((p) => p.name);
   stays = names[0];
-  history.push(JSON.stringify(scene)); hpos = 0;
+  hist = sj.history || hist;
   $('undo').onclick = () => travel(-1);
   $('redo').onclick = () => travel(1);
   $('compose').onclick = compose;
@@ -703,6 +744,7 @@ async function main() {
   try {
     const tj = await api('GET', '/api/takes');
     up = tj.up;
+    topoSession = tj.topology_session || null;
     takes = tj.performers.map((t) => ({ ...t, rootArr: f32(t.roots) }));
     names = takes.map((t) => t.name);
     suggestions = tj.suggestions.pairs;
@@ -720,7 +762,7 @@ async function main() {
   }
   if (renderer) {
     frameCamera();
-    buildAuthorRigs();
+    buildAuthorRigs(topoSession);
     renderer.domElement.addEventListener('pointerdown', onPointerDown, { capture: true });
     renderer.domElement.addEventListener('pointermove', onPointerMove);
     renderer.domElement.addEventListener('pointerup', onPointerUp);
@@ -757,11 +799,30 @@ async function main() {
     selected: () => selKey,
     arranged,
     valid: () => valid,
-    settle: () => queue,
+    // every queued request done (a step may queue another: wait until none is added)
+    settle: async () => { let q; do { q = queue; await q; } while (q !== queue); },
     setFrame,
     selectKey,
     suggestions: () => clone(suggestions),
     composedFrame: () => (composed ? composed.frame : null),
+    history: () => ({ ...hist }),
+    undo: () => travel(-1),
+    redo: () => travel(1),
+    acceptSuggestion,
+    // the mesh a performer's rig draws now (authoring: its own timeline; else the composed
+    // view shown): its source frame, vertex positions as fetched (view axes) and the matrix
+    // that places them, read back from the page's own objects
+    meshShown: (name, withPositions = false) => {
+      const r = show === 'author' ? authorRigs[name]
+        : composed && composed.rigs.find((q) => q.perf.name === name && q.mode === (show === 'before' ? 'before' : 'after'));
+      const o = r && r.meshObj && (r.meshObj.visible ? r.meshObj : (r.pointObj.visible ? r.pointObj : null));
+      if (!o || !r.group.visible) return null;
+      const g = o.geometry;
+      o.updateMatrixWorld(true);
+      return { key: r.shownKey, vertices: g.attributes.position.count, matrix: Array.from(o.matrix.elements),
+        world: Array.from(o.matrixWorld.elements), positions: withPositions ? Array.from(g.attributes.position.array) : null };
+    },
+    meshSettled: () => Promise.all(Object.values(authorRigs).concat(composed ? composed.rigs : []).map((r) => (r.meshes ? Promise.all([...r.meshes.pending.values()]) : null))).then(() => true, () => true),
     // client pixel position of a performer's shown root on the floor (authoring view)
     screenOf: (name) => {
       const s = shownRoot(name);

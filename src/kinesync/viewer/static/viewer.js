@@ -211,7 +211,32 @@ export class MeshSource {
     }
     return this._beforeKeys;
   }
+  // The mode whose frames are fetched: a composition held in memory (the studio) and the
+  // authoring view draw the untransformed source frames (the same bytes for every compose)
+  // under a rigid map set on the GPU (placed()); else the mode's own frames.
+  fetchMode(mode) {
+    return mode === 'source' || (this.p.mesh.transform && (mode === 'after' || mode === 'before')) ? 'source' : mode;
+  }
+  // The rigid map (yaw about the up axis, then a shift; input axes, metres) that places
+  // source frame s in mode, as a Matrix4 in the viewer's Y-up axes, or null (identity:
+  // the frame comes placed). In view axes a turn about the up axis is a turn about Y by
+  // the same angle, whichever axis is up (see meshframe.to_view_axes).
+  placed(mode, s) {
+    const tr = this.p.mesh.transform; const pl = this.p.mesh.place;
+    let yaw; let sh; let up;
+    if (mode === 'source' && pl) { yaw = pl.yaw_deg; sh = pl.shift_m; up = pl.up; }
+    else if (tr && mode === 'before') { yaw = tr.before.yaw_deg; sh = tr.before.shift_m; up = tr.up; }
+    else if (tr && mode === 'after') {
+      if (!this._afterAt) this._afterAt = new Map(tr.frames.map((f, k) => [f, k]));
+      const k = this._afterAt.get(s);
+      if (k == null) return null;
+      yaw = tr.yaw_deg[k]; sh = tr.shift_m[k]; up = tr.up;
+    } else return null;
+    const t = up === 'z' ? [sh[0], sh[2], -sh[1]] : [sh[0], sh[1], sh[2]];
+    return new THREE.Matrix4().makeRotationY((yaw * Math.PI) / 180).setPosition(t[0], t[1], t[2]);
+  }
   sourceFrame(mode, i) {
+    if (mode === 'source') return Math.max(0, Math.min(this.p.mesh.n_sources - 1, Math.round(i)));
     const list = mode === 'after' ? this.p.mesh.after.slice(0, this.p.mesh.after_n || this.p.mesh.after.length) : this.p.mesh.before;
     if (!list.length) return null;
     let s = list[Math.max(0, Math.min(list.length - 1, i))];
@@ -286,6 +311,7 @@ export class MeshSource {
   // Promise of a geometry (cached, at most 48 per performer).
   get(mode, s) {
     if (this.movedFrom(mode, s)) mode = 'after';
+    mode = this.fetchMode(mode);
     const key = `${mode}:${s}`;
     if (this.cache.has(key)) return Promise.resolve(this.cache.get(key));
     if (this.pending.has(key)) return this.pending.get(key);
@@ -390,7 +416,7 @@ export class Rig {
       const sf = this.meshes.sourceFrame(this.mode, frame);
       if (sf == null) { this.meshObj.visible = false; this.pointObj.visible = false; }
       else {
-        const key = `${this.mode}:${sf}`;
+        const key = `${this.meshes.fetchMode(this.mode)}:${sf}`;
         const want = frame;
         waits.push(this.meshes.get(this.mode, sf).then((g) => {
           if (this.wantFrame !== want) return;
@@ -398,7 +424,7 @@ export class Rig {
           const pts = g.userData.points;
           const obj = pts ? this.pointObj : this.meshObj;
           obj.geometry = g;
-          const mv = this.meshes.movedFrom(this.mode, sf);
+          const mv = this.meshes.movedFrom(this.mode, sf) || this.meshes.placed(this.mode, sf);
           for (const o of [this.meshObj, this.pointObj]) {
             o.matrixAutoUpdate = false;
             if (mv) o.matrix.copy(mv); else o.matrix.identity();
