@@ -10,6 +10,9 @@ PLY and as OBJ, then measures in the same run, for each format:
   thread pool);
 - ``read_track``: vertex-only reading of the sequence (centroid/bbox per frame), all cores;
 
+``--formats splat`` times the same on 3D Gaussian splat PLYs of the binary PLY mesh's frame
+size (SH degree 3), translated and turned (a turn rewrites each Gaussian's rot and SH);
+
 and prints throughput in MB/s (source bytes per second) and the ratio to copy. For OBJ it
 also times one frame's stages in-process in CPU time (read, compiled translate, write) and
 the vertex-only read per core. The page cache is warmed first, so copy speed is a
@@ -107,6 +110,19 @@ def generate(
             p = d / f"frame_{i:05d}.ply"
             p.write_bytes(head + vbytes[i % len(vbytes)] + face_bytes)
             out["ply"].append(p)
+    if "splat" in formats:
+        # 3D Gaussian splats (the 3DGS layout, SH degree 3: 248 bytes a splat) in frames of
+        # the binary PLY mesh's size: the same bytes per frame, about V / 6 splats
+        from kinesync.tools.splat import splats_of_mesh, write_splat_ply
+
+        mesh_bytes = 15 * len(base) + 13 * len(faces)
+        n = max(1, mesh_bytes // 248)
+        d = folder / "splat"
+        d.mkdir()
+        rows = [splats_of_mesh(b, faces, colors, n, seed=k, floaters=0)
+                for k, b in enumerate(blocks)]
+        out["splat"] = [write_splat_ply(d / f"frame_{i:05d}.ply", rows[i % len(rows)])
+                        for i in range(frames)]
     if "obj" in formats:
         d = folder / "obj"
         d.mkdir()
@@ -315,6 +331,10 @@ def main(argv: list[str] | None = None) -> int:
                 for p, o in zip(paths, offs.tolist(), strict=True)
             ]
             t_jobs = timed(lambda fjobs=fjobs: run_jobs(fjobs, n_jobs=jobs), fresh)
+            t_turn = None
+            if fmt == "splat":  # turned too: each Gaussian's rot and SH turn with it
+                tjobs = [FrameJob(j.src, j.dst, j.offset, yaw=0.26) for j in fjobs]
+                t_turn = timed(lambda tjobs=tjobs: run_jobs(tjobs, n_jobs=jobs), fresh)
             shutil.rmtree(cdir)
             t_track = timed(lambda paths=paths: read_track(paths, jobs=jobs))
             per_frame = mb / len(paths)
@@ -325,6 +345,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"  run_jobs ({jobs} workers) {t_jobs:7.2f} s  {mb / t_jobs:8.0f} MB/s  "
                 f"= {t_copy / t_jobs:.2f} x sequential copy, {t_pcopy / t_jobs:.2f} x threaded copy"
             )
+            if t_turn is not None:
+                print(f"  run_jobs, turned      {t_turn:7.2f} s  {mb / t_turn:8.0f} MB/s  "
+                      f"= {t_copy / t_turn:.2f} x sequential copy, "
+                      f"{t_pcopy / t_turn:.2f} x threaded copy")
             print(
                 f"  read_track            {t_track:7.2f} s  {mb / t_track:8.0f} MB/s  "
                 f"({1e3 * t_track / len(paths):.1f} ms/frame)"

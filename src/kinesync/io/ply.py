@@ -598,8 +598,9 @@ class _Turn:
         return (("x", "y", "z") + ((_NORMALS[a], _NORMALS[b]) if self.normals else ())
                 + (_splat.splat_names(self.splat) if self.splat else ()))
 
-    def columns(self, get, path: Path) -> dict[str, np.ndarray]:
-        """New columns (own dtypes) from ``get(name)`` (the old column, own dtype)."""
+    def columns(self, get, path: Path, with_splat: bool = True) -> dict[str, np.ndarray]:
+        """New columns (own dtypes) from ``get(name)`` (the old column, own dtype); a
+        splat's rot and SH too unless ``with_splat`` is False."""
         a, b = _turn_axes(self.up)
         out: dict[str, np.ndarray] = {}
         sets = [("xyz"[a], "xyz"[b], self.o[a], self.o[b])]
@@ -614,7 +615,7 @@ class _Turn:
         u = "xyz"[self.up]
         if self.o[self.up] != 0.0:
             out[u] = _moved_column(get(u), self.o[self.up], path, u)
-        if self.splat:
+        if self.splat and with_splat:
             out.update(_splat.turn_splat_columns(get, self.splat, self.r))
         return out
 
@@ -820,8 +821,10 @@ def _translate_binary_fixed(
         for k, a in axes:
             rows[a] = _moved_column(rows[a], o[k], src, a)
     else:
-        for name, col in turn.columns(lambda a: rows[a], src).items():
+        for name, col in turn.columns(lambda a: rows[a], src, with_splat=False).items():
             rows[name] = col
+        if turn.splat:
+            _splat.turn_splat_rows(rows, turn.r)
     _atomic_write(dst, data, _FileRange(src, vend, size - vend))
 
 

@@ -48,6 +48,7 @@ __all__ = [
     "splat_names",
     "splat_stats",
     "turn_splat_columns",
+    "turn_splat_rows",
 ]
 
 #: Splats less opaque than this (``sigmoid(opacity)``) are ignored by the floor and airborne
@@ -193,6 +194,43 @@ def turn_splat_columns(get: Callable[[str], np.ndarray], names: Sequence[str],
             for j, n in enumerate(rest):
                 out[n] = block[:, j].astype(old[j].dtype)
     return out
+
+
+def turn_splat_rows(rows: np.ndarray, r: np.ndarray) -> None:
+    """Turn, in place, the ``rot_0..3`` and ``f_rest_*`` fields of ``rows`` (a structured
+    array of a splat frame's vertex rows) by ``r`` (3, 3), as :func:`turn_splat_columns`.
+    Where every property has one float dtype (the 3DGS files) the rows are one (V, P)
+    matrix: each group of fields is gathered, turned and scattered once."""
+    names = list(rows.dtype.names or ())
+    fields = rows.dtype.fields or {}
+    dts = {fields[n][0] for n in names}
+    dt = next(iter(dts))
+    if (len(dts) != 1 or dt.kind != "f" or rows.dtype.itemsize != dt.itemsize * len(names)
+            or any(fields[n][1] != i * dt.itemsize for i, n in enumerate(names))
+            or not rows.flags.c_contiguous):
+        for n, col in turn_splat_columns(lambda a: rows[a], names, r).items():
+            rows[n] = col
+        return
+    flat = rows.view(dt).reshape(len(rows), len(names))
+    qi = _span([names.index(n) for n in ROT])
+    q = flat[:, qi].astype(np.float64)
+    flat[:, qi] = quat_multiply(quat_of_matrix(r), q).astype(dt)
+    degree = sh_degree(names) or 0
+    if degree == 0:
+        return
+    per = (degree + 1) ** 2 - 1
+    ri = _span([names.index(f"f_rest_{i}") for i in range(3 * per)])
+    rest = flat[:, ri].astype(np.float64).reshape(3 * len(rows), per)
+    out = np.empty_like(rest)
+    for l in range(1, degree + 1):  # one GEMM a degree over every splat and channel
+        lo, hi = l * l - 1, (l + 1) ** 2 - 1
+        out[:, lo:hi] = rest[:, lo:hi] @ sh_rotation(r, l).T
+    flat[:, ri] = out.reshape(len(rows), 3 * per).astype(dt)
+
+
+def _span(idx: list[int]) -> slice | list[int]:
+    """``idx`` as a slice where it is a run of consecutive columns (a view, not a gather)."""
+    return slice(idx[0], idx[-1] + 1) if idx == list(range(idx[0], idx[0] + len(idx))) else idx
 
 
 def splat_stats(xyz: np.ndarray, opacity_logit: np.ndarray
