@@ -66,6 +66,7 @@ class Result:
     metrics: dict[str, Any] = field(default_factory=dict)
     orientation: dict[str, Orientation] = field(default_factory=dict)  # fitted turns
     relation_residual: np.ndarray | None = None  # per keyframe, inconsistent relations
+    clearance: dict[str, Any] | None = None  # method.clearance.measure: after, before, apart
 
     @property
     def names(self) -> tuple[str, ...]:

@@ -32,6 +32,7 @@ class PathParams:
     alpha: float = 5.0
     v_k: float = 0.6
     hold: float = 0.0     # beyond the paper: weight of the contact-hold term (0 = paper)
+    clearance: bool = False   # beyond the paper: keep torsos apart (method/clearance.py)
 
 
 # Local stencils of the two terms over (D_{i-1}, D_i, D_{i+1}).
@@ -103,12 +104,16 @@ def _hessian_band(w: np.ndarray, gamma: float, hold: np.ndarray | None = None) -
 
 
 def solve_segment(c: np.ndarray, c0bar: np.ndarray, cmbar: np.ndarray, w: np.ndarray,
-                  gamma: float, hold: np.ndarray | None = None) -> np.ndarray:
+                  gamma: float, hold: np.ndarray | None = None,
+                  pull: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Exact optimum of eq. 8: the edited path C̄_0..C̄_m (m+1, d) for original c (m+1, d),
     placed ends c0bar, cmbar (d,), weights w (m-1,) and γ in (0, 1].
 
     One banded Cholesky solve for all axes at once (the Hessian is the same for every
-    axis; the right-hand sides differ). ``hold`` (m,) adds the contact-hold term."""
+    axis; the right-hand sides differ). ``hold`` (m,) adds the contact-hold term.
+    ``pull = (weight (m+1,), target (m+1, d))`` adds the clearance pull (docs/method.md
+    eq. 19) ``Σ_i weight_i |D_i - target_i|²`` on the interior points: diagonal, so the
+    matrix stays pentadiagonal; the ends stay fixed."""
     c = np.asarray(c, dtype=float)
     m = c.shape[0] - 1
     d0 = np.asarray(c0bar, dtype=float) - c[0]
@@ -131,6 +136,10 @@ def solve_segment(c: np.ndarray, c0bar: np.ndarray, cmbar: np.ndarray, w: np.nda
     rhs[m - 2] -= band[1, m] * dm
     if m - 1 >= 2:
         rhs[m - 3] -= band[0, m] * dm
+    if pull is not None:
+        pw = np.asarray(pull[0], dtype=float)[1:m]
+        ab[2] += pw
+        rhs += pw[:, None] * np.asarray(pull[1], dtype=float)[1:m]
     from scipy.linalg import solveh_banded  # heavy import: only where the path is solved
 
     d = solveh_banded(ab, rhs, check_finite=False)
