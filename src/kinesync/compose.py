@@ -260,7 +260,8 @@ def measure_clearance(scene: Scene, results: Sequence[PerformerResult], tm: timi
         out[which] = clearance.measure(scene.names, bodies, [e.frame_times for e in edits],
                                        keys, scene.output_fps, scene.clearance)
     out["apart"] = None if apart is None else {
-        "iterations": apart.iterations, "pulled_frames": apart.pulled, "left_m": apart.left_m}
+        "iterations": apart.iterations, "pulled_frames": apart.pulled, "left_m": apart.left_m,
+        "keyframe_depth_m": apart.keyframe_depth_m}
     return out
 
 
