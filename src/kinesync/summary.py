@@ -36,11 +36,15 @@ def warnings(result: Result) -> list[dict[str, Any]]:
     "message", "hint", ...}``: ``turn_bound`` (the fitted turn held at
     ``[placement] max_turn_deg``), ``turn_loose`` (the turn's uncertainty moves the
     performer visibly, ``orientation.VISIBLE_M``), ``speed`` (a speed factor outside
-    1 ± :data:`WARN_SPEED_CHANGE`). Nothing else: a warning that is always there is read
-    by nobody."""
+    1 ± :data:`WARN_SPEED_CHANGE`), led by the takes' plausibility (``units``, ``up``,
+    ``floor``: :mod:`kinesync.plausibility`). Nothing else: a warning that is always there
+    is read by nobody."""
+    from . import plausibility
     from .method.orientation import VISIBLE_M
 
-    out: list[dict[str, Any]] = []
+    # first what the takes say about the scene file (wrong units or up axis, module
+    # plausibility): with those wrong every other number is too
+    out: list[dict[str, Any]] = plausibility.warnings(result)
     specs = {s.name: s for s in result.scene.performers}
     for name, o in result.orientation.items():
         yaw, free = o.yaw_deg, o.fitted_yaw_deg
