@@ -193,22 +193,28 @@ def run_edit(scene: Path, out: Path, *, cluster: str | None = None, **kw: Any) -
 
 
 def batch_table(runs: Sequence) -> Table:
-    """One row per scene of a batch: folder, duration, error before/after, time, status."""
-    t = Table(title="Batch", title_justify="left")
+    """One row per scene of a batch: folder, duration, error before/after, time, status
+    and how many warnings its result has (listed in batch.json). The headers take two
+    lines, so the scene's path keeps its line where the console allows."""
+    t = Table(title="Batch (error: relative position before→after, eq. 15)",
+              title_justify="left")
     t.add_column("scene", overflow="fold")
     t.add_column("folder", no_wrap=True)
-    for c in ("duration s", "error before cm", "error after cm", "time s"):
-        t.add_column(c, justify="right")
+    for c in ("duration\ns", "error\ncm", "time\ns"):
+        t.add_column(c, justify="right", no_wrap=True)
     t.add_column("status", no_wrap=True)
+    t.add_column("warn-\nings", justify="right", no_wrap=True)
 
     def num(x: float | None, fmt: str) -> str:
         return "–" if x is None else format(x, fmt)
 
     for r in runs:
-        t.add_row(escape(r.scene), escape(r.folder), num(r.duration_s, ".2f"),
-                  num(r.error_before_cm, ".1f"), num(r.error_after_cm, ".1f"),
+        err = ("–" if r.error_before_cm is None and r.error_after_cm is None else
+               f"{num(r.error_before_cm, '.1f')}→{num(r.error_after_cm, '.1f')}")
+        t.add_row(escape(r.scene), escape(r.folder), num(r.duration_s, ".2f"), err,
                   f"{r.seconds:.1f}", r.status if r.status == "ok" else
-                  f"[red]{r.status}[/]")
+                  f"[red]{r.status}[/]",
+                  f"[yellow]{len(r.warnings)}[/]" if getattr(r, "warnings", ()) else "–")
     return t
 
 

@@ -96,3 +96,38 @@ def test_batch_usd_writes_a_stage_per_scene(demo_scene: Path, tmp_path: Path) ->
     stage = Usd.Stage.Open(str(stage_path))
     names = {p.GetName() for p in stage.Traverse()}
     assert {"A", "B"} <= names
+
+
+def test_batch_shows_warnings(tmp_path: Path, capsys) -> None:
+    """A scene whose result has warnings (B plays far from its captured speed): the batch
+    table counts them and batch.json lists them (code, performer, message, hint)."""
+    from ..inputs import tiny_performers, tiny_scene, write_tiny_inputs
+
+    scene = write_tiny_inputs(tmp_path / "hs",
+                              tiny_scene(tiny_performers({"keyframes": [0, 5, 45]})))
+    out = tmp_path / "batch"
+    assert main(["batch", str(scene), "--out", str(out), "--jobs", "1", "--no-report"]) == 0
+    doc = json.loads((out / "batch.json").read_text())
+    (run,) = doc["scenes"]
+    assert run["status"] == "ok" and run["warnings"]
+    assert {w["code"] for w in run["warnings"]} >= {"speed"}
+    assert all(set(w) == {"code", "performer", "message", "hint"} for w in run["warnings"])
+    assert doc["warnings"] == len(run["warnings"])
+    printed = capsys.readouterr().out
+    row = next(line for line in printed.splitlines() if "hs" in line and "ok" in line)
+    assert row.rstrip("│ ").endswith(str(len(run["warnings"])))
+
+
+def test_batch_table_keeps_a_short_scene_path_on_its_line() -> None:
+    """At 80 columns a scene such as hs/scene.toml keeps its line: the headers wrap."""
+    from rich.console import Console
+
+    from kinesync.cli import batch_table
+    from kinesync.tools.batch import SceneRun
+
+    con = Console(width=80, record=True)
+    con.print(batch_table([SceneRun("hs/scene.toml", "hs", "ok", None, 3.2, 5.0, 10.0, 2.0),
+                           SceneRun("samba/scene.toml", "samba", "failed", "x", 1.0)]))
+    text = con.export_text()
+    assert "hs/scene.toml" in text and "samba/scene.toml" in text
+    assert max(len(line) for line in text.splitlines()) <= 80

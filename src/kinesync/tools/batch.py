@@ -1,7 +1,7 @@
 """Many scenes at once (``kinesync batch``): each scene into its own sub-folder of ``out``,
 locally in parallel or on a Dask cluster; a bad scene is isolated (the others finish) and
-``out/batch.json`` records every scene's status, folder and, for a failure, the message
-``kinesync edit`` would print."""
+``out/batch.json`` records every scene's status, folder, warnings and, for a failure, the
+message ``kinesync edit`` would print."""
 
 from __future__ import annotations
 
@@ -37,6 +37,8 @@ class SceneRun:
     error_before_cm: float | None = None
     error_after_cm: float | None = None
     usd: str | None = None  # the stage written into the folder (``batch --usd``)
+    #: the result's warnings (``report.json`` → warnings): code, performer, message, hint
+    warnings: tuple[dict[str, Any], ...] = ()
 
 
 def folder_names(scenes: Sequence[str | Path]) -> list[str]:
@@ -88,8 +90,10 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
                         time.perf_counter() - t0)
     err = (rep.get("metrics") or {}).get("relative_error_cm") or {}
     duration = max((p["duration_s"]["after"] for p in rep["performers"]), default=None)
+    warned = tuple({k: w.get(k) for k in ("code", "performer", "message", "hint")}
+                   for w in rep.get("warnings") or ())
     return SceneRun(str(scene), folder, "ok", None, time.perf_counter() - t0,
-                    duration, err.get("before_mean"), err.get("after_mean"), stage)
+                    duration, err.get("before_mean"), err.get("after_mean"), stage, warned)
 
 
 Progress = Callable[[SceneRun, int, int], None]
@@ -146,7 +150,8 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
     done = [r for r in runs if r is not None]
     doc = {"out": str(out.resolve()), "scenes": [asdict(r) for r in done],
            "ok": sum(r.status == "ok" for r in done),
-           "failed": sum(r.status != "ok" for r in done)}
+           "failed": sum(r.status != "ok" for r in done),
+           "warnings": sum(len(r.warnings) for r in done)}
     atomic_write(out / BATCH_FILE, json.dumps(doc, indent=2).encode())
     return done
 
