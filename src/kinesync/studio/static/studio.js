@@ -805,6 +805,7 @@ async function main() {
     selectKey,
     suggestions: () => clone(suggestions),
     composedFrame: () => (composed ? composed.frame : null),
+    setOutFrame,
     history: () => ({ ...hist }),
     undo: () => travel(-1),
     redo: () => travel(1),
@@ -816,10 +817,10 @@ async function main() {
       const r = show === 'author' ? authorRigs[name]
         : composed && composed.rigs.find((q) => q.perf.name === name && q.mode === (show === 'before' ? 'before' : 'after'));
       const o = r && r.meshObj && (r.meshObj.visible ? r.meshObj : (r.pointObj.visible ? r.pointObj : null));
-      if (!o || !r.group.visible) return null;
-      const g = o.geometry;
+      const g = o && o.geometry;
+      if (!o || !r.group.visible || !g.attributes.position) return null;   // none drawn yet
       o.updateMatrixWorld(true);
-      return { key: r.shownKey, vertices: g.attributes.position.count, matrix: Array.from(o.matrix.elements),
+      return { key: r.shownKey, vertices: g.attributes.position.count, bones: !!(r.boneMesh && r.boneMesh.visible), matrix: Array.from(o.matrix.elements),
         world: Array.from(o.matrixWorld.elements), positions: withPositions ? Array.from(g.attributes.position.array) : null };
     },
     meshSettled: () => Promise.all(Object.values(authorRigs).concat(composed ? composed.rigs : []).map((r) => (r.meshes ? Promise.all([...r.meshes.pending.values()]) : null))).then(() => true, () => true),
