@@ -88,6 +88,56 @@ def warnings(result: Result) -> list[dict[str, Any]]:
                 "hint": f"bound it with [timing] max_speed_change = {b:g} (the other "
                         "performers then change speed too), or move keyframes so the "
                         "segments last about as long"})
+    out.extend(overlap_warnings(result))
+    return out
+
+
+def overlap_warnings(result: Result) -> list[dict[str, Any]]:
+    """``overlap``: two performers' bodies (method/clearance.py capsules) overlap deeper than
+    ``[clearance] warn_depth`` in the composition: where (segments, output frames), how
+    deep, whether torsos are involved and whether a relation holds them there (the relation
+    wins over ``[path] clearance``)."""
+    from .method.clearance import runs
+
+    c = result.clearance
+    if not c:
+        return []
+    warn = result.scene.clearance.warn_depth
+    apart = c.get("apart") or {}
+    out: list[dict[str, Any]] = []
+    for key, pair in c["after"]["pairs"].items():
+        if pair["max_depth_m"] <= warn:
+            continue
+        d = np.array([np.nan if x is None else x for x in pair["distance_m"]])
+        frames = runs(np.nan_to_num(-d, nan=0.0) > warn)
+        segs = [s["index"] for s in pair["segments"] if s["max_depth_m"] > warn]
+        a, b = pair["between"]
+        torso = pair["torso_max_depth_m"] > warn
+        keys = [k + 1 for k, x in enumerate((apart.get("keyframe_depth_m") or {}).get(key, []))
+                if x > warn]
+        shown = ", ".join(f"{f0}-{f1}" if f1 > f0 else f"{f0}" for f0, f1 in frames[:6])
+        more = f" and {len(frames) - 6} more" if len(frames) > 6 else ""
+        msg = (f"{a} and {b} overlap by up to {pair['max_depth_m'] * 100:.0f} cm"
+               f"{' (torso into torso)' if torso else ' (limbs)'} in segment"
+               f"{'s' if len(segs) > 1 else ''} {', '.join(map(str, segs))}, output frames "
+               f"{shown}{more} (warned from {warn * 100:g} cm)")
+        if keys:
+            msg += (f"; the relations at keyframe{'s' if len(keys) > 1 else ''} "
+                    f"{', '.join(map(str, keys))} put their torsos into each other, and a "
+                    "relation wins over the clearance")
+        if torso and result.scene.path_params.clearance:
+            hint = ("move the relation's offset apart at the keyframes named, or add a "
+                    "keyframe where they stand apart")
+        elif torso:
+            hint = "set [path] clearance = true to keep torsos apart between keyframes"
+        else:
+            hint = ("limbs may touch; if this is not meant, add a keyframe with a relation "
+                    "that keeps them apart, or raise [clearance] warn_depth")
+        out.append({"code": "overlap", "performer": a, "between": [a, b],
+                    "max_depth_m": pair["max_depth_m"],
+                    "torso_max_depth_m": pair["torso_max_depth_m"], "segments": segs,
+                    "output_frames": frames, "keyframes": keys, "threshold_m": warn,
+                    "message": msg, "hint": hint})
     return out
 
 
@@ -191,7 +241,11 @@ def report_dict(result: Result) -> dict[str, Any]:
                        "max_speed_change": sc.timing.max_speed_change,
                        "min_flight_s": sc.timing.min_flight_s},
             "path": {"gamma": sc.path_params.gamma, "alpha": sc.path_params.alpha,
-                     "v_k": sc.path_params.v_k, "hold": sc.path_params.hold},
+                     "v_k": sc.path_params.v_k, "hold": sc.path_params.hold,
+                     "clearance": sc.path_params.clearance},
+            "clearance": {"radii": {k: sc.clearance.radius(k)
+                                    for k in sorted(sc.clearance.radii)},
+                          "warn_depth": sc.clearance.warn_depth},
             "floor": sc.floor,
             "placement": {"orient": sc.orient, "vary": sc.vary,
                           "max_turn_rate_deg_s": sc.max_turn_rate},
@@ -206,4 +260,5 @@ def report_dict(result: Result) -> dict[str, Any]:
         "segments": segments,
         "keyframes": keyframes,
         "metrics": result.metrics,
+        "clearance": result.clearance,
     }

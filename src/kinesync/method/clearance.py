@@ -250,7 +250,7 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
     for i, j in pair_names(names):
         d, _, _ = clearance(at[i], at[j])
         dt, _, _ = clearance(at[i], at[j], torso_only=True)
-        segs = []
+        segs: list[dict[str, Any]] = []
         for k in range(len(kt)):
             sel = np.flatnonzero((seg_of == k) & np.isfinite(d))
             if sel.size == 0:
@@ -292,7 +292,7 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
 
 #: Weight of the pull (eq. 19) relative to eq. 8's acceleration term, the margin (m) it
 #: pushes beyond contact, the iterations of the outer loop and the depth (m) it tolerates.
-PULL_WEIGHT = 1.0
+PULL_WEIGHT = 100.0
 MARGIN = 0.005
 ITERATIONS = 30
 TOLERANCE = 1e-3

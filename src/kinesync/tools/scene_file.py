@@ -2,11 +2,12 @@
 their ``scene.toml`` here instead of formatting TOML text by hand.
 
 The document follows the README's layout: ``[scene]``, ``[timing]``, ``[placement]``,
-``[path]``, one ``[[performers]]`` table per performer, one ``[[relations]]`` table per
-relation, ``[evaluation]``; each value written as a person writes it (``60``, ``0.1``,
-``[0, 130, 260]``, ``place = { yaw_deg = 180.0, translate = [2.0, 0.0, 0.0] }``). Values are
-not checked: :func:`kinesync.scene.load_scene` does that, so a test can write a bad scene on
-purpose (a performer given as a mapping is written key by key, whatever its keys are).
+``[path]``, ``[clearance]``, one ``[[performers]]`` table per performer, one
+``[[relations]]`` table per relation, ``[evaluation]``; each value written as a person
+writes it (``60``, ``0.1``, ``[0, 130, 260]``,
+``place = { yaw_deg = 180.0, translate = [2.0, 0.0, 0.0] }``). Values are not checked:
+:func:`kinesync.scene.load_scene` does that, so a test can write a bad scene on purpose (a
+performer given as a mapping is written key by key, whatever its keys are).
 
     from kinesync.tools.scene_file import Performer, relations_at, write_scene
 
@@ -84,6 +85,7 @@ def scene_document(performers: Iterable[PerformerLike],
                    timing: Mapping[str, Any] | None = None,
                    placement: Mapping[str, Any] | None = None,
                    path: Mapping[str, Any] | None = None,
+                   clearance: Mapping[str, Any] | None = None,
                    evaluation: Mapping[str, Any] | None = None,
                    comment: str | None = None) -> TOMLDocument:
     """The scene as a tomlkit document (change it further, or write it with
@@ -98,7 +100,8 @@ def scene_document(performers: Iterable[PerformerLike],
     scene = {"up": up, "output_fps": output_fps, "preset": preset, "floor": floor}
     tables: list[tuple[str, Mapping[str, Any] | None]] = [
         ("scene", {k: v for k, v in scene.items() if v is not None}),
-        ("timing", timing), ("placement", placement), ("path", path)]
+        ("timing", timing), ("placement", placement), ("path", path),
+        ("clearance", clearance)]
     for name, values in tables:
         if values is not None:
             doc.add(name, _table(values))

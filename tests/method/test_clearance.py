@@ -1,0 +1,253 @@
+"""Clearance between performers: capsule distances, body parts from joint names, the
+measure, and the path solve's non-penetration pull (docs/method.md eq. 18-19)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from kinesync import compose, load_scene
+from kinesync.errors import InputError
+from kinesync.method import clearance as cl
+from kinesync.method import path
+from kinesync.tools.scene_file import write_scene
+
+from ..inputs import tiny_bvh, tiny_performers
+
+coord = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False)
+point = st.tuples(coord, coord, coord)
+
+
+@settings(max_examples=150, deadline=None)
+@given(point, point, point, point)
+def test_segment_closest_is_the_closest_pair(p1, q1, p2, q2):
+    """The closest points lie on the segments and no sampled pair of points is closer."""
+    p1, q1, p2, q2 = (np.array(v) for v in (p1, q1, p2, q2))
+    c1, c2 = cl.segment_closest(p1, q1, p2, q2)
+    best = np.linalg.norm(c1 - c2)
+    s = np.linspace(0.0, 1.0, 41)
+    a = p1 + s[:, None] * (q1 - p1)
+    b = p2 + s[:, None] * (q2 - p2)
+    brute = np.linalg.norm(a[:, None] - b[None], axis=-1).min()
+    assert best <= brute + 1e-9
+    # on the segments: distance to the segment of each closest point is zero
+    for c, p, q in ((c1, p1, q1), (c2, p2, q2)):
+        d = q - p
+        t = np.clip((c - p) @ d / max(d @ d, 1e-300), 0, 1) if d @ d > 0 else 0.0
+        assert np.linalg.norm(p + t * d - c) < 1e-7
+
+
+def test_segment_closest_hand_worked():
+    """Crossing segments at 1 m height difference; parallel ones; a point and a segment."""
+    c1, c2 = cl.segment_closest(np.array([-1.0, 0, 0]), np.array([1.0, 0, 0]),
+                                np.array([0.0, 1, -1]), np.array([0.0, 1, 1]))
+    assert np.allclose(c1, [0, 0, 0]) and np.allclose(c2, [0, 1, 0])
+    c1, c2 = cl.segment_closest(np.array([0.0, 0, 0]), np.array([1.0, 0, 0]),
+                                np.array([2.0, 0.5, 0]), np.array([3.0, 0.5, 0]))
+    assert np.isclose(np.linalg.norm(c1 - c2), np.hypot(1.0, 0.5))
+    c1, c2 = cl.segment_closest(np.array([0.5, 2, 0]), np.array([0.5, 2, 0]),
+                                np.array([0.0, 0, 0]), np.array([1.0, 0, 0]))
+    assert np.allclose(c2, [0.5, 0, 0]) and np.allclose(c1, [0.5, 2, 0])
+
+
+@pytest.mark.parametrize(("parent", "child", "part"), [
+    ("Hips", "LowerBack", "torso"), ("Spine1", "Neck", "torso"), ("Neck", "Head", "head"),
+    ("Head", "EndSiteHead", "head"), ("LeftShoulder", "LeftArm", "upper_arm"),
+    ("LeftArm", "LeftForeArm", "upper_arm"), ("LeftForeArm", "LeftHand", "forearm"),
+    ("LeftHand", "LeftFingerBase", "hand"), ("LHipJoint", "LeftUpLeg", "torso"),
+    ("LeftUpLeg", "LeftLeg", "thigh"), ("LeftLeg", "LeftFoot", "shin"),
+    ("LeftFoot", "LeftToeBase", "foot"),
+    # the salsa takes' names
+    ("chest", "rCollar", "torso"), ("rCollar", "rShldr", "upper_arm"),
+    ("rShldr", "rForeArm", "upper_arm"), ("rForeArm", "rHand", "forearm"),
+    ("rButtock", "rThigh", "torso"), ("rThigh", "rShin", "thigh"), ("rShin", "rFoot", "shin"),
+    ("hip", "abdomen", "torso"), ("neck", "head", "head"), ("rThumb1", "rThumb2", None),
+])
+def test_body_parts_from_joint_names(parent, child, part):
+    assert cl.part_of(parent, child) == part
+
+
+def _capsule(x: np.ndarray, radius: float = 0.13) -> cl.Bodies:
+    """An upright torso capsule 0.5 m long at ground positions x (N, 2) (Y-up)."""
+    n = len(x)
+    a = np.zeros((n, 1, 3))
+    a[:, 0, 0], a[:, 0, 2], a[:, 0, 1] = x[:, 0], x[:, 1], 0.8
+    b = a.copy()
+    b[:, 0, 1] = 1.3
+    return cl.Bodies(a, b, np.array([radius]), np.array([True]), ("torso",))
+
+
+def test_clearance_of_two_capsules():
+    """Two upright capsules 1 m apart: clearance 1 - 2·0.13; the closest points face."""
+    x = _capsule(np.array([[0.0, 0.0]]))
+    y = _capsule(np.array([[1.0, 0.0]]))
+    d, px, py = cl.clearance(x, y)
+    assert d[0] == pytest.approx(1.0 - 0.26)
+    assert px[0, 0] == pytest.approx(0.0) and py[0, 0] == pytest.approx(1.0)
+
+
+def _solver(c: list[np.ndarray], keys: list[np.ndarray], fps: float):
+    """solve(i, weight, target) of eq. 8 with the pull, for ground paths c[i] (N, 3)."""
+    params = path.PathParams()
+
+    def solve(i: int, weight: np.ndarray, target: np.ndarray) -> np.ndarray:
+        ci = c[i][:, [0, 2]]
+        k = keys[i]
+        out = np.zeros_like(c[i])
+        for j in range(len(k) - 1):
+            sl = slice(k[j], k[j + 1] + 1)
+            seg = ci[sl]
+            w = path.velocity_weights(seg, fps, params)
+            cb = path.solve_segment(seg, seg[0], seg[-1], w, params.gamma,
+                                    pull=(weight[sl], target[sl][:, [0, 2]]))
+            out[sl][:, [0, 2]] = cb - seg
+        return out
+
+    return solve
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 0.2))
+def test_keep_apart_on_random_paths(seed, lateral):
+    """Random crossing paths: the keyframes stay where they are (exactly), the vertical is
+    untouched, the torsos end no deeper than the allowance, and the result is the same on a
+    second run (deterministic)."""
+    rng = np.random.default_rng(seed)
+    n, fps = 61, 30.0
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    start = rng.uniform(-0.3, 0.3, 2)
+    wob = rng.normal(scale=0.05, size=(n, 2)).cumsum(axis=0) * 0.1
+    xa = np.hstack([-1.0 + 2.0 * t, lateral + 0 * t]) + wob
+    xb = np.hstack([1.0 - 2.0 * t, 0 * t]) + start * (1 - t) * t
+    bodies = [_capsule(xa), _capsule(xb)]
+    keys = [np.array([0, n - 1]), np.array([0, n - 1])]
+    times = [np.arange(n) / fps, np.arange(n) / fps]
+    zero = [np.zeros((n, 3)), np.zeros((n, 3))]
+    roots = [np.stack([x[:, 0], np.full(n, 1.0), x[:, 1]], axis=1) for x in (xa, xb)]
+    solve = _solver(roots, keys, fps)
+    d1, apart = cl.keep_apart(("A", "B"), bodies, times, keys, zero, solve, up=1)
+    d2, _ = cl.keep_apart(("A", "B"), bodies, times, keys, zero, solve, up=1)
+    for a, b in zip(d1, d2, strict=True):
+        assert np.array_equal(a, b)
+    for d in d1:
+        assert np.all(d[:, 1] == 0.0)
+        assert np.abs(d[[0, -1]]).max() < 1e-12
+    moved = [b.moved(d) for b, d in zip(bodies, d1, strict=True)]
+    dist, _, _ = cl.clearance(moved[0], moved[1], torso_only=True)
+    if not apart.left_m:
+        assert (-dist[1:-1]).max() <= cl.CONTACT + cl.TOLERANCE + 1e-9
+
+
+def test_keep_apart_changes_nothing_far_apart():
+    """Two performers 3 m apart: no pull, the displacement is returned as given."""
+    n = 31
+    xa = np.zeros((n, 2))
+    xb = np.full((n, 2), 3.0)
+    d0 = [np.full((n, 3), 0.25), np.full((n, 3), -0.25)]
+    for d in d0:
+        d[:, 1] = 0.0
+    out, apart = cl.keep_apart(("A", "B"), [_capsule(xa), _capsule(xb)],
+                               [np.arange(n) / 30.0] * 2, [np.array([0, n - 1])] * 2, d0,
+                               lambda *_: pytest.fail("no solve expected"), up=1)
+    assert apart.pulled == {"A": 0, "B": 0} and apart.left_m == {}
+    assert all(np.array_equal(a, b) for a, b in zip(out, d0, strict=True))
+
+
+# ------------------------------------------------------------------------------------------
+# the whole method on a hand-built scene
+
+
+def _crossing_scene(tmp_path, on: bool, lateral: float = 0.1, **extra):
+    """A walks +x; B (turned 180°) walks -x; the relations put B 1.2 m ahead of A at
+    keyframe 2 and 1.2 m behind it at keyframe 3: between them B walks through A."""
+    (tmp_path / "a.bvh").write_text(tiny_bvh(n=60, speed=1.0))
+    (tmp_path / "b.bvh").write_text(tiny_bvh(n=60, seed=1, speed=1.0))
+    perf = tiny_performers({"keyframes": [0, 20, 40],
+                            "place": {"yaw_deg": 180.0, "translate": [3.0, 0.0, 0.0]}})
+    rels = [{"keyframe": 2, "offset": [1.2, 0.0, lateral]},
+            {"keyframe": 3, "offset": [-1.2, 0.0, lateral]}]
+    return write_scene(tmp_path / "scene.toml", perf, rels, output_fps=30,
+                       path={"clearance": on}, placement={"orient": False}, **extra)
+
+
+def _relation_error(res) -> float:
+    a, b = res.performers
+    worst = 0.0
+    for k, off in ((1, [1.2, 0.1]), (2, [-1.2, 0.1])):
+        ra = a.edited_root[a.take.keyframes[k]][[0, 2]]
+        rb = b.edited_root[b.take.keyframes[k]][[0, 2]]
+        worst = max(worst, float(np.abs(rb - ra - off).max()))
+    return worst
+
+
+def test_walking_through_each_other_is_separated(tmp_path):
+    """Without clearance the torsos pass through each other between keyframes 2 and 3; with
+    it they stay apart (no deeper than contact), the relations still hold to 1e-9 m and
+    the vertical of every root is as captured."""
+    off = compose(load_scene(_crossing_scene(tmp_path, False)))
+    on = compose(load_scene(_crossing_scene(tmp_path, True)))
+    deep_off = off.clearance["after"]["pairs"]["A|B"]["segments"][1]["torso_max_depth_m"]
+    deep_on = on.clearance["after"]["pairs"]["A|B"]["segments"][1]["torso_max_depth_m"]
+    assert deep_off > 0.1
+    assert deep_on <= cl.CONTACT + 2 * cl.TOLERANCE
+    assert on.clearance["apart"]["pulled_frames"]["A"] > 0
+    assert _relation_error(on) < 1e-9 and _relation_error(off) < 1e-9
+    for p in on.performers:
+        assert np.all(p.after.displacement[:, 1] == 0.0)
+        assert np.array_equal(p.edited_root[:, 1], p.take.root[:, 1])
+    warn = [w for w in __import__("kinesync.summary", fromlist=["x"]).warnings(off)
+            if w["code"] == "overlap"]
+    assert warn and "torso into torso" in warn[0]["message"]
+    assert "clearance = true" in warn[0]["hint"]
+
+
+def test_far_apart_output_unchanged(tmp_path):
+    """Two performers that never come close: the composition with clearance on equals the
+    one without to 1e-12 m."""
+    off = compose(load_scene(_crossing_scene(tmp_path, False, lateral=3.0)))
+    on = compose(load_scene(_crossing_scene(tmp_path, True, lateral=3.0)))
+    assert on.clearance["apart"]["pulled_frames"] == {"A": 0, "B": 0}
+    for a, b in zip(off.performers, on.performers, strict=True):
+        assert np.abs(a.after.displacement - b.after.displacement).max() <= 1e-12
+        assert np.abs(a.after.shift - b.after.shift).max() <= 1e-12
+
+
+def test_preset_defaults_and_scene_keys(tmp_path):
+    """[path] clearance is on in the default preset and off in the paper's; radii and
+    warn_depth are read, checked, and bad values name their key."""
+    p = _crossing_scene(tmp_path, True)
+    text = p.read_text().replace("clearance = true\n", "")
+    p.write_text(text)
+    assert load_scene(p).path_params.clearance is True
+    assert load_scene(p, preset="paper").path_params.clearance is False
+    q = _crossing_scene(tmp_path, True, clearance={"radii": {"torso": 0.2},
+                                                   "warn_depth": 0.02})
+    sc = load_scene(q)
+    assert sc.clearance.radius("torso") == 0.2 and sc.clearance.radius("head") == 0.10
+    assert sc.clearance.warn_depth == 0.02
+    for bad, key in (({"radii": {"tail": 0.1}}, "tail"), ({"radii": {"torso": -1}},
+                                                         "clearance.radii.torso"),
+                     ({"warn_depth": "x"}, "clearance.warn_depth"),
+                     ({"depth": 1}, "depth")):
+        r = _crossing_scene(tmp_path, True, clearance=bad)
+        with pytest.raises(InputError, match=key):
+            load_scene(r)
+    s = _crossing_scene(tmp_path, True)
+    s.write_text(s.read_text().replace("clearance = true", "clearance = 1"))
+    with pytest.raises(InputError, match="path.clearance"):
+        load_scene(s)
+
+
+def test_radii_change_the_measure(tmp_path):
+    """Fatter torsos, a smaller clearance: the radii of the scene are the measure's."""
+    thin = compose(load_scene(_crossing_scene(tmp_path, False, lateral=1.0)))
+    fat = compose(load_scene(_crossing_scene(tmp_path, False, lateral=1.0,
+                                             clearance={"radii": {"torso": 0.3}})))
+    a = thin.clearance["after"]["pairs"]["A|B"]["torso_distance_m"]
+    b = fat.clearance["after"]["pairs"]["A|B"]["torso_distance_m"]
+    assert np.allclose(np.array(a) - np.array(b), 2 * (0.3 - 0.13), atol=2e-5)
+    assert dataclasses.replace(thin.scene).clearance.warn_depth == cl.WARN_DEPTH
