@@ -77,3 +77,26 @@ def test_mesh_frames_from_sources_equal_the_rewritten_frames(both):
         assert np.array_equal(fa, fb)
         assert np.abs(va - vb).max() < 2e-3  # the page's quantised positions
         assert (ca is None) == (cb is None)
+
+
+def test_page_places_source_frames_by_the_view_transform(both):
+    """The view from memory carries each shown source frame's rigid transform, and the
+    ``source`` frame under it (a turn about Y by ``yaw_deg``, then ``shift_m``: the page's
+    matrix) is the rewritten frame of the folder; the folder's view has no transform (its
+    files come placed)."""
+    from kinesync.geometry import yaw_matrix
+
+    (mem, am), (disk, ad) = both
+    pm = next(p for p in mem["performers"] if p["mesh"] is not None)
+    pd = next(p for p in disk["performers"] if p["name"] == pm["name"])
+    assert "transform" not in pd["mesh"]
+    tr = pm["mesh"]["transform"]
+    shown = sorted({s for s in pm["mesh"]["after"] if s is not None})
+    assert tr["frames"] == shown
+    for k in (0, len(shown) // 2, len(shown) - 1):
+        s = shown[k]
+        src, _, _ = decode(with_faces(*mesh_parts(am, pm["name"], "source", s,
+                                                  Topologies())[:2]))
+        placed = src @ yaw_matrix(np.radians(tr["yaw_deg"][k]), 1).T + tr["shift_m"][k]
+        bare, faces, _ = mesh_parts(ad, pm["name"], "after", s, Topologies())
+        np.testing.assert_allclose(placed, decode(with_faces(bare, faces))[0], atol=2e-3)
