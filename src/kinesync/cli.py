@@ -360,9 +360,19 @@ def cmd_suggest(args: argparse.Namespace) -> int:
 
     if args.max < 1:
         raise InputError(f"--max must be at least 1, got {args.max}", where="--max")
-    scene = load_scene(args.scene)
-    sug = suggest(scene, n_max=args.max)
-    text = snippet(sug, scene)
+    from .scene import read_tables
+    from .tools.suggest import is_bare, starter
+
+    data = read_tables(args.scene)
+    what = "scene snippet"
+    if is_bare(data):      # only the takes: a complete starter scene
+        out_dir = Path(args.out).parent if args.out is not None else None
+        text, sug = starter(data, args.scene, out_dir=out_dir, n_max=args.max)
+        text, what = text.rstrip("\n"), "starter scene"
+    else:
+        scene = load_scene(args.scene)
+        sug = suggest(scene, n_max=args.max)
+        text = snippet(sug, scene)
     if args.out is None:
         print(table(sug))
         print()
@@ -377,7 +387,35 @@ def cmd_suggest(args: argparse.Namespace) -> int:
     except OSError as e:
         raise InputError(f"cannot write the snippet: {e}", file=out) from None
     print(table(sug))
-    print(f"\nscene snippet written to {out}")
+    print(f"\n{what} written to {out}")
+    return 0
+
+
+def cmd_new(args: argparse.Namespace) -> int:
+    """A starter scene from two takes: performers named, units and up guessed or given,
+    keyframes and relations suggested (as ``suggest`` on a bare scene)."""
+    from .tools.scene_file import write_document
+    from .tools.suggest import new_scene_tables, starter, table
+
+    out = Path(args.out)
+    if out.is_dir():
+        raise InputError("--out names a folder; give a file name, e.g. scene.toml",
+                         file=out, where="--out")
+    if out.exists() and not args.force:
+        raise InputError("exists; give another name, or --force to replace it", file=out,
+                         where="--out")
+    if not out.parent.is_dir():
+        raise InputError("the folder of --out does not exist", file=out, where="--out")
+    data = new_scene_tables(list(args.takes), out.parent, names=args.names,
+                            units=args.units, fps=args.fps, up=args.up)
+    text, sug = starter(data, out, out_dir=out.parent, n_max=args.max)
+    import tomlkit
+
+    write_document(out, tomlkit.parse(text))
+    print(table(sug))
+    guessed = ", ".join(f"{p['name']}: {p['units']}" for p in data["performers"])
+    print(f"\nstarter scene written to {out} (up = {data['scene']['up']}; units {guessed})")
+    print(f"next: kinesync edit {out} --out result/ && kinesync view result/")
     return 0
 
 
@@ -607,6 +645,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="most keyframes to suggest besides frame 0 (default 12, as in the "
                         "paper's experiment)")
     g.set_defaults(func=cmd_suggest)
+
+    nw = sub.add_parser(
+        "new", help="a starter scene from two takes (keyframes and relations suggested)",
+        description="Write a scene for two takes (a .bvh file, or a folder or pattern of "
+                    "mesh frames with --fps): performers named A and B (or --names), "
+                    "units guessed from the standing height (or --units), the up axis "
+                    "guessed from a skeleton (or --up), and the keyframe pairs and "
+                    "relations that `kinesync suggest` finds, each commented with why. "
+                    "`kinesync edit` composes it as it stands.")
+    nw.add_argument("takes", type=Path, nargs=2, help="the two takes (BVH, or mesh frames)")
+    nw.add_argument("--out", "-o", type=Path, required=True, help="the scene file to write")
+    nw.add_argument("--names", nargs=2, default=None, metavar="NAME",
+                    help="the performers' names (default A B)")
+    nw.add_argument("--units", nargs="+", default=None, metavar="UNIT",
+                    help="length unit for both takes, or one per take (m, cm, mm, inch, "
+                         "ft, cmu or metres per unit; default: guessed)")
+    nw.add_argument("--up", choices=UP_AXES_NAMES, default=None,
+                    help="up axis (default: the axis a skeleton is tallest along, else y)")
+    nw.add_argument("--fps", type=float, default=None,
+                    help="frame rate of a mesh-frame take (a BVH has its own)")
+    nw.add_argument("--max", type=int, default=12,
+                    help="most keyframes to suggest besides frame 0 (default 12)")
+    nw.add_argument("--force", action="store_true", help="replace an existing --out file")
+    nw.set_defaults(func=cmd_new)
 
     k = sub.add_parser("kernels", help="the file kernels' cache; compile them into it",
                        description="Say where numba caches kinesync's file kernels (the OBJ, "

@@ -333,6 +333,11 @@ def check_files(scene: Scene) -> None:
 
 def load_scene(path: str | Path, preset: str | None = None) -> Scene:
     """Read and validate a scene file. ``preset`` overrides ``scene.preset``."""
+    return parse_scene(read_tables(path), Path(path), preset)
+
+
+def read_tables(path: str | Path) -> dict[str, Any]:
+    """A scene file's tables as TOML gives them (UTF-8 and TOML checked, nothing else)."""
     from .io.files import read_bytes
 
     path = Path(path)
@@ -350,7 +355,7 @@ def load_scene(path: str | Path, preset: str | None = None) -> Scene:
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"not valid TOML: {e}", file=path,
                          hint="see the scene format in the README") from None
-    return parse_scene(tables, path, preset)
+    return tables
 
 
 def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> Scene:

@@ -193,3 +193,101 @@ def test_cli_on_the_demo(demo_scene: Path, tmp_path: Path, capsys: pytest.Captur
     with pytest.raises(InputError):
         a = _parser().parse_args(["suggest", str(tmp_path / "missing.toml")])
         a.func(a)
+
+
+def _bare_scene(path: Path, performers: list[dict], **scene: object) -> Path:
+    from kinesync.tools.scene_file import scene_document, scene_text
+
+    path.write_text(scene_text(scene_document(performers, **scene)))
+    return path
+
+
+def _composes(scene: Path, tmp_path: Path) -> dict:
+    """`kinesync edit` on the scene as it stands: exit 0; its report."""
+    import json
+
+    from kinesync.cli import main
+
+    out = tmp_path / "result"
+    assert main(["edit", str(scene), "--out", str(out), "--no-report"]) == 0
+    return json.loads((out / "report.json").read_text())
+
+
+def test_suggest_on_bare_takes_writes_a_starter_that_composes(tmp_path, capsys):
+    """The handshake (CMU 18_01/19_01) with only bvh and units per performer: `suggest
+    --out` writes a complete scene, every relation commented with why, that composes as it
+    stands with no turn left to fit and no warning."""
+    from kinesync.cli import main
+
+    from ..inputs import CMU_PAIR
+
+    bare = _bare_scene(tmp_path / "bare.toml",
+                       [{"name": "A", "bvh": str(CMU_PAIR / "18_01.bvh"), "units": "cmu"},
+                        {"name": "B", "bvh": str(CMU_PAIR / "19_01.bvh"), "units": "cmu"}],
+                       output_fps=120)
+    (tmp_path / "s").mkdir()
+    starter = tmp_path / "s" / "starter.toml"
+    assert main(["suggest", str(bare), "--out", str(starter)]) == 0
+    assert "starter scene written" in capsys.readouterr().out
+    text = starter.read_text()
+    scene = load_scene(starter)
+    n = len(scene.performers[0].keyframes)
+    assert n >= 3 and len(scene.relations) == n - 1
+    rel_lines = [ln for ln in text.splitlines() if ln.startswith(("keyframe =", "offset ="))]
+    assert len(rel_lines) == 2 * (n - 1) and all(" # " in ln for ln in rel_lines)
+    assert "RightHand" in text and "hands meet" in text
+    rep = _composes(starter, tmp_path)
+    assert abs(rep["orientation"]["B"]["yaw_deg"]) < 1.0
+    assert not [w for w in rep["warnings"] if w["code"] in ("turn_bound", "units", "up")]
+
+
+def test_new_from_two_takes_guesses_units_and_composes(tmp_path, capsys):
+    """`kinesync new A.bvh B.bvh --out scene.toml`: names A and B, units guessed (cmu), the
+    same starter; a relative path from the scene's folder."""
+    import shutil
+
+    from kinesync.cli import main
+
+    from ..inputs import CMU_PAIR
+
+    takes = tmp_path / "takes"
+    takes.mkdir()
+    for f in ("18_01.bvh", "19_01.bvh"):
+        shutil.copy(CMU_PAIR / f, takes / f)
+    out = tmp_path / "scene.toml"
+    assert main(["new", str(takes / "18_01.bvh"), str(takes / "19_01.bvh"),
+                 "--out", str(out)]) == 0
+    data = tomllib.loads(out.read_text())
+    assert [p["name"] for p in data["performers"]] == ["A", "B"]
+    assert [p["units"] for p in data["performers"]] == ["cmu", "cmu"]
+    assert data["performers"][0]["bvh"] == "takes/18_01.bvh"
+    assert data["scene"]["up"] == "y"
+    _composes(out, tmp_path)
+    # an existing file is kept without --force
+    assert main(["new", str(takes / "18_01.bvh"), str(takes / "19_01.bvh"),
+                 "--out", str(out)]) == 2
+
+
+def test_new_on_the_samba_with_a_skeleton_composes(tmp_path, data_dir):
+    """CMU 18_01 (a skeleton) and the Vlasic samba's mesh frames (a 3D video at 30 fps):
+    `new` guesses both units (cmu, m) and the starter composes."""
+    import tarfile
+
+    from kinesync.cli import main
+
+    from ..inputs import CMU_PAIR
+
+    frames = tmp_path / "samba"
+    frames.mkdir()
+    with tarfile.open(data_dir / "mesh4d/vlasic_samba/samba_mesh_0000-0174.obj.tar.xz",
+                      "r:xz") as tar:
+        for m in tar:
+            if m.isfile() and m.name.endswith(".obj") and int(m.name[-8:-4]) <= 90:
+                (frames / Path(m.name).name).write_bytes(tar.extractfile(m).read())
+    out = tmp_path / "scene.toml"
+    assert main(["new", str(CMU_PAIR / "18_01.bvh"), str(frames), "--fps", "30",
+                 "--out", str(out)]) == 0
+    data = tomllib.loads(out.read_text())
+    assert [p["units"] for p in data["performers"]] == ["cmu", "m"]
+    assert data["performers"][1]["mesh"] == "samba" and data["performers"][1]["fps"] == 30
+    _composes(out, tmp_path)

@@ -32,6 +32,12 @@ take is read *alone* (a separate capture has no partner to measure against):
    relative root vectors B − A at those frames; :func:`snippet` writes them as TOML to
    paste into the scene (``keyframes = [...]`` per performer and ``[[relations]]``
    placeholders whose offset is the current relation, to be edited to the intended one).
+
+4. :func:`starter` completes a *bare* scene (performers with only their take and units,
+   :func:`is_bare`; ``kinesync new`` makes one from two files with
+   :func:`new_scene_tables`): the pairs as keyframes and the relations they imply
+   (:func:`implied_offsets`: the captured relations moved rigidly to a plausible spacing,
+   so no turn is left to fit), each commented with why, every other table kept.
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomlkit
 
 from ..errors import InputError
 from ..geometry import ground_axes
@@ -452,3 +459,290 @@ def suggestion_error(scene_path: str | Path, n_max: int = 12) -> dict:
             else:
                 out[name] = d
     return out
+
+
+# --- a starter scene from the takes alone (``kinesync suggest`` on a bare scene, ``new``) --
+
+#: Horizontal distance (m) kept between performers whose relation the takes do not imply
+#: (they overlap as captured, or stand farther apart than two people interacting).
+APART_M = (0.6, 3.0)
+#: Distance used where the captured distance is below :data:`APART_M` (m).
+SPACING_M = 1.0
+#: Hands that meet: the performers stand the sum of their reaches apart, within this (m).
+HANDS_APART_M = (0.4, 2.0)
+_HAND_KINDS = ("hand_stop", "hand_start", "reach")
+
+
+def is_bare(data: dict[str, Any]) -> bool:
+    """A scene's tables (as from TOML) whose performers lack keyframes, or that has no
+    relations: what :func:`starter` completes."""
+    perf = data.get("performers")
+    if not isinstance(perf, list) or not perf:
+        return False
+    lacking = any(isinstance(p, dict) and "keyframes" not in p for p in perf)
+    return lacking or not data.get("relations")
+
+
+def _provisional(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with keyframes [0, 1] per performer and one relation, so that the scene
+    reader checks everything else (files, units, fps, names) as ``kinesync edit`` would."""
+    import copy
+
+    d = copy.deepcopy(data)
+    names = []
+    for p in d.get("performers", []):
+        if isinstance(p, dict):
+            p["keyframes"] = [0, 1]
+            names.append(p.get("name"))
+    d["relations"] = [{"keyframe": 2, "between": names[:2], "offset": [1.0, 0.0, 0.0]}]
+    return d
+
+
+def _reach(take: Any, frame: int) -> float:
+    """The farthest horizontal hand-root distance of ``take`` at ``frame`` (m), 0 without
+    a skeleton or hands."""
+    from ..joints import hand_nodes
+
+    sk = getattr(take, "skeleton", None)
+    if sk is None:
+        return 0.0
+    hands = hand_nodes(tuple(sk.node_names))
+    if not hands:
+        return 0.0
+    g = ground_axes(int(take.up))
+    pos = np.asarray(sk.positions[frame], dtype=float)
+    return float(np.max(np.linalg.norm(pos[hands][:, g] - pos[0, g], axis=-1)))
+
+
+def implied_offsets(take_a: Any, take_b: Any, pairs: list[tuple[Event, Event]],
+                    current: np.ndarray) -> tuple[np.ndarray, list[str], str]:
+    """The relations B - A (metres, world axes, vertical 0) a list of matched pairs implies,
+    why each, and what moved B: the captured relations at the pairs' frames (``current``,
+    (n-1, 3)), all shifted by one ground-plane vector, so that they describe a rigid
+    placement of B (no turn left to fit) at a plausible spacing: where hands meet (a hand
+    event in both takes) the mean distance becomes the mean sum of the two reaches (within
+    :data:`HANDS_APART_M`); otherwise it stays the captured one within :data:`APART_M`
+    (:data:`SPACING_M` where the takes overlap as captured)."""
+    up = int(take_a.up)
+    g = ground_axes(up)
+    cur = np.asarray(current, dtype=float).reshape(-1, 3).copy()
+    cur[:, up] = 0.0
+    mean = cur.mean(axis=0)
+    dist = float(np.linalg.norm(mean))
+    u = mean / dist if dist > 1e-3 else np.eye(3)[g[0]]
+    reach = []
+    for ea, eb in pairs:
+        if ea.kind in _HAND_KINDS and eb.kind in _HAND_KINDS:
+            ra, rb = _reach(take_a, ea.frame), _reach(take_b, eb.frame)
+            reach.append(float(np.clip(ra + rb, *HANDS_APART_M)) if ra > 0 and rb > 0
+                         else np.nan)
+        else:
+            reach.append(np.nan)
+    hands = np.array(reach, dtype=float)
+    if np.isfinite(hands).any():
+        target = float(np.nanmean(hands))
+        moved = (f"B moved so that they stand {target:.2f} m apart on average, as far as "
+                 "their hands reach where they meet")
+    elif dist < APART_M[0]:
+        target = SPACING_M
+        moved = (f"B moved {SPACING_M:g} m from A: {dist:.2f} m apart as captured, they "
+                 "would overlap")
+    elif dist > APART_M[1]:
+        target = APART_M[1]
+        moved = f"B brought to {APART_M[1]:g} m from A ({dist:.2f} m apart as captured)"
+    else:
+        target = dist
+        moved = f"as captured ({dist:.2f} m apart on average)"
+    off = cur + (u * target - mean)
+    extra = 0.0
+    for _ in range(3):    # no keyframe closer than APART_M[0]: torsos would meet
+        short = APART_M[0] - float(np.linalg.norm(off, axis=1).min())
+        if short <= 1e-3:
+            break
+        extra += short
+        off = cur + (u * (target + extra) - mean)
+    if extra:
+        moved += f", then {extra:.2f} m farther so no keyframe is closer than {APART_M[0]:g} m"
+    whys = []
+    for h, o in zip(hands, off, strict=True):
+        d = float(np.linalg.norm(o))
+        whys.append(f"{d:.2f} m apart" + (f" (hands meet: reaches {h:.2f} m)"
+                                          if np.isfinite(h) else ""))
+    return off, whys, moved
+
+
+def _rebase(p: str, base: Path, out_dir: Path | None) -> str:
+    """A scene path (relative to ``base``) relative to ``out_dir`` (kept when None or
+    absolute)."""
+    import os
+
+    if out_dir is None or Path(p).is_absolute():
+        return p
+    return _relative(Path(os.path.abspath(base / p)), out_dir)
+
+
+def _relative(p: Path, out_dir: Path) -> str:
+    """``p`` relative to ``out_dir`` where they share a folder below the root, else
+    absolute (a scene's paths start at its folder)."""
+    import os
+
+    a, d = os.path.abspath(p), os.path.abspath(out_dir)
+    if os.path.commonpath([a, d]) == os.path.abspath(os.sep):
+        return Path(a).as_posix()
+    return os.path.relpath(a, d).replace(os.sep, "/")
+
+
+def starter(data: dict[str, Any], scene_path: str | Path, *, out_dir: str | Path | None = None,
+            n_max: int = 12) -> tuple[str, Suggestion]:
+    """A complete starter scene (TOML text) for the two performers of ``data`` (a scene's
+    tables whose performers need only their take: ``bvh`` and/or ``mesh``, ``units``, a
+    mesh's ``fps``) read from ``scene_path``: the suggested keyframe pairs (:func:`suggest`)
+    and the relation each implies (:func:`implied_offset`), each commented with why it was
+    chosen, every other table kept. Paths are rewritten relative to ``out_dir`` (where the
+    starter is written). ``kinesync edit`` composes it as it stands."""
+    from ..scene import check_files, parse_scene
+    from ..take import load_take
+    from .scene_file import scene_document, scene_text
+
+    scene_path = Path(scene_path)
+    prov = parse_scene(_provisional(data), scene_path)
+    if len(prov.performers) != 2:
+        raise InputError(
+            f"a starter scene is made for two performers, the scene has "
+            f"{len(prov.performers)}", file=scene_path, where="performers",
+            hint="suggest the pairs two at a time, then join the scenes by hand")
+    check_files(prov)
+    takes = [load_take(p, prov.up, prov.base_dir) for p in prov.performers]
+    sug = suggest(prov, takes, n_max=n_max)
+    ta, tb = takes
+    a, b = sug.names
+    pairs = list(sug.pairs)
+    ka, kb = list(sug.keyframes[a]), list(sug.keyframes[b])
+    if not pairs:      # nothing matched: the takes' last frames
+        la, lb = ta.n_frames - 1, tb.n_frames - 1
+        pairs = [(Event(la, la / ta.fps, "end", "last frame", 0.0),
+                  Event(lb, lb / tb.fps, "end", "last frame", 0.0))]
+        ka, kb = [0, la], [0, lb]
+    current = np.asarray(tb.root)[kb[1:]] - np.asarray(ta.root)[ka[1:]]
+    offsets, whys, moved = implied_offsets(ta, tb, pairs, current)
+    relations = []
+    for k, ((ea, eb), off, why) in enumerate(zip(pairs, offsets, whys, strict=True), 2):
+        key = tomlkit.item(k)
+        key.comment(f"{a} frame {ea.frame} ({ea.time_s:.2f} s): {ea.reason}; "
+                    f"{b} frame {eb.frame} ({eb.time_s:.2f} s): {eb.reason}")
+        offset = tomlkit.item([round(float(x), 4) for x in off])
+        offset.comment(f"{b} - {a}: {why}")
+        relations.append({"keyframe": key, "between": [a, b], "offset": offset})
+    base = scene_path.parent
+    out = Path(out_dir) if out_dir is not None else None
+    performers = []
+    for p, keys in zip(data["performers"], (ka, kb), strict=True):
+        row = {k: v for k, v in p.items() if k != "keyframes"}
+        for field_name in ("bvh", "mesh"):
+            if isinstance(row.get(field_name), str):
+                row[field_name] = _rebase(row[field_name], base, out)
+        row["keyframes"] = keys
+        order = [f for f in ("name", "bvh", "mesh", "fps", "units", "root", "keyframes")
+                 if f in row]
+        performers.append({f: row[f] for f in order + [f for f in row if f not in order]})
+    sc = dict(data.get("scene") or {})
+    tables = {k: v for k, v in data.items()
+              if k not in ("scene", "performers", "relations", "timing", "placement",
+                           "path", "evaluation")}
+    found = len(sug.pairs)
+    import textwrap
+
+    head = textwrap.wrap(
+        f"kinesync suggest: a starter scene for {a} and {b}, from their takes alone. "
+        + (f"{found} keyframe pair{'s' if found != 1 else ''}, each a moment both takes "
+           "mark alike (the comment on its relation says which), "
+           if found else "No matching moments were found: the takes' last frames pair up, ")
+        + f"and the relation each implies: {b} - {a} as captured at those frames, with "
+        f"{moved}. Look at it (kinesync edit, then kinesync view) and edit keyframes and "
+        "offsets to the interaction you mean.", 86)
+    doc = scene_document(performers, relations, up=sc.get("up", "y"),
+                         output_fps=sc.get("output_fps"), preset=sc.get("preset"),
+                         floor=sc.get("floor"), timing=data.get("timing"),
+                         placement=data.get("placement"), path=data.get("path"),
+                         evaluation=data.get("evaluation"), comment="\n".join(head))
+    for name, table_ in tables.items():
+        doc.add(name, table_)
+    return scene_text(doc), sug
+
+
+def new_scene_tables(paths: list[Path], out_dir: Path, *, names: list[str] | None = None,
+                     units: list[str] | None = None, fps: float | None = None,
+                     up: str | None = None) -> dict[str, Any]:
+    """The tables of a bare scene (no keyframes, no relations) for the takes at ``paths``
+    (a ``.bvh`` file; a folder or pattern of mesh frames, which needs ``fps``), to be
+    written in ``out_dir``: performers named ``names`` (A, B, ...), their units given or
+    guessed from the standing height (:func:`kinesync.plausibility.likely_unit`), the up
+    axis given or the one a skeleton is tallest along."""
+    from ..plausibility import axis_extents, likely_unit
+
+    if len(paths) != 2:
+        raise InputError(f"give two takes, got {len(paths)}", where="takes",
+                         hint="kinesync new A.bvh B.bvh --out scene.toml")
+    names = list(names) if names else [chr(ord("A") + i) for i in range(len(paths))]
+    if len(names) != len(paths):
+        raise InputError(f"--names gives {len(names)} names for {len(paths)} takes",
+                         where="--names")
+    if units and len(units) not in (1, len(paths)):
+        raise InputError(f"--units gives {len(units)} units for {len(paths)} takes",
+                         where="--units", hint="one unit for all, or one per take")
+    performers: list[dict[str, Any]] = []
+    guessed_up = None
+    for i, (p, name) in enumerate(zip(paths, names, strict=True)):
+        given = (units[i] if len(units) > 1 else units[0]) if units else None
+        rel = _relative(p, out_dir)
+        row: dict[str, Any] = {"name": name}
+        if p.suffix.lower() == ".bvh":
+            from ..io.bvh import read_bvh
+
+            if not p.is_file():
+                raise InputError("BVH file not found", file=p, where=f"take {i + 1}")
+            row["bvh"] = rel
+            height = None
+            if given is None or (up is None and guessed_up is None):
+                ext = axis_extents(read_bvh(p, metres_per_unit=1.0).positions)
+                if up is None and guessed_up is None:
+                    guessed_up = "z" if ext[2] > ext[1] else "y"
+                height = float(ext[{"y": 1, "z": 2}[up or guessed_up or "y"]])
+        else:
+            from ..io import meshseq
+
+            pattern = rel
+            if Path(p).is_dir():
+                pattern = rel.rstrip("/") + "/"
+            frames = meshseq.resolve_sequence(pattern, out_dir)
+            if fps is None:
+                raise InputError("a 3D video needs its frame rate", file=p,
+                                 where="--fps", hint="give --fps, e.g. --fps 30")
+            row["mesh"] = pattern
+            row["fps"] = fps
+            height = None
+            if given is None:
+                track = meshseq.read_track(frames[:1])
+                ax = {"y": 1, "z": 2}[up or guessed_up or "y"]
+                height = float((track.bbox_max - track.bbox_min)[0, ax])
+        if given is None:
+            assert height is not None
+            unit = likely_unit(height, 1.0)
+            if unit is None:
+                raise InputError(
+                    f"cannot guess the units: the take is {height:.4g} file units tall",
+                    file=p, where=f"take {i + 1}",
+                    hint="give --units (m, cm, mm, inch, ft, cmu or metres per unit)")
+            row["units"] = unit
+        else:
+            row["units"] = _unit_value(given)
+        performers.append(row)
+    return {"scene": {"up": up or guessed_up or "y"}, "performers": performers}
+
+
+def _unit_value(text: str) -> str | float:
+    """A --units value as the scene holds it: a unit name, or a number of metres."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
