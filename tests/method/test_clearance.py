@@ -33,7 +33,7 @@ def test_segment_closest_is_the_closest_pair(p1, q1, p2, q2):
     a = p1 + s[:, None] * (q1 - p1)
     b = p2 + s[:, None] * (q2 - p2)
     brute = np.linalg.norm(a[:, None] - b[None], axis=-1).min()
-    assert best <= brute + 1e-9
+    assert best <= brute + 1e-6      # a segment shorter than 1 µm counts as a point
     # on the segments: distance to the segment of each closest point is zero
     for c, p, q in ((c1, p1, q1), (c2, p2, q2)):
         d = q - p
@@ -251,3 +251,26 @@ def test_radii_change_the_measure(tmp_path):
     b = fat.clearance["after"]["pairs"]["A|B"]["torso_distance_m"]
     assert np.allclose(np.array(a) - np.array(b), 2 * (0.3 - 0.13), atol=2e-5)
     assert dataclasses.replace(thin.scene).clearance.warn_depth == cl.WARN_DEPTH
+
+
+def test_report_and_folder_carry_the_clearance(tmp_path):
+    """The result folder's report.json holds the clearance per pair and segment and the
+    overlap warning; report.html embeds the clearance plot (clearance.png)."""
+    import json
+
+    from kinesync import write_result
+
+    res = compose(load_scene(_crossing_scene(tmp_path, False)))
+    out = write_result(res, tmp_path / "out")
+    rep = json.loads((out / "report.json").read_text())
+    pair = rep["clearance"]["after"]["pairs"]["A|B"]
+    seg = pair["segments"][1]
+    assert seg["torso_max_depth_m"] > 0.1 and seg["overlap_frames"]
+    first, last = seg["overlap_frames"][0]
+    assert all(pair["distance_m"][f] < 0 for f in range(first, last + 1))
+    assert rep["parameters"]["path"]["clearance"] is False
+    assert rep["parameters"]["clearance"]["warn_depth"] == cl.WARN_DEPTH
+    codes = [w["code"] for w in rep["warnings"]]
+    assert "overlap" in codes
+    assert (out / "clearance.png").read_bytes()[:4] == b"\x89PNG"
+    assert "Clearance between performers" in (out / "report.html").read_text()

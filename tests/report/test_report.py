@@ -20,9 +20,9 @@ def test_report_for_demo(tmp_path, monkeypatch, demo_composed):
     assert "Foot skate" in html and "Keyframe residual" in html
     assert html.count("<table>") >= 5
     imgs = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", html)
-    assert len(imgs) == 1 + len(result.performers)
+    assert len(imgs) == 2 + len(result.performers)     # scene, performers, clearance
     assert "http" not in html.replace("http-equiv", "")  # no external reference at all
-    for name in ["scene.png"] + [f"performer_{n}.png" for n in result.names]:
+    for name in ["scene.png", "clearance.png"] + [f"performer_{n}.png" for n in result.names]:
         png = out / name
         assert png.is_file() and png.stat().st_size > 20_000
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

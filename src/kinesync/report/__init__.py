@@ -12,8 +12,9 @@ if TYPE_CHECKING:
 
 
 def write_report(result: Result, out_dir: Path) -> Path:
-    """Write ``out_dir/report.html``, ``out_dir/scene.png`` and one
-    ``out_dir/performer_<name>.png`` per performer; returns the HTML path."""
+    """Write ``out_dir/report.html``, ``out_dir/scene.png``, one
+    ``out_dir/performer_<name>.png`` per performer and ``out_dir/clearance.png``; returns the
+    HTML path."""
     from ..summary import report_dict
     from . import html, plots
 
@@ -25,6 +26,9 @@ def write_report(result: Result, out_dir: Path) -> Path:
         figures.append((f"Performer {p.name}, {p.take.label} (paper Fig. 6)",
                         f"performer_{p.name}.png",
                         plots.performer_figure(result, i)))
+    clear = plots.clearance_figure(result)
+    if clear is not None:
+        figures.append(("Clearance between performers", "clearance.png", clear))
     for _, fname, png in figures:
         (out / fname).write_bytes(png)
     path = out / "report.html"

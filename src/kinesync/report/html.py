@@ -186,6 +186,10 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
             note = ("Before (grey) is this performer at its original timing, turned as fitted "
                     "when the orientation fit turned it (the frame of the foot-skate and "
                     f"acceleration metrics); accelerations are {LOWPASS_TEXT}. ")
+        elif fname == "clearance.png":
+            note = ("The smallest distance between two performers' bodies (capsules on the "
+                    "bones: docs/method.md, Clearance) at each output instant; below zero "
+                    "they overlap. Per segment in report.json, key clearance. ")
         elif fname == "scene.png":
             note = ("Before (dashed) is the unedited composition: original timing and "
                     "placement, aligned by eq. 4, as in the viewer and the Table 3 error. ")

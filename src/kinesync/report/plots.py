@@ -225,3 +225,54 @@ def scene_figure(result: Result) -> bytes:
     ax.set_title("composed scene from above (numbers: keyframes)")
     ax.legend(fontsize=8)
     return _png(fig)
+
+
+def clearance_figure(result: Result) -> bytes | None:
+    """Clearance over time per pair of performers (method/clearance.py): the smallest
+    distance of their bodies (after; before dashed grey) and of their torsos, the overlap band
+    below zero, the instants deeper than ``[clearance] warn_depth`` shaded, keyframes as
+    vertical lines. None without a clearance measure."""
+    c = result.clearance
+    if not c or not c["after"]["pairs"]:
+        return None
+    pairs = list(c["after"]["pairs"].items())
+    warn = result.scene.clearance.warn_depth
+    fig, axes = plt.subplots(len(pairs), 1, figsize=(10, 2.6 * len(pairs) + 0.6),
+                             squeeze=False, constrained_layout=True)
+
+    def arr(v: list) -> np.ndarray:
+        return np.array([np.nan if x is None else x for x in v], dtype=float)
+
+    for ax, (key, pair) in zip(axes[:, 0], pairs, strict=True):
+        d = arr(pair["distance_m"])
+        dt = arr(pair["torso_distance_m"])
+        t = np.arange(len(d)) / c["after"]["fps"]
+        th = _thin(len(d))
+        before = c["before"]["pairs"].get(key)
+        if before is not None:
+            db = arr(before["distance_m"])
+            tb = np.arange(len(db)) / c["before"]["fps"]
+            ax.plot(tb[_thin(len(db))], db[_thin(len(db))], color=C_BEFORE, lw=0.8, ls="--",
+                    label="bodies, before")
+        ax.plot(t[th], d[th], color="k", lw=1.3, label="bodies, after")
+        ax.plot(t[th], dt[th], color="#1f77b4", lw=1.0, label="torsos, after")
+        ax.axhspan(min(-0.05, float(np.nanmin(d)) if np.isfinite(d).any() else 0.0) - 0.02,
+                   0.0, color="#d62728", alpha=0.08, lw=0, label="overlap")
+        deep = np.nan_to_num(-d, nan=0.0) > warn
+        for a, b in _flag_spans(deep):
+            ax.axvspan(t[a], t[b] + 1.0 / c["after"]["fps"], color="#d62728", alpha=0.35, lw=0)
+        ax.axhline(0.0, color="#d62728", lw=0.8)
+        for kt in result.timing.keyframe_times[0]:
+            ax.axvline(float(kt), color="#888888", lw=0.6, ls=":")
+        ax.set_title(f"{pair['between'][0]} and {pair['between'][1]}: clearance (shaded: "
+                     f"overlap deeper than {warn * 100:g} cm; dotted: keyframes)", fontsize=9)
+        ax.set_ylabel("clearance (m)")
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("output time (s)")
+    return _png(fig)
+
+
+def _flag_spans(flags: np.ndarray) -> list[list[int]]:
+    from ..method.clearance import runs
+
+    return runs(flags)
