@@ -15,6 +15,9 @@ Layout::
           /Skeleton             Skeleton: the BVH's joints, rest pose = zero channels
           /Anim                 SkelAnimation: joint rotations, root translation per time
         /Mesh                   Mesh (a 3D video): points per time, topology once or per time
+        /Splats                 UsdVol.ParticleField3DGaussianSplat (a 3D Gaussian splat
+                                performer): positions, orientations, scales, opacities
+                                and SH radiance per time
         /Looks/Material         UsdPreviewSurface (+ UsdUVTexture where frames are textured)
       /Guides                   purpose = guide: one line per relation (off in renders)
 
@@ -516,6 +519,91 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
     return layers
 
 
+def is_splat_timeline(mesh: MeshTimeline) -> bool:
+    """Are a mesh performer's rewritten frames 3D Gaussian splats (by their properties)?"""
+    from ..io.ply import read_ply_header
+    from ..io.splat import is_splat
+
+    if mesh.format != "ply" or not mesh.file_of:
+        return False
+    first = mesh.file_of[min(mesh.file_of)]
+    if not first.is_file():
+        return False
+    v = read_ply_header(first).element("vertex")
+    return v is not None and is_splat([p.name for p in v.properties])
+
+
+def _splat_values(path: Path, mpu: float) -> dict[str, Any]:
+    """One rewritten splat frame as the schema's values: positions (metres), unit
+    orientations, linear scales (exp of the stored log), opacities (sigmoid of the stored
+    logit), and the (d+1)^2 SH coefficients a splat, RGB each, in the 3DGS basis."""
+    from pxr import Vt
+
+    from ..io.ply import read_ply_columns, read_ply_header
+    from ..io.splat import ROT, sh_degree, sigmoid
+
+    v = read_ply_header(path).element("vertex")
+    assert v is not None
+    names = [p.name for p in v.properties]
+    degree = sh_degree(names) or 0
+    per = (degree + 1) ** 2 - 1
+    rest = [f"f_rest_{c * per + k}" for k in range(per) for c in range(3)]
+    want = ("x", "y", "z", "scale_0", "scale_1", "scale_2", "opacity", *ROT,
+            "f_dc_0", "f_dc_1", "f_dc_2", *rest)
+    a = read_ply_columns(path, want)
+    n = len(a)
+    q = a[:, 7:11] / np.maximum(np.linalg.norm(a[:, 7:11], axis=1, keepdims=True), 1e-30)
+    sh = a[:, 11:].reshape(n * (per + 1), 3)
+    pos = a[:, :3] * mpu
+    return {
+        "positions": _f3(pos),
+        "extent": _extent(pos),
+        "orientations": Vt.QuatfArray.FromNumpy(
+            np.ascontiguousarray(q[:, [1, 2, 3, 0]], dtype=np.float32)),   # i j k, real
+        "scales": _f3(np.exp(a[:, 3:6]) * mpu),
+        "opacities": Vt.FloatArray.FromNumpy(np.ascontiguousarray(sigmoid(a[:, 6]),
+                                                                  dtype=np.float32)),
+        "sh": _f3(sh),
+        "degree": degree,
+    }
+
+
+def _splats(stage, path: str, perf: _Performer, progress: Progress) -> list[Path]:
+    """A 3D Gaussian splat performer as one ``UsdVol.ParticleField3DGaussianSplat``, time
+    sampled at the first and last output frame of each run of one shown frame (as the
+    Mesh); no value clips. Returns no clip layers."""
+    from pxr import UsdVol
+
+    assert perf.mesh is not None
+    shown, files, mpu = perf.mesh.after, perf.mesh.file_of, perf.mesh.metres_per_unit
+    firsts, lasts = _runs(shown)
+    for f in sorted(set(shown[firsts].tolist())):
+        if f not in files or not files[f].is_file():
+            raise InputError(f"output shows source frame {f} but its file is missing",
+                             file=perf.mesh.path,
+                             hint="the result folder is incomplete; run `kinesync edit` again")
+    field = UsdVol.ParticleField3DGaussianSplat.Define(stage, path)
+    attrs = {"positions": field.CreatePositionsAttr(), "extent": field.CreateExtentAttr(),
+             "orientations": field.CreateOrientationsAttr(), "scales": field.CreateScalesAttr(),
+             "opacities": field.CreateOpacitiesAttr(),
+             "sh": field.CreateRadianceSphericalHarmonicsCoefficientsAttr()}
+    degree = None
+    for row, (a, b) in enumerate(zip(firsts.tolist(), lasts.tolist(), strict=True)):
+        progress(f"splats of {perf.name}", row, len(firsts))
+        vals = _splat_values(files[int(shown[a])], mpu)
+        if degree is None:
+            degree = vals["degree"]
+            field.CreateRadianceSphericalHarmonicsDegreeAttr().Set(degree)
+        elif vals["degree"] != degree:
+            raise InputError(f"its SH degree {vals['degree']} differs from the first "
+                             f"frame's ({degree})", file=files[int(shown[a])],
+                             hint="every frame of a splat sequence must have one SH degree")
+        for tc in sorted({a, b}):
+            for k, attr in attrs.items():
+                attr.Set(vals[k], float(tc))
+    return []
+
+
 def _set_clips(layer_path: Path, clips: dict[str, dict[str, Any]]) -> None:
     """Author the value-clip metadata on the saved root layer (with no stage open, so
     nothing tries to open the clips before they are renamed into place)."""
@@ -646,7 +734,9 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
             ok = np.flatnonzero(np.isfinite(p.source_frames))
             if p.bvh is not None:
                 _skeleton(stage, f"{base}/Skel", p, ok.astype(float))
-            if p.mesh is not None:
+            if p.mesh is not None and is_splat_timeline(p.mesh):
+                written += _splats(stage, f"{base}/Splats", p, tick)
+            elif p.mesh is not None:
                 written += _mesh(stage, f"{base}/Mesh", p, n_out, out, clips_tmp,
                                  clips_final.name, chunk_frames, tick, clips)
             if ok.size and (ok[0] > 0 or ok[-1] < n_out - 1):  # shown only while it plays

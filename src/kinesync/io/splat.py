@@ -39,6 +39,7 @@ __all__ = [
     "OPAQUE",
     "SH_C0",
     "is_splat",
+    "is_splat_file",
     "quat_multiply",
     "quat_of_matrix",
     "sh_basis",
@@ -202,7 +203,7 @@ def turn_splat_rows(rows: np.ndarray, r: np.ndarray) -> None:
     Where every property has one float dtype (the 3DGS files) the rows are one (V, P)
     matrix: each group of fields is gathered, turned and scattered once."""
     names = list(rows.dtype.names or ())
-    fields = rows.dtype.fields or {}
+    fields: dict = dict(rows.dtype.fields or {})
     dts = {fields[n][0] for n in names}
     dt = next(iter(dts))
     if (len(dts) != 1 or dt.kind != "f" or rows.dtype.itemsize != dt.itemsize * len(names)
@@ -231,6 +232,23 @@ def turn_splat_rows(rows: np.ndarray, r: np.ndarray) -> None:
 def _span(idx: list[int]) -> slice | list[int]:
     """``idx`` as a slice where it is a run of consecutive columns (a view, not a gather)."""
     return slice(idx[0], idx[-1] + 1) if idx == list(range(idx[0], idx[0] + len(idx))) else idx
+
+
+def is_splat_file(path) -> bool:
+    """Is the file a PLY whose vertex element makes a 3D Gaussian splat frame (read from
+    its header only; False for any other or unreadable file)?"""
+    from pathlib import Path
+
+    from kinesync.errors import InputError
+    from kinesync.io.ply import read_ply_header
+
+    if Path(path).suffix.lower() != ".ply":
+        return False
+    try:
+        v = read_ply_header(Path(path)).element("vertex")
+    except (InputError, OSError):
+        return False
+    return v is not None and is_splat([p.name for p in v.properties])
 
 
 def splat_stats(xyz: np.ndarray, opacity_logit: np.ndarray

@@ -33,16 +33,20 @@ def splat_dtype(degree: int = 3) -> np.dtype:
 
 def splats_of_mesh(v: np.ndarray, f: np.ndarray, c: np.ndarray | None, n: int, *,
                    seed: int = 0, degree: int = 3, floaters: int = 8,
-                   size: float = 0.01, up: int = 1) -> np.ndarray:
+                   size: float | None = None, up: int = 1) -> np.ndarray:
     """``n`` Gaussians on the surface of the mesh ``v`` (V, 3), ``f`` (F, 3) coloured by
     ``c`` (V, 3) uint8 (grey when None), plus ``floaters`` transparent ones below it
-    (module docstring, axis ``up`` up); a structured array of :func:`splat_dtype`."""
+    (module docstring, axis ``up`` up); a structured array of :func:`splat_dtype`.
+    ``size``: the Gaussians' standard deviation in the mesh's units (default: 0.6 of the
+    mean spacing of ``n`` splats over the surface, so that they cover it)."""
     rng = np.random.default_rng(seed)
     v = np.asarray(v, np.float64)
     f = np.asarray(f, np.int64)
     tri = v[f]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     face = rng.choice(len(f), size=n, p=area / area.sum())
+    if size is None:
+        size = 0.6 * float(np.sqrt(area.sum() / max(n, 1)))
     u = rng.random((n, 2))
     flip = u.sum(axis=1) > 1
     u[flip] = 1 - u[flip]

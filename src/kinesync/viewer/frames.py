@@ -12,6 +12,11 @@ these through one :class:`FrameStream`.
 axes, not moved): a composition held in memory (the studio) sends its page each shown
 frame's rigid transform and the page places the frame on the GPU, so these bytes are the
 same for every compose and stay cached across composes.
+
+``GET /api/splat/<name>/<after|before|source>/<source frame>``: a 3D Gaussian splat frame
+for Spark (:func:`splat_frame`, KSP1): its PLY file as stored, after a small JSON header with
+the matrix that puts it in the scene (file units and axes -> metres, the viewer's axes, the
+mode's rigid map where the file is not already moved) and its opacity-weighted root.
 """
 
 from __future__ import annotations
@@ -24,13 +29,16 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs
 
+import numpy as np
+
 from kinesync.errors import InputError
 from kinesync.viewer.meshframe import encode, face_bytes, frame_parts, with_faces
 from kinesync.viewer.scene_data import SceneArrays, mesh_payload
 from kinesync.web import HTTPError, Request, Response, Route
 
 __all__ = ["MAX_HAVE", "FrameStream", "MeshCache", "Topologies", "encode_frame", "frame_body",
-           "frame_index", "held_topologies", "mesh_file", "mesh_parts"]
+           "decode_splat_head", "frame_index", "held_topologies", "mesh_file", "mesh_parts",
+           "splat_frame"]
 
 #: topology ids a request may say the page holds (``?have=``)
 MAX_HAVE = 64
@@ -127,6 +135,49 @@ def mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
     return bare, face_bytes(f.faces, len(f.positions)), tid
 
 
+#: the magic of a splat frame for the page (then uint32 LE JSON length, JSON, PLY bytes)
+SPLAT_MAGIC = b"KSP1"
+
+
+def splat_frame(path: Path, metres_per_unit: float, offset_m, up: str,
+                yaw_deg: float = 0.0) -> bytes:
+    """One splat PLY as the page's KSP1 frame: ``KSP1``, the JSON length (uint32 LE), the
+    JSON ``{"matrix": 16 numbers (column-major, three.js order), "root": [x, y, z]}``, the
+    file's bytes unchanged. The matrix maps the file's points to the viewer's metres and Y-up
+    axes and applies the rigid map (a turn ``yaw_deg`` about the up axis, then
+    ``offset_m``, input axes) as the page's ``placed`` does; ``root`` is the opacity-weighted
+    centroid, placed. Raises FileNotFoundError / InputError."""
+    import json
+    import math
+
+    from kinesync.io.ply import read_ply_columns
+    from kinesync.io.splat import splat_stats
+
+    data = Path(path).read_bytes()
+    cols = read_ply_columns(Path(path), ("x", "y", "z", "opacity"))
+    root = splat_stats(cols[:, :3], cols[:, 3])[0]
+    axes = np.eye(3) if up != "z" else np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+    c, s_ = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    turn = np.array([[c, 0, s_], [0, 1.0, 0], [-s_, 0, c]])  # about the view's Y
+    m = np.eye(4)
+    m[:3, :3] = turn @ axes * metres_per_unit
+    m[:3, 3] = axes @ np.asarray(offset_m, dtype=np.float64)
+    head = json.dumps({"matrix": m.T.ravel().tolist(),
+                       "root": (m[:3, :3] @ root + m[:3, 3]).tolist()}).encode()
+    head += b" " * (-len(head) % 4)
+    return SPLAT_MAGIC + len(head).to_bytes(4, "little") + head + data
+
+
+def decode_splat_head(body: bytes) -> tuple[dict[str, Any], bytes]:
+    """(the JSON header, the PLY bytes) of a KSP1 frame (:func:`splat_frame`)."""
+    import json
+
+    if body[:4] != SPLAT_MAGIC:
+        raise ValueError("not a kinesync splat frame (KSP1)")
+    n = int.from_bytes(body[4:8], "little")
+    return json.loads(body[8:8 + n]), body[8 + n:]
+
+
 def held_topologies(query: str, session: str) -> set[int]:
     """The topology ids a mesh request says the page holds: ``have`` of a request whose
     ``session`` is this server's (a page of an earlier server run numbers them otherwise)."""
@@ -176,7 +227,8 @@ class FrameStream:
 
     def routes(self) -> list[Route]:
         return [Route("GET", "/api/pos/", self.positions, prefix=True),
-                Route("GET", "/api/mesh/", self.mesh, prefix=True)]
+                Route("GET", "/api/mesh/", self.mesh, prefix=True),
+                Route("GET", "/api/splat/", self.splat, prefix=True)]
 
     def _arrays(self, req: Request, source: bool = False) -> SceneArrays:
         arrays = self.sources_of() if source else self.arrays_of()
@@ -236,3 +288,32 @@ class FrameStream:
             raise HTTPError(400, str(e)[:600]) from None
         return Response(200, frame_body(made, req.query, self.session),
                         headers={"X-Kinesync-File": path.name})
+
+    def splat(self, req: Request) -> Response:
+        """One 3D Gaussian splat frame for Spark (:func:`splat_frame`, KSP1)."""
+        parts = req.tail.split("/")
+        arrays = self._arrays(req, source=len(parts) == 3 and parts[1] == "source")
+        if len(parts) != 3 or parts[0] not in arrays.mesh or parts[1] not in (
+                "after", "before", "source"):
+            raise HTTPError(404, f"no splat performer / mode at {req.tail[:200]}")
+        name, mode = parts[0], parts[1]
+        frame = frame_index(parts[2])
+        try:
+            if frame is None:
+                raise KeyError(parts[2])
+            path, off, yaw = mesh_file(arrays, name, mode, frame)
+        except KeyError:
+            raise HTTPError(404, f"performer '{name}' has no {mode} splat frame "
+                                 f"{parts[2][:40]!r}") from None
+        info = arrays.mesh[name]
+        try:
+            body = self.cache.for_owner(
+                arrays, ("splat", name, mode, frame),
+                lambda: splat_frame(path, float(info["metres_per_unit"]), off, arrays.up,
+                                    float(yaw)))
+        except FileNotFoundError:
+            raise HTTPError(404, f"splat frame file is missing: {path} (performer "
+                                 f"'{name}', {mode}, source frame {frame})") from None
+        except InputError as e:
+            raise HTTPError(400, str(e)[:600]) from None
+        return Response(200, body, headers={"X-Kinesync-File": path.name})

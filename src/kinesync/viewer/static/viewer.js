@@ -328,6 +328,84 @@ export class MeshSource {
   }
 }
 
+// ---------------------------------------------------------------- 3D Gaussian splats
+// A splat performer (perf.mesh.splat, a live server's page): its frames drawn by Spark
+// (vendor/spark, imported on first use) from GET ./api/splat/<name>/<mode>/<frame>: KSP1,
+// a JSON header (the frame's matrix into the scene, its opacity-weighted root) and the PLY
+// file as stored (viewer/frames.py splat_frame). The studio's source frames are placed by
+// MeshSource.placed() on top of that matrix, as its mesh frames are.
+let sparkModule = null;
+function spark() {
+  if (!sparkModule) sparkModule = import('./vendor/spark/spark.module.min.js');
+  return sparkModule;
+}
+export function decodeSplatFrame(buf) {
+  const u8 = new Uint8Array(buf);
+  if (u8.length < 8 || String.fromCharCode(u8[0], u8[1], u8[2], u8[3]) !== 'KSP1') throw new Error('not a kinesync splat frame (KSP1)');
+  const n = new DataView(buf).getUint32(4, true);
+  const head = JSON.parse(new TextDecoder().decode(u8.subarray(8, 8 + n)));
+  return { head, ply: u8.slice(8 + n) };
+}
+export class SplatView {
+  constructor(group, perf, meshes, requestRender) {
+    Object.assign(this, { group, perf, meshes, requestRender });
+    this.cache = new Map(); // key -> { mesh (a Spark SplatMesh), base (Matrix4), root }
+    this.pending = new Map();
+    this.shown = null; this.want = null; this.ghost = false;
+  }
+  load(mode, s) {
+    const fm = this.meshes.fetchMode(mode);
+    const key = `${fm}:${s}`;
+    if (this.cache.has(key)) return Promise.resolve(this.cache.get(key));
+    if (!this.pending.has(key)) {
+      const url = `./api/splat/${encodeURIComponent(this.perf.name)}/${fm}/${s}`;
+      this.pending.set(key, Promise.all([spark(), fetchBinary(url)]).then(async ([mod, buf]) => {
+        const { head, ply } = decodeSplatFrame(buf);
+        const mesh = new mod.SplatMesh({ fileBytes: ply });
+        await mesh.initialized;
+        mesh.visible = false; mesh.matrixAutoUpdate = false; mesh.frustumCulled = false;
+        mesh.name = `${this.perf.name}-splats-${key}`;
+        const item = { mesh, base: new THREE.Matrix4().fromArray(head.matrix), root: head.root, n: mesh.packedSplats ? mesh.packedSplats.numSplats : 0 };
+        this.group.add(mesh);
+        this.cache.set(key, item);
+        if (this.cache.size > 24) {
+          const [k0, o] = this.cache.entries().next().value;
+          if (o !== this.shown) { this.cache.delete(k0); this.group.remove(o.mesh); if (o.mesh.dispose) o.mesh.dispose(); }
+        }
+        return item;
+      }).finally(() => this.pending.delete(key)));
+    }
+    return this.pending.get(key);
+  }
+  hide() { if (this.shown) this.shown.mesh.visible = false; this.shown = null; }
+  setGhost(ghost) { this.ghost = ghost; if (this.shown) this.shown.mesh.opacity = ghost ? 0.28 : 1; }
+  // Rig.apply for a splat performer: show the source frame of output frame `frame`
+  apply(rig, frame, floorY) {
+    const sf = this.meshes.sourceFrame(rig.mode, frame);
+    this.want = frame;
+    if (rig.meshObj) { rig.meshObj.visible = false; rig.pointObj.visible = false; }
+    if (sf == null) { this.hide(); return Promise.resolve(); }
+    return this.load(rig.mode, sf).then((item) => {
+      if (this.want !== frame) return;
+      if (this.shown && this.shown !== item) this.shown.mesh.visible = false;
+      const mv = this.meshes.placed(rig.mode, sf);
+      item.mesh.matrix.copy(mv ? mv.clone().multiply(item.base) : item.base);
+      item.mesh.matrixWorldNeedsUpdate = true;
+      item.mesh.opacity = this.ghost ? 0.28 : 1;
+      item.mesh.visible = true; this.shown = item;
+      hook.splats = hook.splats || {};
+      hook.splats[`${this.perf.name}-${rig.mode}`] = { frame: sf, splats: item.n };
+      // Spark sorts the splats in a worker after a render: draw again while it settles
+      for (const ms of [30, 120, 300, 700]) setTimeout(() => this.requestRender(), ms);
+      if (!rig.poses) {
+        const r = new THREE.Vector3(...item.root); if (mv) r.applyMatrix4(mv);
+        rig.root = [r.x, r.y, r.z]; rig.place(floorY);
+      }
+      this.requestRender();
+    }).catch((e) => { banner(e.message); this.hide(); this.requestRender(); });
+  }
+}
+
 // ---------------------------------------------------------------- rigs
 const UP = new THREE.Vector3(0, 1, 0);
 const tmp = { a: new THREE.Vector3(), b: new THREE.Vector3(), d: new THREE.Vector3(), m: new THREE.Matrix4(), q: new THREE.Quaternion(), s: new THREE.Vector3() };
@@ -362,6 +440,7 @@ export class Rig {
       this.group.add(this.meshObj, this.pointObj);
       this.shownKey = null;
     }
+    this.splats = meshes && perf.mesh && perf.mesh.splat && !perf.mesh.inline ? new SplatView(this.group, perf, meshes, requestRender) : null;
     this.ring = new THREE.Mesh(new THREE.RingGeometry(0.16, 0.21, 32), mk(new THREE.MeshBasicMaterial({ color, side: THREE.DoubleSide })));
     this.ring.rotation.x = -Math.PI / 2;
     this.group.add(this.ring);
@@ -375,11 +454,13 @@ export class Rig {
     }
     this.group.renderOrder = ghost ? 10 : 0;
     this.group.traverse((o) => { o.renderOrder = ghost ? 10 : 0; });
+    if (this.splats) this.splats.setGhost(ghost);
   }
   apply(frame, floorY) {
     if (frame > this.last) { // past the end of this view's timeline: nothing was computed there
       if (this.boneMesh) this.boneMesh.visible = this.jointMesh.visible = false;
       if (this.meshObj) { this.meshObj.visible = false; this.pointObj.visible = false; this.wantFrame = frame; }
+      if (this.splats) { this.splats.want = frame; this.splats.hide(); }
       this.root = null;
       this.place(floorY);
       return Promise.resolve();
@@ -412,7 +493,8 @@ export class Rig {
       }
       this.boneMesh.visible = this.jointMesh.visible = !!this.hasPose;
     }
-    if (this.meshes) {
+    if (this.splats) waits.push(this.splats.apply(this, frame, floorY));
+    else if (this.meshes) {
       const sf = this.meshes.sourceFrame(this.mode, frame);
       if (sf == null) { this.meshObj.visible = false; this.pointObj.visible = false; }
       else {

@@ -1,0 +1,156 @@
+"""A 3D Gaussian splat performer composed beside a skeleton: the edit turns its Gaussians,
+the USD stage holds them as a splat particle field, and the viewer draws them with Spark."""
+
+from __future__ import annotations
+
+import json
+import re
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from kinesync.geometry import yaw_matrix
+from kinesync.io.ply import read_ply_header
+from kinesync.result_folder import read_result
+from kinesync.tools.splat import splat_sequence_of_meshes
+from kinesync.viewer import start_server
+from kinesync.viewer.frames import decode_splat_head
+
+
+def _rows(path: Path) -> np.ndarray:
+    h = read_ply_header(path)
+    v = h.element("vertex")
+    assert v is not None
+    return np.fromfile(path, dtype=v.row_dtype("<"), offset=h.size, count=v.count)
+
+
+def _splat_pixels(png: Path) -> int:
+    """Pixels of the view (left of the side panel) in the splats' bright palette colours,
+    apart from the two performers' own colours (A's bones, B's ring and path)."""
+    import matplotlib.image as mpimg
+
+    from kinesync.style import PERFORMER_COLOURS
+
+    img = mpimg.imread(str(png))[..., :3] * 255.0
+    img = img[:, : int(img.shape[1] * 0.7)]
+    vivid = (img.max(axis=-1) - img.min(axis=-1)) > 90
+    for hexc in PERFORMER_COLOURS[:2]:
+        rgb = np.array([int(hexc[i:i + 2], 16) for i in (1, 3, 5)], dtype=float)
+        vivid &= np.linalg.norm(img - rgb, axis=-1) > 60
+    return int(vivid.sum())
+
+
+@pytest.fixture(scope="module")
+def splat_result(demo_session: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The demo with B as a splat performer (its meshes made into 3D Gaussian splats, no
+    skeleton), edited: the result folder."""
+    from kinesync.cli import main
+
+    root = tmp_path_factory.mktemp("splat")
+    src = demo_session / "input"
+    meshes = sorted((src / "B_mesh").glob("frame_*.ply"))
+    splat_sequence_of_meshes(meshes, root / "B_splat", per_frame=600, degree=3)
+    (root / "A.bvh").write_bytes((src / "A.bvh").read_bytes())
+    fps = 1.0 / float(re.search(r"Frame Time:\s*(\S+)", (src / "B.bvh").read_text())[1])
+    text = (src / "scene.toml").read_text()
+    text = text.replace('bvh = "B.bvh"\nmesh = "B_mesh/frame_%05d.ply"',
+                        f'mesh = "B_splat/splat_%05d.ply"\nfps = {fps}\nsplat = true')
+    text = text[: text.index("[evaluation]")].replace("offset = [0.8, 0.0, 0.05]",
+                                                      "offset = [0.9, 0.0, 0.05]")
+    assert "splat = true" in text
+    (root / "scene.toml").write_text(text)
+    assert main(["edit", str(root / "scene.toml"), "--out", str(root / "result")]) == 0
+    return root / "result"
+
+
+def test_edit_turns_each_gaussian(splat_result: Path) -> None:
+    res = read_result(splat_result)
+    tl = next(p.mesh for p in res.performers if p.name == "B")
+    assert tl is not None and abs(tl.yaw_deg) > 1.0   # the orientation fit turned B
+    s, out = next(iter(sorted(tl.file_of.items())))
+    a, b = _rows(Path(tl.sources[s])), _rows(out)
+    yaw = np.radians(tl.yaw_deg)
+    r = yaw_matrix(yaw, 1)
+    q0 = np.stack([a[f"rot_{i}"] for i in range(4)], 1).astype(np.float64)
+    q1 = np.stack([b[f"rot_{i}"] for i in range(4)], 1).astype(np.float64)
+    want = (Rotation.from_matrix(r) * Rotation.from_quat(np.roll(q0, -1, 1))).as_matrix()
+    np.testing.assert_allclose(Rotation.from_quat(np.roll(q1, -1, 1)).as_matrix(), want,
+                               atol=1e-5)
+    assert a["f_rest_1"].tobytes() != b["f_rest_1"].tobytes()  # f_rest_0 (along y) stays
+    assert a["opacity"].tobytes() == b["opacity"].tobytes()
+    rep = json.loads((splat_result / "report.json").read_text())
+    assert {p["name"] for p in rep["performers"]} == {"A", "B"}
+
+
+def test_usd_stage_holds_a_splat_field(splat_result: Path, tmp_path: Path) -> None:
+    from pxr import Usd, UsdVol
+
+    from kinesync.export.usd import export_usd
+
+    out = tmp_path / "scene.usda"
+    export_usd(splat_result, out)
+    stage = Usd.Stage.Open(str(out))
+    field = UsdVol.ParticleField3DGaussianSplat(stage.GetPrimAtPath("/World/B/Splats"))
+    assert field
+    t = float(stage.GetStartTimeCode())
+    pos = np.asarray(field.GetPositionsAttr().Get(t))
+    sh = np.asarray(field.GetRadianceSphericalHarmonicsCoefficientsAttr().Get(t))
+    op = np.asarray(field.GetOpacitiesAttr().Get(t))
+    assert field.GetRadianceSphericalHarmonicsDegreeAttr().Get() == 3
+    assert len(pos) > 500 and sh.shape == (16 * len(pos), 3) and ((op > 0) & (op < 1)).all()
+    assert len(field.GetOrientationsAttr().Get(t)) == len(pos)
+
+
+def test_splat_route_serves_the_frame_and_its_matrix(splat_result: Path) -> None:
+    url, stop = start_server(splat_result)
+    try:
+        res = read_result(splat_result)
+        tl = next(p.mesh for p in res.performers if p.name == "B")
+        assert tl is not None
+        s, out = next(iter(sorted(tl.file_of.items())))
+        with urllib.request.urlopen(f"{url}api/splat/B/after/{s}") as r:
+            body = r.read()
+        head, ply = decode_splat_head(body)
+        assert ply == out.read_bytes()
+        m = np.asarray(head["matrix"]).reshape(4, 4).T
+        np.testing.assert_allclose(m[:3, :3], np.eye(3) * tl.metres_per_unit, atol=1e-12)
+        with urllib.request.urlopen(f"{url}api/scene") as r:
+            data = json.loads(r.read())
+        b = next(p for p in data["performers"] if p["name"] == "B")
+        assert b["mesh"]["splat"] is True
+        a = next(p for p in data["performers"] if p["name"] == "A")
+        assert a["mesh"] is None
+    finally:
+        stop()
+
+
+@pytest.mark.browser
+def test_viewer_draws_the_splat_performer_beside_the_skeleton(browser, splat_result: Path,
+                                                              tmp_path: Path) -> None:
+    url, stop = start_server(splat_result)
+    try:
+        page = browser.new_page(viewport={"width": 960, "height": 640})
+        logs: list[str] = []
+        page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
+        page.goto(url)
+        page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=90_000)
+        f = 40
+        page.evaluate(f"window.kinesync.setFrame({f})")
+        page.wait_for_function("window.kinesync.splats && window.kinesync.splats['B-after']",
+                               timeout=60_000)
+        got = page.evaluate("window.kinesync.splats['B-after']")
+        assert got["splats"] > 500
+        st = page.evaluate("window.kinesync.state()")
+        assert [p["name"] for p in st["performers"]] == ["A", "B"]
+        page.wait_for_timeout(500)
+        shot = tmp_path / "after.png"
+        page.screenshot(path=str(shot))
+        assert _splat_pixels(shot) > 300   # Spark drew the Gaussians (in the bones' colours)
+        assert page.evaluate("window.kinesync.toggleBefore()") == "before"
+        page.wait_for_function("window.kinesync.splats['B-before']", timeout=60_000)
+        assert page.evaluate("window.kinesync.errors") == [] and logs == []
+    finally:
+        stop()
