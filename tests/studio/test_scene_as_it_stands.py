@@ -218,3 +218,19 @@ def test_relation_composes_when_nothing_was(cube_scene, studio_client):
         np.testing.assert_allclose(rel["offsets"][0]["offset"], want, atol=1e-6)
     finally:
         stop()
+
+
+def test_relation_after_a_rename_composes_again(cube_scene, studio_client):
+    """A last compose whose performers are not the held scene's any more is not used."""
+    url, stop, _ = start_server(cube_scene)
+    try:
+        c = studio_client(url)
+        assert c.call("POST", "/api/compose")[0] == 200
+        scene = c.call("GET", "/api/scene")[1]["scene"]
+        scene["performers"][1]["name"] = "Cubey"
+        assert c.call("PUT", "/api/scene", {"scene": scene})[0] == 200
+        st, rel = c.call("POST", "/api/relation", {"frames": {"A": 1, "Cubey": 1}})
+        assert st == 200 and rel["source"] == "compose of the current scene"
+        assert rel["offsets"][0]["between"] == ["A", "Cubey"]
+    finally:
+        stop()

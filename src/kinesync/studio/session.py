@@ -374,13 +374,15 @@ class Session:
         accepted as the scene stands: for each pair the page fills in (each performer after
         the first with the one before it), ``after-root(B) - after-root(A)`` at those source
         frames in the last compose (placement, fitted turn and eq. 4's shift included;
-        vertical 0), or in a compose of the held scene when none was made yet. Returns
+        vertical 0), or in a compose of the held scene when none was made yet (or the
+        performers were renamed since). Returns
         ``offsets`` [{between, offset}] and ``source`` ("last compose" | "compose of the
         current scene")."""
         with self.lock:
             source = "last compose"
-            if self.result is None:
-                self.compose()
+            held = [q.name for q in self.scene.performers] if self.scene is not None else []
+            if self.result is None or [q.take.name for q in self.result.performers] != held:
+                self.compose()   # none yet, or its performers are not the scene's any more
                 source = "compose of the current scene"
             result = self.result
             assert result is not None
