@@ -488,10 +488,39 @@ def _page(rep: dict[str, Any], up: str, fps: float, names: list[str], times: np.
         "metrics": rep.get("metrics"),
         "performers": performers,
         "warnings": warnings,
+        "overlaps": _overlaps(rep.get("clearance")),
         "frame_budget": {"inline_floats_per_take": INLINE_FLOATS,
                          "chunk_floats": CHUNK_FLOATS},
     }
     return data
+
+
+def _overlaps(clearance: Any) -> dict[str, Any] | None:
+    """The timeline's overlap marks from report.json's ``clearance``
+    (method/clearance.py): per view (``after``, ``before``) and pair, the output-frame ranges
+    [first, last] where the bodies overlap (``frames``), where they overlap deeper than
+    ``warn_depth`` (``deep``) and where torsos overlap (``torso``), and the deepest overlap."""
+    from kinesync.method.clearance import TOUCH, runs
+
+    if not isinstance(clearance, dict):
+        return None
+    warn = float(clearance.get("after", {}).get("warn_depth_m", 0.05))
+    out: dict[str, Any] = {"warn_depth_m": warn}
+    for mode in ("after", "before"):
+        view = clearance.get(mode)
+        pairs = []
+        for pair in (view or {}).get("pairs", {}).values():
+            d = np.array([np.nan if x is None else x for x in pair.get("distance_m", [])],
+                         dtype=float)
+            dt = np.array([np.nan if x is None else x
+                           for x in pair.get("torso_distance_m", [])], dtype=float)
+            depth = np.nan_to_num(-d, nan=0.0)
+            pairs.append({"between": pair.get("between"),
+                          "max_depth_m": pair.get("max_depth_m"),
+                          "frames": runs(depth > TOUCH), "deep": runs(depth > warn),
+                          "torso": runs(np.nan_to_num(-dt, nan=0.0) > TOUCH)})
+        out[mode] = pairs
+    return out
 
 
 def load_scene_data(result_dir: Path) -> dict[str, Any]:

@@ -691,8 +691,62 @@ async function main() {
     for (const r of rigs) r.setRole(r.mode === mode ? 'main' : (ghost ? 'ghost' : 'hidden'));
     $('mode-label').textContent = mode; $('mode-label').className = `mode ${mode}`;
     $('before').checked = mode === 'before';
+    if (typeof drawOverlaps === 'function') drawOverlaps();
     requestRender();
   };
+
+  // overlaps of bodies (report.json clearance): bands on the timeline of the shown view
+  // (frames where two bodies overlap; darker: deeper than warn_depth), and an option to
+  // highlight the bodies involved at the current frame
+  const OV = data.overlaps || null;
+  const ovWrap = document.createElement('div');
+  ovWrap.id = 'overlaps';
+  Object.assign(ovWrap.style, { position: 'absolute', left: '8px', right: '8px', bottom: '0', height: '5px', pointerEvents: 'none' });
+  $('markers').parentElement.appendChild(ovWrap);
+  const ovLabel = document.createElement('label');
+  ovLabel.innerHTML = '<input type="checkbox" id="overlap-highlight"> highlight overlaps';
+  ovLabel.title = 'tint the bodies of two performers red at the frames where they overlap';
+  $('ghost').closest('label').insertAdjacentElement('afterend', ovLabel);
+  function drawOverlaps() {
+    ovWrap.replaceChildren();
+    if (!OV || !OV[mode]) return;
+    for (const pair of OV[mode]) {
+      for (const [key, colour] of [['frames', 'rgba(214,39,40,0.35)'], ['deep', 'rgba(214,39,40,0.95)']]) {
+        for (const [a, b] of pair[key] || []) {
+          const band = document.createElement('span');
+          band.className = `overlap-band ${key}`;
+          band.dataset.first = a; band.dataset.last = b;
+          band.title = `${pair.between.join(' and ')} overlap, frames ${a}-${b}`;
+          Object.assign(band.style, { position: 'absolute', top: '0', height: '100%', background: colour,
+            left: `${(100 * a) / Math.max(1, N - 1)}%`, width: `${Math.max(0.2, (100 * (b - a + 1)) / Math.max(1, N - 1))}%` });
+          ovWrap.appendChild(band);
+        }
+      }
+    }
+  }
+  function overlapping(i) {
+    const out = new Set();
+    if (!OV || !OV[mode]) return out;
+    for (const pair of OV[mode]) {
+      if ((pair.frames || []).some(([a, b]) => i >= a && i <= b)) for (const n of pair.between) out.add(n);
+    }
+    return out;
+  }
+  function highlightOverlap(i) {
+    const on = $('overlap-highlight').checked;
+    const who = on ? overlapping(i) : new Set();
+    hook.highlighted = [...who];
+    for (const r of rigs) {
+      const hot = r.mode === mode && who.has(r.perf.name);
+      for (const m of r.mats) {
+        if (!m.color) continue;
+        if (!m.userData.base) m.userData.base = m.color.clone();
+        m.color.copy(hot ? new THREE.Color(0xd62728) : m.userData.base);
+      }
+    }
+  }
+  $('overlap-highlight').addEventListener('change', () => { applyFrame(hook.frame); render(); });
+  hook.overlaps = () => OV;
 
   function segmentAt(t) {
     if (mode !== 'after') return null;
@@ -738,6 +792,7 @@ async function main() {
     const ps = [];
     for (const r of rigs) if (r.group.visible) ps.push(r.apply(i, floorY));
     pending = Promise.all(ps);
+    highlightOverlap(i);
     if (following) follow();
     requestRender();
   }
