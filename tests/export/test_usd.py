@@ -41,11 +41,13 @@ def _root_error(stage: Usd.Stage, prim: str, csv: np.ndarray, step: int = 1) -> 
     """Largest distance (m) between the Skeleton's root joint in world space and the CSV,
     over the output frames (every ``step``-th) where the performer plays."""
     cache = UsdSkel.Cache()
-    root = UsdSkel.Root(stage.GetPrimAtPath(f"/World/{prim}/Skel"))
-    assert root, f"no SkelRoot for {prim}"
+    roots = [c for c in stage.GetPrimAtPath(f"/World/{prim}").GetChildren()
+             if c.IsA(UsdSkel.Root)]
+    assert len(roots) == 1, f"no SkelRoot for {prim}"
+    root = UsdSkel.Root(roots[0])
     cache.Populate(root, Usd.PrimDefaultPredicate)
     query = cache.GetSkelQuery(UsdSkel.Skeleton(stage.GetPrimAtPath(
-        f"/World/{prim}/Skel/Skeleton")))
+        f"{roots[0].GetPath()}/{prim}_skeleton")))
     frames = np.flatnonzero(np.isfinite(csv[:, 2]))[::step]
     assert frames.size > 10
     err = 0.0
@@ -94,10 +96,56 @@ def test_demo_stage_metadata(demo):
     # one prim per performer, named after it; B (skeleton + 3D video) has both
     assert [c.GetName() for c in stage.GetPrimAtPath("/World").GetChildren()
             if c.GetName() != "Guides"] == ["A", "B"]
-    assert stage.GetPrimAtPath("/World/A/Skel").IsA(UsdSkel.Root)
-    assert not stage.GetPrimAtPath("/World/A/Mesh")
-    assert stage.GetPrimAtPath("/World/B/Skel").IsA(UsdSkel.Root)
-    assert stage.GetPrimAtPath("/World/B/Mesh").IsA(UsdGeom.Mesh)
+    assert stage.GetPrimAtPath("/World/A/A").IsA(UsdSkel.Root)
+    assert [c.GetName() for c in stage.GetPrimAtPath("/World/A").GetChildren()] == ["A"]
+    assert stage.GetPrimAtPath("/World/B/B_rig").IsA(UsdSkel.Root)
+    assert stage.GetPrimAtPath("/World/B/B_mesh").IsA(UsdGeom.Mesh)
+
+
+def _outliner(stage: Usd.Stage) -> list[str]:
+    """The object names a DCC that merges an Xform with a single child into that child
+    (Blender's USD importer) shows: materials, shaders, animations and guides are not
+    objects; a SkelRoot, a Skeleton and a Mesh are."""
+    from pxr import UsdShade
+
+    def objects(prim) -> list:
+        return [c for c in prim.GetChildren()
+                if not (c.IsA(UsdShade.Material) or c.IsA(UsdShade.Shader)
+                        or c.IsA(UsdSkel.Animation) or c.GetName() in ("Looks", "Guides"))]
+
+    names: list[str] = []
+
+    def walk(prim, depth: int) -> None:
+        kids = objects(prim)
+        if prim.IsA(UsdGeom.Xform) and len(kids) == 1:
+            walk(kids[0], depth)   # merged into its child: the child's name shows
+            return
+        names.append("  " * depth + prim.GetName())
+        for c in kids:
+            walk(c, depth + 1)
+
+    for c in objects(stage.GetPrimAtPath("/World")):
+        walk(c, 0)
+    return names
+
+
+def test_each_performer_is_named_in_a_dcc_outliner(demo):
+    """Read back as Blender does: A (a skeleton) shows as A (its armature A_skeleton
+    under it), B (skeleton + 3D video) as B with B_rig and B_mesh under it; no Skel,
+    Skeleton or Mesh, and every name unique."""
+    from kinesync.export.usd import prim_paths
+
+    _, path = demo
+    stage = Usd.Stage.Open(str(path))
+    tree = _outliner(stage)
+    assert [n for n in tree if not n.startswith(" ")] == ["A", "B"]    # the top objects
+    shown = [n.strip() for n in tree]
+    assert {"A_skeleton", "B_rig", "B_mesh", "B_skeleton"} <= set(shown)
+    assert not {"Skel", "Skeleton", "Mesh", "Anim"} & set(shown)
+    assert len(shown) == len(set(shown))
+    for prim, kinds in (("A", {"bvh": True, "mesh": False}), ("B", {"bvh": True, "mesh": True})):
+        for key, p in prim_paths(prim, **kinds).items():
+            assert stage.GetPrimAtPath(p), (key, p)
 
 
 def test_demo_root_joint_follows_the_csv(demo):
@@ -110,7 +158,7 @@ def test_demo_root_joint_follows_the_csv(demo):
 def test_demo_skeleton_has_the_bvh_joints_and_rest_pose(demo):
     res, path = demo
     stage = Usd.Stage.Open(str(path))
-    skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/World/A/Skel/Skeleton"))
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/World/A/A/A_skeleton"))
     take = read_bvh(res / "A.bvh", metres_per_unit=0.01)
     joints = [nd for nd in take.bvh.nodes if not nd.is_end_site()]
     tokens = list(skel.GetJointsAttr().Get())
@@ -121,7 +169,7 @@ def test_demo_skeleton_has_the_bvh_joints_and_rest_pose(demo):
         assert np.array(m.ExtractTranslation()) == pytest.approx(nd.offset * 0.01, abs=1e-9)
     # joint world positions of a pose equal the BVH's own forward kinematics
     cache = UsdSkel.Cache()
-    cache.Populate(UsdSkel.Root(stage.GetPrimAtPath("/World/A/Skel")),
+    cache.Populate(UsdSkel.Root(stage.GetPrimAtPath("/World/A/A")),
                    Usd.PrimDefaultPredicate)
     q = cache.GetSkelQuery(skel)
     names = list(take.node_names)
@@ -150,13 +198,13 @@ def test_root_offset_is_not_added(demo, tmp_path):
 def test_demo_mesh_points_are_the_rewritten_frames(demo):
     res, path = demo
     stage = Usd.Stage.Open(str(path))
-    assert _mesh_error(stage, "/World/B/Mesh", res / "B") < 1e-4
+    assert _mesh_error(stage, "/World/B/B_mesh", res / "B") < 1e-4
 
 
 def test_demo_mesh_topology_colours_and_clips(demo):
     res, path = demo
     stage = Usd.Stage.Open(str(path))
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/B_mesh"))
     # the demo re-meshes every frame: topology is time-sampled
     assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() > 1
     colours = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("displayColor")
@@ -193,15 +241,15 @@ def test_demo_one_layer_equals_clips(demo, tmp_path):
     assert main(["export", str(res), "--usd", str(single), "--chunk-frames", "0"]) == 0
     assert not (tmp_path / "single_clips").exists()
     a, b = Usd.Stage.Open(str(clipped)), Usd.Stage.Open(str(single))
-    ma = UsdGeom.Mesh(a.GetPrimAtPath("/World/B/Mesh"))
-    mb = UsdGeom.Mesh(b.GetPrimAtPath("/World/B/Mesh"))
+    ma = UsdGeom.Mesh(a.GetPrimAtPath("/World/B/B_mesh"))
+    mb = UsdGeom.Mesh(b.GetPrimAtPath("/World/B/B_mesh"))
     assert not Usd.ClipsAPI(mb.GetPrim()).GetClipAssetPaths()
     for t in range(0, int(a.GetEndTimeCode()), 13):
         assert np.array(ma.GetPointsAttr().Get(t)) == pytest.approx(
             np.array(mb.GetPointsAttr().Get(t)), abs=1e-6)  # .usda prints 9 digits
         assert np.array_equal(np.array(ma.GetFaceVertexIndicesAttr().Get(t)),
                               np.array(mb.GetFaceVertexIndicesAttr().Get(t)))
-    assert _mesh_error(b, "/World/B/Mesh", res / "B", step=5) < 1e-4
+    assert _mesh_error(b, "/World/B/B_mesh", res / "B", step=5) < 1e-4
 
 
 def test_demo_keyframes_and_relations(demo):
@@ -379,7 +427,7 @@ def test_textured_obj_sequence(tmp_path):
     stage = Usd.Stage.Open(str(usd))
     assert stage.GetPrimAtPath("/World/left_box_1").GetCustomDataByKey("kinesync:name") == \
         "left-box-1"
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/B"))
     assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() == 0  # once: it repeats
     assert list(mesh.GetFaceVertexCountsAttr().Get()) == [3] * 12  # read_mesh triangulates
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
@@ -387,8 +435,8 @@ def test_textured_obj_sequence(tmp_path):
     frame = read_frame(out / "B" / "f_007.obj")
     assert np.array(st.Get(7)) == pytest.approx(frame.uv)
     assert set(np.array(st.Get(7)).ravel().tolist()) == {0.0, 1.0}
-    assert _mesh_error(stage, "/World/B/Mesh", out / "B") < 1e-4
-    assert _mesh_error(stage, "/World/left_box_1/Mesh", out / "left-box-1") < 1e-4
+    assert _mesh_error(stage, "/World/B/B", out / "B") < 1e-4
+    assert _mesh_error(stage, "/World/left_box_1/left_box_1", out / "left-box-1") < 1e-4
     from pxr import UsdShade
 
     mat, _ = UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()
@@ -401,15 +449,15 @@ def test_textured_obj_sequence(tmp_path):
     clipped = tmp_path / "clipped.usdc"
     assert main(["export", str(out), "--usd", str(clipped), "--chunk-frames", "10"]) == 0
     stage = Usd.Stage.Open(str(clipped))
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/Mesh"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/B/B"))
     clips = Usd.ClipsAPI(mesh.GetPrim()).GetClipAssetPaths()
     assert len(clips) == -(-int(stage.GetEndTimeCode() + 1) // 10) > 2
     assert mesh.GetFaceVertexIndicesAttr().GetNumTimeSamples() == 0
     for c in clips:
         layer = Sdf.Layer.FindOrOpen(str(tmp_path / c.path))
-        assert layer.GetAttributeAtPath("/World/B/Mesh.points")
-        assert not layer.GetAttributeAtPath("/World/B/Mesh.faceVertexIndices")
-    assert _mesh_error(stage, "/World/B/Mesh", out / "B") < 1e-4
+        assert layer.GetAttributeAtPath("/World/B/B.points")
+        assert not layer.GetAttributeAtPath("/World/B/B.faceVertexIndices")
+    assert _mesh_error(stage, "/World/B/B", out / "B") < 1e-4
     assert _validation_errors(stage) == []
 
 
@@ -436,6 +484,6 @@ def test_cmu_pair(cmu_pair, tmp_path):
     for name in ("A", "B"):
         csv = _csv(out / f"{name}_root.csv")
         assert _root_error(stage, name, csv, step=3) < 1e-3
-    skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/World/B/Skel/Skeleton"))
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/World/B/B/B_skeleton"))
     assert len(skel.GetJointsAttr().Get()) == 31
     assert _validation_errors(stage) == []

@@ -93,7 +93,7 @@ def test_usd_stage_holds_a_splat_field(splat_result: Path, tmp_path: Path) -> No
     out = tmp_path / "scene.usda"
     export_usd(splat_result, out)
     stage = Usd.Stage.Open(str(out))
-    field = UsdVol.ParticleField3DGaussianSplat(stage.GetPrimAtPath("/World/B/Splats"))
+    field = UsdVol.ParticleField3DGaussianSplat(stage.GetPrimAtPath("/World/B/B"))
     assert field
     t = float(stage.GetStartTimeCode())
     pos = np.asarray(field.GetPositionsAttr().Get(t))

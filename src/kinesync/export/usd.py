@@ -11,15 +11,22 @@ Layout::
 
     /World                      Xform, defaultPrim
       /<performer>              Xform, named after the performer
-        /Skel                   SkelRoot (a performer with a BVH)
-          /Skeleton             Skeleton: the BVH's joints, rest pose = zero channels
-          /Anim                 SkelAnimation: joint rotations, root translation per time
-        /Mesh                   Mesh (a 3D video): points per time, topology once or per time
-        /Splats                 UsdVol.ParticleField3DGaussianSplat (a 3D Gaussian splat
+        /<performer>            SkelRoot (a performer with a BVH; <performer>_rig when it
+                                also has a 3D video)
+          /<performer>_skeleton Skeleton: the BVH's joints, rest pose = zero channels
+          /<performer>_anim     SkelAnimation: joint rotations, root translation per time
+        /<performer>            Mesh (a 3D video; <performer>_mesh beside a skeleton):
+                                points per time, topology once or per time; or a
+                                UsdVol.ParticleField3DGaussianSplat (a 3D Gaussian splat
                                 performer): positions, orientations, scales, opacities
                                 and SH radiance per time
         /Looks/Material         UsdPreviewSurface (+ UsdUVTexture where frames are textured)
       /Guides                   purpose = guide: one line per relation (off in renders)
+
+The prims under a performer's Xform carry its name (:func:`prim_paths`): Blender's USD
+importer merges an Xform that has a single child into that child, so the child's name is
+what its outliner shows (``A``, not ``Skel``/``Mesh``); a performer with a skeleton and a
+3D video keeps its Xform (two children) and names them ``A_rig`` and ``A_mesh``.
 
 customLayerData["kinesync"] holds the keyframes as named time markers. Frames are read with
 the io stack's :func:`kinesync.io.mesh.read_mesh` (triangles, per-vertex colours and UVs).
@@ -127,6 +134,21 @@ def read_frame(path: Path) -> FrameMesh:
 # reading the result folder
 
 
+def prim_paths(prim: str, *, bvh: bool, mesh: bool) -> dict[str, str]:
+    """The paths of one performer's prims (module docstring): ``xform`` always,
+    ``skel_root``, ``skeleton``, ``anim`` with a BVH, ``mesh`` (a Mesh or splats) with a
+    3D video; ``prim`` the performer's prim name."""
+    base = f"{ROOT}/{prim}"
+    both = bvh and mesh
+    out = {"xform": base}
+    if bvh:
+        rig = f"{base}/{prim}_rig" if both else f"{base}/{prim}"
+        out.update(skel_root=rig, skeleton=f"{rig}/{prim}_skeleton", anim=f"{rig}/{prim}_anim")
+    if mesh:
+        out["mesh"] = f"{base}/{prim}_mesh" if both else f"{base}/{prim}"
+    return out
+
+
 @dataclass(frozen=True)
 class _Performer:
     name: str
@@ -227,8 +249,8 @@ def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
         return m
 
     root = UsdSkel.Root.Define(stage, path)
-    skel = UsdSkel.Skeleton.Define(stage, f"{path}/Skeleton")
-    anim = UsdSkel.Animation.Define(stage, f"{path}/Anim")
+    skel = UsdSkel.Skeleton.Define(stage, f"{path}/{perf.prim}_skeleton")
+    anim = UsdSkel.Animation.Define(stage, f"{path}/{perf.prim}_anim")
     jt = Vt.TokenArray(tokens)
     skel.CreateJointsAttr(jt)
     skel.CreateJointNamesAttr(Vt.TokenArray([nd.name for nd in nodes]))
@@ -732,12 +754,13 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
             xf = UsdGeom.Xform.Define(stage, base)
             xf.GetPrim().SetCustomDataByKey("kinesync:name", p.name)
             ok = np.flatnonzero(np.isfinite(p.source_frames))
+            paths = prim_paths(p.prim, bvh=p.bvh is not None, mesh=p.mesh is not None)
             if p.bvh is not None:
-                _skeleton(stage, f"{base}/Skel", p, ok.astype(float))
+                _skeleton(stage, paths["skel_root"], p, ok.astype(float))
             if p.mesh is not None and is_splat_timeline(p.mesh):
-                written += _splats(stage, f"{base}/Splats", p, tick)
+                written += _splats(stage, paths["mesh"], p, tick)
             elif p.mesh is not None:
-                written += _mesh(stage, f"{base}/Mesh", p, n_out, out, clips_tmp,
+                written += _mesh(stage, paths["mesh"], p, n_out, out, clips_tmp,
                                  clips_final.name, chunk_frames, tick, clips)
             if ok.size and (ok[0] > 0 or ok[-1] < n_out - 1):  # shown only while it plays
                 vis = xf.CreateVisibilityAttr()
