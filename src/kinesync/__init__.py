@@ -55,9 +55,10 @@ def evaluate_result(scene_path: str | Path, out: str | Path, *, preset: str | No
     preset (by default the one report.json records) must be those report.json records,
     else InputError (exit 2) and the folder is left untouched. Returns the new report."""
     from .provenance import check_same
-    from .result_folder import read_report, write_report_files
+    from .result_folder import read_result, write_report_files
 
-    recorded = read_report(out).get("provenance")
+    # the whole folder is checked (every file it names present), not only report.json
+    recorded = read_result(out).report.get("provenance")
     if preset is None and isinstance(recorded, dict):
         preset = recorded.get("preset")
     scene = load_scene(scene_path, preset=preset)

@@ -327,7 +327,7 @@ def cmd_view(args: argparse.Namespace) -> int:
             def tick(what: str, i: int, n: int) -> None:
                 bar.update(task, description=what, completed=i, total=n)
 
-            out = export_html(args.result, args.export, progress=tick)
+            out = export_html(args.result, args.export, progress=tick, force=args.force)
         print(f"wrote {out} (self-contained; open it in a browser, no server needed)")
         return 0
     serve(args.result, host=args.host, port=args.port, open_browser=args.open)
@@ -378,14 +378,14 @@ def cmd_suggest(args: argparse.Namespace) -> int:
         print()
         print(text)
         return 0
+    from .io.files import write_output
+
     out = Path(args.out)
     if out.is_dir():
         raise InputError("--out names a folder; give a file name, e.g. snippet.toml",
                          file=out)
-    try:
-        out.write_text(text + "\n", encoding="utf-8")
-    except OSError as e:
-        raise InputError(f"cannot write the snippet: {e}", file=out) from None
+    write_output(out, (text + "\n").encode("utf-8"), force=args.force, inputs=[args.scene],
+                 where="--out")
     print(table(sug))
     print(f"\n{what} written to {out}")
     return 0
@@ -515,8 +515,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("scenes", type=Path, nargs="+", metavar="SCENE", help="scene files (TOML)")
     b.add_argument("--out", "-o", type=Path, required=True, help="folder of the results")
     b.add_argument("--jobs", "-j", type=int, default=None,
-                   help="scenes composed at once (default: one per core; 1: one after "
-                        "another, each with a pool for its mesh frames)")
+                   help="scenes composed at once, >= 1 (default and 0: one per core; 1: "
+                        "one after another, each with a pool for its mesh frames)")
     b.add_argument("--cluster", metavar="ADDRESS", default=None,
                    help="Dask scheduler (tcp://HOST:8786): each scene is one task on its "
                         "workers (shared filesystem, as for edit --cluster)")
@@ -598,6 +598,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("result", type=Path, help="result folder written by 'kinesync edit --out'")
     w.add_argument("--export", "-e", type=Path, default=None, metavar="FILE",
                    help="write a self-contained HTML file instead of serving")
+    w.add_argument("--force", action="store_true",
+                   help="replace an existing --export file")
     w.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1; anything else exposes the "
                         "scene on the network)")
@@ -641,6 +643,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("scene", type=Path, help="scene file (TOML) with two performers")
     g.add_argument("--out", "-o", type=Path, default=None,
                    help="write the snippet to this file (default: print it)")
+    g.add_argument("--force", action="store_true", help="replace an existing --out file")
     g.add_argument("--max", type=int, default=12,
                    help="most keyframes to suggest besides frame 0 (default 12, as in the "
                         "paper's experiment)")

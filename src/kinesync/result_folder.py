@@ -431,12 +431,15 @@ def read_report(out: str | Path) -> dict[str, Any]:
         raise InputError("not a kinesync result folder: it has no report.json", file=root,
                          hint=_NOT_RESULT_HINT)
     try:
-        rep = json.loads(path.read_bytes().decode("utf-8"))
+        rep = json.loads(path.read_bytes().decode("utf-8"), parse_constant=_no_constant)
     except UnicodeDecodeError as e:
         raise InputError("report.json is not UTF-8 text", file=path, hint=_NOT_RESULT_HINT) from e
     except json.JSONDecodeError as e:
         raise InputError(f"report.json is not valid JSON: {e.msg}", file=path,
                          where=f"line {e.lineno}", hint=_NOT_RESULT_HINT) from e
+    except _Constant as e:
+        raise InputError(f"report.json holds {e} (kinesync never writes it)", file=path,
+                         hint=_DAMAGED_HINT) from None
     except (OSError, RecursionError, ValueError) as e:
         raise InputError(f"report.json cannot be read ({type(e).__name__})", file=path,
                          hint=_NOT_RESULT_HINT) from None
@@ -475,7 +478,135 @@ def read_report(out: str | Path) -> dict[str, Any]:
         if not isinstance(p.get("files", {}), dict):
             raise InputError("files must be a table of file names", file=path,
                              where=f"performers[{i}].files", hint=_DAMAGED_HINT)
+    _check_report(rep, path)
     return rep
+
+
+class _Constant(ValueError):
+    """NaN or Infinity in a JSON file kinesync wrote (it writes neither)."""
+
+
+def _no_constant(name: str) -> Any:
+    raise _Constant(name)
+
+
+#: Largest magnitude of a real number in report.json (metres, seconds, degrees, rates):
+#: larger ones are damage, and would overflow the readers' conversions.
+_MAX_REAL = 1e9
+
+
+def _check_report(rep: dict[str, Any], path: Path) -> None:
+    """Check the types and ranges of every report.json field a reader uses (the page,
+    the stage, evaluate): InputError naming the key otherwise."""
+
+    def bad(where: str, what: str) -> InputError:
+        return InputError(f"must be {what}", file=path, where=where, hint=_DAMAGED_HINT)
+
+    def real(v: Any, where: str, lo: float = -_MAX_REAL, hi: float = _MAX_REAL,
+             none: bool = False) -> None:
+        if none and v is None:
+            return
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                math.isfinite(v) and lo <= v <= hi):
+            raise bad(where, f"a number in [{lo:g}, {hi:g}], not {str(v)[:40]!r}")
+
+    def whole(v: Any, where: str, lo: int, hi: int) -> None:
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise bad(where, f"a whole number in {lo}..{hi}, not {str(v)[:40]!r}")
+
+    def vec(v: Any, where: str, none: bool = False) -> None:
+        if none and v is None:
+            return
+        if not isinstance(v, list) or len(v) != 3:
+            raise bad(where, "a list of 3 numbers")
+        for k, x in enumerate(v):
+            real(x, f"{where}[{k}]")
+
+    def table(v: Any, where: str, none: bool = False) -> dict[str, Any]:
+        if none and v is None:
+            return {}
+        if not isinstance(v, dict):
+            raise bad(where, "a table")
+        return v
+
+    def items(v: Any, where: str) -> list[Any]:
+        if not isinstance(v, list):
+            raise bad(where, "a list")
+        return v
+
+    def reals(v: Any, where: str) -> None:  # every number of a nested table, finite, bounded
+        if isinstance(v, dict):
+            for k, x in v.items():
+                reals(x, f"{where}.{k}")
+        elif isinstance(v, list):
+            for k, x in enumerate(v):
+                reals(x, f"{where}[{k}]")
+        elif isinstance(v, float):
+            real(v, where)
+
+    names = [p["name"] for p in rep["performers"]]
+    if rep["names"] != names:
+        raise bad("names", f"the performers' names {names!r}")
+    frames: dict[str, int] = {}
+    for i, p in enumerate(rep["performers"]):
+        w = f"performers[{i}]"
+        n = p.get("frames", limits.MAX_OUTPUT_FRAMES)
+        whole(n, f"{w}.frames", 1, 10**8)
+        frames[p["name"]] = n
+        real(p.get("source_fps", 1.0), f"{w}.source_fps", 1e-6, 1e6)
+        pl = table(p.get("placement", {}), f"{w}.placement")
+        real(pl.get("yaw_deg", 0.0), f"{w}.placement.yaw_deg")
+        vec(pl.get("translate", [0.0, 0.0, 0.0]), f"{w}.placement.translate")
+        reals(table(p.get("duration_s", {}), f"{w}.duration_s"), f"{w}.duration_s")
+        real(p.get("floor_m", 0.0), f"{w}.floor_m", none=True)
+        feet = items(p.get("feet", []), f"{w}.feet")
+        if not all(isinstance(f, str) for f in feet):
+            raise bad(f"{w}.feet", "a list of joint names")
+        for k, fl in enumerate(items(p.get("flights", []), f"{w}.flights")):
+            if not isinstance(fl, list) or len(fl) != 2:
+                raise bad(f"{w}.flights[{k}]", "a [first, last] frame pair")
+            for x in fl:
+                whole(x, f"{w}.flights[{k}]", 0, n)
+    for k, kf in enumerate(rep["keyframes"]):
+        w = f"keyframes[{k}]"
+        table(kf, w)
+        whole(kf.get("index"), f"{w}.index", 1, 10**6)
+        real(kf.get("time_s"), f"{w}.time_s", 0.0, 1e7)
+        for name, v in table(kf.get("performers", {}), f"{w}.performers").items():
+            if name not in frames:
+                raise bad(f"{w}.performers", f"tables of the performers {names!r}")
+            v = table(v, f"{w}.performers.{name}")
+            whole(v.get("frame", 0), f"{w}.performers.{name}.frame", 0, frames[name] - 1)
+            real(v.get("time_s", 0.0), f"{w}.performers.{name}.time_s", 0.0, 1e7)
+            for key in ("root", "source_root"):
+                vec(v.get(key), f"{w}.performers.{name}.{key}", none=True)
+    for k, sg in enumerate(rep["segments"]):
+        w = f"segments[{k}]"
+        table(sg, w)
+        whole(sg.get("index", 1), f"{w}.index", 1, 10**6)
+        real(sg.get("duration_s", 0.0), f"{w}.duration_s", 0.0, 1e7)
+        for name, v in table(sg.get("performers", {}), f"{w}.performers").items():
+            v = table(v, f"{w}.performers.{name}")
+            reals(v, f"{w}.performers.{name}")
+            fr = v.get("frames", [0, 0])
+            if not isinstance(fr, list) or len(fr) != 2:
+                raise bad(f"{w}.performers.{name}.frames", "a [first, last] frame pair")
+            for x in fr:
+                whole(x, f"{w}.performers.{name}.frames", 0, frames.get(name, 10**8))
+    for name, o in table(rep.get("orientation"), "orientation", none=True).items():
+        o = table(o, f"orientation.{name}")
+        reals(o, f"orientation.{name}")
+        real(o.get("yaw_deg", 0.0), f"orientation.{name}.yaw_deg")
+        vec(o.get("shift_m", [0.0, 0.0, 0.0]), f"orientation.{name}.shift_m")
+    for name, t in table(rep.get("translations", {}), "translations").items():
+        vec(t, f"translations.{name}")
+    vec(rep.get("l"), "l", none=True)
+    for key in ("metrics", "parameters", "provenance"):
+        reals(table(rep.get(key), key, none=True), key)
+    for k, x in enumerate(items(rep.get("warnings", []), "warnings")):
+        if not isinstance(x, str | dict) or (isinstance(x, dict) and not isinstance(
+                x.get("message", ""), str)):
+            raise bad(f"warnings[{k}]", "a warning (code, performer, message, hint)")
 
 
 def inside(root: Path, name: object, *, file: Path, where: str) -> Path:
@@ -527,9 +658,18 @@ def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, 
         cols[n] = head.index(c)
     times: list[float] = []
     src: dict[str, list[float]] = {n: [] for n in names}
+    if len(rows) - 1 > limits.MAX_OUTPUT_FRAMES:
+        raise InputError(f"timeline.csv has more than {limits.MAX_OUTPUT_FRAMES} rows",
+                         file=path, hint=_DAMAGED_HINT)
     for ln, r in enumerate(rows[1:], start=2):
         if not r:
             continue
+        if len(r) != len(head):
+            raise InputError(f"row of {len(r)} fields; the header names {len(head)}",
+                             file=path, where=f"line {ln}", hint=_DAMAGED_HINT)
+        if r[0].strip() != str(len(times)):
+            raise InputError(f"output_frame {r[0][:20]!r} where {len(times)} belongs",
+                             file=path, where=f"line {ln}", hint=_DAMAGED_HINT)
         try:
             times.append(float(r[1]))
             for n, col in cols.items():
@@ -538,9 +678,18 @@ def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, 
         except (ValueError, IndexError) as e:
             raise InputError(f"unreadable row: {e}", file=path, where=f"line {ln}") from e
     t = np.asarray(times, dtype=np.float64)
-    if not np.isfinite(t).all():
-        raise InputError("a time is not finite", file=path, hint=_DAMAGED_HINT)
-    return t, {n: np.asarray(v, dtype=np.float64) for n, v in src.items()}
+    if not np.isfinite(t).all() or (t.size and (t[0] < 0 or (np.diff(t) < 0).any())):
+        raise InputError("the times must be finite, from 0 and never decreasing", file=path,
+                         hint=_DAMAGED_HINT)
+    out = {n: np.asarray(v, dtype=np.float64) for n, v in src.items()}
+    for who, frames in out.items():
+        with np.errstate(invalid="ignore"):
+            wrong = np.isinf(frames) | (frames < 0) | (frames > limits.MAX_OUTPUT_FRAMES * 1000)
+        if wrong.any():
+            raise InputError(f"{who}_source_frame {frames[wrong][0]!r} is not a source frame",
+                             file=path, where=f"line {int(np.flatnonzero(wrong)[0]) + 2}",
+                             hint=_DAMAGED_HINT)
+    return t, out
 
 
 def read_root_csv(path: Path) -> np.ndarray | None:
@@ -554,6 +703,10 @@ def read_root_csv(path: Path) -> np.ndarray | None:
     for ln, r in enumerate(rows[1:], start=2):
         if not r:
             continue
+        if len(r) != 5:
+            raise InputError(f"row of {len(r)} fields; a root CSV row has 5 (time_s, "
+                             "source_frame, x, y, z)", file=path, where=f"line {ln}",
+                             hint=_DAMAGED_HINT)
         try:
             out.append([float(v) if v.strip() else np.nan for v in r[2:5]])
         except ValueError as e:
@@ -598,14 +751,15 @@ def _finite(v: Any, tl: Path, where: str, n: int | None = None) -> Any:
     vals = [v] if n is None else v
     if not isinstance(vals, list) or (n is not None and len(vals) != n) or not all(
             isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-            for x in vals):
+            and abs(x) <= _MAX_REAL for x in vals):
         raise InputError(f"{str(v)[:60]!r} is not {'a number' if n is None else f'{n} numbers'}",
                          file=tl, where=where, hint=_TAMPERED_HINT)
     out = [float(x) for x in vals]
     return out if n is not None else out[0]
 
 
-def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int) -> MeshTimeline:
+def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int,
+                       report_fps: float | None = None) -> MeshTimeline:
     """The checked mesh timeline of performer ``perf`` (a report.json entry): every index
     bounded by the timeline it belongs to, every file inside the folder, finite numbers."""
     name = perf["name"]
@@ -613,7 +767,7 @@ def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int) -> MeshTime
                   file=root / "report.json", where=f"performer '{name}' files.mesh_dir")
     tpath = need_file(mdir / "timeline.json", f"the mesh timeline of performer '{name}'")
     try:
-        tl = json.loads(tpath.read_bytes().decode("utf-8"))
+        tl = json.loads(tpath.read_bytes().decode("utf-8"), parse_constant=_no_constant)
     except (OSError, UnicodeDecodeError, ValueError, RecursionError) as e:
         raise InputError(f"malformed mesh timeline ({type(e).__name__})", file=tpath,
                          hint=_DAMAGED_HINT) from None
@@ -661,12 +815,22 @@ def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int) -> MeshTime
     if not isinstance(bout, list) or not isinstance(srcs, list):
         raise InputError("before.output and before.sources must be lists", file=tpath,
                          where="before", hint=_TAMPERED_HINT)
+    # the unedited scene's own timeline: as long as the performer's take plays at the
+    # output rate (report.json's duration_s.before), and never longer than any timeline
+    dur = (perf.get("duration_s") or {}).get("before")
+    fps_out = float(report_fps) if report_fps else 0.0
+    n_before = limits.MAX_OUTPUT_FRAMES
+    if isinstance(dur, int | float) and not isinstance(dur, bool) and fps_out > 0:
+        n_before = min(n_before, int(math.ceil(float(dur) * fps_out)) + 2)
+    if len(srcs) > n_src:
+        raise InputError(f"before.sources names {len(srcs)} frames; the take has {n_src}",
+                         file=tpath, where="before.sources", hint=_TAMPERED_HINT)
     pairs = []
     for k, o in enumerate(bout):
         if not isinstance(o, dict):
             raise InputError("not a table", file=tpath, where=f"before.output[{k}]",
                              hint=_TAMPERED_HINT)
-        pairs.append((_index(o.get("output_frame"), limits.MAX_OUTPUT_FRAMES, tpath,
+        pairs.append((_index(o.get("output_frame"), n_before, tpath,
                              f"before.output[{k}].output_frame"),
                       _index(o.get("source_frame"), n_src, tpath,
                              f"before.output[{k}].source_frame")))
@@ -683,6 +847,10 @@ def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int) -> MeshTime
             raise InputError(f"before.sources[{s}] {str(src)[:200]!r} is not the source frame "
                              f"of {file_of[s].name if s in file_of else f'a .{fmt} frame'!r}",
                              file=tpath, where=f"before.sources[{s}]", hint=_TAMPERED_HINT)
+        if sources and Path(src).parent != Path(sources[0]).parent:
+            raise InputError(f"before.sources[{s}] {src[:200]!r} is not in the folder of the "
+                             "other source frames", file=tpath, where=f"before.sources[{s}]",
+                             hint=_TAMPERED_HINT)
         sources.append(src)
     mpu = _finite(tl.get("metres_per_unit", perf.get("metres_per_unit", 1.0)), tpath,
                   "metres_per_unit")
@@ -764,10 +932,17 @@ def read_result(folder: str | Path) -> ResultFolder:
         skeleton = "bvh" in files and "bvh_before" in files
         mesh = None
         if p.get("kind") == "mesh" or "mesh_dir" in files:
-            mesh = read_mesh_timeline(root, p, len(times))
+            mesh = read_mesh_timeline(root, p, len(times), float(rep["output_fps"]))
+        bvh = file_of("bvh") if skeleton else None
+        bvh_before = file_of("bvh_before") if skeleton else None
+        for f, what in ((bvh, "the edited skeleton"), (bvh_before, "the unedited skeleton")):
+            if f is not None:
+                need_file(f, f"{what} of performer '{name}'")
+        if mesh is not None:
+            for f in mesh.file_of.values():
+                need_file(f, f"edited mesh frame of performer '{name}'")
         perfs.append(PerformerFiles(
-            name=name, entry=p, bvh=file_of("bvh") if skeleton else None,
-            bvh_before=file_of("bvh_before") if skeleton else None,
+            name=name, entry=p, bvh=bvh, bvh_before=bvh_before,
             root_csv=file_of("root_csv", f"{name}_root.csv"), mesh=mesh))
     return ResultFolder(path=root, report=rep, times=times, source_frames=src,
                         performers=tuple(perfs))

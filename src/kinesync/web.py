@@ -63,8 +63,8 @@ __all__ = ["MAX_BODY", "MAX_PATH", "MAX_THREADS", "MAX_WAITING", "PAGE_CSP", "RE
 MAX_PATH = 2048
 #: worker threads answering requests and connections waiting for one: 300 idle connections
 #: hold no more than MAX_THREADS threads, and those past MAX_WAITING are answered 503 at once
-MAX_THREADS = 8
-MAX_WAITING = 64
+MAX_THREADS = 32
+MAX_WAITING = 128
 #: seconds one socket read (or one response's write) may wait
 SOCKET_TIMEOUT = 10.0
 #: seconds the whole request (request line, headers and body) may take to arrive
@@ -238,6 +238,10 @@ class Request:
             return json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as e:
             raise HTTPError(400, f"the request body is not JSON: {e}") from None
+        except RecursionError:
+            raise HTTPError(400, "the request body is JSON nested too deep") from None
+        except ValueError:  # an integer of more digits than Python converts
+            raise HTTPError(400, "the request body holds a number too long to read") from None
 
 
 # --------------------------------------------------------------------------- static files
@@ -449,7 +453,7 @@ class WebServer(HTTPServer):
     :meth:`start`. The defaults of the limits are the module's constants at that time."""
 
     allow_reuse_address = True
-    request_queue_size = 128  # listen backlog
+    request_queue_size = 1024  # listen backlog (the kernel caps it at net.core.somaxconn)
 
     def __init__(self, site: Site, host: str = "127.0.0.1", port: int = 0, *,
                  threads: int | None = None, waiting: int | None = None,

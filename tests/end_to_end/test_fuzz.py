@@ -19,6 +19,7 @@ import contextlib
 import dataclasses
 import hashlib
 import io
+import json
 import os
 import random
 import re
@@ -466,3 +467,217 @@ def test_deep_hierarchy_written(tmp_path: Path) -> None:
     (folder / "b.bvh").write_text(_deep_bvh(5, 70))
     (folder / "scene.toml").write_text(scene({**B_BVH, "units": "m"}, a_units="m"))
     assert run_case(folder, "1200 nested joints") == 0
+
+
+# --------------------------------------------------------------------------- tampered results
+#: seconds of the test command each of the fuzzers below may spend (they stop early)
+BUDGET_S = float(os.environ.get("FUZZ_BUDGET_S", "4"))
+#: values a tampered field takes: wrong types, out-of-range and huge numbers, deep nesting
+ODD_VALUES: list[object] = [None, True, -1, 0, 10**9, 2**70, 1e308, -1e308, "x", "",
+                            [], {}, [1], {"a": 1}, [[[[[]]]]], "../../../etc/passwd.ply"]
+
+
+def _leaves(doc: object, path: tuple = ()) -> list[tuple]:
+    """Every path (keys and indices) to a value in ``doc``, a few per long list."""
+    out = [path]
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            out += _leaves(v, (*path, k))
+    elif isinstance(doc, list):
+        for i in sorted({0, 1, len(doc) // 2, len(doc) - 1} & set(range(len(doc)))):
+            out += _leaves(doc[i], (*path, i))
+    return out
+
+
+def _tamper(folder: Path, rng: random.Random) -> str:
+    """One random change to a copy of a result folder; says what it did."""
+    name = rng.choice(["report.json", "B/timeline.json", "timeline.csv", "A_root.csv",
+                       "file"])
+    f = folder / name
+    if name == "file":
+        victim = rng.choice(["A.bvh", "B_before.bvh", "B/frame_00002.ply", "timeline.csv"])
+        (folder / victim).unlink()
+        return f"deleted {victim}"
+    if name.endswith(".csv"):
+        lines = f.read_text().splitlines()
+        i = rng.randrange(1, len(lines))
+        lines[i] = rng.choice(["", "1", "x,y,z", lines[i] + ",9", "-5,-1,-1,-1,-1",
+                               ",".join(["nan"] * 5), "1e400,1,1,1,1"])
+        f.write_text("\n".join(lines) + "\n")
+        return f"{name} line {i + 1}"
+    doc = json.loads(f.read_text())
+    path = rng.choice(_leaves(doc)[1:])
+    parent = doc
+    for k in path[:-1]:
+        parent = parent[k]
+    if rng.random() < 0.2 and isinstance(parent, dict):
+        del parent[path[-1]]
+        what = "deleted"
+    else:
+        parent[path[-1]] = rng.choice(ODD_VALUES)
+        what = f"= {parent[path[-1]]!r}"[:40]
+    f.write_text(json.dumps(doc))
+    return f"{name} {'.'.join(map(str, path))} {what}"
+
+
+def _run_quiet(args: list[str], label: str) -> int:
+    err = io.StringIO()
+
+    def alarm(*_a: object) -> None:
+        raise Hang(label)
+
+    old = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(ALARM_S)
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(args)
+    except Hang:
+        pytest.fail(f"{label}: hung for {ALARM_S} s")
+    except BaseException:  # noqa: BLE001 - exactly what must not happen
+        import traceback
+
+        pytest.fail(f"{label}: traceback (exit 1):\n{traceback.format_exc()}")
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    assert rc in (0, 2), f"{label}: exit {rc}: {err.getvalue()}"
+    return rc
+
+
+def test_fuzz_tampered_results(tmp_path: Path, demo_session: Path) -> None:
+    """Random fields of a result folder changed (types, ranges, deletions, short CSV rows,
+    deleted files): view --export, export --usd and evaluate end with exit 0 or 2, never a
+    traceback or a hang, and a page written is valid JSON (no NaN)."""
+    import time
+
+    from kinesync.viewer.server import read_export
+
+    rng = random.Random(SEED)
+    src = demo_session / "result"
+    scene = demo_session / "input" / "scene.toml"
+    t0, n, refused = time.monotonic(), 0, 0
+    while time.monotonic() - t0 < BUDGET_S or n < 6:
+        d = tmp_path / f"r{n}"
+        shutil.copytree(src, d)
+        label = _tamper(d, rng)
+        cmd = rng.choice(["view", "usd", "evaluate"]) if n >= 3 else \
+            ["view", "usd", "evaluate"][n]
+        out = tmp_path / f"o{n}"
+        args = {"view": ["view", str(d), "--export", str(out) + ".html"],
+                "usd": ["export", str(d), "--usd", str(out) + ".usdc"],
+                "evaluate": ["evaluate", str(scene), "--out", str(d), "--no-report"]}[cmd]
+        rc = _run_quiet(args, f"{cmd} after {label}")
+        refused += rc == 2
+        if rc == 0 and cmd == "view":
+            text = json.dumps(read_export(Path(str(out) + ".html")), allow_nan=False)
+            assert text
+        shutil.rmtree(d)
+        n += 1
+    assert refused >= n // 2, f"only {refused} of {n} tampered folders refused"
+
+
+def test_fuzz_studio_api(tmp_path: Path) -> None:
+    """Random bodies to the studio's API (wrong types, deep JSON, huge numbers and names,
+    truncated bodies): every answer is 200, 400 or 404-ish, never 500, and the studio keeps
+    answering."""
+    import http.client
+    import time
+
+    from kinesync.studio import start_server
+
+    from ..inputs import write_tiny_inputs
+
+    scene = write_tiny_inputs(tmp_path / "in")
+    url, stop, session = start_server(scene)
+    hostport = url.split("//", 1)[1].split("/", 1)[0]
+    token = url.split("token=", 1)[1]
+    port = int(hostport.split(":")[1])
+    good = json.loads(json.dumps(session.data))
+    rng = random.Random(SEED)
+
+    def call(method: str, path: str, body: bytes | None) -> int:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+        h = {"Host": hostport, "X-Kinesync-Token": token}
+        conn.request(method, path, body=body, headers=h)
+        st = conn.getresponse().status
+        conn.close()
+        return st
+
+    try:
+        t0, n = time.monotonic(), 0
+        while time.monotonic() - t0 < BUDGET_S or n < 10:
+            doc = json.loads(json.dumps(good))
+            kind = rng.randrange(5)
+            if kind == 0:
+                path = rng.choice(_leaves(doc)[1:])
+                parent = doc
+                for k in path[:-1]:
+                    parent = parent[k]
+                parent[path[-1]] = rng.choice(
+                    [*ODD_VALUES, "A" * 100_000, "/etc/shadow", "/proc/self/environ",
+                     "loop/**/*.ply"])
+                body = json.dumps(rng.choice([doc, {"scene": doc}])).encode()
+            elif kind == 1:
+                depth = rng.choice([100, 5000, 100_000])
+                body = b"[" * depth + b"]" * depth
+            elif kind == 2:
+                body = b'{"scene": ' + b"9" * rng.choice([100, 5000, 100_000]) + b"}"
+            elif kind == 3:
+                body = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 200)))
+            else:  # the client sends half the body it announced and closes its side
+                import socket
+
+                body = json.dumps(doc).encode()
+                with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
+                    sock.sendall(f"PUT /api/scene HTTP/1.1\r\nHost: {hostport}\r\n"
+                                 f"X-Kinesync-Token: {token}\r\nContent-Length: "
+                                 f"{len(body)}\r\n\r\n".encode() + body[: len(body) // 2])
+                    sock.shutdown(socket.SHUT_WR)
+                    answer = sock.recv(200)
+                assert answer.startswith(b"HTTP/1.0 400") or answer.startswith(
+                    b"HTTP/1.1 400"), answer
+                n += 1
+                continue
+            st = call("PUT", "/api/scene", body)
+            assert st in (200, 400, 413), f"case {n} ({kind}): {st}"
+            if rng.random() < 0.2:
+                assert call("POST", rng.choice(["/api/compose", "/api/save"]), b"") in (
+                    200, 400)
+            n += 1
+        assert call("GET", "/api/scene", None) == 200
+    finally:
+        stop()
+
+
+def test_fuzz_mesh_globs(tmp_path: Path) -> None:
+    """Random ``**`` globs over a tree with symbolic-link loops end at once with the
+    frames or an InputError."""
+    import time
+
+    from kinesync.errors import InputError
+    from kinesync.io.meshseq import resolve_sequence
+
+    root = tmp_path / "tree"
+    for sub in ("a", "a/b", "c"):
+        (root / sub).mkdir(parents=True)
+        for i in range(3):
+            (root / sub / f"frame_{i:05d}.ply").write_bytes(b"ply\n")
+    os.symlink("..", root / "a" / "up")
+    os.symlink("../..", root / "a" / "b" / "top")
+    os.symlink(root, root / "c" / "root")
+    rng = random.Random(SEED)
+    parts = ["**", "*", "a", "b", "c", "up", "top", "root", "frame_*.ply", "*.ply",
+             "frame_0000[0-9].ply", ".*"]
+    t0, n = time.monotonic(), 0
+    while time.monotonic() - t0 < BUDGET_S / 3 or n < 30:
+        pat = "/".join(rng.choice(parts) for _ in range(rng.randrange(1, 5)))
+        if not pat.endswith(".ply"):
+            pat += "/**/*.ply"
+        t = time.monotonic()
+        try:
+            got = resolve_sequence(pat, root)
+            assert got and all(p.suffix == ".ply" for p in got), pat
+        except InputError:
+            pass
+        assert time.monotonic() - t < 5, f"{pat}: {time.monotonic() - t:.1f} s"
+        n += 1

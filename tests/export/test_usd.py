@@ -318,7 +318,7 @@ def test_missing_frame_file(demo, tmp_path, capsys):
     out.mkdir()
     assert main(["export", str(broken), "--usd", str(out / "s.usdc")]) == 2
     err = capsys.readouterr().err
-    assert "frame_00040.ply" in err and "not found" in err
+    assert "frame_00040.ply" in err and "missing" in err  # the one reader checks every file
     assert _leftovers(out) == []
 
 

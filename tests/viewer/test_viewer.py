@@ -494,7 +494,7 @@ def test_view_export_cli_passes_progress(mesh_result, tmp_path, monkeypatch):
 
     seen = {}
 
-    def fake(result, out, progress=None):
+    def fake(result, out, progress=None, force=False):
         seen["progress"] = progress
         progress("mesh frames of M", 1, 1)
         return out

@@ -39,7 +39,6 @@ import os
 import re
 import shutil
 import tempfile
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,7 +48,7 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import InputError, OutputError
-from ..io.files import read_bytes
+from ..io.files import OutputTarget, check_output_file, is_within, place_output, read_bytes
 from ..result_folder import MeshTimeline, read_result
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
@@ -673,25 +672,48 @@ def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> No
                 [float(x) for x in r["offset"]]))
 
 
-def _check_target(out: Path, force: bool, in_new_folder: bool = False) -> None:
+def _check_target(out: Path, force: bool, in_new_folder: bool = False,
+                  inputs: tuple[Path, ...] = ()) -> OutputTarget | None:
     if out.suffix.lower() not in USD_SUFFIXES:
         raise InputError(f"'{out.name}' is not a USD file name", where="--usd",
                          hint="end it in .usdc (binary), .usda (text) or .usd")
     if in_new_folder:  # inside the result folder about to be written
-        return
+        return None
     if out.is_dir():
         raise OutputError(f"{out} is a folder; --usd takes a file name such as scene.usdc")
-    if out.exists() and not force:
-        raise OutputError(f"{out} already exists; pass --force to replace it")
-    clips = clips_folder(out)
-    if clips.exists() and not force:
-        raise OutputError(f"{clips} (the value clips of a stage named {out.stem}) already "
-                          "exists; pass --force to replace it")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"{out}: cannot write (the folder {parent} does not exist)")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{out}: cannot write (the folder {parent} is not writable)")
+    target = check_output_file(out, force=force, inputs=inputs, where="--usd")
+    clips = clips_folder(target.path)
+    if clips.exists() or clips.is_symlink():
+        if not force:
+            raise OutputError(f"{clips} (the value clips of a stage named {out.stem}) already "
+                              "exists; pass --force to replace it")
+        if not is_clips_folder(clips):
+            raise OutputError(f"{clips} is not a folder of value clips kinesync wrote; --force "
+                              "replaces only those: remove it yourself, or name another stage")
+        for src in inputs:
+            if is_within(clips, src):
+                raise OutputError(f"{clips} is inside the input {src}; name another stage")
+    return target
+
+
+#: Marks a ``<stem>_clips/`` folder as written by :func:`export_usd` (``--force`` replaces
+#: only such a folder, and only when it holds nothing but the clip layers it wrote).
+CLIPS_MARKER = ".kinesync-clips"
+_CLIP_FILE = re.compile(r"[A-Za-z0-9_]+_(?:\d{4}\.usdc|manifest\.usda)")
+
+
+def is_clips_folder(folder: Path) -> bool:
+    """Whether ``folder`` is a value-clip folder kinesync wrote: a real folder (not a link)
+    holding its :data:`CLIPS_MARKER` and only regular files named as its clip layers."""
+    if folder.is_symlink() or not folder.is_dir():
+        return False
+    names = set()
+    for entry in os.scandir(folder):
+        if not entry.is_file(follow_symlinks=False):
+            return False
+        names.add(entry.name)
+    return CLIPS_MARKER in names and all(
+        n == CLIPS_MARKER or _CLIP_FILE.fullmatch(n) for n in names)
 
 
 def clips_folder(out: Path) -> Path:
@@ -721,7 +743,11 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     if not (isinstance(chunk_frames, int) and chunk_frames >= 0):
         raise InputError(f"must be a whole number >= 0, got {chunk_frames!r}",
                          where="--chunk-frames", hint="0 writes one layer")
-    _check_target(out, force)
+    # the stage may go into the result folder itself (``edit --usd result/scene.usdc``); an
+    # existing file there is replaced only with --force, as anywhere
+    target = _check_target(out, force)
+    assert target is not None
+    out = target.path
     tick = progress or (lambda _w, _i, _n: None)
     rep, perf, n_out = _read_result(folder)
     fps = float(rep["output_fps"])
@@ -729,12 +755,17 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     if up not in ("y", "z"):
         raise InputError(f"up axis '{up}' cannot be written to USD (Y or Z)",
                          file=folder / "report.json", where="up")
-    tag = uuid.uuid4().hex[:8]
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.{tag}.tmp{out.suffix}")
     clips_final = clips_folder(out)
-    clips_tmp = out.with_name(f".{out.stem}_clips.{os.getpid()}.{tag}.tmp")
-    # clip layers are referred to as ./<stem>_clips/...; write them under the final name's
-    # temporary twin and rename both at the end
+    # the stage and its clips are written in a new private folder beside the target (made
+    # exclusively: nothing placed there beforehand is written through), under their final
+    # names (clip layers are referred to as ./<stem>_clips/...), and moved out at the end
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.{os.getpid()}.", suffix=".tmp",
+                                        dir=out.parent if str(out.parent) else "."))
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot write ({exc.strerror or exc})") from exc
+    tmp = staging / out.name
+    clips_tmp = staging / clips_final.name
     try:
         stage = Usd.Stage.CreateNew(str(tmp))
         UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.LinearUnits.meters)
@@ -746,6 +777,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
         world = UsdGeom.Xform.Define(stage, ROOT)
         stage.SetDefaultPrim(world.GetPrim())
         clips_tmp.mkdir()
+        (clips_tmp / CLIPS_MARKER).write_bytes(b"value clips written by kinesync export\n")
         written: list[Path] = []
         clips: dict[str, Any] = {}
         prims = {p.name: p.prim for p in perf}
@@ -788,23 +820,19 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
         del stage
         if clips:
             _set_clips(tmp, clips)
-        if clips_final.exists():  # the previous stage's clips (allowed by --force)
-            trash = Path(tempfile.mkdtemp(prefix=f".{clips_final.name}.old-", dir=out.parent))
-            os.replace(clips_final, trash / "old")
-            shutil.rmtree(trash, ignore_errors=True)
+        if clips_final.exists() or clips_final.is_symlink():
+            # the previous stage's clips (allowed by --force): only a folder kinesync wrote
+            if not is_clips_folder(clips_final):
+                raise OutputError(f"{clips_final} is not a folder of value clips kinesync "
+                                  "wrote; not replaced")
+            os.replace(clips_final, staging / "old_clips")
         if written:
             os.replace(clips_tmp, clips_final)
-        else:
-            clips_tmp.rmdir()
-        os.replace(tmp, out)
+        place_output(tmp, target)
     except OSError as exc:
         raise OutputError(f"{out}: cannot write ({exc.strerror or exc})") from exc
     except Tf.ErrorException as exc:
         raise OutputError(f"{out}: USD could not write the stage ({exc})") from exc
     finally:
-        for junk in (tmp,):
-            if junk.exists():
-                junk.unlink()
-        if clips_tmp.exists():
-            shutil.rmtree(clips_tmp, ignore_errors=True)
+        shutil.rmtree(staging, ignore_errors=True)  # our own new folder: what is left in it
     return out

@@ -332,7 +332,7 @@ def _parse_hierarchy(text: str, path: Path) -> tuple[list[_Node], _Header]:
         if state == "start":
             if kw != "HIERARCHY":
                 raise err(
-                    f"not a BVH file: expected HIERARCHY, found {line.strip()[:40]!r}",
+                    "not a BVH file: its first line is not HIERARCHY",  # content not quoted
                     lineno,
                     "a BVH file starts with the line HIERARCHY",
                 )

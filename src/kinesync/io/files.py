@@ -151,6 +151,129 @@ def atomic_write_parts(
         raise
 
 
+@dataclass(frozen=True)
+class OutputTarget:
+    """An output file checked by :func:`check_output_file`: ``path`` is where it goes (a
+    symbolic link's own target, so the link stays), ``mode`` the permission bits of the
+    file it replaces (None: it does not exist yet)."""
+
+    path: Path
+    mode: int | None
+
+
+def is_within(dst: Path, src: Path) -> bool:
+    """Whether ``dst`` is the input ``src`` (the same file, by name or by inode) or lies
+    inside it (a folder)."""
+    d, s = dst.resolve(), Path(src).resolve()
+    if d == s or s in d.parents:
+        return True
+    try:
+        return os.path.samefile(d, s)
+    except OSError:
+        return False
+
+
+def check_output_file(dst: str | Path, *, force: bool = False, replace: bool = False,
+                      inputs: Iterable[str | Path] = (), where: str | None = None,
+                      ) -> OutputTarget:
+    """Check the output file ``dst`` before any work is done and say where it goes.
+
+    Refused with an OutputError: a target inside (or equal to) one of ``inputs``; one that
+    is not a regular file (a folder, a FIFO, a device, a socket); an existing file unless
+    ``force`` or ``replace`` (the caller replaces a file it owns, e.g. the studio's Save);
+    a read-only existing file unless ``force``; a folder that does not exist or cannot be
+    written."""
+    dst = Path(dst)
+    flag = f"{where} " if where else ""
+    for src in inputs:
+        if is_within(dst, Path(src)):
+            raise OutputError(f"{dst} is an input ({src}); {flag}must name a new file "
+                              "outside the inputs")
+    try:
+        st: os.stat_result | None = os.stat(dst)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise OutputError(f"{dst}: cannot write ({_os_message(exc)})") from None
+    path = dst
+    if st is not None:
+        bad = not_regular(st.st_mode)
+        if bad:
+            raise OutputError(f"{dst} is {bad}; {flag}takes the name of a file to write")
+        if not (force or replace):
+            raise OutputError(f"{dst} already exists; pass --force to replace it")
+        if not force and (not st.st_mode & 0o222 or not os.access(dst, os.W_OK)):
+            raise OutputError(f"{dst} is read-only; not replaced (make it writable, or "
+                              "pass --force)")
+        path = dst.resolve() if dst.is_symlink() else dst
+    elif dst.is_symlink():
+        raise OutputError(f"{dst} is a symbolic link to a missing file; not written "
+                          "through it (remove the link or name another file)")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"{dst}: cannot write (the folder {parent} does not exist)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{dst}: cannot write (the folder {parent} is not writable)")
+    return OutputTarget(path, None if st is None else stat.S_IMODE(st.st_mode))
+
+
+def exclusive_temp(dst: Path) -> tuple[Path, int]:
+    """A new temporary file beside ``dst`` (a unique name, created with ``O_EXCL`` and
+    ``O_NOFOLLOW``: never a file or link someone placed there) and its open descriptor."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) \
+        | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(16):
+        tmp = _tmp_name(dst)
+        try:
+            return tmp, os.open(tmp, flags, 0o666)
+        except FileExistsError:
+            continue
+    raise OutputError(f"{dst}: cannot make a temporary file beside it")
+
+
+def place_output(tmp: Path, target: OutputTarget) -> None:
+    """Move the written ``tmp`` to ``target``: the replaced file's permission bits are
+    kept; a new target is linked exclusively (an existing file there by now is not
+    replaced), else renamed atomically."""
+    if target.mode is not None:
+        os.chmod(tmp, target.mode)
+        os.replace(tmp, target.path)
+        return
+    try:
+        os.link(tmp, target.path, follow_symlinks=False)
+    except FileExistsError:
+        raise OutputError(f"{target.path} appeared while it was written; not replaced "
+                          "(pass --force to replace it)") from None
+    except OSError:  # a file system without hard links
+        os.replace(tmp, target.path)
+        return
+    os.unlink(tmp)
+
+
+def write_output(dst: str | Path, *parts: bytes | bytearray | memoryview | np.ndarray,
+                 force: bool = False, replace: bool = False,
+                 inputs: Iterable[str | Path] = (), where: str | None = None) -> Path:
+    """The one writer of a file a command is asked to write (``view --export``,
+    ``suggest --out``, the studio's Save; ``export --usd`` through :func:`check_output_file`
+    and :func:`place_output`): checked (:func:`check_output_file`), written to an exclusive
+    temporary file (:func:`exclusive_temp`) and moved into place (:func:`place_output`).
+    Returns where it was written."""
+    target = check_output_file(dst, force=force, replace=replace, inputs=inputs, where=where)
+    tmp, fd = exclusive_temp(target.path)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            for part in parts:
+                _write_chunked(fh, part)
+        place_output(tmp, target)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"{dst}: cannot write ({_os_message(exc)})") from exc
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return target.path
+
+
 def atomic_copy(src: Path, dst: Path) -> None:
     """Copy ``src`` to ``dst`` byte for byte through a temporary file in dst's folder."""
     dst = Path(dst)
@@ -177,6 +300,9 @@ MAX_BYTES = {
     "frame": 8 << 30,        # one mesh frame (OBJ or PLY)
     "sidecar": 64 << 20,     # an OBJ's .mtl file
 }
+
+#: Bytes asked of one read(2) beyond a file's known size (a file that grows while read).
+READ_CHUNK = 1 << 24
 
 _KIND = {stat.S_IFDIR: "a folder", stat.S_IFIFO: "a FIFO (named pipe)",
          stat.S_IFCHR: "a character device", stat.S_IFBLK: "a block device",
@@ -268,10 +394,16 @@ def read_bytes_stat(path: Path, what: str = "frame", kind: str = "frame",
             limit = MAX_BYTES[kind] + 1
             st = os.fstat(fh.fileno())
             data = fh.read(min(limit, st.st_size + 1))
-            if len(data) < limit:
-                more = fh.read(limit - len(data))  # the file grew since the fstat
-                if more:
-                    data += more
+            if len(data) > st.st_size:  # the file grew since the fstat: the rest in pieces
+                pieces = [data]
+                got = len(data)
+                while got < limit:
+                    more = fh.read(min(limit - got, READ_CHUNK))
+                    if not more:
+                        break
+                    pieces.append(more)
+                    got += len(more)
+                data = b"".join(pieces)
             after = os.fstat(fh.fileno())
         except OSError as exc:
             raise InputError(f"cannot read the {what} ({_os_message(exc)})",

@@ -65,6 +65,74 @@ def _natural_key(text: str) -> tuple:
     return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text))
 
 
+#: Most file-system entries a mesh glob looks at (``**`` over a huge tree): past it the
+#: pattern is refused, naming it, instead of walking on.
+MAX_GLOB_ENTRIES = 2_000_000
+
+
+def _match_parts(parts: Sequence[str], pat: Sequence[str]) -> bool:
+    """Whether the path components ``parts`` match the glob components ``pat`` (``**``:
+    any number of components; a wildcard never matches a hidden name, as :mod:`glob`)."""
+    import fnmatch
+
+    if not pat:
+        return not parts
+    head, rest = pat[0], pat[1:]
+    if head == "**":
+        return any(_match_parts(parts[i:], rest) for i in range(len(parts) + 1)
+                   if all(not q.startswith(".") for q in parts[:i]))
+    if not parts:
+        return False
+    name = parts[0]
+    if name.startswith(".") and not head.startswith("."):
+        return False
+    return fnmatch.fnmatchcase(name, head) and _match_parts(parts[1:], rest)
+
+
+def bounded_glob(pat: str, base_dir: Path, limit: int = MAX_GLOB_ENTRIES) -> list[str]:
+    """The names (relative to ``base_dir``, or absolute) that the glob ``pat`` matches, as
+    ``glob.glob(recursive=True)`` gives them, but with ``**`` walking each folder once
+    (a symbolic link to a folder already walked, a loop, is not entered again) and looking
+    at no more than ``limit`` entries (InputError past it)."""
+    parts = pat.split("/")
+    if "**" not in parts:  # no recursion: the standard glob is bounded by the folders named
+        return glob.glob(pat, root_dir=str(base_dir))
+    k = parts.index("**")
+    lead = "/".join(parts[:k])
+    rest = parts[k:]
+    if lead == "" and pat.startswith("/"):
+        lead = "/"
+    starts = (glob.glob(lead, root_dir=str(base_dir)) if _GLOB_CHARS & set(lead)
+              else [lead])
+    out: list[str] = []
+    seen: set[tuple[int, int]] = set()
+    looked = 0
+    for start in starts:
+        top = base_dir / start if start else base_dir
+        for folder, dirs, files in os.walk(top, followlinks=True):
+            try:
+                st = os.stat(folder)
+            except OSError:
+                dirs[:] = []
+                continue
+            if (st.st_dev, st.st_ino) in seen:  # reached again through a link
+                dirs[:] = []
+                continue
+            seen.add((st.st_dev, st.st_ino))
+            looked += len(dirs) + len(files)
+            if looked > limit:
+                raise InputError(f"the mesh pattern {pat!r} looks at more than {limit} files "
+                                 "and folders", file=top,
+                                 hint="name the frames' own folder, without '**'")
+            rel = os.path.relpath(folder, top)
+            sub = [] if rel == "." else rel.split(os.sep)
+            for name in dirs + files:
+                if _match_parts([*sub, name], rest):
+                    out.append(os.path.join(start, *sub, name) if start else
+                               os.path.join(*sub, name))
+    return out
+
+
 def resolve_sequence(pattern: str, base_dir: Path) -> list[Path]:
     """The frame files of a mesh sequence, in frame order.
 
@@ -86,7 +154,7 @@ def resolve_sequence(pattern: str, base_dir: Path) -> list[Path]:
     if _PRINTF.search(pat):
         paths = _resolve_printf(pat, base_dir)
     elif _GLOB_CHARS & set(pat):
-        hits = glob.glob(pat, root_dir=str(base_dir), recursive=True)
+        hits = bounded_glob(pat, base_dir)
         # a non-file with a mesh name is kept, so check_sequence names it (not "missing")
         files = [base_dir / h for h in hits if (base_dir / h).is_file()
                  or (Path(h).suffix.lower() in MESH_SUFFIXES and not (base_dir / h).is_dir())]

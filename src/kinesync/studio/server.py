@@ -48,7 +48,7 @@ from ..web import (
 )
 from .session import Session, dumps
 
-__all__ = ["routes", "serve", "start_server"]
+__all__ = ["routes", "serve", "start_server", "unwrap_scene"]
 
 STATIC = Path(__file__).resolve().parent / "static"
 COOKIE = "kinesync_studio"
@@ -56,6 +56,19 @@ COOKIE = "kinesync_studio"
 
 def _json(obj: Any, status: int = 200) -> Response:
     return Response(status, dumps(obj), "application/json")
+
+
+def unwrap_scene(body: Any) -> Any:
+    """The scene of a ``PUT /api/scene`` body: either the scene's tables themselves (as in
+    the TOML: ``{"scene": {...}, "performers": [...]}``) or wrapped as ``{"scene": <those
+    tables>}``. A body is wrapped exactly when ``scene`` is its only key and its value holds
+    a scene's own ``scene`` or ``performers`` table (a scene's ``[scene]`` table holds
+    neither), so the two readings never overlap."""
+    if isinstance(body, dict) and set(body) == {"scene"}:
+        inner = body["scene"]
+        if isinstance(inner, dict) and ("performers" in inner or "scene" in inner):
+            return inner
+    return body
 
 
 def routes(session: Session, token: str) -> list[Route]:
@@ -77,9 +90,7 @@ def routes(session: Session, token: str) -> list[Route]:
         return _json(session.scene_json())
 
     def put_scene(req: Request) -> Response:
-        body = req.json()
-        data = body.get("scene") if isinstance(body, dict) and "scene" in body else body
-        session.put(data)
+        session.put(unwrap_scene(req.json()))
         return _json(session.scene_json())
 
     def takes(req: Request) -> Response:

@@ -27,8 +27,8 @@ import tomlkit
 from tomlkit.items import AoT, InlineTable, Table
 
 from ..compose import compose
-from ..errors import InputError
-from ..io.files import atomic_write
+from ..errors import InputError, OutputError
+from ..io.files import check_output_file, write_output
 from ..result import Result
 from ..scene import Scene, parse_scene
 from ..take import Take, load_take, place
@@ -298,7 +298,11 @@ class Session:
             text = tomlkit.dumps(self.doc)
             if not _same(tomllib.loads(text), tomllib.loads(tomlkit.dumps(self.data))):
                 raise RuntimeError("the saved text does not read back as the held scene")
-            atomic_write(self.path, text.encode("utf-8"))
+            try:  # refusals (a folder, a read-only file) are the user's to fix: 400
+                check_output_file(self.path, replace=True, where="Save")
+            except OutputError as e:
+                raise InputError(str(e), hint="the scene file is not replaced") from None
+            write_output(self.path, text.encode("utf-8"), replace=True, where="Save")
             self.disk_text = text
             return self.path
 

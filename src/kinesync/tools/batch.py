@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from ..errors import KinesyncError, OutputError
+from ..errors import InputError, KinesyncError, OutputError
 
-__all__ = ["SceneRun", "folder_names", "run_batch", "run_scene"]
+__all__ = ["SceneRun", "check_jobs", "folder_names", "run_batch", "run_scene"]
 
 BATCH_FILE = "batch.json"
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.-]+")
@@ -45,8 +45,8 @@ def folder_names(scenes: Sequence[str | Path]) -> list[str]:
     """A unique sub-folder name per scene, in order: the file's stem, or its folder's name
     when the file is called ``scene.*`` (``takes/t1/scene.toml`` -> ``t1``); characters
     other than letters, digits, ``_ . -`` become ``_``; a name already taken (ignoring
-    case, and ``batch.json``'s stem) gets ``-2``, ``-3``, ..."""
-    taken: set[str] = {Path(BATCH_FILE).stem.lower()}
+    case, ``batch.json`` itself and its stem) gets ``-2``, ``-3``, ..."""
+    taken: set[str] = {Path(BATCH_FILE).stem.lower(), BATCH_FILE.lower()}
     out: list[str] = []
     for s in scenes:
         p = Path(s)
@@ -117,6 +117,14 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
     paths = [Path(s) for s in scenes]
     if not paths:
         raise OutputError("no scene given; name one or more scene files")
+    check_jobs(jobs)
+    seen: dict[Path, Path] = {}
+    for p in paths:
+        key = p.resolve()
+        if key in seen:
+            raise InputError(f"the scene is listed twice (also as {seen[key]}); name each "
+                             "scene once", file=p)
+        seen[key] = p
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} exists and is not a folder")
@@ -154,6 +162,13 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
            "warnings": sum(len(r.warnings) for r in done)}
     atomic_write(out / BATCH_FILE, json.dumps(doc, indent=2).encode())
     return done
+
+
+def check_jobs(jobs: int | None, where: str = "--jobs") -> None:
+    """Refuse a worker count that is not a whole number >= 0 (0 and None: one per core)."""
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0):
+        raise InputError(f"must be a whole number of workers >= 1 (0: one per core), got "
+                         f"{jobs!r}", where=where)
 
 
 def _run_item(item: tuple[Path | str, Path | str], **kw: Any) -> SceneRun:

@@ -141,6 +141,10 @@ def _workload_rest(tmp: Path) -> None:
         read_mesh(p)
         for yaw in (0.0, 0.3):
             translate_frame(p, tmp / f"o_{enc}_{yaw}.ply", (0.1, -0.02, 0.25), yaw, 1)
+    from kinesync.tools.splat import splats_of_mesh, write_splat_ply
+
+    splat = write_splat_ply(tmp / "s.ply", splats_of_mesh(v, np.array([[0, 1, 2]]), None, 4))
+    translate_frame(splat, tmp / "s_turned.ply", (0.1, 0.0, 0.25), 0.3, 1)  # 3DGS turn
     x = np.array([0.1, -2.5, 1e-7, 3.0e20, 123456.789])
     rows = np.stack([x, x])
     float_text.shortest_texts(x)
@@ -230,7 +234,8 @@ def build(say: Callable[[str], None] = print) -> dict:
     record: dict[str, Any] = {
         "digest": kernel.source_digest(), "numba": str(numba.__version__),
         "built": time.strftime("%Y-%m-%d %H:%M:%S"), "compile_s": round(t1 - t0, 1),
-        "kernels": {n: k["signatures"] for n, k in check.items()}}
+        "kernels": {n: k["signatures"] for n, k in check.items()},
+        "files": cache_files()}
     tmp = kernel.WARM_RECORD.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
     os.replace(tmp, kernel.WARM_RECORD)
@@ -270,9 +275,44 @@ def _size(folder: Path) -> int:
         return 0
 
 
+def cache_files(folder: Path | None = None) -> dict[str, str]:
+    """Each file of numba's cache (its index ``.nbi`` and data ``.nbc`` files), by path
+    relative to the cache folder: its BLAKE2b digest."""
+    import hashlib
+
+    root = kernel.CACHE_DIR if folder is None else folder
+    out: dict[str, str] = {}
+    for f in sorted(root.rglob("*")):
+        if f.suffix in (".nbi", ".nbc") and f.is_file():
+            try:
+                out[f.relative_to(root).as_posix()] = hashlib.blake2b(
+                    f.read_bytes(), digest_size=16).hexdigest()
+            except OSError:
+                out[f.relative_to(root).as_posix()] = ""
+    return out
+
+
+def _record() -> dict[str, Any] | None:
+    """The build's record when it is well formed and every cache file it lists is still
+    the one it wrote (a file changed, removed or overwritten: None, as numba would
+    recompile those kernels); a damaged record is None too, never an error."""
+    record = kernel.warm_record()
+    if not isinstance(record, dict):
+        return None
+    files, kernels = record.get("files"), record.get("kernels")
+    if not isinstance(files, dict) or not files or not isinstance(kernels, dict) or not all(
+            isinstance(v, list) for v in kernels.values()):
+        return None
+    now = cache_files()
+    if any(now.get(k) != v for k, v in files.items()):
+        return None
+    return record
+
+
 def warm() -> bool:
-    """Whether ``kinesync kernels --build`` filled the cache of these sources."""
-    return kernel.warm_record() is not None
+    """Whether ``kinesync kernels --build`` filled the cache of these sources and every
+    file it wrote there is as it wrote it."""
+    return _record() is not None
 
 
 def status() -> dict:
@@ -280,7 +320,7 @@ def status() -> dict:
     ``warm``, ``bytes``, ``stale`` (folders of other sources beside it), and from the
     record of the build, ``built``, ``numba``, ``compile_s`` and ``kernels`` (name: its
     signatures)."""
-    record = kernel.warm_record() or {}
+    record = _record() or {}
     out: dict[str, Any] = {"backend": kernel.backend(), "folder": str(kernel.CACHE_DIR),
                            "warm": bool(record), "bytes": _size(kernel.CACHE_DIR),
                            "stale": [str(d) for d in _stale()]}

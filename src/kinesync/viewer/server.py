@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from kinesync.errors import InputError, OutputError
+from kinesync.io.files import check_output_file, write_output
 from kinesync.viewer.frames import FrameStream, encode_frame, mesh_file
 from kinesync.viewer.scene_data import SceneArrays, load_view
 from kinesync.web import TYPES, Request, Response, Route, Site, WebServer, is_loopback, static_route
@@ -241,10 +242,18 @@ def read_export(html_file: Path) -> dict[str, Any]:
 
 
 def export_html(result_dir: Path, out_file: Path,
-                progress: Callable[[str, int, int], None] | None = None) -> Path:
+                progress: Callable[[str, int, int], None] | None = None, *,
+                force: bool = False) -> Path:
     """Write one self-contained HTML file (three.js, page code and data inlined);
-    ``progress(what, done, total)`` is called as mesh frames are encoded."""
-    data, arrays = load_view(Path(result_dir), export=True)
+    ``progress(what, done, total)`` is called as mesh frames are encoded. The file goes
+    through :func:`kinesync.io.files.write_output` (checked first: never inside the result,
+    never a device or folder, an existing file only with ``force``)."""
+    out = Path(out_file)
+    if out.is_dir():
+        raise OutputError(f"{out} is a folder; give the HTML file to write, e.g. {out}/scene.html")
+    data, arrays = load_view(Path(result_dir), export=True)  # the folder checked first
+    out.parent.mkdir(parents=True, exist_ok=True)
+    check_output_file(out, force=force, inputs=[result_dir], where="--export")
     _inline_meshes(data, arrays, progress)
     data["exported"] = True
     rest = _frames_apart(data)
@@ -268,11 +277,6 @@ def export_html(result_dir: Path, out_file: Path,
         if old not in page:
             raise RuntimeError(f"viewer index.html lacks the export marker {old!r}")
         page = page.replace(old, new)
-    out = Path(out_file)
-    if out.is_dir():
-        raise OutputError(f"{out} is a folder; give the HTML file to write, e.g. {out}/scene.html")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(page, encoding="utf-8")
-    tmp.replace(out)
+    write_output(out, page.encode("utf-8"), force=force, inputs=[result_dir],
+                 where="--export")
     return out
