@@ -176,13 +176,29 @@ def test_serve_warns_off_loopback(demo_result, capsys, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(server, "_block", boom)
-    server.serve(demo_result, host="0.0.0.0", port=0)
+    with pytest.raises(KeyboardInterrupt):      # Ctrl-C goes on to the command: exit 130
+        server.serve(demo_result, host="0.0.0.0", port=0)
     out = capsys.readouterr()
     assert "warning" in out.err and "network" in out.err
     assert re.search(r"http://0\.0\.0\.0:\d+/", out.out)
-    server.serve(demo_result)
+    with pytest.raises(KeyboardInterrupt):
+        server.serve(demo_result)
     out = capsys.readouterr()
     assert "warning" not in out.err and "http://127.0.0.1:" in out.out
+
+
+def test_view_exits_130_on_ctrl_c(demo_result, capsys, monkeypatch):
+    """`kinesync view` interrupted by Ctrl-C: the server stops and the exit status is 130,
+    as the README says of every command."""
+    from kinesync.cli import main
+    from kinesync.viewer import server
+
+    def boom():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(server, "_block", boom)
+    assert main(["view", str(demo_result)]) == 130
+    assert "interrupted" in capsys.readouterr().err
 
 
 # ----------------------------------------------------------------------------- export

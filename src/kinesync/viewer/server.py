@@ -76,7 +76,9 @@ def _block() -> None:
 
 def serve(result_dir: Path, host: str = "127.0.0.1", port: int = 0,
           open_browser: bool = False) -> None:
-    """Serve the viewer until Ctrl-C; prints the address (and a warning off loopback)."""
+    """Serve the viewer until Ctrl-C; prints the address (and a warning off loopback).
+    Ctrl-C stops the server and goes on as KeyboardInterrupt (``kinesync view`` exits 130,
+    as every command interrupted)."""
     url, stop = start_server(result_dir, host, port)
     if not is_loopback(host):
         print(f"warning: listening on {host}, not loopback: anyone who can reach this machine "
