@@ -88,8 +88,6 @@ def serve(result_dir: Path, host: str = "127.0.0.1", port: int = 0,
         webbrowser.open(url)
     try:
         _block()
-    except KeyboardInterrupt:
-        pass
     finally:
         stop()
 
