@@ -280,7 +280,6 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
     import threading
 
     from .parallel import map_jobs
-
     from .scene import check_files
 
     check_files(scene)        # a missing file names its scene key
@@ -354,7 +353,8 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
                           z, scene) for i, (t, z) in enumerate(zip(takes, zero, strict=True))]
         disps, apart = clearance.keep_apart(
             scene.names, bodies, times, [t.keyframes for t in takes], disps,
-            lambda i, w, target: solve(i, (w, target)), up)
+            lambda i, w, target: solve(i, (w, target)), up,
+            plants if scene.path_params.hold > 0 else None)
     for i, t in enumerate(takes):
         planted = plants[i]
         spec_place = scene.performers[i].place

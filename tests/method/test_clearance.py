@@ -274,3 +274,23 @@ def test_report_and_folder_carry_the_clearance(tmp_path):
     assert "overlap" in codes
     assert (out / "clearance.png").read_bytes()[:4] == b"\x89PNG"
     assert "Clearance between performers" in (out / "report.html").read_text()
+
+
+def test_planted_runs_move_together():
+    """A push on a frame of a planted run moves the whole run alike (no foot slide); a
+    keyframe in the run stays fixed; frames outside planted runs keep their own push."""
+    planted = np.array([False, True, True, False, False, True])   # steps 0..5, frames 0..6
+    g = cl._groups(planted)
+    assert g.tolist() == [0, 1, 1, 1, 2, 3, 3]
+    push = np.zeros((7, 3))
+    hit = np.zeros(7, dtype=bool)
+    push[2] = [0.1, 0, 0]
+    hit[2] = True
+    push[4] = [0, 0, 0.05]
+    hit[4] = True
+    push[6] = [0.2, 0, 0]
+    hit[6] = True
+    out, on = cl._spread(push, hit, g, np.array([0, 6]))
+    assert on.tolist() == [False, True, True, True, True, True, False]
+    assert np.array_equal(out[1], [0.1, 0, 0]) and np.array_equal(out[3], [0.1, 0, 0])
+    assert np.array_equal(out[4], [0, 0, 0.05]) and np.array_equal(out[5], [0.2, 0, 0])

@@ -325,10 +325,39 @@ def _allowance(depth_at_keys: np.ndarray, key_times: np.ndarray, t: np.ndarray) 
     return np.maximum(depth_at_keys[k], depth_at_keys[k1]) + CONTACT
 
 
+def _groups(planted: np.ndarray) -> np.ndarray:
+    """Group id per frame (N,): the frames of one run of planted steps share an id (steps
+    a..b planted: frames a..b+1), every other frame is its own group."""
+    steps = np.asarray(planted, dtype=bool)
+    n = len(steps) + 1
+    start = np.ones(n, dtype=bool)       # frame i starts a group unless step i-1 is planted
+    start[1:] = ~steps
+    return np.cumsum(start) - 1
+
+
+def _spread(push: np.ndarray, hit: np.ndarray, group: np.ndarray, keys: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Every frame of a group with a pushed frame gets the group's largest push (keyframes
+    excepted: they stay fixed)."""
+    size = np.linalg.norm(push, axis=1)
+    size[~hit] = -1.0
+    order = np.lexsort((-size, group))          # per group, the largest push first
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = group[order][1:] != group[order][:-1]
+    best = np.full(int(group.max()) + 1, -1, dtype=np.intp)
+    best[group[order][first]] = order[first]
+    lead = best[group]
+    on = hit[lead].copy()
+    on[np.asarray(keys)] = False
+    out = np.where(on[:, None], push[lead], 0.0)
+    return out, on
+
+
 def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
                frame_times: Sequence[np.ndarray], keyframes: Sequence[np.ndarray],
                displacement: list[np.ndarray],
                solve: Callable[[int, np.ndarray, np.ndarray], np.ndarray], up: int,
+               planted: Sequence[np.ndarray | None] | None = None,
                ) -> tuple[list[np.ndarray], Apart]:
     """Non-penetration of torsos between keyframes (docs/method.md eq. 18-19).
 
@@ -339,6 +368,9 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
     every other performer at that output instant; where the overlap is deeper than the
     keyframes' allowance (:func:`_allowance`), both roots get a target half the excess
     (plus :data:`MARGIN`) apart along the ground-plane line between the closest points.
+    ``planted`` (N_i - 1,) per performer marks the steps with a foot planted: a push on a
+    frame of a planted run moves the whole run alike (the largest push in it), so the root
+    moves while no foot is planted and the edit adds no foot slide (eq. 19's group rule).
     A pulled frame keeps its pull (the set only grows), so the loop settles; it ends when
     no excess is left or after :data:`ITERATIONS`. Nothing changes where no torsos overlap.
     Deterministic: fixed order, fixed count, no randomness."""
@@ -357,6 +389,10 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
         bj = at_times(bodies[j].moved(disp[j]), frame_times[j], kt)
         dk, _, _ = clearance(bi, bj, torso_only=True)
         allow[(i, j)] = (kt, np.maximum(0.0, -np.nan_to_num(dk, nan=0.0)))
+    groups: list[np.ndarray | None] = []
+    for p in range(n):
+        steps = None if planted is None else planted[p]
+        groups.append(None if steps is None else _groups(steps))
     left: dict[str, float] = {}
     it = 0
     for it in range(1, ITERATIONS + 1):
@@ -399,6 +435,9 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
         for p in range(n):
             if not hit[p].any():
                 continue
+            grp = groups[p]
+            if grp is not None:
+                push[p], hit[p] = _spread(push[p], hit[p], grp, keyframes[p])
             weight[p][hit[p]] = PULL_WEIGHT
             target[p][hit[p]] = disp[p][hit[p]] + push[p][hit[p]]
             disp[p] = solve(p, weight[p], target[p])
