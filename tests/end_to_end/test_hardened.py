@@ -472,3 +472,30 @@ def test_kernels_check_sees_a_damaged_cache(tmp_path: Path, monkeypatch) -> None
     for bad in ("[]", '{"kernels": 5, "files": {"a": "b"}}', "{", '{"files": []}'):
         record.write_text(bad)
         assert not kernels.warm() and not kernels.status()["warm"]
+
+
+def test_studio_put_of_a_looping_glob_answers(studio, loop_tree: Path) -> None:
+    """A scene PUT whose mesh glob walks a symbolic-link loop answers at once, and the
+    studio answers the next call (the session's lock is not held by a walk)."""
+    c, session, _ = studio
+    data = json.loads(json.dumps(session.data))
+    b = data["performers"][1]
+    b.pop("bvh")
+    b["mesh"] = f"{loop_tree}/loopdir/**/frame_0000[0-9].ply"
+    b["fps"] = 30
+    t0 = time.monotonic()
+    code, _ = c.call("PUT", "/api/scene", json.dumps(data).encode())
+    assert code in (200, 400) and time.monotonic() - t0 < 10
+    assert c.call("GET", "/api/scene")[0] == 200
+
+
+def test_client_closing_mid_body_prints_no_traceback(studio, capfd) -> None:
+    c, _, _ = studio
+    for _ in range(3):
+        with socket.create_connection(("127.0.0.1", c.port), timeout=10) as s:
+            s.sendall(f"PUT /api/scene HTTP/1.1\r\nHost: {c.hostport}\r\nX-Kinesync-Token: "
+                      f"{c.token}\r\nContent-Length: 1000\r\n\r\n{{\"scene\"".encode())
+            s.close()
+    time.sleep(0.5)
+    assert c.call("GET", "/api/scene")[0] == 200
+    assert "Traceback" not in capfd.readouterr().err
