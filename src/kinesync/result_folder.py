@@ -541,8 +541,8 @@ def _check_report(rep: dict[str, Any], path: Path) -> None:
         elif isinstance(v, list):
             for k, x in enumerate(v):
                 reals(x, f"{where}[{k}]")
-        elif isinstance(v, float):
-            real(v, where)
+        elif isinstance(v, float):  # finite; a generous bound (any measure kinesync writes)
+            real(v, where, -1e15, 1e15)
 
     names = [p["name"] for p in rep["performers"]]
     if rep["names"] != names:
