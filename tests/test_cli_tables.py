@@ -47,3 +47,27 @@ def test_every_number_shows(names, width):
         assert x in text
     for n in names:
         assert n in text
+
+
+def test_warnings_wrap_with_their_indentation_and_the_last_line_keeps_together():
+    """At 80 columns a warning's continuation lines are indented (2, the hint's 4), no
+    path or number is broken, and "wrote <folder>/ in <t> s" stays on one line."""
+    from kinesync.cli import done_lines, warning_text
+
+    w = {"message": "the relations ask for a turn of B by +104.6°, beyond [placement] "
+                    "max_turn_deg = 45; it was turned +45.0° (the bound)",
+         "hint": "if B faces another way in its capture, set its place.yaw_deg to about "
+                 "105 so only a small turn is left to fit; if not, the keyframes or "
+                 "relations disagree (check them)"}
+    lines = warning_text(w, 80).plain.splitlines()
+    assert lines[0].startswith("warning: ") and len(lines) >= 4
+    hint = next(i for i, ln in enumerate(lines) if ln.startswith("  what to do: "))
+    assert all(ln.startswith("  ") and not ln.startswith("   ") for ln in lines[1:hint])
+    assert all(ln.startswith("    ") for ln in lines[hint + 1:])
+    assert all(len(ln) <= 80 for ln in lines)
+    assert "max_turn_deg" in " ".join(lines) and "place.yaw_deg" in " ".join(lines)
+    first = "l (eq. 4) = [-0.017, 0.000, 0.072] m   preset = default"
+    assert done_lines(first, "wrote demo/result/ in 3.3 s", 120) == [
+        first + "   wrote demo/result/ in 3.3 s"]
+    assert done_lines(first, "wrote demo/result/ in 3.3 s", 80) == [
+        first, "wrote demo/result/ in 3.3 s"]

@@ -6,6 +6,7 @@ Exit status: 0 success, 2 bad input or refused output (one clear message), 1 a b
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import signal
 import sys
@@ -19,6 +20,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
+from rich.text import Text
 
 from ._version import __version__
 from .errors import InputError, KinesyncError
@@ -102,8 +104,32 @@ def print_summary(report: dict, console: Console | None = None) -> None:
         line = f"orientation of {name}: turned {o['yaw_deg']:+.1f}° to fit the relations"
         con.print(escape(line))
     for w in report.get("warnings") or []:
-        con.print(f"[bold yellow]warning:[/] {escape(w['message'])}.\n"
-                  f"  what to do: {escape(w['hint'])}.")
+        con.print(warning_text(w, con.width), soft_wrap=True)
+
+
+def warning_text(w: dict, width: int) -> Text:
+    """A warning as the terminal shows it, wrapped at ``width`` by words (never inside a
+    path or a number): "warning: <message>." with its continuation lines indented by two,
+    "  what to do: <hint>." by four."""
+    import textwrap
+
+    fill = functools.partial(textwrap.fill, width=max(40, width), break_long_words=False,
+                             break_on_hyphens=False)
+    def end(s: str) -> str:
+        return s if s.endswith((".", "?", "!")) else s + "."
+
+    body = fill(end(f"warning: {w['message']}"), subsequent_indent="  ") + "\n" + fill(
+        end(f"what to do: {w['hint']}"), initial_indent="  ", subsequent_indent="    ")
+    text = Text(body)
+    text.stylize("bold yellow", 0, len("warning:"))
+    return text
+
+
+def done_lines(first: str, wrote: str, width: int) -> list[str]:
+    """``first   wrote`` on one line where it fits ``width``, else on two: the "wrote
+    <folder>/ in <t> s" part is never split."""
+    joined = f"{first}   {wrote}"
+    return [joined] if len(joined) <= width else [first, wrote]
 
 
 def collect_garbage() -> None:
@@ -186,9 +212,11 @@ def run_edit(scene: Path, out: Path, *, cluster: str | None = None, **kw: Any) -
             client.close()
     rep = report_dict(result)
     print_summary(rep)
-    out_console.print(f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
-                      f"preset = {result.scene.preset}   wrote {out}/ in "
-                      f"{time.perf_counter() - t0:.1f} s")
+    first = (f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
+             f"preset = {result.scene.preset}")
+    for line in done_lines(first, f"wrote {out}/ in {time.perf_counter() - t0:.1f} s",
+                           out_console.width):
+        out_console.print(Text(line), soft_wrap=True)
     return 0
 
 
