@@ -350,3 +350,35 @@ def test_merge_keeps_each_relation_with_its_comment():
                                                 {"keyframe": 4, "offset": [2.0, 0.0, 0.0]}]}
     assert "# the handshake\nkeyframe = 3" in out and "# goodbye\nkeyframe = 4" in out
 
+
+
+def test_save_keeps_blank_lines_before_tables_and_rounds_offsets(handshake):
+    """Save of a scene with an [evaluation] table after the relations: a relation added in
+    the studio with an offset such as 1.444315855114386 is written as 1.4443 (0.1 mm), and
+    every table header keeps its blank line before it."""
+    from kinesync.studio.session import blank_before_tables, rounded_offsets
+
+    handshake.write_text(handshake.read_text() + "\n[evaluation]\n"
+                         "reference = { A = \"A.bvh\", B = \"B.bvh\" }\n", encoding="utf-8")
+    s = Session(handshake)
+    data = tomllib.loads(handshake.read_text())
+    data["performers"][0]["keyframes"] = [0, 100, 302]
+    data["performers"][1]["keyframes"] = [0, 100, 290]
+    data["relations"].append({"keyframe": 3, "offset": [1.444315855114386, 0.0, -0.98765]})
+    try:
+        s.put(data)
+        s.save()
+    finally:
+        s.close()
+    text = handshake.read_text()
+    assert "offset = [1.4443, 0.0, -0.9877]" in text and "1.444315855114386" not in text
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("["):
+            assert i == 0 or not lines[i - 1].strip() or lines[i - 1].startswith("#"), line
+    assert tomllib.loads(text)["evaluation"] == {"reference": {"A": "A.bvh", "B": "B.bvh"}}
+    # the pieces by hand
+    assert blank_before_tables("a = 1\n[b]\nc = 2\n# x\n[[d]]\n") == (
+        "a = 1\n\n[b]\nc = 2\n# x\n[[d]]\n")
+    assert rounded_offsets({"relations": [{"offset": [0.12345678, 0, 2]}]}) == {
+        "relations": [{"offset": [0.1235, 0, 2]}]}

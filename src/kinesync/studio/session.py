@@ -16,6 +16,7 @@ import dataclasses
 import difflib
 import json
 import math
+import re
 import threading
 import time
 import tomllib
@@ -127,6 +128,41 @@ def _merge_tables(old: AoT, new: list[dict[str, Any]]) -> None:
             del old[i]
         for k, j in enumerate(range(j1 + n, j2)):
             old.insert(i1 + n + k, new[j])
+
+
+#: Decimals a relation's offset is saved with (metres): 0.1 mm, far below what a relation
+#: between two people can mean, and a number a person reads (1.4443, not 1.444315855114386).
+OFFSET_DECIMALS = 4
+
+_HEADER = re.compile(r"^\[\[?\s*[A-Za-z0-9_\"'.-]+\s*\]\]?\s*(#.*)?$")
+
+
+def rounded_offsets(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` (a scene's tables) with every relation's offset rounded to
+    :data:`OFFSET_DECIMALS` (a number already that short is kept as it is)."""
+    rels = data.get("relations")
+    if not isinstance(rels, list):
+        return data
+    out = dict(data)
+    out["relations"] = [
+        {**r, "offset": [round(x, OFFSET_DECIMALS) if isinstance(x, float) else x
+                         for x in r["offset"]]}
+        if isinstance(r, dict) and isinstance(r.get("offset"), list) else r for r in rels]
+    return out
+
+
+def blank_before_tables(text: str) -> str:
+    """``text`` with a blank line before every table header (``[evaluation]``,
+    ``[[relations]]``) that follows a value directly, as the README's layout has them; a
+    header after a comment or a blank line is left as it is."""
+    lines = text.split("\n")
+    out: list[str] = []
+    for line in lines:
+        if _HEADER.match(line) and out and out[-1].strip() and not \
+                out[-1].lstrip().startswith("#"):
+            out.append("")
+        out.append(line)
+    return "\n".join(out)
 
 
 def warnings_of(report: dict[str, Any]) -> list[str]:
@@ -294,9 +330,10 @@ class Session:
                                  "read it; not overwritten", file=self.path,
                                  hint="restart 'kinesync studio' on it to take up that "
                                       "version, or move it away and Save again")
-            merge_into(self.doc, self.data)
-            text = tomlkit.dumps(self.doc)
-            if not _same(tomllib.loads(text), tomllib.loads(tomlkit.dumps(self.data))):
+            data = rounded_offsets(self.data)
+            merge_into(self.doc, data)
+            text = blank_before_tables(tomlkit.dumps(self.doc))
+            if not _same(tomllib.loads(text), tomllib.loads(tomlkit.dumps(data))):
                 raise RuntimeError("the saved text does not read back as the held scene")
             try:  # refusals (a folder, a read-only file) are the user's to fix: 400
                 check_output_file(self.path, replace=True, where="Save")
