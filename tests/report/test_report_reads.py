@@ -98,3 +98,25 @@ def test_mesh_and_skeleton_performer_is_a_3d_video(demo_composed):
     assert a["kind"] == "bvh" and a["label"] == "skeleton"
     page = html.render(rep, [])
     assert "3D video with skeleton" in page
+
+
+def test_only_performers_in_performer_colours(demo_composed, monkeypatch):
+    """The per-performer figure draws the feet (and a mesh's bottom) in grey: a performer
+    colour (kinesync.style) marks that performer only, never a foot of A or B."""
+    from matplotlib.colors import to_hex
+
+    from kinesync.style import PERFORMER_COLOURS, performer_colour
+
+    figs = []
+    monkeypatch.setattr(plots, "_png", lambda fig: figs.append(fig) or b"")
+    for i in range(len(demo_composed.performers)):
+        plots.performer_figure(demo_composed, i)
+        ax_h = figs[-1].axes[4]                      # foot height (row 3, left)
+        assert ax_h.get_title() == "foot height"
+        own = performer_colour(i)
+        for line in ax_h.get_lines():
+            c = to_hex(line.get_color())
+            assert c not in PERFORMER_COLOURS or c == own, (line.get_label(), c)
+        feet = [ln for ln in ax_h.get_lines() if not ln.get_label().startswith("_")
+                and "threshold" not in ln.get_label() and "contact" not in ln.get_label()]
+        assert feet and all(to_hex(ln.get_color()) not in PERFORMER_COLOURS for ln in feet)

@@ -27,6 +27,10 @@ MAX_POINTS = 1500
 DPI = 90
 _AXN = "xyz"
 C_BEFORE = "#999999"
+#: Lines that are no performer (feet, the bottom of a mesh): dark grey, one dash pattern
+#: each, so that colour means a performer only (kinesync.style.PERFORMER_COLOURS).
+C_PART = "#404040"
+PART_STYLES = ("-", "--", "-.", ":")
 
 
 def _thin(n: int) -> slice:
@@ -151,7 +155,8 @@ def performer_figure(result: Result, i: int) -> bytes:
     if t.feet is not None:
         h = t.feet[:, :, up] - p.floor
         for f, name in enumerate(t.foot_names):
-            ax_h.plot(ta[th], h[th, f], lw=0.9, label=name)
+            ax_h.plot(ta[th], h[th, f], lw=0.9, color=C_PART,
+                      ls=PART_STYLES[f % len(PART_STYLES)], label=name)
         ax_h.axhline(air, color="r", lw=1, ls="--", label=f"airborne threshold ({air:g} m)")
         ax_h.axhline(CONTACT_HEIGHT, color="g", lw=0.8, ls=":", label="contact height")
         if p.flight.any():
@@ -175,7 +180,8 @@ def performer_figure(result: Result, i: int) -> bytes:
         ax_v.set_title("horizontal foot speed during contact")
         ax_v.legend(fontsize=8, markerscale=4)
     else:
-        ax_h.plot(ta[th], t.bottom[th] - p.floor, lw=0.9, label="bottom of the mesh")
+        ax_h.plot(ta[th], t.bottom[th] - p.floor, lw=0.9, color=C_PART,
+                  label="bottom of the mesh")
         ax_h.axhline(air, color="r", lw=1, ls="--", label=f"airborne threshold ({air:g} m)")
         ax_v.text(0.5, 0.5, "no feet (mesh performer)", ha="center", va="center",
                   transform=ax_v.transAxes)
