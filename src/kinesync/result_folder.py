@@ -550,10 +550,15 @@ def _check_report(rep: dict[str, Any], path: Path) -> None:
     frames: dict[str, int] = {}
     for i, p in enumerate(rep["performers"]):
         w = f"performers[{i}]"
+        if len(p["name"]) > limits.MAX_NAME_CHARS:
+            raise bad(f"{w}.name", f"a name of at most {limits.MAX_NAME_CHARS} characters")
         n = p.get("frames", limits.MAX_OUTPUT_FRAMES)
-        whole(n, f"{w}.frames", 1, 10**8)
+        whole(n, f"{w}.frames", 1, limits.MAX_SOURCE_FRAMES)
         frames[p["name"]] = n
-        real(p.get("source_fps", 1.0), f"{w}.source_fps", 1e-6, 1e6)
+        real(p.get("source_fps", limits.MIN_FPS), f"{w}.source_fps", limits.MIN_FPS,
+             limits.MAX_FPS)
+        real(p.get("metres_per_unit", 1.0), f"{w}.metres_per_unit",
+             limits.MIN_METRES_PER_UNIT, limits.MAX_METRES_PER_UNIT)
         pl = table(p.get("placement", {}), f"{w}.placement")
         real(pl.get("yaw_deg", 0.0), f"{w}.placement.yaw_deg")
         vec(pl.get("translate", [0.0, 0.0, 0.0]), f"{w}.placement.translate")
