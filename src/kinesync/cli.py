@@ -381,6 +381,22 @@ def cmd_make_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _take_files(scene: Path, data: Any) -> list[Path]:
+    """The scene file and what its performers read (BVH files, mesh frames' folders): the
+    inputs an output file must never be."""
+    out = [Path(scene)]
+    base = Path(scene).parent
+    for p in (data.get("performers") if isinstance(data, dict) else None) or []:
+        if not isinstance(p, dict):
+            continue
+        if isinstance(p.get("bvh"), str):
+            out.append(base / p["bvh"])
+        if isinstance(p.get("mesh"), str):
+            m = base / p["mesh"]
+            out.append(m if m.is_dir() else m.parent)
+    return out
+
+
 def cmd_suggest(args: argparse.Namespace) -> int:
     """Candidate keyframe pairs from the motion itself, as a table and a TOML snippet."""
     from .scene import load_scene
@@ -412,8 +428,8 @@ def cmd_suggest(args: argparse.Namespace) -> int:
     if out.is_dir():
         raise InputError("--out names a folder; give a file name, e.g. snippet.toml",
                          file=out)
-    write_output(out, (text + "\n").encode("utf-8"), force=args.force, inputs=[args.scene],
-                 where="--out")
+    write_output(out, (text + "\n").encode("utf-8"), force=args.force,
+                 inputs=_take_files(args.scene, data), where="--out")
     print(table(sug))
     print(f"\n{what} written to {out}")
     return 0

@@ -150,6 +150,10 @@ def test_suggest_never_replaces_its_scene(tiny_inputs: Path) -> None:
     text = tiny_inputs.read_text()
     rc, out = run("suggest", str(tiny_inputs), "--out", str(tiny_inputs), "--force")
     assert rc == 2 and "input" in out and tiny_inputs.read_text() == text
+    take = tiny_inputs.parent / "a.bvh"
+    bvh = take.read_bytes()
+    rc, out = run("suggest", str(tiny_inputs), "--out", str(take), "--force")
+    assert rc == 2 and "input" in out and take.read_bytes() == bvh
     snippet = tiny_inputs.parent / "snippet.toml"
     assert run("suggest", str(tiny_inputs), "--out", str(snippet))[0] == 0
     assert run("suggest", str(tiny_inputs), "--out", str(snippet))[0] == 2
