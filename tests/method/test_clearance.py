@@ -294,3 +294,21 @@ def test_planted_runs_move_together():
     assert on.tolist() == [False, True, True, True, True, True, False]
     assert np.array_equal(out[1], [0.1, 0, 0]) and np.array_equal(out[3], [0.1, 0, 0])
     assert np.array_equal(out[4], [0, 0, 0.05]) and np.array_equal(out[5], [0.2, 0, 0])
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_one_pass_equals_the_pairwise_clearance(seed):
+    """clearances (every pair at once) gives what clearance gives, for any and torso."""
+    rng = np.random.default_rng(seed)
+    m, bx, by = 7, 5, 4
+
+    def bodies(b: int) -> cl.Bodies:
+        a = rng.normal(size=(m, b, 3))
+        return cl.Bodies(a, a + rng.normal(scale=0.3, size=(m, b, 3)),
+                         rng.uniform(0.02, 0.2, b), rng.random(b) < 0.5, ("x",) * b)
+
+    x, y = bodies(bx), bodies(by)
+    d, dt = cl.clearances(x, y)
+    assert np.allclose(d, cl.clearance(x, y)[0])
+    assert np.allclose(dt, cl.clearance(x, y, torso_only=True)[0], equal_nan=True)

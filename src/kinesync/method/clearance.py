@@ -60,9 +60,9 @@ _ARM = re.compile(r"arm|shldr|shoulder", re.I)
 def part_of(parent: str, child: str) -> str | None:
     """The body part of the bone from joint ``parent`` to ``child`` (an end site is named
     ``"EndSite" + parent``), or None for a finger bone beyond the hand (left out: the hand's
-    own capsules cover it). Torso: hips, spine, chest, pelvis and the bones to the hips,
-    collars and neck."""
-    if _FINGER.search(parent):
+    own capsule covers it) and an eye's (inside the head's). Torso: hips, spine, chest,
+    pelvis and the bones to the hips, collars and neck."""
+    if _FINGER.search(parent) or re.search(r"eye", parent, re.I):
         return None
     if _HAND.search(parent) or _FINGER.search(child):
         return "hand"
@@ -105,14 +105,20 @@ class Bodies:
 def bones(node_names: Sequence[str], parents: Sequence[int], params: ClearanceParams
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
     """The capsules of a skeleton: parent index, child index (B,), radius (B,) and part of
-    each bone (:func:`part_of`); zero-length bones are kept (a sphere)."""
+    each bone (:func:`part_of`); zero-length bones are kept (a sphere); a hand is one
+    capsule, to its first finger other than the thumb."""
     pa, ch, parts = [], [], []
+    hands: set[int] = set()
     for j, p in enumerate(parents):
         if p < 0:
             continue
         part = part_of(node_names[p], node_names[j])
-        if part is None:
-            continue
+        if part is None or (part == "hand" and p in hands):
+            continue                      # one capsule per hand: the first finger's
+        if part == "hand" and _HAND.search(node_names[p]) and "thumb" in node_names[j].lower():
+            continue                      # not the thumb's (short, sideways)
+        if part == "hand":
+            hands.add(p)
         pa.append(p)
         ch.append(j)
         parts.append(part)
@@ -215,6 +221,52 @@ def clearance(x: Bodies, y: Bodies, torso_only: bool = False
     return best, px, py
 
 
+#: Capsule pairs × frames handled at once by :func:`clearances` (bounds its memory).
+_CHUNK = 1 << 17
+
+
+def clearances(x: Bodies, y: Bodies) -> tuple[np.ndarray, np.ndarray]:
+    """Clearance (M,) of any capsules and of torso capsules of two performers at the same M
+    instants; NaN where either is absent (or has no torso). Exact, with the work bounded:
+    per frame and capsule pair, the midpoint distance gives an upper bound of the segment
+    distance and, less both half-lengths, a lower bound; only the pairs whose lower bound
+    is within the frame's smallest upper bound are measured exactly."""
+    m = x.a.shape[0]
+    nx, ny = len(x.radius), len(y.radius)
+    pair_torso = x.torso[:, None] & y.torso[None, :]
+    rad = x.radius[:, None] + y.radius[None, :]
+    d_all = np.full(m, np.inf)
+    d_torso = np.full(m, np.inf)
+    if nx and ny:
+        mx, my = 0.5 * (x.a + x.b), 0.5 * (y.a + y.b)
+        hx = 0.5 * np.linalg.norm(x.b - x.a, axis=-1)
+        hy = 0.5 * np.linalg.norm(y.b - y.a, axis=-1)
+        step = max(1, _CHUNK // (nx * ny))
+        for f0 in range(0, m, step):
+            sl = slice(f0, min(m, f0 + step))
+            cd = np.linalg.norm(mx[sl, :, None] - my[sl, None], axis=-1)     # (f, Bx, By)
+            ub = cd - rad
+            lb = ub - hx[sl, :, None] - hy[sl, None, :]
+            with np.errstate(invalid="ignore"):
+                best = np.nanmin(np.where(np.isfinite(ub), ub, np.inf), axis=(1, 2))
+                ubt = np.where(pair_torso & np.isfinite(ub), ub, np.inf)
+                best_t = ubt.min(axis=(1, 2))
+                cand = (lb <= best[:, None, None]) | (pair_torso
+                                                      & (lb <= best_t[:, None, None]))
+            fi, i, j = np.nonzero(cand)
+            if fi.size == 0:
+                continue
+            f = fi + f0
+            cx, cy = segment_closest(x.a[f, i], x.b[f, i], y.a[f, j], y.b[f, j])
+            dist = np.linalg.norm(cx - cy, axis=-1) - rad[i, j]
+            np.minimum.at(d_all, f, dist)
+            t = pair_torso[i, j]
+            np.minimum.at(d_torso, f[t], dist[t])
+    d_all[~np.isfinite(d_all)] = np.nan
+    d_torso[~np.isfinite(d_torso)] = np.nan
+    return d_all, d_torso
+
+
 # ------------------------------------------------------------------------------------------
 # the measure, per pair and segment
 
@@ -248,8 +300,7 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
     seg_of = np.clip(np.searchsorted(kt, t + 1e-9, side="right") - 1, 0, len(kt) - 1)
     pairs: dict[str, Any] = {}
     for i, j in pair_names(names):
-        d, _, _ = clearance(at[i], at[j])
-        dt, _, _ = clearance(at[i], at[j], torso_only=True)
+        d, dt = clearances(at[i], at[j])
         segs: list[dict[str, Any]] = []
         for k in range(len(kt)):
             sel = np.flatnonzero((seg_of == k) & np.isfinite(d))
