@@ -503,3 +503,22 @@ def test_client_closing_mid_body_prints_no_traceback(studio, capfd) -> None:
     time.sleep(0.5)
     assert c.call("GET", "/api/scene")[0] == 200
     assert "Traceback" not in capfd.readouterr().err
+
+
+def test_scene_files_written_through_the_checked_writer(tmp_path: Path) -> None:
+    """The one scene-file builder (``kinesync new``, the demo, the benchmark) writes through
+    the checked writer: never into a FIFO, never over an input."""
+    import tomlkit
+
+    from kinesync.tools.scene_file import write_document
+
+    fifo = tmp_path / "scene.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(OutputError, match="FIFO"):
+        write_document(fifo, tomlkit.document())
+    take = tmp_path / "a.bvh"
+    take.write_text("HIERARCHY\n")
+    with pytest.raises(OutputError, match="input"):
+        write_document(take, tomlkit.document(), inputs=[take])
+    assert take.read_text() == "HIERARCHY\n"
+    assert write_document(tmp_path / "new.toml", tomlkit.document()).is_file()

@@ -115,12 +115,17 @@ def scene_document(performers: Iterable[PerformerLike],
     return doc
 
 
-def write_document(file: str | os.PathLike[str], doc: TOMLDocument) -> Path:
-    """Write ``doc`` to ``file`` atomically (its folder must exist); returns the path."""
-    from ..io.files import atomic_write
+def write_document(file: str | os.PathLike[str], doc: TOMLDocument, *, force: bool = True,
+                   inputs: Sequence[str | os.PathLike[str]] = ()) -> Path:
+    """Write ``doc`` to ``file`` through the one checked writer
+    (:func:`kinesync.io.files.write_output`: atomic, never onto a folder, a FIFO or a device,
+    nor into ``inputs``; an existing file only with ``force``); its folder must exist.
+    Returns the path."""
+    from ..io.files import write_output
 
     file = Path(file)
-    atomic_write(file, scene_text(doc).encode("utf-8"))
+    write_output(file, scene_text(doc).encode("utf-8"), force=force, inputs=inputs,
+                 where="--out")
     return file
 
 
