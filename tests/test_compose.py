@@ -210,6 +210,8 @@ def test_first_performers_error_stops_the_other_loads(monkeypatch):
         raise InputError("B's own error")
 
     monkeypatch.setattr(comp, "load_take", fake_load)
+    # the scene's files are stand-ins: skip the check that every named file exists
+    monkeypatch.setattr("kinesync.scene.check_files", lambda scene: None)
     with pytest.raises(InputError, match="frame 3 is broken"):
         comp.compose(scene)
     assert len(b_ticks) < 200  # stopped within a few frames, not after 2000
