@@ -24,11 +24,11 @@ if [ ! -f "$stamp" ]; then
   touch "$stamp"
 fi
 # kinesync's file kernels compiled into numba's cache (src/kinesync/io/kernel.py), once per
-# change of their sources or of numba: about a minute that the first command would spend
+# change of their sources or of numba: about 70 s (two cores) that the first command would spend
 # otherwise. SETUP_KERNELS=0 leaves it to the caller (scripts/test.sh runs it alongside
 # the linters). Where it fails, each kernel compiles on its first call instead.
 if [ "${SETUP_KERNELS:-1}" != "0" ] && ! .venv/bin/kinesync kernels --check > /dev/null; then
-  echo "compiling kinesync's kernels into numba's cache (about a minute, once per change of them)"
+  echo "compiling kinesync's kernels into numba's cache (about 70 s on two cores, once per change of them)"
   if .venv/bin/kinesync kernels --build > .venv/build_kernels.log 2>&1; then
     tail -n 1 .venv/build_kernels.log
   else

@@ -472,7 +472,7 @@ def cmd_kernels(args: argparse.Namespace) -> int:
         if cache.warm() and not args.force:
             out_console.print("kernels: compiled in numba's cache already")
             return 0
-        console.print("compiling kinesync's kernels into numba's cache (about a minute "
+        console.print("compiling kinesync's kernels into numba's cache (about 70 s on two cores "
                       "when none is cached)")
         cache.build(say=lambda line: console.print(line, soft_wrap=True))
         return 0
@@ -721,7 +721,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Say where numba caches kinesync's file kernels (the OBJ, "
                                    "PLY, BVH and number parsers and writers) and whether "
                                    "every kernel the commands call is compiled there. They "
-                                   "compile on first use (about a minute for all of them, "
+                                   "compile on first use (about 70 s for all of them on two cores, "
                                    "once per change of their sources or of numba); --build "
                                    "does it ahead of the first command, as scripts/setup.sh "
                                    "does.")
