@@ -683,7 +683,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "between the two performers by normalised time and kind, and print "
                     "frame, time and reason of each pair, then a TOML snippet (keyframes "
                     "per performer and [[relations]] placeholders with the current B - A "
-                    "root vector) to paste into the scene.")
+                    "root vector) to paste into the scene. A scene whose performers have "
+                    "only their take (bvh/mesh and units: no keyframes or no relations) "
+                    "gets a complete starter scene instead, which `kinesync edit` "
+                    "composes as it stands (`kinesync new` makes one from two files).")
     g.add_argument("scene", type=Path, help="scene file (TOML) with two performers")
     g.add_argument("--out", "-o", type=Path, default=None,
                    help="write the snippet to this file (default: print it)")
