@@ -462,6 +462,7 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
                 excess = np.where(np.isfinite(excess), excess, -np.inf)
                 bad = excess > TOLERANCE
                 bad[np.asarray(keyframes[me])] = False
+                bad[int(keyframes[me][-1]):] = False    # the tail moves rigidly (eq. 8 tail)
                 if not bad.any():
                     continue
                 worst = max(worst, float(excess[bad].max()))
