@@ -144,6 +144,8 @@ def test_usd_force_replaces_only_its_own_clips(result: Path, tmp_path: Path) -> 
                "50")[0] == 0
     assert sorted(p.name for p in foreign.iterdir()) == clips
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    rc, text = run("export", str(result), "--usd", str(result / "B" / "s.usdc"))
+    assert rc == 2 and "frames of performer 'B'" in text and not (result / "B" / "s.usdc").exists()
 
 
 def test_suggest_never_replaces_its_scene(tiny_inputs: Path) -> None:

@@ -750,6 +750,11 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     out = target.path
     tick = progress or (lambda _w, _i, _n: None)
     rep, perf, n_out = _read_result(folder)
+    for p in perf:  # the stage may sit in the result folder, never among a take's frames
+        if p.mesh is not None and (is_within(out, p.mesh.dir)
+                                   or is_within(clips_folder(out), p.mesh.dir)):
+            raise OutputError(f"{out} is inside the frames of performer '{p.name}' "
+                              f"({p.mesh.dir}); name a stage outside them")
     fps = float(rep["output_fps"])
     up = str(rep["up"]).lower()
     if up not in ("y", "z"):
