@@ -312,3 +312,26 @@ def test_one_pass_equals_the_pairwise_clearance(seed):
     d, dt = cl.clearances(x, y)
     assert np.allclose(d, cl.clearance(x, y)[0])
     assert np.allclose(dt, cl.clearance(x, y, torso_only=True)[0], equal_nan=True)
+
+
+def test_relation_wins_and_the_warning_says_where(tmp_path):
+    """A relation that puts B's torso into A's at keyframe 2: the relation holds exactly,
+    the overlap stays there, and the warning names the keyframe."""
+    from kinesync.summary import warnings
+
+    (tmp_path / "a.bvh").write_text(tiny_bvh(n=60, speed=1.0))
+    (tmp_path / "b.bvh").write_text(tiny_bvh(n=60, seed=1, speed=1.0))
+    perf = tiny_performers({"keyframes": [0, 20, 40],
+                            "place": {"yaw_deg": 180.0, "translate": [3.0, 0.0, 0.0]}})
+    rels = [{"keyframe": 2, "offset": [0.1, 0.0, 0.0]},
+            {"keyframe": 3, "offset": [-1.2, 0.0, 0.5]}]
+    res = compose(load_scene(write_scene(tmp_path / "scene.toml", perf, rels, output_fps=30,
+                                         placement={"orient": False})))
+    a, b = res.performers
+    k = 1
+    got = (b.edited_root[b.take.keyframes[k]] - a.edited_root[a.take.keyframes[k]])[[0, 2]]
+    assert np.abs(got - [0.1, 0.0]).max() < 1e-9
+    assert res.clearance["apart"]["keyframe_depth_m"]["A|B"][1] > 0.1
+    (w,) = [w for w in warnings(res) if w["code"] == "overlap"]
+    assert w["keyframes"] == [2] and "keyframe 2" in w["message"]
+    assert "relation wins" in w["message"] and "offset apart" in w["hint"]
