@@ -329,8 +329,13 @@ def cmd_synth(args: argparse.Namespace) -> int:
         mpu = metres_per_unit(args.units)
     except ValueError as e:
         raise InputError(str(e), where="--units") from None
-    paths = synth_video(args.bvh, mpu, args.out, fmt=args.format, seed=args.seed,
-                        voxel=args.voxel)
+    if args.format == "splat":  # 3D Gaussian splats on the same body (tools/splat.py)
+        from .tools.splat import synth_splats
+
+        paths = synth_splats(args.bvh, mpu, args.out, seed=args.seed, voxel=args.voxel)
+    else:
+        paths = synth_video(args.bvh, mpu, args.out, fmt=args.format, seed=args.seed,
+                            voxel=args.voxel)
     console.print(f"wrote {len(paths)} {args.format.upper()} frames to {args.out}/")
     return 0
 
@@ -622,8 +627,9 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("bvh", type=Path, help="input BVH")
     y.add_argument("--out", "-o", type=Path, required=True, help="folder for frame_NNNNN.*")
     y.add_argument("--units", default="m", help="length unit of the BVH (default m)")
-    y.add_argument("--format", choices=MESH_FORMATS, default="ply",
-                   help="mesh file format of the frames (default ply)")
+    y.add_argument("--format", choices=(*MESH_FORMATS, "splat"), default="ply",
+                   help="mesh file format of the frames (default ply; splat: 3D Gaussian "
+                        "splat PLYs on the same body)")
     y.add_argument("--voxel", type=float, default=0.025, help="voxel size, metres")
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
     y.set_defaults(func=cmd_synth)

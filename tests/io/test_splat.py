@@ -216,3 +216,80 @@ def test_root_is_opacity_weighted_and_floor_ignores_floaters(tmp_path: Path) -> 
     plain = read_track([p], splat=False, jobs=1)
     assert plain.bbox_min[0, 1] == pytest.approx(-3.0)
     np.testing.assert_allclose(plain.centroid[0], [2.0, 0.0, 0.0])
+
+
+SAMBA = "mesh4d/vlasic_samba/samba_mesh_0000-0174.obj.tar.xz"
+
+
+def test_samba_splats_root_floor_and_turn(data_dir: Path, tmp_path: Path) -> None:
+    """Real motion: splats made from every 10th samba frame (a captured dancer, metres, y up).
+    The splat root follows the mesh's centroid, the floor is the mesh's lowest point (the
+    floaters below it are ignored), and a turned rewrite of the sequence keeps each frame's
+    SH colour seen from the turned direction."""
+    import tarfile
+
+    from kinesync.io.mesh import read_mesh
+    from kinesync.io.meshseq import MeshSequence, write_frames
+    from kinesync.tools.splat import splat_sequence_of_meshes
+
+    objs = tmp_path / "samba"
+    objs.mkdir()
+    with tarfile.open(data_dir / SAMBA, "r:xz") as tar:
+        for m in tar:
+            if m.isfile() and m.name.endswith(".obj") and int(m.name[-8:-4]) % 10 == 0:
+                data = tar.extractfile(m)
+                assert data is not None
+                (objs / Path(m.name).name).write_bytes(data.read())
+    meshes = sorted(objs.glob("*.obj"))
+    paths = splat_sequence_of_meshes(meshes, tmp_path / "splats", per_frame=3000)
+    track = read_track(paths, jobs=1)
+    mesh_lo = np.array([read_mesh(p).positions[:, 1].min() for p in meshes])
+    mesh_c = np.array([read_mesh(p).positions.mean(axis=0) for p in meshes])
+    assert np.abs(track.bbox_min[:, 1] - mesh_lo).max() < 0.02       # floaters: 5-15 cm below
+    assert np.linalg.norm(track.centroid - mesh_c, axis=1).max() < 0.1
+    assert np.ptp(track.centroid[:, 0]) > 0.3                         # she travels
+    out = tmp_path / "out"
+    out.mkdir()
+    yaw = np.linspace(0.2, 1.2, len(paths))
+    write_frames(MeshSequence(tuple(paths)), range(len(paths)), out,
+                 np.zeros((len(paths), 3)), yaw, up=1, jobs=1)
+    rng = np.random.default_rng(5)
+    for p, y in zip(paths, yaw, strict=True):
+        a, b = _rows(p), _rows(out / p.name)
+        d = _unit(len(a), rng)
+        r = yaw_matrix(float(y), 1)
+        np.testing.assert_allclose(_colour(b, d @ r.T, 3), _colour(a, d, 3), atol=2e-5)
+
+
+def test_compiled_turn_equals_the_numpy_turn() -> None:
+    """The one-pass kernel of io/ply.py and the numpy path of turn_splat_rows give the same
+    float32 values (to one rounding), degrees 0-3."""
+    from kinesync.io.ply import _turn_splats
+
+    r = yaw_matrix(0.7, 2)
+    for degree in range(4):
+        rows = splats_of_mesh(_V, _F, _C, 300, seed=degree, degree=degree)
+        a, b = rows.copy(), rows.copy()
+        splat.turn_splat_rows(a, r)
+        splat.turn_splat_rows(b, r, _turn_splats)
+        for n in a.dtype.names or ():
+            np.testing.assert_allclose(b[n], a[n], rtol=1e-6, atol=1e-7, err_msg=n)
+        assert a["opacity"].tobytes() == rows["opacity"].tobytes()
+
+
+def test_synth_format_splat_makes_splat_frames(tmp_path: Path) -> None:
+    """``kinesync synth --format splat``: one 3DGS PLY a frame on the synthetic body, its
+    root track that of the body."""
+    from kinesync.cli import main
+
+    from ..inputs import tiny_bvh
+
+    bvh = tmp_path / "take.bvh"
+    bvh.write_text(tiny_bvh(3))
+    out = tmp_path / "splats"
+    assert main(["synth", str(bvh), "--format", "splat", "--out", str(out)]) == 0
+    frames = sorted(out.glob("frame_*.ply"))
+    assert len(frames) == 3 and all(splat.is_splat_file(p) for p in frames)
+    track = read_track(frames, jobs=1)
+    assert 0.2 < track.centroid[0, 1] < 1.2        # the legs of the two-legged body
+    assert abs(track.bbox_min[0, 1]) < 0.1         # the floor at the feet, floaters aside

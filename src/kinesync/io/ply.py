@@ -824,7 +824,7 @@ def _translate_binary_fixed(
         for name, col in turn.columns(lambda a: rows[a], src, with_splat=False).items():
             rows[name] = col
         if turn.splat:
-            _splat.turn_splat_rows(rows, turn.r)
+            _splat.turn_splat_rows(rows, turn.r, _turn_splats)
     _atomic_write(dst, data, _FileRange(src, vend, size - vend))
 
 
@@ -1087,6 +1087,35 @@ def _ascii_faces_kernel(buf, starts, ends, is_list, target):
 _COLOURS = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green",
                                                          "diffuse_blue"))
 _UVS = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"), ("texture_s", "texture_t"))
+
+
+@_jit
+def _turn_splats(flat, q0, r0, per, d, lo, hi, qr):  # pragma: no cover - compiled
+    """Turn each row of a splat frame's (V, P) float matrix in place: its quaternion in
+    columns ``q0..q0+3`` (w first) becomes ``qr ⊗ q``; its SH coefficients in columns
+    ``r0..r0+3*per-1`` (3 channels of ``per``) become ``d @ c``, ``d`` block-diagonal (row
+    j's block: columns ``lo[j]..hi[j]-1``); float64 arithmetic, each value rounded once."""
+    tmp = np.empty(max(per, 1))
+    w0, x0, y0, z0 = qr[0], qr[1], qr[2], qr[3]
+    for i in range(flat.shape[0]):
+        row = flat[i]
+        qw = np.float64(row[q0])
+        qx = np.float64(row[q0 + 1])
+        qy = np.float64(row[q0 + 2])
+        qz = np.float64(row[q0 + 3])
+        row[q0] = w0 * qw - x0 * qx - y0 * qy - z0 * qz
+        row[q0 + 1] = w0 * qx + x0 * qw + y0 * qz - z0 * qy
+        row[q0 + 2] = w0 * qy - x0 * qz + y0 * qw + z0 * qx
+        row[q0 + 3] = w0 * qz + x0 * qy - y0 * qx + z0 * qw
+        for c in range(3):
+            base = r0 + c * per
+            for j in range(per):
+                tmp[j] = row[base + j]
+            for j in range(per):
+                acc = 0.0
+                for k in range(lo[j], hi[j]):
+                    acc += d[j, k] * tmp[k]
+                row[base + j] = acc
 
 
 def _face_target(el: PlyElement) -> int | None:

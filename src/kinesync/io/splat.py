@@ -197,11 +197,13 @@ def turn_splat_columns(get: Callable[[str], np.ndarray], names: Sequence[str],
     return out
 
 
-def turn_splat_rows(rows: np.ndarray, r: np.ndarray) -> None:
+def turn_splat_rows(rows: np.ndarray, r: np.ndarray, kernel: Callable | None = None) -> None:
     """Turn, in place, the ``rot_0..3`` and ``f_rest_*`` fields of ``rows`` (a structured
     array of a splat frame's vertex rows) by ``r`` (3, 3), as :func:`turn_splat_columns`.
     Where every property has one float dtype (the 3DGS files) the rows are one (V, P)
-    matrix: each group of fields is gathered, turned and scattered once."""
+    matrix, turned row by row in one pass by ``kernel`` (``io/ply.py``'s compiled
+    ``_turn_splats``, where rot_0..3 and f_rest_* are runs of columns, as in the 3DGS
+    layout), or else by numpy (each group of fields gathered, turned and scattered once)."""
     names = list(rows.dtype.names or ())
     fields: dict = dict(rows.dtype.fields or {})
     dts = {fields[n][0] for n in names}
@@ -214,18 +216,28 @@ def turn_splat_rows(rows: np.ndarray, r: np.ndarray) -> None:
         return
     flat = rows.view(dt).reshape(len(rows), len(names))
     qi = _span([names.index(n) for n in ROT])
+    degree = sh_degree(names) or 0
+    per = (degree + 1) ** 2 - 1
+    ri = _span([names.index(f"f_rest_{i}") for i in range(3 * per)]) if per else slice(0, 0)
+    if kernel is not None and isinstance(qi, slice) and isinstance(ri, slice):
+        d = np.zeros((max(per, 1), max(per, 1)))
+        lo = np.zeros(max(per, 1), np.int64)
+        hi = np.zeros(max(per, 1), np.int64)
+        for l in range(1, degree + 1):
+            a, b = l * l - 1, (l + 1) ** 2 - 1
+            d[a:b, a:b] = sh_rotation(r, l)
+            lo[a:b], hi[a:b] = a, b
+        kernel(flat, qi.start, ri.start, per, d, lo, hi, quat_of_matrix(r))
+        return
     q = flat[:, qi].astype(np.float64)
     flat[:, qi] = quat_multiply(quat_of_matrix(r), q).astype(dt)
-    degree = sh_degree(names) or 0
     if degree == 0:
         return
-    per = (degree + 1) ** 2 - 1
-    ri = _span([names.index(f"f_rest_{i}") for i in range(3 * per)])
     rest = flat[:, ri].astype(np.float64).reshape(3 * len(rows), per)
     out = np.empty_like(rest)
     for l in range(1, degree + 1):  # one GEMM a degree over every splat and channel
-        lo, hi = l * l - 1, (l + 1) ** 2 - 1
-        out[:, lo:hi] = rest[:, lo:hi] @ sh_rotation(r, l).T
+        a, b = l * l - 1, (l + 1) ** 2 - 1
+        out[:, a:b] = rest[:, a:b] @ sh_rotation(r, l).T
     flat[:, ri] = out.reshape(len(rows), 3 * per).astype(dt)
 
 

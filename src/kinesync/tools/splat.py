@@ -18,8 +18,8 @@ import numpy as np
 
 from ..io.splat import SH_C0
 
-__all__ = ["splat_dtype", "splat_sequence_of_meshes", "splats_of_mesh", "write_splat_ply",
-           "write_splat_sequence"]
+__all__ = ["splat_dtype", "splat_sequence_of_meshes", "splats_of_mesh", "synth_splats",
+           "write_splat_ply", "write_splat_sequence"]
 
 
 def splat_dtype(degree: int = 3) -> np.dtype:
@@ -118,3 +118,20 @@ def splat_sequence_of_meshes(paths: Sequence[Path], out_dir: Path, **kw) -> list
             yield m.positions, m.faces, col
 
     return write_splat_sequence(meshes(), out_dir, **kw)
+
+
+def synth_splats(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, seed: int = 0,
+                 voxel: float = 0.025, per_frame: int = 4000) -> list[Path]:
+    """A synthetic splat performer from a BVH take (``kinesync synth --format splat``): the
+    synthetic 3D video's body (:func:`kinesync.tools.synth.synthesize_frames`) made into
+    splats each frame, ``frame_NNNNN.ply`` in the BVH's units."""
+    from ..io.bvh import read_bvh
+    from .synth import synthesize_frames
+
+    take = read_bvh(bvh_path, metres_per_unit=metres_per_unit)
+    nodes = take.bvh.nodes
+    index = {id(n): i for i, n in enumerate(nodes)}
+    parents = [index[id(n.parent)] if n.parent is not None else -1 for n in nodes]
+    frames = ((v / metres_per_unit, f, c) for v, f, c in
+              synthesize_frames(take.positions, parents, voxel=voxel, seed=seed))
+    return write_splat_sequence(frames, out_dir, per_frame=per_frame, name="frame", seed=seed)
