@@ -174,7 +174,7 @@ def is_within(dst: Path, src: Path) -> bool:
 
 
 def check_output_file(dst: str | Path, *, force: bool = False, replace: bool = False,
-                      inputs: Iterable[str | Path] = (), where: str | None = None,
+                      inputs: Iterable[str | os.PathLike[str]] = (), where: str | None = None,
                       ) -> OutputTarget:
     """Check the output file ``dst`` before any work is done and say where it goes.
 
@@ -252,7 +252,7 @@ def place_output(tmp: Path, target: OutputTarget) -> None:
 
 def write_output(dst: str | Path, *parts: bytes | bytearray | memoryview | np.ndarray,
                  force: bool = False, replace: bool = False,
-                 inputs: Iterable[str | Path] = (), where: str | None = None) -> Path:
+                 inputs: Iterable[str | os.PathLike[str]] = (), where: str | None = None) -> Path:
     """The one writer of a file a command is asked to write (``view --export``,
     ``suggest --out``, the studio's Save; ``export --usd`` through :func:`check_output_file`
     and :func:`place_output`): checked (:func:`check_output_file`), written to an exclusive
