@@ -2,10 +2,13 @@
 
 For each pair and difficulty (easy, hard) a separate capture of B is simulated with a fixed,
 printed seed (kinesync.tools.benchmark.simulate_separate, scene files in a temporary folder), then
-composed with ``--preset paper`` and with the default preset. One table: relative error
+composed with ``--preset paper`` and with the default preset (also without its ``[path]
+clearance``). One table: relative error
 (eq. 15-17, mean over segments, cm) before and after, and the mean horizontal speed of
 contact feet (cm/s, kinesync.metrics.foot_skate, mean over both performers' contact steps)
-before and after, all measured in this run.
+before and after, all measured in this run; a second table: the overlap of bodies beyond
+the together capture's (kinesync.method.clearance capsules), the error and the added slide,
+without and with ``[path] clearance``.
 
     PYTHONPATH=src python bench/real_pairs.py [--quick]
 """
@@ -52,6 +55,48 @@ def skate_mean(fs: dict, which: str) -> float:
     return s / n if n else float("nan")
 
 
+def truth_clearance(sc: kinesync.Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Clearance (any capsules, torsos) per frame of the together capture (the scene's
+    ``[evaluation] reference``), with the scene's capsules (kinesync.method.clearance)."""
+    from kinesync.io.bvh import read_bvh
+    from kinesync.method import clearance as cl
+
+    assert sc.reference is not None
+    bodies = []
+    for spec in sc.performers[:2]:
+        t = read_bvh(sc.reference[spec.name], metres_per_unit=spec.metres_per_unit)
+        index = {id(nd): j for j, nd in enumerate(t.bvh.nodes)}
+        parents = [-1 if nd.parent is None else index[id(nd.parent)] for nd in t.bvh.nodes]
+        n = t.n_frames
+        bodies.append(cl.skeleton_bodies(t.positions, t.node_names, parents, np.zeros(n),
+                                         np.zeros((n, 3)), sc.up, sc.clearance))
+    d, _, _ = cl.clearance(bodies[0], bodies[1])
+    dt, _, _ = cl.clearance(bodies[0], bodies[1], torso_only=True)
+    return d, dt
+
+
+def excess_overlap(r: kinesync.Result, truth: tuple[np.ndarray, np.ndarray]) -> dict:
+    """Overlap of the composition beyond the together capture's at the same instant (A's
+    frame a(τ) is the capture's frame, spec §2.5): the share of output instants where the
+    bodies (any capsules) or the torsos overlap more than 2 cm deeper than in the capture,
+    and the deepest such excess of the torsos (cm)."""
+    from kinesync.timeline import source_frames_at
+
+    assert r.clearance is not None
+    pair = r.clearance["after"]["pairs"][f"{r.names[0]}|{r.names[1]}"]
+    out = {}
+    for key, ref, col in (("any", truth[0], "distance_m"), ("torso", truth[1],
+                                                            "torso_distance_m")):
+        d = np.array([np.nan if x is None else x for x in pair[col]])
+        a = np.rint(source_frames_at(r.performers[0].after.frame_times,
+                                     np.arange(len(d)) / r.scene.output_fps))
+        ok = np.isfinite(a) & np.isfinite(d)
+        ex = np.maximum(0.0, -d[ok]) - np.maximum(0.0, -ref[a[ok].astype(int)])
+        out[f"{key}_share"] = float(np.mean(ex > 0.02)) if ex.size else 0.0
+        out[f"{key}_worst_cm"] = float(max(0.0, ex.max()) * 100.0) if ex.size else 0.0
+    return out
+
+
 def run(quick: bool) -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory(prefix="kinesync-bench-") as tmp:
@@ -63,10 +108,14 @@ def run(quick: bool) -> list[dict]:
                 scene = simulate_separate(a, b, seed=seed, difficulty=diff, units=units,
                                           out_dir=out, a_frames=trim)
                 res = {}
-                for preset in ("paper", "default", "oriented", "paper+hold", "vary"):
+                for preset in ("paper", "default", "oriented", "paper+hold", "vary",
+                               "no clearance"):
                     sc = kinesync.load_scene(scene, preset="paper" if preset == "paper+hold"
                                              else preset if preset in ("paper", "default")
                                              else None)
+                    if preset == "no clearance":  # the default without [path] clearance
+                        sc = dataclasses.replace(sc, path_params=dataclasses.replace(
+                            sc.path_params, clearance=False))
                     if preset == "vary":  # the default plus the slowly varying turn
                         sc = dataclasses.replace(sc, vary=True)
                     if preset == "paper+hold":  # the contact hold alone, on the paper
@@ -77,6 +126,9 @@ def run(quick: bool) -> list[dict]:
                             sc.path_params, hold=0.0))
                     r = kinesync.compose(sc)
                     res[preset] = r.metrics
+                    if preset in ("default", "no clearance"):
+                        truth = truth_clearance(sc)
+                        res[preset] = {**r.metrics, "excess": excess_overlap(r, truth)}
                 sug = suggestion_error(scene)      # keyframe suggestions vs the truth
                 e_p = res["paper"]["relative_error_cm"]
                 e_d = res["default"]["relative_error_cm"]
@@ -100,6 +152,11 @@ def run(quick: bool) -> list[dict]:
                        "acc_default": res["default"]["acceleration_change"]["B"]["rms_m_s2"],
                        "sugg_ms": 0.5 * (sug["A"]["ms"] + sug["B"]["ms"]),
                        "even_ms": 0.5 * (sug["even"]["A"]["ms"] + sug["even"]["B"]["ms"]),
+                       "err_noclr": res["no clearance"]["relative_error_cm"]["after_mean"],
+                       "slide_noclr": sum(v["added_slide_cm"] for v in
+                                          res["no clearance"]["foot_skate"].values()),
+                       "ex_noclr": res["no clearance"]["excess"],
+                       "ex": res["default"]["excess"],
                        "s": time.perf_counter() - t0}
                 rows.append(row)
                 print(f"  {name} {diff} seed={seed}: {row['s']:.1f} s", file=sys.stderr)
@@ -154,6 +211,31 @@ def main(argv: list[str] | None = None) -> int:
     print(f"added contact slide, sum over rows: paper {sp.sum():.1f} cm, paper + contact hold "
           f"{sh.sum():.1f} cm ({sh.sum() / sp.sum():.2f}x, error after/before "
           f"{np.mean(eh / b):.3f}), default {sd.sum():.1f} cm ({sd.sum() / sp.sum():.2f}x)")
+    print("clearance (method/clearance.py): overlap beyond the together capture at the same "
+          "instant, default preset without / with [path] clearance: share of output instants "
+          "with the bodies (any capsules) or the torsos > 2 cm deeper than captured (%), the "
+          "deepest torso excess (cm); error after/before and added slide (cm) without / with")
+    head2 = (f"{'pair':<12} {'diff':<5} | {'any % off':>9} {'on':>6} | {'torso % off':>11} "
+             f"{'on':>6} | {'worst cm off':>12} {'on':>6} | {'err/bef off':>11} {'on':>6} | "
+             f"{'slide off':>9} {'on':>6}")
+    print(head2)
+    print("-" * len(head2))
+    for r in rows:
+        x0, x1 = r["ex_noclr"], r["ex"]
+        print(f"{r['pair']:<12} {r['difficulty']:<5} | {x0['any_share'] * 100:>9.2f} "
+              f"{x1['any_share'] * 100:>6.2f} | {x0['torso_share'] * 100:>11.2f} "
+              f"{x1['torso_share'] * 100:>6.2f} | {x0['torso_worst_cm']:>12.1f} "
+              f"{x1['torso_worst_cm']:>6.1f} | {r['err_noclr'] / r['before']:>11.3f} "
+              f"{r['default'] / r['before']:>6.3f} | {r['slide_noclr']:>9.1f} {r['slide']:>6.1f}")
+    en = np.array([r["err_noclr"] for r in rows])
+    print(f"mean: any {np.mean([r['ex_noclr']['any_share'] for r in rows]) * 100:.2f} -> "
+          f"{np.mean([r['ex']['any_share'] for r in rows]) * 100:.2f} %, torso "
+          f"{np.mean([r['ex_noclr']['torso_share'] for r in rows]) * 100:.2f} -> "
+          f"{np.mean([r['ex']['torso_share'] for r in rows]) * 100:.2f} %, worst torso "
+          f"{max(r['ex_noclr']['torso_worst_cm'] for r in rows):.1f} -> "
+          f"{max(r['ex']['torso_worst_cm'] for r in rows):.1f} cm; error after/before "
+          f"{np.mean(en / b):.3f} -> {np.mean(d / b):.3f}; added slide "
+          f"{sum(r['slide_noclr'] for r in rows):.1f} -> {sd.sum():.1f} cm")
     return 0
 
 
