@@ -354,7 +354,7 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
         disps, apart = clearance.keep_apart(
             scene.names, bodies, times, [t.keyframes for t in takes], disps,
             lambda i, w, target: solve(i, (w, target)), up,
-            plants if scene.path_params.hold > 0 else None)
+            plants if scene.path_params.hold > 0 else None, scene.clearance.contact)
     for i, t in enumerate(takes):
         planted = plants[i]
         spec_place = scene.performers[i].place

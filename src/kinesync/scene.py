@@ -17,7 +17,7 @@ from typing import Any, overload
 from . import limits
 from .errors import InputError
 from .geometry import up_index
-from .method.clearance import RADII, WARN_DEPTH, ClearanceParams
+from .method.clearance import CONTACT, RADII, WARN_DEPTH, ClearanceParams
 from .method.contacts import MIN_FLIGHT_S
 from .method.orientation import MAX_TURN_DEG, MAX_TURN_RATE_DEG_S
 from .method.path import PathParams
@@ -38,7 +38,7 @@ _KEYS: dict[str, set[str]] = {
     "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change",
                "min_flight_s"},
     "path": {"gamma", "alpha", "v_k", "hold", "clearance"},
-    "clearance": {"radii", "warn_depth"},
+    "clearance": {"radii", "warn_depth", "contact"},
     "radii": set(RADII),
     "performer": {"name", "bvh", "mesh", "fps", "units", "keyframes", "place", "feet", "root",
                   "floor", "trim_first", "splat"},
@@ -161,6 +161,7 @@ class Scene:
         _check_range(pp.v_k, 0.0, 100.0, "Scene.path_params.v_k")
         _check_range(pp.hold, 0.0, 1e6, "Scene.path_params.hold")
         _check_range(self.clearance.warn_depth, 0.0, 1.0, "Scene.clearance.warn_depth")
+        _check_range(self.clearance.contact, 0.0, 1.0, "Scene.clearance.contact")
         for part, rad in self.clearance.radii.items():
             if part not in RADII:
                 raise InputError(f"unknown body part {part!r}", where="Scene.clearance.radii")
@@ -436,7 +437,8 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
             radii[part] = r.number(rt, part, f"clearance.radii.{part}", RADII[part], lo=0.0,
                                    hi=1.0)
     clear = ClearanceParams(radii=radii, warn_depth=r.number(
-        ct, "warn_depth", "clearance.warn_depth", WARN_DEPTH, lo=0.0, hi=1.0))
+        ct, "warn_depth", "clearance.warn_depth", WARN_DEPTH, lo=0.0, hi=1.0),
+        contact=r.number(ct, "contact", "clearance.contact", CONTACT, lo=0.0, hi=1.0))
 
     perf_list = data.get("performers")
     if not isinstance(perf_list, list) or len(perf_list) < 2:

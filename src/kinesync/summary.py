@@ -245,7 +245,8 @@ def report_dict(result: Result) -> dict[str, Any]:
                      "clearance": sc.path_params.clearance},
             "clearance": {"radii": {k: sc.clearance.radius(k)
                                     for k in sorted(sc.clearance.radii)},
-                          "warn_depth": sc.clearance.warn_depth},
+                          "warn_depth": sc.clearance.warn_depth,
+                          "contact": sc.clearance.contact},
             "floor": sc.floor,
             "placement": {"orient": sc.orient, "vary": sc.vary,
                           "max_turn_rate_deg_s": sc.max_turn_rate},

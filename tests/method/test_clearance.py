@@ -228,10 +228,13 @@ def test_preset_defaults_and_scene_keys(tmp_path):
                                                    "warn_depth": 0.02})
     sc = load_scene(q)
     assert sc.clearance.radius("torso") == 0.2 and sc.clearance.radius("head") == 0.10
-    assert sc.clearance.warn_depth == 0.02
+    assert sc.clearance.warn_depth == 0.02 and sc.clearance.contact == cl.CONTACT
+    q2 = _crossing_scene(tmp_path, True, clearance={"contact": 0.2})
+    assert load_scene(q2).clearance.contact == 0.2
     for bad, key in (({"radii": {"tail": 0.1}}, "tail"), ({"radii": {"torso": -1}},
                                                          "clearance.radii.torso"),
                      ({"warn_depth": "x"}, "clearance.warn_depth"),
+                     ({"contact": 2.0}, "clearance.contact"),
                      ({"depth": 1}, "depth")):
         r = _crossing_scene(tmp_path, True, clearance=bad)
         with pytest.raises(InputError, match=key):
@@ -335,3 +338,9 @@ def test_relation_wins_and_the_warning_says_where(tmp_path):
     (w,) = [w for w in warnings(res) if w["code"] == "overlap"]
     assert w["keyframes"] == [2] and "keyframe 2" in w["message"]
     assert "relation wins" in w["message"] and "offset apart" in w["hint"]
+
+
+def test_contact_sets_the_tolerated_overlap(tmp_path):
+    """[clearance] contact = 0.3: the walk-through (17 cm deep) is tolerated, nothing pulled."""
+    res = compose(load_scene(_crossing_scene(tmp_path, True, clearance={"contact": 0.3})))
+    assert res.clearance["apart"]["pulled_frames"] == {"A": 0, "B": 0}

@@ -31,16 +31,22 @@ RADII: dict[str, float] = {"torso": 0.13, "head": 0.10, "upper_arm": 0.06, "fore
                            "mesh": 0.25}
 #: Overlap depth (m) from which the report warns (``[clearance] warn_depth``).
 WARN_DEPTH = 0.05
+#: Torso overlap (m) the path pull tolerates (``[clearance] contact``): capsules stand in
+#: for soft bodies and clothing (two 13 cm torso capsules 4 cm deep are chests pressed
+#: together; bench/real_pairs.py).
+CONTACT = 0.04
 #: Overlaps shallower than this (m) are contact, not overlap, in the reported frame ranges.
 TOUCH = 1e-3
 
 
 @dataclass(frozen=True)
 class ClearanceParams:
-    """``radii`` per body part (m, :data:`RADII` for those not given) and ``warn_depth``."""
+    """``radii`` per body part (m, :data:`RADII` for those not given), ``warn_depth`` and
+    the torso overlap ``contact`` that the path's pull tolerates (m, :data:`CONTACT`)."""
 
     radii: dict[str, float] = field(default_factory=lambda: dict(RADII))
     warn_depth: float = WARN_DEPTH
+    contact: float = CONTACT
 
     def radius(self, part: str) -> float:
         return float(self.radii.get(part, RADII[part]))
@@ -362,18 +368,16 @@ class Apart:
     keyframe_depth_m: dict[str, list[float]] = field(default_factory=dict)
 
 
-#: Torso overlap (m) tolerated as contact: capsules stand in for soft bodies and clothing
-#: (two 13 cm torso capsules 4 cm deep are chests pressed together; bench/real_pairs.py).
-CONTACT = 0.04
 
 
-def _allowance(depth_at_keys: np.ndarray, key_times: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _allowance(depth_at_keys: np.ndarray, key_times: np.ndarray, t: np.ndarray,
+               contact: float = CONTACT) -> np.ndarray:
     """The torso overlap tolerated at output times ``t`` (eq. 18's a(τ)): the deeper of the
     overlaps that the relations ask for at the two keyframes of the segment (the last
-    keyframe's after it), plus :data:`CONTACT`."""
+    keyframe's after it), plus ``contact`` (:data:`CONTACT`)."""
     k = np.clip(np.searchsorted(key_times, t, side="right") - 1, 0, len(key_times) - 1)
     k1 = np.minimum(k + 1, len(key_times) - 1)
-    return np.maximum(depth_at_keys[k], depth_at_keys[k1]) + CONTACT
+    return np.maximum(depth_at_keys[k], depth_at_keys[k1]) + contact
 
 
 def _groups(planted: np.ndarray) -> np.ndarray:
@@ -409,7 +413,7 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
                displacement: list[np.ndarray],
                solve: Callable[[int, np.ndarray, np.ndarray], np.ndarray], up: int,
                planted: Sequence[np.ndarray | None] | None = None,
-               ) -> tuple[list[np.ndarray], Apart]:
+               contact: float = CONTACT) -> tuple[list[np.ndarray], Apart]:
     """Non-penetration of torsos between keyframes (docs/method.md eq. 18-19).
 
     ``bodies`` as placed (no displacement), ``displacement`` the exact optimum of eq. 8 per
@@ -458,7 +462,7 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
                 other_at = at_times(moved[other], frame_times[other], t)
                 d, pm, po = clearance(moved[me], other_at, torso_only=True)
                 kt, depth = allow[(i, j)]
-                excess = -d - _allowance(depth, kt, t)
+                excess = -d - _allowance(depth, kt, t, contact)
                 excess = np.where(np.isfinite(excess), excess, -np.inf)
                 bad = excess > TOLERANCE
                 bad[np.asarray(keyframes[me])] = False
