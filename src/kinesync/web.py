@@ -73,9 +73,13 @@ REQUEST_DEADLINE = 30.0
 MAX_BODY = 4_000_000
 #: the request header carrying the session token
 TOKEN_HEADER = "X-Kinesync-Token"
-#: the Content-Security-Policy of a page that runs only its own scripts (inline ones too)
-PAGE_CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline'; "
-            "style-src 'self' 'unsafe-inline'; img-src 'self' data:; connect-src 'self'")
+#: the Content-Security-Policy of a page that runs only its own scripts (inline ones too);
+#: the vendored splat renderer (Spark) compiles its inlined WebAssembly ('wasm-unsafe-eval'
+#: allows WebAssembly only, never JavaScript eval), fetches it from its data: URL and sorts
+#: in a worker made from its own inlined source (blob:)
+PAGE_CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'; "
+            "worker-src 'self' blob:; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "
+            "connect-src 'self' data:")
 #: content type by file suffix (any other: application/octet-stream)
 TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
          ".css": "text/css; charset=utf-8", ".json": "application/json",

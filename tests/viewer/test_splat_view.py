@@ -154,3 +154,40 @@ def test_viewer_draws_the_splat_performer_beside_the_skeleton(browser, splat_res
         assert page.evaluate("window.kinesync.errors") == [] and logs == []
     finally:
         stop()
+
+
+def _until(page, expr: str, timeout_s: float = 60.0) -> bool:
+    """Poll ``expr`` in the page (the studio's CSP allows no eval, which Playwright's
+    wait_for_function needs; its evaluate does not)."""
+    import time
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if page.evaluate(expr):
+            return True
+        time.sleep(0.2)
+    return False
+
+
+@pytest.mark.browser
+def test_studio_draws_the_composed_splat_performer(browser, splat_result: Path) -> None:
+    """The studio under its own Content-Security-Policy (Spark's WebAssembly and sort
+    worker allowed): after Compose, B's splats are drawn, after and before."""
+    from kinesync.studio.server import start_server as start_studio
+
+    url, stop, _ = start_studio(splat_result.parent / "scene.toml")
+    try:
+        page = browser.new_page(viewport={"width": 1200, "height": 800})
+        logs: list[str] = []
+        page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
+        page.on("console", lambda m: logs.append(m.text) if "Content Security" in m.text
+                else None)
+        page.goto(url)
+        assert _until(page, "window.studio && window.studio.ready")
+        page.locator("#compose").click()
+        assert _until(page, "window.studio.composes === 1")
+        assert _until(page, "!!(window.kinesync.splats && window.kinesync.splats['B-after'])")
+        assert page.evaluate("window.kinesync.splats['B-after'].splats") > 500
+        assert logs == []
+    finally:
+        stop()
