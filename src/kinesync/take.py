@@ -68,8 +68,21 @@ class Take:
     @property
     def label(self) -> str:
         """What a person calls the performer's kind (report, viewer)."""
-        return {"bvh": "skeleton", "mesh": "3D video",
-                "mesh+bvh": "3D video with skeleton"}[self.kind]
+        video = "3D Gaussian splats" if self.splat else "3D video"
+        return {"bvh": "skeleton", "mesh": video,
+                "mesh+bvh": f"{video} with skeleton"}[self.kind]
+
+    @property
+    def splat(self) -> bool:
+        """Are the mesh frames 3D Gaussian splats (the scene's ``splat``, else the first
+        frame's PLY properties, :func:`kinesync.io.splat.is_splat_file`)?"""
+        if self.mesh is None or not self.mesh.paths:
+            return False
+        if self.mesh.splat is not None:
+            return self.mesh.splat
+        from .io.splat import is_splat_file
+
+        return is_splat_file(self.mesh.paths[0])
 
 
 def _vec3(v: np.ndarray) -> tuple[float, float, float]:

@@ -82,7 +82,8 @@ def test_edit_turns_each_gaussian(splat_result: Path) -> None:
     assert a["f_rest_1"].tobytes() != b["f_rest_1"].tobytes()  # f_rest_0 (along y) stays
     assert a["opacity"].tobytes() == b["opacity"].tobytes()
     rep = json.loads((splat_result / "report.json").read_text())
-    assert {p["name"] for p in rep["performers"]} == {"A", "B"}
+    assert {p["name"]: p["label"] for p in rep["performers"]} == {
+        "A": "skeleton", "B": "3D Gaussian splats"}
 
 
 def test_usd_stage_holds_a_splat_field(splat_result: Path, tmp_path: Path) -> None:
