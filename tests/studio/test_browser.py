@@ -150,16 +150,20 @@ def test_author_compose_save_in_the_page(browser, handshake, tmp_path):
         text = handshake.read_text()
         assert "# The CMU handshake, authored in the studio" in text
         assert "# where B should be relative to A at the end" in text
-        assert tomllib.loads(text)["relations"][0]["offset"] == pytest.approx(list(new))
+        # Save writes a relation to the 0.1 mm a relation needs (session.OFFSET_DECIMALS)
+        assert tomllib.loads(text)["relations"][0]["offset"] == pytest.approx(
+            list(np.round(new, 4)), abs=1e-12)
         res = kinesync.edit(handshake, tmp_path / "edited")
         assert len(res.placed[0]) == 3
+        # the saved file composes to what the page showed, to the 0.1 mm its offsets keep
         for kr in rep["keyframes"]:
             for i, name in enumerate(("A", "B")):
                 f = kr["performers"][name]["frame"]
                 np.testing.assert_allclose(res.performers[i].edited_root[f],
-                                           kr["performers"][name]["root"], atol=1e-12)
+                                           kr["performers"][name]["root"], atol=2e-4)
         saved_rep = json.loads((tmp_path / "edited" / "report.json").read_text())
-        assert saved_rep["keyframes"] == rep["keyframes"]
+        assert [(k["index"], k["time_s"]) for k in saved_rep["keyframes"]] == [
+            (k["index"], k["time_s"]) for k in rep["keyframes"]]
         # the one 400 is the bad edit above (the browser logs every failed request)
         assert [x for x in logs if "400 (Bad Request)" not in x] == []
         assert sum("400 (Bad Request)" in x for x in logs) == 1
