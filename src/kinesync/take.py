@@ -75,12 +75,12 @@ class Take:
     @property
     def splat(self) -> bool:
         """Are the mesh frames 3D Gaussian splats (the scene's ``splat``, else the first
-        frame's PLY properties, :func:`kinesync.io.splat.is_splat_file`)?"""
+        frame's PLY properties, :func:`kinesync.io.meshseq.is_splat_file`)?"""
         if self.mesh is None or not self.mesh.paths:
             return False
         if self.mesh.splat is not None:
             return self.mesh.splat
-        from .io.splat import is_splat_file
+        from .io.meshseq import is_splat_file
 
         return is_splat_file(self.mesh.paths[0])
 

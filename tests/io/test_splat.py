@@ -11,7 +11,7 @@ from scipy.special import sph_harm_y
 
 from kinesync.errors import InputError
 from kinesync.geometry import yaw_matrix
-from kinesync.io import splat
+from kinesync.io import meshseq, splat
 from kinesync.io.meshseq import read_track
 from kinesync.io.ply import read_ply_header, translate_ply
 from kinesync.tools.splat import splat_dtype, splats_of_mesh, write_splat_ply
@@ -289,7 +289,7 @@ def test_synth_format_splat_makes_splat_frames(tmp_path: Path) -> None:
     out = tmp_path / "splats"
     assert main(["synth", str(bvh), "--format", "splat", "--out", str(out)]) == 0
     frames = sorted(out.glob("frame_*.ply"))
-    assert len(frames) == 3 and all(splat.is_splat_file(p) for p in frames)
+    assert len(frames) == 3 and all(meshseq.is_splat_file(p) for p in frames)
     track = read_track(frames, jobs=1)
     assert 0.2 < track.centroid[0, 1] < 1.2        # the legs of the two-legged body
     assert abs(track.bbox_min[0, 1]) < 0.1         # the floor at the feet, floaters aside

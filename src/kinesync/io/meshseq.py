@@ -238,6 +238,20 @@ def _resolve_printf(pat: str, base_dir: Path) -> list[Path]:
     return [frames[k] for k in nums]
 
 
+def is_splat_file(path: Path | str) -> bool:
+    """Is the file a PLY whose vertex element makes a 3D Gaussian splat frame (read from
+    its header only; False for any other or unreadable file)?"""
+    from kinesync.io.splat import is_splat
+
+    if Path(path).suffix.lower() != ".ply":
+        return False
+    try:
+        v = read_ply_header(Path(path)).element("vertex")
+    except (InputError, OSError):
+        return False
+    return v is not None and is_splat([q.name for q in v.properties])
+
+
 def check_sequence(paths: Sequence[Path]) -> None:
     """Cheap validation of every frame before any output is written: the file exists and is
     readable, it is a mesh of its extension (PLY: header with a vertex element with x, y, z

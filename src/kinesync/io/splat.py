@@ -39,7 +39,6 @@ __all__ = [
     "OPAQUE",
     "SH_C0",
     "is_splat",
-    "is_splat_file",
     "quat_multiply",
     "quat_of_matrix",
     "sh_basis",
@@ -244,23 +243,6 @@ def turn_splat_rows(rows: np.ndarray, r: np.ndarray, kernel: Callable | None = N
 def _span(idx: list[int]) -> slice | list[int]:
     """``idx`` as a slice where it is a run of consecutive columns (a view, not a gather)."""
     return slice(idx[0], idx[-1] + 1) if idx == list(range(idx[0], idx[0] + len(idx))) else idx
-
-
-def is_splat_file(path) -> bool:
-    """Is the file a PLY whose vertex element makes a 3D Gaussian splat frame (read from
-    its header only; False for any other or unreadable file)?"""
-    from pathlib import Path
-
-    from kinesync.errors import InputError
-    from kinesync.io.ply import read_ply_header
-
-    if Path(path).suffix.lower() != ".ply":
-        return False
-    try:
-        v = read_ply_header(Path(path)).element("vertex")
-    except (InputError, OSError):
-        return False
-    return v is not None and is_splat([p.name for p in v.properties])
 
 
 def splat_stats(xyz: np.ndarray, opacity_logit: np.ndarray

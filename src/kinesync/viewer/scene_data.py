@@ -176,7 +176,7 @@ def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
 def _splat_frames(file_of: dict[int, Path]) -> bool:
     """Are a mesh performer's frames 3D Gaussian splats (its first frame's PLY header)? The
     page then draws them with Spark from ``/api/splat/`` (:mod:`kinesync.viewer.frames`)."""
-    from kinesync.io.splat import is_splat_file
+    from kinesync.io.meshseq import is_splat_file
 
     return bool(file_of) and is_splat_file(file_of[min(file_of)])
 
