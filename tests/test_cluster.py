@@ -1,4 +1,4 @@
-"""kinesync on a real Dask cluster (issue 14): ``distributed.LocalCluster`` with worker
+"""kinesync on a real Dask cluster: ``distributed.LocalCluster`` with worker
 processes on loopback. A cluster run is byte-identical to a local run; a worker killed
 mid-run changes nothing; a worker that cannot see the files is named, not waited for."""
 
