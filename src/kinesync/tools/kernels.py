@@ -141,9 +141,7 @@ def _workload_rest(tmp: Path) -> None:
         read_mesh(p)
         for yaw in (0.0, 0.3):
             translate_frame(p, tmp / f"o_{enc}_{yaw}.ply", (0.1, -0.02, 0.25), yaw, 1)
-    from kinesync.tools.splat import splats_of_mesh, write_splat_ply
-
-    splat = write_splat_ply(tmp / "s.ply", splats_of_mesh(v, np.array([[0, 1, 2]]), None, 4))
+    splat = _splat_ply(tmp / "s.ply")
     translate_frame(splat, tmp / "s_turned.ply", (0.1, 0.0, 0.25), 0.3, 1)  # 3DGS turn
     x = np.array([0.1, -2.5, 1e-7, 3.0e20, 123456.789])
     rows = np.stack([x, x])
@@ -166,6 +164,22 @@ def _workload_rest(tmp: Path) -> None:
         write_bvh(tmp / "int.bvh", take, source_frames=np.arange(4.0), root_m=root,
                   yaw_rad=yaw, up=1, fps=30.0)
     read_bvh(tmp / "out.bvh")
+
+
+def _splat_ply(path: Path, n: int = 4) -> Path:
+    """A tiny binary 3D Gaussian splat PLY (the 3DGS layout, SH degree 3, unit rotations),
+    written here so that the workload needs nothing beyond the codecs."""
+    names = (["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"]
+             + [f"f_rest_{i}" for i in range(45)]
+             + ["opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"])
+    rows = np.zeros(n, dtype=[(k, "<f4") for k in names])
+    rows["x"] = np.arange(n) * 0.1
+    rows["rot_0"] = 1.0
+    rows["f_rest_0"] = 0.2
+    head = ["ply", "format binary_little_endian 1.0", f"element vertex {n}"]
+    head += [f"property float {k}" for k in names] + ["end_header\n"]
+    path.write_bytes("\n".join(head).encode("ascii") + rows.tobytes())
+    return path
 
 
 def workload(tmp: Path, part: str) -> None:

@@ -355,7 +355,25 @@ function buildComposed(body) {
     m.addEventListener('click', () => setOutFrame(k.frame));
     marks.append(m);
   }
+  drawOverlapBands(marks, view, n);
   showMetrics(body);
+}
+// overlaps of bodies in the composed scene (report.json clearance): bands along the bottom
+// of the composed lane (light: the bodies overlap; dark: deeper than warn_depth), as the
+// viewer's timeline draws them
+function drawOverlapBands(marks, view, n) {
+  const ov = (view.overlaps && view.overlaps.after) || [];
+  for (const pair of ov) {
+    for (const [key, colour] of [['frames', 'rgba(214,39,40,0.35)'], ['deep', 'rgba(214,39,40,0.95)']]) {
+      for (const [a, b] of pair[key] || []) {
+        const band = el('span', { className: `overlap-band ${key}`, title: `${pair.between.join(' and ')} overlap, frames ${a}-${b}${key === 'deep' ? ' (deeper than warn_depth)' : ''}` });
+        band.dataset.first = String(a); band.dataset.last = String(b);
+        Object.assign(band.style, { position: 'absolute', bottom: '0', height: '5px', pointerEvents: 'none', background: colour,
+          left: `${(100 * a) / Math.max(1, n - 1)}%`, width: `${Math.max(0.2, (100 * (b - a + 1)) / Math.max(1, n - 1))}%` });
+        marks.append(band);
+      }
+    }
+  }
 }
 function segmentAt(view, t) {
   const segs = view.segments; const fps = view.output_fps;
@@ -805,6 +823,7 @@ async function main() {
     selectKey,
     suggestions: () => clone(suggestions),
     composedFrame: () => (composed ? composed.frame : null),
+    overlaps: () => (composed && composed.view.overlaps ? clone(composed.view.overlaps) : null),
     setOutFrame,
     history: () => ({ ...hist }),
     undo: () => travel(-1),
