@@ -232,18 +232,30 @@ def edit_of(take: Take, frame_times: np.ndarray, displacement: np.ndarray, loade
 
 
 def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.ndarray,
-            scene: Scene) -> clearance.Bodies:
+            scene: Scene, frames: np.ndarray | None = None, torso: bool = False
+            ) -> clearance.Bodies:
     """The performer's capsules (method/clearance.py) with its frames at ``R(yaw) x +
     shift`` and its root displaced by ``displacement``: on the skeleton's bones where it
-    has one, else one upright capsule on the root."""
+    has one, else one upright capsule on the root; ``frames``: only these source frames;
+    ``torso``: only the torso's capsules (what the path's pull keeps apart)."""
     params = scene.clearance
+    sel = slice(None) if frames is None else frames
     if take.skeleton is None:
-        return clearance.column_bodies(take.root + displacement, take.bottom, take.up, params)
+        return clearance.column_bodies((take.root + displacement)[sel], take.bottom[sel],
+                                       take.up, params)
     sk = take.skeleton
     index = {id(nd): j for j, nd in enumerate(sk.bvh.nodes)}
     parents = [-1 if nd.parent is None else index[id(nd.parent)] for nd in sk.bvh.nodes]
-    return clearance.skeleton_bodies(sk.positions, sk.node_names, parents, yaw, shift,
-                                     take.up, params)
+    return clearance.skeleton_bodies(sk.positions[sel], sk.node_names, parents, yaw[sel],
+                                     shift[sel], take.up, params, torso_only=torso)
+
+
+def _measured_frames(n: int) -> np.ndarray:
+    """The source frames whose capsules the report measures (every one, or for a take of
+    more than ``clearance.MEASURE_SAMPLES`` frames every k-th and the last: the report
+    samples the timeline no finer)."""
+    k = max(1, -(-n // clearance.MEASURE_SAMPLES))
+    return np.unique(np.r_[np.arange(0, n, k), n - 1])
 
 
 def measure_clearance(scene: Scene, results: Sequence[PerformerResult], tm: timing.Timing,
@@ -255,9 +267,12 @@ def measure_clearance(scene: Scene, results: Sequence[PerformerResult], tm: timi
         edits = [getattr(r, which) for r in results]
         keys = (tm.keyframe_times[0] if which == "after"
                 else edits[0].frame_times[results[0].take.keyframes])
-        bodies = [_bodies(r.take, e.yaw, e.shift, e.displacement, scene)
-                  for r, e in zip(results, edits, strict=True)]
-        out[which] = clearance.measure(scene.names, bodies, [e.frame_times for e in edits],
+        frames = [_measured_frames(len(e.frame_times)) for e in edits]
+        bodies = [_bodies(r.take, e.yaw, e.shift, e.displacement, scene, f)
+                  for r, e, f in zip(results, edits, frames, strict=True)]
+        out[which] = clearance.measure(scene.names, bodies,
+                                       [e.frame_times[f] for e, f in zip(edits, frames,
+                                                                         strict=True)],
                                        keys, scene.output_fps, scene.clearance)
     out["apart"] = None if apart is None else {
         "iterations": apart.iterations, "pulled_frames": apart.pulled, "left_m": apart.left_m,
@@ -350,7 +365,8 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
     if scene.path_params.clearance:   # beyond the paper: torsos kept apart (eq. 18-19)
         zero = [np.zeros_like(t.root) for t in takes]
         bodies = [_bodies(t, *frame_transforms(t, z, loaded[i], scene.performers[i].place),
-                          z, scene) for i, (t, z) in enumerate(zip(takes, zero, strict=True))]
+                          z, scene, torso=True)
+                  for i, (t, z) in enumerate(zip(takes, zero, strict=True))]
         disps, apart = clearance.keep_apart(
             scene.names, bodies, times, [t.keyframes for t in takes], disps,
             lambda i, w, target: solve(i, (w, target)), up,

@@ -50,9 +50,18 @@ LIKELY_UNITS = ("m", "cm", "mm", "inch", "ft", "cmu")
 _AXIS = {v: k for k, v in UP_AXES.items()}
 
 
+#: Frames :func:`axis_extents` looks at, evenly spread over a longer take (a percentile
+#: over them is as good a measure and costs a long take nothing).
+EXTENT_FRAMES = 4096
+
+
 def axis_extents(positions: np.ndarray) -> np.ndarray:
     """(3,) the body's extent along each axis: per frame max - min over the joints, then
-    the 90th percentile over frames (the standing frames). ``positions`` (N, J, 3)."""
+    the 90th percentile over frames (the standing frames; at most :data:`EXTENT_FRAMES`
+    of them, evenly spread). ``positions`` (N, J, 3)."""
+    n = len(positions)
+    if n > EXTENT_FRAMES:
+        positions = positions[np.linspace(0, n - 1, EXTENT_FRAMES).astype(np.int64)]
     ext = positions.max(axis=1) - positions.min(axis=1)
     return np.asarray(np.percentile(ext, 90.0, axis=0), dtype=float)
 

@@ -97,7 +97,7 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
     ``[clearance] warn_depth`` in the composition: where (segments, output frames), how
     deep, whether torsos are involved and whether a relation holds them there (the relation
     wins over ``[path] clearance``)."""
-    from .method.clearance import runs
+    from .method.clearance import output_runs
 
     c = result.clearance
     if not c:
@@ -109,7 +109,8 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
         if pair["max_depth_m"] <= warn:
             continue
         d = np.array([np.nan if x is None else x for x in pair["distance_m"]])
-        frames = runs(np.nan_to_num(-d, nan=0.0) > warn)
+        frames = output_runs(np.nan_to_num(-d, nan=0.0) > warn, c["after"].get("stride", 1),
+                             c["after"].get("frames"))
         segs = [s["index"] for s in pair["segments"] if s["max_depth_m"] > warn]
         a, b = pair["between"]
         torso = pair["torso_max_depth_m"] > warn

@@ -344,3 +344,47 @@ def test_contact_sets_the_tolerated_overlap(tmp_path):
     """[clearance] contact = 0.3: the walk-through (17 cm deep) is tolerated, nothing pulled."""
     res = compose(load_scene(_crossing_scene(tmp_path, True, clearance={"contact": 0.3})))
     assert res.clearance["apart"]["pulled_frames"] == {"A": 0, "B": 0}
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 3.0))
+def test_bounded_clearance_is_a_lower_bound_and_exact_where_close(seed, apart):
+    """The path's bounded clearance (bounding boxes first) never exceeds the exact one, and
+    equals it, with the same closest points, wherever the boxes touch: every overlap is
+    measured exactly."""
+    rng = np.random.default_rng(seed)
+    m, nb = 40, 5
+
+    def bodies(shift: float) -> cl.Bodies:
+        a = rng.normal(scale=0.3, size=(m, nb, 3)) + [shift, 1.0, 0.0]
+        b = a + rng.normal(scale=0.2, size=(m, nb, 3))
+        return cl.Bodies(a, b, rng.uniform(0.03, 0.15, nb), np.ones(nb, dtype=bool),
+                         tuple("torso" for _ in range(nb)))
+
+    x, y = bodies(0.0), bodies(apart)
+    exact, px, py = cl.clearance(x, y, torso_only=True)
+    bound, bx, by = cl.clearance(x, y, torso_only=True, bounded=True)
+    assert np.all(bound <= exact + 1e-12)
+    near = np.isfinite(bx[:, 0])
+    assert np.allclose(bound[near], exact[near], rtol=0, atol=1e-12)
+    assert np.array_equal(bx[near], px[near]) and np.array_equal(by[near], py[near])
+    assert np.all(near[exact <= 0.0])
+
+
+def test_a_long_timeline_is_measured_every_kth_frame(tmp_path, monkeypatch):
+    """Past MEASURE_SAMPLES instants the measure samples every k-th output frame: its lists
+    hold the samples (``stride`` k), and its overlap ranges, in output frames, cover the
+    frames the full measure finds."""
+    scene = load_scene(_crossing_scene(tmp_path, False))
+    full = compose(scene).clearance["after"]
+    monkeypatch.setattr(cl, "MEASURE_SAMPLES", 12)
+    coarse = compose(scene).clearance["after"]
+    k = coarse["stride"]
+    assert full["stride"] == 1 and k > 1 and coarse["frames"] == full["frames"]
+    pf, pc = full["pairs"]["A|B"], coarse["pairs"]["A|B"]
+    assert len(pc["distance_m"]) == -(-full["frames"] // k)
+    assert pc["distance_m"] == pf["distance_m"][::k]
+    for sf, sc in zip(pf["segments"], pc["segments"], strict=True):
+        covered = {f for a, b in sc["overlap_frames"] for f in range(a, b + 1)}
+        sampled = {f for a, b in sf["overlap_frames"] for f in range(a, b + 1) if f % k == 0}
+        assert sampled <= covered

@@ -134,17 +134,28 @@ def bones(node_names: Sequence[str], parents: Sequence[int], params: ClearancePa
 
 def skeleton_bodies(positions: np.ndarray, node_names: Sequence[str], parents: Sequence[int],
                     yaw: np.ndarray, shift: np.ndarray, up: int, params: ClearanceParams,
-                    ) -> Bodies:
+                    torso_only: bool = False) -> Bodies:
     """Capsules on the bones of a skeleton whose joints ``positions`` (N, J, 3) land at
     ``R_up(yaw_i) x + shift_i`` (the Edit's transform, here without the path's
-    displacement)."""
+    displacement); ``torso_only``: the torso's capsules alone."""
     from ..geometry import yaw_matrices
 
     pa, ch, rad, parts = bones(node_names, parents, params)
-    r = yaw_matrices(np.asarray(yaw, dtype=float), up)
-    world = np.einsum("nij,nkj->nki", r, positions) + np.asarray(shift)[:, None, :]
+    if torso_only:
+        keep = [i for i, q in enumerate(parts) if q == "torso"]
+        pa, ch, rad = np.asarray(pa)[keep], np.asarray(ch)[keep], np.asarray(rad)[keep]
+        parts = tuple(parts[i] for i in keep)
+    used, inv = np.unique(np.concatenate([pa, ch]).astype(np.int64), return_inverse=True)
+    pos = np.asarray(positions, dtype=float)[:, used]          # only the bones' joints
+    yaw = np.asarray(yaw, dtype=float)
+    if len(yaw) and np.all(yaw == yaw[0]):                     # a rigid turn: one product
+        world = pos @ yaw_matrices(yaw[:1], up)[0].T
+    else:
+        world = np.matmul(pos, yaw_matrices(yaw, up).transpose(0, 2, 1))
+    world += np.asarray(shift, dtype=float)[:, None, :]
     torso = np.array([q == "torso" for q in parts], dtype=bool)
-    return Bodies(world[:, pa], world[:, ch], rad, torso, parts)
+    ia, ib = inv[: len(pa)], inv[len(pa):]
+    return Bodies(world[:, ia], world[:, ib], rad, torso, parts)
 
 
 def column_bodies(root: np.ndarray, bottom: np.ndarray, up: int, params: ClearanceParams,
@@ -199,11 +210,14 @@ def segment_closest(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarr
     return p1 + s[..., None] * d1, p2 + t[..., None] * d2
 
 
-def clearance(x: Bodies, y: Bodies, torso_only: bool = False
+def clearance(x: Bodies, y: Bodies, torso_only: bool = False, *, bounded: bool = False
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Clearance (M,) of two performers' capsules at the same M instants (m, negative:
     overlap depth), with the closest points on x and on y (M, 3) of the closest pair;
-    NaN where either is absent. ``torso_only``: torso capsules against torso capsules."""
+    NaN where either is absent. ``torso_only``: torso capsules against torso capsules.
+    ``bounded``: at the instants where the two sets' bounding boxes (grown by the largest
+    radius) are apart, the boxes' gap instead, a lower bound of the clearance, with no
+    closest points (what the path's pull needs: no overlap can be there)."""
     ix = np.flatnonzero(x.torso) if torso_only else np.arange(len(x.radius))
     iy = np.flatnonzero(y.torso) if torso_only else np.arange(len(y.radius))
     m = x.a.shape[0]
@@ -212,20 +226,45 @@ def clearance(x: Bodies, y: Bodies, torso_only: bool = False
     py = np.full((m, 3), np.nan)
     if ix.size == 0 or iy.size == 0:
         return np.full(m, np.nan), px, py
-    ya, yb, yr = y.a[:, iy], y.b[:, iy], y.radius[iy]
-    for k in ix:                               # one bone of x against every bone of y
-        cx, cy = segment_closest(x.a[:, k, None], x.b[:, k, None], ya, yb)
-        dist = np.linalg.norm(cx - cy, axis=-1) - yr - x.radius[k]       # (M, By)
-        dist = np.where(np.isfinite(dist), dist, np.inf)
-        j = np.argmin(dist, axis=1)
-        dj = dist[np.arange(m), j]
-        better = dj < best
-        best = np.where(better, dj, best)
-        px[better] = cx[better, j[better]]
-        py[better] = cy[better, j[better]]
+    rows = np.arange(m)
+    if bounded:
+        def box(b: Bodies, i: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            r = float(b.radius[i].max())
+            ends = np.concatenate([b.a[:, i], b.b[:, i]], axis=1)          # (M, 2B, 3)
+            return ends.min(axis=1) - r, ends.max(axis=1) + r
+
+        (lx, hx), (ly, hy) = box(x, ix), box(y, iy)
+        with np.errstate(invalid="ignore"):
+            gap = np.linalg.norm(np.maximum(0.0, np.maximum(ly - hx, lx - hy)), axis=1)
+            far = gap > 0.0                                      # NaN (absent): not far
+        best[far] = gap[far]
+        rows = np.flatnonzero(~far)
+    if rows.size:
+        xa, xb = x.a[rows], x.b[rows]
+        ya, yb, yr = y.a[rows][:, iy], y.b[rows][:, iy], y.radius[iy]
+        sub = np.full(rows.size, np.inf)
+        spx = np.full((rows.size, 3), np.nan)
+        spy = np.full((rows.size, 3), np.nan)
+        at = np.arange(rows.size)
+        for k in ix:                           # one bone of x against every bone of y
+            cx, cy = segment_closest(xa[:, k, None], xb[:, k, None], ya, yb)
+            dist = np.linalg.norm(cx - cy, axis=-1) - yr - x.radius[k]       # (m, By)
+            dist = np.where(np.isfinite(dist), dist, np.inf)
+            j = np.argmin(dist, axis=1)
+            dj = dist[at, j]
+            better = dj < sub
+            sub = np.where(better, dj, sub)
+            spx[better] = cx[better, j[better]]
+            spy[better] = cy[better, j[better]]
+        best[rows], px[rows], py[rows] = sub, spx, spy
     best[~np.isfinite(best)] = np.nan
     return best, px, py
 
+
+#: The most instants :func:`measure` evaluates per view: a longer timeline is measured at
+#: every k-th output frame (about 0.1 ms an instant for two skeletons; a 2 000-second take
+#: at 60 fps would otherwise cost the report minutes).
+MEASURE_SAMPLES = 4000
 
 #: Capsule pairs × frames handled at once by :func:`clearances` (bounds its memory).
 _CHUNK = 1 << 17
@@ -285,6 +324,15 @@ def runs(flags: np.ndarray) -> list[list[int]]:
                                                  np.flatnonzero(d == -1), strict=True)]
 
 
+def output_runs(flags: np.ndarray, stride: int = 1, n_frames: int | None = None
+                ) -> list[list[int]]:
+    """:func:`runs` of per-sample ``flags`` of :func:`measure`'s lists (one sample every
+    ``stride`` output frames) as ranges of output frames (``n_frames`` of them)."""
+    k = max(1, int(stride))
+    last = (len(flags) * k if n_frames is None else int(n_frames)) - 1
+    return [[a * k, min(last, b * k + k - 1)] for a, b in runs(flags)]
+
+
 def pair_names(names: Sequence[str]) -> list[tuple[int, int]]:
     return [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))]
 
@@ -300,7 +348,16 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
     overlap (any part, torso). ``bodies`` are already displaced by the edit."""
     from ..timeline import output_times
 
-    t = output_times(max(float(ft[-1]) for ft in frame_times), fps)
+    t_out = output_times(max(float(ft[-1]) for ft in frame_times), fps)
+    n_out = len(t_out)
+    # every output frame up to MEASURE_SAMPLES of them; a longer timeline every k-th (the
+    # lists below hold the samples, ``stride`` = step; frame ranges are in output frames)
+    step = max(1, -(-n_out // MEASURE_SAMPLES))
+    t = t_out[::step]
+
+    def out_span(a: int, b: int) -> list[int]:
+        return [a * step, min(n_out - 1, b * step + step - 1)]
+
     at = [at_times(b, ft, t) for b, ft in zip(bodies, frame_times, strict=True)]
     kt = np.asarray(keyframe_times, dtype=float)
     seg_of = np.clip(np.searchsorted(kt, t + 1e-9, side="right") - 1, 0, len(kt) - 1)
@@ -316,10 +373,10 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
                 continue
             dk, tk = d[sel], dt[sel]
             over = dk < -TOUCH
-            spans = [[int(sel[a]), int(sel[b])] for a, b in runs(over)]
+            spans = [out_span(int(sel[a]), int(sel[b])) for a, b in runs(over)]
             ok_t = tk[np.isfinite(tk)]
             segs.append({"index": k + 1, "min_distance_m": float(dk.min()),
-                         "min_frame": int(sel[np.argmin(dk)]),
+                         "min_frame": int(sel[np.argmin(dk)]) * step,
                          "overlap_frames": spans,
                          "max_depth_m": float(max(0.0, -dk.min())),
                          "torso_max_depth_m": float(max(0.0, -ok_t.min())) if ok_t.size
@@ -339,7 +396,8 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
             "distance_m": listed(d),
             "torso_distance_m": listed(dt),
         }
-    return {"fps": float(fps), "touch_m": TOUCH, "warn_depth_m": params.warn_depth,
+    return {"fps": float(fps), "stride": step, "frames": n_out,
+            "touch_m": TOUCH, "warn_depth_m": params.warn_depth,
             "radii": {k: params.radius(k) for k in RADII}, "pairs": pairs}
 
 
@@ -442,7 +500,7 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
         kt = keyt[i]
         bi = at_times(bodies[i].moved(disp[i]), frame_times[i], kt)
         bj = at_times(bodies[j].moved(disp[j]), frame_times[j], kt)
-        dk, _, _ = clearance(bi, bj, torso_only=True)
+        dk, _, _ = clearance(bi, bj, torso_only=True, bounded=True)
         allow[(i, j)] = (kt, np.maximum(0.0, -np.nan_to_num(dk, nan=0.0)))
     groups: list[np.ndarray | None] = []
     for p in range(n):
@@ -460,7 +518,7 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
             for me, other, sign in ((i, j, 1.0), (j, i, -1.0)):
                 t = frame_times[me]
                 other_at = at_times(moved[other], frame_times[other], t)
-                d, pm, po = clearance(moved[me], other_at, torso_only=True)
+                d, pm, po = clearance(moved[me], other_at, torso_only=True, bounded=True)
                 kt, depth = allow[(i, j)]
                 excess = -d - _allowance(depth, kt, t, contact)
                 excess = np.where(np.isfinite(excess), excess, -np.inf)

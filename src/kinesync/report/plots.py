@@ -252,12 +252,12 @@ def clearance_figure(result: Result) -> bytes | None:
     for ax, (key, pair) in zip(axes[:, 0], pairs, strict=True):
         d = arr(pair["distance_m"])
         dt = arr(pair["torso_distance_m"])
-        t = np.arange(len(d)) / c["after"]["fps"]
+        t = np.arange(len(d)) * c["after"].get("stride", 1) / c["after"]["fps"]
         th = _thin(len(d))
         before = c["before"]["pairs"].get(key)
         if before is not None:
             db = arr(before["distance_m"])
-            tb = np.arange(len(db)) / c["before"]["fps"]
+            tb = np.arange(len(db)) * c["before"].get("stride", 1) / c["before"]["fps"]
             ax.plot(tb[_thin(len(db))], db[_thin(len(db))], color=C_BEFORE, lw=0.8, ls="--",
                     label="bodies, before")
         ax.plot(t[th], d[th], color="k", lw=1.3, label="bodies, after")
@@ -266,7 +266,8 @@ def clearance_figure(result: Result) -> bytes | None:
                    0.0, color="#d62728", alpha=0.08, lw=0, label="overlap")
         deep = np.nan_to_num(-d, nan=0.0) > warn
         for a, b in _flag_spans(deep):
-            ax.axvspan(t[a], t[b] + 1.0 / c["after"]["fps"], color="#d62728", alpha=0.35, lw=0)
+            ax.axvspan(t[a], t[b] + c["after"].get("stride", 1) / c["after"]["fps"],
+                       color="#d62728", alpha=0.35, lw=0)
         ax.axhline(0.0, color="#d62728", lw=0.8)
         for kt in result.timing.keyframe_times[0]:
             ax.axvline(float(kt), color="#888888", lw=0.6, ls=":")

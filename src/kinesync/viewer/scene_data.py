@@ -500,7 +500,7 @@ def _overlaps(clearance: Any) -> dict[str, Any] | None:
     (method/clearance.py): per view (``after``, ``before``) and pair, the output-frame ranges
     [first, last] where the bodies overlap (``frames``), where they overlap deeper than
     ``warn_depth`` (``deep``) and where torsos overlap (``torso``), and the deepest overlap."""
-    from kinesync.method.clearance import TOUCH, runs
+    from kinesync.method.clearance import TOUCH, output_runs
 
     if not isinstance(clearance, dict):
         return None
@@ -515,10 +515,15 @@ def _overlaps(clearance: Any) -> dict[str, Any] | None:
             dt = np.array([np.nan if x is None else x
                            for x in pair.get("torso_distance_m", [])], dtype=float)
             depth = np.nan_to_num(-d, nan=0.0)
+            k, n = (view or {}).get("stride", 1), (view or {}).get("frames")
+
+            def spans(flags: np.ndarray) -> list[list[int]]:
+                return output_runs(flags, k, n)  # noqa: B023 - used at once
+
             pairs.append({"between": pair.get("between"),
                           "max_depth_m": pair.get("max_depth_m"),
-                          "frames": runs(depth > TOUCH), "deep": runs(depth > warn),
-                          "torso": runs(np.nan_to_num(-dt, nan=0.0) > TOUCH)})
+                          "frames": spans(depth > TOUCH), "deep": spans(depth > warn),
+                          "torso": spans(np.nan_to_num(-dt, nan=0.0) > TOUCH)})
         out[mode] = pairs
     return out
 
