@@ -20,6 +20,7 @@ from . import limits
 from .errors import InputError
 from .evaluate import measure
 from .geometry import ground_axes, horizontal, yaw_matrices
+from .joints import parent_indices
 from .method import clearance, contacts, orientation, path, placement, timing
 from .result import PerformerResult, Result
 from .scene import PerformerSpec, Placement, Scene
@@ -244,9 +245,8 @@ def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.nda
         return clearance.column_bodies((take.root + displacement)[sel], take.bottom[sel],
                                        take.up, params)
     sk = take.skeleton
-    index = {id(nd): j for j, nd in enumerate(sk.bvh.nodes)}
-    parents = [-1 if nd.parent is None else index[id(nd.parent)] for nd in sk.bvh.nodes]
-    return clearance.skeleton_bodies(sk.positions[sel], sk.node_names, parents, yaw[sel],
+    return clearance.skeleton_bodies(sk.positions[sel], sk.node_names,
+                                     parent_indices(sk.bvh.nodes), yaw[sel],
                                      shift[sel], take.up, params, torso_only=torso)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from .errors import InputError
 
@@ -19,6 +19,13 @@ _HAND = re.compile(r"hand$", re.IGNORECASE)
 _TOE = re.compile(r"toe", re.IGNORECASE)
 _FOOT = re.compile(r"foot|ankle", re.IGNORECASE)
 
+
+
+def parent_indices(nodes: Sequence[Any]) -> list[int]:
+    """The index of each node's parent in ``nodes`` (a skeleton's nodes in file order,
+    parents before children), -1 for the root."""
+    index = {id(nd): i for i, nd in enumerate(nodes)}
+    return [-1 if nd.parent is None else index[id(nd.parent)] for nd in nodes]
 
 def _side(name: str) -> str | None:
     """ "L", "R" or None from a joint name (LeftFoot, lFoot, L_foot, foot.L, foot_l, ...)."""
@@ -69,9 +76,8 @@ def find_feet(take: BvhTake, names: Sequence[str] | None = None) -> tuple[str, .
         return tuple(names)
     nodes = take.bvh.nodes
     depth: list[int] = []
-    index = {id(nd): i for i, nd in enumerate(nodes)}
-    for nd in nodes:
-        depth.append(0 if nd.parent is None else depth[index[id(nd.parent)]] + 1)
+    for p in parent_indices(nodes):
+        depth.append(0 if p < 0 else depth[p] + 1)
 
     def tier(i: int) -> int | None:
         nd = nodes[i]

@@ -49,6 +49,7 @@ import numpy as np
 from .._version import __version__
 from ..errors import InputError, OutputError
 from ..io.files import OutputTarget, check_output_file, is_within, place_output, read_bytes
+from ..joints import parent_indices
 from ..result_folder import MeshTimeline, read_result
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
@@ -236,7 +237,7 @@ def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
         tokens.append(parent + name)
         used.add(parent + name)
     offsets = np.array([nd.offset for nd in nodes], dtype=np.float64) * mpu
-    parents = [-1 if nd.parent is None else index[id(nd.parent)] for nd in nodes]
+    parents = parent_indices(nodes)
     world_rest = offsets.copy()
     for j, pj in enumerate(parents):
         if pj >= 0:

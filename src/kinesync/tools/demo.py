@@ -219,12 +219,11 @@ def synth_video(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, fmt: s
     """Turn a BVH take into a per-frame mesh sequence like a real 3D video capture (capsule
     body, marching cubes re-meshed every frame, per-vertex colour), in the BVH's units."""
     from ..io.bvh import read_bvh
+    from ..joints import parent_indices
     from .synth import synthesize_frames, write_sequence
 
     take = read_bvh(bvh_path, metres_per_unit=metres_per_unit)
-    nodes = take.bvh.nodes
-    index = {id(n): i for i, n in enumerate(nodes)}
-    parents = [index[id(n.parent)] if n.parent is not None else -1 for n in nodes]
+    parents = parent_indices(take.bvh.nodes)
     frames = ((v / metres_per_unit, f, c) for v, f, c in
               synthesize_frames(take.positions, parents, voxel=voxel, seed=seed))
     return write_sequence(frames, out_dir, fmt=fmt, name="frame")  # type: ignore[arg-type]

@@ -126,12 +126,11 @@ def synth_splats(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, seed:
     synthetic 3D video's body (:func:`kinesync.tools.synth.synthesize_frames`) made into
     splats each frame, ``frame_NNNNN.ply`` in the BVH's units."""
     from ..io.bvh import read_bvh
+    from ..joints import parent_indices
     from .synth import synthesize_frames
 
     take = read_bvh(bvh_path, metres_per_unit=metres_per_unit)
-    nodes = take.bvh.nodes
-    index = {id(n): i for i, n in enumerate(nodes)}
-    parents = [index[id(n.parent)] if n.parent is not None else -1 for n in nodes]
+    parents = parent_indices(take.bvh.nodes)
     frames = ((v / metres_per_unit, f, c) for v, f, c in
               synthesize_frames(take.positions, parents, voxel=voxel, seed=seed))
     return write_splat_sequence(frames, out_dir, per_frame=per_frame, name="frame", seed=seed)

@@ -249,22 +249,29 @@ class FrameStream:
             raise HTTPError(404, f"no chunk {parts[2][:40]!r}")
         return Response(200, arrays.positions[key][c * cf:(c + 1) * cf].tobytes())
 
-    def mesh(self, req: Request) -> Response:
-        """One mesh frame (KMF1; its faces left out when the page holds them)."""
+    def _frame(self, req: Request, what: str
+               ) -> tuple[SceneArrays, str, str, int, tuple[Path, list, float]]:
+        """The request ``<name>/<mode>/<frame>`` of a ``what`` (mesh, splat) frame: the
+        arrays it reads, the performer, the mode, the source frame and its file with its
+        placement (:func:`mesh_file`); 404 for anything the scene does not show."""
         parts = req.tail.split("/")
         arrays = self._arrays(req, source=len(parts) == 3 and parts[1] == "source")
         if len(parts) != 3 or parts[0] not in arrays.mesh or parts[1] not in (
                 "after", "before", "source"):
-            raise HTTPError(404, f"no mesh performer / mode at {req.tail[:200]}")
+            raise HTTPError(404, f"no {what} performer / mode at {req.tail[:200]}")
         name, mode = parts[0], parts[1]
         frame = frame_index(parts[2])
         try:
             if frame is None:
                 raise KeyError(parts[2])
-            path = mesh_file(arrays, name, mode, frame)[0]
+            return arrays, name, mode, frame, mesh_file(arrays, name, mode, frame)
         except KeyError:
-            raise HTTPError(404, f"performer '{name}' has no {mode} mesh frame "
+            raise HTTPError(404, f"performer '{name}' has no {mode} {what} frame "
                                  f"{parts[2][:40]!r}") from None
+
+    def mesh(self, req: Request) -> Response:
+        """One mesh frame (KMF1; its faces left out when the page holds them)."""
+        arrays, name, mode, frame, (path, _off, _yaw) = self._frame(req, "mesh")
 
         def make() -> tuple[bytes, bytes, int]:
             return mesh_parts(arrays, name, mode, frame, self.topologies)
@@ -291,20 +298,7 @@ class FrameStream:
 
     def splat(self, req: Request) -> Response:
         """One 3D Gaussian splat frame for Spark (:func:`splat_frame`, KSP1)."""
-        parts = req.tail.split("/")
-        arrays = self._arrays(req, source=len(parts) == 3 and parts[1] == "source")
-        if len(parts) != 3 or parts[0] not in arrays.mesh or parts[1] not in (
-                "after", "before", "source"):
-            raise HTTPError(404, f"no splat performer / mode at {req.tail[:200]}")
-        name, mode = parts[0], parts[1]
-        frame = frame_index(parts[2])
-        try:
-            if frame is None:
-                raise KeyError(parts[2])
-            path, off, yaw = mesh_file(arrays, name, mode, frame)
-        except KeyError:
-            raise HTTPError(404, f"performer '{name}' has no {mode} splat frame "
-                                 f"{parts[2][:40]!r}") from None
+        arrays, name, mode, frame, (path, off, yaw) = self._frame(req, "splat")
         info = arrays.mesh[name]
         try:
             body = self.cache.for_owner(
