@@ -32,7 +32,7 @@ def _codes(scene: Path) -> list[tuple[str, str, str]]:
             if w["code"] in ("units", "up", "floor")]
 
 
-def test_metres_on_cmu_data_names_the_cmu_unit(tmp_path):
+def test_metres_on_cmu_data_names_the_cmu_unit(tmp_path, data_dir):
     got = _codes(_scene(tmp_path, units="m"))
     assert [(c, p) for c, p, _ in got] == [("units", "A"), ("units", "B")]
     for _, name, msg in got:
@@ -40,7 +40,7 @@ def test_metres_on_cmu_data_names_the_cmu_unit(tmp_path):
         assert msg.endswith("are the units `cmu`?")
 
 
-def test_z_up_on_y_up_data_asks_about_up(tmp_path):
+def test_z_up_on_y_up_data_asks_about_up(tmp_path, data_dir):
     got = _codes(_scene(tmp_path, up="z"))
     assert [(c, p) for c, p, _ in got] == [("up", "A"), ("up", "B")]
     assert all(m.endswith("is `up` right?") for _, _, m in got)

@@ -30,7 +30,8 @@ def _walk() -> list[list[str]]:
     return out
 
 
-def test_the_readme_walk_from_two_takes_to_a_composed_scene(tmp_path, monkeypatch, capsys):
+def test_the_readme_walk_from_two_takes_to_a_composed_scene(tmp_path, monkeypatch, capsys,
+                                                           data_dir):
     from kinesync.viewer import server
 
     takes = tmp_path / "takes"

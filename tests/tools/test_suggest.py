@@ -213,7 +213,7 @@ def _composes(scene: Path, tmp_path: Path) -> dict:
     return json.loads((out / "report.json").read_text())
 
 
-def test_suggest_on_bare_takes_writes_a_starter_that_composes(tmp_path, capsys):
+def test_suggest_on_bare_takes_writes_a_starter_that_composes(tmp_path, capsys, data_dir):
     """The handshake (CMU 18_01/19_01) with only bvh and units per performer: `suggest
     --out` writes a complete scene, every relation commented with why, that composes as it
     stands with no turn left to fit and no warning."""
@@ -241,7 +241,7 @@ def test_suggest_on_bare_takes_writes_a_starter_that_composes(tmp_path, capsys):
     assert not [w for w in rep["warnings"] if w["code"] in ("turn_bound", "units", "up")]
 
 
-def test_new_from_two_takes_guesses_units_and_composes(tmp_path, capsys):
+def test_new_from_two_takes_guesses_units_and_composes(tmp_path, capsys, data_dir):
     """`kinesync new A.bvh B.bvh --out scene.toml`: names A and B, units guessed (cmu), the
     same starter; a relative path from the scene's folder."""
     import shutil
