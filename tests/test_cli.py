@@ -195,3 +195,27 @@ def test_turned_mesh_performer_moves_with_its_skeleton(demo, tmp_path):
             assert edited_root[i] == pytest.approx(r @ src_skel.root[i] + off * mpu, abs=1e-6)
             checked += 1
     assert checked > 0
+
+
+def test_a_ctrl_c_inside_a_c_callback_is_delivered_to_the_main_thread(monkeypatch):
+    """A KeyboardInterrupt that Python could only report as ignored (raised inside a C
+    callback, as numba's cache load calls back into llvmlite) reaches the main thread again,
+    so the CLI ends with 130 instead of printing a traceback and running on."""
+    import sys
+    import time
+
+    from kinesync import cli
+
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)
+    cli._deliver_interrupts_raised_in_callbacks()
+    cli._deliver_interrupts_raised_in_callbacks()          # once only, however often called
+    assert sys.unraisablehook.kinesync_redelivers
+    assert not getattr(sys.unraisablehook.__closure__[0].cell_contents,
+                       "kinesync_redelivers", False)
+
+    class Unraisable:
+        exc_value = KeyboardInterrupt()
+
+    with pytest.raises(KeyboardInterrupt):
+        sys.unraisablehook(Unraisable())
+        time.sleep(1.0)                                    # the interrupt arrives here

@@ -806,7 +806,30 @@ def _on_sigterm(_signum: int, _frame: object) -> None:
 def _catch_sigterm() -> Any:
     if threading.current_thread() is not threading.main_thread():
         return None
+    _deliver_interrupts_raised_in_callbacks()
     return signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def _deliver_interrupts_raised_in_callbacks() -> None:
+    """A Ctrl-C (or SIGTERM) that lands while C code calls back into Python (llvmlite's
+    object-cache callback, as numba loads a kernel) cannot leave the callback: Python
+    prints it as an ignored exception with a traceback and runs on. Deliver it again to
+    the main thread instead, where the CLI ends quietly with 130 (or 143)."""
+    previous = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        exc = unraisable.exc_value
+        if isinstance(exc, KeyboardInterrupt):
+            import _thread
+
+            _thread.interrupt_main(signal.SIGTERM if isinstance(exc, Terminated)
+                                   else signal.SIGINT)
+            return
+        previous(unraisable)
+
+    if not getattr(previous, "kinesync_redelivers", False):
+        hook.kinesync_redelivers = True  # type: ignore[attr-defined]
+        sys.unraisablehook = hook
 
 
 if __name__ == "__main__":
