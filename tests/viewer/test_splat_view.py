@@ -3,9 +3,11 @@ the USD stage holds them as a splat particle field, and the viewer draws them wi
 
 from __future__ import annotations
 
+import base64
 import json
 import re
 import urllib.request
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -192,3 +194,81 @@ def test_studio_draws_the_composed_splat_performer(browser, splat_result: Path) 
         assert logs == []
     finally:
         stop()
+
+
+@pytest.mark.browser
+def test_studio_authoring_view_draws_the_splat_performer(browser, splat_result: Path,
+                                                         tmp_path: Path) -> None:
+    """Before any compose, the authoring view draws B (no skeleton) as Spark's splats at
+    its current source frame, under the scene's place; a later source frame is drawn too."""
+    from kinesync.studio.server import start_server as start_studio
+
+    url, stop, _ = start_studio(splat_result.parent / "scene.toml")
+    try:
+        page = browser.new_page(viewport={"width": 1200, "height": 800})
+        logs: list[str] = []
+        page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
+        page.on("console", lambda m: logs.append(m.text) if "Content Security" in m.text
+                else None)
+        page.goto(url)
+        assert _until(page, "window.studio && window.studio.ready")
+        assert _until(page, "!!(window.kinesync.splats && window.kinesync.splats['B-source'])")
+        got = page.evaluate("window.kinesync.splats['B-source']")
+        assert got["frame"] == 0 and got["splats"] > 500
+        assert page.evaluate("window.studio.meshShown('B')") is None   # no point cloud
+        page.wait_for_timeout(800)
+        shot = tmp_path / "author.png"
+        page.screenshot(path=str(shot))
+        assert _splat_pixels(shot) > 300
+        page.evaluate("window.studio.setFrame('B', 12)")
+        assert _until(page, "window.kinesync.splats['B-source'].frame === 12")
+        assert page.evaluate("window.kinesync.errors") == [] and logs == []
+    finally:
+        stop()
+
+
+@pytest.mark.browser
+def test_exported_page_draws_the_splat_performer(browser, splat_result: Path,
+                                                 tmp_path: Path) -> None:
+    """``view --export``: B's KSP1 frames and Spark are inlined; the file, opened from
+    file:// with every network request refused, draws B's splats after and before."""
+    from kinesync.viewer.server import export_html, read_export
+
+    out = export_html(splat_result, tmp_path / "page.html")
+    data = read_export(out)
+    b = next(p for p in data["performers"] if p["name"] == "B")["mesh"]
+    assert b["splat"] is True and b["inline"]["after"]
+    k, b64 = next(iter(b["inline"]["after"].items()))
+    head, ply = decode_splat_head(zlib.decompress(base64.b64decode(b64)))
+    res = read_result(splat_result)
+    tl = next(p.mesh for p in res.performers if p.name == "B")
+    assert tl is not None and ply == tl.file_of[int(k)].read_bytes()
+    assert "data:text/javascript;base64," in out.read_text()[:2_000_000]
+
+    ctx = browser.new_context(viewport={"width": 960, "height": 640})
+    asked: list[str] = []
+    ctx.route(re.compile(r"^(https?|wss?|ftp):"), lambda r: (asked.append(r.request.url),
+                                                             r.abort()))
+    try:
+        page = ctx.new_page()
+        logs: list[str] = []
+        page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
+        page.goto(out.as_uri())
+        page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=90_000)
+        page.evaluate("window.kinesync.setFrame(40)")
+        page.wait_for_function("window.kinesync.splats && window.kinesync.splats['B-after']",
+                               timeout=60_000)
+        assert page.evaluate("window.kinesync.splats['B-after'].splats") > 500
+        page.wait_for_timeout(800)
+        shot = tmp_path / "after.png"
+        page.screenshot(path=str(shot))
+        assert _splat_pixels(shot) > 300
+        assert page.evaluate("window.kinesync.toggleBefore()") == "before"
+        page.wait_for_function("window.kinesync.splats['B-before']", timeout=60_000)
+        assert page.evaluate("window.kinesync.splats['B-before'].splats") > 500
+        page.wait_for_timeout(800)
+        page.screenshot(path=str(shot))
+        assert _splat_pixels(shot) > 300
+        assert page.evaluate("window.kinesync.errors") == [] and logs == [] and asked == []
+    finally:
+        ctx.close()

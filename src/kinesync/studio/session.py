@@ -381,10 +381,12 @@ class Session:
                                   "chunk_frames": None,
                                   "data": _b64(pos[::stride])},
                     "roots": _b64(to_view_axes(t.root, up)),
-                    # a 3D video: its source frames (GET /api/mesh/<name>/source/<frame>)
-                    # drawn under the scene's place transform (input axes, degrees, metres)
+                    # a 3D video: its source frames (GET /api/mesh/<name>/source/<frame>,
+                    # 3D Gaussian splats: /api/splat/...) drawn under the scene's place
+                    # transform (input axes, degrees, metres)
                     "mesh": None if not t.mesh_paths else {
                         "n_sources": len(t.mesh_paths), "format": t.mesh_paths[0].suffix[1:],
+                        "splat": t.splat,
                         "place": {"up": up, "yaw_deg": float(spec.place.yaw_deg),
                                   "shift_m": [float(x) for x in spec.place.translate]}},
                 })

@@ -1,10 +1,11 @@
 """Serve a result folder to the browser viewer, or export it as one self-contained HTML file.
 
 Routes (all GET, served by :mod:`kinesync.web`): ``/`` the page; ``/static/...`` its files
-(three.js vendored in ``static/vendor/three``); ``/api/scene`` the scene JSON
-(:func:`load_scene_data`, with the server's ``topology_session``); ``/api/pos/...`` and
-``/api/mesh/...`` the streamed frames (:mod:`kinesync.viewer.frames`: joint positions of
-takes above the inline frame budget, KMF1 mesh frames, each topology's faces sent once).
+(three.js and Spark vendored in ``static/vendor``); ``/api/scene`` the scene JSON
+(:func:`load_scene_data`, with the server's ``topology_session``); ``/api/pos/...``,
+``/api/mesh/...`` and ``/api/splat/...`` the streamed frames (:mod:`kinesync.viewer.frames`:
+joint positions of takes above the inline frame budget, KMF1 mesh frames, each topology's
+faces sent once, KSP1 splat frames).
 Errors are JSON ``{"error": "..."}`` naming the file, shown by the page as a banner.
 """
 
@@ -33,7 +34,8 @@ STATIC = Path(__file__).resolve().parent / "static"
 #: the export inlines mesh frames up to this many deflated bytes in all (base64 adds a third).
 EXPORT_MESH_BYTES = 24_000_000
 _IMPORTMAP_DEV = ('{"imports": {"three": "./static/vendor/three/three.module.min.js", '
-                  '"three/addons/OrbitControls.js": "./static/vendor/three/OrbitControls.js"}}')
+                  '"three/addons/OrbitControls.js": "./static/vendor/three/OrbitControls.js", '
+                  '"@sparkjsdev/spark": "./static/vendor/spark/spark.module.min.js"}}')
 
 
 def _routes(data: dict[str, Any], arrays: SceneArrays) -> list[Route]:
@@ -99,8 +101,11 @@ def _data_url(text: str) -> str:
 def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                    progress: Callable[[str, int, int], None] | None = None) -> None:
     """Put mesh frames into the data: KMF1 frames, deflated, base64; each distinct face list
-    once (``topologies``). Over :data:`EXPORT_MESH_BYTES` (all mesh performers together)
-    every k-th shown source frame is kept, and the page says so."""
+    once (``topologies``); a splat performer's frames as the live server's KSP1 frames
+    (:func:`~kinesync.viewer.frames.splat_frame`), deflated, base64. Over
+    :data:`EXPORT_MESH_BYTES` (all mesh performers together) every k-th shown source frame
+    is kept, and the page says so."""
+    from .frames import splat_frame
     from .meshframe import after_to_before, delta_faces, encode, frame_parts
 
     perfs = [p for p in data["performers"] if p.get("mesh")]
@@ -114,9 +119,14 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
         topo_ids: dict[str, int] = {}
         topologies: dict[str, str] = {}
         topo_bits: dict[str, int] = {}
+        splat = bool(m.get("splat"))
+        what = "splat" if splat else "mesh"
 
         def one(mode: str, s: int) -> tuple[bytes, int]:
             path, off, yaw = mesh_file(arrays, name, mode, s)  # noqa: B023
+            if splat:  # noqa: B023
+                ksp = splat_frame(path, info["metres_per_unit"], off, arrays.up, yaw)  # noqa: B023
+                return zlib.compress(ksp, 6), 0
             f = frame_parts(path, info["metres_per_unit"], off, arrays.up, yaw)  # noqa: B023
             v, c, t, key = f.positions, f.colours, f.faces, f.topology
             if key not in topo_ids:  # noqa: B023
@@ -158,7 +168,7 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                 if mode == "before" and str(s) in moved:
                     continue
                 if progress:
-                    progress(f"mesh frames of {name}", done, todo)
+                    progress(f"{what} frames of {name}", done, todo)
                 done += 1
                 try:
                     inline[mode][str(s)] = base64.b64encode(one(mode, s)[0]).decode("ascii")
@@ -168,7 +178,7 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                         kept_after.discard(s)
         m["before_from_after"] = {k: v for k, v in moved.items() if k in inline["after"]}
         if progress:
-            progress(f"mesh frames of {name}", done, todo)
+            progress(f"{what} frames of {name}", done, todo)
         m["inline"] = inline
         m["inline_stride"] = stride
         m["topologies"] = topologies  # id -> deflated, delta-coded face list
@@ -178,11 +188,11 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
             kept = sum(len(v) for v in inline.values()) + len(m["before_from_after"])
             total = sum(len(fr) for fr in frames.values())
             data["warnings"].append(
-                f"performer '{name}': this file holds 1 mesh frame in {stride} ({kept} of "
+                f"performer '{name}': this file holds 1 {what} frame in {stride} ({kept} of "
                 f"{total}) to stay under {EXPORT_MESH_BYTES // 1_000_000} MB; the page shows "
                 f"the nearest one kept. 'kinesync view' (the live viewer) shows every frame")
         if missing:
-            data["warnings"].append(f"performer '{name}': {len(missing)} mesh frame file(s) "
+            data["warnings"].append(f"performer '{name}': {len(missing)} {what} frame file(s) "
                                     f"missing from the export, e.g. {missing[0]}")
 
 
@@ -244,7 +254,8 @@ def read_export(html_file: Path) -> dict[str, Any]:
 def export_html(result_dir: Path, out_file: Path,
                 progress: Callable[[str, int, int], None] | None = None, *,
                 force: bool = False) -> Path:
-    """Write one self-contained HTML file (three.js, page code and data inlined);
+    """Write one self-contained HTML file (three.js, Spark where a splat performer needs it,
+    page code and data inlined);
     ``progress(what, done, total)`` is called as mesh frames are encoded. The file goes
     through :func:`kinesync.io.files.write_output` (checked first: never inside the result,
     never a device or folder, an existing file only with ``force``)."""
@@ -262,8 +273,13 @@ def export_html(result_dir: Path, out_file: Path,
     orbit = (STATIC / "vendor" / "three" / "OrbitControls.js").read_text(encoding="utf-8")
     viewer = (STATIC / "viewer.js").read_text(encoding="utf-8")
     css = (STATIC / "viewer.css").read_text(encoding="utf-8")
-    imap = json.dumps({"imports": {"three": _data_url(three),
-                                   "three/addons/OrbitControls.js": _data_url(orbit)}})
+    imports = {"three": _data_url(three), "three/addons/OrbitControls.js": _data_url(orbit)}
+    if any((p.get("mesh") or {}).get("splat") for p in data["performers"]):
+        # the splat renderer, only where a performer needs it (its WebAssembly and sort
+        # worker are inlined in it: nothing is fetched from the network)
+        imports["@sparkjsdev/spark"] = _data_url(
+            (STATIC / "vendor" / "spark" / "spark.module.min.js").read_text(encoding="utf-8"))
+    imap = json.dumps({"imports": imports})
     blob = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
     repl = {
         _IMPORTMAP_DEV: imap,

@@ -264,13 +264,14 @@ function meshSourceFor(name, perf, session) {
   ms.p = p; ms._afterAt = null;
   return ms;
 }
-// each performer on its own timeline as itself: a skeleton, a 3D video's mesh at its
-// current source frame (with its skeleton where it has one), under the scene's place
+// each performer on its own timeline as itself: a skeleton, a 3D video's mesh (3D Gaussian
+// splats: Spark's, t.mesh.splat) at its current source frame (with its skeleton where it
+// has one), under the scene's place
 function buildAuthorRigs(session) {
   for (const t of takes) {
     const meshes = t.mesh ? meshSourceFor(t.name, { name: t.name, color: t.color, mesh: t.mesh }, session) : null;
     const poses = !meshes || t.bones.length ? new PoseSource(t.positions, t.name, 'source', requestRender) : null;
-    const perf = { name: t.name, color: t.color, skeleton: { bones: t.bones } };
+    const perf = { name: t.name, color: t.color, skeleton: { bones: t.bones }, mesh: t.mesh };
     authorRigs[t.name] = new Rig(authorGroup, perf, 'source', poses, meshes, requestRender);
   }
 }

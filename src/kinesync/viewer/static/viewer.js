@@ -293,17 +293,21 @@ export class MeshSource {
     while (this.topologies.size > MAX_TOPOLOGIES) this.topologies.delete(this.topologies.keys().next().value);
     return g;
   }
-  // the export's frame: inflated, then its face list (inflated the first time it is needed)
-  async inlined(mode, s) {
-    const t0 = performance.now();
+  // the export's frame s of mode (a KMF1 mesh frame or a KSP1 splat frame), inflated
+  async inlineFrame(mode, s) {
     let b64 = (this.p.mesh.inline[mode] || {})[String(s)];
     if (b64 == null && this.p.mesh.export_id != null) { // one of the frames after the page's script
       await documentParsed();
       const el = document.getElementById(`kmf-${this.p.mesh.export_id}-${mode}-${s}`);
       if (el) b64 = el.textContent;
     }
-    if (!b64) throw new Error(`mesh frame ${s} (${mode}) of '${this.p.name}' is not in this export`);
-    const buf = await inflate(b64bytes(b64));
+    if (!b64) throw new Error(`${this.p.mesh.splat ? 'splat' : 'mesh'} frame ${s} (${mode}) of '${this.p.name}' is not in this export`);
+    return inflate(b64bytes(b64));
+  }
+  // the export's frame: inflated, then its face list (inflated the first time it is needed)
+  async inlined(mode, s) {
+    const t0 = performance.now();
+    const buf = await this.inlineFrame(mode, s);
     const h = meshHeader(buf);
     if (!h.inline && h.topo !== NO_TOPOLOGY) await this.exportTopology(h.topo);
     return this.decode(buf, t0);
@@ -329,14 +333,17 @@ export class MeshSource {
 }
 
 // ---------------------------------------------------------------- 3D Gaussian splats
-// A splat performer (perf.mesh.splat, a live server's page): its frames drawn by Spark
-// (vendor/spark, imported on first use) from GET ./api/splat/<name>/<mode>/<frame>: KSP1,
-// a JSON header (the frame's matrix into the scene, its opacity-weighted root) and the PLY
-// file as stored (viewer/frames.py splat_frame). The studio's source frames are placed by
-// MeshSource.placed() on top of that matrix, as its mesh frames are.
+// A splat performer (perf.mesh.splat): its frames drawn by Spark (vendor/spark, imported on
+// first use through the page's import map: the live pages' file, the export's data: URL)
+// from KSP1 frames: a JSON header (the frame's matrix into the scene, its opacity-weighted
+// root) and the PLY file as stored (viewer/frames.py splat_frame), fetched from
+// GET ./api/splat/<name>/<mode>/<frame> or, in an export, inlined (deflated, as its mesh
+// frames). The studio's source frames are placed by MeshSource.placed() on top of that
+// matrix, as its mesh frames are; an export's before frame held as the edited frame moved
+// (MeshSource.movedFrom) is that frame under the move.
 let sparkModule = null;
 function spark() {
-  if (!sparkModule) sparkModule = import('./vendor/spark/spark.module.min.js');
+  if (!sparkModule) sparkModule = import('@sparkjsdev/spark');
   return sparkModule;
 }
 export function decodeSplatFrame(buf) {
@@ -358,8 +365,9 @@ export class SplatView {
     const key = `${fm}:${s}`;
     if (this.cache.has(key)) return Promise.resolve(this.cache.get(key));
     if (!this.pending.has(key)) {
-      const url = `./api/splat/${encodeURIComponent(this.perf.name)}/${fm}/${s}`;
-      this.pending.set(key, Promise.all([spark(), fetchBinary(url)]).then(async ([mod, buf]) => {
+      const bytes = this.meshes.p.mesh.inline ? this.meshes.inlineFrame(fm, s)
+        : fetchBinary(`./api/splat/${encodeURIComponent(this.perf.name)}/${fm}/${s}`);
+      this.pending.set(key, Promise.all([spark(), bytes]).then(async ([mod, buf]) => {
         const { head, ply } = decodeSplatFrame(buf);
         const mesh = new mod.SplatMesh({ fileBytes: ply });
         await mesh.initialized;
@@ -385,10 +393,11 @@ export class SplatView {
     this.want = frame;
     if (rig.meshObj) { rig.meshObj.visible = false; rig.pointObj.visible = false; }
     if (sf == null) { this.hide(); return Promise.resolve(); }
-    return this.load(rig.mode, sf).then((item) => {
+    const moved = this.meshes.movedFrom(rig.mode, sf);
+    return this.load(moved ? 'after' : rig.mode, sf).then((item) => {
       if (this.want !== frame) return;
       if (this.shown && this.shown !== item) this.shown.mesh.visible = false;
-      const mv = this.meshes.placed(rig.mode, sf);
+      const mv = moved || this.meshes.placed(rig.mode, sf);
       item.mesh.matrix.copy(mv ? mv.clone().multiply(item.base) : item.base);
       item.mesh.matrixWorldNeedsUpdate = true;
       item.mesh.opacity = this.ghost ? 0.28 : 1;
@@ -440,7 +449,7 @@ export class Rig {
       this.group.add(this.meshObj, this.pointObj);
       this.shownKey = null;
     }
-    this.splats = meshes && perf.mesh && perf.mesh.splat && !perf.mesh.inline ? new SplatView(this.group, perf, meshes, requestRender) : null;
+    this.splats = meshes && perf.mesh && perf.mesh.splat ? new SplatView(this.group, perf, meshes, requestRender) : null;
     this.ring = new THREE.Mesh(new THREE.RingGeometry(0.16, 0.21, 32), mk(new THREE.MeshBasicMaterial({ color, side: THREE.DoubleSide })));
     this.ring.rotation.x = -Math.PI / 2;
     this.group.add(this.ring);
