@@ -31,8 +31,13 @@ Everything is deleted at the end.
     python bench/edit_mesh.py                 # 2 x 48 frames x 100k vertices (~650 MB of OBJ)
     python bench/edit_mesh.py --frames 8 --vertices 20000 --repeat 1
     python bench/edit_mesh.py --no-turn       # B only translated (orient = false)
+    python bench/edit_mesh.py --format splat  # 3D Gaussian splat PLYs of the OBJ frames' size
     python bench/edit_mesh.py --against ../old/src   # also another checkout's edit, alternating
     python bench/edit_mesh.py --timeline      # then one edit's phases (bench/edit_timeline.py)
+
+``--format splat`` makes each frame a 3D Gaussian splat PLY (the 3DGS layout, SH degree 3,
+248 bytes a splat) of the OBJ frame's size, about 28 000 Gaussians on the same sphere: the
+same bytes to copy, and a turn of B rewrites each Gaussian's rot and SH as well.
 
 ``--against SRC`` runs the same edit with ``PYTHONPATH=SRC`` (another checkout's ``src/``)
 after each edit of this one, and prints its median and the ratio new / old: the machine's
@@ -65,18 +70,20 @@ from kinesync.tools.scene_file import Performer, relations_at, write_scene  # no
 from mesh_rewrite import sphere  # noqa: E402
 
 
-def write_scene_file(path: Path, keyframes: list[int], turn: bool) -> Path:
+def write_scene_file(path: Path, keyframes: list[int], turn: bool, suffix: str = "obj") -> Path:
     """Two mesh-only performers A and B (25 fps, metres) 1.5 m then 1.2 m apart; with
     ``turn`` false B is only translated (orient = false)."""
     return write_scene(
-        path, [Performer(name=n, mesh=f"{n}/frame_%05d.obj", fps=25, units="m",
+        path, [Performer(name=n, mesh=f"{n}/frame_%05d.{suffix}", fps=25, units="m",
                          keyframes=keyframes) for n in "AB"],
         relations_at([[1.5, 0.0, 0.0], [1.2, 0.0, 0.3]]), output_fps=25,
         placement=None if turn else {"orient": False})
 
 
-def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float) -> list[Path]:
-    """A sphere walking along x, one OBJ per frame (8 distinct vertex blocks reused)."""
+def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float,
+             splat: bool = False) -> list[Path]:
+    """A sphere walking along x, one OBJ per frame (8 distinct vertex blocks reused), or
+    (``splat``) one 3D Gaussian splat PLY of the OBJ frame's size per frame."""
     base, faces = sphere(n_vertices)
     face_text = (("f %d %d %d\n" * len(faces)) % tuple((faces + 1).ravel().tolist())).encode()
     d = folder / name
@@ -85,6 +92,19 @@ def generate(folder: Path, name: str, frames: int, n_vertices: int, x0: float) -
     for k in range(min(frames, 8)):
         wobble = 1.0 + 0.05 * np.sin(5 * base[:, 1] + 0.7 * k)
         blocks.append(base * wobble[:, None])
+    if splat:
+        from kinesync.tools.splat import splats_of_mesh, write_splat_ply
+
+        obj_bytes = 26 * len(base) + len(face_text)   # "v %.6f %.6f %.6f\n" about 26 bytes
+        n = max(1, obj_bytes // 248)
+        rows = [splats_of_mesh(b, faces, None, n, seed=k, floaters=0)
+                for k, b in enumerate(blocks)]
+        out = []
+        for i in range(frames):
+            r = rows[i % len(rows)].copy()
+            r["x"] += x0 + 0.03 * i
+            out.append(write_splat_ply(d / f"frame_{i:05d}.ply", r))
+        return out
     out = []
     for i in range(frames):
         b = blocks[i % len(blocks)] + [x0 + 0.03 * i, 0.0, 0.0]
@@ -130,6 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--against", default=None, metavar="SRC", help=against.HELP)
     ap.add_argument("--no-turn", action="store_true",
                     help="[placement] orient = false: B is only translated (no turn path)")
+    ap.add_argument("--format", choices=("obj", "splat"), default="obj",
+                    help="the frames: OBJ meshes, or 3D Gaussian splat PLYs of their size")
     ap.add_argument("--timeline", action="store_true",
                     help="after the runs, one edit's phases (bench/edit_timeline.py)")
     ap.add_argument("--settle", type=float, default=3.0, metavar="SECONDS",
@@ -141,11 +163,13 @@ def main(argv: list[str] | None = None) -> int:
     root = Path(tempfile.mkdtemp(prefix="kinesync_edit_bench_", dir=args.tmp))
     exe = shutil.which("kinesync") or str(Path(sys.executable).with_name("kinesync"))
     try:
-        pa = generate(root / "in", "A", args.frames, args.vertices, -2.0)
-        pb = generate(root / "in", "B", args.frames, args.vertices, 1.0)
+        splat = args.format == "splat"
+        pa = generate(root / "in", "A", args.frames, args.vertices, -2.0, splat)
+        pb = generate(root / "in", "B", args.frames, args.vertices, 1.0, splat)
         last = args.frames - 1
         ka = [0, last // 2, last]
-        write_scene_file(root / "in" / "scene.toml", ka, turn=not args.no_turn)
+        write_scene_file(root / "in" / "scene.toml", ka, turn=not args.no_turn,
+                         suffix="ply" if splat else "obj")
         mb = sum(p.stat().st_size for p in pa + pb) / 1e6
         print(f"{2 * args.frames} frames, {mb:.0f} MB, cores: {os.cpu_count()}, folder {root}, "
               + ("no sync" if args.no_sync else "sync before each timed command")

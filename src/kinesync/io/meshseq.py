@@ -429,23 +429,30 @@ def _stats(path: Path, splat: bool | None = None) -> Stats:
         from kinesync.io.splat import splat_stats
 
         cols = read_ply_columns(path, ("x", "y", "z", "opacity"))
-        _vertex_stats(cols, path)  # empty or not finite: named here
-        c, lo, hi = splat_stats(cols[:, :3], cols[:, 3])
+        _check_vertices(cols, path)
+        ct = np.ascontiguousarray(cols.T)   # (4, V): the statistics reduce along rows
+        c, lo, hi = splat_stats(ct[:3].T, ct[3])
         return c, lo, hi, int(cols.shape[0]), None, None
     return _vertex_stats(read_vertices(path), path) + (None, None)
 
 
-def _vertex_stats(v: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def _check_vertices(v: np.ndarray, path: Path) -> None:
+    """InputError naming ``path`` (and the vertex) for a frame of no vertices or one whose
+    columns ``v`` (V, k) hold a NaN or an infinity."""
     if v.shape[0] == 0:
         raise InputError("empty mesh: the frame has no vertices", file=path)
-    vt = np.ascontiguousarray(v.T)  # (3, V): reductions along contiguous rows are fast
-    if not np.isfinite(vt.sum()) and not np.isfinite(vt).all():  # cheap test first
+    if not np.isfinite(v.sum()) and not np.isfinite(v).all():  # cheap test first
         bad = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
         raise InputError(
             f"vertex {bad} is not finite (NaN or infinity)",
             file=path,
             hint="repair or drop this frame",
         )
+
+
+def _vertex_stats(v: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    _check_vertices(v, path)
+    vt = np.ascontiguousarray(v.T)  # (3, V): reductions along contiguous rows are fast
     return vt.mean(axis=1), vt.min(axis=1), vt.max(axis=1), int(v.shape[0])
 
 

@@ -50,7 +50,7 @@ from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
-from kinesync.io.kernel import borrow, kernel
+from kinesync.io.kernel import borrow, inline_kernel, kernel
 from kinesync.io.rigid import Offset, splice_groups, turned_texts
 from kinesync.io.rigid import check_offset as _check_offset
 from kinesync.io.rigid import check_turn as _check_turn
@@ -1089,13 +1089,43 @@ _COLOURS = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_
 _UVS = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"), ("texture_s", "texture_t"))
 
 
+@inline_kernel
+def _turn_sh_block(row, base, dt, a, n):  # pragma: no cover - compiled
+    """``c[a:a+n] = D c[a:a+n]`` for the SH block of one channel at ``row[base:]``: ``dt``
+    (per, 8) holds the block's D transposed (row a+k: column k of D, zero padded to 8).
+    Eight scalar sums, one per output, each taken in the order of k: the compiler turns
+    them into one 8-wide vector multiply-add per coefficient; a loop over outputs would be
+    a chain of dependent scalar products."""
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
+    for k in range(n):
+        x = np.float64(row[base + a + k])
+        d = dt[a + k]
+        s0 += d[0] * x
+        s1 += d[1] * x
+        s2 += d[2] * x
+        s3 += d[3] * x
+        s4 += d[4] * x
+        s5 += d[5] * x
+        s6 += d[6] * x
+        s7 += d[7] * x
+    row[base + a] = s0
+    row[base + a + 1] = s1
+    row[base + a + 2] = s2
+    if n > 3:
+        row[base + a + 3] = s3
+        row[base + a + 4] = s4
+    if n > 5:
+        row[base + a + 5] = s5
+        row[base + a + 6] = s6
+
+
 @_jit
-def _turn_splats(flat, q0, r0, per, d, lo, hi, qr):  # pragma: no cover - compiled
+def _turn_splats(flat, q0, r0, per, dt, qr):  # pragma: no cover - compiled
     """Turn each row of a splat frame's (V, P) float matrix in place: its quaternion in
     columns ``q0..q0+3`` (w first) becomes ``qr ⊗ q``; its SH coefficients in columns
-    ``r0..r0+3*per-1`` (3 channels of ``per``) become ``d @ c``, ``d`` block-diagonal (row
-    j's block: columns ``lo[j]..hi[j]-1``); float64 arithmetic, each value rounded once."""
-    tmp = np.empty(max(per, 1))
+    ``r0..r0+3*per-1`` (3 channels of ``per``: degree 1 in the first 3, degree 2 in the
+    next 5, degree 3 in the last 7) become ``D_l c`` a degree, ``dt`` holding each D_l
+    transposed (:func:`_turn_sh_block`); float64 arithmetic, each value rounded once."""
     w0, x0, y0, z0 = qr[0], qr[1], qr[2], qr[3]
     for i in range(flat.shape[0]):
         row = flat[i]
@@ -1107,15 +1137,15 @@ def _turn_splats(flat, q0, r0, per, d, lo, hi, qr):  # pragma: no cover - compil
         row[q0 + 1] = w0 * qx + x0 * qw + y0 * qz - z0 * qy
         row[q0 + 2] = w0 * qy - x0 * qz + y0 * qw + z0 * qx
         row[q0 + 3] = w0 * qz + x0 * qy - y0 * qx + z0 * qw
+        if per == 0:
+            continue
         for c in range(3):
             base = r0 + c * per
-            for j in range(per):
-                tmp[j] = row[base + j]
-            for j in range(per):
-                acc = 0.0
-                for k in range(lo[j], hi[j]):
-                    acc += d[j, k] * tmp[k]
-                row[base + j] = acc
+            _turn_sh_block(row, base, dt, 0, 3)
+            if per > 3:
+                _turn_sh_block(row, base, dt, 3, 5)
+            if per > 8:
+                _turn_sh_block(row, base, dt, 8, 7)
 
 
 def _face_target(el: PlyElement) -> int | None:

@@ -19,8 +19,9 @@ Gaussian's orientation and view-dependent colour with it:
 
 :func:`sh_rotation` computes ``D_l(R)`` exactly (to float64 rounding) from the basis itself:
 for directions ``d_k`` spanning the degree's space, ``Y_l(R d_k) D_l = Y_l(d_k)`` has the
-one solution ``D_l`` (a least-squares solve over 64 fixed directions). It needs no library
-and no angle convention: the matrix is in the very basis the renderer evaluates.
+one solution ``D_l`` (over 64 fixed directions, by the basis' pseudo-inverse at them). It
+needs no library and no angle convention: the matrix is in the very basis the renderer
+evaluates.
 
 The root of a splat performer is the opacity-weighted centroid (weights
 ``sigmoid(opacity)``); its lowest point (the floor and airborne tests, spec §2.3.2) is taken
@@ -127,16 +128,25 @@ def _directions() -> np.ndarray:
     return np.stack([s * np.cos(phi), s * np.sin(phi), z], axis=1)
 
 
+@lru_cache(maxsize=4)
+def _basis_inverse(degree: int) -> np.ndarray:
+    """The pseudo-inverse (2l+1, 64) of ``Y_l`` at the fixed directions, l = ``degree``."""
+    lo, hi = degree * degree, (degree + 1) ** 2
+    return np.linalg.pinv(sh_basis(_directions(), degree)[:, lo:hi])
+
+
 def sh_rotation(r: np.ndarray, degree: int) -> np.ndarray:
     """The real Wigner-D matrix ``D_l(R)`` (2l+1, 2l+1) of the rotation ``r`` (3, 3) for
     degree ``l = degree``, in the basis of :func:`sh_basis`: coefficients ``c`` of degree l
-    become ``D_l c``, and ``f'(R d) = f(d)`` for the function ``f`` they describe."""
+    become ``D_l c``, and ``f'(R d) = f(d)`` for the function ``f`` they describe.
+
+    ``Y_l(R d) D_l = Y_l(d)`` for every d, so (d = R^T e) ``Y_l(e_k) D_l = Y_l(R^T e_k)``
+    at the fixed directions e_k: ``D_l = Y_l(e_k)^+ Y_l(R^T e_k)``, the pseudo-inverse
+    computed once a degree (exact to float64 rounding: the 64 directions span the degree)."""
     r = np.asarray(r, np.float64)
     lo, hi = degree * degree, (degree + 1) ** 2
-    d = _directions()
-    a = sh_basis(d @ r.T, degree)[:, lo:hi]   # Y_l(R d_k)
-    b = sh_basis(d, degree)[:, lo:hi]         # Y_l(d_k)
-    return np.linalg.lstsq(a, b, rcond=None)[0]
+    turned = sh_basis(_directions() @ r, degree)[:, lo:hi]   # Y_l(R^T e_k)
+    return _basis_inverse(degree) @ turned
 
 
 def quat_of_matrix(r: np.ndarray) -> np.ndarray:
@@ -219,14 +229,11 @@ def turn_splat_rows(rows: np.ndarray, r: np.ndarray, kernel: Callable | None = N
     per = (degree + 1) ** 2 - 1
     ri = _span([names.index(f"f_rest_{i}") for i in range(3 * per)]) if per else slice(0, 0)
     if kernel is not None and isinstance(qi, slice) and isinstance(ri, slice):
-        d = np.zeros((max(per, 1), max(per, 1)))
-        lo = np.zeros(max(per, 1), np.int64)
-        hi = np.zeros(max(per, 1), np.int64)
+        dt = np.zeros((max(per, 1), 8))   # each D_l transposed, zero padded to 8 columns
         for l in range(1, degree + 1):
             a, b = l * l - 1, (l + 1) ** 2 - 1
-            d[a:b, a:b] = sh_rotation(r, l)
-            lo[a:b], hi[a:b] = a, b
-        kernel(flat, qi.start, ri.start, per, d, lo, hi, quat_of_matrix(r))
+            dt[a:b, : b - a] = sh_rotation(r, l).T
+        kernel(flat, qi.start, ri.start, per, dt, quat_of_matrix(r))
         return
     q = flat[:, qi].astype(np.float64)
     flat[:, qi] = quat_multiply(quat_of_matrix(r), q).astype(dt)
@@ -251,9 +258,9 @@ def splat_stats(xyz: np.ndarray, opacity_logit: np.ndarray
     ``sigmoid(opacity)``), and the bounding box of the splats at least :data:`OPAQUE` opaque
     (of all splats when none is). ``xyz`` (V, 3), ``opacity_logit`` (V,)."""
     w = sigmoid(opacity_logit)
-    xyz = np.asarray(xyz, np.float64)
+    pt = np.ascontiguousarray(np.asarray(xyz, np.float64).T)  # (3, V): reductions along rows
     total = w.sum()
-    centroid = (w @ xyz) / total if total > 0 else xyz.mean(axis=0)
+    centroid = (pt @ w) / total if total > 0 else pt.mean(axis=1)
     keep = w >= OPAQUE
-    box = xyz[keep] if keep.any() else xyz
-    return centroid, box.min(axis=0), box.max(axis=0)
+    box = pt[:, keep] if keep.any() and not keep.all() else pt
+    return centroid, box.min(axis=1), box.max(axis=1)
