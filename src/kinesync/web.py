@@ -74,11 +74,13 @@ MAX_BODY = 4_000_000
 #: the request header carrying the session token
 TOKEN_HEADER = "X-Kinesync-Token"
 #: the Content-Security-Policy of a page that runs only its own scripts (inline ones too);
-#: the vendored splat renderer (Spark) compiles its inlined WebAssembly ('wasm-unsafe-eval'
-#: allows WebAssembly only, never JavaScript eval), fetches it from its data: URL and sorts
-#: in a worker made from its own inlined source (blob:)
+#: the vendored splat renderer (Spark) needs three more, each checked by removing it (the
+#: studio's splat tests then draw nothing): it compiles its inlined WebAssembly
+#: ('wasm-unsafe-eval' allows WebAssembly only, never JavaScript eval), fetches that from
+#: its data: URL (connect-src data:) and sorts in a worker made from its own inlined source
+#: (worker-src blob:; the pages start no other worker)
 PAGE_CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'; "
-            "worker-src 'self' blob:; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "
+            "worker-src blob:; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "
             "connect-src 'self' data:")
 #: content type by file suffix (any other: application/octet-stream)
 TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",

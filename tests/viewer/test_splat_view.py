@@ -272,3 +272,16 @@ def test_exported_page_draws_the_splat_performer(browser, splat_result: Path,
         assert page.evaluate("window.kinesync.errors") == [] and logs == [] and asked == []
     finally:
         ctx.close()
+
+
+def test_page_policy_allows_spark_and_no_more() -> None:
+    """The studio's CSP widens the base policy only by what Spark needs (each one removed,
+    the studio's splat tests draw nothing): WebAssembly compile, not JavaScript eval; a
+    blob: worker and no other; data: fetches beside the server's own."""
+    from kinesync.web import PAGE_CSP
+
+    policy = {d.split()[0]: set(d.split()[1:]) for d in PAGE_CSP.split(";") if d.strip()}
+    assert policy["script-src"] == {"'self'", "'unsafe-inline'", "'wasm-unsafe-eval'"}
+    assert policy["worker-src"] == {"blob:"}
+    assert policy["connect-src"] == {"'self'", "data:"}
+    assert policy["default-src"] == {"'self'"}
