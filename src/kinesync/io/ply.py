@@ -809,7 +809,7 @@ def _translate_binary_fixed(
                     raise _truncated(src) from exc
                 del rest
             fh.seek(0)
-            data = bytearray(vend)
+            data = np.empty(vend, np.uint8)   # no zero fill: readinto writes every byte
             if fh.readinto(data) != vend:
                 raise _truncated(src)
     except InputError:
