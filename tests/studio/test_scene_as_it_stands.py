@@ -85,15 +85,16 @@ def test_source_frames_are_placed_by_the_reported_transform(cube_scene, studio_c
 
 
 def test_takes_carry_the_place_of_a_3d_video(cube_scene, studio_client):
-    """/api/takes gives a 3D-video performer its source frame count and the scene's place,
-    which the authoring view draws its mesh under."""
+    """/api/takes gives a 3D-video performer its source frame count, whether its frames
+    are 3D Gaussian splats, and the scene's place, which the authoring view draws its mesh
+    under."""
     url, stop, _ = start_server(cube_scene)
     try:
         st, tj = studio_client(url).call("GET", "/api/takes")
         assert st == 200 and tj["topology_session"]
         a, b = tj["performers"]
         assert a["mesh"]["place"] == {"up": "y", "yaw_deg": 0.0, "shift_m": [0.0, 0.0, 0.0]}
-        assert b["mesh"] == {"n_sources": 6, "format": "obj",
+        assert b["mesh"] == {"n_sources": 6, "format": "obj", "splat": False,
                              "place": {"up": "y", "yaw_deg": 30.0, "shift_m": [0.4, 0.0, 0.2]}}
     finally:
         stop()

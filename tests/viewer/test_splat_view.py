@@ -200,10 +200,18 @@ def test_studio_draws_the_composed_splat_performer(browser, splat_result: Path) 
 def test_studio_authoring_view_draws_the_splat_performer(browser, splat_result: Path,
                                                          tmp_path: Path) -> None:
     """Before any compose, the authoring view draws B (no skeleton) as Spark's splats at
-    its current source frame, under the scene's place; a later source frame is drawn too."""
+    its current source frame, under the scene's place (turned and moved here); a later
+    source frame is drawn too."""
     from kinesync.studio.server import start_server as start_studio
 
-    url, stop, _ = start_studio(splat_result.parent / "scene.toml")
+    text = (splat_result.parent / "scene.toml").read_text()
+    old = "place = { yaw_deg = 0.0, translate = [0.0, 0.0, 0.0] }"
+    assert text.count(old) == 1 and text.index(old) > text.index('name = "B"')
+    i = text.index(old)
+    placed = splat_result.parent / "scene_placed.toml"
+    placed.write_text(text[:i] + "place = { yaw_deg = 35.0, translate = [0.5, 0.0, -0.4] }"
+                      + text[i + len(old):])
+    url, stop, _ = start_studio(placed)
     try:
         page = browser.new_page(viewport={"width": 1200, "height": 800})
         logs: list[str] = []
@@ -216,6 +224,10 @@ def test_studio_authoring_view_draws_the_splat_performer(browser, splat_result: 
         got = page.evaluate("window.kinesync.splats['B-source']")
         assert got["frame"] == 0 and got["splats"] > 500
         assert page.evaluate("window.studio.meshShown('B')") is None   # no point cloud
+        # under the scene's place: its root where the take's root track puts it
+        want = page.evaluate("window.studio.shownRoot('B')")
+        np.testing.assert_allclose([got["root"][0], got["root"][2]], [want[0], want[2]],
+                                   atol=1e-3)
         page.wait_for_timeout(800)
         shot = tmp_path / "author.png"
         page.screenshot(path=str(shot))
@@ -270,8 +282,21 @@ def test_exported_page_draws_the_splat_performer(browser, splat_result: Path,
         page.screenshot(path=str(shot))
         assert _splat_pixels(shot) > 300
         assert page.evaluate("window.kinesync.errors") == [] and logs == [] and asked == []
+        shown = page.evaluate("window.kinesync.splats")
     finally:
         ctx.close()
+    # each frame lands where the live viewer puts it (a before frame the edit also shows is
+    # held once, as the edited frame moved back)
+    assert str(shown["B-before"]["frame"]) in b["before_from_after"]
+    url, stop = start_server(splat_result)
+    try:
+        for mode in ("after", "before"):
+            with urllib.request.urlopen(f"{url}api/splat/B/{mode}/{shown['B-' + mode]['frame']}"
+                                        ) as r:
+                live = decode_splat_head(r.read())[0]
+            np.testing.assert_allclose(shown["B-" + mode]["root"], live["root"], atol=1e-4)
+    finally:
+        stop()
 
 
 def test_page_policy_allows_spark_and_no_more() -> None:

@@ -402,14 +402,13 @@ export class SplatView {
       item.mesh.matrixWorldNeedsUpdate = true;
       item.mesh.opacity = this.ghost ? 0.28 : 1;
       item.mesh.visible = true; this.shown = item;
+      const r = new THREE.Vector3(...item.root); if (mv) r.applyMatrix4(mv);
       hook.splats = hook.splats || {};
-      hook.splats[`${this.perf.name}-${rig.mode}`] = { frame: sf, splats: item.n };
+      // test hook: the source frame shown, its splats and its root (in the rig's group)
+      hook.splats[`${this.perf.name}-${rig.mode}`] = { frame: sf, splats: item.n, root: [r.x, r.y, r.z] };
       // Spark sorts the splats in a worker after a render: draw again while it settles
       for (const ms of [30, 120, 300, 700]) setTimeout(() => this.requestRender(), ms);
-      if (!rig.poses) {
-        const r = new THREE.Vector3(...item.root); if (mv) r.applyMatrix4(mv);
-        rig.root = [r.x, r.y, r.z]; rig.place(floorY);
-      }
+      if (!rig.poses) { rig.root = [r.x, r.y, r.z]; rig.place(floorY); }
       this.requestRender();
     }).catch((e) => { banner(e.message); this.hide(); this.requestRender(); });
   }
