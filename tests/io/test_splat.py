@@ -261,20 +261,42 @@ def test_samba_splats_root_floor_and_turn(data_dir: Path, tmp_path: Path) -> Non
         np.testing.assert_allclose(_colour(b, d @ r.T, 3), _colour(a, d, 3), atol=2e-5)
 
 
-def test_compiled_turn_equals_the_numpy_turn() -> None:
-    """The one-pass kernel of io/ply.py and the numpy path of turn_splat_rows give the same
-    float32 values (to one rounding), degrees 0-3."""
-    from kinesync.io.ply import _turn_splats
+@pytest.mark.parametrize("up", [0, 1, 2])
+def test_compiled_turn_equals_the_column_turn(up: int) -> None:
+    """The one compiled pass over all-float rows (io/ply.py ``_turn_float_rows``) gives what
+    the column path of any layout gives (``_Turn.columns``): positions (moved too), normals
+    and quaternions bit for bit, SH to one float32 rounding; degrees 0-3, each up axis, and a
+    plain float point cloud with normals; any other property is left as it was."""
+    from kinesync.io.ply import PlyElement, PlyProperty, _plan_turn, _turn_float_rows
 
-    r = yaw_matrix(0.7, 2)
-    for degree in range(4):
-        rows = splats_of_mesh(_V, _F, _C, 300, seed=degree, degree=degree)
+    for degree in [*range(4), None]:
+        rows = splats_of_mesh(_V, _F, _C, 300, seed=degree or 0, degree=degree or 0)
+        if degree is None:   # a point cloud: x y z nx ny nz and a float colour
+            cloud = np.empty(len(rows), [(n, "<f4") for n in ("x", "y", "z", "nx", "ny", "nz",
+                                                               "f_dc_0")])
+            for n in cloud.dtype.names or ():
+                cloud[n] = rows[n]
+            rows = cloud
+        for k, n in enumerate(("nx", "ny", "nz")):   # the 3DGS code writes zeros
+            rows[n] = np.random.default_rng(k).normal(size=len(rows))
+        names = rows.dtype.names or ()
+        el = PlyElement("vertex", len(rows), tuple(PlyProperty(n, "f4") for n in names))
+        o = (0.25, -0.5, 1.5)
+        turn = _plan_turn(el, o, 0.7, up, Path("frame.ply"))
+        assert bool(turn.splat) == (degree is not None)
         a, b = rows.copy(), rows.copy()
-        splat.turn_splat_rows(a, r)
-        splat.turn_splat_rows(b, r, _turn_splats)
-        for n in a.dtype.names or ():
-            np.testing.assert_allclose(b[n], a[n], rtol=1e-6, atol=1e-7, err_msg=n)
-        assert a["opacity"].tobytes() == rows["opacity"].tobytes()
+        for n, col in turn.columns(a.__getitem__, Path("frame.ply")).items():
+            a[n] = col
+        assert _turn_float_rows(b, turn)
+        for n in names:
+            if n.startswith("f_rest_"):
+                np.testing.assert_allclose(b[n], a[n], rtol=1e-6, atol=1e-7, err_msg=n)
+            else:
+                assert b[n].tobytes() == a[n].tobytes(), n
+        changed = {n for n in names if b[n].tobytes() != rows[n].tobytes()}
+        ka, kb = (up + 1) % 3, (up + 2) % 3
+        assert changed >= {"x", "y", "z", f"n{'xyz'[ka]}", f"n{'xyz'[kb]}"}
+        assert not changed & {f"n{'xyz'[up]}", "f_dc_0", "opacity", "scale_0"}
 
 
 def test_synth_format_splat_makes_splat_frames(tmp_path: Path) -> None:

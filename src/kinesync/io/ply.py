@@ -598,9 +598,10 @@ class _Turn:
         return (("x", "y", "z") + ((_NORMALS[a], _NORMALS[b]) if self.normals else ())
                 + (_splat.splat_names(self.splat) if self.splat else ()))
 
-    def columns(self, get, path: Path, with_splat: bool = True) -> dict[str, np.ndarray]:
+    def columns(self, get, path: Path) -> dict[str, np.ndarray]:
         """New columns (own dtypes) from ``get(name)`` (the old column, own dtype); a
-        splat's rot and SH too unless ``with_splat`` is False."""
+        splat's rot and SH too (the path of any layout; :func:`_turn_float_rows` is the
+        compiled one of all-float rows)."""
         a, b = _turn_axes(self.up)
         out: dict[str, np.ndarray] = {}
         sets = [("xyz"[a], "xyz"[b], self.o[a], self.o[b])]
@@ -615,9 +616,47 @@ class _Turn:
         u = "xyz"[self.up]
         if self.o[self.up] != 0.0:
             out[u] = _moved_column(get(u), self.o[self.up], path, u)
-        if self.splat and with_splat:
+        if self.splat:
             out.update(_splat.turn_splat_columns(get, self.splat, self.r))
         return out
+
+
+def _turn_float_rows(rows: np.ndarray, turn: _Turn) -> bool:
+    """Turn ``rows`` (a structured array of vertex rows) in place in one compiled pass
+    (:func:`_turn_rows`) where every property has one native float type, as in 3D Gaussian
+    splat and most point-cloud PLYs (a row is then a run of P floats), and a splat's
+    ``rot_0..3`` and ``f_rest_*`` are runs of columns (the 3DGS layout). False, nothing
+    changed, for any other layout (:meth:`_Turn.columns` then turns it)."""
+    names = list(rows.dtype.names or ())
+    fields: dict = dict(rows.dtype.fields or {})
+    dts = {fields[n][0] for n in names}
+    dt = next(iter(dts))
+    if (len(dts) != 1 or dt.kind != "f" or not dt.isnative
+            or rows.dtype.itemsize != dt.itemsize * len(names)
+            or any(fields[n][1] != k * dt.itemsize for k, n in enumerate(names))
+            or not rows.flags.c_contiguous or not rows.flags.writeable):
+        return False
+    q0, r0, per, sh, qr = -1, 0, 0, np.zeros((1, 8)), np.zeros(4)
+    if turn.splat:
+        degree = _splat.sh_degree(names) or 0
+        per = (degree + 1) ** 2 - 1
+        q = [names.index(n) for n in _splat.ROT]
+        rest = [names.index(f"f_rest_{k}") for k in range(3 * per)]
+        if q != list(range(q[0], q[0] + 4)) or (
+                per and rest != list(range(rest[0], rest[0] + 3 * per))):
+            return False
+        q0, r0 = q[0], (rest[0] if per else 0)
+        sh, qr = _splat.sh_turn_matrix(turn.r, degree), _splat.quat_of_matrix(turn.r)
+    a, b = _turn_axes(turn.up)
+    r = turn.r
+    nrm = ([names.index(_NORMALS[a]), names.index(_NORMALS[b])] if turn.normals else [-1, -1])
+    _turn_rows(rows.view(dt).reshape(len(rows), len(names)),
+               np.array([names.index("xyz"[a]), names.index("xyz"[b]),
+                         names.index("xyz"[turn.up])], np.int64),
+               np.array([r[a, a], r[a, b], r[b, a], r[b, b]], np.float64),
+               np.array([turn.o[a], turn.o[b], turn.o[turn.up]], np.float64),
+               np.array(nrm, np.int64), q0, r0, per, sh, qr)
+    return True
 
 
 def _plan_turn(
@@ -686,8 +725,9 @@ def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, u
         start, v, offs = _binary_vertex_layout(data, h, src, True, turn.names)
         if offs is None:
             rows = np.frombuffer(data, dtype=v.row_dtype(h.endian), count=v.count, offset=start)
-            for name, col in turn.columns(lambda a: rows[a], src).items():
-                rows[name] = col
+            if not _turn_float_rows(rows, turn):
+                for name, col in turn.columns(lambda a: rows[a], src).items():
+                    rows[name] = col
         else:
             arr = np.frombuffer(data, dtype=np.uint8)
 
@@ -810,7 +850,7 @@ def _translate_binary_fixed(
                 del rest
             fh.seek(0)
             data = np.empty(vend, np.uint8)   # no zero fill: readinto writes every byte
-            if fh.readinto(data) != vend:
+            if fh.readinto(memoryview(data)) != vend:
                 raise _truncated(src)
     except InputError:
         raise
@@ -820,11 +860,9 @@ def _translate_binary_fixed(
     if turn is None:
         for k, a in axes:
             rows[a] = _moved_column(rows[a], o[k], src, a)
-    else:
-        for name, col in turn.columns(lambda a: rows[a], src, with_splat=False).items():
+    elif not _turn_float_rows(rows, turn):
+        for name, col in turn.columns(lambda a: rows[a], src).items():
             rows[name] = col
-        if turn.splat:
-            _splat.turn_splat_rows(rows, turn.r, _turn_splats)
     _atomic_write(dst, data, _FileRange(src, vend, size - vend))
 
 
@@ -1120,15 +1158,43 @@ def _turn_sh_block(row, base, dt, a, n):  # pragma: no cover - compiled
 
 
 @_jit
-def _turn_splats(flat, q0, r0, per, dt, qr):  # pragma: no cover - compiled
-    """Turn each row of a splat frame's (V, P) float matrix in place: its quaternion in
-    columns ``q0..q0+3`` (w first) becomes ``qr ⊗ q``; its SH coefficients in columns
-    ``r0..r0+3*per-1`` (3 channels of ``per``: degree 1 in the first 3, degree 2 in the
-    next 5, degree 3 in the last 7) become ``D_l c`` a degree, ``dt`` holding each D_l
-    transposed (:func:`_turn_sh_block`); float64 arithmetic, each value rounded once."""
+def _turn_rows(flat, xyz, rm, off, nrm, q0, r0, per, dt, qr):  # pragma: no cover - compiled
+    """Turn and move each row of a vertex element's (V, P) float matrix in place, in one
+    pass (:func:`_turn_float_rows`): the components a, b of its position in columns
+    ``xyz[0], xyz[1]`` become ``R p + o`` (``rm``: R[a,a], R[a,b], R[b,a], R[b,b]; ``off``:
+    o[a], o[b], o[up]), the up component in ``xyz[2]`` moves by o[up]; the normal's a, b in
+    columns ``nrm`` (-1: none) turn. A 3D Gaussian splat (``q0`` >= 0): its quaternion in
+    columns ``q0..q0+3`` (w first) becomes ``qr ⊗ q``, its SH coefficients in columns
+    ``r0..r0+3*per-1`` (3 channels of ``per``: degree 1 in the first 3, degree 2 in the next
+    5, degree 3 in the last 7) become ``D_l c`` a degree (``dt``:
+    :func:`kinesync.io.splat.sh_turn_matrix`). float64 arithmetic in the order of the
+    numpy path (:meth:`_Turn.columns`), each value rounded once to the row's type."""
+    ia, ib, iu = xyz[0], xyz[1], xyz[2]
+    raa, rab, rba, rbb = rm[0], rm[1], rm[2], rm[3]
+    oa, ob, ou = off[0], off[1], off[2]
+    na, nb = nrm[0], nrm[1]
     w0, x0, y0, z0 = qr[0], qr[1], qr[2], qr[3]
     for i in range(flat.shape[0]):
         row = flat[i]
+        pa = np.float64(row[ia])
+        pb = np.float64(row[ib])
+        ta = raa * pa + rab * pb
+        tb = rba * pa + rbb * pb
+        if oa != 0.0:
+            ta += oa
+        if ob != 0.0:
+            tb += ob
+        row[ia] = ta
+        row[ib] = tb
+        if ou != 0.0:
+            row[iu] = np.float64(row[iu]) + ou
+        if na >= 0:
+            pa = np.float64(row[na])
+            pb = np.float64(row[nb])
+            row[na] = raa * pa + rab * pb
+            row[nb] = rba * pa + rbb * pb
+        if q0 < 0:
+            continue
         qw = np.float64(row[q0])
         qx = np.float64(row[q0 + 1])
         qy = np.float64(row[q0 + 2])

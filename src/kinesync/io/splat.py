@@ -48,8 +48,8 @@ __all__ = [
     "sigmoid",
     "splat_names",
     "splat_stats",
+    "sh_turn_matrix",
     "turn_splat_columns",
-    "turn_splat_rows",
 ]
 
 #: Splats less opaque than this (``sigmoid(opacity)``) are ignored by the floor and airborne
@@ -206,50 +206,16 @@ def turn_splat_columns(get: Callable[[str], np.ndarray], names: Sequence[str],
     return out
 
 
-def turn_splat_rows(rows: np.ndarray, r: np.ndarray, kernel: Callable | None = None) -> None:
-    """Turn, in place, the ``rot_0..3`` and ``f_rest_*`` fields of ``rows`` (a structured
-    array of a splat frame's vertex rows) by ``r`` (3, 3), as :func:`turn_splat_columns`.
-    Where every property has one float dtype (the 3DGS files) the rows are one (V, P)
-    matrix, turned row by row in one pass by ``kernel`` (``io/ply.py``'s compiled
-    ``_turn_splats``, where rot_0..3 and f_rest_* are runs of columns, as in the 3DGS
-    layout), or else by numpy (each group of fields gathered, turned and scattered once)."""
-    names = list(rows.dtype.names or ())
-    fields: dict = dict(rows.dtype.fields or {})
-    dts = {fields[n][0] for n in names}
-    dt = next(iter(dts))
-    if (len(dts) != 1 or dt.kind != "f" or rows.dtype.itemsize != dt.itemsize * len(names)
-            or any(fields[n][1] != i * dt.itemsize for i, n in enumerate(names))
-            or not rows.flags.c_contiguous):
-        for n, col in turn_splat_columns(lambda a: rows[a], names, r).items():
-            rows[n] = col
-        return
-    flat = rows.view(dt).reshape(len(rows), len(names))
-    qi = _span([names.index(n) for n in ROT])
-    degree = sh_degree(names) or 0
+def sh_turn_matrix(r: np.ndarray, degree: int) -> np.ndarray:
+    """The SH turn of one colour channel for a compiled row kernel (``io/ply.py``): a
+    ((d+1)^2 - 1, 8) matrix whose rows ``l^2 - 1 + k`` (k < 2l+1) hold column k of
+    :func:`sh_rotation` of degree l, zero padded to 8 (one row of zeros for degree 0)."""
     per = (degree + 1) ** 2 - 1
-    ri = _span([names.index(f"f_rest_{i}") for i in range(3 * per)]) if per else slice(0, 0)
-    if kernel is not None and isinstance(qi, slice) and isinstance(ri, slice):
-        dt = np.zeros((max(per, 1), 8))   # each D_l transposed, zero padded to 8 columns
-        for l in range(1, degree + 1):
-            a, b = l * l - 1, (l + 1) ** 2 - 1
-            dt[a:b, : b - a] = sh_rotation(r, l).T
-        kernel(flat, qi.start, ri.start, per, dt, quat_of_matrix(r))
-        return
-    q = flat[:, qi].astype(np.float64)
-    flat[:, qi] = quat_multiply(quat_of_matrix(r), q).astype(dt)
-    if degree == 0:
-        return
-    rest = flat[:, ri].astype(np.float64).reshape(3 * len(rows), per)
-    out = np.empty_like(rest)
-    for l in range(1, degree + 1):  # one GEMM a degree over every splat and channel
+    dt = np.zeros((max(per, 1), 8))
+    for l in range(1, degree + 1):
         a, b = l * l - 1, (l + 1) ** 2 - 1
-        out[:, a:b] = rest[:, a:b] @ sh_rotation(r, l).T
-    flat[:, ri] = out.reshape(len(rows), 3 * per).astype(dt)
-
-
-def _span(idx: list[int]) -> slice | list[int]:
-    """``idx`` as a slice where it is a run of consecutive columns (a view, not a gather)."""
-    return slice(idx[0], idx[-1] + 1) if idx == list(range(idx[0], idx[0] + len(idx))) else idx
+        dt[a:b, : b - a] = sh_rotation(r, l).T
+    return dt
 
 
 def splat_stats(xyz: np.ndarray, opacity_logit: np.ndarray
