@@ -850,7 +850,7 @@ def _translate_binary_fixed(
                 del rest
             fh.seek(0)
             data = np.empty(vend, np.uint8)   # no zero fill: readinto writes every byte
-            if fh.readinto(memoryview(data)) != vend:
+            if fh.readinto(data.data) != vend:
                 raise _truncated(src)
     except InputError:
         raise
