@@ -271,6 +271,8 @@ def test_exported_page_draws_the_splat_performer(browser, splat_result: Path,
         page.wait_for_function("window.kinesync.splats && window.kinesync.splats['B-after']",
                                timeout=60_000)
         assert page.evaluate("window.kinesync.splats['B-after'].splats") > 500
+        assert page.evaluate("window.kinesync.drawn('B')")
+        assert "(3D Gaussian splats, 25 fps)" in page.locator("#legend").inner_text()
         page.wait_for_timeout(800)
         shot = tmp_path / "after.png"
         page.screenshot(path=str(shot))

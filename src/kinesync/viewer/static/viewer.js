@@ -665,7 +665,8 @@ async function main() {
     d.innerHTML = `<span class="swatch"></span><b></b> <span class="kind"></span>`;
     d.querySelector('.swatch').style.background = p.color;
     d.querySelector('b').textContent = p.name;
-    const kind = p.mesh ? (p.skeleton ? '3D video + skeleton' : '3D video') : 'skeleton';
+    const video = p.mesh && p.mesh.splat ? '3D Gaussian splats' : '3D video';
+    const kind = p.mesh ? (p.skeleton ? `${video} + skeleton` : video) : 'skeleton';
     d.querySelector('.kind').textContent = `(${kind}, ${p.source_fps} fps)`;
     $('legend').appendChild(d);
     const tr = document.createElement('tr');
@@ -912,9 +913,10 @@ async function main() {
   hook.preset = preset;
   hook.meshFrame = (name, m, i) => { const r = rigs.find((q) => q.perf.name === name && q.meshes); return r ? r.meshes.sourceFrame(m, i) : null; };
   hook.data = { names: data.names, n_frames: N, n_frames_mode: NM, output_fps: fps, bounds: data.bounds };
-  // test hook: whether a performer of the view shown draws anything now (bones or a mesh)
+  // test hook: whether a performer of the view shown draws anything now (bones, a mesh or splats)
   hook.drawn = (name) => rigs.some((r) => r.perf.name === name && r.mode === mode && r.group.visible
-    && ((r.boneMesh && r.boneMesh.visible) || (r.meshObj && (r.meshObj.visible || r.pointObj.visible))));
+    && ((r.boneMesh && r.boneMesh.visible) || (r.meshObj && (r.meshObj.visible || r.pointObj.visible))
+      || (r.splats && !!r.splats.shown)));
   // test hooks: settled once the frame set last is drawn; the mesh a performer shows now
   hook.settled = () => pending.then(() => true, () => true);
   hook.meshShown = (name) => {
