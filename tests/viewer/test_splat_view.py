@@ -239,6 +239,22 @@ def test_studio_authoring_view_draws_the_splat_performer(browser, splat_result: 
         stop()
 
 
+def _import_map(page: Path) -> dict[str, str]:
+    m = re.search(r'<script type="importmap">(.*?)</script>', page.read_text(), re.S)
+    assert m is not None
+    return json.loads(m.group(1))["imports"]
+
+
+def test_export_inlines_spark_only_for_a_splat_performer(demo_session: Path,
+                                                         tmp_path: Path) -> None:
+    """A scene without splats gets no Spark in its file (half a megabyte it never runs)."""
+    from kinesync.viewer.server import export_html
+
+    out = export_html(demo_session / "result", tmp_path / "mesh.html")
+    imports = _import_map(out)
+    assert "three" in imports and "@sparkjsdev/spark" not in imports
+
+
 @pytest.mark.browser
 def test_exported_page_draws_the_splat_performer(browser, splat_result: Path,
                                                  tmp_path: Path) -> None:
@@ -255,7 +271,7 @@ def test_exported_page_draws_the_splat_performer(browser, splat_result: Path,
     res = read_result(splat_result)
     tl = next(p.mesh for p in res.performers if p.name == "B")
     assert tl is not None and ply == tl.file_of[int(k)].read_bytes()
-    assert "data:text/javascript;base64," in out.read_text()[:2_000_000]
+    assert "@sparkjsdev/spark" in _import_map(out)
 
     ctx = browser.new_context(viewport={"width": 960, "height": 640})
     asked: list[str] = []
