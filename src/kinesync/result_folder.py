@@ -329,6 +329,7 @@ def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int
         "source_fps": t.fps,
         "output_fps": after.fps,
         "yaw_deg": math.degrees(float(yaws[0]) if len(yaws) else 0.0),
+        "splat": t.splat,
         "frames": [{"source_frame": int(f), "file": paths[f].name,
                     "displacement_m": [float(x) for x in off]}
                    for f, off in zip(frames, shifts, strict=True)],
@@ -741,6 +742,9 @@ class MeshTimeline:
     sources: list[str]
     before_yaw_deg: float
     before_offset_m: list[float]
+    #: the frames are 3D Gaussian splats (the take's word: the scene's ``splat``, else the
+    #: frames' properties); None in a folder that does not say
+    splat: bool | None = None
 
 
 def _index(v: object, bound: int, tl: Path, where: str) -> int:
@@ -862,8 +866,12 @@ def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int,
     if mpu <= 0:
         raise InputError("metres_per_unit must be positive", file=tpath,
                          where="metres_per_unit", hint=_TAMPERED_HINT)
+    splat = tl.get("splat")
+    if splat is not None and not isinstance(splat, bool):
+        raise InputError(f"{str(splat)[:40]!r} is not true or false", file=tpath,
+                         where="splat", hint=_TAMPERED_HINT)
     return MeshTimeline(
-        dir=mdir, path=tpath, format=fmt, metres_per_unit=mpu,
+        dir=mdir, path=tpath, format=fmt, metres_per_unit=mpu, splat=splat,
         yaw_deg=_finite(tl.get("yaw_deg", 0.0), tpath, "yaw_deg"), after=after,
         file_of=file_of, displacement_of=disp_of, before=before, sources=sources,
         before_yaw_deg=_finite(bdoc.get("yaw_deg", 0.0), tpath, "before.yaw_deg"),

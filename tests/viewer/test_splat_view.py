@@ -130,6 +130,46 @@ def test_splat_route_serves_the_frame_and_its_matrix(splat_result: Path) -> None
         stop()
 
 
+def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path: Path) -> None:
+    """``splat = false`` (3DGS files drawn as plain point clouds) holds on every page: the
+    mesh timeline records the take's word, the view of the folder and the in-memory view
+    (the studio's compose) follow it; a folder whose timeline does not say is recognised
+    from its frames."""
+    import shutil
+
+    from kinesync.compose import compose
+    from kinesync.scene import load_scene
+    from kinesync.viewer.scene_data import load_view, view_of_result
+
+    def splat_of(data: dict) -> bool:
+        return next(p for p in data["performers"] if p["name"] == "B")["mesh"]["splat"]
+
+    assert json.loads((splat_result / "B" / "timeline.json").read_text())["splat"] is True
+    folder = tmp_path / "result"
+    shutil.copytree(splat_result, folder)
+    tl = folder / "B" / "timeline.json"
+    doc = json.loads(tl.read_text())
+    for word, seen in ((False, False), (None, True)):
+        if word is None:
+            del doc["splat"]
+        else:
+            doc["splat"] = word
+        tl.write_text(json.dumps(doc))
+        assert splat_of(load_view(folder)[0]) is seen
+    from kinesync.errors import InputError
+
+    tl.write_text(json.dumps({**doc, "splat": "yes"}))
+    with pytest.raises(InputError, match="'yes' is not true or false"):
+        load_view(folder)
+    scene = splat_result.parent / "scene.toml"
+    plain = tmp_path / "scene.toml"
+    plain.write_text(scene.read_text().replace("splat = true", "splat = false"))
+    (tmp_path / "B_splat").symlink_to(splat_result.parent / "B_splat")
+    (tmp_path / "A.bvh").symlink_to(splat_result.parent / "A.bvh")
+    assert splat_of(view_of_result(compose(load_scene(plain)))[0]) is False
+    assert splat_of(view_of_result(compose(load_scene(scene)))[0]) is True
+
+
 @pytest.mark.browser
 def test_viewer_draws_the_splat_performer_beside_the_skeleton(browser, splat_result: Path,
                                                               tmp_path: Path) -> None:

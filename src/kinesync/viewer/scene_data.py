@@ -168,14 +168,15 @@ def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
         "before": [None if s < 0 else int(s) for s in tl.before],
         "files": {str(s): f.name for s, f in sorted(file_of.items())},
         "inline": None,
-        "splat": _splat_frames(file_of),
+        "splat": _splat_frames(file_of) if tl.splat is None else tl.splat,
     }
     return page, info, warnings
 
 
 def _splat_frames(file_of: dict[int, Path]) -> bool:
-    """Are a mesh performer's frames 3D Gaussian splats (its first frame's PLY header)? The
-    page then draws them with Spark from ``/api/splat/`` (:mod:`kinesync.viewer.frames`)."""
+    """Are a mesh performer's frames 3D Gaussian splats (its first frame's PLY header; for
+    a folder whose timeline does not say, :attr:`MeshTimeline.splat`)? The page then draws
+    them with Spark from ``/api/splat/`` (:mod:`kinesync.viewer.frames`)."""
     from kinesync.io.meshseq import is_splat_file
 
     return bool(file_of) and is_splat_file(file_of[min(file_of)])
@@ -398,7 +399,7 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
                 before=shown_before[: int(last[-1]) + 1 if len(last) else 0],
                 sources=[str(q) for q in paths],
                 before_yaw_deg=math.degrees(p.before.constant_yaw or 0.0),
-                before_offset_m=[float(x) for x in p.before.shift[0]])
+                before_offset_m=[float(x) for x in p.before.shift[0]], splat=t.splat)
             page, info, w = _mesh(t.name, mt, len(times), check=False)
             info["after_transform"] = {s: (shift[s], yaw_of[s]) for s in shift}
             # the page draws the untransformed source frames (GET .../source/<frame>, the
