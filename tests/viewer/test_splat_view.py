@@ -132,12 +132,13 @@ def test_splat_route_serves_the_frame_and_its_matrix(splat_result: Path) -> None
 
 def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path: Path) -> None:
     """``splat = false`` (3DGS files drawn as plain point clouds) holds on every page: the
-    mesh timeline records the take's word, the view of the folder and the in-memory view
-    (the studio's compose) follow it; a folder whose timeline does not say is recognised
-    from its frames."""
+    mesh timeline records the take's word, the view of the folder, the USD export and the
+    in-memory view (the studio's compose) follow it; a folder whose timeline does not say
+    is recognised from its frames."""
     import shutil
 
     from kinesync.compose import compose
+    from kinesync.export.usd import is_splat_timeline
     from kinesync.scene import load_scene
     from kinesync.viewer.scene_data import load_view, view_of_result
 
@@ -156,6 +157,8 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
             doc["splat"] = word
         tl.write_text(json.dumps(doc))
         assert splat_of(load_view(folder)[0]) is seen
+        mesh = next(q.mesh for q in read_result(folder).performers if q.name == "B")
+        assert mesh is not None and is_splat_timeline(mesh) is seen   # the USD stage's test
     from kinesync.errors import InputError
 
     tl.write_text(json.dumps({**doc, "splat": "yes"}))

@@ -542,12 +542,15 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
 
 
 def is_splat_timeline(mesh: MeshTimeline) -> bool:
-    """Are a mesh performer's rewritten frames 3D Gaussian splats (by their properties)?"""
+    """Are a mesh performer's rewritten frames 3D Gaussian splats (the take's word recorded
+    in its timeline, else their properties)?"""
     from ..io.ply import read_ply_header
     from ..io.splat import is_splat
 
     if mesh.format != "ply" or not mesh.file_of:
         return False
+    if mesh.splat is not None:
+        return mesh.splat
     first = mesh.file_of[min(mesh.file_of)]
     if not first.is_file():
         return False
