@@ -12,6 +12,7 @@ import errno
 import os
 import shutil
 import stat
+import threading
 import uuid
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -102,6 +103,20 @@ def _write_chunked(fh: BinaryIO, part: bytes | bytearray | memoryview | np.ndarr
     view = memoryview(part).cast("B")  # type: ignore[arg-type]
     for start in range(0, len(view), WRITE_CHUNK):
         fh.write(view[start:start + WRITE_CHUNK])
+
+
+_SCRATCH = threading.local()
+
+
+def scratch_buffer(n: int) -> np.ndarray:
+    """A buffer of ``n`` bytes of this thread's own, reused call after call (it holds what
+    the last call left; valid until this thread's next call). A fresh buffer each frame
+    costs its page faults, which the frame workers' threads take one at a time (a process
+    has one lock over its memory map)."""
+    buf = getattr(_SCRATCH, "buf", None)
+    if buf is None or len(buf) < n:
+        buf = _SCRATCH.buf = np.empty(max(n, 1 << 20), np.uint8)
+    return buf[:n]
 
 
 def frame_digest(data: bytes | memoryview) -> str:

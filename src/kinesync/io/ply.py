@@ -50,6 +50,7 @@ from kinesync.io.files import atomic_write as _atomic_write
 from kinesync.io.files import atomic_write_parts as _atomic_write_parts
 from kinesync.io.files import open_input as _open_input
 from kinesync.io.files import read_bytes as _read_bytes
+from kinesync.io.files import scratch_buffer as _scratch_buffer
 from kinesync.io.kernel import borrow, inline_kernel, kernel
 from kinesync.io.rigid import Offset, splice_groups, turned_texts
 from kinesync.io.rigid import check_offset as _check_offset
@@ -849,7 +850,7 @@ def _translate_binary_fixed(
                     raise _truncated(src) from exc
                 del rest
             fh.seek(0)
-            data = np.empty(vend, np.uint8)   # no zero fill: readinto writes every byte
+            data = _scratch_buffer(vend)   # readinto writes every byte of it
             if fh.readinto(data.data) != vend:
                 raise _truncated(src)
     except InputError:
