@@ -126,10 +126,15 @@ intrinsic: Any = _intrinsic
 _KERNELS: dict[str, Any] = {}
 
 
-def kernel(fn: Callable) -> Any:
+def kernel(fn: Callable | None = None, *, contract: bool = False) -> Any:
     """``@kernel``: ``fn`` compiled by numba with :data:`OPTIONS` on first use (a numba
-    dispatcher, listed by :func:`kernels`)."""
-    dispatcher = numba.njit(**OPTIONS)(fn)
+    dispatcher, listed by :func:`kernels`). ``@kernel(contract=True)``: LLVM may also fuse
+    a multiply and the add that takes its product into one instruction (FMA: one rounding
+    where there were two; numba's ``fastmath={"contract"}``, no other fast-math liberty)."""
+    if fn is None:
+        return lambda f: kernel(f, contract=contract)
+    opts: dict[str, Any] = {**OPTIONS, "fastmath": {"contract"}} if contract else OPTIONS
+    dispatcher = numba.njit(**opts)(fn)
     _KERNELS[f"{fn.__module__.rsplit('.', 1)[-1]}.{fn.__qualname__}"] = dispatcher
     return dispatcher
 

@@ -623,8 +623,9 @@ class _Turn:
 
 
 def _turn_float_rows(rows: np.ndarray, turn: _Turn) -> bool:
-    """Turn ``rows`` (a structured array of vertex rows) in place in one compiled pass
-    (:func:`_turn_rows`) where every property has one native float type, as in 3D Gaussian
+    """Turn ``rows`` (a structured array of vertex rows) in place in compiled passes
+    (:func:`_turn_rows`, a splat's SH :func:`_turn_sh_rows`) where every property has one
+    native float type, as in 3D Gaussian
     splat and most point-cloud PLYs (a row is then a run of P floats), and a splat's
     ``rot_0..3`` and ``f_rest_*`` are runs of columns (the 3DGS layout). False, nothing
     changed, for any other layout (:meth:`_Turn.columns` then turns it)."""
@@ -651,12 +652,14 @@ def _turn_float_rows(rows: np.ndarray, turn: _Turn) -> bool:
     a, b = _turn_axes(turn.up)
     r = turn.r
     nrm = ([names.index(_NORMALS[a]), names.index(_NORMALS[b])] if turn.normals else [-1, -1])
-    _turn_rows(rows.view(dt).reshape(len(rows), len(names)),
-               np.array([names.index("xyz"[a]), names.index("xyz"[b]),
-                         names.index("xyz"[turn.up])], np.int64),
+    flat = rows.view(dt).reshape(len(rows), len(names))
+    _turn_rows(flat, np.array([names.index("xyz"[a]), names.index("xyz"[b]),
+                               names.index("xyz"[turn.up])], np.int64),
                np.array([r[a, a], r[a, b], r[b, a], r[b, b]], np.float64),
                np.array([turn.o[a], turn.o[b], turn.o[turn.up]], np.float64),
-               np.array(nrm, np.int64), q0, r0, per, sh, qr)
+               np.array(nrm, np.int64), q0, qr)
+    if per:
+        _turn_sh_rows(flat, r0, per, sh)
     return True
 
 
@@ -1159,17 +1162,15 @@ def _turn_sh_block(row, base, dt, a, n):  # pragma: no cover - compiled
 
 
 @_jit
-def _turn_rows(flat, xyz, rm, off, nrm, q0, r0, per, dt, qr):  # pragma: no cover - compiled
+def _turn_rows(flat, xyz, rm, off, nrm, q0, qr):  # pragma: no cover - compiled
     """Turn and move each row of a vertex element's (V, P) float matrix in place, in one
     pass (:func:`_turn_float_rows`): the components a, b of its position in columns
     ``xyz[0], xyz[1]`` become ``R p + o`` (``rm``: R[a,a], R[a,b], R[b,a], R[b,b]; ``off``:
     o[a], o[b], o[up]), the up component in ``xyz[2]`` moves by o[up]; the normal's a, b in
     columns ``nrm`` (-1: none) turn. A 3D Gaussian splat (``q0`` >= 0): its quaternion in
-    columns ``q0..q0+3`` (w first) becomes ``qr ⊗ q``, its SH coefficients in columns
-    ``r0..r0+3*per-1`` (3 channels of ``per``: degree 1 in the first 3, degree 2 in the next
-    5, degree 3 in the last 7) become ``D_l c`` a degree (``dt``:
-    :func:`kinesync.io.splat.sh_turn_matrix`). float64 arithmetic in the order of the
-    numpy path (:meth:`_Turn.columns`), each value rounded once to the row's type."""
+    columns ``q0..q0+3`` (w first) becomes ``qr ⊗ q`` (its SH: :func:`_turn_sh_rows`).
+    float64 arithmetic in the order of the numpy path (:meth:`_Turn.columns`, bit for bit),
+    each value rounded once to the row's type."""
     ia, ib, iu = xyz[0], xyz[1], xyz[2]
     raa, rab, rba, rbb = rm[0], rm[1], rm[2], rm[3]
     oa, ob, ou = off[0], off[1], off[2]
@@ -1204,8 +1205,18 @@ def _turn_rows(flat, xyz, rm, off, nrm, q0, r0, per, dt, qr):  # pragma: no cove
         row[q0 + 1] = w0 * qx + x0 * qw + y0 * qz - z0 * qy
         row[q0 + 2] = w0 * qy - x0 * qz + y0 * qw + z0 * qx
         row[q0 + 3] = w0 * qz + x0 * qy - y0 * qx + z0 * qw
-        if per == 0:
-            continue
+
+
+@kernel(contract=True)
+def _turn_sh_rows(flat, r0, per, dt):  # pragma: no cover - compiled
+    """The SH coefficients of each row of a splat frame's (V, P) float matrix, in columns
+    ``r0..r0+3*per-1`` (3 channels of ``per``: degree 1 in the first 3, degree 2 in the
+    next 5, degree 3 in the last 7), become ``D_l c`` a degree (``dt``:
+    :func:`kinesync.io.splat.sh_turn_matrix`), in float64 with fused multiply-adds (the
+    sums of products are most of a splat turn's work: a quarter less time), each value
+    rounded once to the row's type."""
+    for i in range(flat.shape[0]):
+        row = flat[i]
         for c in range(3):
             base = r0 + c * per
             _turn_sh_block(row, base, dt, 0, 3)
