@@ -71,3 +71,11 @@ def test_warnings_wrap_with_their_indentation_and_the_last_line_keeps_together()
         first + "   wrote demo/result/ in 3.3 s"]
     assert done_lines(first, "wrote demo/result/ in 3.3 s", 80) == [
         first, "wrote demo/result/ in 3.3 s"]
+
+
+@pytest.mark.parametrize(("yaw", "shown"), [(-0.04, "+0.0°"), (0.04, "+0.0°"), (-12.34, "-12.3°")])
+def test_orientation_line_never_says_minus_zero(yaw: float, shown: str) -> None:
+    buf = io.StringIO()
+    rep = {**_report(("A", "B")), "orientation": {"B": {"yaw_deg": yaw}}}
+    print_summary(rep, Console(file=buf, width=80, force_terminal=False))
+    assert f"orientation of B: turned {shown} to fit the relations" in buf.getvalue()

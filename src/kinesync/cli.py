@@ -101,7 +101,8 @@ def print_summary(report: dict, console: Console | None = None) -> None:
     if et is not None:
         con.print(et)
     for name, o in (report.get("orientation") or {}).items():
-        line = f"orientation of {name}: turned {o['yaw_deg']:+.1f}° to fit the relations"
+        yaw = round(float(o["yaw_deg"]), 1) + 0.0   # + 0.0: no "-0.0°" for a turn of none
+        line = f"orientation of {name}: turned {yaw:+.1f}° to fit the relations"
         con.print(escape(line))
     for w in report.get("warnings") or []:
         con.print(warning_text(w, con.width), soft_wrap=True)

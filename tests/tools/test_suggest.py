@@ -268,6 +268,31 @@ def test_new_from_two_takes_guesses_units_and_composes(tmp_path, capsys, data_di
                  "--out", str(out)]) == 2
 
 
+def test_new_takes_a_gzipped_bvh_and_names_other_compressed_files(tmp_path, capsys):
+    """A take as CMU ships it (``.bvh.gz``) is a skeleton to `kinesync new`, as to the scene
+    reader; another compressed file gets a message that says to unpack it."""
+    import gzip
+
+    from kinesync.cli import main
+
+    from ..inputs import tiny_bvh
+
+    for name in ("a", "b"):
+        with gzip.open(tmp_path / f"{name}.bvh.gz", "wt") as fh:
+            fh.write(tiny_bvh(30))
+    out = tmp_path / "scene.toml"
+    assert main(["new", str(tmp_path / "a.bvh.gz"), str(tmp_path / "b.bvh.gz"),
+                 "--out", str(out), "--units", "m"]) == 0
+    assert [p["bvh"] for p in tomllib.loads(out.read_text())["performers"]] == [
+        "a.bvh.gz", "b.bvh.gz"]
+    capsys.readouterr()
+    (tmp_path / "frames.obj.xz").write_bytes(b"\xfd7zXZ\x00")
+    assert main(["new", str(tmp_path / "a.bvh.gz"), str(tmp_path / "frames.obj.xz"),
+                 "--fps", "30", "--out", str(tmp_path / "s2.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "is compressed ('.xz')" in err and "unxz" in err
+
+
 def test_new_on_the_samba_with_a_skeleton_composes(tmp_path, data_dir):
     """CMU 18_01 (a skeleton) and the Vlasic samba's mesh frames (a 3D video at 30 fps):
     `new` guesses both units (cmu, m) and the starter composes."""

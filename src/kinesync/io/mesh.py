@@ -68,11 +68,19 @@ class MeshFormat:
 
 
 MESH_SUFFIXES = {".obj": "obj", ".ply": "ply"}
+#: compressed files a user may hand over as they come (a tool that unpacks each)
+COMPRESSED = {".gz": "gunzip", ".xz": "unxz", ".bz2": "bunzip2", ".zst": "unzstd",
+              ".zip": "unzip", ".7z": "7z x"}
 
 
 def mesh_format(path: Path) -> str:
     """``"obj"`` or ``"ply"`` from the file extension (any case); InputError otherwise."""
     fmt = MESH_SUFFIXES.get(Path(path).suffix.lower())
+    if fmt is None and Path(path).suffix.lower() in COMPRESSED:
+        raise InputError(
+            f"the file is compressed ({Path(path).suffix!r}): kinesync reads .bvh takes and "
+            ".obj/.ply mesh frames as they are", file=path,
+            hint=f"unpack it first, e.g. with {COMPRESSED[Path(path).suffix.lower()]}")
     if fmt is None:
         raise InputError(
             f"unknown mesh file type {Path(path).suffix or '(no extension)'!r}",

@@ -696,7 +696,7 @@ def new_scene_tables(paths: list[Path], out_dir: Path, *, names: list[str] | Non
         given = (units[i] if len(units) > 1 else units[0]) if units else None
         rel = _relative(p, out_dir)
         row: dict[str, Any] = {"name": name}
-        if p.suffix.lower() == ".bvh":
+        if p.name.lower().endswith((".bvh", ".bvh.gz")):
             from ..io.bvh import read_bvh
 
             if not p.is_file():
