@@ -386,6 +386,19 @@ export class SplatView {
     return this.pending.get(key);
   }
   hide() { if (this.shown) this.shown.mesh.visible = false; this.shown = null; }
+  // Spark sorts the splats in a worker after a render and shows that order on a later
+  // render: draw again while it settles, for 5 s (20 000 splats a frame in a software
+  // WebGL took more than a second; nothing here says when a sort is done)
+  settle() {
+    clearTimeout(this.settling);
+    const t0 = performance.now();
+    const tick = () => {
+      this.requestRender();
+      const age = performance.now() - t0;
+      if (age < 5000) this.settling = setTimeout(tick, age < 1000 ? 100 : 500);
+    };
+    this.settling = setTimeout(tick, 30);
+  }
   setGhost(ghost) { this.ghost = ghost; if (this.shown) this.shown.mesh.opacity = ghost ? 0.28 : 1; }
   // Rig.apply for a splat performer: show the source frame of output frame `frame`
   apply(rig, frame, floorY) {
@@ -406,8 +419,7 @@ export class SplatView {
       hook.splats = hook.splats || {};
       // test hook: the source frame shown, its splats and its root (in the rig's group)
       hook.splats[`${this.perf.name}-${rig.mode}`] = { frame: sf, splats: item.n, root: [r.x, r.y, r.z] };
-      // Spark sorts the splats in a worker after a render: draw again while it settles
-      for (const ms of [30, 120, 300, 700]) setTimeout(() => this.requestRender(), ms);
+      this.settle();
       if (!rig.poses) { rig.root = [r.x, r.y, r.z]; rig.place(floorY); }
       this.requestRender();
     }).catch((e) => { banner(e.message); this.hide(); this.requestRender(); });
