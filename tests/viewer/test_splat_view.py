@@ -215,6 +215,19 @@ def _until(page, expr: str, timeout_s: float = 60.0) -> bool:
     return False
 
 
+def _studio_page(browser, url: str):
+    """The studio at ``url``, ready, and the list its page errors and policy violations
+    go to."""
+    page = browser.new_page(viewport={"width": 1200, "height": 800})
+    logs: list[str] = []
+    page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
+    page.on("console", lambda m: logs.append(m.text) if "Content Security" in m.text
+            else None)
+    page.goto(url)
+    assert _until(page, "window.studio && window.studio.ready")
+    return page, logs
+
+
 @pytest.mark.browser
 def test_studio_draws_the_composed_splat_performer(browser, splat_result: Path) -> None:
     """The studio under its own Content-Security-Policy (Spark's WebAssembly and sort
@@ -223,13 +236,7 @@ def test_studio_draws_the_composed_splat_performer(browser, splat_result: Path) 
 
     url, stop, _ = start_studio(splat_result.parent / "scene.toml")
     try:
-        page = browser.new_page(viewport={"width": 1200, "height": 800})
-        logs: list[str] = []
-        page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
-        page.on("console", lambda m: logs.append(m.text) if "Content Security" in m.text
-                else None)
-        page.goto(url)
-        assert _until(page, "window.studio && window.studio.ready")
+        page, logs = _studio_page(browser, url)
         page.locator("#compose").click()
         assert _until(page, "window.studio.composes === 1")
         assert _until(page, "!!(window.kinesync.splats && window.kinesync.splats['B-after'])")
@@ -256,13 +263,7 @@ def test_studio_authoring_view_draws_the_splat_performer(browser, splat_result: 
                       + text[i + len(old):])
     url, stop, _ = start_studio(placed)
     try:
-        page = browser.new_page(viewport={"width": 1200, "height": 800})
-        logs: list[str] = []
-        page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
-        page.on("console", lambda m: logs.append(m.text) if "Content Security" in m.text
-                else None)
-        page.goto(url)
-        assert _until(page, "window.studio && window.studio.ready")
+        page, logs = _studio_page(browser, url)
         assert _until(page, "!!(window.kinesync.splats && window.kinesync.splats['B-source'])")
         got = page.evaluate("window.kinesync.splats['B-source']")
         assert got["frame"] == 0 and got["splats"] > 500
