@@ -58,21 +58,9 @@ def skate_mean(fs: dict, which: str) -> float:
 def truth_clearance(sc: kinesync.Scene) -> tuple[np.ndarray, np.ndarray]:
     """Clearance (any capsules, torsos) per frame of the together capture (the scene's
     ``[evaluation] reference``), with the scene's capsules (kinesync.method.clearance)."""
-    from kinesync.io.bvh import read_bvh
-    from kinesync.method import clearance as cl
+    from kinesync.evaluate import reference_clearance
 
-    assert sc.reference is not None
-    bodies = []
-    for spec in sc.performers[:2]:
-        t = read_bvh(sc.reference[spec.name], metres_per_unit=spec.metres_per_unit)
-        index = {id(nd): j for j, nd in enumerate(t.bvh.nodes)}
-        parents = [-1 if nd.parent is None else index[id(nd.parent)] for nd in t.bvh.nodes]
-        n = t.n_frames
-        bodies.append(cl.skeleton_bodies(t.positions, t.node_names, parents, np.zeros(n),
-                                         np.zeros((n, 3)), sc.up, sc.clearance))
-    d, _, _ = cl.clearance(bodies[0], bodies[1])
-    dt, _, _ = cl.clearance(bodies[0], bodies[1], torso_only=True)
-    return d, dt
+    return reference_clearance(sc)
 
 
 def excess_overlap(r: kinesync.Result, truth: tuple[np.ndarray, np.ndarray]) -> dict:

@@ -20,6 +20,7 @@ from .timeline import interp_frames, output_times, source_frames_at
 
 if TYPE_CHECKING:
     from .result import Result
+    from .scene import Scene
 
 
 def segment_of(times: np.ndarray, key_times: np.ndarray) -> np.ndarray:
@@ -92,6 +93,27 @@ def load_reference(result: Result) -> np.ndarray:
     ma = place(ra.root, a_spec.place, scene.up)
     mb = place(rb.root, a_spec.place, scene.up)
     return mb - ma
+
+
+def reference_clearance(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """The clearance per frame of the together capture (the scene's ``[evaluation]
+    reference``, as captured: no placement) between its first two performers, with the
+    scene's capsules (eq. 18, :mod:`kinesync.method.clearance`): of any capsules, and of
+    the torsos alone (metres; negative: overlapping)."""
+    from .io.bvh import read_bvh
+    from .joints import parent_indices
+    from .method import clearance as cl
+
+    assert scene.reference is not None
+    bodies = []
+    for spec in scene.performers[:2]:
+        t = read_bvh(scene.reference[spec.name], metres_per_unit=spec.metres_per_unit)
+        n = t.n_frames
+        bodies.append(cl.skeleton_bodies(t.positions, t.node_names, parent_indices(t.bvh.nodes),
+                                         np.zeros(n), np.zeros((n, 3)), scene.up,
+                                         scene.clearance))
+    return (cl.clearance(bodies[0], bodies[1])[0],
+            cl.clearance(bodies[0], bodies[1], torso_only=True)[0])
 
 
 def evaluate_reference(result: Result) -> dict[str, Any]:

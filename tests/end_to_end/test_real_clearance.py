@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from kinesync import compose, load_scene
-from kinesync.io.bvh import read_bvh
-from kinesync.method import clearance as cl
+from kinesync.evaluate import reference_clearance
 from kinesync.timeline import source_frames_at
 from kinesync.tools.benchmark import simulate_separate
 
@@ -25,15 +24,7 @@ SALSA = DATA / "cmu" / "salsa_60_61"
 
 def _truth(sc) -> np.ndarray:
     """Torso clearance per frame of the together capture."""
-    bodies = []
-    for spec in sc.performers[:2]:
-        t = read_bvh(sc.reference[spec.name], metres_per_unit=spec.metres_per_unit)
-        index = {id(nd): j for j, nd in enumerate(t.bvh.nodes)}
-        parents = [-1 if nd.parent is None else index[id(nd.parent)] for nd in t.bvh.nodes]
-        n = t.n_frames
-        bodies.append(cl.skeleton_bodies(t.positions, t.node_names, parents, np.zeros(n),
-                                         np.zeros((n, 3)), sc.up, sc.clearance))
-    return cl.clearance(bodies[0], bodies[1], torso_only=True)[0]
+    return reference_clearance(sc)[1]
 
 
 def _excess(res, truth: np.ndarray) -> np.ndarray:
@@ -69,3 +60,16 @@ def test_salsa_clearance_lowers_excess_overlap(tmp_path):
     assert slide_on < slide_off + 1.0                # cm, over the whole take
     assert on.metrics["keyframe_residual"]["after"]["max_position_cm"] < 1e-7   # 1e-9 m
     assert on.clearance["apart"]["pulled_frames"]["A"] > 0
+
+
+def test_reference_clearance_of_the_together_capture(tmp_path):
+    """The capture's clearance per frame: the torsos, a subset of the capsules, are never
+    closer than the bodies; the salsa partners touch (the bodies come within 5 cm)."""
+    if not SALSA.is_dir():
+        pytest.skip("no CMU salsa data")
+    scene = simulate_separate(SALSA / "60_07_scaled.bvh.gz", SALSA / "61_07_scaled.bvh.gz",
+                              seed=1, difficulty="easy", units=1.3, out_dir=tmp_path)
+    body, torso = reference_clearance(load_scene(scene))
+    assert body.shape == torso.shape and len(body) > 100
+    assert (torso >= body - 1e-12).all()
+    assert body.min() < 0.05 < torso.max()
