@@ -424,7 +424,7 @@ def cmd_suggest(args: argparse.Namespace) -> int:
         sug = suggest(scene, n_max=args.max)
         text = snippet(sug, scene)
     if args.out is None:
-        print(table(sug))
+        print(table(sug, out_console.width))
         print()
         print(text)
         return 0
@@ -436,7 +436,7 @@ def cmd_suggest(args: argparse.Namespace) -> int:
                          file=out)
     write_output(out, (text + "\n").encode("utf-8"), force=args.force,
                  inputs=_take_files(args.scene, data), where="--out")
-    print(table(sug))
+    print(table(sug, out_console.width))
     print(f"\n{what} written to {out}")
     return 0
 
@@ -462,7 +462,7 @@ def cmd_new(args: argparse.Namespace) -> int:
     import tomlkit
 
     write_document(out, tomlkit.parse(text))
-    print(table(sug))
+    print(table(sug, out_console.width))
     guessed = ", ".join(f"{p['name']}: {p['units']}" for p in data["performers"])
     print(f"\nstarter scene written to {out} (up = {data['scene']['up']}; units {guessed})")
     print(f"next: kinesync edit {out} --out result/ && kinesync view result/")

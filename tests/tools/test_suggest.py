@@ -316,3 +316,29 @@ def test_new_on_the_samba_with_a_skeleton_composes(tmp_path, data_dir):
     assert [p["units"] for p in data["performers"]] == ["cmu", "m"]
     assert data["performers"][1]["mesh"] == "samba" and data["performers"][1]["fps"] == 30
     _composes(out, tmp_path)
+
+
+@pytest.mark.parametrize(("names", "width"), [(("A", "B"), 66), (("Lead", "Follow"), 80),
+                                             (("Lead", "Follow"), 120)])
+def test_table_wraps_reasons_to_the_terminal(names, width):
+    """At a terminal's width the reasons wrap under their column, a performer's a line,
+    a number with its unit; without one each keyframe is one line."""
+    from kinesync.tools.suggest import Event, Suggestion, table
+
+    a = Event(498, 4.15, "start", "starts to move (to 0.88 m/s) with the left hand high", 0.5)
+    b = Event(38, 1.27, "start", "stops after moving at 0.68 m/s", 0.4)
+    na, nb = names
+    sug = Suggestion(names=names, fps=(120.0, 30.0), pairs=[(a, b)],
+                     keyframes={na: [0, 498], nb: [0, 38]},
+                     offsets=np.zeros((1, 3)), similarity=[0.46], events={})
+    one = table(sug).splitlines()
+    assert len(one) == 3 and one[2].endswith(f"{na}: {a.reason}; {nb}: {b.reason}")
+    lines = table(sug, width).splitlines()
+    assert max(len(x) for x in lines) <= width
+    assert lines[0].index("match") + 1 == lines[2].index("0.46")   # columns line up
+    words = " ".join(" ".join(x.split()[6:]) if k == 0 else x.strip()
+                     for k, x in enumerate(lines[2:]))
+    assert " ".join(f"{na}: {a.reason}; {nb}: {b.reason}".split()) == " ".join(words.split())
+    assert not any(x.rstrip().endswith(("0.88", "0.68")) for x in lines)   # unit kept
+    if width < 100:
+        assert any(x.lstrip().startswith(f"{nb}:") for x in lines[3:])

@@ -374,16 +374,33 @@ def suggest(scene: Any, takes: list[Any] | None = None, n_max: int = 12) -> Sugg
                       events={ta.name: ev_a, tb.name: ev_b})
 
 
-def table(sug: Suggestion) -> str:
+def table(sug: Suggestion, width: int | None = None) -> str:
     """The suggestions as a plain-text table: keyframe, then frame, time and reason per
-    performer."""
+    performer. With ``width`` (a terminal's columns) the reasons wrap under their column,
+    each performer's on a line of its own, so that no line is wider."""
+    import re
+    import textwrap
+
     a, b = sug.names
-    lines = [f"{'key':>3}  {a + ' frame':>9} {'time':>7}  {b + ' frame':>9} {'time':>7}  "
-             f"{'match':>5}  reasons",
-             f"{1:>3}  {0:>9} {0.0:>6.2f}s  {0:>9} {0.0:>6.2f}s  {'':>5}  first frame"]
+    wa, wb = max(9, len(a) + 6), max(9, len(b) + 6)   # "<name> frame" columns
+    head = (f"{'key':>3}  {a + ' frame':>{wa}} {'time':>7}  {b + ' frame':>{wb}} {'time':>7}  "
+            f"{'match':>5}  ")
+    lines = [head + "reasons",
+             f"{1:>3}  {0:>{wa}} {0.0:>6.2f}s  {0:>{wb}} {0.0:>6.2f}s  {'':>5}  first frame"]
+    room = None if width is None else max(16, width - len(head))
     for k, ((ea, eb), s) in enumerate(zip(sug.pairs, sug.similarity, strict=True), 2):
-        lines.append(f"{k:>3}  {ea.frame:>9} {ea.time_s:>6.2f}s  {eb.frame:>9} "
-                     f"{eb.time_s:>6.2f}s  {s:>5.2f}  {a}: {ea.reason}; {b}: {eb.reason}")
+        row = (f"{k:>3}  {ea.frame:>{wa}} {ea.time_s:>6.2f}s  {eb.frame:>{wb}} "
+               f"{eb.time_s:>6.2f}s  {s:>5.2f}  ")
+        why = f"{a}: {ea.reason}; {b}: {eb.reason}"
+        if room is None or len(why) <= room:
+            lines.append(row + why)
+            continue
+        parts = [f"{a}: {ea.reason};", f"{b}: {eb.reason}"]
+        # a number keeps its unit on its line (a no-break space while wrapping)
+        wrapped = [w.replace("\xa0", " ") for part in parts for w in textwrap.wrap(
+            re.sub(r"(\d) (?=[a-z%°/]+\b)", "\\1\xa0", part), room, subsequent_indent="  ")]
+        lines.append(row + wrapped[0])
+        lines += [" " * len(head) + w for w in wrapped[1:]]
     return "\n".join(lines)
 
 
