@@ -27,6 +27,7 @@ def parent_indices(nodes: Sequence[Any]) -> list[int]:
     index = {id(nd): i for i, nd in enumerate(nodes)}
     return [-1 if nd.parent is None else index[id(nd.parent)] for nd in nodes]
 
+
 def _side(name: str) -> str | None:
     """ "L", "R" or None from a joint name (LeftFoot, lFoot, L_foot, foot.L, foot_l, ...)."""
     base = re.split(r"[:|]", name)[-1]
