@@ -202,6 +202,31 @@ def test_viewer_draws_the_splat_performer_beside_the_skeleton(browser, splat_res
         stop()
 
 
+@pytest.mark.browser
+def test_a_shown_splat_frame_is_drawn_again_while_its_sort_settles(browser,
+                                                                  splat_result: Path) -> None:
+    """Spark shows a sort's order on a later render, and a sort of many splats on a slow
+    machine takes seconds: after a splat frame is shown the page draws again for a few
+    seconds with nothing else asking (past 1 s), then rests (an idle page draws nothing)."""
+    url, stop = start_server(splat_result)
+    try:
+        page = browser.new_page(viewport={"width": 640, "height": 480})
+        page.goto(url)
+        page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=90_000)
+        page.wait_for_function("window.kinesync.splats && window.kinesync.splats['B-after']",
+                               timeout=60_000)
+        page.wait_for_timeout(1200)
+        at_1s = page.evaluate("window.kinesync.renders")
+        page.wait_for_timeout(1500)
+        assert page.evaluate("window.kinesync.renders") > at_1s      # still settling
+        page.wait_for_timeout(4000)
+        rest = page.evaluate("window.kinesync.renders")
+        page.wait_for_timeout(1500)
+        assert page.evaluate("window.kinesync.renders") == rest      # then at rest
+    finally:
+        stop()
+
+
 def _until(page, expr: str, timeout_s: float = 60.0) -> bool:
     """Poll ``expr`` in the page (the studio's CSP allows no eval, which Playwright's
     wait_for_function needs; its evaluate does not)."""

@@ -901,7 +901,8 @@ async function main() {
   new ResizeObserver(resize).observe(view);
   resize();
 
-  function render() { renderer.render(scene, camera); dirty = false; }
+  hook.renders = 0; // test hook: frames drawn so far (the page draws only when asked)
+  function render() { renderer.render(scene, camera); dirty = false; hook.renders += 1; }
   function tick(now) {
     requestAnimationFrame(tick);
     if (playing) {
