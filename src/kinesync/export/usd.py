@@ -418,12 +418,68 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
         reader.close()
 
 
+def _chunk_layers(stage, attr_paths: dict[str, Any], n_out: int, chunk: int,
+                  clips_dir: Path, prim: str,
+                  write: Callable[[Any, int, int], None]) -> list[Path]:
+    """Write a prim's time samples: ``write(layer, c0, c1)`` sets those of output frames
+    c0..c1-1 into ``layer``. Longer than ``chunk`` frames (``chunk`` > 0), one value-clip
+    layer a chunk (``clips_dir/<prim>_NNNN.usdc``, holding overs of ``attr_paths``; returned),
+    else the stage's root layer (none returned)."""
+    from pxr import Sdf
+
+    root_layer = stage.GetRootLayer()
+    if not (chunk > 0 and n_out > chunk):
+        with Sdf.ChangeBlock():
+            write(root_layer, 0, n_out)
+        return []
+    layers: list[Path] = []
+    for ci, c0 in enumerate(range(0, n_out, chunk)):
+        layer = Sdf.Layer.CreateAnonymous(".usdc")
+        for ap in attr_paths.values():
+            prim_spec = (layer.GetPrimAtPath(ap.GetPrimPath())
+                         or Sdf.CreatePrimInLayer(layer, ap.GetPrimPath()))
+            prim_spec.specifier = Sdf.SpecifierOver
+            Sdf.AttributeSpec(prim_spec, ap.name, root_layer.GetAttributeAtPath(ap).typeName)
+        with Sdf.ChangeBlock():
+            write(layer, c0, min(n_out, c0 + chunk))
+        clip_file = clips_dir / f"{prim}_{ci:04d}.usdc"
+        layer.Export(str(clip_file))
+        layers.append(clip_file)
+    return layers
+
+
+def _clip_metadata(prim_path: Any, layers: list[Path], n_out: int, chunk: int,
+                   clips_dir: Path, clips_name: str, prim: str,
+                   clips: dict[str, Any]) -> list[Path]:
+    """The value-clip metadata of a prim written in ``layers`` (:func:`_chunk_layers`) into
+    ``clips`` and its manifest beside them; the files written (the layers and the
+    manifest; none without layers)."""
+    if not layers:
+        return []
+    from pxr import Sdf, Usd, Vt
+
+    opened = [Sdf.Layer.FindOrOpen(str(q)) for q in layers]
+    manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers(opened, prim_path)
+    man_file = clips_dir / f"{prim}_manifest.usda"
+    manifest.Export(str(man_file))
+    rel = f"./{clips_name}/"
+    clips[str(prim_path)] = {"default": {
+        "assetPaths": Sdf.AssetPathArray([rel + q.name for q in layers]),
+        "primPath": str(prim_path),
+        "active": Vt.Vec2dArray([(float(c0), float(i))
+                                 for i, c0 in enumerate(range(0, n_out, chunk))]),
+        "times": Vt.Vec2dArray([(0.0, 0.0), (float(n_out - 1), float(n_out - 1))]),
+        "manifestAssetPath": Sdf.AssetPath(rel + man_file.name),
+    }}
+    return [*layers, man_file]
+
+
 def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
                 clips_dir: Path, clips_name: str, chunk: int, progress: Progress,
                 clips: dict[str, Any], shown: np.ndarray, firsts: np.ndarray,
                 lasts: np.ndarray, mpu: float, first: FrameMesh,
                 frame: Callable[[int], FrameMesh]) -> list[Path]:
-    from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
+    from pxr import Sdf, UsdGeom, UsdShade, Vt
 
     mesh = UsdGeom.Mesh.Define(stage, path)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
@@ -447,9 +503,6 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
     # time samples: each run of one shown frame gets its first and last output frame (so
     # linear interpolation never blends two frames inside a run); topology where it changes
     times = np.stack([firsts, lasts], axis=1)
-    use_clips = chunk > 0 and n_out > chunk
-    starts = list(range(0, n_out, chunk)) if use_clips else [0]
-    layers: list[Path] = []
     root_layer = stage.GetRootLayer()
     attr_paths = {"points": points_attr.GetPath(), "extent": extent_attr.GetPath(),
                   "counts": counts_attr.GetPath(), "indices": idx_attr.GetPath()}
@@ -461,84 +514,56 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
     tex_path = (tex.CreateInput("file", Sdf.ValueTypeNames.Asset).GetAttr().GetPath()
                 if tex is not None else None)
     topologies: set[bytes] = set()
-    prev_texture: Path | None = None
-    for ci, c0 in enumerate(starts):
-        c1 = c0 + chunk if use_clips else n_out
-        if use_clips:
-            layer = Sdf.Layer.CreateAnonymous(".usdc")
-            for ap in attr_paths.values():
-                prim_spec = (layer.GetPrimAtPath(ap.GetPrimPath())
-                             or Sdf.CreatePrimInLayer(layer, ap.GetPrimPath()))
-                prim_spec.specifier = Sdf.SpecifierOver
-                Sdf.AttributeSpec(prim_spec, ap.name,
-                                  root_layer.GetAttributeAtPath(ap).typeName)
-        else:
-            layer = root_layer
+    prev_texture: list[Path | None] = [None]
+
+    def write(layer, c0: int, c1: int) -> None:
         prev_topology: bytes | None = None
-        with Sdf.ChangeBlock():
-            for row, (a, b) in enumerate(times.tolist()):
-                lo, hi = max(a, c0), min(b, c1 - 1)
-                if lo > hi:
-                    continue
-                f = int(shown[a])
-                progress(f"meshes of {perf.name}", row, len(times))
-                m = frame(f)
-                pts = _f3(m.points * mpu)
-                ext = _extent(m.points * mpu)
-                colours = _f3(m.colours) if m.colours is not None and col is not None else None
-                uv = (Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(m.uv, dtype=np.float32))
-                      if st is not None else None)
-                for tc in sorted({lo, hi}):
-                    layer.SetTimeSample(attr_paths["points"], tc, pts)
-                    layer.SetTimeSample(attr_paths["extent"], tc, ext)
-                    if colours is not None:
-                        layer.SetTimeSample(attr_paths["colours"], tc, colours)
-                    if uv is not None:
-                        layer.SetTimeSample(attr_paths["st"], tc, uv)
-                key = hashlib.blake2b(m.counts.tobytes() + m.indices.tobytes()).digest()
-                topologies.add(key)
-                if key != prev_topology:  # each layer starts with its topology
-                    layer.SetTimeSample(attr_paths["counts"], lo, Vt.IntArray.FromNumpy(m.counts))
-                    layer.SetTimeSample(attr_paths["indices"], lo,
-                                        Vt.IntArray.FromNumpy(m.indices))
-                    prev_topology = key
-                if tex_path is not None and m.texture is not None and m.texture != prev_texture:
-                    root_layer.SetTimeSample(tex_path, lo,
-                                             Sdf.AssetPath(_asset(target, m.texture)))
-                    prev_texture = m.texture
-        if use_clips:
-            clip_file = clips_dir / f"{perf.prim}_{ci:04d}.usdc"
-            layer.Export(str(clip_file))
-            layers.append(clip_file)
+        for row, (a, b) in enumerate(times.tolist()):
+            lo, hi = max(a, c0), min(b, c1 - 1)
+            if lo > hi:
+                continue
+            f = int(shown[a])
+            progress(f"meshes of {perf.name}", row, len(times))
+            m = frame(f)
+            pts = _f3(m.points * mpu)
+            ext = _extent(m.points * mpu)
+            colours = _f3(m.colours) if m.colours is not None and col is not None else None
+            uv = (Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(m.uv, dtype=np.float32))
+                  if st is not None else None)
+            for tc in sorted({lo, hi}):
+                layer.SetTimeSample(attr_paths["points"], tc, pts)
+                layer.SetTimeSample(attr_paths["extent"], tc, ext)
+                if colours is not None:
+                    layer.SetTimeSample(attr_paths["colours"], tc, colours)
+                if uv is not None:
+                    layer.SetTimeSample(attr_paths["st"], tc, uv)
+            key = hashlib.blake2b(m.counts.tobytes() + m.indices.tobytes()).digest()
+            topologies.add(key)
+            if key != prev_topology:  # each layer starts with its topology
+                layer.SetTimeSample(attr_paths["counts"], lo, Vt.IntArray.FromNumpy(m.counts))
+                layer.SetTimeSample(attr_paths["indices"], lo,
+                                    Vt.IntArray.FromNumpy(m.indices))
+                prev_topology = key
+            if tex_path is not None and m.texture is not None and m.texture != prev_texture[0]:
+                root_layer.SetTimeSample(tex_path, lo, Sdf.AssetPath(_asset(target, m.texture)))
+                prev_texture[0] = m.texture
+
+    layers = _chunk_layers(stage, attr_paths, n_out, chunk, clips_dir, perf.prim, write)
     if len(topologies) == 1:  # it repeats: one value instead of time samples
-        for lay in ([Sdf.Layer.FindOrOpen(str(p)) for p in layers] if use_clips
-                    else [root_layer]):
+        for lay in [Sdf.Layer.FindOrOpen(str(q)) for q in layers] or [root_layer]:
             for k in topo_names:
                 spec = lay.GetAttributeAtPath(attr_paths[k])
-                if use_clips:
+                if layers:
                     spec.owner.RemoveProperty(spec)
                 else:
                     spec.ClearInfo("timeSamples")
-            if use_clips:
+            if layers:
                 lay.Save()
         counts_attr.Set(Vt.IntArray.FromNumpy(first.counts))
         idx_attr.Set(Vt.IntArray.FromNumpy(first.indices))
-    if use_clips:
-        # the clip layers hold only time samples; the manifest declares what they hold
-        opened = [Sdf.Layer.FindOrOpen(str(p)) for p in layers]
-        manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers(opened, mesh.GetPath())
-        man_file = clips_dir / f"{perf.prim}_manifest.usda"
-        manifest.Export(str(man_file))
-        rel = f"./{clips_name}/"
-        clips[str(mesh.GetPath())] = {"default": {
-            "assetPaths": Sdf.AssetPathArray([rel + p.name for p in layers]),
-            "primPath": str(mesh.GetPath()),
-            "active": Vt.Vec2dArray([(float(s), float(i)) for i, s in enumerate(starts)]),
-            "times": Vt.Vec2dArray([(0.0, 0.0), (float(n_out - 1), float(n_out - 1))]),
-            "manifestAssetPath": Sdf.AssetPath(rel + man_file.name),
-        }}
-        layers.append(man_file)
-    return layers
+    # the clip layers hold only time samples; the manifest declares what they hold
+    return _clip_metadata(mesh.GetPath(), layers, n_out, chunk, clips_dir, clips_name,
+                          perf.prim, clips)
 
 
 def is_splat_timeline(mesh: MeshTimeline) -> bool:
