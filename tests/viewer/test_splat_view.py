@@ -107,6 +107,45 @@ def test_usd_stage_holds_a_splat_field(splat_result: Path, tmp_path: Path) -> No
     assert len(field.GetOrientationsAttr().Get(t)) == len(pos)
 
 
+def test_usd_splat_field_in_value_clips_equals_one_layer(splat_result: Path,
+                                                         tmp_path: Path) -> None:
+    """A splat performer longer than a chunk goes into value clips as a Mesh does (the
+    root layer holds no splat data); every attribute at every output frame is the one-layer
+    stage's, and each shown frame is its rewritten PLY."""
+    from pxr import Usd, UsdVol
+
+    from kinesync.export.usd import export_usd
+
+    clipped, single = tmp_path / "clipped.usdc", tmp_path / "single.usdc"
+    export_usd(splat_result, clipped, chunk_frames=40)
+    export_usd(splat_result, single, chunk_frames=0)
+    assert not (tmp_path / "single_clips").exists()
+    layers = sorted((tmp_path / "clipped_clips").glob("B_*.usdc"))
+    a, b = Usd.Stage.Open(str(clipped)), Usd.Stage.Open(str(single))
+    end = int(a.GetEndTimeCode())
+    assert len(layers) == -(-(end + 1) // 40) > 1
+    assert clipped.stat().st_size < single.stat().st_size / 10
+    fa = UsdVol.ParticleField3DGaussianSplat(a.GetPrimAtPath("/World/B/B"))
+    fb = UsdVol.ParticleField3DGaussianSplat(b.GetPrimAtPath("/World/B/B"))
+    assert Usd.ClipsAPI(fa.GetPrim()).GetClipAssetPaths()
+    getters = ("GetPositionsAttr", "GetOrientationsAttr", "GetScalesAttr",
+               "GetOpacitiesAttr", "GetRadianceSphericalHarmonicsCoefficientsAttr")
+    for t in [*range(0, end + 1, 7), 39, 40, 79, 80, end]:
+        for g in getters:
+            va, vb = (np.asarray(getattr(f, g)().Get(float(t))) for f in (fa, fb))
+            assert va.shape == vb.shape and len(va) > 500 and np.array_equal(va, vb), (t, g)
+    res = read_result(splat_result)
+    tl = next(q.mesh for q in res.performers if q.name == "B")
+    assert tl is not None
+    t = int(np.flatnonzero(tl.after >= 0)[-1])
+    ply = tl.file_of[int(tl.after[t])]
+    h = read_ply_header(ply)
+    rows = np.frombuffer(ply.read_bytes()[h.size:], np.dtype([(q.name, "<f4")
+                         for q in h.element("vertex").properties]))
+    pos = np.stack([rows[k] for k in "xyz"], 1) * tl.metres_per_unit
+    assert np.abs(np.asarray(fa.GetPositionsAttr().Get(float(t))) - pos).max() < 1e-6
+
+
 def test_splat_route_serves_the_frame_and_its_matrix(splat_result: Path) -> None:
     url, stop = start_server(splat_result)
     try:

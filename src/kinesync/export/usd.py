@@ -618,11 +618,14 @@ def _splat_values(path: Path, mpu: float) -> dict[str, Any]:
     }
 
 
-def _splats(stage, path: str, perf: _Performer, progress: Progress) -> list[Path]:
+def _splats(stage, path: str, perf: _Performer, n_out: int, clips_dir: Path,
+            clips_name: str, chunk: int, progress: Progress,
+            clips: dict[str, Any]) -> list[Path]:
     """A 3D Gaussian splat performer as one ``UsdVol.ParticleField3DGaussianSplat``, time
-    sampled at the first and last output frame of each run of one shown frame (as the
-    Mesh); no value clips. Returns no clip layers."""
-    from pxr import UsdVol
+    sampled at the first and last output frame of each run of one shown frame, in value
+    clips of ``chunk`` output frames as the Mesh (:func:`_chunk_layers`); returns the clip
+    layers and manifest written (none for one layer)."""
+    from pxr import Sdf, UsdVol
 
     assert perf.mesh is not None
     shown, files, mpu = perf.mesh.after, perf.mesh.file_of, perf.mesh.metres_per_unit
@@ -637,21 +640,39 @@ def _splats(stage, path: str, perf: _Performer, progress: Progress) -> list[Path
              "orientations": field.CreateOrientationsAttr(), "scales": field.CreateScalesAttr(),
              "opacities": field.CreateOpacitiesAttr(),
              "sh": field.CreateRadianceSphericalHarmonicsCoefficientsAttr()}
-    degree = None
-    for row, (a, b) in enumerate(zip(firsts.tolist(), lasts.tolist(), strict=True)):
-        progress(f"splats of {perf.name}", row, len(firsts))
-        vals = _splat_values(files[int(shown[a])], mpu)
-        if degree is None:
-            degree = vals["degree"]
-            field.CreateRadianceSphericalHarmonicsDegreeAttr().Set(degree)
-        elif vals["degree"] != degree:
-            raise InputError(f"its SH degree {vals['degree']} differs from the first "
-                             f"frame's ({degree})", file=files[int(shown[a])],
-                             hint="every frame of a splat sequence must have one SH degree")
-        for tc in sorted({a, b}):
-            for k, attr in attrs.items():
-                attr.Set(vals[k], float(tc))
-    return []
+    attr_paths = {k: a.GetPath() for k, a in attrs.items()}
+    first = _splat_values(files[int(shown[firsts[0]])], mpu) if len(firsts) else None
+    degree = None if first is None else first["degree"]
+    if degree is not None:
+        field.CreateRadianceSphericalHarmonicsDegreeAttr().Set(degree)
+    last: dict[str, Any] = {"frame": int(shown[firsts[0]]) if first else None, "values": first}
+
+    def values(f: int) -> dict[str, Any]:
+        """Frame ``f``'s values (the last one kept: a run that crosses a chunk boundary is
+        read once)."""
+        if last["frame"] != f:
+            vals = _splat_values(files[f], mpu)
+            if vals["degree"] != degree:
+                raise InputError(f"its SH degree {vals['degree']} differs from the first "
+                                 f"frame's ({degree})", file=files[f],
+                                 hint="every frame of a splat sequence must have one SH degree")
+            last.update(frame=f, values=vals)
+        return last["values"]
+
+    def write(layer: Sdf.Layer, c0: int, c1: int) -> None:
+        for row, (a, b) in enumerate(zip(firsts.tolist(), lasts.tolist(), strict=True)):
+            lo, hi = max(a, c0), min(b, c1 - 1)
+            if lo > hi:
+                continue
+            progress(f"splats of {perf.name}", row, len(firsts))
+            vals = values(int(shown[a]))
+            for tc in sorted({lo, hi}):
+                for k, ap in attr_paths.items():
+                    layer.SetTimeSample(ap, float(tc), vals[k])
+
+    layers = _chunk_layers(stage, attr_paths, n_out, chunk, clips_dir, perf.prim, write)
+    return _clip_metadata(field.GetPath(), layers, n_out, chunk, clips_dir, clips_name,
+                          perf.prim, clips)
 
 
 def _set_clips(layer_path: Path, clips: dict[str, dict[str, Any]]) -> None:
@@ -824,7 +845,8 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
             if p.bvh is not None:
                 _skeleton(stage, paths["skel_root"], p, ok.astype(float))
             if p.mesh is not None and is_splat_timeline(p.mesh):
-                written += _splats(stage, paths["mesh"], p, tick)
+                written += _splats(stage, paths["mesh"], p, n_out, clips_tmp,
+                                   clips_final.name, chunk_frames, tick, clips)
             elif p.mesh is not None:
                 written += _mesh(stage, paths["mesh"], p, n_out, out, clips_tmp,
                                  clips_final.name, chunk_frames, tick, clips)
