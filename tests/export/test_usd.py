@@ -487,3 +487,44 @@ def test_cmu_pair(cmu_pair, tmp_path):
     skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/World/B/B/B_skeleton"))
     assert len(skel.GetJointsAttr().Get()) == 31
     assert _validation_errors(stage) == []
+
+
+@pytest.mark.parametrize(("shown", "n_out"), [((0, 50), 200), ((130, 170), 200), ((0, 199), 200)])
+def test_value_clips_hold_a_value_where_a_chunk_has_none(tmp_path, shown, n_out):
+    """A performer shown only in part of the take: chunks without a sample get no clip
+    layer, so every stage time reads what one layer gives (the value held before its first
+    and after its last sample), never the manifest's empty default."""
+    from kinesync.export.usd import _chunk_layers, _clip_metadata, _set_clips
+
+    def build(chunk: int, name: str) -> Usd.Stage:
+        path = tmp_path / f"{name}.usdc"
+        clips_dir = tmp_path / f"{name}_clips"
+        clips_dir.mkdir()
+        stage = Usd.Stage.CreateNew(str(path))
+        pts = UsdGeom.Points.Define(stage, "/P").CreatePointsAttr()
+        a, b = shown
+
+        def write(layer, c0: int, c1: int) -> None:
+            for t in range(max(a, c0), min(b + 1, c1)):
+                layer.SetTimeSample(pts.GetPath(), float(t), [(float(t), 0.0, 0.0)])
+
+        layers = _chunk_layers(stage, {"points": pts.GetPath()}, n_out, chunk, clips_dir,
+                               "P", write)
+        clips: dict = {}
+        files = _clip_metadata(pts.GetPrim().GetPath(), layers, n_out, clips_dir,
+                               clips_dir.name, "P", clips)
+        stage.GetRootLayer().Save()
+        if clips:
+            _set_clips(path, clips)
+        assert len(files) == (0 if chunk == 0 else len(layers) + 1)
+        return Usd.Stage.Open(str(path))
+
+    one, clipped = build(0, "one"), build(40, "clipped")
+    a, b = shown
+    assert len([p for p in (tmp_path / "clipped_clips").glob("P_0*.usdc")]) == (
+        b // 40 - a // 40 + 1)
+    get = [UsdGeom.Points(s.GetPrimAtPath("/P")).GetPointsAttr() for s in (one, clipped)]
+    for t in range(n_out):
+        va, vb = (g.Get(float(t)) for g in get)
+        assert vb is not None and np.asarray(va) == pytest.approx(np.asarray(vb)), t
+        assert np.asarray(va)[0][0] == min(max(t, a), b)

@@ -133,7 +133,9 @@ def test_usd_splat_field_in_value_clips_equals_one_layer(splat_result: Path,
     for t in [*range(0, end + 1, 7), 39, 40, 79, 80, end]:
         for g in getters:
             va, vb = (np.asarray(getattr(f, g)().Get(float(t))) for f in (fa, fb))
-            assert va.shape == vb.shape and len(va) > 500 and np.array_equal(va, vb), (t, g)
+            assert va.shape == vb.shape and len(va) > 500, (t, g)
+            # equal, but USD may hold a clip's last value through a lerp (1e-7 off)
+            np.testing.assert_allclose(va, vb, rtol=0, atol=1e-6, err_msg=f"{t} {g}")
     res = read_result(splat_result)
     tl = next(q.mesh for q in res.performers if q.name == "B")
     assert tl is not None

@@ -420,11 +420,13 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
 
 def _chunk_layers(stage, attr_paths: dict[str, Any], n_out: int, chunk: int,
                   clips_dir: Path, prim: str,
-                  write: Callable[[Any, int, int], None]) -> list[Path]:
+                  write: Callable[[Any, int, int], None]) -> list[tuple[int, Path]]:
     """Write a prim's time samples: ``write(layer, c0, c1)`` sets those of output frames
     c0..c1-1 into ``layer``. Longer than ``chunk`` frames (``chunk`` > 0), one value-clip
-    layer a chunk (``clips_dir/<prim>_NNNN.usdc``, holding overs of ``attr_paths``; returned),
-    else the stage's root layer (none returned)."""
+    layer a chunk (``clips_dir/<prim>_NNNN.usdc``, holding overs of ``attr_paths``),
+    returned with its first output frame; a chunk with no sample (the performer not shown
+    then) gets no layer, so that the clip before it (or after it, at the start) holds its
+    value there as one layer would. Without clips the stage's root layer (none returned)."""
     from pxr import Sdf
 
     root_layer = stage.GetRootLayer()
@@ -432,7 +434,7 @@ def _chunk_layers(stage, attr_paths: dict[str, Any], n_out: int, chunk: int,
         with Sdf.ChangeBlock():
             write(root_layer, 0, n_out)
         return []
-    layers: list[Path] = []
+    layers: list[tuple[int, Path]] = []
     for ci, c0 in enumerate(range(0, n_out, chunk)):
         layer = Sdf.Layer.CreateAnonymous(".usdc")
         for ap in attr_paths.values():
@@ -442,36 +444,38 @@ def _chunk_layers(stage, attr_paths: dict[str, Any], n_out: int, chunk: int,
             Sdf.AttributeSpec(prim_spec, ap.name, root_layer.GetAttributeAtPath(ap).typeName)
         with Sdf.ChangeBlock():
             write(layer, c0, min(n_out, c0 + chunk))
+        if not any(layer.GetNumTimeSamplesForPath(ap) for ap in attr_paths.values()):
+            continue
         clip_file = clips_dir / f"{prim}_{ci:04d}.usdc"
         layer.Export(str(clip_file))
-        layers.append(clip_file)
+        layers.append((c0, clip_file))
     return layers
 
 
-def _clip_metadata(prim_path: Any, layers: list[Path], n_out: int, chunk: int,
+def _clip_metadata(prim_path: Any, layers: list[tuple[int, Path]], n_out: int,
                    clips_dir: Path, clips_name: str, prim: str,
                    clips: dict[str, Any]) -> list[Path]:
-    """The value-clip metadata of a prim written in ``layers`` (:func:`_chunk_layers`) into
-    ``clips`` and its manifest beside them; the files written (the layers and the
-    manifest; none without layers)."""
+    """The value-clip metadata of a prim written in ``layers`` (:func:`_chunk_layers`: each
+    active from its first output frame) into ``clips``, and its manifest beside them; the
+    files written (the layers and the manifest; none without layers)."""
     if not layers:
         return []
     from pxr import Sdf, Usd, Vt
 
-    opened = [Sdf.Layer.FindOrOpen(str(q)) for q in layers]
+    files = [q for _, q in layers]
+    opened = [Sdf.Layer.FindOrOpen(str(q)) for q in files]
     manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers(opened, prim_path)
     man_file = clips_dir / f"{prim}_manifest.usda"
     manifest.Export(str(man_file))
     rel = f"./{clips_name}/"
     clips[str(prim_path)] = {"default": {
-        "assetPaths": Sdf.AssetPathArray([rel + q.name for q in layers]),
+        "assetPaths": Sdf.AssetPathArray([rel + q.name for q in files]),
         "primPath": str(prim_path),
-        "active": Vt.Vec2dArray([(float(c0), float(i))
-                                 for i, c0 in enumerate(range(0, n_out, chunk))]),
+        "active": Vt.Vec2dArray([(float(c0), float(i)) for i, (c0, _) in enumerate(layers)]),
         "times": Vt.Vec2dArray([(0.0, 0.0), (float(n_out - 1), float(n_out - 1))]),
         "manifestAssetPath": Sdf.AssetPath(rel + man_file.name),
     }}
-    return [*layers, man_file]
+    return [*files, man_file]
 
 
 def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
@@ -550,7 +554,7 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
 
     layers = _chunk_layers(stage, attr_paths, n_out, chunk, clips_dir, perf.prim, write)
     if len(topologies) == 1:  # it repeats: one value instead of time samples
-        for lay in [Sdf.Layer.FindOrOpen(str(q)) for q in layers] or [root_layer]:
+        for lay in [Sdf.Layer.FindOrOpen(str(q)) for _, q in layers] or [root_layer]:
             for k in topo_names:
                 spec = lay.GetAttributeAtPath(attr_paths[k])
                 if layers:
@@ -562,8 +566,8 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
         counts_attr.Set(Vt.IntArray.FromNumpy(first.counts))
         idx_attr.Set(Vt.IntArray.FromNumpy(first.indices))
     # the clip layers hold only time samples; the manifest declares what they hold
-    return _clip_metadata(mesh.GetPath(), layers, n_out, chunk, clips_dir, clips_name,
-                          perf.prim, clips)
+    return _clip_metadata(mesh.GetPath(), layers, n_out, clips_dir, clips_name, perf.prim,
+                          clips)
 
 
 def is_splat_timeline(mesh: MeshTimeline) -> bool:
@@ -671,8 +675,8 @@ def _splats(stage, path: str, perf: _Performer, n_out: int, clips_dir: Path,
                     layer.SetTimeSample(ap, float(tc), vals[k])
 
     layers = _chunk_layers(stage, attr_paths, n_out, chunk, clips_dir, perf.prim, write)
-    return _clip_metadata(field.GetPath(), layers, n_out, chunk, clips_dir, clips_name,
-                          perf.prim, clips)
+    return _clip_metadata(field.GetPath(), layers, n_out, clips_dir, clips_name, perf.prim,
+                          clips)
 
 
 def _set_clips(layer_path: Path, clips: dict[str, dict[str, Any]]) -> None:
