@@ -14,7 +14,8 @@ import shutil
 import stat
 import threading
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -149,7 +150,7 @@ def atomic_write_parts(
     written is in memory); an exception while making a part leaves no file behind."""
     dst = Path(dst)
     tmp = _tmp_name(dst)
-    try:
+    with _removed_on_error(tmp, dst):
         with open(tmp, "xb") as fh:
             for part in parts:
                 if isinstance(part, FileRange):
@@ -158,9 +159,17 @@ def atomic_write_parts(
                 else:
                     _write_chunked(fh, part)
         os.replace(tmp, dst)
+
+
+@contextmanager
+def _removed_on_error(tmp: Path, dst: str | os.PathLike[str]) -> Iterator[None]:
+    """Remove the temporary file ``tmp`` when the block fails; an OSError becomes an
+    OutputError naming ``dst``."""
+    try:
+        yield
     except OSError as exc:
         tmp.unlink(missing_ok=True)
-        raise OutputError(f"{dst}: cannot write ({exc.strerror or exc})") from exc
+        raise OutputError(f"{dst}: cannot write ({_os_message(exc)})") from exc
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -275,17 +284,11 @@ def write_output(dst: str | Path, *parts: bytes | bytearray | memoryview | np.nd
     Returns where it was written."""
     target = check_output_file(dst, force=force, replace=replace, inputs=inputs, where=where)
     tmp, fd = exclusive_temp(target.path)
-    try:
+    with _removed_on_error(tmp, dst):
         with os.fdopen(fd, "wb") as fh:
             for part in parts:
                 _write_chunked(fh, part)
         place_output(tmp, target)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise OutputError(f"{dst}: cannot write ({_os_message(exc)})") from exc
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return target.path
 
 
