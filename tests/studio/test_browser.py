@@ -94,12 +94,7 @@ def test_author_compose_save_in_the_page(browser, handshake, tmp_path):
         old = np.array(page.evaluate("window.studio.scene().relations[0].offset"))
         p = page.evaluate("window.studio.screenOf('B')")
         w0 = np.array(page.evaluate(f"window.studio.worldOfScreen({p['x']}, {p['y']})"))
-        page.mouse.move(p["x"], p["y"])
-        page.mouse.down()
-        for i in range(1, 6):
-            page.mouse.move(p["x"] + 12 * i, p["y"] + 6 * i)
-        page.mouse.up()
-        _settle(page)
+        _drag(page, p["x"], p["y"], 60, 30, 5)
         w1 = np.array(page.evaluate(f"window.studio.worldOfScreen({p['x'] + 60}, {p['y'] + 30})"))
         new = np.array(page.evaluate("window.studio.scene().relations[0].offset"))
         # B - A moved by exactly the drag on the floor (x, z; Y-up scene)

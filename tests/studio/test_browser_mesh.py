@@ -16,7 +16,7 @@ import pytest
 import kinesync
 from kinesync.studio import start_server
 
-from .test_browser import _open, _settle
+from .test_browser import _drag, _open, _settle
 from .test_scene_as_it_stands import placed_handshake as placed_handshake  # a fixture
 
 pytestmark = [pytest.mark.browser]
@@ -83,12 +83,7 @@ def test_a_3d_video_in_the_studio(browser, demo_input):
         assert page.evaluate("window.studio.arranged()")
         old = np.array(page.evaluate("window.studio.scene().relations[0].offset"))
         p = page.evaluate("window.studio.screenOf('B')")
-        page.mouse.move(p["x"], p["y"])
-        page.mouse.down()
-        for i in range(1, 6):
-            page.mouse.move(p["x"] + 10 * i, p["y"] + 4 * i)
-        page.mouse.up()
-        _settle(page)
+        _drag(page, p["x"], p["y"], 50, 20, 5)
         new = np.array(page.evaluate("window.studio.scene().relations[0].offset"))
         assert np.linalg.norm(new - old) > 0.05
         page.locator("#undo").click()
