@@ -120,7 +120,8 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
         more = f" and {len(frames) - 6} more" if len(frames) > 6 else ""
         msg = (f"{a} and {b} overlap by up to {pair['max_depth_m'] * 100:.0f} cm"
                f"{' (torso into torso)' if torso else ' (limbs)'} in segment"
-               f"{'s' if len(segs) > 1 else ''} {', '.join(map(str, segs))}, output frames "
+               f"{'s' if len(segs) > 1 else ''} {', '.join(map(str, segs))}, output frame"
+               f"{'' if len(frames) == 1 and frames[0][0] == frames[0][1] else 's'} "
                f"{shown}{more} (warned from {warn * 100:g} cm)")
         if keys:
             msg += (f"; the relations at keyframe{'s' if len(keys) > 1 else ''} "

@@ -388,3 +388,25 @@ def test_a_long_timeline_is_measured_every_kth_frame(tmp_path, monkeypatch):
         covered = {f for a, b in sc["overlap_frames"] for f in range(a, b + 1)}
         sampled = {f for a, b in sf["overlap_frames"] for f in range(a, b + 1) if f % k == 0}
         assert sampled <= covered
+
+
+@pytest.mark.parametrize(("depths", "said"), [([0.2, 0.0, 0.0, 0.0], "output frame 0 "),
+                                               ([0.2, 0.2, 0.0, 0.2], "output frames 0-1, 3 ")])
+def test_overlap_warning_names_its_output_frames(depths, said):
+    """The overlap warning's frame ranges are the measured ones, in the singular for one."""
+    from types import SimpleNamespace
+
+    from kinesync.summary import overlap_warnings
+
+    pair = {"max_depth_m": max(depths), "torso_max_depth_m": 0.0, "between": ["A", "B"],
+            "distance_m": [-d if d else 0.5 for d in depths],
+            "segments": [{"index": 1, "max_depth_m": max(depths)}]}
+    res = SimpleNamespace(
+        clearance={"after": {"pairs": {"A|B": pair}, "stride": 1, "frames": len(depths)},
+                   "apart": {}},
+        scene=SimpleNamespace(clearance=SimpleNamespace(warn_depth=0.05),
+                              path_params=SimpleNamespace(clearance=True)))
+    (w,) = overlap_warnings(res)
+    assert said in w["message"]
+    assert w["output_frames"] == ([[0, 0]] if said.startswith("output frame ") else
+                                  [[0, 1], [3, 3]])

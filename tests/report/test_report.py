@@ -32,3 +32,19 @@ def test_report_for_demo(tmp_path, monkeypatch, demo_composed):
 def test_write_result_calls_report(demo_session):
     out = demo_session / "result"  # written by kinesync.write_result through `kinesync demo`
     assert (out / "report.html").is_file() and (out / "scene.png").is_file()
+
+
+def test_a_pair_warning_is_shown_as_the_pairs(demo_session):
+    """An overlap warning names both performers in the report; a performer's own names it."""
+    import json
+
+    from kinesync.report.html import render
+
+    rep = json.loads((demo_session / "result" / "report.json").read_text())
+    rep["warnings"] = [
+        {"code": "overlap", "performer": "A", "between": ["A", "B"], "hint": "h",
+         "message": "A and B overlap by up to 20 cm (limbs) in segment 1, output frame 0"},
+        {"code": "speed", "performer": "B", "hint": "h", "message": "B plays at 3.00×"}]
+    html = render(rep, [])
+    assert "<li><b>A, B</b>: A and B overlap" in html
+    assert "<li><b>B</b>: B plays" in html

@@ -139,7 +139,9 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
              f"{fmt(rep['output_fps'], 2)} fps, up axis {escape(rep['up'])}, "
              f"l (eq. 4) = [{', '.join(fmt(x, 3) for x in rep['l'])}] m.</p>"]
     if rep.get("warnings"):
-        items = "".join(f"<li><b>{escape(w['performer'])}</b>: {escape(w['message'])}. "
+        # a warning about a pair (an overlap) is the pair's, not its first performer's
+        items = "".join(f"<li><b>{escape(', '.join(w.get('between') or [w['performer']]))}"
+                        f"</b>: {escape(w['message'])}. "
                         f"<span class='note'>{escape(w['hint'])}.</span></li>"
                         for w in rep["warnings"])
         parts.append(f"<div class='warn'><h2>Warnings</h2><ul>{items}</ul></div>")
