@@ -746,6 +746,15 @@ class MeshTimeline:
     #: frames' properties); None in a folder that does not say
     splat: bool | None = None
 
+    def is_splat(self) -> bool:
+        """Are the frames 3D Gaussian splats: the recorded word, else (a folder that does
+        not say) the first rewritten frame's PLY header."""
+        if self.splat is not None:
+            return self.splat
+        from .io.meshseq import is_splat_file
+
+        return bool(self.file_of) and is_splat_file(self.file_of[min(self.file_of)])
+
 
 def _index(v: object, bound: int, tl: Path, where: str) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < bound:

@@ -179,7 +179,6 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
     import shutil
 
     from kinesync.compose import compose
-    from kinesync.export.usd import is_splat_timeline
     from kinesync.scene import load_scene
     from kinesync.viewer.scene_data import load_view, view_of_result
 
@@ -199,7 +198,7 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
         tl.write_text(json.dumps(doc))
         assert splat_of(load_view(folder)[0]) is seen
         mesh = next(q.mesh for q in read_result(folder).performers if q.name == "B")
-        assert mesh is not None and is_splat_timeline(mesh) is seen   # the USD stage's test
+        assert mesh is not None and mesh.is_splat() is seen   # the USD stage's test
     from kinesync.errors import InputError
 
     tl.write_text(json.dumps({**doc, "splat": "yes"}))

@@ -570,23 +570,6 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
                           clips)
 
 
-def is_splat_timeline(mesh: MeshTimeline) -> bool:
-    """Are a mesh performer's rewritten frames 3D Gaussian splats (the take's word recorded
-    in its timeline, else their properties)?"""
-    from ..io.ply import read_ply_header
-    from ..io.splat import is_splat
-
-    if mesh.format != "ply" or not mesh.file_of:
-        return False
-    if mesh.splat is not None:
-        return mesh.splat
-    first = mesh.file_of[min(mesh.file_of)]
-    if not first.is_file():
-        return False
-    v = read_ply_header(first).element("vertex")
-    return v is not None and is_splat([p.name for p in v.properties])
-
-
 def _splat_values(path: Path, mpu: float) -> dict[str, Any]:
     """One rewritten splat frame as the schema's values: positions (metres), unit
     orientations, linear scales (exp of the stored log), opacities (sigmoid of the stored
@@ -848,7 +831,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
             paths = prim_paths(p.prim, bvh=p.bvh is not None, mesh=p.mesh is not None)
             if p.bvh is not None:
                 _skeleton(stage, paths["skel_root"], p, ok.astype(float))
-            if p.mesh is not None and is_splat_timeline(p.mesh):
+            if p.mesh is not None and p.mesh.is_splat():
                 written += _splats(stage, paths["mesh"], p, n_out, clips_tmp,
                                    clips_final.name, chunk_frames, tick, clips)
             elif p.mesh is not None:

@@ -168,18 +168,9 @@ def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
         "before": [None if s < 0 else int(s) for s in tl.before],
         "files": {str(s): f.name for s, f in sorted(file_of.items())},
         "inline": None,
-        "splat": _splat_frames(file_of) if tl.splat is None else tl.splat,
+        "splat": tl.is_splat(),   # drawn with Spark from /api/splat/ (viewer/frames.py)
     }
     return page, info, warnings
-
-
-def _splat_frames(file_of: dict[int, Path]) -> bool:
-    """Are a mesh performer's frames 3D Gaussian splats (its first frame's PLY header; for
-    a folder whose timeline does not say, :attr:`MeshTimeline.splat`)? The page then draws
-    them with Spark from ``/api/splat/`` (:mod:`kinesync.viewer.frames`)."""
-    from kinesync.io.meshseq import is_splat_file
-
-    return bool(file_of) and is_splat_file(file_of[min(file_of)])
 
 
 def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: dict | None,
