@@ -1213,8 +1213,8 @@ def _turn_sh_rows(flat, r0, per, dt):  # pragma: no cover - compiled
     ``r0..r0+3*per-1`` (3 channels of ``per``: degree 1 in the first 3, degree 2 in the
     next 5, degree 3 in the last 7), become ``D_l c`` a degree (``dt``:
     :func:`kinesync.io.splat.sh_turn_matrix`), in float64 with fused multiply-adds (the
-    sums of products are most of a splat turn's work: a quarter less time), each value
-    rounded once to the row's type."""
+    sums of products are most of a splat turn's work), each value rounded once to the
+    row's type."""
     for i in range(flat.shape[0]):
         row = flat[i]
         for c in range(3):
