@@ -135,7 +135,7 @@ def run(quick: bool) -> list[dict]:
                        "slide_hold": sum(v["added_slide_cm"]
                                          for v in res["paper+hold"]["foot_skate"].values()),
                        "err_hold": res["paper+hold"]["relative_error_cm"]["after_mean"],
-                       "resid": res["default"]["keyframe_residual"]["after"]["max_position_cm"],
+                       "resid": res["default"]["relation_residual"]["after"]["max_position_cm"],
                        "acc_paper": res["paper"]["acceleration_change"]["B"]["rms_m_s2"],
                        "acc_default": res["default"]["acceleration_change"]["B"]["rms_m_s2"],
                        "sugg_ms": 0.5 * (sug["A"]["ms"] + sug["B"]["ms"]),

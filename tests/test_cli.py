@@ -32,7 +32,7 @@ def test_demo_result(demo):
         assert {"index", "duration_s", "performers"} <= seg.keys()
         for p in seg["performers"].values():
             assert {"fps", "speed", "airborne"} <= p.keys()
-    for kf in rep["keyframes"]:
+    for kf in rep["events"]:
         assert {"index", "time_s", "performers"} <= kf.keys()
         for p in kf["performers"].values():
             assert len(p["root"]) == 3 and isinstance(p["frame"], int)

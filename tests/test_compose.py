@@ -180,7 +180,7 @@ def test_z_up_scene_equals_y_up_with_axes_swapped():
     for py, pz in zip(res_y.performers, res_z.performers, strict=True):
         assert pz.edited_root == pytest.approx(py.edited_root[:, sw], abs=1e-9)
         assert pz.after.frame_times == pytest.approx(py.after.frame_times)
-    assert res_z.metrics["keyframe_residual"]["after"]["max_position_cm"] < 1e-6
+    assert res_z.metrics["relation_residual"]["after"]["max_position_cm"] < 1e-6
 
 
 def test_first_performers_error_stops_the_other_loads(monkeypatch):

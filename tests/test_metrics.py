@@ -11,7 +11,7 @@ from kinesync.metrics import (
     accelerations,
     all_metrics,
     foot_skate,
-    keyframe_residual,
+    relation_residual,
     speed_change,
 )
 
@@ -134,9 +134,11 @@ def demo_result(demo_composed):
     return demo_composed
 
 
-def test_keyframe_residual_zero_for_demo(demo_result):
-    kr = keyframe_residual(demo_result)
-    assert kr["keyframes"] == list(range(2, len(demo_result.performers[0].take.keyframes) + 1))
+def test_relation_residual_zero_for_demo(demo_result):
+    kr = relation_residual(demo_result)
+    # the demo's relations are at its shared keyframes 2..n: events 2..n
+    assert kr["events"] == list(range(2, len(demo_result.performers[0].take.keyframes) + 1))
+    assert kr["kind"] == ["offset"] * len(kr["events"])
     assert kr["after"]["max_position_cm"] < 1e-6
     assert kr["after"]["max_time_ms"] < 1e-6
     assert kr["before"]["max_position_cm"] > 1.0  # the demo is off before the edit
@@ -145,11 +147,11 @@ def test_keyframe_residual_zero_for_demo(demo_result):
 def test_speed_change_and_all_metrics_demo(demo_result):
     sc = speed_change(demo_result)
     for i, p in enumerate(demo_result.performers):
-        want = np.abs(demo_result.timing.rates[i] / p.take.fps - 1)
+        want = np.abs(demo_result.timing.performers[i].rates / p.take.fps - 1)
         np.testing.assert_allclose(sc[p.name]["per_segment"], want)
         assert sc[p.name]["per_segment"][-1] == pytest.approx(0.0)
     m = all_metrics(demo_result)
-    assert set(m) == {"foot_skate", "acceleration_change", "speed_change", "keyframe_residual"}
+    assert set(m) == {"foot_skate", "acceleration_change", "speed_change", "relation_residual"}
     assert set(m["foot_skate"]) == set(demo_result.names)
     import json
 

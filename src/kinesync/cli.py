@@ -52,10 +52,13 @@ def timing_table(report: dict, names: Sequence[str] | None = None) -> Table:
         t.add_column(f"{label}×", justify="right", no_wrap=True)
         t.add_column(f"{label}✈", justify="center", no_wrap=True)
     for s in report["segments"]:
-        row = [str(s["index"]) + (" tail" if s["kind"] == "tail" else ""),
+        row = [str(s["index"]) + {"tail": " tail", "head": " head"}.get(s["kind"], ""),
                f"{s['duration_s']:.3f}"]
         for n in names:
-            p = s["performers"][n]
+            p = s["performers"].get(n)
+            if p is None:               # not playing in this segment (starts later, ended)
+                row += ["–", "–", ""]
+                continue
             row += [f"{p['source_fps']:.4g}→{p['fps']:.4g}", f"{p['speed']:.3f}",
                     "✈" if p["airborne"] else ""]
         t.add_row(*row)

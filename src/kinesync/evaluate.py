@@ -49,6 +49,8 @@ def relative_error(
     diff = (cb - ca) - m
     diff[:, up] = 0.0
     e = np.linalg.norm(diff, axis=1)
+    both = np.isfinite(e)              # instants at which both play (one may start later)
+    tau, e = tau[both], e[both]
     seg = segment_of(tau, key_times_a)
     n = len(key_times_a)
     sums = np.bincount(seg, weights=e, minlength=n)
@@ -124,7 +126,8 @@ def evaluate_reference(result: Result) -> dict[str, Any]:
     fps = result.scene.output_fps
     out: dict[str, Any] = {}
     ka = pa.take.keyframes
-    key_times = {"after": result.timing.keyframe_times[0], "before": ka / pa.take.fps}
+    key_times = {"after": result.timing.performers[0].times,
+                 "before": pa.before.frame_times[ka]}
     for which in ("before", "after"):
         ea, eb = getattr(pa, which), getattr(pb, which)
         f = relative_error(pa.take.root + ea.displacement, pb.take.root + eb.displacement,

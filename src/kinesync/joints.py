@@ -120,3 +120,28 @@ def hand_nodes(node_names: tuple[str, ...]) -> list[int]:
     """Indices of the hand joints (a name ending in "hand", e.g. LeftHand, rHand)."""
     return [i for i, n in enumerate(node_names)
             if _HAND.search(n) and not n.startswith("EndSite")]
+
+
+#: The joint name every performer has: its root (the skeleton's root, or a 3D video's
+#: centroid track), as the scene's ``root`` chooses.
+ROOT = "root"
+
+
+def joint_index(node_names: Sequence[str], name: str, who: str) -> int:
+    """The index of joint ``name`` in ``node_names`` (exact, else the one case-insensitive
+    match); an InputError naming the performer ``who`` and the nearest joint names when
+    there is none. End sites are not joints."""
+    import difflib
+
+    joints = [n for n in node_names if not n.startswith("EndSite")]
+    if name in joints:
+        return list(node_names).index(name)
+    folded = [n for n in joints if n.casefold() == name.casefold()]
+    if len(folded) == 1:
+        return list(node_names).index(folded[0])
+    close = difflib.get_close_matches(name, joints, n=4, cutoff=0.4)
+    raise InputError(f"{who} has no joint {name!r}" + (f"; nearest: {', '.join(close)}"
+                                                      if close else ""),
+                     where=f"performer {who!r}",
+                     hint=f"{who}'s joints: {', '.join(joints[:40])}"
+                     + (" ..." if len(joints) > 40 else "") + f"; \"{ROOT}\" is its root")

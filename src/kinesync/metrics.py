@@ -181,52 +181,75 @@ def acceleration_change(result: Result) -> dict[str, Any]:
 
 
 def speed_change(result: Result) -> dict[str, Any]:
-    """Playback-speed change per performer and segment: ``|x̂_P[k] / x_P − 1|`` (new rate
-    over source rate, ``result.timing.rates`` and ``take.fps``), for every segment
-    including the tail (which keeps its rate, so 0); with its maximum and mean."""
+    """Playback-speed change per performer and segment between its events: ``|x̂_P[k] / x_P
+    − 1|`` (new rate over source rate, ``result.timing.performers[i].speed``), for every
+    segment including the tail (which keeps its rate, so 0); with its maximum and mean."""
     out: dict[str, Any] = {}
     for i, p in enumerate(result.performers):
-        c = np.abs(np.asarray(result.timing.rates[i], dtype=float) / p.take.fps - 1.0)
+        c = np.abs(np.asarray(result.timing.performers[i].speed, dtype=float) - 1.0)
         out[p.name] = {"per_segment": [float(x) for x in c], "max": float(c.max()),
                        "mean": float(c.mean())}
     return out
 
 
-def keyframe_residual(result: Result) -> dict[str, Any]:
-    """How well the keyframe relations hold, for keyframes k ≥ 2, for every given relation
-    (performers P, Q, desired L_k = root Q - root P).
+def joint_world(p: PerformerResult, which: str, joint: str, frame: int) -> np.ndarray:
+    """World position (3,) of ``joint`` of performer ``p`` at source ``frame`` in the
+    composition ``which`` ("before" or "after"): the Edit's rigid transform of the frame
+    (``"root"``: the root plus its displacement)."""
+    from .geometry import yaw_matrix
+    from .joints import ROOT, joint_index
 
-    - time: ``|T_Q(k) − T_P(k)|`` in ms from ``result.timing.keyframe_times`` (after) and
-      from ``K[k] / x`` (before); nonzero after only when rates are rounded;
-    - position: ``|(C'_Q(K_Q[k]) − C'_P(K_P[k])) − L_k|_h`` in cm, ``C' = C + D`` the edited
-      (after) or unedited (before, eq. 4 only) root. Zero after the edit up to solver
-      round-off (and the least-squares residual of inconsistent over-determined relations).
+    e = getattr(p, which)
+    if joint == ROOT or p.take.skeleton is None:
+        return p.take.root[frame] + e.displacement[frame]
+    sk = p.take.skeleton
+    x = sk.positions[frame, joint_index(sk.node_names, joint, p.name)]
+    return yaw_matrix(float(e.yaw[frame]), p.take.up) @ x + e.shift[frame]
 
-    Lists run over the relations in scene order (``keyframes`` and ``between`` say which);
-    ``max`` over them."""
+
+def relation_residual(result: Result) -> dict[str, Any]:
+    """How well every relation holds (offsets, contacts, distances: each as the root
+    offset L it asks, ``result.relations``), per relation in event order.
+
+    - time: ``|T_Q(e) − T_P(e)|`` in ms, the output times at which the two performers play
+      their frames of the event (after: 0 unless rates are rounded; before: the frames'
+      original times);
+    - position: ``|(C'_Q(f_Q) − C'_P(f_P)) − L|_h`` in cm, ``C' = C + D`` the edited (after)
+      or unedited (before, eq. 4 only) root: 0 after the edit up to solver round-off (and
+      the least-squares residual of inconsistent relations);
+    - contacts also ``joint_distance_cm``: the ground-plane distance of the two joints
+      (the contact's gap when it holds).
+
+    ``events`` (1-based), ``between`` and ``kind`` say which relation each entry is; ``max``
+    over them."""
     idx = {p.name: i for i, p in enumerate(result.performers)}
     up = result.scene.up
-    tm = result.timing.keyframe_times
-    rels = sorted(result.scene.relations, key=lambda r: r.keyframe)
-    out: dict[str, Any] = {"keyframes": [r.keyframe for r in rels],
-                           "between": [list(r.between) for r in rels]}
+    events = result.scene.all_events
+    rels = list(result.relations)
+    out: dict[str, Any] = {"events": [r.event + 1 for r in rels],
+                           "between": [list(r.relation.between) for r in rels],
+                           "kind": [r.relation.kind for r in rels]}
     for which in ("before", "after"):
-        t_ms, pos = [], []
+        t_ms: list[float] = []
+        pos: list[float] = []
+        joint: list[float | None] = []
         for r in rels:
-            pp, pq = (result.performers[idx[n]] for n in r.between)
-            k = r.keyframe - 1
-            fp, fq = pp.take.keyframes[k], pq.take.keyframes[k]
+            ev = events[r.event]
+            a, b = r.relation.between
+            pp, pq = result.performers[idx[a]], result.performers[idx[b]]
+            fp, fq = ev.frame(a), ev.frame(b)
             ep, eq = getattr(pp, which), getattr(pq, which)
             d = (pq.take.root[fq] + eq.displacement[fq]) - (pp.take.root[fp]
                                                            + ep.displacement[fp])
-            d = d - np.asarray(r.offset, dtype=float)
-            pos.append(float(_hnorm(d[None], up)[0]) * 100.0)
-            if which == "after":
-                dt = tm[idx[r.between[1]], k] - tm[idx[r.between[0]], k]
+            pos.append(float(_hnorm((d - r.offset)[None], up)[0]) * 100.0)
+            t_ms.append(abs(float(eq.frame_times[fq] - ep.frame_times[fp])) * 1000.0)
+            if r.relation.contact is not None:
+                ja = joint_world(pp, which, r.relation.contact[0], fp)
+                jb = joint_world(pq, which, r.relation.contact[1], fq)
+                joint.append(float(_hnorm((jb - ja)[None], up)[0]) * 100.0)
             else:
-                dt = fq / pq.take.fps - fp / pp.take.fps
-            t_ms.append(abs(float(dt)) * 1000.0)
-        out[which] = {"time_ms": t_ms, "position_cm": pos,
+                joint.append(None)
+        out[which] = {"time_ms": t_ms, "position_cm": pos, "joint_distance_cm": joint,
                       "max_time_ms": max(t_ms, default=0.0),
                       "max_position_cm": max(pos, default=0.0)}
     return out
@@ -234,8 +257,8 @@ def keyframe_residual(result: Result) -> dict[str, Any]:
 
 def all_metrics(result: Result) -> dict[str, Any]:
     """All naturalness metrics: ``{"foot_skate", "acceleration_change", "speed_change",
-    "keyframe_residual"}``."""
+    "relation_residual"}``."""
     return {"foot_skate": foot_skate(result),
             "acceleration_change": acceleration_change(result),
             "speed_change": speed_change(result),
-            "keyframe_residual": keyframe_residual(result)}
+            "relation_residual": relation_residual(result)}

@@ -190,6 +190,6 @@ def warnings(result: Any) -> list[dict[str, Any]]:
         spec = specs.get(p.name)
         given = (getattr(spec, "floor", None) is not None
                  or getattr(result.scene, "floor", None) is not None)
-        out += check_take(p.take, float(p.floor), p.flight, result.timing.airborne[i],
+        out += check_take(p.take, float(p.floor), p.flight, result.timing.performers[i].airborne,
                           floor_given=given)
     return out

@@ -53,19 +53,22 @@ class PerformerResult:
 
 @dataclass(frozen=True)
 class Result:
-    """Everything the method computed for a scene: ``translations`` (P, 3) eq. 4's
-    translation of every performer (the paper's ``l`` is row 0); ``placed`` (P, n, 3) the
-    placed keyframe roots; ``metrics`` what the evaluation step measured (set once, by
-    :func:`kinesync.compose.compose`)."""
+    """Everything the method computed for a scene: ``timing`` the output time of every
+    event and each performer's rates between its events; ``translations`` (P, 3) eq. 4's
+    translation of every performer (the paper's ``l`` is row 0); ``placed`` per performer
+    (m, 3) the placed roots at its knots (its events in source order); ``relations`` every
+    relation as the root offset it asked (contacts and distances resolved); ``metrics``
+    what the evaluation step measured (set once, by :func:`kinesync.compose.compose`)."""
 
     scene: Scene
-    timing: timing.Timing
+    timing: timing.EventTiming
     translations: np.ndarray
-    placed: np.ndarray
+    placed: tuple[np.ndarray, ...]
     performers: tuple[PerformerResult, ...]
     metrics: dict[str, Any] = field(default_factory=dict)
     orientation: dict[str, Orientation] = field(default_factory=dict)  # fitted turns
-    relation_residual: np.ndarray | None = None  # per keyframe, inconsistent relations
+    relation_residual: np.ndarray | None = None  # per event, inconsistent relations
+    relations: tuple[Any, ...] = ()   # compose.ResolvedRelation, in event order
     clearance: dict[str, Any] | None = None  # method.clearance.measure: after, before, apart
 
     @property

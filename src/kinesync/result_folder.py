@@ -402,7 +402,7 @@ def _json_default(o: Any) -> Any:
 
 #: The layout version written into report.json (``schema``); a folder of another version is
 #: refused with a clear message instead of being half understood.
-SCHEMA = 1
+SCHEMA = 2
 
 _NOT_RESULT_HINT = "pass the folder written by 'kinesync edit --out DIR' (or 'kinesync demo')"
 _MOVED_HINT = ("the result folder was moved or some of its files were deleted; re-run "
@@ -456,7 +456,7 @@ def read_report(out: str | Path) -> dict[str, Any]:
                          file=path, where="schema",
                          hint="compose it again with this kinesync ('kinesync edit')")
     for key, typ in (("performers", list), ("names", list), ("output_fps", (int, float)),
-                     ("segments", list), ("keyframes", list)):
+                     ("segments", list), ("events", list)):
         if not isinstance(rep.get(key), typ) or isinstance(rep.get(key), bool):
             raise InputError(f"missing or malformed key '{key}'", file=path, where=key,
                              hint=_DAMAGED_HINT)
@@ -573,8 +573,8 @@ def _check_report(rep: dict[str, Any], path: Path) -> None:
                 raise bad(f"{w}.flights[{k}]", "a [first, last] frame pair")
             for x in fl:
                 whole(x, f"{w}.flights[{k}]", 0, n)
-    for k, kf in enumerate(rep["keyframes"]):
-        w = f"keyframes[{k}]"
+    for k, kf in enumerate(rep["events"]):
+        w = f"events[{k}]"
         table(kf, w)
         whole(kf.get("index"), f"{w}.index", 1, 10**6)
         real(kf.get("time_s"), f"{w}.time_s", 0.0, 1e7)

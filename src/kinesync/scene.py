@@ -6,6 +6,7 @@ do. Paths in the scene are relative to the scene file. See the README for the fo
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
@@ -31,8 +32,8 @@ DEFAULT_HOLD = 3.0
 DEFAULT_RAMP_S = 0.1
 
 _KEYS: dict[str, set[str]] = {
-    "": {"scene", "timing", "path", "placement", "performers", "relations", "evaluation",
-         "clearance"},
+    "": {"scene", "timing", "path", "placement", "performers", "relations", "events",
+         "evaluation", "clearance"},
     "placement": {"orient", "vary", "max_turn_rate", "max_turn_deg"},
     "scene": {"up", "output_fps", "preset", "floor"},
     "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change",
@@ -43,7 +44,9 @@ _KEYS: dict[str, set[str]] = {
     "performer": {"name", "bvh", "mesh", "fps", "units", "keyframes", "place", "feet", "root",
                   "floor", "trim_first", "splat"},
     "place": {"yaw_deg", "translate"},
-    "relation": {"keyframe", "offset", "between"},
+    "relation": {"keyframe", "offset", "between", "contact", "distance", "gap"},
+    "event": {"at", "offset", "contact", "distance", "gap", "relations", "label"},
+    "event_relation": {"between", "offset", "contact", "distance", "gap"},
     "evaluation": {"reference"},
 }
 
@@ -92,13 +95,75 @@ def _check_range(v: object, lo: float, hi: float, where: str) -> None:
         raise InputError(f"must be a number in [{lo:g}, {hi:g}], got {v!r}", where=where)
 
 
+#: The kinds of relation between two performers at an event (spec "Keyframe placement",
+#: beyond the paper: ``contact`` and ``distance``; method/relations.py resolves them).
+RELATION_KINDS = ("offset", "contact", "distance")
+
+
 @dataclass(frozen=True)
 class Relation:
-    """Desired root(second) - root(first) at keyframe ``keyframe`` (1-based, >= 2)."""
+    """What two performers ``between = (p, q)`` are to each other at one moment, one of:
+    ``offset`` root(q) - root(p) (metres, world axes, the vertical ignored); ``contact``
+    a joint of p and a joint of q meet on the floor (``gap`` metres apart along the line
+    between the roots); ``distance`` the roots this far apart on the floor, in the
+    direction the scene's placement gives. ``keyframe``: the shared keyframe (1-based) of
+    a ``[[relations]]`` table, None for an event's own."""
 
-    keyframe: int
-    offset: tuple[float, float, float]
+    keyframe: int | None
+    offset: tuple[float, float, float] | None
     between: tuple[str, str]
+    contact: tuple[str, str] | None = None
+    gap: float = 0.0
+    distance: float | None = None
+
+    def __post_init__(self) -> None:
+        given = [self.offset is not None, self.contact is not None, self.distance is not None]
+        if sum(given) != 1:
+            raise InputError("a relation is exactly one of offset, contact or distance",
+                             where=f"relation between {self.between}")
+        if self.between[0] == self.between[1]:
+            raise InputError("a relation is between two different performers",
+                             where=f"relation between {self.between}")
+        if self.gap and self.contact is None:
+            raise InputError("gap goes with a contact", where=f"relation between {self.between}")
+        _check_range(self.gap, 0.0, limits.MAX_COORD_M, "Relation.gap")
+        if self.distance is not None:
+            _check_range(self.distance, 0.0, limits.MAX_COORD_M, "Relation.distance")
+
+    @property
+    def kind(self) -> str:
+        """"offset", "contact" or "distance"."""
+        return ("offset" if self.offset is not None else
+                "contact" if self.contact is not None else "distance")
+
+
+@dataclass(frozen=True)
+class Event:
+    """One moment of the scene: the performers in it and each one's source frame
+    (``at``, in the order written), and the relations that hold between them then (none:
+    a moment in time only, they play these frames at the same instant). ``keyframe``: the
+    shared keyframe (1-based) it stands for, when it comes from the performers'
+    ``keyframes``; ``where``: the scene key that gave it, for messages."""
+
+    at: tuple[tuple[str, int], ...]
+    relations: tuple[Relation, ...] = ()
+    label: str | None = None
+    keyframe: int | None = None
+    where: str = ""
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(n for n, _ in self.at)
+
+    def frame(self, name: str) -> int:
+        return dict(self.at)[name]
+
+    @property
+    def title(self) -> str:
+        """How a person names the event: its label, else "keyframe k" or its scene key."""
+        if self.label:
+            return self.label
+        return f"keyframe {self.keyframe}" if self.keyframe is not None else self.where
 
 
 @dataclass(frozen=True)
@@ -128,6 +193,7 @@ class Scene:
     max_turn_rate: float = MAX_TURN_RATE_DEG_S  # deg/s, the varying turn's added angular speed
     max_turn_deg: float = MAX_TURN_DEG  # bound on the fitted rigid turn (method/orientation.py)
     clearance: ClearanceParams = field(default_factory=ClearanceParams)  # capsules, warning
+    events: tuple[Event, ...] = ()   # the [[events]] tables (beyond the shared keyframes)
 
     def __post_init__(self) -> None:
         # invalid scenes are unconstructible: dataclasses.replace(scene, output_fps=-5)
@@ -147,8 +213,11 @@ class Scene:
                              f"both write {clash[2]!r}", where="Scene.performers")
         n_key = {len(p.keyframes) for p in self.performers}
         if len(n_key) != 1:
-            raise InputError("performers have different keyframe counts",
+            raise InputError("performers have different keyframe counts"
+                             if 0 not in n_key else
+                             "some performers have keyframes and some do not",
                              where="Scene.performers")
+        check_events(self.all_events, names, lambda w, m, h: InputError(m, where=w, hint=h))
         _check_range(self.max_turn_rate, 0.0, 360.0, "Scene.max_turn_rate")
         if self.timing.policy not in POLICIES:
             raise InputError(f"unknown policy {self.timing.policy!r}", where="Scene.timing")
@@ -170,6 +239,19 @@ class Scene:
     @property
     def base_dir(self) -> Path:
         return self.path.parent
+
+    @functools.cached_property
+    def all_events(self) -> tuple[Event, ...]:
+        """Every moment of the scene: the shared keyframes as events of every performer
+        (keyframe 1, the first frames, without a relation; keyframe k >= 2 with its
+        ``[[relations]]``), then the ``[[events]]`` tables in file order. An event's index
+        in this tuple (1-based) is its number in the report."""
+        return _shorthand(self.performers, self.relations) + self.events
+
+    @property
+    def shared_keyframes(self) -> bool:
+        """Does the scene give shared keyframes (the paper's form) rather than events only?"""
+        return bool(self.performers[0].keyframes)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -456,14 +538,27 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
                      f"performers {names[i]!r} and {names[j]!r} would both write "
                      f"{fname!r} in the result folder", "rename one of them")
     counts = {p.name: len(p.keyframes) for p in performers}
+    lacking = [n for n, c in counts.items() if not c]
+    if lacking and len(lacking) < len(names):
+        j = names.index(lacking[0])
+        raise r.fail(f"performers[{j + 1}].keyframes",
+                     f"{', '.join(n for n in names if counts[n])} have keyframes and "
+                     f"{', '.join(lacking)} not: shared keyframes name a frame of every "
+                     "performer", f"give {lacking[0]} keyframes too, or write the moments as "
+                     "[[events]] (each names its own performers)")
     if len(set(counts.values())) != 1:
         raise r.fail("performers.keyframes",
                      "performers have different keyframe counts: "
                      + ", ".join(f"{k} has {v}" for k, v in counts.items()),
                      "keyframe k of every performer goes with keyframe k of the others; "
-                     "give each the same number")
+                     "give each the same number, or write the moments as [[events]]")
     n_key = len(performers[0].keyframes)
     relations = _relations(r, data.get("relations", []), names, n_key)
+    events = _events(r, data.get("events", []), names)
+    if not n_key and not events:
+        raise r.fail("events", "the scene has no keyframes and no [[events]]",
+                     "give every performer keyframes = [0, ...] with [[relations]], or add "
+                     "[[events]] tables: at = { A = 412, B = 430 } and a relation")
 
     reference = None
     if "evaluation" in data:
@@ -480,12 +575,88 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
         reference = {k: path.parent / r.path_string(v, f"evaluation.reference.{k}")
                      for k, v in ref.items()}
 
+    check_events(_shorthand(performers, relations) + events, names,
+                 lambda w, m, h: InputError(m, file=path, where=w if w.startswith("keyframe")
+                                            else f"key '{w}'", hint=h))
     scene = Scene(path=path, up=up, output_fps=float(output_fps), performers=performers,
                   relations=relations, timing=timing, path_params=params,
                   preset=preset_name, floor=floor, reference=reference, orient=orient, vary=vary,
                   max_turn_rate=float(max_turn_rate), max_turn_deg=float(max_turn_deg),
-                  clearance=clear)
+                  clearance=clear, events=events)
     return scene
+
+
+def _shorthand(performers: tuple[PerformerSpec, ...], relations: tuple[Relation, ...]
+               ) -> tuple[Event, ...]:
+    """The shared keyframes as events of every performer: keyframe 1 (the first frames)
+    without a relation, keyframe k >= 2 with the ``[[relations]]`` of keyframe k."""
+    n = len(performers[0].keyframes)
+    return tuple(Event(at=tuple((p.name, p.keyframes[k - 1]) for p in performers),
+                       relations=tuple(r for r in relations if r.keyframe == k),
+                       keyframe=k, where=f"keyframe {k}") for k in range(1, n + 1))
+
+
+def check_events(events: tuple[Event, ...], names: list[str] | tuple[str, ...],
+                 fail: Any) -> None:
+    """The events of a scene as a whole (method/events.py): every event names at least two
+    known performers, its relations are between them and link them all (unless it has
+    none: a moment in time only); no performer is in two events at one frame; the events
+    come in one order in every take; and every performer meets every other, directly or
+    through others. ``fail(where, message, hint)`` makes the exception raised."""
+    from .method import events as ev
+
+    idx = {n: i for i, n in enumerate(names)}
+    for e in events:
+        who = e.names
+        if len(who) < 2 or len(set(who)) != len(who) or any(n not in idx for n in who):
+            raise fail(e.where, f"an event names two or more different performers of "
+                       f"{list(names)}, got {list(who)}", None)
+        local = {n: i for i, n in enumerate(who)}
+        for r in e.relations:
+            if any(n not in local for n in r.between):
+                raise fail(e.where, f"a relation between {r.between[0]} and {r.between[1]}, "
+                           f"but the event is of {', '.join(who)} only",
+                           "name both performers of the relation in the event's `at`"
+                           if e.keyframe is None else None)
+        if e.relations:
+            comps = ev.pair_components(len(who), [(local[r.between[0]], local[r.between[1]])
+                                                  for r in e.relations])
+            if len(comps) > 1:
+                raise fail(e.where, "the relations do not link every performer of the "
+                           "event: " + " | ".join(", ".join(who[i] for i in c) for c in comps),
+                           "give relations (with 'between') that link all of them, e.g. a "
+                           "chain A-B, B-C")
+        seen: set[frozenset[str]] = set()
+        for r in e.relations:
+            pair = frozenset(r.between)
+            if pair in seen:
+                raise fail(e.where, f"a second relation between {r.between[0]} and "
+                           f"{r.between[1]}", "one relation per pair and moment")
+            seen.add(pair)
+    at = [{idx[n]: f for n, f in e.at} for e in events]
+    try:
+        knots = ev.performer_knots(at, len(names))
+        ev.event_order(knots, len(events))
+    except ev.EventError as x:
+        a, b = (events[i] for i in x.events)
+        who = tuple(names[p] for p in x.performers)
+        if len(who) == 1:
+            raise fail(f"{a.where}, {b.where}", f"{who[0]} is at frame "
+                       f"{a.frame(who[0])} in both {a.title} and {b.title}",
+                       "one moment of a take is one event: write its relations together "
+                       "(relations = [...])") from None
+        raise fail(f"{a.where}, {b.where}", f"{a.title} and {b.title} come in opposite "
+                   f"orders: {who[0]} plays {a.title} first ({who[0]} frames "
+                   f"{a.frame(who[0])}, {b.frame(who[0])}), {who[1]} plays {b.title} first "
+                   f"({who[1]} frames {a.frame(who[1])}, {b.frame(who[1])})",
+                   "an event cannot come before another in one take and after it in "
+                   "another: check the frames in `at`") from None
+    parts = ev.groups(at, len(names))
+    if len(parts) > 1:
+        raise fail("events", "the performers fall into groups that never meet: "
+                   + " | ".join(", ".join(names[i] for i in g) for g in parts),
+                   "add an event with a performer of each group (with a relation, or only "
+                   "`at` to play those frames at one moment)")
 
 
 def _flag(r: _Reader, table: dict, key: str, full: str, default: bool) -> bool:
@@ -530,13 +701,19 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
                    hi=limits.MAX_FPS)
     if bvh is None and fps is None:
         raise r.fail(f"{key}.fps", f"mesh-only performer {name!r} needs its frame rate")
-    kf = p.get("keyframes")
-    if (not isinstance(kf, list) or not all(isinstance(x, int) and not isinstance(x, bool)
+    kf = p.get("keyframes", [])
+    if "keyframes" not in p:
+        pass   # events only: the [[events]] name this performer's frames
+    elif (not isinstance(kf, list) or not all(isinstance(x, int) and not isinstance(x, bool)
                                             for x in kf)):
         raise r.fail(f"{key}.keyframes", f"must be a list of source frame indices, got {kf!r}")
-    if len(kf) < 2:
+    elif len(kf) < 2:
         raise r.fail(f"{key}.keyframes", "needs at least two keyframes (the first is frame 0)")
-    if kf[0] != 0:
+    elif any(x < 0 or x >= limits.MAX_SOURCE_FRAMES for x in kf):
+        bad = next(x for x in kf if x < 0 or x >= limits.MAX_SOURCE_FRAMES)
+        raise r.fail(f"{key}.keyframes", f"{_short(bad)} is not a source frame of a take",
+                     f"frames are 0-based, below {limits.MAX_SOURCE_FRAMES}")
+    elif kf[0] != 0:
         raise r.fail(f"{key}.keyframes", f"the first keyframe must be frame 0, got {kf[0]}",
                      "the first frame of every take is keyframe 1 by definition")
     for j in range(1, len(kf)):
@@ -623,9 +800,57 @@ def _components(names: list[str], edges: list[tuple[str, str]]) -> list[list[str
     return list(groups.values())
 
 
+def _relation_value(r: _Reader, x: dict, key: str, between: tuple[str, str],
+                    keyframe: int | None) -> Relation:
+    """The relation of table ``x`` (named ``key`` in errors) between the pair ``between``:
+    exactly one of ``offset`` [x, y, z], ``contact`` (two joint names in the pair's order,
+    or a table keyed by the pair's names) with an optional ``gap``, or ``distance``."""
+    kinds = [k for k in RELATION_KINDS if k in x]
+    if len(kinds) != 1:
+        raise r.fail(key, ("missing: " if not kinds else "more than one of ")
+                     + "offset, contact or distance",
+                     "offset = [x, y, z] (root of the second minus root of the first, metres), "
+                     f"contact = {{ {between[0]} = \"rHand\", {between[1]} = \"lHand\" }} "
+                     "(joints that meet), or distance = 1.2 (metres between the roots)")
+    if "gap" in x and kinds[0] != "contact":
+        raise r.fail(f"{key}.gap", "gap goes with a contact",
+                     "the joints of a contact are kept this far apart (metres)")
+    gap = r.number(x, "gap", f"{key}.gap", 0.0, lo=0.0, hi=10.0)
+    if kinds[0] == "offset":
+        return Relation(keyframe=keyframe, offset=r.vec3(x["offset"], f"{key}.offset"),
+                        between=between)
+    if kinds[0] == "distance":
+        d = r.number(x, "distance", f"{key}.distance", lo=0.0, hi=limits.MAX_COORD_M)
+        return Relation(keyframe=keyframe, offset=None, between=between, distance=d)
+    c = x["contact"]
+    if isinstance(c, dict):
+        if set(c) != set(between) or len(c) != 2:
+            raise r.fail(f"{key}.contact", f"must name a joint of {between[0]} and one of "
+                         f"{between[1]}, got {_short(c)}",
+                         f"contact = {{ {between[0]} = \"rHand\", {between[1]} = \"lHand\" }}")
+        joints = [c[between[0]], c[between[1]]]
+    elif isinstance(c, list) and len(c) == 2:
+        joints = list(c)
+    else:
+        raise r.fail(f"{key}.contact", f"must be two joint names, got {_short(c)}",
+                     f"contact = [\"rHand\", \"lHand\"]: a joint of {between[0]}, then one of "
+                     f"{between[1]}")
+    for j in joints:
+        if not isinstance(j, str) or not j.strip() or len(j) > limits.MAX_NAME_CHARS:
+            raise r.fail(f"{key}.contact", f"a joint name must be a non-empty string of at most "
+                         f"{limits.MAX_NAME_CHARS} characters, got {_short(j)}",
+                         "\"root\" is the root of any performer")
+    return Relation(keyframe=keyframe, offset=None, between=between,
+                    contact=(joints[0], joints[1]), gap=gap)
+
+
 def _relations(r: _Reader, rel: Any, names: list[str], n_key: int) -> tuple[Relation, ...]:
     if not isinstance(rel, list):
         raise r.fail("relations", "must be an array of tables [[relations]]")
+    if rel and not n_key:
+        raise r.fail("relations", "[[relations]] belong to the shared keyframes, and no "
+                     "performer has keyframes",
+                     "write each moment as an [[events]] table with `at` and its relation")
     out: list[Relation] = []
     seen: set[tuple[int, str, str]] = set()
     for i, x in enumerate(rel):
@@ -642,15 +867,18 @@ def _relations(r: _Reader, rel: Any, names: list[str], n_key: int) -> tuple[Rela
         if (not isinstance(between, list) or len(between) != 2
                 or any(b not in names for b in between) or between[0] == between[1]):
             raise r.fail(f"{key}.between", f"must name two different performers of {names}")
-        if "offset" not in x:
-            raise r.fail(f"{key}.offset", "missing: the desired root(B) - root(A) in metres")
+        if not any(kind in x for kind in RELATION_KINDS):
+            raise r.fail(f"{key}.offset", "missing: the desired root(B) - root(A) in metres",
+                         "or contact = [\"rHand\", \"lHand\"] (joints that meet), or "
+                         "distance = 1.2 (metres between the roots)")
         tag = (k, between[0], between[1])
         if tag in seen or (k, between[1], between[0]) in seen:
             raise r.fail(f"{key}", f"a second relation for keyframe {k} between "
                          f"{between[0]} and {between[1]}")
         seen.add(tag)
-        out.append(Relation(keyframe=k, offset=r.vec3(x["offset"], f"{key}.offset"),
-                            between=(between[0], between[1])))
+        out.append(_relation_value(r, x, key, (between[0], between[1]), k))
+    if not n_key:
+        return ()
     if len(names) == 2:
         have = {t[0] for t in seen}
         missing = [k for k in range(2, n_key + 1) if k not in have]
@@ -669,4 +897,74 @@ def _relations(r: _Reader, rel: Any, names: list[str], n_key: int) -> tuple[Rela
                              + " | ".join(", ".join(g) for g in groups),
                              "give relations (with 'between') that link all performers at "
                              "every keyframe from 2 on, e.g. a chain A-B, B-C")
-    return tuple(sorted(out, key=lambda x: x.keyframe))
+    return tuple(sorted(out, key=lambda x: x.keyframe or 0))
+
+
+def _events(r: _Reader, ev: Any, names: list[str]) -> tuple[Event, ...]:
+    """The ``[[events]]`` tables: ``at = { A = 412, B = 430 }`` (each performer's source
+    frame, the order written is the pair's), then one relation (``offset``, ``contact``,
+    ``distance``), or ``relations = [{ between = [..], ... }, ...]`` (three or more
+    performers), or none (a moment in time only); an optional ``label``."""
+    if not isinstance(ev, list):
+        raise r.fail("events", "must be an array of tables [[events]]")
+    out = []
+    for i, x in enumerate(ev):
+        key = f"events[{i + 1}]"
+        if not isinstance(x, dict):
+            raise r.fail(key, "must be a table")
+        r.check_keys(x, "event", key)
+        at = x.get("at")
+        if not isinstance(at, dict) or len(at) < 2:
+            raise r.fail(f"{key}.at", f"must be a table of two or more performers and their "
+                         f"source frames, got {_short(at)}", "at = { A = 412, B = 430 }")
+        for n, f in at.items():
+            if n not in names:
+                close = difflib_close(n, names)
+                raise r.fail(f"{key}.at.{n}", f"{n!r} is not a performer of the scene "
+                             f"{names}", f"did you mean {close!r}?" if close else None)
+            if (isinstance(f, bool) or not isinstance(f, int) or f < 0
+                    or f >= limits.MAX_SOURCE_FRAMES):
+                raise r.fail(f"{key}.at.{n}", f"must be a source frame (a whole number >= 0), "
+                             f"got {_short(f)}", "frames are 0-based, counted after trim_first")
+        who = list(at)
+        label = x.get("label")
+        if label is not None and (not isinstance(label, str) or len(label) > 200):
+            raise r.fail(f"{key}.label", "must be a short text (at most 200 characters)")
+        top = [k for k in RELATION_KINDS if k in x]
+        rels: list[Relation] = []
+        if top and "relations" in x:
+            raise r.fail(key, "give one relation (offset, contact or distance) or "
+                         "relations = [...], not both")
+        if top or "gap" in x:
+            if len(who) != 2:
+                raise r.fail(key, f"an event of {len(who)} performers names the pair of each "
+                             "relation", "relations = [{ between = [\"A\", \"B\"], "
+                             "offset = [0.8, 0, 0] }, ...]")
+            rels.append(_relation_value(r, x, key, (who[0], who[1]), None))
+        elif "relations" in x:
+            lst = x["relations"]
+            if not isinstance(lst, list) or not lst:
+                raise r.fail(f"{key}.relations", "must be a list of relation tables",
+                             "relations = [{ between = [\"A\", \"B\"], offset = [0.8, 0, 0] }]")
+            for j, y in enumerate(lst):
+                rk = f"{key}.relations[{j + 1}]"
+                if not isinstance(y, dict):
+                    raise r.fail(rk, "must be a table { between = [..], offset = [..] }")
+                r.check_keys(y, "event_relation", rk)
+                between = y.get("between", who if len(who) == 2 else None)
+                if (not isinstance(between, list) or len(between) != 2
+                        or any(b not in who for b in between) or between[0] == between[1]):
+                    raise r.fail(f"{rk}.between", f"must name two different performers of the "
+                                 f"event ({', '.join(who)})")
+                rels.append(_relation_value(r, y, rk, (between[0], between[1]), None))
+        out.append(Event(at=tuple((n, int(f)) for n, f in at.items()), relations=tuple(rels),
+                         label=label, where=key))
+    return tuple(out)
+
+
+def difflib_close(name: str, options: list[str] | tuple[str, ...]) -> str | None:
+    """The option closest to ``name`` (a typo), or None."""
+    import difflib
+
+    close = difflib.get_close_matches(name, list(options), n=1, cutoff=0.6)
+    return close[0] if close else None

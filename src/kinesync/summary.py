@@ -73,23 +73,39 @@ def warnings(result: Result) -> list[dict[str, Any]]:
     tm = result.timing
     b = WARN_SPEED_CHANGE
     for i, p in enumerate(result.performers):
-        speed = tm.rates[i, :-1] / p.take.fps
+        pt = tm.performers[i]
+        speed = pt.speed[:-1]
         bad = np.flatnonzero(np.abs(speed - 1.0) > b)
         if bad.size:
-            segs = ", ".join(str(int(k) + 1) for k in bad)
+            segs = [own_segment_name(result, i, int(k)) for k in bad]
             xs = ", ".join(f"{speed[k]:.2f}×" for k in bad)
             out.append({
                 "code": "speed", "performer": p.name,
                 "segments": [int(k) + 1 for k in bad],
                 "speeds": [float(speed[k]) for k in bad], "threshold": b,
-                "message": f"{p.name} plays at {xs} its captured speed in segment"
-                           f"{'s' if bad.size > 1 else ''} {segs} (outside 1 ± {b:g}): "
-                           "viewers notice",
+                "message": f"{p.name} plays at {xs} its captured speed "
+                           f"{'in ' if result.scene.shared_keyframes else ''}"
+                           f"{_and(segs)} (outside 1 ± {b:g}): viewers notice",
                 "hint": f"bound it with [timing] max_speed_change = {b:g} (the other "
                         "performers then change speed too), or move keyframes so the "
                         "segments last about as long"})
     out.extend(overlap_warnings(result))
     return out
+
+
+def _and(items: list[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def own_segment_name(result: Result, i: int, j: int) -> str:
+    """How a person names segment j (0-based) between performer i's knots: "segment k" with
+    shared keyframes (the paper's), else "from <event> to <event>"."""
+    events = result.scene.all_events
+    ev = result.timing.performers[i].events
+    if result.scene.shared_keyframes and all(events[int(e)].keyframe is not None
+                                             for e in ev[j: j + 2]):
+        return f"segment {j + 1}"
+    return f"from {events[int(ev[j])].title} to {events[int(ev[j + 1])].title}"
 
 
 def overlap_warnings(result: Result) -> list[dict[str, Any]]:
@@ -143,67 +159,172 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
     return out
 
 
+def scene_segments(result: Result) -> list[dict[str, Any]]:
+    """The scene's segments on the output clock (``timing.scene_segments``: between
+    consecutive event times, a head before the first where someone plays, the tail after
+    the last), each with every performer that plays in it: its source frames there, rate,
+    speed, whether it is airborne, and the contact-hold figures of its path. With shared
+    keyframes these are the paper's segments (Table 2)."""
+    from .method.timing import scene_segments as starts_of
+    from .timeline import source_frames_at
+
+    tm = result.timing
+    starts = starts_of(tm.event_times)
+    end = max(p.after.duration for p in result.performers)
+    bounds = np.append(starts, max(end, starts[-1]))
+    out: list[dict[str, Any]] = []
+    n_seg = len(starts)
+    for s_i in range(n_seg):
+        t0, t1 = float(bounds[s_i]), float(bounds[s_i + 1])
+        last = s_i == n_seg - 1
+        head = s_i == 0 and (tm.event_times.size == 0 or t0 < float(tm.event_times.min()) - 1e-9)
+        per: dict[str, Any] = {}
+        for i, p in enumerate(result.performers):
+            pt = tm.performers[i]
+            ft = p.after.frame_times
+            if ft[-1] <= t0 + 1e-9 and not (last and ft[-1] >= t0 - 1e-9 and ft[0] <= t0):
+                continue                          # has ended before the segment
+            if ft[0] >= t1 - 1e-9 and not last:
+                continue                          # starts after it
+            f0 = _frame_at(pt, tm, ft, t0, source_frames_at, first=True)
+            f1 = (p.take.n_frames - 1 if last
+                  else _frame_at(pt, tm, ft, t1, source_frames_at, first=False))
+            if f1 < f0 or (f1 == f0 and not last):
+                continue
+            j = int(np.searchsorted(pt.knots, f0, side="right")) - 1   # own segment, -1 head
+            inner = 0 <= j < len(pt.knots) - 1
+            fps = float(pt.rates[j]) if j >= 0 else pt.fps
+            entry: dict[str, Any] = {
+                "fps": fps, "source_fps": pt.fps, "speed": fps / pt.fps,
+                "airborne": bool(pt.airborne[j]) if inner else bool(p.flight[f0: f1 + 1].any()),
+                "frames": [f0, f1],
+                # which frames made it airborne (runs of flight frames inside the segment)
+                "flight_frames": _runs(p.flight, f0, f1),
+                "source_duration_s": (f1 - f0) / pt.fps,
+                "own_segment": j + 1,    # 0: before its first event; len(knots): its tail
+            }
+            if p.planted is not None and inner:
+                # contact-aware path: with a foot planted on every step the segment cannot
+                # reach its keyframe without sliding; the slide is then spread evenly
+                steps = p.planted[f0: f1]
+                move = p.after.displacement[f1] - p.after.displacement[f0]
+                entry["planted_share"] = float(steps.mean()) if steps.size else 0.0
+                entry["unavoidable_slide_cm"] = (
+                    float(np.linalg.norm(move) * 100.0) if steps.size and steps.all() else 0.0)
+            per[p.name] = entry
+        if last:
+            duration = max((v["frames"][1] - v["frames"][0]) / v["fps"] for v in per.values()
+                           ) if per else 0.0
+        else:
+            duration = t1 - t0
+        out.append({"index": s_i + 1, "kind": "tail" if last else "head" if head else "inner",
+                    "start_s": t0, "end_s": t0 + duration if last else t1,
+                    "duration_s": duration, "performers": per})
+    return out
+
+
+def _frame_at(pt: Any, tm: Any, ft: np.ndarray, t: float, frames_at: Any,
+              first: bool) -> int:
+    """The source frame a performer shows at a segment bound ``t``: its knot's frame when
+    one of its events falls there (exact, also with rounded rates), else the nearest
+    frame of its own clock (its first or last frame outside its take)."""
+    at = np.flatnonzero(np.abs(tm.event_times[pt.events] - t) <= 1e-9)
+    if at.size:
+        return int(pt.knots[at[0]])
+    if t <= ft[0]:
+        return 0
+    if t >= ft[-1]:
+        return len(ft) - 1
+    return int(np.round(frames_at(ft, np.array([t]))[0]))
+
+
+def _own_timing(result: Result, i: int) -> dict[str, Any]:
+    """Performer i's timing between its own events: when it starts on the output clock,
+    its events (1-based) and its segments between them (frames, rate, speed, airborne,
+    the duration Table 1 asked and the one it got)."""
+    pt = result.timing.performers[i]
+    segs = []
+    for j in range(len(pt.knots) - 1):
+        segs.append({"from_event": int(pt.events[j]) + 1, "to_event": int(pt.events[j + 1]) + 1,
+                     "frames": [int(pt.knots[j]), int(pt.knots[j + 1])],
+                     "fps": float(pt.rates[j]), "speed": float(pt.speed[j]),
+                     "airborne": bool(pt.airborne[j]),
+                     "asked_duration_s": float(pt.asked[j]),
+                     "duration_s": float(pt.times[j + 1] - pt.times[j])})
+    p = result.performers[i]
+    return {"start_s": float(p.after.frame_times[0]), "end_s": float(p.after.frame_times[-1]),
+            "events": [int(e) + 1 for e in pt.events], "segments": segs}
+
+
+def scene_events(result: Result) -> list[dict[str, Any]]:
+    """Every event of the scene: its output time, each performer's frame there (its own
+    output time, edited and source roots, speed before and after it) and its relations
+    (given, the root offset each asks, and for a contact the joints' distance before and
+    after, cm); the relation and timing residuals of the event."""
+    from .metrics import joint_world
+
+    tm = result.timing
+    idx = {p.name: i for i, p in enumerate(result.performers)}
+    rel = result.metrics.get("relation_residual") if result.metrics else None
+    by_event: dict[int, list[int]] = {}
+    for n, r in enumerate(result.relations):
+        by_event.setdefault(r.event, []).append(n)
+    out = []
+    for e, ev in enumerate(result.scene.all_events):
+        per: dict[str, Any] = {}
+        for name, f in ev.at:
+            i = idx[name]
+            pt, p = tm.performers[i], result.performers[i]
+            j = int(np.flatnonzero(pt.events == e)[0])
+            per[name] = {"frame": int(f), "time_s": float(pt.times[j]),
+                         "root": _vec(p.edited_root[f]), "source_root": _vec(p.take.root[f]),
+                         "speed_before": float(pt.speed[j - 1]) if j > 0 else 1.0,
+                         "speed_after": float(pt.speed[j])}
+        rels = []
+        for n in by_event.get(e, []):
+            r = result.relations[n]
+            given: dict[str, Any] = {"between": list(r.relation.between), "kind": r.relation.kind,
+                                     "offset": _vec(r.offset)}
+            if r.relation.contact is not None:
+                given["contact"] = {"joints": list(r.relation.contact),
+                                    "gap_m": r.relation.gap}
+                if rel:
+                    given["contact"]["distance_cm"] = {
+                        w: rel[w]["joint_distance_cm"][n] for w in ("before", "after")}
+                # where the two joints are at the event, in each view (world axes, metres):
+                # what the viewer marks
+                pa, pb = (result.performers[idx[x]] for x in r.relation.between)
+                fa, fb = ev.frame(pa.name), ev.frame(pb.name)
+                given["contact"]["points"] = {
+                    w: [_vec(joint_world(pa, w, r.relation.contact[0], fa)),
+                        _vec(joint_world(pb, w, r.relation.contact[1], fb))]
+                    for w in ("before", "after")}
+            if r.relation.distance is not None:
+                given["distance_m"] = r.relation.distance
+            if r.relation.offset is not None:
+                given["given_offset"] = list(r.relation.offset)
+            if rel:
+                given["residual_cm"] = {w: rel[w]["position_cm"][n] for w in ("before", "after")}
+            rels.append(given)
+        entry: dict[str, Any] = {"index": e + 1, "title": ev.title, "label": ev.label,
+                                 "keyframe": ev.keyframe, "where": ev.where,
+                                 "time_s": float(tm.event_times[e]), "performers": per,
+                                 "relations": rels,
+                                 "timing_residual_ms": float(tm.residual_s[e] * 1000.0)}
+        if result.relation_residual is not None:
+            entry["relation_residual_cm"] = float(result.relation_residual[e] * 100.0)
+        out.append(entry)
+    return out
+
+
 def report_dict(result: Result) -> dict[str, Any]:
     """The machine-readable result (``report.json``)."""
     sc = result.scene
-    tm = result.timing
     up_name = {v: k for k, v in UP_AXES.items()}[sc.up]
     names = result.names
-    n_key = result.placed.shape[1]
-    segments = []
-    for k in range(n_key):
-        is_tail = k == n_key - 1
-        per: dict[str, Any] = {}
-        for i, p in enumerate(result.performers):
-            kf = p.take.keyframes
-            end = p.take.n_frames - 1 if is_tail else int(kf[k + 1])
-            per[p.name] = {
-                "fps": float(tm.rates[i, k]),
-                "source_fps": float(p.take.fps),
-                "speed": float(tm.rates[i, k] / p.take.fps),
-                "airborne": bool(p.flight[kf[k]: end + 1].any()) if is_tail
-                else bool(tm.airborne[i, k]),
-                "frames": [int(kf[k]), end],
-                # which frames made it airborne (runs of flight frames inside the segment)
-                "flight_frames": _runs(p.flight, int(kf[k]), end),
-                "source_duration_s": (end - int(kf[k])) / p.take.fps,
-            }
-            if p.planted is not None and not is_tail:
-                # contact-aware path: with a foot planted on every step the segment cannot
-                # reach its keyframe without sliding; the slide is then spread evenly
-                steps = p.planted[kf[k]: end]
-                move = p.after.displacement[end] - p.after.displacement[kf[k]]
-                per[p.name]["planted_share"] = float(steps.mean()) if steps.size else 0.0
-                per[p.name]["unavoidable_slide_cm"] = (
-                    float(np.linalg.norm(move) * 100.0) if steps.size and steps.all() else 0.0)
-        if is_tail:
-            duration = max((v["frames"][1] - v["frames"][0]) / v["fps"] for v in per.values())
-        else:
-            duration = float(tm.durations[k])
-        segments.append({"index": k + 1, "kind": "tail" if is_tail else "inner",
-                         "duration_s": duration, "performers": per})
-    keyframes = []
-    rels: dict[int, list] = {}
-    for r in sc.relations:
-        rels.setdefault(r.keyframe, []).append(r)
-    for k in range(n_key):
-        per = {}
-        for i, p in enumerate(result.performers):
-            f = int(p.take.keyframes[k])
-            per[p.name] = {"frame": f, "time_s": float(tm.keyframe_times[i, k]),
-                           "root": _vec(p.edited_root[f]),
-                           "source_root": _vec(p.take.root[f])}
-        entry: dict[str, Any] = {"index": k + 1, "time_s": float(tm.keyframe_times[0, k]),
-                                 "performers": per}
-        if k + 1 in rels:
-            given = [{"between": list(r.between), "offset": list(r.offset)}
-                     for r in rels[k + 1]]
-            entry["relation"] = given[0]
-            entry["relations"] = given
-            if result.relation_residual is not None:
-                entry["relation_residual_cm"] = float(result.relation_residual[k] * 100.0)
-        keyframes.append(entry)
-    performers = []
+    segments = scene_segments(result)
+    events = scene_events(result)
+    performers: list[dict[str, Any]] = []
     for p in result.performers:
         t = p.take
         files = {"root_csv": f"{t.name}_root.csv"}
@@ -227,6 +348,7 @@ def report_dict(result: Result) -> dict[str, Any]:
             "ignored_lifts": ([] if p.lifted is None
                               else _runs(p.lifted & ~p.flight, 0, t.n_frames - 1)),
             "duration_s": {"before": p.before.duration, "after": p.after.duration},
+            "timing": _own_timing(result, len(performers)),
             "files": files,
         })
     return {
@@ -261,7 +383,7 @@ def report_dict(result: Result) -> dict[str, Any]:
         "orientation": {n: o.as_dict() for n, o in result.orientation.items()},
         "warnings": warnings(result),
         "segments": segments,
-        "keyframes": keyframes,
+        "events": events,
         "metrics": result.metrics,
         "clearance": result.clearance,
     }

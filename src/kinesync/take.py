@@ -31,7 +31,9 @@ if TYPE_CHECKING:
 class Take:
     """One performer: ``root`` (N, 3) and ``feet`` (N, F, 3) world positions in metres after
     the initial placement; ``bottom`` (N,) the height of the lowest point of each frame
-    (lowest foot, or the mesh's bounding-box bottom); ``keyframes`` (n,) source frames."""
+    (lowest foot, or the mesh's bounding-box bottom); ``keyframes`` (m,) the source frames
+    of its knots: its events in source order (the shared keyframes, or its [[events]]),
+    ``event_of`` (m,) the scene event of each (:attr:`kinesync.scene.Scene.all_events`)."""
 
     name: str
     fps: float
@@ -47,6 +49,7 @@ class Take:
     metres_per_unit: float = 1.0
     floor: float | None = None
     yaw_track: np.ndarray | None = None   # (N,) added yaw per frame, radians (varying turn)
+    event_of: np.ndarray | None = None    # (m,) the event of each knot (set by compose)
 
     @property
     def n_frames(self) -> int:
@@ -107,15 +110,18 @@ def turned(take: Take, yaw_rad: float, shift: np.ndarray) -> Take:
         feet=None if take.feet is None else take.feet @ r.T + sh, placement=placement)
 
 
-def turned_varying(take: Take, keyframe_yaw: np.ndarray) -> Take:
+def turned_varying(take: Take, keyframe_yaw: np.ndarray,
+                   frames: np.ndarray | None = None) -> Take:
     """The take under a slowly varying turn (beyond the paper): per-frame yaw interpolated
-    from one angle per keyframe; each root step is turned by its frame's yaw (speeds kept)
-    and each frame's body turns about its root (feet with it)."""
+    from one angle per keyframe (``frames``: the source frames of the angles, else the
+    take's keyframes); each root step is turned by its frame's yaw (speeds kept) and each
+    frame's body turns about its root (feet with it)."""
     import dataclasses
 
     from .method.orientation import turn_track, yaw_plane
 
-    root, yaw = turn_track(take.root, take.keyframes, keyframe_yaw, take.up)
+    root, yaw = turn_track(take.root, take.keyframes if frames is None else frames,
+                           keyframe_yaw, take.up)
     feet = None
     if take.feet is not None:
         a, b = yaw_plane(take.up)
@@ -238,7 +244,7 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     src = spec.bvh if spec.bvh is not None else spec.mesh
     if n < 2:
         raise InputError(f"the take has {n} frame(s); at least two are needed", file=src)
-    last = spec.keyframes[-1]
+    last = spec.keyframes[-1] if spec.keyframes else 0
     if last > n - 1:
         raise InputError(
             f"keyframe {len(spec.keyframes)} is frame {last} but the take has only {n} frames "

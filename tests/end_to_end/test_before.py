@@ -46,8 +46,8 @@ def test_before_keeps_the_papers_alignment(hard_pair):
     """However the before is anchored, keyframe 2's relation holds in it (eq. 4) and the
     relative error before is the paper's (a common translation changes no relation)."""
     bm, res, rep = hard_pair
-    kr = rep["metrics"]["keyframe_residual"]
-    j = kr["keyframes"].index(2)
+    kr = rep["metrics"]["relation_residual"]
+    j = kr["events"].index(2)
     assert kr["before"]["position_cm"][j] == pytest.approx(0.0, abs=1e-6)
     b_src = read_bvh(bm / "B.bvh", metres_per_unit=CMU)
     b_before = read_bvh(res / "B_before.bvh", metres_per_unit=CMU)
@@ -55,7 +55,7 @@ def test_before_keeps_the_papers_alignment(hard_pair):
     # B before: its original placement (not the fitted turn), translated as a whole
     d = b_before.root - b_src.root
     assert np.ptp(d, axis=0) == pytest.approx(np.zeros(3), abs=2e-6)
-    k_a, k_b = (rep["keyframes"][1]["performers"][n]["frame"] for n in "AB")
-    want = np.array(rep["keyframes"][1]["relation"]["offset"])
+    k_a, k_b = (rep["events"][1]["performers"][n]["frame"] for n in "AB")
+    want = np.array(rep["events"][1]["relations"][0]["offset"])
     got = b_before.root[k_b] - a_before.root[k_a]
     assert got[[0, 2]] == pytest.approx(want[[0, 2]], abs=1e-5)

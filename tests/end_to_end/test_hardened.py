@@ -284,13 +284,13 @@ def test_studio_compose_writes_no_temporary_folder(studio, tmp_path: Path,
                                    .append("/elsewhere/frame_00000.ply"))),
     ("source elsewhere", _json_edit("B/timeline.json", lambda t: t["before"]["sources"]
                                     .__setitem__(1, "/elsewhere/frame_00001.ply"))),
-    ("keyframe index string", _json_edit("report.json", lambda r: r["keyframes"][0]
+    ("keyframe index string", _json_edit("report.json", lambda r: r["events"][0]
                                          .__setitem__("index", "x"))),
     ("keyframe without index", _json_edit("report.json",
-                                          lambda r: r["keyframes"][0].pop("index"))),
-    ("keyframe performers list", _json_edit("report.json", lambda r: r["keyframes"][0]
+                                          lambda r: r["events"][0].pop("index"))),
+    ("keyframe performers list", _json_edit("report.json", lambda r: r["events"][0]
                                             .__setitem__("performers", [1]))),
-    ("keyframe time 1e308", _json_edit("report.json", lambda r: r["keyframes"][1]
+    ("keyframe time 1e308", _json_edit("report.json", lambda r: r["events"][1]
                                        .__setitem__("time_s", 1e308))),
     ("segments of strings", _json_edit("report.json",
                                        lambda r: r.__setitem__("segments", ["x"]))),

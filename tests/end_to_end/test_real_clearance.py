@@ -58,7 +58,7 @@ def test_salsa_clearance_lowers_excess_overlap(tmp_path):
     slide_on = sum(v["added_slide_cm"] for v in on.metrics["foot_skate"].values())
     slide_off = sum(v["added_slide_cm"] for v in off.metrics["foot_skate"].values())
     assert slide_on < slide_off + 1.0                # cm, over the whole take
-    assert on.metrics["keyframe_residual"]["after"]["max_position_cm"] < 1e-7   # 1e-9 m
+    assert on.metrics["relation_residual"]["after"]["max_position_cm"] < 1e-7   # 1e-9 m
     assert on.clearance["apart"]["pulled_frames"]["A"] > 0
 
 

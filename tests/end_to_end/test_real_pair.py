@@ -149,12 +149,12 @@ def test_three_performers_from_real_data(pair_scene, tmp_path, data_dir):
         assert ac[[0, 2]] == pytest.approx([0.0, 1.2 + 0.1 * (k + 1)], abs=1e-9)
     for p in res.performers:
         assert np.array_equal(p.edited_root[:, 1], p.take.root[:, 1])
-    assert res.metrics["keyframe_residual"]["after"]["max_position_cm"] < 1e-6
+    assert res.metrics["relation_residual"]["after"]["max_position_cm"] < 1e-6
     out = tmp_path / "three"
     assert main(["edit", str(three), "--out", str(out)]) == 0
     rep = json.loads((out / "report.json").read_text())
     assert set(rep["translations"]) == {"A", "B", "C"}
-    assert len(rep["keyframes"][1]["relations"]) == 2
+    assert len(rep["events"][1]["relations"]) == 2
     assert (out / "C.bvh").is_file()
 
 

@@ -252,24 +252,24 @@ def test_demo_one_layer_equals_clips(demo, tmp_path):
     assert _mesh_error(b, "/World/B/B_mesh", res / "B", step=5) < 1e-4
 
 
-def test_demo_keyframes_and_relations(demo):
+def test_demo_events_and_relations(demo):
     res, path = demo
     stage = Usd.Stage.Open(str(path))
     rep = json.loads((res / "report.json").read_text())
     data = stage.GetRootLayer().customLayerData["kinesync"]
     markers = data["timeMarkers"]
-    assert len(markers) == len(rep["keyframes"])
-    for k in rep["keyframes"]:
-        assert markers[f"keyframe_{k['index']}"] == pytest.approx(k["time_s"] * 60)
+    assert len(markers) == len(rep["events"])
+    for k in rep["events"]:
+        assert markers[f"event_{k['index']}"] == pytest.approx(k["time_s"] * 60)
     guides = stage.GetPrimAtPath("/World/Guides")
     assert UsdGeom.Imageable(guides).ComputePurpose() == UsdGeom.Tokens.guide
     lines = guides.GetChildren()
-    assert len(lines) == len(rep["keyframes"]) - 1
-    k2 = rep["keyframes"][1]
-    line = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/Guides/keyframe_2_A_B"))
+    assert len(lines) == len(rep["events"]) - 1
+    k2 = rep["events"][1]
+    line = UsdGeom.BasisCurves(stage.GetPrimAtPath("/World/Guides/event_2_A_B"))
     p0, p1 = np.array(line.GetPointsAttr().Get())
     assert p0 == pytest.approx(k2["performers"]["A"]["root"], abs=1e-6)
-    want = np.array(k2["relation"]["offset"])
+    want = np.array(k2["relations"][0]["offset"])
     assert (p1 - p0)[[0, 2]] == pytest.approx(want[[0, 2]], abs=1e-6)
     # the composed B meets the relation there: the guide ends at B's root
     assert (p1 - p0)[[0, 2]] == pytest.approx(

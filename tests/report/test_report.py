@@ -17,7 +17,7 @@ def test_report_for_demo(tmp_path, monkeypatch, demo_composed):
     html = path.read_text(encoding="utf-8")
     assert "Keyframe timing (paper Table 2)" in html
     assert "Relative position error (paper Table 3)" in html
-    assert "Foot skate" in html and "Keyframe residual" in html
+    assert "Foot skate" in html and "Relation residual" in html
     assert html.count("<table>") >= 5
     imgs = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", html)
     assert len(imgs) == 2 + len(result.performers)     # scene, performers, clearance

@@ -46,14 +46,14 @@ def test_lowpass_handles_retimed_tracks():
 
 
 def test_residual_table_names_the_pair_with_three_performers():
-    kr = {"keyframes": [2, 2, 3], "between": [["A", "B"], ["A", "C"], ["B", "C"]],
+    kr = {"events": [2, 2, 3], "between": [["A", "B"], ["A", "C"], ["B", "C"]],
           "before": {"time_ms": [1.0, 2.0, 3.0], "position_cm": [4.0, 5.0, 6.0],
                      "max_time_ms": 3.0, "max_position_cm": 6.0},
           "after": {"time_ms": [0.0, 0.0, 0.0], "position_cm": [0.0, 0.0, 0.0],
                     "max_time_ms": 0.0, "max_position_cm": 0.0}}
     three = html.residual_table(kr, ["A", "B", "C"])
     assert "pair" in three and "A–C" in three and "B–C" in three
-    two = html.residual_table({**kr, "keyframes": [2], "between": [["A", "B"]],
+    two = html.residual_table({**kr, "events": [2], "between": [["A", "B"]],
                                "before": {**kr["before"], "time_ms": [1.0],
                                           "position_cm": [4.0]},
                                "after": {**kr["after"], "time_ms": [0.0],

@@ -145,7 +145,7 @@ def test_author_compose_save_in_the_page(browser, handshake, tmp_path):
         text = handshake.read_text()
         assert "# The CMU handshake, authored in the studio" in text
         assert "# where B should be relative to A at the end" in text
-        # Save writes a relation to the 0.1 mm a relation needs (session.OFFSET_DECIMALS)
+        # Save writes a relation to the 0.1 mm a relation needs (scene_file.OFFSET_DECIMALS)
         assert tomllib.loads(text)["relations"][0]["offset"] == pytest.approx(
             list(np.round(new, 4)), abs=1e-12)
         res = kinesync.edit(handshake, tmp_path / "edited")

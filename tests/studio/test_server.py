@@ -13,7 +13,7 @@ import pytest
 import kinesync
 from kinesync.errors import InputError
 from kinesync.studio import Session, start_server
-from kinesync.studio.session import merge_into
+from kinesync.tools.scene_file import merge_into
 
 pytestmark = pytest.mark.realdata
 VIEWER_JS = Path(kinesync.__file__).parent / "viewer" / "static" / "viewer.js"
@@ -84,7 +84,7 @@ def test_put_holds_and_save_round_trip_keeps_comments(studio, tmp_path):
     assert [r["keyframe"] for r in back["relations"]] == [2, 3]
     assert back["relations"][0]["offset"] == [0.25, 0.0, -0.75]
     # `kinesync edit` on the saved file gives exactly what the studio showed
-    assert _edit_report(scene, tmp_path / "r")["keyframes"] == composed["report"]["keyframes"]
+    assert _edit_report(scene, tmp_path / "r")["events"] == composed["report"]["events"]
 
 
 @pytest.mark.parametrize("edit, key", [
@@ -298,7 +298,7 @@ def test_session_caches_takes_but_checks_keyframes(handshake):
     with pytest.raises(InputError, match="keyframe 3 is frame 291 but the take has only 291"):
         s.put(data)
     r, body = s.compose()                        # still the last good scene
-    assert [k["performers"]["B"]["frame"] for k in body["report"]["keyframes"]] == [0, 100, 290]
+    assert [k["performers"]["B"]["frame"] for k in body["report"]["events"]] == [0, 100, 290]
     s.close()
 
 
@@ -356,7 +356,7 @@ def test_save_keeps_blank_lines_before_tables_and_rounds_offsets(handshake):
     """Save of a scene with an [evaluation] table after the relations: a relation added in
     the studio with an offset such as 1.444315855114386 is written as 1.4443 (0.1 mm), and
     every table header keeps its blank line before it."""
-    from kinesync.studio.session import blank_before_tables, rounded_offsets
+    from kinesync.tools.scene_file import blank_before_tables, rounded_offsets
 
     handshake.write_text(handshake.read_text() + "\n[evaluation]\n"
                          "reference = { A = \"A.bvh\", B = \"B.bvh\" }\n", encoding="utf-8")

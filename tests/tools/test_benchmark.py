@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import kinesync
-from kinesync.metrics import keyframe_residual
+from kinesync.metrics import relation_residual
 from kinesync.tools.benchmark import MAX_TEMPO, interaction_keyframes, make_warp, simulate_separate
 
 
@@ -56,7 +56,7 @@ def test_pair_18_19_composes_back(data_dir, tmp_path):
     result = kinesync.compose(kinesync.load_scene(scene))
     e = result.metrics["relative_error_cm"]
     assert e["after_mean"] < e["before_mean"]
-    kr = keyframe_residual(result)
+    kr = relation_residual(result)
     assert kr["after"]["max_position_cm"] / 100.0 < 1e-6
     # the relations are the truth at the together keyframes: B's warped keyframe frames
     # show (nearly) the together frames

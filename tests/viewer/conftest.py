@@ -119,7 +119,7 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
     (res / "M_root.csv").write_text("\n".join(roots) + "\n")
     report = {
         "kinesync": "0.1.0",
-        "schema": 1,
+        "schema": 2,
         "up": up,
         "output_fps": fps,
         "names": ["M"],
@@ -150,7 +150,7 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
                 },
             }
         ],
-        "keyframes": [
+        "events": [
             {
                 "index": 1,
                 "time_s": 0.0,

@@ -40,7 +40,7 @@ def test_page_data_matches_the_written_folder(both):
     assert [s["index"] for s in mem["segments"]] == [s["index"] for s in disk["segments"]]
     assert [s["end_s"] for s in mem["segments"]] == pytest.approx(
         [s["end_s"] for s in disk["segments"]])
-    assert [k["index"] for k in mem["keyframes"]] == [k["index"] for k in disk["keyframes"]]
+    assert [k["index"] for k in mem["events"]] == [k["index"] for k in disk["events"]]
     for pm, pd in zip(mem["performers"], disk["performers"], strict=True):
         assert pm["name"] == pd["name"] and pm["kind"] == pd["kind"]
         for mode in pd["paths"]:

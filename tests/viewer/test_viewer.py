@@ -52,7 +52,7 @@ def test_load_scene_data_demo(demo_result):
     rep = json.loads((demo_result / "report.json").read_text())
     assert d["names"] == ["A", "B"] == [p["name"] for p in d["performers"]]
     assert d["output_fps"] == rep["output_fps"]
-    assert [k["index"] for k in d["keyframes"]] == [k["index"] for k in rep["keyframes"]]
+    assert [k["index"] for k in d["events"]] == [k["index"] for k in rep["events"]]
     assert len(d["timeline"]["time_s"]) == len(_timeline(demo_result))
     for p, pr in zip(d["performers"], rep["performers"], strict=True):
         sk = p["skeleton"]
@@ -63,11 +63,12 @@ def test_load_scene_data_demo(demo_result):
         assert sk["before"]["n"] >= 1 and not sk["after"]["chunked"]
         assert p["color"] in PALETTE
         assert set(p["paths"]) == {"after", "before"}
-    # relation arrow: from A's keyframe root to root + offset
-    k = next(k for k in rep["keyframes"] if k.get("relation"))
-    kd = next(x for x in d["keyframes"] if x["index"] == k["index"])
+    # relation arrow: from A's root at the event to root + offset
+    k = next(k for k in rep["events"] if k.get("relations"))
+    kd = next(x for x in d["events"] if x["index"] == k["index"])
     a = np.asarray(k["performers"]["A"]["root"])
-    np.testing.assert_allclose(kd["relation"]["to"], a + np.asarray(k["relation"]["offset"]))
+    np.testing.assert_allclose(kd["relations"][0]["to"],
+                               a + np.asarray(k["relations"][0]["offset"]))
     assert kd["frame"] == round(k["time_s"] * rep["output_fps"])
 
 
@@ -285,7 +286,7 @@ def test_page_end_to_end(browser, demo_root, tmp_path):
         assert page.evaluate("window.kinesync.errors") == []
         _assert_whole_in_view(page)
 
-        k3 = rep["keyframes"][-2]      # the demo's "hands meet" keyframe
+        k3 = rep["events"][-2]         # the demo's "hands meet" keyframe
         f = round(k3["time_s"] * fps)
         assert page.evaluate(f"window.kinesync.setFrame({f})") == f
         assert page.inner_text("#frame").split("/")[0].strip() == str(f)

@@ -28,7 +28,7 @@ importer merges an Xform that has a single child into that child, so the child's
 what its outliner shows (``A``, not ``Skel``/``Mesh``); a performer with a skeleton and a
 3D video keeps its Xform (two children) and names them ``A_rig`` and ``A_mesh``.
 
-customLayerData["kinesync"] holds the keyframes as named time markers. Frames are read with
+customLayerData["kinesync"] holds the events as named time markers. Frames are read with
 the io stack's :func:`kinesync.io.mesh.read_mesh` (triangles, per-vertex colours and UVs).
 """
 
@@ -674,11 +674,11 @@ def _set_clips(layer_path: Path, clips: dict[str, dict[str, Any]]) -> None:
 
 
 def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> None:
-    """One line per relation at its keyframe: from the first performer's root to where the
+    """One line per relation at its event: from the first performer's root to where the
     relation asks the second to be (purpose = guide: hidden in renders)."""
     from pxr import UsdGeom, Vt
 
-    kfs = [k for k in rep.get("keyframes", []) if k.get("relations")]
+    kfs = [k for k in rep.get("events", []) if k.get("relations")]
     if not kfs:
         return
     scope = UsdGeom.Scope.Define(stage, f"{ROOT}/Guides")
@@ -693,7 +693,7 @@ def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> No
             p0 = np.asarray(roots[a]["root"], dtype=float)
             off = np.asarray(r["offset"], dtype=float)
             off[up] = 0.0  # the vertical component of a relation is ignored
-            name = f"keyframe_{int(k['index'])}_{prims[a]}_{prims[b]}" + (f"_{i}" if i else "")
+            name = f"event_{int(k['index'])}_{prims[a]}_{prims[b]}" + (f"_{i}" if i else "")
             curve = UsdGeom.BasisCurves.Define(stage, f"{ROOT}/Guides/{name}")
             curve.CreateTypeAttr(UsdGeom.Tokens.linear)
             curve.CreateCurveVertexCountsAttr(Vt.IntArray([2]))
@@ -702,7 +702,7 @@ def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> No
             curve.CreateExtentAttr(_extent(pts))
             curve.CreatePurposeAttr(UsdGeom.Tokens.guide)
             prim = curve.GetPrim()
-            prim.SetCustomDataByKey("kinesync:keyframe", int(k["index"]))
+            prim.SetCustomDataByKey("kinesync:event", int(k["index"]))
             prim.SetCustomDataByKey("kinesync:timeCode", float(k["time_s"]) * fps)
             prim.SetCustomDataByKey("kinesync:between", Vt.StringArray([a, b]))
             prim.SetCustomDataByKey("kinesync:offset_m", Vt.DoubleArray(
@@ -845,17 +845,18 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
                 if ok[-1] < n_out - 1:
                     vis.Set(UsdGeom.Tokens.invisible, float(ok[-1] + 1))
         _guides(stage, rep, prims, fps)
-        markers = {f"keyframe_{int(k['index'])}": float(k["time_s"]) * fps
-                   for k in rep.get("keyframes", [])}
+        markers = {f"event_{int(k['index'])}": float(k["time_s"]) * fps
+                   for k in rep.get("events", [])}
         stage.GetRootLayer().customLayerData = {"kinesync": {
             "version": __version__,
             "result": str(folder.resolve()),
             "timeMarkers": markers,
-            "keyframes": {f"keyframe_{int(k['index'])}": {
+            "events": {f"event_{int(k['index'])}": {
+                "title": str(k.get("title") or ""),
                 "timeCode": float(k["time_s"]) * fps, "time_s": float(k["time_s"]),
                 "sourceFrames": {prims.get(n, n): int(v["frame"])
                                  for n, v in k.get("performers", {}).items()}}
-                for k in rep.get("keyframes", [])},
+                for k in rep.get("events", [])},
             "performers": {p.prim: p.name for p in perf},
         }}
         stage.GetRootLayer().comment = "composed by kinesync (kinesync export)"

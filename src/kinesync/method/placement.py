@@ -113,3 +113,93 @@ def place_keyframes_n(keys: np.ndarray, layout: np.ndarray, anchor: int) -> np.n
     t = keys[anchor, 1] + np.cumsum(step, axis=0)                     # T_3 .. T_n
     out[:, 2:] = t[None] + lay[:, 2:]
     return out
+
+
+# --- events of any pair (beyond the paper) ------------------------------------------------
+
+def place_events(roots: list[np.ndarray], events_of: list[np.ndarray],
+                 layout: list[dict[int, np.ndarray] | None], anchor: int) -> list[np.ndarray]:
+    """eq. 4-7 for events of any pair: the placed root (m_p, d) of every performer at each of
+    its knots (its events in source order).
+
+    ``roots`` (m_p, d) are each performer's roots at its knots (ground plane), ``events_of``
+    (m_p,) the event of each knot, ``layout[e]`` the relative positions of the performers
+    of event e from its relations (:func:`relative_layout`; None: a moment in time only).
+    At an event with relations every performer in it sits at T_e + X_p,e: the relations
+    hold exactly. Eq. 7 generalised: the free translations T_e (and the places of a
+    performer at its time-only events) keep every performer's knot-to-knot displacement in
+    least squares, ``Σ_p Σ_j |(C_p,j+1 − C_p,j) − (P_p,j+1 − P_p,j)|²``: a graph Laplacian,
+    one sparse solve for all axes, O(events + knots). The ``anchor`` stays where it is at
+    its first event with relations (eq. 5: the paper keeps B); a group of unknowns that
+    nothing ties to it (performers linked only through time-only events) keeps its first
+    performer's first knot in place. With shared keyframes (keyframe 1 a moment in time
+    only) this is :func:`place_keyframes_n` exactly: its greedy chain is this optimum."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    dim = roots[0].shape[1]
+    var_of_event: dict[int, int] = {}
+    nvar = 0
+    knot_var, knot_x = [], []
+    for p, ev in enumerate(events_of):            # one step per knot, not per frame
+        vs, xs = [], []
+        for e in np.asarray(ev).tolist():
+            lay = layout[e]
+            if lay is None:
+                vs.append(nvar)                     # a free place of its own
+                xs.append(np.zeros(dim))
+                nvar += 1
+            else:
+                if e not in var_of_event:
+                    var_of_event[e] = nvar
+                    nvar += 1
+                vs.append(var_of_event[e])
+                xs.append(np.asarray(lay[p], dtype=float))
+        knot_var.append(np.array(vs, dtype=np.int64))
+        knot_x.append(np.array(xs).reshape(len(vs), dim))
+    # terms: v_{j+1} - v_j ≈ ΔC - ΔX
+    ia, ib, rhs = [], [], []
+    for p in range(len(roots)):
+        c = np.asarray(roots[p], dtype=float)
+        ia.append(knot_var[p][:-1])
+        ib.append(knot_var[p][1:])
+        rhs.append(np.diff(c, axis=0) - np.diff(knot_x[p], axis=0))
+    a = np.concatenate(ia) if ia else np.zeros(0, np.int64)
+    b = np.concatenate(ib) if ib else np.zeros(0, np.int64)
+    r = np.concatenate(rhs).reshape(-1, dim) if rhs else np.zeros((0, dim))
+    lap = sp.coo_matrix((np.concatenate([np.ones(len(a) * 2), -np.ones(len(a) * 2)]),
+                         (np.concatenate([a, b, a, b]), np.concatenate([a, b, b, a]))),
+                        shape=(nvar, nvar)).tocsr()
+    g = np.zeros((nvar, dim))
+    np.add.at(g, b, r)
+    np.add.at(g, a, -r)
+    # one fixed unknown per connected group: the anchor's first related knot, else the
+    # first knot of the group's first performer (its place kept)
+    from .events import groups as _groups
+
+    comp_of = np.arange(nvar)
+    for grp in _groups([{int(x): 0, int(y): 0} for x, y in zip(a, b, strict=True)]
+                       + [{v: 0} for v in range(nvar)], nvar):
+        comp_of[grp] = grp[0]
+    fixed: dict[int, tuple[int, np.ndarray]] = {}
+    order = [anchor] + [p for p in range(len(roots)) if p != anchor]
+    for p in order:
+        js = [j for j, e in enumerate(events_of[p]) if layout[int(e)] is not None]
+        if p != anchor or not js:
+            js = list(range(len(events_of[p])))
+        for j in js[:1]:
+            var = int(knot_var[p][j])
+            gid = int(comp_of[var])
+            if gid not in fixed:
+                fixed[gid] = (var, np.asarray(roots[p][j], dtype=float) - knot_x[p][j])
+    x = np.zeros((nvar, dim))
+    fix_v = np.array([v for v, _ in fixed.values()], dtype=np.int64)
+    for v, val in fixed.values():
+        x[v] = val
+    free = np.setdiff1d(np.arange(nvar), fix_v)
+    if free.size:
+        lap_ff = lap[free][:, free].tocsc()
+        rhs_f = g[free] - lap[free][:, fix_v] @ x[fix_v]
+        sol = spsolve(lap_ff, rhs_f)
+        x[free] = np.asarray(sol).reshape(free.size, dim)
+    return [x[knot_var[p]] + knot_x[p] for p in range(len(roots))]

@@ -9,6 +9,8 @@ speed; a performer that is airborne in the segment is *locked* to its own durati
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -178,6 +180,294 @@ def compose_timing(
 
 
 # ------------------------------------------------------------------------------------------
+# events of any pair (beyond the paper): Table 1 per segment where the events agree, then
+# one output time per event
+
+
+@dataclass(frozen=True)
+class PerformerTiming:
+    """One performer's composed timing over its knots (its events in source order,
+    :mod:`kinesync.method.events`): ``knots`` (m,) source frames, ``events`` (m,) their event
+    indices, ``times`` (m,) the output time of each, ``rates`` (m,) the playback rate of the
+    segment that starts at each knot (the last: the tail, at the source rate ``fps``; before
+    the first knot the take also plays at ``fps``), ``airborne`` (m-1,) and
+    ``source_durations`` (m-1,) of eq. 1 per segment, ``asked`` (m-1,) the duration
+    Table 1 chose for the segment (``times`` differ from it only where events cannot all
+    hold: :attr:`EventTiming.residual_s`)."""
+
+    knots: np.ndarray
+    events: np.ndarray
+    times: np.ndarray
+    rates: np.ndarray
+    airborne: np.ndarray
+    source_durations: np.ndarray
+    asked: np.ndarray
+    fps: float
+
+    @property
+    def speed(self) -> np.ndarray:
+        """(m,) new rate over source rate per segment (the tail's is 1)."""
+        return self.rates / self.fps
+
+    @property
+    def start_s(self) -> float:
+        """Output time of source frame 0 (frames before the first knot play at ``fps``)."""
+        return float(self.times[0] - self.knots[0] / self.fps)
+
+
+@dataclass(frozen=True)
+class EventTiming:
+    """The composed timing of a scene of events: ``event_times`` (E,) the one output time
+    of each event (every performer in it plays its frame then, unless rates are rounded),
+    ``performers`` one :class:`PerformerTiming` each, ``residual_s`` (E,) the largest
+    difference, over the segments that end or start at the event, between the duration
+    Table 1 asked and the one the events allow (0 unless events disagree: a least-squares
+    compromise). The output clock starts with the first performer's frame 0."""
+
+    event_times: np.ndarray
+    performers: tuple[PerformerTiming, ...]
+    residual_s: np.ndarray
+
+    # the paper's arrays, for shared keyframes (every performer in every event, in one order)
+
+    def _shared(self, field: str) -> np.ndarray:
+        ev = [tuple(pt.events.tolist()) for pt in self.performers]
+        if len(set(ev)) != 1:
+            raise ValueError(f"timing.{field} is the shared keyframes' table; with events "
+                             "of some performers, read timing.performers[i]")
+        return np.stack([getattr(pt, field) for pt in self.performers])
+
+    @property
+    def keyframe_times(self) -> np.ndarray:
+        """(P, n) the output time of every keyframe per performer (shared keyframes)."""
+        return self._shared("times")
+
+    @property
+    def rates(self) -> np.ndarray:
+        """(P, n) the rate per segment (inner, then the tail), shared keyframes."""
+        return self._shared("rates")
+
+    @property
+    def speed(self) -> np.ndarray:
+        """(P, n) new rate over source rate per segment, shared keyframes."""
+        return self._shared("speed")
+
+    @property
+    def airborne(self) -> np.ndarray:
+        """(P, n-1) the airborne flag per performer and inner segment, shared keyframes."""
+        return self._shared("airborne")
+
+    @property
+    def durations(self) -> np.ndarray:
+        """(n-1,) the common duration t_k of every inner segment, shared keyframes."""
+        return self._shared("asked")[0]
+
+
+def _locked_potentials(n: int, a: np.ndarray, b: np.ndarray, d: np.ndarray,
+                       rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """Union-find with potentials over the locked equations T_b - T_a = d: the component
+    (n,) of every event and its offset from the component's root, T_e = X_comp + pot_e;
+    the index of the first locked equation that contradicts the others, or None."""
+    parent = np.arange(n)
+    pot = np.zeros(n)
+
+    def find(x: int) -> int:
+        path = []
+        while parent[x] != x:
+            path.append(x)
+            x = int(parent[x])
+        for y in reversed(path):       # compress: pot relative to the root
+            q = int(parent[y])
+            if q != x:
+                pot[y] += pot[q]
+            parent[y] = x
+        return x
+
+    bad = None
+    for j in range(len(a)):            # one step per locked segment group, not per frame
+        ea, eb = int(a[j]), int(b[j])
+        ra, rb = find(ea), find(eb)
+        if ra == rb:
+            if abs(pot[eb] - pot[ea] - d[j]) > rtol * max(1.0, abs(d[j])) and bad is None:
+                bad = j
+            continue
+        parent[rb] = ra
+        pot[rb] = pot[ea] + d[j] - pot[eb]
+    roots = np.array([find(e) for e in range(n)])
+    return roots, pot, bad
+
+
+def solve_event_times(n_events: int, a: np.ndarray, b: np.ndarray, d: np.ndarray,
+                      locked: np.ndarray, weight: np.ndarray
+                      ) -> tuple[np.ndarray, int | None]:
+    """Output times T (E,) of the events from segment equations ``T_b - T_a = d``: the
+    ``locked`` ones (a flight: eq. 3) hold exactly, the others in weighted least squares
+    (``weight``, relative: 1/d² per performer) where they cannot all hold, which is only
+    when they close a cycle; a tree of equations holds exactly. One sparse solve of the
+    equations' graph Laplacian (O(events)); T of event 0's group is 0. Returns T and the
+    index of a locked equation that contradicts the other locked ones (else None)."""
+    a, b = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+    d = np.asarray(d, dtype=float)
+    lk = np.asarray(locked, dtype=bool)
+    comp, pot, bad = _locked_potentials(n_events, a[lk], b[lk], d[lk])
+    roots, cidx = np.unique(comp, return_inverse=True)
+    nc = len(roots)
+    free = ~lk
+    ca, cb = cidx[a[free]], cidx[b[free]]
+    rhs_e = d[free] - pot[b[free]] + pot[a[free]]       # X_cb - X_ca = rhs_e
+    w = np.asarray(weight, dtype=float)[free]
+    x = np.zeros(nc)
+    inner = ca != cb
+    if nc > 1:
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import spsolve
+
+        ca, cb, rhs_e, w = ca[inner], cb[inner], rhs_e[inner], w[inner]
+        lap = sp.coo_matrix((np.concatenate([w, w, -w, -w]),
+                             (np.concatenate([ca, cb, ca, cb]),
+                              np.concatenate([ca, cb, cb, ca]))), shape=(nc, nc)).tocsr()
+        g = np.zeros(nc)
+        np.add.at(g, cb, w * rhs_e)
+        np.add.at(g, ca, -w * rhs_e)
+        fix = int(cidx[0])
+        keep = np.flatnonzero(np.arange(nc) != fix)
+        sol = spsolve(lap[keep][:, keep].tocsc(), g[keep])
+        x[keep] = np.atleast_1d(sol)
+        x -= x[fix]
+    return x[cidx] + pot, bad
+
+
+def compose_event_timing(
+    knots: Sequence[tuple[np.ndarray, np.ndarray]],
+    fps: np.ndarray,
+    airborne: Sequence[np.ndarray],
+    n_events: int,
+    policy: Policy = "paper",
+    round_rates: bool = False,
+    names: tuple[str, ...] | None = None,
+    max_speed_change: float | None = None,
+    event_names: Sequence[str] | None = None,
+) -> EventTiming:
+    """Table 1 for events of any pair. ``knots`` per performer: (source frames (m,), event
+    indices (m,)) in source order; ``airborne`` per performer (m-1,) per segment.
+
+    1. Segments that join the same two events (a shared segment) are timed together by
+       Table 1 among the performers in them (eq. 2's policy, flights locked by eq. 3,
+       ``max_speed_change`` as :func:`bound_speed`): one asked duration per shared segment.
+    2. One output time per event from those durations (:func:`solve_event_times`): exact
+       where they form a tree (always, for shared keyframes: the paper's timeline), a
+       least-squares compromise where a cycle of events asks for more, locked segments
+       exact; :attr:`EventTiming.residual_s` says how much per event.
+    3. Each performer's rate per segment from those times (rounded to integer fps with
+       ``round_rates``, its knot times then follow its rounded rates from its first knot).
+       Before its first knot and after its last it plays at its own rate; the output clock
+       starts at the earliest frame 0.
+    """
+    from ..errors import InputError
+
+    ev_name = (lambda e: event_names[e]) if event_names else (lambda e: f"event {e + 1}")
+    who = (lambda p: names[p]) if names else str
+    fps = np.asarray(fps, dtype=float)
+    # 1. shared segments: (event a, event b) -> [(performer, segment index)]
+    shared: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for p, (frames, ev) in enumerate(knots):
+        for j in range(len(frames) - 1):
+            shared.setdefault((int(ev[j]), int(ev[j + 1])), []).append((p, j))
+    keys = list(shared)
+    a = np.array([k[0] for k in keys], dtype=np.int64)
+    b = np.array([k[1] for k in keys], dtype=np.int64)
+    d = np.zeros(len(keys))
+    locked = np.zeros(len(keys), dtype=bool)
+    weight = np.zeros(len(keys))
+    for g, key in enumerate(keys):          # one step per shared segment
+        members = shared[key]
+        t = np.array([[(knots[p][0][j + 1] - knots[p][0][j]) / fps[p]] for p, j in members])
+        air = np.array([[bool(airborne[p][j])] for p, j in members])
+        sub = tuple(who(p) for p, _ in members)
+        try:
+            dk = common_durations(t, air, policy, sub)
+            if max_speed_change is not None:
+                bounded = bound_speed(dk, t, max_speed_change, sub)
+                if air.any() and not air.all() and not np.isclose(bounded[0], dk[0],
+                                                                  rtol=1e-12, atol=0.0):
+                    raise InputError(
+                        f"an airborne performer keeps its duration {dk[0]:.3f}s, which puts "
+                        f"another's speed beyond ±{max_speed_change:.0%}",
+                        where="timing.max_speed_change",
+                        hint="raise the bound, or move a keyframe of the grounded performer")
+                dk = bounded
+        except InputError as e:
+            span = f"from {ev_name(key[0])} to {ev_name(key[1])}"
+            raise InputError(f"the segment {span}: {e.message.split(': ', 1)[-1]}",
+                             where=e.where, hint=e.hint) from None
+        d[g] = float(dk[0])
+        locked[g] = bool(air.any())
+        weight[g] = len(members) / d[g] ** 2
+    # 2. one time per event
+    T, bad = solve_event_times(n_events, a, b, d, locked, weight)
+    if bad is not None:
+        g = int(np.flatnonzero(locked)[bad])
+        raise InputError(
+            f"flights cannot all keep their speed: the segment from {ev_name(int(a[g]))} to "
+            f"{ev_name(int(b[g]))} is airborne ({d[g]:.3f} s) and other airborne segments ask "
+            "another time between those events", where="events",
+            hint="move an event so the flights agree, or raise timing.airborne_height")
+    got = T[b] - T[a]
+    res_e = np.zeros(n_events)
+    np.maximum.at(res_e, a, np.abs(got - d))
+    np.maximum.at(res_e, b, np.abs(got - d))
+    # 3. per performer
+    out = []
+    for p, (frames, ev) in enumerate(knots):
+        frames = np.asarray(frames, dtype=np.int64)
+        ev = np.asarray(ev, dtype=np.int64)
+        s = np.diff(frames).astype(float)
+        dur = T[ev[1:]] - T[ev[:-1]]
+        if np.any(dur <= 0):
+            j = int(np.flatnonzero(dur <= 0)[0])
+            raise InputError(
+                f"{who(p)} cannot play from {ev_name(int(ev[j]))} to {ev_name(int(ev[j + 1]))}: "
+                "the other events leave that segment no time", where="events",
+                hint="the events ask for contradicting durations; check their frames")
+        rates = s / dur
+        if max_speed_change is not None and rates.size:
+            off = np.abs(rates / fps[p] - 1.0) > max_speed_change * (1 + 1e-9)
+            if off.any():
+                j = int(np.flatnonzero(off)[0])
+                raise InputError(
+                    f"{who(p)} plays at {rates[j] / fps[p]:.2f}x from {ev_name(int(ev[j]))} to "
+                    f"{ev_name(int(ev[j + 1]))}, beyond ±{max_speed_change:.0%}: the events "
+                    "disagree on that time", where="timing.max_speed_change",
+                    hint="raise the bound, or move an event")
+        if round_rates:
+            rates = np.maximum(np.round(rates), 1.0)
+        rates = np.append(rates, fps[p])
+        times = T[ev[0]] + np.concatenate([[0.0], np.cumsum(s / rates[:-1])])
+        asked = np.array([d[keys.index((int(x), int(y)))] for x, y in zip(ev[:-1], ev[1:],
+                                                                          strict=True)])
+        out.append(PerformerTiming(knots=frames, events=ev, times=times, rates=rates,
+                                   airborne=np.asarray(airborne[p], dtype=bool),
+                                   source_durations=s / fps[p], asked=asked,
+                                   fps=float(fps[p])))
+    start = min(pt.start_s for pt in out)
+    out = [dataclasses.replace(pt, times=pt.times - start) for pt in out]
+    return EventTiming(event_times=T - start, performers=tuple(out), residual_s=res_e)
+
+
+def scene_segments(event_times: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """The start times (S,) of the scene's segments on the output clock: 0, then every
+    distinct event time (events at one instant, within ``tol`` seconds, start one segment);
+    segment s runs to the next start, the last to the end. With shared keyframes these are
+    the keyframe times (keyframe 1 at 0): the paper's segments, the last the tail."""
+    t = np.sort(np.asarray(event_times, dtype=float))
+    keep = np.concatenate([[True], np.diff(t) > tol]) if t.size else np.zeros(0, bool)
+    t = t[keep]
+    if not t.size or t[0] > tol:
+        t = np.concatenate([[0.0], t])
+    return t
+
+
+# ------------------------------------------------------------------------------------------
 # retiming: when every source frame plays under the composed timing
 
 
@@ -200,10 +490,18 @@ def frame_times(keyframes: np.ndarray, rates: np.ndarray, key_times: np.ndarray,
                 n_frames: int, ramp_s: float = 0.0) -> np.ndarray:
     """Output time of every source frame of one performer: constant rates per segment
     (the paper), or with the rate ramp at keyframes when ``ramp_s`` > 0 (beyond the paper,
-    :func:`ramped_frame_times`)."""
+    :func:`ramped_frame_times`). Frames before the first keyframe (a performer whose first
+    event is later than its frame 0) play at the source rate, ``rates[-1]``."""
+    k = np.asarray(keyframes, dtype=np.int64)
+    x = np.asarray(rates, dtype=float)
+    T = np.asarray(key_times, dtype=float)
+    if len(k) and k[0] > 0:
+        # a performer whose first event comes after its frame 0 plays up to it at its own
+        # rate (the tail's): a knot at frame 0 with that rate, as early as that makes it
+        k, x, T = np.r_[0, k], np.r_[x[-1], x], np.r_[T[0] - k[0] / x[-1], T]
     if ramp_s > 0:
-        return ramped_frame_times(keyframes, rates, key_times, n_frames, ramp_s)
-    return source_frame_times(keyframes, rates, key_times, n_frames)
+        return ramped_frame_times(k, x, T, n_frames, ramp_s)
+    return source_frame_times(k, x, T, n_frames)
 
 
 # ------------------------------------------------------------------------------------------

@@ -44,6 +44,8 @@ def table(header: list[str], rows: list[list[str]], total: int = 0) -> str:
 
 
 def timing_table(rep: dict) -> str:
+    """The paper's Table 2 over the scene's segments; a performer that does not play in a
+    segment (it starts later, or has ended) shows "–"."""
     names = rep["names"]
     header = ["segment", "frames", "duration s"]
     for n in names:
@@ -51,11 +53,15 @@ def timing_table(rep: dict) -> str:
     rows = []
     for s in rep["segments"]:
         per = s["performers"]
-        frames = " / ".join(f"{per[n]['frames'][0]}–{per[n]['frames'][1]}" for n in names)
-        row = [f"{s['index']}{' tail' if s['kind'] == 'tail' else ''}", frames,
-               fmt(s["duration_s"], 3)]
+        frames = " / ".join(f"{per[n]['frames'][0]}–{per[n]['frames'][1]}" if n in per else "–"
+                            for n in names)
+        kind = {"tail": " tail", "head": " head"}.get(s["kind"], "")
+        row = [f"{s['index']}{kind}", frames, fmt(s["duration_s"], 3)]
         for n in names:
-            p = per[n]
+            p = per.get(n)
+            if p is None:
+                row += ["–", "–", "not playing"]
+                continue
             flags = []
             if p["airborne"]:
                 runs = ", ".join(f"{a}–{b}" for a, b in p.get("flight_frames", []))
@@ -67,6 +73,53 @@ def timing_table(rep: dict) -> str:
                     "; ".join(flags)]
         rows.append(row)
     return table(header, rows)
+
+
+def events_table(rep: dict) -> str:
+    """Every event: its output time, and each performer in it with its frame and its speed
+    before and after the event."""
+    rows = []
+    for e in rep.get("events", []):
+        who = "; ".join(f"{escape(n)} frame {v['frame']} ({fmt(v['speed_before'], 3)}× → "
+                        f"{fmt(v['speed_after'], 3)}×)" for n, v in e["performers"].items())
+        rels = "; ".join(_relation_text(r) for r in e.get("relations", [])) or "in time only"
+        note = ""
+        if e.get("timing_residual_ms", 0.0) > 0.5:
+            note = f"timing compromise {fmt(e['timing_residual_ms'], 1)} ms"
+        rows.append([str(e["index"]), escape(e.get("title") or ""), fmt(e["time_s"], 3), who,
+                     rels, note])
+    return table(["event", "", "time s", "performers: frame (speed before → after)",
+                  "relations", "notes"], rows)
+
+
+def _relation_text(r: dict) -> str:
+    a, b = (escape(x) for x in r["between"])
+    if r["kind"] == "contact":
+        c = r["contact"]
+        gap = f", {fmt(c['gap_m'] * 100, 1)} cm apart" if c.get("gap_m") else ""
+        return f"{a}'s {escape(c['joints'][0])} meets {b}'s {escape(c['joints'][1])}{gap}"
+    if r["kind"] == "distance":
+        return f"{a} and {b} {fmt(r['distance_m'], 2)} m apart"
+    off = ", ".join(fmt(x, 2) for x in r["offset"])
+    return f"{b} at [{off}] m from {a}"
+
+
+def contacts_table(rep: dict) -> str:
+    """Every contact: its joints and their distance on the floor before and after, cm."""
+    rows = []
+    for e in rep.get("events", []):
+        for r in e.get("relations", []):
+            if r["kind"] != "contact":
+                continue
+            c = r["contact"]
+            d = c.get("distance_cm", {})
+            rows.append([str(e["index"]), f"{escape(r['between'][0])}.{escape(c['joints'][0])}",
+                         f"{escape(r['between'][1])}.{escape(c['joints'][1])}",
+                         fmt(c.get("gap_m", 0.0) * 100, 1), fmt(d.get("before"), 1),
+                         fmt(d.get("after"), 2)])
+    if not rows:
+        return ""
+    return table(["event", "joint", "joint", "gap cm", "distance cm before", "after"], rows)
 
 
 def error_table(m: dict) -> str:
@@ -106,23 +159,27 @@ def speed_table(sc: dict) -> str:
 
 
 def residual_table(kr: dict, names: list[str] | None = None) -> str:
-    """One row per given relation; with three or more performers a column names its pair
-    (several relations share a keyframe)."""
+    """One row per relation: its event, its pair, its kind, and how well it holds in time
+    and on the floor, before and after."""
     b, a = kr["before"], kr["after"]
     pair = names is not None and len(names) >= 3
+    kinds = kr.get("kind") or ["offset"] * len(kr["events"])
+    kind = any(k != "offset" for k in kinds)
     rows = []
-    for j, k in enumerate(kr["keyframes"]):
+    for j, k in enumerate(kr["events"]):
         head = [str(k)]
         if pair:
             p, q = kr["between"][j]
             head.append(f"{escape(p)}–{escape(q)}")
+        if kind:
+            head.append(escape(kinds[j]))
         rows.append(head + [fmt(b["time_ms"][j], 1), fmt(a["time_ms"][j], 3),
                             fmt(b["position_cm"][j], 2), fmt(a["position_cm"][j], 4)])
-    rows.append(["max"] + ([""] if pair else []) + [
+    rows.append(["max"] + [""] * (pair + kind) + [
         fmt(b["max_time_ms"], 1), fmt(a["max_time_ms"], 3),
         fmt(b["max_position_cm"], 2), fmt(a["max_position_cm"], 4)])
-    return table(["keyframe"] + (["pair"] if pair else []) + [
-        "time mismatch ms before", "after", "position mismatch cm before", "after"],
+    return table(["event"] + (["pair"] if pair else []) + (["kind"] if kind else []) + [
+        "time mismatch ms before", "after", "root offset mismatch cm before", "after"],
         rows, total=1)
 
 
@@ -150,6 +207,12 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
                       for p in rep.get("performers", []))
     parts.append(f"<p>Performers — {kinds}.</p>")
     parts.append("<h2>Keyframe timing (paper Table 2)</h2>" + timing_table(rep))
+    parts.append("<h2>Events</h2>" + events_table(rep))
+    ct = contacts_table(rep)
+    if ct:
+        parts.append("<h2>Contacts</h2><p class='note'>The distance of each contact's two "
+                     "joints on the floor (the vertical stays as captured); after the edit it "
+                     "is the contact's gap.</p>" + ct)
     tm = rep["parameters"]["timing"]
     air = (f"A segment is airborne (✈, its speed kept, eq. 3) when both feet of the performer "
            f"stay more than {fmt(tm['airborne_height'], 2)} m above its floor for at least "
@@ -167,9 +230,9 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
                      "<p class='note'>Mean over each segment of the distance between the "
                      "composed relative root position and the together-captured one "
                      "(eq. 15–17), cm.</p>" + error_table(m["relative_error_cm"]))
-    if m.get("keyframe_residual"):
-        parts.append("<h2>Keyframe residual</h2>"
-                     + residual_table(m["keyframe_residual"], rep.get("names")))
+    if m.get("relation_residual"):
+        parts.append("<h2>Relation residual</h2>"
+                     + residual_table(m["relation_residual"], rep.get("names")))
     if m.get("foot_skate"):
         parts.append("<h2>Foot skate</h2><p class='note'>Contact: foot below the contact "
                      "height and slower than the contact speed before the edit; speeds of the "

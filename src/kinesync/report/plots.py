@@ -8,7 +8,7 @@ a second.
 from __future__ import annotations
 
 import io
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -115,7 +115,7 @@ def performer_figure(result: Result, i: int) -> bytes:
     ax.scatter(root_a[kf, g[0]], root_a[kf, g[1]], color=c_after, marker="o", s=22, zorder=3,
                label="keyframes")
     for k, f in enumerate(kf):
-        ax.annotate(str(k + 1), (root_a[f, g[0]], root_a[f, g[1]]), fontsize=8,
+        ax.annotate(_event_number(t, k), (root_a[f, g[0]], root_a[f, g[1]]), fontsize=8,
                     xytext=(3, 3), textcoords="offset points")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"{_AXN[g[0]]} (m)")
@@ -213,13 +213,13 @@ def scene_figure(result: Result) -> bytes:
         kf = t.keyframes
         ax.scatter(ra[kf, g[0]], ra[kf, g[1]], color=c, s=25, zorder=3)
         for k, f in enumerate(kf):
-            ax.annotate(str(k + 1), (ra[f, g[0]], ra[f, g[1]]), fontsize=8, color=c,
+            ax.annotate(_event_number(t, k), (ra[f, g[0]], ra[f, g[1]]), fontsize=8, color=c,
                         xytext=(3, 3), textcoords="offset points")
     if len(result.performers) >= 2:
-        by_name = {p.name: p for p in result.performers}
-        for r in result.scene.relations:
-            pa = by_name[r.between[0]]
-            src = pa.edited_root[pa.take.keyframes[r.keyframe - 1]]
+        events = result.scene.all_events
+        for r in result.relations:
+            pa = result.performers[r.p]
+            src = pa.edited_root[events[r.event].frame(pa.name)]
             off = np.asarray(r.offset, dtype=float)
             ax.annotate("", xy=(src[g[0]] + off[g[0]], src[g[1]] + off[g[1]]),
                         xytext=(src[g[0]], src[g[1]]),
@@ -269,14 +269,20 @@ def clearance_figure(result: Result) -> bytes | None:
             ax.axvspan(t[a], t[b] + c["after"].get("stride", 1) / c["after"]["fps"],
                        color="#d62728", alpha=0.35, lw=0)
         ax.axhline(0.0, color="#d62728", lw=0.8)
-        for kt in result.timing.keyframe_times[0]:
+        for kt in result.timing.event_times:
             ax.axvline(float(kt), color="#888888", lw=0.6, ls=":")
         ax.set_title(f"{pair['between'][0]} and {pair['between'][1]}: clearance (shaded: "
-                     f"overlap deeper than {warn * 100:g} cm; dotted: keyframes)", fontsize=9)
+                     f"overlap deeper than {warn * 100:g} cm; dotted: events)", fontsize=9)
         ax.set_ylabel("clearance (m)")
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("output time (s)")
     return _png(fig)
+
+
+def _event_number(take: Any, k: int) -> str:
+    """The number (1-based, as in the report) of the event at knot ``k`` of a take."""
+    ev = getattr(take, "event_of", None)
+    return str(int(ev[k]) + 1 if ev is not None and k < len(ev) else k + 1)
 
 
 def _flag_spans(flags: np.ndarray) -> list[list[int]]:

@@ -13,10 +13,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import json
 import math
-import re
 import threading
 import time
 import tomllib
@@ -25,144 +23,20 @@ from typing import Any
 
 import numpy as np
 import tomlkit
-from tomlkit.items import AoT, InlineTable, Table
 
 from ..compose import compose
 from ..errors import InputError, OutputError
-from ..io.files import check_output_file, write_output
+from ..io.files import check_output_file
 from ..result import Result
 from ..scene import Scene, parse_scene
 from ..take import Take, load_take, place
+from ..tools import scene_file
 
-__all__ = ["Session", "merge_into", "warnings_of"]
+__all__ = ["Session", "warnings_of"]
 
 #: Source-take positions sent to the page per performer, at most (floats); above it every
 #: k-th frame is sent and the page shows the nearest kept one.
 TAKE_FLOATS = 2_000_000
-
-
-def _plain(v: Any) -> Any:
-    """A tomlkit item (or plain value) as plain Python (dict, list, str, int, float, bool)."""
-    return v.unwrap() if hasattr(v, "unwrap") else v
-
-
-def _same(a: Any, b: Any) -> bool:
-    """Equal as scene values: numbers by value (1 == 1.0, JSON has no int/float tag), but a
-    bool is not a number."""
-    if isinstance(a, bool) or isinstance(b, bool):
-        return type(a) is type(b) and a == b
-    if isinstance(a, int | float) and isinstance(b, int | float):
-        return a == b
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    return type(a) is type(b) and a == b
-
-
-def _like(new: Any, old: Any) -> Any:
-    """``new`` with the number types of ``old`` where they agree in value (a float stays a
-    float when the page sends 2 for 2.0)."""
-    if isinstance(new, int) and not isinstance(new, bool) and isinstance(old, float):
-        return float(new)
-    if isinstance(new, list) and isinstance(old, list) and len(new) == len(old):
-        return [_like(x, y) for x, y in zip(new, old, strict=True)]
-    return new
-
-
-def merge_into(container: Any, new: dict[str, Any]) -> None:
-    """Make the tomlkit table/document ``container`` hold ``new`` while touching only what
-    changed: unchanged keys keep their comments, order and formatting; a changed value is
-    replaced in place (its trailing comment stays); arrays of tables merge table by table."""
-    for k in list(container.keys()):
-        if k not in new:
-            del container[k]
-    for k, v in new.items():
-        if k not in container:
-            if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-                container[k] = tomlkit.aot()
-                for x in v:
-                    container[k].append(x)
-            else:
-                container[k] = v
-            continue
-        old = container[k]
-        if isinstance(v, dict) and isinstance(old, Table | InlineTable):
-            merge_into(old, v)
-        elif isinstance(v, list) and isinstance(old, AoT) and all(isinstance(x, dict) for x in v):
-            _merge_tables(old, v)
-        elif not _same(_plain(old), v):
-            container[k] = _like(v, _plain(old))
-
-
-def _norm(v: Any) -> Any:
-    """A value for comparing tables: numbers as floats (JSON has no int/float tag)."""
-    if isinstance(v, bool) or not isinstance(v, int | float | dict | list):
-        return v
-    if isinstance(v, dict):
-        return {k: _norm(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_norm(x) for x in v]
-    return float(v)
-
-
-def _signature(t: Any) -> str:
-    """What identifies a table of an array of tables across an edit: its content without the
-    keyframe numbers (deleting keyframe 2 renumbers every later relation)."""
-    plain = _plain(t)
-    return json.dumps({k: _norm(x) for k, x in plain.items() if k not in ("keyframe", "keyframes")},
-                      sort_keys=True, default=str)
-
-
-def _merge_tables(old: AoT, new: list[dict[str, Any]]) -> None:
-    """Merge an array of tables so that each table keeps its comments when others are
-    inserted or deleted: old and new tables are aligned by content (difflib), matched ones
-    merged in place, the others deleted or inserted where they belong."""
-    ops = difflib.SequenceMatcher(None, [_signature(t) for t in old],
-                                  [_signature(t) for t in new], autojunk=False).get_opcodes()
-    for _tag, i1, i2, j1, j2 in reversed(ops):   # from the end: earlier indices stay valid
-        n = min(i2 - i1, j2 - j1)
-        for k in range(n):
-            merge_into(old[i1 + k], new[j1 + k])
-        for i in range(i2 - 1, i1 + n - 1, -1):
-            del old[i]
-        for k, j in enumerate(range(j1 + n, j2)):
-            old.insert(i1 + n + k, new[j])
-
-
-#: Decimals a relation's offset is saved with (metres): 0.1 mm, far below what a relation
-#: between two people can mean, and a number a person reads (1.4443, not 1.444315855114386).
-OFFSET_DECIMALS = 4
-
-_HEADER = re.compile(r"^\[\[?\s*[A-Za-z0-9_\"'.-]+\s*\]\]?\s*(#.*)?$")
-
-
-def rounded_offsets(data: dict[str, Any]) -> dict[str, Any]:
-    """``data`` (a scene's tables) with every relation's offset rounded to
-    :data:`OFFSET_DECIMALS` (a number already that short is kept as it is)."""
-    rels = data.get("relations")
-    if not isinstance(rels, list):
-        return data
-    out = dict(data)
-    out["relations"] = [
-        {**r, "offset": [round(x, OFFSET_DECIMALS) if isinstance(x, float) else x
-                         for x in r["offset"]]}
-        if isinstance(r, dict) and isinstance(r.get("offset"), list) else r for r in rels]
-    return out
-
-
-def blank_before_tables(text: str) -> str:
-    """``text`` with a blank line before every table header (``[evaluation]``,
-    ``[[relations]]``) that follows a value directly, as the README's layout has them; a
-    header after a comment or a blank line is left as it is."""
-    lines = text.split("\n")
-    out: list[str] = []
-    for line in lines:
-        if _HEADER.match(line) and out and out[-1].strip() and not \
-                out[-1].lstrip().startswith("#"):
-            out.append("")
-        out.append(line)
-    return "\n".join(out)
 
 
 def warnings_of(report: dict[str, Any]) -> list[str]:
@@ -230,7 +104,7 @@ class Session:
         if t is None:
             t = load_take(dataclasses.replace(spec, keyframes=(0, 1)), up, base)
             self._takes[key] = t
-        if spec.keyframes[-1] > t.n_frames - 1:
+        if spec.keyframes and spec.keyframes[-1] > t.n_frames - 1:
             load_take(spec, up, base)   # raises the CLI's message for this keyframe
         return dataclasses.replace(t, keyframes=np.asarray(spec.keyframes, dtype=np.int64))
 
@@ -330,16 +204,12 @@ class Session:
                                  "read it; not overwritten", file=self.path,
                                  hint="restart 'kinesync studio' on it to take up that "
                                       "version, or move it away and Save again")
-            data = rounded_offsets(self.data)
-            merge_into(self.doc, data)
-            text = blank_before_tables(tomlkit.dumps(self.doc))
-            if not _same(tomllib.loads(text), tomllib.loads(tomlkit.dumps(data))):
-                raise RuntimeError("the saved text does not read back as the held scene")
+            text = scene_file.merged_text(self.doc, self.data)
             try:  # refusals (a folder, a read-only file) are the user's to fix: 400
                 check_output_file(self.path, replace=True, where="Save")
             except OutputError as e:
                 raise InputError(str(e), hint="the scene file is not replaced") from None
-            write_output(self.path, text.encode("utf-8"), replace=True, where="Save")
+            scene_file.write_text(self.path, text, replace=True, where="Save")
             self.disk_text = text
             return self.path
 

@@ -422,39 +422,44 @@ def _page(rep: dict[str, Any], up: str, fps: float, names: list[str], times: np.
           result_dir: str) -> dict[str, Any]:
     """The page's JSON: the performers' entries and the report's segments, keyframes,
     relations and metrics on the output clock."""
-    # segments on the output clock: inner segments follow each other; the tail ends last
-    segs, t0 = [], 0.0
+    # the scene's segments on the output clock (report.json gives their start and end)
+    segs = []
     for s in rep["segments"]:
-        dur = float(s.get("duration_s", 0.0))
+        t0 = float(s.get("start_s", 0.0))
         segs.append({"index": int(s["index"]), "kind": s.get("kind", "inner"),
-                     "start_s": t0, "end_s": t0 + dur,
+                     "start_s": t0, "end_s": float(s.get("end_s", t0 + s.get("duration_s", 0))),
                      "performers": {n: {"speed": v.get("speed"), "fps": v.get("fps"),
                                         "airborne": bool(v.get("airborne", False)),
                                         "frames": v.get("frames")}
                                     for n, v in (s.get("performers") or {}).items()}})
-        t0 += dur
 
     keys = []
-    for k in rep["keyframes"]:
+    for k in rep["events"]:
         t = float(k.get("time_s", 0.0))
         per = k.get("performers") or {}
-        entry = {"index": int(k["index"]), "time_s": t, "frame": int(round(t * fps)),
+        entry = {"index": int(k["index"]), "title": str(k.get("title") or f"event {k['index']}"),
+                 "time_s": t, "frame": int(round(t * fps)),
                  "roots": {n: to_view_axes(v["root"], up).tolist()
                            for n, v in per.items() if "root" in v},
-                 "source_frames": {n: v.get("frame") for n, v in per.items()},
-                 "relation": None}
-        given = k.get("relations") or ([k["relation"]] if k.get("relation") else [])
-        arrows = []
-        for rel in given:
+                 "source_frames": {n: v.get("frame") for n, v in per.items()}}
+        arrows, marks = [], []
+        for rel in k.get("relations") or []:
             if len(rel.get("between", [])) == 2 and rel["between"][0] in per:
                 a = np.asarray(per[rel["between"][0]]["root"], dtype=np.float64)
                 off = np.asarray(rel["offset"], dtype=np.float64)
-                arrows.append({"between": list(rel["between"]),
+                arrows.append({"between": list(rel["between"]), "kind": rel.get("kind"),
                                "offset": [float(v) for v in rel["offset"]],
                                "from": to_view_axes(a, up).tolist(),
                                "to": to_view_axes(a + off, up).tolist()})
+            c = rel.get("contact")
+            if isinstance(c, dict) and isinstance(c.get("points"), dict):
+                marks.append({"between": list(rel["between"]), "joints": list(c["joints"]),
+                              "gap_m": c.get("gap_m", 0.0),
+                              "distance_cm": c.get("distance_cm"),
+                              "points": {w: [to_view_axes(x, up).tolist() for x in pts]
+                                         for w, pts in c["points"].items()}})
         entry["relations"] = arrows
-        entry["relation"] = arrows[0] if arrows else None
+        entry["contacts"] = marks
         keys.append(entry)
 
     n_frames = max(n_mode.values())  # the slider: the longer of the two views
@@ -475,7 +480,7 @@ def _page(rep: dict[str, Any], up: str, fps: float, names: list[str], times: np.
         "bounds": _bounds(extents, float(np.mean(floors)) if floors else 0.0, up),
         "timeline": {"n": len(times), "time_s": times.tolist(), "source_frame": src_after},
         "segments": segs,
-        "keyframes": keys,
+        "events": keys,
         "l": rep.get("l"),
         "metrics": rep.get("metrics"),
         "performers": performers,

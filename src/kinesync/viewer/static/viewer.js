@@ -579,18 +579,17 @@ export function addPaths(scene, performers, floorY, box) {
   return pathGroup;
 }
 
-// Keyframe root markers and the desired relations at keyframes (arrows) of the scene data.
-export function addRelations(scene, keyframes, performers, floorY) {
+// Event root markers and the desired relations at events (arrows) of the scene data.
+export function addRelations(scene, events, performers, floorY) {
   const arrowGroup = new THREE.Group(); scene.add(arrowGroup);
   const colorOf = Object.fromEntries(performers.map((p) => [p.name, p.color]));
-  for (const k of keyframes) {
+  for (const k of events) {
     for (const [name, r] of Object.entries(k.roots)) {
       const dot = new THREE.Mesh(new THREE.CircleGeometry(0.05, 16), new THREE.MeshBasicMaterial({ color: colorOf[name] || '#444', side: THREE.DoubleSide }));
       dot.rotation.x = -Math.PI / 2; dot.position.set(r[0], floorY + 0.008, r[2]);
       arrowGroup.add(dot);
     }
-    const rels = k.relations || (k.relation ? [k.relation] : []);
-    rels.forEach((rel, j) => {
+    (k.relations || []).forEach((rel, j) => {
       const from = new THREE.Vector3(rel.from[0], floorY + 0.012, rel.from[2]);
       const to = new THREE.Vector3(rel.to[0], floorY + 0.012, rel.to[2]);
       const dir = to.clone().sub(from); const len = dir.length();
@@ -601,6 +600,36 @@ export function addRelations(scene, keyframes, performers, floorY) {
     });
   }
   return arrowGroup;
+}
+
+// Contact marks: at each contact of an event, a ring at each of the two joints and a line
+// between them, shown in a view around the event's moment (CONTACT_S on either side).
+export const CONTACT_S = 0.4;
+export function addContacts(scene, events) {
+  const group = new THREE.Group(); group.name = 'contacts'; scene.add(group);
+  const marks = [];
+  for (const k of events) {
+    (k.contacts || []).forEach((c, j) => {
+      for (const mode of ['after', 'before']) {
+        const pts = c.points && c.points[mode];
+        if (!pts) continue;
+        const g = new THREE.Group();
+        g.name = `contact-${k.index}-${j + 1}-${mode}`;
+        const mat = new THREE.MeshBasicMaterial({ color: 0xe8590c, depthTest: false, transparent: true, opacity: 0.9 });
+        for (const q of pts) {
+          const ball = new THREE.Mesh(new THREE.SphereGeometry(0.035, 16, 12), mat);
+          ball.position.set(q[0], q[1], q[2]); ball.renderOrder = 10; g.add(ball);
+        }
+        const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints(pts.map((q) => new THREE.Vector3(...q))),
+          new THREE.LineBasicMaterial({ color: 0xe8590c, depthTest: false }));
+        line.renderOrder = 10; g.add(line);
+        g.visible = false; group.add(g);
+        const mid = pts.reduce((a, q) => [a[0] + q[0] / pts.length, a[1] + q[1] / pts.length, a[2] + q[2] / pts.length], [0, 0, 0]);
+        marks.push({ event: k, contact: c, mode, group: g, mid });
+      }
+    });
+  }
+  return { group, marks };
 }
 
 // ---------------------------------------------------------------- main
@@ -656,8 +685,11 @@ async function main() {
   grid.position.set(Math.round(center.x), floorY, Math.round(center.z));
   scene.add(grid);
 
-  // relations at keyframes (arrows) and keyframe root markers
-  const arrowGroup = addRelations(scene, data.keyframes, data.performers, floorY);
+  // relations at events (arrows), event root markers and contact marks
+  const events = data.events || [];
+  const arrowGroup = addRelations(scene, events, data.performers, floorY);
+  const contacts = addContacts(scene, events);
+  let contactsOn = true;
 
   // performers
   const exported = !!data.exported;
@@ -689,9 +721,12 @@ async function main() {
   }
   const scrub = $('scrub');
   scrub.max = String(N - 1);
-  for (const k of data.keyframes) {
+  for (const k of events) {
     const m = document.createElement('span');
-    m.className = 'marker'; m.textContent = k.index; m.title = `keyframe ${k.index} at ${k.time_s.toFixed(2)} s (frame ${k.frame})`;
+    m.className = 'marker'; m.textContent = k.index;
+    const who = Object.entries(k.source_frames).map(([n, f]) => `${n} ${f}`).join(', ');
+    m.title = `${k.title} at ${k.time_s.toFixed(2)} s (frame ${k.frame}; source frames ${who})`
+      + ((k.contacts || []).length ? ' · contact: click, then C to frame it' : '');
     m.style.left = `${(100 * Math.min(k.frame, N - 1)) / Math.max(1, N - 1)}%`;
     m.dataset.frame = k.frame;
     m.addEventListener('click', () => { pause(); setFrame(k.frame); });
@@ -810,6 +845,10 @@ async function main() {
       $(`src-${p.name}`).textContent = p.source_frame == null ? '–' : p.source_frame.toFixed(2);
       $(`speed-${p.name}`).textContent = p.speed == null ? '–' : `${p.speed.toFixed(3)}×`;
     }
+    for (const c of contacts.marks) {
+      c.group.visible = contactsOn && c.mode === mode && mode === 'after'
+        && Math.abs(i - c.event.frame) <= CONTACT_S * fps;
+    }
     const ps = [];
     for (const r of rigs) if (r.group.visible) ps.push(r.apply(i, floorY));
     pending = Promise.all(ps);
@@ -866,6 +905,33 @@ async function main() {
     camera.position.add(delta); controls.target.add(delta);
     controls.update();
   }
+  // frame a contact: the camera looks at the two joints from close by, from the side of
+  // the preset direction; the contact nearest the current frame (of the view shown)
+  function nearestContact(i = hook.frame) {
+    let best = null;
+    for (const c of contacts.marks) {
+      if (c.mode !== 'after') continue;
+      if (!best || Math.abs(c.event.frame - i) < Math.abs(best.event.frame - i)) best = c;
+    }
+    return best;
+  }
+  function frameContact(c = nearestContact()) {
+    if (!c) return null;
+    following = false; $('cam-follow').classList.remove('active');
+    if (mode !== 'after') toggleBefore();
+    setFrame(c.event.frame);
+    const mid = new THREE.Vector3(...c.mid);
+    const pts = c.contact.points.after.map((q) => new THREE.Vector3(...q));
+    const r = Math.max(0.45, pts[0].distanceTo(pts[1]) * 2);
+    const dir = new THREE.Vector3(...DIRS.free).normalize();
+    camera.position.copy(mid).addScaledVector(dir, fitDistance(r));
+    camera.near = 0.01; camera.far = fitDistance(r) * 50 + 50; camera.updateProjectionMatrix();
+    controls.target.copy(mid); controls.update(); requestRender();
+    return { event: c.event.index, joints: c.contact.joints, between: c.contact.between };
+  }
+  if (!contacts.marks.length) $('cam-contact').disabled = true;
+  $('cam-contact').onclick = () => frameContact();
+  $('contacts').addEventListener('change', () => { contactsOn = $('contacts').checked; applyFrame(hook.frame); });
   $('cam-top').onclick = () => preset('top');
   $('cam-side').onclick = () => preset('side');
   $('cam-follow').onclick = () => preset(following ? 'free' : 'follow');
@@ -891,6 +957,7 @@ async function main() {
     else if (e.key === ' ') { playing ? pause() : play(); e.preventDefault(); }
     else if (e.key === 'b' || e.key === 'B') toggleBefore();
     else if (e.key === 'g' || e.key === 'G') { $('ghost').checked = !$('ghost').checked; $('ghost').dispatchEvent(new Event('change')); }
+    else if (e.key === 'c' || e.key === 'C') frameContact();
   });
 
   function resize() {
@@ -924,6 +991,9 @@ async function main() {
   hook.state = () => state(hook.frame);
   hook.boxInView = boxInView;
   hook.preset = preset;
+  hook.frameContact = frameContact;
+  // test hook: the contact marks shown now (event, joints, view)
+  hook.contactsShown = () => contacts.marks.filter((c) => c.group.visible).map((c) => ({ event: c.event.index, joints: c.contact.joints, mode: c.mode }));
   hook.meshFrame = (name, m, i) => { const r = rigs.find((q) => q.perf.name === name && q.meshes); return r ? r.meshes.sourceFrame(m, i) : null; };
   hook.data = { names: data.names, n_frames: N, n_frames_mode: NM, output_fps: fps, bounds: data.bounds };
   // test hook: whether a performer of the view shown draws anything now (bones, a mesh or splats)
