@@ -130,3 +130,83 @@ def test_missing_file_names_the_key_the_path_and_the_base(tmp_path, capsys):
     text = GOOD.replace('bvh = "b.bvh"', 'mesh = "frames/%04d.obj"\nfps = 30', 1)
     with pytest.raises(InputError, match=r"performers\[2\]\.mesh"):
         check_files(load_scene(write(tmp_path, text)))
+
+
+# --- events and the kinds of relation ------------------------------------------------------
+
+EVENTS_PERFORMERS = [Performer(name=n, bvh=f"{n.lower()}.bvh", units="m") for n in "ABCD"]
+
+
+def _events_scene(tmp_path, events, performers=EVENTS_PERFORMERS):
+    return load_scene(write_scene(tmp_path / "scene.toml", performers, events=events,
+                                  **OPTIONS))
+
+
+def test_events_of_any_pair_round_trip(tmp_path):
+    evs = [{"at": {"A": 412, "B": 430}, "contact": {"A": "rHand", "B": "lHand"}, "gap": 0.1,
+            "label": "she takes his hand"},
+           {"at": {"C": 10, "D": 40}, "distance": 1.2},
+           {"at": {"B": 600, "C": 90, "D": 300},
+            "relations": [{"between": ["B", "C"], "offset": [0.8, 0.0, 0.0]},
+                          {"between": ["D", "C"], "contact": ["root", "lHand"]}]},
+           {"at": {"A": 500, "D": 400}}]
+    s = _events_scene(tmp_path, evs)
+    assert not s.shared_keyframes and len(s.all_events) == 4
+    e1, e2, e3, e4 = s.all_events
+    assert e1.at == (("A", 412), ("B", 430)) and e1.title == "she takes his hand"
+    r = e1.relations[0]
+    assert r.kind == "contact" and r.contact == ("rHand", "lHand") and r.gap == 0.1
+    assert r.between == ("A", "B")
+    assert e2.relations[0].kind == "distance" and e2.relations[0].distance == 1.2
+    assert [x.between for x in e3.relations] == [("B", "C"), ("D", "C")]
+    assert e3.relations[1].contact == ("root", "lHand")
+    assert e4.relations == () and e4.where == "events[4]"
+
+
+@pytest.mark.parametrize("events, match", [
+    ([{"at": {"A": 1, "B": 2}, "offset": [1, 0, 0]}], r"groups that never meet: A, B \| C \| D"),
+    ([{"at": {"A": 1, "E": 2}, "offset": [1, 0, 0]}], r"events\[1\]\.at\.E.*not a performer"),
+    ([{"at": {"A": 1}, "offset": [1, 0, 0]}], r"events\[1\]\.at.*two or more"),
+    ([{"at": {"A": -1, "B": 2}, "offset": [1, 0, 0]}], r"events\[1\]\.at\.A.*source frame"),
+    ([{"at": {"A": 1, "B": 2, "C": 3}, "offset": [1, 0, 0]}], r"names the pair of each"),
+    ([{"at": {"A": 1, "B": 2}, "offset": [1, 0, 0], "distance": 1.0}], "more than one of"),
+    ([{"at": {"A": 1, "B": 2}, "distance": 1.0, "gap": 0.1}], "gap goes with a contact"),
+    ([{"at": {"A": 1, "B": 2}, "contact": {"A": "rHand"}}], "must name a joint of A"),
+    ([{"at": {"A": 1, "B": 2, "C": 3},
+       "relations": [{"between": ["A", "B"], "offset": [1, 0, 0]}]}],
+     r"do not link every performer of the event: A, B \| C"),
+    ([{"at": {"A": 10, "B": 10}, "offset": [1, 0, 0]}, {"at": {"A": 20, "B": 5},
+                                                         "offset": [1, 0, 0]},
+      {"at": {"C": 1, "D": 1, "A": 30}, "relations": [
+          {"between": ["A", "C"], "offset": [1, 0, 0]},
+          {"between": ["C", "D"], "offset": [1, 0, 0]}]}],
+     r"events\[1\] and events\[2\] come in opposite orders: A plays events\[1\] first"),
+    ([{"at": {"A": 10, "B": 10}, "offset": [1, 0, 0]}, {"at": {"A": 10, "C": 5, "D": 3},
+      "relations": [{"between": ["A", "C"], "offset": [1, 0, 0]},
+                    {"between": ["C", "D"], "offset": [1, 0, 0]}]}],
+     "A is at frame 10 in both events"),
+])
+def test_bad_events_name_their_key(tmp_path, events, match):
+    with pytest.raises(InputError, match=match) as e:
+        _events_scene(tmp_path, events)
+    assert "scene.toml" in str(e.value)
+
+
+def test_keyframes_on_some_performers_only_is_refused(tmp_path):
+    perf = [PERFORMERS[0], Performer(name="B", bvh="b.bvh", units="m")]
+    with pytest.raises(InputError, match=r"performers\[2\]\.keyframes.*A have keyframes and B"):
+        load_scene(write_scene(tmp_path / "scene.toml", perf, RELATIONS, **OPTIONS))
+    with pytest.raises(InputError, match="no keyframes and no"):
+        load_scene(write_scene(tmp_path / "scene.toml", EVENTS_PERFORMERS[:2], **OPTIONS))
+
+
+def test_shared_keyframes_with_contacts_and_extra_events(tmp_path):
+    rels = [{"keyframe": 2, "contact": ["rHand", "lHand"], "gap": 0.05},
+            {"keyframe": 3, "distance": 0.9}]
+    extra = [{"at": {"A": 200, "B": 150}, "offset": [0.7, 0.0, 0.0]}]
+    s = load_scene(write_scene(tmp_path / "scene.toml", PERFORMERS, rels, events=extra,
+                               **OPTIONS))
+    assert s.shared_keyframes
+    kinds = [[r.kind for r in e.relations] for e in s.all_events]
+    assert kinds == [[], ["contact"], ["distance"], ["offset"]]
+    assert [e.keyframe for e in s.all_events] == [1, 2, 3, None]

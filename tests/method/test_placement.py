@@ -117,3 +117,40 @@ def test_three_performers_relations_hold_and_layout_by_hand():
     _, res = placement.relative_layout([(0, 1, np.array([1.0, 0])), (1, 2, np.array([1.0, 0])),
                                         (0, 2, np.array([1.0, 0]))], 3, anchor=0)
     assert res > 0.3
+
+
+# --- events of any pair --------------------------------------------------------------------
+
+def test_place_events_with_shared_keyframes_is_place_keyframes_n():
+    """The sparse least squares over events equals eq. 5-7's chain for shared keyframes
+    (keyframe 1 a moment in time only, the anchor kept at keyframe 2)."""
+    rng = np.random.default_rng(3)
+    P, n = 4, 6
+    keys = rng.normal(size=(P, n, 2))
+    layout = rng.normal(size=(n, P, 2))
+    layout[:, 1] = 0.0
+    shifts = placement.translations(keys[:, 1], layout[1], 1)
+    old = placement.place_keyframes_n(keys + shifts[:, None], layout, 1)
+    lay = [None] + [{p: layout[k, p] for p in range(P)} for k in range(1, n)]
+    new = placement.place_events([keys[p] for p in range(P)], [np.arange(n)] * P, lay, 1)
+    for p in range(P):
+        np.testing.assert_allclose(new[p], old[p], atol=1e-12)
+
+
+def test_place_events_disjoint_pairs_hold_their_relations_and_keep_displacements():
+    """A meets B (event 0), C meets D (event 1), B meets C (event 2): every relation holds
+    exactly; with this tree of meetings every take keeps its knot-to-knot displacement
+    (the least squares can zero every term), so all move rigidly."""
+    rng = np.random.default_rng(4)
+    roots = [rng.normal(size=(1, 2)), rng.normal(size=(2, 2)), rng.normal(size=(2, 2)),
+             rng.normal(size=(1, 2))]
+    ev = [np.array([0]), np.array([0, 2]), np.array([1, 2]), np.array([1])]
+    L = {0: np.array([0.8, 0.1]), 1: np.array([-0.5, 0.6]), 2: np.array([1.1, -0.2])}
+    lay = [{0: np.zeros(2), 1: L[0]}, {2: np.zeros(2), 3: L[1]}, {1: np.zeros(2), 2: L[2]}]
+    out = placement.place_events(roots, ev, lay, 1)
+    assert out[1][0] - out[0][0] == pytest.approx(L[0])
+    assert out[3][0] - out[2][0] == pytest.approx(L[1])
+    assert out[2][1] - out[1][1] == pytest.approx(L[2])
+    for p in (1, 2):
+        assert out[p][1] - out[p][0] == pytest.approx(roots[p][1] - roots[p][0])
+    assert out[1][0] == pytest.approx(roots[1][0])    # the anchor stays (eq. 5)

@@ -122,3 +122,36 @@ def test_a_document_changed_before_writing(tmp_path):
     with pytest.raises(InputError, match="two performers are named 'A'"):
         load_scene(write_document(tmp_path / "s.toml", doc))
     assert tomlkit.parse((tmp_path / "s.toml").read_text()) == doc
+
+
+def test_merged_text_keeps_comments_of_events_and_reads_back(tmp_path):
+    """The studio's Save path: an events scene a person wrote, changed as tables (an event's
+    frame moved, an event added), merged into its own document: every comment stays and
+    the text reads back as the tables."""
+    import tomllib
+
+    import tomlkit
+
+    from kinesync.tools.scene_file import merged_text
+
+    text = (
+        "# the dance\n[scene]\nup = \"y\"\n\n"
+        "[[performers]]\nname = \"A\"  # lead\nbvh = \"a.bvh\"\nunits = \"m\"\n\n"
+        "[[performers]]\nname = \"B\"\nbvh = \"b.bvh\"\nunits = \"m\"\n\n"
+        "[[events]]  # she takes his hand\nat = { A = 412, B = 430 }\n"
+        "contact = { A = \"rHand\", B = \"lHand\" }\n")
+    doc = tomlkit.parse(text)
+    data = tomllib.loads(text)
+    data["events"][0]["at"]["B"] = 433
+    data["events"].append({"at": {"A": 600, "B": 610}, "offset": [0.812345678, 0.0, 0.0]})
+    out = merged_text(doc, data)
+    for line in ("# the dance", 'name = "A"  # lead', "[[events]]  # she takes his hand"):
+        assert line in out
+    back = tomllib.loads(out)
+    assert back["events"][0]["at"] == {"A": 412, "B": 433}
+    assert back["events"][1]["offset"] == [0.8123, 0.0, 0.0]    # saved to 0.1 mm
+    (tmp_path / "s.toml").write_text(out)
+    from kinesync.scene import load_scene
+
+    assert [e.at for e in load_scene(tmp_path / "s.toml").all_events] == [
+        (("A", 412), ("B", 433)), (("A", 600), ("B", 610))]

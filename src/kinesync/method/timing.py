@@ -413,6 +413,7 @@ def compose_event_timing(
             "another time between those events", where="events",
             hint="move an event so the flights agree, or raise timing.airborne_height")
     got = T[b] - T[a]
+    got = np.where(np.abs(got - d) <= 1e-12 * np.maximum(d, 1.0), d, got)
     res_e = np.zeros(n_events)
     np.maximum.at(res_e, a, np.abs(got - d))
     np.maximum.at(res_e, b, np.abs(got - d))
@@ -429,6 +430,11 @@ def compose_event_timing(
                 f"{who(p)} cannot play from {ev_name(int(ev[j]))} to {ev_name(int(ev[j + 1]))}: "
                 "the other events leave that segment no time", where="events",
                 hint="the events ask for contradicting durations; check their frames")
+        asked = np.array([d[keys.index((int(x), int(y)))] for x, y in zip(ev[:-1], ev[1:],
+                                                                          strict=True)])
+        # where the events agree (a tree of them: always with shared keyframes) the time
+        # between two knots is Table 1's duration itself, not its round trip through T
+        dur = np.where(np.abs(dur - asked) <= 1e-12 * np.maximum(asked, 1.0), asked, dur)
         rates = s / dur
         if max_speed_change is not None and rates.size:
             off = np.abs(rates / fps[p] - 1.0) > max_speed_change * (1 + 1e-9)
@@ -443,8 +449,6 @@ def compose_event_timing(
             rates = np.maximum(np.round(rates), 1.0)
         rates = np.append(rates, fps[p])
         times = T[ev[0]] + np.concatenate([[0.0], np.cumsum(s / rates[:-1])])
-        asked = np.array([d[keys.index((int(x), int(y)))] for x, y in zip(ev[:-1], ev[1:],
-                                                                          strict=True)])
         out.append(PerformerTiming(knots=frames, events=ev, times=times, rates=rates,
                                    airborne=np.asarray(airborne[p], dtype=bool),
                                    source_durations=s / fps[p], asked=asked,
