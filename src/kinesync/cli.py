@@ -103,6 +103,12 @@ def print_summary(report: dict, console: Console | None = None) -> None:
     et = error_table(report)
     if et is not None:
         con.print(et)
+    hs = {p["name"]: p["height_m"] for p in report.get("performers", [])
+          if isinstance(p.get("height_m"), int | float)}
+    if hs:
+        from .plausibility import height_line
+
+        con.print(escape(height_line(hs)))
     for name, o in (report.get("orientation") or {}).items():
         yaw = round(float(o["yaw_deg"]), 1) + 0.0   # + 0.0: no "-0.0°" for a turn of none
         line = f"orientation of {name}: turned {yaw:+.1f}° to fit the relations"
@@ -409,7 +415,7 @@ def _take_files(scene: Path, data: Any) -> list[Path]:
 def cmd_suggest(args: argparse.Namespace) -> int:
     """Candidate keyframe pairs from the motion itself, as a table and a TOML snippet."""
     from .scene import load_scene
-    from .tools.suggest import snippet, suggest, table
+    from .tools.suggest import snippet, suggest
 
     if args.max < 1:
         raise InputError(f"--max must be at least 1, got {args.max}", where="--max")
@@ -418,37 +424,52 @@ def cmd_suggest(args: argparse.Namespace) -> int:
 
     data = read_tables(args.scene)
     what = "scene snippet"
+    notes: list[tuple[str, str]] = []
     if is_bare(data):      # only the takes: a complete starter scene
         out_dir = Path(args.out).parent if args.out is not None else None
-        text, sug = starter(data, args.scene, out_dir=out_dir, n_max=args.max)
-        text, what = text.rstrip("\n"), "starter scene"
+        st = starter(data, args.scene, out_dir=out_dir, n_max=args.max)
+        text, what, sugs, notes = st.text.rstrip("\n"), "starter scene", st.pairs, st.notes
     else:
         scene = load_scene(args.scene)
-        sug = suggest(scene, n_max=args.max)
-        text = snippet(sug, scene)
+        sugs = [suggest(scene, n_max=args.max)]
+        text = snippet(sugs[0], scene)
     if args.out is None:
-        print(table(sug, out_console.width))
+        _print_suggestions(sugs, notes)
         print()
         print(text)
         return 0
-    from .io.files import write_output
-
     out = Path(args.out)
     if out.is_dir():
         raise InputError("--out names a folder; give a file name, e.g. snippet.toml",
                          file=out)
-    write_output(out, (text + "\n").encode("utf-8"), force=args.force,
-                 inputs=_take_files(args.scene, data), where="--out")
-    print(table(sug, out_console.width))
+    from .tools.scene_file import write_text
+
+    write_text(out, text + "\n", force=args.force, inputs=_take_files(args.scene, data))
+    _print_suggestions(sugs, notes)
     print(f"\n{what} written to {out}")
     return 0
+
+
+def _print_suggestions(sugs: list[Any], notes: list[tuple[str, str]]) -> None:
+    """The suggested pairs of each pair of performers, then the notes (lengths, speeds,
+    heights), as warnings."""
+    from .tools.suggest import table
+
+    for i, sug in enumerate(sugs):
+        if len(sugs) > 1:
+            print(("\n" if i else "") + f"{sug.names[0]} and {sug.names[1]}:")
+        print(table(sug, out_console.width))
+    for message, hint in notes:
+        print()
+        out_console.print(warning_text({"message": message, "hint": hint},
+                                       out_console.width), soft_wrap=True)
 
 
 def cmd_new(args: argparse.Namespace) -> int:
     """A starter scene from two takes: performers named, units and up guessed or given,
     keyframes and relations suggested (as ``suggest`` on a bare scene)."""
-    from .tools.scene_file import write_document
-    from .tools.suggest import new_scene_tables, starter, table
+    from .tools.scene_file import write_text
+    from .tools.suggest import new_scene_tables, starter
 
     out = Path(args.out)
     if out.is_dir():
@@ -461,13 +482,14 @@ def cmd_new(args: argparse.Namespace) -> int:
         raise InputError("the folder of --out does not exist", file=out, where="--out")
     data = new_scene_tables(list(args.takes), out.parent, names=args.names,
                             units=args.units, fps=args.fps, up=args.up)
-    text, sug = starter(data, out, out_dir=out.parent, n_max=args.max)
-    import tomlkit
+    st = starter(data, out, out_dir=out.parent, n_max=args.max)
+    from .plausibility import height_line
 
-    write_document(out, tomlkit.parse(text))
-    print(table(sug, out_console.width))
+    write_text(out, st.text, inputs=list(args.takes))
+    _print_suggestions(st.pairs, st.notes)
     guessed = ", ".join(f"{p['name']}: {p['units']}" for p in data["performers"])
-    print(f"\nstarter scene written to {out} (up = {data['scene']['up']}; units {guessed})")
+    print(f"\n{height_line(st.heights)}")
+    print(f"starter scene written to {out} (up = {data['scene']['up']}; units {guessed})")
     print(f"next: kinesync edit {out} --out result/ && kinesync view result/")
     return 0
 
@@ -714,10 +736,12 @@ def build_parser() -> argparse.ArgumentParser:
                     "guessed from a skeleton (or --up), and the keyframe pairs and "
                     "relations that `kinesync suggest` finds, each commented with why. "
                     "`kinesync edit` composes it as it stands.")
-    nw.add_argument("takes", type=Path, nargs=2, help="the two takes (BVH, or mesh frames)")
+    nw.add_argument("takes", type=Path, nargs="+",
+                    help="two or more takes (BVH, or mesh frames); with three or more each "
+                         "meets the next in [[events]]")
     nw.add_argument("--out", "-o", type=Path, required=True, help="the scene file to write")
-    nw.add_argument("--names", nargs=2, default=None, metavar="NAME",
-                    help="the performers' names (default A B)")
+    nw.add_argument("--names", nargs="+", default=None, metavar="NAME",
+                    help="the performers' names, one per take (default A B C ...)")
     nw.add_argument("--units", nargs="+", default=None, metavar="UNIT",
                     help="length unit for both takes, or one per take (m, cm, mm, inch, "
                          "ft, cmu or metres per unit; default: guessed)")

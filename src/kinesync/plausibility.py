@@ -14,6 +14,8 @@ lists them (``{"code", "performer", "message", "hint", ...}``):
 - ``up``: the skeleton is longest along a ground axis (the body lies on the floor), or the
   performer is airborne in most frames (:data:`MAX_AIRBORNE_SHARE`) or in every segment.
 - ``floor``: a given ``floor`` leaves the lowest point below it in many frames.
+- ``heights``: two performers' standing heights differ by more than :data:`HEIGHT_RATIO`
+  (a scene-wide check: one of them is likely in other units).
 
 At most one warning per performer: the first mistake found, since one wrong setting
 makes the others look wrong too.
@@ -192,4 +194,45 @@ def warnings(result: Any) -> list[dict[str, Any]]:
                  or getattr(result.scene, "floor", None) is not None)
         out += check_take(p.take, float(p.floor), p.flight, result.timing.performers[i].airborne,
                           floor_given=given)
+    if not any(w["code"] == "units" for w in out):     # one wrong unit is said once
+        h = heights(result)
+        note = height_note(h, {p.name: p.take.metres_per_unit for p in result.performers})
+        if note:
+            lo, hi = min(h, key=h.get), max(h, key=h.get)  # type: ignore[arg-type]
+            out.append({"code": "heights", "performer": lo, "between": [lo, hi],
+                        "heights_m": h, "ratio": h[hi] / h[lo], "threshold": HEIGHT_RATIO,
+                        "message": note.split(": check", 1)[0],
+                        "hint": "check the units of the one that looks wrong (a skeleton's "
+                                "joints stop below the top of the head: it reads a little "
+                                "shorter than a 3D video of the same person)"})
     return out
+
+
+#: Two performers whose standing heights differ by more than this factor are warned about:
+#: one is likely in other units (people of one scene differ by well under 25 %).
+HEIGHT_RATIO = 1.25
+
+
+def heights(result: Any) -> dict[str, float]:
+    """Each performer's standing height in metres (:func:`standing_height`)."""
+    return {p.name: standing_height(p.take, float(p.floor))[0] for p in result.performers}
+
+
+def height_note(heights_m: dict[str, float], metres_per_unit: dict[str, float]) -> str | None:
+    """A line when the tallest performer stands more than :data:`HEIGHT_RATIO` times the
+    shortest, naming both heights and units; None otherwise."""
+    if len(heights_m) < 2:
+        return None
+    lo = min(heights_m, key=lambda n: heights_m[n])
+    hi = max(heights_m, key=lambda n: heights_m[n])
+    if not heights_m[lo] > 0 or heights_m[hi] <= HEIGHT_RATIO * heights_m[lo]:
+        return None
+    return (f"{lo} stands {heights_m[lo]:.2f} m tall beside {hi}'s {heights_m[hi]:.2f} m "
+            f"(units: {lo} {_unit_name(metres_per_unit[lo])}, {hi} "
+            f"{_unit_name(metres_per_unit[hi])}): check the units of the one that looks "
+            "wrong")
+
+
+def height_line(heights_m: dict[str, float]) -> str:
+    """Each performer's standing height, as the terminal prints it."""
+    return "standing heights: " + ", ".join(f"{n} {h:.2f} m" for n, h in heights_m.items())

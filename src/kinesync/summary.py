@@ -3,6 +3,7 @@ tables, the HTML report and the viewer show comes from here."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -72,6 +73,13 @@ def warnings(result: Result) -> list[dict[str, Any]]:
                         f"turned, set [placement] orient = false (and {name}'s place.yaw_deg)"})
     tm = result.timing
     b = WARN_SPEED_CHANGE
+    # the source durations of every shared segment (the same two events), to say which
+    # bound on the speed a segment can be timed with at all
+    spans: dict[tuple[int, int], list[float]] = {}
+    for pt in tm.performers:
+        for j in range(len(pt.knots) - 1):
+            spans.setdefault((int(pt.events[j]), int(pt.events[j + 1])), []).append(
+                float(pt.source_durations[j]))
     for i, p in enumerate(result.performers):
         pt = tm.performers[i]
         speed = pt.speed[:-1]
@@ -79,16 +87,30 @@ def warnings(result: Result) -> list[dict[str, Any]]:
         if bad.size:
             segs = [own_segment_name(result, i, int(k)) for k in bad]
             xs = ", ".join(f"{speed[k]:.2f}×" for k in bad)
+            # Table 1 can keep every speed within ±m of 1 only for m >= (r - 1) / (r + 1),
+            # r the ratio of the longest to the shortest source duration of the segment
+            worst = max((spans[(int(pt.events[k]), int(pt.events[k + 1]))] for k in bad),
+                        key=lambda d: max(d) / min(d))
+            r = max(worst) / min(worst)
+            need = (r - 1) / (r + 1)
+            if need <= b:
+                hint = (f"bound it with [timing] max_speed_change = {b:g} (the other "
+                        "performers then change speed too), or move keyframes so the "
+                        "segments last about as long")
+            else:
+                hint = ("move keyframes so the segments last about as long: one take "
+                        f"spends {min(worst):.2f} s on it and another {max(worst):.2f} s "
+                        f"(×{r:.1f}), which no [timing] max_speed_change under "
+                        f"{math.ceil(need * 100) / 100:g} can time")
             out.append({
                 "code": "speed", "performer": p.name,
                 "segments": [int(k) + 1 for k in bad],
                 "speeds": [float(speed[k]) for k in bad], "threshold": b,
+                "needed_bound": float(need),
                 "message": f"{p.name} plays at {xs} its captured speed "
                            f"{'in ' if result.scene.shared_keyframes else ''}"
                            f"{_and(segs)} (outside 1 ± {b:g}): viewers notice",
-                "hint": f"bound it with [timing] max_speed_change = {b:g} (the other "
-                        "performers then change speed too), or move keyframes so the "
-                        "segments last about as long"})
+                "hint": hint})
     out.extend(overlap_warnings(result))
     return out
 
@@ -322,8 +344,11 @@ def report_dict(result: Result) -> dict[str, Any]:
     sc = result.scene
     up_name = {v: k for k, v in UP_AXES.items()}[sc.up]
     names = result.names
+    from .plausibility import heights as standing_heights
+
     segments = scene_segments(result)
     events = scene_events(result)
+    heights = standing_heights(result)
     performers: list[dict[str, Any]] = []
     for p in result.performers:
         t = p.take
@@ -342,6 +367,7 @@ def report_dict(result: Result) -> dict[str, Any]:
             "placement": {"yaw_deg": t.placement.yaw_deg,
                           "translate": list(t.placement.translate)},
             "floor_m": p.floor, "feet": list(t.foot_names),
+            "height_m": heights[t.name],
             "airborne_frames": int(p.flight.sum()),
             "flights": _runs(p.flight, 0, t.n_frames - 1),
             # both feet above the airborne height, but for less than min_flight_s

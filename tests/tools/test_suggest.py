@@ -14,6 +14,7 @@ import pytest
 from kinesync.cli import build_parser
 from kinesync.errors import InputError
 from kinesync.scene import load_scene, parse_scene
+import kinesync
 from kinesync.tools.suggest import Event, events, match, snippet, suggest
 
 FPS = 60.0
@@ -233,9 +234,11 @@ def test_suggest_on_bare_takes_writes_a_starter_that_composes(tmp_path, capsys, 
     scene = load_scene(starter)
     n = len(scene.performers[0].keyframes)
     assert n >= 3 and len(scene.relations) == n - 1
-    rel_lines = [ln for ln in text.splitlines() if ln.startswith(("keyframe =", "offset ="))]
+    rel_lines = [ln for ln in text.splitlines()
+                 if ln.startswith(("keyframe =", "offset =", "contact ="))]
     assert len(rel_lines) == 2 * (n - 1) and all(" # " in ln for ln in rel_lines)
-    assert "RightHand" in text and "hands meet" in text
+    # captured together, walking up to each other: the relations as captured, B not moved
+    assert "RightHand" in text and "as captured" in text
     rep = _composes(starter, tmp_path)
     assert abs(rep["orientation"]["B"]["yaw_deg"]) < 1.0
     assert not [w for w in rep["warnings"] if w["code"] in ("turn_bound", "units", "up")]
@@ -342,3 +345,104 @@ def test_table_wraps_reasons_to_the_terminal(names, width):
     assert not any(x.rstrip().endswith(("0.88", "0.68")) for x in lines)   # unit kept
     if width < 100:
         assert any(x.lstrip().startswith(f"{nb}:") for x in lines[3:])
+
+
+# --- the starter keeps what the takes say (a couple, lengths, groups, heights) ------------
+
+def _salsa(tmp_path, name):
+    import gzip
+    import shutil
+
+    from ..inputs import DATA
+
+    src = DATA / "cmu" / "salsa_60_61" / f"{name}_scaled.bvh.gz"
+    if not src.is_file():
+        pytest.skip("no CMU salsa data")
+    out = tmp_path / f"{name}.bvh"
+    with gzip.open(src, "rb") as f, open(out, "wb") as g:
+        shutil.copyfileobj(f, g)
+    return out
+
+
+def test_new_keeps_a_couple_that_danced_together_together(tmp_path, capsys):
+    """The salsa couple 60_01/61_01, danced together, given to `new` as two takes: hands that
+    meet as captured become contacts that keep their distance, B is not pushed away, and the
+    composition stays within a few cm of the capture (the starter used to move B 1 m:
+    "no keyframe closer than 0.6 m", and the relation error was 1 m)."""
+    import tomllib
+
+    from kinesync.cli import main
+
+    a, b = _salsa(tmp_path, "60_01"), _salsa(tmp_path, "61_01")
+    out = tmp_path / "scene.toml"
+    assert main(["new", str(a), str(b), "--out", str(out), "--units", "1.3"]) == 0
+    said = capsys.readouterr().out
+    assert "standing heights: A 1.62 m, B 1.63 m" in said
+    text = out.read_text()
+    data = tomllib.loads(text)
+    contacts = [r for r in data["relations"] if "contact" in r]
+    assert len(contacts) >= 4 and "meet as captured" in text
+    assert "moved" not in text.split("[scene]")[0]            # B stays where it danced
+    data["evaluation"] = {"reference": {"A": a.name, "B": b.name}}
+    from kinesync.scene import parse_scene
+
+    res = kinesync.compose(parse_scene(data, out))
+    err = res.metrics["relative_error_cm"]
+    assert err["after_mean"] < 15.0
+    assert res.metrics["relation_residual"]["after"]["max_position_cm"] < 1e-6
+
+
+def test_new_on_takes_of_very_different_lengths_keeps_the_span_they_share(tmp_path, capsys,
+                                                                          data_dir):
+    """Salsa (18.7 s) with the samba (5.8 s): the keyframes lie within the 5.8 s both have,
+    nobody plays beyond ±30 % of its speed, and `new` says so; the heights (1.62 and
+    1.79 m) are printed."""
+    import tarfile
+
+    from kinesync.cli import main
+
+    a = _salsa(tmp_path, "60_01")
+    samba = data_dir / "mesh4d" / "vlasic_samba" / "samba_mesh_0000-0174.obj.tar.xz"
+    with tarfile.open(samba, "r:xz") as tf:
+        tf.extractall(tmp_path, filter="data")
+    out = tmp_path / "mix.toml"
+    assert main(["new", str(a), str(tmp_path / "samba"), "--fps", "30", "--units", "1.3",
+                 "m", "--out", str(out)]) == 0
+    said = " ".join(capsys.readouterr().out.split())
+    assert "A lasts 18.7 s and B 5.8 s: the keyframes lie in the 5.8 s both have" in said
+    assert "standing heights: A 1.62 m, B 1.79 m" in said
+    scene = kinesync.load_scene(out)
+    assert scene.performers[0].keyframes[-1] / 120.0 <= 5.8
+    res = kinesync.compose(scene)
+    for pt in res.timing.performers:
+        assert np.all(np.abs(pt.speed - 1.0) <= 0.3 + 1e-9)
+    from kinesync.summary import warnings
+
+    assert not [w for w in warnings(res) if w["code"] == "speed"]
+
+
+def test_new_with_three_takes_writes_events_each_meeting_the_next(tmp_path, capsys):
+    from kinesync.cli import main
+
+    a, b = _salsa(tmp_path, "60_01"), _salsa(tmp_path, "61_01")
+    c = _salsa(tmp_path, "60_02")
+    out = tmp_path / "three.toml"
+    assert main(["new", str(a), str(b), str(c), "--units", "1.3", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "A and B:" in said and "B and C:" in said
+    scene = kinesync.load_scene(out)
+    assert not scene.shared_keyframes
+    pairs = {frozenset(e.names) for e in scene.all_events}
+    assert pairs == {frozenset("AB"), frozenset("BC")}
+    res = kinesync.compose(scene)
+    assert res.metrics["relation_residual"]["after"]["max_position_cm"] < 1e-6
+
+
+def test_heights_that_disagree_are_a_warning_naming_the_units(tmp_path):
+    """A 1.15 m tall skeleton beside a 1.79 m one: one of them is in other units."""
+    from kinesync.plausibility import height_note
+
+    note = height_note({"A": 1.15, "B": 1.79}, {"A": 1.0, "B": 0.01})
+    assert note is not None
+    assert 'A stands 1.15 m tall beside B\'s 1.79 m (units: A "m", B "cm")' in note
+    assert height_note({"A": 1.6, "B": 1.79}, {"A": 1.0, "B": 1.0}) is None

@@ -354,6 +354,12 @@ def _item(value: Any) -> Item:
     return tomlkit.item(_plain(value))
 
 
+def inline(value: Mapping[str, Any]) -> Item:
+    """``value`` as an inline table written as a person writes it (``{ A = 412, B = 430 }``),
+    an item that can take a comment."""
+    return _item(value)
+
+
 def _inline(value: Mapping[str, Any]) -> str:
     """An inline table's text, with a space inside its braces."""
     body = ", ".join(f"{tomlkit.key(str(k)).as_string()} = {_item(v).as_string()}"

@@ -42,6 +42,7 @@ take is read *alone* (a separate capture has no partner to measure against):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,6 +88,7 @@ class Event:
     kind: str
     reason: str
     score: float
+    joint: str | None = None     # the hand of a hand event (a contact's joint)
 
 
 @dataclass(frozen=True)
@@ -161,17 +163,18 @@ def _hand_events(pos: np.ndarray, names: tuple[str, ...], hands: list[int], up: 
             sc = min(1.0, (peak - float(v[f0])) / 1.0)
             out.append(Event(int(f0), f0 / fps, "hand_stop",
                              f"{name} stops after a {peak:.1f} m/s move",
-                             KIND_WEIGHT["hand_stop"] * sc))
+                             KIND_WEIGHT["hand_stop"] * sc, joint=name))
             if b < n and f1 - f0 >= hold:
                 sc = min(1.0, (float(v[b]) - float(v[f1])) / 1.0)
                 out.append(Event(int(f1), f1 / fps, "hand_start",
                                  f"{name} leaves after {(f1 - f0) / fps:.2f} s still",
-                                 KIND_WEIGHT["hand_start"] * sc))
+                                 KIND_WEIGHT["hand_start"] * sc, joint=name))
         maxs, pr = find_peaks(reach[:, h], prominence=0.05, distance=dist)
         for f, prom in zip(maxs, pr["prominences"], strict=True):
             sc = KIND_WEIGHT["reach"] * min(1.0, float(prom) / 0.2)
             out.append(Event(int(f), f / fps, "reach",
-                             f"{name} reaches out ({reach[f, h]:.2f} m from the root)", sc))
+                             f"{name} reaches out ({reach[f, h]:.2f} m from the root)", sc,
+                             joint=name))
     return out
 
 
@@ -269,13 +272,18 @@ def _affinity(kinds_a: list[str], kinds_b: list[str]) -> np.ndarray:
 
 
 def similarity(events_a: list[Event], events_b: list[Event], dur_a: float, dur_b: float,
-               *, sigma_s: float = SIGMA_S) -> np.ndarray:
-    """(Na, Nb) similarity of every pair (module docstring, step 2)."""
+               *, sigma_s: float = SIGMA_S, normalise: bool = True) -> np.ndarray:
+    """(Na, Nb) similarity of every pair (module docstring, step 2); ``normalise=False``
+    compares the events' times themselves (takes of very different lengths)."""
     if not events_a or not events_b:
         return np.zeros((len(events_a), len(events_b)))
-    ua = np.array([e.time_s for e in events_a]) / max(dur_a, 1e-9)
-    ub = np.array([e.time_s for e in events_b]) / max(dur_b, 1e-9)
-    d = (ua[:, None] - ub[None, :]) * 0.5 * (dur_a + dur_b)
+    ta = np.array([e.time_s for e in events_a])
+    tb = np.array([e.time_s for e in events_b])
+    if normalise:
+        d = (ta[:, None] / max(dur_a, 1e-9) - tb[None, :] / max(dur_b, 1e-9)) \
+            * 0.5 * (dur_a + dur_b)
+    else:
+        d = ta[:, None] - tb[None, :]
     sa = np.array([e.score for e in events_a])
     sb = np.array([e.score for e in events_b])
     s = np.sqrt(np.outer(sa, sb)) * _affinity([e.kind for e in events_a],
@@ -314,7 +322,9 @@ def match(events_a: list[Event], events_b: list[Event], fps_a: float, fps_b: flo
     pairs, sorted by time, frames strictly increasing in both takes, consecutive pairs at
     least ``min_gap_s`` apart in both and at least ``min_gap_s`` from frame 0 (and from the
     last frame when ``n_frames`` is given). Durations are ``n_frames`` (or the last event)
-    over the rate."""
+    over the rate. Takes whose lengths differ by more than :data:`LENGTH_RATIO` are not
+    stretched onto each other: their events are compared by time itself, and only within
+    the span they share (what :func:`shared_span` says)."""
     if not events_a or not events_b or n_max <= 0:
         return []
     ea = sorted(events_a, key=lambda e: e.frame)
@@ -322,7 +332,15 @@ def match(events_a: list[Event], events_b: list[Event], fps_a: float, fps_b: flo
     if n_frames is None:
         n_frames = (ea[-1].frame + 1, eb[-1].frame + 1)
     dur_a, dur_b = (n_frames[0] - 1) / fps_a, (n_frames[1] - 1) / fps_b
-    s = similarity(ea, eb, dur_a, dur_b, sigma_s=sigma_s)
+    shared = shared_span(dur_a, dur_b)
+    if shared is not None:              # lengths far apart: the span both takes have
+        ea = [e for e in ea if e.time_s <= shared - min_gap_s]
+        eb = [e for e in eb if e.time_s <= shared - min_gap_s]
+        n_frames = (min(n_frames[0], int(shared * fps_a) + 1),
+                    min(n_frames[1], int(shared * fps_b) + 1))
+        if not ea or not eb:
+            return []
+    s = similarity(ea, eb, dur_a, dur_b, sigma_s=sigma_s, normalise=shared is None)
     aligned = [(i, j) for i, j in _align(s) if s[i, j] > 0]
     gap_a, gap_b = min_gap_s * fps_a, min_gap_s * fps_b
     taken: list[tuple[int, int]] = []
@@ -335,9 +353,34 @@ def match(events_a: list[Event], events_b: list[Event], fps_a: float, fps_b: flo
             continue
         if all(abs(fa - ea[p].frame) >= gap_a and abs(fb - eb[q].frame) >= gap_b
                for p, q in taken):
+            if shared is not None and not _steady([(ea[p].time_s, eb[q].time_s)
+                                                   for p, q in taken]
+                                                  + [(ea[i].time_s, eb[j].time_s)]):
+                continue        # takes of unrelated lengths play at their own tempo
             taken.append((i, j))
     taken.sort()
     return [(ea[i], eb[j]) for i, j in taken]
+
+
+def _steady(times: list[tuple[float, float]], most: float = 1.3) -> bool:
+    """Do keyframe times (A's, B's) of two takes keep every segment between them (from the
+    first frames) within a duration ratio of ``most``?"""
+    t = np.array(sorted([(0.0, 0.0), *times]))
+    d = np.diff(t, axis=0)
+    return bool(np.all(d > 0) and np.all(np.maximum(d[:, 0], d[:, 1])
+                                         <= most * np.minimum(d[:, 0], d[:, 1])))
+
+
+#: Takes whose durations differ by more than this factor are matched in the span they
+#: share (their times compared as they are), not stretched onto each other.
+LENGTH_RATIO = 1.3
+
+
+def shared_span(dur_a: float, dur_b: float) -> float | None:
+    """The seconds two takes of very different lengths share (the shorter's duration),
+    or None when their lengths are within :data:`LENGTH_RATIO` of each other."""
+    lo, hi = sorted((dur_a, dur_b))
+    return lo if hi > LENGTH_RATIO * max(lo, 1e-9) else None
 
 
 # ------------------------------------------------------------------------------------------
@@ -357,9 +400,14 @@ def suggest(scene: Any, takes: list[Any] | None = None, n_max: int = 12) -> Sugg
         from ..take import load_take
 
         takes = [load_take(p, scene.up, scene.base_dir) for p in scene.performers]
-    ta, tb = takes[0], takes[1]
-    h = scene.timing.airborne_height
-    ev_a, ev_b = events(ta, airborne_height=h), events(tb, airborne_height=h)
+    return suggest_pair(takes[0], takes[1], scene.timing.airborne_height, n_max)
+
+
+def suggest_pair(ta: Any, tb: Any, airborne_height: float = 0.10, n_max: int = 12
+                 ) -> Suggestion:
+    """:func:`suggest` for two loaded takes (:class:`kinesync.take.Take`)."""
+    ev_a = events(ta, airborne_height=airborne_height)
+    ev_b = events(tb, airborne_height=airborne_height)
     pairs = match(ev_a, ev_b, ta.fps, tb.fps, n_max, n_frames=(ta.n_frames, tb.n_frames))
     ka = [0] + [a.frame for a, _ in pairs]
     kb = [0] + [b.frame for _, b in pairs]
@@ -367,7 +415,8 @@ def suggest(scene: Any, takes: list[Any] | None = None, n_max: int = 12) -> Sugg
     off = off.reshape(-1, 3).copy()
     off[:, ta.up] = 0.0
     dur = ((ta.n_frames - 1) / ta.fps, (tb.n_frames - 1) / tb.fps)
-    sim = similarity([a for a, _ in pairs], [b for _, b in pairs], *dur)
+    sim = similarity([a for a, _ in pairs], [b for _, b in pairs], *dur,
+                     normalise=shared_span(*dur) is None)
     return Suggestion(names=(ta.name, tb.name), fps=(ta.fps, tb.fps), pairs=pairs,
                       keyframes={ta.name: ka, tb.name: kb}, offsets=off,
                       similarity=[float(x) for x in np.diag(sim)],
@@ -483,26 +532,43 @@ def suggestion_error(scene_path: str | Path, n_max: int = 12) -> dict:
 #: Horizontal distance (m) kept between performers whose relation the takes do not imply
 #: (they overlap as captured, or stand farther apart than two people interacting).
 APART_M = (0.6, 3.0)
-#: Distance used where the captured distance is below :data:`APART_M` (m).
+#: Distance used where the takes overlap as captured (m).
 SPACING_M = 1.0
-#: Hands that meet: the performers stand the sum of their reaches apart, within this (m).
-HANDS_APART_M = (0.4, 2.0)
+#: Takes whose roots are closer than this (m, the median over the matched moments) as
+#: captured stand on one spot: each was captured alone, where the studio's origin is, and
+#: the bodies would go through each other; a couple danced closer than two people who
+#: meet, but not this close.
+OVERLAP_M = 0.3
+#: Two hands that hold each other: their wrist joints about this far apart (m; CMU salsa
+#: partners holding hands: 8-12 cm in the together capture).
+HAND_GAP_M = 0.10
+#: Hands within this (m) as the takes are placed, with the roots at least
+#: :data:`ROOTS_APART_M` apart, already meet: the takes were captured in one world (a couple
+#: that danced together), and the contact keeps their captured distance as its gap.
+CAPTURED_CONTACT_M = 0.30
+ROOTS_APART_M = 0.25
+#: A starter whose composition would play a performer faster or slower than 1 ± this says
+#: which segment.
+WARN_SPEED = 0.30
 _HAND_KINDS = ("hand_stop", "hand_start", "reach")
 
 
 def is_bare(data: dict[str, Any]) -> bool:
     """A scene's tables (as from TOML) whose performers lack keyframes, or that has no
-    relations: what :func:`starter` completes."""
+    relations and no events: what :func:`starter` completes."""
     perf = data.get("performers")
     if not isinstance(perf, list) or not perf:
         return False
     lacking = any(isinstance(p, dict) and "keyframes" not in p for p in perf)
+    if data.get("events"):
+        return False
     return lacking or not data.get("relations")
 
 
 def _provisional(data: dict[str, Any]) -> dict[str, Any]:
-    """``data`` with keyframes [0, 1] per performer and one relation, so that the scene
-    reader checks everything else (files, units, fps, names) as ``kinesync edit`` would."""
+    """``data`` with keyframes [0, 1] per performer and relations from the first to every
+    other, so that the scene reader checks everything else (files, units, fps, names) as
+    ``kinesync edit`` would."""
     import copy
 
     d = copy.deepcopy(data)
@@ -511,81 +577,326 @@ def _provisional(data: dict[str, Any]) -> dict[str, Any]:
         if isinstance(p, dict):
             p["keyframes"] = [0, 1]
             names.append(p.get("name"))
-    d["relations"] = [{"keyframe": 2, "between": names[:2], "offset": [1.0, 0.0, 0.0]}]
+    d["relations"] = [{"keyframe": 2, "between": [names[0], n], "offset": [1.0, 0.0, 0.0]}
+                      for n in names[1:]]
     return d
 
 
-def _reach(take: Any, frame: int) -> float:
-    """The farthest horizontal hand-root distance of ``take`` at ``frame`` (m), 0 without
-    a skeleton or hands."""
-    from ..joints import hand_nodes
+@dataclass(frozen=True)
+class Starter:
+    """A starter scene: its ``text`` (TOML), the suggestion of each pair of consecutive
+    performers (``pairs``), each performer's standing height (m), and ``notes``: what a
+    person must know before composing it (takes of very different lengths, a speed change
+    beyond ±:data:`WARN_SPEED`, heights that disagree), each a (message, what to do)."""
 
-    sk = getattr(take, "skeleton", None)
-    if sk is None:
-        return 0.0
-    hands = hand_nodes(tuple(sk.node_names))
-    if not hands:
-        return 0.0
-    g = ground_axes(int(take.up))
-    pos = np.asarray(sk.positions[frame], dtype=float)
-    return float(np.max(np.linalg.norm(pos[hands][:, g] - pos[0, g], axis=-1)))
+    text: str
+    pairs: list[Suggestion]
+    heights: dict[str, float]
+    notes: list[tuple[str, str]]
 
 
-def implied_offsets(take_a: Any, take_b: Any, pairs: list[tuple[Event, Event]],
-                    current: np.ndarray) -> tuple[np.ndarray, list[str], str]:
-    """The relations B - A (metres, world axes, vertical 0) a list of matched pairs implies,
-    why each, and what moved B: the captured relations at the pairs' frames (``current``,
-    (n-1, 3)), all shifted by one ground-plane vector, so that they describe a rigid
-    placement of B (no turn left to fit) at a plausible spacing: where hands meet (a hand
-    event in both takes) the mean distance becomes the mean sum of the two reaches (within
-    :data:`HANDS_APART_M`); otherwise it stays the captured one within :data:`APART_M`
-    (:data:`SPACING_M` where the takes overlap as captured)."""
+def _joint(take: Any, joint: str, frame: int) -> np.ndarray:
+    """The world position of a joint of a loaded take at a frame (as it is placed)."""
+    from ..compose import joint_positions
+
+    return joint_positions(take, take, take.placement, joint, np.array([frame]))[0]
+
+
+def implied_relations(take_a: Any, take_b: Any, pairs: list[tuple[Event, Event]]
+                      ) -> tuple[list[dict[str, Any]], str]:
+    """The relation each matched pair implies, and what moved B.
+
+    A pair of hand events (a reach, a hand that stops or leaves, in both takes) is a
+    **contact** of the two hands where they already meet as the takes are placed (within
+    :data:`CAPTURED_CONTACT_M`, the roots apart: captured together), its gap their distance
+    along the roots' line, so the couple stays as it danced; and where the takes overlap as
+    placed (each captured alone on the studio's spot: roots within :data:`OVERLAP_M`), a
+    reach that meets a reach, the hands held (:data:`HAND_GAP_M`, wrists apart). Hands
+    apart in takes placed apart (walking up to each other) are no contact. Every other
+    pair is the **offset**
+    B − A as captured at its frames, moved by the mean move the contacts ask of B's root
+    (one rigid move: no turn left to fit); without contacts the captured spacing is kept
+    up to :data:`APART_M` (:data:`SPACING_M` where the takes overlap as captured, and then
+    no keyframe closer than the lower bound of :data:`APART_M`). Each relation is a dict:
+    ``kind``,
+    ``joints`` and ``gap`` (contact) or ``offset`` (offset), and ``why``."""
+    from ..geometry import horizontal
+    from ..method import relations as rl
+
     up = int(take_a.up)
     g = ground_axes(up)
-    cur = np.asarray(current, dtype=float).reshape(-1, 3).copy()
-    cur[:, up] = 0.0
-    mean = cur.mean(axis=0)
-    dist = float(np.linalg.norm(mean))
-    u = mean / dist if dist > 1e-3 else np.eye(3)[g[0]]
-    reach = []
-    for ea, eb in pairs:
-        if ea.kind in _HAND_KINDS and eb.kind in _HAND_KINDS:
-            ra, rb = _reach(take_a, ea.frame), _reach(take_b, eb.frame)
-            reach.append(float(np.clip(ra + rb, *HANDS_APART_M)) if ra > 0 and rb > 0
-                         else np.nan)
+    cur = np.array([horizontal(np.asarray(take_b.root[eb.frame]) - take_a.root[ea.frame], up)
+                    for ea, eb in pairs]).reshape(-1, 3)
+    overlap = len(cur) > 0 and float(np.median(np.linalg.norm(cur, axis=1))) < OVERLAP_M
+    rows: list[dict[str, Any]] = []
+    moves = []
+    for k, (ea, eb) in enumerate(pairs):
+        if not (ea.kind in _HAND_KINDS and eb.kind in _HAND_KINDS and ea.joint and eb.joint
+                and take_a.skeleton is not None and take_b.skeleton is not None):
+            rows.append({"kind": "offset"})
+            continue
+        ra, rb = take_a.root[ea.frame], take_b.root[eb.frame]
+        ja, jb = _joint(take_a, ea.joint, ea.frame), _joint(take_b, eb.joint, eb.frame)
+        a, b = horizontal(ja - ra, up), horizontal(jb - rb, up)
+        roots = horizontal(rb - ra, up)
+        apart = float(np.linalg.norm(horizontal(jb - ja, up)))
+        u = rl.unit(roots)
+        if u is not None and np.linalg.norm(roots) >= ROOTS_APART_M and \
+                apart <= CAPTURED_CONTACT_M:
+            gap = float(np.clip(horizontal(jb - ja, up) @ u, 0.0, CAPTURED_CONTACT_M))
+            why = (f"{ea.joint} and {eb.joint} meet as captured ({apart * 100:.0f} cm apart): "
+                   "kept")
+        elif not overlap:        # placed apart and the hands apart: no contact here
+            rows.append({"kind": "offset"})
+            continue
         else:
-            reach.append(np.nan)
-    hands = np.array(reach, dtype=float)
-    if np.isfinite(hands).any():
-        target = float(np.nanmean(hands))
-        moved = (f"B moved so that they stand {target:.2f} m apart on average, as far as "
-                 "their hands reach where they meet")
-    elif dist < APART_M[0]:
-        target = SPACING_M
-        moved = (f"B moved {SPACING_M:g} m from A: {dist:.2f} m apart as captured, they "
-                 "would overlap")
-    elif dist > APART_M[1]:
-        target = APART_M[1]
-        moved = f"B brought to {APART_M[1]:g} m from A ({dist:.2f} m apart as captured)"
+            gap = HAND_GAP_M
+            why = (f"{ea.joint} reaches as {eb.joint} does: they hold, wrists "
+                   f"{HAND_GAP_M * 100:.0f} cm apart")
+        fallback = u if u is not None else np.eye(3)[g[0]]
+        off = rl.contact_offset(a, b, gap, fallback)
+        assert off is not None
+        moves.append(off - cur[k])
+        rows.append({"kind": "contact", "joints": (ea.joint, eb.joint),
+                     "gap": round(gap, 3), "why": why, "offset_m": off})
+    mean = cur.mean(axis=0) if len(cur) else np.zeros(3)
+    dist = float(np.linalg.norm(mean))
+    if moves:
+        delta = np.mean(moves, axis=0)
+        d = float(np.linalg.norm(delta))
+        moved = ("as captured: the hands meet where they did" if d < 0.05 else
+                 f"B moved {d:.2f} m so that the hands meet where they reach for each other")
+        off = cur + delta
     else:
-        target = dist
-        moved = f"as captured ({dist:.2f} m apart on average)"
-    off = cur + (u * target - mean)
-    extra = 0.0
-    for _ in range(3):    # no keyframe closer than APART_M[0]: torsos would meet
-        short = APART_M[0] - float(np.linalg.norm(off, axis=1).min())
-        if short <= 1e-3:
-            break
-        extra += short
-        off = cur + (u * (target + extra) - mean)
-    if extra:
-        moved += f", then {extra:.2f} m farther so no keyframe is closer than {APART_M[0]:g} m"
-    whys = []
-    for h, o in zip(hands, off, strict=True):
-        d = float(np.linalg.norm(o))
-        whys.append(f"{d:.2f} m apart" + (f" (hands meet: reaches {h:.2f} m)"
-                                          if np.isfinite(h) else ""))
-    return off, whys, moved
+        u = mean / dist if dist > 1e-3 else np.eye(3)[g[0]]
+        if overlap:
+            target = SPACING_M
+            moved = (f"B moved {SPACING_M:g} m from A: {dist:.2f} m apart as captured, they "
+                     "would overlap")
+        elif dist > APART_M[1]:
+            target = APART_M[1]
+            moved = f"B brought to {APART_M[1]:g} m from A ({dist:.2f} m apart as captured)"
+        else:
+            target = dist
+            moved = f"as captured ({dist:.2f} m apart on average)"
+        off = cur + (u * target - mean)
+        extra = 0.0
+        if overlap:              # B was placed by us: no keyframe where torsos would meet
+            for _ in range(3):
+                short = APART_M[0] - float(np.linalg.norm(off, axis=1).min())
+                if short <= 1e-3:
+                    break
+                extra += short
+                off = cur + (u * (target + extra) - mean)
+        if extra:
+            moved += (f", then {extra:.2f} m farther so no keyframe is closer than "
+                      f"{APART_M[0]:g} m")
+    for k, row in enumerate(rows):
+        if row["kind"] == "offset":
+            row["offset"] = [round(float(x), 4) for x in off[k]]
+            row["why"] = f"{float(np.linalg.norm(off[k])):.2f} m apart"
+    return rows, moved
+
+
+def _relation_table(row: dict[str, Any], a: str, b: str, **head: Any) -> dict[str, Any]:
+    """A relation row of :func:`implied_relations` as a scene table (its comment on its
+    value): ``contact = { A = .., B = .. }`` and ``gap``, or ``offset``."""
+    out = dict(head)
+    from .scene_file import inline
+
+    if row["kind"] == "contact":
+        c = inline({a: row["joints"][0], b: row["joints"][1]})
+        c.comment(row["why"])
+        out["contact"] = c
+        out["gap"] = row["gap"]
+    else:
+        o = tomlkit.item(row["offset"])
+        o.comment(f"{b} - {a}: {row['why']}")
+        out["offset"] = o
+    return out
+
+
+def _pair_frames(ta: Any, tb: Any, sug: Suggestion) -> list[tuple[Event, Event]]:
+    """The suggestion's pairs, or, where nothing matched, the end of the span both takes
+    have (their last frames, or the shorter's end in the longer)."""
+    if sug.pairs:
+        return list(sug.pairs)
+    da, db = (ta.n_frames - 1) / ta.fps, (tb.n_frames - 1) / tb.fps
+    end = min(da, db)
+    la, lb = min(ta.n_frames - 1, int(round(end * ta.fps))), min(tb.n_frames - 1,
+                                                                 int(round(end * tb.fps)))
+    return [(Event(la, la / ta.fps, "end", "end of the span both takes have", 0.0),
+             Event(lb, lb / tb.fps, "end", "end of the span both takes have", 0.0))]
+
+
+def _length_note(ta: Any, tb: Any) -> tuple[str, str] | None:
+    da, db = (ta.n_frames - 1) / ta.fps, (tb.n_frames - 1) / tb.fps
+    span = shared_span(da, db)
+    if span is None:
+        return None
+    long_, short = (ta, tb) if da > db else (tb, ta)
+    return (f"{ta.name} lasts {da:.1f} s and {tb.name} {db:.1f} s: the keyframes lie in the "
+            f"{span:.1f} s both have, and after them {long_.name} plays on alone at its own "
+            "speed",
+            f"to pair later moments of {long_.name} with {short.name}'s, pick the keyframes "
+            "by hand (kinesync studio)")
+
+
+def _heights(takes: list[Any]) -> dict[str, float]:
+    from ..method.contacts import estimate_floor
+    from ..plausibility import standing_height
+
+    return {t.name: standing_height(t, float(estimate_floor(t.bottom)))[0] for t in takes}
+
+
+def _speed_notes(text: str, scene_path: Path, takes: list[Any]) -> list[tuple[str, str]]:
+    """The segments of the starter scene (its text) whose composition would play a
+    performer beyond 1 ± :data:`WARN_SPEED` (its timing step: Table 1 over its events)."""
+    import dataclasses
+    import tomllib
+
+    from ..compose import airborne_test, event_knots
+    from ..method.timing import compose_event_timing
+    from ..scene import parse_scene
+
+    sc = parse_scene(tomllib.loads(text), scene_path)
+    knots = event_knots(sc, takes)
+    placed = [dataclasses.replace(t, keyframes=k.frames, event_of=k.events)
+              for t, k in zip(takes, knots, strict=True)]
+    _, _, airborne, _ = airborne_test(sc, placed)
+    events = sc.all_events
+    tm = compose_event_timing([(k.frames, k.events) for k in knots],
+                              np.array([t.fps for t in takes]), airborne, len(events),
+                              sc.timing.policy, sc.timing.round_rates, sc.names, None,
+                              [e.title for e in events])
+    out = []
+    for t, pt in zip(takes, tm.performers, strict=True):
+        for j in range(len(pt.knots) - 1):
+            x = float(pt.speed[j])
+            if abs(x - 1.0) > WARN_SPEED:
+                a, b = (events[int(e)] for e in pt.events[j: j + 2])
+                where = (f"in segment {j + 1}" if a.keyframe is not None
+                         and b.keyframe is not None else f"from {a.title} to {b.title}")
+                out.append((f"{t.name} plays at {x:.2f}× its captured speed {where} "
+                            f"(frames {pt.knots[j]}-{pt.knots[j + 1]})",
+                            "move a keyframe so the segments last about as long, or bound "
+                            "the speed with [timing] max_speed_change"))
+    return out
+
+
+def starter(data: dict[str, Any], scene_path: str | Path, *, out_dir: str | Path | None = None,
+            n_max: int = 12) -> Starter:
+    """A complete starter scene for the performers of ``data`` (a scene's tables whose
+    performers need only their take: ``bvh`` and/or ``mesh``, ``units``, a mesh's ``fps``)
+    read from ``scene_path``. Two performers get shared keyframes: the suggested keyframe
+    pairs (:func:`suggest`) and the relation each implies (:func:`implied_relations`: a
+    contact where hands reach for each other, else the captured offset), each commented
+    with why; three or more get ``[[events]]`` between each performer and the next, found
+    the same way. Every other table is kept; paths are rewritten relative to ``out_dir``
+    (where the starter is written). ``kinesync edit`` composes it as it stands."""
+    import textwrap
+
+    from ..scene import check_files, parse_scene
+    from ..take import load_take
+    from .scene_file import scene_document, scene_text
+
+    scene_path = Path(scene_path)
+    prov = parse_scene(_provisional(data), scene_path)
+    check_files(prov)
+    takes = [load_take(p, prov.up, prov.base_dir) for p in prov.performers]
+    names = [t.name for t in takes]
+    h = prov.timing.airborne_height
+    sugs = [suggest_pair(ta, tb, h, n_max) for ta, tb in zip(takes[:-1], takes[1:],
+                                                             strict=True)]
+    notes = [n for n in (_length_note(ta, tb) for ta, tb in zip(takes[:-1], takes[1:],
+                                                                strict=True)) if n]
+    performers = []
+    base = scene_path.parent
+    out = Path(out_dir) if out_dir is not None else None
+    relations: list[dict[str, Any]] = []
+    events: list[dict[str, Any]] = []
+    moved_all = []
+    used: dict[str, set[int]] = {n: set() for n in names}
+    keys: dict[str, list[int]] = {}
+    for ta, tb, sug in zip(takes[:-1], takes[1:], sugs, strict=True):
+        pairs = [(ea, eb) for ea, eb in _pair_frames(ta, tb, sug)
+                 if ea.frame not in used[ta.name] and eb.frame not in used[tb.name]]
+        if not pairs:          # one moment each pair has, at frames no other event took
+            (ea, eb), = _pair_frames(ta, tb, dataclasses.replace(sug, pairs=[]))
+            fa = max(f for f in range(ea.frame + 1) if f not in used[ta.name])
+            fb = max(f for f in range(eb.frame + 1) if f not in used[tb.name])
+            pairs = [(dataclasses.replace(ea, frame=fa, time_s=fa / ta.fps),
+                      dataclasses.replace(eb, frame=fb, time_s=fb / tb.fps))]
+        rows, moved = implied_relations(ta, tb, pairs)
+        moved_all.append(f"{tb.name}: {moved}" if len(takes) > 2 else moved)
+        for (ea, eb), row in zip(pairs, rows, strict=True):
+            used[ta.name].add(ea.frame)
+            used[tb.name].add(eb.frame)
+            why = (f"{ta.name} frame {ea.frame} ({ea.time_s:.2f} s): {ea.reason}; "
+                   f"{tb.name} frame {eb.frame} ({eb.time_s:.2f} s): {eb.reason}")
+            if len(takes) == 2:
+                k = tomlkit.item(len(relations) + 2)
+                k.comment(why)
+                relations.append(_relation_table(row, ta.name, tb.name, keyframe=k,
+                                                 between=[ta.name, tb.name]))
+            else:
+                from .scene_file import inline
+
+                at = inline({ta.name: ea.frame, tb.name: eb.frame})
+                at.comment(why)
+                events.append(_relation_table(row, ta.name, tb.name, at=at))
+        if len(takes) == 2:
+            keys = {ta.name: [0] + [ea.frame for ea, _ in pairs],
+                    tb.name: [0] + [eb.frame for _, eb in pairs]}
+    for p in data["performers"]:
+        row_ = {k: v for k, v in p.items() if k != "keyframes"}
+        for field_name in ("bvh", "mesh"):
+            if isinstance(row_.get(field_name), str):
+                row_[field_name] = _rebase(row_[field_name], base, out)
+        if keys:
+            row_["keyframes"] = keys[row_["name"]]
+        order = [f for f in ("name", "bvh", "mesh", "fps", "units", "root", "keyframes")
+                 if f in row_]
+        performers.append({f: row_[f] for f in order + [f for f in row_ if f not in order]})
+    sc = dict(data.get("scene") or {})
+    tables = {k: v for k, v in data.items()
+              if k not in ("scene", "performers", "relations", "events", "timing",
+                           "placement", "path", "evaluation")}
+    found = sum(len(x.pairs) for x in sugs)
+    who = " and ".join(names) if len(names) == 2 else ", ".join(names)
+    n_contacts = sum(1 for r in relations + events if "contact" in r)
+    head = textwrap.wrap(
+        f"kinesync suggest: a starter scene for {who}, from their takes alone. "
+        + (f"{found} moment{'s' if found != 1 else ''} both takes of a pair mark alike "
+           "(the comment on each says which), "
+           if found else "No matching moments were found: the ends of the span the takes "
+           "share pair up, ")
+        + (f"{n_contacts} of them hands that reach for each other (a contact), "
+           if n_contacts else "")
+        + ("each with the relation it implies: " if found else "with ")
+        + "; ".join(moved_all) + ". "
+        + ("Each performer meets the next in the list ([[events]]): change `at` to who "
+           "meets whom. " if len(takes) > 2 else "")
+        + "Look at it (kinesync edit, then kinesync view) and edit keyframes and relations "
+        "to the interaction you mean.", 86)
+    heights = _heights(takes)
+    doc = scene_document(performers, relations, events=events, up=sc.get("up", "y"),
+                         output_fps=sc.get("output_fps"), preset=sc.get("preset"),
+                         floor=sc.get("floor"), timing=data.get("timing"),
+                         placement=data.get("placement"), path=data.get("path"),
+                         evaluation=data.get("evaluation"), comment="\n".join(head))
+    for name, table_ in tables.items():
+        doc.add(name, table_)
+    text = scene_text(doc)
+    notes += _speed_notes(text, scene_path, takes)
+    from ..plausibility import height_note
+
+    units = {p.name: p.metres_per_unit for p in prov.performers}
+    hn = height_note(heights, units)
+    if hn:
+        msg, hint = hn.split(": check", 1)
+        notes.append((msg, "check" + hint))
+    return Starter(text=text, pairs=sugs, heights=heights, notes=notes)
 
 
 def _rebase(p: str, base: Path, out_dir: Path | None) -> str:
@@ -609,97 +920,22 @@ def _relative(p: Path, out_dir: Path) -> str:
     return os.path.relpath(a, d).replace(os.sep, "/")
 
 
-def starter(data: dict[str, Any], scene_path: str | Path, *, out_dir: str | Path | None = None,
-            n_max: int = 12) -> tuple[str, Suggestion]:
-    """A complete starter scene (TOML text) for the two performers of ``data`` (a scene's
-    tables whose performers need only their take: ``bvh`` and/or ``mesh``, ``units``, a
-    mesh's ``fps``) read from ``scene_path``: the suggested keyframe pairs (:func:`suggest`)
-    and the relation each implies (:func:`implied_offset`), each commented with why it was
-    chosen, every other table kept. Paths are rewritten relative to ``out_dir`` (where the
-    starter is written). ``kinesync edit`` composes it as it stands."""
-    from ..scene import check_files, parse_scene
-    from ..take import load_take
-    from .scene_file import scene_document, scene_text
-
-    scene_path = Path(scene_path)
-    prov = parse_scene(_provisional(data), scene_path)
-    if len(prov.performers) != 2:
-        raise InputError(
-            f"a starter scene is made for two performers, the scene has "
-            f"{len(prov.performers)}", file=scene_path, where="performers",
-            hint="suggest the pairs two at a time, then join the scenes by hand")
-    check_files(prov)
-    takes = [load_take(p, prov.up, prov.base_dir) for p in prov.performers]
-    sug = suggest(prov, takes, n_max=n_max)
-    ta, tb = takes
-    a, b = sug.names
-    pairs = list(sug.pairs)
-    ka, kb = list(sug.keyframes[a]), list(sug.keyframes[b])
-    if not pairs:      # nothing matched: the takes' last frames
-        la, lb = ta.n_frames - 1, tb.n_frames - 1
-        pairs = [(Event(la, la / ta.fps, "end", "last frame", 0.0),
-                  Event(lb, lb / tb.fps, "end", "last frame", 0.0))]
-        ka, kb = [0, la], [0, lb]
-    current = np.asarray(tb.root)[kb[1:]] - np.asarray(ta.root)[ka[1:]]
-    offsets, whys, moved = implied_offsets(ta, tb, pairs, current)
-    relations = []
-    for k, ((ea, eb), off, why) in enumerate(zip(pairs, offsets, whys, strict=True), 2):
-        key = tomlkit.item(k)
-        key.comment(f"{a} frame {ea.frame} ({ea.time_s:.2f} s): {ea.reason}; "
-                    f"{b} frame {eb.frame} ({eb.time_s:.2f} s): {eb.reason}")
-        offset = tomlkit.item([round(float(x), 4) for x in off])
-        offset.comment(f"{b} - {a}: {why}")
-        relations.append({"keyframe": key, "between": [a, b], "offset": offset})
-    base = scene_path.parent
-    out = Path(out_dir) if out_dir is not None else None
-    performers = []
-    for p, keys in zip(data["performers"], (ka, kb), strict=True):
-        row = {k: v for k, v in p.items() if k != "keyframes"}
-        for field_name in ("bvh", "mesh"):
-            if isinstance(row.get(field_name), str):
-                row[field_name] = _rebase(row[field_name], base, out)
-        row["keyframes"] = keys
-        order = [f for f in ("name", "bvh", "mesh", "fps", "units", "root", "keyframes")
-                 if f in row]
-        performers.append({f: row[f] for f in order + [f for f in row if f not in order]})
-    sc = dict(data.get("scene") or {})
-    tables = {k: v for k, v in data.items()
-              if k not in ("scene", "performers", "relations", "timing", "placement",
-                           "path", "evaluation")}
-    found = len(sug.pairs)
-    import textwrap
-
-    head = textwrap.wrap(
-        f"kinesync suggest: a starter scene for {a} and {b}, from their takes alone. "
-        + (f"{found} keyframe pair{'s' if found != 1 else ''}, each a moment both takes "
-           "mark alike (the comment on its relation says which), "
-           if found else "No matching moments were found: the takes' last frames pair up, ")
-        + f"and the relation each implies: {b} - {a} as captured at those frames, with "
-        f"{moved}. Look at it (kinesync edit, then kinesync view) and edit keyframes and "
-        "offsets to the interaction you mean.", 86)
-    doc = scene_document(performers, relations, up=sc.get("up", "y"),
-                         output_fps=sc.get("output_fps"), preset=sc.get("preset"),
-                         floor=sc.get("floor"), timing=data.get("timing"),
-                         placement=data.get("placement"), path=data.get("path"),
-                         evaluation=data.get("evaluation"), comment="\n".join(head))
-    for name, table_ in tables.items():
-        doc.add(name, table_)
-    return scene_text(doc), sug
-
-
 def new_scene_tables(paths: list[Path], out_dir: Path, *, names: list[str] | None = None,
                      units: list[str] | None = None, fps: float | None = None,
                      up: str | None = None) -> dict[str, Any]:
-    """The tables of a bare scene (no keyframes, no relations) for the takes at ``paths``
+    """The tables of a bare scene (no keyframes, no relations) for the two or more takes at
+    ``paths``
     (a ``.bvh`` file; a folder or pattern of mesh frames, which needs ``fps``), to be
     written in ``out_dir``: performers named ``names`` (A, B, ...), their units given or
     guessed from the standing height (:func:`kinesync.plausibility.likely_unit`), the up
     axis given or the one a skeleton is tallest along."""
     from ..plausibility import axis_extents, likely_unit
 
-    if len(paths) != 2:
-        raise InputError(f"give two takes, got {len(paths)}", where="takes",
+    if len(paths) < 2:
+        raise InputError(f"give two or more takes, got {len(paths)}", where="takes",
                          hint="kinesync new A.bvh B.bvh --out scene.toml")
+    if len(paths) > 26 and not names:
+        raise InputError(f"{len(paths)} takes: name them with --names", where="--names")
     names = list(names) if names else [chr(ord("A") + i) for i in range(len(paths))]
     if len(names) != len(paths):
         raise InputError(f"--names gives {len(names)} names for {len(paths)} takes",
