@@ -169,3 +169,85 @@ def test_hold_moves_displacement_off_planted_steps():
                               path.hold_weights(np.ones(m, bool), 1e6))[:, 0]
     assert np.diff(even) == pytest.approx(np.full(m, 1 / m), abs=1e-4)
     assert path.hold_weights(planted, 0.0) is None
+
+
+def dense_tied(c, c0bar, cmbar, w, gamma, hold, weight, target, tied):
+    """Independent reference of the tied pull: eq. 8 (with the hold rows) plus the pull rows
+    sqrt(weight_i)(D_i - target_i) as a least-squares problem in one unknown per run of tied
+    steps of the correction to the untied optimum (a run reaching an end is fixed at 0)."""
+    m = c.shape[0] - 1
+    base = dense_solution(c, c0bar, cmbar, w, gamma, hold)
+    d0 = base - c
+    group = np.concatenate([[0], np.cumsum(~tied)])
+    ids = [g for g in np.unique(group) if g not in (group[0], group[-1])]
+    P = np.zeros((m + 1, len(ids)))
+    for k, g in enumerate(ids):
+        P[group == g, k] = 1.0
+    rows = []
+    for i in range(1, m):
+        ra = np.zeros(m + 1)
+        ra[[i - 1, i, i + 1]] = [1, -2, 1]
+        rv = np.zeros(m + 1)
+        rv[[i - 1, i + 1]] = [-0.5, 0.5]
+        rows += [np.sqrt(gamma) * ra, np.sqrt((1 - gamma) * w[i - 1]) * rv]
+    for i in range(m):
+        rh = np.zeros(m + 1)
+        rh[[i, i + 1]] = [-1.0, 1.0]
+        rows.append(np.sqrt(hold[i]) * rh)
+    M = np.array(rows)
+    out = base.copy()
+    if not ids:
+        return out
+    for ax in range(c.shape[1]):
+        # eq. 8's rows are zero-residual-gradient at the base: only the correction counts
+        pw = np.sqrt(weight[1:m])
+        A = np.vstack([M @ P, pw[:, None] * P[1:m]])
+        rhs = np.concatenate([np.zeros(len(M)), pw * (target[1:m, ax] - d0[1:m, ax])])
+        z = np.linalg.lstsq(A, rhs, rcond=None)[0]
+        out[:, ax] += P @ z
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 40), st.integers(0, 10_000))
+def test_tied_pull_is_the_constrained_optimum(m, seed):
+    """The clearance pull with tied (planted) steps: the banded solve equals an independent
+    dense least-squares solve over one unknown per tied run, the displacement changes
+    nowhere on a tied step (the planted foot stays where eq. 8 puts it), the ends hold, and
+    no pulled frame means no change at all."""
+    rng = np.random.default_rng(seed)
+    c = np.cumsum(rng.normal(scale=0.02, size=(m + 1, 2)), axis=0)
+    w = rng.uniform(0, 1, size=m - 1)
+    hold = np.where(rng.uniform(size=m) < 0.5, 3.0, 0.0)
+    tied = rng.uniform(size=m) < 0.5
+    weight = np.where(rng.uniform(size=m + 1) < 0.3, 100.0, 0.0)
+    target = rng.normal(scale=0.2, size=(m + 1, 2))
+    c0, cm = c[0] + rng.normal(size=2), c[m] + rng.normal(size=2)
+    base = path.solve_segment(c, c0, cm, w, 0.5, hold)
+    out = path.solve_segment(c, c0, cm, w, 0.5, hold, (weight, target), tied)
+    assert out == pytest.approx(dense_tied(c, c0, cm, w, 0.5, hold, weight, target, tied),
+                                abs=1e-8)
+    assert np.abs(np.diff(out - base, axis=0)[tied]).max(initial=0.0) < 1e-12
+    assert np.abs(out[[0, -1]] - base[[0, -1]]).max() < 1e-12
+    none = path.solve_segment(c, c0, cm, w, 0.5, hold, (np.zeros(m + 1), target), tied)
+    assert np.array_equal(none, base)
+
+
+def test_tied_pull_moves_a_planted_run_whole():
+    """A pull on one frame of a planted run moves the whole run by one vector, its
+    neighbours follow smoothly; a run that holds a keyframe does not move at all."""
+    m = 30
+    c = np.zeros((m + 1, 1))
+    w = np.full(m - 1, 0.5)
+    tied = np.zeros(m, dtype=bool)
+    tied[10:15] = True             # frames 10..15 planted
+    tied[:4] = True                # frames 0..4: planted at the first keyframe
+    weight = np.zeros(m + 1)
+    weight[[2, 12]] = 100.0
+    target = np.zeros((m + 1, 1))
+    target[[2, 12]] = 0.3
+    d = path.solve_segment(c, np.zeros(1), np.zeros(1), w, 0.5, None, (weight, target),
+                           tied)[:, 0]
+    assert np.ptp(d[10:16]) < 1e-12 and 0.25 < d[12] <= 0.3
+    assert np.abs(d[:5]).max() < 1e-12             # held by the keyframe's planted foot
+    assert 0.0 < d[9] < d[10] and 0.0 < d[16] < d[15]

@@ -105,7 +105,8 @@ def _hessian_band(w: np.ndarray, gamma: float, hold: np.ndarray | None = None) -
 
 def solve_segment(c: np.ndarray, c0bar: np.ndarray, cmbar: np.ndarray, w: np.ndarray,
                   gamma: float, hold: np.ndarray | None = None,
-                  pull: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+                  pull: tuple[np.ndarray, np.ndarray] | None = None,
+                  tied: np.ndarray | None = None) -> np.ndarray:
     """Exact optimum of eq. 8: the edited path C̄_0..C̄_m (m+1, d) for original c (m+1, d),
     placed ends c0bar, cmbar (d,), weights w (m-1,) and γ in (0, 1].
 
@@ -113,7 +114,19 @@ def solve_segment(c: np.ndarray, c0bar: np.ndarray, cmbar: np.ndarray, w: np.nda
     axis; the right-hand sides differ). ``hold`` (m,) adds the contact-hold term.
     ``pull = (weight (m+1,), target (m+1, d))`` adds the clearance pull (docs/method.md
     eq. 19) ``Σ_i weight_i |D_i - target_i|²`` on the interior points: diagonal, so the
-    matrix stays pentadiagonal; the ends stay fixed."""
+    matrix stays pentadiagonal; the ends stay fixed. ``tied`` (m,) bool, with a pull:
+    the steps on which the pull may not change the displacement (a planted foot), a
+    constraint, not a weight: the result is the optimum without the pull plus the
+    correction of :func:`tied_correction`, constant over every run of tied steps (and
+    zero on a run that reaches an end)."""
+    if pull is not None and tied is not None:
+        base = solve_segment(c, c0bar, cmbar, w, gamma, hold)
+        d = base - np.asarray(c, dtype=float)
+        weight = np.asarray(pull[0], dtype=float)
+        if not weight[1:-1].any():
+            return base
+        return base + tied_correction(_hessian_band(np.asarray(w, dtype=float), gamma, hold),
+                                      weight, np.asarray(pull[1], dtype=float) - d, tied)
     c = np.asarray(c, dtype=float)
     m = c.shape[0] - 1
     d0 = np.asarray(c0bar, dtype=float) - c[0]
@@ -144,6 +157,50 @@ def solve_segment(c: np.ndarray, c0bar: np.ndarray, cmbar: np.ndarray, w: np.nda
 
     d = solveh_banded(ab, rhs, check_finite=False)
     return c + np.vstack([d0, d, dm])
+
+
+def tied_correction(band: np.ndarray, weight: np.ndarray, target: np.ndarray,
+                    tied: np.ndarray) -> np.ndarray:
+    """The pull's correction δ (m+1, d) to an optimum D* of eq. 8 over D_0..D_m: the
+    minimiser of ``δᵀ H δ + Σ_i weight_i |δ_i - target_i|²`` (H/2 of eq. 8, ``band`` its
+    upper band (3, m+1) as :func:`_hessian_band` gives it) subject to δ_0 = δ_m = 0 and
+    δ_{i+1} = δ_i on every ``tied`` step i (m,). D* + δ is then the optimum of eq. 8 plus
+    the pull under those constraints: eq. 8's gradient vanishes at D* on the interior, so
+    f(D* + δ) = f(D*) + δᵀ H δ. The tied frames of a run share one unknown; the runs are
+    consecutive, so the reduced matrix PᵀHP stays pentadiagonal: one banded solve."""
+    m = band.shape[1] - 1
+    steps = np.asarray(tied, dtype=bool)
+    start = np.ones(m + 1, dtype=bool)
+    start[1:] = ~steps
+    g = np.cumsum(start) - 1                       # group of every frame, nondecreasing
+    lo, hi = int(g[0]), int(g[-1])                 # the groups of the ends: fixed
+    n = hi - lo - 1                                # free groups
+    out = np.zeros((m + 1, target.shape[1]))
+    if n <= 0:
+        return out
+    gi = g - lo - 1                                # free index, -1 / n on the fixed groups
+    free = (gi >= 0) & (gi < n)
+    h = band.copy()
+    h[2] += np.where(free, weight, 0.0)
+    ab = np.zeros(3 * n)
+    for o in range(3):                             # H[j-o, j] for j >= o
+        j = np.arange(o, m + 1)
+        r, col = gi[j - o], gi[j]
+        ok = (r >= 0) & (r < n) & (col >= 0) & (col < n)
+        val = h[2 - o, j][ok] * (1.0 if o == 0 else 2.0)
+        r, col = r[ok], col[ok]
+        same = r == col                            # both in one group: a diagonal entry
+        ab += np.bincount(2 * n + col[same], weights=val[same], minlength=3 * n)
+        off = ~same                                # col - r in 1..o: the upper band
+        ab += np.bincount((2 - (col[off] - r[off])) * n + col[off], weights=0.5 * val[off],
+                          minlength=3 * n)
+    rhs = np.stack([np.bincount(gi[free], weights=(weight * target[:, a])[free], minlength=n)
+                    for a in range(target.shape[1])], axis=1)
+    from scipy.linalg import solveh_banded
+
+    z = solveh_banded(ab.reshape(3, n), rhs, check_finite=False)
+    out[free] = z[gi[free]]
+    return out
 
 
 def initial_guess(c: np.ndarray, c0bar: np.ndarray, cmbar: np.ndarray) -> np.ndarray:
