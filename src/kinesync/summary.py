@@ -92,11 +92,37 @@ def warnings(result: Result) -> list[dict[str, Any]]:
     return out
 
 
+def _overlap_words(a: str, b: str, parts: str) -> str:
+    """``"arm|torso"`` of performers a and b in words: "A's arm into B's torso"."""
+    pa, pb = parts.split("|")
+    if pa == pb:
+        return f"their {pa}s" if pa != "body" else "their bodies"
+    if pb == "torso" or (pb == "body" and pa != "torso"):
+        return f"{a}'s {pa} into {b}'s {pb}"
+    if pa in ("torso", "body"):
+        return f"{b}'s {pb} into {a}'s {pa}"
+    return f"{a}'s {pa} and {b}'s {pb}"
+
+
+def _parts_said(a: str, b: str, parts: dict[str, float], warn: float) -> list[str]:
+    """The part pairs deeper than ``warn``, deepest first, each with its own depth."""
+    deep = sorted(((d, k) for k, d in parts.items() if d > warn), key=lambda x: (-x[0], x[1]))
+    said = [f"{_overlap_words(a, b, k)} by {d * 100:.0f} cm" for d, k in deep[:3]]
+    return said + ([f"{len(deep) - 3} more"] if len(deep) > 3 else [])
+
+
+def _listed(items: list[int]) -> str:
+    return ", ".join(map(str, items[:-1])) + (" and " if len(items) > 1 else "") + str(items[-1])
+
+
 def overlap_warnings(result: Result) -> list[dict[str, Any]]:
     """``overlap``: two performers' bodies (method/clearance.py capsules) overlap deeper than
-    ``[clearance] warn_depth`` in the composition: where (segments, output frames), how
-    deep, whether torsos are involved and whether a relation holds them there (the relation
-    wins over ``[path] clearance``)."""
+    ``[clearance] warn_depth`` in the composition: where (segments, output frames), which
+    parts with their own depths (``parts_depth_m``: A's arm into B's torso, their torsos),
+    and the keyframes whose relations put the bodies there (``keyframes``: those whose own
+    relation overlaps them, else the keyframes around the overlap), with why the path's
+    clearance left it (a relation wins over it, limbs may touch, a planted foot is not slid,
+    the tail moves rigidly)."""
     from .method.clearance import output_runs
 
     c = result.clearance
@@ -104,6 +130,7 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
         return []
     warn = result.scene.clearance.warn_depth
     apart = c.get("apart") or {}
+    on = bool(result.scene.path_params.clearance)
     out: list[dict[str, Any]] = []
     for key, pair in c["after"]["pairs"].items():
         if pair["max_depth_m"] <= warn:
@@ -111,35 +138,69 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
         d = np.array([np.nan if x is None else x for x in pair["distance_m"]])
         frames = output_runs(np.nan_to_num(-d, nan=0.0) > warn, c["after"].get("stride", 1),
                              c["after"].get("frames"))
-        segs = [s["index"] for s in pair["segments"] if s["max_depth_m"] > warn]
+        seg_rows = [s for s in pair["segments"] if s["max_depth_m"] > warn]
+        segs = [s["index"] for s in seg_rows]
         a, b = pair["between"]
-        torso = pair["torso_max_depth_m"] > warn
-        keys = [k + 1 for k, x in enumerate((apart.get("keyframe_depth_m") or {}).get(key, []))
-                if x > warn]
+        parts: dict[str, float] = {}
+        for s in seg_rows:
+            for k, v in (s.get("parts_depth_m") or {}).items():
+                parts[k] = max(parts.get(k, 0.0), v)
+        if not parts:    # a report without parts: the deepest overlap, torso or not
+            parts = {("torso|torso" if pair["torso_max_depth_m"] > warn else "limb|limb"):
+                     pair["max_depth_m"]}
+        torso = any("torso" in k.split("|") or "body" in k.split("|")
+                    for k, v in parts.items() if v > warn)
+        said = _parts_said(a, b, parts, warn) or [f"by up to {pair['max_depth_m'] * 100:.0f} cm"]
+        n_keys = len(pair["segments"])
+        around = sorted({k for s in segs for k in (s, s + 1) if k <= n_keys})
+        key_rows = {kr["index"]: kr for kr in pair.get("keyframes") or []}
+        if not key_rows:   # an older report: the relations' depth the pull saw
+            key_rows = {k + 1: {"index": k + 1, "max_depth_m": x, "parts_depth_m": {}}
+                        for k, x in enumerate((apart.get("keyframe_depth_m") or {})
+                                              .get(key, []))}
+        deep = [k for k in around if k in key_rows and key_rows[k]["max_depth_m"] > warn]
         shown = ", ".join(f"{f0}-{f1}" if f1 > f0 else f"{f0}" for f0, f1 in frames[:6])
         more = f" and {len(frames) - 6} more" if len(frames) > 6 else ""
-        msg = (f"{a} and {b} overlap by up to {pair['max_depth_m'] * 100:.0f} cm"
-               f"{' (torso into torso)' if torso else ' (limbs)'} in segment"
+        msg = (f"{a} and {b} overlap: {', '.join(said)}, in segment"
                f"{'s' if len(segs) > 1 else ''} {', '.join(map(str, segs))}, output frame"
                f"{'' if len(frames) == 1 and frames[0][0] == frames[0][1] else 's'} "
                f"{shown}{more} (warned from {warn * 100:g} cm)")
-        if keys:
-            msg += (f"; the relations at keyframe{'s' if len(keys) > 1 else ''} "
-                    f"{', '.join(map(str, keys))} put their torsos into each other, and a "
-                    "relation wins over the clearance")
-        if torso and result.scene.path_params.clearance:
-            hint = ("move the relation's offset apart at the keyframes named, or add a "
-                    "keyframe where they stand apart")
+        if deep:
+            why = []
+            for k in deep:
+                kp = _parts_said(a, b, key_rows[k].get("parts_depth_m") or {}, warn)
+                why.append(f"keyframe {k} ({', '.join(kp)})" if kp else f"keyframe {k}")
+            msg += (f"; the relation{'s' if len(deep) > 1 else ''} at {', '.join(why)} "
+                    f"put{'' if len(deep) > 1 else 's'} them there, and a relation wins "
+                    "over the clearance")
+            keys = deep
+        else:
+            keys = around
+            msg += (f"; between keyframe{'s' if len(keys) > 1 else ''} {_listed(keys)}, whose "
+                    f"relations bring them there" if keys else "")
+            pinned = sum((apart.get("pinned_frames") or {}).get(n, 0) for n in (a, b))
+            if on and torso and pinned:
+                msg += ("; where a foot planted at a keyframe holds both, the clearance "
+                        "does not slide it")
+            elif on and torso and n_keys in segs:
+                msg += "; after the last keyframe the takes move rigidly (not pulled)"
+        if torso and on and deep:
+            hint = (f"move the relation's offset apart at keyframe{'s' if len(deep) > 1 else ''}"
+                    f" {_listed(deep)}, or add a keyframe where they stand apart")
+        elif torso and on:
+            hint = (f"add a keyframe between keyframes {_listed(keys)} where they stand apart"
+                    if len(keys) > 1 else "add a keyframe where they stand apart")
         elif torso:
-            hint = "set [path] clearance = true to keep torsos apart between keyframes"
+            hint = "set [path] clearance = true to keep bodies out of each other's torso"
         else:
             hint = ("limbs may touch; if this is not meant, add a keyframe with a relation "
                     "that keeps them apart, or raise [clearance] warn_depth")
         out.append({"code": "overlap", "performer": a, "between": [a, b],
                     "max_depth_m": pair["max_depth_m"],
-                    "torso_max_depth_m": pair["torso_max_depth_m"], "segments": segs,
-                    "output_frames": frames, "keyframes": keys, "threshold_m": warn,
-                    "message": msg, "hint": hint})
+                    "torso_max_depth_m": pair["torso_max_depth_m"],
+                    "parts_depth_m": {k: v for k, v in parts.items() if v > warn},
+                    "segments": segs, "output_frames": frames, "keyframes": keys,
+                    "threshold_m": warn, "message": msg, "hint": hint})
     return out
 
 

@@ -201,7 +201,7 @@ def test_walking_through_each_other_is_separated(tmp_path):
         assert np.array_equal(p.edited_root[:, 1], p.take.root[:, 1])
     warn = [w for w in __import__("kinesync.summary", fromlist=["x"]).warnings(off)
             if w["code"] == "overlap"]
-    assert warn and "torso into torso" in warn[0]["message"]
+    assert warn and "their torsos by 17 cm" in warn[0]["message"]
     assert "clearance = true" in warn[0]["hint"]
 
 
@@ -410,3 +410,77 @@ def test_overlap_warning_names_its_output_frames(depths, said):
     assert said in w["message"]
     assert w["output_frames"] == ([[0, 0]] if said.startswith("output frame ") else
                                   [[0, 1], [3, 3]])
+
+
+def test_the_measure_reports_parts_and_keyframes(tmp_path):
+    """The walk-through without clearance: report.json's pair has the overlap per part
+    class (their torsos the deepest, as deep as the torso measure) per pair and segment,
+    and the overlap at every keyframe (none: the relations stand them apart)."""
+    res = compose(load_scene(_crossing_scene(tmp_path, False)))
+    pair = res.clearance["after"]["pairs"]["A|B"]
+    parts = pair["parts_depth_m"]
+    assert max(parts, key=parts.get) == "torso|torso"
+    assert parts["torso|torso"] == pytest.approx(pair["torso_max_depth_m"], abs=1e-5)
+    assert max(parts.values()) == pytest.approx(pair["max_depth_m"], abs=1e-5)
+    assert {"leg|torso", "torso|leg"} <= set(parts)
+    assert pair["segments"][1]["parts_depth_m"] == parts and not pair["segments"][0][
+        "parts_depth_m"]
+    assert [k["index"] for k in pair["keyframes"]] == [1, 2, 3]
+    assert all(k["max_depth_m"] == 0.0 and not k["parts_depth_m"] for k in pair["keyframes"])
+
+
+def _warned(parts: dict[str, float], keys: list[dict], on: bool = True, pinned: int = 0):
+    """overlap_warnings of a hand-made report: one pair, segment 2 of 3 overlapping with
+    ``parts``, keyframes ``keys``."""
+    from types import SimpleNamespace
+
+    from kinesync.summary import overlap_warnings
+
+    deep = max(parts.values())
+    seg = {"index": 2, "max_depth_m": deep, "parts_depth_m": parts}
+    pair = {"max_depth_m": deep, "torso_max_depth_m": parts.get("torso|torso", 0.0),
+            "between": ["A", "B"], "distance_m": [0.3, -deep, -deep, 0.3],
+            "segments": [{"index": 1, "max_depth_m": 0.0}, seg,
+                         {"index": 3, "max_depth_m": 0.0}],
+            "keyframes": keys}
+    res = SimpleNamespace(
+        clearance={"after": {"pairs": {"A|B": pair}, "stride": 1, "frames": 4},
+                   "apart": {"pinned_frames": {"A": pinned, "B": 0}} if on else None},
+        scene=SimpleNamespace(clearance=SimpleNamespace(warn_depth=0.05),
+                              path_params=SimpleNamespace(clearance=on)))
+    (w,) = overlap_warnings(res)
+    return w
+
+
+def test_the_overlap_warning_names_each_part_with_its_depth():
+    """A's arm 19 cm into B's torso while their torsos overlap 8 cm: the warning says both,
+    each with its own depth, the deepest first, and the parts shallower than warn_depth
+    not; no keyframe relation overlaps them: it names the two keyframes around the
+    overlap."""
+    keys = [{"index": k, "max_depth_m": 0.0, "parts_depth_m": {}} for k in (1, 2, 3)]
+    w = _warned({"arm|torso": 0.19, "torso|torso": 0.08, "arm|arm": 0.03}, keys)
+    assert ("A and B overlap: A's arm into B's torso by 19 cm, their torsos by 8 cm, in "
+            "segment 2, output frames 1-2") in w["message"]
+    assert "arm|arm" not in w["parts_depth_m"] and "arms" not in w["message"]
+    assert w["keyframes"] == [2, 3] and "between keyframes 2 and 3" in w["message"]
+    assert "add a keyframe between keyframes 2 and 3" in w["hint"]
+    w = _warned({"torso|arm": 0.1}, keys, on=False)
+    assert "B's arm into A's torso by 10 cm" in w["message"]
+    assert "clearance = true" in w["hint"]
+    w = _warned({"leg|leg": 0.07}, keys)
+    assert "their legs by 7 cm" in w["message"] and "limbs may touch" in w["hint"]
+    w = _warned({"torso|torso": 0.07}, keys, pinned=4)
+    assert "planted" in w["message"]
+
+
+def test_the_overlap_warning_names_the_keyframes_whose_relations_put_them_there():
+    """The relation at keyframe 3 itself puts A's hand 9 cm into B's torso: the warning
+    names keyframe 3 with the part and its depth, and that a relation wins."""
+    keys = [{"index": 1, "max_depth_m": 0.0, "parts_depth_m": {}},
+            {"index": 2, "max_depth_m": 0.02, "parts_depth_m": {"arm|torso": 0.02}},
+            {"index": 3, "max_depth_m": 0.09, "parts_depth_m": {"arm|torso": 0.09}}]
+    w = _warned({"arm|torso": 0.12}, keys)
+    assert w["keyframes"] == [3]
+    assert ("the relation at keyframe 3 (A's arm into B's torso by 9 cm) puts them there, "
+            "and a relation wins over the clearance") in w["message"]
+    assert "offset apart at keyframe 3" in w["hint"]

@@ -270,18 +270,50 @@ MEASURE_SAMPLES = 4000
 _CHUNK = 1 << 17
 
 
+#: The part classes an overlap is reported by (a 3D video's column is its whole body).
+PART_CLASS: dict[str, str] = {"torso": "torso", "head": "head", "upper_arm": "arm",
+                              "forearm": "arm", "hand": "arm", "thigh": "leg", "shin": "leg",
+                              "foot": "leg", "mesh": "body"}
+CLASSES: tuple[str, ...] = ("torso", "head", "arm", "leg", "body")
+
+
+def part_classes(bodies: Bodies) -> np.ndarray:
+    """The index in :data:`CLASSES` of every capsule's part class (B,)."""
+    return np.array([CLASSES.index(PART_CLASS.get(q, "body")) for q in bodies.parts],
+                    dtype=np.intp)
+
+
 def clearances(x: Bodies, y: Bodies) -> tuple[np.ndarray, np.ndarray]:
     """Clearance (M,) of any capsules and of torso capsules of two performers at the same M
     instants; NaN where either is absent (or has no torso). Exact, with the work bounded:
     per frame and capsule pair, the midpoint distance gives an upper bound of the segment
     distance and, less both half-lengths, a lower bound; only the pairs whose lower bound
     is within the frame's smallest upper bound are measured exactly."""
+    d, dt, _ = _clearances(x, y, False)
+    return d, dt
+
+
+def part_clearances(x: Bodies, y: Bodies) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`clearances` and the overlap per part class of x and of y (M, C, C)
+    (:data:`CLASSES`: the smallest negative clearance of the capsule pairs of those
+    classes, 0 where they do not overlap; every pair that may overlap is measured
+    exactly)."""
+    d, dt, parts = _clearances(x, y, True)
+    assert parts is not None
+    return d, dt, parts
+
+
+def _clearances(x: Bodies, y: Bodies, parts: bool
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     m = x.a.shape[0]
     nx, ny = len(x.radius), len(y.radius)
     pair_torso = x.torso[:, None] & y.torso[None, :]
     rad = x.radius[:, None] + y.radius[None, :]
     d_all = np.full(m, np.inf)
     d_torso = np.full(m, np.inf)
+    nc = len(CLASSES)
+    by_part = np.zeros((m, nc, nc)) if parts else None
+    cls_x, cls_y = part_classes(x), part_classes(y)
     if nx and ny:
         mx, my = 0.5 * (x.a + x.b), 0.5 * (y.a + y.b)
         hx = 0.5 * np.linalg.norm(x.b - x.a, axis=-1)
@@ -298,6 +330,8 @@ def clearances(x: Bodies, y: Bodies) -> tuple[np.ndarray, np.ndarray]:
                 best_t = ubt.min(axis=(1, 2))
                 cand = (lb <= best[:, None, None]) | (pair_torso
                                                       & (lb <= best_t[:, None, None]))
+                if parts:
+                    cand |= lb < 0.0
             fi, i, j = np.nonzero(cand)
             if fi.size == 0:
                 continue
@@ -307,9 +341,12 @@ def clearances(x: Bodies, y: Bodies) -> tuple[np.ndarray, np.ndarray]:
             np.minimum.at(d_all, f, dist)
             t = pair_torso[i, j]
             np.minimum.at(d_torso, f[t], dist[t])
+            if by_part is not None:
+                o = dist < 0.0
+                np.minimum.at(by_part, (f[o], cls_x[i[o]], cls_y[j[o]]), dist[o])
     d_all[~np.isfinite(d_all)] = np.nan
     d_torso[~np.isfinite(d_torso)] = np.nan
-    return d_all, d_torso
+    return d_all, d_torso, by_part
 
 
 # ------------------------------------------------------------------------------------------
@@ -345,7 +382,11 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
     ``torso_distance_m``, NaN -> None where one does not play) and per segment (between
     keyframe output times ``keyframe_times`` (n,); the last runs to the end) the closest
     approach, the output frames that overlap deeper than :data:`TOUCH` and the deepest
-    overlap (any part, torso). ``bodies`` are already displaced by the edit."""
+    overlap (any part, torso, and per part class of the two: ``parts_depth_m``, e.g.
+    ``{"arm|torso": 0.12}``, the first performer's part first, those deeper than
+    :data:`TOUCH`); and per keyframe (``keyframes``) the overlap at its instant, any part
+    and per part class: what its relations put there. ``bodies`` are already displaced by
+    the edit."""
     from ..timeline import output_times
 
     t_out = output_times(max(float(ft[-1]) for ft in frame_times), fps)
@@ -361,15 +402,30 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
     at = [at_times(b, ft, t) for b, ft in zip(bodies, frame_times, strict=True)]
     kt = np.asarray(keyframe_times, dtype=float)
     seg_of = np.clip(np.searchsorted(kt, t + 1e-9, side="right") - 1, 0, len(kt) - 1)
+    at_keys = [at_times(b, ft, kt) for b, ft in zip(bodies, frame_times, strict=True)]
+
+    def by_part(depth: np.ndarray) -> dict[str, float]:
+        """{"arm|torso": m} of the deepest overlap per part class pair (C, C)."""
+        return {f"{CLASSES[a]}|{CLASSES[b]}": round(float(depth[a, b]), 5)
+                for a, b in zip(*np.nonzero(depth > TOUCH), strict=True)}
+
     pairs: dict[str, Any] = {}
     for i, j in pair_names(names):
-        d, dt = clearances(at[i], at[j])
+        d, dt, dp = part_clearances(at[i], at[j])
+        depth_p = np.maximum(0.0, -dp)                               # (M, C, C)
+        dk_all, _, dk_parts = part_clearances(at_keys[i], at_keys[j])
+        keys = [{"index": k + 1,
+                 "max_depth_m": float(max(0.0, -dk_all[k])) if np.isfinite(dk_all[k])
+                 else 0.0,
+                 "parts_depth_m": by_part(np.maximum(0.0, -dk_parts[k]))}
+                for k in range(len(kt))]
         segs: list[dict[str, Any]] = []
         for k in range(len(kt)):
             sel = np.flatnonzero((seg_of == k) & np.isfinite(d))
             if sel.size == 0:
                 segs.append({"index": k + 1, "min_distance_m": None, "overlap_frames": [],
-                             "max_depth_m": 0.0, "torso_max_depth_m": 0.0})
+                             "max_depth_m": 0.0, "torso_max_depth_m": 0.0,
+                             "parts_depth_m": {}})
                 continue
             dk, tk = d[sel], dt[sel]
             over = dk < -TOUCH
@@ -380,7 +436,8 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
                          "overlap_frames": spans,
                          "max_depth_m": float(max(0.0, -dk.min())),
                          "torso_max_depth_m": float(max(0.0, -ok_t.min())) if ok_t.size
-                         else 0.0})
+                         else 0.0,
+                         "parts_depth_m": by_part(depth_p[sel].max(axis=0))})
 
         def listed(v: np.ndarray) -> list[float | None]:
             return [None if not np.isfinite(x) else round(float(x), 5) for x in v]
@@ -392,6 +449,8 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
             "min_distance_m": float(fin.min()) if fin.size else None,
             "max_depth_m": float(max(0.0, -fin.min())) if fin.size else 0.0,
             "torso_max_depth_m": float(max(0.0, -fint.min())) if fint.size else 0.0,
+            "parts_depth_m": by_part(depth_p.max(axis=0)) if len(depth_p) else {},
+            "keyframes": keys,
             "segments": segs,
             "distance_m": listed(d),
             "torso_distance_m": listed(dt),
