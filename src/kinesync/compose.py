@@ -119,7 +119,8 @@ def edit_paths(take: Take, shift: np.ndarray, placed: np.ndarray,
     constant displacement on the tail. ``planted`` (N-1,) marks the steps where a foot is
     planted, for the contact-hold term (``params.hold``, beyond the paper). ``pull`` =
     (weight (N,), target displacement (N, 3)): the clearance pull of
-    ``method.clearance.keep_apart`` (docs/method.md eq. 19)."""
+    ``method.clearance.keep_apart`` (docs/method.md eq. 19), which may not change the
+    displacement on a planted step (``tied``: the planted foot stays put)."""
     ground = ground_axes(up)
     c = (take.root + shift)[:, ground]
     target = placed[:, ground]
@@ -134,7 +135,8 @@ def edit_paths(take: Take, shift: np.ndarray, placed: np.ndarray,
                                  params.hold)
         sl = slice(k[j], k[j + 1] + 1)
         cbar[sl] = path.solve_segment(seg, target[j], target[j + 1], w, params.gamma, hold,
-                                      None if pull is None else (pull[0][sl], pull[1][sl]))
+                                      None if pull is None else (pull[0][sl], pull[1][sl]),
+                                      None if planted is None else planted[k[j]: k[j + 1]])
     cbar[k[-1]:] = path.tail_path(c[k[-1]:], target[-1])
     d = np.zeros_like(take.root)
     d[:, ground] = cbar - c
@@ -233,12 +235,10 @@ def edit_of(take: Take, frame_times: np.ndarray, displacement: np.ndarray, loade
 
 
 def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.ndarray,
-            scene: Scene, frames: np.ndarray | None = None, torso: bool = False
-            ) -> clearance.Bodies:
+            scene: Scene, frames: np.ndarray | None = None) -> clearance.Bodies:
     """The performer's capsules (method/clearance.py) with its frames at ``R(yaw) x +
     shift`` and its root displaced by ``displacement``: on the skeleton's bones where it
-    has one, else one upright capsule on the root; ``frames``: only these source frames;
-    ``torso``: only the torso's capsules (what the path's pull keeps apart)."""
+    has one, else one upright capsule on the root; ``frames``: only these source frames."""
     params = scene.clearance
     sel = slice(None) if frames is None else frames
     if take.skeleton is None:
@@ -247,7 +247,19 @@ def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.nda
     sk = take.skeleton
     return clearance.skeleton_bodies(sk.positions[sel], sk.node_names,
                                      parent_indices(sk.bvh.nodes), yaw[sel],
-                                     shift[sel], take.up, params, torso_only=torso)
+                                     shift[sel], take.up, params)
+
+
+def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene
+            ) -> clearance.Figure:
+    """The performer's capsules for the path's pull (``method.clearance.Figure``: built for
+    the frames it looks at), placed as :func:`_bodies` places them, without displacement."""
+    if take.skeleton is None:
+        return clearance.Figure.of(_bodies(take, yaw, shift, np.zeros_like(take.root), scene),
+                                   take.up)
+    sk = take.skeleton
+    return clearance.skeleton_figure(sk.positions, sk.node_names, parent_indices(sk.bvh.nodes),
+                                     yaw, shift, take.up, scene.clearance)
 
 
 def _measured_frames(n: int) -> np.ndarray:
@@ -274,9 +286,7 @@ def measure_clearance(scene: Scene, results: Sequence[PerformerResult], tm: timi
                                        [e.frame_times[f] for e, f in zip(edits, frames,
                                                                          strict=True)],
                                        keys, scene.output_fps, scene.clearance)
-    out["apart"] = None if apart is None else {
-        "iterations": apart.iterations, "pulled_frames": apart.pulled, "left_m": apart.left_m,
-        "keyframe_depth_m": apart.keyframe_depth_m}
+    out["apart"] = None if apart is None else apart.as_dict()
     return out
 
 
@@ -362,15 +372,13 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
 
     disps = [solve(i) for i in range(len(takes))]
     apart = None
-    if scene.path_params.clearance:   # beyond the paper: torsos kept apart (eq. 18-19)
-        zero = [np.zeros_like(t.root) for t in takes]
-        bodies = [_bodies(t, *frame_transforms(t, z, loaded[i], scene.performers[i].place),
-                          z, scene, torso=True)
-                  for i, (t, z) in enumerate(zip(takes, zero, strict=True))]
+    if scene.path_params.clearance:   # beyond the paper: bodies kept apart (eq. 18-19)
+        figures = [_figure(t, *frame_transforms(t, np.zeros_like(t.root), loaded[i],
+                                                scene.performers[i].place), scene)
+                   for i, t in enumerate(takes)]
         disps, apart = clearance.keep_apart(
-            scene.names, bodies, times, [t.keyframes for t in takes], disps,
-            lambda i, w, target: solve(i, (w, target)), up,
-            plants if scene.path_params.hold > 0 else None, scene.clearance.contact)
+            scene.names, figures, times, [t.keyframes for t in takes], disps,
+            lambda i, w, target: solve(i, (w, target)), up, plants, scene.clearance.contact)
     for i, t in enumerate(takes):
         planted = plants[i]
         spec_place = scene.performers[i].place

@@ -90,8 +90,10 @@ def test_clearance_of_two_capsules():
     assert px[0, 0] == pytest.approx(0.0) and py[0, 0] == pytest.approx(1.0)
 
 
-def _solver(c: list[np.ndarray], keys: list[np.ndarray], fps: float):
-    """solve(i, weight, target) of eq. 8 with the pull, for ground paths c[i] (N, 3)."""
+def _solver(c: list[np.ndarray], keys: list[np.ndarray], fps: float,
+            planted: list[np.ndarray] | None = None):
+    """solve(i, weight, target) of eq. 8 with the pull, for ground paths c[i] (N, 3); the
+    ``planted`` steps tied (as compose.edit_paths ties them)."""
     params = path.PathParams()
 
     def solve(i: int, weight: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -103,7 +105,9 @@ def _solver(c: list[np.ndarray], keys: list[np.ndarray], fps: float):
             seg = ci[sl]
             w = path.velocity_weights(seg, fps, params)
             cb = path.solve_segment(seg, seg[0], seg[-1], w, params.gamma,
-                                    pull=(weight[sl], target[sl][:, [0, 2]]))
+                                    pull=(weight[sl], target[sl][:, [0, 2]]),
+                                    tied=None if planted is None
+                                    else planted[i][k[j]: k[j + 1]])
             out[sl][:, [0, 2]] = cb - seg
         return out
 
@@ -346,29 +350,171 @@ def test_contact_sets_the_tolerated_overlap(tmp_path):
     assert res.clearance["apart"]["pulled_frames"] == {"A": 0, "B": 0}
 
 
-@settings(max_examples=40, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.floats(0.0, 3.0))
-def test_bounded_clearance_is_a_lower_bound_and_exact_where_close(seed, apart):
-    """The path's bounded clearance (bounding boxes first) never exceeds the exact one, and
-    equals it, with the same closest points, wherever the boxes touch: every overlap is
-    measured exactly."""
+def _skeleton(rng: np.random.Generator, n: int, x0: float):
+    """A random skeleton-like figure: hips, spine, neck, head, both arms and legs (names
+    from CMU), jittered joint positions over ``n`` frames around x = ``x0`` (Y-up)."""
+    names = ["Hips", "Spine", "Neck", "Head", "EndSiteHead", "LeftArm", "LeftForeArm",
+             "LeftHand", "EndSiteLeftHand", "RightArm", "RightForeArm", "RightHand",
+             "EndSiteRightHand", "LeftUpLeg", "LeftLeg", "LeftFoot", "EndSiteLeftFoot"]
+    parents = [-1, 0, 1, 2, 3, 2, 5, 6, 7, 2, 9, 10, 11, 0, 13, 14, 15]
+    rest = np.array([[0, 1.0, 0], [0, 1.3, 0], [0, 1.5, 0], [0, 1.6, 0], [0, 1.75, 0],
+                     [0.2, 1.45, 0], [0.45, 1.4, 0], [0.65, 1.35, 0], [0.75, 1.35, 0],
+                     [-0.2, 1.45, 0], [-0.45, 1.4, 0], [-0.65, 1.35, 0], [-0.75, 1.35, 0],
+                     [0.1, 0.9, 0], [0.1, 0.5, 0], [0.1, 0.05, 0], [0.1, 0.0, 0.15]])
+    pos = rest[None] + rng.normal(scale=0.15, size=(n, len(names), 3))
+    pos[:, :, 0] += x0 + rng.normal(scale=0.3, size=(n, 1))
+    return pos, names, parents
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 1.5), st.floats(-3.1, 3.1))
+def test_a_figure_builds_the_bodies_and_its_reach_bounds_them(seed, apart, turn):
+    """A skeleton's figure builds, at any frames, the capsules skeleton_bodies gives; its
+    reach (all capsules, torso capsules) bounds every capsule's distance from its centre on
+    the ground plane, turned or not; so the centres' distance less the reaches is a lower
+    bound of the pulled clearance, and a figure of given capsules equals them."""
     rng = np.random.default_rng(seed)
-    m, nb = 40, 5
+    n = 12
+    params = cl.ClearanceParams()
+    figs, full = [], []
+    for x0 in (0.0, apart):
+        pos, names, parents = _skeleton(rng, n, x0)
+        yaw = np.full(n, turn) if rng.random() < 0.5 else rng.uniform(-3, 3, n)
+        shift = rng.normal(size=(n, 3)) * [0.1, 0.0, 0.1]
+        fig = cl.skeleton_figure(pos, names, parents, yaw, shift, 1, params)
+        whole = cl.skeleton_bodies(pos, names, parents, yaw, shift, 1, params)
+        some = np.array([1, 5, 7])
+        part = fig.build(some)
+        assert np.array_equal(part.a, whole.a[some]) and np.array_equal(part.b, whole.b[some])
+        assert part.parts == whole.parts and "upper_arm" in whole.parts
+        for col, sel in ((0, np.ones(len(whole.radius), bool)), (1, whole.torso)):
+            for ends in (whole.a, whole.b):
+                far = np.linalg.norm((ends[:, sel] - fig.centre[:, None])[..., [0, 2]],
+                                     axis=-1) + whole.radius[sel]
+                assert np.all(far.max(axis=1) <= fig.reach[:, col] + 1e-9)
+        figs.append(fig)
+        full.append(whole)
+    d, *_ = cl.pulled_clearance(full[0], full[1], np.full(n, np.inf))
+    gap = (np.linalg.norm((figs[0].centre - figs[1].centre)[:, [0, 2]], axis=1)
+           - np.maximum(figs[0].reach[:, 0] + figs[1].reach[:, 1],
+                        figs[0].reach[:, 1] + figs[1].reach[:, 0]))
+    assert np.all(gap <= d + 1e-9)
+    given_ = cl.Figure.of(full[0], 1).build(np.arange(n))
+    assert np.array_equal(given_.a, full[0].a) and given_.parts == full[0].parts
 
-    def bodies(shift: float) -> cl.Bodies:
-        a = rng.normal(scale=0.3, size=(m, nb, 3)) + [shift, 1.0, 0.0]
-        b = a + rng.normal(scale=0.2, size=(m, nb, 3))
-        return cl.Bodies(a, b, rng.uniform(0.03, 0.15, nb), np.ones(nb, dtype=bool),
-                         tuple("torso" for _ in range(nb)))
 
-    x, y = bodies(0.0), bodies(apart)
-    exact, px, py = cl.clearance(x, y, torso_only=True)
-    bound, bx, by = cl.clearance(x, y, torso_only=True, bounded=True)
-    assert np.all(bound <= exact + 1e-12)
-    near = np.isfinite(bx[:, 0])
-    assert np.allclose(bound[near], exact[near], rtol=0, atol=1e-12)
-    assert np.array_equal(bx[near], px[near]) and np.array_equal(by[near], py[near])
-    assert np.all(near[exact <= 0.0])
+def test_pulled_clearance_counts_a_limb_only_wholly_in_a_torso():
+    """Torso against torso: eq. 18a; an arm against a torso: negative only once the arm's
+    capsule is wholly inside the torso's (a hand on a back presses into the capsule);
+    an arm against an arm: not counted (limbs may touch)."""
+    torso = _capsule(np.array([[0.0, 0.0]] * 3))
+    a = np.zeros((3, 1, 3))
+    a[:, 0, 1] = 1.0
+    a[:, 0, 0] = [0.20, 0.10, 0.05]           # the arm's axis 20, 10, 5 cm from the spine
+    b = a.copy()
+    b[:, 0, 2] = 0.3                           # a 30 cm forearm, sideways
+    arm = cl.Bodies(a, b, np.array([0.05]), np.array([False]), ("forearm",))
+    d, _, _, bx, by = cl.pulled_clearance(arm, torso, np.full(3, np.inf))
+    assert d == pytest.approx([0.20 - 0.13 + 0.05, 0.10 - 0.08, 0.05 - 0.08])
+    assert bx.tolist() == [0, 0, 0] and by.tolist() == [0, 0, 0]
+    d2, *_ = cl.pulled_clearance(torso, arm, np.full(3, np.inf))
+    assert d2 == pytest.approx(d)
+    d3, *_ = cl.pulled_clearance(arm, arm, np.full(3, np.inf))
+    assert np.all(np.isinf(d3))
+    d4, *_ = cl.pulled_clearance(torso, _capsule(np.array([[0.2, 0.0]] * 3)), 0.0)
+    assert d4 == pytest.approx([0.2 - 0.26] * 3)
+
+
+def _arm_reaching(x: np.ndarray, reach: np.ndarray) -> cl.Bodies:
+    """A torso capsule at ground positions x (N, 2) and a forearm from its chest out along
+    -x by ``reach`` (N,) metres (Y-up)."""
+    t = _capsule(x)
+    a = np.zeros((len(x), 1, 3))
+    a[:, 0, 0], a[:, 0, 2], a[:, 0, 1] = x[:, 0], x[:, 1], 1.2
+    b = a.copy()
+    b[:, 0, 0] -= reach
+    return cl.Bodies(np.concatenate([t.a, a], axis=1), np.concatenate([t.b, b], axis=1),
+                     np.array([0.13, 0.05]), np.array([True, False]), ("torso", "forearm"))
+
+
+def test_an_arm_into_the_partner_s_torso_is_pulled_out():
+    """B stands 0.6 m from A (torsos well apart); mid-segment B's arm reaches 0.7 m, wholly
+    into A's torso: the pull moves them apart until it is no deeper than contact; an arm
+    that only presses 5 cm into the torso's capsule (a hand on a back) is left as it is."""
+    n, fps = 41, 30.0
+    xa = np.zeros((n, 2))
+    xb = np.zeros((n, 2))
+    xb[:, 0] = 0.6
+    bump = np.exp(-0.5 * ((np.arange(n) - 20) / 4.0) ** 2)
+    keys = [np.array([0, n - 1])] * 2
+    times = [np.arange(n) / fps] * 2
+    roots = [np.stack([x[:, 0], np.full(n, 1.0), x[:, 1]], axis=1) for x in (xa, xb)]
+    zero = [np.zeros((n, 3)), np.zeros((n, 3))]
+    for reach, pulled in ((0.6 * bump + 0.05, True), (0.45 * bump + 0.05, False)):
+        bodies = [_capsule(xa), _arm_reaching(xb, reach)]
+        out, apart = cl.keep_apart(("A", "B"), bodies, times, keys, zero,
+                                   _solver(roots, keys, fps), up=1)
+        assert (apart.pulled["B"] > 0) is pulled
+        moved = [b.moved(d) for b, d in zip(bodies, out, strict=True)]
+        d, *_ = cl.pulled_clearance(moved[0], moved[1], np.full(n, np.inf))
+        if pulled:
+            assert (-d).max() <= cl.CONTACT + cl.TOLERANCE + 1e-9
+            assert out[1][20, 0] > 0.0 > out[0][20, 0]        # both moved apart
+            assert set(apart.left_parts) <= {"A|B"} and not apart.left_m
+        else:
+            assert all(np.array_equal(o, z) for o, z in zip(out, zero, strict=True))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_keep_apart_adds_no_slide(seed):
+    """Crossing paths with random planted steps: with the planted steps tied in the solve,
+    the displacement changes by nothing on any planted step (no foot slide added), the
+    keyframes hold, and where a planted run holds a keyframe and the overlap, nothing
+    moves there and the frames are reported as pinned."""
+    rng = np.random.default_rng(seed)
+    n, fps = 61, 30.0
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    xa = np.hstack([-1.0 + 2.0 * t, 0.05 + 0 * t])
+    xb = np.hstack([1.0 - 2.0 * t, 0 * t])
+    planted = [rng.uniform(size=n - 1) < 0.6 for _ in range(2)]
+    bodies = [_capsule(xa), _capsule(xb)]
+    keys = [np.array([0, 10, 50, n - 1])] * 2
+    times = [np.arange(n) / fps] * 2
+    zero = [np.zeros((n, 3)), np.zeros((n, 3))]
+    roots = [np.stack([x[:, 0], np.full(n, 1.0), x[:, 1]], axis=1) for x in (xa, xb)]
+    out, apart = cl.keep_apart(("A", "B"), bodies, times, keys, zero,
+                               _solver(roots, keys, fps, planted), up=1, planted=planted)
+    for d, pl, k in zip(out, planted, keys, strict=True):
+        assert np.abs(np.diff(d, axis=0)[pl]).max(initial=0.0) < 1e-12
+        assert np.abs(d[k]).max() < 1e-12
+        pinned = cl._pinned(n, k, cl._groups(pl))
+        assert np.abs(d[pinned]).max() < 1e-12
+    assert apart.pulled["A"] > 0 and apart.pulled["B"] > 0       # they cross mid-segment
+    moved = [b.moved(d) for b, d in zip(bodies, out, strict=True)]
+    dist, *_ = cl.pulled_clearance(moved[0], moved[1], np.full(n, np.inf))
+    if not (apart.pinned["A"] or apart.pinned["B"]):
+        assert not apart.left_m and (-dist).max() <= cl.CONTACT + cl.TOLERANCE + 1e-9
+
+
+def test_a_pinned_overlap_is_reported_not_slid():
+    """Every step planted: the relations leave no room (the planted run holds both
+    keyframes); nothing moves, the overlap is left and said (pinned frames, left_m)."""
+    n, fps = 41, 30.0
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    xa = np.hstack([-0.5 + 1.0 * t, 0 * t])
+    xb = np.hstack([0.5 - 1.0 * t, 0 * t])
+    planted = [np.ones(n - 1, dtype=bool)] * 2
+    keys = [np.array([0, n - 1])] * 2
+    zero = [np.zeros((n, 3)), np.zeros((n, 3))]
+    out, apart = cl.keep_apart(("A", "B"), [_capsule(xa), _capsule(xb)],
+                               [np.arange(n) / fps] * 2, keys, zero,
+                               lambda *_: pytest.fail("no solve expected"), up=1,
+                               planted=planted)
+    assert all(np.array_equal(o, z) for o, z in zip(out, zero, strict=True))
+    assert apart.pinned["A"] > 0 and apart.left_m["A|B"] > 0.1
+    assert apart.left_parts["A|B"] == {"torso|torso": apart.left_m["A|B"]}
+    assert apart.as_dict()["pinned_frames"] == apart.pinned
 
 
 def test_a_long_timeline_is_measured_every_kth_frame(tmp_path, monkeypatch):

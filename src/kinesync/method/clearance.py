@@ -10,8 +10,12 @@ distance of their segments minus both radii; of two performers at an instant, th
 over their capsule pairs; its negative part is the depth of the overlap.
 
 :func:`keep_apart` is the path solve's non-penetration term (eq. 18-19 in docs/method.md):
-an outer loop over the exact banded solve of eq. 8 that adds, where two torsos would
-overlap deeper than their keyframes make them, a quadratic pull of each root apart.
+an outer loop over the exact banded solve of eq. 8 that adds, where a body reaches into the
+other's torso deeper than their keyframes make it (:func:`pulled_clearance`: two torsos, or
+a limb wholly inside a torso), a quadratic pull of each root apart. The solve may not change
+the displacement on a planted step (``method.path.solve_segment``'s ``tied``): the pull
+moves a root only while no foot is planted, or a whole planted run with its neighbours, and
+adds no foot slide; where a planted foot and a keyframe leave no room it is reported.
 """
 
 from __future__ import annotations
@@ -31,9 +35,9 @@ RADII: dict[str, float] = {"torso": 0.13, "head": 0.10, "upper_arm": 0.06, "fore
                            "mesh": 0.25}
 #: Overlap depth (m) from which the report warns (``[clearance] warn_depth``).
 WARN_DEPTH = 0.05
-#: Torso overlap (m) the path pull tolerates (``[clearance] contact``): capsules stand in
-#: for soft bodies and clothing (two 13 cm torso capsules 4 cm deep are chests pressed
-#: together; bench/real_pairs.py).
+#: Overlap into a torso (m, eq. 18c) the path pull tolerates (``[clearance] contact``):
+#: capsules stand in for soft bodies and clothing (two 13 cm torso capsules 4 cm deep are
+#: chests pressed together; bench/real_pairs.py).
 CONTACT = 0.04
 #: Overlaps shallower than this (m) are contact, not overlap, in the reported frame ranges.
 TOUCH = 1e-3
@@ -42,7 +46,7 @@ TOUCH = 1e-3
 @dataclass(frozen=True)
 class ClearanceParams:
     """``radii`` per body part (m, :data:`RADII` for those not given), ``warn_depth`` and
-    the torso overlap ``contact`` that the path's pull tolerates (m, :data:`CONTACT`)."""
+    the overlap into a torso ``contact`` that the path's pull tolerates (m, :data:`CONTACT`)."""
 
     radii: dict[str, float] = field(default_factory=lambda: dict(RADII))
     warn_depth: float = WARN_DEPTH
@@ -133,18 +137,14 @@ def bones(node_names: Sequence[str], parents: Sequence[int], params: ClearancePa
 
 
 def skeleton_bodies(positions: np.ndarray, node_names: Sequence[str], parents: Sequence[int],
-                    yaw: np.ndarray, shift: np.ndarray, up: int, params: ClearanceParams,
-                    torso_only: bool = False) -> Bodies:
+                    yaw: np.ndarray, shift: np.ndarray, up: int, params: ClearanceParams
+                    ) -> Bodies:
     """Capsules on the bones of a skeleton whose joints ``positions`` (N, J, 3) land at
     ``R_up(yaw_i) x + shift_i`` (the Edit's transform, here without the path's
-    displacement); ``torso_only``: the torso's capsules alone."""
+    displacement)."""
     from ..geometry import yaw_matrices
 
     pa, ch, rad, parts = bones(node_names, parents, params)
-    if torso_only:
-        keep = [i for i, q in enumerate(parts) if q == "torso"]
-        pa, ch, rad = np.asarray(pa)[keep], np.asarray(ch)[keep], np.asarray(rad)[keep]
-        parts = tuple(parts[i] for i in keep)
     used, inv = np.unique(np.concatenate([pa, ch]).astype(np.int64), return_inverse=True)
     pos = np.asarray(positions, dtype=float)[:, used]          # only the bones' joints
     yaw = np.asarray(yaw, dtype=float)
@@ -210,14 +210,11 @@ def segment_closest(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarr
     return p1 + s[..., None] * d1, p2 + t[..., None] * d2
 
 
-def clearance(x: Bodies, y: Bodies, torso_only: bool = False, *, bounded: bool = False
+def clearance(x: Bodies, y: Bodies, torso_only: bool = False
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Clearance (M,) of two performers' capsules at the same M instants (m, negative:
     overlap depth), with the closest points on x and on y (M, 3) of the closest pair;
-    NaN where either is absent. ``torso_only``: torso capsules against torso capsules.
-    ``bounded``: at the instants where the two sets' bounding boxes (grown by the largest
-    radius) are apart, the boxes' gap instead, a lower bound of the clearance, with no
-    closest points (what the path's pull needs: no overlap can be there)."""
+    NaN where either is absent. ``torso_only``: torso capsules against torso capsules."""
     ix = np.flatnonzero(x.torso) if torso_only else np.arange(len(x.radius))
     iy = np.flatnonzero(y.torso) if torso_only else np.arange(len(y.radius))
     m = x.a.shape[0]
@@ -226,37 +223,18 @@ def clearance(x: Bodies, y: Bodies, torso_only: bool = False, *, bounded: bool =
     py = np.full((m, 3), np.nan)
     if ix.size == 0 or iy.size == 0:
         return np.full(m, np.nan), px, py
-    rows = np.arange(m)
-    if bounded:
-        def box(b: Bodies, i: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            r = float(b.radius[i].max())
-            ends = np.concatenate([b.a[:, i], b.b[:, i]], axis=1)          # (M, 2B, 3)
-            return ends.min(axis=1) - r, ends.max(axis=1) + r
-
-        (lx, hx), (ly, hy) = box(x, ix), box(y, iy)
-        with np.errstate(invalid="ignore"):
-            gap = np.linalg.norm(np.maximum(0.0, np.maximum(ly - hx, lx - hy)), axis=1)
-            far = gap > 0.0                                      # NaN (absent): not far
-        best[far] = gap[far]
-        rows = np.flatnonzero(~far)
-    if rows.size:
-        xa, xb = x.a[rows], x.b[rows]
-        ya, yb, yr = y.a[rows][:, iy], y.b[rows][:, iy], y.radius[iy]
-        sub = np.full(rows.size, np.inf)
-        spx = np.full((rows.size, 3), np.nan)
-        spy = np.full((rows.size, 3), np.nan)
-        at = np.arange(rows.size)
-        for k in ix:                           # one bone of x against every bone of y
-            cx, cy = segment_closest(xa[:, k, None], xb[:, k, None], ya, yb)
-            dist = np.linalg.norm(cx - cy, axis=-1) - yr - x.radius[k]       # (m, By)
-            dist = np.where(np.isfinite(dist), dist, np.inf)
-            j = np.argmin(dist, axis=1)
-            dj = dist[at, j]
-            better = dj < sub
-            sub = np.where(better, dj, sub)
-            spx[better] = cx[better, j[better]]
-            spy[better] = cy[better, j[better]]
-        best[rows], px[rows], py[rows] = sub, spx, spy
+    ya, yb, yr = y.a[:, iy], y.b[:, iy], y.radius[iy]
+    at = np.arange(m)
+    for k in ix:                               # one bone of x against every bone of y
+        cx, cy = segment_closest(x.a[:, k, None], x.b[:, k, None], ya, yb)
+        dist = np.linalg.norm(cx - cy, axis=-1) - yr - x.radius[k]           # (M, By)
+        dist = np.where(np.isfinite(dist), dist, np.inf)
+        j = np.argmin(dist, axis=1)
+        dj = dist[at, j]
+        better = dj < best
+        best = np.where(better, dj, best)
+        px[better] = cx[better, j[better]]
+        py[better] = cy[better, j[better]]
     best[~np.isfinite(best)] = np.nan
     return best, px, py
 
@@ -470,28 +448,172 @@ PULL_WEIGHT = 100.0
 MARGIN = 0.005
 ITERATIONS = 30
 TOLERANCE = 1e-3
+#: How far (m) beyond its limit the pull measures a frame's clearance exactly: a frame is
+#: measured again once the roots have moved this much closer there.
+SLACK = 0.02
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One performer's capsules at any of its source frames, built when asked for (a long
+    take's capsules at every frame would cost more than the whole edit): ``build(frames)``
+    gives the :class:`Bodies` of those source frames as placed (no displacement);
+    ``centre`` (N, 3) is a point of every frame that moves with the root and ``reach`` (N, 2)
+    the horizontal distance from it within which every capsule, radius included, lies
+    (column 0: all capsules, column 1: the torso's; -inf without one). What the path's
+    pull uses to skip the frames where two bodies cannot touch."""
+
+    centre: np.ndarray
+    reach: np.ndarray
+    build: Callable[[np.ndarray], Bodies]
+
+    @classmethod
+    def of(cls, bodies: Bodies, up: int) -> Figure:
+        """The figure of capsules given at every frame (a 3D video's column, a test)."""
+        g = ground_axes(up)
+        ends = np.concatenate([bodies.a, bodies.b], axis=1)               # (N, 2B, 3)
+        centre = ends.mean(axis=1)
+        far = np.linalg.norm((ends - centre[:, None])[..., g], axis=-1) + np.tile(
+            bodies.radius, 2)
+        tor = np.tile(bodies.torso, 2)
+        reach = np.stack([far.max(axis=1) if far.shape[1] else np.full(len(far), -np.inf),
+                          far[:, tor].max(axis=1) if tor.any()
+                          else np.full(len(far), -np.inf)], axis=1)
+
+        def build(frames: np.ndarray) -> Bodies:
+            return Bodies(bodies.a[frames], bodies.b[frames], bodies.radius, bodies.torso,
+                          bodies.parts)
+
+        return cls(centre, reach, build)
+
+
+_REACH_CHUNK = 4096
+
+
+def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: Sequence[int],
+                    yaw: np.ndarray, shift: np.ndarray, up: int, params: ClearanceParams
+                    ) -> Figure:
+    """The :class:`Figure` of a skeleton (its capsules as :func:`skeleton_bodies` builds
+    them, for the frames asked for): the centre is the root joint's place, the reach the
+    farthest capsule joint from it on the ground plane plus the largest radius (a turn
+    about the up axis keeps it). One pass over the joints per ground axis."""
+    pa, ch, rad, parts = bones(node_names, parents, params)
+    pos = np.asarray(positions, dtype=float)
+    yaw = np.asarray(yaw, dtype=float)
+    shift = np.asarray(shift, dtype=float)
+    g = ground_axes(up)
+    reach = np.full((len(pos), 2), -np.inf)
+    torso = np.array([q == "torso" for q in parts], dtype=bool)
+    cols = [(col, np.unique(np.concatenate([pa[sel], ch[sel]])), float(rad[sel].max()))
+            for col, sel in ((0, np.ones(len(pa), dtype=bool)), (1, torso)) if sel.any()]
+    for f0 in range(0, len(pos), _REACH_CHUNK):    # chunks that stay in the cache
+        p = pos[f0: f0 + _REACH_CHUNK]
+        x = p[:, :, g[0]] - p[:, :1, g[0]]
+        z = p[:, :, g[1]] - p[:, :1, g[1]]
+        r2 = x * x + z * z
+        for col, used, r in cols:
+            reach[f0: f0 + _REACH_CHUNK, col] = np.sqrt(r2[:, used].max(axis=1)) + r
+    from ..geometry import yaw_matrices
+
+    root = pos[:, 0]
+    if len(yaw) and np.all(yaw == yaw[0]):
+        centre = root @ yaw_matrices(yaw[:1], up)[0].T
+    else:
+        centre = np.einsum("nij,nj->ni", yaw_matrices(yaw, up), root)
+    centre = centre + shift
+
+    def build(frames: np.ndarray) -> Bodies:
+        return skeleton_bodies(pos[frames], node_names, parents, yaw[frames], shift[frames],
+                               up, params)
+
+    return Figure(centre, reach, build)
+
+
+def pulled_clearance(x: Bodies, y: Bodies, below: np.ndarray | float = 0.0
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The clearance that the path's pull keeps (eq. 18c), of the capsule pairs of x and y
+    at the same M instants with a torso on either side: of two torsos, eq. 18a; of a limb
+    (or head) and a torso, the segments' distance less the torso's radius plus the limb's,
+    so that it is negative only where the limb's capsule lies wholly inside the torso's (a
+    hand on a back, an arm around a waist press into the torso's capsule, which is rounder
+    than a body; the together captures show limbs up to 18 cm into it). Limbs against
+    limbs may touch and are not counted. Measured where it is below ``below`` (M,) (else
+    +inf), with the closest points on x and on y (M, 3) and the capsules (M,) of the
+    closest pair (-1 where none); midpoint bounds pick the pairs measured exactly, as in
+    :func:`clearances`."""
+    m = x.a.shape[0]
+    best = np.full(m, np.inf)
+    px = np.full((m, 3), np.nan)
+    py = np.full((m, 3), np.nan)
+    bx = np.full(m, -1, dtype=np.intp)
+    by = np.full(m, -1, dtype=np.intp)
+    pi, pj = np.nonzero(x.torso[:, None] | y.torso[None, :])     # the pairs that count
+    if m == 0 or pi.size == 0:
+        return best, px, py, bx, by
+    lim = np.broadcast_to(np.asarray(below, dtype=float), (m,))
+    # a limb against a torso counts from the limb's far side: it is in only when wholly in
+    both = x.torso[pi] & y.torso[pj]
+    rad = np.where(both, x.radius[pi] + y.radius[pj], np.abs(x.radius[pi] - y.radius[pj]))
+    mx, my = 0.5 * (x.a + x.b), 0.5 * (y.a + y.b)
+    hx = 0.5 * np.linalg.norm(x.b - x.a, axis=-1)
+    hy = 0.5 * np.linalg.norm(y.b - y.a, axis=-1)
+    step = max(1, _CHUNK // pi.size)
+    for f0 in range(0, m, step):
+        sl = slice(f0, min(m, f0 + step))
+        # the midpoints' distance less both half-lengths bounds the segments' from below:
+        # a pair is measured where that bound leaves it under the limit
+        reach = lim[sl, None] + rad + hx[sl][:, pi] + hy[sl][:, pj]         # (f, P)
+        dm = mx[sl][:, pi] - my[sl][:, pj]
+        with np.errstate(invalid="ignore"):
+            cand = (reach > 0.0) & ((dm * dm).sum(axis=-1) < reach * reach)
+        fi, q = np.nonzero(cand)
+        if fi.size == 0:
+            continue
+        f = fi + f0
+        i, j = pi[q], pj[q]
+        cx, cy = segment_closest(x.a[f, i], x.b[f, i], y.a[f, j], y.b[f, j])
+        dist = np.linalg.norm(cx - cy, axis=-1) - rad[q]
+        order = np.lexsort((dist, f))                 # per frame, the closest pair first
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = f[order][1:] != f[order][:-1]
+        k = order[first]
+        keep = dist[k] < lim[f[k]]
+        k = k[keep]
+        best[f[k]], px[f[k]], py[f[k]] = dist[k], cx[k], cy[k]
+        bx[f[k]], by[f[k]] = i[k], j[k]
+    return best, px, py, bx, by
 
 
 @dataclass(frozen=True)
 class Apart:
     """What :func:`keep_apart` did: ``iterations`` run, the frames pulled per performer
-    (count), the torso overlap left deeper than the tolerance beyond the keyframes'
-    allowance (m) and the torso overlap the relations ask for at each keyframe (m), per
-    pair (``"A|B"``)."""
+    (count), per pair (``"A|B"``) the overlap into a torso left deeper than the tolerance
+    beyond the keyframes' allowance (m) and the same by the parts of the two performers
+    (``left_parts``: ``{"arm|torso": m}``), the overlap the relations ask for at each of the
+    first performer's keyframes (m), and per performer the frames that overlap beyond the
+    allowance where the pull may not move the root (``pinned``: a foot planted on a run of
+    frames that reaches a keyframe, or outside the keyframes): there the feet win, and
+    the overlap is reported instead of slid away."""
 
     iterations: int
     pulled: dict[str, int]
     left_m: dict[str, float]
     keyframe_depth_m: dict[str, list[float]] = field(default_factory=dict)
+    left_parts: dict[str, dict[str, float]] = field(default_factory=dict)
+    pinned: dict[str, int] = field(default_factory=dict)
 
-
+    def as_dict(self) -> dict[str, Any]:
+        """The report's ``clearance.apart``."""
+        return {"iterations": self.iterations, "pulled_frames": self.pulled,
+                "left_m": self.left_m, "left_parts_m": self.left_parts,
+                "pinned_frames": self.pinned, "keyframe_depth_m": self.keyframe_depth_m}
 
 
 def _allowance(depth_at_keys: np.ndarray, key_times: np.ndarray, t: np.ndarray,
                contact: float = CONTACT) -> np.ndarray:
-    """The torso overlap tolerated at output times ``t`` (eq. 18's a(τ)): the deeper of the
-    overlaps that the relations ask for at the two keyframes of the segment (the last
-    keyframe's after it), plus ``contact`` (:data:`CONTACT`)."""
+    """The overlap tolerated at output times ``t`` (eq. 18's a(τ)): the deeper of the
+    overlaps that the relations ask for at the two keyframes around t (the last one's
+    after it, the first one's before it), plus ``contact`` (:data:`CONTACT`)."""
     k = np.clip(np.searchsorted(key_times, t, side="right") - 1, 0, len(key_times) - 1)
     k1 = np.minimum(k + 1, len(key_times) - 1)
     return np.maximum(depth_at_keys[k], depth_at_keys[k1]) + contact
@@ -525,96 +647,255 @@ def _spread(push: np.ndarray, hit: np.ndarray, group: np.ndarray, keys: np.ndarr
     return out, on
 
 
-def keep_apart(names: Sequence[str], bodies: Sequence[Bodies],
+def _pinned(n: int, keys: np.ndarray, group: np.ndarray | None) -> np.ndarray:
+    """(n,) the frames the pull may not move: the keyframes, the frames before the first
+    and after the last (the tail moves rigidly, eq. 8's tail), and every frame of a planted
+    run (``group``, :func:`_groups`) that holds a keyframe (the planted foot stays where
+    the keyframe puts it)."""
+    k = np.asarray(keys, dtype=np.intp)
+    out = np.zeros(n, dtype=bool)
+    out[k] = True
+    out[: int(k[0])] = True
+    out[int(k[-1]):] = True
+    if group is not None:
+        out |= np.isin(group, group[k])
+    return out
+
+
+@dataclass
+class _Side:
+    """One performer seen from another (pair i, j; ``me`` one of them) at ``me``'s source
+    frames: the frames where both play (``live``), the partner's bracketing source frames
+    ``j0``, ``j1`` and the weight ``w`` of ``j1``, and the distance of the two centres
+    below which a capsule of one may reach the other's torso (``reach``; a blend of two
+    frames of the partner reaches no farther than the farther of them)."""
+
+    me: int
+    other: int
+    sign: float
+    live: np.ndarray
+    j0: np.ndarray
+    j1: np.ndarray
+    w: np.ndarray
+    reach: np.ndarray
+
+
+def _side(me: int, other: int, sign: float, times: Sequence[np.ndarray],
+          figs: Sequence[Figure]) -> _Side:
+    from ..timeline import source_frames_at
+
+    s = source_frames_at(np.asarray(times[other], dtype=float),
+                         np.asarray(times[me], dtype=float))
+    ok = np.isfinite(s)
+    n_other = len(times[other])
+    sc = np.clip(np.where(ok, s, 0.0), 0, n_other - 1)
+    j0 = np.floor(sc).astype(np.intp)
+    j1 = np.minimum(j0 + 1, n_other - 1)
+    w = sc - j0
+    # how far apart the centres must be for no capsule of one to reach the other's torso
+    r_me, r_ot = figs[me].reach, np.maximum(figs[other].reach[j0], figs[other].reach[j1])
+    reach = np.maximum(r_me[:, 0] + r_ot[:, 1], r_me[:, 1] + r_ot[:, 0])
+    return _Side(me, other, sign, ok, j0, j1, w, reach)
+
+
+def _gap(figs: Sequence[Figure], disp: Sequence[np.ndarray], side: _Side, g: list[int]
+         ) -> np.ndarray:
+    """A lower bound of the pulled clearance at ``me``'s frames (N,): the centres' ground
+    distance less ``side.reach``."""
+    me, ot = figs[side.me], figs[side.other]
+    c_ot = ot.centre[:, g] + disp[side.other][:, g]
+    at0 = c_ot[side.j0]
+    c_ot = at0 + side.w[:, None] * (c_ot[side.j1] - at0)    # the partner's, at my instants
+    diff = me.centre[:, g] + disp[side.me][:, g] - c_ot
+    return np.sqrt((diff * diff).sum(axis=1)) - side.reach
+
+
+def _moved(side: _Side, went: Sequence[np.ndarray]) -> np.ndarray:
+    """How much closer the two bodies may have come at ``me``'s frames (N,) when the roots
+    moved by ``went`` (ground-plane lengths per frame of each performer)."""
+    ot = went[side.other]
+    return went[side.me] + np.maximum(ot[side.j0], ot[side.j1])
+
+
+def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Rows of v (M, 2) scaled to length 1; ``fallback`` (M, 2 or 2,) where a row is 0."""
+    norm = np.linalg.norm(v, axis=1)
+    ok = norm > 1e-9
+    return np.where(ok[:, None], v / np.where(ok, norm, 1.0)[:, None],
+                    np.broadcast_to(fallback, v.shape))
+
+
+def _centres(figs: Sequence[Figure], disp: Sequence[np.ndarray], side: _Side, g: list[int],
+             rows: np.ndarray) -> np.ndarray:
+    """The ground-plane line from the partner's centre to ``me``'s at ``me``'s frames
+    ``rows`` (M, 2)."""
+    ot = figs[side.other].centre[:, g] + disp[side.other][:, g]
+    j0, j1, w = side.j0[rows], side.j1[rows], side.w[rows]
+    c_ot = ot[j0] + w[:, None] * (ot[j1] - ot[j0])
+    return figs[side.me].centre[rows][:, g] + disp[side.me][rows][:, g] - c_ot
+
+
+def keep_apart(names: Sequence[str], bodies: Sequence[Bodies | Figure],
                frame_times: Sequence[np.ndarray], keyframes: Sequence[np.ndarray],
                displacement: list[np.ndarray],
                solve: Callable[[int, np.ndarray, np.ndarray], np.ndarray], up: int,
                planted: Sequence[np.ndarray | None] | None = None,
                contact: float = CONTACT) -> tuple[list[np.ndarray], Apart]:
-    """Non-penetration of torsos between keyframes (docs/method.md eq. 18-19).
+    """Non-penetration between keyframes (docs/method.md eq. 18-19): no body into the
+    other's torso (limbs against limbs may touch).
 
-    ``bodies`` as placed (no displacement), ``displacement`` the exact optimum of eq. 8 per
-    performer (N_i, 3), ``solve(i, weight (N_i,), target (N_i, 3))`` re-solves performer i
-    with the pull ``Σ_j weight_j |D_j - target_j|²`` added to eq. 8 (keyframes stay fixed).
-    Each round measures, at every source frame of every performer, the torso clearance to
-    every other performer at that output instant; where the overlap is deeper than the
-    keyframes' allowance (:func:`_allowance`), both roots get a target half the excess
-    (plus :data:`MARGIN`) apart along the ground-plane line between the closest points.
-    ``planted`` (N_i - 1,) per performer marks the steps with a foot planted: a push on a
-    frame of a planted run moves the whole run alike (the largest push in it), so the root
-    moves while no foot is planted and the edit adds no foot slide (eq. 19's group rule).
-    A pulled frame keeps its pull (the set only grows), so the loop settles; it ends when
-    no excess is left or after :data:`ITERATIONS`. Nothing changes where no torsos overlap.
-    Deterministic: fixed order, fixed count, no randomness."""
+    ``bodies`` per performer as placed (no displacement; a :class:`Figure` builds the
+    capsules of the frames looked at only), ``frame_times`` its output time per source
+    frame, ``keyframes`` its own keyframes (its knots: the path solve keeps them fixed; any
+    count per performer), ``displacement`` the exact optimum of eq. 8 (N_i, 3), ``solve(i,
+    weight (N_i,), target (N_i, 3))`` re-solves performer i with the pull ``Σ_j weight_j
+    |D_j - target_j|²`` added to eq. 8, keyframes fixed, and ``planted`` (N_i - 1,) the
+    steps with a foot planted, on which the solve must not change the displacement (a
+    constraint of the solve: ``method.path.solve_segment``'s ``tied``).
+
+    Each round measures, at every source frame of every performer, the clearance into a
+    torso (:func:`pulled_clearance`) to every other performer at that output instant
+    (frames whose centres are farther apart than the bodies reach are skipped); where it
+    overlaps deeper than the keyframes' allowance (:func:`_allowance`, over the knots of
+    both), each root gets a target half the excess (plus :data:`MARGIN`) apart along the
+    ground-plane line between the closest points, the whole excess where the partner may
+    not move. A push on a frame of a planted run moves the whole run (the largest push in
+    it): the root moves while no foot is planted, and a planted foot stays where eq. 8
+    puts it. Frames that may not move (:func:`_pinned`) are not pulled; their overlap is
+    reported (``Apart.pinned``). A pulled frame keeps its pull (the set only grows), so the
+    loop settles; it ends when no excess is left or after :data:`ITERATIONS`. Nothing
+    changes where no body reaches into a torso. Deterministic: fixed order, fixed count,
+    no randomness."""
+    from ..timeline import source_frames_at
+
     g = ground_axes(up)
     n = len(bodies)
-    weight = [np.zeros(len(ft)) for ft in frame_times]
-    target = [np.zeros((len(ft), 3)) for ft in frame_times]
+    figs = [b if isinstance(b, Figure) else Figure.of(b, up) for b in bodies]
+    times = [np.asarray(ft, dtype=float) for ft in frame_times]
+    keys = [np.asarray(k, dtype=np.intp) for k in keyframes]
+    weight = [np.zeros(len(ft)) for ft in times]
+    target = [np.zeros((len(ft), 3)) for ft in times]
     disp = [np.asarray(d, dtype=float).copy() for d in displacement]
-    keyt = [np.asarray(ft, dtype=float)[np.asarray(k)] for ft, k in zip(frame_times, keyframes,
-                                                                       strict=True)]
-    # the overlap each relation asks for at the keyframes (as placed: keyframes are fixed)
-    allow: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-    for i, j in pair_names(names):
-        kt = keyt[i]
-        bi = at_times(bodies[i].moved(disp[i]), frame_times[i], kt)
-        bj = at_times(bodies[j].moved(disp[j]), frame_times[j], kt)
-        dk, _, _ = clearance(bi, bj, torso_only=True, bounded=True)
-        allow[(i, j)] = (kt, np.maximum(0.0, -np.nan_to_num(dk, nan=0.0)))
     groups: list[np.ndarray | None] = []
     for p in range(n):
         steps = None if planted is None else planted[p]
         groups.append(None if steps is None else _groups(steps))
+    pinned = [_pinned(len(times[p]), keys[p], groups[p]) for p in range(n)]
+    pairs = pair_names(names)
+    # the overlap the relations ask for at the knots of either performer, where both play
+    # (as placed: knots are fixed)
+    allow: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+    first_depth: dict[str, list[float]] = {}
+    for i, j in pairs:
+        kt = np.unique(np.concatenate([times[i][keys[i]], times[j][keys[j]]]))
+        si = source_frames_at(times[i], kt)
+        sj = source_frames_at(times[j], kt)
+        both = np.isfinite(si) & np.isfinite(sj)
+        depth = np.zeros(len(kt))
+        if both.any():
+            bi = _blend(figs[i], disp[i], si[both])
+            bj = _blend(figs[j], disp[j], sj[both])
+            d, *_ = pulled_clearance(bi, bj)
+            depth[both] = np.where(np.isfinite(d) & (d < 0.0), -d, 0.0)
+        allow[(i, j)] = (kt, depth)
+        own = np.searchsorted(kt, times[i][keys[i]])
+        first_depth[f"{names[i]}|{names[j]}"] = [float(x) for x in depth[own]]
+    sides = {(i, j): (_side(i, j, 1.0, times, figs), _side(j, i, -1.0, times, figs))
+             for i, j in pairs}
+    limit = {(i, j): tuple(-_allowance(allow[(i, j)][1], allow[(i, j)][0], times[s.me],
+                                       contact) - TOLERANCE for s in sides[(i, j)])
+             for i, j in pairs}
     left: dict[str, float] = {}
+    left_parts: dict[str, dict[str, float]] = {}
+    stuck = [np.zeros(len(ft), dtype=bool) for ft in times]
+    # per side, a lower bound of the pulled clearance at every frame for the displacement
+    # ``seen``: measured exactly where it was below the limit plus SLACK, the centres' gap
+    # elsewhere, less how far the roots have moved since (a frame is measured again only
+    # where that bound falls below the limit)
+    low: dict[tuple[int, int, int], np.ndarray] = {}
+    seen = [d.copy() for d in disp]
+    nc = len(CLASSES)
     it = 0
     for it in range(1, ITERATIONS + 1):
-        moved = [b.moved(d) for b, d in zip(bodies, disp, strict=True)]
-        push = [np.zeros((len(ft), 3)) for ft in frame_times]
-        hit = [np.zeros(len(ft), dtype=bool) for ft in frame_times]
-        left = {}
-        for i, j in pair_names(names):
-            worst = 0.0
-            for me, other, sign in ((i, j, 1.0), (j, i, -1.0)):
-                t = frame_times[me]
-                other_at = at_times(moved[other], frame_times[other], t)
-                d, pm, po = clearance(moved[me], other_at, torso_only=True, bounded=True)
-                kt, depth = allow[(i, j)]
-                excess = -d - _allowance(depth, kt, t, contact)
-                excess = np.where(np.isfinite(excess), excess, -np.inf)
-                bad = excess > TOLERANCE
-                bad[np.asarray(keyframes[me])] = False
-                bad[int(keyframes[me][-1]):] = False    # the tail moves rigidly (eq. 8 tail)
+        push = [np.zeros((len(ft), 3)) for ft in times]
+        hit = [np.zeros(len(ft), dtype=bool) for ft in times]
+        left, left_parts = {}, {}
+        stuck = [np.zeros(len(ft), dtype=bool) for ft in times]
+        went = [np.linalg.norm((d - s)[:, g], axis=1) for d, s in zip(disp, seen, strict=True)]
+        seen = [d.copy() for d in disp]
+        for i, j in pairs:
+            key = f"{names[i]}|{names[j]}"
+            for side, below in zip(sides[(i, j)], limit[(i, j)], strict=True):
+                me, other = side.me, side.other
+                lk = (i, j, me)
+                if lk not in low:
+                    low[lk] = _gap(figs, disp, side, g)
+                else:
+                    low[lk] -= _moved(side, went)
+                rows = np.flatnonzero(side.live & (low[lk] < below))
+                if rows.size == 0:
+                    continue
+                mine = figs[me].build(rows).moved(disp[me][rows])
+                theirs = _blend(figs[other], disp[other], side.j0[rows] + side.w[rows])
+                d, pm, po, bm, bo = pulled_clearance(mine, theirs, below[rows] + SLACK)
+                low[lk][rows] = np.where(np.isfinite(d), d, below[rows] + SLACK)
+                bad = d < below[rows]
                 if not bad.any():
                     continue
-                worst = max(worst, float(excess[bad].max()))
-                away = (pm - po)[bad][:, g]
-                norm = np.linalg.norm(away, axis=1)
-                # coincident closest points: apart along the roots' line, else a fixed axis
-                fallback = np.zeros_like(away)
-                fallback[:, 0] = sign
-                away = np.where(norm[:, None] > 1e-9, away / np.where(norm > 1e-9, norm, 1.0)
-                                [:, None], fallback)
-                step = np.zeros((int(bad.sum()), 3))
-                step[:, g] = away * (0.5 * excess[bad] + MARGIN)[:, None]
-                push[me][bad] += step
-                hit[me][bad] = True
-            if worst > 0.0:
-                left[f"{names[i]}|{names[j]}"] = worst
-        if not any(h.any() for h in hit):
-            left = {}
-            break
-        if it == ITERATIONS:
+                rows, d, pm, po, bm, bo = rows[bad], d[bad], pm[bad], po[bad], bm[bad], bo[bad]
+                excess = below[rows] + TOLERANCE - d               # beyond the allowance
+                left[key] = max(left.get(key, 0.0), float(excess.max()))
+                worst = np.zeros((nc, nc))
+                cm, co = part_classes(mine)[bm], part_classes(theirs)[bo]
+                np.maximum.at(worst, (cm, co) if side.sign > 0 else (co, cm), excess)
+                parts = left_parts.setdefault(key, {})
+                for a, b in zip(*np.nonzero(worst), strict=True):
+                    name = f"{CLASSES[a]}|{CLASSES[b]}"
+                    parts[name] = max(parts.get(name, 0.0), float(worst[a, b]))
+                # the partner's share: half, all of it where the partner may not move
+                alone = pinned[other][side.j0[rows]] & pinned[other][side.j1[rows]]
+                free = ~pinned[me][rows]
+                stuck[me][rows[~free & alone]] = True       # neither may move: reported
+                if not free.any():
+                    continue
+                rows, excess, alone = rows[free], excess[free], alone[free]
+                pm, po = pm[free], po[free]
+                share = np.where(alone, 1.0, 0.5)
+                away = _unit((pm - po)[:, g],      # closest points one above the other:
+                             _unit(_centres(figs, disp, side, g, rows),   # the centres'
+                                   np.array([side.sign, 0.0])))          # else an axis
+                step = np.zeros((rows.size, 3))
+                step[:, g] = away * (share * excess + MARGIN)[:, None]
+                push[me][rows] += step
+                hit[me][rows] = True
+        if not any(h.any() for h in hit) or it == ITERATIONS:
             break
         for p in range(n):
             if not hit[p].any():
                 continue
             grp = groups[p]
             if grp is not None:
-                push[p], hit[p] = _spread(push[p], hit[p], grp, keyframes[p])
+                push[p], hit[p] = _spread(push[p], hit[p], grp, keys[p])
+                hit[p] &= ~pinned[p]
             weight[p][hit[p]] = PULL_WEIGHT
             target[p][hit[p]] = disp[p][hit[p]] + push[p][hit[p]]
             disp[p] = solve(p, weight[p], target[p])
     pulled = {names[p]: int((weight[p] > 0).sum()) for p in range(n)}
-    keys = {f"{names[i]}|{names[j]}": [float(x) for x in allow[(i, j)][1]]
-            for i, j in pair_names(names)}
-    return disp, Apart(iterations=it, pulled=pulled, left_m=left, keyframe_depth_m=keys)
+    return disp, Apart(iterations=it, pulled=pulled, left_m=left,
+                       keyframe_depth_m=first_depth, left_parts=left_parts,
+                       pinned={names[p]: int(stuck[p].sum()) for p in range(n)})
+
+
+def _blend(fig: Figure, disp: np.ndarray, s: np.ndarray) -> Bodies:
+    """A figure's capsules, displaced, at fractional source frames ``s`` (finite; linear
+    between frames, as :func:`at_times`)."""
+    n = len(fig.centre)
+    i0 = np.clip(np.floor(s).astype(np.intp), 0, n - 1)
+    i1 = np.minimum(i0 + 1, n - 1)
+    w = s - i0
+    need, inv = np.unique(np.concatenate([i0, i1]), return_inverse=True)
+    b = fig.build(need).moved(disp[need])
+    k0, k1 = inv[: len(s)], inv[len(s):]
+    wf = w[:, None, None]
+    return Bodies((1.0 - wf) * b.a[k0] + wf * b.a[k1], (1.0 - wf) * b.b[k0] + wf * b.b[k1],
+                  b.radius, b.torso, b.parts)

@@ -32,7 +32,7 @@ class PathParams:
     alpha: float = 5.0
     v_k: float = 0.6
     hold: float = 0.0     # beyond the paper: weight of the contact-hold term (0 = paper)
-    clearance: bool = False   # beyond the paper: keep torsos apart (method/clearance.py)
+    clearance: bool = False   # beyond the paper: no body into a torso (method/clearance.py)
 
 
 # Local stencils of the two terms over (D_{i-1}, D_i, D_{i+1}).
