@@ -6,17 +6,28 @@ composed with ``--preset paper`` and with the default preset (also without its `
 clearance``). One table: relative error
 (eq. 15-17, mean over segments, cm) before and after, and the mean horizontal speed of
 contact feet (cm/s, kinesync.metrics.foot_skate, mean over both performers' contact steps)
-before and after, all measured in this run; a second table: the overlap of bodies beyond
-the together capture's (kinesync.method.clearance capsules), the error and the added slide,
-without and with ``[path] clearance``.
+before and after, all measured in this run; a second table: what ``[path] clearance``
+costs and buys, the default preset without and with it (and, with ``--against SRC``,
+with it as another checkout's ``src/`` composes it, in the same run): the foot slide the
+edit adds (metrics' ``added_slide_cm``, both performers), the relative error, the share of
+output instants where a body reaches more than 2 cm deeper into the partner's torso than
+in the together capture (kinesync.method.clearance.pulled_clearance: a limb counts where
+wholly inside) and where any capsules overlap more than 2 cm deeper, the deepest torso
+excess, and the compose time (the takes loaded, median of ``--repeat``).
 
-    PYTHONPATH=src python bench/real_pairs.py [--quick]
+    PYTHONPATH=src python bench/real_pairs.py [--quick] [--clearance] [--against ../old/src]
+
+``--clearance``: the second table alone (the default preset with and without clearance).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import os
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -85,6 +96,193 @@ def excess_overlap(r: kinesync.Result, truth: tuple[np.ndarray, np.ndarray]) -> 
     return out
 
 
+def timed_compose(sc: kinesync.Scene, repeat: int) -> tuple[kinesync.Result, float]:
+    """The composition of ``sc`` and the median time (s) of ``repeat`` composes of the
+    takes loaded once, after one untimed (what the studio pays on every Compose)."""
+    from kinesync.take import load_take
+
+    takes = [load_take(spec, sc.up, sc.base_dir) for spec in sc.performers]
+    kinesync.compose(sc, takes)         # warm: the first compose of a process imports more
+    times = []
+    for _ in range(max(1, repeat)):
+        t = time.perf_counter()
+        r = kinesync.compose(sc, takes)
+        times.append(time.perf_counter() - t)
+    return r, statistics.median(times)
+
+
+def clearance_row(sc: kinesync.Scene, r: kinesync.Result, truth: np.ndarray, seconds: float
+                  ) -> dict:
+    """The second table's figures of one composition."""
+    fs = r.metrics["foot_skate"]
+    return {"slide": sum(v["added_slide_cm"] for v in fs.values()),
+            "err": r.metrics["relative_error_cm"]["after_mean"],
+            "before": r.metrics["relative_error_cm"]["before_mean"],
+            "excess": excess_overlap(r, truth), "into": into_torso(sc, [
+                (p.after.frame_times, p.after.displacement, p.after.yaw, p.after.shift)
+                for p in r.performers]), "s": seconds}
+
+
+def worker(scene: str, out: str, repeat: int) -> int:
+    """``--worker``: compose ``scene`` (default preset) with whatever ``kinesync`` is on the
+    path (another checkout's, ``--against``) and write its edits and figures to ``out``."""
+    sc = kinesync.load_scene(Path(scene))
+    r, seconds = timed_compose(sc, repeat)
+    fs = r.metrics["foot_skate"]
+    np.savez(out, **{f"{k}_{p.name}": getattr(p.after, k) for p in r.performers
+                     for k in ("frame_times", "displacement", "yaw", "shift")})
+    Path(out + ".json").write_text(json.dumps({
+        "slide": sum(v["added_slide_cm"] for v in fs.values()),
+        "err": r.metrics["relative_error_cm"]["after_mean"],
+        "before": r.metrics["relative_error_cm"]["before_mean"],
+        "distance_m": r.clearance["after"]["pairs"][f"{r.names[0]}|{r.names[1]}"],
+        "s": seconds}))
+    return 0
+
+
+def against_row(scene: Path, sc: kinesync.Scene, truth: np.ndarray, src: str, repeat: int,
+                tmp: Path) -> dict:
+    """The second table's figures of the default preset as ``src`` composes it (its edits
+    measured by this checkout, its own metrics)."""
+    out = str(tmp / "against")
+    subprocess.run([sys.executable, __file__, "--worker", str(scene), out, str(repeat)],
+                   check=True, env=dict(os.environ, PYTHONPATH=str(Path(src).resolve())))
+    got = json.loads(Path(out + ".json").read_text())
+    z = np.load(out + ".npz")
+    edits = [tuple(z[f"{k}_{spec.name}"] for k in ("frame_times", "displacement", "yaw",
+                                                   "shift")) for spec in sc.performers]
+    pair = got.pop("distance_m")
+    fake = _Measured(sc, edits[0][0], pair)
+    return {**got, "excess": excess_overlap(fake, truth), "into": into_torso(sc, edits)}
+
+
+@dataclasses.dataclass
+class _Measured:
+    """What excess_overlap reads of a result composed elsewhere."""
+
+    scene: kinesync.Scene
+    a_times: np.ndarray
+    pair: dict
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.scene.names
+
+    @property
+    def clearance(self) -> dict:
+        return {"after": {"pairs": {f"{self.names[0]}|{self.names[1]}": self.pair}}}
+
+    @property
+    def performers(self) -> list:
+        return [type("P", (), {"after": type("E", (), {"frame_times": self.a_times})})]
+
+
+def into_torso(sc: kinesync.Scene, edits: list[tuple]) -> dict:
+    """The share of output instants where a body reaches more than 2 cm deeper into the
+    partner's torso than in the together capture at the same instant (A's frame is the
+    capture's frame; kinesync.method.clearance.pulled_clearance, a limb counting where
+    wholly inside), and the deepest such excess (cm); ``edits`` (frame_times, displacement,
+    yaw, shift) per performer."""
+    from kinesync.compose import _bodies
+    from kinesync.io.bvh import read_bvh
+    from kinesync.joints import parent_indices
+    from kinesync.method import clearance as cl
+    from kinesync.take import load_take
+    from kinesync.timeline import source_frames_at
+
+    fps = sc.output_fps
+    t = np.arange(int(max(e[0][-1] for e in edits) * fps) + 1) / fps
+    comp = []
+    for spec, (ft, disp, yaw, shift) in zip(sc.performers, edits, strict=True):
+        take = load_take(spec, sc.up, sc.base_dir)
+        comp.append(cl.at_times(_bodies(take, yaw, shift, disp, sc), ft, t))
+    a = np.rint(source_frames_at(edits[0][0], t))
+    ok = np.isfinite(a) & np.isfinite(comp[0].a[:, 0, 0]) & np.isfinite(comp[1].a[:, 0, 0])
+    ai = a[ok].astype(int)
+    ref = []
+    for spec in sc.performers[:2]:
+        tk = read_bvh(sc.reference[spec.name], metres_per_unit=spec.metres_per_unit)
+        ref.append(cl.skeleton_bodies(tk.positions[ai], tk.node_names,
+                                      parent_indices(tk.bvh.nodes), np.zeros(len(ai)),
+                                      np.zeros((len(ai), 3)), sc.up, sc.clearance))
+    got = [cl.Bodies(c.a[ok], c.b[ok], c.radius, c.torso, c.parts) for c in comp]
+
+    def depth(x: cl.Bodies, y: cl.Bodies) -> np.ndarray:
+        d, *_ = cl.pulled_clearance(x, y, 0.0)
+        return np.where(np.isfinite(d) & (d < 0), -d, 0.0)
+
+    ex = depth(*got) - depth(*ref)
+    return {"share": float(np.mean(ex > 0.02)) if ex.size else 0.0,
+            "worst_cm": float(max(0.0, ex.max()) * 100.0) if ex.size else 0.0}
+
+
+def run_clearance(quick: bool, against: str | None, repeat: int) -> list[dict]:
+    """The second table alone: the default preset without and with clearance (and as
+    ``against`` composes it)."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="kinesync-bench-") as tmp:
+        for name, a, b, units, trim in pairs(quick):
+            for diff in ("easy", "hard"):
+                out = Path(tmp) / f"{name.replace('/', '-')}-{diff}"
+                scene = simulate_separate(a, b, seed=SEEDS[diff], difficulty=diff,
+                                          units=units, out_dir=out, a_frames=trim)
+                sc = kinesync.load_scene(scene)
+                off = dataclasses.replace(sc, path_params=dataclasses.replace(
+                    sc.path_params, clearance=False))
+                truth = truth_clearance(sc)
+                row: dict = {"pair": name, "difficulty": diff}
+                for key, s in (("off", off), ("on", sc)):
+                    r, seconds = timed_compose(s, repeat)
+                    row[key] = clearance_row(s, r, truth, seconds)
+                if against:
+                    row["old"] = against_row(scene, sc, truth, against, repeat, out)
+                rows.append(row)
+                print(f"  {name} {diff}", file=sys.stderr)
+    return rows
+
+
+def print_clearance(rows: list[dict]) -> None:
+    cols = [c for c in ("off", "on", "old") if c in rows[0]]
+    lab = " / ".join(cols)
+    print(f"[path] clearance, default preset: {lab} ('old': --against, in this run). slide: "
+          "foot slide the edit adds, cm (both performers); err: relative error after, cm; "
+          "into: instants with a body > 2 cm deeper into the partner's torso than captured "
+          "(a limb where wholly inside), %; any: any capsules > 2 cm deeper, %; torso: "
+          "deepest torso excess, cm; ms: compose, takes loaded")
+
+    def cell(r: dict, f) -> str:
+        return " ".join(f"{f(r[c]):>6.2f}" for c in cols)
+
+    head = (f"{'pair':<12} {'diff':<5} | {'slide':^20} | {'err':^20} | {'into %':^20} | "
+            f"{'any %':^20} | {'torso cm':^20} | {'ms':^20}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['pair']:<12} {r['difficulty']:<5} | {cell(r, lambda x: x['slide'])} | "
+              f"{cell(r, lambda x: x['err'])} | "
+              f"{cell(r, lambda x: x['into']['share'] * 100)} | "
+              f"{cell(r, lambda x: x['excess']['any_share'] * 100)} | "
+              f"{cell(r, lambda x: x['excess']['torso_worst_cm'])} | "
+              f"{cell(r, lambda x: x['s'] * 1000)}")
+    for c in cols:
+        sl = np.array([r[c]["slide"] for r in rows])
+        so = np.array([r["off"]["slide"] for r in rows])
+        er = np.array([r[c]["err"] for r in rows])
+        eo = np.array([r["off"]["err"] for r in rows])
+        ms = np.array([r[c]["s"] for r in rows])
+        mo = np.array([r["off"]["s"] for r in rows])
+        into = np.mean([r[c]["into"]["share"] for r in rows]) * 100
+        into_w = max(r[c]["into"]["worst_cm"] for r in rows)
+        anys = np.mean([r[c]["excess"]["any_share"] for r in rows]) * 100
+        torso_w = max(r[c]["excess"]["torso_worst_cm"] for r in rows)
+        print(f"{c:>4}: slide {sl.sum():6.1f} cm ({sl.sum() / so.sum():.2f}x off, the most "
+              f"added on a row {np.max(sl - so):+.2f} cm, rows above 1.15x: "
+              f"{int(np.sum(sl > 1.15 * so + 1e-9))}); error {er.mean():.3f} cm "
+              f"({er.mean() / eo.mean():.3f}x off, the most on a row {np.max(er / eo):.3f}x); "
+              f"into {into:.2f} %, worst into {into_w:.1f} cm; any {anys:.2f} %; worst torso "
+              f"{torso_w:.1f} cm; compose {np.median(ms / mo):.2f}x off (median over rows)")
+
+
 def run(quick: bool) -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory(prefix="kinesync-bench-") as tmp:
@@ -114,9 +312,6 @@ def run(quick: bool) -> list[dict]:
                             sc.path_params, hold=0.0))
                     r = kinesync.compose(sc)
                     res[preset] = r.metrics
-                    if preset in ("default", "no clearance"):
-                        truth = truth_clearance(sc)
-                        res[preset] = {**r.metrics, "excess": excess_overlap(r, truth)}
                 sug = suggestion_error(scene)      # keyframe suggestions vs the truth
                 e_p = res["paper"]["relative_error_cm"]
                 e_d = res["default"]["relative_error_cm"]
@@ -140,11 +335,6 @@ def run(quick: bool) -> list[dict]:
                        "acc_default": res["default"]["acceleration_change"]["B"]["rms_m_s2"],
                        "sugg_ms": 0.5 * (sug["A"]["ms"] + sug["B"]["ms"]),
                        "even_ms": 0.5 * (sug["even"]["A"]["ms"] + sug["even"]["B"]["ms"]),
-                       "err_noclr": res["no clearance"]["relative_error_cm"]["after_mean"],
-                       "slide_noclr": sum(v["added_slide_cm"] for v in
-                                          res["no clearance"]["foot_skate"].values()),
-                       "ex_noclr": res["no clearance"]["excess"],
-                       "ex": res["default"]["excess"],
                        "s": time.perf_counter() - t0}
                 rows.append(row)
                 print(f"  {name} {diff} seed={seed}: {row['s']:.1f} s", file=sys.stderr)
@@ -152,14 +342,26 @@ def run(quick: bool) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--worker"]:
+        return worker(argv[1], argv[2], int(argv[3]))
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="18/19 and one salsa take only")
+    ap.add_argument("--clearance", action="store_true",
+                    help="the clearance table alone (default preset with and without it)")
+    ap.add_argument("--against", metavar="SRC",
+                    help="also the default preset as another checkout's src/ composes it")
+    ap.add_argument("--repeat", type=int, default=3, help="composes timed per row (median)")
     args = ap.parse_args(argv)
     if not DATA.is_dir():
         print(f"no data folder {DATA}", file=sys.stderr)
         return 2
     print(f"seeds: {SEEDS} (numpy default_rng); units: CMU {CMU_UNITS:.6f} m, salsa "
           f"{SALSA_UNITS} m per unit")
+    clear = run_clearance(args.quick, args.against, args.repeat)
+    if args.clearance:
+        print_clearance(clear)
+        return 0
     rows = run(args.quick)
     head = (f"{'pair':<12} {'diff':<5} {'seed':>4} {'keys':>4} | {'err before':>10} "
             f"{'after paper':>11} {'after default':>13} {'oriented':>8} | {'skate before':>12} "
@@ -199,31 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"added contact slide, sum over rows: paper {sp.sum():.1f} cm, paper + contact hold "
           f"{sh.sum():.1f} cm ({sh.sum() / sp.sum():.2f}x, error after/before "
           f"{np.mean(eh / b):.3f}), default {sd.sum():.1f} cm ({sd.sum() / sp.sum():.2f}x)")
-    print("clearance (method/clearance.py): overlap beyond the together capture at the same "
-          "instant, default preset without / with [path] clearance: share of output instants "
-          "with the bodies (any capsules) or the torsos > 2 cm deeper than captured (%), the "
-          "deepest torso excess (cm); error after/before and added slide (cm) without / with")
-    head2 = (f"{'pair':<12} {'diff':<5} | {'any % off':>9} {'on':>6} | {'torso % off':>11} "
-             f"{'on':>6} | {'worst cm off':>12} {'on':>6} | {'err/bef off':>11} {'on':>6} | "
-             f"{'slide off':>9} {'on':>6}")
-    print(head2)
-    print("-" * len(head2))
-    for r in rows:
-        x0, x1 = r["ex_noclr"], r["ex"]
-        print(f"{r['pair']:<12} {r['difficulty']:<5} | {x0['any_share'] * 100:>9.2f} "
-              f"{x1['any_share'] * 100:>6.2f} | {x0['torso_share'] * 100:>11.2f} "
-              f"{x1['torso_share'] * 100:>6.2f} | {x0['torso_worst_cm']:>12.1f} "
-              f"{x1['torso_worst_cm']:>6.1f} | {r['err_noclr'] / r['before']:>11.3f} "
-              f"{r['default'] / r['before']:>6.3f} | {r['slide_noclr']:>9.1f} {r['slide']:>6.1f}")
-    en = np.array([r["err_noclr"] for r in rows])
-    print(f"mean: any {np.mean([r['ex_noclr']['any_share'] for r in rows]) * 100:.2f} -> "
-          f"{np.mean([r['ex']['any_share'] for r in rows]) * 100:.2f} %, torso "
-          f"{np.mean([r['ex_noclr']['torso_share'] for r in rows]) * 100:.2f} -> "
-          f"{np.mean([r['ex']['torso_share'] for r in rows]) * 100:.2f} %, worst torso "
-          f"{max(r['ex_noclr']['torso_worst_cm'] for r in rows):.1f} -> "
-          f"{max(r['ex']['torso_worst_cm'] for r in rows):.1f} cm; error after/before "
-          f"{np.mean(en / b):.3f} -> {np.mean(d / b):.3f}; added slide "
-          f"{sum(r['slide_noclr'] for r in rows):.1f} -> {sd.sum():.1f} cm")
+    print_clearance(clear)
     return 0
 
 
