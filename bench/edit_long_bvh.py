@@ -3,9 +3,11 @@
 Tiles the CMU pair 18_01/19_01 (``../shared/data``) to ``--frames`` frames each (120 000 by
 default, ~180 MB of BVH in all), writes a scene with keyframes spread over the take, and
 runs ``kinesync edit scene.toml --out ... --no-report`` ``--repeat`` times in a fresh process,
-printing the median wall time, the CPU time of the process, and the split of one run
-in-process (read + FK, solve, BVH writes, CSV writes) from cProfile. Files go under
-``--tmp`` (default /tmp) and are deleted.
+alternating with the same edit with ``[path] clearance = false`` (the baseline: the
+clearance pull's cost is the ratio of the two, bar <= 1.3x), printing the median wall
+times, the CPU time of the process, and the split of one run in-process (read + FK, solve,
+BVH writes, CSV writes) from cProfile. Files go under ``--tmp`` (default /tmp) and are
+deleted.
 
     python bench/edit_long_bvh.py                      # 2 x 120 000 frames
     python bench/edit_long_bvh.py --frames 20000 --repeat 1
@@ -64,17 +66,28 @@ def main(argv: list[str] | None = None) -> int:
         tile(DATA / "19_01.bvh", root / "B.bvh", args.frames)
         n = args.frames
         keys = [0, n // 4, n // 2, 3 * n // 4, n - 1]
-        write_scene(root / "scene.toml",
-                    [Performer(name=n, bvh=f"{n}.bvh", units="inch", keyframes=keys)
-                     for n in "AB"],
-                    relations_at([[0.8, 0.0, 0.0]] * (len(keys) - 1)), output_fps=120)
+        for file, on in (("scene.toml", True), ("scene_off.toml", False)):
+            write_scene(root / file,
+                        [Performer(name=n, bvh=f"{n}.bvh", units="inch", keyframes=keys)
+                         for n in "AB"],
+                        relations_at([[0.8, 0.0, 0.0]] * (len(keys) - 1)), output_fps=120,
+                        path={"clearance": on})
         mb = sum((root / f).stat().st_size for f in ("A.bvh", "B.bvh")) / 1e6
         print(f"2 x {n} frames, {mb:.0f} MB of BVH; {against.kernels_line(exe)}")
-        walls, cpus, olds = [], [], []
+        walls, cpus, olds, offs, off_cpus = [], [], [], [], []
         old_env = against.prepare(args.against)
         edit = [exe, "edit", str(root / "scene.toml"), "--out", str(root / "out"), "--force",
                 "--no-report"]
+        edit_off = [exe, "edit", str(root / "scene_off.toml"), "--out", str(root / "out"),
+                    "--force", "--no-report"]
         for _ in range(args.repeat):
+            shutil.rmtree(root / "out", ignore_errors=True)   # the baseline: clearance off
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t = time.perf_counter()
+            subprocess.run(edit_off, check=True, stdout=subprocess.DEVNULL)
+            offs.append(time.perf_counter() - t)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            off_cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
             # into a fresh folder each run, as bench/edit_mesh.py (removing the last run's
             # result is not part of an edit)
             shutil.rmtree(root / "out", ignore_errors=True)
@@ -92,6 +105,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kinesync edit: median {statistics.median(walls):.2f} s wall "
               f"(runs {', '.join(f'{w:.2f}' for w in walls)}), "
               f"{statistics.median(cpus):.2f} s CPU")
+        ratios = [w / o for w, o in zip(walls, offs, strict=True)]
+        print(f"clearance off: median {statistics.median(offs):.2f} s wall "
+              f"(runs {', '.join(f'{w:.2f}' for w in offs)}), "
+              f"{statistics.median(off_cpus):.2f} s CPU; on / off = "
+              f"{statistics.median(walls) / statistics.median(offs):.2f} wall (runs "
+              f"{', '.join(f'{r:.2f}' for r in ratios)}; bar <= 1.3), "
+              f"{statistics.median(cpus) / statistics.median(off_cpus):.2f} CPU")
         if olds:
             print(f"--against:     median {statistics.median(olds):.2f} s wall "
                   f"(runs {', '.join(f'{w:.2f}' for w in olds)}); this one / that one = "

@@ -92,7 +92,8 @@ def main() -> None:
                   f"(ratio {t_studio / t_edit:.2f})")
         (tmp / "samba").mkdir()
         t_samba = compose_timer(samba_scene(tmp / "samba"), args.repeat)
-        print(f"  samba (175 OBJ frames of 10k vertices)  {t_samba * 1000:8.1f} ms")
+        print(f"  samba (175 OBJ frames of 10k vertices)  {t_samba * 1000:8.1f} ms   "
+              "(bar: under 100 ms, [path] clearance on)")
         pa = generate(tmp / "big", "A", args.frames, args.vertices, -2.0)
         pb = generate(tmp / "big", "B", args.frames, args.vertices, 1.0)
         last = args.frames - 1
