@@ -253,8 +253,9 @@ def print_clearance(rows: list[dict]) -> None:
     def cell(r: dict, f) -> str:
         return " ".join(f"{f(r[c]):>6.2f}" for c in cols)
 
-    head = (f"{'pair':<12} {'diff':<5} | {'slide':^20} | {'err':^20} | {'into %':^20} | "
-            f"{'any %':^20} | {'torso cm':^20} | {'ms':^20}")
+    w = 7 * len(cols) - 1
+    head = f"{'pair':<12} {'diff':<5} | " + " | ".join(
+        f"{h:^{w}}" for h in ("slide", "err", "into %", "any %", "torso cm", "ms"))
     print(head)
     print("-" * len(head))
     for r in rows:
