@@ -609,6 +609,15 @@ def _check_report(rep: dict[str, Any], path: Path) -> None:
     vec(rep.get("l"), "l", none=True)
     for key in ("metrics", "parameters", "provenance"):
         reals(table(rep.get(key), key, none=True), key)
+    cl = table(rep.get("clearance"), "clearance", none=True)
+    for view in ("after", "before"):
+        v = table(cl.get(view), f"clearance.{view}", none=True)
+        for name, pair in table(v.get("pairs", {}), f"clearance.{view}.pairs").items():
+            pair = table(pair, f"clearance.{view}.pairs.{name}")
+            for series in ("distance_m", "torso_distance_m"):
+                for k, x in enumerate(items(pair.get(series, []),
+                                            f"clearance.{view}.pairs.{name}.{series}")):
+                    real(x, f"clearance.{view}.pairs.{name}.{series}[{k}]", none=True)
     for k, x in enumerate(items(rep.get("warnings", []), "warnings")):
         if not isinstance(x, str | dict) or (isinstance(x, dict) and not isinstance(
                 x.get("message", ""), str)):

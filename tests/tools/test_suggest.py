@@ -11,10 +11,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+import kinesync
 from kinesync.cli import build_parser
 from kinesync.errors import InputError
 from kinesync.scene import load_scene, parse_scene
-import kinesync
 from kinesync.tools.suggest import Event, events, match, snippet, suggest
 
 FPS = 60.0
