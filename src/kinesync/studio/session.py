@@ -237,15 +237,18 @@ class Session:
                 if t.skeleton is not None:
                     pos = place(t.skeleton.positions, spec.place, scene.up)
                     bones = _bones(t.skeleton)
+                    joint_names = list(t.skeleton.node_names)
                 else:
                     pos = t.root[:, None, :]
                     bones = []
+                    joint_names = []
                 pos = to_view_axes(pos, up)
                 n, j = pos.shape[:2]
                 stride = max(1, math.ceil(n * j * 3 / TAKE_FLOATS))
                 out.append({
                     "name": spec.name, "kind": t.kind, "color": performer_colour(i),
                     "fps": t.fps, "n_frames": n, "joints": j, "bones": bones,
+                    "joint_names": joint_names,       # a contact's joints are picked by name
                     "floor_m": float(_floor(scene, spec, t)),
                     "positions": {"n": n, "joints": j, "stride": stride, "chunked": False,
                                   "chunk_frames": None,

@@ -1,4 +1,4 @@
-// kinesync studio: author a scene (keyframes, relations) and recompose it live.
+// kinesync studio: author a scene (keyframes or events, relations) and recompose it live.
 // Drawing is the viewer's (viewer.js: Rig, PoseSource, MeshSource, addPaths, addRelations);
 // the scene lives on the server (JSON API, see the README), this page edits a copy and
 // PUTs every change; the server validates it with the CLI's own checks.
@@ -6,7 +6,7 @@
 // Test hook: window.studio.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/OrbitControls.js';
-import { banner, f32, PoseSource, MeshSource, Rig, addPaths, addRelations } from './viewer.js';
+import { banner, f32, PoseSource, MeshSource, Rig, addPaths, addRelations, addContacts, CONTACT_S } from './viewer.js';
 
 const $ = (id) => document.getElementById(id);
 const el = (tag, props = {}, ...kids) => {
@@ -44,7 +44,8 @@ let hist = { pos: 0, length: 1 };   // the edit history, held by the server (sur
 let valid = true;
 let dirty = false;         // changed since the file was read or saved
 let frames = {};           // performer -> its source frame on its own timeline
-let selKey = null;         // selected keyframe (1-based)
+let selKey = null;         // selected moment: a keyframe or an event (1-based, as the report numbers events)
+let picking = null;        // picking a contact's joints: {rel, pair, joints: []}
 let stays = null;          // the performer that stays put when a relation is dragged
 let show = 'author';       // 'author' | 'after' | 'before'
 let composed = null;       // last compose: {body, group, rigs, frame, n}
@@ -53,10 +54,40 @@ let queue = Promise.resolve();   // PUTs in order
 let topoSession = null;    // the server's topology ids (a 3D video's faces are sent once)
 
 const clone = (o) => JSON.parse(JSON.stringify(o));
-const nKeys = (s) => s.performers[0].keyframes.length;
+const shared = (s) => Array.isArray(s.performers[0] && s.performers[0].keyframes);
+const nKeys = (s) => (shared(s) ? s.performers[0].keyframes.length : 0);
 const relsAt = (s, k) => (s.relations || []).filter((r) => r.keyframe === k);
 const pairOf = (r) => r.between || [names[0], names[1]];
 const usesBetween = (s) => names.length > 2 || (s.relations || []).some((r) => r.between);
+const KINDS = ['offset', 'contact', 'distance'];
+const kindOf = (r) => KINDS.find((k) => r[k] !== undefined) || null;
+// the relations of an event: {ref: the table holding offset|contact|distance, pair}
+function eventRels(e) {
+  const who = Object.keys(e.at || {});
+  if (Array.isArray(e.relations)) return e.relations.map((r) => ({ ref: r, pair: r.between || who }));
+  return kindOf(e) ? [{ ref: e, pair: who }] : [];
+}
+// every moment of the scene as the report numbers them (scene.all_events): the shared
+// keyframes, then the [[events]]; each {index, key | event, label, frames, rels}
+function moments(s) {
+  const out = [];
+  if (shared(s)) {
+    for (let k = 1; k <= nKeys(s); k++) {
+      out.push({ index: out.length + 1, key: k, label: `keyframe ${k}`,
+        frames: Object.fromEntries(s.performers.map((p) => [p.name, p.keyframes[k - 1]])),
+        rels: relsAt(s, k).map((r) => ({ ref: r, pair: pairOf(r) })) });
+    }
+  }
+  (s.events || []).forEach((e, j) => out.push({ index: out.length + 1, event: j,
+    label: e.label || `events[${j + 1}]`, frames: { ...(e.at || {}) }, rels: eventRels(e) }));
+  return out;
+}
+const momentAt = (s, k) => (k == null ? null : moments(s)[k - 1] || null);
+// the two joints of a contact, in the pair's order
+function contactJoints(r, pair) {
+  const c = r.contact;
+  return Array.isArray(c) ? c : [c[pair[0]], c[pair[1]]];
+}
 
 // world (scene) ground vector <-> view (Y-up) ground vector [x, z]
 const toView = (o) => (up === 'z' ? [o[0], -o[1]] : [o[0], o[2]]);
@@ -117,7 +148,7 @@ function travel(d) {
     const r = await api('POST', d < 0 ? '/api/undo' : '/api/redo');
     hist = r.history; scene = r.scene; valid = !r.error; showError(r.error);
     dirty = true; if (composed) stale = true;
-    if (selKey != null && selKey > nKeys(scene)) selKey = null;
+    if (selKey != null && selKey > moments(scene).length) selKey = null;
     refresh();
   }).catch((e) => { showError(e.message); setStatus(); });
   queue = p;
@@ -137,6 +168,7 @@ function currentOffset(a, b, fa, fb) {
 }
 // insert keyframe frames {name: frame} (one event); offsets {"a|b": offset} optional
 function addKeyframe(fr, offsets = {}) {
+  if (!shared(scene)) return addEvent(fr, offsets);
   const s = clone(scene);
   const kf0 = s.performers[0].keyframes;
   let idx = kf0.findIndex((f) => f > fr[names[0]]);
@@ -161,6 +193,62 @@ function addKeyframe(fr, offsets = {}) {
   selectKey(k);          // show the new keyframe arranged, ready to drag
   return done;
 }
+// an event of every performer at frames {name: frame}, each after the first related to the
+// one before it as they stand now (or as `offsets` {"a|b": offset} say)
+function addEvent(fr, offsets = {}) {
+  const s = clone(scene);
+  const at = Object.fromEntries(names.map((n) => [n, Math.round(fr[n])]));
+  const e = { at };
+  const rels = [];
+  for (let j = 1; j < names.length; j++) {
+    const a = names[j - 1]; const b = names[j];
+    rels.push({ between: [a, b], offset: offsets[`${a}|${b}`] || currentOffset(a, b, fr[a], fr[b]) });
+  }
+  if (rels.length === 1) e.offset = rels[0].offset; else e.relations = rels;
+  s.events = [...(s.events || []), e];
+  const done = commit(s);
+  selectKey(moments(s).length);
+  return done;
+}
+function deleteMoment(k) {
+  const m = momentAt(scene, k);
+  if (!m) return null;
+  if (m.key != null) return deleteKeyframe(m.key);
+  const s = clone(scene);
+  s.events.splice(m.event, 1);
+  if (!s.events.length) delete s.events;
+  if (selKey === k) selKey = null; else if (selKey > k) selKey -= 1;
+  return commit(s);
+}
+// move performer `name`'s frame of moment k (a shared keyframe or an event)
+function moveMoment(name, k, frame) {
+  const m = momentAt(scene, k);
+  if (!m) return null;
+  if (m.key != null) return moveKeyframe(name, m.key, frame);
+  const s = clone(scene);
+  s.events[m.event].at[name] = Math.round(frame);
+  return commit(s);
+}
+// the held copy of relation r (a table of the scene) in the clone s
+function relIn(s, r) {
+  for (const m of moments(scene)) {
+    const j = m.rels.findIndex((x) => x.ref === r);
+    if (j < 0) continue;
+    if (m.key != null) return s.relations[scene.relations.indexOf(r)];
+    const e = s.events[m.event];
+    return Array.isArray(e.relations) ? e.relations[j] : e;
+  }
+  return null;
+}
+// the relation r becomes a `kind` with `values` ({offset}, {contact, gap} or {distance})
+function setRelation(r, values) {
+  const s = clone(scene);
+  const t = relIn(s, r);
+  if (!t) return null;
+  for (const k of [...KINDS, 'gap']) delete t[k];
+  Object.assign(t, values);
+  return commit(s);
+}
 function deleteKeyframe(k) {
   const s = clone(scene);
   s.performers.forEach((p) => p.keyframes.splice(k - 1, 1));
@@ -176,8 +264,7 @@ function moveKeyframe(name, k, frame) {
 }
 function setOffset(k, rel, offset) {
   const s = clone(scene);
-  const i = (scene.relations || []).indexOf(rel);
-  s.relations[i].offset = offset;
+  relIn(s, rel).offset = offset;
   return commit(s);
 }
 // accepted as the scene stands: the relation the performers have at those source frames
@@ -225,6 +312,7 @@ function initThree() {
   controls = new OrbitControls(camera, renderer.domElement);
   controls.addEventListener('change', requestRender);
   scene3.add(authorGroup);
+  scene3.add(pickGroup);
   const resize = () => {
     const w = Math.max(1, view.clientWidth); const h = Math.max(1, view.clientHeight);
     renderer.setSize(w, h, false); camera.aspect = w / h; camera.updateProjectionMatrix(); requestRender();
@@ -271,31 +359,64 @@ function buildAuthorRigs(session) {
   for (const t of takes) {
     const meshes = t.mesh ? meshSourceFor(t.name, { name: t.name, color: t.color, mesh: t.mesh }, session) : null;
     const poses = !meshes || t.bones.length ? new PoseSource(t.positions, t.name, 'source', requestRender) : null;
+    poseOf[t.name] = poses;
     const perf = { name: t.name, color: t.color, skeleton: { bones: t.bones }, mesh: t.mesh };
     authorRigs[t.name] = new Rig(authorGroup, perf, 'source', poses, meshes, requestRender);
   }
 }
 
-// arranged = every performer on the selected keyframe's frame: relations are shown
+// arranged = every performer of the selected moment (a keyframe or an event with relations)
+// on its frame: relations are shown
 function arranged() {
-  return selKey != null && selKey >= 2 && scene && names.every((n, i) => frames[n] === scene.performers[i].keyframes[selKey - 1]);
+  const m = scene && momentAt(scene, selKey);
+  return !!m && m.rels.length > 0 && Object.entries(m.frames).every(([n, f]) => frames[n] === f);
 }
-// view-space ground translation of every performer so the relations of selKey hold,
-// starting from the one that stays put (breadth first over the relation graph)
+// the joint positions of a performer at a source frame (view axes, placed as the scene
+// places the take), or null while its pose is not here
+const poseOf = {};
+function jointAt(name, joint, f) {
+  if (joint === 'root') { const r = rootAt(name, f); return [r[0], r[2]]; }
+  const t = takes[names.indexOf(name)]; const j = (t.joint_names || []).indexOf(joint);
+  const pose = poseOf[name] && poseOf[name].get(f);
+  if (j < 0 || !pose) return null;
+  return [pose[3 * j], pose[3 * j + 2]];
+}
+// what a relation asks of the roots on the floor (view axes, root(b) - root(a)): an
+// offset as given, a distance along the placed roots' line, a contact from its joints'
+// offsets at the moment's frames (method/relations.py's L = c (|c| + gap) / |c|)
+function relOffsetView(m, x) {
+  const r = x.ref; const [a, b] = x.pair;
+  if (r.offset) return toView(r.offset);
+  const ra = rootAt(a, m.frames[a]); const rb = rootAt(b, m.frames[b]);
+  const line = [rb[0] - ra[0], rb[2] - ra[2]]; const ll = Math.hypot(...line) || 1;
+  if (r.distance != null) return [(r.distance * line[0]) / ll, (r.distance * line[1]) / ll];
+  const [ja, jb] = contactJoints(r, x.pair);
+  const pa = jointAt(a, ja, m.frames[a]); const pb = jointAt(b, jb, m.frames[b]);
+  if (!pa || !pb) return line;
+  const c = [pa[0] - ra[0] - (pb[0] - rb[0]), pa[1] - ra[2] - (pb[1] - rb[2])];
+  const cl = Math.hypot(...c); const g = Number(r.gap || 0);
+  if (cl < 1e-6) return [(g * line[0]) / ll, (g * line[1]) / ll];
+  return [(c[0] * (cl + g)) / cl, (c[1] * (cl + g)) / cl];
+}
+// view-space ground translation of every performer so the relations of the selected moment
+// hold, starting from the one that stays put (breadth first over the relation graph); the
+// performers outside the moment are not drawn meanwhile
 function translations() {
   const t = Object.fromEntries(names.map((n) => [n, [0, 0]]));
   const from = {};
   if (!arranged()) return { t, from };
-  const done = new Set([stays]); const q = [stays];
-  const rels = relsAt(scene, selKey);
+  const m = momentAt(scene, selKey);
+  const start = m.frames[stays] !== undefined ? stays : Object.keys(m.frames)[0];
+  const done = new Set([start]); const q = [start];
   while (q.length) {
     const p = q.shift();
-    for (const r of rels) {
-      const [a, b] = pairOf(r);
+    for (const x of m.rels) {
+      const r = x.ref;
+      const [a, b] = x.pair;
       if (a !== p && b !== p) continue;
       const other = a === p ? b : a;
       if (done.has(other)) continue;
-      const o = toView(r.offset);
+      const o = relOffsetView(m, x);
       const rp = rootAt(p, frames[p]); const ro = rootAt(other, frames[other]);
       const pp = [rp[0] + t[p][0], rp[2] + t[p][1]];
       const want = a === p ? [pp[0] + o[0], pp[1] + o[1]] : [pp[0] - o[0], pp[1] - o[1]];
@@ -314,11 +435,14 @@ function shownRoot(name, tr) {
 
 function drawAuthor() {
   const { t } = translations();
+  const m = arranged() ? momentAt(scene, selKey) : null;
   for (const n of names) {
     const rig = authorRigs[n];
     rig.group.position.set(t[n][0], 0, t[n][1]);
+    rig.group.visible = !m || m.frames[n] !== undefined;   // an event shows its performers
     rig.apply(frames[n], floorY);
   }
+  drawPickMarks();
   requestRender();
 }
 
@@ -331,7 +455,8 @@ function buildComposed(body) {
   scene3.add(group);
   const box = new THREE.Box3();
   const paths = addPaths(group, view.performers, view.floor_y || floorY, box);
-  const arrows = addRelations(group, view.keyframes, view.performers, view.floor_y || floorY);
+  const arrows = addRelations(group, view.events, view.performers, view.floor_y || floorY);
+  const contacts = addContacts(group, view.events);
   const rigs = [];
   for (const p of view.performers) {
     // the server's topology session: a fixed-topology 3D video sends its faces once
@@ -343,15 +468,15 @@ function buildComposed(body) {
   }
   const n = Math.max(1, view.n_frames);
   const prev = composed ? Math.min(composed.frame, n - 1) : 0;
-  composed = { body, group, rigs, paths, arrows, n, frame: prev, view };
+  composed = { body, group, rigs, paths, arrows, contacts, n, frame: prev, view };
   stale = false;
   const lane = $('lane-out');
   lane.hidden = false;
   const sc = lane.querySelector('input[type=range]');
   sc.max = String(n - 1); sc.value = String(composed.frame);
   const marks = lane.querySelector('.marks'); marks.textContent = '';
-  for (const k of view.keyframes) {
-    const m = el('span', { className: 'kmark', textContent: String(k.index), title: `keyframe ${k.index} at ${k.time_s.toFixed(2)} s` });
+  for (const k of view.events) {
+    const m = el('span', { className: 'kmark', textContent: String(k.index), title: `${k.title} at ${k.time_s.toFixed(2)} s${(k.contacts || []).length ? ' (a contact: marked at its moment)' : ''}` });
     m.style.left = `${(100 * Math.min(k.frame, n - 1)) / Math.max(1, n - 1)}%`;
     m.addEventListener('click', () => setOutFrame(k.frame));
     marks.append(m);
@@ -392,6 +517,10 @@ function drawComposed() {
   for (const r of composed.rigs) {
     r.setRole(r.mode === main ? 'main' : (ghost ? 'ghost' : 'hidden'));
     if (r.group.visible) r.apply(composed.frame, composed.view.floor_y || floorY);
+  }
+  for (const c of composed.contacts.marks) {   // a contact shows around its moment, after
+    c.group.visible = c.mode === 'after' && main === 'after'
+      && Math.abs(composed.frame - c.event.frame) <= CONTACT_S * composed.view.output_fps;
   }
   const v = composed.view; const i = composed.frame; const t = i / v.output_fps;
   const seg = main === 'after' ? segmentAt(v, t) : null;
@@ -436,16 +565,20 @@ function showMetrics(body) {
   $('results').hidden = false;
   const w = $('warnings'); w.textContent = '';
   for (const x of body.warnings || []) w.append(el('div', { textContent: `warning: ${x}` }));
-  const kr = m.keyframe_residual;
+  const kr = m.relation_residual;
   const rrows = [];
   if (kr) {
-    kr.keyframes.forEach((k, j) => rrows.push([String(k), kr.between[j].join('→'),
-      `${fmt(kr.before.time_ms[j], 1)} / ${fmt(kr.before.position_cm[j], 1)}`,
-      `${fmt(kr.after.time_ms[j], 1)} / ${fmt(kr.after.position_cm[j], 2)}`]));
+    kr.events.forEach((k, j) => {
+      const jd = kr.kind[j] === 'contact' ? ` · joints ${fmt(kr.before.joint_distance_cm[j], 1)}` : '';
+      const ja = kr.kind[j] === 'contact' ? ` · joints ${fmt(kr.after.joint_distance_cm[j], 1)}` : '';
+      rrows.push([String(k), kr.between[j].join('→'),
+        `${fmt(kr.before.time_ms[j], 1)} / ${fmt(kr.before.position_cm[j], 1)}${jd}`,
+        `${fmt(kr.after.time_ms[j], 1)} / ${fmt(kr.after.position_cm[j], 2)}${ja}`]);
+    });
   }
-  $('residuals').replaceWith(Object.assign(table('keyframe residuals (ms / cm)', ['key', 'pair', 'before', 'after'], rrows), { id: 'residuals' }));
-  const srows = rep.segments.map((s) => [`${s.index}${s.kind === 'tail' ? ' tail' : ''}`, fmt(s.duration_s, 3),
-    ...rep.names.map((n) => `${fmt(s.performers[n].speed, 3)}×${s.performers[n].airborne ? ' ✈' : ''}`)]);
+  $('residuals').replaceWith(Object.assign(table('relation residuals (ms / cm)', ['event', 'pair', 'before', 'after'], rrows), { id: 'residuals' }));
+  const srows = rep.segments.map((s) => [`${s.index}${s.kind === 'tail' ? ' tail' : s.kind === 'head' ? ' head' : ''}`, fmt(s.duration_s, 3),
+    ...rep.names.map((n) => (s.performers[n] ? `${fmt(s.performers[n].speed, 3)}×${s.performers[n].airborne ? ' ✈' : ''}` : '–'))]);
   $('speeds').replaceWith(Object.assign(table('speed factors per segment', ['seg', 'dur s', ...rep.names], srows), { id: 'speeds' }));
   const fs = m.foot_skate || {};
   const lrows = rep.names.map((n) => [n, fs[n] ? fmt(fs[n].added_slide_cm, 1) : '–',
@@ -505,19 +638,19 @@ function setFrame(name, f, keepSel = false) {
   return frames[name];
 }
 function updateReadouts() {
+  const ms = moments(scene);
   for (const t of takes) {
     const f = frames[t.name];
-    const kf = scene.performers[names.indexOf(t.name)].keyframes;
-    const k = kf.indexOf(f);
+    const m = ms.find((x) => x.frames[t.name] === f);
+    const tag = !m ? '' : (m.key != null ? ` · key ${m.key}` : ` · event ${m.index}`);
     lanes[t.name].lane.querySelector('.readout').textContent =
-      `${f} / ${t.n_frames - 1} · ${(f / t.fps).toFixed(3)} s${k >= 0 ? ` · key ${k + 1}` : ''}`;
+      `${f} / ${t.n_frames - 1} · ${(f / t.fps).toFixed(3)} s${tag}`;
   }
 }
 function pct(f, n) { return `${(100 * f) / Math.max(1, n - 1)}%`; }
 function refreshMarks() {
   for (const t of takes) {
     const L = lanes[t.name]; L.marks.textContent = '';
-    const i = names.indexOf(t.name);
     suggestions.forEach((sg, j) => {
       const f = sg.frames[t.name];
       if (f == null) return;
@@ -527,23 +660,29 @@ function refreshMarks() {
       m.addEventListener('click', () => acceptSuggestion(j));
       L.marks.append(m);
     });
-    scene.performers[i].keyframes.forEach((f, k) => {
-      const m = el('span', { className: `kmark${selKey === k + 1 ? ' sel' : ''}`, textContent: String(k + 1), title: `keyframe ${k + 1}: frame ${f}${k ? ' (drag to move, click to select)' : ''}` });
-      m.dataset.key = String(k + 1);
+    // the performer's own moments only: every shared keyframe, the events it is in
+    for (const mo of moments(scene)) {
+      const f = mo.frames[t.name];
+      if (f === undefined) continue;
+      const k = mo.index;
+      const what = mo.key != null ? `keyframe ${mo.key}` : `event ${k} (${mo.label}: ${Object.keys(mo.frames).join(', ')})`;
+      const m = el('span', { className: `kmark${mo.key == null ? ' ev' : ''}${selKey === k ? ' sel' : ''}`, textContent: String(k), title: `${what}: frame ${f}${mo.key !== 1 ? ' (drag to move, click to select)' : ''}` });
+      m.dataset.key = String(k);
       m.style.left = pct(f, t.n_frames);
-      m.addEventListener('pointerdown', (e) => startMarkDrag(e, t, k + 1, m));
+      m.addEventListener('pointerdown', (e) => startMarkDrag(e, t, k, m));
       L.marks.append(m);
-    });
+    }
   }
 }
 function startMarkDrag(e, t, k, m) {
   e.preventDefault();
   const L = lanes[t.name];
   const rect = L.marks.getBoundingClientRect();
-  const f0 = scene.performers[names.indexOf(t.name)].keyframes[k - 1];
+  const mo = momentAt(scene, k);
+  const f0 = mo.frames[t.name];
   let f = f0; let moved = false;
   const move = (ev) => {
-    if (k === 1) return;
+    if (mo.key === 1) return;
     const x = Math.max(0, Math.min(1, (ev.clientX - rect.left) / Math.max(1, rect.width)));
     f = Math.round(x * (t.n_frames - 1));
     if (f !== f0) moved = true;
@@ -552,7 +691,7 @@ function startMarkDrag(e, t, k, m) {
   };
   const upH = () => {
     window.removeEventListener('pointermove', move); window.removeEventListener('pointerup', upH);
-    if (moved && f !== f0) moveKeyframe(t.name, k, f);
+    if (moved && f !== f0) moveMoment(t.name, k, f);
     else selectKey(k);
   };
   window.addEventListener('pointermove', move); window.addEventListener('pointerup', upH);
@@ -560,74 +699,173 @@ function startMarkDrag(e, t, k, m) {
 
 // ---------------------------------------------------------------- panel
 function selectKey(k) {
-  selKey = k;
-  names.forEach((n, i) => setFrame(n, scene.performers[i].keyframes[k - 1], true));
+  selKey = k; picking = null;
+  const m = momentAt(scene, k);
+  if (m) for (const [n, f] of Object.entries(m.frames)) setFrame(n, f, true);
   refresh();
+}
+function relText(x) {
+  const r = x.ref; const [a, b] = x.pair;
+  if (r.offset) { const v = toView(r.offset); return `${a}→${b}: ${fmt(v[0])}, ${fmt(v[1])}`; }
+  if (r.distance != null) return `${a}↔${b}: ${fmt(r.distance)} m apart`;
+  const [ja, jb] = contactJoints(r, x.pair);
+  return `${a}.${ja} meets ${b}.${jb}${r.gap ? ` (${fmt(100 * r.gap, 0)} cm)` : ''}`;
 }
 function refreshKeys() {
   const head = $('keytable').querySelector('thead');
   head.textContent = '';
-  const hr = el('tr', {}, el('th', { textContent: 'key' }));
+  const hr = el('tr', {}, el('th', { textContent: shared(scene) ? 'key' : 'event' }));
   for (const n of names) hr.append(el('th', { textContent: `${n} frame` }));
   hr.append(el('th', { textContent: `relation (${groundNames().join(', ')} m)` }), el('th'));
   head.append(hr);
   const body = $('keytable').querySelector('tbody');
   body.textContent = '';
-  for (let k = 1; k <= nKeys(scene); k++) {
+  for (const mo of moments(scene)) {
+    const k = mo.index;
+    const first = mo.key === 1;
     const tr = el('tr', { className: selKey === k ? 'sel' : '' });
     tr.dataset.key = String(k);
-    tr.append(el('td', { textContent: String(k) }));
-    names.forEach((n, i) => {
-      const inp = el('input', { type: 'number', value: String(scene.performers[i].keyframes[k - 1]), min: '0', step: '1', disabled: k === 1, className: 'kf-input' });
+    tr.append(el('td', { textContent: String(k), title: mo.label }));
+    names.forEach((n) => {
+      if (mo.frames[n] === undefined) { tr.append(el('td', { textContent: '–', className: 'absent' })); return; }
+      const inp = el('input', { type: 'number', value: String(mo.frames[n]), min: '0', step: '1', disabled: first, className: 'kf-input' });
       inp.style.width = '58px';
       inp.dataset.performer = n;
-      inp.addEventListener('change', () => moveKeyframe(n, k, Number(inp.value)));
+      inp.addEventListener('change', () => moveMoment(n, k, Number(inp.value)));
       inp.addEventListener('click', (e) => e.stopPropagation());
       tr.append(el('td', {}, inp));
     });
-    const g = groundNames();
-    const rel = relsAt(scene, k).map((r) => { const o = r.offset || [0, 0, 0]; const v = up === 'z' ? [o[0], o[1]] : [o[0], o[2]]; return `${pairOf(r).join('→')}: ${fmt(v[0])}, ${fmt(v[1])}`; });
-    tr.append(el('td', { textContent: k === 1 ? '–' : (rel.join('; ') || 'missing'), title: g.join(', ') }));
-    const del = el('button', { type: 'button', textContent: '✕', title: `delete keyframe ${k} of every performer`, disabled: k === 1, className: 'del-key' });
-    del.addEventListener('click', (e) => { e.stopPropagation(); deleteKeyframe(k); });
+    const rel = mo.rels.map(relText);
+    tr.append(el('td', { textContent: first ? '–' : (rel.join('; ') || (mo.key != null ? 'missing' : 'in time only')), title: groundNames().join(', ') }));
+    const del = el('button', { type: 'button', textContent: '✕', title: mo.key != null ? `delete keyframe ${mo.key} of every performer` : `delete event ${k}`, disabled: first, className: 'del-key' });
+    del.addEventListener('click', (e) => { e.stopPropagation(); deleteMoment(k); });
     tr.append(el('td', {}, del));
     tr.addEventListener('click', () => selectKey(k));
     body.append(tr);
   }
+  $('add-key').textContent = shared(scene) ? '+ keyframe at current frames' : '+ event at current frames';
 }
 function refreshRelation() {
   const box = $('relation');
-  box.hidden = !(selKey != null && selKey >= 2);
+  const m = momentAt(scene, selKey);
+  box.hidden = !m || m.key === 1;
   if (box.hidden) return;
-  $('rel-k').textContent = String(selKey);
+  $('rel-k').textContent = m.key != null ? `keyframe ${m.key}` : `event ${m.index} (${m.label})`;
   const rows = $('rel-rows'); rows.textContent = '';
   const g = groundNames();
-  for (const r of relsAt(scene, selKey)) {
-    const [a, b] = pairOf(r);
-    const o = r.offset || [0, 0, 0];
-    const gi = up === 'z' ? [0, 1] : [0, 2];
-    const row = el('div', { className: 'row rel-row' }, el('span', { textContent: `${b} − ${a}:` }));
-    gi.forEach((ax, j) => {
-      const inp = el('input', { type: 'number', step: '0.01', value: String(o[ax]), className: `off-${g[j]}` });
-      inp.addEventListener('change', () => {
-        const v = Number(inp.value);
-        if (!Number.isFinite(v)) return;
-        const no = o.slice(); while (no.length < 3) no.push(0); no[ax] = v;
-        setOffset(selKey, r, no);
+  for (const x of m.rels) {
+    const r = x.ref; const [a, b] = x.pair;
+    const kind = kindOf(r);
+    const row = el('div', { className: `row rel-row kind-${kind}` });
+    const sel = el('select', { className: 'rel-kind', title: 'what holds at this moment' });
+    for (const k of KINDS) sel.append(el('option', { value: k, textContent: k, selected: k === kind }));
+    sel.addEventListener('change', () => changeKind(m, x, sel.value));
+    row.append(sel);
+    if (kind === 'offset') {
+      const o = r.offset;
+      const gi = up === 'z' ? [0, 1] : [0, 2];
+      row.append(el('span', { textContent: `${b} − ${a}:` }));
+      gi.forEach((ax, j) => {
+        const inp = el('input', { type: 'number', step: '0.01', value: String(o[ax]), className: `off-${g[j]}` });
+        inp.addEventListener('change', () => {
+          const v = Number(inp.value);
+          if (!Number.isFinite(v)) return;
+          const no = o.slice(); while (no.length < 3) no.push(0); no[ax] = v;
+          setOffset(selKey, r, no);
+        });
+        row.append(el('label', { textContent: `${g[j]} ` }, inp));
       });
-      row.append(el('label', { textContent: `${g[j]} ` }, inp));
-    });
-    row.append(el('span', { className: 'hint', textContent: 'm' }));
+      row.append(el('span', { className: 'hint', textContent: 'm' }));
+    } else if (kind === 'distance') {
+      const inp = el('input', { type: 'number', step: '0.05', min: '0', value: String(r.distance), className: 'rel-distance' });
+      inp.addEventListener('change', () => { const v = Number(inp.value); if (Number.isFinite(v) && v >= 0) setRelation(r, { distance: v }); });
+      row.append(el('span', { textContent: `${a} ↔ ${b}` }), inp, el('span', { className: 'hint', textContent: 'm apart' }));
+    } else {
+      const [ja, jb] = contactJoints(r, x.pair);
+      const gap = el('input', { type: 'number', step: '0.01', min: '0', value: String(r.gap || 0), className: 'rel-gap', title: 'the joints this far apart along the line between the roots (m)' });
+      gap.addEventListener('change', () => { const v = Number(gap.value); if (Number.isFinite(v) && v >= 0) setRelation(r, { contact: r.contact, ...(v ? { gap: v } : {}) }); });
+      row.append(el('span', { className: 'rel-joints', textContent: `${a}.${ja} ↔ ${b}.${jb}` }), el('label', { textContent: 'gap ' }, gap));
+    }
+    const pick = el('button', { type: 'button', className: 'pick', textContent: picking && picking.rel === r ? `pick ${picking.joints.length ? b : a}'s joint…` : 'pick joints',
+      title: `make this a contact: click a joint of ${a}, then one of ${b}, in the view` });
+    pick.addEventListener('click', () => startPicking(m, x));
+    row.append(pick);
     rows.append(row);
   }
-  if (!relsAt(scene, selKey).length) rows.append(el('div', { className: 'hint', textContent: 'no relation at this keyframe' }));
+  if (!m.rels.length) rows.append(el('div', { className: 'hint', textContent: m.key != null ? 'no relation at this keyframe' : 'a moment in time only (no relation)' }));
+}
+// a relation changes kind: an offset or a distance as the performers stand now (arranged),
+// a contact by picking its joints
+function changeKind(m, x, kind) {
+  if (kind === 'contact') { startPicking(m, x); return; }
+  const o = relOffsetView(m, x);
+  if (kind === 'offset') setRelation(x.ref, { offset: fromView(o, [0, 0, 0]) });
+  else setRelation(x.ref, { distance: Math.round(Math.hypot(o[0], o[1]) * 1e4) / 1e4 });
+}
+function startPicking(m, x) {
+  picking = { rel: x.ref, pair: x.pair, moment: m.index, joints: [] };
+  if (!arranged()) selectKey(m.index);
+  hook.picking = () => (picking ? { pair: picking.pair, joints: picking.joints.slice() } : null);
+  $('accept-note').textContent = `contact: click a joint of ${x.pair[0]} in the view (its joints are marked), then one of ${x.pair[1]}`;
+  $('accept-note').hidden = false;
+  refreshRelation(); drawAuthor();
+}
+// the joint of `name` nearest the pointer on screen (within 40 px), from its pose as shown
+function jointUnder(ev, name) {
+  const t = takes[names.indexOf(name)];
+  const pose = poseOf[name] && poseOf[name].get(frames[name]);
+  const { t: tr } = translations();
+  const r = renderer.domElement.getBoundingClientRect();
+  const cand = [];
+  if (pose && t.joint_names && t.joint_names.length) {
+    t.joint_names.forEach((jn, j) => { if (!jn.startsWith('EndSite')) cand.push([jn, pose[3 * j] + tr[name][0], pose[3 * j + 1], pose[3 * j + 2] + tr[name][1]]); });
+  } else {
+    const s = shownRoot(name, tr); cand.push(['root', s[0], floorY + 0.9, s[2]]);
+  }
+  let best = null; let bd = 40;
+  for (const [jn, x, y, z] of cand) {
+    const v = new THREE.Vector3(x, y, z).project(camera);
+    const px = r.left + ((v.x + 1) / 2) * r.width; const py = r.top + ((1 - v.y) / 2) * r.height;
+    const d = Math.hypot(px - ev.clientX, py - ev.clientY);
+    if (d < bd) { bd = d; best = jn; }
+  }
+  return best;
+}
+const pickGroup = new THREE.Group();
+function drawPickMarks() {
+  pickGroup.clear();
+  if (!picking || !takes) return;
+  const name = picking.pair[picking.joints.length ? 1 : 0];
+  const t = takes[names.indexOf(name)];
+  const pose = poseOf[name] && poseOf[name].get(frames[name]);
+  const { t: tr } = translations();
+  const mat = new THREE.MeshBasicMaterial({ color: 0xe8590c, depthTest: false });
+  const geo = new THREE.SphereGeometry(0.03, 10, 8);
+  const add = (x, y, z) => { const b = new THREE.Mesh(geo, mat); b.position.set(x, y, z); b.renderOrder = 10; pickGroup.add(b); };
+  if (pose && t.joint_names && t.joint_names.length) {
+    t.joint_names.forEach((jn, j) => { if (!jn.startsWith('EndSite')) add(pose[3 * j] + tr[name][0], pose[3 * j + 1], pose[3 * j + 2] + tr[name][1]); });
+  } else { const s = shownRoot(name, tr); add(s[0], floorY + 0.9, s[2]); }
+}
+function pickAt(ev) {
+  const name = picking.pair[picking.joints.length ? 1 : 0];
+  const j = jointUnder(ev, name);
+  if (!j) return false;
+  picking.joints.push(j);
+  if (picking.joints.length < 2) { $('accept-note').textContent = `contact: ${name}.${j}; now click a joint of ${picking.pair[1]}`; drawAuthor(); refreshRelation(); return true; }
+  const { rel, pair, joints } = picking;
+  picking = null;
+  const m = moments(scene).find((x) => x.rels.some((y) => y.ref === rel));
+  const contact = m && m.key != null ? [joints[0], joints[1]] : { [pair[0]]: joints[0], [pair[1]]: joints[1] };
+  $('accept-note').textContent = `contact: ${pair[0]}.${joints[0]} meets ${pair[1]}.${joints[1]}`;
+  setRelation(rel, { contact, ...(rel.gap ? { gap: rel.gap } : {}) });
+  return true;
 }
 function refreshSuggestions(note) {
   const box = $('suggestions'); box.textContent = '';
   if (!suggestions.length) { box.textContent = note || 'none found: pick keyframes by hand'; return; }
   suggestions.forEach((sg, j) => {
     const fr = names.map((n) => `${n} ${sg.frames[n]}`).join(', ');
-    const taken = names.every((n, i) => scene.performers[i].keyframes.includes(sg.frames[n]));
+    const taken = moments(scene).some((m) => names.every((n) => m.frames[n] === sg.frames[n]));
     const b = el('button', { type: 'button', textContent: taken ? 'accepted' : 'accept', disabled: taken, className: 'accept' });
     b.dataset.suggestion = String(j);
     b.addEventListener('click', () => acceptSuggestion(j));
@@ -662,12 +900,18 @@ function floorHit(ev) {
   return ray.ray.intersectPlane(floorPlane(), hit) ? hit : null;
 }
 let drag = null;
+// the relation a drag of performer `name` changes: an offset or a distance (a contact is
+// its joints: picked, not dragged)
 function relationFor(name, from) {
-  const rels = relsAt(scene, selKey).filter((r) => pairOf(r).includes(name));
-  return rels.find((r) => pairOf(r).includes(stays)) || from[name] || rels[0] || null;
+  const m = momentAt(scene, selKey);
+  const rels = (m ? m.rels : []).filter((x) => x.pair.includes(name) && kindOf(x.ref) !== 'contact');
+  const x = rels.find((y) => y.pair.includes(stays)) || rels.find((y) => y.ref === from[name]) || rels[0];
+  return x || null;
 }
 function onPointerDown(ev) {
-  if (show !== 'author' || !arranged() || ev.button !== 0) return;
+  if (show !== 'author' || ev.button !== 0) return;
+  if (picking) { if (pickAt(ev)) { ev.preventDefault(); ev.stopImmediatePropagation(); } return; }
+  if (!arranged()) return;
   const hit = floorHit(ev); if (!hit) return;
   const { t, from } = translations();
   let best = null; let bd = 0.45;
@@ -681,21 +925,22 @@ function onPointerDown(ev) {
   ev.preventDefault(); ev.stopImmediatePropagation();
   controls.enabled = false;
   const s = shownRoot(best, t);
-  drag = { name: best, grab: [hit.x - s[0], hit.z - s[2]], rel: relationFor(best, from), work: clone(scene), moved: false };
-  drag.idx = scene.relations.indexOf(drag.rel);
+  const x = relationFor(best, from);
+  drag = { name: best, grab: [hit.x - s[0], hit.z - s[2]], rel: x.ref, pair: x.pair, work: clone(scene), moved: false };
   renderer.domElement.setPointerCapture(ev.pointerId);
 }
 function onPointerMove(ev) {
   if (!drag) return;
   const hit = floorHit(ev); if (!hit) return;
   const pos = [hit.x - drag.grab[0], hit.z - drag.grab[1]];
-  const [a, b] = pairOf(drag.rel);
+  const [a, b] = drag.pair;
   const other = a === drag.name ? b : a;
   const { t } = translations();
   const po = shownRoot(other, t);
   const v = a === drag.name ? [po[0] - pos[0], po[2] - pos[1]] : [pos[0] - po[0], pos[1] - po[2]];
-  const rel = scene.relations[drag.idx];
-  rel.offset = fromView(v, rel.offset);
+  const rel = drag.rel;
+  if (rel.distance != null) rel.distance = Math.round(Math.hypot(v[0], v[1]) * 1e4) / 1e4;
+  else rel.offset = fromView(v, rel.offset);
   drag.moved = true;
   drawAuthor(); refreshRelation();
 }
@@ -822,6 +1067,17 @@ async function main() {
     settle: async () => { let q; do { q = queue; await q; } while (q !== queue); },
     setFrame,
     selectKey,
+    moments: () => moments(scene).map((m) => ({ index: m.index, key: m.key ?? null, event: m.event ?? null, label: m.label, frames: m.frames, rels: m.rels.map((x) => ({ pair: x.pair, kind: kindOf(x.ref) })) })),
+    startPicking: (k, j = 0) => { const m = momentAt(scene, k); startPicking(m, m.rels[j]); },
+    // client pixel position of a joint of a performer as shown (authoring view)
+    screenOfJoint: (name, joint) => {
+      const t = takes[names.indexOf(name)]; const j = t.joint_names.indexOf(joint);
+      const pose = poseOf[name].get(frames[name]); const { t: tr } = translations();
+      const v = new THREE.Vector3(pose[3 * j] + tr[name][0], pose[3 * j + 1], pose[3 * j + 2] + tr[name][1]).project(camera);
+      const r = renderer.domElement.getBoundingClientRect();
+      return { x: r.left + ((v.x + 1) / 2) * r.width, y: r.top + ((1 - v.y) / 2) * r.height };
+    },
+    composedContacts: () => (composed ? composed.contacts.marks.filter((c) => c.group.visible).map((c) => ({ event: c.event.index, joints: c.contact.joints })) : null),
     suggestions: () => clone(suggestions),
     composedFrame: () => (composed ? composed.frame : null),
     overlaps: () => (composed && composed.view.overlaps ? clone(composed.view.overlaps) : null),
