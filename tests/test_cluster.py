@@ -34,6 +34,7 @@ def _files(root: Path) -> dict[str, bytes]:
 def _same(a: Path, b: Path) -> None:
     fa, fb = _files(a), _files(b)
     assert sorted(fa) == sorted(fb)
+    assert {"A.wav", "B.wav", "scene.wav", "scene_before.wav"} <= set(fa)   # the sound too
     differ = [k for k in fa if fa[k] != fb[k]]
     assert not differ, f"files differ between the local and the cluster run: {differ}"
 

@@ -4,8 +4,10 @@ all run :func:`edit`; the studio runs its first half (:func:`kinesync.compose.co
 and keeps the result in memory.
 
 1. check the outputs before any work (``--out``, ``--usd``), load and validate the scene
-   (:func:`kinesync.scene.load_scene`);
-2. compose it (:func:`kinesync.compose.compose`: every step of the method, in memory);
+   (:func:`kinesync.scene.load_scene`) and the headers of its sound files
+   (:func:`kinesync.sound.check_inputs`);
+2. compose it (:func:`kinesync.compose.compose`: every step of the method, in memory), and
+   read the part of each sound that plays (:func:`kinesync.sound.attach`);
 3. write the result folder (:func:`kinesync.result_folder.write_result`), then the stage
    (:func:`kinesync.export.usd.export_usd`).
 """
@@ -68,7 +70,14 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
         if progress:
             progress("checking the cluster's view of the files")
         check_scene(client, mesh_sequences(scene), out)
+    from . import sound
+
+    heard = sound.check_inputs(scene)   # every sound's header, before any work
     result = compose(scene, progress=progress, executor=ex)
+    if heard:
+        if progress:
+            progress("sound")
+        result = sound.attach(result, heard)
     if on_composed is not None:
         on_composed(result)
     if out is not None:

@@ -51,11 +51,15 @@ def _stream(path: Path, h: Any, what: str, kind: str) -> None:
 
 def _settings_text(scene: Scene) -> str:
     d = dataclasses.asdict(scene)
-    for k in ("path", "reference"):
+    for k in ("path", "reference", "music"):   # the music is hashed by content
         d.pop(k, None)
     for p in d.get("performers", []):
         p.pop("bvh", None)
         p.pop("mesh", None)
+        p.pop("audio", None)                   # hashed by content (inputs)
+        for k in ("audio_offset_s", "audio_gain_db"):   # recorded only when set
+            if not p.get(k):
+                p.pop(k, None)
     return json.dumps(d, sort_keys=True, default=str)
 
 
@@ -180,6 +184,9 @@ def inputs(scene: Scene, schemes: dict[str, str | None] | None = None,
         if spec.bvh is not None:
             entry["bvh"] = {"file": spec.bvh.name,
                             "sha256": file_sha256(spec.bvh, what="BVH", kind="bvh")}
+        if spec.audio is not None:
+            entry["audio"] = {"file": spec.audio.name,
+                              "sha256": file_sha256(spec.audio, what="sound", kind="sound")}
         if spec.mesh is not None:
             paths = meshseq.resolve_sequence(spec.mesh, scene.base_dir)
             scheme = (schemes or {}).get(spec.name, MESH_SCHEME)
@@ -195,8 +202,12 @@ def fingerprint(scene: Scene, schemes: dict[str, str | None] | None = None,
                 known: Known | None = None) -> dict[str, Any]:
     """``report.json`` → ``provenance``: preset, settings hash and input hashes
     (``known``: BLAKE3 of frames the run hashed as it read them, :func:`known_digests`)."""
-    return {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
-            "settings": settings(scene), "inputs": inputs(scene, schemes, known)}
+    out = {"preset": scene.preset, "settings_sha256": settings_sha256(scene),
+           "settings": settings(scene), "inputs": inputs(scene, schemes, known)}
+    if scene.music is not None:
+        out["music"] = {"file": scene.music.name,
+                        "sha256": file_sha256(scene.music, what="sound", kind="sound")}
+    return out
 
 
 def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> dict[str, Any]:
@@ -226,6 +237,11 @@ def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> d
             f"{', '.join(sorted(now['inputs']))}", file=scene.path,
             hint=f"give the scene this result was made from, or {redo}")
     for name, entry in now["inputs"].items():
+        gone = [k for k in (old_inputs.get(name) or {}) if k == "audio" and k not in entry]
+        if gone:
+            raise InputError(f"the result was made with a sound for performer {name!r}; the "
+                             "scene names none", file=scene.path,
+                             where=f"performer {name!r}", hint=redo)
         for kind, v in entry.items():
             old = old_inputs[name].get(kind)
             if old is None or old.get("sha256") != v["sha256"]:
@@ -234,6 +250,9 @@ def check_same(recorded: dict[str, Any] | None, scene: Scene, report: Path) -> d
                     f"the {kind} input of performer {name!r} ({what}) changed since the "
                     "result was made", file=scene.path, where=f"performer {name!r}",
                     hint=redo)
+    if (recorded.get("music") or {}).get("sha256") != (now.get("music") or {}).get("sha256"):
+        raise InputError("the scene's music changed since the result was made (or was "
+                         "added or removed)", file=scene.path, where="scene.music", hint=redo)
     if recorded.get("settings_sha256") != now["settings_sha256"]:
         old_settings = recorded.get("settings")
         diff = (settings_difference(old_settings, now["settings"])

@@ -7,7 +7,7 @@ metrics, the report and the viewer read; nothing here computes a step of the met
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +16,9 @@ from .method.orientation import Orientation
 from .scene import Scene
 from .take import Take
 from .timeline import Edit, Timeline, sample_timeline
+
+if TYPE_CHECKING:
+    from .sound import SceneSound
 
 
 @dataclass(frozen=True)
@@ -67,6 +70,7 @@ class Result:
     orientation: dict[str, Orientation] = field(default_factory=dict)  # fitted turns
     relation_residual: np.ndarray | None = None  # per keyframe, inconsistent relations
     clearance: dict[str, Any] | None = None  # method.clearance.measure: after, before, apart
+    sound: SceneSound | None = None  # the scene's sounds as read (kinesync.sound.attach)
 
     @property
     def names(self) -> tuple[str, ...]:

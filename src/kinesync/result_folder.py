@@ -242,6 +242,10 @@ def remove_stale_staging(out: Path) -> list[Path]:
 def _write_into(out: Path, result: Result, progress: Progress | None, report: bool,
                 jobs: int | None, materialize: bool, executor: object | None = None) -> None:
     tick = progress or (lambda _what, _i, _n: None)
+    if result.sound is None:   # composed without its sound read (kinesync.compose): read it
+        from .sound import attach
+
+        result = attach(result)
     _atomic_text(out / MARKER, f"a result folder written by kinesync {__version__}\n")
     after = result.timeline("after")
     before = result.timeline("before")
@@ -292,6 +296,7 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     from .provenance import fingerprint, known_digests
 
     rep = report_dict(result)
+    _write_sound(out, result, rep)
     # what `kinesync evaluate` checks; the frames read for the root tracks were hashed then
     rep["provenance"] = fingerprint(result.scene,
                                     known=known_digests(p.take for p in result.performers))
@@ -300,7 +305,31 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     if report:
         from .report import write_report
 
-        write_report(result, out)
+        write_report(result, out, rep)
+
+
+def _write_sound(out: Path, result: Result, rep: dict[str, Any]) -> None:
+    """The scene's sound (:mod:`kinesync.sound`): ``<name>.wav`` of every performer with a
+    sound (on the edited timeline), ``scene.wav`` (their mix, with the music),
+    ``scene_before.wav`` (the unedited takes' sounds as captured) and ``music.wav``; the
+    files and the mix's level go into report.json (``sound.mix``, each performer's
+    ``files.audio``)."""
+    from . import sound
+    from .io.sound import encode
+
+    r = sound.render(result)
+    if r is None:
+        return
+    for name, (y, rate) in r.tracks.items():
+        atomic_write(out / f"{name}.wav", encode(y, rate, deep=r.deep))
+    atomic_write(out / sound.MIX_FILE, encode(r.after, r.rate, deep=r.deep))
+    atomic_write(out / sound.BEFORE_FILE, encode(r.before, r.rate, deep=r.deep))
+    if r.music is not None:
+        atomic_write(out / sound.MUSIC_FILE, encode(r.music[0], r.music[1], deep=r.deep))
+    rep["sound"]["mix"] = sound.mix_report(r, list(result.names))
+    for entry in rep["performers"]:
+        if entry["name"] in r.tracks:
+            entry["files"]["audio"] = f"{entry['name']}.wav"
 
 
 def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int, *,
@@ -376,8 +405,14 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
     """Rewrite only ``report.json`` (and the HTML report) of an existing result folder;
     ``provenance`` (what the result was made from) is kept in report.json."""
     out = Path(out)
-    read_report(out)
+    old = read_report(out)
     rep = report_dict(result)
+    if "sound" in rep:   # the sound files stay as written: their record too
+        rep["sound"]["mix"] = (old.get("sound") or {}).get("mix")
+        was = {p["name"]: p.get("files") or {} for p in old["performers"]}
+        for entry in rep["performers"]:
+            if "audio" in was.get(entry["name"], {}):
+                entry["files"]["audio"] = was[entry["name"]]["audio"]
     if provenance is not None:
         rep["provenance"] = provenance
     rep["schema"] = SCHEMA
@@ -385,7 +420,7 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
     if report:
         from .report import write_report
 
-        write_report(result, out)
+        write_report(result, out, rep)
     return rep
 
 
@@ -607,7 +642,7 @@ def _check_report(rep: dict[str, Any], path: Path) -> None:
     for name, t in table(rep.get("translations", {}), "translations").items():
         vec(t, f"translations.{name}")
     vec(rep.get("l"), "l", none=True)
-    for key in ("metrics", "parameters", "provenance"):
+    for key in ("metrics", "parameters", "provenance", "sound"):
         reals(table(rep.get(key), key, none=True), key)
     for k, x in enumerate(items(rep.get("warnings", []), "warnings")):
         if not isinstance(x, str | dict) or (isinstance(x, dict) and not isinstance(
@@ -899,6 +934,7 @@ class PerformerFiles:
     bvh_before: Path | None
     root_csv: Path | None
     mesh: MeshTimeline | None
+    audio: Path | None = None   # the performer's sound on the edited timeline (<name>.wav)
 
     @property
     def kind(self) -> str:
@@ -907,6 +943,66 @@ class PerformerFiles:
     @property
     def metres_per_unit(self) -> float:
         return float(self.entry.get("metres_per_unit", 1.0))
+
+
+@dataclass(frozen=True)
+class SoundFiles:
+    """The scene's sound in a result folder, checked: the mix of the composition
+    (``mix``), of the unedited takes (``before``), the music as played (or None), each a
+    sound file inside the folder whose header was read; ``gain_db`` the one level applied."""
+
+    mix: Path
+    before: Path
+    music: Path | None
+    gain_db: float
+    sample_rate: int
+
+
+def _sound_file(root: Path, name: object, report: Path, where: str, what: str,
+                longest: float) -> Path:
+    """A sound file the report names: inside the folder, present, a sound file kinesync
+    wrote (its header read) no longer than ``longest`` seconds."""
+    from .io.sound import sound_info
+
+    path = need_file(inside(root, name, file=report, where=where), what)
+    info = sound_info(path)
+    if info.format != "WAV" or info.duration > longest:
+        raise InputError(f"{what} is not the WAV file kinesync wrote ({info.format}, "
+                         f"{info.duration:.3f} s; the timeline lasts {longest:.3f} s)",
+                         file=path, hint=_DAMAGED_HINT)
+    return path
+
+
+def _read_sound(root: Path, rep: dict[str, Any], times: np.ndarray) -> SoundFiles | None:
+    """report.json's ``sound.mix``, its files checked (:func:`_sound_file`); None when the
+    scene has no sound."""
+    sec = rep.get("sound")
+    if sec is None:
+        return None
+    report = root / "report.json"
+    mix = sec.get("mix") if isinstance(sec, dict) else None
+    if not isinstance(mix, dict):
+        raise InputError("must be a table naming the sound files", file=report,
+                         where="sound.mix", hint=_DAMAGED_HINT)
+    frame = 1.0 / float(rep["output_fps"])
+    after = (float(times[-1]) if len(times) else 0.0) + frame + 0.01
+    before = max([after] + [float(x) for p in rep["performers"]
+                            for k, x in (p.get("duration_s") or {}).items()
+                            if k == "before" and isinstance(x, int | float)]) + frame + 0.01
+    music = mix.get("music")
+    rate = mix.get("sample_rate")
+    if isinstance(rate, bool) or not isinstance(rate, int) or not 1 <= rate <= 10**6:
+        raise InputError(f"must be a sample rate, not {str(rate)[:40]!r}", file=report,
+                         where="sound.mix.sample_rate", hint=_DAMAGED_HINT)
+    return SoundFiles(
+        mix=_sound_file(root, mix.get("file"), report, "sound.mix.file",
+                        "the mix of the composition", after),
+        before=_sound_file(root, mix.get("before"), report, "sound.mix.before",
+                           "the mix of the unedited takes", before),
+        music=None if music is None else _sound_file(root, music, report, "sound.mix.music",
+                                                     "the music", after),
+        gain_db=_finite(mix.get("gain_db", 0.0), report, "sound.mix.gain_db"),
+        sample_rate=rate)
 
 
 @dataclass(frozen=True)
@@ -920,6 +1016,7 @@ class ResultFolder:
     times: np.ndarray
     source_frames: dict[str, np.ndarray]
     performers: tuple[PerformerFiles, ...]
+    sound: SoundFiles | None = None   # the scene's sound (kinesync.sound), when it has one
 
     @property
     def up(self) -> str:
@@ -963,8 +1060,15 @@ def read_result(folder: str | Path) -> ResultFolder:
         if mesh is not None:
             for f in mesh.file_of.values():
                 need_file(f, f"edited mesh frame of performer '{name}'")
+        audio = None
+        if "audio" in files:
+            audio = _sound_file(root, files["audio"], report,
+                                f"performer '{name}' files.audio",
+                                f"the sound of performer '{name}'",
+                                (float(times[-1]) if len(times) else 0.0)
+                                + 1.0 / float(rep["output_fps"]) + 0.01)
         perfs.append(PerformerFiles(
             name=name, entry=p, bvh=bvh, bvh_before=bvh_before,
-            root_csv=file_of("root_csv", f"{name}_root.csv"), mesh=mesh))
+            root_csv=file_of("root_csv", f"{name}_root.csv"), mesh=mesh, audio=audio))
     return ResultFolder(path=root, report=rep, times=times, source_frames=src,
-                        performers=tuple(perfs))
+                        performers=tuple(perfs), sound=_read_sound(root, rep, times))

@@ -34,14 +34,14 @@ _KEYS: dict[str, set[str]] = {
     "": {"scene", "timing", "path", "placement", "performers", "relations", "evaluation",
          "clearance"},
     "placement": {"orient", "vary", "max_turn_rate", "max_turn_deg"},
-    "scene": {"up", "output_fps", "preset", "floor"},
+    "scene": {"up", "output_fps", "preset", "floor", "music"},
     "timing": {"policy", "airborne_height", "round_rates", "ramp_s", "max_speed_change",
                "min_flight_s"},
     "path": {"gamma", "alpha", "v_k", "hold", "clearance"},
     "clearance": {"radii", "warn_depth", "contact"},
     "radii": set(RADII),
     "performer": {"name", "bvh", "mesh", "fps", "units", "keyframes", "place", "feet", "root",
-                  "floor", "trim_first", "splat"},
+                  "floor", "trim_first", "splat", "audio", "audio_offset_s", "audio_gain_db"},
     "place": {"yaw_deg", "translate"},
     "relation": {"keyframe", "offset", "between"},
     "evaluation": {"reference"},
@@ -71,6 +71,9 @@ class PerformerSpec:
     floor: float | None = None
     trim_first: int = 0      # leading source frames dropped (keyframes count after them)
     splat: bool | None = None  # mesh frames are 3D Gaussian splats (None: by their properties)
+    audio: Path | None = None  # the take's sound (kinesync.sound): from the capture's frame 0
+    audio_offset_s: float = 0.0  # take time (s) at which the sound's first sample plays
+    audio_gain_db: float = 0.0   # level of the sound in the mix
 
     def __post_init__(self) -> None:
         # the scene file is checked key by key in load_scene; this keeps a spec made or
@@ -128,6 +131,7 @@ class Scene:
     max_turn_rate: float = MAX_TURN_RATE_DEG_S  # deg/s, the varying turn's added angular speed
     max_turn_deg: float = MAX_TURN_DEG  # bound on the fitted rigid turn (method/orientation.py)
     clearance: ClearanceParams = field(default_factory=ClearanceParams)  # capsules, warning
+    music: Path | None = None  # played unchanged under the composed timeline (kinesync.sound)
 
     def __post_init__(self) -> None:
         # invalid scenes are unconstructible: dataclasses.replace(scene, output_fps=-5)
@@ -179,6 +183,9 @@ class Scene:
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
 #: Files of a result folder that no performer may write (``output.write_result``).
 RESULT_FILES = ("timeline.csv", "report.json", "report.html", "scene.png", ".kinesync-result")
+#: The scene's own sound files in a result folder (kinesync.sound): the mix, the unedited
+#: mix, the music; a performer with a sound writes ``<name>.wav`` beside them.
+SOUND_FILES = ("scene.wav", "scene_before.wav", "music.wav")
 
 
 def name_problem(name: str) -> str | None:
@@ -323,6 +330,9 @@ def check_files(scene: Scene) -> None:
         if spec.bvh is not None and not os.path.lexists(spec.bvh):
             raise InputError(f"the BVH file {str(spec.bvh.resolve())!r} does not exist",
                              file=scene.path, where=f"performers[{i}].bvh", hint=where)
+        if spec.audio is not None and not os.path.lexists(spec.audio):
+            raise InputError(f"the sound file {str(spec.audio.resolve())!r} does not exist",
+                             file=scene.path, where=f"performers[{i}].audio", hint=where)
         if spec.mesh is not None:
             target = base / spec.mesh
             if any(c in spec.mesh for c in "*?[%"):
@@ -330,6 +340,9 @@ def check_files(scene: Scene) -> None:
             if not os.path.lexists(target):
                 raise InputError(f"the mesh path {str(target.resolve())!r} does not exist",
                                  file=scene.path, where=f"performers[{i}].mesh", hint=where)
+    if scene.music is not None and not os.path.lexists(scene.music):
+        raise InputError(f"the sound file {str(scene.music.resolve())!r} does not exist",
+                         file=scene.path, where="scene.music", hint=where)
 
 
 def load_scene(path: str | Path, preset: str | None = None) -> Scene:
@@ -372,6 +385,8 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
                           lo=limits.MIN_OUTPUT_FPS, hi=limits.MAX_OUTPUT_FPS)
     floor = r.number(sc, "floor", "scene.floor", lo=-limits.MAX_COORD_M,
                      hi=limits.MAX_COORD_M)
+    music = (path.parent / r.path_string(sc["music"], "scene.music")) if "music" in sc \
+        else None
     preset_name = check_choice(preset or sc.get("preset", "default"), PRESETS)
     if preset_name is None:
         raise r.fail("scene.preset", f"unknown preset {(preset or sc.get('preset'))!r}",
@@ -455,6 +470,12 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
         raise r.fail(f"performers[{j + 1}].name",
                      f"performers {names[i]!r} and {names[j]!r} would both write "
                      f"{fname!r} in the result folder", "rename one of them")
+    for i, p in enumerate(performers):
+        if p.audio is not None and f"{p.name}.wav".casefold() in SOUND_FILES:
+            raise r.fail(f"performers[{i + 1}].name",
+                         f"performer {p.name!r} has a sound, which would be written as "
+                         f"{p.name}.wav, a file of the scene's own sound",
+                         "rename the performer")
     counts = {p.name: len(p.keyframes) for p in performers}
     if len(set(counts.values())) != 1:
         raise r.fail("performers.keyframes",
@@ -484,7 +505,7 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
                   relations=relations, timing=timing, path_params=params,
                   preset=preset_name, floor=floor, reference=reference, orient=orient, vary=vary,
                   max_turn_rate=float(max_turn_rate), max_turn_deg=float(max_turn_deg),
-                  clearance=clear)
+                  clearance=clear, music=music)
     return scene
 
 
@@ -579,7 +600,32 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
                        hi=limits.MAX_COORD_M),
         trim_first=_trim_first(r, p, key),
         splat=_splat(r, p, key, mesh),
+        **_audio(r, p, key, base),
     )
+
+
+#: Largest ``audio_offset_s`` (s) either way, and the range of ``audio_gain_db``.
+MAX_AUDIO_OFFSET_S = 86_400.0
+AUDIO_GAIN_DB = (-60.0, 24.0)
+
+
+def _audio(r: _Reader, p: dict, key: str, base: Path) -> dict[str, Any]:
+    """``audio`` (the take's sound, relative to the scene file), ``audio_offset_s`` and
+    ``audio_gain_db`` of a performer; the two numbers need the sound."""
+    audio = p.get("audio")
+    if audio is None:
+        for k in ("audio_offset_s", "audio_gain_db"):
+            if k in p:
+                raise r.fail(f"{key}.{k}", f"{k} needs a sound",
+                             f"add {key}.audio = \"<the take's sound file>\" or leave {k} out")
+        return {}
+    return {
+        "audio": base / r.path_string(audio, f"{key}.audio"),
+        "audio_offset_s": r.number(p, "audio_offset_s", f"{key}.audio_offset_s", 0.0,
+                                   lo=-MAX_AUDIO_OFFSET_S, hi=MAX_AUDIO_OFFSET_S),
+        "audio_gain_db": r.number(p, "audio_gain_db", f"{key}.audio_gain_db", 0.0,
+                                  lo=AUDIO_GAIN_DB[0], hi=AUDIO_GAIN_DB[1]),
+    }
 
 
 def _splat(r: _Reader, p: dict, key: str, mesh: str | None) -> bool | None:

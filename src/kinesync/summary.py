@@ -89,6 +89,9 @@ def warnings(result: Result) -> list[dict[str, Any]]:
                         "performers then change speed too), or move keyframes so the "
                         "segments last about as long"})
     out.extend(overlap_warnings(result))
+    from .sound import warnings as sound_warnings
+
+    out.extend(sound_warnings(result))   # sound_stretch, sound_length, music_length
     return out
 
 
@@ -229,6 +232,9 @@ def report_dict(result: Result) -> dict[str, Any]:
             "duration_s": {"before": p.before.duration, "after": p.after.duration},
             "files": files,
         })
+    from .sound import report_section
+
+    sound = report_section(result)   # only a scene with sound has the section
     return {
         "kinesync": __version__,
         "scene": str(sc.path.resolve()),
@@ -264,4 +270,5 @@ def report_dict(result: Result) -> dict[str, Any]:
         "keyframes": keyframes,
         "metrics": result.metrics,
         "clearance": result.clearance,
+        **({"sound": sound} if sound is not None else {}),
     }

@@ -317,6 +317,7 @@ MAX_BYTES = {
     "bvh": 512 << 20,        # a BVH file (after gzip decompression too)
     "frame": 8 << 30,        # one mesh frame (OBJ or PLY)
     "sidecar": 64 << 20,     # an OBJ's .mtl file
+    "sound": 8 << 30,        # a performer's sound or the music (only the part that plays is read)
 }
 
 #: Bytes asked of one read(2) beyond a file's known size (a file that grows while read).

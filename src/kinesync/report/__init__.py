@@ -5,22 +5,24 @@ holds ``result.metrics``), i.e. from ``report.json``; nothing is recomputed here
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from ..result import Result
 
 
-def write_report(result: Result, out_dir: Path) -> Path:
+def write_report(result: Result, out_dir: Path, rep: dict[str, Any] | None = None) -> Path:
     """Write ``out_dir/report.html``, ``out_dir/scene.png``, one
     ``out_dir/performer_<name>.png`` per performer and ``out_dir/clearance.png``; returns the
-    HTML path."""
+    HTML path. ``rep``: the report dict as written to report.json (by default
+    ``summary.report_dict(result)``; the writer's adds what it wrote, the sound's mix)."""
     from ..summary import report_dict
     from . import html, plots
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rep = report_dict(result)
+    if rep is None:
+        rep = report_dict(result)
     figures = [("Composed scene from above", "scene.png", plots.scene_figure(result))]
     for i, p in enumerate(result.performers):
         figures.append((f"Performer {p.name}, {p.take.label} (paper Fig. 6)",

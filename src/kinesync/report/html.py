@@ -126,6 +126,51 @@ def residual_table(kr: dict, names: list[str] | None = None) -> str:
         rows, total=1)
 
 
+def sound_section(snd: dict) -> str:
+    """The sound (report.json ``sound``, :mod:`kinesync.sound`): per performer its input and
+    the stretch of each segment, the music, the mix and how its level was set."""
+    parts = ["<h2>Sound</h2><p class='note'>Each performer's sound follows its frames (the "
+             f"time map of the edit, the pitch kept: {escape(snd.get('method', ''))}). "
+             "Stretch is the segment's output duration over its source duration; the "
+             "sound's speed the inverse over its frames outside flights (warned beyond 1 ± "
+             f"{fmt(snd.get('warn_stretch'), 2)}); min – max from one source frame to the "
+             "next (the ramps at keyframes included).</p>"]
+    for name, v in (snd.get("performers") or {}).items():
+        rows = []
+        for sg in v.get("segments", []):
+            runs = ", ".join(f"{a}–{b}" for a, b in sg.get("flight_frames", []))
+            rows.append([f"{sg['index']}{' tail' if sg.get('kind') == 'tail' else ''}",
+                         f"{sg['frames'][0]}–{sg['frames'][1]}", fmt(sg["stretch"], 3),
+                         fmt(sg.get("sound_speed"), 3),
+                         f"{fmt(sg['speed_min'], 3)} – {fmt(sg['speed_max'], 3)}",
+                         f"✈ frames {runs}: untouched" if runs else ""])
+        cover = [f"{what} {fmt(v.get(k), 2)} s" for k, what in (
+            ("silent_head_s", "silent at the start"), ("silent_tail_s", "silent at the end"),
+            ("cut_head_s", "cut before the take"), ("cut_tail_s", "cut after the take"))
+            if (v.get(k) or 0) > 1e-3]
+        parts.append(f"<p><b>{escape(name)}</b>: <code>{escape(v.get('source', ''))}</code>, "
+                     f"{fmt(v.get('sample_rate'))} Hz, {fmt(v.get('channels'))} channel(s), "
+                     f"{fmt(v.get('duration_s'), 2)} s (take {fmt(v.get('take_duration_s'), 2)}"
+                     f" s), offset {fmt(v.get('offset_s'), 3)} s, gain "
+                     f"{fmt(v.get('gain_db'), 1)} dB{'; ' + ', '.join(cover) if cover else ''}"
+                     ".</p>" + table(["segment", "frames", "stretch", "sound's speed",
+                                      "speed min – max", "notes"], rows))
+    m = snd.get("music")
+    if m:
+        parts.append(f"<p><b>Music</b>: <code>{escape(m.get('source', ''))}</code>, "
+                     f"{fmt(m.get('duration_s'), 2)} s, played unchanged from 0 s under the "
+                     f"composed scene ({fmt(m.get('scene_duration_s'), 2)} s).</p>")
+    mix = snd.get("mix")
+    if mix:
+        files = ", ".join(f"<code>{escape(f)}</code>" for f in [
+            mix.get("file"), mix.get("before"), mix.get("music"),
+            *(mix.get("tracks") or {}).values()] if f)
+        parts.append(f"<p>Files: {files}; {fmt(mix.get('sample_rate'))} Hz, "
+                     f"{fmt(mix.get('bits'))}-bit. Levels: {escape(mix.get('levels', ''))}: "
+                     f"gain {fmt(mix.get('gain_db'), 1)} dB.</p>")
+    return "".join(parts)
+
+
 def data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
@@ -180,6 +225,8 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
                      + accel_table(m["acceleration_change"]))
     if m.get("speed_change"):
         parts.append("<h2>Playback speed change</h2>" + speed_table(m["speed_change"]))
+    if rep.get("sound"):
+        parts.append(sound_section(rep["sound"]))
     from .plots import LOWPASS_TEXT
 
     for title, fname, png in figures:

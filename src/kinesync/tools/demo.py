@@ -196,6 +196,67 @@ A and B were generated together, then B was "captured separately": its own tempo
 its own place, its own frame rate. kinesync puts them back together at the keyframes."""
 
 
+#: The demo's sound: its rate (Hz), and the handshake's keyframe (1-based), where both clap.
+SOUND_RATE = 48_000
+CLAP_KEYFRAME = 4
+
+
+def step_times(x: np.ndarray, t: np.ndarray) -> list[float]:
+    """Times of the foot plants of a walk along x (the demo's gait: a plant every half
+    stride, the first a quarter stride in, and one where the walk stops)."""
+    dist = np.abs(x - x[0])
+    out = []
+    k = 0
+    while (k + 0.5) * _STRIDE / 2 < dist[-1] - 0.05:
+        out.append(float(np.interp((k + 0.5) * _STRIDE / 2, dist, t)))
+        k += 1
+    moving = np.flatnonzero(np.abs(np.gradient(x, t)) > 0.05)
+    if moving.size and moving[-1] + 1 < len(t):
+        out.append(float(t[moving[-1] + 1]))
+    return out
+
+
+def _thump(rate: int, freq: float, seconds: float, rng: np.random.Generator) -> np.ndarray:
+    """A footstep: a falling low tone with a touch of noise, decaying in ``seconds``."""
+    n = int(seconds * rate)
+    t = np.arange(n) / rate
+    f = freq * (1.0 + 0.6 * np.exp(-t / 0.015))
+    tone = np.sin(2 * np.pi * np.cumsum(f) / rate)
+    noise = rng.standard_normal(n) * np.exp(-t / 0.006)
+    return (0.8 * tone + 0.25 * noise) * np.exp(-t / (seconds / 4))
+
+
+def _clap(rate: int, rng: np.random.Generator) -> np.ndarray:
+    """A hand clap: a short burst of high-passed noise."""
+    n = int(0.08 * rate)
+    t = np.arange(n) / rate
+    noise = np.diff(rng.standard_normal(n + 1))
+    return noise * np.exp(-t / 0.012) / 2.0
+
+
+def demo_sound(n_frames: int, fps: float, steps: list[float], clap: float,
+               step_hz: float, seed: int) -> np.ndarray:
+    """A take's own sound, as its capture's microphone would give it: a footstep at each
+    plant, a clap at the handshake (its keyframe), silence else; ``n_frames / fps`` s."""
+    rng = np.random.default_rng(seed)
+    y = np.zeros(int(round(n_frames / fps * SOUND_RATE)))
+    events = [(t, 0.45 * _thump(SOUND_RATE, step_hz, 0.12, rng)) for t in steps]
+    events.append((clap, 0.9 * _clap(SOUND_RATE, rng)))
+    for t, s in events:
+        i = int(round(t * SOUND_RATE))
+        m = min(len(s), len(y) - i)
+        if 0 <= i and m > 0:
+            y[i: i + m] += s[:m]
+    return y
+
+
+def _write_sound(path: Path, y: np.ndarray) -> None:
+    from ..io.files import atomic_write
+    from ..io.sound import encode
+
+    atomic_write(path, encode(y, SOUND_RATE))
+
+
 def _write_scene(path: Path, ka: list[int], kb: list[int], rel: np.ndarray) -> Path:
     """The demo's scene.toml: keyframes ``ka``/``kb``, the relations ``rel[k]`` (metres) of
     keyframes 2, 3, ... (the first row, keyframe 1, has none) to 0.1 mm."""
@@ -203,9 +264,10 @@ def _write_scene(path: Path, ka: list[int], kb: list[int], rel: np.ndarray) -> P
 
     return write_scene(
         path,
-        [Performer(name="A", bvh="A.bvh", units="cm", keyframes=ka),
+        [Performer(name="A", bvh="A.bvh", units="cm", keyframes=ka, audio="A.wav"),
          Performer(name="B", bvh="B.bvh", mesh="B_mesh/frame_%05d.ply", units="inch",
                    keyframes=kb, place={"yaw_deg": 0.0, "translate": [0.0, 0.0, 0.0]},
+                   audio="B.wav",
                    comment="a 3D video: per-frame meshes with a fitted skeleton")],
         relations_at([round(float(r[0]), 4), 0.0, round(float(r[2]), 4)] for r in rel[1:]),
         up="y", output_fps=60, timing={"policy": "paper", "airborne_height": 0.10},
@@ -230,8 +292,9 @@ def synth_video(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, fmt: s
 
 
 def make_demo(out_dir: str | Path, seed: int = 7) -> Path:
-    """Write the demo inputs (A.bvh; B.bvh with its 3D video B_mesh/; B_together.bvh;
-    scene.toml) into ``out_dir``; returns the scene path. ``seed`` only varies B's shift."""
+    """Write the demo inputs (A.bvh; B.bvh with its 3D video B_mesh/; B_together.bvh; each
+    take's sound A.wav, B.wav; scene.toml) into ``out_dir``; returns the scene path.
+    ``seed`` only varies B's shift."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
@@ -239,6 +302,7 @@ def make_demo(out_dir: str | Path, seed: int = 7) -> Path:
     a = Actor(start=-2.2, stop=-0.40, walk=(0.0, 2.6), reach=(2.6, 3.1, 3.8, 4.3))
     b = Actor(start=2.2, stop=0.40, walk=(0.3, 2.9), reach=(2.7, 3.1, 3.8, 4.2),
               hop=(1.20, 1.52), z=0.05)
+    assert b.hop is not None
     fps_a, fps_b = 60.0, 25.0      # as in the paper: skeleton at 60 fps, 3D video at 25 fps
     t_a = np.arange(int(duration * fps_a) + 1) / fps_a
     root_a, ang_a = _pose(a, t_a)
@@ -269,5 +333,14 @@ def make_demo(out_dir: str | Path, seed: int = 7) -> Path:
     ka = np.round(key_t * fps_a).astype(int)
     kb = np.round(_unwarp(key_t) * fps_b).astype(int)
     kb[0] = 0
+    # each take's own sound on its own clock: its steps, its clap at the handshake (so the
+    # composition lines them up where the takes alone do not); B lands from its skip too
+    x_bs, _ = _pose(b, np.minimum(_warp(tau), duration))
+    steps_b = step_times(x_bs[:, 0], tau) + [float(_unwarp(np.array([b.hop[1]]))[0])]
+    c = CLAP_KEYFRAME - 1
+    _write_sound(out / "A.wav", demo_sound(len(t_a), fps_a, step_times(root_a[:, 0], t_a),
+                                           ka[c] / fps_a, 95.0, seed))
+    _write_sound(out / "B.wav", demo_sound(len(tau), fps_b, sorted(steps_b), kb[c] / fps_b,
+                                           150.0, seed + 1))
     rel = root_bt[ka] - root_a[ka]
     return _write_scene(out / "scene.toml", [int(k) for k in ka], [int(k) for k in kb], rel)

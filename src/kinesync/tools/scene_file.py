@@ -32,7 +32,7 @@ from tomlkit.toml_document import TOMLDocument
 
 #: The order of a performer's keys in the file (the README's).
 PERFORMER_KEYS = ("name", "bvh", "mesh", "fps", "units", "root", "keyframes", "trim_first",
-                  "place", "feet", "floor", "splat")
+                  "place", "feet", "floor", "splat", "audio", "audio_offset_s", "audio_gain_db")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,6 +52,9 @@ class Performer:
     feet: Sequence[str] | None = None
     floor: float | None = None
     splat: bool | None = None
+    audio: str | os.PathLike[str] | None = None
+    audio_offset_s: float | None = None
+    audio_gain_db: float | None = None
     comment: str | None = None
 
     def table(self) -> dict[str, Any]:
@@ -82,6 +85,7 @@ def scene_document(performers: Iterable[PerformerLike],
                    relations: Iterable[Mapping[str, Any]] = (), *,
                    up: str | None = "y", output_fps: float | None = 60,
                    preset: str | None = None, floor: float | None = None,
+                   music: str | os.PathLike[str] | None = None,
                    timing: Mapping[str, Any] | None = None,
                    placement: Mapping[str, Any] | None = None,
                    path: Mapping[str, Any] | None = None,
@@ -97,7 +101,8 @@ def scene_document(performers: Iterable[PerformerLike],
         for line in comment.splitlines():
             doc.add(tomlkit.comment(line) if line.strip() else tomlkit.nl())
         doc.add(tomlkit.nl())
-    scene = {"up": up, "output_fps": output_fps, "preset": preset, "floor": floor}
+    scene = {"up": up, "output_fps": output_fps, "preset": preset, "floor": floor,
+             "music": music}
     tables: list[tuple[str, Mapping[str, Any] | None]] = [
         ("scene", {k: v for k, v in scene.items() if v is not None}),
         ("timing", timing), ("placement", placement), ("path", path),
