@@ -78,10 +78,11 @@ TOKEN_HEADER = "X-Kinesync-Token"
 #: studio's splat tests then draw nothing): it compiles its inlined WebAssembly
 #: ('wasm-unsafe-eval' allows WebAssembly only, never JavaScript eval), fetches that from
 #: its data: URL (connect-src data:) and sorts in a worker made from its own inlined source
-#: (worker-src blob:; the pages start no other worker)
+#: (worker-src blob:; the pages start no other worker); the scene's sound plays from the
+#: mix fetched whole (media-src blob:; an exported page's is a data: URL)
 PAGE_CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'; "
             "worker-src blob:; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "
-            "connect-src 'self' data:")
+            "connect-src 'self' data:; media-src 'self' blob: data:")
 #: content type by file suffix (any other: application/octet-stream)
 TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
          ".css": "text/css; charset=utf-8", ".json": "application/json",

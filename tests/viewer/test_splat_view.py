@@ -436,4 +436,5 @@ def test_page_policy_allows_spark_and_no_more() -> None:
     assert policy["script-src"] == {"'self'", "'unsafe-inline'", "'wasm-unsafe-eval'"}
     assert policy["worker-src"] == {"blob:"}
     assert policy["connect-src"] == {"'self'", "data:"}
+    assert policy["media-src"] == {"'self'", "blob:", "data:"}   # the sound's mix
     assert policy["default-src"] == {"'self'"}

@@ -6,9 +6,10 @@ copies); ``GET /api/scene``; ``PUT /api/scene``; ``GET /api/takes``; ``POST /api
 ``POST /api/save``; ``POST /api/relation`` (the relations a keyframe at given source frames
 has in the composed scene: what accepting a suggestion fills in); ``GET /api/history``,
 ``POST /api/undo``, ``POST /api/redo`` (the edit history, held by the server so that it
-survives a reload); ``GET /api/pos/...`` and ``GET /api/mesh/...`` (the viewer's streamed
-frames of the last compose, and ``/api/mesh/<name>/source/<frame>`` a source frame as read;
-a mesh frame leaves its faces out when the request's
+survives a reload); ``GET /api/sound/after`` and ``/api/sound/before`` (the last compose's
+mixes as WAV, made on request); ``GET /api/pos/...`` and ``GET /api/mesh/...`` (the
+viewer's streamed frames of the last compose, and ``/api/mesh/<name>/source/<frame>`` a
+source frame as read; a mesh frame leaves its faces out when the request's
 ``?session=S&have=...`` says the page holds its topology, as the viewer's server does, ``S``
 the ``topology_session`` of the composed view). Every answer of the API is JSON, except the
 frames; an error is ``{"error": "..."}`` with the CLI's message.
@@ -35,6 +36,7 @@ from typing import Any
 
 from ..viewer.frames import FrameStream
 from ..viewer.server import STATIC as VIEWER_STATIC
+from ..viewer.server import sound_routes
 from ..web import (
     PAGE_CSP,
     TYPES,
@@ -140,6 +142,7 @@ def routes(session: Session, token: str) -> list[Route]:
         Route("GET", "/api/history", history),
         Route("POST", "/api/undo", travel(-1)),
         Route("POST", "/api/redo", travel(1)),
+        *sound_routes(session.sound_wav),
         *stream.routes(),
     ]
 

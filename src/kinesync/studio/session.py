@@ -195,6 +195,8 @@ class Session:
         self.arrays: Any = None
         self._suggest: dict[str, Any] | None = None
         self.result: Result | None = None     # the last compose (what the page shows)
+        self.composes = 0                     # composes so far (the sound's URLs name it)
+        self._heard: tuple[Result, dict[str, bytes]] | None = None  # its mixes, as WAV
         self._sources: tuple[Scene, Any] | None = None
         # the edit history (every scene the page sent, valid or not; pos: the one shown):
         # held here so that it survives a reload of the page
@@ -298,21 +300,49 @@ class Session:
         ``warnings``). Nothing is written: the view is built from the result
         (:func:`kinesync.viewer.scene_data.view_of_result`), and a 3D-video performer's
         frames are its source frames under each frame's rigid transform."""
+        from ..sound import attach
         from ..viewer.scene_data import view_of_result
 
         with self.lock:
             if self.scene is None:
                 raise InputError(self.error or "no valid scene is held", file=self.path)
             t0 = time.perf_counter()
-            result = compose(self.scene, takes=self.takes(self.scene))
+            # the sound is read with the takes (a bad file: the CLI's message); it is
+            # retimed when the page asks for it (sound_wav)
+            result = attach(compose(self.scene, takes=self.takes(self.scene)))
             t1 = time.perf_counter()
             view, arrays = view_of_result(result)
+            self.composes += 1
+            if "sound" in view:   # a new compose, new sound: the page fetches it anew
+                for m in ("after", "before"):
+                    view["sound"][m]["url"] += f"?compose={self.composes}"
             report = _report_of(result)
             self.arrays = arrays
             self.result = result
             body = {"report": report, "view": view, "warnings": warnings_of(report),
                     "seconds": {"compose": t1 - t0, "total": time.perf_counter() - t0}}
             return result, body
+
+    def sound_wav(self, mode: str) -> bytes:
+        """The WAV of the last compose's mix (``after``: the composition, ``before``: the
+        takes as captured), made on the first request after each compose
+        (:func:`kinesync.sound.render`) and kept until the next."""
+        from ..io.sound import encode
+        from ..sound import render
+        from ..web import HTTPError
+
+        with self.lock:
+            result = self.result
+            if result is None:
+                raise HTTPError(404, "nothing composed; press Compose first")
+            if result.sound is None:
+                raise HTTPError(404, "the scene has no sound (a performer's audio, music)")
+            if self._heard is None or self._heard[0] is not result:
+                r = render(result)
+                assert r is not None
+                self._heard = (result, {m: encode(getattr(r, m), r.rate, deep=r.deep)
+                                        for m in ("after", "before")})
+            return self._heard[1][mode]
 
     # ----------------------------------------------------------------- save
     def save(self) -> Path:

@@ -61,6 +61,7 @@ class SceneArrays:
     positions: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)  # (name, mode)
     chunk_frames: dict[tuple[str, str], int] = field(default_factory=dict)
     mesh: dict[str, dict[str, Any]] = field(default_factory=dict)  # name -> mesh info
+    sound: dict[str, Path] = field(default_factory=dict)  # "after"/"before" -> the mix file
 
 
 def _positions_entry(arr: np.ndarray, key: tuple[str, str], arrays: SceneArrays,
@@ -305,7 +306,22 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
 
     data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
                  warnings, str(root))
+    if folder.sound is not None:
+        arrays.sound = {"after": folder.sound.mix, "before": folder.sound.before}
+        data["sound"] = sound_page(rep, {m: f"./api/sound/{m}" for m in arrays.sound})
     return data, arrays
+
+
+def sound_page(rep: dict[str, Any], urls: dict[str, str]) -> dict[str, Any]:
+    """The page's ``sound``: where each view's mix is (``after``: the composition, ``before``:
+    the takes as captured), what it holds and its level; the page plays it in step with
+    the scrubber (viewer.js ``SoundPlayer``)."""
+    snd = rep.get("sound") or {}
+    mix = snd.get("mix") or {}
+    return {"after": {"url": urls["after"]}, "before": {"url": urls["before"]},
+            "performers": sorted(snd.get("performers") or {}),
+            "music": bool(snd.get("music")), "gain_db": mix.get("gain_db"),
+            "sample_rate": mix.get("sample_rate")}
 
 
 def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
@@ -413,6 +429,8 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
         performers.append(entry)
     data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
                  warnings, str(Path(scene.path).resolve()))
+    if getattr(result, "sound", None) is not None:   # made when the page asks (the studio)
+        data["sound"] = sound_page(rep, {m: f"./api/sound/{m}" for m in ("after", "before")})
     return data, arrays
 
 

@@ -22,11 +22,23 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from kinesync.errors import InputError, OutputError
 from kinesync.io.files import check_output_file, write_output
 from kinesync.viewer.frames import FrameStream, encode_frame, mesh_file
 from kinesync.viewer.scene_data import SceneArrays, load_view
-from kinesync.web import TYPES, Request, Response, Route, Site, WebServer, is_loopback, static_route
+from kinesync.web import (
+    TYPES,
+    HTTPError,
+    Request,
+    Response,
+    Route,
+    Site,
+    WebServer,
+    is_loopback,
+    static_route,
+)
 
 __all__ = ["encode_frame", "export_html", "read_export", "serve", "start_server"]
 
@@ -53,8 +65,28 @@ def _routes(data: dict[str, Any], arrays: SceneArrays) -> list[Route]:
         Route("GET", "/favicon.ico", lambda req: Response(204, b"", "image/x-icon")),
         static_route(STATIC),
         Route("GET", "/api/scene", lambda req: Response(200, scene_json, "application/json")),
+        *sound_routes(lambda mode: _sound_file(arrays, mode)),
         *stream.routes(),
     ]
+
+
+def _sound_file(arrays: SceneArrays, mode: str) -> bytes:
+    """The bytes of a view's mix, read from the result folder (its size bounded)."""
+    from kinesync.io.files import read_bytes
+
+    path = arrays.sound.get(mode)
+    if path is None:
+        raise HTTPError(404, "this result has no sound")
+    return read_bytes(path, "sound", "sound")
+
+
+def sound_routes(wav_of: Callable[[str], bytes]) -> list[Route]:
+    """``GET /api/sound/after`` and ``/api/sound/before``: the mix of the composition and of
+    the unedited takes (WAV), as ``wav_of(mode)`` gives it."""
+    def one(mode: str) -> Callable[[Request], Response]:
+        return lambda req: Response(200, wav_of(mode), "audio/wav")
+
+    return [Route("GET", f"/api/sound/{m}", one(m)) for m in ("after", "before")]
 
 
 def start_server(result_dir: Path, host: str = "127.0.0.1",
@@ -196,6 +228,58 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                                     f"missing from the export, e.g. {missing[0]}")
 
 
+#: the export inlines the two mixes (FLAC) up to this many bytes together (base64 adds a
+#: third); over it they go at a lower rate, then in mono, else they are left out (said).
+EXPORT_SOUND_BYTES = 8_000_000
+#: (rate at most, channels at most) the export tries in turn to fit the sound's budget
+_SOUND_STEPS = ((None, None), (None, 1), (22_050, 1), (16_000, 1), (8_000, 1))
+
+
+def _inline_sound(data: dict[str, Any], arrays: SceneArrays) -> None:
+    """Put the two mixes into the page as FLAC ``data:`` URLs, within
+    :data:`EXPORT_SOUND_BYTES` (:data:`_SOUND_STEPS`: the full rate and channels first);
+    when even the smallest does not fit, the page has no sound and says so."""
+    from fractions import Fraction
+
+    from scipy.signal import resample_poly
+
+    from kinesync.io.sound import encode, read_sound
+
+    if "sound" not in data:
+        return
+    mixes = {m: read_sound(arrays.sound[m]) for m in ("after", "before")}
+    seconds = max(len(x) / info.rate for x, info in mixes.values())
+    for top, chans in _SOUND_STEPS:
+        blobs = {}
+        for m, (x, info) in mixes.items():
+            rate = info.rate if top is None else min(top, info.rate)
+            y = x if chans is None or x.shape[1] <= chans else x.mean(axis=1, keepdims=True)
+            if rate != info.rate:
+                r = Fraction(rate, info.rate).limit_denominator(10_000)
+                y = resample_poly(y.astype(np.float64), r.numerator, r.denominator, axis=0)
+                y = np.clip(y, -1.0, 1.0)
+            blobs[m] = (encode(y, rate, fmt="FLAC"), rate, y.shape[1])
+        size = sum(len(b) for b, _, _ in blobs.values())
+        if size <= EXPORT_SOUND_BYTES:
+            for m, (b, rate, c) in blobs.items():
+                data["sound"][m] = {"data": "data:audio/flac;base64,"
+                                            + base64.b64encode(b).decode("ascii"),
+                                    "rate": rate, "channels": c, "bytes": len(b)}
+            (x0, info0) = mixes["after"]
+            if blobs["after"][1] != info0.rate or blobs["after"][2] != x0.shape[1]:
+                data["warnings"].append(
+                    f"this file holds the sound at {blobs['after'][1]} Hz"
+                    f"{', mono' if blobs['after'][2] == 1 < x0.shape[1] else ''} to stay "
+                    f"under {EXPORT_SOUND_BYTES // 1_000_000} MB; 'kinesync view' plays it "
+                    f"as written ({info0.rate} Hz)")
+            return
+    del data["sound"]
+    data["warnings"].append(
+        f"this file holds no sound: {seconds:.0f} s of it do not fit in "
+        f"{EXPORT_SOUND_BYTES // 1_000_000} MB even at 8 kHz mono; 'kinesync view' plays it, "
+        "or listen to scene.wav in the result folder")
+
+
 def _first_frames(mesh: dict[str, Any]) -> set[tuple[str, int]]:
     """(mode, source frame) of the inline frames the page draws at output frame 0, after and
     before (as ``MeshSource.sourceFrame`` picks them: the kept frame nearest to the one
@@ -266,6 +350,7 @@ def export_html(result_dir: Path, out_file: Path,
     out.parent.mkdir(parents=True, exist_ok=True)
     check_output_file(out, force=force, inputs=[result_dir], where="--export")
     _inline_meshes(data, arrays, progress)
+    _inline_sound(data, arrays)
     data["exported"] = True
     rest = _frames_apart(data)
     page = (STATIC / "index.html").read_text(encoding="utf-8")

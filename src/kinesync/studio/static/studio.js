@@ -6,7 +6,7 @@
 // Test hook: window.studio.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/OrbitControls.js';
-import { banner, f32, PoseSource, MeshSource, Rig, addPaths, addRelations } from './viewer.js';
+import { banner, f32, PoseSource, MeshSource, Rig, SoundPlayer, addPaths, addRelations } from './viewer.js';
 
 const $ = (id) => document.getElementById(id);
 const el = (tag, props = {}, ...kids) => {
@@ -358,6 +358,28 @@ function buildComposed(body) {
   }
   drawOverlapBands(marks, view, n);
   showMetrics(body);
+  composedSound(view);
+}
+// ---------------------------------------------------------------- composed sound
+// the composed scene's sound (the viewer's SoundPlayer): the composition's mix under
+// "after", the takes' as captured under "before", silent while authoring; it plays while
+// the composed lane plays, from the frame shown, and its clock leads the lane's
+let heard = null;
+function composedSound(view) {
+  if (heard) heard.close();
+  heard = view.sound ? new SoundPlayer(view.sound, (m) => banner(m, true)) : null;
+  hearComposed();
+}
+function hearComposed() {
+  if (!heard) return;
+  if (playing.out && composed && show !== 'author') {
+    heard.start(show === 'before' ? 'before' : 'after', (composed.pos ?? composed.frame) / composed.view.output_fps);
+  } else heard.stop();
+}
+function heardPos(dt) {
+  const c = heard ? heard.clock() : null;
+  if (c != null) hook.heard = { time: c, frame: Math.floor(c * composed.view.output_fps) }; // test hook
+  return c != null ? c * composed.view.output_fps : (composed.pos ?? composed.frame) + dt * composed.view.output_fps;
 }
 // overlaps of bodies in the composed scene (report.json clearance): bands along the bottom
 // of the composed lane (light: the bodies overlap; dark: deeper than warn_depth), as the
@@ -421,6 +443,7 @@ function setShow(m) {
   $('mode-label').textContent = m === 'author' ? 'authoring' : `composed: ${m}`;
   $('mode-label').className = `mode ${m === 'author' ? 'author' : 'composed'}`;
   if (m === 'author') drawAuthor(); else drawComposed();
+  hearComposed();
 }
 
 function table(caption, head, rows) {
@@ -488,10 +511,11 @@ function buildLanes() {
   }
   const out = laneFor('composed', 0, 1);
   out.lane.id = 'lane-out'; out.lane.classList.add('out'); out.lane.hidden = true;
-  out.range.addEventListener('input', () => setOutFrame(Number(out.range.value)));
-  out.back.onclick = () => setOutFrame(composed.frame - 1);
-  out.fwd.onclick = () => setOutFrame(composed.frame + 1);
-  out.play.onclick = () => { playing.out = !playing.out; if (composed) composed.pos = composed.frame; out.play.textContent = playing.out ? '❚❚' : '▶'; if (show === 'author') setShow('after'); };
+  const moved = () => { if (composed) composed.pos = composed.frame; hearComposed(); };
+  out.range.addEventListener('input', () => { setOutFrame(Number(out.range.value)); moved(); });
+  out.back.onclick = () => { setOutFrame(composed.frame - 1); moved(); };
+  out.fwd.onclick = () => { setOutFrame(composed.frame + 1); moved(); };
+  out.play.onclick = () => { playing.out = !playing.out; if (composed) composed.pos = composed.frame; out.play.textContent = playing.out ? '❚❚' : '▶'; if (show === 'author') setShow('after'); else hearComposed(); };
   box.append(out.lane);
 }
 function setFrame(name, f, keepSel = false) {
@@ -801,8 +825,8 @@ async function main() {
         if (Math.floor(t.pos) !== frames[t.name]) setFrame(t.name, Math.floor(t.pos));
       }
       if (playing.out && composed) {
-        composed.pos = (composed.pos ?? composed.frame) + dt * composed.view.output_fps;
-        if (composed.pos > composed.n - 1) composed.pos = 0;
+        composed.pos = heardPos(dt);
+        if (composed.pos > composed.n - 1) { composed.pos = 0; hearComposed(); }
         if (Math.floor(composed.pos) !== composed.frame) setOutFrame(Math.floor(composed.pos));
       }
     }
@@ -826,6 +850,8 @@ async function main() {
     composedFrame: () => (composed ? composed.frame : null),
     overlaps: () => (composed && composed.view.overlaps ? clone(composed.view.overlaps) : null),
     setOutFrame,
+    sound: () => (heard ? { ...heard.state(), lane_playing: !!playing.out, frame: composed ? composed.frame : null } : null),
+    playComposed: (on = true) => { if (!!playing.out !== on) $('lane-out').querySelector('button').click(); },
     history: () => ({ ...hist }),
     undo: () => travel(-1),
     redo: () => travel(1),

@@ -603,6 +603,82 @@ export function addRelations(scene, keyframes, performers, floorY) {
   return arrowGroup;
 }
 
+// ---------------------------------------------------------------- sound
+// The scene's sound (data.sound, kinesync.sound): one mix per view, the composition's
+// ("after") and the takes' as captured ("before"), played in step with the scrubber. While
+// it plays the page's clock is the sound's, so picture and sound never drift apart; a
+// scrub, a step or a pause stops it, play starts it at the frame shown, B switches to the
+// other view's mix at the same instant. Speeds other than 1x keep the pitch (the browser's
+// preservesPitch). Past a mix's end (the unedited takes may run longer) the page is silent.
+export class SoundPlayer {
+  constructor(sound, onError = () => {}) {
+    this.els = {}; this.mode = null; this.on = true; this.error = null; this.loaded = {};
+    this.onError = onError;
+    for (const m of ['after', 'before']) {
+      const s = sound && sound[m];
+      if (!s) continue;
+      const a = new Audio();
+      a.preload = 'auto'; a.preservesPitch = true;
+      this.els[m] = a;
+      this.loaded[m] = this.load(a, s).then(() => true, (e) => this.fail(`the sound of the ${m} view cannot be played: ${e.message || e}`));
+    }
+  }
+  // a served mix is fetched whole (a blob: it seeks without range requests); an exported
+  // one is its data: URL
+  async load(a, s) {
+    let src = s.data;
+    if (!src) {
+      const r = await fetch(s.url, { credentials: 'same-origin' });
+      if (!r.ok) throw new Error(`${s.url}: HTTP ${r.status}`);
+      src = URL.createObjectURL(await r.blob());
+    }
+    await new Promise((resolve, reject) => {
+      a.addEventListener('loadedmetadata', resolve, { once: true });
+      a.addEventListener('error', () => reject(new Error(a.error ? `media error ${a.error.code}` : 'media error')), { once: true });
+      a.src = src;
+    });
+  }
+  fail(msg) { this.error = msg; this.onError(msg); return false; }
+  get available() { return Object.keys(this.els).length > 0; }
+  // play the mode's mix from output time t (s) at the playback speed rate
+  start(mode, t, rate = 1) {
+    this.stop();
+    const a = this.els[mode];
+    if (!a || !this.on) return;
+    this.mode = mode;
+    a.playbackRate = rate;
+    if (Number.isFinite(a.duration) && t >= a.duration) return; // past its end: silent
+    a.currentTime = Math.max(0, t);
+    const p = a.play();
+    if (p) p.catch((e) => { if (this.mode === mode) this.error = `sound: ${e.message || e}`; });
+  }
+  stop() { for (const a of Object.values(this.els)) if (!a.paused) a.pause(); this.mode = null; }
+  // the output time the sound is at while it plays, else null (the page's own clock runs)
+  clock() {
+    const a = this.mode ? this.els[this.mode] : null;
+    if (!a || a.paused || a.ended || a.seeking || a.readyState < 2) return null;
+    return a.currentTime;
+  }
+  close() { this.stop(); for (const a of Object.values(this.els)) { if (a.src.startsWith('blob:')) URL.revokeObjectURL(a.src); a.removeAttribute('src'); } }
+  state() {
+    const a = this.mode ? this.els[this.mode] : null;
+    return { available: this.available, on: this.on, mode: this.mode, error: this.error,
+      playing: !!a && !a.paused && !a.ended, time: a ? a.currentTime : null, rate: a ? a.playbackRate : null,
+      durations: Object.fromEntries(Object.entries(this.els).map(([m, e]) => [m, Number.isFinite(e.duration) ? e.duration : null])) };
+  }
+}
+
+// the panel's "sound" switch, after the other view options
+export function soundSwitch(player, after) {
+  const label = document.createElement('label');
+  label.innerHTML = '<input type="checkbox" id="sound" checked> sound';
+  label.title = 'play each performer\'s sound (and the music) in step with the scene';
+  after.insertAdjacentElement('afterend', label);
+  const box = label.querySelector('input');
+  box.addEventListener('change', () => { player.on = box.checked; if (!box.checked) player.stop(); });
+  return box;
+}
+
 // ---------------------------------------------------------------- main
 async function main() {
   let data;
@@ -870,16 +946,20 @@ async function main() {
   $('cam-side').onclick = () => preset('side');
   $('cam-follow').onclick = () => preset(following ? 'free' : 'follow');
 
-  // playback
+  // playback (with the scene's sound, when it has one: its clock leads while it plays)
   let playing = false; let pos = 0; let last = null;
   const speedSel = $('speed');
-  function play() { if (hook.frame >= N - 1 && !$('loop').checked) setFrame(0); playing = true; pos = hook.frame; last = null; $('play').textContent = '❚❚'; }
-  function pause() { playing = false; $('play').textContent = '▶'; }
+  const sound = data.sound ? new SoundPlayer(data.sound, (m) => banner(m, true)) : null;
+  if (sound) soundSwitch(sound, $('arrows').closest('label'));
+  const hear = () => { if (sound && playing) sound.start(mode, pos / fps, Number(speedSel.value)); };
+  function play() { if (hook.frame >= N - 1 && !$('loop').checked) setFrame(0); playing = true; pos = hook.frame; last = null; $('play').textContent = '❚❚'; hear(); }
+  function pause() { playing = false; $('play').textContent = '▶'; if (sound) sound.stop(); }
+  speedSel.addEventListener('change', hear);
   $('play').onclick = () => (playing ? pause() : play());
   $('step-back').onclick = () => { pause(); setFrame(hook.frame - 1); };
   $('step-fwd').onclick = () => { pause(); setFrame(hook.frame + 1); };
   scrub.addEventListener('input', () => { pause(); setFrame(Number(scrub.value)); });
-  function toggleBefore() { mode = mode === 'after' ? 'before' : 'after'; roles(); applyFrame(hook.frame); render(); return mode; }
+  function toggleBefore() { mode = mode === 'after' ? 'before' : 'after'; roles(); applyFrame(hook.frame); render(); hear(); return mode; }
   $('before').addEventListener('change', () => { if (($('before').checked ? 'before' : 'after') !== mode) toggleBefore(); });
   $('ghost').addEventListener('change', () => { ghost = $('ghost').checked; roles(); applyFrame(hook.frame); });
   $('paths').addEventListener('change', () => { pathGroup.visible = $('paths').checked; requestRender(); });
@@ -907,11 +987,13 @@ async function main() {
     requestAnimationFrame(tick);
     if (playing) {
       if (last != null) {
-        pos += ((now - last) / 1000) * fps * Number(speedSel.value);
+        const heard = sound ? sound.clock() : null;
+        pos = heard != null ? heard * fps : pos + ((now - last) / 1000) * fps * Number(speedSel.value);
         let f = Math.floor(pos);
         if (f > N - 1) {
-          if ($('loop').checked) { pos -= N; f = Math.max(0, Math.floor(pos)); } else { f = N - 1; pause(); }
+          if ($('loop').checked) { pos -= N; f = Math.max(0, Math.floor(pos)); hear(); } else { f = N - 1; pause(); }
         }
+        if (heard != null) hook.heard = { time: heard, frame: f }; // test hook: the clock used
         if (f !== hook.frame) { hook.frame = f; scrub.value = String(f); applyFrame(f); }
       }
       last = now;
@@ -919,6 +1001,8 @@ async function main() {
     if (dirty) render();
   }
 
+  hook.sound = () => (sound ? { ...sound.state(), page_playing: playing, frame: hook.frame } : null);
+  hook.play = play; hook.pause = pause;
   hook.setFrame = setFrame;
   hook.toggleBefore = toggleBefore;
   hook.state = () => state(hook.frame);
