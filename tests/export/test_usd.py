@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,7 +96,7 @@ def test_demo_stage_metadata(demo):
     assert stage.GetDefaultPrim().GetPath() == "/World"
     # one prim per performer, named after it; B (skeleton + 3D video) has both
     assert [c.GetName() for c in stage.GetPrimAtPath("/World").GetChildren()
-            if c.GetName() != "Guides"] == ["A", "B"]
+            if c.GetName() not in ("Guides", "Sound")] == ["A", "B"]
     assert stage.GetPrimAtPath("/World/A/A").IsA(UsdSkel.Root)
     assert [c.GetName() for c in stage.GetPrimAtPath("/World/A").GetChildren()] == ["A"]
     assert stage.GetPrimAtPath("/World/B/B_rig").IsA(UsdSkel.Root)
@@ -111,7 +112,8 @@ def _outliner(stage: Usd.Stage) -> list[str]:
     def objects(prim) -> list:
         return [c for c in prim.GetChildren()
                 if not (c.IsA(UsdShade.Material) or c.IsA(UsdShade.Shader)
-                        or c.IsA(UsdSkel.Animation) or c.GetName() in ("Looks", "Guides"))]
+                        or c.IsA(UsdSkel.Animation)
+                        or c.GetName() in ("Looks", "Guides", "Sound"))]
 
     names: list[str] = []
 
@@ -250,6 +252,35 @@ def test_demo_one_layer_equals_clips(demo, tmp_path):
         assert np.array_equal(np.array(ma.GetFaceVertexIndicesAttr().Get(t)),
                               np.array(mb.GetFaceVertexIndicesAttr().Get(t)))
     assert _mesh_error(b, "/World/B/B_mesh", res / "B", step=5) < 1e-4
+
+
+def test_each_performer_is_heard_at_its_root(demo):
+    """/World/Sound/<performer>: a UsdMedia.SpatialAudio with the performer's retimed sound
+    (the result's <name>.wav, resolved from the stage), spatial, from time code 0, at the
+    root CSV's position frame by frame; together at gain 1 they are the mix."""
+    from pxr import UsdMedia
+
+    from kinesync.io.sound import read_sound
+
+    res, path = demo
+    stage = Usd.Stage.Open(str(path))
+    assert [c.GetName() for c in stage.GetPrimAtPath("/World/Sound").GetChildren()] == ["A", "B"]
+    mix = read_sound(res / "scene.wav")[0]
+    total = np.zeros_like(mix)
+    for name in ("A", "B"):
+        a = UsdMedia.SpatialAudio(stage.GetPrimAtPath(f"/World/Sound/{name}"))
+        assert a and a.GetAuralModeAttr().Get() == UsdMedia.Tokens.spatial
+        assert a.GetPlaybackModeAttr().Get() == UsdMedia.Tokens.onceFromStart
+        assert a.GetStartTimeAttr().Get() == 0 and a.GetGainAttr().Get() == 1.0
+        file = a.GetFilePathAttr().Get()
+        assert file.resolvedPath and Path(file.resolvedPath).samefile(res / f"{name}.wav")
+        total += read_sound(res / f"{name}.wav")[0]
+        csv = _csv(res / f"{name}_root.csv")
+        last = int(np.flatnonzero(np.isfinite(csv[:, 2]))[-1])   # after it: held there
+        for t in (0, 100, last):
+            m = UsdGeom.Xformable(a).ComputeLocalToWorldTransform(Usd.TimeCode(t))
+            np.testing.assert_allclose(np.array(m.ExtractTranslation()), csv[t, 2:], atol=1e-6)
+    assert np.abs(total - mix).max() <= 2.0 / 32768          # the mix, to its rounding
 
 
 def test_demo_keyframes_and_relations(demo):

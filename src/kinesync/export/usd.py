@@ -22,6 +22,9 @@ Layout::
                                 and SH radiance per time
         /Looks/Material         UsdPreviewSurface (+ UsdUVTexture where frames are textured)
       /Guides                   purpose = guide: one line per relation (off in renders)
+      /Sound                    a scene with sound: one UsdMedia.SpatialAudio per performer
+        /<performer>            (its <name>.wav, at its root frame by frame), /Music (the
+                                music, non-spatial)
 
 The prims under a performer's Xform carry its name (:func:`prim_paths`): Blender's USD
 importer merges an Xform that has a single child into that child, so the child's name is
@@ -157,6 +160,8 @@ class _Performer:
     source_frames: np.ndarray      # (M,) per output frame, NaN where the take has ended
     bvh: Path | None
     mesh: MeshTimeline | None
+    audio: Path | None = None      # its sound on the output timeline (<name>.wav)
+    root_csv: Path | None = None   # its root per output frame (where its sound is)
 
 
 def _prim_names(names: list[str]) -> list[str]:
@@ -166,16 +171,17 @@ def _prim_names(names: list[str]) -> list[str]:
     for n in names:
         base = Tf.MakeValidIdentifier(n) if n else "performer"
         name, k = base, 1
-        while name in out or name in ("Guides",):
+        while name in out or name in ("Guides", "Sound"):
             k += 1
             name = f"{base}_{k}"
         out.append(name)
     return out
 
 
-def _read_result(folder: Path) -> tuple[dict[str, Any], list[_Performer], int]:
+def _read_result(folder: Path) -> tuple[dict[str, Any], list[_Performer], int, Path | None]:
     """The result folder through its one reader (:func:`kinesync.result_folder.read_result`:
-    every field and path checked there), as the stage needs it."""
+    every field and path checked there), as the stage needs it; the last item is the music
+    as played (``music.wav``), when the scene has one."""
     res = read_result(folder)
     prims = _prim_names(res.names)
     perf = []
@@ -186,8 +192,9 @@ def _read_result(folder: Path) -> tuple[dict[str, Any], list[_Performer], int]:
                                  hint="the result folder is incomplete; run `kinesync edit` "
                                       "again")
         perf.append(_Performer(p.name, prim, p.metres_per_unit, res.source_frames[p.name],
-                               p.bvh, p.mesh))
-    return res.report, perf, len(res.times)
+                               p.bvh, p.mesh, p.audio, p.root_csv))
+    music = None if res.sound is None else res.sound.music
+    return res.report, perf, len(res.times), music
 
 
 # ------------------------------------------------------------------------------------------
@@ -709,6 +716,49 @@ def _guides(stage, rep: dict[str, Any], prims: dict[str, str], fps: float) -> No
                 [float(x) for x in r["offset"]]))
 
 
+SOUND = f"{ROOT}/Sound"
+
+
+def _sounds(stage, perf: list[_Performer], music: Path | None, target: Path) -> None:
+    """``/World/Sound``: one ``UsdMedia.SpatialAudio`` per performer with a sound (its
+    ``<name>.wav``, on the output timeline from time code 0) at its root, frame by frame
+    (the root CSV's positions as time samples of its translate), and the music, heard
+    everywhere (``nonSpatial``). Their levels are the mix's (``gain`` 1): together they
+    are ``scene.wav``. Beside the performers, not under them, so a DCC that merges an Xform
+    with its only child still names each performer as before."""
+    from pxr import Gf, Sdf, UsdGeom, UsdMedia
+
+    from ..result_folder import read_root_csv
+
+    heard = [p for p in perf if p.audio is not None]
+    if not heard and music is None:
+        return
+    UsdGeom.Scope.Define(stage, SOUND)
+
+    def audio(path: str, file: Path, spatial: bool):
+        a = UsdMedia.SpatialAudio.Define(stage, path)
+        a.CreateFilePathAttr(Sdf.AssetPath(_asset(target, file)))
+        a.CreateAuralModeAttr(UsdMedia.Tokens.spatial if spatial else UsdMedia.Tokens.nonSpatial)
+        a.CreatePlaybackModeAttr(UsdMedia.Tokens.onceFromStart)
+        a.CreateStartTimeAttr(Sdf.TimeCode(0.0))
+        a.CreateMediaOffsetAttr(0.0)
+        a.CreateGainAttr(1.0)
+        return a
+
+    for p in heard:
+        assert p.audio is not None
+        a = audio(f"{SOUND}/{p.prim}", p.audio, True)
+        a.GetPrim().SetCustomDataByKey("kinesync:name", p.name)
+        root = None if p.root_csv is None else read_root_csv(p.root_csv)
+        if root is not None:
+            op = a.AddTranslateOp()
+            ok = np.flatnonzero(np.isfinite(root).all(axis=1))
+            for j in ok:
+                op.Set(Gf.Vec3d(*map(float, root[j])), float(j))
+    if music is not None:
+        audio(f"{SOUND}/Music", music, False)
+
+
 def _check_target(out: Path, force: bool, in_new_folder: bool = False,
                   inputs: tuple[Path, ...] = ()) -> OutputTarget | None:
     if out.suffix.lower() not in USD_SUFFIXES:
@@ -786,7 +836,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     assert target is not None
     out = target.path
     tick = progress or (lambda _w, _i, _n: None)
-    rep, perf, n_out = _read_result(folder)
+    rep, perf, n_out, music = _read_result(folder)
     for p in perf:  # the stage may sit in the result folder, never among a take's frames
         if p.mesh is not None and (is_within(out, p.mesh.dir)
                                    or is_within(clips_folder(out), p.mesh.dir)):
@@ -845,6 +895,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
                 if ok[-1] < n_out - 1:
                     vis.Set(UsdGeom.Tokens.invisible, float(ok[-1] + 1))
         _guides(stage, rep, prims, fps)
+        _sounds(stage, perf, music, out)
         markers = {f"keyframe_{int(k['index'])}": float(k["time_s"]) * fps
                    for k in rep.get("keyframes", [])}
         stage.GetRootLayer().customLayerData = {"kinesync": {
