@@ -24,7 +24,7 @@ def slow_scene(demo_scene: Path, tmp_path_factory) -> tuple[Path, Path]:
     """The demo with B's 3D video as 123 OBJ frames of 3 MB (hard links to one file, so
     the rewrite takes a while) and the same scene without meshes (a quick later run)."""
     folder = tmp_path_factory.mktemp("slow")
-    for name in ("A.bvh", "B.bvh", "B_together.bvh"):
+    for name in ("A.bvh", "B.bvh", "B_together.bvh", "A.wav", "B.wav"):
         (folder / name).symlink_to(demo_scene.parent / name)
     rng = np.random.default_rng(0)
     v = rng.uniform(-20.0, 20.0, (100_000, 3))
@@ -41,7 +41,7 @@ def slow_scene(demo_scene: Path, tmp_path_factory) -> tuple[Path, Path]:
     meshes.write_text(text.replace("B_mesh/frame_%05d.ply", "B_obj/frame_%05d.obj"))
     (folder / "s2.toml").write_text(meshes.read_text())
     quick = tmp_path_factory.mktemp("quick")
-    for name in ("A.bvh", "B.bvh", "B_together.bvh"):
+    for name in ("A.bvh", "B.bvh", "B_together.bvh", "A.wav", "B.wav"):
         (quick / name).symlink_to(demo_scene.parent / name)
     bvh_only = quick / "s1.toml"
     bvh_only.write_text(text.replace('mesh = "B_mesh/frame_%05d.ply"\n', ""))

@@ -55,7 +55,8 @@ def splat_result(demo_session: Path, tmp_path_factory: pytest.TempPathFactory) -
     src = demo_session / "input"
     meshes = sorted((src / "B_mesh").glob("frame_*.ply"))
     splat_sequence_of_meshes(meshes, root / "B_splat", per_frame=600, degree=3)
-    (root / "A.bvh").write_bytes((src / "A.bvh").read_bytes())
+    for name in ("A.bvh", "A.wav", "B.wav"):   # the takes' sounds go with them
+        (root / name).write_bytes((src / name).read_bytes())
     fps = 1.0 / float(re.search(r"Frame Time:\s*(\S+)", (src / "B.bvh").read_text())[1])
     text = (src / "scene.toml").read_text()
     text = text.replace('bvh = "B.bvh"\nmesh = "B_mesh/frame_%05d.ply"',
@@ -208,7 +209,8 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
     plain = tmp_path / "scene.toml"
     plain.write_text(scene.read_text().replace("splat = true", "splat = false"))
     (tmp_path / "B_splat").symlink_to(splat_result.parent / "B_splat")
-    (tmp_path / "A.bvh").symlink_to(splat_result.parent / "A.bvh")
+    for name in ("A.bvh", "A.wav", "B.wav"):
+        (tmp_path / name).symlink_to(splat_result.parent / name)
     assert splat_of(view_of_result(compose(load_scene(plain)))[0]) is False
     assert splat_of(view_of_result(compose(load_scene(scene)))[0]) is True
 
