@@ -1,7 +1,7 @@
 """Time-scale modification of a performer's sound: kinesync's WSOLA (``kinesync.tsm``)
 against Rubber Band (``pedalboard.time_stretch``, GPL-3.0) when pedalboard is importable.
 
-Usage: ``python bench/sound_tsm.py [--seconds 30] [--rate 48000] [--runs 3]``
+Usage: ``python bench/sound_tsm.py [--seconds 30] [--rate 48000] [--runs 3] [--demo [DIR]]``
 
 Each signal is played along a time map like a composed salsa pair's: segments of 2-4 s whose
 speed changes by up to ±12 % (the issue's held-out pairs), a rate ramp of 0.1 s at each
@@ -20,6 +20,11 @@ keyframe, a flight of 0.4 s at speed 1 (``--amount`` changes the ±12 %). Measur
   outside 3 Hz of the tone against the tone's, dB (lower is cleaner: a low tone is where a
   waveform search too short for its period breaks);
 - time per second of audio (the median of ``--runs``).
+
+``--demo [DIR]`` (kinesync's own environment): the built-in demo (``kinesync demo --out DIR``,
+made in a temporary folder when DIR is not given): the time to make its whole sound
+(``sound.render``: both takes retimed, both mixes) and what its sound adds to the
+``view --export`` page (the page's size with and without the result's sound).
 
 pedalboard is not a dependency of kinesync (docs/decisions/sound.md): install it in a
 virtual environment of its own (``pip install pedalboard soundfile``) and run this file with
@@ -183,13 +188,64 @@ def purity(y: np.ndarray, f: float, rate: int, span: tuple[float, float]) -> flo
     return float(10 * np.log10(spec[~near].sum() / spec[near].sum()))
 
 
+def demo_figures(folder: str | None, runs: int) -> None:
+    """The demo's sound: render time, and the bytes it adds to the exported page."""
+    import json
+    import shutil
+    import tempfile
+
+    import kinesync
+    from kinesync import sound
+    from kinesync.tools.demo import make_demo
+    from kinesync.viewer.server import export_html, read_export
+
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        root = Path(folder) if folder else tmp / "demo"
+        if not (root / "result").is_dir():
+            kinesync.edit(make_demo(root / "input"), root / "result", force=True)
+        result = sound.attach(kinesync.compose(kinesync.load_scene(root / "input" /
+                                                                   "scene.toml")))
+        times = []
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            r = sound.render(result)
+            times.append(time.perf_counter() - t0)
+        assert r is not None
+        secs = sum(len(y) / rate for y, rate in r.tracks.values()) + (
+            len(r.after) + len(r.before)) / r.rate
+        print(f"demo: its sound ({secs:.1f} s of tracks and mixes) made in "
+              f"{statistics.median(times) * 1000:.0f} ms")
+        page = export_html(root / "result", tmp / "with.html")
+        flac = read_export(page)["sound"]
+        quiet = tmp / "quiet"
+        shutil.copytree(root / "result", quiet)
+        rep = json.loads((quiet / "report.json").read_text())
+        del rep["sound"]
+        for p in rep["performers"]:
+            p["files"].pop("audio", None)
+        (quiet / "report.json").write_text(json.dumps(rep))
+        bare = export_html(quiet, tmp / "without.html")
+        print(f"demo export: {page.stat().st_size / 1e6:.2f} MB with its sound, "
+              f"{bare.stat().st_size / 1e6:.2f} MB without ("
+              f"{(page.stat().st_size - bare.stat().st_size) / 1e3:.0f} kB more; FLAC "
+              f"{(flac['after']['bytes'] + flac['before']['bytes']) / 1e3:.0f} kB)")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--rate", type=int, default=48_000)
     ap.add_argument("--amount", type=float, default=0.12)
     ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--demo", nargs="?", const="", default=None, metavar="DIR",
+                    help="the demo's sound: render time and the export's bytes")
     args = ap.parse_args()
+    if args.demo is not None:
+        demo_figures(args.demo or None, args.runs)
+        return
     rate, secs = args.rate, args.seconds
     clock = Clock(*salsa_like_map(secs, args.amount))
     n = int(clock.out[-1] * rate) + rate
