@@ -473,3 +473,18 @@ def test_the_stretch_warning(demo_composed) -> None:
     assert "1.18×" in w[0]["message"] and "audible" in w[0]["message"]
     b = sound.segments(r.performers[1])
     assert max(abs(s["sound_speed"] - 1) for s in b) == pytest.approx(1 / 0.875 - 1, abs=0.01)
+
+
+def test_the_report_shows_the_sound(demo_session: Path) -> None:
+    """report.html has the sound's section: each performer's stretch per segment (the
+    numbers of report.json), the mix's files and level; report.json names the files."""
+    res = demo_session / "result"
+    rep = json.loads((res / "report.json").read_text())
+    html = (res / "report.html").read_text()
+    assert "<h2>Sound</h2>" in html and "scene_before.wav" in html
+    for name in ("A", "B"):
+        for sg in rep["sound"]["performers"][name]["segments"]:
+            assert f"<td>{sg['stretch']:.3f}</td>" in html
+    assert f"gain {rep['sound']['mix']['gain_db']:.1f} dB" in html
+    assert rep["sound"]["mix"]["tracks"] == {"A": "A.wav", "B": "B.wav"}
+    assert [w["code"] for w in rep["warnings"]].count("sound_stretch") == 1

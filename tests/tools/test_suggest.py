@@ -241,6 +241,33 @@ def test_suggest_on_bare_takes_writes_a_starter_that_composes(tmp_path, capsys, 
     assert not [w for w in rep["warnings"] if w["code"] in ("turn_bound", "units", "up")]
 
 
+def test_a_starter_keeps_the_sound(tmp_path, capsys, data_dir):
+    """A bare scene with a performer's audio and the scene's music: the starter written
+    into another folder names both, from there."""
+    import numpy as np
+
+    from kinesync.cli import main
+    from kinesync.io.sound import encode
+
+    from ..inputs import CMU_PAIR
+
+    (tmp_path / "in").mkdir()
+    for f in ("a.wav", "song.wav"):
+        (tmp_path / "in" / f).write_bytes(encode(np.zeros(16000), 16000))
+    bare = _bare_scene(tmp_path / "in" / "bare.toml",
+                       [{"name": "A", "bvh": str(CMU_PAIR / "18_01.bvh"), "units": "cmu",
+                         "audio": "a.wav", "audio_offset_s": 0.5},
+                        {"name": "B", "bvh": str(CMU_PAIR / "19_01.bvh"), "units": "cmu"}],
+                       output_fps=120, music="song.wav")
+    (tmp_path / "s").mkdir()
+    starter = tmp_path / "s" / "starter.toml"
+    assert main(["suggest", str(bare), "--out", str(starter)]) == 0
+    scene = load_scene(starter)
+    assert scene.performers[0].audio.resolve() == (tmp_path / "in" / "a.wav").resolve()
+    assert scene.performers[0].audio_offset_s == 0.5
+    assert scene.music.resolve() == (tmp_path / "in" / "song.wav").resolve()
+
+
 def test_new_from_two_takes_guesses_units_and_composes(tmp_path, capsys, data_dir):
     """`kinesync new A.bvh B.bvh --out scene.toml`: names A and B, units guessed (cmu), the
     same starter; a relative path from the scene's folder."""

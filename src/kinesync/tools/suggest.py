@@ -655,7 +655,7 @@ def starter(data: dict[str, Any], scene_path: str | Path, *, out_dir: str | Path
     performers = []
     for p, keys in zip(data["performers"], (ka, kb), strict=True):
         row = {k: v for k, v in p.items() if k != "keyframes"}
-        for field_name in ("bvh", "mesh"):
+        for field_name in ("bvh", "mesh", "audio"):
             if isinstance(row.get(field_name), str):
                 row[field_name] = _rebase(row[field_name], base, out)
         row["keyframes"] = keys
@@ -680,6 +680,8 @@ def starter(data: dict[str, Any], scene_path: str | Path, *, out_dir: str | Path
     doc = scene_document(performers, relations, up=sc.get("up", "y"),
                          output_fps=sc.get("output_fps"), preset=sc.get("preset"),
                          floor=sc.get("floor"), timing=data.get("timing"),
+                         music=(_rebase(sc["music"], base, out)
+                                if isinstance(sc.get("music"), str) else None),
                          placement=data.get("placement"), path=data.get("path"),
                          evaluation=data.get("evaluation"), comment="\n".join(head))
     for name, table_ in tables.items():
