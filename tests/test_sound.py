@@ -488,3 +488,20 @@ def test_the_report_shows_the_sound(demo_session: Path) -> None:
     assert f"gain {rep['sound']['mix']['gain_db']:.1f} dB" in html
     assert rep["sound"]["mix"]["tracks"] == {"A": "A.wav", "B": "B.wav"}
     assert [w["code"] for w in rep["warnings"]].count("sound_stretch") == 1
+
+
+def test_the_studio_composes_with_the_sound_and_names_a_bad_one(tmp_path: Path) -> None:
+    from kinesync.studio.session import Session
+
+    scene = tiny_with(tmp_path / "in", 'audio = "a.wav"\n')
+    session = Session(scene)
+    with pytest.raises(InputError, match=r"performers\[1\]\.audio.*sound file not found"):
+        session.compose()
+    wav(tmp_path / "in" / "a.wav", 2.0)
+    _, body = session.compose()
+    assert body["view"]["sound"]["after"]["url"].startswith("./api/sound/after?compose=")
+    after, rate = decode_bytes(session.sound_wav("after"))
+    assert rate == 16_000 and len(after) > 16_000
+    (tmp_path / "in" / "a.wav").write_bytes(b"garbage")
+    with pytest.raises(InputError, match=r"performers\[1\]\.audio.*not a sound file"):
+        session.compose()
