@@ -442,7 +442,7 @@ def test_the_demo_is_heard(demo_session: Path) -> None:
 
     res = demo_session / "result"
     rep = json.loads((res / "report.json").read_text())
-    key = rep["keyframes"][CLAP_KEYFRAME - 1]
+    key = next(e for e in rep["events"] if e.get("keyframe") == CLAP_KEYFRAME)
     claps = {}
     for name in ("A", "B"):
         y, info = read_sound(res / f"{name}.wav")
