@@ -331,7 +331,7 @@ function buildComposed(body) {
   scene3.add(group);
   const box = new THREE.Box3();
   const paths = addPaths(group, view.performers, view.floor_y || floorY, box);
-  const arrows = addRelations(group, view.keyframes, view.performers, view.floor_y || floorY);
+  const arrows = addRelations(group, view.events, view.performers, view.floor_y || floorY);
   const rigs = [];
   for (const p of view.performers) {
     // the server's topology session: a fixed-topology 3D video sends its faces once
@@ -350,7 +350,7 @@ function buildComposed(body) {
   const sc = lane.querySelector('input[type=range]');
   sc.max = String(n - 1); sc.value = String(composed.frame);
   const marks = lane.querySelector('.marks'); marks.textContent = '';
-  for (const k of view.keyframes) {
+  for (const k of view.events) {
     const m = el('span', { className: 'kmark', textContent: String(k.index), title: `keyframe ${k.index} at ${k.time_s.toFixed(2)} s` });
     m.style.left = `${(100 * Math.min(k.frame, n - 1)) / Math.max(1, n - 1)}%`;
     m.addEventListener('click', () => setOutFrame(k.frame));
