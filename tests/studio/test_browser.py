@@ -127,7 +127,7 @@ def test_author_compose_save_in_the_page(browser, handshake, tmp_path):
         page.wait_for_function("window.studio.composes === 1", timeout=20_000)
         assert page.inner_text("#mode-label") == "composed: after"
         rep = page.evaluate("window.studio.report")
-        assert len(rep["keyframes"]) == 3
+        assert len(rep["events"]) == 3
         assert page.locator("#residuals tr").count() == 1 + 2       # head + keyframes 2, 3
         assert "added foot slide" in page.inner_text("#slide")
         assert "speed factors" in page.inner_text("#speeds")
@@ -151,14 +151,14 @@ def test_author_compose_save_in_the_page(browser, handshake, tmp_path):
         res = kinesync.edit(handshake, tmp_path / "edited")
         assert len(res.placed[0]) == 3
         # the saved file composes to what the page showed, to the 0.1 mm its offsets keep
-        for kr in rep["keyframes"]:
+        for kr in rep["events"]:
             for i, name in enumerate(("A", "B")):
                 f = kr["performers"][name]["frame"]
                 np.testing.assert_allclose(res.performers[i].edited_root[f],
                                            kr["performers"][name]["root"], atol=2e-4)
         saved_rep = json.loads((tmp_path / "edited" / "report.json").read_text())
-        assert [(k["index"], k["time_s"]) for k in saved_rep["keyframes"]] == [
-            (k["index"], k["time_s"]) for k in rep["keyframes"]]
+        assert [(k["index"], k["time_s"]) for k in saved_rep["events"]] == [
+            (k["index"], k["time_s"]) for k in rep["events"]]
         # the one 400 is the bad edit above (the browser logs every failed request)
         assert [x for x in logs if "400 (Bad Request)" not in x] == []
         assert sum("400 (Bad Request)" in x for x in logs) == 1

@@ -459,10 +459,10 @@ function showMetrics(body) {
   $('results').hidden = false;
   const w = $('warnings'); w.textContent = '';
   for (const x of body.warnings || []) w.append(el('div', { textContent: `warning: ${x}` }));
-  const kr = m.keyframe_residual;
+  const kr = m.relation_residual || m.keyframe_residual;   // report schema 2: per event
   const rrows = [];
   if (kr) {
-    kr.keyframes.forEach((k, j) => rrows.push([String(k), kr.between[j].join('→'),
+    (kr.events || kr.keyframes).forEach((k, j) => rrows.push([String(k), kr.between[j].join('→'),
       `${fmt(kr.before.time_ms[j], 1)} / ${fmt(kr.before.position_cm[j], 1)}`,
       `${fmt(kr.after.time_ms[j], 1)} / ${fmt(kr.after.position_cm[j], 2)}`]));
   }
