@@ -3,7 +3,7 @@ encode (WAV, FLAC), nothing else; what a sound means on the timeline is
 :mod:`kinesync.sound`.
 
 Inputs are opened through :func:`kinesync.io.files.open_input` (a regular file within
-``MAX_BYTES["sound"]``, never a FIFO or a device) and handed to libsndfile as a file object;
+``MAX_BYTES["sound"]``, never a FIFO or a device) and handed to libsndfile by descriptor;
 every failure is an :class:`~kinesync.errors.InputError` naming the file, the scene key and
 what to do. Outputs are encoded into bytes here and written by the caller through the
 project's writers (:func:`kinesync.io.files.atomic_write`).
@@ -72,7 +72,9 @@ def _open(path: Path, key: str | None, scene: Path | None):  # -> soundfile.Soun
         raise _fail(path, key, scene, e.message, e.hint or "check the path (relative to "
                     "the scene file's folder)") from None
     try:
-        return soundfile.SoundFile(fh), fh
+        # by its descriptor: libsndfile reads the checked file itself (a file object would
+        # make it call back into Python for every read, where a Ctrl-C cannot be raised)
+        return soundfile.SoundFile(fh.fileno(), closefd=False), fh
     except (RuntimeError, ValueError, TypeError, OSError, EOFError) as e:
         fh.close()
         text = str(e).split(":", 1)[-1].strip() or type(e).__name__
@@ -152,16 +154,39 @@ def quantize(samples: np.ndarray, deep: bool = False) -> np.ndarray:
     return np.clip(np.rint(x * 32768.0), -32768, 32767).astype(np.int16)
 
 
+def _wav(q: np.ndarray, rate: int, deep: bool) -> bytes:
+    """A RIFF/WAVE file of PCM samples ``q`` (n, channels) as :func:`quantize` gives them:
+    the 44-byte header (``fmt `` chunk, format 1) and the little-endian samples."""
+    import struct
+
+    n, ch = q.shape
+    width = 3 if deep else 2
+    if deep:   # the top three bytes of each little-endian int32
+        data = (q.astype("<i4").view(np.uint8).reshape(n, ch, 4)[:, :, 1:]).tobytes()
+    else:
+        data = q.astype("<i2").tobytes()
+    if len(data) % 2:
+        data += b"\0"   # a chunk's bytes are even
+    fmt = struct.pack("<HHIIHH", 1, ch, int(rate), int(rate) * ch * width, ch * width,
+                      8 * width)
+    body = b"WAVE" + b"fmt " + struct.pack("<I", len(fmt)) + fmt + b"data" + struct.pack(
+        "<I", n * ch * width) + data
+    return b"RIFF" + struct.pack("<I", len(body)) + body
+
+
 def encode(samples: np.ndarray, rate: int, *, fmt: str = "WAV", deep: bool = False) -> bytes:
     """The bytes of a sound file (``fmt`` "WAV" or "FLAC") of float samples (n,) or
     (n, channels) at ``rate``: 16-bit PCM, or 24-bit with ``deep`` (:func:`quantize`). The
-    same samples always give the same bytes (no date or tool name in the header)."""
+    same samples always give the same bytes (no date or tool name in the header). WAV is
+    written here (:func:`_wav`), FLAC by libsndfile."""
     import soundfile
 
     x = np.asarray(samples)
     if x.ndim == 1:
         x = x[:, None]
     q = quantize(x, deep)
+    if fmt == "WAV":
+        return _wav(q, rate, deep)
     buf = io.BytesIO()
     with soundfile.SoundFile(buf, "w", samplerate=int(rate), channels=x.shape[1],
                              format=fmt, subtype="PCM_24" if deep else "PCM_16") as f:
