@@ -112,6 +112,9 @@ def warnings(result: Result) -> list[dict[str, Any]]:
                            f"{_and(segs)} (outside 1 ± {b:g}): viewers notice",
                 "hint": hint})
     out.extend(overlap_warnings(result))
+    from .sound import warnings as sound_warnings
+
+    out.extend(sound_warnings(result))   # sound_stretch, sound_length, music_length
     return out
 
 
@@ -465,6 +468,9 @@ def report_dict(result: Result) -> dict[str, Any]:
             "timing": _own_timing(result, len(performers)),
             "files": files,
         })
+    from .sound import report_section
+
+    sound = report_section(result)   # only a scene with sound has the section
     return {
         "kinesync": __version__,
         "scene": str(sc.path.resolve()),
@@ -500,4 +506,5 @@ def report_dict(result: Result) -> dict[str, Any]:
         "events": events,
         "metrics": result.metrics,
         "clearance": result.clearance,
+        **({"sound": sound} if sound is not None else {}),
     }

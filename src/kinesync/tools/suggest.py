@@ -850,7 +850,7 @@ def starter(data: dict[str, Any], scene_path: str | Path, *, out_dir: str | Path
                     tb.name: [0] + [eb.frame for _, eb in pairs]}
     for p in data["performers"]:
         row_ = {k: v for k, v in p.items() if k != "keyframes"}
-        for field_name in ("bvh", "mesh"):
+        for field_name in ("bvh", "mesh", "audio"):
             if isinstance(row_.get(field_name), str):
                 row_[field_name] = _rebase(row_[field_name], base, out)
         if keys:
@@ -883,6 +883,8 @@ def starter(data: dict[str, Any], scene_path: str | Path, *, out_dir: str | Path
     doc = scene_document(performers, relations, events=events, up=sc.get("up", "y"),
                          output_fps=sc.get("output_fps"), preset=sc.get("preset"),
                          floor=sc.get("floor"), timing=data.get("timing"),
+                         music=(_rebase(sc["music"], base, out)
+                                if isinstance(sc.get("music"), str) else None),
                          placement=data.get("placement"), path=data.get("path"),
                          evaluation=data.get("evaluation"), comment="\n".join(head))
     for name, table_ in tables.items():
