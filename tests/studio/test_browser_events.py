@@ -98,6 +98,11 @@ def test_lanes_show_own_events_and_a_picked_contact_holds(browser, events_scene)
             {"event": 1, "joints": ["RightHand", "RightHand"]}]
         page.evaluate(f"window.studio.setOutFrame({f + 120})")
         assert page.evaluate("window.studio.composedContacts()") == []
+        # framing the contact: its moment again, the camera close to the joints
+        page.locator("#frame-contact").click()
+        assert page.evaluate("window.studio.composedFrame()") == f
+        assert page.evaluate("window.studio.composedContacts()") == [
+            {"event": 1, "joints": ["RightHand", "RightHand"]}]
         # Save writes the events as tables, comments kept
         page.locator("#save").click()
         _settle(page)

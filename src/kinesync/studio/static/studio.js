@@ -557,6 +557,20 @@ function drawComposed() {
   $('lane-out').querySelector('.readout').textContent = parts.join(' · ');
   requestRender();
 }
+// frame the composed contact nearest the composed frame: its moment, the camera close by
+function frameContact() {
+  if (!composed) return null;
+  const ms = composed.contacts.marks.filter((c) => c.mode === 'after');
+  if (!ms.length) return null;
+  const c = ms.reduce((a, b) => (Math.abs(b.event.frame - composed.frame) < Math.abs(a.event.frame - composed.frame) ? b : a));
+  setShow('after');
+  setOutFrame(c.event.frame);
+  const mid = new THREE.Vector3(...c.mid);
+  const d = 2.2;
+  camera.position.set(mid.x + 0.35 * d, mid.y + 0.45 * d, mid.z + 0.95 * d);
+  controls.target.copy(mid); controls.update(); requestRender();
+  return { event: c.event.index, joints: c.contact.joints };
+}
 function setOutFrame(i) {
   if (!composed) return;
   composed.frame = Math.max(0, Math.min(composed.n - 1, Math.round(i)));
@@ -1021,6 +1035,7 @@ async function main() {
   $('stays').onchange = () => { stays = $('stays').value; drawAuthor(); };
   for (const r of document.querySelectorAll('input[name=show]')) r.addEventListener('change', () => setShow(r.value));
   $('ghost').addEventListener('change', () => drawComposed());
+  $('frame-contact').onclick = () => frameContact();
   window.addEventListener('keydown', (e) => {
     if (e.target && e.target.tagName === 'INPUT' && e.target.type !== 'range') return;
     if ((e.ctrlKey || e.metaKey) && e.key.toLowerCase() === 'z') { travel(e.shiftKey ? 1 : -1); e.preventDefault(); }
@@ -1101,6 +1116,7 @@ async function main() {
       const r = renderer.domElement.getBoundingClientRect();
       return { x: r.left + ((v.x + 1) / 2) * r.width, y: r.top + ((1 - v.y) / 2) * r.height };
     },
+    frameContact,
     composedContacts: () => (composed ? composed.contacts.marks.filter((c) => c.group.visible).map((c) => ({ event: c.event.index, joints: c.contact.joints })) : null),
     suggestions: () => clone(suggestions),
     composedFrame: () => (composed ? composed.frame : null),

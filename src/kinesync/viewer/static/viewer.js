@@ -998,7 +998,7 @@ async function main() {
     setFrame(c.event.frame);
     const mid = new THREE.Vector3(...c.mid);
     const pts = c.contact.points.after.map((q) => new THREE.Vector3(...q));
-    const r = Math.max(0.45, pts[0].distanceTo(pts[1]) * 2);
+    const r = Math.max(0.9, pts[0].distanceTo(pts[1]) * 2);   // both upper bodies around the joints
     const dir = new THREE.Vector3(...DIRS.free).normalize();
     camera.position.copy(mid).addScaledVector(dir, fitDistance(r));
     camera.near = 0.01; camera.far = fitDistance(r) * 50 + 50; camera.updateProjectionMatrix();
@@ -1078,6 +1078,12 @@ async function main() {
   hook.frameContact = frameContact;
   // test hook: the contact marks shown now (event, joints, view)
   hook.contactsShown = () => contacts.marks.filter((c) => c.group.visible).map((c) => ({ event: c.event.index, joints: c.contact.joints, mode: c.mode }));
+  // test hook: the shown contact marks' points in normalised device coordinates
+  hook.contactMarks = () => {
+    camera.updateMatrixWorld(); const out = [];
+    for (const c of contacts.marks) if (c.group.visible) for (const q of c.contact.points[c.mode]) { const v = new THREE.Vector3(...q).project(camera); out.push([v.x, v.y]); }
+    return out;
+  };
   hook.meshFrame = (name, m, i) => { const r = rigs.find((q) => q.perf.name === name && q.meshes); return r ? r.meshes.sourceFrame(m, i) : null; };
   hook.data = { names: data.names, n_frames: N, n_frames_mode: NM, output_fps: fps, bounds: data.bounds };
   // test hook: whether a performer of the view shown draws anything now (bones, a mesh or splats)
