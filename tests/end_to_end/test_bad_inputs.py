@@ -415,3 +415,19 @@ class warnings_as_errors:
 
     def __exit__(self, *a):
         self.cm.__exit__(*a)
+
+
+def test_an_unknown_contact_joint_names_the_performer_and_the_nearest(tmp_path, capsys):
+    """`contact = ["LeftFot", ...]`: exit 2, naming the performer, the nearest joint names
+    and that "root" is every performer's joint."""
+    from kinesync.tools.scene_file import scene_document, scene_text
+
+    text = scene_text(scene_document(
+        tiny_performers(), [{"keyframe": 2, "contact": ["LeftFot", "root"]},
+                            {"keyframe": 3, "offset": [0.8, 0.0, 0.0]}], output_fps=30))
+    scene = write_tiny_inputs(tmp_path, text)
+    assert main(["edit", str(scene), "--out", str(tmp_path / "r")]) == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "A has no joint 'LeftFot'; nearest: LeftFoot" in err
+    assert '"root" is its root' in err
+    assert not (tmp_path / "r").exists()
