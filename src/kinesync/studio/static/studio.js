@@ -782,6 +782,7 @@ function refreshKeys() {
     body.append(tr);
   }
   $('add-key').textContent = shared(scene) ? '+ keyframe at current frames' : '+ event at current frames';
+  $('moments-title').textContent = shared(scene) ? (scene.events && scene.events.length ? 'Keyframes and events' : 'Keyframes') : 'Events';
 }
 function refreshRelation() {
   const box = $('relation');
