@@ -26,6 +26,7 @@ from pathlib import Path
 
 import kinesync
 from kinesync.cli import main as cli
+from kinesync.export.usd import clips_folder
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scenes import samba_scene  # noqa: E402
@@ -62,7 +63,7 @@ def run(name: str, scene: Path, tmp: Path) -> None:
         t0 = time.perf_counter()
         kinesync.export_usd(out, target, chunk_frames=chunk)
         dt = time.perf_counter() - t0
-        clips = target.with_name(f"{target.stem}_clips")
+        clips = clips_folder(target)
         total = size(target) + (size(clips) if clips.exists() else 0)
         n_layers = 1 + (len(list(clips.glob("*"))) if clips.exists() else 0)
         print(f"{label:<22}{dt:>9.2f}{dt / t_edit:>8.2f}{total / 1e6:>8.1f}"

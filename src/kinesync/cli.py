@@ -333,10 +333,11 @@ def cmd_synth(args: argparse.Namespace) -> int:
     if args.format == "splat":  # 3D Gaussian splats on the same body (tools/splat.py)
         from .tools.splat import synth_splats
 
-        paths = synth_splats(args.bvh, mpu, args.out, seed=args.seed, voxel=args.voxel)
+        paths = synth_splats(args.bvh, mpu, args.out, seed=args.seed, voxel=args.voxel,
+                             force=args.force)
     else:
         paths = synth_video(args.bvh, mpu, args.out, fmt=args.format, seed=args.seed,
-                            voxel=args.voxel)
+                            voxel=args.voxel, force=args.force)
     console.print(f"wrote {len(paths)} {args.format.upper()} frames to {args.out}/")
     return 0
 
@@ -345,7 +346,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .tools.demo import make_demo
 
     out = Path(args.out)
-    scene = make_demo(out / "input", seed=args.seed)
+    scene = make_demo(out / "input", seed=args.seed, force=args.force)
     console.print(f"demo inputs written to {scene.parent}/ (scene: {scene})")
     return run_edit(scene, out / "result", preset=args.preset, force=True)
 
@@ -377,7 +378,7 @@ def cmd_make_benchmark(args: argparse.Namespace) -> int:
     a_frames = slice(args.trim_first, None) if args.trim_first else None
     scene = simulate_separate(args.a, args.b, seed=args.seed, difficulty=args.difficulty,
                               units=args.units, out_dir=args.out, a_frames=a_frames,
-                              up=args.up)
+                              up=args.up, force=args.force)
     rec = json.loads((scene.parent / "benchmark.json").read_text())
     print(f"benchmark scene written to {scene} (seed {args.seed}, {args.difficulty}); "
           f"B turned {rec['place']['yaw_deg']:.1f}°, shifted "
@@ -444,29 +445,42 @@ def cmd_suggest(args: argparse.Namespace) -> int:
 def cmd_new(args: argparse.Namespace) -> int:
     """A starter scene from two takes: performers named, units and up guessed or given,
     keyframes and relations suggested (as ``suggest`` on a bare scene)."""
+    from .io.files import check_output_file
     from .tools.scene_file import write_document
     from .tools.suggest import new_scene_tables, starter, table
 
     out = Path(args.out)
-    if out.is_dir():
+    if out.is_dir() and not out.is_symlink():
         raise InputError("--out names a folder; give a file name, e.g. scene.toml",
                          file=out, where="--out")
-    if out.exists() and not args.force:
-        raise InputError("exists; give another name, or --force to replace it", file=out,
-                         where="--out")
-    if not out.parent.is_dir():
-        raise InputError("the folder of --out does not exist", file=out, where="--out")
+    if args.max < 1:
+        raise InputError(f"--max must be at least 1, got {args.max}", where="--max")
+    inputs = _new_inputs(args.takes)
+    # before any work: never a take (nor through a link to one, nor inside a take's frames)
+    check_output_file(out, force=args.force, inputs=inputs, where="--out")
     data = new_scene_tables(list(args.takes), out.parent, names=args.names,
                             units=args.units, fps=args.fps, up=args.up)
     text, sug = starter(data, out, out_dir=out.parent, n_max=args.max)
     import tomlkit
 
-    write_document(out, tomlkit.parse(text))
+    write_document(out, tomlkit.parse(text), force=args.force, inputs=inputs)
     print(table(sug, out_console.width))
     guessed = ", ".join(f"{p['name']}: {p['units']}" for p in data["performers"])
     print(f"\nstarter scene written to {out} (up = {data['scene']['up']}; units {guessed})")
     print(f"next: kinesync edit {out} --out result/ && kinesync view result/")
     return 0
+
+
+def _new_inputs(takes: Sequence[Path]) -> list[Path]:
+    """What ``new`` reads: each BVH file, and each mesh take's folder of frames (the folder
+    given, or a pattern's folder)."""
+    out = []
+    for t in takes:
+        parts = Path(t).parts
+        fixed = [q for q in parts[:next((i for i, q in enumerate(parts)
+                                          if any(c in q for c in "*?[%")), len(parts))]]
+        out.append(Path(*fixed) if fixed else Path("."))
+    return out
 
 
 def cmd_kernels(args: argparse.Namespace) -> int:
@@ -618,6 +632,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=7, help="seed of the demo's random shift")
     d.add_argument("--preset", choices=PRESETS, default=None,
                    help="compose the demo with this preset (default: 'default')")
+    d.add_argument("--force", action="store_true",
+                   help="replace input files in OUT/input that differ from the demo's (a "
+                        "scene saved by the studio); identical ones are left as they are")
     d.set_defaults(func=cmd_demo)
 
     y = sub.add_parser("synth", help="make a synthetic 3D video (mesh per frame) from a BVH",
@@ -633,6 +650,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "splat PLYs on the same body)")
     y.add_argument("--voxel", type=float, default=0.025, help="voxel size, metres")
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
+    y.add_argument("--force", action="store_true",
+                   help="replace frames in --out that differ from the ones written "
+                        "(identical ones are left as they are)")
     y.set_defaults(func=cmd_synth)
 
     w = sub.add_parser(
@@ -680,6 +700,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--trim-first", type=int, default=0,
                    help="drop this many frames at the start of both takes (CMU 18_01/19_01: "
                         "1, the converter's T-pose frame)")
+    b.add_argument("--force", action="store_true",
+                   help="replace files in --out that differ from the ones written "
+                        "(identical ones are left as they are)")
     b.set_defaults(func=cmd_make_benchmark)
 
     g = sub.add_parser(

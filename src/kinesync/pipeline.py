@@ -60,6 +60,7 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
         check_target(usd, force, in_new_folder=parent == new or new in parent.parents)
     if not isinstance(scene, scene_file.Scene):
         scene = scene_file.load_scene(scene, preset=preset)
+    _check_outside_frames(scene, out, usd)
     ex = client if client is not None else executor
     if client is not None:
         from .cluster import check_scene
@@ -82,3 +83,37 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
         export_usd(Path(out), usd, force=force, progress=write_progress,  # type: ignore[arg-type]
                    chunk_frames=CHUNK_FRAMES if chunk_frames is None else chunk_frames)
     return result
+
+
+def frame_folder(pattern: str, base: Path) -> Path:
+    """The folder a mesh sequence's frames are found in: a folder given as the sequence, or
+    the part of a pattern before its first wildcard (``%``, ``*``, ``?``, ``[``), or a
+    single frame's folder."""
+    parts = Path(pattern).parts
+    k = next((i for i, q in enumerate(parts) if any(c in q for c in "*?[%")), None)
+    if k is not None:
+        return base / Path(*parts[:k]) if k else base
+    p = base / pattern
+    return p if p.is_dir() else p.parent
+
+
+def _check_outside_frames(scene: scene_file.Scene, out: str | Path | None,
+                          usd: str | Path | None) -> None:
+    """Refuse (OutputError) ``--out`` or ``--usd`` inside a performer's folder of frames,
+    an input (a recursive pattern would take the outputs in the next time it is read). The
+    scene file's own folder, when it holds the frames too, is the project's: a sub-folder
+    of it is refused only under a recursive pattern (``**``)."""
+    from .errors import OutputError
+    from .io.files import is_within
+
+    for spec in scene.performers:
+        if spec.mesh is None:
+            continue
+        folder = frame_folder(spec.mesh, scene.base_dir)
+        if folder.resolve() == scene.base_dir.resolve() and "**" not in spec.mesh:
+            continue
+        for flag, target in (("--out", out), ("--usd", usd)):
+            if target is not None and is_within(Path(target), folder):
+                raise OutputError(f"{target} is inside the frames of performer "
+                                  f"'{spec.name}' ({folder}); {flag} must name a place "
+                                  "outside them")

@@ -128,9 +128,9 @@ def test_writer_keeps_permission_bits_and_refuses_read_only(tmp_path: Path) -> N
 
 
 def test_usd_force_replaces_only_its_own_clips(result: Path, tmp_path: Path) -> None:
-    """--force never deletes a foreign ``X_clips`` folder; it replaces its own clips."""
+    """--force never deletes a foreign ``X_usdc_clips`` folder; it replaces its own clips."""
     out = tmp_path / "X.usdc"
-    foreign = tmp_path / "X_clips"
+    foreign = tmp_path / "X_usdc_clips"
     foreign.mkdir()
     (foreign / "thesis.tex").write_text("precious")
     rc, text = run("export", str(result), "--usd", str(out), "--force", "--chunk-frames", "50")

@@ -239,7 +239,7 @@ def test_demo_one_layer_equals_clips(demo, tmp_path):
     res, clipped = demo
     single = tmp_path / "single.usda"
     assert main(["export", str(res), "--usd", str(single), "--chunk-frames", "0"]) == 0
-    assert not (tmp_path / "single_clips").exists()
+    assert not (tmp_path / "single_usda_clips").exists()
     a, b = Usd.Stage.Open(str(clipped)), Usd.Stage.Open(str(single))
     ma = UsdGeom.Mesh(a.GetPrimAtPath("/World/B/B_mesh"))
     mb = UsdGeom.Mesh(b.GetPrimAtPath("/World/B/B_mesh"))

@@ -119,8 +119,8 @@ def test_usd_splat_field_in_value_clips_equals_one_layer(splat_result: Path,
     clipped, single = tmp_path / "clipped.usdc", tmp_path / "single.usdc"
     export_usd(splat_result, clipped, chunk_frames=40)
     export_usd(splat_result, single, chunk_frames=0)
-    assert not (tmp_path / "single_clips").exists()
-    layers = sorted((tmp_path / "clipped_clips").glob("B_*.usdc"))
+    assert not (tmp_path / "single_usdc_clips").exists()
+    layers = sorted((tmp_path / "clipped_usdc_clips").glob("B_*.usdc"))
     a, b = Usd.Stage.Open(str(clipped)), Usd.Stage.Open(str(single))
     end = int(a.GetEndTimeCode())
     assert len(layers) == -(-(end + 1) // 40) > 1

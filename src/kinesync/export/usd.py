@@ -733,7 +733,7 @@ def _check_target(out: Path, force: bool, in_new_folder: bool = False,
     return target
 
 
-#: Marks a ``<stem>_clips/`` folder as written by :func:`export_usd` (``--force`` replaces
+#: Marks a ``<stem>_<ext>_clips/`` folder as written by :func:`export_usd` (``--force`` replaces
 #: only such a folder, and only when it holds nothing but the clip layers it wrote).
 CLIPS_MARKER = ".kinesync-clips"
 _CLIP_FILE = re.compile(r"[A-Za-z0-9_]+_(?:\d{4}\.usdc|manifest\.usda)")
@@ -754,8 +754,10 @@ def is_clips_folder(folder: Path) -> bool:
 
 
 def clips_folder(out: Path) -> Path:
-    """Where the value-clip layers of the stage ``out`` go: ``<stem>_clips/`` beside it."""
-    return out.with_name(f"{out.stem}_clips")
+    """Where the value-clip layers of the stage ``out`` go: ``<stem>_<ext>_clips/`` beside
+    it (``scene_usdc_clips/``: the suffix is part of the name, so two stages of one stem,
+    ``s.usdc`` and ``s.usda``, never share their clips)."""
+    return out.with_name(f"{out.stem}_{out.suffix.lstrip('.')}_clips")
 
 
 def check_target(out: str | Path, force: bool = False, *, in_new_folder: bool = False
@@ -771,7 +773,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     """Write the stage of the result folder ``result_dir`` to ``out`` (.usdc, .usda, .usd).
 
     Mesh performers longer than ``chunk_frames`` output frames are written as one value-clip
-    layer per chunk in ``<out stem>_clips/`` beside ``out`` (0: never). Everything is written
+    layer per chunk in :func:`clips_folder` beside ``out`` (0: never). Everything is written
     to temporary names beside the target and renamed at the end: no partial file is left.
     """
     from pxr import Tf, Usd, UsdGeom
@@ -788,10 +790,12 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     tick = progress or (lambda _w, _i, _n: None)
     rep, perf, n_out = _read_result(folder)
     for p in perf:  # the stage may sit in the result folder, never among a take's frames
-        if p.mesh is not None and (is_within(out, p.mesh.dir)
-                                   or is_within(clips_folder(out), p.mesh.dir)):
-            raise OutputError(f"{out} is inside the frames of performer '{p.name}' "
-                              f"({p.mesh.dir}); name a stage outside them")
+        if p.mesh is None:   # (the rewritten ones, or the input frames they were made from)
+            continue
+        for frames in (p.mesh.dir, *(Path(q).parent for q in p.mesh.sources[:1])):
+            if is_within(out, frames) or is_within(clips_folder(out), frames):
+                raise OutputError(f"{out} is inside the frames of performer '{p.name}' "
+                                  f"({frames}); name a stage outside them")
     fps = float(rep["output_fps"])
     up = str(rep["up"]).lower()
     if up not in ("y", "z"):
@@ -800,7 +804,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     clips_final = clips_folder(out)
     # the stage and its clips are written in a new private folder beside the target (made
     # exclusively: nothing placed there beforehand is written through), under their final
-    # names (clip layers are referred to as ./<stem>_clips/...), and moved out at the end
+    # names (clip layers are referred to as ./<stem>_<ext>_clips/...), and moved out at the end
     try:
         staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.{os.getpid()}.", suffix=".tmp",
                                         dir=out.parent if str(out.parent) else "."))

@@ -177,9 +177,8 @@ def _removed_on_error(tmp: Path, dst: str | os.PathLike[str]) -> Iterator[None]:
 
 @dataclass(frozen=True)
 class OutputTarget:
-    """An output file checked by :func:`check_output_file`: ``path`` is where it goes (a
-    symbolic link's own target, so the link stays), ``mode`` the permission bits of the
-    file it replaces (None: it does not exist yet)."""
+    """An output file checked by :func:`check_output_file`: ``path`` is where it goes,
+    ``mode`` the permission bits of the file it replaces (None: it does not exist yet)."""
 
     path: Path
     mode: int | None
@@ -197,42 +196,56 @@ def is_within(dst: Path, src: Path) -> bool:
         return False
 
 
+def _refused(dst: Path, inputs: Iterable[str | os.PathLike[str]], flag: str,
+             ) -> os.stat_result | None:
+    """What every output file is checked for whatever the command (OutputError): inside
+    or equal to an input, a symbolic link, not a regular file. Returns its ``os.stat``
+    (None: it does not exist)."""
+    for src in inputs:
+        if is_within(dst, Path(src)):
+            raise OutputError(f"{dst} is an input ({src}); {flag}must name a new file "
+                              "outside the inputs")
+    if os.path.islink(dst):
+        try:
+            to = os.readlink(dst)
+        except OSError:
+            to = "?"
+        raise OutputError(f"{dst} is a symbolic link (to {to[:200]}); not written through "
+                          f"it: {flag}must name the file itself (remove the link, or name "
+                          "another file)")
+    try:
+        st = os.stat(dst)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise OutputError(f"{dst}: cannot write ({_os_message(exc)})") from None
+    bad = not_regular(st.st_mode)
+    if bad:
+        raise OutputError(f"{dst} is {bad}; {flag}takes the name of a file to write")
+    return st
+
+
 def check_output_file(dst: str | Path, *, force: bool = False, replace: bool = False,
                       inputs: Iterable[str | os.PathLike[str]] = (), where: str | None = None,
                       ) -> OutputTarget:
     """Check the output file ``dst`` before any work is done and say where it goes.
 
-    Refused with an OutputError: a target inside (or equal to) one of ``inputs``; one that
-    is not a regular file (a folder, a FIFO, a device, a socket); an existing file unless
-    ``force`` or ``replace`` (the caller replaces a file it owns, e.g. the studio's Save);
-    a read-only existing file unless ``force``; a folder that does not exist or cannot be
-    written."""
+    Refused with an OutputError: a target inside (or equal to) one of ``inputs``; a
+    symbolic link (never written through: the file it names may be anyone's, an input's
+    included); one that is not a regular file (a folder, a FIFO, a device, a socket); an
+    existing file unless ``force`` or ``replace`` (the caller replaces a file it owns, e.g.
+    the studio's Save); a read-only existing file unless ``force``; a folder that does not
+    exist or cannot be written."""
     dst = Path(dst)
     flag = f"{where} " if where else ""
-    for src in inputs:
-        if is_within(dst, Path(src)):
-            raise OutputError(f"{dst} is an input ({src}); {flag}must name a new file "
-                              "outside the inputs")
-    try:
-        st: os.stat_result | None = os.stat(dst)
-    except FileNotFoundError:
-        st = None
-    except OSError as exc:
-        raise OutputError(f"{dst}: cannot write ({_os_message(exc)})") from None
+    st = _refused(dst, inputs, flag)
     path = dst
     if st is not None:
-        bad = not_regular(st.st_mode)
-        if bad:
-            raise OutputError(f"{dst} is {bad}; {flag}takes the name of a file to write")
         if not (force or replace):
             raise OutputError(f"{dst} already exists; pass --force to replace it")
         if not force and (not st.st_mode & 0o222 or not os.access(dst, os.W_OK)):
             raise OutputError(f"{dst} is read-only; not replaced (make it writable, or "
                               "pass --force)")
-        path = dst.resolve() if dst.is_symlink() else dst
-    elif dst.is_symlink():
-        raise OutputError(f"{dst} is a symbolic link to a missing file; not written "
-                          "through it (remove the link or name another file)")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"{dst}: cannot write (the folder {parent} does not exist)")
@@ -290,6 +303,131 @@ def write_output(dst: str | Path, *parts: bytes | bytearray | memoryview | np.nd
                 _write_chunked(fh, part)
         place_output(tmp, target)
     return target.path
+
+
+@contextmanager
+def output_path(dst: str | Path, *, force: bool = False, replace: bool = False,
+                inputs: Iterable[str | os.PathLike[str]] = (), where: str | None = None,
+                ) -> Iterator[Path]:
+    """:func:`write_output` for a file another writer makes by its path (``write_bvh``):
+    ``dst`` checked (:func:`check_output_file`), the block writes the exclusive temporary
+    file it is given, which is then moved into place (:func:`place_output`); a failure in
+    the block leaves nothing behind."""
+    target = check_output_file(dst, force=force, replace=replace, inputs=inputs, where=where)
+    tmp, fd = exclusive_temp(target.path)
+    os.close(fd)
+    with _removed_on_error(tmp, dst):
+        yield tmp
+        place_output(tmp, target)
+
+
+def _same_bytes(a: Path, b: Path) -> bool:
+    """Whether two regular files hold the same bytes (read in pieces; False when either
+    cannot be read)."""
+    try:
+        if os.stat(a).st_size != os.stat(b).st_size:
+            return False
+        with open_input(a) as fa, open_input(b) as fb:
+            while True:
+                x, y = fa.read(WRITE_CHUNK), fb.read(WRITE_CHUNK)
+                if x != y:
+                    return False
+                if not x:
+                    return True
+    except (OSError, InputError):
+        return False
+
+
+def check_output_folder(folder: Path, where: str = "--out") -> bool:
+    """Refuse (OutputError) a folder of outputs that is a symbolic link or not a folder;
+    True when it exists."""
+    if os.path.islink(folder):
+        raise OutputError(f"{folder} is a symbolic link; {where} must name the folder itself")
+    if os.path.lexists(folder):
+        if not folder.is_dir():
+            raise OutputError(f"{folder} exists and is not a folder; {where} names a folder")
+        return True
+    return False
+
+
+@contextmanager
+def staged_outputs(folder: str | Path, *, force: bool = False,
+                   inputs: Iterable[str | os.PathLike[str]] = (), where: str = "--out",
+                   ) -> Iterator[Path]:
+    """The checked writer of a command that writes many files into ``folder`` (``demo``'s
+    inputs, ``make-benchmark``, ``synth``'s frames): the block writes them into the staging
+    folder it is given (a new private folder inside ``folder``, created); then every one is
+    checked as :func:`check_output_file` checks a file (never an input, never through a
+    symbolic link, a FIFO, a device or a folder, nor a sub-folder that is a link), and only
+    when all pass are they moved into place. A file already there with the same bytes is
+    left as it is (a seeded generator run again replaces nothing); one with other bytes is
+    replaced only with ``force`` (a studio Save of the demo's scene is never lost). On any
+    refusal or failure nothing in ``folder`` has changed, and the staging folder is
+    removed."""
+    import tempfile
+
+    folder = Path(folder)
+    existed = check_output_folder(folder, where)
+    made = [q for q in (folder, *folder.parents) if not os.path.lexists(q)]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".kinesync-staging-", dir=folder))
+    except OSError as exc:
+        raise OutputError(f"{folder}: cannot write ({_os_message(exc)})") from None
+    try:
+        yield stage
+        _place_staged(stage, folder, force, list(inputs), where)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+        if not existed:
+            for q in made:  # deepest first: what this call created, if still empty
+                try:
+                    q.rmdir()
+                except OSError:
+                    break
+
+
+def _place_staged(stage: Path, folder: Path, force: bool,
+                  inputs: list[str | os.PathLike[str]], where: str) -> None:
+    flag = f"{where} "
+    moves: list[tuple[Path, OutputTarget]] = []
+    dirs: list[Path] = []
+    differ: list[Path] = []
+    for dirpath, dirnames, filenames in os.walk(stage):
+        rel = Path(dirpath).relative_to(stage)
+        dirnames.sort()
+        for d in dirnames:
+            target = folder / rel / d
+            if os.path.islink(target) or (os.path.lexists(target) and not target.is_dir()):
+                raise OutputError(f"{target} is "
+                                  + ("a symbolic link" if os.path.islink(target)
+                                     else "not a folder")
+                                  + f"; not written into (remove it, or give another {where})")
+            if not os.path.lexists(target):
+                dirs.append(target)
+        for name in sorted(filenames):
+            src, target = Path(dirpath) / name, folder / rel / name
+            st = _refused(target, inputs, flag)
+            if st is not None:
+                if _same_bytes(src, target):
+                    continue
+                if not force:
+                    differ.append(target)
+                    continue
+            moves.append((src, OutputTarget(target, None if st is None
+                                            else stat.S_IMODE(st.st_mode))))
+    if differ:
+        more = f" (and {len(differ) - 1} more)" if len(differ) > 1 else ""
+        raise OutputError(f"{differ[0]}{more} already exists with other content; not "
+                          "replaced (pass --force to replace it, or give another "
+                          f"{where})")
+    try:
+        for new_dir in dirs:
+            new_dir.mkdir(exist_ok=True)
+        for staged, placed in moves:
+            place_output(staged, placed)
+    except OSError as exc:
+        raise OutputError(f"{folder}: cannot write ({_os_message(exc)})") from exc
 
 
 def atomic_copy(src: Path, dst: Path) -> None:

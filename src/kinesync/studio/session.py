@@ -209,11 +209,13 @@ class Session:
 
     @staticmethod
     def _read(path: Path) -> str:
+        """The scene file's text: a regular file of bounded size (a FIFO refused at once,
+        never waited on), UTF-8, TOML; InputError as the CLI's otherwise."""
+        from ..io.files import read_bytes
+
         try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise InputError("scene file not found", file=path) from None
-        except (OSError, UnicodeDecodeError) as e:
+            text = read_bytes(path, "scene", "scene").decode("utf-8")
+        except UnicodeDecodeError as e:
             raise InputError(f"cannot read the scene file: {e}", file=path) from None
         try:
             tomllib.loads(text)
@@ -321,9 +323,9 @@ class Session:
         with self.lock:
             if self.scene is None:
                 raise InputError(self.error or "no valid scene is held", file=self.path)
-            try:
-                now = self.path.read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError):
+            try:  # never waits on a FIFO put where the scene was (refused below)
+                now: str | None = self._read(self.path)
+            except InputError:
                 now = None
             if now is not None and now != self.disk_text:
                 raise InputError("the file was changed by another program since the studio "

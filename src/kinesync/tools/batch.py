@@ -112,7 +112,7 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
     ``progress(run, done, total)`` after each scene."""
     import os
 
-    from ..io.files import atomic_write
+    from ..io.files import check_output_file, check_output_folder, write_output
 
     paths = [Path(s) for s in scenes]
     if not paths:
@@ -126,9 +126,9 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
                              "scene once", file=p)
         seen[key] = p
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out} exists and is not a folder")
+    check_output_folder(out)   # as `edit --out`: never through a link
     out.mkdir(parents=True, exist_ok=True)
+    check_output_file(out / BATCH_FILE, force=force, replace=True, where="batch.json in --out")
     names = folder_names(paths)
     dsts = [out / n for n in names]
     runs: list[SceneRun | None] = [None] * len(paths)
@@ -160,7 +160,8 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
            "ok": sum(r.status == "ok" for r in done),
            "failed": sum(r.status != "ok" for r in done),
            "warnings": sum(len(r.warnings) for r in done)}
-    atomic_write(out / BATCH_FILE, json.dumps(doc, indent=2).encode())
+    write_output(out / BATCH_FILE, json.dumps(doc, indent=2).encode(), force=force,
+                 replace=True, where="batch.json in --out")
     return done
 
 

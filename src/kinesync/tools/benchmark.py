@@ -183,20 +183,31 @@ def _write_scene(path: Path, *, seed: int, difficulty: str, up: str, fps: float,
 
 def simulate_separate(ref_a: Path, ref_b: Path, *, seed: int, difficulty: str = "easy",
                       units: float, out_dir: Path, a_frames: slice | None = None,
-                      up: str = "y") -> Path:
+                      up: str = "y", force: bool = False) -> Path:
     """Simulate a separate capture of B from the together capture (``ref_a``, ``ref_b``) and
     write the benchmark scene into ``out_dir``; returns the path of ``scene.toml``.
 
     ``units`` metres per file unit (CMU 18/19: 0.0254/0.45; salsa ≈ 1.3; hop metres: 1).
     ``a_frames`` trims the together capture (both performers, one clock), e.g.
-    ``slice(1, None)`` drops the T-pose frame 0 of CMU 18_01/19_01. ``up`` the up axis."""
-    from ..geometry import up_index
-    from ..io.bvh import read_bvh, write_bvh
+    ``slice(1, None)`` drops the T-pose frame 0 of CMU 18_01/19_01. ``up`` the up axis.
+    Every file goes through the checked writer (:func:`kinesync.io.files.staged_outputs`):
+    never onto an input or through a link; one already there with other bytes is replaced
+    only with ``force``."""
+    from ..io.files import staged_outputs
 
     if difficulty not in DIFFICULTIES:
         raise ValueError(f"difficulty must be one of {DIFFICULTIES}, got {difficulty!r}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with staged_outputs(out_dir, force=force, inputs=[ref_a, ref_b]) as stage:
+        _simulate(ref_a, ref_b, seed=seed, difficulty=difficulty, units=units, out=stage,
+                  a_frames=a_frames, up=up)
+    return Path(out_dir) / "scene.toml"
+
+
+def _simulate(ref_a: Path, ref_b: Path, *, seed: int, difficulty: str, units: float,
+              out: Path, a_frames: slice | None, up: str) -> Path:
+    from ..geometry import up_index
+    from ..io.bvh import read_bvh, write_bvh
+
     upi = up_index(up)
     g = ground_axes(upi)
     rng = np.random.default_rng(seed)

@@ -215,9 +215,24 @@ def _write_scene(path: Path, ka: list[int], kb: list[int], rel: np.ndarray) -> P
 
 
 def synth_video(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, fmt: str = "ply",
-                seed: int = 0, voxel: float = 0.025) -> list[Path]:
+                seed: int = 0, voxel: float = 0.025, force: bool = False) -> list[Path]:
     """Turn a BVH take into a per-frame mesh sequence like a real 3D video capture (capsule
-    body, marching cubes re-meshed every frame, per-vertex colour), in the BVH's units."""
+    body, marching cubes re-meshed every frame, per-vertex colour), in the BVH's units,
+    written into ``out_dir`` through the checked writer
+    (:func:`kinesync.io.files.staged_outputs`: never through a link or onto a FIFO; a frame
+    there with other bytes replaced only with ``force``)."""
+    from ..io.files import staged_outputs
+
+    with staged_outputs(out_dir, force=force, inputs=[bvh_path]) as stage:
+        paths = _synth_frames(bvh_path, metres_per_unit, stage, fmt=fmt, seed=seed,
+                              voxel=voxel)
+    return [Path(out_dir) / p.name for p in paths]
+
+
+def _synth_frames(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, fmt: str,
+                  seed: int, voxel: float) -> list[Path]:
+    """:func:`synth_video`'s frames written straight into ``out_dir`` (a new private
+    folder)."""
     from ..io.bvh import read_bvh
     from ..joints import parent_indices
     from .synth import synthesize_frames, write_sequence
@@ -229,11 +244,20 @@ def synth_video(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, fmt: s
     return write_sequence(frames, out_dir, fmt=fmt, name="frame")  # type: ignore[arg-type]
 
 
-def make_demo(out_dir: str | Path, seed: int = 7) -> Path:
+def make_demo(out_dir: str | Path, seed: int = 7, *, force: bool = False) -> Path:
     """Write the demo inputs (A.bvh; B.bvh with its 3D video B_mesh/; B_together.bvh;
-    scene.toml) into ``out_dir``; returns the scene path. ``seed`` only varies B's shift."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    scene.toml) into ``out_dir``; returns the scene path. ``seed`` only varies B's shift.
+    Written through the checked writer (:func:`kinesync.io.files.staged_outputs`): a file
+    there with other bytes (a studio Save of the scene) is replaced only with ``force``,
+    none through a link."""
+    from ..io.files import staged_outputs
+
+    with staged_outputs(out_dir, force=force) as stage:
+        _make_demo(stage, seed)
+    return Path(out_dir) / "scene.toml"
+
+
+def _make_demo(out: Path, seed: int) -> Path:
     rng = np.random.default_rng(seed)
     duration = 5.0
     a = Actor(start=-2.2, stop=-0.40, walk=(0.0, 2.6), reach=(2.6, 3.1, 3.8, 4.3))
@@ -263,7 +287,7 @@ def make_demo(out_dir: str | Path, seed: int = 7) -> Path:
     _write_bvh(_skeleton_bvh(root_a, ang_a, fps_a, 0.01), out / "A.bvh")
     _write_bvh(_skeleton_bvh(root_bs, ang_bs, fps_b, 0.0254), out / "B.bvh")
     _write_bvh(_skeleton_bvh(root_bt, ang_bt, fps_a, 0.0254), out / "B_together.bvh")
-    synth_video(out / "B.bvh", 0.0254, out / "B_mesh", seed=seed)
+    _synth_frames(out / "B.bvh", 0.0254, out / "B_mesh", fmt="ply", seed=seed, voxel=0.025)
 
     key_t = np.array([0.0, 0.8, 1.7, 3.1, 3.8])  # walking (twice), hands meet, hands part
     ka = np.round(key_t * fps_a).astype(int)

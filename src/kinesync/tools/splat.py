@@ -121,11 +121,15 @@ def splat_sequence_of_meshes(paths: Sequence[Path], out_dir: Path, **kw) -> list
 
 
 def synth_splats(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, seed: int = 0,
-                 voxel: float = 0.025, per_frame: int = 4000) -> list[Path]:
+                 voxel: float = 0.025, per_frame: int = 4000, force: bool = False
+                 ) -> list[Path]:
     """A synthetic splat performer from a BVH take (``kinesync synth --format splat``): the
     synthetic 3D video's body (:func:`kinesync.tools.synth.synthesize_frames`) made into
-    splats each frame, ``frame_NNNNN.ply`` in the BVH's units."""
+    splats each frame, ``frame_NNNNN.ply`` in the BVH's units, written into ``out_dir``
+    through the checked writer (:func:`kinesync.io.files.staged_outputs`: a frame there
+    with other bytes replaced only with ``force``)."""
     from ..io.bvh import read_bvh
+    from ..io.files import staged_outputs
     from ..joints import parent_indices
     from .synth import synthesize_frames
 
@@ -133,4 +137,7 @@ def synth_splats(bvh_path: Path, metres_per_unit: float, out_dir: Path, *, seed:
     parents = parent_indices(take.bvh.nodes)
     frames = ((v / metres_per_unit, f, c) for v, f, c in
               synthesize_frames(take.positions, parents, voxel=voxel, seed=seed))
-    return write_splat_sequence(frames, out_dir, per_frame=per_frame, name="frame", seed=seed)
+    with staged_outputs(out_dir, force=force, inputs=[bvh_path]) as stage:
+        paths = write_splat_sequence(frames, stage, per_frame=per_frame, name="frame",
+                                     seed=seed)
+    return [Path(out_dir) / p.name for p in paths]
