@@ -26,3 +26,43 @@ MAX_COORD_M = 1e5
 MAX_NAME_CHARS = 64
 #: A path given in the scene file, characters.
 MAX_PATH_CHARS = 4096
+
+
+def number_problem(v: object, lo: float | None = None, hi: float | None = None, *,
+                   whole: bool = False) -> str | None:
+    """The one check of a number read from a file or a request (a scene value, a result
+    folder's field, a studio request): what is wrong with ``v`` in words ("is not a
+    number", "is not finite", "is beyond what a float holds", "must be at least ..."), or
+    None. A bool is not a number; NaN and the infinities are refused; an integer of 309
+    digits or more (TOML and JSON read any) is refused without the OverflowError that
+    ``math.isfinite`` or ``float`` raise for it; ``whole``: an integer; ``lo`` / ``hi``
+    inclusive bounds (compared exactly, an integer too)."""
+    import math
+
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return "is not a number"
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return "is not finite"
+        if whole:
+            return "is not a whole number"
+    else:
+        try:
+            float(v)
+        except OverflowError:
+            return "is beyond what a float holds"
+    if lo is not None and v < lo:
+        return f"must be at least {lo:g}" if hi is None else f"must be in [{lo:g}, {hi:g}]"
+    if hi is not None and v > hi:
+        return f"must be at most {hi:g}" if lo is None else f"must be in [{lo:g}, {hi:g}]"
+    return None
+
+
+def short(v: object, n: int = 60) -> str:
+    """``repr(v)`` cut to ``n`` characters for a message (an integer of thousands of
+    digits too: Python refuses to print one past 4300 digits)."""
+    try:
+        text = repr(v)
+    except ValueError:
+        text = f"<an integer of more than {4300} digits>"
+    return text if len(text) <= n else text[:n - 3] + "..."

@@ -449,10 +449,10 @@ def read_report(out: str | Path) -> dict[str, Any]:
                          "kinesync (no 'kinesync' key)",
                          file=path, hint=_NOT_RESULT_HINT)
     schema = rep.get("schema")
-    if schema != SCHEMA:
+    if isinstance(schema, bool) or schema != SCHEMA:   # `true` is not version 1
         made = rep.get("kinesync")
-        raise InputError(f"this result folder has layout version {schema!r} (kinesync "
-                         f"{str(made)[:40]}); this kinesync reads version {SCHEMA}",
+        raise InputError(f"this result folder has layout version {limits.short(schema, 40)} "
+                         f"(kinesync {str(made)[:40]}); this kinesync reads version {SCHEMA}",
                          file=path, where="schema",
                          hint="compose it again with this kinesync ('kinesync edit')")
     for key, typ in (("performers", list), ("names", list), ("output_fps", (int, float)),
@@ -460,9 +460,9 @@ def read_report(out: str | Path) -> dict[str, Any]:
         if not isinstance(rep.get(key), typ) or isinstance(rep.get(key), bool):
             raise InputError(f"missing or malformed key '{key}'", file=path, where=key,
                              hint=_DAMAGED_HINT)
-    fps = float(rep["output_fps"])
-    if not (math.isfinite(fps) and 0 < fps <= 100_000):
-        raise InputError(f"output_fps must be a positive frame rate, not {fps!r}", file=path,
+    if limits.number_problem(rep["output_fps"], 0, 100_000) or rep["output_fps"] <= 0:
+        raise InputError("output_fps must be a positive frame rate, not "
+                         f"{limits.short(rep['output_fps'], 40)}", file=path,
                          where="output_fps", hint=_DAMAGED_HINT)
     if rep.get("up", "y") not in ("y", "z"):
         raise InputError(f"'up' must be \"y\" or \"z\", not {str(rep.get('up'))[:40]!r}",
@@ -471,9 +471,9 @@ def read_report(out: str | Path) -> dict[str, Any]:
         if not isinstance(p, dict) or not isinstance(p.get("name"), str):
             raise InputError("a performer has no name", file=path, where=f"performers[{i}]")
         mpu = p.get("metres_per_unit", 1.0)
-        if not isinstance(mpu, (int, float)) or isinstance(mpu, bool) or not (
-                math.isfinite(mpu) and mpu > 0):
-            raise InputError(f"metres_per_unit must be a positive number, not {mpu!r}",
+        if limits.number_problem(mpu) or mpu <= 0:
+            raise InputError("metres_per_unit must be a positive number, not "
+                             f"{limits.short(mpu, 40)}",
                              file=path, where=f"performers[{i}].metres_per_unit",
                              hint=_DAMAGED_HINT)
         if not isinstance(p.get("files", {}), dict):
@@ -507,13 +507,12 @@ def _check_report(rep: dict[str, Any], path: Path) -> None:
              none: bool = False) -> None:
         if none and v is None:
             return
-        if isinstance(v, bool) or not isinstance(v, int | float) or not (
-                math.isfinite(v) and lo <= v <= hi):
-            raise bad(where, f"a number in [{lo:g}, {hi:g}], not {str(v)[:40]!r}")
+        if limits.number_problem(v, lo, hi):
+            raise bad(where, f"a number in [{lo:g}, {hi:g}], not {limits.short(v, 40)}")
 
     def whole(v: Any, where: str, lo: int, hi: int) -> None:
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise bad(where, f"a whole number in {lo}..{hi}, not {str(v)[:40]!r}")
+        if limits.number_problem(v, lo, hi, whole=True):
+            raise bad(where, f"a whole number in {lo}..{hi}, not {limits.short(v, 40)}")
 
     def vec(v: Any, where: str, none: bool = False) -> None:
         if none and v is None:
@@ -542,8 +541,8 @@ def _check_report(rep: dict[str, Any], path: Path) -> None:
         elif isinstance(v, list):
             for k, x in enumerate(v):
                 reals(x, f"{where}[{k}]")
-        elif isinstance(v, float):  # finite; a generous bound (any measure kinesync writes)
-            real(v, where, -1e15, 1e15)
+        elif isinstance(v, int | float) and not isinstance(v, bool):
+            real(v, where, -1e15, 1e15)  # finite; a generous bound (any measure it writes)
 
     names = [p["name"] for p in rep["performers"]]
     if rep["names"] != names:
@@ -757,20 +756,19 @@ class MeshTimeline:
 
 
 def _index(v: object, bound: int, tl: Path, where: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < bound:
-        raise InputError(f"{str(v)[:40]!r} is not a frame in 0..{bound - 1}", file=tl,
+    if limits.number_problem(v, 0, bound - 1, whole=True):
+        raise InputError(f"{limits.short(v, 40)} is not a frame in 0..{bound - 1}", file=tl,
                          where=where, hint=_TAMPERED_HINT)
-    return v
+    return int(v)  # type: ignore[call-overload]
 
 
 def _finite(v: Any, tl: Path, where: str, n: int | None = None) -> Any:
     """``v`` as a float (``n`` None) or a list of ``n`` floats, each finite; InputError
     naming the field otherwise."""
     vals = [v] if n is None else v
-    if not isinstance(vals, list) or (n is not None and len(vals) != n) or not all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-            and abs(x) <= _MAX_REAL for x in vals):
-        raise InputError(f"{str(v)[:60]!r} is not {'a number' if n is None else f'{n} numbers'}",
+    if not isinstance(vals, list) or (n is not None and len(vals) != n) or any(
+            limits.number_problem(x, -_MAX_REAL, _MAX_REAL) for x in vals):
+        raise InputError(f"{limits.short(v)} is not {'a number' if n is None else f'{n} numbers'}",
                          file=tl, where=where, hint=_TAMPERED_HINT)
     out = [float(x) for x in vals]
     return out if n is not None else out[0]

@@ -6,7 +6,6 @@ do. Paths in the scene are relative to the scene file. See the README for the fo
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import tomllib
@@ -86,10 +85,10 @@ class PerformerSpec:
 
 
 def _check_range(v: object, lo: float, hi: float, where: str) -> None:
-    """InputError unless ``v`` is a real number in [lo, hi]."""
-    if (isinstance(v, bool) or not isinstance(v, int | float)
-            or not (math.isfinite(v) and lo <= v <= hi)):
-        raise InputError(f"must be a number in [{lo:g}, {hi:g}], got {v!r}", where=where)
+    """InputError unless ``v`` is a real number in [lo, hi] (:func:`limits.number_problem`)."""
+    if limits.number_problem(v, lo, hi):
+        raise InputError(f"must be a number in [{lo:g}, {hi:g}], got {_short(v)}",
+                         where=where)
 
 
 @dataclass(frozen=True)
@@ -248,22 +247,23 @@ class _Reader:
         if key not in table:
             return default
         v = table[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.fail(full, f"must be a finite number, got {v!r}")
+        problem = limits.number_problem(v)   # the one number check (huge integers too)
+        if problem:
+            raise self.fail(full, f"must be a finite number, got {_short(v)}"
+                            + ("" if problem in ("is not a number", "is not finite")
+                               else f": it {problem}"))
         if positive and v <= 0:
-            raise self.fail(full, f"must be positive, got {v!r}")
+            raise self.fail(full, f"must be positive, got {_short(v)}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             if hi is None:
-                raise self.fail(full, f"must be at least {lo:g}, got {v!r}")
+                raise self.fail(full, f"must be at least {lo:g}, got {_short(v)}")
             if lo is None:
-                raise self.fail(full, f"must be at most {hi:g}, got {v!r}")
-            raise self.fail(full, f"must be in [{lo:g}, {hi:g}], got {v!r}")
+                raise self.fail(full, f"must be at most {hi:g}, got {_short(v)}")
+            raise self.fail(full, f"must be in [{lo:g}, {hi:g}], got {_short(v)}")
         return float(v)
 
     def vec3(self, v: Any, full: str) -> tuple[float, float, float]:
-        if (not isinstance(v, list)
-                or not all(isinstance(x, int | float) and not isinstance(x, bool)
-                           and math.isfinite(x) for x in v)):
+        if not isinstance(v, list) or any(limits.number_problem(x) for x in v):
             raise self.fail(full, f"must be a list of 3 finite numbers, got {_short(v)}")
         if len(v) != 3:
             # two numbers would silently fill the wrong axes (the second one into the
@@ -297,8 +297,7 @@ class _Reader:
 
 def _short(v: Any) -> str:
     """repr of a value, cut to 60 characters for a message."""
-    text = repr(v)
-    return text if len(text) <= 60 else text[:57] + "..."
+    return limits.short(v)
 
 
 def _similar(a: str, b: str) -> bool:
@@ -531,9 +530,10 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
     if bvh is None and fps is None:
         raise r.fail(f"{key}.fps", f"mesh-only performer {name!r} needs its frame rate")
     kf = p.get("keyframes")
-    if (not isinstance(kf, list) or not all(isinstance(x, int) and not isinstance(x, bool)
-                                            for x in kf)):
-        raise r.fail(f"{key}.keyframes", f"must be a list of source frame indices, got {kf!r}")
+    if (not isinstance(kf, list) or any(
+            limits.number_problem(x, 0, limits.MAX_SOURCE_FRAMES, whole=True) for x in kf)):
+        raise r.fail(f"{key}.keyframes", f"must be a list of source frame indices "
+                     f"(0 to {limits.MAX_SOURCE_FRAMES}), got {_short(kf)}")
     if len(kf) < 2:
         raise r.fail(f"{key}.keyframes", "needs at least two keyframes (the first is frame 0)")
     if kf[0] != 0:
@@ -599,8 +599,9 @@ def _splat(r: _Reader, p: dict, key: str, mesh: str | None) -> bool | None:
 def _trim_first(r: _Reader, p: dict, key: str) -> int:
     """``trim_first``: leading source frames to drop (a whole number, 0 by default)."""
     v = p.get("trim_first", 0)
-    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-        raise r.fail(f"{key}.trim_first", f"must be a whole number of frames >= 0, got {v!r}",
+    if limits.number_problem(v, 0, limits.MAX_SOURCE_FRAMES, whole=True):
+        raise r.fail(f"{key}.trim_first", f"must be a whole number of frames >= 0, got "
+                     f"{_short(v)}",
                      "e.g. trim_first = 1 drops the T-pose frame 0 of CMU 18_01")
     return v
 
@@ -636,7 +637,7 @@ def _relations(r: _Reader, rel: Any, names: list[str], n_key: int) -> tuple[Rela
         k = x.get("keyframe")
         if not isinstance(k, int) or isinstance(k, bool) or not 2 <= k <= n_key:
             raise r.fail(f"{key}.keyframe",
-                         f"must be a keyframe number from 2 to {n_key}, got {k!r}",
+                         f"must be a keyframe number from 2 to {n_key}, got {_short(k)}",
                          "keyframe 1 (the first frame) has no relation")
         between = x.get("between", names[:2])
         if (not isinstance(between, list) or len(between) != 2

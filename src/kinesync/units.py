@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import math
-
 #: Metres per unit of the named length units. CMU's ASF/BVH unit is 1/0.45 inch.
 UNITS: dict[str, float] = {
     "m": 1.0,
@@ -23,10 +21,12 @@ def metres_per_unit(value: object) -> float:
     if isinstance(value, bool):
         raise ValueError(f"unknown unit {value!r}")
     if isinstance(value, int | float):
-        v = float(value)
-        if not math.isfinite(v) or v <= 0:
-            raise ValueError(f"a numeric unit must be a positive number of metres, got {value!r}")
-        return v
+        from .limits import number_problem, short
+
+        if number_problem(value) or value <= 0:
+            raise ValueError("a numeric unit must be a positive number of metres, got "
+                             f"{short(value)}")
+        return float(value)
     if isinstance(value, str) and value.strip().lower() in UNITS:
         return UNITS[value.strip().lower()]
     raise ValueError(

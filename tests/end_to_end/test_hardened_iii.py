@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import shutil
 import stat
@@ -255,3 +256,88 @@ def test_studio_save_never_through_a_link_nor_onto_a_fifo(tiny_inputs: Path,
         s.save()
     assert stat.S_ISFIFO(os.lstat(tiny_inputs).st_mode)
 
+
+# ----------------------------------------------------------------- 9: one number check
+
+BIG = "9" * 400   # an integer no float holds (TOML and JSON read it)
+
+
+@pytest.mark.parametrize(("key", "change"), [
+    ("scene.output_fps", lambda t: t.replace("output_fps = 30", f"output_fps = {BIG}")),
+    ("performers[1].units", lambda t: t.replace('units = "m"', f"units = {BIG}", 1)),
+    ("path.gamma", lambda t: t.replace("[[performers]]", f"[path]\ngamma = {BIG}\n\n"
+                                       "[[performers]]", 1)),
+    ("performers[2].place.yaw_deg", lambda t: t.replace(
+        'bvh = "b.bvh"', f'bvh = "b.bvh"\nplace = {{ yaw_deg = {BIG} }}', 1)),
+    ("relations[1].offset", lambda t: t.replace("offset = [1.0, 0.0, 0.0]",
+                                                f"offset = [{BIG}, 0.0, 0.0]", 1)),
+    ("performers[1].keyframes", lambda t: t.replace("keyframes = [0, 20, 40]",
+                                                    f"keyframes = [0, 20, {BIG}]", 1)),
+    ("performers[1].trim_first", lambda t: t.replace(
+        'bvh = "a.bvh"', f'bvh = "a.bvh"\ntrim_first = {BIG}', 1)),
+])
+def test_huge_integers_in_a_scene_are_refused(tiny_inputs: Path, tmp_path: Path, key: str,
+                                              change) -> None:
+    """9. A scene value of 400 digits is exit 2 naming its key (not an OverflowError)."""
+    text = change(tiny_inputs.read_text())
+    assert BIG in text
+    tiny_inputs.write_text(text)
+    rc, out = run("edit", str(tiny_inputs), "--out", str(tmp_path / "r"))
+    assert rc == 2 and key in out, out
+    assert len(out) < 2000
+
+
+def test_one_number_check() -> None:
+    from kinesync.limits import number_problem
+
+    assert number_problem(10 ** 400) == "is beyond what a float holds"
+    assert number_problem(-(10 ** 400), lo=0) == "is beyond what a float holds"
+    assert number_problem(float("nan")) == "is not finite"
+    assert number_problem(True) == "is not a number" and number_problem("1") == "is not a number"
+    assert number_problem(2.5, whole=True) == "is not a whole number"
+    assert number_problem(10 ** 300, hi=1e9) == "must be at most 1e+09"
+    assert number_problem(3, 0, 3, whole=True) is None and number_problem(0.5, 0.0, 1.0) is None
+
+
+@pytest.mark.parametrize(("file", "change"), [
+    ("B/timeline.json", lambda t: t.__setitem__("yaw_deg", 10 ** 400)),
+    ("B/timeline.json", lambda t: t["output"][0].__setitem__("source_frame", 10 ** 400)),
+    ("B/timeline.json", lambda t: t["before"].__setitem__("offset_m", [10 ** 400, 0, 0])),
+    ("report.json", lambda r: r.__setitem__("output_fps", 10 ** 400)),
+    ("report.json", lambda r: r["keyframes"][1].__setitem__("time_s", 10 ** 400)),
+    ("report.json", lambda r: r["metrics"].__setitem__("count", 10 ** 400)),
+    ("report.json", lambda r: r.__setitem__("schema", True)),
+])
+def test_huge_integers_in_a_result_are_refused(result: Path, tmp_path: Path, file: str,
+                                               change) -> None:
+    """9/19. A result's field of 400 digits (or ``"schema": true``) is exit 2 in view and
+    export, never a traceback."""
+    d = tmp_path / "r"
+    shutil.copytree(result, d)
+    doc = json.loads((d / file).read_text())
+    change(doc)
+    (d / file).write_text(json.dumps(doc))
+    assert run("view", str(d), "--export", str(tmp_path / "x.html"))[0] == 2
+    assert run("export", str(d), "--usd", str(tmp_path / "x.usdc"))[0] == 2
+    assert not (tmp_path / "x.html").exists()
+
+
+def test_studio_refuses_huge_integers_with_400(tiny_inputs: Path) -> None:
+    """9. PUT /api/scene and POST /api/relation with a 400-digit integer are 400."""
+    from kinesync.studio import start_server
+
+    from .test_hardened import _Raw
+
+    url, stop, session = start_server(tiny_inputs)
+    try:
+        c = _Raw(url)
+        data = json.loads(json.dumps(session.data))
+        data["scene"]["output_fps"] = 10 ** 400
+        code, body = c.call("PUT", "/api/scene", json.dumps(data).encode())
+        assert code == 400 and "output_fps" in body["error"], body
+        code, body = c.call("POST", "/api/relation", json.dumps(
+            {"frames": {"A": 10 ** 400, "B": 3}}).encode())
+        assert code == 400, body
+        assert c.call("GET", "/api/scene")[0] == 200
+    finally:
+        stop()

@@ -27,6 +27,7 @@ import numpy as np
 import tomlkit
 from tomlkit.items import AoT, InlineTable, Table
 
+from .. import limits
 from ..compose import compose
 from ..errors import InputError, OutputError
 from ..io.files import check_output_file, write_output
@@ -439,7 +440,7 @@ class Session:
                     raise InputError(f"no frame given for performer '{n}'", file=self.path,
                                      where="POST /api/relation frames")
                 f = frames[n]
-                if isinstance(f, bool) or not isinstance(f, int | float) or not math.isfinite(f):
+                if limits.number_problem(f):   # NaN, a 309-digit integer: refused
                     raise InputError(f"the frame of performer '{n}' must be a number",
                                      file=self.path, where="POST /api/relation frames")
                 p = by_name[n]
