@@ -474,13 +474,10 @@ def cmd_new(args: argparse.Namespace) -> int:
 def _new_inputs(takes: Sequence[Path]) -> list[Path]:
     """What ``new`` reads: each BVH file, and each mesh take's folder of frames (the folder
     given, or a pattern's folder)."""
-    out = []
-    for t in takes:
-        parts = Path(t).parts
-        fixed = [q for q in parts[:next((i for i, q in enumerate(parts)
-                                          if any(c in q for c in "*?[%")), len(parts))]]
-        out.append(Path(*fixed) if fixed else Path("."))
-    return out
+    from .io.meshseq import sequence_folder
+
+    return [Path(t) if Path(t).is_file() else sequence_folder(str(t), Path("."))
+            for t in takes]
 
 
 def cmd_kernels(args: argparse.Namespace) -> int:

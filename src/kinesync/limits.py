@@ -7,6 +7,8 @@ for minutes and end out of memory. File-size limits are in ``io.files.MAX_BYTES`
 
 from __future__ import annotations
 
+import math
+
 #: Source frame rates (BVH ``Frame Time``, a mesh performer's ``fps``), frames per second.
 MIN_FPS = 1.0
 MAX_FPS = 10_000.0
@@ -37,8 +39,6 @@ def number_problem(v: object, lo: float | None = None, hi: float | None = None, 
     digits or more (TOML and JSON read any) is refused without the OverflowError that
     ``math.isfinite`` or ``float`` raise for it; ``whole``: an integer; ``lo`` / ``hi``
     inclusive bounds (compared exactly, an integer too)."""
-    import math
-
     if isinstance(v, bool) or not isinstance(v, int | float):
         return "is not a number"
     if isinstance(v, float):

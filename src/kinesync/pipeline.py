@@ -85,18 +85,6 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
     return result
 
 
-def frame_folder(pattern: str, base: Path) -> Path:
-    """The folder a mesh sequence's frames are found in: a folder given as the sequence, or
-    the part of a pattern before its first wildcard (``%``, ``*``, ``?``, ``[``), or a
-    single frame's folder."""
-    parts = Path(pattern).parts
-    k = next((i for i, q in enumerate(parts) if any(c in q for c in "*?[%")), None)
-    if k is not None:
-        return base / Path(*parts[:k]) if k else base
-    p = base / pattern
-    return p if p.is_dir() else p.parent
-
-
 def _check_outside_frames(scene: scene_file.Scene, out: str | Path | None,
                           usd: str | Path | None) -> None:
     """Refuse (OutputError) ``--out`` or ``--usd`` inside a performer's folder of frames,
@@ -105,11 +93,12 @@ def _check_outside_frames(scene: scene_file.Scene, out: str | Path | None,
     of it is refused only under a recursive pattern (``**``)."""
     from .errors import OutputError
     from .io.files import is_within
+    from .io.meshseq import sequence_folder
 
     for spec in scene.performers:
         if spec.mesh is None:
             continue
-        folder = frame_folder(spec.mesh, scene.base_dir)
+        folder = sequence_folder(spec.mesh, scene.base_dir)
         if folder.resolve() == scene.base_dir.resolve() and "**" not in spec.mesh:
             continue
         for flag, target in (("--out", out), ("--usd", usd)):

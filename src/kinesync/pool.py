@@ -154,16 +154,11 @@ def pool_size(frame_bytes: int, per_byte: float, *, tasks: int, cpus: int,
     return max(1, n)
 
 
-def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None,
-                    turned: bool = False, base_bytes: int = 0,
-                    frame_kind: Callable[[Path], str] | None = None) -> int:
-    """:func:`pool_size` for these frames on this machine (largest file by ``os.stat``;
-    its kind of :data:`MEM_PER_FRAME_BYTE` from ``frame_kind(path)``, default by extension
-    with a PLY taken as ASCII, the costlier; ``turned``: some frames are turned (yaw != 0),
-    ``os.cpu_count()``, :func:`available_memory`); ``base_bytes`` 0 for threads."""
-    paths = list(paths)
-    if not paths:
-        return 1
+def _largest(paths: Iterable[Path], turned: bool,
+             frame_kind: Callable[[Path], str] | None) -> tuple[int, Path | None, float]:
+    """The largest of the frames (bytes, by ``os.stat``), its path and its memory need per
+    byte (:data:`MEM_PER_FRAME_BYTE` of its kind: ``frame_kind(path)``, default by
+    extension with a PLY taken as ASCII, the costlier; ``turned``: an OBJ is turned)."""
     biggest, where = -1, None
     for p in paths:
         try:
@@ -178,7 +173,40 @@ def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None,
             else "ply_ascii"
     if kind == "obj" and turned:
         kind = "obj_turned"
-    per = MEM_PER_FRAME_BYTE.get(kind, max(MEM_PER_FRAME_BYTE.values()))
-    return pool_size(max(biggest, 0), per, tasks=len(paths), cpus=os.cpu_count() or 1,
+    return max(biggest, 0), where, MEM_PER_FRAME_BYTE.get(kind, max(MEM_PER_FRAME_BYTE.values()))
+
+
+def frame_pool_size(paths: Iterable[Path], *, requested: int | None = None,
+                    turned: bool = False, base_bytes: int = 0,
+                    frame_kind: Callable[[Path], str] | None = None) -> int:
+    """:func:`pool_size` for these frames on this machine (the largest frame and its kind,
+    :func:`_largest`; ``turned``: some frames are turned (yaw != 0), ``os.cpu_count()``,
+    :func:`available_memory`); ``base_bytes`` 0 for threads."""
+    paths = list(paths)
+    if not paths:
+        return 1
+    biggest, _where, per = _largest(paths, turned, frame_kind)
+    return pool_size(biggest, per, tasks=len(paths), cpus=os.cpu_count() or 1,
                      requested=requested, mem_available=available_memory(),
                      base_bytes=base_bytes)
+
+
+def check_memory(paths: Iterable[Path], *, turned: bool = False,
+                 frame_kind: Callable[[Path], str] | None = None) -> None:
+    """InputError naming the largest frame when one worker reading or rewriting it needs
+    more memory than this machine has available (:func:`available_memory`): refused with
+    the sizes in words before the work starts, instead of a run the kernel's out-of-memory
+    killer ends without a word."""
+    from .errors import InputError
+
+    avail = available_memory()
+    if avail is None:
+        return
+    biggest, where, per = _largest(list(paths), turned, frame_kind)
+    need = per * biggest
+    if where is not None and need > avail:
+        gib = 2.0 ** 30
+        raise InputError(
+            f"this frame is {biggest / gib:.2f} GiB; reading or rewriting it takes about "
+            f"{need / gib:.2f} GiB of memory, and {avail / gib:.2f} GiB are available",
+            file=where, hint="free memory, run on a machine with more, or split the frame")

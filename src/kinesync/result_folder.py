@@ -241,7 +241,13 @@ def remove_stale_staging(out: Path) -> list[Path]:
 
 def _write_into(out: Path, result: Result, progress: Progress | None, report: bool,
                 jobs: int | None, materialize: bool, executor: object | None = None) -> None:
+    from .provenance import fingerprint, known_digests
+
     tick = progress or (lambda _what, _i, _n: None)
+    # the BLAKE3 of every input frame (those the root-track read hashed, the rest now): the
+    # mesh timelines record them (the viewer shows an input frame only when it is that
+    # one), the provenance hashes them
+    known = known_digests(p.take for p in result.performers)
     _atomic_text(out / MARKER, f"a result folder written by kinesync {__version__}\n")
     after = result.timeline("after")
     before = result.timeline("before")
@@ -275,7 +281,7 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
         if t.mesh_paths:
             _write_mesh_performer(out / p.name, p, after, before, i, jobs=jobs,
                                   materialize=materialize, progress=progress,
-                                  executor=executor)
+                                  executor=executor, known=known)
     # the BVH writes, then the CSVs, two at a time: their kernels and file writes release
     # the GIL (the CSVs of two 120 000-frame takes are 0.3 s: beside the BVH writes, not
     # before them)
@@ -289,12 +295,9 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
         for fut in csv_futs:
             fut.result()
     tick("done", steps, steps)
-    from .provenance import fingerprint, known_digests
-
     rep = report_dict(result)
-    # what `kinesync evaluate` checks; the frames read for the root tracks were hashed then
-    rep["provenance"] = fingerprint(result.scene,
-                                    known=known_digests(p.take for p in result.performers))
+    # what `kinesync evaluate` checks; every input frame was hashed above
+    rep["provenance"] = fingerprint(result.scene, known=known)
     rep["schema"] = SCHEMA
     _atomic_text(out / "report.json", report_text(rep))
     if report:
@@ -305,7 +308,7 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
 
 def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int, *,
                           jobs: int | None, materialize: bool, progress: Progress | None,
-                          executor: object | None) -> None:
+                          executor: object | None, known: dict[str, str]) -> None:
     """``<name>/``: the rewritten frames (:func:`kinesync.meshout.write_mesh_frames`), the
     mesh timeline ``timeline.json`` (which file each output frame shows, each frame's
     shift, the unedited scene's source frames and their one transform: what
@@ -314,9 +317,12 @@ def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int
     copies)."""
     from .io.meshseq import mesh_format
     from .meshout import nearest_frames, write_mesh_frames
+    from .provenance import frame_digests
 
     t = p.take
     paths = t.mesh_paths
+    digests = frame_digests(list(paths), known)
+    known.update((os.path.abspath(q), d) for q, d in zip(paths, digests, strict=True))
     shown = nearest_frames(after.source_frames[index])
     frames, shifts = write_mesh_frames(dst, p, shown, jobs=jobs, executor=executor,
                                        progress=progress)
@@ -339,6 +345,9 @@ def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int
             "output": [{"output_frame": j, "source_frame": int(s)}
                        for j, s in enumerate(shown_before) if s >= 0],
             "sources": [str(q.resolve()) for q in paths],
+            # each source frame's BLAKE3: the viewer reads an input frame only when it is
+            # the one named here (a tampered name never reads another file)
+            "digests": digests,
             # the unedited scene: the source frame as loaded (the scene's `place`, no
             # fitted turn), moved by eq. 4's shift: one rigid transform for the whole take
             "yaw_deg": math.degrees(p.before.constant_yaw or 0.0),
@@ -427,12 +436,12 @@ def read_report(out: str | Path) -> dict[str, Any]:
     if not root.is_dir():
         raise InputError("not a folder: a kinesync result is a folder", file=root,
                          hint=_NOT_RESULT_HINT)
-    path = root / "report.json"
-    if not path.is_file():
+    if not (root / "report.json").is_file():
         raise InputError("not a kinesync result folder: it has no report.json", file=root,
                          hint=_NOT_RESULT_HINT)
+    path = inside(root.resolve(), "report.json", file=root, where="report.json")
     try:
-        rep = json.loads(path.read_bytes().decode("utf-8"), parse_constant=_no_constant)
+        rep = json.loads(_read_json_bytes(path).decode("utf-8"), parse_constant=_no_constant)
     except UnicodeDecodeError as e:
         raise InputError("report.json is not UTF-8 text", file=path, hint=_NOT_RESULT_HINT) from e
     except json.JSONDecodeError as e:
@@ -638,6 +647,54 @@ def inside(root: Path, name: object, *, file: Path, where: str) -> Path:
     return path
 
 
+def _read_json_bytes(path: Path) -> bytes:
+    """A JSON file of the folder (report.json, a mesh timeline.json): a regular file within
+    ``MAX_BYTES["report"]``, checked from its size before it is read (a 3 GiB report.json
+    is refused at once, not read into memory)."""
+    from .io.files import read_bytes
+
+    return read_bytes(path, path.name, "report")
+
+
+#: Longest line of a result's CSV read (bytes): a timeline row of 800 performers fits; a
+#: longer line (a field of 128 KiB, a binary file named timeline.csv) is damage.
+MAX_CSV_LINE = 1 << 16
+
+
+def _csv_rows(path: Path, max_rows: int) -> Any:
+    """The rows of a CSV file kinesync wrote, read line by line (a regular file within
+    ``MAX_BYTES["result"]``; no whole file in memory), each line at most
+    :data:`MAX_CSV_LINE` bytes, at most ``max_rows`` rows: ``(line number, fields)``.
+    InputError naming the file and the line for a longer line, more rows, bytes that are
+    not UTF-8, a NUL byte or a line the csv module refuses."""
+    from .io.files import open_input
+
+    with open_input(path, path.name, "result") as fh:
+        ln = 0
+        while True:
+            raw = fh.readline(MAX_CSV_LINE + 1)
+            if not raw:
+                return
+            ln += 1
+            where = f"line {ln}"
+            if len(raw) > MAX_CSV_LINE:
+                raise InputError(f"a line longer than {MAX_CSV_LINE} bytes (kinesync writes "
+                                 "none)", file=path, where=where, hint=_DAMAGED_HINT)
+            if ln > max_rows + 1:
+                raise InputError(f"more than {max_rows} rows", file=path, where=where,
+                                 hint=_DAMAGED_HINT)
+            try:
+                text = raw.decode("utf-8")
+                fields = next(csv.reader([text]), [])
+            except UnicodeDecodeError:
+                raise InputError("not UTF-8 text (is it a CSV file kinesync wrote?)",
+                                 file=path, where=where, hint=_DAMAGED_HINT) from None
+            except csv.Error as e:
+                raise InputError(f"unreadable CSV line ({e})", file=path, where=where,
+                                 hint=_DAMAGED_HINT) from None
+            yield ln, fields
+
+
 def need_file(path: Path, what: str) -> Path:
     """``path`` when it is a file of the result, else InputError (moved or deleted)."""
     if not path.is_file():
@@ -648,13 +705,14 @@ def need_file(path: Path, what: str) -> Path:
 def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """timeline.csv: output times (M,) and each performer's source frame (M,), NaN where
     its take has ended."""
-    path = need_file(root / "timeline.csv", "the timeline (timeline.csv)")
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    if not rows or rows[0][:2] != ["output_frame", "time_s"]:
+    path = need_file(inside(root, "timeline.csv", file=root, where="timeline.csv"),
+                     "the timeline (timeline.csv)")
+    lines = _csv_rows(path, limits.MAX_OUTPUT_FRAMES)
+    first = next(lines, None)
+    if first is None or first[1][:2] != ["output_frame", "time_s"]:
         raise InputError("timeline.csv does not start with 'output_frame,time_s'", file=path,
                          where="line 1")
-    head = rows[0]
+    head = first[1]
     cols: dict[str, int] = {}
     for n in names:
         c = f"{n}_source_frame"
@@ -663,10 +721,7 @@ def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, 
         cols[n] = head.index(c)
     times: list[float] = []
     src: dict[str, list[float]] = {n: [] for n in names}
-    if len(rows) - 1 > limits.MAX_OUTPUT_FRAMES:
-        raise InputError(f"timeline.csv has more than {limits.MAX_OUTPUT_FRAMES} rows",
-                         file=path, hint=_DAMAGED_HINT)
-    for ln, r in enumerate(rows[1:], start=2):
+    for ln, r in lines:
         if not r:
             continue
         if len(r) != len(head):
@@ -703,9 +758,9 @@ def read_root_csv(path: Path) -> np.ndarray | None:
     if not path.is_file():
         return None
     out = []
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    for ln, r in enumerate(rows[1:], start=2):
+    lines = _csv_rows(path, limits.MAX_OUTPUT_FRAMES)
+    next(lines, None)  # the header
+    for ln, r in lines:
         if not r:
             continue
         if len(r) != 5:
@@ -744,6 +799,17 @@ class MeshTimeline:
     #: the frames are 3D Gaussian splats (the take's word: the scene's ``splat``, else the
     #: frames' properties); None in a folder that does not say
     splat: bool | None = None
+    #: the BLAKE3 (hex) of each of ``sources`` as the edit read it; None in a folder that
+    #: does not record them (its input frames are then never read: :meth:`source`)
+    digests: tuple[str, ...] | None = None
+
+    def source(self, s: int) -> Path:
+        """Input frame ``s`` of the unedited scene, the only file outside the folder a
+        reader opens: returned only when its bytes are the ones the edit read (their BLAKE3
+        is the recorded one), so a tampered ``sources`` entry never reads another file.
+        InputError otherwise (FileNotFoundError when it is gone)."""
+        return checked_source(Path(self.sources[s]), None if self.digests is None
+                              else self.digests[s], self.path, f"before.sources[{s}]")
 
     def is_splat(self) -> bool:
         """Are the frames 3D Gaussian splats: the recorded word, else (a folder that does
@@ -753,6 +819,42 @@ class MeshTimeline:
         from .io.meshseq import is_splat_file
 
         return bool(self.file_of) and is_splat_file(self.file_of[min(self.file_of)])
+
+
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+#: input frames found to be the ones recorded: (path, size, mtime_ns, digest)
+_VERIFIED: dict[tuple[str, int, int, str], bool] = {}
+
+
+def checked_source(path: Path, digest: str | None, timeline: Path, where: str) -> Path:
+    """``path`` (an input frame a mesh timeline names) when its BLAKE3 is ``digest``;
+    InputError naming the timeline's key when it is not, or when none is recorded (a folder
+    of an older kinesync: its input frames are not read), FileNotFoundError when it is
+    gone. Kept per file size and modification time, so each file is hashed once."""
+    from .io.files import check_input
+    from .provenance import file_blake3
+
+    if digest is None:
+        raise InputError("this result records no digests of its input frames, so the "
+                         "unedited scene's frames are not read", file=timeline, where=where,
+                         hint="compose it again with this kinesync ('kinesync edit')")
+    if not os.path.lexists(path):
+        raise FileNotFoundError(path)
+    check_input(path)
+    st = os.stat(path)
+    key = (str(path), st.st_size, st.st_mtime_ns, digest)
+    if key not in _VERIFIED:
+        ok = file_blake3(path) == digest   # streamed: a frame is never read whole here
+        if len(_VERIFIED) > 100_000:
+            _VERIFIED.clear()
+        _VERIFIED[key] = ok
+    if not _VERIFIED[key]:
+        raise InputError(f"the input frame {path.name} is not the one the result was made "
+                         "from (its BLAKE3 differs from the recorded one); not read",
+                         file=timeline, where=where,
+                         hint="the inputs changed since the edit, or the result was edited "
+                              "by hand: re-run 'kinesync edit'")
+    return path
 
 
 def _index(v: object, bound: int, tl: Path, where: str) -> int:
@@ -781,9 +883,11 @@ def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int,
     name = perf["name"]
     mdir = inside(root, perf.get("files", {}).get("mesh_dir", name),
                   file=root / "report.json", where=f"performer '{name}' files.mesh_dir")
-    tpath = need_file(mdir / "timeline.json", f"the mesh timeline of performer '{name}'")
+    tpath = need_file(inside(root, f"{mdir.relative_to(root)}/timeline.json", file=mdir,
+                             where="timeline.json"),
+                      f"the mesh timeline of performer '{name}'")
     try:
-        tl = json.loads(tpath.read_bytes().decode("utf-8"), parse_constant=_no_constant)
+        tl = json.loads(_read_json_bytes(tpath).decode("utf-8"), parse_constant=_no_constant)
     except (OSError, UnicodeDecodeError, ValueError, RecursionError) as e:
         raise InputError(f"malformed mesh timeline ({type(e).__name__})", file=tpath,
                          hint=_DAMAGED_HINT) from None
@@ -873,12 +977,19 @@ def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int,
     if mpu <= 0:
         raise InputError("metres_per_unit must be positive", file=tpath,
                          where="metres_per_unit", hint=_TAMPERED_HINT)
+    digests = bdoc.get("digests")
+    if digests is not None and (not isinstance(digests, list) or len(digests) != len(sources)
+                                or not all(isinstance(d, str) and _HEX64.fullmatch(d)
+                                           for d in digests)):
+        raise InputError("must list one BLAKE3 digest (64 hex digits) per source frame",
+                         file=tpath, where="before.digests", hint=_TAMPERED_HINT)
     splat = tl.get("splat")
     if splat is not None and not isinstance(splat, bool):
         raise InputError(f"{str(splat)[:40]!r} is not true or false", file=tpath,
                          where="splat", hint=_TAMPERED_HINT)
     return MeshTimeline(
         dir=mdir, path=tpath, format=fmt, metres_per_unit=mpu, splat=splat,
+        digests=None if digests is None else tuple(digests),
         yaw_deg=_finite(tl.get("yaw_deg", 0.0), tpath, "yaw_deg"), after=after,
         file_of=file_of, displacement_of=disp_of, before=before, sources=sources,
         before_yaw_deg=_finite(bdoc.get("yaw_deg", 0.0), tpath, "before.yaw_deg"),

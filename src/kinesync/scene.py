@@ -323,9 +323,9 @@ def check_files(scene: Scene) -> None:
             raise InputError(f"the BVH file {str(spec.bvh.resolve())!r} does not exist",
                              file=scene.path, where=f"performers[{i}].bvh", hint=where)
         if spec.mesh is not None:
-            target = base / spec.mesh
-            if any(c in spec.mesh for c in "*?[%"):
-                target = target.parent
+            from .io.meshseq import sequence_folder
+
+            target = sequence_folder(spec.mesh, base)   # B/**/*.obj: the folder B
             if not os.path.lexists(target):
                 raise InputError(f"the mesh path {str(target.resolve())!r} does not exist",
                                  file=scene.path, where=f"performers[{i}].mesh", hint=where)
@@ -444,8 +444,9 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
         raise r.fail("performers", "a scene needs at least two [[performers]]")
     performers = tuple(_performer(r, p, i, path.parent) for i, p in enumerate(perf_list))
     names = [p.name for p in performers]
-    for i, n in enumerate(names):
-        if n in names[:i]:
+    first: dict[str, int] = {}
+    for i, n in enumerate(names):   # a set, not names[:i]: linear in the performers
+        if first.setdefault(n, i) != i:
             raise r.fail(f"performers[{i + 1}].name", f"two performers are named {n!r}",
                          "give every performer its own name")
     clash = output_name_clash(names)
@@ -662,8 +663,11 @@ def _relations(r: _Reader, rel: Any, names: list[str], n_key: int) -> tuple[Rela
                          "add a [[relations]] table with keyframe and offset for every "
                          "keyframe from 2 on")
     else:
+        edges: dict[int, list[tuple[str, str]]] = {}   # by keyframe once: linear in them
+        for kk, a, b in seen:
+            edges.setdefault(kk, []).append((a, b))
         for k in range(2, n_key + 1):
-            groups = _components(names, [(a, b) for kk, a, b in seen if kk == k])
+            groups = _components(names, edges.get(k, []))
             if len(groups) > 1:
                 raise r.fail("relations",
                              f"the relations of keyframe {k} do not connect every performer: "

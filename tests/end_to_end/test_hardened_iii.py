@@ -341,3 +341,335 @@ def test_studio_refuses_huge_integers_with_400(tiny_inputs: Path) -> None:
         assert c.call("GET", "/api/scene")[0] == 200
     finally:
         stop()
+
+
+# ----------------------------------------------------------------- 5-7, 15-17: bounded reads
+
+@pytest.fixture(scope="module")
+def splat_inputs(demo_session: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The demo with B as 3D Gaussian splats (degree 3, 200 a frame, no skeleton, its
+    ``splat`` key left out: recognised by the frames): the scene's path."""
+    import re
+
+    from kinesync.tools.splat import splat_sequence_of_meshes
+
+    root = tmp_path_factory.mktemp("splat3")
+    src = demo_session / "input"
+    splat_sequence_of_meshes(sorted((src / "B_mesh").glob("frame_*.ply")), root / "B_splat",
+                             per_frame=200, degree=3)
+    shutil.copy(src / "A.bvh", root / "A.bvh")
+    fps = 1.0 / float(re.search(r"Frame Time:\s*(\S+)", (src / "B.bvh").read_text())[1])
+    text = (src / "scene.toml").read_text()
+    text = text.replace('bvh = "B.bvh"\nmesh = "B_mesh/frame_%05d.ply"',
+                        f'mesh = "B_splat/splat_%05d.ply"\nfps = {fps}')
+    (root / "scene.toml").write_text(text[: text.index("[evaluation]")])
+    return root / "scene.toml"
+
+
+@pytest.fixture
+def splat_copy(splat_inputs: Path, tmp_path: Path) -> Path:
+    """A private copy of :func:`splat_inputs` (its scene's path)."""
+    d = tmp_path / "in"
+    shutil.copytree(splat_inputs.parent, d)
+    return d / "scene.toml"
+
+
+@pytest.fixture(scope="module")
+def splat_result(splat_inputs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("splat3_out") / "result"
+    assert run("edit", str(splat_inputs), "--out", str(out), "--no-report")[0] == 0
+    return out
+
+
+def _claim_vertices(path: Path, n: int) -> None:
+    """Rewrite the PLY header of ``path`` to claim ``n`` vertices (the body as it is)."""
+    data = path.read_bytes()
+    head_end = data.index(b"end_header\n")
+    head = data[:head_end].decode()
+    import re
+
+    head = re.sub(r"element vertex \d+", f"element vertex {n}", head)
+    path.write_bytes(head.encode() + data[head_end:])
+
+
+def test_splat_header_beyond_its_file_is_truncated(splat_result: Path, tmp_path: Path) -> None:
+    """5. A rewritten splat frame whose header claims 10^9 vertices over its short body:
+    exit 2 "truncated" in view --export and export --usd, 400 from /api/splat (not a
+    MemoryError, an OverflowError or a 500)."""
+    from kinesync.io.ply import read_ply_columns
+    from kinesync.viewer import start_server
+    from kinesync.viewer.frames import splat_frame
+
+    d = tmp_path / "r"
+    shutil.copytree(splat_result, d)
+    tl = json.loads((d / "B" / "timeline.json").read_text())
+    frames = [d / "B" / f["file"] for f in tl["frames"]]
+    for f in frames:
+        _claim_vertices(f, 10 ** 9)
+    with pytest.raises(InputError, match="truncated"):
+        read_ply_columns(frames[0], ("x", "y", "z"))
+    with pytest.raises(InputError, match="truncated"):
+        splat_frame(frames[0], 1.0, [0.0, 0.0, 0.0], "y")
+    rc, text = run("view", str(d), "--export", str(tmp_path / "x.html"))
+    assert rc == 2 and "truncated" in text, text
+    rc, text = run("export", str(d), "--usd", str(tmp_path / "x.usdc"))
+    assert rc == 2 and "truncated" in text, text
+    import urllib.error
+    import urllib.request
+
+    url, stop = start_server(d, port=0)
+    try:
+        s = tl["frames"][0]["source_frame"]
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(f"{url}api/splat/B/after/{s}", timeout=30)
+        assert e.value.code == 400 and b"truncated" in e.value.read()
+    finally:
+        stop()
+
+
+def test_a_sequence_is_one_kind_of_frame(splat_copy: Path, demo_session: Path,
+                                         tmp_path: Path) -> None:
+    """15. A plain mesh among splat frames, or a splat frame of another SH degree, is
+    refused at edit, naming the frame (not taken for the first frame's kind)."""
+    from kinesync.tools.splat import splat_sequence_of_meshes
+
+    folder = splat_copy.parent / "B_splat"
+    odd = folder / "splat_00005.ply"
+    kept = odd.read_bytes()
+    shutil.copy(demo_session / "input" / "B_mesh" / "frame_00005.ply", odd)
+    rc, text = run("edit", str(splat_copy), "--out", str(tmp_path / "r1"))
+    assert rc == 2 and "splat_00005.ply" in text and "first frame" in text, text
+    one = splat_sequence_of_meshes([demo_session / "input" / "B_mesh" / "frame_00005.ply"],
+                                   tmp_path / "deg1", per_frame=50, degree=1)[0]
+    shutil.copy(one, odd)
+    rc, text = run("edit", str(splat_copy), "--out", str(tmp_path / "r2"))
+    assert rc == 2 and "SH degree 1" in text and "SH degree 3" in text, text
+    odd.write_bytes(kept)
+    assert run("edit", str(splat_copy), "--out", str(tmp_path / "r3"), "--no-report")[0] == 0
+
+
+@pytest.mark.parametrize(("field", "value", "words"), [
+    ("rot_0", float("nan"), "rotation that is not finite"),
+    ("rot_2", float("inf"), "rotation that is not finite"),
+    ("rot", 0.0, "zero rotation"),
+    ("scale_1", float("inf"), "scale that is not finite"),
+])
+def test_splats_with_bad_rotations_or_scales_are_refused(splat_copy: Path, tmp_path: Path,
+                                                         field: str, value: float,
+                                                         words: str) -> None:
+    """17. A NaN, infinite or zero quaternion, or an infinite scale, is refused at edit
+    naming the frame and the splat (not written into the edited frame and the stage)."""
+    import numpy as np
+
+    from kinesync.io.ply import read_ply_header
+
+    f = splat_copy.parent / "B_splat" / "splat_00007.ply"
+    h = read_ply_header(f)
+    v = h.element("vertex")
+    assert v is not None
+    rows = np.fromfile(f, dtype=v.row_dtype("<"), offset=h.size, count=v.count)
+    for name in ([f"rot_{k}" for k in range(4)] if field == "rot" else [field]):
+        rows[name][13] = value
+    f.write_bytes(f.read_bytes()[: h.size] + rows.tobytes())
+    rc, text = run("edit", str(splat_copy), "--out", str(tmp_path / "r"))
+    assert rc == 2 and "splat_00007.ply" in text and "splat 13" in text and words in text, text
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_frame_too_big_for_the_memory_is_refused_in_words(demo_session: Path,
+                                                            tmp_path: Path,
+                                                            monkeypatch) -> None:
+    """5. A frame whose read needs more memory than the machine has is refused before the
+    work, naming it and the sizes (not killed by the kernel without a word)."""
+    from kinesync import pool
+
+    monkeypatch.setattr(pool, "available_memory", lambda: 20_000)
+    rc, text = run("edit", str(demo_session / "input" / "scene.toml"), "--out",
+                   str(tmp_path / "r"))
+    assert rc == 2 and "GiB of memory" in text and "frame_" in text, text
+    assert not (tmp_path / "r").exists()
+
+
+def _subprocess_limited(code: str, limit: int = 3 << 30) -> tuple[int, str]:
+    """Run ``code`` in a Python of at most ``limit`` bytes of address space."""
+    import subprocess
+    import sys
+
+    pre = ("import resource\n"
+           f"resource.setrlimit(resource.RLIMIT_AS, ({limit}, {limit}))\n")
+    p = subprocess.run([sys.executable, "-c", pre + code], capture_output=True, text=True,
+                       timeout=120)
+    return p.returncode, p.stdout + p.stderr
+
+
+@pytest.mark.parametrize("name", ["report.json", "timeline.csv"])
+def test_huge_result_files_are_refused_before_they_are_read(result: Path, tmp_path: Path,
+                                                            name: str) -> None:
+    """6. A 3 GiB report.json or timeline.csv (sparse: no disk) is refused from its size or
+    its first line, in a process of 3 GiB of address space (the old reader read it whole:
+    MemoryError)."""
+    d = tmp_path / "r"
+    shutil.copytree(result, d)
+    with open(d / name, "r+b") as f:
+        f.truncate(3 << 30)
+    code = ("from kinesync.result_folder import read_result\n"
+            "from kinesync.errors import InputError\n"
+            f"try:\n    read_result({str(d)!r})\nexcept InputError as e:\n"
+            "    print('refused:', e)\n")
+    rc, out = _subprocess_limited(code)
+    assert rc == 0 and "refused:" in out and "MemoryError" not in out, out
+
+
+@pytest.mark.parametrize(("name", "edit", "words"), [
+    ("not UTF-8", lambda d: (d / "timeline.csv").write_bytes(
+        (d / "timeline.csv").read_bytes()[:200] + b"\xff\xfe,1,2\n"), "UTF-8"),
+    ("field of 200 KiB", lambda d: (d / "timeline.csv").write_bytes(
+        (d / "timeline.csv").read_bytes()[:200] + b"7," + b"1" * 200_000 + b"\n"), "longer"),
+    ("NUL", lambda d: (d / "A_root.csv").write_bytes(
+        (d / "A_root.csv").read_bytes()[:100] + b"\0\0\n"), "A_root.csv"),
+    ("linked to a binary", lambda d: ((d / "timeline.csv").unlink(),
+                                      (d / "timeline.csv").symlink_to(sys_binary())),
+     "outside"),
+    ("timeline linked out", lambda d: (shutil.move(d / "timeline.csv", d.parent / "t.csv"),
+                                       (d / "timeline.csv").symlink_to(d.parent / "t.csv")),
+     "outside"),
+    ("report linked out", lambda d: (shutil.move(d / "report.json", d.parent / "r.json"),
+                                     (d / "report.json").symlink_to(d.parent / "r.json")),
+     "outside"),
+    ("mesh timeline linked out", lambda d: (
+        shutil.move(d / "B" / "timeline.json", d.parent / "tl.json"),
+        (d / "B" / "timeline.json").symlink_to(d.parent / "tl.json")), "outside"),
+])
+def test_result_csv_and_links_are_exit_2(result: Path, tmp_path: Path, name: str, edit,
+                                         words: str) -> None:
+    """7. The result's CSVs and JSONs: bytes that are not UTF-8, a field over 128 KiB, a
+    NUL, a link to a binary or any link out of the folder are exit 2 in view and export
+    (never a traceback, never followed)."""
+    d = tmp_path / "r"
+    shutil.copytree(result, d)
+    edit(d)
+    rc, text = run("view", str(d), "--export", str(tmp_path / "x.html"))
+    assert rc == 2 and words in text, text
+    if name != "NUL":  # the stage does not read the root CSVs
+        rc, text = run("export", str(d), "--usd", str(tmp_path / "x.usdc"))
+        assert rc == 2 and words in text, text
+
+
+def sys_binary() -> str:
+    import sys
+
+    return os.path.realpath(sys.executable)
+
+
+def test_evaluate_never_follows_a_report_out_of_the_folder(demo: Path, tmp_path: Path) -> None:
+    """7. ``evaluate`` refuses a report.json that is a link out of the result folder."""
+    res = demo / "result"
+    shutil.move(res / "report.json", tmp_path / "r.json")
+    (res / "report.json").symlink_to(tmp_path / "r.json")
+    rc, text = run("evaluate", str(demo / "input" / "scene.toml"), "--out", str(res))
+    assert rc == 2 and "outside" in text, text
+    (res / "report.json").unlink()
+    shutil.move(tmp_path / "r.json", res / "report.json")
+
+
+def test_recursive_mesh_glob_as_documented(demo_session: Path, tmp_path: Path) -> None:
+    """16. ``mesh = "B/**/*.ply"`` (documented) composes at edit as in the studio, and a
+    link under B to a folder outside it (to /) is not walked."""
+    from kinesync.io.meshseq import bounded_glob
+    from kinesync.studio.session import Session
+
+    src = demo_session / "input"
+    root = tmp_path / "in"
+    (root / "B" / "take").mkdir(parents=True)
+    for f in sorted((src / "B_mesh").glob("*.ply")):
+        shutil.copy(f, root / "B" / "take" / f.name)
+    shutil.copy(src / "B.bvh", root / "B.bvh")
+    shutil.copy(src / "A.bvh", root / "A.bvh")
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    shutil.copy(src / "B_mesh" / "frame_00000.ply", outside / "frame_99999.ply")
+    (root / "B" / "up").symlink_to("/")
+    (root / "B" / "other").symlink_to(outside)
+    (root / "B" / "again").symlink_to(root / "B" / "take")   # inside: walked once
+    text = (src / "scene.toml").read_text().replace("B_mesh/frame_%05d.ply", "B/**/*.ply")
+    (root / "scene.toml").write_text(text[: text.index("[evaluation]")])
+    hits = bounded_glob("B/**/*.ply", root, limit=10_000)
+    assert hits and not [h for h in hits if "99999" in h or h.startswith("B/up")]
+    assert run("edit", str(root / "scene.toml"), "--out", str(tmp_path / "r"),
+               "--no-report")[0] == 0
+    assert Session(root / "scene.toml").error is None
+    bad = text.replace("B/**/*.ply", "C/**/*.ply")
+    (root / "scene.toml").write_text(bad[: bad.index("[evaluation]")])
+    rc, out = run("edit", str(root / "scene.toml"), "--out", str(tmp_path / "r2"))
+    assert rc == 2 and "performers[2].mesh" in out
+    assert Session(root / "scene.toml").error is not None   # refused alike in the studio
+
+
+# ----------------------------------------------------------------- 8: reads only what it wrote
+
+@pytest.mark.parametrize("how", ["other files", "no digests"])
+def test_viewer_never_reads_files_a_tampered_timeline_names(result: Path, tmp_path: Path,
+                                                            how: str) -> None:
+    """8. ``B/timeline.json`` whose before.sources name other .ply files (same names,
+    another folder, other bytes), or that records no digests: the live viewer (no token)
+    serves none of them (400) and ``view --export`` embeds none (a warning says so)."""
+    import urllib.error
+    import urllib.request
+
+    from kinesync.viewer import start_server
+    from kinesync.viewer.server import read_export
+
+    d = tmp_path / "r"
+    shutil.copytree(result, d)
+    doc = json.loads((d / "B" / "timeline.json").read_text())
+    secret = tmp_path / "secret"
+    secret.mkdir()
+    for k, src in enumerate(doc["before"]["sources"]):
+        data = Path(src).read_bytes()
+        (secret / Path(src).name).write_bytes(data[:-4] + b"\x01\x02\x03\x04")
+        doc["before"]["sources"][k] = str(secret / Path(src).name)
+    if how == "no digests":
+        del doc["before"]["digests"]
+    (d / "B" / "timeline.json").write_text(json.dumps(doc))
+    s = doc["before"]["output"][10]["source_frame"]
+    url, stop = start_server(d, port=0)
+    try:
+        for mode in ("before", "source"):
+            with pytest.raises(urllib.error.HTTPError) as e:
+                urllib.request.urlopen(f"{url}api/mesh/B/{mode}/{s}", timeout=30)
+            assert e.value.code == 400, mode
+        with urllib.request.urlopen(f"{url}api/mesh/B/after/{doc['output'][10]['source_frame']}",
+                                    timeout=30) as r:
+            assert r.status == 200   # the folder's own frames are served
+    finally:
+        stop()
+    out = tmp_path / "x.html"
+    rc, text = run("view", str(d), "--export", str(out))
+    assert rc == 0, text
+    page = read_export(out)
+    b = next(p for p in page["performers"] if p["name"] == "B")
+    shown_after = set(b["mesh"]["inline"]["after"])
+    assert all(k in shown_after or k in b["mesh"]["before_from_after"]
+               for k in b["mesh"]["inline"]["before"]), "a before frame read from outside"
+    own = {o["source_frame"] for o in doc["output"]}
+    if {o["source_frame"] for o in doc["before"]["output"]} - own:  # frames only the inputs hold
+        assert any("left out of the export" in w for w in page["warnings"])
+
+
+def test_viewer_serves_the_recorded_input_frames(result: Path) -> None:
+    """8. The untampered result: its before frames (the inputs, by their digests) are
+    served."""
+    import urllib.request
+
+    from kinesync.viewer import start_server
+
+    doc = json.loads((result / "B" / "timeline.json").read_text())
+    assert len(doc["before"]["digests"]) == len(doc["before"]["sources"])
+    s = doc["before"]["output"][10]["source_frame"]
+    url, stop = start_server(result, port=0)
+    try:
+        with urllib.request.urlopen(f"{url}api/mesh/B/before/{s}", timeout=30) as r:
+            assert r.status == 200 and len(r.read()) > 1000
+    finally:
+        stop()
+

@@ -88,9 +88,14 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
     # output: 2 output frames per source frame (half speed)
     n_out = 2 * n_source - 1
     output = [{"output_frame": k, "time_s": k / fps, "source_frame": k // 2} for k in range(n_out)]
+    from kinesync.io.files import frame_digest
+
     before = {
         "output": [{"output_frame": k, "source_frame": k} for k in range(n_source)],
         "sources": sources,
+        # each input frame's BLAKE3, as the writer records it (the viewer reads an input
+        # frame only when it is the one named)
+        "digests": [frame_digest(Path(q).read_bytes()) for q in sources],
         "offset_m": [0.3, 0.0, 0.0],
     }
     (mdir / "timeline.json").write_text(

@@ -82,9 +82,11 @@ _USEMTL = re.compile(rb"(?m)^usemtl[ \t]+([^\r\n]*)")
 
 def _mtl_diffuse(mtl: Path, material: str | None) -> Path | None:
     """The ``map_Kd`` file of ``material`` (the first material with one if None)."""
-    try:
-        text = mtl.read_text(encoding="utf-8", errors="replace")
-    except OSError:
+    from ..io.files import read_bytes
+
+    try:  # a regular file of bounded size, never a FIFO waited on
+        text = read_bytes(mtl, "material", "sidecar").decode("utf-8", errors="replace")
+    except InputError:
         return None
     current = None
     for line in text.splitlines():

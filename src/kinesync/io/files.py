@@ -455,6 +455,8 @@ MAX_BYTES = {
     "bvh": 512 << 20,        # a BVH file (after gzip decompression too)
     "frame": 8 << 30,        # one mesh frame (OBJ or PLY)
     "sidecar": 64 << 20,     # an OBJ's .mtl file
+    "result": 1 << 30,       # a result folder's CSV (read line by line)
+    "report": 256 << 20,     # a result folder's report.json or a mesh timeline.json
 }
 
 #: Bytes asked of one read(2) beyond a file's known size (a file that grows while read).

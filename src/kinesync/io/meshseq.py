@@ -89,11 +89,28 @@ def _match_parts(parts: Sequence[str], pat: Sequence[str]) -> bool:
     return fnmatch.fnmatchcase(name, head) and _match_parts(parts[1:], rest)
 
 
+def _within(path: str, top: str) -> bool:
+    return path == top or path.startswith(top.rstrip(os.sep) + os.sep)
+
+
+def sequence_folder(pattern: str, base_dir: Path) -> Path:
+    """The folder a mesh sequence's frames are found in: the part of a pattern before its
+    first wildcard (``%``, ``*``, ``?``, ``[``: ``B/**/*.obj`` -> ``B``), a folder given as
+    the sequence, or a single frame's folder; relative to ``base_dir``."""
+    parts = Path(pattern).parts
+    k = next((i for i, q in enumerate(parts) if any(c in q for c in "*?[%")), None)
+    if k is not None:
+        return base_dir / Path(*parts[:k]) if k else base_dir
+    p = base_dir / pattern
+    return p if p.is_dir() else p.parent
+
+
 def bounded_glob(pat: str, base_dir: Path, limit: int = MAX_GLOB_ENTRIES) -> list[str]:
     """The names (relative to ``base_dir``, or absolute) that the glob ``pat`` matches, as
     ``glob.glob(recursive=True)`` gives them, but with ``**`` walking each folder once
-    (a symbolic link to a folder already walked, a loop, is not entered again) and looking
-    at no more than ``limit`` entries (InputError past it)."""
+    (a symbolic link to a folder already walked, a loop, is not entered again, nor one to a
+    folder outside the folder ``**`` starts in) and looking at no more than ``limit``
+    entries (InputError past it)."""
     parts = pat.split("/")
     if "**" not in parts:  # no recursion: the standard glob is bounded by the folders named
         return glob.glob(pat, root_dir=str(base_dir))
@@ -109,6 +126,7 @@ def bounded_glob(pat: str, base_dir: Path, limit: int = MAX_GLOB_ENTRIES) -> lis
     looked = 0
     for start in starts:
         top = base_dir / start if start else base_dir
+        inside = os.path.realpath(top)
         for folder, dirs, files in os.walk(top, followlinks=True):
             try:
                 st = os.stat(folder)
@@ -119,6 +137,10 @@ def bounded_glob(pat: str, base_dir: Path, limit: int = MAX_GLOB_ENTRIES) -> lis
                 dirs[:] = []
                 continue
             seen.add((st.st_dev, st.st_ino))
+            # a link to a folder outside the one '**' starts in (a link to /) is not
+            # entered: the walk stays in the frames' own tree
+            dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(folder, d))
+                       or _within(os.path.realpath(os.path.join(folder, d)), inside)]
             looked += len(dirs) + len(files)
             if looked > limit:
                 raise InputError(f"the mesh pattern {pat!r} looks at more than {limit} files "
@@ -392,48 +414,97 @@ def _frame_kind(path: Path) -> str:
 
 
 Stats = tuple[np.ndarray, np.ndarray, np.ndarray, int, "Tail | None", "str | None"]
+#: What kind of frame it is: "mesh" (a mesh or a plain point cloud), or a 3D Gaussian
+#: splat with its SH degree ("splat 3"); every frame of a sequence is of one kind.
+Kind = str
 
 
-def _frame_stats(path: Path, splat: bool | None = None) -> Stats:
+def _frame_stats(path: Path, splat: bool | None = None) -> tuple[Stats, Kind]:
     with np.errstate(all="ignore"):  # a NaN is reported as an InputError, not a warning
         return _stats(path, splat)
 
 
-def _splat_frame(path: Path, splat: bool | None) -> bool:
-    """Is this PLY frame a 3D Gaussian splat (``splat``: the scene's word; None: by its
-    properties)? InputError when the scene says so and the frame is not."""
+def _splat_degree(path: Path, splat: bool | None) -> int | None:
+    """The SH degree of this PLY frame when it is a 3D Gaussian splat (``splat``: the
+    scene's word; None: by its properties), else None. InputError when the scene says
+    so and the frame is not."""
     if splat is False:
-        return False
-    from kinesync.io.splat import is_splat
+        return None
+    from kinesync.io.splat import is_splat, sh_degree
 
     v = read_ply_header(path).element("vertex")
-    found = v is not None and is_splat([p.name for p in v.properties])
+    names = [] if v is None else [p.name for p in v.properties]
+    found = is_splat(names)
     if splat and not found:
         raise InputError(
             "the scene says this performer is a 3D Gaussian splat (splat = true), but the "
             "frame lacks the 3DGS vertex properties (x y z f_dc_0..2 opacity scale_0..2 "
             "rot_0..3, f_rest_* of degree 0-3)", file=path,
             hint="set splat = false, or check the frames")
-    return found
+    return (sh_degree(names) or 0) if found else None
 
 
-def _stats(path: Path, splat: bool | None = None) -> Stats:
+def _stats(path: Path, splat: bool | None = None) -> tuple[Stats, Kind]:
     if mesh_format(path) == "obj":
         if splat:
             raise InputError("the scene says this performer is a 3D Gaussian splat "
                              "(splat = true), but its frames are OBJ meshes", file=path,
                              hint="splat frames are binary PLYs in the 3DGS layout")
-        return _obj_stats(path)
-    if _splat_frame(path, splat):
+        return _obj_stats(path), "mesh"
+    degree = _splat_degree(path, splat)
+    if degree is not None:
         from kinesync.io.ply import read_ply_columns
         from kinesync.io.splat import splat_stats
 
-        cols = read_ply_columns(path, ("x", "y", "z", "opacity"))
-        _check_vertices(cols, path)
-        ct = np.ascontiguousarray(cols.T)   # (4, V): the statistics reduce along rows
+        cols = read_ply_columns(path, _SPLAT_CHECKED)
+        _check_vertices(cols[:, :4], path)
+        _check_splats(cols[:, 4:], path)
+        ct = np.ascontiguousarray(cols[:, :4].T)   # (4, V): the statistics reduce along rows
         c, lo, hi = splat_stats(ct[:3].T, ct[3])
-        return c, lo, hi, int(cols.shape[0]), None, None
-    return _vertex_stats(read_vertices(path), path) + (None, None)
+        return (c, lo, hi, int(cols.shape[0]), None, None), f"splat {degree}"
+    return _vertex_stats(read_vertices(path), path) + (None, None), "mesh"
+
+
+def _kind_words(kind: Kind) -> str:
+    return ("a mesh (or a plain point cloud)" if kind == "mesh" else
+            f"a 3D Gaussian splat of SH degree {kind.split()[1]}")
+
+
+def check_kinds(paths: Sequence[Path], kinds: Sequence[Kind]) -> None:
+    """InputError naming the first frame whose kind (a mesh, or a splat and its SH degree)
+    differs from the first frame's: a sequence is one kind of frame, or it would be turned,
+    drawn and exported as its first frame says."""
+    for p, k in zip(paths, kinds, strict=True):
+        if k != kinds[0]:
+            raise InputError(
+                f"this frame is {_kind_words(k)}, but the sequence's first frame "
+                f"{paths[0].name} is {_kind_words(kinds[0])}", file=p,
+                hint="every frame of a performer's sequence must be of one kind (and one SH "
+                     "degree): convert or drop the odd frames")
+
+
+#: The columns a splat frame's root-track read takes: position and opacity (the root), the
+#: scales and the rotation (checked: a NaN, an infinity or a zero quaternion would go into
+#: the edited frame and the USD stage as it is).
+_SPLAT_CHECKED = ("x", "y", "z", "opacity", "scale_0", "scale_1", "scale_2",
+                  "rot_0", "rot_1", "rot_2", "rot_3")
+
+
+def _check_splats(sr: np.ndarray, path: Path) -> None:
+    """InputError naming ``path`` and the splat for log scales ``sr[:, :3]`` that are not
+    finite or a rotation ``sr[:, 3:7]`` that is not finite or has no direction (norm 0: no
+    orientation to turn)."""
+    if np.isfinite(sr.sum()):
+        norm2 = np.einsum("ij,ij->i", sr[:, 3:7], sr[:, 3:7])
+        if norm2.min(initial=1.0) > 1e-30:
+            return
+        bad = int(np.flatnonzero(norm2 <= 1e-30)[0])
+        raise InputError(f"splat {bad} has a zero rotation quaternion (rot_0..3 all 0)",
+                         file=path, hint="repair or drop this frame")
+    bad = int(np.flatnonzero(~np.isfinite(sr).all(axis=1))[0])
+    what = "scale" if not np.isfinite(sr[bad, :3]).all() else "rotation"
+    raise InputError(f"splat {bad} has a {what} that is not finite (NaN or infinity)",
+                     file=path, hint="repair or drop this frame")
 
 
 def _check_vertices(v: np.ndarray, path: Path) -> None:
@@ -516,10 +587,13 @@ def read_track(
     def size(n: int | None) -> int:
         return pool.frame_pool_size(paths, requested=n, frame_kind=_frame_kind)
 
+    if executor is None:   # the frames fit this machine's memory, one at least
+        pool.check_memory(paths, frame_kind=_frame_kind)
     stats = _frame_stats if splat is None else functools.partial(_frame_stats, splat=splat)
     results = parallel.map_jobs(stats, paths, jobs=jobs, executor=executor,
                                 size=size, progress=progress, what="frames")
-    c, lo, hi, nv, tails, digests = zip(*results, strict=True)
+    check_kinds(paths, [k for _, k in results])
+    c, lo, hi, nv, tails, digests = zip(*(r for r, _ in results), strict=True)
     return MeshTrack(
         sequence=MeshSequence(paths, tuple(tails), tuple(digests), splat),
         centroid=np.array(c, dtype=np.float64),
@@ -620,6 +694,8 @@ def run_jobs(
         return pool.frame_pool_size([j.src for j in jobs], requested=n, turned=turned,
                                     frame_kind=_frame_kind)
 
+    if executor is None:
+        pool.check_memory([j.src for j in jobs], turned=turned, frame_kind=_frame_kind)
     parallel.map_jobs(_run_job, jobs, jobs=n_jobs, executor=executor, size=size,
                       progress=progress, on_error=_job_failed, what="frames", writes=_job_dst)
 
@@ -668,11 +744,12 @@ def _obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
             fresh = False
         if fresh:
             return mtllib_refs(path.parent, tail.mtllibs)
+    from kinesync.io.files import read_bytes
     from kinesync.io.obj import keyword_lines
 
     try:
-        data = path.read_bytes()
-    except OSError:
+        data = read_bytes(path)
+    except InputError:
         return []
     if b"mtllib" not in data:
         return []

@@ -72,9 +72,13 @@ def texture_refs(text: str) -> list[str]:
 
 def mtl_textures(mtl: Path) -> list[str]:
     """:func:`texture_refs` of the .mtl file (none when it cannot be read)."""
-    try:
-        text = Path(mtl).read_bytes().decode("utf-8", errors="surrogateescape")
-    except OSError:
+    from kinesync.errors import InputError
+    from kinesync.io.files import read_bytes
+
+    try:  # a regular file of bounded size (a FIFO named like the .mtl is never waited on)
+        text = read_bytes(Path(mtl), "material", "sidecar").decode("utf-8",
+                                                                   errors="surrogateescape")
+    except InputError:
         return []
     return texture_refs(text)
 

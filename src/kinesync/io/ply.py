@@ -235,8 +235,11 @@ def _parse_header(data: bytes, path: Path) -> PlyHeader:
 
 
 def read_ply_header(path: Path) -> PlyHeader:
-    """Read and parse only the header of a PLY file. InputError naming the file when it is
-    missing, unreadable or not a PLY file."""
+    """Read and parse only the header of a PLY file, checked against the file's size up to
+    its vertex rows (:func:`fits_file`: no reader allocates for rows the file cannot hold;
+    the later elements are checked by the readers that read them). InputError
+    naming the file when it is missing, unreadable, not a PLY file or shorter than its
+    header says."""
     path = Path(path)
     with _open_input(path) as fh:
         try:
@@ -246,10 +249,32 @@ def read_ply_header(path: Path) -> PlyHeader:
                 if not more:
                     break
                 data += more
+            size = os.fstat(fh.fileno()).st_size
         except OSError as exc:
             raise InputError(f"cannot read the frame ({exc.strerror or exc})",
                              file=path) from exc
-    return _parse_header(data, path)
+    h = _parse_header(data, path)
+    return fits_file(h, size, path, through=h.vertex_index)
+
+
+def fits_file(h: PlyHeader, size: int, path: Path, through: int | None = None) -> PlyHeader:
+    """``h`` when a file of ``size`` bytes can hold the rows its header counts (binary: a
+    row at least its fixed bytes, a list its count; ASCII: a token at least one byte) of
+    every element, or of the elements up to index ``through`` (the vertex element: a
+    reader of the vertices alone), else InputError ("truncated"): a header that claims
+    10^9 vertices over a short body is refused before anything is allocated for them."""
+    els = h.elements if through is None or through < 0 else h.elements[: through + 1]
+    if h.binary:
+        need = h.size + sum(e.count * e.min_row_bytes for e in els)
+    else:
+        need = h.size + sum(e.count * max(1, len(e.properties)) for e in els)
+    if size < need:
+        raise InputError(
+            f"truncated {'binary' if h.binary else 'ASCII'} PLY: the header counts "
+            + ", ".join(f"{e.count} {e.name}" for e in els)
+            + f", which need at least {need} bytes; the file has {size}",
+            file=path, hint="re-export or re-copy the frame")
+    return h
 
 
 def _vertex_element(h: PlyHeader, path: Path) -> PlyElement:
@@ -721,7 +746,7 @@ def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, u
         _translate_binary_fixed(src, dst, o, [], h, v, turn)
         return
     raw = _read_bytes(src)
-    h = _parse_header(raw[: min(len(raw), _MAX_HEADER)], src)
+    h = fits_file(_parse_header(raw[: min(len(raw), _MAX_HEADER)], src), len(raw), src)
     names = [p.name for p in v.properties]
     if h.binary:
         data = bytearray(raw)
@@ -900,7 +925,7 @@ def translate_ply(src: Path, dst: Path, offset: Offset, yaw: float = 0.0, up: in
         _translate_binary_fixed(src, dst, o, axes, h, v)
         return
     raw = _read_bytes(src)
-    h = _parse_header(raw[: min(len(raw), _MAX_HEADER)], src)
+    h = fits_file(_parse_header(raw[: min(len(raw), _MAX_HEADER)], src), len(raw), src)
     if h.binary:
         data = bytearray(raw)
         del raw
@@ -1267,7 +1292,7 @@ def read_ply_mesh(
     ``u v``, ``texture_u texture_v``) or None. InputError naming the file otherwise."""
     path = Path(path)
     data = _read_bytes(path)
-    h = _parse_header(data[: min(len(data), _MAX_HEADER)], path)
+    h = fits_file(_parse_header(data[: min(len(data), _MAX_HEADER)], path), len(data), path)
     v = _vertex_element(h, path)
     want = tuple(p.name for p in v.properties if not p.is_list)
     buf = np.frombuffer(data, np.uint8)

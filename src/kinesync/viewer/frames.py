@@ -99,13 +99,14 @@ def mesh_file(arrays: SceneArrays, name: str, mode: str, frame: int
     checked inside the result folder at load), or, for a composition held in memory (the
     studio), the source frame under its edit's rigid transform; before: the input frame,
     placed as loaded; source: the input frame, not moved (the page places it).
-    Raises KeyError for a frame the mode does not show.
+    Raises KeyError for a frame the mode does not show; an input frame of a result folder
+    that is not the one the edit read is an InputError (FileNotFoundError when gone).
     """
     info = arrays.mesh[name]
     if mode == "source":
         if not 0 <= frame < len(info["sources"]):
             raise KeyError(frame)
-        return Path(info["sources"][frame]), [0.0, 0.0, 0.0], 0.0
+        return _source(info, frame), [0.0, 0.0, 0.0], 0.0
     if mode == "after":
         moved = info.get("after_transform")  # a composition in memory: source frames
         if moved is not None:
@@ -114,7 +115,18 @@ def mesh_file(arrays: SceneArrays, name: str, mode: str, frame: int
         return info["file_of"][frame], [0.0, 0.0, 0.0], 0.0
     if not 0 <= frame < len(info["sources"]):
         raise KeyError(frame)
-    return Path(info["sources"][frame]), info["offset_m"], info.get("yaw_deg", 0.0)
+    return _source(info, frame), info["offset_m"], info.get("yaw_deg", 0.0)
+
+
+def _source(info: dict[str, Any], frame: int) -> Path:
+    """Input frame ``frame``: of a result folder only when it is the file the edit read
+    (:meth:`kinesync.result_folder.MeshTimeline.source`; InputError otherwise: the viewer
+    reads nothing else outside the folder), of a composition in memory (the studio) the
+    take's own frame."""
+    tl = info.get("timeline")
+    if tl is not None:
+        return tl.source(frame)
+    return Path(info["sources"][frame])
 
 
 def encode_frame(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str,
@@ -150,11 +162,14 @@ def splat_frame(path: Path, metres_per_unit: float, offset_m, up: str,
     import json
     import math
 
+    from kinesync.io.files import read_bytes
     from kinesync.io.ply import read_ply_columns
     from kinesync.io.splat import splat_stats
 
-    data = Path(path).read_bytes()
+    # the header first, checked against the file (a count of 10^9 over a short body is
+    # refused before anything is read for it); then the file, a regular one, bounded
     cols = read_ply_columns(Path(path), ("x", "y", "z", "opacity"))
+    data = read_bytes(Path(path), "splat frame")
     root = splat_stats(cols[:, :3], cols[:, 3])[0]
     axes = np.eye(3) if up != "z" else np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
     c, s_ = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
@@ -268,6 +283,9 @@ class FrameStream:
         except KeyError:
             raise HTTPError(404, f"performer '{name}' has no {mode} {what} frame "
                                  f"{parts[2][:40]!r}") from None
+        except FileNotFoundError:
+            raise HTTPError(404, f"the input frame {parts[2][:40]} of performer '{name}' is "
+                                 "missing; the result's inputs were moved or deleted") from None
 
     def mesh(self, req: Request) -> Response:
         """One mesh frame (KMF1; its faces left out when the page holds them)."""

@@ -154,6 +154,10 @@ def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
         k = np.flatnonzero(known)
         disp = np.stack([np.interp(np.arange(n_src), k, disp[k, c]) for c in range(3)], -1)
     info = {"dir": tl.dir, "format": tl.format, "file_of": file_of, "sources": tl.sources,
+            # a result folder's input frames are read only through its checked timeline
+            # (MeshTimeline.source: the file the edit read, by its BLAKE3); a composition
+            # in memory (check false) reads its own takes' frames
+            "timeline": tl if check else None,
             "offset_m": tl.before_offset_m, "yaw_deg": tl.before_yaw_deg,
             "metres_per_unit": tl.metres_per_unit, "disp": disp,
             "after_yaw_deg": tl.yaw_deg, "after_offset_m": tl.displacement_of}

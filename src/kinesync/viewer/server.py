@@ -155,6 +155,7 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
         stride = max(1, -(-est // budget)) if est else 1
         inline: dict[str, dict[str, str]] = {"after": {}, "before": {}}
         missing: list[str] = []
+        not_read: list[str] = []
         # a before frame whose source frame the edit also shows: the edited frame, moved
         kept_after = set(frames["after"][::stride])
         moved = {str(s): after_to_before(info["after_yaw_deg"], info["after_offset_m"][s],
@@ -172,10 +173,14 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
                 done += 1
                 try:
                     inline[mode][str(s)] = base64.b64encode(one(mode, s)[0]).decode("ascii")
-                except FileNotFoundError:
-                    missing.append(str(mesh_file(arrays, name, mode, s)[0]))
+                except FileNotFoundError as e:
+                    missing.append(str(e.filename or e))
                     if mode == "after":
                         kept_after.discard(s)
+                except InputError as e:
+                    if mode == "after":
+                        raise
+                    not_read.append(str(e))   # an input frame not the one the edit read
         m["before_from_after"] = {k: v for k, v in moved.items() if k in inline["after"]}
         if progress:
             progress(f"{what} frames of {name}", done, todo)
@@ -194,6 +199,9 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
         if missing:
             data["warnings"].append(f"performer '{name}': {len(missing)} {what} frame file(s) "
                                     f"missing from the export, e.g. {missing[0]}")
+        if not_read:
+            data["warnings"].append(f"performer '{name}': {len(not_read)} unedited {what} "
+                                    f"frame(s) left out of the export: {not_read[0]}")
 
 
 def _first_frames(mesh: dict[str, Any]) -> set[tuple[str, int]]:
