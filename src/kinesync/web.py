@@ -54,10 +54,12 @@ from urllib.parse import parse_qs, unquote, urlsplit
 
 from kinesync.errors import InputError, OutputError
 
-__all__ = ["MAX_BODY", "MAX_PATH", "MAX_THREADS", "MAX_WAITING", "PAGE_CSP", "REQUEST_DEADLINE",
-           "SOCKET_TIMEOUT", "TOKEN_HEADER", "TYPES", "HTTPError", "Request", "Response",
+__all__ = ["HEAD_DEADLINE", "MAX_BODY", "MAX_HEAD", "MAX_JSON_DEPTH", "MAX_PATH",
+           "MAX_PENDING", "MAX_PENDING_PER_CLIENT", "MAX_THREADS", "MAX_WAITING", "PAGE_CSP",
+           "REQUEST_DEADLINE", "SOCKET_TIMEOUT", "TOKEN_HEADER", "TYPES", "HTTPError", "Request",
+           "Response",
            "Route", "Site", "WebServer", "error_response", "host_checker", "is_loopback",
-           "json_response", "static_file", "static_route", "url_of"]
+           "json_depth", "json_response", "static_file", "static_route", "url_of"]
 
 #: longest request path served (a longer one is answered 414 without being looked at)
 MAX_PATH = 2048
@@ -65,12 +67,21 @@ MAX_PATH = 2048
 #: hold no more than MAX_THREADS threads, and those past MAX_WAITING are answered 503 at once
 MAX_THREADS = 32
 MAX_WAITING = 128
+#: connections whose request head is still arriving: at most this many, and this many of
+#: one client address; past either the oldest is closed (:class:`_Heads`)
+MAX_PENDING = 512
+MAX_PENDING_PER_CLIENT = 256
+#: seconds a request head (line and headers) may take to arrive, and its largest size
+HEAD_DEADLINE = 10.0
+MAX_HEAD = 1 << 17
 #: seconds one socket read (or one response's write) may wait
 SOCKET_TIMEOUT = 10.0
 #: seconds the whole request (request line, headers and body) may take to arrive
 REQUEST_DEADLINE = 30.0
 #: largest request body read (bytes); a scene is a few kilobytes
 MAX_BODY = 4_000_000
+#: deepest nesting of a JSON request body (a scene nests 4 levels)
+MAX_JSON_DEPTH = 32
 #: the request header carrying the session token
 TOKEN_HEADER = "X-Kinesync-Token"
 #: the Content-Security-Policy of a page that runs only its own scripts (inline ones too);
@@ -236,18 +247,39 @@ class Request:
         return data
 
     def json(self, limit: int | None = None) -> Any:
-        """The body as JSON (None when empty; 400 when it is not JSON)."""
+        """The body as JSON (None when empty; 400 when it is not JSON, or nested deeper than
+        :data:`MAX_JSON_DEPTH`: every handler may then walk it recursively)."""
         raw = self.body(limit)
         if not raw:
             return None
         try:
-            return json.loads(raw.decode("utf-8"))
+            value = json.loads(raw.decode("utf-8"))
+            deep = json_depth(value) > MAX_JSON_DEPTH
         except (UnicodeDecodeError, json.JSONDecodeError) as e:
             raise HTTPError(400, f"the request body is not JSON: {e}") from None
         except RecursionError:
             raise HTTPError(400, "the request body is JSON nested too deep") from None
         except ValueError:  # an integer of more digits than Python converts
             raise HTTPError(400, "the request body holds a number too long to read") from None
+        if deep:
+            raise HTTPError(400, f"the request body is JSON nested deeper than {MAX_JSON_DEPTH} "
+                                 "levels (a scene is a few)")
+        return value
+
+
+def json_depth(value: Any) -> int:
+    """How deeply ``value`` (parsed JSON) nests lists and objects (0 for a number), walked
+    without recursion."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, dict):
+            v = list(v.values())
+        if isinstance(v, list):
+            d += 1
+            deepest = max(deepest, d)
+            stack.extend((x, d) for x in v if isinstance(x, dict | list))
+    return deepest
 
 
 # --------------------------------------------------------------------------- static files
@@ -337,14 +369,21 @@ class _DeadlineReader(io.RawIOBase):
     """The socket's reads, each waiting at most ``timeout`` seconds and none past
     ``deadline`` (``time.monotonic``): TimeoutError then."""
 
-    def __init__(self, sock: socket.socket, timeout: float, deadline: float) -> None:
+    def __init__(self, sock: socket.socket, timeout: float, deadline: float,
+                 head: bytes = b"") -> None:
         super().__init__()
         self.sock, self.timeout, self.deadline = sock, timeout, deadline
+        self.head = memoryview(head)   # what the head reader already took from the socket
 
     def readable(self) -> bool:
         return True
 
     def readinto(self, b: Any) -> int:
+        if self.head:
+            n = min(len(b), len(self.head))
+            b[:n] = self.head[:n]
+            self.head = self.head[n:]
+            return n
         left = self.deadline - time.monotonic()
         if left <= 0:
             raise TimeoutError("the request did not arrive in time")
@@ -363,7 +402,7 @@ class _Handler(BaseHTTPRequestHandler):
         self.rfile.close()  # the socket's own reader: reads go through the deadline instead
         self.rfile = io.BufferedReader(_DeadlineReader(
             self.connection, self.server.socket_timeout,
-            time.monotonic() + self.server.deadline))
+            time.monotonic() + self.server.deadline, self.server.heads.taken(self.connection)))
 
     def version_string(self) -> str:
         return f"kinesync-{self.server.site.name}"
@@ -482,6 +521,7 @@ class WebServer(HTTPServer):
         self.pool = ThreadPoolExecutor(threads, thread_name_prefix=f"kinesync-{site.name}")
         self.slots = threading.BoundedSemaphore(threads + waiting)
         self._thread: threading.Thread | None = None
+        self.heads = _Heads(self)
 
     def server_bind(self) -> None:
         socketserver.TCPServer.server_bind(self)  # no reverse DNS look-up of the address
@@ -492,6 +532,13 @@ class WebServer(HTTPServer):
         return url_of(self.host, self.port)
 
     def process_request(self, request: Any, client_address: Any) -> None:
+        # its request head is read first, without a worker (:class:`_Heads`): a client that
+        # trickles it holds a socket, never a thread
+        self.heads.add(request, client_address)
+
+    def dispatch(self, request: Any, client_address: Any) -> None:
+        """A connection whose request head has arrived: to a worker (503 when every worker
+        and every waiting place is taken)."""
         if not self.slots.acquire(blocking=False):
             try:
                 request.sendall(b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: text/plain"
@@ -517,6 +564,7 @@ class WebServer(HTTPServer):
 
     def start(self) -> Callable[[], None]:
         """Serve in a background thread; returns ``stop`` (waits for the thread)."""
+        self.heads.start()
         self._thread = threading.Thread(target=self.serve_forever, args=(0.1,), daemon=True,
                                         name=f"kinesync-{self.site.name}")
         self._thread.start()
@@ -530,4 +578,141 @@ class WebServer(HTTPServer):
 
     def server_close(self) -> None:
         super().server_close()
+        self.heads.stop()
         self.pool.shutdown(wait=False, cancel_futures=True)
+
+
+class _Heads:
+    """Connections whose request head (request line and headers) has not all arrived, read
+    by one thread over a selector, so that no worker waits on a slow client: a connection
+    goes to a worker (:meth:`WebServer.dispatch`) once its head is in. Bounded: at most
+    :data:`MAX_PENDING` such connections, :data:`MAX_PENDING_PER_CLIENT` of one client
+    address, each for :data:`HEAD_DEADLINE` seconds; past a bound the oldest of them (of
+    that client first) is closed, so a client that trickles its heads on many connections
+    never starves one whose request arrives at once."""
+
+    def __init__(self, server: WebServer) -> None:
+        import selectors
+        from collections import OrderedDict
+
+        self.server = server
+        self.sel = selectors.DefaultSelector()
+        self.lock = threading.Lock()
+        self.pending: OrderedDict[Any, tuple[Any, bytearray, float]] = OrderedDict()
+        self.done: dict[int, bytes] = {}     # id(socket) -> its head, for the handler
+        self.wake_r, self.wake_w = socket.socketpair()
+        self.wake_r.setblocking(False)
+        self.sel.register(self.wake_r, selectors.EVENT_READ)
+        self.stopped = threading.Event()
+        self.thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self.thread = threading.Thread(target=self._run, daemon=True,
+                                       name=f"kinesync-{self.server.site.name}-heads")
+        self.thread.start()
+
+    def stop(self) -> None:
+        self.stopped.set()
+        self._wake()
+        if self.thread is not None:
+            self.thread.join(timeout=5)
+        with self.lock:
+            for sock in list(self.pending):
+                self._drop(sock)
+        for s in (self.wake_r, self.wake_w):
+            s.close()
+
+    def _wake(self) -> None:
+        try:
+            self.wake_w.send(b"x")
+        except OSError:
+            pass
+
+    def add(self, sock: Any, addr: Any) -> None:
+        import selectors
+
+        client = addr[0] if isinstance(addr, tuple) and addr else addr
+        with self.lock:
+            if self.stopped.is_set():
+                self.server.shutdown_request(sock)
+                return
+            mine = [q for q, (a, _b, _d) in self.pending.items() if a == client]
+            if len(mine) >= MAX_PENDING_PER_CLIENT:
+                self._drop(mine[0])
+            elif len(self.pending) >= MAX_PENDING:
+                self._drop(next(iter(self.pending)))
+            try:
+                sock.setblocking(False)
+                self.sel.register(sock, selectors.EVENT_READ)
+            except (OSError, ValueError):
+                self.server.shutdown_request(sock)
+                return
+            self.pending[sock] = (client, bytearray(), time.monotonic() + HEAD_DEADLINE)
+        self._wake()
+
+    def taken(self, sock: Any) -> bytes:
+        """The head bytes read from ``sock`` (once; b"" for a socket never seen here)."""
+        with self.lock:
+            return self.done.pop(id(sock), b"")
+
+    def _drop(self, sock: Any) -> None:
+        """Forget and close a pending connection (the lock held)."""
+        self.pending.pop(sock, None)
+        try:
+            self.sel.unregister(sock)
+        except (KeyError, ValueError, OSError):
+            pass
+        self.server.shutdown_request(sock)
+
+    def _run(self) -> None:
+        while not self.stopped.is_set():
+            try:
+                events = self.sel.select(timeout=0.5)
+            except (OSError, ValueError):
+                events = []
+            ready = []
+            with self.lock:
+                for key, _mask in events:
+                    sock = key.fileobj
+                    if sock is self.wake_r:
+                        try:
+                            while self.wake_r.recv(4096):
+                                pass
+                        except OSError:
+                            pass
+                        continue
+                    if sock not in self.pending:
+                        continue
+                    try:
+                        data = sock.recv(65536)  # type: ignore[union-attr]
+                    except BlockingIOError:
+                        continue
+                    except OSError:
+                        data = b""
+                    if not data:
+                        self._drop(sock)
+                        continue
+                    client, buf, deadline = self.pending[sock]
+                    buf += data
+                    if b"\r\n\r\n" in buf or b"\n\n" in buf or len(buf) > MAX_HEAD:
+                        self.pending.pop(sock)
+                        self.sel.unregister(sock)
+                        self.done[id(sock)] = bytes(buf)
+                        ready.append(sock)
+                now = time.monotonic()
+                for sock, (_c, _b, deadline) in list(self.pending.items()):
+                    if now > deadline:   # its head did not arrive in time
+                        self._drop(sock)
+            for sock in ready:
+                try:
+                    sock.setblocking(True)  # type: ignore[union-attr]
+                except OSError:
+                    pass
+                self.server.dispatch(sock, sock_address(sock))
+
+
+def sock_address(sock: Any) -> Any:
+    try:
+        return sock.getpeername()
+    except OSError:
+        return ("", 0)

@@ -673,3 +673,198 @@ def test_viewer_serves_the_recorded_input_frames(result: Path) -> None:
     finally:
         stop()
 
+
+# ----------------------------------------------------------------- 10-14: the studio
+
+@pytest.fixture
+def studio3(tiny_inputs: Path):
+    """A started studio on the tiny scene: (raw client, session, scene path)."""
+    from kinesync.studio import start_server
+
+    from .test_hardened import _Raw
+
+    url, stop, session = start_server(tiny_inputs)
+    try:
+        yield _Raw(url), session, tiny_inputs
+    finally:
+        stop()
+
+
+def test_deep_json_is_400(studio3) -> None:
+    """10. JSON nested 600 deep (within what json reads) is 400, never a 500 from a
+    RecursionError when it is copied or walked."""
+    c, _, _ = studio3
+    deep = b'{"scene": ' + b"[" * 600 + b"]" * 600 + b"}"
+    for path in ("/api/scene", "/api/relation"):
+        code, body = c.call("PUT" if path == "/api/scene" else "POST", path, deep)
+        assert code == 400 and "nested" in body["error"], (path, code, body)
+    assert c.call("GET", "/api/scene")[0] == 200
+
+
+def test_history_holds_accepted_scenes_only_and_is_bounded(studio3) -> None:
+    """11. A refused scene (NaN) never enters the history, so undo and redo never land on
+    it (no 500); refused PUTs do not grow it, and accepted ones grow it only to its
+    bound."""
+    from kinesync.studio import session as studio_session
+
+    c, session, _ = studio3
+    s1 = json.loads(json.dumps(session.data))
+    s1["relations"][0]["offset"] = [0.7, 0.0, 0.0]
+    assert c.call("PUT", "/api/scene", json.dumps(s1).encode())[0] == 200
+    bad = b'{"scene": ' + json.dumps(s1).replace("0.7", "NaN").encode() + b"}"
+    for _ in range(30):
+        assert c.call("PUT", "/api/scene", bad)[0] == 400
+    assert c.call("GET", "/api/history")[1] == {"pos": 1, "length": 2}
+    for step in ("undo", "redo", "undo", "undo", "redo", "redo", "redo"):
+        code, body = c.call("POST", f"/api/{step}")
+        assert code == 200 and body["error"] is None, (step, body)
+    assert session.data["relations"][0]["offset"] == [0.7, 0.0, 0.0]
+    for k in range(studio_session.HISTORY_STEPS + 40):
+        s1["relations"][0]["offset"] = [0.5 + k * 1e-3, 0.0, 0.0]
+        session.put(json.loads(json.dumps(s1)))
+    assert len(session.history) == studio_session.HISTORY_STEPS
+    assert session.hpos == len(session.history) - 1
+
+
+def _big_scene(session, n: int = 16_000) -> dict:
+    """The held scene with ``n`` keyframes a performer and a relation each: about 1 MB of
+    JSON (refused at the end: the takes are shorter)."""
+    d = json.loads(json.dumps(session.data))
+    for p in d["performers"]:
+        p["keyframes"] = list(range(n))
+    d["relations"] = [{"keyframe": k, "offset": [1.0, 0.0, 0.0]} for k in range(2, n + 1)]
+    return d
+
+
+def test_a_large_put_is_validated_in_linear_time_without_the_lock(studio3,
+                                                                  monkeypatch) -> None:
+    """12. A PUT of about 1 MB is validated in seconds (the tomlkit round trip took
+    minutes), and while a scene is validated the studio answers other requests (the
+    session's lock is not held)."""
+    import threading
+    import time
+
+    from kinesync.studio import session as studio_session
+
+    c, session, _ = studio3
+    big = json.dumps(_big_scene(session)).encode()
+    assert 0.8e6 < len(big) < 4e6
+    t0 = time.monotonic()
+    code, _body = c.call("PUT", "/api/scene", big)
+    assert code == 400 and time.monotonic() - t0 < 20
+    real = studio_session.parse_scene
+    started = threading.Event()
+
+    def slow(*a, **k):
+        started.set()
+        time.sleep(3)
+        return real(*a, **k)
+
+    monkeypatch.setattr(studio_session, "parse_scene", slow)
+    t = threading.Thread(target=c.call, args=("PUT", "/api/scene",
+                                              json.dumps(session.data).encode()))
+    t.start()
+    assert started.wait(10)
+    t0 = time.monotonic()
+    assert c.call("GET", "/api/scene")[0] == 200
+    assert c.call("GET", "/api/history")[0] == 200
+    assert time.monotonic() - t0 < 2, "a request waited for the validation's lock"
+    t.join(30)
+
+
+def test_trickling_connections_starve_no_request(studio3) -> None:
+    """13. 200 local connections that trickle their request heads hold no worker: a
+    normal request is answered at once."""
+    import http.client
+    import socket
+    import time
+
+    c, _, _ = studio3
+    slow = []
+    try:
+        for _ in range(200):
+            s = socket.create_connection(("127.0.0.1", c.port))
+            s.sendall(b"GET /api/scene HTTP/1.1\r\n")
+            slow.append(s)
+        time.sleep(0.5)
+        for s in slow[:50]:
+            s.sendall(b"X-Slow: 1\r\n")
+        t0 = time.monotonic()
+        conn = http.client.HTTPConnection("127.0.0.1", c.port, timeout=10)
+        conn.request("GET", "/api/scene", headers={"Host": c.hostport,
+                                                    "X-Kinesync-Token": c.token})
+        r = conn.getresponse()
+        assert r.status == 200 and json.loads(r.read())["scene"]
+        assert time.monotonic() - t0 < 3
+    finally:
+        for s in slow:
+            s.close()
+
+
+def test_splat_route_on_a_fifo_frame_answers_at_once(splat_result: Path, tmp_path: Path) -> None:
+    """13. /api/splat of a frame that became a FIFO is refused at once (400), the request
+    thread not left waiting for a writer."""
+    import time
+    import urllib.error
+    import urllib.request
+
+    from kinesync.viewer import start_server
+
+    d = tmp_path / "r"
+    shutil.copytree(splat_result, d)
+    tl = json.loads((d / "B" / "timeline.json").read_text())
+    f = d / "B" / tl["frames"][0]["file"]
+    url, stop = start_server(d, port=0)   # it reads the folder at start: then the FIFO
+    try:
+        f.unlink()
+        os.mkfifo(f)
+        t0 = time.monotonic()
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(f"{url}api/splat/B/after/{tl['frames'][0]['source_frame']}",
+                                   timeout=20)
+        assert e.value.code == 400 and b"FIFO" in e.value.read()
+        assert time.monotonic() - t0 < 5
+    finally:
+        stop()
+
+
+def test_unsaved_state_survives_a_reload_and_ctrl_c_says_what_it_drops(tiny_inputs: Path,
+                                                                       monkeypatch) -> None:
+    """14. After a PUT the scene reads "not saved" (a reloaded page says so), after Save
+    "saved"; Ctrl-C ends the studio with 130 and says whether edits are dropped."""
+    from kinesync.studio import server
+    from kinesync.studio.session import Session
+
+    s = Session(tiny_inputs)
+    assert s.scene_json()["saved"] is True
+    d = json.loads(json.dumps(s.data))
+    d["relations"][0]["offset"] = [0.6, 0.0, 0.0]
+    s.put(d)
+    assert s.scene_json()["saved"] is False
+    s.save()
+    assert s.scene_json()["saved"] is True
+    page = (Path(server.__file__).parent / "static" / "studio.js").read_text()
+    assert "dirty = sj.saved === false" in page
+
+    def edit_then_interrupt() -> None:
+        started = server._started[-1]
+        d2 = json.loads(json.dumps(started.data))
+        d2["relations"][0]["offset"] = [0.65, 0.0, 0.0]
+        started.put(d2)
+        raise KeyboardInterrupt
+
+    real_start = server.start_server
+    server._started = []
+
+    def start(*a, **k):
+        url, stop, sess = real_start(*a, **k)
+        server._started.append(sess)
+        return url, stop, sess
+
+    monkeypatch.setattr(server, "start_server", start)
+    monkeypatch.setattr(server, "_block", edit_then_interrupt)
+    rc, text = run("studio", str(tiny_inputs), "--no-browser")
+    assert rc == 130 and "dropped" in text and "Save" in text, text
+    monkeypatch.setattr(server, "_block", lambda: (_ for _ in ()).throw(KeyboardInterrupt))
+    rc, text = run("studio", str(tiny_inputs), "--no-browser")
+    assert rc == 130 and "holds every edit" in text, text

@@ -101,9 +101,9 @@ def test_takes_carry_the_place_of_a_3d_video(cube_scene, studio_client):
 
 
 def test_history_is_the_servers(handshake, studio_client):
-    """Undo and redo step the server's history (so a reloaded page has it): PUTs record,
-    undo holds the earlier scene, a new edit drops the redo steps, an invalid step is
-    reported with its message."""
+    """Undo and redo step the server's history (so a reloaded page has it): accepted PUTs
+    record, a refused one does not (undo after it returns to the scene held), undo holds
+    the earlier scene, a new edit drops the redo steps."""
     url, stop, session = start_server(handshake)
     try:
         c = studio_client(url)
@@ -116,18 +116,18 @@ def test_history_is_the_servers(handshake, studio_client):
         bad = copy.deepcopy(s1)
         bad["performers"][1]["keyframes"][1] = 999
         assert c.call("PUT", "/api/scene", {"scene": bad})[0] == 400
-        assert c.call("GET", "/api/history")[1] == {"pos": 2, "length": 3}
-        st, u = c.call("POST", "/api/undo")
+        assert c.call("GET", "/api/history")[1] == {"pos": 1, "length": 2}
+        st, u = c.call("POST", "/api/undo")   # back from the refused edit: the scene held
         assert st == 200 and u["error"] is None and u["scene"] == s1
+        assert u["history"] == {"pos": 1, "length": 2}
         st, u = c.call("POST", "/api/undo")
         assert u["scene"]["relations"][0]["offset"] == [0.05, 0.0, -1.0]
         assert session.data["relations"][0]["offset"] == [0.05, 0.0, -1.0]
-        assert c.call("POST", "/api/undo")[1]["history"] == {"pos": 0, "length": 3}
+        assert c.call("POST", "/api/undo")[1]["history"] == {"pos": 0, "length": 2}
         st, r = c.call("POST", "/api/redo")
-        st, r = c.call("POST", "/api/redo")
-        assert r["error"] and "999" in r["error"] and r["scene"] == bad
-        assert session.data == s1          # the held scene stays the last valid one
-        c.call("POST", "/api/undo")
+        assert r["error"] is None and r["scene"] == s1 and session.data == s1
+        st, r = c.call("POST", "/api/redo")   # at the end: nothing moves
+        assert r["error"] is None and r["history"] == {"pos": 1, "length": 2}
         c.call("POST", "/api/undo")
         c.call("PUT", "/api/scene", {"scene": s1})
         assert c.call("GET", "/api/scene")[1]["history"] == {"pos": 1, "length": 2}

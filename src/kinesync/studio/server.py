@@ -188,6 +188,17 @@ def serve(scene_path: str | Path, port: int = 0, open_browser: bool = True) -> N
     try:
         _block()
     except KeyboardInterrupt:
-        pass
-    finally:
+        # Ctrl-C ends the studio (exit 130, as every command): it says what is dropped
         stop()
+        print(stopped_words(session), file=sys.stderr, flush=True)
+        raise
+    stop()
+
+
+def stopped_words(session: Session) -> str:
+    """What the terminal says when Ctrl-C ends the studio: the edits it drops, if any."""
+    name = session.path.name
+    if session.saved():
+        return f"studio stopped; {name} holds every edit (nothing unsaved dropped)"
+    return (f"studio stopped: the edits not saved to {name} are dropped (the scene held "
+            f"differs from the file; press Save before Ctrl-C to keep them)")

@@ -32,7 +32,7 @@ from ..compose import compose
 from ..errors import InputError, OutputError
 from ..io.files import check_output_file, write_output
 from ..result import Result
-from ..scene import Scene, parse_scene
+from ..scene import Scene, check_files, parse_scene
 from ..take import Take, load_take, place
 
 __all__ = ["Session", "merge_into", "warnings_of"]
@@ -131,6 +131,11 @@ def _merge_tables(old: AoT, new: list[dict[str, Any]]) -> None:
             old.insert(i1 + n + k, new[j])
 
 
+#: The edit history keeps at most this many accepted scenes, and at most this many bytes
+#: of them (as JSON): the oldest steps go first.
+HISTORY_STEPS = 200
+HISTORY_BYTES = 64 << 20
+
 #: Decimals a relation's offset is saved with (metres): 0.1 mm, far below what a relation
 #: between two people can mean, and a number a person reads (1.4443, not 1.444315855114386).
 OFFSET_DECIMALS = 4
@@ -166,6 +171,52 @@ def blank_before_tables(text: str) -> str:
     return "\n".join(out)
 
 
+_INT64 = 1 << 63
+
+
+def toml_plain(data: Any, path: Path) -> dict[str, Any]:
+    """``data`` (parsed JSON) as the tables and values a TOML file of it reads back: a copy,
+    made in one pass (no recursion: its depth is bounded by the request's anyway), of
+    tables with string keys, arrays, strings (UTF-8 encodable), booleans, 64-bit integers
+    and floats. InputError for anything TOML cannot hold (null, a lone surrogate, an
+    integer beyond 64 bits), naming where it is."""
+    if not isinstance(data, dict):
+        raise InputError("the scene must be a table of tables and keys", file=path)
+    out: dict[str, Any] = {}
+    stack: list[tuple[Any, Any, str]] = [(data, out, "")]
+    while stack:
+        src, dst, where = stack.pop()
+        items = src.items() if isinstance(src, dict) else enumerate(src)
+        for k, v in items:
+            at = f"{where}.{k}" if isinstance(src, dict) and where else (
+                str(k) if isinstance(src, dict) else f"{where}[{k}]")
+            if isinstance(v, dict):
+                new: Any = {}
+                stack.append((v, new, at))
+            elif isinstance(v, list):
+                new = []
+                stack.append((v, new, at))
+            elif isinstance(v, str):
+                try:
+                    v.encode("utf-8")
+                except UnicodeEncodeError:
+                    raise InputError("a string TOML cannot hold (a lone surrogate)",
+                                     file=path, where=f"key '{at}'") from None
+                new = v
+            elif isinstance(v, bool | float) or (isinstance(v, int) and -_INT64 <= v < _INT64):
+                new = v
+            else:
+                what = "an integer beyond 64 bits" if isinstance(v, int) else (
+                    "null" if v is None else type(v).__name__)
+                raise InputError(f"not representable as TOML: {what}", file=path,
+                                 where=f"key '{at}'")
+            if isinstance(dst, dict):
+                dst[k] = new
+            else:
+                dst.append(new)
+    return out
+
+
 def warnings_of(report: dict[str, Any]) -> list[str]:
     """The warnings of ``report`` (report.json's ``warnings``) in the words the terminal
     prints after ``kinesync edit``."""
@@ -182,7 +233,8 @@ def warnings_of(report: dict[str, Any]) -> list[str]:
 
 
 class Session:
-    """One scene file being authored. Thread-safe (one lock around every operation)."""
+    """One scene file being authored. Thread-safe: one lock around the held state (a scene
+    is validated outside it, the take cache has its own)."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path).resolve()
@@ -192,19 +244,29 @@ class Session:
         self.doc = tomlkit.parse(load_scene_text)
         self.data: dict[str, Any] = tomllib.loads(load_scene_text)
         self.lock = threading.RLock()
+        # the take cache's own lock: a scene is validated without the session's lock (a
+        # large PUT holds no other request), its takes are loaded once under this one
+        self._take_lock = threading.RLock()
         self._takes: dict[Any, Take] = {}
         self.arrays: Any = None
         self._suggest: dict[str, Any] | None = None
         self.result: Result | None = None     # the last compose (what the page shows)
         self._sources: tuple[Scene, Any] | None = None
-        # the edit history (every scene the page sent, valid or not; pos: the one shown):
-        # held here so that it survives a reload of the page
-        self.history: list[dict[str, Any]] = [copy.deepcopy(self.data)]
-        self.hpos = 0
+        self.disk_data: Any = tomllib.loads(load_scene_text)   # what Save compares with
+        # the edit history: the scenes accepted (held) in turn, at most HISTORY_STEPS of
+        # them and HISTORY_BYTES of JSON (the oldest dropped first); pos: the one held.
+        # Held here so that it survives a reload of the page. ``refused``: the page's last
+        # PUT was refused (it shows a scene the server does not hold: undo returns to the
+        # held one)
+        self.history: list[dict[str, Any]] = []
+        self._sizes: list[int] = []
+        self.hpos = -1
+        self.refused = False
         self.error: str | None = None
         self.scene: Scene | None = None
         try:
             self.scene, self.data = self.validate(self.data)
+            self._record(self.data)
         except InputError as e:
             self.error = str(e)
 
@@ -238,61 +300,90 @@ class Session:
         return dataclasses.replace(t, keyframes=np.asarray(spec.keyframes, dtype=np.int64))
 
     def takes(self, scene: Scene) -> list[Take]:
-        return [self._take(s, scene.up, scene.base_dir) for s in scene.performers]
+        with self._take_lock:
+            return [self._take(s, scene.up, scene.base_dir) for s in scene.performers]
 
     def validate(self, data: Any) -> tuple[Scene, dict[str, Any]]:
         """The scene ``data`` (TOML tables and keys) as the CLI would load it from this file,
         and ``data`` as a saved file reads back; raises InputError with the CLI's message."""
         if not isinstance(data, dict):
             raise InputError("the scene must be a table of tables and keys", file=self.path)
-        # a TOML round trip, so that what is held is what a saved file would give
-        try:
-            text = tomlkit.dumps(data)
-            plain = tomllib.loads(text)
-        except (TypeError, ValueError, tomllib.TOMLDecodeError) as e:
-            raise InputError(f"not representable as TOML: {e}", file=self.path) from None
+        # what a saved file would give, in time linear in its size (a tomlkit round trip
+        # took minutes for a scene of 1 MB: its arrays reindex on every append)
+        plain = toml_plain(data, self.path)
         scene = parse_scene(plain, self.path)
-        with self.lock:
-            self.takes(scene)
+        check_files(scene)   # as `kinesync edit` does: what the studio holds, edit composes
+        self.takes(scene)
         return scene, plain
 
     def put(self, data: Any, record: bool = True) -> Scene:
-        """Validate and hold ``data`` (raises InputError and keeps the held scene). With
-        ``record`` the scene becomes the newest step of the history (the redo steps after
-        the one shown are dropped), valid or not, as the page's undo steps over both."""
-        with self.lock:
-            if record and isinstance(data, dict):
-                del self.history[self.hpos + 1:]
-                self.history.append(copy.deepcopy(data))
-                self.hpos = len(self.history) - 1
+        """Validate ``data`` (without the session's lock: in time linear in its size) and
+        hold it; InputError keeps the held scene. With ``record`` the scene becomes the
+        newest step of the history (the redo steps after the one held are dropped); a
+        refused scene never enters it."""
+        try:
             scene, plain = self.validate(data)
+        except InputError:
+            with self.lock:
+                self.refused = record
+            raise
+        with self.lock:
             self.data = plain
             self.scene = scene
             self.error = None
+            self.refused = False
+            if record:
+                self._record(plain)
             return scene
 
+    def _record(self, plain: dict[str, Any]) -> None:
+        """``plain`` (a scene just accepted; never changed in place afterwards) as the
+        newest history step, within HISTORY_STEPS and HISTORY_BYTES."""
+        del self.history[self.hpos + 1:]
+        del self._sizes[self.hpos + 1:]
+        self.history.append(plain)
+        self._sizes.append(len(json.dumps(plain, default=str)))
+        while len(self.history) > 1 and (len(self.history) > HISTORY_STEPS
+                                         or sum(self._sizes) > HISTORY_BYTES):
+            del self.history[0]
+            del self._sizes[0]
+        self.hpos = len(self.history) - 1
+
     def history_json(self) -> dict[str, Any]:
-        """Where the history stands: ``pos`` (0-based step shown) of ``length``."""
+        """Where the history stands: ``pos`` (0-based step held) of ``length``."""
         with self.lock:
             return {"pos": self.hpos, "length": len(self.history)}
 
     def travel(self, step: int) -> dict[str, Any]:
-        """Undo (``step`` -1) or redo (+1): the scene of that history step is held when it
-        is valid; returns ``scene`` (that step, as the page edits it), ``error`` (its
-        InputError message, None when valid) and ``history``. At either end nothing moves."""
+        """Undo (``step`` -1) or redo (+1): the scene of that history step is held (every
+        step was accepted; one whose takes changed on disk since is reported, the held
+        scene kept); returns ``scene`` (the step, as the page edits it), ``error`` (None
+        when it holds) and ``history``. After a refused PUT, undo returns to the scene held.
+        At either end nothing moves."""
         with self.lock:
-            i = self.hpos + int(step)
-            error = None
-            if 0 <= i < len(self.history):
-                self.hpos = i
-                try:
-                    self.put(copy.deepcopy(self.history[i]), record=False)
-                except InputError as e:
-                    error = str(e)
-            elif not 0 <= self.hpos < len(self.history):
+            if not 0 <= self.hpos < len(self.history):
                 raise InputError("the studio holds no edit history", file=self.path)
-            return {"scene": copy.deepcopy(self.history[self.hpos]), "error": error,
+            i = self.hpos if (step < 0 and self.refused) else self.hpos + int(step)
+            self.refused = False
+            if not 0 <= i < len(self.history):
+                return {"scene": copy.deepcopy(self.data), "error": None,
+                        "history": self.history_json()}
+            want = self.history[i]
+        error = None
+        try:
+            scene, plain = self.validate(want)
+        except InputError as e:
+            error = str(e)
+        with self.lock:
+            if error is None:
+                self.hpos, self.data, self.scene, self.error = i, plain, scene, None
+            return {"scene": copy.deepcopy(want), "error": error,
                     "history": self.history_json()}
+
+    def saved(self) -> bool:
+        """Whether the held scene is the one the file holds (as read or last saved)."""
+        with self.lock:
+            return _same(self.data, self.disk_data)
 
     # ----------------------------------------------------------------- compose
     def compose(self) -> tuple[Result, dict[str, Any]]:
@@ -344,6 +435,7 @@ class Session:
                 raise InputError(str(e), hint="the scene file is not replaced") from None
             write_output(self.path, text.encode("utf-8"), replace=True, where="Save")
             self.disk_text = text
+            self.disk_data = tomllib.loads(text)
             return self.path
 
     # ----------------------------------------------------------------- page data
@@ -351,7 +443,7 @@ class Session:
         with self.lock:
             return {"file": self.path.name, "folder": str(self.path.parent),
                     "scene": copy.deepcopy(self.data), "error": self.error,
-                    "history": self.history_json()}
+                    "saved": self.saved(), "history": self.history_json()}
 
     def takes_json(self) -> dict[str, Any]:
         """Each performer's own take for its timeline (placed as the scene places it, metres,

@@ -744,6 +744,7 @@ async function main() {
   names = (scene.performers || []).map((p) => p.name);
   stays = names[0];
   hist = sj.history || hist;
+  dirty = sj.saved === false;   // after a reload too: the server holds edits not saved yet
   $('undo').onclick = () => travel(-1);
   $('redo').onclick = () => travel(1);
   $('compose').onclick = compose;
