@@ -34,6 +34,7 @@ Everything is deleted at the end.
     python bench/edit_mesh.py --format splat  # 3D Gaussian splat PLYs of the OBJ frames' size
     python bench/edit_mesh.py --against ../old/src   # also another checkout's edit, alternating
     python bench/edit_mesh.py --timeline      # then one edit's phases (bench/edit_timeline.py)
+    python bench/edit_mesh.py --to-disk       # each command timed until its bytes are on disk
 
 ``--format splat`` makes each frame a 3D Gaussian splat PLY (the 3DGS layout, SH degree 3,
 248 bytes a splat) of the OBJ frame's size, about 28 000 Gaussians on the same sphere: the
@@ -123,6 +124,12 @@ SYNC = True  # write back dirty pages before each timed command (not timed)
 
 
 SETTLE = 3.0  # seconds of quiet before each timed command (not timed)
+TO_DISK = False  # time the command's bytes to disk too (a sync inside the timing)
+
+
+def _frames_mb(out: Path) -> float:
+    """MB of the mesh frames a result folder holds (its performers' folders)."""
+    return sum(p.stat().st_size for p in out.glob("*/*.[op][bl][jy]")) / 1e6
 
 
 def timed(fn) -> float:
@@ -132,6 +139,8 @@ def timed(fn) -> float:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     fn()
+    if TO_DISK:
+        os.sync()
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     CPU.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
@@ -154,12 +163,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="the frames: OBJ meshes, or 3D Gaussian splat PLYs of their size")
     ap.add_argument("--timeline", action="store_true",
                     help="after the runs, one edit's phases (bench/edit_timeline.py)")
+    ap.add_argument("--to-disk", action="store_true",
+                    help="time each command until its bytes are on disk (a sync inside the "
+                         "timing): the size of what it writes counts")
     ap.add_argument("--settle", type=float, default=3.0, metavar="SECONDS",
                     help="quiet time before each timed command (default 3; 0: none)")
     args = ap.parse_args(argv)
-    global SYNC, SETTLE
+    global SYNC, SETTLE, TO_DISK
     SYNC = not args.no_sync
     SETTLE = max(0.0, args.settle)
+    TO_DISK = args.to_disk
     root = Path(tempfile.mkdtemp(prefix="kinesync_edit_bench_", dir=args.tmp))
     exe = shutil.which("kinesync") or str(Path(sys.executable).with_name("kinesync"))
     try:
@@ -179,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
         t_cp, t_edit, t_track, t_track1, t_old = [], [], [], [], []
         old_env = against.prepare(args.against)
         c_cp, c_edit, s_cp, s_edit = [], [], [], []
+        out_mb: list[float] = []
+        old_mb: list[float] = []
         for _ in range(args.repeat):
             dst = root / "copy"
             dst.mkdir()
@@ -194,16 +209,21 @@ def main(argv: list[str] | None = None) -> int:
                  "--no-report"], check=True, stdout=subprocess.DEVNULL)))
             c_edit.append(CPU[-1])
             s_edit.append(SYS[-1])
+            out_mb.append(_frames_mb(out))
             shutil.rmtree(out)
             if args.against:
                 t_old.append(timed(lambda out=out: subprocess.run(
                     [exe, "edit", str(root / "in" / "scene.toml"), "--out", str(out),
                      "--no-report"], check=True, stdout=subprocess.DEVNULL, env=old_env)))
+                old_mb.append(_frames_mb(out))
                 shutil.rmtree(out)
             t_track.append(timed(lambda: read_track(pa)))
             t_track1.append(timed(lambda: read_track(pa, jobs=1)))
         med = statistics.median
         mb_a = sum(p.stat().st_size for p in pa) / 1e6
+        print(("to disk (a sync inside each timing): " if TO_DISK else "")
+              + f"the edit's rewritten frames {out_mb[0]:.0f} MB (inputs {mb:.0f} MB)"
+              + (f", the --against edit's {old_mb[0]:.0f} MB" if old_mb else ""))
         print(f"cp -r                 {med(t_cp):6.2f} s   {mb / med(t_cp):6.0f} MB/s")
         print(f"kinesync edit         {med(t_edit):6.2f} s   {mb / med(t_edit):6.0f} MB/s   "
               f"= {med(t_edit) / med(t_cp):.1f} x cp -r   (runs: "

@@ -109,3 +109,29 @@ def test_schubfach_power_table_bounds_every_power_of_ten() -> None:
         assert 2**125 <= g < 2**126
         p = Fraction(10) ** -k / Fraction(2) ** r
         assert g - 1 <= p < g, k
+
+
+def test_digit_texts_are_g_digits_positional() -> None:
+    """``digit_texts(v, s)``: the value ``"%.{s}g"`` gives (its digits, correctly rounded,
+    ties to even), written positionally with the trailing zeros dropped; the shortest repr
+    where the digits do not apply."""
+    from decimal import Decimal
+
+    from kinesync.io.float_text import digit_texts
+
+    rng = np.random.default_rng(3)
+    v = np.concatenate([rng.standard_normal(20_000) * 10.0 ** rng.integers(-6, 12, 20_000),
+                        [0.0, -0.0, 1.0, -1.0, 0.5, 9.9999995, 99999.95, 1e-7, 1e15, 123456.5,
+                         2.5, 0.125, 1e-8, float("nan"), float("inf")]])
+    for sig in (1, 3, 6, 7, 10, 15, 16):
+        text, starts, lens = digit_texts(v, sig)
+        for x, a, n in zip(v.tolist(), starts.tolist(), lens.tolist(), strict=True):
+            t = bytes(text[a:a + n]).decode()
+            if sig > 15 or not (x == x and abs(x) != float("inf")) or (
+                    x != 0.0 and not 1e-7 <= abs(x) < 1e15) or (
+                    x != 0.0 and float(f"{abs(x):.{sig}g}") >= 10.0 ** sig):
+                assert t == repr(x), (x, sig, t)
+                continue
+            assert "e" not in t and not (t.endswith("0") and "." in t), (x, sig, t)
+            assert float(t) == float(f"{x:.{sig}g}"), (x, sig, t)
+            assert Decimal(t) == Decimal(f"{x:.{sig}g}"), (x, sig, t)

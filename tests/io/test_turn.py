@@ -33,6 +33,15 @@ def close(got: np.ndarray, want: np.ndarray, tol: float = 1e-9) -> None:
     assert np.all(np.abs(np.asarray(got) - want) <= tol * scale), np.max(np.abs(got - want))
 
 
+def carried(got: np.ndarray, want: np.ndarray, digits: int) -> None:
+    """Each value is ``want`` rounded to ``digits`` significant digits (what a turned
+    number carries: its frame's digits): within half a unit of its last digit."""
+    got, want = np.asarray(got, np.float64), np.asarray(want, np.float64)
+    unit = 10.0 ** (np.floor(np.log10(np.maximum(np.abs(want), 1e-300))) - digits + 1)
+    err = np.abs(got - want)
+    assert np.all(err <= 0.5 * unit * (1 + 1e-9) + 1e-15), np.max(err / unit)
+
+
 # ---------------------------------------------------------------- OBJ
 
 
@@ -94,9 +103,9 @@ def test_obj_turn(tmp_path: Path, offset, up: int) -> None:
         if key not in (b"v", b"vn"):
             assert la == lb  # vt, f, comments, groups, materials, CR
     pos, vrest = split_numbers(out, b"v")
-    close(pos, turned(v, YAW90, up, offset))
+    carried(pos, turned(v, YAW90, up, offset), 7)   # make_obj's v: 7 digits at most
     np.testing.assert_array_equal(read_obj_vertices(dst), pos)
-    close(split_numbers(out, b"vn")[0], turned(nrm, YAW90, up))
+    carried(split_numbers(out, b"vn")[0], turned(nrm, YAW90, up), 6)
     # separators, colour text and CR after x y z are the original bytes
     assert vrest == split_numbers(data, b"v")[1]
     assert split_numbers(out, b"vn")[1] == split_numbers(data, b"vn")[1]
@@ -110,17 +119,50 @@ def test_obj_turn(tmp_path: Path, offset, up: int) -> None:
                 assert NUM_LINE.match(la).group(g) == NUM_LINE.match(lb).group(g)
 
 
-def test_obj_turn_text_is_shortest_repr(tmp_path: Path) -> None:
-    src = tmp_path / "a.obj"
-    src.write_bytes(b"v 1 2 3\nvn 0 0 1\n")
-    translate_obj(src, tmp_path / "b.obj", (0.5, 0.0, 0.0), yaw=0.3, up=1)
-    out = (tmp_path / "b.obj").read_bytes().split(b"\n")
+def test_obj_turn_text_carries_the_input_digits(tmp_path: Path) -> None:
+    """The turned numbers are the float64 result rounded to the frame's own significant
+    digits (the most of its v numbers, of its vn numbers; at least 6): "%.{d}g" digits,
+    always positional. The samba's frames (6 digits) turn into frames of their own size."""
     r = yaw_matrix(0.3, 1).tolist()  # the same float64 operations, in Python floats
-    x = r[0][0] * 1.0 + r[0][2] * 3.0 + 0.5
-    z = r[2][0] * 1.0 + r[2][2] * 3.0
-    assert out[0] == b"v %s 2 %s" % (repr(x).encode(), repr(z).encode())
-    assert out[1] == b"vn %s 0 %s" % (repr(r[0][2]).encode(), repr(r[2][2]).encode())
-    assert out[2] == b""
+    src = tmp_path / "a.obj"
+    for v, vn, dv, dn in ((b"1 2 3", b"0 0 1", 6, 6),
+                          (b"1.25 2 3.000000001", b"0 0 0.12345678", 10, 8)):
+        src.write_bytes(b"v " + v + b"\nvn " + vn + b"\n")
+        translate_obj(src, tmp_path / "b.obj", (0.5, 0.0, 0.0), yaw=0.3, up=1)
+        out = (tmp_path / "b.obj").read_bytes().split(b"\n")
+        p = [float(t) for t in v.split()]
+        n = [float(t) for t in vn.split()]
+        x = r[0][0] * p[0] + r[0][2] * p[2] + 0.5
+        z = r[2][0] * p[0] + r[2][2] * p[2]
+        nx = r[0][0] * n[0] + r[0][2] * n[2]
+        nz = r[2][0] * n[0] + r[2][2] * n[2]
+        assert out[0] == b"v %s %s %s" % (b"%.*g" % (dv, x), v.split()[1], b"%.*g" % (dv, z))
+        assert out[1] == b"vn %s %s %s" % (b"%.*g" % (dn, nx), vn.split()[1],
+                                          b"%.*g" % (dn, nz))
+        assert out[2] == b""
+    # repr where the digits do not apply: more than 15 of them
+    src.write_bytes(b"v 0.12345678901234567 2 3\n")
+    translate_obj(src, tmp_path / "b.obj", (0.0, 0.0, 0.0), yaw=0.3, up=1)
+    x = r[0][0] * 0.12345678901234567 + r[0][2] * 3.0
+    assert (tmp_path / "b.obj").read_bytes().split()[1] == repr(x).encode()
+
+
+def test_turned_samba_frame_keeps_its_size(tmp_path: Path, data_dir: Path) -> None:
+    """18. A turned samba frame (6 significant digits in) is as long as its input to 1 %
+    (it was 33 % longer with float64's 17 digits), each number within half a unit of its
+    6th digit of the exact turn."""
+    import subprocess
+
+    arch = data_dir / "mesh4d" / "vlasic_samba" / "samba_mesh_0000-0174.obj.tar.xz"
+    if not arch.is_file():
+        pytest.skip("the samba archive is not in ../shared/data")
+    subprocess.run(["tar", "-xJf", str(arch), "-C", str(tmp_path), "--wildcards",
+                    "*mesh_0003.obj"], check=True)
+    src = next(tmp_path.rglob("mesh_0003.obj"))
+    dst = tmp_path / "turned.obj"
+    translate_obj(src, dst, (0.25, 0.0, -0.5), yaw=0.4, up=1)
+    assert abs(dst.stat().st_size / src.stat().st_size - 1) < 0.01
+    carried(read_obj_vertices(dst), turned(read_obj_vertices(src), 0.4, 1, (0.25, 0.0, -0.5)), 6)
 
 
 @pytest.mark.parametrize("offset", [(0.0, 0.0, 0.0), (1.5, -0.25, 1e-3)])
@@ -314,7 +356,7 @@ def test_ply_turn_errors(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="'nx' but not 'ny'"):
         translate_ply(src, tmp_path / "b.ply", (0, 0, 0), yaw=0.5, up=2)
     translate_ply(src, tmp_path / "b.ply", (0, 0, 0), yaw=0.5, up=0)
-    close(read_ply_vertices(tmp_path / "b.ply"), turned([[1.0, 2.0, 3.0]], 0.5, 0))
+    carried(read_ply_vertices(tmp_path / "b.ply"), turned([[1.0, 2.0, 3.0]], 0.5, 0), 6)
     # x (the up axis, no offset) and nx (not a turned component) keep their text
     assert (tmp_path / "b.ply").read_text().split("\n")[-2].split()[::3] == ["1", "1"]
 
@@ -391,7 +433,7 @@ def test_frame_job_with_turn(tmp_path: Path) -> None:
         for j in jobs:
             translate_frame(j.src, tmp_path / ("ref" + j.src.suffix), j.offset, j.yaw, j.up)
             assert j.dst.read_bytes() == (tmp_path / ("ref" + j.src.suffix)).read_bytes()
-    close(read_obj_vertices(jobs[2].dst), turned(v, 0.9, 1, (0.2, 0.0, -1.0)))
+    carried(read_obj_vertices(jobs[2].dst), turned(v, 0.9, 1, (0.2, 0.0, -1.0)), 7)
     close(read_ply_vertices(jobs[4].dst), turned(p.column("xyz"), 1.5, 1, (0.4, 0.0, -1.0)))
 
 
@@ -399,7 +441,12 @@ def test_real_frames_turn(dancer_frames: list[Path], tmp_path: Path) -> None:
     src = dancer_frames[0]
     dst = tmp_path / "turned.obj"
     translate_frame(src, dst, (10.0, -2.5, 0.0), YAW90, 1)
-    close(read_obj_vertices(dst), turned(read_obj_vertices(src), YAW90, 1, (10.0, -2.5, 0.0)))
+    from kinesync.io.obj import frame_digits
+
+    digits = frame_digits(np.frombuffer(src.read_bytes(), np.uint8))[0]
+    carried(read_obj_vertices(dst), turned(read_obj_vertices(src), YAW90, 1, (10.0, -2.5, 0.0)),
+            digits)
+    assert dst.stat().st_size <= 1.05 * src.stat().st_size
     a, b = src.read_bytes().split(b"\n"), dst.read_bytes().split(b"\n")
     assert len(a) == len(b)
     assert all(x == y for x, y in zip(a, b, strict=True) if x.split()[:1] not in ([b"v"], [b"vn"]))
@@ -495,9 +542,9 @@ _num = st.one_of(
        crlf=st.booleans())
 def test_one_pass_turn_equals_the_span_table_turn(rows, yaw: float, up: int, offset,
                                                   crlf: bool) -> None:
-    """The fused kernel (parse, turn, shortest repr, exact up sum in one pass; the lines it
-    leaves out filled in by the general path) writes byte for byte what the span-table turn
-    writes: normals turned, everything else kept."""
+    """The fused kernel (parse, turn, the frame's digits, exact up sum in one pass; the
+    lines it leaves out filled in by the general path) writes byte for byte what the
+    span-table turn writes: normals turned, everything else kept."""
     from kinesync.io import obj
 
     eol = "\r\n" if crlf else "\n"
@@ -506,8 +553,10 @@ def test_one_pass_turn_equals_the_span_table_turn(rows, yaw: float, up: int, off
     data = (eol.join(["# t", *lines]) + eol).encode()
     buf = np.frombuffer(data, np.uint8)
     o = tuple(float(c) for c in offset)
-    want = obj._turned_general(buf, Path("x.obj"), o, yaw_matrix(yaw, up), up).tobytes()
-    got = obj._fast_turned(buf, Path("x.obj"), o, yaw_matrix(yaw, up), up)
+    digits = obj.frame_digits(buf)   # the frame's own significant digits, which both carry
+    want = obj._turned_general(buf, Path("x.obj"), o, yaw_matrix(yaw, up), up,
+                               digits).tobytes()
+    got = obj._fast_turned(buf, Path("x.obj"), o, yaw_matrix(yaw, up), up, digits)
     assert got is not None
     assert got.tobytes() == want
     assert bytes(obj.translate_obj_bytes(data, Path("x.obj"), o, yaw, up)) == want

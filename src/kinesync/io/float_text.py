@@ -22,7 +22,7 @@ import numpy as np
 from kinesync.io.kernel import LITTLE_ENDIAN, borrow, inline_kernel, intrinsic, kernel, store8
 
 __all__ = ["fixed_rows", "fixed_texts", "general_texts", "join_rows", "shortest_texts",
-           "write_shortest"]
+           "sig_digits", "span_digits", "digit_texts", "write_digits", "write_shortest"]
 
 _jit = kernel  # numba, cached; recompiled when any kernel module changes (io/kernel.py)
 # helpers called per value with arrays: inlined in numba's IR, so no reference counting of
@@ -607,6 +607,98 @@ def write_shortest(x, text, q, p10, i10):
     return _repr_out(n, nd, e10, text, q)
 
 
+@_inline
+def write_digits(x, sig, text, q, p10, i10):
+    """Write ``x`` rounded to ``sig`` (1..15) significant digits (ties to even, exactly:
+    :func:`_round_scaled`) at ``text[q:]`` as a positional decimal with its trailing zeros
+    dropped, as ``"%.{sig}g"`` writes the digits but never in exponent form (at most 40
+    bytes); returns the new q, or -1 (nothing written) outside the kernel's range (not
+    finite, ``sig`` out of range, a magnitude from 1e15 up or below 1e-7, or of more
+    integer digits than ``sig``): the caller formats it otherwise. The turned coordinates
+    of a frame carry their input's digits."""
+    if not (x == x) or x - x != 0.0 or sig < 1 or sig > 15:
+        return -1
+    ax = -x if x < 0 else x
+    if ax == 0.0:
+        text[q] = 48
+        return q + 1
+    if ax >= 1e15 or ax < 1e-7:
+        return -1
+    # floor(log10 ax) from the binary exponent (that or one less; fixed below): no log10
+    e = np.int64((((_bits(ax) >> 52) & 0x7FF) - 1023) * 78913 >> 18)
+    if (ax >= p10[e + 1]) if e + 1 >= 0 else (ax * p10[-e - 1] >= 1.0):
+        e += 1
+    n = np.int64(-1)
+    k = np.int64(0)
+    for _ in range(3):
+        k = sig - 1 - e            # decimals: 10**-k is the unit of the last digit
+        if k < 0:
+            # a number of sig digits above the point: its integer digits rounded
+            n = np.int64(-1)
+            break
+        n, _r1, _r2 = _round_scaled(ax, k, p10)
+        if n < 0:
+            return -1
+        if n >= i10[sig]:          # rounded up to one more digit, or e too small
+            e += 1
+        elif n < i10[sig - 1]:     # e too large
+            e -= 1
+        else:
+            break
+    if k < 0 or k > 22 or n < 0 or n >= i10[sig] or (n < i10[sig - 1] and n != 0):
+        return -1
+    if n == 0:
+        text[q] = 48
+        return q + 1
+    if x < 0:
+        text[q] = 45
+        q += 1
+    while k > 0 and n % 10 == 0:   # trailing zeros dropped
+        n //= 10
+        k -= 1
+    nd = 1
+    while nd < 19 and n >= i10[nd]:
+        nd += 1
+    if k >= nd:   # below 1: "0.", the zeros after the point, the digits
+        text[q] = 48
+        text[q + 1] = 46
+        q += 2
+        for _ in range(k - nd):
+            text[q] = 48
+            q += 1
+        return _put_digits(n, text, q)
+    ip = n // i10[k]
+    q = _put_digits(ip, text, q)
+    if k > 0:
+        text[q] = 46
+        q += 1
+        f = n - ip * i10[k]
+        for j in range(k - 1, -1, -1):
+            text[q + j] = 48 + f % 10
+            f //= 10
+        q += k
+    return q
+
+
+@_inline
+def sig_digits(buf, s, e):
+    """Significant digits of the number text ``buf[s:e]`` (leading zeros and the point not
+    counted, trailing zeros counted: ``0.04150`` has 4); stops at an exponent."""
+    n = 0
+    lead = True
+    for i in range(s, e):
+        c = buf[i]
+        if c == 46 or c == 43 or c == 45:   # . + -
+            continue
+        if c < 48 or c > 57:
+            break
+        if lead and c == 48:
+            continue
+        lead = False
+        n += 1
+    return n
+
+
 @_jit
 def _shortest_kernel(values, p10, i10, text, starts, lens, status):
     values, p10, i10, text = borrow(values), borrow(p10), borrow(i10), borrow(text)
@@ -623,6 +715,39 @@ def _shortest_kernel(values, p10, i10, text, starts, lens, status):
             lens[i] = w - q
             q = w
     return q
+
+
+@_jit
+def _digits_kernel(values, sig, p10, i10, text, starts, lens, status):
+    values, p10, i10, text = borrow(values), borrow(p10), borrow(i10), borrow(text)
+    starts, lens, status = borrow(starts), borrow(lens), borrow(status)
+    q = 0
+    for i in range(values.size):
+        starts[i] = q
+        w = write_digits(values[i], sig, text, q, p10, i10)
+        if w < 0:
+            w = write_shortest(values[i], text, q, p10, i10)
+        if w < 0:
+            status[i] = 1
+            lens[i] = 0
+        else:
+            status[i] = 0
+            lens[i] = w - q
+            q = w
+    return q
+
+
+@_jit
+def span_digits(buf, starts, lens):
+    """The most significant digits (:func:`sig_digits`) of the number texts at ``starts``
+    with ``lens`` in ``buf`` (0 for none)."""
+    buf, starts, lens = borrow(buf), borrow(starts), borrow(lens)
+    most = 0
+    for i in range(starts.size):
+        d = sig_digits(buf, starts[i], starts[i] + lens[i])
+        if d > most:
+            most = d
+    return most
 
 
 def _run(kernel, values: np.ndarray, arg, fallback) -> Texts:
@@ -651,6 +776,13 @@ def _run(kernel, values: np.ndarray, arg, fallback) -> Texts:
 def shortest_texts(values: np.ndarray) -> Texts:
     """``repr(float(x))`` of every value: ``(text bytes, start, length)``."""
     return _run(_shortest_kernel, values, None, repr)
+
+
+def digit_texts(values: np.ndarray, sig: int) -> Texts:
+    """Every value rounded to ``sig`` significant digits, positional, trailing zeros dropped
+    (:func:`write_digits`); where that kernel does not take a value (``sig`` above 15, a
+    magnitude outside 1e-7..1e15) its ``repr``, as :func:`shortest_texts`."""
+    return _run(_digits_kernel, values, int(sig), repr)
 
 
 def fixed_texts(values: np.ndarray, decimals: int) -> Texts:

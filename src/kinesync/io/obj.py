@@ -21,9 +21,13 @@ A **turn** (``yaw`` != 0, radians, about axis ``up``: p' = R p + offset with R =
 :func:`kinesync.geometry.yaw_matrix`) also turns ``vn`` normals (n' = R n). R leaves the ``up``
 component unchanged exactly, so that number keeps its text (or, with an offset on that axis,
 gets the exact decimal sum as above); the two turned numbers of each ``v``/``vn`` line cannot
-be exact decimals and are written as the shortest repr of their float64 value (see
-:func:`kinesync.io.decimal_text.float_texts`). ``yaw == 0`` runs the plain translate, byte
-for byte.
+be exact decimals: they carry the input's digits, the float64 result rounded (to nearest,
+ties to even) to the most significant digits any ``v`` (or ``vn``) number of the frame has,
+at least 6 (:func:`frame_digits`: the samba's 6; :func:`kinesync.io.float_text.write_digits`),
+so a turned frame is about as long as its input and no more precise than its capture. Where that
+rounding does not apply (more than 15 digits, a magnitude outside 1e-7..1e15) they are the
+shortest repr of the float64 (:func:`kinesync.io.decimal_text.float_texts`). ``yaw == 0``
+runs the plain translate, byte for byte.
 
 :func:`read_obj_mesh` reads a whole frame (positions, triangulated faces, colours, UVs) for
 the viewer and the exporters.
@@ -61,6 +65,7 @@ from kinesync.io.kernel import (
 )
 from kinesync.io.rigid import (
     Offset,
+    carried_digits,
     check_offset,
     check_turn,
     splice_groups,
@@ -378,12 +383,14 @@ def _fast_translate(buf, moved, oidx, o_neg, o_dig, o_n, o_f, o_int, out):
 
 @_jit
 def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
-               p10, i10, out, pl_ts, pl_tl, pl_pos, pl_kind):
+               p10, i10, out, pl_ts, pl_tl, pl_pos, pl_kind, sig_v, sig_n):
     """One pass of the turn (:func:`_turned`): ``buf`` copied into ``out`` with the numbers
     of every ``v`` and ``vn`` line rewritten, parse, turn and text in the same pass. The
     two turned components (axes a, b of :func:`rigid.turn_axes`) are ``rm @ p`` (+ ``oa``,
-    ``ob`` on ``v`` lines, added only when not 0, as :func:`rigid.turn_pair`) written as
-    their shortest repr (:func:`float_text.write_shortest`); the ``up`` component keeps its
+    ``ob`` on ``v`` lines, added only when not 0, as :func:`rigid.turn_pair`) written with
+    the frame's significant digits (``sig_v`` on ``v`` lines, ``sig_n`` on ``vn`` lines:
+    :func:`float_text.write_digits`; its shortest repr, :func:`float_text.write_shortest`,
+    where that does not take the value); the ``up`` component keeps its
     text, or on ``v`` lines with ``up_moved`` gets the exact sum with offset ``oj`` of the
     table. A token this pass does not take (not a plain decimal, a value outside the repr
     kernel, an up sum outside the digit path) is left out of ``out``: its line is recorded
@@ -449,8 +456,9 @@ def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
                     while r < size and buf[r] > 32:
                         r += 1
                 te[k] = r
-            if w + (te[2] - last) + 3 * 32 > cap:
+            if w + (te[2] - last) + 3 * 48 > cap:
                 return w, 2, m
+            sig = sig_v if kind == 1 else sig_n
             na = 0.0
             nb = 0.0
             if plain[a] and plain[b]:
@@ -485,7 +493,11 @@ def _fast_turn(buf, rm, up, oa, ob, up_moved, oj, o_neg, o_dig, o_n, o_f, o_int,
                             if st != 0:
                                 w2 = -1
                 elif plain[a] and plain[b]:
-                    w2 = fltx.write_shortest(na if k == a else nb, out, w, p10, i10)
+                    # the input's digits, not the float64's 17: a turned frame is as long
+                    # as its input
+                    w2 = fltx.write_digits(na if k == a else nb, sig, out, w, p10, i10)
+                    if w2 < 0:
+                        w2 = fltx.write_shortest(na if k == a else nb, out, w, p10, i10)
                 if w2 < 0:  # left for the general path
                     if rec < 0:
                         if m == mcap:
@@ -947,16 +959,18 @@ def obj_has_vertices(path: Path, chunk_bytes: int = 1 << 16) -> bool:
 
 
 def translate_obj_bytes(
-    data: bytes, src: Path, offset: Offset, yaw: float = 0.0, up: int = 1
+    data: bytes, src: Path, offset: Offset, yaw: float = 0.0, up: int = 1,
+    digits: tuple[int, int] | None = None,
 ) -> np.ndarray | bytes:
     """The bytes of OBJ ``data`` (read from ``src``, named in errors) moved by ``offset``
-    and turned by ``yaw`` about ``up`` (see :func:`translate_obj`)."""
+    and turned by ``yaw`` about ``up`` (see :func:`translate_obj`); ``digits``: the
+    significant digits of the frame's numbers (:func:`frame_digits`; None: of ``data``)."""
     yaw, up = check_turn(yaw, up)
     o = check_offset(offset)
     buf = _view(data)
     _check_text(buf, src)
     if yaw != 0.0:
-        return _turned(buf, src, o, yaw, up)
+        return _turned(buf, src, o, yaw, up, digits)
     if o == (0.0, 0.0, 0.0):
         return data
     uniq, oidx = np.unique(np.array(o), return_inverse=True)
@@ -1041,25 +1055,78 @@ def _turned_blocks(data: bytes, src: Path, offset: Offset, yaw: float, up: int):
     """The turned rewrite of ``data`` block by block (see :data:`TURN_BLOCK_BYTES`); a bad
     line is reported from the whole frame, so its message names the frame's line number."""
     whole = memoryview(data)
+    digits = frame_digits(_view(data))   # the frame's, for every block alike
     for a, b in _line_blocks(data, TURN_BLOCK_BYTES):
         try:
-            yield translate_obj_bytes(whole[a:b], src, offset, yaw, up)  # type: ignore[arg-type]
+            yield translate_obj_bytes(whole[a:b], src, offset, yaw, up,  # type: ignore[arg-type]
+                                      digits)
         except InputError:
             translate_obj_bytes(data, src, offset, yaw, up)  # raises with the frame's line
             raise
 
 
 def _turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], yaw: float,
-            up: int) -> np.ndarray:
+            up: int, digits: tuple[int, int] | None = None) -> np.ndarray:
     r = yaw_matrix(yaw, up)
-    out = _fast_turned(buf, src, o, r, up)
+    if digits is None:
+        digits = frame_digits(buf)
+    out = _fast_turned(buf, src, o, r, up, digits)
     if out is not None:
         return out
-    return _turned_general(buf, src, o, r, up)
+    return _turned_general(buf, src, o, r, up, digits)
+
+
+def frame_digits(buf: np.ndarray) -> tuple[int, int]:
+    """The most significant digits of any ``v`` line's three numbers, and of any ``vn``
+    line's, in the frame ``buf`` (at least :data:`MIN_DIGITS`, :func:`carried_digits`): the
+    precision its writer gave them, which the turned numbers carry (the samba's 6, not
+    float64's 17)."""
+    sv, sn = _frame_digits_kernel(buf)
+    return carried_digits(int(sv)), carried_digits(int(sn))
+
+
+@_jit
+def _frame_digits_kernel(buf):
+    buf = borrow(buf)
+    size = buf.size
+    sv = 0
+    sn = 0
+    p = 0
+    while p < size:
+        q = p
+        while q < size and (buf[q] == 32 or buf[q] == 9):
+            q += 1
+        kind = 0
+        if q < size and buf[q] == 118:
+            if q + 1 == size or buf[q + 1] <= 32:
+                kind = 1
+            elif buf[q + 1] == 110 and (q + 2 == size or buf[q + 2] <= 32):
+                kind = 2
+        r = q
+        if kind:
+            r = q + kind
+            for _k in range(3):
+                while r < size and buf[r] <= 32 and buf[r] != 10:
+                    r += 1
+                if r >= size or buf[r] == 10:
+                    break
+                s0 = r
+                while r < size and buf[r] > 32:
+                    r += 1
+                d = fltx.sig_digits(buf, s0, r)
+                if kind == 1:
+                    if d > sv:
+                        sv = d
+                elif d > sn:
+                    sn = d
+        while r < size and buf[r] != 10:
+            r += 1
+        p = r + 1
+    return sv, sn
 
 
 def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: np.ndarray,
-                 up: int) -> np.ndarray | None:
+                 up: int, digits: tuple[int, int] = (0, 0)) -> np.ndarray | None:
     """The turn by the one-pass kernel :func:`_fast_turn`; the lines it left out get their
     tokens from the general path (:func:`rigid.turned_texts`, which also names a bad
     token). None when the general path must take the whole buffer."""
@@ -1074,11 +1141,11 @@ def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: n
     pl_pos = np.empty((mcap, 3), np.int64)
     pl_kind = np.empty(mcap, np.int8)
     # a turned token takes at most 24 bytes, a v line at least 8 (its 3 tokens 3 of them)
-    for cap in (2 * size + 4096, 10 * size + 4096):
+    for cap in (2 * size + 4096, 12 * size + 4096):
         out = np.empty(cap, np.uint8)
         w, status, m = _fast_turn(
             buf, r, up, o[a], o[b], o[up] != 0.0, 0, *table[:-1], dtext.P10,
-            fltx._I10, out, pl_ts, pl_tl, pl_pos, pl_kind)
+            fltx._I10, out, pl_ts, pl_tl, pl_pos, pl_kind, digits[0], digits[1])
         if status != 2:
             break
     if status != 0:
@@ -1089,6 +1156,7 @@ def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: n
     pos: list[np.ndarray] = []
     texts: list[dtext.Texts] = []
     for kind, oo, what in ((1, o, "vertex coordinate"), (2, (0.0, 0.0, 0.0), "normal component")):
+        sig = digits[kind - 1]
         sel = np.flatnonzero(pl_kind[:m] == kind)
         if sel.size == 0:
             continue
@@ -1097,7 +1165,7 @@ def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: n
             _raise_bad(buf, bad, ts, tl, src, what)
 
         p = pl_pos[sel]
-        groups = turned_texts(buf, pl_ts[sel], pl_tl[sel], r, up, oo, bad)
+        groups = turned_texts(buf, pl_ts[sel], pl_tl[sel], r, up, oo, bad, sig)
         for g, where in zip(groups, (p[:, [a, b]].ravel(), p[:, up]), strict=False):
             keep = where >= 0
             text, t_s, t_l = g[2]
@@ -1108,7 +1176,7 @@ def _fast_turned(buf: np.ndarray, src: Path, o: tuple[float, float, float], r: n
 
 
 def _turned_general(buf: np.ndarray, src: Path, o: tuple[float, float, float],
-                    r: np.ndarray, up: int) -> np.ndarray:
+                    r: np.ndarray, up: int, digits: tuple[int, int] = (0, 0)) -> np.ndarray:
     """The turn by span tables (the reference of :func:`_fast_turned`; it names the line of
     a short or bad vertex/normal line)."""
     vs, vl, ns, nl, ok = _fast_spans(buf)
@@ -1122,8 +1190,8 @@ def _turned_general(buf: np.ndarray, src: Path, o: tuple[float, float, float],
     def bad_n(bad: np.ndarray, ts: np.ndarray, tl: np.ndarray) -> None:
         _raise_bad(buf, bad, ts, tl, src, "normal component")
 
-    groups = turned_texts(buf, vs, vl, r, up, o, bad_v)
-    groups += turned_texts(buf, ns, nl, r, up, (0.0, 0.0, 0.0), bad_n)
+    groups = turned_texts(buf, vs, vl, r, up, o, bad_v, digits[0])
+    groups += turned_texts(buf, ns, nl, r, up, (0.0, 0.0, 0.0), bad_n, digits[1])
     return splice_groups(buf, buf.size, groups)
 
 

@@ -789,17 +789,26 @@ def _turn_ply(src: Path, dst: Path, o: tuple[float, float, float], yaw: float, u
             raise InputError("vertex value is not a number", file=src, where=f"vertex {line}")
 
     row_starts = ts.min(axis=1) if ts.size else ts[:, 0]
+    # the turned numbers carry the frame's own significant digits (positions', normals')
+    from kinesync.io.float_text import span_digits
+    from kinesync.io.rigid import carried_digits
+
+    dig_v = carried_digits(span_digits(buf, np.ascontiguousarray(ts[:, :3]).ravel(),
+                                       np.ascontiguousarray(tl[:, :3]).ravel()))
+    dig_n = carried_digits(span_digits(buf, np.ascontiguousarray(ts[:, 3:5]).ravel(),
+                                       np.ascontiguousarray(tl[:, 3:5]).ravel())
+                           if turn.normals else 0)
 
     def block(r0: int, r1: int) -> np.ndarray:
         """Rows r0..r1-1 turned, as the bytes from row r0's first token to row r1's."""
         t, length = ts[r0:r1], tl[r0:r1]
-        groups = turned_texts(buf, t[:, :3], length[:, :3], turn.r, up, o, bad)
+        groups = turned_texts(buf, t[:, :3], length[:, :3], turn.r, up, o, bad, dig_v)
         if turn.normals:
             a, b = _turn_axes(up)
             ns = np.zeros((t.shape[0], 3), np.int64)
             nl = np.zeros((t.shape[0], 3), np.int64)
             ns[:, [a, b]], nl[:, [a, b]] = t[:, 3:5], length[:, 3:5]
-            groups += turned_texts(buf, ns, nl, turn.r, up, (0.0, 0.0, 0.0), bad)
+            groups += turned_texts(buf, ns, nl, turn.r, up, (0.0, 0.0, 0.0), bad, dig_n)
         s0 = 0 if r0 == 0 else int(row_starts[r0])
         s1 = len(raw) if r1 >= ts.shape[0] else int(row_starts[r1])
         return splice_groups(buf, s1, groups, s0)

@@ -15,7 +15,8 @@ import numpy as np
 
 from kinesync.io import decimal_text as dtext
 
-__all__ = ["Offset", "check_offset", "check_turn", "turn_axes", "turn_pair", "turned_texts"]
+__all__ = ["MIN_DIGITS", "Offset", "carried_digits", "check_offset", "check_turn", "turn_axes",
+           "turn_pair", "turned_texts"]
 
 Offset = Sequence[float]
 Spans = tuple[np.ndarray, np.ndarray, dtext.Texts]  # old starts, old lengths, new texts
@@ -66,6 +67,18 @@ def turn_pair(
     return na, nb
 
 
+#: Fewest significant digits a turned number is written with: a frame of integer
+#: coordinates ("v 1 2 3", 1 digit each) keeps a turn's sub-unit part; it is what C's
+#: ``%g`` writes, and no fewer than a capture's writer gives (the samba's 6).
+MIN_DIGITS = 6
+
+
+def carried_digits(digits: int) -> int:
+    """The significant digits the turned numbers of a frame are written with: its own
+    (``digits``, the most any of its numbers has), at least :data:`MIN_DIGITS`."""
+    return max(int(digits), MIN_DIGITS)
+
+
 def turned_texts(
     buf: np.ndarray,
     ts: np.ndarray,
@@ -74,11 +87,14 @@ def turned_texts(
     up: int,
     o: tuple[float, float, float],
     on_bad: Callable[[np.ndarray, np.ndarray, np.ndarray], None],
+    digits: int = 0,
 ) -> list[Spans]:
     """Rewritten tokens of the (n, 3) number spans ``ts``/``tl`` turned by ``r`` about
-    ``up`` and moved by ``o``: components a, b as the shortest repr of the float64 result,
-    component ``up`` by the exact decimal sum (kept as it is when ``o[up]`` is 0).
-    ``on_bad(bad, starts, lens)`` raises for tokens that are not numbers."""
+    ``up`` and moved by ``o``: components a, b as the float64 result rounded to ``digits``
+    significant digits (the input's: :func:`kinesync.io.float_text.digit_texts`; 0, or
+    where that does not take a value: its shortest repr), component ``up`` by the exact
+    decimal sum (kept as it is when ``o[up]`` is 0). ``on_bad(bad, starts, lens)`` raises
+    for tokens that are not numbers."""
     a, b = turn_axes(up)
     groups: list[Spans] = []
     if ts.shape[0] == 0:
@@ -89,7 +105,13 @@ def turned_texts(
     on_bad(bad, ps, pl)
     val = value.reshape(-1, 2)
     na, nb = turn_pair(r, up, val[:, 0], val[:, 1], o[a], o[b])
-    groups.append((ps, pl, dtext.float_texts(np.stack((na, nb), axis=1))))
+    vals = np.stack((na, nb), axis=1)
+    if digits > 0:
+        from kinesync.io.float_text import digit_texts
+
+        groups.append((ps, pl, digit_texts(vals, digits)))
+    else:
+        groups.append((ps, pl, dtext.float_texts(vals)))
     if o[up] != 0.0:
         us = np.ascontiguousarray(ts[:, up])
         ul = np.ascontiguousarray(tl[:, up])
