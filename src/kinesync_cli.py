@@ -66,7 +66,23 @@ def main() -> int:
         return 130
     finally:
         signal.signal(signal.SIGINT, old)
-    return cli_main()
+    try:
+        code = cli_main()
+    except KeyboardInterrupt:   # one that lands after the command's own handling
+        print("interrupted", file=sys.stderr)
+        code = 130
+    # a Ctrl-C while the interpreter shuts down (joining a worker thread) ends it at once,
+    # with 130, never with a traceback or a death by the signal (exit -2)
+    signal.signal(signal.SIGINT, _exit_interrupted)
+    return code
+
+
+def _exit_interrupted(signum: int, frame: object) -> None:
+    try:
+        print("interrupted", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+    finally:
+        os._exit(130)
 
 
 if __name__ == "__main__":

@@ -33,11 +33,12 @@ def test_every_option_has_help(name):
 
 def test_version_says_how_the_kernels_run(capsys):
     from kinesync.io.kernel import backend
+    from kinesync.tools.kernels import warm
 
     with pytest.raises(SystemExit) as exc:
         main(["--version"])
     assert exc.value.code == 0
     out = capsys.readouterr()
     lines = (out.out + out.err).splitlines()
-    assert lines[0].startswith("kinesync ") and lines[1] == f"kernels: {backend()}"
+    assert lines[0].startswith("kinesync ") and lines[1] == f"kernels: {backend(warm=warm())}"
     assert lines[1].startswith("kernels: numba ")

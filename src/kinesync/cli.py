@@ -476,8 +476,8 @@ def _new_inputs(takes: Sequence[Path]) -> list[Path]:
     given, or a pattern's folder)."""
     from .io.meshseq import sequence_folder
 
-    return [Path(t) if Path(t).is_file() else sequence_folder(str(t), Path("."))
-            for t in takes]
+    return [sequence_folder(str(t), Path(".")) if any(c in str(t) for c in "*?[%")
+            else Path(t) for t in takes]
 
 
 def cmd_kernels(args: argparse.Namespace) -> int:
@@ -528,8 +528,10 @@ class _Version(argparse.Action):
     def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
                  values: Any, option_string: str | None = None) -> None:
         from .io.kernel import backend
+        from .tools.kernels import warm
 
-        print(f"kinesync {__version__}\nkernels: {backend()}")  # stdout, as argparse's
+        # warm as `kinesync kernels` says it: every kernel file as the build wrote it
+        print(f"kinesync {__version__}\nkernels: {backend(warm=warm())}")  # stdout
         parser.exit()
 
 
@@ -785,8 +787,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    old = _catch_sigterm()
+    old = None
     try:
+        old = _catch_sigterm()   # inside the try: a Ctrl-C from the first moment is 130
         parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):

@@ -150,6 +150,10 @@ def _check_finite(a: np.ndarray, what: str, file: Path | str | None) -> None:
 
 
 def _check_trim(trim: int, n: int, src: Path | str | None, name: str) -> None:
+    if trim == 0 and n < 2:   # no trim_first to blame: the take itself is too short
+        raise InputError(f"the take has {n} frame{'' if n == 1 else 's'}; at least two are "
+                         "needed", file=src, where=f"performer {name!r}",
+                         hint="give a take of two frames or more")
     if trim > n - 2:
         raise InputError(f"trim_first = {trim} leaves {max(n - trim, 0)} of the take's {n} "
                          "frames; at least two are needed", file=src,

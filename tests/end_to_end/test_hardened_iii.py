@@ -868,3 +868,105 @@ def test_unsaved_state_survives_a_reload_and_ctrl_c_says_what_it_drops(tiny_inpu
     monkeypatch.setattr(server, "_block", lambda: (_ for _ in ()).throw(KeyboardInterrupt))
     rc, text = run("studio", str(tiny_inputs), "--no-browser")
     assert rc == 130 and "holds every edit" in text, text
+
+
+# ----------------------------------------------------------------- 19: the smaller ones
+
+def test_new_names_the_flag_not_a_scene_key(demo_session: Path, tmp_path: Path) -> None:
+    """19. ``new --names "A B" X``, ``--units 0`` and ``--up z`` on Y-up takes name the
+    flag (not ``performers[1].name`` or the units)."""
+    a, b = demo_session / "input" / "A.bvh", demo_session / "input" / "B.bvh"
+    out = str(tmp_path / "s.toml")
+    for extra, flag in ((["--names", "A B", "X"], "--names"), (["--units", "0"], "--units"),
+                        (["--names", "A", "A"], "--names")):
+        rc, text = run("new", str(a), str(b), "--out", out, *extra)
+        assert rc == 2 and flag in text and "performers[" not in text, text
+    rc, text = run("new", str(a), str(b), "--out", out, "--up", "z")
+    assert rc == 2 and "--up" in text and "stands along y" in text, text
+    assert not (tmp_path / "s.toml").exists()
+
+
+def test_a_fifo_or_folder_named_bvh_is_said_as_it_is(tiny_inputs: Path, tmp_path: Path) -> None:
+    """19. A FIFO or a folder named ``x.bvh`` given to ``new`` is called what it is (at
+    once, never waited on), not "not found"."""
+    b = tiny_inputs.parent / "b.bvh"
+    fifo = tmp_path / "f.bvh"
+    os.mkfifo(fifo)
+    (tmp_path / "d.bvh").mkdir()
+    for take, words in ((fifo, "FIFO"), (tmp_path / "d.bvh", "folder")):
+        rc, text = run("new", str(take), str(b), "--out", str(tmp_path / "s.toml"))
+        assert rc == 2 and words in text and "not found" not in text, text
+
+
+def test_a_one_frame_take_blames_no_trim_first(tiny_inputs: Path, tmp_path: Path) -> None:
+    """19. A take of one frame is said so; ``trim_first`` (unset) is not blamed."""
+    from ..inputs import tiny_bvh
+
+    (tiny_inputs.parent / "b.bvh").write_text(tiny_bvh(n=1))
+    rc, text = run("edit", str(tiny_inputs), "--out", str(tmp_path / "r"))
+    assert rc == 2 and "1 frame" in text and "trim_first" not in text, text
+
+
+def test_compressed_archive_hint_says_tar(tmp_path: Path) -> None:
+    """19. A ``.tar.xz`` of frames gets the hint to untar it (``unxz`` would leave a .tar)."""
+    from kinesync.io.mesh import mesh_format
+
+    with pytest.raises(InputError, match="tar -xf frames.tar.xz"):
+        mesh_format(tmp_path / "frames.tar.xz")
+    with pytest.raises(InputError, match="unxz"):
+        mesh_format(tmp_path / "frame.ply.xz")
+
+
+def test_kernels_never_say_warm_beside_not_compiled(tmp_path: Path, monkeypatch) -> None:
+    """19. ``kinesync kernels`` says cold in its backend line whenever it says that not
+    every kernel is compiled (a build record whose files changed since)."""
+    from kinesync.io import kernel
+    from kinesync.tools import kernels
+
+    cache = tmp_path / "cache"
+    (cache / "io").mkdir(parents=True)
+    (cache / "io" / "k.nbc").write_bytes(b"data")
+    record = cache / "kinesync-kernels.json"
+    monkeypatch.setattr(kernel, "CACHE_DIR", cache)
+    monkeypatch.setattr(kernel, "WARM_RECORD", record)
+    record.write_text(json.dumps({"digest": "d", "numba": "x", "built": "now",
+                                  "compile_s": 1.0, "kernels": {"k": ["(int64,)"]},
+                                  "files": kernels.cache_files()}))
+    (cache / "io" / "k.nbc").write_bytes(b"changed")
+    rc, text = run("kernels")
+    assert "not every kernel is compiled" in text
+    assert "(warm)" not in text and "cold" in text, text
+    rc, text = run("--version")
+    assert "(warm)" not in text, text
+
+
+def test_ctrl_c_after_the_command_exits_130(monkeypatch) -> None:
+    """19. A Ctrl-C that reaches the console script after the command's own handling (or
+    while the interpreter shuts down) is 130, never a death by the signal (-2)."""
+    import signal
+
+    import kinesync_cli
+    from kinesync import cli
+
+    def interrupted(*_a, **_k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "main", interrupted)
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        assert kinesync_cli.main() == 130
+        assert signal.getsignal(signal.SIGINT) is kinesync_cli._exit_interrupted
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def test_usd_onto_a_link_quotes_no_usd_internals(result: Path, tmp_path: Path) -> None:
+    """19. ``export --usd`` onto a link (to a text file) is refused before USD runs: no
+    USD message quoted, the file unchanged."""
+    victim = tmp_path / "notes.txt"
+    victim.write_text("notes")
+    link = tmp_path / "s.usdc"
+    link.symlink_to(victim)
+    rc, text = run("export", str(result), "--usd", str(link), "--force")
+    assert rc == 2 and "symbolic link" in text and "Tf" not in text and "pxr" not in text
+    assert victim.read_text() == "notes"

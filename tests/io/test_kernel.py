@@ -324,12 +324,15 @@ def test_the_kernels_command_reports_the_cache(capsys) -> None:
     assert main(["kernels"]) == 0
     got = capsys.readouterr()
     out = " ".join((got.out + got.err).split())
-    assert f"kernels: {' '.join(kernel.backend().split())}" in out and "cache: " in out
+    # the backend's word (warm or cold) is the cache check's: never warm beside "not every
+    # kernel is compiled"
+    assert f"kernels: {' '.join(kernel.backend(warm=cache.warm()).split())}" in out
+    assert "cache: " in out
     assert main(["kernels", "--check"]) == (0 if cache.warm() else 1)
     capsys.readouterr()
     assert main(["kernels", "--json"]) == 0
     st = json.loads(capsys.readouterr().out)
-    assert st["backend"] == kernel.backend() and st["warm"] == cache.warm()
+    assert st["backend"] == kernel.backend(warm=cache.warm()) and st["warm"] == cache.warm()
     assert st["folder"] == str(kernel.CACHE_DIR)
     if st["warm"]:
         assert len(st["kernels"]) >= 15 and all(st["kernels"].values())

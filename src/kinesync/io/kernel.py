@@ -162,9 +162,13 @@ def warm_record() -> dict | None:
     return record if isinstance(record, dict) else None
 
 
-def backend() -> str:
-    """How this process runs kinesync's kernels: numba's JIT, its version and the cache."""
-    state = "warm" if warm_record() is not None else "cold: kinesync kernels --build"
+def backend(warm: bool | None = None) -> str:
+    """How this process runs kinesync's kernels: numba's JIT, its version and the cache
+    (``warm``: whether the cache holds every kernel as built, as ``kinesync kernels``
+    checks it; None: whether a build recorded it)."""
+    if warm is None:
+        warm = warm_record() is not None
+    state = "warm" if warm else "cold: kinesync kernels --build"
     return f"numba {numba.__version__} JIT, cached in {CACHE_DIR} ({state})"
 
 

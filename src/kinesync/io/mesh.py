@@ -70,17 +70,21 @@ class MeshFormat:
 MESH_SUFFIXES = {".obj": "obj", ".ply": "ply"}
 #: compressed files a user may hand over as they come (a tool that unpacks each)
 COMPRESSED = {".gz": "gunzip", ".xz": "unxz", ".bz2": "bunzip2", ".zst": "unzstd",
-              ".zip": "unzip", ".7z": "7z x"}
+              ".zip": "unzip", ".7z": "7z x", ".tgz": "tar -xf"}
 
 
 def mesh_format(path: Path) -> str:
     """``"obj"`` or ``"ply"`` from the file extension (any case); InputError otherwise."""
     fmt = MESH_SUFFIXES.get(Path(path).suffix.lower())
     if fmt is None and Path(path).suffix.lower() in COMPRESSED:
+        tool = COMPRESSED[Path(path).suffix.lower()]
+        sfx = [q.lower() for q in Path(path).suffixes]
+        if sfx[-2:-1] == [".tar"] or sfx[-1:] == [".tgz"]:   # an archive of many files
+            tool = f"tar -xf {Path(path).name}"
         raise InputError(
             f"the file is compressed ({Path(path).suffix!r}): kinesync reads .bvh takes and "
             ".obj/.ply mesh frames as they are", file=path,
-            hint=f"unpack it first, e.g. with {COMPRESSED[Path(path).suffix.lower()]}")
+            hint=f"unpack it first, e.g. with {tool}")
     if fmt is None:
         raise InputError(
             f"unknown mesh file type {Path(path).suffix or '(no extension)'!r}",

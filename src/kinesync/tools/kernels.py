@@ -335,7 +335,8 @@ def status() -> dict:
     record of the build, ``built``, ``numba``, ``compile_s`` and ``kernels`` (name: its
     signatures)."""
     record = _record() or {}
-    out: dict[str, Any] = {"backend": kernel.backend(), "folder": str(kernel.CACHE_DIR),
+    out: dict[str, Any] = {"backend": kernel.backend(warm=bool(record)),
+                           "folder": str(kernel.CACHE_DIR),
                            "warm": bool(record), "bytes": _size(kernel.CACHE_DIR),
                            "stale": [str(d) for d in _stale()]}
     for key in ("built", "numba", "compile_s", "kernels"):

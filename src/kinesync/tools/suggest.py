@@ -700,13 +700,35 @@ def new_scene_tables(paths: list[Path], out_dir: Path, *, names: list[str] | Non
     if len(paths) != 2:
         raise InputError(f"give two takes, got {len(paths)}", where="takes",
                          hint="kinesync new A.bvh B.bvh --out scene.toml")
+    from .. import limits
+    from ..scene import name_problem
+    from ..units import metres_per_unit
+
     names = list(names) if names else [chr(ord("A") + i) for i in range(len(paths))]
     if len(names) != len(paths):
         raise InputError(f"--names gives {len(names)} names for {len(paths)} takes",
                          where="--names")
+    for n in names:   # the flag named, not the scene key it would become
+        problem = name_problem(n)
+        if problem:
+            raise InputError(f"{n!r}: {problem}", where="--names",
+                             hint="the names name the output files")
+    if len(set(names)) != len(names):
+        raise InputError(f"two takes are named {names[0]!r}", where="--names",
+                         hint="give every performer its own name")
     if units and len(units) not in (1, len(paths)):
         raise InputError(f"--units gives {len(units)} units for {len(paths)} takes",
                          where="--units", hint="one unit for all, or one per take")
+    for u in units or ():
+        try:
+            mpu = metres_per_unit(_unit_value(u))
+        except ValueError as e:
+            raise InputError(str(e), where="--units") from None
+        if not limits.MIN_METRES_PER_UNIT <= mpu <= limits.MAX_METRES_PER_UNIT:
+            raise InputError(f"{u}: {mpu:g} metres per unit is not plausible", where="--units",
+                             hint=f"give {limits.MIN_METRES_PER_UNIT:g} to "
+                                  f"{limits.MAX_METRES_PER_UNIT:g} metres per unit, or a "
+                                  "unit name")
     performers: list[dict[str, Any]] = []
     guessed_up = None
     for i, (p, name) in enumerate(zip(paths, names, strict=True)):
@@ -715,15 +737,24 @@ def new_scene_tables(paths: list[Path], out_dir: Path, *, names: list[str] | Non
         row: dict[str, Any] = {"name": name}
         if p.name.lower().endswith((".bvh", ".bvh.gz")):
             from ..io.bvh import read_bvh
+            from ..io.files import check_input
 
-            if not p.is_file():
-                raise InputError("BVH file not found", file=p, where=f"take {i + 1}")
+            check_input(p, "BVH", "bvh")   # missing, a folder, a FIFO: said as it is
             row["bvh"] = rel
             height = None
-            if given is None or (up is None and guessed_up is None):
+            if given is None or up is not None or guessed_up is None:
                 ext = axis_extents(read_bvh(p, metres_per_unit=1.0).positions)
+                tallest = "z" if ext[2] > ext[1] else "y"
                 if up is None and guessed_up is None:
-                    guessed_up = "z" if ext[2] > ext[1] else "y"
+                    guessed_up = tallest
+                axis = {"y": 1, "z": 2}
+                if up is not None and up != tallest and \
+                        ext[axis[tallest]] > 2.0 * ext[axis[up]]:
+                    # a Y-up take with --up z: the axis is wrong, not the units
+                    raise InputError(
+                        f"the skeleton stands along {tallest} ({ext[axis[tallest]]:.4g} file "
+                        f"units tall), not along {up} ({ext[axis[up]]:.4g})", file=p,
+                        where="--up", hint=f"leave --up out, or give --up {tallest}")
                 height = float(ext[{"y": 1, "z": 2}[up or guessed_up or "y"]])
         else:
             from ..io import meshseq
