@@ -301,7 +301,8 @@ def test_one_number_check() -> None:
 
 @pytest.mark.parametrize(("file", "change"), [
     ("B/timeline.json", lambda t: t.__setitem__("yaw_deg", 10 ** 400)),
-    ("B/timeline.json", lambda t: t["output"][0].__setitem__("source_frame", 10 ** 400)),
+    ("report.json", lambda r: r["performers"][1]["duration_s"].__setitem__("before",
+                                                                           10 ** 400)),
     ("B/timeline.json", lambda t: t["before"].__setitem__("offset_m", [10 ** 400, 0, 0])),
     ("report.json", lambda r: r.__setitem__("output_fps", 10 ** 400)),
     ("report.json", lambda r: r["keyframes"][1].__setitem__("time_s", 10 ** 400)),
@@ -525,8 +526,8 @@ def test_huge_result_files_are_refused_before_they_are_read(result: Path, tmp_pa
         (d / "timeline.csv").read_bytes()[:200] + b"\xff\xfe,1,2\n"), "UTF-8"),
     ("field of 200 KiB", lambda d: (d / "timeline.csv").write_bytes(
         (d / "timeline.csv").read_bytes()[:200] + b"7," + b"1" * 200_000 + b"\n"), "longer"),
-    ("NUL", lambda d: (d / "A_root.csv").write_bytes(
-        (d / "A_root.csv").read_bytes()[:100] + b"\0\0\n"), "A_root.csv"),
+    ("root CSV not UTF-8", lambda d: (d / "A_root.csv").write_bytes(
+        (d / "A_root.csv").read_bytes()[:100] + b"\n\xff\xfe,1,2,3,4\n"), "A_root.csv"),
     ("linked to a binary", lambda d: ((d / "timeline.csv").unlink(),
                                       (d / "timeline.csv").symlink_to(sys_binary())),
      "outside"),
@@ -543,14 +544,14 @@ def test_huge_result_files_are_refused_before_they_are_read(result: Path, tmp_pa
 def test_result_csv_and_links_are_exit_2(result: Path, tmp_path: Path, name: str, edit,
                                          words: str) -> None:
     """7. The result's CSVs and JSONs: bytes that are not UTF-8, a field over 128 KiB, a
-    NUL, a link to a binary or any link out of the folder are exit 2 in view and export
-    (never a traceback, never followed)."""
+    link to a binary or any link out of the folder are exit 2 in view and export (never a
+    traceback, never followed)."""
     d = tmp_path / "r"
     shutil.copytree(result, d)
     edit(d)
     rc, text = run("view", str(d), "--export", str(tmp_path / "x.html"))
     assert rc == 2 and words in text, text
-    if name != "NUL":  # the stage does not read the root CSVs
+    if name != "root CSV not UTF-8":  # the stage does not read the root CSVs
         rc, text = run("export", str(d), "--usd", str(tmp_path / "x.usdc"))
         assert rc == 2 and words in text, text
 
@@ -624,9 +625,9 @@ def test_viewer_never_reads_files_a_tampered_timeline_names(result: Path, tmp_pa
     doc = json.loads((d / "B" / "timeline.json").read_text())
     secret = tmp_path / "secret"
     secret.mkdir()
-    for k, src in enumerate(doc["before"]["sources"]):
-        data = Path(src).read_bytes()
-        (secret / Path(src).name).write_bytes(data[:-4] + b"\x01\x02\x03\x04")
+    srcs = list(doc["before"]["sources"])
+    for k, src in enumerate(srcs):  # valid meshes of other bytes: the next frame's
+        (secret / Path(src).name).write_bytes(Path(srcs[(k + 1) % len(srcs)]).read_bytes())
         doc["before"]["sources"][k] = str(secret / Path(src).name)
     if how == "no digests":
         del doc["before"]["digests"]
@@ -970,3 +971,25 @@ def test_usd_onto_a_link_quotes_no_usd_internals(result: Path, tmp_path: Path) -
     rc, text = run("export", str(result), "--usd", str(link), "--force")
     assert rc == 2 and "symbolic link" in text and "Tf" not in text and "pxr" not in text
     assert victim.read_text() == "notes"
+
+
+def test_usd_refuses_a_tampered_splat_frame(splat_result: Path, tmp_path: Path) -> None:
+    """17. A rewritten splat frame changed afterwards to hold a NaN rotation is refused by
+    ``export --usd`` naming the frame and the splat (not written into the stage)."""
+    import numpy as np
+
+    from kinesync.io.ply import read_ply_header
+
+    d = tmp_path / "r"
+    shutil.copytree(splat_result, d)
+    tl = json.loads((d / "B" / "timeline.json").read_text())
+    f = d / "B" / tl["frames"][3]["file"]
+    h = read_ply_header(f)
+    v = h.element("vertex")
+    assert v is not None
+    rows = np.fromfile(f, dtype=v.row_dtype("<"), offset=h.size, count=v.count)
+    rows["rot_1"][5] = float("nan")
+    f.write_bytes(f.read_bytes()[: h.size] + rows.tobytes())
+    rc, text = run("export", str(d), "--usd", str(tmp_path / "s.usdc"))
+    assert rc == 2 and f.name in text and "splat 5" in text, text
+    assert not (tmp_path / "s.usdc").exists()

@@ -591,7 +591,14 @@ def _splat_values(path: Path, mpu: float) -> dict[str, Any]:
             "f_dc_0", "f_dc_1", "f_dc_2", *rest)
     a = read_ply_columns(path, want)
     n = len(a)
-    q = a[:, 7:11] / np.maximum(np.linalg.norm(a[:, 7:11], axis=1, keepdims=True), 1e-30)
+    norm = np.linalg.norm(a[:, 7:11], axis=1, keepdims=True)
+    if not np.isfinite(a[:, :11]).all() or (n and norm.min() <= 1e-30):
+        bad = int(np.flatnonzero(~np.isfinite(a[:, :11]).all(axis=1) | (norm[:, 0] <= 1e-30))[0])
+        raise InputError(f"splat {bad} has a position, scale, opacity or rotation that is not "
+                         "finite, or a zero rotation; not written into the stage", file=path,
+                         hint="the result folder was changed after the edit: run "
+                              "'kinesync edit' again")
+    q = a[:, 7:11] / norm
     sh = a[:, 11:].reshape(n * (per + 1), 3)
     pos = a[:, :3] * mpu
     return {
