@@ -495,7 +495,8 @@ def test_the_studio_composes_with_the_sound_and_names_a_bad_one(tmp_path: Path) 
 
     scene = tiny_with(tmp_path / "in", 'audio = "a.wav"\n')
     session = Session(scene)
-    with pytest.raises(InputError, match=r"performers\[1\]\.audio.*sound file not found"):
+    with pytest.raises(InputError,
+                       match=r"performers\[1\]\.audio.*sound file .*(not found|does not exist)"):
         session.compose()
     wav(tmp_path / "in" / "a.wav", 2.0)
     _, body = session.compose()

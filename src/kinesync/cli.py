@@ -342,10 +342,11 @@ def cmd_synth(args: argparse.Namespace) -> int:
     if args.format == "splat":  # 3D Gaussian splats on the same body (tools/splat.py)
         from .tools.splat import synth_splats
 
-        paths = synth_splats(args.bvh, mpu, args.out, seed=args.seed, voxel=args.voxel)
+        paths = synth_splats(args.bvh, mpu, args.out, seed=args.seed, voxel=args.voxel,
+                             force=args.force)
     else:
         paths = synth_video(args.bvh, mpu, args.out, fmt=args.format, seed=args.seed,
-                            voxel=args.voxel)
+                            voxel=args.voxel, force=args.force)
     console.print(f"wrote {len(paths)} {args.format.upper()} frames to {args.out}/")
     return 0
 
@@ -354,7 +355,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .tools.demo import make_demo
 
     out = Path(args.out)
-    scene = make_demo(out / "input", seed=args.seed)
+    scene = make_demo(out / "input", seed=args.seed, force=args.force)
     console.print(f"demo inputs written to {scene.parent}/ (scene: {scene})")
     return run_edit(scene, out / "result", preset=args.preset, force=True)
 
@@ -386,7 +387,7 @@ def cmd_make_benchmark(args: argparse.Namespace) -> int:
     a_frames = slice(args.trim_first, None) if args.trim_first else None
     scene = simulate_separate(args.a, args.b, seed=args.seed, difficulty=args.difficulty,
                               units=args.units, out_dir=args.out, a_frames=a_frames,
-                              up=args.up)
+                              up=args.up, force=args.force)
     rec = json.loads((scene.parent / "benchmark.json").read_text())
     print(f"benchmark scene written to {scene} (seed {args.seed}, {args.difficulty}); "
           f"B turned {rec['place']['yaw_deg']:.1f}°, shifted "
@@ -468,30 +469,40 @@ def _print_suggestions(sugs: list[Any], notes: list[tuple[str, str]]) -> None:
 def cmd_new(args: argparse.Namespace) -> int:
     """A starter scene from two takes: performers named, units and up guessed or given,
     keyframes and relations suggested (as ``suggest`` on a bare scene)."""
+    from .io.files import check_output_file
     from .tools.scene_file import write_text
     from .tools.suggest import new_scene_tables, starter
 
     out = Path(args.out)
-    if out.is_dir():
+    if out.is_dir() and not out.is_symlink():
         raise InputError("--out names a folder; give a file name, e.g. scene.toml",
                          file=out, where="--out")
-    if out.exists() and not args.force:
-        raise InputError("exists; give another name, or --force to replace it", file=out,
-                         where="--out")
-    if not out.parent.is_dir():
-        raise InputError("the folder of --out does not exist", file=out, where="--out")
+    if args.max < 1:
+        raise InputError(f"--max must be at least 1, got {args.max}", where="--max")
+    inputs = _new_inputs(args.takes)
+    # before any work: never a take (nor through a link to one, nor inside a take's frames)
+    check_output_file(out, force=args.force, inputs=inputs, where="--out")
     data = new_scene_tables(list(args.takes), out.parent, names=args.names,
                             units=args.units, fps=args.fps, up=args.up)
     st = starter(data, out, out_dir=out.parent, n_max=args.max)
     from .plausibility import height_line
 
-    write_text(out, st.text, inputs=list(args.takes))
+    write_text(out, st.text, force=args.force, inputs=inputs)
     _print_suggestions(st.pairs, st.notes)
     guessed = ", ".join(f"{p['name']}: {p['units']}" for p in data["performers"])
     print(f"\n{height_line(st.heights)}")
     print(f"starter scene written to {out} (up = {data['scene']['up']}; units {guessed})")
     print(f"next: kinesync edit {out} --out result/ && kinesync view result/")
     return 0
+
+
+def _new_inputs(takes: Sequence[Path]) -> list[Path]:
+    """What ``new`` reads: each BVH file, and each mesh take's folder of frames (the folder
+    given, or a pattern's folder)."""
+    from .io.meshseq import sequence_folder
+
+    return [sequence_folder(str(t), Path(".")) if any(c in str(t) for c in "*?[%")
+            else Path(t) for t in takes]
 
 
 def cmd_kernels(args: argparse.Namespace) -> int:
@@ -542,8 +553,10 @@ class _Version(argparse.Action):
     def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
                  values: Any, option_string: str | None = None) -> None:
         from .io.kernel import backend
+        from .tools.kernels import warm
 
-        print(f"kinesync {__version__}\nkernels: {backend()}")  # stdout, as argparse's
+        # warm as `kinesync kernels` says it: every kernel file as the build wrote it
+        print(f"kinesync {__version__}\nkernels: {backend(warm=warm())}")  # stdout
         parser.exit()
 
 
@@ -643,6 +656,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=7, help="seed of the demo's random shift")
     d.add_argument("--preset", choices=PRESETS, default=None,
                    help="compose the demo with this preset (default: 'default')")
+    d.add_argument("--force", action="store_true",
+                   help="replace input files in OUT/input that differ from the demo's (a "
+                        "scene saved by the studio); identical ones are left as they are")
     d.set_defaults(func=cmd_demo)
 
     y = sub.add_parser("synth", help="make a synthetic 3D video (mesh per frame) from a BVH",
@@ -658,6 +674,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "splat PLYs on the same body)")
     y.add_argument("--voxel", type=float, default=0.025, help="voxel size, metres")
     y.add_argument("--seed", type=int, default=0, help="seed of the per-frame grid jitter")
+    y.add_argument("--force", action="store_true",
+                   help="replace frames in --out that differ from the ones written "
+                        "(identical ones are left as they are)")
     y.set_defaults(func=cmd_synth)
 
     w = sub.add_parser(
@@ -705,6 +724,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--trim-first", type=int, default=0,
                    help="drop this many frames at the start of both takes (CMU 18_01/19_01: "
                         "1, the converter's T-pose frame)")
+    b.add_argument("--force", action="store_true",
+                   help="replace files in --out that differ from the ones written "
+                        "(identical ones are left as they are)")
     b.set_defaults(func=cmd_make_benchmark)
 
     g = sub.add_parser(
@@ -792,8 +814,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    old = _catch_sigterm()
+    old = None
     try:
+        old = _catch_sigterm()   # inside the try: a Ctrl-C from the first moment is 130
         parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):

@@ -7,7 +7,6 @@ do. Paths in the scene are relative to the scene file. See the README for the fo
 from __future__ import annotations
 
 import functools
-import math
 import os
 import re
 import tomllib
@@ -92,10 +91,10 @@ class PerformerSpec:
 
 
 def _check_range(v: object, lo: float, hi: float, where: str) -> None:
-    """InputError unless ``v`` is a real number in [lo, hi]."""
-    if (isinstance(v, bool) or not isinstance(v, int | float)
-            or not (math.isfinite(v) and lo <= v <= hi)):
-        raise InputError(f"must be a number in [{lo:g}, {hi:g}], got {v!r}", where=where)
+    """InputError unless ``v`` is a real number in [lo, hi] (:func:`limits.number_problem`)."""
+    if limits.number_problem(v, lo, hi):
+        raise InputError(f"must be a number in [{lo:g}, {hi:g}], got {_short(v)}",
+                         where=where)
 
 
 #: The kinds of relation between two performers at an event (spec "Keyframe placement",
@@ -337,22 +336,23 @@ class _Reader:
         if key not in table:
             return default
         v = table[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.fail(full, f"must be a finite number, got {v!r}")
+        problem = limits.number_problem(v)   # the one number check (huge integers too)
+        if problem:
+            raise self.fail(full, f"must be a finite number, got {_short(v)}"
+                            + ("" if problem in ("is not a number", "is not finite")
+                               else f": it {problem}"))
         if positive and v <= 0:
-            raise self.fail(full, f"must be positive, got {v!r}")
+            raise self.fail(full, f"must be positive, got {_short(v)}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             if hi is None:
-                raise self.fail(full, f"must be at least {lo:g}, got {v!r}")
+                raise self.fail(full, f"must be at least {lo:g}, got {_short(v)}")
             if lo is None:
-                raise self.fail(full, f"must be at most {hi:g}, got {v!r}")
-            raise self.fail(full, f"must be in [{lo:g}, {hi:g}], got {v!r}")
+                raise self.fail(full, f"must be at most {hi:g}, got {_short(v)}")
+            raise self.fail(full, f"must be in [{lo:g}, {hi:g}], got {_short(v)}")
         return float(v)
 
     def vec3(self, v: Any, full: str) -> tuple[float, float, float]:
-        if (not isinstance(v, list)
-                or not all(isinstance(x, int | float) and not isinstance(x, bool)
-                           and math.isfinite(x) for x in v)):
+        if not isinstance(v, list) or any(limits.number_problem(x) for x in v):
             raise self.fail(full, f"must be a list of 3 finite numbers, got {_short(v)}")
         if len(v) != 3:
             # two numbers would silently fill the wrong axes (the second one into the
@@ -386,8 +386,7 @@ class _Reader:
 
 def _short(v: Any) -> str:
     """repr of a value, cut to 60 characters for a message."""
-    text = repr(v)
-    return text if len(text) <= 60 else text[:57] + "..."
+    return limits.short(v)
 
 
 def _similar(a: str, b: str) -> bool:
@@ -416,9 +415,9 @@ def check_files(scene: Scene) -> None:
             raise InputError(f"the sound file {str(spec.audio.resolve())!r} does not exist",
                              file=scene.path, where=f"performers[{i}].audio", hint=where)
         if spec.mesh is not None:
-            target = base / spec.mesh
-            if any(c in spec.mesh for c in "*?[%"):
-                target = target.parent
+            from .io.meshseq import sequence_folder
+
+            target = sequence_folder(spec.mesh, base)   # B/**/*.obj: the folder B
             if not os.path.lexists(target):
                 raise InputError(f"the mesh path {str(target.resolve())!r} does not exist",
                                  file=scene.path, where=f"performers[{i}].mesh", hint=where)
@@ -542,8 +541,9 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
         raise r.fail("performers", "a scene needs at least two [[performers]]")
     performers = tuple(_performer(r, p, i, path.parent) for i, p in enumerate(perf_list))
     names = [p.name for p in performers]
-    for i, n in enumerate(names):
-        if n in names[:i]:
+    first: dict[str, int] = {}
+    for i, n in enumerate(names):   # a set, not names[:i]: linear in the performers
+        if first.setdefault(n, i) != i:
             raise r.fail(f"performers[{i + 1}].name", f"two performers are named {n!r}",
                          "give every performer its own name")
     clash = output_name_clash(names)
@@ -612,8 +612,11 @@ def _shorthand(performers: tuple[PerformerSpec, ...], relations: tuple[Relation,
     """The shared keyframes as events of every performer: keyframe 1 (the first frames)
     without a relation, keyframe k >= 2 with the ``[[relations]]`` of keyframe k."""
     n = len(performers[0].keyframes)
+    at: dict[int, list[Relation]] = {}
+    for r in relations:            # grouped once: linear in the relations
+        at.setdefault(r.keyframe or 0, []).append(r)
     return tuple(Event(at=tuple((p.name, p.keyframes[k - 1]) for p in performers),
-                       relations=tuple(r for r in relations if r.keyframe == k),
+                       relations=tuple(at.get(k, ())),
                        keyframe=k, where=f"keyframe {k}") for k in range(1, n + 1))
 
 
@@ -725,15 +728,12 @@ def _performer(r: _Reader, p: Any, i: int, base: Path) -> PerformerSpec:
     kf = p.get("keyframes", [])
     if "keyframes" not in p:
         pass   # events only: the [[events]] name this performer's frames
-    elif (not isinstance(kf, list) or not all(isinstance(x, int) and not isinstance(x, bool)
-                                            for x in kf)):
-        raise r.fail(f"{key}.keyframes", f"must be a list of source frame indices, got {kf!r}")
+    elif (not isinstance(kf, list) or any(
+            limits.number_problem(x, 0, limits.MAX_SOURCE_FRAMES, whole=True) for x in kf)):
+        raise r.fail(f"{key}.keyframes", f"must be a list of source frame indices "
+                     f"(0 to {limits.MAX_SOURCE_FRAMES}), got {_short(kf)}")
     elif len(kf) < 2:
         raise r.fail(f"{key}.keyframes", "needs at least two keyframes (the first is frame 0)")
-    elif any(x < 0 or x >= limits.MAX_SOURCE_FRAMES for x in kf):
-        bad = next(x for x in kf if x < 0 or x >= limits.MAX_SOURCE_FRAMES)
-        raise r.fail(f"{key}.keyframes", f"{_short(bad)} is not a source frame of a take",
-                     f"frames are 0-based, below {limits.MAX_SOURCE_FRAMES}")
     elif kf[0] != 0:
         raise r.fail(f"{key}.keyframes", f"the first keyframe must be frame 0, got {kf[0]}",
                      "the first frame of every take is keyframe 1 by definition")
@@ -822,8 +822,9 @@ def _splat(r: _Reader, p: dict, key: str, mesh: str | None) -> bool | None:
 def _trim_first(r: _Reader, p: dict, key: str) -> int:
     """``trim_first``: leading source frames to drop (a whole number, 0 by default)."""
     v = p.get("trim_first", 0)
-    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-        raise r.fail(f"{key}.trim_first", f"must be a whole number of frames >= 0, got {v!r}",
+    if limits.number_problem(v, 0, limits.MAX_SOURCE_FRAMES, whole=True):
+        raise r.fail(f"{key}.trim_first", f"must be a whole number of frames >= 0, got "
+                     f"{_short(v)}",
                      "e.g. trim_first = 1 drops the T-pose frame 0 of CMU 18_01")
     return v
 
@@ -907,7 +908,7 @@ def _relations(r: _Reader, rel: Any, names: list[str], n_key: int) -> tuple[Rela
         k = x.get("keyframe")
         if not isinstance(k, int) or isinstance(k, bool) or not 2 <= k <= n_key:
             raise r.fail(f"{key}.keyframe",
-                         f"must be a keyframe number from 2 to {n_key}, got {k!r}",
+                         f"must be a keyframe number from 2 to {n_key}, got {_short(k)}",
                          "keyframe 1 (the first frame) has no relation")
         between = x.get("between", names[:2])
         if (not isinstance(between, list) or len(between) != 2
@@ -935,8 +936,11 @@ def _relations(r: _Reader, rel: Any, names: list[str], n_key: int) -> tuple[Rela
                          "add a [[relations]] table with keyframe and offset for every "
                          "keyframe from 2 on")
     else:
+        edges: dict[int, list[tuple[str, str]]] = {}   # by keyframe once: linear in them
+        for kk, a, b in seen:
+            edges.setdefault(kk, []).append((a, b))
         for k in range(2, n_key + 1):
-            groups = _components(names, [(a, b) for kk, a, b in seen if kk == k])
+            groups = _components(names, edges.get(k, []))
             if len(groups) > 1:
                 raise r.fail("relations",
                              f"the relations of keyframe {k} do not connect every performer: "

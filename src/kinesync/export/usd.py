@@ -85,9 +85,11 @@ _USEMTL = re.compile(rb"(?m)^usemtl[ \t]+([^\r\n]*)")
 
 def _mtl_diffuse(mtl: Path, material: str | None) -> Path | None:
     """The ``map_Kd`` file of ``material`` (the first material with one if None)."""
-    try:
-        text = mtl.read_text(encoding="utf-8", errors="replace")
-    except OSError:
+    from ..io.files import read_bytes
+
+    try:  # a regular file of bounded size, never a FIFO waited on
+        text = read_bytes(mtl, "material", "sidecar").decode("utf-8", errors="replace")
+    except InputError:
         return None
     current = None
     for line in text.splitlines():
@@ -600,7 +602,14 @@ def _splat_values(path: Path, mpu: float) -> dict[str, Any]:
             "f_dc_0", "f_dc_1", "f_dc_2", *rest)
     a = read_ply_columns(path, want)
     n = len(a)
-    q = a[:, 7:11] / np.maximum(np.linalg.norm(a[:, 7:11], axis=1, keepdims=True), 1e-30)
+    norm = np.linalg.norm(a[:, 7:11], axis=1, keepdims=True)
+    if not np.isfinite(a[:, :11]).all() or (n and norm.min() <= 1e-30):
+        bad = int(np.flatnonzero(~np.isfinite(a[:, :11]).all(axis=1) | (norm[:, 0] <= 1e-30))[0])
+        raise InputError(f"splat {bad} has a position, scale, opacity or rotation that is not "
+                         "finite, or a zero rotation; not written into the stage", file=path,
+                         hint="the result folder was changed after the edit: run "
+                              "'kinesync edit' again")
+    q = a[:, 7:11] / norm
     sh = a[:, 11:].reshape(n * (per + 1), 3)
     pos = a[:, :3] * mpu
     return {
@@ -787,7 +796,7 @@ def _check_target(out: Path, force: bool, in_new_folder: bool = False,
     return target
 
 
-#: Marks a ``<stem>_clips/`` folder as written by :func:`export_usd` (``--force`` replaces
+#: Marks a ``<stem>_<ext>_clips/`` folder as written by :func:`export_usd` (``--force`` replaces
 #: only such a folder, and only when it holds nothing but the clip layers it wrote).
 CLIPS_MARKER = ".kinesync-clips"
 _CLIP_FILE = re.compile(r"[A-Za-z0-9_]+_(?:\d{4}\.usdc|manifest\.usda)")
@@ -808,8 +817,10 @@ def is_clips_folder(folder: Path) -> bool:
 
 
 def clips_folder(out: Path) -> Path:
-    """Where the value-clip layers of the stage ``out`` go: ``<stem>_clips/`` beside it."""
-    return out.with_name(f"{out.stem}_clips")
+    """Where the value-clip layers of the stage ``out`` go: ``<stem>_<ext>_clips/`` beside
+    it (``scene_usdc_clips/``: the suffix is part of the name, so two stages of one stem,
+    ``s.usdc`` and ``s.usda``, never share their clips)."""
+    return out.with_name(f"{out.stem}_{out.suffix.lstrip('.')}_clips")
 
 
 def check_target(out: str | Path, force: bool = False, *, in_new_folder: bool = False
@@ -825,7 +836,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     """Write the stage of the result folder ``result_dir`` to ``out`` (.usdc, .usda, .usd).
 
     Mesh performers longer than ``chunk_frames`` output frames are written as one value-clip
-    layer per chunk in ``<out stem>_clips/`` beside ``out`` (0: never). Everything is written
+    layer per chunk in :func:`clips_folder` beside ``out`` (0: never). Everything is written
     to temporary names beside the target and renamed at the end: no partial file is left.
     """
     from pxr import Tf, Usd, UsdGeom
@@ -842,10 +853,12 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     tick = progress or (lambda _w, _i, _n: None)
     rep, perf, n_out, music = _read_result(folder)
     for p in perf:  # the stage may sit in the result folder, never among a take's frames
-        if p.mesh is not None and (is_within(out, p.mesh.dir)
-                                   or is_within(clips_folder(out), p.mesh.dir)):
-            raise OutputError(f"{out} is inside the frames of performer '{p.name}' "
-                              f"({p.mesh.dir}); name a stage outside them")
+        if p.mesh is None:   # (the rewritten ones, or the input frames they were made from)
+            continue
+        for frames in (p.mesh.dir, *(Path(q).parent for q in p.mesh.sources[:1])):
+            if is_within(out, frames) or is_within(clips_folder(out), frames):
+                raise OutputError(f"{out} is inside the frames of performer '{p.name}' "
+                                  f"({frames}); name a stage outside them")
     fps = float(rep["output_fps"])
     up = str(rep["up"]).lower()
     if up not in ("y", "z"):
@@ -854,7 +867,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     clips_final = clips_folder(out)
     # the stage and its clips are written in a new private folder beside the target (made
     # exclusively: nothing placed there beforehand is written through), under their final
-    # names (clip layers are referred to as ./<stem>_clips/...), and moved out at the end
+    # names (clip layers are referred to as ./<stem>_<ext>_clips/...), and moved out at the end
     try:
         staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.{os.getpid()}.", suffix=".tmp",
                                         dir=out.parent if str(out.parent) else "."))

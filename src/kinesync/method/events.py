@@ -81,10 +81,12 @@ def event_order(knots: Sequence[Knots], n_events: int) -> np.ndarray:
     for s in succ:
         for b in s:
             indeg[b] += 1
-    ready = [e for e in range(n_events) if indeg[e] == 0]
+    from collections import deque
+
+    ready = deque(e for e in range(n_events) if indeg[e] == 0)
     order: list[int] = []
     while ready:
-        e = ready.pop(0)
+        e = ready.popleft()
         order.append(e)
         for b in sorted(succ[e]):
             indeg[b] -= 1

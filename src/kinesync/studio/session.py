@@ -24,11 +24,12 @@ from typing import Any
 import numpy as np
 import tomlkit
 
+from .. import limits
 from ..compose import compose
 from ..errors import InputError, OutputError
 from ..io.files import check_output_file
 from ..result import Result
-from ..scene import Scene, parse_scene
+from ..scene import Scene, check_files, parse_scene
 from ..take import Take, load_take, place
 from ..tools import scene_file
 
@@ -37,6 +38,57 @@ __all__ = ["Session", "warnings_of"]
 #: Source-take positions sent to the page per performer, at most (floats); above it every
 #: k-th frame is sent and the page shows the nearest kept one.
 TAKE_FLOATS = 2_000_000
+
+
+#: The edit history keeps at most this many accepted scenes, and at most this many bytes
+#: of them (as JSON): the oldest steps go first.
+HISTORY_STEPS = 200
+HISTORY_BYTES = 64 << 20
+
+_INT64 = 1 << 63
+
+
+def toml_plain(data: Any, path: Path) -> dict[str, Any]:
+    """``data`` (parsed JSON) as the tables and values a TOML file of it reads back: a copy,
+    made in one pass (no recursion: its depth is bounded by the request's anyway), of
+    tables with string keys, arrays, strings (UTF-8 encodable), booleans, 64-bit integers
+    and floats. InputError for anything TOML cannot hold (null, a lone surrogate, an
+    integer beyond 64 bits), naming where it is."""
+    if not isinstance(data, dict):
+        raise InputError("the scene must be a table of tables and keys", file=path)
+    out: dict[str, Any] = {}
+    stack: list[tuple[Any, Any, str]] = [(data, out, "")]
+    while stack:
+        src, dst, where = stack.pop()
+        items = src.items() if isinstance(src, dict) else enumerate(src)
+        for k, v in items:
+            at = f"{where}.{k}" if isinstance(src, dict) and where else (
+                str(k) if isinstance(src, dict) else f"{where}[{k}]")
+            if isinstance(v, dict):
+                new: Any = {}
+                stack.append((v, new, at))
+            elif isinstance(v, list):
+                new = []
+                stack.append((v, new, at))
+            elif isinstance(v, str):
+                try:
+                    v.encode("utf-8")
+                except UnicodeEncodeError:
+                    raise InputError("a string TOML cannot hold (a lone surrogate)",
+                                     file=path, where=f"key '{at}'") from None
+                new = v
+            elif isinstance(v, bool | float) or (isinstance(v, int) and -_INT64 <= v < _INT64):
+                new = v
+            else:
+                what = "an integer beyond 64 bits" if isinstance(v, int) else (
+                    "null" if v is None else type(v).__name__)
+                raise InputError(f"not representable as TOML: {what}", file=path,
+                                 where=f"key '{at}'")
+            if isinstance(dst, dict):
+                dst[k] = new
+            else:
+                dst.append(new)
+    return out
 
 
 def warnings_of(report: dict[str, Any]) -> list[str]:
@@ -55,7 +107,8 @@ def warnings_of(report: dict[str, Any]) -> list[str]:
 
 
 class Session:
-    """One scene file being authored. Thread-safe (one lock around every operation)."""
+    """One scene file being authored. Thread-safe: one lock around the held state (a scene
+    is validated outside it, the take cache has its own)."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path).resolve()
@@ -65,6 +118,9 @@ class Session:
         self.doc = tomlkit.parse(load_scene_text)
         self.data: dict[str, Any] = tomllib.loads(load_scene_text)
         self.lock = threading.RLock()
+        # the take cache's own lock: a scene is validated without the session's lock (a
+        # large PUT holds no other request), its takes are loaded once under this one
+        self._take_lock = threading.RLock()
         self._takes: dict[Any, Take] = {}
         self.arrays: Any = None
         self._suggest: dict[str, Any] | None = None
@@ -72,24 +128,33 @@ class Session:
         self.composes = 0                     # composes so far (the sound's URLs name it)
         self._heard: tuple[Result, dict[str, bytes]] | None = None  # its mixes, as WAV
         self._sources: tuple[Scene, Any] | None = None
-        # the edit history (every scene the page sent, valid or not; pos: the one shown):
-        # held here so that it survives a reload of the page
-        self.history: list[dict[str, Any]] = [copy.deepcopy(self.data)]
-        self.hpos = 0
+        self.disk_data: Any = tomllib.loads(load_scene_text)   # what Save compares with
+        # the edit history: the scenes accepted (held) in turn, at most HISTORY_STEPS of
+        # them and HISTORY_BYTES of JSON (the oldest dropped first); pos: the one held.
+        # Held here so that it survives a reload of the page. ``refused``: the page's last
+        # PUT was refused (it shows a scene the server does not hold: undo returns to the
+        # held one)
+        self.history: list[dict[str, Any]] = []
+        self._sizes: list[int] = []
+        self.hpos = -1
+        self.refused = False
         self.error: str | None = None
         self.scene: Scene | None = None
         try:
             self.scene, self.data = self.validate(self.data)
+            self._record(self.data)
         except InputError as e:
             self.error = str(e)
 
     @staticmethod
     def _read(path: Path) -> str:
+        """The scene file's text: a regular file of bounded size (a FIFO refused at once,
+        never waited on), UTF-8, TOML; InputError as the CLI's otherwise."""
+        from ..io.files import read_bytes
+
         try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise InputError("scene file not found", file=path) from None
-        except (OSError, UnicodeDecodeError) as e:
+            text = read_bytes(path, "scene", "scene").decode("utf-8")
+        except UnicodeDecodeError as e:
             raise InputError(f"cannot read the scene file: {e}", file=path) from None
         try:
             tomllib.loads(text)
@@ -111,61 +176,97 @@ class Session:
         return dataclasses.replace(t, keyframes=np.asarray(spec.keyframes, dtype=np.int64))
 
     def takes(self, scene: Scene) -> list[Take]:
-        return [self._take(s, scene.up, scene.base_dir) for s in scene.performers]
+        with self._take_lock:
+            return [self._take(s, scene.up, scene.base_dir) for s in scene.performers]
+
+    def _no_scene(self) -> InputError:
+        """The error of a session that holds no valid scene: the scene's own message (which
+        names the file already), or that none is held."""
+        if self.error:
+            return InputError(self.error)
+        return InputError("no valid scene is held", file=self.path)
 
     def validate(self, data: Any) -> tuple[Scene, dict[str, Any]]:
         """The scene ``data`` (TOML tables and keys) as the CLI would load it from this file,
         and ``data`` as a saved file reads back; raises InputError with the CLI's message."""
         if not isinstance(data, dict):
             raise InputError("the scene must be a table of tables and keys", file=self.path)
-        # a TOML round trip, so that what is held is what a saved file would give
-        try:
-            text = tomlkit.dumps(data)
-            plain = tomllib.loads(text)
-        except (TypeError, ValueError, tomllib.TOMLDecodeError) as e:
-            raise InputError(f"not representable as TOML: {e}", file=self.path) from None
+        # what a saved file would give, in time linear in its size (a tomlkit round trip
+        # took minutes for a scene of 1 MB: its arrays reindex on every append)
+        plain = toml_plain(data, self.path)
         scene = parse_scene(plain, self.path)
-        with self.lock:
-            self.takes(scene)
+        check_files(scene)   # as `kinesync edit` does: what the studio holds, edit composes
+        self.takes(scene)
         return scene, plain
 
     def put(self, data: Any, record: bool = True) -> Scene:
-        """Validate and hold ``data`` (raises InputError and keeps the held scene). With
-        ``record`` the scene becomes the newest step of the history (the redo steps after
-        the one shown are dropped), valid or not, as the page's undo steps over both."""
-        with self.lock:
-            if record and isinstance(data, dict):
-                del self.history[self.hpos + 1:]
-                self.history.append(copy.deepcopy(data))
-                self.hpos = len(self.history) - 1
+        """Validate ``data`` (without the session's lock: in time linear in its size) and
+        hold it; InputError keeps the held scene. With ``record`` the scene becomes the
+        newest step of the history (the redo steps after the one held are dropped); a
+        refused scene never enters it."""
+        try:
             scene, plain = self.validate(data)
+        except InputError:
+            with self.lock:
+                self.refused = record
+            raise
+        with self.lock:
             self.data = plain
             self.scene = scene
             self.error = None
+            self.refused = False
+            if record:
+                self._record(plain)
             return scene
 
+    def _record(self, plain: dict[str, Any]) -> None:
+        """``plain`` (a scene just accepted; never changed in place afterwards) as the
+        newest history step, within HISTORY_STEPS and HISTORY_BYTES."""
+        del self.history[self.hpos + 1:]
+        del self._sizes[self.hpos + 1:]
+        self.history.append(plain)
+        self._sizes.append(len(json.dumps(plain, default=str)))
+        while len(self.history) > 1 and (len(self.history) > HISTORY_STEPS
+                                         or sum(self._sizes) > HISTORY_BYTES):
+            del self.history[0]
+            del self._sizes[0]
+        self.hpos = len(self.history) - 1
+
     def history_json(self) -> dict[str, Any]:
-        """Where the history stands: ``pos`` (0-based step shown) of ``length``."""
+        """Where the history stands: ``pos`` (0-based step held) of ``length``."""
         with self.lock:
             return {"pos": self.hpos, "length": len(self.history)}
 
     def travel(self, step: int) -> dict[str, Any]:
-        """Undo (``step`` -1) or redo (+1): the scene of that history step is held when it
-        is valid; returns ``scene`` (that step, as the page edits it), ``error`` (its
-        InputError message, None when valid) and ``history``. At either end nothing moves."""
+        """Undo (``step`` -1) or redo (+1): the scene of that history step is held (every
+        step was accepted; one whose takes changed on disk since is reported, the held
+        scene kept); returns ``scene`` (the step, as the page edits it), ``error`` (None
+        when it holds) and ``history``. After a refused PUT, undo returns to the scene held.
+        At either end nothing moves."""
         with self.lock:
-            i = self.hpos + int(step)
-            error = None
-            if 0 <= i < len(self.history):
-                self.hpos = i
-                try:
-                    self.put(copy.deepcopy(self.history[i]), record=False)
-                except InputError as e:
-                    error = str(e)
-            elif not 0 <= self.hpos < len(self.history):
+            if not 0 <= self.hpos < len(self.history):
                 raise InputError("the studio holds no edit history", file=self.path)
-            return {"scene": copy.deepcopy(self.history[self.hpos]), "error": error,
+            i = self.hpos if (step < 0 and self.refused) else self.hpos + int(step)
+            self.refused = False
+            if not 0 <= i < len(self.history):
+                return {"scene": copy.deepcopy(self.data), "error": None,
+                        "history": self.history_json()}
+            want = self.history[i]
+        error = None
+        try:
+            scene, plain = self.validate(want)
+        except InputError as e:
+            error = str(e)
+        with self.lock:
+            if error is None:
+                self.hpos, self.data, self.scene, self.error = i, plain, scene, None
+            return {"scene": copy.deepcopy(want), "error": error,
                     "history": self.history_json()}
+
+    def saved(self) -> bool:
+        """Whether the held scene is the one the file holds (as read or last saved)."""
+        with self.lock:
+            return scene_file.same(self.data, self.disk_data)
 
     # ----------------------------------------------------------------- compose
     def compose(self) -> tuple[Result, dict[str, Any]]:
@@ -178,8 +279,13 @@ class Session:
         from ..viewer.scene_data import view_of_result
 
         with self.lock:
-            if self.scene is None:
-                raise InputError(self.error or "no valid scene is held", file=self.path)
+            if self.scene is None:      # a file the scene names may be there by now
+                try:
+                    self.scene, self.data = self.validate(self.data)
+                    self.error = None
+                except InputError as e:
+                    self.error = str(e)
+                    raise self._no_scene() from None
             t0 = time.perf_counter()
             # the sound is read with the takes (a bad file: the CLI's message); it is
             # retimed when the page asks for it (sound_wav)
@@ -224,10 +330,10 @@ class Session:
         atomically. Raises InputError when no valid scene is held."""
         with self.lock:
             if self.scene is None:
-                raise InputError(self.error or "no valid scene is held", file=self.path)
-            try:
-                now = self.path.read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError):
+                raise self._no_scene()
+            try:  # never waits on a FIFO put where the scene was (refused below)
+                now: str | None = self._read(self.path)
+            except InputError:
                 now = None
             if now is not None and now != self.disk_text:
                 raise InputError("the file was changed by another program since the studio "
@@ -241,6 +347,7 @@ class Session:
                 raise InputError(str(e), hint="the scene file is not replaced") from None
             scene_file.write_text(self.path, text, replace=True, where="Save")
             self.disk_text = text
+            self.disk_data = tomllib.loads(text)
             return self.path
 
     # ----------------------------------------------------------------- page data
@@ -248,7 +355,7 @@ class Session:
         with self.lock:
             return {"file": self.path.name, "folder": str(self.path.parent),
                     "scene": copy.deepcopy(self.data), "error": self.error,
-                    "history": self.history_json()}
+                    "saved": self.saved(), "history": self.history_json()}
 
     def takes_json(self) -> dict[str, Any]:
         """Each performer's own take for its timeline (placed as the scene places it, metres,
@@ -258,7 +365,7 @@ class Session:
 
         with self.lock:
             if self.scene is None:
-                raise InputError(self.error or "no valid scene is held", file=self.path)
+                raise self._no_scene()
             scene = self.scene
             takes = self.takes(scene)
             up = "z" if scene.up == 2 else "y"
@@ -340,7 +447,7 @@ class Session:
                     raise InputError(f"no frame given for performer '{n}'", file=self.path,
                                      where="POST /api/relation frames")
                 f = frames[n]
-                if isinstance(f, bool) or not isinstance(f, int | float) or not math.isfinite(f):
+                if limits.number_problem(f):   # NaN, a 309-digit integer: refused
                     raise InputError(f"the frame of performer '{n}' must be a number",
                                      file=self.path, where="POST /api/relation frames")
                 p = by_name[n]

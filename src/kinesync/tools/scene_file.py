@@ -205,6 +205,11 @@ def _same(a: Any, b: Any) -> bool:
     return type(a) is type(b) and a == b
 
 
+def same(a: Any, b: Any) -> bool:
+    """Are two scenes' tables the same values (numbers by value, a bool no number)?"""
+    return _same(a, b)
+
+
 def _like(new: Any, old: Any) -> Any:
     """``new`` with the number types of ``old`` where they agree in value (a float stays a
     float when the page sends 2 for 2.0)."""
