@@ -146,12 +146,16 @@ def resolve_relations(scene: Scene, takes: Sequence[Take], loaded: Sequence[Take
             else:
                 assert r.contact is not None
                 fp, fq = ev.frame(r.between[0]), ev.frame(r.between[1])
-                a = horizontal(joint_positions(takes[p], loaded[p], scene.performers[p].place,
-                                               r.contact[0], np.array([fp]))[0]
-                               - takes[p].root[fp], up)
-                b = horizontal(joint_positions(takes[q], loaded[q], scene.performers[q].place,
-                                               r.contact[1], np.array([fq]))[0]
-                               - takes[q].root[fq], up)
+                try:
+                    ja = joint_positions(takes[p], loaded[p], scene.performers[p].place,
+                                         r.contact[0], np.array([fp]))[0]
+                    jb = joint_positions(takes[q], loaded[q], scene.performers[q].place,
+                                         r.contact[1], np.array([fq]))[0]
+                except InputError as x:      # named by the scene key of the contact
+                    raise InputError(f"{ev.title}: {x.message}", file=scene.path,
+                                     where=_rel_where(ev, j), hint=x.hint) from None
+                a = horizontal(ja - takes[p].root[fp], up)
+                b = horizontal(jb - takes[q].root[fq], up)
                 got = rel_m.contact_offset(a, b, r.gap, directions.get((e, j)))
                 if got is None:
                     raise InputError(
