@@ -486,8 +486,8 @@ def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.nda
                                      shift[sel], take.up, params)
 
 
-def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene
-            ) -> clearance.Figure:
+def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene,
+            reach: _Reaches | None = None) -> clearance.Figure:
     """The performer's capsules for the path's pull (``method.clearance.Figure``: built for
     the frames it looks at), placed as :func:`_bodies` places them, without displacement."""
     if take.skeleton is None:
@@ -495,7 +495,38 @@ def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene
                                    take.up)
     sk = take.skeleton
     return clearance.skeleton_figure(sk.positions, sk.node_names, parent_indices(sk.bvh.nodes),
-                                     yaw, shift, take.up, scene.clearance)
+                                     yaw, shift, take.up, scene.clearance,
+                                     reach=None if reach is None else reach(take),
+                                     joints=None if reach is None else reach.joints(take))
+
+
+class _Reaches:
+    """A skeleton's capsule reach per frame (``clearance.skeleton_reach``) and the joints its
+    capsules use (``clearance.skeleton_joints``): the same for every performer of its take
+    and every view, so worked out once per compose."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self.by_skeleton: dict[int, tuple[object, np.ndarray, np.ndarray]] = {}
+
+    def _of(self, take: Take) -> tuple[object, np.ndarray, np.ndarray]:
+        sk = take.skeleton
+        assert sk is not None
+        got = self.by_skeleton.get(id(sk))
+        if got is None:
+            parents = parent_indices(sk.bvh.nodes)
+            got = (sk, clearance.skeleton_reach(sk.positions, sk.node_names, parents, take.up,
+                                                self.scene.clearance),
+                   clearance.skeleton_joints(sk.positions, sk.node_names, parents,
+                                             self.scene.clearance))
+            self.by_skeleton[id(sk)] = got
+        return got
+
+    def __call__(self, take: Take) -> np.ndarray:
+        return self._of(take)[1]
+
+    def joints(self, take: Take) -> np.ndarray:
+        return self._of(take)[2]
 
 
 def _measured_frames(n: int) -> np.ndarray:
@@ -503,29 +534,49 @@ def _measured_frames(n: int) -> np.ndarray:
     more than ``clearance.MEASURE_SAMPLES`` frames every k-th and the last: the report
     samples the timeline no finer)."""
     k = max(1, -(-n // clearance.MEASURE_SAMPLES))
+    if k == 1:
+        return np.arange(n)
     return np.unique(np.r_[np.arange(0, n, k), n - 1])
 
 
 def measure_clearance(scene: Scene, results: Sequence[PerformerResult],
-                      tm: timing.EventTiming, apart: clearance.Apart | None
-                      ) -> dict[str, object]:
+                      tm: timing.EventTiming, apart: clearance.Apart | None,
+                      reach: _Reaches | None = None) -> dict[str, object]:
     """The clearance report (``method.clearance.measure``) of the composition and of the
     unedited scene, per segment of the scene (:func:`kinesync.method.timing.scene_segments`),
-    with what the path's clearance term did (``apart``)."""
+    with what the path's clearance term did (``apart``). Each performer is a figure whose
+    capsules are built only where a pair that comes near is measured."""
     out: dict[str, object] = {}
     for which in ("after", "before"):
         edits = [getattr(r, which) for r in results]
         keys = (timing.scene_segments(tm.event_times) if which == "after"
                 else timing.scene_segments(before_event_times(scene, results)))
         frames = [_measured_frames(len(e.frame_times)) for e in edits]
-        bodies = [_bodies(r.take, e.yaw, e.shift, e.displacement, scene, f)
-                  for r, e, f in zip(results, edits, frames, strict=True)]
-        out[which] = clearance.measure(scene.names, bodies,
+        figures = [_measured_figure(r.take, e, scene, f, reach)
+                   for r, e, f in zip(results, edits, frames, strict=True)]
+        out[which] = clearance.measure(scene.names, figures,
                                        [e.frame_times[f] for e, f in zip(edits, frames,
                                                                          strict=True)],
-                                       keys, scene.output_fps, scene.clearance)
+                                       keys, scene.output_fps, scene.clearance, up=scene.up)
     out["apart"] = None if apart is None else apart.as_dict()
     return out
+
+
+def _measured_figure(take: Take, edit: Edit, scene: Scene, frames: np.ndarray,
+                     reach: _Reaches | None = None) -> clearance.Figure:
+    """The performer's capsules under ``edit`` at its measured source ``frames``, as a
+    figure (built when a pair looks at them), placed as :func:`_bodies` places them."""
+    if take.skeleton is None:
+        return clearance.Figure.of(_bodies(take, edit.yaw, edit.shift, edit.displacement,
+                                           scene, frames), scene.up)
+    sk = take.skeleton
+    every = len(frames) == take.n_frames     # no copy of the take's arrays for all of them
+    pick = (lambda a: a) if every else (lambda a: a[frames])
+    return clearance.skeleton_figure(pick(sk.positions), sk.node_names,
+                                     parent_indices(sk.bvh.nodes), pick(edit.yaw),
+                                     pick(edit.shift), scene.up, scene.clearance,
+                                     reach=None if reach is None else pick(reach(take)),
+                                     joints=None if reach is None else pick(reach.joints(take)))
 
 
 def before_event_times(scene: Scene, results: Sequence[PerformerResult]) -> np.ndarray:
@@ -627,10 +678,11 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
                              hint="lower path.hold or raise path.gamma") from None
 
     disps = [solve(i) for i in range(len(takes))]
+    reach = _Reaches(scene)
     apart = None
     if scene.path_params.clearance:   # beyond the paper: bodies kept apart (eq. 18-19)
         figures = [_figure(t, *frame_transforms(t, np.zeros_like(t.root), loaded[i],
-                                                scene.performers[i].place), scene)
+                                                scene.performers[i].place), scene, reach)
                    for i, t in enumerate(takes)]
         disps, apart = clearance.keep_apart(
             scene.names, figures, times, [t.keyframes for t in takes], disps,
@@ -659,6 +711,6 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
                     performers=tuple(results), orientation=fits,
                     relation_residual=layout_residual,
                     relations=tuple(r for rows in resolved for r in rows),
-                    clearance=measure_clearance(scene, results, tm, apart))
+                    clearance=measure_clearance(scene, results, tm, apart, reach))
     say("evaluation")
     return dataclasses.replace(result, metrics=measure(result))

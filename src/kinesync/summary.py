@@ -194,7 +194,9 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
         torso = any("torso" in k.split("|") or "body" in k.split("|")
                     for k, v in parts.items() if v > warn)
         said = _parts_said(a, b, parts, warn) or [f"by up to {pair['max_depth_m'] * 100:.0f} cm"]
-        n_keys = len(pair["segments"])
+        # the scene's segments (a pair lists those where it came near; an older report
+        # lists every one)
+        n_keys = int(c["after"].get("n_segments") or len(pair["segments"]))
         around = sorted({k for s in segs for k in (s, s + 1) if k <= n_keys})
         key_rows = {kr["index"]: kr for kr in pair.get("keyframes") or []}
         if not key_rows:   # an older report: the relations' depth the pull saw

@@ -305,7 +305,8 @@ def test_track_scan_over_face_lines_finds_every_later_vertex(parts, last) -> Non
 # ---------------------------------------------------------------- kinesync kernels
 
 def test_the_workload_imports_only_the_codecs() -> None:
-    """``kinesync kernels --build`` runs the codecs, never the pipeline above them."""
+    """``kinesync kernels --build`` runs the codecs and the capsule kernels of the clearance
+    measure, never the pipeline above them."""
     tree = ast.parse((PACKAGE / "tools" / "kernels.py").read_text(encoding="utf-8"))
     names = set()
     for node in ast.walk(tree):
@@ -314,7 +315,8 @@ def test_the_workload_imports_only_the_codecs() -> None:
         elif isinstance(node, ast.Import):
             names.update(a.name for a in node.names)
     ours = {n for n in names if n.split(".")[0] == "kinesync"}
-    assert ours and all(n.startswith("kinesync.io") or n == "kinesync.errors" for n in ours)
+    assert ours and all(n.startswith("kinesync.io") or n in ("kinesync.errors", "kinesync.method")
+                        for n in ours)
 
 
 def test_the_kernels_command_reports_the_cache(capsys) -> None:

@@ -188,14 +188,23 @@ def _relation_error(res) -> float:
     return worst
 
 
+def segment(pair: dict, k: int) -> dict:
+    """Segment k (1-based) of a pair's clearance report; a segment where the pair never came
+    within ``near_m`` is not listed: then no overlap, no closest approach."""
+    got = [s for s in pair["segments"] if s["index"] == k]
+    return got[0] if got else {"index": k, "min_distance_m": None, "overlap_frames": [],
+                               "max_depth_m": 0.0, "torso_max_depth_m": 0.0,
+                               "parts_depth_m": {}}
+
+
 def test_walking_through_each_other_is_separated(tmp_path):
     """Without clearance the torsos pass through each other between keyframes 2 and 3; with
     it they stay apart (no deeper than contact), the relations still hold to 1e-9 m and
     the vertical of every root is as captured."""
     off = compose(load_scene(_crossing_scene(tmp_path, False)))
     on = compose(load_scene(_crossing_scene(tmp_path, True)))
-    deep_off = off.clearance["after"]["pairs"]["A|B"]["segments"][1]["torso_max_depth_m"]
-    deep_on = on.clearance["after"]["pairs"]["A|B"]["segments"][1]["torso_max_depth_m"]
+    deep_off = segment(off.clearance["after"]["pairs"]["A|B"], 2)["torso_max_depth_m"]
+    deep_on = segment(on.clearance["after"]["pairs"]["A|B"], 2)["torso_max_depth_m"]
     assert deep_off > 0.1
     assert deep_on <= cl.CONTACT + 2 * cl.TOLERANCE
     assert on.clearance["apart"]["pulled_frames"]["A"] > 0
@@ -271,7 +280,7 @@ def test_report_and_folder_carry_the_clearance(tmp_path):
     out = write_result(res, tmp_path / "out")
     rep = json.loads((out / "report.json").read_text())
     pair = rep["clearance"]["after"]["pairs"]["A|B"]
-    seg = pair["segments"][1]
+    seg = segment(pair, 2)
     assert seg["torso_max_depth_m"] > 0.1 and seg["overlap_frames"]
     first, last = seg["overlap_frames"][0]
     assert all(pair["distance_m"][f] < 0 for f in range(first, last + 1))
@@ -530,6 +539,7 @@ def test_a_long_timeline_is_measured_every_kth_frame(tmp_path, monkeypatch):
     pf, pc = full["pairs"]["A|B"], coarse["pairs"]["A|B"]
     assert len(pc["distance_m"]) == -(-full["frames"] // k)
     assert pc["distance_m"] == pf["distance_m"][::k]
+    assert [s["index"] for s in pf["segments"]] == [s["index"] for s in pc["segments"]]
     for sf, sc in zip(pf["segments"], pc["segments"], strict=True):
         covered = {f for a, b in sc["overlap_frames"] for f in range(a, b + 1)}
         sampled = {f for a, b in sf["overlap_frames"] for f in range(a, b + 1) if f % k == 0}
@@ -569,10 +579,10 @@ def test_the_measure_reports_parts_and_keyframes(tmp_path):
     assert parts["torso|torso"] == pytest.approx(pair["torso_max_depth_m"], abs=1e-5)
     assert max(parts.values()) == pytest.approx(pair["max_depth_m"], abs=1e-5)
     assert {"leg|torso", "torso|leg"} <= set(parts)
-    assert pair["segments"][1]["parts_depth_m"] == parts and not pair["segments"][0][
-        "parts_depth_m"]
-    assert [k["index"] for k in pair["keyframes"]] == [1, 2, 3]
-    assert all(k["max_depth_m"] == 0.0 and not k["parts_depth_m"] for k in pair["keyframes"])
+    assert segment(pair, 2)["parts_depth_m"] == parts
+    assert not segment(pair, 1)["parts_depth_m"]
+    assert pair["keyframes"] == []     # a keyframe is listed where its bodies overlap
+    assert res.clearance["after"]["n_segments"] == 3
 
 
 def _warned(parts: dict[str, float], keys: list[dict], on: bool = True, pinned: int = 0):

@@ -142,20 +142,91 @@ def skeleton_bodies(positions: np.ndarray, node_names: Sequence[str], parents: S
     """Capsules on the bones of a skeleton whose joints ``positions`` (N, J, 3) land at
     ``R_up(yaw_i) x + shift_i`` (the Edit's transform, here without the path's
     displacement)."""
-    from ..geometry import yaw_matrices
+    return _Bones.of(node_names, parents, params).bodies(positions, yaw, shift, up)
 
-    pa, ch, rad, parts = bones(node_names, parents, params)
-    used, inv = np.unique(np.concatenate([pa, ch]).astype(np.int64), return_inverse=True)
-    pos = np.asarray(positions, dtype=float)[:, used]          # only the bones' joints
-    yaw = np.asarray(yaw, dtype=float)
-    if len(yaw) and np.all(yaw == yaw[0]):                     # a rigid turn: one product
-        world = pos @ yaw_matrices(yaw[:1], up)[0].T
-    else:
-        world = np.matmul(pos, yaw_matrices(yaw, up).transpose(0, 2, 1))
-    world += np.asarray(shift, dtype=float)[:, None, :]
-    torso = np.array([q == "torso" for q in parts], dtype=bool)
-    ia, ib = inv[: len(pa)], inv[len(pa):]
-    return Bodies(world[:, ia], world[:, ib], rad, torso, parts)
+
+@dataclass(frozen=True)
+class _Bones:
+    """A skeleton's capsules as indices (:func:`bones`), worked out once: the joints they
+    use and, per capsule, the index of its two ends among those joints."""
+
+    used: np.ndarray
+    ia: np.ndarray
+    ib: np.ndarray
+    radius: np.ndarray
+    torso: np.ndarray
+    parts: tuple[str, ...]
+
+    pa: np.ndarray
+    ch: np.ndarray
+
+    @classmethod
+    def of(cls, node_names: Sequence[str], parents: Sequence[int], params: ClearanceParams
+           ) -> _Bones:
+        """The capsules of a skeleton (worked out once per skeleton and radii)."""
+        key = (tuple(node_names), tuple(int(p) for p in parents),
+               tuple(sorted(params.radii.items())))
+        got = _BONES.get(key)
+        if got is None:
+            pa, ch, rad, parts = bones(node_names, parents, params)
+            used, inv = np.unique(np.concatenate([pa, ch]).astype(np.int64),
+                                  return_inverse=True)
+            torso = np.array([q == "torso" for q in parts], dtype=bool)
+            got = cls(used, inv[: len(pa)], inv[len(pa):], rad, torso, parts, pa, ch)
+            if len(_BONES) > 64:
+                _BONES.clear()
+            _BONES[key] = got
+        return got
+
+    def world(self, positions: np.ndarray, yaw: np.ndarray, shift: np.ndarray, up: int,
+              chosen: bool = False) -> np.ndarray:
+        """The bones' joints (N, J', 3) at ``R_up(yaw_i) x + shift_i`` (``chosen``: the
+        positions are those joints already)."""
+        from ..geometry import yaw_matrices
+
+        pos = np.asarray(positions, dtype=float)
+        if not chosen:
+            pos = pos[:, self.used]                                 # only the bones' joints
+        yaw = np.asarray(yaw, dtype=float)
+        if len(yaw) and np.all(yaw == yaw[0]):                      # a rigid turn: one product
+            world = pos @ yaw_matrices(yaw[:1], up)[0].T
+        else:
+            world = np.matmul(pos, yaw_matrices(yaw, up).transpose(0, 2, 1))
+        world += np.asarray(shift, dtype=float)[:, None, :]
+        return world
+
+    def bodies(self, positions: np.ndarray, yaw: np.ndarray, shift: np.ndarray, up: int
+               ) -> Bodies:
+        return self.of_joints(self.world(positions, yaw, shift, up))
+
+    def of_joints(self, world: np.ndarray) -> Bodies:
+        """The capsules whose ends are the joints ``world`` (N, J', 3)."""
+        return Bodies(world[:, self.ia], world[:, self.ib], self.radius, self.torso,
+                      self.parts)
+
+    def reach(self, positions: np.ndarray, up: int) -> np.ndarray:
+        """(N, 2) the horizontal distance from the root joint within which every capsule
+        (column 0) and every torso capsule (column 1; -inf without one) lies, radius
+        included: a turn about the up axis keeps it. One pass over the joints per ground
+        axis."""
+        pos = np.asarray(positions, dtype=float)
+        g = ground_axes(up)
+        out = np.full((len(pos), 2), -np.inf)
+        cols = [(col, np.unique(np.concatenate([self.pa[sel], self.ch[sel]])),
+                 float(self.radius[sel].max()))
+                for col, sel in ((0, np.ones(len(self.pa), dtype=bool)), (1, self.torso))
+                if sel.any()]
+        for f0 in range(0, len(pos), _REACH_CHUNK):    # chunks that stay in the cache
+            p = pos[f0: f0 + _REACH_CHUNK]
+            x = p[:, :, g[0]] - p[:, :1, g[0]]
+            z = p[:, :, g[1]] - p[:, :1, g[1]]
+            r2 = x * x + z * z
+            for col, used, r in cols:
+                out[f0: f0 + _REACH_CHUNK, col] = np.sqrt(r2[:, used].max(axis=1)) + r
+        return out
+
+
+_BONES: dict[tuple[object, ...], _Bones] = {}
 
 
 def column_bodies(root: np.ndarray, bottom: np.ndarray, up: int, params: ClearanceParams,
@@ -264,9 +335,8 @@ def part_classes(bodies: Bodies) -> np.ndarray:
 def clearances(x: Bodies, y: Bodies) -> tuple[np.ndarray, np.ndarray]:
     """Clearance (M,) of any capsules and of torso capsules of two performers at the same M
     instants; NaN where either is absent (or has no torso). Exact, with the work bounded:
-    per frame and capsule pair, the midpoint distance gives an upper bound of the segment
-    distance and, less both half-lengths, a lower bound; only the pairs whose lower bound
-    is within the frame's smallest upper bound are measured exactly."""
+    per instant, a pair of capsules whose boxes lie farther apart than the closest pair
+    found so far is not measured (:mod:`kinesync.method.capsules`)."""
     d, dt, _ = _clearances(x, y, False)
     return d, dt
 
@@ -283,48 +353,28 @@ def part_clearances(x: Bodies, y: Bodies) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def _clearances(x: Bodies, y: Bodies, parts: bool
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The compiled measure (:func:`kinesync.method.capsules.pair_clearances`): per instant,
+    a capsule pair is measured exactly only where the two segments' boxes (with the radii)
+    come no farther apart than the closest pair found so far, or may overlap."""
+    from .capsules import pair_clearances
+
     m = x.a.shape[0]
-    nx, ny = len(x.radius), len(y.radius)
-    pair_torso = x.torso[:, None] & y.torso[None, :]
-    rad = x.radius[:, None] + y.radius[None, :]
-    d_all = np.full(m, np.inf)
-    d_torso = np.full(m, np.inf)
     nc = len(CLASSES)
-    by_part = np.zeros((m, nc, nc)) if parts else None
-    cls_x, cls_y = part_classes(x), part_classes(y)
-    if nx and ny:
-        mx, my = 0.5 * (x.a + x.b), 0.5 * (y.a + y.b)
-        hx = 0.5 * np.linalg.norm(x.b - x.a, axis=-1)
-        hy = 0.5 * np.linalg.norm(y.b - y.a, axis=-1)
-        step = max(1, _CHUNK // (nx * ny))
-        for f0 in range(0, m, step):
-            sl = slice(f0, min(m, f0 + step))
-            cd = np.linalg.norm(mx[sl, :, None] - my[sl, None], axis=-1)     # (f, Bx, By)
-            ub = cd - rad
-            lb = ub - hx[sl, :, None] - hy[sl, None, :]
-            with np.errstate(invalid="ignore"):
-                best = np.nanmin(np.where(np.isfinite(ub), ub, np.inf), axis=(1, 2))
-                ubt = np.where(pair_torso & np.isfinite(ub), ub, np.inf)
-                best_t = ubt.min(axis=(1, 2))
-                cand = (lb <= best[:, None, None]) | (pair_torso
-                                                      & (lb <= best_t[:, None, None]))
-                if parts:
-                    cand |= lb < 0.0
-            fi, i, j = np.nonzero(cand)
-            if fi.size == 0:
-                continue
-            f = fi + f0
-            cx, cy = segment_closest(x.a[f, i], x.b[f, i], y.a[f, j], y.b[f, j])
-            dist = np.linalg.norm(cx - cy, axis=-1) - rad[i, j]
-            np.minimum.at(d_all, f, dist)
-            t = pair_torso[i, j]
-            np.minimum.at(d_torso, f[t], dist[t])
-            if by_part is not None:
-                o = dist < 0.0
-                np.minimum.at(by_part, (f[o], cls_x[i[o]], cls_y[j[o]]), dist[o])
-    d_all[~np.isfinite(d_all)] = np.nan
-    d_torso[~np.isfinite(d_torso)] = np.nan
-    return d_all, d_torso, by_part
+    d_all = np.empty(m)
+    d_torso = np.empty(m)
+    by_part = np.zeros((m, nc, nc) if parts else (0, nc, nc))
+    pair_clearances(_kernel_array(x.a), _kernel_array(x.b), _kernel_array(x.radius),
+                    _kernel_array(x.torso, np.bool_), part_classes(x),
+                    _kernel_array(y.a), _kernel_array(y.b), _kernel_array(y.radius),
+                    _kernel_array(y.torso, np.bool_), part_classes(y),
+                    bool(parts), d_all, d_torso, by_part)
+    return d_all, d_torso, by_part if parts else None
+
+
+def _kernel_array(a: np.ndarray, dtype: Any = np.float64) -> np.ndarray:
+    """``a`` as the kernels take it: C-contiguous and writable (one set of compiled types;
+    a copy only where it is not so already)."""
+    return np.require(a, dtype=dtype, requirements=["C", "W"])
 
 
 # ------------------------------------------------------------------------------------------
@@ -352,9 +402,109 @@ def pair_names(names: Sequence[str]) -> list[tuple[int, int]]:
     return [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))]
 
 
-def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequence[np.ndarray],
-            keyframe_times: np.ndarray, fps: float, params: ClearanceParams,
-            ) -> dict[str, Any]:
+#: Two performers whose bodies never come this near (m) are not measured pair by pair: the
+#: broad phase (:mod:`kinesync.method.broad`) shows they cannot, and the report names them
+#: (``never_near``).
+NEAR_M = 0.5
+
+
+def figure_at_times(fig: Figure, frame_times: np.ndarray, t: np.ndarray) -> Bodies:
+    """:func:`at_times` of a :class:`Figure`: the capsules at output times ``t`` (M,),
+    built only at the source frames around them (the same numbers as :func:`at_times` of
+    the figure's capsules at every frame)."""
+    from ..timeline import source_frames_at
+
+    s = source_frames_at(np.asarray(frame_times, dtype=float), np.asarray(t, dtype=float))
+    n = len(frame_times)
+    ok = np.isfinite(s)
+    sc = np.clip(s[ok], 0, n - 1)
+    i0 = np.floor(sc).astype(np.int64)
+    i1 = np.minimum(i0 + 1, n - 1)
+    b = fig.blend(i0, i1, sc - i0)
+    if ok.all():
+        return b
+    shape = (len(s),) + b.a.shape[1:]
+    a, e = np.full(shape, np.nan), np.full(shape, np.nan)
+    a[ok], e[ok] = b.a, b.b
+    return Bodies(a, e, b.radius, b.torso, b.parts)
+
+
+def _part_depths(depth: np.ndarray) -> list[dict[str, float]]:
+    """{"arm|torso": m} of the overlaps deeper than :data:`TOUCH` per row of ``depth``
+    (R, C, C), rounded to 10 µm."""
+    out: list[dict[str, float]] = [{} for _ in range(len(depth))]
+    r, a, b = np.nonzero(depth > TOUCH)
+    vals = np.round(depth[r, a, b], 5).tolist()
+    for k, (ri, ai, bi) in enumerate(zip(r.tolist(), a.tolist(), b.tolist(), strict=True)):
+        out[ri][f"{CLASSES[ai]}|{CLASSES[bi]}"] = vals[k]
+    return out
+
+
+def _listed(v: np.ndarray) -> list[float | None]:
+    """A series rounded to 10 µm, None where it is not finite."""
+    out: list[float | None] = np.round(np.where(np.isfinite(v), v, 0.0), 5).tolist()
+    for k in np.flatnonzero(~np.isfinite(v)).tolist():
+        out[k] = None
+    return out
+
+
+def _segment_rows(d: np.ndarray, dt: np.ndarray, depth_p: np.ndarray, seg_of: np.ndarray,
+                  n_seg: int, step: int, n_out: int, near_m: float) -> list[dict[str, Any]]:
+    """Per segment of the scene (the samples ``seg_of`` (M,), nondecreasing, says which
+    each is in) where the pair comes nearer than ``near_m``, over the samples where both
+    play: the closest approach and its output frame, the output frames deeper than
+    :data:`TOUCH` (runs of the samples where both play), the deepest overlap of any part,
+    of the torsos and per part class. One pass over the samples for all segments."""
+    idx = np.flatnonzero(np.isfinite(d))
+    sc = seg_of[idx]
+    dc = d[idx]
+    seg = np.arange(n_seg)
+    lo = np.searchsorted(sc, seg, side="left")
+    hi = np.searchsorted(sc, seg, side="right")
+    full = np.flatnonzero(hi > lo)
+    starts = lo[full]
+    rows: list[dict[str, Any]] = []
+    if not full.size:
+        return rows
+    lens = hi[full] - lo[full]
+    mins = np.minimum.reduceat(dc, starts)
+    at_min = np.flatnonzero(dc == np.repeat(mins, lens))
+    first = at_min[np.unique(np.searchsorted(starts, at_min, side="right") - 1,
+                             return_index=True)[1]]
+    tc = dt[idx]
+    tmin = np.minimum.reduceat(np.where(np.isfinite(tc), tc, np.inf), starts)
+    parts = _part_depths(np.maximum.reduceat(depth_p[idx], starts, axis=0))
+    # the runs of overlap, cut where a segment starts
+    over = dc < -TOUCH
+    cut = np.zeros(len(dc), dtype=bool)
+    cut[starts] = True
+    prev = np.r_[False, over[:-1]] & ~cut
+    nxt = np.r_[over[1:], False] & ~np.r_[cut[1:], True]
+    r0 = np.flatnonzero(over & ~prev)
+    r1 = np.flatnonzero(over & ~nxt)
+    spans: list[list[list[int]]] = [[] for _ in range(len(full))]
+    blk = np.searchsorted(starts, r0, side="right") - 1
+    for b_, a_, e_ in zip(blk.tolist(), idx[r0].tolist(), idx[r1].tolist(), strict=True):
+        spans[b_].append([a_ * step, min(n_out - 1, e_ * step + step - 1)])
+    mins_l = mins.tolist()
+    min_frames = (idx[first] * step).tolist()
+    tmin_l = tmin.tolist()
+    for b_, k in enumerate(full.tolist()):
+        m_ = mins_l[b_]
+        if not m_ < near_m:
+            continue
+        rows.append({"index": k + 1, "min_distance_m": m_, "min_frame": min_frames[b_],
+                   "overlap_frames": spans[b_], "max_depth_m": max(0.0, -m_),
+                   "torso_max_depth_m": max(0.0, -tmin_l[b_]) if tmin_l[b_] < np.inf
+                   else 0.0,
+                   "parts_depth_m": parts[b_]})
+    return rows
+
+
+def measure(names: Sequence[str], bodies: Sequence[Bodies | Figure],
+            frame_times: Sequence[np.ndarray], keyframe_times: np.ndarray, fps: float,
+            params: ClearanceParams, *, up: int = 1, near_m: float = NEAR_M,
+            exhaustive: bool = False) -> dict[str, Any]:
     """The clearance report over the composed timeline at the output rate: per pair
     ``"A|B"``, the clearance of any capsules and of torsos per output frame (``distance_m``,
     ``torso_distance_m``, NaN -> None where one does not play) and per segment (between
@@ -364,78 +514,84 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies], frame_times: Sequenc
     ``{"arm|torso": 0.12}``, the first performer's part first, those deeper than
     :data:`TOUCH`); and per keyframe (``keyframes``) the overlap at its instant, any part
     and per part class: what its relations put there. ``bodies`` are already displaced by
-    the edit."""
-    from ..timeline import output_times
+    the edit (a :class:`Figure` builds the capsules of the frames looked at only; ``up``
+    names the up axis of the figures made of given Bodies).
 
+    A crowd's report grows with the pairs that come near, not with the square of the
+    performers: only the pairs that may come within ``near_m`` of each other somewhere are
+    measured (the broad phase, :func:`kinesync.method.broad.near`, which never leaves out a
+    pair that comes that near), the others are named in ``never_near``; a pair lists only
+    the segments where it came within ``near_m`` (``n_segments``: how many the scene has)
+    and the keyframes where it overlaps. ``exhaustive`` measures every pair (the same
+    numbers on the pairs that come near)."""
+    from ..timeline import output_times
+    from . import broad
+
+    figs = [b if isinstance(b, Figure) else Figure.of(b, up) for b in bodies]
     t_out = output_times(max(float(ft[-1]) for ft in frame_times), fps)
     n_out = len(t_out)
     # every output frame up to MEASURE_SAMPLES of them; a longer timeline every k-th (the
     # lists below hold the samples, ``stride`` = step; frame ranges are in output frames)
     step = max(1, -(-n_out // MEASURE_SAMPLES))
     t = t_out[::step]
-
-    def out_span(a: int, b: int) -> list[int]:
-        return [a * step, min(n_out - 1, b * step + step - 1)]
-
-    at = [at_times(b, ft, t) for b, ft in zip(bodies, frame_times, strict=True)]
     kt = np.asarray(keyframe_times, dtype=float)
     seg_of = np.clip(np.searchsorted(kt, t + 1e-9, side="right") - 1, 0, len(kt) - 1)
-    at_keys = [at_times(b, ft, kt) for b, ft in zip(bodies, frame_times, strict=True)]
+    every = pair_names(names)
+    near = float(near_m)
+    if exhaustive:
+        pairs = every
+    else:
+        g = list(ground_axes(up))
+        pairs = broad.near(frame_times, [f.centre[:, g] for f in figs],
+                           [f.reach[:, 0] for f in figs], margin=near).pairs()
+    uses: dict[int, int] = {}
+    for i, j in pairs:
+        uses[i] = uses.get(i, 0) + 1
+        uses[j] = uses.get(j, 0) + 1
+    held: dict[int, tuple[Bodies, Bodies]] = {}     # a performer's samples, while needed
 
-    def by_part(depth: np.ndarray) -> dict[str, float]:
-        """{"arm|torso": m} of the deepest overlap per part class pair (C, C)."""
-        return {f"{CLASSES[a]}|{CLASSES[b]}": round(float(depth[a, b]), 5)
-                for a, b in zip(*np.nonzero(depth > TOUCH), strict=True)}
+    def sampled(p: int) -> tuple[Bodies, Bodies]:
+        if p not in held:
+            held[p] = (figure_at_times(figs[p], frame_times[p], t),
+                       figure_at_times(figs[p], frame_times[p], kt))
+        return held[p]
 
-    pairs: dict[str, Any] = {}
-    for i, j in pair_names(names):
-        d, dt, dp = part_clearances(at[i], at[j])
+    out_pairs: dict[str, Any] = {}
+    for i, j in pairs:
+        (at_i, key_i), (at_j, key_j) = sampled(i), sampled(j)
+        d, dt, dp = part_clearances(at_i, at_j)
         depth_p = np.maximum(0.0, -dp)                               # (M, C, C)
-        dk_all, _, dk_parts = part_clearances(at_keys[i], at_keys[j])
-        keys = [{"index": k + 1,
-                 "max_depth_m": float(max(0.0, -dk_all[k])) if np.isfinite(dk_all[k])
-                 else 0.0,
-                 "parts_depth_m": by_part(np.maximum(0.0, -dk_parts[k]))}
-                for k in range(len(kt))]
-        segs: list[dict[str, Any]] = []
-        for k in range(len(kt)):
-            sel = np.flatnonzero((seg_of == k) & np.isfinite(d))
-            if sel.size == 0:
-                segs.append({"index": k + 1, "min_distance_m": None, "overlap_frames": [],
-                             "max_depth_m": 0.0, "torso_max_depth_m": 0.0,
-                             "parts_depth_m": {}})
-                continue
-            dk, tk = d[sel], dt[sel]
-            over = dk < -TOUCH
-            spans = [out_span(int(sel[a]), int(sel[b])) for a, b in runs(over)]
-            ok_t = tk[np.isfinite(tk)]
-            segs.append({"index": k + 1, "min_distance_m": float(dk.min()),
-                         "min_frame": int(sel[np.argmin(dk)]) * step,
-                         "overlap_frames": spans,
-                         "max_depth_m": float(max(0.0, -dk.min())),
-                         "torso_max_depth_m": float(max(0.0, -ok_t.min())) if ok_t.size
-                         else 0.0,
-                         "parts_depth_m": by_part(depth_p[sel].max(axis=0))})
-
-        def listed(v: np.ndarray) -> list[float | None]:
-            return [None if not np.isfinite(x) else round(float(x), 5) for x in v]
-
+        dk_all, _, dk_parts = part_clearances(key_i, key_j)
+        key_parts = _part_depths(np.maximum(0.0, -dk_parts))
+        dk = np.where(np.isfinite(dk_all), np.maximum(0.0, -dk_all), 0.0).tolist()
+        keys = [{"index": k + 1, "max_depth_m": dk[k], "parts_depth_m": key_parts[k]}
+                for k in np.flatnonzero(np.asarray(dk) > 0.0).tolist()]
+        segs = _segment_rows(d, dt, depth_p, seg_of, len(kt), step, n_out, near)
         fin = d[np.isfinite(d)]
         fint = dt[np.isfinite(dt)]
-        pairs[f"{names[i]}|{names[j]}"] = {
+        out_pairs[f"{names[i]}|{names[j]}"] = {
             "between": [names[i], names[j]],
             "min_distance_m": float(fin.min()) if fin.size else None,
             "max_depth_m": float(max(0.0, -fin.min())) if fin.size else 0.0,
             "torso_max_depth_m": float(max(0.0, -fint.min())) if fint.size else 0.0,
-            "parts_depth_m": by_part(depth_p.max(axis=0)) if len(depth_p) else {},
+            "parts_depth_m": _part_depths(depth_p.max(axis=0)[None])[0] if len(depth_p)
+            else {},
             "keyframes": keys,
             "segments": segs,
-            "distance_m": listed(d),
-            "torso_distance_m": listed(dt),
+            "distance_m": _listed(d),
+            "torso_distance_m": _listed(dt),
         }
+        for p in (i, j):
+            uses[p] -= 1
+            if not uses[p]:
+                del held[p]
+    near_keys = set(out_pairs)
     return {"fps": float(fps), "stride": step, "frames": n_out,
             "touch_m": TOUCH, "warn_depth_m": params.warn_depth,
-            "radii": {k: params.radius(k) for k in RADII}, "pairs": pairs}
+            "radii": {k: params.radius(k) for k in RADII},
+            "near_m": near, "n_segments": len(kt), "pairs": out_pairs,
+            "never_near": [f"{names[i]}|{names[j]}" for i, j in every
+                           if f"{names[i]}|{names[j]}" not in near_keys]}
 
 
 # ------------------------------------------------------------------------------------------
@@ -466,6 +622,26 @@ class Figure:
     centre: np.ndarray
     reach: np.ndarray
     build: Callable[[np.ndarray], Bodies]
+    #: blend(i0, i1, w, displacement): the capsules at (1 - w) frame i0 + w frame i1, each
+    #: frame displaced first (None: built and blended here)
+    blend_fn: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None],
+                       Bodies] | None = None
+
+    def blend(self, i0: np.ndarray, i1: np.ndarray, w: np.ndarray,
+              displacement: np.ndarray | None = None) -> Bodies:
+        """The capsules (M, B, 3) at the blends ``(1 - w) i0 + w i1`` of source frames,
+        each frame moved by its ``displacement`` (N, 3) first (linear between frames, as
+        :func:`at_times`)."""
+        if self.blend_fn is not None:
+            return self.blend_fn(i0, i1, w, displacement)
+        need, inv = np.unique(np.concatenate([i0, i1]), return_inverse=True)
+        b = self.build(need)
+        if displacement is not None:
+            b = b.moved(displacement[need])
+        k0, k1 = inv[: len(i0)], inv[len(i0):]
+        wf = w[:, None, None]
+        return Bodies((1.0 - wf) * b.a[k0] + wf * b.a[k1], (1.0 - wf) * b.b[k0] + wf * b.b[k1],
+                      b.radius, b.torso, b.parts)
 
     @classmethod
     def of(cls, bodies: Bodies, up: int) -> Figure:
@@ -490,29 +666,37 @@ class Figure:
 _REACH_CHUNK = 4096
 
 
+def skeleton_reach(positions: np.ndarray, node_names: Sequence[str],
+                   parents: Sequence[int], up: int, params: ClearanceParams) -> np.ndarray:
+    """A skeleton's :attr:`Figure.reach` (N, 2) at every frame of ``positions``: the same
+    however the take is turned or shifted, so performers of one take share it."""
+    return _Bones.of(node_names, parents, params).reach(positions, up)
+
+
+def skeleton_joints(positions: np.ndarray, node_names: Sequence[str],
+                    parents: Sequence[int], params: ClearanceParams) -> np.ndarray:
+    """The joints (N, J', 3) of ``positions`` that the capsules use, in their order: what
+    :func:`skeleton_figure` takes as ``joints`` (performers of one take share it)."""
+    return np.asarray(positions, dtype=float)[:, _Bones.of(node_names, parents, params).used]
+
+
 def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: Sequence[int],
-                    yaw: np.ndarray, shift: np.ndarray, up: int, params: ClearanceParams
+                    yaw: np.ndarray, shift: np.ndarray, up: int, params: ClearanceParams,
+                    reach: np.ndarray | None = None, joints: np.ndarray | None = None
                     ) -> Figure:
     """The :class:`Figure` of a skeleton (its capsules as :func:`skeleton_bodies` builds
     them, for the frames asked for): the centre is the root joint's place, the reach the
     farthest capsule joint from it on the ground plane plus the largest radius (a turn
-    about the up axis keeps it). One pass over the joints per ground axis."""
-    pa, ch, rad, parts = bones(node_names, parents, params)
+    about the up axis keeps it: :func:`skeleton_reach`, given as ``reach`` where known).
+    Its blends of two frames interpolate the bones' joints and then take the capsules'
+    ends from them (the same numbers as blending the ends)."""
+    capsules = _Bones.of(node_names, parents, params)
     pos = np.asarray(positions, dtype=float)
     yaw = np.asarray(yaw, dtype=float)
     shift = np.asarray(shift, dtype=float)
-    g = ground_axes(up)
-    reach = np.full((len(pos), 2), -np.inf)
-    torso = np.array([q == "torso" for q in parts], dtype=bool)
-    cols = [(col, np.unique(np.concatenate([pa[sel], ch[sel]])), float(rad[sel].max()))
-            for col, sel in ((0, np.ones(len(pa), dtype=bool)), (1, torso)) if sel.any()]
-    for f0 in range(0, len(pos), _REACH_CHUNK):    # chunks that stay in the cache
-        p = pos[f0: f0 + _REACH_CHUNK]
-        x = p[:, :, g[0]] - p[:, :1, g[0]]
-        z = p[:, :, g[1]] - p[:, :1, g[1]]
-        r2 = x * x + z * z
-        for col, used, r in cols:
-            reach[f0: f0 + _REACH_CHUNK, col] = np.sqrt(r2[:, used].max(axis=1)) + r
+    if reach is None:
+        reach = capsules.reach(pos, up)
+    used = pos[:, capsules.used] if joints is None else joints     # (N, J', 3)
     from ..geometry import yaw_matrices
 
     root = pos[:, 0]
@@ -523,10 +707,20 @@ def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: S
     centre = centre + shift
 
     def build(frames: np.ndarray) -> Bodies:
-        return skeleton_bodies(pos[frames], node_names, parents, yaw[frames], shift[frames],
-                               up, params)
+        return capsules.of_joints(capsules.world(used[frames], yaw[frames], shift[frames], up,
+                                                 chosen=True))
 
-    return Figure(centre, reach, build)
+    def blend(i0: np.ndarray, i1: np.ndarray, w: np.ndarray,
+              displacement: np.ndarray | None) -> Bodies:
+        need, inv = np.unique(np.concatenate([i0, i1]), return_inverse=True)
+        world = capsules.world(used[need], yaw[need], shift[need], up, chosen=True)
+        if displacement is not None:
+            world += displacement[need][:, None, :]
+        k0, k1 = inv[: len(i0)], inv[len(i0):]
+        wf = w[:, None, None]
+        return capsules.of_joints((1.0 - wf) * world[k0] + wf * world[k1])
+
+    return Figure(centre, reach, build, blend)
 
 
 def pulled_clearance(x: Bodies, y: Bodies, below: np.ndarray | float = 0.0
@@ -539,48 +733,23 @@ def pulled_clearance(x: Bodies, y: Bodies, below: np.ndarray | float = 0.0
     than a body; the together captures show limbs up to 18 cm into it). Limbs against
     limbs may touch and are not counted. Measured where it is below ``below`` (M,) (else
     +inf), with the closest points on x and on y (M, 3) and the capsules (M,) of the
-    closest pair (-1 where none); midpoint bounds pick the pairs measured exactly, as in
-    :func:`clearances`."""
+    closest pair (-1 where none); midpoint bounds pick the pairs measured exactly
+    (compiled: :func:`kinesync.method.capsules.pulled_pairs`)."""
+    from .capsules import pulled_pairs
+
     m = x.a.shape[0]
     best = np.full(m, np.inf)
     px = np.full((m, 3), np.nan)
     py = np.full((m, 3), np.nan)
     bx = np.full(m, -1, dtype=np.intp)
     by = np.full(m, -1, dtype=np.intp)
-    pi, pj = np.nonzero(x.torso[:, None] | y.torso[None, :])     # the pairs that count
-    if m == 0 or pi.size == 0:
+    if m == 0 or not (x.torso.any() or y.torso.any()):
         return best, px, py, bx, by
-    lim = np.broadcast_to(np.asarray(below, dtype=float), (m,))
-    # a limb against a torso counts from the limb's far side: it is in only when wholly in
-    both = x.torso[pi] & y.torso[pj]
-    rad = np.where(both, x.radius[pi] + y.radius[pj], np.abs(x.radius[pi] - y.radius[pj]))
-    mx, my = 0.5 * (x.a + x.b), 0.5 * (y.a + y.b)
-    hx = 0.5 * np.linalg.norm(x.b - x.a, axis=-1)
-    hy = 0.5 * np.linalg.norm(y.b - y.a, axis=-1)
-    step = max(1, _CHUNK // pi.size)
-    for f0 in range(0, m, step):
-        sl = slice(f0, min(m, f0 + step))
-        # the midpoints' distance less both half-lengths bounds the segments' from below:
-        # a pair is measured where that bound leaves it under the limit
-        reach = lim[sl, None] + rad + hx[sl][:, pi] + hy[sl][:, pj]         # (f, P)
-        dm = mx[sl][:, pi] - my[sl][:, pj]
-        with np.errstate(invalid="ignore"):
-            cand = (reach > 0.0) & ((dm * dm).sum(axis=-1) < reach * reach)
-        fi, q = np.nonzero(cand)
-        if fi.size == 0:
-            continue
-        f = fi + f0
-        i, j = pi[q], pj[q]
-        cx, cy = segment_closest(x.a[f, i], x.b[f, i], y.a[f, j], y.b[f, j])
-        dist = np.linalg.norm(cx - cy, axis=-1) - rad[q]
-        order = np.lexsort((dist, f))                 # per frame, the closest pair first
-        first = np.ones(order.size, dtype=bool)
-        first[1:] = f[order][1:] != f[order][:-1]
-        k = order[first]
-        keep = dist[k] < lim[f[k]]
-        k = k[keep]
-        best[f[k]], px[f[k]], py[f[k]] = dist[k], cx[k], cy[k]
-        bx[f[k]], by[f[k]] = i[k], j[k]
+    lim = np.array(np.broadcast_to(np.asarray(below, dtype=float), (m,)))
+    pulled_pairs(_kernel_array(x.a), _kernel_array(x.b), _kernel_array(x.radius),
+                 _kernel_array(x.torso, np.bool_), _kernel_array(y.a), _kernel_array(y.b),
+                 _kernel_array(y.radius), _kernel_array(y.torso, np.bool_), lim, best, px, py,
+                 bx, by)
     return best, px, py, bx, by
 
 
@@ -781,30 +950,47 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies | Figure],
         steps = None if planted is None else planted[p]
         groups.append(None if steps is None else _groups(steps))
     pinned = [_pinned(len(times[p]), keys[p], groups[p]) for p in range(n)]
-    pairs = pair_names(names)
+    from . import broad
+
     # the overlap the relations ask for at the knots of either performer, where both play
-    # (as placed: knots are fixed)
+    # (as placed, before any pull: knots are fixed); worked out for a pair when it first
+    # comes near, as the rest of its bookkeeping
+    disp0 = [d.copy() for d in disp]
     allow: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
     first_depth: dict[str, list[float]] = {}
-    for i, j in pairs:
+    sides: dict[tuple[int, int], tuple[_Side, _Side]] = {}
+    limit: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+
+    def meet(i: int, j: int) -> None:
         kt = np.unique(np.concatenate([times[i][keys[i]], times[j][keys[j]]]))
         si = source_frames_at(times[i], kt)
         sj = source_frames_at(times[j], kt)
         both = np.isfinite(si) & np.isfinite(sj)
         depth = np.zeros(len(kt))
         if both.any():
-            bi = _blend(figs[i], disp[i], si[both])
-            bj = _blend(figs[j], disp[j], sj[both])
+            bi = _blend(figs[i], disp0[i], si[both])
+            bj = _blend(figs[j], disp0[j], sj[both])
             d, *_ = pulled_clearance(bi, bj)
             depth[both] = np.where(np.isfinite(d) & (d < 0.0), -d, 0.0)
         allow[(i, j)] = (kt, depth)
         own = np.searchsorted(kt, times[i][keys[i]])
         first_depth[f"{names[i]}|{names[j]}"] = [float(x) for x in depth[own]]
-    sides = {(i, j): (_side(i, j, 1.0, times, figs), _side(j, i, -1.0, times, figs))
-             for i, j in pairs}
-    limit = {(i, j): tuple(-_allowance(allow[(i, j)][1], allow[(i, j)][0], times[s.me],
-                                       contact) - TOLERANCE for s in sides[(i, j)])
-             for i, j in pairs}
+        sides[(i, j)] = (_side(i, j, 1.0, times, figs), _side(j, i, -1.0, times, figs))
+        limit[(i, j)] = tuple(-_allowance(depth, kt, times[s.me], contact) - TOLERANCE
+                              for s in sides[(i, j)])
+
+    # the broad phase (method/broad.py): a pair whose boxes on the floor never meet in a
+    # window cannot reach into a torso (the pulled clearance is at least the discs' gap,
+    # and the limit is below zero), so only the pairs that meet are looked at; a
+    # performer's boxes are worked out again when its path changed
+    edges = broad.window_edges(times)
+    reach_all = [f.reach[:, 0] for f in figs]
+
+    def boxes_of(p: int) -> np.ndarray:
+        return broad.performer_boxes(times[p], figs[p].centre[:, g] + disp[p][:, g],
+                                     reach_all[p], edges)
+
+    boxes = np.stack([boxes_of(p) for p in range(n)], axis=1)
     left: dict[str, float] = {}
     left_parts: dict[str, dict[str, float]] = {}
     stuck = [np.zeros(len(ft), dtype=bool) for ft in times]
@@ -813,6 +999,7 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies | Figure],
     # elsewhere, less how far the roots have moved since (a frame is measured again only
     # where that bound falls below the limit)
     low: dict[tuple[int, int, int], np.ndarray] = {}
+    low_at: dict[tuple[int, int, int], int] = {}    # the round that last kept it up
     seen = [d.copy() for d in disp]
     nc = len(CLASSES)
     it = 0
@@ -823,15 +1010,19 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies | Figure],
         stuck = [np.zeros(len(ft), dtype=bool) for ft in times]
         went = [np.linalg.norm((d - s)[:, g], axis=1) for d, s in zip(disp, seen, strict=True)]
         seen = [d.copy() for d in disp]
-        for i, j in pairs:
+        _, pi, pj = broad.sweep_and_prune(boxes)
+        for i, j in sorted(set(zip(pi.tolist(), pj.tolist(), strict=True))):
+            if (i, j) not in sides:
+                meet(i, j)
             key = f"{names[i]}|{names[j]}"
             for side, below in zip(sides[(i, j)], limit[(i, j)], strict=True):
                 me, other = side.me, side.other
                 lk = (i, j, me)
-                if lk not in low:
+                if low_at.get(lk) != it - 1:     # new, or the pair was apart last round
                     low[lk] = _gap(figs, disp, side, g)
                 else:
                     low[lk] -= _moved(side, went)
+                low_at[lk] = it
                 rows = np.flatnonzero(side.live & (low[lk] < below))
                 if rows.size == 0:
                     continue
@@ -880,6 +1071,7 @@ def keep_apart(names: Sequence[str], bodies: Sequence[Bodies | Figure],
             weight[p][hit[p]] = PULL_WEIGHT
             target[p][hit[p]] = disp[p][hit[p]] + push[p][hit[p]]
             disp[p] = solve(p, weight[p], target[p])
+            boxes[:, p] = boxes_of(p)
     pulled = {names[p]: int((weight[p] > 0).sum()) for p in range(n)}
     return disp, Apart(iterations=it, pulled=pulled, left_m=left,
                        keyframe_depth_m=first_depth, left_parts=left_parts,
@@ -892,10 +1084,4 @@ def _blend(fig: Figure, disp: np.ndarray, s: np.ndarray) -> Bodies:
     n = len(fig.centre)
     i0 = np.clip(np.floor(s).astype(np.intp), 0, n - 1)
     i1 = np.minimum(i0 + 1, n - 1)
-    w = s - i0
-    need, inv = np.unique(np.concatenate([i0, i1]), return_inverse=True)
-    b = fig.build(need).moved(disp[need])
-    k0, k1 = inv[: len(s)], inv[len(s):]
-    wf = w[:, None, None]
-    return Bodies((1.0 - wf) * b.a[k0] + wf * b.a[k1], (1.0 - wf) * b.b[k0] + wf * b.b[k1],
-                  b.radius, b.torso, b.parts)
+    return fig.blend(i0, i1, s - i0, disp)

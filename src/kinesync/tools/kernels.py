@@ -15,7 +15,8 @@ The build:
    which ``kinesync kernels`` reads, and removes the folders of other kernel sources beside
    it that no process has written to for a day.
 
-The workload imports the codecs only (``kinesync.io``), never the pipeline.
+The workload imports the codecs (``kinesync.io``) and the capsule kernels of the clearance
+measure (``kinesync.method.capsules``), never the pipeline.
 """
 
 from __future__ import annotations
@@ -164,6 +165,27 @@ def _workload_rest(tmp: Path) -> None:
         write_bvh(tmp / "int.bvh", take, source_frames=np.arange(4.0), root_m=root,
                   yaw_rad=yaw, up=1, fps=30.0)
     read_bvh(tmp / "out.bvh")
+    _workload_capsules()
+
+
+def _workload_capsules() -> None:
+    """The clearance measure's kernels (``kinesync.method.capsules``) on two tiny bodies, in
+    the types the measure and the path's pull call them with."""
+    from kinesync.method import capsules
+
+    m, nx, ny, nc = 3, 2, 3, 5
+    rng = np.random.default_rng(0)
+    xa, xb = rng.normal(size=(m, nx, 3)), rng.normal(size=(m, nx, 3))
+    ya, yb = rng.normal(size=(m, ny, 3)), rng.normal(size=(m, ny, 3))
+    xr, yr = np.full(nx, 0.1), np.full(ny, 0.1)
+    xt, yt = np.array([True, False]), np.array([False, True, True])
+    xc, yc = np.zeros(nx, dtype=np.intp), np.zeros(ny, dtype=np.intp)
+    for parts in (True, False):
+        capsules.pair_clearances(xa, xb, xr, xt, xc, ya, yb, yr, yt, yc, parts, np.empty(m),
+                                 np.empty(m), np.zeros((m if parts else 0, nc, nc)))
+    capsules.pulled_pairs(xa, xb, xr, xt, ya, yb, yr, yt, np.zeros(m), np.full(m, np.inf),
+                          np.full((m, 3), np.nan), np.full((m, 3), np.nan),
+                          np.full(m, -1, dtype=np.intp), np.full(m, -1, dtype=np.intp))
 
 
 def _splat_ply(path: Path, n: int = 4) -> Path:
