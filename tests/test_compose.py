@@ -209,9 +209,39 @@ def test_first_performers_error_stops_the_other_loads(monkeypatch):
             threading.Event().wait(0.001)
         raise InputError("B's own error")
 
-    monkeypatch.setattr(comp, "load_take", fake_load)
+    monkeypatch.setattr("kinesync.take.read_source", fake_load)
     # the scene's files are stand-ins: skip the check that every named file exists
     monkeypatch.setattr("kinesync.scene.check_files", lambda scene: None)
     with pytest.raises(InputError, match="frame 3 is broken"):
         comp.compose(scene)
     assert len(b_ticks) < 200  # stopped within a few frames, not after 2000
+
+
+def test_performers_of_one_take_file_read_it_once(tmp_path, monkeypatch):
+    """Three performers, two of them playing one BVH (placed apart): the file is read once,
+    both share its skeleton, and each is placed as its own scene key says."""
+    import kinesync.take as take_module
+    from kinesync import load_scene
+    from kinesync.tools.scene_file import write_scene
+
+    from .inputs import tiny_bvh, tiny_performers
+
+    (tmp_path / "a.bvh").write_text(tiny_bvh(n=60))
+    (tmp_path / "b.bvh").write_text(tiny_bvh(n=60, seed=1))
+    a, b = tiny_performers()
+    c = dataclasses.replace(a, name="C", place={"translate": [0.0, 0.0, 3.0]})
+    path = write_scene(tmp_path / "scene.toml", [a, b, c],
+                       [{"keyframe": k, "between": ["A", q], "offset": off}
+                        for k in (2, 3) for q, off in (("B", [1.0, 0.0, 0.0]),
+                                                       ("C", [0.0, 0.0, 1.5]))])
+    reads = []
+    real = take_module.read_source
+    monkeypatch.setattr(take_module, "read_source",
+                        lambda spec, *x, **k: reads.append(spec.name) or real(spec, *x, **k))
+    res = compose(load_scene(path))
+    assert sorted(reads) == ["A", "B"]
+    pa, pc = res.performers[0], res.performers[2]
+    assert pa.take.skeleton is pc.take.skeleton
+    for k in (1, 2):
+        off = pc.edited_root[pc.take.keyframes[k]] - pa.edited_root[pa.take.keyframes[k]]
+        assert np.allclose(off[[0, 2]], [0.0, 1.5], atol=1e-9)

@@ -27,7 +27,7 @@ from .method import events as evm
 from .method import relations as rel_m
 from .result import PerformerResult, Result
 from .scene import PerformerSpec, Placement, Relation, Scene
-from .take import Take, load_take, turned, turned_varying
+from .take import Take, turned, turned_varying
 from .timeline import Edit
 
 #: The performer that eq. 4 keeps in place (the paper translates A and keeps B).
@@ -597,32 +597,41 @@ class _Stopped(Exception):
 
 def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | None,
                 ) -> list[Take]:
-    """Every performer's take, read two at a time (the BVH parse, the forward kinematics
-    and the mesh track run in numba kernels and file reads that release the GIL); the
-    first performer's error, in scene order, is the one raised, as soon as that performer
-    fails: the other loads stop at their next progress step (a mesh frame) instead of
-    reading their whole take first."""
+    """Every performer's take, each take file read once however many performers play it
+    (:func:`kinesync.take.source_key`), two at a time (the BVH parse, the forward
+    kinematics and the mesh track run in numba kernels and file reads that release the
+    GIL), then placed per performer; the first performer's error, in scene order, is the
+    one raised, as soon as that performer fails: the other loads stop at their next
+    progress step (a mesh frame) instead of reading their whole take first."""
     import os
     import threading
 
     from .parallel import map_jobs
     from .scene import check_files
+    from .take import placed_take, read_source, source_key
 
     check_files(scene)        # a missing file names its scene key
     stop = threading.Event()  # set by the map when a load fails
 
-    def one(spec: PerformerSpec) -> Take:
+    def one(spec: PerformerSpec) -> object:
         def tick(msg: str) -> None:
             if stop.is_set():
                 raise _Stopped
             say(msg)
 
         tick(f"loading {spec.name}")
-        return load_take(spec, scene.up, scene.base_dir, progress=tick, executor=executor)
+        return read_source(spec, scene.up, scene.base_dir, progress=tick, executor=executor)
 
     specs = list(scene.performers)
-    return map_jobs(one, specs, jobs=max(1, min(2, os.cpu_count() or 1)), stop=stop,
-                    what="takes")
+    keys = [source_key(s, scene.base_dir) for s in specs]
+    first: dict[tuple[object, ...], int] = {}
+    for i, k in enumerate(keys):
+        first.setdefault(k, i)
+    read = map_jobs(one, [specs[i] for i in first.values()],
+                    jobs=max(1, min(2, os.cpu_count() or 1)), stop=stop, what="takes")
+    sources = dict(zip(first, read, strict=True))
+    return [placed_take(s, sources[k], scene.up)  # type: ignore[arg-type]
+            for s, k in zip(specs, keys, strict=True)]
 
 
 def compose(scene: Scene, takes: Sequence[Take] | None = None,

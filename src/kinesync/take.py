@@ -172,12 +172,46 @@ def mesh_sequences(scene: Scene) -> list[list[Path]]:
             if s.mesh is not None]
 
 
+@dataclass(frozen=True)
+class Source:
+    """A take as read, before the scene places it: ``fps``, ``root`` (N, 3) and ``feet``
+    (N, F, 3) in metres in the file's axes, ``bottom`` (N,) the lowest point of a mesh
+    frame (None for a skeleton: its feet give it once placed), the skeleton and the frame
+    files. What performers that play one take file share (:func:`source_key`)."""
+
+    fps: float
+    root: np.ndarray
+    bottom: np.ndarray | None
+    feet: np.ndarray | None
+    foot_names: tuple[str, ...]
+    skeleton: BvhTake | None
+    mesh: MeshSequence | None
+
+
+def source_key(spec: PerformerSpec, base_dir: Path | None = None) -> tuple[object, ...]:
+    """What reading ``spec``'s take depends on (its files, units, trimmed frames, feet,
+    root and frame rate): performers with one key read the files once."""
+    base = Path(".") if base_dir is None else base_dir
+    bvh = None if spec.bvh is None else Path(spec.bvh).resolve()
+    return (bvh, spec.mesh, str(base.resolve()) if spec.mesh is not None else None,
+            spec.metres_per_unit, spec.trim_first, spec.feet, spec.root, spec.splat, spec.fps)
+
+
 def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
               progress: Callable[[str], None] | None = None, *,
               executor: object | None = None) -> Take:
     """Load one performer of a scene: skeleton (root and feet from the BVH) and/or mesh
     sequence (root = vertex centroid or bounding-box centre, paper §3.1). ``progress``
     receives a line of text while a long mesh sequence is read."""
+    return placed_take(spec, read_source(spec, up, base_dir, progress, executor=executor),
+                       up)
+
+
+def read_source(spec: PerformerSpec, up: int, base_dir: Path | None = None,
+                progress: Callable[[str], None] | None = None, *,
+                executor: object | None = None) -> Source:
+    """Read a performer's take (:func:`load_take` without the placement): once for every
+    performer of one :func:`source_key`."""
     skeleton = None
     feet = None
     foot_names: tuple[str, ...] = ()
@@ -240,6 +274,17 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
                 root = mesh_root
 
     assert root is not None and fps is not None
+    return Source(fps=float(fps), root=root, bottom=bottom, feet=feet, foot_names=foot_names,
+                  skeleton=skeleton, mesh=mesh)
+
+
+def placed_take(spec: PerformerSpec, source: Source, up: int) -> Take:
+    """The performer ``spec`` playing ``source`` (:func:`read_source`) as the scene places
+    it (paper Fig. 2): its roots, feet and lowest points turned and shifted."""
+    trim = spec.trim_first
+    root = source.root
+    feet = source.feet
+    bottom = source.bottom
     n = root.shape[0]
     src = spec.bvh if spec.bvh is not None else spec.mesh
     if n < 2:
@@ -263,8 +308,8 @@ def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
     _check_finite(root, "the root", src)
     _check_finite(bottom, "the lowest point", src)
     return Take(
-        name=spec.name, fps=float(fps), root=root, bottom=bottom,
+        name=spec.name, fps=source.fps, root=root, bottom=bottom,
         keyframes=np.asarray(spec.keyframes, dtype=np.int64), placement=spec.place, up=up,
-        feet=feet, foot_names=foot_names, skeleton=skeleton, mesh=mesh,
+        feet=feet, foot_names=source.foot_names, skeleton=source.skeleton, mesh=source.mesh,
         metres_per_unit=spec.metres_per_unit, floor=spec.floor,
     )

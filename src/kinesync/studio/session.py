@@ -66,6 +66,7 @@ class Session:
         self.data: dict[str, Any] = tomllib.loads(load_scene_text)
         self.lock = threading.RLock()
         self._takes: dict[Any, Take] = {}
+        self._sources_read: dict[Any, Any] = {}    # take files read (kinesync.take.Source)
         self.arrays: Any = None
         self._suggest: dict[str, Any] | None = None
         self.result: Result | None = None     # the last compose (what the page shows)
@@ -98,11 +99,21 @@ class Session:
 
     # ----------------------------------------------------------------- validation
     def _take(self, spec: Any, up: int, base: Path) -> Take:
-        """``load_take`` with a cache keyed by everything but the keyframes."""
+        """``load_take`` with a cache keyed by everything but the keyframes; the take files
+        themselves are read once for every performer that plays them
+        (:func:`kinesync.take.source_key`)."""
+        from ..take import placed_take, read_source, source_key
+
         key = (dataclasses.replace(spec, keyframes=(0,)), up, base)
         t = self._takes.get(key)
         if t is None:
-            t = load_take(dataclasses.replace(spec, keyframes=(0, 1)), up, base)
+            bare = dataclasses.replace(spec, keyframes=(0, 1))
+            skey = (source_key(spec, base), up)
+            src = self._sources_read.get(skey)
+            if src is None:
+                src = read_source(bare, up, base)
+                self._sources_read[skey] = src
+            t = placed_take(bare, src, up)
             self._takes[key] = t
         if spec.keyframes and spec.keyframes[-1] > t.n_frames - 1:
             load_take(spec, up, base)   # raises the CLI's message for this keyframe
