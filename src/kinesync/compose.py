@@ -125,15 +125,19 @@ def _rel_where(ev: object, j: int) -> str:
 
 
 def resolve_relations(scene: Scene, takes: Sequence[Take], loaded: Sequence[Take],
-                      directions: dict[tuple[int, int], np.ndarray | None]
+                      directions: dict[tuple[int, int], np.ndarray | None],
+                      events: Sequence[int] | None = None
                       ) -> list[list[ResolvedRelation]]:
-    """Every relation of every event as the root offset it asks (method/relations.py):
-    an offset as given, a distance along the placement's direction, a contact from its
-    joints' offsets in the takes' placed (turned) pose."""
+    """Every relation of every event (of ``events``, by index, where given) as the root
+    offset it asks (method/relations.py): an offset as given, a distance along the
+    placement's direction, a contact from its joints' offsets in the takes' placed
+    (turned) pose."""
     idx = {n: i for i, n in enumerate(scene.names)}
     up = scene.up
+    every = scene.all_events
     out: list[list[ResolvedRelation]] = []
-    for e, ev in enumerate(scene.all_events):
+    for e in (range(len(every)) if events is None else events):
+        ev = every[e]
         rows = []
         for j, r in enumerate(ev.relations):
             p, q = idx[r.between[0]], idx[r.between[1]]
@@ -165,23 +169,27 @@ def resolve_relations(scene: Scene, takes: Sequence[Take], loaded: Sequence[Take
     return out
 
 
-def event_layouts(resolved: list[list[ResolvedRelation]], scene: Scene
+def event_layouts(resolved: list[list[ResolvedRelation]], scene: Scene,
+                  events: Sequence[int] | None = None
                   ) -> tuple[list[dict[int, np.ndarray] | None], np.ndarray]:
     """Per event the positions of its performers relative to one another from its
     relations (``placement.relative_layout``: exact for a tree of relations, least
     squares for a cycle), None for a moment in time only; and the largest relation
-    residual per event (nonzero only for inconsistent relations)."""
+    residual per event (nonzero only for inconsistent relations). ``events``: the
+    indices of the events ``resolved`` holds, where not all."""
     idx = {n: i for i, n in enumerate(scene.names)}
+    every = scene.all_events
+    which = range(len(every)) if events is None else events
     layouts: list[dict[int, np.ndarray] | None] = []
     residual = np.zeros(len(resolved))
-    for e, (ev, rows) in enumerate(zip(scene.all_events, resolved, strict=True)):
+    for k, (e, rows) in enumerate(zip(which, resolved, strict=True)):
         if not rows:
             layouts.append(None)
             continue
-        who = [idx[n] for n in ev.names]
+        who = [idx[n] for n in every[e].names]
         local = {p: i for i, p in enumerate(who)}
         edges = [(local[r.p], local[r.q], r.offset) for r in rows]
-        x, residual[e] = placement.relative_layout(edges, len(who), 0)
+        x, residual[k] = placement.relative_layout(edges, len(who), 0)
         layouts.append({p: x[local[p]] for p in who})
     return layouts, residual
 
@@ -257,9 +265,9 @@ def orient_takes(scene: Scene, takes: list[Take], loaded: Sequence[Take],
     max_turn_deg = scene.max_turn_deg
     n = len(takes)
     pending = [q for q in range(1, n)]
+    resolved = resolve_relations(scene, out, loaded, directions)
+    layouts, _ = event_layouts(resolved, scene)
     while pending:
-        resolved = resolve_relations(scene, out, loaded, directions)
-        layouts, _ = event_layouts(resolved, scene)
         q = next((q for q in pending
                   if any(layouts[e] is not None and any(p in fitted for p in layouts[e] or {})
                          for e in knots[q].events.tolist())), None)
@@ -292,6 +300,12 @@ def orient_takes(scene: Scene, takes: list[Take], loaded: Sequence[Take],
         if scene.vary and t2.skeleton is not None and not t2.mesh_paths and js:
             t2 = _vary(scene, t, t2, theta, js, dst, fits)
         out[q] = t2
+        # only q's events see its turn: their relations and layouts again
+        mine = knots[q].events.tolist()
+        rows = resolve_relations(scene, out, loaded, directions, mine)
+        lays, _ = event_layouts(rows, scene, mine)
+        for e, r, lay in zip(mine, rows, lays, strict=True):
+            resolved[e], layouts[e] = r, lay
     return out, fits
 
 
