@@ -481,7 +481,10 @@ def cmd_new(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise InputError("the folder of --out does not exist", file=out, where="--out")
     data = new_scene_tables(list(args.takes), out.parent, names=args.names,
-                            units=args.units, fps=args.fps, up=args.up)
+                            units=args.units, fps=args.fps, up=args.up,
+                            least=1 if args.crowd else 2)
+    if args.crowd:
+        return _write_crowd(args, data, out)
     st = starter(data, out, out_dir=out.parent, n_max=args.max)
     from .plausibility import height_line
 
@@ -490,6 +493,35 @@ def cmd_new(args: argparse.Namespace) -> int:
     guessed = ", ".join(f"{p['name']}: {p['units']}" for p in data["performers"])
     print(f"\n{height_line(st.heights)}")
     print(f"starter scene written to {out} (up = {data['scene']['up']}; units {guessed})")
+    print(f"next: kinesync edit {out} --out result/ && kinesync view result/")
+    return 0
+
+
+def _write_crowd(args: argparse.Namespace, data: dict[str, Any], out: Path) -> int:
+    """``new --crowd N``: the crowd scene of :mod:`kinesync.tools.crowd` from the takes."""
+    from .tools import crowd
+    from .tools.scene_file import write_text
+
+    crowd.check_options(args.crowd, args.layout, args.spacing, args.meet, args.rounds)
+    takes = crowd.load_crowd_takes(data, out)
+    contact = None
+    if args.contact:
+        joints = [j.strip() for j in args.contact.split(",")]
+        if len(joints) != 2 or not all(joints):
+            raise InputError(f"two joints, one of each performer, not {args.contact!r}",
+                             where="--contact", hint="e.g. --contact rHand,lHand")
+        contact = (joints[0], joints[1])
+    tables = crowd.crowd_tables(data, takes, args.crowd, layout=args.layout,
+                                spacing=args.spacing, meet_m=args.meet, rounds=args.rounds,
+                                contact=contact, gap=args.gap, shared=args.shared)
+    n_events = len(tables.get("events", ())) or len(tables.get("relations", ()))
+    what = ("shared keyframes, every relation to the first" if args.shared
+            else f"{n_events} meetings of neighbours in {args.rounds} rounds")
+    comment = (f"kinesync new --crowd: {args.crowd} performers on a {args.layout} from "
+               f"{len(takes)} take{'s' if len(takes) != 1 else ''} ({what}); see "
+               "docs/usage.md, \"A crowd\"")
+    write_text(out, crowd.crowd_text(tables, comment), inputs=list(args.takes))
+    print(f"crowd scene written to {out}: {args.crowd} performers, {what}")
     print(f"next: kinesync edit {out} --out result/ && kinesync view result/")
     return 0
 
@@ -729,12 +761,15 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(func=cmd_suggest)
 
     nw = sub.add_parser(
-        "new", help="a starter scene from two takes (keyframes and relations suggested)",
+        "new", help="a starter scene from two takes (keyframes and relations suggested), "
+                    "or a crowd of them (--crowd N)",
         description="Write a scene for two takes (a .bvh file, or a folder or pattern of "
                     "mesh frames with --fps): performers named A and B (or --names), "
                     "units guessed from the standing height (or --units), the up axis "
                     "guessed from a skeleton (or --up), and the keyframe pairs and "
                     "relations that `kinesync suggest` finds, each commented with why. "
+                    "With --crowd N: N performers playing the takes in turn, on a ring or "
+                    "a grid, meeting their neighbours in rounds of [[events]]. "
                     "`kinesync edit` composes it as it stands.")
     nw.add_argument("takes", type=Path, nargs="+",
                     help="two or more takes (BVH, or mesh frames); with three or more each "
@@ -752,6 +787,26 @@ def build_parser() -> argparse.ArgumentParser:
     nw.add_argument("--max", type=int, default=12,
                     help="most keyframes to suggest besides frame 0 (default 12)")
     nw.add_argument("--force", action="store_true", help="replace an existing --out file")
+    cr = nw.add_argument_group(
+        "a crowd", "with --crowd N: N performers that play the takes in turn, on a ring or a "
+        "grid, each meeting its neighbours in rounds of [[events]] (no suggestions)")
+    cr.add_argument("--crowd", type=int, default=None, metavar="N",
+                    help="write a crowd of N performers (one take is enough)")
+    cr.add_argument("--layout", choices=("ring", "grid"), default="ring",
+                    help="where they stand (default ring)")
+    cr.add_argument("--spacing", type=float, default=2.0, metavar="M",
+                    help="metres between neighbours' places (default 2)")
+    cr.add_argument("--meet", type=float, default=None, metavar="M",
+                    help="metres between the roots at a meeting (default: the spacing)")
+    cr.add_argument("--rounds", type=int, default=4,
+                    help="rounds of meetings (default 4; a grid needs 4)")
+    cr.add_argument("--contact", default=None, metavar="JOINT,JOINT",
+                    help="meet by a contact of these joints instead of a distance")
+    cr.add_argument("--gap", type=float, default=0.0, metavar="M",
+                    help="the contact's gap (m)")
+    cr.add_argument("--shared", action="store_true",
+                    help="shared keyframes at the rounds, every relation to the first "
+                         "performer (their places' offsets) instead of meetings")
     nw.set_defaults(func=cmd_new)
 
     k = sub.add_parser("kernels", help="the file kernels' cache; compile them into it",

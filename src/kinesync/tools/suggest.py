@@ -922,17 +922,18 @@ def _relative(p: Path, out_dir: Path) -> str:
 
 def new_scene_tables(paths: list[Path], out_dir: Path, *, names: list[str] | None = None,
                      units: list[str] | None = None, fps: float | None = None,
-                     up: str | None = None) -> dict[str, Any]:
-    """The tables of a bare scene (no keyframes, no relations) for the two or more takes at
-    ``paths``
+                     up: str | None = None, least: int = 2) -> dict[str, Any]:
+    """The tables of a bare scene (no keyframes, no relations) for the ``least`` (two) or
+    more takes at ``paths``
     (a ``.bvh`` file; a folder or pattern of mesh frames, which needs ``fps``), to be
     written in ``out_dir``: performers named ``names`` (A, B, ...), their units given or
     guessed from the standing height (:func:`kinesync.plausibility.likely_unit`), the up
     axis given or the one a skeleton is tallest along."""
     from ..plausibility import axis_extents, likely_unit
 
-    if len(paths) < 2:
-        raise InputError(f"give two or more takes, got {len(paths)}", where="takes",
+    if len(paths) < least:
+        raise InputError(f"give {'two' if least == 2 else least} or more takes, got "
+                         f"{len(paths)}", where="takes",
                          hint="kinesync new A.bvh B.bvh --out scene.toml")
     if len(paths) > 26 and not names:
         raise InputError(f"{len(paths)} takes: name them with --names", where="--names")
