@@ -79,7 +79,7 @@ def _random_bodies(rng: np.random.Generator, m: int, b: int, apart: float) -> cl
     return cl.Bodies(a, e, rng.uniform(0.02, 0.2, b), torso, parts)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 7), st.integers(1, 7),
        st.floats(0.0, 2.5))
 def test_the_kernel_measures_as_the_numpy_measure(seed, bx, by, apart):
@@ -117,3 +117,45 @@ def test_the_pull_kernel_measures_as_the_numpy_pull(seed, bx, by, apart):
     # the capsules of the closest pair (equally close pairs: either is the closest)
     for f in np.flatnonzero(hit):
         assert got[3][f] >= 0 and got[4][f] >= 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.booleans())
+def test_blends_in_the_kernel_are_the_blended_bodies(seed, skeleton):
+    """The measure's samples (joints blended in the kernel, :func:`sampled_at_times`) give
+    the numbers of the capsules blended in numpy (:func:`figure_at_times`), for a
+    skeleton's figure and for capsules given per frame; instants where a take does not play
+    are NaN."""
+    import tempfile
+    from pathlib import Path
+
+    from kinesync.io.bvh import read_bvh
+    from kinesync.joints import parent_indices
+
+    from ..inputs import tiny_bvh
+
+    rng = np.random.default_rng(seed)
+    figs, times = [], []
+    for k in range(2):
+        n = int(rng.integers(5, 40))
+        ft = rng.uniform(0.0, 0.5) + np.r_[0.0, np.cumsum(rng.uniform(0.01, 0.1, n - 1))]
+        if skeleton:
+            with tempfile.TemporaryDirectory() as d:
+                p = Path(d) / "t.bvh"
+                p.write_text(tiny_bvh(n=n, seed=seed % 1000 + k))
+                sk = read_bvh(p)
+            yaw = np.full(n, rng.uniform(-3, 3))
+            shift = rng.normal(scale=0.3, size=(n, 3)) + [0.4 * k, 0.0, 0.0]
+            figs.append(cl.skeleton_figure(sk.positions, sk.node_names,
+                                           parent_indices(sk.bvh.nodes), yaw, shift, 1,
+                                           cl.ClearanceParams()))
+        else:
+            figs.append(cl.Figure.of(_random_bodies(rng, n, 3, 0.3 * k), 1))
+        times.append(ft)
+    t = np.sort(rng.uniform(-0.2, 4.0, 60))
+    got = cl._pair_measure(cl.sampled_at_times(figs[0], times[0], t),
+                           cl.sampled_at_times(figs[1], times[1], t), True)
+    want = cl.part_clearances(cl.figure_at_times(figs[0], times[0], t),
+                              cl.figure_at_times(figs[1], times[1], t))
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, w)

@@ -82,70 +82,134 @@ def _distance(xa, xb, ya, yb, f, i, j):  # pragma: no cover
     return math.sqrt((px * px + py * py) + pz * pz), s, t
 
 
+@inline_kernel
+def _distance_at(pa, pb, qa, qb, i, j):  # pragma: no cover
+    """The distance of segment i of ``pa``-``pb`` (B, 3) and segment j of ``qa``-``qb``."""
+    s, t = _closest(pa[i, 0], pa[i, 1], pa[i, 2], pb[i, 0], pb[i, 1], pb[i, 2],
+                    qa[j, 0], qa[j, 1], qa[j, 2], qb[j, 0], qb[j, 1], qb[j, 2])
+    px = (pa[i, 0] + s * (pb[i, 0] - pa[i, 0])) - (qa[j, 0] + t * (qb[j, 0] - qa[j, 0]))
+    py = (pa[i, 1] + s * (pb[i, 1] - pa[i, 1])) - (qa[j, 1] + t * (qb[j, 1] - qa[j, 1]))
+    pz = (pa[i, 2] + s * (pb[i, 2] - pa[i, 2])) - (qa[j, 2] + t * (qb[j, 2] - qa[j, 2]))
+    return math.sqrt((px * px + py * py) + pz * pz)
+
+
+@inline_kernel
+def _capsules_at(joints, k0, k1, w, f, ia, ib, pa, pb, lo, hi):  # pragma: no cover
+    """Capsule ends ``pa``, ``pb`` (B, 3) and boxes ``lo``, ``hi`` at sample f: the joints
+    of rows k0[f] and k1[f] blended by w[f] (``(1 - w) x0 + w x1``); False where the
+    sample is absent (k0 < 0) or a coordinate is not finite."""
+    r0, r1 = k0[f], k1[f]
+    if r0 < 0:
+        return False
+    u = w[f]
+    v = 1.0 - u
+    ok = True
+    for i in range(len(ia)):
+        for k in range(3):
+            a = v * joints[r0, ia[i], k] + u * joints[r1, ia[i], k]
+            b = v * joints[r0, ib[i], k] + u * joints[r1, ib[i], k]
+            if not (math.isfinite(a) and math.isfinite(b)):
+                ok = False
+            pa[i, k] = a
+            pb[i, k] = b
+            lo[i, k] = a if a < b else b
+            hi[i, k] = b if a < b else a
+    return ok
+
+
+@inline_kernel
+def _box_gap(lo, hi, i, blo, bhi):  # pragma: no cover
+    """The distance of box i of ``lo``/``hi`` (B, 3) from the box ``blo``/``bhi`` (3,)."""
+    q = 0.0
+    for k in range(3):
+        g0 = blo[k] - hi[i, k]
+        g1 = lo[i, k] - bhi[k]
+        e = g0 if g0 > g1 else g1
+        if e > 0.0:
+            q += e * e
+    return math.sqrt(q)
+
+
 @kernel
-def pair_clearances(xa, xb, xr, xt, xc, ya, yb, yr, yt, yc, parts,
+def pair_clearances(xj, xk0, xk1, xw, xia, xib, xr, xt, xc,
+                    yj, yk0, yk1, yw, yia, yib, yr, yt, yc, parts,
                     d_all, d_torso, by_part):  # pragma: no cover
     """Fill ``d_all`` (M,), ``d_torso`` (M,) and, with ``parts``, ``by_part`` (M, C, C)
-    (zeros on entry) with the clearance of capsules ``xa``-``xb`` (M, Bx, 3) of radii
-    ``xr`` against ``ya``-``yb`` (M, By, 3): any pair, torso pairs (``xt``, ``yt``), and
-    the deepest overlap per part class pair (``xc``, ``yc``); NaN at an instant where a
-    coordinate of either is not finite, and for the torso where either has none."""
-    m, nx, ny = xa.shape[0], xa.shape[1], ya.shape[1]
-    lx = np.empty((nx, 3))
-    hx = np.empty((nx, 3))
-    ly = np.empty((ny, 3))
-    hy = np.empty((ny, 3))
+    (zeros on entry) with the clearance of two performers' capsules at M samples: any
+    pair, torso pairs (``xt``, ``yt``), and the deepest overlap per part class pair
+    (``xc``, ``yc``); NaN at a sample where either is absent or not finite, and for the
+    torso where either has none. Each performer is given by its joints ``xj`` (F, J, 3)
+    at some frames, the two rows ``xk0``, ``xk1`` (M,) and the weight ``xw`` (M,) of
+    each sample's blend (row -1: absent), and the joints ``xia``, ``xib`` (B,) at the
+    ends of each capsule of radius ``xr``.
+
+    A capsule whose box lies farther from the other body's box than the closest pair so
+    far is passed over whole; a pair, where its two boxes do."""
+    m = len(xk0)
+    nx, ny = len(xia), len(yia)
+    pa, pb = np.empty((nx, 3)), np.empty((nx, 3))
+    qa, qb = np.empty((ny, 3)), np.empty((ny, 3))
+    lx, hx = np.empty((nx, 3)), np.empty((nx, 3))
+    ly, hy = np.empty((ny, 3)), np.empty((ny, 3))
+    bxl, bxh = np.empty(3), np.empty(3)
+    byl, byh = np.empty(3), np.empty(3)
+    gx, gy = np.empty(nx), np.empty(ny)
+    has_t = xt.any() and yt.any()
+    rx_max = xr.max() if nx else 0.0
+    ry_max = yr.max() if ny else 0.0
     pi, pj, ti, tj = -1, -1, -1, -1
     inf = np.inf
     for f in range(m):
-        ok = True
-        for i in range(nx):
-            for k in range(3):
-                u, v = xa[f, i, k], xb[f, i, k]
-                if not (math.isfinite(u) and math.isfinite(v)):
-                    ok = False
-                lx[i, k] = u if u < v else v
-                hx[i, k] = v if u < v else u
-        for j in range(ny):
-            for k in range(3):
-                u, v = ya[f, j, k], yb[f, j, k]
-                if not (math.isfinite(u) and math.isfinite(v)):
-                    ok = False
-                ly[j, k] = u if u < v else v
-                hy[j, k] = v if u < v else u
-        if not ok or nx == 0 or ny == 0:
+        ok_x = _capsules_at(xj, xk0, xk1, xw, f, xia, xib, pa, pb, lx, hx)
+        ok_y = _capsules_at(yj, yk0, yk1, yw, f, yia, yib, qa, qb, ly, hy)
+        if not (ok_x and ok_y) or nx == 0 or ny == 0:
             d_all[f] = np.nan
             d_torso[f] = np.nan
             continue
+        for k in range(3):              # each body's box of its segments
+            bxl[k], bxh[k], byl[k], byh[k] = inf, -inf, inf, -inf
+            for i in range(nx):
+                bxl[k] = min(bxl[k], lx[i, k])
+                bxh[k] = max(bxh[k], hx[i, k])
+            for j in range(ny):
+                byl[k] = min(byl[k], ly[j, k])
+                byh[k] = max(byh[k], hy[j, k])
+        # a capsule's clearance to any of the other's is at least its segment's box's
+        # distance from the other's box less its radius and the other's largest; less a
+        # nanometre: a bound as tight as the distance stays below it
+        for i in range(nx):
+            gx[i] = _box_gap(lx, hx, i, byl, byh) - xr[i] - ry_max - 1e-9
+        for j in range(ny):
+            gy[j] = _box_gap(ly, hy, j, bxl, bxh) - yr[j] - rx_max - 1e-9
         best = inf
         best_t = inf
-        if pi >= 0:                      # the closest pairs of the instant before
-            best = _distance(xa, xb, ya, yb, f, pi, pj)[0] - (xr[pi] + yr[pj])
+        if pi >= 0:                      # the closest pairs of the sample before
+            best = _distance_at(pa, pb, qa, qb, pi, pj) - (xr[pi] + yr[pj])
         if ti >= 0:
-            best_t = _distance(xa, xb, ya, yb, f, ti, tj)[0] - (xr[ti] + yr[tj])
+            best_t = _distance_at(pa, pb, qa, qb, ti, tj) - (xr[ti] + yr[tj])
             if best_t < best:
                 best = best_t
         for i in range(nx):
+            ti_x = has_t and xt[i]
+            if gx[i] > best and not (parts and gx[i] < 0.0) and not (ti_x and gx[i] <= best_t):
+                continue
             for j in range(ny):
+                torso = ti_x and yt[j]
+                if gy[j] > best and not (parts and gy[j] < 0.0) \
+                        and not (torso and gy[j] <= best_t):
+                    continue
                 rad = xr[i] + yr[j]
-                g0 = ly[j, 0] - hx[i, 0]
-                g1 = lx[i, 0] - hy[j, 0]
-                e0 = g0 if g0 > g1 else g1
-                g0 = ly[j, 1] - hx[i, 1]
-                g1 = lx[i, 1] - hy[j, 1]
-                e1 = g0 if g0 > g1 else g1
-                g0 = ly[j, 2] - hx[i, 2]
-                g1 = lx[i, 2] - hy[j, 2]
-                e2 = g0 if g0 > g1 else g1
-                e0 = e0 if e0 > 0.0 else 0.0
-                e1 = e1 if e1 > 0.0 else 0.0
-                e2 = e2 if e2 > 0.0 else 0.0
-                # less a nanometre: a bound as tight as the distance stays below it
-                gap = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - rad - 1e-9
-                torso = xt[i] and yt[j]
+                q = 0.0
+                for k in range(3):
+                    g0 = ly[j, k] - hx[i, k]
+                    g1 = lx[i, k] - hy[j, k]
+                    e = g0 if g0 > g1 else g1
+                    if e > 0.0:
+                        q += e * e
+                gap = math.sqrt(q) - rad - 1e-9
                 if gap > best and not (parts and gap < 0.0) and not (torso and gap <= best_t):
                     continue
-                d = _distance(xa, xb, ya, yb, f, i, j)[0] - rad
+                d = _distance_at(pa, pb, qa, qb, i, j) - rad
                 if d < best:
                     best = d
                     pi, pj = i, j

@@ -188,8 +188,12 @@ class _Bones:
         if not chosen:
             pos = pos[:, self.used]                                 # only the bones' joints
         yaw = np.asarray(yaw, dtype=float)
-        if len(yaw) and np.all(yaw == yaw[0]):                      # a rigid turn: one product
-            world = pos @ yaw_matrices(yaw[:1], up)[0].T
+        if len(yaw) and np.all(yaw == yaw[0]):      # a rigid turn: the two ground axes
+            c, s_ = float(np.cos(yaw[0])), float(np.sin(yaw[0]))   # turn (yaw_matrices),
+            a, b = (up + 1) % 3, (up + 2) % 3                      # without a BLAS call
+            world = pos.copy()                                     # per frame
+            world[..., a] = c * pos[..., a] - s_ * pos[..., b]
+            world[..., b] = s_ * pos[..., a] + c * pos[..., b]
         else:
             world = np.matmul(pos, yaw_matrices(yaw, up).transpose(0, 2, 1))
         world += np.asarray(shift, dtype=float)[:, None, :]
@@ -353,20 +357,55 @@ def part_clearances(x: Bodies, y: Bodies) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def _clearances(x: Bodies, y: Bodies, parts: bool
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """The compiled measure (:func:`kinesync.method.capsules.pair_clearances`): per instant,
-    a capsule pair is measured exactly only where the two segments' boxes (with the radii)
-    come no farther apart than the closest pair found so far, or may overlap."""
+    """The compiled measure (:func:`kinesync.method.capsules.pair_clearances`) of two sets
+    of capsules given at the same instants."""
+    return _pair_measure(Sampled.of(x), Sampled.of(y), parts)
+
+
+@dataclass(frozen=True)
+class Sampled:
+    """One performer's capsules at M samples, as the measure's kernel takes them: its
+    ``joints`` (F, J, 3) at some frames, each sample the blend ``(1 - w) row k0 + w row
+    k1`` of two of them (``k0`` -1: absent), and per capsule the joints of its two ends
+    (``ia``, ``ib``), its radius, whether it is torso and its part."""
+
+    joints: np.ndarray
+    k0: np.ndarray
+    k1: np.ndarray
+    w: np.ndarray
+    ia: np.ndarray
+    ib: np.ndarray
+    radius: np.ndarray
+    torso: np.ndarray
+    parts: tuple[str, ...]
+
+    @classmethod
+    def of(cls, bodies: Bodies) -> Sampled:
+        """Capsules given at every sample (their ends are the joints)."""
+        m, b = bodies.a.shape[:2]
+        rows = np.arange(m, dtype=np.intp)
+        return cls(np.concatenate([bodies.a, bodies.b], axis=1), rows, rows, np.zeros(m),
+                   np.arange(b, dtype=np.intp), np.arange(b, 2 * b, dtype=np.intp),
+                   bodies.radius, bodies.torso, bodies.parts)
+
+
+def _pair_measure(x: Sampled, y: Sampled, parts: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     from .capsules import pair_clearances
 
-    m = x.a.shape[0]
+    m = len(x.k0)
     nc = len(CLASSES)
     d_all = np.empty(m)
     d_torso = np.empty(m)
     by_part = np.zeros((m, nc, nc) if parts else (0, nc, nc))
-    pair_clearances(_kernel_array(x.a), _kernel_array(x.b), _kernel_array(x.radius),
-                    _kernel_array(x.torso, np.bool_), part_classes(x),
-                    _kernel_array(y.a), _kernel_array(y.b), _kernel_array(y.radius),
-                    _kernel_array(y.torso, np.bool_), part_classes(y),
+    cx = np.array([CLASSES.index(PART_CLASS.get(q, "body")) for q in x.parts], dtype=np.intp)
+    cy = np.array([CLASSES.index(PART_CLASS.get(q, "body")) for q in y.parts], dtype=np.intp)
+    ix = [_kernel_array(v, np.intp) for v in (x.k0, x.k1, x.ia, x.ib)]
+    iy = [_kernel_array(v, np.intp) for v in (y.k0, y.k1, y.ia, y.ib)]
+    pair_clearances(_kernel_array(x.joints), ix[0], ix[1], _kernel_array(x.w), ix[2], ix[3],
+                    _kernel_array(x.radius), _kernel_array(x.torso, np.bool_), cx,
+                    _kernel_array(y.joints), iy[0], iy[1], _kernel_array(y.w), iy[2], iy[3],
+                    _kernel_array(y.radius), _kernel_array(y.torso, np.bool_), cy,
                     bool(parts), d_all, d_torso, by_part)
     return d_all, d_torso, by_part if parts else None
 
@@ -427,6 +466,30 @@ def figure_at_times(fig: Figure, frame_times: np.ndarray, t: np.ndarray) -> Bodi
     a, e = np.full(shape, np.nan), np.full(shape, np.nan)
     a[ok], e[ok] = b.a, b.b
     return Bodies(a, e, b.radius, b.torso, b.parts)
+
+
+def sampled_at_times(fig: Figure, frame_times: np.ndarray, t: np.ndarray) -> Sampled:
+    """The figure's capsules at output times ``t`` (M,) as the measure's kernel takes them
+    (:class:`Sampled`): its joints at the source frames around the instants and each
+    instant's blend of two of them, blended in the kernel (the numbers of
+    :func:`figure_at_times`)."""
+    from ..timeline import source_frames_at
+
+    s = source_frames_at(np.asarray(frame_times, dtype=float), np.asarray(t, dtype=float))
+    n = len(frame_times)
+    ok = np.isfinite(s)
+    sc = np.clip(np.where(ok, s, 0.0), 0, n - 1)
+    i0 = np.floor(sc).astype(np.intp)
+    i1 = np.minimum(i0 + 1, n - 1)
+    # the run of frames from the first to the last it needs (a few skipped frames cost
+    # less than gathering the others)
+    lo = int(i0[ok].min()) if ok.any() else 0
+    hi = int(i1[ok].max()) + 1 if ok.any() else 0
+    joints, ia, ib, b = fig.joints(np.arange(lo, hi, dtype=np.intp))
+    k0 = np.where(ok, i0 - lo, -1).astype(np.intp)
+    k1 = np.where(ok, i1 - lo, -1).astype(np.intp)
+    return Sampled(joints, k0, k1, np.where(ok, sc - i0, 0.0), ia, ib, b.radius, b.torso,
+                   b.parts)
 
 
 def _part_depths(depth: np.ndarray) -> list[dict[str, float]]:
@@ -548,20 +611,22 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies | Figure],
     for i, j in pairs:
         uses[i] = uses.get(i, 0) + 1
         uses[j] = uses.get(j, 0) + 1
-    held: dict[int, tuple[Bodies, Bodies]] = {}     # a performer's samples, while needed
+    held: dict[int, tuple[Sampled, Sampled]] = {}   # a performer's samples, while needed
 
-    def sampled(p: int) -> tuple[Bodies, Bodies]:
+    def sampled(p: int) -> tuple[Sampled, Sampled]:
         if p not in held:
-            held[p] = (figure_at_times(figs[p], frame_times[p], t),
-                       figure_at_times(figs[p], frame_times[p], kt))
+            held[p] = (sampled_at_times(figs[p], frame_times[p], t),
+                       sampled_at_times(figs[p], frame_times[p], kt))
         return held[p]
 
     out_pairs: dict[str, Any] = {}
     for i, j in pairs:
         (at_i, key_i), (at_j, key_j) = sampled(i), sampled(j)
-        d, dt, dp = part_clearances(at_i, at_j)
+        d, dt, dp = _pair_measure(at_i, at_j, True)
+        assert dp is not None
         depth_p = np.maximum(0.0, -dp)                               # (M, C, C)
-        dk_all, _, dk_parts = part_clearances(key_i, key_j)
+        dk_all, _, dk_parts = _pair_measure(key_i, key_j, True)
+        assert dk_parts is not None
         key_parts = _part_depths(np.maximum(0.0, -dk_parts))
         dk = np.where(np.isfinite(dk_all), np.maximum(0.0, -dk_all), 0.0).tolist()
         keys = [{"index": k + 1, "max_depth_m": dk[k], "parts_depth_m": key_parts[k]}
@@ -626,6 +691,21 @@ class Figure:
     #: frame displaced first (None: built and blended here)
     blend_fn: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None],
                        Bodies] | None = None
+    #: joints_fn(frames): the capsules' joints at those frames (F, J, 3), the joints at
+    #: each capsule's two ends (B,) and the capsules' Bodies of no frame (radii, parts)
+    joints_fn: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, Bodies]
+                        ] | None = None
+
+    def joints(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Bodies]:
+        """The joints (F, J, 3) of the capsules at source ``frames``, the joints at each
+        capsule's two ends (B,), and the capsules at no frame (their radii, torso flags and
+        parts); without joints of its own, a capsule's two ends are its joints."""
+        if self.joints_fn is not None:
+            return self.joints_fn(frames)
+        b = self.build(np.asarray(frames, dtype=np.intp))
+        k = len(b.radius)
+        return (np.concatenate([b.a, b.b], axis=1), np.arange(k, dtype=np.intp),
+                np.arange(k, 2 * k, dtype=np.intp), b)
 
     def blend(self, i0: np.ndarray, i1: np.ndarray, w: np.ndarray,
               displacement: np.ndarray | None = None) -> Bodies:
@@ -720,7 +800,16 @@ def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: S
         wf = w[:, None, None]
         return capsules.of_joints((1.0 - wf) * world[k0] + wf * world[k1])
 
-    return Figure(centre, reach, build, blend)
+    none = capsules.of_joints(np.zeros((0, len(capsules.used), 3)))
+
+    def at_frames(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Bodies]:
+        f = np.asarray(frames, dtype=np.intp)
+        if len(f) and f[-1] - f[0] + 1 == len(f):     # a run of frames: views, no copies
+            f = slice(int(f[0]), int(f[-1]) + 1)       # type: ignore[assignment]
+        world = capsules.world(used[f], yaw[f], shift[f], up, chosen=True)
+        return world, capsules.ia, capsules.ib, none
+
+    return Figure(centre, reach, build, blend, at_frames)
 
 
 def pulled_clearance(x: Bodies, y: Bodies, below: np.ndarray | float = 0.0

@@ -180,9 +180,15 @@ def _workload_capsules() -> None:
     xr, yr = np.full(nx, 0.1), np.full(ny, 0.1)
     xt, yt = np.array([True, False]), np.array([False, True, True])
     xc, yc = np.zeros(nx, dtype=np.intp), np.zeros(ny, dtype=np.intp)
+    rows = np.array([0, 1, -1], dtype=np.intp)
+    xj, yj = np.concatenate([xa, xb], axis=1), np.concatenate([ya, yb], axis=1)
+    xe = (np.arange(nx, dtype=np.intp), np.arange(nx, 2 * nx, dtype=np.intp))
+    ye = (np.arange(ny, dtype=np.intp), np.arange(ny, 2 * ny, dtype=np.intp))
     for parts in (True, False):
-        capsules.pair_clearances(xa, xb, xr, xt, xc, ya, yb, yr, yt, yc, parts, np.empty(m),
-                                 np.empty(m), np.zeros((m if parts else 0, nc, nc)))
+        capsules.pair_clearances(xj, rows, rows, np.full(m, 0.5), *xe, xr, xt, xc,
+                                 yj, rows, rows, np.zeros(m), *ye, yr, yt, yc, parts,
+                                 np.empty(m), np.empty(m),
+                                 np.zeros((m if parts else 0, nc, nc)))
     capsules.pulled_pairs(xa, xb, xr, xt, ya, yb, yr, yt, np.zeros(m), np.full(m, np.inf),
                           np.full((m, 3), np.nan), np.full((m, 3), np.nan),
                           np.full(m, -1, dtype=np.intp), np.full(m, -1, dtype=np.intp))
