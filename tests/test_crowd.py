@@ -143,3 +143,100 @@ def test_one_take_needs_a_crowd(takes, capsys):
     assert cli(["new", str(takes / "a.bvh"), "--units", "m", "--out", str(out),
                 "--crowd", "5"]) == 0
     assert len(load_scene(out).performers) == 5
+
+
+@pytest.fixture(scope="module")
+def crowd_result(tmp_path_factory):
+    """A 30-performer ring edited to a result folder (report.html, the viewer's export, a
+    USD stage)."""
+    folder = tmp_path_factory.mktemp("crowd")
+    (folder / "a.bvh").write_text(tiny_bvh(n=90, speed=0.6))
+    (folder / "b.bvh").write_text(tiny_bvh(n=80, seed=1, speed=0.4))
+    scene = _crowd(folder, 30, "--meet", "1.5")
+    out = folder / "res"
+    assert cli(["edit", str(scene), "--out", str(out)]) == 0
+    return out
+
+
+def test_a_crowd_s_report_folds_and_shows_the_crowd(crowd_result):
+    """report.html of a crowd: its per-performer tables fold, its timing is each
+    performer's own, its figures are the crowd from above, ten performers' own and the
+    deepest pairs' clearance; report.json names the pairs never near."""
+    import json
+
+    page = (crowd_result / "report.html").read_text()
+    assert "A crowd of 30 performers" in page and page.count("<details") >= 30
+    assert "Timing of each performer" in page and "a crowd of 30 from above" not in page
+    assert "A crowd of 30 from above" in page
+    assert len(list(crowd_result.glob("performer_*.png"))) == 10
+    assert "10 of 30 performers drawn" in page
+    rep = json.loads((crowd_result / "report.json").read_text())
+    after = rep["clearance"]["after"]
+    assert len(after["pairs"]) + len(after["never_near"]) == 435
+    assert after["n_segments"] == len(rep["segments"])
+
+
+def test_a_crowd_s_page_and_stage(crowd_result, tmp_path):
+    """The viewer's page data: thirty colours of their own, the page budget shared; the USD
+    stage has one prim per performer under /World, named as the performer."""
+    from pxr import Usd
+
+    from kinesync.export.usd import ROOT, export_usd
+    from kinesync.viewer import load_scene_data
+
+    data = load_scene_data(crowd_result)
+    colours = [p["color"] for p in data["performers"]]
+    assert len(set(colours)) == 30
+    assert data["frame_budget"]["page_floats"] > 0
+    stage = Usd.Stage.Open(str(export_usd(crowd_result, tmp_path / "crowd.usda")))
+    names = [c.GetName() for c in stage.GetPrimAtPath(ROOT).GetChildren()
+             if c.GetTypeName() == "Xform"]
+    assert sorted(names) == sorted(p["name"] for p in data["performers"])
+
+
+def test_an_export_past_the_page_budget_thins_and_says_so(crowd_result, tmp_path,
+                                                         monkeypatch):
+    """With a page budget too small for thirty skeletons, the export keeps every k-th
+    frame of each and the page says so; the live page streams them instead."""
+    from kinesync.viewer import scene_data
+
+    monkeypatch.setattr(scene_data, "PAGE_FLOATS", 30 * 2 * 60 * 9 * 3 // 2)
+    data, _ = scene_data.load_view(crowd_result, export=True)
+    strides = {p["skeleton"]["after"]["stride"] for p in data["performers"]}
+    assert min(strides) >= 2
+    assert any("keep every" in w and "30 of 30 performers" in w for w in data["warnings"])
+    live, arrays = scene_data.load_view(crowd_result)
+    assert all(p["skeleton"]["after"]["chunked"] for p in live["performers"])
+    assert not any("keep every" in w for w in live["warnings"])
+
+
+@pytest.mark.browser
+def test_the_crowd_s_legend_folds_and_filters(browser, crowd_result, tmp_path):
+    """In the exported page of thirty performers the legend and the performer table are a
+    folded list with a filter; a box hides its performer (bodies and path), "none" and
+    "all" act on the performers the filter shows."""
+    from kinesync.viewer import export_html
+
+    out = export_html(crowd_result, tmp_path / "crowd.html")
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    logs: list[str] = []
+    page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
+    page.goto(out.as_uri())
+    page.wait_for_function("window.kinesync && window.kinesync.ready", timeout=90_000)
+    assert page.locator("#crowd summary").inner_text().startswith("30 performers")
+    assert not page.locator("#legend").is_visible()           # folded
+    page.locator("#crowd summary").click()
+    page.fill("#crowd-filter", "A1")
+    shown = [d for d in page.locator("#legend > div").all() if d.is_visible()]
+    assert [d.locator("b").inner_text() for d in shown] == [f"A{k}" for k in range(10, 16)]
+    page.locator("#crowd-none").click()
+    still = set(page.evaluate("window.kinesync.shown()"))
+    assert "A12" not in still and "A01" in still and len(still) == 30 - 6
+    page.fill("#crowd-filter", "")
+    page.locator("#crowd-all").click()
+    assert len(page.evaluate("window.kinesync.shown()")) == 30
+    page.locator("#legend input[data-performer='B03']").uncheck()
+    assert "B03" not in page.evaluate("window.kinesync.shown()")
+    assert "30 performers (29 shown)" in page.locator("#crowd summary").inner_text()
+    assert logs == [] and page.evaluate("window.kinesync.errors") == []
+    page.close()

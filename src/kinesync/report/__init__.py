@@ -13,22 +13,34 @@ if TYPE_CHECKING:
 
 def write_report(result: Result, out_dir: Path) -> Path:
     """Write ``out_dir/report.html``, ``out_dir/scene.png``, one
-    ``out_dir/performer_<name>.png`` per performer and ``out_dir/clearance.png``; returns the
-    HTML path."""
+    ``out_dir/performer_<name>.png`` per performer (of a crowd, ten:
+    :func:`kinesync.report.plots.figure_performers`) and ``out_dir/clearance.png``; returns
+    the HTML path."""
     from ..summary import report_dict
     from . import html, plots
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rep = report_dict(result)
-    figures = [("Composed scene from above", "scene.png", plots.scene_figure(result))]
-    for i, p in enumerate(result.performers):
-        figures.append((f"Performer {p.name}, {p.take.label} (paper Fig. 6)",
+    n = len(result.performers)
+    figures = [("Composed scene from above" if n <= plots.CROWD else
+                f"A crowd of {n} from above", "scene.png", plots.scene_figure(result))]
+    drawn = plots.figure_performers(result, rep.get("warnings"))
+    for i in drawn:
+        p = result.performers[i]
+        figures.append((f"Performer {p.name}, {p.take.label} (paper Fig. 6)"
+                        + (f" ({len(drawn)} of {n} performers drawn: those the warnings "
+                           "name first; every one's numbers are in the tables)"
+                           if len(drawn) < n else ""),
                         f"performer_{p.name}.png",
                         plots.performer_figure(result, i)))
     clear = plots.clearance_figure(result)
     if clear is not None:
-        figures.append(("Clearance between performers", "clearance.png", clear))
+        shown = len(plots.clearance_pairs(result))
+        near = len((result.clearance or {})["after"]["pairs"])
+        figures.append(("Clearance between performers" + (
+            f" ({shown} of the {near} pairs that came near: the deepest overlaps)"
+            if shown < near else ""), "clearance.png", clear))
     for _, fname, png in figures:
         (out / fname).write_bytes(png)
     path = out / "report.html"

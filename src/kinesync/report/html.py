@@ -18,7 +18,37 @@ img { max-width: 100%; border: 1px solid #ddd; }
 code { background: #f3f3f3; padding: 0 0.2em; }
 .note { color: #555; font-size: 0.85em; }
 .warn { background: #fff6dd; border: 1px solid #e6c200; padding: 0 1em; margin: 1em 0; }
+details { margin: 0.3em 0; } summary { cursor: pointer; }
 """
+
+#: Past this many performers the report is a crowd's: the tables of each performer fold
+#: (``<details>``), the timing table is each performer's own, and the figures are the
+#: crowd's (:mod:`kinesync.report.plots`).
+CROWD = 10
+
+
+def fold(summary: str, inner: str, open_: bool = False) -> str:
+    """``inner`` behind a line that opens it (``summary`` is HTML)."""
+    return f"<details{' open' if open_ else ''}><summary>{summary}</summary>{inner}</details>"
+
+
+def own_timing_tables(rep: dict) -> str:
+    """A crowd's timing: each performer's own segments between its events (frames, speed,
+    airborne, the duration Table 1 asked and the one it got), one folded table each."""
+    out = []
+    for p in rep.get("performers", []):
+        tm = p.get("timing") or {}
+        rows = [[f"{sg['from_event']} → {sg['to_event']}",
+                 f"{sg['frames'][0]}–{sg['frames'][1]}", fmt(sg["speed"], 3),
+                 "✈" if sg["airborne"] else "", fmt(sg["asked_duration_s"], 3),
+                 fmt(sg["duration_s"], 3)] for sg in tm.get("segments", [])]
+        speeds = [sg["speed"] for sg in tm.get("segments", [])]
+        head = (f"<b>{escape(p['name'])}</b>: {len(tm.get('events', []))} events, "
+                f"{fmt(tm.get('start_s'), 2)}–{fmt(tm.get('end_s'), 2)} s"
+                + (f", speed {fmt(min(speeds), 2)}–{fmt(max(speeds), 2)}×" if speeds else ""))
+        out.append(fold(head, table(["events", "frames", "speed", "airborne", "asked s",
+                                     "got s"], rows)))
+    return "".join(out)
 
 
 def fmt(x: Any, nd: int = 2) -> str:
@@ -205,9 +235,25 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
     kinds = ", ".join(f"{escape(p['name'])}: {escape(p.get('label', p.get('kind', '')))}, "
                       f"{fmt(p['source_fps'], 2)} fps, {fmt(p['frames'])} frames"
                       for p in rep.get("performers", []))
-    parts.append(f"<p>Performers — {kinds}.</p>")
-    parts.append("<h2>Keyframe timing (paper Table 2)</h2>" + timing_table(rep))
-    parts.append("<h2>Events</h2>" + events_table(rep))
+    crowd = len(rep.get("names", [])) > CROWD
+    n_ev = len(rep.get("events", []))
+    if crowd:
+        near = (rep.get("clearance") or {}).get("after") or {}
+        parts.append(f"<p>A crowd of {len(rep['names'])} performers, {n_ev} events; "
+                     f"{len(near.get('pairs', {}))} pairs came within "
+                     f"{fmt(near.get('near_m'), 2)} m of each other (the others never did: "
+                     "report.json, key clearance). Each performer's tables fold: click to "
+                     "open.</p>" + fold(f"Performers ({len(rep['names'])})",
+                                        f"<p>{kinds}.</p>"))
+        parts.append("<h2>Timing of each performer</h2><p class='note'>Its own segments "
+                     "between its events (the scene's segments, Table 2 over all "
+                     "performers, are in report.json, key segments).</p>"
+                     + own_timing_tables(rep))
+        parts.append("<h2>Events</h2>" + fold(f"{n_ev} events", events_table(rep)))
+    else:
+        parts.append(f"<p>Performers — {kinds}.</p>")
+        parts.append("<h2>Keyframe timing (paper Table 2)</h2>" + timing_table(rep))
+        parts.append("<h2>Events</h2>" + events_table(rep))
     ct = contacts_table(rep)
     if ct:
         parts.append("<h2>Contacts</h2><p class='note'>The distance of each contact's two "
@@ -230,19 +276,25 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
                      "<p class='note'>Mean over each segment of the distance between the "
                      "composed relative root position and the together-captured one "
                      "(eq. 15–17), cm.</p>" + error_table(m["relative_error_cm"]))
+    def folded(what: str, inner: str) -> str:   # a crowd's per-performer table folds
+        return fold(what, inner) if crowd else inner
+
     if m.get("relation_residual"):
+        n_rel = len(m["relation_residual"].get("events", []))
         parts.append("<h2>Relation residual</h2>"
-                     + residual_table(m["relation_residual"], rep.get("names")))
+                     + folded(f"{n_rel} relations",
+                              residual_table(m["relation_residual"], rep.get("names"))))
     if m.get("foot_skate"):
         parts.append("<h2>Foot skate</h2><p class='note'>Contact: foot below the contact "
                      "height and slower than the contact speed before the edit; speeds of the "
                      "contact foot in output time; formulas in <code>kinesync.metrics</code>."
-                     "</p>" + skate_table(m["foot_skate"]))
+                     "</p>" + folded("per performer", skate_table(m["foot_skate"])))
     if m.get("acceleration_change"):
         parts.append("<h2>Root acceleration change (paper Fig. 6)</h2>"
-                     + accel_table(m["acceleration_change"]))
+                     + folded("per performer", accel_table(m["acceleration_change"])))
     if m.get("speed_change"):
-        parts.append("<h2>Playback speed change</h2>" + speed_table(m["speed_change"]))
+        parts.append("<h2>Playback speed change</h2>"
+                     + folded("per performer", speed_table(m["speed_change"])))
     from .plots import LOWPASS_TEXT
 
     for title, fname, png in figures:
@@ -255,6 +307,10 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
             note = ("The smallest distance between two performers' bodies (capsules on the "
                     "bones: docs/method.md, Clearance) at each output instant; below zero "
                     "they overlap. Per segment in report.json, key clearance. ")
+        elif fname == "scene.png" and crowd:
+            note = ("Every performer's root path after the edit, its name at its start; "
+                    "dots: where the relations of an event put two performers; red "
+                    "crosses: overlaps deeper than warn_depth (the warnings). ")
         elif fname == "scene.png":
             note = ("Before (dashed) is the unedited composition: original timing and "
                     "placement, aligned by eq. 4, as in the viewer and the Table 3 error. ")

@@ -198,6 +198,8 @@ def scene_figure(result: Result) -> bytes:
     after, keyframe positions, and the desired relation L_k drawn as an arrow from A's
     edited keyframe root. Returns PNG bytes."""
 
+    if len(result.performers) > CROWD:
+        return crowd_figure(result)
     up = result.scene.up
     g = ground_axes(up)
     fig, ax = plt.subplots(figsize=(9, 8), constrained_layout=True)
@@ -233,6 +235,95 @@ def scene_figure(result: Result) -> bytes:
     return _png(fig)
 
 
+#: Past this many performers the scene figure is a crowd's (:func:`crowd_figure`) and the
+#: report draws the figures of some performers only (:func:`figure_performers`).
+CROWD = 10
+#: The most pairs the clearance figure draws (the deepest overlaps first).
+CLEARANCE_PAIRS = 12
+
+
+def crowd_figure(result: Result) -> bytes:
+    """A crowd from above: every performer's root path after the edit (thin, in its
+    colour, its name at its start), a dot where an event's relations put two performers
+    (the midpoint of their roots) and a red cross at each overlap deeper than ``[clearance]
+    warn_depth`` (the deepest instant of each segment of a pair that overlaps there).
+    Returns PNG bytes."""
+    up = result.scene.up
+    g = ground_axes(up)
+    fig, ax = plt.subplots(figsize=(11, 10), constrained_layout=True)
+    for i, p in enumerate(result.performers):
+        ra = p.edited_root[_thin(p.take.n_frames)]
+        c = performer_colour(i)
+        ax.plot(ra[:, g[0]], ra[:, g[1]], color=c, lw=0.9)
+        ax.annotate(p.take.name, (ra[0, g[0]], ra[0, g[1]]), fontsize=6, color=c)
+    events = result.scene.all_events
+    meet = []
+    for r in result.relations:
+        pa, pb = result.performers[r.p], result.performers[r.q]
+        ev = events[r.event]
+        meet.append(0.5 * (pa.edited_root[ev.frame(pa.take.name)]
+                           + pb.edited_root[ev.frame(pb.take.name)]))
+    if meet:
+        m = np.array(meet)
+        ax.scatter(m[:, g[0]], m[:, g[1]], s=6, color="k", zorder=3,
+                   label=f"{len(meet)} relations of events")
+    measured: dict[str, Any] = result.clearance or {}
+    warn = result.scene.clearance.warn_depth
+    idx = {n: i for i, n in enumerate(result.names)}
+    tl = result.timeline("after")
+    cross = []
+    for pair in (measured.get("after") or {}).get("pairs", {}).values():
+        for sg in pair["segments"]:
+            if sg["max_depth_m"] > warn and "min_frame" in sg:
+                f = min(int(sg["min_frame"]), len(tl.times) - 1)
+                ra, rb = (tl.roots[idx[n]][f] for n in pair["between"])
+                if np.isfinite(ra).all() and np.isfinite(rb).all():
+                    cross.append(0.5 * (ra + rb))
+    if cross:
+        x = np.array(cross)
+        ax.scatter(x[:, g[0]], x[:, g[1]], marker="x", s=30, color="#d62728", zorder=4,
+                   label=f"{len(cross)} overlaps deeper than {warn * 100:g} cm")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(f"{_AXN[g[0]]} (m)")
+    ax.set_ylabel(f"{_AXN[g[1]]} (m)")
+    ax.set_title(f"a crowd of {len(result.performers)} from above: paths after the edit")
+    if meet or cross:
+        ax.legend(fontsize=8, loc="upper right")
+    return _png(fig)
+
+
+def figure_performers(result: Result, warnings: list[dict[str, Any]] | None = None
+                      ) -> list[int]:
+    """The performers whose own figure the report draws: every one, or for a crowd
+    (:data:`CROWD`) the first :data:`CROWD` of those the warnings name, then the others in
+    scene order."""
+    n = len(result.performers)
+    if n <= CROWD:
+        return list(range(n))
+    idx = {p.take.name: i for i, p in enumerate(result.performers)}
+    first = []
+    for w in warnings or []:
+        for name in w.get("between") or [w.get("performer")]:
+            if name in idx and idx[name] not in first:
+                first.append(idx[name])
+    rest = [i for i in range(n) if i not in first]
+    return sorted((first + rest)[:CROWD])
+
+
+def clearance_pairs(result: Result) -> list[str]:
+    """The pairs the clearance figure draws: every pair that came near, or past
+    :data:`CLEARANCE_PAIRS` the deepest overlaps (then the closest approaches)."""
+    pairs = (result.clearance or {}).get("after", {}).get("pairs", {})
+    if len(pairs) <= CLEARANCE_PAIRS:
+        return list(pairs)
+    order = sorted(pairs, key=lambda k: (-pairs[k]["max_depth_m"],
+                                         pairs[k]["min_distance_m"]
+                                         if pairs[k]["min_distance_m"] is not None
+                                         else np.inf))
+    keep = set(order[:CLEARANCE_PAIRS])
+    return [k for k in pairs if k in keep]
+
+
 def clearance_figure(result: Result) -> bytes | None:
     """Clearance over time per pair of performers (method/clearance.py): the smallest
     distance of their bodies (after; before dashed grey) and of their torsos, the overlap band
@@ -241,7 +332,7 @@ def clearance_figure(result: Result) -> bytes | None:
     c = result.clearance
     if not c or not c["after"]["pairs"]:
         return None
-    pairs = list(c["after"]["pairs"].items())
+    pairs = [(k, c["after"]["pairs"][k]) for k in clearance_pairs(result)]
     warn = result.scene.clearance.warn_depth
     fig, axes = plt.subplots(len(pairs), 1, figsize=(10, 2.6 * len(pairs) + 0.6),
                              squeeze=False, constrained_layout=True)

@@ -6,9 +6,10 @@ is turned with ``(x, y, z) -> (x, z, -y)``.
 
 Frame budget: a skeleton's joint positions go inline (float32, base64) when one take has at
 most :data:`INLINE_FLOATS` floats (frames x joints x 3, i.e. 2e6 floats = 8 MB, about 27 000
-frames of a 24-joint skeleton). Above it the server streams chunks of
-:data:`CHUNK_FLOATS` floats on demand, and the static export keeps every k-th frame so that
-the take fits the budget (the page shows the nearest kept frame).
+frames of a 24-joint skeleton), and all of them together at most :data:`PAGE_FLOATS` (a
+crowd: each take its share). Above it the server streams chunks of :data:`CHUNK_FLOATS`
+floats on demand, and the static export keeps every k-th frame so that the take fits the
+budget (the page shows the nearest kept frame, and says so).
 """
 
 from __future__ import annotations
@@ -46,6 +47,33 @@ __all__ = [
 
 INLINE_FLOATS = 2_000_000
 CHUNK_FLOATS = 250_000
+#: The skeleton positions a page holds inline, all performers and both views together
+#: (float32: 64 MB): a crowd shares it, each take inline up to its share
+#: (:func:`take_budget`), streamed above it (the live viewer, the studio) or kept at every
+#: k-th frame (an export, which says so on the page).
+PAGE_FLOATS = 16_000_000
+
+
+def take_budget(n_takes: int) -> int:
+    """The floats one take (one performer's view) may put inline when ``n_takes`` share the
+    page: :data:`INLINE_FLOATS`, or its share of :data:`PAGE_FLOATS` in a crowd."""
+    return min(INLINE_FLOATS, PAGE_FLOATS // max(1, n_takes))
+
+
+def thinned_note(performers: list[dict[str, Any]]) -> str | None:
+    """What the page says when an export keeps some skeletons at every k-th frame (None
+    when it keeps every frame)."""
+    strides = [e.get("stride", 1) for p in performers if p.get("skeleton")
+               for e in (p["skeleton"]["after"], p["skeleton"]["before"])]
+    worst = max(strides, default=1)
+    if worst <= 1:
+        return None
+    n = sum(1 for p in performers if p.get("skeleton")
+            and max(p["skeleton"]["after"].get("stride", 1),
+                    p["skeleton"]["before"].get("stride", 1)) > 1)
+    return (f"{n} of {len(performers)} performers' skeletons keep every {worst}-th frame at "
+            f"most, so that the page stays within {PAGE_FLOATS * 4 // 10**6} MB; the page "
+            "shows the nearest kept frame ('kinesync view' of the folder streams every frame)")
 #: performer colours, in order (legend, bones, paths); saturated so they read on grey.
 
 def _b64(a: np.ndarray) -> str:
@@ -64,16 +92,17 @@ class SceneArrays:
 
 
 def _positions_entry(arr: np.ndarray, key: tuple[str, str], arrays: SceneArrays,
-                     export: bool) -> dict[str, Any]:
-    """Inline a (N, J, 3) take within the frame budget; else chunk (server) or decimate."""
+                     export: bool, budget: int = INLINE_FLOATS) -> dict[str, Any]:
+    """Inline a (N, J, 3) take within the frame budget (``budget`` floats,
+    :func:`take_budget`); else chunk (server) or decimate."""
     n, j = arr.shape[:2]
     per_frame = j * 3
     entry: dict[str, Any] = {"n": int(n), "joints": int(j), "stride": 1, "chunked": False,
                              "chunk_frames": None, "data": None}
-    if n * per_frame <= INLINE_FLOATS:
+    if n * per_frame <= budget:
         entry["data"] = _b64(arr)
     elif export:
-        stride = math.ceil(n / max(1, INLINE_FLOATS // per_frame))
+        stride = math.ceil(n / max(1, budget // per_frame))
         entry.update(stride=stride, data=_b64(arr[::stride]))
     else:
         cf = max(1, CHUNK_FLOATS // per_frame)
@@ -93,7 +122,8 @@ def _bones(take) -> list[list[int]]:
     return bones
 
 
-def _skeleton(p: PerformerFiles, up: str, arrays: SceneArrays, export: bool):
+def _skeleton(p: PerformerFiles, up: str, arrays: SceneArrays, export: bool,
+              budget: int = INLINE_FLOATS):
     from kinesync.io.bvh import read_bvh
 
     mpu = p.metres_per_unit
@@ -108,7 +138,7 @@ def _skeleton(p: PerformerFiles, up: str, arrays: SceneArrays, export: bool):
         if mode == "after":
             out["bones"] = _bones(take)
             out["node_names"] = list(take.node_names)
-        out[mode] = _positions_entry(pos, (p.name, mode), arrays, export)
+        out[mode] = _positions_entry(pos, (p.name, mode), arrays, export, budget)
         roots[mode] = pos[:, 0, :]
         out.setdefault("_extent", []).append(np.stack([pos.min(axis=(0, 1)),
                                                        pos.max(axis=(0, 1))]))
@@ -257,6 +287,7 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
     performers = []
     extents: list[np.ndarray] = []
     n_mode = {"after": len(times), "before": 0}  # output frames each view was computed for
+    budget = take_budget(2 * sum(1 for p in folder.performers if p.bvh is not None))
     for i, p in enumerate(folder.performers):
         name = p.name
         kind = p.kind
@@ -268,7 +299,7 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
         }
         roots: dict[str, np.ndarray] = {}
         if p.bvh is not None:
-            entry["skeleton"], roots = _skeleton(p, up, arrays, export)
+            entry["skeleton"], roots = _skeleton(p, up, arrays, export, budget)
             n_mode["after"] = max(n_mode["after"], entry["skeleton"]["after"]["n"])
             n_mode["before"] = max(n_mode["before"], entry["skeleton"]["before"]["n"])
         root_csv = None if p.root_csv is None else read_root_csv(p.root_csv)
@@ -303,8 +334,9 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
         entry["after_n_source"] = sum(1 for s in src_after[name] if s is not None)
         performers.append(entry)
 
+    note = thinned_note(performers)
     data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
-                 warnings, str(root))
+                 warnings + ([note] if note else []), str(root))
     return data, arrays
 
 
@@ -336,6 +368,7 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
     performers: list[dict[str, Any]] = []
     extents: list[np.ndarray] = []
     n_mode = {"after": len(times), "before": 0}
+    budget = take_budget(2 * sum(1 for p in result.performers if p.take.skeleton is not None))
     for i, p in enumerate(result.performers):
         t = p.take
         entry: dict[str, Any] = {
@@ -367,7 +400,7 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
                     w.append(np.einsum("mij,mkj->mki", rm, t.skeleton.positions[idx])
                              + edit.shift[idx][:, None, :])
                 pos = to_view_axes((1.0 - f) * w[0] + f * w[1], up)
-                sk[mode] = _positions_entry(pos, (t.name, mode), arrays, export)
+                sk[mode] = _positions_entry(pos, (t.name, mode), arrays, export, budget)
                 lo.append(pos.min(axis=(0, 1)))
                 hi.append(pos.max(axis=(0, 1)))
                 n_mode[mode] = max(n_mode[mode], len(pos))
@@ -411,8 +444,9 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
             extents.append(lo_hi)
         entry["after_n_source"] = sum(1 for v in src_after[t.name] if v is not None)
         performers.append(entry)
+    note = thinned_note(performers)
     data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
-                 warnings, str(Path(scene.path).resolve()))
+                 warnings + ([note] if note else []), str(Path(scene.path).resolve()))
     return data, arrays
 
 
@@ -487,7 +521,7 @@ def _page(rep: dict[str, Any], up: str, fps: float, names: list[str], times: np.
         "warnings": warnings,
         "overlaps": _overlaps(rep.get("clearance")),
         "frame_budget": {"inline_floats_per_take": INLINE_FLOATS,
-                         "chunk_floats": CHUNK_FLOATS},
+                         "page_floats": PAGE_FLOATS, "chunk_floats": CHUNK_FLOATS},
     }
     return data
 

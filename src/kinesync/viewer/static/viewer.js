@@ -573,6 +573,7 @@ export function addPaths(scene, performers, floorY, box) {
       const line = new THREE.Line(g, mat);
       if (mode === 'before') line.computeLineDistances();
       line.name = `path-${p.name}-${mode}`;
+      line.userData.performer = p.name;
       pathGroup.add(line);
     }
   }
@@ -630,6 +631,60 @@ export function addContacts(scene, events) {
     });
   }
   return { group, marks };
+}
+
+// ---------------------------------------------------------------- a crowd's legend
+// Past CROWD performers the legend and the per-performer table fold into a list that
+// opens on a click, with a filter by name (a part of it, or several separated by commas)
+// and a box per performer that shows or hides it (its bodies and paths; `toggle(name, on)`).
+// Returns { hidden }: the names left out. With fewer performers nothing changes.
+export const CROWD = 10;
+export function crowdLegend(performers, toggle) {
+  const hidden = new Set();
+  if (performers.length <= CROWD) return { hidden };
+  const legend = $('legend'); const table = $('performers');
+  const box = document.createElement('details');
+  box.id = 'crowd';
+  const sum = document.createElement('summary');
+  const said = () => { sum.textContent = `${performers.length} performers (${performers.length - hidden.size} shown)`; };
+  said();
+  const bar = document.createElement('div');
+  bar.className = 'crowd-bar';
+  bar.innerHTML = '<input id="crowd-filter" type="search" placeholder="filter: name, or a,b,…"> '
+    + '<button type="button" id="crowd-all">all</button> <button type="button" id="crowd-none">none</button>';
+  box.append(sum, bar);
+  legend.parentNode.insertBefore(box, legend);
+  box.append(legend, table);
+  const rows = [...legend.children];
+  const trs = [...table.querySelector('tbody').children];
+  rows.forEach((d, i) => {
+    const name = performers[i].name;
+    const cb = document.createElement('input');
+    cb.type = 'checkbox'; cb.checked = true; cb.title = `show ${name}`; cb.dataset.performer = name;
+    cb.addEventListener('change', () => {
+      if (cb.checked) hidden.delete(name); else hidden.add(name);
+      said(); toggle(name, cb.checked);
+    });
+    d.prepend(cb);
+  });
+  const matches = (name, q) => !q || q.split(',').map((x) => x.trim()).filter(Boolean)
+    .some((x) => name.toLowerCase().includes(x.toLowerCase()));
+  const filter = () => {
+    const q = $('crowd-filter').value;
+    rows.forEach((d, i) => { d.style.display = matches(performers[i].name, q) ? '' : 'none'; });
+    trs.forEach((tr, i) => { tr.style.display = matches(performers[i].name, q) ? '' : 'none'; });
+  };
+  $('crowd-filter').addEventListener('input', filter);
+  const all = (on) => {   // every performer the filter shows
+    rows.forEach((d) => {
+      const cb = d.querySelector('input');
+      if (d.style.display === 'none' || cb.checked === on) return;
+      cb.checked = on; cb.dispatchEvent(new Event('change'));
+    });
+  };
+  $('crowd-all').onclick = () => all(true);
+  $('crowd-none').onclick = () => all(false);
+  return { hidden };
 }
 
 // ---------------------------------------------------------------- main
@@ -719,6 +774,12 @@ async function main() {
     tr.children[1].id = `src-${p.name}`; tr.children[2].id = `speed-${p.name}`;
     tbody.appendChild(tr);
   }
+  const crowd = crowdLegend(data.performers, (who, on) => {
+    for (const r of rigs) if (r.perf.name === who && !on) r.group.visible = false;
+    for (const line of pathGroup.children) if (line.userData.performer === who) line.visible = on;
+    roles(); applyFrame(hook.frame);
+  });
+  hook.shown = () => data.performers.map((p) => p.name).filter((n) => !crowd.hidden.has(n));
   const scrub = $('scrub');
   scrub.max = String(N - 1);
   for (const k of events) {
@@ -744,7 +805,10 @@ async function main() {
   let mode = 'after';
   let ghost = $('ghost').checked;
   const roles = () => {
-    for (const r of rigs) r.setRole(r.mode === mode ? 'main' : (ghost ? 'ghost' : 'hidden'));
+    for (const r of rigs) {
+      r.setRole(r.mode === mode ? 'main' : (ghost ? 'ghost' : 'hidden'));
+      if (crowd.hidden.has(r.perf.name)) r.group.visible = false;   // left out in the legend
+    }
     $('mode-label').textContent = mode; $('mode-label').className = `mode ${mode}`;
     $('before').checked = mode === 'before';
     if (typeof drawOverlaps === 'function') drawOverlaps();
