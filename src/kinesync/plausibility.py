@@ -23,6 +23,7 @@ makes the others look wrong too.
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import numpy as np
@@ -57,10 +58,31 @@ _AXIS = {v: k for k, v in UP_AXES.items()}
 EXTENT_FRAMES = 4096
 
 
+#: :func:`axis_extents` of the arrays it last measured (by identity, while they live): a
+#: take's positions are measured once however many performers play it and however many
+#: times the report asks (the warnings, the heights; every Compose of the studio).
+_EXTENTS: dict[int, tuple[weakref.ref, np.ndarray]] = {}
+
+
 def axis_extents(positions: np.ndarray) -> np.ndarray:
     """(3,) the body's extent along each axis: per frame max - min over the joints, then
     the 90th percentile over frames (the standing frames; at most :data:`EXTENT_FRAMES`
     of them, evenly spread). ``positions`` (N, J, 3)."""
+    got = _EXTENTS.get(id(positions))
+    if got is not None and got[0]() is positions:
+        return got[1].copy()
+    out = _axis_extents(positions)
+    try:
+        ref = weakref.ref(positions)
+    except TypeError:             # not an array that takes a weak reference: not kept
+        return out
+    for k in [k for k, (r, _) in _EXTENTS.items() if r() is None]:
+        del _EXTENTS[k]
+    _EXTENTS[id(positions)] = (ref, out)
+    return out.copy()
+
+
+def _axis_extents(positions: np.ndarray) -> np.ndarray:
     n = len(positions)
     if n > EXTENT_FRAMES:
         positions = positions[np.linspace(0, n - 1, EXTENT_FRAMES).astype(np.int64)]

@@ -541,8 +541,10 @@ def _segment_rows(d: np.ndarray, dt: np.ndarray, depth_p: np.ndarray, seg_of: np
     over = dc < -TOUCH
     cut = np.zeros(len(dc), dtype=bool)
     cut[starts] = True
-    prev = np.r_[False, over[:-1]] & ~cut
-    nxt = np.r_[over[1:], False] & ~np.r_[cut[1:], True]
+    prev = np.zeros(len(dc), dtype=bool)
+    prev[1:] = over[:-1] & ~cut[1:]
+    nxt = np.zeros(len(dc), dtype=bool)
+    nxt[:-1] = over[1:] & ~cut[1:]
     r0 = np.flatnonzero(over & ~prev)
     r1 = np.flatnonzero(over & ~nxt)
     spans: list[list[list[int]]] = [[] for _ in range(len(full))]

@@ -191,8 +191,8 @@ class Session:
             t0 = time.perf_counter()
             result = compose(self.scene, takes=self.takes(self.scene))
             t1 = time.perf_counter()
-            view, arrays = view_of_result(result)
             report = _report_of(result)
+            view, arrays = view_of_result(result, report=report)
             self.arrays = arrays
             self.result = result
             body = {"report": report, "view": view, "warnings": warnings_of(report),
@@ -361,11 +361,12 @@ class Session:
 
 
 def _report_of(result: Result) -> dict[str, Any]:
-    """What report.json would hold for ``result`` (plain JSON values)."""
-    from ..result_folder import report_text
+    """What report.json would hold for ``result`` (plain JSON values: its text's round trip,
+    without the file's indentation)."""
+    from ..result_folder import _json_default
     from ..summary import report_dict
 
-    return json.loads(report_text(report_dict(result)))
+    return json.loads(json.dumps(report_dict(result), allow_nan=False, default=_json_default))
 
 
 def _floor(scene: Scene, spec: Any, take: Take) -> float:

@@ -340,22 +340,25 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
     return data, arrays
 
 
-def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
+def view_of_result(result: Any, *, export: bool = False, report: dict[str, Any] | None = None
+                   ) -> tuple[dict[str, Any], SceneArrays]:
     """The page data and the server-side arrays of a composition held in memory
     (:class:`kinesync.result.Result`, the studio's compose): the page that the result
     folder :func:`kinesync.result_folder.write_result` would write gives, built without
     writing it. Skeletons are the source poses under each frame's rigid transform
     (:class:`kinesync.timeline.Edit`); a 3D-video performer shows its *source* frames,
-    which the frame route places by the same transform."""
+    which the frame route places by the same transform. ``report``: what
+    :func:`kinesync.summary.report_dict` gives for ``result``, as plain JSON values (made
+    here when not given)."""
     import json
 
-    from kinesync.geometry import yaw_matrices
     from kinesync.meshout import nearest_frames
     from kinesync.result_folder import report_text
     from kinesync.summary import report_dict
 
     scene = result.scene
-    rep = json.loads(report_text(report_dict(result)))
+    # report.json's dictionary (plain JSON values): given by a caller that has it already
+    rep = report if report is not None else json.loads(report_text(report_dict(result)))
     up = "z" if scene.up == 2 else "y"
     fps = float(scene.output_fps)
     names = list(result.names)
@@ -394,11 +397,8 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
                 i0 = np.clip(np.floor(sf).astype(np.int64), 0, n - 1)
                 i1 = np.minimum(i0 + 1, n - 1)
                 f = (sf - i0)[:, None, None]
-                w = []
-                for idx in (i0, i1):
-                    rm = yaw_matrices(edit.yaw[idx], t.up)
-                    w.append(np.einsum("mij,mkj->mki", rm, t.skeleton.positions[idx])
-                             + edit.shift[idx][:, None, :])
+                w = [_turned(t.skeleton.positions[idx], edit.yaw[idx], t.up)
+                     + edit.shift[idx][:, None, :] for idx in (i0, i1)]
                 pos = to_view_axes((1.0 - f) * w[0] + f * w[1], up)
                 sk[mode] = _positions_entry(pos, (t.name, mode), arrays, export, budget)
                 lo.append(pos.min(axis=(0, 1)))
@@ -448,6 +448,17 @@ def view_of_result(result: Any, *, export: bool = False) -> tuple[dict[str, Any]
     data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
                  warnings + ([note] if note else []), str(Path(scene.path).resolve()))
     return data, arrays
+
+
+def _turned(points: np.ndarray, yaw: np.ndarray, up: int) -> np.ndarray:
+    """Points (M, J, 3) each frame turned by its yaw (M,) about the up axis
+    (``R_up(yaw_m) x``, :func:`kinesync.geometry.yaw_matrices`), on the two ground axes."""
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    a, b = (up + 1) % 3, (up + 2) % 3
+    out = np.array(points, dtype=float)
+    out[..., a] = c * points[..., a] - s * points[..., b]
+    out[..., b] = s * points[..., a] + c * points[..., b]
+    return out
 
 
 def _page(rep: dict[str, Any], up: str, fps: float, names: list[str], times: np.ndarray,
