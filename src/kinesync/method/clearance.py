@@ -188,15 +188,17 @@ class _Bones:
         if not chosen:
             pos = pos[:, self.used]                                 # only the bones' joints
         yaw = np.asarray(yaw, dtype=float)
+        shift = np.asarray(shift, dtype=float)
         if len(yaw) and np.all(yaw == yaw[0]):      # a rigid turn: the two ground axes
             c, s_ = float(np.cos(yaw[0])), float(np.sin(yaw[0]))   # turn (yaw_matrices),
             a, b = (up + 1) % 3, (up + 2) % 3                      # without a BLAS call
-            world = pos.copy()                                     # per frame
-            world[..., a] = c * pos[..., a] - s_ * pos[..., b]
-            world[..., b] = s_ * pos[..., a] + c * pos[..., b]
-        else:
-            world = np.matmul(pos, yaw_matrices(yaw, up).transpose(0, 2, 1))
-        world += np.asarray(shift, dtype=float)[:, None, :]
+            world = np.empty_like(pos)                             # per frame, then the
+            world[..., up] = pos[..., up] + shift[:, None, up]     # shift
+            world[..., a] = (c * pos[..., a] - s_ * pos[..., b]) + shift[:, None, a]
+            world[..., b] = (s_ * pos[..., a] + c * pos[..., b]) + shift[:, None, b]
+            return world
+        world = np.matmul(pos, yaw_matrices(yaw, up).transpose(0, 2, 1))
+        world += shift[:, None, :]
         return world
 
     def bodies(self, positions: np.ndarray, yaw: np.ndarray, shift: np.ndarray, up: int
