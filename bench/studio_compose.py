@@ -8,6 +8,10 @@ of ``--repeat`` calls after one warm-up call, on:
 - the samba scene (CMU 18_01 + the Vlasic samba's 175 OBJ frames, ``bench/scenes.py``);
 - the two-performer OBJ scene of ``bench/edit_mesh.py`` (``--frames`` frames of about
   ``--vertices`` vertices each: 48 x 100k, ~660 MB, by default);
+- a crowd: 20 performers playing 18_01 and 19_01 in turn on a grid, meeting their
+  neighbours in four rounds of events (``kinesync new --crowd 20 --layout grid``), timed as
+  ``Session.compose`` itself (compose, report and page data: the Python side, its own
+  ``seconds.total``) and over HTTP (the JSON of ~40 skeletons with it);
 
 and prints each, and the ratio of the large mesh scene to the samba (compose must not grow
 with the capture: the frames are streamed when the page draws them, never rewritten).
@@ -60,6 +64,16 @@ def compose_timer(scene: Path, repeat: int) -> float:
         stop()
 
 
+def session_timer(scene: Path, repeat: int) -> float:
+    """The median of ``repeat`` ``Session.compose`` (its own ``seconds.total``: compose,
+    report, page data; no HTTP) after a warm-up call."""
+    from kinesync.studio.session import Session
+
+    s = Session(scene)
+    s.compose()
+    return statistics.median(s.compose()[1]["seconds"]["total"] for _ in range(repeat))
+
+
 def median(fn: Callable[[], object], repeat: int) -> float:
     times = []
     for _ in range(repeat):
@@ -104,6 +118,14 @@ def main() -> None:
               f"{mb:.0f} MB)  {t_big * 1000:8.1f} ms")
         print(f"  ratio large mesh / samba  {t_big / t_samba:.2f}   (done when <= 1.5 and "
               f"the large mesh <= 500 ms)")
+        crowd = tmp / "crowd.toml"
+        assert cli(["new", str(HANDSHAKE / "18_01.bvh"), str(HANDSHAKE / "19_01.bvh"),
+                    "--crowd", "20", "--layout", "grid", "--out", str(crowd)]) == 0
+        t_py = session_timer(crowd, args.repeat)
+        t_http = compose_timer(crowd, args.repeat)
+        print(f"  a crowd of 20 (18_01 and 19_01 in turn, a grid of meetings)  "
+              f"Session.compose {t_py * 1000:8.1f} ms   POST /api/compose "
+              f"{t_http * 1000:.1f} ms   (goal: under 100 ms)")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
