@@ -192,7 +192,7 @@ class _Bones:
         if len(yaw) and np.all(yaw == yaw[0]):      # a rigid turn: the two ground axes
             c, s_ = float(np.cos(yaw[0])), float(np.sin(yaw[0]))   # turn (yaw_matrices),
             a, b = (up + 1) % 3, (up + 2) % 3                      # without a BLAS call
-            world = np.empty_like(pos)                             # per frame, then the
+            world = np.empty(pos.shape)                            # per frame, then the
             world[..., up] = pos[..., up] + shift[:, None, up]     # shift
             world[..., a] = (c * pos[..., a] - s_ * pos[..., b]) + shift[:, None, a]
             world[..., b] = (s_ * pos[..., a] + c * pos[..., b]) + shift[:, None, b]
@@ -207,8 +207,8 @@ class _Bones:
 
     def of_joints(self, world: np.ndarray) -> Bodies:
         """The capsules whose ends are the joints ``world`` (N, J', 3)."""
-        return Bodies(world[:, self.ia], world[:, self.ib], self.radius, self.torso,
-                      self.parts)
+        return Bodies(np.take(world, self.ia, axis=1), np.take(world, self.ib, axis=1),
+                      self.radius, self.torso, self.parts)
 
     def reach(self, positions: np.ndarray, up: int) -> np.ndarray:
         """(N, 2) the horizontal distance from the root joint within which every capsule
@@ -534,8 +534,7 @@ def _segment_rows(d: np.ndarray, dt: np.ndarray, depth_p: np.ndarray, seg_of: np
     lens = hi[full] - lo[full]
     mins = np.minimum.reduceat(dc, starts)
     at_min = np.flatnonzero(dc == np.repeat(mins, lens))
-    first = at_min[np.unique(np.searchsorted(starts, at_min, side="right") - 1,
-                             return_index=True)[1]]
+    first = at_min[np.searchsorted(at_min, starts)]     # each block's first minimum
     tc = dt[idx]
     tmin = np.minimum.reduceat(np.where(np.isfinite(tc), tc, np.inf), starts)
     parts = _part_depths(np.maximum.reduceat(depth_p[idx], starts, axis=0))
@@ -761,7 +760,9 @@ def skeleton_joints(positions: np.ndarray, node_names: Sequence[str],
                     parents: Sequence[int], params: ClearanceParams) -> np.ndarray:
     """The joints (N, J', 3) of ``positions`` that the capsules use, in their order: what
     :func:`skeleton_figure` takes as ``joints`` (performers of one take share it)."""
-    return np.asarray(positions, dtype=float)[:, _Bones.of(node_names, parents, params).used]
+    # C order: an advanced index on the second axis leaves the frames' axis inner
+    return np.ascontiguousarray(
+        np.asarray(positions, dtype=float)[:, _Bones.of(node_names, parents, params).used])
 
 
 def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: Sequence[int],
@@ -780,7 +781,7 @@ def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: S
     shift = np.asarray(shift, dtype=float)
     if reach is None:
         reach = capsules.reach(pos, up)
-    used = pos[:, capsules.used] if joints is None else joints     # (N, J', 3)
+    used = np.ascontiguousarray(pos[:, capsules.used] if joints is None else joints)
     from ..geometry import yaw_matrices
 
     root = pos[:, 0]
