@@ -204,7 +204,8 @@ def test_an_export_past_the_page_budget_thins_and_says_so(crowd_result, tmp_path
     data, _ = scene_data.load_view(crowd_result, export=True)
     strides = {p["skeleton"]["after"]["stride"] for p in data["performers"]}
     assert min(strides) >= 2
-    assert any("keep every" in w and "30 of 30 performers" in w for w in data["warnings"])
+    assert any("keep every" in w and "30 of 30 performers" in w and "-th" not in w
+               for w in data["warnings"])
     live, arrays = scene_data.load_view(crowd_result)
     assert all(p["skeleton"]["after"]["chunked"] for p in live["performers"])
     assert not any("keep every" in w for w in live["warnings"])

@@ -47,11 +47,11 @@ __all__ = [
 
 INLINE_FLOATS = 2_000_000
 CHUNK_FLOATS = 250_000
-#: The skeleton positions a page holds inline, all performers and both views together
-#: (float32: 64 MB): a crowd shares it, each take inline up to its share
-#: (:func:`take_budget`), streamed above it (the live viewer, the studio) or kept at every
-#: k-th frame (an export, which says so on the page).
-PAGE_FLOATS = 16_000_000
+#: The skeleton positions a page holds inline, all performers and both views together: what
+#: two performers may hold (float32: 32 MB). A crowd shares it, each take inline up to its
+#: share (:func:`take_budget`), streamed above it (the live viewer, the studio) or kept at
+#: every k-th frame (an export, which says so on the page).
+PAGE_FLOATS = 4 * INLINE_FLOATS
 
 
 def take_budget(n_takes: int) -> int:
@@ -71,7 +71,9 @@ def thinned_note(performers: list[dict[str, Any]]) -> str | None:
     n = sum(1 for p in performers if p.get("skeleton")
             and max(p["skeleton"]["after"].get("stride", 1),
                     p["skeleton"]["before"].get("stride", 1)) > 1)
-    return (f"{n} of {len(performers)} performers' skeletons keep every {worst}-th frame at "
+    nth = {1: "st", 2: "nd", 3: "rd"}.get(worst % 10 if worst % 100 not in (11, 12, 13)
+                                         else 0, "th")
+    return (f"{n} of {len(performers)} performers' skeletons keep every {worst}{nth} frame at "
             f"most, so that the page stays within {PAGE_FLOATS * 4 // 10**6} MB; the page "
             "shows the nearest kept frame ('kinesync view' of the folder streams every frame)")
 #: performer colours, in order (legend, bones, paths); saturated so they read on grey.
