@@ -27,7 +27,7 @@ from .method import events as evm
 from .method import relations as rel_m
 from .result import PerformerResult, Result
 from .scene import PerformerSpec, Placement, Relation, Scene
-from .take import Take, load_take, turned, turned_varying
+from .take import Take, turned, turned_varying
 from .timeline import Edit
 
 #: The performer that eq. 4 keeps in place (the paper translates A and keeps B).
@@ -125,15 +125,19 @@ def _rel_where(ev: object, j: int) -> str:
 
 
 def resolve_relations(scene: Scene, takes: Sequence[Take], loaded: Sequence[Take],
-                      directions: dict[tuple[int, int], np.ndarray | None]
+                      directions: dict[tuple[int, int], np.ndarray | None],
+                      events: Sequence[int] | None = None
                       ) -> list[list[ResolvedRelation]]:
-    """Every relation of every event as the root offset it asks (method/relations.py):
-    an offset as given, a distance along the placement's direction, a contact from its
-    joints' offsets in the takes' placed (turned) pose."""
+    """Every relation of every event (of ``events``, by index, where given) as the root
+    offset it asks (method/relations.py): an offset as given, a distance along the
+    placement's direction, a contact from its joints' offsets in the takes' placed
+    (turned) pose."""
     idx = {n: i for i, n in enumerate(scene.names)}
     up = scene.up
+    every = scene.all_events
     out: list[list[ResolvedRelation]] = []
-    for e, ev in enumerate(scene.all_events):
+    for e in (range(len(every)) if events is None else events):
+        ev = every[e]
         rows = []
         for j, r in enumerate(ev.relations):
             p, q = idx[r.between[0]], idx[r.between[1]]
@@ -169,23 +173,27 @@ def resolve_relations(scene: Scene, takes: Sequence[Take], loaded: Sequence[Take
     return out
 
 
-def event_layouts(resolved: list[list[ResolvedRelation]], scene: Scene
+def event_layouts(resolved: list[list[ResolvedRelation]], scene: Scene,
+                  events: Sequence[int] | None = None
                   ) -> tuple[list[dict[int, np.ndarray] | None], np.ndarray]:
     """Per event the positions of its performers relative to one another from its
     relations (``placement.relative_layout``: exact for a tree of relations, least
     squares for a cycle), None for a moment in time only; and the largest relation
-    residual per event (nonzero only for inconsistent relations)."""
+    residual per event (nonzero only for inconsistent relations). ``events``: the
+    indices of the events ``resolved`` holds, where not all."""
     idx = {n: i for i, n in enumerate(scene.names)}
+    every = scene.all_events
+    which = range(len(every)) if events is None else events
     layouts: list[dict[int, np.ndarray] | None] = []
     residual = np.zeros(len(resolved))
-    for e, (ev, rows) in enumerate(zip(scene.all_events, resolved, strict=True)):
+    for k, (e, rows) in enumerate(zip(which, resolved, strict=True)):
         if not rows:
             layouts.append(None)
             continue
-        who = [idx[n] for n in ev.names]
+        who = [idx[n] for n in every[e].names]
         local = {p: i for i, p in enumerate(who)}
         edges = [(local[r.p], local[r.q], r.offset) for r in rows]
-        x, residual[e] = placement.relative_layout(edges, len(who), 0)
+        x, residual[k] = placement.relative_layout(edges, len(who), 0)
         layouts.append({p: x[local[p]] for p in who})
     return layouts, residual
 
@@ -261,9 +269,9 @@ def orient_takes(scene: Scene, takes: list[Take], loaded: Sequence[Take],
     max_turn_deg = scene.max_turn_deg
     n = len(takes)
     pending = [q for q in range(1, n)]
+    resolved = resolve_relations(scene, out, loaded, directions)
+    layouts, _ = event_layouts(resolved, scene)
     while pending:
-        resolved = resolve_relations(scene, out, loaded, directions)
-        layouts, _ = event_layouts(resolved, scene)
         q = next((q for q in pending
                   if any(layouts[e] is not None and any(p in fitted for p in layouts[e] or {})
                          for e in knots[q].events.tolist())), None)
@@ -296,6 +304,12 @@ def orient_takes(scene: Scene, takes: list[Take], loaded: Sequence[Take],
         if scene.vary and t2.skeleton is not None and not t2.mesh_paths and js:
             t2 = _vary(scene, t, t2, theta, js, dst, fits)
         out[q] = t2
+        # only q's events see its turn: their relations and layouts again
+        mine = knots[q].events.tolist()
+        rows = resolve_relations(scene, out, loaded, directions, mine)
+        lays, _ = event_layouts(rows, scene, mine)
+        for e, r, lay in zip(mine, rows, lays, strict=True):
+            resolved[e], layouts[e] = r, lay
     return out, fits
 
 
@@ -490,8 +504,8 @@ def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.nda
                                      shift[sel], take.up, params)
 
 
-def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene
-            ) -> clearance.Figure:
+def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene,
+            reach: _Reaches | None = None) -> clearance.Figure:
     """The performer's capsules for the path's pull (``method.clearance.Figure``: built for
     the frames it looks at), placed as :func:`_bodies` places them, without displacement."""
     if take.skeleton is None:
@@ -499,7 +513,38 @@ def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene
                                    take.up)
     sk = take.skeleton
     return clearance.skeleton_figure(sk.positions, sk.node_names, parent_indices(sk.bvh.nodes),
-                                     yaw, shift, take.up, scene.clearance)
+                                     yaw, shift, take.up, scene.clearance,
+                                     reach=None if reach is None else reach(take),
+                                     joints=None if reach is None else reach.joints(take))
+
+
+class _Reaches:
+    """A skeleton's capsule reach per frame (``clearance.skeleton_reach``) and the joints its
+    capsules use (``clearance.skeleton_joints``): the same for every performer of its take
+    and every view, so worked out once per compose."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self.by_skeleton: dict[int, tuple[object, np.ndarray, np.ndarray]] = {}
+
+    def _of(self, take: Take) -> tuple[object, np.ndarray, np.ndarray]:
+        sk = take.skeleton
+        assert sk is not None
+        got = self.by_skeleton.get(id(sk))
+        if got is None:
+            parents = parent_indices(sk.bvh.nodes)
+            got = (sk, clearance.skeleton_reach(sk.positions, sk.node_names, parents, take.up,
+                                                self.scene.clearance),
+                   clearance.skeleton_joints(sk.positions, sk.node_names, parents,
+                                             self.scene.clearance))
+            self.by_skeleton[id(sk)] = got
+        return got
+
+    def __call__(self, take: Take) -> np.ndarray:
+        return self._of(take)[1]
+
+    def joints(self, take: Take) -> np.ndarray:
+        return self._of(take)[2]
 
 
 def _measured_frames(n: int) -> np.ndarray:
@@ -507,29 +552,49 @@ def _measured_frames(n: int) -> np.ndarray:
     more than ``clearance.MEASURE_SAMPLES`` frames every k-th and the last: the report
     samples the timeline no finer)."""
     k = max(1, -(-n // clearance.MEASURE_SAMPLES))
+    if k == 1:
+        return np.arange(n)
     return np.unique(np.r_[np.arange(0, n, k), n - 1])
 
 
 def measure_clearance(scene: Scene, results: Sequence[PerformerResult],
-                      tm: timing.EventTiming, apart: clearance.Apart | None
-                      ) -> dict[str, object]:
+                      tm: timing.EventTiming, apart: clearance.Apart | None,
+                      reach: _Reaches | None = None) -> dict[str, object]:
     """The clearance report (``method.clearance.measure``) of the composition and of the
     unedited scene, per segment of the scene (:func:`kinesync.method.timing.scene_segments`),
-    with what the path's clearance term did (``apart``)."""
+    with what the path's clearance term did (``apart``). Each performer is a figure whose
+    capsules are built only where a pair that comes near is measured."""
     out: dict[str, object] = {}
     for which in ("after", "before"):
         edits = [getattr(r, which) for r in results]
         keys = (timing.scene_segments(tm.event_times) if which == "after"
                 else timing.scene_segments(before_event_times(scene, results)))
         frames = [_measured_frames(len(e.frame_times)) for e in edits]
-        bodies = [_bodies(r.take, e.yaw, e.shift, e.displacement, scene, f)
-                  for r, e, f in zip(results, edits, frames, strict=True)]
-        out[which] = clearance.measure(scene.names, bodies,
+        figures = [_measured_figure(r.take, e, scene, f, reach)
+                   for r, e, f in zip(results, edits, frames, strict=True)]
+        out[which] = clearance.measure(scene.names, figures,
                                        [e.frame_times[f] for e, f in zip(edits, frames,
                                                                          strict=True)],
-                                       keys, scene.output_fps, scene.clearance)
+                                       keys, scene.output_fps, scene.clearance, up=scene.up)
     out["apart"] = None if apart is None else apart.as_dict()
     return out
+
+
+def _measured_figure(take: Take, edit: Edit, scene: Scene, frames: np.ndarray,
+                     reach: _Reaches | None = None) -> clearance.Figure:
+    """The performer's capsules under ``edit`` at its measured source ``frames``, as a
+    figure (built when a pair looks at them), placed as :func:`_bodies` places them."""
+    if take.skeleton is None:
+        return clearance.Figure.of(_bodies(take, edit.yaw, edit.shift, edit.displacement,
+                                           scene, frames), scene.up)
+    sk = take.skeleton
+    every = len(frames) == take.n_frames     # no copy of the take's arrays for all of them
+    pick = (lambda a: a) if every else (lambda a: a[frames])
+    return clearance.skeleton_figure(pick(sk.positions), sk.node_names,
+                                     parent_indices(sk.bvh.nodes), pick(edit.yaw),
+                                     pick(edit.shift), scene.up, scene.clearance,
+                                     reach=None if reach is None else pick(reach(take)),
+                                     joints=None if reach is None else pick(reach.joints(take)))
 
 
 def before_event_times(scene: Scene, results: Sequence[PerformerResult]) -> np.ndarray:
@@ -550,32 +615,41 @@ class _Stopped(Exception):
 
 def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | None,
                 ) -> list[Take]:
-    """Every performer's take, read two at a time (the BVH parse, the forward kinematics
-    and the mesh track run in numba kernels and file reads that release the GIL); the
-    first performer's error, in scene order, is the one raised, as soon as that performer
-    fails: the other loads stop at their next progress step (a mesh frame) instead of
-    reading their whole take first."""
+    """Every performer's take, each take file read once however many performers play it
+    (:func:`kinesync.take.source_key`), two at a time (the BVH parse, the forward
+    kinematics and the mesh track run in numba kernels and file reads that release the
+    GIL), then placed per performer; the first performer's error, in scene order, is the
+    one raised, as soon as that performer fails: the other loads stop at their next
+    progress step (a mesh frame) instead of reading their whole take first."""
     import os
     import threading
 
     from .parallel import map_jobs
     from .scene import check_files
+    from .take import placed_take, read_source, source_key
 
     check_files(scene)        # a missing file names its scene key
     stop = threading.Event()  # set by the map when a load fails
 
-    def one(spec: PerformerSpec) -> Take:
+    def one(spec: PerformerSpec) -> object:
         def tick(msg: str) -> None:
             if stop.is_set():
                 raise _Stopped
             say(msg)
 
         tick(f"loading {spec.name}")
-        return load_take(spec, scene.up, scene.base_dir, progress=tick, executor=executor)
+        return read_source(spec, scene.up, scene.base_dir, progress=tick, executor=executor)
 
     specs = list(scene.performers)
-    return map_jobs(one, specs, jobs=max(1, min(2, os.cpu_count() or 1)), stop=stop,
-                    what="takes")
+    keys = [source_key(s, scene.base_dir) for s in specs]
+    first: dict[tuple[object, ...], int] = {}
+    for i, k in enumerate(keys):
+        first.setdefault(k, i)
+    read = map_jobs(one, [specs[i] for i in first.values()],
+                    jobs=max(1, min(2, os.cpu_count() or 1)), stop=stop, what="takes")
+    sources = dict(zip(first, read, strict=True))
+    return [placed_take(s, sources[k], scene.up)  # type: ignore[arg-type]
+            for s, k in zip(specs, keys, strict=True)]
 
 
 def compose(scene: Scene, takes: Sequence[Take] | None = None,
@@ -631,10 +705,11 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
                              hint="lower path.hold or raise path.gamma") from None
 
     disps = [solve(i) for i in range(len(takes))]
+    reach = _Reaches(scene)
     apart = None
     if scene.path_params.clearance:   # beyond the paper: bodies kept apart (eq. 18-19)
         figures = [_figure(t, *frame_transforms(t, np.zeros_like(t.root), loaded[i],
-                                                scene.performers[i].place), scene)
+                                                scene.performers[i].place), scene, reach)
                    for i, t in enumerate(takes)]
         disps, apart = clearance.keep_apart(
             scene.names, figures, times, [t.keyframes for t in takes], disps,
@@ -663,6 +738,6 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
                     performers=tuple(results), orientation=fits,
                     relation_residual=layout_residual,
                     relations=tuple(r for rows in resolved for r in rows),
-                    clearance=measure_clearance(scene, results, tm, apart))
+                    clearance=measure_clearance(scene, results, tm, apart, reach))
     say("evaluation")
     return dataclasses.replace(result, metrics=measure(result))

@@ -122,6 +122,7 @@ class Session:
         # large PUT holds no other request), its takes are loaded once under this one
         self._take_lock = threading.RLock()
         self._takes: dict[Any, Take] = {}
+        self._sources_read: dict[Any, Any] = {}    # take files read (kinesync.take.Source)
         self.arrays: Any = None
         self._suggest: dict[str, Any] | None = None
         self.result: Result | None = None     # the last compose (what the page shows)
@@ -165,11 +166,21 @@ class Session:
 
     # ----------------------------------------------------------------- validation
     def _take(self, spec: Any, up: int, base: Path) -> Take:
-        """``load_take`` with a cache keyed by everything but the keyframes."""
+        """``load_take`` with a cache keyed by everything but the keyframes; the take files
+        themselves are read once for every performer that plays them
+        (:func:`kinesync.take.source_key`)."""
+        from ..take import placed_take, read_source, source_key
+
         key = (dataclasses.replace(spec, keyframes=(0,)), up, base)
         t = self._takes.get(key)
         if t is None:
-            t = load_take(dataclasses.replace(spec, keyframes=(0, 1)), up, base)
+            bare = dataclasses.replace(spec, keyframes=(0, 1))
+            skey = (source_key(spec, base), up)
+            src = self._sources_read.get(skey)
+            if src is None:
+                src = read_source(bare, up, base)
+                self._sources_read[skey] = src
+            t = placed_take(bare, src, up)
             self._takes[key] = t
         if spec.keyframes and spec.keyframes[-1] > t.n_frames - 1:
             load_take(spec, up, base)   # raises the CLI's message for this keyframe
@@ -291,12 +302,12 @@ class Session:
             # retimed when the page asks for it (sound_wav)
             result = attach(compose(self.scene, takes=self.takes(self.scene)))
             t1 = time.perf_counter()
-            view, arrays = view_of_result(result)
+            report = _report_of(result)
+            view, arrays = view_of_result(result, report=report)
             self.composes += 1
             if "sound" in view:   # a new compose, new sound: the page fetches it anew
                 for m in ("after", "before"):
                     view["sound"][m]["url"] += f"?compose={self.composes}"
-            report = _report_of(result)
             self.arrays = arrays
             self.result = result
             body = {"report": report, "view": view, "warnings": warnings_of(report),
@@ -490,11 +501,12 @@ class Session:
 
 
 def _report_of(result: Result) -> dict[str, Any]:
-    """What report.json would hold for ``result`` (plain JSON values)."""
-    from ..result_folder import report_text
+    """What report.json would hold for ``result`` (plain JSON values: its text's round trip,
+    without the file's indentation)."""
+    from ..result_folder import _json_default
     from ..summary import report_dict
 
-    return json.loads(report_text(report_dict(result)))
+    return json.loads(json.dumps(report_dict(result), allow_nan=False, default=_json_default))
 
 
 def _floor(scene: Scene, spec: Any, take: Take) -> float:
