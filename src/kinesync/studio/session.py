@@ -380,6 +380,9 @@ class Session:
             scene = self.scene
             takes = self.takes(scene)
             up = "z" if scene.up == 2 else "y"
+            from ..viewer.scene_data import take_budget
+
+            budget = take_budget(len(takes))
             out = []
             for i, (spec, t) in enumerate(zip(scene.performers, takes, strict=True)):
                 if t.skeleton is not None:
@@ -392,7 +395,8 @@ class Session:
                     joint_names = []
                 pos = to_view_axes(pos, up)
                 n, j = pos.shape[:2]
-                stride = max(1, math.ceil(n * j * 3 / TAKE_FLOATS))
+                # a crowd's takes share the page's budget (viewer/scene_data.take_budget)
+                stride = max(1, math.ceil(n * j * 3 / min(TAKE_FLOATS, budget)))
                 out.append({
                     "name": spec.name, "kind": t.kind, "color": performer_colour(i),
                     "fps": t.fps, "n_frames": n, "joints": j, "bones": bones,

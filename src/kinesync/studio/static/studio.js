@@ -6,7 +6,7 @@
 // Test hook: window.studio.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/OrbitControls.js';
-import { banner, f32, PoseSource, MeshSource, Rig, SoundPlayer, addPaths, addRelations, addContacts, CONTACT_S } from './viewer.js';
+import { banner, f32, PoseSource, MeshSource, Rig, SoundPlayer, addPaths, addRelations, addContacts, CONTACT_S, CROWD } from './viewer.js';
 
 const $ = (id) => document.getElementById(id);
 const el = (tag, props = {}, ...kids) => {
@@ -644,8 +644,35 @@ function laneFor(name, fps, n) {
 }
 const lanes = {};
 const playing = {};
+// past CROWD performers the lanes fold: a bar with a filter by name (a part of it, or several
+// separated by commas, as the viewer's legend) shows the lanes it matches; with no filter,
+// the lanes of the selected moment's performers (a performer's own lane on demand)
+let laneFilter = '';
+const laneMatches = (name, q) => q.split(',').map((x) => x.trim()).filter(Boolean)
+  .some((x) => name.toLowerCase().includes(x.toLowerCase()));
+function showLanes() {
+  if (!takes || takes.length <= CROWD) return;
+  const m = momentAt(scene, selKey);
+  let shown = 0;
+  for (const t of takes) {
+    const on = laneFilter.trim() ? laneMatches(t.name, laneFilter) : !!(m && m.frames[t.name] !== undefined);
+    lanes[t.name].lane.hidden = !on;
+    shown += on;
+  }
+  $('lane-bar').querySelector('.count').textContent = `${shown} of ${takes.length} lanes`
+    + (laneFilter.trim() ? ' (filtered)' : (m ? ` (${m.label}'s performers)` : ': select an event, or filter'));
+  hook.lanesShown = () => takes.filter((t) => !lanes[t.name].lane.hidden).map((t) => t.name);
+}
 function buildLanes() {
   const box = $('lanes');
+  if (takes.length > CROWD) {
+    const bar = el('div', { className: 'lane crowd-bar', id: 'lane-bar' },
+      el('div', { className: 'name', textContent: `${takes.length} performers` }),
+      el('input', { type: 'search', id: 'lane-filter', placeholder: 'lanes of: name, or a,b,…' }),
+      el('span', { className: 'count hint' }));
+    bar.querySelector('input').addEventListener('input', (e) => { laneFilter = e.target.value; showLanes(); });
+    box.append(bar);
+  }
   for (const t of takes) {
     const L = laneFor(t.name, t.fps, t.n_frames);
     L.nm.style.color = t.color;
@@ -664,6 +691,7 @@ function buildLanes() {
   out.fwd.onclick = () => { setOutFrame(composed.frame + 1); moved(); };
   out.play.onclick = () => { playing.out = !playing.out; if (composed) composed.pos = composed.frame; out.play.textContent = playing.out ? '❚❚' : '▶'; if (show === 'author') setShow('after'); else hearComposed(); };
   box.append(out.lane);
+  showLanes();
 }
 function setFrame(name, f, keepSel = false) {
   const t = takes[names.indexOf(name)];
@@ -926,6 +954,7 @@ function refresh() {
     if (show === 'author') drawAuthor();
   }
   refreshKeys(); refreshRelation(); setStatus();
+  if (takes) showLanes();
 }
 
 // ---------------------------------------------------------------- dragging a performer
