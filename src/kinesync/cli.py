@@ -203,7 +203,6 @@ def run_edit(scene: Path, out: Path, *, cluster: str | None = None, **kw: Any) -
     """:func:`kinesync.edit` with the terminal's status line, progress bar and summary
     (the paper's tables, the warnings); ``cluster`` a Dask scheduler's address."""
     from .pipeline import edit
-    from .summary import report_dict
 
     t0 = time.perf_counter()
     client = None
@@ -220,7 +219,7 @@ def run_edit(scene: Path, out: Path, *, cluster: str | None = None, **kw: Any) -
     finally:
         if client is not None:
             client.close()
-    rep = report_dict(result)
+    rep = result.summary
     print_summary(rep)
     first = (f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
              f"preset = {result.scene.preset}")

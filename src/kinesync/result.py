@@ -7,6 +7,7 @@ metrics, the report and the viewer read; nothing here computes a step of the met
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -78,6 +79,16 @@ class Result:
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.performers)
+
+    @cached_property
+    def summary(self) -> dict[str, Any]:
+        """The summary of this result (``report.json`` less what the writer adds: its
+        files, provenance, the sound's mix) as plain JSON values, computed once
+        (:func:`kinesync.summary.report_dict`): the writer, the CLI's tables, the viewer's
+        page, the studio and batch all read this one. Shared: copy what you change."""
+        from .summary import plain_report
+
+        return plain_report(self)
 
     def timeline(self, which: str = "after") -> Timeline:
         """The composition (``after``) or the unedited one (``before``) at the output rate."""

@@ -33,7 +33,7 @@ from .errors import InputError, OutputError
 from .io.files import atomic_write
 from .pool import process_alive
 from .result import Result
-from .summary import report_dict
+from .summary import json_default
 
 Progress = Callable[[str, int, int], None]
 
@@ -299,7 +299,7 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
         for fut in csv_futs:
             fut.result()
     tick("done", steps, steps)
-    rep = report_dict(result)
+    rep = _written(result.summary)
     _write_sound(out, result, rep)
     # what `kinesync evaluate` checks; every input frame was hashed above
     rep["provenance"] = fingerprint(result.scene, known=known)
@@ -309,6 +309,16 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
         from .report import write_report
 
         write_report(result, out, rep)
+
+
+def _written(summary: dict[str, Any]) -> dict[str, Any]:
+    """report.json's dict to fill from the result's summary (shared, never modified): a
+    copy of the parts the writer adds to (each performer's files, the sound)."""
+    rep = dict(summary)
+    rep["performers"] = [{**p, "files": dict(p["files"])} for p in summary["performers"]]
+    if "sound" in summary:
+        rep["sound"] = dict(summary["sound"])
+    return rep
 
 
 def _write_sound(out: Path, result: Result, rep: dict[str, Any]) -> None:
@@ -415,7 +425,7 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
     ``provenance`` (what the result was made from) is kept in report.json."""
     out = Path(out)
     old = read_report(out)
-    rep = report_dict(result)
+    rep = _written(result.summary)
     if "sound" in rep:   # the sound files stay as written: their record too
         rep["sound"]["mix"] = (old.get("sound") or {}).get("mix")
         was = {p["name"]: p.get("files") or {} for p in old["performers"]}
@@ -433,12 +443,6 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
     return rep
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
 # ------------------------------------------------------------------------------------------
@@ -458,7 +462,7 @@ _DAMAGED_HINT = "the file is damaged or from another version; re-run 'kinesync e
 
 def report_text(rep: dict[str, Any]) -> str:
     """report.json's text of a report dict (numpy values as plain JSON; NaN refused)."""
-    return json.dumps(rep, indent=2, allow_nan=False, default=_json_default)
+    return json.dumps(rep, indent=2, allow_nan=False, default=json_default)
 
 
 def read_report(out: str | Path) -> dict[str, Any]:

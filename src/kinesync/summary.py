@@ -3,6 +3,7 @@ tables, the HTML report and the viewer show comes from here."""
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -510,3 +511,18 @@ def report_dict(result: Result) -> dict[str, Any]:
         "clearance": result.clearance,
         **({"sound": sound} if sound is not None else {}),
     }
+
+
+def json_default(o: Any) -> Any:
+    """numpy values as plain JSON (``json.dumps(..., default=json_default)``)."""
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def plain_report(result: Result) -> dict[str, Any]:
+    """:func:`report_dict` as plain JSON values (its text's round trip: numpy values as
+    lists and numbers, NaN refused); :attr:`kinesync.result.Result.summary` holds it."""
+    return json.loads(json.dumps(report_dict(result), allow_nan=False, default=json_default))

@@ -1,6 +1,7 @@
 """Human report of a Result: ``report.html`` (self-contained, opens from disk) and the PNG
-figures beside it. Every number printed comes from ``summary.report_dict(result)`` (which
-holds ``result.metrics``), i.e. from ``report.json``; nothing is recomputed here."""
+figures beside it. Every number printed comes from ``result.summary``
+(``summary.report_dict``, which holds ``result.metrics``), i.e. from ``report.json``;
+nothing is recomputed here."""
 
 from __future__ import annotations
 
@@ -16,14 +17,13 @@ def write_report(result: Result, out_dir: Path, rep: dict[str, Any] | None = Non
     ``out_dir/performer_<name>.png`` per performer (of a crowd, ten:
     :func:`kinesync.report.plots.figure_performers`) and ``out_dir/clearance.png``; returns
     the HTML path. ``rep``: the report dict as written to report.json (by default
-    ``summary.report_dict(result)``; the writer's adds what it wrote, the sound's mix)."""
-    from ..summary import report_dict
+    ``result.summary``; the writer's adds what it wrote, the sound's mix)."""
     from . import html, plots
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if rep is None:
-        rep = report_dict(result)
+        rep = result.summary
     n = len(result.performers)
     figures = [("Composed scene from above" if n <= plots.CROWD else
                 f"A crowd of {n} from above", "scene.png", plots.scene_figure(result))]

@@ -507,10 +507,7 @@ class Session:
 def _report_of(result: Result) -> dict[str, Any]:
     """What report.json would hold for ``result`` (plain JSON values: its text's round trip,
     without the file's indentation)."""
-    from ..result_folder import _json_default
-    from ..summary import report_dict
-
-    return json.loads(json.dumps(report_dict(result), allow_nan=False, default=_json_default))
+    return result.summary
 
 
 def _floor(scene: Scene, spec: Any, take: Take) -> float:

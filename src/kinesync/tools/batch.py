@@ -73,7 +73,6 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
     """``kinesync.edit(scene, dst)`` as one batch item (with ``usd`` also the result as
     one USD stage, ``dst/scene.usdc``): never raises for a bad scene."""
     from ..pipeline import edit
-    from ..summary import report_dict
 
     t0 = time.perf_counter()
     folder = Path(dst).name
@@ -81,7 +80,7 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
         stage_path = Path(dst) / USD_FILE if usd else None
         result = edit(scene, dst, preset=preset, force=force, report=report, jobs=jobs,
                       usd=stage_path)
-        rep = report_dict(result)
+        rep = result.summary
         stage = None if stage_path is None else str(stage_path)
     except KinesyncError as exc:
         return SceneRun(str(scene), folder, "failed", str(exc), time.perf_counter() - t0)

@@ -370,17 +370,13 @@ def view_of_result(result: Any, *, export: bool = False, report: dict[str, Any] 
     writing it. Skeletons are the source poses under each frame's rigid transform
     (:class:`kinesync.timeline.Edit`); a 3D-video performer shows its *source* frames,
     which the frame route places by the same transform. ``report``: what
-    :func:`kinesync.summary.report_dict` gives for ``result``, as plain JSON values (made
-    here when not given)."""
-    import json
-
+    :func:`kinesync.summary.report_dict` gives for ``result``, as plain JSON values
+    (``result.summary`` when not given)."""
     from kinesync.meshout import nearest_frames
-    from kinesync.result_folder import report_text
-    from kinesync.summary import report_dict
 
     scene = result.scene
     # report.json's dictionary (plain JSON values): given by a caller that has it already
-    rep = report if report is not None else json.loads(report_text(report_dict(result)))
+    rep = report if report is not None else result.summary
     up = "z" if scene.up == 2 else "y"
     fps = float(scene.output_fps)
     names = list(result.names)
