@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from . import layout
 from ._version import __version__
 from .compose import compose
 from .errors import InputError, KinesyncError, OutputError
@@ -62,7 +63,7 @@ def evaluate_result(scene_path: str | Path, out: str | Path, *, preset: str | No
     if preset is None and isinstance(recorded, dict):
         preset = recorded.get("preset")
     scene = load_scene(scene_path, preset=preset)
-    prov = check_same(recorded, scene, Path(out) / "report.json")
+    prov = check_same(recorded, scene, Path(out) / layout.REPORT)
     from .sound import attach
 
     result = attach(compose(scene, progress=progress))   # the report's sound section

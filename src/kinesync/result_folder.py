@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from . import limits
+from . import contract, layout, limits
 from ._version import __version__
 from .errors import InputError, OutputError
 from .io.files import atomic_write
@@ -57,7 +57,7 @@ def _write_csv(path: Path, header: list[str], rows: np.ndarray) -> None:
 
 #: Written into every result folder: ``--force`` replaces only a folder that has it (or a
 #: report.json written by kinesync).
-MARKER = ".kinesync-result"
+MARKER = layout.MARKER
 #: Characters that kinesync adds to the name of --out for its staging folder
 #: (``_stage_prefix``: ".", ".partial-", pid, ".", host tag, ".", 8 random; with room).
 _STAGE_EXTRA = 48
@@ -69,7 +69,7 @@ def is_result_folder(path: Path) -> bool:
     path = Path(path)
     if (path / MARKER).is_file():
         return True
-    rep = path / "report.json"
+    rep = path / layout.REPORT
     try:
         if not rep.is_file() or rep.stat().st_size > 64 << 20:
             return False
@@ -259,19 +259,19 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     # timeline.csv: output frame -> source frame of each performer
     rows = np.column_stack([np.arange(len(after.times)), after.times, after.source_frames.T])
     csv_writes: list[Callable[[], None]] = [functools.partial(
-        _write_csv, out / "timeline.csv",
+        _write_csv, out / layout.TIMELINE,
         ["output_frame", "time_s"] + [f"{n}_source_frame" for n in names], rows)]
     steps = len(result.performers) * 2
     bvh_writes: list[tuple[str, Callable[[], None]]] = []
     for i, p in enumerate(result.performers):
         rows = np.column_stack([after.times, after.source_frames[i], after.roots[i]])
         csv_writes.append(functools.partial(
-            _write_csv, out / f"{p.name}_root.csv", ["time_s", "source_frame", "x", "y", "z"],
+            _write_csv, out / layout.root_csv(p.name), ["time_s", "source_frame", "x", "y", "z"],
             rows))
         t = p.take
         if t.skeleton is not None:
-            for which, tl, fname in (("after", after, f"{p.name}.bvh"),
-                                     ("before", before, f"{p.name}_before.bvh")):
+            for which, tl, fname in (("after", after, layout.bvh(p.name)),
+                                     ("before", before, layout.bvh_before(p.name))):
                 ok = np.isfinite(tl.source_frames[i])
                 src = tl.source_frames[i][ok]
                 edit = getattr(p, which)
@@ -304,7 +304,7 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
     # what `kinesync evaluate` checks; every input frame was hashed above
     rep["provenance"] = fingerprint(result.scene, known=known)
     rep["schema"] = SCHEMA
-    _atomic_text(out / "report.json", report_text(rep))
+    _atomic_text(out / layout.REPORT, report_text(rep))
     if report:
         from .report import write_report
 
@@ -334,7 +334,7 @@ def _write_sound(out: Path, result: Result, rep: dict[str, Any]) -> None:
     if r is None:
         return
     for name, (y, rate) in r.tracks.items():
-        atomic_write(out / f"{name}.wav", encode(y, rate, deep=r.deep))
+        atomic_write(out / layout.audio(name), encode(y, rate, deep=r.deep))
     atomic_write(out / sound.MIX_FILE, encode(r.after, r.rate, deep=r.deep))
     atomic_write(out / sound.BEFORE_FILE, encode(r.before, r.rate, deep=r.deep))
     if r.music is not None:
@@ -342,7 +342,7 @@ def _write_sound(out: Path, result: Result, rep: dict[str, Any]) -> None:
     rep["sound"]["mix"] = sound.mix_report(r, list(result.names))
     for entry in rep["performers"]:
         if entry["name"] in r.tracks:
-            entry["files"]["audio"] = f"{entry['name']}.wav"
+            entry["files"]["audio"] = layout.audio(entry["name"])
 
 
 def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int, *,
@@ -393,7 +393,7 @@ def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int
             "offset_m": [float(x) for x in p.before.shift[0]],
         },
     }
-    _atomic_text(dst / "timeline.json", json.dumps(doc, indent=1))
+    _atomic_text(dst / layout.MESH_TIMELINE, json.dumps(doc, indent=1))
     if materialize:
         mat = dst / "frames"
         mat.mkdir()
@@ -435,7 +435,7 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
     if provenance is not None:
         rep["provenance"] = provenance
     rep["schema"] = SCHEMA
-    _atomic_text(out / "report.json", report_text(rep))
+    _atomic_text(out / layout.REPORT, report_text(rep))
     if report:
         from .report import write_report
 
@@ -448,9 +448,7 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
 # ------------------------------------------------------------------------------------------
 # reading: the one reader of a result folder (`view`, `export --usd`, `evaluate`)
 
-#: The layout version written into report.json (``schema``); a folder of another version is
-#: refused with a clear message instead of being half understood.
-SCHEMA = 2
+SCHEMA = contract.SCHEMA
 
 _NOT_RESULT_HINT = "pass the folder written by 'kinesync edit --out DIR' (or 'kinesync demo')"
 _MOVED_HINT = ("the result folder was moved or some of its files were deleted; re-run "
@@ -475,10 +473,10 @@ def read_report(out: str | Path) -> dict[str, Any]:
     if not root.is_dir():
         raise InputError("not a folder: a kinesync result is a folder", file=root,
                          hint=_NOT_RESULT_HINT)
-    if not (root / "report.json").is_file():
+    if not (root / layout.REPORT).is_file():
         raise InputError("not a kinesync result folder: it has no report.json", file=root,
                          hint=_NOT_RESULT_HINT)
-    path = inside(root.resolve(), "report.json", file=root, where="report.json")
+    path = inside(root.resolve(), layout.REPORT, file=root, where=layout.REPORT)
     try:
         rep = json.loads(_read_json_bytes(path).decode("utf-8"), parse_constant=_no_constant)
     except UnicodeDecodeError as e:
@@ -503,30 +501,10 @@ def read_report(out: str | Path) -> dict[str, Any]:
                          f"(kinesync {str(made)[:40]}); this kinesync reads version {SCHEMA}",
                          file=path, where="schema",
                          hint="compose it again with this kinesync ('kinesync edit')")
-    for key, typ in (("performers", list), ("names", list), ("output_fps", (int, float)),
-                     ("segments", list), ("events", list)):
-        if not isinstance(rep.get(key), typ) or isinstance(rep.get(key), bool):
-            raise InputError(f"missing or malformed key '{key}'", file=path, where=key,
-                             hint=_DAMAGED_HINT)
-    if limits.number_problem(rep["output_fps"], 0, 100_000) or rep["output_fps"] <= 0:
-        raise InputError("output_fps must be a positive frame rate, not "
-                         f"{limits.short(rep['output_fps'], 40)}", file=path,
-                         where="output_fps", hint=_DAMAGED_HINT)
-    if rep.get("up", "y") not in ("y", "z"):
-        raise InputError(f"'up' must be \"y\" or \"z\", not {str(rep.get('up'))[:40]!r}",
-                         file=path, where="up")
-    for i, p in enumerate(rep["performers"]):
-        if not isinstance(p, dict) or not isinstance(p.get("name"), str):
-            raise InputError("a performer has no name", file=path, where=f"performers[{i}]")
-        mpu = p.get("metres_per_unit", 1.0)
-        if limits.number_problem(mpu) or mpu <= 0:
-            raise InputError("metres_per_unit must be a positive number, not "
-                             f"{limits.short(mpu, 40)}",
-                             file=path, where=f"performers[{i}].metres_per_unit",
-                             hint=_DAMAGED_HINT)
-        if not isinstance(p.get("files", {}), dict):
-            raise InputError("files must be a table of file names", file=path,
-                             where=f"performers[{i}].files", hint=_DAMAGED_HINT)
+    found = contract.problem(rep, "report")
+    if found is not None:
+        raise InputError(f"does not match the report's schema: {found[1]}", file=path,
+                         where=found[0], hint=_DAMAGED_HINT)
     _check_report(rep, path)
     return rep
 
@@ -539,163 +517,40 @@ def _no_constant(name: str) -> Any:
     raise _Constant(name)
 
 
-#: Largest magnitude of a real number in report.json (metres, seconds, degrees, rates):
-#: larger ones are damage, and would overflow the readers' conversions.
-_MAX_REAL = 1e9
-
-
 def _check_report(rep: dict[str, Any], path: Path) -> None:
-    """Check the types and ranges of every report.json field a reader uses (the page,
-    the stage, evaluate): InputError naming the key otherwise."""
+    """What relates report.json's fields to each other (its types and ranges are the
+    schema's, :mod:`kinesync.contract`): the names are the performers', every frame an
+    event or a segment names lies in its performer's take, every performer an event, a
+    relation or a segment names is one of the scene's. InputError naming the key."""
 
     def bad(where: str, what: str) -> InputError:
         return InputError(f"must be {what}", file=path, where=where, hint=_DAMAGED_HINT)
 
-    def real(v: Any, where: str, lo: float = -_MAX_REAL, hi: float = _MAX_REAL,
-             none: bool = False) -> None:
-        if none and v is None:
-            return
-        if limits.number_problem(v, lo, hi):
-            raise bad(where, f"a number in [{lo:g}, {hi:g}], not {limits.short(v, 40)}")
-
-    def whole(v: Any, where: str, lo: int, hi: int) -> None:
-        if limits.number_problem(v, lo, hi, whole=True):
-            raise bad(where, f"a whole number in {lo}..{hi}, not {limits.short(v, 40)}")
-
-    def vec(v: Any, where: str, none: bool = False) -> None:
-        if none and v is None:
-            return
-        if not isinstance(v, list) or len(v) != 3:
-            raise bad(where, "a list of 3 numbers")
-        for k, x in enumerate(v):
-            real(x, f"{where}[{k}]")
-
-    def table(v: Any, where: str, none: bool = False) -> dict[str, Any]:
-        if none and v is None:
-            return {}
-        if not isinstance(v, dict):
-            raise bad(where, "a table")
-        return v
-
-    def items(v: Any, where: str) -> list[Any]:
-        if not isinstance(v, list):
-            raise bad(where, "a list")
-        return v
-
-    def reals(v: Any, where: str) -> None:  # every number of a nested table, finite, bounded
-        if isinstance(v, dict):
-            for k, x in v.items():
-                reals(x, f"{where}.{k}")
-        elif isinstance(v, list):
-            for k, x in enumerate(v):
-                reals(x, f"{where}[{k}]")
-        elif isinstance(v, int | float) and not isinstance(v, bool):
-            real(v, where, -1e15, 1e15)  # finite; a generous bound (any measure it writes)
-
     names = [p["name"] for p in rep["performers"]]
     if rep["names"] != names:
-        raise bad("names", f"the performers' names {names!r}")
-    frames: dict[str, int] = {}
+        raise bad("names", f"the performers' names {limits.short(names, 200)}")
+    frames = {p["name"]: p["frames"] for p in rep["performers"]}
     for i, p in enumerate(rep["performers"]):
-        w = f"performers[{i}]"
-        if len(p["name"]) > limits.MAX_NAME_CHARS:
-            raise bad(f"{w}.name", f"a name of at most {limits.MAX_NAME_CHARS} characters")
-        n = p.get("frames", limits.MAX_OUTPUT_FRAMES)
-        whole(n, f"{w}.frames", 1, limits.MAX_SOURCE_FRAMES)
-        frames[p["name"]] = n
-        real(p.get("source_fps", limits.MIN_FPS), f"{w}.source_fps", limits.MIN_FPS,
-             limits.MAX_FPS)
-        real(p.get("metres_per_unit", 1.0), f"{w}.metres_per_unit",
-             limits.MIN_METRES_PER_UNIT, limits.MAX_METRES_PER_UNIT)
-        pl = table(p.get("placement", {}), f"{w}.placement")
-        real(pl.get("yaw_deg", 0.0), f"{w}.placement.yaw_deg")
-        vec(pl.get("translate", [0.0, 0.0, 0.0]), f"{w}.placement.translate")
-        reals(table(p.get("duration_s", {}), f"{w}.duration_s"), f"{w}.duration_s")
-        real(p.get("floor_m", 0.0), f"{w}.floor_m", none=True)
-        feet = items(p.get("feet", []), f"{w}.feet")
-        if not all(isinstance(f, str) for f in feet):
-            raise bad(f"{w}.feet", "a list of joint names")
-        for k, fl in enumerate(items(p.get("flights", []), f"{w}.flights")):
-            if not isinstance(fl, list) or len(fl) != 2:
-                raise bad(f"{w}.flights[{k}]", "a [first, last] frame pair")
-            for x in fl:
-                whole(x, f"{w}.flights[{k}]", 0, n)
-    for k, kf in enumerate(rep["events"]):
-        w = f"events[{k}]"
-        table(kf, w)
-        whole(kf.get("index"), f"{w}.index", 1, 10**6)
-        real(kf.get("time_s"), f"{w}.time_s", 0.0, 1e7)
-        for name, v in table(kf.get("performers", {}), f"{w}.performers").items():
-            if name not in frames:
-                raise bad(f"{w}.performers", f"tables of the performers {names!r}")
-            v = table(v, f"{w}.performers.{name}")
-            whole(v.get("frame", 0), f"{w}.performers.{name}.frame", 0, frames[name] - 1)
-            real(v.get("time_s", 0.0), f"{w}.performers.{name}.time_s", 0.0, 1e7)
-            for key in ("root", "source_root"):
-                vec(v.get(key), f"{w}.performers.{name}.{key}", none=True)
-        if not isinstance(kf.get("title", ""), str) or len(str(kf.get("title", ""))) > 300:
-            raise bad(f"{w}.title", "a short text")
-        for j, rel in enumerate(items(kf.get("relations", []), f"{w}.relations")):
-            rw = f"{w}.relations[{j}]"
-            rel = table(rel, rw)
-            pair = items(rel.get("between"), f"{rw}.between")
-            if len(pair) != 2 or any(not isinstance(x, str) or x not in frames for x in pair):
-                raise bad(f"{rw}.between", f"two of the performers {names!r}")
-            if rel.get("kind", "offset") not in ("offset", "contact", "distance"):
-                raise bad(f"{rw}.kind", "offset, contact or distance")
-            vec(rel.get("offset"), f"{rw}.offset")
-            reals(rel, rw)
-            c = table(rel.get("contact"), f"{rw}.contact", none=True)
-            if c:
-                joints = items(c.get("joints"), f"{rw}.contact.joints")
-                if len(joints) != 2 or not all(isinstance(x, str) and len(x) <= 200
-                                               for x in joints):
-                    raise bad(f"{rw}.contact.joints", "two joint names")
-                for view, pts in table(c.get("points", {}), f"{rw}.contact.points").items():
-                    pts = items(pts, f"{rw}.contact.points.{view}")
-                    if len(pts) != 2:
-                        raise bad(f"{rw}.contact.points.{view}", "two points")
-                    for q, pt in enumerate(pts):
-                        vec(pt, f"{rw}.contact.points.{view}[{q}]")
-                real(c.get("gap_m", 0.0), f"{rw}.contact.gap_m", 0.0, 1e5)
+        for k, fl in enumerate(p["flights"]):
+            if max(fl) > frames[p["name"]]:
+                raise bad(f"performers[{i}].flights[{k}]", "frames of the take")
+
+    def frame_in(name: str, f: int, where: str) -> None:
+        if name not in frames:
+            raise bad(where, f"tables of the performers {limits.short(names, 200)}")
+        if f > frames[name] - 1:
+            raise bad(where, f"a frame of performer '{name}' (0..{frames[name] - 1})")
+
+    for k, ev in enumerate(rep["events"]):
+        for name, v in ev["performers"].items():
+            frame_in(name, v["frame"], f"events[{k}].performers.{name}.frame")
+        for j, rel in enumerate(ev["relations"]):
+            if any(x not in frames for x in rel["between"]):
+                raise bad(f"events[{k}].relations[{j}].between",
+                          f"two of the performers {limits.short(names, 200)}")
     for k, sg in enumerate(rep["segments"]):
-        w = f"segments[{k}]"
-        table(sg, w)
-        whole(sg.get("index", 1), f"{w}.index", 1, 10**6)
-        real(sg.get("duration_s", 0.0), f"{w}.duration_s", 0.0, 1e7)
-        for key in ("start_s", "end_s"):
-            real(sg.get(key, 0.0), f"{w}.{key}", 0.0, 1e7)
-        for name, v in table(sg.get("performers", {}), f"{w}.performers").items():
-            v = table(v, f"{w}.performers.{name}")
-            reals(v, f"{w}.performers.{name}")
-            fr = v.get("frames", [0, 0])
-            if not isinstance(fr, list) or len(fr) != 2:
-                raise bad(f"{w}.performers.{name}.frames", "a [first, last] frame pair")
-            for x in fr:
-                whole(x, f"{w}.performers.{name}.frames", 0, frames.get(name, 10**8))
-    for name, o in table(rep.get("orientation"), "orientation", none=True).items():
-        o = table(o, f"orientation.{name}")
-        reals(o, f"orientation.{name}")
-        real(o.get("yaw_deg", 0.0), f"orientation.{name}.yaw_deg")
-        vec(o.get("shift_m", [0.0, 0.0, 0.0]), f"orientation.{name}.shift_m")
-    for name, t in table(rep.get("translations", {}), "translations").items():
-        vec(t, f"translations.{name}")
-    vec(rep.get("l"), "l", none=True)
-    for key in ("metrics", "parameters", "provenance", "sound"):
-        reals(table(rep.get(key), key, none=True), key)
-    cl = table(rep.get("clearance"), "clearance", none=True)
-    for view in ("after", "before"):
-        v = table(cl.get(view), f"clearance.{view}", none=True)
-        for name, pr in table(v.get("pairs", {}), f"clearance.{view}.pairs").items():
-            pt = table(pr, f"clearance.{view}.pairs.{name}")
-            for series in ("distance_m", "torso_distance_m"):
-                for k, x in enumerate(items(pt.get(series, []),
-                                            f"clearance.{view}.pairs.{name}.{series}")):
-                    real(x, f"clearance.{view}.pairs.{name}.{series}[{k}]", none=True)
-    for k, x in enumerate(items(rep.get("warnings", []), "warnings")):
-        if not isinstance(x, str | dict) or (isinstance(x, dict) and not isinstance(
-                x.get("message", ""), str)):
-            raise bad(f"warnings[{k}]", "a warning (code, performer, message, hint)")
+        for name, v in sg["performers"].items():
+            frame_in(name, max(v["frames"]), f"segments[{k}].performers.{name}.frames")
 
 
 def inside(root: Path, name: object, *, file: Path, where: str) -> Path:
@@ -780,7 +635,7 @@ def need_file(path: Path, what: str) -> Path:
 def _read_timeline(root: Path, names: list[str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """timeline.csv: output times (M,) and each performer's source frame (M,), NaN where
     its take has ended."""
-    path = need_file(inside(root, "timeline.csv", file=root, where="timeline.csv"),
+    path = need_file(inside(root, layout.TIMELINE, file=root, where=layout.TIMELINE),
                      "the timeline (timeline.csv)")
     lines = _csv_rows(path, limits.MAX_OUTPUT_FRAMES)
     first = next(lines, None)
@@ -944,7 +799,7 @@ def _finite(v: Any, tl: Path, where: str, n: int | None = None) -> Any:
     naming the field otherwise."""
     vals = [v] if n is None else v
     if not isinstance(vals, list) or (n is not None and len(vals) != n) or any(
-            limits.number_problem(x, -_MAX_REAL, _MAX_REAL) for x in vals):
+            limits.number_problem(x, -contract.MAX_REAL, contract.MAX_REAL) for x in vals):
         raise InputError(f"{limits.short(v)} is not {'a number' if n is None else f'{n} numbers'}",
                          file=tl, where=where, hint=_TAMPERED_HINT)
     out = [float(x) for x in vals]
@@ -957,19 +812,19 @@ def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int,
     bounded by the timeline it belongs to, every file inside the folder, finite numbers."""
     name = perf["name"]
     mdir = inside(root, perf.get("files", {}).get("mesh_dir", name),
-                  file=root / "report.json", where=f"performer '{name}' files.mesh_dir")
-    tpath = need_file(inside(root, f"{mdir.relative_to(root)}/timeline.json", file=mdir,
-                             where="timeline.json"),
+                  file=root / layout.REPORT, where=f"performer '{name}' files.mesh_dir")
+    tpath = need_file(inside(root, f"{mdir.relative_to(root)}/{layout.MESH_TIMELINE}",
+                             file=mdir, where=layout.MESH_TIMELINE),
                       f"the mesh timeline of performer '{name}'")
     try:
         tl = json.loads(_read_json_bytes(tpath).decode("utf-8"), parse_constant=_no_constant)
     except (OSError, UnicodeDecodeError, ValueError, RecursionError) as e:
         raise InputError(f"malformed mesh timeline ({type(e).__name__})", file=tpath,
                          hint=_DAMAGED_HINT) from None
-    if not isinstance(tl, dict) or not isinstance(tl.get("frames"), list) or not isinstance(
-            tl.get("output"), list):
-        raise InputError("malformed mesh timeline: it should list 'frames', 'output' and "
-                         "'before'", file=tpath, hint=_DAMAGED_HINT)
+    found = contract.problem(tl, "timeline")
+    if found is not None:
+        raise InputError(f"does not match the mesh timeline's schema: {found[1]}", file=tpath,
+                         where=found[0], hint=_TAMPERED_HINT)
     fmt = str(tl.get("format", "obj")).lower()
     if fmt not in ("obj", "ply"):
         raise InputError(f"mesh format must be 'obj' or 'ply', not {fmt[:20]!r}", file=tpath,
@@ -1059,9 +914,6 @@ def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int,
         raise InputError("must list one BLAKE3 digest (64 hex digits) per source frame",
                          file=tpath, where="before.digests", hint=_TAMPERED_HINT)
     splat = tl.get("splat")
-    if splat is not None and not isinstance(splat, bool):
-        raise InputError(f"{str(splat)[:40]!r} is not true or false", file=tpath,
-                         where="splat", hint=_TAMPERED_HINT)
     return MeshTimeline(
         dir=mdir, path=tpath, format=fmt, metres_per_unit=mpu, splat=splat,
         digests=None if digests is None else tuple(digests),
@@ -1128,7 +980,7 @@ def _read_sound(root: Path, rep: dict[str, Any], times: np.ndarray) -> SoundFile
     sec = rep.get("sound")
     if sec is None:
         return None
-    report = root / "report.json"
+    report = root / layout.REPORT
     mix = sec.get("mix") if isinstance(sec, dict) else None
     if not isinstance(mix, dict):
         raise InputError("must be a table naming the sound files", file=report,
@@ -1185,7 +1037,7 @@ def read_result(folder: str | Path) -> ResultFolder:
     the file and the field for anything missing, malformed or pointing outside)."""
     root = Path(folder).expanduser().resolve()
     rep = read_report(root)
-    report = root / "report.json"
+    report = root / layout.REPORT
     names = [p["name"] for p in rep["performers"]]
     times, src = _read_timeline(root, names)
     perfs = []
@@ -1218,6 +1070,6 @@ def read_result(folder: str | Path) -> ResultFolder:
                                 + 1.0 / float(rep["output_fps"]) + 0.01)
         perfs.append(PerformerFiles(
             name=name, entry=p, bvh=bvh, bvh_before=bvh_before,
-            root_csv=file_of("root_csv", f"{name}_root.csv"), mesh=mesh, audio=audio))
+            root_csv=file_of("root_csv", layout.root_csv(name)), mesh=mesh, audio=audio))
     return ResultFolder(path=root, report=rep, times=times, source_frames=src,
                         performers=tuple(perfs), sound=_read_sound(root, rep, times))

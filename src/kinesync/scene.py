@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, overload
 
-from . import limits
+from . import layout, limits
 from .errors import InputError
 from .geometry import up_index
 from .method.clearance import CONTACT, RADII, WARN_DEPTH, ClearanceParams
@@ -262,11 +262,11 @@ class Scene:
 
 
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
-#: Files of a result folder that no performer may write (``output.write_result``).
-RESULT_FILES = ("timeline.csv", "report.json", "report.html", "scene.png", ".kinesync-result")
+#: Files of a result folder that no performer may write (:mod:`kinesync.layout`).
+RESULT_FILES = layout.RESULT_FILES
 #: The scene's own sound files in a result folder (kinesync.sound): the mix, the unedited
 #: mix, the music; a performer with a sound writes ``<name>.wav`` beside them.
-SOUND_FILES = ("scene.wav", "scene_before.wav", "music.wav")
+SOUND_FILES = layout.SOUND_FILES
 
 
 def name_problem(name: str) -> str | None:
@@ -282,8 +282,7 @@ def name_problem(name: str) -> str | None:
 
 def performer_outputs(name: str) -> tuple[str, ...]:
     """The names a performer's outputs take in the result folder."""
-    return (f"{name}.bvh", f"{name}_before.bvh", f"{name}_root.csv", name,
-            f"performer_{name}.png")
+    return layout.performer_outputs(name)
 
 
 def output_name_clash(names: list[str] | tuple[str, ...]) -> tuple[int, int, str] | None:
@@ -553,7 +552,7 @@ def parse_scene(data: dict[str, Any], path: Path, preset: str | None = None) -> 
                      f"performers {names[i]!r} and {names[j]!r} would both write "
                      f"{fname!r} in the result folder", "rename one of them")
     for i, p in enumerate(performers):
-        if p.audio is not None and f"{p.name}.wav".casefold() in SOUND_FILES:
+        if p.audio is not None and layout.audio(p.name).casefold() in SOUND_FILES:
             raise r.fail(f"performers[{i + 1}].name",
                          f"performer {p.name!r} has a sound, which would be written as "
                          f"{p.name}.wav, a file of the scene's own sound",

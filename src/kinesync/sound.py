@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import layout
 from .io.sound import SoundInfo, db_to_gain, gain_to_db, read_sound, sound_info
 from .scene import SOUND_FILES
 from .tsm import TOLERANCE_S, fade_edges, frame_length, stretch
@@ -449,7 +450,7 @@ def mix_report(r: Rendered, names: list[str]) -> dict[str, Any]:
     """report.json's ``sound.mix``: the files and how their level was set."""
     return {"file": MIX_FILE, "before": BEFORE_FILE,
             "music": MUSIC_FILE if r.music is not None else None,
-            "tracks": {n: f"{n}.wav" for n in names if n in r.tracks},
+            "tracks": {n: layout.audio(n) for n in names if n in r.tracks},
             "sample_rate": r.rate, "channels": r.channels, "bits": 24 if r.deep else 16,
             "gain_db": r.gain_db, "peak_dbfs": gain_to_db(r.peak) if r.peak > 0 else None,
             "levels": ("each performer at its captured level times audio_gain_db, the music "

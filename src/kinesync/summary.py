@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from . import layout
 from ._version import __version__
 from .geometry import UP_AXES
 from .result import Result
@@ -446,11 +447,11 @@ def report_dict(result: Result) -> dict[str, Any]:
     performers: list[dict[str, Any]] = []
     for p in result.performers:
         t = p.take
-        files = {"root_csv": f"{t.name}_root.csv"}
+        files = {"root_csv": layout.root_csv(t.name)}
         if t.skeleton is not None:
-            files.update(bvh=f"{t.name}.bvh", bvh_before=f"{t.name}_before.bvh")
+            files.update(bvh=layout.bvh(t.name), bvh_before=layout.bvh_before(t.name))
         if t.mesh_paths:
-            files["mesh_dir"] = t.name
+            files["mesh_dir"] = layout.mesh_dir(t.name)
         spec = next(s for s in sc.performers if s.name == t.name)
         performers.append({
             "name": t.name, "kind": t.kind, "label": t.label, "source_fps": t.fps,

@@ -96,6 +96,7 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
         # each input frame's BLAKE3, as the writer records it (the viewer reads an input
         # frame only when it is the one named)
         "digests": [frame_digest(Path(q).read_bytes()) for q in sources],
+        "yaw_deg": 0.0,
         "offset_m": [0.3, 0.0, 0.0],
     }
     (mdir / "timeline.json").write_text(
@@ -104,6 +105,9 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
                 "name": "M",
                 "format": "obj",
                 "metres_per_unit": mpu,
+                "source_fps": fps / 2,
+                "output_fps": fps,
+                "yaw_deg": 0.0,
                 "frames": frames,
                 "output": output,
                 "before": before,
@@ -125,17 +129,33 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
     report = {
         "kinesync": "0.1.0",
         "schema": 2,
+        "scene": str(root / "input" / "scene.toml"),
+        "preset": "default",
         "up": up,
         "output_fps": fps,
+        "parameters": {"timing": {}, "path": {}, "clearance": {}, "floor": None,
+                       "placement": {}},
         "names": ["M"],
         "performers": [
             {
                 "name": "M",
                 "kind": "mesh",
+                "label": "3D video",
                 "source_fps": fps / 2,
                 "frames": n_source,
+                "trim_first": 0,
+                "source": {"bvh": None, "mesh": str(src / "frame_%05d.obj")},
                 "metres_per_unit": mpu,
+                "placement": {"yaw_deg": 0.0, "translate": [0.0, 0.0, 0.0]},
                 "floor_m": 0.2,
+                "feet": [],
+                "height_m": None,
+                "airborne_frames": 0,
+                "flights": [],
+                "ignored_lifts": [],
+                "duration_s": {"before": n_source / (fps / 2), "after": n_out / fps},
+                "timing": {"start_s": 0.0, "end_s": (n_out - 1) / fps, "events": [1],
+                           "segments": []},
                 "files": {"root_csv": "M_root.csv", "mesh_dir": "M"},
             }
         ],
@@ -143,6 +163,8 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
             {
                 "index": 1,
                 "kind": "tail",
+                "start_s": 0.0,
+                "end_s": (n_out - 1) / fps,
                 "duration_s": (n_out - 1) / fps,
                 "performers": {
                     "M": {
@@ -151,6 +173,9 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
                         "speed": 0.5,
                         "airborne": False,
                         "frames": [0, n_source - 1],
+                        "flight_frames": [],
+                        "source_duration_s": (n_source - 1) / (fps / 2),
+                        "own_segment": 1,
                     }
                 },
             }
@@ -158,12 +183,24 @@ def make_mesh_result(root: Path, n_source: int = 6, up: str = "y", kinds: int = 
         "events": [
             {
                 "index": 1,
+                "title": "keyframe 1",
+                "label": None,
+                "keyframe": 1,
+                "where": "keyframe 1",
                 "time_s": 0.0,
-                "performers": {"M": {"frame": 0, "time_s": 0.0, "root": [0.5, 0.5, 0.2]}},
+                "performers": {"M": {"frame": 0, "time_s": 0.0, "root": [0.5, 0.5, 0.2],
+                                     "source_root": [0.0, 0.5, 0.2],
+                                     "speed_before": 1.0, "speed_after": 0.5}},
+                "relations": [],
+                "timing_residual_ms": 0.0,
             }
         ],
         "l": [0.0, 0.0, 0.0],
+        "translations": {"M": [0.0, 0.0, 0.0]},
+        "orientation": {},
+        "warnings": [],
         "metrics": {},
+        "clearance": None,
     }
     (res / "report.json").write_text(json.dumps(report, indent=1))
     return res

@@ -203,7 +203,7 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
     from kinesync.errors import InputError
 
     tl.write_text(json.dumps({**doc, "splat": "yes"}))
-    with pytest.raises(InputError, match="'yes' is not true or false"):
+    with pytest.raises(InputError, match="splat: .*must be of type boolean or null, not 'yes'"):
         load_view(folder)
     scene = splat_result.parent / "scene.toml"
     plain = tmp_path / "scene.toml"

@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import layout
 from .._version import __version__
 from ..errors import InputError, OutputError
 from ..io.files import OutputTarget, check_output_file, is_within, place_output, read_bytes
@@ -863,7 +864,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     up = str(rep["up"]).lower()
     if up not in ("y", "z"):
         raise InputError(f"up axis '{up}' cannot be written to USD (Y or Z)",
-                         file=folder / "report.json", where="up")
+                         file=folder / layout.REPORT, where="up")
     clips_final = clips_folder(out)
     # the stage and its clips are written in a new private folder beside the target (made
     # exclusively: nothing placed there beforehand is written through), under their final

@@ -8,6 +8,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .. import layout
+
 if TYPE_CHECKING:
     from ..result import Result
 
@@ -26,7 +28,7 @@ def write_report(result: Result, out_dir: Path, rep: dict[str, Any] | None = Non
         rep = result.summary
     n = len(result.performers)
     figures = [("Composed scene from above" if n <= plots.CROWD else
-                f"A crowd of {n} from above", "scene.png", plots.scene_figure(result))]
+                f"A crowd of {n} from above", layout.SCENE_PNG, plots.scene_figure(result))]
     drawn = plots.figure_performers(result, rep.get("warnings"))
     for i in drawn:
         p = result.performers[i]
@@ -34,7 +36,7 @@ def write_report(result: Result, out_dir: Path, rep: dict[str, Any] | None = Non
                         + (f" ({len(drawn)} of {n} performers drawn: those the warnings "
                            "name first; every one's numbers are in the tables)"
                            if len(drawn) < n else ""),
-                        f"performer_{p.name}.png",
+                        layout.performer_png(p.name),
                         plots.performer_figure(result, i)))
     clear = plots.clearance_figure(result)
     if clear is not None:
@@ -42,10 +44,10 @@ def write_report(result: Result, out_dir: Path, rep: dict[str, Any] | None = Non
         near = len((result.clearance or {})["after"]["pairs"])
         figures.append(("Clearance between performers" + (
             f" ({shown} of the {near} pairs that came near: the deepest overlaps)"
-            if shown < near else ""), "clearance.png", clear))
+            if shown < near else ""), layout.CLEARANCE_PNG, clear))
     for _, fname, png in figures:
         (out / fname).write_bytes(png)
-    path = out / "report.html"
+    path = out / layout.REPORT_HTML
     path.write_text(html.render(rep, figures), encoding="utf-8")
     return path
 

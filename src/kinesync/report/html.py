@@ -8,6 +8,8 @@ import base64
 from html import escape
 from typing import Any
 
+from .. import layout
+
 CSS = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1150px; color: #222; }
 table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }
@@ -350,15 +352,15 @@ def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
             note = ("Before (grey) is this performer at its original timing, turned as fitted "
                     "when the orientation fit turned it (the frame of the foot-skate and "
                     f"acceleration metrics); accelerations are {LOWPASS_TEXT}. ")
-        elif fname == "clearance.png":
+        elif fname == layout.CLEARANCE_PNG:
             note = ("The smallest distance between two performers' bodies (capsules on the "
                     "bones: docs/method.md, Clearance) at each output instant; below zero "
                     "they overlap. Per segment in report.json, key clearance. ")
-        elif fname == "scene.png" and crowd:
+        elif fname == layout.SCENE_PNG and crowd:
             note = ("Every performer's root path after the edit, its name at its start; "
                     "dots: where the relations of an event put two performers; red "
                     "crosses: overlaps deeper than warn_depth (the warnings). ")
-        elif fname == "scene.png":
+        elif fname == layout.SCENE_PNG:
             note = ("Before (dashed) is the unedited composition: original timing and "
                     "placement, aligned by eq. 4, as in the viewer and the Table 3 error. ")
         parts.append(f"<h2>{escape(title)}</h2><p class='note'>{escape(note)}Also saved as "

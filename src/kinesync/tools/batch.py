@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from .. import layout
 from ..errors import InputError, KinesyncError, OutputError
 
 __all__ = ["SceneRun", "check_jobs", "folder_names", "run_batch", "run_scene"]
@@ -64,7 +65,7 @@ def folder_names(scenes: Sequence[str | Path]) -> list[str]:
 
 
 #: The stage ``batch --usd`` writes into each result folder.
-USD_FILE = "scene.usdc"
+USD_FILE = layout.BATCH_USD
 
 
 def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from kinesync import layout
 from kinesync.errors import InputError
 from kinesync.result_folder import (
     MeshTimeline,
@@ -332,7 +333,7 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
                     roots["before"] = to_view_axes(before, up)
         if not roots:
             raise InputError(f"performer '{name}' has neither a skeleton nor a mesh sequence "
-                             f"in this result", file=root / "report.json",
+                             f"in this result", file=root / layout.REPORT,
                              where=f"performers[{i}].files")
         entry["paths"] = {m: _b64(r[~np.isnan(r).any(axis=1)]) for m, r in roots.items()}
         lo_hi = _body_extent(entry, roots, arrays.mesh.get(name), up)
