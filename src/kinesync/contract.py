@@ -16,7 +16,8 @@ numbers only: JSON has no NaN, and a magnitude beyond the bounds is damage that 
 overflow a reader's conversions); what relates fields to each other (the performers'
 names, frames within a take, files inside the folder) is checked by the reader
 (:mod:`kinesync.result_folder`). Keys a reader does not rely on may be added by later
-versions without a new ``schema`` number; a change to what is there makes a new one.
+versions without a new ``schema`` number (every record takes extra keys of bounded values:
+:data:`Value`); a change to what is there makes a new one.
 """
 
 from __future__ import annotations
@@ -410,20 +411,24 @@ _TYPES: dict[str, Any] = {"report": Report, "timeline": MeshTimeline}
 def generate(kind: str) -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of ``kind`` (``report`` or ``timeline``) generated
     from its types with pydantic (a test and maintainer dependency: the reader only reads
-    the committed file); pydantic's field titles are left out (the names say it)."""
+    the committed file); pydantic's field titles are left out (the names say it), and each
+    record takes extra keys of bounded values (:data:`Value`)."""
     from pydantic import TypeAdapter
 
     doc = TypeAdapter(_TYPES[kind]).json_schema()
+    doc.setdefault("$defs", {}).update(TypeAdapter(Measures).json_schema()["$defs"])
 
-    def untitled(v: Any) -> Any:
+    def plain(v: Any) -> Any:
         if isinstance(v, dict):
-            return {k: untitled(x) for k, x in v.items() if k != "title" or
-                    not isinstance(x, str)}
+            out = {k: plain(x) for k, x in v.items() if k != "title" or not isinstance(x, str)}
+            if "properties" in out and "additionalProperties" not in out:
+                out["additionalProperties"] = {"$ref": "#/$defs/Value"}   # a later key
+            return out
         if isinstance(v, list):
-            return [untitled(x) for x in v]
+            return [plain(x) for x in v]
         return v
 
-    body = untitled(doc)
+    body = plain(doc)
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "$id": SCHEMA_ID.format(kind=kind), "title": _TYPES[kind].__name__, **body}
 

@@ -395,7 +395,7 @@ def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int
     }
     _atomic_text(dst / layout.MESH_TIMELINE, json.dumps(doc, indent=1))
     if materialize:
-        mat = dst / "frames"
+        mat = dst / layout.MATERIALIZED
         mat.mkdir()
         ext = paths[0].suffix
         for j, s in enumerate(shown):
