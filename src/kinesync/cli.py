@@ -12,7 +12,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +36,7 @@ def _progress() -> Progress:
                     console=console, transient=True, disable=not console.is_terminal)
 
 
-def timing_table(report: dict, names: Sequence[str] | None = None) -> Table:
+def timing_table(report: Mapping[str, Any], names: Sequence[str] | None = None) -> Table:
     """The paper's Table 2: per segment, each performer's original and new rate (all
     performers, or those in ``names``)."""
     names = list(report["names"] if names is None else names)
@@ -70,7 +70,7 @@ def _fits(con: Console, table: Table) -> bool:
     return con.measure(table, options=wide).maximum <= con.width
 
 
-def timing_tables(report: dict, con: Console) -> list[Table]:
+def timing_tables(report: Mapping[str, Any], con: Console) -> list[Table]:
     """Table 2 as one table when it fits the console's width (a pipe or CI has 80 columns),
     else one table per performer, so every number shows."""
     whole = timing_table(report)
@@ -79,7 +79,7 @@ def timing_tables(report: dict, con: Console) -> list[Table]:
     return [timing_table(report, [n]) for n in report["names"]]
 
 
-def error_table(report: dict) -> Table | None:
+def error_table(report: Mapping[str, Any]) -> Table | None:
     """The paper's Table 3: relative-position error per segment, before and after (cm)."""
     m = report.get("metrics", {}).get("relative_error_cm")
     if not m:
@@ -94,7 +94,7 @@ def error_table(report: dict) -> Table | None:
     return t
 
 
-def print_summary(report: dict, console: Console | None = None) -> None:
+def print_summary(report: Mapping[str, Any], console: Console | None = None) -> None:
     """The paper's Table 2 and, with an evaluation, Table 3, on standard output (stacked
     per performer when too wide for the console); the fitted orientation; the warnings."""
     con = console or out_console

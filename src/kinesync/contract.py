@@ -62,8 +62,8 @@ MetresPerUnit = Annotated[float, Interval(ge=limits.MIN_METRES_PER_UNIT,
 Frame = Annotated[int, Interval(ge=0, le=limits.MAX_SOURCE_FRAMES)]
 Count = Annotated[int, Interval(ge=0, le=10**9)]
 Index = Annotated[int, Interval(ge=1, le=10**6)]     # events and segments count from 1
-Vec3 = tuple[Real, Real, Real]
-FramePair = tuple[Frame, Frame]                      # [first, last], inclusive
+Vec3 = Annotated[list[Real], MinLen(3), MaxLen(3)]                 # x, y, z
+FramePair = Annotated[list[Frame], MinLen(2), MaxLen(2)]           # [first, last], inclusive
 Name = Annotated[str, MinLen(1), MaxLen(limits.MAX_NAME_CHARS)]
 JointName = Annotated[str, MinLen(1), MaxLen(200)]
 FileName = Annotated[str, MinLen(1), MaxLen(limits.MAX_PATH_CHARS)]
@@ -73,10 +73,17 @@ Hex64 = Annotated[str, MinLen(64), MaxLen(64)]
 #: list or table of them (recursive)
 Value = TypeAliasType(
     "Value", "Measure | bool | str | None | list[Value] | dict[str, Value]")
-#: an open table of measures (metrics, parameters, provenance): every number in it bounded
-Measures = dict[str, Value]
+#: an open table of measures (metrics, parameters, provenance): every number in it bounded.
+#: Its readers in the code index it freely (Any); the schema bounds what it holds (Value).
+if TYPE_CHECKING:
+    Measures = dict[str, Any]
+else:
+    Measures = dict[str, Value]
 
 # ----------------------------------------------------------------------- report.json
+
+#: a skeleton, a 3D video, a 3D video with a fitted skeleton (:attr:`kinesync.take.Take.kind`)
+Kind = Literal["bvh", "mesh", "mesh+bvh"]
 
 
 class Source(TypedDict):
@@ -137,7 +144,7 @@ class Performer(TypedDict):
     it, its floor and feet, its flights, its durations, its timing and its files."""
 
     name: Name
-    kind: Literal["bvh", "mesh", "mesh+bvh"]
+    kind: Kind
     label: Text
     source_fps: Fps
     frames: Annotated[int, Interval(ge=1, le=limits.MAX_SOURCE_FRAMES)]
@@ -237,9 +244,9 @@ class Contact(TypedDict):
     the event (``points``: per view, the two joints in world axes, metres) and their
     distance (cm) before and after."""
 
-    joints: tuple[JointName, JointName]
+    joints: Annotated[list[JointName], MinLen(2), MaxLen(2)]
     gap_m: Annotated[float, Interval(ge=0.0, le=1e5)]
-    points: dict[Literal["before", "after"], tuple[Vec3, Vec3]]
+    points: dict[Literal["before", "after"], Annotated[list[Vec3], MinLen(2), MaxLen(2)]]
     distance_cm: NotRequired[dict[str, Measure | None]]
 
 
@@ -247,7 +254,7 @@ class Relation(TypedDict):
     """A relation of an event: between two performers, its kind, the root offset it asks
     (``offset``; a contact or a distance resolved to one), what was given, its residual."""
 
-    between: tuple[Name, Name]
+    between: Annotated[list[Name], MinLen(2), MaxLen(2)]
     kind: Literal["offset", "contact", "distance"]
     offset: Vec3
     given_offset: NotRequired[Vec3]
@@ -277,7 +284,7 @@ class ClearancePair(TypedDict):
     (negative: overlap), the deepest overlap, per segment, and the series per frame
     (``null`` where a body is absent)."""
 
-    between: tuple[Name, Name]
+    between: Annotated[list[Name], MinLen(2), MaxLen(2)]
     min_distance_m: Measure | None
     max_depth_m: Measure
     distance_m: NotRequired[list[Measure | None]]
@@ -325,15 +332,14 @@ class Sound(TypedDict):
     mix: NotRequired[SoundMix | None]
 
 
-class Report(TypedDict):
-    """``report.json``: the composition's serialisation. ``schema`` the layout version
-    (:data:`SCHEMA`); ``performers`` and ``names`` in the scene's order; ``l`` eq. 4's
-    translation of the first performer, ``translations`` every performer's; ``segments``
-    the scene's (Table 2), ``events`` its moments, ``metrics`` what the evaluation measured
-    (Table 3 is ``relative_error_cm``), ``clearance`` how near the bodies come;
-    ``provenance`` what the result was made from (:mod:`kinesync.provenance`)."""
+class Summary(TypedDict):
+    """What :func:`kinesync.summary.report_dict` computes of a result (``report.json``
+    less what the writer adds, :class:`Report`). ``performers`` and ``names`` in the
+    scene's order; ``l`` eq. 4's translation of the first performer, ``translations``
+    every performer's; ``segments`` the scene's (Table 2), ``events`` its moments,
+    ``metrics`` what the evaluation measured (Table 3 is ``relative_error_cm``),
+    ``clearance`` how near the bodies come."""
 
-    schema: Literal[2]
     kinesync: Annotated[str, MaxLen(40)]
     scene: FileName
     preset: Text
@@ -352,6 +358,15 @@ class Report(TypedDict):
     metrics: Measures
     clearance: Clearance | None
     sound: NotRequired[Sound]
+
+
+class Report(Summary):
+    """``report.json``: the composition's serialisation, its :class:`Summary` with what
+    the writer adds: ``schema`` the layout version (:data:`SCHEMA`), ``provenance`` what
+    the result was made from (:mod:`kinesync.provenance`), the sound's ``mix`` and each
+    performer's ``files.audio``."""
+
+    schema: Literal[2]
     provenance: NotRequired[Measures]
 
 

@@ -19,6 +19,7 @@ from .take import Take
 from .timeline import Edit, Timeline, sample_timeline
 
 if TYPE_CHECKING:
+    from .contract import Summary
     from .sound import SceneSound
 
 
@@ -81,7 +82,7 @@ class Result:
         return tuple(p.name for p in self.performers)
 
     @cached_property
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> Summary:
         """The summary of this result (``report.json`` less what the writer adds: its
         files, provenance, the sound's mix) as plain JSON values, computed once
         (:func:`kinesync.summary.report_dict`): the writer, the CLI's tables, the viewer's

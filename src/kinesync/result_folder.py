@@ -311,10 +311,10 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
         write_report(result, out, rep)
 
 
-def _written(summary: dict[str, Any]) -> dict[str, Any]:
+def _written(summary: contract.Summary) -> dict[str, Any]:
     """report.json's dict to fill from the result's summary (shared, never modified): a
     copy of the parts the writer adds to (each performer's files, the sound)."""
-    rep = dict(summary)
+    rep: dict[str, Any] = dict(summary)
     rep["performers"] = [{**p, "files": dict(p["files"])} for p in summary["performers"]]
     if "sound" in summary:
         rep["sound"] = dict(summary["sound"])

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from typing import Any, Literal, cast
 
 import numpy as np
 
-from . import layout
+from . import contract, layout
 from ._version import __version__
 from .geometry import UP_AXES
 from .result import Result
@@ -276,7 +276,7 @@ def moment_names(result: Result) -> list[str]:
     return out
 
 
-def scene_segments(result: Result) -> list[dict[str, Any]]:
+def scene_segments(result: Result) -> list[contract.Segment]:
     """The scene's segments on the output clock (``timing.scene_segments``: between
     consecutive event times, a head before the first where someone plays, the tail after
     the last), each with every performer that plays in it: its source frames there, rate,
@@ -289,13 +289,13 @@ def scene_segments(result: Result) -> list[dict[str, Any]]:
     starts = starts_of(tm.event_times)
     end = max(p.after.duration for p in result.performers)
     bounds = np.append(starts, max(end, starts[-1]))
-    out: list[dict[str, Any]] = []
+    out: list[contract.Segment] = []
     n_seg = len(starts)
     for s_i in range(n_seg):
         t0, t1 = float(bounds[s_i]), float(bounds[s_i + 1])
         last = s_i == n_seg - 1
         head = s_i == 0 and (tm.event_times.size == 0 or t0 < float(tm.event_times.min()) - 1e-9)
-        per: dict[str, Any] = {}
+        per: dict[str, contract.SegmentPerformer] = {}
         for i, p in enumerate(result.performers):
             pt = tm.performers[i]
             ft = p.after.frame_times
@@ -311,7 +311,7 @@ def scene_segments(result: Result) -> list[dict[str, Any]]:
             j = int(np.searchsorted(pt.knots, f0, side="right")) - 1   # own segment, -1 head
             inner = 0 <= j < len(pt.knots) - 1
             fps = float(pt.rates[j]) if j >= 0 else pt.fps
-            entry: dict[str, Any] = {
+            entry: contract.SegmentPerformer = {
                 "fps": fps, "source_fps": pt.fps, "speed": fps / pt.fps,
                 "airborne": bool(pt.airborne[j]) if inner else bool(p.flight[f0: f1 + 1].any()),
                 "frames": [f0, f1],
@@ -334,7 +334,8 @@ def scene_segments(result: Result) -> list[dict[str, Any]]:
                            ) if per else 0.0
         else:
             duration = t1 - t0
-        out.append({"index": s_i + 1, "kind": "tail" if last else "head" if head else "inner",
+        kind: Literal["head", "inner", "tail"] = "tail" if last else "head" if head else "inner"
+        out.append({"index": s_i + 1, "kind": kind,
                     "start_s": t0, "end_s": t0 + duration if last else t1,
                     "duration_s": duration, "performers": per})
     return out
@@ -355,12 +356,12 @@ def _frame_at(pt: Any, tm: Any, ft: np.ndarray, t: float, frames_at: Any,
     return int(np.round(frames_at(ft, np.array([t]))[0]))
 
 
-def _own_timing(result: Result, i: int) -> dict[str, Any]:
+def _own_timing(result: Result, i: int) -> contract.OwnTiming:
     """Performer i's timing between its own events: when it starts on the output clock,
     its events (1-based) and its segments between them (frames, rate, speed, airborne,
     the duration Table 1 asked and the one it got)."""
     pt = result.timing.performers[i]
-    segs = []
+    segs: list[contract.OwnSegment] = []
     for j in range(len(pt.knots) - 1):
         segs.append({"from_event": int(pt.events[j]) + 1, "to_event": int(pt.events[j + 1]) + 1,
                      "frames": [int(pt.knots[j]), int(pt.knots[j + 1])],
@@ -373,7 +374,7 @@ def _own_timing(result: Result, i: int) -> dict[str, Any]:
             "events": [int(e) + 1 for e in pt.events], "segments": segs}
 
 
-def scene_events(result: Result) -> list[dict[str, Any]]:
+def scene_events(result: Result) -> list[contract.Event]:
     """Every event of the scene: its output time, each performer's frame there (its own
     output time, edited and source roots, speed before and after it) and its relations
     (given, the root offset each asks, and for a contact the joints' distance before and
@@ -388,7 +389,7 @@ def scene_events(result: Result) -> list[dict[str, Any]]:
         by_event.setdefault(r.event, []).append(n)
     out = []
     for e, ev in enumerate(result.scene.all_events):
-        per: dict[str, Any] = {}
+        per: dict[str, contract.EventPerformer] = {}
         for name, f in ev.at:
             i = idx[name]
             pt, p = tm.performers[i], result.performers[i]
@@ -397,25 +398,25 @@ def scene_events(result: Result) -> list[dict[str, Any]]:
                          "root": _vec(p.edited_root[f]), "source_root": _vec(p.take.root[f]),
                          "speed_before": float(pt.speed[j - 1]) if j > 0 else 1.0,
                          "speed_after": float(pt.speed[j])}
-        rels = []
+        rels: list[contract.Relation] = []
         for n in by_event.get(e, []):
             r = result.relations[n]
-            given: dict[str, Any] = {"between": list(r.relation.between), "kind": r.relation.kind,
-                                     "offset": _vec(r.offset)}
+            given: contract.Relation = {"between": list(r.relation.between),
+                                        "kind": r.relation.kind, "offset": _vec(r.offset)}
             if r.relation.contact is not None:
-                given["contact"] = {"joints": list(r.relation.contact),
-                                    "gap_m": r.relation.gap}
-                if rel:
-                    given["contact"]["distance_cm"] = {
-                        w: rel[w]["joint_distance_cm"][n] for w in ("before", "after")}
                 # where the two joints are at the event, in each view (world axes, metres):
                 # what the viewer marks
                 pa, pb = (result.performers[idx[x]] for x in r.relation.between)
                 fa, fb = ev.frame(pa.name), ev.frame(pb.name)
-                given["contact"]["points"] = {
-                    w: [_vec(joint_world(pa, w, r.relation.contact[0], fa)),
-                        _vec(joint_world(pb, w, r.relation.contact[1], fb))]
-                    for w in ("before", "after")}
+                contact: contract.Contact = {
+                    "joints": list(r.relation.contact), "gap_m": r.relation.gap,
+                    "points": {w: [_vec(joint_world(pa, w, r.relation.contact[0], fa)),
+                                   _vec(joint_world(pb, w, r.relation.contact[1], fb))]
+                               for w in ("before", "after")}}
+                if rel:
+                    contact["distance_cm"] = {
+                        w: rel[w]["joint_distance_cm"][n] for w in ("before", "after")}
+                given["contact"] = contact
             if r.relation.distance is not None:
                 given["distance_m"] = r.relation.distance
             if r.relation.offset is not None:
@@ -423,7 +424,7 @@ def scene_events(result: Result) -> list[dict[str, Any]]:
             if rel:
                 given["residual_cm"] = {w: rel[w]["position_cm"][n] for w in ("before", "after")}
             rels.append(given)
-        entry: dict[str, Any] = {"index": e + 1, "title": ev.title, "label": ev.label,
+        entry: contract.Event = {"index": e + 1, "title": ev.title, "label": ev.label,
                                  "keyframe": ev.keyframe, "where": ev.where,
                                  "time_s": float(tm.event_times[e]), "performers": per,
                                  "relations": rels,
@@ -434,27 +435,28 @@ def scene_events(result: Result) -> list[dict[str, Any]]:
     return out
 
 
-def report_dict(result: Result) -> dict[str, Any]:
+def report_dict(result: Result) -> contract.Summary:
     """The machine-readable result (``report.json``)."""
     sc = result.scene
-    up_name = {v: k for k, v in UP_AXES.items()}[sc.up]
+    up_name: Literal["y", "z"] = "z" if sc.up == UP_AXES["z"] else "y"
     names = result.names
     from .plausibility import heights as standing_heights
 
     segments = scene_segments(result)
     events = scene_events(result)
     heights = standing_heights(result)
-    performers: list[dict[str, Any]] = []
+    performers: list[contract.Performer] = []
     for p in result.performers:
         t = p.take
-        files = {"root_csv": layout.root_csv(t.name)}
+        files: contract.PerformerFiles = {"root_csv": layout.root_csv(t.name)}
         if t.skeleton is not None:
-            files.update(bvh=layout.bvh(t.name), bvh_before=layout.bvh_before(t.name))
+            files["bvh"], files["bvh_before"] = layout.bvh(t.name), layout.bvh_before(t.name)
         if t.mesh_paths:
             files["mesh_dir"] = layout.mesh_dir(t.name)
         spec = next(s for s in sc.performers if s.name == t.name)
         performers.append({
-            "name": t.name, "kind": t.kind, "label": t.label, "source_fps": t.fps,
+            "name": t.name, "kind": cast(contract.Kind, t.kind), "label": t.label,
+            "source_fps": t.fps,
             "frames": t.n_frames, "trim_first": spec.trim_first,
             "source": {"bvh": str(spec.bvh.resolve()) if spec.bvh else None,
                        "mesh": spec.mesh},
@@ -474,8 +476,8 @@ def report_dict(result: Result) -> dict[str, Any]:
         })
     from .sound import report_section
 
-    sound = report_section(result)   # only a scene with sound has the section
-    return {
+    sound = report_section(result)
+    out: contract.Summary = {
         "kinesync": __version__,
         "scene": str(sc.path.resolve()),
         "preset": sc.preset,
@@ -504,14 +506,18 @@ def report_dict(result: Result) -> dict[str, Any]:
         "l": _vec(result.translations[0]),
         "translations": {p.name: _vec(v) for p, v in zip(result.performers,
                                                          result.translations, strict=True)},
-        "orientation": {n: o.as_dict() for n, o in result.orientation.items()},
-        "warnings": warnings(result),
+        "orientation": {n: cast(contract.Orientation, o.as_dict())
+                        for n, o in result.orientation.items()},
+        # open records: each code adds its own keys (a speed, the segments, a pair's depth)
+        "warnings": cast(list[contract.Warning], warnings(result)),
         "segments": segments,
         "events": events,
         "metrics": result.metrics,
-        "clearance": result.clearance,
-        **({"sound": sound} if sound is not None else {}),
+        "clearance": cast(contract.Clearance | None, result.clearance),  # the measure's
     }
+    if sound is not None:   # only a scene with sound has the section
+        out["sound"] = cast(contract.Sound, sound)
+    return out
 
 
 def json_default(o: Any) -> Any:
@@ -523,7 +529,8 @@ def json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
-def plain_report(result: Result) -> dict[str, Any]:
+def plain_report(result: Result) -> contract.Summary:
     """:func:`report_dict` as plain JSON values (its text's round trip: numpy values as
     lists and numbers, NaN refused); :attr:`kinesync.result.Result.summary` holds it."""
-    return json.loads(json.dumps(report_dict(result), allow_nan=False, default=json_default))
+    text = json.dumps(report_dict(result), allow_nan=False, default=json_default)
+    return cast(contract.Summary, json.loads(text))

@@ -5,6 +5,7 @@ nothing is recomputed here."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -14,7 +15,8 @@ if TYPE_CHECKING:
     from ..result import Result
 
 
-def write_report(result: Result, out_dir: Path, rep: dict[str, Any] | None = None) -> Path:
+def write_report(result: Result, out_dir: Path, rep: Mapping[str, Any] | None = None
+                 ) -> Path:
     """Write ``out_dir/report.html``, ``out_dir/scene.png``, one
     ``out_dir/performer_<name>.png`` per performer (of a crowd, ten:
     :func:`kinesync.report.plots.figure_performers`) and ``out_dir/clearance.png``; returns

@@ -5,6 +5,7 @@ disk)."""
 from __future__ import annotations
 
 import base64
+from collections.abc import Mapping
 from html import escape
 from typing import Any
 
@@ -34,7 +35,7 @@ def fold(summary: str, inner: str, open_: bool = False) -> str:
     return f"<details{' open' if open_ else ''}><summary>{summary}</summary>{inner}</details>"
 
 
-def own_timing_tables(rep: dict) -> str:
+def own_timing_tables(rep: Mapping[str, Any]) -> str:
     """A crowd's timing: each performer's own segments between its events (frames, speed,
     airborne, the duration Table 1 asked and the one it got), one folded table each."""
     out = []
@@ -75,7 +76,7 @@ def table(header: list[str], rows: list[list[str]], total: int = 0) -> str:
     return f"<table><thead><tr>{h}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
 
-def timing_table(rep: dict) -> str:
+def timing_table(rep: Mapping[str, Any]) -> str:
     """The paper's Table 2 over the scene's segments; a performer that does not play in a
     segment (it starts later, or has ended) shows "–"."""
     names = rep["names"]
@@ -107,7 +108,7 @@ def timing_table(rep: dict) -> str:
     return table(header, rows)
 
 
-def events_table(rep: dict) -> str:
+def events_table(rep: Mapping[str, Any]) -> str:
     """Every event: its output time, and each performer in it with its frame and its speed
     before and after the event."""
     rows = []
@@ -136,7 +137,7 @@ def _relation_text(r: dict) -> str:
     return f"{b} at [{off}] m from {a}"
 
 
-def contacts_table(rep: dict) -> str:
+def contacts_table(rep: Mapping[str, Any]) -> str:
     """Every contact: its joints and their distance on the floor before and after, cm."""
     rows = []
     for e in rep.get("events", []):
@@ -264,7 +265,7 @@ def data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
-def render(rep: dict, figures: list[tuple[str, str, bytes]]) -> str:
+def render(rep: Mapping[str, Any], figures: list[tuple[str, str, bytes]]) -> str:
     """The whole page from the report dict and (title, file name, PNG bytes) figures."""
     m = rep.get("metrics", {}) or {}
     parts = [f"<h1>kinesync report</h1><p>scene <code>{escape(rep['scene'])}</code>, preset "

@@ -8,6 +8,7 @@ a second.
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import matplotlib
@@ -292,7 +293,7 @@ def crowd_figure(result: Result) -> bytes:
     return _png(fig)
 
 
-def figure_performers(result: Result, warnings: list[dict[str, Any]] | None = None
+def figure_performers(result: Result, warnings: Sequence[Mapping[str, Any]] | None = None
                       ) -> list[int]:
     """The performers whose own figure the report draws: every one, or for a crowd
     (:data:`CROWD`) the first :data:`CROWD` of those the warnings name, then the others in

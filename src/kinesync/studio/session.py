@@ -19,7 +19,7 @@ import threading
 import time
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import tomlkit
@@ -506,8 +506,8 @@ class Session:
 
 def _report_of(result: Result) -> dict[str, Any]:
     """What report.json would hold for ``result`` (plain JSON values: its text's round trip,
-    without the file's indentation)."""
-    return result.summary
+    without the file's indentation): its summary, computed once."""
+    return cast(dict[str, Any], result.summary)
 
 
 def _floor(scene: Scene, spec: Any, take: Take) -> float:
