@@ -167,3 +167,25 @@ gap = 0.05
     assert contract.problem(rep, "report") is None
     bad = _set(rep, ("events", 1, "relations", 0, "contact", "joints"), ["RightFoot"])
     assert contract.problem(bad, "report")[0] == "events[1].relations[0].contact.joints"
+
+
+def test_kinesync_check_and_schema(demo_session, tmp_path, capsys):
+    """``kinesync check`` says a folder holds; exit 2 naming the field when it does not;
+    ``kinesync schema`` prints the published schema."""
+    result = demo_session / "result"
+    assert cli(["check", str(result), "--json"]) == 0
+    said = json.loads(capsys.readouterr().out)
+    assert said["ok"] and said["performers"] == ["A", "B"] and said["mesh_timelines"] == 1
+    d = tmp_path / "r"
+    import shutil
+
+    shutil.copytree(result, d)
+    rep = json.loads((d / "report.json").read_text())
+    rep["performers"][0]["height_m"] = "tall"
+    (d / "report.json").write_text(json.dumps(rep))
+    assert cli(["check", str(d)]) == 2
+    assert "performers[0].height_m" in capsys.readouterr().err
+    assert cli(["schema", "timeline"]) == 0
+    assert json.loads(capsys.readouterr().out) == contract.published("timeline")
+    assert cli(["schema", "--out", str(tmp_path / "s.json")]) == 0
+    assert json.loads((tmp_path / "s.json").read_text()) == contract.published("report")

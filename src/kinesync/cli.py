@@ -315,6 +315,43 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    """Read a result folder with every check the readers run (its files against their
+    published schemas, then what relates them); exit 2 naming the first problem."""
+    from .result_folder import read_result
+
+    folder = read_result(args.result)
+    rep = folder.report
+    meshes = sum(p.mesh is not None for p in folder.performers)
+    if args.json:
+        print(json.dumps({"result": str(folder.path), "ok": True, "schema": rep["schema"],
+                          "kinesync": rep["kinesync"], "performers": folder.names,
+                          "output_frames": len(folder.times), "mesh_timelines": meshes}))
+        return 0
+    timelines = f" and {meshes} mesh timeline{'s' * (meshes > 1)}" if meshes else ""
+    out_console.print(Text(
+        f"{folder.path}: a kinesync result (layout version {rep['schema']}, made by kinesync "
+        f"{rep['kinesync']}): {len(folder.names)} performers, {len(folder.times)} output "
+        f"frames; report.json{timelines} satisfy their schemas, every file it names is "
+        "inside the folder"), soft_wrap=True)
+    return 0
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    """Print (or write) the published JSON Schema of report.json or timeline.json."""
+    from .contract import SCHEMA_DIR, SCHEMA_FILES
+
+    text = (SCHEMA_DIR / SCHEMA_FILES[args.file]).read_text(encoding="utf-8")
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    from .io.files import write_output
+
+    write_output(args.out, text.encode("utf-8"), force=args.force)
+    console.print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Recompute the metrics and the report of an existing result folder."""
     from . import evaluate_result
@@ -830,6 +867,30 @@ def build_parser() -> argparse.ArgumentParser:
                     help="shared keyframes at the rounds, every relation to the first "
                          "performer (their places' offsets) instead of meetings")
     nw.set_defaults(func=cmd_new)
+
+    c = sub.add_parser("check", help="check a result folder against its published schemas",
+                       description="Read RESULT with every check that view, export and "
+                                   "evaluate run: report.json and each mesh timeline.json "
+                                   "against their JSON Schemas (docs/schema/), then the "
+                                   "names, frames and files that relate them. Exit 0 when "
+                                   "it is a kinesync result this version reads, 2 naming "
+                                   "the file and the field otherwise.")
+    c.add_argument("result", type=Path, help="result folder written by `kinesync edit`")
+    c.add_argument("--json", action="store_true", help="say it as one line of JSON")
+    c.set_defaults(func=cmd_check)
+
+    sc = sub.add_parser("schema", help="print the JSON Schema of report.json or timeline.json",
+                        description="The published JSON Schema (draft 2020-12) of a result "
+                                    "folder's report.json (`report`) or of a mesh "
+                                    "performer's timeline.json (`timeline`), generated from "
+                                    "kinesync's types: what a downstream tool validates a "
+                                    "result with.")
+    sc.add_argument("file", choices=("report", "timeline"), nargs="?", default="report",
+                    help="which file's schema (default: report)")
+    sc.add_argument("--out", type=Path, default=None, metavar="FILE",
+                    help="write it to FILE instead of standard output")
+    sc.add_argument("--force", action="store_true", help="replace an existing FILE")
+    sc.set_defaults(func=cmd_schema)
 
     k = sub.add_parser("kernels", help="the file kernels' cache; compile them into it",
                        description="Say where numba caches kinesync's file kernels (the OBJ, "

@@ -23,7 +23,7 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -367,9 +367,9 @@ def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int
                                        progress=progress)
     yaws = p.after.yaw[frames]
     shown_before = nearest_frames(before.source_frames[index])
-    doc = {
+    doc: contract.MeshTimeline = {
         "name": t.name,
-        "format": mesh_format(paths[0]),
+        "format": cast(Literal["obj", "ply"], mesh_format(paths[0])),
         "metres_per_unit": t.metres_per_unit,
         "source_fps": t.fps,
         "output_fps": after.fps,
