@@ -42,7 +42,8 @@ from kinesync.io.float_text import fixed_rows
 from kinesync.io.kernel import borrow, kernel
 from kinesync.limits import MAX_COORD_M, MAX_FPS, MAX_SOURCE_FRAMES, MIN_FPS
 
-__all__ = ["BvhNode", "BvhTake", "Skeleton", "read_bvh", "world_positions", "write_bvh"]
+__all__ = ["BvhNode", "BvhTake", "ChannelLayout", "Skeleton", "channel_layout", "edited_rows",
+           "read_bvh", "rows_positions", "world_positions", "write_bvh"]
 
 _AXES = "XYZ"
 _CONVERT_HINT = (
@@ -1027,17 +1028,67 @@ def write_bvh(
     up: int = 1,
     fps: float,
 ) -> None:
-    """Write ``take`` resampled and moved: output frame j shows source frame
+    """Write ``take`` resampled and moved (:func:`edited_rows`: output frame j shows source
+    frame ``source_frames[j]``, root at ``root_m[j]``, the root's rotation turned by
+    ``yaw_rad`` about axis ``up``). The input's hierarchy and channel order are kept; the
+    rows are ``%.6f`` of every value. The file is replaced atomically.
+    """
+    p = Path(path)
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be positive, got {fps!r}")
+    out = edited_rows(take, source_frames=source_frames, root_m=root_m, yaw_rad=yaw_rad, up=up)
+    layout = channel_layout(take)
+    m = out.shape[0]
+    # The input's channel order is kept (a root's rotations may come before its
+    # positions). The rows are "%.6f" of every value, formatted by a compiled kernel from
+    # the whole array (byte for byte what Python's % gives).
+    head = (
+        _hierarchy_text(take.bvh, layout) + f"MOTION\nFrames: {m}\nFrame Time: {1.0 / fps!r}\n"
+    ).encode("utf-8")
+    _atomic_write(p, head, fixed_rows(out, 6))
+
+
+#: How a BVH stores its motion (public name of the reader's layout): per joint its channel
+#: tokens, rotation columns and Euler order, the root's position columns, the rows as read.
+ChannelLayout = _Layout
+
+
+def channel_layout(take: BvhTake) -> ChannelLayout:
+    """The MOTION layout of ``take``: as read, or the canonical one of a take built without
+    a file (root XYZ position first)."""
+    return take._layout if take._layout is not None else _layout_from_bvh(take.bvh)
+
+
+def rows_positions(take: BvhTake, rows: np.ndarray) -> np.ndarray:
+    """(M, nodes, 3) world positions in metres of MOTION ``rows`` (M, C) in the channel
+    layout of ``take`` (:func:`edited_rows`): the forward kinematics the reader runs."""
+    index = {id(nd): i for i, nd in enumerate(take.bvh.nodes)}
+    nodes = [_Node(name=nd.name, kind="end" if nd.is_end_site() else
+                   ("root" if nd.parent is None else "joint"),
+                   parent=-1 if nd.parent is None else index[id(nd.parent)], line=0,
+                   offset=[float(x) for x in nd.offset])
+             for nd in take.bvh.nodes]
+    raw = np.ascontiguousarray(rows, dtype=np.float64).reshape(-1, rows.shape[-1])
+    return _fk_positions(nodes, channel_layout(take), raw, scale=take.metres_per_unit)
+
+
+def edited_rows(
+    take: BvhTake,
+    *,
+    source_frames: np.ndarray,
+    root_m: np.ndarray,
+    yaw_rad: float | np.ndarray = 0.0,
+    up: int = 1,
+) -> np.ndarray:
+    """The MOTION rows (M, C) of ``take`` resampled and moved, in its channel layout
+    (:func:`channel_layout`; degrees, file units): output frame j shows source frame
     ``source_frames[j]`` (fractional: rotations slerped), root at ``root_m[j]`` (metres,
     world), the root's rotation turned by ``yaw_rad`` about axis ``up`` (radians: one
     value for every frame, or an (M,) array with one per output frame; the root position
-    is ``root_m[j]`` as given, not turned).
-
-    The input's hierarchy and channel order are kept; integer source frames with no yaw
-    (exactly 0) copy the source values. The file is replaced atomically.
-    """
-    p = Path(path)
-    layout = take._layout if take._layout is not None else _layout_from_bvh(take.bvh)
+    is ``root_m[j]`` as given, not turned). Integer source frames with no yaw (exactly 0)
+    copy the source values. What :func:`write_bvh` writes, and the USD export of a
+    composition in memory reads."""
+    layout = channel_layout(take)
     raw = layout.raw
     n = raw.shape[0]
     sf = np.asarray(source_frames, dtype=np.float64)
@@ -1051,8 +1102,6 @@ def write_bvh(
         raise ValueError("source_frames and root_m must be finite")
     if sf.min() < -1e-9 or sf.max() > n - 1 + 1e-9:
         raise ValueError(f"source_frames must lie in [0, {n - 1}]")
-    if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be positive, got {fps!r}")
     per_frame = np.ndim(yaw_rad) != 0
     if per_frame:
         yaw_arr = np.asarray(yaw_rad, dtype=np.float64)
@@ -1104,14 +1153,7 @@ def write_bvh(
         out[np.ix_(g, np.asarray(c))] = euler_from_quat(q, order,
                                                          raw[np.ix_(iref[g], np.asarray(c))])
     out[:, list(layout.root_pos_cols)] = root / take.metres_per_unit
-
-    # The input's channel order is kept (a root's rotations may come before its
-    # positions). The rows are "%.6f" of every value, formatted by a compiled kernel from
-    # the whole array (byte for byte what Python's % gives).
-    head = (
-        _hierarchy_text(take.bvh, layout) + f"MOTION\nFrames: {m}\nFrame Time: {1.0 / fps!r}\n"
-    ).encode("utf-8")
-    _atomic_write(p, head, fixed_rows(out, 6))
+    return out
 
 
 def _atomic_write(path: Path, head: bytes, rows: np.ndarray) -> None:
@@ -1132,7 +1174,7 @@ def trimmed(take: BvhTake, first: int) -> BvhTake:
     import dataclasses
 
     positions = take.positions[first:]
-    layout = take._layout if take._layout is not None else _layout_from_bvh(take.bvh)
+    layout = channel_layout(take)
     return dataclasses.replace(take, positions=positions,
                                _layout=dataclasses.replace(layout, raw=layout.raw[first:]))
 
