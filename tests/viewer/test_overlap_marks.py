@@ -6,8 +6,9 @@ from __future__ import annotations
 import pytest
 
 from kinesync import compose, load_scene, write_result
+from kinesync.composition import Composition
 from kinesync.viewer import export_html
-from kinesync.viewer.scene_data import view_of_result
+from kinesync.viewer.scene_data import view_of
 
 from ..method.test_clearance import _crossing_scene
 
@@ -21,7 +22,8 @@ def crossing_result(tmp_path):
 
 
 def test_page_data_carries_the_overlaps(tmp_path):
-    data, _ = view_of_result(compose(load_scene(_crossing_scene(tmp_path, False))))
+    comp = Composition.of_result(compose(load_scene(_crossing_scene(tmp_path, False))))
+    data, _ = view_of(comp)
     ov = data["overlaps"]
     assert ov["warn_depth_m"] == 0.05
     (pair,) = ov["after"]
@@ -33,8 +35,9 @@ def test_page_data_carries_the_overlaps(tmp_path):
 
 
 def test_far_apart_no_marks(tmp_path):
-    data, _ = view_of_result(compose(load_scene(_crossing_scene(tmp_path, False,
-                                                                lateral=3.0))))
+    comp = Composition.of_result(compose(load_scene(_crossing_scene(tmp_path, False,
+                                                                  lateral=3.0))))
+    data, _ = view_of(comp)
     assert all(not p["frames"] for p in data["overlaps"]["after"])
 
 

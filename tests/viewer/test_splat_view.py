@@ -180,8 +180,9 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
     import shutil
 
     from kinesync.compose import compose
+    from kinesync.composition import Composition
     from kinesync.scene import load_scene
-    from kinesync.viewer.scene_data import load_view, view_of_result
+    from kinesync.viewer.scene_data import load_view, view_of
 
     def splat_of(data: dict) -> bool:
         return next(p for p in data["performers"] if p["name"] == "B")["mesh"]["splat"]
@@ -211,8 +212,8 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
     (tmp_path / "B_splat").symlink_to(splat_result.parent / "B_splat")
     for name in ("A.bvh", "A.wav", "B.wav"):
         (tmp_path / name).symlink_to(splat_result.parent / name)
-    assert splat_of(view_of_result(compose(load_scene(plain)))[0]) is False
-    assert splat_of(view_of_result(compose(load_scene(scene)))[0]) is True
+    assert splat_of(view_of(Composition.of_result(compose(load_scene(plain))))[0]) is False
+    assert splat_of(view_of(Composition.of_result(compose(load_scene(scene))))[0]) is True
 
 
 @pytest.mark.browser

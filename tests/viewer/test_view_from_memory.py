@@ -10,9 +10,10 @@ import base64
 import numpy as np
 import pytest
 
+from kinesync.composition import Composition
 from kinesync.viewer.frames import Topologies, mesh_parts
 from kinesync.viewer.meshframe import decode, with_faces
-from kinesync.viewer.scene_data import load_view, view_of_result
+from kinesync.viewer.scene_data import load_view, view_of
 
 
 def _floats(text: str) -> np.ndarray:
@@ -21,7 +22,7 @@ def _floats(text: str) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def both(demo_session, demo_composed):
-    return view_of_result(demo_composed), load_view(demo_session / "result")
+    return view_of(Composition.of_result(demo_composed)), load_view(demo_session / "result")
 
 
 def test_page_data_matches_the_written_folder(both):

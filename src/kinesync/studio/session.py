@@ -284,10 +284,12 @@ class Session:
         """Compose the held scene in memory: the Result and the JSON the page gets
         (``report`` with what report.json would hold, ``view`` the viewer's scene data,
         ``warnings``). Nothing is written: the view is built from the result
-        (:func:`kinesync.viewer.scene_data.view_of_result`), and a 3D-video performer's
+        (:func:`kinesync.viewer.scene_data.view_of` of
+        :meth:`kinesync.composition.Composition.of_result`), and a 3D-video performer's
         frames are its source frames under each frame's rigid transform."""
+        from ..composition import Composition
         from ..sound import attach
-        from ..viewer.scene_data import view_of_result
+        from ..viewer.scene_data import view_of
 
         with self.lock:
             if self.scene is None:      # a file the scene names may be there by now
@@ -302,8 +304,9 @@ class Session:
             # retimed when the page asks for it (sound_wav)
             result = attach(compose(self.scene, takes=self.takes(self.scene)))
             t1 = time.perf_counter()
-            report = _report_of(result)
-            view, arrays = view_of_result(result, report=report)
+            comp = Composition.of_result(result)
+            report = comp.report
+            view, arrays = view_of(comp)
             self.composes += 1
             if "sound" in view:   # a new compose, new sound: the page fetches it anew
                 for m in ("after", "before"):
@@ -502,12 +505,6 @@ class Session:
         """Forget the last composition (nothing of it is on disk)."""
         self.arrays = None
         self.result = None
-
-
-def _report_of(result: Result) -> dict[str, Any]:
-    """What report.json would hold for ``result`` (plain JSON values: its text's round trip,
-    without the file's indentation)."""
-    return result.summary
 
 
 def _floor(scene: Scene, spec: Any, take: Take) -> float:

@@ -1,6 +1,7 @@
-"""Read a written result folder into what the viewer page needs.
+"""A composition (:class:`kinesync.composition.Composition`) as what the viewer page needs.
 
-Everything here reads files that ``kinesync edit --out`` wrote; nothing is recomputed. All
+One page builder, :func:`view_of`, for a result folder read and for a result in memory;
+nothing of the method is recomputed. All
 positions sent to the page are metres in the viewer's axes (three.js, **Y-up**): a Z-up result
 is turned with ``(x, y, z) -> (x, z, -y)``.
 
@@ -22,15 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from kinesync.composition import Composition, Performance
 from kinesync.errors import InputError
-from kinesync.result_folder import (
-    MeshTimeline,
-    PerformerFiles,
-    ResultFolder,
-    need_file,
-    read_result,
-    read_root_csv,
-)
+from kinesync.result_folder import MeshTimeline
 from kinesync.style import performer_colour
 from kinesync.viewer.meshframe import to_view_axes
 
@@ -39,6 +34,7 @@ __all__ = [
     "INLINE_FLOATS",
     "SceneArrays",
     "load_view",
+    "view_of",
     "load_scene_data",
     "mesh_box",
     "mesh_payload",
@@ -115,7 +111,8 @@ def _positions_entry(arr: np.ndarray, key: tuple[str, str], arrays: SceneArrays,
     return entry
 
 
-def _bones(take) -> list[list[int]]:
+def _bones(take: Any) -> list[list[int]]:
+    """[parent, child] node indices of every bone of a BVH take."""
     index = {nm: i for i, nm in enumerate(take.node_names)}
     bones = []
     for nd in take.bvh.nodes:
@@ -125,30 +122,20 @@ def _bones(take) -> list[list[int]]:
     return bones
 
 
-def _skeleton(p: PerformerFiles, up: str, arrays: SceneArrays, export: bool,
-              budget: int = INLINE_FLOATS):
-    from kinesync.io.bvh import read_bvh
-
-    mpu = p.metres_per_unit
-    out: dict[str, Any] = {}
-    roots: dict[str, np.ndarray] = {}
-    for mode, f in (("after", p.bvh), ("before", p.bvh_before)):
-        assert f is not None
-        path = need_file(f, f"the {'edited' if mode == 'after' else 'unedited'} "
-                            f"skeleton of performer '{p.name}'")
-        take = read_bvh(path, metres_per_unit=mpu)
-        pos = to_view_axes(take.positions, up)
-        if mode == "after":
-            out["bones"] = _bones(take)
-            out["node_names"] = list(take.node_names)
+def _skeleton(p: Performance, up: str, arrays: SceneArrays, export: bool,
+              budget: int = INLINE_FLOATS) -> dict[str, Any]:
+    """The page's skeleton of one performer: bones, node names, each view's positions
+    (inline within ``budget``, else chunked or thinned) and their box."""
+    assert p.skeleton is not None
+    out: dict[str, Any] = {"bones": p.skeleton.bones, "node_names": list(p.skeleton.node_names)}
+    lo, hi = [], []
+    for mode in ("after", "before"):
+        pos = to_view_axes(p.skeleton.view(mode).positions, up)
         out[mode] = _positions_entry(pos, (p.name, mode), arrays, export, budget)
-        roots[mode] = pos[:, 0, :]
-        out.setdefault("_extent", []).append(np.stack([pos.min(axis=(0, 1)),
-                                                       pos.max(axis=(0, 1))]))
-    ext = out.pop("_extent")
-    out["extent"] = [np.min([e[0] for e in ext], axis=0).tolist(),
-                     np.max([e[1] for e in ext], axis=0).tolist()]
-    return out, roots
+        lo.append(pos.min(axis=(0, 1)))
+        hi.append(pos.max(axis=(0, 1)))
+    out["extent"] = [np.min(lo, axis=0).tolist(), np.max(hi, axis=0).tolist()]
+    return out
 
 
 def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
@@ -272,67 +259,69 @@ def _bounds(extents: list[np.ndarray], floor: float, up: str) -> dict[str, list[
 
 
 def load_view(result_dir: Path, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
-    """The page data and the server-side arrays (see :func:`load_scene_data`)."""
-    return view_of_folder(read_result(result_dir), export=export)
+    """The page data and the server-side arrays of a result folder (see
+    :func:`load_scene_data`): :func:`view_of` its :meth:`Composition.read`."""
+    return view_of(Composition.read(result_dir), export=export)
 
 
-def view_of_folder(folder: ResultFolder, *, export: bool = False
-                   ) -> tuple[dict[str, Any], SceneArrays]:
-    """The page data and the server-side arrays of a result folder read by
-    :func:`kinesync.result_folder.read_result`."""
-    root = folder.path
-    rep = folder.report
-    up = folder.up
-    fps = folder.output_fps
-    names = folder.names
-    times = folder.times
-    src_after = {n: [None if math.isnan(v) else float(v) for v in a]
-                 for n, a in folder.source_frames.items()}
-    arrays = SceneArrays(root=root, up=up)
+def view_of(comp: Composition, *, export: bool = False) -> tuple[dict[str, Any], SceneArrays]:
+    """The page data and the server-side arrays of a composition, the one page builder:
+    of a result folder (:meth:`Composition.read`: ``kinesync view``, an export) or of a
+    result in memory (:meth:`Composition.of_result`: the studio's compose), which gives
+    the page that the folder it would write gives. A 3D-video performer held in memory
+    shows its *source* frames, which the page places by each frame's rigid transform
+    (``mesh.transform``, :attr:`kinesync.composition.MeshFrames.transform`)."""
+    rep = comp.report
+    up = comp.up
+    fps = comp.output_fps
+    names = comp.names
+    times = comp.times
+    src_after = {p.name: [None if math.isnan(v) else float(v) for v in p.frames["after"]]
+                 for p in comp.performers}
+    arrays = SceneArrays(root=comp.path if not comp.in_memory or comp.path.is_dir()
+                         else comp.path.parent, up=up)
     warnings: list[str] = []
-
     performers = []
     extents: list[np.ndarray] = []
     n_mode = {"after": len(times), "before": 0}  # output frames each view was computed for
-    budget = take_budget(2 * sum(1 for p in folder.performers if p.bvh is not None))
-    for i, p in enumerate(folder.performers):
+    budget = take_budget(2 * sum(1 for p in comp.performers if p.skeleton is not None))
+    for i, p in enumerate(comp.performers):
         name = p.name
-        kind = p.kind
         entry: dict[str, Any] = {
-            "name": name, "kind": kind, "color": performer_colour(i),
-            "source_fps": float(p.entry.get("source_fps", fps)),
-            "source_frames": int(p.entry.get("frames", 0)),
+            "name": name, "kind": p.kind, "color": performer_colour(i),
+            "source_fps": p.source_fps, "source_frames": p.source_frames,
             "skeleton": None, "mesh": None,
         }
-        roots: dict[str, np.ndarray] = {}
-        if p.bvh is not None:
-            entry["skeleton"], roots = _skeleton(p, up, arrays, export, budget)
+        if comp.in_memory:
+            n_mode["before"] = max(n_mode["before"], int(np.isfinite(p.frames["before"]).sum()))
+        if p.skeleton is not None:
+            entry["skeleton"] = _skeleton(p, up, arrays, export, budget)
             n_mode["after"] = max(n_mode["after"], entry["skeleton"]["after"]["n"])
             n_mode["before"] = max(n_mode["before"], entry["skeleton"]["before"]["n"])
-        root_csv = None if p.root_csv is None else read_root_csv(p.root_csv)
-        if root_csv is not None:
-            roots["after"] = to_view_axes(root_csv, up)
         if p.mesh is not None:
-            page, info, w = _mesh(name, p.mesh, len(times))
+            tl = p.mesh.timeline
+            page, info, w = _mesh(name, tl, len(times), check=p.mesh.checked)
+            if p.mesh.transform is not None:
+                tr = p.mesh.transform
+                info["after_transform"] = tr
+                frames = sorted(tr)
+                # the page draws the untransformed source frames (GET .../source/<frame>,
+                # the same bytes for every compose) under these rigid maps (input axes; the
+                # page turns them into the viewer's): after, per source frame shown; before,
+                # one
+                page["transform"] = {
+                    "up": up, "frames": frames,
+                    "yaw_deg": [tr[s][1] for s in frames],
+                    "shift_m": [tr[s][0] for s in frames],
+                    "before": {"yaw_deg": tl.before_yaw_deg, "shift_m": tl.before_offset_m}}
             entry["mesh"] = page
             arrays.mesh[name] = info
             warnings += w
             n_mode["before"] = max(n_mode["before"], len(page["before"]))
-            if "before" not in roots and root_csv is not None:
-                # before root = after root - displacement(source frame) + constant offset
-                sf = np.asarray([np.nan if s is None else s for s in src_after[name]])
-                m = min(len(sf), len(root_csv))
-                sf, rc = sf[:m], root_csv[:m]
-                ok = ~np.isnan(sf)
-                d = info["disp"]
-                if len(d) and ok.any():
-                    k = np.arange(len(d))
-                    dd = np.stack([np.interp(sf[ok], k, d[:, c]) for c in range(3)], axis=-1)
-                    before = rc[ok] - dd + np.asarray(info["offset_m"])
-                    roots["before"] = to_view_axes(before, up)
+        roots = {m: to_view_axes(r, up) for m, r in p.roots.items() if r is not None}
         if not roots:
             raise InputError(f"performer '{name}' has neither a skeleton nor a mesh sequence "
-                             f"in this result", file=root / "report.json",
+                             f"in this result", file=comp.path / "report.json",
                              where=f"performers[{i}].files")
         entry["paths"] = {m: _b64(r[~np.isnan(r).any(axis=1)]) for m, r in roots.items()}
         lo_hi = _body_extent(entry, roots, arrays.mesh.get(name), up)
@@ -343,10 +332,12 @@ def view_of_folder(folder: ResultFolder, *, export: bool = False
 
     note = thinned_note(performers)
     data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
-                 warnings + ([note] if note else []), str(root))
-    if folder.sound is not None:
-        arrays.sound = {"after": folder.sound.mix, "before": folder.sound.before}
-        data["sound"] = sound_page(rep, {m: f"./api/sound/{m}" for m in arrays.sound})
+                 warnings + ([note] if note else []), str(comp.path))
+    if comp.sound is not None:
+        if comp.sound.files is not None and not comp.in_memory:
+            arrays.sound = {"after": comp.sound.files.mix, "before": comp.sound.files.before}
+        # in memory: made when the page asks (the studio)
+        data["sound"] = sound_page(rep, {m: f"./api/sound/{m}" for m in ("after", "before")})
     return data, arrays
 
 
@@ -360,125 +351,6 @@ def sound_page(rep: dict[str, Any], urls: dict[str, str]) -> dict[str, Any]:
             "performers": sorted(snd.get("performers") or {}),
             "music": bool(snd.get("music")), "gain_db": mix.get("gain_db"),
             "sample_rate": mix.get("sample_rate")}
-
-
-def view_of_result(result: Any, *, export: bool = False, report: dict[str, Any] | None = None
-                   ) -> tuple[dict[str, Any], SceneArrays]:
-    """The page data and the server-side arrays of a composition held in memory
-    (:class:`kinesync.result.Result`, the studio's compose): the page that the result
-    folder :func:`kinesync.result_folder.write_result` would write gives, built without
-    writing it. Skeletons are the source poses under each frame's rigid transform
-    (:class:`kinesync.timeline.Edit`); a 3D-video performer shows its *source* frames,
-    which the frame route places by the same transform. ``report``: what
-    :func:`kinesync.summary.report_dict` gives for ``result``, as plain JSON values
-    (``result.summary`` when not given)."""
-    from kinesync.meshout import nearest_frames
-
-    scene = result.scene
-    # report.json's dictionary (plain JSON values): given by a caller that has it already
-    rep = report if report is not None else result.summary
-    up = "z" if scene.up == 2 else "y"
-    fps = float(scene.output_fps)
-    names = list(result.names)
-    tl = {"after": result.timeline("after"), "before": result.timeline("before")}
-    times = tl["after"].times
-    src_after = {n: [None if math.isnan(v) else float(v) for v in tl["after"].source_frames[i]]
-                 for i, n in enumerate(names)}
-    arrays = SceneArrays(root=Path(scene.path).resolve().parent, up=up)
-    warnings: list[str] = []
-    performers: list[dict[str, Any]] = []
-    extents: list[np.ndarray] = []
-    n_mode = {"after": len(times), "before": 0}
-    budget = take_budget(2 * sum(1 for p in result.performers if p.take.skeleton is not None))
-    for i, p in enumerate(result.performers):
-        t = p.take
-        entry: dict[str, Any] = {
-            "name": t.name, "kind": t.kind, "color": performer_colour(i),
-            "source_fps": float(t.fps), "source_frames": int(t.n_frames),
-            "skeleton": None, "mesh": None,
-        }
-        roots: dict[str, np.ndarray] = {}
-        for mode in ("after", "before"):
-            r = tl[mode].roots[i]
-            roots[mode] = to_view_axes(r[np.isfinite(tl[mode].source_frames[i])], up)
-        n_mode["before"] = max(n_mode["before"],
-                               int(np.isfinite(tl["before"].source_frames[i]).sum()))
-        if t.skeleton is not None:
-            sk: dict[str, Any] = {"bones": _bones(t.skeleton),
-                                  "node_names": list(t.skeleton.node_names)}
-            lo, hi = [], []
-            for mode in ("after", "before"):
-                edit = getattr(p, mode)
-                sf = tl[mode].source_frames[i]
-                sf = sf[np.isfinite(sf)]
-                n = t.n_frames
-                i0 = np.clip(np.floor(sf).astype(np.int64), 0, n - 1)
-                i1 = np.minimum(i0 + 1, n - 1)
-                f = (sf - i0)[:, None, None]
-                w = [_turned(t.skeleton.positions[idx], edit.yaw[idx], t.up)
-                     + edit.shift[idx][:, None, :] for idx in (i0, i1)]
-                pos = to_view_axes((1.0 - f) * w[0] + f * w[1], up)
-                sk[mode] = _positions_entry(pos, (t.name, mode), arrays, export, budget)
-                lo.append(pos.min(axis=(0, 1)))
-                hi.append(pos.max(axis=(0, 1)))
-                n_mode[mode] = max(n_mode[mode], len(pos))
-            sk["extent"] = [np.min(lo, axis=0).tolist(), np.max(hi, axis=0).tolist()]
-            entry["skeleton"] = sk
-        if t.mesh_paths:
-            paths = t.mesh_paths
-            shown = nearest_frames(tl["after"].source_frames[i])
-            shown_before = nearest_frames(tl["before"].source_frames[i])
-            frames = np.unique(shown[shown >= 0])
-            last = np.flatnonzero(shown_before >= 0)
-            shift = dict(zip(frames.tolist(), p.after.shift[frames].tolist(), strict=True))
-            yaw_of = dict(zip(frames.tolist(), np.degrees(p.after.yaw[frames]).tolist(),
-                              strict=True))
-            mt = MeshTimeline(
-                dir=paths[0].parent, path=Path(scene.path), format=paths[0].suffix[1:].lower(),
-                metres_per_unit=float(t.metres_per_unit),
-                yaw_deg=math.degrees(float(p.after.yaw[0])), after=shown,
-                file_of={int(s): paths[s] for s in frames}, displacement_of=shift,
-                before=shown_before[: int(last[-1]) + 1 if len(last) else 0],
-                sources=[str(q) for q in paths],
-                before_yaw_deg=math.degrees(p.before.constant_yaw or 0.0),
-                before_offset_m=[float(x) for x in p.before.shift[0]], splat=t.splat)
-            page, info, w = _mesh(t.name, mt, len(times), check=False)
-            info["after_transform"] = {s: (shift[s], yaw_of[s]) for s in shift}
-            # the page draws the untransformed source frames (GET .../source/<frame>, the
-            # same bytes for every compose) under these rigid maps (input axes; the page
-            # turns them into the viewer's): after, per source frame shown; before, one
-            page["transform"] = {
-                "up": up, "frames": frames.tolist(),
-                "yaw_deg": np.degrees(p.after.yaw[frames]).tolist(),
-                "shift_m": p.after.shift[frames].tolist(),
-                "before": {"yaw_deg": mt.before_yaw_deg, "shift_m": mt.before_offset_m}}
-            entry["mesh"] = page
-            arrays.mesh[t.name] = info
-            warnings += w
-            n_mode["before"] = max(n_mode["before"], len(page["before"]))
-        entry["paths"] = {m: _b64(r) for m, r in roots.items()}
-        lo_hi = _body_extent(entry, roots, arrays.mesh.get(t.name), up)
-        if lo_hi is not None:
-            extents.append(lo_hi)
-        entry["after_n_source"] = sum(1 for v in src_after[t.name] if v is not None)
-        performers.append(entry)
-    note = thinned_note(performers)
-    data = _page(rep, up, fps, names, times, src_after, performers, extents, n_mode,
-                 warnings + ([note] if note else []), str(Path(scene.path).resolve()))
-    if getattr(result, "sound", None) is not None:   # made when the page asks (the studio)
-        data["sound"] = sound_page(rep, {m: f"./api/sound/{m}" for m in ("after", "before")})
-    return data, arrays
-
-
-def _turned(points: np.ndarray, yaw: np.ndarray, up: int) -> np.ndarray:
-    """Points (M, J, 3) each frame turned by its yaw (M,) about the up axis
-    (``R_up(yaw_m) x``, :func:`kinesync.geometry.yaw_matrices`), on the two ground axes."""
-    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-    a, b = (up + 1) % 3, (up + 2) % 3
-    out = np.array(points, dtype=float)
-    out[..., a] = c * points[..., a] - s * points[..., b]
-    out[..., b] = s * points[..., a] + c * points[..., b]
-    return out
 
 
 def _page(rep: dict[str, Any], up: str, fps: float, names: list[str], times: np.ndarray,
