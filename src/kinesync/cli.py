@@ -14,7 +14,7 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
@@ -25,6 +25,9 @@ from rich.text import Text
 from ._version import __version__
 from .errors import InputError, KinesyncError
 from .options import DIFFICULTIES, MESH_FORMATS, PRESETS, UP_AXES_NAMES
+
+if TYPE_CHECKING:
+    from .composition import Composition
 
 console = Console(stderr=True, highlight=False)
 out_console = Console(highlight=False)
@@ -94,9 +97,14 @@ def error_table(report: dict) -> Table | None:
     return t
 
 
-def print_summary(report: dict, console: Console | None = None) -> None:
+def print_summary(report: Composition | dict, console: Console | None = None) -> None:
     """The paper's Table 2 and, with an evaluation, Table 3, on standard output (stacked
-    per performer when too wide for the console); the fitted orientation; the warnings."""
+    per performer when too wide for the console); the fitted orientation; the warnings.
+    ``report``: a composition (its report) or report.json's dict."""
+    from .composition import Composition
+
+    if isinstance(report, Composition):
+        report = report.report
     con = console or out_console
     for t in timing_tables(report, con):
         con.print(t)
@@ -219,8 +227,11 @@ def run_edit(scene: Path, out: Path, *, cluster: str | None = None, **kw: Any) -
     finally:
         if client is not None:
             client.close()
-    rep = result.summary
-    print_summary(rep)
+    from .composition import Composition
+
+    comp = Composition.of_result(result, folder=out)
+    rep = comp.report
+    print_summary(comp)
     first = (f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
              f"preset = {result.scene.preset}")
     for line in done_lines(first, f"wrote {out}/ in {time.perf_counter() - t0:.1f} s",
@@ -295,7 +306,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def _export_usd(result: Path, usd: Path, force: bool, chunk: int | None) -> None:
-    from .export.usd import CHUNK_FRAMES, export_usd
+    from .composition import Composition
+    from .export.usd import CHUNK_FRAMES, check_target, export_usd
+
+    check_target(usd, force)   # before the folder is read
+    comp = Composition.read(result)
 
     with _progress() as bar:
         task = bar.add_task("USD", total=1)
@@ -303,7 +318,7 @@ def _export_usd(result: Path, usd: Path, force: bool, chunk: int | None) -> None
         def tick(what: str, i: int, n: int) -> None:
             bar.update(task, description=what, completed=i, total=n)
 
-        export_usd(result, usd, force=force, progress=tick,
+        export_usd(comp, usd, force=force, progress=tick,
                    chunk_frames=CHUNK_FRAMES if chunk is None else chunk)
 
 

@@ -9,7 +9,8 @@ and keeps the result in memory.
 2. compose it (:func:`kinesync.compose.compose`: every step of the method, in memory), and
    read the part of each sound that plays (:func:`kinesync.sound.attach`);
 3. write the result folder (:func:`kinesync.result_folder.write_result`), then the stage
-   (:func:`kinesync.export.usd.export_usd`).
+   (:func:`kinesync.export.usd.export_usd` of the composition in memory,
+   :meth:`kinesync.composition.Composition.of_result`: nothing is read back).
 """
 
 from __future__ import annotations
@@ -87,9 +88,13 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
         write_result(result, out, force=force, progress=write_progress, report=report,
                      jobs=jobs, materialize=materialize, executor=ex)
     if usd is not None:
+        from .composition import Composition
         from .export.usd import CHUNK_FRAMES, export_usd
 
-        export_usd(Path(out), usd, force=force, progress=write_progress,  # type: ignore[arg-type]
+        # the composition in memory (nothing of the folder just written is read back);
+        # the folder names the sound files the stage refers to
+        export_usd(Composition.of_result(result, folder=out), usd, force=force,
+                   progress=write_progress,
                    chunk_frames=CHUNK_FRAMES if chunk_frames is None else chunk_frames)
     return result
 

@@ -322,6 +322,68 @@ def test_edit_writes_usd_in_the_same_run(demo, tmp_path):
     assert usd.read_text().startswith("#usda")
 
 
+def _stage_values(stage: Usd.Stage) -> dict[str, dict]:
+    """Every attribute of every prim: its time samples (or its default value) as arrays,
+    asset paths and tokens as text."""
+    out: dict[str, dict] = {}
+    for prim in stage.Traverse():
+        for attr in prim.GetAttributes():
+            times = attr.GetTimeSamples() or [Usd.TimeCode.Default()]
+            vals = {}
+            for tc in times:
+                v = attr.Get(tc)
+                if v is None:
+                    continue
+                key = tc if isinstance(tc, float) else "default"
+                try:
+                    vals[key] = np.asarray(v, dtype=float)
+                except (TypeError, ValueError):
+                    vals[key] = str(v)
+            out[str(attr.GetPath())] = vals
+    return out
+
+
+def test_edit_usd_from_memory_equals_export_of_the_folder(demo, tmp_path, monkeypatch):
+    """``edit --usd`` writes the stage of the composition in memory (nothing of the folder
+    is read back: the folder reader is not called); ``kinesync export`` of the folder it
+    wrote gives the same stage: the same prims, attributes and time samples, values within
+    1e-6 (float32 of numbers that passed through the BVH's and the frames' text)."""
+    import kinesync.composition as composition
+    import kinesync.result_folder as result_folder
+
+    res, _ = demo
+    scene = res.parent / "input" / "scene.toml"
+    out, mem, disk = tmp_path / "r", tmp_path / "mem.usda", tmp_path / "disk.usda"
+
+    def no_read(*_a, **_k):
+        raise AssertionError("edit --usd read the result folder back")
+
+    with monkeypatch.context() as m:
+        m.setattr(composition, "read_result", no_read)
+        m.setattr(result_folder, "read_result", no_read)
+        assert main(["edit", str(scene), "--out", str(out), "--usd", str(mem),
+                     "--no-report"]) == 0
+    assert main(["export", str(out), "--usd", str(disk)]) == 0
+    a, b = Usd.Stage.Open(str(mem)), Usd.Stage.Open(str(disk))
+    assert [p.GetPath() for p in a.Traverse()] == [p.GetPath() for p in b.Traverse()]
+    assert a.GetRootLayer().customLayerData == b.GetRootLayer().customLayerData
+    va, vb = _stage_values(a), _stage_values(b)
+    assert va.keys() == vb.keys()
+    checked = 0
+    for path, samples in va.items():
+        assert samples.keys() == vb[path].keys(), path
+        for tc, x in samples.items():
+            y = vb[path][tc]
+            if isinstance(x, str) or isinstance(y, str):
+                assert x == y, (path, tc)
+                continue
+            assert x.shape == y.shape, (path, tc)
+            assert x.size == 0 or np.abs(x - y).max() < 1e-6, (path, tc)
+            checked += 1
+    assert checked > 1000   # the animations and the 3D video are time sampled
+    assert va["/World/B/B_mesh.points"] and va["/World/A/A/A_anim.rotations"]
+
+
 # ------------------------------------------------------------------------------------------
 # bad input: exit 2, one message, nothing written
 

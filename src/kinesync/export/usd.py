@@ -1,9 +1,12 @@
-"""USD export of a result folder: one stage for the whole composed scene.
+"""USD export of a composition: one stage for the whole composed scene.
 
 Built with Pixar's ``usd-core`` (module ``pxr``); the design is in docs/decisions/usd.md.
-The stage is read from the result folder only (report.json, timeline.csv, the edited BVHs,
-``<name>/timeline.json`` and the rewritten frames), so ``kinesync export`` needs no scene
-file and shows exactly what ``kinesync edit`` wrote. Lengths are metres
+The stage is written from a :class:`kinesync.composition.Composition`: ``kinesync export``
+reads the result folder into one (report.json, timeline.csv, the edited BVHs,
+``<name>/timeline.json`` and the rewritten frames: no scene file needed, exactly what
+``kinesync edit`` wrote); ``kinesync edit --usd`` passes the one it holds in memory (the
+skeletons' channels as the BVH writer computes them, a 3D video's source frames under
+each frame's rigid transform: nothing is read back). Lengths are metres
 (``metersPerUnit = 1``), the up axis is the scene's, time code t is output frame t
 (``timeCodesPerSecond`` = the output fps).
 
@@ -37,6 +40,7 @@ the io stack's :func:`kinesync.io.mesh.read_mesh` (triangles, per-vertex colours
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import re
@@ -50,10 +54,11 @@ from typing import Any
 import numpy as np
 
 from .._version import __version__
+from ..composition import Composition, Performance, Skeletons
 from ..errors import InputError, OutputError
 from ..io.files import OutputTarget, check_output_file, is_within, place_output, read_bytes
 from ..joints import parent_indices
-from ..result_folder import MeshTimeline, read_result
+from ..result_folder import MeshTimeline
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
 CHUNK_FRAMES = 120  # output frames per value-clip layer (docs/decisions/usd.md)
@@ -121,6 +126,26 @@ def _texture(path: Path) -> Path | None:
                         use.group(1).strip().decode("utf-8", "replace") if use else None)
 
 
+def placed_frame(path: Path, shift_m: Any, yaw_deg: float, mpu: float, up: int) -> FrameMesh:
+    """Source frame ``path`` placed as the mesh writer places it
+    (:func:`kinesync.meshout.write_mesh_frames`): turned by ``yaw_deg`` about axis ``up``
+    through the file's origin, then moved by ``shift_m`` rounded to 1e-6 file units."""
+    import math
+
+    from ..geometry import yaw_matrix
+    from ..io.rigid import turn_axes, turn_pair
+
+    m = read_frame(path)
+    off = np.round(np.asarray(shift_m, dtype=np.float64)[:3] / mpu, 6)
+    pts = np.array(m.points, dtype=np.float64)
+    a, b = turn_axes(up)
+    if yaw_deg != 0.0:
+        pts[:, a], pts[:, b] = turn_pair(yaw_matrix(math.radians(yaw_deg), up), up,
+                                         pts[:, a].copy(), pts[:, b].copy())
+    pts += off
+    return FrameMesh(pts, m.counts, m.indices, m.colours, m.uv, m.texture)
+
+
 def read_frame(path: Path) -> FrameMesh:
     """One OBJ or PLY frame as whole arrays (InputError naming the file when unreadable)."""
     from ..io.mesh import read_mesh
@@ -136,7 +161,7 @@ def read_frame(path: Path) -> FrameMesh:
 
 
 # ------------------------------------------------------------------------------------------
-# reading the result folder
+# the composition's performers, as the stage needs them
 
 
 def prim_paths(prim: str, *, bvh: bool, mesh: bool) -> dict[str, str]:
@@ -160,10 +185,36 @@ class _Performer:
     prim: str                      # a valid, unique prim name
     metres_per_unit: float
     source_frames: np.ndarray      # (M,) per output frame, NaN where the take has ended
-    bvh: Path | None
+    skeleton: Skeletons | None
     mesh: MeshTimeline | None
+    of: Performance                # the composition's performer (its root, its placement)
+    up: int = 1                    # the scene's up axis (a source frame's turn)
     audio: Path | None = None      # its sound on the output timeline (<name>.wav)
-    root_csv: Path | None = None   # its root per output frame (where its sound is)
+
+    def frame(self, s: int) -> FrameMesh:
+        """Shown frame ``s``: the rewritten file (a folder), or the source frame placed by
+        its rigid transform (a composition in memory)."""
+        assert self.mesh is not None and self.of.mesh is not None
+        tr = self.of.mesh.transform
+        if tr is None:
+            return read_frame(self.mesh.file_of[s])
+        shift, yaw = tr[s]
+        src = self.mesh.file_of[s]
+        m = placed_frame(src, shift, yaw, self.mesh.metres_per_unit, self.up)
+        there = self.of.mesh.sidecars
+        if m.texture is not None and there is not None:   # the result folder's copy
+            try:
+                copy = there / m.texture.relative_to(src.parent)
+            except ValueError:
+                copy = None
+            if copy is not None and copy.is_file():
+                m = dataclasses.replace(m, texture=copy)
+        return m
+
+    def turn(self, s: int) -> tuple[list[float], float] | None:
+        """Frame ``s``'s (shift_m, yaw_deg) still to apply (None: its file is placed)."""
+        tr = None if self.of.mesh is None else self.of.mesh.transform
+        return None if tr is None else tr[s]
 
 
 def _prim_names(names: list[str]) -> list[str]:
@@ -180,23 +231,21 @@ def _prim_names(names: list[str]) -> list[str]:
     return out
 
 
-def _read_result(folder: Path) -> tuple[dict[str, Any], list[_Performer], int, Path | None]:
-    """The result folder through its one reader (:func:`kinesync.result_folder.read_result`:
-    every field and path checked there), as the stage needs it; the last item is the music
-    as played (``music.wav``), when the scene has one."""
-    res = read_result(folder)
-    prims = _prim_names(res.names)
+def _performers(comp: Composition) -> tuple[list[_Performer], Path | None]:
+    """The composition's performers as the stage needs them, and the music as played
+    (``music.wav``) when the scene has one and it was written."""
+    prims = _prim_names(comp.names)
+    up = "xyz".index(comp.up.lower()) if comp.up.lower() in ("x", "y", "z") else 1
     perf = []
-    for p, prim in zip(res.performers, prims, strict=True):
-        for f in (p.bvh, None if p.mesh is None else p.mesh.path):
-            if f is not None and not f.exists():
-                raise InputError("file of the result not found", file=f,
-                                 hint="the result folder is incomplete; run `kinesync edit` "
-                                      "again")
-        perf.append(_Performer(p.name, prim, p.metres_per_unit, res.source_frames[p.name],
-                               p.bvh, p.mesh, p.audio, p.root_csv))
-    music = None if res.sound is None else res.sound.music
-    return res.report, perf, len(res.times), music
+    for p, prim in zip(comp.performers, prims, strict=True):
+        tl = None if p.mesh is None else p.mesh.timeline
+        if tl is not None and not comp.in_memory and not tl.path.exists():
+            raise InputError("file of the result not found", file=tl.path,
+                             hint="the result folder is incomplete; run `kinesync edit` again")
+        perf.append(_Performer(p.name, prim, p.metres_per_unit, p.frames["after"],
+                               p.skeleton, tl, p, up, p.audio))
+    files = None if comp.sound is None else comp.sound.files
+    return perf, None if files is None else files.music
 
 
 # ------------------------------------------------------------------------------------------
@@ -214,22 +263,25 @@ def _extent(p: np.ndarray):
 
 
 def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
-    """SkelRoot + Skeleton (joints, rest pose) + SkelAnimation of the edited BVH; BVH frame
-    j is shown at output frame ``frames[j]``."""
+    """SkelRoot + Skeleton (joints, rest pose) + SkelAnimation of the edited skeleton (the
+    composition's :class:`~kinesync.composition.SkeletonView` ``after``: its hierarchy and
+    MOTION rows); row j is shown at output frame ``frames[j]``."""
     from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
     from scipy.spatial.transform import Rotation
 
-    from ..io.bvh import read_bvh
+    from ..io.bvh import channel_layout
 
-    assert perf.bvh is not None
-    take = read_bvh(perf.bvh, metres_per_unit=perf.metres_per_unit)
-    layout = take._layout
-    assert layout is not None
+    assert perf.skeleton is not None
+    view = perf.skeleton.after
+    take = view.rig
+    layout = channel_layout(take)
+    raw = view.channels
+    n_rows = int(raw.shape[0])
     mpu = perf.metres_per_unit
     nodes = [nd for nd in take.bvh.nodes if not nd.is_end_site()]
-    if take.n_frames != len(frames):
-        raise InputError(f"the edited BVH has {take.n_frames} frames, timeline.csv shows "
-                         f"{perf.name} in {len(frames)}", file=perf.bvh,
+    if n_rows != len(frames):
+        raise InputError(f"the edited BVH has {n_rows} frames, timeline.csv shows "
+                         f"{perf.name} in {len(frames)}", file=take.path,
                          hint="the result folder is inconsistent; run `kinesync edit` again")
     tokens: list[str] = []
     from pxr import Tf
@@ -271,12 +323,11 @@ def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
     anim.CreateJointsAttr(jt)
     anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(np.ones((len(nodes), 3), np.float16)))
     # local rotations of every joint and frame, quaternions (x, y, z, w) -> USD (i, j, k, r)
-    raw = layout.raw
-    quats = np.empty((take.n_frames, len(nodes), 4))
+    quats = np.empty((n_rows, len(nodes), 4))
     for j, (order, cols) in enumerate(zip(layout.orders, layout.rot_cols, strict=True)):
         quats[:, j] = Rotation.from_euler(order.upper(), raw[:, list(cols)],
                                           degrees=True).as_quat()
-    trans = np.broadcast_to(offsets, (take.n_frames, len(nodes), 3)).copy()
+    trans = np.broadcast_to(offsets, (n_rows, len(nodes), 3)).copy()
     # the root is where its position channels put it (pybvh's and our writer's reading: a
     # root OFFSET is not added), which is what <name>_root.csv holds
     trans[:, 0] = raw[:, list(layout.root_pos_cols)] * mpu
@@ -289,8 +340,9 @@ def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
             layer.SetTimeSample(t_attr, tc, _f3(trans[j]))
             layer.SetTimeSample(r_attr, tc, Vt.QuatfArray.FromNumpy(q32[j]))
     # the world extent covers the whole motion (points of the joints' rest offsets + path)
-    lo = take.positions.min(axis=(0, 1))
-    hi = take.positions.max(axis=(0, 1))
+    posed = view.posed
+    lo = posed.min(axis=(0, 1))
+    hi = posed.max(axis=(0, 1))
     UsdGeom.Boundable(root.GetPrim()).CreateExtentAttr(_f3(np.stack([lo, hi])))
 
 
@@ -332,21 +384,22 @@ class _Prefetch:
     """Frames read ahead on threads (the io stack's numba kernels release the GIL), handed
     out in ``order``; the last one is kept (a run can span two clip layers)."""
 
-    def __init__(self, paths: list[Path], order: list[int]) -> None:
+    def __init__(self, order: list[int], read: Callable[[int], FrameMesh]) -> None:
         import concurrent.futures as cf
 
         self._workers = max(1, min(4, os.cpu_count() or 1))
         self._pool = cf.ThreadPoolExecutor(self._workers, thread_name_prefix="usd-read")
-        self._todo = list(zip(order, paths, strict=True))
+        self._read = read
+        self._todo = list(order)
         self._next = 0
         self._pending: dict[int, Any] = {}
         self._last: tuple[int, FrameMesh] | None = None
 
     def _fill(self) -> None:
         while self._next < len(self._todo) and len(self._pending) < 2 * self._workers:
-            f, p = self._todo[self._next]
+            f = self._todo[self._next]
             self._next += 1
-            self._pending[f] = self._pool.submit(read_frame, p)
+            self._pending[f] = self._pool.submit(self._read, f)
 
     def get(self, f: int) -> FrameMesh:
         if self._last is not None and self._last[0] == f:
@@ -354,7 +407,7 @@ class _Prefetch:
         self._fill()
         fut = self._pending.pop(f, None)
         if fut is None:  # not in order: read it here
-            m = read_frame(self._todo[[g for g, _ in self._todo].index(f)][1])
+            m = self._read(f)
         else:
             m = fut.result()
         self._last = (f, m)
@@ -408,7 +461,7 @@ def _mesh(stage, path: str, perf: _Performer, n_out: int, target: Path, clips_di
         raise InputError(f"{perf.name}'s timeline.json shows no frame at any output instant",
                          file=tl_path, where="output",
                          hint="the result folder is damaged; run `kinesync edit` again")
-    reader = _Prefetch([files[f] for f in order], order)
+    reader = _Prefetch(order, perf.frame)
 
     def frame(f: int) -> FrameMesh:
         m = reader.get(f)
@@ -583,14 +636,17 @@ def _mesh_write(stage, path: str, perf: _Performer, n_out: int, target: Path,
                           clips)
 
 
-def _splat_values(path: Path, mpu: float) -> dict[str, Any]:
+def _splat_values(path: Path, mpu: float, turn: tuple[list[float], float] | None = None,
+                  up: int = 1) -> dict[str, Any]:
     """One rewritten splat frame as the schema's values: positions (metres), unit
     orientations, linear scales (exp of the stored log), opacities (sigmoid of the stored
-    logit), and the (d+1)^2 SH coefficients a splat, RGB each, in the 3DGS basis."""
+    logit), and the (d+1)^2 SH coefficients a splat, RGB each, in the 3DGS basis. ``turn``
+    (shift_m, yaw_deg): ``path`` is a source frame, placed as the splat writer places it
+    (positions turned and moved, orientations and SH coefficients turned)."""
     from pxr import Vt
 
     from ..io.ply import read_ply_columns, read_ply_header
-    from ..io.splat import ROT, sh_degree, sigmoid
+    from ..io.splat import ROT, sh_degree, sigmoid, turn_splat_columns
 
     v = read_ply_header(path).element("vertex")
     assert v is not None
@@ -601,6 +657,8 @@ def _splat_values(path: Path, mpu: float) -> dict[str, Any]:
     want = ("x", "y", "z", "scale_0", "scale_1", "scale_2", "opacity", *ROT,
             "f_dc_0", "f_dc_1", "f_dc_2", *rest)
     a = read_ply_columns(path, want)
+    if turn is not None:
+        a = _turned_splats(a, want, turn, mpu, up, turn_splat_columns)
     n = len(a)
     norm = np.linalg.norm(a[:, 7:11], axis=1, keepdims=True)
     if not np.isfinite(a[:, :11]).all() or (n and norm.min() <= 1e-30):
@@ -623,6 +681,30 @@ def _splat_values(path: Path, mpu: float) -> dict[str, Any]:
         "sh": _f3(sh),
         "degree": degree,
     }
+
+
+def _turned_splats(a: np.ndarray, names: tuple[str, ...], turn: tuple[list[float], float],
+                   mpu: float, up: int, turn_columns: Callable[..., dict[str, np.ndarray]]
+                   ) -> np.ndarray:
+    """Columns ``a`` (n, len(names)) of a source splat frame under its rigid transform."""
+    import math
+
+    from ..geometry import yaw_matrix
+    from ..io.rigid import turn_axes, turn_pair
+
+    shift, yaw_deg = turn
+    out = np.array(a, dtype=np.float64)
+    col = {n: i for i, n in enumerate(names)}
+    r = yaw_matrix(math.radians(yaw_deg), up)
+    ax, bx = turn_axes(up)
+    xyz = out[:, :3]
+    if yaw_deg != 0.0:
+        xyz[:, ax], xyz[:, bx] = turn_pair(r, up, xyz[:, ax].copy(), xyz[:, bx].copy())
+        for n, v in turn_columns(lambda k: a[:, col[k]].astype(np.float32), names, r).items():
+            if n in col:
+                out[:, col[n]] = v
+    xyz += np.round(np.asarray(shift, dtype=np.float64)[:3] / mpu, 6)
+    return out
 
 
 def _splats(stage, path: str, perf: _Performer, n_out: int, clips_dir: Path,
@@ -648,7 +730,8 @@ def _splats(stage, path: str, perf: _Performer, n_out: int, clips_dir: Path,
              "opacities": field.CreateOpacitiesAttr(),
              "sh": field.CreateRadianceSphericalHarmonicsCoefficientsAttr()}
     attr_paths = {k: a.GetPath() for k, a in attrs.items()}
-    first = _splat_values(files[int(shown[firsts[0]])], mpu) if len(firsts) else None
+    first = (_splat_values(files[int(shown[firsts[0]])], mpu, perf.turn(int(shown[firsts[0]])),
+                           perf.up) if len(firsts) else None)
     degree = None if first is None else first["degree"]
     if degree is not None:
         field.CreateRadianceSphericalHarmonicsDegreeAttr().Set(degree)
@@ -658,7 +741,7 @@ def _splats(stage, path: str, perf: _Performer, n_out: int, clips_dir: Path,
         """Frame ``f``'s values (the last one kept: a run that crosses a chunk boundary is
         read once)."""
         if last["frame"] != f:
-            vals = _splat_values(files[f], mpu)
+            vals = _splat_values(files[f], mpu, perf.turn(f), perf.up)
             if vals["degree"] != degree:
                 raise InputError(f"its SH degree {vals['degree']} differs from the first "
                                  f"frame's ({degree})", file=files[f],
@@ -741,8 +824,6 @@ def _sounds(stage, perf: list[_Performer], music: Path | None, target: Path) -> 
     with its only child still names each performer as before."""
     from pxr import Gf, Sdf, UsdGeom, UsdMedia
 
-    from ..result_folder import read_root_csv
-
     heard = [p for p in perf if p.audio is not None]
     if not heard and music is None:
         return
@@ -762,7 +843,7 @@ def _sounds(stage, perf: list[_Performer], music: Path | None, target: Path) -> 
         assert p.audio is not None
         a = audio(f"{SOUND}/{p.prim}", p.audio, True)
         a.GetPrim().SetCustomDataByKey("kinesync:name", p.name)
-        root = None if p.root_csv is None else read_root_csv(p.root_csv)
+        root = p.of.roots["after"]
         if root is not None:
             op = a.AddTranslateOp()
             ok = np.flatnonzero(np.isfinite(root).all(axis=1))
@@ -831,9 +912,11 @@ def check_target(out: str | Path, force: bool = False, *, in_new_folder: bool = 
     _check_target(Path(out), force, in_new_folder)
 
 
-def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
+def export_usd(composition: Composition | str | Path, out: str | Path, *, force: bool = False,
                chunk_frames: int = CHUNK_FRAMES, progress: Progress | None = None) -> Path:
-    """Write the stage of the result folder ``result_dir`` to ``out`` (.usdc, .usda, .usd).
+    """Write the stage of ``composition`` to ``out`` (.usdc, .usda, .usd): a
+    :class:`~kinesync.composition.Composition` (in memory, or a folder read), or a result
+    folder's path (read with :meth:`Composition.read`).
 
     Mesh performers longer than ``chunk_frames`` output frames are written as one value-clip
     layer per chunk in :func:`clips_folder` beside ``out`` (0: never). Everything is written
@@ -841,7 +924,7 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     """
     from pxr import Tf, Usd, UsdGeom
 
-    folder, out = Path(result_dir), Path(out)
+    out = Path(out)
     if not (isinstance(chunk_frames, int) and chunk_frames >= 0):
         raise InputError(f"must be a whole number >= 0, got {chunk_frames!r}",
                          where="--chunk-frames", hint="0 writes one layer")
@@ -851,7 +934,10 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
     assert target is not None
     out = target.path
     tick = progress or (lambda _w, _i, _n: None)
-    rep, perf, n_out, music = _read_result(folder)
+    comp = (composition if isinstance(composition, Composition)
+            else Composition.read(composition))
+    folder, rep, n_out = comp.path, comp.report, len(comp.times)
+    perf, music = _performers(comp)
     for p in perf:  # the stage may sit in the result folder, never among a take's frames
         if p.mesh is None:   # (the rewritten ones, or the input frames they were made from)
             continue
@@ -895,8 +981,8 @@ def export_usd(result_dir: str | Path, out: str | Path, *, force: bool = False,
             xf = UsdGeom.Xform.Define(stage, base)
             xf.GetPrim().SetCustomDataByKey("kinesync:name", p.name)
             ok = np.flatnonzero(np.isfinite(p.source_frames))
-            paths = prim_paths(p.prim, bvh=p.bvh is not None, mesh=p.mesh is not None)
-            if p.bvh is not None:
+            paths = prim_paths(p.prim, bvh=p.skeleton is not None, mesh=p.mesh is not None)
+            if p.skeleton is not None:
                 _skeleton(stage, paths["skel_root"], p, ok.astype(float))
             if p.mesh is not None and p.mesh.is_splat():
                 written += _splats(stage, paths["mesh"], p, n_out, clips_tmp,

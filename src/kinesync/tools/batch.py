@@ -72,6 +72,7 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
               usd: bool = False) -> SceneRun:
     """``kinesync.edit(scene, dst)`` as one batch item (with ``usd`` also the result as
     one USD stage, ``dst/scene.usdc``): never raises for a bad scene."""
+    from ..composition import Composition
     from ..pipeline import edit
 
     t0 = time.perf_counter()
@@ -80,17 +81,17 @@ def run_scene(scene: str | Path, dst: str | Path, *, preset: str | None = None,
         stage_path = Path(dst) / USD_FILE if usd else None
         result = edit(scene, dst, preset=preset, force=force, report=report, jobs=jobs,
                       usd=stage_path)
-        rep = result.summary
+        comp = Composition.of_result(result)
         stage = None if stage_path is None else str(stage_path)
     except KinesyncError as exc:
         return SceneRun(str(scene), folder, "failed", str(exc), time.perf_counter() - t0)
     except Exception as exc:  # noqa: BLE001 - isolate a bug to its scene, record it
         return SceneRun(str(scene), folder, "error", f"{type(exc).__name__}: {exc}",
                         time.perf_counter() - t0)
-    err = (rep.get("metrics") or {}).get("relative_error_cm") or {}
-    duration = max((p["duration_s"]["after"] for p in rep["performers"]), default=None)
+    err = comp.metrics.get("relative_error_cm") or {}
+    duration = max((p.entry["duration_s"]["after"] for p in comp.performers), default=None)
     warned = tuple({k: w.get(k) for k in ("code", "performer", "message", "hint")}
-                   for w in rep.get("warnings") or ())
+                   for w in comp.warnings)
     return SceneRun(str(scene), folder, "ok", None, time.perf_counter() - t0,
                     duration, err.get("before_mean"), err.get("after_mean"), stage, warned)
 
