@@ -9,13 +9,15 @@ The Python API; the CLI, ``batch``, the demo and the studio run exactly this::
     result.timing.rates, result.performers[0].after.shift, result.metrics
     kinesync.write_result(result, "result/")           # report.json, BVH, CSV, meshes, ...
     kinesync.export_usd("result/", "scene.usdc")       # the composed scene as one USD stage
+    kinesync.Composition.read("result/")               # what every output reads (or
+                                                       # Composition.of_result(result))
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._version import __version__
 from .compose import compose
@@ -23,6 +25,9 @@ from .errors import InputError, KinesyncError, OutputError
 from .pipeline import edit
 from .result import PerformerResult, Result
 from .scene import Scene, load_scene
+
+if TYPE_CHECKING:
+    from .composition import Composition
 
 
 def write_result(result: Result, out: str | Path, **kw: Any) -> Path:
@@ -32,11 +37,20 @@ def write_result(result: Result, out: str | Path, **kw: Any) -> Path:
     return _write(result, out, **kw)
 
 
-def export_usd(result_dir: str | Path, out: str | Path, **kw: Any) -> Path:
-    """Write a result folder as one USD stage (see :func:`kinesync.export.usd.export_usd`)."""
+def export_usd(composition: Composition | str | Path, out: str | Path, **kw: Any) -> Path:
+    """Write a composition (:class:`kinesync.composition.Composition`) or a result folder as
+    one USD stage (see :func:`kinesync.export.usd.export_usd`)."""
     from .export.usd import export_usd as _export
 
-    return _export(result_dir, out, **kw)
+    return _export(composition, out, **kw)
+
+
+def __getattr__(name: str) -> Any:
+    if name == "Composition":   # imported when asked for (the CLI's start stays light)
+        from .composition import Composition
+
+        return Composition
+    raise AttributeError(f"module 'kinesync' has no attribute {name!r}")
 
 
 def batch(scenes: Sequence[str | Path], out: str | Path, **kw: Any) -> list:
@@ -77,6 +91,7 @@ def open_studio(scene_path: str | Path, *, port: int = 0, open_browser: bool = T
     serve(scene_path, port=port, open_browser=open_browser)
 
 
-__all__ = ["InputError", "KinesyncError", "OutputError", "PerformerResult", "Result", "Scene",
+__all__ = ["Composition", "InputError", "KinesyncError", "OutputError", "PerformerResult",
+           "Result", "Scene",
            "batch", "compose", "edit", "evaluate_result", "export_usd", "load_scene",
            "open_studio", "write_result", "__version__"]
