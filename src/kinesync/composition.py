@@ -227,7 +227,9 @@ class Composition:
     def of_result(cls, result: Result, folder: str | Path | None = None) -> Composition:
         """The composition of ``result``, in memory. ``folder``: the result folder
         :func:`kinesync.result_folder.write_result` wrote for it, which then names the
-        sound files (nothing is read from it)."""
+        sound files and the mesh frames' textures there (only their presence is looked
+        at; nothing is read). Without it the composition has no sound files (the studio
+        renders its mixes when asked)."""
         from .meshout import nearest_frames
 
         scene = result.scene
@@ -268,7 +270,8 @@ class Composition:
                                   sidecars=None if folder is None else root / t.name)
             audio = None
             if folder is not None and result.sound is not None \
-                    and t.name in result.sound.performers:
+                    and t.name in result.sound.performers \
+                    and (root / f"{t.name}.wav").is_file():
                 audio = root / f"{t.name}.wav"
             entry = next(e for e in rep["performers"] if e["name"] == t.name)
             perfs.append(Performance(
@@ -284,9 +287,12 @@ class Composition:
             if folder is not None:
                 from . import sound as snd
 
-                music = root / snd.MUSIC_FILE if result.sound.music is not None else None
-                files = SoundFiles(mix=root / snd.MIX_FILE, before=root / snd.BEFORE_FILE,
-                                   music=music, gain_db=0.0, sample_rate=0)
+                music = root / snd.MUSIC_FILE
+                if (root / snd.MIX_FILE).is_file():   # written (some sound plays)
+                    # the level and rate are report.json's (``sound.mix``), not held here
+                    files = SoundFiles(mix=root / snd.MIX_FILE, before=root / snd.BEFORE_FILE,
+                                       music=music if music.is_file() else None,
+                                       gain_db=math.nan, sample_rate=0)
             sound = Sound(files=files, scene=result.sound)
         return cls(path=root, report=rep, up=up, output_fps=float(scene.output_fps),
                    times=tl["after"].times, before_times=tl["before"].times,

@@ -57,7 +57,8 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
         from .export.usd import check_target
 
         if out is None:
-            raise ValueError("usd needs out: the stage is written from the result folder")
+            raise ValueError("usd needs out: the stage refers to the result folder's sounds "
+                             "and textures")
         parent = Path(usd).resolve().parent
         new = Path(out).resolve()
         check_target(usd, force, in_new_folder=parent == new or new in parent.parents)

@@ -108,6 +108,35 @@ def test_usd_stage_holds_a_splat_field(splat_result: Path, tmp_path: Path) -> No
     assert len(field.GetOrientationsAttr().Get(t)) == len(pos)
 
 
+def test_usd_splat_field_from_memory_equals_the_folders(splat_result: Path,
+                                                       tmp_path: Path) -> None:
+    """The stage of the composition in memory (``edit --usd``: each source splat frame
+    turned and moved as the splat writer does, orientations and SH coefficients turned too)
+    is the stage of the folder's rewritten frames."""
+    from pxr import Usd, UsdVol
+
+    from kinesync import compose, load_scene
+    from kinesync.composition import Composition
+    from kinesync.export.usd import export_usd
+    from kinesync.sound import attach
+
+    result = attach(compose(load_scene(splat_result.parent / "scene.toml")))
+    mem, disk = tmp_path / "mem.usdc", tmp_path / "disk.usdc"
+    export_usd(Composition.of_result(result, folder=splat_result), mem, chunk_frames=0)
+    export_usd(splat_result, disk, chunk_frames=0)
+    a, b = Usd.Stage.Open(str(mem)), Usd.Stage.Open(str(disk))
+    fa = UsdVol.ParticleField3DGaussianSplat(a.GetPrimAtPath("/World/B/B"))
+    fb = UsdVol.ParticleField3DGaussianSplat(b.GetPrimAtPath("/World/B/B"))
+    assert fa.GetRadianceSphericalHarmonicsDegreeAttr().Get() == 3
+    for g in ("GetPositionsAttr", "GetOrientationsAttr", "GetScalesAttr", "GetOpacitiesAttr",
+              "GetRadianceSphericalHarmonicsCoefficientsAttr", "GetExtentAttr"):
+        ta, tb = getattr(fa, g)(), getattr(fb, g)()
+        assert ta.GetTimeSamples() == tb.GetTimeSamples(), g
+        for t in ta.GetTimeSamples()[::5]:
+            x, y = np.asarray(ta.Get(t), dtype=float), np.asarray(tb.Get(t), dtype=float)
+            assert x.shape == y.shape and np.abs(x - y).max() < 1e-5, (g, t)
+
+
 def test_usd_splat_field_in_value_clips_equals_one_layer(splat_result: Path,
                                                          tmp_path: Path) -> None:
     """A splat performer longer than a chunk goes into value clips as a Mesh does (the

@@ -658,7 +658,7 @@ def _splat_values(path: Path, mpu: float, turn: tuple[list[float], float] | None
             "f_dc_0", "f_dc_1", "f_dc_2", *rest)
     a = read_ply_columns(path, want)
     if turn is not None:
-        a = _turned_splats(a, want, turn, mpu, up, turn_splat_columns)
+        a = _turned_splats(a, want, names, turn, mpu, up, turn_splat_columns)
     n = len(a)
     norm = np.linalg.norm(a[:, 7:11], axis=1, keepdims=True)
     if not np.isfinite(a[:, :11]).all() or (n and norm.min() <= 1e-30):
@@ -683,10 +683,11 @@ def _splat_values(path: Path, mpu: float, turn: tuple[list[float], float] | None
     }
 
 
-def _turned_splats(a: np.ndarray, names: tuple[str, ...], turn: tuple[list[float], float],
-                   mpu: float, up: int, turn_columns: Callable[..., dict[str, np.ndarray]]
-                   ) -> np.ndarray:
-    """Columns ``a`` (n, len(names)) of a source splat frame under its rigid transform."""
+def _turned_splats(a: np.ndarray, names: tuple[str, ...], props: list[str],
+                   turn: tuple[list[float], float], mpu: float, up: int,
+                   turn_columns: Callable[..., dict[str, np.ndarray]]) -> np.ndarray:
+    """Columns ``a`` (n, len(names)) of a source splat frame under its rigid transform;
+    ``props`` the frame's vertex property names in file order (its SH degree)."""
     import math
 
     from ..geometry import yaw_matrix
@@ -700,7 +701,7 @@ def _turned_splats(a: np.ndarray, names: tuple[str, ...], turn: tuple[list[float
     xyz = out[:, :3]
     if yaw_deg != 0.0:
         xyz[:, ax], xyz[:, bx] = turn_pair(r, up, xyz[:, ax].copy(), xyz[:, bx].copy())
-        for n, v in turn_columns(lambda k: a[:, col[k]].astype(np.float32), names, r).items():
+        for n, v in turn_columns(lambda k: a[:, col[k]].astype(np.float32), props, r).items():
             if n in col:
                 out[:, col[n]] = v
     xyz += np.round(np.asarray(shift, dtype=np.float64)[:3] / mpu, 6)
@@ -916,7 +917,8 @@ def export_usd(composition: Composition | str | Path, out: str | Path, *, force:
                chunk_frames: int = CHUNK_FRAMES, progress: Progress | None = None) -> Path:
     """Write the stage of ``composition`` to ``out`` (.usdc, .usda, .usd): a
     :class:`~kinesync.composition.Composition` (in memory, or a folder read), or a result
-    folder's path (read with :meth:`Composition.read`).
+    folder's path (read with :meth:`Composition.read`). A composition only in memory (no
+    folder written for it) has no sound files: its stage has no ``/World/Sound``.
 
     Mesh performers longer than ``chunk_frames`` output frames are written as one value-clip
     layer per chunk in :func:`clips_folder` beside ``out`` (0: never). Everything is written
