@@ -14,7 +14,7 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
@@ -25,6 +25,9 @@ from rich.text import Text
 from ._version import __version__
 from .errors import InputError, KinesyncError
 from .options import DIFFICULTIES, MESH_FORMATS, PRESETS, UP_AXES_NAMES
+
+if TYPE_CHECKING:
+    from .composition import Composition
 
 console = Console(stderr=True, highlight=False)
 out_console = Console(highlight=False)
@@ -94,26 +97,31 @@ def error_table(report: Mapping[str, Any]) -> Table | None:
     return t
 
 
-def print_summary(report: Mapping[str, Any], console: Console | None = None) -> None:
+def print_summary(report: Composition | Mapping[str, Any], console: Console | None = None
+                  ) -> None:
     """The paper's Table 2 and, with an evaluation, Table 3, on standard output (stacked
-    per performer when too wide for the console); the fitted orientation; the warnings."""
+    per performer when too wide for the console); the fitted orientation; the warnings.
+    ``report``: a composition (its report) or report.json's dict."""
+    from .composition import Composition
+
+    rep: Mapping[str, Any] = report.report if isinstance(report, Composition) else report
     con = console or out_console
-    for t in timing_tables(report, con):
+    for t in timing_tables(rep, con):
         con.print(t)
-    et = error_table(report)
+    et = error_table(rep)
     if et is not None:
         con.print(et)
-    hs = {p["name"]: p["height_m"] for p in report.get("performers", [])
+    hs = {p["name"]: p["height_m"] for p in rep.get("performers", [])
           if isinstance(p.get("height_m"), int | float)}
     if hs:
         from .plausibility import height_line
 
         con.print(escape(height_line(hs)))
-    for name, o in (report.get("orientation") or {}).items():
+    for name, o in (rep.get("orientation") or {}).items():
         yaw = round(float(o["yaw_deg"]), 1) + 0.0   # + 0.0: no "-0.0°" for a turn of none
         line = f"orientation of {name}: turned {yaw:+.1f}° to fit the relations"
         con.print(escape(line))
-    for w in report.get("warnings") or []:
+    for w in rep.get("warnings") or []:
         con.print(warning_text(w, con.width), soft_wrap=True)
 
 
@@ -219,8 +227,11 @@ def run_edit(scene: Path, out: Path, *, cluster: str | None = None, **kw: Any) -
     finally:
         if client is not None:
             client.close()
-    rep = result.summary
-    print_summary(rep)
+    from .composition import Composition
+
+    comp = Composition.of_result(result, folder=out)
+    rep = comp.report
+    print_summary(comp)
     first = (f"l (eq. 4) = [{', '.join(f'{x:.3f}' for x in rep['l'])}] m   "
              f"preset = {result.scene.preset}")
     for line in done_lines(first, f"wrote {out}/ in {time.perf_counter() - t0:.1f} s",
@@ -295,7 +306,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def _export_usd(result: Path, usd: Path, force: bool, chunk: int | None) -> None:
-    from .export.usd import CHUNK_FRAMES, export_usd
+    from .composition import Composition
+    from .export.usd import CHUNK_FRAMES, check_target, export_usd
+
+    check_target(usd, force)   # before the folder is read
+    comp = Composition.read(result)
 
     with _progress() as bar:
         task = bar.add_task("USD", total=1)
@@ -303,7 +318,7 @@ def _export_usd(result: Path, usd: Path, force: bool, chunk: int | None) -> None
         def tick(what: str, i: int, n: int) -> None:
             bar.update(task, description=what, completed=i, total=n)
 
-        export_usd(result, usd, force=force, progress=tick,
+        export_usd(comp, usd, force=force, progress=tick,
                    chunk_frames=CHUNK_FRAMES if chunk is None else chunk)
 
 

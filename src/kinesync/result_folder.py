@@ -20,7 +20,7 @@ import re
 import shutil
 import socket
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, cast
@@ -427,7 +427,7 @@ def write_report_files(result: Result, out: str | Path, report: bool = True,
     old = read_report(out)
     rep = _written(result.summary)
     if "sound" in rep:   # the sound files stay as written: their record too
-        rep["sound"]["mix"] = (old.get("sound") or {}).get("mix")
+        rep["sound"]["mix"] = old["sound"].get("mix") if "sound" in old else None
         was = {p["name"]: p.get("files") or {} for p in old["performers"]}
         for entry in rep["performers"]:
             if "audio" in was.get(entry["name"], {}):
@@ -463,7 +463,7 @@ def report_text(rep: dict[str, Any]) -> str:
     return json.dumps(rep, indent=2, allow_nan=False, default=json_default)
 
 
-def read_report(out: str | Path) -> dict[str, Any]:
+def read_report(out: str | Path) -> contract.Report:
     """``report.json`` of a result folder, checked: a folder written by kinesync in this
     layout version (:data:`SCHEMA`), with the keys every reader relies on; InputError
     naming the folder, the file and the key otherwise."""
@@ -506,7 +506,7 @@ def read_report(out: str | Path) -> dict[str, Any]:
         raise InputError(f"does not match the report's schema: {found[1]}", file=path,
                          where=found[0], hint=_DAMAGED_HINT)
     _check_report(rep, path)
-    return rep
+    return cast(contract.Report, rep)
 
 
 class _Constant(ValueError):
@@ -806,7 +806,7 @@ def _finite(v: Any, tl: Path, where: str, n: int | None = None) -> Any:
     return out if n is not None else out[0]
 
 
-def read_mesh_timeline(root: Path, perf: dict[str, Any], n_out: int,
+def read_mesh_timeline(root: Path, perf: Mapping[str, Any], n_out: int,
                        report_fps: float | None = None) -> MeshTimeline:
     """The checked mesh timeline of performer ``perf`` (a report.json entry): every index
     bounded by the timeline it belongs to, every file inside the folder, finite numbers."""
@@ -930,7 +930,7 @@ class PerformerFiles:
     resolved inside the folder (None where the performer has none)."""
 
     name: str
-    entry: dict[str, Any]
+    entry: contract.Performer
     bvh: Path | None
     bvh_before: Path | None
     root_csv: Path | None
@@ -974,7 +974,7 @@ def _sound_file(root: Path, name: object, report: Path, where: str, what: str,
     return path
 
 
-def _read_sound(root: Path, rep: dict[str, Any], times: np.ndarray) -> SoundFiles | None:
+def _read_sound(root: Path, rep: Mapping[str, Any], times: np.ndarray) -> SoundFiles | None:
     """report.json's ``sound.mix``, its files checked (:func:`_sound_file`); None when the
     scene has no sound."""
     sec = rep.get("sound")
@@ -1013,7 +1013,7 @@ class ResultFolder:
     take ended) and every performer's files."""
 
     path: Path
-    report: dict[str, Any]
+    report: contract.Report
     times: np.ndarray
     source_frames: dict[str, np.ndarray]
     performers: tuple[PerformerFiles, ...]

@@ -108,6 +108,35 @@ def test_usd_stage_holds_a_splat_field(splat_result: Path, tmp_path: Path) -> No
     assert len(field.GetOrientationsAttr().Get(t)) == len(pos)
 
 
+def test_usd_splat_field_from_memory_equals_the_folders(splat_result: Path,
+                                                       tmp_path: Path) -> None:
+    """The stage of the composition in memory (``edit --usd``: each source splat frame
+    turned and moved as the splat writer does, orientations and SH coefficients turned too)
+    is the stage of the folder's rewritten frames."""
+    from pxr import Usd, UsdVol
+
+    from kinesync import compose, load_scene
+    from kinesync.composition import Composition
+    from kinesync.export.usd import export_usd
+    from kinesync.sound import attach
+
+    result = attach(compose(load_scene(splat_result.parent / "scene.toml")))
+    mem, disk = tmp_path / "mem.usdc", tmp_path / "disk.usdc"
+    export_usd(Composition.of_result(result, folder=splat_result), mem, chunk_frames=0)
+    export_usd(splat_result, disk, chunk_frames=0)
+    a, b = Usd.Stage.Open(str(mem)), Usd.Stage.Open(str(disk))
+    fa = UsdVol.ParticleField3DGaussianSplat(a.GetPrimAtPath("/World/B/B"))
+    fb = UsdVol.ParticleField3DGaussianSplat(b.GetPrimAtPath("/World/B/B"))
+    assert fa.GetRadianceSphericalHarmonicsDegreeAttr().Get() == 3
+    for g in ("GetPositionsAttr", "GetOrientationsAttr", "GetScalesAttr", "GetOpacitiesAttr",
+              "GetRadianceSphericalHarmonicsCoefficientsAttr", "GetExtentAttr"):
+        ta, tb = getattr(fa, g)(), getattr(fb, g)()
+        assert ta.GetTimeSamples() == tb.GetTimeSamples(), g
+        for t in ta.GetTimeSamples()[::5]:
+            x, y = np.asarray(ta.Get(t), dtype=float), np.asarray(tb.Get(t), dtype=float)
+            assert x.shape == y.shape and np.abs(x - y).max() < 1e-5, (g, t)
+
+
 def test_usd_splat_field_in_value_clips_equals_one_layer(splat_result: Path,
                                                          tmp_path: Path) -> None:
     """A splat performer longer than a chunk goes into value clips as a Mesh does (the
@@ -180,8 +209,9 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
     import shutil
 
     from kinesync.compose import compose
+    from kinesync.composition import Composition
     from kinesync.scene import load_scene
-    from kinesync.viewer.scene_data import load_view, view_of_result
+    from kinesync.viewer.scene_data import load_view, view_of
 
     def splat_of(data: dict) -> bool:
         return next(p for p in data["performers"] if p["name"] == "B")["mesh"]["splat"]
@@ -211,8 +241,8 @@ def test_the_page_follows_the_scenes_word_on_splats(splat_result: Path, tmp_path
     (tmp_path / "B_splat").symlink_to(splat_result.parent / "B_splat")
     for name in ("A.bvh", "A.wav", "B.wav"):
         (tmp_path / name).symlink_to(splat_result.parent / name)
-    assert splat_of(view_of_result(compose(load_scene(plain)))[0]) is False
-    assert splat_of(view_of_result(compose(load_scene(scene)))[0]) is True
+    assert splat_of(view_of(Composition.of_result(compose(load_scene(plain))))[0]) is False
+    assert splat_of(view_of(Composition.of_result(compose(load_scene(scene))))[0]) is True
 
 
 @pytest.mark.browser

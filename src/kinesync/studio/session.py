@@ -18,8 +18,9 @@ import math
 import threading
 import time
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import tomlkit
@@ -91,7 +92,7 @@ def toml_plain(data: Any, path: Path) -> dict[str, Any]:
     return out
 
 
-def warnings_of(report: dict[str, Any]) -> list[str]:
+def warnings_of(report: Mapping[str, Any]) -> list[str]:
     """The warnings of ``report`` (report.json's ``warnings``) in the words the terminal
     prints after ``kinesync edit``."""
     out = []
@@ -284,10 +285,12 @@ class Session:
         """Compose the held scene in memory: the Result and the JSON the page gets
         (``report`` with what report.json would hold, ``view`` the viewer's scene data,
         ``warnings``). Nothing is written: the view is built from the result
-        (:func:`kinesync.viewer.scene_data.view_of_result`), and a 3D-video performer's
+        (:func:`kinesync.viewer.scene_data.view_of` of
+        :meth:`kinesync.composition.Composition.of_result`), and a 3D-video performer's
         frames are its source frames under each frame's rigid transform."""
+        from ..composition import Composition
         from ..sound import attach
-        from ..viewer.scene_data import view_of_result
+        from ..viewer.scene_data import view_of
 
         with self.lock:
             if self.scene is None:      # a file the scene names may be there by now
@@ -302,8 +305,9 @@ class Session:
             # retimed when the page asks for it (sound_wav)
             result = attach(compose(self.scene, takes=self.takes(self.scene)))
             t1 = time.perf_counter()
-            report = _report_of(result)
-            view, arrays = view_of_result(result, report=report)
+            comp = Composition.of_result(result)
+            report = comp.report
+            view, arrays = view_of(comp)
             self.composes += 1
             if "sound" in view:   # a new compose, new sound: the page fetches it anew
                 for m in ("after", "before"):
@@ -502,12 +506,6 @@ class Session:
         """Forget the last composition (nothing of it is on disk)."""
         self.arrays = None
         self.result = None
-
-
-def _report_of(result: Result) -> dict[str, Any]:
-    """What report.json would hold for ``result`` (plain JSON values: its text's round trip,
-    without the file's indentation): its summary, computed once."""
-    return cast(dict[str, Any], result.summary)
 
 
 def _floor(scene: Scene, spec: Any, take: Take) -> float:
