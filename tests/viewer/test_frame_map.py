@@ -76,7 +76,7 @@ def _expected(result: Path, files: set[str]) -> dict[str, bytes]:
     """What the page must get for each named file: its own encoding."""
     _, arrays = load_view(result)
     info = arrays.mesh["B"]
-    return {f: encode_frame(result / "B" / f, info["format"], info["metres_per_unit"],
+    return {f: encode_frame(result / "B" / f, info.format, info.metres_per_unit,
                             [0.0, 0.0, 0.0], "y") for f in files}
 
 
@@ -141,8 +141,8 @@ def test_export_before_frames_moved_from_edited_ones_match_the_sources(retimed, 
         v, _, f = decode(zlib.decompress(base64.b64decode(b["inline"]["after"][s])), topo)
         mm = np.asarray(mat).reshape(3, 4)
         got = v @ mm[:, :3].T + mm[:, 3]
-        want, _, wf = decode(encode_frame(Path(info["sources"][int(s)]), info["format"],
-                                          info["metres_per_unit"], info["offset_m"], "y",
-                                          info["yaw_deg"]))
+        want, _, wf = decode(encode_frame(Path(info.sources[int(s)]), info.format,
+                                          info.metres_per_unit, info.before_offset_m, "y",
+                                          info.before_yaw_deg))
         np.testing.assert_allclose(got, want, atol=1e-4)
         np.testing.assert_array_equal(f, wf)

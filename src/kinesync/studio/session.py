@@ -487,7 +487,7 @@ class Session:
         (:class:`kinesync.viewer.scene_data.SceneArrays` of its takes' files; None without a
         valid scene), so a 3D-video performer is drawn on its own timeline before any
         compose."""
-        from ..viewer.scene_data import SceneArrays
+        from ..viewer.scene_data import MeshFiles, SceneArrays
 
         with self.lock:
             scene = self.scene
@@ -497,8 +497,9 @@ class Session:
                 arrays = SceneArrays(root=self.path.parent, up="z" if scene.up == 2 else "y")
                 for t in self.takes(scene):
                     if t.mesh_paths:
-                        arrays.mesh[t.name] = {"sources": [str(q) for q in t.mesh_paths],
-                                               "metres_per_unit": float(t.metres_per_unit)}
+                        arrays.mesh[t.name] = MeshFiles(
+                            sources=[str(q) for q in t.mesh_paths],
+                            metres_per_unit=float(t.metres_per_unit))
                 self._sources = (scene, arrays)
             return self._sources[1]
 

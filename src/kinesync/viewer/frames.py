@@ -33,7 +33,7 @@ import numpy as np
 
 from kinesync.errors import InputError
 from kinesync.viewer.meshframe import encode, face_bytes, frame_parts, with_faces
-from kinesync.viewer.scene_data import SceneArrays, mesh_payload
+from kinesync.viewer.scene_data import MeshFiles, SceneArrays, mesh_payload
 from kinesync.web import HTTPError, Request, Response, Route
 
 __all__ = ["MAX_HAVE", "FrameStream", "MeshCache", "Topologies", "encode_frame", "frame_body",
@@ -104,29 +104,28 @@ def mesh_file(arrays: SceneArrays, name: str, mode: str, frame: int
     """
     info = arrays.mesh[name]
     if mode == "source":
-        if not 0 <= frame < len(info["sources"]):
+        if not 0 <= frame < len(info.sources):
             raise KeyError(frame)
         return _source(info, frame), [0.0, 0.0, 0.0], 0.0
     if mode == "after":
-        moved = info.get("after_transform")  # a composition in memory: source frames
+        moved = info.after_transform  # a composition in memory: source frames
         if moved is not None:
             off, yaw = moved[frame]
-            return info["file_of"][frame], off, yaw
-        return info["file_of"][frame], [0.0, 0.0, 0.0], 0.0
-    if not 0 <= frame < len(info["sources"]):
+            return info.file_of[frame], off, yaw
+        return info.file_of[frame], [0.0, 0.0, 0.0], 0.0
+    if not 0 <= frame < len(info.sources):
         raise KeyError(frame)
-    return _source(info, frame), info["offset_m"], info.get("yaw_deg", 0.0)
+    return _source(info, frame), info.before_offset_m, info.before_yaw_deg
 
 
-def _source(info: dict[str, Any], frame: int) -> Path:
+def _source(info: MeshFiles, frame: int) -> Path:
     """Input frame ``frame``: of a result folder only when it is the file the edit read
     (:meth:`kinesync.result_folder.MeshTimeline.source`; InputError otherwise: the viewer
     reads nothing else outside the folder), of a composition in memory (the studio) the
     take's own frame."""
-    tl = info.get("timeline")
-    if tl is not None:
-        return tl.source(frame)
-    return Path(info["sources"][frame])
+    if info.timeline is not None:
+        return info.timeline.source(frame)
+    return Path(info.sources[frame])
 
 
 def encode_frame(path: Path, fmt: str, metres_per_unit: float, offset_m, up: str,
@@ -141,7 +140,7 @@ def mesh_parts(arrays: SceneArrays, name: str, mode: str, frame: int,
     :func:`frame_body` gives a request its bytes."""
     info = arrays.mesh[name]
     path, off, yaw = mesh_file(arrays, name, mode, frame)
-    f = frame_parts(path, info["metres_per_unit"], off, arrays.up, yaw)
+    f = frame_parts(path, info.metres_per_unit, off, arrays.up, yaw)
     tid = topologies.id_of(f.topology)
     bare = encode(f.positions, f.colours, f.faces, tid, faces_inline=False)
     return bare, face_bytes(f.faces, len(f.positions)), tid
@@ -302,7 +301,7 @@ class FrameStream:
                 except OSError:
                     stamp = None
                 made = self.source_cache.get(
-                    (str(path), stamp, float(info["metres_per_unit"]), arrays.up), make)
+                    (str(path), stamp, float(info.metres_per_unit), arrays.up), make)
             else:
                 made = self.cache.for_owner(arrays, (name, mode, frame), make)
         except FileNotFoundError:
@@ -321,7 +320,7 @@ class FrameStream:
         try:
             body = self.cache.for_owner(
                 arrays, ("splat", name, mode, frame),
-                lambda: splat_frame(path, float(info["metres_per_unit"]), off, arrays.up,
+                lambda: splat_frame(path, float(info.metres_per_unit), off, arrays.up,
                                     float(yaw)))
         except FileNotFoundError:
             raise HTTPError(404, f"splat frame file is missing: {path} (performer "

@@ -34,6 +34,7 @@ from kinesync.viewer.meshframe import to_view_axes
 __all__ = [
     "CHUNK_FLOATS",
     "INLINE_FLOATS",
+    "MeshFiles",
     "SceneArrays",
     "load_view",
     "view_of",
@@ -80,6 +81,32 @@ def _b64(a: np.ndarray) -> str:
     return base64.b64encode(np.ascontiguousarray(a, dtype="<f4").tobytes()).decode("ascii")
 
 
+@dataclass(frozen=True)
+class MeshFiles:
+    """What the server keeps of a mesh performer: which file each frame the page asks for
+    is and how it is placed (:func:`kinesync.viewer.frames.mesh_file`).
+
+    ``sources`` the input frames (absolute; ``source`` and ``before`` read them); of a
+    result folder only through its checked ``timeline`` (:meth:`MeshTimeline.source`: the
+    file the edit read, by its BLAKE3), of a composition in memory (``timeline`` None) the
+    take's own. ``file_of`` source frame -> the file ``after`` shows: the folder's rewritten
+    frame, or in memory the source frame under ``after_transform`` (source frame ->
+    (shift, yaw in degrees)). ``before_offset_m`` and ``before_yaw_deg`` the unedited
+    scene's one rigid transform; ``after_offset_m`` (source frame -> shift) and
+    ``after_yaw_deg`` the folder's edit."""
+
+    sources: list[str]
+    metres_per_unit: float
+    format: str = "obj"
+    file_of: dict[int, Path] = field(default_factory=dict)
+    timeline: MeshTimeline | None = None
+    before_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    before_yaw_deg: float = 0.0
+    after_offset_m: dict[int, list[float]] = field(default_factory=dict)
+    after_yaw_deg: float = 0.0
+    after_transform: dict[int, tuple[list[float], float]] | None = None
+
+
 @dataclass
 class SceneArrays:
     """What the server keeps beside the JSON: full position arrays and mesh file lists."""
@@ -88,7 +115,7 @@ class SceneArrays:
     up: str
     positions: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)  # (name, mode)
     chunk_frames: dict[tuple[str, str], int] = field(default_factory=dict)
-    mesh: dict[str, dict[str, Any]] = field(default_factory=dict)  # name -> mesh info
+    mesh: dict[str, MeshFiles] = field(default_factory=dict)  # name -> its files
     sound: dict[str, Path] = field(default_factory=dict)  # "after"/"before" -> the mix file
 
 
@@ -140,15 +167,17 @@ def _skeleton(p: Performance, up: str, arrays: SceneArrays, export: bool,
     return out
 
 
-def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
-          ) -> tuple[dict, dict, list[str]]:
+def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True,
+          transform: dict[int, tuple[list[float], float]] | None = None
+          ) -> tuple[dict, MeshFiles, list[str]]:
     """Mesh performer: the page's frame map and the server's file map from its checked
     timeline (:class:`kinesync.result_folder.MeshTimeline`).
 
     The edited frame shown at output frame j is the file of source frame ``tl.after[j]``
-    (a sped-up take skips source frames, a slowed one repeats them): ``info["file_of"]``
-    maps source frame -> resolved file inside the result folder. ``check`` false: the
-    files are not looked at (a composition in memory, whose takes were just checked).
+    (a sped-up take skips source frames, a slowed one repeats them): ``file_of`` maps
+    source frame -> resolved file inside the result folder. ``check`` false: the files are
+    not looked at (a composition in memory, whose takes were just checked; ``transform``
+    its source frames' rigid maps).
     """
     file_of = tl.file_of
     shown = tl.after[tl.after >= 0]
@@ -166,23 +195,11 @@ def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
                         f"unedited (before) scene are missing, e.g. {gone[0]}; the before "
                         f"view shows no mesh for them")
     n_src = max([len(tl.sources), *(s + 1 for s in file_of)], default=0)
-    disp = np.zeros((n_src, 3))
-    known = np.zeros(n_src, dtype=bool)
-    if tl.displacement_of:
-        ks = np.fromiter(tl.displacement_of, dtype=np.int64, count=len(tl.displacement_of))
-        disp[ks] = np.asarray(list(tl.displacement_of.values()), dtype=np.float64)[:, :3]
-        known[ks] = True
-    if known.any() and not known.all():  # displacement between shown frames: interpolate
-        k = np.flatnonzero(known)
-        disp = np.stack([np.interp(np.arange(n_src), k, disp[k, c]) for c in range(3)], -1)
-    info = {"dir": tl.dir, "format": tl.format, "file_of": file_of, "sources": tl.sources,
-            # a result folder's input frames are read only through its checked timeline
-            # (MeshTimeline.source: the file the edit read, by its BLAKE3); a composition
-            # in memory (check false) reads its own takes' frames
-            "timeline": tl if check else None,
-            "offset_m": tl.before_offset_m, "yaw_deg": tl.before_yaw_deg,
-            "metres_per_unit": tl.metres_per_unit, "disp": disp,
-            "after_yaw_deg": tl.yaw_deg, "after_offset_m": tl.displacement_of}
+    info = MeshFiles(sources=tl.sources, metres_per_unit=tl.metres_per_unit,
+                     format=tl.format, file_of=file_of, timeline=tl if check else None,
+                     before_offset_m=tl.before_offset_m, before_yaw_deg=tl.before_yaw_deg,
+                     after_offset_m=tl.displacement_of, after_yaw_deg=tl.yaw_deg,
+                     after_transform=transform)
     after = [None if s < 0 else int(s) for s in tl.after[:n_out]]
     after += [None] * (n_out - len(after))
     shown_at = np.flatnonzero(tl.after >= 0)
@@ -199,16 +216,16 @@ def _mesh(name: str, tl: MeshTimeline, n_out: int, check: bool = True
     return page, info, warnings
 
 
-def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: dict | None,
+def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: MeshFiles | None,
                  up: str) -> np.ndarray | None:
     """(2, 3) view-axes box of one performer over the take: its joints, or its root path
     grown by the size of its first shown mesh frame (whole mesh performers, feet to head)."""
     boxes = []
     if entry.get("skeleton"):
         boxes.append(np.asarray(entry["skeleton"]["extent"], dtype=np.float64))
-    if mesh is not None and mesh["file_of"]:
-        path = next(iter(mesh["file_of"].values()))
-        box = mesh_box(path, mesh["metres_per_unit"], up)
+    if mesh is not None and mesh.file_of:
+        path = next(iter(mesh.file_of.values()))
+        box = mesh_box(path, mesh.metres_per_unit, up)
         if box is not None:
             lo, hi = box
             for r in roots.values():
@@ -302,10 +319,10 @@ def view_of(comp: Composition, *, export: bool = False) -> tuple[dict[str, Any],
             n_mode["before"] = max(n_mode["before"], entry["skeleton"]["before"]["n"])
         if p.mesh is not None:
             tl = p.mesh.timeline
-            page, info, w = _mesh(name, tl, len(times), check=p.mesh.checked)
+            page, info, w = _mesh(name, tl, len(times), check=p.mesh.checked,
+                                  transform=p.mesh.transform)
             if p.mesh.transform is not None:
                 tr = p.mesh.transform
-                info["after_transform"] = tr
                 frames = sorted(tr)
                 # the page draws the untransformed source frames (GET .../source/<frame>,
                 # the same bytes for every compose) under these rigid maps (input axes; the

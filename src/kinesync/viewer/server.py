@@ -157,9 +157,9 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
         def one(mode: str, s: int) -> tuple[bytes, int]:
             path, off, yaw = mesh_file(arrays, name, mode, s)  # noqa: B023
             if splat:  # noqa: B023
-                ksp = splat_frame(path, info["metres_per_unit"], off, arrays.up, yaw)  # noqa: B023
+                ksp = splat_frame(path, info.metres_per_unit, off, arrays.up, yaw)  # noqa: B023
                 return zlib.compress(ksp, 6), 0
-            f = frame_parts(path, info["metres_per_unit"], off, arrays.up, yaw)  # noqa: B023
+            f = frame_parts(path, info.metres_per_unit, off, arrays.up, yaw)  # noqa: B023
             v, c, t, key = f.positions, f.colours, f.faces, f.topology
             if key not in topo_ids:  # noqa: B023
                 topo_ids[key] = len(topo_ids)  # noqa: B023
@@ -190,8 +190,8 @@ def _inline_meshes(data: dict[str, Any], arrays: SceneArrays,
         not_read: list[str] = []
         # a before frame whose source frame the edit also shows: the edited frame, moved
         kept_after = set(frames["after"][::stride])
-        moved = {str(s): after_to_before(info["after_yaw_deg"], info["after_offset_m"][s],
-                                         info["yaw_deg"], info["offset_m"], arrays.up
+        moved = {str(s): after_to_before(info.after_yaw_deg, info.after_offset_m[s],
+                                         info.before_yaw_deg, info.before_offset_m, arrays.up
                                          ).round(9).reshape(-1).tolist()
                  for s in frames["before"][::stride] if s in kept_after}
         todo = sum(len(fr[::stride]) for fr in frames.values()) - len(moved)
