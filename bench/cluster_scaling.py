@@ -4,7 +4,7 @@ overhead of one task, and what N machines would give (``kinesync edit --cluster`
 Generates ``--frames`` binary PLY (or OBJ) frames of about ``--vertices`` vertices in a
 temporary folder, then measures in the same run:
 
-- ``local``: :func:`kinesync.io.meshseq.run_jobs` in this process (``n_jobs=1``), the
+- ``local``: :func:`kinesync.meshjobs.run_jobs` in this process (``Run(jobs=1)``), the
   baseline every ratio is against;
 - ``cluster xW``: the same jobs on a ``distributed.LocalCluster`` of W single-thread worker
   processes on loopback (:func:`kinesync.cluster.run_frame_jobs`, batched tasks);
@@ -35,7 +35,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from kinesync import cluster  # noqa: E402
-from kinesync.io.meshseq import FrameJob, run_jobs  # noqa: E402
+from kinesync.meshjobs import FrameJob, run_jobs  # noqa: E402
+from kinesync.run import Run  # noqa: E402
 
 
 def make_frames(folder: Path, n: int, vertices: int, fmt: str) -> list[Path]:
@@ -100,8 +101,8 @@ def main() -> None:
         size = paths[0].stat().st_size
         print(f"{args.frames} {args.format.upper()} frames of {args.vertices} vertices, "
               f"{size / 1e6:.1f} MB each; this machine: {os.cpu_count()} cores")
-        run_jobs(jobs_into(paths[:2], root / "warm"), n_jobs=1)  # page cache, imports
-        t_local = timed(lambda: run_jobs(jobs_into(paths, root / "local"), n_jobs=1))
+        run_jobs(jobs_into(paths[:2], root / "warm"), Run(jobs=1))  # page cache, imports
+        t_local = timed(lambda: run_jobs(jobs_into(paths, root / "local"), Run(jobs=1)))
         fps_local = args.frames / t_local
         rows = [("local (this process)", 1, fps_local)]
         with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,

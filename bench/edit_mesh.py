@@ -66,7 +66,8 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "bench"))
 
 import against  # noqa: E402
-from kinesync.io.meshseq import read_track  # noqa: E402
+from kinesync.meshjobs import read_track  # noqa: E402
+from kinesync.run import Run  # noqa: E402
 from kinesync.tools.scene_file import Performer, relations_at, write_scene  # noqa: E402
 from mesh_rewrite import sphere  # noqa: E402
 
@@ -218,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
                 old_mb.append(_frames_mb(out))
                 shutil.rmtree(out)
             t_track.append(timed(lambda: read_track(pa)))
-            t_track1.append(timed(lambda: read_track(pa, jobs=1)))
+            t_track1.append(timed(lambda: read_track(pa, run=Run(jobs=1))))
         med = statistics.median
         mb_a = sum(p.stat().st_size for p in pa) / 1e6
         print(("to disk (a sync inside each timing): " if TO_DISK else "")

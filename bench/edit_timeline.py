@@ -8,7 +8,7 @@ numba); the loads (``compose._load_takes``) with the first and the median root-t
 the step from the loads to the first mesh write (the solve, and the ``scipy.linalg`` import
 it brings); each performer's mesh write with its first and median frame and the CPU it
 used; the end; and the garbage collections made (count and seconds). Mesh performers only
-are timed frame by frame (``io.meshseq``'s frame workers).
+are timed frame by frame (``meshjobs``' frame workers).
 
     python bench/edit_timeline.py scene.toml [--out DIR] [--gc] [--src ../old/src]
     python bench/edit_mesh.py --timeline      # on the benchmark's own scene, after its runs
@@ -81,7 +81,12 @@ def main(argv: list[str] | None = None) -> int:
 
     compose = importlib.import_module("kinesync.compose")
     meshout = importlib.import_module("kinesync.meshout")
-    meshseq = importlib.import_module("kinesync.io.meshseq")
+    try:   # the frame workers: kinesync.meshjobs (older trees: io.meshseq's)
+        jobs_mod = importlib.import_module("kinesync.meshjobs")
+        stats_name = "frame_stats"
+    except ImportError:
+        jobs_mod = importlib.import_module("kinesync.io.meshseq")
+        stats_name = "_frame_stats"
     frames: list[tuple[str, float, float]] = []  # (kind, start, end) of every frame job
     lock = threading.Lock()
 
@@ -95,8 +100,8 @@ def main(argv: list[str] | None = None) -> int:
                     frames.append((kind, a, _now()))
         return run
 
-    meshseq._frame_stats = timed_frames("track", meshseq._frame_stats)
-    meshseq._run_job = timed_frames("write", meshseq._run_job)
+    setattr(jobs_mod, stats_name, timed_frames("track", getattr(jobs_mod, stats_name)))
+    jobs_mod._run_job = timed_frames("write", jobs_mod._run_job)
 
     def phase(mod, name: str, label):
         fn = getattr(mod, name)

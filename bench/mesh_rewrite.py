@@ -54,7 +54,8 @@ if "--src" in sys.argv:  # time another checkout's kernels (before/after in one 
 sys.path.insert(0, str(_SRC))
 
 from kinesync.io import obj as obj_mod  # noqa: E402
-from kinesync.io.meshseq import FrameJob, read_track, run_jobs  # noqa: E402
+from kinesync.meshjobs import FrameJob, read_track, run_jobs  # noqa: E402
+from kinesync.run import Run  # noqa: E402
 
 DISTINCT = 8  # distinct vertex blocks written in rotation (keeps generation fast)
 
@@ -330,13 +331,13 @@ def main(argv: list[str] | None = None) -> int:
                 FrameJob(p, cdir / p.name, tuple(o))
                 for p, o in zip(paths, offs.tolist(), strict=True)
             ]
-            t_jobs = timed(lambda fjobs=fjobs: run_jobs(fjobs, n_jobs=jobs), fresh)
+            t_jobs = timed(lambda fjobs=fjobs: run_jobs(fjobs, Run(jobs=jobs)), fresh)
             t_turn = None
             if fmt == "splat":  # turned too: each Gaussian's rot and SH turn with it
                 tjobs = [FrameJob(j.src, j.dst, j.offset, yaw=0.26) for j in fjobs]
-                t_turn = timed(lambda tjobs=tjobs: run_jobs(tjobs, n_jobs=jobs), fresh)
+                t_turn = timed(lambda tjobs=tjobs: run_jobs(tjobs, Run(jobs=jobs)), fresh)
             shutil.rmtree(cdir)
-            t_track = timed(lambda paths=paths: read_track(paths, jobs=jobs))
+            t_track = timed(lambda paths=paths: read_track(paths, run=Run(jobs=jobs)))
             per_frame = mb / len(paths)
             print(f"\n{fmt.upper()}: {len(paths)} frames, {mb:.0f} MB ({per_frame:.1f} MB/frame)")
             print(f"  copy (sequential)     {t_copy:7.2f} s  {mb / t_copy:8.0f} MB/s")

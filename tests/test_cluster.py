@@ -15,6 +15,7 @@ import pytest
 
 import kinesync
 from kinesync import cluster
+from kinesync.run import Run
 
 distributed = pytest.importorskip("distributed")
 
@@ -71,7 +72,7 @@ def test_cluster_run_is_byte_identical(client, demo_scene, mesh_only, tmp_path, 
 
 def test_worker_killed_mid_run(client, demo_scene, tmp_path):
     result = kinesync.compose(kinesync.load_scene(demo_scene))
-    kinesync.write_result(result, tmp_path / "local", jobs=1, report=False)
+    kinesync.write_result(result, tmp_path / "local", run=Run(jobs=1), report=False)
     pids = client.run(os.getpid)
     victim = sorted(pids)[0]
     killed = []
@@ -81,8 +82,8 @@ def test_worker_killed_mid_run(client, demo_scene, tmp_path):
             os.kill(pids[victim], signal.SIGKILL)
             killed.append(done)
 
-    kinesync.write_result(result, tmp_path / "cluster", executor=client, report=False,
-                          progress=tick)
+    kinesync.write_result(result, tmp_path / "cluster", run=Run(executor=client, ticks=tick),
+                          report=False)
     assert killed, "the worker was not killed during the mesh rewrite"
     _same(tmp_path / "local", tmp_path / "cluster")  # nothing half-written, no temp file
     client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests
@@ -102,13 +103,13 @@ def test_the_one_map_on_the_cluster(client) -> None:
 
     done: list[int] = []
     items = [str(k) for k in range(40)]
-    assert map_jobs(int, items, executor=client, on_done=lambda i, r: done.append(i),
+    assert map_jobs(int, items, Run(executor=client), on_done=lambda i, r: done.append(i),
                     what="numbers") == list(range(40))
     assert sorted(done) == list(range(40))
-    assert map_jobs(int, ["1", "x", "3"], executor=client, batch=1,
+    assert map_jobs(int, ["1", "x", "3"], Run(executor=client), batch=1,
                     on_error=lambda item, exc: type(exc).__name__) == [1, "ValueError", 3]
     with pytest.raises(ValueError, match="invalid literal"):
-        map_jobs(int, ["1", "x", "3"], executor=client)
+        map_jobs(int, ["1", "x", "3"], Run(executor=client))
 
 
 def test_unreachable_scheduler_is_a_clear_error() -> None:

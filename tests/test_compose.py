@@ -198,13 +198,13 @@ def test_first_performers_error_stops_the_other_loads(monkeypatch):
     b_ticks = []
     a_failed = threading.Event()
 
-    def fake_load(spec, up, base_dir, progress=None, executor=None):
+    def fake_load(spec, up, base_dir, run=None):
         if spec.name == "A":
             a_failed.set()
             raise InputError("frame 3 is broken", file=Path("A/frame_00003.obj"))
         a_failed.wait(5)
         for k in range(2000):  # a long take, one progress step per frame
-            progress(f"reading B: mesh frame {k}")
+            run.say(f"reading B: mesh frame {k}")
             b_ticks.append(k)
             threading.Event().wait(0.001)
         raise InputError("B's own error")

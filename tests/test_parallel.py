@@ -14,6 +14,7 @@ import psutil
 import pytest
 
 from kinesync.parallel import map_jobs
+from kinesync.run import Run, Stopped
 
 
 def _square(x: int) -> int:
@@ -28,12 +29,12 @@ def test_results_come_in_item_order(jobs) -> None:
 
     seen: list[int] = []
     done: list[int] = []
-    out = map_jobs(slow_first, range(7), jobs=jobs, progress=seen.append,
+    out = map_jobs(slow_first, range(7), Run(jobs=jobs), progress=seen.append,
                    on_done=lambda i, r: done.append(i))
     assert out == [x * x for x in range(7)]
     assert seen == list(range(1, 8))
     assert sorted(done) == list(range(7))
-    assert map_jobs(_square, [], jobs=jobs) == []
+    assert map_jobs(_square, [], Run(jobs=jobs)) == []
 
 
 def test_workers_are_sized_by_the_callback_and_the_items() -> None:
@@ -49,10 +50,10 @@ def test_workers_are_sized_by_the_callback_and_the_items() -> None:
         time.sleep(0.01)
         return x
 
-    assert map_jobs(who, range(8), jobs=5, size=size) == list(range(8))
+    assert map_jobs(who, range(8), Run(jobs=5), size=size) == list(range(8))
     assert asked == [5] and 1 <= len(threads) <= 2
     asked.clear()
-    map_jobs(who, range(3), jobs=1, size=size)
+    map_jobs(who, range(3), Run(jobs=1), size=size)
     assert asked == []  # one worker asked for: no sizing (and this thread)
     assert threading.current_thread().name in threads
 
@@ -70,17 +71,17 @@ def test_the_first_failure_is_raised_and_the_rest_cancelled() -> None:
         return x
 
     with pytest.raises(ValueError, match="item 3"):
-        map_jobs(fail_at_3, range(100), jobs=2)
+        map_jobs(fail_at_3, range(100), Run(jobs=2))
     assert len(started) < 20  # streamed: never all 100 submitted
     started.clear()
     with pytest.raises(ValueError, match="item 3"):
-        map_jobs(fail_at_3, range(100), jobs=1)
+        map_jobs(fail_at_3, range(100), Run(jobs=1))
     assert started == [0, 1, 2, 3]
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_on_error_turns_a_failure_into_its_result(jobs: int) -> None:
-    out = map_jobs(int, ["1", "x", "3"], jobs=jobs,
+    out = map_jobs(int, ["1", "x", "3"], Run(jobs=jobs),
                    on_error=lambda item, exc: f"{item}: {type(exc).__name__}")
     assert out == [1, "x: ValueError", 3]
 
@@ -88,7 +89,7 @@ def test_on_error_turns_a_failure_into_its_result(jobs: int) -> None:
         raise RuntimeError(f"bad item {item}") from exc
 
     with pytest.raises(RuntimeError, match="bad item x"):
-        map_jobs(int, ["1", "x", "3"], jobs=jobs, on_error=reraise)
+        map_jobs(int, ["1", "x", "3"], Run(jobs=jobs), on_error=reraise)
 
 
 def test_a_given_executor_streams_and_stays_open() -> None:
@@ -113,13 +114,13 @@ def test_a_given_executor_streams_and_stays_open() -> None:
             return super().submit(fn, *args, **kwargs)
 
     with Counting(max_workers=2) as ex:
-        assert map_jobs(track, range(30), executor=ex) == [-x for x in range(30)]
+        assert map_jobs(track, range(30), Run(executor=ex)) == [-x for x in range(30)]
         assert Counting.submitted == 30 and peak <= 2
         assert ex.submit(abs, -4).result() == 4  # not shut down
 
 
 def test_worker_processes() -> None:
-    assert map_jobs(abs, [-3, 2, -1, 0], jobs=2, processes=True) == [3, 2, 1, 0]
+    assert map_jobs(abs, [-3, 2, -1, 0], Run(jobs=2), processes=True) == [3, 2, 1, 0]
 
 
 def _sleepers() -> list[psutil.Process]:
@@ -142,7 +143,7 @@ def test_ctrl_c_kills_the_worker_processes() -> None:
 
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
-        map_jobs(time.sleep, [0, 30, 30, 30], jobs=2, processes=True, progress=interrupt)
+        map_jobs(time.sleep, [0, 30, 30, 30], Run(jobs=2), processes=True, progress=interrupt)
     assert time.monotonic() - t0 < 20  # the 30 s sleeps were not waited for
     end = time.monotonic() + 10
     while {p.pid for p in _sleepers()} - before:
@@ -170,7 +171,7 @@ class _FakeExecutor:
 
 def test_an_executor_of_other_futures_is_collected_in_order() -> None:
     seen: list[int] = []
-    assert map_jobs(_square, range(5), executor=_FakeExecutor(), progress=seen.append) == \
+    assert map_jobs(_square, range(5), Run(executor=_FakeExecutor()), progress=seen.append) == \
         [0, 1, 4, 9, 16]
     assert seen == [1, 2, 3, 4, 5]
 
@@ -201,7 +202,7 @@ def test_a_failure_sets_stop_before_the_running_items_are_waited_for() -> None:
 
     t0 = time.monotonic()
     with pytest.raises(ValueError, match="item 0"):
-        map_jobs(item, [0, 1], jobs=2, stop=stop)
+        map_jobs(item, [0, 1], Run(jobs=2, stop=stop))
     assert stop.is_set() and time.monotonic() - t0 < 5 and len(steps) < 100
 
 
@@ -220,5 +221,55 @@ def test_the_first_failure_in_item_order_is_the_one_raised(jobs: int) -> None:
         return x
 
     with pytest.raises(ValueError, match="item 1"):
-        map_jobs(item, range(50), jobs=jobs)
+        map_jobs(item, range(50), Run(jobs=jobs))
     assert max(started) < 10
+
+
+def test_an_item_stopped_by_the_run_is_not_the_failure_raised() -> None:
+    """Item 0 polls the run's stop and ends with Stopped once item 1 fails (its inner map
+    set the stop): item 1's error is raised, not item 0's Stopped, and item 0 ended early."""
+    run = Run(jobs=2)
+    steps: list[int] = []
+
+    def item(x: int) -> int:
+        if x == 1:
+            time.sleep(0.05)
+            try:
+                map_jobs(int, ["1", "x"], run)   # a map inside the item, on the same run
+            finally:
+                assert run.stop.is_set()
+        for k in range(400):  # 20 s unless stopped
+            run.check()
+            steps.append(k)
+            time.sleep(0.05)
+        return x
+
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="invalid literal"):
+        map_jobs(item, [0, 1], run)
+    assert time.monotonic() - t0 < 5 and len(steps) < 100
+
+
+def test_a_map_of_only_stopped_items_raises_stopped() -> None:
+    run = Run(jobs=2)
+    run.stop.set()
+
+    def item(x: int) -> int:
+        run.check()
+        return x
+
+    with pytest.raises(Stopped):
+        map_jobs(item, range(4), run, on_error=lambda x, exc: -1)  # Stopped is not on_error's
+
+
+def test_run_local_keeps_reports_and_stop() -> None:
+    said: list[str] = []
+    run = Run(jobs=3, executor=cf.ThreadPoolExecutor(1), status=said.append)
+    try:
+        here = run.local()
+        assert here.executor is None and here.jobs == 3 and here.stop is run.stop
+        assert run.local(2).jobs == 2 and not here.on_cluster
+        here.say("x")
+        assert said == ["x"]
+    finally:
+        run.executor.shutdown()

@@ -63,9 +63,10 @@ def evaluate_result(scene_path: str | Path, out: str | Path, *, preset: str | No
         preset = recorded.get("preset")
     scene = load_scene(scene_path, preset=preset)
     prov = check_same(recorded, scene, Path(out) / "report.json")
+    from .run import Run
     from .sound import attach
 
-    result = attach(compose(scene, progress=progress))   # the report's sound section
+    result = attach(compose(scene, run=Run(status=progress)))   # the report's sound section
     return write_report_files(result, out, report=report, provenance=prov)
 
 

@@ -615,7 +615,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--force", action="store_true", help="replace an existing --out folder")
     e.add_argument("--no-report", action="store_true", help="skip report.html and plots")
     e.add_argument("--jobs", "-j", type=int, default=None,
-                   help="worker processes for mesh rewriting (default: all cores)")
+                   help="workers for the mesh frames, read and rewritten (default: all cores, "
+                        "fewer when the frames are too big for the memory)")
     e.add_argument("--materialize", action="store_true",
                    help="also write a constant-rate mesh sequence at the output fps")
     e.add_argument("--cluster", metavar="ADDRESS", default=None,

@@ -159,7 +159,7 @@ _TMP = re.compile(r"\.(?P<name>.+)\.\d+\.[0-9a-f]{8}\.tmp\Z")  # io.files._tmp_n
 
 def run_frame_jobs(client: Any, run_one: Callable[[Any], Any], jobs: Sequence[Any], *,
                    progress: Callable[[int], None] | None = None) -> None:
-    """Run ``run_one(job)`` for :class:`~kinesync.io.meshseq.FrameJob` items on the cluster
+    """Run ``run_one(job)`` for :class:`~kinesync.meshjobs.FrameJob` items on the cluster
     (see :func:`map_frames`), then :func:`remove_partial_writes` of their outputs."""
     map_frames(client, run_one, jobs, progress=progress)
     remove_partial_writes([j.dst for j in jobs])

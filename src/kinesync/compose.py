@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +26,7 @@ from .method import clearance, contacts, orientation, path, placement, timing
 from .method import events as evm
 from .method import relations as rel_m
 from .result import PerformerResult, Result
+from .run import Run
 from .scene import PerformerSpec, Placement, Relation, Scene
 from .take import Take, turned, turned_varying
 from .timeline import Edit
@@ -609,18 +610,15 @@ def before_event_times(scene: Scene, results: Sequence[PerformerResult]) -> np.n
     return np.array(out)
 
 
-class _Stopped(Exception):
-    """Raised in a take's progress callback when another performer's load failed."""
-
-
-def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | None,
-                ) -> list[Take]:
+def _load_takes(scene: Scene, run: Run) -> list[Take]:
     """Every performer's take, each take file read once however many performers play it
     (:func:`kinesync.take.source_key`), two at a time (the BVH parse, the forward
     kinematics and the mesh track run in numba kernels and file reads that release the
-    GIL), then placed per performer; the first performer's error, in scene order, is the
-    one raised, as soon as that performer fails: the other loads stop at their next
-    progress step (a mesh frame) instead of reading their whole take first."""
+    GIL; the mesh frames on ``run``), then placed per performer; the first performer's
+    error, in scene order, is the one raised, as soon as that performer fails: the other
+    loads stop at their next progress step (a mesh frame: ``run.stop``, set by the map of
+    the loads) instead of reading their whole take first. Each load's map of frames has a
+    stop of its own: its failure is its load's, which may not be the first in scene order."""
     import os
     import threading
 
@@ -629,16 +627,15 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
     from .take import placed_take, read_source, source_key
 
     check_files(scene)        # a missing file names its scene key
-    stop = threading.Event()  # set by the map when a load fails
+
+    def tick(msg: str) -> None:
+        run.check()           # set by a map of the run when a load fails
+        run.say(msg)
 
     def one(spec: PerformerSpec) -> object:
-        def tick(msg: str) -> None:
-            if stop.is_set():
-                raise _Stopped
-            say(msg)
-
         tick(f"loading {spec.name}")
-        return read_source(spec, scene.up, scene.base_dir, progress=tick, executor=executor)
+        each = dataclasses.replace(run, status=tick, stop=threading.Event())
+        return read_source(spec, scene.up, scene.base_dir, each)
 
     specs = list(scene.performers)
     keys = [source_key(s, scene.base_dir) for s in specs]
@@ -646,21 +643,22 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
     for i, k in enumerate(keys):
         first.setdefault(k, i)
     read = map_jobs(one, [specs[i] for i in first.values()],
-                    jobs=max(1, min(2, os.cpu_count() or 1)), stop=stop, what="takes")
+                    run.local(max(1, min(2, os.cpu_count() or 1))), what="takes")
     sources = dict(zip(first, read, strict=True))
     return [placed_take(s, sources[k], scene.up)  # type: ignore[arg-type]
             for s, k in zip(specs, keys, strict=True)]
 
 
-def compose(scene: Scene, takes: Sequence[Take] | None = None,
-            progress: Callable[[str], None] | None = None, *,
-            executor: object | None = None) -> Result:
+def compose(scene: Scene, takes: Sequence[Take] | None = None, *,
+            run: Run | None = None) -> Result:
     """Run the method on a scene (spec pipeline). ``takes`` may be given pre-loaded.
-    ``executor`` (a concurrent.futures Executor or a ``distributed.Client``) reads the mesh
-    root tracks (:func:`kinesync.io.meshseq.read_track`)."""
-    say = progress or (lambda _msg: None)
+    ``run`` (:class:`~kinesync.run.Run`, None: ``Run()``): its status gets a line per step,
+    its executor (a concurrent.futures Executor or a ``distributed.Client``) or its jobs
+    read the mesh root tracks (:func:`kinesync.meshjobs.read_track`)."""
+    run = Run() if run is None else run
+    say = run.say
     if takes is None:
-        takes = _load_takes(scene, say, executor)
+        takes = _load_takes(scene, run)
     up = scene.up
     events = scene.all_events
     knots = event_knots(scene, takes)       # each performer's events in source order

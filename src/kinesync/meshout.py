@@ -8,16 +8,16 @@ topology cannot be interpolated, so each output instant shows the nearest source
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .io import meshseq
+from . import meshjobs
 
 if TYPE_CHECKING:
     from .result import PerformerResult
+    from .run import Run
 
 
 def nearest_frames(source_frames: np.ndarray) -> np.ndarray:
@@ -28,14 +28,13 @@ def nearest_frames(source_frames: np.ndarray) -> np.ndarray:
     return out
 
 
-def write_mesh_frames(dst: Path, p: PerformerResult, shown: np.ndarray, *,
-                      jobs: int | None = None, executor: object | None = None,
-                      progress: Callable[[str, int, int], None] | None = None
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def write_mesh_frames(dst: Path, p: PerformerResult, shown: np.ndarray,
+                      run: Run | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Write into ``dst/`` every source frame in ``shown`` (the nearest source frame per
     output instant, -1: none) under its source file name, moved by its edit's rigid
-    transform; returns the frames written and the shift (metres) each moved by. The
-    result folder (:mod:`kinesync.result_folder`) records them in its mesh timeline."""
+    transform, on ``run``'s workers (:func:`kinesync.meshjobs.write_frames`; its ticks
+    count the frames); returns the frames written and the shift (metres) each moved by.
+    The result folder (:mod:`kinesync.result_folder`) records them in its mesh timeline."""
     t = p.take
     assert t.mesh is not None
     mpu = t.metres_per_unit
@@ -50,9 +49,9 @@ def write_mesh_frames(dst: Path, p: PerformerResult, shown: np.ndarray, *,
     total = len(frames)
 
     def tick(done: int) -> None:
-        if progress:
-            progress(f"meshes of {t.name}", done, total)
+        if run is not None:
+            run.tick(f"meshes of {t.name}", done, total)
 
-    meshseq.write_frames(t.mesh, frames, dst, offsets, p.after.yaw[frames], up=t.up,
-                         jobs=jobs, executor=executor, progress=tick)
+    meshjobs.write_frames(t.mesh, frames, dst, offsets, p.after.yaw[frames], up=t.up,
+                          run=run, progress=tick)
     return frames, offsets * mpu

@@ -15,8 +15,11 @@ At most ``2 x workers`` items are in flight, so a stream of frames holds a few i
 A failure starts no further item and is raised once the items before it have ended: the
 first failure in item order, as one process going through the items would raise it
 (``on_error`` may turn a failure into that item's result instead; on a cluster the first
-task to fail). Ctrl-C, or SIGTERM raised as KeyboardInterrupt by the CLI, ends the map at
-once: the threads finish the item they run, the worker processes are killed.
+task to fail; an item ended by the run's stop, :class:`~kinesync.run.Stopped`, is passed
+over for the failure that set it). Ctrl-C, or SIGTERM raised as KeyboardInterrupt by the
+CLI, ends the map at once: the threads finish the item they run, the worker processes are
+killed. Where it runs, the workers and the stop event come from one :class:`~kinesync.run.
+Run`, made once per edit; the rest are the map's own arguments.
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
+
+from .run import Run, Stopped
 
 __all__ = ["is_cluster", "map_jobs"]
 
@@ -44,18 +49,21 @@ def is_cluster(executor: object) -> bool:
     return executor is not None and is_client(executor)
 
 
-def map_jobs(fn: Callable[[T], R], items: Iterable[T], *, jobs: int | None = None,
-             executor: object | None = None, processes: bool = False,
-             size: Callable[[int | None], int] | None = None,
+def map_jobs(fn: Callable[[T], R], items: Iterable[T], run: Run | None = None, *,
+             processes: bool = False, size: Callable[[int | None], int] | None = None,
              progress: Callable[[int], None] | None = None,
              on_done: Callable[[int, R], None] | None = None,
              on_error: Callable[[T, Exception], R] | None = None,
              what: str = "items", batch: int | None = None,
-             writes: Callable[[T], Path] | None = None,
-             stop: threading.Event | None = None) -> list[R]:
+             writes: Callable[[T], Path] | None = None) -> list[R]:
     """``[fn(x) for x in items]`` in parallel (see the module for where it runs).
 
-    ``jobs``: local workers requested (None: one per core; 1: in this process);
+    ``run`` (:class:`~kinesync.run.Run`, None: ``Run()``): its ``executor`` (a Dask client
+    or any executor) or else ``jobs`` local workers (None: one per core; 1: in this
+    process), and its ``stop``, set when the map ends early (a failure, Ctrl-C), before it
+    waits for the threads to finish their items (a long item may poll it, raising
+    :class:`~kinesync.run.Stopped`: an item that ends so is not the failure, the one that
+    set the stop is raised). Per map: ``processes``: worker processes instead of threads;
     ``size(jobs)``: how many local workers fit (e.g. :func:`kinesync.pool.frame_pool_size`
     of the frames: the memory bound), called only when more than one is requested;
     ``progress(k)``: the number of items done so far; ``on_done(i, result)``: each result as
@@ -63,10 +71,10 @@ def map_jobs(fn: Callable[[T], R], items: Iterable[T], *, jobs: int | None = Non
     the default raises ``exc``); ``what``: what the items are, in messages and task names;
     ``batch``: items per cluster task (default :func:`kinesync.cluster.batch_size`);
     ``writes(item)``: the file an item writes atomically, for a cluster run to remove the
-    temporary files that a worker killed mid-write left (its batch was rerun elsewhere);
-    ``stop``: set when the map ends early (a failure, Ctrl-C), before it waits for the
-    threads to finish their items (a long item may poll it and end at its next step).
+    temporary files that a worker killed mid-write left (its batch was rerun elsewhere).
     Items and ``fn`` must pickle for processes and a cluster."""
+    run = Run() if run is None else run
+    jobs, executor, stop = run.jobs, run.executor, run.stop
     items = list(items)
     if not items:
         return []
@@ -112,6 +120,8 @@ def _serial(fn: Callable[[T], R], items: Sequence[T], progress: Callable[[int], 
     for k, x in enumerate(items):
         try:
             r = fn(x)
+        except Stopped:
+            raise
         except Exception as exc:
             if on_error is None:
                 raise
@@ -163,6 +173,8 @@ def _stream(ex: Any, fn: Callable[[T], R], items: Sequence[T], window: int,
             try:
                 try:
                     r = fut.result()
+                except Stopped:
+                    raise
                 except Exception as exc:
                     if on_error is None:
                         raise
@@ -177,10 +189,13 @@ def _stream(ex: Any, fn: Callable[[T], R], items: Sequence[T], window: int,
                 if progress:
                     progress(done)
             while low < len(items) and finished[low]:
-                if low in failed:
-                    raise failed[low]
-                low += 1
+                bad = failed.get(low)
+                if bad is not None and not isinstance(bad, Stopped):
+                    raise bad
+                low += 1   # an item stopped for a failure elsewhere: that one is raised
             fill()
+        if failed:   # every failure a stop: the first
+            raise failed[min(failed)]
     except BaseException:
         if stop is not None:
             stop.set()

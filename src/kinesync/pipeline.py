@@ -3,6 +3,8 @@
 all run :func:`edit`; the studio runs its first half (:func:`kinesync.compose.compose`)
 and keeps the result in memory.
 
+0. make the edit's one :class:`~kinesync.run.Run` (its workers or executor, its progress
+   callbacks, its stop event), passed to every stage that fans out;
 1. check the outputs before any work (``--out``, ``--usd``), load and validate the scene
    (:func:`kinesync.scene.load_scene`) and the headers of its sound files
    (:func:`kinesync.sound.check_inputs`);
@@ -21,11 +23,9 @@ from typing import Any
 from . import scene as scene_file
 from .compose import compose
 from .result import Result
+from .run import Run, Status, Ticks
 
-#: a line of text while the scene is loaded and composed
-Status = Callable[[str], None]
-#: (what, done, total) while files are written
-Ticks = Callable[[str, int, int], None]
+__all__ = ["Status", "Ticks", "edit"]
 
 
 def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
@@ -38,16 +38,21 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
     compose it and, when ``out`` is given, write the result folder; with ``usd`` also the
     composed scene as one USD stage. Returns the in-memory result.
 
-    ``jobs``: workers for the mesh frames (:func:`kinesync.parallel.map_jobs`); ``executor`` (a
-    ``concurrent.futures.Executor``) or ``client`` (a Dask ``distributed.Client``, e.g.
-    ``kinesync.cluster.connect("tcp://HOST:8786")``) runs the mesh root-track reading and
-    the mesh rewrite instead; with a client the workers must see the inputs and ``out`` at
-    the same paths (checked first, :func:`kinesync.cluster.check_scene`). ``report``:
-    also report.html and its plots; ``materialize``: also a constant-rate mesh sequence;
-    ``chunk_frames``: output frames per USD value-clip layer. ``progress`` receives a line
-    of text per step, ``write_progress`` (what, done, total) while files are written,
-    ``on_composed`` the result before anything is written.
+    ``jobs``: workers for the mesh frames, read and rewritten (:func:`kinesync.parallel.
+    map_jobs`); ``executor`` (a ``concurrent.futures.Executor``) or ``client`` (a Dask
+    ``distributed.Client``, e.g. ``kinesync.cluster.connect("tcp://HOST:8786")``) runs the
+    mesh root-track reading and the mesh rewrite instead; with a client the workers must
+    see the inputs and ``out`` at the same paths (checked first,
+    :func:`kinesync.cluster.check_scene`). ``report``: also report.html and its plots;
+    ``materialize``: also a constant-rate mesh sequence; ``chunk_frames``: output frames
+    per USD value-clip layer. ``progress`` receives a line of text per step,
+    ``write_progress`` (what, done, total) while files are written,
+    ``on_composed`` the result before anything is written. ``jobs``, the executor or
+    client and the two progress callbacks make the edit's one :class:`~kinesync.run.Run`
+    (with its stop event), the only thing compose, the take loads and the writer receive.
     """
+    run = Run(jobs=jobs, executor=client if client is not None else executor,
+              status=progress, ticks=write_progress)
     if out is not None:
         from .result_folder import check_out_path
 
@@ -63,33 +68,30 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
     if not isinstance(scene, scene_file.Scene):
         scene = scene_file.load_scene(scene, preset=preset)
     _check_outside_frames(scene, out, usd)
-    ex = client if client is not None else executor
     if client is not None:
         from .cluster import check_scene
         from .take import mesh_sequences
 
-        if progress:
-            progress("checking the cluster's view of the files")
+        run.say("checking the cluster's view of the files")
         check_scene(client, mesh_sequences(scene), out)
     from . import sound
 
     heard = sound.check_inputs(scene)   # every sound's header, before any work
-    result = compose(scene, progress=progress, executor=ex)
+    result = compose(scene, run=run)
     if heard:
-        if progress:
-            progress("sound")
+        run.say("sound")
         result = sound.attach(result, heard)
     if on_composed is not None:
         on_composed(result)
     if out is not None:
         from .result_folder import write_result
 
-        write_result(result, out, force=force, progress=write_progress, report=report,
-                     jobs=jobs, materialize=materialize, executor=ex)
+        write_result(result, out, force=force, report=report, materialize=materialize,
+                     run=run)
     if usd is not None:
         from .export.usd import CHUNK_FRAMES, export_usd
 
-        export_usd(Path(out), usd, force=force, progress=write_progress,  # type: ignore[arg-type]
+        export_usd(Path(out), usd, force=force, progress=run.ticks,  # type: ignore[arg-type]
                    chunk_frames=CHUNK_FRAMES if chunk_frames is None else chunk_frames)
     return result
 

@@ -10,7 +10,7 @@ allows.
   handles Ctrl-C (cancels, removes its staging folder).
 - :func:`pool_size`: how many workers fit, from the largest frame and the memory available
   (a pure function); :func:`frame_pool_size` applies it to frame files (the ``size`` of
-  the mesh maps of :mod:`kinesync.io.meshseq`); :func:`available_memory` reads that memory.
+  the mesh maps of :mod:`kinesync.meshjobs`); :func:`available_memory` reads that memory.
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ from .errors import InputError
 from .scene import Scene
 
 if TYPE_CHECKING:
+    from .run import Run
     from .take import Take
 
 _CHUNK = 1 << 20
@@ -129,17 +130,17 @@ def file_blake3(path: Path) -> str:
 
 
 def frame_digests(paths: list[Path], known: Known | None = None,
-                  scheme: str = MESH_SCHEME) -> list[str]:
+                  scheme: str = MESH_SCHEME, *, run: Run | None = None) -> list[str]:
     """Each file's digest under ``scheme`` (:data:`MESH_SCHEMES`): taken from ``known``
     (:data:`MESH_SCHEME` only) where it has the file, the others hashed in parallel threads
-    (both hashes release the GIL on big reads)."""
+    (``run``'s local workers; both hashes release the GIL on big reads)."""
     from .parallel import map_jobs
 
     digest = file_blake3 if scheme == MESH_SCHEME else file_sha256
     known = (known or {}) if scheme == MESH_SCHEME else {}
     out = [known.get(os.path.abspath(p)) for p in paths]
     todo = [p for p, d in zip(paths, out, strict=True) if d is None]
-    fresh = map_jobs(digest, todo, what="digests")
+    fresh = map_jobs(digest, todo, None if run is None else run.local(), what="digests")
     it = iter(fresh)
     return [d if d is not None else next(it) for d in out]
 

@@ -33,9 +33,8 @@ from .errors import InputError, OutputError
 from .io.files import atomic_write
 from .pool import process_alive
 from .result import Result
+from .run import Run
 from .summary import json_default
-
-Progress = Callable[[str, int, int], None]
 
 
 def _write_csv(path: Path, header: list[str], rows: np.ndarray) -> None:
@@ -173,13 +172,15 @@ def check_output(out: Path, result: Result, force: bool) -> None:
 
 
 def write_result(result: Result, out: str | Path, *, force: bool = False,
-                 progress: Progress | None = None, report: bool = True,
-                 jobs: int | None = None, materialize: bool = False,
-                 executor: object | None = None) -> Path:
-    """Write the result folder atomically; returns its path. ``jobs``: local worker
-    processes for the mesh frames; ``executor``: a concurrent.futures Executor or a
-    ``distributed.Client`` for them instead (see :func:`kinesync.io.meshseq.run_jobs`).
-    Staging folders that an earlier, killed run left beside ``out`` are removed first."""
+                 report: bool = True, materialize: bool = False,
+                 run: Run | None = None) -> Path:
+    """Write the result folder atomically; returns its path. ``run``
+    (:class:`~kinesync.run.Run`, None: ``Run()``): its ticks get (what, done, total) while
+    files are written, its jobs (local threads) or its executor (a concurrent.futures
+    Executor or a ``distributed.Client``) rewrite the mesh frames (see
+    :func:`kinesync.meshjobs.run_jobs`). Staging folders that an earlier, killed run left
+    beside ``out`` are removed first."""
+    run = Run() if run is None else run
     out = Path(out)
     check_output(out, result, force)
     made = _make_parents(out.parent)  # removed again if the write fails
@@ -193,7 +194,7 @@ def write_result(result: Result, out: str | Path, *, force: bool = False,
     os.umask(umask)
     os.chmod(stage, 0o777 & ~umask)  # mkdtemp makes it private; a result folder is not
     try:
-        _write_into(stage, result, progress, report, jobs, materialize, executor)
+        _write_into(stage, result, run, report, materialize)
         if out.exists():
             trash = Path(tempfile.mkdtemp(prefix=_stage_prefix(out, "old"), dir=out.parent))
             os.replace(out, trash / "old")
@@ -239,11 +240,11 @@ def remove_stale_staging(out: Path) -> list[Path]:
     return removed
 
 
-def _write_into(out: Path, result: Result, progress: Progress | None, report: bool,
-                jobs: int | None, materialize: bool, executor: object | None = None) -> None:
+def _write_into(out: Path, result: Result, run: Run, report: bool,
+                materialize: bool) -> None:
     from .provenance import fingerprint, known_digests
 
-    tick = progress or (lambda _what, _i, _n: None)
+    tick = run.tick
     if result.sound is None:   # composed without its sound read (kinesync.compose): read it
         from .sound import attach
 
@@ -283,9 +284,8 @@ def _write_into(out: Path, result: Result, progress: Progress | None, report: bo
                     root_m=tl.roots[i][ok], yaw_rad=yaw, up=t.up,
                     fps=result.scene.output_fps)))
         if t.mesh_paths:
-            _write_mesh_performer(out / p.name, p, after, before, i, jobs=jobs,
-                                  materialize=materialize, progress=progress,
-                                  executor=executor, known=known)
+            _write_mesh_performer(out / p.name, p, after, before, i, run=run,
+                                  materialize=materialize, known=known)
     # the BVH writes, then the CSVs, two at a time: their kernels and file writes release
     # the GIL (the CSVs of two 120 000-frame takes are 0.3 s: beside the BVH writes, not
     # before them)
@@ -346,8 +346,7 @@ def _write_sound(out: Path, result: Result, rep: dict[str, Any]) -> None:
 
 
 def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int, *,
-                          jobs: int | None, materialize: bool, progress: Progress | None,
-                          executor: object | None, known: dict[str, str]) -> None:
+                          run: Run, materialize: bool, known: dict[str, str]) -> None:
     """``<name>/``: the rewritten frames (:func:`kinesync.meshout.write_mesh_frames`), the
     mesh timeline ``timeline.json`` (which file each output frame shows, each frame's
     shift, the unedited scene's source frames and their one transform: what
@@ -360,11 +359,10 @@ def _write_mesh_performer(dst: Path, p: Any, after: Any, before: Any, index: int
 
     t = p.take
     paths = t.mesh_paths
-    digests = frame_digests(list(paths), known)
+    digests = frame_digests(list(paths), known, run=run)
     known.update((os.path.abspath(q), d) for q, d in zip(paths, digests, strict=True))
     shown = nearest_frames(after.source_frames[index])
-    frames, shifts = write_mesh_frames(dst, p, shown, jobs=jobs, executor=executor,
-                                       progress=progress)
+    frames, shifts = write_mesh_frames(dst, p, shown, run)
     yaws = p.after.yaw[frames]
     shown_before = nearest_frames(before.source_frames[index])
     doc = {

@@ -8,7 +8,6 @@ writers use.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,6 +24,7 @@ from .scene import PerformerSpec, Placement, Scene
 if TYPE_CHECKING:
     from .io.bvh import BvhTake
     from .io.meshseq import MeshSequence
+    from .run import Run
 
 
 @dataclass(frozen=True)
@@ -202,20 +202,18 @@ def source_key(spec: PerformerSpec, base_dir: Path | None = None) -> tuple[objec
 
 
 def load_take(spec: PerformerSpec, up: int, base_dir: Path | None = None,
-              progress: Callable[[str], None] | None = None, *,
-              executor: object | None = None) -> Take:
+              run: Run | None = None) -> Take:
     """Load one performer of a scene: skeleton (root and feet from the BVH) and/or mesh
-    sequence (root = vertex centroid or bounding-box centre, paper §3.1). ``progress``
-    receives a line of text while a long mesh sequence is read."""
-    return placed_take(spec, read_source(spec, up, base_dir, progress, executor=executor),
-                       up)
+    sequence (root = vertex centroid or bounding-box centre, paper §3.1). ``run``'s
+    status receives a line of text while a long mesh sequence is read, on its workers."""
+    return placed_take(spec, read_source(spec, up, base_dir, run), up)
 
 
 def read_source(spec: PerformerSpec, up: int, base_dir: Path | None = None,
-                progress: Callable[[str], None] | None = None, *,
-                executor: object | None = None) -> Source:
+                run: Run | None = None) -> Source:
     """Read a performer's take (:func:`load_take` without the placement): once for every
-    performer of one :func:`source_key`."""
+    performer of one :func:`source_key`; the mesh root track on ``run``
+    (:func:`kinesync.meshjobs.read_track`, None: local threads)."""
     skeleton = None
     feet = None
     foot_names: tuple[str, ...] = ()
@@ -246,7 +244,7 @@ def read_source(spec: PerformerSpec, up: int, base_dir: Path | None = None,
 
     if spec.mesh is not None:
         from .io import meshseq
-
+        from .meshjobs import read_track
 
         base = base_dir if base_dir is not None else Path(".")
         mesh_paths: tuple[Path, ...] = tuple(meshseq.resolve_sequence(spec.mesh, base))
@@ -261,10 +259,9 @@ def read_source(spec: PerformerSpec, up: int, base_dir: Path | None = None,
         mesh = meshseq.MeshSequence(mesh_paths, splat=spec.splat)
         if skeleton is None or spec.root in ("centroid", "bbox_center"):
             n = len(mesh_paths)
-            tick = None if progress is None else (
-                lambda k: progress(f"reading {spec.name}: mesh frame {k}/{n}"))
-            track = meshseq.read_track(mesh_paths, splat=spec.splat, progress=tick,
-                                       executor=executor)
+            tick = None if run is None or run.status is None else (
+                lambda k: run.say(f"reading {spec.name}: mesh frame {k}/{n}"))
+            track = read_track(mesh_paths, splat=spec.splat, run=run, progress=tick)
             mesh = track.sequence
             m = spec.metres_per_unit
             if spec.root == "bbox_center":

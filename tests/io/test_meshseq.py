@@ -1,5 +1,6 @@
-"""Mesh sequences: resolving frames, root tracks, the frame-job executor (spec, step 6
-"Apply to the 3D video"), sidecar files and early checks."""
+"""Mesh sequences: resolving frames, root tracks, the frame jobs (spec, step 6 "Apply to
+the 3D video", :mod:`kinesync.meshjobs` on a :class:`~kinesync.run.Run`), sidecar files and
+early checks."""
 
 from __future__ import annotations
 
@@ -16,22 +17,19 @@ import pytest
 
 from kinesync.errors import InputError, OutputError
 from kinesync.io.meshseq import (
-    FrameJob,
     MeshSequence,
     MeshTrack,
     check_output_dir,
     check_sequence,
-    copy_sidecars,
     mesh_format,
-    read_track,
     resolve_sequence,
-    run_jobs,
     translate_frame,
-    write_frames,
 )
 from kinesync.io.mtl import mtllib_refs, texture_refs
 from kinesync.io.obj import read_obj_vertices
 from kinesync.io.ply import read_ply_vertices
+from kinesync.meshjobs import FrameJob, copy_sidecars, read_track, run_jobs, write_frames
+from kinesync.run import Run
 
 
 def obj_text(v: np.ndarray, extra: str = "") -> str:
@@ -138,7 +136,7 @@ def test_mixed_and_unknown_formats(tmp_path: Path) -> None:
 def test_read_track(seq, jobs: int) -> None:
     paths, verts = seq
     seen: list[int] = []
-    track = read_track(paths, jobs=jobs, progress=seen.append)
+    track = read_track(paths, run=Run(jobs=jobs), progress=seen.append)
     assert isinstance(track, MeshTrack) and len(track) == 5
     assert track.paths == tuple(paths)
     np.testing.assert_allclose(track.centroid, [v.mean(axis=0) for v in verts], rtol=1e-12)
@@ -172,7 +170,7 @@ def test_read_track_hashes_obj_frames_only(tmp_path: Path) -> None:
     header and vertex block only, so its digest is left to the provenance record."""
     v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     (tmp_path / "f.ply").write_bytes(ply_bytes(v))
-    assert read_track([tmp_path / "f.ply"], jobs=1).digests == (None,)
+    assert read_track([tmp_path / "f.ply"], run=Run(jobs=1)).digests == (None,)
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
@@ -194,13 +192,13 @@ def test_read_track_errors_name_the_frame(seq, jobs: int, content, message: str)
     else:
         bad.write_bytes(content)
     with pytest.raises(InputError, match=message) as info:
-        read_track(paths, jobs=jobs)
+        read_track(paths, run=Run(jobs=jobs))
     assert info.value.file == str(bad)
 
 
 @pytest.mark.realdata
 def test_real_tracks(dancer_frames: list[Path], samba_frames: list[Path]) -> None:
-    t = read_track(dancer_frames, jobs=2)
+    t = read_track(dancer_frames, run=Run(jobs=2))
     header_counts = [
         int(re.search(rb"number of vertices: (\d+)", p.read_bytes()).group(1))  # type: ignore[union-attr]
         for p in dancer_frames
@@ -210,7 +208,7 @@ def test_real_tracks(dancer_frames: list[Path], samba_frames: list[Path]) -> Non
     assert np.all(t.bbox_min <= t.centroid) and np.all(t.centroid <= t.bbox_max)
     height = t.bbox_max[:, 1] - t.bbox_min[:, 1]
     assert np.all((1.5 < height) & (height < 2.0))  # metres, +Y up (README)
-    s = read_track(samba_frames, jobs=1)
+    s = read_track(samba_frames, run=Run(jobs=1))
     np.testing.assert_array_equal(s.n_vertices, [9971, 9971])
     assert np.all(np.abs(s.bbox_min[:, 1] - 0.03) < 0.05)  # floor at y ~ 0.03
 
@@ -284,7 +282,7 @@ def test_run_jobs_default_pool(tmp_path: Path, seq, n_jobs) -> None:
     paths, _ = seq
     jobs = _jobs(paths, tmp_path / "out")
     seen: list[int] = []
-    run_jobs(jobs, n_jobs=n_jobs, progress=seen.append)
+    run_jobs(jobs, run=Run(jobs=n_jobs), progress=seen.append)
     _check_moved(jobs)
     assert seen == [1, 2, 3, 4, 5]
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [p.name for p in paths]
@@ -320,7 +318,7 @@ def test_run_jobs_custom_executor_streams(tmp_path: Path, seq) -> None:
     out.mkdir()
     jobs = [FrameJob(p, out / f"{k:03d}_{p.name}", (0.5, 0.0, 0.0)) for k, p in enumerate(many)]
     with CountingExecutor(2) as ex:
-        run_jobs(jobs, executor=ex)
+        run_jobs(jobs, Run(executor=ex))
         assert ex.peak <= 4  # 2 x workers in flight, never all 40
     _check_moved(jobs)
 
@@ -353,7 +351,7 @@ def test_run_jobs_dask_like_client(tmp_path: Path, seq) -> None:
     jobs = _jobs(paths, tmp_path / "out")
     client = FakeClient()
     seen: list[int] = []
-    run_jobs(jobs, executor=client, progress=seen.append)  # type: ignore[arg-type]
+    run_jobs(jobs, Run(executor=client), progress=seen.append)  # type: ignore[arg-type]
     assert client.submitted == 5 and seen == [1, 2, 3, 4, 5]
     _check_moved(jobs)
 
@@ -365,7 +363,7 @@ def test_run_jobs_error_names_source_frame(tmp_path: Path, seq, n_jobs: int) -> 
     jobs = _jobs(paths, tmp_path / "out")
     jobs = [FrameJob(j.src, j.dst, (1.0, 1.0, 1.0)) for j in jobs]
     with pytest.raises(InputError, match="not a number") as info:
-        run_jobs(jobs, n_jobs=n_jobs)
+        run_jobs(jobs, run=Run(jobs=n_jobs))
     assert info.value.file == str(paths[2])
     assert info.value.where == "line 2"
     assert not (tmp_path / "out" / paths[2].name).exists()
@@ -377,7 +375,7 @@ def test_run_jobs_output_error(tmp_path: Path, seq) -> None:
     paths, _ = seq
     jobs = [FrameJob(p, tmp_path / "missing" / p.name, (1.0, 0, 0)) for p in paths]
     with pytest.raises(OutputError):
-        run_jobs(jobs, n_jobs=2)
+        run_jobs(jobs, run=Run(jobs=2))
     with pytest.raises(TypeError):
         run_jobs([("a", "b", (0, 0, 0))])  # type: ignore[list-item]
     run_jobs([])
@@ -479,21 +477,21 @@ def test_write_frames_moves_the_chosen_frames(tmp_path: Path, seq) -> None:
     (paths[0].parent / "m.mtl").write_text("newmtl m\n")
     for p in paths:
         p.write_text("mtllib m.mtl\n" + p.read_text())
-    sequence = read_track(paths, jobs=1).sequence
+    sequence = read_track(paths, run=Run(jobs=1)).sequence
     frames = [4, 1, 2]
     offs = np.array([[0.5, 0.0, 1.0], [0.0, 0.25, 0.0], [-1.0, 0.0, 0.125]])
     yaws = [0.0, 0.3, -0.2]
     seen: list[int] = []
     out = tmp_path / "out"
     out.mkdir()
-    written = write_frames(sequence, frames, out, offs, yaws, up=1, jobs=2,
+    written = write_frames(sequence, frames, out, offs, yaws, up=1, run=Run(jobs=2),
                            progress=seen.append)
     assert written == [out / paths[f].name for f in frames] and seen == [1, 2, 3]
     assert (out / "m.mtl").is_file()
     plain = tmp_path / "plain"
     plain.mkdir()
     run_jobs([FrameJob(paths[f], plain / paths[f].name, tuple(o), yaw=y)
-              for f, o, y in zip(frames, offs.tolist(), yaws, strict=True)], n_jobs=1)
+              for f, o, y in zip(frames, offs.tolist(), yaws, strict=True)], run=Run(jobs=1))
     for f in frames:
         assert (out / paths[f].name).read_bytes() == (plain / paths[f].name).read_bytes()
     np.testing.assert_allclose(read_obj_vertices(out / paths[4].name),
@@ -505,14 +503,14 @@ def test_sequence_end_to_end(tmp_path: Path, seq) -> None:
     the offsets, and every other byte is as it was."""
     paths = resolve_sequence("capture/B/frame_%05d.obj", tmp_path)
     check_sequence(paths)
-    before = read_track(paths, jobs=2)
+    before = read_track(paths, run=Run(jobs=2))
     out = tmp_path / "result" / "B"
     check_output_dir(out, paths)
     offs = np.array([[0.1 * k, 0.0, -0.2 * k] for k in range(len(paths))])
     jobs = _jobs(paths, out)
     jobs = [FrameJob(j.src, j.dst, tuple(o)) for j, o in zip(jobs, offs.tolist(), strict=True)]
-    run_jobs(jobs, n_jobs=2)
-    after = read_track([j.dst for j in jobs], jobs=1)
+    run_jobs(jobs, run=Run(jobs=2))
+    after = read_track([j.dst for j in jobs], run=Run(jobs=1))
     np.testing.assert_allclose(after.centroid, before.centroid + offs, atol=1e-12)
     np.testing.assert_array_equal(after.n_vertices, before.n_vertices)
     for j in jobs:

@@ -112,8 +112,9 @@ def test_read_track_finds_each_frames_tail_and_the_rewrite_uses_it(tmp_path: Pat
     time); frame jobs carrying those tails write what jobs without them write."""
     import numpy as np
 
-    from kinesync.io import meshseq
+    from kinesync import meshjobs
     from kinesync.io.obj import read_obj_vertices
+    from kinesync.run import Run
 
     frames = []
     for i in range(4):
@@ -123,7 +124,7 @@ def test_read_track_finds_each_frames_tail_and_the_rewrite_uses_it(tmp_path: Pat
                                                  for k in range(20))
         p.write_text("# frame\n" + body)
         frames.append(p)
-    track = meshseq.read_track(frames, jobs=1)
+    track = meshjobs.read_track(frames, run=Run(jobs=1))
     for p, t in zip(frames, track.tails, strict=True):
         assert t is not None and t.start == vertex_end(p.read_bytes())
         assert t.size == p.stat().st_size
@@ -134,12 +135,12 @@ def test_read_track_finds_each_frames_tail_and_the_rewrite_uses_it(tmp_path: Pat
         a, b = tmp_path / f"a{yaw}", tmp_path / f"b{yaw}"
         a.mkdir()
         b.mkdir()
-        jobs = [meshseq.FrameJob(src=p, dst=a / p.name, offset=(0.25, 0.0, -1.0), yaw=yaw)
+        jobs = [meshjobs.FrameJob(src=p, dst=a / p.name, offset=(0.25, 0.0, -1.0), yaw=yaw)
                 for p in frames]
-        meshseq.run_jobs(jobs, n_jobs=1)
-        meshseq.run_jobs([meshseq.FrameJob(src=j.src, dst=b / j.src.name, offset=j.offset,
+        meshjobs.run_jobs(jobs, run=Run(jobs=1))
+        meshjobs.run_jobs([meshjobs.FrameJob(src=j.src, dst=b / j.src.name, offset=j.offset,
                                            yaw=yaw, tail=t)
-                          for j, t in zip(jobs, track.tails, strict=True)], n_jobs=2)
+                          for j, t in zip(jobs, track.tails, strict=True)], run=Run(jobs=2))
         for p in frames:
             assert (b / p.name).read_bytes() == (a / p.name).read_bytes()
 
@@ -148,8 +149,9 @@ def test_track_read_gathers_mtllib_lines_for_the_sidecars(tmp_path: Path) -> Non
     """The one-pass track read also collects the frame's mtllib lines; copy_sidecars given
     those (fresh) places what a scan of the frame places, and a frame changed since is
     scanned again."""
-    from kinesync.io import meshseq
+    from kinesync import meshjobs
     from kinesync.io.obj import obj_track_stats
+    from kinesync.run import Run
 
     src = tmp_path / "src"
     src.mkdir()
@@ -161,17 +163,17 @@ def test_track_read_gathers_mtllib_lines_for_the_sidecars(tmp_path: Path) -> Non
                       b"mtllibx c.mtl\n")
     stats = obj_track_stats(frame)
     assert stats.mtllibs == ("a.mtl", "b.mtl")
-    seq = meshseq.read_track([frame], jobs=1).sequence
+    seq = meshjobs.read_track([frame], run=Run(jobs=1)).sequence
     (t,) = seq.tails
     assert t is not None and t.mtllibs == ("a.mtl", "b.mtl")
     scanned, given = tmp_path / "scanned", tmp_path / "given"
-    placed = meshseq.copy_sidecars([frame], scanned)
+    placed = meshjobs.copy_sidecars([frame], scanned)
     assert sorted(p.name for p in placed) == ["a.mtl", "b.mtl", "tex a.png"]
-    assert [p.relative_to(given) for p in meshseq.copy_sidecars(seq, given)] == \
+    assert [p.relative_to(given) for p in meshjobs.copy_sidecars(seq, given)] == \
         [p.relative_to(scanned) for p in placed]
     frame.write_bytes(frame.read_bytes() + b"mtllib c.mtl\n")  # changed: scanned again
     (src / "c.mtl").write_text("newmtl c\n")
-    again = meshseq.copy_sidecars(seq, tmp_path / "again")
+    again = meshjobs.copy_sidecars(seq, tmp_path / "again")
     assert "c.mtl" in {p.name for p in again}
 
 
@@ -196,18 +198,19 @@ def test_a_fresh_tail_reads_only_the_head(tmp_path: Path, monkeypatch) -> None:
 def test_fresh_tails_spare_the_mtllib_scan(tmp_path: Path, monkeypatch) -> None:
     """copy_sidecars given the sequence as read (fresh tails) does not scan the frames for
     mtllib lines."""
-    from kinesync.io import meshseq
+    from kinesync import meshjobs
+    from kinesync.run import Run
 
     src = tmp_path / "src"
     src.mkdir()
     (src / "a.mtl").write_text("newmtl a\n")
     frame = src / "f.obj"
     frame.write_bytes(b"mtllib a.mtl\nv 0 0 0\nf 1 1 1\n")
-    seq = meshseq.read_track([frame], jobs=1).sequence
+    seq = meshjobs.read_track([frame], run=Run(jobs=1)).sequence
 
     def no_scan(*_a, **_k):
         raise AssertionError("the frame was scanned")
 
     monkeypatch.setattr(obj, "keyword_lines", no_scan)
-    placed = meshseq.copy_sidecars(seq, tmp_path / "out")
+    placed = meshjobs.copy_sidecars(seq, tmp_path / "out")
     assert [p.name for p in placed] == ["a.mtl"]

@@ -12,8 +12,9 @@ from scipy.special import sph_harm_y
 from kinesync.errors import InputError
 from kinesync.geometry import yaw_matrix
 from kinesync.io import meshseq, splat
-from kinesync.io.meshseq import read_track
 from kinesync.io.ply import read_ply_header, translate_ply
+from kinesync.meshjobs import read_track
+from kinesync.run import Run
 from kinesync.tools.splat import splat_dtype, splats_of_mesh, write_splat_ply
 
 # a unit cube's surface (12 triangles), coloured per vertex
@@ -189,7 +190,7 @@ def test_splat_true_on_a_plain_ply_is_an_input_error(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="splat = true"):
         translate_ply(p, tmp_path / "o.ply", (0.0, 0.0, 0.0), yaw=0.5, splat=True)
     with pytest.raises(InputError, match="splat = true"):
-        read_track([p], splat=True, jobs=1)
+        read_track([p], splat=True, run=Run(jobs=1))
 
 
 def test_recognised_from_property_names() -> None:
@@ -208,12 +209,12 @@ def test_root_is_opacity_weighted_and_floor_ignores_floaters(tmp_path: Path) -> 
     rows["opacity"] = [0.0, np.log(3.0), -6.0]   # sigmoid: 0.5, 0.75, 0.0025
     rows["rot_0"] = 1.0
     p = write_splat_ply(tmp_path / "s.ply", rows)
-    track = read_track([p], jobs=1)
+    track = read_track([p], run=Run(jobs=1))
     w = np.array([0.5, 0.75, 1 / (1 + np.exp(6.0))])
     np.testing.assert_allclose(track.centroid[0, 0], (w @ [0.0, 1.0, 5.0]) / w.sum())
     assert track.bbox_min[0, 1] == pytest.approx(1.0)   # the floater decides no floor
     assert track.bbox_max[0, 0] == pytest.approx(1.0)
-    plain = read_track([p], splat=False, jobs=1)
+    plain = read_track([p], splat=False, run=Run(jobs=1))
     assert plain.bbox_min[0, 1] == pytest.approx(-3.0)
     np.testing.assert_allclose(plain.centroid[0], [2.0, 0.0, 0.0])
 
@@ -229,7 +230,8 @@ def test_samba_splats_root_floor_and_turn(data_dir: Path, tmp_path: Path) -> Non
     import tarfile
 
     from kinesync.io.mesh import read_mesh
-    from kinesync.io.meshseq import MeshSequence, write_frames
+    from kinesync.io.meshseq import MeshSequence
+    from kinesync.meshjobs import write_frames
     from kinesync.tools.splat import splat_sequence_of_meshes
 
     objs = tmp_path / "samba"
@@ -242,7 +244,7 @@ def test_samba_splats_root_floor_and_turn(data_dir: Path, tmp_path: Path) -> Non
                 (objs / Path(m.name).name).write_bytes(data.read())
     meshes = sorted(objs.glob("*.obj"))
     paths = splat_sequence_of_meshes(meshes, tmp_path / "splats", per_frame=3000)
-    track = read_track(paths, jobs=1)
+    track = read_track(paths, run=Run(jobs=1))
     mesh_lo = np.array([read_mesh(p).positions[:, 1].min() for p in meshes])
     mesh_c = np.array([read_mesh(p).positions.mean(axis=0) for p in meshes])
     assert np.abs(track.bbox_min[:, 1] - mesh_lo).max() < 0.02       # floaters: 5-15 cm below
@@ -252,7 +254,7 @@ def test_samba_splats_root_floor_and_turn(data_dir: Path, tmp_path: Path) -> Non
     out.mkdir()
     yaw = np.linspace(0.2, 1.2, len(paths))
     write_frames(MeshSequence(tuple(paths)), range(len(paths)), out,
-                 np.zeros((len(paths), 3)), yaw, up=1, jobs=1)
+                 np.zeros((len(paths), 3)), yaw, up=1, run=Run(jobs=1))
     rng = np.random.default_rng(5)
     for p, y in zip(paths, yaw, strict=True):
         a, b = _rows(p), _rows(out / p.name)
@@ -312,6 +314,6 @@ def test_synth_format_splat_makes_splat_frames(tmp_path: Path) -> None:
     assert main(["synth", str(bvh), "--format", "splat", "--out", str(out)]) == 0
     frames = sorted(out.glob("frame_*.ply"))
     assert len(frames) == 3 and all(meshseq.is_splat_file(p) for p in frames)
-    track = read_track(frames, jobs=1)
+    track = read_track(frames, run=Run(jobs=1))
     assert 0.2 < track.centroid[0, 1] < 1.2        # the legs of the two-legged body
     assert abs(track.bbox_min[0, 1]) < 0.1         # the floor at the feet, floaters aside

@@ -16,9 +16,11 @@ from hypothesis import strategies as st
 
 from kinesync.errors import InputError
 from kinesync.geometry import yaw_matrix
-from kinesync.io.meshseq import FrameJob, run_jobs, translate_frame
+from kinesync.io.meshseq import translate_frame
 from kinesync.io.obj import read_obj_vertices, translate_obj
 from kinesync.io.ply import read_ply_vertices, translate_ply
+from kinesync.meshjobs import FrameJob, run_jobs
+from kinesync.run import Run
 
 YAW90 = math.pi / 2
 NUM_LINE = re.compile(rb"^(\s*vn?[ \t]+)(\S+)([ \t]+)(\S+)([ \t]+)(\S+)(.*)$", re.S)
@@ -429,7 +431,7 @@ def test_frame_job_with_turn(tmp_path: Path) -> None:
     for n_jobs in (1, 2):
         for f in out.iterdir():
             f.unlink()
-        run_jobs(jobs, n_jobs=n_jobs)
+        run_jobs(jobs, run=Run(jobs=n_jobs))
         for j in jobs:
             translate_frame(j.src, tmp_path / ("ref" + j.src.suffix), j.offset, j.yaw, j.up)
             assert j.dst.read_bytes() == (tmp_path / ("ref" + j.src.suffix)).read_bytes()

@@ -9,9 +9,11 @@ import numpy as np
 import plyfile
 import pytest
 
-from kinesync.io.meshseq import FrameJob, read_track, resolve_sequence, run_jobs
+from kinesync.io.meshseq import resolve_sequence
 from kinesync.io.obj import read_obj_vertices
 from kinesync.io.ply import read_ply_header, read_ply_vertices
+from kinesync.meshjobs import FrameJob, read_track, run_jobs
+from kinesync.run import Run
 from kinesync.tools.synth import PALETTE, synthesize_frames, write_sequence
 
 # a small stick figure (metres, +Y up): pelvis, chest, head, hands, knees, feet
@@ -149,14 +151,14 @@ def test_synthetic_video_through_step6(tmp_path: Path) -> None:
     displacements (spec, step 6 "Apply to the 3D video")."""
     frames = synthesize_frames(walk(4), PARENTS)
     paths = write_sequence(frames, tmp_path / "in", fmt="ply")
-    before = read_track(paths, jobs=1)
+    before = read_track(paths, run=Run(jobs=1))
     disp = np.array([[0.5 * k, 0.0, 0.25] for k in range(4)])
     out = tmp_path / "out"
     out.mkdir()
     run_jobs(
         [FrameJob(p, out / p.name, tuple(d)) for p, d in zip(paths, disp.tolist(), strict=True)],
-        n_jobs=2,
+        run=Run(jobs=2),
     )
-    after = read_track(sorted(out.glob("*.ply")), jobs=1)
+    after = read_track(sorted(out.glob("*.ply")), run=Run(jobs=1))
     np.testing.assert_allclose(after.centroid, before.centroid + disp, atol=1e-6)
     np.testing.assert_array_equal(after.n_vertices, before.n_vertices)

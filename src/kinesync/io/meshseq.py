@@ -1,20 +1,20 @@
 """Mesh sequences ("3D video"): one OBJ or PLY file per frame, topology free to change.
+Per-file functions only; what fans the frames out is :mod:`kinesync.meshjobs`.
 
 - :func:`resolve_sequence` turns a printf pattern (``capture/B/frame_%05d.obj``) or a glob
-  (``capture/B/*.ply``) into the ordered frame files.
-- :func:`read_track` reads only vertex positions, in parallel, and keeps per frame the
-  vertex centroid, bounding box and vertex count: the mesh performer's root track (spec,
-  "Terms: Root": the centroid of all vertices, or the bounding-box centre); its
-  :class:`MeshSequence` holds the frame files with what the read learnt of each (where an
-  OBJ's vertex text ends, its ``mtllib`` lines, size and mtime, the BLAKE3 of its bytes).
-- :func:`write_frames` applies step 6 ("Apply to the 3D video") to a :class:`MeshSequence`:
-  frame i is moved rigidly by its transform (:class:`FrameJob`), losslessly (only vertex
-  positions change, see :mod:`kinesync.io.obj` and :mod:`kinesync.io.ply`), in parallel,
-  streaming, each output written atomically (:func:`run_jobs`), and the files the frames
-  refer to are placed beside them (:func:`copy_sidecars`).
+  (``capture/B/*.ply``) into the ordered frame files; :func:`check_sequence` checks each.
+- :func:`frame_stats` reads one frame's vertex positions only and keeps its vertex
+  centroid, bounding box and vertex count (the mesh performer's root track, spec, "Terms:
+  Root": the centroid of all vertices, or the bounding-box centre); :func:`track_of` makes
+  the :class:`MeshTrack` of a sequence from them, its :class:`MeshSequence` holding the frame
+  files with what the read learnt of each (where an OBJ's vertex text ends, its ``mtllib``
+  lines, size and mtime, the BLAKE3 of its bytes).
+- step 6 ("Apply to the 3D video") of one frame is :func:`kinesync.io.mesh.translate_frame`
+  (only vertex positions change, see :mod:`kinesync.io.obj` and :mod:`kinesync.io.ply`);
+  :func:`obj_mtllibs`, :func:`safe_rel` and :func:`place_file` are what placing the files a
+  frame refers to beside it takes.
 
-The fan-out is :func:`kinesync.parallel.map_jobs` (threads, an executor or a Dask cluster);
-everything here is in FILE units; converting to metres is the caller's business.
+Everything here is in FILE units; converting to metres is the caller's business.
 """
 
 from __future__ import annotations
@@ -24,38 +24,38 @@ import glob
 import os
 import re
 import shutil
-import warnings
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from kinesync.errors import InputError, KinesyncError, OutputError
+from kinesync.errors import InputError, OutputError
 from kinesync.io.files import Tail, check_input
 from kinesync.io.mesh import MESH_SUFFIXES, mesh_format, read_vertices, translate_frame
-from kinesync.io.mtl import mtl_textures, mtllib_refs
+from kinesync.io.mtl import mtllib_refs
 from kinesync.io.obj import obj_has_vertices
 from kinesync.io.ply import check_ply, read_ply_header
 
 __all__ = [
-    "FrameJob",
     "MeshSequence",
     "MeshTrack",
+    "check_kinds",
     "check_output_dir",
     "check_sequence",
-    "copy_sidecars",
+    "frame_kind",
+    "frame_stats",
     "mesh_format",
-    "read_track",
+    "obj_mtllibs",
+    "place_file",
     "resolve_sequence",
-    "run_jobs",
+    "safe_rel",
+    "track_of",
     "translate_frame",
-    "write_frames",
 ]
 
 _PRINTF = re.compile(r"%(0?)(\d*)d")
 _GLOB_CHARS = set("*?[")
-Progress = Callable[[int], None]
 
 
 # ---------------------------------------------------------------- sequences
@@ -402,7 +402,7 @@ class MeshTrack:
         return 0.5 * (self.bbox_min + self.bbox_max)
 
 
-def _frame_kind(path: Path) -> str:
+def frame_kind(path: Path) -> str:
     """The frame's kind of :data:`kinesync.pool.MEM_PER_FRAME_BYTE` ("obj", "ply" binary,
     "ply_ascii")."""
     if mesh_format(path) != "ply":
@@ -419,7 +419,11 @@ Stats = tuple[np.ndarray, np.ndarray, np.ndarray, int, "Tail | None", "str | Non
 Kind = str
 
 
-def _frame_stats(path: Path, splat: bool | None = None) -> tuple[Stats, Kind]:
+def frame_stats(path: Path, splat: bool | None = None) -> tuple[Stats, Kind]:
+    """One frame's root-track statistics (vertex centroid, bounding box, vertex count,
+    the OBJ's :class:`~kinesync.io.files.Tail` and BLAKE3, see :func:`_obj_stats`; a splat's
+    of its opaque splats) and its :data:`Kind`. InputError naming the frame for a
+    missing/unreadable file, a non-mesh, an empty mesh or a NaN/infinite vertex."""
     with np.errstate(all="ignore"):  # a NaN is reported as an InputError, not a warning
         return _stats(path, splat)
 
@@ -552,48 +556,14 @@ def _obj_stats(path: Path) -> Stats:
         np.asarray(s.max, np.float64), int(s.count), tail, frame_digest(data)
 
 
-def read_track(
-    paths: Sequence[Path],
-    *,
-    splat: bool | None = None,
-    jobs: int | None = None,
-    progress: Progress | None = None,
-    executor: object | None = None,
-) -> MeshTrack:
-    """Read every frame's vertex positions (never faces) and return its centroid, bounding
-    box and vertex count, and the :class:`MeshSequence` (for OBJ frames: where the vertex
-    text ends, the ``mtllib`` lines, the BLAKE3 of the frame's bytes). Parallel over frames
-    (:func:`kinesync.parallel.map_jobs`) with ``jobs`` threads (default: all cores, fewer
-    when the frames are too big for the memory, :func:`kinesync.pool.frame_pool_size`; 1: no
-    pool): the parse runs in numba kernels that release the GIL, so threads scale like
-    processes without each worker paying for numba's start-up. Or on ``executor`` (a
-    ``concurrent.futures.Executor``, or a Dask ``distributed.Client``: batches of frames as
-    cluster tasks). ``progress(k)`` is called with the number of frames read so far.
-    InputError naming the frame for a missing/unreadable file, a non-mesh, an empty mesh or
-    a NaN/infinite vertex.
-
-    A 3D Gaussian splat frame (``splat``: the scene's word, None: recognised by its
-    properties) has the opacity-weighted centroid and the bounding box of its opaque
-    splats (:func:`kinesync.io.splat.splat_stats`): nearly transparent floaters decide
-    neither its lowest point nor the airborne test."""
-    import functools
-
-    from kinesync import parallel, pool
-
+def track_of(paths: Sequence[Path], stats: Sequence[tuple[Stats, Kind]],
+             splat: bool | None = None) -> MeshTrack:
+    """The :class:`MeshTrack` of frames ``paths`` from each one's :func:`frame_stats`
+    (``splat``: the scene's word, kept in the sequence); InputError naming the first frame
+    of another kind than the first (:func:`check_kinds`)."""
     paths = tuple(Path(p) for p in paths)
-    if not paths:
-        raise InputError("the mesh sequence is empty")
-
-    def size(n: int | None) -> int:
-        return pool.frame_pool_size(paths, requested=n, frame_kind=_frame_kind)
-
-    if executor is None:   # the frames fit this machine's memory, one at least
-        pool.check_memory(paths, frame_kind=_frame_kind)
-    stats = _frame_stats if splat is None else functools.partial(_frame_stats, splat=splat)
-    results = parallel.map_jobs(stats, paths, jobs=jobs, executor=executor,
-                                size=size, progress=progress, what="frames")
-    check_kinds(paths, [k for _, k in results])
-    c, lo, hi, nv, tails, digests = zip(*(r for r, _ in results), strict=True)
+    check_kinds(paths, [k for _, k in stats])
+    c, lo, hi, nv, tails, digests = zip(*(r for r, _ in stats), strict=True)
     return MeshTrack(
         sequence=MeshSequence(paths, tuple(tails), tuple(digests), splat),
         centroid=np.array(c, dtype=np.float64),
@@ -603,138 +573,9 @@ def read_track(
     )
 
 
-# ---------------------------------------------------------------- step 6: frame jobs
-
-
-@dataclass(frozen=True)
-class FrameJob:
-    """Write ``src`` moved by ``offset`` (FILE units, added to every vertex position) to
-    ``dst``: a pure, picklable unit of work (step 6, "Apply to the 3D video"). ``yaw``
-    (radians) != 0 first turns the frame about axis ``up`` (0, 1, 2) through the file's
-    origin: p' = geometry.yaw_matrix(yaw, up) @ p + offset (see :func:`translate_frame`)."""
-
-    src: Path
-    dst: Path
-    offset: tuple[float, float, float]
-    yaw: float = 0.0
-    up: int = 1
-    tail: Tail | None = None  # from the root-track read: the bytes it may copy unread
-    splat: bool | None = None  # a 3D Gaussian splat frame (None: by its properties)
-
-
-def _run_job(job: FrameJob) -> None:
-    try:
-        with np.errstate(all="ignore"):  # bad values are InputErrors, not numpy warnings
-            translate_frame(job.src, job.dst, job.offset, job.yaw, job.up, tail=job.tail,
-                            splat=job.splat)
-    except KinesyncError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - any other failure names the frame
-        raise InputError(
-            f"cannot translate the frame ({type(exc).__name__}: {exc})", file=job.src
-        ) from exc
-
-
-def _job_failed(job: FrameJob, exc: Exception) -> None:
-    """A job that failed outside :func:`_run_job` (its worker, the executor): the error
-    names the source frame."""
-    if isinstance(exc, KinesyncError):
-        raise exc
-    raise InputError(f"translating the frame failed ({type(exc).__name__}: {exc})",
-                     file=job.src) from exc
-
-
-def _job_dst(job: FrameJob) -> Path:
-    return Path(job.dst)
-
-
-def run_jobs(
-    jobs: Sequence[FrameJob],
-    *,
-    n_jobs: int | None = None,
-    executor: object | None = None,
-    progress: Progress | None = None,
-) -> None:
-    """Run :func:`translate_frame` for every job (step 6, "Apply to the 3D video") through
-    :func:`kinesync.parallel.map_jobs`.
-
-    - default: ``n_jobs`` threads (None: ``os.cpu_count()``, fewer when the frames are too
-      big for the memory, :func:`kinesync.pool.frame_pool_size`; the rewrite runs in numba
-      kernels and file I/O that release the GIL, so threads use every core without each
-      worker process paying numba's start-up); ``n_jobs=1``: in this process, no pool;
-    - ``executor``: any ``concurrent.futures.Executor`` (not shut down here), or a Dask
-      ``distributed.Client``: the jobs then run in batches as cluster tasks. Jobs are small
-      and picklable; the source frames must be readable and the output folder writable from
-      the workers;
-    - streaming: at most ``2 x workers`` jobs are in flight, so memory stays a few frames;
-    - every ``dst`` is written atomically; ``progress(k)`` gets the number of frames done;
-    - the first failure cancels the jobs not yet started and is raised: InputError naming the
-      source frame (OutputError when the output could not be written). Two jobs writing the
-      same file, or a job writing over an input frame, is an OutputError before anything runs.
-    """
-    jobs = list(jobs)
-    for j in jobs:
-        if not isinstance(j, FrameJob):
-            raise TypeError(f"run_jobs expects FrameJob items, got {type(j).__name__}")
-    if not jobs:
-        return
-    dsts = [os.path.abspath(j.dst) for j in jobs]
-    if len(set(dsts)) != len(dsts):
-        dup = next(d for d in dsts if dsts.count(d) > 1)
-        raise OutputError(f"{dup}: two frame jobs write the same output file")
-    srcs = {os.path.abspath(j.src) for j in jobs}
-    clash = next((d for d in dsts if d in srcs), None)
-    if clash:
-        raise OutputError(f"{clash}: a frame job would overwrite an input frame")
-    from kinesync import parallel, pool
-
-    turned = any(j.yaw != 0.0 for j in jobs)
-
-    def size(n: int | None) -> int:
-        return pool.frame_pool_size([j.src for j in jobs], requested=n, turned=turned,
-                                    frame_kind=_frame_kind)
-
-    if executor is None:
-        pool.check_memory([j.src for j in jobs], turned=turned, frame_kind=_frame_kind)
-    parallel.map_jobs(_run_job, jobs, jobs=n_jobs, executor=executor, size=size,
-                      progress=progress, on_error=_job_failed, what="frames", writes=_job_dst)
-
-
-def write_frames(
-    sequence: MeshSequence,
-    frames: Sequence[int] | np.ndarray,
-    dst_dir: Path,
-    offsets: Sequence[Sequence[float]] | np.ndarray,
-    yaws: Sequence[float] | np.ndarray | float = 0.0,
-    *,
-    up: int = 1,
-    jobs: int | None = None,
-    executor: object | None = None,
-    progress: Progress | None = None,
-) -> list[Path]:
-    """Step 6 ("Apply to the 3D video") for ``frames`` (indices) of ``sequence``: frame
-    ``frames[k]`` turned by ``yaws[k]`` (radians, about axis ``up`` through the file's
-    origin; one number: every frame) and moved by ``offsets[k]`` (FILE units), written into
-    ``dst_dir`` under its source file name (:func:`run_jobs`: ``jobs``, ``executor``,
-    ``progress``); what the root-track read learnt of each frame spares reading it again.
-    Then the files the frames refer to are placed beside them (:func:`copy_sidecars`).
-    Returns the frame files written, in ``frames`` order."""
-    dst_dir = Path(dst_dir)
-    idx = [int(f) for f in frames]
-    offs = np.asarray(offsets, dtype=np.float64).reshape(len(idx), 3)
-    turn = np.broadcast_to(np.asarray(yaws, dtype=np.float64), (len(idx),))
-    job_list = [FrameJob(src=sequence.paths[f], dst=dst_dir / sequence.paths[f].name,
-                         offset=(float(o[0]), float(o[1]), float(o[2])), yaw=float(y), up=up,
-                         tail=sequence.tails[f], splat=sequence.splat)
-                for f, o, y in zip(idx, offs, turn, strict=True)]
-    run_jobs(job_list, n_jobs=jobs, executor=executor, progress=progress)
-    copy_sidecars(sequence.frames(idx), dst_dir)
-    return [j.dst for j in job_list]
-
-
 # ---------------------------------------------------------------- sidecar files
 
-def _obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
+def obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
     """The .mtl files an OBJ frame names on its ``mtllib`` lines (from ``tail`` when the
     root-track read gathered them and the file is unchanged since, else by a scan)."""
     if tail is not None and tail.mtllibs is not None:
@@ -758,17 +599,16 @@ def _obj_mtllibs(path: Path, tail: Tail | None = None) -> list[str]:
     return mtllib_refs(path.parent, texts)
 
 
-def _obj_mtllibs_of(frame: tuple[Path, Tail | None]) -> list[str]:
-    return _obj_mtllibs(*frame)
-
-
-def _safe_rel(ref: str) -> bool:
+def safe_rel(ref: str) -> bool:
+    """Whether a frame's reference to a file is relative and stays in its folder (no
+    ``..``): the only kind placed beside the output."""
     p = Path(ref.replace("\\", "/"))
     return not p.is_absolute() and ".." not in p.parts
 
 
-def _place(src: Path, dst: Path) -> bool:
-    """Hard-link (or copy) ``src`` to ``dst``; False when dst already is that file."""
+def place_file(src: Path, dst: Path) -> bool:
+    """Hard-link (or copy) ``src`` to ``dst``; False when dst already is that file
+    (OutputError when a different file of that name is there)."""
     if dst.exists():
         if os.path.samefile(src, dst) or filecmp.cmp(src, dst, shallow=False):
             return False
@@ -779,61 +619,3 @@ def _place(src: Path, dst: Path) -> bool:
     except OSError:
         shutil.copy2(src, dst)
     return True
-
-
-def copy_sidecars(frames: MeshSequence | Iterable[Path], dst_dir: Path) -> list[Path]:
-    """Copy (hard-link where possible) the files the frames refer to beside the output:
-    OBJ ``mtllib`` .mtl files and the textures those reference (``map_Kd`` etc., options
-    skipped, :mod:`kinesync.io.mtl`); PLY textures named in ``comment TextureFile x.png``.
-    Relative paths are kept (the translated frames are assumed to be written directly into
-    ``dst_dir``, as their sources sit in their folder). Absolute references are left alone
-    (they still resolve); references with ``..`` or to missing files are skipped with a
-    warning. ``frames``: the source frame files, or a :class:`MeshSequence` (an OBJ frame's
-    ``mtllib`` lines as the root-track read found them: it is not scanned again while
-    unchanged). Returns the files placed in ``dst_dir``."""
-    dst_dir = Path(dst_dir)
-    placed: list[Path] = []
-    seen: set[tuple[Path, Path]] = set()
-
-    def take(src: Path, ref: str, dst_base: Path, owner: Path) -> Path | None:
-        if not _safe_rel(ref):
-            if not Path(ref).is_absolute():
-                warnings.warn(
-                    f"{owner}: {ref!r} points outside its folder; not copied", stacklevel=3
-                )
-            return None
-        ref_path = Path(ref.replace("\\", "/"))
-        s = src / ref_path
-        d = dst_base / ref_path
-        real = Path(os.path.realpath(s))  # never raises on a symlink loop
-        if (real, d) in seen:
-            return d
-        seen.add((real, d))
-        if not s.is_file():
-            warnings.warn(f"{owner}: referenced file {ref!r} not found; not copied", stacklevel=3)
-            return None
-        if _place(s, d):
-            placed.append(d)
-        return d
-
-    from kinesync import parallel
-
-    seq = frames if isinstance(frames, MeshSequence) else MeshSequence(tuple(frames))
-    paths = list(seq.paths)
-    objs = [(p, t) for p, t in zip(paths, seq.tails, strict=True) if mesh_format(p) == "obj"]
-    # mtllib lines: as the root-track read found them, else a scan of the frame (threads)
-    libs = dict(zip((p for p, _t in objs), parallel.map_jobs(_obj_mtllibs_of, objs,
-                                                            what="sidecars"), strict=True))
-    for p in paths:
-        if p in libs:
-            for ref in libs[p]:
-                d = take(p.parent, ref, dst_dir, p)
-                if d is None:
-                    continue
-                mtl_src = p.parent / Path(ref.replace("\\", "/"))
-                for tex in mtl_textures(mtl_src):
-                    take(mtl_src.parent, tex, d.parent, mtl_src)
-        else:
-            for ref in read_ply_header(p).texture_files:
-                take(p.parent, ref, dst_dir, p)
-    return placed

@@ -140,6 +140,7 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
             progress(run, sum(r is not None for r in runs), len(runs))
 
     from ..parallel import map_jobs
+    from ..run import Run
 
     items: list[tuple[Path | str, Path | str]] = list(zip(paths, dsts, strict=True))
     if client is not None:
@@ -152,7 +153,7 @@ def run_batch(scenes: Sequence[str | Path], out: str | Path, *, jobs: int | None
     # scenes one after another here: each one's frames in a pool
     alone = client is None and n <= 1
     one = functools.partial(_run_item, jobs=None if alone else 1, **kw)
-    map_jobs(one, items, jobs=n, executor=client, processes=True, batch=1, what="scenes",
+    map_jobs(one, items, Run(jobs=n, executor=client), processes=True, batch=1, what="scenes",
              on_done=record, on_error=functools.partial(_item_failed, client is not None))
     done = [r for r in runs if r is not None]
     doc = {"out": str(out.resolve()), "scenes": [asdict(r) for r in done],

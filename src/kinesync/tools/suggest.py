@@ -1010,7 +1010,9 @@ def new_scene_tables(paths: list[Path], out_dir: Path, *, names: list[str] | Non
             row["fps"] = fps
             height = None
             if given is None:
-                track = meshseq.read_track(frames[:1])
+                from ..meshjobs import read_track
+
+                track = read_track(frames[:1])
                 ax = {"y": 1, "z": 2}[up or guessed_up or "y"]
                 height = float((track.bbox_max - track.bbox_min)[0, ax])
         if given is None:
