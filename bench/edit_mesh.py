@@ -66,8 +66,6 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "bench"))
 
 import against  # noqa: E402
-from kinesync.meshjobs import read_track  # noqa: E402
-from kinesync.run import Run  # noqa: E402
 from kinesync.tools.scene_file import Performer, relations_at, write_scene  # noqa: E402
 from mesh_rewrite import sphere  # noqa: E402
 
@@ -150,6 +148,10 @@ def timed(fn) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # imported here: bench/studio_compose.py imports this module for its scenes, on any tree
+    from kinesync.meshjobs import read_track
+    from kinesync.run import Run
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=48)
     ap.add_argument("--vertices", type=int, default=100_000)

@@ -54,8 +54,6 @@ if "--src" in sys.argv:  # time another checkout's kernels (before/after in one 
 sys.path.insert(0, str(_SRC))
 
 from kinesync.io import obj as obj_mod  # noqa: E402
-from kinesync.meshjobs import FrameJob, read_track, run_jobs  # noqa: E402
-from kinesync.run import Run  # noqa: E402
 
 DISTINCT = 8  # distinct vertex blocks written in rotation (keeps generation fast)
 
@@ -277,6 +275,11 @@ def micro(n_vertices: int, repeat: int, tmp: str | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # imported here: bench/edit_mesh.py and bench/studio_compose.py import this module for
+    # its frames (sphere), on any tree
+    from kinesync.meshjobs import FrameJob, read_track, run_jobs
+    from kinesync.run import Run
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--vertices", type=int, default=100_000)
