@@ -134,7 +134,7 @@ def test_a_flight_is_untouched(demo_composed) -> None:
     flight = np.zeros(n, dtype=bool)
     flight[40:71] = True
     p = SimpleNamespace(take=SimpleNamespace(n_frames=n, fps=fps), flight=flight)
-    edit = Edit(ft, np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)))
+    edit = Edit(ft, np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
     x = (np.random.default_rng(4).standard_normal(int(n / fps * RATE)) * 0.1).astype(np.float32)
     y = sound.retime(edit, p, track("C", x), 0, float(ft[-1]))[:, 0]
     o0, o1 = int(ft[40] * RATE), int(ft[70] * RATE)
@@ -149,7 +149,7 @@ def test_silent_where_the_performer_does_not_play() -> None:
     fps, n = 30.0, 61
     ft = 1.0 + np.arange(n) / fps                  # plays from 1 s to 3 s
     p = SimpleNamespace(take=SimpleNamespace(n_frames=n, fps=fps), flight=np.zeros(n, bool))
-    edit = Edit(ft, np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)))
+    edit = Edit(ft, np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
     x = np.full(int(3 * RATE), 0.5, dtype=np.float32)   # the sound runs past the take
     y = sound.retime(edit, p, track("C", x), 0, 4.0)[:, 0]
     assert len(y) == sound.n_samples(4.0, RATE)

@@ -17,3 +17,27 @@ def test_sample_and_end():
 
 def test_output_times_include_end():
     assert timeline.output_times(1.0, 4.0) == pytest.approx([0, 0.25, 0.5, 0.75, 1.0])
+
+
+@pytest.mark.parametrize("up", [1, 2])
+@pytest.mark.parametrize("varying", [False, True])
+def test_the_displacement_is_a_view_of_the_transform(up: int, varying: bool) -> None:
+    """An Edit stores the rigid transform; its displacement is R_up(yaw) source_root +
+    shift - root on the ground (vertical 0), as compose's transform of a displacement D
+    gives D back."""
+    from kinesync.geometry import yaw_matrices, yaw_matrix
+
+    rng = np.random.default_rng(3)
+    n = 40
+    src = rng.normal(size=(n, 3))
+    root = src @ yaw_matrix(0.4, up).T + np.array([1.0, 0.2, -0.5])   # the placed take
+    want = rng.normal(size=(n, 3))
+    want[:, up] = 0.0
+    yaw = 0.4 + (np.linspace(0.0, 0.3, n) if varying else np.zeros(n))
+    turned = np.einsum("nij,nj->ni", yaw_matrices(yaw, up), src)
+    e = timeline.Edit(np.arange(n) / 30.0, yaw, root + want - turned, src, root, up)
+    assert (e.constant_yaw is None) == varying
+    assert np.abs(e.displacement - want).max() < 1e-12
+    assert np.all(e.displacement[:, up] == 0.0)
+    assert np.abs(e.world_root - (root + want)).max() < 1e-12
+    assert e.displacement is e.displacement   # derived once

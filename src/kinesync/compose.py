@@ -475,18 +475,27 @@ def frame_transforms(take: Take, displacement: np.ndarray, loaded: Take,
     if take.yaw_track is None:
         return np.full(n, yaw0), np.asarray(take.placement.translate, dtype=float) + displacement
     yaw = yaw0 + take.yaw_track[sel]
-    r0 = yaw_matrices(np.array([math.radians(source_place.yaw_deg)]), take.up)[0]
-    source_root = (loaded.root[sel] - np.asarray(source_place.translate, dtype=float)) @ r0
+    source_root = source_roots(loaded, source_place, sel)
     turned_root = np.einsum("nij,nj->ni", yaw_matrices(yaw, take.up), source_root)
     return yaw, take.root[sel] + displacement - turned_root
 
 
+def source_roots(loaded: Take, source_place: Placement,
+                 frames: slice | np.ndarray = slice(None)) -> np.ndarray:
+    """The roots of the take as read (input axes, metres): ``loaded``'s (placed by the
+    scene's ``source_place``) with that placement undone."""
+    r0 = yaw_matrices(np.array([math.radians(source_place.yaw_deg)]), loaded.up)[0]
+    return (loaded.root[frames] - np.asarray(source_place.translate, dtype=float)) @ r0
+
+
 def edit_of(take: Take, frame_times: np.ndarray, displacement: np.ndarray, loaded: Take,
             source_place: Placement) -> Edit:
-    """An :class:`Edit` of ``take``: its timing, its root displacement and the rigid
-    transform of each frame that follows from them (:func:`frame_transforms`)."""
+    """An :class:`Edit` of ``take``: its timing and the rigid transform of each frame that
+    moves its root by ``displacement`` (:func:`frame_transforms`; the edit's
+    ``displacement`` is that transform's view)."""
     yaw, shift = frame_transforms(take, displacement, loaded, source_place)
-    return Edit(frame_times, displacement, yaw, shift)
+    return Edit(frame_times, yaw, shift, source_roots(loaded, source_place), take.root,
+                take.up)
 
 
 def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.ndarray,
@@ -719,11 +728,10 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None, *,
         # the unedited scene: the take as loaded (the scene's `place`, no fitted turn) at
         # its original timing, moved by eq. 4's shift
         original = timing.original_frame_times(t.n_frames, t.fps)
-        before_disp = horizontal(loaded[i].root - t.root + before_shifts[i], up)
-        before = Edit(original, before_disp,
-                      np.full(t.n_frames, math.radians(spec_place.yaw_deg)),
+        before = Edit(original, np.full(t.n_frames, math.radians(spec_place.yaw_deg)),
                       np.broadcast_to(np.asarray(spec_place.translate, dtype=float)
-                                      + before_shifts[i], t.root.shape).copy())
+                                      + before_shifts[i], t.root.shape).copy(),
+                      source_roots(loaded[i], spec_place), t.root, up)
         baseline = None
         if t is not loaded[i]:   # naturalness is measured against the turned take
             baseline = edit_of(t, original, np.broadcast_to(shifts[i], t.root.shape).copy(),

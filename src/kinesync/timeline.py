@@ -1,7 +1,8 @@
 """The composed timeline: which source frame each performer shows at each output instant.
 
 An :class:`Edit` says, for every source frame of one performer, when it plays (output
-time, seconds) and how far its root moves (ground plane, metres). Sampling edits at the
+time, seconds) and the rigid transform that puts it in the world; how far its root moves
+(ground plane, metres) is a view of that transform. Sampling edits at the
 output rate gives the :class:`Timeline` that the writers, the metrics and the viewer use.
 Meshes of different topology cannot be interpolated, so a mesh performer shows the nearest
 source frame; skeletons and roots are interpolated at the fractional source frame.
@@ -10,26 +11,53 @@ source frame; skeletons and roots are interpolated at the fractional source fram
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+
+from .geometry import yaw_matrices, yaw_matrix
 
 
 @dataclass(frozen=True)
 class Edit:
     """One performer's composition, per source frame i: when it plays and where it stands.
 
-    ``frame_times`` (N,) output time of each source frame (increasing); ``displacement``
-    (N, 3) added to the take's root (vertical component 0: the method's ground-plane edit);
-    ``yaw`` (N,) radians and ``shift`` (N, 3) metres, the rigid transform that puts source
-    frame i in the world: a point ``x`` of the frame, in the input's axes and in metres,
-    lands at ``R_up(yaw[i]) @ x + shift[i]`` (a turn about the up axis through the input's
-    origin, then a shift). Every writer (BVH, mesh frames, USD, viewer, CSV) applies this
-    transform; none works a turn out again."""
+    ``frame_times`` (N,) output time of each source frame (increasing); ``yaw`` (N,)
+    radians and ``shift`` (N, 3) metres, the rigid transform that puts source frame i in
+    the world: a point ``x`` of the frame, in the input's axes and in metres, lands at
+    ``R_up(yaw[i]) @ x + shift[i]`` (a turn about the up axis ``up`` through the input's
+    origin, then a shift). The transform is the only edit stored; every writer (BVH, mesh
+    frames, USD, viewer, CSV) applies it, none works a turn out again. ``source_root``
+    (N, 3): each frame's root as read (input axes, metres, before any placement) and
+    ``root`` (N, 3): the take's root as placed (``Take.root``), the two the
+    :attr:`displacement` is derived from (references to the take's arrays, not copies)."""
 
     frame_times: np.ndarray
-    displacement: np.ndarray
     yaw: np.ndarray
     shift: np.ndarray
+    source_root: np.ndarray
+    root: np.ndarray
+    up: int = 1
+
+    @cached_property
+    def world_root(self) -> np.ndarray:
+        """(N, 3) each frame's root in the world: ``R_up(yaw) @ source_root + shift``."""
+        y = self.constant_yaw
+        if y is not None:
+            turned = self.source_root @ yaw_matrix(y, self.up).T
+        else:
+            turned = np.einsum("nij,nj->ni", yaw_matrices(self.yaw, self.up),
+                               self.source_root)
+        return turned + self.shift
+
+    @cached_property
+    def displacement(self) -> np.ndarray:
+        """(N, 3) how far the transform moves the take's root (:attr:`root`) on the
+        ground: :attr:`world_root` - :attr:`root`, vertical component 0 (the method's
+        ground-plane edit): a view of the transform, computed once."""
+        d = self.world_root - self.root
+        d[:, self.up] = 0.0
+        return d
 
     @property
     def duration(self) -> float:
