@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +26,7 @@ from .method import clearance, contacts, orientation, path, placement, timing
 from .method import events as evm
 from .method import relations as rel_m
 from .result import PerformerResult, Result
+from .run import Run
 from .scene import PerformerSpec, Placement, Relation, Scene
 from .take import Take, turned, turned_varying
 from .timeline import Edit
@@ -474,18 +475,27 @@ def frame_transforms(take: Take, displacement: np.ndarray, loaded: Take,
     if take.yaw_track is None:
         return np.full(n, yaw0), np.asarray(take.placement.translate, dtype=float) + displacement
     yaw = yaw0 + take.yaw_track[sel]
-    r0 = yaw_matrices(np.array([math.radians(source_place.yaw_deg)]), take.up)[0]
-    source_root = (loaded.root[sel] - np.asarray(source_place.translate, dtype=float)) @ r0
+    source_root = source_roots(loaded, source_place, sel)
     turned_root = np.einsum("nij,nj->ni", yaw_matrices(yaw, take.up), source_root)
     return yaw, take.root[sel] + displacement - turned_root
 
 
+def source_roots(loaded: Take, source_place: Placement,
+                 frames: slice | np.ndarray = slice(None)) -> np.ndarray:
+    """The roots of the take as read (input axes, metres): ``loaded``'s (placed by the
+    scene's ``source_place``) with that placement undone."""
+    r0 = yaw_matrices(np.array([math.radians(source_place.yaw_deg)]), loaded.up)[0]
+    return (loaded.root[frames] - np.asarray(source_place.translate, dtype=float)) @ r0
+
+
 def edit_of(take: Take, frame_times: np.ndarray, displacement: np.ndarray, loaded: Take,
             source_place: Placement) -> Edit:
-    """An :class:`Edit` of ``take``: its timing, its root displacement and the rigid
-    transform of each frame that follows from them (:func:`frame_transforms`)."""
+    """An :class:`Edit` of ``take``: its timing and the rigid transform of each frame that
+    moves its root by ``displacement`` (:func:`frame_transforms`; the edit's
+    ``displacement`` is that transform's view)."""
     yaw, shift = frame_transforms(take, displacement, loaded, source_place)
-    return Edit(frame_times, displacement, yaw, shift)
+    return Edit(frame_times, yaw, shift, source_roots(loaded, source_place), take.root,
+                take.up)
 
 
 def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.ndarray,
@@ -609,18 +619,15 @@ def before_event_times(scene: Scene, results: Sequence[PerformerResult]) -> np.n
     return np.array(out)
 
 
-class _Stopped(Exception):
-    """Raised in a take's progress callback when another performer's load failed."""
-
-
-def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | None,
-                ) -> list[Take]:
+def _load_takes(scene: Scene, run: Run) -> list[Take]:
     """Every performer's take, each take file read once however many performers play it
     (:func:`kinesync.take.source_key`), two at a time (the BVH parse, the forward
     kinematics and the mesh track run in numba kernels and file reads that release the
-    GIL), then placed per performer; the first performer's error, in scene order, is the
-    one raised, as soon as that performer fails: the other loads stop at their next
-    progress step (a mesh frame) instead of reading their whole take first."""
+    GIL; the mesh frames on ``run``), then placed per performer; the first performer's
+    error, in scene order, is the one raised, as soon as that performer fails: the other
+    loads stop at their next progress step (a mesh frame: ``run.stop``, set by the map of
+    the loads) instead of reading their whole take first. Each load's map of frames has a
+    stop of its own: its failure is its load's, which may not be the first in scene order."""
     import os
     import threading
 
@@ -629,16 +636,15 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
     from .take import placed_take, read_source, source_key
 
     check_files(scene)        # a missing file names its scene key
-    stop = threading.Event()  # set by the map when a load fails
+
+    def tick(msg: str) -> None:
+        run.check()           # set by a map of the run when a load fails
+        run.say(msg)
 
     def one(spec: PerformerSpec) -> object:
-        def tick(msg: str) -> None:
-            if stop.is_set():
-                raise _Stopped
-            say(msg)
-
         tick(f"loading {spec.name}")
-        return read_source(spec, scene.up, scene.base_dir, progress=tick, executor=executor)
+        each = dataclasses.replace(run, status=tick, stop=threading.Event())
+        return read_source(spec, scene.up, scene.base_dir, each)
 
     specs = list(scene.performers)
     keys = [source_key(s, scene.base_dir) for s in specs]
@@ -646,21 +652,22 @@ def _load_takes(scene: Scene, say: Callable[[str], None], executor: object | Non
     for i, k in enumerate(keys):
         first.setdefault(k, i)
     read = map_jobs(one, [specs[i] for i in first.values()],
-                    jobs=max(1, min(2, os.cpu_count() or 1)), stop=stop, what="takes")
+                    run.local(max(1, min(2, os.cpu_count() or 1))), what="takes")
     sources = dict(zip(first, read, strict=True))
     return [placed_take(s, sources[k], scene.up)  # type: ignore[arg-type]
             for s, k in zip(specs, keys, strict=True)]
 
 
-def compose(scene: Scene, takes: Sequence[Take] | None = None,
-            progress: Callable[[str], None] | None = None, *,
-            executor: object | None = None) -> Result:
+def compose(scene: Scene, takes: Sequence[Take] | None = None, *,
+            run: Run | None = None) -> Result:
     """Run the method on a scene (spec pipeline). ``takes`` may be given pre-loaded.
-    ``executor`` (a concurrent.futures Executor or a ``distributed.Client``) reads the mesh
-    root tracks (:func:`kinesync.io.meshseq.read_track`)."""
-    say = progress or (lambda _msg: None)
+    ``run`` (:class:`~kinesync.run.Run`, None: ``Run()``): its status gets a line per step,
+    its executor (a concurrent.futures Executor or a ``distributed.Client``) or its jobs
+    read the mesh root tracks (:func:`kinesync.meshjobs.read_track`)."""
+    run = Run() if run is None else run
+    say = run.say
     if takes is None:
-        takes = _load_takes(scene, say, executor)
+        takes = _load_takes(scene, run)
     up = scene.up
     events = scene.all_events
     knots = event_knots(scene, takes)       # each performer's events in source order
@@ -721,11 +728,10 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None,
         # the unedited scene: the take as loaded (the scene's `place`, no fitted turn) at
         # its original timing, moved by eq. 4's shift
         original = timing.original_frame_times(t.n_frames, t.fps)
-        before_disp = horizontal(loaded[i].root - t.root + before_shifts[i], up)
-        before = Edit(original, before_disp,
-                      np.full(t.n_frames, math.radians(spec_place.yaw_deg)),
+        before = Edit(original, np.full(t.n_frames, math.radians(spec_place.yaw_deg)),
                       np.broadcast_to(np.asarray(spec_place.translate, dtype=float)
-                                      + before_shifts[i], t.root.shape).copy())
+                                      + before_shifts[i], t.root.shape).copy(),
+                      source_roots(loaded[i], spec_place), t.root, up)
         baseline = None
         if t is not loaded[i]:   # naturalness is measured against the turned take
             baseline = edit_of(t, original, np.broadcast_to(shifts[i], t.root.shape).copy(),
