@@ -41,3 +41,25 @@ def test_the_displacement_is_a_view_of_the_transform(up: int, varying: bool) -> 
     assert np.all(e.displacement[:, up] == 0.0)
     assert np.abs(e.world_root - (root + want)).max() < 1e-12
     assert e.displacement is e.displacement   # derived once
+
+
+def test_the_core_reads_takes_through_protocols(demo_composed):
+    """A Take holds its skeleton and frames as take.Skeleton and take.Frames (the io
+    classes implement them): compose, its clearance and metrics read no io class."""
+    from kinesync.io.bvh import BvhTake
+    from kinesync.io.meshseq import MeshSequence
+    from kinesync.take import Frames, Skeleton
+
+    for p in demo_composed.performers:
+        if p.take.skeleton is not None:
+            sk = p.take.skeleton
+            assert isinstance(sk, BvhTake)
+            for name in ("path", "fps", "node_names", "positions", "n_frames", "root",
+                         "parents"):
+                assert hasattr(sk, name) and name in dir(Skeleton), name
+            assert len(sk.parents) == len(sk.node_names) and sk.parents[0] == -1
+            assert all(-1 <= q < j for j, q in enumerate(sk.parents))
+        if p.take.mesh is not None:
+            assert isinstance(p.take.mesh, MeshSequence)
+            assert all(hasattr(p.take.mesh, n) for n in ("paths", "splat", "known_digests"))
+            assert "paths" in dir(Frames)

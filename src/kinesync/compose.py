@@ -21,7 +21,7 @@ from . import limits
 from .errors import InputError
 from .evaluate import measure
 from .geometry import ground_axes, horizontal, yaw_matrices
-from .joints import ROOT, joint_index, parent_indices
+from .joints import ROOT, joint_index
 from .method import clearance, contacts, orientation, path, placement, timing
 from .method import events as evm
 from .method import relations as rel_m
@@ -510,7 +510,7 @@ def _bodies(take: Take, yaw: np.ndarray, shift: np.ndarray, displacement: np.nda
                                        take.up, params)
     sk = take.skeleton
     return clearance.skeleton_bodies(sk.positions[sel], sk.node_names,
-                                     parent_indices(sk.bvh.nodes), yaw[sel],
+                                     sk.parents, yaw[sel],
                                      shift[sel], take.up, params)
 
 
@@ -522,7 +522,7 @@ def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene,
         return clearance.Figure.of(_bodies(take, yaw, shift, np.zeros_like(take.root), scene),
                                    take.up)
     sk = take.skeleton
-    return clearance.skeleton_figure(sk.positions, sk.node_names, parent_indices(sk.bvh.nodes),
+    return clearance.skeleton_figure(sk.positions, sk.node_names, sk.parents,
                                      yaw, shift, take.up, scene.clearance,
                                      reach=None if reach is None else reach(take),
                                      joints=None if reach is None else reach.joints(take))
@@ -542,7 +542,7 @@ class _Reaches:
         assert sk is not None
         got = self.by_skeleton.get(id(sk))
         if got is None:
-            parents = parent_indices(sk.bvh.nodes)
+            parents = sk.parents
             got = (sk, clearance.skeleton_reach(sk.positions, sk.node_names, parents, take.up,
                                                 self.scene.clearance),
                    clearance.skeleton_joints(sk.positions, sk.node_names, parents,
@@ -601,7 +601,7 @@ def _measured_figure(take: Take, edit: Edit, scene: Scene, frames: np.ndarray,
     every = len(frames) == take.n_frames     # no copy of the take's arrays for all of them
     pick = (lambda a: a) if every else (lambda a: a[frames])
     return clearance.skeleton_figure(pick(sk.positions), sk.node_names,
-                                     parent_indices(sk.bvh.nodes), pick(edit.yaw),
+                                     sk.parents, pick(edit.yaw),
                                      pick(edit.shift), scene.up, scene.clearance,
                                      reach=None if reach is None else pick(reach(take)),
                                      joints=None if reach is None else pick(reach.joints(take)))

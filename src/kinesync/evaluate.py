@@ -103,7 +103,6 @@ def reference_clearance(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     scene's capsules (eq. 18, :mod:`kinesync.method.clearance`): of any capsules, and of
     the torsos alone (metres; negative: overlapping)."""
     from .io.bvh import read_bvh
-    from .joints import parent_indices
     from .method import clearance as cl
 
     assert scene.reference is not None
@@ -111,7 +110,7 @@ def reference_clearance(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     for spec in scene.performers[:2]:
         t = read_bvh(scene.reference[spec.name], metres_per_unit=spec.metres_per_unit)
         n = t.n_frames
-        bodies.append(cl.skeleton_bodies(t.positions, t.node_names, parent_indices(t.bvh.nodes),
+        bodies.append(cl.skeleton_bodies(t.positions, t.node_names, t.parents,
                                          np.zeros(n), np.zeros((n, 3)), scene.up,
                                          scene.clearance))
     return (cl.clearance(bodies[0], bodies[1])[0],

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import meshjobs
+from .io.meshseq import MeshSequence
 
 if TYPE_CHECKING:
     from .result import PerformerResult
@@ -52,6 +53,10 @@ def write_mesh_frames(dst: Path, p: PerformerResult, shown: np.ndarray,
         if run is not None:
             run.tick(f"meshes of {t.name}", done, total)
 
-    meshjobs.write_frames(t.mesh, frames, dst, offsets, p.after.yaw[frames], up=t.up,
+    # the io record of the frames (what reading the root track learnt of each: where its
+    # positions end, its digest) when the take has one; any other Frames is read afresh
+    seq = t.mesh if isinstance(t.mesh, MeshSequence) else MeshSequence(t.mesh.paths,
+                                                                        splat=t.mesh.splat)
+    meshjobs.write_frames(seq, frames, dst, offsets, p.after.yaw[frames], up=t.up,
                           run=run, progress=tick)
     return frames, offsets * mpu

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -25,6 +25,38 @@ if TYPE_CHECKING:
     from .io.bvh import BvhTake
     from .io.meshseq import MeshSequence
     from .run import Run
+
+
+class Skeleton(Protocol):
+    """What the core reads of a take's skeleton (:class:`kinesync.io.bvh.BvhTake`
+    implements it; the BVH writer and the USD stage, at the edges, read the file's
+    hierarchy from the io class itself): every node's world position per frame."""
+
+    @property
+    def path(self) -> Path: ...
+    @property
+    def fps(self) -> float: ...
+    @property
+    def node_names(self) -> tuple[str, ...]: ...
+    @property
+    def positions(self) -> np.ndarray: ...     # (N, J, 3) metres, the file's axes
+    @property
+    def n_frames(self) -> int: ...
+    @property
+    def root(self) -> np.ndarray: ...          # (N, 3)
+    @property
+    def parents(self) -> tuple[int, ...]: ...  # each node's parent (-1: the root)
+
+
+class Frames(Protocol):
+    """What the core reads of a take's per-frame files (a mesh or splat sequence:
+    :class:`kinesync.io.meshseq.MeshSequence` implements it)."""
+
+    @property
+    def paths(self) -> tuple[Path, ...]: ...
+    @property
+    def splat(self) -> bool | None: ...
+    def known_digests(self) -> dict[str, str]: ...
 
 
 @dataclass(frozen=True)
@@ -44,8 +76,8 @@ class Take:
     up: int
     feet: np.ndarray | None = None
     foot_names: tuple[str, ...] = ()
-    skeleton: BvhTake | None = None       # when the performer has a BVH
-    mesh: MeshSequence | None = None      # the frame files (and what their read learnt)
+    skeleton: Skeleton | None = None      # when the performer has a BVH
+    mesh: Frames | None = None            # the frame files (and what their read learnt)
     metres_per_unit: float = 1.0
     floor: float | None = None
     yaw_track: np.ndarray | None = None   # (N,) added yaw per frame, radians (varying turn)

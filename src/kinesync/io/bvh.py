@@ -22,6 +22,7 @@ import warnings
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -141,6 +142,13 @@ class BvhTake:
     def root(self) -> np.ndarray:
         """(N, 3) world position of the root joint, metres."""
         return self.positions[:, 0, :]
+
+    @cached_property
+    def parents(self) -> tuple[int, ...]:
+        """The index of each node's parent in :attr:`node_names` (-1 for the root)."""
+        index = {id(nd): i for i, nd in enumerate(self.bvh.nodes)}
+        return tuple(-1 if nd.parent is None else index[id(nd.parent)]
+                     for nd in self.bvh.nodes)
 
 
 # ------------------------------------------------------------------------------------------
