@@ -30,12 +30,11 @@ def walker(n: int, fps: float, start, velocity, name: str, keyframes, seed: int 
     return Take(
         name=name,
         fps=fps,
-        root=root,
-        bottom=feet[:, :, 1].min(axis=1),
+        source_root=root,
         keyframes=np.asarray(keyframes),
-        placement=Placement(),
+        place=Placement(),
         up=UP,
-        feet=feet,
+        source_feet=feet,
         foot_names=("l", "r"),
     )
 
@@ -107,8 +106,9 @@ def test_global_translation_moves_output_by_same_vector(sx, sz, sy):
     a, b, rel = pair()
     res = compose(make_scene([a, b], rel), takes=[a, b])
     s = np.array([sx, sy, sz])
-    a2 = dataclasses.replace(a, root=a.root + s, feet=a.feet + s, bottom=a.bottom + sy)
-    b2 = dataclasses.replace(b, root=b.root + s, feet=b.feet + s, bottom=b.bottom + sy)
+    a2 = dataclasses.replace(a, source_root=a.source_root + s, source_feet=a.source_feet + s)
+    b2 = dataclasses.replace(b, source_root=b.source_root + s, source_feet=b.source_feet + s)
+    assert a2.bottom == pytest.approx(a.bottom + sy)   # the lowest point follows the feet
     res2 = compose(make_scene([a2, b2], rel), takes=[a2, b2])
     for p, p2 in zip(res.performers, res2.performers, strict=True):
         assert p2.edited_root == pytest.approx(p.edited_root + s, abs=1e-8)
@@ -172,7 +172,8 @@ def test_z_up_scene_equals_y_up_with_axes_swapped():
     sw = [0, 2, 1]
 
     def swap(t):
-        return dataclasses.replace(t, root=t.root[:, sw], feet=t.feet[:, :, sw], up=2)
+        return dataclasses.replace(t, source_root=t.source_root[:, sw],
+                                   source_feet=t.source_feet[:, :, sw], up=2)
 
     a2, b2 = swap(a), swap(b)
     scene_z = dataclasses.replace(make_scene([a2, b2], rel[:, sw]), up=2)

@@ -137,7 +137,8 @@ def test_translating_the_whole_input_translates_the_output_with_events():
            Event(at=(("C", 50), ("D", 100)), relations=(offset("C", "D", [0.8, 0, 0]),)),
            Event(at=(("B", 200), ("C", 200)), relations=(offset("B", "C", [1.0, 0, -0.2]),))]
     s = np.array([3.0, 0.0, -7.0])
-    moved = [dataclasses.replace(t, root=t.root + s, feet=t.feet + s) for t in takes]
+    moved = [dataclasses.replace(t, source_root=t.source_root + s,
+                                 source_feet=t.source_feet + s) for t in takes]
     r0 = compose(events_scene(takes, evs), takes=takes)
     r1 = compose(events_scene(moved, evs), takes=moved)
     for p0, p1 in zip(r0.performers, r1.performers, strict=True):

@@ -482,10 +482,10 @@ def frame_transforms(take: Take, displacement: np.ndarray, loaded: Take,
 
 def source_roots(loaded: Take, source_place: Placement,
                  frames: slice | np.ndarray = slice(None)) -> np.ndarray:
-    """The roots of the take as read (input axes, metres): ``loaded``'s (placed by the
-    scene's ``source_place``) with that placement undone."""
-    r0 = yaw_matrices(np.array([math.radians(source_place.yaw_deg)]), loaded.up)[0]
-    return (loaded.root[frames] - np.asarray(source_place.translate, dtype=float)) @ r0
+    """The roots of the take as read (input axes, metres): what the take holds
+    (:attr:`kinesync.take.Take.source_root`; ``source_place`` is the placement it is
+    under, kept for the callers' symmetry with :func:`frame_transforms`)."""
+    return loaded.source_root[frames]
 
 
 def edit_of(take: Take, frame_times: np.ndarray, displacement: np.ndarray, loaded: Take,

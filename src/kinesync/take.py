@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
@@ -60,32 +61,111 @@ class Frames(Protocol):
 
 
 @dataclass(frozen=True)
+class Rigid:
+    """A turn of the whole take by ``yaw_rad`` about the up axis through the origin, then
+    ``shift`` on the ground plane (metres): the orientation fit's rigid turn."""
+
+    yaw_rad: float
+    shift: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Varying:
+    """A slowly varying turn (beyond the paper): one angle (radians) per source frame of
+    ``frames``, interpolated between them; each root step turns by its frame's yaw (speeds
+    kept) and each frame's body about its root (:func:`turned_varying`)."""
+
+    keyframe_yaw: tuple[float, ...]
+    frames: tuple[int, ...]
+
+
+@dataclass(frozen=True)
 class Take:
-    """One performer: ``root`` (N, 3) and ``feet`` (N, F, 3) world positions in metres after
-    the initial placement; ``bottom`` (N,) the height of the lowest point of each frame
-    (lowest foot, or the mesh's bounding-box bottom); ``keyframes`` (m,) the source frames
-    of its knots: its events in source order (the shared keyframes, or its [[events]]),
-    ``event_of`` (m,) the scene event of each (:attr:`kinesync.scene.Scene.all_events`)."""
+    """One performer, in source coordinates with its placement beside it.
+
+    Stored as read (input axes, metres): ``source_root`` (N, 3), ``source_feet`` (N, F, 3)
+    of a skeleton, ``source_bottom`` (N,) the lowest point of each mesh frame (None for a
+    skeleton: its feet give it); ``place`` the scene's placement (paper Fig. 2) and
+    ``turns`` the orientation fit's turns after it, in order (:class:`Rigid`,
+    :class:`Varying`). The world views are derived from them, once: ``root``, ``feet``,
+    ``bottom`` (the lowest point after the scene's placement: a turn about the up axis
+    keeps every height), ``placement`` (the scene's placement and the rigid turns, what the
+    writers apply to the skeleton) and ``yaw_track`` (the varying turns' yaw per frame).
+    ``keyframes`` (m,) the source frames of its knots: its events in source order (the
+    shared keyframes, or its [[events]]), ``event_of`` (m,) the scene event of each
+    (:attr:`kinesync.scene.Scene.all_events`)."""
 
     name: str
     fps: float
-    root: np.ndarray
-    bottom: np.ndarray
+    source_root: np.ndarray
     keyframes: np.ndarray
-    placement: Placement
+    place: Placement
     up: int
-    feet: np.ndarray | None = None
+    source_feet: np.ndarray | None = None
+    source_bottom: np.ndarray | None = None
     foot_names: tuple[str, ...] = ()
     skeleton: Skeleton | None = None      # when the performer has a BVH
     mesh: Frames | None = None            # the frame files (and what their read learnt)
     metres_per_unit: float = 1.0
     floor: float | None = None
-    yaw_track: np.ndarray | None = None   # (N,) added yaw per frame, radians (varying turn)
+    turns: tuple[Rigid | Varying, ...] = ()
     event_of: np.ndarray | None = None    # (m,) the event of each knot (set by compose)
+
+    @cached_property
+    def _world(self) -> tuple[np.ndarray, np.ndarray | None, Placement, np.ndarray | None]:
+        """(root, feet, placement, yaw_track): the source under ``place``, then each turn."""
+        root = place(self.source_root, self.place, self.up)
+        feet = None if self.source_feet is None else place(self.source_feet, self.place,
+                                                           self.up)
+        placement, track = self.place, None
+        for turn in self.turns:
+            if isinstance(turn, Rigid):
+                r = yaw_matrix(turn.yaw_rad, self.up)
+                sh = np.array(turn.shift, dtype=float)
+                sh[self.up] = 0.0
+                t0 = np.asarray(placement.translate, dtype=float)
+                placement = Placement(yaw_deg=placement.yaw_deg + math.degrees(turn.yaw_rad),
+                                      translate=_vec3(r @ t0 + sh))
+                root = root @ r.T + sh
+                feet = None if feet is None else feet @ r.T + sh
+            else:
+                root, feet, yaw = _varying(root, feet, np.asarray(turn.frames),
+                                           np.asarray(turn.keyframe_yaw), self.up)
+                track = yaw if track is None else track + yaw
+        return root, feet, placement, track
+
+    @property
+    def root(self) -> np.ndarray:
+        """(N, 3) world root, metres: the source root placed and turned."""
+        return self._world[0]
+
+    @property
+    def feet(self) -> np.ndarray | None:
+        """(N, F, 3) world positions of the feet (a skeleton), or None."""
+        return self._world[1]
+
+    @property
+    def placement(self) -> Placement:
+        """The scene's placement and the rigid turns after it (yaw, then translation)."""
+        return self._world[2]
+
+    @property
+    def yaw_track(self) -> np.ndarray | None:
+        """(N,) the varying turns' added yaw per frame (radians), or None."""
+        return self._world[3]
+
+    @cached_property
+    def bottom(self) -> np.ndarray:
+        """(N,) the height of each frame's lowest point once placed (lowest foot, or the
+        mesh's bounding-box bottom)."""
+        if self.source_feet is not None:
+            return lowest_point(place(self.source_feet, self.place, self.up), self.up)
+        assert self.source_bottom is not None
+        return self.source_bottom + self.place.translate[self.up]
 
     @property
     def n_frames(self) -> int:
-        return int(self.root.shape[0])
+        return int(self.source_root.shape[0])
 
     @property
     def mesh_paths(self) -> tuple[Path, ...]:
@@ -128,18 +208,13 @@ def _vec3(v: np.ndarray) -> tuple[float, float, float]:
 def turned(take: Take, yaw_rad: float, shift: np.ndarray) -> Take:
     """The whole take turned rigidly by ``yaw_rad`` about the up axis through the origin,
     then shifted (metres; vertical component ignored): roots, feet and the placement that
-    the writers apply to the skeleton (a rigid turn deforms nothing)."""
+    the writers apply to the skeleton (a rigid turn deforms nothing). The source stays as
+    read; the turn is added to the take's ``turns``."""
     import dataclasses
 
-    r = yaw_matrix(yaw_rad, take.up)
     sh = np.array(shift, dtype=float)
     sh[take.up] = 0.0
-    t0 = np.asarray(take.placement.translate, dtype=float)
-    placement = Placement(yaw_deg=take.placement.yaw_deg + math.degrees(yaw_rad),
-                          translate=_vec3(r @ t0 + sh))
-    return dataclasses.replace(
-        take, root=take.root @ r.T + sh,
-        feet=None if take.feet is None else take.feet @ r.T + sh, placement=placement)
+    return dataclasses.replace(take, turns=(*take.turns, Rigid(float(yaw_rad), _vec3(sh))))
 
 
 def turned_varying(take: Take, keyframe_yaw: np.ndarray,
@@ -147,24 +222,32 @@ def turned_varying(take: Take, keyframe_yaw: np.ndarray,
     """The take under a slowly varying turn (beyond the paper): per-frame yaw interpolated
     from one angle per keyframe (``frames``: the source frames of the angles, else the
     take's keyframes); each root step is turned by its frame's yaw (speeds kept) and each
-    frame's body turns about its root (feet with it)."""
+    frame's body turns about its root (feet with it). Added to the take's ``turns``."""
     import dataclasses
 
+    at = take.keyframes if frames is None else frames
+    turn = Varying(tuple(float(x) for x in np.asarray(keyframe_yaw)),
+                   tuple(int(f) for f in np.asarray(at)))
+    return dataclasses.replace(take, turns=(*take.turns, turn))
+
+
+def _varying(root: np.ndarray, feet: np.ndarray | None, frames: np.ndarray,
+             keyframe_yaw: np.ndarray, up: int
+             ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """(root, feet, yaw) of a :class:`Varying` turn of ``root`` and ``feet``."""
     from .method.orientation import turn_track, yaw_plane
 
-    root, yaw = turn_track(take.root, take.keyframes if frames is None else frames,
-                           keyframe_yaw, take.up)
-    feet = None
-    if take.feet is not None:
-        a, b = yaw_plane(take.up)
-        rel = take.feet - take.root[:, None, :]
+    new_root, yaw = turn_track(root, frames, keyframe_yaw, up)
+    new_feet = None
+    if feet is not None:
+        a, b = yaw_plane(up)
+        rel = feet - root[:, None, :]
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        turned = rel.copy()
-        turned[..., a] = c * rel[..., a] - s * rel[..., b]
-        turned[..., b] = s * rel[..., a] + c * rel[..., b]
-        feet = root[:, None, :] + turned
-    track = yaw if take.yaw_track is None else take.yaw_track + yaw
-    return dataclasses.replace(take, root=root, feet=feet, yaw_track=track)
+        rot = rel.copy()
+        rot[..., a] = c * rel[..., a] - s * rel[..., b]
+        rot[..., b] = s * rel[..., a] + c * rel[..., b]
+        new_feet = new_root[:, None, :] + rot
+    return new_root, new_feet, yaw
 
 
 def place(points: np.ndarray, placement: Placement, up: int) -> np.ndarray:
@@ -331,18 +414,12 @@ def placed_take(spec: PerformerSpec, source: Source, up: int) -> Take:
             hint="keyframes are 0-based source frame indices"
             + (", counted from the first frame kept" if trim else ""))
 
-    root = place(root, spec.place, up)
-    if feet is not None:
-        feet = place(feet, spec.place, up)
-        bottom = lowest_point(feet, up)
-    assert bottom is not None
-    if feet is None:
-        bottom = bottom + spec.place.translate[up]
-    _check_finite(root, "the root", src)
-    _check_finite(bottom, "the lowest point", src)
-    return Take(
-        name=spec.name, fps=source.fps, root=root, bottom=bottom,
-        keyframes=np.asarray(spec.keyframes, dtype=np.int64), placement=spec.place, up=up,
-        feet=feet, foot_names=source.foot_names, skeleton=source.skeleton, mesh=source.mesh,
-        metres_per_unit=spec.metres_per_unit, floor=spec.floor,
+    take = Take(
+        name=spec.name, fps=source.fps, source_root=root, source_bottom=bottom,
+        keyframes=np.asarray(spec.keyframes, dtype=np.int64), place=spec.place, up=up,
+        source_feet=feet, foot_names=source.foot_names, skeleton=source.skeleton,
+        mesh=source.mesh, metres_per_unit=spec.metres_per_unit, floor=spec.floor,
     )
+    _check_finite(take.root, "the root", src)
+    _check_finite(take.bottom, "the lowest point", src)
+    return take
