@@ -1,5 +1,5 @@
 """kinesync.pool: the worker count from frame size and memory (hand-worked cases), workers
-that die with their parent, and kinesync.result_folder's removal of stale staging folders."""
+that die with their parent, and kinesync.result_writer's removal of stale staging folders."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import psutil
 import pytest
 
 from kinesync import pool
-from kinesync import result_folder as output
+from kinesync import result_writer as output
 from kinesync.pool import pool_size
 
 MiB = 2**20

@@ -216,7 +216,7 @@ def test_an_obj_edit_hashes_each_frame_once(tmp_path: Path, monkeypatch):
     without reading the OBJ frames a second time (the root-track read hashed them)."""
     from kinesync import provenance
     from kinesync.compose import compose
-    from kinesync.result_folder import write_result
+    from kinesync.result_writer import write_result
 
     for name, x0 in (("A", 0.0), ("B", 3.0)):
         d = tmp_path / name

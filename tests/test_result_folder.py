@@ -133,3 +133,14 @@ def test_the_folders_file_names_are_spelled_in_layout_only():
              for i, line in enumerate(p.read_text().splitlines(), 1)
              if spelled.search(line) and not line.lstrip().startswith(("#", "kinesync."))]
     assert not found, found
+
+
+def test_the_reader_never_imports_the_writer():
+    """result_folder (the one reader) stands without result_writer (the one writer): a tool
+    that reads results loads no writing code."""
+    import ast
+
+    tree = ast.parse((SRC / "result_folder.py").read_text())
+    names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert not any("result_writer" in n for n in names), names

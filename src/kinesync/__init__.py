@@ -32,8 +32,8 @@ if TYPE_CHECKING:
 
 
 def write_result(result: Result, out: str | Path, **kw: Any) -> Path:
-    """Write a result folder (see :func:`kinesync.result_folder.write_result` for the options)."""
-    from .result_folder import write_result as _write
+    """Write a result folder (see :func:`kinesync.result_writer.write_result` for the options)."""
+    from .result_writer import write_result as _write
 
     return _write(result, out, **kw)
 
@@ -70,7 +70,8 @@ def evaluate_result(scene_path: str | Path, out: str | Path, *, preset: str | No
     preset (by default the one report.json records) must be those report.json records,
     else InputError (exit 2) and the folder is left untouched. Returns the new report."""
     from .provenance import check_same
-    from .result_folder import read_result, write_report_files
+    from .result_folder import read_result
+    from .result_writer import write_report_files
 
     # the whole folder is checked (every file it names present), not only report.json
     recorded = read_result(out).report.get("provenance")

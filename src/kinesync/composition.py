@@ -227,7 +227,7 @@ class Composition:
     @classmethod
     def of_result(cls, result: Result, folder: str | Path | None = None) -> Composition:
         """The composition of ``result``, in memory. ``folder``: the result folder
-        :func:`kinesync.result_folder.write_result` wrote for it, which then names the
+        :func:`kinesync.result_writer.write_result` wrote for it, which then names the
         sound files and the mesh frames' textures there (only their presence is looked
         at; nothing is read). Without it the composition has no sound files (the studio
         renders its mixes when asked)."""

@@ -10,7 +10,7 @@ and keeps the result in memory.
    (:func:`kinesync.sound.check_inputs`);
 2. compose it (:func:`kinesync.compose.compose`: every step of the method, in memory), and
    read the part of each sound that plays (:func:`kinesync.sound.attach`);
-3. write the result folder (:func:`kinesync.result_folder.write_result`), then the stage
+3. write the result folder (:func:`kinesync.result_writer.write_result`), then the stage
    (:func:`kinesync.export.usd.export_usd` of the composition in memory,
    :meth:`kinesync.composition.Composition.of_result`: nothing is read back).
 """
@@ -55,7 +55,7 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
     run = Run(jobs=jobs, executor=client if client is not None else executor,
               status=progress, ticks=write_progress)
     if out is not None:
-        from .result_folder import check_out_path
+        from .result_writer import check_out_path
 
         check_out_path(out, force)  # before any work: it could fail only at the end
     if usd is not None:
@@ -86,7 +86,7 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
     if on_composed is not None:
         on_composed(result)
     if out is not None:
-        from .result_folder import write_result
+        from .result_writer import write_result
 
         write_result(result, out, force=force, report=report, materialize=materialize,
                      run=run)

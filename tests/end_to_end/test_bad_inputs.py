@@ -24,7 +24,7 @@ from kinesync.cli import main
 from kinesync.errors import InputError
 from kinesync.io import files
 from kinesync.io.bvh import read_bvh
-from kinesync.result_folder import MARKER
+from kinesync.result_writer import MARKER
 from kinesync.scene import load_scene
 
 from ..inputs import tiny_bvh, tiny_performers, tiny_scene, write_tiny_inputs

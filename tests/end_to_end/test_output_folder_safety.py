@@ -12,7 +12,7 @@ import pytest
 
 from kinesync.cli import main
 from kinesync.errors import OutputError
-from kinesync.result_folder import MARKER, check_out_path
+from kinesync.result_writer import MARKER, check_out_path
 
 compose_mod = importlib.import_module("kinesync.compose")
 
@@ -78,7 +78,7 @@ def test_read_only_parent_refused(tmp_path: Path, tiny_inputs: Path, no_compose)
 
 
 def test_new_parents_removed_on_failure(tmp_path: Path, tiny_inputs: Path, monkeypatch) -> None:
-    import kinesync.result_folder as output
+    import kinesync.result_writer as output
 
     def boom(*a, **k):
         raise OutputError("disk full")

@@ -53,7 +53,7 @@ def test_csv_writer_is_csv_module_bytes(tmp_path) -> None:
     import csv
     import io
 
-    from kinesync.result_folder import _write_csv
+    from kinesync.result_writer import _write_csv
 
     rng = np.random.default_rng(2)
     rows = rng.normal(size=(500, 5)) * 10.0 ** rng.integers(-12, 12, size=(500, 5))
