@@ -1005,8 +1005,13 @@ def _deliver_interrupts_raised_in_callbacks() -> None:
         if isinstance(exc, KeyboardInterrupt):
             import _thread
 
-            _thread.interrupt_main(signal.SIGTERM if isinstance(exc, Terminated)
-                                   else signal.SIGINT)
+            # not from here: the hook runs inside the callback too, where the interrupt
+            # would be raised at once and be unraisable again (a traceback); a thread hands
+            # it to the main thread, which takes it once the callback has returned
+            sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+            t = threading.Timer(0.005, _thread.interrupt_main, args=(sig,))
+            t.daemon = True
+            t.start()
             return
         previous(unraisable)
 
