@@ -108,6 +108,8 @@ def _check_outside_frames(scene: scene_file.Scene, out: str | Path | None,
     an input (a recursive pattern would take the outputs in the next time it is read). The
     scene file's own folder, when it holds the frames too, is the project's: a sub-folder
     of it is refused only under a recursive pattern (``**``)."""
+    if all(spec.mesh is None for spec in scene.performers):
+        return   # skeletons only: no folder of frames (and the mesh readers stay unloaded)
     from .errors import OutputError
     from .io.files import is_within
     from .io.meshseq import sequence_folder
