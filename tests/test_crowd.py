@@ -1,4 +1,4 @@
-"""A crowd (issue 33): `kinesync new --crowd` writes a ring or a grid of meetings from a few
+"""A crowd: `kinesync new --crowd` writes a ring or a grid of meetings from a few
 takes; a 30-performer scene of events composes with every relation held, each take file
 read once, and its clearance report is the exhaustive one on the pairs that came near."""
 

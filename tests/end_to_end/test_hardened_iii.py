@@ -1,4 +1,4 @@
-"""Hardened III (issue 37): every writer checked, every reader bounded, a studio nobody can
+"""Hardened III: every writer checked, every reader bounded, a studio nobody can
 hold. One test (or a few) per point of the third adversarial campaign; each fails on the
 code before it.
 """

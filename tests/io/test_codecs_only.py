@@ -1,4 +1,4 @@
-"""``io/`` is codecs (issue 36): per-file functions only; no module there fans work out, so
+"""``io/`` is codecs: per-file functions only; no module there fans work out, so
 none imports the parallel map, its pools, the mesh fan-out or the run value."""
 
 from __future__ import annotations
