@@ -128,8 +128,10 @@ def test_the_folders_file_names_are_spelled_in_layout_only():
              and "." in v]   # "frames" (MATERIALIZED) is every module's word
     assert len(names) >= 10
     spelled = re.compile("|".join(re.escape(f'"{n}"') for n in names)
-                         + r'|f"\{[^}]+\}(?:_root\.csv|_before\.bvh)"|f"performer_\{')
-    found = [f"{p.relative_to(SRC)}:{i}" for p in SRC.rglob("*.py") if p.name != "layout.py"
+                         + r'|/ f"\{[^}]+\}\.(?:wav|bvh)"|f"\{[^}]+\}(?:_root\.csv|_before\.bvh)"'
+                         r'|f"performer_\{')
+    inputs = {"layout.py", "benchmark.py"}   # benchmark.py names the takes it generates
+    found = [f"{p.relative_to(SRC)}:{i}" for p in SRC.rglob("*.py") if p.name not in inputs
              for i, line in enumerate(p.read_text().splitlines(), 1)
              if spelled.search(line) and not line.lstrip().startswith(("#", "kinesync."))]
     assert not found, found

@@ -343,12 +343,12 @@ def cmd_check(args: argparse.Namespace) -> int:
                           "kinesync": rep["kinesync"], "performers": folder.names,
                           "output_frames": len(folder.times), "mesh_timelines": meshes}))
         return 0
-    timelines = f" and {meshes} mesh timeline{'s' * (meshes > 1)}" if meshes else ""
+    files = (f"report.json and {meshes} mesh timeline{'s' * (meshes > 1)} satisfy their "
+             "schemas" if meshes else "report.json satisfies its schema")
     out_console.print(Text(
         f"{folder.path}: a kinesync result (layout version {rep['schema']}, made by kinesync "
         f"{rep['kinesync']}): {len(folder.names)} performers, {len(folder.times)} output "
-        f"frames; report.json{timelines} satisfy their schemas, every file it names is "
-        "inside the folder"), soft_wrap=True)
+        f"frames; {files}, every file it names is inside the folder"), soft_wrap=True)
     return 0
 
 

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import contract
+from . import contract, layout
 from .method.timing import original_frame_times
 from .result_folder import MeshTimeline, SoundFiles, read_result, read_root_csv
 from .timeline import output_times, source_frames_at
@@ -99,14 +99,9 @@ class Skeletons:
     @property
     def bones(self) -> list[list[int]]:
         """[parent, child] node indices of every bone."""
-        take = self.after.rig
-        index = {nm: i for i, nm in enumerate(take.node_names)}
-        out = []
-        for nd in take.bvh.nodes:
-            par = getattr(nd, "parent", None)
-            if par is not None and nd.name in index and par.name in index:
-                out.append([index[par.name], index[nd.name]])
-        return out
+        from .joints import bones_of
+
+        return bones_of(self.after.rig)
 
 
 @dataclass(frozen=True)
@@ -268,12 +263,13 @@ class Composition:
                     before_yaw_deg=math.degrees(p.before.constant_yaw or 0.0),
                     before_offset_m=[float(x) for x in p.before.shift[0]], splat=t.splat)
                 mesh = MeshFrames(mt, {s: (shift[s], yaw_of[s]) for s in shift}, checked=False,
-                                  sidecars=None if folder is None else root / t.name)
+                                  sidecars=None if folder is None
+                                  else root / layout.mesh_dir(t.name))
             audio = None
             if folder is not None and result.sound is not None \
                     and t.name in result.sound.performers \
-                    and (root / f"{t.name}.wav").is_file():
-                audio = root / f"{t.name}.wav"
+                    and (root / layout.audio(t.name)).is_file():
+                audio = root / layout.audio(t.name)
             entry = next(e for e in rep["performers"] if e["name"] == t.name)
             perfs.append(Performance(
                 name=t.name, kind=t.kind, index=i, entry=entry, source_fps=float(t.fps),

@@ -28,6 +28,17 @@ def parent_indices(nodes: Sequence[Any]) -> list[int]:
     return [-1 if nd.parent is None else index[id(nd.parent)] for nd in nodes]
 
 
+def bones_of(take: Any) -> list[list[int]]:
+    """[parent, child] indices (into ``take.node_names``) of every bone of a BVH take."""
+    index = {nm: i for i, nm in enumerate(take.node_names)}
+    bones = []
+    for nd in take.bvh.nodes:
+        par = getattr(nd, "parent", None)
+        if par is not None and nd.name in index and par.name in index:
+            bones.append([index[par.name], index[nd.name]])
+    return bones
+
+
 def _side(name: str) -> str | None:
     """ "L", "R" or None from a joint name (LeftFoot, lFoot, L_foot, foot.L, foot_l, ...)."""
     base = re.split(r"[:|]", name)[-1]

@@ -375,8 +375,9 @@ class Session:
     def takes_json(self) -> dict[str, Any]:
         """Each performer's own take for its timeline (placed as the scene places it, metres,
         the viewer's Y-up axes) and the suggested keyframes (``kinesync suggest``)."""
+        from ..joints import bones_of
         from ..style import performer_colour
-        from ..viewer.scene_data import _bones, to_view_axes
+        from ..viewer.scene_data import to_view_axes
 
         with self.lock:
             if self.scene is None:
@@ -391,7 +392,7 @@ class Session:
             for i, (spec, t) in enumerate(zip(scene.performers, takes, strict=True)):
                 if t.skeleton is not None:
                     pos = place(t.skeleton.positions, spec.place, scene.up)
-                    bones = _bones(t.skeleton)
+                    bones = bones_of(t.skeleton)
                     joint_names = list(t.skeleton.node_names)
                 else:
                     pos = t.root[:, None, :]

@@ -140,17 +140,6 @@ def _positions_entry(arr: np.ndarray, key: tuple[str, str], arrays: SceneArrays,
     return entry
 
 
-def _bones(take: Any) -> list[list[int]]:
-    """[parent, child] node indices of every bone of a BVH take."""
-    index = {nm: i for i, nm in enumerate(take.node_names)}
-    bones = []
-    for nd in take.bvh.nodes:
-        par = getattr(nd, "parent", None)
-        if par is not None and nd.name in index and par.name in index:
-            bones.append([index[par.name], index[nd.name]])
-    return bones
-
-
 def _skeleton(p: Performance, up: str, arrays: SceneArrays, export: bool,
               budget: int = INLINE_FLOATS) -> dict[str, Any]:
     """The page's skeleton of one performer: bones, node names, each view's positions
