@@ -524,37 +524,26 @@ def _figure(take: Take, yaw: np.ndarray, shift: np.ndarray, scene: Scene,
     sk = take.skeleton
     return clearance.skeleton_figure(sk.positions, sk.node_names, sk.parents,
                                      yaw, shift, take.up, scene.clearance,
-                                     reach=None if reach is None else reach(take),
-                                     joints=None if reach is None else reach.joints(take))
+                                     reach=None if reach is None else reach(take))
 
 
 class _Reaches:
-    """A skeleton's capsule reach per frame (``clearance.skeleton_reach``) and the joints its
-    capsules use (``clearance.skeleton_joints``): the same for every performer of its take
-    and every view, so worked out once per compose."""
+    """A skeleton's capsule reach per frame (``clearance.skeleton_reach``): the same for
+    every performer of its take and every view, so worked out once per compose."""
 
     def __init__(self, scene: Scene) -> None:
         self.scene = scene
-        self.by_skeleton: dict[int, tuple[object, np.ndarray, np.ndarray]] = {}
+        self.by_skeleton: dict[int, tuple[object, np.ndarray]] = {}
 
-    def _of(self, take: Take) -> tuple[object, np.ndarray, np.ndarray]:
+    def __call__(self, take: Take) -> np.ndarray:
         sk = take.skeleton
         assert sk is not None
         got = self.by_skeleton.get(id(sk))
         if got is None:
-            parents = sk.parents
-            got = (sk, clearance.skeleton_reach(sk.positions, sk.node_names, parents, take.up,
-                                                self.scene.clearance),
-                   clearance.skeleton_joints(sk.positions, sk.node_names, parents,
-                                             self.scene.clearance))
+            got = (sk, clearance.skeleton_reach(sk.positions, sk.node_names, sk.parents,
+                                                take.up, self.scene.clearance))
             self.by_skeleton[id(sk)] = got
-        return got
-
-    def __call__(self, take: Take) -> np.ndarray:
-        return self._of(take)[1]
-
-    def joints(self, take: Take) -> np.ndarray:
-        return self._of(take)[2]
+        return got[1]
 
 
 def _measured_frames(n: int) -> np.ndarray:
@@ -603,8 +592,7 @@ def _measured_figure(take: Take, edit: Edit, scene: Scene, frames: np.ndarray,
     return clearance.skeleton_figure(pick(sk.positions), sk.node_names,
                                      sk.parents, pick(edit.yaw),
                                      pick(edit.shift), scene.up, scene.clearance,
-                                     reach=None if reach is None else pick(reach(take)),
-                                     joints=None if reach is None else pick(reach.joints(take)))
+                                     reach=None if reach is None else pick(reach(take)))
 
 
 def before_event_times(scene: Scene, results: Sequence[PerformerResult]) -> np.ndarray:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import gzip
 import io
 import math
+import re
 import warnings
 import zlib
 from collections.abc import Sequence
@@ -26,7 +27,6 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from kinesync.errors import InputError
 from kinesync.geometry import (
@@ -34,8 +34,6 @@ from kinesync.geometry import (
     quat_from_euler,
     quat_mul,
     slerp,
-    yaw_matrices,
-    yaw_matrix,
 )
 from kinesync.io import decimal_text as dtext
 from kinesync.io.files import MAX_BYTES, atomic_write, open_input
@@ -91,16 +89,31 @@ class BvhNode:
         return self.parent is None and not self.end_site
 
 
-@dataclass(eq=False)
 class Skeleton:
     """A BVH's hierarchy and motion: ``nodes`` in file order (depth first, each end site
     after its joint), ``root_pos`` (N, 3) in file units, ``joint_angles`` (N, joints, 3)
-    in radians in each joint's declared order, ``frame_time`` in seconds."""
+    in radians in each joint's declared order, ``frame_time`` in seconds. A skeleton read
+    from a file gives its MOTION rows and rotation columns as ``degrees`` instead of
+    ``joint_angles``: the radians are worked out when asked for (the FK and the writer read
+    the rows)."""
 
-    nodes: list[BvhNode]
-    root_pos: np.ndarray
-    joint_angles: np.ndarray
-    frame_time: float
+    def __init__(self, nodes: list[BvhNode], root_pos: np.ndarray,
+                 joint_angles: np.ndarray | None = None, frame_time: float = 1.0 / 120, *,
+                 degrees: tuple[np.ndarray, Sequence[Sequence[int]]] | None = None) -> None:
+        if (joint_angles is None) == (degrees is None):
+            raise ValueError("a Skeleton takes joint_angles or degrees, one of them")
+        self.nodes = nodes
+        self.root_pos = root_pos
+        self.frame_time = frame_time
+        self._angles = joint_angles
+        self._degrees = degrees
+
+    @property
+    def joint_angles(self) -> np.ndarray:
+        if self._angles is None:
+            assert self._degrees is not None
+            self._angles = _radians(*self._degrees)
+        return self._angles
 
     @property
     def root(self) -> BvhNode:
@@ -166,13 +179,9 @@ class _Node:
     channels_line: int = 0
 
 
-def _read_text(path: Path) -> str:
-    """The file's text, gzip-decompressed if it is gzip, newlines normalised to ``\\n``."""
-    return _read_data(path)[1]
-
-
-def _read_data(path: Path) -> tuple[bytes, str]:
-    """:func:`_read_text` and the bytes it decodes (newlines normalised too)."""
+def _read_bytes(path: Path) -> bytes:
+    """The file's bytes, gzip-decompressed if it is gzip (bounded), as they are (newlines
+    not normalised: :func:`_text` does that)."""
     limit = MAX_BYTES["bvh"]
     with open_input(path, "BVH", "bvh") as f:  # a regular file within the size limit
         try:
@@ -191,14 +200,60 @@ def _read_data(path: Path) -> tuple[bytes, str]:
     if len(data) > limit:
         raise InputError(f"the BVH is larger than {limit >> 20} MiB (uncompressed)", file=path,
                          hint="split the take")
-    # universal newlines, as open(..., "rt") would do (18_01.bvh mixes CRLF and LF); on the
-    # bytes (a CR is never part of a UTF-8 sequence), and only when there is a CR at all
+    return data
+
+
+def _text(data: bytes) -> str:
+    """``data`` decoded (UTF-8, else Latin-1) with universal newlines, as open(..., "rt")
+    would read it (18_01.bvh mixes CRLF and LF); on the bytes (a CR is never part of a
+    UTF-8 sequence), and only when there is a CR at all."""
     if b"\r" in data:
         data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     try:
-        return data, data.decode("utf-8")
+        return data.decode("utf-8")
     except UnicodeDecodeError:
-        return data, data.decode("latin-1")
+        return data.decode("latin-1")
+
+
+def _read_text(path: Path) -> str:
+    """The file's text, gzip-decompressed if it is gzip, newlines normalised to ``\\n``."""
+    return _text(_read_bytes(path))
+
+
+#: The first bytes of a BVH whose HIERARCHY and MOTION header are parsed as text (more when
+#: they do not hold them); the rows are parsed from the bytes (decoding 90 MB of rows to
+#: text took 0.07 s and another 90 MB of memory on a 120 000-frame take).
+_HEAD_BYTES = 1 << 20
+
+_LINE_END = re.compile(rb"\r\n|\r|\n")
+
+
+def _parse_head(data: bytes, path: Path) -> tuple[list[_Node], _Header, int]:
+    """:func:`_parse_hierarchy` of the first lines of ``data`` that hold the HIERARCHY and
+    the MOTION header (the first megabyte to the last line end in it, four times more
+    while the hierarchy goes on), and the byte offset of the first motion row. A problem
+    is reported as the whole text's parse reports it."""
+    k = _HEAD_BYTES
+    while True:
+        cut = len(data)
+        if k < len(data):
+            last = max(data.rfind(b"\n", 0, k), data.rfind(b"\r", 0, k))
+            cut = last + 1 if last >= 0 else len(data)
+        try:
+            nodes, header = _parse_hierarchy(_text(data[:cut]), path)
+        except InputError:
+            if cut >= len(data):
+                raise
+            k *= 4
+            continue
+        # the first motion row starts after the line end of the Frame Time line
+        ends = _LINE_END.finditer(data, 0, cut)
+        start = cut
+        for n, m in enumerate(ends, start=2):
+            if n == header.first_line:
+                start = m.end()
+                break
+        return nodes, header, start
 
 
 def _parse_channels(parts: list[str], path: Path, lineno: int) -> list[str]:
@@ -601,8 +656,12 @@ def _loadtxt(motion: str) -> np.ndarray | None:
         return None
 
 
-def _parse_motion(text: str, header: _Header, n_cols: int, path: Path,
-                  raw_bytes: bytes | None = None) -> tuple[np.ndarray, float]:
+def _parse_motion(data: bytes, start: int, header: _Header, n_cols: int, path: Path
+                  ) -> tuple[np.ndarray, float]:
+    """The MOTION rows of the BVH ``data`` from byte ``start`` (the first row; ``header``
+    from :func:`_parse_head`) as an (N, n_cols) array, read-only, and the frame time: one
+    compiled pass over the bytes; when it fails, the whole file as text finds and names the
+    problem (or reads a number the pass does not)."""
     frames_line, ft_line, first_line = header.frames_line, header.frame_time_line, header.first_line
     try:
         n_frames = int(header.frames)
@@ -652,24 +711,28 @@ def _parse_motion(text: str, header: _Header, n_cols: int, path: Path,
             hint="split the take",
         )
     raw: np.ndarray | None = None
-    if raw_bytes is not None and text.isascii() and len(raw_bytes) == len(text):
-        # ASCII: a character offset is a byte offset, the kernel reads the file's bytes
-        data = np.frombuffer(raw_bytes, np.uint8, offset=header.start)
-    else:
-        data = np.frombuffer(text[header.start :].encode("utf-8"), np.uint8)
+    rows = np.frombuffer(data, np.uint8, offset=start)  # a row with another byte fails
     ok = False
-    if n_frames * n_cols <= data.size // 2 + 1:  # each value takes 2 bytes at least
-        fast, ok = _motion_kernel(data, n_frames, n_cols, dtext.P10)
+    if n_frames * n_cols <= rows.size // 2 + 1:  # each value takes 2 bytes at least
+        fast, ok = _motion_kernel(rows, n_frames, n_cols, dtext.P10)
+    del rows
+    motion: str | None = None
+
+    def text() -> str:   # the rows as text, for the slow path: the whole file decoded
+        full = _text(data)
+        return full[_parse_hierarchy(full, path)[1].start:]
+
     if ok:
         raw = fast
     else:
-        raw = _loadtxt(text[header.start :])
+        motion = text()
+        raw = _loadtxt(motion)
     if raw is None or raw.shape != (n_frames, n_cols):
-        raise _motion_problem(text[header.start :], first_line, n_frames, n_cols, path,
-                              frames_line)
+        raise _motion_problem(motion if motion is not None else text(), first_line,
+                              n_frames, n_cols, path, frames_line)
     finite = np.isfinite(raw).all(axis=1)
     if not finite.all():
-        motion = text[header.start :]
+        motion = motion if motion is not None else text()
         bad = int(np.flatnonzero(~finite)[0])
         raise InputError(
             "NaN or infinite value in the motion",
@@ -722,25 +785,28 @@ _jit = kernel  # numba, cached; recompiled when any kernel module changes (io/ke
 
 
 @_jit
-def _fk_kernel(rad, axes, parent, joint, offsets, root_pos, scale, out):
-    """World positions ``out`` (N, nodes, 3), times ``scale``, from the declared angles
-    ``rad`` (N, J, 3, radians; cos and sin taken here, no temporaries), each joint's
-    rotation axes (J, 3: 0 X, 1 Y, 2 Z; R = R_a0 @ R_a1 @ R_a2, intrinsic), each node's
-    parent (-1: root) and joint number (-1: end site), offsets (nodes, 3) and the root
-    positions (N, 3). The root sits at its position channels (its OFFSET not added); a child
-    at p_parent + R_parent @ offset."""
-    rad, axes, parent, joint = borrow(rad), borrow(axes), borrow(parent), borrow(joint)
-    offsets, root_pos, out = borrow(offsets), borrow(root_pos), borrow(out)
-    n = rad.shape[0]
+def _fk_kernel(raw, cols, axes, parent, joint, offsets, root_cols, scale, out):
+    """World positions ``out`` (N, nodes, 3), times ``scale``, from the MOTION rows ``raw``
+    (N, C): each joint's declared angles in degrees at its columns ``cols`` (J, 3; taken to
+    radians, cos and sin here, no temporaries), its rotation axes (J, 3: 0 X, 1 Y, 2 Z;
+    R = R_a0 @ R_a1 @ R_a2, intrinsic), each node's parent (-1: root) and joint number (-1:
+    end site), offsets (nodes, 3) and the root's position columns ``root_cols`` (3,). The
+    root sits at its position channels (its OFFSET not added); a child at
+    p_parent + R_parent @ offset."""
+    raw, cols, axes, parent, joint = borrow(raw), borrow(cols), borrow(axes), borrow(parent), \
+        borrow(joint)
+    offsets, root_cols, out = borrow(offsets), borrow(root_cols), borrow(out)
+    n = raw.shape[0]
     nodes = parent.size
+    to_rad = math.pi / 180.0   # numpy's deg2rad: the same product
     rot = np.empty((nodes, 9))  # world rotation of each node, row-major
     for f in range(n):
         for i in range(nodes):
             p = parent[i]
             if p < 0:
-                out[f, i, 0] = root_pos[f, 0]
-                out[f, i, 1] = root_pos[f, 1]
-                out[f, i, 2] = root_pos[f, 2]
+                out[f, i, 0] = raw[f, root_cols[0]]
+                out[f, i, 1] = raw[f, root_cols[1]]
+                out[f, i, 2] = raw[f, root_cols[2]]
                 r0, r1, r2, r3, r4, r5, r6, r7, r8 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
             else:
                 r0, r1, r2 = rot[p, 0], rot[p, 1], rot[p, 2]
@@ -754,8 +820,9 @@ def _fk_kernel(rad, axes, parent, joint, offsets, root_pos, scale, out):
             if j < 0:
                 continue
             for k in range(3):  # right-multiply by the elementary rotation about axes[j, k]
-                c = math.cos(rad[f, j, k])
-                s = math.sin(rad[f, j, k])
+                a = raw[f, cols[j, k]] * to_rad
+                c = math.cos(a)
+                s = math.sin(a)
                 ax = axes[j, k]
                 if ax == 0:  # columns 1, 2
                     r1, r2 = c * r1 + s * r2, c * r2 - s * r1
@@ -790,13 +857,12 @@ def _radians(raw: np.ndarray, rot_cols: Sequence[Sequence[int]]) -> np.ndarray:
 
 
 def _fk_positions(nodes: list[_Node], layout: _Layout, raw: np.ndarray,
-                  rad: np.ndarray | None = None, scale: float = 1.0) -> np.ndarray:
+                  scale: float = 1.0) -> np.ndarray:
     """(N, nodes, 3) world positions of every node (end sites included, file order) in
-    file units times ``scale``: one compiled pass over the frames.
-    ``rad``: the declared angles (N, J, 3) in radians when already at hand."""
-    if rad is None:
-        rad = _radians(raw, layout.rot_cols)
+    file units times ``scale``: one compiled pass over the frames, straight from the
+    MOTION rows ``raw`` (no array of angles in radians: 90 MB for a 120 000-frame take)."""
     axes = np.array([[_AXES.index(a) for a in o] for o in layout.orders], np.int64)
+    cols = np.array(layout.rot_cols, np.int64).reshape(-1, 3)
     parent = np.array([nd.parent for nd in nodes], np.int64)
     joint = np.full(len(nodes), -1, np.int64)
     k = 0
@@ -805,10 +871,9 @@ def _fk_positions(nodes: list[_Node], layout: _Layout, raw: np.ndarray,
             joint[i] = k
             k += 1
     offsets = np.array([nd.offset for nd in nodes], np.float64).reshape(-1, 3)
-    root_pos = np.ascontiguousarray(raw[:, list(layout.root_pos_cols)])
     out = np.empty((raw.shape[0], len(nodes), 3))
-    _fk_kernel(np.ascontiguousarray(rad), axes.reshape(-1, 3), parent, joint, offsets,
-               root_pos, float(scale), out)
+    _fk_kernel(np.ascontiguousarray(raw, dtype=np.float64), cols, axes.reshape(-1, 3), parent,
+               joint, offsets, np.array(layout.root_pos_cols, np.int64), float(scale), out)
     return out
 
 
@@ -822,18 +887,17 @@ def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
         raise InputError(
             f"metres per unit must be a positive number, got {metres_per_unit!r}", file=p
         )
-    data, text = _read_data(p)
-    nodes, header = _parse_hierarchy(text, p)
+    data = _read_bytes(p)
+    nodes, header, start = _parse_head(data, p)
     objs, layout = _build(nodes)
-    raw, frame_time = _parse_motion(text, header, layout.raw.shape[1], p, data)
+    raw, frame_time = _parse_motion(data, start, header, layout.raw.shape[1], p)
     del data
     layout = _Layout(layout.channels, raw, layout.root_pos_cols, layout.rot_cols, layout.orders)
     root_pos = raw[:, list(layout.root_pos_cols)]
-    joint_angles = _radians(raw, layout.rot_cols)
-    bvh = Skeleton(nodes=objs, root_pos=root_pos, joint_angles=joint_angles,
-                   frame_time=_snap_frame_time(frame_time))
+    bvh = Skeleton(nodes=objs, root_pos=root_pos, frame_time=_snap_frame_time(frame_time),
+                   degrees=(raw, layout.rot_cols))
     try:
-        positions = _fk_positions(nodes, layout, raw, joint_angles, metres_per_unit)
+        positions = _fk_positions(nodes, layout, raw, metres_per_unit)
     except ValueError as e:
         raise InputError(f"cannot compute this skeleton's positions: {e}", file=p) from e
     # two reductions (NaN, an overflow in the FK, propagates into both), no temporaries;
@@ -1133,10 +1197,10 @@ def edited_rows(
     interp = frac > 0
     if per_frame:
         yaw = yaw_arr != 0.0  # (M,): frames whose root is turned
-        yaw_q = Rotation.from_matrix(yaw_matrices(yaw_arr, up)).as_quat()  # (M, 4)
+        yaw_q = _yaw_quaternions(yaw_arr, up)  # (M, 4)
     else:
         yaw = yaw_s != 0.0
-        yaw_q = Rotation.from_matrix(yaw_matrix(yaw_s, up)).as_quat()[None, :]
+        yaw_q = _yaw_quaternions(np.array([yaw_s]), up)
     # one compiled pass per joint (scipy's Rotation costs ms per joint, numpy temporaries
     # seconds on long takes); rows in gimbal lock go through geometry's numpy path
     yq = np.ascontiguousarray(yaw_q, dtype=np.float64)
@@ -1162,6 +1226,15 @@ def edited_rows(
                                                          raw[np.ix_(iref[g], np.asarray(c))])
     out[:, list(layout.root_pos_cols)] = root / take.metres_per_unit
     return out
+
+
+def _yaw_quaternions(angle_rad: np.ndarray, up: int) -> np.ndarray:
+    """(M, 4) unit quaternions (x, y, z, w) of the turns by ``angle_rad`` about axis ``up``
+    (geometry.yaw_matrix's rotation: right-handed), in closed form."""
+    q = np.zeros((len(angle_rad), 4))
+    q[:, up] = np.sin(0.5 * angle_rad)
+    q[:, 3] = np.cos(0.5 * angle_rad)
+    return q
 
 
 def _atomic_write(path: Path, head: bytes, rows: np.ndarray) -> None:

@@ -186,7 +186,7 @@ class _Bones:
 
         pos = np.asarray(positions, dtype=float)
         if not chosen:
-            pos = pos[:, self.used]                                 # only the bones' joints
+            pos = np.take(pos, self.used, axis=1)                   # only the bones' joints
         yaw = np.asarray(yaw, dtype=float)
         shift = np.asarray(shift, dtype=float)
         if len(yaw) and np.all(yaw == yaw[0]):      # a rigid turn: the two ground axes
@@ -756,32 +756,23 @@ def skeleton_reach(positions: np.ndarray, node_names: Sequence[str],
     return _Bones.of(node_names, parents, params).reach(positions, up)
 
 
-def skeleton_joints(positions: np.ndarray, node_names: Sequence[str],
-                    parents: Sequence[int], params: ClearanceParams) -> np.ndarray:
-    """The joints (N, J', 3) of ``positions`` that the capsules use, in their order: what
-    :func:`skeleton_figure` takes as ``joints`` (performers of one take share it)."""
-    # C order: an advanced index on the second axis leaves the frames' axis inner
-    return np.ascontiguousarray(
-        np.asarray(positions, dtype=float)[:, _Bones.of(node_names, parents, params).used])
-
-
 def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: Sequence[int],
                     yaw: np.ndarray, shift: np.ndarray, up: int, params: ClearanceParams,
-                    reach: np.ndarray | None = None, joints: np.ndarray | None = None
-                    ) -> Figure:
+                    reach: np.ndarray | None = None) -> Figure:
     """The :class:`Figure` of a skeleton (its capsules as :func:`skeleton_bodies` builds
     them, for the frames asked for): the centre is the root joint's place, the reach the
     farthest capsule joint from it on the ground plane plus the largest radius (a turn
     about the up axis keeps it: :func:`skeleton_reach`, given as ``reach`` where known).
     Its blends of two frames interpolate the bones' joints and then take the capsules'
-    ends from them (the same numbers as blending the ends)."""
+    ends from them (the same numbers as blending the ends). The bones' joints are taken
+    from ``positions`` for the frames asked for, never for the whole take at once (a
+    120 000-frame take's would be 80 MB more to hold)."""
     capsules = _Bones.of(node_names, parents, params)
     pos = np.asarray(positions, dtype=float)
     yaw = np.asarray(yaw, dtype=float)
     shift = np.asarray(shift, dtype=float)
     if reach is None:
         reach = capsules.reach(pos, up)
-    used = np.ascontiguousarray(pos[:, capsules.used] if joints is None else joints)
     from ..geometry import yaw_matrices
 
     root = pos[:, 0]
@@ -792,13 +783,12 @@ def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: S
     centre = centre + shift
 
     def build(frames: np.ndarray) -> Bodies:
-        return capsules.of_joints(capsules.world(used[frames], yaw[frames], shift[frames], up,
-                                                 chosen=True))
+        return capsules.of_joints(capsules.world(pos[frames], yaw[frames], shift[frames], up))
 
     def blend(i0: np.ndarray, i1: np.ndarray, w: np.ndarray,
               displacement: np.ndarray | None) -> Bodies:
         need, inv = np.unique(np.concatenate([i0, i1]), return_inverse=True)
-        world = capsules.world(used[need], yaw[need], shift[need], up, chosen=True)
+        world = capsules.world(pos[need], yaw[need], shift[need], up)
         if displacement is not None:
             world += displacement[need][:, None, :]
         k0, k1 = inv[: len(i0)], inv[len(i0):]
@@ -811,7 +801,7 @@ def skeleton_figure(positions: np.ndarray, node_names: Sequence[str], parents: S
         f = np.asarray(frames, dtype=np.intp)
         if len(f) and f[-1] - f[0] + 1 == len(f):     # a run of frames: views, no copies
             f = slice(int(f[0]), int(f[-1]) + 1)       # type: ignore[assignment]
-        world = capsules.world(used[f], yaw[f], shift[f], up, chosen=True)
+        world = capsules.world(pos[f], yaw[f], shift[f], up)
         return world, capsules.ia, capsules.ib, none
 
     return Figure(centre, reach, build, blend, at_frames)
