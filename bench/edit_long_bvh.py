@@ -7,7 +7,11 @@ alternating with the same edit with ``[path] clearance = false`` (the baseline: 
 clearance pull's cost is the ratio of the two, bar <= 1.3x), printing the median wall
 times, the CPU time of the process, and the split of one run in-process (read + FK, solve,
 BVH writes, CSV writes) from cProfile. Files go under ``--tmp`` (default /tmp) and are
-deleted.
+deleted. Before each timed command the machine is left alone for ``--settle`` seconds (3 by
+default, not timed), as bench/edit_mesh.py does: removing the last run's 360 MB result
+frees that memory, and on this project's virtual machines the host takes freed memory back
+about two seconds later; a command that starts at once pays for it in the kernel, whichever
+command it is (``--settle 0`` measures without the pause).
 
     python bench/edit_long_bvh.py                      # 2 x 120 000 frames
     python bench/edit_long_bvh.py --frames 20000 --repeat 1
@@ -55,6 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--tmp", default="/tmp")
     ap.add_argument("--against", default=None, metavar="SRC", help=against.HELP)
+    ap.add_argument("--settle", type=float, default=3.0, metavar="SECONDS",
+                    help="pause before each timed command (default 3, not timed)")
     args = ap.parse_args(argv)
     if not DATA.is_dir():
         print(f"no CMU data at {DATA}")
@@ -80,8 +86,10 @@ def main(argv: list[str] | None = None) -> int:
                 "--no-report"]
         edit_off = [exe, "edit", str(root / "scene_off.toml"), "--out", str(root / "out"),
                     "--force", "--no-report"]
+        settle = max(0.0, args.settle)
         for _ in range(args.repeat):
             shutil.rmtree(root / "out", ignore_errors=True)   # the baseline: clearance off
+            time.sleep(settle)
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t = time.perf_counter()
             subprocess.run(edit_off, check=True, stdout=subprocess.DEVNULL)
@@ -91,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             # into a fresh folder each run, as bench/edit_mesh.py (removing the last run's
             # result is not part of an edit)
             shutil.rmtree(root / "out", ignore_errors=True)
+            time.sleep(settle)
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t = time.perf_counter()
             subprocess.run(edit, check=True, stdout=subprocess.DEVNULL)
@@ -99,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
             cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
             if args.against:  # the other checkout, in the same minutes
                 shutil.rmtree(root / "out", ignore_errors=True)
+                time.sleep(settle)
                 t = time.perf_counter()
                 subprocess.run(edit, check=True, stdout=subprocess.DEVNULL, env=old_env)
                 olds.append(time.perf_counter() - t)

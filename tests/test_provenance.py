@@ -275,3 +275,24 @@ def test_a_fifo_input_is_refused_not_waited_on(demo_session: Path, tmp_path: Pat
     os.mkfifo(inp / "A.bvh")
     with pytest.raises(InputError, match="FIFO"):
         inputs(scene)
+
+
+def test_hashed_ahead_is_the_file_as_it_is_now(result):
+    """hash_ahead's digests (worked out beside the compose) are those file_sha256 gives
+    the files, and a file changed since is hashed again: the report records the inputs as
+    they are when it is written."""
+    import time
+
+    from kinesync.provenance import _AHEAD, file_sha256, hash_ahead
+
+    inp, _ = result
+    scene = load_scene(inp / "scene.toml")
+    bvh = next(s.bvh for s in scene.performers if s.bvh is not None)
+    hash_ahead(scene)
+    assert any(k is not None and k[0] == os.path.realpath(bvh) for k in _AHEAD)
+    assert file_sha256(bvh) == hashlib.sha256(bvh.read_bytes()).hexdigest()
+    time.sleep(0.01)
+    bvh.write_bytes(bvh.read_bytes() + b"\n")
+    assert file_sha256(bvh) == hashlib.sha256(bvh.read_bytes()).hexdigest()
+    assert inputs(scene)[next(s.name for s in scene.performers if s.bvh == bvh)]["bvh"][
+        "sha256"] == hashlib.sha256(bvh.read_bytes()).hexdigest()

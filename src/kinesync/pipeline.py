@@ -79,6 +79,10 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
     from . import sound
 
     heard = sound.check_inputs(scene)   # every sound's header, before any work
+    if out is not None:
+        from .provenance import hash_ahead
+
+        hash_ahead(scene)                 # what report.json records, beside the compose
     result = compose(scene, run=run)
     if heard:
         run.say("sound")

@@ -17,6 +17,7 @@ import hashlib
 import json
 import os
 from collections.abc import Iterable
+from concurrent.futures import Future
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -34,11 +35,64 @@ def file_sha256(path: Path, h: Any | None = None, what: str = "frame",
                 kind: str = "frame") -> str:
     """SHA-256 of a file's bytes (streamed); with ``h`` the bytes go into that hash. Only a
     regular file within the size limit of ``kind`` is opened (``files.open_input``: a FIFO
-    or a device is refused at once, never waited on)."""
+    or a device is refused at once, never waited on). A digest that :func:`hash_ahead`
+    worked out for the file as it is now (the same inode, size and modification time) is
+    taken as it is."""
+    if h is None:
+        ahead = _AHEAD.get(_stat_key(path))
+        if ahead is not None:
+            return ahead.result()
     own = h is None
     h = hashlib.sha256() if h is None else h
     _stream(path, h, what, kind)
     return h.hexdigest() if own else ""
+
+
+#: Digests being worked out by :func:`hash_ahead`, by :func:`_stat_key`.
+_AHEAD: dict[tuple[object, ...] | None, Future[str]] = {}
+
+
+def _stat_key(path: Path) -> tuple[object, ...] | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def hash_ahead(scene: Scene) -> None:
+    """Start the SHA-256 of the scene's skeleton and sound files (what :func:`fingerprint`
+    records) in a thread of their own, beside the work that comes before the writing (the
+    compose runs on one core; the two 90 MB BVHs of a 120 000-frame edit took 0.2 s to hash
+    after it). A file that fails is hashed again, and its problem reported, when asked for."""
+    import threading
+
+    paths = [(p, kind) for spec in scene.performers
+             for p, kind in ((spec.bvh, "bvh"), (spec.audio, "sound")) if p is not None]
+    if scene.music is not None:
+        paths.append((scene.music, "sound"))
+    todo: list[tuple[Path, str, Future[str]]] = []
+    for p, kind in paths:
+        key = _stat_key(p)
+        if key is not None and key not in _AHEAD:
+            _AHEAD[key] = fut = Future()
+            todo.append((p, kind, fut))
+
+    def work() -> None:
+        for p, kind, fut in todo:
+            h = hashlib.sha256()
+            try:
+                _stream(p, h, kind, kind)
+            except Exception as e:   # noqa: BLE001 - asked for again, file_sha256 words it
+                fut.set_exception(e)
+                for k, v in list(_AHEAD.items()):
+                    if v is fut:
+                        del _AHEAD[k]
+                continue
+            fut.set_result(h.hexdigest())
+
+    if todo:
+        threading.Thread(target=work, name="kinesync-hash-ahead", daemon=True).start()
 
 
 def _stream(path: Path, h: Any, what: str, kind: str) -> None:

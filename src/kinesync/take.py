@@ -254,7 +254,9 @@ def place(points: np.ndarray, placement: Placement, up: int) -> np.ndarray:
     """Initial placement (paper Fig. 2): yaw about the up axis through the origin, then
     translate. ``points`` (..., 3) in metres."""
     r = yaw_matrix(math.radians(placement.yaw_deg), up)
-    return points @ r.T + np.asarray(placement.translate)
+    pts = np.asarray(points, dtype=float)
+    # one (M, 3) x (3, 3) product (a stack of (F, 3) products took 5x as long)
+    return (pts.reshape(-1, 3) @ r.T).reshape(pts.shape) + np.asarray(placement.translate)
 
 
 def _check_finite(a: np.ndarray, what: str, file: Path | str | None) -> None:

@@ -895,3 +895,88 @@ def test_deep_hierarchy_reads_and_writes(tmp_path: Path) -> None:
     assert out.split("MOTION\n")[1] == text.split("MOTION\n")[1]  # rows copied exactly
     assert channel_lines(out) == channel_lines(text)
     np.testing.assert_array_equal(back.positions, take.positions)
+
+
+# ------------------------------------------------------------------------------------------
+# the head parsed as text, the rows from the bytes
+
+
+@pytest.mark.parametrize("head_bytes", [16, 64, 1 << 20])
+@pytest.mark.parametrize("ends", ["\n", "\r\n", "\r", "mixed"])
+def test_head_cut_anywhere_reads_the_same(tmp_path: Path, zup, monkeypatch, head_bytes: int,
+                                          ends: str) -> None:
+    """The HIERARCHY parsed from the first bytes (a cut at any line end, grown while the
+    hierarchy goes on) and the rows from the bytes after the Frame Time line: the same take
+    for every line ending (a lone CR goes the text's way) and every cut."""
+    import kinesync.io.bvh as bvh_io
+
+    path, text = zup
+    plain = read_bvh(path)
+    lines = text.split("\n")
+    if ends == "mixed":
+        body = "".join(ln + ("\r\n" if i % 3 == 0 else "\r" if i % 3 == 1 else "\n")
+                       for i, ln in enumerate(lines[:-1]))
+    else:
+        body = ends.join(lines[:-1]) + ends
+    monkeypatch.setattr(bvh_io, "_HEAD_BYTES", head_bytes)
+    other = read_bvh(write_text(tmp_path, "cut.bvh", body))
+    np.testing.assert_array_equal(other.positions, plain.positions)
+    np.testing.assert_array_equal(other.bvh.joint_angles, plain.bvh.joint_angles)
+    assert other.node_names == plain.node_names and other.fps == plain.fps
+
+
+def test_problem_past_the_head_is_named_as_before(tmp_path: Path, zup, monkeypatch) -> None:
+    """A bad row (and a truncated hierarchy) found with a head of a few bytes names the
+    same line as the whole text's parse."""
+    import kinesync.io.bvh as bvh_io
+
+    path, text = zup
+    lines = text.split("\n")
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("Frame Time")) + 3
+    lines[k] = lines[k].replace(" ", " x ", 1)
+    bad = write_text(tmp_path, "bad.bvh", "\n".join(lines))
+    with pytest.raises(InputError) as whole:
+        read_bvh(bad)
+    monkeypatch.setattr(bvh_io, "_HEAD_BYTES", 16)
+    with pytest.raises(InputError) as cut:
+        read_bvh(bad)
+    assert str(cut.value) == str(whole.value) and f"line {k + 1}" in str(cut.value)
+    short = write_text(tmp_path, "short.bvh", text[: text.index("MOTION") - 3])
+    with pytest.raises(InputError, match="ends inside the HIERARCHY|no MOTION"):
+        read_bvh(short)
+
+
+def test_joint_angles_are_the_rows_in_radians(zup) -> None:
+    """A skeleton read from a file works out joint_angles from its rows when asked: the
+    declared rotation columns in radians; one given both ways, or neither, is refused."""
+    from kinesync.io.bvh import Skeleton, channel_layout
+
+    path, _ = zup
+    take = read_bvh(path)
+    lay = channel_layout(take)
+    want = np.deg2rad(lay.raw[:, np.array(lay.rot_cols).ravel()]).reshape(take.n_frames, -1, 3)
+    np.testing.assert_array_equal(take.bvh.joint_angles, want)
+    with pytest.raises(ValueError, match="one of them"):
+        Skeleton(take.bvh.nodes, take.bvh.root_pos, frame_time=0.01)
+    with pytest.raises(ValueError, match="one of them"):
+        Skeleton(take.bvh.nodes, take.bvh.root_pos, want, 0.01, degrees=(lay.raw, lay.rot_cols))
+
+
+def test_written_in_blocks_is_written_whole(tmp_path: Path, zup, monkeypatch) -> None:
+    """The writer's blocks of rows (one text buffer for all) give the bytes of one block,
+    per-frame yaws sliced with them."""
+    import kinesync.io.bvh as bvh_io
+
+    path, _ = zup
+    take = read_bvh(path)
+    n = take.n_frames
+    src = np.linspace(0, n - 1, 2 * n - 3)
+    root = np.column_stack([np.sin(src), np.zeros_like(src), np.cos(src)])
+    yaw = np.linspace(-2.0, 2.0, len(src))
+    kw = dict(source_frames=src, root_m=root, yaw_rad=yaw, up=2, fps=50.0)
+    write_bvh(tmp_path / "whole.bvh", take, **kw)
+    monkeypatch.setattr(bvh_io, "_WRITE_ROWS", 7)
+    write_bvh(tmp_path / "blocks.bvh", take, **kw)
+    assert (tmp_path / "blocks.bvh").read_bytes() == (tmp_path / "whole.bvh").read_bytes()
+    with pytest.raises(ValueError, match="yaw_rad"):
+        write_bvh(tmp_path / "x.bvh", take, **{**kw, "yaw_rad": yaw[:-1]})

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
 import math
 import re
 import warnings
@@ -36,8 +37,8 @@ from kinesync.geometry import (
     slerp,
 )
 from kinesync.io import decimal_text as dtext
-from kinesync.io.files import MAX_BYTES, atomic_write, open_input
-from kinesync.io.float_text import fixed_rows
+from kinesync.io.files import MAX_BYTES, atomic_write, atomic_write_parts, open_input
+from kinesync.io.float_text import fixed_rows, fixed_rows_bytes
 from kinesync.io.kernel import borrow, kernel
 from kinesync.limits import MAX_COORD_M, MAX_FPS, MAX_SOURCE_FRAMES, MIN_FPS
 
@@ -1108,16 +1109,43 @@ def write_bvh(
     p = Path(path)
     if not (math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be positive, got {fps!r}")
-    out = edited_rows(take, source_frames=source_frames, root_m=root_m, yaw_rad=yaw_rad, up=up)
+    sf = np.asarray(source_frames, dtype=np.float64)
+    root = np.asarray(root_m, dtype=np.float64)
+    m = sf.size
+    per_frame = np.ndim(yaw_rad) != 0
+    if sf.ndim != 1 or m == 0 or root.shape != (m, 3) or (per_frame
+                                                          and np.shape(yaw_rad) != (m,)):
+        # edited_rows words the problem
+        edited_rows(take, source_frames=sf, root_m=root, yaw_rad=yaw_rad, up=up)
     layout = channel_layout(take)
-    m = out.shape[0]
     # The input's channel order is kept (a root's rotations may come before its
-    # positions). The rows are "%.6f" of every value, formatted by a compiled kernel from
-    # the whole array (byte for byte what Python's % gives).
+    # positions). The rows are "%.6f" of every value, formatted by a compiled kernel
+    # (byte for byte what Python's % gives).
     head = (
         _hierarchy_text(take.bvh, layout) + f"MOTION\nFrames: {m}\nFrame Time: {1.0 / fps!r}\n"
     ).encode("utf-8")
-    _atomic_write(p, head, fixed_rows(out, 6))
+
+    # one buffer for the text of every block (each block is written before the next is
+    # made): a fresh one per block took a third longer
+    text = np.empty(fixed_rows_bytes(min(m, _WRITE_ROWS), layout.raw.shape[1]),
+                    np.uint8)
+
+    def rows(lo: int, hi: int) -> np.ndarray:
+        return fixed_rows(edited_rows(take, source_frames=sf[lo:hi], root_m=root[lo:hi],
+                                      yaw_rad=yaw_rad[lo:hi] if per_frame else yaw_rad,  # type: ignore[index]
+                                      up=up), 6, text)
+
+    if p.name.endswith(".gz"):
+        atomic_write(p, gzip.compress(b"".join((head, rows(0, m).data))))
+        return
+    # a block of rows at a time (the rows of a row do not depend on the others): the
+    # whole of a 120 000-frame take's rows and text were 90 and 110 MB more to hold
+    atomic_write_parts(p, itertools.chain((head,), (rows(lo, min(m, lo + _WRITE_ROWS))
+                                                    for lo in range(0, m, _WRITE_ROWS))))
+
+
+#: Output rows formatted and written at a time by :func:`write_bvh`.
+_WRITE_ROWS = 8192
 
 
 #: How a BVH stores its motion (public name of the reader's layout): per joint its channel
@@ -1235,16 +1263,6 @@ def _yaw_quaternions(angle_rad: np.ndarray, up: int) -> np.ndarray:
     q[:, up] = np.sin(0.5 * angle_rad)
     q[:, 3] = np.cos(0.5 * angle_rad)
     return q
-
-
-def _atomic_write(path: Path, head: bytes, rows: np.ndarray) -> None:
-    """Write the BVH's header and rows atomically, the rows from the kernel's buffer as they
-    are (joining them first copied a long take's text twice: 0.1 GB each for 120 000
-    frames); gzip-compressed for a ``.gz`` name."""
-    if path.name.endswith(".gz"):
-        atomic_write(path, gzip.compress(b"".join((head, rows.data))))
-    else:
-        atomic_write(path, head, rows)
 
 
 def trimmed(take: BvhTake, first: int) -> BvhTake:

@@ -138,13 +138,15 @@ def _fixed_kernel(values, dec, p10, i10, text, starts, lens, status):
 
 
 @_jit
-def _fixed_rows_kernel(values, dec, p10, out):
+def _fixed_rows_kernel(values, dec, p10, i10, dig2, out):
     """Rows of ``"%.{dec}f"`` values joined by spaces, one line per row, straight into
     ``out``; returns the bytes written, or -1 when a value is outside the kernel's range
-    (then the caller formats the general way)."""
-    values, p10, out = borrow(values), borrow(p10), borrow(out)
+    (then the caller formats the general way). The digits two at a time from ``dig2``
+    (the texts of 00 to 99), written from the right of their known width."""
+    values, p10, i10, dig2, out = borrow(values), borrow(p10), borrow(i10), borrow(dig2), \
+        borrow(out)
     n, k = values.shape
-    dig = np.empty(40, np.uint8)
+    scale = i10[dec]
     q = 0
     for r in range(n):
         for c in range(k):
@@ -162,41 +164,68 @@ def _fixed_rows_kernel(values, dec, p10, out):
             if neg:
                 out[q] = 45
                 q += 1
-            m = 0
-            for _ in range(dec):
-                dig[m] = 48 + v % 10
-                v //= 10
-                m += 1
+            ip = v // scale
+            fr = v - ip * scale
+            nd = 1
+            while nd < 19 and ip >= i10[nd]:
+                nd += 1
+            e = q + nd
+            while ip >= 100:
+                t = ip % 100
+                ip //= 100
+                e -= 2
+                out[e] = dig2[2 * t]
+                out[e + 1] = dig2[2 * t + 1]
+            if ip >= 10:
+                out[e - 2] = dig2[2 * ip]
+                out[e - 1] = dig2[2 * ip + 1]
+            else:
+                out[e - 1] = 48 + ip
+            q += nd
             if dec:
-                dig[m] = 46
-                m += 1
-            while True:
-                dig[m] = 48 + v % 10
-                v //= 10
-                m += 1
-                if v == 0:
-                    break
-            for j in range(m - 1, -1, -1):
-                out[q] = dig[j]
+                out[q] = 46
                 q += 1
+                e = q + dec
+                left = dec
+                while left >= 2:
+                    t = fr % 100
+                    fr //= 100
+                    e -= 2
+                    out[e] = dig2[2 * t]
+                    out[e + 1] = dig2[2 * t + 1]
+                    left -= 2
+                if left:
+                    out[e - 1] = 48 + fr % 10
+                q += dec
         out[q] = 10
         q += 1
     return q
 
 
-def fixed_rows(values: np.ndarray, decimals: int) -> np.ndarray:
+def fixed_rows(values: np.ndarray, decimals: int, buffer: np.ndarray | None = None
+               ) -> np.ndarray:
     """Text rows of a 2-D array, ``"%.{decimals}f"`` of each value joined by single
     spaces, each row ended by a newline: byte for byte ``(" ".join(["%.6f"] * k) + "\\n")
-    * n % tuple(values.ravel())``, in one compiled pass."""
+    * n % tuple(values.ravel())``, in one compiled pass. ``buffer`` (uint8, C order): where
+    the text goes when it holds the worst case, :func:`fixed_rows_bytes` (a writer of many
+    blocks of rows reuses one; the text returned is a view of it)."""
     v = np.ascontiguousarray(values, dtype=np.float64)
     if v.ndim != 2:
         raise ValueError("fixed_rows takes a 2-D array")
     n, k = v.shape
-    out = np.empty(n * k * 32 + n, np.uint8)
-    end = _fixed_rows_kernel(v, decimals, _P10, out) if v.size else 0
+    need = fixed_rows_bytes(n, k)
+    out = (buffer[:need] if buffer is not None and buffer.dtype == np.uint8
+           and buffer.flags.c_contiguous and buffer.size >= need
+           else np.empty(need, np.uint8))
+    end = _fixed_rows_kernel(v, decimals, _P10, _I10, _DIG2, out) if v.size else 0
     if end >= 0:
         return out[:end]
     return join_rows(fixed_texts(v, decimals), n, k)
+
+
+def fixed_rows_bytes(n: int, k: int) -> int:
+    """The most bytes :func:`fixed_rows` writes for ``n`` rows of ``k`` values."""
+    return n * k * 32 + n
 
 
 @_inline
