@@ -980,3 +980,24 @@ def test_written_in_blocks_is_written_whole(tmp_path: Path, zup, monkeypatch) ->
     assert (tmp_path / "blocks.bvh").read_bytes() == (tmp_path / "whole.bvh").read_bytes()
     with pytest.raises(ValueError, match="yaw_rad"):
         write_bvh(tmp_path / "x.bvh", take, **{**kw, "yaw_rad": yaw[:-1]})
+
+
+def test_gzip_members_padding_and_truncation(tmp_path: Path, zup) -> None:
+    """A .bvh.gz of several members (zero padding between them) reads as their bytes
+    joined; a cut one or one with trailing bytes is refused naming the file."""
+    path, text = zup
+    plain = read_bvh(path)
+    raw = text.encode()
+    k = len(raw) // 3
+    members = gzip.compress(raw[:k]) + b"\0\0\0" + gzip.compress(raw[k:]) + b"\0"
+    p = tmp_path / "members.bvh.gz"
+    p.write_bytes(members)
+    np.testing.assert_array_equal(read_bvh(p).positions, plain.positions)
+    whole = gzip.compress(raw)
+    for name, data, words in (("cut.bvh.gz", whole[:-20], "end-of-stream"),
+                              ("tail.bvh.gz", whole + b"junk", "Not a gzipped file")):
+        q = tmp_path / name
+        q.write_bytes(data)
+        with pytest.raises(InputError, match=words) as e:
+            read_bvh(q)
+        assert name in str(e.value)

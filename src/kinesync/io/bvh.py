@@ -191,9 +191,8 @@ def _read_bytes(path: Path) -> bytes:
             raise InputError(f"cannot read the file: {e.strerror or e}", file=path) from e
     if data[:2] == b"\x1f\x8b":
         try:  # bounded: a small .gz can inflate to gigabytes
-            with gzip.GzipFile(fileobj=io.BytesIO(data)) as gz:
-                data = gz.read(limit + 1)
-        except (OSError, EOFError, zlib.error) as e:  # gzip.BadGzipFile is an OSError
+            data = _gunzip(data, limit + 1)
+        except (OSError, EOFError, zlib.error) as e:
             raise InputError(
                 f"cannot read the file: {e}", file=path,
                 hint="is it a complete BVH or .bvh.gz file?"
@@ -202,6 +201,29 @@ def _read_bytes(path: Path) -> bytes:
         raise InputError(f"the BVH is larger than {limit >> 20} MiB (uncompressed)", file=path,
                          hint="split the take")
     return data
+
+
+def _gunzip(data: bytes, most: int) -> bytes:
+    """The gzip ``data`` inflated, at most ``most`` bytes (more are not inflated): each
+    member in one call of zlib (its CRC and size checked; the zero bytes that may pad a
+    member skipped, as the gzip module does). The gzip module's reader inflated in 8 KiB
+    steps from Python: a third more time on the salsa takes."""
+    out: list[bytes] = []
+    total = 0
+    while data and total < most:
+        d = zlib.decompressobj(wbits=31)
+        chunk = d.decompress(data, most - total)
+        out.append(chunk)
+        total += len(chunk)
+        if d.unconsumed_tail or total >= most:
+            break                       # the bound: the caller refuses the size
+        if not d.eof:
+            raise EOFError("Compressed file ended before the end-of-stream marker was "
+                           "reached")
+        data = d.unused_data.lstrip(b"\x00")
+        if data and data[:2] != b"\x1f\x8b":
+            raise OSError("Not a gzipped file (trailing data after the compressed stream)")
+    return b"".join(out)
 
 
 def _text(data: bytes) -> str:
