@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -238,5 +239,6 @@ def test_cli_leaves_huge_pages_to_numpy_switch(monkeypatch):
         monkeypatch.delenv("NUMPY_MADVISE_HUGEPAGE")
         _small_pages()
         assert mod._get_madvise_hugepage() is False
+        assert os.environ["NUMPY_MADVISE_HUGEPAGE"] == "0"     # for its workers
     finally:
         mod._set_madvise_hugepage(was)

@@ -950,13 +950,15 @@ def _small_pages() -> None:
     On the virtual machines this project runs on (the host backs a guest's memory when it
     is first touched), a fresh huge page costs five times the 4 KiB pages it replaces:
     500 MB of new arrays took 1.9 s with them and 0.35 s without; the 120 000-frame BVH
-    edit (bench/edit_long_bvh.py) holds about a gigabyte. The CLI turns it off unless
+    edit (bench/edit_long_bvh.py) holds about a gigabyte. The CLI turns it off, for itself
+    and (through the environment) the worker processes it starts, unless
     ``NUMPY_MADVISE_HUGEPAGE`` (numpy's own switch) says otherwise; the Python API leaves
     numpy as it is."""
     import os
 
     if "NUMPY_MADVISE_HUGEPAGE" in os.environ:
         return
+    os.environ["NUMPY_MADVISE_HUGEPAGE"] = "0"   # read by numpy when a worker imports it
     import numpy as np
 
     setter = getattr(getattr(np, "_core", None), "multiarray", None)
