@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -221,24 +220,3 @@ def test_a_ctrl_c_inside_a_c_callback_is_delivered_to_the_main_thread(monkeypatc
         sys.unraisablehook(Unraisable())
         time.sleep(1.0)                                    # the interrupt arrives here
 
-
-def test_cli_leaves_huge_pages_to_numpy_switch(monkeypatch):
-    """The CLI turns numpy's huge-page madvise off (fresh huge pages cost five times the
-    small ones on this project's virtual machines) unless NUMPY_MADVISE_HUGEPAGE is set."""
-    import numpy as np
-
-    from kinesync.cli import _small_pages
-
-    mod = np._core.multiarray
-    was = mod._get_madvise_hugepage()
-    try:
-        mod._set_madvise_hugepage(True)
-        monkeypatch.setenv("NUMPY_MADVISE_HUGEPAGE", "1")
-        _small_pages()
-        assert mod._get_madvise_hugepage() is True
-        monkeypatch.delenv("NUMPY_MADVISE_HUGEPAGE")
-        _small_pages()
-        assert mod._get_madvise_hugepage() is False
-        assert os.environ["NUMPY_MADVISE_HUGEPAGE"] == "0"     # for its workers
-    finally:
-        mod._set_madvise_hugepage(was)

@@ -945,31 +945,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _small_pages() -> None:
-    """numpy asks the kernel for transparent huge pages (``madvise``) for every large array.
-    On the virtual machines this project runs on (the host backs a guest's memory when it
-    is first touched), a fresh huge page costs five times the 4 KiB pages it replaces:
-    500 MB of new arrays took 1.9 s with them and 0.35 s without; the 120 000-frame BVH
-    edit (bench/edit_long_bvh.py) holds about a gigabyte. The CLI turns it off, for itself
-    and (through the environment) the worker processes it starts, unless
-    ``NUMPY_MADVISE_HUGEPAGE`` (numpy's own switch) says otherwise; the Python API leaves
-    numpy as it is."""
-    import os
-
-    if "NUMPY_MADVISE_HUGEPAGE" in os.environ:
-        return
-    os.environ["NUMPY_MADVISE_HUGEPAGE"] = "0"   # read by numpy when a worker imports it
-    import numpy as np
-
-    setter = getattr(getattr(np, "_core", None), "multiarray", None)
-    setter = getattr(setter, "_set_madvise_hugepage", None)
-    if setter is not None:
-        setter(False)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     old = None
-    _small_pages()
     try:
         old = _catch_sigterm()   # inside the try: a Ctrl-C from the first moment is 130
         parser = build_parser()
