@@ -219,4 +219,3 @@ def test_a_ctrl_c_inside_a_c_callback_is_delivered_to_the_main_thread(monkeypatc
     with pytest.raises(KeyboardInterrupt):
         sys.unraisablehook(Unraisable())
         time.sleep(1.0)                                    # the interrupt arrives here
-
