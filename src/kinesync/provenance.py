@@ -75,7 +75,8 @@ def hash_ahead(scene: Scene) -> None:
     for p, kind in paths:
         key = _stat_key(p)
         if key is not None and key not in _AHEAD:
-            _AHEAD[key] = fut = Future()
+            fut: Future[str] = Future()
+            _AHEAD[key] = fut
             todo.append((p, kind, fut))
 
     def work() -> None:
