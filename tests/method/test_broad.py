@@ -64,6 +64,40 @@ def test_the_broad_phase_never_misses_a_pair_that_comes_near(seed, n_perf, sprea
                 assert near.instants(i, j, t)[close].all()
 
 
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(2, 7), st.floats(0.5, 6.0))
+def test_the_discs_at_the_instants_are_the_least_gap_of_each_pair(seed, n_perf, spread):
+    """``sample_gaps`` is, per pair, the least over the instants where both play of the
+    gap of their blended discs (the test's own blend of centres and reaches): +inf for a
+    pair that never plays together, and never above the exhaustive clearance of random
+    bodies around those centres."""
+    times, centres, reach = _layout(seed, n_perf, spread)
+    rng = np.random.default_rng(seed + 3)
+    t = np.unique(np.r_[np.concatenate(times), rng.uniform(-1.0, 12.0, 150)])
+    pairs = cl.pair_names([str(k) for k in range(n_perf)])
+    pi, pj = np.array(pairs).T
+    got = broad.sample_gaps(times, centres, reach, t, pi, pj)
+    for k, (i, j) in enumerate(pairs):
+        gap = _gap_at(times, centres, reach, i, j, t)
+        want = np.nanmin(gap) if np.isfinite(gap).any() else np.inf
+        assert got[k] == (np.inf if want == np.inf else np.float64(want)) or \
+            abs(got[k] - want) < 1e-12
+    # a body inside its discs: the capsule measure never comes under the bound
+    bodies = [_bodies(rng, len(tt), c) for tt, c in zip(times, centres, strict=True)]
+    figs = [cl.Figure.of(b, 1) for b in bodies]
+    g = [0, 2]
+    got = broad.sample_gaps(times, [f.centre[:, g] for f in figs],
+                            [f.reach[:, 0] for f in figs], t, pi, pj)
+    for k, (i, j) in enumerate(pairs):
+        d, _ = cl.clearances(cl.figure_at_times(figs[i], times[i], t),
+                             cl.figure_at_times(figs[j], times[j], t))
+        fin = d[np.isfinite(d)]
+        if fin.size:
+            assert got[k] <= fin.min() + 1e-9
+        else:
+            assert got[k] == np.inf
+
+
 def test_sweep_and_prune_is_the_box_test_of_every_pair():
     """The sweep gives exactly the pairs (and windows) whose boxes meet: the same as testing
     every pair of boxes in every window."""

@@ -167,3 +167,43 @@ def near(frame_times: Sequence[np.ndarray], centres: Sequence[np.ndarray],
     boxes, t0 = window_boxes(frame_times, centres, reach, window_s)
     w, i, j = sweep_and_prune(boxes, margin)
     return Near(i=i, j=j, window=w, t0=t0, window_s=window_s)
+
+
+def sample_gaps(frame_times: Sequence[np.ndarray], centres: Sequence[np.ndarray],
+                reach: Sequence[np.ndarray], t: np.ndarray, i: np.ndarray, j: np.ndarray
+                ) -> np.ndarray:
+    """A lower bound (K,) of the clearance of each pair ``(i[k], j[k])`` over the output
+    instants ``t`` where both play: the least, over those instants, of the distance of
+    their discs on the floor (centre ``centres[p]`` (N, 2) and ``reach[p]`` (N,) per
+    source frame, at output times ``frame_times[p]``), each disc blended between the two
+    source frames around the instant as the capsules are. A blend of two frames' points
+    lies within the blend of their discs (the distance to the blended centre is at most
+    the blend of the distances), and the distance on the floor is at most the distance,
+    so the bodies are never nearer than this. +inf where the two never play together;
+    -inf where a disc is not finite at an instant both play (nothing is left out)."""
+    from ..timeline import source_frames_at
+
+    tt = np.asarray(t, dtype=float)
+    n_p = len(frame_times)
+    c_s = np.full((n_p, len(tt), 2), np.nan)
+    r_s = np.full((n_p, len(tt)), np.nan)
+    live = np.zeros((n_p, len(tt)), dtype=bool)
+    need = np.unique(np.concatenate([np.asarray(i), np.asarray(j)]).astype(np.intp))
+    for p in need.tolist():        # one pass per performer of a pair (whole arrays)
+        ft = np.asarray(frame_times[p], dtype=float)
+        s = source_frames_at(ft, tt)
+        ok = np.isfinite(s)
+        sc = np.clip(np.where(ok, s, 0.0), 0, len(ft) - 1)
+        i0 = np.floor(sc).astype(np.intp)
+        i1 = np.minimum(i0 + 1, len(ft) - 1)
+        w = sc - i0
+        c = np.asarray(centres[p], dtype=float)
+        r = np.asarray(reach[p], dtype=float)
+        c_s[p] = (1.0 - w)[:, None] * c[i0] + w[:, None] * c[i1]
+        r_s[p] = (1.0 - w) * r[i0] + w * r[i1]
+        live[p] = ok
+    ii, jj = np.asarray(i, dtype=np.intp), np.asarray(j, dtype=np.intp)
+    d = np.hypot(*(c_s[ii] - c_s[jj]).transpose(2, 0, 1)) - r_s[ii] - r_s[jj]   # (K, M)
+    both = live[ii] & live[jj]
+    d = np.where(np.isnan(d), -np.inf, d)
+    return np.where(both, d, np.inf).min(axis=1, initial=np.inf)

@@ -608,8 +608,14 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies | Figure],
         pairs = every
     else:
         g = list(ground_axes(up))
-        pairs = broad.near(frame_times, [f.centre[:, g] for f in figs],
-                           [f.reach[:, 0] for f in figs], margin=near).pairs()
+        centres = [f.centre[:, g] for f in figs]
+        reach = [f.reach[:, 0] for f in figs]
+        pairs = broad.near(frame_times, centres, reach, margin=near).pairs()
+        if pairs:   # then the discs at the instants measured (a nanometre to spare)
+            pi, pj = np.array(pairs, dtype=np.intp).T
+            gap = broad.sample_gaps(frame_times, centres, reach, np.r_[t, kt], pi, pj)
+            pairs = [p for p, gp in zip(pairs, gap.tolist(), strict=True)
+                     if not gp >= near + 1e-9]
     uses: dict[int, int] = {}
     for i, j in pairs:
         uses[i] = uses.get(i, 0) + 1
