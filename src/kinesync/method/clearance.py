@@ -21,7 +21,7 @@ adds no foot slide; where a planted foot and a keyframe leave no room it is repo
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -567,6 +567,99 @@ def _segment_rows(d: np.ndarray, dt: np.ndarray, depth_p: np.ndarray, seg_of: np
     return rows
 
 
+#: The threads that measure a crowd's pairs (the kernel releases the GIL), where the pairs
+#: hold at least :data:`PAIR_THREADS_FROM` samples together (fewer: the calling thread
+#: alone, handing them over would cost more than it gives).
+PAIR_THREADS = 4
+PAIR_THREADS_FROM = 40_000
+
+
+class _Held:
+    """Each performer's samples (:func:`sampled_at_times` at the instants ``t`` and at the
+    keyframes ``kt``), made when a pair first needs them and dropped once its last pair is
+    done (a crowd's samples are never all held at once); safe to ask from threads."""
+
+    def __init__(self, figs: Sequence[Figure], frame_times: Sequence[np.ndarray],
+                 t: np.ndarray, kt: np.ndarray, pairs: Sequence[tuple[int, int]]) -> None:
+        import threading
+
+        self.figs, self.frame_times, self.t, self.kt = figs, frame_times, t, kt
+        self.uses: dict[int, int] = {}
+        for i, j in pairs:
+            self.uses[i] = self.uses.get(i, 0) + 1
+            self.uses[j] = self.uses.get(j, 0) + 1
+        self.held: dict[int, tuple[Sampled, Sampled]] = {}
+        self.making: dict[int, threading.Event] = {}
+        self.lock = threading.Lock()
+
+    def __call__(self, p: int) -> tuple[Sampled, Sampled]:
+        import threading
+
+        with self.lock:     # the first thread to ask makes them, outside the lock
+            got = self.held.get(p)
+            if got is not None:
+                return got
+            wait = self.making.get(p)
+            if wait is None:
+                self.making[p] = threading.Event()
+        if wait is not None:
+            wait.wait()
+            with self.lock:
+                got = self.held.get(p)
+            return got if got is not None else self(p)   # its maker failed: try again
+        try:
+            got = (sampled_at_times(self.figs[p], self.frame_times[p], self.t),
+                   sampled_at_times(self.figs[p], self.frame_times[p], self.kt))
+            with self.lock:
+                self.held[p] = got
+            return got
+        finally:
+            with self.lock:
+                self.making.pop(p).set()
+
+    def done(self, i: int, j: int) -> None:
+        with self.lock:
+            for p in (i, j):
+                self.uses[p] -= 1
+                if not self.uses[p]:
+                    self.held.pop(p, None)
+
+
+def _pair_kernels(pairs: Sequence[tuple[int, int]], held: _Held
+                  ) -> Iterator[tuple[tuple[int, int], tuple[np.ndarray, ...]]]:
+    """Per pair, in order: the pair and its measure at the instants and at the keyframes
+    (``d``, ``dt``, the part classes' ``dp``; the keyframes' ``dk`` and parts), the
+    kernels of up to :data:`PAIR_THREADS` pairs running at once, a few pairs ahead of the
+    caller (what the caller has not taken yet is all that is held)."""
+    import os
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+    from itertools import islice
+
+    def one(ij: tuple[int, int]) -> tuple[np.ndarray, ...]:
+        (at_i, key_i), (at_j, key_j) = held(ij[0]), held(ij[1])
+        d, dt, dp = _pair_measure(at_i, at_j, True)
+        dk_all, _, dk_parts = _pair_measure(key_i, key_j, True)
+        assert dp is not None and dk_parts is not None
+        return d, dt, dp, dk_all, dk_parts
+
+    workers = min(PAIR_THREADS, os.cpu_count() or 1, len(pairs))
+    if workers <= 1 or len(pairs) * len(held.t) < PAIR_THREADS_FROM:
+        for ij in pairs:
+            yield ij, one(ij)
+        return
+    todo = iter(pairs)
+    with ThreadPoolExecutor(workers, thread_name_prefix="kinesync-pairs") as pool:
+        ahead = deque((ij, pool.submit(one, ij)) for ij in islice(todo, 2 * workers))
+        while ahead:
+            ij, fut = ahead.popleft()
+            got = fut.result()
+            nxt = next(todo, None)
+            if nxt is not None:
+                ahead.append((nxt, pool.submit(one, nxt)))
+            yield ij, got
+
+
 def measure(names: Sequence[str], bodies: Sequence[Bodies | Figure],
             frame_times: Sequence[np.ndarray], keyframe_times: np.ndarray, fps: float,
             params: ClearanceParams, *, up: int = 1, near_m: float = NEAR_M,
@@ -589,7 +682,8 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies | Figure],
     pair that comes that near), the others are named in ``never_near``; a pair lists only
     the segments where it came within ``near_m`` (``n_segments``: how many the scene has)
     and the keyframes where it overlaps. ``exhaustive`` measures every pair (the same
-    numbers on the pairs that come near)."""
+    numbers on the pairs that come near). The pairs' kernels run on up to
+    :data:`PAIR_THREADS` threads; the report is built in pair order, the same numbers."""
     from ..timeline import output_times
     from . import broad
 
@@ -616,26 +710,10 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies | Figure],
             gap = broad.sample_gaps(frame_times, centres, reach, np.r_[t, kt], pi, pj)
             pairs = [p for p, gp in zip(pairs, gap.tolist(), strict=True)
                      if not gp >= near + 1e-9]
-    uses: dict[int, int] = {}
-    for i, j in pairs:
-        uses[i] = uses.get(i, 0) + 1
-        uses[j] = uses.get(j, 0) + 1
-    held: dict[int, tuple[Sampled, Sampled]] = {}   # a performer's samples, while needed
-
-    def sampled(p: int) -> tuple[Sampled, Sampled]:
-        if p not in held:
-            held[p] = (sampled_at_times(figs[p], frame_times[p], t),
-                       sampled_at_times(figs[p], frame_times[p], kt))
-        return held[p]
-
+    held = _Held(figs, frame_times, t, kt, pairs)
     out_pairs: dict[str, Any] = {}
-    for i, j in pairs:
-        (at_i, key_i), (at_j, key_j) = sampled(i), sampled(j)
-        d, dt, dp = _pair_measure(at_i, at_j, True)
-        assert dp is not None
+    for (i, j), (d, dt, dp, dk_all, dk_parts) in _pair_kernels(pairs, held):
         depth_p = np.maximum(0.0, -dp)                               # (M, C, C)
-        dk_all, _, dk_parts = _pair_measure(key_i, key_j, True)
-        assert dk_parts is not None
         key_parts = _part_depths(np.maximum(0.0, -dk_parts))
         dk = np.where(np.isfinite(dk_all), np.maximum(0.0, -dk_all), 0.0).tolist()
         keys = [{"index": k + 1, "max_depth_m": dk[k], "parts_depth_m": key_parts[k]}
@@ -655,10 +733,7 @@ def measure(names: Sequence[str], bodies: Sequence[Bodies | Figure],
             "distance_m": _listed(d),
             "torso_distance_m": _listed(dt),
         }
-        for p in (i, j):
-            uses[p] -= 1
-            if not uses[p]:
-                del held[p]
+        held.done(i, j)
     near_keys = set(out_pairs)
     return {"fps": float(fps), "stride": step, "frames": n_out,
             "touch_m": TOUCH, "warn_depth_m": params.warn_depth,
