@@ -194,3 +194,21 @@ def test_performers_far_away_change_nothing_in_the_pull(seed, n_far, far):
     assert all(not d.any() for d in crowd[2:])
     assert apn.left_m == ap2.left_m and apn.iterations == ap2.iterations
     assert set(apn.keyframe_depth_m) == {"P0|P1"}     # the pairs that came near
+
+
+def test_the_pairs_measured_on_threads_are_the_report_of_one_thread(monkeypatch):
+    """A crowd's pairs measured on threads give the report of the calling thread alone,
+    key for key and number for number (the rows are built in pair order)."""
+    times, centres, _ = _layout(11, 9, 1.0)
+    rng = np.random.default_rng(12)
+    bodies = [_bodies(rng, len(t), c) for t, c in zip(times, centres, strict=True)]
+    names = [f"P{i}" for i in range(9)]
+    keys = np.array([0.0, 1.0, 2.5])
+    params = cl.ClearanceParams()
+    monkeypatch.setattr(cl, "PAIR_THREADS_FROM", 10**12)
+    alone = cl.measure(names, bodies, times, keys, 30.0, params)
+    monkeypatch.setattr(cl, "PAIR_THREADS_FROM", 0)
+    monkeypatch.setattr(cl, "PAIR_THREADS", 3)
+    threads = cl.measure(names, bodies, times, keys, 30.0, params)
+    assert len(alone["pairs"]) >= 4
+    assert list(threads["pairs"]) == list(alone["pairs"]) and threads == alone
