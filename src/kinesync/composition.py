@@ -347,6 +347,13 @@ def _memory_skeleton(t: Any, edit: Any, sf_all: np.ndarray, roots: np.ndarray
         i0 = np.clip(np.floor(sf).astype(np.int64), 0, n - 1)
         i1 = np.minimum(i0 + 1, n - 1)
         f = (sf - i0)[:, None, None]
+        yaw = edit.constant_yaw
+        if yaw is not None:   # a rigid turn: the blend of two frames turned once
+            g = f[:, :, 0]
+            pos = skel.positions
+            out = _turned(pos[i0] * (1.0 - f) + pos[i1] * f, np.full(len(sf), yaw), t.up)
+            out += (edit.shift[i0] * (1.0 - g) + edit.shift[i1] * g)[:, None, :]
+            return out
         w = [_turned(skel.positions[idx], edit.yaw[idx], t.up) + edit.shift[idx][:, None, :]
              for idx in (i0, i1)]
         return (1.0 - f) * w[0] + f * w[1]

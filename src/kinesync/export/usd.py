@@ -57,6 +57,7 @@ from .. import layout
 from .._version import __version__
 from ..composition import Composition, Performance, Skeletons
 from ..errors import InputError, OutputError
+from ..geometry import box
 from ..io.files import OutputTarget, check_output_file, is_within, place_output, read_bytes
 from ..joints import parent_indices
 from ..result_folder import MeshTimeline
@@ -260,7 +261,7 @@ def _f3(a: np.ndarray):  # returns a pxr Vt array
 
 
 def _extent(p: np.ndarray):
-    return _f3(np.stack([p.min(axis=0), p.max(axis=0)]) if len(p) else np.zeros((2, 3)))
+    return _f3(np.stack(box(p)) if len(p) else np.zeros((2, 3)))
 
 
 def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
@@ -342,8 +343,7 @@ def _skeleton(stage, path: str, perf: _Performer, frames: np.ndarray) -> None:
             layer.SetTimeSample(r_attr, tc, Vt.QuatfArray.FromNumpy(q32[j]))
     # the world extent covers the whole motion (points of the joints' rest offsets + path)
     posed = view.posed
-    lo = posed.min(axis=(0, 1))
-    hi = posed.max(axis=(0, 1))
+    lo, hi = box(posed)
     UsdGeom.Boundable(root.GetPrim()).CreateExtentAttr(_f3(np.stack([lo, hi])))
 
 

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kinesync.geometry import box
+
 __all__ = ["HEADER", "MAGIC", "NO_TOPOLOGY", "FrameParts", "decode", "delta_faces", "encode",
            "face_bytes", "frame_arrays", "frame_parts", "topology_key", "undelta_faces",
            "with_faces"]
@@ -148,8 +150,7 @@ def encode(positions: np.ndarray, colours: np.ndarray | None, faces: np.ndarray,
     inline = topology is None if faces_inline is None else bool(faces_inline)
     if topology is None and not inline:
         raise ValueError("a frame without its faces must name its topology")
-    lo = v.min(axis=0) if nv else np.zeros(3)
-    hi = v.max(axis=0) if nv else np.zeros(3)
+    lo, hi = box(v) if nv else (np.zeros(3), np.zeros(3))
     lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
     span = hi32.astype(np.float64) - lo32.astype(np.float64)
     scale = np.where(span > 0, 65535.0 / np.where(span > 0, span, 1.0), 0.0)

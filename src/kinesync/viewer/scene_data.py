@@ -27,6 +27,7 @@ import numpy as np
 from kinesync import layout
 from kinesync.composition import Composition, Performance
 from kinesync.errors import InputError
+from kinesync.geometry import box as geometry_box
 from kinesync.result_folder import MeshTimeline
 from kinesync.style import performer_colour
 from kinesync.viewer.meshframe import to_view_axes
@@ -150,8 +151,9 @@ def _skeleton(p: Performance, up: str, arrays: SceneArrays, export: bool,
     for mode in ("after", "before"):
         pos = to_view_axes(p.skeleton.view(mode).positions, up)
         out[mode] = _positions_entry(pos, (p.name, mode), arrays, export, budget)
-        lo.append(pos.min(axis=(0, 1)))
-        hi.append(pos.max(axis=(0, 1)))
+        p_lo, p_hi = geometry_box(pos)
+        lo.append(p_lo)
+        hi.append(p_hi)
     out["extent"] = [np.min(lo, axis=0).tolist(), np.max(hi, axis=0).tolist()]
     return out
 
@@ -220,7 +222,8 @@ def _body_extent(entry: dict, roots: dict[str, np.ndarray], mesh: MeshFiles | No
             for r in roots.values():
                 r = r[~np.isnan(r).any(axis=1)]
                 if len(r):
-                    boxes.append(np.stack([r.min(axis=0) + lo, r.max(axis=0) + hi]))
+                    r_lo, r_hi = geometry_box(r)
+                    boxes.append(np.stack([r_lo + lo, r_hi + hi]))
     if not boxes:
         return None
     return np.stack([np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)])
@@ -250,7 +253,8 @@ def mesh_box(path: Path, metres_per_unit: float, up: str
         box = None
         if v is not None and len(v):
             centre = v.mean(axis=0)
-            box = (v.min(axis=0) - centre, v.max(axis=0) - centre)
+            v_lo, v_hi = geometry_box(v)
+            box = (v_lo - centre, v_hi - centre)
         if len(_BOXES) >= 256:
             _BOXES.clear()
         _BOXES[key] = box
