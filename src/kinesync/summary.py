@@ -530,7 +530,48 @@ def json_default(o: Any) -> Any:
 
 
 def plain_report(result: Result) -> contract.Summary:
-    """:func:`report_dict` as plain JSON values (its text's round trip: numpy values as
-    lists and numbers, NaN refused); :attr:`kinesync.result.Result.summary` holds it."""
-    text = json.dumps(report_dict(result), allow_nan=False, default=json_default)
-    return cast(contract.Summary, json.loads(text))
+    """:func:`report_dict` as plain JSON values (:func:`plain`: what its JSON text would
+    read back as); :attr:`kinesync.result.Result.summary` holds it."""
+    return cast(contract.Summary, plain(report_dict(result)))
+
+
+def _plain_key(k: Any) -> str:
+    """A mapping key that is not a str as ``json.dumps`` writes it (``true``, ``null``,
+    ``1.5``; the same refusals)."""
+    return cast(str, next(iter(json.loads(json.dumps({k: 0}, allow_nan=False)))))
+
+
+def plain(o: Any) -> Any:
+    """``json.loads(json.dumps(o, allow_nan=False, default=json_default))`` without the
+    text: dicts with their keys as JSON writes them, tuples and arrays as lists, numpy
+    and other int and float kinds as int and float, a value not finite refused
+    (ValueError) as ``allow_nan=False`` refuses it. A fifth of a crowd's studio compose
+    went into that text and back."""
+    t = type(o)
+    if t is str or t is int or t is bool or o is None:
+        return o
+    if t is float:
+        if not math.isfinite(o):
+            raise ValueError(f"Out of range float values are not JSON compliant: {o!r}")
+        return o
+    if t is dict:
+        return {(k if type(k) is str else _plain_key(k)): plain(v) for k, v in o.items()}
+    if t is list or t is tuple:
+        return [plain(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return plain(o.tolist())
+    if isinstance(o, np.generic):
+        return plain(o.item())
+    if isinstance(o, bool):
+        return bool(o)
+    if isinstance(o, int):
+        return int(o)
+    if isinstance(o, float):
+        return plain(float(o))
+    if isinstance(o, str):
+        return str(o)
+    if isinstance(o, dict):
+        return plain(dict(o))
+    if isinstance(o, list | tuple):
+        return [plain(v) for v in o]
+    raise TypeError(f"not JSON serialisable: {type(o)}")
