@@ -20,6 +20,7 @@ adds no foot slide; where a planted foot and a keyframe leave no room it is repo
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -607,9 +608,13 @@ class _Held:
             with self.lock:
                 got = self.held.get(p)
             return got if got is not None else self(p)   # its maker failed: try again
-        try:
-            got = (sampled_at_times(self.figs[p], self.frame_times[p], self.t),
-                   sampled_at_times(self.figs[p], self.frame_times[p], self.kt))
+        try:   # one set of joints for both (the keyframes span the take as well)
+            both = sampled_at_times(self.figs[p], self.frame_times[p], np.r_[self.t, self.kt])
+            m = len(self.t)
+            at_t, at_k = (dataclasses.replace(both, k0=both.k0[part], k1=both.k1[part],
+                                              w=both.w[part])
+                          for part in (slice(0, m), slice(m, None)))
+            got = (at_t, at_k)
             with self.lock:
                 self.held[p] = got
             return got
