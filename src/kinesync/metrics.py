@@ -37,10 +37,14 @@ def _hnorm(v: np.ndarray, up: int) -> np.ndarray:
     return np.linalg.norm(v[..., ground_axes(up)], axis=-1)
 
 
+def _mean_cm(speed_m_s: np.ndarray) -> float | None:
+    return float(np.mean(speed_m_s) * 100.0) if speed_m_s.size else None
+
+
 def _stats(speed_m_s: np.ndarray) -> dict[str, float | None]:
     if speed_m_s.size == 0:
         return {"mean": None, "p95": None}
-    return {"mean": float(np.mean(speed_m_s) * 100.0),
+    return {"mean": _mean_cm(speed_m_s),
             "p95": float(np.percentile(speed_m_s, 95.0) * 100.0)}
 
 
@@ -80,8 +84,8 @@ def _performer_skate(p: PerformerResult) -> dict[str, Any]:
         c = contact[:, f]
         out["per_foot"][name] = {
             "contact_steps": int(c.sum()),
-            "mean_speed_cm_s": {"before": _stats(before[c, f])["mean"],
-                                "after": _stats(after[c, f])["mean"]},
+            "mean_speed_cm_s": {"before": _mean_cm(before[c, f]),   # the mean alone
+                                "after": _mean_cm(after[c, f])},       # (no p95 here)
             "added_slide_cm": float(slide[c].sum() * 100.0),
         }
     out["thresholds"] = {"contact_height_m": CONTACT_HEIGHT, "contact_speed_m_s": CONTACT_SPEED,
