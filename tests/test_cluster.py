@@ -154,8 +154,8 @@ def test_worker_that_cannot_see_the_files_is_named(demo_scene, local_cluster, cl
     blind = subprocess.Popen(["unshare", "--mount", "--propagation", "private", "sh", "-c",
                               cmd], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
-    def workers() -> dict:
-        return client.scheduler_info(n_workers=-1)["workers"]
+    def workers() -> dict:   # the scheduler's own answer (scheduler_info is a cache)
+        return client.sync(client.scheduler.identity, n_workers=-1)["workers"]
 
     try:
         client.wait_for_workers(3, timeout=120)

@@ -226,7 +226,9 @@ def check_shared(client: Any, read: Iterable[str | Path], write_dir: str | Path 
         wd = Path(write_dir).resolve()
         wd.mkdir(parents=True, exist_ok=True)
         wdir = str(wd)
-    workers = sorted(client.scheduler_info(n_workers=-1)["workers"])
+    # the workers as the scheduler has them now (Client.nthreads asks it; scheduler_info
+    # returns a cache that the client's periodic update may have just emptied of workers)
+    workers = sorted(client.nthreads())
     if not workers:
         raise ClusterError("the Dask cluster has no worker; start some with `dask worker`")
     token = uuid.uuid4().hex[:12]
