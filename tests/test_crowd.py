@@ -173,6 +173,10 @@ def test_a_crowd_s_report_folds_and_shows_the_crowd(crowd_result):
     rep = json.loads((crowd_result / "report.json").read_text())
     after = rep["clearance"]["after"]
     assert len(after["pairs"]) + len(after["never_near"]) == 435
+    came = sum(1 for q in after["pairs"].values()
+               if q["min_distance_m"] is not None and q["min_distance_m"] < after["near_m"])
+    assert (f"{came} pairs came within 0.50 m of each other ({len(after['pairs'])} pairs "
+            "measured, the others never came that near") in page
     assert after["n_segments"] == len(rep["segments"])
 
 

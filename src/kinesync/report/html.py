@@ -287,9 +287,13 @@ def render(rep: Mapping[str, Any], figures: list[tuple[str, str, bytes]]) -> str
     n_ev = len(rep.get("events", []))
     if crowd:
         near = (rep.get("clearance") or {}).get("after") or {}
+        near_m = near.get("near_m")
+        pairs = near.get("pairs", {})
+        came = sum(1 for q in pairs.values() if q.get("min_distance_m") is not None
+                   and near_m is not None and q["min_distance_m"] < near_m)
         parts.append(f"<p>A crowd of {len(rep['names'])} performers, {n_ev} events; "
-                     f"{len(near.get('pairs', {}))} pairs came within "
-                     f"{fmt(near.get('near_m'), 2)} m of each other (the others never did: "
+                     f"{came} pairs came within {fmt(near_m, 2)} m of each other "
+                     f"({len(pairs)} pairs measured, the others never came that near: "
                      "report.json, key clearance). Each performer's tables fold: click to "
                      "open.</p>" + fold(f"Performers ({len(rep['names'])})",
                                         f"<p>{kinds}.</p>"))
