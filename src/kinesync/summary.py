@@ -170,7 +170,8 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
     warn = result.scene.clearance.warn_depth
     apart = c.get("apart") or {}
     on = bool(result.scene.path_params.clearance)
-    starts = moment_names(result)
+    moments = _moments(result)
+    starts = [name for name, _ in moments or []]
     out: list[dict[str, Any]] = []
 
     def named(ks: list[int]) -> str:     # the moments at segment starts ks (1-based)
@@ -225,9 +226,10 @@ def overlap_warnings(result: Result) -> list[dict[str, Any]]:
                     "over the clearance")
             keys = deep
         else:
-            keys = around
+            keys = _own_moments(around, segs, n_keys, moments, a, b)
             msg += (f"; between {named(keys)}, whose relations bring them there"
-                    if keys else "")
+                    if len(keys) > 1 else f"; around {named(keys)}, whose relations bring "
+                    "them there" if keys else "")
             pinned = sum((apart.get("pinned_frames") or {}).get(n, 0) for n in (a, b))
             if on and torso and pinned:
                 msg += ("; where a foot planted at a keyframe holds both, the clearance "
@@ -258,22 +260,53 @@ def moment_names(result: Result) -> list[str]:
     """How a person names the start of each of the scene's segments (the clearance report's
     "keyframes"): "keyframe k" with shared keyframes, else the events at that instant
     ("the start" before the first)."""
+    return [name for name, _ in _moments(result) or []]
+
+
+def _moments(result: Result) -> list[tuple[str, frozenset[str] | None]] | None:
+    """Per start of the scene's segments, its name (:func:`moment_names`) and the
+    performers its events hold (None: the start, which holds everyone); None for a report
+    of a scene made elsewhere."""
     from .method.timing import scene_segments as starts_of
 
     events = getattr(result.scene, "all_events", None)
     tm = getattr(getattr(result, "timing", None), "event_times", None)
     if events is None or tm is None:        # a report of a scene made elsewhere
-        return []
-    out = []
+        return None
+    out: list[tuple[str, frozenset[str] | None]] = []
     for t in starts_of(tm):
         at = [e for e, x in enumerate(tm) if abs(float(x) - float(t)) <= 1e-9]
+        who = frozenset(n for e in at for n in events[e].names)
         if at and all(events[e].keyframe is not None for e in at):
-            out.append(f"keyframe {events[at[0]].keyframe}")
+            out.append((f"keyframe {events[at[0]].keyframe}", who))
         elif at:
-            out.append(" and ".join(events[e].title for e in at))
+            out.append((" and ".join(events[e].title for e in at), who))
         else:
-            out.append("the start")
+            out.append(("the start", None))
     return out
+
+
+def _own_moments(around: list[int], segs: list[int], n_keys: int,
+                 moments: list[tuple[str, frozenset[str] | None]] | None, a: str, b: str
+                 ) -> list[int]:
+    """The segment starts (1-based) around an overlap of ``a`` and ``b`` in ``segs`` whose
+    relations can bring them there: those of ``around`` whose events hold one of the two
+    (in a crowd the scene's segments are cut by everyone's events), and where none of
+    them is before (after) the overlap, their own last moment before it (first after)."""
+    if not moments or not segs:
+        return around
+
+    def holds(k: int) -> bool:
+        who = moments[k - 1][1] if 0 < k <= len(moments) else None
+        return who is None or a in who or b in who
+
+    keys = [k for k in around if holds(k)]
+    if not any(k <= min(segs) for k in keys):
+        prev = [k for k in range(min(segs), 0, -1) if holds(k)][:1]
+        keys = prev + keys
+    if not any(k > max(segs) for k in keys):
+        keys += [k for k in range(max(segs) + 1, n_keys + 1) if holds(k)][:1]
+    return keys
 
 
 def scene_segments(result: Result) -> list[contract.Segment]:

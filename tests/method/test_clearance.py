@@ -640,3 +640,32 @@ def test_the_overlap_warning_names_the_keyframes_whose_relations_put_them_there(
     assert ("the relation at keyframe 3 (A's arm into B's torso by 9 cm) puts them there, "
             "and a relation wins over the clearance") in w["message"]
     assert "offset apart at keyframe 3" in w["hint"]
+
+
+def test_in_a_crowd_the_overlap_warning_names_the_pair_s_own_moments():
+    """Five events cut the scene; C and D overlap in segment 3, whose bounds are events of
+    A and B only: the warning names the moments of C's and D's own events around it
+    (the start, and their meeting after it), not the others'."""
+    from types import SimpleNamespace
+
+    from kinesync.scene import Event
+    from kinesync.summary import overlap_warnings
+
+    events = [Event(at=(("A", 10), ("B", 10)), label="A meets B"),
+              Event(at=(("A", 20), ("B", 20)), label="A leaves B"),
+              Event(at=(("C", 30), ("D", 30)), label="C meets D")]
+    tm = np.array([1.0, 2.0, 3.0])
+    seg = {"index": 3, "max_depth_m": 0.2, "parts_depth_m": {"torso|torso": 0.2}}
+    pair = {"max_depth_m": 0.2, "torso_max_depth_m": 0.2, "between": ["C", "D"],
+            "distance_m": [0.3, -0.2, -0.2, 0.3],
+            "segments": [seg], "keyframes": [{"index": 1, "max_depth_m": 0.0}]}
+    res = SimpleNamespace(
+        clearance={"after": {"pairs": {"C|D": pair}, "stride": 1, "frames": 4,
+                             "n_segments": 4}, "apart": {"pinned_frames": {}}},
+        scene=SimpleNamespace(clearance=SimpleNamespace(warn_depth=0.05), all_events=events,
+                              path_params=SimpleNamespace(clearance=True)),
+        timing=SimpleNamespace(event_times=tm))
+    (w,) = overlap_warnings(res)
+    assert w["keyframes"] == [1, 4]
+    assert "between the start and C meets D, whose relations bring them there" in w["message"]
+    assert "A leaves B" not in w["message"] and "A meets B" not in w["message"]
