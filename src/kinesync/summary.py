@@ -595,9 +595,7 @@ def plain(o: Any) -> Any:
         return plain(o.tolist())
     if isinstance(o, np.generic):
         return plain(o.item())
-    if isinstance(o, bool):
-        return bool(o)
-    if isinstance(o, int):
+    if isinstance(o, int):                            # an IntEnum, say (bool: above)
         return int(o)
     if isinstance(o, float):
         return plain(float(o))
