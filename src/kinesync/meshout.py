@@ -43,7 +43,7 @@ def write_mesh_frames(dst: Path, p: PerformerResult, shown: np.ndarray,
     frames = np.unique(shown[shown >= 0])
     # Each frame moves by its edit's rigid transform (timeline.Edit: a turn about the up
     # axis through the file's origin, then a shift). Shifts are rounded to 1e-6 file units
-    # (as the BVH writer's %.6f): the text rewrite then adds short exact decimals (OBJ
+    # (as the BVH writer rounds the root): the text rewrite then adds short exact decimals (OBJ
     # writes twice as fast, files do not grow), and the recorded shift is exactly what
     # every vertex moved by.
     offsets = np.round(p.after.shift[frames] / mpu, 6)

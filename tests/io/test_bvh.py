@@ -1001,3 +1001,67 @@ def test_gzip_members_padding_and_truncation(tmp_path: Path, zup) -> None:
         with pytest.raises(InputError, match=words) as e:
             read_bvh(q)
         assert name in str(e.value)
+
+
+# ------------------------------------------------------------------------------------------
+# the digits a rewritten row carries
+
+
+def _motion_rows(text: str) -> list[list[str]]:
+    lines = text.splitlines()
+    k = lines.index("MOTION")
+    return [r.split() for r in lines[k + 3:] if r.strip()]
+
+
+def _with_decimals(motion: np.ndarray, decimals: list[int]) -> str:
+    """GOOD's hierarchy with ``motion`` written at ``decimals`` per column."""
+    head = GOOD.split("MOTION\n")[0]
+    rows = [" ".join(f"{v:.{d}f}" for v, d in zip(row, decimals, strict=True))
+            for row in motion]
+    return head + f"MOTION\nFrames: {len(rows)}\nFrame Time: 0.0083333\n" + "\n".join(rows) + "\n"
+
+
+@pytest.mark.parametrize("dec,want", [(4, 4), (2, 4), (8, 8), (12, 9)])
+def test_rewritten_rows_carry_the_inputs_digits(tmp_path: Path, dec: int, want: int) -> None:
+    """Every column keeps its input's digits after the point (at least 4 for a resampled
+    value, at most 9); the root's six channels, which the edit moves and turns, at least
+    6. Resampled and turned rows alike."""
+    motion = random_motion(SMALL, 12, seed=3)
+    src = write_text(tmp_path, "in.bvh", _with_decimals(motion, [dec] * 9))
+    take = read_bvh(src)
+    out = tmp_path / "out.bvh"
+    write_bvh(out, take, source_frames=np.linspace(0, 11, 20),
+              root_m=np.linspace(take.root[0], take.root[-1] + 0.25, 20), yaw_rad=0.3,
+              fps=take.fps)
+    root, rest = max(6, want), want
+    for row in _motion_rows(out.read_text()):
+        assert [len(tok.split(".")[1]) for tok in row] == [root] * 6 + [rest] * 3
+    back = read_bvh(out)
+    # the rounding is the input's: frames that land on input frames give its values back
+    np.testing.assert_allclose(back._layout.raw[0, 6:], take._layout.raw[0, 6:],
+                               atol=0.5 * 10.0 ** -rest)
+
+
+def test_rewritten_rows_keep_each_columns_digits(tmp_path: Path) -> None:
+    """Decimals per column: a column of 3 keeps 4 (the least), one of 7 keeps 7."""
+    motion = random_motion(SMALL, 5, seed=4)
+    src = write_text(tmp_path, "in.bvh", _with_decimals(motion, [6] * 6 + [3, 7, 5]))
+    take = read_bvh(src)
+    out = tmp_path / "out.bvh"
+    write_bvh(out, take, source_frames=np.arange(5.0), root_m=take.root, fps=take.fps)
+    row = _motion_rows(out.read_text())[2]
+    assert [len(t.split(".")[1]) for t in row] == [6] * 6 + [4, 7, 5]
+    # copied values are the input's numbers exactly, at the input's digits
+    assert row[7] == f"{motion[2, 7]:.7f}" and row[8] == f"{motion[2, 8]:.5f}"
+
+
+def test_rows_without_a_files_digits_get_six(tmp_path: Path) -> None:
+    """An exponent in a column (the reader's general path) or a take built without a file:
+    the column is written with 6 decimals."""
+    text = GOOD.replace("\n0.000000 1.000000", "\n0.000000 1e0", 1)
+    take = read_bvh(write_text(tmp_path, "e.bvh", text))
+    assert take._layout.decimals is None or take._layout.decimals[1] == -1
+    out = tmp_path / "out.bvh"
+    write_bvh(out, take, source_frames=np.arange(3.0), root_m=take.root, fps=take.fps)
+    assert all(len(t.split(".")[1]) == 6 for row in _motion_rows(out.read_text())
+               for t in row)

@@ -78,6 +78,26 @@ def test_fixed_rows_equals_percent_format(rows: list[list[float]]) -> None:
     assert ft.fixed_rows(a, 6).tobytes().decode() == want
 
 
+@settings(max_examples=100, deadline=None)
+@given(rows=st.lists(st.lists(st.one_of(st.floats(allow_nan=False, allow_infinity=False),
+                                        scaled), min_size=4, max_size=4), min_size=1,
+                     max_size=12),
+       decimals=st.lists(st.integers(0, 15), min_size=4, max_size=4))
+def test_fixed_rows_per_column_equals_percent_format(rows: list[list[float]],
+                                                     decimals: list[int]) -> None:
+    """Decimals per column: each column its own ``%.{d}f``, the kernel's range and beyond
+    it (huge values: Python's %) alike."""
+    a = np.array(rows)
+    fmt = " ".join(f"%.{d}f" for d in decimals) + "\n"
+    want = (fmt * len(rows)) % tuple(a.ravel().tolist())
+    assert ft.fixed_rows(a, decimals).tobytes().decode() == want
+
+
+def test_fixed_rows_refuses_decimals_out_of_range() -> None:
+    with pytest.raises(ValueError, match="0..15"):
+        ft.fixed_rows(np.zeros((1, 2)), [3, 16])
+
+
 def test_shortest_equals_repr_in_bulk() -> None:
     """Schubfach (ft.write_shortest) against repr on 330 000 values of the kernel's range:
     log-uniform magnitudes, turned mesh coordinates, short decimals and their float64

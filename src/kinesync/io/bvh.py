@@ -65,6 +65,9 @@ class _Layout:
     root_pos_cols: tuple[int, int, int]  # columns of the root's X, Y, Z position
     rot_cols: tuple[tuple[int, int, int], ...]  # per joint, its rotation columns, declared order
     orders: tuple[str, ...]  # per joint, e.g. "ZYX" (R = Rz @ Ry @ Rx)
+    #: per column, the most digits after the decimal point in the rows as read (-1: a
+    #: value in another form, an exponent; None: a take built without a file)
+    decimals: tuple[int, ...] | None = None
 
 
 @dataclass(eq=False)
@@ -623,11 +626,12 @@ def _snap_frame_time(frame_time: float) -> float:
 
 
 @kernel
-def _motion_kernel(buf, n_rows, n_cols, p10):
+def _motion_kernel(buf, n_rows, n_cols, p10, dec):
     """The MOTION rows as an (n_rows, n_cols) array in one pass (blank lines skipped);
     ok False when the shape differs or a token is not a plain decimal (then the general
-    path decides and names the problem)."""
-    buf, p10 = borrow(buf), borrow(p10)
+    path decides and names the problem). ``dec`` (n_cols,) int64 of zeros: each column's
+    most digits after the decimal point (-1 once a token has an exponent)."""
+    buf, p10, dec = borrow(buf), borrow(p10), borrow(dec)
     out = np.empty((n_rows, n_cols))
     r = 0
     c = 0
@@ -653,6 +657,8 @@ def _motion_kernel(buf, n_rows, n_cols, p10):
         if plain and mant <= dtext.MANT_MAX:
             v = mant / p10[nfrac]
             out[r, c] = -v if neg else v
+            if nfrac > dec[c] >= 0:
+                dec[c] = nfrac
         else:
             q = p
             while q < size and buf[q] > 32:
@@ -661,6 +667,7 @@ def _motion_kernel(buf, n_rows, n_cols, p10):
             if not ok:
                 return out, False
             out[r, c] = v
+            dec[c] = -1
         c += 1
         p = q
     if c != 0:
@@ -680,11 +687,12 @@ def _loadtxt(motion: str) -> np.ndarray | None:
 
 
 def _parse_motion(data: bytes, start: int, header: _Header, n_cols: int, path: Path
-                  ) -> tuple[np.ndarray, float]:
+                  ) -> tuple[np.ndarray, float, tuple[int, ...] | None]:
     """The MOTION rows of the BVH ``data`` from byte ``start`` (the first row; ``header``
-    from :func:`_parse_head`) as an (N, n_cols) array, read-only, and the frame time: one
-    compiled pass over the bytes; when it fails, the whole file as text finds and names the
-    problem (or reads a number the pass does not)."""
+    from :func:`_parse_head`) as an (N, n_cols) array, read-only, the frame time and each
+    column's decimals (:attr:`_Layout.decimals`; None from the slow path): one compiled
+    pass over the bytes; when it fails, the whole file as text finds and names the problem
+    (or reads a number the pass does not)."""
     frames_line, ft_line, first_line = header.frames_line, header.frame_time_line, header.first_line
     try:
         n_frames = int(header.frames)
@@ -736,8 +744,9 @@ def _parse_motion(data: bytes, start: int, header: _Header, n_cols: int, path: P
     raw: np.ndarray | None = None
     rows = np.frombuffer(data, np.uint8, offset=start)  # a row with another byte fails
     ok = False
+    dec = np.zeros(n_cols, np.int64)
     if n_frames * n_cols <= rows.size // 2 + 1:  # each value takes 2 bytes at least
-        fast, ok = _motion_kernel(rows, n_frames, n_cols, dtext.P10)
+        fast, ok = _motion_kernel(rows, n_frames, n_cols, dtext.P10, dec)
     del rows
     motion: str | None = None
 
@@ -764,7 +773,7 @@ def _parse_motion(data: bytes, start: int, header: _Header, n_cols: int, path: P
             hint="fix or drop that frame (fill the gap in the capture software)",
         )
     raw.setflags(write=False)
-    return raw, frame_time
+    return raw, frame_time, tuple(dec.tolist()) if ok else None
 
 
 def _build(nodes: list[_Node]) -> tuple[list[BvhNode], _Layout]:
@@ -913,9 +922,10 @@ def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
     data = _read_bytes(p)
     nodes, header, start = _parse_head(data, p)
     objs, layout = _build(nodes)
-    raw, frame_time = _parse_motion(data, start, header, layout.raw.shape[1], p)
+    raw, frame_time, decimals = _parse_motion(data, start, header, layout.raw.shape[1], p)
     del data
-    layout = _Layout(layout.channels, raw, layout.root_pos_cols, layout.rot_cols, layout.orders)
+    layout = _Layout(layout.channels, raw, layout.root_pos_cols, layout.rot_cols, layout.orders,
+                     decimals)
     root_pos = raw[:, list(layout.root_pos_cols)]
     bvh = Skeleton(nodes=objs, root_pos=root_pos, frame_time=_snap_frame_time(frame_time),
                    degrees=(raw, layout.rot_cols))
@@ -1125,8 +1135,9 @@ def write_bvh(
 ) -> None:
     """Write ``take`` resampled and moved (:func:`edited_rows`: output frame j shows source
     frame ``source_frames[j]``, root at ``root_m[j]``, the root's rotation turned by
-    ``yaw_rad`` about axis ``up``). The input's hierarchy and channel order are kept; the
-    rows are ``%.6f`` of every value. The file is replaced atomically.
+    ``yaw_rad`` about axis ``up``). The input's hierarchy and channel order are kept; each
+    column carries its input's digits (:func:`row_decimals`). The file is replaced
+    atomically.
     """
     p = Path(path)
     if not (math.isfinite(fps) and fps > 0):
@@ -1141,8 +1152,9 @@ def write_bvh(
         edited_rows(take, source_frames=sf, root_m=root, yaw_rad=yaw_rad, up=up)
     layout = channel_layout(take)
     # The input's channel order is kept (a root's rotations may come before its
-    # positions). The rows are "%.6f" of every value, formatted by a compiled kernel
-    # (byte for byte what Python's % gives).
+    # positions). The rows are "%.{d}f" of each column's decimals, formatted by a compiled
+    # kernel (byte for byte what Python's % gives).
+    decimals = row_decimals(layout)
     head = (
         _hierarchy_text(take.bvh, layout) + f"MOTION\nFrames: {m}\nFrame Time: {1.0 / fps!r}\n"
     ).encode("utf-8")
@@ -1155,7 +1167,7 @@ def write_bvh(
     def rows(lo: int, hi: int) -> np.ndarray:
         return fixed_rows(edited_rows(take, source_frames=sf[lo:hi], root_m=root[lo:hi],
                                       yaw_rad=yaw_rad[lo:hi] if per_frame else yaw_rad,  # type: ignore[index]
-                                      up=up), 6, text)
+                                      up=up), decimals, text)
 
     if p.name.endswith(".gz"):
         atomic_write(p, gzip.compress(b"".join((head, rows(0, m).data))))
@@ -1168,6 +1180,33 @@ def write_bvh(
 
 #: Output rows formatted and written at a time by :func:`write_bvh`.
 _WRITE_ROWS = 8192
+
+#: Digits after the point that :func:`write_bvh` writes: ``ROW_DECIMALS`` where the input
+#: does not say (a take built in memory, a value with an exponent), at least
+#: ``MIN_ROW_DECIMALS`` for a resampled value and ``ROOT_DECIMALS`` for the root's
+#: channels (what the edit moves and turns), at most ``MAX_ROW_DECIMALS``.
+ROW_DECIMALS = 6
+MIN_ROW_DECIMALS = 4
+ROOT_DECIMALS = 6
+MAX_ROW_DECIMALS = 9
+
+
+def row_decimals(layout: ChannelLayout) -> np.ndarray:
+    """(C,) digits after the point of each written MOTION column: the input's own (a
+    capture's 4 decimals of a degree stay 4: more would be precision the capture does not
+    have, and a fifth larger file), at least :data:`MIN_ROW_DECIMALS` (a slerped frame
+    between two rows needs them) and :data:`ROOT_DECIMALS` for the root's channels (the
+    edited trajectory, whose keyframes hold to the micrometre, and its turned heading), at
+    most :data:`MAX_ROW_DECIMALS`; :data:`ROW_DECIMALS` where the input gives none."""
+    k = layout.raw.shape[1]
+    if layout.decimals is None or len(layout.decimals) != k:
+        d = np.full(k, ROW_DECIMALS, np.int64)
+    else:
+        d = np.asarray(layout.decimals, np.int64)
+        d = np.where(d < 0, ROW_DECIMALS, np.clip(d, MIN_ROW_DECIMALS, MAX_ROW_DECIMALS))
+    cols = list(layout.root_pos_cols) + (list(layout.rot_cols[0]) if layout.rot_cols else [])
+    d[cols] = np.clip(d[cols], ROOT_DECIMALS, MAX_ROW_DECIMALS)
+    return d
 
 
 #: How a BVH stores its motion (public name of the reader's layout): per joint its channel

@@ -17,6 +17,8 @@ of two, nan, inf) are formatted by Python, so the output always equals Python's.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from kinesync.io.kernel import LITTLE_ENDIAN, borrow, inline_kernel, intrinsic, kernel, store8
@@ -138,18 +140,19 @@ def _fixed_kernel(values, dec, p10, i10, text, starts, lens, status):
 
 
 @_jit
-def _fixed_rows_kernel(values, dec, p10, i10, dig2, out):
-    """Rows of ``"%.{dec}f"`` values joined by spaces, one line per row, straight into
-    ``out``; returns the bytes written, or -1 when a value is outside the kernel's range
-    (then the caller formats the general way). The digits two at a time from ``dig2``
-    (the texts of 00 to 99), written from the right of their known width."""
-    values, p10, i10, dig2, out = borrow(values), borrow(p10), borrow(i10), borrow(dig2), \
-        borrow(out)
+def _fixed_rows_kernel(values, decs, p10, i10, dig2, out):
+    """Rows of ``"%.{decs[c]}f"`` values (column c) joined by spaces, one line per row,
+    straight into ``out``; returns the bytes written, or -1 when a value is outside the
+    kernel's range (then the caller formats the general way). The digits two at a time
+    from ``dig2`` (the texts of 00 to 99), written from the right of their known width."""
+    values, decs, p10, i10, dig2, out = borrow(values), borrow(decs), borrow(p10), \
+        borrow(i10), borrow(dig2), borrow(out)
     n, k = values.shape
-    scale = i10[dec]
     q = 0
     for r in range(n):
         for c in range(k):
+            dec = decs[c]
+            scale = i10[dec]
             x = values[r, c]
             if not np.isfinite(x):
                 return -1
@@ -202,25 +205,37 @@ def _fixed_rows_kernel(values, dec, p10, i10, dig2, out):
     return q
 
 
-def fixed_rows(values: np.ndarray, decimals: int, buffer: np.ndarray | None = None
-               ) -> np.ndarray:
-    """Text rows of a 2-D array, ``"%.{decimals}f"`` of each value joined by single
-    spaces, each row ended by a newline: byte for byte ``(" ".join(["%.6f"] * k) + "\\n")
-    * n % tuple(values.ravel())``, in one compiled pass. ``buffer`` (uint8, C order): where
-    the text goes when it holds the worst case, :func:`fixed_rows_bytes` (a writer of many
-    blocks of rows reuses one; the text returned is a view of it)."""
+def fixed_rows(values: np.ndarray, decimals: int | Sequence[int] | np.ndarray,
+               buffer: np.ndarray | None = None) -> np.ndarray:
+    """Text rows of a 2-D array, ``"%.{decimals}f"`` of each value (``decimals``: one for
+    every column, or one per column) joined by single spaces, each row ended by a newline:
+    byte for byte ``(" ".join(["%.6f"] * k) + "\\n") * n % tuple(values.ravel())``, in one
+    compiled pass. ``buffer`` (uint8, C order): where the text goes when it holds the worst
+    case, :func:`fixed_rows_bytes` (a writer of many blocks of rows reuses one; the text
+    returned is a view of it)."""
     v = np.ascontiguousarray(values, dtype=np.float64)
     if v.ndim != 2:
         raise ValueError("fixed_rows takes a 2-D array")
     n, k = v.shape
+    decs = np.broadcast_to(np.asarray(decimals, dtype=np.int64), (k,))
+    if decs.size and not (0 <= int(decs.min()) and int(decs.max()) <= 15):
+        raise ValueError("decimals must be 0..15")
     need = fixed_rows_bytes(n, k)
     out = (buffer[:need] if buffer is not None and buffer.dtype == np.uint8
            and buffer.flags.c_contiguous and buffer.size >= need
            else np.empty(need, np.uint8))
-    end = _fixed_rows_kernel(v, decimals, _P10, _I10, _DIG2, out) if v.size else 0
+    end = (_fixed_rows_kernel(v, np.ascontiguousarray(decs), _P10, _I10, _DIG2, out)
+           if v.size else 0)
     if end >= 0:
         return out[:end]
-    return join_rows(fixed_texts(v, decimals), n, k)
+    if (decs == decs[0]).all():
+        return join_rows(fixed_texts(v, int(decs[0])), n, k)
+    # a value the kernel does not take (beyond 2**63 scaled) with decimals per column:
+    # Python's % (rare: huge or non-finite values)
+    fmts = [f"%.{d}f" for d in decs.tolist()]
+    text = "".join(" ".join(f % x for f, x in zip(fmts, row, strict=True)) + "\n"
+                   for row in v.tolist())
+    return np.frombuffer(text.encode("ascii"), np.uint8)
 
 
 def fixed_rows_bytes(n: int, k: int) -> int:
