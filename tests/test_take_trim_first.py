@@ -102,3 +102,21 @@ def test_trim_first_of_a_mesh_sequence(data_dir, tmp_path):
     assert doc["before"]["sources"][0].endswith("f_003.obj")
     rep = json.loads((tmp_path / "r" / "report.json").read_text())
     assert next(p for p in rep["performers"] if p["name"] == "B")["frames"] == 27
+
+
+def test_check_finite_names_the_frame() -> None:
+    """take._check_finite: two reductions pass a good array; a NaN, an infinity or a
+    value beyond limits.MAX_COORD_M is refused with the frame that holds it."""
+    import numpy as np
+
+    from kinesync.errors import InputError
+    from kinesync.take import _check_finite
+
+    a = np.zeros((8, 4, 3))
+    _check_finite(a, "a joint position", "x.bvh")
+    for frame, value, words in ((3, np.nan, "not finite"), (5, -np.inf, "not finite"),
+                                (6, 2e5, "more than 100000 m")):
+        b = a.copy()
+        b[frame, 2, 1] = value
+        with pytest.raises(InputError, match=rf"{words}.*at frame {frame}"):
+            _check_finite(b, "a joint position", "x.bvh")

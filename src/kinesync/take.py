@@ -260,6 +260,14 @@ def place(points: np.ndarray, placement: Placement, up: int) -> np.ndarray:
 
 
 def _check_finite(a: np.ndarray, what: str, file: Path | str | None) -> None:
+    flat = np.asarray(a).ravel()
+    if flat.size:
+        # the smallest and largest value (NaN propagates) in two passes without a
+        # temporary: the masks below cost 0.1 s on a 120 000-frame take, so they only
+        # find the frame of a value that fails
+        lo, hi = float(flat.min()), float(flat.max())
+        if math.isfinite(lo) and math.isfinite(hi) and max(-lo, hi) <= MAX_COORD_M:
+            return
     bad = ~np.isfinite(a)
     if bad.any():
         frame = int(np.argwhere(bad)[0][0])
