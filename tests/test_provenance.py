@@ -9,6 +9,7 @@ import json
 import os
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -296,3 +297,25 @@ def test_hashed_ahead_is_the_file_as_it_is_now(result):
     assert file_sha256(bvh) == hashlib.sha256(bvh.read_bytes()).hexdigest()
     assert inputs(scene)[next(s.name for s in scene.performers if s.bvh == bvh)]["bvh"][
         "sha256"] == hashlib.sha256(bvh.read_bytes()).hexdigest()
+
+
+def test_hash_ahead_waits_for_the_loads(tmp_path):
+    """The hashes beside the compose start only once the takes are read (``after``, the
+    run's ``loaded``): beside the loads they took a core the loads use."""
+    import threading
+
+    from kinesync.provenance import _AHEAD, hash_ahead
+
+    bvh = tmp_path / "A.bvh"
+    bvh.write_bytes(b"HIERARCHY\n" * 1000)
+    scene = SimpleNamespace(performers=[SimpleNamespace(bvh=bvh, audio=None)], music=None)
+    _AHEAD.clear()
+    loaded = threading.Event()
+    hash_ahead(scene, loaded)
+    (fut,) = _AHEAD.values()
+    assert not fut.done()
+    threading.Event().wait(0.2)
+    assert not fut.done()          # nothing hashed while the loads run
+    loaded.set()
+    assert fut.result(timeout=10) == hashlib.sha256(bvh.read_bytes()).hexdigest()
+    _AHEAD.clear()

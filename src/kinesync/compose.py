@@ -655,7 +655,12 @@ def compose(scene: Scene, takes: Sequence[Take] | None = None, *,
     run = Run() if run is None else run
     say = run.say
     if takes is None:
-        takes = _load_takes(scene, run)
+        try:
+            takes = _load_takes(scene, run)
+        finally:
+            run.loaded.set()
+    else:
+        run.loaded.set()
     up = scene.up
     events = scene.all_events
     knots = event_knots(scene, takes)       # each performer's events in source order

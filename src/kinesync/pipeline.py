@@ -82,7 +82,7 @@ def edit(scene: str | Path | scene_file.Scene, out: str | Path | None = None, *,
     if out is not None:
         from .provenance import hash_ahead
 
-        hash_ahead(scene)                 # what report.json records, beside the compose
+        hash_ahead(scene, run.loaded)     # what report.json records, beside the compose
     result = compose(scene, run=run)
     if heard:
         run.say("sound")

@@ -16,6 +16,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import threading
 from collections.abc import Iterable
 from concurrent.futures import Future
 from pathlib import Path
@@ -60,12 +61,13 @@ def _stat_key(path: Path) -> tuple[object, ...] | None:
     return (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
 
 
-def hash_ahead(scene: Scene) -> None:
+def hash_ahead(scene: Scene, after: threading.Event | None = None) -> None:
     """Start the SHA-256 of the scene's skeleton and sound files (what :func:`fingerprint`
     records) in a thread of their own, beside the work that comes before the writing (the
     compose runs on one core; the two 90 MB BVHs of a 120 000-frame edit took 0.2 s to hash
-    after it). A file that fails is hashed again, and its problem reported, when asked for."""
-    import threading
+    after it), once ``after`` is set (:attr:`kinesync.run.Run.loaded`: the take loads keep
+    every core busy, and a hash beside them made them 0.1 s longer). A file that fails is
+    hashed again, and its problem reported, when asked for."""
 
     paths = [(p, kind) for spec in scene.performers
              for p, kind in ((spec.bvh, "bvh"), (spec.audio, "sound")) if p is not None]
@@ -80,6 +82,8 @@ def hash_ahead(scene: Scene) -> None:
             todo.append((p, kind, fut))
 
     def work() -> None:
+        if after is not None:
+            after.wait()
         for p, kind, fut in todo:
             h = hashlib.sha256()
             try:

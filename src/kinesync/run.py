@@ -38,7 +38,10 @@ class Run:
       written;
     - ``stop``: set when a parallel map of the run ends early (a failure, Ctrl-C); long work
       polls it (:meth:`check`) and ends at its next step. A run is one edit's: once set it
-      stays set.
+      stays set;
+    - ``loaded``: set by :func:`kinesync.compose.compose` once every take is read (or the
+      load failed): work beside the edit that would only slow the loads down waits for it
+      (:func:`kinesync.provenance.hash_ahead`).
     """
 
     jobs: int | None = None
@@ -47,6 +50,8 @@ class Run:
     ticks: Ticks | None = None
     stop: threading.Event = field(default_factory=threading.Event, compare=False,
                                   repr=False)
+    loaded: threading.Event = field(default_factory=threading.Event, compare=False,
+                                    repr=False)
 
     @property
     def on_cluster(self) -> bool:
