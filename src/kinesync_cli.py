@@ -51,10 +51,37 @@ def _tune_process() -> None:
     gc.disable()
 
 
+def _lazy_numpy_tools() -> None:
+    """Load ``numpy.f2py`` and ``numpy.testing`` on first use (the standard library's
+    ``importlib.util.LazyLoader``) instead of at start-up: scipy's bundled
+    array-api-compat copies every public name of numpy (``from numpy import *``), which
+    imports numpy's Fortran wrapper generator and test tools, some 50-100 ms of every
+    command that imports scipy, for modules kinesync never calls. A program that uses them
+    gets the real modules at its first attribute access. Called once the process is
+    tuned (numpy loads here) and Ctrl-C is quiet."""
+    import importlib.util
+
+    import numpy
+
+    for name in ("numpy.f2py", "numpy.testing"):
+        if name in sys.modules:
+            continue
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.loader is None:
+            continue
+        loader = importlib.util.LazyLoader(spec.loader)
+        spec.loader = loader
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        loader.exec_module(module)
+        setattr(numpy, name.rpartition(".")[2], module)   # what an import binds
+
+
 def main() -> int:
     _tune_process()
     old = signal.signal(signal.SIGINT, _on_sigint)
     try:
+        _lazy_numpy_tools()
         from kinesync.cli import main as cli_main
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -67,3 +67,17 @@ def test_the_api_leaves_the_callers_collector_alone() -> None:
     frozen = gc.get_freeze_count()
     collect_garbage()
     assert gc.isenabled() and gc.get_freeze_count() == frozen
+
+
+def test_numpys_tools_load_on_first_use() -> None:
+    """numpy.f2py and numpy.testing are not run by the start-up (scipy's copy of numpy's
+    names binds them) and are the real modules once used."""
+    code = ("import json, sys, kinesync_cli; kinesync_cli._tune_process(); "
+            "kinesync_cli._lazy_numpy_tools(); import scipy.linalg; "
+            "before = [m in sys.modules for m in ('numpy.f2py.crackfortran', 'unittest')]; "
+            "import numpy; from numpy.testing import assert_allclose; "
+            "ok = callable(numpy.f2py.run_main) and callable(assert_allclose); "
+            "print(json.dumps(before + [ok, 'numpy.f2py.crackfortran' in sys.modules]))")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True).stdout
+    assert json.loads(out) == [False, False, True, True]
