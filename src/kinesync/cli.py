@@ -100,28 +100,43 @@ def error_table(report: Mapping[str, Any]) -> Table | None:
 def print_summary(report: Composition | Mapping[str, Any], console: Console | None = None
                   ) -> None:
     """The paper's Table 2 and, with an evaluation, Table 3, on standard output (stacked
-    per performer when too wide for the console); the fitted orientation; the warnings.
-    ``report``: a composition (its report) or report.json's dict."""
+    per performer when too wide for the console); the fitted orientation; the warnings
+    (those of one kind, three or more, as one: :func:`kinesync.terminal.grouped_warnings`).
+    A crowd (:func:`kinesync.terminal.is_crowd`) gets one row per performer and a line for
+    the heights and one for the turns instead. ``report``: a composition (its report) or
+    report.json's dict."""
+    from . import terminal
     from .composition import Composition
 
     rep: Mapping[str, Any] = report.report if isinstance(report, Composition) else report
     con = console or out_console
-    for t in timing_tables(rep, con):
-        con.print(t)
+    crowd = terminal.is_crowd(rep)
+    if crowd:   # one row per performer, the most changed first; the heights and turns a line
+        table, rest = terminal.crowd_timing_table(rep)
+        con.print(table)
+        if rest:
+            con.print(escape(rest))
+    else:
+        for t in timing_tables(rep, con):
+            con.print(t)
     et = error_table(rep)
     if et is not None:
         con.print(et)
-    hs = {p["name"]: p["height_m"] for p in rep.get("performers", [])
-          if isinstance(p.get("height_m"), int | float)}
-    if hs:
-        from .plausibility import height_line
+    if crowd:
+        for line in terminal.crowd_lines(rep):
+            con.print(escape(line))
+    else:
+        hs = {p["name"]: p["height_m"] for p in rep.get("performers", [])
+              if isinstance(p.get("height_m"), int | float)}
+        if hs:
+            from .plausibility import height_line
 
-        con.print(escape(height_line(hs)))
-    for name, o in (rep.get("orientation") or {}).items():
-        yaw = round(float(o["yaw_deg"]), 1) + 0.0   # + 0.0: no "-0.0°" for a turn of none
-        line = f"orientation of {name}: turned {yaw:+.1f}° to fit the relations"
-        con.print(escape(line))
-    for w in rep.get("warnings") or []:
+            con.print(escape(height_line(hs)))
+        for name, o in (rep.get("orientation") or {}).items():
+            yaw = round(float(o["yaw_deg"]), 1) + 0.0  # + 0.0: no "-0.0°" for a turn of none
+            line = f"orientation of {name}: turned {yaw:+.1f}° to fit the relations"
+            con.print(escape(line))
+    for w in terminal.grouped_warnings(rep.get("warnings") or []):
         con.print(warning_text(w, con.width), soft_wrap=True)
 
 
