@@ -853,6 +853,8 @@ def _fk_kernel(raw, cols, axes, parent, joint, offsets, root_cols, scale, out):
                 continue
             for k in range(3):  # right-multiply by the elementary rotation about axes[j, k]
                 a = raw[f, cols[j, k]] * to_rad
+                if a == 0.0:    # no turn (a fifth of a CMU take's angles): no sin, cos
+                    continue
                 c = math.cos(a)
                 s = math.sin(a)
                 ax = axes[j, k]
