@@ -1065,3 +1065,120 @@ def test_rows_without_a_files_digits_get_six(tmp_path: Path) -> None:
     write_bvh(out, take, source_frames=np.arange(3.0), root_m=take.root, fps=take.fps)
     assert all(len(t.split(".")[1]) == 6 for row in _motion_rows(out.read_text())
                for t in row)
+
+
+# ------------------------------------------------------------------------------------------
+# rows copied from the input
+
+
+def _formatted(take: BvhTake, out: Path, **kw) -> bytes:
+    """What write_bvh writes with every row formatted (no copy from the input)."""
+    from kinesync.io import bvh as bvh_module
+
+    real = bvh_module._RowCopier.of
+    bvh_module._RowCopier.of = classmethod(lambda cls, *a: None)  # type: ignore[assignment]
+    try:
+        write_bvh(out, take, **kw)
+    finally:
+        bvh_module._RowCopier.of = real  # type: ignore[assignment]
+    return out.read_bytes()
+
+
+def _rows_args(take: BvhTake, sf: np.ndarray, yaw: float = 0.0) -> dict:
+    t = np.asarray(sf, dtype=float)
+    return dict(source_frames=t, root_m=np.interp(t, np.arange(take.n_frames),
+                                                  take.root[:, 0])[:, None]
+                + np.array([0.0, 0.5, 0.25]), yaw_rad=yaw, fps=take.fps)
+
+
+@real
+@pytest.mark.parametrize("stride,yaw", [(1, 0.0), (1, 0.4), (2, 0.0)])
+def test_copied_rows_are_the_formatted_rows_of_a_capture(tmp_path: Path, stride: int,
+                                                         yaw: float) -> None:
+    """On a CMU take the rows copied from the file (output frames on source frames: its
+    rate, every other frame) hold exactly the values the formatting writes, turned or not,
+    a trimmed take's too; after the root's channels each is the input's row as written
+    (its T-pose frame's "0" and "-21" stay so, formatted they are "0.0000")."""
+    from kinesync.io.bvh import trimmed
+
+    take = read_bvh(F18, metres_per_unit=CMU)
+    assert take._layout.text is not None
+    src_rows = _motion_rows(F18.read_text())
+    for first, t in ((0, take), (17, trimmed(take, 17))):
+        frames = np.arange(0, t.n_frames, stride)
+        args = _rows_args(t, frames, yaw)
+        write_bvh(tmp_path / "copy.bvh", t, **args)
+        _formatted(t, tmp_path / "f.bvh", **args)
+        a, b = read_bvh(tmp_path / "copy.bvh"), read_bvh(tmp_path / "f.bvh")
+        assert np.array_equal(a._layout.raw, b._layout.raw)
+        rows = _motion_rows((tmp_path / "copy.bvh").read_text())
+        assert all(r[6:] == src_rows[first + f][6:] for r, f in zip(rows, frames, strict=True))
+
+
+def test_copied_rows_keep_the_inputs_text_after_the_root(tmp_path: Path) -> None:
+    """Rows on source frames keep the input's bytes after the root's channels (tabs, a
+    value's own digits, "+1.5", "-0"), CRLF lines ending in LF; the root's six channels
+    are the edit's, formatted; a take resampled between frames is formatted throughout."""
+    head = GOOD.split("MOTION\n")[0]
+    rows = ["0.5 1 2 3 4 5\t+1.5  -0  7.25", "1.5 2 3 4 5 6\t6.125  7.0  8"]
+    text = head + "MOTION\nFrames: 2\nFrame Time: 0.0083333\n" + "\r\n".join(rows) + "\r\n"
+    take = read_bvh(write_text(tmp_path, "odd.bvh", text))
+    args = _rows_args(take, np.arange(2.0))
+    write_bvh(tmp_path / "out.bvh", take, **args)
+    got = _motion_rows((tmp_path / "out.bvh").read_text())
+    out = (tmp_path / "out.bvh").read_bytes()
+    assert b"\r" not in out
+    lines = out.decode().splitlines()[-2:]
+    assert lines[0].endswith("5.000000\t+1.5  -0  7.25") and lines[1].endswith("\t6.125  7.0  8")
+    assert [len(r) for r in got] == [9, 9]
+    np.testing.assert_allclose(read_bvh(tmp_path / "out.bvh")._layout.raw[:, 6:],
+                               take._layout.raw[:, 6:])
+    # between frames: every value formatted (the input's digits, at least 4)
+    args = _rows_args(take, np.array([0.0, 0.5, 1.0]))
+    write_bvh(tmp_path / "mid.bvh", take, **args)
+    assert (tmp_path / "mid.bvh").read_bytes() == _formatted(take, tmp_path / "f.bvh", **args)
+
+
+def test_a_changed_input_is_not_copied_from(tmp_path: Path) -> None:
+    """A file changed since it was read (or gone) is not copied from: the rows are
+    formatted from the values read."""
+    import os
+
+    motion = random_motion(SMALL, 6, seed=5)
+    src = write_text(tmp_path, "in.bvh", _with_decimals(motion, [4] * 9))
+    take = read_bvh(src)
+    args = _rows_args(take, np.arange(6.0))
+    want = _formatted(take, tmp_path / "f.bvh", **args)
+    st = src.stat()
+    src.write_bytes(src.read_bytes().replace(b"0.", b"9."))   # other values, same size
+    os.utime(src, ns=(st.st_atime_ns, st.st_mtime_ns))      # even at the same mtime
+    write_bvh(tmp_path / "out.bvh", take, **args)
+    assert (tmp_path / "out.bvh").read_bytes() == want
+    src.unlink()
+    write_bvh(tmp_path / "out.bvh", take, **args)
+    assert (tmp_path / "out.bvh").read_bytes() == want
+
+
+def test_a_gzip_take_is_formatted(tmp_path: Path) -> None:
+    motion = random_motion(SMALL, 4, seed=6)
+    take = read_bvh(write_text(tmp_path, "in.bvh.gz", _with_decimals(motion, [4] * 9)))
+    assert take._layout.text is None
+    args = _rows_args(take, np.arange(4.0))
+    write_bvh(tmp_path / "out.bvh", take, **args)
+    assert (tmp_path / "out.bvh").read_bytes() == _formatted(take, tmp_path / "f.bvh", **args)
+
+
+def test_a_fifo_where_the_take_was_is_not_waited_for(tmp_path: Path) -> None:
+    """A FIFO put in the take's place after it was read: the write neither blocks on it
+    nor reads it; the rows are formatted."""
+    import os
+
+    motion = random_motion(SMALL, 4, seed=7)
+    src = write_text(tmp_path, "in.bvh", _with_decimals(motion, [4] * 9))
+    take = read_bvh(src)
+    args = _rows_args(take, np.arange(4.0))
+    want = _formatted(take, tmp_path / "f.bvh", **args)
+    src.unlink()
+    os.mkfifo(src)
+    write_bvh(tmp_path / "out.bvh", take, **args)
+    assert (tmp_path / "out.bvh").read_bytes() == want

@@ -19,6 +19,7 @@ import gzip
 import io
 import itertools
 import math
+import os
 import re
 import warnings
 import zlib
@@ -26,6 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -68,6 +70,21 @@ class _Layout:
     #: per column, the most digits after the decimal point in the rows as read (-1: a
     #: value in another form, an exponent; None: a take built without a file)
     decimals: tuple[int, ...] | None = None
+    #: where the rows lie in the file as read (None: a gzip file, a take built without a
+    #: file, rows the reader's general path read): what :func:`write_bvh` copies from
+    text: RowsText | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class RowsText:
+    """The MOTION rows of a plain BVH file as read: its path, its identity then
+    (:func:`file_identity`: a file changed since is not copied from) and each row's bytes,
+    ``spans`` (N, 2) int64 byte offsets in the file from its first value to the end of its
+    last."""
+
+    path: Path
+    identity: tuple[int, ...]
+    spans: np.ndarray
 
 
 @dataclass(eq=False)
@@ -186,13 +203,21 @@ class _Node:
 def _read_bytes(path: Path) -> bytes:
     """The file's bytes, gzip-decompressed if it is gzip (bounded), as they are (newlines
     not normalised: :func:`_text` does that)."""
+    return _read_bytes_identity(path)[0]
+
+
+def _read_bytes_identity(path: Path) -> tuple[bytes, tuple[int, ...] | None]:
+    """:func:`_read_bytes` and the file's identity as read (:func:`file_identity`; None for
+    a gzip file: its bytes are not the rows')."""
     limit = MAX_BYTES["bvh"]
     with open_input(path, "BVH", "bvh") as f:  # a regular file within the size limit
         try:
             data = f.read(limit + 1)
+            ident: tuple[int, ...] | None = file_identity(os.fstat(f.fileno()))
         except OSError as e:
             raise InputError(f"cannot read the file: {e.strerror or e}", file=path) from e
     if data[:2] == b"\x1f\x8b":
+        ident = None
         try:  # bounded: a small .gz can inflate to gigabytes
             data = _gunzip(data, limit + 1)
         except (OSError, EOFError, zlib.error) as e:
@@ -203,7 +228,13 @@ def _read_bytes(path: Path) -> bytes:
     if len(data) > limit:
         raise InputError(f"the BVH is larger than {limit >> 20} MiB (uncompressed)", file=path,
                          hint="split the take")
-    return data
+    return data, ident
+
+
+def file_identity(st: os.stat_result) -> tuple[int, ...]:
+    """What tells a file from the same file changed: its device, inode, size and time of
+    last change (ns)."""
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 def _gunzip(data: bytes, most: int) -> bytes:
@@ -626,12 +657,14 @@ def _snap_frame_time(frame_time: float) -> float:
 
 
 @kernel
-def _motion_kernel(buf, n_rows, n_cols, p10, dec):
+def _motion_kernel(buf, n_rows, n_cols, p10, dec, spans):
     """The MOTION rows as an (n_rows, n_cols) array in one pass (blank lines skipped);
     ok False when the shape differs or a token is not a plain decimal (then the general
     path decides and names the problem). ``dec`` (n_cols,) int64 of zeros: each column's
-    most digits after the decimal point (-1 once a token has an exponent)."""
-    buf, p10, dec = borrow(buf), borrow(p10), borrow(dec)
+    most digits after the decimal point (-1 once a token has an exponent); ``spans``
+    (n_rows, 2) int64: each row's bytes in ``buf`` from its first token to the end of its
+    last."""
+    buf, p10, dec, spans = borrow(buf), borrow(p10), borrow(dec), borrow(spans)
     out = np.empty((n_rows, n_cols))
     r = 0
     c = 0
@@ -652,6 +685,8 @@ def _motion_kernel(buf, n_rows, n_cols, p10, dec):
             continue
         if r >= n_rows or c >= n_cols:
             return out, False
+        if c == 0:
+            spans[r, 0] = p
         # one pass over a plain decimal (the common case), else the general parse
         neg, mant, _, nfrac, q, plain = dtext.scan_decimal(buf, p, size)
         if plain and mant <= dtext.MANT_MAX:
@@ -669,6 +704,8 @@ def _motion_kernel(buf, n_rows, n_cols, p10, dec):
             out[r, c] = v
             dec[c] = -1
         c += 1
+        if c == n_cols:
+            spans[r, 1] = q
         p = q
     if c != 0:
         if c != n_cols:
@@ -687,12 +724,13 @@ def _loadtxt(motion: str) -> np.ndarray | None:
 
 
 def _parse_motion(data: bytes, start: int, header: _Header, n_cols: int, path: Path
-                  ) -> tuple[np.ndarray, float, tuple[int, ...] | None]:
+                  ) -> tuple[np.ndarray, float, tuple[int, ...] | None, np.ndarray | None]:
     """The MOTION rows of the BVH ``data`` from byte ``start`` (the first row; ``header``
-    from :func:`_parse_head`) as an (N, n_cols) array, read-only, the frame time and each
-    column's decimals (:attr:`_Layout.decimals`; None from the slow path): one compiled
-    pass over the bytes; when it fails, the whole file as text finds and names the problem
-    (or reads a number the pass does not)."""
+    from :func:`_parse_head`) as an (N, n_cols) array, read-only, the frame time, each
+    column's decimals (:attr:`_Layout.decimals`) and each row's byte span in ``data``
+    (:class:`RowsText`; both None from the slow path): one compiled pass over the bytes;
+    when it fails, the whole file as text finds and names the problem (or reads a number
+    the pass does not)."""
     frames_line, ft_line, first_line = header.frames_line, header.frame_time_line, header.first_line
     try:
         n_frames = int(header.frames)
@@ -745,8 +783,10 @@ def _parse_motion(data: bytes, start: int, header: _Header, n_cols: int, path: P
     rows = np.frombuffer(data, np.uint8, offset=start)  # a row with another byte fails
     ok = False
     dec = np.zeros(n_cols, np.int64)
-    if n_frames * n_cols <= rows.size // 2 + 1:  # each value takes 2 bytes at least
-        fast, ok = _motion_kernel(rows, n_frames, n_cols, dtext.P10, dec)
+    spans = np.zeros((n_frames, 2), np.int64) if n_frames * n_cols <= rows.size // 2 + 1 \
+        else np.zeros((0, 2), np.int64)
+    if spans.size:  # each value takes 2 bytes at least
+        fast, ok = _motion_kernel(rows, n_frames, n_cols, dtext.P10, dec, spans)
     del rows
     motion: str | None = None
 
@@ -773,7 +813,10 @@ def _parse_motion(data: bytes, start: int, header: _Header, n_cols: int, path: P
             hint="fix or drop that frame (fill the gap in the capture software)",
         )
     raw.setflags(write=False)
-    return raw, frame_time, tuple(dec.tolist()) if ok else None
+    if not ok:
+        return raw, frame_time, None, None
+    spans += start
+    return raw, frame_time, tuple(dec.tolist()), spans
 
 
 def _build(nodes: list[_Node]) -> tuple[list[BvhNode], _Layout]:
@@ -921,13 +964,16 @@ def read_bvh(path: str | Path, *, metres_per_unit: float = 1.0) -> BvhTake:
         raise InputError(
             f"metres per unit must be a positive number, got {metres_per_unit!r}", file=p
         )
-    data = _read_bytes(p)
+    data, ident = _read_bytes_identity(p)
     nodes, header, start = _parse_head(data, p)
     objs, layout = _build(nodes)
-    raw, frame_time, decimals = _parse_motion(data, start, header, layout.raw.shape[1], p)
+    raw, frame_time, decimals, spans = _parse_motion(data, start, header,
+                                                     layout.raw.shape[1], p)
     del data
+    text = (RowsText(p.resolve(), ident, spans)
+            if spans is not None and ident is not None else None)
     layout = _Layout(layout.channels, raw, layout.root_pos_cols, layout.rot_cols, layout.orders,
-                     decimals)
+                     decimals, text)
     root_pos = raw[:, list(layout.root_pos_cols)]
     bvh = Skeleton(nodes=objs, root_pos=root_pos, frame_time=_snap_frame_time(frame_time),
                    degrees=(raw, layout.rot_cols))
@@ -1138,8 +1184,9 @@ def write_bvh(
     """Write ``take`` resampled and moved (:func:`edited_rows`: output frame j shows source
     frame ``source_frames[j]``, root at ``root_m[j]``, the root's rotation turned by
     ``yaw_rad`` about axis ``up``). The input's hierarchy and channel order are kept; each
-    column carries its input's digits (:func:`row_decimals`). The file is replaced
-    atomically.
+    column carries its input's digits (:func:`row_decimals`), and a row on a source frame
+    keeps the input's text after the root's channels (:class:`_RowCopier`). The file is
+    replaced atomically.
     """
     p = Path(path)
     if not (math.isfinite(fps) and fps > 0):
@@ -1166,18 +1213,144 @@ def write_bvh(
     text = np.empty(fixed_rows_bytes(min(m, _WRITE_ROWS), layout.raw.shape[1]),
                     np.uint8)
 
-    def rows(lo: int, hi: int) -> np.ndarray:
-        return fixed_rows(edited_rows(take, source_frames=sf[lo:hi], root_m=root[lo:hi],
-                                      yaw_rad=yaw_rad[lo:hi] if per_frame else yaw_rad,  # type: ignore[index]
-                                      up=up), decimals, text)
+    copier = _RowCopier.of(layout, sf)
+    n_root = len(layout.channels[0]) if layout.channels else 0
 
-    if p.name.endswith(".gz"):
-        atomic_write(p, gzip.compress(b"".join((head, rows(0, m).data))))
-        return
-    # a block of rows at a time (the rows of a row do not depend on the others): the
-    # whole of a 120 000-frame take's rows and text were 90 and 110 MB more to hold
-    atomic_write_parts(p, itertools.chain((head,), (rows(lo, min(m, lo + _WRITE_ROWS))
-                                                    for lo in range(0, m, _WRITE_ROWS))))
+    def rows(lo: int, hi: int) -> np.ndarray:
+        edited = edited_rows(take, source_frames=sf[lo:hi], root_m=root[lo:hi],
+                             yaw_rad=yaw_rad[lo:hi] if per_frame else yaw_rad,  # type: ignore[index]
+                             up=up)
+        if copier is not None:
+            got = copier.rows(lo, hi, fixed_rows(edited[:, :n_root], decimals[:n_root], text))
+            if got is not None:
+                return got
+        return fixed_rows(edited, decimals, text)
+
+    try:
+        if p.name.endswith(".gz"):
+            atomic_write(p, gzip.compress(b"".join((head, rows(0, m).tobytes()))))
+            return
+        # a block of rows at a time (the rows of a row do not depend on the others): the
+        # whole of a 120 000-frame take's rows and text were 90 and 110 MB more to hold
+        atomic_write_parts(p, itertools.chain((head,), (rows(lo, min(m, lo + _WRITE_ROWS))
+                                                        for lo in range(0, m, _WRITE_ROWS))))
+    finally:
+        if copier is not None:
+            copier.close()
+
+
+class _RowCopier:
+    """The rows of :func:`write_bvh` that show a source frame as it is (every output frame
+    on a source frame: the take's own rate, or a whole fraction of it) copied from the
+    input's bytes after the root's channels, which are the only values the edit changes
+    there (its position, its turn): the input's text stays the input's (every digit, its
+    spacing), and copying is a third of the time of formatting 90 of 96 values a row. Only
+    from the file the take was read from, unchanged since (:func:`file_identity`), with
+    the output's source frames in order; else (a gzip file, a resampled take, a changed
+    file) the rows are formatted."""
+
+    def __init__(self, fh: Any, spans: np.ndarray, src: np.ndarray, skip: int) -> None:
+        self.fh, self.spans, self.src, self.skip = fh, spans, src, skip
+        self.chunk = np.empty(0, np.uint8)
+        self.out = np.empty(0, np.uint8)
+        self.failed = False
+
+    @classmethod
+    def of(cls, layout: ChannelLayout, sf: np.ndarray) -> _RowCopier | None:
+        t = layout.text
+        n = layout.raw.shape[0]
+        if t is None or len(t.spans) != n or not layout.channels or sf.size == 0:
+            return None
+        near = np.round(sf)
+        if not (np.abs(sf - near) < 1e-9).all() or near.min() < 0 or near.max() > n - 1:
+            return None
+        src = near.astype(np.intp)
+        if (np.diff(src) < 0).any():
+            return None
+        try:   # non-blocking: a FIFO put where the take was must not hold the write
+            fd = os.open(t.path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        except OSError:
+            return None
+        try:
+            same = file_identity(os.fstat(fd)) == t.identity
+            if same and hasattr(os, "set_blocking"):
+                os.set_blocking(fd, True)
+        except OSError:
+            same = False
+        if not same:
+            os.close(fd)
+            return None
+        return cls(os.fdopen(fd, "rb"), t.spans, src, len(layout.channels[0]))
+
+    def rows(self, lo: int, hi: int, head: np.ndarray) -> np.ndarray | None:
+        """Output rows ``lo:hi``: each row of ``head`` (the root's values, formatted, one
+        line a row) followed by the rest of its source row as the file has it; None where
+        the file cannot give those bytes (then this and every later block is formatted)."""
+        if self.failed:
+            return None
+        src = self.src[lo:hi]
+        a, e = int(self.spans[src[0], 0]), int(self.spans[src[-1], 1])
+        size = e - a
+        if self.chunk.size < size:
+            self.chunk = np.empty(size, np.uint8)
+        try:
+            self.fh.seek(a)
+            got = self.fh.readinto(self.chunk[:size].data)
+        except OSError:
+            got = -1
+        if got != size:
+            self.failed = True
+            return None
+        need = head.size + int((self.spans[src, 1] - self.spans[src, 0]).sum()) + len(src)
+        if self.out.size < need:
+            self.out = np.empty(need, np.uint8)
+        end = _splice_rows_kernel(head, self.chunk, a, self.spans, src, self.skip, self.out)
+        if end < 0:
+            self.failed = True
+            return None
+        return self.out[:end]
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+@kernel
+def _splice_rows_kernel(head, chunk, base, spans, src, skip, out):
+    """Row j: ``head``'s line j (its newline left out), then source row ``src[j]`` of the
+    file (``spans``, from byte ``base`` in ``chunk``) from the end of its first ``skip``
+    values to the end of its last, then a newline; the bytes written, or -1 when a row of
+    the file is not as read (fewer values than ``skip``, a newline among them)."""
+    head, chunk, spans, src, out = borrow(head), borrow(chunk), borrow(spans), borrow(src), \
+        borrow(out)
+    q = 0
+    h = 0
+    nh = head.size
+    for j in range(src.size):
+        while h < nh and head[h] != 10:
+            out[q] = head[h]
+            q += 1
+            h += 1
+        h += 1
+        a = spans[src[j], 0] - base
+        e = spans[src[j], 1] - base
+        p = a
+        t = 0
+        while t < skip:          # past the root's values: the value, then its separator
+            if p >= e:
+                return -1
+            while p < e and chunk[p] > 32:
+                p += 1
+            t += 1
+            if t < skip:
+                while p < e and chunk[p] <= 32:
+                    if chunk[p] == 10:
+                        return -1
+                    p += 1
+        out[q:q + e - p] = chunk[p:e]   # the span holds no newline: the reader's, unchanged
+        q += e - p
+        out[q] = 10
+        q += 1
+    return q
 
 
 #: Output rows formatted and written at a time by :func:`write_bvh`.
@@ -1337,6 +1510,9 @@ def trimmed(take: BvhTake, first: int) -> BvhTake:
 
     positions = take.positions[first:]
     layout = channel_layout(take)
+    text = None if layout.text is None else dataclasses.replace(
+        layout.text, spans=layout.text.spans[first:])
     return dataclasses.replace(take, positions=positions,
-                               _layout=dataclasses.replace(layout, raw=layout.raw[first:]))
+                               _layout=dataclasses.replace(layout, raw=layout.raw[first:],
+                                                           text=text))
 
