@@ -1043,16 +1043,16 @@ def test_rewritten_rows_carry_the_inputs_digits(tmp_path: Path, dec: int, want: 
 
 
 def test_rewritten_rows_keep_each_columns_digits(tmp_path: Path) -> None:
-    """Decimals per column: a column of 3 keeps 4 (the least), one of 7 keeps 7."""
+    """Decimals per column of resampled rows: a column of 3 gets 4 (the least), one of 7
+    keeps 7, one of 5 keeps 5."""
     motion = random_motion(SMALL, 5, seed=4)
     src = write_text(tmp_path, "in.bvh", _with_decimals(motion, [6] * 6 + [3, 7, 5]))
     take = read_bvh(src)
     out = tmp_path / "out.bvh"
-    write_bvh(out, take, source_frames=np.arange(5.0), root_m=take.root, fps=take.fps)
-    row = _motion_rows(out.read_text())[2]
-    assert [len(t.split(".")[1]) for t in row] == [6] * 6 + [4, 7, 5]
-    # copied values are the input's numbers exactly, at the input's digits
-    assert row[7] == f"{motion[2, 7]:.7f}" and row[8] == f"{motion[2, 8]:.5f}"
+    t = np.arange(4.0) + 0.5
+    write_bvh(out, take, source_frames=t, root_m=np.zeros((4, 3)), fps=take.fps)
+    for row in _motion_rows(out.read_text()):
+        assert [len(v.split(".")[1]) for v in row] == [6] * 6 + [4, 7, 5]
 
 
 def test_rows_without_a_files_digits_get_six(tmp_path: Path) -> None:
