@@ -120,3 +120,30 @@ def test_only_performers_in_performer_colours(demo_composed, monkeypatch):
         feet = [ln for ln in ax_h.get_lines() if not ln.get_label().startswith("_")
                 and "threshold" not in ln.get_label() and "contact" not in ln.get_label()]
         assert feet and all(to_hex(ln.get_color()) not in PERFORMER_COLOURS for ln in feet)
+
+
+def test_the_grids_of_plots_fit_their_figures(demo_composed, monkeypatch):
+    """The per-performer and clearance figures have fixed margins (no constrained layout,
+    which took half of each figure's time): every title, label and tick label lies inside
+    the figure and no two axes' boxes (with their labels) overlap."""
+    figs = []
+    monkeypatch.setattr(plots, "_png", lambda fig: figs.append(fig) or b"")
+    for i in range(len(demo_composed.performers)):
+        plots.performer_figure(demo_composed, i)
+    plots.clearance_figure(demo_composed)
+    assert len(figs) == len(demo_composed.performers) + 1
+    for fig in figs:
+        r = fig.canvas.get_renderer()
+        w, h = fig.bbox.width, fig.bbox.height
+        boxes = [ax.get_tightbbox(r) for ax in fig.axes]
+        for b in boxes:
+            assert b.x0 >= -1 and b.y0 >= -1 and b.x1 <= w + 1 and b.y1 <= h + 1, b
+        for k, a in enumerate(boxes):
+            for b in boxes[k + 1:]:
+                ox = min(a.x1, b.x1) - max(a.x0, b.x0)
+                oy = min(a.y1, b.y1) - max(a.y0, b.y0)
+                assert ox <= 1 or oy <= 1, (a, b)
+        title = fig._suptitle
+        if title is not None:
+            e = title.get_window_extent(r)
+            assert e.y1 <= h + 1 and all(e.y0 > b.y1 - 1 for b in boxes[:2])

@@ -38,6 +38,17 @@ def _thin(n: int) -> slice:
     return slice(None, None, max(1, int(np.ceil(n / MAX_POINTS))))
 
 
+def _margins(fig: plt.Figure, *, left: float = 0.75, right: float = 0.2, top: float = 0.75,
+             bottom: float = 0.55, hspace: float = 0.32, wspace: float = 0.2) -> None:
+    """Fixed margins in inches (left, right, top, bottom; the gaps between axes as
+    matplotlib's fractions of an axis): what constrained layout would give the report's
+    grids of plots, which it took half of a performer figure's second to work out (10
+    such figures in a crowd's report)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, top=1.0 - top / h,
+                        bottom=bottom / h, hspace=hspace, wspace=wspace)
+
+
 def _png(fig: plt.Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
@@ -105,7 +116,8 @@ def performer_figure(result: Result, i: int) -> bytes:
     root_b, root_a = tracks["before"], tracks["after"]
     tb, ta = tracks["before_times"], tracks["after_times"]
     c_after = performer_colour(i)
-    fig, axes = plt.subplots(3, 2, figsize=(12, 11), constrained_layout=True)
+    fig, axes = plt.subplots(3, 2, figsize=(12, 11))
+    _margins(fig)
     fig.suptitle(f"performer {t.name} ({t.label}): {tracks['before_label']} in grey, "
                  "after the edit in colour")
 
@@ -336,7 +348,8 @@ def clearance_figure(result: Result) -> bytes | None:
     pairs = [(k, c["after"]["pairs"][k]) for k in clearance_pairs(result)]
     warn = result.scene.clearance.warn_depth
     fig, axes = plt.subplots(len(pairs), 1, figsize=(10, 2.6 * len(pairs) + 0.6),
-                             squeeze=False, constrained_layout=True)
+                             squeeze=False)
+    _margins(fig, top=0.35, hspace=0.45)
 
     def arr(v: list) -> np.ndarray:
         return np.array([np.nan if x is None else x for x in v], dtype=float)
