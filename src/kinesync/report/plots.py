@@ -49,6 +49,23 @@ def _margins(fig: plt.Figure, *, left: float = 0.75, right: float = 0.2, top: fl
                         bottom=bottom / h, hspace=hspace, wspace=wspace)
 
 
+def _vertical_lines(ax: Any, xs: Any, **style: Any) -> None:
+    """A vertical line across the axes at each ``xs`` (data), as one collection: ``axvline``
+    makes an artist each, and a crowd's clearance figure drew 40 events on each of 12
+    axes. The lines leave the axes' limits alone (the curves set them)."""
+    from matplotlib.collections import LineCollection
+
+    x = np.asarray(xs, dtype=float).ravel()
+    if not x.size:
+        return
+    seg = np.stack([np.column_stack([x, np.zeros_like(x)]),
+                    np.column_stack([x, np.ones_like(x)])], axis=1)
+    kw = {"colors": style.pop("color", "k"), "linewidths": style.pop("lw", 1.0),
+          "linestyles": style.pop("ls", "-"), **style}
+    ax.add_collection(LineCollection(seg, transform=ax.get_xaxis_transform(), **kw),
+                      autolim=False)
+
+
 def _png(fig: plt.Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
@@ -142,8 +159,7 @@ def performer_figure(result: Result, i: int) -> bytes:
         ax.plot(ta[th], moved[th, j] * 100.0, color=c_after, ls=style, lw=1.2,
                 label=f"{_AXN[j]}")
     ax.axhline(0, color="k", lw=0.5)
-    for x in ta[kf]:
-        ax.axvline(x, color=c_after, lw=0.5, alpha=0.5)
+    _vertical_lines(ax, ta[kf], color=c_after, lw=0.5, alpha=0.5)
     ax.set_xlabel("output time (s)")
     ax.set_ylabel("cm")
     ax.set_title("what the edit moved the root by (after − before)")
@@ -156,8 +172,7 @@ def performer_figure(result: Result, i: int) -> bytes:
         ax.plot(tub, acc_b[:, j], color=C_BEFORE, lw=1.0, label="before")
         ax.plot(tua, acc_a[:, j], color=c_after, lw=1.0, label="after")
         ax.axhline(0, color="k", lw=0.5)
-        for x in ta[kf]:
-            ax.axvline(x, color=c_after, lw=0.5, alpha=0.5)
+        _vertical_lines(ax, ta[kf], color=c_after, lw=0.5, alpha=0.5)
         ax.set_xlabel("output time (s)")
         ax.set_ylabel("m/s²")
         ax.set_title(f"root acceleration, {_AXN[j]} (low-pass {LOWPASS_HZ:g} Hz)")
@@ -374,8 +389,7 @@ def clearance_figure(result: Result) -> bytes | None:
             ax.axvspan(t[a], t[b] + c["after"].get("stride", 1) / c["after"]["fps"],
                        color="#d62728", alpha=0.35, lw=0)
         ax.axhline(0.0, color="#d62728", lw=0.8)
-        for kt in result.timing.event_times:
-            ax.axvline(float(kt), color="#888888", lw=0.6, ls=":")
+        _vertical_lines(ax, result.timing.event_times, color="#888888", lw=0.6, ls=":")
         ax.set_title(f"{pair['between'][0]} and {pair['between'][1]}: clearance (shaded: "
                      f"overlap deeper than {warn * 100:g} cm; dotted: events)", fontsize=9)
         ax.set_ylabel("clearance (m)")
