@@ -62,7 +62,7 @@ def _vertical_lines(ax: Any, xs: Any, **style: Any) -> None:
                     np.column_stack([x, np.ones_like(x)])], axis=1)
     kw = {"colors": style.pop("color", "k"), "linewidths": style.pop("lw", 1.0),
           "linestyles": style.pop("ls", "-"), **style}
-    ax.add_collection(LineCollection(seg, transform=ax.get_xaxis_transform(), **kw),
+    ax.add_collection(LineCollection(list(seg), transform=ax.get_xaxis_transform(), **kw),
                       autolim=False)
 
 
