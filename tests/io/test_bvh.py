@@ -1182,3 +1182,31 @@ def test_a_fifo_where_the_take_was_is_not_waited_for(tmp_path: Path) -> None:
     os.mkfifo(src)
     write_bvh(tmp_path / "out.bvh", take, **args)
     assert (tmp_path / "out.bvh").read_bytes() == want
+
+
+def test_a_sparse_sample_of_a_long_take_is_formatted(tmp_path: Path, monkeypatch) -> None:
+    """An output at a small fraction of the take's rate would read most of the file for
+    few rows: such a block is formatted instead (the same values), never read whole."""
+    from kinesync.io import bvh as bvh_module
+
+    motion = random_motion(SMALL, 20000, seed=8)      # 1.6 MB: past the 1 MiB always read
+    take = read_bvh(write_text(tmp_path, "long.bvh", _with_decimals(motion, [4] * 9)))
+    reads = []
+    real = bvh_module._RowCopier.rows
+    monkeypatch.setattr(bvh_module._RowCopier, "rows",
+                        lambda self, lo, hi, head: reads.append(real(self, lo, hi, head)) or
+                        reads[-1])
+    args = _rows_args(take, np.arange(0, 20000, 500))
+    write_bvh(tmp_path / "sparse.bvh", take, **args)
+    assert reads and all(r is None for r in reads)
+    monkeypatch.undo()
+    assert (tmp_path / "sparse.bvh").read_bytes() == _formatted(take, tmp_path / "f.bvh", **args)
+    args = _rows_args(take, np.arange(0, 20000, 2))      # every other frame: copied
+    write_bvh(tmp_path / "half.bvh", take, **args)
+    assert np.array_equal(read_bvh(tmp_path / "half.bvh")._layout.raw,
+                          read_bvh(_formatted_path(take, tmp_path, **args))._layout.raw)
+
+
+def _formatted_path(take: BvhTake, tmp_path: Path, **kw) -> Path:
+    _formatted(take, tmp_path / "formatted.bvh", **kw)
+    return tmp_path / "formatted.bvh"

@@ -1291,6 +1291,9 @@ class _RowCopier:
         src = self.src[lo:hi]
         a, e = int(self.spans[src[0], 0]), int(self.spans[src[-1], 1])
         size = e - a
+        rows = int((self.spans[src, 1] - self.spans[src, 0]).sum())
+        if size > 4 * rows + (1 << 20):
+            return None   # a sparse sample of the take (a low output rate): this block formatted
         if self.chunk.size < size:
             self.chunk = np.empty(size, np.uint8)
         try:
@@ -1301,7 +1304,7 @@ class _RowCopier:
         if got != size:
             self.failed = True
             return None
-        need = head.size + int((self.spans[src, 1] - self.spans[src, 0]).sum()) + len(src)
+        need = head.size + rows + len(src)
         if self.out.size < need:
             self.out = np.empty(need, np.uint8)
         end = _splice_rows_kernel(head, self.chunk, a, self.spans, src, self.skip, self.out)
