@@ -90,11 +90,18 @@ time.sleep(60)
 """
 
 
+def _alive(pid: int) -> bool:
+    """Running (not a zombie); a process that ends between the two looks is gone."""
+    try:
+        return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
 def _gone(pids: list[int], timeout: float = 10.0) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        if not any(psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE
-                   for p in pids):
+        if not any(_alive(p) for p in pids):
             return True
         time.sleep(0.05)
     return False
