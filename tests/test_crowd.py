@@ -245,3 +245,20 @@ def test_the_crowd_s_legend_folds_and_filters(browser, crowd_result, tmp_path):
     assert "30 performers (29 shown)" in page.locator("#crowd summary").inner_text()
     assert logs == [] and page.evaluate("window.kinesync.errors") == []
     page.close()
+
+
+def test_a_pairs_clearance_plot_marks_its_own_events(takes):
+    """The clearance figure marks on a pair's plot the events either of the two plays (a
+    ring of 12 has 24 meetings, each performer 4), all of them for shared keyframes."""
+    from kinesync.report import plots
+
+    res = compose(load_scene(_crowd(takes, 12)))
+    events = res.scene.all_events
+    for a, b in (("A1", "B1"), ("A1", "A6")):
+        got = plots._pair_event_times(res, [a, b])
+        want = [res.timing.event_times[k] for k, e in enumerate(events)
+                if {a, b} & set(e.names)]
+        assert np.array_equal(got, want) and 0 < len(got) < len(events)
+    shared = compose(load_scene(_crowd(takes, 4, "--shared", "--rounds", "2")))
+    assert np.array_equal(plots._pair_event_times(shared, ["A1", "B2"]),
+                          shared.timing.event_times)

@@ -389,13 +389,24 @@ def clearance_figure(result: Result) -> bytes | None:
             ax.axvspan(t[a], t[b] + c["after"].get("stride", 1) / c["after"]["fps"],
                        color="#d62728", alpha=0.35, lw=0)
         ax.axhline(0.0, color="#d62728", lw=0.8)
-        _vertical_lines(ax, result.timing.event_times, color="#888888", lw=0.6, ls=":")
+        _vertical_lines(ax, _pair_event_times(result, pair["between"]), color="#888888",
+                        lw=0.6, ls=":")
         ax.set_title(f"{pair['between'][0]} and {pair['between'][1]}: clearance (shaded: "
-                     f"overlap deeper than {warn * 100:g} cm; dotted: events)", fontsize=9)
+                     f"overlap deeper than {warn * 100:g} cm; dotted: their events)",
+                     fontsize=9)
         ax.set_ylabel("clearance (m)")
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("output time (s)")
     return _png(fig)
+
+
+def _pair_event_times(result: Result, between: Sequence[str]) -> np.ndarray:
+    """The output times of the events either performer of a pair plays (in a crowd, a
+    pair's own few of the scene's many; with shared keyframes, every one)."""
+    pair = set(between)
+    times = np.asarray(result.timing.event_times, dtype=float)
+    own = [k for k, e in enumerate(result.scene.all_events) if pair & set(e.names)]
+    return times[own] if len(times) == len(result.scene.all_events) else times
 
 
 def _event_number(take: Any, k: int) -> str:
