@@ -54,11 +54,13 @@ _AHEAD: dict[tuple[object, ...] | None, Future[str]] = {}
 
 
 def _stat_key(path: Path) -> tuple[object, ...] | None:
+    from .io.files import file_identity
+
     try:
         st = os.stat(path)
     except OSError:
         return None
-    return (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    return (os.path.realpath(path), *file_identity(st))
 
 
 def hash_ahead(scene: Scene, after: threading.Event | None = None) -> None:

@@ -39,7 +39,13 @@ from kinesync.geometry import (
     slerp,
 )
 from kinesync.io import decimal_text as dtext
-from kinesync.io.files import MAX_BYTES, atomic_write, atomic_write_parts, open_input
+from kinesync.io.files import (
+    MAX_BYTES,
+    atomic_write,
+    atomic_write_parts,
+    file_identity,
+    open_input,
+)
 from kinesync.io.float_text import fixed_rows, fixed_rows_bytes
 from kinesync.io.kernel import borrow, kernel
 from kinesync.limits import MAX_COORD_M, MAX_FPS, MAX_SOURCE_FRAMES, MIN_FPS
@@ -229,12 +235,6 @@ def _read_bytes_identity(path: Path) -> tuple[bytes, tuple[int, ...] | None]:
         raise InputError(f"the BVH is larger than {limit >> 20} MiB (uncompressed)", file=path,
                          hint="split the take")
     return data, ident
-
-
-def file_identity(st: os.stat_result) -> tuple[int, ...]:
-    """What tells a file from the same file changed: its device, inode, size and time of
-    last change (ns)."""
-    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 def _gunzip(data: bytes, most: int) -> bytes:
@@ -1267,20 +1267,18 @@ class _RowCopier:
         src = near.astype(np.intp)
         if (np.diff(src) < 0).any():
             return None
-        try:   # non-blocking: a FIFO put where the take was must not hold the write
-            fd = os.open(t.path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-        except OSError:
+        try:   # the checked opener: a FIFO put where the take was is refused, not waited on
+            fh = open_input(t.path, "BVH", "bvh")
+        except InputError:
             return None
         try:
-            same = file_identity(os.fstat(fd)) == t.identity
-            if same and hasattr(os, "set_blocking"):
-                os.set_blocking(fd, True)
+            same = file_identity(os.fstat(fh.fileno())) == t.identity
         except OSError:
             same = False
         if not same:
-            os.close(fd)
+            fh.close()
             return None
-        return cls(os.fdopen(fd, "rb"), t.spans, src, len(layout.channels[0]))
+        return cls(fh, t.spans, src, len(layout.channels[0]))
 
     def rows(self, lo: int, hi: int, head: np.ndarray) -> np.ndarray | None:
         """Output rows ``lo:hi``: each row of ``head`` (the root's values, formatted, one

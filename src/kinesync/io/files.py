@@ -476,6 +476,12 @@ def _os_message(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+def file_identity(st: os.stat_result) -> tuple[int, ...]:
+    """What tells a file from the same file changed: its device, inode, size and times of
+    last modification and status change (ns)."""
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
 def not_regular(mode: int) -> str | None:
     """What a file of ``st_mode`` is when it is not a regular file ("a FIFO ..."), else None."""
     if stat.S_ISREG(mode):

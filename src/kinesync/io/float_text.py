@@ -139,6 +139,24 @@ def _fixed_kernel(values, dec, p10, i10, text, starts, lens, status):
     return q
 
 
+@_inline
+def _digits_right(x, width, dig2, out, end):
+    """The ``width`` lowest decimal digits of ``x`` >= 0 (leading zeros included) in
+    ``out`` up to ``end``, two at a time from ``dig2`` (the texts of 00 to 99), from the
+    right."""
+    e = end
+    left = width
+    while left >= 2:
+        t = x % 100
+        x //= 100
+        e -= 2
+        out[e] = dig2[2 * t]
+        out[e + 1] = dig2[2 * t + 1]
+        left -= 2
+    if left:
+        out[e - 1] = 48 + x % 10
+
+
 @_jit
 def _fixed_rows_kernel(values, decs, p10, i10, dig2, out):
     """Rows of ``"%.{decs[c]}f"`` values (column c) joined by spaces, one line per row,
@@ -172,33 +190,12 @@ def _fixed_rows_kernel(values, decs, p10, i10, dig2, out):
             nd = 1
             while nd < 19 and ip >= i10[nd]:
                 nd += 1
-            e = q + nd
-            while ip >= 100:
-                t = ip % 100
-                ip //= 100
-                e -= 2
-                out[e] = dig2[2 * t]
-                out[e + 1] = dig2[2 * t + 1]
-            if ip >= 10:
-                out[e - 2] = dig2[2 * ip]
-                out[e - 1] = dig2[2 * ip + 1]
-            else:
-                out[e - 1] = 48 + ip
+            _digits_right(ip, nd, dig2, out, q + nd)
             q += nd
             if dec:
                 out[q] = 46
                 q += 1
-                e = q + dec
-                left = dec
-                while left >= 2:
-                    t = fr % 100
-                    fr //= 100
-                    e -= 2
-                    out[e] = dig2[2 * t]
-                    out[e + 1] = dig2[2 * t + 1]
-                    left -= 2
-                if left:
-                    out[e - 1] = 48 + fr % 10
+                _digits_right(fr, dec, dig2, out, q + dec)
                 q += dec
         out[q] = 10
         q += 1
