@@ -68,7 +68,7 @@ def hash_ahead(scene: Scene, after: threading.Event | None = None) -> None:
     records) in a thread of their own, beside the work that comes before the writing (the
     compose runs on one core; the two 90 MB BVHs of a 120 000-frame edit took 0.2 s to hash
     after it), once ``after`` is set (:attr:`kinesync.run.Run.loaded`: the take loads keep
-    every core busy, and a hash beside them made them 0.1 s longer). A file that fails is
+    every core busy, and a hash beside them costs them 0.1 s). A file that fails is
     hashed again, and its problem reported, when asked for."""
 
     paths = [(p, kind) for spec in scene.performers

@@ -42,8 +42,8 @@ def _margins(fig: plt.Figure, *, left: float = 0.75, right: float = 0.2, top: fl
              bottom: float = 0.55, hspace: float = 0.32, wspace: float = 0.2) -> None:
     """Fixed margins in inches (left, right, top, bottom; the gaps between axes as
     matplotlib's fractions of an axis): what constrained layout would give the report's
-    grids of plots, which it took half of a performer figure's second to work out (10
-    such figures in a crowd's report)."""
+    grids of plots, without its cost (about half of a performer figure's time; a crowd's
+    report draws ten)."""
     w, h = fig.get_size_inches()
     fig.subplots_adjust(left=left / w, right=1.0 - right / w, top=1.0 - top / h,
                         bottom=bottom / h, hspace=hspace, wspace=wspace)
@@ -51,8 +51,8 @@ def _margins(fig: plt.Figure, *, left: float = 0.75, right: float = 0.2, top: fl
 
 def _vertical_lines(ax: Any, xs: Any, **style: Any) -> None:
     """A vertical line across the axes at each ``xs`` (data), as one collection: ``axvline``
-    makes an artist each, and a crowd's clearance figure drew 40 events on each of 12
-    axes. The lines leave the axes' limits alone (the curves set them)."""
+    makes an artist each (a crowd's clearance figure: events on each of a dozen plots).
+    The lines leave the axes' limits alone (the curves set them)."""
     from matplotlib.collections import LineCollection
 
     x = np.asarray(xs, dtype=float).ravel()
